@@ -1,0 +1,45 @@
+cmake_minimum_required(VERSION 3.25)
+project(sortlast VERSION 0.1.0 LANGUAGES CXX)
+
+# C++20, warnings on and clean. Release by default: the kernel is judged by its speed.
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+option(SORTLAST_WERROR "Treat warnings as errors" ON)
+option(SORTLAST_NATIVE "Optimise for the build machine (-march=native)" OFF)
+option(SORTLAST_TESTS "Build the tests" ON)
+
+add_library(sortlast_warnings INTERFACE)
+target_compile_options(sortlast_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
+  -Wnon-virtual-dtor -Wconversion -Wno-sign-conversion $<$<BOOL:${SORTLAST_WERROR}>:-Werror>)
+set(SORTLAST_ARCH_FLAGS "")
+if(SORTLAST_NATIVE)
+  set(SORTLAST_ARCH_FLAGS -march=native)
+endif()
+
+find_package(PkgConfig REQUIRED)
+find_package(Threads REQUIRED)
+find_package(glm CONFIG REQUIRED)
+find_package(OpenEXR 3.1 CONFIG REQUIRED)
+find_package(PNG REQUIRED)
+find_package(ZLIB REQUIRED)
+find_package(LibArchive REQUIRED)
+find_package(pugixml CONFIG REQUIRED)
+find_package(CLI11 CONFIG REQUIRED)
+pkg_check_modules(LZO2 REQUIRED IMPORTED_TARGET lzo2)
+
+add_subdirectory(kernel)
+
+if(SORTLAST_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+
+message(STATUS "sortlast ${PROJECT_VERSION}: build type ${CMAKE_BUILD_TYPE}, "
+  "Werror ${SORTLAST_WERROR}, native ${SORTLAST_NATIVE}, tests ${SORTLAST_TESTS}")
+message(STATUS "  OpenEXR ${OpenEXR_VERSION}, glm ${glm_VERSION}, pugixml ${pugixml_VERSION}, "
+  "LZO ${LZO2_VERSION}, PNG ${PNG_VERSION_STRING}")

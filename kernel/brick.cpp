@@ -1,0 +1,176 @@
+#include "kernel/brick.h"
+
+#include <algorithm>
+#include <atomic>
+#include <thread>
+
+#include "kernel/error.h"
+
+namespace sortlast {
+
+BrickLayout::BrickLayout(const Index3& dims, int brick_size, int ghost)
+    : dims_(dims), brick_size_(brick_size), ghost_(ghost) {
+  if (brick_size < 1)
+    throw UserError(SourceLocation{"", 0, "render@brick_size"},
+                    "brick size must be >= 1, got " + std::to_string(brick_size));
+  if (ghost < 1)
+    throw UserError(SourceLocation{"", 0, "render@ghost"},
+                    "ghost layer must be >= 1 voxel, got " + std::to_string(ghost));
+  for (int a = 0; a < 3; ++a) {
+    SL_CHECK_GE(dims[a], 1);
+    const int64_t cells = dims[a] - 1;  // the domain [0, n-1] has n-1 cells
+    counts_[a] = std::max<int64_t>(1, (cells + brick_size - 1) / brick_size);
+  }
+}
+
+Index3 BrickLayout::coords_of(int64_t id) const {
+  SL_CHECK(id >= 0 && id < brick_count());
+  return {id % counts_[0], (id / counts_[0]) % counts_[1], id / (counts_[0] * counts_[1])};
+}
+
+void BrickLayout::domain(int64_t id, std::array<double, 3>& lo, std::array<double, 3>& hi) const {
+  const Index3 c = coords_of(id);
+  for (int a = 0; a < 3; ++a) {
+    lo[a] = double(c[a] * brick_size_);
+    hi[a] = double(std::min<int64_t>((c[a] + 1) * brick_size_, dims_[a] - 1));
+  }
+}
+
+Box3i BrickLayout::stored_box(int64_t id) const {
+  const Index3 c = coords_of(id);
+  Box3i b;
+  for (int a = 0; a < 3; ++a) {
+    const int64_t lo = c[a] * brick_size_;
+    const int64_t hi = std::min<int64_t>((c[a] + 1) * brick_size_, dims_[a] - 1);
+    b.lo[a] = std::max<int64_t>(0, lo - ghost_);
+    b.hi[a] = std::min<int64_t>(dims_[a], hi + ghost_ + 1);
+  }
+  return b;
+}
+
+namespace {
+
+Index3 storage_dims_of(const Box3i& stored) {
+  return {std::max<int64_t>(2, stored.extent(0)), std::max<int64_t>(2, stored.extent(1)),
+          std::max<int64_t>(2, stored.extent(2))};
+}
+
+}  // namespace
+
+BrickedVolume::BrickedVolume(const VolumeSource& source, const BrickLayout& layout,
+                             const TransparencyTest& transparent, int threads)
+    : layout_(layout), info_(source.info()) {
+  SL_CHECK(layout.dims() == info_.dims);
+  SL_CHECK_GE(threads, 1);
+  bricks_.resize(size_t(layout.brick_count()));
+  std::atomic<int64_t> next{0};
+  auto worker = [&] {
+    std::vector<float> scratch;
+    for (int64_t id; (id = next.fetch_add(1)) < layout_.brick_count();) {
+      Brick& b = bricks_[size_t(id)];
+      b.id = id;
+      build_one(source, transparent, b, scratch);
+    }
+  };
+  const int n = int(std::min<int64_t>(threads, layout.brick_count()));
+  std::vector<std::thread> pool;
+  for (int i = 1; i < n; ++i) pool.emplace_back(worker);
+  worker();
+  for (std::thread& t : pool) t.join();
+}
+
+void BrickedVolume::build_one(const VolumeSource& source, const TransparencyTest& transparent,
+                              Brick& b, std::vector<float>& scratch) const {
+  b.coords = layout_.coords_of(b.id);
+  layout_.domain(b.id, b.domain_lo, b.domain_hi);
+  b.stored = layout_.stored_box(b.id);
+  b.storage_dims = storage_dims_of(b.stored);
+
+  // Read one voxel more on every side (clamped to the volume) for central differences.
+  Box3i read;
+  for (int a = 0; a < 3; ++a) {
+    read.lo[a] = std::max<int64_t>(0, b.stored.lo[a] - 1);
+    read.hi[a] = std::min<int64_t>(info_.dims[a], b.stored.hi[a] + 1);
+  }
+  scratch.resize(size_t(read.count()));
+  source.read_normalised(read, scratch.data());
+  const int64_t rx = read.extent(0), ry = read.extent(1);
+  auto value = [&](int64_t x, int64_t y, int64_t z) {  // global voxel index, inside `read`
+    return scratch[size_t(((z - read.lo[2]) * ry + (y - read.lo[1])) * rx + (x - read.lo[0]))];
+  };
+
+  float mn = 1.0f, mx = 0.0f;
+  for (int64_t z = b.stored.lo[2]; z < b.stored.hi[2]; ++z)
+    for (int64_t y = b.stored.lo[1]; y < b.stored.hi[1]; ++y)
+      for (int64_t x = b.stored.lo[0]; x < b.stored.hi[0]; ++x) {
+        const float v = value(x, y, z);
+        mn = std::min(mn, v);
+        mx = std::max(mx, v);
+      }
+  b.value_min = mn;
+  b.value_max = mx;
+  b.culled = transparent && transparent(mn, mx);
+  if (b.culled) return;
+
+  const int64_t sx = b.storage_dims[0], sy = b.storage_dims[1], sz = b.storage_dims[2];
+  const int64_t n = sx * sy * sz;
+  b.data = std::make_unique<float[]>(size_t(n) * 4);
+  float* scalar = b.data.get();
+  float* grad = scalar + n;
+  const Index3& dims = info_.dims;
+  const auto& h = info_.spacing;
+  for (int64_t k = 0; k < sz; ++k)
+    for (int64_t j = 0; j < sy; ++j)
+      for (int64_t i = 0; i < sx; ++i) {
+        // A padded storage axis (volume one voxel thick) repeats the last stored voxel.
+        const int64_t x = std::min(b.stored.lo[0] + i, b.stored.hi[0] - 1);
+        const int64_t y = std::min(b.stored.lo[1] + j, b.stored.hi[1] - 1);
+        const int64_t z = std::min(b.stored.lo[2] + k, b.stored.hi[2] - 1);
+        const int64_t s = (k * sy + j) * sx + i;
+        scalar[s] = value(x, y, z);
+        const Index3 p{x, y, z};
+        float g[3];
+        for (int a = 0; a < 3; ++a) {
+          Index3 lo = p, hi = p;
+          if (p[a] > 0) lo[a] -= 1;
+          if (p[a] < dims[a] - 1) hi[a] += 1;
+          const int64_t span = hi[a] - lo[a];
+          g[a] = span == 0 ? 0.0f
+                           : float((double(value(hi[0], hi[1], hi[2])) -
+                                    double(value(lo[0], lo[1], lo[2]))) /
+                                   (double(span) * h[a]));
+        }
+        grad[3 * s + 0] = g[0];
+        grad[3 * s + 1] = g[1];
+        grad[3 * s + 2] = g[2];
+      }
+}
+
+BrickStats BrickedVolume::stats() const {
+  BrickStats s;
+  s.bricks = int64_t(bricks_.size());
+  for (const Brick& b : bricks_) {
+    if (b.culled) {
+      ++s.culled;
+      continue;
+    }
+    ++s.kept;
+    s.bytes += b.bytes();
+    int64_t owned = 1;
+    for (int a = 0; a < 3; ++a) owned *= std::max<int64_t>(1, int64_t(b.domain_hi[a] - b.domain_lo[a]));
+    s.owned_voxels += owned;
+  }
+  return s;
+}
+
+size_t BrickedVolume::full_size_bytes(const VolumeInfo& info, const BrickLayout& layout) {
+  size_t total = 0;
+  for (int64_t id = 0; id < layout.brick_count(); ++id) {
+    const Index3 d = storage_dims_of(layout.stored_box(id));
+    total += size_t(d[0] * d[1] * d[2]) * 4 * sizeof(float);
+  }
+  (void)info;
+  return total;
+}
+
+}  // namespace sortlast

@@ -1,0 +1,30 @@
+// sortlast: command-line entry. Exit status: 0 success, 2 bad input (message names the file,
+// line or field), 3 internal error (a bug: the message prints the values involved).
+#include <cstdio>
+#include <exception>
+
+#include "kernel/cli/commands.h"
+#include "kernel/error.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"sortlast: sort-last parallel volume rendering, measured and simulated"};
+  app.require_subcommand(1);
+  sortlast::cli::add_render_command(app);
+  sortlast::cli::add_info_command(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? 0 : 2;
+  } catch (const sortlast::UserError& e) {
+    std::fprintf(stderr, "sortlast: error: %s\n", e.what());
+    return 2;
+  } catch (const sortlast::InternalError& e) {
+    std::fprintf(stderr, "sortlast: %s\n", e.what());
+    return 3;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "sortlast: error: %s\n", e.what());
+    return 2;
+  }
+  return 0;
+}

@@ -1,0 +1,75 @@
+// Classification tables for a fixed segment length (the ray step Delta, mm).
+//
+// PreintegrationTable: for a segment of length step_mm along which the normalised scalar goes
+// linearly from u_f to u_b, the premultiplied colour C and opacity alpha of the emission-
+// absorption integral (NUMERICS.md), on an N x N grid of (u_f, u_b) with u = i / (N - 1),
+// integrated in double precision with the segment split at every transfer-function knot.
+// Lookup is bilinear between grid entries. Invariants: 0 <= alpha <= 1, 0 <= C_i <= alpha,
+// alpha(u_f, u_b) == alpha(u_b, u_f), no NaN.
+//
+// PostClassificationTable: a 1D table for classifying single samples (no pre-integration):
+// alpha = 1 - (1 - alpha_tf(u))^(step/L0), C = c(u) * alpha, linear lookup.
+//
+// Both own their storage; the raycaster reads the raw arrays directly.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "kernel/transfer_function.h"
+
+namespace sortlast {
+
+struct Rgba {
+  float r = 0, g = 0, b = 0, a = 0;
+};
+
+class PreintegrationTable {
+ public:
+  // tf must be bound to the volume's window. resolution N >= 2; step_mm > 0.
+  PreintegrationTable(const TransferFunction& tf, double step_mm, int resolution);
+
+  int resolution() const { return n_; }
+  double step_mm() const { return step_mm_; }
+  // Entry (front i, back j) lives at index i * N + j.
+  const float* alpha_plane() const { return alpha_.data(); }
+  const Rgba* entries() const { return rgba_.data(); }
+  Rgba entry(int i, int j) const { return rgba_[size_t(i) * n_ + j]; }
+
+  // Bilinear lookup at normalised (u_f, u_b) in [0, 1].
+  Rgba lookup(float u_front, float u_back) const;
+  // True if every lookup with both values in [u_lo, u_hi] returns zero opacity (O(1): a
+  // summed-area table of non-zero entries). Used to cull bricks exactly.
+  bool transparent(float u_lo, float u_hi) const;
+
+ private:
+  int n_;
+  double step_mm_;
+  std::vector<float> alpha_;  // N*N opacity, duplicated from rgba_ for a cheap zero test
+  std::vector<Rgba> rgba_;    // N*N premultiplied colour + opacity
+  std::vector<int32_t> nonzero_sat_;  // (N+1)^2 summed-area table of (alpha > 0)
+};
+
+class PostClassificationTable {
+ public:
+  PostClassificationTable(const TransferFunction& tf, double step_mm, int resolution = 4096);
+
+  int resolution() const { return n_; }
+  const Rgba* entries() const { return rgba_.data(); }
+  Rgba lookup(float u) const;
+  bool transparent(float u_lo, float u_hi) const;  // as PreintegrationTable::transparent
+
+ private:
+  int n_;
+  std::vector<Rgba> rgba_;
+};
+
+// Exact integral of one linear segment (double precision, knot-split adaptive quadrature):
+// the value a table entry approximates. Exposed for tests and the reference solver.
+struct SegmentIntegral {
+  double r, g, b, alpha;
+};
+SegmentIntegral integrate_segment(const TransferFunction& tf, double u_front, double u_back,
+                                  double length_mm);
+
+}  // namespace sortlast

@@ -1,0 +1,397 @@
+#include "kernel/raycaster.h"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+
+#include "kernel/error.h"
+
+namespace sortlast {
+
+std::string to_string(Interpolation v) {
+  return v == Interpolation::Trilinear ? "trilinear" : "nearest";
+}
+std::string to_string(Classification v) {
+  return v == Classification::Preintegrated ? "preintegrated" : "post";
+}
+std::string to_string(Termination v) {
+  switch (v) {
+    case Termination::Off: return "off";
+    case Termination::Private: return "private";
+    case Termination::Combined: return "combined";
+  }
+  return "?";
+}
+
+float ShadingParams::max_gain() const {
+  return enabled ? std::max(1.0f, ambient + diffuse + specular) : 1.0f;
+}
+
+double default_opacity_threshold(const ShadingParams& shading) {
+  // Light behind an opaque pixel is at most (1 - threshold) * gain; keep it at 0.45/255 < 0.5/255.
+  return 1.0 - 0.45 / (255.0 * shading.max_gain());
+}
+
+double RenderParams::effective_threshold() const {
+  return opacity_threshold > 0 ? opacity_threshold : default_opacity_threshold(shading);
+}
+
+float RenderParams::opaque_transmittance() const {
+  if (!skip_opaque && termination == Termination::Off) return -1.0f;
+  return float(1.0 - effective_threshold());
+}
+
+void validate_render_params(const RenderParams& p, const VolumeInfo& info, int ghost) {
+  if (!(std::isfinite(p.step_mm) && p.step_mm > 0))
+    throw UserError(SourceLocation{"", 0, "render@step"},
+                    "step must be finite and > 0, got " + std::to_string(p.step_mm));
+  // The back sample of a brick's last segment lies up to one step outside the brick; the ghost
+  // layer must hold it. The step in voxels is largest along the axis of smallest spacing.
+  const double step_voxels = p.step_mm / info.min_spacing();
+  if (step_voxels > double(ghost) * (1 + 1e-12))
+    throw UserError(SourceLocation{"", 0, "render@step"},
+                    "step of " + std::to_string(step_voxels) + " voxels exceeds the ghost layer (" +
+                        std::to_string(ghost) + " voxels); raise render@ghost or lower the step");
+  if (p.table_size < 2 || p.table_size > 4096)
+    throw UserError(SourceLocation{"", 0, "render@table_size"},
+                    "table size must lie in [2, 4096], got " + std::to_string(p.table_size));
+  if (p.opacity_threshold != 0 && !(p.opacity_threshold > 0 && p.opacity_threshold <= 1))
+    throw UserError(SourceLocation{"", 0, "render@opacity_threshold"},
+                    "opacity threshold must lie in (0, 1], got " +
+                        std::to_string(p.opacity_threshold));
+  const ShadingParams& s = p.shading;
+  for (float v : {s.ambient, s.diffuse, s.specular, s.power})
+    if (!(std::isfinite(v) && v >= 0))
+      throw UserError(SourceLocation{"", 0, "shading"}, "shading coefficients must be finite and >= 0");
+}
+
+Rect brick_footprint(const FrameContext& ctx, const Brick& brick) {
+  const auto& h = ctx.volume->info().spacing;
+  std::array<double, 3> lo, hi;
+  for (int a = 0; a < 3; ++a) {
+    lo[a] = brick.domain_lo[a] * h[a];
+    hi[a] = brick.domain_hi[a] * h[a];
+  }
+  return ctx.camera->footprint(lo, hi);
+}
+
+namespace {
+
+// First lattice index k >= 0 with k * step >= t (exact under the same double arithmetic anywhere).
+int64_t first_index_at_or_after(double t, double step) {
+  if (t <= 0) return 0;
+  int64_t k = int64_t(std::ceil(t / step));
+  while (k > 0 && double(k - 1) * step >= t) --k;
+  while (double(k) * step < t) ++k;
+  return k;
+}
+
+// The ray interval inside the box [lo, hi) in voxel coordinates: t in [t_in, t_out). Each face
+// plane's t is computed by the same expression for every brick sharing it, so neighbouring
+// bricks' intervals meet exactly and every lattice point belongs to one brick.
+bool slab_interval(const double o[3], const double d[3], const std::array<double, 3>& lo,
+                   const std::array<double, 3>& hi, double& t_in, double& t_out) {
+  t_in = -1e300;
+  t_out = 1e300;
+  for (int a = 0; a < 3; ++a) {
+    if (d[a] == 0.0) {
+      if (!(o[a] >= lo[a] && o[a] < hi[a])) return false;
+      continue;
+    }
+    double t0 = (lo[a] - o[a]) / d[a], t1 = (hi[a] - o[a]) / d[a];
+    if (t0 > t1) std::swap(t0, t1);
+    t_in = std::max(t_in, t0);
+    t_out = std::min(t_out, t1);
+  }
+  return t_in < t_out;
+}
+
+struct BrickView {
+  const float* scalar;
+  const float* gradient;
+  int sx, sy, sz;
+  int64_t sxy;
+  float lo[3], hi[3];  // clamp bounds for sample positions (local voxel coordinates)
+};
+
+struct Sample {
+  float value;
+  int64_t base;         // index of the lower corner (trilinear) or the voxel (nearest)
+  float wx, wy, wz;     // trilinear weights
+};
+
+template <Interpolation I>
+inline Sample sample_at(const BrickView& v, double px, double py, double pz) {
+  float x = std::clamp(float(px), v.lo[0], v.hi[0]);
+  float y = std::clamp(float(py), v.lo[1], v.hi[1]);
+  float z = std::clamp(float(pz), v.lo[2], v.hi[2]);
+  if constexpr (I == Interpolation::Nearest) {
+    const int ix = std::min(int(x + 0.5f), v.sx - 1), iy = std::min(int(y + 0.5f), v.sy - 1),
+              iz = std::min(int(z + 0.5f), v.sz - 1);
+    const int64_t b = iz * v.sxy + int64_t(iy) * v.sx + ix;
+    return {v.scalar[b], b, 0, 0, 0};
+  } else {
+    const int ix = std::min(int(x), v.sx - 2), iy = std::min(int(y), v.sy - 2),
+              iz = std::min(int(z), v.sz - 2);
+    const float wx = x - float(ix), wy = y - float(iy), wz = z - float(iz);
+    const int64_t b = iz * v.sxy + int64_t(iy) * v.sx + ix;
+    const float* c = v.scalar + b;
+    const int64_t sx = v.sx, sxy = v.sxy;
+    const float c00 = c[0] + wx * (c[1] - c[0]);
+    const float c10 = c[sx] + wx * (c[sx + 1] - c[sx]);
+    const float c01 = c[sxy] + wx * (c[sxy + 1] - c[sxy]);
+    const float c11 = c[sxy + sx] + wx * (c[sxy + sx + 1] - c[sxy + sx]);
+    const float c0 = c00 + wy * (c10 - c00), c1 = c01 + wy * (c11 - c01);
+    return {c0 + wz * (c1 - c0), b, wx, wy, wz};
+  }
+}
+
+template <Interpolation I>
+inline void gradient_at(const BrickView& v, const Sample& s, float g[3]) {
+  const float* c = v.gradient + 3 * s.base;
+  if constexpr (I == Interpolation::Nearest) {
+    g[0] = c[0];
+    g[1] = c[1];
+    g[2] = c[2];
+  } else {
+    const int64_t sx = 3 * int64_t(v.sx), sxy = 3 * v.sxy;
+    for (int a = 0; a < 3; ++a) {
+      const float* p = c + a;
+      const float c00 = p[0] + s.wx * (p[3] - p[0]);
+      const float c10 = p[sx] + s.wx * (p[sx + 3] - p[sx]);
+      const float c01 = p[sxy] + s.wx * (p[sxy + 3] - p[sxy]);
+      const float c11 = p[sxy + sx] + s.wx * (p[sxy + sx + 3] - p[sxy + sx]);
+      const float c0 = c00 + s.wy * (c10 - c00), c1 = c01 + s.wy * (c11 - c01);
+      g[a] = c0 + s.wz * (c1 - c0);
+    }
+  }
+}
+
+// Integer powers by squaring (the usual Phong exponents); std::pow otherwise.
+inline float specular_power(float c, float p, int ip) {
+  if (ip < 0) return std::pow(c, p);
+  float result = 1.0f, base = c;
+  for (int e = ip; e; e >>= 1) {
+    if (e & 1) result *= base;
+    base *= base;
+  }
+  return result;
+}
+
+struct Classifier {
+  const float* alpha;  // pre-integration alpha plane
+  const Rgba* rgba;
+  int n;
+  float scale;  // n - 1
+};
+
+template <Classification K>
+inline bool classify(const Classifier& c, float uf, float ub, Rgba& out) {
+  if constexpr (K == Classification::Preintegrated) {
+    const float a = uf * c.scale, b = ub * c.scale;
+    const int ia = std::min(int(a), c.n - 2), ib = std::min(int(b), c.n - 2);
+    const float wa = a - float(ia), wb = b - float(ib);
+    const int64_t i00 = int64_t(ia) * c.n + ib, i10 = i00 + c.n;
+    const float* A = c.alpha;
+    const float a0 = A[i00] + wb * (A[i00 + 1] - A[i00]);
+    const float a1 = A[i10] + wb * (A[i10 + 1] - A[i10]);
+    const float alpha = a0 + wa * (a1 - a0);
+    if (alpha <= 0.0f) return false;
+    const Rgba* R = c.rgba;
+    const Rgba &p00 = R[i00], &p01 = R[i00 + 1], &p10 = R[i10], &p11 = R[i10 + 1];
+    auto mix = [&](float Rgba::*ch) {
+      const float x0 = p00.*ch + wb * (p01.*ch - p00.*ch);
+      const float x1 = p10.*ch + wb * (p11.*ch - p10.*ch);
+      return x0 + wa * (x1 - x0);
+    };
+    out = {mix(&Rgba::r), mix(&Rgba::g), mix(&Rgba::b), alpha};
+    return true;
+  } else {
+    (void)ub;
+    const float a = uf * c.scale;
+    const int ia = std::min(int(a), c.n - 2);
+    const float w = a - float(ia);
+    const Rgba &p0 = c.rgba[ia], &p1 = c.rgba[ia + 1];
+    const float alpha = p0.a + w * (p1.a - p0.a);
+    if (alpha <= 0.0f) return false;
+    out = {p0.r + w * (p1.r - p0.r), p0.g + w * (p1.g - p0.g), p0.b + w * (p1.b - p0.b), alpha};
+    return true;
+  }
+}
+
+struct Marcher {
+  const FrameContext& ctx;
+  const Brick& brick;
+  BrickView view;
+  Classifier cls;
+  double origin_shift[3];  // subtract from voxel coordinates to get brick-local coordinates
+  double inv_spacing[3];
+  float opaque_t;
+  int power_int;
+};
+
+template <Interpolation I, Classification K, bool Shade, Termination Term>
+void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, WorkCounters& wc) {
+  const Camera& cam = *m.ctx.camera;
+  const RenderParams& p = m.ctx.params;
+  const double step = p.step_mm;
+  const ShadingParams& sh = p.shading;
+  const Rect& rect = out.rect();
+  uint64_t rays = 0, skipped = 0, segments = 0, shaded = 0, terminated = 0;
+  for (int y = rect.y0; y < rect.y1; ++y) {
+    RgbT* out_row = out.row(y);
+    const RgbT* shared_row = shared ? shared->row(y) : nullptr;
+    for (int x = rect.x0; x < rect.x1; ++x) {
+      const Ray ray = cam.ray(x, y);
+      const double o[3] = {ray.origin.x * m.inv_spacing[0], ray.origin.y * m.inv_spacing[1],
+                           ray.origin.z * m.inv_spacing[2]};
+      const double d[3] = {ray.direction.x * m.inv_spacing[0], ray.direction.y * m.inv_spacing[1],
+                           ray.direction.z * m.inv_spacing[2]};
+      double t_in, t_out;
+      if (!slab_interval(o, d, m.brick.domain_lo, m.brick.domain_hi, t_in, t_out)) continue;
+      const int64_t k0 = first_index_at_or_after(t_in, step);
+      const int64_t k_end = first_index_at_or_after(t_out, step);
+      if (k_end <= k0) continue;
+      float shared_t = 1.0f;
+      if (shared_row) {
+        // Relaxed: another thread may be blending this pixel; either value gives the same image.
+        shared_t = std::atomic_ref<float>(const_cast<float&>(shared_row[x].t))
+                       .load(std::memory_order_relaxed);
+        if (shared_t == 0.0f && p.skip_opaque) {
+          ++skipped;
+          continue;
+        }
+      }
+      ++rays;
+      // Sample positions in brick-local voxel coordinates, stepped in double.
+      const double t0 = double(k0) * step;
+      double px = o[0] + t0 * d[0] - m.origin_shift[0];
+      double py = o[1] + t0 * d[1] - m.origin_shift[1];
+      double pz = o[2] + t0 * d[2] - m.origin_shift[2];
+      const double dx = step * d[0], dy = step * d[1], dz = step * d[2];
+      Sample front = sample_at<I>(m.view, px, py, pz);
+      float cr = 0, cg = 0, cb = 0, T = 1.0f;
+      const float stop_t = Term == Termination::Combined ? m.opaque_t / shared_t : m.opaque_t;
+      const float l[3] = {float(-ray.direction.x), float(-ray.direction.y), float(-ray.direction.z)};
+      for (int64_t k = k0; k < k_end; ++k) {
+        px += dx;
+        py += dy;
+        pz += dz;
+        const Sample back = sample_at<I>(m.view, px, py, pz);
+        ++segments;
+        Rgba c;
+        const bool visible = classify<K>(m.cls, front.value, back.value, c);
+        if (Shade && (visible || !p.shading_skip)) {
+          ++shaded;
+          float g[3];
+          gradient_at<I>(m.view, front, g);
+          const float g2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
+          if (g2 > 1e-20f && visible) {
+            const float cosine = std::abs(g[0] * l[0] + g[1] * l[1] + g[2] * l[2]) / std::sqrt(g2);
+            const float gain = sh.ambient + sh.diffuse * cosine;
+            const float spec = sh.specular * specular_power(cosine, sh.power, m.power_int) * c.a;
+            c.r = gain * c.r + spec;
+            c.g = gain * c.g + spec;
+            c.b = gain * c.b + spec;
+          }
+        }
+        if (visible) {
+          cr += T * c.r;
+          cg += T * c.g;
+          cb += T * c.b;
+          T *= 1.0f - c.a;
+          if constexpr (Term != Termination::Off) {
+            if (T <= stop_t) {
+              ++terminated;
+              if (T <= m.opaque_t) T = 0.0f;
+              break;
+            }
+          }
+        }
+        front = back;
+      }
+      out_row[x - rect.x0] = {cr, cg, cb, T};
+    }
+  }
+  wc.rays_cast += rays;
+  wc.rays_skipped_occluded += skipped;
+  wc.segments += segments;
+  wc.shaded_segments += shaded;
+  wc.early_terminations += terminated;
+}
+
+using MarchFn = void (*)(const Marcher&, const FloatImage*, TileImage&, WorkCounters&);
+
+template <Interpolation I, Classification K, bool Shade>
+MarchFn pick_termination(Termination t) {
+  switch (t) {
+    case Termination::Off: return &march_brick<I, K, Shade, Termination::Off>;
+    case Termination::Private: return &march_brick<I, K, Shade, Termination::Private>;
+    case Termination::Combined: return &march_brick<I, K, Shade, Termination::Combined>;
+  }
+  return nullptr;
+}
+
+template <Interpolation I, Classification K>
+MarchFn pick_shading(const RenderParams& p) {
+  if (p.shading.enabled) return pick_termination<I, K, true>(p.termination);
+  return pick_termination<I, K, false>(p.termination);
+}
+
+template <Interpolation I>
+MarchFn pick_classification(const RenderParams& p) {
+  if (p.classification == Classification::Preintegrated)
+    return pick_shading<I, Classification::Preintegrated>(p);
+  return pick_shading<I, Classification::PostClassification>(p);
+}
+
+MarchFn pick(const RenderParams& p) {
+  if (p.interpolation == Interpolation::Trilinear)
+    return pick_classification<Interpolation::Trilinear>(p);
+  return pick_classification<Interpolation::Nearest>(p);
+}
+
+}  // namespace
+
+TileImage render_brick(const FrameContext& ctx, const Brick& brick, const FloatImage* shared,
+                       WorkCounters& counters) {
+  SL_CHECK(ctx.volume && ctx.camera);
+  SL_CHECK(!brick.culled && brick.data);
+  const RenderParams& p = ctx.params;
+  TileImage out(brick_footprint(ctx, brick));
+  counters.bricks_rendered += 1;
+  counters.footprint_pixels += uint64_t(out.rect().area());
+  if (out.rect().empty()) return out;
+
+  const VolumeInfo& info = ctx.volume->info();
+  Marcher m{ctx, brick, {}, {}, {}, {}, p.opaque_transmittance(), -1};
+  m.view.scalar = brick.scalar();
+  m.view.gradient = brick.gradient();
+  m.view.sx = int(brick.storage_dims[0]);
+  m.view.sy = int(brick.storage_dims[1]);
+  m.view.sz = int(brick.storage_dims[2]);
+  m.view.sxy = brick.storage_dims[0] * brick.storage_dims[1];
+  for (int a = 0; a < 3; ++a) {
+    m.origin_shift[a] = double(brick.stored.lo[a]);
+    m.inv_spacing[a] = 1.0 / info.spacing[a];
+    // Samples are clamped to the volume's domain [0, n-1] (clamp-to-edge past its faces).
+    m.view.lo[a] = 0.0f;
+    m.view.hi[a] = float(std::min<int64_t>(brick.stored.hi[a], info.dims[a]) - 1 - brick.stored.lo[a]);
+  }
+  if (p.classification == Classification::Preintegrated) {
+    SL_CHECK(ctx.table);
+    m.cls = {ctx.table->alpha_plane(), ctx.table->entries(), ctx.table->resolution(),
+             float(ctx.table->resolution() - 1)};
+  } else {
+    SL_CHECK(ctx.post);
+    m.cls = {nullptr, ctx.post->entries(), ctx.post->resolution(),
+             float(ctx.post->resolution() - 1)};
+  }
+  const float power = p.shading.power;
+  if (power == std::floor(power) && power <= 1024) m.power_int = int(power);
+  const bool reads_shared = p.skip_opaque || p.termination == Termination::Combined;
+  pick(p)(m, reads_shared ? shared : nullptr, out, counters);
+  return out;
+}
+
+}  // namespace sortlast

@@ -1,0 +1,28 @@
+#include "kernel/work_counters.h"
+
+#include <sstream>
+
+namespace sortlast {
+
+WorkCounters& WorkCounters::operator+=(const WorkCounters& o) {
+  bricks_rendered += o.bricks_rendered;
+  footprint_pixels += o.footprint_pixels;
+  rays_cast += o.rays_cast;
+  rays_skipped_occluded += o.rays_skipped_occluded;
+  segments += o.segments;
+  shaded_segments += o.shaded_segments;
+  early_terminations += o.early_terminations;
+  pixels_blended += o.pixels_blended;
+  return *this;
+}
+
+std::string WorkCounters::to_string() const {
+  std::ostringstream out;
+  out << "bricks " << bricks_rendered << ", footprint pixels " << footprint_pixels
+      << ", rays " << rays_cast << ", rays skipped (occluded) " << rays_skipped_occluded
+      << ", segments " << segments << ", shaded segments " << shaded_segments
+      << ", early terminations " << early_terminations << ", pixels blended " << pixels_blended;
+  return out.str();
+}
+
+}  // namespace sortlast
