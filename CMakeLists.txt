@@ -14,8 +14,10 @@ option(SORTLAST_NATIVE "Optimise for the build machine (-march=native)" OFF)
 option(SORTLAST_TESTS "Build the tests" ON)
 
 add_library(sortlast_warnings INTERFACE)
+# -Wno-restrict: GCC 12 reports false positives inside std::string at -O3 (GCC bug 105329).
 target_compile_options(sortlast_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
-  -Wnon-virtual-dtor -Wconversion -Wno-sign-conversion $<$<BOOL:${SORTLAST_WERROR}>:-Werror>)
+  -Wnon-virtual-dtor -Wconversion -Wno-sign-conversion $<$<CXX_COMPILER_ID:GNU>:-Wno-restrict>
+  $<$<BOOL:${SORTLAST_WERROR}>:-Werror>)
 set(SORTLAST_ARCH_FLAGS "")
 if(SORTLAST_NATIVE)
   set(SORTLAST_ARCH_FLAGS -march=native)

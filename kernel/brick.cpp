@@ -114,6 +114,7 @@ void BrickedVolume::build_one(const VolumeSource& source, const TransparencyTest
 
   const int64_t sx = b.storage_dims[0], sy = b.storage_dims[1], sz = b.storage_dims[2];
   const int64_t n = sx * sy * sz;
+  build_macrocells(transparent, value, b);
   b.data = std::make_unique<float[]>(size_t(n) * 4);
   float* scalar = b.data.get();
   float* grad = scalar + n;
@@ -143,6 +144,37 @@ void BrickedVolume::build_one(const VolumeSource& source, const TransparencyTest
         grad[3 * s + 0] = g[0];
         grad[3 * s + 1] = g[1];
         grad[3 * s + 2] = g[2];
+      }
+}
+
+template <typename ValueAt>
+void BrickedVolume::build_macrocells(const TransparencyTest& transparent, const ValueAt& value,
+                                     Brick& b) const {
+  const int m = Brick::kMacroSize, g = layout_.ghost();
+  for (int a = 0; a < 3; ++a) b.macro_dims[a] = (b.storage_dims[a] - 1 + m - 1) / m;
+  b.macro_transparent.assign(size_t(b.macro_dims[0] * b.macro_dims[1] * b.macro_dims[2]), 0);
+  if (!transparent) return;
+  size_t cell = 0;
+  for (int64_t k = 0; k < b.macro_dims[2]; ++k)
+    for (int64_t j = 0; j < b.macro_dims[1]; ++j)
+      for (int64_t i = 0; i < b.macro_dims[0]; ++i, ++cell) {
+        // Segments whose front sample lies in the cell's storage interval [c*m, (c+1)*m] read
+        // voxels up to the ghost width beyond it.
+        const Index3 c{i, j, k};
+        Index3 lo, hi;
+        for (int a = 0; a < 3; ++a) {
+          lo[a] = std::max<int64_t>(b.stored.lo[a], b.stored.lo[a] + c[a] * m - g);
+          hi[a] = std::min<int64_t>(b.stored.hi[a], b.stored.lo[a] + (c[a] + 1) * m + g + 2);
+        }
+        float mn = 1.0f, mx = 0.0f;
+        for (int64_t z = lo[2]; z < hi[2]; ++z)
+          for (int64_t y = lo[1]; y < hi[1]; ++y)
+            for (int64_t x = lo[0]; x < hi[0]; ++x) {
+              const float v = value(x, y, z);
+              mn = std::min(mn, v);
+              mx = std::max(mx, v);
+            }
+        b.macro_transparent[cell] = transparent(mn, mx) ? 1 : 0;
       }
 }
 

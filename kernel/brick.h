@@ -17,6 +17,7 @@
 #include <functional>
 #include <memory>
 #include <vector>
+#include <vector>
 
 #include "kernel/geometry.h"
 #include "kernel/volume.h"
@@ -59,6 +60,13 @@ struct Brick {
   float value_min = 0, value_max = 0;  // normalised, over every stored voxel
   bool culled = false;          // transparent under the transfer function: no data held
   std::unique_ptr<float[]> data;  // storage voxels * 4 floats, or null if culled
+  // Empty-space skipping inside the brick: macrocells of kMacroSize storage voxels per axis; a
+  // cell is flagged when every value a segment starting in it can read (its voxels plus the
+  // ghost width around them) classifies as exactly transparent, so skipping such segments
+  // changes nothing.
+  static constexpr int kMacroSize = 8;
+  Index3 macro_dims{0, 0, 0};
+  std::vector<uint8_t> macro_transparent;  // x fastest; 1 = skip
 
   int64_t storage_voxels() const { return storage_dims[0] * storage_dims[1] * storage_dims[2]; }
   const float* scalar() const { return data.get(); }
@@ -98,6 +106,8 @@ class BrickedVolume {
  private:
   void build_one(const VolumeSource& source, const TransparencyTest& transparent, Brick& b,
                  std::vector<float>& scratch) const;
+  template <typename ValueAt>
+  void build_macrocells(const TransparencyTest& transparent, const ValueAt& value, Brick& b) const;
 
   BrickLayout layout_;
   VolumeInfo info_;

@@ -115,4 +115,24 @@ std::string Camera::to_string() const {
   return out.str();
 }
 
+Camera make_camera(const CameraSpec& spec, const VolumeInfo& info, int width, int height) {
+  const std::array<double, 3> ext = info.extent_mm();
+  const glm::dvec3 centre = spec.center ? glm::dvec3{(*spec.center)[0], (*spec.center)[1],
+                                                     (*spec.center)[2]}
+                                        : glm::dvec3{ext[0] / 2, ext[1] / 2, ext[2] / 2};
+  const double radius =
+      std::max(1e-6, 0.5 * std::sqrt(ext[0] * ext[0] + ext[1] * ext[1] + ext[2] * ext[2]));
+  const double half_fov = spec.fov_deg * kPi / 360.0;
+  const double ortho_h = spec.ortho_height_mm.value_or(2.2 * radius);
+  if (spec.eye) {
+    const auto& e = *spec.eye;
+    return Camera::look_at(spec.projection, {e[0], e[1], e[2]}, centre,
+                           {spec.up[0], spec.up[1], spec.up[2]}, spec.fov_deg, ortho_h, width,
+                           height);
+  }
+  const double distance = spec.distance_mm.value_or(1.1 * radius / std::sin(half_fov));
+  return Camera::orbit(spec.projection, centre, spec.azimuth_deg, spec.elevation_deg, distance,
+                       spec.fov_deg, ortho_h, width, height);
+}
+
 }  // namespace sortlast

@@ -12,7 +12,11 @@
 
 #include <glm/glm.hpp>
 
+#include <optional>
+
+#include "kernel/error.h"
 #include "kernel/geometry.h"
+#include "kernel/volume.h"
 
 namespace sortlast {
 
@@ -59,5 +63,23 @@ class Camera {
   double half_h_ = 1, half_w_ = 1;  // perspective: tangents of the half angles; ortho: mm
   int width_ = 1, height_ = 1;
 };
+
+// A camera before the volume is known (the orbit centre defaults to the volume's centre).
+struct CameraSpec {
+  Projection projection = Projection::Perspective;
+  double fov_deg = 30.0;
+  std::optional<double> ortho_height_mm;  // default: fits the volume
+  // Look-at form, or orbit form (azimuth/elevation/distance about `center`).
+  std::optional<std::array<double, 3>> eye;
+  std::optional<std::array<double, 3>> center;  // default: volume centre
+  std::array<double, 3> up{0, 0, 1};
+  double azimuth_deg = 0.0, elevation_deg = 0.0;
+  std::optional<double> distance_mm;  // default: the volume's bounding sphere fills the view
+  SourceLocation where;
+};
+
+// Resolves a camera spec for a volume (defaults: orbit about the volume's centre at a distance
+// where its bounding sphere fits the view).
+Camera make_camera(const CameraSpec& spec, const VolumeInfo& info, int width, int height);
 
 }  // namespace sortlast

@@ -3,9 +3,13 @@
 namespace sortlast {
 
 std::string SourceLocation::to_string() const {
+  // Built with append(): GCC 12 at -O3 misreports operator+ chains here (-Wrestrict).
   std::string out = file;
-  if (line > 0) out += ":" + std::to_string(line);
-  if (!field.empty()) out += (out.empty() ? "" : ": ") + field;
+  if (line > 0) out.append(":").append(std::to_string(line));
+  if (!field.empty()) {
+    if (!out.empty()) out.append(": ");
+    out.append(field);
+  }
   return out;
 }
 

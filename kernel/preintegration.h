@@ -62,6 +62,7 @@ class PostClassificationTable {
  private:
   int n_;
   std::vector<Rgba> rgba_;
+  std::vector<int32_t> nonzero_prefix_;  // N+1 prefix counts of (alpha > 0)
 };
 
 // Exact integral of one linear segment (double precision, knot-split adaptive quadrature):

@@ -112,6 +112,8 @@ struct BrickView {
   int sx, sy, sz;
   int64_t sxy;
   float lo[3], hi[3];  // clamp bounds for sample positions (local voxel coordinates)
+  const uint8_t* macro;  // Brick::macro_transparent, or null: no empty-space skipping
+  unsigned mx, my, mz;
 };
 
 struct Sample {
@@ -120,11 +122,26 @@ struct Sample {
   float wx, wy, wz;     // trilinear weights
 };
 
+// Clamps a sample position to the volume's domain (local voxel coordinates).
+struct Position {
+  float x, y, z;
+};
+inline Position clamp_position(const BrickView& v, double px, double py, double pz) {
+  return {std::clamp(float(px), v.lo[0], v.hi[0]), std::clamp(float(py), v.lo[1], v.hi[1]),
+          std::clamp(float(pz), v.lo[2], v.hi[2])};
+}
+
+// True if segments starting at q may be skipped (their macrocell is exactly transparent).
+inline bool in_empty_cell(const BrickView& v, const Position& q) {
+  constexpr unsigned m = Brick::kMacroSize;
+  const unsigned i = std::min(unsigned(q.x) / m, v.mx - 1), j = std::min(unsigned(q.y) / m, v.my - 1),
+                 k = std::min(unsigned(q.z) / m, v.mz - 1);
+  return v.macro[(size_t(k) * v.my + j) * v.mx + i] != 0;
+}
+
 template <Interpolation I>
-inline Sample sample_at(const BrickView& v, double px, double py, double pz) {
-  float x = std::clamp(float(px), v.lo[0], v.hi[0]);
-  float y = std::clamp(float(py), v.lo[1], v.hi[1]);
-  float z = std::clamp(float(pz), v.lo[2], v.hi[2]);
+inline Sample sample_at(const BrickView& v, const Position& q) {
+  const float x = q.x, y = q.y, z = q.z;
   if constexpr (I == Interpolation::Nearest) {
     const int ix = std::min(int(x + 0.5f), v.sx - 1), iy = std::min(int(y + 0.5f), v.sy - 1),
               iz = std::min(int(z + 0.5f), v.sz - 1);
@@ -237,7 +254,7 @@ void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, Wor
   const double step = p.step_mm;
   const ShadingParams& sh = p.shading;
   const Rect& rect = out.rect();
-  uint64_t rays = 0, skipped = 0, segments = 0, shaded = 0, terminated = 0;
+  uint64_t rays = 0, skipped = 0, segments = 0, empty = 0, shaded = 0, terminated = 0;
   for (int y = rect.y0; y < rect.y1; ++y) {
     RgbT* out_row = out.row(y);
     const RgbT* shared_row = shared ? shared->row(y) : nullptr;
@@ -269,15 +286,23 @@ void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, Wor
       double py = o[1] + t0 * d[1] - m.origin_shift[1];
       double pz = o[2] + t0 * d[2] - m.origin_shift[2];
       const double dx = step * d[0], dy = step * d[1], dz = step * d[2];
-      Sample front = sample_at<I>(m.view, px, py, pz);
+      Sample front{};
+      bool have_front = false;
       float cr = 0, cg = 0, cb = 0, T = 1.0f;
       const float stop_t = Term == Termination::Combined ? m.opaque_t / shared_t : m.opaque_t;
       const float l[3] = {float(-ray.direction.x), float(-ray.direction.y), float(-ray.direction.z)};
       for (int64_t k = k0; k < k_end; ++k) {
+        const Position q = clamp_position(m.view, px, py, pz);
         px += dx;
         py += dy;
         pz += dz;
-        const Sample back = sample_at<I>(m.view, px, py, pz);
+        if (m.view.macro && in_empty_cell(m.view, q)) {
+          ++empty;
+          have_front = false;
+          continue;
+        }
+        if (!have_front) front = sample_at<I>(m.view, q);
+        const Sample back = sample_at<I>(m.view, clamp_position(m.view, px, py, pz));
         ++segments;
         Rgba c;
         const bool visible = classify<K>(m.cls, front.value, back.value, c);
@@ -309,6 +334,7 @@ void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, Wor
           }
         }
         front = back;
+        have_front = true;
       }
       out_row[x - rect.x0] = {cr, cg, cb, T};
     }
@@ -316,6 +342,7 @@ void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, Wor
   wc.rays_cast += rays;
   wc.rays_skipped_occluded += skipped;
   wc.segments += segments;
+  wc.empty_segments += empty;
   wc.shaded_segments += shaded;
   wc.early_terminations += terminated;
 }
@@ -377,6 +404,12 @@ TileImage render_brick(const FrameContext& ctx, const Brick& brick, const FloatI
     // Samples are clamped to the volume's domain [0, n-1] (clamp-to-edge past its faces).
     m.view.lo[a] = 0.0f;
     m.view.hi[a] = float(std::min<int64_t>(brick.stored.hi[a], info.dims[a]) - 1 - brick.stored.lo[a]);
+  }
+  if (p.empty_skip) {
+    m.view.macro = brick.macro_transparent.data();
+    m.view.mx = unsigned(brick.macro_dims[0]);
+    m.view.my = unsigned(brick.macro_dims[1]);
+    m.view.mz = unsigned(brick.macro_dims[2]);
   }
   if (p.classification == Classification::Preintegrated) {
     SL_CHECK(ctx.table);

@@ -49,6 +49,7 @@ struct RenderParams {
   int table_size = 256;
   ShadingParams shading;
   bool shading_skip = true;  // no gradient or shading for zero-opacity segments
+  bool empty_skip = true;    // skip segments in exactly transparent macrocells of a brick
   bool skip_opaque = true;   // skip rays whose pixel is already opaque in the shared buffer
   Termination termination = Termination::Private;
   // Opacity at which a pixel counts as opaque; 0 means the default: the largest threshold whose

@@ -10,6 +10,7 @@ WorkCounters& WorkCounters::operator+=(const WorkCounters& o) {
   rays_cast += o.rays_cast;
   rays_skipped_occluded += o.rays_skipped_occluded;
   segments += o.segments;
+  empty_segments += o.empty_segments;
   shaded_segments += o.shaded_segments;
   early_terminations += o.early_terminations;
   pixels_blended += o.pixels_blended;
@@ -20,7 +21,8 @@ std::string WorkCounters::to_string() const {
   std::ostringstream out;
   out << "bricks " << bricks_rendered << ", footprint pixels " << footprint_pixels
       << ", rays " << rays_cast << ", rays skipped (occluded) " << rays_skipped_occluded
-      << ", segments " << segments << ", shaded segments " << shaded_segments
+      << ", segments " << segments << ", empty segments skipped " << empty_segments
+      << ", shaded segments " << shaded_segments
       << ", early terminations " << early_terminations << ", pixels blended " << pixels_blended;
   return out.str();
 }

@@ -4,7 +4,10 @@ include(Catch)
 # One executable; catch_discover_tests gives one CTest entry (one process) per test case.
 file(GLOB SORTLAST_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cpp/*.cpp)
 add_executable(sortlast_tests ${SORTLAST_TEST_SOURCES})
-target_link_libraries(sortlast_tests PRIVATE sortlast_kernel sortlast_warnings Catch2::Catch2WithMain)
+target_link_libraries(sortlast_tests PRIVATE sortlast_kernel sortlast_warnings Catch2::Catch2WithMain
+  OpenEXR::OpenEXR)
 target_compile_definitions(sortlast_tests PRIVATE
   SORTLAST_SOURCE_DIR="${PROJECT_SOURCE_DIR}" SORTLAST_BINARY_DIR="${PROJECT_BINARY_DIR}")
 catch_discover_tests(sortlast_tests PROPERTIES TIMEOUT 600)
+# The CLI tests run the real executable.
+add_dependencies(sortlast_tests sortlast)

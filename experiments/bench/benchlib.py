@@ -1,0 +1,250 @@
+"""Shared helpers of the sortlast benchmarks (stdlib only).
+
+Runs `sortlast render`, parses what it prints, and summarises timings (median and range) into
+Markdown, CSV and JSON. Used by kernel_bench.py and peer_vtk.py, which live beside this file.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import platform
+import re
+import shlex
+import statistics
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+# The repository root: experiments/bench/ is two levels below it.
+REPO = Path(__file__).resolve().parents[2]
+DEFAULT_SORTLAST = REPO / "build" / "sortlast"
+DEFAULT_SCENE = REPO / "experiments" / "scenes" / "default.xml"
+
+_NUM = r"[-+]?(?:\d+\.?\d*(?:[eE][-+]?\d+)?|inf|nan)"
+_FRAME_RE = re.compile(
+    rf"^frame\s+(\d+)\s+({_NUM}) ms,\s+({_NUM}) M segments/s,\s+({_NUM}) M shaded segments/s")
+_PEAK_RE = re.compile(rf"^peak memory\s+({_NUM}) MiB")
+_STEP_RE = re.compile(rf"^render\s+step\s+({_NUM}) mm")
+
+
+class BenchError(RuntimeError):
+    """A run failed or printed something these scripts cannot read."""
+
+
+@dataclass
+class Frame:
+    index: int
+    ms: float
+    msegs_per_s: float
+    mshaded_per_s: float
+
+
+@dataclass
+class SortlastRun:
+    """What one `sortlast render` invocation printed, parsed."""
+    argv: list[str]
+    frames: list[Frame]
+    counters: dict[str, float]
+    peak_mib: float | None
+    step_mm: float | None
+    lines: dict[str, str]  # first line of each kind (dataset, bricks, render), for the record
+    wall_s: float
+
+    def timed(self, warmup: int = 1) -> list[Frame]:
+        """The frames after the warm-up ones."""
+        return self.frames[warmup:]
+
+
+def parse_counters(text: str) -> dict[str, float]:
+    """'bricks 12, footprint pixels 3, ...' -> {'bricks': 12, 'footprint pixels': 3, ...}."""
+    out: dict[str, float] = {}
+    for item in text.split(","):
+        item = item.strip()
+        if not item:
+            continue
+        name, _, value = item.rpartition(" ")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            out[item] = float("nan")
+    return out
+
+
+def parse_sortlast_output(stdout: str, argv: list[str], wall_s: float) -> SortlastRun:
+    frames: list[Frame] = []
+    counters: dict[str, float] = {}
+    peak = step = None
+    lines: dict[str, str] = {}
+    for raw in stdout.splitlines():
+        line = raw.rstrip()
+        m = _FRAME_RE.match(line)
+        if m:
+            frames.append(Frame(int(m[1]), float(m[2]), float(m[3]), float(m[4])))
+            continue
+        m = _PEAK_RE.match(line)
+        if m:
+            peak = float(m[1])
+            continue
+        if line.startswith("counters"):
+            counters = parse_counters(line[len("counters"):])
+            continue
+        m = _STEP_RE.match(line)
+        if m:
+            step = float(m[1])
+        key = line.split(" ", 1)[0]
+        if key in ("dataset", "bricks", "render") and key not in lines:
+            lines[key] = " ".join(line.split()[1:])
+    if not frames:
+        raise BenchError("sortlast printed no 'frame' line:\n  " + shlex.join(argv) + "\n" + stdout)
+    return SortlastRun(argv, frames, counters, peak, step, lines, wall_s)
+
+
+def run_sortlast(sortlast: Path, scene: Path, args: list[str], *, log=None) -> SortlastRun:
+    """Runs `sortlast render SCENE args...`; raises BenchError (with its stderr) on failure."""
+    argv = [str(sortlast), "render", str(scene), *args]
+    if log:
+        log("  $ " + shlex.join(argv))
+    t0 = time.perf_counter()
+    proc = subprocess.run(argv, capture_output=True, text=True, cwd=REPO)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise BenchError(f"sortlast exited with {proc.returncode}:\n  {shlex.join(argv)}\n"
+                         f"{proc.stderr.strip()}\n{proc.stdout.strip()}")
+    return parse_sortlast_output(proc.stdout, argv, wall)
+
+
+def check_sortlast(sortlast: Path) -> None:
+    """Fails early, with a hint, when the binary is missing."""
+    if not sortlast.exists():
+        raise BenchError(f"{sortlast} does not exist: build it first (bash bootstrap.sh build)")
+    if not os.access(sortlast, os.X_OK):
+        raise BenchError(f"{sortlast} is not executable")
+
+
+# ---------------------------------------------------------------- statistics and formatting
+
+@dataclass
+class Summary:
+    n: int
+    median: float
+    lo: float
+    hi: float
+
+    @staticmethod
+    def of(values) -> "Summary":
+        v = [float(x) for x in values]
+        if not v:
+            return Summary(0, float("nan"), float("nan"), float("nan"))
+        return Summary(len(v), statistics.median(v), min(v), max(v))
+
+    def fmt(self, digits: int = 0, unit: str = "") -> str:
+        if self.n == 0:
+            return "–"
+        f = f"{{:.{digits}f}}"
+        return f"{f.format(self.median)}{unit} [{f.format(self.lo)}–{f.format(self.hi)}]"
+
+
+def fmt_num(x: float | None, digits: int = 1) -> str:
+    if x is None or x != x:
+        return "–"
+    return f"{x:.{digits}f}"
+
+
+def ratio_summary(num_rounds: list[list[float]], den_rounds: list[list[float]]) -> tuple[float, Summary]:
+    """Ratio of the pooled medians, and the range of the per-round ratios of medians.
+
+    num_rounds[r] / den_rounds[r] are the timed values of round r for the two configurations; a
+    round's ratio compares runs made close together in time, so its spread shows the noise.
+    """
+    pooled_num = [x for r in num_rounds for x in r]
+    pooled_den = [x for r in den_rounds for x in r]
+    if not pooled_num or not pooled_den:
+        return float("nan"), Summary.of([])
+    overall = statistics.median(pooled_num) / statistics.median(pooled_den)
+    per_round = [statistics.median(a) / statistics.median(b)
+                 for a, b in zip(num_rounds, den_rounds) if a and b]
+    return overall, Summary.of(per_round)
+
+
+def markdown_table(header: list[str], rows: list[list[str]], align: list[str] | None = None) -> str:
+    align = align or ["l"] + ["r"] * (len(header) - 1)
+    sep = ["---:" if a == "r" else ":---:" if a == "c" else "---" for a in align]
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join(sep) + "|"]
+    out += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def csv_text(header: list[str], rows: list[list]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    for row in rows:
+        w.writerow([round(x, 4) if isinstance(x, float) else x for x in row])
+    return buf.getvalue()
+
+
+def git_revision() -> str:
+    """'abc1234' or 'abc1234+dirty' (read only: git rev-parse / status)."""
+    try:
+        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True,
+                             text=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=REPO,
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+        return (rev or "unknown") + ("+dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def machine_header() -> dict:
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    return {
+        "date": time.strftime("%Y-%m-%d %H:%M:%S %z"),
+        "host_cpus": os.cpu_count(),
+        "cpu": cpu_model(),
+        "loadavg_start": [round(x, 2) for x in load],
+        "git": git_revision(),
+        "python": platform.python_version(),
+        "command": shlex.join([Path(sys.executable).name, *sys.argv]),
+    }
+
+
+def write_outputs(paths: list[str], markdown: str, csv_str: str, data: dict) -> None:
+    for p in paths:
+        path = Path(p)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        suffix = path.suffix.lower()
+        if suffix == ".md":
+            path.write_text(markdown + "\n")
+        elif suffix == ".csv":
+            path.write_text(csv_str)
+        elif suffix == ".json":
+            path.write_text(json.dumps(data, indent=1) + "\n")
+        else:
+            raise BenchError(f"--out {p}: unknown suffix (use .md, .csv or .json)")
+        print(f"wrote {path}", file=sys.stderr)
+
+
+def log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def rotated(items: list, k: int) -> list:
+    """items rotated left by k: round r starts with another configuration."""
+    if not items:
+        return items
+    k %= len(items)
+    return items[k:] + items[:k]

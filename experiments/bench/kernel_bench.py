@@ -1,0 +1,285 @@
+#!/usr/bin/env python3
+"""Kernel benchmark of sortlast: the 256^3 head CT at 1024x768.
+
+For every step (0.5 and 0.25 voxel) and thread count (1 and 2) it times three variants of the
+default scene (experiments/scenes/default.xml with --dataset head-ct-256):
+  trilinear        trilinear interpolation, shading skip on (the default kernel)
+  nearest          nearest-neighbour interpolation, shading skip on
+  no-shading-skip  trilinear, every segment shaded (--shading-skip off)
+Each run renders --frames frames with the camera turning 1 degree between them; the first frame
+is a warm-up and is discarded. Runs are interleaved: each repeat visits every configuration once
+(round robin, the order rotated from one repeat to the next), so machine noise hits all alike.
+
+Reported per configuration: ms per frame (median [min-max] over all timed frames of all
+repeats), M segments/s and M shaded segments/s (medians), core time per segment, peak resident
+memory; then ratios measured in the same run: 2-thread speedup, shading-skip speedup, nearest
+speedup (ratio of medians, with the range of the per-repeat ratios).
+
+  python3 experiments/bench/kernel_bench.py                      # full run, Markdown to stdout
+  python3 experiments/bench/kernel_bench.py --quick              # smoke test (256x192, few frames)
+  python3 experiments/bench/kernel_bench.py --out report/kernel.md --out report/kernel.json
+
+Standard library only.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shlex
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import benchlib as bl  # noqa: E402
+
+VARIANTS = {
+    # name: (interpolation, shading skip)
+    "trilinear": ("trilinear", "on"),
+    "nearest": ("nearest", "on"),
+    "no-shading-skip": ("trilinear", "off"),
+}
+
+
+@dataclass(frozen=True)
+class Config:
+    step: float      # voxel units (of the smallest spacing)
+    threads: int
+    variant: str
+
+    @property
+    def interpolation(self) -> str:
+        return VARIANTS[self.variant][0]
+
+    @property
+    def shading_skip(self) -> str:
+        return VARIANTS[self.variant][1]
+
+    def label(self) -> str:
+        return f"step {self.step:g}, {self.threads}t, {self.variant}"
+
+    def args(self, a) -> list[str]:
+        return ["--dataset", a.dataset, "--size", a.size,
+                "--step", f"{self.step:g}", "--step-unit", "voxel",
+                "--threads", str(self.threads),
+                "--interpolation", self.interpolation, "--shading-skip", self.shading_skip,
+                "--frames", str(a.frames), "--azimuth-increment", f"{a.azimuth_increment:g}"]
+
+
+def parse_list(text: str, kind):
+    try:
+        return [kind(x) for x in text.split(",") if x.strip()]
+    except ValueError as e:
+        raise SystemExit(f"kernel_bench: cannot read list '{text}': {e}")
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(
+        description="sortlast kernel benchmark (256^3 head CT, 1024x768; steps x threads x "
+                    "variants, interleaved)",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--frames", type=int, default=None,
+                   help="frames per run, the first discarded as warm-up (default 6; quick: 3)")
+    p.add_argument("--repeats", type=int, default=None,
+                   help="rounds over all configurations (default 3; quick: 1)")
+    p.add_argument("--sortlast", type=Path, default=bl.DEFAULT_SORTLAST, help="sortlast binary")
+    p.add_argument("--scene", type=Path, default=bl.DEFAULT_SCENE, help="base scene XML")
+    p.add_argument("--dataset", default="head-ct-256", help="--dataset passed to sortlast")
+    p.add_argument("--size", default=None, help="image size (default 1024x768; quick: 256x192)")
+    p.add_argument("--steps", default="0.5,0.25", help="steps in voxels, comma-separated")
+    p.add_argument("--threads", default="1,2", help="thread counts, comma-separated")
+    p.add_argument("--variants", default=",".join(VARIANTS),
+                   help="variants, comma-separated, from: " + ", ".join(VARIANTS))
+    p.add_argument("--azimuth-increment", type=float, default=1.0,
+                   help="camera turn between frames, degrees")
+    p.add_argument("--warmup", type=int, default=1, help="frames discarded at the start of a run")
+    p.add_argument("--quick", action="store_true",
+                   help="smoke test: 256x192, 3 frames, 1 repeat (numbers are not the benchmark)")
+    p.add_argument("--out", action="append", default=[],
+                   help="also write FILE.md, FILE.csv or FILE.json (repeatable)")
+    p.add_argument("--dry-run", action="store_true", help="print the commands and stop")
+    a = p.parse_args(argv)
+
+    a.frames = a.frames if a.frames is not None else (3 if a.quick else 6)
+    a.repeats = a.repeats if a.repeats is not None else (1 if a.quick else 3)
+    a.size = a.size or ("256x192" if a.quick else "1024x768")
+    if a.frames <= a.warmup:
+        p.error(f"--frames must exceed --warmup ({a.warmup})")
+    if a.repeats < 1:
+        p.error("--repeats must be >= 1")
+    steps = parse_list(a.steps, float)
+    threads = parse_list(a.threads, int)
+    variants = parse_list(a.variants, str)
+    for v in variants:
+        if v not in VARIANTS:
+            p.error(f"unknown variant '{v}' (known: {', '.join(VARIANTS)})")
+    configs = [Config(s, t, v) for s in steps for t in threads for v in variants]
+
+    if a.dry_run:
+        for c in configs:
+            print(" ".join([str(a.sortlast), "render", str(a.scene), *c.args(a)]))
+        return 0
+    try:
+        bl.check_sortlast(a.sortlast)
+    except bl.BenchError as e:
+        print(f"kernel_bench: {e}", file=sys.stderr)
+        return 2
+
+    header = bl.machine_header()
+    # runs[config][round] = SortlastRun
+    runs: dict[Config, list[bl.SortlastRun]] = {c: [] for c in configs}
+    total = len(configs) * a.repeats
+    done = 0
+    try:
+        for r in range(a.repeats):
+            for c in bl.rotated(configs, r):
+                done += 1
+                bl.log(f"[{done}/{total}] round {r + 1}: {c.label()}")
+                run = bl.run_sortlast(a.sortlast, a.scene, c.args(a))
+                if len(run.frames) != a.frames:
+                    raise bl.BenchError(f"asked for {a.frames} frames, sortlast printed "
+                                        f"{len(run.frames)}: {shlex.join(run.argv)}")
+                timed = run.timed(a.warmup)
+                bl.log("         " + ", ".join(f"{f.ms:.0f}" for f in timed) + " ms"
+                       + (f"  (warm-up {run.frames[0].ms:.0f} ms)" if a.warmup else ""))
+                runs[c].append(run)
+    except bl.BenchError as e:
+        print(f"kernel_bench: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("kernel_bench: interrupted; summarising what was measured", file=sys.stderr)
+        if not any(runs.values()):
+            return 130
+    header["loadavg_end"] = [round(x, 2) for x in os.getloadavg()]
+
+    md, csv_str, data = summarise(a, configs, runs, header, steps, threads, variants)
+    print(md)
+    try:
+        bl.write_outputs(a.out, md, csv_str, data)
+    except bl.BenchError as e:
+        print(f"kernel_bench: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def summarise(a, configs, runs, header, steps, threads, variants):
+    def timed_ms(c):
+        return [f.ms for run in runs[c] for f in run.timed(a.warmup)]
+
+    def rounds_ms(c):
+        return [[f.ms for f in run.timed(a.warmup)] for run in runs[c]]
+
+    rows_md, rows_csv, per_config = [], [], []
+    for c in configs:
+        frames = [f for run in runs[c] for f in run.timed(a.warmup)]
+        if not frames:
+            continue
+        ms = bl.Summary.of(f.ms for f in frames)
+        segs = bl.Summary.of(f.msegs_per_s for f in frames)
+        shaded = bl.Summary.of(f.mshaded_per_s for f in frames)
+        # core time per segment: threads x wall / segments of that frame
+        ns_seg = bl.Summary.of(c.threads * 1e3 / f.msegs_per_s for f in frames if f.msegs_per_s > 0)
+        seg_frame = bl.Summary.of(f.msegs_per_s * f.ms * 1e-3 for f in frames)
+        shaded_frac = bl.Summary.of(f.mshaded_per_s / f.msegs_per_s for f in frames
+                                    if f.msegs_per_s > 0)
+        peak = max((run.peak_mib for run in runs[c] if run.peak_mib is not None), default=None)
+        step_mm = next((run.step_mm for run in runs[c] if run.step_mm is not None), None)
+        rows_md.append([f"{c.step:g}", str(c.threads), c.variant, ms.fmt(0), segs.fmt(0),
+                        bl.fmt_num(shaded.median, 0), bl.fmt_num(seg_frame.median, 1),
+                        bl.fmt_num(100 * shaded_frac.median, 0) + " %",
+                        bl.fmt_num(ns_seg.median, 2), bl.fmt_num(peak, 0), str(ms.n)])
+        rows_csv.append(["config", c.step, c.threads, c.interpolation, c.shading_skip, c.variant,
+                         ms.n, ms.median, ms.lo, ms.hi, segs.median, segs.lo, segs.hi,
+                         shaded.median, seg_frame.median, shaded_frac.median, ns_seg.median,
+                         peak, step_mm, "", "", "", ""])
+        per_config.append({**asdict(c), "interpolation": c.interpolation,
+                           "shading_skip": c.shading_skip, "step_mm": step_mm,
+                           "ms": asdict(ms), "msegments_per_s": asdict(segs),
+                           "mshaded_per_s": asdict(shaded), "msegments_per_frame": asdict(seg_frame),
+                           "core_ns_per_segment": asdict(ns_seg), "peak_mib": peak,
+                           "rounds": [{"argv": run.argv, "frames": [asdict(f) for f in run.frames],
+                                       "counters_last_frame": run.counters,
+                                       "dataset": run.lines.get("dataset"),
+                                       "bricks": run.lines.get("bricks"),
+                                       "render": run.lines.get("render"),
+                                       "process_wall_s": run.wall_s} for run in runs[c]]})
+
+    # derived ratios, each from configurations measured in the same rounds
+    ratio_rows = []  # (kind, what, overall, Summary)
+
+    def add_ratio(kind, what, slow: Config, fast: Config):
+        if slow in runs and fast in runs and runs[slow] and runs[fast]:
+            overall, per_round = bl.ratio_summary(rounds_ms(slow), rounds_ms(fast))
+            ratio_rows.append((kind, what, overall, per_round))
+
+    if 1 in threads and 2 in threads:
+        for s in steps:
+            for v in variants:
+                add_ratio("2-thread speedup", f"step {s:g}, {v}", Config(s, 1, v), Config(s, 2, v))
+    if "no-shading-skip" in variants and "trilinear" in variants:
+        for s in steps:
+            for t in threads:
+                add_ratio("shading-skip speedup", f"step {s:g}, {t}t",
+                          Config(s, t, "no-shading-skip"), Config(s, t, "trilinear"))
+    if "nearest" in variants and "trilinear" in variants:
+        for s in steps:
+            for t in threads:
+                add_ratio("nearest speedup", f"step {s:g}, {t}t",
+                          Config(s, t, "trilinear"), Config(s, t, "nearest"))
+    if len(steps) >= 2 and "trilinear" in variants:
+        s0, s1 = steps[0], steps[1]
+        for t in threads:
+            add_ratio(f"cost of step {s1:g} vs {s0:g}", f"{t}t, trilinear",
+                      Config(s1, t, "trilinear"), Config(s0, t, "trilinear"))
+
+    first_run = next((runs[c][0] for c in configs if runs[c]), None)
+    lines = ["# sortlast kernel benchmark", ""]
+    lines.append(f"- {header['date']}; git {header['git']}; {header['host_cpus']} CPUs "
+                 f"({header['cpu']}); load average {header['loadavg_start'][0]} at start, "
+                 f"{header.get('loadavg_end', ['?'])[0]} at end")
+    if first_run:
+        lines.append(f"- dataset: {first_run.lines.get('dataset', '?')}")
+        lines.append(f"- bricks: {first_run.lines.get('bricks', '?')}")
+    lines.append(f"- image {a.size}; {a.frames} frames per run ({a.warmup} warm-up discarded), "
+                 f"camera turning {a.azimuth_increment:g}° per frame; {a.repeats} interleaved "
+                 f"round(s) over {len(configs)} configurations (order rotated each round)")
+    lines.append(f"- command: `{header['command']}`")
+    if a.quick:
+        lines.append("- **--quick: a smoke test at a small image size, not the benchmark**")
+    lines.append("")
+    lines.append(bl.markdown_table(
+        ["step (voxel)", "threads", "variant", "ms/frame median [min–max]",
+         "M segments/s median [min–max]", "M shaded seg/s", "M segments/frame", "shaded",
+         "core ns/segment", "peak MiB", "frames"],
+        rows_md, ["r", "r", "l", "r", "r", "r", "r", "r", "r", "r", "r"]))
+    if ratio_rows:
+        lines.append("")
+        lines.append("Ratios of median ms per frame (> 1: the second configuration is faster); "
+                     "in brackets the range of the per-round ratios.")
+        lines.append("")
+        lines.append(bl.markdown_table(
+            ["ratio", "configuration", "ratio of medians", "per-round range"],
+            [[k, w, f"{o:.2f}×", f"[{pr.lo:.2f}–{pr.hi:.2f}]" if pr.n else "–"]
+             for k, w, o, pr in ratio_rows], ["l", "l", "r", "r"]))
+    md = "\n".join(lines)
+
+    csv_header = ["kind", "step_voxel", "threads", "interpolation", "shading_skip", "variant",
+                  "frames", "ms_median", "ms_min", "ms_max", "msegs_median", "msegs_min",
+                  "msegs_max", "mshaded_median", "msegs_per_frame", "shaded_fraction",
+                  "core_ns_per_segment", "peak_mib", "step_mm",
+                  "ratio_name", "ratio", "ratio_round_min", "ratio_round_max"]
+    for k, w, o, pr in ratio_rows:
+        rows_csv.append(["ratio", "", "", "", "", w] + [""] * 13 + [k, o, pr.lo, pr.hi])
+    csv_str = bl.csv_text(csv_header, rows_csv)
+    data = {"benchmark": "kernel", "header": header,
+            "settings": {"frames": a.frames, "warmup": a.warmup, "repeats": a.repeats,
+                         "size": a.size, "dataset": a.dataset, "scene": str(a.scene),
+                         "azimuth_increment": a.azimuth_increment, "quick": a.quick},
+            "configs": per_config,
+            "ratios": [{"ratio": k, "configuration": w, "value": o, "per_round": asdict(pr)}
+                       for k, w, o, pr in ratio_rows]}
+    return md, csv_str, data
+
+
+if __name__ == "__main__":
+    sys.exit(main())

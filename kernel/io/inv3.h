@@ -1,0 +1,26 @@
+// InVesalius 3 projects (.inv3): a gzip-compressed tar holding main.plist (an XML property list)
+// and the image matrix as raw voxels (matrix.dat, a numpy memmap dump). main.plist's "matrix"
+// dict gives "dtype" (int16, uint8, uint16, float32), "filename" and "shape" in numpy order
+// [nz, ny, nx]; "spacing" is [sx, sy, sz] in mm; "scalar_range" [lo, hi] is taken as the
+// suggested default window.
+//
+// Axes: matrix.dat is C-ordered over shape [nz, ny, nx], so its last index (x) varies fastest,
+// which is sortlast's layout; bytes are little-endian (InVesalius runs on x86). No axis is
+// flipped: checked on the Debian package invesalius-examples' Cranium.inv3 (256x256x108 int16,
+// 0.957x0.957x1.5 mm), whose face lies towards +y (the nose reaches y = 243 of 255 in the mid-
+// sagittal plane at z = 20, the back of the skull y ~ 18) and whose vertex is at +z (slice 107
+// holds no tissue, slice 0 cuts the skull base). InVesalius stores the axial slices already
+// flipped in y from DICOM's row order, so sortlast's (x, y, z) is (patient left?, anterior,
+// superior); left and right cannot be told from the data and are left as stored.
+#pragma once
+
+#include <string>
+
+#include "kernel/io/io_util.h"
+#include "kernel/volume.h"
+
+namespace sortlast {
+
+VolumeData read_inv3(const std::string& path, const SourceLocation& where);
+
+}  // namespace sortlast
