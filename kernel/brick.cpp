@@ -159,11 +159,12 @@ void BrickedVolume::build_macrocells(const TransparencyTest& transparent, const 
     for (int64_t j = 0; j < b.macro_dims[1]; ++j)
       for (int64_t i = 0; i < b.macro_dims[0]; ++i, ++cell) {
         // Segments whose front sample lies in the cell's storage interval [c*m, (c+1)*m] read
-        // voxels up to the ghost width beyond it.
+        // voxels up to the ghost width beyond it; one more voxel on each side absorbs rounding
+        // where the ray caster decides which cell a sample is in.
         const Index3 c{i, j, k};
         Index3 lo, hi;
         for (int a = 0; a < 3; ++a) {
-          lo[a] = std::max<int64_t>(b.stored.lo[a], b.stored.lo[a] + c[a] * m - g);
+          lo[a] = std::max<int64_t>(b.stored.lo[a], b.stored.lo[a] + c[a] * m - g - 1);
           hi[a] = std::min<int64_t>(b.stored.hi[a], b.stored.lo[a] + (c[a] + 1) * m + g + 2);
         }
         float mn = 1.0f, mx = 0.0f;

@@ -129,10 +129,9 @@ class SegmentIntegrator {
     SL_CHECK(std::isfinite(u_front) && std::isfinite(u_back));
     SL_CHECK(std::isfinite(length_mm) && length_mm >= 0.0);
     if (length_mm == 0.0) return {0, 0, 0, 0};
-    // Any piece with non-zero opacity is opaque in double long before 1e100 unit lengths (the
-    // smallest mean alpha_tf of such a piece is ~1e-45), so capping changes nothing and keeps
-    // every depth and slope below finite.
-    length_mm = std::min(length_mm, 1e100 / inv_l0_);
+    // Segments longer than 1e250 unit lengths (physically meaningless) are treated as that long:
+    // it keeps every depth, slope and sub-interval count below finite, so no loop can stall.
+    length_mm = std::min(length_mm, 1e250 / inv_l0_);
     if (u_front == u_back) {
       // Constant integrand: the closed form, which the general path approaches continuously.
       const TfSample s = tf_.sample(u_front);
@@ -200,8 +199,10 @@ class SegmentIntegrator {
         piece.a1 = v1.a;
         piece.c0 = {v0.r, v0.g, v0.b};
         piece.c1 = {v1.r, v1.g, v1.b};
-        piece.depth =
-            (v0.a == 0.0 && v1.a == 0.0) ? 0.0 : piece.length * inv_l0_ * mean_neg_log1m(v0.a, v1.a);
+        // Exactly zero where alpha_tf is: empty entries must stay exactly empty for culling.
+        piece.depth = (v0.a == 0.0 && v1.a == 0.0)
+                          ? 0.0
+                          : piece.length * inv_l0_ * mean_neg_log1m(v0.a, v1.a);
         pieces_.push_back(piece);
       }
       p_lo = p_hi;
@@ -239,7 +240,7 @@ class SegmentIntegrator {
   }
 
   // Splits the piece uniformly so that each sub-interval's optical depth stays below
-  // kMaxSubDepth (tau varies by a bounded factor here, so uniform is good enough).
+  // kMaxSubDepth; integrate_sub picks a rule for the remaining variation of tau.
   void integrate_piece_linear(double length, double a_s, double a_e, Colour c_s, Colour c_e,
                               double& acc_depth, double& transmittance, Colour& acc) const {
     const double da = a_e - a_s;
@@ -476,6 +477,15 @@ PreintegrationTable::PreintegrationTable(const TransferFunction& tf, double step
       nonzero_sat_[(i + 1) * m + j + 1] = (alpha_[i * n + j] > 0.0f ? 1 : 0) +
                                           nonzero_sat_[i * m + j + 1] +
                                           nonzero_sat_[(i + 1) * m + j] - nonzero_sat_[i * m + j];
+
+  nonzero_cells_.assign((n - 1) * (n - 1), 0);
+  for (size_t i = 0; i + 1 < n; ++i)
+    for (size_t j = 0; j + 1 < n; ++j)
+      nonzero_cells_[i * (n - 1) + j] =
+          (alpha_[i * n + j] > 0.0f || alpha_[i * n + j + 1] > 0.0f ||
+           alpha_[(i + 1) * n + j] > 0.0f || alpha_[(i + 1) * n + j + 1] > 0.0f)
+              ? 1
+              : 0;
 }
 
 Rgba PreintegrationTable::lookup(float u_front, float u_back) const {

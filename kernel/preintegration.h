@@ -26,7 +26,8 @@ struct Rgba {
 
 class PreintegrationTable {
  public:
-  // tf must be bound to the volume's window. resolution N >= 2; step_mm > 0.
+  // tf must be bound to the volume's window. 2 <= N <= 4096; step_mm finite and > 0; otherwise
+  // UserError (fields render@table_size, render@step). Rows are built on all hardware threads.
   PreintegrationTable(const TransferFunction& tf, double step_mm, int resolution);
 
   int resolution() const { return n_; }
@@ -35,11 +36,18 @@ class PreintegrationTable {
   const float* alpha_plane() const { return alpha_.data(); }
   const Rgba* entries() const { return rgba_.data(); }
   Rgba entry(int i, int j) const { return rgba_[size_t(i) * n_ + j]; }
+  // Cell (i, j), i, j in [0, N-2], at index i * (N-1) + j: 1 unless its four entries all have
+  // zero opacity. A zero cell makes any bilinear lookup inside it exactly transparent: the ray
+  // caster's cheap test before interpolating.
+  const uint8_t* nonzero_cells() const { return nonzero_cells_.data(); }
 
-  // Bilinear lookup at normalised (u_f, u_b) in [0, 1].
+  // Bilinear lookup at normalised (u_f, u_b) in [0, 1] (clamped; NaN counts as 0). In float:
+  // x = u * float(N - 1), i0 = min(int(x), N - 2), weight x - i0 on i0 + 1.
   Rgba lookup(float u_front, float u_back) const;
   // True if every lookup with both values in [u_lo, u_hi] returns zero opacity (O(1): a
-  // summed-area table of non-zero entries). Used to cull bricks exactly.
+  // summed-area table of non-zero entries). Used to cull bricks exactly. Precisely: every entry
+  // (i, j) with i, j in [floor(u_lo * (N-1)), ceil(u_hi * (N-1))] (float, clamped) has alpha 0.
+  // Reversed bounds are swapped; NaN gives false.
   bool transparent(float u_lo, float u_hi) const;
 
  private:
@@ -47,11 +55,13 @@ class PreintegrationTable {
   double step_mm_;
   std::vector<float> alpha_;  // N*N opacity, duplicated from rgba_ for a cheap zero test
   std::vector<Rgba> rgba_;    // N*N premultiplied colour + opacity
+  std::vector<uint8_t> nonzero_cells_;  // (N-1)^2: 1 if any corner of bilinear cell (i, j) is non-zero
   std::vector<int32_t> nonzero_sat_;  // (N+1)^2 summed-area table of (alpha > 0)
 };
 
 class PostClassificationTable {
  public:
+  // As PreintegrationTable, but 2 <= N <= 65536.
   PostClassificationTable(const TransferFunction& tf, double step_mm, int resolution = 4096);
 
   int resolution() const { return n_; }

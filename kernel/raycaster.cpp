@@ -114,6 +114,7 @@ struct BrickView {
   float lo[3], hi[3];  // clamp bounds for sample positions (local voxel coordinates)
   const uint8_t* macro;  // Brick::macro_transparent, or null: no empty-space skipping
   unsigned mx, my, mz;
+  bool at_border;  // the brick's storage reaches a face of the volume
 };
 
 struct Sample {
@@ -126,21 +127,21 @@ struct Sample {
 struct Position {
   float x, y, z;
 };
-inline Position clamp_position(const BrickView& v, double px, double py, double pz) {
+[[gnu::always_inline]] inline Position clamp_position(const BrickView& v, double px, double py, double pz) {
   return {std::clamp(float(px), v.lo[0], v.hi[0]), std::clamp(float(py), v.lo[1], v.hi[1]),
           std::clamp(float(pz), v.lo[2], v.hi[2])};
 }
 
-// True if segments starting at q may be skipped (their macrocell is exactly transparent).
-inline bool in_empty_cell(const BrickView& v, const Position& q) {
-  constexpr unsigned m = Brick::kMacroSize;
-  const unsigned i = std::min(unsigned(q.x) / m, v.mx - 1), j = std::min(unsigned(q.y) / m, v.my - 1),
-                 k = std::min(unsigned(q.z) / m, v.mz - 1);
-  return v.macro[(size_t(k) * v.my + j) * v.mx + i] != 0;
+// Inside the volume every sample a brick owns lies within its storage, so only bricks at the
+// volume's border need the clamp (for the back sample of a ray's last segment).
+[[gnu::always_inline]] inline Position position(const BrickView& v, double px, double py,
+                                                double pz) {
+  if (v.at_border) return clamp_position(v, px, py, pz);
+  return {float(px), float(py), float(pz)};
 }
 
 template <Interpolation I>
-inline Sample sample_at(const BrickView& v, const Position& q) {
+[[gnu::always_inline]] inline Sample sample_at(const BrickView& v, const Position& q) {
   const float x = q.x, y = q.y, z = q.z;
   if constexpr (I == Interpolation::Nearest) {
     const int ix = std::min(int(x + 0.5f), v.sx - 1), iy = std::min(int(y + 0.5f), v.sy - 1),
@@ -164,7 +165,7 @@ inline Sample sample_at(const BrickView& v, const Position& q) {
 }
 
 template <Interpolation I>
-inline void gradient_at(const BrickView& v, const Sample& s, float g[3]) {
+[[gnu::always_inline]] inline void gradient_at(const BrickView& v, const Sample& s, float g[3]) {
   const float* c = v.gradient + 3 * s.base;
   if constexpr (I == Interpolation::Nearest) {
     g[0] = c[0];
@@ -185,7 +186,7 @@ inline void gradient_at(const BrickView& v, const Sample& s, float g[3]) {
 }
 
 // Integer powers by squaring (the usual Phong exponents); std::pow otherwise.
-inline float specular_power(float c, float p, int ip) {
+[[gnu::always_inline]] inline float specular_power(float c, float p, int ip) {
   if (ip < 0) return std::pow(c, p);
   float result = 1.0f, base = c;
   for (int e = ip; e; e >>= 1) {
@@ -196,6 +197,7 @@ inline float specular_power(float c, float p, int ip) {
 }
 
 struct Classifier {
+  const uint8_t* cells;  // pre-integration non-zero cells
   const float* alpha;  // pre-integration alpha plane
   const Rgba* rgba;
   int n;
@@ -203,10 +205,11 @@ struct Classifier {
 };
 
 template <Classification K>
-inline bool classify(const Classifier& c, float uf, float ub, Rgba& out) {
+[[gnu::always_inline]] inline bool classify(const Classifier& c, float uf, float ub, Rgba& out) {
   if constexpr (K == Classification::Preintegrated) {
     const float a = uf * c.scale, b = ub * c.scale;
     const int ia = std::min(int(a), c.n - 2), ib = std::min(int(b), c.n - 2);
+    if (!c.cells[int64_t(ia) * (c.n - 1) + ib]) return false;
     const float wa = a - float(ia), wb = b - float(ib);
     const int64_t i00 = int64_t(ia) * c.n + ib, i10 = i00 + c.n;
     const float* A = c.alpha;
@@ -247,6 +250,35 @@ struct Marcher {
   int power_int;
 };
 
+// Where a ray's walk through the brick's macrocells stands: the current cell's verdict holds for
+// lattice indices below `k_end`.
+struct CellCursor {
+  int64_t k_end = 0;
+  bool empty = false;
+};
+
+// Classifies the macrocell holding local position (x, y, z) and finds the first lattice index
+// whose front sample lies beyond it. The cell flags carry a one-voxel margin, so rounding at a
+// cell boundary cannot skip a visible segment.
+inline CellCursor enter_cell(const BrickView& v, const double base[3], const double dir[3],
+                             double step, int64_t k, double x, double y, double z) {
+  constexpr int m = Brick::kMacroSize;
+  const double p[3] = {x, y, z};
+  const unsigned md[3] = {v.mx, v.my, v.mz};
+  unsigned c[3];
+  double t_exit = 1e300;
+  for (int a = 0; a < 3; ++a) {
+    const double q = std::max(0.0, p[a]);
+    c[a] = std::min(unsigned(q) / unsigned(m), md[a] - 1);
+    if (dir[a] > 0) t_exit = std::min(t_exit, (double((c[a] + 1) * m) - base[a]) / dir[a]);
+    if (dir[a] < 0) t_exit = std::min(t_exit, (double(c[a] * m) - base[a]) / dir[a]);
+  }
+  CellCursor cur;
+  cur.empty = v.macro[(size_t(c[2]) * v.my + c[1]) * v.mx + c[0]] != 0;
+  cur.k_end = std::max(k + 1, first_index_at_or_after(t_exit, step));
+  return cur;
+}
+
 template <Interpolation I, Classification K, bool Shade, Termination Term>
 void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, WorkCounters& wc) {
   const Camera& cam = *m.ctx.camera;
@@ -254,6 +286,7 @@ void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, Wor
   const double step = p.step_mm;
   const ShadingParams& sh = p.shading;
   const Rect& rect = out.rect();
+  const BrickView& view = m.view;
   uint64_t rays = 0, skipped = 0, segments = 0, empty = 0, shaded = 0, terminated = 0;
   for (int y = rect.y0; y < rect.y1; ++y) {
     RgbT* out_row = out.row(y);
@@ -281,35 +314,48 @@ void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, Wor
       }
       ++rays;
       // Sample positions in brick-local voxel coordinates, stepped in double.
-      const double t0 = double(k0) * step;
-      double px = o[0] + t0 * d[0] - m.origin_shift[0];
-      double py = o[1] + t0 * d[1] - m.origin_shift[1];
-      double pz = o[2] + t0 * d[2] - m.origin_shift[2];
+      const double base[3] = {o[0] - m.origin_shift[0], o[1] - m.origin_shift[1],
+                              o[2] - m.origin_shift[2]};
       const double dx = step * d[0], dy = step * d[1], dz = step * d[2];
+      auto position_of = [&](int64_t k, double& px, double& py, double& pz) {
+        const double t = double(k) * step;
+        px = base[0] + t * d[0];
+        py = base[1] + t * d[1];
+        pz = base[2] + t * d[2];
+      };
+      double px, py, pz;
+      position_of(k0, px, py, pz);
       Sample front{};
       bool have_front = false;
+      CellCursor cell{view.macro ? k0 : k_end, false};
       float cr = 0, cg = 0, cb = 0, T = 1.0f;
       const float stop_t = Term == Termination::Combined ? m.opaque_t / shared_t : m.opaque_t;
       const float l[3] = {float(-ray.direction.x), float(-ray.direction.y), float(-ray.direction.z)};
-      for (int64_t k = k0; k < k_end; ++k) {
-        const Position q = clamp_position(m.view, px, py, pz);
+      for (int64_t k = k0; k < k_end;) {
+        if (k >= cell.k_end) {
+          cell = enter_cell(view, base, d, step, k, px, py, pz);
+          if (cell.empty) {
+            const int64_t next = std::min(cell.k_end, k_end);
+            empty += uint64_t(next - k);
+            k = next;
+            position_of(k, px, py, pz);
+            have_front = false;
+            continue;
+          }
+        }
+        if (!have_front) front = sample_at<I>(view, position(view, px, py, pz));
         px += dx;
         py += dy;
         pz += dz;
-        if (m.view.macro && in_empty_cell(m.view, q)) {
-          ++empty;
-          have_front = false;
-          continue;
-        }
-        if (!have_front) front = sample_at<I>(m.view, q);
-        const Sample back = sample_at<I>(m.view, clamp_position(m.view, px, py, pz));
+        ++k;
+        const Sample back = sample_at<I>(view, position(view, px, py, pz));
         ++segments;
         Rgba c;
         const bool visible = classify<K>(m.cls, front.value, back.value, c);
         if (Shade && (visible || !p.shading_skip)) {
           ++shaded;
           float g[3];
-          gradient_at<I>(m.view, front, g);
+          gradient_at<I>(view, front, g);
           const float g2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
           if (g2 > 1e-20f && visible) {
             const float cosine = std::abs(g[0] * l[0] + g[1] * l[1] + g[2] * l[2]) / std::sqrt(g2);
@@ -398,13 +444,17 @@ TileImage render_brick(const FrameContext& ctx, const Brick& brick, const FloatI
   m.view.sy = int(brick.storage_dims[1]);
   m.view.sz = int(brick.storage_dims[2]);
   m.view.sxy = brick.storage_dims[0] * brick.storage_dims[1];
+  m.view.at_border = false;
   for (int a = 0; a < 3; ++a) {
+    m.view.at_border = m.view.at_border || brick.stored.lo[a] == 0 ||
+                       brick.stored.hi[a] == info.dims[a] || brick.storage_dims[a] != brick.stored.extent(a);
     m.origin_shift[a] = double(brick.stored.lo[a]);
     m.inv_spacing[a] = 1.0 / info.spacing[a];
     // Samples are clamped to the volume's domain [0, n-1] (clamp-to-edge past its faces).
     m.view.lo[a] = 0.0f;
     m.view.hi[a] = float(std::min<int64_t>(brick.stored.hi[a], info.dims[a]) - 1 - brick.stored.lo[a]);
   }
+  m.view.macro = nullptr;
   if (p.empty_skip) {
     m.view.macro = brick.macro_transparent.data();
     m.view.mx = unsigned(brick.macro_dims[0]);
@@ -413,11 +463,12 @@ TileImage render_brick(const FrameContext& ctx, const Brick& brick, const FloatI
   }
   if (p.classification == Classification::Preintegrated) {
     SL_CHECK(ctx.table);
-    m.cls = {ctx.table->alpha_plane(), ctx.table->entries(), ctx.table->resolution(),
+    m.cls = {ctx.table->nonzero_cells(), ctx.table->alpha_plane(), ctx.table->entries(),
+             ctx.table->resolution(),
              float(ctx.table->resolution() - 1)};
   } else {
     SL_CHECK(ctx.post);
-    m.cls = {nullptr, ctx.post->entries(), ctx.post->resolution(),
+    m.cls = {nullptr, nullptr, ctx.post->entries(), ctx.post->resolution(),
              float(ctx.post->resolution() - 1)};
   }
   const float power = p.shading.power;

@@ -53,6 +53,12 @@ class SortlastRun:
     step_mm: float | None
     lines: dict[str, str]  # first line of each kind (dataset, bricks, render), for the record
     wall_s: float
+    cpu_s: float = float("nan")  # user + system CPU time of the whole process
+
+    @property
+    def cpu_per_wall(self) -> float:
+        """Process CPU time / process wall time (includes loading and brick building)."""
+        return self.cpu_s / self.wall_s if self.wall_s > 0 else float("nan")
 
     def timed(self, warmup: int = 1) -> list[Frame]:
         """The frames after the warm-up ones."""
@@ -108,13 +114,46 @@ def run_sortlast(sortlast: Path, scene: Path, args: list[str], *, log=None) -> S
     argv = [str(sortlast), "render", str(scene), *args]
     if log:
         log("  $ " + shlex.join(argv))
+    import resource
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(argv, capture_output=True, text=True, cwd=REPO)
     wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
     if proc.returncode != 0:
         raise BenchError(f"sortlast exited with {proc.returncode}:\n  {shlex.join(argv)}\n"
                          f"{proc.stderr.strip()}\n{proc.stdout.strip()}")
-    return parse_sortlast_output(proc.stdout, argv, wall)
+    run = parse_sortlast_output(proc.stdout, argv, wall)
+    run.cpu_s = cpu
+    return run
+
+
+def describe_binary(path: Path) -> dict:
+    """Size, modification time and a hash of the binary: shows whether it was rebuilt mid-run."""
+    import hashlib
+    try:
+        st = path.stat()
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+    except OSError as e:
+        return {"path": str(path), "error": str(e)}
+    return {"path": str(path), "bytes": st.st_size,
+            "mtime": time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(st.st_mtime)),
+            "sha256_16": digest}
+
+
+def snapshot_binary(path: Path) -> Path:
+    """A private copy of the binary (removed at exit): a rebuild by someone else during a long
+    run then cannot mix two builds in one table. The binary's dependencies are system
+    libraries, so the copy runs the same; it runs with the repository as working directory."""
+    import atexit
+    import shutil
+    import tempfile
+    d = Path(tempfile.mkdtemp(prefix="sortlast-bench-"))
+    atexit.register(shutil.rmtree, d, True)
+    copy = d / path.name
+    shutil.copy2(path, copy)
+    return copy
 
 
 def check_sortlast(sortlast: Path) -> None:

@@ -95,6 +95,8 @@ def main(argv=None) -> int:
     p.add_argument("--warmup", type=int, default=1, help="frames discarded at the start of a run")
     p.add_argument("--quick", action="store_true",
                    help="smoke test: 256x192, 3 frames, 1 repeat (numbers are not the benchmark)")
+    p.add_argument("--no-copy", action="store_true",
+                   help="run --sortlast in place instead of a private copy made at the start")
     p.add_argument("--out", action="append", default=[],
                    help="also write FILE.md, FILE.csv or FILE.json (repeatable)")
     p.add_argument("--dry-run", action="store_true", help="print the commands and stop")
@@ -126,6 +128,8 @@ def main(argv=None) -> int:
         return 2
 
     header = bl.machine_header()
+    header["sortlast"] = bl.describe_binary(a.sortlast)
+    binary = a.sortlast if a.no_copy else bl.snapshot_binary(a.sortlast)
     # runs[config][round] = SortlastRun
     runs: dict[Config, list[bl.SortlastRun]] = {c: [] for c in configs}
     total = len(configs) * a.repeats
@@ -135,7 +139,7 @@ def main(argv=None) -> int:
             for c in bl.rotated(configs, r):
                 done += 1
                 bl.log(f"[{done}/{total}] round {r + 1}: {c.label()}")
-                run = bl.run_sortlast(a.sortlast, a.scene, c.args(a))
+                run = bl.run_sortlast(binary, a.scene, c.args(a))
                 if len(run.frames) != a.frames:
                     raise bl.BenchError(f"asked for {a.frames} frames, sortlast printed "
                                         f"{len(run.frames)}: {shlex.join(run.argv)}")
@@ -151,6 +155,12 @@ def main(argv=None) -> int:
         if not any(runs.values()):
             return 130
     header["loadavg_end"] = [round(x, 2) for x in os.getloadavg()]
+    if bl.describe_binary(a.sortlast) != header["sortlast"]:
+        header["warning"] = (
+            f"{a.sortlast} changed during the run (rebuilt?): "
+            + ("numbers may mix builds" if a.no_copy else
+               "this report measured the copy taken at the start (hash above)"))
+        bl.log("kernel_bench: warning: " + header["warning"])
 
     md, csv_str, data = summarise(a, configs, runs, header, steps, threads, variants)
     print(md)
@@ -182,27 +192,31 @@ def summarise(a, configs, runs, header, steps, threads, variants):
         seg_frame = bl.Summary.of(f.msegs_per_s * f.ms * 1e-3 for f in frames)
         shaded_frac = bl.Summary.of(f.mshaded_per_s / f.msegs_per_s for f in frames
                                     if f.msegs_per_s > 0)
+        cpu_wall = bl.Summary.of(run.cpu_per_wall for run in runs[c])
         peak = max((run.peak_mib for run in runs[c] if run.peak_mib is not None), default=None)
         step_mm = next((run.step_mm for run in runs[c] if run.step_mm is not None), None)
         rows_md.append([f"{c.step:g}", str(c.threads), c.variant, ms.fmt(0), segs.fmt(0),
                         bl.fmt_num(shaded.median, 0), bl.fmt_num(seg_frame.median, 1),
                         bl.fmt_num(100 * shaded_frac.median, 0) + " %",
-                        bl.fmt_num(ns_seg.median, 2), bl.fmt_num(peak, 0), str(ms.n)])
+                        bl.fmt_num(ns_seg.median, 2), bl.fmt_num(cpu_wall.median, 2),
+                        bl.fmt_num(peak, 0), str(ms.n)])
         rows_csv.append(["config", c.step, c.threads, c.interpolation, c.shading_skip, c.variant,
                          ms.n, ms.median, ms.lo, ms.hi, segs.median, segs.lo, segs.hi,
                          shaded.median, seg_frame.median, shaded_frac.median, ns_seg.median,
-                         peak, step_mm, "", "", "", ""])
+                         cpu_wall.median, peak, step_mm, "", "", "", ""])
         per_config.append({**asdict(c), "interpolation": c.interpolation,
                            "shading_skip": c.shading_skip, "step_mm": step_mm,
                            "ms": asdict(ms), "msegments_per_s": asdict(segs),
                            "mshaded_per_s": asdict(shaded), "msegments_per_frame": asdict(seg_frame),
                            "core_ns_per_segment": asdict(ns_seg), "peak_mib": peak,
+                           "process_cpu_per_wall": asdict(cpu_wall),
                            "rounds": [{"argv": run.argv, "frames": [asdict(f) for f in run.frames],
                                        "counters_last_frame": run.counters,
                                        "dataset": run.lines.get("dataset"),
                                        "bricks": run.lines.get("bricks"),
                                        "render": run.lines.get("render"),
-                                       "process_wall_s": run.wall_s} for run in runs[c]]})
+                                       "process_wall_s": run.wall_s,
+                                       "process_cpu_s": run.cpu_s} for run in runs[c]]})
 
     # derived ratios, each from configurations measured in the same rounds
     ratio_rows = []  # (kind, what, overall, Summary)
@@ -243,15 +257,20 @@ def summarise(a, configs, runs, header, steps, threads, variants):
     lines.append(f"- image {a.size}; {a.frames} frames per run ({a.warmup} warm-up discarded), "
                  f"camera turning {a.azimuth_increment:g}° per frame; {a.repeats} interleaved "
                  f"round(s) over {len(configs)} configurations (order rotated each round)")
+    sb = header["sortlast"]
+    lines.append(f"- sortlast binary: {sb.get('path')} ({sb.get('bytes')} bytes, built "
+                 f"{sb.get('mtime')}, sha256 {sb.get('sha256_16')}…)")
     lines.append(f"- command: `{header['command']}`")
+    if header.get("warning"):
+        lines.append(f"- **warning: {header['warning']}**")
     if a.quick:
         lines.append("- **--quick: a smoke test at a small image size, not the benchmark**")
     lines.append("")
     lines.append(bl.markdown_table(
         ["step (voxel)", "threads", "variant", "ms/frame median [min–max]",
          "M segments/s median [min–max]", "M shaded seg/s", "M segments/frame", "shaded",
-         "core ns/segment", "peak MiB", "frames"],
-        rows_md, ["r", "r", "l", "r", "r", "r", "r", "r", "r", "r", "r"]))
+         "core ns/segment", "process CPU/wall", "peak MiB", "frames"],
+        rows_md, ["r", "r", "l", "r", "r", "r", "r", "r", "r", "r", "r", "r"]))
     if ratio_rows:
         lines.append("")
         lines.append("Ratios of median ms per frame (> 1: the second configuration is faster); "
@@ -266,10 +285,10 @@ def summarise(a, configs, runs, header, steps, threads, variants):
     csv_header = ["kind", "step_voxel", "threads", "interpolation", "shading_skip", "variant",
                   "frames", "ms_median", "ms_min", "ms_max", "msegs_median", "msegs_min",
                   "msegs_max", "mshaded_median", "msegs_per_frame", "shaded_fraction",
-                  "core_ns_per_segment", "peak_mib", "step_mm",
+                  "core_ns_per_segment", "process_cpu_per_wall", "peak_mib", "step_mm",
                   "ratio_name", "ratio", "ratio_round_min", "ratio_round_max"]
     for k, w, o, pr in ratio_rows:
-        rows_csv.append(["ratio", "", "", "", "", w] + [""] * 13 + [k, o, pr.lo, pr.hi])
+        rows_csv.append(["ratio", "", "", "", "", w] + [""] * 14 + [k, o, pr.lo, pr.hi])
     csv_str = bl.csv_text(csv_header, rows_csv)
     data = {"benchmark": "kernel", "header": header,
             "settings": {"frames": a.frames, "warmup": a.warmup, "repeats": a.repeats,

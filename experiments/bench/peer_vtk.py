@@ -186,6 +186,7 @@ class VtkScene:
         prop.SetDiffuse(DIFFUSE)
         prop.SetSpecular(SPECULAR)
         prop.SetSpecularPower(POWER)
+        self.prop = prop
 
         m = vtkFixedPointVolumeRayCastMapper()
         m.SetInputData(img)
@@ -204,7 +205,10 @@ class VtkScene:
         ren.AutomaticLightCreationOff()
         light = vtkLight()
         light.SetLightTypeToHeadlight()
-        light.SetColor(1.0, 1.0, 1.0)
+        light.SetColor(1.0, 1.0, 1.0)  # diffuse and specular colour only
+        # A vtkLight's ambient colour defaults to black, and VTK's volume shader multiplies the
+        # material's ambient coefficient by it: without this the 0.2 ambient term would vanish.
+        light.SetAmbientColor(1.0, 1.0, 1.0)
         light.SetIntensity(1.0)
         ren.AddLight(light)
         ren.AddVolume(vol)
@@ -342,7 +346,11 @@ def main(argv=None) -> int:
     p.add_argument("--out-dir", type=Path, default=bl.REPO / "out" / "peer",
                    help="where the first-frame PNGs go")
     p.add_argument("--no-images", action="store_true", help="skip the untimed image pass")
+    p.add_argument("--no-unshaded", action="store_true",
+                   help="image pass: skip the unshaded pair (shading off on both sides)")
     p.add_argument("--quick", action="store_true", help="smoke test: 256x192, 3 frames, 1 round")
+    p.add_argument("--no-copy", action="store_true",
+                   help="run --sortlast in place instead of a private copy made at the start")
     p.add_argument("--out", action="append", default=[],
                    help="also write FILE.md, FILE.csv or FILE.json (repeatable)")
     a = p.parse_args(argv)
@@ -371,6 +379,8 @@ def main(argv=None) -> int:
         return 2
 
     header = bl.machine_header()
+    header["sortlast"] = bl.describe_binary(a.sortlast)
+    binary = a.sortlast if a.no_copy else bl.snapshot_binary(a.sortlast)
     bl.log(f"loading {a.inv3}")
     arr, spacing = load_inv3(a.inv3)
     bl.log(f"  {arr.shape[2]}x{arr.shape[1]}x{arr.shape[0]} int16, spacing {spacing}, "
@@ -384,31 +394,40 @@ def main(argv=None) -> int:
            f"{tuple(round(x, 4) for x in scene.centre)} mm")
     smallest = min(spacing)
 
-    # ---- untimed image pass: the first frame (azimuth 0) of each step, both renderers
+    # ---- untimed image pass: the first frame (azimuth 0) of each step, both renderers; also
+    # unshaded (classification and compositing alone) unless --no-unshaded, which separates
+    # differences of the transfer function / opacity correction from those of the shading
     images = {}
     if not a.no_images:
         for s in steps:
-            scene.configure(s * smallest, max(threads))
-            scene.set_azimuth(0.0)
-            scene.render()
-            vtk_img = scene.snapshot()
-            vpath = a.out_dir / f"vtk_step{s:g}.png"
-            write_png(vpath, vtk_img)
-            spath = a.out_dir / f"sortlast_step{s:g}.png"
-            spath.parent.mkdir(parents=True, exist_ok=True)
-            try:
-                bl.run_sortlast(a.sortlast, a.scene,
-                                sortlast_args(a, Config(s, max(threads)), 1) +
-                                ["--out-png", str(spath)])
-                stats = compare_images(vtk_img, read_png(spath),
-                                       a.out_dir / f"compare_step{s:g}.png")
-            except bl.BenchError as e:
-                print(f"peer_vtk: {e}", file=sys.stderr)
-                return 1
-            images[f"{s:g}"] = {"vtk_png": str(vpath), "sortlast_png": str(spath), **stats}
-            bl.log(f"  step {s:g}: wrote {vpath}, {spath}; {stats}")
+            for shaded in ((True,) if a.no_unshaded else (True, False)):
+                tag = f"step{s:g}" + ("" if shaded else "_unshaded")
+                scene.prop.SetShade(1 if shaded else 0)
+                scene.configure(s * smallest, max(threads))
+                scene.set_azimuth(0.0)
+                scene.render()
+                vtk_img = scene.snapshot()
+                vpath = a.out_dir / f"vtk_{tag}.png"
+                write_png(vpath, vtk_img)
+                spath = a.out_dir / f"sortlast_{tag}.png"
+                spath.parent.mkdir(parents=True, exist_ok=True)
+                try:
+                    bl.run_sortlast(binary, a.scene,
+                                    sortlast_args(a, Config(s, max(threads)), 1) +
+                                    ["--shading", "on" if shaded else "off",
+                                     "--out-png", str(spath)])
+                    stats = compare_images(vtk_img, read_png(spath),
+                                           a.out_dir / f"compare_{tag}.png")
+                except bl.BenchError as e:
+                    print(f"peer_vtk: {e}", file=sys.stderr)
+                    return 1
+                images[f"{s:g}" + ("" if shaded else " unshaded")] = {
+                    "vtk_png": str(vpath), "sortlast_png": str(spath), **stats}
+                bl.log(f"  {tag}: wrote {vpath}, {spath}; {stats}")
+        scene.prop.SetShade(1)
 
     # ---- timed, interleaved rounds
+    warnings = []
     vtk_runs = {c: [] for c in configs}   # per round: list of (wall ms, mapper ms, cpu/wall)
     sl_runs = {c: [] for c in configs}    # per round: SortlastRun
     step_check = {}
@@ -433,7 +452,7 @@ def main(argv=None) -> int:
                                + f" ms (warm-up {frames[0][0]:.0f}; CPU/wall "
                                + f"{sum(x[2] for x in frames[1:]) / (len(frames) - 1):.2f})")
                     else:
-                        run = bl.run_sortlast(a.sortlast, a.scene, sortlast_args(a, c, a.frames))
+                        run = bl.run_sortlast(binary, a.scene, sortlast_args(a, c, a.frames))
                         if len(run.frames) != a.frames:
                             raise bl.BenchError(f"asked for {a.frames} frames, got "
                                                 f"{len(run.frames)}: {shlex.join(run.argv)}")
@@ -447,10 +466,14 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("peer_vtk: interrupted; summarising what was measured", file=sys.stderr)
     header["loadavg_end"] = [round(x, 2) for x in os.getloadavg()]
+    if bl.describe_binary(a.sortlast) != header["sortlast"]:
+        warnings.append((
+            f"{a.sortlast} changed during the run (rebuilt?): "
+            + ("numbers may mix builds" if a.no_copy else
+               "this report measured the copy taken at the start (hash above)")))
 
     # ---- summary
     rows_md, rows_csv, per_config = [], [], []
-    warnings = []
     for c in configs:
         v_rounds = [[x[0] for x in frames[1:]] for frames in vtk_runs[c]]
         s_rounds = [[f.ms for f in run.timed(1)] for run in sl_runs[c]]
@@ -463,6 +486,7 @@ def main(argv=None) -> int:
         vm = bl.Summary.of(x[1] for frames in vtk_runs[c][:n] for x in frames[1:])
         vcpu = bl.Summary.of(x[2] for frames in vtk_runs[c][:n] for x in frames[1:])
         segs = bl.Summary.of(f.msegs_per_s for run in sl_runs[c][:n] for f in run.timed(1))
+        scpu = bl.Summary.of(run.cpu_per_wall for run in sl_runs[c][:n])
         ratio, per_round = bl.ratio_summary(v_rounds, s_rounds)
         step_mm = c.step * smallest
         sl_step = step_check.get(c)
@@ -471,15 +495,17 @@ def main(argv=None) -> int:
                             f"{step_mm:.7g} mm")
         rows_md.append([f"{step_mm:.7g}", f"{c.threads}", v.fmt(0), s.fmt(0), f"{ratio:.2f}×",
                         f"[{per_round.lo:.2f}–{per_round.hi:.2f}]", f"{vcpu.median:.2f}",
-                        f"{vm.median:.0f}", f"{segs.median:.0f}", f"{v.n}/{s.n}"])
+                        f"{scpu.median:.2f}", f"{vm.median:.0f}", f"{segs.median:.0f}",
+                        f"{v.n}/{s.n}"])
         rows_csv.append([c.step, step_mm, c.threads, v.n, v.median, v.lo, v.hi, s.n, s.median,
-                         s.lo, s.hi, ratio, per_round.lo, per_round.hi, vcpu.median, vm.median,
-                         segs.median])
+                         s.lo, s.hi, ratio, per_round.lo, per_round.hi, vcpu.median, scpu.median,
+                         vm.median, segs.median])
         per_config.append({"step_voxel": c.step, "step_mm": step_mm, "threads": c.threads,
                            "sortlast_step_mm": sl_step,
                            "vtk_ms": asdict(v), "sortlast_ms": asdict(s),
                            "vtk_over_sortlast": ratio, "per_round_ratio": asdict(per_round),
                            "vtk_mapper_ms": asdict(vm), "vtk_cpu_over_wall": asdict(vcpu),
+                           "sortlast_process_cpu_over_wall": asdict(scpu),
                            "sortlast_msegments_per_s": asdict(segs),
                            "vtk_rounds_ms": [[round(x[0], 2) for x in fr] for fr in
                                              vtk_runs[c][:n]],
@@ -487,6 +513,8 @@ def main(argv=None) -> int:
                                                 "frames_ms": [f.ms for f in run.frames],
                                                 "counters_last_frame": run.counters,
                                                 "peak_mib": run.peak_mib,
+                                                "process_cpu_s": run.cpu_s,
+                                                "process_wall_s": run.wall_s,
                                                 "render": run.lines.get("render")}
                                                for run in sl_runs[c][:n]]})
 
@@ -502,6 +530,9 @@ def main(argv=None) -> int:
     lines.append(f"- image {a.size}; {a.frames} frames per run (first discarded), camera turning "
                  f"{a.azimuth_increment:g}° per frame; {a.rounds} round(s), VTK and sortlast "
                  f"back to back per configuration (order alternating)")
+    sb = header["sortlast"]
+    lines.append(f"- sortlast binary: {sb.get('path')} ({sb.get('bytes')} bytes, built "
+                 f"{sb.get('mtime')}, sha256 {sb.get('sha256_16')}…)")
     lines.append(f"- command: `{header['command']}`")
     if a.quick:
         lines.append("- **--quick: a smoke test at a small image size, not the benchmark**")
@@ -510,19 +541,21 @@ def main(argv=None) -> int:
     lines.append("")
     lines.append(bl.markdown_table(
         ["Δs (mm)", "threads", "VTK ms median [min–max]", "sortlast ms median [min–max]",
-         "VTK / sortlast", "per-round range", "VTK CPU/wall", "VTK mapper ms",
+         "VTK / sortlast", "per-round range", "VTK CPU/wall", "sortlast process CPU/wall",
+         "VTK mapper ms",
          "sortlast M seg/s", "frames VTK/sortlast"],
         rows_md))
     if images:
         lines.append("")
         lines.append(f"First frame (azimuth 0) of each renderer in {a.out_dir}: "
                      "`vtk_step*.png`, `sortlast_step*.png`, `compare_step*.png` "
-                     "(VTK | sortlast | 4×|difference|). Means over pixels non-black in either.")
+                     "(VTK | sortlast | 4×|difference|); `*_unshaded`: both with shading off. "
+                     "Means over pixels non-black in either; 8-bit values.")
         lines.append("")
         img_rows = []
         for s, st in images.items():
             if "error" in st:
-                img_rows.append([s, st["error"], "", "", "", "", ""])
+                img_rows.append([s, st["error"], "", "", "", "", "", ""])
                 continue
             img_rows.append([s, str(st["vtk_mean_rgb_foreground"]),
                              str(st["sortlast_mean_rgb_foreground"]),
@@ -532,7 +565,7 @@ def main(argv=None) -> int:
                              f"{st['vtk_coverage']:.3f} / {st['sortlast_coverage']:.3f}",
                              f"{st['vtk_centroid_xy']} / {st['sortlast_centroid_xy']}"])
         lines.append(bl.markdown_table(
-            ["step (voxel)", "VTK mean RGB", "sortlast mean RGB", "brightness sortlast/VTK",
+            ["image", "VTK mean RGB", "sortlast mean RGB", "brightness sortlast/VTK",
              "mean |diff|", "pixels |diff|>16", "coverage VTK / sortlast",
              "centroid x,y VTK / sortlast"], img_rows))
     md = "\n".join(lines)
@@ -540,6 +573,7 @@ def main(argv=None) -> int:
                            "vtk_ms_min", "vtk_ms_max", "sortlast_frames", "sortlast_ms_median",
                            "sortlast_ms_min", "sortlast_ms_max", "vtk_over_sortlast",
                            "ratio_round_min", "ratio_round_max", "vtk_cpu_over_wall",
+                           "sortlast_process_cpu_over_wall",
                            "vtk_mapper_ms", "sortlast_msegs_per_s"], rows_csv)
     data = {"benchmark": "peer_vtk", "header": header,
             "settings": {"frames": a.frames, "rounds": a.rounds, "size": a.size,

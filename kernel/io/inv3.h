@@ -6,12 +6,13 @@
 //
 // Axes: matrix.dat is C-ordered over shape [nz, ny, nx], so its last index (x) varies fastest,
 // which is sortlast's layout; bytes are little-endian (InVesalius runs on x86). No axis is
-// flipped: checked on the Debian package invesalius-examples' Cranium.inv3 (256x256x108 int16,
-// 0.957x0.957x1.5 mm), whose face lies towards +y (the nose reaches y = 243 of 255 in the mid-
-// sagittal plane at z = 20, the back of the skull y ~ 18) and whose vertex is at +z (slice 107
-// holds no tissue, slice 0 cuts the skull base). InVesalius stores the axial slices already
-// flipped in y from DICOM's row order, so sortlast's (x, y, z) is (patient left?, anterior,
-// superior); left and right cannot be told from the data and are left as stored.
+// flipped. Checked on the Debian package invesalius-examples' Cranium.inv3 (256x256x108 int16,
+// 0.957x0.957x1.5 mm): the face lies towards +y (in the mid-sagittal plane the nose reaches
+// y = 243 of 255 around z = 20, while the back of the skull stays near y = 12..18 at every
+// height) and the vertex is at +z (slice 107 holds no tissue, slice 0 cuts the skull base),
+// which is what sortlast's (x, y, z) convention asks for (relative to DICOM's usual row order,
+// row 0 anterior, InVesalius stored the rows flipped). Left and right cannot be told apart from
+// the data; x is left as stored.
 #pragma once
 
 #include <string>

@@ -1,6 +1,7 @@
 #include "kernel/io/nifti.h"
 
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 
@@ -97,7 +98,9 @@ VolumeData read_nifti(const std::string& path, const SourceLocation& where) {
     std::string shown;
     for (int i = 0; i < 4; ++i) {
       const unsigned char c = static_cast<unsigned char>(magic[i]);
-      shown += (c >= 32 && c < 127) ? std::string(1, char(c)) : "\\x" + std::to_string(c);
+      char hex[8];
+      std::snprintf(hex, sizeof hex, "\\x%02x", unsigned(c));
+      shown += (c >= 32 && c < 127) ? std::string(1, char(c)) : std::string(hex);
     }
     throw UserError(SourceLocation{path, 0, "nifti magic"},
                     "bad magic '" + shown + "' (expected \"n+1\"): not a NIfTI-1 file");

@@ -11,6 +11,8 @@
 #include <random>
 #include <thread>
 
+#include <zlib.h>
+
 #include "kernel/dataset.h"
 #include "kernel/generators/beetle.h"
 #include "kernel/generators/supernova.h"
@@ -94,6 +96,46 @@ std::string error_of(const std::function<void()>& f) {
     return e.what();
   }
   return "(no error)";
+}
+
+// A minimal ustar archive, gzip-compressed: enough to build small InVesalius projects.
+void write_tar_gz(const std::string& path, const std::vector<std::pair<std::string, std::string>>& files) {
+  std::string tar;
+  for (const auto& [name, data] : files) {
+    std::string h(512, '\0');
+    auto put = [&h](size_t off, const std::string& s) { h.replace(off, s.size(), s); };
+    auto octal = [](uint64_t v, int width) {
+      char buf[32];
+      std::snprintf(buf, sizeof buf, "%0*llo", width - 1, (unsigned long long)v);
+      return std::string(buf);
+    };
+    put(0, "tmpdir/" + name);
+    put(100, octal(0644, 8));
+    put(108, octal(0, 8));
+    put(116, octal(0, 8));
+    put(124, octal(data.size(), 12));
+    put(136, octal(0, 12));
+    put(148, "        ");
+    put(156, "0");
+    put(257, std::string("ustar\0" "00", 8));
+    unsigned sum = 0;
+    for (char ch : h) sum += static_cast<unsigned char>(ch);
+    put(148, octal(sum, 7));
+    tar += h + data + std::string((512 - data.size() % 512) % 512, '\0');
+  }
+  tar += std::string(1024, '\0');
+  gzFile f = gzopen(path.c_str(), "wb");
+  gzwrite(f, tar.data(), unsigned(tar.size()));
+  gzclose(f);
+}
+
+std::string inv3_plist(const std::string& shape, const std::string& dtype) {
+  return "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<plist version=\"1.0\"><dict>"
+         "<key>matrix</key><dict><key>dtype</key><string>" + dtype + "</string>"
+         "<key>filename</key><string>matrix.dat</string><key>shape</key><array>" + shape +
+         "</array></dict><key>scalar_range</key><array><integer>-5</integer><integer>40</integer>"
+         "</array><key>spacing</key><array><real>0.5</real><real>0.75</real><real>2.0</real>"
+         "</array></dict></plist>\n";
 }
 
 uint64_t checksum(const std::vector<float>& v) {
@@ -190,7 +232,7 @@ TEST_CASE("NIfTI scl_slope/scl_inter give float32 data", "[datasets][io]") {
   REQUIRE(read_nifti(dir.file("u.nii"), {}).info.type == ScalarType::Int16);
 }
 
-TEST_CASE(".dat round trip", "[datasets][io]") {
+TEST_CASE("stag-beetle .dat round trip", "[datasets][io]") {
   TempDir dir;
   auto vol = make_volume(ScalarType::UInt16);
   write_dat(dir.file("b.dat"), *vol);
@@ -381,7 +423,7 @@ TEST_CASE("dims 0 and absurd dims are refused before allocating", "[datasets][er
                Catch::Contains("needs") && Catch::Contains("GiB"));
 }
 
-TEST_CASE("NaN in float data is rejected naming the voxel; allow_nonfinite replaces it", "[datasets][errors]") {
+TEST_CASE("NaN in float data is rejected naming the voxel, allow_nonfinite replaces it", "[datasets][errors]") {
   TempDir dir;
   std::vector<float> v(4 * 3 * 2);
   for (size_t i = 0; i < v.size(); ++i) v[i] = float(i);
@@ -411,6 +453,40 @@ TEST_CASE("NaN in float data is rejected naming the voxel; allow_nonfinite repla
                  open_dataset(dataset_from_options(dir.file("g.raw"), {"dims=2 2 2", "type=float32"}));
                }),
                Catch::Contains("voxel (1, 0, 1)") && Catch::Contains("NaN"));
+}
+
+TEST_CASE("InVesalius projects: shape order, spacing, range, errors", "[datasets][io]") {
+  TempDir dir;
+  // shape [nz, ny, nx] = [2, 3, 4]; voxel (x, y, z) holds x + 10 y + 20 z - 5 (x fastest).
+  std::string matrix;
+  for (int z = 0; z < 2; ++z)
+    for (int y = 0; y < 3; ++y)
+      for (int x = 0; x < 4; ++x) {
+        const int16_t v = int16_t(x + 10 * y + 20 * z - 5);
+        matrix.append(reinterpret_cast<const char*>(&v), 2);
+      }
+  const std::string shape = "<integer>2</integer><integer>3</integer><integer>4</integer>";
+  // The matrix first: the reader needs a second pass.
+  write_tar_gz(dir.file("p.inv3"), {{"matrix.dat", matrix}, {"main.plist", inv3_plist(shape, "int16")}});
+  auto src = open_dataset(dataset_from_options(dir.file("p.inv3"), {}));
+  const Volume& v = dynamic_cast<const Volume&>(*src);
+  REQUIRE(v.info().dims == Index3{4, 3, 2});
+  REQUIRE(v.info().spacing == std::array<double, 3>{0.5, 0.75, 2.0});
+  REQUIRE(v.value_at({3, 0, 0}) == -2.0);
+  REQUIRE(v.value_at({0, 2, 0}) == 15.0);
+  REQUIRE(v.value_at({3, 2, 1}) == 38.0);
+  REQUIRE(v.info().window.lo == -5.0);  // the plist's scalar_range
+  REQUIRE(v.info().window.hi == 40.0);
+
+  write_tar_gz(dir.file("s.inv3"), {{"main.plist", inv3_plist(shape, "int16")}, {"matrix.dat", matrix.substr(10)}});
+  REQUIRE_THAT(error_of([&] { read_inv3(dir.file("s.inv3"), {}); }),
+               Catch::Contains("38 bytes") && Catch::Contains("48 bytes"));
+  write_tar_gz(dir.file("t.inv3"), {{"main.plist", inv3_plist(shape, "float64")}, {"matrix.dat", matrix}});
+  REQUIRE_THAT(error_of([&] { read_inv3(dir.file("t.inv3"), {}); }), Catch::Contains("float64"));
+  write_tar_gz(dir.file("n.inv3"), {{"matrix.dat", matrix}});
+  REQUIRE_THAT(error_of([&] { read_inv3(dir.file("n.inv3"), {}); }), Catch::Contains("no main.plist"));
+  write_text(dir.file("junk.inv3"), "this is not a tar file at all");
+  REQUIRE_THAT(error_of([&] { read_inv3(dir.file("junk.inv3"), {}); }), Catch::Contains("junk.inv3"));
 }
 
 TEST_CASE("the Debian cranium: head-ct and head-ct-256", "[datasets][head-ct]") {

@@ -5,8 +5,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <random>
+#include <tuple>
+#include <utility>
 #include <vector>
 
 #include "kernel/error.h"
@@ -203,8 +206,8 @@ TEST_CASE("linear alpha ramp: optical depth is the analytic integral of tau",
   // alpha_tf linear in u => w = 1 - alpha_tf linear along the segment, and
   // integral_0^d -ln w(lambda) dlambda = d / (w1 - w0) [w - w ln w]_{w0}^{w1}.
   const double l0 = 1.5;
-  const TransferFunction tf = bound_tf({{0.0, 1.0f, 0.0f, 0.0f, 0.1f}, {1.0, 0.0f, 0.0f, 1.0f, 0.9f}},
-                                       l0);
+  const TransferFunction tf =
+      bound_tf({{0.0, 1.0f, 0.0f, 0.0f, 0.1f}, {1.0, 0.0f, 0.0f, 1.0f, 0.9f}}, l0);
   auto analytic = [&](double u_f, double u_b, double d) {
     const double a0 = double(0.1f), a1 = double(0.9f);
     const double w0 = 1.0 - (a0 + (a1 - a0) * u_f), w1 = 1.0 - (a0 + (a1 - a0) * u_b);
@@ -552,13 +555,17 @@ TEST_CASE("PostClassificationTable follows the formula", "[preintegration]") {
         REQUIRE(std::abs(e.b - s.b * alpha) <= 1e-6);
         REQUIRE((e.r <= e.a && e.g <= e.a && e.b <= e.a));
         if (k + 1 < n) {
-          // Linear lookup a quarter of the way to the next entry.
+          // Linear lookup a quarter of the way to the next entry. x = u (N-1) is rounded to
+          // float (or not, if the compiler contracts to an FMA), so the weight is known to
+          // within one ulp of x.
           const float u = static_cast<float>((k + 0.25) / (n - 1));
-          const float w = u * static_cast<float>(n - 1) - float(k);
+          const float x = u * static_cast<float>(n - 1);
+          const float w = x - float(k);
+          const float w_tol = 2.0f * (std::nextafter(x, 2.0f * x + 1.0f) - x);
           const Rgba l = table.lookup(u);
           const Rgba e1 = table.entries()[k + 1];
-          REQUIRE(std::abs(l.a - (e.a + w * (e1.a - e.a))) <= 1e-6f);
-          REQUIRE(std::abs(l.g - (e.g + w * (e1.g - e.g))) <= 1e-6f);
+          REQUIRE(std::abs(l.a - (e.a + w * (e1.a - e.a))) <= 1e-6f + w_tol * std::abs(e1.a - e.a));
+          REQUIRE(std::abs(l.g - (e.g + w * (e1.g - e.g))) <= 1e-6f + w_tol * std::abs(e1.g - e.g));
         }
       }
       // transparent() against a brute-force scan of the expanded index range.
