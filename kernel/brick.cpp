@@ -145,6 +145,7 @@ void BrickedVolume::build_one(const VolumeSource& source, const TransparencyTest
         grad[3 * s + 1] = g[1];
         grad[3 * s + 2] = g[2];
       }
+  build_cell_flags(transparent, b);
 }
 
 template <typename ValueAt>
@@ -177,6 +178,49 @@ void BrickedVolume::build_macrocells(const TransparencyTest& transparent, const 
             }
         b.macro_transparent[cell] = transparent(mn, mx) ? 1 : 0;
       }
+}
+
+namespace {
+
+// Running min and max over the window [i - below, i + above] (clamped) along one axis of a
+// 3D array of (min, max) pairs, x fastest.
+void window_min_max(std::vector<float>& mn, std::vector<float>& mx, const Index3& dims, int axis,
+                    int below, int above) {
+  const int64_t stride = axis == 0 ? 1 : (axis == 1 ? dims[0] : dims[0] * dims[1]);
+  const int64_t n = dims[axis];
+  std::vector<float> line_mn(static_cast<size_t>(n)), line_mx(static_cast<size_t>(n));
+  for (int64_t z = 0; z < (axis == 2 ? 1 : dims[2]); ++z)
+    for (int64_t y = 0; y < (axis == 1 ? 1 : dims[1]); ++y)
+      for (int64_t x = 0; x < (axis == 0 ? 1 : dims[0]); ++x) {
+        const int64_t start = (z * dims[1] + y) * dims[0] + x;
+        for (int64_t i = 0; i < n; ++i) {
+          float a = 1.0f, b = 0.0f;
+          for (int64_t j = std::max<int64_t>(0, i - below); j <= std::min(n - 1, i + above); ++j) {
+            a = std::min(a, mn[size_t(start + j * stride)]);
+            b = std::max(b, mx[size_t(start + j * stride)]);
+          }
+          line_mn[size_t(i)] = a;
+          line_mx[size_t(i)] = b;
+        }
+        for (int64_t i = 0; i < n; ++i) {
+          mn[size_t(start + i * stride)] = line_mn[size_t(i)];
+          mx[size_t(start + i * stride)] = line_mx[size_t(i)];
+        }
+      }
+}
+
+}  // namespace
+
+void BrickedVolume::build_cell_flags(const TransparencyTest& transparent, Brick& b) const {
+  const int64_t n = b.storage_voxels();
+  b.cell_transparent.assign(size_t(n), 0);
+  if (!transparent) return;
+  // A front sample in cell i (voxels i, i+1) has its back sample within `ghost` voxels, so the
+  // segment reads voxels [i - ghost, i + ghost + 1] per axis.
+  const int g = layout_.ghost();
+  std::vector<float> mn(b.scalar(), b.scalar() + n), mx(b.scalar(), b.scalar() + n);
+  for (int a = 0; a < 3; ++a) window_min_max(mn, mx, b.storage_dims, a, g, g + 1);
+  for (int64_t i = 0; i < n; ++i) b.cell_transparent[size_t(i)] = transparent(mn[size_t(i)], mx[size_t(i)]) ? 1 : 0;
 }
 
 BrickStats BrickedVolume::stats() const {

@@ -67,6 +67,9 @@ struct Brick {
   static constexpr int kMacroSize = 8;
   Index3 macro_dims{0, 0, 0};
   std::vector<uint8_t> macro_transparent;  // x fastest; 1 = skip
+  // The same test per voxel cell, indexed by the storage index of the cell's lower corner: every
+  // segment whose front sample lies in the cell reads only voxels within the ghost width of it.
+  std::vector<uint8_t> cell_transparent;
 
   int64_t storage_voxels() const { return storage_dims[0] * storage_dims[1] * storage_dims[2]; }
   const float* scalar() const { return data.get(); }
@@ -108,6 +111,7 @@ class BrickedVolume {
                  std::vector<float>& scratch) const;
   template <typename ValueAt>
   void build_macrocells(const TransparencyTest& transparent, const ValueAt& value, Brick& b) const;
+  void build_cell_flags(const TransparencyTest& transparent, Brick& b) const;
 
   BrickLayout layout_;
   VolumeInfo info_;

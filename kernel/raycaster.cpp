@@ -115,19 +115,23 @@ struct BrickView {
   const uint8_t* macro;  // Brick::macro_transparent, or null: no empty-space skipping
   unsigned mx, my, mz;
   bool at_border;  // the brick's storage reaches a face of the volume
+  const uint8_t* fine;  // Brick::cell_transparent, or null
 };
 
+// A sample position resolved against the brick's storage: the lower corner of its voxel cell
+// and the trilinear weights. The same cell index keys the per-voxel-cell transparency flags.
 struct Sample {
   float value;
-  int64_t base;         // index of the lower corner (trilinear) or the voxel (nearest)
-  float wx, wy, wz;     // trilinear weights
+  int64_t cell;      // storage index of the cell's lower corner
+  float wx, wy, wz;  // position within the cell, [0, 1]
 };
 
 // Clamps a sample position to the volume's domain (local voxel coordinates).
 struct Position {
   float x, y, z;
 };
-[[gnu::always_inline]] inline Position clamp_position(const BrickView& v, double px, double py, double pz) {
+[[gnu::always_inline]] inline Position clamp_position(const BrickView& v, double px, double py,
+                                                      double pz) {
   return {std::clamp(float(px), v.lo[0], v.hi[0]), std::clamp(float(py), v.lo[1], v.hi[1]),
           std::clamp(float(pz), v.lo[2], v.hi[2])};
 }
@@ -140,38 +144,44 @@ struct Position {
   return {float(px), float(py), float(pz)};
 }
 
+[[gnu::always_inline]] inline Sample locate(const BrickView& v, const Position& q) {
+  const int ix = std::min(int(q.x), v.sx - 2), iy = std::min(int(q.y), v.sy - 2),
+            iz = std::min(int(q.z), v.sz - 2);
+  return {0.0f, iz * v.sxy + int64_t(iy) * v.sx + ix, q.x - float(ix), q.y - float(iy),
+          q.z - float(iz)};
+}
+
+// Storage index of the voxel nearest to a located sample (rounding half up).
+[[gnu::always_inline]] inline int64_t nearest_index(const BrickView& v, const Sample& s) {
+  return s.cell + (s.wx >= 0.5f ? 1 : 0) + (s.wy >= 0.5f ? v.sx : 0) + (s.wz >= 0.5f ? v.sxy : 0);
+}
+
 template <Interpolation I>
-[[gnu::always_inline]] inline Sample sample_at(const BrickView& v, const Position& q) {
-  const float x = q.x, y = q.y, z = q.z;
+[[gnu::always_inline]] inline float value_at(const BrickView& v, const Sample& s) {
   if constexpr (I == Interpolation::Nearest) {
-    const int ix = std::min(int(x + 0.5f), v.sx - 1), iy = std::min(int(y + 0.5f), v.sy - 1),
-              iz = std::min(int(z + 0.5f), v.sz - 1);
-    const int64_t b = iz * v.sxy + int64_t(iy) * v.sx + ix;
-    return {v.scalar[b], b, 0, 0, 0};
+    return v.scalar[nearest_index(v, s)];
   } else {
-    const int ix = std::min(int(x), v.sx - 2), iy = std::min(int(y), v.sy - 2),
-              iz = std::min(int(z), v.sz - 2);
-    const float wx = x - float(ix), wy = y - float(iy), wz = z - float(iz);
-    const int64_t b = iz * v.sxy + int64_t(iy) * v.sx + ix;
-    const float* c = v.scalar + b;
+    const float* c = v.scalar + s.cell;
     const int64_t sx = v.sx, sxy = v.sxy;
+    const float wx = s.wx, wy = s.wy;
     const float c00 = c[0] + wx * (c[1] - c[0]);
     const float c10 = c[sx] + wx * (c[sx + 1] - c[sx]);
     const float c01 = c[sxy] + wx * (c[sxy + 1] - c[sxy]);
     const float c11 = c[sxy + sx] + wx * (c[sxy + sx + 1] - c[sxy + sx]);
     const float c0 = c00 + wy * (c10 - c00), c1 = c01 + wy * (c11 - c01);
-    return {c0 + wz * (c1 - c0), b, wx, wy, wz};
+    return c0 + s.wz * (c1 - c0);
   }
 }
 
 template <Interpolation I>
 [[gnu::always_inline]] inline void gradient_at(const BrickView& v, const Sample& s, float g[3]) {
-  const float* c = v.gradient + 3 * s.base;
   if constexpr (I == Interpolation::Nearest) {
+    const float* c = v.gradient + 3 * nearest_index(v, s);
     g[0] = c[0];
     g[1] = c[1];
     g[2] = c[2];
   } else {
+    const float* c = v.gradient + 3 * s.cell;
     const int64_t sx = 3 * int64_t(v.sx), sxy = 3 * v.sxy;
     for (int a = 0; a < 3; ++a) {
       const float* p = c + a;
@@ -326,7 +336,8 @@ void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, Wor
       double px, py, pz;
       position_of(k0, px, py, pz);
       Sample front{};
-      bool have_front = false;
+      bool have_front = false;   // front located
+      bool front_value = false;  // and interpolated
       CellCursor cell{view.macro ? k0 : k_end, false};
       float cr = 0, cg = 0, cb = 0, T = 1.0f;
       const float stop_t = Term == Termination::Combined ? m.opaque_t / shared_t : m.opaque_t;
@@ -340,15 +351,25 @@ void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, Wor
             k = next;
             position_of(k, px, py, pz);
             have_front = false;
+            front_value = false;
             continue;
           }
         }
-        if (!have_front) front = sample_at<I>(view, position(view, px, py, pz));
+        if (!have_front) front = locate(view, position(view, px, py, pz));
         px += dx;
         py += dy;
         pz += dz;
         ++k;
-        const Sample back = sample_at<I>(view, position(view, px, py, pz));
+        if (view.fine && view.fine[front.cell]) {
+          // Every segment starting in this voxel cell is exactly transparent.
+          ++empty;
+          have_front = false;
+          front_value = false;
+          continue;
+        }
+        if (!front_value) front.value = value_at<I>(view, front);
+        Sample back = locate(view, position(view, px, py, pz));
+        back.value = value_at<I>(view, back);
         ++segments;
         Rgba c;
         const bool visible = classify<K>(m.cls, front.value, back.value, c);
@@ -381,6 +402,7 @@ void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, Wor
         }
         front = back;
         have_front = true;
+        front_value = true;
       }
       out_row[x - rect.x0] = {cr, cg, cb, T};
     }
@@ -455,7 +477,9 @@ TileImage render_brick(const FrameContext& ctx, const Brick& brick, const FloatI
     m.view.hi[a] = float(std::min<int64_t>(brick.stored.hi[a], info.dims[a]) - 1 - brick.stored.lo[a]);
   }
   m.view.macro = nullptr;
+  m.view.fine = nullptr;
   if (p.empty_skip) {
+    m.view.fine = brick.cell_transparent.data();
     m.view.macro = brick.macro_transparent.data();
     m.view.mx = unsigned(brick.macro_dims[0]);
     m.view.my = unsigned(brick.macro_dims[1]);

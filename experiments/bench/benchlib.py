@@ -26,7 +26,8 @@ DEFAULT_SCENE = REPO / "experiments" / "scenes" / "default.xml"
 
 _NUM = r"[-+]?(?:\d+\.?\d*(?:[eE][-+]?\d+)?|inf|nan)"
 _FRAME_RE = re.compile(
-    rf"^frame\s+(\d+)\s+({_NUM}) ms,\s+({_NUM}) M segments/s,\s+({_NUM}) M shaded segments/s")
+    rf"^frame\s+(\d+)\s+({_NUM}) ms,\s+({_NUM}) M segments/s,\s+({_NUM}) M shaded segments/s"
+    rf"(?:,\s+cpu\s+({_NUM}) ms)?")
 _PEAK_RE = re.compile(rf"^peak memory\s+({_NUM}) MiB")
 _STEP_RE = re.compile(rf"^render\s+step\s+({_NUM}) mm")
 
@@ -41,6 +42,11 @@ class Frame:
     ms: float
     msegs_per_s: float
     mshaded_per_s: float
+    cpu_ms: float | None = None  # CPU time of the process during the frame, where printed
+
+    @property
+    def cpu_per_wall(self) -> float:
+        return self.cpu_ms / self.ms if self.cpu_ms is not None and self.ms > 0 else float("nan")
 
 
 @dataclass
@@ -63,6 +69,13 @@ class SortlastRun:
     def timed(self, warmup: int = 1) -> list[Frame]:
         """The frames after the warm-up ones."""
         return self.frames[warmup:]
+
+    def cpu_per_wall_frames(self, warmup: int = 1) -> list[float]:
+        """CPU/wall of each timed frame where sortlast prints 'cpu X ms', else the process's."""
+        timed = self.timed(warmup)
+        if timed and all(f.cpu_ms is not None for f in timed):
+            return [f.cpu_per_wall for f in timed]
+        return [self.cpu_per_wall]
 
 
 def parse_counters(text: str) -> dict[str, float]:
@@ -89,7 +102,8 @@ def parse_sortlast_output(stdout: str, argv: list[str], wall_s: float) -> Sortla
         line = raw.rstrip()
         m = _FRAME_RE.match(line)
         if m:
-            frames.append(Frame(int(m[1]), float(m[2]), float(m[3]), float(m[4])))
+            frames.append(Frame(int(m[1]), float(m[2]), float(m[3]), float(m[4]),
+                                float(m[5]) if m[5] is not None else None))
             continue
         m = _PEAK_RE.match(line)
         if m:

@@ -192,7 +192,7 @@ def summarise(a, configs, runs, header, steps, threads, variants):
         seg_frame = bl.Summary.of(f.msegs_per_s * f.ms * 1e-3 for f in frames)
         shaded_frac = bl.Summary.of(f.mshaded_per_s / f.msegs_per_s for f in frames
                                     if f.msegs_per_s > 0)
-        cpu_wall = bl.Summary.of(run.cpu_per_wall for run in runs[c])
+        cpu_wall = bl.Summary.of(x for run in runs[c] for x in run.cpu_per_wall_frames(a.warmup))
         peak = max((run.peak_mib for run in runs[c] if run.peak_mib is not None), default=None)
         step_mm = next((run.step_mm for run in runs[c] if run.step_mm is not None), None)
         rows_md.append([f"{c.step:g}", str(c.threads), c.variant, ms.fmt(0), segs.fmt(0),
@@ -209,7 +209,7 @@ def summarise(a, configs, runs, header, steps, threads, variants):
                            "ms": asdict(ms), "msegments_per_s": asdict(segs),
                            "mshaded_per_s": asdict(shaded), "msegments_per_frame": asdict(seg_frame),
                            "core_ns_per_segment": asdict(ns_seg), "peak_mib": peak,
-                           "process_cpu_per_wall": asdict(cpu_wall),
+                           "cpu_per_wall": asdict(cpu_wall),
                            "rounds": [{"argv": run.argv, "frames": [asdict(f) for f in run.frames],
                                        "counters_last_frame": run.counters,
                                        "dataset": run.lines.get("dataset"),
@@ -269,7 +269,7 @@ def summarise(a, configs, runs, header, steps, threads, variants):
     lines.append(bl.markdown_table(
         ["step (voxel)", "threads", "variant", "ms/frame median [min–max]",
          "M segments/s median [min–max]", "M shaded seg/s", "M segments/frame", "shaded",
-         "core ns/segment", "process CPU/wall", "peak MiB", "frames"],
+         "core ns/segment", "CPU/wall", "peak MiB", "frames"],
         rows_md, ["r", "r", "l", "r", "r", "r", "r", "r", "r", "r", "r", "r"]))
     if ratio_rows:
         lines.append("")
@@ -285,7 +285,7 @@ def summarise(a, configs, runs, header, steps, threads, variants):
     csv_header = ["kind", "step_voxel", "threads", "interpolation", "shading_skip", "variant",
                   "frames", "ms_median", "ms_min", "ms_max", "msegs_median", "msegs_min",
                   "msegs_max", "mshaded_median", "msegs_per_frame", "shaded_fraction",
-                  "core_ns_per_segment", "process_cpu_per_wall", "peak_mib", "step_mm",
+                  "core_ns_per_segment", "cpu_per_wall", "peak_mib", "step_mm",
                   "ratio_name", "ratio", "ratio_round_min", "ratio_round_max"]
     for k, w, o, pr in ratio_rows:
         rows_csv.append(["ratio", "", "", "", "", w] + [""] * 14 + [k, o, pr.lo, pr.hi])

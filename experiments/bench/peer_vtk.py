@@ -486,7 +486,7 @@ def main(argv=None) -> int:
         vm = bl.Summary.of(x[1] for frames in vtk_runs[c][:n] for x in frames[1:])
         vcpu = bl.Summary.of(x[2] for frames in vtk_runs[c][:n] for x in frames[1:])
         segs = bl.Summary.of(f.msegs_per_s for run in sl_runs[c][:n] for f in run.timed(1))
-        scpu = bl.Summary.of(run.cpu_per_wall for run in sl_runs[c][:n])
+        scpu = bl.Summary.of(x for run in sl_runs[c][:n] for x in run.cpu_per_wall_frames(1))
         ratio, per_round = bl.ratio_summary(v_rounds, s_rounds)
         step_mm = c.step * smallest
         sl_step = step_check.get(c)
@@ -505,7 +505,7 @@ def main(argv=None) -> int:
                            "vtk_ms": asdict(v), "sortlast_ms": asdict(s),
                            "vtk_over_sortlast": ratio, "per_round_ratio": asdict(per_round),
                            "vtk_mapper_ms": asdict(vm), "vtk_cpu_over_wall": asdict(vcpu),
-                           "sortlast_process_cpu_over_wall": asdict(scpu),
+                           "sortlast_cpu_over_wall": asdict(scpu),
                            "sortlast_msegments_per_s": asdict(segs),
                            "vtk_rounds_ms": [[round(x[0], 2) for x in fr] for fr in
                                              vtk_runs[c][:n]],
@@ -541,7 +541,7 @@ def main(argv=None) -> int:
     lines.append("")
     lines.append(bl.markdown_table(
         ["Δs (mm)", "threads", "VTK ms median [min–max]", "sortlast ms median [min–max]",
-         "VTK / sortlast", "per-round range", "VTK CPU/wall", "sortlast process CPU/wall",
+         "VTK / sortlast", "per-round range", "VTK CPU/wall", "sortlast CPU/wall",
          "VTK mapper ms",
          "sortlast M seg/s", "frames VTK/sortlast"],
         rows_md))
@@ -573,7 +573,7 @@ def main(argv=None) -> int:
                            "vtk_ms_min", "vtk_ms_max", "sortlast_frames", "sortlast_ms_median",
                            "sortlast_ms_min", "sortlast_ms_max", "vtk_over_sortlast",
                            "ratio_round_min", "ratio_round_max", "vtk_cpu_over_wall",
-                           "sortlast_process_cpu_over_wall",
+                           "sortlast_cpu_over_wall",
                            "vtk_mapper_ms", "sortlast_msegs_per_s"], rows_csv)
     data = {"benchmark": "peer_vtk", "header": header,
             "settings": {"frames": a.frames, "rounds": a.rounds, "size": a.size,

@@ -4,6 +4,7 @@
 #include <sys/resource.h>
 
 #include <chrono>
+#include <ctime>
 #include <cstdio>
 #include <memory>
 #include <string>
@@ -104,6 +105,14 @@ void apply_overrides(const RenderOptions& o, SceneSpec& s) {
   if (!o.shading.empty()) p.shading.enabled = on_off(o.shading, "--shading");
 }
 
+// CPU time of all threads: on a shared machine it says what the work cost when wall time
+// includes waiting for a core.
+double process_cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return double(ts.tv_sec) + double(ts.tv_nsec) * 1e-9;
+}
+
 double seconds_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
@@ -146,10 +155,12 @@ void run(const RenderOptions& o) {
     cam.azimuth_deg += f * o.azimuth_increment.value_or(0.0);
     const Camera camera = make_camera(cam, info, scene.width, scene.height);
     FrameTimings timing;
+    const double cpu0 = process_cpu_seconds();
     image = renderer.render(camera, scene.threads, &wc, &timing);
-    std::printf("frame %-6d %.1f ms, %.1f M segments/s, %.1f M shaded segments/s\n", f,
-                timing.render_s * 1e3, double(wc.segments) / timing.render_s * 1e-6,
-                double(wc.shaded_segments) / timing.render_s * 1e-6);
+    const double cpu_s = process_cpu_seconds() - cpu0;
+    std::printf("frame %-6d %.1f ms, %.1f M segments/s, %.1f M shaded segments/s, cpu %.1f ms\n",
+                f, timing.render_s * 1e3, double(wc.segments) / timing.render_s * 1e-6,
+                double(wc.shaded_segments) / timing.render_s * 1e-6, cpu_s * 1e3);
   }
   std::printf("counters     %s\n", wc.to_string().c_str());
   rusage usage{};

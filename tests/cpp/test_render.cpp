@@ -169,6 +169,7 @@ TEST_CASE("skipping shading of transparent segments changes nothing but the work
   RendererOptions o;
   o.params.step_mm = 0.5;
   o.brick_size = 16;
+  o.params.empty_skip = false;  // isolate the shading skip from empty-space skipping
   RendererOptions naive = o;
   naive.params.shading_skip = false;
   const TransferFunction tf = test::shells_tf();
@@ -180,6 +181,33 @@ TEST_CASE("skipping shading of transparent segments changes nothing but the work
   CHECK(wf.segments == ws.segments);
   CHECK(ws.shaded_segments == ws.segments);
   CHECK(wf.shaded_segments < ws.shaded_segments / 2);
+}
+
+TEST_CASE("empty-space skipping changes nothing but the work", "[render][empty]") {
+  auto vol = test::smooth_volume({45, 38, 41}, {1, 1.1, 0.9});
+  const TransferFunction tf = test::shells_tf();
+  for (Interpolation interp : {Interpolation::Trilinear, Interpolation::Nearest}) {
+    for (Classification cls : {Classification::Preintegrated, Classification::PostClassification}) {
+      RendererOptions with = test::reference_options(0.45, 16);
+      with.params.interpolation = interp;
+      with.params.classification = cls;
+      RendererOptions without = with;
+      without.params.empty_skip = false;
+      const Renderer a(*vol, tf, with), b(*vol, tf, without);
+      CameraSpec spec;
+      spec.azimuth_deg = 50;
+      spec.elevation_deg = -25;
+      const Camera cam = make_camera(spec, vol->info(), 70, 50);
+      WorkCounters wa, wb;
+      const FloatImage ia = a.render(cam, 2, &wa), ib = b.render(cam, 2, &wb);
+      INFO(to_string(interp) << " " << to_string(cls));
+      CHECK(bit_identical(ia, ib));
+      CHECK(wa.empty_segments > 0);
+      CHECK(wb.empty_segments == 0);
+      CHECK(wa.segments + wa.empty_segments == wb.segments);
+      CHECK(4 * wa.segments < 3 * wb.segments);
+    }
+  }
 }
 
 TEST_CASE("early termination and opaque-pixel skipping stay below half an 8-bit step",
