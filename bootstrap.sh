@@ -57,7 +57,8 @@ setup_venv() {
 
 build() {
   if [ ! -f "$BUILD/build.ninja" ]; then
-    cmake -S . -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release \
+    # The build is for this machine: -march=native (SORTLAST_NATIVE) is part of the kernel's speed.
+    cmake -S . -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release -DSORTLAST_NATIVE=ON \
       -DPython_EXECUTABLE="$PWD/$VENV/bin/python"
   fi
   cmake --build "$BUILD" -j "$(nproc)"

@@ -78,9 +78,10 @@ Rect brick_footprint(const FrameContext& ctx, const Brick& brick) {
 namespace {
 
 // First lattice index k >= 0 with k * step >= t (exact under the same double arithmetic anywhere).
-int64_t first_index_at_or_after(double t, double step) {
+// inv_step only guesses; the two corrections make the result exact whatever its rounding.
+int64_t first_index_at_or_after(double t, double step, double inv_step) {
   if (t <= 0) return 0;
-  int64_t k = int64_t(std::ceil(t / step));
+  int64_t k = int64_t(std::ceil(t * inv_step));
   while (k > 0 && double(k - 1) * step >= t) --k;
   while (double(k) * step < t) ++k;
   return k;
@@ -123,7 +124,9 @@ struct BrickView {
 struct Sample {
   float value;
   int64_t cell;      // storage index of the cell's lower corner
-  float wx, wy, wz;  // position within the cell, [0, 1]
+  float wx, wy, wz;  // position within the cell, [0, 1]; valid after weigh()
+  float x, y, z;     // the (clamped) position
+  int ix, iy, iz;    // the cell's lower corner
 };
 
 // Clamps a sample position to the volume's domain (local voxel coordinates).
@@ -144,11 +147,24 @@ struct Position {
   return {float(px), float(py), float(pz)};
 }
 
+// Finds the voxel cell of a position; the weights are left for weigh(), since most located
+// samples are dropped by the cell's transparency flag first.
 [[gnu::always_inline]] inline Sample locate(const BrickView& v, const Position& q) {
-  const int ix = std::min(int(q.x), v.sx - 2), iy = std::min(int(q.y), v.sy - 2),
-            iz = std::min(int(q.z), v.sz - 2);
-  return {0.0f, iz * v.sxy + int64_t(iy) * v.sx + ix, q.x - float(ix), q.y - float(iy),
-          q.z - float(iz)};
+  Sample s;
+  s.ix = std::min(int(q.x), v.sx - 2);
+  s.iy = std::min(int(q.y), v.sy - 2);
+  s.iz = std::min(int(q.z), v.sz - 2);
+  s.cell = s.iz * v.sxy + int64_t(s.iy) * v.sx + s.ix;
+  s.x = q.x;
+  s.y = q.y;
+  s.z = q.z;
+  return s;
+}
+
+[[gnu::always_inline]] inline void weigh(Sample& s) {
+  s.wx = s.x - float(s.ix);
+  s.wy = s.y - float(s.iy);
+  s.wz = s.z - float(s.iz);
 }
 
 // Storage index of the voxel nearest to a located sample (rounding half up).
@@ -271,7 +287,8 @@ struct CellCursor {
 // whose front sample lies beyond it. The cell flags carry a one-voxel margin, so rounding at a
 // cell boundary cannot skip a visible segment.
 inline CellCursor enter_cell(const BrickView& v, const double base[3], const double dir[3],
-                             double step, int64_t k, double x, double y, double z) {
+                             const double inv_dir[3], double step, double inv_step, int64_t k,
+                             double x, double y, double z) {
   constexpr int m = Brick::kMacroSize;
   const double p[3] = {x, y, z};
   const unsigned md[3] = {v.mx, v.my, v.mz};
@@ -280,12 +297,13 @@ inline CellCursor enter_cell(const BrickView& v, const double base[3], const dou
   for (int a = 0; a < 3; ++a) {
     const double q = std::max(0.0, p[a]);
     c[a] = std::min(unsigned(q) / unsigned(m), md[a] - 1);
-    if (dir[a] > 0) t_exit = std::min(t_exit, (double((c[a] + 1) * m) - base[a]) / dir[a]);
-    if (dir[a] < 0) t_exit = std::min(t_exit, (double(c[a] * m) - base[a]) / dir[a]);
+    // Cell exits need no exactness: the cell flags' margin absorbs rounding.
+    if (dir[a] > 0) t_exit = std::min(t_exit, (double((c[a] + 1) * m) - base[a]) * inv_dir[a]);
+    if (dir[a] < 0) t_exit = std::min(t_exit, (double(c[a] * m) - base[a]) * inv_dir[a]);
   }
   CellCursor cur;
   cur.empty = v.macro[(size_t(c[2]) * v.my + c[1]) * v.mx + c[0]] != 0;
-  cur.k_end = std::max(k + 1, first_index_at_or_after(t_exit, step));
+  cur.k_end = std::max(k + 1, first_index_at_or_after(t_exit, step, inv_step));
   return cur;
 }
 
@@ -293,7 +311,7 @@ template <Interpolation I, Classification K, bool Shade, Termination Term>
 void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, WorkCounters& wc) {
   const Camera& cam = *m.ctx.camera;
   const RenderParams& p = m.ctx.params;
-  const double step = p.step_mm;
+  const double step = p.step_mm, inv_step = 1.0 / step;
   const ShadingParams& sh = p.shading;
   const Rect& rect = out.rect();
   const BrickView& view = m.view;
@@ -309,8 +327,8 @@ void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, Wor
                            ray.direction.z * m.inv_spacing[2]};
       double t_in, t_out;
       if (!slab_interval(o, d, m.brick.domain_lo, m.brick.domain_hi, t_in, t_out)) continue;
-      const int64_t k0 = first_index_at_or_after(t_in, step);
-      const int64_t k_end = first_index_at_or_after(t_out, step);
+      const int64_t k0 = first_index_at_or_after(t_in, step, inv_step);
+      const int64_t k_end = first_index_at_or_after(t_out, step, inv_step);
       if (k_end <= k0) continue;
       float shared_t = 1.0f;
       if (shared_row) {
@@ -327,6 +345,7 @@ void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, Wor
       const double base[3] = {o[0] - m.origin_shift[0], o[1] - m.origin_shift[1],
                               o[2] - m.origin_shift[2]};
       const double dx = step * d[0], dy = step * d[1], dz = step * d[2];
+      const double inv_d[3] = {1.0 / d[0], 1.0 / d[1], 1.0 / d[2]};
       auto position_of = [&](int64_t k, double& px, double& py, double& pz) {
         const double t = double(k) * step;
         px = base[0] + t * d[0];
@@ -344,7 +363,7 @@ void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, Wor
       const float l[3] = {float(-ray.direction.x), float(-ray.direction.y), float(-ray.direction.z)};
       for (int64_t k = k0; k < k_end;) {
         if (k >= cell.k_end) {
-          cell = enter_cell(view, base, d, step, k, px, py, pz);
+          cell = enter_cell(view, base, d, inv_d, step, inv_step, k, px, py, pz);
           if (cell.empty) {
             const int64_t next = std::min(cell.k_end, k_end);
             empty += uint64_t(next - k);
@@ -367,8 +386,12 @@ void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, Wor
           front_value = false;
           continue;
         }
-        if (!front_value) front.value = value_at<I>(view, front);
+        if (!front_value) {
+          weigh(front);
+          front.value = value_at<I>(view, front);
+        }
         Sample back = locate(view, position(view, px, py, pz));
+        weigh(back);
         back.value = value_at<I>(view, back);
         ++segments;
         Rgba c;

@@ -66,7 +66,9 @@ def need_numpy_vtk():
     try:
         import numpy as np  # noqa: F401
     except ImportError:
-        sys.exit(f"peer_vtk: numpy is missing: {bl.REPO / '.venv/bin/pip'} install -r {req}")
+        print(f"peer_vtk: numpy is missing: {bl.REPO / '.venv/bin/pip'} install -r {req}",
+              file=sys.stderr)
+        sys.exit(2)
     # The PyPI wheel picks its OpenGL window class at run time; without an X server EGL works
     # (Mesa, surfaceless). Set here, before vtk is imported, unless the user chose another.
     os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
@@ -78,9 +80,10 @@ def need_numpy_vtk():
         import vtkmodules.vtkRenderingVolumeOpenGL2  # noqa: F401
         import vtkmodules.vtkRenderingVolume  # noqa: F401
     except ImportError as e:
-        sys.exit(f"peer_vtk: VTK is missing ({e}). Install the benchmark requirements into the "
-                 f"project venv:\n  {bl.REPO / '.venv/bin/pip'} install -r {req}\nand run this "
-                 f"script with {bl.REPO / '.venv/bin/python'}")
+        print(f"peer_vtk: VTK is missing ({e}). Install the benchmark requirements into the "
+              f"project venv:\n  {bl.REPO / '.venv/bin/pip'} install -r {req}\nand run this "
+              f"script with {bl.REPO / '.venv/bin/python'}", file=sys.stderr)
+        sys.exit(2)
 
 
 # ---------------------------------------------------------------- data
