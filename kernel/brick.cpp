@@ -114,7 +114,6 @@ void BrickedVolume::build_one(const VolumeSource& source, const TransparencyTest
 
   const int64_t sx = b.storage_dims[0], sy = b.storage_dims[1], sz = b.storage_dims[2];
   const int64_t n = sx * sy * sz;
-  build_macrocells(transparent, value, b);
   b.data = std::make_unique<float[]>(size_t(n) * 4);
   float* scalar = b.data.get();
   float* grad = scalar + n;
@@ -145,39 +144,7 @@ void BrickedVolume::build_one(const VolumeSource& source, const TransparencyTest
         grad[3 * s + 1] = g[1];
         grad[3 * s + 2] = g[2];
       }
-  build_cell_flags(transparent, b);
-}
-
-template <typename ValueAt>
-void BrickedVolume::build_macrocells(const TransparencyTest& transparent, const ValueAt& value,
-                                     Brick& b) const {
-  const int m = Brick::kMacroSize, g = layout_.ghost();
-  for (int a = 0; a < 3; ++a) b.macro_dims[a] = (b.storage_dims[a] - 1 + m - 1) / m;
-  b.macro_transparent.assign(size_t(b.macro_dims[0] * b.macro_dims[1] * b.macro_dims[2]), 0);
-  if (!transparent) return;
-  size_t cell = 0;
-  for (int64_t k = 0; k < b.macro_dims[2]; ++k)
-    for (int64_t j = 0; j < b.macro_dims[1]; ++j)
-      for (int64_t i = 0; i < b.macro_dims[0]; ++i, ++cell) {
-        // Segments whose front sample lies in the cell's storage interval [c*m, (c+1)*m] read
-        // voxels up to the ghost width beyond it; one more voxel on each side absorbs rounding
-        // where the ray caster decides which cell a sample is in.
-        const Index3 c{i, j, k};
-        Index3 lo, hi;
-        for (int a = 0; a < 3; ++a) {
-          lo[a] = std::max<int64_t>(b.stored.lo[a], b.stored.lo[a] + c[a] * m - g - 1);
-          hi[a] = std::min<int64_t>(b.stored.hi[a], b.stored.lo[a] + (c[a] + 1) * m + g + 2);
-        }
-        float mn = 1.0f, mx = 0.0f;
-        for (int64_t z = lo[2]; z < hi[2]; ++z)
-          for (int64_t y = lo[1]; y < hi[1]; ++y)
-            for (int64_t x = lo[0]; x < hi[0]; ++x) {
-              const float v = value(x, y, z);
-              mn = std::min(mn, v);
-              mx = std::max(mx, v);
-            }
-        b.macro_transparent[cell] = transparent(mn, mx) ? 1 : 0;
-      }
+  build_empty_distance(transparent, b);
 }
 
 namespace {
@@ -209,18 +176,49 @@ void window_min_max(std::vector<float>& mn, std::vector<float>& mx, const Index3
       }
 }
 
+// Exact chessboard distance transform by two raster passes over the 26-neighbourhood.
+void chessboard_distance(std::vector<uint8_t>& d, const Index3& dims) {
+  const int64_t nx = dims[0], ny = dims[1], nz = dims[2];
+  auto pass = [&](int dir) {
+    const int64_t z0 = dir > 0 ? 0 : nz - 1, y0 = dir > 0 ? 0 : ny - 1, x0 = dir > 0 ? 0 : nx - 1;
+    for (int64_t z = z0; z >= 0 && z < nz; z += dir)
+      for (int64_t y = y0; y >= 0 && y < ny; y += dir)
+        for (int64_t x = x0; x >= 0 && x < nx; x += dir) {
+          uint8_t& here = d[size_t((z * ny + y) * nx + x)];
+          if (here == 0) continue;
+          int best = here;
+          // Neighbours already visited in this pass: those before (x, y, z) in scan order.
+          for (int dz = -1; dz <= 0; ++dz)
+            for (int dy = -1; dy <= 1; ++dy)
+              for (int dx = -1; dx <= 1; ++dx) {
+                if (dz == 0 && (dy > 0 || (dy == 0 && dx >= 0))) continue;
+                const int64_t xx = x + dir * dx, yy = y + dir * dy, zz = z + dir * dz;
+                if (xx < 0 || yy < 0 || zz < 0 || xx >= nx || yy >= ny || zz >= nz) continue;
+                best = std::min(best, int(d[size_t((zz * ny + yy) * nx + xx)]) + 1);
+              }
+          here = uint8_t(best);
+        }
+  };
+  pass(+1);
+  pass(-1);
+}
+
 }  // namespace
 
-void BrickedVolume::build_cell_flags(const TransparencyTest& transparent, Brick& b) const {
+void BrickedVolume::build_empty_distance(const TransparencyTest& transparent, Brick& b) const {
   const int64_t n = b.storage_voxels();
-  b.cell_transparent.assign(size_t(n), 0);
+  b.empty_distance.assign(size_t(n), 0);
   if (!transparent) return;
   // A front sample in cell i (voxels i, i+1) has its back sample within `ghost` voxels, so the
   // segment reads voxels [i - ghost, i + ghost + 1] per axis.
   const int g = layout_.ghost();
   std::vector<float> mn(b.scalar(), b.scalar() + n), mx(b.scalar(), b.scalar() + n);
   for (int a = 0; a < 3; ++a) window_min_max(mn, mx, b.storage_dims, a, g, g + 1);
-  for (int64_t i = 0; i < n; ++i) b.cell_transparent[size_t(i)] = transparent(mn[size_t(i)], mx[size_t(i)]) ? 1 : 0;
+  for (int64_t i = 0; i < n; ++i)
+    b.empty_distance[size_t(i)] = transparent(mn[size_t(i)], mx[size_t(i)]) ? 255 : 0;
+  // Cells outside the storage hold no samples of this brick: they never stop a skip, so the
+  // distance is measured to non-transparent cells only.
+  chessboard_distance(b.empty_distance, b.storage_dims);
 }
 
 BrickStats BrickedVolume::stats() const {

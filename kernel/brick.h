@@ -60,16 +60,13 @@ struct Brick {
   float value_min = 0, value_max = 0;  // normalised, over every stored voxel
   bool culled = false;          // transparent under the transfer function: no data held
   std::unique_ptr<float[]> data;  // storage voxels * 4 floats, or null if culled
-  // Empty-space skipping inside the brick: macrocells of kMacroSize storage voxels per axis; a
-  // cell is flagged when every value a segment starting in it can read (its voxels plus the
-  // ghost width around them) classifies as exactly transparent, so skipping such segments
-  // changes nothing.
-  static constexpr int kMacroSize = 8;
-  Index3 macro_dims{0, 0, 0};
-  std::vector<uint8_t> macro_transparent;  // x fastest; 1 = skip
-  // The same test per voxel cell, indexed by the storage index of the cell's lower corner: every
-  // segment whose front sample lies in the cell reads only voxels within the ghost width of it.
-  std::vector<uint8_t> cell_transparent;
+  // Empty-space skipping inside the brick, per voxel cell (indexed by the storage index of the
+  // cell's lower corner). A cell is transparent when every segment whose front sample lies in it
+  // reads only values (voxels within the ghost width) that classify as exactly transparent.
+  // empty_distance is 0 for a cell that is not transparent, else the chessboard distance (in
+  // cells, capped at 255) to the nearest cell that is not: a ray may move up to distance - 1
+  // voxels along every axis without meeting a segment that could be visible.
+  std::vector<uint8_t> empty_distance;
 
   int64_t storage_voxels() const { return storage_dims[0] * storage_dims[1] * storage_dims[2]; }
   const float* scalar() const { return data.get(); }
@@ -109,9 +106,7 @@ class BrickedVolume {
  private:
   void build_one(const VolumeSource& source, const TransparencyTest& transparent, Brick& b,
                  std::vector<float>& scratch) const;
-  template <typename ValueAt>
-  void build_macrocells(const TransparencyTest& transparent, const ValueAt& value, Brick& b) const;
-  void build_cell_flags(const TransparencyTest& transparent, Brick& b) const;
+  void build_empty_distance(const TransparencyTest& transparent, Brick& b) const;
 
   BrickLayout layout_;
   VolumeInfo info_;

@@ -113,10 +113,8 @@ struct BrickView {
   int sx, sy, sz;
   int64_t sxy;
   float lo[3], hi[3];  // clamp bounds for sample positions (local voxel coordinates)
-  const uint8_t* macro;  // Brick::macro_transparent, or null: no empty-space skipping
-  unsigned mx, my, mz;
   bool at_border;  // the brick's storage reaches a face of the volume
-  const uint8_t* fine;  // Brick::cell_transparent, or null
+  const uint8_t* empty;  // Brick::empty_distance, or null: no empty-space skipping
 };
 
 // A sample position resolved against the brick's storage: the lower corner of its voxel cell
@@ -276,37 +274,6 @@ struct Marcher {
   int power_int;
 };
 
-// Where a ray's walk through the brick's macrocells stands: the current cell's verdict holds for
-// lattice indices below `k_end`.
-struct CellCursor {
-  int64_t k_end = 0;
-  bool empty = false;
-};
-
-// Classifies the macrocell holding local position (x, y, z) and finds the first lattice index
-// whose front sample lies beyond it. The cell flags carry a one-voxel margin, so rounding at a
-// cell boundary cannot skip a visible segment.
-inline CellCursor enter_cell(const BrickView& v, const double base[3], const double dir[3],
-                             const double inv_dir[3], double step, double inv_step, int64_t k,
-                             double x, double y, double z) {
-  constexpr int m = Brick::kMacroSize;
-  const double p[3] = {x, y, z};
-  const unsigned md[3] = {v.mx, v.my, v.mz};
-  unsigned c[3];
-  double t_exit = 1e300;
-  for (int a = 0; a < 3; ++a) {
-    const double q = std::max(0.0, p[a]);
-    c[a] = std::min(unsigned(q) / unsigned(m), md[a] - 1);
-    // Cell exits need no exactness: the cell flags' margin absorbs rounding.
-    if (dir[a] > 0) t_exit = std::min(t_exit, (double((c[a] + 1) * m) - base[a]) * inv_dir[a]);
-    if (dir[a] < 0) t_exit = std::min(t_exit, (double(c[a] * m) - base[a]) * inv_dir[a]);
-  }
-  CellCursor cur;
-  cur.empty = v.macro[(size_t(c[2]) * v.my + c[1]) * v.mx + c[0]] != 0;
-  cur.k_end = std::max(k + 1, first_index_at_or_after(t_exit, step, inv_step));
-  return cur;
-}
-
 template <Interpolation I, Classification K, bool Shade, Termination Term>
 void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, WorkCounters& wc) {
   const Camera& cam = *m.ctx.camera;
@@ -345,7 +312,6 @@ void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, Wor
       const double base[3] = {o[0] - m.origin_shift[0], o[1] - m.origin_shift[1],
                               o[2] - m.origin_shift[2]};
       const double dx = step * d[0], dy = step * d[1], dz = step * d[2];
-      const double inv_d[3] = {1.0 / d[0], 1.0 / d[1], 1.0 / d[2]};
       auto position_of = [&](int64_t k, double& px, double& py, double& pz) {
         const double t = double(k) * step;
         px = base[0] + t * d[0];
@@ -357,15 +323,20 @@ void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, Wor
       Sample front{};
       bool have_front = false;   // front located
       bool front_value = false;  // and interpolated
-      CellCursor cell{view.macro ? k0 : k_end, false};
+      // Lattice points a skip may cover: the empty distance d allows d - 1 voxels of travel
+      // along every axis; the margin keeps float rounding of positions on the safe side.
+      const double reach = std::max({std::abs(dx), std::abs(dy), std::abs(dz)});
+      const double inv_reach = reach > 0 ? 1.0 / reach : 1e300;
       float cr = 0, cg = 0, cb = 0, T = 1.0f;
       const float stop_t = Term == Termination::Combined ? m.opaque_t / shared_t : m.opaque_t;
       const float l[3] = {float(-ray.direction.x), float(-ray.direction.y), float(-ray.direction.z)};
       for (int64_t k = k0; k < k_end;) {
-        if (k >= cell.k_end) {
-          cell = enter_cell(view, base, d, inv_d, step, inv_step, k, px, py, pz);
-          if (cell.empty) {
-            const int64_t next = std::min(cell.k_end, k_end);
+        if (!have_front) front = locate(view, position(view, px, py, pz));
+        if (view.empty) {
+          if (const int free = view.empty[front.cell]) {
+            // Every segment starting within free - 1 voxels of here is exactly transparent.
+            const double extra = std::floor((double(free - 1) - 1e-3) * inv_reach);
+            const int64_t next = std::min(k_end, k + 1 + int64_t(std::max(0.0, std::min(extra, 1e9))));
             empty += uint64_t(next - k);
             k = next;
             position_of(k, px, py, pz);
@@ -374,18 +345,10 @@ void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, Wor
             continue;
           }
         }
-        if (!have_front) front = locate(view, position(view, px, py, pz));
         px += dx;
         py += dy;
         pz += dz;
         ++k;
-        if (view.fine && view.fine[front.cell]) {
-          // Every segment starting in this voxel cell is exactly transparent.
-          ++empty;
-          have_front = false;
-          front_value = false;
-          continue;
-        }
         if (!front_value) {
           weigh(front);
           front.value = value_at<I>(view, front);
@@ -499,15 +462,7 @@ TileImage render_brick(const FrameContext& ctx, const Brick& brick, const FloatI
     m.view.lo[a] = 0.0f;
     m.view.hi[a] = float(std::min<int64_t>(brick.stored.hi[a], info.dims[a]) - 1 - brick.stored.lo[a]);
   }
-  m.view.macro = nullptr;
-  m.view.fine = nullptr;
-  if (p.empty_skip) {
-    m.view.fine = brick.cell_transparent.data();
-    m.view.macro = brick.macro_transparent.data();
-    m.view.mx = unsigned(brick.macro_dims[0]);
-    m.view.my = unsigned(brick.macro_dims[1]);
-    m.view.mz = unsigned(brick.macro_dims[2]);
-  }
+  m.view.empty = p.empty_skip ? brick.empty_distance.data() : nullptr;
   if (p.classification == Classification::Preintegrated) {
     SL_CHECK(ctx.table);
     m.cls = {ctx.table->nonzero_cells(), ctx.table->alpha_plane(), ctx.table->entries(),

@@ -138,6 +138,38 @@ TEST_CASE("rays running exactly along brick faces see no seams", "[render][seams
   }
 }
 
+TEST_CASE("steps from 1/64 voxel up to the ghost layer's limit: finite and seam-free",
+          "[render][seams][step]") {
+  auto vol = test::smooth_volume({30, 26, 22}, {1, 1, 1});
+  const TransferFunction tf = test::shells_tf(0.8f);
+  CameraSpec spec;
+  spec.azimuth_deg = 27;
+  spec.elevation_deg = 14;
+  const Camera cam = make_camera(spec, vol->info(), 40, 30);
+  struct Case {
+    double step;
+    int ghost;
+  };
+  for (const Case c : {Case{1.0 / 64, 1}, Case{1.0, 1}, Case{2.0, 2}, Case{3.0, 3}}) {
+    RendererOptions whole = test::reference_options(c.step, 4096), bricked = whole;
+    whole.ghost = bricked.ghost = c.ghost;
+    bricked.brick_size = 8;
+    const FloatImage a = Renderer(*vol, tf, whole).render(cam, 1);
+    const FloatImage b = Renderer(*vol, tf, bricked).render(cam, 2);
+    INFO("step " << c.step << " voxel, ghost " << c.ghost);
+    for (const RgbT& px : b.pixels()) {
+      REQUIRE(std::isfinite(px.r));
+      REQUIRE(std::isfinite(px.t));
+      REQUIRE(px.t >= 0.0f);
+      REQUIRE(px.t <= 1.0f);
+    }
+    CHECK(max_channel_difference(a, b) <= 1e-5);
+  }
+  // One step beyond the ghost layer is refused rather than reading outside a brick.
+  RendererOptions too_far = test::reference_options(1.5, 8);
+  CHECK_THROWS_AS(Renderer(*vol, tf, too_far), UserError);
+}
+
 TEST_CASE("thread counts give bit-identical images", "[render][threads]") {
   auto vol = test::smooth_volume({48, 40, 44}, {1, 1, 1});
   RendererOptions o;
