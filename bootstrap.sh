@@ -4,6 +4,7 @@
 #   bash bootstrap.sh run    build, then render the default scene (EXR + PNG in out/)
 #   bash bootstrap.sh test   build, then run every test (CTest, pytest)
 #   bash bootstrap.sh build  only install and build
+#   bash bootstrap.sh venv   also create the Python venv (.venv) with requirements.txt
 # Idempotent: a second call installs nothing and rebuilds only what changed.
 set -euo pipefail
 cd "$(dirname "$0")"
@@ -56,22 +57,26 @@ setup_venv() {
 }
 
 build() {
+  local python_arg=()
+  [ -x "$VENV/bin/python" ] && python_arg=(-DPython_EXECUTABLE="$PWD/$VENV/bin/python")
   if [ ! -f "$BUILD/build.ninja" ]; then
     # The build is for this machine: -march=native (SORTLAST_NATIVE) is part of the kernel's speed.
     cmake -S . -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release -DSORTLAST_NATIVE=ON \
-      -DPython_EXECUTABLE="$PWD/$VENV/bin/python"
+      "${python_arg[@]}"
   fi
   cmake --build "$BUILD" -j "$(nproc)"
 }
 
 install_packages
-setup_venv
+# Python is needed only by the Python tests and tools; a machine without them builds without PyPI.
+if [ -d tests/python ] || [ "$job" = venv ]; then setup_venv; fi
 build
 case "$job" in
-  build) ;;
+  build|venv) ;;
   run)
     SECONDS=0
-    "$BUILD/sortlast" render experiments/scenes/default.xml --out-exr out/default.exr --out-png out/default.png
+    "$BUILD/sortlast" render experiments/scenes/default.xml --out-exr out/default.exr \
+      --out-png out/default.png
     echo "bootstrap: default job finished in ${SECONDS}s; images in out/"
     ;;
   test)

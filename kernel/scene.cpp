@@ -67,6 +67,7 @@ void parse_render(const XmlElement& e, SceneSpec& s) {
   if (p.table_size < 2) throw UserError(e.where("table_size"), "table size must be >= 2");
   p.shading_skip = e.boolean("shading_skip", p.shading_skip);
   p.skip_opaque = e.boolean("skip_opaque", p.skip_opaque);
+  p.empty_skip = e.boolean("empty_skip", p.empty_skip);
   const std::string term = e.choice("termination", {"off", "private", "combined"}, "private");
   p.termination = term == "off" ? Termination::Off
                                 : (term == "private" ? Termination::Private : Termination::Combined);

@@ -32,7 +32,7 @@ struct RenderOptions {
   std::optional<int> brick_size, threads, table_size, frames;
   std::optional<double> azimuth_increment;
   std::string interpolation, classification, termination;
-  std::string shading_skip, skip_opaque, shading;
+  std::string shading_skip, skip_opaque, shading, empty_skip;
   std::string out_exr, out_png;
 };
 
@@ -102,6 +102,7 @@ void apply_overrides(const RenderOptions& o, SceneSpec& s) {
                                                   : Termination::Private;
   if (!o.shading_skip.empty()) p.shading_skip = on_off(o.shading_skip, "--shading-skip");
   if (!o.skip_opaque.empty()) p.skip_opaque = on_off(o.skip_opaque, "--skip-opaque");
+  if (!o.empty_skip.empty()) p.empty_skip = on_off(o.empty_skip, "--empty-skip");
   if (!o.shading.empty()) p.shading.enabled = on_off(o.shading, "--shading");
 }
 
@@ -209,6 +210,8 @@ void add_render_command(CLI::App& app) {
   cmd->add_option("--shading", opts->shading, "on or off");
   cmd->add_option("--shading-skip", opts->shading_skip, "Skip shading of transparent segments: on/off");
   cmd->add_option("--skip-opaque", opts->skip_opaque, "Skip rays of opaque pixels: on/off");
+  cmd->add_option("--empty-skip", opts->empty_skip,
+                  "Skip exactly transparent space inside bricks: on/off");
   cmd->add_option("--threads", opts->threads, "Render threads");
   cmd->add_option("--frames", opts->frames, "Frames to render (timed one by one)");
   cmd->add_option("--azimuth-increment", opts->azimuth_increment,
