@@ -35,6 +35,9 @@ find_package(CLI11 CONFIG REQUIRED)
 pkg_check_modules(LZO2 REQUIRED IMPORTED_TARGET lzo2)
 
 add_subdirectory(kernel)
+find_package(Boost REQUIRED)
+pkg_check_modules(SimGrid REQUIRED IMPORTED_TARGET simgrid>=3.32)
+add_subdirectory(sim)
 
 if(SORTLAST_TESTS)
   enable_testing()
