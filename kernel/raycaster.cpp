@@ -326,7 +326,8 @@ void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, Wor
       // Lattice points a skip may cover: the empty distance d allows d - 1 voxels of travel
       // along every axis; the margin keeps float rounding of positions on the safe side.
       const double reach = std::max({std::abs(dx), std::abs(dy), std::abs(dz)});
-      const double inv_reach = reach > 0 ? 1.0 / reach : 1e300;
+      const float inv_reach_f = float(reach > 1e-6 ? 1.0 / reach : 1e6);
+      const float skip_margin = 1e-3f * inv_reach_f;
       float cr = 0, cg = 0, cb = 0, T = 1.0f;
       const float stop_t = Term == Termination::Combined ? m.opaque_t / shared_t : m.opaque_t;
       const float l[3] = {float(-ray.direction.x), float(-ray.direction.y), float(-ray.direction.z)};
@@ -335,11 +336,18 @@ void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, Wor
         if (view.empty) {
           if (const int free = view.empty[front.cell]) {
             // Every segment starting within free - 1 voxels of here is exactly transparent.
-            const double extra = std::floor((double(free - 1) - 1e-3) * inv_reach);
-            const int64_t next = std::min(k_end, k + 1 + int64_t(std::max(0.0, std::min(extra, 1e9))));
+            // Float and truncation keep this short: it is on the ray's critical path.
+            const int extra = std::max(0, int(float(free - 1) * inv_reach_f - skip_margin));
+            const int64_t next = std::min(k_end, k + 1 + extra);
             empty += uint64_t(next - k);
+            if (extra == 0) {
+              px += dx;
+              py += dy;
+              pz += dz;
+            } else {
+              position_of(next, px, py, pz);
+            }
             k = next;
-            position_of(k, px, py, pz);
             have_front = false;
             front_value = false;
             continue;
