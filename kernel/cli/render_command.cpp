@@ -1,11 +1,10 @@
 // `sortlast render SCENE.xml [overrides]`: renders a scene with the threaded node renderer,
 // writes the float image (EXR) and the single 8-bit quantization (PNG), prints work counters and
 // wall times.
-#include <sys/resource.h>
-
 #include <chrono>
 #include <ctime>
 #include <cstdio>
+#include <fstream>
 #include <memory>
 #include <string>
 
@@ -106,6 +105,22 @@ void apply_overrides(const RenderOptions& o, SceneSpec& s) {
   if (!o.shading.empty()) p.shading.enabled = on_off(o.shading, "--shading");
 }
 
+// VmHWM of this process. getrusage's ru_maxrss is not used: on Linux it can report the parent's
+// peak when the process was started by fork and exec from a big parent (a Python driver).
+size_t peak_resident_bytes() {
+  std::ifstream status("/proc/self/status");
+  std::string key;
+  while (status >> key) {
+    if (key == "VmHWM:") {
+      size_t kib = 0;
+      status >> kib;
+      return kib * 1024;
+    }
+    std::getline(status, key);
+  }
+  return 0;
+}
+
 // CPU time of all threads: on a shared machine it says what the work cost when wall time
 // includes waiting for a core.
 double process_cpu_seconds() {
@@ -164,9 +179,7 @@ void run(const RenderOptions& o) {
                 double(wc.shaded_segments) / timing.render_s * 1e-6, cpu_s * 1e3);
   }
   std::printf("counters     %s\n", wc.to_string().c_str());
-  rusage usage{};
-  getrusage(RUSAGE_SELF, &usage);
-  std::printf("peak memory  %.1f MiB resident\n", double(usage.ru_maxrss) / 1024.0);
+  std::printf("peak memory  %.1f MiB resident\n", double(peak_resident_bytes()) / (1 << 20));
   if (!o.out_exr.empty()) {
     write_exr(image, o.out_exr);
     std::printf("wrote        %s\n", o.out_exr.c_str());
