@@ -52,6 +52,9 @@ class BrickLayout {
 };
 
 struct Brick {
+  // Per stored voxel: float scalar, float xyz gradient, one byte of empty-space distance.
+  static constexpr int kBytesPerStoredVoxel = 4 * int(sizeof(float)) + 1;
+
   int64_t id = 0;
   Index3 coords{0, 0, 0};
   std::array<double, 3> domain_lo{}, domain_hi{};  // voxel coordinates
@@ -71,7 +74,10 @@ struct Brick {
   int64_t storage_voxels() const { return storage_dims[0] * storage_dims[1] * storage_dims[2]; }
   const float* scalar() const { return data.get(); }
   const float* gradient() const { return data.get() + storage_voxels(); }
-  size_t bytes() const { return data ? size_t(storage_voxels()) * 4 * sizeof(float) : 0; }
+  // Memory held: scalar + gradient floats and the empty-space distance bytes.
+  size_t bytes() const {
+    return data ? size_t(storage_voxels()) * kBytesPerStoredVoxel : 0;
+  }
 };
 
 struct BrickStats {

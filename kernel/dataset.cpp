@@ -526,7 +526,7 @@ std::string describe_dataset(const VolumeSource& source, int brick_size) {
                 (long long)e.bricks, brick_size);
   out << buf;
   std::snprintf(buf, sizeof buf,
-                "render       %s for all bricks (16 B per stored voxel incl. 1-voxel ghosts, "
+                "render       %s for all bricks (%d B per stored voxel incl. 1-voxel ghosts, "
                 "%.1f B per volume voxel)\n",
                 format_bytes(e.bytes).c_str(), e.bytes_per_voxel);
   out << buf;

@@ -31,6 +31,7 @@
 #include "kernel/error.h"
 #include "kernel/geometry.h"
 #include "kernel/io/io_util.h"
+#include "kernel/brick.h"
 #include "kernel/volume.h"
 #include "kernel/xml.h"
 
@@ -113,10 +114,10 @@ struct BrickMemoryEstimate {
   Index3 counts{0, 0, 0};     // bricks per axis
   int64_t bricks = 0;
   int64_t stored_voxels = 0;  // over all bricks, ghosts included
-  double bytes = 0;           // stored_voxels * 16
+  double bytes = 0;           // stored_voxels * kBrickBytesPerVoxel
   double bytes_per_voxel = 0;  // bytes / volume voxels
 };
-inline constexpr int kBrickBytesPerVoxel = 16;
+inline constexpr int kBrickBytesPerVoxel = Brick::kBytesPerStoredVoxel;
 BrickMemoryEstimate estimate_brick_memory(const Index3& dims, int brick_size, int ghost = 1);
 
 // Several lines: name, dims, type, spacing and extent, value range, window, bricks at

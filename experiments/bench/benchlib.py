@@ -131,7 +131,13 @@ def run_sortlast(sortlast: Path, scene: Path, args: list[str], *, log=None) -> S
     import resource
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    proc = subprocess.run(argv, capture_output=True, text=True, cwd=REPO)
+    # Through a shell that forks sortlast (not exec): on Linux a process's peak RSS
+    # (ru_maxrss, which sortlast prints as 'peak memory') starts from the RSS of the process
+    # that exec'ed it, so sortlast spawned straight from this (possibly large, e.g. VTK-laden)
+    # Python process would report Python's RSS as its own peak. '; exit $?' keeps the shell from
+    # exec'ing its last command.
+    wrapped = ["/bin/sh", "-c", '"$@"; exit $?', "sh", *argv]
+    proc = subprocess.run(wrapped, capture_output=True, text=True, cwd=REPO)
     wall = time.perf_counter() - t0
     r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
@@ -236,7 +242,7 @@ def csv_text(header: list[str], rows: list[list]) -> str:
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(header)
     for row in rows:
-        w.writerow([round(x, 4) if isinstance(x, float) else x for x in row])
+        w.writerow([float(f"{x:.6g}") if isinstance(x, float) else x for x in row])
     return buf.getvalue()
 
 
@@ -273,6 +279,14 @@ def machine_header() -> dict:
         "python": platform.python_version(),
         "command": shlex.join([Path(sys.executable).name, *sys.argv]),
     }
+
+
+def check_out_paths(paths: list[str]) -> str | None:
+    """An error message for the first --out path with an unknown suffix, else None."""
+    for p in paths:
+        if Path(p).suffix.lower() not in (".md", ".csv", ".json"):
+            return f"--out {p}: unknown suffix (use .md, .csv or .json)"
+    return None
 
 
 def write_outputs(paths: list[str], markdown: str, csv_str: str, data: dict) -> None:

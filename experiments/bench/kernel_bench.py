@@ -105,6 +105,8 @@ def main(argv=None) -> int:
     a.frames = a.frames if a.frames is not None else (3 if a.quick else 6)
     a.repeats = a.repeats if a.repeats is not None else (1 if a.quick else 3)
     a.size = a.size or ("256x192" if a.quick else "1024x768")
+    if bl.check_out_paths(a.out):
+        p.error(bl.check_out_paths(a.out))
     if a.frames <= a.warmup:
         p.error(f"--frames must exceed --warmup ({a.warmup})")
     if a.repeats < 1:

@@ -360,6 +360,8 @@ def main(argv=None) -> int:
     a.frames = a.frames if a.frames is not None else (3 if a.quick else 6)
     a.rounds = a.rounds if a.rounds is not None else (1 if a.quick else 2)
     a.size = a.size or ("256x192" if a.quick else "1024x768")
+    if bl.check_out_paths(a.out):
+        p.error(bl.check_out_paths(a.out))
     if a.frames < 2:
         p.error("--frames must be >= 2 (the first is a warm-up)")
     try:
@@ -461,8 +463,10 @@ def main(argv=None) -> int:
                                                 f"{len(run.frames)}: {shlex.join(run.argv)}")
                         sl_runs[c].append(run)
                         step_check[c] = run.step_mm
+                        cw = [x for x in run.cpu_per_wall_frames(1) if x == x]
                         bl.log("    sortlast " + ", ".join(f"{f.ms:.0f}" for f in run.frames[1:])
-                               + f" ms (warm-up {run.frames[0].ms:.0f})")
+                               + f" ms (warm-up {run.frames[0].ms:.0f}"
+                               + (f"; CPU/wall {sum(cw) / len(cw):.2f})" if cw else ")"))
     except bl.BenchError as e:
         print(f"peer_vtk: {e}", file=sys.stderr)
         return 1
@@ -491,6 +495,14 @@ def main(argv=None) -> int:
         segs = bl.Summary.of(f.msegs_per_s for run in sl_runs[c][:n] for f in run.timed(1))
         scpu = bl.Summary.of(x for run in sl_runs[c][:n] for x in run.cpu_per_wall_frames(1))
         ratio, per_round = bl.ratio_summary(v_rounds, s_rounds)
+        # CPU time per frame (core-ms): less sensitive than wall time to being descheduled by
+        # other work on a shared machine; sortlast's is the 'cpu X ms' it prints per frame
+        v_cpu_rounds = [[x[0] * x[2] for x in frames[1:]] for frames in vtk_runs[c][:n]]
+        s_cpu_rounds = [[f.cpu_ms for f in run.timed(1) if f.cpu_ms is not None]
+                        for run in sl_runs[c][:n]]
+        v_cpu = bl.Summary.of(x for rr in v_cpu_rounds for x in rr)
+        s_cpu = bl.Summary.of(x for rr in s_cpu_rounds for x in rr)
+        cpu_ratio, _ = bl.ratio_summary(v_cpu_rounds, s_cpu_rounds)
         step_mm = c.step * smallest
         sl_step = step_check.get(c)
         if sl_step is not None and abs(sl_step - step_mm) > 1e-3 * step_mm + 5e-5:
@@ -498,17 +510,20 @@ def main(argv=None) -> int:
                             f"{step_mm:.7g} mm")
         rows_md.append([f"{step_mm:.7g}", f"{c.threads}", v.fmt(0), s.fmt(0), f"{ratio:.2f}×",
                         f"[{per_round.lo:.2f}–{per_round.hi:.2f}]", f"{vcpu.median:.2f}",
-                        f"{scpu.median:.2f}", f"{vm.median:.0f}", f"{segs.median:.0f}",
-                        f"{v.n}/{s.n}"])
+                        f"{scpu.median:.2f}", f"{v_cpu.median:.0f} / {s_cpu.median:.0f}"
+                        if s_cpu.n else "–", f"{cpu_ratio:.2f}×" if s_cpu.n else "–",
+                        f"{vm.median:.0f}", f"{segs.median:.0f}", f"{v.n}/{s.n}"])
         rows_csv.append([c.step, step_mm, c.threads, v.n, v.median, v.lo, v.hi, s.n, s.median,
                          s.lo, s.hi, ratio, per_round.lo, per_round.hi, vcpu.median, scpu.median,
-                         vm.median, segs.median])
+                         v_cpu.median, s_cpu.median, cpu_ratio, vm.median, segs.median])
         per_config.append({"step_voxel": c.step, "step_mm": step_mm, "threads": c.threads,
                            "sortlast_step_mm": sl_step,
                            "vtk_ms": asdict(v), "sortlast_ms": asdict(s),
                            "vtk_over_sortlast": ratio, "per_round_ratio": asdict(per_round),
                            "vtk_mapper_ms": asdict(vm), "vtk_cpu_over_wall": asdict(vcpu),
                            "sortlast_cpu_over_wall": asdict(scpu),
+                           "vtk_cpu_ms": asdict(v_cpu), "sortlast_cpu_ms": asdict(s_cpu),
+                           "cpu_time_ratio_vtk_over_sortlast": cpu_ratio,
                            "sortlast_msegments_per_s": asdict(segs),
                            "vtk_rounds_ms": [[round(x[0], 2) for x in fr] for fr in
                                              vtk_runs[c][:n]],
@@ -545,7 +560,7 @@ def main(argv=None) -> int:
     lines.append(bl.markdown_table(
         ["Δs (mm)", "threads", "VTK ms median [min–max]", "sortlast ms median [min–max]",
          "VTK / sortlast", "per-round range", "VTK CPU/wall", "sortlast CPU/wall",
-         "VTK mapper ms",
+         "CPU ms/frame VTK / sortlast", "CPU-time ratio", "VTK mapper ms",
          "sortlast M seg/s", "frames VTK/sortlast"],
         rows_md))
     if images:
@@ -576,7 +591,8 @@ def main(argv=None) -> int:
                            "vtk_ms_min", "vtk_ms_max", "sortlast_frames", "sortlast_ms_median",
                            "sortlast_ms_min", "sortlast_ms_max", "vtk_over_sortlast",
                            "ratio_round_min", "ratio_round_max", "vtk_cpu_over_wall",
-                           "sortlast_cpu_over_wall",
+                           "sortlast_cpu_over_wall", "vtk_cpu_ms_median", "sortlast_cpu_ms_median",
+                           "cpu_time_ratio",
                            "vtk_mapper_ms", "sortlast_msegs_per_s"], rows_csv)
     data = {"benchmark": "peer_vtk", "header": header,
             "settings": {"frames": a.frames, "rounds": a.rounds, "size": a.size,

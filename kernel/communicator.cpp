@@ -1,0 +1,184 @@
+#include "kernel/communicator.h"
+
+#include <chrono>
+
+#include "kernel/error.h"
+
+namespace sortlast {
+
+LoopbackNetwork::LoopbackNetwork(int size, Mode mode) : mode_(mode), queues_(size_t(size)) {
+  SL_CHECK_GE(size, 1);
+  for (int r = 0; r < size; ++r)
+    endpoints_.push_back(std::make_unique<LoopbackCommunicator>(*this, r));
+}
+
+LoopbackNetwork::~LoopbackNetwork() = default;
+
+size_t LoopbackNetwork::in_flight() const {
+  std::lock_guard lock(mutex_);
+  size_t n = 0;
+  for (const auto& by_tag : queues_)
+    for (const auto& [tag, queue] : by_tag) n += queue.size();
+  return n;
+}
+
+void LoopbackCommunicator::send(int dest, int tag, std::vector<std::byte> payload) {
+  SL_CHECK(dest >= 0 && dest < size());
+  count_sent(payload.size());
+  {
+    std::lock_guard lock(network_.mutex_);
+    network_.queues_[size_t(dest)][tag].push_back(Message{rank_, tag, std::move(payload)});
+  }
+  network_.arrived_.notify_all();
+}
+
+std::optional<Message> LoopbackCommunicator::try_receive(int tag) {
+  std::lock_guard lock(network_.mutex_);
+  auto& queues = network_.queues_[size_t(rank_)];
+  const auto it = queues.find(tag);
+  if (it == queues.end() || it->second.empty()) return std::nullopt;
+  Message m = std::move(it->second.front());
+  it->second.pop_front();
+  count_received(m.payload.size());
+  return m;
+}
+
+Message LoopbackCommunicator::receive(int tag) {
+  std::unique_lock lock(network_.mutex_);
+  auto& queue = network_.queues_[size_t(rank_)][tag];
+  if (queue.empty()) {
+    if (network_.mode_ == LoopbackNetwork::Mode::Stepped)
+      throw InternalError("loopback rank " + std::to_string(rank_) + ": receive(tag " +
+                          std::to_string(tag) +
+                          ") on an empty queue in Stepped mode would wait forever");
+    const bool got = network_.arrived_.wait_for(lock, std::chrono::seconds(60),
+                                                [&] { return !queue.empty(); });
+    if (!got)
+      throw InternalError("loopback rank " + std::to_string(rank_) + ": no message with tag " +
+                          std::to_string(tag) + " for 60 s (protocol deadlock?)");
+  }
+  Message m = std::move(queue.front());
+  queue.pop_front();
+  count_received(m.payload.size());
+  return m;
+}
+
+// ---- Direct send ------------------------------------------------------------------------------
+
+void send_fragments(Communicator& comm, const DirectSendPlan& plan, const FloatImage& shared,
+                    const DirectSendOptions& options, DirectSendCounters& counters) {
+  const int node = comm.rank();
+  SL_CHECK_LT(node, plan.node_count());
+  for (const OutgoingFragment& out : fragments_for_node(plan, node, shared)) {
+    const Rect& rect = out.fragment.image.rect();
+    std::vector<std::byte> bytes = encode_fragment(out.fragment, options.encoding);
+    ++counters.fragments_sent;
+    counters.fragment_pixels_sent += uint64_t(rect.area());
+    counters.fragment_raw_bytes_sent += raw_fragment_bytes(rect);
+    counters.fragment_bytes_sent += bytes.size();
+    comm.send(out.owner, kFragmentTag, std::move(bytes));
+  }
+}
+
+namespace {
+
+void take_fragment(TileCompositor& tile, const Message& m, DirectSendCounters& counters) {
+  Fragment f = decode_fragment(m.payload);
+  SL_CHECK_EQ(f.sender, m.source);
+  ++counters.fragments_received;
+  counters.fragment_bytes_received += m.payload.size();
+  counters.pixels_composited += uint64_t(tile.add(std::move(f)));
+}
+
+}  // namespace
+
+bool receive_available_fragments(Communicator& comm, TileCompositor& tile,
+                                 DirectSendCounters& counters) {
+  while (!tile.complete()) {
+    std::optional<Message> m = comm.try_receive(kFragmentTag);
+    if (!m) break;
+    take_fragment(tile, *m, counters);
+  }
+  return tile.complete();
+}
+
+void receive_fragments(Communicator& comm, TileCompositor& tile, DirectSendCounters& counters) {
+  while (!tile.complete()) take_fragment(tile, comm.receive(kFragmentTag), counters);
+}
+
+void send_tile(Communicator& comm, const TileCompositor& tile, const DirectSendOptions& options,
+               DirectSendCounters& counters) {
+  if (tile.tile().empty()) return;
+  std::vector<std::byte> bytes = encode_rgb_tile(tile.quantized());
+  ++counters.tiles_sent;
+  counters.tile_bytes_sent += bytes.size();
+  comm.send(options.master, kTileTag, std::move(bytes));
+}
+
+Image8 assemble_frame(Communicator& comm, const DirectSendPlan& plan,
+                      DirectSendCounters& counters) {
+  FrameAssembler frame(plan);
+  while (!frame.complete()) {
+    const Message m = comm.receive(kTileTag);
+    const RgbTile tile = decode_rgb_tile(m.payload);
+    SL_CHECK_EQ(tile.owner, m.source);
+    ++counters.tiles_received;
+    counters.tile_bytes_received += m.payload.size();
+    frame.add(tile);
+  }
+  return frame.image();
+}
+
+DirectSendResult run_direct_send(Communicator& comm, const DirectSendPlan& plan,
+                                 const FloatImage* shared, const DirectSendOptions& options) {
+  DirectSendResult result;
+  const int r = comm.rank();
+  SL_CHECK(options.master >= 0 && options.master < comm.size());
+  SL_CHECK_GE(comm.size(), plan.node_count());
+  if (r < plan.node_count()) {
+    SL_CHECK(shared != nullptr);
+    send_fragments(comm, plan, *shared, options, result.counters);
+    TileCompositor tile(plan, r);
+    receive_fragments(comm, tile, result.counters);
+    send_tile(comm, tile, options, result.counters);
+    result.tile = tile.image();
+  }
+  if (r == options.master) result.frame = assemble_frame(comm, plan, result.counters);
+  return result;
+}
+
+// ---- Occlusion spans --------------------------------------------------------------------------
+
+void send_spans(Communicator& comm, const DirectSendPlan& plan, const std::vector<Span>& spans,
+                SpanCounters& counters) {
+  if (spans.empty()) return;
+  const int node = comm.rank();
+  for (size_t i = size_t(plan.rank[size_t(node)]) + 1; i < plan.order.size(); ++i) {
+    const int behind = plan.order[i];
+    const std::vector<Span> mine = spans_for(spans, plan.bounding[size_t(behind)]);
+    if (mine.empty()) continue;  // its footprint misses every span
+    std::vector<std::byte> bytes = encode_spans(mine);
+    ++counters.messages_sent;
+    counters.spans_sent += mine.size();
+    counters.span_pixels_sent += uint64_t(span_pixels(mine));
+    counters.bytes_sent += bytes.size();
+    comm.send(behind, kSpanTag, std::move(bytes));
+  }
+}
+
+int64_t receive_spans(Communicator& comm, FloatImage& shared, OcclusionTracker* tracker,
+                      SpanCounters& counters) {
+  int64_t written = 0;
+  while (std::optional<Message> m = comm.try_receive(kSpanTag)) {
+    const std::vector<Span> spans = decode_spans(m->payload);
+    ++counters.messages_received;
+    counters.bytes_received += m->payload.size();
+    const int64_t n = apply_spans(shared, spans);
+    counters.span_pixels_applied += uint64_t(n);
+    written += n;
+    if (tracker) tracker->mark_known(spans);
+  }
+  return written;
+}
+
+}  // namespace sortlast

@@ -1,0 +1,174 @@
+// A tiny communicator, in the spirit of IceT's IceTCommunicator: the compositing and occlusion
+// logic is written against it once and runs over SimGrid mailboxes (sim/), MPI (later) or the
+// in-process loopback below (tests).
+//
+// Semantics every implementation provides:
+//  - ranks 0 .. size()-1; an endpoint (one Communicator object) is used by one thread at a time;
+//  - send() never blocks and takes the payload (bytes as encoded by fragment_codec/occlusion);
+//  - messages from one source to one destination with one tag arrive in send order (FIFO per
+//    (source, destination, tag)); nothing is promised across sources;
+//  - try_receive(tag) returns a delivered message with that tag from any source, or nothing;
+//    receive(tag) waits for one.
+#pragma once
+
+#include <condition_variable>
+#include <cstddef>
+#include <cstdint>
+#include <deque>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <vector>
+
+#include "kernel/direct_send.h"
+#include "kernel/occlusion.h"
+
+namespace sortlast {
+
+// Message tags of the sort-last frame.
+enum MessageTag : int {
+  kFragmentTag = 1,  // node -> tile owner: an encoded Fragment
+  kTileTag = 2,      // tile owner -> master: an encoded RgbTile
+  kSpanTag = 3,      // node -> node behind: encoded spans
+};
+
+struct Message {
+  int source = -1;
+  int tag = 0;
+  std::vector<std::byte> payload;
+};
+
+// Traffic of one endpoint, payload bytes only (the simulator adds its own per-message costs).
+struct CommCounters {
+  uint64_t messages_sent = 0, bytes_sent = 0;
+  uint64_t messages_received = 0, bytes_received = 0;
+};
+
+class Communicator {
+ public:
+  virtual ~Communicator() = default;
+  virtual int rank() const = 0;
+  virtual int size() const = 0;
+  virtual void send(int dest, int tag, std::vector<std::byte> payload) = 0;
+  virtual std::optional<Message> try_receive(int tag) = 0;
+  virtual Message receive(int tag) = 0;
+
+  const CommCounters& counters() const { return counters_; }
+
+ protected:
+  void count_sent(size_t bytes) {
+    ++counters_.messages_sent;
+    counters_.bytes_sent += bytes;
+  }
+  void count_received(size_t bytes) {
+    ++counters_.messages_received;
+    counters_.bytes_received += bytes;
+  }
+
+ private:
+  CommCounters counters_;
+};
+
+// In-process network of `size` ranks. Messages are queued per (destination, tag) in send order,
+// which gives FIFO per (source, destination, tag) and a deterministic order overall when one
+// thread drives every rank.
+//  Stepped: one thread steps the ranks phase by phase (all send, then all receive, ...);
+//           receive() on an empty queue is an InternalError, since nobody could ever send.
+//  Threaded: one thread per rank; receive() waits (an InternalError after 60 s without a
+//           message, so a protocol deadlock fails a test instead of hanging it).
+class LoopbackNetwork {
+ public:
+  enum class Mode { Stepped, Threaded };
+
+  explicit LoopbackNetwork(int size, Mode mode = Mode::Stepped);
+  ~LoopbackNetwork();
+  LoopbackNetwork(const LoopbackNetwork&) = delete;
+  LoopbackNetwork& operator=(const LoopbackNetwork&) = delete;
+
+  int size() const { return int(endpoints_.size()); }
+  Communicator& endpoint(int rank) { return *endpoints_[size_t(rank)]; }
+  size_t in_flight() const;  // sent, not yet received
+
+ private:
+  friend class LoopbackCommunicator;
+
+  Mode mode_;
+  mutable std::mutex mutex_;
+  std::condition_variable arrived_;
+  std::vector<std::map<int, std::deque<Message>>> queues_;  // [destination][tag]
+  std::vector<std::unique_ptr<Communicator>> endpoints_;
+};
+
+// One rank's endpoint of a LoopbackNetwork (obtained from LoopbackNetwork::endpoint).
+class LoopbackCommunicator final : public Communicator {
+ public:
+  LoopbackCommunicator(LoopbackNetwork& network, int rank) : network_(network), rank_(rank) {}
+
+  int rank() const override { return rank_; }
+  int size() const override { return network_.size(); }
+  void send(int dest, int tag, std::vector<std::byte> payload) override;
+  std::optional<Message> try_receive(int tag) override;
+  Message receive(int tag) override;
+
+ private:
+  LoopbackNetwork& network_;
+  int rank_;
+};
+
+// ---- Direct send through a communicator -------------------------------------------------------
+// Communicator rank r < plan.node_count() is node r; the master may be one of them or an extra
+// rank. The steps are separate so a driver can interleave ranks (Stepped loopback) or charge time
+// between them (simulator); run_direct_send chains them for one rank.
+
+struct DirectSendOptions {
+  FragmentEncoding encoding = FragmentEncoding::Raw;
+  int master = 0;  // communicator rank that assembles the frame
+};
+
+// Node comm.rank(): encodes its fragments and sends each to its tile owner.
+void send_fragments(Communicator& comm, const DirectSendPlan& plan, const FloatImage& shared,
+                    const DirectSendOptions& options, DirectSendCounters& counters);
+// Tile owner: feeds the fragments that have arrived to `tile` without waiting; true once the
+// tile is complete.
+bool receive_available_fragments(Communicator& comm, TileCompositor& tile,
+                                 DirectSendCounters& counters);
+// Tile owner: waits for the remaining fragments of `tile`.
+void receive_fragments(Communicator& comm, TileCompositor& tile, DirectSendCounters& counters);
+// Tile owner: quantizes its complete tile and sends it to the master (nothing for an empty tile).
+void send_tile(Communicator& comm, const TileCompositor& tile, const DirectSendOptions& options,
+               DirectSendCounters& counters);
+// Master: waits for every non-empty tile and returns the frame.
+Image8 assemble_frame(Communicator& comm, const DirectSendPlan& plan,
+                      DirectSendCounters& counters);
+
+struct DirectSendResult {
+  TileImage tile;                // this node's composited float tile (empty for a non-node rank)
+  std::optional<Image8> frame;   // on the master only
+  DirectSendCounters counters;
+};
+
+// The whole direct-send stage for comm.rank(), blocking: send fragments, composite the own tile,
+// send it to the master, and on the master assemble the frame. `shared` is the node's rendered
+// shared buffer (null for a rank that is not a node). Needs every rank running concurrently
+// (Threaded loopback, simulator actors, MPI processes).
+DirectSendResult run_direct_send(Communicator& comm, const DirectSendPlan& plan,
+                                 const FloatImage* shared, const DirectSendOptions& options);
+
+// ---- Occlusion spans through a communicator ---------------------------------------------------
+
+struct SpanCounters {
+  uint64_t messages_sent = 0, spans_sent = 0, span_pixels_sent = 0, bytes_sent = 0;
+  uint64_t messages_received = 0, span_pixels_applied = 0, bytes_received = 0;
+};
+
+// Node comm.rank(): sends `spans` (from OcclusionTracker::scan), clipped to each receiver's
+// bounding rect, to every node behind it in visibility order whose rect they meet.
+void send_spans(Communicator& comm, const DirectSendPlan& plan, const std::vector<Span>& spans,
+                SpanCounters& counters);
+// Applies every span message that has arrived to `shared` (and marks them known to `tracker`, if
+// given, so they are not forwarded); never waits. Returns the pixels written.
+int64_t receive_spans(Communicator& comm, FloatImage& shared, OcclusionTracker* tracker,
+                      SpanCounters& counters);
+
+}  // namespace sortlast
