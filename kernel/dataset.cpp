@@ -528,7 +528,7 @@ std::string describe_dataset(const VolumeSource& source, int brick_size) {
   std::snprintf(buf, sizeof buf,
                 "render       %s for all bricks (%d B per stored voxel incl. 1-voxel ghosts, "
                 "%.1f B per volume voxel)\n",
-                format_bytes(e.bytes).c_str(), e.bytes_per_voxel);
+                format_bytes(e.bytes).c_str(), kBrickBytesPerVoxel, e.bytes_per_voxel);
   out << buf;
   const uint64_t mem = machine_memory_bytes();
   if (mem) {
