@@ -619,7 +619,8 @@ TEST_CASE("brick memory estimate and describe_dataset", "[datasets]") {
   REQUIRE(e.bricks == 512);
   // Per axis: 34 + 6 * 35 + 34 stored voxels (ghost 1, clamped at the borders).
   REQUIRE(e.stored_voxels == int64_t(278) * 278 * 278);
-  REQUIRE(e.bytes == double(e.stored_voxels) * 16.0);
+  REQUIRE(e.bytes == double(e.stored_voxels) * Brick::kBytesPerStoredVoxel);
+  REQUIRE(Brick::kBytesPerStoredVoxel == 17);  // float scalar + xyz gradient + distance byte
   REQUIRE(estimate_brick_memory({1, 1, 1}, 32).stored_voxels == 8);  // 2 per axis at least
   auto src = open_dataset(dataset_from_options("supernova", {"size=64"}));
   const std::string d = describe_dataset(*src, 32);
