@@ -18,7 +18,5 @@ foreach(_lib IN LISTS _kernel_links)
   endif()
 endforeach()
 
-file(GLOB SORTLAST_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)
-add_executable(sortlast ${SORTLAST_CLI_SOURCES})
-target_link_libraries(sortlast PRIVATE sortlast_kernel sortlast_warnings CLI11::CLI11)
-set_target_properties(sortlast PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+# The `sortlast` executable is defined in sim/CMakeLists.txt: its `run` command needs the
+# simulator, while everything in this directory stays free of SimGrid.

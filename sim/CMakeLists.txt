@@ -9,6 +9,13 @@ target_link_libraries(sortlast_sim
   PUBLIC sortlast_kernel PkgConfig::SimGrid Boost::headers
   PRIVATE sortlast_warnings)
 
+# The command line: the kernel's commands (kernel/cli) and the simulator's (sim/cli).
+file(GLOB SORTLAST_CLI_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/kernel/cli/*.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)
+add_executable(sortlast ${SORTLAST_CLI_SOURCES})
+target_link_libraries(sortlast PRIVATE sortlast_sim sortlast_warnings CLI11::CLI11)
+set_target_properties(sortlast PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+
 if(SORTLAST_TESTS)
   # tests/ is added after sim/, so its find_package(Catch2) is not visible here yet.
   if(NOT TARGET Catch2::Catch2)
