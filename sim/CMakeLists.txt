@@ -34,4 +34,6 @@ if(SORTLAST_TESTS)
   target_compile_definitions(sortlast_sim_tests PRIVATE
     SORTLAST_SOURCE_DIR="${PROJECT_SOURCE_DIR}" SORTLAST_BINARY_DIR="${PROJECT_BINARY_DIR}")
   catch_discover_tests(sortlast_sim_tests TEST_PREFIX "sim:" PROPERTIES TIMEOUT 300 LABELS sim)
+  # The run tests start the real executable.
+  add_dependencies(sortlast_sim_tests sortlast)
 endif()

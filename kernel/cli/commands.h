@@ -8,5 +8,7 @@ namespace sortlast::cli {
 
 void add_render_command(CLI::App& app);
 void add_info_command(CLI::App& app);
+void add_calibrate_command(CLI::App& app);
+void add_run_command(CLI::App& app);
 
 }  // namespace sortlast::cli

@@ -11,6 +11,8 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   sortlast::cli::add_render_command(app);
   sortlast::cli::add_info_command(app);
+  sortlast::cli::add_calibrate_command(app);
+  sortlast::cli::add_run_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

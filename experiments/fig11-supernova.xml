@@ -1,0 +1,26 @@
+<?xml version="1.0"?>
+<!-- Marchesin & Ma 2010, Figures 11 and 12: the supernova with transparent isosurfaces at 8 % and
+     at 15 % opacity, with and without cross-node occlusion, 1 to 32 dual-core nodes. The
+     paper's volume is 864^3; its bricks take about 11 GiB, so this file uses the procedural
+     stand-in at 256^3 (the same object: the generator is defined over the unit cube). On a
+     larger machine, override dataset@size=864, image@width=1024 and image@height=768. -->
+<experiment name="fig11-supernova">
+  <dataset generator="supernova" size="256" seed="1"/>
+  <transfer_functions>
+    <transfer_function name="tf8" preset="isosurfaces" centres="0.5 0.8 1.1 1.4"
+                       half_width="0.06" opacity="0.08" unit_length="1"/>
+    <transfer_function name="tf15" preset="isosurfaces" centres="0.5 0.8 1.1 1.4"
+                       half_width="0.06" opacity="0.15" unit_length="1"/>
+  </transfer_functions>
+  <camera projection="perspective" fov="30" azimuth="30" elevation="20"/>
+  <image width="512" height="384"/>
+  <render step="0.25" step_unit="voxel" brick_size="32"/>
+  <cluster platform="../platforms/paper-cluster-32.xml" cores_per_node="2"/>
+  <compositing compression="lzo"/>
+  <occlusion threshold="100"/>
+  <sweep>
+    <param name="transfer_function" values="tf8 tf15"/>
+    <param name="occlusion@enabled" values="off on"/>
+    <param name="cluster@nodes" values="1 2 4 8 16 32"/>
+  </sweep>
+</experiment>

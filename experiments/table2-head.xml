@@ -1,0 +1,25 @@
+<?xml version="1.0"?>
+<!-- Marchesin & Ma 2010, Table 2, head column (and Figures 7 and 10): the 256^3 head CT at
+     1024x768, step 0.25 voxel, on 1 to 32 dual-core nodes (2 to 64 processors), with and
+     without LZO compression and cross-node occlusion. Our head is the Debian cranium CT
+     resampled to 256^3, not the paper's scan, so only the trends are comparable. -->
+<experiment name="table2-head">
+  <dataset name="head-ct-256"/>
+  <transfer_function preset="head-tents" unit_length="1"/>
+  <camera projection="perspective" fov="30" azimuth="0" elevation="0" distance="549.87"/>
+  <image width="1024" height="768"/>
+  <render step="0.25" step_unit="voxel" brick_size="32"/>
+  <shading ambient="0.2" diffuse="0.7" specular="0.2" power="20"/>
+  <cluster platform="../platforms/paper-cluster-32.xml" cores_per_node="2" network="LV08"/>
+  <occlusion threshold="100"/>
+  <sweep>
+    <param name="cluster@nodes" values="1 2 4 8 16 32"/>
+    <param name="compositing@compression" values="none lzo"/>
+    <param name="occlusion@enabled" values="off on"/>
+  </sweep>
+  <paper source="Table 2">
+    <value processors="64" compression="lzo" occlusion="off" quantity="speedup" value="9.5"/>
+    <value processors="64" compression="none" occlusion="on" quantity="speedup" value="10.5"/>
+    <value processors="64" compression="lzo" occlusion="on" quantity="speedup" value="12.3"/>
+  </paper>
+</experiment>

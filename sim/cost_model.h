@@ -1,0 +1,47 @@
+// The cost model: what the kernel's counted work costs on a core, in reference operations
+// (1 operation = 1 ns of one core of the calibration host; a platform host's speed in
+// operations per second maps it to the target CPU, see platforms/README.md).
+//
+// Coefficients come from `sortlast calibrate` (least squares over measured brick timings and
+// compositing/LZO micro-benchmarks on the host) and are stored in a small XML file with units;
+// CostModel::defaults() holds a calibration of this project's 2-core machine so that the
+// simulator runs without one. Every coefficient is in ns per unit on the calibration host.
+#pragma once
+
+#include <string>
+
+#include "kernel/work_counters.h"
+
+namespace sortlast::sim {
+
+struct CostModel {
+  // Rendering (per brick rendered by a render actor), from WorkCounters.
+  double per_brick = 0;              // ns per brick (set-up, private buffer)
+  double per_footprint_pixel = 0;    // ns per footprint pixel (ray set-up, box test)
+  double per_ray = 0;                // ns per ray marched
+  double per_segment = 0;            // ns per classified segment
+  double per_empty_segment = 0;      // ns per segment leapt over as empty
+  double per_shaded_segment = 0;     // ns per shaded segment (gradient, shading)
+  double per_pixel_blended = 0;      // ns per private-buffer pixel blended onto the shared buffer
+  // Communication-side work (comm actors, tile owners, master).
+  double per_composited_pixel = 0;   // ns per fragment pixel composited by a tile owner
+  double per_quantized_pixel = 0;    // ns per pixel quantized to 8-bit RGB
+  double per_encoded_byte = 0;       // ns per raw byte copied into/out of a message
+  double per_lzo_compressed_byte = 0;    // ns per input byte of LZO1X-1 compression
+  double per_lzo_decompressed_byte = 0;  // ns per output byte of LZO decompression
+  double per_scanned_pixel = 0;      // ns per pixel scanned for new opaque runs
+  double per_span_pixel_applied = 0; // ns per span pixel written into a receiver's buffer
+  std::string source;                // where the numbers come from (file, or "defaults: ...")
+
+  static CostModel defaults();
+  // Reads/writes the XML form (<cost_model> with one element per coefficient, unit="ns"), with
+  // UserError naming file:line for missing, unknown or negative entries. save() writes to a
+  // temporary file and renames it.
+  static CostModel load(const std::string& path);
+  void save(const std::string& path) const;
+
+  // Reference operations for the rendering work of `c` (one brick or a sum of bricks).
+  double render_ops(const WorkCounters& c) const;
+};
+
+}  // namespace sortlast::sim

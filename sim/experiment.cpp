@@ -1,0 +1,593 @@
+// Experiment files: see experiments/README.md, "Experiment files".
+//
+// How sweeps and --set overrides reach the values: not through a second, hand-written set of
+// setters (which would drift from the scene parser's validation), but by writing each value
+// into the experiment's own text, at the attribute it names, and parsing that text with the
+// ordinary parser. A value therefore gets exactly the checks it would get written in the file.
+// The edits never add or remove a line break, so every other value keeps its file:line. Each
+// swept or overridden value is first tried alone, so that a bad one is reported at the <param>
+// (or the --set) that brought it rather than at the element it was written into.
+#include "sim/experiment.h"
+
+#include <algorithm>
+#include <cctype>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <map>
+#include <set>
+#include <sstream>
+#include <utility>
+
+#include <pugixml.hpp>
+
+#include "kernel/error.h"
+#include "kernel/xml.h"
+#include "sim/results.h"
+
+namespace sortlast::sim {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+// The root's children whose attributes a sweep or --set may name, and those attributes. The
+// scene elements list what kernel/scene.cpp and kernel/dataset.cpp read; an attribute missing
+// here is only not settable, one listed in error would still be rejected by XmlDocument::finish.
+const std::vector<std::pair<std::string, std::vector<std::string>>>& settable_fields() {
+  static const std::vector<std::pair<std::string, std::vector<std::string>>> fields = {
+      {"dataset", dataset_keys()},
+      {"transfer_function", {"unit_length", "preset", "centres", "half_width", "opacity"}},
+      {"camera",
+       {"projection", "fov", "height", "azimuth", "elevation", "distance", "eye", "center", "up"}},
+      {"image", {"width", "height"}},
+      {"render",
+       {"step", "step_unit", "brick_size", "ghost", "interpolation", "classification",
+        "table_size", "shading_skip", "skip_opaque", "empty_skip", "termination",
+        "opacity_threshold", "threads"}},
+      {"shading", {"enabled", "ambient", "diffuse", "specular", "power"}},
+      {"cluster", {"platform", "nodes", "cores_per_node", "network", "placement"}},
+      {"compositing", {"compression"}},
+      {"occlusion", {"enabled", "threshold"}},
+      {"frames", {"count", "azimuth_increment", "pipelined"}},
+      {"cost_model", {"file"}},
+  };
+  return fields;
+}
+
+// The special key that picks one of the <transfer_functions> entries by name.
+constexpr const char* kSelectTransferFunction = "transfer_function";
+
+constexpr int kMaxNodes = 4096;
+constexpr int kMaxCoresPerNode = 1024;
+constexpr int64_t kMaxConfigurations = 10000;
+
+// element@attribute, or the transfer-function selection (attribute empty).
+struct Key {
+  std::string element;
+  std::string attribute;
+
+  bool selects_transfer_function() const { return attribute.empty(); }
+  std::string text() const { return attribute.empty() ? element : element + "@" + attribute; }
+  bool operator==(const Key&) const = default;
+};
+
+bool is_path_key(const Key& k) {
+  return (k.element == "dataset" && k.attribute == "file") ||
+         (k.element == "cluster" && k.attribute == "platform") ||
+         (k.element == "cost_model" && k.attribute == "file");
+}
+
+std::string valid_keys(bool named_transfer_functions) {
+  std::string out;
+  if (named_transfer_functions) out = kSelectTransferFunction;
+  for (const auto& [element, attributes] : settable_fields()) {
+    if (named_transfer_functions && element == "transfer_function") continue;
+    for (const std::string& a : attributes) out += (out.empty() ? "" : ", ") + element + "@" + a;
+  }
+  return out;
+}
+
+Key parse_key(const std::string& text, const SourceLocation& where, bool named_transfer_functions) {
+  if (text == kSelectTransferFunction) {
+    if (!named_transfer_functions)
+      throw UserError(where, "'transfer_function' selects one of the <transfer_functions> "
+                             "entries, and this experiment has a single <transfer_function>; "
+                             "name its attributes instead (e.g. transfer_function@opacity)");
+    return Key{kSelectTransferFunction, ""};
+  }
+  const size_t at = text.find('@');
+  if (at != std::string::npos) {
+    Key k{text.substr(0, at), text.substr(at + 1)};
+    for (const auto& [element, attributes] : settable_fields()) {
+      if (element != k.element ||
+          std::find(attributes.begin(), attributes.end(), k.attribute) == attributes.end())
+        continue;
+      if (named_transfer_functions && k.element == "transfer_function")
+        throw UserError(where, "'" + text + "': this experiment names its transfer functions in "
+                               "<transfer_functions>; pick one with the key 'transfer_function'");
+      return k;
+    }
+  }
+  throw UserError(where, "unknown key '" + text + "'; valid keys: " +
+                             valid_keys(named_transfer_functions));
+}
+
+// The label a swept key gets by default: the results column it sets, where there is one.
+std::string default_label(const Key& k) {
+  static const std::map<std::string, std::string> labels = {
+      {"cluster@nodes", "nodes"},           {"cluster@cores_per_node", "cores_per_node"},
+      {"compositing@compression", "compression"}, {"occlusion@enabled", "occlusion"},
+      {"image@width", "width"},             {"image@height", "height"},
+      {kSelectTransferFunction, "transfer_function"}};
+  const auto it = labels.find(k.text());
+  return it == labels.end() ? k.text() : it->second;
+}
+
+std::vector<std::string> split_words(const std::string& text) {
+  std::istringstream in(text);
+  return {std::istream_iterator<std::string>(in), std::istream_iterator<std::string>()};
+}
+
+// A message from a parse of the edited text, without its leading "path:line: ": the caller
+// puts its own location (the <param> or the --set) in front.
+std::string without_location(const std::string& message, const std::string& path) {
+  const std::string prefix = path + ":";
+  if (message.rfind(prefix, 0) != 0) return message;
+  size_t i = prefix.size();
+  while (i < message.size() && std::isdigit(static_cast<unsigned char>(message[i]))) ++i;
+  if (i > prefix.size() && message.compare(i, 2, ": ") == 0) return message.substr(i + 2);
+  return message;
+}
+
+std::string escape_attribute(const std::string& value) {
+  std::string out;
+  for (const char c : value) {
+    switch (c) {
+      case '&': out += "&amp;"; break;
+      case '<': out += "&lt;"; break;
+      case '>': out += "&gt;"; break;
+      case '"': out += "&quot;"; break;
+      case '\'': out += "&apos;"; break;
+      // As character references, so that an edit never adds a line.
+      case '\n': out += "&#10;"; break;
+      case '\r': out += "&#13;"; break;
+      case '\t': out += "&#9;"; break;
+      default: out += c;
+    }
+  }
+  return out;
+}
+
+// One value written into the text: `key` = `value`.
+struct Assignment {
+  Key key;
+  std::string value;
+};
+
+// The experiment's text, and where in it each element and attribute is, for writing values in.
+class ExperimentText {
+ public:
+  ExperimentText(std::string text, bool named_transfer_functions)
+      : text_(std::move(text)),
+        buffer_(text_.begin(), text_.end()),
+        named_transfer_functions_(named_transfer_functions) {
+    // In-place parsing keeps every name and value pointing into buffer_, at the same offset as
+    // in text_ (pugixml only ever shortens a token where it stands).
+    const pugi::xml_parse_result r = doc_.load_buffer_inplace(
+        buffer_.data(), buffer_.size(), pugi::parse_default, pugi::encoding_utf8);
+    if (!r) throw InternalError("experiment text re-parse failed: " + std::string(r.description()));
+  }
+
+  // The text with every assignment in place: an attribute's value replaced, an attribute added
+  // after its element's name, or a missing element added in front of the root's first child.
+  // With <transfer_functions>, a placeholder <transfer_function> is added too: the scene parser
+  // requires one, and load_experiment puts the selected function in its place.
+  std::string with(const std::vector<Assignment>& assignments) const {
+    const pugi::xml_node root = doc_.document_element();
+    pugi::xml_node first = root.first_child();
+    while (first && first.type() != pugi::node_element) first = first.next_sibling();
+    if (!first) throw InternalError("experiment root without elements reached ExperimentText");
+    const size_t front = offset(first.name()) - 1;  // the '<' of the first child
+
+    std::map<size_t, std::pair<size_t, std::string>> edits;  // begin -> (end, new text)
+    auto insert = [&](size_t at, const std::string& s) {
+      auto [it, fresh] = edits.try_emplace(at, at, s);
+      if (!fresh) it->second.second += s;
+    };
+    std::map<std::string, std::string> new_elements;  // element -> its attributes, as text
+    std::vector<std::string> new_order;
+    for (const Assignment& a : assignments) {
+      const std::string attr = " " + a.key.attribute + "=\"" + escape_attribute(a.value) + "\"";
+      const pugi::xml_node e = root.child(a.key.element.c_str());
+      if (!e) {
+        if (!new_elements.count(a.key.element)) new_order.push_back(a.key.element);
+        new_elements[a.key.element] += attr;
+        continue;
+      }
+      const pugi::xml_attribute existing = e.attribute(a.key.attribute.c_str());
+      if (!existing) {
+        insert(offset(e.name()) + std::strlen(e.name()), attr);
+        continue;
+      }
+      const size_t begin = offset(existing.value());
+      const char quote = begin > 0 ? text_[begin - 1] : 0;
+      const size_t end =
+          quote == '"' || quote == '\'' ? text_.find(quote, begin) : std::string::npos;
+      if (end == std::string::npos) throw InternalError("attribute value not found in the text");
+      edits[begin] = {end, escape_attribute(a.value)};
+    }
+    std::string added;
+    if (named_transfer_functions_) added += "<transfer_function preset=\"head-tents\"/>";
+    for (const std::string& e : new_order) added += "<" + e + new_elements[e] + "/>";
+    if (!added.empty()) insert(front, added);
+
+    std::string out = text_;
+    for (auto it = edits.rbegin(); it != edits.rend(); ++it)
+      out.replace(it->first, it->second.first - it->first, it->second.second);
+    return out;
+  }
+
+ private:
+  size_t offset(const char* p) const {
+    const char* begin = buffer_.data();
+    if (!(p >= begin && p < begin + buffer_.size()))
+      throw InternalError("XML name or value outside the parsed buffer");
+    return size_t(p - begin);
+  }
+
+  std::string text_;
+  std::vector<char> buffer_;
+  pugi::xml_document doc_;
+  bool named_transfer_functions_;
+};
+
+// One dimension of the sweep.
+struct SweepParam {
+  Key key;
+  std::string label;
+  std::vector<std::string> values;
+  SourceLocation where;  // the param's values (or the --set that replaced them)
+  bool overridden = false;  // by --set: `where` names the key already
+};
+
+// What one parse of the (edited) experiment text gives.
+struct ParsedFile {
+  std::string name;
+  Configuration config;  // labels empty
+  std::optional<std::string> cost_model;
+  std::vector<std::string> transfer_function_names;  // of <transfer_functions>, in order
+  std::vector<SweepParam> sweep;
+  std::vector<PaperValue> paper;
+};
+
+int bounded_int(const XmlElement& e, const std::string& attribute, int64_t fallback, int64_t lo,
+                int64_t hi) {
+  const int64_t v = e.integer(attribute, fallback);
+  if (v < lo || v > hi)
+    throw UserError(e.where(attribute), "must lie in [" + std::to_string(lo) + ", " +
+                                            std::to_string(hi) + "], got " + std::to_string(v));
+  return int(v);
+}
+
+// A file named by the experiment: relative to the experiment's folder; it must exist.
+std::string existing_file(const XmlElement& e, const std::string& attribute,
+                          const fs::path& folder, const std::string& what) {
+  fs::path p = e.string(attribute);
+  if (p.empty()) throw UserError(e.where(attribute), "empty file name");
+  if (p.is_relative()) p = folder / p;
+  p = p.lexically_normal();
+  std::error_code ec;
+  if (!fs::is_regular_file(p, ec))
+    throw UserError(e.where(attribute),
+                    what + " '" + p.string() + "' " +
+                        (fs::exists(p, ec) ? "is not a file" : "does not exist"));
+  return p.string();
+}
+
+ClusterSpec parse_cluster(const XmlElement& e, const fs::path& folder) {
+  ClusterSpec c;
+  c.where = e.where();
+  c.platform = existing_file(e, "platform", folder, "platform file");
+  c.nodes = bounded_int(e, "nodes", c.nodes, 1, kMaxNodes);
+  c.cores_per_node = bounded_int(e, "cores_per_node", c.cores_per_node, 1, kMaxCoresPerNode);
+  if (e.has("network")) c.network = parse_network_model(e.string("network"), e.where("network"));
+  c.placement = e.choice("placement", {"one-per-host", "round-robin"}, "one-per-host") ==
+                        "one-per-host"
+                    ? Placement::OnePerHost
+                    : Placement::RoundRobin;
+  return c;
+}
+
+std::vector<SweepParam> parse_sweep(const XmlElement& sweep, bool named_transfer_functions,
+                                    const std::vector<std::string>& tf_names) {
+  std::vector<SweepParam> params;
+  if (!sweep) return params;
+  std::map<std::string, int> seen_keys, seen_labels;  // -> line
+  int64_t combinations = 1;
+  for (const XmlElement& p : sweep.children("param")) {
+    SweepParam s;
+    const std::string name = p.string("name");
+    s.key = parse_key(name, p.where("name"), named_transfer_functions);
+    if (s.key.element == "cost_model")
+      throw UserError(p.where("name"), "the cost model is one per experiment: set it in "
+                                       "<cost_model> or with --set, not in a sweep");
+    if (const auto it = seen_keys.find(s.key.text()); it != seen_keys.end())
+      throw UserError(p.where("name"), "'" + name + "' is already swept (line " +
+                                           std::to_string(it->second) + ")");
+    seen_keys[s.key.text()] = p.line();
+    s.label = p.string("label", default_label(s.key));
+    if (s.label.empty() || s.label.find_first_of(" \t\r\n,\"") != std::string::npos)
+      throw UserError(p.where("label"), "a label must be non-empty, without blanks, commas or "
+                                        "quotes (it becomes a results column)");
+    if (const auto it = seen_labels.find(s.label); it != seen_labels.end())
+      throw UserError(p.where("label"), "label '" + s.label + "' is already used (line " +
+                                            std::to_string(it->second) + ")");
+    seen_labels[s.label] = p.line();
+    s.where = p.where("values");
+    s.values = split_words(p.string("values"));
+    if (s.values.empty()) throw UserError(s.where, "needs at least one value");
+    for (size_t i = 0; i < s.values.size(); ++i)
+      if (std::find(s.values.begin(), s.values.begin() + ptrdiff_t(i), s.values[i]) !=
+          s.values.begin() + ptrdiff_t(i))
+        throw UserError(s.where, "value '" + s.values[i] + "' is given twice");
+    if (s.key.selects_transfer_function())
+      for (const std::string& v : s.values)
+        if (std::find(tf_names.begin(), tf_names.end(), v) == tf_names.end()) {
+          std::string known;
+          for (const std::string& n : tf_names) known += (known.empty() ? "" : ", ") + n;
+          throw UserError(s.where, "no transfer function named '" + v + "' in "
+                                   "<transfer_functions> (names: " + known + ")");
+        }
+    combinations *= int64_t(s.values.size());
+    if (combinations > kMaxConfigurations)
+      throw UserError(s.where, "the sweep has more than " + std::to_string(kMaxConfigurations) +
+                                   " configurations");
+    params.push_back(std::move(s));
+  }
+  return params;
+}
+
+// Columns of the results that hold text; every other column is a number.
+bool is_text_column(const std::string& c) {
+  return c == "compression" || c == "occlusion" || c == "transfer_function";
+}
+
+std::vector<PaperValue> parse_paper(const XmlElement& root, const std::vector<SweepParam>& sweep) {
+  // Match keys are results columns or sweep labels; an attribute that is neither stays unread,
+  // and XmlDocument::finish reports it with its line.
+  std::vector<std::string> keys = result_columns({});
+  for (const SweepParam& s : sweep)
+    if (std::find(keys.begin(), keys.end(), s.label) == keys.end()) keys.push_back(s.label);
+  std::vector<PaperValue> out;
+  for (const XmlElement& paper : root.children("paper")) {
+    const std::string source = paper.string("source", "paper");
+    for (const XmlElement& v : paper.children("value")) {
+      PaperValue pv;
+      pv.source = v.string("source", source);
+      pv.quantity = v.string("quantity");
+      const std::vector<std::string> columns = result_columns({});
+      if (std::find(columns.begin(), columns.end(), pv.quantity) == columns.end() ||
+          is_text_column(pv.quantity))
+        throw UserError(v.where("quantity"), "'" + pv.quantity + "' is not a numeric results "
+                                             "column (e.g. frame_time_s, speedup, bytes_sent)");
+      pv.value = v.number("value");
+      for (const std::string& k : keys)
+        if (k != pv.quantity && v.has(k)) pv.match[k] = v.string(k);
+      out.push_back(std::move(pv));
+    }
+  }
+  return out;
+}
+
+// Parses the whole (edited) text, checks that everything was read, and picks the transfer
+// function `selection` of a <transfer_functions> set (default: its first entry).
+ParsedFile parse_file(const std::string& text, const std::string& path,
+                      bool named_transfer_functions, const std::optional<std::string>& selection) {
+  const XmlDocument doc = XmlDocument::parse(text, path);
+  const XmlElement root = doc.root("experiment");
+  const fs::path folder = fs::path(path).parent_path();
+  ParsedFile f;
+  f.name = root.string("name", fs::path(path).stem().string());
+  if (f.name.empty()) throw UserError(root.where("name"), "the experiment name is empty");
+
+  Configuration& c = f.config;
+  c.scene = parse_scene_elements(root);  // with a set, its <transfer_function> is a placeholder
+  c.scene.name = f.name;
+  if (named_transfer_functions) {
+    const XmlElement set = root.required_child("transfer_functions");
+    std::map<std::string, int> lines;
+    bool chosen = false;
+    for (const XmlElement& e : set.children("transfer_function")) {
+      const std::string name = e.string("name");
+      if (name.empty() || name.find_first_of(" \t\r\n") != std::string::npos)
+        throw UserError(e.where("name"), "a transfer function name must be non-empty and "
+                                         "without blanks");
+      if (const auto it = lines.find(name); it != lines.end())
+        throw UserError(e.where("name"), "transfer function '" + name +
+                                             "' is already defined (line " +
+                                             std::to_string(it->second) + ")");
+      lines[name] = e.line();
+      f.transfer_function_names.push_back(name);
+      TransferFunction tf = parse_transfer_function(e);  // every entry is validated
+      if (!chosen && (!selection || *selection == name)) {
+        chosen = true;
+        c.transfer_function_name = name;
+        c.scene.transfer_function = std::move(tf);
+        c.scene.transfer_function_where = e.where();
+      }
+    }
+    if (f.transfer_function_names.empty())
+      throw UserError(set.where(), "needs at least one <transfer_function name=\"...\"> child");
+    if (!chosen) throw InternalError("transfer function selection not validated: " + *selection);
+  } else {
+    const XmlElement tf = root.child("transfer_function");
+    c.transfer_function_name = tf.string("name", tf.has("preset") ? tf.string("preset") : "custom");
+    if (c.transfer_function_name.empty())
+      throw UserError(tf.where("name"), "the transfer function name is empty");
+  }
+
+  c.cluster = parse_cluster(root.required_child("cluster"), folder);
+  if (const XmlElement e = root.child("compositing"))
+    c.compositing.lzo = e.choice("compression", {"none", "lzo"}, "none") == "lzo";
+  if (const XmlElement e = root.child("occlusion")) {
+    c.occlusion.enabled = e.boolean("enabled", c.occlusion.enabled);
+    c.occlusion.threshold = bounded_int(e, "threshold", c.occlusion.threshold, 1, 1000000000);
+  }
+  if (const XmlElement e = root.child("frames")) {
+    c.frames.count = bounded_int(e, "count", c.frames.count, 1, 1000000);
+    c.frames.azimuth_increment_deg = e.number("azimuth_increment", 0.0);
+    c.frames.pipelined = e.boolean("pipelined", c.frames.pipelined);
+  }
+  if (const XmlElement e = root.child("cost_model"))
+    f.cost_model = existing_file(e, "file", folder, "cost model file");
+
+  f.sweep = parse_sweep(root.child("sweep"), named_transfer_functions, f.transfer_function_names);
+  f.paper = parse_paper(root, f.sweep);
+  doc.finish();
+  return f;
+}
+
+std::string read_text(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw UserError(SourceLocation{path, 0, ""}, "cannot open file");
+  std::ostringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+std::string describe_labels(const std::vector<std::pair<std::string, std::string>>& labels) {
+  std::string out;
+  for (const auto& [k, v] : labels) out += (out.empty() ? "" : ", ") + k + "=" + v;
+  return out;
+}
+
+}  // namespace
+
+Experiment load_experiment(const std::string& path, const std::vector<std::string>& overrides) {
+  const std::string text = read_text(path);
+  bool named_transfer_functions = false;
+  {
+    // Structure first, with the ordinary parser's messages for malformed files.
+    const XmlDocument doc = XmlDocument::parse(text, path);
+    const XmlElement root = doc.root("experiment");
+    const XmlElement single = root.child("transfer_function");
+    const XmlElement set = root.child("transfer_functions");
+    if (single && set)
+      throw UserError(set.where(), "give either one <transfer_function> or a "
+                                   "<transfer_functions> set, not both");
+    if (!single && !set)
+      throw UserError(root.where(), "missing required element <transfer_function> (or a "
+                                    "<transfer_functions> set)");
+    if (!root.child("dataset"))
+      throw UserError(root.where(), "missing required element <dataset>");
+    named_transfer_functions = bool(set);
+  }
+  const ExperimentText source(text, named_transfer_functions);
+  // The file must be valid as it stands, before any sweep value or override.
+  const ParsedFile base = parse_file(source.with({}), path, named_transfer_functions, std::nullopt);
+  std::vector<SweepParam> sweep = base.sweep;
+
+  // Overrides: a swept key's override replaces that dimension; others apply to all.
+  std::vector<Assignment> fixed;
+  std::vector<SourceLocation> fixed_where;
+  std::optional<std::string> selection;
+  std::set<std::string> overridden;
+  for (const std::string& kv : overrides) {
+    const size_t eq = kv.find('=');
+    if (eq == std::string::npos || eq == 0)
+      throw UserError(SourceLocation{"<command line>", 0, "--set"},
+                      "expected key=value (e.g. cluster@nodes=8), got '" + kv + "'");
+    const std::string key_text = kv.substr(0, eq);
+    const SourceLocation where{"<command line>", 0, "--set " + key_text};
+    const Key key = parse_key(key_text, where, named_transfer_functions);
+    if (!overridden.insert(key.text()).second) throw UserError(where, "given twice");
+    std::string value = kv.substr(eq + 1);
+    // A path on the command line means a path from the current directory.
+    if (is_path_key(key) && !value.empty() && fs::path(value).is_relative())
+      value = fs::absolute(value).lexically_normal().string();
+    if (key.selects_transfer_function() &&
+        std::find(base.transfer_function_names.begin(), base.transfer_function_names.end(),
+                  value) == base.transfer_function_names.end()) {
+      std::string known;
+      for (const std::string& n : base.transfer_function_names)
+        known += (known.empty() ? "" : ", ") + n;
+      throw UserError(where, "no transfer function named '" + value + "' (names: " + known + ")");
+    }
+    const auto swept = std::find_if(sweep.begin(), sweep.end(),
+                                    [&](const SweepParam& s) { return s.key == key; });
+    if (swept != sweep.end()) {
+      swept->values = {value};
+      swept->where = where;
+      swept->overridden = true;
+    } else if (key.selects_transfer_function()) {
+      selection = value;
+    } else {
+      fixed.push_back({key, value});
+      fixed_where.push_back(where);
+    }
+  }
+  // Each override alone, then each sweep value with the overrides: a failure is reported at the
+  // --set or <param> that brought the value.
+  for (size_t i = 0; i < fixed.size(); ++i) {
+    try {
+      parse_file(source.with({fixed[i]}), path, named_transfer_functions, selection);
+    } catch (const UserError& e) {
+      throw UserError(fixed_where[i],
+                      "value '" + fixed[i].value + "': " + without_location(e.what(), path));
+    }
+  }
+  for (const SweepParam& s : sweep) {
+    if (s.key.selects_transfer_function()) continue;  // names checked above and in parse_sweep
+    for (const std::string& v : s.values) {
+      std::vector<Assignment> a = fixed;
+      a.push_back({s.key, v});
+      try {
+        parse_file(source.with(a), path, named_transfer_functions, selection);
+      } catch (const UserError& e) {
+        throw UserError(s.where, "value '" + v + "'" +
+                                     (s.overridden ? "" : " (for " + s.key.text() + ")") + ": " +
+                                     without_location(e.what(), path));
+      }
+    }
+  }
+
+  // The cartesian product, first parameter outermost.
+  Experiment x;
+  x.path = path;
+  std::vector<size_t> index(sweep.size(), 0);
+  for (;;) {
+    std::vector<Assignment> a = fixed;
+    std::optional<std::string> tf = selection;
+    std::vector<std::pair<std::string, std::string>> labels;
+    for (size_t d = 0; d < sweep.size(); ++d) {
+      const std::string& v = sweep[d].values[index[d]];
+      labels.emplace_back(sweep[d].label, v);
+      if (sweep[d].key.selects_transfer_function())
+        tf = v;
+      else
+        a.push_back({sweep[d].key, v});
+    }
+    ParsedFile f;
+    try {
+      f = parse_file(source.with(a), path, named_transfer_functions, tf);
+    } catch (const UserError& e) {
+      throw UserError("in the sweep's configuration " + describe_labels(labels) + ": " + e.what());
+    }
+    if (x.configurations.empty()) {
+      x.name = f.name;
+      x.cost_model = f.cost_model;
+      x.paper = f.paper;
+    }
+    f.config.labels = std::move(labels);
+    x.configurations.push_back(std::move(f.config));
+    // Odometer: the last parameter turns fastest.
+    size_t d = sweep.size();
+    while (d > 0 && ++index[d - 1] == sweep[d - 1].values.size()) index[--d] = 0;
+    if (d == 0) break;
+  }
+  return x;
+}
+
+}  // namespace sortlast::sim

@@ -1,0 +1,76 @@
+// Experiment files (documented in experiments/README.md): a scene (the same elements as
+// `sortlast render` scenes) plus the cluster, compositing, occlusion and frame settings, and an
+// optional sweep. Loading expands the sweep into one Configuration per combination, in a fixed
+// order, and applies --set overrides; every value keeps its file:line, and unknown or unused
+// fields are errors.
+#pragma once
+
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "kernel/scene.h"
+#include "sim/platform.h"
+
+namespace sortlast::sim {
+
+struct ClusterSpec {
+  std::string platform;   // platform file (resolved against the experiment file's folder)
+  int nodes = 1;          // render nodes, >= 1
+  int cores_per_node = 2; // render actors per node, >= 1 (<= the host's cores is not required)
+  NetworkModel network = NetworkModel::Lv08;
+  Placement placement = Placement::OnePerHost;
+  SourceLocation where;
+};
+
+struct CompositingSpec {
+  bool lzo = false;  // LZO-compress direct-send fragments
+};
+
+struct OcclusionSpec {
+  bool enabled = false;
+  int threshold = 100;  // opaque-pixel notifications between span scans (paper: 100), >= 1
+};
+
+struct FramesSpec {
+  int count = 1;                       // frames along the camera path, >= 1
+  double azimuth_increment_deg = 0.0;  // camera turn between frames
+  bool pipelined = false;  // compositing of frame f overlaps rendering of f+1 (paper Fig. 1)
+};
+
+// A value the paper measured, carried along so that outputs show it next to the simulation.
+struct PaperValue {
+  std::map<std::string, std::string> match;  // e.g. {"processors": "64", "compression": "lzo"}
+  std::string quantity;                      // e.g. "speedup", "frame_time_s"
+  double value = 0;
+  std::string source;                        // e.g. "Table 2"
+};
+
+struct Configuration {
+  SceneSpec scene;
+  std::string transfer_function_name;  // for results rows
+  ClusterSpec cluster;
+  CompositingSpec compositing;
+  OcclusionSpec occlusion;
+  FramesSpec frames;
+  // The sweep's values for this configuration, in sweep order, e.g. {"nodes", "8"}: they label
+  // the results row.
+  std::vector<std::pair<std::string, std::string>> labels;
+};
+
+struct Experiment {
+  std::string name;
+  std::string path;
+  std::optional<std::string> cost_model;  // cost model file, else CostModel::defaults()
+  std::vector<Configuration> configurations;
+  std::vector<PaperValue> paper;
+};
+
+// Loads and validates an experiment. `overrides` are "key=value" strings (from --set), each
+// naming an element@attribute of the file, e.g. "cluster@nodes=8" or "render@step=0.25"; an
+// override of a swept field replaces the sweep. UserError with file:line (or the override) on
+// any bad input; nothing else is touched.
+Experiment load_experiment(const std::string& path, const std::vector<std::string>& overrides = {});
+
+}  // namespace sortlast::sim

@@ -1,0 +1,438 @@
+// Results files: results.csv (every column, for scripts), results.json (the same rows as
+// objects, with the experiment and its paper values), results.md (the main columns, with the
+// paper's values and the relative error next to the simulated ones). Numbers are written in the
+// shortest form that reads back to the same double (std::to_chars; at most 17 significant
+// digits), so the CSV and JSON round-trip exactly.
+#include "sim/results.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <optional>
+#include <set>
+#include <system_error>
+#include <variant>
+
+#include <nlohmann/json.hpp>
+
+#include "kernel/error.h"
+
+namespace sortlast::sim {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+using Cell = std::variant<std::string, int64_t, uint64_t, double>;
+
+struct Column {
+  const char* name;
+  std::function<Cell(const ResultRow&)> get;
+};
+
+// The columns before the sweep's labels: what the configuration is.
+const std::vector<Column>& head_columns() {
+  static const std::vector<Column> columns = {
+      {"nodes", [](const ResultRow& r) { return Cell(int64_t(r.nodes)); }},
+      {"cores_per_node", [](const ResultRow& r) { return Cell(int64_t(r.cores_per_node)); }},
+      {"processors", [](const ResultRow& r) { return Cell(int64_t(r.processors)); }},
+      {"compression", [](const ResultRow& r) { return Cell(r.compression); }},
+      {"occlusion", [](const ResultRow& r) { return Cell(r.occlusion); }},
+      {"transfer_function", [](const ResultRow& r) { return Cell(r.transfer_function); }},
+      {"step_mm", [](const ResultRow& r) { return Cell(r.step_mm); }},
+      {"width", [](const ResultRow& r) { return Cell(int64_t(r.width)); }},
+      {"height", [](const ResultRow& r) { return Cell(int64_t(r.height)); }},
+  };
+  return columns;
+}
+
+// The columns after the labels: what the simulation gave.
+const std::vector<Column>& tail_columns() {
+  static const std::vector<Column> columns = {
+      {"frame_time_s", [](const ResultRow& r) { return Cell(r.frame_time_s); }},
+      {"speedup", [](const ResultRow& r) { return Cell(r.speedup); }},
+      {"render_s", [](const ResultRow& r) { return Cell(r.render_s); }},
+      {"occlusion_exchange_s", [](const ResultRow& r) { return Cell(r.occlusion_exchange_s); }},
+      {"compositing_s", [](const ResultRow& r) { return Cell(r.compositing_s); }},
+      {"gather_s", [](const ResultRow& r) { return Cell(r.gather_s); }},
+      {"latency_s", [](const ResultRow& r) { return Cell(r.latency_s); }},
+      {"throughput_fps", [](const ResultRow& r) { return Cell(r.throughput_fps); }},
+      {"bytes_sent", [](const ResultRow& r) { return Cell(r.bytes_sent); }},
+      {"bytes_received", [](const ResultRow& r) { return Cell(r.bytes_received); }},
+      {"occlusion_span_pixels", [](const ResultRow& r) { return Cell(r.occlusion_span_pixels); }},
+      {"occlusion_span_bytes", [](const ResultRow& r) { return Cell(r.occlusion_span_bytes); }},
+      {"bricks_rendered", [](const ResultRow& r) { return Cell(r.work.bricks_rendered); }},
+      {"footprint_pixels", [](const ResultRow& r) { return Cell(r.work.footprint_pixels); }},
+      {"rays_cast", [](const ResultRow& r) { return Cell(r.work.rays_cast); }},
+      {"rays_skipped_occluded",
+       [](const ResultRow& r) { return Cell(r.work.rays_skipped_occluded); }},
+      {"segments", [](const ResultRow& r) { return Cell(r.work.segments); }},
+      {"empty_segments", [](const ResultRow& r) { return Cell(r.work.empty_segments); }},
+      {"shaded_segments", [](const ResultRow& r) { return Cell(r.work.shaded_segments); }},
+      {"early_terminations", [](const ResultRow& r) { return Cell(r.work.early_terminations); }},
+      {"pixels_blended", [](const ResultRow& r) { return Cell(r.work.pixels_blended); }},
+      {"host_wall_s", [](const ResultRow& r) { return Cell(r.host_wall_s); }},
+      {"host_peak_mib", [](const ResultRow& r) { return Cell(r.host_peak_mib); }},
+  };
+  return columns;
+}
+
+bool is_standard_column(const std::string& name) {
+  for (const auto* list : {&head_columns(), &tail_columns()})
+    for (const Column& c : *list)
+      if (name == c.name) return true;
+  return false;
+}
+
+// Sweep labels that are not standard columns (a label such as "nodes" is the nodes column),
+// in order of first appearance.
+std::vector<std::string> label_columns(const std::vector<ResultRow>& rows) {
+  std::vector<std::string> out;
+  for (const ResultRow& r : rows)
+    for (const auto& [name, value] : r.labels)
+      if (!is_standard_column(name) && std::find(out.begin(), out.end(), name) == out.end())
+        out.push_back(name);
+  return out;
+}
+
+// All rows as cells, in result_columns order.
+struct Table {
+  std::vector<std::string> columns;
+  std::vector<std::vector<Cell>> rows;
+
+  explicit Table(const std::vector<ResultRow>& input) : columns(result_columns(input)) {
+    const std::vector<std::string> labels = label_columns(input);
+    for (const ResultRow& r : input) {
+      std::vector<Cell> cells;
+      for (const Column& c : head_columns()) cells.push_back(c.get(r));
+      for (const std::string& l : labels) {
+        std::string value;
+        for (const auto& [name, v] : r.labels)
+          if (name == l) value = v;
+        cells.emplace_back(value);
+      }
+      for (const Column& c : tail_columns()) cells.push_back(c.get(r));
+      rows.push_back(std::move(cells));
+    }
+  }
+
+  ptrdiff_t column(const std::string& name) const {
+    const auto it = std::find(columns.begin(), columns.end(), name);
+    return it == columns.end() ? -1 : it - columns.begin();
+  }
+};
+
+std::string format_double(double v) {
+  if (std::isnan(v)) return "nan";
+  if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
+  char buf[64];
+  const auto r = std::to_chars(buf, buf + sizeof buf, v);
+  return std::string(buf, r.ptr);
+}
+
+std::string cell_text(const Cell& c) {
+  if (const auto* s = std::get_if<std::string>(&c)) return *s;
+  if (const auto* i = std::get_if<int64_t>(&c)) return std::to_string(*i);
+  if (const auto* u = std::get_if<uint64_t>(&c)) return std::to_string(*u);
+  return format_double(std::get<double>(c));
+}
+
+std::optional<double> cell_number(const Cell& c) {
+  if (std::holds_alternative<std::string>(c)) return std::nullopt;
+  if (const auto* i = std::get_if<int64_t>(&c)) return double(*i);
+  if (const auto* u = std::get_if<uint64_t>(&c)) return double(*u);
+  return std::get<double>(c);
+}
+
+// Text as a number, if all of it is one.
+std::optional<double> as_number(const std::string& text) {
+  if (text.empty()) return std::nullopt;
+  char* end = nullptr;
+  const double v = std::strtod(text.c_str(), &end);
+  if (end != text.c_str() + text.size()) return std::nullopt;
+  return v;
+}
+
+// A paper value's condition against a row's cell: equal as text, or as numbers ("64" matches
+// 64, "0.50" matches 0.5).
+bool cell_matches(const Cell& c, const std::string& wanted) {
+  const std::string text = cell_text(c);
+  if (text == wanted) return true;
+  const std::optional<double> a = as_number(text), b = as_number(wanted);
+  return a && b && *a == *b;
+}
+
+bool paper_matches(const Table& t, size_t row, const PaperValue& p) {
+  for (const auto& [key, wanted] : p.match) {
+    const ptrdiff_t c = t.column(key);
+    if (c < 0 || !cell_matches(t.rows[row][size_t(c)], wanted)) return false;
+  }
+  return true;
+}
+
+std::string csv_field(const std::string& s) {
+  if (s.find_first_of(",\"\r\n") == std::string::npos) return s;
+  std::string out = "\"";
+  for (const char ch : s) out += ch == '"' ? std::string("\"\"") : std::string(1, ch);
+  return out + "\"";
+}
+
+std::string render_csv(const Table& t) {
+  std::string out;
+  for (size_t i = 0; i < t.columns.size(); ++i) out += (i ? "," : "") + csv_field(t.columns[i]);
+  out += "\n";
+  for (const std::vector<Cell>& row : t.rows) {
+    for (size_t i = 0; i < row.size(); ++i) out += (i ? "," : "") + csv_field(cell_text(row[i]));
+    out += "\n";
+  }
+  return out;
+}
+
+nlohmann::ordered_json cell_json(const Cell& c) {
+  if (const auto* s = std::get_if<std::string>(&c)) return *s;
+  if (const auto* i = std::get_if<int64_t>(&c)) return *i;
+  if (const auto* u = std::get_if<uint64_t>(&c)) return *u;
+  return std::get<double>(c);  // NaN and infinities become null
+}
+
+std::string render_json(const Table& t, const Experiment& x) {
+  nlohmann::ordered_json j;
+  j["experiment"] = x.name;
+  j["path"] = x.path;
+  j["columns"] = t.columns;
+  j["rows"] = nlohmann::ordered_json::array();
+  for (const std::vector<Cell>& row : t.rows) {
+    nlohmann::ordered_json o = nlohmann::ordered_json::object();
+    for (size_t i = 0; i < row.size(); ++i) o[t.columns[i]] = cell_json(row[i]);
+    j["rows"].push_back(std::move(o));
+  }
+  j["paper"] = nlohmann::ordered_json::array();
+  for (const PaperValue& p : x.paper) {
+    nlohmann::ordered_json o;
+    o["source"] = p.source;
+    o["quantity"] = p.quantity;
+    o["value"] = p.value;
+    o["match"] = p.match;
+    std::vector<size_t> matched;
+    for (size_t r = 0; r < t.rows.size(); ++r)
+      if (paper_matches(t, r, p)) matched.push_back(r);
+    o["rows"] = matched;  // indices into "rows"
+    j["paper"].push_back(std::move(o));
+  }
+  // replace: a stray byte in a user's name must not fail the whole write.
+  return j.dump(2, ' ', false, nlohmann::ordered_json::error_handler_t::replace) + "\n";
+}
+
+std::string md_escape(const std::string& s) {
+  std::string out;
+  for (const char c : s) out += c == '|' ? std::string("\\|") : std::string(1, c);
+  return out;
+}
+
+std::string md_number(const Cell& c) {
+  if (std::holds_alternative<std::string>(c)) return md_escape(std::get<std::string>(c));
+  if (!std::holds_alternative<double>(c)) return cell_text(c);
+  const double v = std::get<double>(c);
+  if (!std::isfinite(v)) return format_double(v);
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.4g", v);
+  return buf;
+}
+
+std::string render_markdown(const Table& t, const Experiment& x) {
+  // The main columns; step and image size go above the table when every row has the same.
+  std::vector<std::string> main = {"processors", "nodes", "cores_per_node", "compression",
+                                   "occlusion", "transfer_function"};
+  std::string constants;
+  for (const char* name : {"step_mm", "width", "height"}) {
+    const size_t c = size_t(t.column(name));
+    bool same = true;
+    for (const auto& row : t.rows) same = same && cell_text(row[c]) == cell_text(t.rows[0][c]);
+    if (same && !t.rows.empty())
+      constants +=
+          std::string(constants.empty() ? "" : ", ") + name + " " + md_number(t.rows[0][c]);
+    else
+      main.push_back(name);
+  }
+  for (size_t c = size_t(t.column("height")) + 1; c < t.columns.size(); ++c)
+    if (!is_standard_column(t.columns[c])) main.push_back(t.columns[c]);  // the labels
+  for (const char* name : {"frame_time_s", "speedup", "render_s", "occlusion_exchange_s",
+                           "compositing_s", "gather_s"})
+    main.push_back(name);
+  bool several_frames = false;
+  for (const auto& row : t.rows)
+    several_frames = several_frames || cell_text(row[size_t(t.column("throughput_fps"))]) != "0";
+  if (several_frames) {
+    main.push_back("latency_s");
+    main.push_back("throughput_fps");
+  }
+  for (const char* name : {"bytes_sent", "occlusion_span_pixels", "host_wall_s"})
+    main.push_back(name);
+  std::vector<std::string> quantities;
+  for (const PaperValue& p : x.paper)
+    if (std::find(quantities.begin(), quantities.end(), p.quantity) == quantities.end()) {
+      quantities.push_back(p.quantity);
+      if (std::find(main.begin(), main.end(), p.quantity) == main.end()) main.push_back(p.quantity);
+    }
+
+  std::string out = "# Results: " + md_escape(x.name) + "\n\n";
+  out += "Experiment `" + x.path + "`, " + std::to_string(t.rows.size()) +
+         " configuration(s). Times in simulated seconds (host_wall_s: seconds on this machine); "
+         "every column is in results.csv.\n";
+  if (!constants.empty()) out += "All rows: " + constants + ".\n";
+  std::set<std::string> sources;
+  for (const PaperValue& p : x.paper) sources.insert(p.source);
+  if (!sources.empty()) {
+    std::string list;
+    for (const std::string& s : sources) list += (list.empty() ? "" : ", ") + s;
+    out += "Paper values (Marchesin & Ma 2010) from " + list +
+           "; rel. error = (simulated - paper) / paper.\n";
+  }
+  out += "\n|";
+  std::string rule = "|";
+  for (const std::string& c : main) {
+    out += " " + md_escape(c) + " |";
+    rule += "---|";
+    if (std::find(quantities.begin(), quantities.end(), c) != quantities.end()) {
+      out += " paper " + md_escape(c) + " | rel. error |";
+      rule += "---|---|";
+    }
+  }
+  out += "\n" + rule + "\n";
+  std::vector<bool> used(x.paper.size(), false);
+  for (size_t r = 0; r < t.rows.size(); ++r) {
+    out += "|";
+    for (const std::string& c : main) {
+      const Cell& cell = t.rows[r][size_t(t.column(c))];
+      out += " " + md_number(cell) + " |";
+      if (std::find(quantities.begin(), quantities.end(), c) == quantities.end()) continue;
+      // The first paper value for this quantity whose conditions the row meets.
+      size_t p = 0;
+      while (p < x.paper.size() && !(x.paper[p].quantity == c && paper_matches(t, r, x.paper[p])))
+        ++p;
+      if (p == x.paper.size()) {
+        out += "  |  |";
+        continue;
+      }
+      used[p] = true;
+      const double paper = x.paper[p].value;
+      const std::optional<double> sim = cell_number(cell);
+      out += " " + md_number(Cell(paper)) + " |";
+      if (sim && paper != 0 && std::isfinite(*sim)) {
+        char buf[64];
+        std::snprintf(buf, sizeof buf, " %+.1f %% |", 100.0 * (*sim - paper) / std::abs(paper));
+        out += buf;
+      } else {
+        out += " — |";
+      }
+    }
+    out += "\n";
+  }
+  std::string unmatched;
+  for (size_t p = 0; p < x.paper.size(); ++p) {
+    if (used[p]) continue;
+    std::string cond;
+    for (const auto& [k, v] : x.paper[p].match) cond += (cond.empty() ? "" : ", ") + k + "=" + v;
+    unmatched += "- " + md_escape(x.paper[p].source) + ": " + md_escape(x.paper[p].quantity) +
+                 " = " + md_number(Cell(x.paper[p].value)) +
+                 (cond.empty() ? std::string() : " where " + md_escape(cond)) + "\n";
+  }
+  if (!unmatched.empty()) out += "\nPaper values that match no row:\n\n" + unmatched;
+  return out;
+}
+
+const char* const kResultFiles[] = {"results.csv", "results.json", "results.md"};
+
+// Temporary files beside their targets; removed unless renamed into place.
+class TempFiles {
+ public:
+  ~TempFiles() {
+    for (const fs::path& p : pending_) {
+      std::error_code ec;
+      fs::remove(p, ec);
+    }
+  }
+
+  // Writes `contents` to a temporary name for `target`; UserError on failure.
+  void write(const fs::path& target, const std::string& contents) {
+    const fs::path tmp = target.string() + ".tmp-" + std::to_string(::getpid());
+    pending_.push_back(tmp);
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (out) out.write(contents.data(), std::streamsize(contents.size()));
+    if (out) out.close();
+    if (!out) throw UserError(SourceLocation{tmp.string(), 0, ""}, "cannot write file");
+    targets_.push_back(target);
+  }
+
+  // Renames every written file into place (each rename is atomic).
+  void commit() {
+    for (size_t i = 0; i < targets_.size(); ++i) {
+      std::error_code ec;
+      fs::rename(pending_[i], targets_[i], ec);
+      if (ec)
+        throw UserError(SourceLocation{targets_[i].string(), 0, ""},
+                        "cannot rename " + pending_[i].string() + " into place: " + ec.message());
+    }
+    pending_.clear();
+  }
+
+ private:
+  std::vector<fs::path> pending_;
+  std::vector<fs::path> targets_;
+};
+
+}  // namespace
+
+std::vector<std::string> result_columns(const std::vector<ResultRow>& rows) {
+  std::vector<std::string> out;
+  for (const Column& c : head_columns()) out.push_back(c.name);
+  for (const std::string& l : label_columns(rows)) out.push_back(l);
+  for (const Column& c : tail_columns()) out.push_back(c.name);
+  return out;
+}
+
+void check_results_dir(const std::string& dir, bool force) {
+  const SourceLocation where{dir, 0, ""};
+  if (dir.empty()) throw UserError(SourceLocation{"", 0, "--out"}, "empty directory name");
+  std::error_code ec;
+  if (fs::exists(dir, ec) && !fs::is_directory(dir, ec))
+    throw UserError(where, "exists and is not a directory; choose another --out");
+  for (const char* name : kResultFiles) {
+    const fs::path p = fs::path(dir) / name;
+    if (!fs::exists(p, ec)) continue;
+    if (fs::is_directory(p, ec))
+      throw UserError(SourceLocation{p.string(), 0, ""}, "is a directory; choose another --out");
+    if (!force)
+      throw UserError(where, std::string("already holds results (") + name +
+                                 "); pass --force to overwrite them or choose another --out");
+  }
+  fs::create_directories(dir, ec);
+  if (ec) throw UserError(where, "cannot create the directory: " + ec.message());
+  // A probe, so that an unwritable directory is found before a long run rather than after.
+  const fs::path probe = fs::path(dir) / (".results-probe-" + std::to_string(::getpid()));
+  { std::ofstream out(probe); if (!out) throw UserError(where, "cannot write into the directory"); }
+  fs::remove(probe, ec);
+}
+
+void write_results(const std::string& dir, const Experiment& experiment,
+                   const std::vector<ResultRow>& rows, bool force) {
+  check_results_dir(dir, force);
+  // Everything is formatted before any file is touched, and nothing is renamed into place
+  // until all three temporary files are complete.
+  const Table table(rows);
+  const std::string contents[] = {render_csv(table), render_json(table, experiment),
+                                  render_markdown(table, experiment)};
+  TempFiles files;
+  for (size_t i = 0; i < std::size(kResultFiles); ++i)
+    files.write(fs::path(dir) / kResultFiles[i], contents[i]);
+  files.commit();
+}
+
+}  // namespace sortlast::sim

@@ -1,0 +1,55 @@
+// Results of a run: one row per configuration, written as results.csv, results.json and
+// results.md in the output directory. Files are written to a temporary name and renamed; an
+// existing results directory is refused unless `force` is set.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "kernel/work_counters.h"
+#include "sim/experiment.h"
+
+namespace sortlast::sim {
+
+struct ResultRow {
+  // Configuration.
+  int nodes = 1;
+  int cores_per_node = 1;
+  int processors = 1;  // nodes * cores_per_node
+  std::string compression;  // "none" or "lzo"
+  std::string occlusion;    // "off" or "on"
+  std::string transfer_function;
+  double step_mm = 0;
+  int width = 0, height = 0;
+  std::vector<std::pair<std::string, std::string>> labels;
+  // Simulated times, seconds (of the last frame when several are rendered).
+  double frame_time_s = 0;
+  double speedup = 0;  // frame time of 1 processor (same scene) / this frame time; 0 if unknown
+  double render_s = 0;             // until the last node finished blending its bricks
+  double occlusion_exchange_s = 0; // comm-actor time spent scanning, sending and applying spans
+  double compositing_s = 0;        // from the end of rendering to the last tile composited
+  double gather_s = 0;             // from the last tile composited to the frame assembled
+  double latency_s = 0, throughput_fps = 0;  // for several frames
+  // Traffic and work.
+  uint64_t bytes_sent = 0, bytes_received = 0;
+  uint64_t occlusion_span_pixels = 0, occlusion_span_bytes = 0;
+  WorkCounters work;  // summed over nodes
+  // Host.
+  double host_wall_s = 0;
+  double host_peak_mib = 0;
+};
+
+// Column names in order (the CSV header; JSON keys are the same).
+std::vector<std::string> result_columns(const std::vector<ResultRow>& rows);
+
+// Writes results.csv, results.json and results.md into `dir` (created if missing). UserError if
+// `dir` already holds results and !force. The Markdown table shows the paper's values (and the
+// relative error) next to the simulated ones where `paper` matches a row.
+void write_results(const std::string& dir, const Experiment& experiment,
+                   const std::vector<ResultRow>& rows, bool force);
+
+// Checks up front that `dir` may be written (no results there unless force): run before any
+// simulation so that a refused run costs nothing.
+void check_results_dir(const std::string& dir, bool force);
+
+}  // namespace sortlast::sim

@@ -1,0 +1,44 @@
+// One simulated frame of the sort-last pipeline (DESIGN.md, "Cluster semantics"): per node one
+// render actor per core and one communication actor, plus the master, on a SimGrid platform.
+//
+// Render actors take bricks from their node's front-to-back queue, render each for real against
+// the node's shared buffer as it is at that simulated moment, then execute() its counted cost;
+// a finished brick is blended once every brick it depends on is blended. With occlusion on, the
+// comm actor scans the shared buffer for new opaque runs after every `threshold` opaque-pixel
+// notifications and sends spans to the nodes behind whose bounding rectangle they meet; received
+// spans make pixels opaque, so later rays skip them. After rendering, each node direct-sends the
+// parts of its bounding rectangle to the tile owners (real float pixels, optionally real LZO
+// bytes, charged their real size); owners composite in visibility order, quantize once and send
+// 8-bit RGB tiles to the master. The frame time is the simulated clock when the master has every
+// tile.
+//
+// A process can run one simulation only (SimGrid allows one Engine per process).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "kernel/camera.h"
+#include "kernel/image.h"
+#include "kernel/renderer.h"
+#include "sim/cost_model.h"
+#include "sim/experiment.h"
+#include "sim/results.h"
+
+namespace sortlast::sim {
+
+struct SimulationOutput {
+  ResultRow row;          // times, traffic and work; host fields left to the caller
+  FloatImage composited;  // the tile owners' float tiles, assembled (before quantization)
+  Image8 frame;           // what the master assembled (8-bit RGB)
+};
+
+// `renderer` holds the bricks and tables for config.scene (built by the caller, who may reuse it
+// across configurations in forked children); `camera` is the frame's view.
+// `engine_args` are SimGrid options such as "--cfg=network/TCP-gamma:4194304", applied before
+// the network model of config.cluster is selected (which therefore wins).
+SimulationOutput simulate(const Configuration& config, const Renderer& renderer,
+                          const Camera& camera, const CostModel& cost,
+                          const std::vector<std::string>& engine_args = {});
+
+}  // namespace sortlast::sim

@@ -1,0 +1,475 @@
+// The cost model: pricing is the linear form the header promises, the XML form round-trips and
+// rejects bad files with file:line, the NNLS solver recovers known coefficients (and respects
+// x >= 0 where plain least squares would not), and a tiny calibration runs end to end. No test
+// asserts on a measured time: timing on a shared machine decides nothing here.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "kernel/error.h"
+#include "kernel/scene.h"
+#include "sim/cost_model.h"
+#include "sim_test_support.h"
+
+#define SORTLAST_COST_MODEL_DECLARATIONS_ONLY
+#include "sim/cost_model.cpp"
+#undef SORTLAST_COST_MODEL_DECLARATIONS_ONLY
+
+using namespace sortlast;
+using namespace sortlast::sim;
+using sortlast::sim::test::TempFile;
+using Catch::Matchers::Contains;
+using Catch::Matchers::StartsWith;
+using Catch::Matchers::WithinRel;
+
+namespace {
+
+// Every coefficient different, so that a mixed-up field shows.
+CostModel distinct_model() {
+  CostModel m;
+  m.per_brick = 1500.25;
+  m.per_footprint_pixel = 3.5;
+  m.per_ray = 21.75;
+  m.per_segment = 4.125;
+  m.per_empty_segment = 0.625;
+  m.per_shaded_segment = 9.0;
+  m.per_pixel_blended = 1.375;
+  m.per_composited_pixel = 1.1;
+  m.per_quantized_pixel = 0.7;
+  m.per_encoded_byte = 0.0625;
+  m.per_lzo_compressed_byte = 1.9;
+  m.per_lzo_decompressed_byte = 0.45;
+  m.per_scanned_pixel = 0.3;
+  m.per_span_pixel_applied = 0.85;
+  m.source = "test model: <made up> & \"quoted\"";
+  return m;
+}
+
+// A valid file, one coefficient per line from line 3 on (line 1: declaration, line 2: root).
+std::string coefficient_line(const std::string& name, const std::string& value,
+                             const std::string& per, const std::string& unit = "ns") {
+  return "  <coefficient name=\"" + name + "\" value=\"" + value + "\" unit=\"" + unit +
+         "\" per=\"" + per + "\"/>";
+}
+
+std::vector<std::string> valid_lines() {
+  return {
+      "<?xml version=\"1.0\"?>",
+      "<cost_model source=\"hand-written\">",
+      coefficient_line("per_brick", "1000", "brick"),
+      coefficient_line("per_footprint_pixel", "3", "footprint pixel"),
+      coefficient_line("per_ray", "20", "ray marched"),
+      coefficient_line("per_segment", "4", "classified segment"),
+      coefficient_line("per_empty_segment", "0.5", "empty segment"),
+      coefficient_line("per_shaded_segment", "9", "shaded segment"),
+      coefficient_line("per_pixel_blended", "1.5", "blended pixel"),
+      coefficient_line("per_composited_pixel", "1", "composited pixel"),
+      coefficient_line("per_quantized_pixel", "0.7", "quantized pixel"),
+      coefficient_line("per_encoded_byte", "0.06", "raw byte"),
+      coefficient_line("per_lzo_compressed_byte", "1.9", "LZO input byte"),
+      coefficient_line("per_lzo_decompressed_byte", "0.4", "LZO output byte"),
+      coefficient_line("per_scanned_pixel", "0.3", "scanned pixel"),
+      coefficient_line("per_span_pixel_applied", "0.8", "span pixel"),
+      "</cost_model>",
+  };
+}
+
+std::string join(const std::vector<std::string>& lines) {
+  std::string out;
+  for (const std::string& l : lines) out += l + "\n";
+  return out;
+}
+
+// Loads `lines` from a file; returns the UserError's message with the file's path replaced by
+// "FILE" (fails if it loads).
+std::string load_error(const std::vector<std::string>& lines) {
+  TempFile file("cost.xml", join(lines));
+  const std::string path = file.path().string();
+  try {
+    CostModel::load(path);
+  } catch (const UserError& e) {
+    std::string msg = e.what();
+    if (msg.rfind(path, 0) == 0) msg = "FILE" + msg.substr(path.size());
+    return msg;
+  }
+  FAIL("the file loaded");
+  return {};
+}
+
+}  // namespace
+
+TEST_CASE("cost model: render_ops is linear in the counters and matches a hand computation",
+          "[cost]") {
+  const CostModel m = distinct_model();
+  WorkCounters a;
+  a.bricks_rendered = 2;
+  a.footprint_pixels = 1000;
+  a.rays_cast = 600;
+  a.rays_skipped_occluded = 300;  // priced within the footprint pixels: no coefficient
+  a.segments = 20000;
+  a.empty_segments = 50000;
+  a.shaded_segments = 7000;
+  a.early_terminations = 40;  // no coefficient either
+  a.pixels_blended = 900;
+  const double by_hand = 2 * 1500.25 + 1000 * 3.5 + 600 * 21.75 + 20000 * 4.125 +
+                         50000 * 0.625 + 7000 * 9.0 + 900 * 1.375;
+  CHECK(m.render_ops(a) == by_hand);  // exactly representable terms: no rounding
+
+  WorkCounters b;
+  b.bricks_rendered = 1;
+  b.rays_cast = 10;
+  b.shaded_segments = 3;
+  WorkCounters sum = a;
+  sum += b;
+  CHECK_THAT(m.render_ops(sum), WithinRel(m.render_ops(a) + m.render_ops(b), 1e-15));
+  CHECK(m.render_ops(WorkCounters{}) == 0);
+
+  // Each counter is priced by its own coefficient and nothing else.
+  WorkCounters only_skipped;
+  only_skipped.rays_skipped_occluded = 1000;
+  only_skipped.early_terminations = 1000;
+  CHECK(m.render_ops(only_skipped) == 0);
+  WorkCounters one_segment;
+  one_segment.segments = 1;
+  CHECK(m.render_ops(one_segment) == m.per_segment);
+}
+
+TEST_CASE("cost model: save and load round-trip every coefficient exactly", "[cost]") {
+  const CostModel m = distinct_model();
+  TempFile dir("placeholder", "");
+  const std::string path = (dir.path().parent_path() / "sub" / "model.xml").string();
+  m.save(path);  // creates the missing directory
+  const CostModel back = CostModel::load(path);
+  CHECK(back.per_brick == m.per_brick);
+  CHECK(back.per_footprint_pixel == m.per_footprint_pixel);
+  CHECK(back.per_ray == m.per_ray);
+  CHECK(back.per_segment == m.per_segment);
+  CHECK(back.per_empty_segment == m.per_empty_segment);
+  CHECK(back.per_shaded_segment == m.per_shaded_segment);
+  CHECK(back.per_pixel_blended == m.per_pixel_blended);
+  CHECK(back.per_composited_pixel == m.per_composited_pixel);
+  CHECK(back.per_quantized_pixel == m.per_quantized_pixel);
+  CHECK(back.per_encoded_byte == m.per_encoded_byte);
+  CHECK(back.per_lzo_compressed_byte == m.per_lzo_compressed_byte);
+  CHECK(back.per_lzo_decompressed_byte == m.per_lzo_decompressed_byte);
+  CHECK(back.per_scanned_pixel == m.per_scanned_pixel);
+  CHECK(back.per_span_pixel_applied == m.per_span_pixel_applied);
+  // The loaded source names the file and keeps the saved text (escaped on the way out).
+  CHECK_THAT(back.source, StartsWith(path + ": "));
+  CHECK_THAT(back.source, Contains(m.source));
+  // No temporary file left behind.
+  size_t files = 0;
+  for (const auto& entry : std::filesystem::directory_iterator(dir.path().parent_path() / "sub")) {
+    (void)entry;
+    ++files;
+  }
+  CHECK(files == 1);
+
+  // Saving over an existing file replaces it.
+  CostModel other = m;
+  other.per_ray = 0.1;
+  other.save(path);
+  CHECK(CostModel::load(path).per_ray == 0.1);
+
+  // A hand-written file with clean numbers reads as written.
+  TempFile hand("hand.xml", join(valid_lines()));
+  const CostModel h = CostModel::load(hand.path().string());
+  CHECK(h.per_segment == 4);
+  CHECK(h.per_encoded_byte == 0.06);
+  CHECK_THAT(h.source, Contains("hand-written"));
+}
+
+TEST_CASE("cost model: defaults are a complete calibration", "[cost]") {
+  const CostModel d = CostModel::defaults();
+  for (double v : {d.per_brick, d.per_footprint_pixel, d.per_ray, d.per_segment,
+                   d.per_empty_segment, d.per_shaded_segment, d.per_pixel_blended,
+                   d.per_composited_pixel, d.per_quantized_pixel, d.per_encoded_byte,
+                   d.per_lzo_compressed_byte, d.per_lzo_decompressed_byte, d.per_scanned_pixel,
+                   d.per_span_pixel_applied}) {
+    CHECK(std::isfinite(v));
+    CHECK(v >= 0);
+  }
+  // The work that dominates a frame is never free.
+  CHECK(d.per_segment > 0);
+  CHECK(d.per_shaded_segment + d.per_segment > 0);
+  CHECK(d.per_composited_pixel > 0);
+  CHECK(d.per_lzo_compressed_byte > 0);
+  CHECK_THAT(d.source, StartsWith("defaults: "));
+  // And they survive the file form.
+  TempFile dir("placeholder", "");
+  const std::string path = (dir.path().parent_path() / "defaults.xml").string();
+  d.save(path);
+  CHECK(CostModel::load(path).per_segment == d.per_segment);
+}
+
+TEST_CASE("cost model: bad files are UserErrors naming file:line and field", "[cost][errors]") {
+  std::vector<std::string> lines = valid_lines();
+  SECTION("a missing coefficient") {
+    lines.erase(lines.begin() + 4);  // per_ray
+    const std::string msg = load_error(lines);
+    CHECK_THAT(msg, StartsWith("FILE:2: cost_model"));
+    CHECK_THAT(msg, Contains("per_ray"));
+  }
+  SECTION("a negative coefficient") {
+    lines[5] = coefficient_line("per_segment", "-4", "classified segment");
+    const std::string msg = load_error(lines);
+    CHECK_THAT(msg, StartsWith("FILE:6: coefficient@value"));
+    CHECK_THAT(msg, Contains("per_segment") && Contains(">= 0"));
+  }
+  SECTION("a value that is not a finite number") {
+    lines[5] = coefficient_line("per_segment", "inf", "classified segment");
+    CHECK_THAT(load_error(lines), StartsWith("FILE:6: coefficient@value"));
+  }
+  SECTION("a wrong unit") {
+    lines[4] = coefficient_line("per_ray", "0.02", "ray marched", "us");
+    const std::string msg = load_error(lines);
+    CHECK_THAT(msg, StartsWith("FILE:5: coefficient@unit"));
+    CHECK_THAT(msg, Contains("\"ns\""));
+  }
+  SECTION("a missing unit") {
+    lines[4] = "  <coefficient name=\"per_ray\" value=\"20\" per=\"ray marched\"/>";
+    CHECK_THAT(load_error(lines), StartsWith("FILE:5: coefficient@unit"));
+  }
+  SECTION("a wrong denominator") {
+    lines[4] = coefficient_line("per_ray", "20", "pixel");
+    const std::string msg = load_error(lines);
+    CHECK_THAT(msg, StartsWith("FILE:5: coefficient@per"));
+    CHECK_THAT(msg, Contains("ray marched"));
+  }
+  SECTION("an unknown element") {
+    lines.insert(lines.begin() + 7, "  <coeficient name=\"per_ray\" value=\"1\" unit=\"ns\"/>");
+    const std::string msg = load_error(lines);
+    CHECK_THAT(msg, StartsWith("FILE:8: coeficient"));
+    CHECK_THAT(msg, Contains("unknown"));
+  }
+  SECTION("an unknown attribute") {
+    lines[3] = "  <coefficient name=\"per_footprint_pixel\" value=\"3\" unit=\"ns\" "
+               "per=\"footprint pixel\" note=\"x\"/>";
+    CHECK_THAT(load_error(lines), StartsWith("FILE:4: coefficient@note"));
+  }
+  SECTION("an unknown coefficient") {
+    lines.insert(lines.begin() + 3,
+                 "  <coefficient name=\"per_voxel\" value=\"1\" unit=\"ns\" per=\"voxel\"/>");
+    const std::string msg = load_error(lines);
+    CHECK_THAT(msg, StartsWith("FILE:4: coefficient@name"));
+    CHECK_THAT(msg, Contains("per_voxel") && Contains("per_brick"));
+  }
+  SECTION("a coefficient given twice") {
+    lines.insert(lines.begin() + 10, lines[2]);
+    const std::string msg = load_error(lines);
+    CHECK_THAT(msg, StartsWith("FILE:11: coefficient@name"));
+    CHECK_THAT(msg, Contains("twice") && Contains("line 3"));
+  }
+  SECTION("no source") {
+    lines[1] = "<cost_model>";
+    CHECK_THAT(load_error(lines), StartsWith("FILE:2: cost_model@source"));
+  }
+  SECTION("another root") {
+    lines[1] = "<costs source=\"x\">";
+    lines.back() = "</costs>";
+    CHECK_THAT(load_error(lines), StartsWith("FILE:2: costs"));
+  }
+  SECTION("malformed XML") {
+    lines[6] = "  <coefficient name=\"per_empty_segment\" value=\"0.5\"";
+    CHECK_THAT(load_error(lines), StartsWith("FILE:"));
+  }
+  SECTION("a missing file") {
+    TempFile dir("placeholder", "");
+    const std::string missing = (dir.path().parent_path() / "nope.xml").string();
+    CHECK_THROWS_WITH(CostModel::load(missing), StartsWith(missing));
+  }
+}
+
+TEST_CASE("cost model NNLS: recovers known coefficients from noisy synthetic data",
+          "[cost][nnls]") {
+  // Brick-like rows: counters of very different magnitudes, correlated as in real bricks.
+  std::mt19937_64 rng(12345);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::normal_distribution<double> noise(0, 1);
+  const std::vector<double> truth = {1800, 3.2, 25, 4.5, 0.8, 11, 1.6};
+  std::vector<std::vector<double>> rows;
+  std::vector<double> b;
+  for (int i = 0; i < 4000; ++i) {
+    const bool blend = i % 5 == 0;
+    std::vector<double> a(7, 0.0);
+    if (blend) {
+      a[6] = std::floor(100 + 5000 * u(rng));
+    } else {
+      a[0] = 1;
+      a[1] = std::floor(5000 * u(rng));
+      a[2] = std::floor(a[1] * (0.2 + 0.7 * u(rng)));
+      const double per_ray = 5 + 60 * u(rng);
+      a[3] = std::floor(a[2] * per_ray);
+      a[4] = std::floor(a[2] * 100 * u(rng) * (u(rng) < 0.5 ? 0 : 1));
+      a[5] = std::floor(a[3] * u(rng) * (u(rng) < 0.5 ? 0 : 1));
+    }
+    double t = 0;
+    for (size_t j = 0; j < 7; ++j) t += truth[j] * a[j];
+    t *= 1 + 0.003 * noise(rng);  // 0.3 % multiplicative noise
+    t += 50 * noise(rng);        // and timer jitter
+    rows.push_back(a);
+    b.push_back(t);
+  }
+  const NnlsFit fit = solve_nnls(rows, b);
+  REQUIRE(fit.x.size() == 7);
+  for (size_t j = 0; j < 7; ++j) {
+    INFO("coefficient " << j << ": " << fit.x[j] << " vs " << truth[j]);
+    CHECK(fit.x[j] >= 0);
+    CHECK_THAT(fit.x[j], WithinRel(truth[j], 0.05));
+    CHECK_FALSE(fit.at_bound[j]);
+  }
+  // With every coefficient positive the constraint is inactive: NNLS is plain least squares.
+  const std::vector<double> ls = solve_least_squares(rows, b);
+  for (size_t j = 0; j < 7; ++j) CHECK_THAT(fit.x[j], WithinRel(ls[j], 1e-9));
+  CHECK(std::isfinite(fit.residual_norm));
+
+  // Noise-free data are fitted exactly.
+  std::vector<double> exact(rows.size());
+  for (size_t r = 0; r < rows.size(); ++r)
+    for (size_t j = 0; j < 7; ++j) exact[r] += truth[j] * rows[r][j];
+  const NnlsFit clean = solve_nnls(rows, exact);
+  for (size_t j = 0; j < 7; ++j) CHECK_THAT(clean.x[j], WithinRel(truth[j], 1e-9));
+}
+
+TEST_CASE("cost model NNLS: keeps coefficients >= 0 where least squares goes negative",
+          "[cost][nnls]") {
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::normal_distribution<double> noise(0, 1);
+  // The data want a negative second coefficient.
+  const std::vector<double> truth = {5, -2, 3, 0.5};
+  std::vector<std::vector<double>> rows;
+  std::vector<double> b;
+  for (int i = 0; i < 500; ++i) {
+    std::vector<double> a = {1 + 10 * u(rng), 100 * u(rng), 1000 * u(rng), 0};
+    a[3] = 0.5 * a[2] + 200 * u(rng);  // correlated with column 2
+    double t = 0;
+    for (size_t j = 0; j < 4; ++j) t += truth[j] * a[j];
+    rows.push_back(a);
+    b.push_back(t + 5 * noise(rng));
+  }
+  const std::vector<double> ls = solve_least_squares(rows, b);
+  REQUIRE(ls[1] < 0);  // the unconstrained fit does go negative
+  const NnlsFit fit = solve_nnls(rows, b);
+  for (double x : fit.x) CHECK(x >= 0);
+  CHECK(fit.x[1] == 0);
+  CHECK(fit.at_bound[1]);
+
+  // The optimum over x >= 0: the best feasible least-squares fit over all subsets of free
+  // columns (the rest held at 0) is what NNLS must find.
+  double best = std::numeric_limits<double>::infinity();
+  for (unsigned mask = 1; mask < 16; ++mask) {
+    std::vector<std::vector<double>> sub;
+    for (const auto& row : rows) {
+      std::vector<double> s;
+      for (size_t j = 0; j < 4; ++j)
+        if (mask & (1u << j)) s.push_back(row[j]);
+      sub.push_back(s);
+    }
+    const std::vector<double> z = solve_least_squares(sub, b);
+    bool feasible = true;
+    for (double v : z) feasible = feasible && v >= 0;
+    if (!feasible) continue;
+    std::vector<double> x(4, 0.0);
+    for (size_t j = 0, k = 0; j < 4; ++j)
+      if (mask & (1u << j)) x[j] = z[k++];
+    double sq = 0;
+    for (size_t r = 0; r < rows.size(); ++r) {
+      double d = -b[r];
+      for (size_t j = 0; j < 4; ++j) d += rows[r][j] * x[j];
+      sq += d * d;
+    }
+    best = std::min(best, std::sqrt(sq));
+  }
+  CHECK_THAT(fit.residual_norm, WithinRel(best, 1e-9));
+
+  // A column of zeros (a counter a scene never produces) gets 0, not NaN.
+  for (auto& row : rows) row.push_back(0);
+  const NnlsFit with_zero = solve_nnls(rows, b);
+  CHECK(with_zero.x[4] == 0);
+  CHECK(with_zero.at_bound[4]);
+  CHECK(std::isnan(solve_least_squares(rows, b)[4]));
+}
+
+TEST_CASE("cost model calibration: a tiny run gives finite non-negative coefficients and reports "
+          "its residuals",
+          "[cost][calibration]") {
+  TempFile scene_file("tiny.xml", R"(<?xml version="1.0"?>
+<scene name="tiny-supernova">
+  <dataset generator="supernova" size="48" seed="1"/>
+  <transfer_function preset="isosurfaces" centres="0.5 0.8 1.1 1.4" half_width="0.06"
+                     opacity="0.15" unit_length="1"/>
+  <camera projection="perspective" fov="30" azimuth="30" elevation="20"/>
+  <image width="64" height="48"/>
+  <render step="0.5" brick_size="16" threads="1"/>
+</scene>
+)");
+  CalibrationOptions options;
+  options.scenes.push_back(load_scene(scene_file.path().string()));
+  options.width = 64;
+  options.height = 48;
+  options.steps = {0.5, 1.0};
+  options.repeats = 1;
+  std::vector<std::string> progress;
+  options.progress = [&](const std::string& line) { progress.push_back(line); };
+  const CalibrationResult r = calibrate(options);
+
+  // 2 steps x (shading on/off x empty skip on/off x empty/half-opaque buffer, + fully opaque).
+  CHECK(r.variants.size() == 18);
+  REQUIRE(r.scenes.size() == 1);
+  CHECK(r.scenes[0].label == "tiny-supernova");
+  CHECK_FALSE(progress.empty());
+  CHECK(r.rows.size() > 16);
+  bool skipped = false, blended = false;
+  for (const CalibrationRow& row : r.rows) {
+    CHECK(std::isfinite(row.ns));
+    CHECK(row.ns >= 0);
+    skipped = skipped || row.counters.rays_skipped_occluded > 0;
+    blended = blended || row.counters.pixels_blended > 0;
+  }
+  CHECK(skipped);  // the half-opaque buffer did skip rays
+  CHECK(blended);
+
+  const CostModel& m = r.model;
+  for (double v : {m.per_brick, m.per_footprint_pixel, m.per_ray, m.per_segment,
+                   m.per_empty_segment, m.per_shaded_segment, m.per_pixel_blended,
+                   m.per_composited_pixel, m.per_quantized_pixel, m.per_encoded_byte,
+                   m.per_lzo_compressed_byte, m.per_lzo_decompressed_byte, m.per_scanned_pixel,
+                   m.per_span_pixel_applied}) {
+    CHECK(std::isfinite(v));
+    CHECK(v >= 0);
+  }
+  // The residuals are computed from the fitted model, row by row.
+  CHECK(r.total.rows == r.rows.size());
+  CHECK(r.total.measured_ns > 0);
+  CHECK(std::isfinite(r.total.predicted_ns));
+  CHECK(std::isfinite(r.total.relative_error()));
+  CHECK(std::isfinite(r.brick_rms_ns));
+  CHECK(r.brick_mean_ns > 0);
+  double predicted = 0;
+  for (const CalibrationRow& row : r.rows) predicted += m.render_ops(row.counters);
+  CHECK_THAT(r.total.predicted_ns, WithinRel(predicted, 1e-12));
+  size_t variant_rows = 0;
+  for (const FitSummary& v : r.variants) variant_rows += v.rows;
+  CHECK(variant_rows == r.rows.size());
+  CHECK(r.scenes[0].rows == r.rows.size());
+
+  // Every coefficient micro-benchmark ran on real work.
+  for (const char* name : {"per_composited_pixel", "per_quantized_pixel", "per_encoded_byte",
+                           "per_lzo_compressed_byte", "per_lzo_decompressed_byte",
+                           "per_scanned_pixel", "per_span_pixel_applied"}) {
+    bool found = false;
+    for (const MicroBenchmark& mb : r.micro)
+      if (mb.coefficient == name) {
+        found = true;
+        CHECK(mb.units > 0);
+        CHECK(std::isfinite(mb.ns_per_unit()));
+      }
+    INFO(name);
+    CHECK(found);
+  }
+  CHECK(r.lzo_size_ratio > 0);
+}

@@ -1,0 +1,107 @@
+// The simulated pipeline against the kernel: the frame a simulated cluster composites equals the
+// single-node kernel image, every byte sent is received, and occlusion saves work without
+// changing the picture. One simulation per test case: SimGrid allows one Engine per process.
+#include <catch2/catch.hpp>
+
+#include <string>
+
+#include "sim/simulation.h"
+#include "tests/cpp/test_support.h"
+
+using namespace sortlast;
+using namespace sortlast::sim;
+
+namespace {
+
+struct Case {
+  int nodes = 1;
+  bool lzo = false;
+  bool occlusion = false;
+  int cores = 2;
+};
+
+CostModel test_costs() {
+  CostModel c;  // plausible magnitudes (ns per unit); the checks below do not depend on them
+  c.per_brick = 2000;
+  c.per_footprint_pixel = 20;
+  c.per_ray = 60;
+  c.per_segment = 8;
+  c.per_empty_segment = 2;
+  c.per_shaded_segment = 15;
+  c.per_pixel_blended = 2;
+  c.per_composited_pixel = 2;
+  c.per_quantized_pixel = 1;
+  c.per_encoded_byte = 0.1;
+  c.per_lzo_compressed_byte = 1.5;
+  c.per_lzo_decompressed_byte = 0.5;
+  c.per_scanned_pixel = 0.5;
+  c.per_span_pixel_applied = 1;
+  c.source = "test";
+  return c;
+}
+
+void check_against_kernel(const Case& k) {
+  auto vol = test::smooth_volume({41, 37, 33}, {1, 1, 1});
+  RendererOptions o;
+  o.params.step_mm = 0.5;
+  o.brick_size = 8;
+  if (!k.occlusion) {
+    o.params.termination = Termination::Off;
+    o.params.skip_opaque = false;
+  }
+  // Dense enough that pixels become opaque and nodes behind can skip them.
+  const TransferFunction dense({{0.30, 0.9f, 0.6f, 0.3f, 0.0f}, {0.45, 1.0f, 0.9f, 0.8f, 0.9f}},
+                               1.0);
+  const Renderer renderer(*vol, dense, o);
+  CameraSpec spec;
+  spec.azimuth_deg = 35;
+  spec.elevation_deg = 20;
+  const Camera camera = make_camera(spec, vol->info(), 96, 72);
+  Configuration config;
+  config.cluster.platform = std::string(SORTLAST_SOURCE_DIR) +
+                            (k.nodes > 32 ? "/platforms/paper-cluster-64.xml"
+                                          : "/platforms/paper-cluster-32.xml");
+  config.cluster.nodes = k.nodes;
+  config.cluster.cores_per_node = k.cores;
+  config.compositing.lzo = k.lzo;
+  config.occlusion.enabled = k.occlusion;
+  config.occlusion.threshold = 20;
+  WorkCounters single_work;
+  const FloatImage single = renderer.render(camera, 1, &single_work);
+  const SimulationOutput out = simulate(config, renderer, camera, test_costs());
+  INFO(k.nodes << " nodes, lzo " << k.lzo << ", occlusion " << k.occlusion);
+  CHECK(out.row.frame_time_s > 0);
+  CHECK(out.row.frame_time_s >= out.row.render_s);
+  CHECK(out.row.bytes_sent == out.row.bytes_received);
+  CHECK(out.row.work.bricks_rendered == single_work.bricks_rendered);  // each brick once
+  const double float_tolerance = k.occlusion ? 0.5 / 255 : 1e-5;
+  CHECK(max_abs_difference(out.composited, single) <= float_tolerance);
+  CHECK(max_abs_difference(out.frame, quantize_rgb(single)) <= 1);
+  if (k.occlusion && k.nodes > 1) {
+    CHECK(out.row.occlusion_span_pixels > 0);
+    CHECK(out.row.work.rays_skipped_occluded > 0);
+  }
+}
+
+}  // namespace
+
+#define SIM_CASE(NAME, ...) \
+  TEST_CASE("simulated frame equals the kernel image: " NAME, "[sim][frame]") { \
+    check_against_kernel(Case{__VA_ARGS__});                                    \
+  }
+
+SIM_CASE("1 node", 1)
+SIM_CASE("2 nodes", 2)
+SIM_CASE("3 nodes", 3)
+SIM_CASE("5 nodes", 5)
+SIM_CASE("7 nodes", 7)
+SIM_CASE("13 nodes", 13)
+SIM_CASE("32 nodes", 32)
+SIM_CASE("48 nodes", 48)
+SIM_CASE("64 nodes", 64)
+SIM_CASE("3 nodes with LZO", 3, true)
+SIM_CASE("13 nodes with LZO", 13, true)
+SIM_CASE("5 nodes of 1 core", 5, false, false, 1)
+SIM_CASE("2 nodes with occlusion", 2, false, true)
+SIM_CASE("8 nodes with occlusion", 8, false, true)
+SIM_CASE("8 nodes with occlusion and LZO", 8, true, true)
