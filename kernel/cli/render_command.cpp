@@ -2,14 +2,13 @@
 // writes the float image (EXR) and the single 8-bit quantization (PNG), prints work counters and
 // wall times.
 #include <chrono>
-#include <ctime>
 #include <cstdio>
-#include <fstream>
 #include <memory>
 #include <string>
 
 #include "kernel/cli/commands.h"
 #include "kernel/error.h"
+#include "kernel/host.h"
 #include "kernel/image.h"
 #include "kernel/renderer.h"
 #include "kernel/scene.h"
@@ -103,30 +102,6 @@ void apply_overrides(const RenderOptions& o, SceneSpec& s) {
   if (!o.skip_opaque.empty()) p.skip_opaque = on_off(o.skip_opaque, "--skip-opaque");
   if (!o.empty_skip.empty()) p.empty_skip = on_off(o.empty_skip, "--empty-skip");
   if (!o.shading.empty()) p.shading.enabled = on_off(o.shading, "--shading");
-}
-
-// VmHWM of this process. getrusage's ru_maxrss is not used: on Linux it can report the parent's
-// peak when the process was started by fork and exec from a big parent (a Python driver).
-size_t peak_resident_bytes() {
-  std::ifstream status("/proc/self/status");
-  std::string key;
-  while (status >> key) {
-    if (key == "VmHWM:") {
-      size_t kib = 0;
-      status >> kib;
-      return kib * 1024;
-    }
-    std::getline(status, key);
-  }
-  return 0;
-}
-
-// CPU time of all threads: on a shared machine it says what the work cost when wall time
-// includes waiting for a core.
-double process_cpu_seconds() {
-  timespec ts{};
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-  return double(ts.tv_sec) + double(ts.tv_nsec) * 1e-9;
 }
 
 double seconds_since(std::chrono::steady_clock::time_point t0) {

@@ -9,7 +9,6 @@
 
 #include <chrono>
 #include <cstdio>
-#include <fstream>
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -18,6 +17,7 @@
 #include "kernel/cli/commands.h"
 #include "kernel/dataset.h"
 #include "kernel/error.h"
+#include "kernel/host.h"
 #include "kernel/image.h"
 #include "kernel/renderer.h"
 #include "sim/cost_model.h"
@@ -95,20 +95,6 @@ void times_from_json(const json& j, ResultRow& r) {
   r.host_peak_mib = j.at("host_peak_mib");
 }
 
-double peak_resident_mib() {
-  std::ifstream status("/proc/self/status");
-  std::string key;
-  while (status >> key) {
-    if (key == "VmHWM:") {
-      double kib = 0;
-      status >> kib;
-      return kib / 1024.0;
-    }
-    std::getline(status, key);
-  }
-  return 0;
-}
-
 // What makes two configurations render the same bricks.
 std::string scene_key(const Configuration& c) {
   const RenderParams& p = c.scene.renderer.params;
@@ -159,7 +145,7 @@ ResultRow simulate_in_child(const Configuration& config, const Renderer& rendere
       sim::SimulationOutput out = sim::simulate(config, renderer, camera, cost, engine_args);
       out.row.host_wall_s =
           std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      out.row.host_peak_mib = peak_resident_mib();
+      out.row.host_peak_mib = double(peak_resident_bytes()) / (1 << 20);
       if (!image_stem.empty()) {
         write_exr(out.composited, image_stem + ".exr");
         write_png(out.frame, image_stem + ".png");
