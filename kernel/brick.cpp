@@ -238,14 +238,4 @@ BrickStats BrickedVolume::stats() const {
   return s;
 }
 
-size_t BrickedVolume::full_size_bytes(const VolumeInfo& info, const BrickLayout& layout) {
-  size_t total = 0;
-  for (int64_t id = 0; id < layout.brick_count(); ++id) {
-    const Index3 d = storage_dims_of(layout.stored_box(id));
-    total += size_t(d[0] * d[1] * d[2]) * Brick::kBytesPerStoredVoxel;
-  }
-  (void)info;
-  return total;
-}
-
 }  // namespace sortlast

@@ -106,9 +106,6 @@ class BrickedVolume {
   const std::vector<Brick>& bricks() const { return bricks_; }
   BrickStats stats() const;
 
-  // Memory the bricks of `layout` over `info` would need if none were culled, in bytes.
-  static size_t full_size_bytes(const VolumeInfo& info, const BrickLayout& layout);
-
  private:
   void build_one(const VolumeSource& source, const TransparencyTest& transparent, Brick& b,
                  std::vector<float>& scratch) const;

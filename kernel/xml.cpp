@@ -219,16 +219,6 @@ std::vector<XmlElement> XmlElement::children(const std::string& name) const {
   return out;
 }
 
-std::vector<XmlElement> XmlElement::all_children() const {
-  std::vector<XmlElement> out;
-  for (pugi::xml_node c = node_.first_child(); c; c = c.next_sibling())
-    if (c.type() == pugi::node_element) {
-      mark(c);
-      out.emplace_back(c, state_);
-    }
-  return out;
-}
-
 void XmlElement::mark_all_read() const {
   mark(node_);
   for (pugi::xml_attribute a = node_.first_attribute(); a; a = a.next_attribute())

@@ -76,7 +76,6 @@ class XmlElement {
   XmlElement child(const std::string& name) const;
   XmlElement required_child(const std::string& name) const;
   std::vector<XmlElement> children(const std::string& name) const;
-  std::vector<XmlElement> all_children() const;
   // Marks this element and all of its content as read (for elements passed through verbatim).
   void mark_all_read() const;
 
