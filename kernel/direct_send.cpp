@@ -53,8 +53,8 @@ std::vector<FragmentTarget> fragment_targets(const Rect& bounding, const std::ve
   return out;
 }
 
-Fragment extract_fragment(const FloatImage& shared, int sender, int rank, const Rect& rect) {
-  SL_CHECK(shared.bounds().intersect(rect) == rect);
+Fragment extract_fragment(const TileImage& shared, int sender, int rank, const Rect& rect) {
+  SL_CHECK(shared.rect().intersect(rect) == rect);
   Fragment f;
   f.sender = sender;
   f.rank = rank;
@@ -66,8 +66,9 @@ Fragment extract_fragment(const FloatImage& shared, int sender, int rank, const 
 }
 
 std::vector<OutgoingFragment> fragments_for_node(const DirectSendPlan& plan, int node,
-                                                 const FloatImage& shared) {
-  SL_CHECK(shared.width() == plan.width && shared.height() == plan.height);
+                                                 const TileImage& shared) {
+  // The whole frame, or any tile holding the node's bounding rectangle.
+  SL_CHECK(shared.rect().intersect(plan.bounding[size_t(node)]) == plan.bounding[size_t(node)]);
   std::vector<OutgoingFragment> out;
   for (const FragmentTarget& t : fragment_targets(plan.bounding[size_t(node)], plan.tiles))
     out.push_back({t.owner, extract_fragment(shared, node, plan.rank[size_t(node)], t.rect)});

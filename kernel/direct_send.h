@@ -59,14 +59,14 @@ struct FragmentTarget {
 // Non-empty intersections of `bounding` with the tiles, by increasing owner.
 std::vector<FragmentTarget> fragment_targets(const Rect& bounding, const std::vector<Rect>& tiles);
 // Copies `rect` of a node's shared buffer (rect inside the buffer).
-Fragment extract_fragment(const FloatImage& shared, int sender, int rank, const Rect& rect);
+Fragment extract_fragment(const TileImage& shared, int sender, int rank, const Rect& rect);
 struct OutgoingFragment {
   int owner = 0;  // destination: the tile owner's node id
   Fragment fragment;
 };
 // All fragments node `node` sends, by increasing owner (same order as fragment_targets).
 std::vector<OutgoingFragment> fragments_for_node(const DirectSendPlan& plan, int node,
-                                                 const FloatImage& shared);
+                                                 const TileImage& shared);
 
 // The tile owner's side. Knows, from every node's bounding rect, which nodes will send it a
 // fragment; accepts them in any arrival order and composites them front to back (composite_under

@@ -44,25 +44,15 @@ class TileImage {
   std::vector<RgbT> pixels_;
 };
 
-class FloatImage {
+// A whole frame: the tile covering [0, width) x [0, height).
+class FloatImage : public TileImage {
  public:
   FloatImage() = default;
-  FloatImage(int width, int height) : tile_(Rect{0, 0, width, height}) {}
+  FloatImage(int width, int height) : TileImage(Rect{0, 0, width, height}) {}
 
-  int width() const { return tile_.width(); }
-  int height() const { return tile_.height(); }
-  Rect bounds() const { return tile_.rect(); }
-  RgbT& at(int x, int y) { return tile_.at(x, y); }
-  const RgbT& at(int x, int y) const { return tile_.at(x, y); }
-  RgbT* row(int y) { return tile_.row(y); }
-  const RgbT* row(int y) const { return tile_.row(y); }
-  std::vector<RgbT>& pixels() { return tile_.pixels(); }
-  const std::vector<RgbT>& pixels() const { return tile_.pixels(); }
-  TileImage& as_tile() { return tile_; }
-  const TileImage& as_tile() const { return tile_; }
-
- private:
-  TileImage tile_;
+  Rect bounds() const { return rect(); }
+  TileImage& as_tile() { return *this; }
+  const TileImage& as_tile() const { return *this; }
 };
 
 // 8-bit image, interleaved, `channels` 3 (RGB) or 4 (RGBA).

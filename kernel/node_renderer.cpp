@@ -45,8 +45,8 @@ std::vector<size_t> BlendScheduler::complete(size_t position) {
   return ready;
 }
 
-int64_t blend_into_shared(FloatImage& shared, const TileImage& src, float opaque_t) {
-  const Rect r = shared.bounds().intersect(src.rect());
+int64_t blend_into_shared(TileImage& shared, const TileImage& src, float opaque_t) {
+  const Rect r = shared.rect().intersect(src.rect());
   for (int y = r.y0; y < r.y1; ++y) {
     RgbT* d = &shared.at(r.x0, y);
     const RgbT* s = &src.at(r.x0, y);

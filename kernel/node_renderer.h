@@ -39,7 +39,7 @@ class BlendScheduler {
 
 // Blends a private buffer under the shared buffer, writing transmittance with relaxed atomic
 // stores (render threads read it concurrently). Returns pixels blended.
-int64_t blend_into_shared(FloatImage& shared, const TileImage& brick_image, float opaque_t);
+int64_t blend_into_shared(TileImage& shared, const TileImage& brick_image, float opaque_t);
 
 // Renders the bricks `order` (ids, front to back, none culled) onto `shared` with `threads` render
 // threads. Returns the summed work counters.

@@ -15,8 +15,8 @@ static_assert(sizeof(Span) == kSpanBytes, "Span must be three packed int32");
 OcclusionTracker::OcclusionTracker(const Rect& bounding)
     : rect_(bounding), reported_(size_t(bounding.area()), 0) {}
 
-std::vector<Span> OcclusionTracker::scan(const FloatImage& shared) {
-  SL_CHECK(shared.bounds().intersect(rect_) == rect_);
+std::vector<Span> OcclusionTracker::scan(const TileImage& shared) {
+  SL_CHECK(shared.rect().intersect(rect_) == rect_);
   std::vector<Span> out;
   ++scans_;
   pixels_scanned_ += rect_.area();
@@ -54,9 +54,9 @@ void OcclusionTracker::mark_known(const std::vector<Span>& spans) {
   }
 }
 
-int64_t apply_spans(FloatImage& image, const std::vector<Span>& spans) {
+int64_t apply_spans(TileImage& image, const std::vector<Span>& spans) {
   int64_t written = 0;
-  for (const Span& s : spans_for(spans, image.bounds())) {
+  for (const Span& s : spans_for(spans, image.rect())) {
     RgbT* p = &image.at(s.x, s.y);
     for (int i = 0; i < s.length; ++i)
       std::atomic_ref<float>(p[i].t).store(0.0f, std::memory_order_relaxed);

@@ -40,7 +40,7 @@ class OcclusionTracker {
   const Rect& rect() const { return rect_; }
   // Pixels with T == 0 not reported before, as maximal horizontal runs of such pixels, row by
   // row, left to right; marks them reported.
-  std::vector<Span> scan(const FloatImage& shared);
+  std::vector<Span> scan(const TileImage& shared);
   // Marks pixels as reported without scanning (e.g. spans this node received from a node in
   // front: that node already told every node behind, so forwarding them would only cost bytes).
   void mark_known(const std::vector<Span>& spans);
@@ -60,7 +60,7 @@ class OcclusionTracker {
 // render threads read T concurrently. Spans are clipped to the image. Returns pixels written.
 // Call it under the node's blend lock when threads may be blending (blend_into_shared reads and
 // rewrites T): a store between that read and write would be lost, which costs work, never image.
-int64_t apply_spans(FloatImage& image, const std::vector<Span>& spans);
+int64_t apply_spans(TileImage& image, const std::vector<Span>& spans);
 
 // The spans clipped to a receiver's bounding rect (only those pixels are sent); empty spans
 // dropped, order kept.

@@ -275,7 +275,7 @@ struct Marcher {
 };
 
 template <Interpolation I, Classification K, bool Shade, Termination Term>
-void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, WorkCounters& wc) {
+void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, WorkCounters& wc) {
   const Camera& cam = *m.ctx.camera;
   const RenderParams& p = m.ctx.params;
   const double step = p.step_mm, inv_step = 1.0 / step;
@@ -285,7 +285,8 @@ void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, Wor
   uint64_t rays = 0, skipped = 0, segments = 0, empty = 0, shaded = 0, terminated = 0;
   for (int y = rect.y0; y < rect.y1; ++y) {
     RgbT* out_row = out.row(y);
-    const RgbT* shared_row = shared ? shared->row(y) : nullptr;
+    // Indexed by frame x: the shared tile may start left of the frame's column 0.
+    const RgbT* shared_row = shared ? shared->row(y) - shared->rect().x0 : nullptr;
     for (int x = rect.x0; x < rect.x1; ++x) {
       const Ray ray = cam.ray(x, y);
       const double o[3] = {ray.origin.x * m.inv_spacing[0], ray.origin.y * m.inv_spacing[1],
@@ -409,7 +410,7 @@ void march_brick(const Marcher& m, const FloatImage* shared, TileImage& out, Wor
   wc.early_terminations += terminated;
 }
 
-using MarchFn = void (*)(const Marcher&, const FloatImage*, TileImage&, WorkCounters&);
+using MarchFn = void (*)(const Marcher&, const TileImage*, TileImage&, WorkCounters&);
 
 template <Interpolation I, Classification K, bool Shade>
 MarchFn pick_termination(Termination t) {
@@ -442,7 +443,7 @@ MarchFn pick(const RenderParams& p) {
 
 }  // namespace
 
-TileImage render_brick(const FrameContext& ctx, const Brick& brick, const FloatImage* shared,
+TileImage render_brick(const FrameContext& ctx, const Brick& brick, const TileImage* shared,
                        WorkCounters& counters) {
   SL_CHECK(ctx.volume && ctx.camera);
   SL_CHECK(!brick.culled && brick.data);
@@ -484,6 +485,7 @@ TileImage render_brick(const FrameContext& ctx, const Brick& brick, const FloatI
   const float power = p.shading.power;
   if (power == std::floor(power) && power <= 1024) m.power_int = int(power);
   const bool reads_shared = p.skip_opaque || p.termination == Termination::Combined;
+  if (shared && reads_shared) SL_CHECK(shared->rect().intersect(out.rect()) == out.rect());
   pick(p)(m, reads_shared ? shared : nullptr, out, counters);
   return out;
 }

@@ -76,9 +76,10 @@ struct FrameContext {
 Rect brick_footprint(const FrameContext& ctx, const Brick& brick);
 
 // Renders `brick` into a new private buffer covering its footprint. `shared` is the node's shared
-// buffer (read only: its transmittance, via relaxed atomic loads; null to ignore it). Adds to
+// buffer (read only: its transmittance, via relaxed atomic loads; null to ignore it): the whole
+// frame, or any tile that contains the brick's footprint (a node's bounding rectangle). Adds to
 // `counters`.
-TileImage render_brick(const FrameContext& ctx, const Brick& brick, const FloatImage* shared,
+TileImage render_brick(const FrameContext& ctx, const Brick& brick, const TileImage* shared,
                        WorkCounters& counters);
 
 // Checks parameters against the volume (step within the ghost layer, positive, ...): UserError.

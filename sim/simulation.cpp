@@ -44,7 +44,7 @@ struct NodeState {
   std::unique_ptr<BlendScheduler> scheduler;
   std::vector<TileImage> finished;
   size_t blended = 0;
-  FloatImage shared;
+  TileImage shared;  // the node's bounding rectangle only: memory follows the node's footprint
   WorkCounters work;
   int64_t opaque_since_scan = 0;
   std::unique_ptr<OcclusionTracker> tracker;
@@ -82,8 +82,8 @@ void charge(double ops) {
 }
 
 // Blends a finished brick under the shared buffer; returns pixels that became opaque.
-int64_t blend(FloatImage& shared, const TileImage& src, float opaque_t) {
-  const Rect r = shared.bounds().intersect(src.rect());
+int64_t blend(TileImage& shared, const TileImage& src, float opaque_t) {
+  const Rect r = shared.rect().intersect(src.rect());
   int64_t opaque = 0;
   for (int y = r.y0; y < r.y1; ++y) {
     RgbT* d = &shared.at(r.x0, y);
@@ -297,7 +297,9 @@ SimulationOutput simulate(const Configuration& config, const Renderer& renderer,
     for (int64_t id : node.bricks) node.footprints.push_back(brick_footprint(f.ctx, volume.brick(id)));
     node.scheduler = std::make_unique<BlendScheduler>(node.footprints);
     node.finished.resize(node.bricks.size());
-    node.shared = FloatImage(camera.width(), camera.height());
+    node.shared = TileImage(f.plan.bounding[size_t(i)]);
+    for (const Rect& r : node.footprints)
+      SL_CHECK(node.shared.rect().intersect(r) == r);
     node.tracker = std::make_unique<OcclusionTracker>(f.plan.bounding[size_t(i)]);
     node.render_actors_running = config.cluster.cores_per_node;
   }
