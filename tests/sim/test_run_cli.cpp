@@ -64,11 +64,27 @@ TEST_CASE("run writes one row per configuration, conserving bytes", "[sim][run]"
   }
 }
 
-TEST_CASE("run is deterministic: simulated times and work are identical across runs",
+std::string file_bytes(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+TEST_CASE("run is deterministic: simulated times, work and images are identical across runs "
+          "and host thread counts",
           "[sim][run][determinism]") {
   const fs::path a = scratch("det-a"), b = scratch("det-b");
-  REQUIRE(run(experiment("smoke.xml") + " --out " + a.string()) == 0);
-  REQUIRE(run(experiment("smoke.xml") + " --out " + b.string()) == 0);
+  REQUIRE(run(experiment("smoke.xml") + " --images --set render@threads=1 --out " + a.string()) ==
+          0);
+  REQUIRE(run(experiment("smoke.xml") + " --images --set render@threads=2 --out " + b.string()) ==
+          0);
+  for (int i = 0; i < 6; ++i) {
+    const std::string png = "images/config-" + std::to_string(i) + ".png";
+    INFO(png);
+    REQUIRE(fs::exists(a / png));
+    CHECK(file_bytes(a / png) == file_bytes(b / png));
+  }
   json ra = rows_of(a), rb = rows_of(b);
   REQUIRE(ra.size() == rb.size());
   for (size_t i = 0; i < ra.size(); ++i) {
