@@ -16,19 +16,6 @@ constexpr float kCuticle = 2750.0f;      // mean carapace density (12-bit units)
 constexpr float kCuticleNoise = 850.0f;  // its variation
 constexpr float kTissue = 480.0f;        // soft tissue inside the shells
 
-VolumeInfo beetle_info(const Index3& dims, uint64_t seed, const std::array<double, 3>& spacing) {
-  validate_volume_shape(dims, spacing, SourceLocation{"", 0, "beetle"});
-  VolumeInfo info;
-  info.dims = dims;
-  info.spacing = spacing;
-  info.type = ScalarType::UInt16;
-  info.value_min = 0.0;
-  info.value_max = BeetleSource::kValueMax;
-  info.name = "beetle(" + std::to_string(dims[0]) + "x" + std::to_string(dims[1]) + "x" +
-              std::to_string(dims[2]) + ", seed " + std::to_string(seed) + ")";
-  return info;
-}
-
 BeetleSource::Part ellipsoid(V3 c, V3 r, float shell, bool seam = false, bool tissue = true) {
   BeetleSource::Part p;
   p.ellipsoid = true;
@@ -114,7 +101,7 @@ float clamp01(float v) { return v < 0.0f ? 0.0f : (v > 1.0f ? 1.0f : v); }
 }  // namespace
 
 BeetleSource::BeetleSource(const Index3& dims, uint64_t seed, const std::array<double, 3>& spacing)
-    : ProceduralSource(beetle_info(dims, seed, spacing)),
+    : ProceduralSource(procedural_info("beetle", dims, spacing, ScalarType::UInt16, kValueMax, seed)),
       seed_(seed),
       noise_(splitmix64(seed * 7 + 3)),
       parts_(build_parts(seed)) {

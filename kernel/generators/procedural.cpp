@@ -5,6 +5,21 @@
 
 namespace sortlast {
 
+VolumeInfo procedural_info(const std::string& generator, const Index3& dims,
+                           const std::array<double, 3>& spacing, ScalarType type,
+                           double value_max, uint64_t seed) {
+  validate_volume_shape(dims, spacing, SourceLocation{"", 0, generator});
+  VolumeInfo info;
+  info.dims = dims;
+  info.spacing = spacing;
+  info.type = type;
+  info.value_min = 0.0;
+  info.value_max = value_max;
+  info.name = generator + "(" + std::to_string(dims[0]) + "x" + std::to_string(dims[1]) + "x" +
+              std::to_string(dims[2]) + ", seed " + std::to_string(seed) + ")";
+  return info;
+}
+
 ProceduralSource::ProceduralSource(VolumeInfo info) : info_(std::move(info)) {
   for (int a = 0; a < 3; ++a)
     inv_extent_[a] = info_.dims[a] > 1 ? float(1.0 / double(info_.dims[a] - 1)) : 0.0f;

@@ -5,10 +5,17 @@
 #pragma once
 
 #include <cstdint>
+#include <string>
 
 #include "kernel/volume.h"
 
 namespace sortlast {
+
+// The description every generator starts from: validated dims and spacing, its type, the
+// documented value range [0, value_max], and a name "generator(NXxNYxNZ, seed S)".
+VolumeInfo procedural_info(const std::string& generator, const Index3& dims,
+                           const std::array<double, 3>& spacing, ScalarType type,
+                           double value_max, uint64_t seed);
 
 class ProceduralSource : public VolumeSource {
  public:

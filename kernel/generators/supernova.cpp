@@ -21,19 +21,11 @@ constexpr float kNoShellOutside = 0.68f;
 
 VolumeInfo supernova_info(const Index3& dims, uint64_t seed, int octaves,
                           const std::array<double, 3>& spacing) {
-  const SourceLocation where{"", 0, "supernova"};
-  validate_volume_shape(dims, spacing, where);
+  VolumeInfo info = procedural_info("supernova", dims, spacing, ScalarType::Float32,
+                                    SupernovaSource::kValueMax, seed);
   if (octaves < 1 || octaves > 8)
     throw UserError(SourceLocation{"", 0, "octaves"},
                     "octaves is " + std::to_string(octaves) + "; it must be 1 to 8");
-  VolumeInfo info;
-  info.dims = dims;
-  info.spacing = spacing;
-  info.type = ScalarType::Float32;
-  info.value_min = 0.0;
-  info.value_max = SupernovaSource::kValueMax;
-  info.name = "supernova(" + std::to_string(dims[0]) + "x" + std::to_string(dims[1]) + "x" +
-              std::to_string(dims[2]) + ", seed " + std::to_string(seed) + ")";
   return info;
 }
 
