@@ -64,20 +64,34 @@ WorkCounters work_from_json(const json& j) {
   return w;
 }
 
-// The child's row travels to the parent as JSON (the timing fields only: the parent knows the
-// configuration).
-json times_to_json(const ResultRow& r) {
-  return {{"frame_time_s", r.frame_time_s}, {"render_s", r.render_s},
+// The child's row travels to the parent as JSON. simulate() fills every configuration field,
+// so the row arrives whole; only the speedup is the parent's.
+json row_to_json(const ResultRow& r) {
+  return {{"nodes", r.nodes}, {"cores_per_node", r.cores_per_node},
+          {"processors", r.processors}, {"compression", r.compression},
+          {"occlusion", r.occlusion}, {"transfer_function", r.transfer_function},
+          {"step_mm", r.step_mm}, {"width", r.width}, {"height", r.height},
+          {"labels", r.labels}, {"frame_time_s", r.frame_time_s}, {"render_s", r.render_s},
           {"occlusion_exchange_s", r.occlusion_exchange_s}, {"compositing_s", r.compositing_s},
           {"gather_s", r.gather_s}, {"latency_s", r.latency_s},
           {"throughput_fps", r.throughput_fps}, {"bytes_sent", r.bytes_sent},
           {"bytes_received", r.bytes_received}, {"occlusion_span_pixels", r.occlusion_span_pixels},
           {"occlusion_span_bytes", r.occlusion_span_bytes}, {"work", work_to_json(r.work)},
-          {"step_mm", r.step_mm}, {"host_wall_s", r.host_wall_s},
-          {"host_peak_mib", r.host_peak_mib}};
+          {"host_wall_s", r.host_wall_s}, {"host_peak_mib", r.host_peak_mib}};
 }
 
-void times_from_json(const json& j, ResultRow& r) {
+ResultRow row_from_json(const json& j) {
+  ResultRow r;
+  r.nodes = j.at("nodes");
+  r.cores_per_node = j.at("cores_per_node");
+  r.processors = j.at("processors");
+  r.compression = j.at("compression");
+  r.occlusion = j.at("occlusion");
+  r.transfer_function = j.at("transfer_function");
+  r.step_mm = j.at("step_mm");
+  r.width = j.at("width");
+  r.height = j.at("height");
+  r.labels = j.at("labels").get<std::vector<std::pair<std::string, std::string>>>();
   r.frame_time_s = j.at("frame_time_s");
   r.render_s = j.at("render_s");
   r.occlusion_exchange_s = j.at("occlusion_exchange_s");
@@ -90,9 +104,9 @@ void times_from_json(const json& j, ResultRow& r) {
   r.occlusion_span_pixels = j.at("occlusion_span_pixels");
   r.occlusion_span_bytes = j.at("occlusion_span_bytes");
   r.work = work_from_json(j.at("work"));
-  r.step_mm = j.at("step_mm");
   r.host_wall_s = j.at("host_wall_s");
   r.host_peak_mib = j.at("host_peak_mib");
+  return r;
 }
 
 // What makes two configurations render the same bricks.
@@ -123,7 +137,7 @@ PreparedScene prepare(const Configuration& c) {
   return s;
 }
 
-// Runs one configuration in a child process; returns its timing row.
+// Runs one configuration in a child process; returns its results row.
 ResultRow simulate_in_child(const Configuration& config, const Renderer& renderer,
                             const VolumeInfo& info, const sim::CostModel& cost,
                             const RunOptions& o, const std::string& image_stem) {
@@ -150,7 +164,7 @@ ResultRow simulate_in_child(const Configuration& config, const Renderer& rendere
         write_exr(out.composited, image_stem + ".exr");
         write_png(out.frame, image_stem + ".png");
       }
-      text = times_to_json(out.row).dump();
+      text = row_to_json(out.row).dump();
     } catch (const std::exception& e) {
       text = json{{"error", e.what()}}.dump();
       status = 2;
@@ -176,23 +190,7 @@ ResultRow simulate_in_child(const Configuration& config, const Renderer& rendere
                                              std::to_string(WTERMSIG(status)) + ")"}}
                         : json::parse(text);
   if (j.contains("error")) throw UserError(j.at("error").get<std::string>());
-  ResultRow row;
-  times_from_json(j, row);
-  return row;
-}
-
-ResultRow describe(const Configuration& c) {
-  ResultRow row;
-  row.nodes = c.cluster.nodes;
-  row.cores_per_node = c.cluster.cores_per_node;
-  row.processors = c.cluster.nodes * c.cluster.cores_per_node;
-  row.compression = c.compositing.lzo ? "lzo" : "none";
-  row.occlusion = c.occlusion.enabled ? "on" : "off";
-  row.transfer_function = c.transfer_function_name;
-  row.width = c.scene.width;
-  row.height = c.scene.height;
-  row.labels = c.labels;
-  return row;
+  return row_from_json(j);
 }
 
 void run(const RunOptions& o) {
@@ -228,24 +226,7 @@ void run(const RunOptions& o) {
           simulate_in_child(base, *scene.renderer, info, cost, o, "").frame_time_s;
     }
     const std::string stem = o.images ? o.out + "/images/config-" + std::to_string(i) : "";
-    ResultRow row = describe(c);
-    const ResultRow times = simulate_in_child(c, *scene.renderer, info, cost, o, stem);
-    const std::vector<std::pair<std::string, std::string>> labels = row.labels;
-    row.frame_time_s = times.frame_time_s;
-    row.render_s = times.render_s;
-    row.occlusion_exchange_s = times.occlusion_exchange_s;
-    row.compositing_s = times.compositing_s;
-    row.gather_s = times.gather_s;
-    row.latency_s = times.latency_s;
-    row.throughput_fps = times.throughput_fps;
-    row.bytes_sent = times.bytes_sent;
-    row.bytes_received = times.bytes_received;
-    row.occlusion_span_pixels = times.occlusion_span_pixels;
-    row.occlusion_span_bytes = times.occlusion_span_bytes;
-    row.work = times.work;
-    row.step_mm = times.step_mm;
-    row.host_wall_s = times.host_wall_s;
-    row.host_peak_mib = times.host_peak_mib;
+    ResultRow row = simulate_in_child(c, *scene.renderer, info, cost, o, stem);
     row.speedup = row.frame_time_s > 0 ? one_processor[key] / row.frame_time_s : 0;
     std::printf("[%zu/%zu] %d x %d processors, compression %s, occlusion %s: %.4f s (speedup %.2f)"
                 ", host %.2f s\n",
