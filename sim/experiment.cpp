@@ -556,6 +556,8 @@ Experiment load_experiment(const std::string& path, const std::vector<std::strin
   // The cartesian product, first parameter outermost.
   Experiment x;
   x.path = path;
+  x.overrides = overrides;
+  x.fingerprint_text = text;
   std::vector<size_t> index(sweep.size(), 0);
   for (;;) {
     std::vector<Assignment> a = fixed;

@@ -62,6 +62,8 @@ struct Configuration {
 struct Experiment {
   std::string name;
   std::string path;
+  std::vector<std::string> overrides;  // the --set strings applied
+  std::string fingerprint_text;        // the file's bytes, as loaded (identifies a resumed run)
   std::optional<std::string> cost_model;  // cost model file, else CostModel::defaults()
   std::vector<Configuration> configurations;
   std::vector<PaperValue> paper;

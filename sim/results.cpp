@@ -202,17 +202,49 @@ nlohmann::ordered_json cell_json(const Cell& c) {
   return std::get<double>(c);  // NaN and infinities become null
 }
 
+nlohmann::ordered_json rows_json(const Table& t) {
+  nlohmann::ordered_json rows = nlohmann::ordered_json::array();
+  for (const std::vector<Cell>& row : t.rows) {
+    nlohmann::ordered_json o = nlohmann::ordered_json::object();
+    for (size_t i = 0; i < row.size(); ++i) o[t.columns[i]] = cell_json(row[i]);
+    rows.push_back(std::move(o));
+  }
+  return rows;
+}
+
+// Every name the JSON of a stray byte could break is the user's: replace, never fail.
+std::string dump_json(const nlohmann::ordered_json& j, int indent) {
+  return j.dump(indent, ' ', false, nlohmann::ordered_json::error_handler_t::replace);
+}
+
+nlohmann::json work_to_json(const WorkCounters& w) {
+  return {{"bricks_rendered", w.bricks_rendered}, {"footprint_pixels", w.footprint_pixels},
+          {"rays_cast", w.rays_cast}, {"rays_skipped_occluded", w.rays_skipped_occluded},
+          {"segments", w.segments}, {"empty_segments", w.empty_segments},
+          {"shaded_segments", w.shaded_segments}, {"early_terminations", w.early_terminations},
+          {"pixels_blended", w.pixels_blended}};
+}
+
+WorkCounters work_from_json(const nlohmann::json& j) {
+  WorkCounters w;
+  w.bricks_rendered = j.at("bricks_rendered");
+  w.footprint_pixels = j.at("footprint_pixels");
+  w.rays_cast = j.at("rays_cast");
+  w.rays_skipped_occluded = j.at("rays_skipped_occluded");
+  w.segments = j.at("segments");
+  w.empty_segments = j.at("empty_segments");
+  w.shaded_segments = j.at("shaded_segments");
+  w.early_terminations = j.at("early_terminations");
+  w.pixels_blended = j.at("pixels_blended");
+  return w;
+}
+
 std::string render_json(const Table& t, const Experiment& x) {
   nlohmann::ordered_json j;
   j["experiment"] = x.name;
   j["path"] = x.path;
   j["columns"] = t.columns;
-  j["rows"] = nlohmann::ordered_json::array();
-  for (const std::vector<Cell>& row : t.rows) {
-    nlohmann::ordered_json o = nlohmann::ordered_json::object();
-    for (size_t i = 0; i < row.size(); ++i) o[t.columns[i]] = cell_json(row[i]);
-    j["rows"].push_back(std::move(o));
-  }
+  j["rows"] = rows_json(t);
   j["paper"] = nlohmann::ordered_json::array();
   for (const PaperValue& p : x.paper) {
     nlohmann::ordered_json o;
@@ -226,8 +258,7 @@ std::string render_json(const Table& t, const Experiment& x) {
     o["rows"] = matched;  // indices into "rows"
     j["paper"].push_back(std::move(o));
   }
-  // replace: a stray byte in a user's name must not fail the whole write.
-  return j.dump(2, ' ', false, nlohmann::ordered_json::error_handler_t::replace) + "\n";
+  return dump_json(j, 2) + "\n";
 }
 
 std::string md_escape(const std::string& s) {
@@ -396,6 +427,62 @@ std::vector<std::string> result_columns(const std::vector<ResultRow>& rows) {
   for (const std::string& l : label_columns(rows)) out.push_back(l);
   for (const Column& c : tail_columns()) out.push_back(c.name);
   return out;
+}
+
+std::string row_to_json_text(const ResultRow& r) {
+  // Doubles are written in their shortest round-trip form, so the row reads back identical.
+  const nlohmann::json j = {
+      {"nodes", r.nodes}, {"cores_per_node", r.cores_per_node}, {"processors", r.processors},
+      {"compression", r.compression}, {"occlusion", r.occlusion},
+      {"transfer_function", r.transfer_function}, {"step_mm", r.step_mm}, {"width", r.width},
+      {"height", r.height}, {"labels", r.labels}, {"frame_time_s", r.frame_time_s},
+      {"speedup", r.speedup}, {"render_s", r.render_s},
+      {"occlusion_exchange_s", r.occlusion_exchange_s}, {"compositing_s", r.compositing_s},
+      {"gather_s", r.gather_s}, {"latency_s", r.latency_s}, {"throughput_fps", r.throughput_fps},
+      {"bytes_sent", r.bytes_sent}, {"bytes_received", r.bytes_received},
+      {"occlusion_span_pixels", r.occlusion_span_pixels},
+      {"occlusion_span_bytes", r.occlusion_span_bytes}, {"work", work_to_json(r.work)},
+      {"host_wall_s", r.host_wall_s}, {"host_peak_mib", r.host_peak_mib}};
+  return j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+}
+
+ResultRow row_from_json_text(const std::string& text) {
+  try {
+    const nlohmann::json j = nlohmann::json::parse(text);
+    ResultRow r;
+    r.nodes = j.at("nodes");
+    r.cores_per_node = j.at("cores_per_node");
+    r.processors = j.at("processors");
+    r.compression = j.at("compression");
+    r.occlusion = j.at("occlusion");
+    r.transfer_function = j.at("transfer_function");
+    r.step_mm = j.at("step_mm");
+    r.width = j.at("width");
+    r.height = j.at("height");
+    r.labels = j.at("labels").get<std::vector<std::pair<std::string, std::string>>>();
+    r.frame_time_s = j.at("frame_time_s");
+    r.speedup = j.at("speedup");
+    r.render_s = j.at("render_s");
+    r.occlusion_exchange_s = j.at("occlusion_exchange_s");
+    r.compositing_s = j.at("compositing_s");
+    r.gather_s = j.at("gather_s");
+    r.latency_s = j.at("latency_s");
+    r.throughput_fps = j.at("throughput_fps");
+    r.bytes_sent = j.at("bytes_sent");
+    r.bytes_received = j.at("bytes_received");
+    r.occlusion_span_pixels = j.at("occlusion_span_pixels");
+    r.occlusion_span_bytes = j.at("occlusion_span_bytes");
+    r.work = work_from_json(j.at("work"));
+    r.host_wall_s = j.at("host_wall_s");
+    r.host_peak_mib = j.at("host_peak_mib");
+    return r;
+  } catch (const nlohmann::json::exception& e) {
+    throw UserError(std::string("a results row does not read back: ") + e.what());
+  }
+}
+
+std::string rows_to_json(const std::vector<ResultRow>& rows) {
+  return dump_json(rows_json(Table(rows)), -1);
 }
 
 void check_results_dir(const std::string& dir, bool force) {

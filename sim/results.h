@@ -48,6 +48,15 @@ std::vector<std::string> result_columns(const std::vector<ResultRow>& rows);
 void write_results(const std::string& dir, const Experiment& experiment,
                    const std::vector<ResultRow>& rows, bool force);
 
+// One row as a JSON object holding every field (the journal and the child-to-parent pipe use
+// it; it reads back to an identical row), and back. UserError if a field is missing.
+std::string row_to_json_text(const ResultRow& row);
+ResultRow row_from_json_text(const std::string& text);
+
+// The rows as JSON text: an array of flat objects keyed by result_columns(), the "rows" of
+// results.json.
+std::string rows_to_json(const std::vector<ResultRow>& rows);
+
 // Checks up front that `dir` may be written (no results there unless force): run before any
 // simulation so that a refused run costs nothing.
 void check_results_dir(const std::string& dir, bool force);

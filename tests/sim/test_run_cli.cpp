@@ -147,3 +147,98 @@ TEST_CASE("run refuses to overwrite results without --force", "[sim][run][errors
   CHECK(log.find("--force") != std::string::npos);
   CHECK(run(experiment("smoke.xml") + " --force --out " + out.string()) == 0);
 }
+
+namespace {
+
+// Rows without the host's measurements (which differ between runs).
+json simulated_part(json rows) {
+  for (json& r : rows) {
+    r.erase("host_wall_s");
+    r.erase("host_peak_mib");
+  }
+  return rows;
+}
+
+size_t line_count(const fs::path& p) {
+  std::ifstream in(p);
+  size_t n = 0;
+  for (std::string line; std::getline(in, line);) ++n;
+  return n;
+}
+
+// Starts `sortlast run ARGS` in its own process group; returns its pid.
+pid_t start_run(const std::vector<std::string>& args, const fs::path& log) {
+  const pid_t pid = fork();
+  if (pid == 0) {
+    setpgid(0, 0);
+    std::FILE* f = std::freopen(log.c_str(), "w", stdout);
+    (void)f;
+    std::vector<std::string> all = {std::string(SORTLAST_BINARY_DIR) + "/sortlast", "run"};
+    all.insert(all.end(), args.begin(), args.end());
+    std::vector<char*> argv;
+    for (std::string& a : all) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    execv(argv[0], argv.data());
+    _exit(127);
+  }
+  return pid;
+}
+
+}  // namespace
+
+TEST_CASE("run --jobs 2 gives the rows and images of a serial run", "[sim][run][determinism]") {
+  const fs::path a = scratch("jobs-1"), b = scratch("jobs-2");
+  REQUIRE(run(experiment("smoke.xml") + " --images --out " + a.string()) == 0);
+  std::string log;
+  REQUIRE(run(experiment("smoke.xml") + " --images --jobs 2 --out " + b.string(), &log) == 0);
+  INFO(log);
+  CHECK(simulated_part(rows_of(a)) == simulated_part(rows_of(b)));
+  for (int i = 0; i < 6; ++i) {
+    const std::string exr = "images/config-" + std::to_string(i) + ".exr";
+    CHECK(file_bytes(a / exr) == file_bytes(b / exr));
+  }
+  CHECK_FALSE(fs::exists(b / "journal.jsonl"));  // removed once the results are in place
+}
+
+TEST_CASE("a run killed after some configurations resumes without redoing or losing them",
+          "[sim][run][resume]") {
+  const fs::path whole = scratch("resume-whole"), cut = scratch("resume-cut");
+  // A larger image so that each configuration takes long enough to be killed in between.
+  const std::string bigger = "--set image@width=320 --set image@height=240";
+  REQUIRE(run(experiment("smoke.xml") + " " + bigger + " --out " + whole.string()) == 0);
+
+  const fs::path journal = cut / "journal.jsonl";
+  const pid_t pid = start_run({experiment("smoke.xml"), "--set", "image@width=320", "--set",
+                               "image@height=240", "--out", cut.string()},
+                              cut.string() + ".log");
+  // Header, the one-processor reference and two configurations: then SIGKILL, which gives the
+  // run no chance to clean up.
+  for (int i = 0; i < 20000 && line_count(journal) < 4; ++i) usleep(1000);
+  ::kill(-pid, SIGKILL);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  REQUIRE(WIFSIGNALED(status));  // it was still running: the test is not vacuous
+  const size_t kept = line_count(journal);
+  REQUIRE(kept >= 4);
+  REQUIRE(kept < 8);  // header + reference + 6 configurations would be a finished run
+  CHECK_FALSE(fs::exists(cut / "results.json"));
+  // A torn line, as if killed in the middle of writing one.
+  std::ofstream(journal, std::ios::app) << "{\"index\":5,\"row\":{\"nod";
+
+  std::string log;
+  CHECK(run(experiment("smoke.xml") + " " + bigger + " --out " + cut.string(), &log) == 2);
+  CHECK(log.find("--resume") != std::string::npos);
+  CHECK(run(experiment("smoke.xml") + " --out " + cut.string() + " --resume", &log) == 2);
+  CHECK(log.find("another experiment") != std::string::npos);  // no --set: another fingerprint
+
+  REQUIRE(run(experiment("smoke.xml") + " " + bigger + " --resume --out " + cut.string(), &log) ==
+          0);
+  INFO(log);
+  // The configurations in the journal were not simulated again.
+  size_t from_journal = 0;
+  for (size_t at = 0; (at = log.find("from the journal", at)) != std::string::npos; ++at)
+    ++from_journal;
+  CHECK(from_journal == kept - 2);
+  CHECK(simulated_part(rows_of(cut)) == simulated_part(rows_of(whole)));
+  CHECK_FALSE(fs::exists(journal));
+}

@@ -1,0 +1,485 @@
+#include "sim/runner.h"
+
+#include <fcntl.h>
+#include <poll.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <optional>
+
+#include "kernel/camera.h"
+#include "kernel/dataset.h"
+#include "kernel/error.h"
+#include "kernel/host.h"
+#include "kernel/image.h"
+#include "kernel/renderer.h"
+#include "sim/cost_model.h"
+#include "sim/simulation.h"
+
+namespace sortlast::sim {
+
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+// What makes two configurations render the same bricks (and share a one-processor reference).
+std::string scene_key(const Configuration& c) {
+  const RenderParams& p = c.scene.renderer.params;
+  std::string key = c.scene.dataset.label() + "|" + c.transfer_function_name + "|" +
+                    std::to_string(c.scene.step) + "|" + std::to_string(int(c.scene.step_unit)) +
+                    "|" + std::to_string(c.scene.renderer.brick_size) + "|" +
+                    std::to_string(c.scene.renderer.ghost) + "|" +
+                    std::to_string(int(p.classification)) + "|" + std::to_string(p.table_size);
+  for (const TfPoint& pt : c.scene.transfer_function.points())
+    key += "|" + std::to_string(pt.value) + "," + std::to_string(pt.a);
+  return key;
+}
+
+// The speedup's reference for `c`: one processor, no compression, no occlusion.
+Configuration baseline_of(const Configuration& c) {
+  Configuration base = c;
+  base.cluster.nodes = 1;
+  base.cluster.cores_per_node = 1;
+  base.compositing.lzo = false;
+  base.occlusion.enabled = false;
+  return base;
+}
+
+struct PreparedScene {
+  std::unique_ptr<VolumeSource> source;
+  std::unique_ptr<Renderer> renderer;
+};
+
+PreparedScene prepare(const Configuration& c) {
+  PreparedScene s;
+  s.source = open_dataset(c.scene.dataset);
+  RendererOptions options = c.scene.renderer;
+  options.params.step_mm = resolve_step_mm(c.scene, s.source->info());
+  options.build_threads = std::max(1, c.scene.threads);
+  s.renderer = std::make_unique<Renderer>(*s.source, c.scene.transfer_function, options);
+  return s;
+}
+
+// FNV-1a: a hash that is the same in every build, so a journal outlives a rebuild.
+uint64_t fnv1a(const std::string& text, uint64_t h = 1469598103934665603ull) {
+  for (const char ch : text) h = (h ^ uint8_t(ch)) * 1099511628211ull;
+  return h;
+}
+
+std::string fingerprint(const Experiment& x, const RunSettings& s) {
+  uint64_t h = fnv1a(x.fingerprint_text);
+  for (const std::string& o : x.overrides) h = fnv1a("\n--set " + o, h);
+  for (const std::string& a : s.engine_args) h = fnv1a("\n" + a, h);
+  h = fnv1a("\nconfigurations " + std::to_string(x.configurations.size()), h);
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
+  return buf;
+}
+
+// One simulation to run: a configuration (index) or a scene's one-processor reference.
+struct Task {
+  bool baseline = false;
+  size_t index = 0;  // configuration index (for a baseline: its first configuration)
+  std::string key;   // scene key
+};
+
+// What the journal of an earlier run holds.
+struct JournalState {
+  std::map<size_t, ResultRow> rows;
+  std::map<std::string, double> baselines;
+};
+
+class Journal {
+ public:
+  static fs::path path_in(const std::string& dir) { return fs::path(dir) / "journal.jsonl"; }
+
+  // Reads an existing journal; UserError if it belongs to another experiment or settings.
+  static JournalState read(const fs::path& path, const std::string& fingerprint) {
+    JournalState state;
+    std::ifstream in(path);
+    std::string line;
+    size_t number = 0;
+    while (std::getline(in, line)) {
+      ++number;
+      json j;
+      try {
+        j = json::parse(line);
+      } catch (const json::exception&) {
+        if (in.peek() == EOF) break;  // a torn last line: the run was killed while writing it
+        throw UserError(SourceLocation{path.string(), int(number), ""},
+                        "unreadable journal line; remove the journal to start over");
+      }
+      if (number == 1) {
+        if (!j.contains("fingerprint") || j.at("fingerprint") != fingerprint)
+          throw UserError(SourceLocation{path.string(), 1, ""},
+                          "this journal belongs to another experiment, other --set values or "
+                          "other --cfg options; use another --out or --force to start over");
+      } else if (j.contains("baseline")) {
+        state.baselines[j.at("baseline").get<std::string>()] = j.at("frame_time_s").get<double>();
+      } else {
+        state.rows[j.at("index").get<size_t>()] = row_from_json_text(j.at("row").dump());
+      }
+    }
+    return state;
+  }
+
+  Journal(const fs::path& path, const Experiment& x, const std::string& fingerprint, bool append)
+      : path_(path) {
+    file_ = std::fopen(path.c_str(), append ? "a" : "w");
+    if (!file_) throw UserError(SourceLocation{path.string(), 0, ""}, "cannot write the journal");
+    if (!append) write(json{{"experiment", x.path}, {"fingerprint", fingerprint}}.dump());
+  }
+  Journal(const Journal&) = delete;
+  Journal& operator=(const Journal&) = delete;
+  ~Journal() {
+    if (file_) std::fclose(file_);
+  }
+
+  void add_row(size_t index, const ResultRow& row) {
+    write("{\"index\":" + std::to_string(index) + ",\"row\":" + row_to_json_text(row) + "}");
+  }
+  void add_baseline(const std::string& key, double frame_time_s) {
+    write(json{{"baseline", key}, {"frame_time_s", frame_time_s}}.dump(
+        -1, ' ', false, json::error_handler_t::replace));
+  }
+  // Called once the results files are in place.
+  void remove() {
+    std::fclose(file_);
+    file_ = nullptr;
+    std::error_code ec;
+    fs::remove(path_, ec);
+  }
+
+ private:
+  // A line is complete on disk before the next simulation's result is accepted.
+  void write(const std::string& line) {
+    const std::string text = line + "\n";
+    if (std::fwrite(text.data(), 1, text.size(), file_) != text.size() || std::fflush(file_) != 0)
+      throw UserError(SourceLocation{path_.string(), 0, ""}, "cannot append to the journal");
+    ::fsync(::fileno(file_));
+  }
+
+  fs::path path_;
+  std::FILE* file_ = nullptr;
+};
+
+// Writes `write_to(tmp)` and renames it to `path`, so that no half-written image is left.
+template <typename Write>
+void write_atomically(const std::string& path, Write write_to) {
+  const std::string tmp = path + ".tmp-" + std::to_string(::getpid());
+  try {
+    write_to(tmp);
+  } catch (...) {
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    throw;
+  }
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  if (ec) throw UserError(SourceLocation{path, 0, ""}, "cannot rename into place: " + ec.message());
+}
+
+// The child's work: simulate, optionally write the frame, return the row as JSON text.
+std::string simulate_here(const Configuration& config, const PreparedScene& scene,
+                          const CostModel& cost, const RunSettings& settings,
+                          const std::string& stem) {
+  const auto t0 = Clock::now();
+  const Camera camera =
+      make_camera(config.scene.camera, scene.source->info(), config.scene.width,
+                  config.scene.height);
+  SimulationOutput out = simulate(config, *scene.renderer, camera, cost, settings.engine_args);
+  out.row.host_wall_s = std::chrono::duration<double>(Clock::now() - t0).count();
+  out.row.host_peak_mib = double(peak_resident_bytes()) / (1 << 20);
+  if (!stem.empty()) {
+    write_atomically(stem + ".exr", [&](const std::string& p) { write_exr(out.composited, p); });
+    write_atomically(stem + ".png", [&](const std::string& p) { write_png(out.frame, p); });
+  }
+  return row_to_json_text(out.row);
+}
+
+// A simulation running in a child process.
+struct Child {
+  pid_t pid = -1;
+  int fd = -1;
+  Task task;
+  std::string text;  // what the child wrote so far
+};
+
+Child start_child(const Task& task, const Configuration& config, const PreparedScene& scene,
+                  const CostModel& cost, const RunSettings& settings, const std::string& stem) {
+  int fds[2];
+  if (pipe(fds) != 0) throw UserError("cannot create a pipe for a simulation process");
+  std::fflush(nullptr);
+  const pid_t pid = fork();
+  if (pid < 0) {
+    close(fds[0]);
+    close(fds[1]);
+    throw UserError("cannot fork a simulation process: " + std::string(std::strerror(errno)));
+  }
+  if (pid == 0) {
+    close(fds[0]);
+    int status = 0;
+    std::string text;
+    try {
+      text = simulate_here(config, scene, cost, settings, stem);
+    } catch (const std::exception& e) {
+      text = json{{"error", e.what()}}.dump(-1, ' ', false, json::error_handler_t::replace);
+      status = 2;
+    }
+    for (size_t done = 0; done < text.size();) {
+      const ssize_t n = write(fds[1], text.data() + done, text.size() - done);
+      if (n <= 0) break;
+      done += size_t(n);
+    }
+    close(fds[1]);
+    std::fflush(nullptr);
+    _exit(status);
+  }
+  close(fds[1]);
+  fcntl(fds[0], F_SETFL, fcntl(fds[0], F_GETFL) | O_NONBLOCK);
+  return Child{pid, fds[0], task, {}};
+}
+
+// Reads what is available without blocking; true at end of file.
+bool drain(Child& c) {
+  char buf[65536];
+  for (;;) {
+    const ssize_t n = read(c.fd, buf, sizeof buf);
+    if (n > 0) {
+      c.text.append(buf, size_t(n));
+      continue;
+    }
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) return false;
+    return true;  // n == 0 (EOF) or an error: either way the child has nothing more to say
+  }
+}
+
+// Waits for the child and turns its text into a row; UserError with the child's message.
+ResultRow finish_child(Child& c) {
+  close(c.fd);
+  int status = 0;
+  while (waitpid(c.pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  if (c.text.empty()) {
+    const std::string why = WIFSIGNALED(status)
+                                ? "signal " + std::to_string(WTERMSIG(status))
+                                : "exit status " + std::to_string(WEXITSTATUS(status));
+    throw UserError("the simulation process of configuration " + std::to_string(c.task.index) +
+                    " died (" + why + ")");
+  }
+  const json j = json::parse(c.text, nullptr, false);
+  if (!j.is_discarded() && j.is_object() && j.contains("error"))
+    throw UserError(j.at("error").get<std::string>());
+  return row_from_json_text(c.text);
+}
+
+class Run {
+ public:
+  Run(const Experiment& x, const RunSettings& s, const ProgressCallback& progress)
+      : x_(x), s_(s), progress_(progress),
+        cost_(x.cost_model ? CostModel::load(*x.cost_model) : CostModel::defaults()) {}
+
+  std::vector<ResultRow> execute() {
+    open_output();
+    plan();
+    report_resumed();
+    const auto start = Clock::now();
+    start_ = start;
+    std::vector<Child> running;
+    size_t next = 0;
+    try {
+      while (next < tasks_.size() || !running.empty()) {
+        while (next < tasks_.size() && int(running.size()) < s_.jobs) {
+          running.push_back(launch(tasks_[next]));
+          ++next;
+        }
+        collect_one(running);
+      }
+    } catch (...) {
+      for (Child& c : running) {
+        ::kill(c.pid, SIGTERM);
+        close(c.fd);
+        waitpid(c.pid, nullptr, 0);
+      }
+      throw;
+    }
+    std::vector<ResultRow> rows;
+    for (size_t i = 0; i < x_.configurations.size(); ++i) {
+      ResultRow row = rows_.at(i);
+      const double base = baselines_.at(scene_key(x_.configurations[i]));
+      row.speedup = row.frame_time_s > 0 ? base / row.frame_time_s : 0;
+      rows.push_back(std::move(row));
+    }
+    if (!s_.out_dir.empty()) {
+      write_results(s_.out_dir, x_, rows, true);
+      journal_->remove();
+    }
+    return rows;
+  }
+
+ private:
+  void open_output() {
+    if (s_.jobs < 1)
+      throw UserError(SourceLocation{"", 0, "--jobs"}, "must be at least 1, got " +
+                                                           std::to_string(s_.jobs));
+    if (s_.out_dir.empty()) {
+      if (s_.images || s_.resume)
+        throw UserError(SourceLocation{"", 0, s_.images ? "--images" : "--resume"},
+                        "needs an output directory");
+      return;
+    }
+    const fs::path journal = Journal::path_in(s_.out_dir);
+    const std::string print = fingerprint(x_, s_);
+    std::error_code ec;
+    const bool have_journal = fs::exists(journal, ec);
+    if (have_journal && !s_.resume && !s_.force)
+      throw UserError(SourceLocation{s_.out_dir, 0, ""},
+                      "holds the journal of an interrupted run; pass --resume to continue it or "
+                      "--force to start over");
+    const bool resuming = have_journal && s_.resume && !s_.force;
+    if (resuming) state_ = Journal::read(journal, print);
+    // A resumed run may have been killed between writing its results and removing the journal.
+    check_results_dir(s_.out_dir, s_.force || resuming);
+    if (s_.images) fs::create_directories(fs::path(s_.out_dir) / "images");
+    journal_.emplace(journal, x_, print, resuming);
+  }
+
+  // Baselines first (scene by scene, in order of first appearance), then configurations, each
+  // skipped when the journal has it.
+  void plan() {
+    std::vector<std::string> keys;
+    std::map<std::string, size_t> first;
+    for (size_t i = 0; i < x_.configurations.size(); ++i) {
+      const std::string key = scene_key(x_.configurations[i]);
+      if (!first.count(key)) {
+        first[key] = i;
+        keys.push_back(key);
+      }
+    }
+    for (const std::string& key : keys) {
+      if (const auto it = state_.baselines.find(key); it != state_.baselines.end())
+        baselines_[key] = it->second;
+      else
+        tasks_.push_back(Task{true, first[key], key});
+    }
+    for (size_t i = 0; i < x_.configurations.size(); ++i) {
+      if (const auto it = state_.rows.find(i); it != state_.rows.end())
+        rows_[i] = it->second;
+      else
+        tasks_.push_back(Task{false, i, scene_key(x_.configurations[i])});
+    }
+    for (const Task& t : tasks_) ++pending_per_scene_[t.key];
+  }
+
+  void report_resumed() {
+    if (!progress_) return;
+    for (const auto& [index, row] : rows_) {
+      RunProgress p;
+      p.done = ++done_;
+      p.total = x_.configurations.size();
+      p.index = index;
+      p.from_journal = true;
+      p.row = &row;
+      progress_(p);
+    }
+  }
+
+  const PreparedScene& scene_for(const Task& t) {
+    auto it = scenes_.find(t.key);
+    if (it == scenes_.end()) it = scenes_.emplace(t.key, prepare(x_.configurations[t.index])).first;
+    return it->second;
+  }
+
+  Child launch(const Task& t) {
+    const Configuration& c = x_.configurations[t.index];
+    const std::string stem = (!t.baseline && s_.images) ? image_stem(s_, t.index) : "";
+    return start_child(t, t.baseline ? baseline_of(c) : c, scene_for(t), cost_, s_, stem);
+  }
+
+  // Waits until one child has finished and records its result.
+  void collect_one(std::vector<Child>& running) {
+    for (;;) {
+      std::vector<pollfd> fds;
+      for (const Child& c : running) fds.push_back(pollfd{c.fd, POLLIN, 0});
+      while (::poll(fds.data(), fds.size(), -1) < 0)
+        if (errno != EINTR) throw UserError("poll failed: " + std::string(std::strerror(errno)));
+      for (size_t i = 0; i < running.size(); ++i) {
+        if (fds[i].revents == 0 || !drain(running[i])) continue;
+        Child finished = std::move(running[i]);
+        running.erase(running.begin() + ptrdiff_t(i));
+        record(finished.task, finish_child(finished));
+        return;
+      }
+    }
+  }
+
+  void record(const Task& t, const ResultRow& row) {
+    if (t.baseline) {
+      baselines_[t.key] = row.frame_time_s;
+      if (journal_) journal_->add_baseline(t.key, row.frame_time_s);
+    } else {
+      rows_[t.index] = row;
+      if (journal_) journal_->add_row(t.index, row);
+      ++done_here_;
+      report(t.index, rows_[t.index]);
+    }
+    // A scene's bricks are released once its last simulation has finished.
+    if (--pending_per_scene_[t.key] == 0) scenes_.erase(t.key);
+  }
+
+  void report(size_t index, const ResultRow& row) {
+    if (!progress_) return;
+    RunProgress p;
+    p.done = ++done_;
+    p.total = x_.configurations.size();
+    p.index = index;
+    p.row = &row;
+    p.elapsed_s = std::chrono::duration<double>(Clock::now() - start_).count();
+    const size_t left = p.total - p.done;
+    p.remaining_s = p.elapsed_s / double(done_here_) * double(left);
+    progress_(p);
+  }
+
+  const Experiment& x_;
+  const RunSettings& s_;
+  const ProgressCallback& progress_;
+  const CostModel cost_;
+  JournalState state_;
+  std::optional<Journal> journal_;
+  std::vector<Task> tasks_;
+  std::map<std::string, size_t> pending_per_scene_;
+  std::map<std::string, PreparedScene> scenes_;
+  std::map<size_t, ResultRow> rows_;
+  std::map<std::string, double> baselines_;
+  size_t done_ = 0, done_here_ = 0;
+  Clock::time_point start_;
+};
+
+}  // namespace
+
+std::string image_stem(const RunSettings& settings, size_t index) {
+  return (fs::path(settings.out_dir) / "images" / ("config-" + std::to_string(index))).string();
+}
+
+std::vector<ResultRow> run_experiment(const Experiment& experiment, const RunSettings& settings,
+                                      const ProgressCallback& progress) {
+  for (const Configuration& c : experiment.configurations)
+    if (c.frames.count != 1)
+      throw UserError(c.cluster.where,
+                      "frames@count > 1 (camera paths, pipelined frames) is not simulated yet");
+  return Run(experiment, settings, progress).execute();
+}
+
+}  // namespace sortlast::sim

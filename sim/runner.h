@@ -1,0 +1,54 @@
+// Running an experiment: every configuration simulated in its own forked child process
+// (SimGrid allows one Engine per process), up to `jobs` at once, with a journal that lets an
+// interrupted run resume without redoing or losing a finished configuration.
+//
+// Bricks are built once per scene in the parent and shared copy-on-write with the children;
+// each child sends its results row back through a pipe. The speedup's reference is the same
+// scene on one processor without compression or occlusion, simulated once per scene.
+//
+// Journal: `out_dir/journal.jsonl`, one JSON object per line, appended and flushed as each
+// simulation finishes: a header naming the experiment and a fingerprint of its configurations,
+// then {"index": i, "row": ...} per configuration and {"baseline": key, "frame_time_s": t} per
+// reference. A torn last line (the process killed while writing it) is ignored. Once the results
+// files are in place the journal is removed.
+#pragma once
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "sim/experiment.h"
+#include "sim/results.h"
+
+namespace sortlast::sim {
+
+struct RunSettings {
+  std::string out_dir;  // results directory (results.csv/json/md, journal, images); "" = none
+  std::vector<std::string> engine_args;  // SimGrid options, e.g. "--cfg=network/TCP-gamma:0"
+  bool images = false;  // write each configuration's final frame to out_dir/images (EXR + PNG)
+  bool force = false;   // overwrite results already in out_dir (and discard a journal)
+  bool resume = false;  // continue the run whose journal is in out_dir
+  int jobs = 1;         // child processes simulating at once, >= 1
+};
+
+struct RunProgress {
+  size_t done = 0, total = 0;  // configurations finished (including resumed ones) / all
+  size_t index = 0;            // the configuration just finished
+  bool from_journal = false;   // it was finished by an earlier, interrupted run
+  double elapsed_s = 0;        // host seconds since this run started
+  double remaining_s = -1;     // estimate from this run's pace; -1 while unknown
+  const ResultRow* row = nullptr;
+};
+using ProgressCallback = std::function<void(const RunProgress&)>;
+
+// The final frame of configuration `index` when settings.images is set.
+std::string image_stem(const RunSettings& settings, size_t index);  // + ".exr" / ".png"
+
+// Simulates every configuration of `experiment` and, when settings.out_dir is set, writes the
+// results files there. Returns the rows in configuration order. UserError on bad settings, a
+// refused output directory (checked before any simulation), a journal from another experiment,
+// or a failed configuration (finished ones stay in the journal).
+std::vector<ResultRow> run_experiment(const Experiment& experiment, const RunSettings& settings,
+                                      const ProgressCallback& progress = {});
+
+}  // namespace sortlast::sim
