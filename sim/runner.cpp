@@ -16,7 +16,6 @@
 #include <nlohmann/json.hpp>
 #include <optional>
 
-#include "kernel/camera.h"
 #include "kernel/dataset.h"
 #include "kernel/error.h"
 #include "kernel/host.h"
@@ -195,10 +194,9 @@ std::string simulate_here(const Configuration& config, const PreparedScene& scen
                           const CostModel& cost, const RunSettings& settings,
                           const std::string& stem) {
   const auto t0 = Clock::now();
-  const Camera camera =
-      make_camera(config.scene.camera, scene.source->info(), config.scene.width,
-                  config.scene.height);
-  SimulationOutput out = simulate(config, *scene.renderer, camera, cost, settings.engine_args);
+  SimulationOutput out = simulate(config, *scene.renderer,
+                                  camera_path(config, scene.source->info()), cost,
+                                  settings.engine_args);
   out.row.host_wall_s = std::chrono::duration<double>(Clock::now() - t0).count();
   out.row.host_peak_mib = double(peak_resident_bytes()) / (1 << 20);
   if (!stem.empty()) {
@@ -475,10 +473,6 @@ std::string image_stem(const RunSettings& settings, size_t index) {
 
 std::vector<ResultRow> run_experiment(const Experiment& experiment, const RunSettings& settings,
                                       const ProgressCallback& progress) {
-  for (const Configuration& c : experiment.configurations)
-    if (c.frames.count != 1)
-      throw UserError(c.cluster.where,
-                      "frames@count > 1 (camera paths, pipelined frames) is not simulated yet");
   return Run(experiment, settings, progress).execute();
 }
 

@@ -29,12 +29,19 @@ struct Bytes {
   std::vector<std::byte> data;
   bool end_of_spans = false;  // a node in front will send no more spans
 };
-// The end-of-spans marker's charged size (a message header).
-constexpr uint64_t kEndOfSpansBytes = 8;
+// The charged size of a payload-free control message (end of spans, next frame): a header.
+constexpr uint64_t kControlBytes = 8;
 enum class Notice { Scan, RenderDone };
 
-// Everything the actors of one node share (SimGrid actors do not preempt each other between
-// simulation calls, so plain state is safe).
+// What a node's conductor waits for before it starts the next frame.
+enum class Event { RenderDone, CommDone, NextFrame };
+struct NodeEvent {
+  Event event;
+  int frame;
+};
+
+// Everything the actors of one node share within one frame (SimGrid actors do not preempt each
+// other between simulation calls, so plain state is safe).
 struct NodeState {
   int id = 0;
   s4u::Host* host = nullptr;
@@ -50,35 +57,100 @@ struct NodeState {
   std::unique_ptr<OcclusionTracker> tracker;
   int render_actors_running = 0;
   bool rendering = true;
-  double render_end = 0;
+  double render_start = 0, render_end = 0;
   double occlusion_busy = 0;  // seconds spent scanning, sending and applying spans
   uint64_t bytes_sent = 0, bytes_received = 0;
   uint64_t span_pixels_sent = 0, span_bytes_sent = 0;
 };
 
+struct Simulation;
+
+// One frame along the camera path: its view, direct-send plan and the nodes' state.
 struct Frame {
-  const Configuration& config;
-  const Renderer& renderer;
-  const Camera& camera;
-  const CostModel& cost;
+  int index = 0;
+  Camera camera;
   FrameContext ctx;
   DirectSendPlan plan;
   std::vector<NodeState> nodes;
-  s4u::Host* master = nullptr;
   float opaque_t = -1;
+  bool keep_images = false;  // the last frame's images are the simulation's output
   double last_tile = 0, frame_end = 0;
   FloatImage composited;
   Image8 frame;
-  uint64_t master_bytes_received = 0;
 };
 
-s4u::Mailbox* mailbox(const std::string& kind, int node) {
-  return s4u::Mailbox::by_name(kind + "-" + std::to_string(node));
+struct Simulation {
+  const Configuration& config;
+  const Renderer& renderer;
+  const std::vector<Camera>& cameras;
+  const CostModel& cost;
+  Decomposition decomposition;
+  std::vector<s4u::Host*> hosts;
+  s4u::Host* master = nullptr;
+  std::vector<std::unique_ptr<Frame>> frames;  // built when first needed
+  uint64_t master_bytes_sent = 0, master_bytes_received = 0;
+
+  int frame_count() const { return int(cameras.size()); }
+  Frame& frame(int f);
+};
+
+s4u::Mailbox* mailbox(const std::string& kind, int frame, int node) {
+  return s4u::Mailbox::by_name(kind + "-" + std::to_string(frame) + "-" + std::to_string(node));
+}
+
+s4u::Mailbox* master_mailbox(int frame) {
+  return s4u::Mailbox::by_name("master-" + std::to_string(frame));
+}
+
+s4u::Mailbox* conductor_mailbox(int node) {
+  return s4u::Mailbox::by_name("conductor-" + std::to_string(node));
+}
+
+// Sends a small heap object nobody waits to see delivered.
+template <typename T>
+void post(s4u::Mailbox* box, T* message, uint64_t size) {
+  box->put_init(message, size)->detach([](void* p) { delete static_cast<T*>(p); });
 }
 
 // Simulated seconds for `ops` reference operations on the calling actor's host.
 void charge(double ops) {
   if (ops > 0) s4u::this_actor::execute(ops);
+}
+
+Frame& Simulation::frame(int f) {
+  if (frames[size_t(f)]) return *frames[size_t(f)];
+  auto fr = std::make_unique<Frame>();
+  fr->index = f;
+  fr->camera = cameras[size_t(f)];
+  fr->ctx = renderer.context(fr->camera);
+  // Occlusion across nodes needs snapping at the threshold in every buffer; the kernel's own
+  // skip/termination settings decide it for one node.
+  if (config.occlusion.enabled) fr->ctx.params.skip_opaque = true;
+  fr->opaque_t = fr->ctx.params.opaque_transmittance();
+  const BrickedVolume& volume = renderer.volume();
+  fr->plan = make_direct_send_plan(decomposition, fr->camera, volume.info().spacing, fr->opaque_t);
+  fr->keep_images = f + 1 == frame_count();
+  if (fr->keep_images) fr->composited = FloatImage(fr->camera.width(), fr->camera.height());
+  const std::vector<std::vector<int64_t>> by_node =
+      decomposition.bricks_by_node(renderer.visible_order(fr->camera));
+  const int n = config.cluster.nodes;
+  fr->nodes.resize(size_t(n));
+  for (int i = 0; i < n; ++i) {
+    NodeState& node = fr->nodes[size_t(i)];
+    node.id = i;
+    node.host = hosts[size_t(i)];
+    node.bricks = by_node[size_t(i)];
+    for (int64_t id : node.bricks)
+      node.footprints.push_back(brick_footprint(fr->ctx, volume.brick(id)));
+    node.scheduler = std::make_unique<BlendScheduler>(node.footprints);
+    node.finished.resize(node.bricks.size());
+    node.shared = TileImage(fr->plan.bounding[size_t(i)]);
+    for (const Rect& r : node.footprints) SL_CHECK(node.shared.rect().intersect(r) == r);
+    node.tracker = std::make_unique<OcclusionTracker>(fr->plan.bounding[size_t(i)]);
+    node.render_actors_running = config.cluster.cores_per_node;
+  }
+  frames[size_t(f)] = std::move(fr);
+  return *frames[size_t(f)];
 }
 
 // Blends a finished brick under the shared buffer; returns pixels that became opaque.
@@ -97,14 +169,14 @@ int64_t blend(TileImage& shared, const TileImage& src, float opaque_t) {
   return opaque;
 }
 
-void render_actor(Frame& f, NodeState& node) {
+void render_actor(Simulation& s, Frame& f, NodeState& node) {
   while (node.next < node.bricks.size()) {
     const size_t position = node.next++;
     node.scheduler->take(position);
     WorkCounters brick_work;
-    TileImage image = render_brick(f.ctx, f.renderer.volume().brick(node.bricks[position]),
+    TileImage image = render_brick(f.ctx, s.renderer.volume().brick(node.bricks[position]),
                                    &node.shared, brick_work);
-    charge(f.cost.render_ops(brick_work));
+    charge(s.cost.render_ops(brick_work));
     node.work += brick_work;
     node.finished[position] = std::move(image);
     for (size_t ready : node.scheduler->complete(position)) {
@@ -112,16 +184,15 @@ void render_actor(Frame& f, NodeState& node) {
       const int64_t opaque = blend(node.shared, tile, f.opaque_t);
       WorkCounters blend_work;
       blend_work.pixels_blended = uint64_t(tile.rect().area());
-      charge(f.cost.render_ops(blend_work));
+      charge(s.cost.render_ops(blend_work));
       node.work += blend_work;
       node.finished[ready] = TileImage();
       ++node.blended;
-      if (f.config.occlusion.enabled && opaque > 0) {
+      if (s.config.occlusion.enabled && opaque > 0) {
         node.opaque_since_scan += opaque;
-        if (node.opaque_since_scan >= f.config.occlusion.threshold) {
+        if (node.opaque_since_scan >= s.config.occlusion.threshold) {
           node.opaque_since_scan = 0;
-          mailbox("notice", node.id)->put_init(new Notice(Notice::Scan), 0)->detach(
-              [](void* p) { delete static_cast<Notice*>(p); });
+          post(mailbox("notice", f.index, node.id), new Notice(Notice::Scan), 0);
         }
       }
     }
@@ -132,16 +203,18 @@ void render_actor(Frame& f, NodeState& node) {
     SL_CHECK_EQ(node.blended, node.bricks.size());
     node.rendering = false;
     node.render_end = s4u::Engine::get_clock();
-    mailbox("notice", node.id)->put_init(new Notice(Notice::RenderDone), 0)->detach(
-        [](void* p) { delete static_cast<Notice*>(p); });
+    node.finished = {};
+    node.scheduler.reset();
+    post(mailbox("notice", f.index, node.id), new Notice(Notice::RenderDone), 0);
+    post(conductor_mailbox(node.id), new NodeEvent{Event::RenderDone, f.index}, 0);
   }
 }
 
 // Scans for new opaque runs and sends them to every node behind whose rectangle they meet.
-void send_spans(Frame& f, NodeState& node) {
+void send_spans(Simulation& s, Frame& f, NodeState& node) {
   const double t0 = s4u::Engine::get_clock();
   const std::vector<Span> spans = node.tracker->scan(node.shared);
-  charge(f.cost.per_scanned_pixel * double(node.tracker->rect().area()));
+  charge(s.cost.per_scanned_pixel * double(node.tracker->rect().area()));
   if (!spans.empty()) {
     for (size_t r = size_t(f.plan.rank[size_t(node.id)]) + 1; r < f.plan.order.size(); ++r) {
       const int behind = f.plan.order[r];
@@ -149,12 +222,11 @@ void send_spans(Frame& f, NodeState& node) {
       if (part.empty()) continue;
       auto* msg = new Bytes{encode_spans(part)};
       const uint64_t size = msg->data.size();
-      charge(f.cost.per_encoded_byte * double(size));
+      charge(s.cost.per_encoded_byte * double(size));
       node.bytes_sent += size;
       node.span_bytes_sent += size;
       node.span_pixels_sent += uint64_t(span_pixels(part));
-      mailbox("spans", behind)->put_init(msg, size)->detach(
-          [](void* p) { delete static_cast<Bytes*>(p); });
+      post(mailbox("spans", f.index, behind), msg, size);
     }
   }
   node.occlusion_busy += s4u::Engine::get_clock() - t0;
@@ -163,20 +235,19 @@ void send_spans(Frame& f, NodeState& node) {
 // Tells every node behind that this node sends no more spans.
 void end_spans(Frame& f, NodeState& node) {
   for (size_t r = size_t(f.plan.rank[size_t(node.id)]) + 1; r < f.plan.order.size(); ++r) {
-    node.bytes_sent += kEndOfSpansBytes;
-    node.span_bytes_sent += kEndOfSpansBytes;
-    mailbox("spans", f.plan.order[r])->put_init(new Bytes{{}, true}, kEndOfSpansBytes)->detach(
-        [](void* p) { delete static_cast<Bytes*>(p); });
+    node.bytes_sent += kControlBytes;
+    node.span_bytes_sent += kControlBytes;
+    post(mailbox("spans", f.index, f.plan.order[r]), new Bytes{{}, true}, kControlBytes);
   }
 }
 
 // Receives the spans of the nodes in front until each has said it is done. Spans that arrive
 // while the node still renders make its pixels opaque; later ones can no longer save work.
-void span_receiver(Frame& f, NodeState& node) {
+void span_receiver(Simulation& s, Frame& f, NodeState& node) {
   int fronts = f.plan.rank[size_t(node.id)];
   while (fronts > 0) {
-    Bytes* msg = mailbox("spans", node.id)->get<Bytes>();
-    node.bytes_received += msg->end_of_spans ? kEndOfSpansBytes : msg->data.size();
+    Bytes* msg = mailbox("spans", f.index, node.id)->get<Bytes>();
+    node.bytes_received += msg->end_of_spans ? kControlBytes : msg->data.size();
     if (msg->end_of_spans) {
       --fronts;
     } else if (node.rendering) {
@@ -184,7 +255,7 @@ void span_receiver(Frame& f, NodeState& node) {
       const std::vector<Span> spans = decode_spans(msg->data);
       const int64_t pixels = apply_spans(node.shared, spans);
       node.tracker->mark_known(spans);
-      charge(f.cost.per_span_pixel_applied * double(pixels));
+      charge(s.cost.per_span_pixel_applied * double(pixels));
       node.occlusion_busy += s4u::Engine::get_clock() - t0;
     }
     delete msg;
@@ -192,76 +263,193 @@ void span_receiver(Frame& f, NodeState& node) {
 }
 
 // While the node renders: scan for opaque runs when the render actors say so.
-void occlusion_phase(Frame& f, NodeState& node) {
+void occlusion_phase(Simulation& s, Frame& f, NodeState& node) {
   for (;;) {
-    Notice* notice = mailbox("notice", node.id)->get<Notice>();
+    Notice* notice = mailbox("notice", f.index, node.id)->get<Notice>();
     const Notice n = *notice;
     delete notice;
     if (n == Notice::RenderDone) break;
-    send_spans(f, node);
+    send_spans(s, f, node);
   }
-  if (f.config.occlusion.enabled) end_spans(f, node);
+  if (s.config.occlusion.enabled) end_spans(f, node);
 }
 
-void direct_send(Frame& f, NodeState& node) {
-  const bool lzo = f.config.compositing.lzo;
+void direct_send(Simulation& s, Frame& f, NodeState& node) {
+  const bool lzo = s.config.compositing.lzo;
+  const CostModel& cost = s.cost;
   std::vector<s4u::CommPtr> sends;
   for (OutgoingFragment& out : fragments_for_node(f.plan, node.id, node.shared)) {
     const double raw = double(raw_fragment_bytes(out.fragment.image.rect()));
     auto* msg = new Bytes{encode_fragment(out.fragment, lzo ? FragmentEncoding::Lzo
                                                             : FragmentEncoding::Raw)};
-    charge(lzo ? f.cost.per_lzo_compressed_byte * raw : f.cost.per_encoded_byte * raw);
+    charge(lzo ? cost.per_lzo_compressed_byte * raw : cost.per_encoded_byte * raw);
     const uint64_t size = msg->data.size();
     node.bytes_sent += size;
-    sends.push_back(mailbox("fragment", out.owner)->put_async(msg, size));
+    sends.push_back(mailbox("fragment", f.index, out.owner)->put_async(msg, size));
   }
+  node.shared = TileImage();  // everything it held is on its way
+  node.tracker.reset();
   // As tile owner: composite the fragments of this node's tile in visibility order.
   TileCompositor compositor(f.plan, node.id);
   while (!compositor.complete()) {
-    Bytes* msg = mailbox("fragment", node.id)->get<Bytes>();
+    Bytes* msg = mailbox("fragment", f.index, node.id)->get<Bytes>();
     node.bytes_received += msg->data.size();
     const bool was_lzo = encoded_encoding(msg->data) == FragmentEncoding::Lzo;
     Fragment fragment = decode_fragment(msg->data);
     const double raw = double(raw_fragment_bytes(fragment.image.rect()));
-    charge(was_lzo ? f.cost.per_lzo_decompressed_byte * raw : f.cost.per_encoded_byte * raw);
+    charge(was_lzo ? cost.per_lzo_decompressed_byte * raw : cost.per_encoded_byte * raw);
     delete msg;
-    charge(f.cost.per_composited_pixel * double(compositor.add(std::move(fragment))));
+    charge(cost.per_composited_pixel * double(compositor.add(std::move(fragment))));
   }
   s4u::Comm::wait_all(sends);
   if (compositor.tile().empty()) return;
   f.last_tile = std::max(f.last_tile, s4u::Engine::get_clock());
-  composite_under(f.composited.as_tile(), compositor.image(), -1.0f);
+  if (f.keep_images) composite_under(f.composited.as_tile(), compositor.image(), -1.0f);
   const RgbTile tile = compositor.quantized();
-  charge(f.cost.per_quantized_pixel * double(tile.rect.area()));
+  charge(cost.per_quantized_pixel * double(tile.rect.area()));
   auto* msg = new Bytes{encode_rgb_tile(tile)};
   const uint64_t size = msg->data.size();
   node.bytes_sent += size;
-  s4u::Mailbox::by_name("master")->put(msg, size);
+  master_mailbox(f.index)->put(msg, size);
 }
 
-void comm_actor(Frame& f, NodeState& node) {
-  occlusion_phase(f, node);
-  direct_send(f, node);
+void comm_actor(Simulation& s, Frame& f, NodeState& node) {
+  occlusion_phase(s, f, node);
+  direct_send(s, f, node);
+  post(conductor_mailbox(node.id), new NodeEvent{Event::CommDone, f.index}, 0);
 }
 
-void master_actor(Frame& f) {
-  FrameAssembler assembler(f.plan);
-  while (!assembler.complete()) {
-    Bytes* msg = s4u::Mailbox::by_name("master")->get<Bytes>();
-    f.master_bytes_received += msg->data.size();
-    assembler.add(decode_rgb_tile(msg->data));
-    charge(f.cost.per_encoded_byte * double(msg->data.size()));
-    delete msg;
+// Starts a node's actors for frame `f`.
+void start_frame(Simulation& s, Frame& f, NodeState& node) {
+  node.render_start = s4u::Engine::get_clock();
+  const std::string tag = std::to_string(f.index) + "-" + std::to_string(node.id);
+  for (int c = 0; c < s.config.cluster.cores_per_node; ++c)
+    s4u::Actor::create("render-" + tag + "-" + std::to_string(c), node.host,
+                       [&s, &f, &node] { render_actor(s, f, node); });
+  s4u::Actor::create("comm-" + tag, node.host, [&s, &f, &node] { comm_actor(s, f, node); });
+  if (s.config.occlusion.enabled)
+    s4u::Actor::create("spans-" + tag, node.host,
+                       [&s, &f, &node] { span_receiver(s, f, node); });
+}
+
+// Starts the node's frames one after the other. Synchronous frames: frame f+1 starts when the
+// master's next-frame message for it arrives (sent once frame f is assembled). Pipelined
+// (paper, Fig. 1): frame f+1 starts as soon as the node has rendered frame f, while its comm
+// actor still composites f; two frame buffers, so it also waits until frame f-1 is sent.
+void conductor_actor(Simulation& s, int node_id) {
+  int rendered = -1, communicated = -1;
+  auto wait = [&](auto satisfied) {
+    while (!satisfied()) {
+      std::unique_ptr<NodeEvent> e(conductor_mailbox(node_id)->get<NodeEvent>());
+      if (e->event == Event::RenderDone) rendered = std::max(rendered, e->frame);
+      if (e->event == Event::CommDone) communicated = std::max(communicated, e->frame);
+      if (e->event == Event::NextFrame) {
+        Frame& next = s.frame(e->frame);
+        next.nodes[size_t(node_id)].bytes_received += kControlBytes;
+        return;  // next frames arrive in order, one at a time
+      }
+    }
+  };
+  for (int f = 0; f < s.frame_count(); ++f) {
+    if (f > 0 && s.config.frames.pipelined)
+      wait([&] { return rendered >= f - 1 && communicated >= f - 2; });
+    else if (f > 0)
+      wait([] { return false; });  // until the NextFrame message
+    Frame& frame = s.frame(f);
+    start_frame(s, frame, frame.nodes[size_t(node_id)]);
   }
-  f.frame_end = s4u::Engine::get_clock();
-  f.frame = assembler.image();
+  // Drain what the last frames report, so that no message is left in a mailbox.
+  const int last = s.frame_count() - 1;
+  wait([&] { return rendered >= last && communicated >= last; });
+}
+
+void master_actor(Simulation& s) {
+  for (int f = 0; f < s.frame_count(); ++f) {
+    Frame& fr = s.frame(f);
+    FrameAssembler assembler(fr.plan);
+    while (!assembler.complete()) {
+      Bytes* msg = master_mailbox(f)->get<Bytes>();
+      s.master_bytes_received += msg->data.size();
+      assembler.add(decode_rgb_tile(msg->data));
+      charge(s.cost.per_encoded_byte * double(msg->data.size()));
+      delete msg;
+    }
+    fr.frame_end = s4u::Engine::get_clock();
+    if (fr.keep_images) fr.frame = assembler.image();
+    if (f + 1 < s.frame_count() && !s.config.frames.pipelined)
+      for (int node = 0; node < s.config.cluster.nodes; ++node) {
+        s.master_bytes_sent += kControlBytes;
+        post(conductor_mailbox(node), new NodeEvent{Event::NextFrame, f + 1}, kControlBytes);
+      }
+  }
+}
+
+// The results row: times of the last frame, latency and throughput of the sequence, traffic
+// and work summed over every frame.
+ResultRow summarize(const Simulation& s) {
+  const Configuration& config = s.config;
+  const Frame& last = *s.frames.back();
+  ResultRow row;
+  row.nodes = config.cluster.nodes;
+  row.cores_per_node = config.cluster.cores_per_node;
+  row.processors = row.nodes * row.cores_per_node;
+  row.compression = config.compositing.lzo ? "lzo" : "none";
+  row.occlusion = config.occlusion.enabled ? "on" : "off";
+  row.transfer_function = config.transfer_function_name;
+  row.step_mm = last.ctx.params.step_mm;
+  row.width = last.camera.width();
+  row.height = last.camera.height();
+  row.labels = config.labels;
+  double latency_sum = 0;
+  for (const auto& fr : s.frames) {
+    double start = fr->frame_end;
+    for (const NodeState& node : fr->nodes) {
+      start = std::min(start, node.render_start);
+      row.bytes_sent += node.bytes_sent;
+      row.bytes_received += node.bytes_received;
+      row.occlusion_span_pixels += node.span_pixels_sent;
+      row.occlusion_span_bytes += node.span_bytes_sent;
+      row.work += node.work;
+    }
+    latency_sum += fr->frame_end - start;
+  }
+  row.bytes_sent += s.master_bytes_sent;
+  row.bytes_received += s.master_bytes_received;
+  double start = last.frame_end, render_end = 0, occlusion = 0;
+  for (const NodeState& node : last.nodes) {
+    start = std::min(start, node.render_start);
+    render_end = std::max(render_end, node.render_end);
+    occlusion = std::max(occlusion, node.occlusion_busy);
+  }
+  row.frame_time_s = last.frame_end - start;
+  row.render_s = render_end - start;
+  row.occlusion_exchange_s = occlusion;
+  row.compositing_s = std::max(0.0, last.last_tile - render_end);
+  row.gather_s = std::max(0.0, last.frame_end - std::max(last.last_tile, render_end));
+  const int frames = s.frame_count();
+  row.latency_s = latency_sum / frames;
+  const double first_end = s.frames.front()->frame_end;
+  row.throughput_fps = frames == 1 ? (first_end > 0 ? 1.0 / first_end : 0)
+                                   : double(frames - 1) / (last.frame_end - first_end);
+  return row;
 }
 
 }  // namespace
 
+std::vector<Camera> camera_path(const Configuration& config, const VolumeInfo& info) {
+  std::vector<Camera> path;
+  for (int f = 0; f < config.frames.count; ++f) {
+    CameraSpec spec = config.scene.camera;
+    spec.azimuth_deg += f * config.frames.azimuth_increment_deg;
+    path.push_back(make_camera(spec, info, config.scene.width, config.scene.height));
+  }
+  return path;
+}
+
 SimulationOutput simulate(const Configuration& config, const Renderer& renderer,
-                          const Camera& camera, const CostModel& cost,
+                          const std::vector<Camera>& cameras, const CostModel& cost,
                           const std::vector<std::string>& engine_args) {
+  SL_CHECK(!cameras.empty());
   // Configuration changes are the experiment's own settings: no need to log them.
   std::vector<std::string> args{"sortlast", "--log=xbt_cfg.threshold:warning"};
   args.insert(args.end(), engine_args.begin(), engine_args.end());
@@ -275,79 +463,22 @@ SimulationOutput simulate(const Configuration& config, const Renderer& renderer,
   const int n = config.cluster.nodes;
   if (config.cluster.placement == Placement::OnePerHost)
     require_render_hosts(platform, size_t(n));
-  const std::vector<s4u::Host*> hosts = place_nodes(platform, size_t(n), config.cluster.placement);
 
-  const BrickedVolume& volume = renderer.volume();
-  const Decomposition decomposition(volume.layout(), n, config.cluster.where);
-  Frame f{config, renderer, camera, cost, renderer.context(camera), {}, {}, platform.master, -1,
-          0, 0, FloatImage(camera.width(), camera.height()), {}, 0};
-  // Occlusion across nodes needs snapping at the threshold in every buffer; the kernel's own
-  // skip/termination settings decide it for one node.
-  if (config.occlusion.enabled) f.ctx.params.skip_opaque = true;
-  f.opaque_t = f.ctx.params.opaque_transmittance();
-  f.plan = make_direct_send_plan(decomposition, camera, volume.info().spacing, f.opaque_t);
-  const std::vector<std::vector<int64_t>> by_node =
-      decomposition.bricks_by_node(renderer.visible_order(camera));
-  f.nodes.resize(size_t(n));
-  for (int i = 0; i < n; ++i) {
-    NodeState& node = f.nodes[size_t(i)];
-    node.id = i;
-    node.host = hosts[size_t(i)];
-    node.bricks = by_node[size_t(i)];
-    for (int64_t id : node.bricks) node.footprints.push_back(brick_footprint(f.ctx, volume.brick(id)));
-    node.scheduler = std::make_unique<BlendScheduler>(node.footprints);
-    node.finished.resize(node.bricks.size());
-    node.shared = TileImage(f.plan.bounding[size_t(i)]);
-    for (const Rect& r : node.footprints)
-      SL_CHECK(node.shared.rect().intersect(r) == r);
-    node.tracker = std::make_unique<OcclusionTracker>(f.plan.bounding[size_t(i)]);
-    node.render_actors_running = config.cluster.cores_per_node;
-  }
-  for (int i = 0; i < n; ++i) {
-    NodeState& node = f.nodes[size_t(i)];
-    const std::string tag = std::to_string(i);
-    for (int c = 0; c < config.cluster.cores_per_node; ++c)
-      s4u::Actor::create("render-" + tag + "-" + std::to_string(c), node.host,
-                         [&f, &node] { render_actor(f, node); });
-    s4u::Actor::create("comm-" + tag, node.host, [&f, &node] { comm_actor(f, node); });
-    if (config.occlusion.enabled)
-      s4u::Actor::create("spans-" + tag, node.host, [&f, &node] { span_receiver(f, node); });
-  }
-  s4u::Actor::create("master", platform.master, [&f] { master_actor(f); });
+  Simulation s{config, renderer, cameras, cost,
+               Decomposition(renderer.volume().layout(), n, config.cluster.where),
+               place_nodes(platform, size_t(n), config.cluster.placement), platform.master, {},
+               0, 0};
+  s.frames.resize(cameras.size());
+  for (int i = 0; i < n; ++i)
+    s4u::Actor::create("conductor-" + std::to_string(i), s.hosts[size_t(i)],
+                       [&s, i] { conductor_actor(s, i); });
+  s4u::Actor::create("master", platform.master, [&s] { master_actor(s); });
   engine.run();
 
   SimulationOutput out;
-  ResultRow& row = out.row;
-  row.nodes = n;
-  row.cores_per_node = config.cluster.cores_per_node;
-  row.processors = n * config.cluster.cores_per_node;
-  row.compression = config.compositing.lzo ? "lzo" : "none";
-  row.occlusion = config.occlusion.enabled ? "on" : "off";
-  row.transfer_function = config.transfer_function_name;
-  row.step_mm = f.ctx.params.step_mm;
-  row.width = camera.width();
-  row.height = camera.height();
-  row.labels = config.labels;
-  row.frame_time_s = f.frame_end;
-  double render_end = 0, occlusion = 0;
-  for (const NodeState& node : f.nodes) {
-    render_end = std::max(render_end, node.render_end);
-    occlusion = std::max(occlusion, node.occlusion_busy);
-    row.bytes_sent += node.bytes_sent;
-    row.bytes_received += node.bytes_received;
-    row.occlusion_span_pixels += node.span_pixels_sent;
-    row.occlusion_span_bytes += node.span_bytes_sent;
-    row.work += node.work;
-  }
-  row.bytes_received += f.master_bytes_received;
-  row.render_s = render_end;
-  row.occlusion_exchange_s = occlusion;
-  row.compositing_s = std::max(0.0, f.last_tile - render_end);
-  row.gather_s = std::max(0.0, f.frame_end - std::max(f.last_tile, render_end));
-  row.latency_s = f.frame_end;
-  row.throughput_fps = f.frame_end > 0 ? 1.0 / f.frame_end : 0;
-  out.composited = std::move(f.composited);
-  out.frame = std::move(f.frame);
+  out.row = summarize(s);
+  out.composited = std::move(s.frames.back()->composited);
+  out.frame = std::move(s.frames.back()->frame);
   return out;
 }
 

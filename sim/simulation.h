@@ -12,6 +12,11 @@
 // 8-bit RGB tiles to the master. The frame time is the simulated clock when the master has every
 // tile.
 //
+// Several frames follow a camera path. Synchronous: the master tells every node to start frame
+// f+1 once frame f is assembled. Pipelined (paper, Fig. 1): a node starts rendering frame f+1
+// as soon as it has rendered frame f, its comm actor compositing f meanwhile on the same cores;
+// with two frame buffers per node, frame f+1 also waits until frame f-1 is sent.
+//
 // A process can run one simulation only (SimGrid allows one Engine per process).
 #pragma once
 
@@ -33,12 +38,17 @@ struct SimulationOutput {
   Image8 frame;           // what the master assembled (8-bit RGB)
 };
 
+// The cameras of config.frames: the scene's camera turned by frames.azimuth_increment per frame.
+std::vector<Camera> camera_path(const Configuration& config, const VolumeInfo& info);
+
 // `renderer` holds the bricks and tables for config.scene (built by the caller, who may reuse it
-// across configurations in forked children); `camera` is the frame's view.
+// across configurations in forked children); `cameras` are the frames' views, in order (at least
+// one). The output's times are those of the last frame, its images the last frame's; latency and
+// throughput describe the sequence, traffic and work are summed over every frame.
 // `engine_args` are SimGrid options such as "--cfg=network/TCP-gamma:4194304", applied before
 // the network model of config.cluster is selected (which therefore wins).
 SimulationOutput simulate(const Configuration& config, const Renderer& renderer,
-                          const Camera& camera, const CostModel& cost,
+                          const std::vector<Camera>& cameras, const CostModel& cost,
                           const std::vector<std::string>& engine_args = {});
 
 }  // namespace sortlast::sim

@@ -242,3 +242,35 @@ TEST_CASE("a run killed after some configurations resumes without redoing or los
   CHECK(simulated_part(rows_of(cut)) == simulated_part(rows_of(whole)));
   CHECK_FALSE(fs::exists(journal));
 }
+
+TEST_CASE("pipelined frames raise throughput over synchronous frames", "[sim][run][frames]") {
+  const fs::path dir = scratch("frames");
+  fs::create_directories(dir);
+  const fs::path xml = dir / "frames.xml";
+  std::ofstream(xml) << "<experiment name=\"frames\">\n"
+                        "  <dataset generator=\"supernova\" size=\"48\" seed=\"1\"/>\n"
+                        "  <transfer_function preset=\"isosurfaces\" centres=\"0.5 0.8\""
+                        " half_width=\"0.06\" opacity=\"0.15\" unit_length=\"1\"/>\n"
+                        "  <image width=\"64\" height=\"48\"/>\n"
+                        "  <render step=\"0.5\" brick_size=\"16\"/>\n"
+                        "  <cluster platform=\"" << std::string(SORTLAST_SOURCE_DIR)
+                     << "/platforms/paper-cluster-32.xml\" nodes=\"3\"/>\n"
+                        "  <frames count=\"5\" azimuth_increment=\"3\"/>\n"
+                        "  <sweep><param name=\"frames@pipelined\" values=\"off on\"/></sweep>\n"
+                        "</experiment>\n";
+  const fs::path out = dir / "out";
+  std::string log;
+  REQUIRE(run(xml.string() + " --out " + out.string(), &log) == 0);
+  INFO(log);
+  const json rows = rows_of(out);
+  REQUIRE(rows.size() == 2);
+  const json& sync = rows[0];
+  const json& piped = rows[1];
+  for (const json& r : rows) {
+    CHECK(r.at("bytes_sent") == r.at("bytes_received"));
+    CHECK(r.at("latency_s").get<double>() > 0);
+  }
+  // Synchronous frames do not overlap; pipelined ones render the next frame while compositing.
+  CHECK(sync.at("throughput_fps").get<double>() * sync.at("latency_s").get<double>() < 1.0);
+  CHECK(piped.at("throughput_fps").get<double>() > 1.2 * sync.at("throughput_fps").get<double>());
+}

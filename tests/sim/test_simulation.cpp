@@ -18,6 +18,8 @@ struct Case {
   bool lzo = false;
   bool occlusion = false;
   int cores = 2;
+  int frames = 1;
+  bool pipelined = false;
 };
 
 CostModel test_costs() {
@@ -56,8 +58,15 @@ void check_against_kernel(const Case& k) {
   CameraSpec spec;
   spec.azimuth_deg = 35;
   spec.elevation_deg = 20;
-  const Camera camera = make_camera(spec, vol->info(), 96, 72);
   Configuration config;
+  config.scene.camera = spec;
+  config.scene.width = 96;
+  config.scene.height = 72;
+  config.frames.count = k.frames;
+  config.frames.azimuth_increment_deg = 7;
+  config.frames.pipelined = k.pipelined;
+  const std::vector<Camera> path = camera_path(config, vol->info());
+  const Camera& camera = path.back();  // the output is the last frame's
   config.cluster.platform = std::string(SORTLAST_SOURCE_DIR) +
                             (k.nodes > 32 ? "/platforms/paper-cluster-64.xml"
                                           : "/platforms/paper-cluster-32.xml");
@@ -68,12 +77,29 @@ void check_against_kernel(const Case& k) {
   config.occlusion.threshold = 20;
   WorkCounters single_work;
   const FloatImage single = renderer.render(camera, 1, &single_work);
-  const SimulationOutput out = simulate(config, renderer, camera, test_costs());
-  INFO(k.nodes << " nodes, lzo " << k.lzo << ", occlusion " << k.occlusion);
+  const SimulationOutput out = simulate(config, renderer, path, test_costs());
+  INFO(k.nodes << " nodes, lzo " << k.lzo << ", occlusion " << k.occlusion << ", " << k.frames
+               << " frames, pipelined " << k.pipelined);
   CHECK(out.row.frame_time_s > 0);
   CHECK(out.row.frame_time_s >= out.row.render_s);
   CHECK(out.row.bytes_sent == out.row.bytes_received);
-  CHECK(out.row.work.bricks_rendered == single_work.bricks_rendered);  // each brick once
+  if (k.frames == 1) {
+    CHECK(out.row.work.bricks_rendered == single_work.bricks_rendered);  // each brick once
+    CHECK(out.row.latency_s == out.row.frame_time_s);
+  } else {
+    // Every frame renders its bricks once; the views differ, so the counts may too.
+    uint64_t bricks = 0;
+    for (const Camera& c : path) {
+      WorkCounters w;
+      renderer.render(c, 1, &w);
+      bricks += w.bricks_rendered;
+    }
+    CHECK(out.row.work.bricks_rendered == bricks);
+    CHECK(out.row.latency_s > 0);
+    CHECK(out.row.throughput_fps > 0);
+    // Synchronous frames follow each other: one frame per (latency + next-frame message).
+    if (!k.pipelined) CHECK(out.row.throughput_fps * out.row.latency_s < 1.0);
+  }
   const double float_tolerance = k.occlusion ? 0.5 / 255 : 1e-5;
   CHECK(max_abs_difference(out.composited, single) <= float_tolerance);
   CHECK(max_abs_difference(out.frame, quantize_rgb(single)) <= 1);
@@ -105,3 +131,6 @@ SIM_CASE("5 nodes of 1 core", 5, false, false, 1)
 SIM_CASE("2 nodes with occlusion", 2, false, true)
 SIM_CASE("8 nodes with occlusion", 8, false, true)
 SIM_CASE("8 nodes with occlusion and LZO", 8, true, true)
+SIM_CASE("4 synchronous frames on 5 nodes", 5, false, false, 2, 4, false)
+SIM_CASE("4 pipelined frames on 5 nodes", 5, false, false, 2, 4, true)
+SIM_CASE("3 pipelined frames on 8 nodes with occlusion and LZO", 8, true, true, 2, 3, true)
