@@ -82,6 +82,10 @@ TEST_CASE("paper-cluster-64.xml: 64 dual-core nodes and a master on 1 Gb/s, 25 u
   check_paper_cluster(64);
 }
 
+TEST_CASE("paper-cluster-256.xml: the same cluster extended to 256 nodes", "[platform]") {
+  check_paper_cluster(256);
+}
+
 TEST_CASE("xeon-e5345-8core.xml: one 8-core node and a master, memory links only",
           "[platform]") {
   auto engine = make_engine();

@@ -1,0 +1,149 @@
+#!/usr/bin/env python3
+"""Host overhead of the simulator: the host time and memory of simulating one frame on N nodes
+against rendering the same frame with the kernel alone on one thread.
+
+    python3 experiments/bench/sim_overhead.py [--scene head|supernova] [--nodes 2,8,32,64,256]
+        [--rounds 2] [--out F.md --out F.json ...]
+
+Per round: `sortlast render` of the scene (1 thread, 2 frames; the second, warm frame is the
+reference), then one `sortlast run` whose sweep simulates the same frame on every node count of
+--nodes (paper cluster extended to 256 nodes, LV08, no compression or occlusion), each in its own
+process. The overhead of N nodes is the simulation's host_wall_s (simulate() in the child: actors,
+real brick rendering, direct send, compositing, SimGrid) over the kernel frame of the same round;
+its memory is the child's peak resident set (which includes the bricks it shares with the
+parent). Both scenes render exactly the rays and segments of the kernel frame.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import benchlib  # noqa: E402
+
+SCENES = {
+    # The default scene's camera on the 256^3 head; the 864^3 supernova at four isosurfaces.
+    "head": ('<dataset name="head-ct-256"/>', '<transfer_function preset="head-tents"/>',
+             '<camera fov="30" distance="549.87"/>'),
+    "supernova": ('<dataset generator="supernova" size="864" seed="1"/>',
+                  '<transfer_function preset="isosurfaces" centres="0.5 0.8 1.1 1.4" '
+                  'half_width="0.06" opacity="0.15" unit_length="1"/>',
+                  '<camera projection="perspective" fov="30" azimuth="30" elevation="20"/>'),
+}
+
+
+def scene_xml(scene: str) -> str:
+    dataset, tf, camera = SCENES[scene]
+    return (f'<scene>\n  {dataset}\n  {tf}\n  {camera}\n  <image width="1024" height="768"/>\n'
+            f'  <render step="0.5" brick_size="32" threads="1"/>\n</scene>\n')
+
+
+def experiment_xml(scene: str, nodes: list[int]) -> str:
+    dataset, tf, camera = SCENES[scene]
+    platform = benchlib.REPO / "platforms" / "paper-cluster-256.xml"
+    return (f'<experiment name="sim-overhead-{scene}">\n  {dataset}\n  {tf}\n  {camera}\n'
+            f'  <image width="1024" height="768"/>\n'
+            f'  <render step="0.5" brick_size="32" threads="1"/>\n'
+            f'  <cluster platform="{platform}" nodes="2"/>\n'
+            f'  <sweep><param name="cluster@nodes" values="{" ".join(map(str, nodes))}"/></sweep>\n'
+            f'</experiment>\n')
+
+
+def run_simulation(sortlast: Path, xml: Path, out: Path) -> tuple[list[dict], float]:
+    argv = [str(sortlast), "run", str(xml), "--out", str(out)]
+    benchlib.log("  $ " + " ".join(argv))
+    t0 = time.perf_counter()
+    proc = subprocess.run(argv, capture_output=True, text=True, cwd=benchlib.REPO)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise benchlib.BenchError(f"sortlast run exited with {proc.returncode}:\n"
+                                  f"{proc.stderr.strip()}\n{proc.stdout.strip()}")
+    rows = json.loads((out / "results.json").read_text())["rows"]
+    return rows, wall
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--sortlast", default=str(benchlib.REPO / "build" / "sortlast"))
+    ap.add_argument("--scene", choices=sorted(SCENES), default="head")
+    ap.add_argument("--nodes", default="2,8,32,64,256", help="comma-separated node counts")
+    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--out", action="append", default=[], help="write .md, .csv or .json")
+    args = ap.parse_args()
+    bad = benchlib.check_out_paths(args.out)
+    if bad:
+        print(f"sim_overhead: {bad}", file=sys.stderr)
+        return 2
+    try:
+        nodes = [int(n) for n in args.nodes.split(",") if n]
+    except ValueError:
+        print(f"sim_overhead: --nodes: not a list of integers: '{args.nodes}'", file=sys.stderr)
+        return 2
+    if not nodes or min(nodes) < 1 or max(nodes) > 256 or args.rounds < 1:
+        print("sim_overhead: --nodes must lie in [1, 256] and --rounds be at least 1",
+              file=sys.stderr)
+        return 2
+    sortlast = Path(args.sortlast)
+    benchlib.check_sortlast(sortlast)
+
+    kernel_ms: list[float] = []
+    kernel_peak: list[float] = []
+    sim: dict[int, list[dict]] = {n: [] for n in nodes}
+    with tempfile.TemporaryDirectory() as tmp:
+        scene = Path(tmp) / "scene.xml"
+        scene.write_text(scene_xml(args.scene))
+        xml = Path(tmp) / "experiment.xml"
+        xml.write_text(experiment_xml(args.scene, nodes))
+        for r in range(args.rounds):
+            benchlib.log(f"round {r + 1}/{args.rounds}: kernel alone")
+            k = benchlib.run_sortlast(sortlast, scene, ["--frames", "2"], log=benchlib.log)
+            kernel_ms.append(k.timed(1)[0].ms)
+            kernel_peak.append(k.peak_mib or float("nan"))
+            benchlib.log(f"round {r + 1}/{args.rounds}: simulated on {args.nodes} nodes")
+            rows, _ = run_simulation(sortlast, xml, Path(tmp) / f"run-{r}")
+            for row in rows:
+                row["kernel_ms_same_round"] = kernel_ms[-1]
+                sim[int(row["nodes"])].append(row)
+
+    header = ["nodes", "host s per simulated frame", "overhead (sim / kernel, per round)",
+              "peak MiB", "rays", "segments", "bytes sent"]
+    table = []
+    for n in nodes:
+        rs = sim[n]
+        ratios = [row["host_wall_s"] * 1e3 / row["kernel_ms_same_round"] for row in rs]
+        table.append([str(n), " / ".join(f"{row['host_wall_s']:.3f}" for row in rs),
+                      " / ".join(f"{x:.2f}" for x in ratios),
+                      f"{max(row['host_peak_mib'] for row in rs):.0f}",
+                      str(rs[0]["rays_cast"]), str(rs[0]["segments"]), str(rs[0]["bytes_sent"])])
+    md = (f"# Simulator host overhead: {args.scene}, 1024x768, step 0.5 voxel\n\n"
+          f"Kernel alone (1 thread, warm frame): "
+          f"{' / '.join(f'{ms:.0f}' for ms in kernel_ms)} ms per round, peak "
+          f"{max(kernel_peak):.0f} MiB.\n\n" +
+          benchlib.markdown_table(header, table, ["r"] * len(header)) + "\n")
+    csv_rows = [[n, row["host_wall_s"], row["kernel_ms_same_round"] / 1e3,
+                 row["host_wall_s"] * 1e3 / row["kernel_ms_same_round"], row["host_peak_mib"]]
+                for n in nodes for row in sim[n]]
+    csv = benchlib.csv_text(["nodes", "host_wall_s", "kernel_s", "overhead", "host_peak_mib"],
+                            csv_rows)
+    data = {"machine": benchlib.machine_header(), "scene": args.scene, "kernel_ms": kernel_ms,
+            "kernel_peak_mib": kernel_peak, "rows": {str(n): sim[n] for n in nodes},
+            "median_overhead": {str(n): statistics.median(
+                row["host_wall_s"] * 1e3 / row["kernel_ms_same_round"] for row in sim[n])
+                for n in nodes}}
+    print(md)
+    benchlib.write_outputs(args.out, md, csv, data)
+    return 0
+
+
+if __name__ == "__main__":
+    try:
+        sys.exit(main())
+    except benchlib.BenchError as e:
+        print(f"sim_overhead: {e}", file=sys.stderr)
+        sys.exit(1)
