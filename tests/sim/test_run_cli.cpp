@@ -96,37 +96,56 @@ TEST_CASE("run is deterministic: simulated times, work and images are identical 
   }
 }
 
-TEST_CASE("occlusion saves segments and frame time on a dense scene at 8 nodes",
+TEST_CASE("occlusion saves segments and frame time on a dense scene at 8 nodes and the more so "
+          "the higher the opacity",
           "[sim][run][occlusion]") {
   const fs::path dir = scratch("occ");
   fs::create_directories(dir);
   const fs::path xml = dir / "occlusion.xml";
   // A solid shell: front nodes make pixels opaque early, nodes behind can skip them. The exact
   // network model keeps span latency small against this small frame's render time.
+  auto shell = [](const char* name, const char* opacity) {
+    return std::string("    <transfer_function name=\"") + name + "\">\n"
+           "      <point value=\"0.4\" color=\"1 0.6 0.3\" opacity=\"0\"/>\n"
+           "      <point value=\"0.7\" color=\"1 0.9 0.7\" opacity=\"" + opacity + "\"/>\n"
+           "    </transfer_function>\n";
+  };
   std::ofstream(xml) << "<experiment name=\"occlusion\">\n"
                         "  <dataset generator=\"supernova\" size=\"128\" seed=\"2\"/>\n"
-                        "  <transfer_function>\n"
-                        "    <point value=\"0.4\" color=\"1 0.6 0.3\" opacity=\"0\"/>\n"
-                        "    <point value=\"0.7\" color=\"1 0.9 0.7\" opacity=\"0.9\"/>\n"
-                        "  </transfer_function>\n"
+                        "  <transfer_functions>\n" << shell("light", "0.3") << shell("dense", "0.9")
+                     << "  </transfer_functions>\n"
                         "  <image width=\"480\" height=\"360\"/>\n"
                         "  <render step=\"0.5\" brick_size=\"16\"/>\n"
                         "  <cluster platform=\"" << std::string(SORTLAST_SOURCE_DIR)
                      << "/platforms/paper-cluster-32.xml\" nodes=\"8\" network=\"exact\"/>\n"
                         "  <occlusion threshold=\"20\"/>\n"
-                        "  <sweep><param name=\"occlusion@enabled\" values=\"off on\"/></sweep>\n"
+                        "  <sweep>\n"
+                        "    <param name=\"transfer_function\" values=\"light dense\"/>\n"
+                        "    <param name=\"occlusion@enabled\" values=\"off on\"/>\n"
+                        "  </sweep>\n"
                         "</experiment>\n";
   std::string log;
-  REQUIRE(run(xml.string() + " --out " + (dir / "out").string(), &log) == 0);
+  REQUIRE(run(xml.string() + " --out " + (dir / "out").string() + " --jobs 2", &log) == 0);
   INFO(log);
   const json rows = rows_of(dir / "out");
-  REQUIRE(rows.size() == 2);
-  const json& off = rows[0];
-  const json& on = rows[1];
-  REQUIRE(off.at("occlusion") == "off");
-  CHECK(on.at("occlusion_span_pixels").get<uint64_t>() > 0);
-  CHECK(on.at("segments").get<uint64_t>() < off.at("segments").get<uint64_t>());
-  CHECK(on.at("frame_time_s").get<double>() < off.at("frame_time_s").get<double>());
+  REQUIRE(rows.size() == 4);
+  double saved[2] = {0, 0}, skipped[2] = {0, 0};
+  for (int tf = 0; tf < 2; ++tf) {
+    const json& off = rows[size_t(2 * tf)];
+    const json& on = rows[size_t(2 * tf + 1)];
+    INFO("transfer function " << on.at("transfer_function"));
+    REQUIRE(off.at("occlusion") == "off");
+    REQUIRE(on.at("transfer_function") == off.at("transfer_function"));
+    CHECK(on.at("occlusion_span_pixels").get<uint64_t>() > 0);
+    CHECK(on.at("segments").get<uint64_t>() < off.at("segments").get<uint64_t>());
+    // At low opacity the savings need not pay for the scans: only the dense shell must win.
+    if (tf == 1) CHECK(on.at("frame_time_s").get<double>() < off.at("frame_time_s").get<double>());
+    saved[tf] = 1.0 - on.at("segments").get<double>() / off.at("segments").get<double>();
+    skipped[tf] = on.at("rays_skipped_occluded").get<double>();
+  }
+  REQUIRE(rows[2].at("transfer_function") == "dense");
+  CHECK(saved[1] > saved[0]);
+  CHECK(skipped[1] > skipped[0]);
 }
 
 TEST_CASE("run refuses a platform with too few hosts and writes no results", "[sim][run][errors]") {
