@@ -35,6 +35,37 @@ find_package(CLI11 CONFIG REQUIRED)
 pkg_check_modules(LZO2 REQUIRED IMPORTED_TARGET lzo2)
 
 add_subdirectory(kernel)
+# Python module (sim/python): built when an interpreter with pybind11 >= 3 is found (AUTO), or on
+# demand (ON: then missing pieces are an error). Python before pybind11, and pybind11 from that
+# interpreter, so that neither Debian's pybind11 2.x nor another Python on PATH wins. AUTO is
+# decided at every configure, so a build dir configured before the venv existed picks it up.
+set(SORTLAST_PYTHON AUTO CACHE STRING "Build the Python module _sortlast: AUTO, ON or OFF")
+set_property(CACHE SORTLAST_PYTHON PROPERTY STRINGS AUTO ON OFF)
+set(SORTLAST_PYTHON_MODULE OFF)
+string(TOUPPER "${SORTLAST_PYTHON}" _python_choice)
+if(_python_choice STREQUAL "AUTO" OR SORTLAST_PYTHON)
+  set(_python_required "")
+  if(NOT _python_choice STREQUAL "AUTO")
+    set(_python_required REQUIRED)
+  endif()
+  find_package(Python 3.8 ${_python_required} COMPONENTS Interpreter Development.Module)
+  if(Python_FOUND)
+    execute_process(COMMAND "${Python_EXECUTABLE}" -m pybind11 --cmakedir
+      OUTPUT_VARIABLE _pybind11_cmakedir OUTPUT_STRIP_TRAILING_WHITESPACE
+      RESULT_VARIABLE _pybind11_status ERROR_QUIET)
+    if(_pybind11_status EQUAL 0)
+      set(pybind11_DIR "${_pybind11_cmakedir}" CACHE PATH "pybind11 of the chosen Python" FORCE)
+      find_package(pybind11 3 CONFIG)
+    endif()
+  endif()
+  if(pybind11_FOUND)
+    set(SORTLAST_PYTHON_MODULE ON)
+  elseif(_python_required)
+    message(FATAL_ERROR "SORTLAST_PYTHON=${SORTLAST_PYTHON} needs pybind11 >= 3 installed for "
+      "the Python found (${Python_EXECUTABLE}): pip install -r requirements.txt")
+  endif()
+endif()
+
 find_package(Boost REQUIRED)
 pkg_check_modules(SimGrid REQUIRED IMPORTED_TARGET simgrid>=3.32)
 add_subdirectory(sim)
@@ -45,6 +76,7 @@ if(SORTLAST_TESTS)
 endif()
 
 message(STATUS "sortlast ${PROJECT_VERSION}: build type ${CMAKE_BUILD_TYPE}, "
-  "Werror ${SORTLAST_WERROR}, native ${SORTLAST_NATIVE}, tests ${SORTLAST_TESTS}")
+  "Werror ${SORTLAST_WERROR}, native ${SORTLAST_NATIVE}, tests ${SORTLAST_TESTS}, "
+  "Python module ${SORTLAST_PYTHON_MODULE}")
 message(STATUS "  OpenEXR ${OpenEXR_VERSION}, glm ${glm_VERSION}, pugixml ${pugixml_VERSION}, "
   "LZO ${LZO2_VERSION}, PNG ${PNG_VERSION_STRING}")

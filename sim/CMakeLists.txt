@@ -37,3 +37,5 @@ if(SORTLAST_TESTS)
   # The run tests start the real executable.
   add_dependencies(sortlast_sim_tests sortlast)
 endif()
+
+add_subdirectory(python)

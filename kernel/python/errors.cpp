@@ -1,0 +1,20 @@
+// Error translation: a UserError (bad input; its message names file:line and field) becomes
+// sortlast.UserError, a subclass of ValueError, with the same message; an InternalError (a broken
+// invariant, a bug) becomes RuntimeError. Other C++ exceptions keep pybind11's translation.
+#include "kernel/error.h"
+#include "kernel/python/bindings.h"
+
+namespace sortlast::python {
+
+void register_errors(py::module_& m) {
+  py::register_exception<UserError>(m, "UserError", PyExc_ValueError);
+  py::register_exception_translator([](std::exception_ptr error) {
+    try {
+      if (error) std::rethrow_exception(error);
+    } catch (const InternalError& e) {
+      PyErr_SetString(PyExc_RuntimeError, e.what());
+    }
+  });
+}
+
+}  // namespace sortlast::python

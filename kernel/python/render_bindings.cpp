@@ -1,0 +1,225 @@
+// Rendering (kernel/renderer.h) the way `sortlast render` does it: a scene file (or defaults),
+// overrides with the CLI's names and checks (kernel/scene_overrides.h), then the renderer.
+// Frames come back as numpy arrays over the C++ image, without a copy.
+#include <pybind11/stl.h>
+
+#include <memory>
+#include <optional>
+#include <string>
+#include <utility>
+
+#include "kernel/camera.h"
+#include "kernel/image.h"
+#include "kernel/python/bindings.h"
+#include "kernel/renderer.h"
+#include "kernel/scene.h"
+#include "kernel/scene_overrides.h"
+#include "kernel/work_counters.h"
+
+namespace sortlast::python {
+
+namespace {
+
+static_assert(sizeof(RgbT) == 4 * sizeof(float), "RgbT is read by numpy as 4 packed floats");
+
+// Owns a frame's pixels while numpy arrays look at them.
+struct ImageBuffer {
+  FloatImage image;
+};
+
+py::dict counters_dict(const WorkCounters& c) {
+  py::dict d;
+  d["bricks_rendered"] = c.bricks_rendered;
+  d["footprint_pixels"] = c.footprint_pixels;
+  d["rays_cast"] = c.rays_cast;
+  d["rays_skipped_occluded"] = c.rays_skipped_occluded;
+  d["segments"] = c.segments;
+  d["empty_segments"] = c.empty_segments;
+  d["shaded_segments"] = c.shaded_segments;
+  d["early_terminations"] = c.early_terminations;
+  d["pixels_blended"] = c.pixels_blended;
+  return d;
+}
+
+// An RGBA array (height, width, 4) as a FloatImage (copied; transmittance = 1 - alpha).
+FloatImage image_from_array(
+    const py::array_t<float, py::array::c_style | py::array::forcecast>& rgba) {
+  if (rgba.ndim() != 3 || rgba.shape(2) != 4 || rgba.shape(0) < 1 || rgba.shape(1) < 1)
+    throw py::value_error("expected an RGBA image of shape (height, width, 4)");
+  FloatImage image(int(rgba.shape(1)), int(rgba.shape(0)));
+  const float* in = rgba.data();
+  for (RgbT& p : image.pixels()) {
+    p = RgbT{in[0], in[1], in[2], 1.0f - in[3]};
+    in += 4;
+  }
+  return image;
+}
+
+std::string text_or_empty(py::handle value) { return value.is_none() ? "" : option_text(value); }
+
+// The keyword arguments of render() as the CLI's overrides.
+SceneOverrides overrides_from(const py::dict& kw) {
+  SceneOverrides o;
+  o.origin = "sortlast.render";
+  const auto text = [&](const char* key) { return kw.contains(key) ? text_or_empty(kw[key]) : ""; };
+  const auto number = [&](const char* key) -> std::optional<double> {
+    if (!kw.contains(key) || kw[key].is_none()) return std::nullopt;
+    return kw[key].cast<double>();
+  };
+  const auto integer = [&](const char* key) -> std::optional<int> {
+    if (!kw.contains(key) || kw[key].is_none()) return std::nullopt;
+    return kw[key].cast<int>();
+  };
+  o.dataset = text("dataset");
+  if (kw.contains("dataset_options")) o.dataset_options = key_value_strings(kw["dataset_options"]);
+  o.projection = text("projection");
+  o.azimuth = number("azimuth");
+  o.elevation = number("elevation");
+  o.distance = number("distance");
+  o.fov = number("fov");
+  if (kw.contains("size") && !kw["size"].is_none()) {
+    const auto [w, h] = kw["size"].cast<std::pair<int64_t, int64_t>>();
+    o.size = std::to_string(w) + "x" + std::to_string(h);
+  }
+  o.step = number("step");
+  o.step_unit = text("step_unit");
+  o.brick_size = integer("brick_size");
+  o.threads = integer("threads");
+  o.table_size = integer("table_size");
+  o.interpolation = text("interpolation");
+  o.classification = text("classification");
+  o.termination = text("termination");
+  o.shading = text("shading");
+  o.shading_skip = text("shading_skip");
+  o.skip_opaque = text("skip_opaque");
+  o.empty_skip = text("empty_skip");
+  return o;
+}
+
+const char* const kRenderKeys[] = {
+    "dataset", "dataset_options", "projection", "azimuth", "elevation", "distance", "fov",
+    "size", "step", "step_unit", "brick_size", "threads", "table_size", "interpolation",
+    "classification", "termination", "shading", "shading_skip", "skip_opaque", "empty_skip"};
+
+py::tuple render(const std::optional<std::string>& scene_path,
+                 const std::shared_ptr<VolumeSource>& volume, py::handle transfer_function,
+                 const py::kwargs& kw) {
+  for (auto item : kw) {
+    const std::string key = py::str(item.first).cast<std::string>();
+    bool known = false;
+    for (const char* k : kRenderKeys) known = known || key == k;
+    if (!known) throw py::type_error("render() got an unexpected keyword argument '" + key + "'");
+  }
+  SceneSpec scene = scene_path ? load_scene(*scene_path) : SceneSpec{};
+  SceneOverrides o = overrides_from(kw);
+  const bool tf_object = py::isinstance<TransferFunction>(transfer_function);
+  if (!transfer_function.is_none() && !tf_object) o.transfer_function = option_text(transfer_function);
+  apply_scene_overrides(o, scene);
+  if (tf_object) scene.transfer_function = transfer_function.cast<TransferFunction>();
+
+  const SourceLocation here{"sortlast.render", 0, ""};
+  if (volume && !o.dataset.empty())
+    throw UserError(here, "give either volume or dataset, not both");
+  if (!scene_path && !volume && o.dataset.empty())
+    throw UserError(here, "needs a scene file, a volume or a dataset");
+  if (!scene_path && transfer_function.is_none())
+    throw UserError(here, "needs a transfer_function when no scene file is given");
+
+  WorkCounters counters;
+  FloatImage image;
+  {
+    py::gil_scoped_release release;
+    std::shared_ptr<VolumeSource> source = volume;
+    if (!source) source = open_dataset(scene.dataset);
+    const VolumeInfo& info = source->info();
+    const Renderer renderer(*source, scene.transfer_function, scene_renderer_options(scene, info));
+    const Camera camera = make_camera(scene.camera, info, scene.width, scene.height);
+    image = renderer.render(camera, scene.threads, &counters);
+  }
+  return py::make_tuple(frame_to_array(std::move(image)), counters_dict(counters));
+}
+
+}  // namespace
+
+py::array frame_to_array(FloatImage image) {
+  // Transmittance to alpha in place, so that numpy sees RGBA as EXR files hold it.
+  for (RgbT& p : image.pixels()) p.t = 1.0f - p.t;
+  const py::ssize_t w = image.width(), h = image.height();
+  py::object owner = py::cast(ImageBuffer{std::move(image)});
+  ImageBuffer& b = owner.cast<ImageBuffer&>();
+  constexpr py::ssize_t kFloat = sizeof(float);
+  return py::array(py::dtype::of<float>(), {h, w, py::ssize_t(4)}, {w * 4 * kFloat, 4 * kFloat, kFloat},
+                   b.image.pixels().data(), owner);
+}
+
+void register_render(py::module_& m) {
+  py::class_<ImageBuffer>(m, "ImageBuffer",
+                          "The C++ frame behind an image array (the array's base): owns the "
+                          "pixels while any array looks at them.")
+      .def_property_readonly("width", [](const ImageBuffer& b) { return b.image.width(); })
+      .def_property_readonly("height", [](const ImageBuffer& b) { return b.image.height(); })
+      .def_property_readonly(
+          "address",
+          [](const ImageBuffer& b) { return reinterpret_cast<uintptr_t>(b.image.pixels().data()); },
+          "Address of the first pixel in C++ memory.");
+
+  m.def("render", &render, py::arg("scene") = py::none(), py::kw_only(),
+        py::arg("volume") = py::none(), py::arg("transfer_function") = py::none(), R"(
+Renders one frame with the threaded node renderer, as `sortlast render` does.
+
+scene: a scene XML file (experiments/README.md), or None for the defaults (1024x768, step 0.5
+voxel, ...), which then need a volume or dataset and a transfer_function.
+volume: a VolumeSource/Volume to render instead of the scene's dataset.
+transfer_function: a TransferFunction, or a preset name or XML file (as --tf).
+Further keywords are the overrides of `sortlast render`, with the same checks: dataset (name,
+generator or file) and dataset_options (dict of <dataset> keys), projection ('perspective',
+'orthographic'), azimuth, elevation (degrees), distance (mm), fov (degrees), size
+((width, height) pixels), step (in step_unit) and step_unit ('voxel', 'mm'), brick_size
+(voxels), threads, table_size (bins), interpolation ('trilinear', 'nearest'), classification
+('preintegrated', 'post'), termination ('off', 'private', 'combined'), and shading,
+shading_skip, skip_opaque, empty_skip (bool or 'on'/'off').
+
+Returns (image, counters): image is a float32 array (height, width, 4) of premultiplied RGBA
+(alpha = 1 - transmittance; row 0 is the top), sharing the C++ frame's memory (its base is an
+ImageBuffer); counters is a dict of the kernel's work counters (bricks_rendered, rays_cast,
+segments, ...). The GIL is released while rendering.)");
+
+  m.def(
+      "read_exr",
+      [](const std::string& path) {
+        FloatImage image;
+        {
+          py::gil_scoped_release release;
+          image = read_exr(path);
+        }
+        return frame_to_array(std::move(image));
+      },
+      py::arg("path"), "Reads an EXR file (R, G, B, A) as a float32 array (height, width, 4).");
+  m.def(
+      "write_exr",
+      [](const py::array_t<float, py::array::c_style | py::array::forcecast>& rgba,
+         const std::string& path) { write_exr(image_from_array(rgba), path); },
+      py::arg("image"), py::arg("path"),
+      "Writes an RGBA array (height, width, 4) as 32-bit float EXR (written to a temporary file "
+      "and renamed).");
+  m.def(
+      "quantize",
+      [](const py::array_t<float, py::array::c_style | py::array::forcecast>& rgba) {
+        const Image8 q = quantize_rgb(image_from_array(rgba));
+        py::array_t<uint8_t> out({py::ssize_t(q.height), py::ssize_t(q.width),
+                                  py::ssize_t(q.channels)});
+        std::copy(q.data.begin(), q.data.end(), out.mutable_data());
+        return out;
+      },
+      py::arg("image"),
+      "The 8-bit image the PNG output holds: round(clamp(c, 0, 1) * 255) of the premultiplied "
+      "colour, as uint8 (height, width, channels).");
+  m.def(
+      "write_png",
+      [](const py::array_t<float, py::array::c_style | py::array::forcecast>& rgba,
+         const std::string& path) { write_png(quantize_rgb(image_from_array(rgba)), path); },
+      py::arg("image"), py::arg("path"),
+      "Writes the 8-bit quantization of an RGBA array (height, width, 4) as PNG.");
+}
+
+}  // namespace sortlast::python

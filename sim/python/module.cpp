@@ -1,0 +1,13 @@
+// The Python module `_sortlast`: the kernel's bindings (kernel/python) and the simulator's
+// (sim/python). The package `sortlast` (sim/python/sortlast) re-exports it.
+#include "kernel/python/bindings.h"
+
+PYBIND11_MODULE(_sortlast, m) {
+  namespace python = sortlast::python;
+  m.doc() = "sortlast: the render kernel and the cluster simulator (see the sortlast package)";
+  python::register_errors(m);
+  python::register_volume(m);
+  python::register_transfer_function(m);
+  python::register_render(m);
+  python::register_experiment(m);
+}
