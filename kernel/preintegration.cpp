@@ -486,6 +486,9 @@ PreintegrationTable::PreintegrationTable(const TransferFunction& tf, double step
            alpha_[(i + 1) * n + j] > 0.0f || alpha_[(i + 1) * n + j + 1] > 0.0f)
               ? 1
               : 0;
+  nonzero_cell_bits_.assign((nonzero_cells_.size() + 31) / 32, 0u);
+  for (size_t c = 0; c < nonzero_cells_.size(); ++c)
+    if (nonzero_cells_[c]) nonzero_cell_bits_[c / 32] |= 1u << (c % 32);
 }
 
 Rgba PreintegrationTable::lookup(float u_front, float u_back) const {

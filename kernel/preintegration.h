@@ -40,6 +40,9 @@ class PreintegrationTable {
   // zero opacity. A zero cell makes any bilinear lookup inside it exactly transparent: the ray
   // caster's cheap test before interpolating.
   const uint8_t* nonzero_cells() const { return nonzero_cells_.data(); }
+  // The same cells as bits (cell c is bit c % 32 of word c / 32): (N-1)^2 bits fit in L1, so a
+  // vector gather of the test stays cheap.
+  const uint32_t* nonzero_cell_bits() const { return nonzero_cell_bits_.data(); }
 
   // Bilinear lookup at normalised (u_f, u_b) in [0, 1] (clamped; NaN counts as 0). In float:
   // x = u * float(N - 1), i0 = min(int(x), N - 2), weight x - i0 on i0 + 1.
@@ -56,6 +59,7 @@ class PreintegrationTable {
   std::vector<float> alpha_;  // N*N opacity, duplicated from rgba_ for a cheap zero test
   std::vector<Rgba> rgba_;    // N*N premultiplied colour + opacity
   std::vector<uint8_t> nonzero_cells_;  // (N-1)^2: 1 if any corner of bilinear cell (i, j) is non-zero
+  std::vector<uint32_t> nonzero_cell_bits_;  // nonzero_cells_ packed, ceil((N-1)^2 / 32) words
   std::vector<int32_t> nonzero_sat_;  // (N+1)^2 summed-area table of (alpha > 0)
 };
 

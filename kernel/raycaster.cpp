@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "kernel/error.h"
+#include "kernel/march.h"
 
 namespace sortlast {
 
@@ -77,45 +78,13 @@ Rect brick_footprint(const FrameContext& ctx, const Brick& brick) {
 
 namespace {
 
-// First lattice index k >= 0 with k * step >= t (exact under the same double arithmetic anywhere).
-// inv_step only guesses; the two corrections make the result exact whatever its rounding.
-int64_t first_index_at_or_after(double t, double step, double inv_step) {
-  if (t <= 0) return 0;
-  int64_t k = int64_t(std::ceil(t * inv_step));
-  while (k > 0 && double(k - 1) * step >= t) --k;
-  while (double(k) * step < t) ++k;
-  return k;
-}
-
-// The ray interval inside the box [lo, hi) in voxel coordinates: t in [t_in, t_out). Each face
-// plane's t is computed by the same expression for every brick sharing it, so neighbouring
-// bricks' intervals meet exactly and every lattice point belongs to one brick.
-bool slab_interval(const double o[3], const double d[3], const std::array<double, 3>& lo,
-                   const std::array<double, 3>& hi, double& t_in, double& t_out) {
-  t_in = -1e300;
-  t_out = 1e300;
-  for (int a = 0; a < 3; ++a) {
-    if (d[a] == 0.0) {
-      if (!(o[a] >= lo[a] && o[a] < hi[a])) return false;
-      continue;
-    }
-    double t0 = (lo[a] - o[a]) / d[a], t1 = (hi[a] - o[a]) / d[a];
-    if (t0 > t1) std::swap(t0, t1);
-    t_in = std::max(t_in, t0);
-    t_out = std::min(t_out, t1);
-  }
-  return t_in < t_out;
-}
-
-struct BrickView {
-  const float* scalar;
-  const float* gradient;
-  int sx, sy, sz;
-  int64_t sxy;
-  float lo[3], hi[3];  // clamp bounds for sample positions (local voxel coordinates)
-  bool at_border;  // the brick's storage reaches a face of the volume
-  const uint8_t* empty;  // Brick::empty_distance, or null: no empty-space skipping
-};
+using detail::BrickView;
+using detail::Classifier;
+using detail::MarchFn;
+using detail::Marcher;
+using detail::first_index_at_or_after;
+using detail::slab_interval;
+using detail::specular_power;
 
 // A sample position resolved against the brick's storage: the lower corner of its voxel cell
 // and the trilinear weights. The same cell index keys the per-voxel-cell transparency flags.
@@ -209,25 +178,6 @@ template <Interpolation I>
   }
 }
 
-// Integer powers by squaring (the usual Phong exponents); std::pow otherwise.
-[[gnu::always_inline]] inline float specular_power(float c, float p, int ip) {
-  if (ip < 0) return std::pow(c, p);
-  float result = 1.0f, base = c;
-  for (int e = ip; e; e >>= 1) {
-    if (e & 1) result *= base;
-    base *= base;
-  }
-  return result;
-}
-
-struct Classifier {
-  const uint8_t* cells;  // pre-integration non-zero cells
-  const float* alpha;  // pre-integration alpha plane
-  const Rgba* rgba;
-  int n;
-  float scale;  // n - 1
-};
-
 template <Classification K>
 [[gnu::always_inline]] inline bool classify(const Classifier& c, float uf, float ub, Rgba& out) {
   if constexpr (K == Classification::Preintegrated) {
@@ -262,17 +212,6 @@ template <Classification K>
     return true;
   }
 }
-
-struct Marcher {
-  const FrameContext& ctx;
-  const Brick& brick;
-  BrickView view;
-  Classifier cls;
-  double origin_shift[3];  // subtract from voxel coordinates to get brick-local coordinates
-  double inv_spacing[3];
-  float opaque_t;
-  int power_int;
-};
 
 template <Interpolation I, Classification K, bool Shade, Termination Term>
 void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, WorkCounters& wc) {
@@ -410,8 +349,6 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
   wc.early_terminations += terminated;
 }
 
-using MarchFn = void (*)(const Marcher&, const TileImage*, TileImage&, WorkCounters&);
-
 template <Interpolation I, Classification K, bool Shade>
 MarchFn pick_termination(Termination t) {
   switch (t) {
@@ -474,19 +411,22 @@ TileImage render_brick(const FrameContext& ctx, const Brick& brick, const TileIm
   m.view.empty = p.empty_skip ? brick.empty_distance.data() : nullptr;
   if (p.classification == Classification::Preintegrated) {
     SL_CHECK(ctx.table);
-    m.cls = {ctx.table->nonzero_cells(), ctx.table->alpha_plane(), ctx.table->entries(),
+    m.cls = {ctx.table->nonzero_cells(), ctx.table->nonzero_cell_bits(), ctx.table->alpha_plane(),
+             ctx.table->entries(),
              ctx.table->resolution(),
              float(ctx.table->resolution() - 1)};
   } else {
     SL_CHECK(ctx.post);
-    m.cls = {nullptr, nullptr, ctx.post->entries(), ctx.post->resolution(),
+    m.cls = {nullptr, nullptr, nullptr, ctx.post->entries(), ctx.post->resolution(),
              float(ctx.post->resolution() - 1)};
   }
   const float power = p.shading.power;
   if (power == std::floor(power) && power <= 1024) m.power_int = int(power);
   const bool reads_shared = p.skip_opaque || p.termination == Termination::Combined;
   if (shared && reads_shared) SL_CHECK(shared->rect().intersect(out.rect()) == out.rect());
-  pick(p)(m, reads_shared ? shared : nullptr, out, counters);
+  MarchFn march = detail::pick_vector_march(m);
+  if (!march) march = pick(p);
+  march(m, reads_shared ? shared : nullptr, out, counters);
   return out;
 }
 

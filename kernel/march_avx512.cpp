@@ -1,0 +1,446 @@
+// The AVX-512 marcher: trilinear, pre-integrated rays, 16 lattice points at a time along a ray.
+//
+// Semantics are those of the scalar marcher in raycaster.cpp (same lattice, same segments owned,
+// same counters). What changes is the order of the work: empty space is still leapt over one
+// scalar step at a time, but once a ray reaches a cell that is not transparent, one chunk of 16
+// lattice points is resolved at once (positions, cells, empty flags, trilinear values, the
+// pre-integration table's non-zero test) with no branch per sample; only the chunk's candidate
+// segments (non-empty, non-zero table cell) then go through the scalar bilinear lookup, shading
+// and compositing, in ray order. This keeps the unpredictable "is this segment visible" branch
+// off the path that fetches the next samples.
+//
+// A sample's position is always base + (k * step) * d (fused), whatever the chunk or leap that
+// reaches it, so values do not depend on how the ray was split: empty-space skipping on or off,
+// shading skip on or off and any brick size see bit-identical samples.
+//
+// Compiled for AVX-512 (F, BW, VL, DQ) and FMA with a target pragma and used only when the CPU
+// has them, so a build without -march=native still runs everywhere.
+#include "kernel/march.h"
+
+#include <atomic>
+#include <bit>
+#include <cmath>
+#include <limits>
+
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define SORTLAST_HAVE_AVX512_MARCH 1
+// GCC 12 sees the intrinsics' deliberately undefined registers (_mm512_undefined_*) as
+// maybe-uninitialised once inlined.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#include <immintrin.h>
+#endif
+
+namespace sortlast::detail {
+
+#if SORTLAST_HAVE_AVX512_MARCH
+
+#pragma GCC push_options
+#pragma GCC target("avx512f,avx512bw,avx512vl,avx512dq,fma,bmi,bmi2,popcnt,lzcnt")
+
+namespace {
+
+constexpr int kLanes = 16;
+// Segments per chunk: 16 samples give 15 segments (each needs its back sample).
+constexpr int kChunkSegments = kLanes - 1;
+
+// Brick and table constants, broadcast once per brick.
+struct VectorBrick {
+  const float* scalar;
+  const float* gradient;
+  const uint8_t* empty;      // null: no empty-space skipping
+  const uint32_t* cell_bits;
+  const Rgba* rgba;
+  int sx, sy, sz, sxy, n;
+  __m512 lo[3], hi[3];
+  __m512i max_cell[3];  // storage dims - 2
+  __m512i vsx, vsxy;
+  __m512 scale;
+  __m512i max_entry, vn, vn1;  // n - 2, n, n - 1
+};
+
+// One ray inside the brick: brick-local voxel coordinates base + t * d, t in mm.
+struct RayFrame {
+  double base[3], d[3];
+  double step;
+};
+
+// The lattice data of one chunk, by lane (lane j = lattice point k + j).
+struct alignas(64) ChunkLanes {
+  float value[kLanes];
+  float wx[kLanes], wy[kLanes], wz[kLanes];
+  int32_t cell[kLanes];
+  int32_t entry[kLanes];  // table index i * n + j of the segment starting at this lane
+  float wa[kLanes], wb[kLanes];
+};
+
+// Positions along one axis for lattice points k .. k + 15, clamped to the volume's domain.
+[[gnu::always_inline]] inline __m512 lane_coordinates(const RayFrame& r, int a, __m512d t_lo,
+                                                     __m512d t_hi, const VectorBrick& b) {
+  const __m512d d = _mm512_set1_pd(r.d[a]), o = _mm512_set1_pd(r.base[a]);
+  const __m256 lo = _mm512_cvtpd_ps(_mm512_fmadd_pd(t_lo, d, o));
+  const __m256 hi = _mm512_cvtpd_ps(_mm512_fmadd_pd(t_hi, d, o));
+  const __m512 q = _mm512_insertf32x8(_mm512_castps256_ps512(lo), hi, 1);
+  return _mm512_min_ps(_mm512_max_ps(q, b.lo[a]), b.hi[a]);
+}
+
+[[gnu::always_inline]] inline __m512 lerp(__m512 w, __m512 a, __m512 b) {
+  return _mm512_fmadd_ps(w, _mm512_sub_ps(b, a), a);
+}
+[[gnu::always_inline]] inline __m128 lerp(__m128 w, __m128 a, __m128 b) {
+  return _mm_fmadd_ps(w, _mm_sub_ps(b, a), a);
+}
+
+// Lattice points k .. k + 15 located in the brick: cells and trilinear weights by lane.
+struct LaneCells {
+  __m512i cell;
+  __m512 w[3];
+};
+
+[[gnu::always_inline]] inline LaneCells locate_lanes(const VectorBrick& b, const RayFrame& r,
+                                                     int64_t k) {
+  const __m512d kd = _mm512_set1_pd(double(k)), step = _mm512_set1_pd(r.step);
+  const __m512d t_lo = _mm512_mul_pd(_mm512_add_pd(kd, _mm512_setr_pd(0, 1, 2, 3, 4, 5, 6, 7)), step);
+  const __m512d t_hi =
+      _mm512_mul_pd(_mm512_add_pd(kd, _mm512_setr_pd(8, 9, 10, 11, 12, 13, 14, 15)), step);
+  LaneCells c;
+  __m512i i[3];
+  for (int a = 0; a < 3; ++a) {
+    const __m512 q = lane_coordinates(r, a, t_lo, t_hi, b);
+    i[a] = _mm512_min_epi32(_mm512_cvttps_epi32(q), b.max_cell[a]);
+    c.w[a] = _mm512_sub_ps(q, _mm512_cvtepi32_ps(i[a]));
+  }
+  c.cell = _mm512_add_epi32(
+      _mm512_add_epi32(_mm512_mullo_epi32(i[2], b.vsxy), _mm512_mullo_epi32(i[1], b.vsx)), i[0]);
+  return c;
+}
+
+// Empty-space distances of the lanes' cells (0: not transparent).
+[[gnu::always_inline]] inline __m512i lane_distances(const VectorBrick& b, const LaneCells& c) {
+  return _mm512_and_si512(_mm512_i32gather_epi32(c.cell, b.empty, 1), _mm512_set1_epi32(0xFF));
+}
+
+// How many lattice points from lane 0 on are exactly transparent, given that lanes [0, run) are:
+// each of those lanes' distance d allows a leap over the points within d - 1 voxels of it.
+[[gnu::always_inline]] inline int leap_length(__m512i distance, int run, float inv_reach,
+                                              float skip_margin) {
+  const __m512 free = _mm512_cvtepi32_ps(_mm512_sub_epi32(distance, _mm512_set1_epi32(1)));
+  const __m512i extra = _mm512_max_epi32(
+      _mm512_setzero_si512(),
+      _mm512_cvttps_epi32(_mm512_fmsub_ps(free, _mm512_set1_ps(inv_reach), _mm512_set1_ps(skip_margin))));
+  const __m512i reach = _mm512_add_epi32(
+      extra, _mm512_setr_epi32(1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16));
+  const __mmask16 leaping = __mmask16((1u << run) - 1u);
+  return _mm512_mask_reduce_max_epi32(leaping, reach);
+}
+
+// Trilinear values of the located lanes and the pre-integration table's test of segments
+// k .. k + 14 (segment j runs from lane j to lane j + 1): the mask of non-zero table cells.
+[[gnu::always_inline]] inline uint32_t sample_lanes(const VectorBrick& b, const LaneCells& c,
+                                                    ChunkLanes& lanes) {
+  const float* s = b.scalar;
+  const int sx = b.sx, sxy = b.sxy;
+  auto at = [&](int offset) { return _mm512_i32gather_ps(c.cell, s + offset, 4); };
+  const __m512* w = c.w;
+  const __m512 c00 = lerp(w[0], at(0), at(1));
+  const __m512 c10 = lerp(w[0], at(sx), at(sx + 1));
+  const __m512 c01 = lerp(w[0], at(sxy), at(sxy + 1));
+  const __m512 c11 = lerp(w[0], at(sxy + sx), at(sxy + sx + 1));
+  const __m512 value = lerp(w[2], lerp(w[1], c00, c10), lerp(w[1], c01, c11));
+
+  const __m512i next = _mm512_setr_epi32(1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 15);
+  const __m512 fa = _mm512_mul_ps(value, b.scale);
+  const __m512 fb = _mm512_mul_ps(_mm512_permutexvar_ps(next, value), b.scale);
+  const __m512i ia = _mm512_min_epi32(_mm512_cvttps_epi32(fa), b.max_entry);
+  const __m512i ib = _mm512_min_epi32(_mm512_cvttps_epi32(fb), b.max_entry);
+  const __m512i table_cell = _mm512_add_epi32(_mm512_mullo_epi32(ia, b.vn1), ib);
+  const __m512i words = _mm512_i32gather_epi32(_mm512_srli_epi32(table_cell, 5), b.cell_bits, 4);
+  const __m512i bits = _mm512_srlv_epi32(words, _mm512_and_si512(table_cell, _mm512_set1_epi32(31)));
+
+  _mm512_store_ps(lanes.value, value);
+  _mm512_store_ps(lanes.wx, w[0]);
+  _mm512_store_ps(lanes.wy, w[1]);
+  _mm512_store_ps(lanes.wz, w[2]);
+  _mm512_store_si512(lanes.cell, c.cell);
+  _mm512_store_si512(lanes.entry, _mm512_add_epi32(_mm512_mullo_epi32(ia, b.vn), ib));
+  _mm512_store_ps(lanes.wa, _mm512_sub_ps(fa, _mm512_cvtepi32_ps(ia)));
+  _mm512_store_ps(lanes.wb, _mm512_sub_ps(fb, _mm512_cvtepi32_ps(ib)));
+  return _mm512_test_epi32_mask(bits, _mm512_set1_epi32(1));
+}
+
+// Bilinear table lookup of the segment starting at lane j: premultiplied colour and opacity.
+[[gnu::always_inline]] inline __m128 table_lookup(const VectorBrick& b, const ChunkLanes& lanes,
+                                                  int j) {
+  const float* e = &b.rgba[lanes.entry[j]].r;
+  const int row = 4 * b.n;
+  const __m128 wb = _mm_set1_ps(lanes.wb[j]);
+  const __m128 x0 = lerp(wb, _mm_loadu_ps(e), _mm_loadu_ps(e + 4));
+  const __m128 x1 = lerp(wb, _mm_loadu_ps(e + row), _mm_loadu_ps(e + row + 4));
+  return lerp(_mm_set1_ps(lanes.wa[j]), x0, x1);
+}
+
+// Trilinear gradient at lane j (x, y, z in the low three floats).
+[[gnu::always_inline]] inline __m128 gradient_at(const VectorBrick& b, const ChunkLanes& lanes,
+                                                 int j) {
+  const float* c = b.gradient + 3 * int64_t(lanes.cell[j]);
+  const int64_t sx = 3 * int64_t(b.sx), sxy = 3 * int64_t(b.sxy);
+  // Masked loads: the fourth float may lie past the end of the allocation.
+  auto at = [&](int64_t offset) { return _mm_maskz_loadu_ps(0x7, c + offset); };
+  const __m128 wx = _mm_set1_ps(lanes.wx[j]), wy = _mm_set1_ps(lanes.wy[j]);
+  const __m128 c00 = lerp(wx, at(0), at(3));
+  const __m128 c10 = lerp(wx, at(sx), at(sx + 3));
+  const __m128 c01 = lerp(wx, at(sxy), at(sxy + 3));
+  const __m128 c11 = lerp(wx, at(sxy + sx), at(sxy + sx + 3));
+  return lerp(_mm_set1_ps(lanes.wz[j]), lerp(wy, c00, c10), lerp(wy, c01, c11));
+}
+
+// Per-ray compositing state and counts.
+struct RayState {
+  float cr = 0, cg = 0, cb = 0, T = 1.0f;
+  float stop_t;
+  float l[3];  // towards the light (the headlight: -direction)
+  uint64_t segments = 0, empty = 0, shaded = 0;
+  bool terminated = false;
+};
+
+// Shades, in ray order, the chunk's lanes in `todo` (segments that need the table's bilinear
+// lookup or, without shading skip, a gradient) and composites the visible ones. Returns the lane
+// the ray terminated at, or -1.
+template <bool Shade, Termination Term>
+[[gnu::always_inline]] inline int shade_chunk(const VectorBrick& b, const Marcher& m,
+                                              const ChunkLanes& lanes, uint32_t todo,
+                                              uint32_t nonzero, RayState& ray) {
+  const ShadingParams& sh = m.ctx.params.shading;
+  const bool skip = m.ctx.params.shading_skip;
+  while (todo) {
+    const int j = std::countr_zero(todo);
+    todo &= todo - 1;
+    __m128 c = _mm_setzero_ps();
+    bool visible = false;
+    if (nonzero >> j & 1u) {
+      c = table_lookup(b, lanes, j);
+      visible = _mm_cvtss_f32(_mm_shuffle_ps(c, c, 0xFF)) > 0.0f;
+    }
+    float r = 0, g = 0, bl = 0, a = 0;
+    if (visible) {
+      alignas(16) float e[4];
+      _mm_store_ps(e, c);
+      r = e[0];
+      g = e[1];
+      bl = e[2];
+      a = e[3];
+    }
+    if (Shade && (visible || !skip)) {
+      ++ray.shaded;
+      alignas(16) float gv[4];
+      _mm_store_ps(gv, gradient_at(b, lanes, j));
+      const float g2 = gv[0] * gv[0] + gv[1] * gv[1] + gv[2] * gv[2];
+      if (g2 > 1e-20f && visible) {
+        const float cosine =
+            std::abs(gv[0] * ray.l[0] + gv[1] * ray.l[1] + gv[2] * ray.l[2]) / std::sqrt(g2);
+        const float gain = sh.ambient + sh.diffuse * cosine;
+        const float spec = sh.specular * specular_power(cosine, sh.power, m.power_int) * a;
+        r = gain * r + spec;
+        g = gain * g + spec;
+        bl = gain * bl + spec;
+      }
+    }
+    if (visible) {
+      ray.cr += ray.T * r;
+      ray.cg += ray.T * g;
+      ray.cb += ray.T * bl;
+      ray.T *= 1.0f - a;
+      if constexpr (Term != Termination::Off) {
+        if (ray.T <= ray.stop_t) {
+          if (ray.T <= m.opaque_t) ray.T = 0.0f;
+          return j;
+        }
+      }
+    }
+  }
+  return -1;
+}
+
+// Marches the lattice points [k, k_end) of one ray through the brick.
+template <bool Shade, Termination Term>
+[[gnu::always_inline]] inline void march_ray(const VectorBrick& b, const Marcher& m,
+                                             const RayFrame& r, int64_t k, int64_t k_end,
+                                             float inv_reach, float skip_margin, RayState& ray) {
+  const bool no_skip = Shade && !m.ctx.params.shading_skip;
+  ChunkLanes lanes;
+  while (k < k_end) {
+    const int count = int(std::min<int64_t>(kChunkSegments, k_end - k));
+    const uint32_t valid = (1u << count) - 1u;
+    const LaneCells cells = locate_lanes(b, r, k);
+    uint32_t nonempty = valid;
+    if (b.empty) {
+      const __m512i distance = lane_distances(b, cells);
+      const uint32_t transparent = _mm512_test_epi32_mask(distance, distance);
+      if ((transparent & valid) == valid) {
+        // Nothing to sample in this chunk: leap as far as the transparent lanes allow.
+        const int run = std::countr_one(transparent);
+        const int64_t next =
+            std::min(k_end, k + leap_length(distance, run, inv_reach, skip_margin));
+        ray.empty += uint64_t(next - k);
+        k = next;
+        continue;
+      }
+      nonempty = valid & ~transparent;
+    }
+    const uint32_t nonzero = sample_lanes(b, cells, lanes);
+    const uint32_t todo = no_skip ? nonempty : nonempty & nonzero;
+    const int stop = shade_chunk<Shade, Term>(b, m, lanes, todo, nonzero, ray);
+    if (stop >= 0) {
+      const uint32_t done = (2u << stop) - 1u;
+      ray.segments += uint64_t(std::popcount(nonempty & done));
+      ray.empty += uint64_t(std::popcount(valid & ~nonempty & done));
+      ray.terminated = true;
+      return;
+    }
+    ray.segments += uint64_t(std::popcount(nonempty));
+    ray.empty += uint64_t(std::popcount(valid & ~nonempty));
+    k += count;
+  }
+}
+
+VectorBrick vector_brick(const Marcher& m) {
+  const BrickView& v = m.view;
+  VectorBrick b;
+  b.scalar = v.scalar;
+  b.gradient = v.gradient;
+  b.empty = v.empty;
+  b.cell_bits = m.cls.cell_bits;
+  b.rgba = m.cls.rgba;
+  b.sx = v.sx;
+  b.sy = v.sy;
+  b.sz = v.sz;
+  b.sxy = int(v.sxy);
+  b.n = m.cls.n;
+  const int dims[3] = {v.sx, v.sy, v.sz};
+  for (int a = 0; a < 3; ++a) {
+    b.lo[a] = _mm512_set1_ps(v.lo[a]);
+    b.hi[a] = _mm512_set1_ps(v.hi[a]);
+    b.max_cell[a] = _mm512_set1_epi32(dims[a] - 2);
+  }
+  b.vsx = _mm512_set1_epi32(v.sx);
+  b.vsxy = _mm512_set1_epi32(int(v.sxy));
+  b.scale = _mm512_set1_ps(m.cls.scale);
+  b.max_entry = _mm512_set1_epi32(m.cls.n - 2);
+  b.vn = _mm512_set1_epi32(m.cls.n);
+  b.vn1 = _mm512_set1_epi32(m.cls.n - 1);
+  return b;
+}
+
+template <bool Shade, Termination Term>
+void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& out,
+                        WorkCounters& wc) {
+  const Camera& cam = *m.ctx.camera;
+  const RenderParams& p = m.ctx.params;
+  const double step = p.step_mm, inv_step = 1.0 / step;
+  const Rect& rect = out.rect();
+  const VectorBrick b = vector_brick(m);
+  uint64_t rays = 0, skipped = 0, segments = 0, empty = 0, shaded = 0, terminated = 0;
+  for (int y = rect.y0; y < rect.y1; ++y) {
+    RgbT* out_row = out.row(y);
+    // Indexed by frame x: the shared tile may start left of the frame's column 0.
+    const RgbT* shared_row = shared ? shared->row(y) - shared->rect().x0 : nullptr;
+    for (int x = rect.x0; x < rect.x1; ++x) {
+      const Ray cam_ray = cam.ray(x, y);
+      const double o[3] = {cam_ray.origin.x * m.inv_spacing[0], cam_ray.origin.y * m.inv_spacing[1],
+                           cam_ray.origin.z * m.inv_spacing[2]};
+      RayFrame r;
+      r.d[0] = cam_ray.direction.x * m.inv_spacing[0];
+      r.d[1] = cam_ray.direction.y * m.inv_spacing[1];
+      r.d[2] = cam_ray.direction.z * m.inv_spacing[2];
+      r.step = step;
+      double t_in, t_out;
+      if (!slab_interval(o, r.d, m.brick.domain_lo, m.brick.domain_hi, t_in, t_out)) continue;
+      const int64_t k0 = first_index_at_or_after(t_in, step, inv_step);
+      const int64_t k_end = first_index_at_or_after(t_out, step, inv_step);
+      if (k_end <= k0) continue;
+      float shared_t = 1.0f;
+      if (shared_row) {
+        // Relaxed: another thread may be blending this pixel; either value gives the same image.
+        shared_t = std::atomic_ref<float>(const_cast<float&>(shared_row[x].t))
+                       .load(std::memory_order_relaxed);
+        if (shared_t == 0.0f && p.skip_opaque) {
+          ++skipped;
+          continue;
+        }
+      }
+      ++rays;
+      for (int a = 0; a < 3; ++a) r.base[a] = o[a] - m.origin_shift[a];
+      // Lattice points a leap may cover: the empty distance d allows d - 1 voxels of travel
+      // along every axis; the margin keeps float rounding of positions on the safe side.
+      const double reach = std::max({std::abs(step * r.d[0]), std::abs(step * r.d[1]),
+                                     std::abs(step * r.d[2])});
+      const float inv_reach = float(reach > 1e-6 ? 1.0 / reach : 1e6);
+      const float skip_margin = 1e-3f * inv_reach;
+      RayState ray;
+      ray.stop_t = Term == Termination::Combined ? m.opaque_t / shared_t : m.opaque_t;
+      ray.l[0] = float(-cam_ray.direction.x);
+      ray.l[1] = float(-cam_ray.direction.y);
+      ray.l[2] = float(-cam_ray.direction.z);
+      march_ray<Shade, Term>(b, m, r, k0, k_end, inv_reach, skip_margin, ray);
+      segments += ray.segments;
+      empty += ray.empty;
+      shaded += ray.shaded;
+      terminated += ray.terminated ? 1 : 0;
+      out_row[x - rect.x0] = {ray.cr, ray.cg, ray.cb, ray.T};
+    }
+  }
+  wc.rays_cast += rays;
+  wc.rays_skipped_occluded += skipped;
+  wc.segments += segments;
+  wc.empty_segments += empty;
+  wc.shaded_segments += shaded;
+  wc.early_terminations += terminated;
+}
+
+template <bool Shade>
+MarchFn pick_termination(Termination t) {
+  switch (t) {
+    case Termination::Off: return &march_brick_vector<Shade, Termination::Off>;
+    case Termination::Private: return &march_brick_vector<Shade, Termination::Private>;
+    case Termination::Combined: return &march_brick_vector<Shade, Termination::Combined>;
+  }
+  return nullptr;
+}
+
+}  // namespace
+
+#pragma GCC pop_options
+
+namespace {
+
+bool cpu_has_avx512() {
+  static const bool has = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+                          __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512dq") &&
+                          __builtin_cpu_supports("fma") && __builtin_cpu_supports("bmi2");
+  return has;
+}
+
+}  // namespace
+
+MarchFn pick_vector_march(const Marcher& m) {
+  const RenderParams& p = m.ctx.params;
+  if (p.interpolation != Interpolation::Trilinear ||
+      p.classification != Classification::Preintegrated || !m.cls.cell_bits)
+    return nullptr;
+  // Lane cell indices are 32-bit.
+  const int64_t voxels = int64_t(m.view.sx) * m.view.sy * m.view.sz;
+  if (voxels >= std::numeric_limits<int32_t>::max() / 4) return nullptr;
+  if (!cpu_has_avx512()) return nullptr;
+  return p.shading.enabled ? pick_termination<true>(p.termination)
+                           : pick_termination<false>(p.termination);
+}
+
+#pragma GCC diagnostic pop
+
+#else
+
+MarchFn pick_vector_march(const Marcher&) { return nullptr; }
+
+#endif
+
+}  // namespace sortlast::detail
