@@ -10,5 +10,6 @@ void add_render_command(CLI::App& app);
 void add_info_command(CLI::App& app);
 void add_calibrate_command(CLI::App& app);
 void add_run_command(CLI::App& app);
+void add_calibrate_target_command(CLI::App& app);
 
 }  // namespace sortlast::cli

@@ -1,0 +1,69 @@
+#include "sim/target_calibration.h"
+
+#include <cmath>
+#include <cstdio>
+#include <optional>
+#include <pugixml.hpp>
+#include <regex>
+
+#include "kernel/camera.h"
+#include "kernel/dataset.h"
+#include "kernel/error.h"
+#include "kernel/renderer.h"
+
+namespace sortlast::sim {
+
+SingleProcessorWork single_processor_work(const SceneSpec& scene, const CostModel& cost) {
+  const std::unique_ptr<VolumeSource> source = open_dataset(scene.dataset);
+  RendererOptions options = scene.renderer;
+  options.params.step_mm = resolve_step_mm(scene, source->info());
+  options.build_threads = std::max(1, scene.threads);
+  const Renderer renderer(*source, scene.transfer_function, options);
+  const Camera camera = make_camera(scene.camera, source->info(), scene.width, scene.height);
+  SingleProcessorWork out;
+  renderer.render(camera, 1, &out.work);
+  out.ops = cost.render_ops(out.work);
+  return out;
+}
+
+double paper_single_processor_ms(const std::string& platform_path) {
+  pugi::xml_document doc;
+  const pugi::xml_parse_result parsed = doc.load_file(platform_path.c_str());
+  const SourceLocation where{platform_path, 0, "paper_single_processor_ms"};
+  if (!parsed) throw UserError(where, std::string("cannot read the platform: ") + parsed.description());
+  std::optional<double> ms;
+  for (const pugi::xpath_node& n : doc.select_nodes("//prop[@id='paper_single_processor_ms']")) {
+    const double v = n.node().attribute("value").as_double(-1);
+    if (!(v > 0) || !std::isfinite(v))
+      throw UserError(where, std::string("must be a positive number of ms, got '") +
+                                 n.node().attribute("value").value() + "'");
+    if (ms && *ms != v)
+      throw UserError(where, "differs between hosts (" + std::to_string(*ms) + " and " +
+                                 std::to_string(v) + ")");
+    ms = v;
+  }
+  if (!ms)
+    throw UserError(where, "the platform has no such property: it names no paper measurement "
+                           "to calibrate against");
+  return *ms;
+}
+
+std::string speed_attribute(double ops_per_s) {
+  SL_CHECK(ops_per_s > 0 && std::isfinite(ops_per_s));
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.6gGf", ops_per_s * 1e-9);
+  return buf;
+}
+
+std::string with_speed(const std::string& text, const std::string& path, const std::string& speed,
+                       const std::string& calibration) {
+  // Only inside <host ...> and <cluster ...> start tags, so comments that quote a speed stay.
+  static const std::regex speed_re(R"((<(?:host|cluster)\b[^>]*?\bspeed=")[^"]*("))");
+  static const std::regex calibration_re(R"((<prop\s+id="calibration"\s+value=")[^"]*("))");
+  if (!std::regex_search(text, speed_re))
+    throw UserError(SourceLocation{path, 0, "speed"}, "no host or cluster speed to set");
+  std::string out = std::regex_replace(text, speed_re, "$01" + speed + "$2");
+  return std::regex_replace(out, calibration_re, "$01" + calibration + "$2");
+}
+
+}  // namespace sortlast::sim
