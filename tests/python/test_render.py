@@ -1,0 +1,110 @@
+"""Rendering through the bindings: the kernel's key properties (tests/cpp/test_render.cpp) and
+images that share the C++ frame's memory."""
+
+from __future__ import annotations
+
+import gc
+
+import numpy as np
+import pytest
+from support import ROOT, assert_same_frame, not_empty, shells_tf
+
+import sortlast
+
+DEFAULT_SCENE = str(ROOT / "experiments" / "scenes" / "default.xml")
+
+# Reference settings of the C++ seam test: no termination and no opaque-pixel skipping, so the
+# brick decomposition is the only difference.
+REFERENCE = dict(termination="off", skip_opaque=False, step=0.37, step_unit="mm", size=(61, 47))
+
+
+@pytest.mark.parametrize("camera", [
+    dict(azimuth=33, elevation=21),
+    dict(azimuth=33, elevation=21, distance=6.0, fov=80),  # eye inside the volume
+    dict(azimuth=33, elevation=21, projection="orthographic"),
+])
+def test_bricked_render_equals_one_brick(smooth_volume, camera):
+    tf = shells_tf()
+    whole, _ = sortlast.render(volume=smooth_volume, transfer_function=tf, brick_size=4096,
+                               threads=1, **REFERENCE, **camera)
+    assert not_empty(whole)
+    for brick in (8, 16, 32):
+        bricked, counters = sortlast.render(volume=smooth_volume, transfer_function=tf,
+                                            brick_size=brick, threads=2, **REFERENCE, **camera)
+        assert counters["bricks_rendered"] > 1
+        assert np.max(np.abs(whole - bricked)) <= 1e-5, f"brick size {brick}"
+
+
+def test_thread_counts_give_bit_identical_images(smooth_volume):
+    dense = sortlast.TransferFunction([(0.30, 0.9, 0.6, 0.3, 0.0), (0.45, 1.0, 0.9, 0.8, 0.9)])
+    settings = dict(volume=smooth_volume, transfer_function=dense, brick_size=8, step=0.5,
+                    step_unit="mm", azimuth=20, elevation=30, size=(80, 64))
+    one, counters = sortlast.render(threads=1, **settings)
+    assert counters["early_terminations"] > 0 and counters["rays_skipped_occluded"] > 0
+    for threads in (2, 3, 8):
+        for _ in range(2):
+            many, _ = sortlast.render(threads=threads, **settings)
+            assert np.array_equal(one, many), f"{threads} threads"
+
+
+def test_head_ct_scene_renders_to_numpy_without_a_copy():
+    image, counters = sortlast.render(DEFAULT_SCENE, size=(128, 96), threads=2)
+    assert image.shape == (96, 128, 4) and image.dtype == np.float32
+    assert not_empty(image) and float(image[..., 3].max()) <= 1.0
+    assert counters["bricks_rendered"] > 0 and counters["segments"] > 0
+    buffer = image.base
+    assert isinstance(buffer, sortlast.ImageBuffer)
+    assert not image.flags.owndata
+    assert image.__array_interface__["data"][0] == buffer.address
+    assert (buffer.width, buffer.height) == (128, 96)
+    # The array keeps the C++ frame alive on its own.
+    copy = image.copy()
+    del buffer
+    gc.collect()
+    assert np.array_equal(image, copy)
+
+
+def test_render_matches_the_cli(cli, tmp_path):
+    import subprocess
+
+    exr = tmp_path / "cli.exr"
+    subprocess.run([str(cli), "render", DEFAULT_SCENE, "--size", "64x48", "--threads", "2",
+                    "--azimuth", "40", "--out-exr", str(exr)], check=True, capture_output=True)
+    image, _ = sortlast.render(DEFAULT_SCENE, size=(64, 48), threads=2, azimuth=40)
+    assert_same_frame(image, sortlast.read_exr(str(exr)))
+
+
+def test_numpy_volume_renders_like_the_same_raw_file(tmp_path):
+    rng = np.random.default_rng(5)
+    field = np.clip(rng.normal(400, 300, size=(20, 24, 28)), -1000, 2000).astype(np.int16)
+    volume = sortlast.Volume.from_array(field, spacing=(1.0, 1.0, 1.5))
+    raw = tmp_path / "field.raw"
+    field.tofile(raw)
+    from_file = sortlast.open_dataset(str(raw), format="raw", dims=(28, 24, 20), type="int16",
+                                      spacing=(1.0, 1.0, 1.5))
+    assert from_file.window == volume.window
+    tf = sortlast.TransferFunction.preset("head-tents")
+    a, ca = sortlast.render(volume=volume, transfer_function=tf, size=(40, 30))
+    b, cb = sortlast.render(volume=from_file, transfer_function=tf, size=(40, 30))
+    assert np.array_equal(a, b) and ca == cb and not_empty(a)
+
+
+def test_generator_dataset_and_overrides():
+    tf = sortlast.TransferFunction.isosurfaces([0.5, 0.8, 1.1, 1.4], half_width=0.06,
+                                               opacity=0.15)
+    image, _ = sortlast.render(dataset="supernova", dataset_options={"size": 32, "seed": 2},
+                               transfer_function=tf, size=(32, 24), shading=False,
+                               interpolation="nearest")
+    assert image.shape == (24, 32, 4) and not_empty(image)
+
+
+def test_image_files_round_trip(tmp_path):
+    image, _ = sortlast.render(DEFAULT_SCENE, size=(32, 24), threads=2)
+    sortlast.write_exr(image, str(tmp_path / "a.exr"))
+    assert_same_frame(sortlast.read_exr(str(tmp_path / "a.exr")), image)
+    sortlast.write_png(image, str(tmp_path / "a.png"))
+    assert (tmp_path / "a.png").stat().st_size > 0
+    q = sortlast.quantize(image)
+    assert q.dtype == np.uint8 and q.shape == (24, 32, 3)
+    expected = np.round(np.clip(image[..., :3], 0, 1) * 255).astype(np.uint8)
+    assert np.array_equal(q, expected)

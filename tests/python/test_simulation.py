@@ -1,0 +1,136 @@
+"""The simulator through the bindings: a small run's invariants, the same rows and frames as
+`sortlast run`, progress reports, and an interrupted run resumed from its journal."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+
+import numpy as np
+import pytest
+from support import write_experiment
+
+import sortlast
+
+HOST_COLUMNS = {"host_wall_s", "host_peak_mib"}  # measured on this machine: differ run to run
+
+
+def simulated(rows):
+    return [{k: v for k, v in row.items() if k not in HOST_COLUMNS} for row in rows]
+
+
+def cli_run(cli, experiment, out, *extra):
+    subprocess.run([str(cli), "run", str(experiment), "--out", str(out), *extra], check=True,
+                   capture_output=True)
+    return json.loads((out / "results.json").read_text())
+
+
+def test_small_simulation_invariants(tmp_path):
+    path = write_experiment(tmp_path, nodes="1 2 3")
+    experiment = sortlast.load_experiment(str(path))
+    assert len(experiment) == 6
+    assert [c.labels for c in experiment.configurations[:2]] == [
+        [("nodes", "1"), ("occlusion", "off")], [("nodes", "1"), ("occlusion", "on")]]
+    rows = sortlast.run_experiment(experiment, jobs=2)
+    assert len(rows) == 6
+    for row, config in zip(rows, experiment.configurations):
+        assert row["nodes"] == config.nodes
+        assert row["occlusion"] == config.occlusion
+        assert row["processors"] == row["nodes"] * row["cores_per_node"]
+        assert row["bytes_sent"] == row["bytes_received"]
+        assert row["frame_time_s"] > 0 and row["speedup"] > 0
+        assert row["render_s"] <= row["frame_time_s"]
+        if row["occlusion"] == "off":
+            assert row["occlusion_span_pixels"] == 0
+        if row["nodes"] > 1:
+            assert row["bytes_sent"] > 0
+
+
+def test_sweep_gives_the_same_rows_as_the_cli(cli, tmp_path):
+    path = write_experiment(tmp_path, nodes="1 2 3 4 5 6 7 8")
+    rows = sortlast.run_experiment(path, out=tmp_path / "py", jobs=2)
+    assert len(rows) == 16
+    assert [(r["nodes"], r["occlusion"]) for r in rows] == [
+        (n, o) for n in range(1, 9) for o in ("off", "on")]
+    written = json.loads((tmp_path / "py" / "results.json").read_text())
+    assert written["rows"] == rows
+    from_cli = cli_run(cli, path, tmp_path / "cli", "-j", "2")
+    assert from_cli["columns"] == written["columns"]
+    assert simulated(rows) == simulated(from_cli["rows"])
+
+
+def test_images_are_the_cli_frames(cli, tmp_path):
+    path = write_experiment(tmp_path, nodes="1 3")
+    rows, frames = sortlast.run_experiment(path, images=True, jobs=2)
+    assert len(frames) == len(rows) == 4
+    out = tmp_path / "cli"
+    cli_run(cli, path, out, "--images")
+    for i, frame in enumerate(frames):
+        assert frame.shape == (48, 64, 4) and frame.dtype == np.float32
+        assert float(frame[..., 3].sum()) > 1.0
+        assert np.array_equal(frame, sortlast.read_exr(str(out / "images" / f"config-{i}.exr")))
+
+
+def test_progress_reports_every_configuration(tmp_path):
+    path = write_experiment(tmp_path, nodes="1 2")
+    reports = []
+    rows = sortlast.run_experiment(path, progress=reports.append)
+    assert [p["done"] for p in reports] == [1, 2, 3, 4]
+    assert all(p["total"] == 4 and not p["from_journal"] for p in reports)
+    assert sorted(p["index"] for p in reports) == [0, 1, 2, 3]
+    for p in reports:
+        assert p["elapsed_s"] >= 0 and (p["remaining_s"] is None or p["remaining_s"] >= 0)
+        assert p["row"]["frame_time_s"] == rows[p["index"]]["frame_time_s"]
+
+
+def test_interrupted_run_resumes_from_its_journal(tmp_path):
+    path = write_experiment(tmp_path, nodes="1 2 3 4")
+    out = tmp_path / "run"
+
+    class Stop(Exception):
+        pass
+
+    def stop_after_three(p):
+        if p["done"] == 3:
+            raise Stop
+
+    with pytest.raises(Stop):
+        sortlast.run_experiment(path, out=out, progress=stop_after_three)
+    assert (out / "journal.jsonl").exists() and not (out / "results.json").exists()
+    with pytest.raises(sortlast.UserError, match="resume"):
+        sortlast.run_experiment(path, out=out)
+    reports = []
+    rows = sortlast.run_experiment(path, out=out, resume=True, progress=reports.append)
+    assert sum(p["from_journal"] for p in reports) >= 3
+    assert len(reports) == 8 and not (out / "journal.jsonl").exists()
+    assert simulated(rows) == simulated(sortlast.run_experiment(path))
+
+
+def test_results_directory_is_not_overwritten(tmp_path):
+    path = write_experiment(tmp_path, nodes="1")
+    sortlast.run_experiment(path, out=tmp_path / "out")
+    with pytest.raises(sortlast.UserError, match="force"):
+        sortlast.run_experiment(path, out=tmp_path / "out")
+    assert len(sortlast.run_experiment(path, out=tmp_path / "out", force=True)) == 2
+
+
+def test_loaded_experiment_takes_no_further_overrides(tmp_path):
+    experiment = sortlast.load_experiment(str(write_experiment(tmp_path, nodes="1")),
+                                          {"image@width": 32, "occlusion@enabled": True})
+    assert len(experiment) == 1 and experiment.configurations[0].size == (32, 48)
+    assert experiment.overrides == ["image@width=32", "occlusion@enabled=on"]
+    with pytest.raises(ValueError, match="load_experiment"):
+        sortlast.run_experiment(experiment, {"cluster@nodes": 2})
+
+
+def test_to_dataframe(tmp_path):
+    pandas = pytest.importorskip("pandas")
+    path = write_experiment(tmp_path, nodes="1 2")
+    rows = sortlast.run_experiment(path, out=tmp_path / "out")
+    frame = sortlast.to_dataframe(rows)
+    assert isinstance(frame, pandas.DataFrame) and len(frame) == 4
+    assert list(frame["nodes"]) == [1, 1, 2, 2]
+    from_dir = sortlast.to_dataframe(tmp_path / "out")
+    columns = json.loads((tmp_path / "out" / "results.json").read_text())["columns"]
+    assert list(from_dir.columns) == columns
+    assert from_dir["frame_time_s"].tolist() == frame["frame_time_s"].tolist()
