@@ -72,6 +72,9 @@ struct alignas(64) ChunkLanes {
   int32_t cell[kLanes];
   int32_t entry[kLanes];  // table index i * n + j of the segment starting at this lane
   float wa[kLanes], wb[kLanes];
+  // Filled for the lanes being shaded: premultiplied colour and opacity, then the shading factors C' = gain * C + specular_gain * alpha.
+  float rgba[4 * kLanes];
+  float gain[kLanes], specular_gain[kLanes];
 };
 
 // Positions along one axis for lattice points k .. k + 15, clamped to the volume's domain.
@@ -203,49 +206,85 @@ struct RayState {
   bool terminated = false;
 };
 
+// Shading factors of the lanes in `todo`, all at once: Blinn-Phong with the headlight,
+// C' = (ambient + diffuse * c) * C + specular * c^power * alpha with c = |n.l|; gain 1 and no
+// specular term where the gradient vanishes (so C' == C exactly).
+[[gnu::always_inline]] inline void shading_factors(const Marcher& m, const RayState& ray,
+                                                   uint32_t todo, __m512 gx, __m512 gy, __m512 gz,
+                                                   ChunkLanes& lanes) {
+  const ShadingParams& sh = m.ctx.params.shading;
+  const __mmask16 active = __mmask16(todo);
+  // The scalar marcher's sums as GCC contracts them (x*x + y*y + z*z -> fma(z, z, fma(x, x, y*y))).
+  const __m512 g2 = _mm512_fmadd_ps(gz, gz, _mm512_fmadd_ps(gx, gx, _mm512_mul_ps(gy, gy)));
+  const __m512 dot = _mm512_fmadd_ps(
+      gz, _mm512_set1_ps(ray.l[2]),
+      _mm512_fmadd_ps(gx, _mm512_set1_ps(ray.l[0]), _mm512_mul_ps(gy, _mm512_set1_ps(ray.l[1]))));
+  const __mmask16 lit = _mm512_mask_cmp_ps_mask(active, g2, _mm512_set1_ps(1e-20f), _CMP_GT_OQ);
+  const __m512 cosine = _mm512_maskz_div_ps(lit, _mm512_abs_ps(dot), _mm512_maskz_sqrt_ps(lit, g2));
+  __m512 power;
+  if (m.power_int >= 0) {
+    __m512 result = _mm512_set1_ps(1.0f), base = cosine;
+    for (int e = m.power_int; e; e >>= 1) {
+      if (e & 1) result = _mm512_mul_ps(result, base);
+      base = _mm512_mul_ps(base, base);
+    }
+    power = result;
+  } else {
+    alignas(64) float c[kLanes];
+    _mm512_store_ps(c, cosine);
+    for (int j = 0; j < kLanes; ++j) c[j] = std::pow(c[j], sh.power);
+    power = _mm512_load_ps(c);
+  }
+  const __m512 gain = _mm512_mask_blend_ps(
+      lit, _mm512_set1_ps(1.0f),
+      _mm512_fmadd_ps(_mm512_set1_ps(sh.diffuse), cosine, _mm512_set1_ps(sh.ambient)));
+  const __m512 specular = _mm512_maskz_mul_ps(lit, _mm512_set1_ps(sh.specular), power);
+  _mm512_store_ps(lanes.gain, gain);
+  _mm512_store_ps(lanes.specular_gain, specular);
+}
+
 // Shades, in ray order, the chunk's lanes in `todo` (segments that need the table's bilinear
 // lookup or, without shading skip, a gradient) and composites the visible ones. Returns the lane
 // the ray terminated at, or -1.
 template <bool Shade, Termination Term>
 [[gnu::always_inline]] inline int shade_chunk(const VectorBrick& b, const Marcher& m,
-                                              const ChunkLanes& lanes, uint32_t todo,
-                                              uint32_t nonzero, RayState& ray) {
-  const ShadingParams& sh = m.ctx.params.shading;
+                                              ChunkLanes& lanes, uint32_t todo, uint32_t nonzero,
+                                              RayState& ray) {
   const bool skip = m.ctx.params.shading_skip;
+  // The table lookups and gradients first, independent of each other (the gradients gathered
+  // into registers by lane: a round trip through memory would stall on store forwarding) ...
+  __m512 gx = _mm512_setzero_ps(), gy = gx, gz = gx;
+  for (uint32_t left = todo; left;) {
+    const int j = std::countr_zero(left);
+    left &= left - 1;
+    const __m128 c = nonzero >> j & 1u ? table_lookup(b, lanes, j) : _mm_setzero_ps();
+    _mm_store_ps(&lanes.rgba[4 * j], c);
+    if (Shade) {
+      const __m128 g = gradient_at(b, lanes, j);
+      const __mmask16 lane = __mmask16(1u << j);
+      gx = _mm512_mask_broadcastss_ps(gx, lane, g);
+      gy = _mm512_mask_broadcastss_ps(gy, lane, _mm_movehdup_ps(g));
+      gz = _mm512_mask_broadcastss_ps(gz, lane, _mm_movehl_ps(g, g));
+    }
+  }
+  // ... then the shading of all of them at once ...
+  if (Shade) shading_factors(m, ray, todo, gx, gy, gz, lanes);
+  // ... then compositing in ray order.
   while (todo) {
     const int j = std::countr_zero(todo);
     todo &= todo - 1;
-    __m128 c = _mm_setzero_ps();
-    bool visible = false;
-    if (nonzero >> j & 1u) {
-      c = table_lookup(b, lanes, j);
-      visible = _mm_cvtss_f32(_mm_shuffle_ps(c, c, 0xFF)) > 0.0f;
-    }
-    float r = 0, g = 0, bl = 0, a = 0;
+    const float* c = &lanes.rgba[4 * j];
+    const float a = c[3];
+    const bool visible = a > 0.0f;
+    if (Shade && (visible || !skip)) ++ray.shaded;
     if (visible) {
-      alignas(16) float e[4];
-      _mm_store_ps(e, c);
-      r = e[0];
-      g = e[1];
-      bl = e[2];
-      a = e[3];
-    }
-    if (Shade && (visible || !skip)) {
-      ++ray.shaded;
-      alignas(16) float gv[4];
-      _mm_store_ps(gv, gradient_at(b, lanes, j));
-      const float g2 = gv[0] * gv[0] + gv[1] * gv[1] + gv[2] * gv[2];
-      if (g2 > 1e-20f && visible) {
-        const float cosine =
-            std::abs(gv[0] * ray.l[0] + gv[1] * ray.l[1] + gv[2] * ray.l[2]) / std::sqrt(g2);
-        const float gain = sh.ambient + sh.diffuse * cosine;
-        const float spec = sh.specular * specular_power(cosine, sh.power, m.power_int) * a;
+      float r = c[0], g = c[1], bl = c[2];
+      if (Shade) {
+        const float gain = lanes.gain[j], spec = lanes.specular_gain[j] * a;
         r = gain * r + spec;
         g = gain * g + spec;
         bl = gain * bl + spec;
       }
-    }
-    if (visible) {
       ray.cr += ray.T * r;
       ray.cg += ray.T * g;
       ray.cb += ray.T * bl;
