@@ -1,0 +1,285 @@
+#!/usr/bin/env python3
+"""Plots and tables from a run's results.json (written by `sortlast run`, experiments/sweep.py
+or sortlast.run_experiment).
+
+    .venv/bin/python experiments/plotting.py out/default-20260101-120000
+    .venv/bin/python experiments/plotting.py out/table2/results.json --out report/table2 \\
+        --quantity frame_time_s --quantity speedup --quantity compositing_s
+
+For each quantity a PNG against processors (or --x), one line per combination of the
+configuration columns that vary besides the x axis (compression and occlusion in the paper's
+sweeps), the paper's values overlaid as open markers where results.json's "paper" list has them;
+and the table as Markdown (table.md) and CSV (table.csv) with the paper's values and the relative
+error next to the simulated ones. Units are those of the results columns (experiments/README.md,
+"Results"): times in simulated seconds, bytes in bytes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import math
+import os
+import sys
+from collections import OrderedDict
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Optional, Sequence, Union
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only, no display
+import matplotlib.pyplot as plt  # noqa: E402
+
+Results = Mapping[str, Any]
+
+# Axis labels of the usual quantities; any other numeric column is labelled by its name.
+LABELS = {
+    "processors": "processors",
+    "nodes": "nodes",
+    "frame_time_s": "frame time (simulated s)",
+    "speedup": "speedup (1-processor frame time / frame time)",
+    "render_s": "render time (simulated s)",
+    "compositing_s": "compositing time (simulated s)",
+    "occlusion_exchange_s": "occlusion exchange (simulated s)",
+    "gather_s": "gather time (simulated s)",
+    "bytes_sent": "bytes sent",
+    "occlusion_span_pixels": "occlusion span pixels",
+    "throughput_fps": "throughput (frames per simulated s)",
+}
+# Columns that describe a configuration rather than measure it, besides the sweep labels.
+AXIS_COLUMNS = ("nodes", "processors")
+
+
+def load_results(path: Union[str, os.PathLike]) -> dict:
+    """results.json as a dict; `path` is the file or the directory holding it."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "results.json"
+    with open(path, encoding="utf-8") as f:
+        return json.load(f)
+
+
+def configuration_columns(results: Results) -> list[str]:
+    """The columns before frame_time_s: configuration and sweep labels."""
+    columns = list(results["columns"])
+    return columns[: columns.index("frame_time_s")] if "frame_time_s" in columns else columns
+
+
+def group_columns(results: Results, x: str) -> list[str]:
+    """Configuration columns that vary across rows, other than the x axis: one line each."""
+    rows = results["rows"]
+    return [c for c in configuration_columns(results)
+            if c != x and c not in AXIS_COLUMNS and len({str(r.get(c)) for r in rows}) > 1]
+
+
+def group_label(key: Sequence[tuple[str, Any]]) -> str:
+    return ", ".join(f"{c} {v}" for c, v in key) if key else "simulated"
+
+
+def series(results: Results, y: str, x: str = "processors") -> "OrderedDict[tuple, tuple[list, list]]":
+    """{group key: (xs, ys)}, xs ascending; the key is ((column, value), ...) over
+    group_columns. Rows whose y is null (non-finite) are left out."""
+    groups = group_columns(results, x)
+    out: OrderedDict[tuple, tuple[list, list]] = OrderedDict()
+    for row in results["rows"]:
+        if row.get(y) is None:
+            continue
+        key = tuple((c, row[c]) for c in groups)
+        out.setdefault(key, ([], []))
+        out[key][0].append(row[x])
+        out[key][1].append(row[y])
+    for key, (xs, ys) in out.items():
+        order = sorted(range(len(xs)), key=lambda i: xs[i])
+        out[key] = ([xs[i] for i in order], [ys[i] for i in order])
+    return out
+
+
+def paper_points(results: Results, y: str, x: str = "processors") -> list[tuple[tuple, float, float, str]]:
+    """The paper's values of quantity y as (group key, x, value, source): placed at the rows
+    they match, or by their own conditions when they match no simulated row."""
+    groups = group_columns(results, x)
+    rows = results["rows"]
+    points = []
+    for p in results.get("paper", []):
+        if p.get("quantity") != y or p.get("value") is None:
+            continue
+        if p.get("rows"):
+            row = rows[p["rows"][0]]
+            key = tuple((c, row[c]) for c in groups)
+            px = row[x]
+        elif x in p.get("match", {}):
+            match = p["match"]
+            key = tuple((c, _typed(match[c], rows, c)) for c in groups if c in match)
+            if len(key) != len(groups):
+                key = ()
+            px = float(match[x])
+        else:
+            continue
+        points.append((key, px, float(p["value"]), p.get("source", "paper")))
+    return points
+
+
+def _typed(text: str, rows: Sequence[Mapping[str, Any]], column: str) -> Any:
+    """A paper condition (text) as the column's values are typed, so that keys compare equal."""
+    for row in rows:
+        value = row.get(column)
+        if str(value) == text:
+            return value
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            try:
+                if float(text) == float(value):
+                    return value
+            except ValueError:
+                pass
+    return text
+
+
+def plot_quantity(results: Results, y: str, out: Union[str, os.PathLike], x: str = "processors",
+                  title: Optional[str] = None, log_x: Optional[bool] = None) -> Path:
+    """Writes a PNG of y against x, one line per group, paper values overlaid; returns its path.
+    A speedup plot also shows the ideal (speedup = processors) as a dotted line. log_x: a base-2
+    x axis (default: when x spans a factor of 8 or more)."""
+    lines = series(results, y, x)
+    if not lines:
+        raise ValueError(f"no rows with a value for {y}")
+    fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=120)
+    colours = {}
+    all_x = []
+    for key, (xs, ys) in lines.items():
+        (line,) = ax.plot(xs, ys, marker="o", markersize=4, label=group_label(key))
+        colours[key] = line.get_color()
+        all_x += xs
+    sources = set()
+    for key, px, value, source in paper_points(results, y, x):
+        colour = colours.get(key, "black")
+        label = None if source in sources else f"paper ({source})"
+        sources.add(source)
+        ax.plot([px], [value], marker="s", markersize=7, linestyle="none", markerfacecolor="none",
+                markeredgecolor=colour, markeredgewidth=1.5, label=label)
+        all_x.append(px)
+    if y == "speedup" and x == "processors" and all_x:
+        lo, hi = min(all_x), max(all_x)
+        ax.plot([lo, hi], [lo, hi], linestyle=":", color="grey", label="ideal")
+    positive = [v for v in all_x if v > 0]
+    if log_x is None:
+        log_x = bool(positive) and max(positive) / min(positive) >= 8
+    if log_x:
+        ax.set_xscale("log", base=2)
+        ticks = sorted(set(all_x))
+        ax.set_xticks(ticks)
+        ax.set_xticklabels([f"{t:g}" for t in ticks])
+    ax.set_xlabel(LABELS.get(x, x))
+    ax.set_ylabel(LABELS.get(y, y))
+    ax.set_ylim(bottom=0)
+    ax.set_title(title or f"{results.get('experiment', '')}: {y}")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small")
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    plt.close(fig)
+    return out
+
+
+def plot_frame_time(results: Results, out: Union[str, os.PathLike], **kwargs) -> Path:
+    return plot_quantity(results, "frame_time_s", out, **kwargs)
+
+
+def plot_speedup(results: Results, out: Union[str, os.PathLike], **kwargs) -> Path:
+    return plot_quantity(results, "speedup", out, **kwargs)
+
+
+def table_rows(results: Results, quantities: Iterable[str] = ("frame_time_s", "speedup"),
+               columns: Optional[Sequence[str]] = None) -> tuple[list[str], list[list[Any]]]:
+    """The table's header and rows: the configuration columns that vary (or `columns`), then
+    each quantity followed, when the paper gives it, by "paper Q" and "rel. error Q" =
+    (simulated - paper) / paper for the first paper value matching the row."""
+    rows = results["rows"]
+    if columns is None:
+        varying = group_columns(results, "processors")
+        columns = [c for c in ("nodes", "processors") if c in results["columns"]] + varying
+    quantities = list(quantities)
+    paper = {}  # (quantity, row index) -> value
+    for p in results.get("paper", []):
+        for i in p.get("rows", []):
+            if p.get("value") is not None:
+                paper.setdefault((p["quantity"], i), float(p["value"]))
+    with_paper = {q for q, _ in paper}
+    header = list(columns)
+    for q in quantities:
+        header.append(q)
+        if q in with_paper:
+            header += [f"paper {q}", f"rel. error {q}"]
+    table = []
+    for i, row in enumerate(rows):
+        cells: list[Any] = [row.get(c) for c in columns]
+        for q in quantities:
+            cells.append(row.get(q))
+            if q in with_paper:
+                ref = paper.get((q, i))
+                value = row.get(q)
+                cells.append(ref)
+                cells.append(None if ref in (None, 0) or value is None else (value - ref) / ref)
+        table.append(cells)
+    return header, table
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return "nan" if math.isnan(value) else f"{value:.4g}"
+    return str(value)
+
+
+def table_markdown(results: Results, **kwargs) -> str:
+    """table_rows as a Markdown table (numbers to 4 significant digits)."""
+    header, rows = table_rows(results, **kwargs)
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(_cell(v) for v in row) + " |" for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+def table_csv(results: Results, **kwargs) -> str:
+    """table_rows as CSV (numbers in full)."""
+    header, rows = table_rows(results, **kwargs)
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows([["" if v is None else v for v in row] for row in rows])
+    return buffer.getvalue()
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    parser = argparse.ArgumentParser(description="Plots (PNG) and tables (Markdown, CSV) from "
+                                                 "a results.json.")
+    parser.add_argument("results", type=Path, help="results.json or the directory holding it")
+    parser.add_argument("--out", type=Path,
+                        help="directory for the plots and tables (default: beside results.json)")
+    parser.add_argument("--x", default="processors", help="x axis column (default processors)")
+    parser.add_argument("--quantity", action="append", dest="quantities", metavar="COLUMN",
+                        help="column to plot and tabulate, repeatable (default frame_time_s and "
+                             "speedup)")
+    args = parser.parse_args(argv)
+    results = load_results(args.results)
+    out = args.out or (args.results if args.results.is_dir() else args.results.parent)
+    quantities = args.quantities or ["frame_time_s", "speedup"]
+    unknown = [q for q in quantities + [args.x] if q not in results["columns"]]
+    if unknown:
+        parser.error(f"not a results column: {', '.join(unknown)}")
+    written = [plot_quantity(results, q, out / f"{q.removesuffix('_s')}.png", x=args.x)
+               for q in quantities]
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "table.md").write_text(table_markdown(results, quantities=quantities), encoding="utf-8")
+    (out / "table.csv").write_text(table_csv(results, quantities=quantities), encoding="utf-8")
+    written += [out / "table.md", out / "table.csv"]
+    for path in written:
+        print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
