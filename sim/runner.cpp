@@ -15,6 +15,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <type_traits>
 
 #include "kernel/dataset.h"
 #include "kernel/error.h"
@@ -32,16 +33,33 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 using Clock = std::chrono::steady_clock;
 
-// What makes two configurations render the same bricks (and share a one-processor reference).
+// Everything the Renderer is built from: configurations with equal keys share its bricks and
+// tables (and a one-processor reference). Numbers are written exactly (hexadecimal floats), so
+// two values that differ in the last bit give different keys.
 std::string scene_key(const Configuration& c) {
-  const RenderParams& p = c.scene.renderer.params;
-  std::string key = c.scene.dataset.label() + "|" + c.transfer_function_name + "|" +
-                    std::to_string(c.scene.step) + "|" + std::to_string(int(c.scene.step_unit)) +
-                    "|" + std::to_string(c.scene.renderer.brick_size) + "|" +
-                    std::to_string(c.scene.renderer.ghost) + "|" +
-                    std::to_string(int(p.classification)) + "|" + std::to_string(p.table_size);
-  for (const TfPoint& pt : c.scene.transfer_function.points())
-    key += "|" + std::to_string(pt.value) + "," + std::to_string(pt.a);
+  std::string key;
+  auto add = [&key](const auto&... parts) {
+    char buf[64];
+    auto one = [&](const auto& v) {
+      if constexpr (std::is_floating_point_v<std::decay_t<decltype(v)>>) {
+        std::snprintf(buf, sizeof buf, "%a|", double(v));
+        key += buf;
+      } else if constexpr (std::is_convertible_v<decltype(v), std::string>) {
+        key += std::string(v) + "|";
+      } else {
+        key += std::to_string(v) + "|";
+      }
+    };
+    (one(parts), ...);
+  };
+  const SceneSpec& s = c.scene;
+  const RenderParams& p = s.renderer.params;
+  add(s.dataset.label(), c.transfer_function_name, s.step, int(s.step_unit), s.renderer.brick_size,
+      s.renderer.ghost, int(p.interpolation), int(p.classification), p.table_size,
+      int(p.shading.enabled), p.shading.ambient, p.shading.diffuse, p.shading.specular,
+      p.shading.power, int(p.shading_skip), int(p.empty_skip), int(p.skip_opaque),
+      int(p.termination), p.opacity_threshold, s.transfer_function.unit_length_mm());
+  for (const TfPoint& pt : s.transfer_function.points()) add(pt.value, pt.r, pt.g, pt.b, pt.a);
   return key;
 }
 

@@ -293,3 +293,39 @@ TEST_CASE("pipelined frames raise throughput over synchronous frames", "[sim][ru
   CHECK(sync.at("throughput_fps").get<double>() * sync.at("latency_s").get<double>() < 1.0);
   CHECK(piped.at("throughput_fps").get<double>() > 1.2 * sync.at("throughput_fps").get<double>());
 }
+
+TEST_CASE("a sweep over render parameters renders each configuration with its own",
+          "[sim][run]") {
+  const fs::path dir = scratch("render-params");
+  fs::create_directories(dir);
+  const fs::path xml = dir / "params.xml";
+  std::ofstream(xml) << "<experiment name=\"params\">\n"
+                        "  <dataset generator=\"supernova\" size=\"48\" seed=\"1\"/>\n"
+                        "  <transfer_function preset=\"isosurfaces\" centres=\"0.5 0.8\""
+                        " half_width=\"0.06\" opacity=\"0.15\" unit_length=\"1\"/>\n"
+                        "  <image width=\"64\" height=\"48\"/>\n"
+                        "  <render step=\"0.5\" brick_size=\"16\"/>\n"
+                        "  <cluster platform=\"" << std::string(SORTLAST_SOURCE_DIR)
+                     << "/platforms/paper-cluster-32.xml\" nodes=\"2\"/>\n"
+                        "  <sweep>\n"
+                        "    <param name=\"render@interpolation\" values=\"trilinear nearest\"/>\n"
+                        "    <param name=\"render@shading_skip\" values=\"on off\"/>\n"
+                        "  </sweep>\n"
+                        "</experiment>\n";
+  const fs::path out = dir / "out";
+  std::string log;
+  REQUIRE(run(xml.string() + " --images --out " + out.string(), &log) == 0);
+  INFO(log);
+  const json rows = rows_of(out);
+  REQUIRE(rows.size() == 4);
+  // Without the skip every segment is shaded; with it fewer are, at the same image.
+  for (size_t i : {size_t(0), size_t(2)}) {
+    CHECK(rows[i].at("shaded_segments").get<uint64_t>() <
+          rows[i + 1].at("shaded_segments").get<uint64_t>());
+    CHECK(rows[i + 1].at("shaded_segments") == rows[i + 1].at("segments"));
+    CHECK(file_bytes(out / ("images/config-" + std::to_string(i) + ".exr")) ==
+          file_bytes(out / ("images/config-" + std::to_string(i + 1) + ".exr")));
+  }
+  // Nearest-neighbour sampling gives another image than trilinear.
+  CHECK(file_bytes(out / "images/config-0.exr") != file_bytes(out / "images/config-2.exr"));
+}
