@@ -1,8 +1,9 @@
 <?xml version="1.0"?>
-<!-- Marchesin & Ma 2010, Table 2, head column (and Figures 7 and 10): the 256^3 head CT at
-     1024x768, step 0.25 voxel, on 1 to 32 dual-core nodes (2 to 64 processors), with and
-     without LZO compression and cross-node occlusion. Our head is the Debian cranium CT
-     resampled to 256^3, not the paper's scan, so only the trends are comparable. -->
+<!-- Marchesin & Ma 2010, Table 2 (head column) and the head curves of Figures 5-10: 1024x768,
+     step 0.25 voxel, 1 to 32 dual-Opteron nodes (2 to 64 processors) with and without LZO
+     compression and cross-node occlusion; the speedup's reference is one processor without
+     either (simulated once). Our head is the Debian cranium CT resampled to 256^3, not the paper's scan, with the
+     default scene's transfer function and front view. -->
 <experiment name="table2-head">
   <dataset name="head-ct-256"/>
   <transfer_function preset="head-tents" unit_length="1"/>

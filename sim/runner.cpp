@@ -372,29 +372,29 @@ class Run {
     journal_.emplace(journal, x_, print, resuming);
   }
 
-  // Baselines first (scene by scene, in order of first appearance), then configurations, each
-  // skipped when the journal has it.
+  // Scene by scene, in order of first appearance: the scene's one-processor reference, then its
+  // configurations; each skipped when the journal has it. Grouping by scene bounds the bricks
+  // alive at once (a scene is released when its last simulation ends).
   void plan() {
     std::vector<std::string> keys;
-    std::map<std::string, size_t> first;
+    std::map<std::string, std::vector<size_t>> members;
     for (size_t i = 0; i < x_.configurations.size(); ++i) {
       const std::string key = scene_key(x_.configurations[i]);
-      if (!first.count(key)) {
-        first[key] = i;
-        keys.push_back(key);
-      }
+      if (!members.count(key)) keys.push_back(key);
+      members[key].push_back(i);
     }
     for (const std::string& key : keys) {
+      const std::vector<size_t>& indices = members[key];
       if (const auto it = state_.baselines.find(key); it != state_.baselines.end())
         baselines_[key] = it->second;
       else
-        tasks_.push_back(Task{true, first[key], key});
-    }
-    for (size_t i = 0; i < x_.configurations.size(); ++i) {
-      if (const auto it = state_.rows.find(i); it != state_.rows.end())
-        rows_[i] = it->second;
-      else
-        tasks_.push_back(Task{false, i, scene_key(x_.configurations[i])});
+        tasks_.push_back(Task{true, indices.front(), key});
+      for (const size_t i : indices) {
+        if (const auto it = state_.rows.find(i); it != state_.rows.end())
+          rows_[i] = it->second;
+        else
+          tasks_.push_back(Task{false, i, key});
+      }
     }
     for (const Task& t : tasks_) ++pending_per_scene_[t.key];
   }
