@@ -123,18 +123,20 @@ struct LaneCells {
   return _mm512_and_si512(_mm512_i32gather_epi32(c.cell, b.empty, 1), _mm512_set1_epi32(0xFF));
 }
 
-// How many lattice points from lane 0 on are exactly transparent, given that lanes [0, run) are:
-// each of those lanes' distance d allows a leap over the points within d - 1 voxels of it.
-[[gnu::always_inline]] inline int leap_length(__m512i distance, int run, float inv_reach,
-                                              float skip_margin) {
-  const __m512 free = _mm512_cvtepi32_ps(_mm512_sub_epi32(distance, _mm512_set1_epi32(1)));
-  const __m512i extra = _mm512_max_epi32(
-      _mm512_setzero_si512(),
-      _mm512_cvttps_epi32(_mm512_fmsub_ps(free, _mm512_set1_ps(inv_reach), _mm512_set1_ps(skip_margin))));
-  const __m512i reach = _mm512_add_epi32(
-      extra, _mm512_setr_epi32(1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16));
-  const __mmask16 leaping = __mmask16((1u << run) - 1u);
-  return _mm512_mask_reduce_max_epi32(leaping, reach);
+// Transparency of the lattice points k .. k + 63 (bit j: point k + j's front cell is exactly
+// transparent). Positions depend on the lattice index only, so the four groups of 16 are
+// independent of each other and of the ray's progress: the scan runs at load throughput, where a
+// chain of leaps, each waiting for the distance it reads, would run at load latency.
+constexpr int kScanPoints = 64;
+
+[[gnu::always_inline]] inline uint64_t scan_transparent(const VectorBrick& b, const RayFrame& r,
+                                                        int64_t k) {
+  uint64_t transparent = 0;
+  for (int g = 0; g < kScanPoints / kLanes; ++g) {
+    const __m512i distance = lane_distances(b, locate_lanes(b, r, k + g * kLanes));
+    transparent |= uint64_t(_mm512_test_epi32_mask(distance, distance)) << (g * kLanes);
+  }
+  return transparent;
 }
 
 // Trilinear values of the located lanes and the pre-integration table's test of segments
@@ -304,27 +306,40 @@ template <bool Shade, Termination Term>
 template <bool Shade, Termination Term>
 [[gnu::always_inline]] inline void march_ray(const VectorBrick& b, const Marcher& m,
                                              const RayFrame& r, int64_t k, int64_t k_end,
-                                             float inv_reach, float skip_margin, RayState& ray) {
+                                             RayState& ray) {
   const bool no_skip = Shade && !m.ctx.params.shading_skip;
   ChunkLanes lanes;
+  // The scanned window of lattice points [window, window_end) and their transparency bits.
+  int64_t window = k, window_end = k;
+  uint64_t transparent_bits = 0;
   while (k < k_end) {
+    if (b.empty) {
+      // Skip to the next point whose front cell is not transparent.
+      if (k >= window_end) {
+        window = k;
+        window_end = std::min(k_end, k + kScanPoints);
+        transparent_bits = scan_transparent(b, r, k);
+      }
+      const int offset = int(k - window), length = int(window_end - window);
+      const uint64_t in_window = length == 64 ? ~0ull : (1ull << length) - 1ull;
+      const uint64_t ahead = in_window & ~((1ull << offset) - 1ull);
+      const uint64_t visible = ahead & ~transparent_bits;
+      if (!visible) {
+        ray.empty += uint64_t(window_end - k);
+        k = window_end;
+        continue;
+      }
+      const int64_t next = window + std::countr_zero(visible);
+      ray.empty += uint64_t(next - k);
+      k = next;
+    }
     const int count = int(std::min<int64_t>(kChunkSegments, k_end - k));
     const uint32_t valid = (1u << count) - 1u;
     const LaneCells cells = locate_lanes(b, r, k);
     uint32_t nonempty = valid;
     if (b.empty) {
       const __m512i distance = lane_distances(b, cells);
-      const uint32_t transparent = _mm512_test_epi32_mask(distance, distance);
-      if ((transparent & valid) == valid) {
-        // Nothing to sample in this chunk: leap as far as the transparent lanes allow.
-        const int run = std::countr_one(transparent);
-        const int64_t next =
-            std::min(k_end, k + leap_length(distance, run, inv_reach, skip_margin));
-        ray.empty += uint64_t(next - k);
-        k = next;
-        continue;
-      }
-      nonempty = valid & ~transparent;
+      nonempty = valid & ~uint32_t(_mm512_test_epi32_mask(distance, distance));
     }
     const uint32_t nonzero = sample_lanes(b, cells, lanes);
     const uint32_t todo = no_skip ? nonempty : nonempty & nonzero;
@@ -409,18 +424,12 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
       }
       ++rays;
       for (int a = 0; a < 3; ++a) r.base[a] = o[a] - m.origin_shift[a];
-      // Lattice points a leap may cover: the empty distance d allows d - 1 voxels of travel
-      // along every axis; the margin keeps float rounding of positions on the safe side.
-      const double reach = std::max({std::abs(step * r.d[0]), std::abs(step * r.d[1]),
-                                     std::abs(step * r.d[2])});
-      const float inv_reach = float(reach > 1e-6 ? 1.0 / reach : 1e6);
-      const float skip_margin = 1e-3f * inv_reach;
       RayState ray;
       ray.stop_t = Term == Termination::Combined ? m.opaque_t / shared_t : m.opaque_t;
       ray.l[0] = float(-cam_ray.direction.x);
       ray.l[1] = float(-cam_ray.direction.y);
       ray.l[2] = float(-cam_ray.direction.z);
-      march_ray<Shade, Term>(b, m, r, k0, k_end, inv_reach, skip_margin, ray);
+      march_ray<Shade, Term>(b, m, r, k0, k_end, ray);
       segments += ray.segments;
       empty += ray.empty;
       shaded += ray.shaded;
