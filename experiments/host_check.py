@@ -1,0 +1,165 @@
+#!/usr/bin/env python3
+"""Measured on this machine against simulated for it: the real threaded node renderer on 1 and 2
+threads, and the simulator's prediction for platforms/this-machine.xml (1 node, 1 and 2 cores)
+with the cost model calibrated here.
+
+    python3 experiments/host_check.py [--datasets head,beetle,supernova] [--frames 6]
+        [--rounds 3] [--cost-model FILE] [--out DIR]
+
+For each dataset and thread count the real renderer (`sortlast render --threads N --frames F
+--azimuth-increment 1`, the first frame discarded as warm-up) is run --rounds times, interleaved
+over the configurations; measured = median of every timed frame, with min and max. Simulated =
+the render phase (`render_s`) of `sortlast run` on this machine's platform for the same scene and
+view (the first timed frame's camera), which is what the node renderer's frame time covers: all
+bricks rendered and blended, no image sent. Writes DIR/host_check.md and .csv (refused if they
+exist) with columns measured, simulated and relative error.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO / "experiments" / "bench"))
+import benchlib  # noqa: E402
+
+# The datasets of the comparison: the 256^3 head, the 512^3 beetle stand-in and a mid-size
+# (432^3) supernova stand-in, each at 1024x768, step 0.5 voxel, with its usual transfer function.
+DATASETS = {
+    # name: (dataset, transfer function, camera attributes other than the azimuth, azimuth)
+    "head": ('<dataset name="head-ct-256"/>',
+             '<transfer_function preset="head-tents" unit_length="1"/>',
+             'elevation="0" distance="549.87"', 0.0),
+    "beetle": ('<dataset generator="beetle" size="512" seed="1"/>',
+               '<transfer_function preset="isosurfaces" centres="1200 2400" half_width="300" '
+               'opacity="0.3" unit_length="1"/>', 'elevation="20"', 30.0),
+    "supernova": ('<dataset generator="supernova" size="432" seed="1"/>',
+                  '<transfer_function preset="isosurfaces" centres="0.5 0.8 1.1 1.4" '
+                  'half_width="0.06" opacity="0.15" unit_length="1"/>', 'elevation="20"', 30.0),
+}
+COMMON = ('  <image width="1024" height="768"/>\n'
+          '  <render step="0.5" step_unit="voxel" brick_size="32"/>\n'
+          '  <shading ambient="0.2" diffuse="0.7" specular="0.2" power="20"/>\n')
+
+
+def scene_elements(name: str, azimuth_turn: float = 0.0) -> str:
+    dataset, tf, camera, azimuth = DATASETS[name]
+    return (f'  {dataset}\n  {tf}\n  <camera projection="perspective" fov="30" '
+            f'azimuth="{azimuth + azimuth_turn:g}" {camera}/>\n{COMMON}')
+
+
+def scene_xml(name: str) -> str:
+    return f'<scene name="{name}">\n{scene_elements(name)}</scene>\n'
+
+
+def experiment_xml(name: str, cost_model: str | None) -> str:
+    """1 node of this machine with 1 and 2 cores, at the view of the first timed frame."""
+    platform = REPO / "platforms" / "this-machine.xml"
+    cost = f'  <cost_model file="{cost_model}"/>\n' if cost_model else ""
+    return (f'<experiment name="host-check-{name}">\n{scene_elements(name, 1.0)}'
+            f'  <cluster platform="{platform}" nodes="1" cores_per_node="1"/>\n{cost}'
+            '  <sweep><param name="cluster@cores_per_node" values="1 2"/></sweep>\n'
+            '</experiment>\n')
+
+
+def simulate(sortlast: Path, xml: Path, out: Path) -> dict[int, dict]:
+    argv = [str(sortlast), "run", str(xml), "--out", str(out)]
+    benchlib.log("  $ " + " ".join(argv))
+    proc = subprocess.run(argv, capture_output=True, text=True, cwd=REPO)
+    if proc.returncode != 0:
+        raise benchlib.BenchError(f"sortlast run failed:\n{proc.stderr}\n{proc.stdout}")
+    rows = json.loads((out / "results.json").read_text())["rows"]
+    return {int(r["cores_per_node"]): r for r in rows}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--sortlast", default=str(REPO / "build" / "sortlast"))
+    ap.add_argument("--datasets", default=",".join(DATASETS))
+    ap.add_argument("--frames", type=int, default=6, help="frames per run, the first discarded")
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--cost-model", default=None, help="cost model file (default: built-in)")
+    ap.add_argument("--out", default="out/host-check")
+    args = ap.parse_args()
+    names = [n for n in args.datasets.split(",") if n]
+    unknown = [n for n in names if n not in DATASETS]
+    if unknown or args.frames < 2 or args.rounds < 1:
+        print(f"host_check: unknown dataset(s) {unknown} (known: {', '.join(DATASETS)}), or "
+              "--frames < 2, or --rounds < 1", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    targets = [out / "host_check.md", out / "host_check.csv"]
+    if any(t.exists() for t in targets):
+        print(f"host_check: {out} already holds results; choose another --out", file=sys.stderr)
+        return 2
+    sortlast = Path(args.sortlast)
+    benchlib.check_sortlast(sortlast)
+    cost = str(Path(args.cost_model).resolve()) if args.cost_model else None
+
+    configs = [(n, t) for n in names for t in (1, 2)]
+    frames: dict[tuple[str, int], list[float]] = {c: [] for c in configs}
+    work: dict[tuple[str, int], dict] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        scenes = {n: Path(tmp) / f"{n}.xml" for n in names}
+        for n, p in scenes.items():
+            p.write_text(scene_xml(n))
+        for r in range(args.rounds):
+            for name, threads in benchlib.rotated(configs, r):
+                benchlib.log(f"round {r + 1}/{args.rounds}: {name}, {threads} thread(s)")
+                run = benchlib.run_sortlast(sortlast, scenes[name],
+                                            ["--threads", str(threads), "--frames",
+                                             str(args.frames), "--azimuth-increment", "1"],
+                                            log=benchlib.log)
+                frames[(name, threads)] += [f.ms * 1e-3 for f in run.timed(1)]
+                work[(name, threads)] = run.counters
+        simulated: dict[str, dict[int, dict]] = {}
+        for name in names:
+            xml = Path(tmp) / f"{name}-experiment.xml"
+            xml.write_text(experiment_xml(name, cost))
+            simulated[name] = simulate(sortlast, xml, Path(tmp) / f"run-{name}")
+
+    header = ["dataset", "threads", "measured ms (median)", "min–max ms", "simulated ms",
+              "rel. error", "segments (last measured frame)", "segments (simulated)"]
+    rows, csv_rows = [], []
+    for name, threads in configs:
+        m = statistics.median(frames[(name, threads)])
+        lo, hi = min(frames[(name, threads)]), max(frames[(name, threads)])
+        s = simulated[name][threads]["render_s"]
+        err = (s - m) / m
+        seg_m = work[(name, threads)].get("segments", float("nan"))
+        seg_s = simulated[name][threads]["segments"]
+        rows.append([name, str(threads), f"{m * 1e3:.1f}", f"{lo * 1e3:.1f}–{hi * 1e3:.1f}",
+                     f"{s * 1e3:.1f}", f"{err * 100:+.1f} %", f"{seg_m:.0f}", str(seg_s)])
+        csv_rows.append([name, threads, m, lo, hi, s, err, len(frames[(name, threads)])])
+    md = ("# Measured on this machine against simulated for it\n\n"
+          f"Real node renderer, {args.rounds} round(s) × {args.frames - 1} timed frame(s) per "
+          "configuration; simulated render phase on platforms/this-machine.xml, cost model "
+          f"{args.cost_model or 'built-in defaults'}. 1024x768, step 0.5 voxel.\n\n" +
+          benchlib.markdown_table(header, rows) + "\n")
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["dataset", "threads", "measured_s", "measured_min_s", "measured_max_s",
+                "simulated_s", "relative_error", "frames"])
+    w.writerows(csv_rows)
+    out.mkdir(parents=True, exist_ok=True)
+    for target, text in zip(targets, [md, buf.getvalue()]):
+        tmp_path = target.with_name(target.name + ".tmp")
+        tmp_path.write_text(text)
+        tmp_path.replace(target)
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    try:
+        sys.exit(main())
+    except benchlib.BenchError as e:
+        print(f"host_check: {e}", file=sys.stderr)
+        sys.exit(1)
