@@ -1,16 +1,22 @@
 #!/usr/bin/env bash
 # sortlast set-up: installs what is missing (Debian packages, the project's Python venv),
 # configures and builds, then runs one job.
-#   bash bootstrap.sh run    build, then render the default scene (EXR + PNG in out/)
-#   bash bootstrap.sh test   build, then run every test (CTest, pytest)
+#   bash bootstrap.sh run    build, then render the default scene (EXR + PNG in out/) and
+#                            simulate the default experiment (out/default-TIMESTAMP/)
+#   bash bootstrap.sh test   build, then run every test (CTest, then pytest in the venv)
 #   bash bootstrap.sh build  only install and build
-#   bash bootstrap.sh venv   also create the Python venv (.venv) with requirements.txt
+#   bash bootstrap.sh venv   the same as build (the venv is part of every job)
+# The venv (.venv, requirements.txt) gets a .pth file pointing at the build tree's Python package
+# (build/python), so `.venv/bin/python -c "import sortlast"` works after any job.
 # Idempotent: a second call installs nothing and rebuilds only what changed.
 set -euo pipefail
 cd "$(dirname "$0")"
 job=${1:-run}
 BUILD=${SORTLAST_BUILD:-build}
 VENV=${SORTLAST_VENV:-.venv}
+# Absolute forms: CMake's cache and the venv's .pth file hold absolute paths.
+case "$BUILD" in /*) BUILD_ABS=$BUILD ;; *) BUILD_ABS=$PWD/$BUILD ;; esac
+case "$VENV" in /*) VENV_ABS=$VENV ;; *) VENV_ABS=$PWD/$VENV ;; esac
 
 # Debian packages the build, tests and data need (see README "Dependencies").
 PACKAGES=(
@@ -43,23 +49,36 @@ install_packages() {
   apt-get install -y -qq --no-install-recommends $missing >/dev/null
 }
 
-# The venv uses Debian's python3 explicitly: a pyenv shim on PATH must not win.
+# The venv uses Debian's python3 explicitly: a pyenv shim on PATH must not win. Requirements are
+# installed again only when requirements.txt changes (its hash is kept in the venv).
 setup_venv() {
-  local py=/usr/bin/python3
+  local py=/usr/bin/python3 stamp="$VENV/.requirements.sha256" want
   if [ ! -x "$VENV/bin/python" ]; then
     echo "bootstrap: creating Python venv in $VENV"
     "$py" -m venv "$VENV"
   fi
-  if ! "$VENV/bin/python" -c 'import numpy, pytest, pybind11' 2>/dev/null; then
+  want=$(sha256sum requirements.txt | cut -d' ' -f1)
+  if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
+    echo "bootstrap: installing requirements.txt into $VENV"
     "$VENV/bin/pip" install -q --upgrade pip
     "$VENV/bin/pip" install -q -r requirements.txt
+    echo "$want" >"$stamp"
   fi
 }
 
+# Configures when there is no build yet, or when the build was configured with another Python
+# than the venv's (e.g. before the venv existed): the Python module is built only for an
+# interpreter that has pybind11.
 build() {
-  local python_arg=()
-  [ -x "$VENV/bin/python" ] && python_arg=(-DPython_EXECUTABLE="$PWD/$VENV/bin/python")
-  if [ ! -f "$BUILD/build.ninja" ]; then
+  local venv_python="$VENV_ABS/bin/python" configure=0
+  [ -f "$BUILD/build.ninja" ] || configure=1
+  if [ -x "$venv_python" ] &&
+    ! grep -qx "Python_EXECUTABLE:[A-Z]*=$venv_python" "$BUILD/CMakeCache.txt" 2>/dev/null; then
+    configure=1
+  fi
+  if [ "$configure" = 1 ]; then
+    local python_arg=()
+    [ -x "$venv_python" ] && python_arg=(-DPython_EXECUTABLE="$venv_python")
     # The build is for this machine: -march=native (SORTLAST_NATIVE) is part of the kernel's speed.
     cmake -S . -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release -DSORTLAST_NATIVE=ON \
       "${python_arg[@]}"
@@ -67,23 +86,53 @@ build() {
   cmake --build "$BUILD" -j "$(nproc)"
 }
 
+# Makes the build tree's package importable in the venv (rewritten only when it changes).
+link_python_package() {
+  [ -x "$VENV/bin/python" ] || return 0
+  local site pth
+  site=$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
+  pth="$site/sortlast-build.pth"
+  if [ "$(cat "$pth" 2>/dev/null)" != "$BUILD_ABS/python" ]; then
+    echo "$BUILD_ABS/python" >"$pth"
+  fi
+}
+
+# A results directory that no earlier run used: out/NAME-TIMESTAMP (a suffix if taken).
+fresh_out_dir() {
+  local dir
+  dir="out/$1-$(date +%Y%m%d-%H%M%S)"
+  local candidate=$dir n=1
+  while [ -e "$candidate" ]; do
+    candidate="$dir-$n"
+    n=$((n + 1))
+  done
+  echo "$candidate"
+}
+
 install_packages
-# Python is needed only by the Python tests and tools; a machine without them builds without PyPI.
-if [ -d tests/python ] || [ "$job" = venv ]; then setup_venv; fi
+# The Python side (module, tests, tools in experiments/) needs the venv: every job sets it up.
+setup_venv
 build
+link_python_package
 case "$job" in
   build|venv) ;;
   run)
     SECONDS=0
     "$BUILD/sortlast" render experiments/scenes/default.xml --out-exr out/default.exr \
       --out-png out/default.png
-    echo "bootstrap: default job finished in ${SECONDS}s; images in out/"
+    echo "bootstrap: default scene rendered in ${SECONDS}s: out/default.exr, out/default.png"
+    SECONDS=0
+    results=$(fresh_out_dir default)
+    "$BUILD/sortlast" run experiments/default.xml --out "$results" --jobs "$(nproc)"
+    echo "bootstrap: default experiment simulated in ${SECONDS}s; results in $results/"
     ;;
   test)
     ctest --test-dir "$BUILD" --output-on-failure -j "$(nproc)"
-    if [ -d tests/python ]; then
-      PYTHONPATH="$PWD/$BUILD/python" "$VENV/bin/python" -m pytest -q tests/python
+    if [ ! -f "$BUILD/python/sortlast/__init__.py" ]; then
+      echo "bootstrap: the Python module was not built (see the CMake output)" >&2
+      exit 1
     fi
+    SORTLAST_BUILD="$BUILD_ABS" "$VENV/bin/python" -m pytest -q -p no:cacheprovider tests/python
     ;;
-  *) echo "usage: bash bootstrap.sh [run|test|build]" >&2; exit 2 ;;
+  *) echo "usage: bash bootstrap.sh [run|test|build|venv]" >&2; exit 2 ;;
 esac
