@@ -1,0 +1,452 @@
+#!/usr/bin/env python3
+"""Reproduce the paper and build the report: every paper experiment simulated, the host check
+measured, tables, plots and images written to report/.
+
+    .venv/bin/python experiments/reproduce.py [--out report] [--jobs 2] [--quick] [--no-host]
+
+Each experiment runs through sortlast.run_experiment into OUT/runs/NAME (parallel, journaled:
+an interrupted reproduction run again with the same arguments resumes, keeping every
+configuration that had finished). Then OUT/README.md is written: its first lines say, per paper
+figure and table, how far the simulation is from the paper; then the tables (also as CSV in
+OUT/tables/), the qualitative claims checked as rows, the plots (OUT/plots/*.png, Figures 5-12)
+and the final frame of each dataset (OUT/images/). --quick runs the reduced versions (64x48
+images, 96^3 generated volumes, brick size 8; the head CT stays 256^3): the same structure in a
+minute, for CI; its numbers mean nothing.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Optional
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import plotting  # noqa: E402
+
+import sortlast  # noqa: E402
+
+
+@dataclass
+class Experiment:
+    name: str       # run directory and table name
+    file: str       # under experiments/
+    title: str      # what it reproduces
+    generated: bool  # a generated dataset (reduced by size in --quick)
+    images: bool = False  # the dataset whose final frame goes into the report
+
+
+EXPERIMENTS = [
+    Experiment("single-node-xeon", "paper-single-node-xeon.xml",
+               "Section 4: 1-8 Xeon E5345 cores (1-core time calibrates)", False),
+    Experiment("single-node-opteron", "paper-single-node-opteron.xml",
+               "Section 4: 1-2 Opteron 252 processors (1-processor time calibrates)", False),
+    Experiment("shading-skip", "paper-shading-skip.xml",
+               "Section 4: shading skip and nearest neighbour on 4 Xeon cores", False),
+    Experiment("table2-supernova", "table2-supernova.xml",
+               "Table 2 and Figures 5/8: supernova 864^3", True, True),
+    Experiment("table2-beetle", "table2-beetle.xml",
+               "Table 2 and Figures 6/9: beetle 512^3", True, True),
+    Experiment("table2-head", "table2-head.xml", "Table 2 and Figures 7/10: head CT 256^3", False,
+               True),
+    Experiment("fig11-supernova", "fig11-supernova.xml",
+               "Figures 11/12: transfer functions at 8 % and 15 %", True),
+]
+
+
+def quick_overrides(e: Experiment) -> list[str]:
+    out = ["image@width=64", "image@height=48"]
+    if e.generated:
+        out += ["dataset@size=96", "render@brick_size=8"]
+    return out
+
+
+# ------------------------------------------------------------------ results as plain data
+
+def load(run_dir: Path) -> dict:
+    return plotting.load_results(run_dir)
+
+
+def subset(results: dict, **conditions: Any) -> dict:
+    """The rows meeting every column=value condition, with the paper's row indices remapped."""
+    keep = [i for i, r in enumerate(results["rows"])
+            if all(str(r.get(k)) == str(v) for k, v in conditions.items())]
+    index = {old: new for new, old in enumerate(keep)}
+    paper = []
+    for p in results.get("paper", []):
+        q = dict(p)
+        q["rows"] = [index[i] for i in p.get("rows", []) if i in index]
+        if q["rows"]:
+            paper.append(q)
+    return {**results, "rows": [results["rows"][i] for i in keep], "paper": paper}
+
+
+def find(results: dict, **conditions: Any) -> Optional[dict]:
+    rows = subset(results, **conditions)["rows"]
+    return rows[0] if rows else None
+
+
+def rel_error(simulated: float, measured: float) -> float:
+    return (simulated - measured) / measured if measured else math.nan
+
+
+def pct(x: Optional[float]) -> str:
+    return "—" if x is None or math.isnan(x) else f"{x * 100:+.1f} %"
+
+
+def num(x: Any) -> str:
+    if x is None:
+        return "—"
+    if isinstance(x, float):
+        return f"{x:.4g}"
+    return str(x)
+
+
+# ------------------------------------------------------------------ paper comparisons
+
+@dataclass
+class Comparison:
+    source: str
+    what: str
+    quantity: str
+    paper: float
+    simulated: Optional[float]
+    calibration: bool = False
+
+    @property
+    def error(self) -> float:
+        return rel_error(self.simulated, self.paper) if self.simulated is not None else math.nan
+
+
+def describe_match(match: dict) -> str:
+    return ", ".join(f"{k} {v}" for k, v in match.items())
+
+
+def comparisons(name: str, results: dict) -> list[Comparison]:
+    out = []
+    for p in results.get("paper", []):
+        row = results["rows"][p["rows"][0]] if p.get("rows") else None
+        sim = row.get(p["quantity"]) if row else None
+        out.append(Comparison(p.get("source", "paper"), f"{name}: {describe_match(p['match'])}",
+                              p["quantity"], float(p["value"]), sim,
+                              "calibration" in p.get("source", "")))
+    return out
+
+
+# ------------------------------------------------------------------ qualitative claims
+
+@dataclass
+class Claim:
+    source: str
+    claim: str
+    criterion: str
+    evidence: str
+    holds: Optional[bool]  # None: cannot be checked (rows missing)
+
+
+def speedup_at(results: dict, processors: int, compression: str, occlusion: str) -> Optional[float]:
+    r = find(results, processors=processors, compression=compression, occlusion=occlusion)
+    return r["speedup"] if r else None
+
+
+def claims(runs: dict[str, dict]) -> list[Claim]:
+    out: list[Claim] = []
+    gains = {}
+    for ds in ("supernova", "beetle", "head"):
+        r = runs.get(f"table2-{ds}")
+        if not r:
+            continue
+        top = max(row["processors"] for row in r["rows"])
+        on = speedup_at(r, top, "lzo", "off")
+        off = speedup_at(r, top, "none", "off")
+        mid = 16 if top >= 32 else top // 2
+        on_mid, off_mid = speedup_at(r, mid, "lzo", "off"), speedup_at(r, mid, "none", "off")
+        if on and off:
+            gains[ds] = (on / off - 1, top, (on_mid / off_mid - 1) if on_mid and off_mid else None,
+                         mid)
+    for ds in ("beetle", "head"):
+        if ds in gains:
+            g, top, _, _ = gains[ds]
+            out.append(Claim("Section 4 / Figures 6-7",
+                             f"compression helps the {ds} by about 15 % at {top} processors",
+                             "speedup(lzo)/speedup(none) - 1 within [7.5 %, 22.5 %]",
+                             f"{g * 100:+.1f} %", 0.075 <= g <= 0.225))
+    if "supernova" in gains:
+        g, top, _, _ = gains["supernova"]
+        out.append(Claim("Section 4 / Figure 5",
+                         f"compression does not help the supernova at {top} processors",
+                         "speedup(lzo)/speedup(none) - 1 below 5 %", f"{g * 100:+.1f} %", g < 0.05))
+    for ds in ("beetle", "head"):
+        if ds in gains and gains[ds][2] is not None:
+            g, top, gm, mid = gains[ds]
+            out.append(Claim("Section 4", f"the gain from compression grows with the node count "
+                             f"({ds})", f"gain at {top} processors > gain at {mid}",
+                             f"{gm * 100:+.1f} % at {mid}, {g * 100:+.1f} % at {top}", g > gm))
+    for ds in ("supernova", "beetle", "head"):
+        r = runs.get(f"table2-{ds}")
+        if not r:
+            continue
+        worse = []
+        checked = 0
+        for row in subset(r, compression="none", occlusion="on")["rows"]:
+            if row["nodes"] < 2:
+                continue  # one node: nothing to exchange across nodes
+            off = find(r, nodes=row["nodes"], compression="none", occlusion="off")
+            checked += 1
+            if off and not row["frame_time_s"] < off["frame_time_s"]:
+                worse.append(f"{row['processors']} ({row['frame_time_s'] / off['frame_time_s'] - 1:+.1%})")
+        out.append(Claim("Figures 8-10", f"occlusion speeds up every processor count ({ds})",
+                         "frame time with occlusion < without, no compression, every node count >= 2",
+                         "faster at all " + str(checked) if not worse else
+                         "not faster at processors " + ", ".join(worse), checked > 0 and not worse))
+    f = runs.get("fig11-supernova")
+    if f:
+        ratios = []
+        for row in subset(f, transfer_function="tf15", occlusion="on")["rows"]:
+            other = find(f, transfer_function="tf8", occlusion="on", nodes=row["nodes"])
+            if other:
+                ratios.append((row["processors"], other["frame_time_s"] / row["frame_time_s"]))
+        if ratios:
+            med = statistics.median(r for _, r in ratios)
+            out.append(Claim("Figure 11", "15 % opacity is about 30 % faster than 8 % with occlusion",
+                             "median over node counts of fps(15 %)/fps(8 %) within [1.15, 1.45]",
+                             ", ".join(f"{p}: {r:.2f}" for p, r in ratios) + f"; median {med:.2f}",
+                             1.15 <= med <= 1.45))
+        for tf in ("tf8", "tf15"):
+            rows = sorted(subset(f, transfer_function=tf, occlusion="on")["rows"],
+                          key=lambda r: r["nodes"])
+            pix = [(r["processors"], r["occlusion_span_pixels"]) for r in rows if r["nodes"] >= 2]
+            if len(pix) >= 2:
+                steps = [b[1] / a[1] if a[1] else math.inf for a, b in zip(pix, pix[1:])]
+                out.append(Claim("Figure 12", f"occlusion pixels exchanged grow with the node count, "
+                                 f"irregularly ({tf})", "more at the largest count than at 2 nodes;"
+                                 " growth factors between counts not all equal",
+                                 ", ".join(f"{p}: {v}" for p, v in pix),
+                                 pix[-1][1] > pix[0][1] and max(steps) > 1.2 * min(steps)))
+    x = runs.get("single-node-xeon")
+    if x:
+        rows = {r["cores_per_node"]: r["render_s"] for r in x["rows"]}
+        if 1 in rows and 8 in rows:
+            s8 = rows[1] / rows[8]
+            out.append(Claim("Section 4", "the node renderer scales to 8 cores (7.95x)",
+                             "speedup on 8 cores >= 7.5", f"{s8:.2f}x", s8 >= 7.5))
+    s = runs.get("shading-skip")
+    if s:
+        a = find(s, interpolation="trilinear", shading_skip="off")
+        b = find(s, interpolation="trilinear", shading_skip="on")
+        if a and b:
+            ratio = a["render_s"] / b["render_s"]
+            out.append(Claim("Section 4", "skipping gradients on transparent segments gives about 1.5x",
+                             "render time ratio within [1.3, 1.7]", f"{ratio:.2f}x",
+                             1.3 <= ratio <= 1.7))
+    return out
+
+
+# ------------------------------------------------------------------ report pieces
+
+def markdown_table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def csv_text(header: list[str], rows: list[list[Any]]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def write_atomic(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + f".tmp-{os.getpid()}")
+    tmp.write_text(text, encoding="utf-8")
+    tmp.replace(path)
+
+
+def plots(runs: dict[str, dict], out: Path) -> list[tuple[str, Path]]:
+    made = []
+    figures = {"supernova": ("5", "8"), "beetle": ("6", "9"), "head": ("7", "10")}
+    for ds, (fc, fo) in figures.items():
+        r = runs.get(f"table2-{ds}")
+        if not r:
+            continue
+        comp = subset(r, occlusion="off")
+        occ = subset(r, compression="none")
+        for q in ("frame_time_s", "speedup"):
+            made.append((f"Figure {fc}: {ds}, compression, {q}", plotting.plot_quantity(
+                comp, q, out / f"fig{fc}-{ds}-compression-{q}.png",
+                title=f"Figure {fc} ({ds}): with and without compression")))
+            made.append((f"Figure {fo}: {ds}, occlusion, {q}", plotting.plot_quantity(
+                occ, q, out / f"fig{fo}-{ds}-occlusion-{q}.png",
+                title=f"Figure {fo} ({ds}): with and without cross-node occlusion")))
+    f = runs.get("fig11-supernova")
+    if f:
+        made.append(("Figure 11: frame time by transfer function", plotting.plot_quantity(
+            f, "frame_time_s", out / "fig11-transfer-functions.png",
+            title="Figure 11: isosurfaces at 8 % and 15 %, occlusion off and on")))
+        made.append(("Figure 12: occlusion pixels exchanged", plotting.plot_quantity(
+            subset(f, occlusion="on"), "occlusion_span_pixels", out / "fig12-occlusion-pixels.png",
+            title="Figure 12: occlusion pixels exchanged")))
+    return made
+
+
+def final_images(out: Path, quick: bool, jobs: int) -> list[tuple[str, Path]]:
+    """The final frame of each dataset, simulated on 8 nodes with compression and occlusion."""
+    made = []
+    for e in EXPERIMENTS:
+        if not e.images:
+            continue
+        overrides = ["cluster@nodes=8", "compositing@compression=lzo", "occlusion@enabled=on"]
+        if quick:
+            overrides += quick_overrides(e)
+        _, frames = sortlast.run_experiment(REPO / "experiments" / e.file, overrides, images=True,
+                                            jobs=jobs)
+        path = out / f"{e.name.removeprefix('table2-')}.png"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp.png")
+        sortlast.write_png(frames[0], str(tmp))
+        tmp.replace(path)
+        made.append((e.name.removeprefix("table2-"), path))
+    return made
+
+
+def host_check(out: Path, quick: bool) -> Optional[Path]:
+    target = out / "host_check.md"
+    if target.exists():
+        return target  # measured by an earlier run of the reproduction (resumed)
+    args = [sys.executable, str(REPO / "experiments" / "host_check.py"), "--out", str(out)]
+    if quick:
+        args += ["--datasets", "head", "--frames", "2", "--rounds", "1"]
+    subprocess.run(args, check=True, cwd=REPO)
+    return target
+
+
+# ------------------------------------------------------------------ main
+
+def run_all(out: Path, jobs: int, quick: bool) -> dict[str, dict]:
+    runs = {}
+    for i, e in enumerate(EXPERIMENTS):
+        run_dir = out / "runs" / e.name
+        done = (run_dir / "results.json").exists()
+        t0 = time.monotonic()
+        print(f"[{i + 1}/{len(EXPERIMENTS)}] {e.title}: "
+              f"{'done before' if done else 'running'} ({run_dir})", file=sys.stderr, flush=True)
+        if not done:
+            def progress(p: dict, name=e.name) -> None:
+                left = p.get("remaining_s")
+                print(f"    {name}: {p['done']}/{p['total']} configurations, "
+                      f"{p['elapsed_s']:.0f} s elapsed" +
+                      (f", about {left:.0f} s left" if left is not None else "") +
+                      (" (from the journal)" if p.get("from_journal") else ""),
+                      file=sys.stderr, flush=True)
+            sortlast.run_experiment(REPO / "experiments" / e.file,
+                                    quick_overrides(e) if quick else None, out=run_dir, jobs=jobs,
+                                    resume=(run_dir / "journal.jsonl").exists(), progress=progress)
+            print(f"    {e.name}: {time.monotonic() - t0:.0f} s", file=sys.stderr, flush=True)
+        runs[e.name] = load(run_dir)
+    return runs
+
+
+def summary_lines(comps: list[Comparison], cl: list[Claim]) -> list[str]:
+    by_source: dict[str, list[Comparison]] = {}
+    for c in comps:
+        by_source.setdefault(c.source, []).append(c)
+    lines = []
+    for source, cs in by_source.items():
+        errs = [abs(c.error) for c in cs if not math.isnan(c.error)]
+        kind = " (calibration: equal by construction)" if all(c.calibration for c in cs) else ""
+        if errs:
+            lines.append(f"- **{source}**: {len(cs)} value(s){kind}, |rel. error| median "
+                         f"{statistics.median(errs) * 100:.1f} %, max {max(errs) * 100:.1f} %.")
+    holds = [c for c in cl if c.holds]
+    fails = [c for c in cl if c.holds is False]
+    lines.append(f"- **Qualitative claims**: {len(holds)} of {len(cl)} hold"
+                 + (f"; not reproduced: " + "; ".join(f"{c.claim} ({c.evidence})" for c in fails)
+                    if fails else "") + ".")
+    return lines
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", type=Path, default=REPO / "report")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--quick", action="store_true", help="reduced experiments (CI)")
+    ap.add_argument("--no-host", action="store_true", help="skip the host measurements")
+    args = ap.parse_args(argv)
+    t0 = time.monotonic()
+    out: Path = args.out
+    runs = run_all(out, args.jobs, args.quick)
+
+    comps = [c for e in EXPERIMENTS for c in comparisons(e.name, runs[e.name])]
+    cl = claims(runs)
+    plot_list = plots(runs, out / "plots")
+    images = final_images(out / "images", args.quick, args.jobs)
+    host = None if args.no_host else host_check(out, args.quick)
+
+    header = ["source", "configuration", "quantity", "paper", "simulated", "rel. error"]
+    comp_rows = [[c.source, c.what, c.quantity, num(c.paper), num(c.simulated), pct(c.error)]
+                 for c in comps]
+    write_atomic(out / "tables" / "paper.csv", csv_text(
+        header, [[c.source, c.what, c.quantity, c.paper, c.simulated, c.error] for c in comps]))
+    claim_header = ["source", "claim", "criterion", "simulated", "holds"]
+    claim_rows = [[c.source, c.claim, c.criterion, c.evidence,
+                   "yes" if c.holds else "no" if c.holds is False else "—"] for c in cl]
+    write_atomic(out / "tables" / "claims.csv", csv_text(claim_header, claim_rows))
+    for e in EXPERIMENTS:
+        quantities = ("render_s", "frame_time_s", "speedup") if "single" in e.name or \
+            "shading" in e.name else ("frame_time_s", "speedup", "compositing_s", "bytes_sent",
+                                      "occlusion_span_pixels")
+        write_atomic(out / "tables" / f"{e.name}.csv",
+                     plotting.table_csv(runs[e.name], quantities=quantities))
+
+    md = ["# sortlast: reproduction of Marchesin & Ma 2010", ""]
+    md.append("How far the simulation is from the paper (relative error = (simulated − paper) / "
+              "paper):" + (" **--quick run: reduced experiments, the numbers mean nothing.**"
+                           if args.quick else ""))
+    md.append("")
+    md += summary_lines(comps, cl)
+    if host:
+        md.append(f"- **This machine**: measured against simulated in [host_check.md]"
+                  f"({host.name}).")
+    md += ["", f"Built by `experiments/reproduce.py{' --quick' if args.quick else ''}` in "
+           f"{time.monotonic() - t0:.0f} s (simulations resumed from {out / 'runs'} count "
+           "as done). Calibration: experiments/README.md, \"Calibration\".", ""]
+    md += ["## The paper's numbers", "", markdown_table(header, comp_rows)]
+    md += ["## Qualitative claims", "", markdown_table(claim_header, claim_rows)]
+    md += ["## Experiments", ""]
+    for e in EXPERIMENTS:
+        md += [f"### {e.title}", "", f"`experiments/{e.file}`; every column in "
+               f"`runs/{e.name}/results.csv`.", ""]
+        quantities = ("render_s", "speedup") if "single" in e.name or "shading" in e.name else \
+            ("frame_time_s", "speedup", "occlusion_span_pixels")
+        md.append(plotting.table_markdown(runs[e.name], quantities=quantities))
+    md += ["## Plots", ""]
+    for title, path in plot_list:
+        md += [f"**{title}**", "", f"![{title}]({path.relative_to(out)})", ""]
+    md += ["## Final frames (8 nodes, LZO, occlusion)", ""]
+    for name, path in images:
+        md += [f"**{name}**", "", f"![{name}]({path.relative_to(out)})", ""]
+    if host:
+        md += ["## Measured on this machine", "", host.read_text(encoding="utf-8")]
+    write_atomic(out / "README.md", "\n".join(md) + "\n")
+    print(f"wrote {out / 'README.md'} ({time.monotonic() - t0:.0f} s)", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    try:
+        sys.exit(main())
+    except sortlast.UserError as e:
+        print(f"reproduce: {e}", file=sys.stderr)
+        sys.exit(2)
