@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import os
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -42,6 +43,19 @@ def parse_set(text: str) -> str:
     if "=" not in text:
         raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got '{text}'")
     return text
+
+
+def resume_command(argv: list[str], out: Path) -> str:
+    """This command line with --out OUT --resume (and without --force): what continues it."""
+    kept, skip = [], False
+    for arg in argv:
+        if skip:
+            skip = False
+        elif arg == "--out":
+            skip = True
+        elif not (arg.startswith("--out=") or arg in ("--resume", "--force")):
+            kept.append(arg)
+    return shlex.join([sys.argv[0], *kept, "--out", str(out), "--resume"])
 
 
 def describe_row(row: dict) -> str:
@@ -105,6 +119,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument("--force", action="store_true", help="overwrite results already in --out")
     parser.add_argument("--cfg", action="append", default=[], metavar="OPTION",
                         help="SimGrid option, e.g. network/TCP-gamma:0, repeatable")
+    argv = sys.argv[1:] if argv is None else argv
     args = parser.parse_args(argv)
     if args.resume and args.out is None:
         parser.error("--resume needs --out: the directory of the interrupted sweep")
@@ -125,8 +140,7 @@ def main(argv: Optional[list[str]] = None) -> int:
             force=args.force, progress=report, engine_args=[f"--cfg={c}" for c in args.cfg])
     except KeyboardInterrupt:
         close()
-        print(f"\nsweep: interrupted; continue with: {sys.argv[0]} {args.experiment} "
-              f"--out {out} --resume", file=sys.stderr)
+        print(f"\nsweep: interrupted; continue with: {resume_command(argv, out)}", file=sys.stderr)
         return 130
     except sortlast.UserError as e:
         close()

@@ -68,9 +68,14 @@ py::list run(const Experiment& experiment, const std::string& out_dir, int jobs,
     if (!progress.is_none()) progress(progress_dict(p));
   };
   std::vector<sim::ResultRow> rows;
-  {
+  try {
     py::gil_scoped_release release;
     rows = sim::run_experiment(experiment, settings, report);
+  } catch (const UserError&) {
+    // Ctrl-C reaches the children too (SimGrid exits on it), and their deaths fail the run:
+    // report the interrupt rather than the deaths.
+    if (PyErr_CheckSignals() != 0) throw py::error_already_set();
+    throw;
   }
   return parse_json(sim::rows_to_json(rows));
 }
