@@ -15,6 +15,12 @@ void register_errors(py::module_& m) {
       PyErr_SetString(PyExc_RuntimeError, e.what());
     }
   });
+  // Internal errors cannot be provoked through correct bindings; the tests of the translation
+  // raise one here.
+  m.def(
+      "_raise_internal_error",
+      [](const std::string& message) { throw_check_failure(__FILE__, __LINE__, message); },
+      py::arg("message"), "Raises an InternalError (for the tests of error translation).");
 }
 
 }  // namespace sortlast::python

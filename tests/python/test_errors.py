@@ -23,6 +23,12 @@ def test_user_error_is_a_value_error():
     assert issubclass(sortlast.UserError, ValueError)
 
 
+def test_internal_error_is_a_runtime_error():
+    with pytest.raises(RuntimeError, match=r"errors\.cpp:\d+: internal error: broken") as raised:
+        sortlast._sortlast._raise_internal_error("broken")
+    assert not isinstance(raised.value, ValueError)
+
+
 def test_bad_scene_field_names_file_line_and_field_as_the_cli_does(cli, tmp_path):
     text = SCENE.replace('step="0.5"', 'step="-0.5"')
     path = tmp_path / "bad-scene.xml"
