@@ -302,58 +302,103 @@ template <bool Shade, Termination Term>
   return -1;
 }
 
-// Marches the lattice points [k, k_end) of one ray through the brick.
+// Finds, from lattice point k on, the next point whose front cell is not transparent (k_end if
+// none), counting the transparent points passed in `passed`.
+class EmptySkipper {
+ public:
+  EmptySkipper(const VectorBrick& b, const RayFrame& r, int64_t k_end)
+      : b_(b), r_(r), k_end_(k_end) {}
+
+  int64_t next_occupied(int64_t k, uint64_t& passed) {
+    passed = 0;
+    if (!b_.empty) return k;
+    while (k < k_end_) {
+      if (k >= window_end_) {
+        window_ = k;
+        window_end_ = std::min(k_end_, k + kScanPoints);
+        transparent_ = scan_transparent(b_, r_, k);
+      }
+      const int offset = int(k - window_), length = int(window_end_ - window_);
+      const uint64_t in_window = length == 64 ? ~0ull : (1ull << length) - 1ull;
+      const uint64_t occupied = in_window & ~((1ull << offset) - 1ull) & ~transparent_;
+      if (occupied) {
+        const int64_t next = window_ + std::countr_zero(occupied);
+        passed += uint64_t(next - k);
+        return next;
+      }
+      passed += uint64_t(window_end_ - k);
+      k = window_end_;
+    }
+    return k_end_;
+  }
+
+ private:
+  const VectorBrick& b_;
+  const RayFrame& r_;
+  int64_t k_end_;
+  // The scanned window of lattice points [window_, window_end_) and their transparency bits.
+  int64_t window_ = 0, window_end_ = 0;
+  uint64_t transparent_ = 0;
+};
+
+// One chunk of up to 15 segments from lattice point k, resolved and waiting to be shaded.
+struct Chunk {
+  int64_t k;
+  int count;
+  uint32_t valid, nonempty, nonzero;
+};
+
+[[gnu::always_inline]] inline Chunk resolve_chunk(const VectorBrick& b, const RayFrame& r,
+                                                  int64_t k, int64_t k_end, ChunkLanes& lanes) {
+  Chunk c;
+  c.k = k;
+  c.count = int(std::min<int64_t>(kChunkSegments, k_end - k));
+  c.valid = (1u << c.count) - 1u;
+  const LaneCells cells = locate_lanes(b, r, k);
+  c.nonempty = c.valid;
+  if (b.empty) {
+    const __m512i distance = lane_distances(b, cells);
+    c.nonempty = c.valid & ~uint32_t(_mm512_test_epi32_mask(distance, distance));
+  }
+  c.nonzero = sample_lanes(b, cells, lanes);
+  return c;
+}
+
+// Marches the lattice points [k, k_end) of one ray through the brick. Software-pipelined: the
+// next chunk is resolved (its gathers issued) before the current one is shaded, so the shading's
+// data-dependent branches do not hold up the loads of what follows.
 template <bool Shade, Termination Term>
 [[gnu::always_inline]] inline void march_ray(const VectorBrick& b, const Marcher& m,
                                              const RayFrame& r, int64_t k, int64_t k_end,
                                              RayState& ray) {
   const bool no_skip = Shade && !m.ctx.params.shading_skip;
-  ChunkLanes lanes;
-  // The scanned window of lattice points [window, window_end) and their transparency bits.
-  int64_t window = k, window_end = k;
-  uint64_t transparent_bits = 0;
-  while (k < k_end) {
-    if (b.empty) {
-      // Skip to the next point whose front cell is not transparent.
-      if (k >= window_end) {
-        window = k;
-        window_end = std::min(k_end, k + kScanPoints);
-        transparent_bits = scan_transparent(b, r, k);
-      }
-      const int offset = int(k - window), length = int(window_end - window);
-      const uint64_t in_window = length == 64 ? ~0ull : (1ull << length) - 1ull;
-      const uint64_t ahead = in_window & ~((1ull << offset) - 1ull);
-      const uint64_t visible = ahead & ~transparent_bits;
-      if (!visible) {
-        ray.empty += uint64_t(window_end - k);
-        k = window_end;
-        continue;
-      }
-      const int64_t next = window + std::countr_zero(visible);
-      ray.empty += uint64_t(next - k);
-      k = next;
-    }
-    const int count = int(std::min<int64_t>(kChunkSegments, k_end - k));
-    const uint32_t valid = (1u << count) - 1u;
-    const LaneCells cells = locate_lanes(b, r, k);
-    uint32_t nonempty = valid;
-    if (b.empty) {
-      const __m512i distance = lane_distances(b, cells);
-      nonempty = valid & ~uint32_t(_mm512_test_epi32_mask(distance, distance));
-    }
-    const uint32_t nonzero = sample_lanes(b, cells, lanes);
-    const uint32_t todo = no_skip ? nonempty : nonempty & nonzero;
-    const int stop = shade_chunk<Shade, Term>(b, m, lanes, todo, nonzero, ray);
+  ChunkLanes lanes[2];
+  int current = 0;
+  EmptySkipper skipper(b, r, k_end);
+  uint64_t passed;
+  k = skipper.next_occupied(k, passed);
+  ray.empty += passed;
+  if (k >= k_end) return;
+  Chunk c = resolve_chunk(b, r, k, k_end, lanes[current]);
+  for (;;) {
+    const int64_t k_next = skipper.next_occupied(c.k + c.count, passed);
+    const bool more = k_next < k_end;
+    Chunk next{};
+    if (more) next = resolve_chunk(b, r, k_next, k_end, lanes[current ^ 1]);
+    const uint32_t todo = no_skip ? c.nonempty : c.nonempty & c.nonzero;
+    const int stop = shade_chunk<Shade, Term>(b, m, lanes[current], todo, c.nonzero, ray);
     if (stop >= 0) {
       const uint32_t done = (2u << stop) - 1u;
-      ray.segments += uint64_t(std::popcount(nonempty & done));
-      ray.empty += uint64_t(std::popcount(valid & ~nonempty & done));
+      ray.segments += uint64_t(std::popcount(c.nonempty & done));
+      ray.empty += uint64_t(std::popcount(c.valid & ~c.nonempty & done));
       ray.terminated = true;
       return;
     }
-    ray.segments += uint64_t(std::popcount(nonempty));
-    ray.empty += uint64_t(std::popcount(valid & ~nonempty));
-    k += count;
+    ray.segments += uint64_t(std::popcount(c.nonempty));
+    ray.empty += uint64_t(std::popcount(c.valid & ~c.nonempty)) + passed;
+    if (!more) return;
+    c = next;
+    current ^= 1;
   }
 }
 
