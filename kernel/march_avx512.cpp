@@ -123,16 +123,16 @@ struct LaneCells {
   return _mm512_and_si512(_mm512_i32gather_epi32(c.cell, b.empty, 1), _mm512_set1_epi32(0xFF));
 }
 
-// Transparency of the lattice points k .. k + 63 (bit j: point k + j's front cell is exactly
+// Transparency of the lattice points k .. k + points - 1, points <= 64 (bit j: point k + j's front cell is exactly
 // transparent). Positions depend on the lattice index only, so the four groups of 16 are
 // independent of each other and of the ray's progress: the scan runs at load throughput, where a
 // chain of leaps, each waiting for the distance it reads, would run at load latency.
 constexpr int kScanPoints = 64;
 
 [[gnu::always_inline]] inline uint64_t scan_transparent(const VectorBrick& b, const RayFrame& r,
-                                                        int64_t k) {
+                                                        int64_t k, int points) {
   uint64_t transparent = 0;
-  for (int g = 0; g < kScanPoints / kLanes; ++g) {
+  for (int g = 0; g * kLanes < points; ++g) {
     const __m512i distance = lane_distances(b, locate_lanes(b, r, k + g * kLanes));
     transparent |= uint64_t(_mm512_test_epi32_mask(distance, distance)) << (g * kLanes);
   }
@@ -316,7 +316,7 @@ class EmptySkipper {
       if (k >= window_end_) {
         window_ = k;
         window_end_ = std::min(k_end_, k + kScanPoints);
-        transparent_ = scan_transparent(b_, r_, k);
+        transparent_ = scan_transparent(b_, r_, k, int(window_end_ - k));
       }
       const int offset = int(k - window_), length = int(window_end_ - window_);
       const uint64_t in_window = length == 64 ? ~0ull : (1ull << length) - 1ull;
