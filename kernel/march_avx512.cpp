@@ -145,12 +145,21 @@ constexpr int kScanPoints = 64;
                                                     ChunkLanes& lanes) {
   const float* s = b.scalar;
   const int sx = b.sx, sxy = b.sxy;
-  auto at = [&](int offset) { return _mm512_i32gather_ps(c.cell, s + offset, 4); };
+  // Each x-pair of corners is one 8-byte gather element: half the loads of gathering floats.
+  const __m256i cell_lo = _mm512_castsi512_si256(c.cell);
+  const __m256i cell_hi = _mm512_extracti64x4_epi64(c.cell, 1);
+  const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+  const __m512i odd = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
   const __m512* w = c.w;
-  const __m512 c00 = lerp(w[0], at(0), at(1));
-  const __m512 c10 = lerp(w[0], at(sx), at(sx + 1));
-  const __m512 c01 = lerp(w[0], at(sxy), at(sxy + 1));
-  const __m512 c11 = lerp(w[0], at(sxy + sx), at(sxy + sx + 1));
+  auto x_lerp = [&](int offset) {
+    const __m512 lo = _mm512_castpd_ps(_mm512_i32gather_pd(cell_lo, s + offset, 4));
+    const __m512 hi = _mm512_castpd_ps(_mm512_i32gather_pd(cell_hi, s + offset, 4));
+    return lerp(w[0], _mm512_permutex2var_ps(lo, even, hi), _mm512_permutex2var_ps(lo, odd, hi));
+  };
+  const __m512 c00 = x_lerp(0);
+  const __m512 c10 = x_lerp(sx);
+  const __m512 c01 = x_lerp(sxy);
+  const __m512 c11 = x_lerp(sxy + sx);
   const __m512 value = lerp(w[2], lerp(w[1], c00, c10), lerp(w[1], c01, c11));
 
   const __m512i next = _mm512_setr_epi32(1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 15);
