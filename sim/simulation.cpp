@@ -269,7 +269,8 @@ void occlusion_phase(Simulation& s, Frame& f, NodeState& node) {
     const Notice n = *notice;
     delete notice;
     if (n == Notice::RenderDone) break;
-    send_spans(s, f, node);
+    // The last node in visibility order has nobody to tell: it does not scan.
+    if (size_t(f.plan.rank[size_t(node.id)]) + 1 < f.plan.order.size()) send_spans(s, f, node);
   }
   if (s.config.occlusion.enabled) end_spans(f, node);
 }
