@@ -1,0 +1,97 @@
+"""The reproduction's reduced version (experiments/reproduce.py --quick): every paper experiment
+runs, the report holds every paper number next to a simulated value, the claims are checked,
+the figures and final frames exist, the runs' invariants hold, and a second invocation resumes
+from the finished runs instead of simulating again. Structure and invariants, not timings."""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from pathlib import Path
+
+import pytest
+from support import ROOT
+
+sys.path.insert(0, str(ROOT / "experiments"))
+import reproduce  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("report")
+    assert reproduce.main(["--quick", "--no-host", "--jobs", "2", "--out", str(out)]) == 0
+    return out
+
+
+def paper_values() -> int:
+    """Every <value> of the experiments' <paper> elements."""
+    total = 0
+    for e in reproduce.EXPERIMENTS:
+        text = (ROOT / "experiments" / e.file).read_text()
+        total += text.count("<value ")
+    return total
+
+
+def test_every_paper_number_has_a_simulated_value(report: Path) -> None:
+    with open(report / "tables" / "paper.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == paper_values() >= 18
+    for r in rows:
+        assert r["simulated"] not in ("", "None"), r
+        assert float(r["paper"]) > 0
+    sources = {r["source"] for r in rows}
+    assert {"Table 2", "Section 4 (single node)", "Section 4 (shading skip)"} <= sources
+
+
+def test_report_starts_with_how_far_each_source_is(report: Path) -> None:
+    lines = (report / "README.md").read_text().splitlines()
+    head = "\n".join(lines[:12])
+    for source in ("Table 2", "Section 4 (single node)", "Section 4 (shading skip)",
+                   "Qualitative claims"):
+        assert f"**{source}**" in head
+
+
+def test_claims_are_checked_rows(report: Path) -> None:
+    with open(report / "tables" / "claims.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    claims = " ".join(r["claim"] for r in rows)
+    for words in ("compression helps the beetle", "compression does not help the supernova",
+                  "occlusion speeds up every processor count (head)", "15 % opacity",
+                  "occlusion pixels exchanged"):
+        assert words in claims
+    assert all(r["holds"] in ("yes", "no") for r in rows)
+
+
+def test_figures_and_frames_exist(report: Path) -> None:
+    plots = {p.name for p in (report / "plots").glob("*.png")}
+    for n in range(5, 13):
+        assert any(p.startswith(f"fig{n}-") for p in plots), n
+    for name in ("supernova", "beetle", "head"):
+        png = report / "images" / f"{name}.png"
+        assert png.stat().st_size > 100
+    text = (report / "README.md").read_text()
+    for p in plots:
+        assert f"plots/{p}" in text
+
+
+def test_runs_keep_their_invariants(report: Path) -> None:
+    for e in reproduce.EXPERIMENTS:
+        results = json.loads((report / "runs" / e.name / "results.json").read_text())
+        assert results["rows"], e.name
+        for row in results["rows"]:
+            assert row["bytes_sent"] == row["bytes_received"], (e.name, row)
+            assert row["frame_time_s"] > 0 and row["speedup"] > 0
+            if row["occlusion"] == "off":
+                assert row["occlusion_span_pixels"] == 0
+        assert not (report / "runs" / e.name / "journal.jsonl").exists()
+
+
+def test_a_second_invocation_resumes_from_the_finished_runs(report: Path, capsys) -> None:
+    before = {e.name: (report / "runs" / e.name / "results.json").read_bytes()
+              for e in reproduce.EXPERIMENTS}
+    assert reproduce.main(["--quick", "--no-host", "--jobs", "2", "--out", str(report)]) == 0
+    err = capsys.readouterr().err
+    assert err.count("done before") == len(reproduce.EXPERIMENTS)
+    for e in reproduce.EXPERIMENTS:
+        assert (report / "runs" / e.name / "results.json").read_bytes() == before[e.name]
