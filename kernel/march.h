@@ -65,6 +65,7 @@ struct BrickView {
 struct Classifier {
   const uint8_t* cells;  // pre-integration non-zero cells
   const uint32_t* cell_bits;  // the same as bits (pre-integration only)
+  const uint8_t* cell_reach;  // the same as value intervals (256 bytes), or null
   const float* alpha;  // pre-integration alpha plane
   const Rgba* rgba;
   int n;

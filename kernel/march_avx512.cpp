@@ -13,7 +13,7 @@
 // reaches it, so values do not depend on how the ray was split: empty-space skipping on or off,
 // shading skip on or off and any brick size see bit-identical samples.
 //
-// Compiled for AVX-512 (F, BW, VL, DQ) and FMA with a target pragma and used only when the CPU
+// Compiled for AVX-512 (F, BW, VL, DQ, VBMI) and FMA with a target pragma and used only when the CPU
 // has them, so a build without -march=native still runs everywhere.
 #include "kernel/march.h"
 
@@ -36,7 +36,7 @@ namespace sortlast::detail {
 #if SORTLAST_HAVE_AVX512_MARCH
 
 #pragma GCC push_options
-#pragma GCC target("avx512f,avx512bw,avx512vl,avx512dq,fma,bmi,bmi2,popcnt,lzcnt")
+#pragma GCC target("avx512f,avx512bw,avx512vl,avx512dq,avx512vbmi,fma,bmi,bmi2,popcnt,lzcnt")
 
 namespace {
 
@@ -50,6 +50,8 @@ struct VectorBrick {
   const float* gradient;
   const uint8_t* empty;      // null: no empty-space skipping
   const uint32_t* cell_bits;
+  bool by_reach;        // table cells tested by value interval (reach), else by cell_bits
+  __m512i reach[4];     // Classifier::cell_reach, 64 bytes each
   const Rgba* rgba;
   int sx, sy, sz, sxy, n;
   __m512 lo[3], hi[3];
@@ -139,6 +141,27 @@ constexpr int kScanPoints = 64;
   return transparent;
 }
 
+// The pre-integration table's non-zero test of cells (ia, ib), from the bit array (a gather) ...
+[[gnu::always_inline]] inline uint32_t nonzero_by_bits(const VectorBrick& b, __m512i ia, __m512i ib) {
+  const __m512i cell = _mm512_add_epi32(_mm512_mullo_epi32(ia, b.vn1), ib);
+  const __m512i words = _mm512_i32gather_epi32(_mm512_srli_epi32(cell, 5), b.cell_bits, 4);
+  const __m512i bits = _mm512_srlv_epi32(words, _mm512_and_si512(cell, _mm512_set1_epi32(31)));
+  return _mm512_test_epi32_mask(bits, _mm512_set1_epi32(1));
+}
+
+// ... or from the value-interval reach (a byte permute in registers: no memory on the path).
+[[gnu::always_inline]] inline uint32_t nonzero_by_reach(const VectorBrick& b, __m512i ia, __m512i ib) {
+  const __m512i lo = _mm512_min_epi32(ia, ib), hi = _mm512_max_epi32(ia, ib);
+  // lo < 256, so each lane's low byte indexes the 256-byte table (bit 7 picks the half); the
+  // other bytes index entry 0 and are masked off.
+  const __m512i low_half = _mm512_permutex2var_epi8(b.reach[0], lo, b.reach[1]);
+  const __m512i high_half = _mm512_permutex2var_epi8(b.reach[2], lo, b.reach[3]);
+  const __mmask64 upper = _mm512_test_epi8_mask(lo, _mm512_set1_epi8(char(0x80)));
+  const __m512i reach =
+      _mm512_and_si512(_mm512_mask_blend_epi8(upper, low_half, high_half), _mm512_set1_epi32(0xFF));
+  return _mm512_cmpge_epi32_mask(hi, reach);
+}
+
 // Trilinear values of the located lanes and the pre-integration table's test of segments
 // k .. k + 14 (segment j runs from lane j to lane j + 1): the mask of non-zero table cells.
 [[gnu::always_inline]] inline uint32_t sample_lanes(const VectorBrick& b, const LaneCells& c,
@@ -167,9 +190,7 @@ constexpr int kScanPoints = 64;
   const __m512 fb = _mm512_mul_ps(_mm512_permutexvar_ps(next, value), b.scale);
   const __m512i ia = _mm512_min_epi32(_mm512_cvttps_epi32(fa), b.max_entry);
   const __m512i ib = _mm512_min_epi32(_mm512_cvttps_epi32(fb), b.max_entry);
-  const __m512i table_cell = _mm512_add_epi32(_mm512_mullo_epi32(ia, b.vn1), ib);
-  const __m512i words = _mm512_i32gather_epi32(_mm512_srli_epi32(table_cell, 5), b.cell_bits, 4);
-  const __m512i bits = _mm512_srlv_epi32(words, _mm512_and_si512(table_cell, _mm512_set1_epi32(31)));
+  const uint32_t nonzero = b.by_reach ? nonzero_by_reach(b, ia, ib) : nonzero_by_bits(b, ia, ib);
 
   _mm512_store_ps(lanes.value, value);
   _mm512_store_ps(lanes.wx, w[0]);
@@ -179,7 +200,7 @@ constexpr int kScanPoints = 64;
   _mm512_store_si512(lanes.entry, _mm512_add_epi32(_mm512_mullo_epi32(ia, b.vn), ib));
   _mm512_store_ps(lanes.wa, _mm512_sub_ps(fa, _mm512_cvtepi32_ps(ia)));
   _mm512_store_ps(lanes.wb, _mm512_sub_ps(fb, _mm512_cvtepi32_ps(ib)));
-  return _mm512_test_epi32_mask(bits, _mm512_set1_epi32(1));
+  return nonzero;
 }
 
 // Bilinear table lookup of the segment starting at lane j: premultiplied colour and opacity.
@@ -418,6 +439,9 @@ VectorBrick vector_brick(const Marcher& m) {
   b.gradient = v.gradient;
   b.empty = v.empty;
   b.cell_bits = m.cls.cell_bits;
+  b.by_reach = m.cls.cell_reach != nullptr;
+  for (int q = 0; q < 4; ++q)
+    b.reach[q] = b.by_reach ? _mm512_loadu_si512(m.cls.cell_reach + 64 * q) : _mm512_setzero_si512();
   b.rgba = m.cls.rgba;
   b.sx = v.sx;
   b.sy = v.sy;
@@ -518,6 +542,7 @@ namespace {
 bool cpu_has_avx512() {
   static const bool has = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
                           __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512dq") &&
+                          __builtin_cpu_supports("avx512vbmi") &&
                           __builtin_cpu_supports("fma") && __builtin_cpu_supports("bmi2");
   return has;
 }

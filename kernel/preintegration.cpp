@@ -489,6 +489,26 @@ PreintegrationTable::PreintegrationTable(const TransferFunction& tf, double step
   nonzero_cell_bits_.assign((nonzero_cells_.size() + 31) / 32, 0u);
   for (size_t c = 0; c < nonzero_cells_.size(); ++c)
     if (nonzero_cells_[c]) nonzero_cell_bits_[c / 32] |= 1u << (c % 32);
+  build_nonzero_cell_reach();
+}
+
+void PreintegrationTable::build_nonzero_cell_reach() {
+  nonzero_cell_reach_.clear();
+  const int cells = n_ - 1;
+  if (n_ > 256) return;
+  std::vector<uint8_t> reach(256, 255);
+  for (int lo = 0; lo < cells; ++lo)
+    for (int hi = lo; hi < cells; ++hi)
+      if (nonzero_cells_[size_t(lo) * size_t(cells) + size_t(hi)]) {
+        reach[size_t(lo)] = uint8_t(hi);
+        break;
+      }
+  for (int i = 0; i < cells; ++i)
+    for (int j = 0; j < cells; ++j) {
+      const bool by_reach = std::max(i, j) >= reach[size_t(std::min(i, j))];
+      if (by_reach != (nonzero_cells_[size_t(i) * size_t(cells) + size_t(j)] != 0)) return;
+    }
+  nonzero_cell_reach_ = std::move(reach);
 }
 
 Rgba PreintegrationTable::lookup(float u_front, float u_back) const {

@@ -43,6 +43,11 @@ class PreintegrationTable {
   // The same cells as bits (cell c is bit c % 32 of word c / 32): (N-1)^2 bits fit in L1, so a
   // vector gather of the test stays cheap.
   const uint32_t* nonzero_cell_bits() const { return nonzero_cell_bits_.data(); }
+  // The same cells as value intervals, when N <= 256 and they are exactly that (the usual case: a
+  // segment is visible iff the value range it spans meets some opacity): cell (i, j) is non-zero
+  // iff max(i, j) >= reach[min(i, j)] (255: never). Empty otherwise. Lets the ray caster test a
+  // cell with a register lookup instead of a memory gather.
+  const std::vector<uint8_t>& nonzero_cell_reach() const { return nonzero_cell_reach_; }
 
   // Bilinear lookup at normalised (u_f, u_b) in [0, 1] (clamped; NaN counts as 0). In float:
   // x = u * float(N - 1), i0 = min(int(x), N - 2), weight x - i0 on i0 + 1.
@@ -54,12 +59,14 @@ class PreintegrationTable {
   bool transparent(float u_lo, float u_hi) const;
 
  private:
+  void build_nonzero_cell_reach();
   int n_;
   double step_mm_;
   std::vector<float> alpha_;  // N*N opacity, duplicated from rgba_ for a cheap zero test
   std::vector<Rgba> rgba_;    // N*N premultiplied colour + opacity
   std::vector<uint8_t> nonzero_cells_;  // (N-1)^2: 1 if any corner of bilinear cell (i, j) is non-zero
   std::vector<uint32_t> nonzero_cell_bits_;  // nonzero_cells_ packed, ceil((N-1)^2 / 32) words
+  std::vector<uint8_t> nonzero_cell_reach_;  // 256 entries, or empty
   std::vector<int32_t> nonzero_sat_;  // (N+1)^2 summed-area table of (alpha > 0)
 };
 

@@ -411,13 +411,14 @@ TileImage render_brick(const FrameContext& ctx, const Brick& brick, const TileIm
   m.view.empty = p.empty_skip ? brick.empty_distance.data() : nullptr;
   if (p.classification == Classification::Preintegrated) {
     SL_CHECK(ctx.table);
-    m.cls = {ctx.table->nonzero_cells(), ctx.table->nonzero_cell_bits(), ctx.table->alpha_plane(),
-             ctx.table->entries(),
+    const std::vector<uint8_t>& reach = ctx.table->nonzero_cell_reach();
+    m.cls = {ctx.table->nonzero_cells(), ctx.table->nonzero_cell_bits(),
+             reach.empty() ? nullptr : reach.data(), ctx.table->alpha_plane(), ctx.table->entries(),
              ctx.table->resolution(),
              float(ctx.table->resolution() - 1)};
   } else {
     SL_CHECK(ctx.post);
-    m.cls = {nullptr, nullptr, nullptr, ctx.post->entries(), ctx.post->resolution(),
+    m.cls = {nullptr, nullptr, nullptr, nullptr, ctx.post->entries(), ctx.post->resolution(),
              float(ctx.post->resolution() - 1)};
   }
   const float power = p.shading.power;
