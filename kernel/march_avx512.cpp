@@ -21,6 +21,7 @@
 #include <bit>
 #include <cmath>
 #include <limits>
+#include <vector>
 
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
 #define SORTLAST_HAVE_AVX512_MARCH 1
@@ -332,6 +333,12 @@ template <bool Shade, Termination Term>
   return -1;
 }
 
+// The transparency bits of the window of lattice points starting at k (up to 64, before k_end).
+[[gnu::always_inline]] inline uint64_t scan_window(const VectorBrick& b, const RayFrame& r,
+                                                   int64_t k, int64_t k_end) {
+  return b.empty ? scan_transparent(b, r, k, int(std::min<int64_t>(kScanPoints, k_end - k))) : 0;
+}
+
 // Finds, from lattice point k on, the next point whose front cell is not transparent (k_end if
 // none), counting the transparent points passed in `passed`.
 class EmptySkipper {
@@ -339,14 +346,20 @@ class EmptySkipper {
   EmptySkipper(const VectorBrick& b, const RayFrame& r, int64_t k_end)
       : b_(b), r_(r), k_end_(k_end) {}
 
+  // Takes the scan of the window starting at k (scan_window's result) as already done.
+  void seed(int64_t k, uint64_t transparent) {
+    window_ = k;
+    window_end_ = std::min(k_end_, k + kScanPoints);
+    transparent_ = transparent;
+  }
+
   int64_t next_occupied(int64_t k, uint64_t& passed) {
     passed = 0;
     if (!b_.empty) return k;
     while (k < k_end_) {
       if (k >= window_end_) {
         window_ = k;
-        window_end_ = std::min(k_end_, k + kScanPoints);
-        transparent_ = scan_transparent(b_, r_, k, int(window_end_ - k));
+        seed(k, scan_window(b_, r_, k, k_end_));
       }
       const int offset = int(k - window_), length = int(window_end_ - window_);
       const uint64_t in_window = length == 64 ? ~0ull : (1ull << length) - 1ull;
@@ -400,11 +413,12 @@ struct Chunk {
 template <bool Shade, Termination Term>
 [[gnu::always_inline]] inline void march_ray(const VectorBrick& b, const Marcher& m,
                                              const RayFrame& r, int64_t k, int64_t k_end,
-                                             RayState& ray) {
+                                             uint64_t first_window, RayState& ray) {
   const bool no_skip = Shade && !m.ctx.params.shading_skip;
   ChunkLanes lanes[2];
   int current = 0;
   EmptySkipper skipper(b, r, k_end);
+  skipper.seed(k, first_window);
   uint64_t passed;
   k = skipper.next_occupied(k, passed);
   ray.empty += passed;
@@ -472,24 +486,37 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
   const Rect& rect = out.rect();
   const VectorBrick b = vector_brick(m);
   uint64_t rays = 0, skipped = 0, segments = 0, empty = 0, shaded = 0, terminated = 0;
+  // A row in two passes: first every ray's setup and first empty-space scan (independent of
+  // each other, so their latencies overlap), then the marches.
+  struct PendingRay {
+    RayFrame r;
+    int64_t k0, k_end;
+    uint64_t first_window;
+    float stop_t;
+    float l[3];
+    int x;
+  };
+  std::vector<PendingRay> pending(size_t(std::max(0, rect.width())));
   for (int y = rect.y0; y < rect.y1; ++y) {
     RgbT* out_row = out.row(y);
     // Indexed by frame x: the shared tile may start left of the frame's column 0.
     const RgbT* shared_row = shared ? shared->row(y) - shared->rect().x0 : nullptr;
+    size_t count = 0;
     for (int x = rect.x0; x < rect.x1; ++x) {
       const Ray cam_ray = cam.ray(x, y);
       const double o[3] = {cam_ray.origin.x * m.inv_spacing[0], cam_ray.origin.y * m.inv_spacing[1],
                            cam_ray.origin.z * m.inv_spacing[2]};
-      RayFrame r;
+      PendingRay& pr = pending[count];
+      RayFrame& r = pr.r;
       r.d[0] = cam_ray.direction.x * m.inv_spacing[0];
       r.d[1] = cam_ray.direction.y * m.inv_spacing[1];
       r.d[2] = cam_ray.direction.z * m.inv_spacing[2];
       r.step = step;
       double t_in, t_out;
       if (!slab_interval(o, r.d, m.brick.domain_lo, m.brick.domain_hi, t_in, t_out)) continue;
-      const int64_t k0 = first_index_at_or_after(t_in, step, inv_step);
-      const int64_t k_end = first_index_at_or_after(t_out, step, inv_step);
-      if (k_end <= k0) continue;
+      pr.k0 = first_index_at_or_after(t_in, step, inv_step);
+      pr.k_end = first_index_at_or_after(t_out, step, inv_step);
+      if (pr.k_end <= pr.k0) continue;
       float shared_t = 1.0f;
       if (shared_row) {
         // Relaxed: another thread may be blending this pixel; either value gives the same image.
@@ -500,19 +527,29 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
           continue;
         }
       }
-      ++rays;
       for (int a = 0; a < 3; ++a) r.base[a] = o[a] - m.origin_shift[a];
+      pr.stop_t = Term == Termination::Combined ? m.opaque_t / shared_t : m.opaque_t;
+      pr.l[0] = float(-cam_ray.direction.x);
+      pr.l[1] = float(-cam_ray.direction.y);
+      pr.l[2] = float(-cam_ray.direction.z);
+      pr.x = x;
+      pr.first_window = scan_window(b, r, pr.k0, pr.k_end);
+      ++count;
+    }
+    rays += count;
+    for (size_t i = 0; i < count; ++i) {
+      const PendingRay& pr = pending[i];
       RayState ray;
-      ray.stop_t = Term == Termination::Combined ? m.opaque_t / shared_t : m.opaque_t;
-      ray.l[0] = float(-cam_ray.direction.x);
-      ray.l[1] = float(-cam_ray.direction.y);
-      ray.l[2] = float(-cam_ray.direction.z);
-      march_ray<Shade, Term>(b, m, r, k0, k_end, ray);
+      ray.stop_t = pr.stop_t;
+      ray.l[0] = pr.l[0];
+      ray.l[1] = pr.l[1];
+      ray.l[2] = pr.l[2];
+      march_ray<Shade, Term>(b, m, pr.r, pr.k0, pr.k_end, pr.first_window, ray);
       segments += ray.segments;
       empty += ray.empty;
       shaded += ray.shaded;
       terminated += ray.terminated ? 1 : 0;
-      out_row[x - rect.x0] = {ray.cr, ray.cg, ray.cb, ray.T};
+      out_row[pr.x - rect.x0] = {ray.cr, ray.cg, ray.cb, ray.T};
     }
   }
   wc.rays_cast += rays;
