@@ -172,7 +172,7 @@ class Journal {
   }
   // Called once the results files are in place.
   void remove() {
-    std::fclose(file_);
+    if (file_) std::fclose(file_);
     file_ = nullptr;
     std::error_code ec;
     fs::remove(path_, ec);
@@ -301,6 +301,48 @@ ResultRow finish_child(Child& c) {
   return row_from_json_text(c.text);
 }
 
+// The SimGrid options tried in a child process first, with its messages captured: a bad one
+// is a UserError naming --cfg instead of a dead simulation process.
+void check_engine_args(const std::vector<std::string>& engine_args) {
+  if (engine_args.empty()) return;
+  int fds[2];
+  if (pipe(fds) != 0) throw UserError("cannot create a pipe to check the SimGrid options");
+  std::fflush(nullptr);
+  const pid_t pid = fork();
+  if (pid < 0) throw UserError("cannot fork to check the SimGrid options");
+  if (pid == 0) {
+    close(fds[0]);
+    dup2(fds[1], 1);
+    dup2(fds[1], 2);
+    int status = 0;
+    try {
+      probe_engine_args(engine_args);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "%s\n", e.what());
+      status = 1;
+    }
+    std::fflush(nullptr);
+    _exit(status);
+  }
+  close(fds[1]);
+  std::string text;
+  char buf[4096];
+  for (ssize_t n; (n = read(fds[0], buf, sizeof buf)) > 0 || (n < 0 && errno == EINTR);)
+    if (n > 0) text.append(buf, size_t(n));
+  close(fds[0]);
+  int status = 0;
+  while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  if (WIFEXITED(status) && WEXITSTATUS(status) == 0) return;
+  std::string given;
+  for (const std::string& a : engine_args) given += (given.empty() ? "" : " ") + a;
+  // SimGrid's first line says what is wrong; the rest lists every option it knows.
+  const std::string first = text.substr(0, text.find('\n'));
+  throw UserError(SourceLocation{"<command line>", 0, "--cfg"},
+                  "SimGrid refused the options '" + given + "': " +
+                      (first.empty() ? "the engine could not start" : first));
+}
+
 class Run {
  public:
   Run(const Experiment& x, const RunSettings& s, const ProgressCallback& progress)
@@ -308,6 +350,7 @@ class Run {
         cost_(x.cost_model ? CostModel::load(*x.cost_model) : CostModel::defaults()) {}
 
   std::vector<ResultRow> execute() {
+    check_engine_args(s_.engine_args);
     open_output();
     plan();
     report_resumed();
@@ -323,12 +366,11 @@ class Run {
         }
         collect_one(running);
       }
+    } catch (const UserError& e) {
+      stop(running);
+      throw UserError(std::string(e.what()) + kept_note());
     } catch (...) {
-      for (Child& c : running) {
-        ::kill(c.pid, SIGTERM);
-        close(c.fd);
-        waitpid(c.pid, nullptr, 0);
-      }
+      stop(running);
       throw;
     }
     std::vector<ResultRow> rows;
@@ -346,6 +388,25 @@ class Run {
   }
 
  private:
+  void stop(std::vector<Child>& running) {
+    for (Child& c : running) {
+      ::kill(c.pid, SIGTERM);
+      close(c.fd);
+      waitpid(c.pid, nullptr, 0);
+    }
+    running.clear();
+    // A journal without a finished configuration holds nothing worth resuming (a one-processor
+    // reference is redone in the time of any configuration): it is not left behind.
+    if (journal_ && rows_.empty()) journal_->remove();
+  }
+
+  // What a failed run leaves for --resume, for its error message.
+  std::string kept_note() const {
+    if (!journal_ || rows_.empty()) return "";
+    return " (" + std::to_string(rows_.size()) + " finished configuration(s) are kept in " +
+           Journal::path_in(s_.out_dir).string() + " for --resume)";
+  }
+
   void open_output() {
     if (s_.jobs < 1)
       throw UserError(SourceLocation{"", 0, "--jobs"}, "must be at least 1, got " +

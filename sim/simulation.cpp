@@ -447,18 +447,37 @@ std::vector<Camera> camera_path(const Configuration& config, const VolumeInfo& i
   return path;
 }
 
+namespace {
+
+// argv for s4u::Engine: the program name, quieter configuration logging, then `engine_args`.
+struct EngineArgs {
+  std::vector<std::string> args;
+  std::vector<char*> argv;
+  int argc = 0;
+
+  explicit EngineArgs(const std::vector<std::string>& engine_args)
+      : args{"sortlast", "--log=xbt_cfg.threshold:warning"} {
+    // Configuration changes are the experiment's own settings: no need to log them.
+    args.insert(args.end(), engine_args.begin(), engine_args.end());
+    for (std::string& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    argc = int(args.size());
+  }
+};
+
+}  // namespace
+
+void probe_engine_args(const std::vector<std::string>& engine_args) {
+  EngineArgs a(engine_args);
+  s4u::Engine engine(&a.argc, a.argv.data());
+}
+
 SimulationOutput simulate(const Configuration& config, const Renderer& renderer,
                           const std::vector<Camera>& cameras, const CostModel& cost,
                           const std::vector<std::string>& engine_args) {
   SL_CHECK(!cameras.empty());
-  // Configuration changes are the experiment's own settings: no need to log them.
-  std::vector<std::string> args{"sortlast", "--log=xbt_cfg.threshold:warning"};
-  args.insert(args.end(), engine_args.begin(), engine_args.end());
-  std::vector<char*> argv;
-  for (std::string& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  int argc = int(args.size());
-  s4u::Engine engine(&argc, argv.data());
+  EngineArgs a(engine_args);
+  s4u::Engine engine(&a.argc, a.argv.data());
   select_network_model(config.cluster.network);
   const Platform platform = load_platform(engine, config.cluster.platform);
   const int n = config.cluster.nodes;

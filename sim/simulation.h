@@ -51,4 +51,10 @@ SimulationOutput simulate(const Configuration& config, const Renderer& renderer,
                           const std::vector<Camera>& cameras, const CostModel& cost,
                           const std::vector<std::string>& engine_args = {});
 
+// Creates and drops a SimGrid engine with `engine_args`, so that a bad option shows before any
+// simulation: SimGrid throws for an unknown key but aborts the process for some bad values, so
+// run this in a process of its own that will simulate nothing (SimGrid allows one engine per
+// process).
+void probe_engine_args(const std::vector<std::string>& engine_args);
+
 }  // namespace sortlast::sim

@@ -61,12 +61,12 @@ double current_speed(const std::string& path) {
 }
 
 void run(const CalibrateTargetOptions& o) {
+  // Validate every platform before the scene and its (long) render.
+  std::vector<double> paper_ms;
+  for (const std::string& p : o.platforms) paper_ms.push_back(sim::paper_single_processor_ms(p));
   const SceneSpec scene = load_scene(o.scene);
   const sim::CostModel cost =
       o.cost_model.empty() ? sim::CostModel::defaults() : sim::CostModel::load(o.cost_model);
-  // Validate every platform before the (long) render.
-  std::vector<double> paper_ms;
-  for (const std::string& p : o.platforms) paper_ms.push_back(sim::paper_single_processor_ms(p));
   std::printf("scene        %s (%dx%d), cost model %s\n", o.scene.c_str(), scene.width,
               scene.height, cost.source.c_str());
   const sim::SingleProcessorWork w = sim::single_processor_work(scene, cost);

@@ -1,0 +1,2 @@
+nodes = 8
+this is not XML

@@ -1,0 +1,3 @@
+<platform version="4.1">
+  <zone id="z"
+</platform>

@@ -1,0 +1,49 @@
+#!/usr/bin/env python3
+"""Writes the binary files of the bad-input corpus (files/*): small volumes that are wrong in one
+way each. Run from anywhere; the files are committed, this script documents how they were made."""
+import gzip
+import struct
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent / "files"
+HERE.mkdir(exist_ok=True)
+
+# raw: 4x4x4 uint8 wants 64 bytes; this has 60 (truncated) and 70 (too long).
+(HERE / "short.raw").write_bytes(bytes(60))
+(HERE / "long.raw").write_bytes(bytes(70))
+# raw float32 2x2x2 with a NaN and with an infinity.
+nan = struct.pack("<8f", 0, 0.5, float("nan"), 1, 0, 0, 0, 0)
+(HERE / "nan.raw").write_bytes(nan)
+(HERE / "inf.raw").write_bytes(struct.pack("<8f", 0, 0.5, float("inf"), 1, 0, 0, 0, 0))
+# empty file.
+(HERE / "empty.raw").write_bytes(b"")
+# NRRD: attached header, gzip payload cut in the middle.
+payload = gzip.compress(bytes(range(64)) * 8)
+header = (b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 8 8 8\nencoding: gzip\n\n")
+(HERE / "truncated.nrrd").write_bytes(header + payload[: len(payload) // 2])
+# NRRD with an unknown encoding and one with a missing sizes line.
+(HERE / "encoding.nrrd").write_bytes(b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 2 2 2\n"
+                                     b"encoding: bzip2\n\n" + bytes(8))
+(HERE / "nosizes.nrrd").write_bytes(b"NRRD0004\ntype: uint8\ndimension: 3\nencoding: raw\n\n"
+                                    + bytes(8))
+# NRRD with absurd sizes: would need far more memory than any machine has.
+(HERE / "huge.nrrd").write_bytes(b"NRRD0004\ntype: float\ndimension: 3\n"
+                                 b"sizes: 100000 100000 100000\nendian: little\nencoding: raw\n\n" + bytes(8))
+# NIfTI-1: a 348-byte header with a wrong magic, and one whose data is missing.
+def nifti(magic: bytes, dims=(2, 2, 2), datatype=2, bitpix=8) -> bytes:
+    h = bytearray(352)
+    struct.pack_into("<i", h, 0, 348)
+    struct.pack_into("<8h", h, 40, 3, *dims, 1, 1, 1, 1)
+    struct.pack_into("<hh", h, 70, datatype, bitpix)
+    struct.pack_into("<8f", h, 76, 1, 1, 1, 1, 0, 0, 0, 0)
+    struct.pack_into("<f", h, 108, 352.0)
+    h[344:348] = magic
+    return bytes(h)
+(HERE / "magic.nii").write_bytes(nifti(b"xx1\0") + bytes(8))
+(HERE / "nodata.nii").write_bytes(nifti(b"n+1\0"))
+# Not a gzip file although named .nii.gz.
+(HERE / "notgzip.nii.gz").write_bytes(b"this is not gzip data\n")
+# beetle .dat: 3 uint16 dims then voxels; dims say 4x4x4 but only 10 voxels follow.
+(HERE / "short.dat").write_bytes(struct.pack("<3H", 4, 4, 4) + bytes(20))
+# .inv3: not a tar archive.
+(HERE / "broken.inv3").write_bytes(b"\x1f\x8bnot really")
