@@ -69,6 +69,16 @@ const char* to_string(FragmentEncoding e) {
   return "?";
 }
 
+const char* to_string(PixelFormat f) {
+  switch (f) {
+    case PixelFormat::Float32:
+      return "float32";
+    case PixelFormat::Rgba8:
+      return "rgba8";
+  }
+  return "?";
+}
+
 std::vector<std::byte> lzo_compress(std::span<const std::byte> data) {
   ensure_lzo();
   // Worst case of LZO1X for incompressible input (lzo's own documentation).
@@ -109,11 +119,55 @@ std::vector<std::byte> lzo_decompress(std::span<const std::byte> data, size_t de
   return out;
 }
 
-std::vector<std::byte> encode_fragment(const Fragment& fragment, FragmentEncoding encoding) {
-  const TileImage& image = fragment.image;
-  const size_t raw_size = size_t(image.rect().area()) * kRawBytesPerPixel;
-  SL_CHECK_EQ(image.pixels().size() * kRawBytesPerPixel, raw_size);
+namespace {
+
+// The header's second word: the encoding in the low byte, the pixel format in the next.
+uint32_t format_word(FragmentEncoding e, PixelFormat f) { return uint32_t(e) | uint32_t(f) << 8; }
+
+void check_format_word(uint32_t w) {
+  SL_CHECK_LE(w & 0xffu, 1u);
+  SL_CHECK_LE(w >> 8, 1u);
+}
+
+// The pixels as they travel in `format` (bytes_per_pixel(format) each).
+std::vector<std::byte> pack_pixels(const TileImage& image, PixelFormat format) {
   const auto raw = std::as_bytes(std::span(image.pixels()));
+  if (format == PixelFormat::Float32) return {raw.begin(), raw.end()};
+  std::vector<std::byte> out(image.pixels().size() * kRgba8BytesPerPixel);
+  std::byte* dst = out.data();
+  for (const RgbT& px : image.pixels()) {
+    *dst++ = std::byte(quantize(px.r));
+    *dst++ = std::byte(quantize(px.g));
+    *dst++ = std::byte(quantize(px.b));
+    *dst++ = std::byte(quantize(1.0f - px.t));
+  }
+  return out;
+}
+
+void unpack_pixels(std::span<const std::byte> packed, PixelFormat format, TileImage& image) {
+  std::span<RgbT> pixels = image.pixels();
+  SL_CHECK_EQ(packed.size(), pixels.size() * bytes_per_pixel(format));
+  if (format == PixelFormat::Float32) {
+    if (!packed.empty()) std::memcpy(pixels.data(), packed.data(), packed.size());
+    return;
+  }
+  const std::byte* src = packed.data();
+  for (RgbT& px : pixels) {
+    px.r = float(uint8_t(*src++)) / 255.0f;
+    px.g = float(uint8_t(*src++)) / 255.0f;
+    px.b = float(uint8_t(*src++)) / 255.0f;
+    px.t = 1.0f - float(uint8_t(*src++)) / 255.0f;
+  }
+}
+
+}  // namespace
+
+std::vector<std::byte> encode_fragment(const Fragment& fragment, FragmentEncoding encoding,
+                                       PixelFormat format) {
+  const TileImage& image = fragment.image;
+  SL_CHECK_EQ(image.pixels().size(), size_t(image.rect().area()));
+  const std::vector<std::byte> raw = pack_pixels(image, format);
+  const size_t raw_size = raw.size();
 
   std::vector<std::byte> packed;
   if (encoding == FragmentEncoding::Lzo && raw_size > 0) {
@@ -127,46 +181,55 @@ std::vector<std::byte> encode_fragment(const Fragment& fragment, FragmentEncodin
   std::vector<std::byte> out(kFragmentHeaderBytes + payload);
   std::byte* p = out.data();
   put_u32(p, kFragmentMagic);
-  put_u32(p, uint32_t(encoding));
+  put_u32(p, format_word(encoding, format));
   put_i32(p, fragment.sender);
   put_i32(p, fragment.rank);
   put_rect(p, image.rect());
   put_u32(p, uint32_t(payload));
-  if (payload == 0) return out;  // an empty rect: no pixels (and raw.data() may be null)
-  if (encoding == FragmentEncoding::Raw)
-    std::memcpy(p, raw.data(), raw_size);
-  else
-    std::memcpy(p, packed.data(), packed.size());
+  if (payload == 0) return out;  // an empty rect: no pixels
+  std::memcpy(p, encoding == FragmentEncoding::Raw ? raw.data() : packed.data(), payload);
   return out;
 }
 
 FragmentEncoding encoded_encoding(std::span<const std::byte> bytes) {
   SL_CHECK_GE(bytes.size(), kFragmentHeaderBytes);
   const std::byte* p = bytes.data() + 4;
-  const uint32_t e = get_u32(p);
-  SL_CHECK_LE(e, 1u);
-  return FragmentEncoding(e);
+  const uint32_t w = get_u32(p);
+  check_format_word(w);
+  return FragmentEncoding(w & 0xffu);
+}
+
+PixelFormat encoded_pixel_format(std::span<const std::byte> bytes) {
+  SL_CHECK_GE(bytes.size(), kFragmentHeaderBytes);
+  const std::byte* p = bytes.data() + 4;
+  const uint32_t w = get_u32(p);
+  check_format_word(w);
+  return PixelFormat(w >> 8);
 }
 
 Fragment decode_fragment(std::span<const std::byte> bytes) {
   SL_CHECK_GE(bytes.size(), kFragmentHeaderBytes);
   const std::byte* p = bytes.data();
   SL_CHECK_EQ(get_u32(p), kFragmentMagic);
-  const uint32_t encoding = get_u32(p);
-  SL_CHECK_LE(encoding, 1u);
+  const uint32_t w = get_u32(p);
+  check_format_word(w);
+  const auto encoding = FragmentEncoding(w & 0xffu);
+  const auto format = PixelFormat(w >> 8);
   Fragment f;
   f.sender = get_i32(p);
   f.rank = get_i32(p);
   f.image = TileImage(get_rect(p));
   const size_t payload = get_u32(p);
   SL_CHECK_EQ(bytes.size(), kFragmentHeaderBytes + payload);
-  const size_t raw_size = f.image.pixels().size() * kRawBytesPerPixel;
+  const size_t raw_size = f.image.pixels().size() * bytes_per_pixel(format);
   const auto payload_bytes = bytes.subspan(kFragmentHeaderBytes);
-  if (FragmentEncoding(encoding) == FragmentEncoding::Raw) {
+  if (encoding == FragmentEncoding::Raw) {
     SL_CHECK_EQ(payload, raw_size);
-    if (raw_size > 0) std::memcpy(f.image.pixels().data(), payload_bytes.data(), raw_size);
-  } else {
+    unpack_pixels(payload_bytes, format, f.image);
+  } else if (format == PixelFormat::Float32) {
     lzo_decompress_into(payload_bytes, std::as_writable_bytes(std::span(f.image.pixels())));
+  } else {
+    unpack_pixels(lzo_decompress(payload_bytes, raw_size), format, f.image);
   }
   return f;
 }

@@ -7,7 +7,10 @@
 // The fourth channel is the transmittance T itself, not alpha = 1 - T: 1 - (1 - T) != T in float
 // for T < 0.5 (e.g. T = 1e-10 would come back as 0), and the owner's compositing must see the
 // very values the sender rendered. Decoding is therefore bit-exact for both encodings.
-//   Raw: the 16 B/pixel payload as is.
+// With PixelFormat::Rgba8 (the 8-bit transport most sort-last systems use, for comparison) the
+// pixels travel as 4 bytes each instead: quantize() of r, g, b and of alpha = 1 - T; the owner
+// decodes r = q / 255 and T = 1 - a / 255, so each sending node adds one quantization.
+//   Raw: the 16 B/pixel (or 4 B/pixel) payload as is.
 //   Lzo: the same bytes compressed by LZO1X-1 (liblzo2). When LZO does not make them smaller,
 //        the raw bytes are sent instead and the header says Raw, as a real implementation would;
 //        encoded_encoding() tells which one went on the wire.
@@ -44,25 +47,34 @@ struct RgbTile {
 
 enum class FragmentEncoding : uint8_t { Raw = 0, Lzo = 1 };
 const char* to_string(FragmentEncoding e);
+// How a fragment's pixels travel: float32 r, g, b, T (exact) or 8-bit r, g, b, alpha.
+enum class PixelFormat : uint8_t { Float32 = 0, Rgba8 = 1 };
+const char* to_string(PixelFormat f);
 
 inline constexpr size_t kFragmentHeaderBytes = 36;
 inline constexpr size_t kRawBytesPerPixel = 16;  // r, g, b, T as float32
+inline constexpr size_t kRgba8BytesPerPixel = 4;  // r, g, b, alpha as 8-bit
 inline constexpr size_t kRgbTileHeaderBytes = 24;
 inline constexpr size_t kRgbBytesPerPixel = 3;
 
+inline size_t bytes_per_pixel(PixelFormat f) {
+  return f == PixelFormat::Float32 ? kRawBytesPerPixel : kRgba8BytesPerPixel;
+}
 // Encoded size of a Raw fragment of `rect`, header included.
-inline size_t raw_fragment_bytes(const Rect& rect) {
-  return kFragmentHeaderBytes + size_t(rect.area()) * kRawBytesPerPixel;
+inline size_t raw_fragment_bytes(const Rect& rect, PixelFormat f = PixelFormat::Float32) {
+  return kFragmentHeaderBytes + size_t(rect.area()) * bytes_per_pixel(f);
 }
 inline size_t rgb_tile_bytes(const Rect& rect) {
   return kRgbTileHeaderBytes + size_t(rect.area()) * kRgbBytesPerPixel;
 }
 
 // Thread-safe (LZO work memory is per call).
-std::vector<std::byte> encode_fragment(const Fragment& fragment, FragmentEncoding encoding);
+std::vector<std::byte> encode_fragment(const Fragment& fragment, FragmentEncoding encoding,
+                                       PixelFormat format = PixelFormat::Float32);
 Fragment decode_fragment(std::span<const std::byte> bytes);
 // What the header of an encoded fragment says was sent (Raw when LZO did not pay).
 FragmentEncoding encoded_encoding(std::span<const std::byte> bytes);
+PixelFormat encoded_pixel_format(std::span<const std::byte> bytes);
 
 // LZO1X-1 on arbitrary bytes, and back (the decompressed size must be known). Exposed for the
 // calibration of compression costs.

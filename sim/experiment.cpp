@@ -48,7 +48,7 @@ const std::vector<std::pair<std::string, std::vector<std::string>>>& settable_fi
         "opacity_threshold", "threads"}},
       {"shading", {"enabled", "ambient", "diffuse", "specular", "power"}},
       {"cluster", {"platform", "nodes", "cores_per_node", "network", "placement"}},
-      {"compositing", {"compression"}},
+      {"compositing", {"compression", "transport"}},
       {"occlusion", {"enabled", "threshold"}},
       {"frames", {"count", "azimuth_increment", "pipelined"}},
       {"cost_model", {"file"}},
@@ -118,7 +118,8 @@ Key parse_key(const std::string& text, const SourceLocation& where, bool named_t
 std::string default_label(const Key& k) {
   static const std::map<std::string, std::string> labels = {
       {"cluster@nodes", "nodes"},           {"cluster@cores_per_node", "cores_per_node"},
-      {"compositing@compression", "compression"}, {"occlusion@enabled", "occlusion"},
+      {"compositing@compression", "compression"}, {"compositing@transport", "transport"},
+      {"occlusion@enabled", "occlusion"},
       {"image@width", "width"},             {"image@height", "height"},
       {kSelectTransferFunction, "transfer_function"}};
   const auto it = labels.find(k.text());
@@ -351,7 +352,7 @@ std::vector<SweepParam> parse_sweep(const XmlElement& sweep, bool named_transfer
 
 // Columns of the results that hold text; every other column is a number.
 bool is_text_column(const std::string& c) {
-  return c == "compression" || c == "occlusion" || c == "transfer_function";
+  return c == "compression" || c == "transport" || c == "occlusion" || c == "transfer_function";
 }
 
 std::vector<PaperValue> parse_paper(const XmlElement& root, const std::vector<SweepParam>& sweep) {
@@ -429,8 +430,12 @@ ParsedFile parse_file(const std::string& text, const std::string& path,
   }
 
   c.cluster = parse_cluster(root.required_child("cluster"), folder);
-  if (const XmlElement e = root.child("compositing"))
+  if (const XmlElement e = root.child("compositing")) {
     c.compositing.lzo = e.choice("compression", {"none", "lzo"}, "none") == "lzo";
+    c.compositing.pixels = e.choice("transport", {"float32", "rgba8"}, "float32") == "rgba8"
+                               ? PixelFormat::Rgba8
+                               : PixelFormat::Float32;
+  }
   if (const XmlElement e = root.child("occlusion")) {
     c.occlusion.enabled = e.boolean("enabled", c.occlusion.enabled);
     c.occlusion.threshold = bounded_int(e, "threshold", c.occlusion.threshold, 1, 1000000000);

@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "kernel/fragment_codec.h"
 #include "kernel/scene.h"
 #include "sim/platform.h"
 
@@ -26,6 +27,7 @@ struct ClusterSpec {
 
 struct CompositingSpec {
   bool lzo = false;  // LZO-compress direct-send fragments
+  PixelFormat pixels = PixelFormat::Float32;  // how fragments' pixels travel (float or 8-bit)
 };
 
 struct OcclusionSpec {

@@ -44,6 +44,7 @@ const std::vector<Column>& head_columns() {
       {"cores_per_node", [](const ResultRow& r) { return Cell(int64_t(r.cores_per_node)); }},
       {"processors", [](const ResultRow& r) { return Cell(int64_t(r.processors)); }},
       {"compression", [](const ResultRow& r) { return Cell(r.compression); }},
+      {"transport", [](const ResultRow& r) { return Cell(r.transport); }},
       {"occlusion", [](const ResultRow& r) { return Cell(r.occlusion); }},
       {"transfer_function", [](const ResultRow& r) { return Cell(r.transfer_function); }},
       {"step_mm", [](const ResultRow& r) { return Cell(r.step_mm); }},
@@ -433,7 +434,7 @@ std::string row_to_json_text(const ResultRow& r) {
   // Doubles are written in their shortest round-trip form, so the row reads back identical.
   const nlohmann::json j = {
       {"nodes", r.nodes}, {"cores_per_node", r.cores_per_node}, {"processors", r.processors},
-      {"compression", r.compression}, {"occlusion", r.occlusion},
+      {"compression", r.compression}, {"transport", r.transport}, {"occlusion", r.occlusion},
       {"transfer_function", r.transfer_function}, {"step_mm", r.step_mm}, {"width", r.width},
       {"height", r.height}, {"labels", r.labels}, {"frame_time_s", r.frame_time_s},
       {"speedup", r.speedup}, {"render_s", r.render_s},
@@ -454,6 +455,7 @@ ResultRow row_from_json_text(const std::string& text) {
     r.cores_per_node = j.at("cores_per_node");
     r.processors = j.at("processors");
     r.compression = j.at("compression");
+    r.transport = j.at("transport");
     r.occlusion = j.at("occlusion");
     r.transfer_function = j.at("transfer_function");
     r.step_mm = j.at("step_mm");

@@ -17,6 +17,7 @@ struct ResultRow {
   int cores_per_node = 1;
   int processors = 1;  // nodes * cores_per_node
   std::string compression;  // "none" or "lzo"
+  std::string transport = "float32";  // fragments' pixels: "float32" or "rgba8" (8-bit)
   std::string occlusion;    // "off" or "on"
   std::string transfer_function;
   double step_mm = 0;

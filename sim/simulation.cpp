@@ -277,12 +277,16 @@ void occlusion_phase(Simulation& s, Frame& f, NodeState& node) {
 
 void direct_send(Simulation& s, Frame& f, NodeState& node) {
   const bool lzo = s.config.compositing.lzo;
+  const PixelFormat pixels = s.config.compositing.pixels;
   const CostModel& cost = s.cost;
   std::vector<s4u::CommPtr> sends;
   for (OutgoingFragment& out : fragments_for_node(f.plan, node.id, node.shared)) {
-    const double raw = double(raw_fragment_bytes(out.fragment.image.rect()));
+    const Rect rect = out.fragment.image.rect();
+    const double raw = double(raw_fragment_bytes(rect, pixels));
     auto* msg = new Bytes{encode_fragment(out.fragment, lzo ? FragmentEncoding::Lzo
-                                                            : FragmentEncoding::Raw)};
+                                                            : FragmentEncoding::Raw, pixels)};
+    // The 8-bit transport quantizes every pixel before packing it.
+    if (pixels == PixelFormat::Rgba8) charge(cost.per_quantized_pixel * double(rect.area()));
     charge(lzo ? cost.per_lzo_compressed_byte * raw : cost.per_encoded_byte * raw);
     const uint64_t size = msg->data.size();
     node.bytes_sent += size;
@@ -296,9 +300,13 @@ void direct_send(Simulation& s, Frame& f, NodeState& node) {
     Bytes* msg = mailbox("fragment", f.index, node.id)->get<Bytes>();
     node.bytes_received += msg->data.size();
     const bool was_lzo = encoded_encoding(msg->data) == FragmentEncoding::Lzo;
+    const PixelFormat format = encoded_pixel_format(msg->data);
     Fragment fragment = decode_fragment(msg->data);
-    const double raw = double(raw_fragment_bytes(fragment.image.rect()));
+    const double raw = double(raw_fragment_bytes(fragment.image.rect(), format));
     charge(was_lzo ? cost.per_lzo_decompressed_byte * raw : cost.per_encoded_byte * raw);
+    // ... and the owner turns every 8-bit pixel back into floats.
+    if (format == PixelFormat::Rgba8)
+      charge(cost.per_quantized_pixel * double(fragment.image.rect().area()));
     delete msg;
     charge(cost.per_composited_pixel * double(compositor.add(std::move(fragment))));
   }
@@ -395,6 +403,7 @@ ResultRow summarize(const Simulation& s) {
   row.cores_per_node = config.cluster.cores_per_node;
   row.processors = row.nodes * row.cores_per_node;
   row.compression = config.compositing.lzo ? "lzo" : "none";
+  row.transport = to_string(config.compositing.pixels);
   row.occlusion = config.occlusion.enabled ? "on" : "off";
   row.transfer_function = config.transfer_function_name;
   row.step_mm = last.ctx.params.step_mm;

@@ -96,6 +96,9 @@ void register_experiment(py::module_& m) {
       .def_property_readonly("compression", [](const Configuration& c) {
         return std::string(c.compositing.lzo ? "lzo" : "none");
       })
+      .def_property_readonly("transport", [](const Configuration& c) {
+        return std::string(to_string(c.compositing.pixels));
+      })
       .def_property_readonly("occlusion", [](const Configuration& c) {
         return std::string(c.occlusion.enabled ? "on" : "off");
       })

@@ -454,6 +454,42 @@ TEST_CASE("fragment encodings round-trip bit-exactly", "[cluster][codec]") {
   }
 }
 
+TEST_CASE("the 8-bit transport sends 4 bytes a pixel and one quantization of each channel",
+          "[cluster][codec]") {
+  const Rect rect{0, 0, 16, 8};
+  Fragment f;
+  f.image = TileImage(rect);
+  int i = 0;
+  for (RgbT& p : f.image.pixels()) {
+    p.t = float(i % 7) / 6.0f;  // 1 (empty) down to 0 (opaque)
+    p.r = (1 - p.t) * float(i % 5) / 4.0f;
+    p.g = (1 - p.t) * 0.3f;
+    p.b = 0.001f * float(i);
+    ++i;
+  }
+  for (const FragmentEncoding e : {FragmentEncoding::Raw, FragmentEncoding::Lzo}) {
+    const std::vector<std::byte> enc = encode_fragment(f, e, PixelFormat::Rgba8);
+    INFO(to_string(e));
+    CHECK(encoded_pixel_format(enc) == PixelFormat::Rgba8);
+    if (encoded_encoding(enc) == FragmentEncoding::Raw)
+      CHECK(enc.size() == raw_fragment_bytes(rect, PixelFormat::Rgba8));
+    CHECK(raw_fragment_bytes(rect, PixelFormat::Rgba8) == kFragmentHeaderBytes + 16 * 8 * 4);
+    const Fragment back = decode_fragment(enc);
+    for (size_t k = 0; k < f.image.pixels().size(); ++k) {
+      const RgbT& a = f.image.pixels()[k];
+      const RgbT& b = back.image.pixels()[k];
+      // Each channel is the nearest multiple of 1/255: off by at most half a step.
+      CHECK(std::abs(b.r - a.r) <= 0.5f / 255 + 1e-7f);
+      CHECK(std::abs(b.b - a.b) <= 0.5f / 255 + 1e-7f);
+      CHECK(std::abs((1 - b.t) - (1 - a.t)) <= 0.5f / 255 + 1e-7f);
+      CHECK(b.r * 255 == std::round(b.r * 255));
+      if (a.t == 0) CHECK(b.t == 0);  // opaque stays exactly opaque
+      if (a.t == 1) CHECK(b.t == 1);
+    }
+  }
+  CHECK(encoded_pixel_format(encode_fragment(f, FragmentEncoding::Raw)) == PixelFormat::Float32);
+}
+
 TEST_CASE("occlusion scans report newly opaque pixels once, as maximal runs", "[cluster][spans]") {
   FloatImage image(40, 30);
   for (RgbT& p : image.pixels()) p = {0.1f, 0.2f, 0.3f, 0.5f};

@@ -156,8 +156,9 @@ TEST_CASE("results: columns in order, labels after the configuration, none twice
   rows[0].labels.push_back({"camera@azimuth", "30"});
   rows[0].labels.push_back({"step", "0.25"});
   const std::vector<std::string> expected = {
-      "nodes", "cores_per_node", "processors", "compression", "occlusion", "transfer_function",
-      "step_mm", "width", "height", "camera@azimuth", "step", "frame_time_s", "speedup",
+      "nodes", "cores_per_node", "processors", "compression", "transport", "occlusion",
+      "transfer_function", "step_mm", "width", "height", "camera@azimuth", "step",
+      "frame_time_s", "speedup",
       "render_s", "occlusion_exchange_s", "compositing_s", "gather_s", "latency_s",
       "throughput_fps", "bytes_sent", "bytes_received", "occlusion_span_pixels",
       "occlusion_span_bytes", "bricks_rendered", "footprint_pixels", "rays_cast",
@@ -165,7 +166,7 @@ TEST_CASE("results: columns in order, labels after the configuration, none twice
       "early_terminations", "pixels_blended", "host_wall_s", "host_peak_mib"};
   CHECK(result_columns(rows) == expected);
   std::vector<std::string> without = expected;
-  without.erase(without.begin() + 9, without.begin() + 11);
+  without.erase(without.begin() + 10, without.begin() + 12);
   CHECK(result_columns({}) == without);
 }
 
@@ -245,8 +246,8 @@ TEST_CASE("results: CSV and JSON read back exactly") {
     }
   }
   // A label only one row has: empty in the other.
-  CHECK(parse_csv(read(dir.path() / "out/results.csv"))[1].at(9).empty());
-  CHECK(csv[2].at(9) == "a,\"quoted\" value");
+  CHECK(parse_csv(read(dir.path() / "out/results.csv"))[1].at(10).empty());
+  CHECK(csv[2].at(10) == "a,\"quoted\" value");
   CHECK(json["rows"][1]["note"] == "a,\"quoted\" value");
   CHECK(json["rows"][0]["note"] == "");
 }

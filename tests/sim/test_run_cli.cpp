@@ -11,6 +11,12 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include "kernel/image.h"
+
+using sortlast::FloatImage;
+using sortlast::max_abs_difference;
+using sortlast::read_exr;
+
 namespace fs = std::filesystem;
 using nlohmann::json;
 
@@ -328,4 +334,48 @@ TEST_CASE("a sweep over render parameters renders each configuration with its ow
   }
   // Nearest-neighbour sampling gives another image than trilinear.
   CHECK(file_bytes(out / "images/config-0.exr") != file_bytes(out / "images/config-2.exr"));
+}
+
+TEST_CASE("the 8-bit transport costs image error that grows with the node count and float does not",
+          "[sim][run][transport]") {
+  const fs::path dir = scratch("transport");
+  fs::create_directories(dir);
+  const fs::path xml = dir / "transport.xml";
+  std::ofstream(xml) << "<experiment name=\"transport\">\n"
+                        "  <dataset generator=\"supernova\" size=\"64\" seed=\"1\"/>\n"
+                        "  <transfer_function preset=\"isosurfaces\" centres=\"0.5 0.8 1.1\""
+                        " half_width=\"0.08\" opacity=\"0.08\" unit_length=\"1\"/>\n"
+                        "  <image width=\"96\" height=\"72\"/>\n"
+                        "  <render step=\"0.5\" brick_size=\"8\"/>\n"
+                        "  <cluster platform=\"" << std::string(SORTLAST_SOURCE_DIR)
+                     << "/platforms/paper-cluster-32.xml\" nodes=\"1\"/>\n"
+                        "  <sweep>\n"
+                        "    <param name=\"compositing@transport\" values=\"float32 rgba8\"/>\n"
+                        "    <param name=\"cluster@nodes\" values=\"1 4 32\"/>\n"
+                        "  </sweep>\n"
+                        "</experiment>\n";
+  const fs::path out = dir / "out";
+  std::string log;
+  REQUIRE(run(xml.string() + " --images --jobs 2 --out " + out.string(), &log) == 0);
+  INFO(log);
+  const json rows = rows_of(out);
+  REQUIRE(rows.size() == 6);
+  auto image = [&](int i) { return read_exr((out / ("images/config-" + std::to_string(i) +
+                                                    ".exr")).string()); };
+  const FloatImage reference = image(0);  // float32 transport, 1 node: the kernel's image
+  double error[6];
+  for (int i = 0; i < 6; ++i) error[i] = max_abs_difference(image(i), reference);
+  for (int i = 0; i < 3; ++i) {
+    INFO("nodes " << rows[size_t(i)].at("nodes"));
+    CHECK(rows[size_t(i)].at("transport") == "float32");
+    CHECK(error[i] <= 1e-5);  // float transport: exact to rounding at any node count
+    CHECK(rows[size_t(3 + i)].at("transport") == "rgba8");
+    CHECK(rows[size_t(3 + i)].at("bytes_sent").get<double>() <
+          rows[size_t(i)].at("bytes_sent").get<double>());
+  }
+  // 4 bytes a pixel instead of 16: at 32 nodes the fragments outweigh the final RGB tiles.
+  CHECK(rows[5].at("bytes_sent").get<double>() < 0.5 * rows[2].at("bytes_sent").get<double>());
+  CHECK(error[3] <= 0.5 / 255 + 1e-6);  // one node: one quantization
+  CHECK(error[5] > error[3]);           // each node in front adds one
+  CHECK(error[5] > 1.0 / 255);
 }
