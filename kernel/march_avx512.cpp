@@ -477,12 +477,75 @@ VectorBrick vector_brick(const Marcher& m) {
   return b;
 }
 
+// Eight pixels' rays against the brick at once: the slab test and the lattice range, with the
+// scalar code's exact arithmetic (same divisions, same ceil and corrections).
+struct alignas(64) LaneRays {
+  double o[3][8], d[3][8];  // voxel coordinates
+  double dir[3][8];          // unit direction, mm
+  int64_t k0[8], k_end[8];
+};
+
+// First lattice index k >= 0 with k * step >= t, by lane (first_index_at_or_after), for the
+// active lanes (others: garbage; a ray that misses may have a t too large to count to).
+[[gnu::always_inline]] inline __m512d first_lattice_index(__mmask8 active, __m512d t, double step,
+                                                          double inv_step) {
+  const __m512d vstep = _mm512_set1_pd(step), one = _mm512_set1_pd(1.0);
+  const __mmask8 positive = _mm512_mask_cmp_pd_mask(active, t, _mm512_setzero_pd(), _CMP_GT_OQ);
+  __m512d k = _mm512_maskz_roundscale_pd(positive, _mm512_mul_pd(t, _mm512_set1_pd(inv_step)),
+                                         _MM_FROUND_TO_POS_INF | _MM_FROUND_NO_EXC);
+  for (;;) {
+    const __mmask8 down = _mm512_mask_cmp_pd_mask(
+        _mm512_mask_cmp_pd_mask(positive, k, _mm512_setzero_pd(), _CMP_GT_OQ),
+        _mm512_mul_pd(_mm512_sub_pd(k, one), vstep), t, _CMP_GE_OQ);
+    if (!down) break;
+    k = _mm512_mask_sub_pd(k, down, k, one);
+  }
+  for (;;) {
+    const __mmask8 up = _mm512_mask_cmp_pd_mask(positive, _mm512_mul_pd(k, vstep), t, _CMP_LT_OQ);
+    if (!up) break;
+    k = _mm512_mask_add_pd(k, up, k, one);
+  }
+  return k;
+}
+
+// Returns the lanes (of the first n) whose rays own lattice points in the brick.
+[[gnu::always_inline]] inline uint32_t intersect_lanes(const Marcher& m, LaneRays& lr, int n) {
+  const auto& lo = m.brick.domain_lo;
+  const auto& hi = m.brick.domain_hi;
+  __m512d t_in = _mm512_set1_pd(-1e300), t_out = _mm512_set1_pd(1e300);
+  __mmask8 hit = __mmask8((1u << n) - 1u);
+  for (int a = 0; a < 3; ++a) {
+    const __m512d o = _mm512_load_pd(lr.o[a]), d = _mm512_load_pd(lr.d[a]);
+    const __m512d vlo = _mm512_set1_pd(lo[a]), vhi = _mm512_set1_pd(hi[a]);
+    const __mmask8 parallel = _mm512_cmp_pd_mask(d, _mm512_setzero_pd(), _CMP_EQ_OQ);
+    // A ray parallel to the slab must start inside it; that axis then bounds nothing.
+    const __mmask8 inside = _mm512_cmp_pd_mask(o, vlo, _CMP_GE_OQ) &
+                            _mm512_cmp_pd_mask(o, vhi, _CMP_LT_OQ);
+    hit &= __mmask8(~parallel | inside);
+    const __mmask8 crossing = __mmask8(~parallel);
+    const __m512d t0 = _mm512_maskz_div_pd(crossing, _mm512_sub_pd(vlo, o), d);
+    const __m512d t1 = _mm512_maskz_div_pd(crossing, _mm512_sub_pd(vhi, o), d);
+    const __mmask8 swap = _mm512_cmp_pd_mask(t0, t1, _CMP_GT_OQ);
+    t_in = _mm512_mask_max_pd(t_in, crossing, t_in, _mm512_mask_blend_pd(swap, t0, t1));
+    t_out = _mm512_mask_min_pd(t_out, crossing, t_out, _mm512_mask_blend_pd(swap, t1, t0));
+  }
+  hit &= _mm512_cmp_pd_mask(t_in, t_out, _CMP_LT_OQ);
+  if (!hit) return 0;
+  const double step = m.ctx.params.step_mm, inv_step = 1.0 / step;
+  const __m512i k0 = _mm512_cvtpd_epi64(first_lattice_index(hit, t_in, step, inv_step));
+  const __m512i k_end = _mm512_cvtpd_epi64(first_lattice_index(hit, t_out, step, inv_step));
+  hit &= _mm512_cmpgt_epi64_mask(k_end, k0);
+  _mm512_store_si512(lr.k0, k0);
+  _mm512_store_si512(lr.k_end, k_end);
+  return hit;
+}
+
 template <bool Shade, Termination Term>
 void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& out,
                         WorkCounters& wc) {
   const Camera& cam = *m.ctx.camera;
   const RenderParams& p = m.ctx.params;
-  const double step = p.step_mm, inv_step = 1.0 / step;
+  const double step = p.step_mm;
   const Rect& rect = out.rect();
   const VectorBrick b = vector_brick(m);
   uint64_t rays = 0, skipped = 0, segments = 0, empty = 0, shaded = 0, terminated = 0;
@@ -502,39 +565,45 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
     // Indexed by frame x: the shared tile may start left of the frame's column 0.
     const RgbT* shared_row = shared ? shared->row(y) - shared->rect().x0 : nullptr;
     size_t count = 0;
-    for (int x = rect.x0; x < rect.x1; ++x) {
-      const Ray cam_ray = cam.ray(x, y);
-      const double o[3] = {cam_ray.origin.x * m.inv_spacing[0], cam_ray.origin.y * m.inv_spacing[1],
-                           cam_ray.origin.z * m.inv_spacing[2]};
-      PendingRay& pr = pending[count];
-      RayFrame& r = pr.r;
-      r.d[0] = cam_ray.direction.x * m.inv_spacing[0];
-      r.d[1] = cam_ray.direction.y * m.inv_spacing[1];
-      r.d[2] = cam_ray.direction.z * m.inv_spacing[2];
-      r.step = step;
-      double t_in, t_out;
-      if (!slab_interval(o, r.d, m.brick.domain_lo, m.brick.domain_hi, t_in, t_out)) continue;
-      pr.k0 = first_index_at_or_after(t_in, step, inv_step);
-      pr.k_end = first_index_at_or_after(t_out, step, inv_step);
-      if (pr.k_end <= pr.k0) continue;
-      float shared_t = 1.0f;
-      if (shared_row) {
-        // Relaxed: another thread may be blending this pixel; either value gives the same image.
-        shared_t = std::atomic_ref<float>(const_cast<float&>(shared_row[x].t))
-                       .load(std::memory_order_relaxed);
-        if (shared_t == 0.0f && p.skip_opaque) {
-          ++skipped;
-          continue;
+    for (int x0 = rect.x0; x0 < rect.x1; x0 += 8) {
+      const int n = std::min(8, rect.x1 - x0);
+      LaneRays lr;
+      for (int j = 0; j < 8; ++j) {
+        const Ray cam_ray = cam.ray(x0 + std::min(j, n - 1), y);
+        const double origin[3] = {cam_ray.origin.x, cam_ray.origin.y, cam_ray.origin.z};
+        const double dir[3] = {cam_ray.direction.x, cam_ray.direction.y, cam_ray.direction.z};
+        for (int a = 0; a < 3; ++a) {
+          lr.o[a][j] = origin[a] * m.inv_spacing[a];
+          lr.d[a][j] = dir[a] * m.inv_spacing[a];
+          lr.dir[a][j] = dir[a];
         }
       }
-      for (int a = 0; a < 3; ++a) r.base[a] = o[a] - m.origin_shift[a];
-      pr.stop_t = Term == Termination::Combined ? m.opaque_t / shared_t : m.opaque_t;
-      pr.l[0] = float(-cam_ray.direction.x);
-      pr.l[1] = float(-cam_ray.direction.y);
-      pr.l[2] = float(-cam_ray.direction.z);
-      pr.x = x;
-      pr.first_window = scan_window(b, r, pr.k0, pr.k_end);
-      ++count;
+      for (uint32_t hits = intersect_lanes(m, lr, n); hits; hits &= hits - 1) {
+        const int j = std::countr_zero(hits), x = x0 + j;
+        float shared_t = 1.0f;
+        if (shared_row) {
+          // Relaxed: another thread may be blending this pixel; either value gives the same image.
+          shared_t = std::atomic_ref<float>(const_cast<float&>(shared_row[x].t))
+                         .load(std::memory_order_relaxed);
+          if (shared_t == 0.0f && p.skip_opaque) {
+            ++skipped;
+            continue;
+          }
+        }
+        PendingRay& pr = pending[count++];
+        RayFrame& r = pr.r;
+        for (int a = 0; a < 3; ++a) {
+          r.d[a] = lr.d[a][j];
+          r.base[a] = lr.o[a][j] - m.origin_shift[a];
+          pr.l[a] = float(-lr.dir[a][j]);
+        }
+        r.step = step;
+        pr.k0 = lr.k0[j];
+        pr.k_end = lr.k_end[j];
+        pr.stop_t = Term == Termination::Combined ? m.opaque_t / shared_t : m.opaque_t;
+        pr.x = x;
+        pr.first_window = scan_window(b, r, pr.k0, pr.k_end);
+      }
     }
     rays += count;
     for (size_t i = 0; i < count; ++i) {
