@@ -66,7 +66,20 @@ struct VectorBrick {
 struct RayFrame {
   double base[3], d[3];
   double step;
+  // Empty-space scan stride (1 or 4): a probed point whose cell is at empty distance >= 2 is
+  // followed by stride - 1 points that are transparent too (see scan_transparent).
+  int probe_stride;
 };
+
+// 4 when a point at empty distance d >= 2 guarantees the 3 points after it transparent (distance
+// d lets the ray travel d - 1 voxels through transparent cells, `reach` voxels per lattice step
+// along its dominant axis; the margin keeps float rounding of positions on the safe side), else 1.
+// (Stride 2 at half-voxel steps was measured slower: the points it leaves unresolved start more
+// chunks than the probe saves.)
+inline int probe_stride(double reach) {
+  const double margin = 1e-3;  // voxels
+  return 3.0 * reach + margin <= 1.0 ? 4 : 1;
+}
 
 // The lattice data of one chunk, by lane (lane j = lattice point k + j).
 struct alignas(64) ChunkLanes {
@@ -103,12 +116,17 @@ struct LaneCells {
   __m512 w[3];
 };
 
+// Lane j holds lattice point k + j * Stride.
+template <int Stride = 1>
 [[gnu::always_inline]] inline LaneCells locate_lanes(const VectorBrick& b, const RayFrame& r,
                                                      int64_t k) {
+  constexpr double s = Stride;
   const __m512d kd = _mm512_set1_pd(double(k)), step = _mm512_set1_pd(r.step);
-  const __m512d t_lo = _mm512_mul_pd(_mm512_add_pd(kd, _mm512_setr_pd(0, 1, 2, 3, 4, 5, 6, 7)), step);
-  const __m512d t_hi =
-      _mm512_mul_pd(_mm512_add_pd(kd, _mm512_setr_pd(8, 9, 10, 11, 12, 13, 14, 15)), step);
+  const __m512d t_lo = _mm512_mul_pd(
+      _mm512_add_pd(kd, _mm512_setr_pd(0, s, 2 * s, 3 * s, 4 * s, 5 * s, 6 * s, 7 * s)), step);
+  const __m512d t_hi = _mm512_mul_pd(
+      _mm512_add_pd(kd, _mm512_setr_pd(8 * s, 9 * s, 10 * s, 11 * s, 12 * s, 13 * s, 14 * s, 15 * s)),
+      step);
   LaneCells c;
   __m512i i[3];
   for (int a = 0; a < 3; ++a) {
@@ -126,20 +144,40 @@ struct LaneCells {
   return _mm512_and_si512(_mm512_i32gather_epi32(c.cell, b.empty, 1), _mm512_set1_epi32(0xFF));
 }
 
-// Transparency of the lattice points k .. k + points - 1, points <= 64 (bit j: point k + j's front cell is exactly
-// transparent). Positions depend on the lattice index only, so the four groups of 16 are
-// independent of each other and of the ray's progress: the scan runs at load throughput, where a
-// chain of leaps, each waiting for the distance it reads, would run at load latency.
+// Transparency of the lattice points k .. k + points - 1, points <= 64 (bit j set: point k + j's
+// front cell is exactly transparent; clear: it is not, or might not be). Positions depend on the
+// lattice index only, so the groups are independent of each other and of the ray's progress: the
+// scan runs at load throughput, where a chain of leaps, each waiting for the distance it reads,
+// would run at load latency. With stride S > 1 only every S-th point is probed; the S - 1 points
+// after a probed point at empty distance >= 2 are transparent too, the others are left clear
+// (the chunk that then starts there tests its points exactly, so nothing is miscounted).
 constexpr int kScanPoints = 64;
+
+template <int Stride>
+[[gnu::always_inline]] inline uint64_t scan_strided(const VectorBrick& b, const RayFrame& r,
+                                                    int64_t k, int points) {
+  constexpr int span = Stride * kLanes;
+  // Bit j of every Stride-th position, from bit 0.
+  static_assert(Stride == 1 || Stride == 4);
+  constexpr uint64_t lanes_mask = Stride == 1 ? ~0ull : 0x1111111111111111ull;
+  uint64_t transparent = 0;
+  for (int g = 0; g * span < points; ++g) {
+    const __m512i distance = lane_distances(b, locate_lanes<Stride>(b, r, k + g * span));
+    const uint32_t probed = _mm512_test_epi32_mask(distance, distance);
+    uint64_t bits = _pdep_u64(probed, lanes_mask);
+    if constexpr (Stride > 1) {
+      const uint32_t far = _mm512_cmpgt_epi32_mask(distance, _mm512_set1_epi32(1));
+      const uint64_t followers = _pdep_u64(far, lanes_mask);
+      for (int j = 1; j < Stride; ++j) bits |= followers << j;
+    }
+    transparent |= bits << (g * span);
+  }
+  return transparent;
+}
 
 [[gnu::always_inline]] inline uint64_t scan_transparent(const VectorBrick& b, const RayFrame& r,
                                                         int64_t k, int points) {
-  uint64_t transparent = 0;
-  for (int g = 0; g * kLanes < points; ++g) {
-    const __m512i distance = lane_distances(b, locate_lanes(b, r, k + g * kLanes));
-    transparent |= uint64_t(_mm512_test_epi32_mask(distance, distance)) << (g * kLanes);
-  }
-  return transparent;
+  return r.probe_stride == 4 ? scan_strided<4>(b, r, k, points) : scan_strided<1>(b, r, k, points);
 }
 
 // The pre-integration table's non-zero test of cells (ia, ib), from the bit array (a gather) ...
@@ -598,6 +636,8 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
           pr.l[a] = float(-lr.dir[a][j]);
         }
         r.step = step;
+        r.probe_stride = probe_stride(std::max(
+            {std::abs(step * r.d[0]), std::abs(step * r.d[1]), std::abs(step * r.d[2])}));
         pr.k0 = lr.k0[j];
         pr.k_end = lr.k_end[j];
         pr.stop_t = Term == Termination::Combined ? m.opaque_t / shared_t : m.opaque_t;
