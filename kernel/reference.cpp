@@ -1,0 +1,223 @@
+#include "kernel/reference.h"
+
+#include <algorithm>
+#include <cmath>
+#include <thread>
+#include <vector>
+
+#include "kernel/error.h"
+
+namespace sortlast {
+
+namespace {
+
+// The whole volume's scalar and gradient, as the bricks define them (kernel/brick.cpp).
+class Field {
+ public:
+  explicit Field(const VolumeSource& source) : info_(source.info()) {
+    const Index3 n = info_.dims;
+    scalar_.resize(size_t(info_.voxel_count()));
+    source.read_normalised(info_.voxel_box(), scalar_.data());
+    gradient_.resize(scalar_.size() * 3);
+    for (int64_t z = 0; z < n[2]; ++z)
+      for (int64_t y = 0; y < n[1]; ++y)
+        for (int64_t x = 0; x < n[0]; ++x) {
+          const Index3 p{x, y, z};
+          for (int a = 0; a < 3; ++a) {
+            Index3 lo = p, hi = p;
+            if (p[a] > 0) lo[a] -= 1;
+            if (p[a] < n[a] - 1) hi[a] += 1;
+            const int64_t span = hi[a] - lo[a];
+            gradient_[3 * size_t(index(p)) + size_t(a)] =
+                span == 0 ? 0.0f
+                          : float((double(at(hi)) - double(at(lo))) /
+                                  (double(span) * info_.spacing[size_t(a)]));
+          }
+        }
+  }
+
+  const VolumeInfo& info() const { return info_; }
+
+  // Trilinear scalar and gradient at voxel coordinates v (inside the domain).
+  void sample(const glm::dvec3& v, double& s, glm::dvec3& g) const {
+    const Index3& n = info_.dims;
+    int64_t c[3];
+    double w[3];
+    for (int a = 0; a < 3; ++a) {
+      const double x = std::clamp(v[a], 0.0, double(n[a] - 1));
+      c[a] = std::min<int64_t>(int64_t(std::floor(x)), std::max<int64_t>(n[a] - 2, 0));
+      w[a] = n[a] == 1 ? 0.0 : x - double(c[a]);
+    }
+    s = 0;
+    g = glm::dvec3(0);
+    for (int k = 0; k < 2; ++k)
+      for (int j = 0; j < 2; ++j)
+        for (int i = 0; i < 2; ++i) {
+          const Index3 p{std::min(c[0] + i, n[0] - 1), std::min(c[1] + j, n[1] - 1),
+                         std::min(c[2] + k, n[2] - 1)};
+          const double weight = (i ? w[0] : 1 - w[0]) * (j ? w[1] : 1 - w[1]) *
+                                (k ? w[2] : 1 - w[2]);
+          const size_t at_p = size_t(index(p));
+          s += weight * double(scalar_[at_p]);
+          for (int a = 0; a < 3; ++a) g[a] += weight * double(gradient_[3 * at_p + size_t(a)]);
+        }
+  }
+
+ private:
+  int64_t index(const Index3& p) const {
+    return (p[2] * info_.dims[1] + p[1]) * info_.dims[0] + p[0];
+  }
+  float at(const Index3& p) const { return scalar_[size_t(index(p))]; }
+
+  VolumeInfo info_;
+  std::vector<float> scalar_;
+  std::vector<float> gradient_;  // xyz per voxel, 1/mm of normalised value
+};
+
+// [t_in, t_out] of the ray inside the box [0, extent] (mm); false if it misses.
+bool clip_to_domain(const Ray& ray, const std::array<double, 3>& extent, double& t_in,
+                    double& t_out) {
+  t_in = 0;
+  t_out = std::numeric_limits<double>::infinity();
+  for (int a = 0; a < 3; ++a) {
+    const double o = ray.origin[a], d = ray.direction[a];
+    if (d == 0) {
+      if (o < 0 || o > extent[size_t(a)]) return false;
+      continue;
+    }
+    double t0 = (0 - o) / d, t1 = (extent[size_t(a)] - o) / d;
+    if (t0 > t1) std::swap(t0, t1);
+    t_in = std::max(t_in, t0);
+    t_out = std::min(t_out, t1);
+  }
+  return t_out > t_in;
+}
+
+// The ray parameters where it crosses a cell face, with t_in and t_out, sorted.
+std::vector<double> cell_breaks(const Ray& ray, const VolumeInfo& info, double t_in, double t_out) {
+  std::vector<double> t = {t_in, t_out};
+  for (int a = 0; a < 3; ++a) {
+    const double d = ray.direction[a] / info.spacing[size_t(a)];  // voxels per mm of t
+    if (d == 0) continue;
+    const double v_in = ray.origin[a] / info.spacing[size_t(a)] + d * t_in;
+    const double v_out = ray.origin[a] / info.spacing[size_t(a)] + d * t_out;
+    const double lo = std::min(v_in, v_out), hi = std::max(v_in, v_out);
+    for (double k = std::floor(lo) + 1; k < hi; k += 1)
+      t.push_back((k - ray.origin[a] / info.spacing[size_t(a)]) / d);
+  }
+  std::sort(t.begin(), t.end());
+  return t;
+}
+
+struct Integrator {
+  const Field& field;
+  const TransferFunction& tf;
+  const ReferenceOptions& options;
+  double max_step_mm;
+
+  ReferencePixel integrate(const Ray& ray) const {
+    const VolumeInfo& info = field.info();
+    double t_in, t_out;
+    if (!clip_to_domain(ray, info.extent_mm(), t_in, t_out)) return {};
+    const std::vector<double> breaks = cell_breaks(ray, info, t_in, t_out);
+    const glm::dvec3 light = -ray.direction;
+    const ShadingParams& sh = options.shading;
+    double r = 0, g = 0, b = 0, T = 1;
+    for (size_t p = 0; p + 1 < breaks.size() && T > 1e-15; ++p) {
+      const double a = breaks[p], span = breaks[p + 1] - a;
+      if (!(span > 0)) continue;
+      const int steps = int(std::ceil(span / max_step_mm));
+      const double h = span / steps;
+      for (int j = 0; j < steps; ++j) {
+        const glm::dvec3 world = ray.origin + ray.direction * (a + (j + 0.5) * h);
+        const glm::dvec3 voxel(world[0] / info.spacing[0], world[1] / info.spacing[1],
+                               world[2] / info.spacing[2]);
+        double s;
+        glm::dvec3 grad;
+        field.sample(voxel, s, grad);
+        const double tau = tf.extinction(s);
+        if (tau <= 0) continue;
+        const TfSample c = tf.sample(s);
+        const double alpha = -std::expm1(-tau * h);
+        double cr = c.r * alpha, cg = c.g * alpha, cb = c.b * alpha;
+        const double g2 = glm::dot(grad, grad);
+        if (sh.enabled && g2 > 1e-20) {
+          const double cosine = std::abs(glm::dot(grad, light)) / std::sqrt(g2);
+          const double gain = sh.ambient + sh.diffuse * cosine;
+          const double spec = sh.specular * std::pow(cosine, double(sh.power)) * alpha;
+          cr = gain * cr + spec;
+          cg = gain * cg + spec;
+          cb = gain * cb + spec;
+        }
+        r += T * cr;
+        g += T * cg;
+        b += T * cb;
+        T *= std::exp(-tau * h);
+      }
+    }
+    return ReferencePixel{r, g, b, T};
+  }
+};
+
+}  // namespace
+
+struct ReferenceSolver::Impl {
+  Field field;
+  TransferFunction tf;
+  ReferenceOptions options;
+  Integrator integrator;
+
+  Impl(const VolumeSource& source, TransferFunction bound_tf, const ReferenceOptions& o)
+      : field(source), tf(std::move(bound_tf)), options(o),
+        integrator{field, tf, options, o.step_voxels * field.info().min_spacing()} {
+    tf.bind(field.info().window);
+  }
+};
+
+ReferenceSolver::ReferenceSolver(const VolumeSource& source, TransferFunction tf,
+                                 const ReferenceOptions& options) {
+  if (!(options.step_voxels > 0) || !std::isfinite(options.step_voxels))
+    throw UserError(SourceLocation{"", 0, "reference step"},
+                    "must be a finite number of voxels > 0, got " +
+                        std::to_string(options.step_voxels));
+  impl_ = std::make_unique<Impl>(source, std::move(tf), options);
+}
+
+ReferenceSolver::~ReferenceSolver() = default;
+
+ReferencePixel ReferenceSolver::pixel(const Camera& camera, int x, int y) const {
+  return impl_->integrator.integrate(camera.ray(x, y));
+}
+
+FloatImage ReferenceSolver::render(const Camera& camera) const {
+  FloatImage image(camera.width(), camera.height());
+  const int threads = std::clamp(impl_->options.threads, 1, std::max(1, camera.height()));
+  std::vector<std::thread> pool;
+  for (int w = 0; w < threads; ++w)
+    pool.emplace_back([&, w] {
+      for (int y = w; y < camera.height(); y += threads)
+        for (int x = 0; x < camera.width(); ++x) {
+          const ReferencePixel p = pixel(camera, x, y);
+          image.at(x, y) = RgbT{float(p.r), float(p.g), float(p.b), float(p.t)};
+        }
+    });
+  for (std::thread& t : pool) t.join();
+  return image;
+}
+
+FloatImage render_reference(const VolumeSource& source, TransferFunction tf, const Camera& camera,
+                            const ReferenceOptions& options) {
+  return ReferenceSolver(source, std::move(tf), options).render(camera);
+}
+
+FloatImage render_reference_checked(const VolumeSource& source, const TransferFunction& tf,
+                                    const Camera& camera, const ReferenceOptions& options,
+                                    double& change) {
+  FloatImage coarse = render_reference(source, tf, camera, options);
+  ReferenceOptions finer = options;
+  finer.step_voxels /= 2;
+  change = max_abs_difference(coarse, render_reference(source, tf, camera, finer));
+  return coarse;
+}
+
+}  // namespace sortlast
