@@ -10,6 +10,7 @@
 
 #include "kernel/camera.h"
 #include "kernel/image.h"
+#include "kernel/image_metrics.h"
 #include "kernel/python/bindings.h"
 #include "kernel/renderer.h"
 #include "kernel/scene.h"
@@ -220,6 +221,29 @@ segments, ...). The GIL is released while rendering.)");
          const std::string& path) { write_png(quantize_rgb(image_from_array(rgba)), path); },
       py::arg("image"), py::arg("path"),
       "Writes the 8-bit quantization of an RGBA array (height, width, 4) as PNG.");
+  m.def(
+      "image_errors",
+      [](const py::array_t<float, py::array::c_style | py::array::forcecast>& test,
+         const py::array_t<float, py::array::c_style | py::array::forcecast>& reference,
+         double data_range) {
+        const ImageErrors e =
+            image_errors(image_from_array(test), image_from_array(reference), data_range);
+        py::dict d;
+        d["max_abs"] = e.max_abs;
+        d["rmse"] = e.rmse;
+        d["psnr_float"] = e.psnr_float;
+        d["psnr_8bit"] = e.psnr_8bit;
+        d["ssim"] = e.ssim;
+        d["differing_8bit"] = e.differing_8bit;
+        d["max_8bit"] = e.max_8bit;
+        return d;
+      },
+      py::arg("test"), py::arg("reference"), py::arg("data_range") = 1.0,
+      R"(Errors of a test image against a reference (RGBA arrays of one shape), over the
+premultiplied colour channels: max_abs and rmse (channel units), psnr_float (dB, peak 1),
+psnr_8bit (dB, peak 255, on the quantized images), ssim (11x11 Gaussian window, sigma 1.5,
+K1 0.01, K2 0.03, the given data range; mean of r, g, b), differing_8bit (fraction of pixels
+whose 8-bit colour differs) and max_8bit (largest 8-bit difference).)");
 }
 
 }  // namespace sortlast::python
