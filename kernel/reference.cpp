@@ -38,29 +38,43 @@ class Field {
 
   const VolumeInfo& info() const { return info_; }
 
-  // Trilinear scalar and gradient at voxel coordinates v (inside the domain).
-  void sample(const glm::dvec3& v, double& s, glm::dvec3& g) const {
-    const Index3& n = info_.dims;
+  // The cell of voxel coordinates v and the weights inside it.
+  struct Cell {
     int64_t c[3];
     double w[3];
+  };
+  Cell cell(const glm::dvec3& v) const {
+    const Index3& n = info_.dims;
+    Cell out;
     for (int a = 0; a < 3; ++a) {
       const double x = std::clamp(v[a], 0.0, double(n[a] - 1));
-      c[a] = std::min<int64_t>(int64_t(std::floor(x)), std::max<int64_t>(n[a] - 2, 0));
-      w[a] = n[a] == 1 ? 0.0 : x - double(c[a]);
+      out.c[a] = std::min<int64_t>(int64_t(std::floor(x)), std::max<int64_t>(n[a] - 2, 0));
+      out.w[a] = n[a] == 1 ? 0.0 : x - double(out.c[a]);
     }
-    s = 0;
-    g = glm::dvec3(0);
-    for (int k = 0; k < 2; ++k)
-      for (int j = 0; j < 2; ++j)
-        for (int i = 0; i < 2; ++i) {
-          const Index3 p{std::min(c[0] + i, n[0] - 1), std::min(c[1] + j, n[1] - 1),
-                         std::min(c[2] + k, n[2] - 1)};
-          const double weight = (i ? w[0] : 1 - w[0]) * (j ? w[1] : 1 - w[1]) *
-                                (k ? w[2] : 1 - w[2]);
-          const size_t at_p = size_t(index(p));
-          s += weight * double(scalar_[at_p]);
-          for (int a = 0; a < 3; ++a) g[a] += weight * double(gradient_[3 * at_p + size_t(a)]);
+    return out;
+  }
+
+  // Trilinear interpolation of `values` (`stride` floats per voxel, component `k`).
+  double interpolate(const Cell& cell, const std::vector<float>& values, size_t stride,
+                     size_t k) const {
+    const Index3& n = info_.dims;
+    double s = 0;
+    for (int z = 0; z < 2; ++z)
+      for (int y = 0; y < 2; ++y)
+        for (int x = 0; x < 2; ++x) {
+          const Index3 p{std::min(cell.c[0] + x, n[0] - 1), std::min(cell.c[1] + y, n[1] - 1),
+                         std::min(cell.c[2] + z, n[2] - 1)};
+          const double weight = (x ? cell.w[0] : 1 - cell.w[0]) *
+                                (y ? cell.w[1] : 1 - cell.w[1]) * (z ? cell.w[2] : 1 - cell.w[2]);
+          s += weight * double(values[stride * size_t(index(p)) + k]);
         }
+    return s;
+  }
+
+  double scalar(const Cell& c) const { return interpolate(c, scalar_, 1, 0); }
+  glm::dvec3 gradient(const Cell& c) const {
+    return {interpolate(c, gradient_, 3, 0), interpolate(c, gradient_, 3, 1),
+            interpolate(c, gradient_, 3, 2)};
   }
 
  private:
@@ -132,14 +146,14 @@ struct Integrator {
         const glm::dvec3 world = ray.origin + ray.direction * (a + (j + 0.5) * h);
         const glm::dvec3 voxel(world[0] / info.spacing[0], world[1] / info.spacing[1],
                                world[2] / info.spacing[2]);
-        double s;
-        glm::dvec3 grad;
-        field.sample(voxel, s, grad);
+        const Field::Cell cell = field.cell(voxel);
+        const double s = field.scalar(cell);
         const double tau = tf.extinction(s);
-        if (tau <= 0) continue;
+        if (tau <= 0) continue;  // transparent: no light, no attenuation, no gradient needed
         const TfSample c = tf.sample(s);
         const double alpha = -std::expm1(-tau * h);
         double cr = c.r * alpha, cg = c.g * alpha, cb = c.b * alpha;
+        const glm::dvec3 grad = sh.enabled ? field.gradient(cell) : glm::dvec3(0);
         const double g2 = glm::dot(grad, grad);
         if (sh.enabled && g2 > 1e-20) {
           const double cosine = std::abs(glm::dot(grad, light)) / std::sqrt(g2);

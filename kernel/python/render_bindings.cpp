@@ -3,6 +3,7 @@
 // Frames come back as numpy arrays over the C++ image, without a copy.
 #include <pybind11/stl.h>
 
+#include <algorithm>
 #include <memory>
 #include <optional>
 #include <string>
@@ -11,6 +12,7 @@
 #include "kernel/camera.h"
 #include "kernel/image.h"
 #include "kernel/image_metrics.h"
+#include "kernel/reference.h"
 #include "kernel/python/bindings.h"
 #include "kernel/renderer.h"
 #include "kernel/scene.h"
@@ -102,42 +104,87 @@ const char* const kRenderKeys[] = {
     "size", "step", "step_unit", "brick_size", "threads", "table_size", "interpolation",
     "classification", "termination", "shading", "shading_skip", "skip_opaque", "empty_skip"};
 
-py::tuple render(const std::optional<std::string>& scene_path,
-                 const std::shared_ptr<VolumeSource>& volume, py::handle transfer_function,
-                 const py::kwargs& kw) {
+// The scene render() and render_reference() work on: the file (if any) with the keyword
+// overrides, the volume or dataset, the transfer function object or name.
+struct ResolvedScene {
+  SceneSpec scene;
+  std::shared_ptr<VolumeSource> volume;  // given by the caller, else opened from scene.dataset
+};
+
+ResolvedScene resolve_scene(const char* who, const std::optional<std::string>& scene_path,
+                            const std::shared_ptr<VolumeSource>& volume,
+                            py::handle transfer_function, const py::kwargs& kw,
+                            const std::vector<std::string>& extra_keys = {}) {
   for (auto item : kw) {
     const std::string key = py::str(item.first).cast<std::string>();
-    bool known = false;
+    bool known = std::find(extra_keys.begin(), extra_keys.end(), key) != extra_keys.end();
     for (const char* k : kRenderKeys) known = known || key == k;
-    if (!known) throw py::type_error("render() got an unexpected keyword argument '" + key + "'");
+    if (!known)
+      throw py::type_error(std::string(who) + "() got an unexpected keyword argument '" + key +
+                           "'");
   }
-  SceneSpec scene = scene_path ? load_scene(*scene_path) : SceneSpec{};
+  ResolvedScene r;
+  r.scene = scene_path ? load_scene(*scene_path) : SceneSpec{};
   SceneOverrides o = overrides_from(kw);
+  o.origin = std::string("sortlast.") + who;
   const bool tf_object = py::isinstance<TransferFunction>(transfer_function);
   if (!transfer_function.is_none() && !tf_object) o.transfer_function = option_text(transfer_function);
-  apply_scene_overrides(o, scene);
-  if (tf_object) scene.transfer_function = transfer_function.cast<TransferFunction>();
+  apply_scene_overrides(o, r.scene);
+  if (tf_object) r.scene.transfer_function = transfer_function.cast<TransferFunction>();
 
-  const SourceLocation here{"sortlast.render", 0, ""};
+  const SourceLocation here{o.origin, 0, ""};
   if (volume && !o.dataset.empty())
     throw UserError(here, "give either volume or dataset, not both");
   if (!scene_path && !volume && o.dataset.empty())
     throw UserError(here, "needs a scene file, a volume or a dataset");
   if (!scene_path && transfer_function.is_none())
     throw UserError(here, "needs a transfer_function when no scene file is given");
+  r.volume = volume;
+  return r;
+}
 
+py::tuple render(const std::optional<std::string>& scene_path,
+                 const std::shared_ptr<VolumeSource>& volume, py::handle transfer_function,
+                 const py::kwargs& kw) {
+  ResolvedScene r = resolve_scene("render", scene_path, volume, transfer_function, kw);
   WorkCounters counters;
   FloatImage image;
   {
     py::gil_scoped_release release;
-    std::shared_ptr<VolumeSource> source = volume;
-    if (!source) source = open_dataset(scene.dataset);
+    std::shared_ptr<VolumeSource> source = r.volume;
+    if (!source) source = open_dataset(r.scene.dataset);
     const VolumeInfo& info = source->info();
-    const Renderer renderer(*source, scene.transfer_function, scene_renderer_options(scene, info));
-    const Camera camera = make_camera(scene.camera, info, scene.width, scene.height);
-    image = renderer.render(camera, scene.threads, &counters);
+    const Renderer renderer(*source, r.scene.transfer_function,
+                            scene_renderer_options(r.scene, info));
+    const Camera camera = make_camera(r.scene.camera, info, r.scene.width, r.scene.height);
+    image = renderer.render(camera, r.scene.threads, &counters);
   }
   return py::make_tuple(frame_to_array(std::move(image)), counters_dict(counters));
+}
+
+py::object render_reference_py(const std::optional<std::string>& scene_path,
+                               const std::shared_ptr<VolumeSource>& volume,
+                               py::handle transfer_function, double step_voxels, bool check,
+                               const py::kwargs& kw) {
+  ResolvedScene r = resolve_scene("render_reference", scene_path, volume, transfer_function, kw);
+  FloatImage image;
+  double change = 0;
+  {
+    py::gil_scoped_release release;
+    std::shared_ptr<VolumeSource> source = r.volume;
+    if (!source) source = open_dataset(r.scene.dataset);
+    const VolumeInfo& info = source->info();
+    const Camera camera = make_camera(r.scene.camera, info, r.scene.width, r.scene.height);
+    ReferenceOptions o;
+    o.step_voxels = step_voxels;
+    o.shading = r.scene.renderer.params.shading;
+    o.threads = r.scene.threads;
+    image = check ? render_reference_checked(*source, r.scene.transfer_function, camera, o, change)
+                  : render_reference(*source, r.scene.transfer_function, camera, o);
+  }
+  py::array array = frame_to_array(std::move(image));
+  if (!check) return array;
+  return py::make_tuple(array, change);
 }
 
 }  // namespace
@@ -185,6 +232,16 @@ Returns (image, counters): image is a float32 array (height, width, 4) of premul
 ImageBuffer); counters is a dict of the kernel's work counters (bricks_rendered, rays_cast,
 segments, ...). The GIL is released while rendering.)");
 
+  m.def("render_reference", &render_reference_py, py::arg("scene") = py::none(), py::kw_only(),
+        py::arg("volume") = py::none(), py::arg("transfer_function") = py::none(),
+        py::arg("step_voxels") = 1.0 / 64, py::arg("check") = false, R"(
+The reference image of a scene (kernel/reference.h): the emission-absorption integral in double
+precision along every ray, by the midpoint rule with sub-steps of at most step_voxels (voxels of
+the smallest spacing) inside each trilinear cell, shaded as the kernel shades. Slow: for error
+measurements. The scene is given as for render() (file, overrides, volume, transfer_function;
+threads sets the threads used; step and classification are ignored). Returns the image as
+render() does, or with check=True (image, change): change is the largest channel difference
+to the reference at half the step, i.e. how far the reference itself is from converged.)");
   m.def(
       "read_exr",
       [](const std::string& path) {

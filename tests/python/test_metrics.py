@@ -63,3 +63,20 @@ def test_bad_arguments_are_errors() -> None:
         sortlast.image_errors(a, random_image(5, (10, 10)))
     with pytest.raises(sortlast.UserError, match="data range"):
         sortlast.image_errors(a, a, data_range=0)
+
+
+def test_the_kernel_converges_to_the_reference(smooth_volume) -> None:
+    from support import shells_tf
+
+    tf = shells_tf()
+    ref, change = sortlast.render_reference(volume=smooth_volume, transfer_function=tf,
+                                            size=(40, 30), azimuth=25, threads=2, check=True)
+    assert change < 1e-4
+    errors = []
+    for step in (1.0, 0.5, 0.25):
+        img, _ = sortlast.render(volume=smooth_volume, transfer_function=tf, size=(40, 30),
+                                 azimuth=25, step=step, threads=2)
+        errors.append(sortlast.image_errors(img, ref)["rmse"])
+    assert errors[0] > errors[1] > errors[2] > 0
+    with pytest.raises(TypeError, match="unexpected keyword"):
+        sortlast.render_reference(volume=smooth_volume, transfer_function=tf, stepp=1)

@@ -39,6 +39,7 @@ from ._sortlast import (
     quantize,
     read_exr,
     render,
+    render_reference,
     write_exr,
     write_png,
 )
@@ -61,6 +62,7 @@ __all__ = [
     "quantize",
     "read_exr",
     "render",
+    "render_reference",
     "run_experiment",
     "to_dataframe",
     "write_exr",
