@@ -391,6 +391,13 @@ class EmptySkipper {
     transparent_ = transparent;
   }
 
+  // The exact transparency of points k .. k + count - 1 when the current window holds it.
+  bool known(int64_t k, int count, uint32_t& transparent) const {
+    if (!b_.empty || r_.probe_stride != 1 || k < window_ || k + count > window_end_) return false;
+    transparent = uint32_t(transparent_ >> (k - window_));
+    return true;
+  }
+
   int64_t next_occupied(int64_t k, uint64_t& passed) {
     passed = 0;
     if (!b_.empty) return k;
@@ -430,14 +437,18 @@ struct Chunk {
 };
 
 [[gnu::always_inline]] inline Chunk resolve_chunk(const VectorBrick& b, const RayFrame& r,
-                                                  int64_t k, int64_t k_end, ChunkLanes& lanes) {
+                                                  int64_t k, int64_t k_end,
+                                                  const EmptySkipper& skipper, ChunkLanes& lanes) {
   Chunk c;
   c.k = k;
   c.count = int(std::min<int64_t>(kChunkSegments, k_end - k));
   c.valid = (1u << c.count) - 1u;
   const LaneCells cells = locate_lanes(b, r, k);
   c.nonempty = c.valid;
-  if (b.empty) {
+  uint32_t transparent;
+  if (skipper.known(k, c.count, transparent)) {
+    c.nonempty = c.valid & ~transparent;
+  } else if (b.empty) {
     const __m512i distance = lane_distances(b, cells);
     c.nonempty = c.valid & ~uint32_t(_mm512_test_epi32_mask(distance, distance));
   }
@@ -461,12 +472,12 @@ template <bool Shade, Termination Term>
   k = skipper.next_occupied(k, passed);
   ray.empty += passed;
   if (k >= k_end) return;
-  Chunk c = resolve_chunk(b, r, k, k_end, lanes[current]);
+  Chunk c = resolve_chunk(b, r, k, k_end, skipper, lanes[current]);
   for (;;) {
     const int64_t k_next = skipper.next_occupied(c.k + c.count, passed);
     const bool more = k_next < k_end;
     Chunk next{};
-    if (more) next = resolve_chunk(b, r, k_next, k_end, lanes[current ^ 1]);
+    if (more) next = resolve_chunk(b, r, k_next, k_end, skipper, lanes[current ^ 1]);
     const uint32_t todo = no_skip ? c.nonempty : c.nonempty & c.nonzero;
     const int stop = shade_chunk<Shade, Term>(b, m, lanes[current], todo, c.nonzero, ray);
     if (stop >= 0) {
