@@ -1,20 +1,26 @@
 // The AVX-512 marcher: trilinear, pre-integrated rays, 16 lattice points at a time along a ray.
 //
 // Semantics are those of the scalar marcher in raycaster.cpp (same lattice, same segments owned,
-// same counters). What changes is the order of the work: empty space is still leapt over one
-// scalar step at a time, but once a ray reaches a cell that is not transparent, one chunk of 16
-// lattice points is resolved at once (positions, cells, empty flags, trilinear values, the
-// pre-integration table's non-zero test) with no branch per sample; only the chunk's candidate
-// segments (non-empty, non-zero table cell) then go through the scalar bilinear lookup, shading
-// and compositing, in ray order. This keeps the unpredictable "is this segment visible" branch
-// off the path that fetches the next samples.
+// same counters: a segment is empty exactly when its front cell is transparent, however the ray
+// gets past it). What changes is the order of the work:
+//  - a row's rays are set up eight at a time (slab test, lattice range) and each gets its first
+//    empty-space scan before any is marched, so these independent latencies overlap;
+//  - empty space is scanned 64 lattice points at a time (cells and empty flags gathered in
+//    groups of 16) instead of leapt over one dependent step at a time;
+//  - at a point that is not transparent, a chunk of 16 lattice points is resolved at once
+//    (positions, cells, trilinear values, the pre-integration table's non-zero test) with no
+//    branch per sample, and the next chunk is resolved before the current one is shaded;
+//  - only a chunk's candidate segments (non-empty, non-zero table cell) get the bilinear table
+//    lookup and the gradient, then the Blinn-Phong factors of all of them in one vector pass,
+//    then compositing in ray order.
 //
-// A sample's position is always base + (k * step) * d (fused), whatever the chunk or leap that
-// reaches it, so values do not depend on how the ray was split: empty-space skipping on or off,
-// shading skip on or off and any brick size see bit-identical samples.
+// A sample's position is always fma(k * step, d, base), whatever the chunk or scan that reaches
+// it, so values do not depend on how the ray was split: empty-space skipping on or off, shading
+// skip on or off and any brick size see bit-identical samples. Sums keep the scalar marcher's
+// order and contraction, so images agree with it to a few float ulps.
 //
-// Compiled for AVX-512 (F, BW, VL, DQ, VBMI) and FMA with a target pragma and used only when the CPU
-// has them, so a build without -march=native still runs everywhere.
+// Compiled for AVX-512 (F, BW, VL, DQ, VBMI) and FMA with a target pragma and used only when the
+// CPU has them, so a build without -march=native still runs everywhere (and uses it).
 #include "kernel/march.h"
 
 #include <atomic>
@@ -88,7 +94,8 @@ struct alignas(64) ChunkLanes {
   int32_t cell[kLanes];
   int32_t entry[kLanes];  // table index i * n + j of the segment starting at this lane
   float wa[kLanes], wb[kLanes];
-  // Filled for the lanes being shaded: premultiplied colour and opacity, then the shading factors C' = gain * C + specular_gain * alpha.
+  // Filled for the lanes being shaded: premultiplied colour and opacity, then the shading
+  // factors C' = gain * C + specular_gain * alpha.
   float rgba[4 * kLanes];
   float gain[kLanes], specular_gain[kLanes];
 };
@@ -125,7 +132,8 @@ template <int Stride = 1>
   const __m512d t_lo = _mm512_mul_pd(
       _mm512_add_pd(kd, _mm512_setr_pd(0, s, 2 * s, 3 * s, 4 * s, 5 * s, 6 * s, 7 * s)), step);
   const __m512d t_hi = _mm512_mul_pd(
-      _mm512_add_pd(kd, _mm512_setr_pd(8 * s, 9 * s, 10 * s, 11 * s, 12 * s, 13 * s, 14 * s, 15 * s)),
+      _mm512_add_pd(kd,
+                    _mm512_setr_pd(8 * s, 9 * s, 10 * s, 11 * s, 12 * s, 13 * s, 14 * s, 15 * s)),
       step);
   LaneCells c;
   __m512i i[3];
@@ -181,7 +189,8 @@ template <int Stride>
 }
 
 // The pre-integration table's non-zero test of cells (ia, ib), from the bit array (a gather) ...
-[[gnu::always_inline]] inline uint32_t nonzero_by_bits(const VectorBrick& b, __m512i ia, __m512i ib) {
+[[gnu::always_inline]] inline uint32_t nonzero_by_bits(const VectorBrick& b, __m512i ia,
+                                                       __m512i ib) {
   const __m512i cell = _mm512_add_epi32(_mm512_mullo_epi32(ia, b.vn1), ib);
   const __m512i words = _mm512_i32gather_epi32(_mm512_srli_epi32(cell, 5), b.cell_bits, 4);
   const __m512i bits = _mm512_srlv_epi32(words, _mm512_and_si512(cell, _mm512_set1_epi32(31)));
@@ -189,7 +198,8 @@ template <int Stride>
 }
 
 // ... or from the value-interval reach (a byte permute in registers: no memory on the path).
-[[gnu::always_inline]] inline uint32_t nonzero_by_reach(const VectorBrick& b, __m512i ia, __m512i ib) {
+[[gnu::always_inline]] inline uint32_t nonzero_by_reach(const VectorBrick& b, __m512i ia,
+                                                        __m512i ib) {
   const __m512i lo = _mm512_min_epi32(ia, ib), hi = _mm512_max_epi32(ia, ib);
   // lo < 256, so each lane's low byte indexes the 256-byte table (bit 7 picks the half); the
   // other bytes index entry 0 and are masked off.
@@ -504,7 +514,8 @@ VectorBrick vector_brick(const Marcher& m) {
   b.cell_bits = m.cls.cell_bits;
   b.by_reach = m.cls.cell_reach != nullptr;
   for (int q = 0; q < 4; ++q)
-    b.reach[q] = b.by_reach ? _mm512_loadu_si512(m.cls.cell_reach + 64 * q) : _mm512_setzero_si512();
+    b.reach[q] =
+        b.by_reach ? _mm512_loadu_si512(m.cls.cell_reach + 64 * q) : _mm512_setzero_si512();
   b.rgba = m.cls.rgba;
   b.sx = v.sx;
   b.sy = v.sy;
@@ -697,10 +708,11 @@ MarchFn pick_termination(Termination t) {
 namespace {
 
 bool cpu_has_avx512() {
-  static const bool has = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
-                          __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512dq") &&
-                          __builtin_cpu_supports("avx512vbmi") &&
-                          __builtin_cpu_supports("fma") && __builtin_cpu_supports("bmi2");
+  static const bool has =
+      __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+      __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512dq") &&
+      __builtin_cpu_supports("avx512vbmi") && __builtin_cpu_supports("fma") &&
+      __builtin_cpu_supports("bmi2");
   return has;
 }
 
