@@ -148,6 +148,7 @@ py::tuple render(const std::optional<std::string>& scene_path,
                  const py::kwargs& kw) {
   ResolvedScene r = resolve_scene("render", scene_path, volume, transfer_function, kw);
   WorkCounters counters;
+  FrameTimings timing;
   FloatImage image;
   {
     py::gil_scoped_release release;
@@ -157,9 +158,11 @@ py::tuple render(const std::optional<std::string>& scene_path,
     const Renderer renderer(*source, r.scene.transfer_function,
                             scene_renderer_options(r.scene, info));
     const Camera camera = make_camera(r.scene.camera, info, r.scene.width, r.scene.height);
-    image = renderer.render(camera, r.scene.threads, &counters);
+    image = renderer.render(camera, r.scene.threads, &counters, &timing);
   }
-  return py::make_tuple(frame_to_array(std::move(image)), counters_dict(counters));
+  py::dict c = counters_dict(counters);
+  c["render_s"] = timing.render_s;  // the frame alone, without building bricks and tables
+  return py::make_tuple(frame_to_array(std::move(image)), c);
 }
 
 py::object render_reference_py(const std::optional<std::string>& scene_path,
@@ -230,7 +233,8 @@ shading_skip, skip_opaque, empty_skip (bool or 'on'/'off').
 Returns (image, counters): image is a float32 array (height, width, 4) of premultiplied RGBA
 (alpha = 1 - transmittance; row 0 is the top), sharing the C++ frame's memory (its base is an
 ImageBuffer); counters is a dict of the kernel's work counters (bricks_rendered, rays_cast,
-segments, ...). The GIL is released while rendering.)");
+segments, ...) plus render_s, the frame's wall time in seconds (not counting the bricks' and
+tables' construction). The GIL is released while rendering.)");
 
   m.def("render_reference", &render_reference_py, py::arg("scene") = py::none(), py::kw_only(),
         py::arg("volume") = py::none(), py::arg("transfer_function") = py::none(),

@@ -1,0 +1,297 @@
+#!/usr/bin/env python3
+"""Speed against image error: every speed-up next to the error it costs.
+
+    .venv/bin/python experiments/accuracy.py [--out out/accuracy] [--quick] [--only study|transport]
+
+Study: on the head CT, the beetle stand-in and the supernova stand-in, the kernel at steps
+1, 0.5, 0.25 and 0.125 voxel x pre-integration / post-classification x trilinear / nearest,
+each timed (median of --repeats frames, one thread) and compared with the reference solver
+(kernel/reference.h, 1/64 voxel, its own convergence checked by halving). Transport: the float
+pipeline against the 8-bit transport (each node quantizes its partial image) on 1 to 32 nodes
+(2 to 64 processors) of the paper's cluster, with and without LZO: error against the one-node
+float frame, bytes sent and simulated frame time (termination off, so that the float pipeline is
+exact to rounding at every node count). The float errors include the clamping of premultiplied
+colours above 1 (shading gain) that 8-bit transport implies; the 8-bit errors are what the final
+frame shows.
+
+Writes OUT/accuracy.md (tables, the answers, plots), OUT/study.csv, OUT/transport.csv and
+OUT/*.png; refuses an OUT that already holds accuracy.md. --quick: tiny volumes and images.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import math
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+REPO = Path(__file__).resolve().parent.parent
+import sortlast  # noqa: E402
+
+# name: (dataset, dataset options, transfer function, camera keywords)
+DATASETS = {
+    "head": ("head-ct", {}, lambda: sortlast.TransferFunction.preset("head-tents"),
+             {"azimuth": 0, "elevation": 0, "distance": 549.87}),
+    "beetle": ("beetle", {"size": 256, "seed": 1},
+               lambda: sortlast.TransferFunction.isosurfaces([1200, 2400], 300, 0.3),
+               {"azimuth": 30, "elevation": 20}),
+    "supernova": ("supernova", {"size": 256, "seed": 1},
+                  lambda: sortlast.TransferFunction.isosurfaces([0.5, 0.8, 1.1, 1.4], 0.06, 0.15),
+                  {"azimuth": 30, "elevation": 20}),
+}
+STEPS = (1.0, 0.5, 0.25, 0.125)
+VARIANTS = [(c, i) for c in ("preintegrated", "post") for i in ("trilinear", "nearest")]
+
+
+def fmt(x: float, digits: int = 4) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "—"
+    if isinstance(x, float) and math.isinf(x):
+        return "inf"
+    return f"{x:.{digits}g}"
+
+
+def markdown(header: list[str], rows: list[list[str]]) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    return "\n".join(out + ["| " + " | ".join(r) + " |" for r in rows]) + "\n"
+
+
+def csv_text(header: list[str], rows: list[list]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+# ------------------------------------------------------------------ speed against error
+
+def study(quick: bool, repeats: int, threads: int) -> list[dict]:
+    size = (64, 48) if quick else (256, 192)
+    rows = []
+    for name, (dataset, options, tf_of, camera) in DATASETS.items():
+        if quick and dataset != "head-ct":
+            options = {**options, "size": 48}
+        volume = sortlast.open_dataset(dataset, **options)
+        tf = tf_of()
+        common = dict(volume=volume, transfer_function=tf, size=size, **camera)
+        t0 = time.monotonic()
+        reference, change = sortlast.render_reference(
+            **common, threads=threads, step_voxels=1 / 16 if quick else 1 / 64, check=True)
+        log(f"{name}: reference in {time.monotonic() - t0:.0f} s (halving changes it by "
+            f"{change:.2e})")
+        for step in STEPS:
+            for classification, interpolation in VARIANTS:
+                times = []
+                for _ in range(repeats):
+                    image, counters = sortlast.render(**common, step=step, threads=1,
+                                                      classification=classification,
+                                                      interpolation=interpolation)
+                    times.append(counters["render_s"])
+                e = sortlast.image_errors(image, reference)
+                rows.append({"dataset": name, "step_voxels": step,
+                             "classification": classification, "interpolation": interpolation,
+                             "time_s": statistics.median(times), "segments": counters["segments"],
+                             "reference_change": change, **e})
+                log(f"  step {step} {classification} {interpolation}: "
+                    f"{rows[-1]['time_s'] * 1e3:.1f} ms, rmse {e['rmse']:.2e}")
+    return rows
+
+
+def study_answers(rows: list[dict]) -> list[str]:
+    """At which step does pre-integration reach the error post-classification has at 0.25?"""
+    out = []
+    for name in DATASETS:
+        def find(step, cls, interp="trilinear"):
+            return next((r for r in rows if r["dataset"] == name and r["step_voxels"] == step
+                         and r["classification"] == cls and r["interpolation"] == interp), None)
+        post = find(0.25, "post")
+        if not post:
+            continue
+        candidates = [find(s, "preintegrated") for s in STEPS]
+        good = [r for r in candidates if r and r["rmse"] <= post["rmse"]]
+        if not good:
+            out.append(f"- **{name}**: pre-integration does not reach post-classification's RMSE "
+                       f"at step 0.25 ({post['rmse']:.2e}) at any step tried.")
+            continue
+        best = max(good, key=lambda r: r["step_voxels"])
+        out.append(f"- **{name}**: post-classification at step 0.25 has RMSE {post['rmse']:.2e} "
+                   f"({post['time_s'] * 1e3:.0f} ms); pre-integration reaches it at step "
+                   f"{best['step_voxels']:g} (RMSE {best['rmse']:.2e}, {best['time_s'] * 1e3:.0f} ms"
+                   f", {post['time_s'] / best['time_s']:.2f}x faster).")
+    return out
+
+
+def pareto_plot(rows: list[dict], out: Path) -> Path:
+    fig, axes = plt.subplots(1, len(DATASETS), figsize=(5 * len(DATASETS), 4.2), dpi=110)
+    for ax, name in zip(axes, DATASETS):
+        for cls, interp in VARIANTS:
+            pts = sorted((r["time_s"], r["rmse"], r["step_voxels"]) for r in rows
+                         if r["dataset"] == name and r["classification"] == cls
+                         and r["interpolation"] == interp)
+            if not pts:
+                continue
+            ax.plot([p[0] * 1e3 for p in pts], [p[1] for p in pts], marker="o", markersize=4,
+                    label=f"{cls[:4]}., {interp}")
+            for t, e, s in pts:
+                ax.annotate(f"{s:g}", (t * 1e3, e), fontsize=6, xytext=(2, 2),
+                            textcoords="offset points")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("render time, ms (1 thread)")
+        ax.set_ylabel("RMSE against the reference")
+        ax.set_title(name)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize="x-small")
+    fig.suptitle("Speed against error (labels: step in voxels)")
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+    return out
+
+
+# ------------------------------------------------------------------ float against 8-bit transport
+
+def transport(quick: bool, jobs: int) -> list[dict]:
+    experiment = REPO / "experiments" / "table2-head.xml"
+    nodes = "1 8" if quick else "1 2 4 8 16 32"
+    # Termination and opaque-pixel skipping off: they change the image by up to 0.5/255
+    # depending on how the bricks are split among nodes, and the error measured here is the
+    # transport's alone.
+    base = ["occlusion@enabled=off", "render@termination=off", "render@skip_opaque=off"]
+    if quick:
+        base += ["image@width=64", "image@height=48"]
+    rows = []
+    frames = {}
+    for transport_ in ("float32", "rgba8"):
+        for compression in ("none", "lzo"):
+            for n in nodes.split():
+                overrides = base + [f"compositing@transport={transport_}",
+                                    f"compositing@compression={compression}",
+                                    f"cluster@nodes={n}"]
+                result, images = sortlast.run_experiment(experiment, overrides, images=True,
+                                                         jobs=jobs)
+                row = result[0]
+                frames[(transport_, compression, int(n))] = images[0]
+                rows.append(row)
+                log(f"  {transport_} {compression} {n} nodes: {row['frame_time_s'] * 1e3:.1f} ms,"
+                    f" {row['bytes_sent']} bytes")
+    reference = frames[("float32", "none", 1)]
+    out = []
+    for row in rows:
+        e = sortlast.image_errors(frames[(row["transport"], row["compression"], row["nodes"])],
+                                  reference)
+        out.append({"transport": row["transport"], "compression": row["compression"],
+                    "nodes": row["nodes"], "processors": row["processors"],
+                    "frame_time_s": row["frame_time_s"], "bytes_sent": row["bytes_sent"],
+                    "compositing_s": row["compositing_s"], **e})
+    return out
+
+
+def transport_plot(rows: list[dict], out: Path) -> Path:
+    fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=110)
+    for t in ("float32", "rgba8"):
+        pts = sorted((r["processors"], r["differing_8bit"] * 100) for r in rows
+                     if r["transport"] == t and r["compression"] == "none")
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="o", label=t)
+    ax.set_xscale("log", base=2)
+    ax.set_xlabel("processors")
+    ax.set_ylabel("% of final 8-bit pixels differing from 1 node, float")
+    ax.set_title("Float against 8-bit transport (head CT)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", type=Path, default=REPO / "out" / "accuracy")
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--only", choices=("study", "transport"))
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    args = ap.parse_args(argv)
+    out: Path = args.out
+    if (out / "accuracy.md").exists():
+        print(f"accuracy: {out} already holds accuracy.md; choose another --out", file=sys.stderr)
+        return 2
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.monotonic()
+    md = ["# Speed against image error", ""]
+    files: dict[str, str] = {}
+    if args.only in (None, "study"):
+        rows = study(args.quick, max(1, args.repeats), args.jobs)
+        header = ["dataset", "step_voxels", "classification", "interpolation", "time_s",
+                  "segments", "max_abs", "rmse", "psnr_float", "psnr_8bit", "ssim",
+                  "differing_8bit", "max_8bit", "reference_change"]
+        files["study.csv"] = csv_text(header, [[r[h] for h in header] for r in rows])
+        md += ["## Steps, pre-integration and interpolation against the reference", ""]
+        md += study_answers(rows) + [""]
+        md.append(markdown(["dataset", "step", "classification", "interpolation", "ms",
+                            "max abs", "RMSE", "PSNR 8-bit dB", "SSIM", "8-bit pixels differing"],
+                           [[r["dataset"], fmt(r["step_voxels"]), r["classification"],
+                             r["interpolation"], fmt(r["time_s"] * 1e3), fmt(r["max_abs"], 3),
+                             fmt(r["rmse"], 3), fmt(r["psnr_8bit"]), fmt(r["ssim"], 5),
+                             f"{r['differing_8bit'] * 100:.1f} %"] for r in rows]))
+        changes = {r["dataset"]: r["reference_change"] for r in rows}
+        md.append("Reference convergence (largest change when its step is halved): " +
+                  ", ".join(f"{k} {v:.1e}" for k, v in changes.items()) + ".\n")
+        md += [f"![Pareto]({pareto_plot(rows, out / 'speed-error.png').name})", ""]
+    if args.only in (None, "transport"):
+        rows = transport(args.quick, args.jobs)
+        header = ["transport", "compression", "nodes", "processors", "frame_time_s",
+                  "compositing_s", "bytes_sent", "max_abs", "rmse", "psnr_8bit", "ssim",
+                  "differing_8bit", "max_8bit"]
+        files["transport.csv"] = csv_text(header, [[r[h] for h in header] for r in rows])
+        top = max(r["processors"] for r in rows)
+        f_top = next(r for r in rows if r["transport"] == "float32" and r["compression"] == "none"
+                     and r["processors"] == top)
+        q_top = next(r for r in rows if r["transport"] == "rgba8" and r["compression"] == "none"
+                     and r["processors"] == top)
+        md += ["## Float against 8-bit transport", "",
+               f"At {top} processors the float pipeline differs from the one-node frame by "
+               f"{f_top['max_abs']:.2e} (max abs); the 8-bit transport by {q_top['max_abs']:.2e} "
+               f"(RMSE {q_top['rmse']:.2e}; in the final 8-bit frame up to {q_top['max_8bit']} "
+               f"steps, {q_top['differing_8bit'] * 100:.1f} % of pixels differ), while sending {q_top['bytes_sent'] / f_top['bytes_sent']:.2f}x "
+               f"the bytes at {q_top['frame_time_s'] / f_top['frame_time_s']:.2f}x the frame "
+               "time.", ""]
+        md.append(markdown(["transport", "compression", "processors", "frame ms", "bytes sent",
+                            "max abs", "RMSE", "8-bit max", "8-bit pixels differing"],
+                           [[r["transport"], r["compression"], str(r["processors"]),
+                             fmt(r["frame_time_s"] * 1e3), str(r["bytes_sent"]),
+                             fmt(r["max_abs"], 3), fmt(r["rmse"], 3), str(r["max_8bit"]),
+                             f"{r['differing_8bit'] * 100:.1f} %"] for r in rows]))
+        md += [f"![transport]({transport_plot(rows, out / 'transport.png').name})", ""]
+    md.append(f"Built by `experiments/accuracy.py{' --quick' if args.quick else ''}` in "
+              f"{time.monotonic() - t0:.0f} s.")
+    files["accuracy.md"] = "\n".join(md) + "\n"
+    for name, text in files.items():  # accuracy.md last: its presence marks a finished run
+        tmp = out / (name + ".tmp")
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(out / name)
+    log(f"wrote {out / 'accuracy.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    try:
+        sys.exit(main())
+    except sortlast.UserError as e:
+        print(f"accuracy: {e}", file=sys.stderr)
+        sys.exit(2)

@@ -1,0 +1,57 @@
+"""The speed-against-error tool's reduced run (experiments/accuracy.py --quick): every study row
+is there with finite errors, errors shrink with the step, the float transport stays exact at
+every node count while the 8-bit transport's error grows with it. Structure, not timings."""
+
+from __future__ import annotations
+
+import csv
+import sys
+from pathlib import Path
+
+import pytest
+from support import ROOT
+
+sys.path.insert(0, str(ROOT / "experiments"))
+import accuracy  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def out(tmp_path_factory) -> Path:
+    d = tmp_path_factory.mktemp("accuracy")
+    assert accuracy.main(["--quick", "--repeats", "1", "--jobs", "2", "--out", str(d)]) == 0
+    return d
+
+
+def rows(path: Path) -> list[dict]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_study_rows_and_convergence(out: Path) -> None:
+    study = rows(out / "study.csv")
+    assert len(study) == len(accuracy.DATASETS) * len(accuracy.STEPS) * len(accuracy.VARIANTS)
+    for name in accuracy.DATASETS:
+        pre = {float(r["step_voxels"]): float(r["rmse"]) for r in study
+               if r["dataset"] == name and r["classification"] == "preintegrated"
+               and r["interpolation"] == "trilinear"}
+        assert pre[0.125] < pre[1.0], name
+        assert all(0 <= v < 1 for v in pre.values())
+    text = (out / "accuracy.md").read_text()
+    assert "pre-integration reaches it at step" in text or "does not reach" in text
+    assert (out / "speed-error.png").stat().st_size > 1000
+
+
+def test_float_transport_is_exact_and_8bit_error_grows(out: Path) -> None:
+    t = rows(out / "transport.csv")
+    floats = [r for r in t if r["transport"] == "float32"]
+    eights = sorted((int(r["processors"]), float(r["differing_8bit"]), int(r["max_8bit"]))
+                    for r in t if r["transport"] == "rgba8" and r["compression"] == "none")
+    assert all(float(r["max_abs"]) <= 1e-5 for r in floats)
+    # One node: one quantization, invisible in the final 8-bit frame; more nodes: visible.
+    assert eights[0][2] <= 1 and eights[-1][2] > eights[0][2]
+    assert eights[-1][1] > eights[0][1]
+    assert (out / "transport.png").exists()
+
+
+def test_an_existing_result_is_not_overwritten(out: Path) -> None:
+    assert accuracy.main(["--quick", "--out", str(out)]) == 2
