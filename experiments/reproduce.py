@@ -321,6 +321,45 @@ def final_images(out: Path, quick: bool, jobs: int) -> list[tuple[str, Path]]:
     return made
 
 
+def fidelity(out: Path, quick: bool, jobs: int) -> list[list[str]]:
+    """Each modelling choice against its alternative, on the head of Table 2 at 8 and 32 nodes
+    with compression and occlusion: the change in predicted frame time and the host time of
+    each. Results are kept in OUT/fidelity.json (a resumed reproduction reuses them)."""
+    cache = out / "fidelity.json"
+    if cache.exists():
+        return json.loads(cache.read_text())
+    experiment = REPO / "experiments" / "table2-head.xml"
+    base = ["compositing@compression=lzo", "occlusion@enabled=on"]
+    if quick:
+        base += ["image@width=64", "image@height=48"]
+    rows = []
+    for nodes in (8, 32):
+        timed = {}
+        for network in ("LV08", "exact"):
+            t0 = time.monotonic()
+            r = sortlast.run_experiment(experiment, base + [f"cluster@nodes={nodes}",
+                                                            f"cluster@network={network}"],
+                                        jobs=jobs)[0]
+            timed[network] = (r["frame_time_s"], r["host_wall_s"], time.monotonic() - t0)
+        (lv, lv_host, _), (ex, ex_host, _) = timed["LV08"], timed["exact"]
+        rows.append([f"network model, {nodes} nodes: LV08 (default; SimGrid's TCP factors: "
+                     "13.01 x latency, 0.97 x bandwidth) or exact (CM02: latency + size / "
+                     "bandwidth)", f"{lv * 1e3:.2f} ms", f"{ex * 1e3:.2f} ms",
+                     pct(rel_error(ex, lv)), f"{lv_host:.2f} s / {ex_host:.2f} s"])
+    # Bricks are built once per scene and shared with every configuration's process.
+    builds = sum(len({(r.get("transfer_function"), r.get("step_mm")) for r in load(
+        out / "runs" / e.name)["rows"]}) for e in EXPERIMENTS)
+    configs = sum(len(load(out / "runs" / e.name)["rows"]) for e in EXPERIMENTS)
+    rows.append(["bricks: built once per scene and shared copy-on-write by every "
+                 "configuration's process (default), or built per configuration", "same",
+                 "same", "0 (the same bricks)",
+                 f"{configs - builds} of {configs} brick builds saved"])
+    rows.append(["occlusion timing: brick-level (default: a brick sees the spans that arrived "
+                 "before it started), or band-level", "—", "not implemented", "—", "—"])
+    write_atomic(cache, json.dumps(rows))
+    return rows
+
+
 def host_check(out: Path, quick: bool) -> Optional[Path]:
     target = out / "host_check.md"
     if target.exists():
@@ -393,6 +432,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     plot_list = plots(runs, out / "plots")
     images = final_images(out / "images", args.quick, args.jobs)
     host = None if args.no_host else host_check(out, args.quick)
+    fidelity_rows = fidelity(out, args.quick, args.jobs)
 
     header = ["source", "configuration", "quantity", "paper", "simulated", "rel. error"]
     comp_rows = [[c.source, c.what, c.quantity, num(c.paper), num(c.simulated), pct(c.error)]
@@ -431,6 +471,13 @@ def main(argv: Optional[list[str]] = None) -> int:
         quantities = ("render_s", "speedup") if "single" in e.name or "shading" in e.name else \
             ("frame_time_s", "speedup", "occlusion_span_pixels")
         md.append(plotting.table_markdown(runs[e.name], quantities=quantities))
+    md += ["## Simulator speed against fidelity", "",
+           "Each modelling choice against its alternative (Table 2 head, LZO and occlusion on): "
+           "the predicted frame time with the default and with the alternative, the change, and "
+           "the host time of each.", "",
+           markdown_table(["modelling choice", "default", "alternative",
+                           "alternative vs default", "host time default / alternative"],
+                          fidelity_rows)]
     md += ["## Plots", ""]
     for title, path in plot_list:
         md += [f"**{title}**", "", f"![{title}]({path.relative_to(out)})", ""]
