@@ -283,7 +283,7 @@ struct RayState {
   float cr = 0, cg = 0, cb = 0, T = 1.0f;
   float stop_t;
   float l[3];  // towards the light (the headlight: -direction)
-  uint64_t segments = 0, empty = 0, shaded = 0;
+  uint64_t segments = 0, empty = 0, shaded = 0, visible = 0;
   bool terminated = false;
 };
 
@@ -359,6 +359,7 @@ template <bool Shade, Termination Term>
     const bool visible = a > 0.0f;
     if (Shade && (visible || !skip)) ++ray.shaded;
     if (visible) {
+      ++ray.visible;
       float r = c[0], g = c[1], bl = c[2];
       if (Shade) {
         const float gain = lanes.gain[j], spec = lanes.specular_gain[j] * a;
@@ -608,7 +609,8 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
   const double step = p.step_mm;
   const Rect& rect = out.rect();
   const VectorBrick b = vector_brick(m);
-  uint64_t rays = 0, skipped = 0, segments = 0, empty = 0, shaded = 0, terminated = 0;
+  uint64_t rays = 0, skipped = 0, segments = 0, empty = 0, shaded = 0, visible = 0,
+           terminated = 0;
   // A row in two passes: first every ray's setup and first empty-space scan (independent of
   // each other, so their latencies overlap), then the marches.
   struct PendingRay {
@@ -679,6 +681,7 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
       segments += ray.segments;
       empty += ray.empty;
       shaded += ray.shaded;
+      visible += ray.visible;
       terminated += ray.terminated ? 1 : 0;
       out_row[pr.x - rect.x0] = {ray.cr, ray.cg, ray.cb, ray.T};
     }
@@ -688,6 +691,7 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
   wc.segments += segments;
   wc.empty_segments += empty;
   wc.shaded_segments += shaded;
+  wc.visible_segments += visible;
   wc.early_terminations += terminated;
 }
 

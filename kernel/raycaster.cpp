@@ -221,7 +221,8 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
   const ShadingParams& sh = p.shading;
   const Rect& rect = out.rect();
   const BrickView& view = m.view;
-  uint64_t rays = 0, skipped = 0, segments = 0, empty = 0, shaded = 0, terminated = 0;
+  uint64_t rays = 0, skipped = 0, segments = 0, empty = 0, shaded = 0, visible_count = 0,
+           terminated = 0;
   for (int y = rect.y0; y < rect.y1; ++y) {
     RgbT* out_row = out.row(y);
     // Indexed by frame x: the shared tile may start left of the frame's column 0.
@@ -322,6 +323,7 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
           }
         }
         if (visible) {
+          ++visible_count;
           cr += T * c.r;
           cg += T * c.g;
           cb += T * c.b;
@@ -346,6 +348,7 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
   wc.segments += segments;
   wc.empty_segments += empty;
   wc.shaded_segments += shaded;
+  wc.visible_segments += visible_count;
   wc.early_terminations += terminated;
 }
 

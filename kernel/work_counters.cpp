@@ -12,6 +12,7 @@ WorkCounters& WorkCounters::operator+=(const WorkCounters& o) {
   segments += o.segments;
   empty_segments += o.empty_segments;
   shaded_segments += o.shaded_segments;
+  visible_segments += o.visible_segments;
   early_terminations += o.early_terminations;
   pixels_blended += o.pixels_blended;
   return *this;
@@ -22,7 +23,7 @@ std::string WorkCounters::to_string() const {
   out << "bricks " << bricks_rendered << ", footprint pixels " << footprint_pixels
       << ", rays " << rays_cast << ", rays skipped (occluded) " << rays_skipped_occluded
       << ", segments " << segments << ", empty segments skipped " << empty_segments
-      << ", shaded segments " << shaded_segments
+      << ", shaded segments " << shaded_segments << ", visible segments " << visible_segments
       << ", early terminations " << early_terminations << ", pixels blended " << pixels_blended;
   return out.str();
 }

@@ -15,6 +15,7 @@ struct WorkCounters {
   uint64_t segments = 0;               // ray segments classified (table look-ups)
   uint64_t empty_segments = 0;         // segments skipped in transparent macrocells
   uint64_t shaded_segments = 0;        // segments with gradient interpolation and shading
+  uint64_t visible_segments = 0;       // segments of non-zero opacity (composited)
   uint64_t early_terminations = 0;     // rays stopped because the pixel became opaque
   uint64_t pixels_blended = 0;         // private-buffer pixels composited onto a shared buffer
 

@@ -57,7 +57,7 @@ std::vector<double> solve_least_squares(const std::vector<std::vector<double>>& 
 
 // The render counters that CostModel::render_ops prices, in coefficient order: bricks, footprint
 // pixels, rays cast, segments, empty segments, shaded segments, pixels blended.
-inline constexpr size_t kRenderCoefficients = 7;
+inline constexpr size_t kRenderCoefficients = 8;
 std::array<double, kRenderCoefficients> render_counts(const WorkCounters& c);
 // The names of those coefficients ("per_brick", ...), and a model's values of them, in the
 // same order.
@@ -72,6 +72,7 @@ struct CalibrationOptions {
   // and against a partly opaque one (rays skipped); and per step one fully opaque buffer.
   std::vector<double> steps = {0.25, 0.5, 1.0};
   bool vary_shading = true;
+  bool vary_shading_skip = true;  // also shade every segment (shading skip off)
   bool vary_empty_skip = true;
   bool partly_opaque = true;
   bool fully_opaque = true;  // plus, once per step, a fully opaque buffer (every ray skipped)
@@ -181,13 +182,14 @@ struct CoefficientInfo {
 };
 
 // Render coefficients first, in render_counts() order.
-constexpr std::array<CoefficientInfo, 14> kCoefficients{{
+constexpr std::array<CoefficientInfo, 15> kCoefficients{{
     {"per_brick", &CostModel::per_brick, "brick"},
     {"per_footprint_pixel", &CostModel::per_footprint_pixel, "footprint pixel"},
     {"per_ray", &CostModel::per_ray, "ray marched"},
     {"per_segment", &CostModel::per_segment, "classified segment"},
     {"per_empty_segment", &CostModel::per_empty_segment, "empty segment"},
     {"per_shaded_segment", &CostModel::per_shaded_segment, "shaded segment"},
+    {"per_visible_segment", &CostModel::per_visible_segment, "visible segment"},
     {"per_pixel_blended", &CostModel::per_pixel_blended, "blended pixel"},
     {"per_composited_pixel", &CostModel::per_composited_pixel, "composited pixel"},
     {"per_quantized_pixel", &CostModel::per_quantized_pixel, "quantized pixel"},
@@ -233,44 +235,44 @@ std::string xml_escape(const std::string& s) {
 // ---------------------------------------------------------------------------------- CostModel
 
 // The calibration of this project's machine (2-core Intel(R) Xeon(R) Processor under KVM,
-// family 6 model 167; Release build with -march=native), 2026-12-14 02:42 UTC, from the
-// repository root:
-//   sortlast calibrate --out /tmp/cal-b.xml --repeats 5      (= --threads 1 --size 512x384)
+// family 6 model 167; Release build with -march=native, the AVX-512 marcher), 2026-12-14
+// 04:22 UTC, from the repository root:
+//   sortlast calibrate --out out/cost-calibrated.xml --repeats 5  (= --threads 1 --size 512x384)
 // i.e. experiments/scenes/default.xml (head CT) and supernova.xml at 512x384, steps 0.25, 0.5
-// and 1 voxel x shading on/off x empty skip on/off x empty/half-opaque shared buffer, plus a
-// fully opaque buffer per step: 54 variants, 13 392 brick rows and 5 952 blend rows, 5 passes,
-// load average 0.86 (other sessions share the machine). Values rounded to 4 digits.
-// Residuals of the render fit, predicted vs measured total time:
-//   head-ct-front -0.3 %, supernova-256 +0.6 %, all +0.0 %; rendering variants -16 % .. +12 %;
-//   fully opaque buffer (every ray skipped) +12 % .. +73 %; per-brick RMS 138 us of a mean
-//   brick of 609 us (22.7 %); per-blend RMS 3.6 us.
-// Checked against a separate run at the paper's 1024x768 (same scenes and variants): totals
-//   +2.3 % (head CT) and +2.8 % (supernova), rendering variants -15 % .. +17 %.
-// Run-to-run spread (two runs minutes apart): per_segment, per_empty_segment, per_shaded_segment
-// within 2-3 %; per_brick and per_footprint_pixel trade off (39.6 us / 20.0 ns vs 55.7 us /
-// 13.8 ns: about the same for a brick of ~2000 footprint pixels). per_brick is mostly the brick's
-// data streaming from memory (a warm-cache fit puts it at 0 and per_footprint_pixel at ~27 ns),
-// which is also why a brick whose rays are all skipped is over-priced.
+// and 1 voxel x shading on/off x empty skip on/off x empty/half-opaque shared buffer, plus
+// shading of every segment (shading skip off) against the empty buffer and a fully opaque buffer
+// per step: 66 variants, 16 368 brick rows and 5 952 blend rows, 5 passes, load average 1.3-1.9
+// (other sessions share the machine). Values rounded to 4 digits.
+// Residuals of the render fit, predicted vs measured total time: head-ct-front +2.2 %,
+// supernova-256 -2.6 %, all +0.0 %; per-brick RMS 109 us of a mean brick of 442 us (24.7 %);
+// per-blend RMS 5.7 us. The shading-skip-off variants separate the gradient and shading
+// (per_shaded_segment, 9.7 ns) from the colour and compositing of a visible segment
+// (per_visible_segment, 12.6 ns): without them the two were one coefficient (33 ns per shaded
+// segment), which over-priced a frame shaded without the skip by about 2x.
+// per_brick is mostly the brick's data streaming from memory, which is also why a brick whose
+// rays are all skipped is over-priced (fully opaque buffer variants).
 CostModel CostModel::defaults() {
   CostModel m;
-  m.per_brick = 39590;
-  m.per_footprint_pixel = 19.98;
-  m.per_ray = 124.2;
-  m.per_segment = 8.307;
-  m.per_empty_segment = 0.9605;
-  m.per_shaded_segment = 32.66;
-  m.per_pixel_blended = 5.060;
-  m.per_composited_pixel = 1.271;
-  m.per_quantized_pixel = 3.641;
-  m.per_encoded_byte = 0.04109;
-  m.per_lzo_compressed_byte = 0.1000;
-  m.per_lzo_decompressed_byte = 0.09530;
-  m.per_scanned_pixel = 1.440;
-  m.per_span_pixel_applied = 1.207;
+  m.per_brick = 69310;
+  m.per_footprint_pixel = 0.7015;
+  m.per_ray = 99.76;
+  m.per_segment = 1.929;
+  m.per_empty_segment = 0;
+  m.per_shaded_segment = 9.664;
+  m.per_visible_segment = 12.61;
+  m.per_pixel_blended = 5.403;
+  m.per_composited_pixel = 1.308;
+  m.per_quantized_pixel = 3.855;
+  m.per_encoded_byte = 0.05042;
+  m.per_lzo_compressed_byte = 0.1264;
+  m.per_lzo_decompressed_byte = 0.09493;
+  m.per_scanned_pixel = 1.419;
+  m.per_span_pixel_applied = 1.018;
   m.source =
       "defaults: sortlast calibrate --repeats 5 --threads 1 --size 512x384 (default scenes), "
-      "2026-12-14, Intel(R) Xeon(R) Processor (2 cores, KVM); render fit: scene totals -0.3 % "
-      "(head CT) and +0.6 % (supernova), per-brick RMS 138 us of a mean 609 us";
+      "2026-12-14 04:22 UTC, Intel(R) Xeon(R) Processor (2 cores, KVM), AVX-512 marcher; render "
+      "fit: scene totals +2.2 % (head CT) and -2.6 % (supernova), per-brick RMS 109 us of a mean "
+      "442 us";
   return m;
 }
 
@@ -555,7 +557,7 @@ std::vector<double> solve_least_squares(const std::vector<std::vector<double>>& 
 std::array<double, kRenderCoefficients> render_counts(const WorkCounters& c) {
   return {double(c.bricks_rendered), double(c.footprint_pixels), double(c.rays_cast),
           double(c.segments),        double(c.empty_segments),   double(c.shaded_segments),
-          double(c.pixels_blended)};
+          double(c.visible_segments), double(c.pixels_blended)};
 }
 
 const std::array<const char*, kRenderCoefficients>& render_coefficient_names() {
@@ -911,13 +913,15 @@ CalibrationResult calibrate(const CalibrationOptions& options) {
       const size_t rows_before = result.rows.size();
       std::vector<VariantTiming> timings;
       auto add_variant = [&](bool shading, bool empty_skip, const FloatImage& buffer,
-                             const char* buffer_name, bool blend_rows) {
+                             const char* buffer_name, bool blend_rows, bool shading_skip = true) {
         FrameContext ctx = base;
         ctx.params.shading.enabled = shading;
         ctx.params.empty_skip = empty_skip;
+        ctx.params.shading_skip = shading_skip;
         ctx.params.skip_opaque = true;  // the opaque buffers are there to be skipped
         std::ostringstream label;
-        label << name << " | step " << step << " | shading " << on_off(shading) << " | empty skip "
+        label << name << " | step " << step << " | shading " << on_off(shading)
+              << (shading_skip ? "" : " (every segment)") << " | empty skip "
               << on_off(empty_skip) << " | buffer " << buffer_name;
         result.variants.push_back(FitSummary{label.str(), 0, 0, 0});
         timings.emplace_back(ctx, order, buffer, blend_rows, result.variants.size() - 1);
@@ -932,6 +936,10 @@ CalibrationResult calibrate(const CalibrationOptions& options) {
           add_variant(shading, empty_skip, empty_buffer, "empty", true);
           if (options.partly_opaque)
             add_variant(shading, empty_skip, half_opaque_buffer, "half opaque", false);
+          // Shading every segment, transparent ones too: shaded and visible segments part, so
+          // the fit can tell the gradient's cost from the compositing's.
+          if (shading && options.vary_shading_skip)
+            add_variant(shading, empty_skip, empty_buffer, "empty", false, false);
         }
       }
       // Every ray skipped: the bricks' fixed cost and the footprint's ray set-up alone. Shading

@@ -22,6 +22,7 @@ struct CostModel {
   double per_segment = 0;            // ns per classified segment
   double per_empty_segment = 0;      // ns per segment leapt over as empty
   double per_shaded_segment = 0;     // ns per shaded segment (gradient, shading)
+  double per_visible_segment = 0;    // ns per segment of non-zero opacity (colour, compositing)
   double per_pixel_blended = 0;      // ns per private-buffer pixel blended onto the shared buffer
   // Communication-side work (comm actors, tile owners, master).
   double per_composited_pixel = 0;   // ns per fragment pixel composited by a tile owner

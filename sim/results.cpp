@@ -77,6 +77,7 @@ const std::vector<Column>& tail_columns() {
       {"segments", [](const ResultRow& r) { return Cell(r.work.segments); }},
       {"empty_segments", [](const ResultRow& r) { return Cell(r.work.empty_segments); }},
       {"shaded_segments", [](const ResultRow& r) { return Cell(r.work.shaded_segments); }},
+      {"visible_segments", [](const ResultRow& r) { return Cell(r.work.visible_segments); }},
       {"early_terminations", [](const ResultRow& r) { return Cell(r.work.early_terminations); }},
       {"pixels_blended", [](const ResultRow& r) { return Cell(r.work.pixels_blended); }},
       {"host_wall_s", [](const ResultRow& r) { return Cell(r.host_wall_s); }},
@@ -222,7 +223,8 @@ nlohmann::json work_to_json(const WorkCounters& w) {
   return {{"bricks_rendered", w.bricks_rendered}, {"footprint_pixels", w.footprint_pixels},
           {"rays_cast", w.rays_cast}, {"rays_skipped_occluded", w.rays_skipped_occluded},
           {"segments", w.segments}, {"empty_segments", w.empty_segments},
-          {"shaded_segments", w.shaded_segments}, {"early_terminations", w.early_terminations},
+          {"shaded_segments", w.shaded_segments}, {"visible_segments", w.visible_segments},
+          {"early_terminations", w.early_terminations},
           {"pixels_blended", w.pixels_blended}};
 }
 
@@ -235,6 +237,7 @@ WorkCounters work_from_json(const nlohmann::json& j) {
   w.segments = j.at("segments");
   w.empty_segments = j.at("empty_segments");
   w.shaded_segments = j.at("shaded_segments");
+  w.visible_segments = j.at("visible_segments");
   w.early_terminations = j.at("early_terminations");
   w.pixels_blended = j.at("pixels_blended");
   return w;

@@ -39,6 +39,7 @@ py::dict counters_dict(const WorkCounters& c) {
   d["segments"] = c.segments;
   d["empty_segments"] = c.empty_segments;
   d["shaded_segments"] = c.shaded_segments;
+  d["visible_segments"] = c.visible_segments;
   d["early_terminations"] = c.early_terminations;
   d["pixels_blended"] = c.pixels_blended;
   return d;

@@ -36,6 +36,7 @@ CostModel distinct_model() {
   m.per_segment = 4.125;
   m.per_empty_segment = 0.625;
   m.per_shaded_segment = 9.0;
+  m.per_visible_segment = 2.5;
   m.per_pixel_blended = 1.375;
   m.per_composited_pixel = 1.1;
   m.per_quantized_pixel = 0.7;
@@ -65,6 +66,7 @@ std::vector<std::string> valid_lines() {
       coefficient_line("per_segment", "4", "classified segment"),
       coefficient_line("per_empty_segment", "0.5", "empty segment"),
       coefficient_line("per_shaded_segment", "9", "shaded segment"),
+      coefficient_line("per_visible_segment", "2.5", "visible segment"),
       coefficient_line("per_pixel_blended", "1.5", "blended pixel"),
       coefficient_line("per_composited_pixel", "1", "composited pixel"),
       coefficient_line("per_quantized_pixel", "0.7", "quantized pixel"),
@@ -149,6 +151,7 @@ TEST_CASE("cost model: save and load round-trip every coefficient exactly", "[co
   CHECK(back.per_segment == m.per_segment);
   CHECK(back.per_empty_segment == m.per_empty_segment);
   CHECK(back.per_shaded_segment == m.per_shaded_segment);
+  CHECK(back.per_visible_segment == m.per_visible_segment);
   CHECK(back.per_pixel_blended == m.per_pixel_blended);
   CHECK(back.per_composited_pixel == m.per_composited_pixel);
   CHECK(back.per_quantized_pixel == m.per_quantized_pixel);
@@ -185,7 +188,7 @@ TEST_CASE("cost model: save and load round-trip every coefficient exactly", "[co
 TEST_CASE("cost model: defaults are a complete calibration", "[cost]") {
   const CostModel d = CostModel::defaults();
   for (double v : {d.per_brick, d.per_footprint_pixel, d.per_ray, d.per_segment,
-                   d.per_empty_segment, d.per_shaded_segment, d.per_pixel_blended,
+                   d.per_empty_segment, d.per_shaded_segment, d.per_visible_segment, d.per_pixel_blended,
                    d.per_composited_pixel, d.per_quantized_pixel, d.per_encoded_byte,
                    d.per_lzo_compressed_byte, d.per_lzo_decompressed_byte, d.per_scanned_pixel,
                    d.per_span_pixel_applied}) {
@@ -417,25 +420,29 @@ TEST_CASE("cost model calibration: a tiny run gives finite non-negative coeffici
   options.progress = [&](const std::string& line) { progress.push_back(line); };
   const CalibrationResult r = calibrate(options);
 
-  // 2 steps x (shading on/off x empty skip on/off x empty/half-opaque buffer, + fully opaque).
-  CHECK(r.variants.size() == 18);
+  // 2 steps x (shading on/off x empty skip on/off x empty/half-opaque buffer, + shading every
+  // segment for each empty skip setting, + fully opaque).
+  CHECK(r.variants.size() == 22);
   REQUIRE(r.scenes.size() == 1);
   CHECK(r.scenes[0].label == "tiny-supernova");
   CHECK_FALSE(progress.empty());
   CHECK(r.rows.size() > 16);
-  bool skipped = false, blended = false;
+  bool skipped = false, blended = false, shaded_transparent = false;
   for (const CalibrationRow& row : r.rows) {
+    shaded_transparent =
+        shaded_transparent || row.counters.shaded_segments > row.counters.visible_segments;
     CHECK(std::isfinite(row.ns));
     CHECK(row.ns >= 0);
     skipped = skipped || row.counters.rays_skipped_occluded > 0;
     blended = blended || row.counters.pixels_blended > 0;
   }
   CHECK(skipped);  // the half-opaque buffer did skip rays
+  CHECK(shaded_transparent);  // the shading-skip-off variants shade transparent segments too
   CHECK(blended);
 
   const CostModel& m = r.model;
   for (double v : {m.per_brick, m.per_footprint_pixel, m.per_ray, m.per_segment,
-                   m.per_empty_segment, m.per_shaded_segment, m.per_pixel_blended,
+                   m.per_empty_segment, m.per_shaded_segment, m.per_visible_segment, m.per_pixel_blended,
                    m.per_composited_pixel, m.per_quantized_pixel, m.per_encoded_byte,
                    m.per_lzo_compressed_byte, m.per_lzo_decompressed_byte, m.per_scanned_pixel,
                    m.per_span_pixel_applied}) {

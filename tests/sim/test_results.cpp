@@ -162,7 +162,7 @@ TEST_CASE("results: columns in order, labels after the configuration, none twice
       "render_s", "occlusion_exchange_s", "compositing_s", "gather_s", "latency_s",
       "throughput_fps", "bytes_sent", "bytes_received", "occlusion_span_pixels",
       "occlusion_span_bytes", "bricks_rendered", "footprint_pixels", "rays_cast",
-      "rays_skipped_occluded", "segments", "empty_segments", "shaded_segments",
+      "rays_skipped_occluded", "segments", "empty_segments", "shaded_segments", "visible_segments",
       "early_terminations", "pixels_blended", "host_wall_s", "host_peak_mib"};
   CHECK(result_columns(rows) == expected);
   std::vector<std::string> without = expected;
