@@ -12,23 +12,23 @@
     <prop id="description" value="Marchesin and Ma 2010 cluster extended to 256 dual-Opteron 252 nodes, GigE"/>
 
     <cluster id="render" prefix="node-" suffix="" radical="0-255" router_id="switch"
-             speed="1Gf" core="2"
+             speed="0.353761Gf" core="2"
              bw="125MBps" lat="25us" sharing_policy="SPLITDUPLEX"
              loopback_bw="3.2GBps" loopback_lat="1us">
       <!-- Cluster properties are copied onto every node (and the zone). -->
       <prop id="role" value="render"/>
       <prop id="cpu" value="2x AMD Opteron 252, 2.6 GHz, 1 core each"/>
-      <prop id="calibration" value="pending"/>
+      <prop id="calibration" value="paper"/>
       <prop id="paper_single_processor_ms" value="2140"/>
     </cluster>
 
     <!-- The master gathers the final image. The paper does not describe it; we model one more
          node of the same kind on the same switch. Its own zone only holds its loopback. -->
     <zone id="master-zone" routing="Full">
-      <host id="master" speed="1Gf" core="2">
+      <host id="master" speed="0.353761Gf" core="2">
         <prop id="role" value="master"/>
         <prop id="cpu" value="2x AMD Opteron 252, 2.6 GHz, 1 core each"/>
-        <prop id="calibration" value="pending"/>
+        <prop id="calibration" value="paper"/>
         <prop id="paper_single_processor_ms" value="2140"/>
       </host>
       <!-- Same numbers and FATPIPE policy as the render nodes' cluster loopbacks. -->

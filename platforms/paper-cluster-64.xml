@@ -41,35 +41,36 @@
       cluster loopbacks FATPIPE: concurrent host-local copies do not slow each other.
     - core="2": each node has two single-core Opteron 252 (2.6 GHz) sockets; SimGrid runs two
       concurrent executions at full speed and shares the cores among three or more.
-    - speed="1Gf" is the COST UNIT, not a measured speed: the simulator prices work in reference
-      operations, 1 operation = 1 ns on one core of the calibration host, so 1Gf means "as fast
-      as the calibration host" (property calibration="pending").
-      TODO(calibration): the paper times its 256^3 scene at step 0.5 on one processor at
-      2140 ms on the Opteron 252 (property paper_single_processor_ms); once the calibration host
-      has priced that scene at W operations, set speed = W / 2.140 s (i.e. 1e9 x W ns / 2140 ms)
-      here and on the master, and calibration="done".
+    - speed: set by `sortlast calibrate-target` (experiments/README.md, "Calibration") from
+      the paper's single-processor time (property paper_single_processor_ms: 2140 ms on one
+      Opteron 252 for its 256^3 scene at step 0.5 voxel, experiments/scenes/paper-single-node.xml).
+      The simulator prices work in reference operations (1 operation = 1 ns on one core of the
+      calibration host); that scene costs W of them, so speed = W / 2.140 s and one
+      simulated processor renders it in exactly the paper's time. Nothing else here is fitted to
+      the paper. W changes with the kernel and the cost model: CI runs
+      `sortlast calibrate-target --check` on this file (property calibration="paper").
   -->
   <zone id="paper-cluster-64" routing="Full">
     <prop id="description" value="Marchesin and Ma 2010 cluster: 64 dual-Opteron 252 nodes, GigE"/>
 
     <cluster id="render" prefix="node-" suffix="" radical="0-63" router_id="switch"
-             speed="1Gf" core="2"
+             speed="0.353761Gf" core="2"
              bw="125MBps" lat="25us" sharing_policy="SPLITDUPLEX"
              loopback_bw="3.2GBps" loopback_lat="1us">
       <!-- Cluster properties are copied onto every node (and the zone). -->
       <prop id="role" value="render"/>
       <prop id="cpu" value="2x AMD Opteron 252, 2.6 GHz, 1 core each"/>
-      <prop id="calibration" value="pending"/>
+      <prop id="calibration" value="paper"/>
       <prop id="paper_single_processor_ms" value="2140"/>
     </cluster>
 
     <!-- The master gathers the final image. The paper does not describe it; we model one more
          node of the same kind on the same switch. Its own zone only holds its loopback. -->
     <zone id="master-zone" routing="Full">
-      <host id="master" speed="1Gf" core="2">
+      <host id="master" speed="0.353761Gf" core="2">
         <prop id="role" value="master"/>
         <prop id="cpu" value="2x AMD Opteron 252, 2.6 GHz, 1 core each"/>
-        <prop id="calibration" value="pending"/>
+        <prop id="calibration" value="paper"/>
         <prop id="paper_single_processor_ms" value="2140"/>
       </host>
       <!-- Same numbers and FATPIPE policy as the render nodes' cluster loopbacks. -->

@@ -25,27 +25,28 @@
       1 us: an intra-node hand-off (lock + cache-line transfer, or an MPI shared-memory message)
       costs on the order of 1 us. FATPIPE, like SimGrid's cluster loopbacks: concurrent
       host-local copies do not slow each other.
-    - speed="1Gf" is the COST UNIT, not a measured speed: the simulator prices work in reference
-      operations, 1 operation = 1 ns on one core of the calibration host, so 1Gf means "as fast
-      as the calibration host" (property calibration="pending").
-      TODO(calibration): the paper times its 256^3 scene at step 0.5 on one processor at
-      1981 ms on the Xeon E5345 (property paper_single_processor_ms); once the calibration host
-      has priced that scene at W operations, set speed = W / 1.981 s (i.e. 1e9 x W ns / 1981 ms)
-      on both hosts, and calibration="done".
+    - speed: set by `sortlast calibrate-target` (experiments/README.md, "Calibration") from
+      the paper's single-processor time (property paper_single_processor_ms: 1981 ms on one
+      Xeon E5345 for its 256^3 scene at step 0.5 voxel, experiments/scenes/paper-single-node.xml).
+      The simulator prices work in reference operations (1 operation = 1 ns on one core of the
+      calibration host); that scene costs W of them, so speed = W / 1.981 s and one
+      simulated processor renders it in exactly the paper's time. Nothing else here is fitted to
+      the paper. W changes with the kernel and the cost model: CI runs
+      `sortlast calibrate-target --check` on this file (property calibration="paper").
   -->
   <zone id="xeon-e5345-8core" routing="Full">
     <prop id="description" value="Marchesin and Ma 2010 single node: 2x Xeon E5345, 8 cores"/>
 
-    <host id="node-0" speed="1Gf" core="8">
+    <host id="node-0" speed="0.382155Gf" core="8">
       <prop id="role" value="render"/>
       <prop id="cpu" value="2x Intel Xeon E5345, 2.33 GHz, 4 cores each"/>
-      <prop id="calibration" value="pending"/>
+      <prop id="calibration" value="paper"/>
       <prop id="paper_single_processor_ms" value="1981"/>
     </host>
-    <host id="master" speed="1Gf" core="1">
+    <host id="master" speed="0.382155Gf" core="1">
       <prop id="role" value="master"/>
       <prop id="cpu" value="one core of the same node"/>
-      <prop id="calibration" value="pending"/>
+      <prop id="calibration" value="paper"/>
       <prop id="paper_single_processor_ms" value="1981"/>
     </host>
 

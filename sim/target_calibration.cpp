@@ -57,13 +57,27 @@ std::string speed_attribute(double ops_per_s) {
 
 std::string with_speed(const std::string& text, const std::string& path, const std::string& speed,
                        const std::string& calibration) {
-  // Only inside <host ...> and <cluster ...> start tags, so comments that quote a speed stay.
+  // Only inside <host ...> and <cluster ...> start tags outside comments.
   static const std::regex speed_re(R"((<(?:host|cluster)\b[^>]*?\bspeed=")[^"]*("))");
   static const std::regex calibration_re(R"((<prop\s+id="calibration"\s+value=")[^"]*("))");
-  if (!std::regex_search(text, speed_re))
-    throw UserError(SourceLocation{path, 0, "speed"}, "no host or cluster speed to set");
-  std::string out = std::regex_replace(text, speed_re, "$01" + speed + "$2");
-  return std::regex_replace(out, calibration_re, "$01" + calibration + "$2");
+  // Comments are copied as they are; the rest is rewritten.
+  std::string out;
+  bool found = false;
+  for (size_t at = 0; at < text.size();) {
+    const size_t open = text.find("<!--", at);
+    const std::string part = text.substr(at, open == std::string::npos ? std::string::npos
+                                                                        : open - at);
+    found = found || std::regex_search(part, speed_re);
+    out += std::regex_replace(std::regex_replace(part, speed_re, "$01" + speed + "$2"),
+                              calibration_re, "$01" + calibration + "$2");
+    if (open == std::string::npos) break;
+    const size_t close = text.find("-->", open);
+    const size_t end = close == std::string::npos ? text.size() : close + 3;
+    out += text.substr(open, end - open);
+    at = end;
+  }
+  if (!found) throw UserError(SourceLocation{path, 0, "speed"}, "no host or cluster speed to set");
+  return out;
 }
 
 }  // namespace sortlast::sim

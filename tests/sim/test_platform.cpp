@@ -22,7 +22,7 @@ struct Expected {
   std::size_t render_hosts = 0;
   int render_cores = 0;
   int master_cores = 0;
-  std::string calibration;  // "pending" (speed is a placeholder) or "reference"
+  std::string calibration;  // "paper" (speed from the paper's 1-processor time) or "reference"
 };
 
 void check_hosts(const Platform& p, const Expected& e) {
@@ -38,8 +38,11 @@ void check_hosts(const Platform& p, const Expected& e) {
     CHECK(h.get_core_count() == e.render_cores);
     CHECK(host_property(h, "role") == "render");
     CHECK(host_property(h, "calibration") == e.calibration);
-    // The cost unit until calibration: 1 reference operation per ns.
-    CHECK(h.get_speed() == 1e9);
+    // The calibration host runs 1 reference operation per ns by definition; a target CPU's
+    // speed comes from the paper (calibrate-target; its value is checked there).
+    if (e.calibration == "reference") CHECK(h.get_speed() == 1e9);
+    CHECK(h.get_speed() > 0);
+    CHECK(h.get_speed() == p.master->get_speed());
   }
   CHECK(host_property(*p.master, "calibration") == e.calibration);
 }
@@ -57,7 +60,7 @@ void check_paper_cluster(std::size_t nodes) {
   auto engine = make_engine();
   const std::string name = "paper-cluster-" + std::to_string(nodes) + ".xml";
   const Platform p = load_platform(*engine, platform_path(name));
-  check_hosts(p, {nodes, 2, 2, "pending"});
+  check_hosts(p, {nodes, 2, 2, "paper"});
   CHECK(host_property_number(p, *p.render_hosts[0], "paper_single_processor_ms") == 2140);
   const auto& n = p.render_hosts;
   for (std::size_t i = 0; i < nodes; ++i) {
@@ -90,7 +93,7 @@ TEST_CASE("xeon-e5345-8core.xml: one 8-core node and a master, memory links only
           "[platform]") {
   auto engine = make_engine();
   const Platform p = load_platform(*engine, platform_path("xeon-e5345-8core.xml"));
-  check_hosts(p, {1, 8, 1, "pending"});
+  check_hosts(p, {1, 8, 1, "paper"});
   CHECK(host_property_number(p, *p.render_hosts[0], "paper_single_processor_ms") == 1981);
   for (auto [src, dst] : {std::pair{p.render_hosts[0], p.master}, {p.master, p.render_hosts[0]},
                           {p.render_hosts[0], p.render_hosts[0]}}) {

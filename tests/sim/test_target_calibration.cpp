@@ -55,11 +55,13 @@ TEST_CASE("with_speed sets every host's speed and the calibration property, noth
           "[calibration]") {
   const std::string before = text_of(platform("paper-cluster-32.xml"));
   const std::string after = with_speed(before, "p.xml", "0.5Gf", "paper");
-  // The cluster's and the master's speeds changed; the comment quoting a speed did not.
+  // The cluster's and the master's speeds changed; a speed quoted in a comment did not.
+  const std::string with_comment = "<!-- e.g. <host id=\"x\" speed=\"7Gf\"/> -->\n" + before;
+  const std::string after_comment = with_speed(with_comment, "p.xml", "0.5Gf", "pending");
+  CHECK(after_comment.find("<!-- e.g. <host id=\"x\" speed=\"7Gf\"/> -->") == 0);
   CHECK(after.find("speed=\"0.5Gf\" core=\"2\"") != std::string::npos);
   CHECK(after.find("<host id=\"master\" speed=\"0.5Gf\"") != std::string::npos);
-  CHECK(after.find("- speed=\"") != std::string::npos);
-  CHECK(after.find("value=\"pending\"") == std::string::npos);
+  CHECK(after_comment.find("value=\"paper\"") == std::string::npos);
   CHECK(after.find("<prop id=\"calibration\" value=\"paper\"/>") != std::string::npos);
   // Only those attributes: the rest of the text is unchanged, line for line.
   CHECK(std::count(before.begin(), before.end(), '\n') == std::count(after.begin(), after.end(), '\n'));
@@ -115,4 +117,18 @@ TEST_CASE("a calibrated platform makes one simulated processor take the paper's 
   CHECK(run_sortlast("calibrate-target --check " + copy.string() + " --scene " + scene.string(),
                  &log) == 2);
   CHECK_THAT(log, Contains("stale"));
+}
+
+TEST_CASE("the shipped platforms are calibrated for the current kernel and cost model",
+          "[calibration]") {
+  std::string log;
+  const std::string root(SORTLAST_SOURCE_DIR);
+  const int status = run_sortlast(
+      "calibrate-target --check " + root + "/platforms/paper-cluster-32.xml " + root +
+          "/platforms/paper-cluster-64.xml " + root + "/platforms/paper-cluster-256.xml " + root +
+          "/platforms/xeon-e5345-8core.xml --scene " + root +
+          "/experiments/scenes/paper-single-node.xml",
+      &log);
+  INFO(log);
+  CHECK(status == 0);  // if not: run `sortlast calibrate-target` on them (the message says how)
 }
