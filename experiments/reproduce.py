@@ -354,8 +354,18 @@ def fidelity(out: Path, quick: bool, jobs: int) -> list[list[str]]:
                  "configuration's process (default), or built per configuration", "same",
                  "same", "0 (the same bricks)",
                  f"{configs - builds} of {configs} brick builds saved"])
-    rows.append(["occlusion timing: brick-level (default: a brick sees the spans that arrived "
-                 "before it started), or band-level", "—", "not implemented", "—", "—"])
+    for nodes in (8, 32):
+        timing = {}
+        for mode in ("brick", "band"):
+            r = sortlast.run_experiment(experiment, base + [f"cluster@nodes={nodes}",
+                                                            f"occlusion@timing={mode}"],
+                                        jobs=jobs)[0]
+            timing[mode] = (r["frame_time_s"], r["host_wall_s"], r["rays_skipped_occluded"])
+        (bf, bh, bs), (nf, nh, ns) = timing["brick"], timing["band"]
+        rows.append([f"occlusion timing, {nodes} nodes: brick-level (default: a brick sees the "
+                     "spans that arrived before it started) or band-level (16-row bands)",
+                     f"{bf * 1e3:.2f} ms ({bs} rays skipped)", f"{nf * 1e3:.2f} ms ({ns})",
+                     pct(rel_error(nf, bf)), f"{bh:.2f} s / {nh:.2f} s"])
     write_atomic(cache, json.dumps(rows))
     return rows
 

@@ -383,16 +383,11 @@ MarchFn pick(const RenderParams& p) {
 
 }  // namespace
 
-TileImage render_brick(const FrameContext& ctx, const Brick& brick, const TileImage* shared,
-                       WorkCounters& counters) {
-  SL_CHECK(ctx.volume && ctx.camera);
-  SL_CHECK(!brick.culled && brick.data);
-  const RenderParams& p = ctx.params;
-  TileImage out(brick_footprint(ctx, brick));
-  counters.bricks_rendered += 1;
-  counters.footprint_pixels += uint64_t(out.rect().area());
-  if (out.rect().empty()) return out;
+namespace {
 
+// The marcher of `brick` for this frame (its view of the brick's storage and the tables).
+Marcher make_marcher(const FrameContext& ctx, const Brick& brick) {
+  const RenderParams& p = ctx.params;
   const VolumeInfo& info = ctx.volume->info();
   Marcher m{ctx, brick, {}, {}, {}, {}, p.opaque_transmittance(), -1};
   m.view.scalar = brick.scalar();
@@ -426,12 +421,48 @@ TileImage render_brick(const FrameContext& ctx, const Brick& brick, const TileIm
   }
   const float power = p.shading.power;
   if (power == std::floor(power) && power <= 1024) m.power_int = int(power);
+  return m;
+}
+
+// Marches the rows of `out` (a footprint or a band of it).
+void march_rows(const FrameContext& ctx, const Brick& brick, const TileImage* shared,
+                TileImage& out, WorkCounters& counters) {
+  const RenderParams& p = ctx.params;
+  const Marcher m = make_marcher(ctx, brick);
   const bool reads_shared = p.skip_opaque || p.termination == Termination::Combined;
   if (shared && reads_shared) SL_CHECK(shared->rect().intersect(out.rect()) == out.rect());
   MarchFn march = detail::pick_vector_march(m);
   if (!march) march = pick(p);
   march(m, reads_shared ? shared : nullptr, out, counters);
+}
+
+}  // namespace
+
+TileImage begin_brick(const FrameContext& ctx, const Brick& brick, WorkCounters& counters) {
+  SL_CHECK(ctx.volume && ctx.camera);
+  SL_CHECK(!brick.culled && brick.data);
+  TileImage out(brick_footprint(ctx, brick));
+  counters.bricks_rendered += 1;
+  counters.footprint_pixels += uint64_t(out.rect().area());
   return out;
+}
+
+TileImage render_brick(const FrameContext& ctx, const Brick& brick, const TileImage* shared,
+                       WorkCounters& counters) {
+  TileImage out = begin_brick(ctx, brick, counters);
+  if (!out.rect().empty()) march_rows(ctx, brick, shared, out, counters);
+  return out;
+}
+
+void render_brick_rows(const FrameContext& ctx, const Brick& brick, const TileImage* shared,
+                       int y0, int y1, TileImage& out, WorkCounters& counters) {
+  const Rect& r = out.rect();
+  const Rect band{r.x0, std::max(y0, r.y0), r.x1, std::min(y1, r.y1)};
+  if (band.empty()) return;
+  TileImage rows(band);
+  march_rows(ctx, brick, shared, rows, counters);
+  for (int y = band.y0; y < band.y1; ++y)
+    std::copy(rows.row(y), rows.row(y) + band.width(), out.row(y));
 }
 
 }  // namespace sortlast

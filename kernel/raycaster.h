@@ -82,6 +82,15 @@ Rect brick_footprint(const FrameContext& ctx, const Brick& brick);
 TileImage render_brick(const FrameContext& ctx, const Brick& brick, const TileImage* shared,
                        WorkCounters& counters);
 
+// The same work in bands of rows, for a simulator that lets occlusion arriving while a brick is
+// rendered reach its later rows: begin_brick returns the brick's (transparent) private buffer
+// and counts the brick and its footprint; render_brick_rows renders the footprint's rows
+// [y0, y1) into it against `shared` as it is now, adding those rays' counters. Rendering every
+// row once gives exactly render_brick's image and counters when `shared` does not change.
+TileImage begin_brick(const FrameContext& ctx, const Brick& brick, WorkCounters& counters);
+void render_brick_rows(const FrameContext& ctx, const Brick& brick, const TileImage* shared,
+                       int y0, int y1, TileImage& out, WorkCounters& counters);
+
 // Checks parameters against the volume (step within the ghost layer, positive, ...): UserError.
 void validate_render_params(const RenderParams& params, const VolumeInfo& info, int ghost);
 

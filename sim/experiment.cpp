@@ -49,7 +49,7 @@ const std::vector<std::pair<std::string, std::vector<std::string>>>& settable_fi
       {"shading", {"enabled", "ambient", "diffuse", "specular", "power"}},
       {"cluster", {"platform", "nodes", "cores_per_node", "network", "placement"}},
       {"compositing", {"compression", "transport"}},
-      {"occlusion", {"enabled", "threshold"}},
+      {"occlusion", {"enabled", "threshold", "timing", "band_rows"}},
       {"frames", {"count", "azimuth_increment", "pipelined"}},
       {"cost_model", {"file"}},
   };
@@ -439,6 +439,8 @@ ParsedFile parse_file(const std::string& text, const std::string& path,
   if (const XmlElement e = root.child("occlusion")) {
     c.occlusion.enabled = e.boolean("enabled", c.occlusion.enabled);
     c.occlusion.threshold = bounded_int(e, "threshold", c.occlusion.threshold, 1, 1000000000);
+    c.occlusion.band_timing = e.choice("timing", {"brick", "band"}, "brick") == "band";
+    c.occlusion.band_rows = bounded_int(e, "band_rows", c.occlusion.band_rows, 1, 1000000);
   }
   if (const XmlElement e = root.child("frames")) {
     c.frames.count = bounded_int(e, "count", c.frames.count, 1, 1000000);

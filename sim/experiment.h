@@ -33,6 +33,12 @@ struct CompositingSpec {
 struct OcclusionSpec {
   bool enabled = false;
   int threshold = 100;  // opaque-pixel notifications between span scans (paper: 100), >= 1
+  // When spans reach a brick being rendered: brick-level (the default) renders a brick whole
+  // against the buffer as it is when the brick starts; band-level renders it `band_rows` rows at
+  // a time, each band after the previous band's cost, so spans arriving meanwhile reach the
+  // later bands (slower on the host, closer to a real renderer).
+  bool band_timing = false;
+  int band_rows = 16;  // rows per band, >= 1
 };
 
 struct FramesSpec {

@@ -173,10 +173,26 @@ void render_actor(Simulation& s, Frame& f, NodeState& node) {
   while (node.next < node.bricks.size()) {
     const size_t position = node.next++;
     node.scheduler->take(position);
+    const Brick& brick = s.renderer.volume().brick(node.bricks[position]);
     WorkCounters brick_work;
-    TileImage image = render_brick(f.ctx, s.renderer.volume().brick(node.bricks[position]),
-                                   &node.shared, brick_work);
-    charge(s.cost.render_ops(brick_work));
+    TileImage image;
+    if (s.config.occlusion.enabled && s.config.occlusion.band_timing) {
+      // Band by band: each band sees the shared buffer after the previous band's cost, so
+      // spans received meanwhile reach it.
+      image = begin_brick(f.ctx, brick, brick_work);
+      charge(s.cost.render_ops(brick_work));
+      const Rect r = image.rect();
+      for (int y = r.y0; y < r.y1; y += s.config.occlusion.band_rows) {
+        WorkCounters band;
+        render_brick_rows(f.ctx, brick, &node.shared, y, y + s.config.occlusion.band_rows, image,
+                          band);
+        charge(s.cost.render_ops(band));
+        brick_work += band;
+      }
+    } else {
+      image = render_brick(f.ctx, brick, &node.shared, brick_work);
+      charge(s.cost.render_ops(brick_work));
+    }
     node.work += brick_work;
     node.finished[position] = std::move(image);
     for (size_t ready : node.scheduler->complete(position)) {

@@ -292,3 +292,31 @@ TEST_CASE("visibility order is front to back along every ray", "[visibility]") {
     }
   }
 }
+
+TEST_CASE("a brick rendered in bands of rows equals the brick rendered whole", "[render][bands]") {
+  auto vol = test::smooth_volume({40, 36, 30}, {1.0, 1.0, 1.2});
+  const Renderer r(*vol, test::shells_tf(), test::reference_options(0.5, 16));
+  CameraSpec spec;
+  spec.azimuth_deg = 25;
+  spec.elevation_deg = 15;
+  const Camera cam = make_camera(spec, vol->info(), 64, 48);
+  const FrameContext ctx = r.context(cam);
+  int compared = 0;
+  for (const int64_t id : r.visible_order(cam)) {
+    const Brick& b = r.volume().brick(id);
+    WorkCounters whole_work, band_work;
+    const TileImage whole = render_brick(ctx, b, nullptr, whole_work);
+    TileImage banded = begin_brick(ctx, b, band_work);
+    const Rect rect = banded.rect();
+    for (int y = rect.y0 - 3; y < rect.y1; y += 7)  // bands that straddle the footprint's edge
+      render_brick_rows(ctx, b, nullptr, y, y + 7, banded, band_work);
+    REQUIRE(whole.rect() == banded.rect());
+    CHECK(whole_work == band_work);
+    for (size_t i = 0; i < whole.pixels().size(); ++i) {
+      const RgbT &p = whole.pixels()[i], &q = banded.pixels()[i];
+      REQUIRE((p.r == q.r && p.g == q.g && p.b == q.b && p.t == q.t));
+    }
+    compared += rect.area() > 0;
+  }
+  CHECK(compared > 4);
+}

@@ -86,6 +86,7 @@ def test_numpy_volume_renders_like_the_same_raw_file(tmp_path):
     tf = sortlast.TransferFunction.preset("head-tents")
     a, ca = sortlast.render(volume=volume, transfer_function=tf, size=(40, 30))
     b, cb = sortlast.render(volume=from_file, transfer_function=tf, size=(40, 30))
+    ca.pop("render_s"), cb.pop("render_s")  # a time, not a work count
     assert np.array_equal(a, b) and ca == cb and not_empty(a)
 
 

@@ -20,6 +20,7 @@ struct Case {
   int cores = 2;
   int frames = 1;
   bool pipelined = false;
+  bool band_timing = false;
 };
 
 CostModel test_costs() {
@@ -75,6 +76,8 @@ void check_against_kernel(const Case& k) {
   config.compositing.lzo = k.lzo;
   config.occlusion.enabled = k.occlusion;
   config.occlusion.threshold = 20;
+  config.occlusion.band_timing = k.band_timing;
+  config.occlusion.band_rows = 5;
   WorkCounters single_work;
   const FloatImage single = renderer.render(camera, 1, &single_work);
   const SimulationOutput out = simulate(config, renderer, path, test_costs());
@@ -134,3 +137,6 @@ SIM_CASE("8 nodes with occlusion and LZO", 8, true, true)
 SIM_CASE("4 synchronous frames on 5 nodes", 5, false, false, 2, 4, false)
 SIM_CASE("4 pipelined frames on 5 nodes", 5, false, false, 2, 4, true)
 SIM_CASE("3 pipelined frames on 8 nodes with occlusion and LZO", 8, true, true, 2, 3, true)
+SIM_CASE("8 nodes with band-level occlusion timing", 8, false, true, 2, 1, false, true)
+SIM_CASE("13 nodes of 1 core with band-level occlusion timing and LZO", 13, true, true, 1, 1,
+         false, true)
