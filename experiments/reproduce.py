@@ -370,6 +370,17 @@ def fidelity(out: Path, quick: bool, jobs: int) -> list[list[str]]:
     return rows
 
 
+def accuracy_study(out: Path, quick: bool, jobs: int) -> Path:
+    """Speed against error (experiments/accuracy.py) into OUT/accuracy, unless already there."""
+    target = out / "accuracy" / "accuracy.md"
+    if not target.exists():
+        import accuracy  # noqa: PLC0415  (only when the study runs)
+        args = ["--out", str(target.parent), "--jobs", str(jobs)] + (["--quick"] if quick else [])
+        if accuracy.main(args) != 0:
+            raise RuntimeError(f"experiments/accuracy.py {' '.join(args)} failed")
+    return target
+
+
 def host_check(out: Path, quick: bool) -> Optional[Path]:
     target = out / "host_check.md"
     if target.exists():
@@ -432,6 +443,8 @@ def main(argv: Optional[list[str]] = None) -> int:
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--quick", action="store_true", help="reduced experiments (CI)")
     ap.add_argument("--no-host", action="store_true", help="skip the host measurements")
+    ap.add_argument("--no-accuracy", action="store_true",
+                    help="skip the speed-against-error study (experiments/accuracy.py)")
     args = ap.parse_args(argv)
     t0 = time.monotonic()
     out: Path = args.out
@@ -443,6 +456,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     images = final_images(out / "images", args.quick, args.jobs)
     host = None if args.no_host else host_check(out, args.quick)
     fidelity_rows = fidelity(out, args.quick, args.jobs)
+    accuracy_md = None if args.no_accuracy else accuracy_study(out, args.quick, args.jobs)
 
     header = ["source", "configuration", "quantity", "paper", "simulated", "rel. error"]
     comp_rows = [[c.source, c.what, c.quantity, num(c.paper), num(c.simulated), pct(c.error)]
@@ -469,6 +483,8 @@ def main(argv: Optional[list[str]] = None) -> int:
     if host:
         md.append(f"- **This machine**: measured against simulated in [host_check.md]"
                   f"({host.name}).")
+    if accuracy_md:
+        md.append("- **Accuracy** (speed against image error): see the Accuracy section.")
     md += ["", f"Built by `experiments/reproduce.py{' --quick' if args.quick else ''}` in "
            f"{time.monotonic() - t0:.0f} s (simulations resumed from {out / 'runs'} count "
            "as done). Calibration: experiments/README.md, \"Calibration\".", ""]
@@ -496,6 +512,12 @@ def main(argv: Optional[list[str]] = None) -> int:
         md += [f"**{name}**", "", f"![{name}]({path.relative_to(out)})", ""]
     if host:
         md += ["## Measured on this machine", "", host.read_text(encoding="utf-8")]
+    if accuracy_md:
+        # The study's own report, its headings one level down and its images under accuracy/.
+        text = accuracy_md.read_text(encoding="utf-8").replace("](", "](accuracy/")
+        md += ["## Accuracy", "", "From `experiments/accuracy.py` (all of it in "
+               "[accuracy/accuracy.md](accuracy/accuracy.md)).", ""]
+        md += ["#" + line if line.startswith("#") else line for line in text.splitlines()[1:]]
     write_atomic(out / "README.md", "\n".join(md) + "\n")
     print(f"wrote {out / 'README.md'} ({time.monotonic() - t0:.0f} s)", file=sys.stderr)
     return 0

@@ -20,7 +20,8 @@ import reproduce  # noqa: E402
 @pytest.fixture(scope="module")
 def report(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("report")
-    assert reproduce.main(["--quick", "--no-host", "--jobs", "2", "--out", str(out)]) == 0
+    args = ["--quick", "--no-host", "--no-accuracy", "--jobs", "2", "--out", str(out)]
+    assert reproduce.main(args) == 0
     return out
 
 
@@ -90,7 +91,8 @@ def test_runs_keep_their_invariants(report: Path) -> None:
 def test_a_second_invocation_resumes_from_the_finished_runs(report: Path, capsys) -> None:
     before = {e.name: (report / "runs" / e.name / "results.json").read_bytes()
               for e in reproduce.EXPERIMENTS}
-    assert reproduce.main(["--quick", "--no-host", "--jobs", "2", "--out", str(report)]) == 0
+    args = ["--quick", "--no-host", "--no-accuracy", "--jobs", "2", "--out", str(report)]
+    assert reproduce.main(args) == 0
     err = capsys.readouterr().err
     assert err.count("done before") == len(reproduce.EXPERIMENTS)
     for e in reproduce.EXPERIMENTS:
