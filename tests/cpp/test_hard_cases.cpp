@@ -197,3 +197,47 @@ TEST_CASE("hard case: images of 1x1 and 1023x767 pixels", "[hard][image]") {
   require_finite(b);
   CHECK(max_abs_difference(b, c) == 0);  // thread counts: bit-identical at an odd size too
 }
+
+TEST_CASE("hard case: 16-bit data over its whole range", "[hard][range]") {
+  // uint16 from 0 to 65535 in a radial ramp, window the full type range, and a tent 400 units
+  // wide (0.6 % of the range): a thin shell that pre-integration must not miss.
+  const Index3 dims{28, 24, 20};
+  std::vector<std::byte> bytes;
+  VolumeInfo info;
+  info.dims = dims;
+  info.spacing = {0.8, 0.8, 1.6};
+  info.type = ScalarType::UInt16;
+  info.value_min = 0;
+  info.value_max = 65535;
+  info.name = "u16";
+  for (int64_t z = 0; z < dims[2]; ++z)
+    for (int64_t y = 0; y < dims[1]; ++y)
+      for (int64_t x = 0; x < dims[0]; ++x) {
+        const double r = std::hypot(double(x) - 14, double(y) - 12, double(z) - 10) / 14;
+        const auto v = uint16_t(std::clamp(65535.0 * (1 - r), 0.0, 65535.0));
+        bytes.push_back(std::byte(v & 0xff));
+        bytes.push_back(std::byte(v >> 8));
+      }
+  const ValueWindow window{0, 65535};
+  const Volume vol(info, std::move(bytes), &window);
+  const TransferFunction tf({{0, 0.2f, 0.2f, 0.9f, 0.0f}, {30000, 0.9f, 0.8f, 0.2f, 0.0f},
+                             {30200, 0.9f, 0.8f, 0.2f, 0.6f}, {30400, 0.9f, 0.8f, 0.2f, 0.0f},
+                             {65535, 0.9f, 0.8f, 0.2f, 0.0f}},
+                            1);
+  CameraSpec spec;
+  spec.azimuth_deg = 40;
+  spec.elevation_deg = 25;
+  const Camera cam = make_camera(spec, vol.info(), 40, 30);
+  const Renderer r(vol, tf, test::reference_options(0.25, 8));
+  const FloatImage image = r.render(cam, 2);
+  require_finite(image);
+  ReferenceOptions o;
+  o.threads = 2;
+  const FloatImage ref = render_reference(vol, tf, cam, o);
+  CHECK(coverage(ref) > 5);  // the thin shell is seen
+  // Well within what missing the shell altogether would cost (a shell 0.6 % of the range wide
+  // at step 0.25: the kernel is off by about 12 % of that).
+  FloatImage empty(cam.width(), cam.height());
+  CHECK(rms(image, ref) < 0.2 * rms(empty, ref));
+  check_seamless(vol, tf, cam, 8, 0.25);
+}
