@@ -12,6 +12,8 @@
 // never needs a special case.
 #pragma once
 
+#include <atomic>
+
 #include <array>
 #include <cstdint>
 #include <functional>
@@ -96,7 +98,9 @@ using TransparencyTest = std::function<bool(float u_lo, float u_hi)>;
 // keep the data.
 class BrickedVolume {
  public:
-  // An empty `transparent` culls nothing. threads >= 1.
+  // An empty `transparent` culls nothing. threads >= 1. Before each kept brick's memory is
+  // allocated, the bricks' total is checked against the machine's memory: UserError (naming
+  // the volume, the bricks kept so far and the estimate for all of them) instead of running out.
   BrickedVolume(const VolumeSource& source, const BrickLayout& layout,
                 const TransparencyTest& transparent, int threads = 1);
 
@@ -108,7 +112,7 @@ class BrickedVolume {
 
  private:
   void build_one(const VolumeSource& source, const TransparencyTest& transparent, Brick& b,
-                 std::vector<float>& scratch) const;
+                 std::vector<float>& scratch, std::atomic<uint64_t>& kept_bytes) const;
   void build_empty_distance(const TransparencyTest& transparent, Brick& b) const;
 
   BrickLayout layout_;

@@ -3,6 +3,8 @@
 #include <cmath>
 
 #include "kernel/error.h"
+#include "kernel/image.h"
+#include "kernel/io/io_util.h"
 
 namespace sortlast {
 
@@ -112,6 +114,13 @@ std::optional<TransferFunction> transfer_function_preset(const std::string& name
   return std::nullopt;
 }
 
+void check_image_memory(int width, int height, const SourceLocation& where) {
+  check_memory(double(width) * double(height) * 2 * double(sizeof(RgbT)),
+               "a " + std::to_string(width) + "x" + std::to_string(height) +
+                   " float frame and its node buffer",
+               where);
+}
+
 TransferFunction parse_transfer_function(const XmlElement& e) {
   const double unit = e.number("unit_length", 1.0);
   if (!(unit > 0)) throw UserError(e.where("unit_length"), "unit length must be > 0 mm");
@@ -163,6 +172,7 @@ SceneSpec parse_scene_elements(const XmlElement& parent) {
   if (XmlElement im = parent.child("image")) {
     s.width = positive_int(im, "width", s.width, 32768);
     s.height = positive_int(im, "height", s.height, 32768);
+    check_image_memory(s.width, s.height, im.where("width"));
   }
   if (XmlElement r = parent.child("render")) parse_render(r, s);
   if (XmlElement sh = parent.child("shading")) parse_shading(sh, s.renderer.params.shading);

@@ -43,6 +43,10 @@ TransferFunction load_transfer_function(const std::string& path);
 // nullopt.
 std::optional<TransferFunction> transfer_function_preset(const std::string& name);
 
+// Refuses (UserError at `where`) an image whose float frame and node buffer (32 bytes per pixel
+// in all) would not fit in the machine's memory.
+void check_image_memory(int width, int height, const SourceLocation& where);
+
 // Step in mm for the volume (a "voxel" is its smallest spacing).
 double resolve_step_mm(const SceneSpec& scene, const VolumeInfo& info);
 

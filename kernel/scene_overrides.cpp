@@ -41,6 +41,7 @@ class Overrider {
       throw UserError(at("--size"), "image size must lie in [1, 32768] per side, got " + text);
     scene.width = int(w);
     scene.height = int(h);
+    check_image_memory(scene.width, scene.height, at("--size"));
   }
 
  private:

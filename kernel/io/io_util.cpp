@@ -5,13 +5,16 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <cstdlib>
 #include <fstream>
 #include <limits>
 #include <sstream>
 
 namespace sortlast {
 
-uint64_t machine_memory_bytes() {
+namespace {
+
+uint64_t physical_memory_bytes() {
   std::ifstream in("/proc/meminfo");
   std::string key;
   uint64_t value = 0;
@@ -21,6 +24,23 @@ uint64_t machine_memory_bytes() {
     if (key == "MemTotal:") return value * 1024;  // the kernel reports kB (KiB)
   }
   return 0;
+}
+
+}  // namespace
+
+uint64_t machine_memory_bytes() {
+  uint64_t bytes = physical_memory_bytes();
+  // A user's cap (a shared machine, a container's limit that /proc/meminfo does not show).
+  if (const char* cap = std::getenv("SORTLAST_MEMORY_LIMIT_MIB")) {
+    char* end = nullptr;
+    const double mib = std::strtod(cap, &end);
+    if (end == cap || *end != '\0' || !(mib > 0) || !std::isfinite(mib))
+      throw UserError(SourceLocation{"SORTLAST_MEMORY_LIMIT_MIB", 0, ""},
+                      std::string("must be a positive number of MiB, got '") + cap + "'");
+    const auto limit = uint64_t(mib * 1048576.0);
+    bytes = bytes == 0 ? limit : std::min(bytes, limit);
+  }
+  return bytes;
 }
 
 std::string format_bytes(double bytes) {

@@ -28,6 +28,8 @@ struct VolumeData {
 };
 
 // Physical memory of this machine (MemTotal of /proc/meminfo), in bytes; 0 when unknown.
+// Physical memory (MemTotal), or less if the environment variable SORTLAST_MEMORY_LIMIT_MIB
+// caps it (UserError if that is not a positive number); 0 if unknown.
 uint64_t machine_memory_bytes();
 // "512 B", "3.5 MiB", "64.0 GiB".
 std::string format_bytes(double bytes);

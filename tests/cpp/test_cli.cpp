@@ -130,3 +130,36 @@ TEST_CASE("render --help describes the overrides", "[cli]") {
                            "--interpolation", "--threads", "--out-exr", "--out-png"})
     CHECK(r.output.find(flag) != std::string::npos);
 }
+
+TEST_CASE("runs that cannot fit in memory are refused before allocating, with the numbers",
+          "[cli][errors][memory]") {
+  const fs::path out = scratch_dir() / "never-memory.png";
+  fs::remove(out);
+  // Cap the machine at 2 MiB (the limit a user can set on a shared machine).
+  ::setenv("SORTLAST_MEMORY_LIMIT_MIB", "2", 1);
+  SECTION("bricks") {
+    // 24^3 voxels of bricks need about 0.3 MiB; at 64^3 they need several.
+    const std::string s = write_scene("bricks.xml", "  <image width=\"16\" height=\"12\"/>\n");
+    expect_refused("render " + s + " --dataset supernova --dataset-option size=64",
+                   "more than this machine's 2.0 MiB", out);
+    const CliResult r = run_cli("render " + s + " --dataset supernova --dataset-option size=64");
+    CHECK(r.output.find("bricks") != std::string::npos);
+  }
+  SECTION("images, in the scene file and on the command line") {
+    const std::string s = write_scene("big.xml", "  <image width=\"1024\" height=\"768\"/>\n");
+    expect_refused("render " + s, "big.xml:8: image@width", out);
+    const std::string small = write_scene("small.xml", "  <image width=\"16\" height=\"12\"/>\n");
+    expect_refused("render " + small + " --size 1024x768", "--size", out);
+    const CliResult r = run_cli("render " + small + " --size 1024x768");
+    CHECK(r.output.find("float frame") != std::string::npos);
+  }
+  SECTION("a bad limit is itself an error") {
+    ::setenv("SORTLAST_MEMORY_LIMIT_MIB", "lots", 1);
+    const std::string s = write_scene("limit.xml", "  <image width=\"16\" height=\"12\"/>\n");
+    expect_refused("render " + s, "SORTLAST_MEMORY_LIMIT_MIB", out);
+  }
+  ::unsetenv("SORTLAST_MEMORY_LIMIT_MIB");
+  // Without the cap the same small scene renders.
+  const std::string s = write_scene("fits.xml", "  <image width=\"16\" height=\"12\"/>\n");
+  CHECK(run_cli("render " + s).status == 0);
+}
