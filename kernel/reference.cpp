@@ -72,6 +72,14 @@ class Field {
   }
 
   double scalar(const Cell& c) const { return interpolate(c, scalar_, 1, 0); }
+
+  // The trilinear polynomial of `cell` at voxel coordinates v, without clamping the weights: the
+  // cell's own interpolant, continued past its faces (exact at them).
+  double scalar_of_cell(const Cell& cell, const glm::dvec3& v) const {
+    Cell c = cell;
+    for (int a = 0; a < 3; ++a) c.w[a] = info_.dims[a] == 1 ? 0.0 : v[a] - double(c.c[a]);
+    return interpolate(c, scalar_, 1, 0);
+  }
   glm::dvec3 gradient(const Cell& c) const {
     return {interpolate(c, gradient_, 3, 0), interpolate(c, gradient_, 3, 1),
             interpolate(c, gradient_, 3, 2)};
@@ -123,17 +131,91 @@ std::vector<double> cell_breaks(const Ray& ray, const VolumeInfo& info, double t
   return t;
 }
 
+// The cubic p(x) = c0 + c1 x + c2 x^2 + c3 x^3 through (0, y0), (1/3, y1), (2/3, y2), (1, y3).
+struct Cubic {
+  double c[4];
+  Cubic(double y0, double y1, double y2, double y3) {
+    c[0] = y0;
+    c[1] = (-11 * y0 + 18 * y1 - 9 * y2 + 2 * y3) / 2;
+    c[2] = 9 * (2 * y0 - 5 * y1 + 4 * y2 - y3) / 2;
+    c[3] = 9 * (-y0 + 3 * y1 - 3 * y2 + y3) / 2;
+  }
+  double operator()(double x) const { return c[0] + x * (c[1] + x * (c[2] + x * c[3])); }
+  // Where p' = 0 inside (0, 1).
+  std::vector<double> extrema() const {
+    const double a = 3 * c[3], b = 2 * c[2], d = c[1];
+    std::vector<double> out;
+    if (std::abs(a) < 1e-14 * (std::abs(b) + std::abs(d) + 1e-300)) {
+      if (b != 0) out.push_back(-d / b);
+    } else {
+      const double disc = b * b - 4 * a * d;
+      if (disc >= 0) {
+        const double q = -0.5 * (b + std::copysign(std::sqrt(disc), b));
+        if (q != 0) out.push_back(d / q);
+        out.push_back(q / a);
+      }
+    }
+    std::erase_if(out, [](double x) { return !(x > 0 && x < 1); });
+    std::sort(out.begin(), out.end());
+    return out;
+  }
+};
+
 struct Integrator {
   const Field& field;
   const TransferFunction& tf;
   const ReferenceOptions& options;
   double max_step_mm;
 
+  // Inside one cell's piece [a, b] of the ray, the scalar is a cubic in t: the points where it
+  // turns (its extrema) or crosses a transfer-function knot, where the integrand has a kink.
+  std::vector<double> kinks(const Ray& ray, double a, double b) const {
+    const VolumeInfo& info = field.info();
+    auto voxel_at = [&](double t) {
+      const glm::dvec3 w = ray.origin + ray.direction * t;
+      return glm::dvec3(w[0] / info.spacing[0], w[1] / info.spacing[1], w[2] / info.spacing[2]);
+    };
+    const Field::Cell cell = field.cell(voxel_at(0.5 * (a + b)));
+    double y[4];
+    for (int i = 0; i < 4; ++i)
+      y[i] = field.scalar_of_cell(cell, voxel_at(a + (b - a) * i / 3.0));
+    const Cubic p(y[0], y[1], y[2], y[3]);
+    std::vector<double> xs = p.extrema();
+    std::vector<double> edges = {0.0};
+    edges.insert(edges.end(), xs.begin(), xs.end());
+    edges.push_back(1.0);
+    for (size_t e = 0; e + 1 < edges.size(); ++e) {  // p is monotone between edges
+      const double x0 = edges[e], x1 = edges[e + 1], p0 = p(x0), p1 = p(x1);
+      for (const double u : tf.knots_u()) {
+        if (!((p0 - u) * (p1 - u) < 0)) continue;
+        double lo = x0, hi = x1;
+        for (int i = 0; i < 60; ++i) {
+          const double mid = 0.5 * (lo + hi);
+          ((p(mid) - u) * (p0 - u) > 0 ? lo : hi) = mid;
+        }
+        xs.push_back(0.5 * (lo + hi));
+      }
+    }
+    std::vector<double> t;
+    for (const double x : xs) t.push_back(a + (b - a) * x);
+    std::sort(t.begin(), t.end());
+    return t;
+  }
+
   ReferencePixel integrate(const Ray& ray) const {
     const VolumeInfo& info = field.info();
     double t_in, t_out;
     if (!clip_to_domain(ray, info.extent_mm(), t_in, t_out)) return {};
-    const std::vector<double> breaks = cell_breaks(ray, info, t_in, t_out);
+    std::vector<double> breaks;
+    {
+      const std::vector<double> faces = cell_breaks(ray, info, t_in, t_out);
+      for (size_t p = 0; p + 1 < faces.size(); ++p) {
+        breaks.push_back(faces[p]);
+        if (faces[p + 1] > faces[p])
+          for (const double k : kinks(ray, faces[p], faces[p + 1])) breaks.push_back(k);
+      }
+      breaks.push_back(faces.back());
+    }
     const glm::dvec3 light = -ray.direction;
     const ShadingParams& sh = options.shading;
     double r = 0, g = 0, b = 0, T = 1;

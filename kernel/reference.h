@@ -5,8 +5,11 @@
 // The field is the trilinear interpolant of the window-normalised voxels (the values the bricks
 // hold), over the domain [0, n-1] voxels per axis; the gradient is the trilinear interpolant of
 // the same central differences the bricks precompute. Along each ray the domain is split at
-// every cell face, so each piece sees one trilinear cell, and each piece is integrated by the
-// midpoint rule with sub-steps of at most `step_voxels` (of the smallest spacing): per sub-step
+// every cell face, so each piece sees one trilinear cell, where the scalar is a cubic in the ray
+// parameter; each piece is split again where that cubic turns (its extrema) or crosses a
+// transfer-function knot, so that colour and extinction are smooth on every sub-piece. Each is
+// integrated by the midpoint rule with sub-steps of at most `step_voxels` (of the smallest
+// spacing): per sub-step
 // of length h at scalar s, alpha = -expm1(-tau(s) h), colour c(s) alpha, shaded with the gradient
 // there (two-sided Blinn-Phong with a headlight, as the kernel), composited front to back with
 // the transmittance carried in double. The midpoint rule is exact for a constant field and

@@ -116,3 +116,28 @@ TEST_CASE("reference: the pre-integrated kernel converges to it as the step shri
   }
   CHECK(previous < 0.02);
 }
+
+TEST_CASE("reference: a step in the transfer function inside a cell is integrated exactly, "
+          "even at a coarse step",
+          "[reference]") {
+  // The scalar runs from 0 to 1 along z; the transfer function jumps from nothing to opacity 0.4
+  // per mm at 0.5 (two knots 1e-12 apart). Only the path where the scalar is above 0.5 absorbs:
+  // z from 10 to 20 mm. The step falls at z = 10 exactly here, so move it off the lattice too.
+  for (const double edge : {0.5, 0.5 + 0.37 / 20}) {
+    INFO("edge " << edge);
+    const auto vol = volume_of({9, 9, 21}, {1.0, 1.0, 1.0},
+                               [](int64_t, int64_t, int64_t z) { return double(z) / 20; });
+    const TransferFunction tf({{0.0, 0.6f, 0.3f, 0.9f, 0.0f},
+                               {edge, 0.6f, 0.3f, 0.9f, 0.0f},
+                               {edge + 1e-12, 0.6f, 0.3f, 0.9f, 0.4f},
+                               {1.0, 0.6f, 0.3f, 0.9f, 0.4f}},
+                              1.0);
+    ReferenceOptions o;
+    o.shading.enabled = false;
+    o.step_voxels = 1.0;  // a whole voxel: only the split at the knot makes this exact
+    const ReferenceSolver solver(*vol, tf, o);
+    const double depth = (1.0 - edge) * 20;
+    check_slab(solver, top_view(vol->info(), 9), -std::log(1 - double(0.4f)), depth,
+               {0.6f, 0.3f, 0.9f, 0.4f});
+  }
+}
