@@ -7,8 +7,8 @@ Study: on the head CT, the beetle stand-in and the supernova stand-in, the kerne
 1, 0.5, 0.25 and 0.125 voxel x pre-integration / post-classification x trilinear / nearest,
 each timed (median of --repeats frames, one thread) and compared with the reference solver
 (kernel/reference.h, 1/64 voxel, its own convergence checked by halving). Transport: the float
-pipeline against the 8-bit transport (each node quantizes its partial image) on 1 to 32 nodes
-(2 to 64 processors) of the paper's cluster, with and without LZO: error against the one-node
+pipeline against the 8-bit transport (each node quantizes its partial image) on 1 to 64 nodes
+(2 to 128 processors) of the paper's cluster, with and without LZO: error against the one-node
 float frame, bytes sent and simulated frame time (termination off, so that the float pipeline is
 exact to rounding at every node count). The float errors include the clamping of premultiplied
 colours above 1 (shading gain) that 8-bit transport implies; the 8-bit errors are what the final
@@ -167,11 +167,12 @@ def pareto_plot(rows: list[dict], out: Path) -> Path:
 
 def transport(quick: bool, jobs: int) -> list[dict]:
     experiment = REPO / "experiments" / "table2-head.xml"
-    nodes = "1 8" if quick else "1 2 4 8 16 32"
+    nodes = "1 8" if quick else "1 2 4 8 16 32 64"
     # Termination and opaque-pixel skipping off: they change the image by up to 0.5/255
     # depending on how the bricks are split among nodes, and the error measured here is the
     # transport's alone.
-    base = ["occlusion@enabled=off", "render@termination=off", "render@skip_opaque=off"]
+    base = ["occlusion@enabled=off", "render@termination=off", "render@skip_opaque=off",
+            f"cluster@platform={REPO / 'platforms' / 'paper-cluster-64.xml'}"]
     if quick:
         base += ["image@width=64", "image@height=48"]
     rows = []
@@ -265,7 +266,7 @@ def main(argv: list[str] | None = None) -> int:
         q_top = next(r for r in rows if r["transport"] == "rgba8" and r["compression"] == "none"
                      and r["processors"] == top)
         md += ["## Float against 8-bit transport", "",
-               f"At {top} processors the float pipeline differs from the one-node frame by "
+               f"At {top} processors ({top // 2} nodes) the float pipeline differs from the one-node frame by "
                f"{f_top['max_abs']:.2e} (max abs); the 8-bit transport by {q_top['max_abs']:.2e} "
                f"(RMSE {q_top['rmse']:.2e}; in the final 8-bit frame up to {q_top['max_8bit']} "
                f"steps, {q_top['differing_8bit'] * 100:.1f} % of pixels differ), while sending {q_top['bytes_sent'] / f_top['bytes_sent']:.2f}x "
