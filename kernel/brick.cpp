@@ -61,26 +61,27 @@ Index3 storage_dims_of(const Box3i& stored) {
 
 }  // namespace
 
-namespace {
+// The memory the kept bricks may take (the machine's, read once per volume) and what they take.
+struct BrickedVolume::Budget {
+  uint64_t limit = machine_memory_bytes();  // 0: unknown, no limit
+  std::atomic<uint64_t> kept{0};
 
-// Adds a brick's bytes to the total kept so far; UserError once the total would exceed the
-// machine's memory, with the numbers (the budget is checked before the brick is allocated).
-void check_brick_budget(uint64_t brick_bytes, std::atomic<uint64_t>& kept_bytes,
-                        const VolumeInfo& info, const BrickLayout& layout) {
-  const uint64_t total = kept_bytes.fetch_add(brick_bytes) + brick_bytes;
-  const uint64_t machine = machine_memory_bytes();
-  if (machine == 0 || total <= machine) return;
-  const BrickMemoryEstimate all = estimate_brick_memory(info.dims, layout.brick_size(),
-                                                        layout.ghost());
-  throw UserError(SourceLocation{info.name, 0, "bricks"},
-                  "the bricks kept so far need " + format_bytes(double(total)) +
-                      ", more than this machine's " + format_bytes(double(machine)) +
-                      " (all " + std::to_string(all.bricks) + " bricks would need " +
-                      format_bytes(all.bytes) +
-                      "); use a sparser transfer function, a smaller volume or a larger machine");
-}
-
-}  // namespace
+  // Adds a brick's bytes before it is allocated; UserError once the total would exceed the
+  // limit, with the numbers.
+  void take(uint64_t brick_bytes, const VolumeInfo& info, const BrickLayout& layout) {
+    const uint64_t total = kept.fetch_add(brick_bytes) + brick_bytes;
+    if (limit == 0 || total <= limit) return;
+    const BrickMemoryEstimate all = estimate_brick_memory(info.dims, layout.brick_size(),
+                                                          layout.ghost());
+    throw UserError(SourceLocation{info.name, 0, "bricks"},
+                    "the bricks kept so far need " + format_bytes(double(total)) +
+                        ", more than this machine's " + format_bytes(double(limit)) +
+                        " (all " + std::to_string(all.bricks) + " bricks would need " +
+                        format_bytes(all.bytes) +
+                        "); use a sparser transfer function, a smaller volume or a larger "
+                        "machine");
+  }
+};
 
 BrickedVolume::BrickedVolume(const VolumeSource& source, const BrickLayout& layout,
                              const TransparencyTest& transparent, int threads)
@@ -89,7 +90,7 @@ BrickedVolume::BrickedVolume(const VolumeSource& source, const BrickLayout& layo
   SL_CHECK_GE(threads, 1);
   bricks_.resize(size_t(layout.brick_count()));
   std::atomic<int64_t> next{0};
-  std::atomic<uint64_t> kept_bytes{0};
+  Budget budget;
   std::mutex failure_mutex;
   std::exception_ptr failure;  // the first worker's error, rethrown here
   auto worker = [&] {
@@ -98,7 +99,7 @@ BrickedVolume::BrickedVolume(const VolumeSource& source, const BrickLayout& layo
       for (int64_t id; (id = next.fetch_add(1)) < layout_.brick_count();) {
         Brick& b = bricks_[size_t(id)];
         b.id = id;
-        build_one(source, transparent, b, scratch, kept_bytes);
+        build_one(source, transparent, b, scratch, budget);
       }
     } catch (...) {
       next = layout_.brick_count();  // the other workers stop after their current brick
@@ -115,8 +116,7 @@ BrickedVolume::BrickedVolume(const VolumeSource& source, const BrickLayout& layo
 }
 
 void BrickedVolume::build_one(const VolumeSource& source, const TransparencyTest& transparent,
-                              Brick& b, std::vector<float>& scratch,
-                              std::atomic<uint64_t>& kept_bytes) const {
+                              Brick& b, std::vector<float>& scratch, Budget& budget) const {
   b.coords = layout_.coords_of(b.id);
   layout_.domain(b.id, b.domain_lo, b.domain_hi);
   b.stored = layout_.stored_box(b.id);
@@ -150,7 +150,7 @@ void BrickedVolume::build_one(const VolumeSource& source, const TransparencyTest
 
   const int64_t sx = b.storage_dims[0], sy = b.storage_dims[1], sz = b.storage_dims[2];
   const int64_t n = sx * sy * sz;
-  check_brick_budget(uint64_t(n) * Brick::kBytesPerStoredVoxel, kept_bytes, info_, layout_);
+  budget.take(uint64_t(n) * Brick::kBytesPerStoredVoxel, info_, layout_);
   b.data = std::make_unique<float[]>(size_t(n) * 4);
   float* scalar = b.data.get();
   float* grad = scalar + n;

@@ -12,8 +12,6 @@
 // never needs a special case.
 #pragma once
 
-#include <atomic>
-
 #include <array>
 #include <cstdint>
 #include <functional>
@@ -111,8 +109,9 @@ class BrickedVolume {
   BrickStats stats() const;
 
  private:
+  struct Budget;
   void build_one(const VolumeSource& source, const TransparencyTest& transparent, Brick& b,
-                 std::vector<float>& scratch, std::atomic<uint64_t>& kept_bytes) const;
+                 std::vector<float>& scratch, Budget& budget) const;
   void build_empty_distance(const TransparencyTest& transparent, Brick& b) const;
 
   BrickLayout layout_;
