@@ -73,13 +73,14 @@ class Field {
 
   double scalar(const Cell& c) const { return interpolate(c, scalar_, 1, 0); }
 
-  // The trilinear polynomial of `cell` at voxel coordinates v, without clamping the weights: the
-  // cell's own interpolant, continued past its faces (exact at them).
-  double scalar_of_cell(const Cell& cell, const glm::dvec3& v) const {
+  // The point v (voxel coordinates) inside `cell`: its weights there, not clamped, so that the
+  // cell's own interpolant is continued past its faces (exact at them).
+  Cell within(const Cell& cell, const glm::dvec3& v) const {
     Cell c = cell;
     for (int a = 0; a < 3; ++a) c.w[a] = info_.dims[a] == 1 ? 0.0 : v[a] - double(c.c[a]);
-    return interpolate(c, scalar_, 1, 0);
+    return c;
   }
+
   glm::dvec3 gradient(const Cell& c) const {
     return {interpolate(c, gradient_, 3, 0), interpolate(c, gradient_, 3, 1),
             interpolate(c, gradient_, 3, 2)};
@@ -167,18 +168,18 @@ struct Integrator {
   const ReferenceOptions& options;
   double max_step_mm;
 
-  // Inside one cell's piece [a, b] of the ray, the scalar is a cubic in t: the points where it
-  // turns (its extrema) or crosses a transfer-function knot, where the integrand has a kink.
-  std::vector<double> kinks(const Ray& ray, double a, double b) const {
+  glm::dvec3 voxel_at(const Ray& ray, double t) const {
     const VolumeInfo& info = field.info();
-    auto voxel_at = [&](double t) {
-      const glm::dvec3 w = ray.origin + ray.direction * t;
-      return glm::dvec3(w[0] / info.spacing[0], w[1] / info.spacing[1], w[2] / info.spacing[2]);
-    };
-    const Field::Cell cell = field.cell(voxel_at(0.5 * (a + b)));
+    const glm::dvec3 w = ray.origin + ray.direction * t;
+    return glm::dvec3(w[0] / info.spacing[0], w[1] / info.spacing[1], w[2] / info.spacing[2]);
+  }
+
+  // Inside `cell`'s piece [a, b] of the ray, the scalar is a cubic in t: the points where it
+  // turns (its extrema) or crosses a transfer-function knot, where the integrand has a kink.
+  std::vector<double> kinks(const Ray& ray, const Field::Cell& cell, double a, double b) const {
     double y[4];
     for (int i = 0; i < 4; ++i)
-      y[i] = field.scalar_of_cell(cell, voxel_at(a + (b - a) * i / 3.0));
+      y[i] = field.scalar(field.within(cell, voxel_at(ray, a + (b - a) * i / 3.0)));
     const Cubic p(y[0], y[1], y[2], y[3]);
     std::vector<double> xs = p.extrema();
     std::vector<double> edges = {0.0};
@@ -206,52 +207,53 @@ struct Integrator {
     const VolumeInfo& info = field.info();
     double t_in, t_out;
     if (!clip_to_domain(ray, info.extent_mm(), t_in, t_out)) return {};
-    std::vector<double> breaks;
-    {
-      const std::vector<double> faces = cell_breaks(ray, info, t_in, t_out);
-      for (size_t p = 0; p + 1 < faces.size(); ++p) {
-        breaks.push_back(faces[p]);
-        if (faces[p + 1] > faces[p])
-          for (const double k : kinks(ray, faces[p], faces[p + 1])) breaks.push_back(k);
-      }
-      breaks.push_back(faces.back());
+    const std::vector<double> faces = cell_breaks(ray, info, t_in, t_out);
+    ReferencePixel out;
+    for (size_t p = 0; p + 1 < faces.size() && out.t > 1e-15; ++p) {
+      if (!(faces[p + 1] > faces[p])) continue;
+      // One cell holds the whole piece; its kinks cut it into smooth sub-pieces.
+      const Field::Cell cell = field.cell(voxel_at(ray, 0.5 * (faces[p] + faces[p + 1])));
+      std::vector<double> cuts = kinks(ray, cell, faces[p], faces[p + 1]);
+      cuts.insert(cuts.begin(), faces[p]);
+      cuts.push_back(faces[p + 1]);
+      for (size_t q = 0; q + 1 < cuts.size(); ++q)
+        integrate_piece(ray, cell, cuts[q], cuts[q + 1], out);
     }
+    return out;
+  }
+
+  // The midpoint rule over [a, b] (inside `cell`), composited into `out`.
+  void integrate_piece(const Ray& ray, const Field::Cell& cell, double a, double b,
+                       ReferencePixel& out) const {
+    const double span = b - a;
+    if (!(span > 0)) return;
     const glm::dvec3 light = -ray.direction;
     const ShadingParams& sh = options.shading;
-    double r = 0, g = 0, b = 0, T = 1;
-    for (size_t p = 0; p + 1 < breaks.size() && T > 1e-15; ++p) {
-      const double a = breaks[p], span = breaks[p + 1] - a;
-      if (!(span > 0)) continue;
-      const int steps = int(std::ceil(span / max_step_mm));
-      const double h = span / steps;
-      for (int j = 0; j < steps; ++j) {
-        const glm::dvec3 world = ray.origin + ray.direction * (a + (j + 0.5) * h);
-        const glm::dvec3 voxel(world[0] / info.spacing[0], world[1] / info.spacing[1],
-                               world[2] / info.spacing[2]);
-        const Field::Cell cell = field.cell(voxel);
-        const double s = field.scalar(cell);
-        const double tau = tf.extinction(s);
-        if (tau <= 0) continue;  // transparent: no light, no attenuation, no gradient needed
-        const TfSample c = tf.sample(s);
-        const double alpha = -std::expm1(-tau * h);
-        double cr = c.r * alpha, cg = c.g * alpha, cb = c.b * alpha;
-        const glm::dvec3 grad = sh.enabled ? field.gradient(cell) : glm::dvec3(0);
-        const double g2 = glm::dot(grad, grad);
-        if (sh.enabled && g2 > 1e-20) {
-          const double cosine = std::abs(glm::dot(grad, light)) / std::sqrt(g2);
-          const double gain = sh.ambient + sh.diffuse * cosine;
-          const double spec = sh.specular * std::pow(cosine, double(sh.power)) * alpha;
-          cr = gain * cr + spec;
-          cg = gain * cg + spec;
-          cb = gain * cb + spec;
-        }
-        r += T * cr;
-        g += T * cg;
-        b += T * cb;
-        T *= std::exp(-tau * h);
+    const int steps = int(std::ceil(span / max_step_mm));
+    const double h = span / steps;
+    for (int j = 0; j < steps; ++j) {
+      const Field::Cell here = field.within(cell, voxel_at(ray, a + (j + 0.5) * h));
+      const double s = field.scalar(here);
+      const double tau = tf.extinction(s);
+      if (tau <= 0) continue;  // transparent: no light, no attenuation, no gradient needed
+      const TfSample c = tf.sample(s);
+      const double alpha = -std::expm1(-tau * h);
+      double cr = c.r * alpha, cg = c.g * alpha, cb = c.b * alpha;
+      const glm::dvec3 grad = sh.enabled ? field.gradient(here) : glm::dvec3(0);
+      const double g2 = glm::dot(grad, grad);
+      if (sh.enabled && g2 > 1e-20) {
+        const double cosine = std::abs(glm::dot(grad, light)) / std::sqrt(g2);
+        const double gain = sh.ambient + sh.diffuse * cosine;
+        const double spec = sh.specular * std::pow(cosine, double(sh.power)) * alpha;
+        cr = gain * cr + spec;
+        cg = gain * cg + spec;
+        cb = gain * cb + spec;
       }
+      out.r += out.t * cr;
+      out.g += out.t * cg;
+      out.b += out.t * cb;
+      out.t *= std::exp(-tau * h);
     }
-    return ReferencePixel{r, g, b, T};
   }
 };
 
