@@ -20,8 +20,6 @@ OUT/*.png; refuses an OUT that already holds accuracy.md. --quick: tiny volumes 
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import math
 import os
 import statistics
@@ -35,7 +33,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO / "experiments"))
 import sortlast  # noqa: E402
+from reportlib import csv_text, markdown_table, write_atomic  # noqa: E402
 
 # name: (dataset, dataset options, transfer function, camera keywords)
 DATASETS = {
@@ -58,19 +58,6 @@ def fmt(x: float, digits: int = 4) -> str:
     if isinstance(x, float) and math.isinf(x):
         return "inf"
     return f"{x:.{digits}g}"
-
-
-def markdown(header: list[str], rows: list[list[str]]) -> str:
-    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    return "\n".join(out + ["| " + " | ".join(r) + " |" for r in rows]) + "\n"
-
-
-def csv_text(header: list[str], rows: list[list]) -> str:
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(header)
-    w.writerows(rows)
-    return buf.getvalue()
 
 
 def log(msg: str) -> None:
@@ -244,7 +231,7 @@ def main(argv: list[str] | None = None) -> int:
         files["study.csv"] = csv_text(header, [[r[h] for h in header] for r in rows])
         md += ["## Steps, pre-integration and interpolation against the reference", ""]
         md += study_answers(rows) + [""]
-        md.append(markdown(["dataset", "step", "classification", "interpolation", "ms",
+        md.append(markdown_table(["dataset", "step", "classification", "interpolation", "ms",
                             "max abs", "RMSE", "PSNR 8-bit dB", "SSIM", "8-bit pixels differing"],
                            [[r["dataset"], fmt(r["step_voxels"]), r["classification"],
                              r["interpolation"], fmt(r["time_s"] * 1e3), fmt(r["max_abs"], 3),
@@ -272,7 +259,7 @@ def main(argv: list[str] | None = None) -> int:
                f"steps, {q_top['differing_8bit'] * 100:.1f} % of pixels differ), while sending {q_top['bytes_sent'] / f_top['bytes_sent']:.2f}x "
                f"the bytes at {q_top['frame_time_s'] / f_top['frame_time_s']:.2f}x the frame "
                "time.", ""]
-        md.append(markdown(["transport", "compression", "processors", "frame ms", "bytes sent",
+        md.append(markdown_table(["transport", "compression", "processors", "frame ms", "bytes sent",
                             "max abs", "RMSE", "8-bit max", "8-bit pixels differing"],
                            [[r["transport"], r["compression"], str(r["processors"]),
                              fmt(r["frame_time_s"] * 1e3), str(r["bytes_sent"]),
@@ -283,9 +270,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{time.monotonic() - t0:.0f} s.")
     files["accuracy.md"] = "\n".join(md) + "\n"
     for name, text in files.items():  # accuracy.md last: its presence marks a finished run
-        tmp = out / (name + ".tmp")
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(out / name)
+        write_atomic(out / name, text)
     log(f"wrote {out / 'accuracy.md'}")
     return 0
 

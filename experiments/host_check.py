@@ -17,8 +17,6 @@ exist) with columns measured, simulated and relative error.
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import json
 import statistics
 import subprocess
@@ -28,7 +26,9 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO / "experiments" / "bench"))
+sys.path.insert(0, str(REPO / "experiments"))
 import benchlib  # noqa: E402
+from reportlib import csv_text, write_atomic  # noqa: E402
 
 # The datasets of the comparison: the 256^3 head, the 512^3 beetle stand-in and a mid-size
 # (432^3) supernova stand-in, each at 1024x768, step 0.5 voxel, with its usual transfer function.
@@ -143,16 +143,10 @@ def main() -> int:
           "configuration; simulated render phase on platforms/this-machine.xml, cost model "
           f"{args.cost_model or 'built-in defaults'}. 1024x768, step 0.5 voxel.\n\n" +
           benchlib.markdown_table(header, rows) + "\n")
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["dataset", "threads", "measured_s", "measured_min_s", "measured_max_s",
-                "simulated_s", "relative_error", "frames"])
-    w.writerows(csv_rows)
-    out.mkdir(parents=True, exist_ok=True)
-    for target, text in zip(targets, [md, buf.getvalue()]):
-        tmp_path = target.with_name(target.name + ".tmp")
-        tmp_path.write_text(text)
-        tmp_path.replace(target)
+    csv_header = ["dataset", "threads", "measured_s", "measured_min_s", "measured_max_s",
+                  "simulated_s", "relative_error", "frames"]
+    for target, text in zip(targets, [md, csv_text(csv_header, csv_rows)]):
+        write_atomic(target, text)
     print(md)
     return 0
 

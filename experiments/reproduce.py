@@ -16,8 +16,6 @@ minute, for CI; its numbers mean nothing.
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import json
 import math
 import os
@@ -25,13 +23,14 @@ import statistics
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Optional
+from typing import Any, Optional
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import plotting  # noqa: E402
+from reportlib import csv_text, markdown_table, write_atomic  # noqa: E402
 
 import sortlast  # noqa: E402
 
@@ -253,27 +252,6 @@ def claims(runs: dict[str, dict]) -> list[Claim]:
 
 # ------------------------------------------------------------------ report pieces
 
-def markdown_table(header: list[str], rows: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    lines += ["| " + " | ".join(c.replace("|", "\\|") for c in r) + " |" for r in rows]
-    return "\n".join(lines) + "\n"
-
-
-def csv_text(header: list[str], rows: list[list[Any]]) -> str:
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(header)
-    w.writerows(rows)
-    return buf.getvalue()
-
-
-def write_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + f".tmp-{os.getpid()}")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
-
-
 def plots(runs: dict[str, dict], out: Path) -> list[tuple[str, Path]]:
     made = []
     figures = {"supernova": ("5", "8"), "beetle": ("6", "9"), "head": ("7", "10")}
@@ -321,6 +299,20 @@ def final_images(out: Path, quick: bool, jobs: int) -> list[tuple[str, Path]]:
     return made
 
 
+# Configuration columns that do not change the bricks (the cluster, compositing, occlusion and
+# frame settings, and sweep labels of those elements).
+NOT_SCENE_COLUMNS = {"nodes", "cores_per_node", "processors", "compression", "transport",
+                     "occlusion"}
+NOT_SCENE_ELEMENTS = {"cluster", "compositing", "occlusion", "frames"}
+
+
+def scene_count(results: dict) -> int:
+    """How many distinct scenes (sets of bricks) a run's configurations render."""
+    columns = [c for c in plotting.configuration_columns(results)
+               if c not in NOT_SCENE_COLUMNS and c.split("@")[0] not in NOT_SCENE_ELEMENTS]
+    return len({tuple(str(r.get(c)) for c in columns) for r in results["rows"]})
+
+
 def fidelity(out: Path, quick: bool, jobs: int) -> list[list[str]]:
     """Each modelling choice against its alternative, on the head of Table 2 at 8 and 32 nodes
     with compression and occlusion: the change in predicted frame time and the host time of
@@ -332,40 +324,36 @@ def fidelity(out: Path, quick: bool, jobs: int) -> list[list[str]]:
     base = ["compositing@compression=lzo", "occlusion@enabled=on"]
     if quick:
         base += ["image@width=64", "image@height=48"]
-    rows = []
+    def simulate(nodes: int, *choice: str) -> dict:
+        return sortlast.run_experiment(experiment, base + [f"cluster@nodes={nodes}", *choice],
+                                       jobs=jobs)[0]
+
+    network_rows, timing_rows = [], []
     for nodes in (8, 32):
-        timed = {}
-        for network in ("LV08", "exact"):
-            t0 = time.monotonic()
-            r = sortlast.run_experiment(experiment, base + [f"cluster@nodes={nodes}",
-                                                            f"cluster@network={network}"],
-                                        jobs=jobs)[0]
-            timed[network] = (r["frame_time_s"], r["host_wall_s"], time.monotonic() - t0)
-        (lv, lv_host, _), (ex, ex_host, _) = timed["LV08"], timed["exact"]
-        rows.append([f"network model, {nodes} nodes: LV08 (default; SimGrid's TCP factors: "
-                     "13.01 x latency, 0.97 x bandwidth) or exact (CM02: latency + size / "
-                     "bandwidth)", f"{lv * 1e3:.2f} ms", f"{ex * 1e3:.2f} ms",
-                     pct(rel_error(ex, lv)), f"{lv_host:.2f} s / {ex_host:.2f} s"])
+        default = simulate(nodes)  # LV08, brick-level occlusion timing
+        exact = simulate(nodes, "cluster@network=exact")
+        band = simulate(nodes, "occlusion@timing=band")
+        network_rows.append([
+            f"network model, {nodes} nodes: LV08 (default; SimGrid's TCP factors: 13.01 x "
+            "latency, 0.97 x bandwidth) or exact (CM02: latency + size / bandwidth)",
+            f"{default['frame_time_s'] * 1e3:.2f} ms", f"{exact['frame_time_s'] * 1e3:.2f} ms",
+            pct(rel_error(exact["frame_time_s"], default["frame_time_s"])),
+            f"{default['host_wall_s']:.2f} s / {exact['host_wall_s']:.2f} s"])
+        timing_rows.append([
+            f"occlusion timing, {nodes} nodes: brick-level (default: a brick sees the spans that "
+            "arrived before it started) or band-level (16-row bands)",
+            f"{default['frame_time_s'] * 1e3:.2f} ms ({default['rays_skipped_occluded']} rays "
+            "skipped)", f"{band['frame_time_s'] * 1e3:.2f} ms ({band['rays_skipped_occluded']})",
+            pct(rel_error(band["frame_time_s"], default["frame_time_s"])),
+            f"{default['host_wall_s']:.2f} s / {band['host_wall_s']:.2f} s"])
     # Bricks are built once per scene and shared with every configuration's process.
-    builds = sum(len({(r.get("transfer_function"), r.get("step_mm")) for r in load(
-        out / "runs" / e.name)["rows"]}) for e in EXPERIMENTS)
-    configs = sum(len(load(out / "runs" / e.name)["rows"]) for e in EXPERIMENTS)
-    rows.append(["bricks: built once per scene and shared copy-on-write by every "
-                 "configuration's process (default), or built per configuration", "same",
-                 "same", "0 (the same bricks)",
-                 f"{configs - builds} of {configs} brick builds saved"])
-    for nodes in (8, 32):
-        timing = {}
-        for mode in ("brick", "band"):
-            r = sortlast.run_experiment(experiment, base + [f"cluster@nodes={nodes}",
-                                                            f"occlusion@timing={mode}"],
-                                        jobs=jobs)[0]
-            timing[mode] = (r["frame_time_s"], r["host_wall_s"], r["rays_skipped_occluded"])
-        (bf, bh, bs), (nf, nh, ns) = timing["brick"], timing["band"]
-        rows.append([f"occlusion timing, {nodes} nodes: brick-level (default: a brick sees the "
-                     "spans that arrived before it started) or band-level (16-row bands)",
-                     f"{bf * 1e3:.2f} ms ({bs} rays skipped)", f"{nf * 1e3:.2f} ms ({ns})",
-                     pct(rel_error(nf, bf)), f"{bh:.2f} s / {nh:.2f} s"])
+    runs = [load(out / "runs" / e.name) for e in EXPERIMENTS]
+    builds = sum(scene_count(r) for r in runs)
+    configs = sum(len(r["rows"]) for r in runs)
+    rows = network_rows + [[
+        "bricks: built once per scene and shared copy-on-write by every configuration's "
+        "process (default), or built per configuration", "same", "same",
+        "0 (the same bricks)", f"{configs - builds} of {configs} brick builds saved"]] + timing_rows
     write_atomic(cache, json.dumps(rows))
     return rows
 
