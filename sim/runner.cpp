@@ -354,8 +354,7 @@ class Run {
     open_output();
     plan();
     report_resumed();
-    const auto start = Clock::now();
-    start_ = start;
+    start_ = Clock::now();
     std::vector<Child> running;
     size_t next = 0;
     try {

@@ -409,6 +409,13 @@ void master_actor(Simulation& s) {
   }
 }
 
+// When the frame's first node started it.
+double frame_start(const Frame& f) {
+  double start = f.frame_end;
+  for (const NodeState& node : f.nodes) start = std::min(start, node.render_start);
+  return start;
+}
+
 // The results row: times of the last frame, latency and throughput of the sequence, traffic
 // and work summed over every frame.
 ResultRow summarize(const Simulation& s) {
@@ -428,22 +435,20 @@ ResultRow summarize(const Simulation& s) {
   row.labels = config.labels;
   double latency_sum = 0;
   for (const auto& fr : s.frames) {
-    double start = fr->frame_end;
     for (const NodeState& node : fr->nodes) {
-      start = std::min(start, node.render_start);
       row.bytes_sent += node.bytes_sent;
       row.bytes_received += node.bytes_received;
       row.occlusion_span_pixels += node.span_pixels_sent;
       row.occlusion_span_bytes += node.span_bytes_sent;
       row.work += node.work;
     }
-    latency_sum += fr->frame_end - start;
+    latency_sum += fr->frame_end - frame_start(*fr);
   }
   row.bytes_sent += s.master_bytes_sent;
   row.bytes_received += s.master_bytes_received;
-  double start = last.frame_end, render_end = 0, occlusion = 0;
+  const double start = frame_start(last);
+  double render_end = 0, occlusion = 0;
   for (const NodeState& node : last.nodes) {
-    start = std::min(start, node.render_start);
     render_end = std::max(render_end, node.render_end);
     occlusion = std::max(occlusion, node.occlusion_busy);
   }
