@@ -53,6 +53,27 @@ std::string experiment(const std::string& name) {
   return std::string(SORTLAST_SOURCE_DIR) + "/experiments/" + name;
 }
 
+// The scene elements of a small experiment: the 48^3 supernova with two shells, 64x48.
+const char* const kSmallScene =
+    "  <dataset generator=\"supernova\" size=\"48\" seed=\"1\"/>\n"
+    "  <transfer_function preset=\"isosurfaces\" centres=\"0.5 0.8\" half_width=\"0.06\""
+    " opacity=\"0.15\" unit_length=\"1\"/>\n"
+    "  <image width=\"64\" height=\"48\"/>\n"
+    "  <render step=\"0.5\" brick_size=\"16\"/>\n";
+
+// Writes DIR/NAME.xml: an experiment of `scene` elements on the paper's 32-node cluster (the
+// <cluster> element's other attributes in `cluster`), then `rest` (sweep, frames, ...).
+fs::path write_experiment(const fs::path& dir, const std::string& name, const std::string& scene,
+                          const std::string& cluster, const std::string& rest) {
+  fs::create_directories(dir);
+  const fs::path xml = dir / (name + ".xml");
+  std::ofstream(xml) << "<experiment name=\"" << name << "\">\n" << scene
+                     << "  <cluster platform=\"" << SORTLAST_SOURCE_DIR
+                     << "/platforms/paper-cluster-32.xml\" " << cluster << "/>\n" << rest
+                     << "</experiment>\n";
+  return xml;
+}
+
 }  // namespace
 
 TEST_CASE("run writes one row per configuration, conserving bytes", "[sim][run]") {
@@ -106,8 +127,6 @@ TEST_CASE("occlusion saves segments and frame time on a dense scene at 8 nodes a
           "the higher the opacity",
           "[sim][run][occlusion]") {
   const fs::path dir = scratch("occ");
-  fs::create_directories(dir);
-  const fs::path xml = dir / "occlusion.xml";
   // A solid shell: front nodes make pixels opaque early, nodes behind can skip them. The exact
   // network model keeps span latency small against this small frame's render time.
   auto shell = [](const char* name, const char* opacity) {
@@ -116,20 +135,19 @@ TEST_CASE("occlusion saves segments and frame time on a dense scene at 8 nodes a
            "      <point value=\"0.7\" color=\"1 0.9 0.7\" opacity=\"" + opacity + "\"/>\n"
            "    </transfer_function>\n";
   };
-  std::ofstream(xml) << "<experiment name=\"occlusion\">\n"
-                        "  <dataset generator=\"supernova\" size=\"128\" seed=\"2\"/>\n"
-                        "  <transfer_functions>\n" << shell("light", "0.3") << shell("dense", "0.9")
-                     << "  </transfer_functions>\n"
-                        "  <image width=\"480\" height=\"360\"/>\n"
-                        "  <render step=\"0.5\" brick_size=\"16\"/>\n"
-                        "  <cluster platform=\"" << std::string(SORTLAST_SOURCE_DIR)
-                     << "/platforms/paper-cluster-32.xml\" nodes=\"8\" network=\"exact\"/>\n"
-                        "  <occlusion threshold=\"20\"/>\n"
-                        "  <sweep>\n"
-                        "    <param name=\"transfer_function\" values=\"light dense\"/>\n"
-                        "    <param name=\"occlusion@enabled\" values=\"off on\"/>\n"
-                        "  </sweep>\n"
-                        "</experiment>\n";
+  const fs::path xml = write_experiment(
+      dir, "occlusion",
+      "  <dataset generator=\"supernova\" size=\"128\" seed=\"2\"/>\n"
+      "  <transfer_functions>\n" + shell("light", "0.3") + shell("dense", "0.9") +
+          "  </transfer_functions>\n"
+          "  <image width=\"480\" height=\"360\"/>\n"
+          "  <render step=\"0.5\" brick_size=\"16\"/>\n",
+      "nodes=\"8\" network=\"exact\"",
+      "  <occlusion threshold=\"20\"/>\n"
+      "  <sweep>\n"
+      "    <param name=\"transfer_function\" values=\"light dense\"/>\n"
+      "    <param name=\"occlusion@enabled\" values=\"off on\"/>\n"
+      "  </sweep>\n");
   std::string log;
   REQUIRE(run(xml.string() + " --out " + (dir / "out").string() + " --jobs 2", &log) == 0);
   INFO(log);
@@ -270,19 +288,10 @@ TEST_CASE("a run killed after some configurations resumes without redoing or los
 
 TEST_CASE("pipelined frames raise throughput over synchronous frames", "[sim][run][frames]") {
   const fs::path dir = scratch("frames");
-  fs::create_directories(dir);
-  const fs::path xml = dir / "frames.xml";
-  std::ofstream(xml) << "<experiment name=\"frames\">\n"
-                        "  <dataset generator=\"supernova\" size=\"48\" seed=\"1\"/>\n"
-                        "  <transfer_function preset=\"isosurfaces\" centres=\"0.5 0.8\""
-                        " half_width=\"0.06\" opacity=\"0.15\" unit_length=\"1\"/>\n"
-                        "  <image width=\"64\" height=\"48\"/>\n"
-                        "  <render step=\"0.5\" brick_size=\"16\"/>\n"
-                        "  <cluster platform=\"" << std::string(SORTLAST_SOURCE_DIR)
-                     << "/platforms/paper-cluster-32.xml\" nodes=\"3\"/>\n"
-                        "  <frames count=\"5\" azimuth_increment=\"3\"/>\n"
-                        "  <sweep><param name=\"frames@pipelined\" values=\"off on\"/></sweep>\n"
-                        "</experiment>\n";
+  const fs::path xml = write_experiment(
+      dir, "frames", kSmallScene, "nodes=\"3\"",
+      "  <frames count=\"5\" azimuth_increment=\"3\"/>\n"
+      "  <sweep><param name=\"frames@pipelined\" values=\"off on\"/></sweep>\n");
   const fs::path out = dir / "out";
   std::string log;
   REQUIRE(run(xml.string() + " --out " + out.string(), &log) == 0);
@@ -303,21 +312,12 @@ TEST_CASE("pipelined frames raise throughput over synchronous frames", "[sim][ru
 TEST_CASE("a sweep over render parameters renders each configuration with its own",
           "[sim][run]") {
   const fs::path dir = scratch("render-params");
-  fs::create_directories(dir);
-  const fs::path xml = dir / "params.xml";
-  std::ofstream(xml) << "<experiment name=\"params\">\n"
-                        "  <dataset generator=\"supernova\" size=\"48\" seed=\"1\"/>\n"
-                        "  <transfer_function preset=\"isosurfaces\" centres=\"0.5 0.8\""
-                        " half_width=\"0.06\" opacity=\"0.15\" unit_length=\"1\"/>\n"
-                        "  <image width=\"64\" height=\"48\"/>\n"
-                        "  <render step=\"0.5\" brick_size=\"16\"/>\n"
-                        "  <cluster platform=\"" << std::string(SORTLAST_SOURCE_DIR)
-                     << "/platforms/paper-cluster-32.xml\" nodes=\"2\"/>\n"
-                        "  <sweep>\n"
-                        "    <param name=\"render@interpolation\" values=\"trilinear nearest\"/>\n"
-                        "    <param name=\"render@shading_skip\" values=\"on off\"/>\n"
-                        "  </sweep>\n"
-                        "</experiment>\n";
+  const fs::path xml = write_experiment(
+      dir, "params", kSmallScene, "nodes=\"2\"",
+      "  <sweep>\n"
+      "    <param name=\"render@interpolation\" values=\"trilinear nearest\"/>\n"
+      "    <param name=\"render@shading_skip\" values=\"on off\"/>\n"
+      "  </sweep>\n");
   const fs::path out = dir / "out";
   std::string log;
   REQUIRE(run(xml.string() + " --images --out " + out.string(), &log) == 0);
@@ -339,21 +339,18 @@ TEST_CASE("a sweep over render parameters renders each configuration with its ow
 TEST_CASE("the 8-bit transport costs image error that grows with the node count and float does not",
           "[sim][run][transport]") {
   const fs::path dir = scratch("transport");
-  fs::create_directories(dir);
-  const fs::path xml = dir / "transport.xml";
-  std::ofstream(xml) << "<experiment name=\"transport\">\n"
-                        "  <dataset generator=\"supernova\" size=\"64\" seed=\"1\"/>\n"
-                        "  <transfer_function preset=\"isosurfaces\" centres=\"0.5 0.8 1.1\""
-                        " half_width=\"0.08\" opacity=\"0.08\" unit_length=\"1\"/>\n"
-                        "  <image width=\"96\" height=\"72\"/>\n"
-                        "  <render step=\"0.5\" brick_size=\"8\"/>\n"
-                        "  <cluster platform=\"" << std::string(SORTLAST_SOURCE_DIR)
-                     << "/platforms/paper-cluster-32.xml\" nodes=\"1\"/>\n"
-                        "  <sweep>\n"
-                        "    <param name=\"compositing@transport\" values=\"float32 rgba8\"/>\n"
-                        "    <param name=\"cluster@nodes\" values=\"1 4 32\"/>\n"
-                        "  </sweep>\n"
-                        "</experiment>\n";
+  const fs::path xml = write_experiment(
+      dir, "transport",
+      "  <dataset generator=\"supernova\" size=\"64\" seed=\"1\"/>\n"
+      "  <transfer_function preset=\"isosurfaces\" centres=\"0.5 0.8 1.1\""
+      " half_width=\"0.08\" opacity=\"0.08\" unit_length=\"1\"/>\n"
+      "  <image width=\"96\" height=\"72\"/>\n"
+      "  <render step=\"0.5\" brick_size=\"8\"/>\n",
+      "nodes=\"1\"",
+      "  <sweep>\n"
+      "    <param name=\"compositing@transport\" values=\"float32 rgba8\"/>\n"
+      "    <param name=\"cluster@nodes\" values=\"1 4 32\"/>\n"
+      "  </sweep>\n");
   const fs::path out = dir / "out";
   std::string log;
   REQUIRE(run(xml.string() + " --images --jobs 2 --out " + out.string(), &log) == 0);
