@@ -11,7 +11,9 @@ reference), then one `sortlast run` whose sweep simulates the same frame on ever
 process. The overhead of N nodes is the simulation's host_wall_s (simulate() in the child: actors,
 real brick rendering, direct send, compositing, SimGrid) over the kernel frame of the same round;
 its memory is the child's peak resident set (which includes the bricks it shares with the
-parent). Both scenes render exactly the rays and segments of the kernel frame.
+parent). The head renders exactly the kernel frame's rays and segments at every node count; the
+supernova has opaque pixels, so its work grows with the node count (a node skips only the rays
+its own bricks made opaque), and the table's rays and segments columns show by how much.
 """
 from __future__ import annotations
 
