@@ -1,5 +1,6 @@
 cmake_minimum_required(VERSION 3.25)
-project(sortlast VERSION 0.1.0 LANGUAGES CXX)
+# C only for FindMPI (its C component); the project is C++.
+project(sortlast VERSION 0.1.0 LANGUAGES C CXX)
 
 # C++20, warnings on and clean. Release by default: the kernel is judged by its speed.
 set(CMAKE_CXX_STANDARD 20)
@@ -77,6 +78,6 @@ endif()
 
 message(STATUS "sortlast ${PROJECT_VERSION}: build type ${CMAKE_BUILD_TYPE}, "
   "Werror ${SORTLAST_WERROR}, native ${SORTLAST_NATIVE}, tests ${SORTLAST_TESTS}, "
-  "Python module ${SORTLAST_PYTHON_MODULE}")
+  "Python module ${SORTLAST_PYTHON_MODULE}, MPI backend ${SORTLAST_MPI_BACKEND}")
 message(STATUS "  OpenEXR ${OpenEXR_VERSION}, glm ${glm_VERSION}, pugixml ${pugixml_VERSION}, "
   "LZO ${LZO2_VERSION}, PNG ${PNG_VERSION_STRING}")

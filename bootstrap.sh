@@ -25,6 +25,8 @@ PACKAGES=(
   zlib1g-dev libarchive-dev libpugixml-dev libcli11-dev nlohmann-json3-dev
   python3 python3-venv python3-dev
   invesalius-examples
+  # The MPI backend (sim/mpi: `mpirun ... sortlast run --backend mpi`) and its tests.
+  libopenmpi-dev openmpi-bin
 )
 
 missing_packages() {

@@ -3,6 +3,7 @@
 measured, tables, plots and images written to report/.
 
     .venv/bin/python experiments/reproduce.py [--out report] [--jobs 2] [--quick] [--no-host]
+        [--no-mpi]
 
 Each experiment runs through sortlast.run_experiment into OUT/runs/NAME (parallel, journaled:
 an interrupted reproduction run again with the same arguments resumes, keeping every
@@ -380,6 +381,20 @@ def host_check(out: Path, quick: bool) -> Optional[Path]:
     return target
 
 
+def mpi_measurements(out: Path, quick: bool) -> Optional[Path]:
+    """Measured with MPI against simulated (experiments/mpi_check.py) into OUT/mpi."""
+    target = out / "mpi" / "mpi_check.md"
+    if not target.exists():
+        import mpi_check  # noqa: PLC0415  (only when the comparison runs)
+        args = ["--out", str(target.parent)]
+        if quick:
+            args += ["--ranks", "1", "2", "--repeats", "1", "--experiment",
+                     str(REPO / "tests" / "mpi" / "mpi-small.xml")]
+        if mpi_check.main(args) != 0:
+            raise RuntimeError(f"experiments/mpi_check.py {' '.join(args)} failed")
+    return target
+
+
 # ------------------------------------------------------------------ main
 
 def run_all(out: Path, jobs: int, quick: bool) -> dict[str, dict]:
@@ -433,6 +448,9 @@ def main(argv: Optional[list[str]] = None) -> int:
     ap.add_argument("--no-host", action="store_true", help="skip the host measurements")
     ap.add_argument("--no-accuracy", action="store_true",
                     help="skip the speed-against-error study (experiments/accuracy.py)")
+    ap.add_argument("--no-mpi", action="store_true",
+                    help="skip the MPI measurements against the simulation "
+                    "(experiments/mpi_check.py)")
     args = ap.parse_args(argv)
     t0 = time.monotonic()
     out: Path = args.out
@@ -445,6 +463,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     host = None if args.no_host else host_check(out, args.quick)
     fidelity_rows = fidelity(out, args.quick, args.jobs)
     accuracy_md = None if args.no_accuracy else accuracy_study(out, args.quick, args.jobs)
+    mpi_md = None if args.no_mpi else mpi_measurements(out, args.quick)
 
     header = ["source", "configuration", "quantity", "paper", "simulated", "rel. error"]
     comp_rows = [[c.source, c.what, c.quantity, num(c.paper), num(c.simulated), pct(c.error)]
@@ -473,6 +492,9 @@ def main(argv: Optional[list[str]] = None) -> int:
                   f"({host.name}).")
     if accuracy_md:
         md.append("- **Accuracy** (speed against image error): see the Accuracy section.")
+    if mpi_md:
+        md.append("- **Real runs with MPI** on this machine against their simulation: see the "
+                  "section \"Measured with MPI\".")
     md += ["", f"Built by `experiments/reproduce.py{' --quick' if args.quick else ''}` in "
            f"{time.monotonic() - t0:.0f} s (simulations resumed from {out / 'runs'} count "
            "as done). Calibration: experiments/README.md, \"Calibration\".", ""]
@@ -505,6 +527,11 @@ def main(argv: Optional[list[str]] = None) -> int:
         text = accuracy_md.read_text(encoding="utf-8").replace("](", "](accuracy/")
         md += ["## Accuracy", "", "From `experiments/accuracy.py` (all of it in "
                "[accuracy/accuracy.md](accuracy/accuracy.md)).", ""]
+        md += ["#" + line if line.startswith("#") else line for line in text.splitlines()[1:]]
+    if mpi_md:
+        text = mpi_md.read_text(encoding="utf-8")
+        md += ["## Measured with MPI", "", "From `experiments/mpi_check.py` (runs in `mpi/`).",
+               ""]
         md += ["#" + line if line.startswith("#") else line for line in text.splitlines()[1:]]
     write_atomic(out / "README.md", "\n".join(md) + "\n")
     print(f"wrote {out / 'README.md'} ({time.monotonic() - t0:.0f} s)", file=sys.stderr)

@@ -65,16 +65,22 @@ Message LoopbackCommunicator::receive(int tag) {
 
 // ---- Direct send ------------------------------------------------------------------------------
 
-void send_fragments(Communicator& comm, const DirectSendPlan& plan, const FloatImage& shared,
+void send_fragments(Communicator& comm, const DirectSendPlan& plan, const TileImage& shared,
                     const DirectSendOptions& options, DirectSendCounters& counters) {
   const int node = comm.rank();
   SL_CHECK_LT(node, plan.node_count());
+  const bool lzo = options.encoding == FragmentEncoding::Lzo;
   for (const OutgoingFragment& out : fragments_for_node(plan, node, shared)) {
     const Rect& rect = out.fragment.image.rect();
-    std::vector<std::byte> bytes = encode_fragment(out.fragment, options.encoding);
+    const size_t raw = raw_fragment_bytes(rect, options.pixels);
+    std::vector<std::byte> bytes = encode_fragment(out.fragment, options.encoding, options.pixels);
+    // The 8-bit transport quantizes every pixel before packing it.
+    if (options.pixels == PixelFormat::Rgba8)
+      comm.work(ProtocolWork::QuantizedPixels, double(rect.area()));
+    comm.work(lzo ? ProtocolWork::LzoCompressedBytes : ProtocolWork::EncodedBytes, double(raw));
     ++counters.fragments_sent;
     counters.fragment_pixels_sent += uint64_t(rect.area());
-    counters.fragment_raw_bytes_sent += raw_fragment_bytes(rect);
+    counters.fragment_raw_bytes_sent += raw;
     counters.fragment_bytes_sent += bytes.size();
     comm.send(out.owner, kFragmentTag, std::move(bytes));
   }
@@ -82,12 +88,22 @@ void send_fragments(Communicator& comm, const DirectSendPlan& plan, const FloatI
 
 namespace {
 
-void take_fragment(TileCompositor& tile, const Message& m, DirectSendCounters& counters) {
+void take_fragment(Communicator& comm, TileCompositor& tile, const Message& m,
+                   DirectSendCounters& counters) {
+  const bool lzo = encoded_encoding(m.payload) == FragmentEncoding::Lzo;
+  const PixelFormat format = encoded_pixel_format(m.payload);
   Fragment f = decode_fragment(m.payload);
   SL_CHECK_EQ(f.sender, m.source);
+  const Rect rect = f.image.rect();
+  comm.work(lzo ? ProtocolWork::LzoDecompressedBytes : ProtocolWork::EncodedBytes,
+            double(raw_fragment_bytes(rect, format)));
+  // ... and the owner turns every 8-bit pixel back into floats.
+  if (format == PixelFormat::Rgba8) comm.work(ProtocolWork::QuantizedPixels, double(rect.area()));
   ++counters.fragments_received;
   counters.fragment_bytes_received += m.payload.size();
-  counters.pixels_composited += uint64_t(tile.add(std::move(f)));
+  const int64_t composited = tile.add(std::move(f));
+  counters.pixels_composited += uint64_t(composited);
+  comm.work(ProtocolWork::CompositedPixels, double(composited));
 }
 
 }  // namespace
@@ -97,18 +113,19 @@ bool receive_available_fragments(Communicator& comm, TileCompositor& tile,
   while (!tile.complete()) {
     std::optional<Message> m = comm.try_receive(kFragmentTag);
     if (!m) break;
-    take_fragment(tile, *m, counters);
+    take_fragment(comm, tile, *m, counters);
   }
   return tile.complete();
 }
 
 void receive_fragments(Communicator& comm, TileCompositor& tile, DirectSendCounters& counters) {
-  while (!tile.complete()) take_fragment(tile, comm.receive(kFragmentTag), counters);
+  while (!tile.complete()) take_fragment(comm, tile, comm.receive(kFragmentTag), counters);
 }
 
 void send_tile(Communicator& comm, const TileCompositor& tile, const DirectSendOptions& options,
                DirectSendCounters& counters) {
   if (tile.tile().empty()) return;
+  comm.work(ProtocolWork::QuantizedPixels, double(tile.tile().area()));
   std::vector<std::byte> bytes = encode_rgb_tile(tile.quantized());
   ++counters.tiles_sent;
   counters.tile_bytes_sent += bytes.size();
@@ -125,12 +142,13 @@ Image8 assemble_frame(Communicator& comm, const DirectSendPlan& plan,
     ++counters.tiles_received;
     counters.tile_bytes_received += m.payload.size();
     frame.add(tile);
+    comm.work(ProtocolWork::EncodedBytes, double(m.payload.size()));
   }
   return frame.image();
 }
 
 DirectSendResult run_direct_send(Communicator& comm, const DirectSendPlan& plan,
-                                 const FloatImage* shared, const DirectSendOptions& options) {
+                                 const TileImage* shared, const DirectSendOptions& options) {
   DirectSendResult result;
   const int r = comm.rank();
   SL_CHECK(options.master >= 0 && options.master < comm.size());
@@ -140,10 +158,12 @@ DirectSendResult run_direct_send(Communicator& comm, const DirectSendPlan& plan,
     send_fragments(comm, plan, *shared, options, result.counters);
     TileCompositor tile(plan, r);
     receive_fragments(comm, tile, result.counters);
+    comm.wait_sent();
     send_tile(comm, tile, options, result.counters);
     result.tile = tile.image();
   }
   if (r == options.master) result.frame = assemble_frame(comm, plan, result.counters);
+  comm.wait_sent();
   return result;
 }
 
@@ -158,6 +178,7 @@ void send_spans(Communicator& comm, const DirectSendPlan& plan, const std::vecto
     const std::vector<Span> mine = spans_for(spans, plan.bounding[size_t(behind)]);
     if (mine.empty()) continue;  // its footprint misses every span
     std::vector<std::byte> bytes = encode_spans(mine);
+    comm.work(ProtocolWork::EncodedBytes, double(bytes.size()));
     ++counters.messages_sent;
     counters.spans_sent += mine.size();
     counters.span_pixels_sent += uint64_t(span_pixels(mine));
@@ -166,19 +187,67 @@ void send_spans(Communicator& comm, const DirectSendPlan& plan, const std::vecto
   }
 }
 
-int64_t receive_spans(Communicator& comm, FloatImage& shared, OcclusionTracker* tracker,
+namespace {
+
+int64_t apply_span_message(Communicator& comm, const Message& m, TileImage& shared,
+                           OcclusionTracker* tracker, SpanCounters& counters) {
+  const std::vector<Span> spans = decode_spans(m.payload);
+  const int64_t n = apply_spans(shared, spans);
+  comm.work(ProtocolWork::AppliedSpanPixels, double(n));
+  counters.span_pixels_applied += uint64_t(n);
+  if (tracker) tracker->mark_known(spans);
+  return n;
+}
+
+}  // namespace
+
+int64_t receive_spans(Communicator& comm, TileImage& shared, OcclusionTracker* tracker,
                       SpanCounters& counters) {
   int64_t written = 0;
   while (std::optional<Message> m = comm.try_receive(kSpanTag)) {
-    const std::vector<Span> spans = decode_spans(m->payload);
     ++counters.messages_received;
     counters.bytes_received += m->payload.size();
-    const int64_t n = apply_spans(shared, spans);
-    counters.span_pixels_applied += uint64_t(n);
-    written += n;
-    if (tracker) tracker->mark_known(spans);
+    written += apply_span_message(comm, *m, shared, tracker, counters);
   }
   return written;
+}
+
+SpanExchange::SpanExchange(const DirectSendPlan& plan, int node)
+    : plan_(plan),
+      node_(node),
+      behind_(plan.node_count() - 1 - plan.rank.at(size_t(node))),
+      fronts_left_(plan.rank.at(size_t(node))),
+      tracker_(plan.bounding.at(size_t(node))) {}
+
+void SpanExchange::scan_and_send(Communicator& comm, const TileImage& shared) {
+  SL_CHECK(!finished_);
+  if (!has_nodes_behind()) return;
+  const std::vector<Span> spans = tracker_.scan(shared);
+  comm.work(ProtocolWork::ScannedPixels, double(tracker_.rect().area()));
+  send_spans(comm, plan_, spans, counters_);
+}
+
+void SpanExchange::finish(Communicator& comm) {
+  if (finished_) return;
+  finished_ = true;
+  for (size_t i = size_t(plan_.rank[size_t(node_)]) + 1; i < plan_.order.size(); ++i) {
+    ++counters_.messages_sent;
+    counters_.bytes_sent += kControlBytes;
+    comm.send(plan_.order[i], kSpanTag, {});
+  }
+}
+
+int64_t SpanExchange::take(Communicator& comm, const Message& message, TileImage* shared) {
+  SL_CHECK_EQ(message.tag, int(kSpanTag));
+  ++counters_.messages_received;
+  counters_.bytes_received += message_bytes(message.payload.size());
+  if (message.payload.empty()) {
+    SL_CHECK_GT(fronts_left_, 0);
+    --fronts_left_;
+    return 0;
+  }
+  if (!shared) return 0;  // rendering is over: the spans can no longer save work
+  return apply_span_message(comm, message, *shared, &tracker_, counters_);
 }
 
 }  // namespace sortlast

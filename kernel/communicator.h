@@ -1,14 +1,18 @@
 // A tiny communicator, in the spirit of IceT's IceTCommunicator: the compositing and occlusion
-// logic is written against it once and runs over SimGrid mailboxes (sim/), MPI (later) or the
-// in-process loopback below (tests).
+// logic below is written against it once and runs over three transports: SimGrid mailboxes
+// (sim/simulation.cpp), MPI (sim/mpi/) and the in-process loopback below (tests).
 //
 // Semantics every implementation provides:
 //  - ranks 0 .. size()-1; an endpoint (one Communicator object) is used by one thread at a time;
 //  - send() never blocks and takes the payload (bytes as encoded by fragment_codec/occlusion);
+//    wait_sent() returns once every message this endpoint sent has left it (its buffer is free);
 //  - messages from one source to one destination with one tag arrive in send order (FIFO per
 //    (source, destination, tag)); nothing is promised across sources;
 //  - try_receive(tag) returns a delivered message with that tag from any source, or nothing;
-//    receive(tag) waits for one.
+//    receive(tag) waits for one;
+//  - work(kind, amount) is told about the protocol's local work as it happens (bytes encoded,
+//    pixels composited, ...): the simulator charges its modelled CPU time there, at that moment;
+//    real transports ignore it, since they spend real time.
 #pragma once
 
 #include <condition_variable>
@@ -33,6 +37,22 @@ enum MessageTag : int {
   kSpanTag = 3,      // node -> node behind: encoded spans
 };
 
+// What an empty message (a control message: end of spans) counts as on the wire: a header.
+inline constexpr uint64_t kControlBytes = 8;
+inline uint64_t message_bytes(size_t payload) { return payload == 0 ? kControlBytes : payload; }
+
+// Local work of the protocol, reported through Communicator::work with an amount in the unit
+// the name gives. Bytes are raw (uncompressed) sizes unless said otherwise.
+enum class ProtocolWork {
+  EncodedBytes,         // bytes copied into or out of a message (raw fragments, spans, tiles)
+  LzoCompressedBytes,   // raw fragment bytes LZO-compressed
+  LzoDecompressedBytes, // raw fragment bytes LZO-decompressed
+  QuantizedPixels,      // pixels turned to 8 bits (final tiles, 8-bit transport) or back
+  CompositedPixels,     // pixels blended by a tile owner
+  ScannedPixels,        // pixels scanned for new opaque runs
+  AppliedSpanPixels,    // pixels made opaque by received spans
+};
+
 struct Message {
   int source = -1;
   int tag = 0;
@@ -53,17 +73,20 @@ class Communicator {
   virtual void send(int dest, int tag, std::vector<std::byte> payload) = 0;
   virtual std::optional<Message> try_receive(int tag) = 0;
   virtual Message receive(int tag) = 0;
+  virtual void wait_sent() {}
+  virtual void work(ProtocolWork /*kind*/, double /*amount*/) {}
 
+  // Wire bytes (message_bytes of each payload).
   const CommCounters& counters() const { return counters_; }
 
  protected:
-  void count_sent(size_t bytes) {
+  void count_sent(size_t payload) {
     ++counters_.messages_sent;
-    counters_.bytes_sent += bytes;
+    counters_.bytes_sent += message_bytes(payload);
   }
-  void count_received(size_t bytes) {
+  void count_received(size_t payload) {
     ++counters_.messages_received;
-    counters_.bytes_received += bytes;
+    counters_.bytes_received += message_bytes(payload);
   }
 
  private:
@@ -124,10 +147,11 @@ class LoopbackCommunicator final : public Communicator {
 struct DirectSendOptions {
   FragmentEncoding encoding = FragmentEncoding::Raw;
   int master = 0;  // communicator rank that assembles the frame
+  PixelFormat pixels = PixelFormat::Float32;  // fragments' pixels (Rgba8: the 8-bit transport)
 };
 
 // Node comm.rank(): encodes its fragments and sends each to its tile owner.
-void send_fragments(Communicator& comm, const DirectSendPlan& plan, const FloatImage& shared,
+void send_fragments(Communicator& comm, const DirectSendPlan& plan, const TileImage& shared,
                     const DirectSendOptions& options, DirectSendCounters& counters);
 // Tile owner: feeds the fragments that have arrived to `tile` without waiting; true once the
 // tile is complete.
@@ -153,7 +177,7 @@ struct DirectSendResult {
 // shared buffer (null for a rank that is not a node). Needs every rank running concurrently
 // (Threaded loopback, simulator actors, MPI processes).
 DirectSendResult run_direct_send(Communicator& comm, const DirectSendPlan& plan,
-                                 const FloatImage* shared, const DirectSendOptions& options);
+                                 const TileImage* shared, const DirectSendOptions& options);
 
 // ---- Occlusion spans through a communicator ---------------------------------------------------
 
@@ -168,7 +192,44 @@ void send_spans(Communicator& comm, const DirectSendPlan& plan, const std::vecto
                 SpanCounters& counters);
 // Applies every span message that has arrived to `shared` (and marks them known to `tracker`, if
 // given, so they are not forwarded); never waits. Returns the pixels written.
-int64_t receive_spans(Communicator& comm, FloatImage& shared, OcclusionTracker* tracker,
+int64_t receive_spans(Communicator& comm, TileImage& shared, OcclusionTracker* tracker,
                       SpanCounters& counters);
+
+// One node's side of the occlusion exchange for one frame (DESIGN.md, "Cluster semantics"),
+// shared by every backend: scan the shared buffer for new opaque runs and send them to the nodes
+// behind; apply the spans of the nodes in front while still rendering; tell the nodes behind
+// when no more spans will come, and know when every node in front has said so. An end of spans
+// is an empty kSpanTag message (spans are 12 bytes each, so no span list is empty).
+// The caller serialises scan(), take() and the render threads' blending as kernel/occlusion.h
+// requires; the object itself is not thread-safe.
+class SpanExchange {
+ public:
+  SpanExchange(const DirectSendPlan& plan, int node);
+
+  int node() const { return node_; }
+  // Nodes behind this one in visibility order: the last node has nobody to tell and never scans.
+  bool has_nodes_behind() const { return behind_ > 0; }
+  // Scans `shared` (reports ScannedPixels) and sends the new runs to the nodes behind.
+  void scan_and_send(Communicator& comm, const TileImage& shared);
+  // Sends the end of spans to every node behind (once).
+  void finish(Communicator& comm);
+  // Takes one kSpanTag message: an end of spans, or spans applied to `*shared` when given (the
+  // node still renders; AppliedSpanPixels reported) and dropped otherwise. Returns pixels written.
+  int64_t take(Communicator& comm, const Message& message, TileImage* shared);
+  // Every node in front has sent its end of spans.
+  bool fronts_done() const { return fronts_left_ == 0; }
+
+  const SpanCounters& counters() const { return counters_; }
+  const OcclusionTracker& tracker() const { return tracker_; }
+
+ private:
+  const DirectSendPlan& plan_;
+  int node_;
+  int behind_;
+  int fronts_left_;
+  bool finished_ = false;
+  OcclusionTracker tracker_;
+  SpanCounters counters_;
+};
 
 }  // namespace sortlast

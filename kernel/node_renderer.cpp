@@ -3,6 +3,7 @@
 #include <atomic>
 #include <mutex>
 #include <thread>
+#include <utility>
 
 #include "kernel/error.h"
 
@@ -45,63 +46,120 @@ std::vector<size_t> BlendScheduler::complete(size_t position) {
   return ready;
 }
 
-int64_t blend_into_shared(TileImage& shared, const TileImage& src, float opaque_t) {
+BlendResult blend_into_shared(TileImage& shared, const TileImage& src, float opaque_t) {
   const Rect r = shared.rect().intersect(src.rect());
+  int64_t opaque = 0;
   for (int y = r.y0; y < r.y1; ++y) {
     RgbT* d = &shared.at(r.x0, y);
     const RgbT* s = &src.at(r.x0, y);
     for (int x = 0; x < r.width(); ++x) {
       RgbT v = d[x];
+      const bool was_opaque = v.t == 0.0f;
       composite_pixel_under(v, s[x], opaque_t);
+      opaque += !was_opaque && v.t == 0.0f;
       d[x].r = v.r;
       d[x].g = v.g;
       d[x].b = v.b;
       std::atomic_ref<float>(d[x].t).store(v.t, std::memory_order_relaxed);
     }
   }
-  return r.area();
+  return {r.area(), opaque};
+}
+
+namespace {
+
+std::vector<Rect> footprints(const FrameContext& ctx, const std::vector<int64_t>& order) {
+  std::vector<Rect> rects;
+  rects.reserve(order.size());
+  for (int64_t id : order) rects.push_back(brick_footprint(ctx, ctx.volume->brick(id)));
+  return rects;
+}
+
+}  // namespace
+
+NodeRenderJob::NodeRenderJob(const FrameContext& ctx, const std::vector<int64_t>& order,
+                             TileImage& shared, int threads)
+    : ctx_(ctx),
+      order_(order),
+      shared_(shared),
+      scheduler_(footprints(ctx, order)),
+      finished_bricks_(order.size()),
+      opaque_t_(ctx.params.opaque_transmittance()),
+      running_(threads) {
+  SL_CHECK_GE(threads, 1);
+  for (int i = 0; i < threads; ++i) pool_.emplace_back([this] { worker(); });
+}
+
+NodeRenderJob::~NodeRenderJob() {
+  for (std::thread& t : pool_)
+    if (t.joinable()) t.join();
+}
+
+void NodeRenderJob::worker() {
+  WorkCounters mine;
+  try {
+    for (;;) {
+      size_t position;
+      {
+        std::lock_guard lock(mutex_);
+        if (next_ == order_.size() || error_) break;
+        position = next_++;
+        scheduler_.take(position);
+      }
+      TileImage image = render_brick(ctx_, ctx_.volume->brick(order_[position]), &shared_, mine);
+      std::lock_guard lock(mutex_);
+      finished_bricks_[position] = std::move(image);
+      int64_t opaque = 0;
+      for (size_t ready : scheduler_.complete(position)) {
+        const BlendResult b = blend_into_shared(shared_, finished_bricks_[ready], opaque_t_);
+        mine.pixels_blended += uint64_t(b.pixels);
+        opaque += b.newly_opaque;
+        finished_bricks_[ready] = TileImage();
+        ++blended_;
+      }
+      new_opaque_ += opaque;
+      if (opaque > 0) changed_.notify_all();
+    }
+  } catch (...) {
+    std::lock_guard lock(mutex_);
+    if (!error_) error_ = std::current_exception();
+  }
+  std::lock_guard lock(mutex_);
+  total_ += mine;
+  --running_;
+  changed_.notify_all();
+}
+
+void NodeRenderJob::wait(std::chrono::microseconds timeout, int64_t opaque_threshold) {
+  std::unique_lock lock(mutex_);
+  changed_.wait_for(lock, timeout,
+                    [&] { return running_ == 0 || new_opaque_ >= opaque_threshold; });
+}
+
+int64_t NodeRenderJob::take_new_opaque() {
+  std::lock_guard lock(mutex_);
+  return std::exchange(new_opaque_, 0);
+}
+
+bool NodeRenderJob::finished() const {
+  std::lock_guard lock(mutex_);
+  return running_ == 0;
+}
+
+WorkCounters NodeRenderJob::join() {
+  SL_CHECK(!joined_);
+  joined_ = true;
+  for (std::thread& t : pool_) t.join();
+  if (error_) std::rethrow_exception(error_);
+  SL_CHECK_EQ(blended_, order_.size());
+  SL_CHECK(scheduler_.all_blended());
+  return total_;
 }
 
 WorkCounters render_node(const FrameContext& ctx, const std::vector<int64_t>& order,
                          FloatImage& shared, int threads) {
-  SL_CHECK_GE(threads, 1);
-  std::vector<Rect> rects;
-  rects.reserve(order.size());
-  for (int64_t id : order) rects.push_back(brick_footprint(ctx, ctx.volume->brick(id)));
-  BlendScheduler scheduler(rects);
-  std::vector<TileImage> finished(order.size());
-  const float opaque_t = ctx.params.opaque_transmittance();
-  std::mutex mutex;
-  size_t next = 0;
-  WorkCounters total;
-
-  auto worker = [&] {
-    WorkCounters mine;
-    for (;;) {
-      size_t position;
-      {
-        std::lock_guard lock(mutex);
-        if (next == order.size()) break;
-        position = next++;
-        scheduler.take(position);
-      }
-      TileImage image = render_brick(ctx, ctx.volume->brick(order[position]), &shared, mine);
-      std::lock_guard lock(mutex);
-      finished[position] = std::move(image);
-      for (size_t ready : scheduler.complete(position)) {
-        mine.pixels_blended += uint64_t(blend_into_shared(shared, finished[ready], opaque_t));
-        finished[ready] = TileImage();
-      }
-    }
-    std::lock_guard lock(mutex);
-    total += mine;
-  };
-  std::vector<std::thread> pool;
-  for (int i = 1; i < threads; ++i) pool.emplace_back(worker);
-  worker();
-  for (std::thread& t : pool) t.join();
-  SL_CHECK(scheduler.all_blended());
-  return total;
+  NodeRenderJob job(ctx, order, shared, threads);
+  return job.join();
 }
 
 }  // namespace sortlast

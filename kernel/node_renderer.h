@@ -5,8 +5,13 @@
 // (see Termination in raycaster.h).
 #pragma once
 
+#include <chrono>
+#include <condition_variable>
 #include <cstdint>
+#include <exception>
+#include <mutex>
 #include <set>
+#include <thread>
 #include <vector>
 
 #include "kernel/compositing.h"
@@ -37,9 +42,64 @@ class BlendScheduler {
   size_t blended_count_ = 0;
 };
 
+struct BlendResult {
+  int64_t pixels = 0;        // pixels blended (the overlap's area)
+  int64_t newly_opaque = 0;  // of those, pixels whose T became exactly 0 by this blend
+};
+
 // Blends a private buffer under the shared buffer, writing transmittance with relaxed atomic
-// stores (render threads read it concurrently). Returns pixels blended.
-int64_t blend_into_shared(TileImage& shared, const TileImage& brick_image, float opaque_t);
+// stores (render threads read it concurrently).
+BlendResult blend_into_shared(TileImage& shared, const TileImage& brick_image, float opaque_t);
+
+// The node renderer running on `threads` background threads while the caller does something
+// else: the communication thread of a real node, which exchanges occlusion spans meanwhile
+// (DESIGN.md, "Cluster semantics"). It counts the pixels that become opaque in `shared` and wakes
+// a waiting caller once enough have; spans are applied under its blend lock (locked()).
+// `ctx`, `order` and `shared` must outlive the job; the destructor joins the threads.
+class NodeRenderJob {
+ public:
+  NodeRenderJob(const FrameContext& ctx, const std::vector<int64_t>& order, TileImage& shared,
+                int threads);
+  ~NodeRenderJob();
+  NodeRenderJob(const NodeRenderJob&) = delete;
+  NodeRenderJob& operator=(const NodeRenderJob&) = delete;
+
+  // Returns once every brick is blended, or `opaque_threshold` (>= 1) pixels have become opaque
+  // since the last take_new_opaque(), or `timeout` has passed.
+  void wait(std::chrono::microseconds timeout, int64_t opaque_threshold);
+  // Pixels that became opaque since the last call (and resets the count).
+  int64_t take_new_opaque();
+  bool finished() const;
+  // Runs `f` while no render thread blends (apply_spans needs it, kernel/occlusion.h).
+  template <typename F>
+  auto locked(F&& f) {
+    std::lock_guard lock(mutex_);
+    return f();
+  }
+  // Waits for every brick and returns the summed work counters; rethrows a render thread's
+  // exception. Call once.
+  WorkCounters join();
+
+ private:
+  void worker();
+
+  const FrameContext& ctx_;
+  const std::vector<int64_t>& order_;
+  TileImage& shared_;
+  BlendScheduler scheduler_;
+  std::vector<TileImage> finished_bricks_;
+  float opaque_t_;
+  mutable std::mutex mutex_;
+  std::condition_variable changed_;
+  size_t next_ = 0;
+  size_t blended_ = 0;
+  int64_t new_opaque_ = 0;
+  int running_ = 0;
+  std::exception_ptr error_;
+  WorkCounters total_;
+  std::vector<std::thread> pool_;
+  bool joined_ = false;
+};
 
 // Renders the bricks `order` (ids, front to back, none culled) onto `shared` with `threads` render
 // threads. Returns the summed work counters.

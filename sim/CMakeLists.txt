@@ -9,11 +9,46 @@ target_link_libraries(sortlast_sim
   PUBLIC sortlast_kernel PkgConfig::SimGrid Boost::headers
   PRIVATE sortlast_warnings)
 
+# The MPI backend (sim/mpi, `sortlast run --backend mpi`, `sortlast calibrate-network`): built
+# when MPI is found (AUTO) or on demand (ON: then a missing MPI is an error). Without it,
+# sim/mpi/without_mpi.cpp makes those commands refuse with a message.
+set(SORTLAST_MPI AUTO CACHE STRING "Build the MPI backend: AUTO, ON or OFF")
+set_property(CACHE SORTLAST_MPI PROPERTY STRINGS AUTO ON OFF)
+string(TOUPPER "${SORTLAST_MPI}" _mpi_choice)
+set(SORTLAST_MPI_BACKEND OFF PARENT_SCOPE)
+set(SORTLAST_MPI_BACKEND OFF)
+if(_mpi_choice STREQUAL "AUTO" OR SORTLAST_MPI)
+  if(_mpi_choice STREQUAL "AUTO")
+    find_package(MPI COMPONENTS C)
+  else()
+    find_package(MPI REQUIRED COMPONENTS C)
+  endif()
+  if(MPI_C_FOUND)
+    set(SORTLAST_MPI_BACKEND ON)
+    set(SORTLAST_MPI_BACKEND ON PARENT_SCOPE)
+  endif()
+endif()
+if(SORTLAST_MPI_BACKEND)
+  target_sources(sortlast_sim PRIVATE mpi/mpi_communicator.cpp mpi/mpi_backend.cpp
+    mpi/network_calibration.cpp)
+  target_link_libraries(sortlast_sim PUBLIC MPI::MPI_C)
+  # The C API only: no deprecated C++ bindings (their headers are not warning-clean).
+  target_compile_definitions(sortlast_sim PUBLIC OMPI_SKIP_MPICXX=1 MPICH_SKIP_MPICXX=1)
+else()
+  target_sources(sortlast_sim PRIVATE mpi/without_mpi.cpp)
+endif()
+
 # The command line: the kernel's commands (kernel/cli) and the simulator's (sim/cli).
 file(GLOB SORTLAST_CLI_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/kernel/cli/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)
 add_executable(sortlast ${SORTLAST_CLI_SOURCES})
 target_link_libraries(sortlast PRIVATE sortlast_sim sortlast_warnings CLI11::CLI11)
+if(SORTLAST_MPI_BACKEND)
+  # Debian's libsimgrid also defines MPI_* (SimGrid's SMPI): the real MPI library must come
+  # first among the executable's shared libraries so that the dynamic linker binds MPI_* to it.
+  # The link options put it first on the command line; tests/sim checks the order.
+  target_link_options(sortlast BEFORE PRIVATE "-Wl,--no-as-needed" ${MPI_C_LIBRARIES})
+endif()
 set_target_properties(sortlast PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
 
 if(SORTLAST_TESTS)
@@ -36,6 +71,19 @@ if(SORTLAST_TESTS)
   catch_discover_tests(sortlast_sim_tests TEST_PREFIX "sim:" PROPERTIES TIMEOUT 300 LABELS sim)
   # The run tests start the real executable.
   add_dependencies(sortlast_sim_tests sortlast)
+
+  if(SORTLAST_MPI_BACKEND)
+    # The MPI backend's tests start the executable under mpirun (MPIEXEC_EXECUTABLE).
+    add_executable(sortlast_mpi_tests ${PROJECT_SOURCE_DIR}/tests/mpi/test_mpi.cpp)
+    target_link_libraries(sortlast_mpi_tests PRIVATE sortlast_sim sortlast_warnings
+      Catch2::Catch2WithMain)
+    target_compile_definitions(sortlast_mpi_tests PRIVATE
+      SORTLAST_SOURCE_DIR="${PROJECT_SOURCE_DIR}" SORTLAST_BINARY_DIR="${PROJECT_BINARY_DIR}"
+      SORTLAST_MPIEXEC="${MPIEXEC_EXECUTABLE}")
+    catch_discover_tests(sortlast_mpi_tests TEST_PREFIX "mpi:" PROPERTIES TIMEOUT 180
+      LABELS mpi)
+    add_dependencies(sortlast_mpi_tests sortlast)
+  endif()
 endif()
 
 add_subdirectory(python)

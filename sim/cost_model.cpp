@@ -652,7 +652,7 @@ class VariantTiming {
                             " vs " + wc.to_string());
       if (blend_rows_ && !tile.rect().empty()) {
         const Clock::time_point t2 = Clock::now();
-        const int64_t pixels = blend_into_shared(scratch_, tile, opaque_t);
+        const int64_t pixels = blend_into_shared(scratch_, tile, opaque_t).pixels;
         const Clock::time_point t3 = Clock::now();
         blend_ns_[i] = std::min(blend_ns_[i], ns_between(t2, t3));
         blended_[i] = uint64_t(pixels);

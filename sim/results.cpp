@@ -18,6 +18,7 @@
 #include <optional>
 #include <set>
 #include <system_error>
+#include <string_view>
 #include <variant>
 
 #include <nlohmann/json.hpp>
@@ -40,6 +41,7 @@ struct Column {
 // The columns before the sweep's labels: what the configuration is.
 const std::vector<Column>& head_columns() {
   static const std::vector<Column> columns = {
+      {"backend", [](const ResultRow& r) { return Cell(r.backend); }},
       {"nodes", [](const ResultRow& r) { return Cell(int64_t(r.nodes)); }},
       {"cores_per_node", [](const ResultRow& r) { return Cell(int64_t(r.cores_per_node)); }},
       {"processors", [](const ResultRow& r) { return Cell(int64_t(r.processors)); }},
@@ -58,6 +60,9 @@ const std::vector<Column>& head_columns() {
 const std::vector<Column>& tail_columns() {
   static const std::vector<Column> columns = {
       {"frame_time_s", [](const ResultRow& r) { return Cell(r.frame_time_s); }},
+      {"repeats", [](const ResultRow& r) { return Cell(int64_t(r.repeats)); }},
+      {"frame_time_min_s", [](const ResultRow& r) { return Cell(r.frame_time_min_s); }},
+      {"frame_time_max_s", [](const ResultRow& r) { return Cell(r.frame_time_max_s); }},
       {"speedup", [](const ResultRow& r) { return Cell(r.speedup); }},
       {"render_s", [](const ResultRow& r) { return Cell(r.render_s); }},
       {"occlusion_exchange_s", [](const ResultRow& r) { return Cell(r.occlusion_exchange_s); }},
@@ -281,12 +286,23 @@ std::string md_number(const Cell& c) {
   return buf;
 }
 
+// True if some row's backend is `backend`.
+bool rows_of_backend(const Table& t, const std::string& backend) {
+  const size_t c = size_t(t.column("backend"));
+  for (const auto& row : t.rows)
+    if (cell_text(row[c]) == backend) return true;
+  return false;
+}
+
 std::string render_markdown(const Table& t, const Experiment& x) {
   // The main columns; step and image size go above the table when every row has the same.
   std::vector<std::string> main = {"processors", "nodes", "cores_per_node", "compression",
                                    "occlusion", "transfer_function"};
   std::string constants;
-  for (const char* name : {"step_mm", "width", "height"}) {
+  // The backend only when something was measured: the header already says "simulated".
+  const bool measured = !rows_of_backend(t, "simgrid");
+  for (const char* name : {"backend", "step_mm", "width", "height"}) {
+    if (!measured && std::string_view(name) == "backend") continue;
     const size_t c = size_t(t.column(name));
     bool same = true;
     for (const auto& row : t.rows) same = same && cell_text(row[c]) == cell_text(t.rows[0][c]);
@@ -298,9 +314,14 @@ std::string render_markdown(const Table& t, const Experiment& x) {
   }
   for (size_t c = size_t(t.column("height")) + 1; c < t.columns.size(); ++c)
     if (!is_standard_column(t.columns[c])) main.push_back(t.columns[c]);  // the labels
-  for (const char* name : {"frame_time_s", "speedup", "render_s", "occlusion_exchange_s",
-                           "compositing_s", "gather_s"})
-    main.push_back(name);
+  bool repeated = false;  // measured rows: show the frame time's spread
+  for (const auto& row : t.rows)
+    repeated = repeated || cell_text(row[size_t(t.column("repeats"))]) != "1";
+  for (const char* name : {"frame_time_s", "frame_time_min_s", "frame_time_max_s", "speedup",
+                           "render_s", "occlusion_exchange_s", "compositing_s", "gather_s"}) {
+    const bool spread = std::string_view(name).starts_with("frame_time_m");
+    if (!spread || repeated) main.push_back(name);
+  }
   bool several_frames = false;
   for (const auto& row : t.rows)
     several_frames = several_frames || cell_text(row[size_t(t.column("throughput_fps"))]) != "0";
@@ -318,8 +339,10 @@ std::string render_markdown(const Table& t, const Experiment& x) {
     }
 
   std::string out = "# Results: " + md_escape(x.name) + "\n\n";
-  out += "Experiment `" + x.path + "`, " + std::to_string(t.rows.size()) +
-         " configuration(s). Times in simulated seconds (host_wall_s: seconds on this machine); "
+  out += "Experiment `" + x.path + "`, " + std::to_string(t.rows.size()) + " configuration(s). " +
+         (measured ? "Times in measured seconds (backend mpi: the median of `repeats` runs, "
+                     "min and max beside it); "
+                   : "Times in simulated seconds (host_wall_s: seconds on this machine); ") +
          "every column is in results.csv.\n";
   if (!constants.empty()) out += "All rows: " + constants + ".\n";
   std::set<std::string> sources;
@@ -433,14 +456,32 @@ std::vector<std::string> result_columns(const std::vector<ResultRow>& rows) {
   return out;
 }
 
+ResultRow configuration_row(const Configuration& config, double step_mm, int width, int height) {
+  ResultRow row;
+  row.nodes = config.cluster.nodes;
+  row.cores_per_node = config.cluster.cores_per_node;
+  row.processors = row.nodes * row.cores_per_node;
+  row.compression = config.compositing.lzo ? "lzo" : "none";
+  row.transport = to_string(config.compositing.pixels);
+  row.occlusion = config.occlusion.enabled ? "on" : "off";
+  row.transfer_function = config.transfer_function_name;
+  row.step_mm = step_mm;
+  row.width = width;
+  row.height = height;
+  row.labels = config.labels;
+  return row;
+}
+
 std::string row_to_json_text(const ResultRow& r) {
   // Doubles are written in their shortest round-trip form, so the row reads back identical.
   const nlohmann::json j = {
-      {"nodes", r.nodes}, {"cores_per_node", r.cores_per_node}, {"processors", r.processors},
+      {"backend", r.backend}, {"nodes", r.nodes}, {"cores_per_node", r.cores_per_node},
+      {"processors", r.processors},
       {"compression", r.compression}, {"transport", r.transport}, {"occlusion", r.occlusion},
       {"transfer_function", r.transfer_function}, {"step_mm", r.step_mm}, {"width", r.width},
       {"height", r.height}, {"labels", r.labels}, {"frame_time_s", r.frame_time_s},
-      {"speedup", r.speedup}, {"render_s", r.render_s},
+      {"repeats", r.repeats}, {"frame_time_min_s", r.frame_time_min_s},
+      {"frame_time_max_s", r.frame_time_max_s}, {"speedup", r.speedup}, {"render_s", r.render_s},
       {"occlusion_exchange_s", r.occlusion_exchange_s}, {"compositing_s", r.compositing_s},
       {"gather_s", r.gather_s}, {"latency_s", r.latency_s}, {"throughput_fps", r.throughput_fps},
       {"bytes_sent", r.bytes_sent}, {"bytes_received", r.bytes_received},
@@ -454,6 +495,7 @@ ResultRow row_from_json_text(const std::string& text) {
   try {
     const nlohmann::json j = nlohmann::json::parse(text);
     ResultRow r;
+    r.backend = j.at("backend");
     r.nodes = j.at("nodes");
     r.cores_per_node = j.at("cores_per_node");
     r.processors = j.at("processors");
@@ -466,6 +508,9 @@ ResultRow row_from_json_text(const std::string& text) {
     r.height = j.at("height");
     r.labels = j.at("labels").get<std::vector<std::pair<std::string, std::string>>>();
     r.frame_time_s = j.at("frame_time_s");
+    r.repeats = j.at("repeats");
+    r.frame_time_min_s = j.at("frame_time_min_s");
+    r.frame_time_max_s = j.at("frame_time_max_s");
     r.speedup = j.at("speedup");
     r.render_s = j.at("render_s");
     r.occlusion_exchange_s = j.at("occlusion_exchange_s");

@@ -13,6 +13,7 @@ namespace sortlast::sim {
 
 struct ResultRow {
   // Configuration.
+  std::string backend = "simgrid";  // "simgrid" (simulated) or "mpi" (measured, sim/mpi/)
   int nodes = 1;
   int cores_per_node = 1;
   int processors = 1;  // nodes * cores_per_node
@@ -23,8 +24,12 @@ struct ResultRow {
   double step_mm = 0;
   int width = 0, height = 0;
   std::vector<std::pair<std::string, std::string>> labels;
-  // Simulated times, seconds (of the last frame when several are rendered).
+  // Simulated (or, backend "mpi", measured) times, seconds, of the last frame when several are
+  // rendered. Measured rows give the median repetition's times, and the spread of its frame
+  // time over the `repeats` repetitions (a simulation is one repetition: min = max = frame).
   double frame_time_s = 0;
+  int repeats = 1;
+  double frame_time_min_s = 0, frame_time_max_s = 0;
   double speedup = 0;  // frame time of 1 processor (same scene) / this frame time; 0 if unknown
   double render_s = 0;             // until the last node finished blending its bricks
   double occlusion_exchange_s = 0; // comm-actor time spent scanning, sending and applying spans
@@ -39,6 +44,10 @@ struct ResultRow {
   double host_wall_s = 0;
   double host_peak_mib = 0;
 };
+
+// A row holding what `config` is (nodes, compression, transport, occlusion, labels, ...) and the
+// frame's step (mm) and size; times, traffic and work left for the backend to fill in.
+ResultRow configuration_row(const Configuration& config, double step_mm, int width, int height);
 
 // Column names in order (the CSV header; JSON keys are the same).
 std::vector<std::string> result_columns(const std::vector<ResultRow>& rows);

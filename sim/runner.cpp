@@ -73,21 +73,6 @@ Configuration baseline_of(const Configuration& c) {
   return base;
 }
 
-struct PreparedScene {
-  std::unique_ptr<VolumeSource> source;
-  std::unique_ptr<Renderer> renderer;
-};
-
-PreparedScene prepare(const Configuration& c) {
-  PreparedScene s;
-  s.source = open_dataset(c.scene.dataset);
-  RendererOptions options = c.scene.renderer;
-  options.params.step_mm = resolve_step_mm(c.scene, s.source->info());
-  options.build_threads = std::max(1, c.scene.threads);
-  s.renderer = std::make_unique<Renderer>(*s.source, c.scene.transfer_function, options);
-  return s;
-}
-
 // FNV-1a: a hash that is the same in every build, so a journal outlives a rebuild.
 uint64_t fnv1a(const std::string& text, uint64_t h = 1469598103934665603ull) {
   for (const char ch : text) h = (h ^ uint8_t(ch)) * 1099511628211ull;
@@ -191,22 +176,6 @@ class Journal {
   std::FILE* file_ = nullptr;
 };
 
-// Writes `write_to(tmp)` and renames it to `path`, so that no half-written image is left.
-template <typename Write>
-void write_atomically(const std::string& path, Write write_to) {
-  const std::string tmp = path + ".tmp-" + std::to_string(::getpid());
-  try {
-    write_to(tmp);
-  } catch (...) {
-    std::error_code ec;
-    fs::remove(tmp, ec);
-    throw;
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) throw UserError(SourceLocation{path, 0, ""}, "cannot rename into place: " + ec.message());
-}
-
 // The child's work: simulate, optionally write the frame, return the row as JSON text.
 std::string simulate_here(const Configuration& config, const PreparedScene& scene,
                           const CostModel& cost, const RunSettings& settings,
@@ -218,8 +187,8 @@ std::string simulate_here(const Configuration& config, const PreparedScene& scen
   out.row.host_wall_s = std::chrono::duration<double>(Clock::now() - t0).count();
   out.row.host_peak_mib = double(peak_resident_bytes()) / (1 << 20);
   if (!stem.empty()) {
-    write_atomically(stem + ".exr", [&](const std::string& p) { write_exr(out.composited, p); });
-    write_atomically(stem + ".png", [&](const std::string& p) { write_png(out.frame, p); });
+    write_file_atomically(stem + ".exr", [&](const std::string& p) { write_exr(out.composited, p); });
+    write_file_atomically(stem + ".png", [&](const std::string& p) { write_png(out.frame, p); });
   }
   return row_to_json_text(out.row);
 }
@@ -474,7 +443,8 @@ class Run {
 
   const PreparedScene& scene_for(const Task& t) {
     auto it = scenes_.find(t.key);
-    if (it == scenes_.end()) it = scenes_.emplace(t.key, prepare(x_.configurations[t.index])).first;
+    if (it == scenes_.end())
+      it = scenes_.emplace(t.key, prepare_scene(x_.configurations[t.index])).first;
     return it->second;
   }
 
@@ -544,6 +514,31 @@ class Run {
 };
 
 }  // namespace
+
+PreparedScene prepare_scene(const Configuration& c) {
+  PreparedScene s;
+  s.source = open_dataset(c.scene.dataset);
+  RendererOptions options = c.scene.renderer;
+  options.params.step_mm = resolve_step_mm(c.scene, s.source->info());
+  options.build_threads = std::max(1, c.scene.threads);
+  s.renderer = std::make_unique<Renderer>(*s.source, c.scene.transfer_function, options);
+  return s;
+}
+
+void write_file_atomically(const std::string& path,
+                           const std::function<void(const std::string&)>& write_to) {
+  const std::string tmp = path + ".tmp-" + std::to_string(::getpid());
+  try {
+    write_to(tmp);
+  } catch (...) {
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    throw;
+  }
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  if (ec) throw UserError(SourceLocation{path, 0, ""}, "cannot rename into place: " + ec.message());
+}
 
 std::string image_stem(const RunSettings& settings, size_t index) {
   return (fs::path(settings.out_dir) / "images" / ("config-" + std::to_string(index))).string();

@@ -14,9 +14,12 @@
 #pragma once
 
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
+#include "kernel/dataset.h"
+#include "kernel/renderer.h"
 #include "sim/experiment.h"
 #include "sim/results.h"
 
@@ -40,6 +43,18 @@ struct RunProgress {
   const ResultRow* row = nullptr;
 };
 using ProgressCallback = std::function<void(const RunProgress&)>;
+
+// The dataset and the Renderer (bricks, tables) of a configuration's scene. The source is kept
+// for its VolumeInfo (camera paths).
+struct PreparedScene {
+  std::unique_ptr<VolumeSource> source;
+  std::unique_ptr<Renderer> renderer;
+};
+PreparedScene prepare_scene(const Configuration& config);
+
+// Writes `write_to(tmp)` and renames tmp to `path`, so that no half-written file is left.
+void write_file_atomically(const std::string& path,
+                           const std::function<void(const std::string&)>& write_to);
 
 // The final frame of configuration `index` when settings.images is set.
 std::string image_stem(const RunSettings& settings, size_t index);  // + ".exr" / ".png"

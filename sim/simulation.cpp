@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "kernel/communicator.h"
 #include "kernel/compositing.h"
 #include "kernel/decomposition.h"
 #include "kernel/direct_send.h"
@@ -23,14 +24,6 @@ namespace s4u = simgrid::s4u;
 
 namespace {
 
-// Messages carry their payload as an owned heap object; the simulated size is the real size of
-// its encoding.
-struct Bytes {
-  std::vector<std::byte> data;
-  bool end_of_spans = false;  // a node in front will send no more spans
-};
-// The charged size of a payload-free control message (end of spans, next frame): a header.
-constexpr uint64_t kControlBytes = 8;
 enum class Notice { Scan, RenderDone };
 
 // What a node's conductor waits for before it starts the next frame.
@@ -38,6 +31,78 @@ enum class Event { RenderDone, CommDone, NextFrame };
 struct NodeEvent {
   Event event;
   int frame;
+};
+
+// Simulated seconds for `ops` reference operations on the calling actor's host.
+void charge(double ops) {
+  if (ops > 0) s4u::this_actor::execute(ops);
+}
+
+// The kernel's Communicator over SimGrid mailboxes, one endpoint per (frame, rank): ranks
+// 0 .. n-1 are the nodes, rank n the master. A message is charged its wire size
+// (message_bytes). Span messages are fire-and-forget, as MPI's eager protocol sends small
+// messages; wait_sent() waits for the others (fragments, tiles) to be received. The protocol's
+// local work is charged on the calling actor's host, priced by the cost model.
+class SimGridCommunicator final : public Communicator {
+ public:
+  SimGridCommunicator(int frame, int rank, int size, const CostModel& cost)
+      : frame_(frame), rank_(rank), size_(size), cost_(cost) {}
+
+  int rank() const override { return rank_; }
+  int size() const override { return size_; }
+
+  void send(int dest, int tag, std::vector<std::byte> payload) override {
+    SL_CHECK(dest >= 0 && dest < size_);
+    const uint64_t wire = message_bytes(payload.size());
+    count_sent(payload.size());
+    auto* m = new Message{rank_, tag, std::move(payload)};
+    s4u::Mailbox* box = mailbox(frame_, dest, tag);
+    if (tag == kSpanTag)
+      box->put_init(m, wire)->detach([](void* p) { delete static_cast<Message*>(p); });
+    else
+      pending_.push_back(box->put_async(m, wire));
+  }
+
+  std::optional<Message> try_receive(int tag) override {
+    if (!mailbox(frame_, rank_, tag)->listen()) return std::nullopt;
+    return receive(tag);
+  }
+
+  Message receive(int tag) override {
+    std::unique_ptr<Message> m(mailbox(frame_, rank_, tag)->get<Message>());
+    count_received(m->payload.size());
+    return std::move(*m);
+  }
+
+  void wait_sent() override {
+    s4u::Comm::wait_all(pending_);
+    pending_.clear();
+  }
+
+  void work(ProtocolWork kind, double amount) override { charge(price(kind) * amount); }
+
+ private:
+  static s4u::Mailbox* mailbox(int frame, int rank, int tag) {
+    return s4u::Mailbox::by_name("m-" + std::to_string(frame) + "-" + std::to_string(rank) + "-" +
+                                 std::to_string(tag));
+  }
+
+  double price(ProtocolWork kind) const {
+    switch (kind) {
+      case ProtocolWork::EncodedBytes: return cost_.per_encoded_byte;
+      case ProtocolWork::LzoCompressedBytes: return cost_.per_lzo_compressed_byte;
+      case ProtocolWork::LzoDecompressedBytes: return cost_.per_lzo_decompressed_byte;
+      case ProtocolWork::QuantizedPixels: return cost_.per_quantized_pixel;
+      case ProtocolWork::CompositedPixels: return cost_.per_composited_pixel;
+      case ProtocolWork::ScannedPixels: return cost_.per_scanned_pixel;
+      case ProtocolWork::AppliedSpanPixels: return cost_.per_span_pixel_applied;
+    }
+    throw InternalError("SimGridCommunicator: unknown ProtocolWork " + std::to_string(int(kind)));
+  }
+
+  int frame_, rank_, size_;
+  const CostModel& cost_;
+  std::vector<s4u::CommPtr> pending_;
 };
 
 // Everything the actors of one node share within one frame (SimGrid actors do not preempt each
@@ -54,12 +119,14 @@ struct NodeState {
   TileImage shared;  // the node's bounding rectangle only: memory follows the node's footprint
   WorkCounters work;
   int64_t opaque_since_scan = 0;
-  std::unique_ptr<OcclusionTracker> tracker;
+  std::unique_ptr<SimGridCommunicator> comm;
+  std::unique_ptr<SpanExchange> spans;  // with occlusion on
+  int span_users = 0;  // actors still using `spans` (freed by the last)
   int render_actors_running = 0;
   bool rendering = true;
   double render_start = 0, render_end = 0;
   double occlusion_busy = 0;  // seconds spent scanning, sending and applying spans
-  uint64_t bytes_sent = 0, bytes_received = 0;
+  uint64_t control_bytes_received = 0;  // next-frame messages
   uint64_t span_pixels_sent = 0, span_bytes_sent = 0;
 };
 
@@ -94,12 +161,8 @@ struct Simulation {
   Frame& frame(int f);
 };
 
-s4u::Mailbox* mailbox(const std::string& kind, int frame, int node) {
-  return s4u::Mailbox::by_name(kind + "-" + std::to_string(frame) + "-" + std::to_string(node));
-}
-
-s4u::Mailbox* master_mailbox(int frame) {
-  return s4u::Mailbox::by_name("master-" + std::to_string(frame));
+s4u::Mailbox* notice_mailbox(int frame, int node) {
+  return s4u::Mailbox::by_name("notice-" + std::to_string(frame) + "-" + std::to_string(node));
 }
 
 s4u::Mailbox* conductor_mailbox(int node) {
@@ -110,11 +173,6 @@ s4u::Mailbox* conductor_mailbox(int node) {
 template <typename T>
 void post(s4u::Mailbox* box, T* message, uint64_t size) {
   box->put_init(message, size)->detach([](void* p) { delete static_cast<T*>(p); });
-}
-
-// Simulated seconds for `ops` reference operations on the calling actor's host.
-void charge(double ops) {
-  if (ops > 0) s4u::this_actor::execute(ops);
 }
 
 Frame& Simulation::frame(int f) {
@@ -146,27 +204,15 @@ Frame& Simulation::frame(int f) {
     node.finished.resize(node.bricks.size());
     node.shared = TileImage(fr->plan.bounding[size_t(i)]);
     for (const Rect& r : node.footprints) SL_CHECK(node.shared.rect().intersect(r) == r);
-    node.tracker = std::make_unique<OcclusionTracker>(fr->plan.bounding[size_t(i)]);
+    node.comm = std::make_unique<SimGridCommunicator>(f, i, n + 1, cost);
+    if (config.occlusion.enabled) {
+      node.spans = std::make_unique<SpanExchange>(fr->plan, i);
+      node.span_users = 2;  // the comm actor and the span receiver
+    }
     node.render_actors_running = config.cluster.cores_per_node;
   }
   frames[size_t(f)] = std::move(fr);
   return *frames[size_t(f)];
-}
-
-// Blends a finished brick under the shared buffer; returns pixels that became opaque.
-int64_t blend(TileImage& shared, const TileImage& src, float opaque_t) {
-  const Rect r = shared.rect().intersect(src.rect());
-  int64_t opaque = 0;
-  for (int y = r.y0; y < r.y1; ++y) {
-    RgbT* d = &shared.at(r.x0, y);
-    const RgbT* s = &src.at(r.x0, y);
-    for (int x = 0; x < r.width(); ++x) {
-      const bool was_opaque = d[x].t == 0.0f;
-      composite_pixel_under(d[x], s[x], opaque_t);
-      opaque += !was_opaque && d[x].t == 0.0f;
-    }
-  }
-  return opaque;
 }
 
 void render_actor(Simulation& s, Frame& f, NodeState& node) {
@@ -197,7 +243,7 @@ void render_actor(Simulation& s, Frame& f, NodeState& node) {
     node.finished[position] = std::move(image);
     for (size_t ready : node.scheduler->complete(position)) {
       const TileImage& tile = node.finished[ready];
-      const int64_t opaque = blend(node.shared, tile, f.opaque_t);
+      const int64_t opaque = blend_into_shared(node.shared, tile, f.opaque_t).newly_opaque;
       WorkCounters blend_work;
       blend_work.pixels_blended = uint64_t(tile.rect().area());
       charge(s.cost.render_ops(blend_work));
@@ -208,7 +254,7 @@ void render_actor(Simulation& s, Frame& f, NodeState& node) {
         node.opaque_since_scan += opaque;
         if (node.opaque_since_scan >= s.config.occlusion.threshold) {
           node.opaque_since_scan = 0;
-          post(mailbox("notice", f.index, node.id), new Notice(Notice::Scan), 0);
+          post(notice_mailbox(f.index, node.id), new Notice(Notice::Scan), 0);
         }
       }
     }
@@ -221,125 +267,67 @@ void render_actor(Simulation& s, Frame& f, NodeState& node) {
     node.render_end = s4u::Engine::get_clock();
     node.finished = {};
     node.scheduler.reset();
-    post(mailbox("notice", f.index, node.id), new Notice(Notice::RenderDone), 0);
+    post(notice_mailbox(f.index, node.id), new Notice(Notice::RenderDone), 0);
     post(conductor_mailbox(node.id), new NodeEvent{Event::RenderDone, f.index}, 0);
   }
 }
 
-// Scans for new opaque runs and sends them to every node behind whose rectangle they meet.
-void send_spans(Simulation& s, Frame& f, NodeState& node) {
-  const double t0 = s4u::Engine::get_clock();
-  const std::vector<Span> spans = node.tracker->scan(node.shared);
-  charge(s.cost.per_scanned_pixel * double(node.tracker->rect().area()));
-  if (!spans.empty()) {
-    for (size_t r = size_t(f.plan.rank[size_t(node.id)]) + 1; r < f.plan.order.size(); ++r) {
-      const int behind = f.plan.order[r];
-      std::vector<Span> part = spans_for(spans, f.plan.bounding[size_t(behind)]);
-      if (part.empty()) continue;
-      auto* msg = new Bytes{encode_spans(part)};
-      const uint64_t size = msg->data.size();
-      charge(s.cost.per_encoded_byte * double(size));
-      node.bytes_sent += size;
-      node.span_bytes_sent += size;
-      node.span_pixels_sent += uint64_t(span_pixels(part));
-      post(mailbox("spans", f.index, behind), msg, size);
-    }
-  }
-  node.occlusion_busy += s4u::Engine::get_clock() - t0;
-}
-
-// Tells every node behind that this node sends no more spans.
-void end_spans(Frame& f, NodeState& node) {
-  for (size_t r = size_t(f.plan.rank[size_t(node.id)]) + 1; r < f.plan.order.size(); ++r) {
-    node.bytes_sent += kControlBytes;
-    node.span_bytes_sent += kControlBytes;
-    post(mailbox("spans", f.index, f.plan.order[r]), new Bytes{{}, true}, kControlBytes);
-  }
+// The last of the comm actor and the span receiver to be done with the exchange frees it.
+void release_spans(NodeState& node) {
+  if (--node.span_users > 0) return;
+  node.span_pixels_sent = node.spans->counters().span_pixels_sent;
+  node.span_bytes_sent = node.spans->counters().bytes_sent;
+  node.spans.reset();
 }
 
 // Receives the spans of the nodes in front until each has said it is done. Spans that arrive
 // while the node still renders make its pixels opaque; later ones can no longer save work.
-void span_receiver(Simulation& s, Frame& f, NodeState& node) {
-  int fronts = f.plan.rank[size_t(node.id)];
-  while (fronts > 0) {
-    Bytes* msg = mailbox("spans", f.index, node.id)->get<Bytes>();
-    node.bytes_received += msg->end_of_spans ? kControlBytes : msg->data.size();
-    if (msg->end_of_spans) {
-      --fronts;
-    } else if (node.rendering) {
-      const double t0 = s4u::Engine::get_clock();
-      const std::vector<Span> spans = decode_spans(msg->data);
-      const int64_t pixels = apply_spans(node.shared, spans);
-      node.tracker->mark_known(spans);
-      charge(s.cost.per_span_pixel_applied * double(pixels));
-      node.occlusion_busy += s4u::Engine::get_clock() - t0;
-    }
-    delete msg;
+void span_receiver(NodeState& node) {
+  while (!node.spans->fronts_done()) {
+    const Message m = node.comm->receive(kSpanTag);
+    const double t0 = s4u::Engine::get_clock();
+    node.spans->take(*node.comm, m, node.rendering ? &node.shared : nullptr);
+    node.occlusion_busy += s4u::Engine::get_clock() - t0;
   }
+  release_spans(node);
 }
 
-// While the node renders: scan for opaque runs when the render actors say so.
-void occlusion_phase(Simulation& s, Frame& f, NodeState& node) {
+// While the node renders: scan for opaque runs when the render actors say so and send them to
+// the nodes behind; then tell those nodes that no more spans will come.
+void occlusion_phase(Frame& f, NodeState& node) {
   for (;;) {
-    Notice* notice = mailbox("notice", f.index, node.id)->get<Notice>();
-    const Notice n = *notice;
-    delete notice;
-    if (n == Notice::RenderDone) break;
-    // The last node in visibility order has nobody to tell: it does not scan.
-    if (size_t(f.plan.rank[size_t(node.id)]) + 1 < f.plan.order.size()) send_spans(s, f, node);
+    std::unique_ptr<Notice> notice(notice_mailbox(f.index, node.id)->get<Notice>());
+    if (*notice == Notice::RenderDone) break;
+    const double t0 = s4u::Engine::get_clock();
+    node.spans->scan_and_send(*node.comm, node.shared);
+    node.occlusion_busy += s4u::Engine::get_clock() - t0;
   }
-  if (s.config.occlusion.enabled) end_spans(f, node);
+  if (!node.spans) return;
+  node.spans->finish(*node.comm);
+  release_spans(node);
 }
 
+// Direct send (the kernel's shared protocol, kernel/communicator.h): fragments to the tile
+// owners, then, as tile owner, composite this node's tile and send it to the master.
 void direct_send(Simulation& s, Frame& f, NodeState& node) {
-  const bool lzo = s.config.compositing.lzo;
-  const PixelFormat pixels = s.config.compositing.pixels;
-  const CostModel& cost = s.cost;
-  std::vector<s4u::CommPtr> sends;
-  for (OutgoingFragment& out : fragments_for_node(f.plan, node.id, node.shared)) {
-    const Rect rect = out.fragment.image.rect();
-    const double raw = double(raw_fragment_bytes(rect, pixels));
-    auto* msg = new Bytes{encode_fragment(out.fragment, lzo ? FragmentEncoding::Lzo
-                                                            : FragmentEncoding::Raw, pixels)};
-    // The 8-bit transport quantizes every pixel before packing it.
-    if (pixels == PixelFormat::Rgba8) charge(cost.per_quantized_pixel * double(rect.area()));
-    charge(lzo ? cost.per_lzo_compressed_byte * raw : cost.per_encoded_byte * raw);
-    const uint64_t size = msg->data.size();
-    node.bytes_sent += size;
-    sends.push_back(mailbox("fragment", f.index, out.owner)->put_async(msg, size));
-  }
+  const DirectSendOptions options{
+      s.config.compositing.lzo ? FragmentEncoding::Lzo : FragmentEncoding::Raw,
+      s.config.cluster.nodes, s.config.compositing.pixels};
+  DirectSendCounters counters;
+  send_fragments(*node.comm, f.plan, node.shared, options, counters);
   node.shared = TileImage();  // everything it held is on its way
-  node.tracker.reset();
-  // As tile owner: composite the fragments of this node's tile in visibility order.
   TileCompositor compositor(f.plan, node.id);
-  while (!compositor.complete()) {
-    Bytes* msg = mailbox("fragment", f.index, node.id)->get<Bytes>();
-    node.bytes_received += msg->data.size();
-    const bool was_lzo = encoded_encoding(msg->data) == FragmentEncoding::Lzo;
-    const PixelFormat format = encoded_pixel_format(msg->data);
-    Fragment fragment = decode_fragment(msg->data);
-    const double raw = double(raw_fragment_bytes(fragment.image.rect(), format));
-    charge(was_lzo ? cost.per_lzo_decompressed_byte * raw : cost.per_encoded_byte * raw);
-    // ... and the owner turns every 8-bit pixel back into floats.
-    if (format == PixelFormat::Rgba8)
-      charge(cost.per_quantized_pixel * double(fragment.image.rect().area()));
-    delete msg;
-    charge(cost.per_composited_pixel * double(compositor.add(std::move(fragment))));
-  }
-  s4u::Comm::wait_all(sends);
+  receive_fragments(*node.comm, compositor, counters);
+  node.comm->wait_sent();
   if (compositor.tile().empty()) return;
   f.last_tile = std::max(f.last_tile, s4u::Engine::get_clock());
   if (f.keep_images) composite_under(f.composited.as_tile(), compositor.image(), -1.0f);
-  const RgbTile tile = compositor.quantized();
-  charge(cost.per_quantized_pixel * double(tile.rect.area()));
-  auto* msg = new Bytes{encode_rgb_tile(tile)};
-  const uint64_t size = msg->data.size();
-  node.bytes_sent += size;
-  master_mailbox(f.index)->put(msg, size);
+  send_tile(*node.comm, compositor, options, counters);
+  node.comm->wait_sent();
 }
 
 void comm_actor(Simulation& s, Frame& f, NodeState& node) {
-  occlusion_phase(s, f, node);
+  occlusion_phase(f, node);
   direct_send(s, f, node);
   post(conductor_mailbox(node.id), new NodeEvent{Event::CommDone, f.index}, 0);
 }
@@ -354,7 +342,7 @@ void start_frame(Simulation& s, Frame& f, NodeState& node) {
   s4u::Actor::create("comm-" + tag, node.host, [&s, &f, &node] { comm_actor(s, f, node); });
   if (s.config.occlusion.enabled)
     s4u::Actor::create("spans-" + tag, node.host,
-                       [&s, &f, &node] { span_receiver(s, f, node); });
+                       [&node] { span_receiver(node); });
 }
 
 // Starts the node's frames one after the other. Synchronous frames: frame f+1 starts when the
@@ -370,7 +358,7 @@ void conductor_actor(Simulation& s, int node_id) {
       if (e->event == Event::CommDone) communicated = std::max(communicated, e->frame);
       if (e->event == Event::NextFrame) {
         Frame& next = s.frame(e->frame);
-        next.nodes[size_t(node_id)].bytes_received += kControlBytes;
+        next.nodes[size_t(node_id)].control_bytes_received += kControlBytes;
         return;  // next frames arrive in order, one at a time
       }
     }
@@ -391,16 +379,13 @@ void conductor_actor(Simulation& s, int node_id) {
 void master_actor(Simulation& s) {
   for (int f = 0; f < s.frame_count(); ++f) {
     Frame& fr = s.frame(f);
-    FrameAssembler assembler(fr.plan);
-    while (!assembler.complete()) {
-      Bytes* msg = master_mailbox(f)->get<Bytes>();
-      s.master_bytes_received += msg->data.size();
-      assembler.add(decode_rgb_tile(msg->data));
-      charge(s.cost.per_encoded_byte * double(msg->data.size()));
-      delete msg;
-    }
+    const int n = s.config.cluster.nodes;
+    SimGridCommunicator comm(f, n, n + 1, s.cost);
+    DirectSendCounters counters;
+    Image8 image = assemble_frame(comm, fr.plan, counters);
+    s.master_bytes_received += comm.counters().bytes_received;
     fr.frame_end = s4u::Engine::get_clock();
-    if (fr.keep_images) fr.frame = assembler.image();
+    if (fr.keep_images) fr.frame = std::move(image);
     if (f + 1 < s.frame_count() && !s.config.frames.pipelined)
       for (int node = 0; node < s.config.cluster.nodes; ++node) {
         s.master_bytes_sent += kControlBytes;
@@ -421,23 +406,13 @@ double frame_start(const Frame& f) {
 ResultRow summarize(const Simulation& s) {
   const Configuration& config = s.config;
   const Frame& last = *s.frames.back();
-  ResultRow row;
-  row.nodes = config.cluster.nodes;
-  row.cores_per_node = config.cluster.cores_per_node;
-  row.processors = row.nodes * row.cores_per_node;
-  row.compression = config.compositing.lzo ? "lzo" : "none";
-  row.transport = to_string(config.compositing.pixels);
-  row.occlusion = config.occlusion.enabled ? "on" : "off";
-  row.transfer_function = config.transfer_function_name;
-  row.step_mm = last.ctx.params.step_mm;
-  row.width = last.camera.width();
-  row.height = last.camera.height();
-  row.labels = config.labels;
+  ResultRow row = configuration_row(config, last.ctx.params.step_mm, last.camera.width(),
+                                    last.camera.height());
   double latency_sum = 0;
   for (const auto& fr : s.frames) {
     for (const NodeState& node : fr->nodes) {
-      row.bytes_sent += node.bytes_sent;
-      row.bytes_received += node.bytes_received;
+      row.bytes_sent += node.comm->counters().bytes_sent;
+      row.bytes_received += node.comm->counters().bytes_received + node.control_bytes_received;
       row.occlusion_span_pixels += node.span_pixels_sent;
       row.occlusion_span_bytes += node.span_bytes_sent;
       row.work += node.work;
@@ -453,6 +428,7 @@ ResultRow summarize(const Simulation& s) {
     occlusion = std::max(occlusion, node.occlusion_busy);
   }
   row.frame_time_s = last.frame_end - start;
+  row.frame_time_min_s = row.frame_time_max_s = row.frame_time_s;
   row.render_s = render_end - start;
   row.occlusion_exchange_s = occlusion;
   row.compositing_s = std::max(0.0, last.last_tile - render_end);

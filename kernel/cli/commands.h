@@ -11,5 +11,6 @@ void add_info_command(CLI::App& app);
 void add_calibrate_command(CLI::App& app);
 void add_run_command(CLI::App& app);
 void add_calibrate_target_command(CLI::App& app);
+void add_calibrate_network_command(CLI::App& app);
 
 }  // namespace sortlast::cli

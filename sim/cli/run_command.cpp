@@ -1,11 +1,16 @@
 // `sortlast run EXPERIMENT.xml [--out DIR] [--set key=value ...] [--cfg=simgrid:option ...]`:
 // simulates every configuration of an experiment (sim/runner.h) and writes results.csv/json/md.
+// With `--backend mpi` (under mpirun, one rank per node) it runs them for real and measures
+// them instead (sim/mpi/mpi_backend.h), writing the same columns.
 #include <cstdio>
+#include <cstdlib>
 #include <memory>
 #include <string>
 
 #include "kernel/cli/commands.h"
+#include "kernel/error.h"
 #include "sim/experiment.h"
+#include "sim/mpi/mpi_backend.h"
 #include "sim/runner.h"
 
 namespace sortlast::cli {
@@ -21,6 +26,9 @@ struct RunOptions {
   bool images = false;
   bool resume = false;
   int jobs = 1;
+  std::string backend = "simgrid";
+  int repeats = 5;
+  int warmup = 1;
 };
 
 void print_progress(const sim::RunProgress& p) {
@@ -36,7 +44,24 @@ void print_progress(const sim::RunProgress& p) {
   std::fflush(stdout);
 }
 
+// Under MPI every rank runs this; the exit status comes back from the backend.
+void run_mpi(const RunOptions& o) {
+  if (o.jobs != 1 || o.resume || !o.cfgs.empty())
+    throw UserError(SourceLocation{"", 0, o.jobs != 1 ? "--jobs" : o.resume ? "--resume" : "--cfg"},
+                    "does not apply to --backend mpi (configurations run one after the other "
+                    "on every rank; there is no journal and no SimGrid engine)");
+  sim::MpiRunSettings settings;
+  settings.out_dir = o.out;
+  settings.images = o.images;
+  settings.force = o.force;
+  settings.repeats = o.repeats;
+  settings.warmup = o.warmup;
+  const int status = sim::run_experiment_mpi(o.experiment, o.sets, settings);
+  if (status != 0) std::exit(status);
+}
+
 void run(const RunOptions& o) {
+  if (o.backend == "mpi") return run_mpi(o);
   const sim::Experiment experiment = sim::load_experiment(o.experiment, o.sets);
   sim::RunSettings settings;
   settings.out_dir = o.out;
@@ -68,6 +93,15 @@ void add_run_command(CLI::App& app) {
                   "Configurations simulated at once, each in its own process (default 1)");
   cmd->add_flag("--images", opts->images,
                 "Write each configuration's final frame (EXR float, PNG 8-bit) to --out/images");
+  cmd->add_option("--backend", opts->backend,
+                  "simgrid (simulate, the default) or mpi (run for real under mpirun, one rank "
+                  "per node, and measure)")
+      ->check(CLI::IsMember({"simgrid", "mpi"}));
+  cmd->add_option("--repeats", opts->repeats,
+                  "--backend mpi: measured repetitions per configuration (default 5; the row "
+                  "is the median, with min and max)");
+  cmd->add_option("--warmup", opts->warmup,
+                  "--backend mpi: unmeasured repetitions first (default 1)");
   cmd->callback([opts] { run(*opts); });
 }
 

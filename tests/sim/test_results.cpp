@@ -90,6 +90,9 @@ ResultRow sample_row(int nodes, const std::string& compression, const std::strin
               {"occlusion", occlusion}};
   r.frame_time_s = 2.14 / nodes + 1.0 / 3.0;
   r.speedup = 2.14 / r.frame_time_s;
+  r.repeats = nodes == 1 ? 1 : 3;  // as measured rows have: the spread of several runs
+  r.frame_time_min_s = r.frame_time_s * 0.9;
+  r.frame_time_max_s = r.frame_time_s * 1.1;
   r.render_s = 0.1;
   r.occlusion_exchange_s = 1e-300;
   r.compositing_s = std::nextafter(0.2, 1.0);
@@ -156,9 +159,9 @@ TEST_CASE("results: columns in order, labels after the configuration, none twice
   rows[0].labels.push_back({"camera@azimuth", "30"});
   rows[0].labels.push_back({"step", "0.25"});
   const std::vector<std::string> expected = {
-      "nodes", "cores_per_node", "processors", "compression", "transport", "occlusion",
-      "transfer_function", "step_mm", "width", "height", "camera@azimuth", "step",
-      "frame_time_s", "speedup",
+      "backend", "nodes", "cores_per_node", "processors", "compression", "transport",
+      "occlusion", "transfer_function", "step_mm", "width", "height", "camera@azimuth", "step",
+      "frame_time_s", "repeats", "frame_time_min_s", "frame_time_max_s", "speedup",
       "render_s", "occlusion_exchange_s", "compositing_s", "gather_s", "latency_s",
       "throughput_fps", "bytes_sent", "bytes_received", "occlusion_span_pixels",
       "occlusion_span_bytes", "bricks_rendered", "footprint_pixels", "rays_cast",
@@ -166,7 +169,7 @@ TEST_CASE("results: columns in order, labels after the configuration, none twice
       "early_terminations", "pixels_blended", "host_wall_s", "host_peak_mib"};
   CHECK(result_columns(rows) == expected);
   std::vector<std::string> without = expected;
-  without.erase(without.begin() + 10, without.begin() + 12);
+  without.erase(without.begin() + 11, without.begin() + 13);
   CHECK(result_columns({}) == without);
 }
 
@@ -200,6 +203,8 @@ TEST_CASE("results: CSV and JSON read back exactly") {
     // Doubles: bit for bit.
     const std::vector<std::pair<std::string, double>> doubles = {
         {"step_mm", row.step_mm},         {"frame_time_s", row.frame_time_s},
+        {"frame_time_min_s", row.frame_time_min_s},
+        {"frame_time_max_s", row.frame_time_max_s},
         {"speedup", row.speedup},         {"render_s", row.render_s},
         {"occlusion_exchange_s", row.occlusion_exchange_s},
         {"compositing_s", row.compositing_s}, {"gather_s", row.gather_s},
@@ -213,6 +218,7 @@ TEST_CASE("results: CSV and JSON read back exactly") {
     }
     const std::vector<std::pair<std::string, uint64_t>> counts = {
         {"nodes", uint64_t(row.nodes)},
+        {"repeats", uint64_t(row.repeats)},
         {"cores_per_node", uint64_t(row.cores_per_node)},
         {"processors", uint64_t(row.processors)},
         {"width", uint64_t(row.width)},
@@ -237,7 +243,8 @@ TEST_CASE("results: CSV and JSON read back exactly") {
       CHECK(o[name].get<uint64_t>() == value);
     }
     for (const auto& [name, value] :
-         std::vector<std::pair<std::string, std::string>>{{"compression", row.compression},
+         std::vector<std::pair<std::string, std::string>>{{"backend", row.backend},
+                                                          {"compression", row.compression},
                                                           {"occlusion", row.occlusion},
                                                           {"transfer_function",
                                                            row.transfer_function}}) {
@@ -246,8 +253,8 @@ TEST_CASE("results: CSV and JSON read back exactly") {
     }
   }
   // A label only one row has: empty in the other.
-  CHECK(parse_csv(read(dir.path() / "out/results.csv"))[1].at(10).empty());
-  CHECK(csv[2].at(10) == "a,\"quoted\" value");
+  CHECK(parse_csv(read(dir.path() / "out/results.csv"))[1].at(11).empty());
+  CHECK(csv[2].at(11) == "a,\"quoted\" value");
   CHECK(json["rows"][1]["note"] == "a,\"quoted\" value");
   CHECK(json["rows"][0]["note"] == "");
 }

@@ -1,0 +1,152 @@
+#!/usr/bin/env python3
+"""Measured with MPI against simulated, on this machine: the MPI backend's frame times for 1 to
+4 ranks (`mpirun -np N sortlast run --backend mpi`) next to the simulator's prediction for the
+platform `sortlast calibrate-network` measured here.
+
+    .venv/bin/python experiments/mpi_check.py [--out DIR] [--ranks 1 2 3 4] [--repeats 7]
+        [--experiment experiments/mpi-check.xml] [--sortlast build/sortlast] [--mpirun mpirun]
+
+Steps, each skipped when its output already exists (a rerun resumes):
+ 1. DIR/measured-machine.xml: `mpirun -np 2 sortlast calibrate-network` (ping-pong between two
+    ranks of this machine; its latency and bandwidth fit, as a SimGrid platform);
+ 2. DIR/measured-N/: `mpirun -np N sortlast run EXPERIMENT --backend mpi --set cluster@nodes=N`,
+    one warm-up and --repeats measured repetitions per configuration (median, min, max);
+ 3. DIR/simulated-N/: `sortlast run EXPERIMENT --set cluster@nodes=N --set
+    cluster@platform=DIR/measured-machine.xml` (the experiment places every node on the one
+    host, round-robin, with the exact network model: N processes sharing this machine's cores).
+Then DIR/mpi_check.md and .csv: per node count, compression and occlusion, the measured median
+[min-max], the simulated time and the relative error (simulated - measured) / measured, for the
+frame and for its render phase, and whether the traffic is the same.
+
+Ranks share the 2 cores when N > 2 (mpirun --oversubscribe); each rank renders with one thread
+(cluster@cores_per_node=1) and its communication thread sleeps while it polls, so that N ranks
+take the machine's cores as N simulated nodes on one 2-core host do.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+from typing import Optional
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO / "experiments"))
+from reportlib import csv_text, markdown_table, write_atomic  # noqa: E402
+
+MPIRUN_FLAGS = ["--allow-run-as-root", "--oversubscribe"]
+
+
+def run(args: list[str]) -> None:
+    print("mpi_check: " + " ".join(args), file=sys.stderr, flush=True)
+    subprocess.run(args, check=True, cwd=REPO)
+
+
+def rows(directory: Path) -> list[dict]:
+    with open(directory / "results.json", encoding="utf-8") as f:
+        return json.load(f)["rows"]
+
+
+def key(row: dict) -> tuple:
+    return (row["nodes"], row["compression"], row["occlusion"])
+
+
+def rel(simulated: float, measured: float) -> Optional[float]:
+    return (simulated - measured) / measured if measured > 0 else None
+
+
+def pct(x: Optional[float]) -> str:
+    return "—" if x is None else f"{x * 100:+.1f} %"
+
+
+def ms(x: float) -> str:
+    return f"{x * 1e3:.1f}"
+
+
+def measure(args: argparse.Namespace, out: Path) -> tuple[Path, dict, dict]:
+    platform = out / "measured-machine.xml"
+    if not platform.exists():
+        run([args.mpirun, *MPIRUN_FLAGS, "-np", "2", args.sortlast, "calibrate-network",
+             "--out", str(platform), "--reference-platform",
+             str(REPO / "platforms" / "this-machine.xml")])
+    measured, simulated = {}, {}
+    for n in args.ranks:
+        m, s = out / f"measured-{n}", out / f"simulated-{n}"
+        common = [str(args.experiment), "--set", f"cluster@nodes={n}"]
+        if not (m / "results.json").exists():
+            run([args.mpirun, *MPIRUN_FLAGS, "-np", str(n), args.sortlast, "run", *common,
+                 "--backend", "mpi", "--repeats", str(args.repeats), "--force", "--out", str(m)])
+        if not (s / "results.json").exists():
+            run([args.sortlast, "run", *common, "--set", f"cluster@platform={platform}",
+                 "--force", "--out", str(s)])
+        measured.update({key(r): r for r in rows(m)})
+        simulated.update({key(r): r for r in rows(s)})
+    return platform, measured, simulated
+
+
+def table(measured: dict, simulated: dict) -> tuple[list[str], list[list[str]], list[list]]:
+    header = ["ranks", "compression", "occlusion", "measured frame ms (median [min–max])",
+              "simulated frame ms", "error", "measured render ms", "simulated render ms",
+              "render error", "same bytes"]
+    md_rows, csv_rows = [], []
+    for k in sorted(measured):
+        m, s = measured[k], simulated[k]
+        frame_err = rel(s["frame_time_s"], m["frame_time_s"])
+        render_err = rel(s["render_s"], m["render_s"])
+        same_bytes = m["bytes_sent"] == s["bytes_sent"]
+        md_rows.append([str(k[0]), k[1], k[2],
+                        f"{ms(m['frame_time_s'])} [{ms(m['frame_time_min_s'])}–"
+                        f"{ms(m['frame_time_max_s'])}]", ms(s["frame_time_s"]), pct(frame_err),
+                        ms(m["render_s"]), ms(s["render_s"]), pct(render_err),
+                        "yes" if same_bytes else f"no ({m['bytes_sent']} vs {s['bytes_sent']})"])
+        csv_rows.append([k[0], k[1], k[2], m["frame_time_s"], m["frame_time_min_s"],
+                         m["frame_time_max_s"], m["repeats"], s["frame_time_s"], frame_err,
+                         m["render_s"], s["render_s"], render_err, m["bytes_sent"],
+                         s["bytes_sent"]])
+    return header, md_rows, csv_rows
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", type=Path, default=REPO / "report" / "mpi")
+    ap.add_argument("--ranks", type=int, nargs="+", default=[1, 2, 3, 4])
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--experiment", type=Path, default=REPO / "experiments" / "mpi-check.xml")
+    ap.add_argument("--sortlast", default=str(REPO / "build" / "sortlast"))
+    ap.add_argument("--mpirun", default="mpirun")
+    args = ap.parse_args(argv)
+    if shutil.which(args.mpirun) is None:
+        print(f"mpi_check: {args.mpirun} not found (bash bootstrap.sh build installs OpenMPI)",
+              file=sys.stderr)
+        return 2
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    platform, measured, simulated = measure(args, out)
+    header, md_rows, csv_rows = table(measured, simulated)
+    write_atomic(out / "mpi_check.csv", csv_text(
+        ["ranks", "compression", "occlusion", "measured_frame_s", "measured_min_s",
+         "measured_max_s", "repeats", "simulated_frame_s", "frame_rel_error", "measured_render_s",
+         "simulated_render_s", "render_rel_error", "measured_bytes_sent",
+         "simulated_bytes_sent"], csv_rows))
+    errors = [abs(r[8]) for r in csv_rows if r[8] is not None]
+    within = sum(e <= 0.10 for e in errors)
+    md = ["# Measured with MPI against simulated", "",
+          f"`{Path(args.experiment).name}` on 1 process per node of this machine, one render "
+          f"thread each; measured: median of {args.repeats} runs after one warm-up "
+          "(`sortlast run --backend mpi`); simulated: the same configurations on "
+          f"`{platform.name}`, which `sortlast calibrate-network` measured here. "
+          f"{within} of {len(errors)} frame times are within ±10 %.", "",
+          markdown_table(header, md_rows),
+          "The measured platform (latency and bandwidth of MPI between two ranks):", "", "```"]
+    md += [line for line in platform.read_text(encoding="utf-8").splitlines()
+           if line.strip().startswith(("within", "between")) or " B: " in line]
+    md += ["```", ""]
+    write_atomic(out / "mpi_check.md", "\n".join(md) + "\n")
+    print(f"wrote {out / 'mpi_check.md'}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,451 @@
+#include "sim/mpi/mpi_backend.h"
+
+#include <mpi.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <functional>
+#include <limits>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "kernel/communicator.h"
+#include "kernel/decomposition.h"
+#include "kernel/direct_send.h"
+#include "kernel/error.h"
+#include "kernel/host.h"
+#include "kernel/compositing.h"
+#include "kernel/image.h"
+#include "kernel/node_renderer.h"
+#include "sim/mpi/mpi_communicator.h"
+#include "sim/results.h"
+#include "sim/runner.h"
+#include "sim/simulation.h"
+
+namespace sortlast::sim {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr int kFloatTileTag = 100;  // untimed: owners' float tiles to rank 0 for the EXR image
+// How long the communication thread sleeps at most between looks at the network while its
+// render threads work (spans reach the render threads at most this late).
+constexpr std::chrono::microseconds kCommPoll{1000};
+
+constexpr int kClockTag = 101;
+
+// This rank's MPI_Wtime minus rank 0's, estimated as NTP does from the fastest of 20 round
+// trips with rank 0 (0 on rank 0). Clocks of different hosts need not agree; on one machine the
+// offset is about 0 and this costs a few milliseconds.
+double clock_offset() {
+  const int rank = world_rank(), size = world_size();
+  double offset = 0;
+  if (rank == 0) {
+    for (int peer = 1; peer < size; ++peer) {
+      double best_rtt = 1e30, best = 0;
+      for (int i = 0; i < 20; ++i) {
+        double peer_time = 0;
+        const double t0 = MPI_Wtime();
+        check_mpi(MPI_Send(&t0, 1, MPI_DOUBLE, peer, kClockTag, MPI_COMM_WORLD), "MPI_Send");
+        check_mpi(MPI_Recv(&peer_time, 1, MPI_DOUBLE, peer, kClockTag, MPI_COMM_WORLD,
+                           MPI_STATUS_IGNORE),
+                  "MPI_Recv");
+        const double t1 = MPI_Wtime();
+        if (t1 - t0 < best_rtt) {
+          best_rtt = t1 - t0;
+          best = peer_time - (t0 + t1) / 2;
+        }
+      }
+      check_mpi(MPI_Send(&best, 1, MPI_DOUBLE, peer, kClockTag, MPI_COMM_WORLD), "MPI_Send");
+    }
+  } else {
+    for (int i = 0; i < 20; ++i) {
+      double t = 0;
+      check_mpi(MPI_Recv(&t, 1, MPI_DOUBLE, 0, kClockTag, MPI_COMM_WORLD, MPI_STATUS_IGNORE),
+                "MPI_Recv");
+      t = MPI_Wtime();
+      check_mpi(MPI_Send(&t, 1, MPI_DOUBLE, 0, kClockTag, MPI_COMM_WORLD), "MPI_Send");
+    }
+    check_mpi(MPI_Recv(&offset, 1, MPI_DOUBLE, 0, kClockTag, MPI_COMM_WORLD, MPI_STATUS_IGNORE),
+              "MPI_Recv");
+  }
+  return offset;
+}
+
+// One rank's measurements of one frame: times in seconds on rank 0's clock (MPI_Wtime minus
+// the rank's clock_offset), so that the ranks' events can be ordered.
+struct LocalFrame {
+  double start = 0;  // leaving the frame's start barrier
+  double render_end = 0;
+  double tile_done = -1;  // -1: the rank owns an empty tile
+  double frame_end = 0;   // rank 0 only
+  double occlusion_busy = 0;
+  uint64_t bytes_sent = 0, bytes_received = 0;
+  uint64_t span_pixels_sent = 0, span_bytes_sent = 0;
+  WorkCounters work;
+};
+
+// LocalFrame as a flat array of doubles for MPI_Gather (counters are far below 2^53).
+constexpr int kPacked = 9 + 10;
+std::vector<double> pack(const LocalFrame& f) {
+  const WorkCounters& w = f.work;
+  return {f.start, f.render_end, f.tile_done, f.frame_end, f.occlusion_busy, double(f.bytes_sent),
+          double(f.bytes_received), double(f.span_pixels_sent), double(f.span_bytes_sent),
+          double(w.bricks_rendered), double(w.footprint_pixels), double(w.rays_cast),
+          double(w.rays_skipped_occluded), double(w.segments), double(w.empty_segments),
+          double(w.shaded_segments), double(w.visible_segments), double(w.early_terminations),
+          double(w.pixels_blended)};
+}
+
+LocalFrame unpack(const double* v) {
+  LocalFrame f;
+  f.start = v[0];
+  f.render_end = v[1];
+  f.tile_done = v[2];
+  f.frame_end = v[3];
+  f.occlusion_busy = v[4];
+  f.bytes_sent = uint64_t(v[5]);
+  f.bytes_received = uint64_t(v[6]);
+  f.span_pixels_sent = uint64_t(v[7]);
+  f.span_bytes_sent = uint64_t(v[8]);
+  WorkCounters& w = f.work;
+  uint64_t* fields[] = {&w.bricks_rendered, &w.footprint_pixels, &w.rays_cast,
+                        &w.rays_skipped_occluded, &w.segments, &w.empty_segments,
+                        &w.shaded_segments, &w.visible_segments, &w.early_terminations,
+                        &w.pixels_blended};
+  for (int i = 0; i < 10; ++i) *fields[i] = uint64_t(v[9 + i]);
+  return f;
+}
+
+// What the frame leaves for the row and the images (rank 0).
+struct FrameOutput {
+  LocalFrame local;
+  TileImage float_tile;  // this rank's composited float tile
+  Image8 frame;          // rank 0
+};
+
+void inject_fault_if_asked(int rank) {
+  const char* v = std::getenv("SORTLAST_MPI_FAIL_RANK");
+  if (v && std::atoi(v) == rank)
+    throw InternalError("rank " + std::to_string(rank) +
+                        ": failing inside the frame as SORTLAST_MPI_FAIL_RANK asks (test hook)");
+}
+
+// The communication thread's work while the render threads render: apply the spans that
+// arrived, and scan and send once `threshold` pixels have become opaque.
+void exchange_while_rendering(NodeRenderJob& job, MpiCommunicator& comm, SpanExchange& spans,
+                              TileImage& shared, int threshold, double& busy) {
+  int64_t opaque = 0;
+  while (!job.finished()) {
+    job.wait(kCommPoll, std::max<int64_t>(1, threshold - opaque));
+    const double t0 = MPI_Wtime();
+    job.locked([&] {
+      while (std::optional<Message> m = comm.try_receive(kSpanTag)) spans.take(comm, *m, &shared);
+    });
+    opaque += job.take_new_opaque();
+    if (opaque >= threshold) {
+      opaque = 0;
+      spans.scan_and_send(comm, shared);
+    }
+    busy += MPI_Wtime() - t0;
+  }
+}
+
+// One frame on this rank, from the start barrier to the last message it owes.
+FrameOutput run_frame(const Configuration& config, const Renderer& renderer,
+                      const Decomposition& decomposition, const Camera& camera, bool first,
+                      double offset) {
+  const int rank = world_rank();
+  FrameContext ctx = renderer.context(camera);
+  if (config.occlusion.enabled) ctx.params.skip_opaque = true;  // as in the simulator
+  const DirectSendPlan plan = make_direct_send_plan(decomposition, camera,
+                                                    renderer.volume().info().spacing,
+                                                    ctx.params.opaque_transmittance());
+  const std::vector<int64_t> mine =
+      decomposition.bricks_by_node(renderer.visible_order(camera))[size_t(rank)];
+  TileImage shared(plan.bounding[size_t(rank)]);
+  MpiCommunicator comm(MPI_COMM_WORLD);
+  std::optional<SpanExchange> spans;
+  if (config.occlusion.enabled) spans.emplace(plan, rank);
+  FrameOutput out;
+  LocalFrame& m = out.local;
+
+  check_mpi(MPI_Barrier(MPI_COMM_WORLD), "MPI_Barrier");
+  auto now = [offset] { return MPI_Wtime() - offset; };  // rank 0's clock
+  m.start = now();
+  {
+    NodeRenderJob job(ctx, mine, shared, config.cluster.cores_per_node);
+    if (first) inject_fault_if_asked(rank);
+    if (spans)
+      exchange_while_rendering(job, comm, *spans, shared, config.occlusion.threshold,
+                               m.occlusion_busy);
+    m.work = job.join();
+  }
+  m.render_end = now();
+  if (spans) spans->finish(comm);
+
+  const DirectSendOptions options{
+      config.compositing.lzo ? FragmentEncoding::Lzo : FragmentEncoding::Raw, 0,
+      config.compositing.pixels};
+  DirectSendCounters counters;
+  send_fragments(comm, plan, shared, options, counters);
+  TileCompositor tile(plan, rank);
+  PollBackoff backoff;
+  while (!receive_available_fragments(comm, tile, counters)) {
+    // Late spans can save nothing now, but their senders wait for them to be received.
+    bool progress = false;
+    while (spans && !spans->fronts_done()) {
+      std::optional<Message> s = comm.try_receive(kSpanTag);
+      if (!s) break;
+      spans->take(comm, *s, nullptr);
+      progress = true;
+    }
+    if (progress) backoff.reset(); else backoff.wait();
+  }
+  if (!tile.tile().empty()) m.tile_done = now();
+  send_tile(comm, tile, options, counters);
+  if (rank == 0) {
+    out.frame = assemble_frame(comm, plan, counters);
+    m.frame_end = now();
+  }
+  while (spans && !spans->fronts_done()) spans->take(comm, comm.receive(kSpanTag), nullptr);
+  comm.wait_sent();
+  m.bytes_sent = comm.counters().bytes_sent;
+  m.bytes_received = comm.counters().bytes_received;
+  if (spans) {
+    m.span_pixels_sent = spans->counters().span_pixels_sent;
+    m.span_bytes_sent = spans->counters().bytes_sent;
+  }
+  out.float_tile = tile.image();
+  return out;
+}
+
+// The ranks' float tiles, assembled on rank 0 (outside the measured time).
+FloatImage gather_float_frame(const TileImage& mine, int width, int height) {
+  const int rank = world_rank(), size = world_size();
+  const std::vector<Rect> tiles = screen_tiles(width, height, size);
+  auto bytes_of = [](const Rect& r) { return int(size_t(r.area()) * sizeof(RgbT)); };
+  if (rank != 0) {
+    if (!mine.rect().empty())
+      check_mpi(MPI_Send(mine.pixels().data(), bytes_of(mine.rect()), MPI_BYTE, 0,
+                         kFloatTileTag, MPI_COMM_WORLD),
+                "MPI_Send");
+    return {};
+  }
+  FloatImage frame(width, height);
+  for (int r = 0; r < size; ++r) {
+    const Rect& t = tiles[size_t(r)];
+    if (t.empty()) continue;
+    TileImage tile(t);
+    if (r == 0)
+      tile = mine;
+    else
+      check_mpi(MPI_Recv(tile.pixels().data(), bytes_of(t), MPI_BYTE, r, kFloatTileTag,
+                         MPI_COMM_WORLD, MPI_STATUS_IGNORE),
+                "MPI_Recv");
+    composite_under(frame.as_tile(), tile, -1.0f);
+  }
+  return frame;
+}
+
+// When the first rank left the start barrier (as the simulator's frame starts with its first
+// node).
+double frame_start(const std::vector<LocalFrame>& ranks) {
+  double start = ranks[0].start;
+  for (const LocalFrame& f : ranks) start = std::min(start, f.start);
+  return start;
+}
+
+// Rank 0: the row of one repetition from every rank's measurements (times as in the
+// simulator's summarize: the slowest rank decides each phase's end).
+ResultRow row_of(const Configuration& config, const Camera& camera, double step_mm,
+                 const std::vector<std::vector<LocalFrame>>& frames) {
+  ResultRow row = configuration_row(config, step_mm, camera.width(), camera.height());
+  row.backend = "mpi";
+  double latency = 0;
+  for (const std::vector<LocalFrame>& ranks : frames) {
+    for (const LocalFrame& f : ranks) {
+      row.bytes_sent += f.bytes_sent;
+      row.bytes_received += f.bytes_received;
+      row.occlusion_span_pixels += f.span_pixels_sent;
+      row.occlusion_span_bytes += f.span_bytes_sent;
+      row.work += f.work;
+    }
+    latency += ranks[0].frame_end - frame_start(ranks);
+  }
+  const std::vector<LocalFrame>& last = frames.back();
+  const double start = frame_start(last);
+  double render_end = 0, last_tile = 0, busy = 0;
+  for (const LocalFrame& f : last) {
+    render_end = std::max(render_end, f.render_end - start);
+    if (f.tile_done >= 0) last_tile = std::max(last_tile, f.tile_done - start);
+    busy = std::max(busy, f.occlusion_busy);
+  }
+  row.frame_time_s = last[0].frame_end - start;
+  row.render_s = render_end;
+  row.occlusion_exchange_s = busy;
+  row.compositing_s = std::max(0.0, last_tile - render_end);
+  row.gather_s = std::max(0.0, row.frame_time_s - std::max(last_tile, render_end));
+  row.latency_s = latency / double(frames.size());
+  // Frames are separated by barriers, so the throughput of a sequence is that of its latency.
+  row.throughput_fps = frames.size() == 1 ? 0 : 1.0 / row.latency_s;
+  return row;
+}
+
+// One repetition of a configuration's camera path; rank 0 gets the row and the last frame.
+struct Repetition {
+  ResultRow row;
+  FloatImage composited;
+  Image8 frame;
+};
+
+Repetition run_repetition(const Configuration& config, const PreparedScene& scene,
+                          const std::vector<Camera>& cameras, bool first, bool keep_images,
+                          double offset) {
+  const int size = world_size();
+  const Decomposition decomposition(scene.renderer->volume().layout(), size,
+                                    config.cluster.where);
+  std::vector<std::vector<LocalFrame>> frames;
+  Repetition rep;
+  for (size_t f = 0; f < cameras.size(); ++f) {
+    FrameOutput out =
+        run_frame(config, *scene.renderer, decomposition, cameras[f], first, offset);
+    first = false;
+    const std::vector<double> mine = pack(out.local);
+    std::vector<double> all(size_t(kPacked) * size_t(size));
+    check_mpi(MPI_Gather(mine.data(), kPacked, MPI_DOUBLE, all.data(), kPacked, MPI_DOUBLE, 0,
+                         MPI_COMM_WORLD),
+              "MPI_Gather");
+    std::vector<LocalFrame> ranks;
+    for (int r = 0; r < size; ++r) ranks.push_back(unpack(&all[size_t(r) * kPacked]));
+    frames.push_back(std::move(ranks));
+    if (f + 1 == cameras.size() && keep_images) {
+      rep.composited = gather_float_frame(out.float_tile, cameras[f].width(),
+                                          cameras[f].height());
+      rep.frame = std::move(out.frame);
+    }
+  }
+  if (world_rank() == 0)
+    rep.row = row_of(config, cameras.back(), scene.renderer->options().params.step_mm, frames);
+  return rep;
+}
+
+// Peak resident memory of the largest rank, MiB.
+double peak_mib_over_ranks() {
+  double mine = double(peak_resident_bytes()) / (1 << 20), max = 0;
+  check_mpi(MPI_Reduce(&mine, &max, 1, MPI_DOUBLE, MPI_MAX, 0, MPI_COMM_WORLD), "MPI_Reduce");
+  return max;
+}
+
+// The measured row of one configuration: warm-up, then `repeats` repetitions; the median
+// repetition's row with the spread of the frame time.
+ResultRow measure_configuration(const Configuration& config, const MpiRunSettings& settings,
+                                size_t index) {
+  const auto wall0 = std::chrono::steady_clock::now();
+  const PreparedScene scene = prepare_scene(config);
+  const std::vector<Camera> cameras = camera_path(config, scene.source->info());
+  const double offset = clock_offset();
+  std::vector<ResultRow> rows;
+  Repetition kept;
+  bool first = true;
+  for (int i = 0; i < settings.warmup + settings.repeats; ++i) {
+    const bool measured = i >= settings.warmup;
+    Repetition rep = run_repetition(config, scene, cameras, first, settings.images, offset);
+    first = false;
+    if (!measured) continue;
+    rows.push_back(rep.row);
+    if (settings.images && world_rank() == 0 && rows.size() == 1) kept = std::move(rep);
+  }
+  const double peak = peak_mib_over_ranks();
+  if (world_rank() != 0) return {};
+  std::vector<ResultRow> sorted = rows;
+  std::sort(sorted.begin(), sorted.end(),
+            [](const ResultRow& a, const ResultRow& b) { return a.frame_time_s < b.frame_time_s; });
+  ResultRow row = sorted[(sorted.size() - 1) / 2];
+  row.repeats = int(rows.size());
+  row.frame_time_min_s = sorted.front().frame_time_s;
+  row.frame_time_max_s = sorted.back().frame_time_s;
+  row.host_wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  row.host_peak_mib = peak;
+  if (settings.images) {
+    RunSettings s;
+    s.out_dir = settings.out_dir;
+    const std::string stem = image_stem(s, index);
+    write_file_atomically(stem + ".exr",
+                          [&](const std::string& p) { write_exr(kept.composited, p); });
+    write_file_atomically(stem + ".png", [&](const std::string& p) { write_png(kept.frame, p); });
+  }
+  return row;
+}
+
+// What the MPI backend cannot run, as a UserError naming the field.
+void check_runnable(const Experiment& x, int ranks, const MpiRunSettings& settings) {
+  if (settings.repeats < 1)
+    throw UserError(SourceLocation{"", 0, "--repeats"},
+                    "must be >= 1, got " + std::to_string(settings.repeats));
+  if (settings.warmup < 0)
+    throw UserError(SourceLocation{"", 0, "--warmup"},
+                    "must be >= 0, got " + std::to_string(settings.warmup));
+  for (const Configuration& c : x.configurations) {
+    if (c.cluster.nodes != ranks)
+      throw UserError(c.cluster.where,
+                      "cluster@nodes is " + std::to_string(c.cluster.nodes) + " but " +
+                          std::to_string(ranks) +
+                          " MPI ranks run (one rank per node): start mpirun with -np " +
+                          std::to_string(c.cluster.nodes) + " or use --set cluster@nodes=" +
+                          std::to_string(ranks));
+    if (c.frames.pipelined)
+      throw UserError(c.cluster.where,
+                      "frames@pipelined is not supported by --backend mpi (frames run one after "
+                      "the other, separated by a barrier)");
+  }
+}
+
+}  // namespace
+
+bool mpi_backend_available() { return true; }
+
+int run_experiment_mpi(const std::string& experiment_path, const std::vector<std::string>& sets,
+                       const MpiRunSettings& settings) {
+  return with_mpi([&] {
+    const int rank = world_rank(), size = world_size();
+    Experiment experiment;
+    int status = collective_step([&] {
+      experiment = load_experiment(experiment_path, sets);
+      check_runnable(experiment, size, settings);
+      if (rank == 0 && !settings.out_dir.empty()) {
+        check_results_dir(settings.out_dir, settings.force);
+        if (settings.images) fs::create_directories(fs::path(settings.out_dir) / "images");
+      }
+    });
+    if (status != 0) return status;
+    std::vector<ResultRow> rows;
+    for (size_t i = 0; i < experiment.configurations.size(); ++i) {
+      or_abort([&] {
+        ResultRow row = measure_configuration(experiment.configurations[i], settings, i);
+        if (rank != 0) return;
+        std::printf("[%zu/%zu] %d ranks x %d threads, compression %s, occlusion %s: median "
+                    "%.4f s [%.4f-%.4f] over %d\n",
+                    i + 1, experiment.configurations.size(), row.nodes, row.cores_per_node,
+                    row.compression.c_str(), row.occlusion.c_str(), row.frame_time_s,
+                    row.frame_time_min_s, row.frame_time_max_s, row.repeats);
+        std::fflush(stdout);
+        rows.push_back(std::move(row));
+      });
+    }
+    return collective_step([&] {
+      if (rank == 0 && !settings.out_dir.empty()) {
+        write_results(settings.out_dir, experiment, rows, settings.force);
+        std::printf("wrote        %s/results.csv, results.json, results.md\n",
+                    settings.out_dir.c_str());
+      }
+    });
+  });
+}
+
+}  // namespace sortlast::sim

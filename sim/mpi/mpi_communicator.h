@@ -1,0 +1,90 @@
+// The kernel's Communicator over MPI (kernel/communicator.h): the third transport of the shared
+// compositing and occlusion logic, beside SimGrid mailboxes and the loopback.
+//
+// Threading: only the thread that owns the endpoint calls MPI (MPI_THREAD_FUNNELED: the rank's
+// communication thread; render threads never touch MPI).
+// Waiting: receive() and wait_sent() poll (MPI_Iprobe / MPI_Testall) and sleep between polls,
+// starting at 20 us and backing off to 500 us, instead of spinning in MPI_Probe: ranks that
+// share cores (several processes on one machine) must leave the cores to render threads.
+// Buffers: send() keeps each payload until its MPI_Isend completes (wait_sent() or a later
+// send() that finds it done).
+#pragma once
+
+#include <mpi.h>
+
+#include <cstddef>
+#include <deque>
+#include <functional>
+#include <optional>
+#include <vector>
+
+#include "kernel/communicator.h"
+
+namespace sortlast::sim {
+
+class MpiCommunicator final : public Communicator {
+ public:
+  explicit MpiCommunicator(MPI_Comm comm);
+  ~MpiCommunicator() override;
+  MpiCommunicator(const MpiCommunicator&) = delete;
+  MpiCommunicator& operator=(const MpiCommunicator&) = delete;
+
+  int rank() const override { return rank_; }
+  int size() const override { return size_; }
+  void send(int dest, int tag, std::vector<std::byte> payload) override;
+  std::optional<Message> try_receive(int tag) override;
+  Message receive(int tag) override;
+  void wait_sent() override;
+
+  size_t pending_sends() const { return pending_.size(); }
+
+ private:
+  struct Pending {
+    std::vector<std::byte> payload;
+    MPI_Request request = MPI_REQUEST_NULL;
+  };
+  void reap_completed();
+
+  MPI_Comm comm_;
+  int rank_ = 0, size_ = 1;
+  std::deque<Pending> pending_;
+};
+
+// Throws InternalError naming `what` and MPI's message unless `code` is MPI_SUCCESS.
+void check_mpi(int code, const char* what);
+
+// Sleeps between polls: 20 us, doubling to `max_us`; reset() after progress.
+class PollBackoff {
+ public:
+  explicit PollBackoff(int max_us = 500) : max_us_(max_us) {}
+  void wait();
+  void reset() { us_ = 20; }
+
+ private:
+  int us_ = 20;
+  int max_us_;
+};
+
+// ---- Running a command on every rank ----------------------------------------------------------
+
+int world_rank();
+int world_size();
+
+// MPI_Barrier that sleeps while it waits (polls of at most 50 us), so waiting ranks leave
+// shared cores to the ranks still working.
+void sleepy_barrier();
+
+// MPI_Init_thread (MPI_THREAD_FUNNELED) and MPI_Finalize around `body`, which returns the exit
+// status.
+int with_mpi(const std::function<int()>& body);
+
+// Runs `step` on every rank; if it throws on any rank, every rank returns the worst status
+// (2 bad input, 3 internal), the error printed once: by rank 0 if it failed, else by the
+// lowest failing rank. No rank is left waiting for another. 0 when every rank succeeded.
+int collective_step(const std::function<void()>& step);
+
+// Runs `f`; if it throws (other ranks may be waiting for this one's messages), prints the rank
+// and the message and MPI_Aborts every rank with status 2 (bad input) or 3 (internal error).
+void or_abort(const std::function<void()>& f);
+
+}  // namespace sortlast::sim

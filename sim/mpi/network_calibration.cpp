@@ -1,0 +1,307 @@
+// `sortlast calibrate-network` (sim/mpi/mpi_backend.h): ping-pong between MPI ranks, a fit of
+// latency and bandwidth, and a SimGrid platform of the measured machine(s).
+#include <mpi.h>
+
+#include <pugixml.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "kernel/error.h"
+#include "sim/mpi/mpi_backend.h"
+#include "sim/mpi/mpi_communicator.h"
+#include "sim/runner.h"
+
+namespace sortlast::sim {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr int kPingTag = 200;
+
+// Median one-way seconds of `repetitions` round trips of `bytes` between rank 0 and `peer`
+// (rank 0 only; the peer echoes, every other rank idles in the barrier).
+double ping_pong(int peer, size_t bytes, int repetitions, std::vector<char>& buffer) {
+  const int rank = world_rank();
+  std::vector<double> trips;
+  const int count = int(bytes);
+  for (int i = 0; i < repetitions + 2; ++i) {  // two warm-up trips
+    if (rank == 0) {
+      const double t0 = MPI_Wtime();
+      check_mpi(MPI_Send(buffer.data(), count, MPI_BYTE, peer, kPingTag, MPI_COMM_WORLD),
+                "MPI_Send");
+      check_mpi(MPI_Recv(buffer.data(), count, MPI_BYTE, peer, kPingTag, MPI_COMM_WORLD,
+                         MPI_STATUS_IGNORE),
+                "MPI_Recv");
+      if (i >= 2) trips.push_back((MPI_Wtime() - t0) / 2);
+    } else if (rank == peer) {
+      check_mpi(MPI_Recv(buffer.data(), count, MPI_BYTE, 0, kPingTag, MPI_COMM_WORLD,
+                         MPI_STATUS_IGNORE),
+                "MPI_Recv");
+      check_mpi(MPI_Send(buffer.data(), count, MPI_BYTE, 0, kPingTag, MPI_COMM_WORLD),
+                "MPI_Send");
+    }
+  }
+  if (trips.empty()) return 0;
+  std::nth_element(trips.begin(), trips.begin() + trips.size() / 2, trips.end());
+  return trips[trips.size() / 2];
+}
+
+struct Sample {
+  size_t bytes;
+  double seconds;  // one way, median
+};
+
+// t(s) = latency + s / bandwidth, least squares on relative error (weights 1/t^2), so that
+// the bytes-sized messages fix the latency and the megabytes the bandwidth.
+struct Fit {
+  double latency_s = 0, bandwidth_Bps = 0;
+  double max_relative_error = 0;
+};
+
+Fit fit(const std::vector<Sample>& samples) {
+  double sw = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
+  for (const Sample& s : samples) {
+    const double w = 1.0 / (s.seconds * s.seconds), x = double(s.bytes), y = s.seconds;
+    sw += w;
+    sx += w * x;
+    sy += w * y;
+    sxx += w * x * x;
+    sxy += w * x * y;
+  }
+  const double slope = (sw * sxy - sx * sy) / (sw * sxx - sx * sx);
+  Fit f;
+  f.latency_s = std::max(1e-9, (sy - slope * sx) / sw);
+  f.bandwidth_Bps = slope > 0 ? 1.0 / slope : 1e12;
+  for (const Sample& s : samples) {
+    const double model = f.latency_s + double(s.bytes) / f.bandwidth_Bps;
+    f.max_relative_error = std::max(f.max_relative_error, std::abs(model - s.seconds) / s.seconds);
+  }
+  return f;
+}
+
+std::vector<size_t> message_sizes(size_t max_bytes) {
+  std::vector<size_t> sizes;
+  for (size_t s = 1; s <= max_bytes; s *= 4) sizes.push_back(s);
+  if (sizes.back() != max_bytes) sizes.push_back(max_bytes);
+  return sizes;
+}
+
+// speed and core of the reference platform's host `id`, as written there.
+struct HostSpec {
+  std::string speed = "1Gf", cores = "1";
+};
+
+HostSpec reference_host(const std::string& file, const std::string& id) {
+  pugi::xml_document doc;
+  const pugi::xml_parse_result ok = doc.load_file(file.c_str());
+  if (!ok)
+    throw UserError(SourceLocation{file, 0, "--reference-platform"},
+                    std::string("cannot read the platform: ") + ok.description());
+  const pugi::xpath_node host = doc.select_node(("//host[@id='" + id + "']").c_str());
+  if (!host)
+    throw UserError(SourceLocation{file, 0, "--reference-platform"}, "has no host \"" + id + "\"");
+  HostSpec h;
+  h.speed = host.node().attribute("speed").as_string("1Gf");
+  h.cores = host.node().attribute("core").as_string("1");
+  return h;
+}
+
+std::string seconds_text(double s) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.3fus", s * 1e6);
+  return buf;
+}
+
+std::string bandwidth_text(double bps) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.4gMBps", bps / 1e6);
+  return buf;
+}
+
+std::string fit_comment(const char* what, const Fit& f, const std::vector<Sample>& samples) {
+  std::string s = std::string("    ") + what + ": latency " + seconds_text(f.latency_s) +
+                  ", bandwidth " + bandwidth_text(f.bandwidth_Bps) +
+                  " (fit of one-way MPI times; largest relative misfit " +
+                  std::to_string(int(std::lround(f.max_relative_error * 100))) + " %)\n";
+  for (const Sample& m : samples) {
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "      %9zu B: %10.2f us measured, %10.2f us fitted\n",
+                  m.bytes, m.seconds * 1e6,
+                  (f.latency_s + double(m.bytes) / f.bandwidth_Bps) * 1e6);
+    s += buf;
+  }
+  return s;
+}
+
+// The platform: render hosts node-<i>, one per distinct machine (processor name), in the order
+// of their first rank, and the master on node-0's machine. Messages within a machine take its
+// loopback (the shared-memory fit), between machines the two hosts' links to a switch (the
+// network fit, each link half its latency). Use it with cluster@network="exact" (no LV08
+// correction factors: the fitted numbers are already what a transfer takes) and, when several
+// ranks share a machine, cluster@placement="round-robin".
+std::string platform_text(const std::vector<std::string>& machines, int ranks,
+                          const HostSpec& node, const HostSpec& master, const Fit& local,
+                          const std::vector<Sample>& local_samples, const Fit* network,
+                          const std::vector<Sample>& network_samples) {
+  std::string x = "<?xml version='1.0'?>\n<!DOCTYPE platform SYSTEM "
+                  "\"https://simgrid.org/simgrid.dtd\">\n<platform version=\"4.1\">\n  <!--\n";
+  x += "    Written by `sortlast calibrate-network` from " + std::to_string(ranks) +
+       " MPI ranks on " + std::to_string(machines.size()) + " machine(s):";
+  for (size_t i = 0; i < machines.size(); ++i) x += " node-" + std::to_string(i) + " = " + machines[i];
+  x += ".\n    Simulate it with cluster@network=\"exact\"";
+  x += " and, when ranks share a machine, cluster@placement=\"round-robin\".\n";
+  x += fit_comment("within a machine", local, local_samples);
+  if (network) x += fit_comment("between machines", *network, network_samples);
+  x += "  -->\n  <zone id=\"measured\" routing=\"Full\">\n";
+  const std::string loop_lat = seconds_text(local.latency_s);
+  const std::string loop_bw = bandwidth_text(local.bandwidth_Bps);
+  for (size_t i = 0; i < machines.size(); ++i) {
+    x += "    <host id=\"node-" + std::to_string(i) + "\" speed=\"" + node.speed + "\" core=\"" +
+         node.cores + "\">\n      <prop id=\"role\" value=\"render\"/>\n"
+         "      <prop id=\"machine\" value=\"" + machines[i] + "\"/>\n    </host>\n";
+  }
+  x += "    <host id=\"master\" speed=\"" + master.speed + "\" core=\"" + master.cores +
+       "\">\n      <prop id=\"role\" value=\"master\"/>\n    </host>\n";
+  for (size_t i = 0; i < machines.size(); ++i) {
+    const std::string n = "node-" + std::to_string(i);
+    x += "    <link id=\"" + n + "-loopback\" bandwidth=\"" + loop_bw + "\" latency=\"" +
+         loop_lat + "\" sharing_policy=\"FATPIPE\"/>\n";
+    if (network)
+      x += "    <link id=\"" + n + "-link\" bandwidth=\"" + bandwidth_text(network->bandwidth_Bps) +
+           "\" latency=\"" + seconds_text(network->latency_s / 2) + "\"/>\n";
+  }
+  x += "    <link id=\"master-loopback\" bandwidth=\"" + loop_bw + "\" latency=\"" + loop_lat +
+       "\" sharing_policy=\"FATPIPE\"/>\n";
+  x += "    <link id=\"master-link\" bandwidth=\"" + loop_bw + "\" latency=\"" + loop_lat +
+       "\" sharing_policy=\"FATPIPE\"/>\n";
+  for (size_t i = 0; i < machines.size(); ++i) {
+    const std::string n = "node-" + std::to_string(i);
+    x += "    <route src=\"" + n + "\" dst=\"" + n + "\"><link_ctn id=\"" + n +
+         "-loopback\"/></route>\n";
+    for (size_t j = i + 1; j < machines.size(); ++j) {
+      const std::string m = "node-" + std::to_string(j);
+      x += "    <route src=\"" + n + "\" dst=\"" + m + "\"><link_ctn id=\"" + n +
+           "-link\"/><link_ctn id=\"" + m + "-link\"/></route>\n";
+    }
+  }
+  x += "    <route src=\"master\" dst=\"master\"><link_ctn id=\"master-loopback\"/></route>\n";
+  x += "    <route src=\"node-0\" dst=\"master\"><link_ctn id=\"master-link\"/></route>\n";
+  for (size_t i = 1; i < machines.size(); ++i) {
+    const std::string n = "node-" + std::to_string(i);
+    x += "    <route src=\"" + n + "\" dst=\"master\"><link_ctn id=\"" + n +
+         "-link\"/><link_ctn id=\"node-0-link\"/><link_ctn id=\"master-link\"/></route>\n";
+  }
+  x += "  </zone>\n</platform>\n";
+  return x;
+}
+
+// Every rank's processor name, on every rank.
+std::vector<std::string> processor_names() {
+  char name[MPI_MAX_PROCESSOR_NAME] = {};
+  int length = 0;
+  check_mpi(MPI_Get_processor_name(name, &length), "MPI_Get_processor_name");
+  std::vector<char> all(size_t(MPI_MAX_PROCESSOR_NAME) * size_t(world_size()));
+  check_mpi(MPI_Allgather(name, MPI_MAX_PROCESSOR_NAME, MPI_CHAR, all.data(),
+                          MPI_MAX_PROCESSOR_NAME, MPI_CHAR, MPI_COMM_WORLD),
+            "MPI_Allgather");
+  std::vector<std::string> names;
+  for (int r = 0; r < world_size(); ++r) names.emplace_back(&all[size_t(r) * MPI_MAX_PROCESSOR_NAME]);
+  return names;
+}
+
+// Median over peers of each size's one-way time (rank 0 only).
+std::vector<Sample> measure(const std::vector<int>& peers, const std::vector<size_t>& sizes,
+                            int repetitions) {
+  std::vector<char> buffer(sizes.back());
+  std::vector<Sample> samples;
+  for (size_t bytes : sizes) {
+    std::vector<double> times;
+    for (int peer : peers) {
+      sleepy_barrier();
+      times.push_back(ping_pong(peer, bytes, repetitions, buffer));
+    }
+    if (peers.empty()) continue;
+    std::sort(times.begin(), times.end());
+    samples.push_back({bytes, times[times.size() / 2]});
+  }
+  return samples;
+}
+
+void print_samples(const char* what, const Fit& f, const std::vector<Sample>& samples) {
+  std::printf("%s", fit_comment(what, f, samples).c_str());
+}
+
+}  // namespace
+
+int calibrate_network_mpi(const NetworkCalibrationSettings& settings) {
+  return with_mpi([&] {
+    const int rank = world_rank(), size = world_size();
+    HostSpec node, master;
+    int status = collective_step([&] {
+      if (size < 2)
+        throw UserError(SourceLocation{"", 0, "calibrate-network"},
+                        "needs at least 2 MPI ranks (mpirun -np 2 ...), got 1");
+      if (settings.repetitions < 1)
+        throw UserError(SourceLocation{"", 0, "--repetitions"},
+                        "must be >= 1, got " + std::to_string(settings.repetitions));
+      if (settings.max_bytes < 1024 || settings.max_bytes > (size_t(1) << 30))
+        throw UserError(SourceLocation{"", 0, "--max-bytes"},
+                        "must be in [1024, 2^30], got " + std::to_string(settings.max_bytes));
+      if (rank == 0) {
+        if (fs::exists(settings.platform_out) && !settings.force)
+          throw UserError(SourceLocation{settings.platform_out, 0, "--out"},
+                          "exists; pass --force to overwrite it");
+        node = reference_host(settings.reference_platform, "node-0");
+        master = reference_host(settings.reference_platform, "master");
+      }
+    });
+    if (status != 0) return status;
+    const std::vector<std::string> names = processor_names();
+    std::vector<std::string> machines;
+    for (const std::string& n : names)
+      if (std::find(machines.begin(), machines.end(), n) == machines.end()) machines.push_back(n);
+    std::vector<int> same, other;
+    for (int r = 1; r < size; ++r) (names[size_t(r)] == names[0] ? same : other).push_back(r);
+    const std::vector<size_t> sizes = message_sizes(settings.max_bytes);
+    // Every rank takes part in every barrier: each calls measure() for both groups.
+    std::vector<Sample> local_samples, network_samples;
+    or_abort([&] {
+      local_samples = measure(same, sizes, settings.repetitions);
+      network_samples = measure(other, sizes, settings.repetitions);
+    });
+    return collective_step([&] {
+      if (rank != 0) return;
+      if (local_samples.empty())
+        throw UserError(SourceLocation{"", 0, "calibrate-network"},
+                        "every rank runs on a different machine: start two ranks on rank 0's "
+                        "machine as well, to measure its shared-memory transfers");
+      const Fit local = fit(local_samples);
+      print_samples("within a machine", local, local_samples);
+      std::optional<Fit> network;
+      if (!network_samples.empty()) {
+        network = fit(network_samples);
+        print_samples("between machines", *network, network_samples);
+      }
+      const std::string text = platform_text(machines, size, node, master, local, local_samples,
+                                             network ? &*network : nullptr, network_samples);
+      write_file_atomically(settings.platform_out, [&](const std::string& path) {
+        std::ofstream out(path);
+        out << text;
+        if (!out.flush())
+          throw UserError(SourceLocation{path, 0, "--out"}, "cannot write the platform file");
+      });
+      std::printf("wrote        %s\n", settings.platform_out.c_str());
+    });
+  });
+}
+
+}  // namespace sortlast::sim

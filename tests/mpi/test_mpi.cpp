@@ -1,0 +1,198 @@
+// The MPI backend end to end: `mpirun -np N sortlast run --backend mpi` on 2 and 3 ranks of
+// this machine. Its final frames must equal the single-node kernel's (float <= 1e-5, 8-bit
+// <= 1 LSB) with compression and occlusion off and on; spans must never hide a visible pixel;
+// its traffic and work must be the simulator's for the same configuration (one protocol, two
+// transports); a failing rank and bad input must end every rank with an error, not a hang.
+// Runs the real binary under mpirun (SORTLAST_MPIEXEC); CTest's timeout catches a hang.
+#include <catch2/catch.hpp>
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+
+#include "kernel/image.h"
+#include "sim/experiment.h"
+#include "sim/runner.h"
+#include "sim/simulation.h"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+fs::path scratch(const std::string& name) {
+  const fs::path d =
+      fs::temp_directory_path() / ("sortlast-mpi-" + std::to_string(::getpid())) / name;
+  fs::remove_all(d);
+  fs::create_directories(d.parent_path());
+  return d;
+}
+
+const std::string kScene = std::string(SORTLAST_SOURCE_DIR) + "/tests/mpi/mpi-small.xml";
+
+// Runs `sortlast ARGS` (under mpirun with `ranks` ranks when ranks > 0); returns the exit
+// status, the combined output in *output. --oversubscribe: 3 ranks on 2 cores;
+// --allow-run-as-root: CI runs as root.
+int run(int ranks, const std::string& args, std::string* output = nullptr,
+        const std::string& env = "") {
+  const fs::path log =
+      fs::temp_directory_path() / ("sortlast-mpi-" + std::to_string(::getpid()) + ".log");
+  std::string cmd = env + " ";
+  if (ranks > 0)
+    cmd += std::string(SORTLAST_MPIEXEC) + " --allow-run-as-root --oversubscribe -np " +
+           std::to_string(ranks) + " ";
+  cmd += std::string(SORTLAST_BINARY_DIR) + "/sortlast " + args + " >" + log.string() + " 2>&1";
+  const int raw = std::system(cmd.c_str());
+  std::ifstream in(log);
+  std::stringstream s;
+  s << in.rdbuf();
+  if (output) *output = s.str();
+  UNSCOPED_INFO("command: " << cmd << "\noutput:\n" << s.str());
+  return WIFEXITED(raw) ? WEXITSTATUS(raw) : 128;
+}
+
+json rows_of(const fs::path& dir) {
+  std::ifstream in(dir / "results.json");
+  return json::parse(in).at("rows");
+}
+
+// The kernel's own frame of the test scene on one node (the reference of every check).
+sortlast::FloatImage kernel_frame() {
+  const sortlast::sim::Experiment x = sortlast::sim::load_experiment(kScene, {"cluster@nodes=1"});
+  const sortlast::sim::Configuration& c = x.configurations.front();
+  const sortlast::sim::PreparedScene scene = sortlast::sim::prepare_scene(c);
+  const auto cameras = sortlast::sim::camera_path(c, scene.source->info());
+  return scene.renderer->render(cameras.back(), 1);
+}
+
+// 2 and 3 ranks: images against the kernel, occlusion against no occlusion, rows.
+void check_ranks(int ranks) {
+  const fs::path out = scratch("ranks-" + std::to_string(ranks));
+  REQUIRE(run(ranks, "run " + kScene + " --backend mpi --images --repeats 1 --warmup 0 --set "
+                     "cluster@nodes=" + std::to_string(ranks) + " --out " + out.string()) == 0);
+  const json rows = rows_of(out);
+  REQUIRE(rows.size() == 4);
+  const sortlast::FloatImage reference = kernel_frame();
+  const sortlast::Image8 reference8 = sortlast::quantize_rgb(reference);
+  sortlast::FloatImage without_occlusion[2];
+  uint64_t span_pixels = 0;
+  for (size_t i = 0; i < rows.size(); ++i) {
+    const json& r = rows[i];
+    INFO("configuration " << i << ": " << r.dump());
+    CHECK(r.at("backend") == "mpi");
+    CHECK(r.at("nodes") == ranks);
+    CHECK(r.at("bytes_sent") == r.at("bytes_received"));
+    CHECK(r.at("frame_time_s").get<double>() > 0);
+    CHECK(r.at("frame_time_s").get<double>() >= r.at("render_s").get<double>());
+    const std::string stem = (out / "images" / ("config-" + std::to_string(i))).string();
+    const sortlast::FloatImage image = sortlast::read_exr(stem + ".exr");
+    CHECK(sortlast::max_abs_difference(sortlast::read_png(stem + ".png"), reference8) <= 1);
+    const bool lzo = r.at("compression") == "lzo", occlusion = r.at("occlusion") == "on";
+    if (!occlusion) {
+      // The exact pipeline: only float rounding of the compositing order differs.
+      CHECK(sortlast::max_abs_difference(image, reference) <= 1e-5);
+      without_occlusion[lzo] = image;
+      CHECK(r.at("occlusion_span_pixels") == 0);
+    } else {
+      // Occlusion snaps T to 0 at the opacity threshold and spans hide only pixels already
+      // opaque in front: within 0.5/255 of the frame without occlusion.
+      CHECK(sortlast::max_abs_difference(image, without_occlusion[lzo]) <= 0.5 / 255);
+      CHECK(sortlast::max_abs_difference(image, reference) <= 0.5 / 255);
+      CHECK(r.at("rays_skipped_occluded").get<uint64_t>() > 0);
+      span_pixels += r.at("occlusion_span_pixels").get<uint64_t>();
+    }
+  }
+  // The scene's shells are nearly opaque: nodes in front have something to tell.
+  CHECK(span_pixels > 0);
+}
+
+}  // namespace
+
+TEST_CASE("2 ranks give the frame of the kernel with compression and occlusion off and on",
+          "[mpi]") {
+  check_ranks(2);
+}
+
+TEST_CASE("3 ranks give the frame of the kernel with compression and occlusion off and on",
+          "[mpi]") {
+  check_ranks(3);
+}
+
+TEST_CASE("measured rows carry the same traffic and work as the simulator for the same "
+          "configuration",
+          "[mpi]") {
+  const fs::path real = scratch("join-mpi"), simulated = scratch("join-sim");
+  const std::string set = " --set cluster@nodes=3 --set occlusion@enabled=false";
+  REQUIRE(run(3, "run " + kScene + " --backend mpi --repeats 1 --warmup 0" + set + " --out " +
+                     real.string()) == 0);
+  REQUIRE(run(0, "run " + kScene + set + " --out " + simulated.string()) == 0);
+  const json a = rows_of(real), b = rows_of(simulated);
+  REQUIRE(a.size() == 2);
+  REQUIRE(b.size() == 2);
+  for (size_t i = 0; i < a.size(); ++i) {
+    INFO("measured " << a[i].dump() << "\nsimulated " << b[i].dump());
+    CHECK(b[i].at("backend") == "simgrid");
+    CHECK(a[i].at("compression") == b[i].at("compression"));
+    for (const char* key : {"bytes_sent", "bytes_received", "bricks_rendered", "rays_cast",
+                            "segments", "shaded_segments", "visible_segments", "pixels_blended"})
+      CHECK(a[i].at(key) == b[i].at(key));
+  }
+}
+
+TEST_CASE("a rank that fails inside a frame ends every rank with its error", "[mpi]") {
+  const fs::path out = scratch("fail");
+  std::string output;
+  const int status = run(3, "run " + kScene + " --backend mpi --repeats 1 --set cluster@nodes=3 "
+                            "--out " + out.string(),
+                         &output, "SORTLAST_MPI_FAIL_RANK=1");
+  CHECK(status != 0);
+  CHECK(output.find("rank 1:") != std::string::npos);
+  CHECK(output.find("SORTLAST_MPI_FAIL_RANK") != std::string::npos);
+  CHECK_FALSE(fs::exists(out / "results.json"));
+}
+
+TEST_CASE("bad input ends every rank with one located message and status 2", "[mpi]") {
+  std::string output;
+  SECTION("a missing experiment file") {
+    const fs::path out = scratch("missing");
+    CHECK(run(2, "run /nonexistent/exp.xml --backend mpi --out " + out.string(), &output) == 2);
+    CHECK(output.find("/nonexistent/exp.xml") != std::string::npos);
+    CHECK_FALSE(fs::exists(out));
+  }
+  SECTION("a node count other than the number of ranks") {
+    const fs::path out = scratch("nodes");
+    CHECK(run(2, "run " + kScene + " --backend mpi --set cluster@nodes=3 --out " + out.string(),
+              &output) == 2);
+    CHECK(output.find("cluster@nodes is 3 but 2 MPI ranks run") != std::string::npos);
+    CHECK(output.find("mpi-small.xml") != std::string::npos);
+    CHECK_FALSE(fs::exists(out / "results.json"));
+  }
+  // Printed once, not once per rank.
+  const size_t first = output.find("error:");
+  REQUIRE(first != std::string::npos);
+  CHECK(output.find("error:", first + 1) == std::string::npos);
+}
+
+TEST_CASE("calibrate-network writes a platform the simulator loads and runs", "[mpi]") {
+  const fs::path dir = scratch("calibrate");
+  fs::create_directories(dir);
+  const fs::path platform = dir / "measured.xml";
+  REQUIRE(run(2, "calibrate-network --out " + platform.string() + " --reference-platform " +
+                     SORTLAST_SOURCE_DIR + "/platforms/this-machine.xml --max-bytes 65536 "
+                     "--repetitions 5") == 0);
+  REQUIRE(fs::exists(platform));
+  // Refuses to overwrite it.
+  CHECK(run(2, "calibrate-network --out " + platform.string() + " --max-bytes 65536") == 2);
+  const fs::path out = dir / "sim";
+  REQUIRE(run(0, "run " + kScene + " --set cluster@nodes=2 --set cluster@platform=" +
+                     platform.string() + " --out " + out.string()) == 0);
+  const json rows = rows_of(out);
+  REQUIRE(rows.size() == 4);
+  for (const json& r : rows) CHECK(r.at("frame_time_s").get<double>() > 0);
+}

@@ -1,0 +1,40 @@
+"""experiments/mpi_check.py on the MPI test scene with 1 and 2 ranks: the table joins every
+measured configuration with its simulation, the traffic without occlusion is the simulator's,
+and a second invocation resumes from the finished runs. Structure, not timings."""
+
+from __future__ import annotations
+
+import csv
+import shutil
+import sys
+
+import pytest
+from support import BUILD, ROOT
+
+sys.path.insert(0, str(ROOT / "experiments"))
+import mpi_check  # noqa: E402
+
+pytestmark = pytest.mark.skipif(shutil.which("mpirun") is None, reason="OpenMPI not installed")
+
+
+def test_mpi_check_joins_measured_and_simulated_rows(tmp_path):
+    args = ["--out", str(tmp_path), "--ranks", "1", "2", "--repeats", "1", "--experiment",
+            str(ROOT / "tests" / "mpi" / "mpi-small.xml"), "--sortlast", str(BUILD / "sortlast")]
+    assert mpi_check.main(args) == 0
+    with open(tmp_path / "mpi_check.csv", newline="", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 8  # 2 rank counts x compression x occlusion
+    assert {(r["ranks"], r["compression"], r["occlusion"]) for r in rows} == {
+        (n, c, o) for n in ("1", "2") for c in ("none", "lzo") for o in ("off", "on")}
+    for r in rows:
+        assert float(r["measured_frame_s"]) > 0 and float(r["simulated_frame_s"]) > 0
+        assert float(r["measured_min_s"]) <= float(r["measured_frame_s"])
+        if r["occlusion"] == "off":  # no spans: the same fragments and tiles
+            assert r["measured_bytes_sent"] == r["simulated_bytes_sent"]
+    md = (tmp_path / "mpi_check.md").read_text(encoding="utf-8")
+    assert "within a machine: latency" in md
+    assert md.count("\n| 2 |") == 4
+    # Resumes: nothing is measured again.
+    stamp = (tmp_path / "measured-2" / "results.json").stat().st_mtime_ns
+    assert mpi_check.main(args) == 0
+    assert (tmp_path / "measured-2" / "results.json").stat().st_mtime_ns == stamp
