@@ -1,10 +1,17 @@
 #include "kernel/communicator.h"
 
+#include <algorithm>
 #include <chrono>
+#include <thread>
 
 #include "kernel/error.h"
 
 namespace sortlast {
+
+void PollBackoff::wait() {
+  std::this_thread::sleep_for(std::chrono::microseconds(us_));
+  us_ = std::min(us_ * 2, max_us_);
+}
 
 LoopbackNetwork::LoopbackNetwork(int size, Mode mode) : mode_(mode), queues_(size_t(size)) {
   SL_CHECK_GE(size, 1);

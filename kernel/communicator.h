@@ -93,6 +93,20 @@ class Communicator {
   CommCounters counters_;
 };
 
+// Sleeps between polls of a non-blocking transport: 20 us, doubling to `max_us`; reset() after
+// progress. Waiting ranks that share cores (processes of one machine) must leave them to the
+// render threads rather than spin.
+class PollBackoff {
+ public:
+  explicit PollBackoff(int max_us = 500) : max_us_(max_us) {}
+  void wait();
+  void reset() { us_ = 20; }
+
+ private:
+  int us_ = 20;
+  int max_us_;
+};
+
 // In-process network of `size` ranks. Messages are queued per (destination, tag) in send order,
 // which gives FIFO per (source, destination, tag) and a deterministic order overall when one
 // thread drives every rank.

@@ -20,7 +20,7 @@
 #include "kernel/host.h"
 #include "kernel/compositing.h"
 #include "kernel/image.h"
-#include "kernel/node_renderer.h"
+#include "kernel/node_frame.h"
 #include "sim/mpi/mpi_communicator.h"
 #include "sim/results.h"
 #include "sim/runner.h"
@@ -33,9 +33,6 @@ namespace {
 namespace fs = std::filesystem;
 
 constexpr int kFloatTileTag = 100;  // untimed: owners' float tiles to rank 0 for the EXR image
-// How long the communication thread sleeps at most between looks at the network while its
-// render threads work (spans reach the render threads at most this late).
-constexpr std::chrono::microseconds kCommPoll{1000};
 
 constexpr int kClockTag = 101;
 
@@ -136,26 +133,6 @@ void inject_fault_if_asked(int rank) {
                         ": failing inside the frame as SORTLAST_MPI_FAIL_RANK asks (test hook)");
 }
 
-// The communication thread's work while the render threads render: apply the spans that
-// arrived, and scan and send once `threshold` pixels have become opaque.
-void exchange_while_rendering(NodeRenderJob& job, MpiCommunicator& comm, SpanExchange& spans,
-                              TileImage& shared, int threshold, double& busy) {
-  int64_t opaque = 0;
-  while (!job.finished()) {
-    job.wait(kCommPoll, std::max<int64_t>(1, threshold - opaque));
-    const double t0 = MPI_Wtime();
-    job.locked([&] {
-      while (std::optional<Message> m = comm.try_receive(kSpanTag)) spans.take(comm, *m, &shared);
-    });
-    opaque += job.take_new_opaque();
-    if (opaque >= threshold) {
-      opaque = 0;
-      spans.scan_and_send(comm, shared);
-    }
-    busy += MPI_Wtime() - t0;
-  }
-}
-
 // One frame on this rank, from the start barrier to the last message it owes.
 FrameOutput run_frame(const Configuration& config, const Renderer& renderer,
                       const Decomposition& decomposition, const Camera& camera, bool first,
@@ -168,60 +145,34 @@ FrameOutput run_frame(const Configuration& config, const Renderer& renderer,
                                                     ctx.params.opaque_transmittance());
   const std::vector<int64_t> mine =
       decomposition.bricks_by_node(renderer.visible_order(camera))[size_t(rank)];
-  TileImage shared(plan.bounding[size_t(rank)]);
+  NodeFrameSettings settings;
+  settings.direct_send = {config.compositing.lzo ? FragmentEncoding::Lzo : FragmentEncoding::Raw,
+                          0, config.compositing.pixels};
+  settings.occlusion = config.occlusion.enabled;
+  settings.threshold = config.occlusion.threshold;
+  settings.threads = config.cluster.cores_per_node;
   MpiCommunicator comm(MPI_COMM_WORLD);
-  std::optional<SpanExchange> spans;
-  if (config.occlusion.enabled) spans.emplace(plan, rank);
-  FrameOutput out;
-  LocalFrame& m = out.local;
 
   check_mpi(MPI_Barrier(MPI_COMM_WORLD), "MPI_Barrier");
-  auto now = [offset] { return MPI_Wtime() - offset; };  // rank 0's clock
-  m.start = now();
-  {
-    NodeRenderJob job(ctx, mine, shared, config.cluster.cores_per_node);
-    if (first) inject_fault_if_asked(rank);
-    if (spans)
-      exchange_while_rendering(job, comm, *spans, shared, config.occlusion.threshold,
-                               m.occlusion_busy);
-    m.work = job.join();
-  }
-  m.render_end = now();
-  if (spans) spans->finish(comm);
-
-  const DirectSendOptions options{
-      config.compositing.lzo ? FragmentEncoding::Lzo : FragmentEncoding::Raw, 0,
-      config.compositing.pixels};
-  DirectSendCounters counters;
-  send_fragments(comm, plan, shared, options, counters);
-  TileCompositor tile(plan, rank);
-  PollBackoff backoff;
-  while (!receive_available_fragments(comm, tile, counters)) {
-    // Late spans can save nothing now, but their senders wait for them to be received.
-    bool progress = false;
-    while (spans && !spans->fronts_done()) {
-      std::optional<Message> s = comm.try_receive(kSpanTag);
-      if (!s) break;
-      spans->take(comm, *s, nullptr);
-      progress = true;
-    }
-    if (progress) backoff.reset(); else backoff.wait();
-  }
-  if (!tile.tile().empty()) m.tile_done = now();
-  send_tile(comm, tile, options, counters);
-  if (rank == 0) {
-    out.frame = assemble_frame(comm, plan, counters);
-    m.frame_end = now();
-  }
-  while (spans && !spans->fronts_done()) spans->take(comm, comm.receive(kSpanTag), nullptr);
-  comm.wait_sent();
+  NodeFrameResult r = run_node_frame(
+      comm, ctx, plan, mine, settings, [offset] { return MPI_Wtime() - offset; },
+      [&] {
+        if (first) inject_fault_if_asked(rank);
+      });
+  FrameOutput out;
+  LocalFrame& m = out.local;
+  m.start = r.times.start;
+  m.render_end = r.times.render_end;
+  m.tile_done = r.times.tile_done;
+  m.frame_end = r.times.frame_end;
+  m.occlusion_busy = r.times.occlusion_busy;
+  m.work = r.work;
   m.bytes_sent = comm.counters().bytes_sent;
   m.bytes_received = comm.counters().bytes_received;
-  if (spans) {
-    m.span_pixels_sent = spans->counters().span_pixels_sent;
-    m.span_bytes_sent = spans->counters().bytes_sent;
-  }
-  out.float_tile = tile.image();
+  m.span_pixels_sent = r.spans.span_pixels_sent;
+  m.span_bytes_sent = r.spans.bytes_sent;
+  out.float_tile = std::move(r.tile);
+  if (r.frame) out.frame = std::move(*r.frame);
   return out;
 }
 

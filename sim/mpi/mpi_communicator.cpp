@@ -22,11 +22,6 @@ void check_mpi(int code, const char* what) {
   throw InternalError(std::string(what) + " failed: " + std::string(text, size_t(length)));
 }
 
-void PollBackoff::wait() {
-  std::this_thread::sleep_for(std::chrono::microseconds(us_));
-  us_ = std::min(us_ * 2, max_us_);
-}
-
 MpiCommunicator::MpiCommunicator(MPI_Comm comm) : comm_(comm) {
   check_mpi(MPI_Comm_rank(comm_, &rank_), "MPI_Comm_rank");
   check_mpi(MPI_Comm_size(comm_, &size_), "MPI_Comm_size");

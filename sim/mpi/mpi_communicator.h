@@ -53,18 +53,6 @@ class MpiCommunicator final : public Communicator {
 // Throws InternalError naming `what` and MPI's message unless `code` is MPI_SUCCESS.
 void check_mpi(int code, const char* what);
 
-// Sleeps between polls: 20 us, doubling to `max_us`; reset() after progress.
-class PollBackoff {
- public:
-  explicit PollBackoff(int max_us = 500) : max_us_(max_us) {}
-  void wait();
-  void reset() { us_ = 20; }
-
- private:
-  int us_ = 20;
-  int max_us_;
-};
-
 // ---- Running a command on every rank ----------------------------------------------------------
 
 int world_rank();

@@ -6,12 +6,14 @@
 #include <algorithm>
 #include <cstring>
 #include <random>
+#include <mutex>
 #include <thread>
 
 #include "kernel/communicator.h"
 #include "kernel/decomposition.h"
 #include "kernel/direct_send.h"
 #include "kernel/fragment_codec.h"
+#include "kernel/node_frame.h"
 #include "kernel/occlusion.h"
 #include "kernel/renderer.h"
 #include "tests/cpp/test_support.h"
@@ -643,5 +645,111 @@ TEST_CASE("occlusion spans change the work of nodes behind, not the image",
     CHECK(behind_occluded < behind_plain);
     // The front node is unaffected.
     CHECK(work[size_t(plan.order[0])] == plain_work[size_t(plan.order[0])]);
+  }
+}
+
+TEST_CASE("the occlusion exchange ends with every front done and drops spans after rendering",
+          "[cluster][spans]") {
+  // Three nodes in a row, order 0 (front), 1, 2; every bounding rect the whole 8x4 screen.
+  DirectSendPlan plan;
+  plan.width = 8;
+  plan.height = 4;
+  plan.tiles = screen_tiles(8, 4, 3);
+  plan.bounding = {Rect{0, 0, 8, 4}, Rect{0, 0, 8, 4}, Rect{0, 0, 8, 4}};
+  plan.order = {0, 1, 2};
+  plan.rank = {0, 1, 2};
+  LoopbackNetwork net(3);
+  SpanExchange front(plan, 0), middle(plan, 1), back(plan, 2);
+  CHECK(front.fronts_done());
+  CHECK_FALSE(back.has_nodes_behind());
+  TileImage shared0(plan.bounding[0]), shared1(plan.bounding[1]), shared2(plan.bounding[2]);
+  for (int x = 2; x < 5; ++x) shared0.at(x, 1).t = 0;  // three pixels went opaque in front
+  front.scan_and_send(net.endpoint(0), shared0);
+  front.finish(net.endpoint(0));
+  front.finish(net.endpoint(0));  // once only
+  // The middle node still renders: the spans make its pixels opaque.
+  CHECK(middle.take(net.endpoint(1), net.endpoint(1).receive(kSpanTag), &shared1) == 3);
+  CHECK(shared1.at(3, 1).t == 0.0f);
+  CHECK_FALSE(middle.fronts_done());
+  CHECK(middle.take(net.endpoint(1), net.endpoint(1).receive(kSpanTag), &shared1) == 0);
+  CHECK(middle.fronts_done());
+  // Received spans are known: the middle node does not forward them.
+  middle.scan_and_send(net.endpoint(1), shared1);
+  CHECK(middle.counters().span_pixels_sent == 0);
+  middle.finish(net.endpoint(1));
+  // The back node has finished rendering: spans are dropped, ends counted.
+  for (int i = 0; i < 3; ++i) back.take(net.endpoint(2), net.endpoint(2).receive(kSpanTag), nullptr);
+  CHECK(back.fronts_done());
+  CHECK(shared2.at(3, 1).t == 1.0f);
+  CHECK(net.in_flight() == 0);
+  CHECK(front.counters().span_pixels_sent == 6);  // 3 pixels to each of 2 nodes behind
+  CHECK(front.counters().bytes_sent == 2 * kSpanBytes + 2 * kControlBytes);
+  CHECK(back.counters().messages_received == 3);
+}
+
+TEST_CASE("nodes on threaded loopback ranks render and exchange spans concurrently and give "
+          "the frame without occlusion",
+          "[cluster][spans][threads]") {
+  RendererOptions o;
+  o.params.step_mm = 0.5;
+  o.brick_size = 8;
+  const TransferFunction dense({{0.30, 0.9f, 0.6f, 0.3f, 0.0f}, {0.45, 1.0f, 0.9f, 0.8f, 0.9f}},
+                               1.0);
+  CameraSpec spec;
+  spec.azimuth_deg = 20;
+  spec.elevation_deg = 30;
+  const Scene s(o, dense, {48, 40, 44}, {1, 1, 1}, spec, 96, 72);
+  const FrameContext ctx = s.renderer->context(s.camera);
+  REQUIRE(ctx.params.skip_opaque);
+  const std::vector<int64_t> visible = s.renderer->visible_order(s.camera);
+  for (const int n : {1, 3, 5}) {
+    for (const bool lzo : {false, true}) {
+      const Decomposition d(s.renderer->volume().layout(), n);
+      const DirectSendPlan plan = make_direct_send_plan(d, s.camera, s.spacing(),
+                                                        ctx.params.opaque_transmittance());
+      const auto bricks = d.bricks_by_node(visible);
+      const DirectSendRun plain = direct_send_stepped(plan, render_nodes(s, d), {}, n);
+      for (const bool occlusion : {false, true}) {
+        INFO(n << " nodes, lzo " << lzo << ", occlusion " << occlusion);
+        LoopbackNetwork net(n, LoopbackNetwork::Mode::Threaded);
+        NodeFrameSettings settings;
+        settings.direct_send.encoding = lzo ? FragmentEncoding::Lzo : FragmentEncoding::Raw;
+        settings.occlusion = occlusion;
+        settings.threshold = 5;
+        settings.threads = 2;
+        settings.poll = std::chrono::microseconds(100);
+        std::vector<NodeFrameResult> results(static_cast<size_t>(n));
+        std::vector<std::thread> ranks;
+        double clock = 0;  // a fake clock: only the order of events matters here
+        std::mutex clock_mutex;
+        auto tick = [&] {
+          std::lock_guard lock(clock_mutex);
+          return clock += 1;
+        };
+        for (int r = 0; r < n; ++r)
+          ranks.emplace_back([&, r] {
+            results[size_t(r)] = run_node_frame(net.endpoint(r), ctx, plan, bricks[size_t(r)],
+                                                settings, tick);
+          });
+        for (std::thread& t : ranks) t.join();
+        CHECK(net.in_flight() == 0);
+        REQUIRE(results[0].frame);
+        // Bit-exact whatever the spans' timing: spans only cover pixels already opaque in
+        // front, composited under T = 0.
+        CHECK(results[0].frame->data == plain.frame.data);
+        uint64_t sent = 0, applied = 0;
+        for (int r = 0; r < n; ++r) {
+          CHECK(same_bits(results[size_t(r)].tile, plain.tiles[size_t(r)]));
+          const NodeFrameTimes& t = results[size_t(r)].times;
+          CHECK(t.start < t.render_end);
+          if (!results[size_t(r)].tile.rect().empty()) CHECK(t.render_end < t.tile_done);
+          sent += results[size_t(r)].spans.span_pixels_sent;
+          applied += results[size_t(r)].spans.span_pixels_applied;
+        }
+        CHECK(applied <= sent);
+        if (!occlusion) CHECK(sent == 0);
+        if (occlusion && n > 1) CHECK(sent > 0);
+      }
+    }
   }
 }

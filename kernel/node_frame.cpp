@@ -1,0 +1,96 @@
+#include "kernel/node_frame.h"
+
+#include <algorithm>
+
+#include "kernel/error.h"
+#include "kernel/node_renderer.h"
+
+namespace sortlast {
+
+namespace {
+
+// While the render threads render: apply the spans that arrived, scan and send once
+// `threshold` pixels have become opaque.
+void exchange_while_rendering(NodeRenderJob& job, Communicator& comm, SpanExchange& spans,
+                              TileImage& shared, const NodeFrameSettings& settings,
+                              const std::function<double()>& clock, double& busy) {
+  int64_t opaque = 0;
+  while (!job.finished()) {
+    job.wait(settings.poll, std::max<int64_t>(1, settings.threshold - opaque));
+    const double t0 = clock();
+    job.locked([&] {
+      while (std::optional<Message> m = comm.try_receive(kSpanTag)) spans.take(comm, *m, &shared);
+    });
+    opaque += job.take_new_opaque();
+    if (opaque >= settings.threshold) {
+      opaque = 0;
+      spans.scan_and_send(comm, shared);
+    }
+    busy += clock() - t0;
+  }
+}
+
+// Takes the span messages that have arrived (rendering is over: they only end the exchange);
+// true if there was one.
+bool drain_spans(Communicator& comm, SpanExchange& spans) {
+  bool any = false;
+  while (!spans.fronts_done()) {
+    std::optional<Message> m = comm.try_receive(kSpanTag);
+    if (!m) break;
+    spans.take(comm, *m, nullptr);
+    any = true;
+  }
+  return any;
+}
+
+}  // namespace
+
+NodeFrameResult run_node_frame(Communicator& comm, const FrameContext& ctx,
+                               const DirectSendPlan& plan, const std::vector<int64_t>& bricks,
+                               const NodeFrameSettings& settings,
+                               const std::function<double()>& clock,
+                               const std::function<void()>& while_rendering) {
+  const int node = comm.rank();
+  SL_CHECK_LT(node, plan.node_count());
+  SL_CHECK_GE(settings.threshold, 1);
+  NodeFrameResult out;
+  NodeFrameTimes& t = out.times;
+  t.start = clock();
+  TileImage shared(plan.bounding[size_t(node)]);
+  std::optional<SpanExchange> spans;
+  if (settings.occlusion) spans.emplace(plan, node);
+  {
+    NodeRenderJob job(ctx, bricks, shared, settings.threads);
+    if (while_rendering) while_rendering();
+    if (spans)
+      exchange_while_rendering(job, comm, *spans, shared, settings, clock, t.occlusion_busy);
+    out.work = job.join();
+  }
+  t.render_end = clock();
+  if (spans) spans->finish(comm);
+
+  const DirectSendOptions& options = settings.direct_send;
+  send_fragments(comm, plan, shared, options, out.direct_send);
+  TileCompositor tile(plan, node);
+  // Late spans can save nothing now, but their senders wait for them to be received.
+  PollBackoff backoff;
+  while (!receive_available_fragments(comm, tile, out.direct_send)) {
+    if (spans && drain_spans(comm, *spans))
+      backoff.reset();
+    else
+      backoff.wait();
+  }
+  if (!tile.tile().empty()) t.tile_done = clock();
+  send_tile(comm, tile, options, out.direct_send);
+  if (node == options.master) {
+    out.frame = assemble_frame(comm, plan, out.direct_send);
+    t.frame_end = clock();
+  }
+  while (spans && !spans->fronts_done()) spans->take(comm, comm.receive(kSpanTag), nullptr);
+  comm.wait_sent();
+  if (spans) out.spans = spans->counters();
+  out.tile = tile.image();
+  return out;
+}
+
+}  // namespace sortlast
