@@ -4,15 +4,18 @@
 platform `sortlast calibrate-network` measured here.
 
     .venv/bin/python experiments/mpi_check.py [--out DIR] [--ranks 1 2 3 4] [--repeats 7]
-        [--experiment experiments/mpi-check.xml] [--sortlast build/sortlast] [--mpirun mpirun]
+        [--experiment experiments/mpi-check.xml] [--cost-model FILE|shipped]
+        [--sortlast build/sortlast] [--mpirun mpirun]
 
 Steps, each skipped when its output already exists (a rerun resumes):
+ 0. DIR/cost-model.xml: `sortlast calibrate` on this machine (the CPU side of "a simulation of
+    exactly this machine"; --cost-model FILE uses another, `shipped` the experiment's own);
  1. DIR/measured-machine.xml: `mpirun -np 2 sortlast calibrate-network` (ping-pong between two
     ranks of this machine; its latency and bandwidth fit, as a SimGrid platform);
  2. DIR/measured-N/: `mpirun -np N sortlast run EXPERIMENT --backend mpi --set cluster@nodes=N`,
     one warm-up and --repeats measured repetitions per configuration (median, min, max);
  3. DIR/simulated-N/: `sortlast run EXPERIMENT --set cluster@nodes=N --set
-    cluster@platform=DIR/measured-machine.xml` (the experiment places every node on the one
+    cluster@platform=DIR/measured-machine.xml --set cost_model@file=...` (the experiment places every node on the one
     host, round-robin, with the exact network model: N processes sharing this machine's cores).
 Then DIR/mpi_check.md and .csv: per node count, compression and occlusion, the measured median
 [min-max], the simulated time and the relative error (simulated - measured) / measured, for the
@@ -65,7 +68,28 @@ def ms(x: float) -> str:
     return f"{x * 1e3:.1f}"
 
 
+def cost_model(args: argparse.Namespace, out: Path) -> Optional[Path]:
+    """The cost model of the simulations: calibrated here (once), given, or None (shipped)."""
+    if args.cost_model == "shipped":
+        return None
+    if args.cost_model:
+        return Path(args.cost_model)
+    path = out / "cost-model.xml"
+    if not path.exists():
+        run([args.sortlast, "calibrate", "--out", str(path)])
+    return path
+
+
+def cost_model_text(choice: str) -> str:
+    if choice == "shipped":
+        return "the experiment's own cost model"
+    if choice:
+        return f"the cost model `{choice}`"
+    return "the cost model `sortlast calibrate` fitted here (`cost-model.xml`)"
+
+
 def measure(args: argparse.Namespace, out: Path) -> tuple[Path, dict, dict]:
+    costs = cost_model(args, out)
     platform = out / "measured-machine.xml"
     if not platform.exists():
         run([args.mpirun, *MPIRUN_FLAGS, "-np", "2", args.sortlast, "calibrate-network",
@@ -79,7 +103,8 @@ def measure(args: argparse.Namespace, out: Path) -> tuple[Path, dict, dict]:
             run([args.mpirun, *MPIRUN_FLAGS, "-np", str(n), args.sortlast, "run", *common,
                  "--backend", "mpi", "--repeats", str(args.repeats), "--force", "--out", str(m)])
         if not (s / "results.json").exists():
-            run([args.sortlast, "run", *common, "--set", f"cluster@platform={platform}",
+            model = ["--set", f"cost_model@file={costs}"] if costs else []
+            run([args.sortlast, "run", *common, "--set", f"cluster@platform={platform}", *model,
                  "--force", "--out", str(s)])
         measured.update({key(r): r for r in rows(m)})
         simulated.update({key(r): r for r in rows(s)})
@@ -114,6 +139,9 @@ def main(argv: Optional[list[str]] = None) -> int:
     ap.add_argument("--ranks", type=int, nargs="+", default=[1, 2, 3, 4])
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--experiment", type=Path, default=REPO / "experiments" / "mpi-check.xml")
+    ap.add_argument("--cost-model", default="",
+                    help="cost model of the simulations: a file, 'shipped' (the experiment's), "
+                    "or by default `sortlast calibrate` on this machine into DIR/cost-model.xml")
     ap.add_argument("--sortlast", default=str(REPO / "build" / "sortlast"))
     ap.add_argument("--mpirun", default="mpirun")
     args = ap.parse_args(argv)
@@ -136,7 +164,8 @@ def main(argv: Optional[list[str]] = None) -> int:
           f"`{Path(args.experiment).name}` on 1 process per node of this machine, one render "
           f"thread each; measured: median of {args.repeats} runs after one warm-up "
           "(`sortlast run --backend mpi`); simulated: the same configurations on "
-          f"`{platform.name}`, which `sortlast calibrate-network` measured here. "
+          f"`{platform.name}`, which `sortlast calibrate-network` measured here, with "
+          f"{cost_model_text(args.cost_model)}. "
           f"{within} of {len(errors)} frame times are within ±10 %.", "",
           markdown_table(header, md_rows),
           "The measured platform (latency and bandwidth of MPI between two ranks):", "", "```"]

@@ -19,7 +19,8 @@ pytestmark = pytest.mark.skipif(shutil.which("mpirun") is None, reason="OpenMPI 
 
 def test_mpi_check_joins_measured_and_simulated_rows(tmp_path):
     args = ["--out", str(tmp_path), "--ranks", "1", "2", "--repeats", "1", "--experiment",
-            str(ROOT / "tests" / "mpi" / "mpi-small.xml"), "--sortlast", str(BUILD / "sortlast")]
+            str(ROOT / "tests" / "mpi" / "mpi-small.xml"), "--cost-model", "shipped",
+            "--sortlast", str(BUILD / "sortlast")]
     assert mpi_check.main(args) == 0
     with open(tmp_path / "mpi_check.csv", newline="", encoding="utf-8") as f:
         rows = list(csv.DictReader(f))
