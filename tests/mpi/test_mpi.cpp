@@ -1,4 +1,4 @@
-// The MPI backend end to end: `mpirun -np N sortlast run --backend mpi` on 2 and 3 ranks of
+// The MPI backend end to end: `mpirun -np N sortlast run --backend mpi` on 1 to 4 ranks of
 // this machine. Its final frames must equal the single-node kernel's (float <= 1e-5, 8-bit
 // <= 1 LSB) with compression and occlusion off and on; spans must never hide a visible pixel;
 // its traffic and work must be the simulator's for the same configuration (one protocol, two
@@ -109,7 +109,7 @@ void check_ranks(int ranks) {
     }
   }
   // The scene's shells are nearly opaque: nodes in front have something to tell.
-  CHECK(span_pixels > 0);
+  if (ranks > 1) CHECK(span_pixels > 0);
 }
 
 }  // namespace
@@ -122,6 +122,12 @@ TEST_CASE("2 ranks give the frame of the kernel with compression and occlusion o
 TEST_CASE("3 ranks give the frame of the kernel with compression and occlusion off and on",
           "[mpi]") {
   check_ranks(3);
+}
+
+TEST_CASE("1 and 4 ranks give the frame of the kernel with compression and occlusion off and on",
+          "[mpi]") {
+  check_ranks(1);
+  check_ranks(4);
 }
 
 TEST_CASE("measured rows carry the same traffic and work as the simulator for the same "
