@@ -3,7 +3,8 @@
 4 ranks (`mpirun -np N sortlast run --backend mpi`) next to the simulator's prediction for the
 platform `sortlast calibrate-network` measured here.
 
-    .venv/bin/python experiments/mpi_check.py [--out DIR] [--ranks 1 2 3 4] [--repeats 7]
+    .venv/bin/python experiments/mpi_check.py [--out DIR] [--ranks 1 2 3 4] [--rounds 3]
+        [--repeats 5]
         [--experiment experiments/mpi-check.xml] [--cost-model FILE|shipped]
         [--sortlast build/sortlast] [--mpirun mpirun]
 
@@ -12,8 +13,10 @@ Steps, each skipped when its output already exists (a rerun resumes):
     exactly this machine"; --cost-model FILE uses another, `shipped` the experiment's own);
  1. DIR/measured-machine.xml: `mpirun -np 2 sortlast calibrate-network` (ping-pong between two
     ranks of this machine; its latency and bandwidth fit, as a SimGrid platform);
- 2. DIR/measured-N/: `mpirun -np N sortlast run EXPERIMENT --backend mpi --set cluster@nodes=N`,
-    one warm-up and --repeats measured repetitions per configuration (median, min, max);
+ 2. DIR/measured-N-round-R/: `mpirun -np N sortlast run EXPERIMENT --backend mpi --set
+    cluster@nodes=N`, one warm-up and --repeats measured repetitions per configuration (median,
+    min, max), --rounds times over the rank counts in turn; the median round is kept, with the
+    min and max of every repetition;
  3. DIR/simulated-N/: `sortlast run EXPERIMENT --set cluster@nodes=N --set
     cluster@platform=DIR/measured-machine.xml --set cost_model@file=...` (the experiment places every node on the one
     host, round-robin, with the exact network model: N processes sharing this machine's cores).
@@ -95,20 +98,39 @@ def measure(args: argparse.Namespace, out: Path) -> tuple[Path, dict, dict]:
         run([args.mpirun, *MPIRUN_FLAGS, "-np", "2", args.sortlast, "calibrate-network",
              "--out", str(platform), "--reference-platform",
              str(REPO / "platforms" / "this-machine.xml")])
-    measured, simulated = {}, {}
+    # Rounds interleave the rank counts, so that a slow spell of the shared machine spreads over
+    # all of them instead of biasing one.
+    by_round: dict[tuple, list[dict]] = {}
+    for r in range(args.rounds):
+        for n in args.ranks:
+            m = out / (f"measured-{n}" if args.rounds == 1 else f"measured-{n}-round-{r + 1}")
+            if not (m / "results.json").exists():
+                run([args.mpirun, *MPIRUN_FLAGS, "-np", str(n), args.sortlast, "run",
+                     str(args.experiment), "--set", f"cluster@nodes={n}", "--backend", "mpi",
+                     "--repeats", str(args.repeats), "--force", "--out", str(m)])
+            for row in rows(m):
+                by_round.setdefault(key(row), []).append(row)
+    measured = {k: pooled(v) for k, v in by_round.items()}
+    simulated = {}
     for n in args.ranks:
-        m, s = out / f"measured-{n}", out / f"simulated-{n}"
-        common = [str(args.experiment), "--set", f"cluster@nodes={n}"]
-        if not (m / "results.json").exists():
-            run([args.mpirun, *MPIRUN_FLAGS, "-np", str(n), args.sortlast, "run", *common,
-                 "--backend", "mpi", "--repeats", str(args.repeats), "--force", "--out", str(m)])
+        s = out / f"simulated-{n}"
         if not (s / "results.json").exists():
             model = ["--set", f"cost_model@file={costs}"] if costs else []
-            run([args.sortlast, "run", *common, "--set", f"cluster@platform={platform}", *model,
-                 "--force", "--out", str(s)])
-        measured.update({key(r): r for r in rows(m)})
+            run([args.sortlast, "run", str(args.experiment), "--set", f"cluster@nodes={n}",
+                 "--set", f"cluster@platform={platform}", *model, "--force", "--out", str(s)])
         simulated.update({key(r): r for r in rows(s)})
     return platform, measured, simulated
+
+
+def pooled(rounds: list[dict]) -> dict:
+    """One measured row from the rounds' rows: the round whose median frame time is the median
+    of the rounds' (its times and counters), with min and max over every repetition."""
+    ordered = sorted(rounds, key=lambda r: r["frame_time_s"])
+    row = dict(ordered[(len(ordered) - 1) // 2])
+    row["frame_time_min_s"] = min(r["frame_time_min_s"] for r in rounds)
+    row["frame_time_max_s"] = max(r["frame_time_max_s"] for r in rounds)
+    row["repeats"] = sum(r["repeats"] for r in rounds)
+    return row
 
 
 def table(measured: dict, simulated: dict) -> tuple[list[str], list[list[str]], list[list]]:
@@ -137,7 +159,9 @@ def main(argv: Optional[list[str]] = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=REPO / "report" / "mpi")
     ap.add_argument("--ranks", type=int, nargs="+", default=[1, 2, 3, 4])
-    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--repeats", type=int, default=5, help="measured repetitions per round")
+    ap.add_argument("--rounds", type=int, default=3,
+                    help="rounds over the rank counts (interleaved); the median round is kept")
     ap.add_argument("--experiment", type=Path, default=REPO / "experiments" / "mpi-check.xml")
     ap.add_argument("--cost-model", default="",
                     help="cost model of the simulations: a file, 'shipped' (the experiment's), "
@@ -162,8 +186,9 @@ def main(argv: Optional[list[str]] = None) -> int:
     within = sum(e <= 0.10 for e in errors)
     md = ["# Measured with MPI against simulated", "",
           f"`{Path(args.experiment).name}` on 1 process per node of this machine, one render "
-          f"thread each; measured: median of {args.repeats} runs after one warm-up "
-          "(`sortlast run --backend mpi`); simulated: the same configurations on "
+          f"thread each; measured: the median of {args.rounds} rounds (interleaved over the rank "
+          f"counts) of the median of {args.repeats} runs after one warm-up "
+          "(`sortlast run --backend mpi`), min and max over all runs; simulated: the same configurations on "
           f"`{platform.name}`, which `sortlast calibrate-network` measured here, with "
           f"{cost_model_text(args.cost_model)}. "
           f"{within} of {len(errors)} frame times are within ±10 %.", "",

@@ -388,7 +388,8 @@ def mpi_measurements(out: Path, quick: bool) -> Optional[Path]:
         import mpi_check  # noqa: PLC0415  (only when the comparison runs)
         args = ["--out", str(target.parent)]
         if quick:
-            args += ["--ranks", "1", "2", "--repeats", "1", "--cost-model", "shipped",
+            args += ["--ranks", "1", "2", "--rounds", "1", "--repeats", "1",
+                     "--cost-model", "shipped",
                      "--experiment", str(REPO / "tests" / "mpi" / "mpi-small.xml")]
         if mpi_check.main(args) != 0:
             raise RuntimeError(f"experiments/mpi_check.py {' '.join(args)} failed")

@@ -18,7 +18,8 @@ pytestmark = pytest.mark.skipif(shutil.which("mpirun") is None, reason="OpenMPI 
 
 
 def test_mpi_check_joins_measured_and_simulated_rows(tmp_path):
-    args = ["--out", str(tmp_path), "--ranks", "1", "2", "--repeats", "1", "--experiment",
+    args = ["--out", str(tmp_path), "--ranks", "1", "2", "--rounds", "2", "--repeats", "1",
+            "--experiment",
             str(ROOT / "tests" / "mpi" / "mpi-small.xml"), "--cost-model", "shipped",
             "--sortlast", str(BUILD / "sortlast")]
     assert mpi_check.main(args) == 0
@@ -36,6 +37,8 @@ def test_mpi_check_joins_measured_and_simulated_rows(tmp_path):
     assert "within a machine: latency" in md
     assert md.count("\n| 2 |") == 4
     # Resumes: nothing is measured again.
-    stamp = (tmp_path / "measured-2" / "results.json").stat().st_mtime_ns
+    stamp = (tmp_path / "measured-2-round-2" / "results.json").stat().st_mtime_ns
     assert mpi_check.main(args) == 0
-    assert (tmp_path / "measured-2" / "results.json").stat().st_mtime_ns == stamp
+    assert (tmp_path / "measured-2-round-2" / "results.json").stat().st_mtime_ns == stamp
+    for r in rows:
+        assert r["repeats"] == "2"  # both rounds pooled
