@@ -134,23 +134,27 @@ def pooled(rounds: list[dict]) -> dict:
 
 
 def table(measured: dict, simulated: dict) -> tuple[list[str], list[list[str]], list[list]]:
+    # The cost model is fitted on each brick's fastest of several passes (sortlast calibrate),
+    # so the fastest measured frame is the like-for-like comparison; the median shows the cost
+    # of a shared machine on top.
     header = ["ranks", "compression", "occlusion", "measured frame ms (median [min–max])",
-              "simulated frame ms", "error", "measured render ms", "simulated render ms",
-              "render error", "same bytes"]
+              "simulated frame ms", "error vs median", "error vs min", "measured render ms",
+              "simulated render ms", "render error", "same bytes"]
     md_rows, csv_rows = [], []
     for k in sorted(measured):
         m, s = measured[k], simulated[k]
         frame_err = rel(s["frame_time_s"], m["frame_time_s"])
+        min_err = rel(s["frame_time_s"], m["frame_time_min_s"])
         render_err = rel(s["render_s"], m["render_s"])
         same_bytes = m["bytes_sent"] == s["bytes_sent"]
         md_rows.append([str(k[0]), k[1], k[2],
                         f"{ms(m['frame_time_s'])} [{ms(m['frame_time_min_s'])}–"
-                        f"{ms(m['frame_time_max_s'])}]", ms(s["frame_time_s"]), pct(frame_err),
+                        f"{ms(m['frame_time_max_s'])}]", ms(s["frame_time_s"]), pct(frame_err), pct(min_err),
                         ms(m["render_s"]), ms(s["render_s"]), pct(render_err),
                         "yes" if same_bytes else f"no ({m['bytes_sent']} vs {s['bytes_sent']})"])
         csv_rows.append([k[0], k[1], k[2], m["frame_time_s"], m["frame_time_min_s"],
                          m["frame_time_max_s"], m["repeats"], s["frame_time_s"], frame_err,
-                         m["render_s"], s["render_s"], render_err, m["bytes_sent"],
+                         min_err, m["render_s"], s["render_s"], render_err, m["bytes_sent"],
                          s["bytes_sent"]])
     return header, md_rows, csv_rows
 
@@ -179,11 +183,14 @@ def main(argv: Optional[list[str]] = None) -> int:
     header, md_rows, csv_rows = table(measured, simulated)
     write_atomic(out / "mpi_check.csv", csv_text(
         ["ranks", "compression", "occlusion", "measured_frame_s", "measured_min_s",
-         "measured_max_s", "repeats", "simulated_frame_s", "frame_rel_error", "measured_render_s",
+         "measured_max_s", "repeats", "simulated_frame_s", "frame_rel_error",
+         "frame_rel_error_vs_min", "measured_render_s",
          "simulated_render_s", "render_rel_error", "measured_bytes_sent",
          "simulated_bytes_sent"], csv_rows))
     errors = [abs(r[8]) for r in csv_rows if r[8] is not None]
     within = sum(e <= 0.10 for e in errors)
+    errors_min = [abs(r[9]) for r in csv_rows if r[9] is not None]
+    within_min = sum(e <= 0.10 for e in errors_min)
     md = ["# Measured with MPI against simulated", "",
           f"`{Path(args.experiment).name}` on 1 process per node of this machine, one render "
           f"thread each; measured: the median of {args.rounds} rounds (interleaved over the rank "
@@ -191,7 +198,8 @@ def main(argv: Optional[list[str]] = None) -> int:
           "(`sortlast run --backend mpi`), min and max over all runs; simulated: the same configurations on "
           f"`{platform.name}`, which `sortlast calibrate-network` measured here, with "
           f"{cost_model_text(args.cost_model)}. "
-          f"{within} of {len(errors)} frame times are within ±10 %.", "",
+          f"{within} of {len(errors)} median frame times and {within_min} of {len(errors_min)} "
+          "fastest frame times are within ±10 % of the simulation.", "",
           markdown_table(header, md_rows),
           "The measured platform (latency and bandwidth of MPI between two ranks):", "", "```"]
     md += [line for line in platform.read_text(encoding="utf-8").splitlines()
