@@ -10,8 +10,6 @@ namespace sortlast {
 
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
-
 CameraSpec parse_camera(const XmlElement& e) {
   CameraSpec c;
   c.where = e.where();
