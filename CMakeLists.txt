@@ -12,6 +12,7 @@ endif()
 option(SORTLAST_WERROR "Treat warnings as errors" ON)
 option(SORTLAST_NATIVE "Optimise for the build machine (-march=native)" OFF)
 option(SORTLAST_TESTS "Build the tests" ON)
+include(cmake/sanitizers.cmake)
 
 add_library(sortlast_warnings INTERFACE)
 # -Wno-restrict: GCC 12 reports false positives inside std::string at -O3 (GCC bug 105329).
@@ -73,6 +74,10 @@ add_subdirectory(sim)
 if(SORTLAST_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+if(SORTLAST_FUZZ)
+  enable_testing()
+  add_subdirectory(tests/fuzz)
 endif()
 
 message(STATUS "sortlast ${PROJECT_VERSION}: build type ${CMAKE_BUILD_TYPE}, "

@@ -1,0 +1,11 @@
+<?xml version="1.0"?>
+<experiment name="bad">
+  <dataset generator="supernova" size="24" seed="1"/>
+  <transfer_function preset="isosurfaces" centres="0.5 0.8" half_width="0.06" opacity="0.15"/>
+  <image width="32" height="24"/>
+  <render step="0.5" brick_size="8"/>
+  <cluster platform="platform.xml" nodes="2"/>
+  <compositing compression="none"/>
+  <occlusion enabled="off" threshold="100"/>
+  <paper source="T"><value procesors="64" quantity="speedup" value="9"/></paper>
+</experiment>
