@@ -21,6 +21,11 @@ def write(harness: str, name: str, data: bytes) -> None:
     (folder / name).write_bytes(data)
 
 
+def gz(data: bytes) -> bytes:
+    # mtime 0: the seeds do not change when the script is rerun.
+    return gzip.compress(data, mtime=0)
+
+
 def ramp(n: int, size: int = 1) -> bytes:
     return bytes((i * 37) & 0xFF for i in range(n * size))
 
@@ -45,7 +50,7 @@ write("raw", "uint16-3x1x2", raw_layout((3, 1, 2), 2, False, 0, (1, 1, 1)) + ram
 write("nrrd", "raw.nrrd", b"NRRD0004\ntype: uint8\ndimension: 3\nsizes: 4 4 4\nspacings: 1 1 2\n"
       b"encoding: raw\n\n" + ramp(64))
 write("nrrd", "gzip.nrrd", b"NRRD0005\n# a comment\ntype: short\ndimension: 3\nsizes: 2 2 2\n"
-      b"endian: little\nencoding: gzip\nkey:=value\n\n" + gzip.compress(ramp(8, 2)))
+      b"endian: little\nencoding: gzip\nkey:=value\n\n" + gz(ramp(8, 2)))
 write("nrrd", "big-float.nrrd", b"NRRD0004\ntype: float\ndimension: 3\nsizes: 2 2 1\n"
       b"space directions: (0.5,0,0) (0,0.5,0) (0,0,1)\nendian: big\nencoding: raw\n\n"
       + struct.pack(">4f", 0, 1, 2, 3))
@@ -72,17 +77,18 @@ def nifti(dims, datatype, bitpix, voxels: bytes, endian="<", slope=0.0, inter=0.
 write("nifti", "uint8.nii", nifti((4, 4, 4), 2, 8, ramp(64)))
 write("nifti", "int16-big-scaled.nii", nifti((2, 2, 2), 4, 16, ramp(8, 2), ">", 2.0, -5.0))
 write("nifti", "float.nii", nifti((2, 2, 1), 16, 32, struct.pack("<4f", 0, 1, float("nan"), 3)))
-write("nifti", "uint16-um.nii.gz", gzip.compress(nifti((2, 2, 2), 512, 16, ramp(8, 2), units=3)))
+write("nifti", "uint16-um.nii.gz", gz(nifti((2, 2, 2), 512, 16, ramp(8, 2), units=3)))
 
 # gzip streams: compressed, several members, empty, and a plain file (gzread passes it through).
-write("gzip", "ramp.gz", gzip.compress(ramp(300)))
-write("gzip", "two-members.gz", gzip.compress(b"first member\n") + gzip.compress(ramp(50)))
-write("gzip", "empty.gz", gzip.compress(b""))
+write("gzip", "ramp.gz", gz(ramp(300)))
+write("gzip", "two-members.gz", gz(b"first member\n") + gz(ramp(50)))
+write("gzip", "empty.gz", gz(b""))
 write("gzip", "plain", b"not compressed at all\n")
 
 
 # .inv3: a gzip tar with main.plist and matrix.dat.
-def inv3(shape, dtype, voxels: bytes, filename="matrix.dat", matrix_first=False) -> bytes:
+def inv3(shape, dtype, voxels: bytes, filename="matrix.dat", matrix_first=False,
+         plain_tar=False) -> bytes:
     def numbers(values, tag):
         return "".join(f"<{tag}>{v}</{tag}>" for v in values)
     plist = ("<?xml version=\"1.0\"?>\n<plist version=\"1.0\"><dict>"
@@ -94,7 +100,6 @@ def inv3(shape, dtype, voxels: bytes, filename="matrix.dat", matrix_first=False)
              f"<key>scalar_range</key><array>{numbers((0, 200), 'integer')}</array>"
              "</dict></plist>\n").encode()
     out = io.BytesIO()
-    # mtime 0: the seeds do not change when the script is rerun.
     with tarfile.open(fileobj=out, mode="w", format=tarfile.USTAR_FORMAT) as tar:
         entries = [("main.plist", plist), (filename, voxels)]
         for name, data in (reversed(entries) if matrix_first else entries):
@@ -102,8 +107,10 @@ def inv3(shape, dtype, voxels: bytes, filename="matrix.dat", matrix_first=False)
             info.size = len(data)
             info.mtime = 0
             tar.addfile(info, io.BytesIO(data))
-    return gzip.compress(out.getvalue(), mtime=0)
+    return out.getvalue() if plain_tar else gz(out.getvalue())
 write("inv3", "int16.inv3", inv3((2, 3, 4), "int16", ramp(24, 2)))
+# libarchive also reads an uncompressed tar: there the fuzzer mutates the plist's text directly.
+write("inv3", "uint16-plain-tar.inv3", inv3((2, 2, 3), "uint16", ramp(12, 2), plain_tar=True))
 write("inv3", "uint8-matrix-first.inv3", inv3((2, 2, 2), "uint8", ramp(8), "m.dat", True))
 write("inv3", "float.inv3", inv3((1, 2, 2), "<f4", struct.pack("<4f", 0, 1, 2, 3)))
 
