@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cerrno>
 #include <cstring>
+#include <filesystem>
 #include <vector>
 
 namespace sortlast {
@@ -92,6 +93,22 @@ uint64_t GzFile::count_rest() {
     total += uint64_t(got);
   }
   return total;
+}
+
+void check_gzip_can_hold(const std::string& path, uint64_t offset, uint64_t needed,
+                         const std::string& what, const SourceLocation& where) {
+  std::error_code ec;
+  const uint64_t size = std::filesystem::file_size(path, ec);
+  if (ec) return;
+  const uint64_t compressed = size > offset ? size - offset : 0;
+  // compressed * kMaxGzipExpansion < needed, without overflowing.
+  if (compressed < (needed + kMaxGzipExpansion - 1) / kMaxGzipExpansion)
+    throw UserError(where, what + " need " + std::to_string(needed) + " bytes, but the " +
+                               std::to_string(compressed) + " bytes of gzip data in '" + path +
+                               "' decompress to at most " +
+                               std::to_string(compressed * kMaxGzipExpansion) +
+                               " (deflate expands at most 1032:1): truncated data or sizes too "
+                               "large");
 }
 
 void GzFile::write_all(const std::byte* data, size_t n) {

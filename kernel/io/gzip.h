@@ -41,4 +41,17 @@ class GzFile {
   SourceLocation where_;
 };
 
+// Deflate expands data at most 1032:1 (zlib's documented limit); data that are not gzip, which
+// gzread passes through, 1:1.
+inline constexpr uint64_t kMaxGzipExpansion = 1032;
+
+// Throws UserError(where) when the file at `path`, from byte `offset` on, is too small to
+// decompress to `needed` bytes ("<what> need N bytes, but the C bytes of gzip data ... give at
+// most M"). The readers call it before allocating for a header's sizes: the decompressed size is
+// not known in advance, and a few bytes with a header claiming gigabytes must not get gigabytes
+// allocated and zeroed before the stream runs out. No check when the size cannot be read (the
+// reader's open reports that).
+void check_gzip_can_hold(const std::string& path, uint64_t offset, uint64_t needed,
+                         const std::string& what, const SourceLocation& where);
+
 }  // namespace sortlast

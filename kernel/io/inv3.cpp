@@ -3,6 +3,8 @@
 #include <archive.h>
 #include <archive_entry.h>
 
+#include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <map>
@@ -111,7 +113,18 @@ Plist parse_main_plist(const std::string& text, const std::string& path) {
     throw UserError(shape_where, "expected 3 numbers [nz, ny, nx], got " +
                                      std::to_string(shape.size()));
   // numpy order [nz, ny, nx] -> (x, y, z).
-  for (int a = 0; a < 3; ++a) p.dims[a] = int64_t(shape[size_t(2 - a)]);
+  for (int a = 0; a < 3; ++a) {
+    const double n = shape[size_t(2 - a)];
+    // Refused before the conversion, which is undefined beyond int64's range (and would
+    // silently truncate a fraction); whether the whole number is a usable size is judged later.
+    if (!(n == std::floor(n) && std::fabs(n) < 9.0e18)) {
+      char shown[32];
+      std::snprintf(shown, sizeof shown, "%g", n);
+      throw UserError(shape_where, std::string("shape entry ") + shown +
+                                       " is not a voxel count (a whole number below 2^63)");
+    }
+    p.dims[a] = int64_t(n);
+  }
 
   const SourceLocation dtype_where{path, 0, "main.plist matrix.dtype"};
   const std::string dtype = dict_value(matrix, "dtype").child_value();

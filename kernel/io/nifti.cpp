@@ -157,6 +157,14 @@ VolumeData read_nifti(const std::string& path, const SourceLocation& where) {
   if (!(std::isfinite(vox_offset) && vox_offset >= float(kHeaderSize)))
     throw UserError(SourceLocation{path, 0, "nifti vox_offset"},
                     "vox_offset is " + std::to_string(vox_offset) + ", expected >= 348");
+  // No file reaches 2^62 bytes; refused here because converting a float beyond 2^64 to an
+  // integer (below) is undefined.
+  if (vox_offset > 4.6e18f) {
+    char shown[32];
+    std::snprintf(shown, sizeof shown, "%g", double(vox_offset));
+    throw UserError(SourceLocation{path, 0, "nifti vox_offset"},
+                    std::string("vox_offset is ") + shown + ", beyond any file's end");
+  }
   const size_t bytes = checked_volume_bytes(data.info.dims, data.info.spacing, data.info.type,
                                             SourceLocation{path, 0, "nifti dim"});
   const std::string needed = expected_size_text(data.info.dims, data.info.type);
@@ -170,6 +178,9 @@ VolumeData read_nifti(const std::string& path, const SourceLocation& where) {
                               " bytes, but vox_offset " + std::to_string(uint64_t(vox_offset)) +
                               " + " + needed + " = " + std::to_string(expected) + " bytes");
   }
+  if (compressed)
+    check_gzip_can_hold(path, 0, uint64_t(vox_offset) + bytes, "vox_offset and dims",
+                        SourceLocation{path, 0, "nifti dim"});
   gz.skip(uint64_t(vox_offset) - kHeaderSize, "the NIfTI extensions");
   data.bytes = allocate_voxels(data.info.dims, data.info.spacing, data.info.type, hw);
   gz.read_exact(data.bytes.data(), bytes, "the NIfTI voxel data (dims need " + needed + ")");

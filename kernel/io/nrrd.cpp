@@ -1,5 +1,6 @@
 #include "kernel/io/nrrd.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -276,6 +277,8 @@ VolumeData read_nrrd(const std::string& path, const SourceLocation& where) {
     in.seekg(std::streamoff(offset));
     read_exact(in, data.bytes.data(), bytes, "'" + data_path + "'", data_where);
   } else {
+    check_gzip_can_hold(data_path, offset, uint64_t(std::max<int64_t>(byte_skip, 0)) + bytes,
+                        "the header's sizes and type", h.where("sizes"));
     data.bytes = allocate_voxels(data.info.dims, data.info.spacing, data.info.type,
                                  h.where("sizes"));
     GzFile gz(data_path, offset, data_where);

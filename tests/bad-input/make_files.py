@@ -2,7 +2,9 @@
 """Writes the binary files of the bad-input corpus (files/*): small volumes that are wrong in one
 way each. Run from anywhere; the files are committed, this script documents how they were made."""
 import gzip
+import io
 import struct
+import tarfile
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent / "files"
@@ -47,3 +49,30 @@ def nifti(magic: bytes, dims=(2, 2, 2), datatype=2, bitpix=8) -> bytes:
 (HERE / "short.dat").write_bytes(struct.pack("<3H", 4, 4, 4) + bytes(20))
 # .inv3: not a tar archive.
 (HERE / "broken.inv3").write_bytes(b"\x1f\x8bnot really")
+
+# Found by fuzzing (tests/fuzz): headers that got a reader to allocate, or to convert a float to an
+# integer out of range, before the file could refuse them.
+# gzip data of 100 bytes whose sizes claim 200 MB (fits any machine, so that the gzip bound and not
+# the memory check refuses it).
+(HERE / "huge-gzip.nrrd").write_bytes(b"NRRD0004\ntype: short\ndimension: 3\nsizes: 1000 1000 100\n"
+                                      b"endian: little\nencoding: gzip\n\n"
+                                      + gzip.compress(bytes(100), mtime=0))
+(HERE / "huge.nii.gz").write_bytes(gzip.compress(nifti(b"n+1\0", (1000, 1000, 100), 4, 16) + bytes(8),
+                                                 mtime=0))
+# vox_offset 1e30: beyond any file (and beyond uint64).
+vox = bytearray(nifti(b"n+1\0") + bytes(8))
+struct.pack_into("<f", vox, 108, 1e30)
+(HERE / "voxoffset.nii").write_bytes(bytes(vox))
+# .inv3 (an uncompressed tar, which libarchive reads too) whose shape is 1e300 voxels.
+def tar(entries) -> bytes:
+    out = io.BytesIO()
+    with tarfile.open(fileobj=out, mode="w", format=tarfile.USTAR_FORMAT) as t:
+        for name, data in entries:
+            info = tarfile.TarInfo(name)
+            info.size = len(data)
+            t.addfile(info, io.BytesIO(data))
+    return out.getvalue()
+plist = (b'<?xml version="1.0"?><plist><dict><key>matrix</key><dict><key>dtype</key>'
+         b'<string>uint8</string><key>shape</key><array><integer>1e300</integer>'
+         b'<integer>2</integer><integer>2</integer></array></dict></dict></plist>')
+(HERE / "shape.inv3").write_bytes(tar([("main.plist", plist), ("matrix.dat", bytes(4))]))
