@@ -29,7 +29,10 @@ ArchivePtr open_archive(const std::string& path, const SourceLocation& where) {
   ArchivePtr a(archive_read_new());
   if (!a) throw UserError(where, "libarchive: out of memory");
   archive_read_support_filter_all(a.get());
-  archive_read_support_format_all(a.get());
+  // Tar only, as InVesalius writes: libarchive's other formats include mtree, whose entries name
+  // files on disk that libarchive would then read (any path, e.g. /dev/zero as matrix.dat), and
+  // formats whose entries may have no size to check before allocating.
+  archive_read_support_format_tar(a.get());
   if (archive_read_open_filename(a.get(), path.c_str(), 1 << 16) != ARCHIVE_OK)
     throw UserError(where, "cannot open '" + path + "' as an InVesalius project (a gzip tar): " +
                                archive_error_string(a.get()));
@@ -177,7 +180,7 @@ VolumeData read_inv3(const std::string& path, const SourceLocation& where) {
         const SourceLocation mw{path, 0, "main.plist matrix.shape"};
         const size_t bytes = checked_volume_bytes(plist->dims, plist->spacing, plist->type, mw);
         const la_int64_t size = archive_entry_size(e);
-        if (size >= 0 && uint64_t(size) != bytes)
+        if (uint64_t(size) != bytes)
           throw UserError(mw, name + " holds " + std::to_string(size) +
                                   " bytes, but the plist's shape and dtype need " +
                                   expected_size_text(plist->dims, plist->type));

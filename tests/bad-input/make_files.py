@@ -76,3 +76,11 @@ plist = (b'<?xml version="1.0"?><plist><dict><key>matrix</key><dict><key>dtype</
          b'<string>uint8</string><key>shape</key><array><integer>1e300</integer>'
          b'<integer>2</integer><integer>2</integer></array></dict></dict></plist>')
 (HERE / "shape.inv3").write_bytes(tar([("main.plist", plist), ("matrix.dat", bytes(4))]))
+# .inv3 that is an mtree manifest: libarchive would read the files it names from disk (here a
+# plist and short.raw, 60 bytes = 5x4x3 uint8, beside it); only tar is an InVesalius project.
+(HERE / "mtree-main.plist").write_bytes(
+    b'<?xml version="1.0"?><plist><dict><key>matrix</key><dict><key>dtype</key>'
+    b'<string>uint8</string><key>shape</key><array><integer>3</integer><integer>4</integer>'
+    b'<integer>5</integer></array></dict></dict></plist>')
+(HERE / "mtree.inv3").write_bytes(b"#mtree\nmain.plist type=file contents=mtree-main.plist\n"
+                                  b"matrix.dat type=file contents=short.raw\n")
