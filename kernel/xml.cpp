@@ -15,7 +15,8 @@ double parse_number(const std::string& text, const SourceLocation& where) {
   errno = 0;
   const double v = std::strtod(begin, &end);
   while (end && *end && std::isspace(static_cast<unsigned char>(*end))) ++end;
-  if (end == begin || (end && *end) || text.empty())
+  // The end of the text, not the first NUL: "10\0x" (binary data in a header) is not 10.
+  if (end == begin || end != begin + text.size() || text.empty())
     throw UserError(where, "'" + text + "' is not a number");
   if (!std::isfinite(v) || errno == ERANGE)
     throw UserError(where, "'" + text + "' is not a finite number");
@@ -28,7 +29,7 @@ int64_t parse_integer(const std::string& text, const SourceLocation& where) {
   errno = 0;
   const long long v = std::strtoll(begin, &end, 10);
   while (end && *end && std::isspace(static_cast<unsigned char>(*end))) ++end;
-  if (end == begin || (end && *end) || text.empty())
+  if (end == begin || end != begin + text.size() || text.empty())
     throw UserError(where, "'" + text + "' is not an integer");
   if (errno == ERANGE) throw UserError(where, "'" + text + "' is out of range");
   return int64_t(v);

@@ -99,7 +99,8 @@ void check_gzip_can_hold(const std::string& path, uint64_t offset, uint64_t need
                          const std::string& what, const SourceLocation& where) {
   std::error_code ec;
   const uint64_t size = std::filesystem::file_size(path, ec);
-  if (ec) return;
+  // Strict: the caller allocates next, so "cannot tell" must not pass as "fits".
+  if (ec) throw UserError(where, "cannot read '" + path + "': " + ec.message());
   const uint64_t compressed = size > offset ? size - offset : 0;
   // compressed * kMaxGzipExpansion < needed, without overflowing.
   if (compressed < (needed + kMaxGzipExpansion - 1) / kMaxGzipExpansion)

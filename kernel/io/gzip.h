@@ -49,8 +49,7 @@ inline constexpr uint64_t kMaxGzipExpansion = 1032;
 // decompress to `needed` bytes ("<what> need N bytes, but the C bytes of gzip data ... give at
 // most M"). The readers call it before allocating for a header's sizes: the decompressed size is
 // not known in advance, and a few bytes with a header claiming gigabytes must not get gigabytes
-// allocated and zeroed before the stream runs out. No check when the size cannot be read (the
-// reader's open reports that).
+// allocated and zeroed before the stream runs out. A size that cannot be read is an error too.
 void check_gzip_can_hold(const std::string& path, uint64_t offset, uint64_t needed,
                          const std::string& what, const SourceLocation& where);
 

@@ -25,6 +25,13 @@ struct ArchiveCloser {
 };
 using ArchivePtr = std::unique_ptr<archive, ArchiveCloser>;
 
+// libarchive's message for the last error, or a fallback: archive_error_string returns null when
+// no message was set (e.g. opening an empty file), and a null char* must not reach a std::string.
+std::string error_text(archive* a) {
+  const char* text = archive_error_string(a);
+  return text ? text : "unknown libarchive error";
+}
+
 ArchivePtr open_archive(const std::string& path, const SourceLocation& where) {
   ArchivePtr a(archive_read_new());
   if (!a) throw UserError(where, "libarchive: out of memory");
@@ -35,7 +42,7 @@ ArchivePtr open_archive(const std::string& path, const SourceLocation& where) {
   archive_read_support_format_tar(a.get());
   if (archive_read_open_filename(a.get(), path.c_str(), 1 << 16) != ARCHIVE_OK)
     throw UserError(where, "cannot open '" + path + "' as an InVesalius project (a gzip tar): " +
-                               archive_error_string(a.get()));
+                               error_text(a.get()));
   return a;
 }
 
@@ -50,7 +57,7 @@ void read_entry(archive* a, std::byte* out, size_t size, const std::string& what
   while (done < size) {
     const la_ssize_t got = archive_read_data(a, out + done, size - done);
     if (got < 0)
-      throw UserError(where, what + ": " + archive_error_string(a) +
+      throw UserError(where, what + ": " + error_text(a) +
                                  " (truncated or corrupt project file?)");
     if (got == 0)
       throw UserError(where, what + " ends after " + std::to_string(done) + " of " +
@@ -191,7 +198,7 @@ VolumeData read_inv3(const std::string& path, const SourceLocation& where) {
       }
     }
     if (rc != ARCHIVE_OK && rc != ARCHIVE_EOF)
-      throw UserError(where, "'" + path + "': " + archive_error_string(a.get()) +
+      throw UserError(where, "'" + path + "': " + error_text(a.get()) +
                                  " (truncated or corrupt project file?)");
   }
   if (!plist) throw UserError(where, "'" + path + "' holds no main.plist: not an InVesalius 3 project");

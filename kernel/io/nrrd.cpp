@@ -80,6 +80,11 @@ Header read_header(const std::string& path, const SourceLocation& where) {
       throw UserError(SourceLocation{path, line_no, "nrrd header"},
                       "no blank line ends the header within its first 1 MiB");
     const std::string t = trim(line);
+    // A header is text; a NUL would silently cut a value short where it reaches the C library
+    // (a data file name, a number), making the reader act on something the file does not say.
+    if (t.find('\0') != std::string::npos)
+      throw UserError(SourceLocation{path, line_no, "nrrd header"},
+                      "NUL byte in a header line (binary data before the blank line?)");
     if (t.empty()) {
       h.has_blank_line = true;
       h.data_offset = uint64_t(in.tellg());
@@ -277,11 +282,12 @@ VolumeData read_nrrd(const std::string& path, const SourceLocation& where) {
     in.seekg(std::streamoff(offset));
     read_exact(in, data.bytes.data(), bytes, "'" + data_path + "'", data_where);
   } else {
+    // Opened first: a missing data file is reported as such (at its field), not as sizes.
+    GzFile gz(data_path, offset, data_where);
     check_gzip_can_hold(data_path, offset, uint64_t(std::max<int64_t>(byte_skip, 0)) + bytes,
                         "the header's sizes and type", h.where("sizes"));
     data.bytes = allocate_voxels(data.info.dims, data.info.spacing, data.info.type,
                                  h.where("sizes"));
-    GzFile gz(data_path, offset, data_where);
     if (byte_skip > 0) gz.skip(uint64_t(byte_skip), "the gzip data");
     gz.read_exact(data.bytes.data(), bytes, "the gzip data (header needs " + needed + ")");
     const uint64_t extra = gz.count_rest();

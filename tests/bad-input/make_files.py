@@ -84,3 +84,17 @@ plist = (b'<?xml version="1.0"?><plist><dict><key>matrix</key><dict><key>dtype</
     b'<integer>5</integer></array></dict></dict></plist>')
 (HERE / "mtree.inv3").write_bytes(b"#mtree\nmain.plist type=file contents=mtree-main.plist\n"
                                   b"matrix.dat type=file contents=short.raw\n")
+# Found by fuzz_inv3: gzip data that libarchive refuses without setting a message (a null
+# archive_error_string), which crashed the reader's error path.
+(HERE / "nomessage.inv3").write_bytes(bytes.fromhex(
+    "1f8b0800000000000203edd3d16e8230140660ae7d0ae303d0a2a0375df14d9613a8ac1954d2768bdeedd157"
+    "51603acdae7459f67f21f4f4d09c9e006d489bb8adb5f3d1ddf06099a6dd185c8e7c9965437cccaf56591a4d"
+    "79f4006fce930d5b46ff93c8774d3d7d57d6838d0000000000000000000000000000f0a77c0247f30000"))
+# Found by fuzz_nrrd: a NUL inside header values (the C library stops reading there, so "10\0..."
+# passed as 10), and a detached gzip data file that does not exist, whose sizes were allocated
+# before the file was found missing.
+(HERE / "nul.nrrd").write_bytes(b"NRRD0004\ntype: uchar\ndimension: 3\nsizes: 10\0\0 50000 900\n"
+                                b"encoding: raw\n\n" + bytes(8))
+(HERE / "missing-gzip-data.nhdr").write_bytes(b"NRRD0004\ntype: short\ndimension: 3\n"
+                                              b"sizes: 1000 1000 100\nendian: little\n"
+                                              b"encoding: gzip\ndata file: no-such-data.raw.gz\n")

@@ -1,0 +1,7 @@
+<?xml version="1.0"?>
+<scene>
+  <dataset file="nomessage.inv3"/>
+  <transfer_function preset="isosurfaces" centres="0.5" half_width="0.1" opacity="0.2"/>
+  <image width="16" height="12"/>
+  <render step="0.5" brick_size="8"/>
+</scene>
