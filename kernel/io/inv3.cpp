@@ -3,6 +3,8 @@
 #include <archive.h>
 #include <archive_entry.h>
 
+#include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <map>
@@ -23,14 +25,24 @@ struct ArchiveCloser {
 };
 using ArchivePtr = std::unique_ptr<archive, ArchiveCloser>;
 
+// libarchive's message for the last error, or a fallback: archive_error_string returns null when
+// no message was set (e.g. opening an empty file), and a null char* must not reach a std::string.
+std::string error_text(archive* a) {
+  const char* text = archive_error_string(a);
+  return text ? text : "unknown libarchive error";
+}
+
 ArchivePtr open_archive(const std::string& path, const SourceLocation& where) {
   ArchivePtr a(archive_read_new());
   if (!a) throw UserError(where, "libarchive: out of memory");
   archive_read_support_filter_all(a.get());
-  archive_read_support_format_all(a.get());
+  // Tar only, as InVesalius writes: libarchive's other formats include mtree, whose entries name
+  // files on disk that libarchive would then read (any path, e.g. /dev/zero as matrix.dat), and
+  // formats whose entries may have no size to check before allocating.
+  archive_read_support_format_tar(a.get());
   if (archive_read_open_filename(a.get(), path.c_str(), 1 << 16) != ARCHIVE_OK)
     throw UserError(where, "cannot open '" + path + "' as an InVesalius project (a gzip tar): " +
-                               archive_error_string(a.get()));
+                               error_text(a.get()));
   return a;
 }
 
@@ -45,7 +57,7 @@ void read_entry(archive* a, std::byte* out, size_t size, const std::string& what
   while (done < size) {
     const la_ssize_t got = archive_read_data(a, out + done, size - done);
     if (got < 0)
-      throw UserError(where, what + ": " + archive_error_string(a) +
+      throw UserError(where, what + ": " + error_text(a) +
                                  " (truncated or corrupt project file?)");
     if (got == 0)
       throw UserError(where, what + " ends after " + std::to_string(done) + " of " +
@@ -111,7 +123,18 @@ Plist parse_main_plist(const std::string& text, const std::string& path) {
     throw UserError(shape_where, "expected 3 numbers [nz, ny, nx], got " +
                                      std::to_string(shape.size()));
   // numpy order [nz, ny, nx] -> (x, y, z).
-  for (int a = 0; a < 3; ++a) p.dims[a] = int64_t(shape[size_t(2 - a)]);
+  for (int a = 0; a < 3; ++a) {
+    const double n = shape[size_t(2 - a)];
+    // Refused before the conversion, which is undefined beyond int64's range (and would
+    // silently truncate a fraction); whether the whole number is a usable size is judged later.
+    if (!(n == std::floor(n) && std::fabs(n) < 9.0e18)) {
+      char shown[32];
+      std::snprintf(shown, sizeof shown, "%g", n);
+      throw UserError(shape_where, std::string("shape entry ") + shown +
+                                       " is not a voxel count (a whole number below 2^63)");
+    }
+    p.dims[a] = int64_t(n);
+  }
 
   const SourceLocation dtype_where{path, 0, "main.plist matrix.dtype"};
   const std::string dtype = dict_value(matrix, "dtype").child_value();
@@ -164,7 +187,7 @@ VolumeData read_inv3(const std::string& path, const SourceLocation& where) {
         const SourceLocation mw{path, 0, "main.plist matrix.shape"};
         const size_t bytes = checked_volume_bytes(plist->dims, plist->spacing, plist->type, mw);
         const la_int64_t size = archive_entry_size(e);
-        if (size >= 0 && uint64_t(size) != bytes)
+        if (uint64_t(size) != bytes)
           throw UserError(mw, name + " holds " + std::to_string(size) +
                                   " bytes, but the plist's shape and dtype need " +
                                   expected_size_text(plist->dims, plist->type));
@@ -175,7 +198,7 @@ VolumeData read_inv3(const std::string& path, const SourceLocation& where) {
       }
     }
     if (rc != ARCHIVE_OK && rc != ARCHIVE_EOF)
-      throw UserError(where, "'" + path + "': " + archive_error_string(a.get()) +
+      throw UserError(where, "'" + path + "': " + error_text(a.get()) +
                                  " (truncated or corrupt project file?)");
   }
   if (!plist) throw UserError(where, "'" + path + "' holds no main.plist: not an InVesalius 3 project");
