@@ -48,6 +48,8 @@ std::vector<size_t> BlendScheduler::complete(size_t position) {
 
 BlendResult blend_into_shared(TileImage& shared, const TileImage& src, float opaque_t) {
   const Rect r = shared.rect().intersect(src.rect());
+  // A footprint clamped off-screen is a strip of zero width: no row has a pixel to touch.
+  if (r.empty()) return {};
   int64_t opaque = 0;
   for (int y = r.y0; y < r.y1; ++y) {
     RgbT* d = &shared.at(r.x0, y);
