@@ -306,11 +306,14 @@ ResultRow measure_configuration(const Configuration& config, const MpiRunSetting
   bool first = true;
   for (int i = 0; i < settings.warmup + settings.repeats; ++i) {
     const bool measured = i >= settings.warmup;
-    Repetition rep = run_repetition(config, scene, cameras, first, settings.images, offset);
+    // The images of the first measured repetition only: the float gather is a collective step
+    // every rank takes (i is the same on every rank).
+    const bool keep_images = settings.images && i == settings.warmup;
+    Repetition rep = run_repetition(config, scene, cameras, first, keep_images, offset);
     first = false;
     if (!measured) continue;
     rows.push_back(rep.row);
-    if (settings.images && world_rank() == 0 && rows.size() == 1) kept = std::move(rep);
+    if (keep_images && world_rank() == 0) kept = std::move(rep);
   }
   const double peak = peak_mib_over_ranks();
   if (world_rank() != 0) return {};

@@ -67,6 +67,23 @@ std::vector<FloatImage> render_nodes(const Scene& s, const Decomposition& d,
   return out;
 }
 
+// Dense core and opacity snapping: pixels in front go exactly opaque, 96x72.
+RendererOptions dense_options() {
+  RendererOptions o;
+  o.params.step_mm = 0.5;
+  o.brick_size = 8;
+  return o;
+}
+
+Scene dense_scene() {
+  const TransferFunction dense({{0.30, 0.9f, 0.6f, 0.3f, 0.0f}, {0.45, 1.0f, 0.9f, 0.8f, 0.9f}},
+                               1.0);
+  CameraSpec spec;
+  spec.azimuth_deg = 20;
+  spec.elevation_deg = 30;
+  return Scene(dense_options(), dense, {48, 40, 44}, {1, 1, 1}, spec, 96, 72);
+}
+
 struct DirectSendRun {
   std::vector<TileImage> tiles;  // per node, float, before quantization
   Image8 frame;
@@ -579,16 +596,8 @@ TEST_CASE("occlusion scans report newly opaque pixels once, as maximal runs", "[
 
 TEST_CASE("occlusion spans change the work of nodes behind, not the image",
           "[cluster][spans][direct-send]") {
-  // Dense core and opacity snapping: fronts go exactly opaque.
-  RendererOptions o;
-  o.params.step_mm = 0.5;
-  o.brick_size = 8;
-  const TransferFunction dense({{0.30, 0.9f, 0.6f, 0.3f, 0.0f}, {0.45, 1.0f, 0.9f, 0.8f, 0.9f}},
-                               1.0);
-  CameraSpec spec;
-  spec.azimuth_deg = 20;
-  spec.elevation_deg = 30;
-  const Scene s(o, dense, {48, 40, 44}, {1, 1, 1}, spec, 96, 72);
+  const RendererOptions o = dense_options();
+  const Scene s = dense_scene();
   const float opaque_t = o.params.opaque_transmittance();
   REQUIRE(opaque_t > 0);
   const FrameContext ctx = s.renderer->context(s.camera);
@@ -690,15 +699,7 @@ TEST_CASE("the occlusion exchange ends with every front done and drops spans aft
 TEST_CASE("nodes on threaded loopback ranks render and exchange spans concurrently and give "
           "the frame without occlusion",
           "[cluster][spans][threads]") {
-  RendererOptions o;
-  o.params.step_mm = 0.5;
-  o.brick_size = 8;
-  const TransferFunction dense({{0.30, 0.9f, 0.6f, 0.3f, 0.0f}, {0.45, 1.0f, 0.9f, 0.8f, 0.9f}},
-                               1.0);
-  CameraSpec spec;
-  spec.azimuth_deg = 20;
-  spec.elevation_deg = 30;
-  const Scene s(o, dense, {48, 40, 44}, {1, 1, 1}, spec, 96, 72);
+  const Scene s = dense_scene();
   const FrameContext ctx = s.renderer->context(s.camera);
   REQUIRE(ctx.params.skip_opaque);
   const std::vector<int64_t> visible = s.renderer->visible_order(s.camera);
