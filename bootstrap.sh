@@ -3,7 +3,12 @@
 # configures and builds, then runs one job.
 #   bash bootstrap.sh run    build, then render the default scene (EXR + PNG in out/) and
 #                            simulate the default experiment (out/default-TIMESTAMP/)
-#   bash bootstrap.sh test   build, then run every test (CTest, then pytest in the venv)
+#   bash bootstrap.sh test   build, then run every test: CTest, pytest in the venv, then the
+#                            instrumented builds (the sanitize and tsan jobs below)
+#   bash bootstrap.sh sanitize   ASan + UBSan build (build-asan, clang) of the whole CTest suite,
+#                            with the libFuzzer harnesses' short runs (label fuzz)
+#   bash bootstrap.sh tsan   ThreadSanitizer build (build-tsan) of the kernel tests: the threaded
+#                            node renderer, threaded loopback ranks, every multi-threaded render
 #   bash bootstrap.sh build  only install and build
 #   bash bootstrap.sh venv   the same as build (the venv is part of every job)
 # The venv (.venv, requirements.txt) gets a .pth file pointing at the build tree's Python package
@@ -13,6 +18,8 @@ set -euo pipefail
 cd "$(dirname "$0")"
 job=${1:-run}
 BUILD=${SORTLAST_BUILD:-build}
+ASAN_BUILD=${SORTLAST_ASAN_BUILD:-build-asan}
+TSAN_BUILD=${SORTLAST_TSAN_BUILD:-build-tsan}
 VENV=${SORTLAST_VENV:-.venv}
 # Absolute forms: CMake's cache and the venv's .pth file hold absolute paths.
 case "$BUILD" in /*) BUILD_ABS=$BUILD ;; *) BUILD_ABS=$PWD/$BUILD ;; esac
@@ -27,6 +34,8 @@ PACKAGES=(
   invesalius-examples
   # The MPI backend (sim/mpi: `mpirun ... sortlast run --backend mpi`) and its tests.
   libopenmpi-dev openmpi-bin
+  # The instrumented builds (ASan, UBSan, TSan, libFuzzer) and their symbolized reports.
+  clang-14 libclang-rt-14-dev llvm-14
 )
 
 missing_packages() {
@@ -88,6 +97,37 @@ build() {
   cmake --build "$BUILD" -j "$(nproc)"
 }
 
+# An instrumented build dir (cmake/sanitizers.cmake) with clang at -O1 and line tables, for the
+# host CPU like the main build (the AVX-512 paths run too); no Python module. Extra CMake
+# arguments select the sanitizers.
+build_instrumented() {
+  local dir=$1 target=$2
+  shift 2
+  if [ ! -f "$dir/build.ninja" ]; then
+    cmake -S . -B "$dir" -G Ninja -DCMAKE_C_COMPILER=clang-14 -DCMAKE_CXX_COMPILER=clang++-14 \
+      -DCMAKE_BUILD_TYPE=RelWithDebInfo "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -gline-tables-only" \
+      -DCMAKE_C_FLAGS_RELWITHDEBINFO=-O1 -DSORTLAST_NATIVE=ON -DSORTLAST_PYTHON=OFF "$@"
+  fi
+  cmake --build "$dir" -j "$(nproc)" --target "$target"
+}
+
+# ASan + UBSan over every CTest test, the fuzzers' short runs included (SORTLAST_FUZZ implies
+# address,undefined and adds coverage). The runtimes' options and OpenMPI's leak suppressions
+# are compiled in (tests/sanitizers/sanitizer_defaults.cpp); the symbolizer names lines.
+sanitize_tests() {
+  build_instrumented "$ASAN_BUILD" all -DSORTLAST_FUZZ=ON
+  ASAN_SYMBOLIZER_PATH=/usr/bin/llvm-symbolizer-14 \
+    ctest --test-dir "$ASAN_BUILD" --output-on-failure -j "$(nproc)"
+}
+
+# ThreadSanitizer over the kernel's test executable, all of it: every render there runs on
+# several threads, the node renderer's job and the threaded loopback ranks included. The
+# simulator is not run under TSan: SimGrid switches actor stacks by hand, which TSan cannot follow.
+thread_tests() {
+  build_instrumented "$TSAN_BUILD" sortlast_tests -DSORTLAST_SANITIZE=thread -DSORTLAST_MPI=OFF
+  TSAN_SYMBOLIZER_PATH=/usr/bin/llvm-symbolizer-14 "$TSAN_BUILD/tests/sortlast_tests"
+}
+
 # Makes the build tree's package importable in the venv (rewritten only when it changes).
 link_python_package() {
   [ -x "$VENV/bin/python" ] || return 0
@@ -112,7 +152,12 @@ fresh_out_dir() {
 }
 
 install_packages
-# The Python side (module, tests, tools in experiments/) needs the venv: every job sets it up.
+# The instrumented jobs need neither the venv nor the main build.
+case "$job" in
+  sanitize) sanitize_tests; exit 0 ;;
+  tsan) thread_tests; exit 0 ;;
+esac
+# The Python side (module, tests, tools in experiments/) needs the venv: every other job sets it up.
 setup_venv
 build
 link_python_package
@@ -135,6 +180,8 @@ case "$job" in
       exit 1
     fi
     SORTLAST_BUILD="$BUILD_ABS" "$VENV/bin/python" -m pytest -q -p no:cacheprovider tests/python
+    sanitize_tests
+    thread_tests
     ;;
-  *) echo "usage: bash bootstrap.sh [run|test|build|venv]" >&2; exit 2 ;;
+  *) echo "usage: bash bootstrap.sh [run|test|build|venv|sanitize|tsan]" >&2; exit 2 ;;
 esac

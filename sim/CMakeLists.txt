@@ -42,6 +42,7 @@ endif()
 file(GLOB SORTLAST_CLI_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/kernel/cli/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)
 add_executable(sortlast ${SORTLAST_CLI_SOURCES})
+sortlast_sanitizer_defaults(sortlast)
 target_link_libraries(sortlast PRIVATE sortlast_sim sortlast_warnings CLI11::CLI11)
 if(SORTLAST_MPI_BACKEND)
   # Debian's libsimgrid also defines MPI_* (SimGrid's SMPI): the real MPI library must come
@@ -64,6 +65,7 @@ if(SORTLAST_TESTS)
   # which SimGrid needs: one Engine per process.
   file(GLOB SORTLAST_SIM_TEST_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/sim/*.cpp)
   add_executable(sortlast_sim_tests ${SORTLAST_SIM_TEST_SOURCES})
+  sortlast_sanitizer_defaults(sortlast_sim_tests)
   target_link_libraries(sortlast_sim_tests PRIVATE sortlast_sim sortlast_warnings
     Catch2::Catch2WithMain)
   target_compile_definitions(sortlast_sim_tests PRIVATE
@@ -75,6 +77,7 @@ if(SORTLAST_TESTS)
   if(SORTLAST_MPI_BACKEND)
     # The MPI backend's tests start the executable under mpirun (MPIEXEC_EXECUTABLE).
     add_executable(sortlast_mpi_tests ${PROJECT_SOURCE_DIR}/tests/mpi/test_mpi.cpp)
+    sortlast_sanitizer_defaults(sortlast_mpi_tests)
     target_link_libraries(sortlast_mpi_tests PRIVATE sortlast_sim sortlast_warnings
       Catch2::Catch2WithMain)
     target_compile_definitions(sortlast_mpi_tests PRIVATE

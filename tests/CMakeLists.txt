@@ -4,6 +4,7 @@ include(Catch)
 # One executable; catch_discover_tests gives one CTest entry (one process) per test case.
 file(GLOB SORTLAST_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cpp/*.cpp)
 add_executable(sortlast_tests ${SORTLAST_TEST_SOURCES})
+sortlast_sanitizer_defaults(sortlast_tests)
 target_link_libraries(sortlast_tests PRIVATE sortlast_kernel sortlast_warnings Catch2::Catch2WithMain
   OpenEXR::OpenEXR)
 target_compile_definitions(sortlast_tests PRIVATE

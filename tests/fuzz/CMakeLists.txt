@@ -10,11 +10,12 @@ set(SORTLAST_FUZZ_SECONDS 10 CACHE STRING "Seconds each fuzzer runs under CTest"
 set(SORTLAST_FUZZ_OPTIONS -rss_limit_mb=2048 -malloc_limit_mb=512 -timeout=30)
 
 set(SORTLAST_FUZZERS dat gzip inv3 nifti nrrd raw experiment)
-# All harnesses and nothing else (bootstrap.sh fuzz): the executable and the Python module are
-# not needed in this build dir.
+# All harnesses and nothing else (`cmake --build DIR --target sortlast_fuzzers`, for a campaign
+# in a build dir of its own with -DSORTLAST_TESTS=OFF).
 add_custom_target(sortlast_fuzzers)
 foreach(name IN LISTS SORTLAST_FUZZERS)
   add_executable(fuzz_${name} fuzz_${name}.cpp)
+  sortlast_sanitizer_defaults(fuzz_${name})
   add_dependencies(sortlast_fuzzers fuzz_${name})
   target_link_libraries(fuzz_${name} PRIVATE sortlast_fuzz_util sortlast_warnings)
   target_link_options(fuzz_${name} PRIVATE -fsanitize=fuzzer)

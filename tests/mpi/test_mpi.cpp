@@ -36,6 +36,25 @@ fs::path scratch(const std::string& name) {
 
 const std::string kScene = std::string(SORTLAST_SOURCE_DIR) + "/tests/mpi/mpi-small.xml";
 
+#if defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define SORTLAST_TEST_ASAN 1
+#endif
+#endif
+
+// Under ASan, OpenMPI's allocations at MPI_Init are unwound exactly, so that the leak
+// suppressions (tests/sanitizers/sanitizer_defaults.cpp) can match its libraries, which have no
+// frame pointers. Only here: exact unwinding makes every other test several times slower.
+std::string rank_environment() {
+#ifdef SORTLAST_TEST_ASAN
+  const char* own = std::getenv("ASAN_OPTIONS");
+  return std::string("ASAN_OPTIONS='fast_unwind_on_malloc=0") + (own ? std::string(":") + own : "") +
+         "' ";
+#else
+  return "";
+#endif
+}
+
 // Runs `sortlast ARGS` (under mpirun with `ranks` ranks when ranks > 0); returns the exit
 // status, the combined output in *output. --oversubscribe: 3 ranks on 2 cores;
 // --allow-run-as-root: CI runs as root.
@@ -45,7 +64,7 @@ int run(int ranks, const std::string& args, std::string* output = nullptr,
       fs::temp_directory_path() / ("sortlast-mpi-" + std::to_string(::getpid()) + ".log");
   std::string cmd = env + " ";
   if (ranks > 0)
-    cmd += std::string(SORTLAST_MPIEXEC) + " --allow-run-as-root --oversubscribe -np " +
+    cmd += rank_environment() + std::string(SORTLAST_MPIEXEC) + " --allow-run-as-root --oversubscribe -np " +
            std::to_string(ranks) + " ";
   cmd += std::string(SORTLAST_BINARY_DIR) + "/sortlast " + args + " >" + log.string() + " 2>&1";
   const int raw = std::system(cmd.c_str());
