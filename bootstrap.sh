@@ -6,9 +6,9 @@
 #   bash bootstrap.sh test   build, then run every test: CTest, pytest in the venv, then the
 #                            instrumented builds (the sanitize and tsan jobs below)
 #   bash bootstrap.sh sanitize   ASan + UBSan build (build-asan, clang) of the whole CTest suite,
-#                            with the libFuzzer harnesses' short runs (label fuzz)
-#   bash bootstrap.sh tsan   ThreadSanitizer build (build-tsan) of the kernel tests: the threaded
-#                            node renderer, threaded loopback ranks, every multi-threaded render
+#                            with the libFuzzer harnesses' short runs (label fuzz, 4 s each)
+#   bash bootstrap.sh tsan   ThreadSanitizer build (build-tsan) of the kernel tests but [cli]: the
+#                            threaded node renderer, threaded loopback ranks, multi-threaded renders
 #   bash bootstrap.sh build  only install and build
 #   bash bootstrap.sh venv   the same as build (the venv is part of every job)
 # The venv (.venv, requirements.txt) gets a .pth file pointing at the build tree's Python package
@@ -112,20 +112,21 @@ build_instrumented() {
 }
 
 # ASan + UBSan over every CTest test, the fuzzers' short runs included (SORTLAST_FUZZ implies
-# address,undefined and adds coverage). The runtimes' options and OpenMPI's leak suppressions
-# are compiled in (tests/sanitizers/sanitizer_defaults.cpp); the symbolizer names lines.
+# address,undefined and adds coverage). The runtimes' options are compiled in
+# (tests/sanitizers/sanitizer_defaults.cpp); the symbolizer names lines.
 sanitize_tests() {
-  build_instrumented "$ASAN_BUILD" all -DSORTLAST_FUZZ=ON
+  build_instrumented "$ASAN_BUILD" all -DSORTLAST_FUZZ=ON -DSORTLAST_FUZZ_SECONDS=4
   ASAN_SYMBOLIZER_PATH=/usr/bin/llvm-symbolizer-14 \
     ctest --test-dir "$ASAN_BUILD" --output-on-failure -j "$(nproc)"
 }
 
-# ThreadSanitizer over the kernel's test executable, all of it: every render there runs on
-# several threads, the node renderer's job and the threaded loopback ranks included. The
-# simulator is not run under TSan: SimGrid switches actor stacks by hand, which TSan cannot follow.
+# ThreadSanitizer over the kernel's test executable: every render there runs on several
+# threads, the node renderer's job and the threaded loopback ranks included. Not the [cli] tests
+# (they start the executable, which would need the simulator built too; ASan covers them), and
+# not the simulator: SimGrid switches actor stacks by hand, which TSan cannot follow.
 thread_tests() {
   build_instrumented "$TSAN_BUILD" sortlast_tests -DSORTLAST_SANITIZE=thread -DSORTLAST_MPI=OFF
-  TSAN_SYMBOLIZER_PATH=/usr/bin/llvm-symbolizer-14 "$TSAN_BUILD/tests/sortlast_tests"
+  TSAN_SYMBOLIZER_PATH=/usr/bin/llvm-symbolizer-14 "$TSAN_BUILD/tests/sortlast_tests" "~[cli]"
 }
 
 # Makes the build tree's package importable in the venv (rewritten only when it changes).

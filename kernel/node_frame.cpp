@@ -10,12 +10,16 @@ namespace sortlast {
 namespace {
 
 // While the render threads render: apply the spans that arrived, scan and send once
-// `threshold` pixels have become opaque.
+// `threshold` pixels have become opaque. At least one pass, also after the last brick: a render
+// over before the first look still owes its opaque pixels to the nodes behind, which may be
+// rendering yet.
 void exchange_while_rendering(NodeRenderJob& job, Communicator& comm, SpanExchange& spans,
                               TileImage& shared, const NodeFrameSettings& settings,
                               const std::function<double()>& clock, double& busy) {
   int64_t opaque = 0;
-  while (!job.finished()) {
+  bool last = false;
+  while (!last) {
+    last = job.finished();
     job.wait(settings.poll, std::max<int64_t>(1, settings.threshold - opaque));
     const double t0 = clock();
     job.locked([&] {

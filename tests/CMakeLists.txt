@@ -10,5 +10,8 @@ target_link_libraries(sortlast_tests PRIVATE sortlast_kernel sortlast_warnings C
 target_compile_definitions(sortlast_tests PRIVATE
   SORTLAST_SOURCE_DIR="${PROJECT_SOURCE_DIR}" SORTLAST_BINARY_DIR="${PROJECT_BINARY_DIR}")
 catch_discover_tests(sortlast_tests PROPERTIES TIMEOUT 600)
-# The CLI tests run the real executable.
-add_dependencies(sortlast_tests sortlast)
+# The CLI tests ([cli]) run the real executable. The TSan build runs the other tests only
+# (bootstrap.sh tsan): building the simulator and the command line there would double its time.
+if(NOT SORTLAST_SANITIZE STREQUAL "thread")
+  add_dependencies(sortlast_tests sortlast)
+endif()

@@ -42,14 +42,15 @@ const std::string kScene = std::string(SORTLAST_SOURCE_DIR) + "/tests/mpi/mpi-sm
 #endif
 #endif
 
-// Under ASan, OpenMPI's allocations at MPI_Init are unwound exactly, so that the leak
-// suppressions (tests/sanitizers/sanitizer_defaults.cpp) can match its libraries, which have no
-// frame pointers. Only here: exact unwinding makes every other test several times slower.
+// Under ASan, the ranks run without LeakSanitizer: its end-of-process scan stops every thread,
+// and with OpenMPI's progress threads exiting meanwhile its tracer crashes now and then
+// ("Tracer caught signal 11"), failing a rank at random. Memory errors and undefined behaviour
+// are still reported; the protocol's own code is leak-checked over the simulator's and the
+// loopback's transports (the sim: and kernel tests).
 std::string rank_environment() {
 #ifdef SORTLAST_TEST_ASAN
   const char* own = std::getenv("ASAN_OPTIONS");
-  return std::string("ASAN_OPTIONS='fast_unwind_on_malloc=0") + (own ? std::string(":") + own : "") +
-         "' ";
+  return std::string("ASAN_OPTIONS='detect_leaks=0") + (own ? std::string(":") + own : "") + "' ";
 #else
   return "";
 #endif

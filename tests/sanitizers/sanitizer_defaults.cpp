@@ -1,6 +1,7 @@
 // Default options of the sanitizer runtimes, compiled into every executable of an instrumented
 // build (cmake/sanitizers.cmake), so that `ctest --test-dir build-asan` behaves as
-// `bash bootstrap.sh test` does without any environment. The runtimes call these functions at
+// `bash bootstrap.sh test` does without any environment. (Ranks under mpirun run without leak
+// detection: tests/mpi/test_mpi.cpp says why.) The runtimes call these functions at
 // start-up; ASAN_OPTIONS, UBSAN_OPTIONS, LSAN_OPTIONS and TSAN_OPTIONS still override them.
 
 extern "C" {
@@ -15,18 +16,5 @@ const char* __asan_default_options() {
 const char* __ubsan_default_options() { return "print_stacktrace=1:halt_on_error=1"; }
 
 const char* __tsan_default_options() { return "halt_on_error=1:second_deadlock_stack=1"; }
-
-// OpenMPI and its plug-ins keep allocations from MPI_Init for the life of the process. Only
-// stacks through these libraries are suppressed: a leak in the project's code still fails. The
-// stacks must be unwound exactly to name them (fast_unwind_on_malloc=0: tests/mpi does it).
-const char* __lsan_default_suppressions() {
-  return "leak:libopen-pal.so\n"
-         "leak:libopen-rte.so\n"
-         "leak:libmpi.so\n"
-         "leak:libhwloc.so\n"
-         "leak:libevent\n"
-         "leak:libpmix.so\n"
-         "leak:mca_\n";
-}
 
 }  // extern "C"
