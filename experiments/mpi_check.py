@@ -32,11 +32,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import shutil
 import subprocess
 import sys
 from pathlib import Path
 from typing import Optional
+from xml.etree import ElementTree as ET
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO / "experiments"))
@@ -89,6 +91,20 @@ def cost_model_text(choice: str) -> str:
     if choice:
         return f"the cost model `{choice}`"
     return "the cost model `sortlast calibrate` fitted here (`cost-model.xml`)"
+
+
+def whole_frame_check(costs: Optional[Path]) -> str:
+    """The calibration's own check of whole single-thread frames against the model (the part of
+    a row's error that is the cost model's, not MPI's), from the cost model's source, or ''."""
+    if costs is None or not costs.exists():
+        return ""
+    source = ET.parse(costs).getroot().get("source", "")
+    found = re.search(r"whole frames ([^;]*)", source)
+    if not found:
+        return ""
+    return ("The cost model's own check of whole frames (`sortlast calibrate`: one thread, the "
+            "model's price of a frame's counted work against its measured time; the fit is over "
+            f"bricks rendered one by one): {found.group(1)}.")
 
 
 def measure(args: argparse.Namespace, out: Path) -> tuple[Path, dict, dict]:
@@ -200,8 +216,11 @@ def main(argv: Optional[list[str]] = None) -> int:
           f"{cost_model_text(args.cost_model)}. "
           f"{within} of {len(errors)} median frame times and {within_min} of {len(errors_min)} "
           "fastest frame times are within ±10 % of the simulation.", "",
-          markdown_table(header, md_rows),
-          "The measured platform (latency and bandwidth of MPI between two ranks):", "", "```"]
+          markdown_table(header, md_rows)]
+    frames = whole_frame_check(cost_model(args, out))
+    if frames:
+        md += [frames, ""]
+    md += ["The measured platform (latency and bandwidth of MPI between two ranks):", "", "```"]
     md += [line for line in platform.read_text(encoding="utf-8").splitlines()
            if line.strip().startswith(("within", "between")) or " B: " in line]
     md += ["```", ""]

@@ -109,6 +109,20 @@ struct MicroBenchmark {
   double ns_per_unit() const { return units > 0 ? ns / units : 0.0; }
 };
 
+// A whole frame of a calibration scene (Renderer::render on one thread, at the calibration step
+// nearest the scene's own) against the model's price of its counted work: the fit is over bricks
+// rendered one by one, so this shows what rendering them inside a frame costs beyond that.
+struct FrameCheck {
+  std::string label;     // the scene's
+  WorkCounters counters;  // of the frame
+  int repeats = 0;        // frames timed
+  double measured_ns = 0;   // median over the repeats
+  double predicted_ns = 0;  // CostModel::render_ops(counters) with the fitted model
+  double relative_error() const {
+    return measured_ns > 0 ? (predicted_ns - measured_ns) / measured_ns : 0.0;
+  }
+};
+
 struct CalibrationResult {
   CostModel model;  // source left empty: the caller knows the command
   std::vector<CalibrationRow> rows;
@@ -122,6 +136,7 @@ struct CalibrationResult {
   double blend_rms_ns = 0;       // the same over blend rows
   std::vector<MicroBenchmark> micro;
   double lzo_size_ratio = 0;  // bytes sent with LZO / raw bytes, over the benchmark fragments
+  std::vector<FrameCheck> frames;  // one per scene
 };
 
 // Measures on the calling thread (single-threaded, steady_clock) and fits. Throws UserError for
@@ -957,7 +972,19 @@ CalibrationResult calibrate(const CalibrationOptions& options) {
       progress(line.str());
       if (k == frame_step) {
         const Clock::time_point t1 = Clock::now();
-        const FloatImage frame = renderer.render(camera, 1);
+        FrameCheck check{name, {}, options.repeats, 0, 0};
+        FloatImage frame;
+        std::vector<double> times;
+        for (int pass = 0; pass < options.repeats; ++pass) {
+          WorkCounters counters;
+          const Clock::time_point f0 = Clock::now();
+          frame = renderer.render(camera, 1, &counters);
+          times.push_back(ns_between(f0, Clock::now()));
+          check.counters = counters;  // the same work every pass (termination is private)
+        }
+        std::sort(times.begin(), times.end());
+        check.measured_ns = times[times.size() / 2];
+        result.frames.push_back(check);
         communication_benchmarks(frame, ro.params.opaque_transmittance(), options.repeats, micro);
         progress(name + ": communication micro-benchmarks, " +
                  std::to_string(ns_between(t1, Clock::now()) * 1e-9) + " s");
@@ -993,6 +1020,7 @@ CalibrationResult calibrate(const CalibrationOptions& options) {
   result.lzo_size_ratio =
       micro.lzo_raw_bytes > 0 ? micro.lzo_encoded_bytes / micro.lzo_raw_bytes : 0;
   summarize_fit(m, result);
+  for (FrameCheck& f : result.frames) f.predicted_ns = m.render_ops(f.counters);
   return result;
 }
 

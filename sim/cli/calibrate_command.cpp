@@ -105,6 +105,13 @@ void print_result(const sim::CalibrationResult& r) {
               r.brick_rms_ns * 1e-3, r.brick_mean_ns * 1e-3,
               r.brick_mean_ns > 0 ? 100 * r.brick_rms_ns / r.brick_mean_ns : 0.0,
               r.blend_rms_ns * 1e-3);
+
+  std::printf("\nwhole frames, one thread (median of the repeats): the fit is over bricks rendered "
+              "one by one; a frame's further cost is not in the model\n");
+  std::printf("  %-40s %11s %11s %8s\n", "scene", "meas. ms", "pred. ms", "error");
+  for (const sim::FrameCheck& f : r.frames)
+    std::printf("  %-40s %11.2f %11.2f %8s\n", f.label.c_str(), f.measured_ns * 1e-6,
+                f.predicted_ns * 1e-6, percent(f.relative_error()).c_str());
 }
 
 // One line per measured row, for a look at the fit beyond its summary.
@@ -175,6 +182,10 @@ void run(const CalibrateOptions& o) {
          << percent(result.total.relative_error());
   for (const sim::FitSummary& s : result.scenes)
     source << ", " << s.label << " " << percent(s.relative_error());
+  source << "; whole frames";
+  for (const sim::FrameCheck& f : result.frames)
+    source << (&f == &result.frames.front() ? " " : ", ") << f.label << " "
+           << percent(f.relative_error());
   const double load_after = load_average();
   char rms[160];
   std::snprintf(rms, sizeof rms, "; per-brick RMS %.2f us of a mean %.2f us; load average %.2f "

@@ -42,3 +42,17 @@ def test_mpi_check_joins_measured_and_simulated_rows(tmp_path):
     assert (tmp_path / "measured-2-round-2" / "results.json").stat().st_mtime_ns == stamp
     for r in rows:
         assert r["repeats"] == "2"  # both rounds pooled
+
+
+def test_whole_frame_check_is_read_from_the_cost_models_source(tmp_path):
+    model = tmp_path / "cost-model.xml"
+    model.write_text('<?xml version="1.0"?>\n<cost_model source="sortlast calibrate, ...; render '
+                     'fit over 9 rows: total +0.0 %; whole frames head -4.0 %, nova -20.0 %; '
+                     'per-brick RMS 1 us"/>\n', encoding="utf-8")
+    text = mpi_check.whole_frame_check(model)
+    assert text.endswith("head -4.0 %, nova -20.0 %.")
+    older = tmp_path / "older.xml"  # a model calibrated before the check existed
+    older.write_text('<cost_model source="sortlast calibrate, ...; total +0.0 %"/>',
+                     encoding="utf-8")
+    assert mpi_check.whole_frame_check(older) == ""
+    assert mpi_check.whole_frame_check(None) == ""

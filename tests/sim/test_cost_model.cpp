@@ -464,6 +464,17 @@ TEST_CASE("cost model calibration: a tiny run gives finite non-negative coeffici
   CHECK(variant_rows == r.rows.size());
   CHECK(r.scenes[0].rows == r.rows.size());
 
+  // The whole-frame check: the scene's frame at its own step, priced by the fitted model.
+  REQUIRE(r.frames.size() == 1);
+  const FrameCheck& frame = r.frames[0];
+  CHECK(frame.label == "tiny-supernova");
+  CHECK(frame.repeats == 1);
+  CHECK(frame.measured_ns > 0);
+  CHECK(frame.counters.bricks_rendered > 0);
+  CHECK(frame.counters.pixels_blended > 0);
+  CHECK_THAT(frame.predicted_ns, WithinRel(m.render_ops(frame.counters), 1e-12));
+  CHECK(std::isfinite(frame.relative_error()));
+
   // Every coefficient micro-benchmark ran on real work.
   for (const char* name : {"per_composited_pixel", "per_quantized_pixel", "per_encoded_byte",
                            "per_lzo_compressed_byte", "per_lzo_decompressed_byte",
