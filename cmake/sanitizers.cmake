@@ -46,8 +46,8 @@ if(SORTLAST_FUZZ)
   add_compile_options(-fsanitize=fuzzer-no-link)
 endif()
 
-# The runtimes' default options and leak suppressions (tests/sanitizers/sanitizer_defaults.cpp)
-# for an executable of an instrumented build; nothing in other builds.
+# The runtimes' default options (tests/sanitizers/sanitizer_defaults.cpp) for an executable of an
+# instrumented build; nothing in other builds.
 function(sortlast_sanitizer_defaults target)
   if(SORTLAST_SANITIZE)
     target_sources(${target} PRIVATE ${PROJECT_SOURCE_DIR}/tests/sanitizers/sanitizer_defaults.cpp)

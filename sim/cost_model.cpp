@@ -112,15 +112,11 @@ struct MicroBenchmark {
 // A whole frame of a calibration scene (Renderer::render on one thread, at the calibration step
 // nearest the scene's own) against the model's price of its counted work: the fit is over bricks
 // rendered one by one, so this shows what rendering them inside a frame costs beyond that.
+// fit: label the scene's, rows the frames timed, measured_ns their median, predicted_ns
+// CostModel::render_ops(counters) with the fitted model.
 struct FrameCheck {
-  std::string label;     // the scene's
+  FitSummary fit;
   WorkCounters counters;  // of the frame
-  int repeats = 0;        // frames timed
-  double measured_ns = 0;   // median over the repeats
-  double predicted_ns = 0;  // CostModel::render_ops(counters) with the fitted model
-  double relative_error() const {
-    return measured_ns > 0 ? (predicted_ns - measured_ns) / measured_ns : 0.0;
-  }
 };
 
 struct CalibrationResult {
@@ -972,7 +968,7 @@ CalibrationResult calibrate(const CalibrationOptions& options) {
       progress(line.str());
       if (k == frame_step) {
         const Clock::time_point t1 = Clock::now();
-        FrameCheck check{name, {}, options.repeats, 0, 0};
+        FrameCheck check{FitSummary{name, size_t(options.repeats), 0, 0}, {}};
         FloatImage frame;
         std::vector<double> times;
         for (int pass = 0; pass < options.repeats; ++pass) {
@@ -983,7 +979,7 @@ CalibrationResult calibrate(const CalibrationOptions& options) {
           check.counters = counters;  // the same work every pass (termination is private)
         }
         std::sort(times.begin(), times.end());
-        check.measured_ns = times[times.size() / 2];
+        check.fit.measured_ns = times[times.size() / 2];
         result.frames.push_back(check);
         communication_benchmarks(frame, ro.params.opaque_transmittance(), options.repeats, micro);
         progress(name + ": communication micro-benchmarks, " +
@@ -1020,7 +1016,7 @@ CalibrationResult calibrate(const CalibrationOptions& options) {
   result.lzo_size_ratio =
       micro.lzo_raw_bytes > 0 ? micro.lzo_encoded_bytes / micro.lzo_raw_bytes : 0;
   summarize_fit(m, result);
-  for (FrameCheck& f : result.frames) f.predicted_ns = m.render_ops(f.counters);
+  for (FrameCheck& f : result.frames) f.fit.predicted_ns = m.render_ops(f.counters);
   return result;
 }
 

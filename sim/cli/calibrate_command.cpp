@@ -110,8 +110,8 @@ void print_result(const sim::CalibrationResult& r) {
               "one by one; a frame's further cost is not in the model\n");
   std::printf("  %-40s %11s %11s %8s\n", "scene", "meas. ms", "pred. ms", "error");
   for (const sim::FrameCheck& f : r.frames)
-    std::printf("  %-40s %11.2f %11.2f %8s\n", f.label.c_str(), f.measured_ns * 1e-6,
-                f.predicted_ns * 1e-6, percent(f.relative_error()).c_str());
+    std::printf("  %-40s %11.2f %11.2f %8s\n", f.fit.label.c_str(), f.fit.measured_ns * 1e-6,
+                f.fit.predicted_ns * 1e-6, percent(f.fit.relative_error()).c_str());
 }
 
 // One line per measured row, for a look at the fit beyond its summary.
@@ -184,8 +184,8 @@ void run(const CalibrateOptions& o) {
     source << ", " << s.label << " " << percent(s.relative_error());
   source << "; whole frames";
   for (const sim::FrameCheck& f : result.frames)
-    source << (&f == &result.frames.front() ? " " : ", ") << f.label << " "
-           << percent(f.relative_error());
+    source << (&f == &result.frames.front() ? " " : ", ") << f.fit.label << " "
+           << percent(f.fit.relative_error());
   const double load_after = load_average();
   char rms[160];
   std::snprintf(rms, sizeof rms, "; per-brick RMS %.2f us of a mean %.2f us; load average %.2f "

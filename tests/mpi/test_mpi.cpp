@@ -65,8 +65,8 @@ int run(int ranks, const std::string& args, std::string* output = nullptr,
       fs::temp_directory_path() / ("sortlast-mpi-" + std::to_string(::getpid()) + ".log");
   std::string cmd = env + " ";
   if (ranks > 0)
-    cmd += rank_environment() + std::string(SORTLAST_MPIEXEC) + " --allow-run-as-root --oversubscribe -np " +
-           std::to_string(ranks) + " ";
+    cmd += rank_environment() + std::string(SORTLAST_MPIEXEC) +
+           " --allow-run-as-root --oversubscribe -np " + std::to_string(ranks) + " ";
   cmd += std::string(SORTLAST_BINARY_DIR) + "/sortlast " + args + " >" + log.string() + " 2>&1";
   const int raw = std::system(cmd.c_str());
   std::ifstream in(log);

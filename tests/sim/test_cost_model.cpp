@@ -467,13 +467,13 @@ TEST_CASE("cost model calibration: a tiny run gives finite non-negative coeffici
   // The whole-frame check: the scene's frame at its own step, priced by the fitted model.
   REQUIRE(r.frames.size() == 1);
   const FrameCheck& frame = r.frames[0];
-  CHECK(frame.label == "tiny-supernova");
-  CHECK(frame.repeats == 1);
-  CHECK(frame.measured_ns > 0);
+  CHECK(frame.fit.label == "tiny-supernova");
+  CHECK(frame.fit.rows == 1);  // one repeat
+  CHECK(frame.fit.measured_ns > 0);
   CHECK(frame.counters.bricks_rendered > 0);
   CHECK(frame.counters.pixels_blended > 0);
-  CHECK_THAT(frame.predicted_ns, WithinRel(m.render_ops(frame.counters), 1e-12));
-  CHECK(std::isfinite(frame.relative_error()));
+  CHECK_THAT(frame.fit.predicted_ns, WithinRel(m.render_ops(frame.counters), 1e-12));
+  CHECK(std::isfinite(frame.fit.relative_error()));
 
   // Every coefficient micro-benchmark ran on real work.
   for (const char* name : {"per_composited_pixel", "per_quantized_pixel", "per_encoded_byte",
