@@ -39,6 +39,28 @@ void LoopbackCommunicator::send(int dest, int tag, std::vector<std::byte> payloa
   network_.arrived_.notify_all();
 }
 
+void LoopbackCommunicator::post_receive(int tag, int source, size_t max_bytes) {
+  SL_CHECK(source >= 0 && source < size());
+  posted_[tag].emplace(source, max_bytes);
+}
+
+Message LoopbackCommunicator::take_posted(Message m) {
+  const auto tag = posted_.find(m.tag);
+  if (tag == posted_.end()) return m;
+  const auto it = tag->second.find(m.source);
+  if (it == tag->second.end())
+    throw InternalError("loopback rank " + std::to_string(rank_) + ": message with tag " +
+                        std::to_string(m.tag) + " from rank " + std::to_string(m.source) +
+                        " has no receive posted for it");
+  if (m.payload.size() > it->second)
+    throw InternalError("loopback rank " + std::to_string(rank_) + ": message with tag " +
+                        std::to_string(m.tag) + " from rank " + std::to_string(m.source) +
+                        " has " + std::to_string(m.payload.size()) +
+                        " bytes, its posted receive at most " + std::to_string(it->second));
+  tag->second.erase(it);
+  return m;
+}
+
 std::optional<Message> LoopbackCommunicator::try_receive(int tag) {
   std::lock_guard lock(network_.mutex_);
   auto& queues = network_.queues_[size_t(rank_)];
@@ -47,7 +69,7 @@ std::optional<Message> LoopbackCommunicator::try_receive(int tag) {
   Message m = std::move(it->second.front());
   it->second.pop_front();
   count_received(m.payload.size());
-  return m;
+  return take_posted(std::move(m));
 }
 
 Message LoopbackCommunicator::receive(int tag) {
@@ -67,10 +89,24 @@ Message LoopbackCommunicator::receive(int tag) {
   Message m = std::move(queue.front());
   queue.pop_front();
   count_received(m.payload.size());
-  return m;
+  return take_posted(std::move(m));
 }
 
 // ---- Direct send ------------------------------------------------------------------------------
+
+void post_fragment_receives(Communicator& comm, const TileCompositor& tile,
+                            const DirectSendOptions& options) {
+  for (size_t i = 0; i < tile.senders().size(); ++i)
+    comm.post_receive(kFragmentTag, tile.senders()[i],
+                      raw_fragment_bytes(tile.expected_rects()[i], options.pixels));
+}
+
+void post_tile_receives(Communicator& comm, const DirectSendPlan& plan) {
+  for (int owner = 0; owner < plan.node_count(); ++owner) {
+    const Rect& tile = plan.tiles[size_t(owner)];
+    if (!tile.empty()) comm.post_receive(kTileTag, owner, rgb_tile_bytes(tile));
+  }
+}
 
 void send_fragments(Communicator& comm, const DirectSendPlan& plan, const TileImage& shared,
                     const DirectSendOptions& options, DirectSendCounters& counters) {
@@ -160,14 +196,19 @@ DirectSendResult run_direct_send(Communicator& comm, const DirectSendPlan& plan,
   const int r = comm.rank();
   SL_CHECK(options.master >= 0 && options.master < comm.size());
   SL_CHECK_GE(comm.size(), plan.node_count());
+  std::optional<TileCompositor> tile;
   if (r < plan.node_count()) {
+    tile.emplace(plan, r);
+    post_fragment_receives(comm, *tile, options);
+  }
+  if (r == options.master) post_tile_receives(comm, plan);
+  if (tile) {
     SL_CHECK(shared != nullptr);
     send_fragments(comm, plan, *shared, options, result.counters);
-    TileCompositor tile(plan, r);
-    receive_fragments(comm, tile, result.counters);
+    receive_fragments(comm, *tile, result.counters);
     comm.wait_sent();
-    send_tile(comm, tile, options, result.counters);
-    result.tile = tile.image();
+    send_tile(comm, *tile, options, result.counters);
+    result.tile = tile->image();
   }
   if (r == options.master) result.frame = assemble_frame(comm, plan, result.counters);
   comm.wait_sent();

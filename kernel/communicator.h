@@ -8,8 +8,12 @@
 //    wait_sent() returns once every message this endpoint sent has left it (its buffer is free);
 //  - messages from one source to one destination with one tag arrive in send order (FIFO per
 //    (source, destination, tag)); nothing is promised across sources;
+//  - post_receive(tag, source, max_bytes) posts a receive for one message, as MPI_Irecv does: a
+//    transfer to a posted receive starts as soon as it is sent, whether or not anybody waits for
+//    it yet, and transfers to several posted receives overlap. A tag's messages are either all
+//    posted for or never (fragments and tiles are, at the start of the frame; spans are not);
 //  - try_receive(tag) returns a delivered message with that tag from any source, or nothing;
-//    receive(tag) waits for one;
+//    receive(tag) waits for one. With posted receives, messages come in the order they arrive;
 //  - work(kind, amount) is told about the protocol's local work as it happens (bytes encoded,
 //    pixels composited, ...): the simulator charges its modelled CPU time there, at that moment;
 //    real transports ignore it, since they spend real time.
@@ -71,6 +75,8 @@ class Communicator {
   virtual int rank() const = 0;
   virtual int size() const = 0;
   virtual void send(int dest, int tag, std::vector<std::byte> payload) = 0;
+  // One message of at most `max_bytes` payload bytes from `source` (see above).
+  virtual void post_receive(int tag, int source, size_t max_bytes) = 0;
   virtual std::optional<Message> try_receive(int tag) = 0;
   virtual Message receive(int tag) = 0;
   virtual void wait_sent() {}
@@ -145,12 +151,19 @@ class LoopbackCommunicator final : public Communicator {
   int rank() const override { return rank_; }
   int size() const override { return network_.size(); }
   void send(int dest, int tag, std::vector<std::byte> payload) override;
+  // Messages are delivered at once, so posting only records what may arrive: a message of a
+  // posted tag must match a receive posted for its source and fit it (InternalError otherwise,
+  // naming both), which catches a protocol that expects other messages than it gets.
+  void post_receive(int tag, int source, size_t max_bytes) override;
   std::optional<Message> try_receive(int tag) override;
   Message receive(int tag) override;
 
  private:
+  Message take_posted(Message m);
+
   LoopbackNetwork& network_;
   int rank_;
+  std::map<int, std::multimap<int, size_t>> posted_;  // [tag]: source -> max bytes
 };
 
 // ---- Direct send through a communicator -------------------------------------------------------
@@ -164,6 +177,12 @@ struct DirectSendOptions {
   PixelFormat pixels = PixelFormat::Float32;  // fragments' pixels (Rgba8: the 8-bit transport)
 };
 
+// Tile owner: posts a receive for the fragment of every sender of `tile` (at most the raw size of
+// its rect: LZO falls back to raw when it does not pay). Call before any of them can be sent.
+void post_fragment_receives(Communicator& comm, const TileCompositor& tile,
+                            const DirectSendOptions& options);
+// Master: posts a receive for every non-empty tile of `plan` (tile owner i is rank i).
+void post_tile_receives(Communicator& comm, const DirectSendPlan& plan);
 // Node comm.rank(): encodes its fragments and sends each to its tile owner.
 void send_fragments(Communicator& comm, const DirectSendPlan& plan, const TileImage& shared,
                     const DirectSendOptions& options, DirectSendCounters& counters);
@@ -171,12 +190,12 @@ void send_fragments(Communicator& comm, const DirectSendPlan& plan, const TileIm
 // tile is complete.
 bool receive_available_fragments(Communicator& comm, TileCompositor& tile,
                                  DirectSendCounters& counters);
-// Tile owner: waits for the remaining fragments of `tile`.
+// Tile owner: waits for the remaining fragments of `tile`, in the order they arrive.
 void receive_fragments(Communicator& comm, TileCompositor& tile, DirectSendCounters& counters);
 // Tile owner: quantizes its complete tile and sends it to the master (nothing for an empty tile).
 void send_tile(Communicator& comm, const TileCompositor& tile, const DirectSendOptions& options,
                DirectSendCounters& counters);
-// Master: waits for every non-empty tile and returns the frame.
+// Master: waits for every non-empty tile (posted for by post_tile_receives) and returns the frame.
 Image8 assemble_frame(Communicator& comm, const DirectSendPlan& plan,
                       DirectSendCounters& counters);
 

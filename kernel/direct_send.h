@@ -83,8 +83,9 @@ class TileCompositor {
   int expected() const { return int(senders_.size()); }
   int received() const { return received_; }
   bool complete() const { return received_ == expected(); }
-  // Senders of the expected fragments, front to back.
+  // Senders of the expected fragments, front to back, and the rect each one's fragment covers.
   const std::vector<int>& senders() const { return senders_; }
+  const std::vector<Rect>& expected_rects() const { return expected_rects_; }
 
   // Takes one fragment (InternalError if unexpected, duplicated, of the wrong rect or rank).
   // Returns the pixels composited by this call (0 while a fragment in front is still missing).

@@ -61,6 +61,12 @@ NodeFrameResult run_node_frame(Communicator& comm, const FrameContext& ctx,
   NodeFrameTimes& t = out.times;
   t.start = clock();
   TileImage shared(plan.bounding[size_t(node)]);
+  // Receives for this frame's fragments and tiles are posted before rendering, so nodes that
+  // finish early send to a receiver that is ready and their transfers overlap everything else.
+  const DirectSendOptions& options = settings.direct_send;
+  TileCompositor tile(plan, node);
+  post_fragment_receives(comm, tile, options);
+  if (node == options.master) post_tile_receives(comm, plan);
   std::optional<SpanExchange> spans;
   if (settings.occlusion) spans.emplace(plan, node);
   {
@@ -73,9 +79,7 @@ NodeFrameResult run_node_frame(Communicator& comm, const FrameContext& ctx,
   t.render_end = clock();
   if (spans) spans->finish(comm);
 
-  const DirectSendOptions& options = settings.direct_send;
   send_fragments(comm, plan, shared, options, out.direct_send);
-  TileCompositor tile(plan, node);
   // Late spans can save nothing now, but their senders wait for them to be received.
   PollBackoff backoff;
   while (!receive_available_fragments(comm, tile, out.direct_send)) {

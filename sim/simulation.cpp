@@ -17,14 +17,13 @@
 #include "kernel/occlusion.h"
 #include "kernel/visibility.h"
 #include "sim/platform.h"
+#include "sim/simgrid_communicator.h"
 
 namespace sortlast::sim {
 
 namespace s4u = simgrid::s4u;
 
 namespace {
-
-enum class Notice { Scan, RenderDone };
 
 // What a node's conductor waits for before it starts the next frame.
 enum class Event { RenderDone, CommDone, NextFrame };
@@ -33,77 +32,6 @@ struct NodeEvent {
   int frame;
 };
 
-// Simulated seconds for `ops` reference operations on the calling actor's host.
-void charge(double ops) {
-  if (ops > 0) s4u::this_actor::execute(ops);
-}
-
-// The kernel's Communicator over SimGrid mailboxes, one endpoint per (frame, rank): ranks
-// 0 .. n-1 are the nodes, rank n the master. A message is charged its wire size
-// (message_bytes). Span messages are fire-and-forget, as MPI's eager protocol sends small
-// messages; wait_sent() waits for the others (fragments, tiles) to be received. The protocol's
-// local work is charged on the calling actor's host, priced by the cost model.
-class SimGridCommunicator final : public Communicator {
- public:
-  SimGridCommunicator(int frame, int rank, int size, const CostModel& cost)
-      : frame_(frame), rank_(rank), size_(size), cost_(cost) {}
-
-  int rank() const override { return rank_; }
-  int size() const override { return size_; }
-
-  void send(int dest, int tag, std::vector<std::byte> payload) override {
-    SL_CHECK(dest >= 0 && dest < size_);
-    const uint64_t wire = message_bytes(payload.size());
-    count_sent(payload.size());
-    auto* m = new Message{rank_, tag, std::move(payload)};
-    s4u::Mailbox* box = mailbox(frame_, dest, tag);
-    if (tag == kSpanTag)
-      box->put_init(m, wire)->detach([](void* p) { delete static_cast<Message*>(p); });
-    else
-      pending_.push_back(box->put_async(m, wire));
-  }
-
-  std::optional<Message> try_receive(int tag) override {
-    if (!mailbox(frame_, rank_, tag)->listen()) return std::nullopt;
-    return receive(tag);
-  }
-
-  Message receive(int tag) override {
-    std::unique_ptr<Message> m(mailbox(frame_, rank_, tag)->get<Message>());
-    count_received(m->payload.size());
-    return std::move(*m);
-  }
-
-  void wait_sent() override {
-    s4u::Comm::wait_all(pending_);
-    pending_.clear();
-  }
-
-  void work(ProtocolWork kind, double amount) override { charge(price(kind) * amount); }
-
- private:
-  static s4u::Mailbox* mailbox(int frame, int rank, int tag) {
-    return s4u::Mailbox::by_name("m-" + std::to_string(frame) + "-" + std::to_string(rank) + "-" +
-                                 std::to_string(tag));
-  }
-
-  double price(ProtocolWork kind) const {
-    switch (kind) {
-      case ProtocolWork::EncodedBytes: return cost_.per_encoded_byte;
-      case ProtocolWork::LzoCompressedBytes: return cost_.per_lzo_compressed_byte;
-      case ProtocolWork::LzoDecompressedBytes: return cost_.per_lzo_decompressed_byte;
-      case ProtocolWork::QuantizedPixels: return cost_.per_quantized_pixel;
-      case ProtocolWork::CompositedPixels: return cost_.per_composited_pixel;
-      case ProtocolWork::ScannedPixels: return cost_.per_scanned_pixel;
-      case ProtocolWork::AppliedSpanPixels: return cost_.per_span_pixel_applied;
-    }
-    throw InternalError("SimGridCommunicator: unknown ProtocolWork " + std::to_string(int(kind)));
-  }
-
-  int frame_, rank_, size_;
-  const CostModel& cost_;
-  std::vector<s4u::CommPtr> pending_;
-};
 
 // Everything the actors of one node share within one frame (SimGrid actors do not preempt each
 // other between simulation calls, so plain state is safe).
@@ -119,7 +47,14 @@ struct NodeState {
   TileImage shared;  // the node's bounding rectangle only: memory follows the node's footprint
   WorkCounters work;
   int64_t opaque_since_scan = 0;
+  // Render actors tell the comm actor, on the same node, that a scan is due or that rendering is
+  // over; in-process signals, so they take no simulated time (a mailbox would pay the loopback).
+  // Made by start_frame: creating them may switch actors, which Simulation::frame must not do.
+  s4u::MutexPtr signal_lock;
+  s4u::ConditionVariablePtr signal;
+  bool scan_due = false, render_done = false;
   std::unique_ptr<SimGridCommunicator> comm;
+  std::unique_ptr<TileCompositor> compositor;  // this node's tile, receives posted at frame start
   std::unique_ptr<SpanExchange> spans;  // with occlusion on
   int span_users = 0;  // actors still using `spans` (freed by the last)
   int render_actors_running = 0;
@@ -161,10 +96,6 @@ struct Simulation {
   Frame& frame(int f);
 };
 
-s4u::Mailbox* notice_mailbox(int frame, int node) {
-  return s4u::Mailbox::by_name("notice-" + std::to_string(frame) + "-" + std::to_string(node));
-}
-
 s4u::Mailbox* conductor_mailbox(int node) {
   return s4u::Mailbox::by_name("conductor-" + std::to_string(node));
 }
@@ -175,6 +106,8 @@ void post(s4u::Mailbox* box, T* message, uint64_t size) {
   box->put_init(message, size)->detach([](void* p) { delete static_cast<T*>(p); });
 }
 
+// Builds frame f when first needed. Makes no SimGrid call: another actor could run meanwhile
+// and build the same frame.
 Frame& Simulation::frame(int f) {
   if (frames[size_t(f)]) return *frames[size_t(f)];
   auto fr = std::make_unique<Frame>();
@@ -226,18 +159,18 @@ void render_actor(Simulation& s, Frame& f, NodeState& node) {
       // Band by band: each band sees the shared buffer after the previous band's cost, so
       // spans received meanwhile reach it.
       image = begin_brick(f.ctx, brick, brick_work);
-      charge(s.cost.render_ops(brick_work));
+      execute_ops(s.cost.render_ops(brick_work));
       const Rect r = image.rect();
       for (int y = r.y0; y < r.y1; y += s.config.occlusion.band_rows) {
         WorkCounters band;
         render_brick_rows(f.ctx, brick, &node.shared, y, y + s.config.occlusion.band_rows, image,
                           band);
-        charge(s.cost.render_ops(band));
+        execute_ops(s.cost.render_ops(band));
         brick_work += band;
       }
     } else {
       image = render_brick(f.ctx, brick, &node.shared, brick_work);
-      charge(s.cost.render_ops(brick_work));
+      execute_ops(s.cost.render_ops(brick_work));
     }
     node.work += brick_work;
     node.finished[position] = std::move(image);
@@ -246,7 +179,7 @@ void render_actor(Simulation& s, Frame& f, NodeState& node) {
       const int64_t opaque = blend_into_shared(node.shared, tile, f.opaque_t).newly_opaque;
       WorkCounters blend_work;
       blend_work.pixels_blended = uint64_t(tile.rect().area());
-      charge(s.cost.render_ops(blend_work));
+      execute_ops(s.cost.render_ops(blend_work));
       node.work += blend_work;
       node.finished[ready] = TileImage();
       ++node.blended;
@@ -254,7 +187,8 @@ void render_actor(Simulation& s, Frame& f, NodeState& node) {
         node.opaque_since_scan += opaque;
         if (node.opaque_since_scan >= s.config.occlusion.threshold) {
           node.opaque_since_scan = 0;
-          post(notice_mailbox(f.index, node.id), new Notice(Notice::Scan), 0);
+          node.scan_due = true;
+          node.signal->notify_all();
         }
       }
     }
@@ -267,7 +201,8 @@ void render_actor(Simulation& s, Frame& f, NodeState& node) {
     node.render_end = s4u::Engine::get_clock();
     node.finished = {};
     node.scheduler.reset();
-    post(notice_mailbox(f.index, node.id), new Notice(Notice::RenderDone), 0);
+    node.render_done = true;
+    node.signal->notify_all();
     post(conductor_mailbox(node.id), new NodeEvent{Event::RenderDone, f.index}, 0);
   }
 }
@@ -294,10 +229,17 @@ void span_receiver(NodeState& node) {
 
 // While the node renders: scan for opaque runs when the render actors say so and send them to
 // the nodes behind; then tell those nodes that no more spans will come.
-void occlusion_phase(Frame& f, NodeState& node) {
+// Scans that fell due while the actor scanned are served by one scan, since a scan reads the
+// whole buffer (the real communication thread likewise takes the opaque count once per wake-up,
+// kernel/node_frame.cpp); a scan due when rendering ends is still made.
+void occlusion_phase(NodeState& node) {
   for (;;) {
-    std::unique_ptr<Notice> notice(notice_mailbox(f.index, node.id)->get<Notice>());
-    if (*notice == Notice::RenderDone) break;
+    {
+      std::unique_lock lock(*node.signal_lock);
+      while (!node.scan_due && !node.render_done) node.signal->wait(lock);
+    }
+    if (!node.scan_due) break;
+    node.scan_due = false;
     const double t0 = s4u::Engine::get_clock();
     node.spans->scan_and_send(*node.comm, node.shared);
     node.occlusion_busy += s4u::Engine::get_clock() - t0;
@@ -307,16 +249,19 @@ void occlusion_phase(Frame& f, NodeState& node) {
   release_spans(node);
 }
 
+DirectSendOptions direct_send_options(const Simulation& s) {
+  return {s.config.compositing.lzo ? FragmentEncoding::Lzo : FragmentEncoding::Raw,
+          s.config.cluster.nodes, s.config.compositing.pixels};
+}
+
 // Direct send (the kernel's shared protocol, kernel/communicator.h): fragments to the tile
 // owners, then, as tile owner, composite this node's tile and send it to the master.
 void direct_send(Simulation& s, Frame& f, NodeState& node) {
-  const DirectSendOptions options{
-      s.config.compositing.lzo ? FragmentEncoding::Lzo : FragmentEncoding::Raw,
-      s.config.cluster.nodes, s.config.compositing.pixels};
+  const DirectSendOptions options = direct_send_options(s);
   DirectSendCounters counters;
   send_fragments(*node.comm, f.plan, node.shared, options, counters);
   node.shared = TileImage();  // everything it held is on its way
-  TileCompositor compositor(f.plan, node.id);
+  TileCompositor& compositor = *node.compositor;
   receive_fragments(*node.comm, compositor, counters);
   node.comm->wait_sent();
   if (compositor.tile().empty()) return;
@@ -326,8 +271,16 @@ void direct_send(Simulation& s, Frame& f, NodeState& node) {
   node.comm->wait_sent();
 }
 
+// Posts this node's receives for the frame's fragments before it renders, as a real tile owner
+// posts its MPI_Irecvs at the start of the frame (kernel/node_frame.cpp does the same).
+void post_fragment_receives(Simulation& s, Frame& f, NodeState& node) {
+  node.compositor = std::make_unique<TileCompositor>(f.plan, node.id);
+  post_fragment_receives(*node.comm, *node.compositor, direct_send_options(s));
+}
+
 void comm_actor(Simulation& s, Frame& f, NodeState& node) {
-  occlusion_phase(f, node);
+  post_fragment_receives(s, f, node);
+  occlusion_phase(node);
   direct_send(s, f, node);
   post(conductor_mailbox(node.id), new NodeEvent{Event::CommDone, f.index}, 0);
 }
@@ -335,6 +288,8 @@ void comm_actor(Simulation& s, Frame& f, NodeState& node) {
 // Starts a node's actors for frame `f`.
 void start_frame(Simulation& s, Frame& f, NodeState& node) {
   node.render_start = s4u::Engine::get_clock();
+  node.signal_lock = s4u::Mutex::create();
+  node.signal = s4u::ConditionVariable::create();
   const std::string tag = std::to_string(f.index) + "-" + std::to_string(node.id);
   for (int c = 0; c < s.config.cluster.cores_per_node; ++c)
     s4u::Actor::create("render-" + tag + "-" + std::to_string(c), node.host,
@@ -381,6 +336,7 @@ void master_actor(Simulation& s) {
     Frame& fr = s.frame(f);
     const int n = s.config.cluster.nodes;
     SimGridCommunicator comm(f, n, n + 1, s.cost);
+    post_tile_receives(comm, fr.plan);
     DirectSendCounters counters;
     Image8 image = assemble_frame(comm, fr.plan, counters);
     s.master_bytes_received += comm.counters().bytes_received;

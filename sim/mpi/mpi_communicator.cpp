@@ -33,6 +33,11 @@ MpiCommunicator::MpiCommunicator(MPI_Comm comm) : comm_(comm) {
 MpiCommunicator::~MpiCommunicator() {
   for (Pending& p : pending_)
     if (p.request != MPI_REQUEST_NULL) MPI_Request_free(&p.request);
+  for (Posted& p : posted_) {
+    if (p.request == MPI_REQUEST_NULL) continue;
+    MPI_Cancel(&p.request);
+    MPI_Request_free(&p.request);
+  }
 }
 
 void MpiCommunicator::send(int dest, int tag, std::vector<std::byte> payload) {
@@ -56,7 +61,51 @@ void MpiCommunicator::reap_completed() {
   }
 }
 
+void MpiCommunicator::post_receive(int tag, int source, size_t max_bytes) {
+  SL_CHECK(source >= 0 && source < size_);
+  SL_CHECK_LE(max_bytes, size_t(std::numeric_limits<int>::max()));
+  Posted& p = posted_.emplace_back();
+  p.tag = tag;
+  p.source = source;
+  p.buffer.resize(max_bytes);
+  check_mpi(MPI_Irecv(p.buffer.data(), int(max_bytes), MPI_BYTE, source, tag, comm_, &p.request),
+            "MPI_Irecv");
+}
+
 std::optional<Message> MpiCommunicator::try_receive(int tag) {
+  const bool posted = std::any_of(posted_.begin(), posted_.end(),
+                                  [tag](const Posted& p) { return p.tag == tag; });
+  return posted ? try_receive_posted(tag) : try_receive_probed(tag);
+}
+
+std::optional<Message> MpiCommunicator::try_receive_posted(int tag) {
+  std::vector<MPI_Request> requests;
+  std::vector<size_t> where;
+  for (size_t i = 0; i < posted_.size(); ++i)
+    if (posted_[i].tag == tag) {
+      requests.push_back(posted_[i].request);
+      where.push_back(i);
+    }
+  int index = MPI_UNDEFINED, flag = 0;
+  MPI_Status status;
+  check_mpi(MPI_Testany(int(requests.size()), requests.data(), &index, &flag, &status),
+            "MPI_Testany");
+  if (!flag || index == MPI_UNDEFINED) return std::nullopt;
+  int count = 0;
+  check_mpi(MPI_Get_count(&status, MPI_BYTE, &count), "MPI_Get_count");
+  Posted& p = posted_[where[size_t(index)]];
+  SL_CHECK_EQ(status.MPI_SOURCE, p.source);
+  Message m;
+  m.source = p.source;
+  m.tag = tag;
+  m.payload = std::move(p.buffer);
+  m.payload.resize(size_t(count));
+  posted_.erase(posted_.begin() + std::ptrdiff_t(where[size_t(index)]));
+  count_received(m.payload.size());
+  return m;
+}
+
+std::optional<Message> MpiCommunicator::try_receive_probed(int tag) {
   int flag = 0;
   MPI_Status status;
   check_mpi(MPI_Iprobe(MPI_ANY_SOURCE, tag, comm_, &flag, &status), "MPI_Iprobe");

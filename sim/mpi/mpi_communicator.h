@@ -3,7 +3,11 @@
 //
 // Threading: only the thread that owns the endpoint calls MPI (MPI_THREAD_FUNNELED: the rank's
 // communication thread; render threads never touch MPI).
-// Waiting: receive() and wait_sent() poll (MPI_Iprobe / MPI_Testall) and sleep between polls,
+// Receiving: a posted receive is an MPI_Irecv from its source into a buffer of its maximum size,
+// and try_receive() of a posted tag takes whichever completed first (MPI_Testany), so large
+// fragments from several senders move at once; an unposted tag (spans: small, eager) is probed
+// (MPI_Iprobe) and received as it comes.
+// Waiting: receive() and wait_sent() poll (MPI_Testany or MPI_Iprobe / MPI_Test) and sleep between polls,
 // starting at 20 us and backing off to 500 us, instead of spinning in MPI_Probe: ranks that
 // share cores (several processes on one machine) must leave the cores to render threads.
 // Buffers: send() keeps each payload until its MPI_Isend completes (wait_sent() or a later
@@ -32,6 +36,7 @@ class MpiCommunicator final : public Communicator {
   int rank() const override { return rank_; }
   int size() const override { return size_; }
   void send(int dest, int tag, std::vector<std::byte> payload) override;
+  void post_receive(int tag, int source, size_t max_bytes) override;
   std::optional<Message> try_receive(int tag) override;
   Message receive(int tag) override;
   void wait_sent() override;
@@ -43,11 +48,19 @@ class MpiCommunicator final : public Communicator {
     std::vector<std::byte> payload;
     MPI_Request request = MPI_REQUEST_NULL;
   };
+  struct Posted {
+    int tag = 0, source = 0;
+    std::vector<std::byte> buffer;  // the receive's maximum size; MPI writes into it
+    MPI_Request request = MPI_REQUEST_NULL;
+  };
   void reap_completed();
+  std::optional<Message> try_receive_posted(int tag);
+  std::optional<Message> try_receive_probed(int tag);
 
   MPI_Comm comm_;
   int rank_ = 0, size_ = 1;
   std::deque<Pending> pending_;
+  std::vector<Posted> posted_;  // not yet completed (a vector's move keeps its buffer in place)
 };
 
 // Throws InternalError naming `what` and MPI's message unless `code` is MPI_SUCCESS.

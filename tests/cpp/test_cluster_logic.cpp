@@ -98,11 +98,17 @@ DirectSendRun direct_send_stepped(const DirectSendPlan& plan, const std::vector<
   const int n = plan.node_count();
   LoopbackNetwork net(comm_size);
   std::vector<DirectSendCounters> counters(static_cast<size_t>(comm_size));
+  std::vector<TileCompositor> tiles;
+  for (int r = 0; r < n; ++r) {
+    tiles.emplace_back(plan, r);
+    post_fragment_receives(net.endpoint(r), tiles.back(), options);
+  }
+  post_tile_receives(net.endpoint(options.master), plan);
   for (int r = 0; r < n; ++r)
     send_fragments(net.endpoint(r), plan, shared[size_t(r)], options, counters[size_t(r)]);
   DirectSendRun run;
   for (int r = 0; r < n; ++r) {
-    TileCompositor tile(plan, r);
+    TileCompositor& tile = tiles[size_t(r)];
     REQUIRE(receive_available_fragments(net.endpoint(r), tile, counters[size_t(r)]));
     send_tile(net.endpoint(r), tile, options, counters[size_t(r)]);
     run.tiles.push_back(tile.image());
@@ -402,6 +408,25 @@ TEST_CASE("loopback communicator: FIFO per source and tag, counted bytes", "[clu
   CHECK(net.endpoint(0).counters().messages_sent == 3);
   // Stepped: nobody could ever send what this waits for.
   CHECK_THROWS_AS(c.receive(kFragmentTag), InternalError);
+}
+
+TEST_CASE("loopback communicator: a posted tag takes only the messages posted for",
+          "[cluster][comm]") {
+  LoopbackNetwork net(3);
+  Communicator& owner = net.endpoint(2);
+  owner.post_receive(kFragmentTag, 0, 16);
+  owner.post_receive(kFragmentTag, 1, 4);
+  net.endpoint(0).send(2, kFragmentTag, std::vector<std::byte>(16));
+  net.endpoint(1).send(2, kFragmentTag, std::vector<std::byte>(5));  // over its receive's 4
+  net.endpoint(0).send(2, kFragmentTag, std::vector<std::byte>(1));  // the one from 0 is taken
+  CHECK(owner.receive(kFragmentTag).payload.size() == 16);
+  CHECK_THROWS_WITH(owner.receive(kFragmentTag),
+                    Catch::Contains("5 bytes, its posted receive at most 4"));
+  CHECK_THROWS_WITH(owner.receive(kFragmentTag),
+                    Catch::Contains("from rank 0 has no receive posted"));
+  // Unposted tags are unaffected.
+  net.endpoint(1).send(2, kSpanTag, std::vector<std::byte>(12));
+  CHECK(owner.receive(kSpanTag).payload.size() == 12);
 }
 
 TEST_CASE("fragment encodings round-trip bit-exactly", "[cluster][codec]") {

@@ -1,0 +1,264 @@
+// The simulated timeline of the frame protocol against closed forms. Exact network model (CM02,
+// TCP gamma 0, no cross traffic) on the paper's 32-node cluster, whose routes are read from the
+// platform: node to node and node to master cross two links, L = 50 us in all and B = 125 MB/s
+// per direction (split duplex, non-blocking switch); a host-local message uses the node's
+// loopback. A lone transfer of S bytes takes L + S / B; k transfers that enter one link at the
+// same moment share it fairly (max-min), so the link stays full until the last one ends.
+//
+// The protocol pieces run over SimGridCommunicator as the simulator runs them, with a cost model
+// of zeros (local work takes no time) unless a test says otherwise, so each time below is the
+// network's and the protocol's alone. Each formula is derived in the test case's comment.
+#include <catch2/catch.hpp>
+
+#include <simgrid/s4u.hpp>
+
+#include <algorithm>
+#include <string>
+#include <vector>
+
+#include "kernel/communicator.h"
+#include "kernel/decomposition.h"
+#include "kernel/direct_send.h"
+#include "kernel/fragment_codec.h"
+#include "kernel/occlusion.h"
+#include "sim/simgrid_communicator.h"
+#include "sim/simulation.h"
+#include "sim_test_support.h"
+#include "tests/cpp/test_support.h"
+
+using namespace sortlast;
+using namespace sortlast::sim;
+using namespace sortlast::sim::test;
+using Catch::Matchers::WithinAbs;
+namespace s4u = simgrid::s4u;
+
+namespace {
+
+constexpr double kTolerance = 1e-6;  // s
+
+struct Link {
+  double latency = 0;    // s, summed over the route
+  double bandwidth = 0;  // B/s, the route's bottleneck
+};
+
+Link route(s4u::Host* src, s4u::Host* dst) {
+  std::vector<s4u::Link*> links;
+  double latency = 0;
+  src->route_to(dst, links, &latency);
+  Link r{latency, links.at(0)->get_bandwidth()};
+  for (s4u::Link* l : links) r.bandwidth = std::min(r.bandwidth, l->get_bandwidth());
+  return r;
+}
+
+struct Cluster {
+  std::unique_ptr<s4u::Engine> engine;
+  Platform platform;
+  CostModel free;  // every coefficient 0
+
+  Cluster() : engine(make_engine(NetworkModel::Exact)) {
+    platform = load_platform(*engine, platform_path("paper-cluster-32.xml"));
+  }
+  s4u::Host* node(int i) const { return platform.render_hosts[size_t(i)]; }
+};
+
+// A plan by hand: a W x H screen whose tiles are the given row bands (owner i: rows
+// [rows[i], rows[i+1])), nodes in visibility order 0, 1, ..., every bounding rect `bounding`.
+DirectSendPlan plan_with(int width, const std::vector<int>& rows, const std::vector<Rect>& bounding) {
+  DirectSendPlan plan;
+  plan.width = width;
+  plan.height = rows.back();
+  for (size_t i = 0; i + 1 < rows.size(); ++i) plan.tiles.push_back({0, rows[i], width, rows[i + 1]});
+  plan.bounding = bounding;
+  for (int i = 0; i < plan.node_count(); ++i) {
+    plan.order.push_back(i);
+    plan.rank.push_back(i);
+  }
+  plan.opaque_t = 1e-4f;
+  return plan;
+}
+
+double now() { return s4u::Engine::get_clock(); }
+
+}  // namespace
+
+// Nodes 1, 2 and 3 send node 0 a fragment of S bytes each at t = 0; node 0 has posted a receive
+// for each. All three transfers start at once and share node 0's downlink after the latency:
+// each gets B / 3, so all three end at t = L + 3 S / B. (Receives taken one at a time would start
+// one transfer per receive: 3 (L + S / B).)
+TEST_CASE("timeline: an incast of three fragments onto posted receives ends at L + 3 S / B",
+          "[sim][timeline]") {
+  Cluster c;
+  const Rect full{0, 0, 40, 30};
+  const DirectSendPlan plan = plan_with(40, {0, 30, 30, 30, 30}, {{}, full, full, full});
+  const double bytes = double(raw_fragment_bytes(full));
+  std::vector<double> done;
+  s4u::Actor::create("owner", c.node(0), [&] {
+    SimGridCommunicator comm(0, 0, 5, c.free);
+    TileCompositor tile(plan, 0);
+    REQUIRE(tile.expected() == 3);
+    post_fragment_receives(comm, tile, {});
+    DirectSendCounters counters;
+    receive_fragments(comm, tile, counters);
+    done.push_back(now());
+    CHECK(counters.fragments_received == 3);
+  });
+  for (int i = 1; i <= 3; ++i)
+    s4u::Actor::create("sender-" + std::to_string(i), c.node(i), [&, i] {
+      SimGridCommunicator comm(0, i, 5, c.free);
+      DirectSendCounters counters;
+      send_fragments(comm, plan, TileImage(full), {}, counters);
+      CHECK(counters.fragment_bytes_sent == uint64_t(bytes));
+      comm.wait_sent();
+    });
+  c.engine->run();
+  const Link r = route(c.node(1), c.node(0));
+  REQUIRE(done.size() == 1);
+  CHECK_THAT(done[0], WithinAbs(r.latency + 3 * bytes / r.bandwidth, kTolerance));
+}
+
+// The master has posted a receive for each of three tiles of s1 < s2 < s3 bytes (tiles of 5, 10
+// and 15 rows), all sent at t = 0. They share the master's downlink three ways, then two, then
+// one: the first ends at t1 = L + 3 s1 / B, the second at t2 = t1 + 2 (s2 - s1) / B, the last at
+// t3 = t2 + (s3 - s2) / B = L + (s1 + s2 + s3) / B, which is when assemble_frame returns.
+TEST_CASE("timeline: the gather of three tiles shares the master's link and ends at "
+          "L + (s1 + s2 + s3) / B",
+          "[sim][timeline]") {
+  Cluster c;
+  const DirectSendPlan plan = plan_with(40, {0, 5, 15, 30}, {{}, {}, {}});
+  std::vector<double> arrivals, sizes;
+  for (const Rect& t : plan.tiles) sizes.push_back(double(rgb_tile_bytes(t)));
+  double assembled = -1;
+  s4u::Actor::create("master", c.platform.master, [&] {
+    SimGridCommunicator comm(0, 3, 4, c.free);
+    post_tile_receives(comm, plan);
+    // The first two as they come, then the rest through the master's own code.
+    for (int k = 0; k < 2; ++k) {
+      const Message m = comm.receive(kTileTag);
+      arrivals.push_back(now());
+      CHECK(m.payload.size() == size_t(sizes[size_t(m.source)]));
+      CHECK(m.source == k);  // smallest first
+    }
+    const Message last = comm.receive(kTileTag);
+    arrivals.push_back(now());
+    CHECK(last.source == 2);
+    assembled = now();
+  });
+  for (int i = 0; i < 3; ++i)
+    s4u::Actor::create("owner-" + std::to_string(i), c.node(i), [&, i] {
+      SimGridCommunicator comm(0, i, 4, c.free);
+      comm.send(3, kTileTag, encode_rgb_tile(quantize_tile(i, TileImage(plan.tiles[size_t(i)]))));
+      comm.wait_sent();
+    });
+  c.engine->run();
+  const Link r = route(c.node(0), c.platform.master);
+  const double t1 = r.latency + 3 * sizes[0] / r.bandwidth;
+  const double t2 = t1 + 2 * (sizes[1] - sizes[0]) / r.bandwidth;
+  const double t3 = t2 + (sizes[2] - sizes[1]) / r.bandwidth;
+  REQUIRE(arrivals.size() == 3);
+  CHECK_THAT(arrivals[0], WithinAbs(t1, kTolerance));
+  CHECK_THAT(arrivals[1], WithinAbs(t2, kTolerance));
+  CHECK_THAT(arrivals[2], WithinAbs(t3, kTolerance));
+  CHECK_THAT(assembled, WithinAbs(r.latency + (sizes[0] + sizes[1] + sizes[2]) / r.bandwidth,
+                                  kTolerance));
+}
+
+// assemble_frame itself over the same three tiles: it returns at t3 = L + (s1 + s2 + s3) / B.
+TEST_CASE("timeline: assemble_frame returns when the last of the shared tile transfers ends",
+          "[sim][timeline]") {
+  Cluster c;
+  const DirectSendPlan plan = plan_with(40, {0, 5, 15, 30}, {{}, {}, {}});
+  double total = 0;
+  for (const Rect& t : plan.tiles) total += double(rgb_tile_bytes(t));
+  double assembled = -1;
+  s4u::Actor::create("master", c.platform.master, [&] {
+    SimGridCommunicator comm(0, 3, 4, c.free);
+    post_tile_receives(comm, plan);
+    DirectSendCounters counters;
+    const Image8 frame = assemble_frame(comm, plan, counters);
+    assembled = now();
+    CHECK(counters.tiles_received == 3);
+    CHECK(frame.width == 40);
+  });
+  for (int i = 0; i < 3; ++i)
+    s4u::Actor::create("owner-" + std::to_string(i), c.node(i), [&, i] {
+      SimGridCommunicator comm(0, i, 4, c.free);
+      comm.send(3, kTileTag, encode_rgb_tile(quantize_tile(i, TileImage(plan.tiles[size_t(i)]))));
+      comm.wait_sent();
+    });
+  c.engine->run();
+  const Link r = route(c.node(0), c.platform.master);
+  CHECK_THAT(assembled, WithinAbs(r.latency + total / r.bandwidth, kTolerance));
+}
+
+// A posted receive lets a fragment arrive while its owner computes: node 1 sends S bytes at t = 0
+// and the owner, having posted, computes for C > L + S / B seconds, then receives. The message is
+// there already, so the receive returns at t = C. (A receive that starts the transfer: C + L + S/B.)
+TEST_CASE("timeline: a fragment sent to a posted receive arrives while its owner computes",
+          "[sim][timeline]") {
+  Cluster c;
+  const Rect full{0, 0, 40, 30};
+  const DirectSendPlan plan = plan_with(40, {0, 30, 30}, {{}, full});
+  const Link r = route(c.node(1), c.node(0));
+  const double bytes = double(raw_fragment_bytes(full));
+  const double compute_s = 2 * (r.latency + bytes / r.bandwidth);
+  double received = -1;
+  s4u::Actor::create("owner", c.node(0), [&] {
+    SimGridCommunicator comm(0, 0, 3, c.free);
+    TileCompositor tile(plan, 0);
+    post_fragment_receives(comm, tile, {});
+    s4u::this_actor::execute(compute_s * c.node(0)->get_speed());
+    DirectSendCounters counters;
+    receive_fragments(comm, tile, counters);
+    received = now();
+  });
+  s4u::Actor::create("sender", c.node(1), [&] {
+    SimGridCommunicator comm(0, 1, 3, c.free);
+    DirectSendCounters counters;
+    send_fragments(comm, plan, TileImage(full), {}, counters);
+    comm.wait_sent();
+  });
+  c.engine->run();
+  CHECK_THAT(received, WithinAbs(compute_s, kTolerance));
+}
+
+// Spans from node 0 to node 1 behind it: node 0's shared buffer has six opaque runs, which
+// scan_and_send encodes into one message of b bytes (its counters say b), sent at t = 0 to node
+// 1, which waits for it: it arrives at L + b / B. The end of spans, a control message of
+// kControlBytes sent at t = 1 ms when the link is idle again, arrives at 1 ms + L + 8 / B.
+TEST_CASE("timeline: a span message takes L + b / B and the end of spans L + 8 / B",
+          "[sim][timeline]") {
+  Cluster c;
+  const Rect full{0, 0, 40, 30};
+  const DirectSendPlan plan = plan_with(40, {0, 15, 30}, {full, full});
+  uint64_t span_bytes = 0;
+  std::vector<double> arrivals;
+  s4u::Actor::create("front", c.node(0), [&] {
+    SimGridCommunicator comm(0, 0, 3, c.free);
+    SpanExchange spans(plan, 0);
+    TileImage shared(full);
+    for (int y = 3; y < 9; ++y)  // six opaque runs of 10 pixels
+      for (int x = 5; x < 15; ++x) shared.at(x, y).t = 0.0f;
+    spans.scan_and_send(comm, shared);
+    span_bytes = spans.counters().bytes_sent;
+    s4u::this_actor::sleep_until(1e-3);
+    spans.finish(comm);
+  });
+  s4u::Actor::create("behind", c.node(1), [&] {
+    SimGridCommunicator comm(0, 1, 3, c.free);
+    SpanExchange spans(plan, 1);
+    TileImage shared(full);
+    while (!spans.fronts_done()) {
+      const Message m = comm.receive(kSpanTag);
+      arrivals.push_back(now());
+      spans.take(comm, m, &shared);
+    }
+    CHECK(spans.counters().span_pixels_applied == 60);
+  });
+  c.engine->run();
+  const Link r = route(c.node(0), c.node(1));
+  REQUIRE(span_bytes > 0);
+  REQUIRE(arrivals.size() == 2);
+  CHECK_THAT(arrivals[0], WithinAbs(r.latency + double(span_bytes) / r.bandwidth, kTolerance));
+  CHECK_THAT(arrivals[1],
+             WithinAbs(1e-3 + r.latency + double(kControlBytes) / r.bandwidth, kTolerance));
+}
