@@ -34,6 +34,8 @@ PACKAGES=(
   invesalius-examples
   # The MPI backend (sim/mpi: `mpirun ... sortlast run --backend mpi`) and its tests.
   libopenmpi-dev openmpi-bin
+  # The emulated Gigabit cluster (experiments/netns_cluster.sh): ip netns, veth, bridge, tc tbf.
+  iproute2
   # The instrumented builds (ASan, UBSan, TSan, libFuzzer) and their symbolized reports.
   clang-14 libclang-rt-14-dev llvm-14
 )
