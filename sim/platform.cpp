@@ -56,6 +56,8 @@ std::string to_string(NetworkModel model) {
       return "LV08";
     case NetworkModel::Exact:
       return "exact";
+    case NetworkModel::Cm02:
+      return "CM02";
   }
   SL_CHECK(false);
   return {};
@@ -63,10 +65,11 @@ std::string to_string(NetworkModel model) {
 
 NetworkModel parse_network_model(std::string_view name, const SourceLocation& where) {
   if (name == "LV08" || name == "lv08") return NetworkModel::Lv08;
-  if (name == "exact" || name == "CM02" || name == "cm02") return NetworkModel::Exact;
+  if (name == "exact") return NetworkModel::Exact;
+  if (name == "CM02" || name == "cm02") return NetworkModel::Cm02;
   throw UserError(where, "unknown network model '" + std::string(name) +
-                             "' (expected LV08, or exact = CM02 without TCP window nor cross "
-                             "traffic)");
+                             "' (expected LV08, CM02, or exact = CM02 without TCP window nor "
+                             "cross traffic)");
 }
 
 void select_network_model(NetworkModel model) {
@@ -85,6 +88,13 @@ void select_network_model(NetworkModel model) {
       // reverse route with 5 % of the flow: neither is in "latency + bytes / bandwidth".
       simgrid::s4u::Engine::set_config("network/TCP-gamma:0");
       simgrid::s4u::Engine::set_config("network/crosstraffic:0");
+      break;
+    case NetworkModel::Cm02:
+      // SimGrid's own CM02 defaults (factors 1, window bound and cross traffic on): set them
+      // all, since an earlier Engine of this process may have changed them.
+      simgrid::s4u::Engine::set_config("network/model:CM02");
+      simgrid::s4u::Engine::set_config("network/TCP-gamma:4194304");
+      simgrid::s4u::Engine::set_config("network/crosstraffic:1");
       break;
   }
 }

@@ -33,10 +33,13 @@ enum class NetworkModel {
   // CM02 without TCP window bound nor cross traffic: a lone transfer of S bytes takes exactly
   // route latency + S / bottleneck bandwidth. For hand-checkable runs and tests.
   Exact,
+  // Plain CM02 with SimGrid's defaults: factors 1 and 1, but the 4 MiB TCP window bound
+  // (rate <= TCP-gamma / (2 x route latency)) and 5 % reverse cross traffic, as LV08 has.
+  Cm02,
 };
 
-std::string to_string(NetworkModel model);  // "LV08" or "exact"
-// Accepts "LV08"/"lv08" and "exact"/"CM02"/"cm02"; UserError at `where` otherwise.
+std::string to_string(NetworkModel model);  // "LV08", "exact" or "CM02"
+// Accepts "LV08"/"lv08", "exact" and "CM02"/"cm02"; UserError at `where` otherwise.
 NetworkModel parse_network_model(std::string_view name, const SourceLocation& where = {});
 
 // Sets network/model (for Exact also network/TCP-gamma:0 and network/crosstraffic:0) on the

@@ -227,8 +227,10 @@ TEST_CASE("network models: names, and selection only before the platform loads",
           "[platform][network]") {
   CHECK(parse_network_model("LV08") == NetworkModel::Lv08);
   CHECK(parse_network_model("exact") == NetworkModel::Exact);
-  CHECK(parse_network_model("CM02") == NetworkModel::Exact);
+  CHECK(parse_network_model("CM02") == NetworkModel::Cm02);
+  CHECK(parse_network_model("cm02") == NetworkModel::Cm02);
   CHECK(to_string(NetworkModel::Exact) == "exact");
+  CHECK(to_string(NetworkModel::Cm02) == "CM02");
   CHECK_THROWS_WITH(parse_network_model("ns3", SourceLocation{"<command line>", 0, "--network"}),
                     Contains("--network") && Contains("ns3"));
   CHECK_THROWS_AS(select_network_model(NetworkModel::Exact), InternalError);  // no Engine yet
