@@ -7,9 +7,12 @@
 # Builds, as root, N "hosts" ns1..nsN, each a Linux network namespace with its own host name
 # (a UTS namespace entered per process, so MPI_Get_processor_name tells them apart), joined by a
 # veth pair each to a bridge in a hub namespace, like nodes on one switch. Every veth end is
-# shaped by a token bucket (tc tbf, --rate, default 1gbit, burst 64kb: a larger burst lets TCP
-# go faster than the line for whole windows), in both directions, so a node sends and receives
-# at most 1 Gbit/s each way and N-1 senders to one node share its downlink, as on a switch.
+# shaped by a token bucket (tc tbf, --rate, default 1gbit; --burst, default 16kb), in both
+# directions, so a node sends and receives at most 1 Gbit/s each way and N-1 senders to one
+# node share its downlink, as on a switch. The bucket is the only place where the emulation
+# can be faster than the wire: with 64kb a whole 64 KiB message leaves at veth speed (we
+# measured 235 MB/s one way), with 16kb (eleven 1500 B frames) every message from 64 KiB up
+# goes at 106-116 MB/s, as on Gigabit Ethernet.
 # The addresses (10.77.0.0/24, hub 10.77.0.254) exist only inside these namespaces.
 #
 # mpirun runs in the hub with -np N+K-1 (K ranks on ns1, default 1; the others one per host),
@@ -50,7 +53,7 @@ if [[ "${1:-}" == "--agent" ]]; then
   agent "$@"
 fi
 
-hosts=2 first_slots=1 rate=1gbit burst=64kb timeout_s=900 mpirun=mpirun
+hosts=2 first_slots=1 rate=1gbit burst=16kb timeout_s=900 mpirun=mpirun
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --hosts) hosts="${2:-}"; shift 2 || die "--hosts needs a value" ;;
@@ -60,7 +63,7 @@ while [[ $# -gt 0 ]]; do
     --timeout) timeout_s="${2:-}"; shift 2 || die "--timeout needs a value" ;;
     --mpirun) mpirun="${2:-}"; shift 2 || die "--mpirun needs a value" ;;
     --) shift; break ;;
-    -h|--help) sed -n '2,24p' "$SELF" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$SELF"; exit 0 ;;
     *) die "unknown argument '$1' (see --help)" ;;
   esac
 done

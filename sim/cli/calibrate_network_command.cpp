@@ -25,7 +25,9 @@ void add_calibrate_network_command(CLI::App& app) {
                   "Largest message, bytes (default 4 MiB; sizes go up by 4x from 1 byte)");
   cmd->add_option("--repetitions", opts->repetitions,
                   "Round trips per size and peer; the median is kept (default 50)");
-  cmd->add_flag("--force", opts->force, "Overwrite --out if it exists");
+  cmd->add_option("--samples", opts->samples_out,
+                  "Also write every measured time (ping-pong and incast) to this CSV file");
+  cmd->add_flag("--force", opts->force, "Overwrite --out (and --samples) if they exist");
   cmd->callback([opts] {
     const int status = sim::calibrate_network_mpi(*opts);
     if (status != 0) std::exit(status);

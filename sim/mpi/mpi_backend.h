@@ -45,11 +45,15 @@ int run_experiment_mpi(const std::string& experiment_path, const std::vector<std
 // `sortlast calibrate-network`: ping-pong between rank 0 and every other rank over message
 // sizes from 1 byte to `max_bytes`, fits one-way latency and bandwidth by least squares, prints
 // the table and writes a SimGrid platform of the measured machine(s) to `platform_out` (rank 0).
+// With k >= 2 ranks on other machines than rank 0's it also measures incasts: 2 .. k of them
+// sending one message each to rank 0 at once (1 KiB .. max_bytes), fitted as latency + total
+// bytes / shared bandwidth. `samples_out` (optional) receives every measured time as CSV.
 // `reference_platform` gives the hosts' speed and cores (platforms/this-machine.xml when all
 // ranks share one machine). Returns the exit status as run_experiment_mpi does.
 struct NetworkCalibrationSettings {
   std::string platform_out;
   std::string reference_platform;
+  std::string samples_out;  // CSV of the measured times; empty: none
   size_t max_bytes = size_t(4) << 20;
   int repetitions = 50;  // round trips per size (the median is kept)
   bool force = false;

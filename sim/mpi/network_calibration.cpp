@@ -56,8 +56,48 @@ double ping_pong(int peer, size_t bytes, int repetitions, std::vector<char>& buf
 }
 
 struct Sample {
-  size_t bytes;
+  size_t bytes;    // per message
   double seconds;  // one way, median
+};
+
+constexpr int kIncastTag = 201;
+
+// Median seconds from a barrier until rank 0 holds `bytes` from each of `senders` (all sending
+// at once, the pattern of the final gather), over `repetitions` after one warm-up. Rank 0
+// posts its receives before the barrier, so the clock starts when the senders may start.
+// Every rank calls it (the barriers); ranks outside `senders` only wait.
+double incast(const std::vector<int>& senders, size_t bytes, int repetitions) {
+  const int rank = world_rank();
+  const bool sender = std::find(senders.begin(), senders.end(), rank) != senders.end();
+  const int count = int(bytes);
+  std::vector<char> buffer(rank == 0 ? bytes * senders.size() : sender ? bytes : 0);
+  std::vector<MPI_Request> requests(rank == 0 ? senders.size() : 0);
+  std::vector<double> times;
+  for (int i = 0; i < repetitions + 1; ++i) {
+    for (size_t k = 0; k < requests.size(); ++k)
+      check_mpi(MPI_Irecv(buffer.data() + k * bytes, count, MPI_BYTE, senders[k], kIncastTag,
+                          MPI_COMM_WORLD, &requests[k]),
+                "MPI_Irecv");
+    check_mpi(MPI_Barrier(MPI_COMM_WORLD), "MPI_Barrier");
+    const double t0 = MPI_Wtime();
+    if (sender)
+      check_mpi(MPI_Send(buffer.data(), count, MPI_BYTE, 0, kIncastTag, MPI_COMM_WORLD),
+                "MPI_Send");
+    if (rank == 0) {
+      check_mpi(MPI_Waitall(int(requests.size()), requests.data(), MPI_STATUSES_IGNORE),
+                "MPI_Waitall");
+      if (i >= 1) times.push_back(MPI_Wtime() - t0);
+    }
+  }
+  if (times.empty()) return 0;
+  std::nth_element(times.begin(), times.begin() + times.size() / 2, times.end());
+  return times[times.size() / 2];
+}
+
+// One incast series: `senders` ranks to rank 0, per message size.
+struct IncastSeries {
+  int senders = 0;
+  std::vector<Sample> samples;
 };
 
 // t(s) = latency + s / bandwidth, least squares on relative error (weights 1/t^2), so that
@@ -86,6 +126,15 @@ Fit fit(const std::vector<Sample>& samples) {
     f.max_relative_error = std::max(f.max_relative_error, std::abs(model - s.seconds) / s.seconds);
   }
   return f;
+}
+
+// An incast's time against the bytes rank 0 receives in all: its latency and the bandwidth
+// the senders share (rank 0's downlink, if nothing else is slower).
+Fit fit_incast(const IncastSeries& series) {
+  std::vector<Sample> total;
+  for (const Sample& s : series.samples)
+    total.push_back({s.bytes * size_t(series.senders), s.seconds});
+  return fit(total);
 }
 
 std::vector<size_t> message_sizes(size_t max_bytes) {
@@ -142,16 +191,51 @@ std::string fit_comment(const char* what, const Fit& f, const std::vector<Sample
   return s;
 }
 
+std::string incast_comment(const IncastSeries& series) {
+  const Fit f = fit_incast(series);
+  std::string s = "    incast, " + std::to_string(series.senders) +
+                  " machines sending to rank 0 at once: latency " + seconds_text(f.latency_s) +
+                  ", shared bandwidth " + bandwidth_text(f.bandwidth_Bps) +
+                  " (fit of the time until rank 0 holds every message against the bytes it "
+                  "receives; largest relative misfit " +
+                  std::to_string(int(std::lround(f.max_relative_error * 100))) + " %)\n";
+  for (const Sample& m : series.samples) {
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "      %9zu B each: %10.2f us measured, %10.2f us fitted\n",
+                  m.bytes, m.seconds * 1e6,
+                  (f.latency_s + double(m.bytes * size_t(series.senders)) / f.bandwidth_Bps) * 1e6);
+    s += buf;
+  }
+  return s;
+}
+
+// One direction of a route between two hosts, as a <route symmetrical="NO">; each link is
+// "ID" or "ID UP"/"ID DOWN" (a direction of a SPLITDUPLEX link).
+std::string one_way_route(const std::string& src, const std::string& dst,
+                          const std::vector<std::string>& links) {
+  std::string x = "    <route src=\"" + src + "\" dst=\"" + dst + "\" symmetrical=\"NO\">";
+  for (const std::string& link : links) {
+    const size_t blank = link.find(' ');
+    x += "<link_ctn id=\"" + link.substr(0, blank) + "\"";
+    if (blank != std::string::npos) x += " direction=\"" + link.substr(blank + 1) + "\"";
+    x += "/>";
+  }
+  return x + "</route>\n";
+}
+
 // The platform: render hosts node-<i>, one per distinct machine (processor name), in the order
 // of their first rank, and the master on node-0's machine. Messages within a machine take its
 // loopback (the shared-memory fit), between machines the two hosts' links to a switch (the
-// network fit, each link half its latency). Use it with cluster@network="exact" (no LV08
+// network fit, each link half its latency). The links are full duplex (SPLITDUPLEX), as
+// Ethernet is: a host's sends do not slow its receives, which the direct send, where every
+// node sends and receives at once, depends on. Use it with cluster@network="exact" (no LV08
 // correction factors: the fitted numbers are already what a transfer takes) and, when several
 // ranks share a machine, cluster@placement="round-robin".
 std::string platform_text(const std::vector<std::string>& machines, int ranks,
                           const HostSpec& node, const HostSpec& master, const Fit& local,
                           const std::vector<Sample>& local_samples, const Fit* network,
-                          const std::vector<Sample>& network_samples) {
+                          const std::vector<Sample>& network_samples,
+                          const std::vector<IncastSeries>& incasts) {
   std::string x = "<?xml version='1.0'?>\n<!DOCTYPE platform SYSTEM "
                   "\"https://simgrid.org/simgrid.dtd\">\n<platform version=\"4.1\">\n  <!--\n";
   x += "    Written by `sortlast calibrate-network` from " + std::to_string(ranks) +
@@ -161,6 +245,7 @@ std::string platform_text(const std::vector<std::string>& machines, int ranks,
   x += " and, when ranks share a machine, cluster@placement=\"round-robin\".\n";
   x += fit_comment("within a machine", local, local_samples);
   if (network) x += fit_comment("between machines", *network, network_samples);
+  for (const IncastSeries& series : incasts) x += incast_comment(series);
   x += "  -->\n  <zone id=\"measured\" routing=\"Full\">\n";
   const std::string loop_lat = seconds_text(local.latency_s);
   const std::string loop_bw = bandwidth_text(local.bandwidth_Bps);
@@ -177,7 +262,8 @@ std::string platform_text(const std::vector<std::string>& machines, int ranks,
          loop_lat + "\" sharing_policy=\"FATPIPE\"/>\n";
     if (network)
       x += "    <link id=\"" + n + "-link\" bandwidth=\"" + bandwidth_text(network->bandwidth_Bps) +
-           "\" latency=\"" + seconds_text(network->latency_s / 2) + "\"/>\n";
+           "\" latency=\"" + seconds_text(network->latency_s / 2) +
+           "\" sharing_policy=\"SPLITDUPLEX\"/>\n";
   }
   x += "    <link id=\"master-loopback\" bandwidth=\"" + loop_bw + "\" latency=\"" + loop_lat +
        "\" sharing_policy=\"FATPIPE\"/>\n";
@@ -187,18 +273,17 @@ std::string platform_text(const std::vector<std::string>& machines, int ranks,
     const std::string n = "node-" + std::to_string(i);
     x += "    <route src=\"" + n + "\" dst=\"" + n + "\"><link_ctn id=\"" + n +
          "-loopback\"/></route>\n";
-    for (size_t j = i + 1; j < machines.size(); ++j) {
-      const std::string m = "node-" + std::to_string(j);
-      x += "    <route src=\"" + n + "\" dst=\"" + m + "\"><link_ctn id=\"" + n +
-           "-link\"/><link_ctn id=\"" + m + "-link\"/></route>\n";
-    }
+    for (size_t j = 0; j < machines.size(); ++j)
+      if (j != i)
+        x += one_way_route(n, "node-" + std::to_string(j),
+                           {n + "-link UP", "node-" + std::to_string(j) + "-link DOWN"});
   }
   x += "    <route src=\"master\" dst=\"master\"><link_ctn id=\"master-loopback\"/></route>\n";
   x += "    <route src=\"node-0\" dst=\"master\"><link_ctn id=\"master-link\"/></route>\n";
   for (size_t i = 1; i < machines.size(); ++i) {
     const std::string n = "node-" + std::to_string(i);
-    x += "    <route src=\"" + n + "\" dst=\"master\"><link_ctn id=\"" + n +
-         "-link\"/><link_ctn id=\"node-0-link\"/><link_ctn id=\"master-link\"/></route>\n";
+    x += one_way_route(n, "master", {n + "-link UP", "node-0-link DOWN", "master-link"});
+    x += one_way_route("master", n, {"master-link", "node-0-link UP", n + "-link DOWN"});
   }
   x += "  </zone>\n</platform>\n";
   return x;
@@ -240,6 +325,48 @@ void print_samples(const char* what, const Fit& f, const std::vector<Sample>& sa
   std::printf("%s", fit_comment(what, f, samples).c_str());
 }
 
+// Every measured time, for tools that fit or simulate them again: pattern ("local",
+// "network": one-way ping-pong; "incast": until rank 0 holds every message), senders,
+// bytes per message, seconds.
+std::string samples_csv(const std::vector<Sample>& local, const std::vector<Sample>& network,
+                        const std::vector<IncastSeries>& incasts) {
+  std::string x = "pattern,senders,bytes,seconds\n";
+  const auto add = [&](const char* pattern, int senders, const Sample& s) {
+    char buf[128];
+    std::snprintf(buf, sizeof buf, "%s,%d,%zu,%.9g\n", pattern, senders, s.bytes, s.seconds);
+    x += buf;
+  };
+  for (const Sample& s : local) add("local", 1, s);
+  for (const Sample& s : network) add("network", 1, s);
+  for (const IncastSeries& series : incasts)
+    for (const Sample& s : series.samples) add("incast", series.senders, s);
+  return x;
+}
+
+void write_text(const std::string& file, const std::string& text, const char* option) {
+  write_file_atomically(file, [&](const std::string& path) {
+    std::ofstream out(path);
+    out << text;
+    if (!out.flush()) throw UserError(SourceLocation{path, 0, option}, "cannot write the file");
+  });
+  std::printf("wrote        %s\n", file.c_str());
+}
+
+// Incasts of 2 .. all of `other` to rank 0 (sizes from 1 KiB), the gather's pattern.
+std::vector<IncastSeries> measure_incasts(const std::vector<int>& other,
+                                          const std::vector<size_t>& sizes, int repetitions) {
+  std::vector<IncastSeries> incasts;
+  for (size_t k = 2; k <= other.size(); ++k) {
+    IncastSeries series;
+    series.senders = int(k);
+    const std::vector<int> senders(other.begin(), other.begin() + std::ptrdiff_t(k));
+    for (size_t bytes : sizes)
+      if (bytes >= 1024) series.samples.push_back({bytes, incast(senders, bytes, repetitions)});
+    incasts.push_back(series);
+  }
+  return incasts;
+}
+
 }  // namespace
 
 int calibrate_network_mpi(const NetworkCalibrationSettings& settings) {
@@ -260,6 +387,9 @@ int calibrate_network_mpi(const NetworkCalibrationSettings& settings) {
         if (fs::exists(settings.platform_out) && !settings.force)
           throw UserError(SourceLocation{settings.platform_out, 0, "--out"},
                           "exists; pass --force to overwrite it");
+        if (!settings.samples_out.empty() && fs::exists(settings.samples_out) && !settings.force)
+          throw UserError(SourceLocation{settings.samples_out, 0, "--samples"},
+                          "exists; pass --force to overwrite it");
         node = reference_host(settings.reference_platform, "node-0");
         master = reference_host(settings.reference_platform, "master");
       }
@@ -274,9 +404,12 @@ int calibrate_network_mpi(const NetworkCalibrationSettings& settings) {
     const std::vector<size_t> sizes = message_sizes(settings.max_bytes);
     // Every rank takes part in every barrier: each calls measure() for both groups.
     std::vector<Sample> local_samples, network_samples;
+    std::vector<IncastSeries> incasts;
     or_abort([&] {
       local_samples = measure(same, sizes, settings.repetitions);
       network_samples = measure(other, sizes, settings.repetitions);
+      // Fewer repetitions: each moves (senders x size) bytes.
+      incasts = measure_incasts(other, sizes, std::max(3, settings.repetitions / 5));
     });
     return collective_step([&] {
       if (rank != 0) return;
@@ -291,15 +424,14 @@ int calibrate_network_mpi(const NetworkCalibrationSettings& settings) {
         network = fit(network_samples);
         print_samples("between machines", *network, network_samples);
       }
-      const std::string text = platform_text(machines, size, node, master, local, local_samples,
-                                             network ? &*network : nullptr, network_samples);
-      write_file_atomically(settings.platform_out, [&](const std::string& path) {
-        std::ofstream out(path);
-        out << text;
-        if (!out.flush())
-          throw UserError(SourceLocation{path, 0, "--out"}, "cannot write the platform file");
-      });
-      std::printf("wrote        %s\n", settings.platform_out.c_str());
+      for (const IncastSeries& series : incasts) std::printf("%s", incast_comment(series).c_str());
+      if (!settings.samples_out.empty())
+        write_text(settings.samples_out, samples_csv(local_samples, network_samples, incasts),
+                   "--samples");
+      write_text(settings.platform_out,
+                 platform_text(machines, size, node, master, local, local_samples,
+                               network ? &*network : nullptr, network_samples, incasts),
+                 "--out");
     });
   });
 }

@@ -223,6 +223,33 @@ TEST_CASE("exact model: no TCP window cap and no cross traffic, even where LV08 
   check_lone_flow(*engine, p.render_hosts[0], p.master, 1.0, 1.0);
 }
 
+TEST_CASE("CM02: factors 1 but the TCP window cap and the 5 % cross traffic of SHARED links",
+          "[network][cm02]") {
+  // The same long, fat, SHARED link: plain CM02 keeps both of SimGrid's TCP effects and has
+  // none of LV08's factors, so the flow gets min(1 GB/s / 1.05, 4194304 B / (2 x 10 ms)).
+  const TempFile file("long-fat-shared-cm02.xml", platform_xml(R"(
+    <host id="node-0" speed="1Gf"/>
+    <host id="master" speed="1Gf"/>
+    <link id="wan" bandwidth="1GBps" latency="10ms" sharing_policy="SHARED"/>
+    <link id="lo-0" bandwidth="1GBps" latency="1us" sharing_policy="FATPIPE"/>
+    <link id="lo-m" bandwidth="1GBps" latency="1us" sharing_policy="FATPIPE"/>
+    <route src="node-0" dst="master"><link_ctn id="wan"/></route>
+    <route src="node-0" dst="node-0"><link_ctn id="lo-0"/></route>
+    <route src="master" dst="master"><link_ctn id="lo-m"/></route>
+)"));
+  auto engine = make_engine(NetworkModel::Cm02);
+  const Platform p = load_platform(*engine, file.path());
+  const NetworkFactors f = network_factors();
+  CHECK(f.model == "CM02");
+  CHECK(f.latency_factor == 1.0);
+  CHECK(f.bandwidth_factor == 1.0);
+  CHECK(f.tcp_gamma == 4194304.0);
+  CHECK(f.crosstraffic);
+  const double window_rate = f.tcp_gamma / (2 * 10e-3);
+  check_lone_flow(*engine, p.render_hosts[0], p.master, 1.0, 1.0,
+                  std::max(1.05, 1e9 / window_rate));
+}
+
 TEST_CASE("CPU: two executions on a 2-core node run at full speed, a third shares",
           "[cpu]") {
   auto engine = make_engine();

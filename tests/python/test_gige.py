@@ -1,0 +1,100 @@
+"""The emulated Gigabit cluster (experiments/netns_cluster.sh), CI-sized: calibrate-network on
+two hosts (three ranks, two on the first), messages up to 1 MiB, a few seconds. Physical bounds
+of the shaped link and the fit's agreement with what was measured, not timings; skipped with
+the script's reason where network namespaces cannot be made (not root, no iproute2)."""
+
+from __future__ import annotations
+
+import csv
+import os
+import re
+import shutil
+import subprocess
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+BUILD = Path(os.environ.get("SORTLAST_BUILD", ROOT / "build"))
+CLUSTER = ROOT / "experiments" / "netns_cluster.sh"
+SKIPPED = 77
+
+pytestmark = pytest.mark.skipif(shutil.which("mpirun") is None, reason="OpenMPI not installed")
+
+
+def our_namespaces() -> set[str]:
+    done = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True)
+    return {line.split()[0] for line in done.stdout.splitlines() if line.startswith("slgige-")}
+
+
+def on_cluster(hosts: int, first_slots: int, command: list[str], timeout: int = 120):
+    """Runs `command` under the script; skips the test with the script's reason when it skips.
+    Checks afterwards that the script removed its namespaces, whatever the command did."""
+    if os.geteuid() != 0 or shutil.which("ip") is None:
+        pytest.skip("network namespaces need root and iproute2")
+    before = our_namespaces()
+    done = subprocess.run([str(CLUSTER), "--hosts", str(hosts), "--first-slots",
+                           str(first_slots), "--timeout", str(timeout), "--", *command],
+                          capture_output=True, text=True, timeout=timeout + 30)
+    assert our_namespaces() <= before, "netns_cluster.sh left namespaces behind"
+    if done.returncode == SKIPPED:
+        pytest.skip(done.stderr.strip().splitlines()[-1])
+    return done
+
+
+def quantity(text: str, units: dict[str, float]) -> float:
+    m = re.fullmatch(r"([0-9.eE+-]+)([a-zA-Z]+)", text)
+    assert m and m.group(2) in units, text
+    return float(m.group(1)) * units[m.group(2)]
+
+
+def test_gige_link_is_gigabit_and_the_fit_predicts_it(tmp_path):
+    sortlast = BUILD / "sortlast"
+    assert sortlast.exists(), f"{sortlast} is missing: build the project first"
+    platform, samples = tmp_path / "gige.xml", tmp_path / "samples.csv"
+    done = on_cluster(2, 2, [str(sortlast), "calibrate-network", "--out", str(platform),
+                             "--samples", str(samples), "--max-bytes", str(1 << 20),
+                             "--repetitions", "10", "--reference-platform",
+                             str(ROOT / "platforms" / "this-machine.xml")])
+    assert done.returncode == 0, done.stderr
+    with open(samples, newline="", encoding="utf-8") as f:
+        network = {int(r["bytes"]): float(r["seconds"]) for r in csv.DictReader(f)
+                   if r["pattern"] == "network"}
+    # 1 MiB one way at 1 Gbit/s is 8.4 ms at the line rate; TCP/IP headers take ~5 %.
+    mib_rate = (1 << 20) / network[1 << 20]
+    assert 80e6 < mib_rate < 130e6, f"1 MiB went at {mib_rate / 1e6:.1f} MB/s"
+    assert 5e-6 < network[1] < 2e-3, f"1 B one way took {network[1] * 1e6:.1f} us"
+
+    # The platform's link pair (what the simulator's exact model charges) reproduces every
+    # measured message of 64 KiB or more within 20 %.
+    links = {l.get("id"): l for l in ET.parse(platform).getroot().iter("link")}
+    latency = 2 * quantity(links["node-0-link"].get("latency"), {"us": 1e-6, "ms": 1e-3})
+    bandwidth = quantity(links["node-0-link"].get("bandwidth"), {"MBps": 1e6, "GBps": 1e9})
+    assert links["node-0-link"].get("sharing_policy") == "SPLITDUPLEX"
+    for nbytes, measured in network.items():
+        if nbytes >= 1 << 16:
+            predicted = latency + nbytes / bandwidth
+            assert abs(predicted - measured) / measured < 0.20, (nbytes, predicted, measured)
+
+
+def test_the_script_removes_its_namespaces_when_the_command_fails():
+    done = on_cluster(2, 1, ["sh", "-c", "exit 3"], timeout=60)
+    assert done.returncode != 0
+
+
+def test_the_script_skips_with_a_reason_without_root():
+    setpriv = shutil.which("setpriv")
+    if os.geteuid() != 0 or setpriv is None:
+        pytest.skip("needs root to drop to an unprivileged user (setpriv)")
+    done = subprocess.run([setpriv, "--reuid", "65534", "--regid", "65534", "--clear-groups",
+                           str(CLUSTER), "--", "true"], capture_output=True, text=True,
+                          timeout=30)
+    assert done.returncode == SKIPPED
+    assert "SKIP" in done.stderr and "root" in done.stderr
+
+
+def test_the_script_refuses_bad_arguments():
+    done = subprocess.run([str(CLUSTER), "--hosts", "0", "--", "true"], capture_output=True,
+                          text=True, timeout=30)
+    assert done.returncode == 2 and "--hosts" in done.stderr
