@@ -100,27 +100,77 @@ struct IncastSeries {
   std::vector<Sample> samples;
 };
 
-// t(s) = latency + s / bandwidth, least squares on relative error (weights 1/t^2), so that
-// the bytes-sized messages fix the latency and the megabytes the bandwidth.
+// t(s) = latency + s / bandwidth, from the two regimes a frame uses: occlusion spans and control
+// messages are 10 B - 1 KiB, fragments and tiles 64 KiB - 16 MiB. The latency is the mean one-way
+// time of the messages up to 1 KiB (less their bytes at the fitted bandwidth); the bandwidth is
+// the least-squares slope, in absolute time, of the messages from 64 KiB on (or of the larger
+// half of the sizes when none is that large). One line through every size on relative error
+// lets the many small sizes set the slope too: over TCP with a shaped link, sizes near the
+// socket and shaper buffers (4-64 KiB) pass faster than the line rate, and such a fit reported
+// 133-176 MB/s on a 1 Gbit/s link that carries 1 MiB at 117 MB/s.
 struct Fit {
   double latency_s = 0, bandwidth_Bps = 0;
   double max_relative_error = 0;
 };
 
-Fit fit(const std::vector<Sample>& samples) {
-  double sw = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
-  for (const Sample& s : samples) {
-    const double w = 1.0 / (s.seconds * s.seconds), x = double(s.bytes), y = s.seconds;
-    sw += w;
-    sx += w * x;
-    sy += w * y;
-    sxx += w * x * x;
-    sxy += w * x * y;
+namespace {
+
+constexpr size_t kSmallMessageBytes = 1024;
+constexpr size_t kLargeMessageBytes = 64 * 1024;
+
+// The samples whose size is at least `from`, or the larger half of the sizes if none is.
+std::vector<Sample> large_samples(const std::vector<Sample>& samples, size_t from) {
+  std::vector<Sample> large;
+  for (const Sample& s : samples)
+    if (s.bytes >= from) large.push_back(s);
+  if (!large.empty()) return large;
+  std::vector<size_t> sizes;
+  for (const Sample& s : samples) sizes.push_back(s.bytes);
+  std::sort(sizes.begin(), sizes.end());
+  const size_t median = sizes[sizes.size() / 2];
+  for (const Sample& s : samples)
+    if (s.bytes >= median) large.push_back(s);
+  return large;
+}
+
+double mean_small_time(const std::vector<Sample>& samples, double bandwidth) {
+  double sum = 0;
+  int n = 0;
+  for (const Sample& s : samples)
+    if (s.bytes <= kSmallMessageBytes) {
+      sum += s.seconds - double(s.bytes) / bandwidth;
+      ++n;
+    }
+  if (n > 0) return sum / n;
+  double least = samples.front().seconds;  // no small message: the fastest one bounds it
+  for (const Sample& s : samples) least = std::min(least, s.seconds - double(s.bytes) / bandwidth);
+  return least;
+}
+
+// Slope through the origin of (bytes, seconds - latency): seconds per byte.
+double seconds_per_byte(const std::vector<Sample>& large, double latency) {
+  double sxx = 0, sxy = 0;
+  for (const Sample& s : large) {
+    const double x = double(s.bytes);
+    sxx += x * x;
+    sxy += x * (s.seconds - latency);
   }
-  const double slope = (sw * sxy - sx * sy) / (sw * sxx - sx * sx);
+  return sxx > 0 ? sxy / sxx : 0.0;
+}
+
+}  // namespace
+
+Fit fit(const std::vector<Sample>& samples) {
+  SL_CHECK(!samples.empty());
+  const std::vector<Sample> large = large_samples(samples, kLargeMessageBytes);
   Fit f;
-  f.latency_s = std::max(1e-9, (sy - slope * sx) / sw);
-  f.bandwidth_Bps = slope > 0 ? 1.0 / slope : 1e12;
+  f.bandwidth_Bps = 1e12;
+  // Latency and slope depend on each other only through small terms: two rounds settle them.
+  for (int round = 0; round < 2; ++round) {
+    f.latency_s = std::max(1e-9, mean_small_time(samples, f.bandwidth_Bps));
+    const double slope = seconds_per_byte(large, f.latency_s);
+    f.bandwidth_Bps = slope > 0 ? 1.0 / slope : 1e12;
+  }
   for (const Sample& s : samples) {
     const double model = f.latency_s + double(s.bytes) / f.bandwidth_Bps;
     f.max_relative_error = std::max(f.max_relative_error, std::abs(model - s.seconds) / s.seconds);
