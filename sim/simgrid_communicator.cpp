@@ -48,8 +48,8 @@ Message SimGridCommunicator::receive(int tag) {
   const auto posted = posted_.find(tag);
   if (posted != posted_.end()) {
     if (posted->second.comms.empty())
-      throw InternalError("SimGridCommunicator rank " + std::to_string(rank_) +
-                          ": receive(tag " + std::to_string(tag) +
+      throw InternalError("SimGridCommunicator rank " + std::to_string(rank_) + ": receive(tag " +
+                          std::to_string(tag) +
                           ") with every posted receive taken would wait forever");
     return take_posted(posted->second, size_t(s4u::Comm::wait_any(posted->second.comms)));
   }
@@ -90,13 +90,20 @@ s4u::Mailbox* SimGridCommunicator::mailbox(int rank, int tag) const {
 
 double SimGridCommunicator::price(const CostModel& cost, ProtocolWork kind) {
   switch (kind) {
-    case ProtocolWork::EncodedBytes: return cost.per_encoded_byte;
-    case ProtocolWork::LzoCompressedBytes: return cost.per_lzo_compressed_byte;
-    case ProtocolWork::LzoDecompressedBytes: return cost.per_lzo_decompressed_byte;
-    case ProtocolWork::QuantizedPixels: return cost.per_quantized_pixel;
-    case ProtocolWork::CompositedPixels: return cost.per_composited_pixel;
-    case ProtocolWork::ScannedPixels: return cost.per_scanned_pixel;
-    case ProtocolWork::AppliedSpanPixels: return cost.per_span_pixel_applied;
+    case ProtocolWork::EncodedBytes:
+      return cost.per_encoded_byte;
+    case ProtocolWork::LzoCompressedBytes:
+      return cost.per_lzo_compressed_byte;
+    case ProtocolWork::LzoDecompressedBytes:
+      return cost.per_lzo_decompressed_byte;
+    case ProtocolWork::QuantizedPixels:
+      return cost.per_quantized_pixel;
+    case ProtocolWork::CompositedPixels:
+      return cost.per_composited_pixel;
+    case ProtocolWork::ScannedPixels:
+      return cost.per_scanned_pixel;
+    case ProtocolWork::AppliedSpanPixels:
+      return cost.per_span_pixel_applied;
   }
   throw InternalError("SimGridCommunicator: unknown ProtocolWork " + std::to_string(int(kind)));
 }

@@ -19,12 +19,11 @@
 // Every call must come from a SimGrid actor; an endpoint is used by one actor.
 #pragma once
 
-#include <simgrid/s4u.hpp>
-
 #include <cstddef>
 #include <map>
 #include <memory>
 #include <optional>
+#include <simgrid/s4u.hpp>
 #include <vector>
 
 #include "kernel/communicator.h"

@@ -7,8 +7,8 @@
 // and try_receive() of a posted tag takes whichever completed first (MPI_Testany), so large
 // fragments from several senders move at once; an unposted tag (spans: small, eager) is probed
 // (MPI_Iprobe) and received as it comes.
-// Waiting: receive() and wait_sent() poll (MPI_Testany or MPI_Iprobe / MPI_Test) and sleep between polls,
-// starting at 20 us and backing off to 500 us, instead of spinning in MPI_Probe: ranks that
+// Waiting: receive() and wait_sent() poll (MPI_Testany or MPI_Iprobe / MPI_Test) and sleep between
+// polls, starting at 20 us and backing off to 500 us, instead of spinning in MPI_Probe: ranks that
 // share cores (several processes on one machine) must leave the cores to render threads.
 // Buffers: send() keeps each payload until its MPI_Isend completes (wait_sent() or a later
 // send() that finds it done).

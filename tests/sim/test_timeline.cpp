@@ -8,11 +8,9 @@
 // The protocol pieces run over SimGridCommunicator as the simulator runs them, with a cost model
 // of zeros (local work takes no time) unless a test says otherwise, so each time below is the
 // network's and the protocol's alone. Each formula is derived in the test case's comment.
-#include <catch2/catch.hpp>
-
-#include <simgrid/s4u.hpp>
-
 #include <algorithm>
+#include <catch2/catch.hpp>
+#include <simgrid/s4u.hpp>
 #include <string>
 #include <vector>
 
@@ -63,11 +61,13 @@ struct Cluster {
 
 // A plan by hand: a W x H screen whose tiles are the given row bands (owner i: rows
 // [rows[i], rows[i+1])), nodes in visibility order 0, 1, ..., every bounding rect `bounding`.
-DirectSendPlan plan_with(int width, const std::vector<int>& rows, const std::vector<Rect>& bounding) {
+DirectSendPlan plan_with(int width, const std::vector<int>& rows,
+                         const std::vector<Rect>& bounding) {
   DirectSendPlan plan;
   plan.width = width;
   plan.height = rows.back();
-  for (size_t i = 0; i + 1 < rows.size(); ++i) plan.tiles.push_back({0, rows[i], width, rows[i + 1]});
+  for (size_t i = 0; i + 1 < rows.size(); ++i)
+    plan.tiles.push_back({0, rows[i], width, rows[i + 1]});
   plan.bounding = bounding;
   for (int i = 0; i < plan.node_count(); ++i) {
     plan.order.push_back(i);
@@ -120,9 +120,10 @@ TEST_CASE("timeline: an incast of three fragments onto posted receives ends at L
 // and 15 rows), all sent at t = 0. They share the master's downlink three ways, then two, then
 // one: the first ends at t1 = L + 3 s1 / B, the second at t2 = t1 + 2 (s2 - s1) / B, the last at
 // t3 = t2 + (s3 - s2) / B = L + (s1 + s2 + s3) / B, which is when assemble_frame returns.
-TEST_CASE("timeline: the gather of three tiles shares the master's link and ends at "
-          "L + (s1 + s2 + s3) / B",
-          "[sim][timeline]") {
+TEST_CASE(
+    "timeline: the gather of three tiles shares the master's link and ends at "
+    "L + (s1 + s2 + s3) / B",
+    "[sim][timeline]") {
   Cluster c;
   const DirectSendPlan plan = plan_with(40, {0, 5, 15, 30}, {{}, {}, {}});
   std::vector<double> arrivals, sizes;
@@ -158,8 +159,8 @@ TEST_CASE("timeline: the gather of three tiles shares the master's link and ends
   CHECK_THAT(arrivals[0], WithinAbs(t1, kTolerance));
   CHECK_THAT(arrivals[1], WithinAbs(t2, kTolerance));
   CHECK_THAT(arrivals[2], WithinAbs(t3, kTolerance));
-  CHECK_THAT(assembled, WithinAbs(r.latency + (sizes[0] + sizes[1] + sizes[2]) / r.bandwidth,
-                                  kTolerance));
+  CHECK_THAT(assembled,
+             WithinAbs(r.latency + (sizes[0] + sizes[1] + sizes[2]) / r.bandwidth, kTolerance));
 }
 
 // assemble_frame itself over the same three tiles: it returns at t3 = L + (s1 + s2 + s3) / B.
@@ -192,7 +193,8 @@ TEST_CASE("timeline: assemble_frame returns when the last of the shared tile tra
 
 // A posted receive lets a fragment arrive while its owner computes: node 1 sends S bytes at t = 0
 // and the owner, having posted, computes for C > L + S / B seconds, then receives. The message is
-// there already, so the receive returns at t = C. (A receive that starts the transfer: C + L + S/B.)
+// there already, so the receive returns at t = C. (A receive that starts the transfer: C + L +
+// S/B.)
 TEST_CASE("timeline: a fragment sent to a posted receive arrives while its owner computes",
           "[sim][timeline]") {
   Cluster c;
@@ -261,4 +263,120 @@ TEST_CASE("timeline: a span message takes L + b / B and the end of spans L + 8 /
   CHECK_THAT(arrivals[0], WithinAbs(r.latency + double(span_bytes) / r.bandwidth, kTolerance));
   CHECK_THAT(arrivals[1],
              WithinAbs(1e-3 + r.latency + double(kControlBytes) / r.bandwidth, kTolerance));
+}
+
+namespace {
+
+// Two render nodes and the master on one switch, every port 1 Gb/s and 25 us per direction
+// (split duplex), loopbacks 3.2 GB/s and 1 us, 1 Gflop/s hosts of one core: the numbers the
+// closed form below uses, written here so that nothing else can change them.
+const char* const kTwoNodePlatform = R"(<?xml version='1.0'?>
+<!DOCTYPE platform SYSTEM "https://simgrid.org/simgrid.dtd">
+<platform version="4.1">
+  <zone id="two" routing="Full">
+    <cluster id="render" prefix="node-" suffix="" radical="0-1" router_id="switch" speed="1Gf"
+             core="1" bw="125MBps" lat="25us" sharing_policy="SPLITDUPLEX"
+             loopback_bw="3.2GBps" loopback_lat="1us">
+      <prop id="role" value="render"/>
+    </cluster>
+    <zone id="master-zone" routing="Full">
+      <host id="master" speed="1Gf" core="1"><prop id="role" value="master"/></host>
+      <link id="master-loopback" bandwidth="3.2GBps" latency="1us" sharing_policy="FATPIPE"/>
+      <route src="master" dst="master"><link_ctn id="master-loopback"/></route>
+    </zone>
+    <link id="master-link" bandwidth="125MBps" latency="25us" sharing_policy="SPLITDUPLEX"/>
+    <zoneRoute src="render" dst="master-zone" gw_src="switch" gw_dst="master" symmetrical="NO">
+      <link_ctn id="master-link" direction="DOWN"/>
+    </zoneRoute>
+    <zoneRoute src="master-zone" dst="render" gw_src="master" gw_dst="switch" symmetrical="NO">
+      <link_ctn id="master-link" direction="UP"/>
+    </zoneRoute>
+  </zone>
+</platform>
+)";
+
+constexpr double kSpeed = 1e9;            // reference operations per second
+constexpr double kNetLatency = 50e-6;     // node to node, node to master (two links)
+constexpr double kNetBandwidth = 125e6;   // B/s
+constexpr double kLoopLatency = 1e-6;     // a node to itself
+constexpr double kLoopBandwidth = 3.2e9;  // B/s
+
+// When the last of two transfers onto one link ends: transfer k starts at start[k] and moves
+// size[k] bytes after the latency; while both move they share the link equally, so from the
+// moment the second one moves the link is full until both are done.
+double two_transfers_end(double start_a, double size_a, double start_b, double size_b) {
+  double a = start_a + kNetLatency, b = start_b + kNetLatency;
+  if (a > b) {
+    std::swap(a, b);
+    std::swap(size_a, size_b);
+  }
+  const double a_alone_end = a + size_a / kNetBandwidth;
+  if (a_alone_end <= b) return std::max(a_alone_end, b + size_b / kNetBandwidth);
+  const double a_left = size_a - (b - a) * kNetBandwidth;
+  return b + (a_left + size_b) / kNetBandwidth;
+}
+
+}  // namespace
+
+// A whole simulated frame of two nodes, one core each, where rendering costs P operations per
+// brick and nothing else costs time (zero coefficients otherwise). With the simulator's own
+// decomposition, brick order and direct-send plan:
+//   node i renders n_i bricks:            R_i = n_i P / speed
+//   fragment i -> j (rect F_ij, f_ij B):  A_ij = R_i + L + f_ij / B     (i != j; each alone on
+//                                          node i's uplink and node j's downlink)
+//                                         A_ii = R_i + L_loop + f_ii / B_loop
+//   owner j sends its tile once it has every fragment and its own have arrived:
+//                                         E_j = max(max_i A_ij, max_k A_jk)
+//   tile j (t_j bytes) reaches the master: the two tiles share the master's downlink,
+//                                         frame end = two_transfers_end(E_0, t_0, E_1, t_1).
+TEST_CASE("timeline: a 2-node frame with known render costs ends where the closed form says",
+          "[sim][timeline][frame]") {
+  TempFile platform("two-nodes.xml", kTwoNodePlatform);
+  auto vol = sortlast::test::smooth_volume({41, 29, 25}, {1, 1, 1});
+  RendererOptions o;
+  o.params.step_mm = 1.0;
+  o.params.termination = Termination::Off;
+  o.params.skip_opaque = false;
+  o.brick_size = 8;
+  const TransferFunction tf({{0.2, 0.9f, 0.6f, 0.3f, 0.0f}, {0.6, 1.0f, 0.9f, 0.8f, 0.4f}}, 1.0);
+  const Renderer renderer(*vol, tf, o);
+  Configuration config;
+  config.scene.camera.azimuth_deg = 30;
+  config.scene.camera.elevation_deg = 15;
+  config.scene.width = 64;
+  config.scene.height = 48;
+  config.cluster.platform = platform.path().string();
+  config.cluster.nodes = 2;
+  config.cluster.cores_per_node = 1;
+  config.cluster.network = NetworkModel::Exact;
+  CostModel cost;
+  cost.per_brick = 2e5;  // 0.2 ms a brick at 1 Gflop/s
+  const std::vector<Camera> path = camera_path(config, vol->info());
+  const Camera& camera = path.front();
+
+  const Decomposition decomposition(renderer.volume().layout(), 2);
+  const auto by_node = decomposition.bricks_by_node(renderer.visible_order(camera));
+  const DirectSendPlan plan =
+      make_direct_send_plan(decomposition, camera, renderer.volume().info().spacing,
+                            renderer.context(camera).params.opaque_transmittance());
+  double render_end[2], sent[2] = {0, 0}, received[2] = {0, 0};
+  for (int i = 0; i < 2; ++i)
+    render_end[i] = double(by_node[size_t(i)].size()) * cost.per_brick / kSpeed;
+  INFO("bricks per node " << by_node[0].size() << ", " << by_node[1].size());
+  REQUIRE(by_node[0].size() != by_node[1].size());  // so the nodes' timelines differ
+  for (int i = 0; i < 2; ++i)
+    for (const FragmentTarget& t : fragment_targets(plan.bounding[size_t(i)], plan.tiles)) {
+      const double bytes = double(raw_fragment_bytes(t.rect));
+      const double arrival = t.owner == i ? render_end[i] + kLoopLatency + bytes / kLoopBandwidth
+                                          : render_end[i] + kNetLatency + bytes / kNetBandwidth;
+      sent[i] = std::max(sent[i], arrival);
+      received[t.owner] = std::max(received[t.owner], arrival);
+    }
+  const double tile_ready[2] = {std::max(received[0], sent[0]), std::max(received[1], sent[1])};
+  const double expected = two_transfers_end(tile_ready[0], double(rgb_tile_bytes(plan.tiles[0])),
+                                            tile_ready[1], double(rgb_tile_bytes(plan.tiles[1])));
+
+  const SimulationOutput out = simulate(config, renderer, path, cost);
+  CHECK_THAT(out.row.render_s, WithinAbs(std::max(render_end[0], render_end[1]), kTolerance));
+  CHECK_THAT(out.row.frame_time_s, WithinAbs(expected, kTolerance));
 }
