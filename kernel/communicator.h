@@ -16,9 +16,12 @@
 //    receive(tag) waits for one. With posted receives, messages come in the order they arrive;
 //  - work(kind, amount) is told about the protocol's local work as it happens (bytes encoded,
 //    pixels composited, ...): the simulator charges its modelled CPU time there, at that moment;
-//    real transports ignore it, since they spend real time.
+//    real transports ignore it, since they spend real time;
+//  - sleep(d) is how a waiting protocol step idles between polls: the calling thread sleeps on
+//    a real transport, the calling actor for simulated time in the simulator.
 #pragma once
 
+#include <chrono>
 #include <condition_variable>
 #include <cstddef>
 #include <cstdint>
@@ -55,6 +58,7 @@ enum class ProtocolWork {
   CompositedPixels,     // pixels blended by a tile owner
   ScannedPixels,        // pixels scanned for new opaque runs
   AppliedSpanPixels,    // pixels made opaque by received spans
+  Polls,                // looks of a waiting communication thread at the network and its node
 };
 
 struct Message {
@@ -69,6 +73,8 @@ struct CommCounters {
   uint64_t messages_received = 0, bytes_received = 0;
 };
 
+class PollBackoff;
+
 class Communicator {
  public:
   virtual ~Communicator() = default;
@@ -81,6 +87,10 @@ class Communicator {
   virtual Message receive(int tag) = 0;
   virtual void wait_sent() {}
   virtual void work(ProtocolWork /*kind*/, double /*amount*/) {}
+  virtual void sleep(std::chrono::microseconds d);
+  // Idles until a message with `tag` may have arrived: one backoff step and one Polls unit of
+  // work on a transport that can only poll (its default), less where it can wait for the tag.
+  virtual void await(int tag, PollBackoff& backoff);
 
   // Wire bytes (message_bytes of each payload).
   const CommCounters& counters() const { return counters_; }
@@ -105,7 +115,8 @@ class Communicator {
 class PollBackoff {
  public:
   explicit PollBackoff(int max_us = 500) : max_us_(max_us) {}
-  void wait();
+  void wait();                     // sleeps the calling thread
+  void wait(Communicator& comm);   // idles as `comm` does (Communicator::sleep)
   void reset() { us_ = 20; }
 
  private:

@@ -3,17 +3,10 @@
 #include <algorithm>
 
 #include "kernel/error.h"
-#include "kernel/node_renderer.h"
 
 namespace sortlast {
 
-namespace {
-
-// While the render threads render: apply the spans that arrived, scan and send once
-// `threshold` pixels have become opaque. At least one pass, also after the last brick: a render
-// over before the first look still owes its opaque pixels to the nodes behind, which may be
-// rendering yet.
-void exchange_while_rendering(NodeRenderJob& job, Communicator& comm, SpanExchange& spans,
+void exchange_while_rendering(RenderProgress& job, Communicator& comm, SpanExchange& spans,
                               TileImage& shared, const NodeFrameSettings& settings,
                               const std::function<double()>& clock, double& busy) {
   int64_t opaque = 0;
@@ -21,6 +14,7 @@ void exchange_while_rendering(NodeRenderJob& job, Communicator& comm, SpanExchan
   while (!last) {
     last = job.finished();
     job.wait(settings.poll, std::max<int64_t>(1, settings.threshold - opaque));
+    comm.work(ProtocolWork::Polls, 1);
     const double t0 = clock();
     job.locked([&] {
       while (std::optional<Message> m = comm.try_receive(kSpanTag)) spans.take(comm, *m, &shared);
@@ -34,9 +28,11 @@ void exchange_while_rendering(NodeRenderJob& job, Communicator& comm, SpanExchan
   }
 }
 
+namespace {
+
 // Takes the span messages that have arrived (rendering is over: they only end the exchange);
 // true if there was one.
-bool drain_spans(Communicator& comm, SpanExchange& spans) {
+bool take_arrived_spans(Communicator& comm, SpanExchange& spans) {
   bool any = false;
   while (!spans.fronts_done()) {
     std::optional<Message> m = comm.try_receive(kSpanTag);
@@ -48,6 +44,22 @@ bool drain_spans(Communicator& comm, SpanExchange& spans) {
 }
 
 }  // namespace
+
+void receive_tile_fragments(Communicator& comm, TileCompositor& tile, SpanExchange* spans,
+                            DirectSendCounters& counters) {
+  PollBackoff backoff;
+  while (!receive_available_fragments(comm, tile, counters)) {
+    if (spans && take_arrived_spans(comm, *spans)) {
+      backoff.reset();
+      continue;
+    }
+    comm.await(kFragmentTag, backoff);
+  }
+}
+
+void drain_spans(Communicator& comm, SpanExchange& spans) {
+  while (!spans.fronts_done()) spans.take(comm, comm.receive(kSpanTag), nullptr);
+}
 
 NodeFrameResult run_node_frame(Communicator& comm, const FrameContext& ctx,
                                const DirectSendPlan& plan, const std::vector<int64_t>& bricks,
@@ -81,20 +93,14 @@ NodeFrameResult run_node_frame(Communicator& comm, const FrameContext& ctx,
 
   send_fragments(comm, plan, shared, options, out.direct_send);
   // Late spans can save nothing now, but their senders wait for them to be received.
-  PollBackoff backoff;
-  while (!receive_available_fragments(comm, tile, out.direct_send)) {
-    if (spans && drain_spans(comm, *spans))
-      backoff.reset();
-    else
-      backoff.wait();
-  }
+  receive_tile_fragments(comm, tile, spans ? &*spans : nullptr, out.direct_send);
   if (!tile.tile().empty()) t.tile_done = clock();
   send_tile(comm, tile, options, out.direct_send);
   if (node == options.master) {
     out.frame = assemble_frame(comm, plan, out.direct_send);
     t.frame_end = clock();
   }
-  while (spans && !spans->fronts_done()) spans->take(comm, comm.receive(kSpanTag), nullptr);
+  if (spans) drain_spans(comm, *spans);
   comm.wait_sent();
   if (spans) out.spans = spans->counters();
   out.tile = tile.image();

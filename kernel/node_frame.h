@@ -7,8 +7,9 @@
 // and sent to the master, and on the master the frame assembled. Late spans are drained, and
 // the call returns once every message this node sent has left it.
 //
-// The simulator runs the same protocol pieces (SpanExchange, send_fragments, ...) from its
-// actors instead, because there a SimGrid actor, not a thread, waits.
+// The simulator runs the same pieces from its actors (exchange_while_rendering against its
+// render actors, receive_tile_fragments, drain_spans), because there a SimGrid actor, not a
+// thread, waits; both transports therefore wake, poll, scan and apply spans alike.
 #pragma once
 
 #include <chrono>
@@ -18,6 +19,7 @@
 #include <vector>
 
 #include "kernel/communicator.h"
+#include "kernel/node_renderer.h"
 #include "kernel/raycaster.h"
 
 namespace sortlast {
@@ -47,6 +49,25 @@ struct NodeFrameResult {
   TileImage tile;               // this node's composited float tile
   std::optional<Image8> frame;  // on the master
 };
+
+// The communication thread while its node renders: waits for `threshold` new opaque pixels or
+// `poll`, whichever comes first, then (one Polls unit of work) applies the spans that arrived
+// under the blend lock, and scans and sends once `threshold` pixels have become opaque since
+// the last scan. At least one pass, also after the last brick: a render over before the first
+// look still owes its opaque pixels to the nodes behind, which may be rendering yet. `busy`
+// accumulates the time spent applying, scanning and sending (on `clock`).
+void exchange_while_rendering(RenderProgress& job, Communicator& comm, SpanExchange& spans,
+                              TileImage& shared, const NodeFrameSettings& settings,
+                              const std::function<double()>& clock, double& busy);
+
+// Tile owner after rendering: takes its posted fragments as they arrive, and meanwhile the span
+// messages still coming (rendering is over: they only end the exchange), idling between polls
+// as the transport does (Communicator::await).
+void receive_tile_fragments(Communicator& comm, TileCompositor& tile, SpanExchange* spans,
+                            DirectSendCounters& counters);
+
+// Waits for the remaining span messages until every node in front has ended its spans.
+void drain_spans(Communicator& comm, SpanExchange& spans);
 
 // Node comm.rank() (< plan.node_count()) renders `bricks` (its region's, front to back).
 // `clock` gives the times; `while_rendering`, if given, runs on the calling thread once the

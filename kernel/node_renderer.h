@@ -9,6 +9,7 @@
 #include <condition_variable>
 #include <cstdint>
 #include <exception>
+#include <functional>
 #include <mutex>
 #include <set>
 #include <thread>
@@ -51,12 +52,29 @@ struct BlendResult {
 // stores (render threads read it concurrently).
 BlendResult blend_into_shared(TileImage& shared, const TileImage& brick_image, float opaque_t);
 
+// What a node's communication thread sees of its render threads: NodeRenderJob on a real node,
+// the simulator's render actors in a simulated one. The exchange loop of kernel/node_frame.h is
+// written against it once.
+class RenderProgress {
+ public:
+  virtual ~RenderProgress() = default;
+  // Every brick is blended.
+  virtual bool finished() const = 0;
+  // Returns once finished(), or `opaque_threshold` (>= 1) pixels have become opaque since the
+  // last take_new_opaque(), or `timeout` has passed.
+  virtual void wait(std::chrono::microseconds timeout, int64_t opaque_threshold) = 0;
+  // Pixels that became opaque since the last call (and resets the count).
+  virtual int64_t take_new_opaque() = 0;
+  // Runs `f` while no render thread blends (apply_spans needs it, kernel/occlusion.h).
+  virtual void locked(const std::function<void()>& f) = 0;
+};
+
 // The node renderer running on `threads` background threads while the caller does something
 // else: the communication thread of a real node, which exchanges occlusion spans meanwhile
 // (DESIGN.md, "Cluster semantics"). It counts the pixels that become opaque in `shared` and wakes
 // a waiting caller once enough have; spans are applied under its blend lock (locked()).
 // `ctx`, `order` and `shared` must outlive the job; the destructor joins the threads.
-class NodeRenderJob {
+class NodeRenderJob final : public RenderProgress {
  public:
   NodeRenderJob(const FrameContext& ctx, const std::vector<int64_t>& order, TileImage& shared,
                 int threads);
@@ -64,17 +82,12 @@ class NodeRenderJob {
   NodeRenderJob(const NodeRenderJob&) = delete;
   NodeRenderJob& operator=(const NodeRenderJob&) = delete;
 
-  // Returns once every brick is blended, or `opaque_threshold` (>= 1) pixels have become opaque
-  // since the last take_new_opaque(), or `timeout` has passed.
-  void wait(std::chrono::microseconds timeout, int64_t opaque_threshold);
-  // Pixels that became opaque since the last call (and resets the count).
-  int64_t take_new_opaque();
-  bool finished() const;
-  // Runs `f` while no render thread blends (apply_spans needs it, kernel/occlusion.h).
-  template <typename F>
-  auto locked(F&& f) {
+  void wait(std::chrono::microseconds timeout, int64_t opaque_threshold) override;
+  int64_t take_new_opaque() override;
+  bool finished() const override;
+  void locked(const std::function<void()>& f) override {
     std::lock_guard lock(mutex_);
-    return f();
+    f();
   }
   // Waits for every brick and returns the summed work counters; rethrows a render thread's
   // exception. Call once.

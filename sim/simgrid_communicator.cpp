@@ -16,20 +16,47 @@ void SimGridCommunicator::send(int dest, int tag, std::vector<std::byte> payload
   SL_CHECK(dest >= 0 && dest < size_);
   const uint64_t wire = message_bytes(payload.size());
   count_sent(payload.size());
-  auto* m = new Message{rank_, tag, std::move(payload)};
+  auto* e = new Envelope{Message{rank_, tag, std::move(payload)}, next_sequence_[{dest, tag}]++};
   s4u::Mailbox* box = mailbox(dest, tag);
   if (tag == kSpanTag)
-    box->put_init(m, wire)->detach([](void* p) { delete static_cast<Message*>(p); });
+    box->put_init(e, wire)->detach([](void* p) { delete static_cast<Envelope*>(p); });
   else
-    pending_.push_back(box->put_async(m, wire));
+    pending_.push_back(box->put_async(e, wire));
 }
 
 void SimGridCommunicator::post_receive(int tag, int source, size_t max_bytes) {
   SL_CHECK(source >= 0 && source < size_);
   Posted& p = posted_[tag];
-  p.slots.push_back(std::make_unique<Message*>(nullptr));
-  p.comms.push_back(mailbox(rank_, tag)->get_async<Message>(p.slots.back().get()));
+  p.slots.push_back(std::make_unique<Envelope*>(nullptr));
+  p.comms.push_back(mailbox(rank_, tag)->get_async<Envelope>(p.slots.back().get()));
   p.expected.emplace(source, max_bytes);
+}
+
+void SimGridCommunicator::await(int tag, PollBackoff& backoff) {
+  const auto posted = posted_.find(tag);
+  if (posted == posted_.end() || posted->second.comms.empty())
+    return Communicator::await(tag, backoff);
+  s4u::Comm::wait_any(posted->second.comms);
+}
+
+void SimGridCommunicator::hold(Envelope* arrived) {
+  std::unique_ptr<Envelope> e(arrived);
+  const Message& m = e->message;
+  held_[{m.source, m.tag}].emplace(e->sequence, std::move(e->message));
+}
+
+std::optional<Message> SimGridCommunicator::next_in_order(int tag) {
+  for (auto& [key, queue] : held_) {
+    if (key.second != tag || queue.empty()) continue;
+    uint64_t& expected = next_expected_[key];
+    if (queue.begin()->first != expected) continue;
+    ++expected;
+    Message m = std::move(queue.begin()->second);
+    queue.erase(queue.begin());
+    count_received(m.payload.size());
+    return m;
+  }
+  return std::nullopt;
 }
 
 std::optional<Message> SimGridCommunicator::try_receive(int tag) {
@@ -40,8 +67,23 @@ std::optional<Message> SimGridCommunicator::try_receive(int tag) {
     if (i < 0) return std::nullopt;
     return take_posted(posted->second, size_t(i));
   }
-  if (!mailbox(rank_, tag)->listen()) return std::nullopt;
-  return receive(tag);
+  // Eager transfers complete in any order; messages are handed out in send order per source.
+  s4u::Mailbox* box = mailbox(rank_, tag);
+  while (eager_.count(tag) ? box->ready() : box->listen()) hold(box->get<Envelope>());
+  return next_in_order(tag);
+}
+
+void SimGridCommunicator::receive_eagerly(int tag, bool on) {
+  SL_CHECK(!posted_.count(tag));
+  mailbox(rank_, tag)->set_receiver(on ? s4u::Actor::self() : nullptr);
+  if (on)
+    eager_.insert(tag);
+  else
+    eager_.erase(tag);
+}
+
+void SimGridCommunicator::sleep(std::chrono::microseconds d) {
+  s4u::this_actor::sleep_for(std::chrono::duration<double>(d).count());
 }
 
 Message SimGridCommunicator::receive(int tag) {
@@ -53,14 +95,17 @@ Message SimGridCommunicator::receive(int tag) {
                           ") with every posted receive taken would wait forever");
     return take_posted(posted->second, size_t(s4u::Comm::wait_any(posted->second.comms)));
   }
-  std::unique_ptr<Message> m(mailbox(rank_, tag)->get<Message>());
-  count_received(m->payload.size());
-  return std::move(*m);
+  s4u::Mailbox* box = mailbox(rank_, tag);
+  for (;;) {
+    if (std::optional<Message> m = next_in_order(tag)) return std::move(*m);
+    hold(box->get<Envelope>());
+  }
 }
 
 // Takes the completed receive i: the message must be one of those posted for.
 Message SimGridCommunicator::take_posted(Posted& p, size_t i) {
-  std::unique_ptr<Message> m(*p.slots[i]);
+  std::unique_ptr<Envelope> e(*p.slots[i]);
+  Message* m = &e->message;
   p.comms.erase(p.comms.begin() + std::ptrdiff_t(i));
   p.slots.erase(p.slots.begin() + std::ptrdiff_t(i));
   const auto it = p.expected.find(m->source);
@@ -104,6 +149,8 @@ double SimGridCommunicator::price(const CostModel& cost, ProtocolWork kind) {
       return cost.per_scanned_pixel;
     case ProtocolWork::AppliedSpanPixels:
       return cost.per_span_pixel_applied;
+    case ProtocolWork::Polls:
+      return 0;  // not priced by this cost model yet
   }
   throw InternalError("SimGridCommunicator: unknown ProtocolWork " + std::to_string(int(kind)));
 }

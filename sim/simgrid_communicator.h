@@ -19,11 +19,14 @@
 // Every call must come from a SimGrid actor; an endpoint is used by one actor.
 #pragma once
 
+#include <chrono>
 #include <cstddef>
 #include <map>
 #include <memory>
 #include <optional>
+#include <set>
 #include <simgrid/s4u.hpp>
+#include <utility>
 #include <vector>
 
 #include "kernel/communicator.h"
@@ -48,25 +51,50 @@ class SimGridCommunicator final : public Communicator {
   Message receive(int tag) override;
   void wait_sent() override;
   void work(ProtocolWork kind, double amount) override;
+  void sleep(std::chrono::microseconds d) override;
+  // Waits for the next posted receive of `tag` to complete (the simulator needs no polling).
+  void await(int tag, PollBackoff& backoff) override;
+
+  // Makes the calling actor the permanent receiver of this endpoint's messages with `tag` (on)
+  // or no longer (off; SimGrid keeps a receiver's actor alive until then): their transfers start
+  // when they are sent, as small messages go out eagerly over MPI and TCP, and try_receive
+  // returns those that have fully arrived. The spans use it: the communication thread looks for
+  // them between its other work instead of waiting.
+  void receive_eagerly(int tag, bool on);
 
   // Reference operations per unit of `kind` under `cost`.
   static double price(const CostModel& cost, ProtocolWork kind);
 
  private:
+  // What travels: the message and its number among those from this source to the destination
+  // with its tag, so that the receiver hands them out in send order (FIFO per source, as TCP
+  // and MPI deliver) although eager transfers may complete out of order.
+  struct Envelope {
+    Message message;
+    uint64_t sequence = 0;
+  };
+  using SourceTag = std::pair<int, int>;
+
   // The receives posted for one tag and not yet taken (comms[i] writes into *slots[i]).
   struct Posted {
     std::vector<simgrid::s4u::CommPtr> comms;
-    std::vector<std::unique_ptr<Message*>> slots;
+    std::vector<std::unique_ptr<Envelope*>> slots;
     std::multimap<int, size_t> expected;  // source -> max payload bytes
   };
 
   simgrid::s4u::Mailbox* mailbox(int rank, int tag) const;
   Message take_posted(Posted& posted, size_t i);
+  void hold(Envelope* arrived);                   // takes ownership
+  std::optional<Message> next_in_order(int tag);  // the next in send order from any source
 
   int frame_, rank_, size_;
   const CostModel& cost_;
   std::vector<simgrid::s4u::CommPtr> pending_;  // fragments and tiles sent, maybe not received
   std::map<int, Posted> posted_;                // by tag
+  std::set<int> eager_;                         // tags with this actor as permanent receiver
+  std::map<std::pair<int, int>, uint64_t> next_sequence_;  // (destination, tag) -> next to send
+  std::map<SourceTag, std::map<uint64_t, Message>> held_;  // arrived, by sequence
+  std::map<SourceTag, uint64_t> next_expected_;            // (source, tag) -> next to hand out
 };
 
 }  // namespace sortlast::sim

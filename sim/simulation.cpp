@@ -3,8 +3,11 @@
 #include <simgrid/s4u.hpp>
 
 #include <algorithm>
+#include <chrono>
+#include <functional>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "kernel/communicator.h"
@@ -13,6 +16,7 @@
 #include "kernel/direct_send.h"
 #include "kernel/error.h"
 #include "kernel/fragment_codec.h"
+#include "kernel/node_frame.h"
 #include "kernel/node_renderer.h"
 #include "kernel/occlusion.h"
 #include "kernel/visibility.h"
@@ -46,19 +50,18 @@ struct NodeState {
   size_t blended = 0;
   TileImage shared;  // the node's bounding rectangle only: memory follows the node's footprint
   WorkCounters work;
-  int64_t opaque_since_scan = 0;
-  // Render actors tell the comm actor, on the same node, that a scan is due or that rendering is
-  // over; in-process signals, so they take no simulated time (a mailbox would pay the loopback).
+  // The node's blend lock (render actors blend under it; the comm actor applies spans under it)
+  // and the in-process signal by which render actors wake the comm actor when pixels become
+  // opaque or rendering is over: no simulated time passes (a mailbox would pay the loopback).
   // Made by start_frame: creating them may switch actors, which Simulation::frame must not do.
-  s4u::MutexPtr signal_lock;
+  s4u::MutexPtr blend_lock, signal_lock;
   s4u::ConditionVariablePtr signal;
-  bool scan_due = false, render_done = false;
+  int64_t new_opaque = 0;  // pixels made opaque since the comm actor last took the count
+  bool render_done = false;
   std::unique_ptr<SimGridCommunicator> comm;
   std::unique_ptr<TileCompositor> compositor;  // this node's tile, receives posted at frame start
   std::unique_ptr<SpanExchange> spans;  // with occlusion on
-  int span_users = 0;  // actors still using `spans` (freed by the last)
   int render_actors_running = 0;
-  bool rendering = true;
   double render_start = 0, render_end = 0;
   double occlusion_busy = 0;  // seconds spent scanning, sending and applying spans
   uint64_t control_bytes_received = 0;  // next-frame messages
@@ -138,14 +141,31 @@ Frame& Simulation::frame(int f) {
     node.shared = TileImage(fr->plan.bounding[size_t(i)]);
     for (const Rect& r : node.footprints) SL_CHECK(node.shared.rect().intersect(r) == r);
     node.comm = std::make_unique<SimGridCommunicator>(f, i, n + 1, cost);
-    if (config.occlusion.enabled) {
-      node.spans = std::make_unique<SpanExchange>(fr->plan, i);
-      node.span_users = 2;  // the comm actor and the span receiver
-    }
+    if (config.occlusion.enabled) node.spans = std::make_unique<SpanExchange>(fr->plan, i);
     node.render_actors_running = config.cluster.cores_per_node;
   }
   frames[size_t(f)] = std::move(fr);
   return *frames[size_t(f)];
+}
+
+// Under the node's blend lock, as the kernel's render threads do: blends every brick that may be
+// blended now that `position` is rendered, and wakes the comm actor if pixels became opaque.
+void blend_ready(Simulation& s, Frame& f, NodeState& node, size_t position) {
+  std::unique_lock lock(*node.blend_lock);
+  for (size_t ready : node.scheduler->complete(position)) {
+    const TileImage& tile = node.finished[ready];
+    const int64_t opaque = blend_into_shared(node.shared, tile, f.opaque_t).newly_opaque;
+    WorkCounters blend_work;
+    blend_work.pixels_blended = uint64_t(tile.rect().area());
+    execute_ops(s.cost.render_ops(blend_work));
+    node.work += blend_work;
+    node.finished[ready] = TileImage();
+    ++node.blended;
+    if (opaque > 0) {
+      node.new_opaque += opaque;
+      node.signal->notify_all();
+    }
+  }
 }
 
 void render_actor(Simulation& s, Frame& f, NodeState& node) {
@@ -174,30 +194,12 @@ void render_actor(Simulation& s, Frame& f, NodeState& node) {
     }
     node.work += brick_work;
     node.finished[position] = std::move(image);
-    for (size_t ready : node.scheduler->complete(position)) {
-      const TileImage& tile = node.finished[ready];
-      const int64_t opaque = blend_into_shared(node.shared, tile, f.opaque_t).newly_opaque;
-      WorkCounters blend_work;
-      blend_work.pixels_blended = uint64_t(tile.rect().area());
-      execute_ops(s.cost.render_ops(blend_work));
-      node.work += blend_work;
-      node.finished[ready] = TileImage();
-      ++node.blended;
-      if (s.config.occlusion.enabled && opaque > 0) {
-        node.opaque_since_scan += opaque;
-        if (node.opaque_since_scan >= s.config.occlusion.threshold) {
-          node.opaque_since_scan = 0;
-          node.scan_due = true;
-          node.signal->notify_all();
-        }
-      }
-    }
+    blend_ready(s, f, node, position);
   }
   // When the last render actor runs out of bricks, every brick has been rendered and, its
   // dependencies being complete, blended.
   if (--node.render_actors_running == 0) {
     SL_CHECK_EQ(node.blended, node.bricks.size());
-    node.rendering = false;
     node.render_end = s4u::Engine::get_clock();
     node.finished = {};
     node.scheduler.reset();
@@ -207,46 +209,47 @@ void render_actor(Simulation& s, Frame& f, NodeState& node) {
   }
 }
 
-// The last of the comm actor and the span receiver to be done with the exchange frees it.
-void release_spans(NodeState& node) {
-  if (--node.span_users > 0) return;
-  node.span_pixels_sent = node.spans->counters().span_pixels_sent;
-  node.span_bytes_sent = node.spans->counters().bytes_sent;
-  node.spans.reset();
+// The node's render actors as its communication thread sees them (kernel/node_renderer.h).
+class SimulatedRenderProgress final : public RenderProgress {
+ public:
+  explicit SimulatedRenderProgress(NodeState& node) : node_(node) {}
+
+  bool finished() const override { return node_.render_done; }
+  void wait(std::chrono::microseconds timeout, int64_t opaque_threshold) override {
+    const double deadline =
+        s4u::Engine::get_clock() + std::chrono::duration<double>(timeout).count();
+    std::unique_lock lock(*node_.signal_lock);
+    while (!node_.render_done && node_.new_opaque < opaque_threshold)
+      if (node_.signal->wait_until(lock, deadline) == std::cv_status::timeout) return;
+  }
+  int64_t take_new_opaque() override { return std::exchange(node_.new_opaque, 0); }
+  void locked(const std::function<void()>& f) override {
+    std::unique_lock lock(*node_.blend_lock);
+    f();
+  }
+
+ private:
+  NodeState& node_;
+};
+
+void wait_for_render(NodeState& node) {
+  std::unique_lock lock(*node.signal_lock);
+  while (!node.render_done) node.signal->wait(lock);
 }
 
-// Receives the spans of the nodes in front until each has said it is done. Spans that arrive
-// while the node still renders make its pixels opaque; later ones can no longer save work.
-void span_receiver(NodeState& node) {
-  while (!node.spans->fronts_done()) {
-    const Message m = node.comm->receive(kSpanTag);
-    const double t0 = s4u::Engine::get_clock();
-    node.spans->take(*node.comm, m, node.rendering ? &node.shared : nullptr);
-    node.occlusion_busy += s4u::Engine::get_clock() - t0;
-  }
-  release_spans(node);
-}
-
-// While the node renders: scan for opaque runs when the render actors say so and send them to
-// the nodes behind; then tell those nodes that no more spans will come.
-// Scans that fell due while the actor scanned are served by one scan, since a scan reads the
-// whole buffer (the real communication thread likewise takes the opaque count once per wake-up,
-// kernel/node_frame.cpp); a scan due when rendering ends is still made.
-void occlusion_phase(NodeState& node) {
-  for (;;) {
-    {
-      std::unique_lock lock(*node.signal_lock);
-      while (!node.scan_due && !node.render_done) node.signal->wait(lock);
-    }
-    if (!node.scan_due) break;
-    node.scan_due = false;
-    const double t0 = s4u::Engine::get_clock();
-    node.spans->scan_and_send(*node.comm, node.shared);
-    node.occlusion_busy += s4u::Engine::get_clock() - t0;
-  }
-  if (!node.spans) return;
+// While the node renders: with occlusion, the real communication thread's loop
+// (kernel/node_frame.h), which wakes on opaque pixels or every poll interval, applies the spans
+// that arrived and scans and sends to the nodes behind; then the end of spans to them.
+void render_phase(Simulation& s, NodeState& node) {
+  if (!node.spans) return wait_for_render(node);
+  node.comm->receive_eagerly(kSpanTag, true);
+  SimulatedRenderProgress progress(node);
+  NodeFrameSettings settings;
+  settings.occlusion = true;
+  settings.threshold = s.config.occlusion.threshold;
+  exchange_while_rendering(progress, *node.comm, *node.spans, node.shared, settings,
+                           [] { return s4u::Engine::get_clock(); }, node.occlusion_busy);
   node.spans->finish(*node.comm);
-  release_spans(node);
 }
 
 DirectSendOptions direct_send_options(const Simulation& s) {
@@ -254,20 +257,32 @@ DirectSendOptions direct_send_options(const Simulation& s) {
           s.config.cluster.nodes, s.config.compositing.pixels};
 }
 
+// Takes the span messages still to come, keeps the exchange's counts and frees it.
+void end_spans(NodeState& node) {
+  drain_spans(*node.comm, *node.spans);
+  node.comm->receive_eagerly(kSpanTag, false);
+  node.span_pixels_sent = node.spans->counters().span_pixels_sent;
+  node.span_bytes_sent = node.spans->counters().bytes_sent;
+  node.spans.reset();
+}
+
 // Direct send (the kernel's shared protocol, kernel/communicator.h): fragments to the tile
 // owners, then, as tile owner, composite this node's tile and send it to the master.
+// Late spans are taken meanwhile, as on a real node (kernel/node_frame.cpp).
 void direct_send(Simulation& s, Frame& f, NodeState& node) {
   const DirectSendOptions options = direct_send_options(s);
   DirectSendCounters counters;
   send_fragments(*node.comm, f.plan, node.shared, options, counters);
   node.shared = TileImage();  // everything it held is on its way
   TileCompositor& compositor = *node.compositor;
-  receive_fragments(*node.comm, compositor, counters);
+  receive_tile_fragments(*node.comm, compositor, node.spans.get(), counters);
   node.comm->wait_sent();
-  if (compositor.tile().empty()) return;
-  f.last_tile = std::max(f.last_tile, s4u::Engine::get_clock());
-  if (f.keep_images) composite_under(f.composited.as_tile(), compositor.image(), -1.0f);
-  send_tile(*node.comm, compositor, options, counters);
+  if (!compositor.tile().empty()) {
+    f.last_tile = std::max(f.last_tile, s4u::Engine::get_clock());
+    if (f.keep_images) composite_under(f.composited.as_tile(), compositor.image(), -1.0f);
+    send_tile(*node.comm, compositor, options, counters);
+  }
+  if (node.spans) end_spans(node);
   node.comm->wait_sent();
 }
 
@@ -280,7 +295,7 @@ void post_fragment_receives(Simulation& s, Frame& f, NodeState& node) {
 
 void comm_actor(Simulation& s, Frame& f, NodeState& node) {
   post_fragment_receives(s, f, node);
-  occlusion_phase(node);
+  render_phase(s, node);
   direct_send(s, f, node);
   post(conductor_mailbox(node.id), new NodeEvent{Event::CommDone, f.index}, 0);
 }
@@ -288,6 +303,7 @@ void comm_actor(Simulation& s, Frame& f, NodeState& node) {
 // Starts a node's actors for frame `f`.
 void start_frame(Simulation& s, Frame& f, NodeState& node) {
   node.render_start = s4u::Engine::get_clock();
+  node.blend_lock = s4u::Mutex::create();
   node.signal_lock = s4u::Mutex::create();
   node.signal = s4u::ConditionVariable::create();
   const std::string tag = std::to_string(f.index) + "-" + std::to_string(node.id);
@@ -295,9 +311,6 @@ void start_frame(Simulation& s, Frame& f, NodeState& node) {
     s4u::Actor::create("render-" + tag + "-" + std::to_string(c), node.host,
                        [&s, &f, &node] { render_actor(s, f, node); });
   s4u::Actor::create("comm-" + tag, node.host, [&s, &f, &node] { comm_actor(s, f, node); });
-  if (s.config.occlusion.enabled)
-    s4u::Actor::create("spans-" + tag, node.host,
-                       [&node] { span_receiver(node); });
 }
 
 // Starts the node's frames one after the other. Synchronous frames: frame f+1 starts when the
