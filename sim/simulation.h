@@ -3,14 +3,18 @@
 //
 // Render actors take bricks from their node's front-to-back queue, render each for real against
 // the node's shared buffer as it is at that simulated moment, then execute() its counted cost;
-// a finished brick is blended once every brick it depends on is blended. With occlusion on, the
-// comm actor scans the shared buffer for new opaque runs after every `threshold` opaque-pixel
-// notifications and sends spans to the nodes behind whose bounding rectangle they meet; received
-// spans make pixels opaque, so later rays skip them. After rendering, each node direct-sends the
-// parts of its bounding rectangle to the tile owners (real float pixels, optionally real LZO
-// bytes, charged their real size); owners composite in visibility order, quantize once and send
-// 8-bit RGB tiles to the master. The frame time is the simulated clock when the master has every
-// tile.
+// a finished brick is blended, under the node's blend lock, once every brick it depends on is
+// blended. With occlusion on, the comm actor runs the real node's exchange loop
+// (kernel/node_frame.h, exchange_while_rendering): it wakes when `threshold` pixels have become
+// opaque or after the poll interval, applies the spans that have arrived under the blend lock,
+// and scans the shared buffer for new opaque runs and sends them to the nodes behind whose
+// bounding rectangle they meet; received spans make pixels opaque, so later rays skip them.
+// Every node posts its receives for its tile's fragments at the start of the frame, the master
+// for every tile, so transfers start when they are sent and share the links. After rendering,
+// each node direct-sends the parts of its bounding rectangle to the tile owners (real float
+// pixels, optionally real LZO bytes, charged their real size); owners composite in visibility
+// order as fragments arrive, quantize once and send 8-bit RGB tiles to the master. The frame
+// time is the simulated clock when the master has every tile.
 //
 // Several frames follow a camera path. Synchronous: the master tells every node to start frame
 // f+1 once frame f is assembled. Pipelined (paper, Fig. 1): a node starts rendering frame f+1
