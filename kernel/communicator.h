@@ -262,6 +262,9 @@ class SpanExchange {
   int64_t take(Communicator& comm, const Message& message, TileImage* shared);
   // Every node in front has sent its end of spans.
   bool fronts_done() const { return fronts_left_ == 0; }
+  // Nobody in front and nobody behind (a lone node): there is nothing to exchange, so its
+  // communication thread need not watch the render threads at all.
+  bool alone() const { return !has_nodes_behind() && fronts_done(); }
 
   const SpanCounters& counters() const { return counters_; }
   const OcclusionTracker& tracker() const { return tracker_; }

@@ -84,7 +84,7 @@ NodeFrameResult run_node_frame(Communicator& comm, const FrameContext& ctx,
   {
     NodeRenderJob job(ctx, bricks, shared, settings.threads);
     if (while_rendering) while_rendering();
-    if (spans)
+    if (spans && !spans->alone())
       exchange_while_rendering(job, comm, *spans, shared, settings, clock, t.occlusion_busy);
     out.work = job.join();
   }

@@ -67,19 +67,43 @@ std::optional<Message> SimGridCommunicator::try_receive(int tag) {
     if (i < 0) return std::nullopt;
     return take_posted(posted->second, size_t(i));
   }
-  // Eager transfers complete in any order; messages are handed out in send order per source.
-  s4u::Mailbox* box = mailbox(rank_, tag);
-  while (eager_.count(tag) ? box->ready() : box->listen()) hold(box->get<Envelope>());
+  // Standing receives complete in any order; messages are handed out in send order per source.
+  const auto standing = standing_.find(tag);
+  if (standing != standing_.end()) {
+    for (ssize_t i; (i = s4u::Comm::test_any(standing->second.comms)) >= 0;)
+      hold_arrived(standing->second, tag, size_t(i));
+  } else {
+    s4u::Mailbox* box = mailbox(rank_, tag);
+    while (box->listen()) hold(box->get<Envelope>());
+  }
   return next_in_order(tag);
 }
 
-void SimGridCommunicator::receive_eagerly(int tag, bool on) {
-  SL_CHECK(!posted_.count(tag));
-  mailbox(rank_, tag)->set_receiver(on ? s4u::Actor::self() : nullptr);
-  if (on)
-    eager_.insert(tag);
-  else
-    eager_.erase(tag);
+void SimGridCommunicator::keep_standing_receives(int tag, int standing) {
+  SL_CHECK(!posted_.count(tag) && !standing_.count(tag));
+  SL_CHECK_GE(standing, 1);
+  Posted& p = standing_[tag];
+  for (int k = 0; k < standing; ++k) post_standing(p, tag);
+}
+
+void SimGridCommunicator::stop_standing_receives(int tag) {
+  const auto standing = standing_.find(tag);
+  if (standing == standing_.end()) return;
+  for (const s4u::CommPtr& c : standing->second.comms) c->cancel();
+  standing_.erase(standing);
+}
+
+void SimGridCommunicator::post_standing(Posted& p, int tag) {
+  p.slots.push_back(std::make_unique<Envelope*>(nullptr));
+  p.comms.push_back(mailbox(rank_, tag)->get_async<Envelope>(p.slots.back().get()));
+}
+
+// Holds the message of the completed standing receive i and posts another in its place.
+void SimGridCommunicator::hold_arrived(Posted& p, int tag, size_t i) {
+  hold(*p.slots[i]);
+  p.comms.erase(p.comms.begin() + std::ptrdiff_t(i));
+  p.slots.erase(p.slots.begin() + std::ptrdiff_t(i));
+  post_standing(p, tag);
 }
 
 void SimGridCommunicator::sleep(std::chrono::microseconds d) {
@@ -96,9 +120,13 @@ Message SimGridCommunicator::receive(int tag) {
     return take_posted(posted->second, size_t(s4u::Comm::wait_any(posted->second.comms)));
   }
   s4u::Mailbox* box = mailbox(rank_, tag);
+  const auto standing = standing_.find(tag);
   for (;;) {
     if (std::optional<Message> m = next_in_order(tag)) return std::move(*m);
-    hold(box->get<Envelope>());
+    if (standing == standing_.end())
+      hold(box->get<Envelope>());
+    else
+      hold_arrived(standing->second, tag, size_t(s4u::Comm::wait_any(standing->second.comms)));
   }
 }
 

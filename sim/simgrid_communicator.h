@@ -55,12 +55,14 @@ class SimGridCommunicator final : public Communicator {
   // Waits for the next posted receive of `tag` to complete (the simulator needs no polling).
   void await(int tag, PollBackoff& backoff) override;
 
-  // Makes the calling actor the permanent receiver of this endpoint's messages with `tag` (on)
-  // or no longer (off; SimGrid keeps a receiver's actor alive until then): their transfers start
-  // when they are sent, as small messages go out eagerly over MPI and TCP, and try_receive
-  // returns those that have fully arrived. The spans use it: the communication thread looks for
-  // them between its other work instead of waiting.
-  void receive_eagerly(int tag, bool on);
+  // Keeps `standing` (>= 1) receives posted for messages with `tag` from any source until
+  // stop_standing_receives(tag): their transfers start as soon as they are sent, at most
+  // `standing` at a time (more wait for a receive to free up), as small messages go out eagerly
+  // over MPI and TCP; try_receive returns those fully arrived, in send order per source. The
+  // spans use them: the communication thread looks for spans between its other work. Stop only
+  // when no message of the tag is still on its way (its unmatched receives are cancelled).
+  void keep_standing_receives(int tag, int standing);
+  void stop_standing_receives(int tag);
 
   // Reference operations per unit of `kind` under `cost`.
   static double price(const CostModel& cost, ProtocolWork kind);
@@ -84,14 +86,16 @@ class SimGridCommunicator final : public Communicator {
 
   simgrid::s4u::Mailbox* mailbox(int rank, int tag) const;
   Message take_posted(Posted& posted, size_t i);
-  void hold(Envelope* arrived);                   // takes ownership
+  void hold(Envelope* arrived);  // takes ownership
+  void post_standing(Posted& standing, int tag);
+  void hold_arrived(Posted& standing, int tag, size_t i);
   std::optional<Message> next_in_order(int tag);  // the next in send order from any source
 
   int frame_, rank_, size_;
   const CostModel& cost_;
   std::vector<simgrid::s4u::CommPtr> pending_;  // fragments and tiles sent, maybe not received
   std::map<int, Posted> posted_;                // by tag
-  std::set<int> eager_;                         // tags with this actor as permanent receiver
+  std::map<int, Posted> standing_;              // by tag (their `expected` is unused)
   std::map<std::pair<int, int>, uint64_t> next_sequence_;  // (destination, tag) -> next to send
   std::map<SourceTag, std::map<uint64_t, Message>> held_;  // arrived, by sequence
   std::map<SourceTag, uint64_t> next_expected_;            // (source, tag) -> next to hand out

@@ -237,19 +237,25 @@ void wait_for_render(NodeState& node) {
   while (!node.render_done) node.signal->wait(lock);
 }
 
+
 // While the node renders: with occlusion, the real communication thread's loop
 // (kernel/node_frame.h), which wakes on opaque pixels or every poll interval, applies the spans
 // that arrived and scans and sends to the nodes behind; then the end of spans to them.
-void render_phase(Simulation& s, NodeState& node) {
-  if (!node.spans) return wait_for_render(node);
-  node.comm->receive_eagerly(kSpanTag, true);
-  SimulatedRenderProgress progress(node);
-  NodeFrameSettings settings;
-  settings.occlusion = true;
-  settings.threshold = s.config.occlusion.threshold;
-  exchange_while_rendering(progress, *node.comm, *node.spans, node.shared, settings,
-                           [] { return s4u::Engine::get_clock(); }, node.occlusion_busy);
-  node.spans->finish(*node.comm);
+void render_phase(Simulation& s, const Frame& f, NodeState& node) {
+  if (node.spans && !node.spans->alone()) {
+    // One standing receive per node in front, up to 8 at once: spans from every front flow
+    // together as over separate TCP connections.
+    node.comm->keep_standing_receives(kSpanTag, std::clamp(f.plan.rank[size_t(node.id)], 1, 8));
+    SimulatedRenderProgress progress(node);
+    NodeFrameSettings settings;
+    settings.occlusion = true;
+    settings.threshold = s.config.occlusion.threshold;
+    exchange_while_rendering(progress, *node.comm, *node.spans, node.shared, settings,
+                             [] { return s4u::Engine::get_clock(); }, node.occlusion_busy);
+  } else {
+    wait_for_render(node);
+  }
+  if (node.spans) node.spans->finish(*node.comm);
 }
 
 DirectSendOptions direct_send_options(const Simulation& s) {
@@ -260,7 +266,7 @@ DirectSendOptions direct_send_options(const Simulation& s) {
 // Takes the span messages still to come, keeps the exchange's counts and frees it.
 void end_spans(NodeState& node) {
   drain_spans(*node.comm, *node.spans);
-  node.comm->receive_eagerly(kSpanTag, false);
+  node.comm->stop_standing_receives(kSpanTag);
   node.span_pixels_sent = node.spans->counters().span_pixels_sent;
   node.span_bytes_sent = node.spans->counters().bytes_sent;
   node.spans.reset();
@@ -295,7 +301,7 @@ void post_fragment_receives(Simulation& s, Frame& f, NodeState& node) {
 
 void comm_actor(Simulation& s, Frame& f, NodeState& node) {
   post_fragment_receives(s, f, node);
-  render_phase(s, node);
+  render_phase(s, f, node);
   direct_send(s, f, node);
   post(conductor_mailbox(node.id), new NodeEvent{Event::CommDone, f.index}, 0);
 }

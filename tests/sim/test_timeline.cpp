@@ -380,3 +380,67 @@ TEST_CASE("timeline: a 2-node frame with known render costs ends where the close
   CHECK_THAT(out.row.render_s, WithinAbs(std::max(render_end[0], render_end[1]), kTolerance));
   CHECK_THAT(out.row.frame_time_s, WithinAbs(expected, kTolerance));
 }
+
+// Eager messages keep their send order per source: node 0 sends node 1 a span message of b
+// bytes, then at once an end of spans (8 bytes). Both transfers start together and share the
+// link, so the small one is through first, at L + 16 / B, and the large one at
+// L + (b + 8) / B; the receiver must still get the large one first, then the small one, both
+// when the large one is through.
+TEST_CASE("timeline: eager span messages are handed out in send order, not arrival order",
+          "[sim][timeline][spans]") {
+  Cluster c;
+  const double bytes = 60000;  // 5 000 spans of 12 bytes
+  std::vector<size_t> sizes;
+  std::vector<double> arrivals;
+  s4u::Actor::create("front", c.node(0), [&] {
+    SimGridCommunicator comm(0, 0, 2, c.free);
+    comm.send(1, kSpanTag, std::vector<std::byte>(size_t(bytes)));
+    comm.send(1, kSpanTag, {});
+  });
+  s4u::Actor::create("behind", c.node(1), [&] {
+    SimGridCommunicator comm(0, 1, 2, c.free);
+    comm.keep_standing_receives(kSpanTag, 2);
+    s4u::this_actor::sleep_for(1e-3);  // both are through by now
+    while (std::optional<Message> m = comm.try_receive(kSpanTag)) {
+      sizes.push_back(m->payload.size());
+      arrivals.push_back(now());
+    }
+    comm.stop_standing_receives(kSpanTag);
+  });
+  c.engine->run();
+  const Link r = route(c.node(0), c.node(1));
+  REQUIRE(r.latency + (bytes + double(kControlBytes)) / r.bandwidth < 1e-3);
+  CHECK(sizes == std::vector<size_t>{size_t(bytes), 0});
+  CHECK(arrivals.size() == 2);
+}
+
+// The same, with the receiver waiting: receive() returns the large message when it is through,
+// at L + (b + 8) / B, although the end of spans behind it arrived before.
+TEST_CASE("timeline: a waiting receiver gets eager messages in send order when each is through",
+          "[sim][timeline][spans]") {
+  Cluster c;
+  const double bytes = 60000;
+  std::vector<double> arrivals;
+  std::vector<size_t> sizes;
+  s4u::Actor::create("front", c.node(0), [&] {
+    SimGridCommunicator comm(0, 0, 2, c.free);
+    comm.send(1, kSpanTag, std::vector<std::byte>(size_t(bytes)));
+    comm.send(1, kSpanTag, {});
+  });
+  s4u::Actor::create("behind", c.node(1), [&] {
+    SimGridCommunicator comm(0, 1, 2, c.free);
+    comm.keep_standing_receives(kSpanTag, 2);
+    for (int k = 0; k < 2; ++k) {
+      sizes.push_back(comm.receive(kSpanTag).payload.size());
+      arrivals.push_back(now());
+    }
+    comm.stop_standing_receives(kSpanTag);
+  });
+  c.engine->run();
+  const Link r = route(c.node(0), c.node(1));
+  CHECK(sizes == std::vector<size_t>{size_t(bytes), 0});
+  REQUIRE(arrivals.size() == 2);
+  const double large_through = r.latency + (bytes + double(kControlBytes)) / r.bandwidth;
+  CHECK_THAT(arrivals[0], WithinAbs(large_through, kTolerance));
+  CHECK_THAT(arrivals[1], WithinAbs(large_through, kTolerance));
+}
