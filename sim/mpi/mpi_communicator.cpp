@@ -14,6 +14,13 @@
 
 namespace sortlast::sim {
 
+namespace {
+
+// Polling interval while messages move (see MpiCommunicator::await).
+constexpr int kTransferPollUs = 50;
+
+}  // namespace
+
 void check_mpi(int code, const char* what) {
   if (code == MPI_SUCCESS) return;
   char text[MPI_MAX_ERROR_STRING];
@@ -131,6 +138,11 @@ Message MpiCommunicator::receive(int tag) {
     reap_completed();
     backoff.wait();
   }
+}
+
+void MpiCommunicator::await(int /*tag*/, PollBackoff& /*backoff*/) {
+  reap_completed();
+  std::this_thread::sleep_for(std::chrono::microseconds(kTransferPollUs));
 }
 
 void MpiCommunicator::wait_sent() {

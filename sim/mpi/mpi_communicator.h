@@ -40,6 +40,10 @@ class MpiCommunicator final : public Communicator {
   std::optional<Message> try_receive(int tag) override;
   Message receive(int tag) override;
   void wait_sent() override;
+  // Between polls of a posted tag: at most 50 us. Over TCP, OpenMPI moves a large message's
+  // data only inside MPI calls of both ranks, one socket buffer per call; a rank that sleeps
+  // 500 us between calls (the default backoff) caps a GigE transfer near a buffer per 500 us.
+  void await(int tag, PollBackoff& backoff) override;
 
   size_t pending_sends() const { return pending_.size(); }
 
