@@ -204,11 +204,8 @@ TEST_CASE("LV08: a long-latency route is capped by the TCP window", "[network][l
   check_lone_flow(*engine, p.render_hosts[0], p.master, 13.01, 0.97, 1e9 / window_rate);
 }
 
-TEST_CASE("exact model: no TCP window cap and no cross traffic, even where LV08 has both",
-          "[network][exact]") {
-  // A long, fat, SHARED link: under LV08 the window (210 MB/s) and the 5 % reverse share on the
-  // same link would both slow this flow; the exact model must charge latency + S / 1 GB/s.
-  const TempFile file("long-fat-shared.xml", platform_xml(R"(
+// One node and the master on a long (10 ms), fat (1 GB/s) link shared by both directions.
+const char* const kLongFatShared = R"(
     <host id="node-0" speed="1Gf"/>
     <host id="master" speed="1Gf"/>
     <link id="wan" bandwidth="1GBps" latency="10ms" sharing_policy="SHARED"/>
@@ -217,7 +214,13 @@ TEST_CASE("exact model: no TCP window cap and no cross traffic, even where LV08 
     <route src="node-0" dst="master"><link_ctn id="wan"/></route>
     <route src="node-0" dst="node-0"><link_ctn id="lo-0"/></route>
     <route src="master" dst="master"><link_ctn id="lo-m"/></route>
-)"));
+)";
+
+TEST_CASE("exact model: no TCP window cap and no cross traffic, even where LV08 has both",
+          "[network][exact]") {
+  // A long, fat, SHARED link: under LV08 the window (210 MB/s) and the 5 % reverse share on the
+  // same link would both slow this flow; the exact model must charge latency + S / 1 GB/s.
+  const TempFile file("long-fat-shared.xml", platform_xml(kLongFatShared));
   auto engine = make_engine(NetworkModel::Exact);
   const Platform p = load_platform(*engine, file.path());
   check_lone_flow(*engine, p.render_hosts[0], p.master, 1.0, 1.0);
@@ -227,16 +230,7 @@ TEST_CASE("CM02: factors 1 but the TCP window cap and the 5 % cross traffic of S
           "[network][cm02]") {
   // The same long, fat, SHARED link: plain CM02 keeps both of SimGrid's TCP effects and has
   // none of LV08's factors, so the flow gets min(1 GB/s / 1.05, 4194304 B / (2 x 10 ms)).
-  const TempFile file("long-fat-shared-cm02.xml", platform_xml(R"(
-    <host id="node-0" speed="1Gf"/>
-    <host id="master" speed="1Gf"/>
-    <link id="wan" bandwidth="1GBps" latency="10ms" sharing_policy="SHARED"/>
-    <link id="lo-0" bandwidth="1GBps" latency="1us" sharing_policy="FATPIPE"/>
-    <link id="lo-m" bandwidth="1GBps" latency="1us" sharing_policy="FATPIPE"/>
-    <route src="node-0" dst="master"><link_ctn id="wan"/></route>
-    <route src="node-0" dst="node-0"><link_ctn id="lo-0"/></route>
-    <route src="master" dst="master"><link_ctn id="lo-m"/></route>
-)"));
+  const TempFile file("long-fat-shared-cm02.xml", platform_xml(kLongFatShared));
   auto engine = make_engine(NetworkModel::Cm02);
   const Platform p = load_platform(*engine, file.path());
   const NetworkFactors f = network_factors();

@@ -116,6 +116,20 @@ TEST_CASE("timeline: an incast of three fragments onto posted receives ends at L
   CHECK_THAT(done[0], WithinAbs(r.latency + 3 * bytes / r.bandwidth, kTolerance));
 }
 
+namespace {
+
+// Tile owners 0, 1 and 2 each send the master (rank 3) its tile of `plan` at t = 0.
+void send_tiles_at_once(const Cluster& c, const DirectSendPlan& plan) {
+  for (int i = 0; i < 3; ++i)
+    s4u::Actor::create("owner-" + std::to_string(i), c.node(i), [&c, &plan, i] {
+      SimGridCommunicator comm(0, i, 4, c.free);
+      comm.send(3, kTileTag, encode_rgb_tile(quantize_tile(i, TileImage(plan.tiles[size_t(i)]))));
+      comm.wait_sent();
+    });
+}
+
+}  // namespace
+
 // The master has posted a receive for each of three tiles of s1 < s2 < s3 bytes (tiles of 5, 10
 // and 15 rows), all sent at t = 0. They share the master's downlink three ways, then two, then
 // one: the first ends at t1 = L + 3 s1 / B, the second at t2 = t1 + 2 (s2 - s1) / B, the last at
@@ -144,12 +158,7 @@ TEST_CASE(
     CHECK(last.source == 2);
     assembled = now();
   });
-  for (int i = 0; i < 3; ++i)
-    s4u::Actor::create("owner-" + std::to_string(i), c.node(i), [&, i] {
-      SimGridCommunicator comm(0, i, 4, c.free);
-      comm.send(3, kTileTag, encode_rgb_tile(quantize_tile(i, TileImage(plan.tiles[size_t(i)]))));
-      comm.wait_sent();
-    });
+  send_tiles_at_once(c, plan);
   c.engine->run();
   const Link r = route(c.node(0), c.platform.master);
   const double t1 = r.latency + 3 * sizes[0] / r.bandwidth;
@@ -180,12 +189,7 @@ TEST_CASE("timeline: assemble_frame returns when the last of the shared tile tra
     CHECK(counters.tiles_received == 3);
     CHECK(frame.width == 40);
   });
-  for (int i = 0; i < 3; ++i)
-    s4u::Actor::create("owner-" + std::to_string(i), c.node(i), [&, i] {
-      SimGridCommunicator comm(0, i, 4, c.free);
-      comm.send(3, kTileTag, encode_rgb_tile(quantize_tile(i, TileImage(plan.tiles[size_t(i)]))));
-      comm.wait_sent();
-    });
+  send_tiles_at_once(c, plan);
   c.engine->run();
   const Link r = route(c.node(0), c.platform.master);
   CHECK_THAT(assembled, WithinAbs(r.latency + total / r.bandwidth, kTolerance));
@@ -381,6 +385,19 @@ TEST_CASE("timeline: a 2-node frame with known render costs ends where the close
   CHECK_THAT(out.row.frame_time_s, WithinAbs(expected, kTolerance));
 }
 
+namespace {
+
+// Node 0 sends node 1 a span message of `bytes` bytes, then at once an end of spans.
+void send_spans_then_end(const Cluster& c, double bytes) {
+  s4u::Actor::create("front", c.node(0), [&c, bytes] {
+    SimGridCommunicator comm(0, 0, 2, c.free);
+    comm.send(1, kSpanTag, std::vector<std::byte>(size_t(bytes)));
+    comm.send(1, kSpanTag, {});
+  });
+}
+
+}  // namespace
+
 // Eager messages keep their send order per source: node 0 sends node 1 a span message of b
 // bytes, then at once an end of spans (8 bytes). Both transfers start together and share the
 // link, so the small one is through first, at L + 16 / B, and the large one at
@@ -392,11 +409,7 @@ TEST_CASE("timeline: eager span messages are handed out in send order, not arriv
   const double bytes = 60000;  // 5 000 spans of 12 bytes
   std::vector<size_t> sizes;
   std::vector<double> arrivals;
-  s4u::Actor::create("front", c.node(0), [&] {
-    SimGridCommunicator comm(0, 0, 2, c.free);
-    comm.send(1, kSpanTag, std::vector<std::byte>(size_t(bytes)));
-    comm.send(1, kSpanTag, {});
-  });
+  send_spans_then_end(c, bytes);
   s4u::Actor::create("behind", c.node(1), [&] {
     SimGridCommunicator comm(0, 1, 2, c.free);
     comm.keep_standing_receives(kSpanTag, 2);
@@ -422,11 +435,7 @@ TEST_CASE("timeline: a waiting receiver gets eager messages in send order when e
   const double bytes = 60000;
   std::vector<double> arrivals;
   std::vector<size_t> sizes;
-  s4u::Actor::create("front", c.node(0), [&] {
-    SimGridCommunicator comm(0, 0, 2, c.free);
-    comm.send(1, kSpanTag, std::vector<std::byte>(size_t(bytes)));
-    comm.send(1, kSpanTag, {});
-  });
+  send_spans_then_end(c, bytes);
   s4u::Actor::create("behind", c.node(1), [&] {
     SimGridCommunicator comm(0, 1, 2, c.free);
     comm.keep_standing_receives(kSpanTag, 2);
