@@ -68,6 +68,11 @@ const std::vector<Column>& tail_columns() {
       {"occlusion_exchange_s", [](const ResultRow& r) { return Cell(r.occlusion_exchange_s); }},
       {"compositing_s", [](const ResultRow& r) { return Cell(r.compositing_s); }},
       {"gather_s", [](const ResultRow& r) { return Cell(r.gather_s); }},
+      {"render_imbalance", [](const ResultRow& r) { return Cell(r.render_imbalance); }},
+      {"critical_phase", [](const ResultRow& r) { return Cell(r.critical_phase); }},
+      {"critical_phase_s", [](const ResultRow& r) { return Cell(r.critical_phase_s); }},
+      {"critical_render_s", [](const ResultRow& r) { return Cell(r.critical_render_s); }},
+      {"critical_network_s", [](const ResultRow& r) { return Cell(r.critical_network_s); }},
       {"latency_s", [](const ResultRow& r) { return Cell(r.latency_s); }},
       {"throughput_fps", [](const ResultRow& r) { return Cell(r.throughput_fps); }},
       {"bytes_sent", [](const ResultRow& r) { return Cell(r.bytes_sent); }},
@@ -318,7 +323,8 @@ std::string render_markdown(const Table& t, const Experiment& x) {
   for (const auto& row : t.rows)
     repeated = repeated || cell_text(row[size_t(t.column("repeats"))]) != "1";
   for (const char* name : {"frame_time_s", "frame_time_min_s", "frame_time_max_s", "speedup",
-                           "render_s", "occlusion_exchange_s", "compositing_s", "gather_s"}) {
+                           "render_s", "occlusion_exchange_s", "compositing_s", "gather_s",
+                           "render_imbalance", "critical_phase"}) {
     const bool spread = std::string_view(name).starts_with("frame_time_m");
     if (!spread || repeated) main.push_back(name);
   }
@@ -483,7 +489,10 @@ std::string row_to_json_text(const ResultRow& r) {
       {"repeats", r.repeats}, {"frame_time_min_s", r.frame_time_min_s},
       {"frame_time_max_s", r.frame_time_max_s}, {"speedup", r.speedup}, {"render_s", r.render_s},
       {"occlusion_exchange_s", r.occlusion_exchange_s}, {"compositing_s", r.compositing_s},
-      {"gather_s", r.gather_s}, {"latency_s", r.latency_s}, {"throughput_fps", r.throughput_fps},
+      {"gather_s", r.gather_s}, {"render_imbalance", r.render_imbalance},
+      {"critical_phase", r.critical_phase}, {"critical_phase_s", r.critical_phase_s},
+      {"critical_render_s", r.critical_render_s}, {"critical_network_s", r.critical_network_s},
+      {"latency_s", r.latency_s}, {"throughput_fps", r.throughput_fps},
       {"bytes_sent", r.bytes_sent}, {"bytes_received", r.bytes_received},
       {"occlusion_span_pixels", r.occlusion_span_pixels},
       {"occlusion_span_bytes", r.occlusion_span_bytes}, {"work", work_to_json(r.work)},
@@ -516,6 +525,11 @@ ResultRow row_from_json_text(const std::string& text) {
     r.occlusion_exchange_s = j.at("occlusion_exchange_s");
     r.compositing_s = j.at("compositing_s");
     r.gather_s = j.at("gather_s");
+    r.render_imbalance = j.at("render_imbalance");
+    r.critical_phase = j.at("critical_phase");
+    r.critical_phase_s = j.at("critical_phase_s");
+    r.critical_render_s = j.at("critical_render_s");
+    r.critical_network_s = j.at("critical_network_s");
     r.latency_s = j.at("latency_s");
     r.throughput_fps = j.at("throughput_fps");
     r.bytes_sent = j.at("bytes_sent");

@@ -35,6 +35,14 @@ struct ResultRow {
   double occlusion_exchange_s = 0; // comm-actor time spent scanning, sending and applying spans
   double compositing_s = 0;        // from the end of rendering to the last tile composited
   double gather_s = 0;             // from the last tile composited to the frame assembled
+  // Where the time goes (sim/timeline.h; experiments/README.md, "Timelines"), of the last frame:
+  // the slowest node's render time over the mean of the nodes' (1 = balanced), and the phase
+  // holding the largest share of the frame's critical path with its seconds on that path, the
+  // path's render seconds and its network seconds (fragment and tile transfers). 0 and "" when
+  // unknown (backend "mpi").
+  double render_imbalance = 0;
+  std::string critical_phase;
+  double critical_phase_s = 0, critical_render_s = 0, critical_network_s = 0;
   double latency_s = 0, throughput_fps = 0;  // for several frames
   // Traffic and work.
   uint64_t bytes_sent = 0, bytes_received = 0;

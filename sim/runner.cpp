@@ -24,6 +24,7 @@
 #include "kernel/renderer.h"
 #include "sim/cost_model.h"
 #include "sim/simulation.h"
+#include "sim/timeline.h"
 
 namespace sortlast::sim {
 
@@ -83,6 +84,8 @@ std::string fingerprint(const Experiment& x, const RunSettings& s) {
   uint64_t h = fnv1a(x.fingerprint_text);
   for (const std::string& o : x.overrides) h = fnv1a("\n--set " + o, h);
   for (const std::string& a : s.engine_args) h = fnv1a("\n" + a, h);
+  // A journal's rows of a run with timelines have theirs on disk; one without has none.
+  if (s.timeline) h = fnv1a("\n--timeline", h);
   h = fnv1a("\nconfigurations " + std::to_string(x.configurations.size()), h);
   char buf[32];
   std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
@@ -125,8 +128,9 @@ class Journal {
       if (number == 1) {
         if (!j.contains("fingerprint") || j.at("fingerprint") != fingerprint)
           throw UserError(SourceLocation{path.string(), 1, ""},
-                          "this journal belongs to another experiment, other --set values or "
-                          "other --cfg options; use another --out or --force to start over");
+                          "this journal belongs to another experiment, other --set values, "
+                          "other --cfg options or a run with(out) --timeline; use another --out "
+                          "or --force to start over");
       } else if (j.contains("baseline")) {
         state.baselines[j.at("baseline").get<std::string>()] = j.at("frame_time_s").get<double>();
       } else {
@@ -176,10 +180,19 @@ class Journal {
   std::FILE* file_ = nullptr;
 };
 
-// The child's work: simulate, optionally write the frame, return the row as JSON text.
+// What a configuration's child writes besides its row ("" = nothing).
+struct ChildFiles {
+  std::string image_stem;
+  std::string timeline;
+  size_t index = 0;  // the configuration, for the timeline's config column
+};
+
+// The child's work: simulate, optionally write the frame and the timeline, return the row as
+// JSON text. The files are in place before the row is returned, hence before the journal has it.
 std::string simulate_here(const Configuration& config, const PreparedScene& scene,
                           const CostModel& cost, const RunSettings& settings,
-                          const std::string& stem) {
+                          const ChildFiles& files) {
+  const std::string& stem = files.image_stem;
   const auto t0 = Clock::now();
   SimulationOutput out = simulate(config, *scene.renderer,
                                   camera_path(config, scene.source->info()), cost,
@@ -190,6 +203,7 @@ std::string simulate_here(const Configuration& config, const PreparedScene& scen
     write_file_atomically(stem + ".exr", [&](const std::string& p) { write_exr(out.composited, p); });
     write_file_atomically(stem + ".png", [&](const std::string& p) { write_png(out.frame, p); });
   }
+  if (!files.timeline.empty()) write_timeline_csv(files.timeline, files.index, out.timeline);
   return row_to_json_text(out.row);
 }
 
@@ -202,7 +216,7 @@ struct Child {
 };
 
 Child start_child(const Task& task, const Configuration& config, const PreparedScene& scene,
-                  const CostModel& cost, const RunSettings& settings, const std::string& stem) {
+                  const CostModel& cost, const RunSettings& settings, const ChildFiles& files) {
   int fds[2];
   if (pipe(fds) != 0) throw UserError("cannot create a pipe for a simulation process");
   std::fflush(nullptr);
@@ -217,7 +231,7 @@ Child start_child(const Task& task, const Configuration& config, const PreparedS
     int status = 0;
     std::string text;
     try {
-      text = simulate_here(config, scene, cost, settings, stem);
+      text = simulate_here(config, scene, cost, settings, files);
     } catch (const std::exception& e) {
       text = json{{"error", e.what()}}.dump(-1, ' ', false, json::error_handler_t::replace);
       status = 2;
@@ -380,8 +394,10 @@ class Run {
       throw UserError(SourceLocation{"", 0, "--jobs"}, "must be at least 1, got " +
                                                            std::to_string(s_.jobs));
     if (s_.out_dir.empty()) {
-      if (s_.images || s_.resume)
-        throw UserError(SourceLocation{"", 0, s_.images ? "--images" : "--resume"},
+      if (s_.images || s_.resume || s_.timeline)
+        throw UserError(SourceLocation{"", 0, s_.images   ? "--images"
+                                              : s_.resume ? "--resume"
+                                                          : "--timeline"},
                         "needs an output directory");
       return;
     }
@@ -397,8 +413,35 @@ class Run {
     if (resuming) state_ = Journal::read(journal, print);
     // A resumed run may have been killed between writing its results and removing the journal.
     check_results_dir(s_.out_dir, s_.force || resuming);
+    if (!resuming) clear_timelines();
     if (s_.images) fs::create_directories(fs::path(s_.out_dir) / "images");
+    if (s_.timeline) fs::create_directories(fs::path(s_.out_dir) / "timelines");
     journal_.emplace(journal, x_, print, resuming);
+  }
+
+  // Timelines of an earlier run are refused as its results are (check_results_dir), and with
+  // --force removed, so that none is left beside results it does not belong to.
+  void clear_timelines() {
+    const fs::path dir = fs::path(s_.out_dir) / "timelines";
+    std::error_code ec;
+    if (!fs::is_directory(dir, ec)) return;
+    std::vector<fs::path> stale;
+    for (const fs::directory_entry& e : fs::directory_iterator(dir, ec))
+      if (e.path().extension() == ".csv" && e.path().stem().string().starts_with("config-"))
+        stale.push_back(e.path());
+    if (stale.empty()) return;
+    if (!s_.force)
+      throw UserError(SourceLocation{s_.out_dir, 0, ""},
+                      "already holds timelines (" + stale.front().string() +
+                          "); pass --force to overwrite them or choose another --out");
+    for (const fs::path& p : stale) fs::remove(p, ec);
+  }
+
+  // A finished configuration whose timeline is missing (removed by hand) is simulated again.
+  bool journaled(size_t index) const {
+    if (!state_.rows.count(index)) return false;
+    std::error_code ec;
+    return !s_.timeline || fs::exists(timeline_file(s_, index), ec);
   }
 
   // Scene by scene, in order of first appearance: the scene's one-processor reference, then its
@@ -419,8 +462,8 @@ class Run {
       else
         tasks_.push_back(Task{true, indices.front(), key});
       for (const size_t i : indices) {
-        if (const auto it = state_.rows.find(i); it != state_.rows.end())
-          rows_[i] = it->second;
+        if (journaled(i))
+          rows_[i] = state_.rows.at(i);
         else
           tasks_.push_back(Task{false, i, key});
       }
@@ -450,8 +493,11 @@ class Run {
 
   Child launch(const Task& t) {
     const Configuration& c = x_.configurations[t.index];
-    const std::string stem = (!t.baseline && s_.images) ? image_stem(s_, t.index) : "";
-    return start_child(t, t.baseline ? baseline_of(c) : c, scene_for(t), cost_, s_, stem);
+    ChildFiles files;
+    files.index = t.index;
+    if (!t.baseline && s_.images) files.image_stem = image_stem(s_, t.index);
+    if (!t.baseline && s_.timeline) files.timeline = timeline_file(s_, t.index);
+    return start_child(t, t.baseline ? baseline_of(c) : c, scene_for(t), cost_, s_, files);
   }
 
   // Waits until one child has finished and records its result.
@@ -542,6 +588,11 @@ void write_file_atomically(const std::string& path,
 
 std::string image_stem(const RunSettings& settings, size_t index) {
   return (fs::path(settings.out_dir) / "images" / ("config-" + std::to_string(index))).string();
+}
+
+std::string timeline_file(const RunSettings& settings, size_t index) {
+  return (fs::path(settings.out_dir) / "timelines" / ("config-" + std::to_string(index) + ".csv"))
+      .string();
 }
 
 std::vector<ResultRow> run_experiment(const Experiment& experiment, const RunSettings& settings,

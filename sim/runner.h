@@ -29,6 +29,7 @@ struct RunSettings {
   std::string out_dir;  // results directory (results.csv/json/md, journal, images); "" = none
   std::vector<std::string> engine_args;  // SimGrid options, e.g. "--cfg=network/TCP-gamma:0"
   bool images = false;  // write each configuration's final frame to out_dir/images (EXR + PNG)
+  bool timeline = false;  // write each configuration's phase intervals to out_dir/timelines
   bool force = false;   // overwrite results already in out_dir (and discard a journal)
   bool resume = false;  // continue the run whose journal is in out_dir
   int jobs = 1;         // child processes simulating at once, >= 1
@@ -58,6 +59,10 @@ void write_file_atomically(const std::string& path,
 
 // The final frame of configuration `index` when settings.images is set.
 std::string image_stem(const RunSettings& settings, size_t index);  // + ".exr" / ".png"
+
+// Where a run with settings.timeline writes configuration `index`'s phase intervals
+// (sim/timeline.h; out_dir/timelines/config-<index>.csv).
+std::string timeline_file(const RunSettings& settings, size_t index);
 
 // Simulates every configuration of `experiment` and, when settings.out_dir is set, writes the
 // results files there. Returns the rows in configuration order. UserError on bad settings, a

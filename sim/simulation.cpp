@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -18,6 +19,7 @@
 #include "kernel/visibility.h"
 #include "sim/platform.h"
 #include "sim/simgrid_communicator.h"
+#include "sim/timeline.h"
 
 namespace sortlast::sim {
 
@@ -77,6 +79,7 @@ struct Frame {
   float opaque_t = -1;
   bool keep_images = false;  // the last frame's images are the simulation's output
   double last_tile = 0, frame_end = 0;
+  FrameTimeline timeline;  // every actor's phases in this frame (sim/timeline.h)
   FloatImage composited;
   Image8 frame;
 };
@@ -112,6 +115,7 @@ Frame& Simulation::frame(int f) {
   if (frames[size_t(f)]) return *frames[size_t(f)];
   auto fr = std::make_unique<Frame>();
   fr->index = f;
+  fr->timeline.frame = f;
   fr->camera = cameras[size_t(f)];
   fr->ctx = renderer.context(fr->camera);
   // Occlusion across nodes needs snapping at the threshold in every buffer; the kernel's own
@@ -148,7 +152,8 @@ Frame& Simulation::frame(int f) {
   return *frames[size_t(f)];
 }
 
-void render_actor(Simulation& s, Frame& f, NodeState& node) {
+void render_actor(Simulation& s, Frame& f, NodeState& node, int core) {
+  const double started = s4u::Engine::get_clock();
   while (node.next < node.bricks.size()) {
     const size_t position = node.next++;
     node.scheduler->take(position);
@@ -193,6 +198,8 @@ void render_actor(Simulation& s, Frame& f, NodeState& node) {
       }
     }
   }
+  f.timeline.add({f.index, node.id, ActorKind::Render, core, Phase::Render, started,
+                   s4u::Engine::get_clock()});
   // When the last render actor runs out of bricks, every brick has been rendered and, its
   // dependencies being complete, blended.
   if (--node.render_actors_running == 0) {
@@ -217,12 +224,14 @@ void release_spans(NodeState& node) {
 
 // Receives the spans of the nodes in front until each has said it is done. Spans that arrive
 // while the node still renders make its pixels opaque; later ones can no longer save work.
-void span_receiver(NodeState& node) {
+void span_receiver(Frame& f, NodeState& node) {
   while (!node.spans->fronts_done()) {
     const Message m = node.comm->receive(kSpanTag);
     const double t0 = s4u::Engine::get_clock();
     node.spans->take(*node.comm, m, node.rendering ? &node.shared : nullptr);
-    node.occlusion_busy += s4u::Engine::get_clock() - t0;
+    const double t1 = s4u::Engine::get_clock();
+    node.occlusion_busy += t1 - t0;
+    f.timeline.add({f.index, node.id, ActorKind::Spans, 0, Phase::ApplySpans, t0, t1});
   }
   release_spans(node);
 }
@@ -232,7 +241,7 @@ void span_receiver(NodeState& node) {
 // Scans that fell due while the actor scanned are served by one scan, since a scan reads the
 // whole buffer (the real communication thread likewise takes the opaque count once per wake-up,
 // kernel/node_frame.cpp); a scan due when rendering ends is still made.
-void occlusion_phase(NodeState& node) {
+void occlusion_phase(Frame& f, NodeState& node) {
   for (;;) {
     {
       std::unique_lock lock(*node.signal_lock);
@@ -242,7 +251,9 @@ void occlusion_phase(NodeState& node) {
     node.scan_due = false;
     const double t0 = s4u::Engine::get_clock();
     node.spans->scan_and_send(*node.comm, node.shared);
-    node.occlusion_busy += s4u::Engine::get_clock() - t0;
+    const double t1 = s4u::Engine::get_clock();
+    node.occlusion_busy += t1 - t0;
+    f.timeline.add({f.index, node.id, ActorKind::Comm, 0, Phase::Scan, t0, t1});
   }
   if (!node.spans) return;
   node.spans->finish(*node.comm);
@@ -255,20 +266,26 @@ DirectSendOptions direct_send_options(const Simulation& s) {
 }
 
 // Direct send (the kernel's shared protocol, kernel/communicator.h): fragments to the tile
-// owners, then, as tile owner, composite this node's tile and send it to the master.
+// owners, then, as tile owner, composite this node's tile and send it to the master. Each step
+// goes through a RecordingCommunicator, which splits it into charged work and waiting.
 void direct_send(Simulation& s, Frame& f, NodeState& node) {
   const DirectSendOptions options = direct_send_options(s);
   DirectSendCounters counters;
-  send_fragments(*node.comm, f.plan, node.shared, options, counters);
+  RecordingCommunicator comm(*node.comm, f.timeline, node.id, ActorKind::Comm);
+  comm.set_phases(Phase::EncodeFragments, Phase::WaitFragments);
+  send_fragments(comm, f.plan, node.shared, options, counters);
   node.shared = TileImage();  // everything it held is on its way
   TileCompositor& compositor = *node.compositor;
-  receive_fragments(*node.comm, compositor, counters);
-  node.comm->wait_sent();
+  comm.set_phases(Phase::Composite, Phase::WaitFragments);
+  receive_fragments(comm, compositor, counters);
+  comm.set_phases(Phase::Composite, Phase::WaitFragmentsSent);
+  comm.wait_sent();
   if (compositor.tile().empty()) return;
   f.last_tile = std::max(f.last_tile, s4u::Engine::get_clock());
   if (f.keep_images) composite_under(f.composited.as_tile(), compositor.image(), -1.0f);
-  send_tile(*node.comm, compositor, options, counters);
-  node.comm->wait_sent();
+  comm.set_phases(Phase::EncodeTile, Phase::WaitTileSent);
+  send_tile(comm, compositor, options, counters);
+  comm.wait_sent();
 }
 
 // Posts this node's receives for the frame's fragments before it renders, as a real tile owner
@@ -280,7 +297,7 @@ void post_fragment_receives(Simulation& s, Frame& f, NodeState& node) {
 
 void comm_actor(Simulation& s, Frame& f, NodeState& node) {
   post_fragment_receives(s, f, node);
-  occlusion_phase(node);
+  occlusion_phase(f, node);
   direct_send(s, f, node);
   post(conductor_mailbox(node.id), new NodeEvent{Event::CommDone, f.index}, 0);
 }
@@ -293,11 +310,11 @@ void start_frame(Simulation& s, Frame& f, NodeState& node) {
   const std::string tag = std::to_string(f.index) + "-" + std::to_string(node.id);
   for (int c = 0; c < s.config.cluster.cores_per_node; ++c)
     s4u::Actor::create("render-" + tag + "-" + std::to_string(c), node.host,
-                       [&s, &f, &node] { render_actor(s, f, node); });
+                       [&s, &f, &node, c] { render_actor(s, f, node, c); });
   s4u::Actor::create("comm-" + tag, node.host, [&s, &f, &node] { comm_actor(s, f, node); });
   if (s.config.occlusion.enabled)
     s4u::Actor::create("spans-" + tag, node.host,
-                       [&node] { span_receiver(node); });
+                       [&f, &node] { span_receiver(f, node); });
 }
 
 // Starts the node's frames one after the other. Synchronous frames: frame f+1 starts when the
@@ -335,11 +352,13 @@ void master_actor(Simulation& s) {
   for (int f = 0; f < s.frame_count(); ++f) {
     Frame& fr = s.frame(f);
     const int n = s.config.cluster.nodes;
-    SimGridCommunicator comm(f, n, n + 1, s.cost);
+    SimGridCommunicator endpoint(f, n, n + 1, s.cost);
+    RecordingCommunicator comm(endpoint, fr.timeline, kMasterNode, ActorKind::Master);
+    comm.set_phases(Phase::Assemble, Phase::WaitTiles);
     post_tile_receives(comm, fr.plan);
     DirectSendCounters counters;
     Image8 image = assemble_frame(comm, fr.plan, counters);
-    s.master_bytes_received += comm.counters().bytes_received;
+    s.master_bytes_received += endpoint.counters().bytes_received;
     fr.frame_end = s4u::Engine::get_clock();
     if (fr.keep_images) fr.frame = std::move(image);
     if (f + 1 < s.frame_count() && !s.config.frames.pipelined)
@@ -357,9 +376,31 @@ double frame_start(const Frame& f) {
   return start;
 }
 
+// What the timeline needs of the nodes once the frame is over.
+void finish_timeline(Frame& f) {
+  FrameTimeline& t = f.timeline;
+  t.start = frame_start(f);
+  t.end = f.frame_end;
+  for (const NodeState& node : f.nodes) {
+    t.render_start.push_back(node.render_start);
+    t.render_end.push_back(node.render_end);
+  }
+}
+
+// Where the last frame's time goes: render imbalance and the critical path's main phase.
+void summarize_path(const Frame& last, const CriticalPath& path, ResultRow& row) {
+  row.render_imbalance = render_imbalance(last.timeline);
+  const std::optional<Phase> phase = path.dominant();
+  row.critical_phase = phase ? phase_name(*phase) : "none";
+  row.critical_phase_s = phase ? path.seconds(*phase) : 0;
+  row.critical_render_s = path.seconds(Phase::Render);
+  row.critical_network_s =
+      path.seconds(Phase::FragmentTransfer) + path.seconds(Phase::TileTransfer);
+}
+
 // The results row: times of the last frame, latency and throughput of the sequence, traffic
 // and work summed over every frame.
-ResultRow summarize(const Simulation& s) {
+ResultRow summarize(const Simulation& s, const CriticalPath& path) {
   const Configuration& config = s.config;
   const Frame& last = *s.frames.back();
   ResultRow row = configuration_row(config, last.ctx.params.step_mm, last.camera.width(),
@@ -389,6 +430,7 @@ ResultRow summarize(const Simulation& s) {
   row.occlusion_exchange_s = occlusion;
   row.compositing_s = std::max(0.0, last.last_tile - render_end);
   row.gather_s = std::max(0.0, last.frame_end - std::max(last.last_tile, render_end));
+  summarize_path(last, path, row);
   const int frames = s.frame_count();
   row.latency_s = latency_sum / frames;
   const double first_end = s.frames.front()->frame_end;
@@ -457,8 +499,16 @@ SimulationOutput simulate(const Configuration& config, const Renderer& renderer,
   s4u::Actor::create("master", platform.master, [&s] { master_actor(s); });
   engine.run();
 
+  for (auto& f : s.frames) finish_timeline(*f);
+  const CriticalPath path = critical_path(s.frames.back()->timeline);
   SimulationOutput out;
-  out.row = summarize(s);
+  out.row = summarize(s, path);
+  for (auto& f : s.frames) {
+    std::vector<PhaseInterval>& intervals = f->timeline.intervals;
+    out.timeline.insert(out.timeline.end(), intervals.begin(), intervals.end());
+    intervals = {};
+  }
+  out.timeline.insert(out.timeline.end(), path.segments.begin(), path.segments.end());
   out.composited = std::move(s.frames.back()->composited);
   out.frame = std::move(s.frames.back()->frame);
   return out;

@@ -29,6 +29,7 @@
 #include "sim/cost_model.h"
 #include "sim/experiment.h"
 #include "sim/results.h"
+#include "sim/timeline.h"
 
 namespace sortlast::sim {
 
@@ -36,6 +37,9 @@ struct SimulationOutput {
   ResultRow row;          // times, traffic and work; host fields left to the caller
   FloatImage composited;  // the tile owners' float tiles, assembled (before quantization)
   Image8 frame;           // what the master assembled (8-bit RGB)
+  // Every frame's phase intervals (sim/timeline.h), frame by frame, then the last frame's
+  // critical path (actor Critical), latest segment first.
+  std::vector<PhaseInterval> timeline;
 };
 
 // The cameras of config.frames: the scene's camera turned by frames.azimuth_increment per frame.

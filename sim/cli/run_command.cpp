@@ -24,6 +24,7 @@ struct RunOptions {
   std::vector<std::string> cfgs;
   bool force = false;
   bool images = false;
+  bool timeline = false;
   bool resume = false;
   int jobs = 1;
   std::string backend = "simgrid";
@@ -46,8 +47,11 @@ void print_progress(const sim::RunProgress& p) {
 
 // Under MPI every rank runs this; the exit status comes back from the backend.
 void run_mpi(const RunOptions& o) {
-  if (o.jobs != 1 || o.resume || !o.cfgs.empty())
-    throw UserError(SourceLocation{"", 0, o.jobs != 1 ? "--jobs" : o.resume ? "--resume" : "--cfg"},
+  if (o.jobs != 1 || o.resume || !o.cfgs.empty() || o.timeline)
+    throw UserError(SourceLocation{"", 0, o.jobs != 1 ? "--jobs"
+                                          : o.resume  ? "--resume"
+                                          : o.timeline ? "--timeline"
+                                                       : "--cfg"},
                     "does not apply to --backend mpi (configurations run one after the other "
                     "on every rank; there is no journal and no SimGrid engine)");
   sim::MpiRunSettings settings;
@@ -67,11 +71,14 @@ void run(const RunOptions& o) {
   settings.out_dir = o.out;
   for (const std::string& cfg : o.cfgs) settings.engine_args.push_back("--cfg=" + cfg);
   settings.images = o.images;
+  settings.timeline = o.timeline;
   settings.force = o.force;
   settings.resume = o.resume;
   settings.jobs = o.jobs;
   sim::run_experiment(experiment, settings, print_progress);
   std::printf("wrote        %s/results.csv, results.json, results.md\n", o.out.c_str());
+  if (o.timeline)
+    std::printf("wrote        %s/timelines/config-*.csv (one per configuration)\n", o.out.c_str());
 }
 
 }  // namespace
@@ -93,6 +100,9 @@ void add_run_command(CLI::App& app) {
                   "Configurations simulated at once, each in its own process (default 1)");
   cmd->add_flag("--images", opts->images,
                 "Write each configuration's final frame (EXR float, PNG 8-bit) to --out/images");
+  cmd->add_flag("--timeline", opts->timeline,
+                "Write each configuration's per-node phase intervals and critical path to "
+                "--out/timelines/config-<index>.csv (experiments/README.md, \"Timelines\")");
   cmd->add_option("--backend", opts->backend,
                   "simgrid (simulate, the default) or mpi (run for real under mpirun, one rank "
                   "per node, and measure)")

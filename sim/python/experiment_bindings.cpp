@@ -52,12 +52,13 @@ py::dict progress_dict(const sim::RunProgress& p) {
 }
 
 py::list run(const Experiment& experiment, const std::string& out_dir, int jobs, bool resume,
-             bool images, bool force, const std::vector<std::string>& engine_args,
+             bool images, bool timeline, bool force, const std::vector<std::string>& engine_args,
              const py::object& progress) {
   sim::RunSettings settings;
   settings.out_dir = out_dir;
   settings.engine_args = engine_args;
   settings.images = images;
+  settings.timeline = timeline;
   settings.force = force;
   settings.resume = resume;
   settings.jobs = jobs;
@@ -144,7 +145,8 @@ list of "key=value" strings; an override of a swept key replaces that sweep dime
 raise UserError naming file:line and the field.)");
 
   m.def("_run_experiment", &run, py::arg("experiment"), py::arg("out_dir"), py::arg("jobs"),
-        py::arg("resume"), py::arg("images"), py::arg("force"), py::arg("engine_args"),
+        py::arg("resume"), py::arg("images"), py::arg("timeline"), py::arg("force"),
+        py::arg("engine_args"),
         py::arg("progress"),
         "The simulator's run_experiment; use sortlast.run_experiment. Returns the rows of "
         "results.json as a list of dicts.");
@@ -157,6 +159,15 @@ raise UserError naming file:line and the field.)");
       },
       py::arg("out_dir"), py::arg("index"),
       "Where a run with images writes configuration `index`'s final frame (+ .exr / .png).");
+  m.def(
+      "_timeline_file",
+      [](const std::string& out_dir, size_t index) {
+        sim::RunSettings settings;
+        settings.out_dir = out_dir;
+        return sim::timeline_file(settings, index);
+      },
+      py::arg("out_dir"), py::arg("index"),
+      "Where a run with timeline writes configuration `index`'s phase intervals (CSV).");
 }
 
 }  // namespace sortlast::python

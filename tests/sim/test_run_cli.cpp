@@ -379,3 +379,138 @@ TEST_CASE("the 8-bit transport costs image error that grows with the node count 
   CHECK(error[5] > error[3]);           // each node in front adds one
   CHECK(error[5] > 1.0 / 255);
 }
+
+namespace {
+
+// The lines of a timeline CSV, split at commas (its fields hold no commas or quotes).
+std::vector<std::vector<std::string>> csv_lines(const fs::path& p) {
+  std::vector<std::vector<std::string>> out;
+  std::ifstream in(p);
+  for (std::string line; std::getline(in, line);) {
+    std::vector<std::string> fields;
+    std::stringstream s(line);
+    for (std::string f; std::getline(s, f, ',');) fields.push_back(f);
+    out.push_back(std::move(fields));
+  }
+  return out;
+}
+
+// Checks configuration `index`'s timeline against its results row.
+void check_timeline_file(const fs::path& file, size_t index, const json& row) {
+  INFO(file.string());
+  const auto lines = csv_lines(file);
+  REQUIRE(lines.size() > 1);
+  CHECK(lines[0] == std::vector<std::string>{"config", "frame", "node", "actor", "phase",
+                                              "start_s", "end_s"});
+  const int nodes = row.at("nodes").get<int>();
+  std::vector<int> render_rows(size_t(nodes), 0);
+  double master_end = 0, critical_s = 0;
+  for (size_t i = 1; i < lines.size(); ++i) {
+    const auto& l = lines[i];
+    REQUIRE(l.size() == 7);
+    CHECK(l[0] == std::to_string(index));
+    const double start = std::stod(l[5]), end = std::stod(l[6]);
+    CHECK(start <= end);
+    if (l[2] == "master") {
+      if (l[3] == "master") master_end = std::max(master_end, end);
+    } else {
+      const int node = std::stoi(l[2]);
+      REQUIRE(node >= 0);
+      REQUIRE(node < nodes);
+      if (l[4] == "render" && l[3] != "critical") ++render_rows[size_t(node)];
+    }
+    if (l[3] == "critical") critical_s += end - start;
+  }
+  for (int n : render_rows) CHECK(n == row.at("cores_per_node").get<int>());
+  const double frame = row.at("frame_time_s").get<double>();
+  CHECK_THAT(master_end, Catch::Matchers::WithinAbs(frame, 1e-9));
+  CHECK_THAT(critical_s, Catch::Matchers::WithinAbs(frame, 1e-9));
+}
+
+}  // namespace
+
+TEST_CASE("run --timeline writes one timeline per configuration, refused like results",
+          "[sim][run][timeline]") {
+  const fs::path out = scratch("timeline");
+  std::string log;
+  REQUIRE(run(experiment("smoke.xml") + " --timeline --out " + out.string(), &log) == 0);
+  INFO(log);
+  const json rows = rows_of(out);
+  REQUIRE(rows.size() == 6);
+  for (size_t i = 0; i < rows.size(); ++i) {
+    CHECK(rows[i].at("render_imbalance").get<double>() >= 1.0);
+    CHECK_FALSE(rows[i].at("critical_phase").get<std::string>().empty());
+    check_timeline_file(out / ("timelines/config-" + std::to_string(i) + ".csv"), i, rows[i]);
+  }
+  const std::string before = file_bytes(out / "timelines/config-3.csv");
+  // Results and timelines of an earlier run are refused without --force, and left alone.
+  CHECK(run(experiment("smoke.xml") + " --timeline --out " + out.string(), &log) == 2);
+  CHECK(log.find("--force") != std::string::npos);
+  for (const char* f : {"results.csv", "results.json", "results.md"}) fs::remove(out / f);
+  CHECK(run(experiment("smoke.xml") + " --out " + out.string(), &log) == 2);
+  CHECK(log.find("already holds timelines") != std::string::npos);
+  CHECK(file_bytes(out / "timelines/config-3.csv") == before);
+  // --force starts over: a run of fewer configurations leaves no timeline of the old ones.
+  REQUIRE(run(experiment("smoke.xml") + " --set cluster@nodes=2 --timeline --force --out " +
+                  out.string(),
+              &log) == 0);
+  CHECK(rows_of(out).size() == 2);
+  CHECK(fs::exists(out / "timelines/config-1.csv"));
+  CHECK_FALSE(fs::exists(out / "timelines/config-2.csv"));
+  CHECK(run(experiment("smoke.xml") + " --backend mpi --timeline --out " + out.string() + "-mpi",
+            &log) == 2);
+  CHECK(log.find("--timeline") != std::string::npos);
+}
+
+TEST_CASE("a resumed run with --timeline has each timeline once, as an uninterrupted run",
+          "[sim][run][resume][timeline]") {
+  const fs::path whole = scratch("timeline-whole"), cut = scratch("timeline-cut");
+  const std::vector<std::string> bigger = {"--set", "image@width=320", "--set",
+                                           "image@height=240", "--timeline"};
+  std::string args = experiment("smoke.xml");
+  for (const std::string& a : bigger) args += " " + a;
+  REQUIRE(run(args + " --out " + whole.string()) == 0);
+
+  std::vector<std::string> cut_args = {experiment("smoke.xml")};
+  cut_args.insert(cut_args.end(), bigger.begin(), bigger.end());
+  cut_args.insert(cut_args.end(), {"--out", cut.string()});
+  const fs::path journal = cut / "journal.jsonl";
+  const pid_t pid = start_run(cut_args, cut.string() + ".log");
+  // Header, the reference and two configurations, then SIGKILL.
+  for (int i = 0; i < 20000 && line_count(journal) < 4; ++i) usleep(1000);
+  ::kill(-pid, SIGKILL);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  REQUIRE(WIFSIGNALED(status));
+  const size_t kept = line_count(journal);
+  REQUIRE(kept >= 4);
+  REQUIRE(kept < 8);
+  // A journaled configuration's timeline is there; one removed by hand is simulated again.
+  REQUIRE(fs::exists(cut / "timelines/config-0.csv"));
+  REQUIRE(fs::exists(cut / "timelines/config-1.csv"));
+  const std::string first = file_bytes(cut / "timelines/config-0.csv");
+  fs::remove(cut / "timelines/config-1.csv");
+
+  std::string log;
+  CHECK(run(experiment("smoke.xml") + " --set image@width=320 --set image@height=240 --resume "
+                "--out " + cut.string(),
+            &log) == 2);  // without --timeline: another run's journal
+  CHECK(log.find("--timeline") != std::string::npos);
+  REQUIRE(run(args + " --resume --out " + cut.string(), &log) == 0);
+  INFO(log);
+  size_t from_journal = 0;
+  for (size_t at = 0; (at = log.find("from the journal", at)) != std::string::npos; ++at)
+    ++from_journal;
+  CHECK(from_journal == kept - 3);
+  CHECK(file_bytes(cut / "timelines/config-0.csv") == first);
+  size_t files = 0;
+  for (const auto& e : fs::directory_iterator(cut / "timelines")) {
+    (void)e;
+    ++files;
+  }
+  CHECK(files == 6);
+  for (int i = 0; i < 6; ++i) {
+    const std::string name = "timelines/config-" + std::to_string(i) + ".csv";
+    CHECK(file_bytes(cut / name) == file_bytes(whole / name));
+  }
+}

@@ -1,12 +1,14 @@
 // The simulated pipeline against the kernel: the frame a simulated cluster composites equals the
 // single-node kernel image, every byte sent is received, and occlusion saves work without
-// changing the picture. One simulation per test case: SimGrid allows one Engine per process.
+// changing the picture; the timeline agrees with the results row (timeline_checks.h). One
+// simulation per test case: SimGrid allows one Engine per process.
 #include <catch2/catch.hpp>
 
 #include <string>
 
 #include "sim/simulation.h"
 #include "tests/cpp/test_support.h"
+#include "timeline_checks.h"
 
 using namespace sortlast;
 using namespace sortlast::sim;
@@ -44,7 +46,7 @@ CostModel test_costs() {
 }
 
 void check_against_kernel(const Case& k) {
-  auto vol = test::smooth_volume({41, 37, 33}, {1, 1, 1});
+  auto vol = sortlast::test::smooth_volume({41, 37, 33}, {1, 1, 1});
   RendererOptions o;
   o.params.step_mm = 0.5;
   o.brick_size = 8;
@@ -110,6 +112,7 @@ void check_against_kernel(const Case& k) {
     CHECK(out.row.occlusion_span_pixels > 0);
     CHECK(out.row.work.rays_skipped_occluded > 0);
   }
+  sim::test::check_timeline(out, k.nodes, k.frames);
 }
 
 }  // namespace

@@ -23,6 +23,7 @@ def run_experiment(
     jobs: int = 1,
     resume: bool = False,
     images: bool = False,
+    timeline: bool = False,
     force: bool = False,
     progress: Optional[Callable[[dict], None]] = None,
     engine_args: Iterable[str] = (),
@@ -39,6 +40,9 @@ def run_experiment(
         engine per process).
     resume: continue the interrupted run whose journal is in out, keeping what finished.
     images: also return each configuration's final frame.
+    timeline: write each configuration's phase intervals and critical path to
+        out/timelines/config-<index>.csv (experiments/README.md "Timelines"; needs out;
+        experiments/plotting.py gantt draws them).
     progress: called after each configuration with a dict: done, total, index,
         from_journal, elapsed_s and remaining_s (host seconds; remaining_s None while
         unknown) and row (its results row; speedup is filled in only at the end).
@@ -59,16 +63,19 @@ def run_experiment(
             )
     else:
         experiment = _sortlast.load_experiment(os.fspath(experiment), overrides)
+    if out is None and timeline:
+        raise ValueError("timeline=True needs out: the timelines are files in out/timelines")
     if out is None and images:
         with tempfile.TemporaryDirectory(prefix="sortlast-run-") as tmp:
-            return _run(experiment, tmp, jobs, resume, True, force, progress, engine_args)
+            return _run(experiment, tmp, jobs, resume, True, timeline, force, progress,
+                        engine_args)
     out_dir = "" if out is None else os.fspath(out)
-    return _run(experiment, out_dir, jobs, resume, images, force, progress, engine_args)
+    return _run(experiment, out_dir, jobs, resume, images, timeline, force, progress, engine_args)
 
 
-def _run(experiment, out_dir, jobs, resume, images, force, progress, engine_args):
+def _run(experiment, out_dir, jobs, resume, images, timeline, force, progress, engine_args):
     rows = _sortlast._run_experiment(
-        experiment, out_dir, int(jobs), bool(resume), bool(images), bool(force),
+        experiment, out_dir, int(jobs), bool(resume), bool(images), bool(timeline), bool(force),
         list(engine_args), progress,
     )
     if not images:
