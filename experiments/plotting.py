@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """Plots and tables from a run's results.json (written by `sortlast run`, experiments/sweep.py
-or sortlast.run_experiment).
+or sortlast.run_experiment), and Gantt charts of the timelines of `sortlast run --timeline`.
 
     .venv/bin/python experiments/plotting.py out/default-20260101-120000
+    .venv/bin/python experiments/plotting.py gantt out/t2/timelines/config-3.csv --out gantt.png
     .venv/bin/python experiments/plotting.py out/table2/results.json --out report/table2 \\
         --quantity frame_time_s --quantity speedup --quantity compositing_s
 
@@ -253,9 +254,216 @@ def table_csv(results: Results, **kwargs) -> str:
     return buffer.getvalue()
 
 
+# ---- Timelines (sortlast run --timeline; experiments/README.md, "Timelines") ----------------
+
+TIMELINE_COLUMNS = ("config", "frame", "node", "actor", "phase", "start_s", "end_s")
+# Phases in drawing and legend order, with their colours: work in strong colours, waiting in
+# pale ones (hatched), the network segments of the critical path in grey.
+PHASE_COLOURS = OrderedDict([
+    ("render", "#4c72b0"),
+    ("apply_spans", "#1b2a49"),
+    ("scan", "#8172b3"),
+    ("encode_fragments", "#dd8452"),
+    ("wait_fragments", "#f3d3bd"),
+    ("composite", "#c44e52"),
+    ("wait_fragments_sent", "#e8c1c2"),
+    ("encode_tile", "#55a868"),
+    ("wait_tile_sent", "#c6e3cd"),
+    ("wait_tiles", "#e6e6b8"),
+    ("assemble", "#937860"),
+    ("frame_start", "#bbbbbb"),
+    ("fragment_transfer", "#999999"),
+    ("tile_transfer", "#777777"),
+])
+WAIT_PHASES = {"wait_fragments", "wait_fragments_sent", "wait_tile_sent", "wait_tiles"}
+
+
+class TimelineError(ValueError):
+    """A timeline CSV that does not read: the message names the file and the line."""
+
+
+def _actor_ok(actor: str) -> bool:
+    if actor in ("comm", "spans", "master", "critical"):
+        return True
+    return actor.startswith("render-") and actor[len("render-"):].isdigit()
+
+
+def _timeline_row(path: Path, number: int, fields: list[str]) -> dict:
+    where = f"{path}:{number}"
+    if len(fields) != len(TIMELINE_COLUMNS):
+        raise TimelineError(f"{where}: {len(fields)} fields, expected {len(TIMELINE_COLUMNS)} "
+                            f"({','.join(TIMELINE_COLUMNS)})")
+    row = dict(zip(TIMELINE_COLUMNS, fields))
+    try:
+        row["config"] = int(row["config"])
+        row["frame"] = int(row["frame"])
+        row["node"] = "master" if row["node"] == "master" else int(row["node"])
+        row["start_s"] = float(row["start_s"])
+        row["end_s"] = float(row["end_s"])
+    except ValueError as e:
+        raise TimelineError(f"{where}: {e}") from None
+    if row["phase"] not in PHASE_COLOURS:
+        raise TimelineError(f"{where}: phase: unknown phase {row['phase']!r}")
+    if not _actor_ok(row["actor"]):
+        raise TimelineError(f"{where}: actor: unknown actor {row['actor']!r}")
+    if not (math.isfinite(row["start_s"]) and math.isfinite(row["end_s"])
+            and row["start_s"] <= row["end_s"]):
+        raise TimelineError(f"{where}: start_s {row['start_s']} and end_s {row['end_s']}: "
+                            "need finite times with start_s <= end_s")
+    return row
+
+
+def load_timeline(path: Union[str, os.PathLike]) -> list[dict]:
+    """A timeline CSV (sortlast run --timeline: OUT/timelines/config-<i>.csv) as a list of dicts
+    with the columns of TIMELINE_COLUMNS; node is an int or "master", times in simulated
+    seconds. TimelineError (a ValueError) naming file:line for anything that does not read."""
+    path = Path(path)
+    try:
+        with open(path, encoding="utf-8", newline="") as f:
+            lines = list(csv.reader(f))
+    except (OSError, UnicodeDecodeError, csv.Error) as e:
+        raise TimelineError(f"{path}: cannot read: {e}") from None
+    if not lines or tuple(lines[0]) != TIMELINE_COLUMNS:
+        raise TimelineError(f"{path}:1: header must be {','.join(TIMELINE_COLUMNS)}")
+    rows = [_timeline_row(path, i + 2, fields) for i, fields in enumerate(lines[1:]) if fields]
+    if not rows:
+        raise TimelineError(f"{path}:2: no intervals")
+    return rows
+
+
+def _lanes(rows: Sequence[Mapping[str, Any]]) -> list[Any]:
+    """The nodes top to bottom, the master last."""
+    nodes = sorted({r["node"] for r in rows if r["node"] != "master"})
+    return nodes + (["master"] if any(r["node"] == "master" for r in rows) else [])
+
+
+def plot_gantt(rows: Sequence[Mapping[str, Any]], out: Union[str, os.PathLike],
+               frame: Optional[int] = None, title: Optional[str] = None) -> Path:
+    """Writes a Gantt chart (PNG) of one frame of a timeline (load_timeline) and returns its path.
+
+    One row per node, the master at the bottom; each node row shows its rendering (the span of
+    its render actors, span applies as dark marks) in the lower half and its communication
+    actor's phases in the upper half, coloured by phase, waiting pale and hatched. The critical
+    path is drawn over it as a black line through its segments, with a vertical step wherever
+    it passes from one node to another. Other frames' intervals in the window (pipelined
+    frames) are drawn faintly in grey. frame: default the one that has the critical path (the
+    last). Time in simulated milliseconds from the frame's start."""
+    if not rows:
+        raise ValueError("an empty timeline")
+    critical = [r for r in rows if r["actor"] == "critical"]
+    if frame is None:
+        frame = max(r["frame"] for r in (critical or rows))
+    mine = [r for r in rows if r["frame"] == frame]
+    if not mine:
+        raise ValueError(f"no intervals of frame {frame}")
+    critical = [r for r in mine if r["actor"] == "critical"]
+    own = [r for r in mine if r["actor"] != "critical"]
+    t0 = min(r["start_s"] for r in own or mine)
+    t1 = max(r["end_s"] for r in mine)
+    lanes = _lanes(own or mine)
+    y_of = {lane: len(lanes) - 1 - i for i, lane in enumerate(lanes)}  # master at y = 0
+    ms = lambda t: (t - t0) * 1e3  # noqa: E731
+
+    fig, ax = plt.subplots(figsize=(10, 1.6 + 0.32 * len(lanes)), dpi=120)
+    others = [r for r in rows if r["frame"] != frame and r["actor"] != "critical"
+              and r["end_s"] > t0 and r["start_s"] < t1 and r["node"] in y_of]
+    for r in others:
+        ax.broken_barh([(ms(r["start_s"]), ms(r["end_s"]) - ms(r["start_s"]))],
+                       (y_of[r["node"]] - 0.4, 0.8), facecolors="#dddddd", alpha=0.5, zorder=0)
+    used = set()
+
+    def bar(r, y, height, **style):
+        phase = r["phase"]
+        used.add(phase)
+        wait = phase in WAIT_PHASES
+        ax.broken_barh([(ms(r["start_s"]), max(ms(r["end_s"]) - ms(r["start_s"]), 1e-6))],
+                       (y, height), facecolors=PHASE_COLOURS[phase],
+                       edgecolors="#00000033" if not wait else PHASE_COLOURS[phase],
+                       hatch="///" if wait else None, linewidth=0.3, zorder=1, **style)
+
+    for lane in lanes:
+        y = y_of[lane]
+        lane_rows = [r for r in own if r["node"] == lane]
+        renders = [r for r in lane_rows if r["actor"].startswith("render-")]
+        if renders:  # the node renders until its last render actor is done
+            start = min(r["start_s"] for r in renders)
+            end = max(r["end_s"] for r in renders)
+            bar({"phase": "render", "start_s": start, "end_s": end}, y - 0.4, 0.38)
+        for r in lane_rows:
+            if r["actor"] == "spans":
+                bar(r, y - 0.4, 0.38)
+            elif r["actor"] in ("comm", "master"):
+                bar(r, y + 0.02, 0.38) if lane != "master" else bar(r, y - 0.3, 0.6)
+    if critical:
+        path = sorted(critical, key=lambda r: r["start_s"])
+        xs, ys = [], []
+        for r in path:
+            y = y_of.get(r["node"], 0)
+            xs += [ms(r["start_s"]), ms(r["end_s"])]
+            ys += [y, y]
+        ax.plot(xs, ys, color="black", linewidth=2.2, solid_capstyle="butt", zorder=3,
+                label="critical path")
+        phases = OrderedDict()
+        for r in path:
+            phases[r["phase"]] = phases.get(r["phase"], 0.0) + r["end_s"] - r["start_s"]
+        top = max(phases, key=phases.get)
+        summary = f"critical path: {top} {100 * phases[top] / (t1 - t0):.0f} %" if t1 > t0 else ""
+    else:
+        summary = ""
+    ax.set_yticks([y_of[lane] for lane in lanes])
+    ax.set_yticklabels([("master" if lane == "master" else f"node {lane}") for lane in lanes],
+                       fontsize="small" if len(lanes) <= 20 else "x-small")
+    ax.set_ylim(-0.7, len(lanes) - 0.3)
+    ax.set_xlim(0, ms(t1) * 1.005 if t1 > t0 else 1)
+    ax.set_xlabel("simulated time since the frame started (ms); lower half of a node row: "
+                  "rendering, upper half: communication actor")
+    config = mine[0].get("config")
+    ax.set_title(title or f"configuration {config}, frame {frame}"
+                 + (f" ({summary})" if summary else ""), fontsize="medium")
+    ax.grid(True, axis="x", alpha=0.3)
+    from matplotlib.patches import Patch  # noqa: E402 (matplotlib is set up above)
+    handles = [Patch(facecolor=PHASE_COLOURS[p], hatch="///" if p in WAIT_PHASES else None,
+                     edgecolor=PHASE_COLOURS[p] if p in WAIT_PHASES else "#00000033", label=p)
+               for p in PHASE_COLOURS if p in used]
+    if critical:
+        handles.append(plt.Line2D([], [], color="black", linewidth=2.2, label="critical path"))
+    ax.legend(handles=handles, fontsize="x-small", loc="upper left", bbox_to_anchor=(1.01, 1),
+              borderaxespad=0)
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    plt.close(fig)
+    return out
+
+
+def gantt_main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="plotting.py gantt",
+                                     description="Gantt chart (PNG) of a timeline CSV written "
+                                                 "by sortlast run --timeline.")
+    parser.add_argument("timeline", type=Path, help="OUT/timelines/config-<i>.csv")
+    parser.add_argument("--out", type=Path, help="PNG to write (default: beside the CSV, .png)")
+    parser.add_argument("--frame", type=int, help="frame to draw (default: the last)")
+    parser.add_argument("--title", help="chart title")
+    args = parser.parse_args(argv)
+    try:
+        rows = load_timeline(args.timeline)
+        out = plot_gantt(rows, args.out or args.timeline.with_suffix(".png"), frame=args.frame,
+                         title=args.title)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(f"wrote {out}")
+    return 0
+
+
 def main(argv: Optional[list[str]] = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == "gantt":
+        return gantt_main(argv[1:])
     parser = argparse.ArgumentParser(description="Plots (PNG) and tables (Markdown, CSV) from "
-                                                 "a results.json.")
+                                                 "a results.json; `plotting.py gantt "
+                                                 "TIMELINE.csv` draws a timeline.")
     parser.add_argument("results", type=Path, help="results.json or the directory holding it")
     parser.add_argument("--out", type=Path,
                         help="directory for the plots and tables (default: beside results.json)")

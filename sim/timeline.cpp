@@ -142,11 +142,18 @@ class PathWalker {
   }
 
  private:
-  // The segment [start, t) on `node`; the path moves back to `start`.
+  // The segment [start, t) on `node`; the path moves back to `start`. It extends the previous
+  // segment when that is the same phase on the same node (a tile's several work reports).
   void add(Phase phase, int node, double start, int peer = -1) {
     SL_CHECK_LE(start, t_ + kEps);
-    if (t_ > start) path_.segments.push_back({f_.frame, node, ActorKind::Critical, 0, phase,
-                                              start, t_, peer});
+    if (t_ > start) {
+      std::vector<PhaseInterval>& segs = path_.segments;
+      if (!segs.empty() && segs.back().phase == phase && segs.back().node == node &&
+          segs.back().peer == peer)
+        segs.back().start = start;
+      else
+        segs.push_back({f_.frame, node, ActorKind::Critical, 0, phase, start, t_, peer});
+    }
     t_ = std::min(t_, start);
   }
 

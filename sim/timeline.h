@@ -75,7 +75,8 @@ struct FrameTimeline {
 
 // The chain of dependencies that ends at the frame's end, walked backwards from the master's
 // last tile (experiments/README.md, "Timelines", defines each step). Its segments are
-// contiguous and cover [start, end] of the frame, latest first.
+// contiguous and cover [start, end] of the frame, latest first; consecutive ones of one phase on
+// one node are one segment.
 struct CriticalPath {
   std::vector<PhaseInterval> segments;  // actor Critical, node = where the time is spent
   double seconds(Phase phase) const;    // time of the path spent in `phase`

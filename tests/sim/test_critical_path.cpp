@@ -100,8 +100,9 @@ TEST_CASE("critical path: a fragment that was there first leaves the path on the
   t.comm(1, Phase::Composite, 9, 10);  // node 0's fragment, arrived at 7
   t.tile(10);
   const CriticalPath p = critical_path(t.f);
+  // Both fragments' compositing, one after the other on node 1, is one segment.
   CHECK(phases(p) == std::vector<std::string>{"assemble", "tile_transfer", "encode_tile",
-                                              "composite", "composite", "fragment_transfer",
+                                              "composite", "fragment_transfer",
                                               "encode_fragments", "render"});
   for (const PhaseInterval& s : p.segments) CHECK(s.node != 0);  // node 0 is off the path
   CHECK(p.dominant() == Phase::Composite);
