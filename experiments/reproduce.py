@@ -10,7 +10,9 @@ an interrupted reproduction run again with the same arguments resumes, keeping e
 configuration that had finished). Then OUT/README.md is written: its first lines say, per paper
 figure and table, how far the simulation is from the paper; then the tables (also as CSV in
 OUT/tables/), the qualitative claims checked as rows, the plots (OUT/plots/*.png, Figures 5-12)
-and the final frame of each dataset (OUT/images/). --quick runs the reduced versions (64x48
+and the final frame of each dataset (OUT/images/); the Table 2 runs also write timelines
+(OUT/runs/NAME/timelines/), from which "Where the time goes" explains each Table 2 cell and
+draws the Gantt chart of the largest configuration (OUT/plots/gantt-*.png). --quick runs the reduced versions (64x48
 images, 96^3 generated volumes, brick size 8; the head CT stays 256^3): the same structure in a
 minute, for CI; its numbers mean nothing.
 """
@@ -251,6 +253,69 @@ def claims(runs: dict[str, dict]) -> list[Claim]:
     return out
 
 
+# ------------------------------------------------------------------ where the time goes
+
+def explain(row: dict) -> str:
+    """One Table 2 cell in words: what its critical path is made of (results columns
+    critical_*, render_imbalance; experiments/README.md, "Timelines")."""
+    frame = row["frame_time_s"]
+    if not frame:
+        return "—"
+    share = lambda s: f"{100 * s / frame:.0f} %"  # noqa: E731
+    words = {"render": "render-bound", "composite": "compositing-bound",
+             "fragment_transfer": "network-bound (fragments)",
+             "tile_transfer": "network-bound (gather)", "scan": "occlusion-scan-bound",
+             "assemble": "master-bound", "encode_fragments": "encoding-bound",
+             "encode_tile": "tile-encoding-bound", "frame_start": "start-bound"}
+    text = (f"{words.get(row['critical_phase'], row['critical_phase'])}: "
+            f"{row['critical_phase']} {share(row['critical_phase_s'])} of the frame")
+    if row["critical_phase"] != "render":
+        text += f", render {share(row['critical_render_s'])}"
+    text += f", network {share(row['critical_network_s'])}"
+    if row["nodes"] > 1:
+        text += f"; slowest node renders {row['render_imbalance']:.2f}× the mean"
+    return text
+
+
+def time_table(results: dict) -> tuple[list[str], list[list[str]]]:
+    """Per configuration of a Table 2 run: where its frame time goes."""
+    header = ["nodes", "compression", "occlusion", "frame_time_s", "render_s",
+              "render_imbalance", "critical_phase", "critical share", "network share",
+              "explanation"]
+    rows = []
+    for r in results["rows"]:
+        frame = r["frame_time_s"] or math.nan
+        rows.append([str(r["nodes"]), r["compression"], r["occlusion"], num(r["frame_time_s"]),
+                     num(r["render_s"]), num(r["render_imbalance"]), r["critical_phase"],
+                     pct(r["critical_phase_s"] / frame), pct(r["critical_network_s"] / frame),
+                     explain(r)])
+    return header, rows
+
+
+def gantt_charts(runs: dict[str, dict], out: Path) -> list[tuple[str, Path]]:
+    """The Gantt chart of each Table 2 run's largest configuration with LZO and occlusion
+    (the one of most nodes otherwise)."""
+    made = []
+    for e in EXPERIMENTS:
+        r = runs.get(e.name)
+        if not e.name.startswith("table2-") or not r:
+            continue
+        rows = r["rows"]
+        index = max(range(len(rows)), key=lambda i: (rows[i]["nodes"],
+                                                     rows[i]["compression"] == "lzo",
+                                                     rows[i]["occlusion"] == "on"))
+        timeline = out.parent / "runs" / e.name / "timelines" / f"config-{index}.csv"
+        if not timeline.exists():  # a run from before timelines: nothing to draw
+            continue
+        row = rows[index]
+        what = (f"{e.name.removeprefix('table2-')}, {row['nodes']} nodes, compression "
+                f"{row['compression']}, occlusion {row['occlusion']}")
+        made.append((what, plotting.plot_gantt(
+            plotting.load_timeline(timeline), out / f"gantt-{e.name}.png",
+            title=f"{what}: {explain(row)}")))
+    return made
+
+
 # ------------------------------------------------------------------ report pieces
 
 def plots(runs: dict[str, dict], out: Path) -> list[tuple[str, Path]]:
@@ -416,7 +481,8 @@ def run_all(out: Path, jobs: int, quick: bool) -> dict[str, dict]:
                       file=sys.stderr, flush=True)
             sortlast.run_experiment(REPO / "experiments" / e.file,
                                     quick_overrides(e) if quick else None, out=run_dir, jobs=jobs,
-                                    resume=(run_dir / "journal.jsonl").exists(), progress=progress)
+                                    resume=(run_dir / "journal.jsonl").exists(), progress=progress,
+                                    timeline=e.name.startswith("table2-"))
             print(f"    {e.name}: {time.monotonic() - t0:.0f} s", file=sys.stderr, flush=True)
         runs[e.name] = load(run_dir)
     return runs
@@ -460,6 +526,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     comps = [c for e in EXPERIMENTS for c in comparisons(e.name, runs[e.name])]
     cl = claims(runs)
     plot_list = plots(runs, out / "plots")
+    gantt_list = gantt_charts(runs, out / "plots")
     images = final_images(out / "images", args.quick, args.jobs)
     host = None if args.no_host else host_check(out, args.quick)
     fidelity_rows = fidelity(out, args.quick, args.jobs)
@@ -508,6 +575,19 @@ def main(argv: Optional[list[str]] = None) -> int:
         quantities = ("render_s", "speedup") if "single" in e.name or "shading" in e.name else \
             ("frame_time_s", "speedup", "occlusion_span_pixels")
         md.append(plotting.table_markdown(runs[e.name], quantities=quantities))
+    md += ["## Where the time goes (Table 2)", "",
+           "Per configuration, the frame's critical path (experiments/README.md, \"Timelines\"): "
+           "the chain of dependencies that ends when the master has the last tile, walked back "
+           "to the frame's start. *critical share*: the largest phase's share of the frame; "
+           "*network share*: fragment and tile transfers on the path; *render_imbalance*: the "
+           "slowest node's render time over the mean. Every interval is in "
+           "`runs/NAME/timelines/config-<row>.csv`; `experiments/plotting.py gantt` draws any.",
+           ""]
+    for e in EXPERIMENTS:
+        if e.name.startswith("table2-") and e.name in runs:
+            md += [f"### {e.title}", "", markdown_table(*time_table(runs[e.name]))]
+    for title, path in gantt_list:
+        md += [f"**Gantt chart: {title}**", "", f"![{title}]({path.relative_to(out)})", ""]
     md += ["## Simulator speed against fidelity", "",
            "Each modelling choice against its alternative (Table 2 head, LZO and occlusion on): "
            "the predicted frame time with the default and with the alternative, the change, and "

@@ -77,6 +77,24 @@ def test_figures_and_frames_exist(report: Path) -> None:
         assert f"plots/{p}" in text
 
 
+def test_where_the_time_goes_explains_every_table2_cell(report: Path) -> None:
+    text = (report / "README.md").read_text()
+    section = text.split("## Where the time goes (Table 2)")[1].split("\n## ")[0]
+    for e in reproduce.EXPERIMENTS:
+        if not e.name.startswith("table2-"):
+            continue
+        rows = json.loads((report / "runs" / e.name / "results.json").read_text())["rows"]
+        # One line per configuration, each naming its critical phase, and one Gantt chart.
+        block = section.split(f"### {e.title}")[1].split("###")[0]
+        lines = [l for l in block.splitlines() if l.startswith("| ") and "explanation" not in l]
+        assert len(lines) == len(rows), e.name
+        for line, row in zip(lines, rows):
+            assert f"| {row['critical_phase']} |" in line and row["render_imbalance"] >= 1
+        assert (report / "plots" / f"gantt-{e.name}.png").stat().st_size > 1000
+        timelines = list((report / "runs" / e.name / "timelines").glob("config-*.csv"))
+        assert len(timelines) == len(rows)
+
+
 def test_runs_keep_their_invariants(report: Path) -> None:
     for e in reproduce.EXPERIMENTS:
         results = json.loads((report / "runs" / e.name / "results.json").read_text())
