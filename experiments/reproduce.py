@@ -12,9 +12,9 @@ figure and table, how far the simulation is from the paper; then the tables (als
 OUT/tables/), the qualitative claims checked as rows, the plots (OUT/plots/*.png, Figures 5-12)
 and the final frame of each dataset (OUT/images/); the Table 2 runs also write timelines
 (OUT/runs/NAME/timelines/), from which "Where the time goes" explains each Table 2 cell and
-draws the Gantt chart of the largest configuration (OUT/plots/gantt-*.png). --quick runs the reduced versions (64x48
-images, 96^3 generated volumes, brick size 8; the head CT stays 256^3): the same structure in a
-minute, for CI; its numbers mean nothing.
+draws the Gantt chart of the largest configuration (OUT/plots/gantt-*.png). --quick runs the
+reduced versions (64x48 images, 96^3 generated volumes, brick size 8; the head CT stays 256^3):
+the same structure in a minute, for CI; its numbers mean nothing.
 """
 from __future__ import annotations
 

@@ -1,12 +1,11 @@
 #include "sim/timeline.h"
 
-#include <simgrid/s4u.hpp>
-
 #include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <fstream>
 #include <map>
+#include <simgrid/s4u.hpp>
 
 #include "kernel/error.h"
 #include "sim/runner.h"
@@ -25,31 +24,50 @@ double now() { return simgrid::s4u::Engine::get_clock(); }
 
 const char* phase_name(Phase phase) {
   switch (phase) {
-    case Phase::Render: return "render";
-    case Phase::Scan: return "scan";
-    case Phase::ApplySpans: return "apply_spans";
-    case Phase::EncodeFragments: return "encode_fragments";
-    case Phase::WaitFragments: return "wait_fragments";
-    case Phase::Composite: return "composite";
-    case Phase::WaitFragmentsSent: return "wait_fragments_sent";
-    case Phase::EncodeTile: return "encode_tile";
-    case Phase::WaitTileSent: return "wait_tile_sent";
-    case Phase::WaitTiles: return "wait_tiles";
-    case Phase::Assemble: return "assemble";
-    case Phase::FrameStart: return "frame_start";
-    case Phase::FragmentTransfer: return "fragment_transfer";
-    case Phase::TileTransfer: return "tile_transfer";
+    case Phase::Render:
+      return "render";
+    case Phase::Scan:
+      return "scan";
+    case Phase::ApplySpans:
+      return "apply_spans";
+    case Phase::EncodeFragments:
+      return "encode_fragments";
+    case Phase::WaitFragments:
+      return "wait_fragments";
+    case Phase::Composite:
+      return "composite";
+    case Phase::WaitFragmentsSent:
+      return "wait_fragments_sent";
+    case Phase::EncodeTile:
+      return "encode_tile";
+    case Phase::WaitTileSent:
+      return "wait_tile_sent";
+    case Phase::WaitTiles:
+      return "wait_tiles";
+    case Phase::Assemble:
+      return "assemble";
+    case Phase::FrameStart:
+      return "frame_start";
+    case Phase::FragmentTransfer:
+      return "fragment_transfer";
+    case Phase::TileTransfer:
+      return "tile_transfer";
   }
   throw InternalError("phase_name: unknown Phase " + std::to_string(int(phase)));
 }
 
 std::string actor_name(const PhaseInterval& interval) {
   switch (interval.actor) {
-    case ActorKind::Render: return "render-" + std::to_string(interval.core);
-    case ActorKind::Comm: return "comm";
-    case ActorKind::Spans: return "spans";
-    case ActorKind::Master: return "master";
-    case ActorKind::Critical: return "critical";
+    case ActorKind::Render:
+      return "render-" + std::to_string(interval.core);
+    case ActorKind::Comm:
+      return "comm";
+    case ActorKind::Spans:
+      return "spans";
+    case ActorKind::Master:
+      return "master";
+    case ActorKind::Critical:
+      return "critical";
   }
   throw InternalError("actor_name: unknown ActorKind " + std::to_string(int(interval.actor)));
 }

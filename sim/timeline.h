@@ -6,7 +6,8 @@
 // RecordingCommunicator wraps a node's (or the master's) endpoint so that the protocol's own
 // steps (kernel/communicator.h) are split into work (inside Communicator::work) and waiting
 // (inside receive and wait_sent) without the protocol knowing. Intervals of zero length are not
-// kept, except each render actor's one. The critical path is computed afterwards from the recorded intervals and messages only.
+// kept, except each render actor's one. The critical path is computed afterwards from the recorded
+// intervals and messages only.
 #pragma once
 
 #include <optional>
@@ -48,7 +49,7 @@ struct PhaseInterval {
   int core = 0;  // render actor's index on its node; 0 otherwise
   Phase phase = Phase::Render;
   double start = 0, end = 0;  // simulated seconds, start <= end
-  int peer = -1;  // waits that a message ended: its source node; -1 otherwise
+  int peer = -1;              // waits that a message ended: its source node; -1 otherwise
 };
 // "render-<core>", "comm", "spans", "master" or "critical".
 std::string actor_name(const PhaseInterval& interval);

@@ -3,7 +3,6 @@
 // leaves the path on the waiting actor's own work; the occlusion phase after rendering is on
 // it. No SimGrid engine: the walk reads recorded intervals only.
 #include <catch2/catch.hpp>
-
 #include <string>
 #include <vector>
 
@@ -71,8 +70,8 @@ TEST_CASE("critical path: the last tile's owner waited for the slow renderer's f
   t.tile(8);            // composited [7, 8]
   const CriticalPath p = critical_path(t.f);
   CHECK(phases(p) == std::vector<std::string>{"assemble", "tile_transfer", "encode_tile",
-                                              "composite", "fragment_transfer",
-                                              "encode_fragments", "render"});
+                                              "composite", "fragment_transfer", "encode_fragments",
+                                              "render"});
   CHECK(p.segments[5].node == 0);  // node 0's encoding and rendering, node 1's compositing
   CHECK(p.segments[6].node == 0);
   CHECK(p.segments[3].node == 1);
@@ -102,8 +101,8 @@ TEST_CASE("critical path: a fragment that was there first leaves the path on the
   const CriticalPath p = critical_path(t.f);
   // Both fragments' compositing, one after the other on node 1, is one segment.
   CHECK(phases(p) == std::vector<std::string>{"assemble", "tile_transfer", "encode_tile",
-                                              "composite", "fragment_transfer",
-                                              "encode_fragments", "render"});
+                                              "composite", "fragment_transfer", "encode_fragments",
+                                              "render"});
   for (const PhaseInterval& s : p.segments) CHECK(s.node != 0);  // node 0 is off the path
   CHECK(p.dominant() == Phase::Composite);
   CHECK_THAT(p.seconds(Phase::Composite), WithinAbs(7, 1e-12));

@@ -97,6 +97,11 @@ ResultRow sample_row(int nodes, const std::string& compression, const std::strin
   r.occlusion_exchange_s = 1e-300;
   r.compositing_s = std::nextafter(0.2, 1.0);
   r.gather_s = 123456789.123456789;
+  r.render_imbalance = 1.0 + 1.0 / 3.0;
+  r.critical_phase = nodes == 1 ? "render" : "fragment_transfer";
+  r.critical_phase_s = std::nextafter(0.3, 0.0);
+  r.critical_render_s = 0.1;
+  r.critical_network_s = 1.0 / 7.0;
   r.latency_s = 5e-324;  // the smallest denormal
   r.throughput_fps = 0;
   r.bytes_sent = std::numeric_limits<uint64_t>::max();
@@ -162,8 +167,9 @@ TEST_CASE("results: columns in order, labels after the configuration, none twice
       "backend", "nodes", "cores_per_node", "processors", "compression", "transport",
       "occlusion", "transfer_function", "step_mm", "width", "height", "camera@azimuth", "step",
       "frame_time_s", "repeats", "frame_time_min_s", "frame_time_max_s", "speedup",
-      "render_s", "occlusion_exchange_s", "compositing_s", "gather_s", "latency_s",
-      "throughput_fps", "bytes_sent", "bytes_received", "occlusion_span_pixels",
+      "render_s", "occlusion_exchange_s", "compositing_s", "gather_s", "render_imbalance",
+      "critical_phase", "critical_phase_s", "critical_render_s", "critical_network_s",
+      "latency_s", "throughput_fps", "bytes_sent", "bytes_received", "occlusion_span_pixels",
       "occlusion_span_bytes", "bricks_rendered", "footprint_pixels", "rays_cast",
       "rays_skipped_occluded", "segments", "empty_segments", "shaded_segments", "visible_segments",
       "early_terminations", "pixels_blended", "host_wall_s", "host_peak_mib"};
@@ -208,6 +214,9 @@ TEST_CASE("results: CSV and JSON read back exactly") {
         {"speedup", row.speedup},         {"render_s", row.render_s},
         {"occlusion_exchange_s", row.occlusion_exchange_s},
         {"compositing_s", row.compositing_s}, {"gather_s", row.gather_s},
+        {"render_imbalance", row.render_imbalance}, {"critical_phase_s", row.critical_phase_s},
+        {"critical_render_s", row.critical_render_s},
+        {"critical_network_s", row.critical_network_s},
         {"latency_s", row.latency_s},     {"throughput_fps", row.throughput_fps},
         {"host_wall_s", row.host_wall_s}, {"host_peak_mib", row.host_peak_mib}};
     for (const auto& [name, value] : doubles) {
@@ -247,7 +256,9 @@ TEST_CASE("results: CSV and JSON read back exactly") {
                                                           {"compression", row.compression},
                                                           {"occlusion", row.occlusion},
                                                           {"transfer_function",
-                                                           row.transfer_function}}) {
+                                                           row.transfer_function},
+                                                          {"critical_phase",
+                                                           row.critical_phase}}) {
       CHECK(text[name] == value);
       CHECK(o[name] == value);
     }

@@ -2,9 +2,8 @@
 // simulated frame must satisfy, whatever the configuration.
 #pragma once
 
-#include <catch2/catch.hpp>
-
 #include <algorithm>
+#include <catch2/catch.hpp>
 #include <cmath>
 #include <map>
 #include <string>
@@ -94,9 +93,9 @@ inline void check_timeline(const SimulationOutput& out, int nodes, int frames) {
   for (const auto& [phase, seconds] : by_phase) CHECK(seconds <= row.critical_phase_s + eps);
   CHECK_THAT(row.critical_phase_s, Catch::Matchers::WithinAbs(by_phase[row.critical_phase], eps));
   CHECK_THAT(row.critical_render_s, Catch::Matchers::WithinAbs(by_phase["render"], eps));
-  CHECK_THAT(row.critical_network_s,
-             Catch::Matchers::WithinAbs(by_phase["fragment_transfer"] + by_phase["tile_transfer"],
-                                        eps));
+  CHECK_THAT(
+      row.critical_network_s,
+      Catch::Matchers::WithinAbs(by_phase["fragment_transfer"] + by_phase["tile_transfer"], eps));
 }
 
 }  // namespace sortlast::sim::test
