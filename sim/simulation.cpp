@@ -6,6 +6,7 @@
 #include <chrono>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -22,6 +23,7 @@
 #include "kernel/visibility.h"
 #include "sim/platform.h"
 #include "sim/simgrid_communicator.h"
+#include "sim/timeline.h"
 
 namespace sortlast::sim {
 
@@ -80,6 +82,7 @@ struct Frame {
   float opaque_t = -1;
   bool keep_images = false;  // the last frame's images are the simulation's output
   double last_tile = 0, frame_end = 0;
+  FrameTimeline timeline;  // every actor's phases in this frame (sim/timeline.h)
   FloatImage composited;
   Image8 frame;
 };
@@ -115,6 +118,7 @@ Frame& Simulation::frame(int f) {
   if (frames[size_t(f)]) return *frames[size_t(f)];
   auto fr = std::make_unique<Frame>();
   fr->index = f;
+  fr->timeline.frame = f;
   fr->camera = cameras[size_t(f)];
   fr->ctx = renderer.context(fr->camera);
   // Occlusion across nodes needs snapping at the threshold in every buffer; the kernel's own
@@ -168,7 +172,8 @@ void blend_ready(Simulation& s, Frame& f, NodeState& node, size_t position) {
   }
 }
 
-void render_actor(Simulation& s, Frame& f, NodeState& node) {
+void render_actor(Simulation& s, Frame& f, NodeState& node, int core) {
+  const double started = s4u::Engine::get_clock();
   while (node.next < node.bricks.size()) {
     const size_t position = node.next++;
     node.scheduler->take(position);
@@ -196,6 +201,8 @@ void render_actor(Simulation& s, Frame& f, NodeState& node) {
     node.finished[position] = std::move(image);
     blend_ready(s, f, node, position);
   }
+  f.timeline.add({f.index, node.id, ActorKind::Render, core, Phase::Render, started,
+                   s4u::Engine::get_clock()});
   // When the last render actor runs out of bricks, every brick has been rendered and, its
   // dependencies being complete, blended.
   if (--node.render_actors_running == 0) {
@@ -237,11 +244,10 @@ void wait_for_render(NodeState& node) {
   while (!node.render_done) node.signal->wait(lock);
 }
 
-
 // While the node renders: with occlusion, the real communication thread's loop
 // (kernel/node_frame.h), which wakes on opaque pixels or every poll interval, applies the spans
 // that arrived and scans and sends to the nodes behind; then the end of spans to them.
-void render_phase(Simulation& s, const Frame& f, NodeState& node) {
+void render_phase(Simulation& s, Frame& f, NodeState& node) {
   if (node.spans && !node.spans->alone()) {
     // One standing receive per node in front, up to 8 at once: spans from every front flow
     // together as over separate TCP connections.
@@ -250,7 +256,9 @@ void render_phase(Simulation& s, const Frame& f, NodeState& node) {
     NodeFrameSettings settings;
     settings.occlusion = true;
     settings.threshold = s.config.occlusion.threshold;
-    exchange_while_rendering(progress, *node.comm, *node.spans, node.shared, settings,
+    RecordingCommunicator comm(*node.comm, f.timeline, node.id, ActorKind::Comm);
+    comm.set_phases(Phase::Scan, Phase::WaitFragments);  // it only polls: nothing waits
+    exchange_while_rendering(progress, comm, *node.spans, node.shared, settings,
                              [] { return s4u::Engine::get_clock(); }, node.occlusion_busy);
   } else {
     wait_for_render(node);
@@ -273,23 +281,29 @@ void end_spans(NodeState& node) {
 }
 
 // Direct send (the kernel's shared protocol, kernel/communicator.h): fragments to the tile
-// owners, then, as tile owner, composite this node's tile and send it to the master.
-// Late spans are taken meanwhile, as on a real node (kernel/node_frame.cpp).
+// owners, then, as tile owner, composite this node's tile and send it to the master. Late spans
+// are taken meanwhile, as on a real node (kernel/node_frame.cpp). Each step goes through a
+// RecordingCommunicator, which splits it into charged work and waiting.
 void direct_send(Simulation& s, Frame& f, NodeState& node) {
   const DirectSendOptions options = direct_send_options(s);
   DirectSendCounters counters;
-  send_fragments(*node.comm, f.plan, node.shared, options, counters);
+  RecordingCommunicator comm(*node.comm, f.timeline, node.id, ActorKind::Comm);
+  comm.set_phases(Phase::EncodeFragments, Phase::WaitFragments);
+  send_fragments(comm, f.plan, node.shared, options, counters);
   node.shared = TileImage();  // everything it held is on its way
   TileCompositor& compositor = *node.compositor;
-  receive_tile_fragments(*node.comm, compositor, node.spans.get(), counters);
-  node.comm->wait_sent();
+  comm.set_phases(Phase::Composite, Phase::WaitFragments);
+  receive_tile_fragments(comm, compositor, node.spans.get(), counters);
+  comm.set_phases(Phase::Composite, Phase::WaitFragmentsSent);
+  comm.wait_sent();
   if (!compositor.tile().empty()) {
     f.last_tile = std::max(f.last_tile, s4u::Engine::get_clock());
     if (f.keep_images) composite_under(f.composited.as_tile(), compositor.image(), -1.0f);
-    send_tile(*node.comm, compositor, options, counters);
+    comm.set_phases(Phase::EncodeTile, Phase::WaitTileSent);
+    send_tile(comm, compositor, options, counters);
   }
   if (node.spans) end_spans(node);
-  node.comm->wait_sent();
+  comm.wait_sent();
 }
 
 // Posts this node's receives for the frame's fragments before it renders, as a real tile owner
@@ -315,7 +329,7 @@ void start_frame(Simulation& s, Frame& f, NodeState& node) {
   const std::string tag = std::to_string(f.index) + "-" + std::to_string(node.id);
   for (int c = 0; c < s.config.cluster.cores_per_node; ++c)
     s4u::Actor::create("render-" + tag + "-" + std::to_string(c), node.host,
-                       [&s, &f, &node] { render_actor(s, f, node); });
+                       [&s, &f, &node, c] { render_actor(s, f, node, c); });
   s4u::Actor::create("comm-" + tag, node.host, [&s, &f, &node] { comm_actor(s, f, node); });
 }
 
@@ -354,11 +368,13 @@ void master_actor(Simulation& s) {
   for (int f = 0; f < s.frame_count(); ++f) {
     Frame& fr = s.frame(f);
     const int n = s.config.cluster.nodes;
-    SimGridCommunicator comm(f, n, n + 1, s.cost);
+    SimGridCommunicator endpoint(f, n, n + 1, s.cost);
+    RecordingCommunicator comm(endpoint, fr.timeline, kMasterNode, ActorKind::Master);
+    comm.set_phases(Phase::Assemble, Phase::WaitTiles);
     post_tile_receives(comm, fr.plan);
     DirectSendCounters counters;
     Image8 image = assemble_frame(comm, fr.plan, counters);
-    s.master_bytes_received += comm.counters().bytes_received;
+    s.master_bytes_received += endpoint.counters().bytes_received;
     fr.frame_end = s4u::Engine::get_clock();
     if (fr.keep_images) fr.frame = std::move(image);
     if (f + 1 < s.frame_count() && !s.config.frames.pipelined)
@@ -376,9 +392,31 @@ double frame_start(const Frame& f) {
   return start;
 }
 
+// What the timeline needs of the nodes once the frame is over.
+void finish_timeline(Frame& f) {
+  FrameTimeline& t = f.timeline;
+  t.start = frame_start(f);
+  t.end = f.frame_end;
+  for (const NodeState& node : f.nodes) {
+    t.render_start.push_back(node.render_start);
+    t.render_end.push_back(node.render_end);
+  }
+}
+
+// Where the last frame's time goes: render imbalance and the critical path's main phase.
+void summarize_path(const Frame& last, const CriticalPath& path, ResultRow& row) {
+  row.render_imbalance = render_imbalance(last.timeline);
+  const std::optional<Phase> phase = path.dominant();
+  row.critical_phase = phase ? phase_name(*phase) : "none";
+  row.critical_phase_s = phase ? path.seconds(*phase) : 0;
+  row.critical_render_s = path.seconds(Phase::Render);
+  row.critical_network_s =
+      path.seconds(Phase::FragmentTransfer) + path.seconds(Phase::TileTransfer);
+}
+
 // The results row: times of the last frame, latency and throughput of the sequence, traffic
 // and work summed over every frame.
-ResultRow summarize(const Simulation& s) {
+ResultRow summarize(const Simulation& s, const CriticalPath& path) {
   const Configuration& config = s.config;
   const Frame& last = *s.frames.back();
   ResultRow row = configuration_row(config, last.ctx.params.step_mm, last.camera.width(),
@@ -408,6 +446,7 @@ ResultRow summarize(const Simulation& s) {
   row.occlusion_exchange_s = occlusion;
   row.compositing_s = std::max(0.0, last.last_tile - render_end);
   row.gather_s = std::max(0.0, last.frame_end - std::max(last.last_tile, render_end));
+  summarize_path(last, path, row);
   const int frames = s.frame_count();
   row.latency_s = latency_sum / frames;
   const double first_end = s.frames.front()->frame_end;
@@ -476,8 +515,16 @@ SimulationOutput simulate(const Configuration& config, const Renderer& renderer,
   s4u::Actor::create("master", platform.master, [&s] { master_actor(s); });
   engine.run();
 
+  for (auto& f : s.frames) finish_timeline(*f);
+  const CriticalPath path = critical_path(s.frames.back()->timeline);
   SimulationOutput out;
-  out.row = summarize(s);
+  out.row = summarize(s, path);
+  for (auto& f : s.frames) {
+    std::vector<PhaseInterval>& intervals = f->timeline.intervals;
+    out.timeline.insert(out.timeline.end(), intervals.begin(), intervals.end());
+    intervals = {};
+  }
+  out.timeline.insert(out.timeline.end(), path.segments.begin(), path.segments.end());
   out.composited = std::move(s.frames.back()->composited);
   out.frame = std::move(s.frames.back()->frame);
   return out;
