@@ -424,16 +424,56 @@ Marcher make_marcher(const FrameContext& ctx, const Brick& brick) {
   return m;
 }
 
-// Marches the rows of `out` (a footprint or a band of it).
+// Whether any ray of the rows `rows` (of the brick's footprint) would be marched against
+// `shared` as it is now: the marchers' own tests (the ray meets the brick's domain for at least
+// one sample, its pixel is not skipped as opaque). Bottom row first: it borders the band that
+// just marched, so the scan usually stops in it.
+bool marches_a_ray(const Marcher& m, const TileImage* shared, const Rect& rows) {
+  const Camera& cam = *m.ctx.camera;
+  const double step = m.ctx.params.step_mm, inv_step = 1.0 / step;
+  for (int y = rows.y1 - 1; y >= rows.y0; --y) {
+    const RgbT* shared_row = shared ? shared->row(y) - shared->rect().x0 : nullptr;
+    for (int x = rows.x0; x < rows.x1; ++x) {
+      const Ray ray = cam.ray(x, y);
+      const double o[3] = {ray.origin.x * m.inv_spacing[0], ray.origin.y * m.inv_spacing[1],
+                           ray.origin.z * m.inv_spacing[2]};
+      const double d[3] = {ray.direction.x * m.inv_spacing[0], ray.direction.y * m.inv_spacing[1],
+                           ray.direction.z * m.inv_spacing[2]};
+      double t_in, t_out;
+      if (!slab_interval(o, d, m.brick.domain_lo, m.brick.domain_hi, t_in, t_out)) continue;
+      if (first_index_at_or_after(t_out, step, inv_step) <=
+          first_index_at_or_after(t_in, step, inv_step))
+        continue;
+      if (shared_row && m.ctx.params.skip_opaque &&
+          std::atomic_ref<float>(const_cast<float&>(shared_row[x].t))
+                  .load(std::memory_order_relaxed) == 0.0f)
+        continue;
+      return true;
+    }
+  }
+  return false;
+}
+
+// Marches the rows of `out` (the footprint `whole`, or a band of it) and counts the brick as
+// marched if these rows marched its first ray. Both marchers run here, so they count it alike.
+// Bands come top to bottom, so a band that marched decides from the rows above it: if none of
+// them would be marched now, none was, since shared pixels only ever turn opaque. (Unless one
+// turned opaque after its band was marched, with occlusion arriving mid-brick: the brick then
+// counts twice. Only the simulator's band timing renders a brick in bands.)
 void march_rows(const FrameContext& ctx, const Brick& brick, const TileImage* shared,
-                TileImage& out, WorkCounters& counters) {
+                TileImage& out, const Rect& whole, WorkCounters& counters) {
   const RenderParams& p = ctx.params;
   const Marcher m = make_marcher(ctx, brick);
   const bool reads_shared = p.skip_opaque || p.termination == Termination::Combined;
   if (shared && reads_shared) SL_CHECK(shared->rect().intersect(out.rect()) == out.rect());
   MarchFn march = detail::pick_vector_march(m);
   if (!march) march = pick(p);
+  const uint64_t rays_before = counters.rays_cast;
   march(m, reads_shared ? shared : nullptr, out, counters);
+  if (counters.rays_cast == rays_before) return;
+  const Rect above{whole.x0, whole.y0, whole.x1, out.rect().y0};
+  if (above.empty() || !marches_a_ray(m, reads_shared ? shared : nullptr, above))
+    counters.bricks_marched += 1;
 }
 
 }  // namespace
@@ -450,7 +490,7 @@ TileImage begin_brick(const FrameContext& ctx, const Brick& brick, WorkCounters&
 TileImage render_brick(const FrameContext& ctx, const Brick& brick, const TileImage* shared,
                        WorkCounters& counters) {
   TileImage out = begin_brick(ctx, brick, counters);
-  if (!out.rect().empty()) march_rows(ctx, brick, shared, out, counters);
+  if (!out.rect().empty()) march_rows(ctx, brick, shared, out, out.rect(), counters);
   return out;
 }
 
@@ -460,7 +500,7 @@ void render_brick_rows(const FrameContext& ctx, const Brick& brick, const TileIm
   const Rect band{r.x0, std::max(y0, r.y0), r.x1, std::min(y1, r.y1)};
   if (band.empty()) return;
   TileImage rows(band);
-  march_rows(ctx, brick, shared, rows, counters);
+  march_rows(ctx, brick, shared, rows, r, counters);
   for (int y = band.y0; y < band.y1; ++y)
     std::copy(rows.row(y), rows.row(y) + band.width(), out.row(y));
 }

@@ -85,8 +85,10 @@ TileImage render_brick(const FrameContext& ctx, const Brick& brick, const TileIm
 // The same work in bands of rows, for a simulator that lets occlusion arriving while a brick is
 // rendered reach its later rows: begin_brick returns the brick's (transparent) private buffer
 // and counts the brick and its footprint; render_brick_rows renders the footprint's rows
-// [y0, y1) into it against `shared` as it is now, adding those rays' counters. Rendering every
-// row once gives exactly render_brick's image and counters when `shared` does not change.
+// [y0, y1) into it against `shared` as it is now, adding those rays' counters (and
+// bricks_marched for the band that marches the brick's first ray: bands top to bottom).
+// Rendering every row once gives exactly render_brick's image and counters when `shared` does
+// not change.
 TileImage begin_brick(const FrameContext& ctx, const Brick& brick, WorkCounters& counters);
 void render_brick_rows(const FrameContext& ctx, const Brick& brick, const TileImage* shared,
                        int y0, int y1, TileImage& out, WorkCounters& counters);

@@ -6,6 +6,7 @@ namespace sortlast {
 
 WorkCounters& WorkCounters::operator+=(const WorkCounters& o) {
   bricks_rendered += o.bricks_rendered;
+  bricks_marched += o.bricks_marched;
   footprint_pixels += o.footprint_pixels;
   rays_cast += o.rays_cast;
   rays_skipped_occluded += o.rays_skipped_occluded;
@@ -20,7 +21,8 @@ WorkCounters& WorkCounters::operator+=(const WorkCounters& o) {
 
 std::string WorkCounters::to_string() const {
   std::ostringstream out;
-  out << "bricks " << bricks_rendered << ", footprint pixels " << footprint_pixels
+  out << "bricks " << bricks_rendered << ", bricks marched " << bricks_marched
+      << ", footprint pixels " << footprint_pixels
       << ", rays " << rays_cast << ", rays skipped (occluded) " << rays_skipped_occluded
       << ", segments " << segments << ", empty segments skipped " << empty_segments
       << ", shaded segments " << shaded_segments << ", visible segments " << visible_segments

@@ -9,6 +9,9 @@ namespace sortlast {
 
 struct WorkCounters {
   uint64_t bricks_rendered = 0;
+  // Of those, bricks with at least one ray marched: a brick whose every ray is skipped (its
+  // footprint already opaque) or misses it never touches its voxels.
+  uint64_t bricks_marched = 0;
   uint64_t footprint_pixels = 0;       // pixels of the bricks' clipped screen rectangles
   uint64_t rays_cast = 0;              // rays that met a brick and were marched
   uint64_t rays_skipped_occluded = 0;  // rays that met a brick but whose pixel was already opaque
