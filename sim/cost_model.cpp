@@ -12,6 +12,45 @@
 // rendered frame of each scene cut into a 4x4 grid of fragments (see communication_benchmarks),
 // priced per unit as the simulator charges them (sim/simulation.cpp).
 //
+// A brick is priced per_brick whenever it is rendered and per_marched_brick more when at least
+// one of its rays is marched (WorkCounters::bricks_marched): a brick behind an opaque footprint
+// never reads its voxels, which is most of a brick's fixed cost. The fully opaque buffer variants
+// (every ray skipped) are the rows that tell the two apart.
+//
+// Whole frames. The simulator prices a frame as the sum of what its render actors charge: per
+// brick render_ops(brick's counters) on the core that rendered it, per blend render_ops(pixels
+// blended). Whole frames of the calibration scenes (their own settings, 1 and 2 render threads,
+// at every calibration step except the one nearest the scene's own, which is the check's) are
+// timed between the brick passes, and used twice:
+//  - per_brick_in_frame, ns more per brick rendered inside a frame than on its own (render_node's
+//    work queue, blend scheduler and lock, private buffers coming and going, the caches shared
+//    with the other thread), is measured directly: a frame's core time beyond the same bricks
+//    and blends timed one by one (the brick rows of the variant with the scene's settings and an
+//    empty buffer), over its bricks (per_brick_in_frame()). render_ops charges it with each brick;
+//    the brick rows, rendered alone, do not have it (isolated_ops prices them).
+//  - Less that, the frames are rows of the NNLS, with the brick rows (per_pixel_blended is
+//    fitted first, on the blend rows alone: a frame blends each footprint pixel once, so frame
+//    rows cannot tell blending from footprint pixels). The variants
+//    that decorrelate the counters also spread the fit's error over mixes of work that frames
+//    do not have (about -13 % on the scenes' own settings, +25 to +60 % with shading off, in one
+//    calibration on this machine: the counters' costs are not quite linear across shading on and
+//    off); the frame rows pull it to the mix that frames have. They are weighted so that all of
+//    them together weigh as much as all brick rows together (frame_row_weight): the
+//    frames are what the simulator prices, the brick rows pin down what the few frames, nearly
+//    multiples of each other, cannot tell apart.
+// A frame's measured price is its core time, the process's CPU time over render_node, i.e. the
+// render threads' busy time (a thread waiting for work or for the lock costs neither the host
+// nor the simulator a core), the least of the repeats (load only ever adds, as for the bricks).
+// CPU time rather than wall time also because a thread that loses its core to another process on
+// a shared machine has its wall time grow but not its CPU time.
+//
+// The check. The frames at the step nearest each calibration scene's own (in no fit) and frames
+// of held-out scenes (CalibrationOptions::held_out: timed after the fit; `sortlast calibrate`
+// names two by default) are priced with render_ops and reported separately.
+//
+// The communication thread. per_poll is the calling thread's CPU time per wake-up while it polls
+// a 2-thread frame as kernel/node_frame.cpp's exchange_while_rendering does (poll_benchmark).
+//
 // The calibration's interface is declared in the block below rather than in sim/cost_model.h,
 // which is kept to what the simulator needs. Its two users (sim/cli/calibrate_command.cpp and
 // tests/sim/test_cost_model.cpp) include this file with SORTLAST_COST_MODEL_DECLARATIONS_ONLY
@@ -55,10 +94,14 @@ std::vector<double> solve_least_squares(const std::vector<std::vector<double>>& 
 
 // ------------------------------------------------------------------------------- calibration
 
-// The render counters that CostModel::render_ops prices, in coefficient order: bricks, footprint
-// pixels, rays cast, segments, empty segments, shaded segments, pixels blended.
-inline constexpr size_t kRenderCoefficients = 8;
+// The render counters of a brick's own price (isolated_ops), in coefficient order: bricks,
+// bricks marched, footprint pixels, rays cast, segments, empty segments, shaded segments,
+// visible segments, pixels blended.
+inline constexpr size_t kRenderCoefficients = 9;
 std::array<double, kRenderCoefficients> render_counts(const WorkCounters& c);
+// What the work of `c` costs rendered (or blended) on its own, as the calibration's brick rows
+// are: CostModel::render_ops without the in-frame term (per_brick_in_frame).
+double isolated_ops(const CostModel& model, const WorkCounters& c);
 // The names of those coefficients ("per_brick", ...), and a model's values of them, in the
 // same order.
 const std::array<const char*, kRenderCoefficients>& render_coefficient_names();
@@ -66,6 +109,10 @@ std::array<double, kRenderCoefficients> render_coefficients(const CostModel& mod
 
 struct CalibrationOptions {
   std::vector<SceneSpec> scenes;  // as loaded; the image size below replaces theirs
+  // Scenes in no fit: only their whole frames are timed, at their own step, and priced by the
+  // fitted model, to show how it does on work it was not fitted to. Names must differ from the
+  // calibration scenes'.
+  std::vector<SceneSpec> held_out;
   int width = 512, height = 384;  // image size of every calibration frame, pixels
   // Variations of each scene that decorrelate the counters: every step (in the scene's step
   // unit) x shading on/off x empty-space skipping on/off, each against an empty shared buffer
@@ -77,6 +124,8 @@ struct CalibrationOptions {
   bool partly_opaque = true;
   bool fully_opaque = true;  // plus, once per step, a fully opaque buffer (every ray skipped)
   int repeats = 5;  // passes over each variant's bricks (and micro-benchmark repetitions)
+  // Render threads of the oversubscription frames (0: none); see CalibrationResult.
+  int oversubscribed_threads = 0;
   std::function<void(const std::string&)> progress;  // one line per finished step; may be empty
 };
 
@@ -109,14 +158,28 @@ struct MicroBenchmark {
   double ns_per_unit() const { return units > 0 ? ns / units : 0.0; }
 };
 
-// A whole frame of a calibration scene (Renderer::render on one thread, at the calibration step
-// nearest the scene's own) against the model's price of its counted work: the fit is over bricks
-// rendered one by one, so this shows what rendering them inside a frame costs beyond that.
-// fit: label the scene's, rows the frames timed, measured_ns their median, predicted_ns
-// CostModel::render_ops(counters) with the fitted model.
+// Whole frames of one scene at one step on `threads` render threads (render_node against an
+// empty shared buffer, the scene's own settings), timed `rows` times: the measured price is the
+// least core time (the process's CPU time over render_node, i.e. every render thread's busy
+// time, which is what the simulator charges to the node's cores; a thread waiting for the lock
+// or for work costs none), against CostModel::render_ops of that frame's counters.
 struct FrameCheck {
-  FitSummary fit;
-  WorkCounters counters;  // of the frame
+  FitSummary fit;          // label: the scene's
+  int threads = 1;
+  double step = 0;         // in the scene's step unit
+  double wall_ns = 0;      // wall time of that frame, for reference
+  WorkCounters counters;   // of that frame
+  // The same bricks and blends timed one by one (the brick rows of the variant with the scene's
+  // own settings and an empty buffer, at this step), or -1 where there is no such variant.
+  double bricks_alone_ns = -1;
+};
+
+// per_brick_in_frame and the frame rows of the render fit (CalibrationResult::frame_rows).
+struct FrameTermFit {
+  size_t rows = 0;            // frame rows
+  size_t measured_rows = 0;   // of those, with their bricks timed alone (bricks_alone_ns)
+  double excess_ns = 0;       // sum over those of core time - bricks_alone_ns
+  double weight = 0;          // of a frame row against a brick row (frame_row_weight)
 };
 
 struct CalibrationResult {
@@ -132,7 +195,16 @@ struct CalibrationResult {
   double blend_rms_ns = 0;       // the same over blend rows
   std::vector<MicroBenchmark> micro;
   double lzo_size_ratio = 0;  // bytes sent with LZO / raw bytes, over the benchmark fragments
-  std::vector<FrameCheck> frames;  // one per scene
+  // Frames of the calibration scenes at the calibration steps other than the one nearest each
+  // scene's own (1 and 2 threads): the frame rows of the render fit.
+  std::vector<FrameCheck> frame_rows;
+  FrameTermFit frame_term;
+  // The whole-frame check: each calibration scene at the step nearest its own (in no fit), then
+  // each held-out scene at its own step; 1 and 2 threads each.
+  std::vector<FrameCheck> frames, held_out_frames;
+  // Calibration scenes at the check's step on more render threads than the host has cores
+  // (CalibrationOptions::oversubscribed_threads), in no fit: whether a term for that is needed.
+  std::vector<FrameCheck> oversubscribed;
 };
 
 // Measures on the calling thread (single-threaded, steady_clock) and fits. Throws UserError for
@@ -151,6 +223,7 @@ std::string host_cpu_model();
 
 #ifndef SORTLAST_COST_MODEL_DECLARATIONS_ONLY
 
+#include <time.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -167,11 +240,13 @@ std::string host_cpu_model();
 #include <optional>
 #include <sstream>
 
+#include "kernel/communicator.h"
 #include "kernel/compositing.h"
 #include "kernel/dataset.h"
 #include "kernel/error.h"
 #include "kernel/fragment_codec.h"
 #include "kernel/image.h"
+#include "kernel/node_frame.h"
 #include "kernel/node_renderer.h"
 #include "kernel/occlusion.h"
 #include "kernel/raycaster.h"
@@ -193,8 +268,9 @@ struct CoefficientInfo {
 };
 
 // Render coefficients first, in render_counts() order.
-constexpr std::array<CoefficientInfo, 15> kCoefficients{{
+constexpr std::array<CoefficientInfo, 18> kCoefficients{{
     {"per_brick", &CostModel::per_brick, "brick"},
+    {"per_marched_brick", &CostModel::per_marched_brick, "brick marched"},
     {"per_footprint_pixel", &CostModel::per_footprint_pixel, "footprint pixel"},
     {"per_ray", &CostModel::per_ray, "ray marched"},
     {"per_segment", &CostModel::per_segment, "classified segment"},
@@ -202,6 +278,7 @@ constexpr std::array<CoefficientInfo, 15> kCoefficients{{
     {"per_shaded_segment", &CostModel::per_shaded_segment, "shaded segment"},
     {"per_visible_segment", &CostModel::per_visible_segment, "visible segment"},
     {"per_pixel_blended", &CostModel::per_pixel_blended, "blended pixel"},
+    {"per_brick_in_frame", &CostModel::per_brick_in_frame, "brick rendered in a frame"},
     {"per_composited_pixel", &CostModel::per_composited_pixel, "composited pixel"},
     {"per_quantized_pixel", &CostModel::per_quantized_pixel, "quantized pixel"},
     {"per_encoded_byte", &CostModel::per_encoded_byte, "raw byte"},
@@ -209,6 +286,7 @@ constexpr std::array<CoefficientInfo, 15> kCoefficients{{
     {"per_lzo_decompressed_byte", &CostModel::per_lzo_decompressed_byte, "LZO output byte"},
     {"per_scanned_pixel", &CostModel::per_scanned_pixel, "scanned pixel"},
     {"per_span_pixel_applied", &CostModel::per_span_pixel_applied, "span pixel"},
+    {"per_poll", &CostModel::per_poll, "wake-up"},
 }};
 
 const CoefficientInfo* find_coefficient(const std::string& name) {
@@ -279,6 +357,16 @@ CostModel CostModel::defaults() {
   m.per_lzo_decompressed_byte = 0.09493;
   m.per_scanned_pixel = 1.419;
   m.per_span_pixel_applied = 1.018;
+  // Not in that calibration, which predates them: 0 keeps its price of every frame as it was
+  // (the platform files' calibrate-target check depends on it), and mixing in coefficients of
+  // another host would be neither that host's nor this one's.
+  m.per_marched_brick = 0;
+  m.per_brick_in_frame = 0;
+  // Not a render cost, so free to be this machine's: the communication thread's CPU time per
+  // wake-up in `sortlast calibrate` (poll_benchmark, 2 render threads, 512x384), 2-core AMD EPYC
+  // under KVM, 2026-12-18, while other sessions built (load average 2-7): 10.1 to 12.6 us in
+  // five runs.
+  m.per_poll = 11000;
   m.source =
       "defaults: sortlast calibrate --repeats 5 --threads 1 --size 512x384 (default scenes), "
       "2026-12-14 04:22 UTC, Intel(R) Xeon(R) Processor (2 cores, KVM), AVX-512 marcher; render "
@@ -288,11 +376,7 @@ CostModel CostModel::defaults() {
 }
 
 double CostModel::render_ops(const WorkCounters& c) const {
-  const std::array<double, kRenderCoefficients> n = render_counts(c);
-  const std::array<double, kRenderCoefficients> k = render_coefficients(*this);
-  double ops = 0;
-  for (size_t j = 0; j < kRenderCoefficients; ++j) ops += k[j] * n[j];
-  return ops;
+  return isolated_ops(*this, c) + per_brick_in_frame * double(c.bricks_rendered);
 }
 
 CostModel CostModel::load(const std::string& path) {
@@ -566,9 +650,17 @@ std::vector<double> solve_least_squares(const std::vector<std::vector<double>>& 
 // ------------------------------------------------------------------------------- calibration
 
 std::array<double, kRenderCoefficients> render_counts(const WorkCounters& c) {
-  return {double(c.bricks_rendered), double(c.footprint_pixels), double(c.rays_cast),
-          double(c.segments),        double(c.empty_segments),   double(c.shaded_segments),
-          double(c.visible_segments), double(c.pixels_blended)};
+  return {double(c.bricks_rendered), double(c.bricks_marched),   double(c.footprint_pixels),
+          double(c.rays_cast),       double(c.segments),         double(c.empty_segments),
+          double(c.shaded_segments), double(c.visible_segments), double(c.pixels_blended)};
+}
+
+double isolated_ops(const CostModel& model, const WorkCounters& c) {
+  const std::array<double, kRenderCoefficients> n = render_counts(c);
+  const std::array<double, kRenderCoefficients> k = render_coefficients(model);
+  double ops = 0;
+  for (size_t j = 0; j < kRenderCoefficients; ++j) ops += k[j] * n[j];
+  return ops;
 }
 
 const std::array<const char*, kRenderCoefficients>& render_coefficient_names() {
@@ -829,6 +921,175 @@ void communication_benchmarks(const FloatImage& frame, float opaque_t, int repea
   totals.add("apply_spans", "per_span_pixel_applied", "pixel", double(applied), apply_ns);
 }
 
+
+double cpu_clock_ns(clockid_t clock) {
+  timespec ts{};
+  SL_CHECK_EQ(::clock_gettime(clock, &ts), 0);
+  return double(ts.tv_sec) * 1e9 + double(ts.tv_nsec);
+}
+
+// CPU time of every thread of the process: while render_node runs, the render threads' busy
+// time (the caller sleeps in join).
+double process_cpu_ns() { return cpu_clock_ns(CLOCK_PROCESS_CPUTIME_ID); }
+double thread_cpu_ns() { return cpu_clock_ns(CLOCK_THREAD_CPUTIME_ID); }
+
+// Render threads of a node of this project's 2-core machines (and of the paper's dual-Opteron
+// nodes): the whole frames are timed on one and on this many.
+constexpr int kNodeThreads = 2;
+
+// Whole frames of one scene and step, on each of `thread_counts` render threads. time() renders
+// one frame per thread count; the caller spreads its calls over the brick passes, so that a spell
+// of load from other processes spoils few of them. result() keeps per thread count the frame of
+// least core time, as the brick rows keep each brick's least time (load only ever adds), with
+// its own counters: on two threads a brick may be rendered before the bricks in front of it are
+// blended, so the rays skipped can differ from frame to frame. The wall time is that frame's.
+class FrameTimer {
+ public:
+  FrameTimer(std::string label, double step, const FrameContext& ctx, std::vector<int64_t> order,
+             int width, int height, std::vector<int> thread_counts = {1, kNodeThreads})
+      : label_(std::move(label)), step_(step), ctx_(ctx), order_(std::move(order)),
+        empty_(width, height), thread_counts_(std::move(thread_counts)),
+        runs_(thread_counts_.size()) {}
+
+  void time() {
+    for (size_t t = 0; t < thread_counts_.size(); ++t) {
+      FloatImage shared = empty_;
+      const double c0 = process_cpu_ns();
+      const Clock::time_point w0 = Clock::now();
+      const WorkCounters counters = render_node(ctx_, order_, shared, thread_counts_[t]);
+      const double wall = ns_between(w0, Clock::now());
+      runs_[t].push_back(Run{process_cpu_ns() - c0, wall, counters});
+      g_sink = g_sink + shared.pixels().size();
+    }
+  }
+
+  std::vector<FrameCheck> result() const {
+    std::vector<FrameCheck> out;
+    for (size_t t = 0; t < thread_counts_.size(); ++t) {
+      const std::vector<Run>& v = runs_[t];
+      SL_CHECK(!v.empty());
+      const Run& best = *std::min_element(
+          v.begin(), v.end(), [](const Run& a, const Run& b) { return a.core_ns < b.core_ns; });
+      out.push_back(FrameCheck{FitSummary{label_, v.size(), best.core_ns, 0}, thread_counts_[t],
+                               step_, best.wall_ns, best.counters});
+    }
+    return out;
+  }
+
+ private:
+  struct Run {
+    double core_ns, wall_ns;
+    WorkCounters counters;
+  };
+  std::string label_;
+  double step_;
+  FrameContext ctx_;
+  std::vector<int64_t> order_;
+  FloatImage empty_;
+  std::vector<int> thread_counts_;
+  std::vector<std::vector<Run>> runs_;
+};
+
+// The communication thread's wake-ups: frames on two render threads (this machine's cores) with
+// the calling thread polling as kernel/node_frame.cpp's exchange_while_rendering does (wait up
+// to NodeFrameSettings::poll or until `threshold` pixels have turned opaque, a non-blocking
+// receive probe under the blend lock, take_new_opaque), no spans to send. The caller's own CPU
+// time over its wake-ups is per_poll; alternating frames without the poller give the render
+// threads' CPU time without it, so that what the polling costs them shows (for reference: it is
+// small against the noise of a frame).
+struct PollTotals {
+  double wakeups = 0, poll_ns = 0;       // over every polled frame
+  // Render threads' CPU time, polled - quiet frame (medians), summed over scenes, and the
+  // wake-ups of one polled frame, summed the same way.
+  double render_extra_ns = 0, render_extra_wakeups = 0;
+};
+
+void poll_benchmark(const FrameContext& ctx, const std::vector<int64_t>& order, int width,
+                    int height, int repeats, PollTotals& totals) {
+  const NodeFrameSettings settings;
+  const int threads = kNodeThreads;
+  LoopbackNetwork network(1, LoopbackNetwork::Mode::Threaded);
+  Communicator& comm = network.endpoint(0);
+  std::vector<double> quiet, polled;
+  double frame_wakeups = 0;
+  for (int r = 0; r < std::max(repeats, 3); ++r) {
+    {
+      FloatImage shared(width, height);
+      const double c0 = process_cpu_ns();
+      render_node(ctx, order, shared, threads);
+      quiet.push_back(process_cpu_ns() - c0);
+    }
+    FloatImage shared(width, height);
+    const double c0 = process_cpu_ns();
+    double poll_ns = 0, wakeups = 0;
+    {
+      NodeRenderJob job(ctx, order, shared, threads);
+      const double p0 = thread_cpu_ns();
+      int64_t opaque = 0;
+      for (bool last = false; !last; wakeups += 1) {
+        last = job.finished();
+        job.wait(settings.poll, std::max<int64_t>(1, settings.threshold - opaque));
+        job.locked([&] {
+          while (std::optional<Message> m = comm.try_receive(kSpanTag))
+            g_sink = g_sink + m->payload.size();
+        });
+        opaque += job.take_new_opaque();
+        if (opaque >= settings.threshold) opaque = 0;
+      }
+      poll_ns = thread_cpu_ns() - p0;
+      job.join();
+    }
+    polled.push_back(process_cpu_ns() - c0 - poll_ns);
+    totals.wakeups += wakeups;
+    totals.poll_ns += poll_ns;
+    frame_wakeups = wakeups;
+  }
+  std::sort(quiet.begin(), quiet.end());
+  std::sort(polled.begin(), polled.end());
+  totals.render_extra_ns += polled[polled.size() / 2] - quiet[quiet.size() / 2];
+  totals.render_extra_wakeups += frame_wakeups;
+}
+
+// per_brick_in_frame, measured: what frames cost beyond the same bricks and blends timed one by
+// one (FrameCheck::bricks_alone_ns), per brick; least squares with x >= 0 over the frame rows
+// that have that time, in absolute time. A model-free figure: it does not depend on how the
+// coefficients share out the bricks' own time.
+double per_brick_in_frame(const std::vector<FrameCheck>& frames, FrameTermFit& fit) {
+  double ab = 0, aa = 0;
+  for (const FrameCheck& f : frames) {
+    if (f.bricks_alone_ns < 0) continue;
+    const double excess = f.fit.measured_ns - f.bricks_alone_ns;
+    const double bricks = double(f.counters.bricks_rendered);
+    fit.measured_rows += 1;
+    fit.excess_ns += excess;
+    ab += bricks * excess;
+    aa += bricks * bricks;
+  }
+  return aa > 0 ? std::max(0.0, ab / aa) : 0.0;
+}
+
+// The weight of a frame row: sum over frame rows of (w b)^2 = sum over the other rows of b^2,
+// over brick rows: the frames together count as much as the bricks together.
+double frame_row_weight(const std::vector<CalibrationRow>& rows,
+                        const std::vector<FrameCheck>& frames) {
+  double brick_sq = 0, frame_sq = 0;
+  for (const CalibrationRow& r : rows)
+    if (r.counters.bricks_rendered > 0) brick_sq += r.ns * r.ns;
+  for (const FrameCheck& f : frames) frame_sq += f.fit.measured_ns * f.fit.measured_ns;
+  return frame_sq > 0 ? std::sqrt(brick_sq / frame_sq) : 0.0;
+}
+
+// The step of `steps` closest to `step`.
+size_t nearest_step(const std::vector<double>& steps, double step) {
+  size_t best = 0;
+  for (size_t k = 1; k < steps.size(); ++k)
+    if (std::abs(steps[k] - step) < std::abs(steps[best] - step)) best = k;
+  return best;
+}
+
+std::string scene_label(const SceneSpec& scene) {
+  return scene.name.empty() ? scene.dataset.label() : scene.name;
+}
 }  // namespace
 
 void summarize_fit(const CostModel& model, CalibrationResult& result) {
@@ -852,7 +1113,7 @@ void summarize_fit(const CostModel& model, CalibrationResult& result) {
     return nullptr;
   };
   for (CalibrationRow& row : result.rows) {
-    row.predicted_ns = model.render_ops(row.counters);
+    row.predicted_ns = isolated_ops(model, row.counters);
     const double d = row.predicted_ns - row.ns;
     for (FitSummary* s : {&result.variants[row.variant], scene_of(row.variant), &result.total}) {
       if (!s) continue;
@@ -885,8 +1146,15 @@ CalibrationResult calibrate(const CalibrationOptions& options) {
     if (options.progress) options.progress(line);
   };
 
+  for (const SceneSpec& h : options.held_out)
+    for (const SceneSpec& c : options.scenes)
+      if (scene_label(h) == scene_label(c))
+        throw UserError(where, "scene '" + scene_label(h) +
+                                   "' is both a calibration scene and a held-out one");
+
   CalibrationResult result;
   MicroTotals micro;
+  PollTotals poll;
   const FloatImage half_opaque_buffer = partly_opaque_buffer(options.width, options.height);
   FloatImage opaque_buffer(options.width, options.height);
   for (RgbT& p : opaque_buffer.pixels()) p = RgbT{0, 0, 0, 0};
@@ -895,7 +1163,7 @@ CalibrationResult calibrate(const CalibrationOptions& options) {
     SceneSpec scene = options.scenes[s];
     scene.width = options.width;
     scene.height = options.height;
-    std::string name = scene.name.empty() ? scene.dataset.label() : scene.name;
+    std::string name = scene_label(scene);
     // Two scenes of one name would share a summary; keep them apart.
     for (const FitSummary& other : result.scenes)
       if (other.label == name) name += " #" + std::to_string(s + 1);
@@ -903,11 +1171,9 @@ CalibrationResult calibrate(const CalibrationOptions& options) {
     const std::unique_ptr<VolumeSource> source = open_dataset(scene.dataset);
     const VolumeInfo& info = source->info();
     // The micro-benchmarks use the frame at the step closest to the scene's own.
-    size_t frame_step = 0;
-    for (size_t k = 1; k < options.steps.size(); ++k)
-      if (std::abs(options.steps[k] - scene.step) <
-          std::abs(options.steps[frame_step] - scene.step))
-        frame_step = k;
+    // So does the whole-frame check, which the render fit leaves out (its frame rows are the
+    // frames at the other steps).
+    const size_t frame_step = nearest_step(options.steps, scene.step);
     for (size_t k = 0; k < options.steps.size(); ++k) {
       const double step = options.steps[k];
       if (!(step > 0) || !std::isfinite(step))
@@ -938,6 +1204,10 @@ CalibrationResult calibrate(const CalibrationOptions& options) {
         timings.emplace_back(ctx, order, buffer, blend_rows, result.variants.size() - 1);
       };
       const bool shading0 = base.params.shading.enabled, empty0 = base.params.empty_skip;
+      // The first variant has the scene's own settings (but for skip_opaque, which an empty
+      // buffer does not exercise) and an empty buffer: the frame's bricks and blends, alone.
+      const size_t own_variant = result.variants.size();
+      const bool own_timed_alone = base.params.shading_skip;
       for (const bool shading : {shading0, !shading0}) {
         if (shading != shading0 && !options.vary_shading) continue;
         for (const bool empty_skip : {empty0, !empty0}) {
@@ -958,53 +1228,97 @@ CalibrationResult calibrate(const CalibrationOptions& options) {
       if (options.fully_opaque) add_variant(shading0, empty0, opaque_buffer, "opaque", false);
       // Passes interleaved over the variants: each variant's passes are spread over the whole
       // step, so that a spell of load from other processes does not spoil all of them.
-      for (int pass = 0; pass < options.repeats; ++pass)
+      FrameTimer frames(name, step, base, order, scene.width, scene.height);
+      std::optional<FrameTimer> oversubscribed;
+      if (k == frame_step && options.oversubscribed_threads > 0)
+        oversubscribed.emplace(name, step, base, order, scene.width, scene.height,
+                               std::vector<int>{options.oversubscribed_threads});
+      for (int pass = 0; pass < options.repeats; ++pass) {
         for (VariantTiming& t : timings) t.pass();
+        frames.time();
+        if (oversubscribed) oversubscribed->time();
+      }
       for (const VariantTiming& t : timings) t.append_rows(result.rows);
       std::ostringstream line;
       line << name << ": step " << step << " (" << ro.params.step_mm << " mm), " << order.size()
            << " bricks, " << (result.rows.size() - rows_before) << " rows, "
            << ns_between(t0, Clock::now()) * 1e-9 << " s";
       progress(line.str());
+      const Clock::time_point t1 = Clock::now();
+      std::vector<FrameCheck> checks = frames.result();
+      if (own_timed_alone) {
+        double alone = 0;
+        for (size_t r = rows_before; r < result.rows.size(); ++r)
+          if (result.rows[r].variant == own_variant) alone += result.rows[r].ns;
+        for (FrameCheck& c : checks) c.bricks_alone_ns = alone;
+      }
+      std::vector<FrameCheck>& into = k == frame_step ? result.frames : result.frame_rows;
+      into.insert(into.end(), checks.begin(), checks.end());
+      if (oversubscribed) {
+        const std::vector<FrameCheck> over = oversubscribed->result();
+        result.oversubscribed.insert(result.oversubscribed.end(), over.begin(), over.end());
+      }
       if (k == frame_step) {
-        const Clock::time_point t1 = Clock::now();
-        FrameCheck check{FitSummary{name, size_t(options.repeats), 0, 0}, {}};
-        FloatImage frame;
-        std::vector<double> times;
-        for (int pass = 0; pass < options.repeats; ++pass) {
-          WorkCounters counters;
-          const Clock::time_point f0 = Clock::now();
-          frame = renderer.render(camera, 1, &counters);
-          times.push_back(ns_between(f0, Clock::now()));
-          check.counters = counters;  // the same work every pass (termination is private)
-        }
-        std::sort(times.begin(), times.end());
-        check.fit.measured_ns = times[times.size() / 2];
-        result.frames.push_back(check);
+        const FloatImage frame = renderer.render(camera, 1);
         communication_benchmarks(frame, ro.params.opaque_transmittance(), options.repeats, micro);
+        poll_benchmark(base, order, scene.width, scene.height, options.repeats, poll);
+      }
+      if (k == frame_step)
         progress(name + ": communication micro-benchmarks, " +
                  std::to_string(ns_between(t1, Clock::now()) * 1e-9) + " s");
-      }
     }
   }
 
-  // The render fit.
+  // The render fit: brick and blend rows, then the frame rows (less per_brick_in_frame),
+  // weighted.
+  CostModel& m = result.model;
+  FrameTermFit& frame_fit = result.frame_term;
+  m.per_brick_in_frame = per_brick_in_frame(result.frame_rows, frame_fit);
+  // Blending first, from the blend rows alone, which time nothing else: in a frame every
+  // footprint pixel is blended once, so the frame rows cannot tell the two apart.
+  const size_t blend = kRenderCoefficients - 1;  // per_pixel_blended
+  {
+    std::vector<std::vector<double>> a;
+    std::vector<double> b;
+    for (const CalibrationRow& row : result.rows)
+      if (row.counters.bricks_rendered == 0) {
+        a.push_back({double(row.counters.pixels_blended)});
+        b.push_back(row.ns);
+      }
+    const NnlsFit fit = a.empty() ? NnlsFit{{0.0}, {true}, 0, 0} : solve_nnls(a, b);
+    m.per_pixel_blended = fit.x[0];
+    result.unconstrained[blend] = a.empty() ? 0.0 : solve_least_squares(a, b)[0];
+    result.at_bound[blend] = fit.at_bound[0];
+  }
   std::vector<std::vector<double>> a;
   std::vector<double> b;
-  a.reserve(result.rows.size());
-  for (const CalibrationRow& row : result.rows) {
-    const std::array<double, kRenderCoefficients> n = render_counts(row.counters);
+  a.reserve(result.rows.size() + result.frame_rows.size());
+  auto add_row = [&](const WorkCounters& c, double ns, double weight) {
+    std::array<double, kRenderCoefficients> n = render_counts(c);
+    n[blend] = 0;
     a.emplace_back(n.begin(), n.end());
-    b.push_back(row.ns);
-  }
+    for (double& v : a.back()) v *= weight;
+    b.push_back(weight * (ns - m.per_pixel_blended * double(c.pixels_blended)));
+  };
+  for (const CalibrationRow& row : result.rows)
+    if (row.counters.bricks_rendered > 0) add_row(row.counters, row.ns, 1.0);
+  frame_fit.rows = result.frame_rows.size();
+  frame_fit.weight = frame_row_weight(result.rows, result.frame_rows);
+  for (const FrameCheck& f : result.frame_rows)
+    add_row(f.counters,
+            f.fit.measured_ns - m.per_brick_in_frame * double(f.counters.bricks_rendered),
+            frame_fit.weight);
   const NnlsFit fit = solve_nnls(a, b);
   const std::vector<double> ls = solve_least_squares(a, b);
-  CostModel& m = result.model;
-  for (size_t j = 0; j < kRenderCoefficients; ++j) {
+  for (size_t j = 0; j < blend; ++j) {
     m.*(kCoefficients[j].member) = fit.x[j];
     result.unconstrained[j] = ls[j];
     result.at_bound[j] = fit.at_bound[j];
   }
+  micro.add("communication thread wake-up (its CPU time)", "per_poll", "wake-up", poll.wakeups,
+            poll.poll_ns);
+  micro.add("render threads' extra CPU per wake-up", "", "wake-up", poll.render_extra_wakeups,
+            poll.render_extra_ns);
   for (const std::string& key : micro.order) {
     const MicroBenchmark& mb = micro.by_name.at(key);
     result.micro.push_back(mb);
@@ -1016,7 +1330,47 @@ CalibrationResult calibrate(const CalibrationOptions& options) {
   result.lzo_size_ratio =
       micro.lzo_raw_bytes > 0 ? micro.lzo_encoded_bytes / micro.lzo_raw_bytes : 0;
   summarize_fit(m, result);
-  for (FrameCheck& f : result.frames) f.fit.predicted_ns = m.render_ops(f.counters);
+
+  // Held out: measured only now that every coefficient is fitted, so nothing of theirs can
+  // reach the fit. Their frames are all there is to time, so three times the repeats, round
+  // robin over the scenes to spread them.
+  struct HeldOut {
+    SceneSpec scene;
+    std::unique_ptr<VolumeSource> source;
+    std::unique_ptr<Renderer> renderer;
+    std::unique_ptr<Camera> camera;  // the frames' context points at it
+    std::optional<FrameTimer> frames;
+  };
+  std::vector<HeldOut> held_out;
+  for (const SceneSpec& spec : options.held_out) {
+    HeldOut& h = held_out.emplace_back();
+    h.scene = spec;
+    h.scene.width = options.width;
+    h.scene.height = options.height;
+    h.source = open_dataset(h.scene.dataset);
+    RendererOptions ro = h.scene.renderer;
+    ro.params.step_mm = resolve_step_mm(h.scene, h.source->info());
+    ro.build_threads = 1;
+    h.renderer = std::make_unique<Renderer>(*h.source, h.scene.transfer_function, ro);
+    h.camera = std::make_unique<Camera>(
+        make_camera(h.scene.camera, h.source->info(), h.scene.width, h.scene.height));
+    h.frames.emplace(scene_label(h.scene), h.scene.step, h.renderer->context(*h.camera),
+                     h.renderer->visible_order(*h.camera), h.scene.width, h.scene.height);
+  }
+  if (!held_out.empty()) {
+    const Clock::time_point t0 = Clock::now();
+    for (int pass = 0; pass < 3 * options.repeats; ++pass)
+      for (HeldOut& h : held_out) h.frames->time();
+    for (const HeldOut& h : held_out) {
+      const std::vector<FrameCheck> checks = h.frames->result();
+      result.held_out_frames.insert(result.held_out_frames.end(), checks.begin(), checks.end());
+    }
+    progress("held-out scenes: whole frames, " +
+             std::to_string(ns_between(t0, Clock::now()) * 1e-9) + " s");
+  }
+  for (std::vector<FrameCheck>* set :
+       {&result.frame_rows, &result.frames, &result.held_out_frames, &result.oversubscribed})
+    for (FrameCheck& f : *set) f.fit.predicted_ns = m.render_ops(f.counters);
   return result;
 }
 

@@ -16,7 +16,8 @@ namespace sortlast::sim {
 
 struct CostModel {
   // Rendering (per brick rendered by a render actor), from WorkCounters.
-  double per_brick = 0;              // ns per brick (set-up, private buffer)
+  double per_brick = 0;              // ns per brick rendered (footprint, private buffer)
+  double per_marched_brick = 0;      // ns more per brick with a ray marched (its voxels read)
   double per_footprint_pixel = 0;    // ns per footprint pixel (ray set-up, box test)
   double per_ray = 0;                // ns per ray marched
   double per_segment = 0;            // ns per classified segment
@@ -24,6 +25,13 @@ struct CostModel {
   double per_shaded_segment = 0;     // ns per shaded segment (gradient, shading)
   double per_visible_segment = 0;    // ns per segment of non-zero opacity (colour, compositing)
   double per_pixel_blended = 0;      // ns per private-buffer pixel blended onto the shared buffer
+  // ns more per brick rendered inside a frame (the node renderer's work queue, blend scheduler
+  // and lock, private buffers coming and going) than rendered on its own; fitted on whole frames.
+  double per_brick_in_frame = 0;
+  // The communication thread: ns of a core per wake-up while the node's render threads work
+  // (waking from the condition variable, the blend lock, a non-blocking receive probe,
+  // take_new_opaque; see kernel/node_frame.cpp). Not part of render_ops.
+  double per_poll = 0;
   // Communication-side work (comm actors, tile owners, master).
   double per_composited_pixel = 0;   // ns per fragment pixel composited by a tile owner
   double per_quantized_pixel = 0;    // ns per pixel quantized to 8-bit RGB
@@ -41,7 +49,9 @@ struct CostModel {
   static CostModel load(const std::string& path);
   void save(const std::string& path) const;
 
-  // Reference operations for the rendering work of `c` (one brick or a sum of bricks).
+  // Reference operations for the rendering work of `c` (one brick or a sum of bricks) inside a
+  // frame: what a render actor charges its core for a brick, or for a blend. Every coefficient
+  // times its counter, per_brick_in_frame times bricks_rendered.
   double render_ops(const WorkCounters& c) const;
 };
 

@@ -2,6 +2,7 @@
 // measures what the kernel's counted work costs on this host (single-threaded), fits the render
 // coefficients, runs the communication micro-benchmarks, writes the cost model XML and prints
 // the coefficients and the fit's residuals (see sim/cost_model.cpp for the method).
+#include <algorithm>
 #include <cstdio>
 #include <ctime>
 #include <filesystem>
@@ -9,6 +10,7 @@
 #include <memory>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "kernel/cli/commands.h"
@@ -30,6 +32,7 @@ struct CalibrateOptions {
   int threads = 1;
   std::string size = "512x384";
   std::string rows_csv;
+  std::vector<std::string> held_out;
 };
 
 SourceLocation option(const std::string& name) { return SourceLocation{"<command line>", 0, name}; }
@@ -38,6 +41,11 @@ SourceLocation option(const std::string& name) { return SourceLocation{"<command
 // current directory (the repository root) since the executable may live in any build folder.
 const std::vector<std::string> kDefaultScenes = {"experiments/scenes/default.xml",
                                                  "experiments/scenes/supernova.xml"};
+// The held-out scenes, named before any fit was run and in none: another dataset (the
+// procedural beetle) and another transfer function and view of the head CT (opaque bone, from
+// the side). Their whole frames are timed after the fit and priced by it.
+const std::vector<std::string> kDefaultHeldOut = {"experiments/scenes/heldout-beetle.xml",
+                                                  "experiments/scenes/heldout-head-bone.xml"};
 
 std::string utc_now() {
   const std::time_t t = std::time(nullptr);
@@ -66,9 +74,51 @@ std::string percent(double fraction) {
 std::string command_line(const CalibrateOptions& o) {
   std::string cmd = "sortlast calibrate";
   for (const std::string& s : o.scenes) cmd += " " + s;
+  for (const std::string& s : o.held_out) cmd += " --held-out " + s;
   cmd += " --out " + o.out + " --repeats " + std::to_string(o.repeats) + " --threads " +
          std::to_string(o.threads) + " --size " + o.size;
   return cmd;
+}
+
+// Core time: the render threads' CPU time (least of the repeats); that frame's wall time too.
+// Core time: the render threads' CPU time (least of the repeats), against the model's price and
+// the isolated price (without the in-frame term); that frame's wall time too.
+// Core time: the render threads' CPU time (least of the repeats), against the model's price;
+// the same bricks timed alone and the model's price of them alone (isolated_ops), and the
+// frame's wall time, for reference.
+void print_frames(const char* title, const std::vector<sim::FrameCheck>& frames,
+                  const sim::CostModel& model) {
+  std::printf("\n%s: core time (CPU time of the render threads, least of the repeats) against "
+              "the model's price\n",
+              title);
+  std::printf("  %-20s %5s %7s %6s %10s %10s %8s %10s %10s %10s\n", "scene", "step", "threads",
+              "bricks", "core ms", "pred. ms", "error", "alone ms", "isol. ms", "wall ms");
+  for (const sim::FrameCheck& f : frames) {
+    char alone[32] = "-";
+    if (f.bricks_alone_ns >= 0)
+      std::snprintf(alone, sizeof alone, "%.2f", f.bricks_alone_ns * 1e-6);
+    std::printf("  %-20s %5g %7d %6llu %10.2f %10.2f %8s %10s %10.2f %10.2f\n",
+                f.fit.label.c_str(), f.step, f.threads,
+                static_cast<unsigned long long>(f.counters.bricks_rendered),
+                f.fit.measured_ns * 1e-6, f.fit.predicted_ns * 1e-6,
+                percent(f.fit.relative_error()).c_str(), alone,
+                sim::isolated_ops(model, f.counters) * 1e-6, f.wall_ns * 1e-6);
+  }
+}
+
+// "1 thread a +1.0 %, b -2.0 %, 2 threads a ..., b ...", for the cost model's source.
+std::string frame_errors(const std::vector<sim::FrameCheck>& frames) {
+  std::string out;
+  for (int threads : {1, 2}) {
+    std::string part;
+    for (const sim::FrameCheck& f : frames)
+      if (f.threads == threads)
+        part += (part.empty() ? "" : ", ") + f.fit.label + " " + percent(f.fit.relative_error());
+    if (part.empty()) continue;
+    out += (out.empty() ? "" : ", ") + std::to_string(threads) +
+           (threads == 1 ? " thread " : " threads ") + part;
+  }
+  return out.empty() ? "none" : out;
 }
 
 void print_result(const sim::CalibrationResult& r) {
@@ -106,27 +156,35 @@ void print_result(const sim::CalibrationResult& r) {
               r.brick_mean_ns > 0 ? 100 * r.brick_rms_ns / r.brick_mean_ns : 0.0,
               r.blend_rms_ns * 1e-3);
 
-  std::printf("\nwhole frames, one thread (median of the repeats): the fit is over bricks rendered "
-              "one by one; a frame's further cost is not in the model\n");
-  std::printf("  %-40s %11s %11s %8s\n", "scene", "meas. ms", "pred. ms", "error");
-  for (const sim::FrameCheck& f : r.frames)
-    std::printf("  %-40s %11.2f %11.2f %8s\n", f.fit.label.c_str(), f.fit.measured_ns * 1e-6,
-                f.fit.predicted_ns * 1e-6, percent(f.fit.relative_error()).c_str());
+  std::printf("\nframe rows: %zu whole frames of the calibration scenes at the other steps, "
+              "weight %.3g each (the bricks' minus per_brick_in_frame)\n",
+              r.frame_term.rows, r.frame_term.weight);
+  std::printf("  per_brick_in_frame %.1f ns: %zu of them cost %.2f ms beyond their bricks and "
+              "blends timed one by one\n",
+              r.model.per_brick_in_frame, r.frame_term.measured_rows,
+              r.frame_term.excess_ns * 1e-6);
+  print_frames("frame rows of the fit", r.frame_rows, r.model);
+  print_frames("whole-frame check, calibration scenes at the step nearest their own (in no fit)",
+               r.frames, r.model);
+  print_frames("whole-frame check, held-out scenes at their own step (in no fit)",
+               r.held_out_frames, r.model);
+  if (!r.oversubscribed.empty())
+    print_frames("more render threads than cores (in no fit)", r.oversubscribed, r.model);
 }
 
 // One line per measured row, for a look at the fit beyond its summary.
 void write_rows_csv(const sim::CalibrationResult& r, const std::string& path) {
   std::ofstream out(path);
-  out << "variant,bricks_rendered,footprint_pixels,rays_cast,rays_skipped_occluded,segments,"
-         "empty_segments,shaded_segments,early_terminations,pixels_blended,measured_ns,"
-         "predicted_ns\n";
+  out << "variant,bricks_rendered,bricks_marched,footprint_pixels,rays_cast,"
+         "rays_skipped_occluded,segments,empty_segments,shaded_segments,early_terminations,"
+         "pixels_blended,measured_ns,predicted_ns\n";
   for (const sim::CalibrationRow& row : r.rows) {
     const WorkCounters& c = row.counters;
     out << '"' << r.variants[row.variant].label << "\"," << c.bricks_rendered << ','
-        << c.footprint_pixels << ',' << c.rays_cast << ',' << c.rays_skipped_occluded << ','
-        << c.segments << ',' << c.empty_segments << ',' << c.shaded_segments << ','
-        << c.early_terminations << ',' << c.pixels_blended << ',' << row.ns << ','
-        << row.predicted_ns << '\n';
+        << c.bricks_marched << ',' << c.footprint_pixels << ',' << c.rays_cast << ','
+        << c.rays_skipped_occluded << ',' << c.segments << ',' << c.empty_segments << ','
+        << c.shaded_segments << ',' << c.early_terminations << ',' << c.pixels_blended << ','
+        << row.ns << ',' << row.predicted_ns << '\n';
   }
   out.close();
   if (!out) throw UserError(option("--rows"), "cannot write " + path);
@@ -139,6 +197,9 @@ void run(const CalibrateOptions& o) {
                     "supported, got " + std::to_string(o.threads));
   sim::CalibrationOptions options;
   options.repeats = o.repeats;
+  // Twice as many render threads as cores: does a core's work cost more when its threads
+  // share it?
+  options.oversubscribed_threads = 2 * int(std::max(1u, std::thread::hardware_concurrency()));
   {
     const size_t x = o.size.find('x');
     if (x == std::string::npos)
@@ -161,6 +222,16 @@ void run(const CalibrateOptions& o) {
     paths = kDefaultScenes;
   }
   for (const std::string& p : paths) options.scenes.push_back(load_scene(p));
+  if (o.held_out.empty() && o.scenes.empty())
+    for (const std::string& p : kDefaultHeldOut)
+      if (!std::filesystem::exists(p))
+        throw UserError(SourceLocation{p, 0, ""},
+                        "default held-out scene not found: run from the repository root, or "
+                        "name the scenes");
+  const std::vector<std::string> held_out =
+      o.held_out.empty() && o.scenes.empty() ? kDefaultHeldOut : o.held_out;
+  for (const std::string& p : held_out)
+    if (p != "none") options.held_out.push_back(load_scene(p));
   options.progress = [](const std::string& line) {
     std::printf("  %s\n", line.c_str());
     std::fflush(stdout);
@@ -178,14 +249,13 @@ void run(const CalibrateOptions& o) {
 
   std::ostringstream source;
   source << "sortlast calibrate, " << utc_now() << ", " << cpu << ": " << command_line(o)
-         << "; render fit over " << result.rows.size() << " rows: total "
+         << "; render fit over " << result.rows.size() << " brick and blend rows and "
+         << result.frame_term.rows << " frame rows: bricks total "
          << percent(result.total.relative_error());
   for (const sim::FitSummary& s : result.scenes)
     source << ", " << s.label << " " << percent(s.relative_error());
-  source << "; whole frames";
-  for (const sim::FrameCheck& f : result.frames)
-    source << (&f == &result.frames.front() ? " " : ", ") << f.fit.label << " "
-           << percent(f.fit.relative_error());
+  source << "; whole frames (core time) " << frame_errors(result.frames) << "; held out "
+         << frame_errors(result.held_out_frames);
   const double load_after = load_average();
   char rms[160];
   std::snprintf(rms, sizeof rms, "; per-brick RMS %.2f us of a mean %.2f us; load average %.2f "
@@ -217,6 +287,10 @@ void add_calibrate_command(CLI::App& app) {
       ->check(CLI::Range(1, 1000));
   cmd->add_option("--threads", opts->threads, "Measurement threads (only 1: per-core costs)");
   cmd->add_option("--size", opts->size, "Image size of the calibration frames, WIDTHxHEIGHT");
+  cmd->add_option("--held-out", opts->held_out,
+                  "Scenes in no fit whose whole frames are checked against the model (default "
+                  "with the default scenes: experiments/scenes/heldout-beetle.xml and "
+                  "heldout-head-bone.xml; 'none' for none)");
   cmd->add_option("--rows", opts->rows_csv,
                   "Also write every measured row (counters, measured and predicted ns) as CSV");
   cmd->callback([opts] { run(*opts); });

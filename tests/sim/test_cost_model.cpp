@@ -4,12 +4,18 @@
 // asserts on a measured time: timing on a shared machine decides nothing here.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
+#include <memory>
 #include <random>
 #include <string>
 #include <vector>
 
+#include "kernel/dataset.h"
 #include "kernel/error.h"
+#include "kernel/node_renderer.h"
+#include "kernel/raycaster.h"
+#include "kernel/renderer.h"
 #include "kernel/scene.h"
 #include "sim/cost_model.h"
 #include "sim_test_support.h"
@@ -31,6 +37,7 @@ namespace {
 CostModel distinct_model() {
   CostModel m;
   m.per_brick = 1500.25;
+  m.per_marched_brick = 6200.5;
   m.per_footprint_pixel = 3.5;
   m.per_ray = 21.75;
   m.per_segment = 4.125;
@@ -45,6 +52,8 @@ CostModel distinct_model() {
   m.per_lzo_decompressed_byte = 0.45;
   m.per_scanned_pixel = 0.3;
   m.per_span_pixel_applied = 0.85;
+  m.per_brick_in_frame = 812.75;
+  m.per_poll = 4321.125;
   m.source = "test model: <made up> & \"quoted\"";
   return m;
 }
@@ -75,6 +84,9 @@ std::vector<std::string> valid_lines() {
       coefficient_line("per_lzo_decompressed_byte", "0.4", "LZO output byte"),
       coefficient_line("per_scanned_pixel", "0.3", "scanned pixel"),
       coefficient_line("per_span_pixel_applied", "0.8", "span pixel"),
+      coefficient_line("per_marched_brick", "5000", "brick marched"),
+      coefficient_line("per_brick_in_frame", "700", "brick rendered in a frame"),
+      coefficient_line("per_poll", "3000", "wake-up"),
       "</cost_model>",
   };
 }
@@ -101,7 +113,74 @@ std::string load_error(const std::vector<std::string>& lines) {
   return {};
 }
 
+// A small procedural scene (a 48^3 supernova, 16-voxel bricks, 64x48 pixels) named `name`.
+std::string tiny_scene_xml(const std::string& name) {
+  return R"(<?xml version="1.0"?>
+<scene name=")" + name + R"(">
+  <dataset generator="supernova" size="48" seed="1"/>
+  <transfer_function preset="isosurfaces" centres="0.5 0.8 1.1 1.4" half_width="0.06"
+                     opacity="0.15" unit_length="1"/>
+  <camera projection="perspective" fov="30" azimuth="30" elevation="20"/>
+  <image width="64" height="48"/>
+  <render step="0.5" brick_size="16" threads="1"/>
+</scene>
+)";
+}
+
 }  // namespace
+
+TEST_CASE("work counters: bricks_marched counts the bricks with a ray marched, once each",
+          "[cost][counters]") {
+  TempFile file("tiny.xml", tiny_scene_xml("tiny"));
+  const SceneSpec scene = load_scene(file.path().string());
+  const std::unique_ptr<VolumeSource> source = open_dataset(scene.dataset);
+  RendererOptions ro = scene.renderer;
+  ro.params.step_mm = resolve_step_mm(scene, source->info());
+  ro.params.skip_opaque = true;
+  const Renderer renderer(*source, scene.transfer_function, ro);
+  const Camera camera = make_camera(scene.camera, source->info(), scene.width, scene.height);
+  const FrameContext ctx = renderer.context(camera);
+  const FloatImage empty(scene.width, scene.height);
+  FloatImage opaque(scene.width, scene.height);
+  for (RgbT& p : opaque.pixels()) p = RgbT{0, 0, 0, 0};
+
+  uint64_t with_rays = 0;
+  for (const int64_t id : renderer.visible_order(camera)) {
+    const Brick& brick = renderer.volume().brick(id);
+    WorkCounters seen, hidden;
+    render_brick(ctx, brick, &empty, seen);
+    render_brick(ctx, brick, &opaque, hidden);
+    INFO("brick " << id << ": " << seen.to_string());
+    CHECK(seen.bricks_rendered == 1);
+    CHECK(seen.bricks_marched == (seen.rays_cast > 0 ? 1u : 0u));
+    with_rays += seen.bricks_marched;
+    // Behind a fully opaque buffer every ray is skipped: rendered, never marched.
+    CHECK(hidden.bricks_rendered == 1);
+    CHECK(hidden.rays_cast == 0);
+    CHECK(hidden.bricks_marched == 0);
+    CHECK(hidden.rays_skipped_occluded == seen.rays_cast);
+
+    // In bands of rows: counted by one band only, also when the top rows are occluded.
+    FloatImage top_opaque = empty;
+    const Rect r = brick_footprint(ctx, brick);
+    for (int y = r.y0; y < std::min(r.y1, r.y0 + 5); ++y)
+      for (int x = r.x0; x < r.x1; ++x) top_opaque.at(x, y) = RgbT{0, 0, 0, 0};
+    for (const FloatImage* shared : {&empty, static_cast<const FloatImage*>(&top_opaque)}) {
+      WorkCounters whole, banded;
+      render_brick(ctx, brick, shared, whole);
+      TileImage image = begin_brick(ctx, brick, banded);
+      for (int y = r.y0; y < r.y1; y += 3)
+        render_brick_rows(ctx, brick, shared, y, y + 3, image, banded);
+      CHECK(banded == whole);
+    }
+  }
+  CHECK(with_rays > 2);
+  // A frame's sum: its bricks with a ray marched (one thread, so the same rays as above).
+  FloatImage shared = empty;
+  const WorkCounters frame = render_node(ctx, renderer.visible_order(camera), shared, 1);
+  CHECK(frame.bricks_marched == with_rays);
+  CHECK(frame.bricks_marched <= frame.bricks_rendered);
+}
 
 TEST_CASE("cost model: render_ops is linear in the counters and matches a hand computation",
           "[cost]") {
@@ -116,9 +195,14 @@ TEST_CASE("cost model: render_ops is linear in the counters and matches a hand c
   a.shaded_segments = 7000;
   a.early_terminations = 40;  // no coefficient either
   a.pixels_blended = 900;
-  const double by_hand = 2 * 1500.25 + 1000 * 3.5 + 600 * 21.75 + 20000 * 4.125 +
-                         50000 * 0.625 + 7000 * 9.0 + 900 * 1.375;
-  CHECK(m.render_ops(a) == by_hand);  // exactly representable terms: no rounding
+  a.bricks_marched = 1;
+  const double isolated = 2 * 1500.25 + 6200.5 + 1000 * 3.5 + 600 * 21.75 + 20000 * 4.125 +
+                          50000 * 0.625 + 7000 * 9.0 + 900 * 1.375;
+  // A brick rendered on its own (a calibration row) has no in-frame cost.
+  CHECK(isolated_ops(m, a) == isolated);  // exactly representable terms: no rounding
+  // Every brick the simulator renders is inside a frame: 812.75 more per brick. per_poll is no
+  // render cost.
+  CHECK(m.render_ops(a) == isolated + 2 * 812.75);
 
   WorkCounters b;
   b.bricks_rendered = 1;
@@ -137,6 +221,17 @@ TEST_CASE("cost model: render_ops is linear in the counters and matches a hand c
   WorkCounters one_segment;
   one_segment.segments = 1;
   CHECK(m.render_ops(one_segment) == m.per_segment);
+  WorkCounters one_brick;
+  one_brick.bricks_rendered = 1;
+  CHECK(m.render_ops(one_brick) == m.per_brick + m.per_brick_in_frame);
+  CHECK(isolated_ops(m, one_brick) == m.per_brick);
+  one_brick.bricks_marched = 1;
+  CHECK(isolated_ops(m, one_brick) == m.per_brick + m.per_marched_brick);
+  CHECK(m.render_ops(one_brick) == m.per_brick + m.per_marched_brick + m.per_brick_in_frame);
+  // A blend (a render actor charges it on its own) has no brick: no in-frame term.
+  WorkCounters blend;
+  blend.pixels_blended = 64;
+  CHECK(m.render_ops(blend) == 64 * m.per_pixel_blended);
 }
 
 TEST_CASE("cost model: save and load round-trip every coefficient exactly", "[cost]") {
@@ -160,6 +255,9 @@ TEST_CASE("cost model: save and load round-trip every coefficient exactly", "[co
   CHECK(back.per_lzo_decompressed_byte == m.per_lzo_decompressed_byte);
   CHECK(back.per_scanned_pixel == m.per_scanned_pixel);
   CHECK(back.per_span_pixel_applied == m.per_span_pixel_applied);
+  CHECK(back.per_marched_brick == m.per_marched_brick);
+  CHECK(back.per_brick_in_frame == m.per_brick_in_frame);
+  CHECK(back.per_poll == m.per_poll);
   // The loaded source names the file and keeps the saved text (escaped on the way out).
   CHECK_THAT(back.source, StartsWith(path + ": "));
   CHECK_THAT(back.source, Contains(m.source));
@@ -182,6 +280,9 @@ TEST_CASE("cost model: save and load round-trip every coefficient exactly", "[co
   const CostModel h = CostModel::load(hand.path().string());
   CHECK(h.per_segment == 4);
   CHECK(h.per_encoded_byte == 0.06);
+  CHECK(h.per_marched_brick == 5000);
+  CHECK(h.per_brick_in_frame == 700);
+  CHECK(h.per_poll == 3000);
   CHECK_THAT(h.source, Contains("hand-written"));
 }
 
@@ -191,7 +292,8 @@ TEST_CASE("cost model: defaults are a complete calibration", "[cost]") {
                    d.per_empty_segment, d.per_shaded_segment, d.per_visible_segment, d.per_pixel_blended,
                    d.per_composited_pixel, d.per_quantized_pixel, d.per_encoded_byte,
                    d.per_lzo_compressed_byte, d.per_lzo_decompressed_byte, d.per_scanned_pixel,
-                   d.per_span_pixel_applied}) {
+                   d.per_span_pixel_applied, d.per_marched_brick, d.per_brick_in_frame,
+                   d.per_poll}) {
     CHECK(std::isfinite(v));
     CHECK(v >= 0);
   }
@@ -200,6 +302,7 @@ TEST_CASE("cost model: defaults are a complete calibration", "[cost]") {
   CHECK(d.per_shaded_segment + d.per_segment > 0);
   CHECK(d.per_composited_pixel > 0);
   CHECK(d.per_lzo_compressed_byte > 0);
+  CHECK(d.per_poll > 0);  // measured on this machine (a wake-up is never free)
   CHECK_THAT(d.source, StartsWith("defaults: "));
   // And they survive the file form.
   TempFile dir("placeholder", "");
@@ -400,18 +503,11 @@ TEST_CASE("cost model NNLS: keeps coefficients >= 0 where least squares goes neg
 TEST_CASE("cost model calibration: a tiny run gives finite non-negative coefficients and reports "
           "its residuals",
           "[cost][calibration]") {
-  TempFile scene_file("tiny.xml", R"(<?xml version="1.0"?>
-<scene name="tiny-supernova">
-  <dataset generator="supernova" size="48" seed="1"/>
-  <transfer_function preset="isosurfaces" centres="0.5 0.8 1.1 1.4" half_width="0.06"
-                     opacity="0.15" unit_length="1"/>
-  <camera projection="perspective" fov="30" azimuth="30" elevation="20"/>
-  <image width="64" height="48"/>
-  <render step="0.5" brick_size="16" threads="1"/>
-</scene>
-)");
+  TempFile scene_file("tiny.xml", tiny_scene_xml("tiny-supernova"));
+  TempFile held_file("held.xml", tiny_scene_xml("tiny-held-out"));
   CalibrationOptions options;
   options.scenes.push_back(load_scene(scene_file.path().string()));
+  options.held_out.push_back(load_scene(held_file.path().string()));
   options.width = 64;
   options.height = 48;
   options.steps = {0.5, 1.0};
@@ -445,7 +541,8 @@ TEST_CASE("cost model calibration: a tiny run gives finite non-negative coeffici
                    m.per_empty_segment, m.per_shaded_segment, m.per_visible_segment, m.per_pixel_blended,
                    m.per_composited_pixel, m.per_quantized_pixel, m.per_encoded_byte,
                    m.per_lzo_compressed_byte, m.per_lzo_decompressed_byte, m.per_scanned_pixel,
-                   m.per_span_pixel_applied}) {
+                   m.per_span_pixel_applied, m.per_marched_brick, m.per_brick_in_frame,
+                   m.per_poll}) {
     CHECK(std::isfinite(v));
     CHECK(v >= 0);
   }
@@ -457,23 +554,73 @@ TEST_CASE("cost model calibration: a tiny run gives finite non-negative coeffici
   CHECK(std::isfinite(r.brick_rms_ns));
   CHECK(r.brick_mean_ns > 0);
   double predicted = 0;
-  for (const CalibrationRow& row : r.rows) predicted += m.render_ops(row.counters);
+  for (const CalibrationRow& row : r.rows) predicted += isolated_ops(m, row.counters);
   CHECK_THAT(r.total.predicted_ns, WithinRel(predicted, 1e-12));
   size_t variant_rows = 0;
   for (const FitSummary& v : r.variants) variant_rows += v.rows;
   CHECK(variant_rows == r.rows.size());
   CHECK(r.scenes[0].rows == r.rows.size());
 
-  // The whole-frame check: the scene's frame at its own step, priced by the fitted model.
-  REQUIRE(r.frames.size() == 1);
-  const FrameCheck& frame = r.frames[0];
-  CHECK(frame.fit.label == "tiny-supernova");
-  CHECK(frame.fit.rows == 1);  // one repeat
-  CHECK(frame.fit.measured_ns > 0);
-  CHECK(frame.counters.bricks_rendered > 0);
-  CHECK(frame.counters.pixels_blended > 0);
-  CHECK_THAT(frame.fit.predicted_ns, WithinRel(m.render_ops(frame.counters), 1e-12));
-  CHECK(std::isfinite(frame.fit.relative_error()));
+  // The whole-frame check: the scene's frames at its own step on 1 and 2 threads, priced by the
+  // fitted model (in-frame term included).
+  REQUIRE(r.frames.size() == 2);
+  for (const FrameCheck& frame : r.frames) {
+    CHECK(frame.fit.label == "tiny-supernova");
+    CHECK(frame.step == 0.5);
+    CHECK(frame.fit.rows == 1);  // one repeat
+    CHECK(frame.fit.measured_ns > 0);
+    CHECK(frame.wall_ns > 0);
+    CHECK(frame.counters.bricks_rendered > 0);
+    CHECK(frame.counters.bricks_marched > 0);
+    CHECK(frame.counters.pixels_blended > 0);
+    CHECK_THAT(frame.fit.predicted_ns, WithinRel(m.render_ops(frame.counters), 1e-12));
+    CHECK(std::isfinite(frame.fit.relative_error()));
+  }
+  CHECK(r.frames[0].threads == 1);
+  CHECK(r.frames[1].threads == 2);
+  // The frame term is fitted on the frames at the other step only, never the checked ones.
+  REQUIRE(r.frame_rows.size() == 2);
+  for (const FrameCheck& f : r.frame_rows) CHECK(f.step == 1.0);
+  CHECK(r.frame_term.rows == 2);
+  CHECK(r.frame_term.weight > 0);
+  // per_brick_in_frame: the frames' time beyond the same bricks and blends timed alone (the
+  // variant with the scene's own settings and an empty buffer), per brick, never negative.
+  REQUIRE(r.frame_term.measured_rows == 2);
+  double alone = 0, excess = 0, ab = 0, aa = 0;
+  for (const CalibrationRow& row : r.rows)
+    if (row.variant == 11) alone += row.ns;  // the second step's first variant
+  CHECK_THAT(r.variants[11].label,
+             StartsWith("tiny-supernova | step 1 |") && Contains("buffer empty"));
+  for (const FrameCheck& f : r.frame_rows) {
+    CHECK_THAT(f.bricks_alone_ns, WithinRel(alone, 1e-12));
+    const double e = f.fit.measured_ns - f.bricks_alone_ns;
+    excess += e;
+    ab += e * double(f.counters.bricks_rendered);
+    aa += double(f.counters.bricks_rendered) * double(f.counters.bricks_rendered);
+  }
+  CHECK_THAT(r.frame_term.excess_ns, WithinRel(excess, 1e-9));
+  CHECK_THAT(m.per_brick_in_frame, WithinRel(std::max(0.0, ab / aa), 1e-9));
+
+  // The held-out scene: its frames are checked, and nothing of it is in any fit.
+  REQUIRE(r.held_out_frames.size() == 2);
+  for (const FrameCheck& f : r.held_out_frames) {
+    CHECK(f.fit.label == "tiny-held-out");
+    CHECK(f.fit.measured_ns > 0);
+    CHECK_THAT(f.fit.predicted_ns, WithinRel(m.render_ops(f.counters), 1e-12));
+  }
+  for (const FitSummary& v : r.variants) CHECK_THAT(v.label, !Contains("tiny-held-out"));
+  for (const FrameCheck& f : r.frame_rows) CHECK(f.fit.label == "tiny-supernova");
+  for (const FrameCheck& f : r.frames) CHECK(f.fit.label == "tiny-supernova");
+
+  // The communication thread's wake-ups were timed.
+  bool polled = false;
+  for (const MicroBenchmark& mb : r.micro)
+    if (mb.coefficient == "per_poll") {
+      polled = true;
+      CHECK(mb.units > 0);
+      CHECK(m.per_poll == mb.ns_per_unit());
+    }
+  CHECK(polled);
 
   // Every coefficient micro-benchmark ran on real work.
   for (const char* name : {"per_composited_pixel", "per_quantized_pixel", "per_encoded_byte",
@@ -490,4 +637,15 @@ TEST_CASE("cost model calibration: a tiny run gives finite non-negative coeffici
     CHECK(found);
   }
   CHECK(r.lzo_size_ratio > 0);
+}
+
+TEST_CASE("cost model calibration: a held-out scene may not also be a calibration scene",
+          "[cost][calibration][errors]") {
+  TempFile scene_file("tiny.xml", tiny_scene_xml("tiny-supernova"));
+  CalibrationOptions options;
+  options.scenes.push_back(load_scene(scene_file.path().string()));
+  options.held_out.push_back(options.scenes.front());
+  options.repeats = 1;
+  CHECK_THROWS_WITH(calibrate(options),
+                    Contains("tiny-supernova") && Contains("calibration scene and a held-out"));
 }
