@@ -94,17 +94,19 @@ def cost_model_text(choice: str) -> str:
 
 
 def whole_frame_check(costs: Optional[Path]) -> str:
-    """The calibration's own check of whole single-thread frames against the model (the part of
-    a row's error that is the cost model's, not MPI's), from the cost model's source, or ''."""
+    """The calibration's own check of whole frames against the model (the part of a row's error
+    that is the cost model's, not MPI's), from the cost model's source, or ''."""
     if costs is None or not costs.exists():
         return ""
     source = ET.parse(costs).getroot().get("source", "")
-    found = re.search(r"whole frames ([^;]*)", source)
+    found = re.search(r"whole frames (?:\(core time\) )?([^;]*)", source)
     if not found:
         return ""
-    return ("The cost model's own check of whole frames (`sortlast calibrate`: one thread, the "
-            "model's price of a frame's counted work against its measured time; the fit is over "
-            f"bricks rendered one by one): {found.group(1)}.")
+    held_out = re.search(r"; held out ([^;]*)", source)
+    return ("The cost model's own check of whole frames (`sortlast calibrate`: the model's price "
+            "of a frame's counted work against its measured time, frames in no fit): "
+            f"{found.group(1)}" + (f"; held-out scenes {held_out.group(1)}" if held_out else "") +
+            ".")
 
 
 def measure(args: argparse.Namespace, out: Path) -> tuple[Path, dict, dict]:

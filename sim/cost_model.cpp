@@ -6,9 +6,10 @@
 // is rendered on its own with render_brick and timed with steady_clock; its private buffer is
 // then blended onto a scratch frame and timed too. A pass renders all bricks of a variant once,
 // front to back, so each brick's data comes from memory as in a frame; passes are interleaved
-// over the variants of a step and the minimum per brick is kept. The rows (one per brick
-// rendered, one per brick blended) are fitted by NNLS in absolute time, so that the big bricks
-// that make up a frame's time weigh most. Communication side: micro-benchmarks on the real
+// over the variants of a step and the minimum per brick is kept. The blend rows give
+// per_pixel_blended (least squares, x >= 0); the brick rows, less their blending, are fitted by
+// NNLS in absolute time, so that the big bricks that make up a frame's time weigh most, together
+// with whole frames (below). Communication side: micro-benchmarks on the real
 // rendered frame of each scene cut into a 4x4 grid of fragments (see communication_benchmarks),
 // priced per unit as the simulator charges them (sim/simulation.cpp).
 //
@@ -28,16 +29,16 @@
 //    and blends timed one by one (the brick rows of the variant with the scene's settings and an
 //    empty buffer), over its bricks (per_brick_in_frame()). render_ops charges it with each brick;
 //    the brick rows, rendered alone, do not have it (isolated_ops prices them).
-//  - Less that, the frames are rows of the NNLS, with the brick rows (per_pixel_blended is
-//    fitted first, on the blend rows alone: a frame blends each footprint pixel once, so frame
-//    rows cannot tell blending from footprint pixels). The variants
-//    that decorrelate the counters also spread the fit's error over mixes of work that frames
-//    do not have (about -13 % on the scenes' own settings, +25 to +60 % with shading off, in one
-//    calibration on this machine: the counters' costs are not quite linear across shading on and
-//    off); the frame rows pull it to the mix that frames have. They are weighted so that all of
-//    them together weigh as much as all brick rows together (frame_row_weight): the
-//    frames are what the simulator prices, the brick rows pin down what the few frames, nearly
-//    multiples of each other, cannot tell apart.
+//  - Less that, the frames are rows of the NNLS, with the brick rows. (per_pixel_blended is
+//    fitted before, on the blend rows alone: a frame blends each footprint pixel once, so its
+//    row cannot tell blending from footprint pixels.) The variants that decorrelate the counters
+//    also spread the fit's error over mixes of work that frames do not have (about -13 % on the
+//    scenes' own settings, +25 to +60 % with shading off, in one brick-only calibration on this
+//    machine: the counters' costs are not quite linear across shading on and off); the frame
+//    rows pull it to the mix that frames have. They are weighted so that all of them together
+//    weigh as much as all brick rows together (frame_row_weight): the frames are what the
+//    simulator prices, and the brick rows pin down what the few frames, nearly multiples of each
+//    other, cannot tell apart.
 // A frame's measured price is its core time, the process's CPU time over render_node, i.e. the
 // render threads' busy time (a thread waiting for work or for the lock costs neither the host
 // nor the simulator a core), the least of the repeats (load only ever adds, as for the bricks).

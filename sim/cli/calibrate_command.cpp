@@ -124,9 +124,9 @@ std::string frame_errors(const std::vector<sim::FrameCheck>& frames) {
 void print_result(const sim::CalibrationResult& r) {
   size_t brick_rows = 0;
   for (const sim::CalibrationRow& row : r.rows) brick_rows += row.counters.bricks_rendered > 0;
-  std::printf("\nrender coefficients: NNLS over %zu brick rows and %zu blend rows "
-              "(unconstrained least squares alongside)\n",
-              brick_rows, r.rows.size() - brick_rows);
+  std::printf("\nrender coefficients: per_pixel_blended over %zu blend rows, the others NNLS "
+              "over %zu brick rows and %zu frame rows (unconstrained least squares alongside)\n",
+              r.rows.size() - brick_rows, brick_rows, r.frame_term.rows);
   const auto names = sim::render_coefficient_names();
   const auto values = sim::render_coefficients(r.model);
   for (size_t j = 0; j < names.size(); ++j)

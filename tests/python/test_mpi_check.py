@@ -56,3 +56,11 @@ def test_whole_frame_check_is_read_from_the_cost_models_source(tmp_path):
                      encoding="utf-8")
     assert mpi_check.whole_frame_check(older) == ""
     assert mpi_check.whole_frame_check(None) == ""
+    # Since the frames are fitted too: core time, 1 and 2 threads, and the held-out scenes.
+    newer = tmp_path / "newer.xml"
+    newer.write_text('<cost_model source="sortlast calibrate, ...; whole frames (core time) '
+                     '1 thread head -1.0 %, 2 threads head -2.0 %; held out 1 thread beetle '
+                     '+3.0 %; per-brick RMS 1 us"/>', encoding="utf-8")
+    text = mpi_check.whole_frame_check(newer)
+    assert text.endswith("1 thread head -1.0 %, 2 threads head -2.0 %; held-out scenes "
+                         "1 thread beetle +3.0 %.")
