@@ -6,10 +6,11 @@
 // is rendered on its own with render_brick and timed with steady_clock; its private buffer is
 // then blended onto a scratch frame and timed too. A pass renders all bricks of a variant once,
 // front to back, so each brick's data comes from memory as in a frame; passes are interleaved
-// over the variants of a step and the minimum per brick is kept. The blend rows give
-// per_pixel_blended (least squares, x >= 0); the brick rows, less their blending, are fitted by
-// NNLS in absolute time, so that the big bricks that make up a frame's time weigh most, together
-// with whole frames (below). Communication side: micro-benchmarks on the real
+// over the variants of a step and the minimum per brick is kept. The fit is NNLS in absolute
+// time, so that the big bricks that make up a frame's time weigh most, in three stages, each on
+// the rows that time its coefficients (with those of the stages before, subtracted): the blend
+// rows give per_pixel_blended; the bricks with no ray marched (every ray skipped) per_brick and
+// per_footprint_pixel; the other bricks and whole frames (below) the marching coefficients. Communication side: micro-benchmarks on the real
 // rendered frame of each scene cut into a 4x4 grid of fragments (see communication_benchmarks),
 // priced per unit as the simulator charges them (sim/simulation.cpp).
 //
@@ -29,9 +30,12 @@
 //    and blends timed one by one (the brick rows of the variant with the scene's settings and an
 //    empty buffer), over its bricks (per_brick_in_frame()). render_ops charges it with each brick;
 //    the brick rows, rendered alone, do not have it (isolated_ops prices them).
-//  - Less that, the frames are rows of the NNLS, with the brick rows. (per_pixel_blended is
-//    fitted before, on the blend rows alone: a frame blends each footprint pixel once, so its
-//    row cannot tell blending from footprint pixels.) The variants that decorrelate the counters
+//  - Less that, the frames are rows of the last stage, with the marched bricks. (The stages
+//    before are fitted without frames, which could not tell their coefficients apart: a frame
+//    blends each footprint pixel once, and a scene's frames all have the same bricks and
+//    footprints. With frames in one fit, their weight moved a brick's fixed cost from its
+//    footprint to per_brick, and a brick whose rays are all skipped was priced 35 % off.)
+//    The variants that decorrelate the counters
 //    also spread the fit's error over mixes of work that frames do not have (about -13 % on the
 //    scenes' own settings, +25 to +60 % with shading off, in one brick-only calibration on this
 //    machine: the counters' costs are not quite linear across shading on and off); the frame
@@ -365,9 +369,9 @@ CostModel CostModel::defaults() {
   m.per_brick_in_frame = 0;
   // Not a render cost, so free to be this machine's: the communication thread's CPU time per
   // wake-up in `sortlast calibrate` (poll_benchmark, 2 render threads, 512x384), 2-core AMD EPYC
-  // under KVM, 2026-12-18, while other sessions built (load average 2-7): 10.1 to 12.6 us in
-  // five runs.
-  m.per_poll = 11000;
+  // under KVM, 2026-12-18, while other sessions built (load average 3-5): the median of seven
+  // runs, which gave 10.1 to 12.6 us.
+  m.per_poll = 11500;
   m.source =
       "defaults: sortlast calibrate --repeats 5 --threads 1 --size 512x384 (default scenes), "
       "2026-12-14 04:22 UTC, Intel(R) Xeon(R) Processor (2 cores, KVM), AVX-512 marcher; render "
@@ -1069,6 +1073,41 @@ double per_brick_in_frame(const std::vector<FrameCheck>& frames, FrameTermFit& f
   return aa > 0 ? std::max(0.0, ab / aa) : 0.0;
 }
 
+// A row of one stage of the render fit: counters, measured time, weight.
+struct StageRow {
+  WorkCounters counters;
+  double ns;
+  double weight;
+};
+
+// One stage of the render fit: NNLS of the rows' time less what the coefficients of the stages
+// before price (those of m not yet fitted are still 0), over the render_counts columns `free`.
+// Sets those coefficients in m and their diagnostics in result. A stage without rows leaves its
+// coefficients at 0.
+void fit_stage(const std::vector<StageRow>& rows, const std::vector<size_t>& free, CostModel& m,
+               CalibrationResult& result) {
+  for (size_t j : free) SL_CHECK_EQ(m.*(kCoefficients[j].member), 0.0);
+  if (rows.empty()) {
+    for (size_t j : free) result.at_bound[j] = true;
+    return;
+  }
+  std::vector<std::vector<double>> a;
+  std::vector<double> b;
+  for (const StageRow& r : rows) {
+    const std::array<double, kRenderCoefficients> n = render_counts(r.counters);
+    std::vector<double>& row = a.emplace_back();
+    for (size_t j : free) row.push_back(r.weight * n[j]);
+    b.push_back(r.weight * (r.ns - isolated_ops(m, r.counters)));
+  }
+  const NnlsFit fit = solve_nnls(a, b);
+  const std::vector<double> ls = solve_least_squares(a, b);
+  for (size_t k = 0; k < free.size(); ++k) {
+    m.*(kCoefficients[free[k]].member) = fit.x[k];
+    result.unconstrained[free[k]] = ls[k];
+    result.at_bound[free[k]] = fit.at_bound[k];
+  }
+}
+
 // The weight of a frame row: sum over frame rows of (w b)^2 = sum over the other rows of b^2,
 // over brick rows: the frames together count as much as the bricks together.
 double frame_row_weight(const std::vector<CalibrationRow>& rows,
@@ -1270,52 +1309,31 @@ CalibrationResult calibrate(const CalibrationOptions& options) {
     }
   }
 
-  // The render fit: brick and blend rows, then the frame rows (less per_brick_in_frame),
-  // weighted.
+  // The render fit, after per_brick_in_frame (which the frame rows then leave out).
   CostModel& m = result.model;
   FrameTermFit& frame_fit = result.frame_term;
   m.per_brick_in_frame = per_brick_in_frame(result.frame_rows, frame_fit);
-  // Blending first, from the blend rows alone, which time nothing else: in a frame every
-  // footprint pixel is blended once, so the frame rows cannot tell the two apart.
-  const size_t blend = kRenderCoefficients - 1;  // per_pixel_blended
-  {
-    std::vector<std::vector<double>> a;
-    std::vector<double> b;
-    for (const CalibrationRow& row : result.rows)
-      if (row.counters.bricks_rendered == 0) {
-        a.push_back({double(row.counters.pixels_blended)});
-        b.push_back(row.ns);
-      }
-    const NnlsFit fit = a.empty() ? NnlsFit{{0.0}, {true}, 0, 0} : solve_nnls(a, b);
-    m.per_pixel_blended = fit.x[0];
-    result.unconstrained[blend] = a.empty() ? 0.0 : solve_least_squares(a, b)[0];
-    result.at_bound[blend] = fit.at_bound[0];
+  // In three stages, each on the rows that time its coefficients alone or with those of the
+  // stages before: blending on the blend rows (a frame blends each footprint pixel once, so its
+  // rows cannot tell blending from footprint pixels); per_brick and per_footprint_pixel on the
+  // bricks with no ray marched (every ray skipped, as behind the fully opaque buffers: a scene's
+  // frames all have the same bricks and footprints, so they cannot tell those two apart); the
+  // marching coefficients on the other bricks and the frames.
+  std::vector<StageRow> blends, unmarched, marched;
+  for (const CalibrationRow& row : result.rows) {
+    const WorkCounters& c = row.counters;
+    (c.bricks_rendered == 0 ? blends : c.bricks_marched == 0 ? unmarched : marched)
+        .push_back(StageRow{c, row.ns, 1.0});
   }
-  std::vector<std::vector<double>> a;
-  std::vector<double> b;
-  a.reserve(result.rows.size() + result.frame_rows.size());
-  auto add_row = [&](const WorkCounters& c, double ns, double weight) {
-    std::array<double, kRenderCoefficients> n = render_counts(c);
-    n[blend] = 0;
-    a.emplace_back(n.begin(), n.end());
-    for (double& v : a.back()) v *= weight;
-    b.push_back(weight * (ns - m.per_pixel_blended * double(c.pixels_blended)));
-  };
-  for (const CalibrationRow& row : result.rows)
-    if (row.counters.bricks_rendered > 0) add_row(row.counters, row.ns, 1.0);
   frame_fit.rows = result.frame_rows.size();
   frame_fit.weight = frame_row_weight(result.rows, result.frame_rows);
   for (const FrameCheck& f : result.frame_rows)
-    add_row(f.counters,
-            f.fit.measured_ns - m.per_brick_in_frame * double(f.counters.bricks_rendered),
-            frame_fit.weight);
-  const NnlsFit fit = solve_nnls(a, b);
-  const std::vector<double> ls = solve_least_squares(a, b);
-  for (size_t j = 0; j < blend; ++j) {
-    m.*(kCoefficients[j].member) = fit.x[j];
-    result.unconstrained[j] = ls[j];
-    result.at_bound[j] = fit.at_bound[j];
-  }
+    marched.push_back(StageRow{
+        f.counters, f.fit.measured_ns - m.per_brick_in_frame * double(f.counters.bricks_rendered),
+        frame_fit.weight});
+  fit_stage(blends, {8}, m, result);
+  fit_stage(unmarched, {0, 2}, m, result);
+  fit_stage(marched, {1, 3, 4, 5, 6, 7}, m, result);
   micro.add("communication thread wake-up (its CPU time)", "per_poll", "wake-up", poll.wakeups,
             poll.poll_ns);
   micro.add("render threads' extra CPU per wake-up", "", "wake-up", poll.render_extra_wakeups,
