@@ -369,9 +369,9 @@ CostModel CostModel::defaults() {
   m.per_brick_in_frame = 0;
   // Not a render cost, so free to be this machine's: the communication thread's CPU time per
   // wake-up in `sortlast calibrate` (poll_benchmark, 2 render threads, 512x384), 2-core AMD EPYC
-  // under KVM, 2026-12-18, while other sessions built (load average 3-5): the median of seven
+  // under KVM, 2026-12-18, while other sessions built (load average 3-5): the median of eight
   // runs, which gave 10.1 to 12.6 us.
-  m.per_poll = 11500;
+  m.per_poll = 11700;
   m.source =
       "defaults: sortlast calibrate --repeats 5 --threads 1 --size 512x384 (default scenes), "
       "2026-12-14 04:22 UTC, Intel(R) Xeon(R) Processor (2 cores, KVM), AVX-512 marcher; render "

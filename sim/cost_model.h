@@ -3,7 +3,8 @@
 // operations per second maps it to the target CPU, see platforms/README.md).
 //
 // Coefficients come from `sortlast calibrate` (least squares over measured brick timings and
-// compositing/LZO micro-benchmarks on the host) and are stored in a small XML file with units;
+// whole frames, and compositing/LZO/polling micro-benchmarks on the host; sim/cost_model.cpp)
+// and are stored in a small XML file with units;
 // CostModel::defaults() holds a calibration of this project's 2-core machine so that the
 // simulator runs without one. Every coefficient is in ns per unit on the calibration host.
 #pragma once

@@ -1,7 +1,9 @@
-// `sortlast calibrate [SCENE.xml ...] --out FILE.xml [--repeats N] [--threads 1] [--size WxH]`:
-// measures what the kernel's counted work costs on this host (single-threaded), fits the render
-// coefficients, runs the communication micro-benchmarks, writes the cost model XML and prints
-// the coefficients and the fit's residuals (see sim/cost_model.cpp for the method).
+// `sortlast calibrate [SCENE.xml ...] --out FILE.xml [--repeats N] [--threads 1] [--size WxH]
+// [--held-out SCENE.xml ...]`: measures what the kernel's counted work costs on this host (bricks
+// one by one on one thread, whole frames on 1 and 2), fits the render coefficients, runs the
+// communication micro-benchmarks, checks whole frames of the calibration scenes and of held-out
+// scenes (in no fit), writes the cost model XML and prints the coefficients, the fit's residuals
+// and the checks (see sim/cost_model.cpp for the method).
 #include <algorithm>
 #include <cstdio>
 #include <ctime>
@@ -277,8 +279,10 @@ void add_calibrate_command(CLI::App& app) {
   auto opts = std::make_shared<CalibrateOptions>();
   CLI::App* cmd = app.add_subcommand(
       "calibrate",
-      "Measure the cost model on this host (single-threaded): fit per-brick render costs, time "
-      "the compositing/LZO/span kernels, write the cost model XML");
+      "Measure the cost model on this host: fit render costs on bricks timed one by one and on "
+      "whole 1- and 2-thread frames, time the compositing/LZO/span kernels and the "
+      "communication thread's wake-ups, check whole frames of held-out scenes, write the cost "
+      "model XML");
   cmd->add_option("scenes", opts->scenes,
                   "Scene XML files (default: experiments/scenes/default.xml and supernova.xml)");
   cmd->add_option("--out", opts->out, "Cost model file to write (XML)")->required();
