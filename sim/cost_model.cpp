@@ -204,8 +204,8 @@ struct CalibrationResult {
   // scene's own (1 and 2 threads): the frame rows of the render fit.
   std::vector<FrameCheck> frame_rows;
   FrameTermFit frame_term;
-  // The whole-frame check: each calibration scene at the step nearest its own (in no fit), then
-  // each held-out scene at its own step; 1 and 2 threads each.
+  // The whole-frame check, 1 and 2 threads each: frames, each calibration scene at the step
+  // nearest its own (in no fit); held_out_frames, each held-out scene at its own step.
   std::vector<FrameCheck> frames, held_out_frames;
   // Calibration scenes at the check's step on more render threads than the host has cores
   // (CalibrationOptions::oversubscribed_threads), in no fit: whether a term for that is needed.
