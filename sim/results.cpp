@@ -80,6 +80,7 @@ const std::vector<Column>& tail_columns() {
       {"occlusion_span_pixels", [](const ResultRow& r) { return Cell(r.occlusion_span_pixels); }},
       {"occlusion_span_bytes", [](const ResultRow& r) { return Cell(r.occlusion_span_bytes); }},
       {"bricks_rendered", [](const ResultRow& r) { return Cell(r.work.bricks_rendered); }},
+      {"bricks_marched", [](const ResultRow& r) { return Cell(r.work.bricks_marched); }},
       {"footprint_pixels", [](const ResultRow& r) { return Cell(r.work.footprint_pixels); }},
       {"rays_cast", [](const ResultRow& r) { return Cell(r.work.rays_cast); }},
       {"rays_skipped_occluded",
@@ -230,7 +231,8 @@ std::string dump_json(const nlohmann::ordered_json& j, int indent) {
 }
 
 nlohmann::json work_to_json(const WorkCounters& w) {
-  return {{"bricks_rendered", w.bricks_rendered}, {"footprint_pixels", w.footprint_pixels},
+  return {{"bricks_rendered", w.bricks_rendered}, {"bricks_marched", w.bricks_marched},
+          {"footprint_pixels", w.footprint_pixels},
           {"rays_cast", w.rays_cast}, {"rays_skipped_occluded", w.rays_skipped_occluded},
           {"segments", w.segments}, {"empty_segments", w.empty_segments},
           {"shaded_segments", w.shaded_segments}, {"visible_segments", w.visible_segments},
@@ -241,6 +243,7 @@ nlohmann::json work_to_json(const WorkCounters& w) {
 WorkCounters work_from_json(const nlohmann::json& j) {
   WorkCounters w;
   w.bricks_rendered = j.at("bricks_rendered");
+  w.bricks_marched = j.at("bricks_marched");
   w.footprint_pixels = j.at("footprint_pixels");
   w.rays_cast = j.at("rays_cast");
   w.rays_skipped_occluded = j.at("rays_skipped_occluded");

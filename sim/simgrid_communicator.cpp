@@ -178,7 +178,7 @@ double SimGridCommunicator::price(const CostModel& cost, ProtocolWork kind) {
     case ProtocolWork::AppliedSpanPixels:
       return cost.per_span_pixel_applied;
     case ProtocolWork::Polls:
-      return 0;  // not priced by this cost model yet
+      return cost.per_poll;
   }
   throw InternalError("SimGridCommunicator: unknown ProtocolWork " + std::to_string(int(kind)));
 }

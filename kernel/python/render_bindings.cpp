@@ -33,6 +33,7 @@ struct ImageBuffer {
 py::dict counters_dict(const WorkCounters& c) {
   py::dict d;
   d["bricks_rendered"] = c.bricks_rendered;
+  d["bricks_marched"] = c.bricks_marched;
   d["footprint_pixels"] = c.footprint_pixels;
   d["rays_cast"] = c.rays_cast;
   d["rays_skipped_occluded"] = c.rays_skipped_occluded;

@@ -88,7 +88,7 @@ struct LocalFrame {
 };
 
 // LocalFrame as a flat array of doubles for MPI_Gather (counters are far below 2^53).
-constexpr int kPacked = 9 + 10;
+constexpr int kPacked = 9 + 11;
 std::vector<double> pack(const LocalFrame& f) {
   const WorkCounters& w = f.work;
   return {f.start, f.render_end, f.tile_done, f.frame_end, f.occlusion_busy, double(f.bytes_sent),
@@ -96,7 +96,7 @@ std::vector<double> pack(const LocalFrame& f) {
           double(w.bricks_rendered), double(w.footprint_pixels), double(w.rays_cast),
           double(w.rays_skipped_occluded), double(w.segments), double(w.empty_segments),
           double(w.shaded_segments), double(w.visible_segments), double(w.early_terminations),
-          double(w.pixels_blended)};
+          double(w.pixels_blended), double(w.bricks_marched)};
 }
 
 LocalFrame unpack(const double* v) {
@@ -114,8 +114,8 @@ LocalFrame unpack(const double* v) {
   uint64_t* fields[] = {&w.bricks_rendered, &w.footprint_pixels, &w.rays_cast,
                         &w.rays_skipped_occluded, &w.segments, &w.empty_segments,
                         &w.shaded_segments, &w.visible_segments, &w.early_terminations,
-                        &w.pixels_blended};
-  for (int i = 0; i < 10; ++i) *fields[i] = uint64_t(v[9 + i]);
+                        &w.pixels_blended, &w.bricks_marched};
+  for (int i = 0; i < 11; ++i) *fields[i] = uint64_t(v[9 + i]);
   return f;
 }
 

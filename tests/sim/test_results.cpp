@@ -170,9 +170,9 @@ TEST_CASE("results: columns in order, labels after the configuration, none twice
       "render_s", "occlusion_exchange_s", "compositing_s", "gather_s", "render_imbalance",
       "critical_phase", "critical_phase_s", "critical_render_s", "critical_network_s",
       "latency_s", "throughput_fps", "bytes_sent", "bytes_received", "occlusion_span_pixels",
-      "occlusion_span_bytes", "bricks_rendered", "footprint_pixels", "rays_cast",
-      "rays_skipped_occluded", "segments", "empty_segments", "shaded_segments", "visible_segments",
-      "early_terminations", "pixels_blended", "host_wall_s", "host_peak_mib"};
+      "occlusion_span_bytes", "bricks_rendered", "bricks_marched", "footprint_pixels",
+      "rays_cast", "rays_skipped_occluded", "segments", "empty_segments", "shaded_segments",
+      "visible_segments", "early_terminations", "pixels_blended", "host_wall_s", "host_peak_mib"};
   CHECK(result_columns(rows) == expected);
   std::vector<std::string> without = expected;
   without.erase(without.begin() + 11, without.begin() + 13);
@@ -237,6 +237,7 @@ TEST_CASE("results: CSV and JSON read back exactly") {
         {"occlusion_span_pixels", row.occlusion_span_pixels},
         {"occlusion_span_bytes", row.occlusion_span_bytes},
         {"bricks_rendered", row.work.bricks_rendered},
+        {"bricks_marched", row.work.bricks_marched},
         {"footprint_pixels", row.work.footprint_pixels},
         {"rays_cast", row.work.rays_cast},
         {"rays_skipped_occluded", row.work.rays_skipped_occluded},
