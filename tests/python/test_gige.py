@@ -68,17 +68,32 @@ def test_gige_link_is_gigabit_and_the_fit_predicts_it(tmp_path):
     assert 20e6 < mib_rate < 130e6, f"1 MiB went at {mib_rate / 1e6:.1f} MB/s"
     assert 5e-6 < network[1] < 2e-3, f"1 B one way took {network[1] * 1e6:.1f} us"
 
-    # The platform's link pair (what the simulator's exact model charges) reproduces every
-    # measured message of 64 KiB or more within 35 % (about 12 % on a quiet host; the margin is
-    # for a loaded one, where single samples stray).
+    # The platform's link pair (what the simulator's exact model charges) is the fit of the
+    # samples calibrate-network wrote (sim/mpi/network_calibration.cpp, "fit"): latency from the
+    # messages up to 1 KiB, bandwidth the slope from 64 KiB on. Recomputed here from the
+    # samples, so a platform that does not say what was measured fails whatever the host's load.
     links = {l.get("id"): l for l in ET.parse(platform).getroot().iter("link")}
     latency = 2 * quantity(links["node-0-link"].get("latency"), {"us": 1e-6, "ms": 1e-3})
     bandwidth = quantity(links["node-0-link"].get("bandwidth"), {"MBps": 1e6, "GBps": 1e9})
     assert links["node-0-link"].get("sharing_policy") == "SPLITDUPLEX"
-    for nbytes, measured in network.items():
-        if nbytes >= 1 << 16:
-            predicted = latency + nbytes / bandwidth
-            assert abs(predicted - measured) / measured < 0.35, (nbytes, predicted, measured)
+    fit_latency, fit_bandwidth = two_regime_fit(network)
+    assert latency == pytest.approx(fit_latency, rel=1e-2), (latency, fit_latency)
+    assert bandwidth == pytest.approx(fit_bandwidth, rel=1e-2), (bandwidth, fit_bandwidth)
+    assert bandwidth < 130e6, f"fitted {bandwidth / 1e6:.1f} MB/s on a 1 Gbit/s link"
+
+
+def two_regime_fit(samples: dict[int, float]) -> tuple[float, float]:
+    """(latency s, bandwidth B/s) as calibrate-network fits them."""
+    small = {b: t for b, t in samples.items() if b <= 1024}
+    large = {b: t for b, t in samples.items() if b >= 1 << 16}
+    assert small and large, sorted(samples)
+    bandwidth = 1e12
+    for _ in range(2):
+        latency = max(1e-9, sum(t - b / bandwidth for b, t in small.items()) / len(small))
+        slope = (sum(b * (t - latency) for b, t in large.items()) /
+                 sum(b * b for b in large))
+        bandwidth = 1.0 / slope if slope > 0 else 1e12
+    return latency, bandwidth
 
 
 def test_the_script_removes_its_namespaces_when_the_command_fails():
