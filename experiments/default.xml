@@ -12,7 +12,7 @@
   <image width="512" height="384"/>
   <render step="0.25" step_unit="voxel" brick_size="32"/>
   <shading ambient="0.2" diffuse="0.7" specular="0.2" power="20"/>
-  <cluster platform="../platforms/paper-cluster-32.xml" cores_per_node="2" network="LV08"
+  <cluster platform="../platforms/paper-cluster-32.xml" cores_per_node="2" network="exact"
            placement="one-per-host"/>
   <compositing compression="none"/>
   <occlusion threshold="100"/>

@@ -23,7 +23,7 @@
   <image width="1024" height="768"/>
   <render step="0.25" step_unit="voxel" brick_size="32"/>
   <shading ambient="0.2" diffuse="0.7" specular="0.2" power="20"/>
-  <cluster platform="../platforms/paper-cluster-32.xml" cores_per_node="2" network="LV08"/>
+  <cluster platform="../platforms/paper-cluster-32.xml" cores_per_node="2" network="exact"/>
   <occlusion threshold="100"/>
   <sweep>
     <param name="cluster@nodes" values="1 2 4 8 16 32"/>

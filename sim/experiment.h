@@ -20,7 +20,7 @@ struct ClusterSpec {
   std::string platform;   // platform file (resolved against the experiment file's folder)
   int nodes = 1;          // render nodes, >= 1
   int cores_per_node = 2; // render actors per node, >= 1 (<= the host's cores is not required)
-  NetworkModel network = NetworkModel::Lv08;
+  NetworkModel network = NetworkModel::Exact;  // measured: platforms/README.md, "Network model"
   Placement placement = Placement::OnePerHost;
   SourceLocation where;
 };

@@ -114,7 +114,7 @@ TEST_CASE("experiment: defaults, labels and relative files") {
   CHECK(fs::equivalent(c.cluster.platform, dir / "cluster.xml"));
   CHECK(c.cluster.nodes == 1);
   CHECK(c.cluster.cores_per_node == 2);
-  CHECK(c.cluster.network == NetworkModel::Lv08);
+  CHECK(c.cluster.network == NetworkModel::Exact);
   CHECK(c.cluster.placement == Placement::OnePerHost);
   CHECK(c.cluster.where.line == 4);
   CHECK_FALSE(c.compositing.lzo);

@@ -292,7 +292,9 @@ TEST_CASE("a run killed after some configurations resumes without redoing or los
 TEST_CASE("pipelined frames raise throughput over synchronous frames", "[sim][run][frames]") {
   const fs::path dir = scratch("frames");
   const fs::path xml = write_experiment(
-      dir, "frames", kSmallScene, "nodes=\"3\"",
+      // LV08's latency factor makes compositing a large share of this small frame, which is
+      // what pipelining overlaps.
+      dir, "frames", kSmallScene, "nodes=\"3\" network=\"LV08\"",
       "  <frames count=\"5\" azimuth_increment=\"3\"/>\n"
       "  <sweep><param name=\"frames@pipelined\" values=\"off on\"/></sweep>\n");
   const fs::path out = dir / "out";
