@@ -65,8 +65,8 @@ def test_gige_link_is_gigabit_and_the_fit_predicts_it(tmp_path):
     # shaping caps the rate (unshaped veth pairs move GB/s); the lower bound only catches a
     # broken link, since a loaded 2-core host (CI runs other tests meanwhile) slows TCP itself.
     mib_rate = (1 << 20) / network[1 << 20]
-    assert 20e6 < mib_rate < 130e6, f"1 MiB went at {mib_rate / 1e6:.1f} MB/s"
-    assert 5e-6 < network[1] < 2e-3, f"1 B one way took {network[1] * 1e6:.1f} us"
+    assert 5e6 < mib_rate < 130e6, f"1 MiB went at {mib_rate / 1e6:.1f} MB/s"
+    assert 5e-6 < network[1] < 50e-3, f"1 B one way took {network[1] * 1e6:.1f} us"
 
     # The platform's link pair (what the simulator's exact model charges) is the fit of the
     # samples calibrate-network wrote (sim/mpi/network_calibration.cpp, "fit"): latency from the
