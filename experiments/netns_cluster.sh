@@ -86,6 +86,7 @@ command -v "$mpirun" >/dev/null || skip "'$mpirun' not found (bash bootstrap.sh 
 readonly PREFIX="slgige-$$-"
 readonly HUB="${PREFIX}hub"
 created=()
+errors=$(mktemp)
 
 # Stops what still runs in our namespaces (their pids, never by name), then deletes them; the
 # veth pairs and the bridge go with their namespaces. Safe to call twice.
@@ -96,14 +97,21 @@ cleanup() {
   done
   for ns in "${created[@]}"; do ip netns del "$ns" 2>/dev/null || true; done
   created=()
+  rm -f "$errors"
 }
 trap cleanup EXIT
 trap 'exit 130' INT TERM HUP
 
+# A failed `ip netns add` can still leave the name behind (seen in a chroot without /sys): it is
+# deleted again, so that nothing of ours outlives the script. The failing step's message is in
+# $errors for the reason the script gives.
 add_namespace() {
-  ip netns add "$1" 2>/dev/null || return 1
+  if ! ip netns add "$1" 2>"$errors"; then
+    ip netns del "$1" 2>/dev/null || true
+    return 1
+  fi
   created+=("$1")
-  ip -n "$1" link set lo up
+  ip -n "$1" link set lo up 2>"$errors"
 }
 
 # Egress shaping of one interface: tbf is what these kernels have (no netem).
@@ -111,14 +119,13 @@ shape() {
   ip netns exec "$1" tc qdisc add dev "$2" root tbf rate "$rate" burst "$burst" latency 5ms
 }
 
-add_namespace "$HUB" || skip "cannot create a network namespace ($(ip netns add "${HUB}-probe" 2>&1 || true))"
-ip netns del "${HUB}-probe" 2>/dev/null || true
+add_namespace "$HUB" || skip "cannot create a usable network namespace ($(tr '\n' ' ' <"$errors"))"
 ip -n "$HUB" link add br0 type bridge 2>/dev/null || skip "no bridge support in this kernel"
 ip -n "$HUB" addr add "$SUBNET.254/24" dev br0
 ip -n "$HUB" link set br0 up
 for ((i = 1; i <= hosts; i++)); do
   ns="${PREFIX}$i"
-  add_namespace "$ns" || skip "cannot create network namespace $ns"
+  add_namespace "$ns" || skip "cannot create network namespace $ns ($(tr '\n' ' ' <"$errors"))"
   ip -n "$HUB" link add "r$i" type veth peer name eth0 netns "$ns" 2>/dev/null ||
     skip "no veth support in this kernel"
   ip -n "$HUB" link set "r$i" master br0 up
