@@ -213,6 +213,31 @@ template <Classification K>
   }
 }
 
+// The ray through pixel (x, y), in voxel coordinates (origin o, direction d per mm of the
+// ray), and its sample indices [k0, k_end) inside the brick's domain; empty when it misses.
+struct BrickRay {
+  Ray ray;
+  double o[3], d[3];
+  int64_t k0 = 0, k_end = 0;
+};
+
+inline BrickRay brick_ray(const Marcher& m, const Camera& cam, int x, int y, double step,
+                          double inv_step) {
+  BrickRay r{cam.ray(x, y), {}, {}};
+  const Ray& ray = r.ray;
+  r.o[0] = ray.origin.x * m.inv_spacing[0];
+  r.o[1] = ray.origin.y * m.inv_spacing[1];
+  r.o[2] = ray.origin.z * m.inv_spacing[2];
+  r.d[0] = ray.direction.x * m.inv_spacing[0];
+  r.d[1] = ray.direction.y * m.inv_spacing[1];
+  r.d[2] = ray.direction.z * m.inv_spacing[2];
+  double t_in, t_out;
+  if (!slab_interval(r.o, r.d, m.brick.domain_lo, m.brick.domain_hi, t_in, t_out)) return r;
+  r.k0 = first_index_at_or_after(t_in, step, inv_step);
+  r.k_end = first_index_at_or_after(t_out, step, inv_step);
+  return r;
+}
+
 template <Interpolation I, Classification K, bool Shade, Termination Term>
 void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, WorkCounters& wc) {
   const Camera& cam = *m.ctx.camera;
@@ -228,16 +253,12 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
     // Indexed by frame x: the shared tile may start left of the frame's column 0.
     const RgbT* shared_row = shared ? shared->row(y) - shared->rect().x0 : nullptr;
     for (int x = rect.x0; x < rect.x1; ++x) {
-      const Ray ray = cam.ray(x, y);
-      const double o[3] = {ray.origin.x * m.inv_spacing[0], ray.origin.y * m.inv_spacing[1],
-                           ray.origin.z * m.inv_spacing[2]};
-      const double d[3] = {ray.direction.x * m.inv_spacing[0], ray.direction.y * m.inv_spacing[1],
-                           ray.direction.z * m.inv_spacing[2]};
-      double t_in, t_out;
-      if (!slab_interval(o, d, m.brick.domain_lo, m.brick.domain_hi, t_in, t_out)) continue;
-      const int64_t k0 = first_index_at_or_after(t_in, step, inv_step);
-      const int64_t k_end = first_index_at_or_after(t_out, step, inv_step);
-      if (k_end <= k0) continue;
+      const BrickRay r = brick_ray(m, cam, x, y, step, inv_step);
+      if (r.k_end <= r.k0) continue;
+      const Ray& ray = r.ray;
+      const double* o = r.o;
+      const double* d = r.d;
+      const int64_t k0 = r.k0, k_end = r.k_end;
       float shared_t = 1.0f;
       if (shared_row) {
         // Relaxed: another thread may be blending this pixel; either value gives the same image.
@@ -434,16 +455,8 @@ bool marches_a_ray(const Marcher& m, const TileImage* shared, const Rect& rows) 
   for (int y = rows.y1 - 1; y >= rows.y0; --y) {
     const RgbT* shared_row = shared ? shared->row(y) - shared->rect().x0 : nullptr;
     for (int x = rows.x0; x < rows.x1; ++x) {
-      const Ray ray = cam.ray(x, y);
-      const double o[3] = {ray.origin.x * m.inv_spacing[0], ray.origin.y * m.inv_spacing[1],
-                           ray.origin.z * m.inv_spacing[2]};
-      const double d[3] = {ray.direction.x * m.inv_spacing[0], ray.direction.y * m.inv_spacing[1],
-                           ray.direction.z * m.inv_spacing[2]};
-      double t_in, t_out;
-      if (!slab_interval(o, d, m.brick.domain_lo, m.brick.domain_hi, t_in, t_out)) continue;
-      if (first_index_at_or_after(t_out, step, inv_step) <=
-          first_index_at_or_after(t_in, step, inv_step))
-        continue;
+      const BrickRay r = brick_ray(m, cam, x, y, step, inv_step);
+      if (r.k_end <= r.k0) continue;
       if (shared_row && m.ctx.params.skip_opaque &&
           std::atomic_ref<float>(const_cast<float&>(shared_row[x].t))
                   .load(std::memory_order_relaxed) == 0.0f)
