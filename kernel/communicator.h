@@ -239,7 +239,7 @@ void send_spans(Communicator& comm, const DirectSendPlan& plan, const std::vecto
 int64_t receive_spans(Communicator& comm, TileImage& shared, OcclusionTracker* tracker,
                       SpanCounters& counters);
 
-// One node's side of the occlusion exchange for one frame (DESIGN.md, "Cluster semantics"),
+// One node's side of the occlusion exchange for one frame (docs/design.md, "Cluster semantics"),
 // shared by every backend: scan the shared buffer for new opaque runs and send them to the nodes
 // behind; apply the spans of the nodes in front while still rendering; tell the nodes behind
 // when no more spans will come, and know when every node in front has said so. An end of spans

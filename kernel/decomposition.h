@@ -1,5 +1,5 @@
-// Inter-node data decomposition (DESIGN.md, "Cluster semantics"): a KD-tree over the brick grid
-// cuts it into one convex box of bricks per node, for any node count N >= 1.
+// Inter-node data decomposition (docs/design.md, "Cluster semantics"): a KD-tree over the brick
+// grid cuts it into one convex box of bricks per node, for any node count N >= 1.
 //
 // Construction, recursively on a box of bricks holding n nodes (n >= 2): the low side gets
 // floor(n/2) nodes and the high side ceil(n/2); the box is cut across the axis with the most

@@ -1,6 +1,6 @@
-// Direct-send compositing (DESIGN.md, "Cluster semantics"), transport-independent: which pixels
-// each node sends to which tile owner, how an owner blends them, how the master assembles the
-// frame. Communicators (kernel/communicator.h, sim/) only move the bytes; the simulator calls
+// Direct-send compositing (docs/design.md, "Cluster semantics"), transport-independent: which
+// pixels each node sends to which tile owner, how an owner blends them, how the master assembles
+// the frame. Communicators (kernel/communicator.h, sim/) only move the bytes; the simulator calls
 // these pieces one by one and charges time between them.
 //
 // Tiles: the screen is cut into N horizontal bands, one per node, tile i owned by node i: rows

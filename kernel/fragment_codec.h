@@ -1,4 +1,4 @@
-// Wire encodings of the direct-send payloads (DESIGN.md, "Cluster semantics"). The simulator
+// Wire encodings of the direct-send payloads (docs/design.md, "Cluster semantics"). The simulator
 // charges the real encoded sizes returned here.
 //
 // Fragment (node -> tile owner): a 36-byte header (magic "SLF1", encoding, sender node, sender

@@ -1,5 +1,6 @@
-// Images. Working buffers hold premultiplied colour and transmittance T = 1 - alpha (NUMERICS.md:
-// carrying T keeps "under" exact near alpha = 1; T == 0 exactly marks an opaque pixel).
+// Images. Working buffers hold premultiplied colour and transmittance T = 1 - alpha
+// (docs/numerics.md, "Images": carrying T keeps "under" exact near alpha = 1; T == 0 exactly marks
+// an opaque pixel).
 //
 // FloatImage: a full frame (or a node's shared buffer); TileImage: a rectangle of a frame
 // (a brick's private buffer, a direct-send fragment). Both own their pixels; row 0 is the top.

@@ -1,5 +1,6 @@
-// Image error metrics (NUMERICS.md, "Error metrics"), always of a test image against a reference
-// of the same size, over the premultiplied colour channels r, g, b (what the final frame shows).
+// Image error metrics (docs/numerics.md, "Error metrics"), always of a test image against a
+// reference of the same size, over the premultiplied colour channels r, g, b (what the final frame
+// shows).
 //   max_abs, rmse: on the float images (channel values, data range 1);
 //   psnr_float: 10 log10(1 / mse), peak 1;  psnr_8bit: on the quantized images, peak 255;
 //   ssim: mean SSIM of the three channels (Wang et al. 2004: 11 x 11 Gaussian window, sigma 1.5,

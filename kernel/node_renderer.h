@@ -71,8 +71,8 @@ class RenderProgress {
 
 // The node renderer running on `threads` background threads while the caller does something
 // else: the communication thread of a real node, which exchanges occlusion spans meanwhile
-// (DESIGN.md, "Cluster semantics"). It counts the pixels that become opaque in `shared` and wakes
-// a waiting caller once enough have; spans are applied under its blend lock (locked()).
+// (docs/design.md, "Cluster semantics"). It counts the pixels that become opaque in `shared` and
+// wakes a waiting caller once enough have; spans are applied under its blend lock (locked()).
 // `ctx`, `order` and `shared` must outlive the job; the destructor joins the threads.
 class NodeRenderJob final : public RenderProgress {
  public:

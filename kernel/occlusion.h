@@ -1,4 +1,4 @@
-// Cross-node occlusion (DESIGN.md, "Cluster semantics"): a node finds the pixels of its shared
+// Cross-node occlusion (docs/design.md, "Cluster semantics"): a node finds the pixels of its shared
 // buffer that became exactly opaque (T == 0, produced by opacity snapping) and tells the nodes
 // behind it as horizontal spans; a receiver writes T = 0 into those pixels so its render threads
 // skip them (RenderParams::skip_opaque).

@@ -2,7 +2,7 @@
 //
 // PreintegrationTable: for a segment of length step_mm along which the normalised scalar goes
 // linearly from u_f to u_b, the premultiplied colour C and opacity alpha of the emission-
-// absorption integral (NUMERICS.md), on an N x N grid of (u_f, u_b) with u = i / (N - 1),
+// absorption integral (docs/numerics.md), on an N x N grid of (u_f, u_b) with u = i / (N - 1),
 // integrated in double precision with the segment split at every transfer-function knot.
 // Lookup is bilinear between grid entries. Invariants: 0 <= alpha <= 1, 0 <= C_i <= alpha,
 // alpha(u_f, u_b) == alpha(u_b, u_f), no NaN.

@@ -1,4 +1,4 @@
-// The ray caster: renders one brick into a private buffer (DESIGN.md, "Rendering semantics").
+// The ray caster: renders one brick into a private buffer (docs/design.md, "Rendering semantics").
 //
 // For every pixel of the brick's screen footprint: a ray/box test against the brick's domain;
 // the node's shared buffer is read first and an exactly opaque pixel (T == 0) is skipped; the ray

@@ -1,6 +1,6 @@
-// The reference solver (NUMERICS.md, "Reference solver"): the emission-absorption integral along
-// every pixel's ray in double precision, to measure the error of the fast kernel. It is slow on
-// purpose and shares no code with the ray caster's sample loop.
+// The reference solver (docs/numerics.md, "Reference solver"): the emission-absorption integral
+// along every pixel's ray in double precision, to measure the error of the fast kernel. It is slow
+// on purpose and shares no code with the ray caster's sample loop.
 //
 // The field is the trilinear interpolant of the window-normalised voxels (the values the bricks
 // hold), over the domain [0, n-1] voxels per axis; the gradient is the trilinear interpolant of

@@ -2,7 +2,7 @@
 //
 // Control points are given in data units (e.g. Hounsfield units) and mapped through the volume's
 // value window to u in [0, 1]. Colour is non-premultiplied in [0, 1]; opacity alpha_tf in [0, 1]
-// is the opacity of a path of length unit_length_mm (NUMERICS.md): extinction
+// is the opacity of a path of length unit_length_mm (docs/numerics.md): extinction
 // tau(u) = -ln(1 - alpha_tf(u)) / unit_length_mm, in 1/mm. Outside the first and last point the
 // end values hold. alpha_tf is clamped to 1 - 1e-7 so that tau stays finite.
 #pragma once

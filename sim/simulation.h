@@ -1,4 +1,4 @@
-// One simulated frame of the sort-last pipeline (DESIGN.md, "Cluster semantics"): per node one
+// One simulated frame of the sort-last pipeline (docs/design.md, "Cluster semantics"): per node one
 // render actor per core and one communication actor, plus the master, on a SimGrid platform.
 //
 // Render actors take bricks from their node's front-to-back queue, render each for real against

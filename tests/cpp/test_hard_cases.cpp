@@ -1,5 +1,5 @@
-// Hard cases of the kernel (NUMERICS.md; issue "Accuracy", item 5), each with a bound a plausible
-// bug would break: the camera inside the volume and on a brick face, rays grazing brick corners,
+// Hard cases of the kernel (docs/numerics.md, "Hard cases"), each with a bound a plausible bug
+// would break: the camera inside the volume and on a brick face, rays grazing brick corners,
 // degenerate volumes (1x1x1, 1xNx1, empty, fully opaque), data at the window's ends and of a
 // huge float range, and odd image sizes. Where an exact answer exists the reference solver
 // (kernel/reference.h) or the one-brick render gives it.
