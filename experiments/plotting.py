@@ -53,6 +53,16 @@ LABELS = {
 AXIS_COLUMNS = ("nodes", "processors")
 
 
+def _save(fig, out) -> Path:
+    """Lays out `fig`, writes it to `out` (its folder made if missing), closes it; returns out."""
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    plt.close(fig)
+    return out
+
+
 def load_results(path: Union[str, os.PathLike]) -> dict:
     """results.json as a dict; `path` is the file or the directory holding it."""
     path = Path(path)
@@ -177,12 +187,7 @@ def plot_quantity(results: Results, y: str, out: Union[str, os.PathLike], x: str
     ax.set_title(title or f"{results.get('experiment', '')}: {y}")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize="small")
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+    return _save(fig, out)
 
 
 def plot_frame_time(results: Results, out: Union[str, os.PathLike], **kwargs) -> Path:
@@ -427,12 +432,7 @@ def plot_gantt(rows: Sequence[Mapping[str, Any]], out: Union[str, os.PathLike],
         handles.append(plt.Line2D([], [], color="black", linewidth=2.2, label="critical path"))
     ax.legend(handles=handles, fontsize="x-small", loc="upper left", bbox_to_anchor=(1.01, 1),
               borderaxespad=0)
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+    return _save(fig, out)
 
 
 def gantt_main(argv: list[str]) -> int:
