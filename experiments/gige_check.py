@@ -1,17 +1,18 @@
 #!/usr/bin/env python3
 """The network model against a real TCP network: MPI on an emulated Gigabit cluster of this
-machine (experiments/netns_cluster.sh: one network namespace per host, tbf 1 Gbit/s each way)
+machine (experiments/netns_cluster.sh: one network namespace per host, tbf --rate each way)
 measured next to SimGrid's LV08, CM02 and exact models on the platform calibrate-network wrote.
 
     .venv/bin/python experiments/gige_check.py --out DIR [--ranks 2 3 4] [--repeats 5]
         [--max-bytes 16777216] [--repetitions 20] [--no-pipeline] [--quick]
-        [--cost-model FILE|shipped] [--sortlast build/sortlast]
+        [--cost-model FILE|shipped] [--rate 1gbit] [--sortlast build/sortlast]
 
 Steps (each skipped when its output exists, so a run that stopped resumes; DIR/gige_check.md
 is written last and a finished DIR is refused):
  1. DIR/gige-platform.xml, DIR/network-samples.csv: `calibrate-network` on max(--ranks) hosts
     with two ranks on the first (the within-machine fit it needs): ping-pong 1 B .. --max-bytes
-    between machines, and incasts of 2 .. max-1 machines sending to rank 0 at once;
+    between machines, incasts of 2 .. max-1 machines sending to rank 0 at once, and exchanges
+    of 2 .. max machines each sending to every other at once;
  2. DIR/measured-direct-N/: experiments/gige-direct-send.xml (a render of next to nothing,
     every node's rectangle the whole 1024x768 screen; float32 and 8-bit fragments) with N ranks,
     one per host, `sortlast run --backend mpi`;
@@ -69,7 +70,7 @@ def on_cluster(args: argparse.Namespace, hosts: int, command: list[str],
     """`command` under mpirun on an emulated cluster of `hosts` hosts; Skipped (with the
     script's reason) when namespaces cannot be made."""
     line = [str(CLUSTER), "--hosts", str(hosts), "--first-slots", str(first_slots),
-            "--timeout", str(args.timeout), "--mpirun", args.mpirun, "--", *command]
+            "--rate", args.rate, "--timeout", str(args.timeout), "--mpirun", args.mpirun, "--", *command]
     print("gige_check: " + " ".join(line), file=sys.stderr, flush=True)
     done = subprocess.run(line, cwd=REPO, stderr=subprocess.PIPE, text=True)
     sys.stderr.write(done.stderr)
@@ -144,8 +145,16 @@ def model_time(model: str, latency: float, bandwidth: float, flows: int, nbytes:
     return lat_factor * latency + nbytes / per_flow
 
 
+def flows(pattern: str, senders: int) -> int:
+    """The flows that share a series' bottleneck link: an incast's senders share rank 0's
+    downlink; in an exchange each member's uplink (and downlink) carries one flow per other
+    member; ping-pong has one."""
+    return senders - 1 if pattern == "exchange" else senders
+
+
 def network_tables(samples: dict, latency: float, bandwidth: float) -> tuple[list[str], list]:
-    """Markdown lines and CSV rows: ping-pong and incast measured against the three models."""
+    """Markdown lines and CSV rows: ping-pong, incast and exchange measured against the three
+    models."""
     header = ["pattern", "senders", "bytes each", "measured µs", *[f"{m} µs" for m in MODELS],
               *[f"{m} error" for m in MODELS]]
     md, out = [], []
@@ -153,7 +162,8 @@ def network_tables(samples: dict, latency: float, bandwidth: float) -> tuple[lis
         if pattern == "local":
             continue
         for nbytes, t in points:
-            predicted = [model_time(m, latency, bandwidth, senders, nbytes) for m in MODELS]
+            predicted = [model_time(m, latency, bandwidth, flows(pattern, senders), nbytes)
+                         for m in MODELS]
             errors = [(p - t) / t for p in predicted]
             md.append([pattern, str(senders), str(nbytes), f"{t * 1e6:.1f}",
                        *[f"{p * 1e6:.1f}" for p in predicted], *[pct(e) for e in errors]])
@@ -161,7 +171,7 @@ def network_tables(samples: dict, latency: float, bandwidth: float) -> tuple[lis
     fits = ["| pattern | senders | fitted latency µs | fitted bandwidth MB/s (shared) |",
             "|---|---|---|---|"]
     for (pattern, senders), points in sorted(samples.items()):
-        xs = [(b * senders, t) for b, t in points]
+        xs = [(b * flows(pattern, senders), t) for b, t in points]
         lat, bw = fit(xs)
         fits.append(f"| {pattern} | {senders} | {lat * 1e6:.1f} | {bw / 1e6:.1f} |")
     return ["\n".join(fits) + "\n", markdown_table(header, md)], out
@@ -267,6 +277,10 @@ def parse(argv: Optional[list[str]]) -> argparse.Namespace:
                     help="ranks 2, 1 repeat, 1 MiB messages, no pipeline (seconds; for CI)")
     ap.add_argument("--cost-model", default="shipped",
                     help="cost model of the simulations: a file, or 'shipped' (the experiment's)")
+    ap.add_argument("--rate", default="1gbit",
+                    help="each emulated link's rate each way (tc's syntax: 1gbit, 250mbit); "
+                    "below 1gbit where this machine cannot carry every link at full rate at "
+                    "once (see the exchange rows)")
     ap.add_argument("--timeout", type=int, default=900, help="seconds per mpirun, at most")
     ap.add_argument("--sortlast", default=str(REPO / "build" / "sortlast"))
     ap.add_argument("--mpirun", default="mpirun")
@@ -277,6 +291,8 @@ def parse(argv: Optional[list[str]]) -> argparse.Namespace:
     bad = [n for n in args.ranks if not 2 <= n <= 8]
     if bad:
         ap.error(f"--ranks: each must be in [2, 8] (one rank per emulated host), got {bad}")
+    if not re.fullmatch(r"[1-9][0-9]*(kbit|mbit|gbit)", args.rate):
+        ap.error(f"--rate: expected a rate like 1gbit or 250mbit, got '{args.rate}'")
     if args.repeats < 1 or args.repetitions < 1:
         ap.error("--repeats and --repetitions must be >= 1")
     if not 1024 <= args.max_bytes <= 1 << 28:
@@ -348,15 +364,17 @@ def write_report(args, out: Path, platform: Path, latency: float, bandwidth: flo
     md = ["# Emulated Gigabit cluster: measured against LV08, CM02 and exact", "",
           f"MPI over TCP (btl tcp,self) between {', '.join(map(str, args.ranks))} emulated hosts "
           "of this machine (`experiments/netns_cluster.sh`: one network namespace per host, "
-          "veth into one bridge, tbf 1 Gbit/s each way, burst 16 kB). Platform "
+          f"veth into one bridge, tbf {args.rate} each way, burst 16 kB). Platform "
           f"`{platform.name}` from `sortlast calibrate-network` on the same cluster: "
           f"machine-to-machine latency {latency * 1e6:.1f} µs, bandwidth "
           f"{bandwidth / 1e6:.1f} MB/s (full-duplex links).", "",
-          "## Ping-pong (one way) and incast (all senders to rank 0 at once)", "",
+          "## Ping-pong (one way), incast (all senders to rank 0 at once) and exchange (every "
+          "member to every other at once, as in the direct send)", "",
           "Fits (latency + bytes received in all / bandwidth):", "", net_md[0],
           "Each model's closed form on the fitted link (LV08: 13.01 × latency, 0.97 × "
           "bandwidth; CM02: a 4 MiB TCP window bound; exact: neither); an incast's senders "
-          "share rank 0's downlink max-min fairly:", "", net_md[1],
+          "share rank 0's downlink max-min fairly; an exchange of N members loads every "
+          "uplink and downlink with N-1 flows at once (full-duplex links):", "", net_md[1],
           "## Frames: compositing + gather", "",
           f"`sortlast run --backend mpi`, one rank per emulated host, median of {args.repeats} "
           "frames; simulated on the measured platform with each host's speed scaled to its "

@@ -20,6 +20,13 @@
 # this script as its launch agent (--agent: enter the host's namespace and start the daemon
 # there). mpi_yield_when_idle: busy-polling ranks would starve the kernel's softirq work on
 # the shared cores and make every message pay milliseconds.
+# btl_tcp_eager_limit = btl_tcp_rndv_eager_limit = 64 MiB: OpenMPI sends a message above the
+# eager limit (64 KiB by default) by its rendezvous protocol, and two ranks exchanging such
+# messages over TCP take turns: 6 MiB each way took 420 ms at 250 Mbit/s, twice the one-way
+# time, in one piece or in 256 KiB pieces alike, while 65000 B pieces (eager) took 214 ms and
+# plain TCP on one connection 8 MiB each way in 283 ms, as a full-duplex link does. Sent
+# eagerly, fragments and tiles go both ways at once (215 ms). The direct send posts every
+# receive before the frame, so an eager message finds its receive waiting.
 #
 # Everything it creates carries the prefix slgige-<pid>- and is removed on exit, on failure
 # and on a signal, with the processes still running in those namespaces. The command is
@@ -146,6 +153,7 @@ timeout --kill-after=10 "$timeout_s" ip netns exec "$HUB" "$mpirun" --allow-run-
   --mca plm_rsh_agent "$SELF --agent" \
   --mca btl tcp,self --mca btl_tcp_if_include "$SUBNET.0/24" \
   --mca oob_tcp_if_include "$SUBNET.0/24" --mca mpi_yield_when_idle 1 \
+  --mca btl_tcp_eager_limit 67108864 --mca btl_tcp_rndv_eager_limit 67108864 \
   "$@" || status=$?
 [[ $status -ne 124 ]] || echo "netns_cluster: the command took more than $timeout_s s; stopped" >&2
 exit "$status"

@@ -100,6 +100,51 @@ struct IncastSeries {
   std::vector<Sample> samples;
 };
 
+constexpr int kExchangeTag = 202;
+
+// Median seconds from a barrier until every one of `members` holds `bytes` from each of the
+// others, all sending at once: the direct send's pattern, where every link carries traffic both
+// ways. Receives are posted before the barrier; the time is the slowest member's (rank 0 gets
+// it). Every rank calls it (the barriers and the reduction); non-members only wait.
+double exchange(const std::vector<int>& members, size_t bytes, int repetitions) {
+  const int rank = world_rank();
+  const auto me = std::find(members.begin(), members.end(), rank);
+  const bool member = me != members.end();
+  const size_t peers = member ? members.size() - 1 : 0;
+  const int count = int(bytes);
+  std::vector<char> in(bytes * peers), out(member ? bytes : 0);
+  std::vector<MPI_Request> requests(2 * peers);
+  std::vector<double> times;
+  for (int i = 0; i < repetitions + 1; ++i) {
+    size_t k = 0;
+    for (int peer : members)
+      if (member && peer != rank) {
+        check_mpi(MPI_Irecv(in.data() + k * bytes, count, MPI_BYTE, peer, kExchangeTag,
+                            MPI_COMM_WORLD, &requests[k]),
+                  "MPI_Irecv");
+        ++k;
+      }
+    check_mpi(MPI_Barrier(MPI_COMM_WORLD), "MPI_Barrier");
+    const double t0 = MPI_Wtime();
+    for (int peer : members)
+      if (member && peer != rank) {
+        check_mpi(MPI_Isend(out.data(), count, MPI_BYTE, peer, kExchangeTag, MPI_COMM_WORLD,
+                            &requests[k]),
+                  "MPI_Isend");
+        ++k;
+      }
+    check_mpi(MPI_Waitall(int(peers), requests.data(), MPI_STATUSES_IGNORE), "MPI_Waitall");
+    double mine = member ? MPI_Wtime() - t0 : 0, slowest = 0;
+    check_mpi(MPI_Waitall(int(peers), requests.data() + peers, MPI_STATUSES_IGNORE),
+              "MPI_Waitall");
+    check_mpi(MPI_Reduce(&mine, &slowest, 1, MPI_DOUBLE, MPI_MAX, 0, MPI_COMM_WORLD),
+              "MPI_Reduce");
+    if (i >= 1) times.push_back(slowest);
+  }
+  std::nth_element(times.begin(), times.begin() + std::ptrdiff_t(times.size() / 2), times.end());
+  return times[times.size() / 2];
+}
+
 // t(s) = latency + s / bandwidth, from the two regimes a frame uses: occlusion spans and control
 // messages are 10 B - 1 KiB, fragments and tiles 64 KiB - 16 MiB. The latency is the mean one-way
 // time of the messages up to 1 KiB (less their bytes at the fitted bandwidth); the bandwidth is
@@ -178,12 +223,13 @@ Fit fit(const std::vector<Sample>& samples) {
   return f;
 }
 
-// An incast's time against the bytes rank 0 receives in all: its latency and the bandwidth
-// the senders share (rank 0's downlink, if nothing else is slower).
-Fit fit_incast(const IncastSeries& series) {
+// A series' time against the bytes one receiver takes in, `messages_in` messages of each size
+// (an incast: every sender's, onto rank 0; an exchange: every other member's, onto each member
+// at once): its latency and the bandwidth those messages share.
+Fit fit_series(const IncastSeries& series, int messages_in) {
   std::vector<Sample> total;
   for (const Sample& s : series.samples)
-    total.push_back({s.bytes * size_t(series.senders), s.seconds});
+    total.push_back({s.bytes * size_t(messages_in), s.seconds});
   return fit(total);
 }
 
@@ -241,19 +287,27 @@ std::string fit_comment(const char* what, const Fit& f, const std::vector<Sample
   return s;
 }
 
-std::string incast_comment(const IncastSeries& series) {
-  const Fit f = fit_incast(series);
-  std::string s = "    incast, " + std::to_string(series.senders) +
-                  " machines sending to rank 0 at once: latency " + seconds_text(f.latency_s) +
-                  ", shared bandwidth " + bandwidth_text(f.bandwidth_Bps) +
-                  " (fit of the time until rank 0 holds every message against the bytes it "
-                  "receives; largest relative misfit " +
-                  std::to_string(int(std::lround(f.max_relative_error * 100))) + " %)\n";
+// The platform comment for an incast (`exchange` false) or an exchange series.
+std::string series_comment(const IncastSeries& series, bool exchange) {
+  const int messages_in = exchange ? series.senders - 1 : series.senders;
+  const Fit f = fit_series(series, messages_in);
+  std::string s =
+      exchange ? "    exchange, " + std::to_string(series.senders) +
+                     " machines each sending to every other at once: latency "
+               : "    incast, " + std::to_string(series.senders) +
+                     " machines sending to rank 0 at once: latency ";
+  s += seconds_text(f.latency_s) + ", shared bandwidth " + bandwidth_text(f.bandwidth_Bps) +
+       (exchange ? " (fit of the time until every machine holds every message against the bytes "
+                   "each receives"
+                 : " (fit of the time until rank 0 holds every message against the bytes it "
+                   "receives") +
+       "; largest relative misfit " +
+       std::to_string(int(std::lround(f.max_relative_error * 100))) + " %)\n";
   for (const Sample& m : series.samples) {
     char buf[160];
     std::snprintf(buf, sizeof buf, "      %9zu B each: %10.2f us measured, %10.2f us fitted\n",
                   m.bytes, m.seconds * 1e6,
-                  (f.latency_s + double(m.bytes * size_t(series.senders)) / f.bandwidth_Bps) * 1e6);
+                  (f.latency_s + double(m.bytes * size_t(messages_in)) / f.bandwidth_Bps) * 1e6);
     s += buf;
   }
   return s;
@@ -285,7 +339,8 @@ std::string platform_text(const std::vector<std::string>& machines, int ranks,
                           const HostSpec& node, const HostSpec& master, const Fit& local,
                           const std::vector<Sample>& local_samples, const Fit* network,
                           const std::vector<Sample>& network_samples,
-                          const std::vector<IncastSeries>& incasts) {
+                          const std::vector<IncastSeries>& incasts,
+                          const std::vector<IncastSeries>& exchanges) {
   std::string x = "<?xml version='1.0'?>\n<!DOCTYPE platform SYSTEM "
                   "\"https://simgrid.org/simgrid.dtd\">\n<platform version=\"4.1\">\n  <!--\n";
   x += "    Written by `sortlast calibrate-network` from " + std::to_string(ranks) +
@@ -295,7 +350,8 @@ std::string platform_text(const std::vector<std::string>& machines, int ranks,
   x += " and, when ranks share a machine, cluster@placement=\"round-robin\".\n";
   x += fit_comment("within a machine", local, local_samples);
   if (network) x += fit_comment("between machines", *network, network_samples);
-  for (const IncastSeries& series : incasts) x += incast_comment(series);
+  for (const IncastSeries& series : incasts) x += series_comment(series, false);
+  for (const IncastSeries& series : exchanges) x += series_comment(series, true);
   x += "  -->\n  <zone id=\"measured\" routing=\"Full\">\n";
   const std::string loop_lat = seconds_text(local.latency_s);
   const std::string loop_bw = bandwidth_text(local.bandwidth_Bps);
@@ -376,10 +432,12 @@ void print_samples(const char* what, const Fit& f, const std::vector<Sample>& sa
 }
 
 // Every measured time, for tools that fit or simulate them again: pattern ("local",
-// "network": one-way ping-pong; "incast": until rank 0 holds every message), senders,
+// "network": one-way ping-pong; "incast": until rank 0 holds every message; "exchange": until
+// every member holds every other member's message, `senders` being the members), senders,
 // bytes per message, seconds.
 std::string samples_csv(const std::vector<Sample>& local, const std::vector<Sample>& network,
-                        const std::vector<IncastSeries>& incasts) {
+                        const std::vector<IncastSeries>& incasts,
+                        const std::vector<IncastSeries>& exchanges) {
   std::string x = "pattern,senders,bytes,seconds\n";
   const auto add = [&](const char* pattern, int senders, const Sample& s) {
     char buf[128];
@@ -390,6 +448,8 @@ std::string samples_csv(const std::vector<Sample>& local, const std::vector<Samp
   for (const Sample& s : network) add("network", 1, s);
   for (const IncastSeries& series : incasts)
     for (const Sample& s : series.samples) add("incast", series.senders, s);
+  for (const IncastSeries& series : exchanges)
+    for (const Sample& s : series.samples) add("exchange", series.senders, s);
   return x;
 }
 
@@ -400,6 +460,23 @@ void write_text(const std::string& file, const std::string& text, const char* op
     if (!out.flush()) throw UserError(SourceLocation{path, 0, option}, "cannot write the file");
   });
   std::printf("wrote        %s\n", file.c_str());
+}
+
+// Exchanges among rank 0 and the first 1 .. all of `other` (sizes from 1 KiB), the direct
+// send's pattern; a series' `senders` is the number of members.
+std::vector<IncastSeries> measure_exchanges(const std::vector<int>& other,
+                                            const std::vector<size_t>& sizes, int repetitions) {
+  std::vector<IncastSeries> exchanges;
+  for (size_t k = 1; k <= other.size(); ++k) {
+    IncastSeries series;
+    series.senders = int(k + 1);
+    std::vector<int> members{0};
+    members.insert(members.end(), other.begin(), other.begin() + std::ptrdiff_t(k));
+    for (size_t bytes : sizes)
+      if (bytes >= 1024) series.samples.push_back({bytes, exchange(members, bytes, repetitions)});
+    exchanges.push_back(series);
+  }
+  return exchanges;
 }
 
 // Incasts of 2 .. all of `other` to rank 0 (sizes from 1 KiB), the gather's pattern.
@@ -454,12 +531,13 @@ int calibrate_network_mpi(const NetworkCalibrationSettings& settings) {
     const std::vector<size_t> sizes = message_sizes(settings.max_bytes);
     // Every rank takes part in every barrier: each calls measure() for both groups.
     std::vector<Sample> local_samples, network_samples;
-    std::vector<IncastSeries> incasts;
+    std::vector<IncastSeries> incasts, exchanges;
     or_abort([&] {
       local_samples = measure(same, sizes, settings.repetitions);
       network_samples = measure(other, sizes, settings.repetitions);
       // Fewer repetitions: each moves (senders x size) bytes.
       incasts = measure_incasts(other, sizes, std::max(3, settings.repetitions / 5));
+      exchanges = measure_exchanges(other, sizes, std::max(3, settings.repetitions / 5));
     });
     return collective_step([&] {
       if (rank != 0) return;
@@ -474,13 +552,17 @@ int calibrate_network_mpi(const NetworkCalibrationSettings& settings) {
         network = fit(network_samples);
         print_samples("between machines", *network, network_samples);
       }
-      for (const IncastSeries& series : incasts) std::printf("%s", incast_comment(series).c_str());
+      for (const IncastSeries& series : incasts)
+        std::printf("%s", series_comment(series, false).c_str());
+      for (const IncastSeries& series : exchanges)
+        std::printf("%s", series_comment(series, true).c_str());
       if (!settings.samples_out.empty())
-        write_text(settings.samples_out, samples_csv(local_samples, network_samples, incasts),
-                   "--samples");
+        write_text(settings.samples_out,
+                   samples_csv(local_samples, network_samples, incasts, exchanges), "--samples");
       write_text(settings.platform_out,
                  platform_text(machines, size, node, master, local, local_samples,
-                               network ? &*network : nullptr, network_samples, incasts),
+                               network ? &*network : nullptr, network_samples, incasts,
+                               exchanges),
                  "--out");
     });
   });

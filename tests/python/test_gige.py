@@ -28,14 +28,16 @@ def our_namespaces() -> set[str]:
     return {line.split()[0] for line in done.stdout.splitlines() if line.startswith("slgige-")}
 
 
-def on_cluster(hosts: int, first_slots: int, command: list[str], timeout: int = 120):
+def on_cluster(hosts: int, first_slots: int, command: list[str], timeout: int = 120,
+               rate: str = "1gbit"):
     """Runs `command` under the script; skips the test with the script's reason when it skips.
     Checks afterwards that the script removed its namespaces, whatever the command did."""
     if os.geteuid() != 0 or shutil.which("ip") is None:
         pytest.skip("network namespaces need root and iproute2")
     before = our_namespaces()
     done = subprocess.run([str(CLUSTER), "--hosts", str(hosts), "--first-slots",
-                           str(first_slots), "--timeout", str(timeout), "--", *command],
+                           str(first_slots), "--rate", rate, "--timeout", str(timeout), "--",
+                           *command],
                           capture_output=True, text=True, timeout=timeout + 30)
     assert our_namespaces() <= before, "netns_cluster.sh left namespaces behind"
     if done.returncode == SKIPPED:
@@ -80,6 +82,31 @@ def test_gige_link_is_gigabit_and_the_fit_predicts_it(tmp_path):
     assert latency == pytest.approx(fit_latency, rel=1e-2), (latency, fit_latency)
     assert bandwidth == pytest.approx(fit_bandwidth, rel=1e-2), (bandwidth, fit_bandwidth)
     assert bandwidth < 130e6, f"fitted {bandwidth / 1e6:.1f} MB/s on a 1 Gbit/s link"
+
+
+def test_two_hosts_exchange_both_ways_at_once(tmp_path):
+    """The direct send's pattern: two hosts sending 1 MiB to each other at once take about the
+    one-way time of 1 MiB (full-duplex links, as the platform says), not twice it, which is what
+    OpenMPI's rendezvous protocol over TCP gives (experiments/netns_cluster.sh, eager limit).
+    At 250 Mbit/s, where this machine carries both directions at the full rate; a ratio of two
+    times measured in one run, not a timing."""
+    sortlast = BUILD / "sortlast"
+    platform, samples = tmp_path / "gige.xml", tmp_path / "samples.csv"
+    done = on_cluster(2, 2, [str(sortlast), "calibrate-network", "--out", str(platform),
+                             "--samples", str(samples), "--max-bytes", str(1 << 20),
+                             "--repetitions", "5", "--reference-platform",
+                             str(ROOT / "platforms" / "this-machine.xml")], rate="250mbit")
+    assert done.returncode == 0, done.stderr
+    with open(samples, newline="", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    one_way = {int(r["bytes"]): float(r["seconds"]) for r in rows if r["pattern"] == "network"}
+    exchange = {int(r["bytes"]): float(r["seconds"]) for r in rows
+                if r["pattern"] == "exchange" and r["senders"] == "2"}
+    assert 1 << 20 in exchange, f"no 2-host exchange of 1 MiB in {samples}"
+    ratio = exchange[1 << 20] / one_way[1 << 20]
+    assert ratio < 1.5, (f"1 MiB each way took {ratio:.2f} x the one-way time: the two "
+                         "directions took turns")
+    assert "exchange, 2 machines" in platform.read_text(encoding="utf-8")
 
 
 def two_regime_fit(samples: dict[int, float]) -> tuple[float, float]:
