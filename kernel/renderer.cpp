@@ -16,6 +16,7 @@ Renderer::Renderer(const VolumeSource& source, TransferFunction tf, const Render
     : options_(options), tf_(std::move(tf)) {
   const VolumeInfo& info = source.info();
   validate_render_params(options_.params, info, options_.ghost);
+  tf_ = tf_.for_step(options_.params.step_mm);  // opacity per sample: per this step
   tf_.bind(info.window);
   const auto t0 = std::chrono::steady_clock::now();
   TransparencyTest transparent;

@@ -119,9 +119,28 @@ void check_image_memory(int width, int height, const SourceLocation& where) {
                where);
 }
 
+namespace {
+
+// unit_length="sample": alpha_tf is the opacity of one render sample (the step).
+bool per_sample_opacity(const XmlElement& e) {
+  return e.has("unit_length") && e.string("unit_length") == "sample";
+}
+
+TransferFunction parse_points_or_preset(const XmlElement& e, double unit);
+
+}  // namespace
+
 TransferFunction parse_transfer_function(const XmlElement& e) {
+  if (per_sample_opacity(e)) return TransferFunction::opacity_per_sample(parse_points_or_preset(e, 1.0));
   const double unit = e.number("unit_length", 1.0);
-  if (!(unit > 0)) throw UserError(e.where("unit_length"), "unit length must be > 0 mm");
+  if (!(unit > 0))
+    throw UserError(e.where("unit_length"), "unit length must be > 0 mm or \"sample\"");
+  return parse_points_or_preset(e, unit);
+}
+
+namespace {
+
+TransferFunction parse_points_or_preset(const XmlElement& e, double unit) {
   if (e.has("preset")) {
     const std::string preset = e.string("preset");
     if (preset == "isosurfaces") {
@@ -152,6 +171,8 @@ TransferFunction parse_transfer_function(const XmlElement& e) {
   if (pts.empty()) throw UserError(e.where(), "needs <point value= color= opacity=/> children or a preset");
   return TransferFunction(std::move(pts), unit, e.where());
 }
+
+}  // namespace
 
 TransferFunction load_transfer_function(const std::string& path) {
   XmlDocument doc = XmlDocument::load(path);

@@ -67,6 +67,30 @@ TransferFunction TransferFunction::isosurfaces(const std::vector<double>& centre
   return TransferFunction(std::move(pts), unit_length_mm, where);
 }
 
+TransferFunction TransferFunction::opacity_per_sample(TransferFunction tf) {
+  tf.per_sample_ = true;
+  tf.step_known_ = false;
+  return tf;
+}
+
+TransferFunction TransferFunction::for_step(double step_mm) const {
+  if (!per_sample_) return *this;
+  if (!(std::isfinite(step_mm) && step_mm > 0))
+    throw_check_failure(__FILE__, __LINE__,
+                        "for_step: render step " + std::to_string(step_mm) + " mm");
+  TransferFunction tf = *this;
+  tf.unit_length_mm_ = step_mm;
+  tf.step_known_ = true;
+  return tf;
+}
+
+double TransferFunction::unit_length_mm() const {
+  if (!step_known_)
+    throw_check_failure(__FILE__, __LINE__,
+                        "a per-sample transfer function's unit length asked before for_step()");
+  return unit_length_mm_;
+}
+
 void TransferFunction::bind(const ValueWindow& window) {
   knots_u_.clear();
   for (const TfPoint& p : points_) {
@@ -94,7 +118,7 @@ TfSample TransferFunction::sample(double u) const {
 }
 
 double TransferFunction::extinction(double u) const {
-  return -std::log1p(-sample(u).alpha) / unit_length_mm_;
+  return -std::log1p(-sample(u).alpha) / unit_length_mm();
 }
 
 bool TransferFunction::transparent_on(double u0, double u1) const {
@@ -110,7 +134,10 @@ bool TransferFunction::transparent_on(double u0, double u1) const {
 
 std::string TransferFunction::to_string() const {
   std::ostringstream out;
-  out << points_.size() << " points, opacity per " << unit_length_mm_ << " mm";
+  out << points_.size() << " points, opacity per ";
+  if (per_sample_) out << "sample";
+  if (per_sample_ && step_known_) out << " (" << unit_length_mm_ << " mm)";
+  if (!per_sample_) out << unit_length_mm_ << " mm";
   return out.str();
 }
 

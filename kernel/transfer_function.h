@@ -5,6 +5,9 @@
 // is the opacity of a path of length unit_length_mm (docs/numerics.md): extinction
 // tau(u) = -ln(1 - alpha_tf(u)) / unit_length_mm, in 1/mm. Outside the first and last point the
 // end values hold. alpha_tf is clamped to 1 - 1e-7 so that tau stays finite.
+// A per-sample function (unit_length="sample") gives alpha_tf as the opacity of one render
+// step: its unit length is the step, known once the volume is, and for_step() sets it; the
+// renderer and the reference then integrate the same extinction.
 #pragma once
 
 #include <string>
@@ -40,8 +43,16 @@ class TransferFunction {
                                       double opacity, double unit_length_mm,
                                       const SourceLocation& where = {});
 
+  // The same points with opacity per render sample; unit_length_mm() is unknown until
+  // for_step() (an internal error before).
+  static TransferFunction opacity_per_sample(TransferFunction tf);
+  bool per_sample() const { return per_sample_; }
+  // The function to render with a step of step_mm (> 0): a per-sample function gets
+  // unit_length_mm = step_mm; one with a length unit is returned unchanged.
+  TransferFunction for_step(double step_mm) const;
+
   const std::vector<TfPoint>& points() const { return points_; }
-  double unit_length_mm() const { return unit_length_mm_; }
+  double unit_length_mm() const;
 
   // Knot positions and values in window-normalised u; call bind() first.
   void bind(const ValueWindow& window);
@@ -57,6 +68,8 @@ class TransferFunction {
  private:
   std::vector<TfPoint> points_;
   double unit_length_mm_ = 1.0;
+  bool per_sample_ = false;
+  bool step_known_ = true;  // false: per sample, before for_step()
   std::vector<double> knots_u_;  // points_[i].value mapped to u
 };
 

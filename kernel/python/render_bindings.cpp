@@ -184,8 +184,11 @@ py::object render_reference_py(const std::optional<std::string>& scene_path,
     o.step_voxels = step_voxels;
     o.shading = r.scene.renderer.params.shading;
     o.threads = r.scene.threads;
-    image = check ? render_reference_checked(*source, r.scene.transfer_function, camera, o, change)
-                  : render_reference(*source, r.scene.transfer_function, camera, o);
+    // Opacity per sample means per the scene's render step, not the reference's finer one.
+    const TransferFunction tf =
+        r.scene.transfer_function.for_step(resolve_step_mm(r.scene, info));
+    image = check ? render_reference_checked(*source, tf, camera, o, change)
+                  : render_reference(*source, tf, camera, o);
   }
   py::array array = frame_to_array(std::move(image));
   if (!check) return array;

@@ -98,7 +98,19 @@ opacity of a path of unit_length_mm (mm). The end values hold outside the points
             return out;
           },
           "[(value, r, g, b, opacity), ...] as given.")
-      .def_property_readonly("unit_length_mm", &TransferFunction::unit_length_mm)
+      .def_static("per_sample_opacity", &TransferFunction::opacity_per_sample, py::arg("tf"),
+                  "The same points with each opacity that of one render sample (XML: "
+                  "unit_length=\"sample\"); render() and render_reference() apply it per the "
+                  "scene's step.")
+      .def_property_readonly("per_sample", &TransferFunction::per_sample,
+                             "True if opacities are per render sample, not per unit length.")
+      .def_property_readonly(
+          "unit_length_mm",
+          [](const TransferFunction& tf) -> py::object {
+            if (tf.per_sample()) return py::none();  // the step, known when rendering
+            return py::float_(tf.unit_length_mm());
+          },
+          "The path length (mm) whose opacity the points give; None for per-sample opacity.")
       .def(
           "sample",
           [](const TransferFunction& tf,
