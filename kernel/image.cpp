@@ -33,6 +33,7 @@
 #pragma GCC diagnostic pop
 
 #include "kernel/error.h"
+#include "kernel/util/atomic_file.h"
 
 namespace sortlast {
 
@@ -72,35 +73,22 @@ UserError read_error(const std::string& path, const std::string& what) {
 }
 
 // Writes `path` by letting `write_to` fill a temporary sibling file, then renaming it into
-// place: rename within one directory is atomic, so readers (and a crash) never see a partial
-// image. `write_to(tmp)` returns an empty string on success, else the reason for failure.
+// place (kernel/util/atomic_file.h): readers (and a crash) never see a partial image.
+// `write_to(tmp)` returns an empty string on success, else the reason for failure.
 template <typename WriteFn>
 void write_atomically(const std::string& path, WriteFn&& write_to) {
-  const fs::path target(path);
-  const fs::path parent = target.parent_path();
-  std::error_code ec;
-  // Users name outputs like out/frame.exr; creating out/ saves a confusing failure.
-  if (!parent.empty() && !fs::is_directory(parent, ec)) {
-    ec.clear();
-    fs::create_directories(parent, ec);
-    if (ec) throw write_error(path, "cannot create directory " + parent.string() + ": " +
-                                        ec.message());
-  }
-  const std::string tmp = path + ".tmp-" + std::to_string(::getpid());
-  std::string failure;
-  try {
-    failure = write_to(tmp);
-  } catch (const std::exception& e) {
-    failure = e.what();
-  }
-  if (failure.empty()) {
-    fs::rename(tmp, target, ec);
-    if (ec) failure = "cannot rename " + tmp + " into place: " + ec.message();
-  }
-  if (!failure.empty()) {
-    fs::remove(tmp, ec);  // best effort; the original failure is the one to report
-    throw write_error(path, failure);
-  }
+  write_file_atomically(
+      path,
+      [&](const std::string& tmp) {
+        std::string failure;
+        try {
+          failure = write_to(tmp);
+        } catch (const std::exception& e) {
+          failure = e.what();
+        }
+        if (!failure.empty()) throw write_error(path, failure);
+      },
+      "image");
 }
 
 }  // namespace

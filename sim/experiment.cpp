@@ -470,132 +470,172 @@ std::string describe_labels(const std::vector<std::pair<std::string, std::string
   return out;
 }
 
-}  // namespace
+// Whether the experiment names a set of transfer functions (<transfer_functions>) rather than
+// one. Checks the structure first, with the ordinary parser's messages for malformed files.
+bool names_transfer_functions(const std::string& text, const std::string& path) {
+  const XmlDocument doc = XmlDocument::parse(text, path);
+  const XmlElement root = doc.root("experiment");
+  const XmlElement single = root.child("transfer_function");
+  const XmlElement set = root.child("transfer_functions");
+  if (single && set)
+    throw UserError(set.where(), "give either one <transfer_function> or a "
+                                 "<transfer_functions> set, not both");
+  if (!single && !set)
+    throw UserError(root.where(), "missing required element <transfer_function> (or a "
+                                  "<transfer_functions> set)");
+  if (!root.child("dataset")) throw UserError(root.where(), "missing required element <dataset>");
+  return bool(set);
+}
 
-Experiment load_experiment(const std::string& path, const std::vector<std::string>& overrides) {
-  const std::string text = read_text(path);
-  bool named_transfer_functions = false;
-  {
-    // Structure first, with the ordinary parser's messages for malformed files.
-    const XmlDocument doc = XmlDocument::parse(text, path);
-    const XmlElement root = doc.root("experiment");
-    const XmlElement single = root.child("transfer_function");
-    const XmlElement set = root.child("transfer_functions");
-    if (single && set)
-      throw UserError(set.where(), "give either one <transfer_function> or a "
-                                   "<transfer_functions> set, not both");
-    if (!single && !set)
-      throw UserError(root.where(), "missing required element <transfer_function> (or a "
-                                    "<transfer_functions> set)");
-    if (!root.child("dataset"))
-      throw UserError(root.where(), "missing required element <dataset>");
-    named_transfer_functions = bool(set);
+// The experiment's file, parsed again with values written in.
+struct ExperimentSource {
+  const ExperimentText& text;
+  const std::string& path;
+  bool named_transfer_functions;
+
+  ParsedFile parse(const std::vector<Assignment>& assignments,
+                   const std::optional<std::string>& selection) const {
+    return parse_file(text.with(assignments), path, named_transfer_functions, selection);
   }
-  const ExperimentText source(text, named_transfer_functions);
-  // The file must be valid as it stands, before any sweep value or override.
-  const ParsedFile base = parse_file(source.with({}), path, named_transfer_functions, std::nullopt);
-  std::vector<SweepParam> sweep = base.sweep;
+};
 
-  // Overrides: a swept key's override replaces that dimension; others apply to all.
+// The --set values: a swept key's override replaces that dimension; others apply to all.
+struct Overrides {
   std::vector<Assignment> fixed;
   std::vector<SourceLocation> fixed_where;
-  std::optional<std::string> selection;
-  std::set<std::string> overridden;
-  for (const std::string& kv : overrides) {
-    const size_t eq = kv.find('=');
-    if (eq == std::string::npos || eq == 0)
-      throw UserError(SourceLocation{"<command line>", 0, "--set"},
-                      "expected key=value (e.g. cluster@nodes=8), got '" + kv + "'");
-    const std::string key_text = kv.substr(0, eq);
-    const SourceLocation where{"<command line>", 0, "--set " + key_text};
-    const Key key = parse_key(key_text, where, named_transfer_functions);
-    if (!overridden.insert(key.text()).second) throw UserError(where, "given twice");
-    std::string value = kv.substr(eq + 1);
-    // A path on the command line means a path from the current directory.
-    if (is_path_key(key) && !value.empty() && fs::path(value).is_relative())
-      value = fs::absolute(value).lexically_normal().string();
-    if (key.selects_transfer_function() &&
-        std::find(base.transfer_function_names.begin(), base.transfer_function_names.end(),
-                  value) == base.transfer_function_names.end()) {
-      std::string known;
-      for (const std::string& n : base.transfer_function_names)
-        known += (known.empty() ? "" : ", ") + n;
-      throw UserError(where, "no transfer function named '" + value + "' (names: " + known + ")");
-    }
-    const auto swept = std::find_if(sweep.begin(), sweep.end(),
-                                    [&](const SweepParam& s) { return s.key == key; });
-    if (swept != sweep.end()) {
-      swept->values = {value};
-      swept->where = where;
-      swept->overridden = true;
-    } else if (key.selects_transfer_function()) {
-      selection = value;
-    } else {
-      fixed.push_back({key, value});
-      fixed_where.push_back(where);
-    }
+  std::optional<std::string> selection;  // of a transfer function, by name
+};
+
+// One --set key=value, checked against the experiment `base` and recorded in `sweep` or `out`.
+void apply_override(const std::string& kv, const ParsedFile& base, bool named_transfer_functions,
+                    std::set<std::string>& seen, std::vector<SweepParam>& sweep, Overrides& out) {
+  const size_t eq = kv.find('=');
+  if (eq == std::string::npos || eq == 0)
+    throw UserError(SourceLocation{"<command line>", 0, "--set"},
+                    "expected key=value (e.g. cluster@nodes=8), got '" + kv + "'");
+  const std::string key_text = kv.substr(0, eq);
+  const SourceLocation where{"<command line>", 0, "--set " + key_text};
+  const Key key = parse_key(key_text, where, named_transfer_functions);
+  if (!seen.insert(key.text()).second) throw UserError(where, "given twice");
+  std::string value = kv.substr(eq + 1);
+  // A path on the command line means a path from the current directory.
+  if (is_path_key(key) && !value.empty() && fs::path(value).is_relative())
+    value = fs::absolute(value).lexically_normal().string();
+  const std::vector<std::string>& names = base.transfer_function_names;
+  if (key.selects_transfer_function() &&
+      std::find(names.begin(), names.end(), value) == names.end()) {
+    std::string known;
+    for (const std::string& n : names) known += (known.empty() ? "" : ", ") + n;
+    throw UserError(where, "no transfer function named '" + value + "' (names: " + known + ")");
   }
-  // Each override alone, then each sweep value with the overrides: a failure is reported at the
-  // --set or <param> that brought the value.
-  for (size_t i = 0; i < fixed.size(); ++i) {
+  const auto swept =
+      std::find_if(sweep.begin(), sweep.end(), [&](const SweepParam& s) { return s.key == key; });
+  if (swept != sweep.end()) {
+    swept->values = {value};
+    swept->where = where;
+    swept->overridden = true;
+  } else if (key.selects_transfer_function()) {
+    out.selection = value;
+  } else {
+    out.fixed.push_back({key, value});
+    out.fixed_where.push_back(where);
+  }
+}
+
+// Each override alone, then each sweep value with the overrides: a failure is reported at the
+// --set or <param> that brought the value.
+void check_values(const ExperimentSource& source, const Overrides& o,
+                  const std::vector<SweepParam>& sweep) {
+  for (size_t i = 0; i < o.fixed.size(); ++i) {
     try {
-      parse_file(source.with({fixed[i]}), path, named_transfer_functions, selection);
+      source.parse({o.fixed[i]}, o.selection);
     } catch (const UserError& e) {
-      throw UserError(fixed_where[i],
-                      "value '" + fixed[i].value + "': " + without_location(e.what(), path));
+      throw UserError(o.fixed_where[i], "value '" + o.fixed[i].value +
+                                            "': " + without_location(e.what(), source.path));
     }
   }
   for (const SweepParam& s : sweep) {
     if (s.key.selects_transfer_function()) continue;  // names checked above and in parse_sweep
     for (const std::string& v : s.values) {
-      std::vector<Assignment> a = fixed;
+      std::vector<Assignment> a = o.fixed;
       a.push_back({s.key, v});
       try {
-        parse_file(source.with(a), path, named_transfer_functions, selection);
+        source.parse(a, o.selection);
       } catch (const UserError& e) {
         throw UserError(s.where, "value '" + v + "'" +
                                      (s.overridden ? "" : " (for " + s.key.text() + ")") + ": " +
-                                     without_location(e.what(), path));
+                                     without_location(e.what(), source.path));
       }
     }
   }
+}
 
-  // The cartesian product, first parameter outermost.
-  Experiment x;
-  x.path = path;
-  x.overrides = overrides;
-  x.fingerprint_text = text;
+// The file at the sweep's point `index` (one value index per dimension), its configuration
+// labelled with the point's values.
+ParsedFile sweep_point(const ExperimentSource& source, const Overrides& o,
+                       const std::vector<SweepParam>& sweep, const std::vector<size_t>& index) {
+  std::vector<Assignment> a = o.fixed;
+  std::optional<std::string> tf = o.selection;
+  std::vector<std::pair<std::string, std::string>> labels;
+  for (size_t d = 0; d < sweep.size(); ++d) {
+    const std::string& v = sweep[d].values[index[d]];
+    labels.emplace_back(sweep[d].label, v);
+    if (sweep[d].key.selects_transfer_function())
+      tf = v;
+    else
+      a.push_back({sweep[d].key, v});
+  }
+  ParsedFile f;
+  try {
+    f = source.parse(a, tf);
+  } catch (const UserError& e) {
+    throw UserError("in the sweep's configuration " + describe_labels(labels) + ": " + e.what());
+  }
+  f.config.labels = std::move(labels);
+  return f;
+}
+
+// The cartesian product of the sweep, first parameter outermost, into x.configurations; the
+// experiment's name, cost model and paper values from its first configuration.
+void add_configurations(const ExperimentSource& source, const Overrides& o,
+                        const std::vector<SweepParam>& sweep, Experiment& x) {
   std::vector<size_t> index(sweep.size(), 0);
   for (;;) {
-    std::vector<Assignment> a = fixed;
-    std::optional<std::string> tf = selection;
-    std::vector<std::pair<std::string, std::string>> labels;
-    for (size_t d = 0; d < sweep.size(); ++d) {
-      const std::string& v = sweep[d].values[index[d]];
-      labels.emplace_back(sweep[d].label, v);
-      if (sweep[d].key.selects_transfer_function())
-        tf = v;
-      else
-        a.push_back({sweep[d].key, v});
-    }
-    ParsedFile f;
-    try {
-      f = parse_file(source.with(a), path, named_transfer_functions, tf);
-    } catch (const UserError& e) {
-      throw UserError("in the sweep's configuration " + describe_labels(labels) + ": " + e.what());
-    }
+    ParsedFile f = sweep_point(source, o, sweep, index);
     if (x.configurations.empty()) {
       x.name = f.name;
       x.cost_model = f.cost_model;
       x.paper = f.paper;
     }
-    f.config.labels = std::move(labels);
     x.configurations.push_back(std::move(f.config));
     // Odometer: the last parameter turns fastest.
     size_t d = sweep.size();
     while (d > 0 && ++index[d - 1] == sweep[d - 1].values.size()) index[--d] = 0;
     if (d == 0) break;
   }
+}
+
+}  // namespace
+
+Experiment load_experiment(const std::string& path, const std::vector<std::string>& overrides) {
+  const std::string text = read_text(path);
+  const bool named_transfer_functions = names_transfer_functions(text, path);
+  const ExperimentText edited(text, named_transfer_functions);
+  const ExperimentSource source{edited, path, named_transfer_functions};
+  // The file must be valid as it stands, before any sweep value or override.
+  const ParsedFile base = source.parse({}, std::nullopt);
+  std::vector<SweepParam> sweep = base.sweep;
+  Overrides o;
+  std::set<std::string> seen;
+  for (const std::string& kv : overrides)
+    apply_override(kv, base, named_transfer_functions, seen, sweep, o);
+  check_values(source, o, sweep);
+
+  Experiment x;
+  x.path = path;
+  x.overrides = overrides;
+  x.fingerprint_text = text;
+  add_configurations(source, o, sweep, x);
   return x;
 }
 

@@ -24,6 +24,7 @@
 #include <nlohmann/json.hpp>
 
 #include "kernel/error.h"
+#include "kernel/util/atomic_file.h"
 
 namespace sortlast::sim {
 
@@ -302,58 +303,93 @@ bool rows_of_backend(const Table& t, const std::string& backend) {
   return false;
 }
 
-std::string render_markdown(const Table& t, const Experiment& x) {
-  // The main columns; step and image size go above the table when every row has the same.
-  std::vector<std::string> main = {"processors", "nodes", "cores_per_node", "compression",
-                                   "occlusion", "transfer_function"};
-  std::string constants;
-  // The backend only when something was measured: the header already says "simulated".
-  const bool measured = !rows_of_backend(t, "simgrid");
+// What results.md shows, decided from the rows and the experiment.
+struct MarkdownLayout {
+  bool measured = false;              // a backend other than the simulator's
+  std::string constants;              // "step_mm 0.5, width 512, ...": the same in every row
+  std::vector<std::string> main;      // the table's columns, in order
+  std::vector<std::string> quantities;  // of the paper values, each once, in order
+};
+
+bool same_in_every_row(const Table& t, size_t c) {
+  bool same = true;
+  for (const auto& row : t.rows) same = same && cell_text(row[c]) == cell_text(t.rows[0][c]);
+  return same && !t.rows.empty();
+}
+
+bool any_row_differs(const Table& t, const char* column, const std::string& value) {
+  const size_t c = size_t(t.column(column));
+  for (const auto& row : t.rows)
+    if (cell_text(row[c]) != value) return true;
+  return false;
+}
+
+// The configuration's columns: step and image size (and the backend, when something was
+// measured: the header already says "simulated") go above the table when every row has the
+// same; then the sweep's labels.
+void add_configuration_columns(const Table& t, MarkdownLayout& layout) {
+  layout.main = {"processors", "nodes", "cores_per_node", "compression", "occlusion",
+                 "transfer_function"};
   for (const char* name : {"backend", "step_mm", "width", "height"}) {
-    if (!measured && std::string_view(name) == "backend") continue;
+    if (!layout.measured && std::string_view(name) == "backend") continue;
     const size_t c = size_t(t.column(name));
-    bool same = true;
-    for (const auto& row : t.rows) same = same && cell_text(row[c]) == cell_text(t.rows[0][c]);
-    if (same && !t.rows.empty())
-      constants +=
-          std::string(constants.empty() ? "" : ", ") + name + " " + md_number(t.rows[0][c]);
+    if (same_in_every_row(t, c))
+      layout.constants += std::string(layout.constants.empty() ? "" : ", ") + name + " " +
+                          md_number(t.rows[0][c]);
     else
-      main.push_back(name);
+      layout.main.push_back(name);
   }
   for (size_t c = size_t(t.column("height")) + 1; c < t.columns.size(); ++c)
-    if (!is_standard_column(t.columns[c])) main.push_back(t.columns[c]);  // the labels
-  bool repeated = false;  // measured rows: show the frame time's spread
-  for (const auto& row : t.rows)
-    repeated = repeated || cell_text(row[size_t(t.column("repeats"))]) != "1";
+    if (!is_standard_column(t.columns[c])) layout.main.push_back(t.columns[c]);  // the labels
+}
+
+// The results' columns: the frame time's spread only for repeated (measured) rows, latency and
+// throughput only with several frames; then each paper quantity not shown yet.
+void add_result_columns(const Table& t, const Experiment& x, MarkdownLayout& layout) {
+  const bool repeated = any_row_differs(t, "repeats", "1");
   for (const char* name : {"frame_time_s", "frame_time_min_s", "frame_time_max_s", "speedup",
                            "render_s", "occlusion_exchange_s", "compositing_s", "gather_s",
                            "render_imbalance", "critical_phase"}) {
     const bool spread = std::string_view(name).starts_with("frame_time_m");
-    if (!spread || repeated) main.push_back(name);
+    if (!spread || repeated) layout.main.push_back(name);
   }
-  bool several_frames = false;
-  for (const auto& row : t.rows)
-    several_frames = several_frames || cell_text(row[size_t(t.column("throughput_fps"))]) != "0";
-  if (several_frames) {
-    main.push_back("latency_s");
-    main.push_back("throughput_fps");
+  if (any_row_differs(t, "throughput_fps", "0")) {
+    layout.main.push_back("latency_s");
+    layout.main.push_back("throughput_fps");
   }
   for (const char* name : {"bytes_sent", "occlusion_span_pixels", "host_wall_s"})
-    main.push_back(name);
-  std::vector<std::string> quantities;
+    layout.main.push_back(name);
+  std::vector<std::string>& main = layout.main;
   for (const PaperValue& p : x.paper)
-    if (std::find(quantities.begin(), quantities.end(), p.quantity) == quantities.end()) {
-      quantities.push_back(p.quantity);
+    if (std::find(layout.quantities.begin(), layout.quantities.end(), p.quantity) ==
+        layout.quantities.end()) {
+      layout.quantities.push_back(p.quantity);
       if (std::find(main.begin(), main.end(), p.quantity) == main.end()) main.push_back(p.quantity);
     }
+}
 
+MarkdownLayout markdown_layout(const Table& t, const Experiment& x) {
+  MarkdownLayout layout;
+  layout.measured = !rows_of_backend(t, "simgrid");
+  add_configuration_columns(t, layout);
+  add_result_columns(t, x, layout);
+  return layout;
+}
+
+bool is_quantity(const MarkdownLayout& layout, const std::string& column) {
+  return std::find(layout.quantities.begin(), layout.quantities.end(), column) !=
+         layout.quantities.end();
+}
+
+// The title and the lines above the table: units, constants, where the paper values are from.
+std::string markdown_preamble(const Table& t, const Experiment& x, const MarkdownLayout& layout) {
   std::string out = "# Results: " + md_escape(x.name) + "\n\n";
   out += "Experiment `" + x.path + "`, " + std::to_string(t.rows.size()) + " configuration(s). " +
-         (measured ? "Times in measured seconds (backend mpi: the median of `repeats` runs, "
-                     "min and max beside it); "
-                   : "Times in simulated seconds (host_wall_s: seconds on this machine); ") +
+         (layout.measured ? "Times in measured seconds (backend mpi: the median of `repeats` "
+                            "runs, min and max beside it); "
+                          : "Times in simulated seconds (host_wall_s: seconds on this machine); ") +
          "every column is in results.csv.\n";
-  if (!constants.empty()) out += "All rows: " + constants + ".\n";
+  if (!layout.constants.empty()) out += "All rows: " + layout.constants + ".\n";
   std::set<std::string> sources;
   for (const PaperValue& p : x.paper) sources.insert(p.source);
   if (!sources.empty()) {
@@ -362,46 +398,58 @@ std::string render_markdown(const Table& t, const Experiment& x) {
     out += "Paper values (Marchesin & Ma 2010) from " + list +
            "; rel. error = (simulated - paper) / paper.\n";
   }
-  out += "\n|";
+  return out;
+}
+
+// The table's header and rule lines; a paper quantity gets its paper value and error beside it.
+std::string markdown_header(const MarkdownLayout& layout) {
+  std::string out = "\n|";
   std::string rule = "|";
-  for (const std::string& c : main) {
+  for (const std::string& c : layout.main) {
     out += " " + md_escape(c) + " |";
     rule += "---|";
-    if (std::find(quantities.begin(), quantities.end(), c) != quantities.end()) {
+    if (is_quantity(layout, c)) {
       out += " paper " + md_escape(c) + " | rel. error |";
       rule += "---|---|";
     }
   }
-  out += "\n" + rule + "\n";
-  std::vector<bool> used(x.paper.size(), false);
-  for (size_t r = 0; r < t.rows.size(); ++r) {
-    out += "|";
-    for (const std::string& c : main) {
-      const Cell& cell = t.rows[r][size_t(t.column(c))];
-      out += " " + md_number(cell) + " |";
-      if (std::find(quantities.begin(), quantities.end(), c) == quantities.end()) continue;
-      // The first paper value for this quantity whose conditions the row meets.
-      size_t p = 0;
-      while (p < x.paper.size() && !(x.paper[p].quantity == c && paper_matches(t, r, x.paper[p])))
-        ++p;
-      if (p == x.paper.size()) {
-        out += "  |  |";
-        continue;
-      }
-      used[p] = true;
-      const double paper = x.paper[p].value;
-      const std::optional<double> sim = cell_number(cell);
-      out += " " + md_number(Cell(paper)) + " |";
-      if (sim && paper != 0 && std::isfinite(*sim)) {
-        char buf[64];
-        std::snprintf(buf, sizeof buf, " %+.1f %% |", 100.0 * (*sim - paper) / std::abs(paper));
-        out += buf;
-      } else {
-        out += " — |";
-      }
-    }
-    out += "\n";
+  return out + "\n" + rule + "\n";
+}
+
+// The paper and rel. error cells of quantity `c` in row r: the first paper value for this
+// quantity whose conditions the row meets (marked in `used`), or empty cells.
+std::string paper_cells(const Table& t, size_t r, const std::string& c, const Experiment& x,
+                        std::vector<bool>& used) {
+  size_t p = 0;
+  while (p < x.paper.size() && !(x.paper[p].quantity == c && paper_matches(t, r, x.paper[p])))
+    ++p;
+  if (p == x.paper.size()) return "  |  |";
+  used[p] = true;
+  const double paper = x.paper[p].value;
+  const std::optional<double> sim = cell_number(t.rows[r][size_t(t.column(c))]);
+  std::string out = " " + md_number(Cell(paper)) + " |";
+  if (sim && paper != 0 && std::isfinite(*sim)) {
+    char buf[64];
+    std::snprintf(buf, sizeof buf, " %+.1f %% |", 100.0 * (*sim - paper) / std::abs(paper));
+    out += buf;
+  } else {
+    out += " — |";
   }
+  return out;
+}
+
+std::string markdown_row(const Table& t, size_t r, const Experiment& x,
+                         const MarkdownLayout& layout, std::vector<bool>& used) {
+  std::string out = "|";
+  for (const std::string& c : layout.main) {
+    out += " " + md_number(t.rows[r][size_t(t.column(c))]) + " |";
+    if (is_quantity(layout, c)) out += paper_cells(t, r, c, x, used);
+  }
+  return out + "\n";
+}
+
+// The paper values that no row matched (not marked in `used`), as a list, or "".
+std::string unmatched_paper_values(const Experiment& x, const std::vector<bool>& used) {
   std::string unmatched;
   for (size_t p = 0; p < x.paper.size(); ++p) {
     if (used[p]) continue;
@@ -411,49 +459,18 @@ std::string render_markdown(const Table& t, const Experiment& x) {
                  " = " + md_number(Cell(x.paper[p].value)) +
                  (cond.empty() ? std::string() : " where " + md_escape(cond)) + "\n";
   }
-  if (!unmatched.empty()) out += "\nPaper values that match no row:\n\n" + unmatched;
-  return out;
+  return unmatched.empty() ? "" : "\nPaper values that match no row:\n\n" + unmatched;
+}
+
+std::string render_markdown(const Table& t, const Experiment& x) {
+  const MarkdownLayout layout = markdown_layout(t, x);
+  std::string out = markdown_preamble(t, x, layout) + markdown_header(layout);
+  std::vector<bool> used(x.paper.size(), false);
+  for (size_t r = 0; r < t.rows.size(); ++r) out += markdown_row(t, r, x, layout, used);
+  return out + unmatched_paper_values(x, used);
 }
 
 const char* const kResultFiles[] = {"results.csv", "results.json", "results.md"};
-
-// Temporary files beside their targets; removed unless renamed into place.
-class TempFiles {
- public:
-  ~TempFiles() {
-    for (const fs::path& p : pending_) {
-      std::error_code ec;
-      fs::remove(p, ec);
-    }
-  }
-
-  // Writes `contents` to a temporary name for `target`; UserError on failure.
-  void write(const fs::path& target, const std::string& contents) {
-    const fs::path tmp = target.string() + ".tmp-" + std::to_string(::getpid());
-    pending_.push_back(tmp);
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (out) out.write(contents.data(), std::streamsize(contents.size()));
-    if (out) out.close();
-    if (!out) throw UserError(SourceLocation{tmp.string(), 0, ""}, "cannot write file");
-    targets_.push_back(target);
-  }
-
-  // Renames every written file into place (each rename is atomic).
-  void commit() {
-    for (size_t i = 0; i < targets_.size(); ++i) {
-      std::error_code ec;
-      fs::rename(pending_[i], targets_[i], ec);
-      if (ec)
-        throw UserError(SourceLocation{targets_[i].string(), 0, ""},
-                        "cannot rename " + pending_[i].string() + " into place: " + ec.message());
-    }
-    pending_.clear();
-  }
-
- private:
-  std::vector<fs::path> pending_;
-  std::vector<fs::path> targets_;
-};
 
 }  // namespace
 
@@ -583,9 +600,9 @@ void write_results(const std::string& dir, const Experiment& experiment,
   const Table table(rows);
   const std::string contents[] = {render_csv(table), render_json(table, experiment),
                                   render_markdown(table, experiment)};
-  TempFiles files;
+  AtomicFileSet files("results file");
   for (size_t i = 0; i < std::size(kResultFiles); ++i)
-    files.write(fs::path(dir) / kResultFiles[i], contents[i]);
+    files.stage_text((fs::path(dir) / kResultFiles[i]).string(), contents[i]);
   files.commit();
 }
 

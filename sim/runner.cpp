@@ -22,6 +22,7 @@
 #include "kernel/host.h"
 #include "kernel/image.h"
 #include "kernel/renderer.h"
+#include "sim/child_process.h"
 #include "sim/cost_model.h"
 #include "sim/simulation.h"
 #include "sim/timeline.h"
@@ -200,8 +201,9 @@ std::string simulate_here(const Configuration& config, const PreparedScene& scen
   out.row.host_wall_s = std::chrono::duration<double>(Clock::now() - t0).count();
   out.row.host_peak_mib = double(peak_resident_bytes()) / (1 << 20);
   if (!stem.empty()) {
-    write_file_atomically(stem + ".exr", [&](const std::string& p) { write_exr(out.composited, p); });
-    write_file_atomically(stem + ".png", [&](const std::string& p) { write_png(out.frame, p); });
+    // Both replace their file atomically (kernel/image.h).
+    write_exr(out.composited, stem + ".exr");
+    write_png(out.frame, stem + ".png");
   }
   if (!files.timeline.empty()) write_timeline_csv(files.timeline, files.index, out.timeline);
   return row_to_json_text(out.row);
@@ -217,60 +219,28 @@ struct Child {
 
 Child start_child(const Task& task, const Configuration& config, const PreparedScene& scene,
                   const CostModel& cost, const RunSettings& settings, const ChildFiles& files) {
-  int fds[2];
-  if (pipe(fds) != 0) throw UserError("cannot create a pipe for a simulation process");
-  std::fflush(nullptr);
-  const pid_t pid = fork();
-  if (pid < 0) {
-    close(fds[0]);
-    close(fds[1]);
-    throw UserError("cannot fork a simulation process: " + std::string(std::strerror(errno)));
-  }
-  if (pid == 0) {
-    close(fds[0]);
-    int status = 0;
-    std::string text;
-    try {
-      text = simulate_here(config, scene, cost, settings, files);
-    } catch (const std::exception& e) {
-      text = json{{"error", e.what()}}.dump(-1, ' ', false, json::error_handler_t::replace);
-      status = 2;
-    }
-    for (size_t done = 0; done < text.size();) {
-      const ssize_t n = write(fds[1], text.data() + done, text.size() - done);
-      if (n <= 0) break;
-      done += size_t(n);
-    }
-    close(fds[1]);
-    std::fflush(nullptr);
-    _exit(status);
-  }
-  close(fds[1]);
-  fcntl(fds[0], F_SETFL, fcntl(fds[0], F_GETFL) | O_NONBLOCK);
-  return Child{pid, fds[0], task, {}};
-}
-
-// Reads what is available without blocking; true at end of file.
-bool drain(Child& c) {
-  char buf[65536];
-  for (;;) {
-    const ssize_t n = read(c.fd, buf, sizeof buf);
-    if (n > 0) {
-      c.text.append(buf, size_t(n));
-      continue;
-    }
-    if (n < 0 && errno == EINTR) continue;
-    if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) return false;
-    return true;  // n == 0 (EOF) or an error: either way the child has nothing more to say
-  }
+  const ChildProcess p = start_child_process(
+      [&](int fd) {
+        int status = 0;
+        std::string text;
+        try {
+          text = simulate_here(config, scene, cost, settings, files);
+        } catch (const std::exception& e) {
+          text = json{{"error", e.what()}}.dump(-1, ' ', false, json::error_handler_t::replace);
+          status = 2;
+        }
+        write_all(fd, text);
+        return status;
+      },
+      false, "a simulation process");
+  fcntl(p.fd, F_SETFL, fcntl(p.fd, F_GETFL) | O_NONBLOCK);
+  return Child{p.pid, p.fd, task, {}};
 }
 
 // Waits for the child and turns its text into a row; UserError with the child's message.
 ResultRow finish_child(Child& c) {
   close(c.fd);
-  int status = 0;
-  while (waitpid(c.pid, &status, 0) < 0 && errno == EINTR) {
-  }
+  const int status = wait_for_child(c.pid);
   if (c.text.empty()) {
     const std::string why = WIFSIGNALED(status)
                                 ? "signal " + std::to_string(WTERMSIG(status))
@@ -288,34 +258,21 @@ ResultRow finish_child(Child& c) {
 // is a UserError naming --cfg instead of a dead simulation process.
 void check_engine_args(const std::vector<std::string>& engine_args) {
   if (engine_args.empty()) return;
-  int fds[2];
-  if (pipe(fds) != 0) throw UserError("cannot create a pipe to check the SimGrid options");
-  std::fflush(nullptr);
-  const pid_t pid = fork();
-  if (pid < 0) throw UserError("cannot fork to check the SimGrid options");
-  if (pid == 0) {
-    close(fds[0]);
-    dup2(fds[1], 1);
-    dup2(fds[1], 2);
-    int status = 0;
-    try {
-      probe_engine_args(engine_args);
-    } catch (const std::exception& e) {
-      std::fprintf(stderr, "%s\n", e.what());
-      status = 1;
-    }
-    std::fflush(nullptr);
-    _exit(status);
-  }
-  close(fds[1]);
+  const ChildProcess p = start_child_process(
+      [&](int) {
+        try {
+          probe_engine_args(engine_args);
+        } catch (const std::exception& e) {
+          std::fprintf(stderr, "%s\n", e.what());
+          return 1;
+        }
+        return 0;
+      },
+      true, "a process to check the SimGrid options");
   std::string text;
-  char buf[4096];
-  for (ssize_t n; (n = read(fds[0], buf, sizeof buf)) > 0 || (n < 0 && errno == EINTR);)
-    if (n > 0) text.append(buf, size_t(n));
-  close(fds[0]);
-  int status = 0;
-  while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {
-  }
+  read_available(p.fd, text);  // blocking: until the child exits
+  close(p.fd);
+  const int status = wait_for_child(p.pid);
   if (WIFEXITED(status) && WEXITSTATUS(status) == 0) return;
   std::string given;
   for (const std::string& a : engine_args) given += (given.empty() ? "" : " ") + a;
@@ -374,7 +331,7 @@ class Run {
     for (Child& c : running) {
       ::kill(c.pid, SIGTERM);
       close(c.fd);
-      waitpid(c.pid, nullptr, 0);
+      wait_for_child(c.pid);
     }
     running.clear();
     // A journal without a finished configuration holds nothing worth resuming (a one-processor
@@ -508,7 +465,7 @@ class Run {
       while (::poll(fds.data(), fds.size(), -1) < 0)
         if (errno != EINTR) throw UserError("poll failed: " + std::string(std::strerror(errno)));
       for (size_t i = 0; i < running.size(); ++i) {
-        if (fds[i].revents == 0 || !drain(running[i])) continue;
+        if (fds[i].revents == 0 || !read_available(running[i].fd, running[i].text)) continue;
         Child finished = std::move(running[i]);
         running.erase(running.begin() + ptrdiff_t(i));
         record(finished.task, finish_child(finished));
@@ -569,21 +526,6 @@ PreparedScene prepare_scene(const Configuration& c) {
   options.build_threads = std::max(1, c.scene.threads);
   s.renderer = std::make_unique<Renderer>(*s.source, c.scene.transfer_function, options);
   return s;
-}
-
-void write_file_atomically(const std::string& path,
-                           const std::function<void(const std::string&)>& write_to) {
-  const std::string tmp = path + ".tmp-" + std::to_string(::getpid());
-  try {
-    write_to(tmp);
-  } catch (...) {
-    std::error_code ec;
-    fs::remove(tmp, ec);
-    throw;
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) throw UserError(SourceLocation{path, 0, ""}, "cannot rename into place: " + ec.message());
 }
 
 std::string image_stem(const RunSettings& settings, size_t index) {

@@ -3,12 +3,11 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
-#include <fstream>
 #include <map>
 #include <simgrid/s4u.hpp>
 
 #include "kernel/error.h"
-#include "sim/runner.h"
+#include "kernel/util/atomic_file.h"
 
 namespace sortlast::sim {
 
@@ -312,12 +311,7 @@ void write_timeline_csv(const std::string& path_name, size_t config_index,
             actor_name(iv) + "," + phase_name(iv.phase) + "," + shortest(iv.start) + "," +
             shortest(iv.end) + "\n";
   }
-  write_file_atomically(path_name, [&](const std::string& tmp) {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (out) out.write(text.data(), std::streamsize(text.size()));
-    if (out) out.close();
-    if (!out) throw UserError(SourceLocation{tmp, 0, ""}, "cannot write the timeline");
-  });
+  write_text_atomically(path_name, text, "timeline");
 }
 
 }  // namespace sortlast::sim

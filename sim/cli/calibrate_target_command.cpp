@@ -4,7 +4,6 @@
 // files already say so (exit 2 naming the stale file otherwise).
 #include <cmath>
 #include <cstdio>
-#include <filesystem>
 #include <fstream>
 #include <memory>
 #include <pugixml.hpp>
@@ -15,6 +14,7 @@
 #include "kernel/cli/commands.h"
 #include "kernel/error.h"
 #include "kernel/scene.h"
+#include "kernel/util/atomic_file.h"
 #include "sim/cost_model.h"
 #include "sim/target_calibration.h"
 
@@ -35,18 +35,6 @@ std::string read_file(const std::string& path) {
   std::stringstream s;
   s << in.rdbuf();
   return s.str();
-}
-
-void replace_file(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".tmp-calibrate";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    out << text;
-    if (!out) throw UserError(SourceLocation{tmp, 0, ""}, "cannot write");
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) throw UserError(SourceLocation{path, 0, ""}, "cannot replace: " + ec.message());
 }
 
 // The speed the file now gives its first host (as SimGrid would read it, in ops per second).
@@ -87,7 +75,8 @@ void run(const CalibrateTargetOptions& o) {
       stale = stale || !ok;
       continue;
     }
-    replace_file(path, sim::with_speed(read_file(path), path, attribute, "paper"));
+    write_text_atomically(path, sim::with_speed(read_file(path), path, attribute, "paper"),
+                          "platform file");
     std::printf(" (written)\n");
   }
   if (stale)

@@ -330,9 +330,9 @@ ResultRow measure_configuration(const Configuration& config, const MpiRunSetting
     RunSettings s;
     s.out_dir = settings.out_dir;
     const std::string stem = image_stem(s, index);
-    write_file_atomically(stem + ".exr",
-                          [&](const std::string& p) { write_exr(kept.composited, p); });
-    write_file_atomically(stem + ".png", [&](const std::string& p) { write_png(kept.frame, p); });
+    // Both replace their file atomically (kernel/image.h).
+    write_exr(kept.composited, stem + ".exr");
+    write_png(kept.frame, stem + ".png");
   }
   return row;
 }

@@ -15,9 +15,9 @@
 #include <vector>
 
 #include "kernel/error.h"
+#include "kernel/util/atomic_file.h"
 #include "sim/mpi/mpi_backend.h"
 #include "sim/mpi/mpi_communicator.h"
-#include "sim/runner.h"
 
 namespace sortlast::sim {
 
