@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Speed against image error: every speed-up next to the error it costs.
 
-    .venv/bin/python experiments/accuracy.py [--out out/accuracy] [--quick] [--only study|transport]
+    .venv/bin/python -m experiments.accuracy [--out out/accuracy] [--quick] [--only study|transport]
 
 Study: on the head CT, the beetle stand-in and the supernova stand-in, the kernel at steps
 1, 0.5, 0.25 and 0.125 voxel x pre-integration / post-classification x trilinear / nearest,
@@ -32,10 +32,10 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO / "experiments"))
 import sortlast  # noqa: E402
-from reportlib import csv_text, markdown_table, write_atomic  # noqa: E402
+from experiments.reportlib import csv_text, markdown_table, write_atomic  # noqa: E402
+
+REPO = Path(__file__).resolve().parent.parent
 
 # name: (dataset, dataset options, transfer function, camera keywords)
 DATASETS = {

@@ -3,7 +3,7 @@
 machine (experiments/netns_cluster.sh: one network namespace per host, tbf 1 Gbit/s each way)
 measured next to SimGrid's LV08, CM02 and exact models on the platform calibrate-network wrote.
 
-    .venv/bin/python experiments/gige_check.py --out DIR [--ranks 2 3 4] [--repeats 5]
+    .venv/bin/python -m experiments.gige_check --out DIR [--ranks 2 3 4] [--repeats 5]
         [--max-bytes 16777216] [--repetitions 20] [--no-pipeline] [--quick]
         [--cost-model FILE|shipped] [--sortlast build/sortlast]
 
@@ -38,9 +38,9 @@ from pathlib import Path
 from typing import Optional
 from xml.etree import ElementTree as ET
 
+from experiments.reportlib import csv_text, markdown_table, write_atomic
+
 REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO / "experiments"))
-from reportlib import csv_text, markdown_table, write_atomic  # noqa: E402
 
 CLUSTER = REPO / "experiments" / "netns_cluster.sh"
 DIRECT = REPO / "experiments" / "gige-direct-send.xml"

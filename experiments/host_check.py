@@ -3,7 +3,7 @@
 threads, and the simulator's prediction for platforms/this-machine.xml (1 node, 1 and 2 cores)
 with the cost model calibrated here.
 
-    python3 experiments/host_check.py [--datasets head,beetle,supernova] [--frames 6]
+    python3 -m experiments.host_check [--datasets head,beetle,supernova] [--frames 6]
         [--rounds 3] [--cost-model FILE] [--out DIR]
 
 For each dataset and thread count the real renderer (`sortlast render --threads N --frames F
@@ -24,11 +24,10 @@ import sys
 import tempfile
 from pathlib import Path
 
+from experiments.bench import benchlib
+from experiments.reportlib import csv_text, write_atomic
+
 REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO / "experiments" / "bench"))
-sys.path.insert(0, str(REPO / "experiments"))
-import benchlib  # noqa: E402
-from reportlib import csv_text, write_atomic  # noqa: E402
 
 # The datasets of the comparison: the 256^3 head, the 512^3 beetle stand-in and a mid-size
 # (432^3) supernova stand-in, each at 1024x768, step 0.5 voxel, with its usual transfer function.

@@ -3,7 +3,7 @@
 4 ranks (`mpirun -np N sortlast run --backend mpi`) next to the simulator's prediction for the
 platform `sortlast calibrate-network` measured here.
 
-    .venv/bin/python experiments/mpi_check.py [--out DIR] [--ranks 1 2 3 4] [--rounds 3]
+    .venv/bin/python -m experiments.mpi_check [--out DIR] [--ranks 1 2 3 4] [--rounds 3]
         [--repeats 5]
         [--experiment experiments/mpi-check.xml] [--cost-model FILE|shipped]
         [--sortlast build/sortlast] [--mpirun mpirun]
@@ -40,9 +40,9 @@ from pathlib import Path
 from typing import Optional
 from xml.etree import ElementTree as ET
 
+from experiments.reportlib import csv_text, markdown_table, write_atomic
+
 REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO / "experiments"))
-from reportlib import csv_text, markdown_table, write_atomic  # noqa: E402
 
 MPIRUN_FLAGS = ["--allow-run-as-root", "--oversubscribe"]
 

@@ -2,9 +2,9 @@
 """Plots and tables from a run's results.json (written by `sortlast run`, experiments/sweep.py
 or sortlast.run_experiment), and Gantt charts of the timelines of `sortlast run --timeline`.
 
-    .venv/bin/python experiments/plotting.py out/default-20260101-120000
-    .venv/bin/python experiments/plotting.py gantt out/t2/timelines/config-3.csv --out gantt.png
-    .venv/bin/python experiments/plotting.py out/table2/results.json --out report/table2 \\
+    .venv/bin/python -m experiments.plotting out/default-20260101-120000
+    .venv/bin/python -m experiments.plotting gantt out/t2/timelines/config-3.csv --out gantt.png
+    .venv/bin/python -m experiments.plotting out/table2/results.json --out report/table2 \\
         --quantity frame_time_s --quantity speedup --quantity compositing_s
 
 For each quantity a PNG against processors (or --x), one line per combination of the

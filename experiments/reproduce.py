@@ -2,7 +2,7 @@
 """Reproduce the paper and build the report: every paper experiment simulated, the host check
 measured, tables, plots and images written to report/.
 
-    .venv/bin/python experiments/reproduce.py [--out report] [--jobs 2] [--quick] [--no-host]
+    .venv/bin/python -m experiments.reproduce [--out report] [--jobs 2] [--quick] [--no-host]
         [--no-mpi]
 
 Each experiment runs through sortlast.run_experiment into OUT/runs/NAME (parallel, journaled:
@@ -30,12 +30,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Optional
 
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import plotting  # noqa: E402
-from reportlib import csv_text, markdown_table, write_atomic  # noqa: E402
+import sortlast
+from experiments import plotting
+from experiments.reportlib import csv_text, markdown_table, write_atomic
 
-import sortlast  # noqa: E402
+REPO = Path(__file__).resolve().parent.parent
 
 
 @dataclass
@@ -439,7 +438,7 @@ def host_check(out: Path, quick: bool) -> Optional[Path]:
     target = out / "host_check.md"
     if target.exists():
         return target  # measured by an earlier run of the reproduction (resumed)
-    args = [sys.executable, str(REPO / "experiments" / "host_check.py"), "--out", str(out)]
+    args = [sys.executable, "-m", "experiments.host_check", "--out", str(out)]
     if quick:
         args += ["--datasets", "head", "--frames", "2", "--rounds", "1"]
     subprocess.run(args, check=True, cwd=REPO)
@@ -581,7 +580,7 @@ def main(argv: Optional[list[str]] = None) -> int:
            "to the frame's start. *critical share*: the largest phase's share of the frame; "
            "*network share*: fragment and tile transfers on the path; *render_imbalance*: the "
            "slowest node's render time over the mean. Every interval is in "
-           "`runs/NAME/timelines/config-<row>.csv`; `experiments/plotting.py gantt` draws any.",
+           "`runs/NAME/timelines/config-<row>.csv`; `python -m experiments.plotting gantt` draws any.",
            ""]
     for e in EXPERIMENTS:
         if e.name.startswith("table2-") and e.name in runs:

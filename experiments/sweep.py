@@ -1,10 +1,10 @@
 #!/usr/bin/env python3
 """Runs an experiment's sweep from Python with a progress bar.
 
-    .venv/bin/python experiments/sweep.py experiments/default.xml
-    .venv/bin/python experiments/sweep.py experiments/table2-head.xml --set image@width=512 \\
+    .venv/bin/python -m experiments.sweep experiments/default.xml
+    .venv/bin/python -m experiments.sweep experiments/table2-head.xml --set image@width=512 \\
         --set image@height=384 --jobs 2 --out out/table2
-    .venv/bin/python experiments/sweep.py experiments/table2-head.xml --out out/table2 --resume
+    .venv/bin/python -m experiments.sweep experiments/table2-head.xml --out out/table2 --resume
 
 Built on sortlast.run_experiment: every configuration is simulated in its own forked process
 (SimGrid runs one engine per process), --jobs at once, and a journal in the output directory
@@ -25,13 +25,10 @@ import time
 from pathlib import Path
 from typing import Callable, Optional
 
-ROOT = Path(__file__).resolve().parents[1]
+from experiments.build_tree import import_sortlast
 
-try:
-    import sortlast
-except ImportError:  # not installed and no .pth from bootstrap.sh: use the build tree
-    sys.path.insert(0, str(ROOT / "build" / "python"))
-    import sortlast
+ROOT = Path(__file__).resolve().parents[1]
+sortlast = import_sortlast(ROOT / "build")
 
 
 def default_out(experiment: Path) -> Path:

@@ -2,7 +2,7 @@
 """Dataset load/generate throughput and peak memory, with every brick needed and with the bricks
 a sparse transfer function keeps (brick size 32).
 
-    python3 experiments/bench/dataset_bench.py [--only head-ct,beetle,supernova] [--out F.md ...]
+    python3 -m experiments.bench.dataset_bench [--only head-ct,beetle,supernova] [--out F.md ...]
 
 Each configuration is one `sortlast render` of a 64x48 image, so the run's time and memory are
 the dataset's: loading (or generating) the voxels and building the bricks (scalar, gradient,
@@ -17,8 +17,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import benchlib  # noqa: E402
+from experiments.bench import benchlib
 
 DATASETS = {
     # name: (dataset element, voxels, bytes per source voxel, sparse transfer function element)

@@ -15,9 +15,9 @@ repeats), M segments/s and M shaded segments/s (medians), core time per segment,
 memory; then ratios measured in the same run: 2-thread speedup, shading-skip speedup, nearest
 speedup (ratio of medians, with the range of the per-repeat ratios).
 
-  python3 experiments/bench/kernel_bench.py                      # full run, Markdown to stdout
-  python3 experiments/bench/kernel_bench.py --quick              # smoke test (256x192, few frames)
-  python3 experiments/bench/kernel_bench.py --out report/kernel.md --out report/kernel.json
+  python3 -m experiments.bench.kernel_bench                      # full run, Markdown to stdout
+  python3 -m experiments.bench.kernel_bench --quick              # smoke test (256x192, few frames)
+  python3 -m experiments.bench.kernel_bench --out report/kernel.md --out report/kernel.json
 
 Standard library only.
 """
@@ -30,8 +30,7 @@ import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import benchlib as bl  # noqa: E402
+from experiments.bench import benchlib as bl
 
 VARIANTS = {
     # name: (interpolation, shading skip)

@@ -28,8 +28,8 @@ PNG to --out-dir: vtk_step<S>.png, sortlast_step<S>.png and compare_step<S>.png 
 sortlast | 4x absolute difference), and reports mean brightness and differences.
 
   .venv/bin/pip install -r requirements-bench.txt
-  .venv/bin/python experiments/bench/peer_vtk.py --frames 6 --rounds 2 --out-dir out/peer
-  .venv/bin/python experiments/bench/peer_vtk.py --quick          # smoke test, 256x192
+  .venv/bin/python -m experiments.bench.peer_vtk --frames 6 --rounds 2 --out-dir out/peer
+  .venv/bin/python -m experiments.bench.peer_vtk --quick          # smoke test, 256x192
 """
 from __future__ import annotations
 
@@ -47,8 +47,7 @@ import zlib
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import benchlib as bl  # noqa: E402
+from experiments.bench import benchlib as bl
 
 CRANIUM = Path("/usr/share/doc/invesalius-examples/examples/Cranium.inv3")
 # (centre HU, half-width HU, peak opacity, colour)

@@ -2,7 +2,7 @@
 """Host overhead of the simulator: the host time and memory of simulating one frame on N nodes
 against rendering the same frame with the kernel alone on one thread.
 
-    python3 experiments/bench/sim_overhead.py [--scene head|supernova] [--nodes 2,8,32,64,256]
+    python3 -m experiments.bench.sim_overhead [--scene head|supernova] [--nodes 2,8,32,64,256]
         [--rounds 2] [--out F.md --out F.json ...]
 
 Per round: `sortlast render` of the scene (1 thread, 2 frames; the second, warm frame is the
@@ -26,8 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import benchlib  # noqa: E402
+from experiments.bench import benchlib
 
 SCENES = {
     # The default scene's camera on the 256^3 head; the 864^3 supernova at four isosurfaces.

@@ -19,6 +19,13 @@ def cli() -> Path:
     return exe
 
 
+@pytest.fixture(scope="session")
+def plotting():
+    """experiments/plotting.py."""
+    from experiments import plotting
+    return plotting
+
+
 @pytest.fixture
 def smooth_volume():
     """37x29x23 voxels (divisible by no brick size), anisotropic spacing, window [0, 1]."""

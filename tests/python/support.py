@@ -5,21 +5,18 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 from pathlib import Path
 
 import numpy as np
+
+from experiments.build_tree import import_sortlast
 
 ROOT = Path(__file__).resolve().parents[2]
 BUILD = Path(os.environ.get("SORTLAST_BUILD", ROOT / "build"))
 
 # The venv normally finds the package through bootstrap.sh's .pth file; a bare checkout with a
 # build tree works too.
-try:
-    import sortlast  # noqa: F401
-except ImportError:
-    sys.path.insert(0, str(BUILD / "python"))
-    import sortlast  # noqa: F401
+sortlast = import_sortlast(BUILD)
 
 
 def smooth_field(dims: tuple[int, int, int]) -> np.ndarray:

@@ -5,14 +5,11 @@ every node count while the 8-bit transport's error grows with it. Structure, not
 from __future__ import annotations
 
 import csv
-import sys
 from pathlib import Path
 
 import pytest
-from support import ROOT
 
-sys.path.insert(0, str(ROOT / "experiments"))
-import accuracy  # noqa: E402
+from experiments import accuracy
 
 
 @pytest.fixture(scope="module")

@@ -3,7 +3,6 @@ reads them and draws their Gantt charts (or says which line of which file is wro
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
 
@@ -16,14 +15,6 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.fixture(scope="module")
-def plotting():
-    spec = importlib.util.spec_from_file_location("plotting", ROOT / "experiments" / "plotting.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-@pytest.fixture(scope="module")
 def timelines(tmp_path_factory):
     """A run of 1 and 3 nodes x occlusion off/on with timelines: (out dir, rows)."""
     tmp = tmp_path_factory.mktemp("gantt")
@@ -33,8 +24,8 @@ def timelines(tmp_path_factory):
 
 
 def run_plotting(*args):
-    return subprocess.run([sys.executable, str(ROOT / "experiments" / "plotting.py"),
-                           *map(str, args)], capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "experiments.plotting", *map(str, args)],
+                          capture_output=True, text=True, cwd=ROOT)
 
 
 def test_every_configuration_has_a_timeline_that_matches_its_row(plotting, timelines):

@@ -6,13 +6,11 @@ from __future__ import annotations
 
 import csv
 import shutil
-import sys
 
 import pytest
 from support import BUILD, ROOT
 
-sys.path.insert(0, str(ROOT / "experiments"))
-import mpi_check  # noqa: E402
+from experiments import mpi_check
 
 pytestmark = pytest.mark.skipif(shutil.which("mpirun") is None, reason="OpenMPI not installed")
 

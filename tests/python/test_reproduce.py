@@ -7,14 +7,12 @@ from __future__ import annotations
 
 import csv
 import json
-import sys
 from pathlib import Path
 
 import pytest
 from support import ROOT
 
-sys.path.insert(0, str(ROOT / "experiments"))
-import reproduce  # noqa: E402
+from experiments import reproduce
 
 
 @pytest.fixture(scope="module")

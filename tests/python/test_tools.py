@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import importlib.util
 import io
 import json
 import subprocess
@@ -21,14 +20,6 @@ PAPER = """  <paper source="test values">
 </experiment>"""
 
 
-@pytest.fixture(scope="module")
-def plotting():
-    spec = importlib.util.spec_from_file_location("plotting", ROOT / "experiments" / "plotting.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.fixture
 def results_dir(tmp_path):
     path = write_experiment(tmp_path, nodes="1 2 4")
@@ -38,8 +29,8 @@ def results_dir(tmp_path):
 
 
 def run_sweep(*args):
-    return subprocess.run([sys.executable, str(ROOT / "experiments" / "sweep.py"), *map(str, args)],
-                          capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "experiments.sweep", *map(str, args)],
+                          capture_output=True, text=True, cwd=ROOT)
 
 
 def test_sweep_writes_the_rows_of_run_experiment(tmp_path):

@@ -42,7 +42,7 @@ def run_experiment(
     images: also return each configuration's final frame.
     timeline: write each configuration's phase intervals and critical path to
         out/timelines/config-<index>.csv (experiments/README.md "Timelines"; needs out;
-        experiments/plotting.py gantt draws them).
+        `python -m experiments.plotting gantt` draws them).
     progress: called after each configuration with a dict: done, total, index,
         from_journal, elapsed_s and remaining_s (host seconds; remaining_s None while
         unknown) and row (its results row; speedup is filled in only at the end).
