@@ -147,74 +147,97 @@ def read_png(path: Path):
 
 # ---------------------------------------------------------------- the VTK scene
 
+def vtk_image(arr, spacing):
+    """(the volume as vtkImageData, the flat scalars it borrows: keep them alive with it)."""
+    import numpy as np
+    from vtkmodules.util.numpy_support import numpy_to_vtk
+    from vtkmodules.vtkCommonCore import VTK_SHORT
+    from vtkmodules.vtkCommonDataModel import vtkImageData
+
+    nz, ny, nx = arr.shape
+    scalars = np.ascontiguousarray(arr).ravel()  # x fastest
+    img = vtkImageData()
+    img.SetDimensions(nx, ny, nz)
+    img.SetSpacing(*spacing)
+    img.SetOrigin(0.0, 0.0, 0.0)
+    img.GetPointData().SetScalars(numpy_to_vtk(scalars, deep=1, array_type=VTK_SHORT))
+    return img, scalars
+
+
+def volume_property():
+    """The peer scene's transfer function (TENTS) and shading as a vtkVolumeProperty."""
+    from vtkmodules.vtkCommonDataModel import vtkPiecewiseFunction
+    from vtkmodules.vtkRenderingCore import vtkColorTransferFunction, vtkVolumeProperty
+
+    opacity = vtkPiecewiseFunction()
+    colour = vtkColorTransferFunction()
+    for c, hw, peak, rgb in TENTS:
+        opacity.AddPoint(c - hw, 0.0)
+        opacity.AddPoint(c, peak)
+        opacity.AddPoint(c + hw, 0.0)
+        colour.AddRGBPoint(c - hw, *rgb)  # constant over the tent's support
+        colour.AddRGBPoint(c + hw, *rgb)
+    prop = vtkVolumeProperty()
+    prop.SetScalarOpacity(opacity)
+    prop.SetColor(colour)
+    prop.SetScalarOpacityUnitDistance(1.0)  # opacity per 1 mm of path
+    prop.SetInterpolationTypeToLinear()
+    prop.ShadeOn()
+    prop.SetAmbient(AMBIENT)
+    prop.SetDiffuse(DIFFUSE)
+    prop.SetSpecular(SPECULAR)
+    prop.SetSpecularPower(POWER)
+    return prop
+
+
+def ray_cast_mapper(img):
+    """vtkFixedPointVolumeRayCastMapper with the sample distance fixed (set by configure)."""
+    from vtkmodules.vtkRenderingVolume import vtkFixedPointVolumeRayCastMapper
+
+    m = vtkFixedPointVolumeRayCastMapper()
+    m.SetInputData(img)
+    m.SetBlendModeToComposite()
+    m.AutoAdjustSampleDistancesOff()
+    m.LockSampleDistanceToInputSpacingOff()
+    m.SetImageSampleDistance(1.0)
+    return m
+
+
+def headlight_renderer(vol):
+    """A renderer of `vol` on black, lit by one white headlight."""
+    from vtkmodules.vtkRenderingCore import vtkLight, vtkRenderer
+
+    ren = vtkRenderer()
+    ren.SetBackground(0.0, 0.0, 0.0)
+    ren.AutomaticLightCreationOff()
+    light = vtkLight()
+    light.SetLightTypeToHeadlight()
+    light.SetColor(1.0, 1.0, 1.0)  # diffuse and specular colour only
+    # A vtkLight's ambient colour defaults to black, and VTK's volume shader multiplies the
+    # material's ambient coefficient by it: without this the 0.2 ambient term would vanish.
+    light.SetAmbientColor(1.0, 1.0, 1.0)
+    light.SetIntensity(1.0)
+    ren.AddLight(light)
+    ren.AddVolume(vol)
+    return ren
+
+
 class VtkScene:
     def __init__(self, arr, spacing, width: int, height: int):
-        import numpy as np
-        from vtkmodules.util.numpy_support import numpy_to_vtk
-        from vtkmodules.vtkCommonCore import VTK_SHORT, vtkVersion
-        from vtkmodules.vtkCommonDataModel import vtkImageData, vtkPiecewiseFunction
-        from vtkmodules.vtkRenderingCore import (vtkColorTransferFunction, vtkLight,
-                                                 vtkRenderer, vtkRenderWindow, vtkVolume,
-                                                 vtkVolumeProperty)
-        from vtkmodules.vtkRenderingVolume import vtkFixedPointVolumeRayCastMapper
+        from vtkmodules.vtkCommonCore import vtkVersion
+        from vtkmodules.vtkRenderingCore import vtkRenderWindow, vtkVolume
 
         self.version = vtkVersion.GetVTKVersion()
         nz, ny, nx = arr.shape
-        self._scalars = np.ascontiguousarray(arr).ravel()  # x fastest; kept alive for VTK
-        img = vtkImageData()
-        img.SetDimensions(nx, ny, nz)
-        img.SetSpacing(*spacing)
-        img.SetOrigin(0.0, 0.0, 0.0)
-        img.GetPointData().SetScalars(numpy_to_vtk(self._scalars, deep=1, array_type=VTK_SHORT))
-        self.image = img
+        self.image, self._scalars = vtk_image(arr, spacing)
         self.spacing = spacing
         self.centre = tuple((n - 1) * s / 2 for n, s in zip((nx, ny, nz), spacing))
-
-        opacity = vtkPiecewiseFunction()
-        colour = vtkColorTransferFunction()
-        for c, hw, peak, rgb in TENTS:
-            opacity.AddPoint(c - hw, 0.0)
-            opacity.AddPoint(c, peak)
-            opacity.AddPoint(c + hw, 0.0)
-            colour.AddRGBPoint(c - hw, *rgb)  # constant over the tent's support
-            colour.AddRGBPoint(c + hw, *rgb)
-        prop = vtkVolumeProperty()
-        prop.SetScalarOpacity(opacity)
-        prop.SetColor(colour)
-        prop.SetScalarOpacityUnitDistance(1.0)  # opacity per 1 mm of path
-        prop.SetInterpolationTypeToLinear()
-        prop.ShadeOn()
-        prop.SetAmbient(AMBIENT)
-        prop.SetDiffuse(DIFFUSE)
-        prop.SetSpecular(SPECULAR)
-        prop.SetSpecularPower(POWER)
-        self.prop = prop
-
-        m = vtkFixedPointVolumeRayCastMapper()
-        m.SetInputData(img)
-        m.SetBlendModeToComposite()
-        m.AutoAdjustSampleDistancesOff()
-        m.LockSampleDistanceToInputSpacingOff()
-        m.SetImageSampleDistance(1.0)
-        self.mapper = m
-
+        self.prop = volume_property()
+        self.mapper = ray_cast_mapper(self.image)
         vol = vtkVolume()
-        vol.SetMapper(m)
-        vol.SetProperty(prop)
-
-        ren = vtkRenderer()
-        ren.SetBackground(0.0, 0.0, 0.0)
-        ren.AutomaticLightCreationOff()
-        light = vtkLight()
-        light.SetLightTypeToHeadlight()
-        light.SetColor(1.0, 1.0, 1.0)  # diffuse and specular colour only
-        # A vtkLight's ambient colour defaults to black, and VTK's volume shader multiplies the
-        # material's ambient coefficient by it: without this the 0.2 ambient term would vanish.
-        light.SetAmbientColor(1.0, 1.0, 1.0)
-        light.SetIntensity(1.0)
-        ren.AddLight(light)
-        ren.AddVolume(vol)
-        self.renderer = ren
+        vol.SetMapper(self.mapper)
+        vol.SetProperty(self.prop)
+        self.renderer = ren = headlight_renderer(vol)
 
         win = vtkRenderWindow()
         win.SetOffScreenRendering(1)
@@ -233,6 +256,11 @@ class VtkScene:
         caps = win.ReportCapabilities() or ""
         self.gl_renderer = next((ln.split(":", 1)[1].strip() for ln in caps.splitlines()
                                  if "renderer string" in ln.lower()), "?")
+
+    @property
+    def smallest(self) -> float:
+        """The smallest voxel spacing, mm: the unit of the benchmark's steps."""
+        return min(self.spacing)
 
     def set_azimuth(self, deg: float) -> None:
         """sortlast's orbit convention: azimuth 0 = eye on +y, offset (-sin a, cos a, 0)."""
@@ -329,7 +357,9 @@ def sortlast_args(a, c: Config, frames: int) -> list[str]:
             "--azimuth-increment", f"{a.azimuth_increment:g}"]
 
 
-def main(argv=None) -> int:
+def parse_args(argv):
+    """The options, with the quick defaults applied and the lists parsed: a.width, a.height,
+    a.step_list (voxels) and a.thread_list."""
     p = argparse.ArgumentParser(
         description="VTK vtkFixedPointVolumeRayCastMapper vs sortlast on the peer head-CT scene, "
                     "interleaved in one run",
@@ -364,77 +394,119 @@ def main(argv=None) -> int:
     if a.frames < 2:
         p.error("--frames must be >= 2 (the first is a warm-up)")
     try:
-        width, height = (int(x) for x in a.size.lower().split("x"))
-        steps = [float(x) for x in a.steps.split(",") if x.strip()]
-        threads = [int(x) for x in a.threads.split(",") if x.strip()]
+        a.width, a.height = (int(x) for x in a.size.lower().split("x"))
+        a.step_list = [float(x) for x in a.steps.split(",") if x.strip()]
+        a.thread_list = [int(x) for x in a.threads.split(",") if x.strip()]
     except ValueError as e:
         p.error(str(e))
-    configs = [Config(s, t) for s in steps for t in threads]
+    return a
 
+
+def check_inputs(a) -> bool:
+    """numpy, VTK (or exit), the sortlast binary and the head CT project; False after saying
+    what is missing."""
     need_numpy_vtk()
     try:
         bl.check_sortlast(a.sortlast)
     except bl.BenchError as e:
         print(f"peer_vtk: {e}", file=sys.stderr)
-        return 2
+        return False
     if not a.inv3.exists():
         print(f"peer_vtk: {a.inv3} is missing (Debian package invesalius-examples)",
               file=sys.stderr)
-        return 2
+        return False
+    return True
 
-    header = bl.machine_header()
-    header["sortlast"] = bl.describe_binary(a.sortlast)
-    binary = a.sortlast if a.no_copy else bl.snapshot_binary(a.sortlast)
+
+def load_scene(a, header: dict) -> VtkScene:
+    """The head CT in a VTK scene; its versions and window go into `header`."""
     bl.log(f"loading {a.inv3}")
     arr, spacing = load_inv3(a.inv3)
     bl.log(f"  {arr.shape[2]}x{arr.shape[1]}x{arr.shape[0]} int16, spacing {spacing}, "
            f"HU {int(arr.min())}..{int(arr.max())}")
-    scene = VtkScene(arr, spacing, width, height)
+    scene = VtkScene(arr, spacing, a.width, a.height)
     header.update({"vtk": scene.version, "vtk_window": scene.window_class,
                    "gl_renderer": scene.gl_renderer,
                    "VTK_DEFAULT_OPENGL_WINDOW": os.environ.get("VTK_DEFAULT_OPENGL_WINDOW"),
                    "LP_NUM_THREADS": os.environ.get("LP_NUM_THREADS")})
     bl.log(f"VTK {scene.version}, {scene.window_class} ({scene.gl_renderer}); volume centre "
            f"{tuple(round(x, 4) for x in scene.centre)} mm")
-    smallest = min(spacing)
+    return scene
 
-    # ---- untimed image pass: the first frame (azimuth 0) of each step, both renderers; also
-    # unshaded (classification and compositing alone) unless --no-unshaded, which separates
-    # differences of the transfer function / opacity correction from those of the shading
+
+def image_pair(a, scene: VtkScene, binary: Path, s: float, shaded: bool) -> tuple[str, dict]:
+    """The first frame (azimuth 0) at step `s` from both renderers, written and compared."""
+    threads = max(a.thread_list)
+    tag = f"step{s:g}" + ("" if shaded else "_unshaded")
+    scene.prop.SetShade(1 if shaded else 0)
+    scene.configure(s * scene.smallest, threads)
+    scene.set_azimuth(0.0)
+    scene.render()
+    vtk_img = scene.snapshot()
+    vpath = a.out_dir / f"vtk_{tag}.png"
+    write_png(vpath, vtk_img)
+    spath = a.out_dir / f"sortlast_{tag}.png"
+    spath.parent.mkdir(parents=True, exist_ok=True)
+    bl.run_sortlast(binary, a.scene, sortlast_args(a, Config(s, threads), 1) +
+                    ["--shading", "on" if shaded else "off", "--out-png", str(spath)])
+    stats = compare_images(vtk_img, read_png(spath), a.out_dir / f"compare_{tag}.png")
+    bl.log(f"  {tag}: wrote {vpath}, {spath}; {stats}")
+    return f"{s:g}" + ("" if shaded else " unshaded"), {
+        "vtk_png": str(vpath), "sortlast_png": str(spath), **stats}
+
+
+def image_pass(a, scene: VtkScene, binary: Path) -> dict:
+    """Untimed: the first frame of each step, both renderers; also unshaded (classification and
+    compositing alone) unless --no-unshaded, which separates differences of the transfer function
+    / opacity correction from those of the shading. BenchError if sortlast fails."""
     images = {}
-    if not a.no_images:
-        for s in steps:
-            for shaded in ((True,) if a.no_unshaded else (True, False)):
-                tag = f"step{s:g}" + ("" if shaded else "_unshaded")
-                scene.prop.SetShade(1 if shaded else 0)
-                scene.configure(s * smallest, max(threads))
-                scene.set_azimuth(0.0)
-                scene.render()
-                vtk_img = scene.snapshot()
-                vpath = a.out_dir / f"vtk_{tag}.png"
-                write_png(vpath, vtk_img)
-                spath = a.out_dir / f"sortlast_{tag}.png"
-                spath.parent.mkdir(parents=True, exist_ok=True)
-                try:
-                    bl.run_sortlast(binary, a.scene,
-                                    sortlast_args(a, Config(s, max(threads)), 1) +
-                                    ["--shading", "on" if shaded else "off",
-                                     "--out-png", str(spath)])
-                    stats = compare_images(vtk_img, read_png(spath),
-                                           a.out_dir / f"compare_{tag}.png")
-                except bl.BenchError as e:
-                    print(f"peer_vtk: {e}", file=sys.stderr)
-                    return 1
-                images[f"{s:g}" + ("" if shaded else " unshaded")] = {
-                    "vtk_png": str(vpath), "sortlast_png": str(spath), **stats}
-                bl.log(f"  {tag}: wrote {vpath}, {spath}; {stats}")
-        scene.prop.SetShade(1)
+    if a.no_images:
+        return images
+    for s in a.step_list:
+        for shaded in ((True,) if a.no_unshaded else (True, False)):
+            key, stats = image_pair(a, scene, binary, s, shaded)
+            images[key] = stats
+    scene.prop.SetShade(1)
+    return images
 
-    # ---- timed, interleaved rounds
-    warnings = []
-    vtk_runs = {c: [] for c in configs}   # per round: list of (wall ms, mapper ms, cpu/wall)
-    sl_runs = {c: [] for c in configs}    # per round: SortlastRun
-    step_check = {}
+
+def run_vtk(a, scene: VtkScene, c: Config) -> list:
+    """One VTK run of a.frames frames: per frame (wall ms, mapper ms, cpu/wall)."""
+    scene.configure(c.step * scene.smallest, c.threads)
+    frames = []
+    for f in range(a.frames):
+        scene.set_azimuth(f * a.azimuth_increment)
+        frames.append(scene.render())
+    bl.log("    VTK      " + ", ".join(f"{x[0]:.0f}" for x in frames[1:])
+           + f" ms (warm-up {frames[0][0]:.0f}; CPU/wall "
+           + f"{sum(x[2] for x in frames[1:]) / (len(frames) - 1):.2f})")
+    return frames
+
+
+def run_sortlast_frames(a, binary: Path, c: Config):
+    """One sortlast run of a.frames frames (BenchError if it renders another number)."""
+    run = bl.run_sortlast(binary, a.scene, sortlast_args(a, c, a.frames))
+    if len(run.frames) != a.frames:
+        raise bl.BenchError(f"asked for {a.frames} frames, got "
+                            f"{len(run.frames)}: {shlex.join(run.argv)}")
+    cw = [x for x in run.cpu_per_wall_frames(1) if x == x]
+    bl.log("    sortlast " + ", ".join(f"{f.ms:.0f}" for f in run.frames[1:])
+           + f" ms (warm-up {run.frames[0].ms:.0f}"
+           + (f"; CPU/wall {sum(cw) / len(cw):.2f})" if cw else ")"))
+    return run
+
+
+@dataclass
+class Measurements:
+    vtk_runs: dict   # per config, per round: list of (wall ms, mapper ms, cpu/wall)
+    sl_runs: dict    # per config, per round: SortlastRun
+    step_check: dict  # per config: the step sortlast printed, mm
+
+
+def timed_rounds(a, scene: VtkScene, binary: Path, configs: list[Config]) -> Measurements:
+    """Every round visits each configuration once, VTK and sortlast back to back (which goes
+    first alternates). Ctrl-C keeps what was measured; BenchError if sortlast fails."""
+    m = Measurements({c: [] for c in configs}, {c: [] for c in configs}, {})
     total = a.rounds * len(configs)
     k = 0
     try:
@@ -446,96 +518,76 @@ def main(argv=None) -> int:
                        f"thread(s); {'VTK first' if vtk_first else 'sortlast first'}")
                 for who in (("vtk", "sortlast") if vtk_first else ("sortlast", "vtk")):
                     if who == "vtk":
-                        scene.configure(c.step * smallest, c.threads)
-                        frames = []
-                        for f in range(a.frames):
-                            scene.set_azimuth(f * a.azimuth_increment)
-                            frames.append(scene.render())
-                        vtk_runs[c].append(frames)
-                        bl.log("    VTK      " + ", ".join(f"{x[0]:.0f}" for x in frames[1:])
-                               + f" ms (warm-up {frames[0][0]:.0f}; CPU/wall "
-                               + f"{sum(x[2] for x in frames[1:]) / (len(frames) - 1):.2f})")
+                        m.vtk_runs[c].append(run_vtk(a, scene, c))
                     else:
-                        run = bl.run_sortlast(binary, a.scene, sortlast_args(a, c, a.frames))
-                        if len(run.frames) != a.frames:
-                            raise bl.BenchError(f"asked for {a.frames} frames, got "
-                                                f"{len(run.frames)}: {shlex.join(run.argv)}")
-                        sl_runs[c].append(run)
-                        step_check[c] = run.step_mm
-                        cw = [x for x in run.cpu_per_wall_frames(1) if x == x]
-                        bl.log("    sortlast " + ", ".join(f"{f.ms:.0f}" for f in run.frames[1:])
-                               + f" ms (warm-up {run.frames[0].ms:.0f}"
-                               + (f"; CPU/wall {sum(cw) / len(cw):.2f})" if cw else ")"))
-    except bl.BenchError as e:
-        print(f"peer_vtk: {e}", file=sys.stderr)
-        return 1
+                        run = run_sortlast_frames(a, binary, c)
+                        m.sl_runs[c].append(run)
+                        m.step_check[c] = run.step_mm
     except KeyboardInterrupt:
         print("peer_vtk: interrupted; summarising what was measured", file=sys.stderr)
-    header["loadavg_end"] = [round(x, 2) for x in os.getloadavg()]
-    if bl.describe_binary(a.sortlast) != header["sortlast"]:
-        warnings.append((
-            f"{a.sortlast} changed during the run (rebuilt?): "
-            + ("numbers may mix builds" if a.no_copy else
-               "this report measured the copy taken at the start (hash above)")))
+    return m
 
-    # ---- summary
-    rows_md, rows_csv, per_config = [], [], []
-    for c in configs:
-        v_rounds = [[x[0] for x in frames[1:]] for frames in vtk_runs[c]]
-        s_rounds = [[f.ms for f in run.timed(1)] for run in sl_runs[c]]
-        n = min(len(v_rounds), len(s_rounds))
-        v_rounds, s_rounds = v_rounds[:n], s_rounds[:n]
-        if n == 0:
-            continue
-        v = bl.Summary.of(x for rr in v_rounds for x in rr)
-        s = bl.Summary.of(x for rr in s_rounds for x in rr)
-        vm = bl.Summary.of(x[1] for frames in vtk_runs[c][:n] for x in frames[1:])
-        vcpu = bl.Summary.of(x[2] for frames in vtk_runs[c][:n] for x in frames[1:])
-        segs = bl.Summary.of(f.msegs_per_s for run in sl_runs[c][:n] for f in run.timed(1))
-        scpu = bl.Summary.of(x for run in sl_runs[c][:n] for x in run.cpu_per_wall_frames(1))
-        ratio, per_round = bl.ratio_summary(v_rounds, s_rounds)
-        # CPU time per frame (core-ms): less sensitive than wall time to being descheduled by
-        # other work on a shared machine; sortlast's is the 'cpu X ms' it prints per frame
-        v_cpu_rounds = [[x[0] * x[2] for x in frames[1:]] for frames in vtk_runs[c][:n]]
-        s_cpu_rounds = [[f.cpu_ms for f in run.timed(1) if f.cpu_ms is not None]
-                        for run in sl_runs[c][:n]]
-        v_cpu = bl.Summary.of(x for rr in v_cpu_rounds for x in rr)
-        s_cpu = bl.Summary.of(x for rr in s_cpu_rounds for x in rr)
-        cpu_ratio, _ = bl.ratio_summary(v_cpu_rounds, s_cpu_rounds)
-        step_mm = c.step * smallest
-        sl_step = step_check.get(c)
-        if sl_step is not None and abs(sl_step - step_mm) > 1e-3 * step_mm + 5e-5:
-            warnings.append(f"step {c.step:g}: sortlast printed step {sl_step:g} mm, VTK uses "
-                            f"{step_mm:.7g} mm")
-        rows_md.append([f"{step_mm:.7g}", f"{c.threads}", v.fmt(0), s.fmt(0), f"{ratio:.2f}×",
-                        f"[{per_round.lo:.2f}–{per_round.hi:.2f}]", f"{vcpu.median:.2f}",
-                        f"{scpu.median:.2f}", f"{v_cpu.median:.0f} / {s_cpu.median:.0f}"
-                        if s_cpu.n else "–", f"{cpu_ratio:.2f}×" if s_cpu.n else "–",
-                        f"{vm.median:.0f}", f"{segs.median:.0f}", f"{v.n}/{s.n}"])
-        rows_csv.append([c.step, step_mm, c.threads, v.n, v.median, v.lo, v.hi, s.n, s.median,
-                         s.lo, s.hi, ratio, per_round.lo, per_round.hi, vcpu.median, scpu.median,
-                         v_cpu.median, s_cpu.median, cpu_ratio, vm.median, segs.median])
-        per_config.append({"step_voxel": c.step, "step_mm": step_mm, "threads": c.threads,
-                           "sortlast_step_mm": sl_step,
-                           "vtk_ms": asdict(v), "sortlast_ms": asdict(s),
-                           "vtk_over_sortlast": ratio, "per_round_ratio": asdict(per_round),
-                           "vtk_mapper_ms": asdict(vm), "vtk_cpu_over_wall": asdict(vcpu),
-                           "sortlast_cpu_over_wall": asdict(scpu),
-                           "vtk_cpu_ms": asdict(v_cpu), "sortlast_cpu_ms": asdict(s_cpu),
-                           "cpu_time_ratio_vtk_over_sortlast": cpu_ratio,
-                           "sortlast_msegments_per_s": asdict(segs),
-                           "vtk_rounds_ms": [[round(x[0], 2) for x in fr] for fr in
-                                             vtk_runs[c][:n]],
-                           "sortlast_rounds": [{"argv": run.argv,
-                                                "frames_ms": [f.ms for f in run.frames],
-                                                "counters_last_frame": run.counters,
-                                                "peak_mib": run.peak_mib,
-                                                "process_cpu_s": run.cpu_s,
-                                                "process_wall_s": run.wall_s,
-                                                "render": run.lines.get("render")}
-                                               for run in sl_runs[c][:n]]})
 
-    first = next((runs[0] for runs in sl_runs.values() if runs), None)
+def sortlast_rounds_json(runs) -> list[dict]:
+    return [{"argv": run.argv, "frames_ms": [f.ms for f in run.frames],
+             "counters_last_frame": run.counters, "peak_mib": run.peak_mib,
+             "process_cpu_s": run.cpu_s, "process_wall_s": run.wall_s,
+             "render": run.lines.get("render")} for run in runs]
+
+
+def summarise_config(c: Config, vtk_runs: list, sl_runs: list, smallest: float, sl_step,
+                     warnings: list[str]):
+    """(Markdown row, CSV row, JSON object) of one configuration over the rounds both renderers
+    finished, or None when there is none; a step mismatch goes into `warnings`."""
+    v_rounds = [[x[0] for x in frames[1:]] for frames in vtk_runs]
+    s_rounds = [[f.ms for f in run.timed(1)] for run in sl_runs]
+    n = min(len(v_rounds), len(s_rounds))
+    v_rounds, s_rounds, vtk_runs, sl_runs = v_rounds[:n], s_rounds[:n], vtk_runs[:n], sl_runs[:n]
+    if n == 0:
+        return None
+    v = bl.Summary.of(x for rr in v_rounds for x in rr)
+    s = bl.Summary.of(x for rr in s_rounds for x in rr)
+    vm = bl.Summary.of(x[1] for frames in vtk_runs for x in frames[1:])
+    vcpu = bl.Summary.of(x[2] for frames in vtk_runs for x in frames[1:])
+    segs = bl.Summary.of(f.msegs_per_s for run in sl_runs for f in run.timed(1))
+    scpu = bl.Summary.of(x for run in sl_runs for x in run.cpu_per_wall_frames(1))
+    ratio, per_round = bl.ratio_summary(v_rounds, s_rounds)
+    # CPU time per frame (core-ms): less sensitive than wall time to being descheduled by
+    # other work on a shared machine; sortlast's is the 'cpu X ms' it prints per frame
+    v_cpu_rounds = [[x[0] * x[2] for x in frames[1:]] for frames in vtk_runs]
+    s_cpu_rounds = [[f.cpu_ms for f in run.timed(1) if f.cpu_ms is not None] for run in sl_runs]
+    v_cpu = bl.Summary.of(x for rr in v_cpu_rounds for x in rr)
+    s_cpu = bl.Summary.of(x for rr in s_cpu_rounds for x in rr)
+    cpu_ratio, _ = bl.ratio_summary(v_cpu_rounds, s_cpu_rounds)
+    step_mm = c.step * smallest
+    if sl_step is not None and abs(sl_step - step_mm) > 1e-3 * step_mm + 5e-5:
+        warnings.append(f"step {c.step:g}: sortlast printed step {sl_step:g} mm, VTK uses "
+                        f"{step_mm:.7g} mm")
+    row_md = [f"{step_mm:.7g}", f"{c.threads}", v.fmt(0), s.fmt(0), f"{ratio:.2f}×",
+              f"[{per_round.lo:.2f}–{per_round.hi:.2f}]", f"{vcpu.median:.2f}",
+              f"{scpu.median:.2f}", f"{v_cpu.median:.0f} / {s_cpu.median:.0f}"
+              if s_cpu.n else "–", f"{cpu_ratio:.2f}×" if s_cpu.n else "–",
+              f"{vm.median:.0f}", f"{segs.median:.0f}", f"{v.n}/{s.n}"]
+    row_csv = [c.step, step_mm, c.threads, v.n, v.median, v.lo, v.hi, s.n, s.median,
+               s.lo, s.hi, ratio, per_round.lo, per_round.hi, vcpu.median, scpu.median,
+               v_cpu.median, s_cpu.median, cpu_ratio, vm.median, segs.median]
+    data = {"step_voxel": c.step, "step_mm": step_mm, "threads": c.threads,
+            "sortlast_step_mm": sl_step,
+            "vtk_ms": asdict(v), "sortlast_ms": asdict(s),
+            "vtk_over_sortlast": ratio, "per_round_ratio": asdict(per_round),
+            "vtk_mapper_ms": asdict(vm), "vtk_cpu_over_wall": asdict(vcpu),
+            "sortlast_cpu_over_wall": asdict(scpu),
+            "vtk_cpu_ms": asdict(v_cpu), "sortlast_cpu_ms": asdict(s_cpu),
+            "cpu_time_ratio_vtk_over_sortlast": cpu_ratio,
+            "sortlast_msegments_per_s": asdict(segs),
+            "vtk_rounds_ms": [[round(x[0], 2) for x in fr] for fr in vtk_runs],
+            "sortlast_rounds": sortlast_rounds_json(sl_runs)}
+    return row_md, row_csv, data
+
+
+def report_header_lines(a, header: dict, scene: VtkScene, first, warnings: list[str]
+                        ) -> list[str]:
+    """The report's title and its list of how, where and with what it was measured."""
     lines = ["# Peer comparison: VTK vtkFixedPointVolumeRayCastMapper vs sortlast", ""]
     lines.append(f"- {header['date']}; git {header['git']}; {header['host_cpus']} CPUs "
                  f"({header['cpu']}); load average {header['loadavg_start'][0]} at start, "
@@ -556,43 +608,84 @@ def main(argv=None) -> int:
     for w in warnings:
         lines.append(f"- **warning: {w}**")
     lines.append("")
+    return lines
+
+
+def image_lines(a, images: dict) -> list[str]:
+    """The image pass's section of the report (none without images)."""
+    if not images:
+        return []
+    lines = ["", f"First frame (azimuth 0) of each renderer in {a.out_dir}: "
+                 "`vtk_step*.png`, `sortlast_step*.png`, `compare_step*.png` "
+                 "(VTK | sortlast | 4×|difference|); `*_unshaded`: both with shading off. "
+                 "Means over pixels non-black in either; 8-bit values.", ""]
+    img_rows = []
+    for s, st in images.items():
+        if "error" in st:
+            img_rows.append([s, st["error"], "", "", "", "", "", ""])
+            continue
+        img_rows.append([s, str(st["vtk_mean_rgb_foreground"]),
+                         str(st["sortlast_mean_rgb_foreground"]),
+                         f"{st['brightness_ratio_sortlast_over_vtk']}",
+                         f"{st['mean_abs_diff_foreground']}",
+                         f"{100 * st['pixels_diff_over_16']:.1f} %",
+                         f"{st['vtk_coverage']:.3f} / {st['sortlast_coverage']:.3f}",
+                         f"{st['vtk_centroid_xy']} / {st['sortlast_centroid_xy']}"])
     lines.append(bl.markdown_table(
-        ["Δs (mm)", "threads", "VTK ms median [min–max]", "sortlast ms median [min–max]",
-         "VTK / sortlast", "per-round range", "VTK CPU/wall", "sortlast CPU/wall",
-         "CPU ms/frame VTK / sortlast", "CPU-time ratio", "VTK mapper ms",
-         "sortlast M seg/s", "frames VTK/sortlast"],
-        rows_md))
-    if images:
-        lines.append("")
-        lines.append(f"First frame (azimuth 0) of each renderer in {a.out_dir}: "
-                     "`vtk_step*.png`, `sortlast_step*.png`, `compare_step*.png` "
-                     "(VTK | sortlast | 4×|difference|); `*_unshaded`: both with shading off. "
-                     "Means over pixels non-black in either; 8-bit values.")
-        lines.append("")
-        img_rows = []
-        for s, st in images.items():
-            if "error" in st:
-                img_rows.append([s, st["error"], "", "", "", "", "", ""])
-                continue
-            img_rows.append([s, str(st["vtk_mean_rgb_foreground"]),
-                             str(st["sortlast_mean_rgb_foreground"]),
-                             f"{st['brightness_ratio_sortlast_over_vtk']}",
-                             f"{st['mean_abs_diff_foreground']}",
-                             f"{100 * st['pixels_diff_over_16']:.1f} %",
-                             f"{st['vtk_coverage']:.3f} / {st['sortlast_coverage']:.3f}",
-                             f"{st['vtk_centroid_xy']} / {st['sortlast_centroid_xy']}"])
-        lines.append(bl.markdown_table(
-            ["image", "VTK mean RGB", "sortlast mean RGB", "brightness sortlast/VTK",
-             "mean |diff|", "pixels |diff|>16", "coverage VTK / sortlast",
-             "centroid x,y VTK / sortlast"], img_rows))
-    md = "\n".join(lines)
-    csv_str = bl.csv_text(["step_voxel", "step_mm", "threads", "vtk_frames", "vtk_ms_median",
-                           "vtk_ms_min", "vtk_ms_max", "sortlast_frames", "sortlast_ms_median",
-                           "sortlast_ms_min", "sortlast_ms_max", "vtk_over_sortlast",
-                           "ratio_round_min", "ratio_round_max", "vtk_cpu_over_wall",
-                           "sortlast_cpu_over_wall", "vtk_cpu_ms_median", "sortlast_cpu_ms_median",
-                           "cpu_time_ratio",
-                           "vtk_mapper_ms", "sortlast_msegs_per_s"], rows_csv)
+        ["image", "VTK mean RGB", "sortlast mean RGB", "brightness sortlast/VTK",
+         "mean |diff|", "pixels |diff|>16", "coverage VTK / sortlast",
+         "centroid x,y VTK / sortlast"], img_rows))
+    return lines
+
+
+CSV_COLUMNS = ["step_voxel", "step_mm", "threads", "vtk_frames", "vtk_ms_median", "vtk_ms_min",
+               "vtk_ms_max", "sortlast_frames", "sortlast_ms_median", "sortlast_ms_min",
+               "sortlast_ms_max", "vtk_over_sortlast", "ratio_round_min", "ratio_round_max",
+               "vtk_cpu_over_wall", "sortlast_cpu_over_wall", "vtk_cpu_ms_median",
+               "sortlast_cpu_ms_median", "cpu_time_ratio", "vtk_mapper_ms",
+               "sortlast_msegs_per_s"]
+MD_COLUMNS = ["Δs (mm)", "threads", "VTK ms median [min–max]", "sortlast ms median [min–max]",
+              "VTK / sortlast", "per-round range", "VTK CPU/wall", "sortlast CPU/wall",
+              "CPU ms/frame VTK / sortlast", "CPU-time ratio", "VTK mapper ms",
+              "sortlast M seg/s", "frames VTK/sortlast"]
+
+
+def main(argv=None) -> int:
+    a = parse_args(argv)
+    configs = [Config(s, t) for s in a.step_list for t in a.thread_list]
+    if not check_inputs(a):
+        return 2
+    header = bl.machine_header()
+    header["sortlast"] = bl.describe_binary(a.sortlast)
+    binary = a.sortlast if a.no_copy else bl.snapshot_binary(a.sortlast)
+    scene = load_scene(a, header)
+    try:
+        images = image_pass(a, scene, binary)
+        m = timed_rounds(a, scene, binary, configs)
+    except bl.BenchError as e:
+        print(f"peer_vtk: {e}", file=sys.stderr)
+        return 1
+    header["loadavg_end"] = [round(x, 2) for x in os.getloadavg()]
+    warnings = []
+    if bl.describe_binary(a.sortlast) != header["sortlast"]:
+        warnings.append((
+            f"{a.sortlast} changed during the run (rebuilt?): "
+            + ("numbers may mix builds" if a.no_copy else
+               "this report measured the copy taken at the start (hash above)")))
+
+    rows_md, rows_csv, per_config = [], [], []
+    for c in configs:
+        summary = summarise_config(c, m.vtk_runs[c], m.sl_runs[c], scene.smallest,
+                                   m.step_check.get(c), warnings)
+        if summary is not None:
+            rows_md.append(summary[0])
+            rows_csv.append(summary[1])
+            per_config.append(summary[2])
+
+    first = next((runs[0] for runs in m.sl_runs.values() if runs), None)
+    lines = report_header_lines(a, header, scene, first, warnings)
+    lines.append(bl.markdown_table(MD_COLUMNS, rows_md))
+    md = "\n".join(lines + image_lines(a, images))
     data = {"benchmark": "peer_vtk", "header": header,
             "settings": {"frames": a.frames, "rounds": a.rounds, "size": a.size,
                          "azimuth_increment": a.azimuth_increment, "scene": str(a.scene),
@@ -600,7 +693,7 @@ def main(argv=None) -> int:
             "configs": per_config, "images": images, "warnings": warnings}
     print(md)
     try:
-        bl.write_outputs(a.out, md, csv_str, data)
+        bl.write_outputs(a.out, md, bl.csv_text(CSV_COLUMNS, rows_csv), data)
     except bl.BenchError as e:
         print(f"peer_vtk: {e}", file=sys.stderr)
         return 2
