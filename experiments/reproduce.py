@@ -580,7 +580,8 @@ def main(argv: Optional[list[str]] = None) -> int:
            "to the frame's start. *critical share*: the largest phase's share of the frame; "
            "*network share*: fragment and tile transfers on the path; *render_imbalance*: the "
            "slowest node's render time over the mean. Every interval is in "
-           "`runs/NAME/timelines/config-<row>.csv`; `python -m experiments.plotting gantt` draws any.",
+           "`runs/NAME/timelines/config-<row>.csv`; `python -m experiments.plotting gantt` "
+           "draws any.",
            ""]
     for e in EXPERIMENTS:
         if e.name.startswith("table2-") and e.name in runs:

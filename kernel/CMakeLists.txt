@@ -1,6 +1,7 @@
 # The render kernel: links neither SimGrid nor Python (checked below).
 file(GLOB SORTLAST_KERNEL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/io/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/generators/*.cpp)
+  ${CMAKE_CURRENT_SOURCE_DIR}/io/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/generators/*.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/util/*.cpp)
 add_library(sortlast_kernel STATIC ${SORTLAST_KERNEL_SOURCES})
 target_include_directories(sortlast_kernel PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_options(sortlast_kernel PRIVATE ${SORTLAST_ARCH_FLAGS})

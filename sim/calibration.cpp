@@ -11,9 +11,10 @@
 // time, so that the big bricks that make up a frame's time weigh most, in three stages, each on
 // the rows that time its coefficients (with those of the stages before, subtracted): the blend
 // rows give per_pixel_blended; the bricks with no ray marched (every ray skipped) per_brick and
-// per_footprint_pixel; the other bricks and whole frames (below) the marching coefficients. Communication side: micro-benchmarks on the real
-// rendered frame of each scene cut into a 4x4 grid of fragments (see communication_benchmarks),
-// priced per unit as the simulator charges them (sim/simulation.cpp).
+// per_footprint_pixel; the other bricks and whole frames (below) the marching coefficients.
+// Communication side: micro-benchmarks on the real rendered frame of each scene cut into a 4x4
+// grid of fragments (see communication_benchmarks), priced per unit as the simulator charges
+// them (sim/simulation.cpp).
 //
 // A brick is priced per_brick whenever it is rendered and per_marched_brick more when at least
 // one of its rays is marched (WorkCounters::bricks_marched): a brick behind an opaque footprint

@@ -3,12 +3,14 @@
 // operations per second maps it to the target CPU, see platforms/README.md).
 //
 // Coefficients come from `sortlast calibrate` (least squares over measured brick timings and
-// whole frames, and compositing/LZO/polling micro-benchmarks on the host; sim/cost_model.cpp)
+// whole frames, and compositing/LZO/polling micro-benchmarks on the host; sim/calibration.h)
 // and are stored in a small XML file with units;
 // CostModel::defaults() holds a calibration of this project's 2-core machine so that the
 // simulator runs without one. Every coefficient is in ns per unit on the calibration host.
 #pragma once
 
+#include <array>
+#include <cstddef>
 #include <string>
 
 #include "kernel/work_counters.h"
@@ -55,5 +57,25 @@ struct CostModel {
   // times its counter, per_brick_in_frame times bricks_rendered.
   double render_ops(const WorkCounters& c) const;
 };
+
+// The render counters of a brick's own price (isolated_ops), in coefficient order: bricks,
+// bricks marched, footprint pixels, rays cast, segments, empty segments, shaded segments,
+// visible segments, pixels blended. (WorkCounters' rays_skipped_occluded and
+// early_terminations are not priced.)
+inline constexpr size_t kRenderCoefficients = 9;
+std::array<double, kRenderCoefficients> render_counts(const WorkCounters& c);
+// What the work of `c` costs rendered (or blended) on its own, as the calibration's brick rows
+// are: CostModel::render_ops without the in-frame term (per_brick_in_frame).
+double isolated_ops(const CostModel& model, const WorkCounters& c);
+// The names of those coefficients ("per_brick", ...), and a model's values of them, in the
+// same order.
+const std::array<const char*, kRenderCoefficients>& render_coefficient_names();
+std::array<double, kRenderCoefficients> render_coefficients(const CostModel& model);
+
+// For the fit: render coefficient j (render_counts order, j < kRenderCoefficients) of `model`,
+// and the coefficient of the XML name `name` (nullptr if there is none). Both point into
+// `model`.
+double& render_coefficient(CostModel& model, size_t j);
+double* coefficient_field(CostModel& model, const std::string& name);
 
 }  // namespace sortlast::sim

@@ -53,10 +53,6 @@ struct PreparedScene {
 };
 PreparedScene prepare_scene(const Configuration& config);
 
-// Writes `write_to(tmp)` and renames tmp to `path`, so that no half-written file is left.
-void write_file_atomically(const std::string& path,
-                           const std::function<void(const std::string&)>& write_to);
-
 // The final frame of configuration `index` when settings.images is set.
 std::string image_stem(const RunSettings& settings, size_t index);  // + ".exr" / ".png"
 

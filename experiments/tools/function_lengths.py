@@ -276,8 +276,10 @@ def _shown(path: Path) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description="List C++ and Python functions longer than a limit.")
-    p.add_argument("paths", nargs="*", type=Path, help="files or folders (default: the repository)")
-    p.add_argument("--over", type=int, default=80, help="list functions longer than this many lines")
+    p.add_argument("paths", nargs="*", type=Path,
+                   help="files or folders (default: the repository)")
+    p.add_argument("--over", type=int, default=80,
+                   help="list functions longer than this many lines")
     p.add_argument("--check", action="store_true", help="exit 1 when any function is listed")
     a = p.parse_args(argv)
     found = []

@@ -49,8 +49,8 @@ void AtomicFileSet::stage_text(const std::string& path, std::string_view text) {
     if (out) out.write(text.data(), std::streamsize(text.size()));
     if (out) out.close();
     if (!out)
-      throw UserError(SourceLocation{path, 0, ""}, "cannot write " + what_ + ": cannot write " +
-                                                       tmp);
+      throw UserError(SourceLocation{path, 0, ""},
+                      "cannot write " + what_ + ": cannot write " + tmp);
   });
 }
 
@@ -60,9 +60,9 @@ void AtomicFileSet::commit() {
     std::error_code ec;
     fs::rename(s.tmp, s.target, ec);
     if (ec)
-      throw UserError(SourceLocation{s.target, 0, ""}, "cannot write " + what_ +
-                                                           ": cannot rename " + s.tmp +
-                                                           " into place: " + ec.message());
+      throw UserError(
+          SourceLocation{s.target, 0, ""},
+          "cannot write " + what_ + ": cannot rename " + s.tmp + " into place: " + ec.message());
     staged_.erase(staged_.begin());
   }
 }

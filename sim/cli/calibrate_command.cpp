@@ -3,7 +3,7 @@
 // one by one on one thread, whole frames on 1 and 2), fits the render coefficients, runs the
 // communication micro-benchmarks, checks whole frames of the calibration scenes and of held-out
 // scenes (in no fit), writes the cost model XML and prints the coefficients, the fit's residuals
-// and the checks (see sim/cost_model.cpp for the method).
+// and the checks (see sim/calibration.cpp for the method).
 #include <algorithm>
 #include <cstdio>
 #include <ctime>
@@ -19,9 +19,8 @@
 #include "kernel/error.h"
 #include "kernel/scene.h"
 
-#define SORTLAST_COST_MODEL_DECLARATIONS_ONLY
-#include "sim/cost_model.cpp"
-#undef SORTLAST_COST_MODEL_DECLARATIONS_ONLY
+#include "sim/calibration.h"
+#include "sim/cost_model.h"
 
 namespace sortlast::cli {
 

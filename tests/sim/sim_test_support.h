@@ -14,6 +14,7 @@
 #include <fstream>
 #include <memory>
 #include <optional>
+#include <sstream>
 #include <simgrid/s4u.hpp>
 #include <string>
 #include <vector>
@@ -69,6 +70,14 @@ class TempFile {
   fs::path dir_;
   fs::path path_;
 };
+
+// A file's bytes ("" if it cannot be read).
+inline std::string file_text(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
 
 // A platform file's text: the given zone body inside the DTD 4.1 boilerplate.
 inline std::string platform_xml(const std::string& zone_body) {

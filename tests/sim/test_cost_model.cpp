@@ -17,12 +17,10 @@
 #include "kernel/raycaster.h"
 #include "kernel/renderer.h"
 #include "kernel/scene.h"
+#include "sim/calibration.h"
 #include "sim/cost_model.h"
+#include "sim/nnls.h"
 #include "sim_test_support.h"
-
-#define SORTLAST_COST_MODEL_DECLARATIONS_ONLY
-#include "sim/cost_model.cpp"
-#undef SORTLAST_COST_MODEL_DECLARATIONS_ONLY
 
 using namespace sortlast;
 using namespace sortlast::sim;

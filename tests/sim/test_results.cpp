@@ -39,12 +39,7 @@ class TempDir {
   TempFile file_;
 };
 
-std::string read(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
+std::string read(const fs::path& p) { return sortlast::sim::test::file_text(p); }
 
 // RFC 4180 CSV: quoted fields may hold commas, quotes ("") and line breaks.
 std::vector<std::vector<std::string>> parse_csv(const std::string& text) {

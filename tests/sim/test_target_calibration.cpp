@@ -19,16 +19,10 @@
 using namespace sortlast;
 using namespace sortlast::sim;
 using Catch::Matchers::Contains;
+using sortlast::sim::test::file_text;
 namespace fs = std::filesystem;
 
 namespace {
-
-std::string text_of(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 fs::path platform(const std::string& name) {
   return fs::path(SORTLAST_SOURCE_DIR) / "platforms" / name;
@@ -45,7 +39,7 @@ int run_sortlast(const std::string& args, std::string* output) {
   const std::string cmd = std::string(SORTLAST_BINARY_DIR) + "/sortlast " + args + " >" +
                           log.string() + " 2>&1";
   const int raw = std::system(cmd.c_str());
-  *output = text_of(log);
+  *output = file_text(log);
   return WIFEXITED(raw) ? WEXITSTATUS(raw) : 128;
 }
 
@@ -53,7 +47,7 @@ int run_sortlast(const std::string& args, std::string* output) {
 
 TEST_CASE("with_speed sets every host's speed and the calibration property, nothing else",
           "[calibration]") {
-  const std::string before = text_of(platform("paper-cluster-32.xml"));
+  const std::string before = file_text(platform("paper-cluster-32.xml"));
   const std::string after = with_speed(before, "p.xml", "0.5Gf", "paper");
   // The cluster's and the master's speeds changed; a speed quoted in a comment did not.
   const std::string with_comment = "<!-- e.g. <host id=\"x\" speed=\"7Gf\"/> -->\n" + before;
@@ -90,7 +84,7 @@ TEST_CASE("a calibrated platform makes one simulated processor take the paper's 
   std::string log;
   REQUIRE(run_sortlast("calibrate-target " + copy.string() + " --scene " + scene.string(), &log) == 0);
   INFO(log);
-  CHECK(text_of(copy).find("value=\"paper\"") != std::string::npos);
+  CHECK(file_text(copy).find("value=\"paper\"") != std::string::npos);
   CHECK(run_sortlast("calibrate-target --check " + copy.string() + " --scene " + scene.string(),
                  &log) == 0);
 
@@ -107,12 +101,12 @@ TEST_CASE("a calibrated platform makes one simulated processor take the paper's 
   const fs::path out = scratch("out");
   fs::remove_all(out);
   REQUIRE(run_sortlast("run " + xml.string() + " --out " + out.string(), &log) == 0);
-  const nlohmann::json row = nlohmann::json::parse(text_of(out / "results.json")).at("rows")[0];
+  const nlohmann::json row = nlohmann::json::parse(file_text(out / "results.json")).at("rows")[0];
   // Speeds are written with six significant digits.
   CHECK_THAT(row.at("render_s").get<double>(), Catch::Matchers::WithinRel(2.140, 1e-5));
 
   // A platform whose speed no longer matches is reported as stale.
-  const std::string faster = with_speed(text_of(copy), copy.string(), "3Gf", "paper");
+  const std::string faster = with_speed(file_text(copy), copy.string(), "3Gf", "paper");
   std::ofstream(copy) << faster;
   CHECK(run_sortlast("calibrate-target --check " + copy.string() + " --scene " + scene.string(),
                  &log) == 2);
