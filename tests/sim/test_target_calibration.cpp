@@ -15,6 +15,7 @@
 
 #include "kernel/error.h"
 #include "sim/target_calibration.h"
+#include "sim_test_support.h"
 
 using namespace sortlast;
 using namespace sortlast::sim;
