@@ -141,3 +141,46 @@ TEST_CASE("reference: a step in the transfer function inside a cell is integrate
                {0.6f, 0.3f, 0.9f, 0.4f});
   }
 }
+
+// Opacity per sample (unit_length="sample", docs/numerics.md): alpha_tf is what one render step
+// takes, so a slab of depth d rendered at step s keeps T = (1 - alpha)^(d / s) whatever s is,
+// and the reference, whose own step is much finer, integrates that same extinction.
+TEST_CASE("reference: opacity per sample keeps (1 - alpha)^(d / s) at every render step",
+          "[reference]") {
+  const auto vol = volume_of({9, 9, 17}, {1.0, 1.0, 0.75}, [](auto...) { return 0.5; });
+  const TransferFunction per_sample = TransferFunction::opacity_per_sample(
+      TransferFunction({{0.0, 0.8f, 0.4f, 0.2f, 0.05f}, {1.0, 0.8f, 0.4f, 0.2f, 0.05f}}, 1.0));
+  const double depth_mm = 16 * 0.75, alpha = double(0.05f);
+  ReferenceOptions o;
+  o.shading.enabled = false;
+  for (const double step_mm : {0.75, 0.375}) {
+    INFO("render step " << step_mm << " mm");
+    const TransferFunction tf = per_sample.for_step(step_mm);
+    REQUIRE(tf.unit_length_mm() == step_mm);
+    const ReferenceSolver solver(*vol, tf, o);
+    check_slab(solver, top_view(vol->info(), 9), -std::log(1 - alpha) / step_mm, depth_mm,
+               {0.8f, 0.4f, 0.2f, 0.05f});
+    RendererOptions r = test::reference_options(step_mm, 8);
+    r.params.shading.enabled = false;
+    const Camera camera = top_view(vol->info(), 9);
+    const FloatImage image = Renderer(*vol, per_sample, r).render(camera, 1);
+    const RgbT& centre = image.at(camera.width() / 2, camera.height() / 2);
+    CHECK_THAT(centre.t, Catch::Matchers::WithinAbs(std::pow(1 - alpha, depth_mm / step_mm), 1e-5));
+  }
+}
+
+TEST_CASE("reference: a per-sample function renders as the same points per step length",
+          "[reference]") {
+  const auto vol = test::smooth_volume({24, 20, 18}, {1.0, 1.0, 1.0});
+  const Camera camera = make_camera(CameraSpec{}, vol->info(), 32, 24);
+  const RendererOptions r = test::reference_options(0.5, 8);
+  const FloatImage per_sample =
+      Renderer(*vol, TransferFunction::opacity_per_sample(test::shells_tf()), r).render(camera, 1);
+  const TransferFunction per_half_mm(test::shells_tf().points(), 0.5);
+  CHECK(max_abs_difference(per_sample, Renderer(*vol, per_half_mm, r).render(camera, 1)) == 0);
+  // Its unit length is the step: asking for it before the step is known is a bug, not a guess.
+  CHECK_THROWS_AS(TransferFunction::opacity_per_sample(test::shells_tf()).unit_length_mm(),
+                  InternalError);
+  CHECK(TransferFunction::opacity_per_sample(test::shells_tf()).to_string() ==
+        "8 points, opacity per sample");
+}

@@ -109,3 +109,42 @@ def test_image_files_round_trip(tmp_path):
     assert q.dtype == np.uint8 and q.shape == (24, 32, 3)
     expected = np.round(np.clip(image[..., :3], 0, 1) * 255).astype(np.uint8)
     assert np.array_equal(q, expected)
+
+
+PER_SAMPLE_TF = """<?xml version="1.0"?>
+<transfer_function unit_length="{unit}" preset="isosurfaces" centres="0.5 0.8 1.1 1.4"
+                   half_width="0.06" opacity="0.15"/>
+"""
+
+
+def test_opacity_per_sample_is_opacity_per_step_length(tmp_path):
+    """unit_length="sample": each point's opacity is that of one render step, so the image at
+    step s is the one of the same points with unit_length s mm, in the kernel and in the
+    reference (which integrates at its own, finer, step)."""
+    path = tmp_path / "per-sample.xml"
+    path.write_text(PER_SAMPLE_TF.format(unit="sample"), encoding="utf-8")
+    tf = sortlast.TransferFunction.load(str(path))
+    assert tf.per_sample and tf.unit_length_mm is None
+    step_mm = 0.3
+    per_step = sortlast.TransferFunction.isosurfaces([0.5, 0.8, 1.1, 1.4], half_width=0.06,
+                                                     opacity=0.15, unit_length_mm=step_mm)
+    scene = dict(dataset="supernova", dataset_options={"size": 24, "seed": 2}, size=(24, 18),
+                 shading=False, step=step_mm, step_unit="mm")
+    a, _ = sortlast.render(transfer_function=tf, **scene)
+    b, _ = sortlast.render(transfer_function=per_step, **scene)
+    assert np.array_equal(a, b) and not_empty(a)
+    ref_a = sortlast.render_reference(transfer_function=tf, step_voxels=0.25, **scene)
+    ref_b = sortlast.render_reference(transfer_function=per_step, step_voxels=0.25, **scene)
+    assert np.array_equal(ref_a, ref_b)
+    # Per sample is not per millimetre: the same points at 1 mm give another image.
+    per_mm = sortlast.TransferFunction.isosurfaces([0.5, 0.8, 1.1, 1.4], half_width=0.06,
+                                                   opacity=0.15)
+    c, _ = sortlast.render(transfer_function=per_mm, **scene)
+    assert not np.array_equal(a, c)
+
+
+def test_a_unit_length_that_is_neither_a_length_nor_sample_names_the_field(tmp_path):
+    path = tmp_path / "bad.xml"
+    path.write_text(PER_SAMPLE_TF.format(unit="samples"), encoding="utf-8")
+    with pytest.raises(ValueError, match=r"bad\.xml:2.*unit_length"):
+        sortlast.TransferFunction.load(str(path))
