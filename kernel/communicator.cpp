@@ -279,11 +279,13 @@ SpanExchange::SpanExchange(const DirectSendPlan& plan, int node)
       fronts_left_(plan.rank.at(size_t(node))),
       tracker_(plan.bounding.at(size_t(node))) {}
 
-void SpanExchange::scan_and_send(Communicator& comm, const TileImage& shared) {
+void SpanExchange::scan_and_send(Communicator& comm, const TileImage& shared,
+                                 const RowMask& rows) {
   SL_CHECK(!finished_);
   if (!has_nodes_behind()) return;
-  const std::vector<Span> spans = tracker_.scan(shared);
-  comm.work(ProtocolWork::ScannedPixels, double(tracker_.rect().area()));
+  const int64_t scanned = tracker_.pixels_scanned();
+  const std::vector<Span> spans = tracker_.scan(shared, rows);
+  comm.work(ProtocolWork::ScannedPixels, double(tracker_.pixels_scanned() - scanned));
   send_spans(comm, plan_, spans, counters_);
 }
 

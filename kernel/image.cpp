@@ -37,6 +37,26 @@
 
 namespace sortlast {
 
+void RowMask::mark(int a, int b) {
+  const int lo = std::max(a, y0_), hi = std::min(b, y0_ + int(marked_.size()));
+  for (int y = lo; y < hi; ++y) {
+    uint8_t& m = marked_[size_t(y - y0_)];
+    count_ += !m;
+    m = 1;
+  }
+}
+
+void RowMask::merge(const RowMask& other) {
+  for (size_t i = 0; i < other.marked_.size(); ++i)
+    if (other.marked_[i]) mark(other.y0_ + int(i), other.y0_ + int(i) + 1);
+}
+
+void RowMask::clear() {
+  std::fill(marked_.begin(), marked_.end(), uint8_t(0));
+  count_ = 0;
+}
+
+
 namespace fs = std::filesystem;
 
 uint8_t quantize(float c) {

@@ -56,6 +56,29 @@ class FloatImage : public TileImage {
   const TileImage& as_tile() const { return *this; }
 };
 
+// A set of rows [y0, y1) of a frame: the rows of a node's shared buffer where pixels became
+// opaque since the communication thread last scanned it (kernel/occlusion.h), so that a scan
+// reads those rows, not the whole buffer. Marks outside [y0, y1) are clipped. Not thread-safe.
+class RowMask {
+ public:
+  RowMask() = default;
+  RowMask(int y0, int y1) : y0_(y0), marked_(size_t(y1 > y0 ? y1 - y0 : 0)) {}
+
+  // Adds rows [a, b) (clipped).
+  void mark(int a, int b);
+  void merge(const RowMask& other);
+  bool test(int y) const {
+    return y >= y0_ && y < y0_ + int(marked_.size()) && marked_[size_t(y - y0_)];
+  }
+  int count() const { return count_; }
+  void clear();
+
+ private:
+  int y0_ = 0;
+  std::vector<uint8_t> marked_;
+  int count_ = 0;
+};
+
 // 8-bit image, interleaved, `channels` 3 (RGB) or 4 (RGBA).
 struct Image8 {
   int width = 0, height = 0, channels = 3;

@@ -10,6 +10,7 @@ void exchange_while_rendering(RenderProgress& job, Communicator& comm, SpanExcha
                               TileImage& shared, const NodeFrameSettings& settings,
                               const std::function<double()>& clock, double& busy) {
   int64_t opaque = 0;
+  RowMask rows(shared.rect().y0, shared.rect().y1);  // where the `opaque` pixels are
   bool last = false;
   while (!last) {
     last = job.finished();
@@ -19,10 +20,11 @@ void exchange_while_rendering(RenderProgress& job, Communicator& comm, SpanExcha
     job.locked([&] {
       while (std::optional<Message> m = comm.try_receive(kSpanTag)) spans.take(comm, *m, &shared);
     });
-    opaque += job.take_new_opaque();
+    opaque += job.take_new_opaque(rows);
     if (opaque >= settings.threshold) {
       opaque = 0;
-      spans.scan_and_send(comm, shared);
+      spans.scan_and_send(comm, shared, rows);
+      rows.clear();
     }
     busy += clock() - t0;
   }

@@ -50,10 +50,11 @@ BlendResult blend_into_shared(TileImage& shared, const TileImage& src, float opa
   const Rect r = shared.rect().intersect(src.rect());
   // A footprint clamped off-screen is a strip of zero width: no row has a pixel to touch.
   if (r.empty()) return {};
-  int64_t opaque = 0;
+  BlendResult out{r.area(), 0, r.y1, r.y0};
   for (int y = r.y0; y < r.y1; ++y) {
     RgbT* d = &shared.at(r.x0, y);
     const RgbT* s = &src.at(r.x0, y);
+    int64_t opaque = 0;
     for (int x = 0; x < r.width(); ++x) {
       RgbT v = d[x];
       const bool was_opaque = v.t == 0.0f;
@@ -64,8 +65,13 @@ BlendResult blend_into_shared(TileImage& shared, const TileImage& src, float opa
       d[x].b = v.b;
       std::atomic_ref<float>(d[x].t).store(v.t, std::memory_order_relaxed);
     }
+    if (opaque == 0) continue;
+    out.newly_opaque += opaque;
+    out.opaque_y0 = std::min(out.opaque_y0, y);
+    out.opaque_y1 = std::max(out.opaque_y1, y + 1);
   }
-  return {r.area(), opaque};
+  if (out.newly_opaque == 0) out.opaque_y0 = out.opaque_y1 = 0;
+  return out;
 }
 
 namespace {
@@ -87,6 +93,7 @@ NodeRenderJob::NodeRenderJob(const FrameContext& ctx, const std::vector<int64_t>
       scheduler_(footprints(ctx, order)),
       finished_bricks_(order.size()),
       opaque_t_(ctx.params.opaque_transmittance()),
+      new_opaque_rows_(shared.rect().y0, shared.rect().y1),
       running_(threads) {
   SL_CHECK_GE(threads, 1);
   for (int i = 0; i < threads; ++i) pool_.emplace_back([this] { worker(); });
@@ -116,6 +123,7 @@ void NodeRenderJob::worker() {
         const BlendResult b = blend_into_shared(shared_, finished_bricks_[ready], opaque_t_);
         mine.pixels_blended += uint64_t(b.pixels);
         opaque += b.newly_opaque;
+        new_opaque_rows_.mark(b.opaque_y0, b.opaque_y1);
         finished_bricks_[ready] = TileImage();
         ++blended_;
       }
@@ -138,8 +146,10 @@ void NodeRenderJob::wait(std::chrono::microseconds timeout, int64_t opaque_thres
                     [&] { return running_ == 0 || new_opaque_ >= opaque_threshold; });
 }
 
-int64_t NodeRenderJob::take_new_opaque() {
+int64_t NodeRenderJob::take_new_opaque(RowMask& rows) {
   std::lock_guard lock(mutex_);
+  rows.merge(new_opaque_rows_);
+  new_opaque_rows_.clear();
   return std::exchange(new_opaque_, 0);
 }
 

@@ -46,6 +46,7 @@ class BlendScheduler {
 struct BlendResult {
   int64_t pixels = 0;        // pixels blended (the overlap's area)
   int64_t newly_opaque = 0;  // of those, pixels whose T became exactly 0 by this blend
+  int opaque_y0 = 0, opaque_y1 = 0;  // rows [y0, y1) holding them (empty if none)
 };
 
 // Blends a private buffer under the shared buffer, writing transmittance with relaxed atomic
@@ -63,8 +64,9 @@ class RenderProgress {
   // Returns once finished(), or `opaque_threshold` (>= 1) pixels have become opaque since the
   // last take_new_opaque(), or `timeout` has passed.
   virtual void wait(std::chrono::microseconds timeout, int64_t opaque_threshold) = 0;
-  // Pixels that became opaque since the last call (and resets the count).
-  virtual int64_t take_new_opaque() = 0;
+  // Pixels that became opaque since the last call (and resets the count); adds the rows that
+  // hold them to `rows`.
+  virtual int64_t take_new_opaque(RowMask& rows) = 0;
   // Runs `f` while no render thread blends (apply_spans needs it, kernel/occlusion.h).
   virtual void locked(const std::function<void()>& f) = 0;
 };
@@ -83,7 +85,7 @@ class NodeRenderJob final : public RenderProgress {
   NodeRenderJob& operator=(const NodeRenderJob&) = delete;
 
   void wait(std::chrono::microseconds timeout, int64_t opaque_threshold) override;
-  int64_t take_new_opaque() override;
+  int64_t take_new_opaque(RowMask& rows) override;
   bool finished() const override;
   void locked(const std::function<void()>& f) override {
     std::lock_guard lock(mutex_);
@@ -107,6 +109,7 @@ class NodeRenderJob final : public RenderProgress {
   size_t next_ = 0;
   size_t blended_ = 0;
   int64_t new_opaque_ = 0;
+  RowMask new_opaque_rows_;  // over shared_'s rows
   int running_ = 0;
   std::exception_ptr error_;
   WorkCounters total_;

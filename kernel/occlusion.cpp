@@ -16,34 +16,43 @@ OcclusionTracker::OcclusionTracker(const Rect& bounding)
     : rect_(bounding), reported_(size_t(bounding.area()), 0) {}
 
 std::vector<Span> OcclusionTracker::scan(const TileImage& shared) {
+  RowMask all(rect_.y0, rect_.y1);
+  all.mark(rect_.y0, rect_.y1);
+  return scan(shared, all);
+}
+
+std::vector<Span> OcclusionTracker::scan(const TileImage& shared, const RowMask& rows) {
   SL_CHECK(shared.rect().intersect(rect_) == rect_);
   std::vector<Span> out;
   ++scans_;
-  pixels_scanned_ += rect_.area();
-  const int w = rect_.width();
-  for (int y = rect_.y0; y < rect_.y1; ++y) {
-    const RgbT* row = &shared.at(rect_.x0, y);
-    uint8_t* mask = &reported_[size_t(y - rect_.y0) * size_t(w)];
-    int run = -1;  // start of the current run (index in the row), -1 if none
-    for (int i = 0; i <= w; ++i) {
-      bool fresh = false;
-      if (i < w && !mask[i]) {
-        // Render threads store T with relaxed atomics; read it the same way.
-        fresh = std::atomic_ref<float>(const_cast<float&>(row[i].t))
-                    .load(std::memory_order_relaxed) == 0.0f;
-      }
-      if (fresh) {
-        mask[i] = 1;
-        if (run < 0) run = i;
-      } else if (run >= 0) {
-        out.push_back({y, rect_.x0 + run, i - run});
-        span_pixels_found_ += i - run;
-        run = -1;
-      }
-    }
-  }
+  for (int y = rect_.y0; y < rect_.y1; ++y)
+    if (rows.test(y)) scan_row(shared, y, out);
   spans_found_ += int64_t(out.size());
   return out;
+}
+
+void OcclusionTracker::scan_row(const TileImage& shared, int y, std::vector<Span>& out) {
+  const int w = rect_.width();
+  pixels_scanned_ += w;
+  const RgbT* row = &shared.at(rect_.x0, y);
+  uint8_t* mask = &reported_[size_t(y - rect_.y0) * size_t(w)];
+  int run = -1;  // start of the current run (index in the row), -1 if none
+  for (int i = 0; i <= w; ++i) {
+    bool fresh = false;
+    if (i < w && !mask[i]) {
+      // Render threads store T with relaxed atomics; read it the same way.
+      fresh = std::atomic_ref<float>(const_cast<float&>(row[i].t))
+                  .load(std::memory_order_relaxed) == 0.0f;
+    }
+    if (fresh) {
+      mask[i] = 1;
+      if (run < 0) run = i;
+    } else if (run >= 0) {
+      out.push_back({y, rect_.x0 + run, i - run});
+      span_pixels_found_ += i - run;
+      run = -1;
+    }
+  }
 }
 
 void OcclusionTracker::mark_known(const std::vector<Span>& spans) {

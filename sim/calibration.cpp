@@ -455,6 +455,7 @@ void poll_benchmark(const FrameContext& ctx, const std::vector<int64_t>& order, 
       NodeRenderJob job(ctx, order, shared, threads);
       const double p0 = thread_cpu_ns();
       int64_t opaque = 0;
+      RowMask rows(shared.rect().y0, shared.rect().y1);
       for (bool last = false; !last; wakeups += 1) {
         last = job.finished();
         job.wait(settings.poll, std::max<int64_t>(1, settings.threshold - opaque));
@@ -462,8 +463,11 @@ void poll_benchmark(const FrameContext& ctx, const std::vector<int64_t>& order, 
           while (std::optional<Message> m = comm.try_receive(kSpanTag))
             g_sink = g_sink + m->payload.size();
         });
-        opaque += job.take_new_opaque();
-        if (opaque >= settings.threshold) opaque = 0;
+        opaque += job.take_new_opaque(rows);
+        if (opaque >= settings.threshold) {
+          opaque = 0;
+          rows.clear();
+        }
       }
       poll_ns = thread_cpu_ns() - p0;
       job.join();

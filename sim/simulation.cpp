@@ -59,6 +59,7 @@ struct NodeState {
   s4u::MutexPtr blend_lock, signal_lock;
   s4u::ConditionVariablePtr signal;
   int64_t new_opaque = 0;  // pixels made opaque since the comm actor last took the count
+  RowMask new_opaque_rows;  // and the rows of `shared` that hold them
   bool render_done = false;
   std::unique_ptr<SimGridCommunicator> comm;
   std::unique_ptr<TileCompositor> compositor;  // this node's tile, receives posted at frame start
@@ -143,6 +144,7 @@ Frame& Simulation::frame(int f) {
     node.scheduler = std::make_unique<BlendScheduler>(node.footprints);
     node.finished.resize(node.bricks.size());
     node.shared = TileImage(fr->plan.bounding[size_t(i)]);
+    node.new_opaque_rows = RowMask(node.shared.rect().y0, node.shared.rect().y1);
     for (const Rect& r : node.footprints) SL_CHECK(node.shared.rect().intersect(r) == r);
     node.comm = std::make_unique<SimGridCommunicator>(f, i, n + 1, cost);
     if (config.occlusion.enabled) node.spans = std::make_unique<SpanExchange>(fr->plan, i);
@@ -158,7 +160,9 @@ void blend_ready(Simulation& s, Frame& f, NodeState& node, size_t position) {
   std::unique_lock lock(*node.blend_lock);
   for (size_t ready : node.scheduler->complete(position)) {
     const TileImage& tile = node.finished[ready];
-    const int64_t opaque = blend_into_shared(node.shared, tile, f.opaque_t).newly_opaque;
+    const BlendResult blended = blend_into_shared(node.shared, tile, f.opaque_t);
+    const int64_t opaque = blended.newly_opaque;
+    node.new_opaque_rows.mark(blended.opaque_y0, blended.opaque_y1);
     WorkCounters blend_work;
     blend_work.pixels_blended = uint64_t(tile.rect().area());
     execute_ops(s.cost.render_ops(blend_work));
@@ -229,7 +233,11 @@ class SimulatedRenderProgress final : public RenderProgress {
     while (!node_.render_done && node_.new_opaque < opaque_threshold)
       if (node_.signal->wait_until(lock, deadline) == std::cv_status::timeout) return;
   }
-  int64_t take_new_opaque() override { return std::exchange(node_.new_opaque, 0); }
+  int64_t take_new_opaque(RowMask& rows) override {
+    rows.merge(node_.new_opaque_rows);
+    node_.new_opaque_rows.clear();
+    return std::exchange(node_.new_opaque, 0);
+  }
   void locked(const std::function<void()>& f) override {
     std::unique_lock lock(*node_.blend_lock);
     f();

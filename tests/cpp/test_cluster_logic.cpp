@@ -534,6 +534,64 @@ TEST_CASE("the 8-bit transport sends 4 bytes a pixel and one quantization of eac
   CHECK(encoded_pixel_format(encode_fragment(f, FragmentEncoding::Raw)) == PixelFormat::Float32);
 }
 
+TEST_CASE("a row mask clips, merges and counts rows", "[cluster][spans]") {
+  RowMask a(3, 10);
+  a.mark(0, 5);  // clipped to rows 3, 4
+  a.mark(9, 20);
+  CHECK(a.count() == 3);
+  CHECK((a.test(3) && a.test(4) && a.test(9)));
+  CHECK_FALSE((a.test(2) || a.test(5) || a.test(10)));
+  RowMask b(0, 8);
+  b.mark(4, 7);
+  a.merge(b);  // row 4 again, 5 and 6 new
+  CHECK(a.count() == 5);
+  a.clear();
+  CHECK(a.count() == 0);
+  CHECK_FALSE(a.test(4));
+  a.mark(7, 7);  // empty range
+  CHECK(a.count() == 0);
+}
+
+TEST_CASE("a blend reports the rows of the pixels it made opaque", "[cluster][spans]") {
+  FloatImage shared(12, 10);
+  TileImage brick(Rect{2, 1, 10, 9});
+  for (RgbT& p : brick.pixels()) p = {0.1f, 0.1f, 0.1f, 0.5f};
+  brick.at(4, 3).t = 0.0f;  // opaque on rows 3 and 6 only
+  brick.at(7, 6).t = 0.0f;
+  shared.at(2, 8).t = 0.0f;  // already opaque: not new
+  const BlendResult b = blend_into_shared(shared, brick, 0.0f);
+  CHECK(b.pixels == 64);
+  CHECK(b.newly_opaque == 2);
+  CHECK(b.opaque_y0 == 3);
+  CHECK(b.opaque_y1 == 7);
+  const BlendResult again = blend_into_shared(shared, brick, 0.0f);
+  CHECK(again.newly_opaque == 0);
+  CHECK(again.opaque_y0 == again.opaque_y1);
+}
+
+TEST_CASE("a scan of the marked rows finds what a whole scan finds there and costs those rows",
+          "[cluster][spans]") {
+  FloatImage image(40, 30);
+  const Rect bounding{5, 3, 35, 25};
+  for (int x = 8; x < 20; ++x) image.at(x, 6).t = 0.0f;
+  for (int x = 30; x < 36; ++x) image.at(x, 12).t = 0.0f;  // x = 35 is outside the rect
+  OcclusionTracker whole(bounding), rows_only(bounding);
+  RowMask rows(bounding.y0, bounding.y1);
+  rows.mark(6, 7);
+  rows.mark(12, 13);
+  const std::vector<Span> expected = whole.scan(image);
+  CHECK(expected == std::vector<Span>{{6, 8, 12}, {12, 30, 5}});
+  CHECK(rows_only.scan(image, rows) == expected);
+  CHECK(rows_only.pixels_scanned() == 2 * bounding.width());
+  CHECK(whole.pixels_scanned() == bounding.area());
+  // An unmarked row is not read: its new pixels wait for a scan that marks it.
+  image.at(10, 20).t = 0.0f;
+  CHECK(rows_only.scan(image, rows).empty());
+  RowMask row20(bounding.y0, bounding.y1);
+  row20.mark(20, 21);
+  CHECK(rows_only.scan(image, row20) == std::vector<Span>{{20, 10, 1}});
+}
+
 TEST_CASE("occlusion scans report newly opaque pixels once, as maximal runs", "[cluster][spans]") {
   FloatImage image(40, 30);
   for (RgbT& p : image.pixels()) p = {0.1f, 0.2f, 0.3f, 0.5f};
@@ -698,7 +756,9 @@ TEST_CASE("the occlusion exchange ends with every front done and drops spans aft
   CHECK_FALSE(back.has_nodes_behind());
   TileImage shared0(plan.bounding[0]), shared1(plan.bounding[1]), shared2(plan.bounding[2]);
   for (int x = 2; x < 5; ++x) shared0.at(x, 1).t = 0;  // three pixels went opaque in front
-  front.scan_and_send(net.endpoint(0), shared0);
+  RowMask all_rows(0, 4);
+  all_rows.mark(0, 4);
+  front.scan_and_send(net.endpoint(0), shared0, all_rows);
   front.finish(net.endpoint(0));
   front.finish(net.endpoint(0));  // once only
   // The middle node still renders: the spans make its pixels opaque.
@@ -708,7 +768,7 @@ TEST_CASE("the occlusion exchange ends with every front done and drops spans aft
   CHECK(middle.take(net.endpoint(1), net.endpoint(1).receive(kSpanTag), &shared1) == 0);
   CHECK(middle.fronts_done());
   // Received spans are known: the middle node does not forward them.
-  middle.scan_and_send(net.endpoint(1), shared1);
+  middle.scan_and_send(net.endpoint(1), shared1, all_rows);
   CHECK(middle.counters().span_pixels_sent == 0);
   middle.finish(net.endpoint(1));
   // The back node has finished rendering: spans are dropped, ends counted.

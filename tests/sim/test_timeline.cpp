@@ -244,7 +244,9 @@ TEST_CASE("timeline: a span message takes L + b / B and the end of spans L + 8 /
     TileImage shared(full);
     for (int y = 3; y < 9; ++y)  // six opaque runs of 10 pixels
       for (int x = 5; x < 15; ++x) shared.at(x, y).t = 0.0f;
-    spans.scan_and_send(comm, shared);
+    RowMask rows(full.y0, full.y1);
+    rows.mark(3, 9);
+    spans.scan_and_send(comm, shared, rows);
     span_bytes = spans.counters().bytes_sent;
     s4u::this_actor::sleep_until(1e-3);
     spans.finish(comm);
