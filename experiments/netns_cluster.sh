@@ -27,6 +27,9 @@
 # plain TCP on one connection 8 MiB each way in 283 ms, as a full-duplex link does. Sent
 # eagerly, fragments and tiles go both ways at once (215 ms). The direct send posts every
 # receive before the frame, so an eager message finds its receive waiting.
+# --bind-to none: every emulated host has its own daemon, and with 2 ranks OpenMPI binds each
+# daemon's rank to core 0 of its "host", the same core of this machine: 2-rank frames took 1.9
+# times the 3-rank ones.
 #
 # Everything it creates carries the prefix slgige-<pid>- and is removed on exit, on failure
 # and on a signal, with the processes still running in those namespaces. The command is
@@ -149,7 +152,7 @@ export SORTLAST_NETNS_PREFIX="$PREFIX"
 echo "netns_cluster: $hosts hosts ($ranks ranks), $rate each way per host, burst $burst" >&2
 status=0
 timeout --kill-after=10 "$timeout_s" ip netns exec "$HUB" "$mpirun" --allow-run-as-root \
-  -H "$host_list" -np "$ranks" \
+  -H "$host_list" -np "$ranks" --bind-to none \
   --mca plm_rsh_agent "$SELF --agent" \
   --mca btl tcp,self --mca btl_tcp_if_include "$SUBNET.0/24" \
   --mca oob_tcp_if_include "$SUBNET.0/24" --mca mpi_yield_when_idle 1 \
