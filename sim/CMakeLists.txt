@@ -1,7 +1,8 @@
 # The cluster simulator: SimGrid actors around the render kernel. SimGrid is linked here and
-# nowhere below kernel/ (kernel/CMakeLists.txt checks that).
+# nowhere below kernel/ (kernel/CMakeLists.txt checks that). The transports of the kernel's
+# Communicator live in transport/ (SimGrid always, MPI when built), the MPI backend in mpi/.
 file(GLOB SORTLAST_SIM_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
-add_library(sortlast_sim STATIC ${SORTLAST_SIM_SOURCES})
+add_library(sortlast_sim STATIC ${SORTLAST_SIM_SOURCES} transport/simgrid_communicator.cpp)
 target_compile_options(sortlast_sim PRIVATE ${SORTLAST_ARCH_FLAGS})
 set_target_properties(sortlast_sim PROPERTIES POSITION_INDEPENDENT_CODE ON)
 # SimGrid's public headers include Boost ones, hence Boost::headers as a public dependency.
@@ -29,7 +30,7 @@ if(_mpi_choice STREQUAL "AUTO" OR SORTLAST_MPI)
   endif()
 endif()
 if(SORTLAST_MPI_BACKEND)
-  target_sources(sortlast_sim PRIVATE mpi/mpi_communicator.cpp mpi/mpi_backend.cpp
+  target_sources(sortlast_sim PRIVATE transport/mpi_communicator.cpp mpi/mpi_backend.cpp
     mpi/network_calibration.cpp)
   target_link_libraries(sortlast_sim PUBLIC MPI::MPI_C)
   # The C API only: no deprecated C++ bindings (their headers are not warning-clean).
@@ -38,9 +39,8 @@ else()
   target_sources(sortlast_sim PRIVATE mpi/without_mpi.cpp)
 endif()
 
-# The command line: the kernel's commands (kernel/cli) and the simulator's (sim/cli).
-file(GLOB SORTLAST_CLI_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/kernel/cli/*.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)
+# The command line: main and every subcommand (sim/cli), the kernel's (render, info) included.
+file(GLOB SORTLAST_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)
 add_executable(sortlast ${SORTLAST_CLI_SOURCES})
 sortlast_sanitizer_defaults(sortlast)
 target_link_libraries(sortlast PRIVATE sortlast_sim sortlast_warnings CLI11::CLI11)

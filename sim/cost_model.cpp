@@ -70,8 +70,8 @@
 #include <string>
 #include <vector>
 
-#include "kernel/scene.h"
-#include "kernel/work_counters.h"
+#include "kernel/scene/scene.h"
+#include "kernel/render/work_counters.h"
 #include "sim/cost_model.h"
 
 namespace sortlast::sim {
@@ -245,18 +245,18 @@ std::string host_cpu_model();
 #include <optional>
 #include <sstream>
 
-#include "kernel/communicator.h"
-#include "kernel/compositing.h"
-#include "kernel/dataset.h"
-#include "kernel/error.h"
-#include "kernel/fragment_codec.h"
-#include "kernel/image.h"
-#include "kernel/node_frame.h"
-#include "kernel/node_renderer.h"
-#include "kernel/occlusion.h"
-#include "kernel/raycaster.h"
-#include "kernel/renderer.h"
-#include "kernel/xml.h"
+#include "kernel/cluster/loopback.h"
+#include "kernel/render/compositing.h"
+#include "kernel/data/dataset.h"
+#include "kernel/util/error.h"
+#include "kernel/cluster/fragment_codec.h"
+#include "kernel/render/image.h"
+#include "kernel/cluster/node_frame.h"
+#include "kernel/render/node_renderer.h"
+#include "kernel/cluster/occlusion.h"
+#include "kernel/render/raycaster.h"
+#include "kernel/render/renderer.h"
+#include "kernel/util/xml.h"
 
 namespace sortlast::sim {
 

@@ -11,7 +11,7 @@
 
 #include <string>
 
-#include "kernel/work_counters.h"
+#include "kernel/render/work_counters.h"
 
 namespace sortlast::sim {
 

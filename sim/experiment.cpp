@@ -22,8 +22,8 @@
 
 #include <pugixml.hpp>
 
-#include "kernel/error.h"
-#include "kernel/xml.h"
+#include "kernel/util/error.h"
+#include "kernel/util/xml.h"
 #include "sim/results.h"
 
 namespace sortlast::sim {

@@ -10,8 +10,9 @@
 #include <string>
 #include <vector>
 
-#include "kernel/fragment_codec.h"
-#include "kernel/scene.h"
+#include "kernel/cluster/fragment_codec.h"
+#include "kernel/cluster/strategies/registry.h"
+#include "kernel/scene/scene.h"
 #include "sim/platform.h"
 
 namespace sortlast::sim {
@@ -26,6 +27,10 @@ struct ClusterSpec {
 };
 
 struct CompositingSpec {
+  // The strategy's name, resolved by the simulator and the MPI backend through
+  // kernel/cluster/strategies/registry.h (an unknown name is a UserError at algorithm_where).
+  std::string algorithm = kDefaultCompositing;
+  SourceLocation algorithm_where{"", 0, "compositing@algorithm"};
   bool lzo = false;  // LZO-compress direct-send fragments
   PixelFormat pixels = PixelFormat::Float32;  // how fragments' pixels travel (float or 8-bit)
 };

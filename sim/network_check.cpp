@@ -9,7 +9,7 @@
 #include <map>
 #include <sstream>
 
-#include "kernel/error.h"
+#include "kernel/util/error.h"
 
 namespace sortlast::sim {
 

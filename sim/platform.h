@@ -16,7 +16,7 @@
 #include <string_view>
 #include <vector>
 
-#include "kernel/error.h"
+#include "kernel/util/error.h"
 
 namespace simgrid::s4u {
 class Engine;

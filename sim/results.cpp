@@ -23,7 +23,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "kernel/error.h"
+#include "kernel/util/error.h"
 
 namespace sortlast::sim {
 

@@ -6,7 +6,7 @@
 #include <string>
 #include <vector>
 
-#include "kernel/work_counters.h"
+#include "kernel/render/work_counters.h"
 #include "sim/experiment.h"
 
 namespace sortlast::sim {

@@ -17,11 +17,11 @@
 #include <optional>
 #include <type_traits>
 
-#include "kernel/dataset.h"
-#include "kernel/error.h"
-#include "kernel/host.h"
-#include "kernel/image.h"
-#include "kernel/renderer.h"
+#include "kernel/data/dataset.h"
+#include "kernel/util/error.h"
+#include "kernel/util/host.h"
+#include "kernel/render/image.h"
+#include "kernel/render/renderer.h"
 #include "sim/cost_model.h"
 #include "sim/simulation.h"
 #include "sim/timeline.h"

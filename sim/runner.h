@@ -18,8 +18,8 @@
 #include <string>
 #include <vector>
 
-#include "kernel/dataset.h"
-#include "kernel/renderer.h"
+#include "kernel/data/dataset.h"
+#include "kernel/render/renderer.h"
 #include "sim/experiment.h"
 #include "sim/results.h"
 

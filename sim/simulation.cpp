@@ -11,19 +11,20 @@
 #include <utility>
 #include <vector>
 
-#include "kernel/communicator.h"
-#include "kernel/compositing.h"
-#include "kernel/decomposition.h"
-#include "kernel/direct_send.h"
-#include "kernel/error.h"
-#include "kernel/fragment_codec.h"
-#include "kernel/node_frame.h"
-#include "kernel/node_renderer.h"
-#include "kernel/occlusion.h"
-#include "kernel/visibility.h"
+#include "kernel/cluster/communicator.h"
+#include "kernel/cluster/decomposition.h"
+#include "kernel/cluster/direct_send.h"
+#include "kernel/cluster/fragment_codec.h"
+#include "kernel/cluster/node_frame.h"
+#include "kernel/cluster/occlusion.h"
+#include "kernel/cluster/strategies/registry.h"
+#include "kernel/render/compositing.h"
+#include "kernel/render/node_renderer.h"
+#include "kernel/render/visibility.h"
+#include "kernel/util/error.h"
 #include "sim/platform.h"
-#include "sim/simgrid_communicator.h"
 #include "sim/timeline.h"
+#include "sim/transport/simgrid_communicator.h"
 
 namespace sortlast::sim {
 
@@ -61,7 +62,7 @@ struct NodeState {
   int64_t new_opaque = 0;  // pixels made opaque since the comm actor last took the count
   bool render_done = false;
   std::unique_ptr<SimGridCommunicator> comm;
-  std::unique_ptr<TileCompositor> compositor;  // this node's tile, receives posted at frame start
+  std::unique_ptr<NodeCompositing> compositing;  // this node's part, posted for at frame start
   std::unique_ptr<SpanExchange> spans;  // with occlusion on
   int render_actors_running = 0;
   double render_start = 0, render_end = 0;
@@ -92,6 +93,7 @@ struct Simulation {
   const Renderer& renderer;
   const std::vector<Camera>& cameras;
   const CostModel& cost;
+  const CompositingStrategy& compositing;  // config.compositing.algorithm
   Decomposition decomposition;
   std::vector<s4u::Host*> hosts;
   s4u::Host* master = nullptr;
@@ -216,7 +218,7 @@ void render_actor(Simulation& s, Frame& f, NodeState& node, int core) {
   }
 }
 
-// The node's render actors as its communication thread sees them (kernel/node_renderer.h).
+// The node's render actors as its communication thread sees them (kernel/render/node_renderer.h).
 class SimulatedRenderProgress final : public RenderProgress {
  public:
   explicit SimulatedRenderProgress(NodeState& node) : node_(node) {}
@@ -245,8 +247,8 @@ void wait_for_render(NodeState& node) {
 }
 
 // While the node renders: with occlusion, the real communication thread's loop
-// (kernel/node_frame.h), which wakes on opaque pixels or every poll interval, applies the spans
-// that arrived and scans and sends to the nodes behind; then the end of spans to them.
+// (kernel/cluster/node_frame.h), which wakes on opaque pixels or every poll interval, applies the
+// spans that arrived and scans and sends to the nodes behind; then the end of spans to them.
 void render_phase(Simulation& s, Frame& f, NodeState& node) {
   if (node.spans && !node.spans->alone()) {
     // One standing receive per node in front, up to 8 at once: spans from every front flow
@@ -280,43 +282,48 @@ void end_spans(NodeState& node) {
   node.spans.reset();
 }
 
-// Direct send (the kernel's shared protocol, kernel/communicator.h): fragments to the tile
-// owners, then, as tile owner, composite this node's tile and send it to the master. Late spans
-// are taken meanwhile, as on a real node (kernel/node_frame.cpp). Each step goes through a
-// RecordingCommunicator, which splits it into charged work and waiting.
-void direct_send(Simulation& s, Frame& f, NodeState& node) {
-  const DirectSendOptions options = direct_send_options(s);
+// The compositing strategy (kernel/cluster/strategies/registry.h; direct send: fragments to the
+// tile owners, then, as tile owner, composite this node's tile and send it to the master). Late
+// spans are taken meanwhile, as on a real node (kernel/cluster/node_frame.cpp). Each step goes
+// through a RecordingCommunicator, which splits it into charged work and waiting; the hook names
+// the phases, and waits for the fragments to leave before the tile is sent.
+void composite(Frame& f, NodeState& node) {
   DirectSendCounters counters;
   RecordingCommunicator comm(*node.comm, f.timeline, node.id, ActorKind::Comm);
-  comm.set_phases(Phase::EncodeFragments, Phase::WaitFragments);
-  send_fragments(comm, f.plan, node.shared, options, counters);
-  node.shared = TileImage();  // everything it held is on its way
-  TileCompositor& compositor = *node.compositor;
-  comm.set_phases(Phase::Composite, Phase::WaitFragments);
-  receive_tile_fragments(comm, compositor, node.spans.get(), counters);
-  comm.set_phases(Phase::Composite, Phase::WaitFragmentsSent);
-  comm.wait_sent();
-  if (!compositor.tile().empty()) {
-    f.last_tile = std::max(f.last_tile, s4u::Engine::get_clock());
-    if (f.keep_images) composite_under(f.composited.as_tile(), compositor.image(), -1.0f);
-    comm.set_phases(Phase::EncodeTile, Phase::WaitTileSent);
-    send_tile(comm, compositor, options, counters);
-  }
+  NodeCompositing& compositing = *node.compositing;
+  const auto hook = [&](CompositingStep step) {
+    switch (step) {
+      case CompositingStep::SendFragments:
+        comm.set_phases(Phase::EncodeFragments, Phase::WaitFragments);
+        break;
+      case CompositingStep::ReceiveFragments:
+        comm.set_phases(Phase::Composite, Phase::WaitFragments);
+        break;
+      case CompositingStep::TileComplete:
+        comm.set_phases(Phase::Composite, Phase::WaitFragmentsSent);
+        comm.wait_sent();
+        if (compositing.image().rect().empty()) break;
+        f.last_tile = std::max(f.last_tile, s4u::Engine::get_clock());
+        if (f.keep_images) composite_under(f.composited.as_tile(), compositing.image(), -1.0f);
+        comm.set_phases(Phase::EncodeTile, Phase::WaitTileSent);
+        break;
+    }
+  };
+  compositing.run(comm, node.shared, node.spans.get(), hook, counters);
   if (node.spans) end_spans(node);
   comm.wait_sent();
 }
 
-// Posts this node's receives for the frame's fragments before it renders, as a real tile owner
-// posts its MPI_Irecvs at the start of the frame (kernel/node_frame.cpp does the same).
-void post_fragment_receives(Simulation& s, Frame& f, NodeState& node) {
-  node.compositor = std::make_unique<TileCompositor>(f.plan, node.id);
-  post_fragment_receives(*node.comm, *node.compositor, direct_send_options(s));
+// Posts this node's receives for the frame before it renders, as a real tile owner posts its
+// MPI_Irecvs at the start of the frame (kernel/cluster/node_frame.cpp does the same).
+void begin_compositing(Simulation& s, Frame& f, NodeState& node) {
+  node.compositing = s.compositing.begin_node(*node.comm, f.plan, direct_send_options(s));
 }
 
 void comm_actor(Simulation& s, Frame& f, NodeState& node) {
-  post_fragment_receives(s, f, node);
+  begin_compositing(s, f, node);
   render_phase(s, f, node);
-  direct_send(s, f, node);
+  composite(f, node);
   post(conductor_mailbox(node.id), new NodeEvent{Event::CommDone, f.index}, 0);
 }
 
@@ -371,9 +378,9 @@ void master_actor(Simulation& s) {
     SimGridCommunicator endpoint(f, n, n + 1, s.cost);
     RecordingCommunicator comm(endpoint, fr.timeline, kMasterNode, ActorKind::Master);
     comm.set_phases(Phase::Assemble, Phase::WaitTiles);
-    post_tile_receives(comm, fr.plan);
+    s.compositing.begin_master(comm, fr.plan);
     DirectSendCounters counters;
-    Image8 image = assemble_frame(comm, fr.plan, counters);
+    Image8 image = s.compositing.assemble(comm, fr.plan, counters);
     s.master_bytes_received += endpoint.counters().bytes_received;
     fr.frame_end = s4u::Engine::get_clock();
     if (fr.keep_images) fr.frame = std::move(image);
@@ -496,6 +503,8 @@ SimulationOutput simulate(const Configuration& config, const Renderer& renderer,
                           const std::vector<Camera>& cameras, const CostModel& cost,
                           const std::vector<std::string>& engine_args) {
   SL_CHECK(!cameras.empty());
+  const CompositingStrategy& compositing =
+      compositing_strategy(config.compositing.algorithm, config.compositing.algorithm_where);
   EngineArgs a(engine_args);
   s4u::Engine engine(&a.argc, a.argv.data());
   select_network_model(config.cluster.network);
@@ -504,7 +513,7 @@ SimulationOutput simulate(const Configuration& config, const Renderer& renderer,
   if (config.cluster.placement == Placement::OnePerHost)
     require_render_hosts(platform, size_t(n));
 
-  Simulation s{config, renderer, cameras, cost,
+  Simulation s{config, renderer, cameras, cost, compositing,
                Decomposition(renderer.volume().layout(), n, config.cluster.where),
                place_nodes(platform, size_t(n), config.cluster.placement), platform.master, {},
                0, 0};

@@ -5,9 +5,9 @@
 // the node's shared buffer as it is at that simulated moment, then execute() its counted cost;
 // a finished brick is blended, under the node's blend lock, once every brick it depends on is
 // blended. With occlusion on, the comm actor runs the real node's exchange loop
-// (kernel/node_frame.h, exchange_while_rendering): it wakes when `threshold` pixels have become
-// opaque or after the poll interval, applies the spans that have arrived under the blend lock,
-// and scans the shared buffer for new opaque runs and sends them to the nodes behind whose
+// (kernel/cluster/node_frame.h, exchange_while_rendering): it wakes when `threshold` pixels have
+// become opaque or after the poll interval, applies the spans that have arrived under the blend
+// lock, and scans the shared buffer for new opaque runs and sends them to the nodes behind whose
 // bounding rectangle they meet; received spans make pixels opaque, so later rays skip them.
 // Every node posts its receives for its tile's fragments at the start of the frame, the master
 // for every tile, so transfers start when they are sent and share the links. After rendering,
@@ -27,9 +27,9 @@
 #include <string>
 #include <vector>
 
-#include "kernel/camera.h"
-#include "kernel/image.h"
-#include "kernel/renderer.h"
+#include "kernel/render/camera.h"
+#include "kernel/render/image.h"
+#include "kernel/render/renderer.h"
 #include "sim/cost_model.h"
 #include "sim/experiment.h"
 #include "sim/results.h"

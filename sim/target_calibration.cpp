@@ -6,10 +6,10 @@
 #include <pugixml.hpp>
 #include <regex>
 
-#include "kernel/camera.h"
-#include "kernel/dataset.h"
-#include "kernel/error.h"
-#include "kernel/renderer.h"
+#include "kernel/data/dataset.h"
+#include "kernel/render/camera.h"
+#include "kernel/render/renderer.h"
+#include "kernel/util/error.h"
 
 namespace sortlast::sim {
 

@@ -11,8 +11,8 @@
 
 #include <string>
 
-#include "kernel/scene.h"
-#include "kernel/work_counters.h"
+#include "kernel/render/work_counters.h"
+#include "kernel/scene/scene.h"
 #include "sim/cost_model.h"
 
 namespace sortlast::sim {

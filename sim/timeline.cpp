@@ -7,7 +7,7 @@
 #include <map>
 #include <simgrid/s4u.hpp>
 
-#include "kernel/error.h"
+#include "kernel/util/error.h"
 #include "sim/runner.h"
 
 namespace sortlast::sim {

@@ -4,7 +4,7 @@
 //
 // The simulator records an interval whenever an actor executes charged work or waits; a
 // RecordingCommunicator wraps a node's (or the master's) endpoint so that the protocol's own
-// steps (kernel/communicator.h) are split into work (inside Communicator::work) and waiting
+// steps (kernel/cluster/communicator.h) are split into work (inside Communicator::work) and waiting
 // (inside receive and wait_sent) without the protocol knowing. Intervals of zero length are not
 // kept, except each render actor's one. The critical path is computed afterwards from the recorded
 // intervals and messages only.
@@ -16,7 +16,7 @@
 #include <string>
 #include <vector>
 
-#include "kernel/communicator.h"
+#include "kernel/cluster/communicator.h"
 
 namespace sortlast::sim {
 

@@ -2,7 +2,8 @@ find_package(Catch2 2 CONFIG REQUIRED)
 include(Catch)
 
 # One executable; catch_discover_tests gives one CTest entry (one process) per test case.
-file(GLOB SORTLAST_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cpp/*.cpp)
+# tests/cpp/<stage>/ mirrors kernel/<stage>/ (tests/cpp/cli: the executable's kernel commands).
+file(GLOB_RECURSE SORTLAST_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cpp/*.cpp)
 add_executable(sortlast_tests ${SORTLAST_TEST_SOURCES})
 sortlast_sanitizer_defaults(sortlast_tests)
 target_link_libraries(sortlast_tests PRIVATE sortlast_kernel sortlast_warnings Catch2::Catch2WithMain
@@ -15,3 +16,21 @@ catch_discover_tests(sortlast_tests PROPERTIES TIMEOUT 600)
 if(NOT SORTLAST_SANITIZE STREQUAL "thread")
   add_dependencies(sortlast_tests sortlast)
 endif()
+
+# The repository's layout (label layout): the kernel's allowed dependencies (kernel/layout.cmake)
+# hold, and the configure-time check does fail on a forbidden include; every document a file
+# names exists.
+add_test(NAME layout:kernel-includes
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+          -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/layout-check
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/layout/layout_check.cmake)
+find_program(SORTLAST_PYTHON3 python3)
+if(SORTLAST_PYTHON3)
+  add_test(NAME layout:doc-references COMMAND ${SORTLAST_PYTHON3}
+    ${CMAKE_CURRENT_SOURCE_DIR}/layout/check_doc_references.py ${PROJECT_SOURCE_DIR})
+  add_test(NAME layout:doc-references-self-test COMMAND ${SORTLAST_PYTHON3}
+    ${CMAKE_CURRENT_SOURCE_DIR}/layout/check_doc_references.py --self-test)
+  set_tests_properties(layout:doc-references layout:doc-references-self-test
+    PROPERTIES LABELS layout)
+endif()
+set_tests_properties(layout:kernel-includes PROPERTIES LABELS layout)

@@ -15,9 +15,9 @@
 #include <thread>
 #include <vector>
 
-#include "kernel/cli/commands.h"
-#include "kernel/error.h"
-#include "kernel/scene.h"
+#include "sim/cli/commands.h"
+#include "kernel/util/error.h"
+#include "kernel/scene/scene.h"
 
 #define SORTLAST_COST_MODEL_DECLARATIONS_ONLY
 #include "sim/cost_model.cpp"

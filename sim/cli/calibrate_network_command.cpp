@@ -5,7 +5,7 @@
 #include <memory>
 #include <string>
 
-#include "kernel/cli/commands.h"
+#include "sim/cli/commands.h"
 #include "sim/mpi/mpi_backend.h"
 
 namespace sortlast::cli {

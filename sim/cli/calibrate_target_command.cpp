@@ -12,9 +12,9 @@
 #include <string>
 #include <vector>
 
-#include "kernel/cli/commands.h"
-#include "kernel/error.h"
-#include "kernel/scene.h"
+#include "sim/cli/commands.h"
+#include "kernel/util/error.h"
+#include "kernel/scene/scene.h"
 #include "sim/cost_model.h"
 #include "sim/target_calibration.h"
 

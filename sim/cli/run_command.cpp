@@ -7,8 +7,8 @@
 #include <memory>
 #include <string>
 
-#include "kernel/cli/commands.h"
-#include "kernel/error.h"
+#include "kernel/util/error.h"
+#include "sim/cli/commands.h"
 #include "sim/experiment.h"
 #include "sim/mpi/mpi_backend.h"
 #include "sim/runner.h"

@@ -13,18 +13,18 @@
 #include <string>
 #include <vector>
 
-#include "kernel/communicator.h"
-#include "kernel/decomposition.h"
-#include "kernel/direct_send.h"
-#include "kernel/error.h"
-#include "kernel/host.h"
-#include "kernel/compositing.h"
-#include "kernel/image.h"
-#include "kernel/node_frame.h"
-#include "sim/mpi/mpi_communicator.h"
+#include "kernel/cluster/communicator.h"
+#include "kernel/cluster/decomposition.h"
+#include "kernel/cluster/direct_send.h"
+#include "kernel/cluster/node_frame.h"
+#include "kernel/render/compositing.h"
+#include "kernel/render/image.h"
+#include "kernel/util/error.h"
+#include "kernel/util/host.h"
 #include "sim/results.h"
 #include "sim/runner.h"
 #include "sim/simulation.h"
+#include "sim/transport/mpi_communicator.h"
 
 namespace sortlast::sim {
 
@@ -146,6 +146,9 @@ FrameOutput run_frame(const Configuration& config, const Renderer& renderer,
   const std::vector<int64_t> mine =
       decomposition.bricks_by_node(renderer.visible_order(camera))[size_t(rank)];
   NodeFrameSettings settings;
+  // Every rank resolves the same name, so an unknown one fails them all before any message.
+  settings.compositing =
+      &compositing_strategy(config.compositing.algorithm, config.compositing.algorithm_where);
   settings.direct_send = {config.compositing.lzo ? FragmentEncoding::Lzo : FragmentEncoding::Raw,
                           0, config.compositing.pixels};
   settings.occlusion = config.occlusion.enabled;

@@ -5,8 +5,8 @@
 // renderer) render its region's bricks while its communication thread (the rank's main thread,
 // the only one calling MPI) exchanges occlusion spans; then the same direct send, compositing,
 // quantization and gather on rank 0 as the simulator, through the same shared protocol
-// (kernel/communicator.h) over MpiCommunicator. Configurations need cluster@nodes equal to the
-// number of ranks. Each configuration runs `warmup` unmeasured and `repeats` measured times;
+// (kernel/cluster/communicator.h) over MpiCommunicator. Configurations need cluster@nodes equal to
+// the number of ranks. Each configuration runs `warmup` unmeasured and `repeats` measured times;
 // its row holds the median repetition (by frame time) and the frame time's min and max.
 //
 // Times are measured from a barrier at the start of every frame, each rank on its own clock

@@ -14,10 +14,10 @@
 #include <string>
 #include <vector>
 
-#include "kernel/error.h"
+#include "kernel/util/error.h"
 #include "sim/mpi/mpi_backend.h"
-#include "sim/mpi/mpi_communicator.h"
 #include "sim/runner.h"
+#include "sim/transport/mpi_communicator.h"
 
 namespace sortlast::sim {
 

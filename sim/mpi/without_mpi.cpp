@@ -1,6 +1,6 @@
 // The MPI backend's entry points in a build without MPI (CMake option SORTLAST_MPI): the
 // commands exist and say what is missing.
-#include "kernel/error.h"
+#include "kernel/util/error.h"
 #include "sim/mpi/mpi_backend.h"
 
 namespace sortlast::sim {

@@ -1,6 +1,6 @@
-# The Python module `_sortlast` and the package `sortlast` around it. The binding sources live
-# next to what they bind (kernel/python, sim/python) and are compiled only into this module, so
-# the kernel and simulator libraries stay free of Python. The importable package is assembled in
+# The Python module `_sortlast` and the package `sortlast` around it. The binding sources (of the
+# kernel's types and of the simulator's) live here and are compiled only into this module, so the
+# kernel and simulator libraries stay free of Python. The importable package is assembled in
 # the build tree (build/python/sortlast: the .py files and the extension); bootstrap.sh points
 # the project's venv at it, and `pip install .` (scikit-build-core) installs the same files.
 if(NOT SORTLAST_PYTHON_MODULE)
@@ -8,8 +8,7 @@ if(NOT SORTLAST_PYTHON_MODULE)
 endif()
 
 set(SORTLAST_PYTHON_PACKAGE_DIR ${PROJECT_BINARY_DIR}/python/sortlast)
-file(GLOB SORTLAST_BINDING_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/kernel/python/*.cpp
-  ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+file(GLOB SORTLAST_BINDING_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 # NO_EXTRAS: no link-time optimisation or stripping; the bindings are not the hot path and the
 # link stays quick on a 2-core machine.
 pybind11_add_module(_sortlast MODULE NO_EXTRAS ${SORTLAST_BINDING_SOURCES})

@@ -9,9 +9,9 @@
 #include <string>
 #include <vector>
 
-#include "kernel/python/bindings.h"
 #include "sim/experiment.h"
 #include "sim/platform.h"
+#include "sim/python/bindings.h"
 #include "sim/results.h"
 #include "sim/runner.h"
 

@@ -1,6 +1,7 @@
-// The Python module `_sortlast`: the kernel's bindings (kernel/python) and the simulator's
-// (sim/python). The package `sortlast` (sim/python/sortlast) re-exports it.
-#include "kernel/python/bindings.h"
+// The Python module `_sortlast`: the bindings of the kernel's types (volume_bindings.cpp,
+// transfer_function_bindings.cpp, render_bindings.cpp) and of the simulator's
+// (experiment_bindings.cpp). The package `sortlast` (sim/python/sortlast) re-exports it.
+#include "sim/python/bindings.h"
 
 PYBIND11_MODULE(_sortlast, m) {
   namespace python = sortlast::python;

@@ -5,8 +5,8 @@
 #include <memory>
 #include <vector>
 
-#include "kernel/renderer.h"
-#include "kernel/volume.h"
+#include "kernel/render/renderer.h"
+#include "kernel/render/volume.h"
 
 namespace sortlast::test {
 

@@ -7,8 +7,8 @@
 // time, not by the loader.
 #include <filesystem>
 
-#include "kernel/error.h"
-#include "kernel/scene.h"
+#include "kernel/scene/scene.h"
+#include "kernel/util/error.h"
 #include "sim/experiment.h"
 #include "tests/fuzz/fuzz_util.h"
 

@@ -4,8 +4,8 @@
 #include <algorithm>
 #include <vector>
 
-#include "kernel/error.h"
-#include "kernel/io/gzip.h"
+#include "kernel/data/io/gzip.h"
+#include "kernel/util/error.h"
 #include "tests/fuzz/fuzz_util.h"
 
 extern "C" int LLVMFuzzerInitialize(int*, char***) {

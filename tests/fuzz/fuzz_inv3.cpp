@@ -1,5 +1,5 @@
 // libFuzzer harness: the bytes are a .inv3 file, opened as a dataset (format=inv3).
-#include "kernel/error.h"
+#include "kernel/util/error.h"
 #include "tests/fuzz/fuzz_util.h"
 
 extern "C" int LLVMFuzzerInitialize(int*, char***) {

@@ -1,6 +1,6 @@
 // libFuzzer harness: the bytes are a .nii file, opened as a dataset (format=nifti); named .nii.gz
 // when they start with the gzip magic, since the reader treats a .gz name differently.
-#include "kernel/error.h"
+#include "kernel/util/error.h"
 #include "tests/fuzz/fuzz_util.h"
 
 extern "C" int LLVMFuzzerInitialize(int*, char***) {

@@ -3,8 +3,8 @@
 // in the scratch folder), so that the detached path is reached too.
 #include <vector>
 
-#include "kernel/error.h"
-#include "kernel/io/gzip.h"
+#include "kernel/data/io/gzip.h"
+#include "kernel/util/error.h"
 #include "tests/fuzz/fuzz_util.h"
 
 extern "C" int LLVMFuzzerInitialize(int*, char***) {

@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "kernel/error.h"
+#include "kernel/util/error.h"
 #include "tests/fuzz/fuzz_util.h"
 
 namespace {

@@ -8,7 +8,7 @@
 #include <stdexcept>
 #include <system_error>
 
-#include "kernel/dataset.h"
+#include "kernel/data/dataset.h"
 
 namespace sortlast::fuzz {
 

@@ -16,7 +16,7 @@
 #include <sstream>
 #include <string>
 
-#include "kernel/image.h"
+#include "kernel/render/image.h"
 #include "sim/experiment.h"
 #include "sim/runner.h"
 #include "sim/simulation.h"

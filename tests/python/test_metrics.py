@@ -1,5 +1,5 @@
-"""Image error metrics (sortlast.image_errors, kernel/image_metrics.h) against hand computations
-and against scikit-image's SSIM."""
+"""Image error metrics (sortlast.image_errors, kernel/verify/image_metrics.h) against hand
+computations and against scikit-image's SSIM."""
 
 from __future__ import annotations
 

@@ -11,12 +11,12 @@
 #include <string>
 #include <vector>
 
-#include "kernel/dataset.h"
-#include "kernel/error.h"
-#include "kernel/node_renderer.h"
-#include "kernel/raycaster.h"
-#include "kernel/renderer.h"
-#include "kernel/scene.h"
+#include "kernel/data/dataset.h"
+#include "kernel/render/node_renderer.h"
+#include "kernel/render/raycaster.h"
+#include "kernel/render/renderer.h"
+#include "kernel/scene/scene.h"
+#include "kernel/util/error.h"
 #include "sim/cost_model.h"
 #include "sim_test_support.h"
 

@@ -6,7 +6,8 @@
 #include <string>
 #include <vector>
 
-#include "kernel/communicator.h"
+#include "kernel/cluster/communicator.h"
+#include "kernel/util/error.h"
 #include "sim/timeline.h"
 
 using namespace sortlast;

@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "kernel/error.h"
+#include "kernel/util/error.h"
 #include "sim/experiment.h"
 #include "sim_test_support.h"
 

@@ -4,7 +4,7 @@
 #include <string>
 #include <vector>
 
-#include "kernel/error.h"
+#include "kernel/util/error.h"
 #include "sim/network_check.h"
 #include "sim/platform.h"
 #include "sim_test_support.h"

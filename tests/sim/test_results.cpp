@@ -15,7 +15,7 @@
 #include <string>
 #include <vector>
 
-#include "kernel/error.h"
+#include "kernel/util/error.h"
 #include "sim/results.h"
 #include "sim_test_support.h"
 

@@ -11,7 +11,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include "kernel/image.h"
+#include "kernel/render/image.h"
 
 using sortlast::FloatImage;
 using sortlast::max_abs_difference;

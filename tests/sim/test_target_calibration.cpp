@@ -13,7 +13,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include "kernel/error.h"
+#include "kernel/util/error.h"
 #include "sim/target_calibration.h"
 
 using namespace sortlast;

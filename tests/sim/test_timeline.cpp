@@ -14,13 +14,14 @@
 #include <string>
 #include <vector>
 
-#include "kernel/communicator.h"
-#include "kernel/decomposition.h"
-#include "kernel/direct_send.h"
-#include "kernel/fragment_codec.h"
-#include "kernel/occlusion.h"
-#include "sim/simgrid_communicator.h"
+#include "kernel/cluster/communicator.h"
+#include "kernel/cluster/decomposition.h"
+#include "kernel/cluster/direct_send.h"
+#include "kernel/cluster/direct_send_driver.h"
+#include "kernel/cluster/fragment_codec.h"
+#include "kernel/cluster/occlusion.h"
 #include "sim/simulation.h"
+#include "sim/transport/simgrid_communicator.h"
 #include "sim_test_support.h"
 #include "tests/cpp/test_support.h"
 

@@ -1,0 +1,121 @@
+// A tiny communicator, in the spirit of IceT's IceTCommunicator: the compositing and occlusion
+// logic (kernel/cluster/direct_send_driver.h, kernel/cluster/span_exchange.h) is written against
+// it once and runs over three transports: SimGrid mailboxes (sim/transport/simgrid_communicator.h),
+// MPI (sim/transport/mpi_communicator.h) and the in-process loopback
+// (kernel/cluster/loopback.h, for tests).
+//
+// Semantics every implementation provides:
+//  - ranks 0 .. size()-1; an endpoint (one Communicator object) is used by one thread at a time;
+//  - send() never blocks and takes the payload (bytes as encoded by fragment_codec/occlusion);
+//    wait_sent() returns once every message this endpoint sent has left it (its buffer is free);
+//  - messages from one source to one destination with one tag arrive in send order (FIFO per
+//    (source, destination, tag)); nothing is promised across sources;
+//  - post_receive(tag, source, max_bytes) posts a receive for one message, as MPI_Irecv does: a
+//    transfer to a posted receive starts as soon as it is sent, whether or not anybody waits for
+//    it yet, and transfers to several posted receives overlap. A tag's messages are either all
+//    posted for or never (fragments and tiles are, at the start of the frame; spans are not);
+//  - try_receive(tag) returns a delivered message with that tag from any source, or nothing;
+//    receive(tag) waits for one. With posted receives, messages come in the order they arrive;
+//  - work(kind, amount) is told about the protocol's local work as it happens (bytes encoded,
+//    pixels composited, ...): the simulator charges its modelled CPU time there, at that moment;
+//    real transports ignore it, since they spend real time;
+//  - sleep(d) is how a waiting protocol step idles between polls: the calling thread sleeps on
+//    a real transport, the calling actor for simulated time in the simulator.
+#pragma once
+
+#include <chrono>
+#include <cstddef>
+#include <cstdint>
+#include <optional>
+#include <vector>
+
+namespace sortlast {
+
+// Message tags of the sort-last frame.
+enum MessageTag : int {
+  kFragmentTag = 1,  // node -> tile owner: an encoded Fragment
+  kTileTag = 2,      // tile owner -> master: an encoded RgbTile
+  kSpanTag = 3,      // node -> node behind: encoded spans
+};
+
+// What an empty message (a control message: end of spans) counts as on the wire: a header.
+inline constexpr uint64_t kControlBytes = 8;
+inline uint64_t message_bytes(size_t payload) { return payload == 0 ? kControlBytes : payload; }
+
+// Local work of the protocol, reported through Communicator::work with an amount in the unit
+// the name gives. Bytes are raw (uncompressed) sizes unless said otherwise.
+enum class ProtocolWork {
+  EncodedBytes,         // bytes copied into or out of a message (raw fragments, spans, tiles)
+  LzoCompressedBytes,   // raw fragment bytes LZO-compressed
+  LzoDecompressedBytes, // raw fragment bytes LZO-decompressed
+  QuantizedPixels,      // pixels turned to 8 bits (final tiles, 8-bit transport) or back
+  CompositedPixels,     // pixels blended by a tile owner
+  ScannedPixels,        // pixels scanned for new opaque runs
+  AppliedSpanPixels,    // pixels made opaque by received spans
+  Polls,                // looks of a waiting communication thread at the network and its node
+};
+
+struct Message {
+  int source = -1;
+  int tag = 0;
+  std::vector<std::byte> payload;
+};
+
+// Traffic of one endpoint, payload bytes only (the simulator adds its own per-message costs).
+struct CommCounters {
+  uint64_t messages_sent = 0, bytes_sent = 0;
+  uint64_t messages_received = 0, bytes_received = 0;
+};
+
+class PollBackoff;
+
+class Communicator {
+ public:
+  virtual ~Communicator() = default;
+  virtual int rank() const = 0;
+  virtual int size() const = 0;
+  virtual void send(int dest, int tag, std::vector<std::byte> payload) = 0;
+  // One message of at most `max_bytes` payload bytes from `source` (see above).
+  virtual void post_receive(int tag, int source, size_t max_bytes) = 0;
+  virtual std::optional<Message> try_receive(int tag) = 0;
+  virtual Message receive(int tag) = 0;
+  virtual void wait_sent() {}
+  virtual void work(ProtocolWork /*kind*/, double /*amount*/) {}
+  virtual void sleep(std::chrono::microseconds d);
+  // Idles until a message with `tag` may have arrived: one backoff step and one Polls unit of
+  // work on a transport that can only poll (its default), less where it can wait for the tag.
+  virtual void await(int tag, PollBackoff& backoff);
+
+  // Wire bytes (message_bytes of each payload).
+  const CommCounters& counters() const { return counters_; }
+
+ protected:
+  void count_sent(size_t payload) {
+    ++counters_.messages_sent;
+    counters_.bytes_sent += message_bytes(payload);
+  }
+  void count_received(size_t payload) {
+    ++counters_.messages_received;
+    counters_.bytes_received += message_bytes(payload);
+  }
+
+ private:
+  CommCounters counters_;
+};
+
+// Sleeps between polls of a non-blocking transport: 20 us, doubling to `max_us`; reset() after
+// progress. Waiting ranks that share cores (processes of one machine) must leave them to the
+// render threads rather than spin.
+class PollBackoff {
+ public:
+  explicit PollBackoff(int max_us = 500) : max_us_(max_us) {}
+  void wait();                     // sleeps the calling thread
+  void wait(Communicator& comm);   // idles as `comm` does (Communicator::sleep)
+  void reset() { us_ = 20; }
+
+ private:
+  int us_ = 20;
+  int max_us_;
+};
+
+}  // namespace sortlast

@@ -1,0 +1,204 @@
+#include "kernel/cluster/direct_send_driver.h"
+
+#include <memory>
+#include <optional>
+
+#include "kernel/cluster/fragment_codec.h"
+#include "kernel/util/error.h"
+
+namespace sortlast {
+
+void post_fragment_receives(Communicator& comm, const TileCompositor& tile,
+                            const DirectSendOptions& options) {
+  for (size_t i = 0; i < tile.senders().size(); ++i)
+    comm.post_receive(kFragmentTag, tile.senders()[i],
+                      raw_fragment_bytes(tile.expected_rects()[i], options.pixels));
+}
+
+void post_tile_receives(Communicator& comm, const DirectSendPlan& plan) {
+  for (int owner = 0; owner < plan.node_count(); ++owner) {
+    const Rect& tile = plan.tiles[size_t(owner)];
+    if (!tile.empty()) comm.post_receive(kTileTag, owner, rgb_tile_bytes(tile));
+  }
+}
+
+void send_fragments(Communicator& comm, const DirectSendPlan& plan, const TileImage& shared,
+                    const DirectSendOptions& options, DirectSendCounters& counters) {
+  const int node = comm.rank();
+  SL_CHECK_LT(node, plan.node_count());
+  const bool lzo = options.encoding == FragmentEncoding::Lzo;
+  for (const OutgoingFragment& out : fragments_for_node(plan, node, shared)) {
+    const Rect& rect = out.fragment.image.rect();
+    const size_t raw = raw_fragment_bytes(rect, options.pixels);
+    std::vector<std::byte> bytes = encode_fragment(out.fragment, options.encoding, options.pixels);
+    // The 8-bit transport quantizes every pixel before packing it.
+    if (options.pixels == PixelFormat::Rgba8)
+      comm.work(ProtocolWork::QuantizedPixels, double(rect.area()));
+    comm.work(lzo ? ProtocolWork::LzoCompressedBytes : ProtocolWork::EncodedBytes, double(raw));
+    ++counters.fragments_sent;
+    counters.fragment_pixels_sent += uint64_t(rect.area());
+    counters.fragment_raw_bytes_sent += raw;
+    counters.fragment_bytes_sent += bytes.size();
+    comm.send(out.owner, kFragmentTag, std::move(bytes));
+  }
+}
+
+namespace {
+
+void take_fragment(Communicator& comm, TileCompositor& tile, const Message& m,
+                   DirectSendCounters& counters) {
+  const bool lzo = encoded_encoding(m.payload) == FragmentEncoding::Lzo;
+  const PixelFormat format = encoded_pixel_format(m.payload);
+  Fragment f = decode_fragment(m.payload);
+  SL_CHECK_EQ(f.sender, m.source);
+  const Rect rect = f.image.rect();
+  comm.work(lzo ? ProtocolWork::LzoDecompressedBytes : ProtocolWork::EncodedBytes,
+            double(raw_fragment_bytes(rect, format)));
+  // ... and the owner turns every 8-bit pixel back into floats.
+  if (format == PixelFormat::Rgba8) comm.work(ProtocolWork::QuantizedPixels, double(rect.area()));
+  ++counters.fragments_received;
+  counters.fragment_bytes_received += m.payload.size();
+  const int64_t composited = tile.add(std::move(f));
+  counters.pixels_composited += uint64_t(composited);
+  comm.work(ProtocolWork::CompositedPixels, double(composited));
+}
+
+}  // namespace
+
+bool receive_available_fragments(Communicator& comm, TileCompositor& tile,
+                                 DirectSendCounters& counters) {
+  while (!tile.complete()) {
+    std::optional<Message> m = comm.try_receive(kFragmentTag);
+    if (!m) break;
+    take_fragment(comm, tile, *m, counters);
+  }
+  return tile.complete();
+}
+
+void receive_fragments(Communicator& comm, TileCompositor& tile, DirectSendCounters& counters) {
+  while (!tile.complete()) take_fragment(comm, tile, comm.receive(kFragmentTag), counters);
+}
+
+void send_tile(Communicator& comm, const TileCompositor& tile, const DirectSendOptions& options,
+               DirectSendCounters& counters) {
+  if (tile.tile().empty()) return;
+  comm.work(ProtocolWork::QuantizedPixels, double(tile.tile().area()));
+  std::vector<std::byte> bytes = encode_rgb_tile(tile.quantized());
+  ++counters.tiles_sent;
+  counters.tile_bytes_sent += bytes.size();
+  comm.send(options.master, kTileTag, std::move(bytes));
+}
+
+Image8 assemble_frame(Communicator& comm, const DirectSendPlan& plan,
+                      DirectSendCounters& counters) {
+  FrameAssembler frame(plan);
+  while (!frame.complete()) {
+    const Message m = comm.receive(kTileTag);
+    const RgbTile tile = decode_rgb_tile(m.payload);
+    SL_CHECK_EQ(tile.owner, m.source);
+    ++counters.tiles_received;
+    counters.tile_bytes_received += m.payload.size();
+    frame.add(tile);
+    comm.work(ProtocolWork::EncodedBytes, double(m.payload.size()));
+  }
+  return frame.image();
+}
+
+DirectSendResult run_direct_send(Communicator& comm, const DirectSendPlan& plan,
+                                 const TileImage* shared, const DirectSendOptions& options) {
+  DirectSendResult result;
+  const int r = comm.rank();
+  SL_CHECK(options.master >= 0 && options.master < comm.size());
+  SL_CHECK_GE(comm.size(), plan.node_count());
+  std::optional<TileCompositor> tile;
+  if (r < plan.node_count()) {
+    tile.emplace(plan, r);
+    post_fragment_receives(comm, *tile, options);
+  }
+  if (r == options.master) post_tile_receives(comm, plan);
+  if (tile) {
+    SL_CHECK(shared != nullptr);
+    send_fragments(comm, plan, *shared, options, result.counters);
+    receive_fragments(comm, *tile, result.counters);
+    comm.wait_sent();
+    send_tile(comm, *tile, options, result.counters);
+    result.tile = tile->image();
+  }
+  if (r == options.master) result.frame = assemble_frame(comm, plan, result.counters);
+  comm.wait_sent();
+  return result;
+}
+
+namespace {
+
+// Takes the span messages that have arrived (rendering is over: they only end the exchange);
+// true if there was one.
+bool take_arrived_spans(Communicator& comm, SpanExchange& spans) {
+  bool any = false;
+  while (!spans.fronts_done()) {
+    std::optional<Message> m = comm.try_receive(kSpanTag);
+    if (!m) break;
+    spans.take(comm, *m, nullptr);
+    any = true;
+  }
+  return any;
+}
+
+}  // namespace
+
+void receive_tile_fragments(Communicator& comm, TileCompositor& tile, SpanExchange* spans,
+                            DirectSendCounters& counters) {
+  PollBackoff backoff;
+  while (!receive_available_fragments(comm, tile, counters)) {
+    if (spans && take_arrived_spans(comm, *spans)) {
+      backoff.reset();
+      continue;
+    }
+    comm.await(kFragmentTag, backoff);
+  }
+}
+
+namespace {
+
+// Direct send as a strategy: the node's tile, posted for when the frame starts.
+class DirectSendNode final : public NodeCompositing {
+ public:
+  DirectSendNode(Communicator& comm, const DirectSendPlan& plan, const DirectSendOptions& options)
+      : plan_(plan), options_(options), tile_(plan, comm.rank()) {
+    post_fragment_receives(comm, tile_, options_);
+  }
+
+  void run(Communicator& comm, TileImage& shared, SpanExchange* spans,
+           const CompositingHook& hook, DirectSendCounters& counters) override {
+    if (hook) hook(CompositingStep::SendFragments);
+    send_fragments(comm, plan_, shared, options_, counters);
+    shared = TileImage();  // everything it held is on its way
+    if (hook) hook(CompositingStep::ReceiveFragments);
+    receive_tile_fragments(comm, tile_, spans, counters);
+    if (hook) hook(CompositingStep::TileComplete);
+    send_tile(comm, tile_, options_, counters);
+  }
+
+  const TileImage& image() const override { return tile_.image(); }
+
+ private:
+  const DirectSendPlan& plan_;
+  DirectSendOptions options_;
+  TileCompositor tile_;
+};
+
+std::unique_ptr<NodeCompositing> begin_direct_send_node(Communicator& comm,
+                                                        const DirectSendPlan& plan,
+                                                        const DirectSendOptions& options) {
+  return std::make_unique<DirectSendNode>(comm, plan, options);
+}
+
+}  // namespace
+
+const CompositingStrategy& direct_send_strategy() {
+  static const CompositingStrategy strategy{"direct-send", &begin_direct_send_node,
+                                            &post_tile_receives, &assemble_frame};
+  return strategy;
+}
+
+}  // namespace sortlast

@@ -1,0 +1,81 @@
+#include "kernel/cluster/node_frame.h"
+
+#include <algorithm>
+#include <memory>
+
+#include "kernel/util/error.h"
+
+namespace sortlast {
+
+void exchange_while_rendering(RenderProgress& job, Communicator& comm, SpanExchange& spans,
+                              TileImage& shared, const NodeFrameSettings& settings,
+                              const std::function<double()>& clock, double& busy) {
+  int64_t opaque = 0;
+  bool last = false;
+  while (!last) {
+    last = job.finished();
+    job.wait(settings.poll, std::max<int64_t>(1, settings.threshold - opaque));
+    comm.work(ProtocolWork::Polls, 1);
+    const double t0 = clock();
+    job.locked([&] {
+      while (std::optional<Message> m = comm.try_receive(kSpanTag)) spans.take(comm, *m, &shared);
+    });
+    opaque += job.take_new_opaque();
+    if (opaque >= settings.threshold) {
+      opaque = 0;
+      spans.scan_and_send(comm, shared);
+    }
+    busy += clock() - t0;
+  }
+}
+
+NodeFrameResult run_node_frame(Communicator& comm, const FrameContext& ctx,
+                               const DirectSendPlan& plan, const std::vector<int64_t>& bricks,
+                               const NodeFrameSettings& settings,
+                               const std::function<double()>& clock,
+                               const std::function<void()>& while_rendering) {
+  const int node = comm.rank();
+  SL_CHECK_LT(node, plan.node_count());
+  SL_CHECK_GE(settings.threshold, 1);
+  NodeFrameResult out;
+  NodeFrameTimes& t = out.times;
+  t.start = clock();
+  TileImage shared(plan.bounding[size_t(node)]);
+  // Receives for this frame's fragments and tiles are posted before rendering, so nodes that
+  // finish early send to a receiver that is ready and their transfers overlap everything else.
+  const DirectSendOptions& options = settings.direct_send;
+  const CompositingStrategy& strategy = *settings.compositing;
+  const std::unique_ptr<NodeCompositing> compositing = strategy.begin_node(comm, plan, options);
+  if (node == options.master) strategy.begin_master(comm, plan);
+  std::optional<SpanExchange> spans;
+  if (settings.occlusion) spans.emplace(plan, node);
+  {
+    NodeRenderJob job(ctx, bricks, shared, settings.threads);
+    if (while_rendering) while_rendering();
+    if (spans && !spans->alone())
+      exchange_while_rendering(job, comm, *spans, shared, settings, clock, t.occlusion_busy);
+    out.work = job.join();
+  }
+  t.render_end = clock();
+  if (spans) spans->finish(comm);
+
+  // Late spans can save nothing now, but their senders wait for them to be received.
+  compositing->run(comm, shared, spans ? &*spans : nullptr,
+                   [&](CompositingStep step) {
+                     if (step == CompositingStep::TileComplete &&
+                         !compositing->image().rect().empty())
+                       t.tile_done = clock();
+                   },
+                   out.direct_send);
+  if (node == options.master) {
+    out.frame = strategy.assemble(comm, plan, out.direct_send);
+    t.frame_end = clock();
+  }
+  if (spans) drain_spans(comm, *spans);
+  comm.wait_sent();
+  if (spans) out.spans = spans->counters();
+  out.tile = compositing->image();
+  return out;
+}
+
+}  // namespace sortlast

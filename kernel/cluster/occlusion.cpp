@@ -1,0 +1,99 @@
+#include "kernel/cluster/occlusion.h"
+
+#include <algorithm>
+#include <atomic>
+#include <bit>
+#include <cstring>
+
+#include "kernel/util/error.h"
+
+namespace sortlast {
+
+static_assert(std::endian::native == std::endian::little, "wire format assumes little endian");
+static_assert(sizeof(Span) == kSpanBytes, "Span must be three packed int32");
+
+OcclusionTracker::OcclusionTracker(const Rect& bounding)
+    : rect_(bounding), reported_(size_t(bounding.area()), 0) {}
+
+std::vector<Span> OcclusionTracker::scan(const TileImage& shared) {
+  SL_CHECK(shared.rect().intersect(rect_) == rect_);
+  std::vector<Span> out;
+  ++scans_;
+  pixels_scanned_ += rect_.area();
+  const int w = rect_.width();
+  for (int y = rect_.y0; y < rect_.y1; ++y) {
+    const RgbT* row = &shared.at(rect_.x0, y);
+    uint8_t* mask = &reported_[size_t(y - rect_.y0) * size_t(w)];
+    int run = -1;  // start of the current run (index in the row), -1 if none
+    for (int i = 0; i <= w; ++i) {
+      bool fresh = false;
+      if (i < w && !mask[i]) {
+        // Render threads store T with relaxed atomics; read it the same way.
+        fresh = std::atomic_ref<float>(const_cast<float&>(row[i].t))
+                    .load(std::memory_order_relaxed) == 0.0f;
+      }
+      if (fresh) {
+        mask[i] = 1;
+        if (run < 0) run = i;
+      } else if (run >= 0) {
+        out.push_back({y, rect_.x0 + run, i - run});
+        span_pixels_found_ += i - run;
+        run = -1;
+      }
+    }
+  }
+  spans_found_ += int64_t(out.size());
+  return out;
+}
+
+void OcclusionTracker::mark_known(const std::vector<Span>& spans) {
+  for (const Span& s : spans_for(spans, rect_)) {
+    uint8_t* mask = &reported_[size_t(s.y - rect_.y0) * size_t(rect_.width()) +
+                               size_t(s.x - rect_.x0)];
+    std::memset(mask, 1, size_t(s.length));
+  }
+}
+
+int64_t apply_spans(TileImage& image, const std::vector<Span>& spans) {
+  int64_t written = 0;
+  for (const Span& s : spans_for(spans, image.rect())) {
+    RgbT* p = &image.at(s.x, s.y);
+    for (int i = 0; i < s.length; ++i)
+      std::atomic_ref<float>(p[i].t).store(0.0f, std::memory_order_relaxed);
+    written += s.length;
+  }
+  return written;
+}
+
+std::vector<Span> spans_for(const std::vector<Span>& spans, const Rect& receiver) {
+  std::vector<Span> out;
+  for (const Span& s : spans) {
+    if (s.y < receiver.y0 || s.y >= receiver.y1) continue;
+    const int32_t x0 = std::max(s.x, int32_t(receiver.x0));
+    const int32_t x1 = std::min(s.x + s.length, int32_t(receiver.x1));
+    if (x1 > x0) out.push_back({s.y, x0, x1 - x0});
+  }
+  return out;
+}
+
+int64_t span_pixels(const std::vector<Span>& spans) {
+  int64_t n = 0;
+  for (const Span& s : spans) n += s.length;
+  return n;
+}
+
+std::vector<std::byte> encode_spans(const std::vector<Span>& spans) {
+  std::vector<std::byte> out(span_bytes(spans));
+  if (!spans.empty()) std::memcpy(out.data(), spans.data(), out.size());
+  return out;
+}
+
+std::vector<Span> decode_spans(std::span<const std::byte> bytes) {
+  SL_CHECK_EQ(bytes.size() % kSpanBytes, size_t(0));
+  std::vector<Span> out(bytes.size() / kSpanBytes);
+  if (!out.empty()) std::memcpy(out.data(), bytes.data(), bytes.size());
+  for (const Span& s : out) SL_CHECK_GE(s.length, 1);
+  return out;
+}
+
+}  // namespace sortlast

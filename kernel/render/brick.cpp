@@ -1,0 +1,303 @@
+#include "kernel/render/brick.h"
+
+#include <algorithm>
+#include <atomic>
+#include <exception>
+#include <mutex>
+#include <thread>
+
+#include "kernel/util/error.h"
+#include "kernel/util/memory.h"
+
+namespace sortlast {
+
+BrickLayout::BrickLayout(const Index3& dims, int brick_size, int ghost)
+    : dims_(dims), brick_size_(brick_size), ghost_(ghost) {
+  if (brick_size < 1)
+    throw UserError(SourceLocation{"", 0, "render@brick_size"},
+                    "brick size must be >= 1, got " + std::to_string(brick_size));
+  if (ghost < 1)
+    throw UserError(SourceLocation{"", 0, "render@ghost"},
+                    "ghost layer must be >= 1 voxel, got " + std::to_string(ghost));
+  for (int a = 0; a < 3; ++a) {
+    SL_CHECK_GE(dims[a], 1);
+    const int64_t cells = dims[a] - 1;  // the domain [0, n-1] has n-1 cells
+    counts_[a] = std::max<int64_t>(1, (cells + brick_size - 1) / brick_size);
+  }
+}
+
+Index3 BrickLayout::coords_of(int64_t id) const {
+  SL_CHECK(id >= 0 && id < brick_count());
+  return {id % counts_[0], (id / counts_[0]) % counts_[1], id / (counts_[0] * counts_[1])};
+}
+
+void BrickLayout::domain(int64_t id, std::array<double, 3>& lo, std::array<double, 3>& hi) const {
+  const Index3 c = coords_of(id);
+  for (int a = 0; a < 3; ++a) {
+    lo[a] = double(c[a] * brick_size_);
+    hi[a] = double(std::min<int64_t>((c[a] + 1) * brick_size_, dims_[a] - 1));
+  }
+}
+
+Box3i BrickLayout::stored_box(int64_t id) const {
+  const Index3 c = coords_of(id);
+  Box3i b;
+  for (int a = 0; a < 3; ++a) {
+    const int64_t lo = c[a] * brick_size_;
+    const int64_t hi = std::min<int64_t>((c[a] + 1) * brick_size_, dims_[a] - 1);
+    b.lo[a] = std::max<int64_t>(0, lo - ghost_);
+    b.hi[a] = std::min<int64_t>(dims_[a], hi + ghost_ + 1);
+  }
+  return b;
+}
+
+namespace {
+
+Index3 storage_dims_of(const Box3i& stored) {
+  return {std::max<int64_t>(2, stored.extent(0)), std::max<int64_t>(2, stored.extent(1)),
+          std::max<int64_t>(2, stored.extent(2))};
+}
+
+}  // namespace
+
+// The memory the kept bricks may take (the machine's, read once per volume) and what they take.
+struct BrickedVolume::Budget {
+  uint64_t limit = machine_memory_bytes();  // 0: unknown, no limit
+  std::atomic<uint64_t> kept{0};
+
+  // Adds a brick's bytes before it is allocated; UserError once the total would exceed the
+  // limit, with the numbers.
+  void take(uint64_t brick_bytes, const VolumeInfo& info, const BrickLayout& layout) {
+    const uint64_t total = kept.fetch_add(brick_bytes) + brick_bytes;
+    if (limit == 0 || total <= limit) return;
+    const BrickMemoryEstimate all = estimate_brick_memory(info.dims, layout.brick_size(),
+                                                          layout.ghost());
+    throw UserError(SourceLocation{info.name, 0, "bricks"},
+                    "the bricks kept so far need " + format_bytes(double(total)) +
+                        ", more than this machine's " + format_bytes(double(limit)) +
+                        " (all " + std::to_string(all.bricks) + " bricks would need " +
+                        format_bytes(all.bytes) +
+                        "); use a sparser transfer function, a smaller volume or a larger "
+                        "machine");
+  }
+};
+
+BrickedVolume::BrickedVolume(const VolumeSource& source, const BrickLayout& layout,
+                             const TransparencyTest& transparent, int threads)
+    : layout_(layout), info_(source.info()) {
+  SL_CHECK(layout.dims() == info_.dims);
+  SL_CHECK_GE(threads, 1);
+  bricks_.resize(size_t(layout.brick_count()));
+  std::atomic<int64_t> next{0};
+  Budget budget;
+  std::mutex failure_mutex;
+  std::exception_ptr failure;  // the first worker's error, rethrown here
+  auto worker = [&] {
+    std::vector<float> scratch;
+    try {
+      for (int64_t id; (id = next.fetch_add(1)) < layout_.brick_count();) {
+        Brick& b = bricks_[size_t(id)];
+        b.id = id;
+        build_one(source, transparent, b, scratch, budget);
+      }
+    } catch (...) {
+      next = layout_.brick_count();  // the other workers stop after their current brick
+      const std::lock_guard<std::mutex> lock(failure_mutex);
+      if (!failure) failure = std::current_exception();
+    }
+  };
+  const int n = int(std::min<int64_t>(threads, layout.brick_count()));
+  std::vector<std::thread> pool;
+  for (int i = 1; i < n; ++i) pool.emplace_back(worker);
+  worker();
+  for (std::thread& t : pool) t.join();
+  if (failure) std::rethrow_exception(failure);
+}
+
+void BrickedVolume::build_one(const VolumeSource& source, const TransparencyTest& transparent,
+                              Brick& b, std::vector<float>& scratch, Budget& budget) const {
+  b.coords = layout_.coords_of(b.id);
+  layout_.domain(b.id, b.domain_lo, b.domain_hi);
+  b.stored = layout_.stored_box(b.id);
+  b.storage_dims = storage_dims_of(b.stored);
+
+  // Read one voxel more on every side (clamped to the volume) for central differences.
+  Box3i read;
+  for (int a = 0; a < 3; ++a) {
+    read.lo[a] = std::max<int64_t>(0, b.stored.lo[a] - 1);
+    read.hi[a] = std::min<int64_t>(info_.dims[a], b.stored.hi[a] + 1);
+  }
+  scratch.resize(size_t(read.count()));
+  source.read_normalised(read, scratch.data());
+  const int64_t rx = read.extent(0), ry = read.extent(1);
+  auto value = [&](int64_t x, int64_t y, int64_t z) {  // global voxel index, inside `read`
+    return scratch[size_t(((z - read.lo[2]) * ry + (y - read.lo[1])) * rx + (x - read.lo[0]))];
+  };
+
+  float mn = 1.0f, mx = 0.0f;
+  for (int64_t z = b.stored.lo[2]; z < b.stored.hi[2]; ++z)
+    for (int64_t y = b.stored.lo[1]; y < b.stored.hi[1]; ++y)
+      for (int64_t x = b.stored.lo[0]; x < b.stored.hi[0]; ++x) {
+        const float v = value(x, y, z);
+        mn = std::min(mn, v);
+        mx = std::max(mx, v);
+      }
+  b.value_min = mn;
+  b.value_max = mx;
+  b.culled = transparent && transparent(mn, mx);
+  if (b.culled) return;
+
+  const int64_t sx = b.storage_dims[0], sy = b.storage_dims[1], sz = b.storage_dims[2];
+  const int64_t n = sx * sy * sz;
+  budget.take(uint64_t(n) * Brick::kBytesPerStoredVoxel, info_, layout_);
+  b.data = std::make_unique<float[]>(size_t(n) * 4);
+  float* scalar = b.data.get();
+  float* grad = scalar + n;
+  const Index3& dims = info_.dims;
+  const auto& h = info_.spacing;
+  for (int64_t k = 0; k < sz; ++k)
+    for (int64_t j = 0; j < sy; ++j)
+      for (int64_t i = 0; i < sx; ++i) {
+        // A padded storage axis (volume one voxel thick) repeats the last stored voxel.
+        const int64_t x = std::min(b.stored.lo[0] + i, b.stored.hi[0] - 1);
+        const int64_t y = std::min(b.stored.lo[1] + j, b.stored.hi[1] - 1);
+        const int64_t z = std::min(b.stored.lo[2] + k, b.stored.hi[2] - 1);
+        const int64_t s = (k * sy + j) * sx + i;
+        scalar[s] = value(x, y, z);
+        const Index3 p{x, y, z};
+        float g[3];
+        for (int a = 0; a < 3; ++a) {
+          Index3 lo = p, hi = p;
+          if (p[a] > 0) lo[a] -= 1;
+          if (p[a] < dims[a] - 1) hi[a] += 1;
+          const int64_t span = hi[a] - lo[a];
+          g[a] = span == 0 ? 0.0f
+                           : float((double(value(hi[0], hi[1], hi[2])) -
+                                    double(value(lo[0], lo[1], lo[2]))) /
+                                   (double(span) * h[a]));
+        }
+        grad[3 * s + 0] = g[0];
+        grad[3 * s + 1] = g[1];
+        grad[3 * s + 2] = g[2];
+      }
+  build_empty_distance(transparent, b);
+}
+
+namespace {
+
+// Running min and max over the window [i - below, i + above] (clamped) along one axis of a
+// 3D array of (min, max) pairs, x fastest.
+void window_min_max(std::vector<float>& mn, std::vector<float>& mx, const Index3& dims, int axis,
+                    int below, int above) {
+  const int64_t stride = axis == 0 ? 1 : (axis == 1 ? dims[0] : dims[0] * dims[1]);
+  const int64_t n = dims[axis];
+  std::vector<float> line_mn(static_cast<size_t>(n)), line_mx(static_cast<size_t>(n));
+  for (int64_t z = 0; z < (axis == 2 ? 1 : dims[2]); ++z)
+    for (int64_t y = 0; y < (axis == 1 ? 1 : dims[1]); ++y)
+      for (int64_t x = 0; x < (axis == 0 ? 1 : dims[0]); ++x) {
+        const int64_t start = (z * dims[1] + y) * dims[0] + x;
+        for (int64_t i = 0; i < n; ++i) {
+          float a = 1.0f, b = 0.0f;
+          for (int64_t j = std::max<int64_t>(0, i - below); j <= std::min(n - 1, i + above); ++j) {
+            a = std::min(a, mn[size_t(start + j * stride)]);
+            b = std::max(b, mx[size_t(start + j * stride)]);
+          }
+          line_mn[size_t(i)] = a;
+          line_mx[size_t(i)] = b;
+        }
+        for (int64_t i = 0; i < n; ++i) {
+          mn[size_t(start + i * stride)] = line_mn[size_t(i)];
+          mx[size_t(start + i * stride)] = line_mx[size_t(i)];
+        }
+      }
+}
+
+// Exact chessboard distance transform by two raster passes over the 26-neighbourhood.
+void chessboard_distance(std::vector<uint8_t>& d, const Index3& dims) {
+  const int64_t nx = dims[0], ny = dims[1], nz = dims[2];
+  auto pass = [&](int dir) {
+    const int64_t z0 = dir > 0 ? 0 : nz - 1, y0 = dir > 0 ? 0 : ny - 1, x0 = dir > 0 ? 0 : nx - 1;
+    for (int64_t z = z0; z >= 0 && z < nz; z += dir)
+      for (int64_t y = y0; y >= 0 && y < ny; y += dir)
+        for (int64_t x = x0; x >= 0 && x < nx; x += dir) {
+          uint8_t& here = d[size_t((z * ny + y) * nx + x)];
+          if (here == 0) continue;
+          int best = here;
+          // Neighbours already visited in this pass: those before (x, y, z) in scan order.
+          for (int dz = -1; dz <= 0; ++dz)
+            for (int dy = -1; dy <= 1; ++dy)
+              for (int dx = -1; dx <= 1; ++dx) {
+                if (dz == 0 && (dy > 0 || (dy == 0 && dx >= 0))) continue;
+                const int64_t xx = x + dir * dx, yy = y + dir * dy, zz = z + dir * dz;
+                if (xx < 0 || yy < 0 || zz < 0 || xx >= nx || yy >= ny || zz >= nz) continue;
+                best = std::min(best, int(d[size_t((zz * ny + yy) * nx + xx)]) + 1);
+              }
+          here = uint8_t(best);
+        }
+  };
+  pass(+1);
+  pass(-1);
+}
+
+}  // namespace
+
+void BrickedVolume::build_empty_distance(const TransparencyTest& transparent, Brick& b) const {
+  const int64_t n = b.storage_voxels();
+  b.empty_distance.assign(size_t(n), 0);
+  if (!transparent) return;
+  // A front sample in cell i (voxels i, i+1) has its back sample within `ghost` voxels, so the
+  // segment reads voxels [i - ghost, i + ghost + 1] per axis.
+  const int g = layout_.ghost();
+  std::vector<float> mn(b.scalar(), b.scalar() + n), mx(b.scalar(), b.scalar() + n);
+  for (int a = 0; a < 3; ++a) window_min_max(mn, mx, b.storage_dims, a, g, g + 1);
+  for (int64_t i = 0; i < n; ++i)
+    b.empty_distance[size_t(i)] = transparent(mn[size_t(i)], mx[size_t(i)]) ? 255 : 0;
+  // Cells outside the storage hold no samples of this brick: they never stop a skip, so the
+  // distance is measured to non-transparent cells only.
+  chessboard_distance(b.empty_distance, b.storage_dims);
+}
+
+BrickStats BrickedVolume::stats() const {
+  BrickStats s;
+  s.bricks = int64_t(bricks_.size());
+  for (const Brick& b : bricks_) {
+    if (b.culled) {
+      ++s.culled;
+      continue;
+    }
+    ++s.kept;
+    s.bytes += b.bytes();
+    int64_t owned = 1;
+    for (int a = 0; a < 3; ++a) owned *= std::max<int64_t>(1, int64_t(b.domain_hi[a] - b.domain_lo[a]));
+    s.owned_voxels += owned;
+  }
+  return s;
+}
+
+BrickMemoryEstimate estimate_brick_memory(const Index3& dims, int brick_size, int ghost) {
+  if (brick_size < 1)
+    throw UserError(SourceLocation{"", 0, "brick size"},
+                    "brick size must be >= 1, got " + std::to_string(brick_size));
+  BrickMemoryEstimate e;
+  // The storage of all bricks is a product over axes of the per-axis sums of stored extents.
+  double stored = 1.0;
+  for (int a = 0; a < 3; ++a) {
+    const int64_t n = dims[a], b = brick_size;
+    e.counts[a] = n > 1 ? (n - 1 + b - 1) / b : 1;
+    int64_t sum = 0;
+    for (int64_t c = 0; c < e.counts[a]; ++c) {
+      const int64_t lo = std::max<int64_t>(0, c * b - ghost);
+      const int64_t hi = std::min<int64_t>(n, std::min((c + 1) * b, n - 1) + 1 + ghost);
+      sum += std::max<int64_t>(2, hi - lo);
+    }
+    stored *= double(sum);
+  }
+  e.bricks = e.counts[0] * e.counts[1] * e.counts[2];
+  e.stored_voxels = int64_t(stored);
+  e.bytes = stored * kBrickBytesPerVoxel;
+  const double voxels = double(dims[0]) * double(dims[1]) * double(dims[2]);
+  e.bytes_per_voxel = voxels > 0 ? e.bytes / voxels : 0.0;
+  return e;
+}
+
+}  // namespace sortlast

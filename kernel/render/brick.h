@@ -1,0 +1,135 @@
+// Bricks: the unit of rendering work and of memory.
+//
+// The domain [0, n-1] of each axis is cut into cells of brick_size voxels; brick c along an axis
+// owns the domain interval [c*B, min((c+1)*B, n-1)] (its "domain box", voxel coordinates). A brick
+// stores the voxels of its domain box plus `ghost` voxels on every side (clamped to the volume),
+// so trilinear interpolation of the scalar and the gradient works at every sample the brick owns,
+// including the back sample of its last segment (up to `ghost` voxels outside). Storage is one
+// contiguous float allocation per brick: the window-normalised scalar plane, then the gradient
+// (x, y, z interleaved) in normalised units per mm, computed by central differences over the whole
+// volume (one-sided at the volume border), so neighbouring bricks agree exactly.
+// Each storage axis holds at least 2 voxels (a 1-voxel axis is duplicated) so that interpolation
+// never needs a special case.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <vector>
+
+#include "kernel/render/geometry.h"
+#include "kernel/render/volume.h"
+
+namespace sortlast {
+
+// The brick grid over a volume: pure geometry, no data.
+class BrickLayout {
+ public:
+  BrickLayout() = default;
+  // brick_size >= 1, ghost >= 1 (UserError otherwise).
+  BrickLayout(const Index3& dims, int brick_size, int ghost);
+
+  const Index3& dims() const { return dims_; }
+  int brick_size() const { return brick_size_; }
+  int ghost() const { return ghost_; }
+  const Index3& counts() const { return counts_; }  // bricks per axis
+  int64_t brick_count() const { return counts_[0] * counts_[1] * counts_[2]; }
+
+  Index3 coords_of(int64_t id) const;
+  int64_t id_of(const Index3& c) const { return (c[2] * counts_[1] + c[1]) * counts_[0] + c[0]; }
+  // Domain box in voxel coordinates: lo[a] = c*B, hi[a] = min((c+1)*B, n-1).
+  void domain(int64_t id, std::array<double, 3>& lo, std::array<double, 3>& hi) const;
+  // Stored voxel index box (half-open), before the 2-voxel minimum padding.
+  Box3i stored_box(int64_t id) const;
+
+ private:
+  Index3 dims_{1, 1, 1};
+  int brick_size_ = 32;
+  int ghost_ = 1;
+  Index3 counts_{1, 1, 1};
+};
+
+struct Brick {
+  // Per stored voxel: float scalar, float xyz gradient, one byte of empty-space distance.
+  static constexpr int kBytesPerStoredVoxel = 4 * int(sizeof(float)) + 1;
+
+  int64_t id = 0;
+  Index3 coords{0, 0, 0};
+  std::array<double, 3> domain_lo{}, domain_hi{};  // voxel coordinates
+  Box3i stored;                 // voxel indices held (half-open)
+  Index3 storage_dims{0, 0, 0};  // per axis max(2, stored extent)
+  float value_min = 0, value_max = 0;  // normalised, over every stored voxel
+  bool culled = false;          // transparent under the transfer function: no data held
+  std::unique_ptr<float[]> data;  // storage voxels * 4 floats, or null if culled
+  // Empty-space skipping inside the brick, per voxel cell (indexed by the storage index of the
+  // cell's lower corner). A cell is transparent when every segment whose front sample lies in it
+  // reads only values (voxels within the ghost width) that classify as exactly transparent.
+  // empty_distance is 0 for a cell that is not transparent, else the chessboard distance (in
+  // cells, capped at 255) to the nearest cell that is not: a ray may move up to distance - 1
+  // voxels along every axis without meeting a segment that could be visible.
+  std::vector<uint8_t> empty_distance;
+
+  int64_t storage_voxels() const { return storage_dims[0] * storage_dims[1] * storage_dims[2]; }
+  const float* scalar() const { return data.get(); }
+  const float* gradient() const { return data.get() + storage_voxels(); }
+  // Memory held: scalar + gradient floats and the empty-space distance bytes.
+  size_t bytes() const {
+    return data ? size_t(storage_voxels()) * kBytesPerStoredVoxel : 0;
+  }
+};
+
+struct BrickStats {
+  int64_t bricks = 0, kept = 0, culled = 0;
+  size_t bytes = 0;              // brick data held
+  int64_t owned_voxels = 0;      // voxels of the volume inside kept bricks' domains
+  double bytes_per_voxel() const { return owned_voxels ? double(bytes) / double(owned_voxels) : 0; }
+};
+
+// True when every segment whose values lie in [u_lo, u_hi] classifies as fully transparent
+// (exactly zero opacity after table lookup): such a brick contributes nothing and is culled.
+using TransparencyTest = std::function<bool(float u_lo, float u_hi)>;
+
+// The bricks a scene needs. Built in one pass per brick: read the stored region (plus one voxel
+// for the gradient), take min/max, and, unless `transparent(min, max)`, compute the gradient and
+// keep the data.
+class BrickedVolume {
+ public:
+  // An empty `transparent` culls nothing. threads >= 1. Before each kept brick's memory is
+  // allocated, the bricks' total is checked against the machine's memory: UserError (naming
+  // the volume, the bricks kept so far and the estimate for all of them) instead of running out.
+  BrickedVolume(const VolumeSource& source, const BrickLayout& layout,
+                const TransparencyTest& transparent, int threads = 1);
+
+  const BrickLayout& layout() const { return layout_; }
+  const VolumeInfo& info() const { return info_; }
+  const Brick& brick(int64_t id) const { return bricks_[size_t(id)]; }
+  const std::vector<Brick>& bricks() const { return bricks_; }
+  BrickStats stats() const;
+
+ private:
+  struct Budget;
+  void build_one(const VolumeSource& source, const TransparencyTest& transparent, Brick& b,
+                 std::vector<float>& scratch, Budget& budget) const;
+  void build_empty_distance(const TransparencyTest& transparent, Brick& b) const;
+
+  BrickLayout layout_;
+  VolumeInfo info_;
+  std::vector<Brick> bricks_;
+};
+
+// Memory a render needs for the bricks of a volume: each brick stores a float scalar and a
+// float xyz gradient (16 B) per stored voxel; a brick stores its domain (brick_size + 1 voxels
+// per axis, fewer at the far border) plus `ghost` voxels on each side, clamped to the volume and
+// at least 2 per axis (as BrickLayout above): at most (B + 3)^3 voxels for ghost 1.
+struct BrickMemoryEstimate {
+  Index3 counts{0, 0, 0};     // bricks per axis
+  int64_t bricks = 0;
+  int64_t stored_voxels = 0;  // over all bricks, ghosts included
+  double bytes = 0;           // stored_voxels * kBrickBytesPerVoxel
+  double bytes_per_voxel = 0;  // bytes / volume voxels
+};
+inline constexpr int kBrickBytesPerVoxel = Brick::kBytesPerStoredVoxel;
+BrickMemoryEstimate estimate_brick_memory(const Index3& dims, int brick_size, int ghost = 1);
+
+}  // namespace sortlast

@@ -1,0 +1,78 @@
+// Images. Working buffers hold premultiplied colour and transmittance T = 1 - alpha
+// (docs/numerics.md, "Images": carrying T keeps "under" exact near alpha = 1; T == 0 exactly marks
+// an opaque pixel).
+//
+// FloatImage: a full frame (or a node's shared buffer); TileImage: a rectangle of a frame
+// (a brick's private buffer, a direct-send fragment). Both own their pixels; row 0 is the top.
+// Output: EXR with 32-bit float R, G, B, A (alpha = 1 - T, colour premultiplied) and 8-bit
+// RGB(A) PNG from the single quantization round(clamp(c, 0, 1) * 255). Writers go through a
+// temporary file renamed into place, so a failed write never leaves a partial file.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "kernel/render/geometry.h"
+
+namespace sortlast {
+
+struct RgbT {
+  float r = 0, g = 0, b = 0;  // premultiplied colour
+  float t = 1;                // transmittance, 1 - alpha
+};
+
+class TileImage {
+ public:
+  TileImage() = default;
+  explicit TileImage(const Rect& rect) : rect_(rect), pixels_(size_t(rect.area())) {}
+
+  const Rect& rect() const { return rect_; }
+  int width() const { return rect_.width(); }
+  int height() const { return rect_.height(); }
+  // Frame coordinates (x, y) must lie inside rect().
+  RgbT& at(int x, int y) { return pixels_[size_t(y - rect_.y0) * width() + (x - rect_.x0)]; }
+  const RgbT& at(int x, int y) const {
+    return pixels_[size_t(y - rect_.y0) * width() + (x - rect_.x0)];
+  }
+  RgbT* row(int y) { return &pixels_[size_t(y - rect_.y0) * width()]; }
+  const RgbT* row(int y) const { return &pixels_[size_t(y - rect_.y0) * width()]; }
+  std::vector<RgbT>& pixels() { return pixels_; }
+  const std::vector<RgbT>& pixels() const { return pixels_; }
+
+ private:
+  Rect rect_;
+  std::vector<RgbT> pixels_;
+};
+
+// A whole frame: the tile covering [0, width) x [0, height).
+class FloatImage : public TileImage {
+ public:
+  FloatImage() = default;
+  FloatImage(int width, int height) : TileImage(Rect{0, 0, width, height}) {}
+
+  Rect bounds() const { return rect(); }
+  TileImage& as_tile() { return *this; }
+  const TileImage& as_tile() const { return *this; }
+};
+
+// 8-bit image, interleaved, `channels` 3 (RGB) or 4 (RGBA).
+struct Image8 {
+  int width = 0, height = 0, channels = 3;
+  std::vector<uint8_t> data;
+};
+
+uint8_t quantize(float c);  // round(clamp(c, 0, 1) * 255)
+Image8 quantize_rgb(const FloatImage& image);
+
+void write_exr(const FloatImage& image, const std::string& path);
+void write_png(const Image8& image, const std::string& path);
+// Readers, for tests and comparisons. Throw UserError naming the file on failure.
+FloatImage read_exr(const std::string& path);
+Image8 read_png(const std::string& path);
+
+// Max |a - b| over premultiplied colour and alpha; images must have equal size.
+double max_abs_difference(const FloatImage& a, const FloatImage& b);
+int max_abs_difference(const Image8& a, const Image8& b);
+
+}  // namespace sortlast

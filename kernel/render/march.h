@@ -1,0 +1,92 @@
+// Internals of the ray caster shared by its scalar marcher (raycaster.cpp) and its AVX-512
+// marcher (march_avx512.cpp): the brick and table views, the lattice and slab arithmetic. Not a
+// public interface.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+
+#include "kernel/render/raycaster.h"
+
+namespace sortlast::detail {
+
+// First lattice index k >= 0 with k * step >= t (exact under the same double arithmetic anywhere).
+// inv_step only guesses; the two corrections make the result exact whatever its rounding.
+inline int64_t first_index_at_or_after(double t, double step, double inv_step) {
+  if (t <= 0) return 0;
+  int64_t k = int64_t(std::ceil(t * inv_step));
+  while (k > 0 && double(k - 1) * step >= t) --k;
+  while (double(k) * step < t) ++k;
+  return k;
+}
+
+// The ray interval inside the box [lo, hi) in voxel coordinates: t in [t_in, t_out). Each face
+// plane's t is computed by the same expression for every brick sharing it, so neighbouring
+// bricks' intervals meet exactly and every lattice point belongs to one brick.
+inline bool slab_interval(const double o[3], const double d[3], const std::array<double, 3>& lo,
+                          const std::array<double, 3>& hi, double& t_in, double& t_out) {
+  t_in = -1e300;
+  t_out = 1e300;
+  for (int a = 0; a < 3; ++a) {
+    if (d[a] == 0.0) {
+      if (!(o[a] >= lo[a] && o[a] < hi[a])) return false;
+      continue;
+    }
+    double t0 = (lo[a] - o[a]) / d[a], t1 = (hi[a] - o[a]) / d[a];
+    if (t0 > t1) std::swap(t0, t1);
+    t_in = std::max(t_in, t0);
+    t_out = std::min(t_out, t1);
+  }
+  return t_in < t_out;
+}
+
+struct BrickView {
+  const float* scalar;
+  const float* gradient;
+  int sx, sy, sz;
+  int64_t sxy;
+  float lo[3], hi[3];  // clamp bounds for sample positions (local voxel coordinates)
+  bool at_border;  // the brick's storage reaches a face of the volume
+  const uint8_t* empty;  // Brick::empty_distance, or null: no empty-space skipping
+};
+
+// Integer powers by squaring (the usual Phong exponents); std::pow otherwise.
+[[gnu::always_inline]] inline float specular_power(float c, float p, int ip) {
+  if (ip < 0) return std::pow(c, p);
+  float result = 1.0f, base = c;
+  for (int e = ip; e; e >>= 1) {
+    if (e & 1) result *= base;
+    base *= base;
+  }
+  return result;
+}
+
+struct Classifier {
+  const uint8_t* cells;  // pre-integration non-zero cells
+  const uint32_t* cell_bits;  // the same as bits (pre-integration only)
+  const uint8_t* cell_reach;  // the same as value intervals (256 bytes), or null
+  const float* alpha;  // pre-integration alpha plane
+  const Rgba* rgba;
+  int n;
+  float scale;  // n - 1
+};
+
+struct Marcher {
+  const FrameContext& ctx;
+  const Brick& brick;
+  BrickView view;
+  Classifier cls;
+  double origin_shift[3];  // subtract from voxel coordinates to get brick-local coordinates
+  double inv_spacing[3];
+  float opaque_t;
+  int power_int;
+};
+
+using MarchFn = void (*)(const Marcher&, const TileImage*, TileImage&, WorkCounters&);
+
+// The vector marcher for this configuration, or null when it does not apply (not trilinear and
+// pre-integrated, a brick too large for 32-bit indices, or a CPU without AVX-512).
+MarchFn pick_vector_march(const Marcher& m);
+
+}  // namespace sortlast::detail

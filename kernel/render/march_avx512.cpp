@@ -1,0 +1,746 @@
+// The AVX-512 marcher: trilinear, pre-integrated rays, 16 lattice points at a time along a ray.
+//
+// Semantics are those of the scalar marcher in raycaster.cpp (same lattice, same segments owned,
+// same counters: a segment is empty exactly when its front cell is transparent, however the ray
+// gets past it). What changes is the order of the work:
+//  - a row's rays are set up eight at a time (slab test, lattice range) and each gets its first
+//    empty-space scan before any is marched, so these independent latencies overlap;
+//  - empty space is scanned 64 lattice points at a time (cells and empty flags gathered in
+//    groups of 16) instead of leapt over one dependent step at a time;
+//  - at a point that is not transparent, a chunk of 16 lattice points is resolved at once
+//    (positions, cells, trilinear values, the pre-integration table's non-zero test) with no
+//    branch per sample, and the next chunk is resolved before the current one is shaded;
+//  - only a chunk's candidate segments (non-empty, non-zero table cell) get the bilinear table
+//    lookup and the gradient, then the Blinn-Phong factors of all of them in one vector pass,
+//    then compositing in ray order.
+//
+// A sample's position is always fma(k * step, d, base), whatever the chunk or scan that reaches
+// it, so values do not depend on how the ray was split: empty-space skipping on or off, shading
+// skip on or off and any brick size see bit-identical samples. Sums keep the scalar marcher's
+// order and contraction, so images agree with it to a few float ulps.
+//
+// Compiled for AVX-512 (F, BW, VL, DQ, VBMI) and FMA with a target pragma and used only when the
+// CPU has them, so a build without -march=native still runs everywhere (and uses it).
+#include "kernel/render/march.h"
+
+#include <atomic>
+#include <bit>
+#include <cmath>
+#include <limits>
+#include <vector>
+
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define SORTLAST_HAVE_AVX512_MARCH 1
+// GCC 12 sees the intrinsics' deliberately undefined registers (_mm512_undefined_*) as
+// maybe-uninitialised once inlined.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#include <immintrin.h>
+#endif
+
+namespace sortlast::detail {
+
+#if SORTLAST_HAVE_AVX512_MARCH
+
+#pragma GCC push_options
+#pragma GCC target("avx512f,avx512bw,avx512vl,avx512dq,avx512vbmi,fma,bmi,bmi2,popcnt,lzcnt")
+
+namespace {
+
+constexpr int kLanes = 16;
+// Segments per chunk: 16 samples give 15 segments (each needs its back sample).
+constexpr int kChunkSegments = kLanes - 1;
+
+// Brick and table constants, broadcast once per brick.
+struct VectorBrick {
+  const float* scalar;
+  const float* gradient;
+  const uint8_t* empty;      // null: no empty-space skipping
+  const uint32_t* cell_bits;
+  bool by_reach;        // table cells tested by value interval (reach), else by cell_bits
+  __m512i reach[4];     // Classifier::cell_reach, 64 bytes each
+  const Rgba* rgba;
+  int sx, sy, sz, sxy, n;
+  __m512 lo[3], hi[3];
+  __m512i max_cell[3];  // storage dims - 2
+  __m512i vsx, vsxy;
+  __m512 scale;
+  __m512i max_entry, vn, vn1;  // n - 2, n, n - 1
+};
+
+// One ray inside the brick: brick-local voxel coordinates base + t * d, t in mm.
+struct RayFrame {
+  double base[3], d[3];
+  double step;
+  // Empty-space scan stride (1 or 4): a probed point whose cell is at empty distance >= 2 is
+  // followed by stride - 1 points that are transparent too (see scan_transparent).
+  int probe_stride;
+};
+
+// 4 when a point at empty distance d >= 2 guarantees the 3 points after it transparent (distance
+// d lets the ray travel d - 1 voxels through transparent cells, `reach` voxels per lattice step
+// along its dominant axis; the margin keeps float rounding of positions on the safe side), else 1.
+// (Stride 2 at half-voxel steps was measured slower: the points it leaves unresolved start more
+// chunks than the probe saves.)
+inline int probe_stride(double reach) {
+  const double margin = 1e-3;  // voxels
+  return 3.0 * reach + margin <= 1.0 ? 4 : 1;
+}
+
+// The lattice data of one chunk, by lane (lane j = lattice point k + j).
+struct alignas(64) ChunkLanes {
+  float value[kLanes];
+  float wx[kLanes], wy[kLanes], wz[kLanes];
+  int32_t cell[kLanes];
+  int32_t entry[kLanes];  // table index i * n + j of the segment starting at this lane
+  float wa[kLanes], wb[kLanes];
+  // Filled for the lanes being shaded: premultiplied colour and opacity, then the shading
+  // factors C' = gain * C + specular_gain * alpha.
+  float rgba[4 * kLanes];
+  float gain[kLanes], specular_gain[kLanes];
+};
+
+// Positions along one axis for lattice points k .. k + 15, clamped to the volume's domain.
+[[gnu::always_inline]] inline __m512 lane_coordinates(const RayFrame& r, int a, __m512d t_lo,
+                                                     __m512d t_hi, const VectorBrick& b) {
+  const __m512d d = _mm512_set1_pd(r.d[a]), o = _mm512_set1_pd(r.base[a]);
+  const __m256 lo = _mm512_cvtpd_ps(_mm512_fmadd_pd(t_lo, d, o));
+  const __m256 hi = _mm512_cvtpd_ps(_mm512_fmadd_pd(t_hi, d, o));
+  const __m512 q = _mm512_insertf32x8(_mm512_castps256_ps512(lo), hi, 1);
+  return _mm512_min_ps(_mm512_max_ps(q, b.lo[a]), b.hi[a]);
+}
+
+[[gnu::always_inline]] inline __m512 lerp(__m512 w, __m512 a, __m512 b) {
+  return _mm512_fmadd_ps(w, _mm512_sub_ps(b, a), a);
+}
+[[gnu::always_inline]] inline __m128 lerp(__m128 w, __m128 a, __m128 b) {
+  return _mm_fmadd_ps(w, _mm_sub_ps(b, a), a);
+}
+
+// Lattice points k .. k + 15 located in the brick: cells and trilinear weights by lane.
+struct LaneCells {
+  __m512i cell;
+  __m512 w[3];
+};
+
+// Lane j holds lattice point k + j * Stride.
+template <int Stride = 1>
+[[gnu::always_inline]] inline LaneCells locate_lanes(const VectorBrick& b, const RayFrame& r,
+                                                     int64_t k) {
+  constexpr double s = Stride;
+  const __m512d kd = _mm512_set1_pd(double(k)), step = _mm512_set1_pd(r.step);
+  const __m512d t_lo = _mm512_mul_pd(
+      _mm512_add_pd(kd, _mm512_setr_pd(0, s, 2 * s, 3 * s, 4 * s, 5 * s, 6 * s, 7 * s)), step);
+  const __m512d t_hi = _mm512_mul_pd(
+      _mm512_add_pd(kd,
+                    _mm512_setr_pd(8 * s, 9 * s, 10 * s, 11 * s, 12 * s, 13 * s, 14 * s, 15 * s)),
+      step);
+  LaneCells c;
+  __m512i i[3];
+  for (int a = 0; a < 3; ++a) {
+    const __m512 q = lane_coordinates(r, a, t_lo, t_hi, b);
+    i[a] = _mm512_min_epi32(_mm512_cvttps_epi32(q), b.max_cell[a]);
+    c.w[a] = _mm512_sub_ps(q, _mm512_cvtepi32_ps(i[a]));
+  }
+  c.cell = _mm512_add_epi32(
+      _mm512_add_epi32(_mm512_mullo_epi32(i[2], b.vsxy), _mm512_mullo_epi32(i[1], b.vsx)), i[0]);
+  return c;
+}
+
+// Empty-space distances of the lanes' cells (0: not transparent).
+[[gnu::always_inline]] inline __m512i lane_distances(const VectorBrick& b, const LaneCells& c) {
+  return _mm512_and_si512(_mm512_i32gather_epi32(c.cell, b.empty, 1), _mm512_set1_epi32(0xFF));
+}
+
+// Transparency of the lattice points k .. k + points - 1, points <= 64 (bit j set: point k + j's
+// front cell is exactly transparent; clear: it is not, or might not be). Positions depend on the
+// lattice index only, so the groups are independent of each other and of the ray's progress: the
+// scan runs at load throughput, where a chain of leaps, each waiting for the distance it reads,
+// would run at load latency. With stride S > 1 only every S-th point is probed; the S - 1 points
+// after a probed point at empty distance >= 2 are transparent too, the others are left clear
+// (the chunk that then starts there tests its points exactly, so nothing is miscounted).
+constexpr int kScanPoints = 64;
+
+template <int Stride>
+[[gnu::always_inline]] inline uint64_t scan_strided(const VectorBrick& b, const RayFrame& r,
+                                                    int64_t k, int points) {
+  constexpr int span = Stride * kLanes;
+  // Bit j of every Stride-th position, from bit 0.
+  static_assert(Stride == 1 || Stride == 4);
+  constexpr uint64_t lanes_mask = Stride == 1 ? ~0ull : 0x1111111111111111ull;
+  uint64_t transparent = 0;
+  for (int g = 0; g * span < points; ++g) {
+    const __m512i distance = lane_distances(b, locate_lanes<Stride>(b, r, k + g * span));
+    const uint32_t probed = _mm512_test_epi32_mask(distance, distance);
+    uint64_t bits = _pdep_u64(probed, lanes_mask);
+    if constexpr (Stride > 1) {
+      const uint32_t far = _mm512_cmpgt_epi32_mask(distance, _mm512_set1_epi32(1));
+      const uint64_t followers = _pdep_u64(far, lanes_mask);
+      for (int j = 1; j < Stride; ++j) bits |= followers << j;
+    }
+    transparent |= bits << (g * span);
+  }
+  return transparent;
+}
+
+[[gnu::always_inline]] inline uint64_t scan_transparent(const VectorBrick& b, const RayFrame& r,
+                                                        int64_t k, int points) {
+  return r.probe_stride == 4 ? scan_strided<4>(b, r, k, points) : scan_strided<1>(b, r, k, points);
+}
+
+// The pre-integration table's non-zero test of cells (ia, ib), from the bit array (a gather) ...
+[[gnu::always_inline]] inline uint32_t nonzero_by_bits(const VectorBrick& b, __m512i ia,
+                                                       __m512i ib) {
+  const __m512i cell = _mm512_add_epi32(_mm512_mullo_epi32(ia, b.vn1), ib);
+  const __m512i words = _mm512_i32gather_epi32(_mm512_srli_epi32(cell, 5), b.cell_bits, 4);
+  const __m512i bits = _mm512_srlv_epi32(words, _mm512_and_si512(cell, _mm512_set1_epi32(31)));
+  return _mm512_test_epi32_mask(bits, _mm512_set1_epi32(1));
+}
+
+// ... or from the value-interval reach (a byte permute in registers: no memory on the path).
+[[gnu::always_inline]] inline uint32_t nonzero_by_reach(const VectorBrick& b, __m512i ia,
+                                                        __m512i ib) {
+  const __m512i lo = _mm512_min_epi32(ia, ib), hi = _mm512_max_epi32(ia, ib);
+  // lo < 256, so each lane's low byte indexes the 256-byte table (bit 7 picks the half); the
+  // other bytes index entry 0 and are masked off.
+  const __m512i low_half = _mm512_permutex2var_epi8(b.reach[0], lo, b.reach[1]);
+  const __m512i high_half = _mm512_permutex2var_epi8(b.reach[2], lo, b.reach[3]);
+  const __mmask64 upper = _mm512_test_epi8_mask(lo, _mm512_set1_epi8(char(0x80)));
+  const __m512i reach =
+      _mm512_and_si512(_mm512_mask_blend_epi8(upper, low_half, high_half), _mm512_set1_epi32(0xFF));
+  return _mm512_cmpge_epi32_mask(hi, reach);
+}
+
+// Trilinear values of the located lanes and the pre-integration table's test of segments
+// k .. k + 14 (segment j runs from lane j to lane j + 1): the mask of non-zero table cells.
+[[gnu::always_inline]] inline uint32_t sample_lanes(const VectorBrick& b, const LaneCells& c,
+                                                    ChunkLanes& lanes) {
+  const float* s = b.scalar;
+  const int sx = b.sx, sxy = b.sxy;
+  // Each x-pair of corners is one 8-byte gather element: half the loads of gathering floats.
+  const __m256i cell_lo = _mm512_castsi512_si256(c.cell);
+  const __m256i cell_hi = _mm512_extracti64x4_epi64(c.cell, 1);
+  const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+  const __m512i odd = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
+  const __m512* w = c.w;
+  auto x_lerp = [&](int offset) {
+    const __m512 lo = _mm512_castpd_ps(_mm512_i32gather_pd(cell_lo, s + offset, 4));
+    const __m512 hi = _mm512_castpd_ps(_mm512_i32gather_pd(cell_hi, s + offset, 4));
+    return lerp(w[0], _mm512_permutex2var_ps(lo, even, hi), _mm512_permutex2var_ps(lo, odd, hi));
+  };
+  const __m512 c00 = x_lerp(0);
+  const __m512 c10 = x_lerp(sx);
+  const __m512 c01 = x_lerp(sxy);
+  const __m512 c11 = x_lerp(sxy + sx);
+  const __m512 value = lerp(w[2], lerp(w[1], c00, c10), lerp(w[1], c01, c11));
+
+  const __m512i next = _mm512_setr_epi32(1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 15);
+  const __m512 fa = _mm512_mul_ps(value, b.scale);
+  const __m512 fb = _mm512_mul_ps(_mm512_permutexvar_ps(next, value), b.scale);
+  const __m512i ia = _mm512_min_epi32(_mm512_cvttps_epi32(fa), b.max_entry);
+  const __m512i ib = _mm512_min_epi32(_mm512_cvttps_epi32(fb), b.max_entry);
+  const uint32_t nonzero = b.by_reach ? nonzero_by_reach(b, ia, ib) : nonzero_by_bits(b, ia, ib);
+
+  _mm512_store_ps(lanes.value, value);
+  _mm512_store_ps(lanes.wx, w[0]);
+  _mm512_store_ps(lanes.wy, w[1]);
+  _mm512_store_ps(lanes.wz, w[2]);
+  _mm512_store_si512(lanes.cell, c.cell);
+  _mm512_store_si512(lanes.entry, _mm512_add_epi32(_mm512_mullo_epi32(ia, b.vn), ib));
+  _mm512_store_ps(lanes.wa, _mm512_sub_ps(fa, _mm512_cvtepi32_ps(ia)));
+  _mm512_store_ps(lanes.wb, _mm512_sub_ps(fb, _mm512_cvtepi32_ps(ib)));
+  return nonzero;
+}
+
+// Bilinear table lookup of the segment starting at lane j: premultiplied colour and opacity.
+[[gnu::always_inline]] inline __m128 table_lookup(const VectorBrick& b, const ChunkLanes& lanes,
+                                                  int j) {
+  const float* e = &b.rgba[lanes.entry[j]].r;
+  const int row = 4 * b.n;
+  const __m128 wb = _mm_set1_ps(lanes.wb[j]);
+  const __m128 x0 = lerp(wb, _mm_loadu_ps(e), _mm_loadu_ps(e + 4));
+  const __m128 x1 = lerp(wb, _mm_loadu_ps(e + row), _mm_loadu_ps(e + row + 4));
+  return lerp(_mm_set1_ps(lanes.wa[j]), x0, x1);
+}
+
+// Trilinear gradient at lane j (x, y, z in the low three floats).
+[[gnu::always_inline]] inline __m128 gradient_at(const VectorBrick& b, const ChunkLanes& lanes,
+                                                 int j) {
+  const float* c = b.gradient + 3 * int64_t(lanes.cell[j]);
+  const int64_t sx = 3 * int64_t(b.sx), sxy = 3 * int64_t(b.sxy);
+  // Masked loads: the fourth float may lie past the end of the allocation.
+  auto at = [&](int64_t offset) { return _mm_maskz_loadu_ps(0x7, c + offset); };
+  const __m128 wx = _mm_set1_ps(lanes.wx[j]), wy = _mm_set1_ps(lanes.wy[j]);
+  const __m128 c00 = lerp(wx, at(0), at(3));
+  const __m128 c10 = lerp(wx, at(sx), at(sx + 3));
+  const __m128 c01 = lerp(wx, at(sxy), at(sxy + 3));
+  const __m128 c11 = lerp(wx, at(sxy + sx), at(sxy + sx + 3));
+  return lerp(_mm_set1_ps(lanes.wz[j]), lerp(wy, c00, c10), lerp(wy, c01, c11));
+}
+
+// Per-ray compositing state and counts.
+struct RayState {
+  float cr = 0, cg = 0, cb = 0, T = 1.0f;
+  float stop_t;
+  float l[3];  // towards the light (the headlight: -direction)
+  uint64_t segments = 0, empty = 0, shaded = 0, visible = 0;
+  bool terminated = false;
+};
+
+// Shading factors of the lanes in `todo`, all at once: Blinn-Phong with the headlight,
+// C' = (ambient + diffuse * c) * C + specular * c^power * alpha with c = |n.l|; gain 1 and no
+// specular term where the gradient vanishes (so C' == C exactly).
+[[gnu::always_inline]] inline void shading_factors(const Marcher& m, const RayState& ray,
+                                                   uint32_t todo, __m512 gx, __m512 gy, __m512 gz,
+                                                   ChunkLanes& lanes) {
+  const ShadingParams& sh = m.ctx.params.shading;
+  const __mmask16 active = __mmask16(todo);
+  // The scalar marcher's sums as GCC contracts them (x*x + y*y + z*z -> fma(z, z, fma(x, x, y*y))).
+  const __m512 g2 = _mm512_fmadd_ps(gz, gz, _mm512_fmadd_ps(gx, gx, _mm512_mul_ps(gy, gy)));
+  const __m512 dot = _mm512_fmadd_ps(
+      gz, _mm512_set1_ps(ray.l[2]),
+      _mm512_fmadd_ps(gx, _mm512_set1_ps(ray.l[0]), _mm512_mul_ps(gy, _mm512_set1_ps(ray.l[1]))));
+  const __mmask16 lit = _mm512_mask_cmp_ps_mask(active, g2, _mm512_set1_ps(1e-20f), _CMP_GT_OQ);
+  const __m512 cosine = _mm512_maskz_div_ps(lit, _mm512_abs_ps(dot), _mm512_maskz_sqrt_ps(lit, g2));
+  __m512 power;
+  if (m.power_int >= 0) {
+    __m512 result = _mm512_set1_ps(1.0f), base = cosine;
+    for (int e = m.power_int; e; e >>= 1) {
+      if (e & 1) result = _mm512_mul_ps(result, base);
+      base = _mm512_mul_ps(base, base);
+    }
+    power = result;
+  } else {
+    alignas(64) float c[kLanes];
+    _mm512_store_ps(c, cosine);
+    for (int j = 0; j < kLanes; ++j) c[j] = std::pow(c[j], sh.power);
+    power = _mm512_load_ps(c);
+  }
+  const __m512 gain = _mm512_mask_blend_ps(
+      lit, _mm512_set1_ps(1.0f),
+      _mm512_fmadd_ps(_mm512_set1_ps(sh.diffuse), cosine, _mm512_set1_ps(sh.ambient)));
+  const __m512 specular = _mm512_maskz_mul_ps(lit, _mm512_set1_ps(sh.specular), power);
+  _mm512_store_ps(lanes.gain, gain);
+  _mm512_store_ps(lanes.specular_gain, specular);
+}
+
+// Shades, in ray order, the chunk's lanes in `todo` (segments that need the table's bilinear
+// lookup or, without shading skip, a gradient) and composites the visible ones. Returns the lane
+// the ray terminated at, or -1.
+template <bool Shade, Termination Term>
+[[gnu::always_inline]] inline int shade_chunk(const VectorBrick& b, const Marcher& m,
+                                              ChunkLanes& lanes, uint32_t todo, uint32_t nonzero,
+                                              RayState& ray) {
+  const bool skip = m.ctx.params.shading_skip;
+  // The table lookups and gradients first, independent of each other (the gradients gathered
+  // into registers by lane: a round trip through memory would stall on store forwarding) ...
+  __m512 gx = _mm512_setzero_ps(), gy = gx, gz = gx;
+  for (uint32_t left = todo; left;) {
+    const int j = std::countr_zero(left);
+    left &= left - 1;
+    const __m128 c = nonzero >> j & 1u ? table_lookup(b, lanes, j) : _mm_setzero_ps();
+    _mm_store_ps(&lanes.rgba[4 * j], c);
+    if (Shade) {
+      const __m128 g = gradient_at(b, lanes, j);
+      const __mmask16 lane = __mmask16(1u << j);
+      gx = _mm512_mask_broadcastss_ps(gx, lane, g);
+      gy = _mm512_mask_broadcastss_ps(gy, lane, _mm_movehdup_ps(g));
+      gz = _mm512_mask_broadcastss_ps(gz, lane, _mm_movehl_ps(g, g));
+    }
+  }
+  // ... then the shading of all of them at once ...
+  if (Shade) shading_factors(m, ray, todo, gx, gy, gz, lanes);
+  // ... then compositing in ray order.
+  while (todo) {
+    const int j = std::countr_zero(todo);
+    todo &= todo - 1;
+    const float* c = &lanes.rgba[4 * j];
+    const float a = c[3];
+    const bool visible = a > 0.0f;
+    if (Shade && (visible || !skip)) ++ray.shaded;
+    if (visible) {
+      ++ray.visible;
+      float r = c[0], g = c[1], bl = c[2];
+      if (Shade) {
+        const float gain = lanes.gain[j], spec = lanes.specular_gain[j] * a;
+        r = gain * r + spec;
+        g = gain * g + spec;
+        bl = gain * bl + spec;
+      }
+      ray.cr += ray.T * r;
+      ray.cg += ray.T * g;
+      ray.cb += ray.T * bl;
+      ray.T *= 1.0f - a;
+      if constexpr (Term != Termination::Off) {
+        if (ray.T <= ray.stop_t) {
+          if (ray.T <= m.opaque_t) ray.T = 0.0f;
+          return j;
+        }
+      }
+    }
+  }
+  return -1;
+}
+
+// The transparency bits of the window of lattice points starting at k (up to 64, before k_end).
+[[gnu::always_inline]] inline uint64_t scan_window(const VectorBrick& b, const RayFrame& r,
+                                                   int64_t k, int64_t k_end) {
+  return b.empty ? scan_transparent(b, r, k, int(std::min<int64_t>(kScanPoints, k_end - k))) : 0;
+}
+
+// Finds, from lattice point k on, the next point whose front cell is not transparent (k_end if
+// none), counting the transparent points passed in `passed`.
+class EmptySkipper {
+ public:
+  EmptySkipper(const VectorBrick& b, const RayFrame& r, int64_t k_end)
+      : b_(b), r_(r), k_end_(k_end) {}
+
+  // Takes the scan of the window starting at k (scan_window's result) as already done.
+  void seed(int64_t k, uint64_t transparent) {
+    window_ = k;
+    window_end_ = std::min(k_end_, k + kScanPoints);
+    transparent_ = transparent;
+  }
+
+  // The exact transparency of points k .. k + count - 1 when the current window holds it.
+  bool known(int64_t k, int count, uint32_t& transparent) const {
+    if (!b_.empty || r_.probe_stride != 1 || k < window_ || k + count > window_end_) return false;
+    transparent = uint32_t(transparent_ >> (k - window_));
+    return true;
+  }
+
+  int64_t next_occupied(int64_t k, uint64_t& passed) {
+    passed = 0;
+    if (!b_.empty) return k;
+    while (k < k_end_) {
+      if (k >= window_end_) {
+        window_ = k;
+        seed(k, scan_window(b_, r_, k, k_end_));
+      }
+      const int offset = int(k - window_), length = int(window_end_ - window_);
+      const uint64_t in_window = length == 64 ? ~0ull : (1ull << length) - 1ull;
+      const uint64_t occupied = in_window & ~((1ull << offset) - 1ull) & ~transparent_;
+      if (occupied) {
+        const int64_t next = window_ + std::countr_zero(occupied);
+        passed += uint64_t(next - k);
+        return next;
+      }
+      passed += uint64_t(window_end_ - k);
+      k = window_end_;
+    }
+    return k_end_;
+  }
+
+ private:
+  const VectorBrick& b_;
+  const RayFrame& r_;
+  int64_t k_end_;
+  // The scanned window of lattice points [window_, window_end_) and their transparency bits.
+  int64_t window_ = 0, window_end_ = 0;
+  uint64_t transparent_ = 0;
+};
+
+// One chunk of up to 15 segments from lattice point k, resolved and waiting to be shaded.
+struct Chunk {
+  int64_t k;
+  int count;
+  uint32_t valid, nonempty, nonzero;
+};
+
+[[gnu::always_inline]] inline Chunk resolve_chunk(const VectorBrick& b, const RayFrame& r,
+                                                  int64_t k, int64_t k_end,
+                                                  const EmptySkipper& skipper, ChunkLanes& lanes) {
+  Chunk c;
+  c.k = k;
+  c.count = int(std::min<int64_t>(kChunkSegments, k_end - k));
+  c.valid = (1u << c.count) - 1u;
+  const LaneCells cells = locate_lanes(b, r, k);
+  c.nonempty = c.valid;
+  uint32_t transparent;
+  if (skipper.known(k, c.count, transparent)) {
+    c.nonempty = c.valid & ~transparent;
+  } else if (b.empty) {
+    const __m512i distance = lane_distances(b, cells);
+    c.nonempty = c.valid & ~uint32_t(_mm512_test_epi32_mask(distance, distance));
+  }
+  c.nonzero = sample_lanes(b, cells, lanes);
+  return c;
+}
+
+// Marches the lattice points [k, k_end) of one ray through the brick. Software-pipelined: the
+// next chunk is resolved (its gathers issued) before the current one is shaded, so the shading's
+// data-dependent branches do not hold up the loads of what follows.
+template <bool Shade, Termination Term>
+[[gnu::always_inline]] inline void march_ray(const VectorBrick& b, const Marcher& m,
+                                             const RayFrame& r, int64_t k, int64_t k_end,
+                                             uint64_t first_window, RayState& ray) {
+  const bool no_skip = Shade && !m.ctx.params.shading_skip;
+  ChunkLanes lanes[2];
+  int current = 0;
+  EmptySkipper skipper(b, r, k_end);
+  skipper.seed(k, first_window);
+  uint64_t passed;
+  k = skipper.next_occupied(k, passed);
+  ray.empty += passed;
+  if (k >= k_end) return;
+  Chunk c = resolve_chunk(b, r, k, k_end, skipper, lanes[current]);
+  for (;;) {
+    const int64_t k_next = skipper.next_occupied(c.k + c.count, passed);
+    const bool more = k_next < k_end;
+    Chunk next{};
+    if (more) next = resolve_chunk(b, r, k_next, k_end, skipper, lanes[current ^ 1]);
+    const uint32_t todo = no_skip ? c.nonempty : c.nonempty & c.nonzero;
+    const int stop = shade_chunk<Shade, Term>(b, m, lanes[current], todo, c.nonzero, ray);
+    if (stop >= 0) {
+      const uint32_t done = (2u << stop) - 1u;
+      ray.segments += uint64_t(std::popcount(c.nonempty & done));
+      ray.empty += uint64_t(std::popcount(c.valid & ~c.nonempty & done));
+      ray.terminated = true;
+      return;
+    }
+    ray.segments += uint64_t(std::popcount(c.nonempty));
+    ray.empty += uint64_t(std::popcount(c.valid & ~c.nonempty)) + passed;
+    if (!more) return;
+    c = next;
+    current ^= 1;
+  }
+}
+
+VectorBrick vector_brick(const Marcher& m) {
+  const BrickView& v = m.view;
+  VectorBrick b;
+  b.scalar = v.scalar;
+  b.gradient = v.gradient;
+  b.empty = v.empty;
+  b.cell_bits = m.cls.cell_bits;
+  b.by_reach = m.cls.cell_reach != nullptr;
+  for (int q = 0; q < 4; ++q)
+    b.reach[q] =
+        b.by_reach ? _mm512_loadu_si512(m.cls.cell_reach + 64 * q) : _mm512_setzero_si512();
+  b.rgba = m.cls.rgba;
+  b.sx = v.sx;
+  b.sy = v.sy;
+  b.sz = v.sz;
+  b.sxy = int(v.sxy);
+  b.n = m.cls.n;
+  const int dims[3] = {v.sx, v.sy, v.sz};
+  for (int a = 0; a < 3; ++a) {
+    b.lo[a] = _mm512_set1_ps(v.lo[a]);
+    b.hi[a] = _mm512_set1_ps(v.hi[a]);
+    b.max_cell[a] = _mm512_set1_epi32(dims[a] - 2);
+  }
+  b.vsx = _mm512_set1_epi32(v.sx);
+  b.vsxy = _mm512_set1_epi32(int(v.sxy));
+  b.scale = _mm512_set1_ps(m.cls.scale);
+  b.max_entry = _mm512_set1_epi32(m.cls.n - 2);
+  b.vn = _mm512_set1_epi32(m.cls.n);
+  b.vn1 = _mm512_set1_epi32(m.cls.n - 1);
+  return b;
+}
+
+// Eight pixels' rays against the brick at once: the slab test and the lattice range, with the
+// scalar code's exact arithmetic (same divisions, same ceil and corrections).
+struct alignas(64) LaneRays {
+  double o[3][8], d[3][8];  // voxel coordinates
+  double dir[3][8];          // unit direction, mm
+  int64_t k0[8], k_end[8];
+};
+
+// First lattice index k >= 0 with k * step >= t, by lane (first_index_at_or_after), for the
+// active lanes (others: garbage; a ray that misses may have a t too large to count to).
+[[gnu::always_inline]] inline __m512d first_lattice_index(__mmask8 active, __m512d t, double step,
+                                                          double inv_step) {
+  const __m512d vstep = _mm512_set1_pd(step), one = _mm512_set1_pd(1.0);
+  const __mmask8 positive = _mm512_mask_cmp_pd_mask(active, t, _mm512_setzero_pd(), _CMP_GT_OQ);
+  __m512d k = _mm512_maskz_roundscale_pd(positive, _mm512_mul_pd(t, _mm512_set1_pd(inv_step)),
+                                         _MM_FROUND_TO_POS_INF | _MM_FROUND_NO_EXC);
+  for (;;) {
+    const __mmask8 down = _mm512_mask_cmp_pd_mask(
+        _mm512_mask_cmp_pd_mask(positive, k, _mm512_setzero_pd(), _CMP_GT_OQ),
+        _mm512_mul_pd(_mm512_sub_pd(k, one), vstep), t, _CMP_GE_OQ);
+    if (!down) break;
+    k = _mm512_mask_sub_pd(k, down, k, one);
+  }
+  for (;;) {
+    const __mmask8 up = _mm512_mask_cmp_pd_mask(positive, _mm512_mul_pd(k, vstep), t, _CMP_LT_OQ);
+    if (!up) break;
+    k = _mm512_mask_add_pd(k, up, k, one);
+  }
+  return k;
+}
+
+// Returns the lanes (of the first n) whose rays own lattice points in the brick.
+[[gnu::always_inline]] inline uint32_t intersect_lanes(const Marcher& m, LaneRays& lr, int n) {
+  const auto& lo = m.brick.domain_lo;
+  const auto& hi = m.brick.domain_hi;
+  __m512d t_in = _mm512_set1_pd(-1e300), t_out = _mm512_set1_pd(1e300);
+  __mmask8 hit = __mmask8((1u << n) - 1u);
+  for (int a = 0; a < 3; ++a) {
+    const __m512d o = _mm512_load_pd(lr.o[a]), d = _mm512_load_pd(lr.d[a]);
+    const __m512d vlo = _mm512_set1_pd(lo[a]), vhi = _mm512_set1_pd(hi[a]);
+    const __mmask8 parallel = _mm512_cmp_pd_mask(d, _mm512_setzero_pd(), _CMP_EQ_OQ);
+    // A ray parallel to the slab must start inside it; that axis then bounds nothing.
+    const __mmask8 inside = _mm512_cmp_pd_mask(o, vlo, _CMP_GE_OQ) &
+                            _mm512_cmp_pd_mask(o, vhi, _CMP_LT_OQ);
+    hit &= __mmask8(~parallel | inside);
+    const __mmask8 crossing = __mmask8(~parallel);
+    const __m512d t0 = _mm512_maskz_div_pd(crossing, _mm512_sub_pd(vlo, o), d);
+    const __m512d t1 = _mm512_maskz_div_pd(crossing, _mm512_sub_pd(vhi, o), d);
+    const __mmask8 swap = _mm512_cmp_pd_mask(t0, t1, _CMP_GT_OQ);
+    t_in = _mm512_mask_max_pd(t_in, crossing, t_in, _mm512_mask_blend_pd(swap, t0, t1));
+    t_out = _mm512_mask_min_pd(t_out, crossing, t_out, _mm512_mask_blend_pd(swap, t1, t0));
+  }
+  hit &= _mm512_cmp_pd_mask(t_in, t_out, _CMP_LT_OQ);
+  if (!hit) return 0;
+  const double step = m.ctx.params.step_mm, inv_step = 1.0 / step;
+  const __m512i k0 = _mm512_cvtpd_epi64(first_lattice_index(hit, t_in, step, inv_step));
+  const __m512i k_end = _mm512_cvtpd_epi64(first_lattice_index(hit, t_out, step, inv_step));
+  hit &= _mm512_cmpgt_epi64_mask(k_end, k0);
+  _mm512_store_si512(lr.k0, k0);
+  _mm512_store_si512(lr.k_end, k_end);
+  return hit;
+}
+
+template <bool Shade, Termination Term>
+void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& out,
+                        WorkCounters& wc) {
+  const Camera& cam = *m.ctx.camera;
+  const RenderParams& p = m.ctx.params;
+  const double step = p.step_mm;
+  const Rect& rect = out.rect();
+  const VectorBrick b = vector_brick(m);
+  uint64_t rays = 0, skipped = 0, segments = 0, empty = 0, shaded = 0, visible = 0,
+           terminated = 0;
+  // A row in two passes: first every ray's setup and first empty-space scan (independent of
+  // each other, so their latencies overlap), then the marches.
+  struct PendingRay {
+    RayFrame r;
+    int64_t k0, k_end;
+    uint64_t first_window;
+    float stop_t;
+    float l[3];
+    int x;
+  };
+  std::vector<PendingRay> pending(size_t(std::max(0, rect.width())));
+  for (int y = rect.y0; y < rect.y1; ++y) {
+    RgbT* out_row = out.row(y);
+    // Indexed by frame x: the shared tile may start left of the frame's column 0.
+    const RgbT* shared_row = shared ? shared->row(y) - shared->rect().x0 : nullptr;
+    size_t count = 0;
+    for (int x0 = rect.x0; x0 < rect.x1; x0 += 8) {
+      const int n = std::min(8, rect.x1 - x0);
+      LaneRays lr;
+      for (int j = 0; j < 8; ++j) {
+        const Ray cam_ray = cam.ray(x0 + std::min(j, n - 1), y);
+        const double origin[3] = {cam_ray.origin.x, cam_ray.origin.y, cam_ray.origin.z};
+        const double dir[3] = {cam_ray.direction.x, cam_ray.direction.y, cam_ray.direction.z};
+        for (int a = 0; a < 3; ++a) {
+          lr.o[a][j] = origin[a] * m.inv_spacing[a];
+          lr.d[a][j] = dir[a] * m.inv_spacing[a];
+          lr.dir[a][j] = dir[a];
+        }
+      }
+      for (uint32_t hits = intersect_lanes(m, lr, n); hits; hits &= hits - 1) {
+        const int j = std::countr_zero(hits), x = x0 + j;
+        float shared_t = 1.0f;
+        if (shared_row) {
+          // Relaxed: another thread may be blending this pixel; either value gives the same image.
+          shared_t = std::atomic_ref<float>(const_cast<float&>(shared_row[x].t))
+                         .load(std::memory_order_relaxed);
+          if (shared_t == 0.0f && p.skip_opaque) {
+            ++skipped;
+            continue;
+          }
+        }
+        PendingRay& pr = pending[count++];
+        RayFrame& r = pr.r;
+        for (int a = 0; a < 3; ++a) {
+          r.d[a] = lr.d[a][j];
+          r.base[a] = lr.o[a][j] - m.origin_shift[a];
+          pr.l[a] = float(-lr.dir[a][j]);
+        }
+        r.step = step;
+        r.probe_stride = probe_stride(std::max(
+            {std::abs(step * r.d[0]), std::abs(step * r.d[1]), std::abs(step * r.d[2])}));
+        pr.k0 = lr.k0[j];
+        pr.k_end = lr.k_end[j];
+        pr.stop_t = Term == Termination::Combined ? m.opaque_t / shared_t : m.opaque_t;
+        pr.x = x;
+        pr.first_window = scan_window(b, r, pr.k0, pr.k_end);
+      }
+    }
+    rays += count;
+    for (size_t i = 0; i < count; ++i) {
+      const PendingRay& pr = pending[i];
+      RayState ray;
+      ray.stop_t = pr.stop_t;
+      ray.l[0] = pr.l[0];
+      ray.l[1] = pr.l[1];
+      ray.l[2] = pr.l[2];
+      march_ray<Shade, Term>(b, m, pr.r, pr.k0, pr.k_end, pr.first_window, ray);
+      segments += ray.segments;
+      empty += ray.empty;
+      shaded += ray.shaded;
+      visible += ray.visible;
+      terminated += ray.terminated ? 1 : 0;
+      out_row[pr.x - rect.x0] = {ray.cr, ray.cg, ray.cb, ray.T};
+    }
+  }
+  wc.rays_cast += rays;
+  wc.rays_skipped_occluded += skipped;
+  wc.segments += segments;
+  wc.empty_segments += empty;
+  wc.shaded_segments += shaded;
+  wc.visible_segments += visible;
+  wc.early_terminations += terminated;
+}
+
+template <bool Shade>
+MarchFn pick_termination(Termination t) {
+  switch (t) {
+    case Termination::Off: return &march_brick_vector<Shade, Termination::Off>;
+    case Termination::Private: return &march_brick_vector<Shade, Termination::Private>;
+    case Termination::Combined: return &march_brick_vector<Shade, Termination::Combined>;
+  }
+  return nullptr;
+}
+
+}  // namespace
+
+#pragma GCC pop_options
+
+namespace {
+
+bool cpu_has_avx512() {
+  static const bool has =
+      __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+      __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512dq") &&
+      __builtin_cpu_supports("avx512vbmi") && __builtin_cpu_supports("fma") &&
+      __builtin_cpu_supports("bmi2");
+  return has;
+}
+
+}  // namespace
+
+MarchFn pick_vector_march(const Marcher& m) {
+  const RenderParams& p = m.ctx.params;
+  if (p.interpolation != Interpolation::Trilinear ||
+      p.classification != Classification::Preintegrated || !m.cls.cell_bits)
+    return nullptr;
+  // Lane cell indices are 32-bit.
+  const int64_t voxels = int64_t(m.view.sx) * m.view.sy * m.view.sz;
+  if (voxels >= std::numeric_limits<int32_t>::max() / 4) return nullptr;
+  if (!cpu_has_avx512()) return nullptr;
+  return p.shading.enabled ? pick_termination<true>(p.termination)
+                           : pick_termination<false>(p.termination);
+}
+
+#pragma GCC diagnostic pop
+
+#else
+
+MarchFn pick_vector_march(const Marcher&) { return nullptr; }
+
+#endif
+
+}  // namespace sortlast::detail

@@ -1,0 +1,521 @@
+#include "kernel/render/raycaster.h"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+
+#include "kernel/render/march.h"
+#include "kernel/util/error.h"
+
+namespace sortlast {
+
+std::string to_string(Interpolation v) {
+  return v == Interpolation::Trilinear ? "trilinear" : "nearest";
+}
+std::string to_string(Classification v) {
+  return v == Classification::Preintegrated ? "preintegrated" : "post";
+}
+std::string to_string(Termination v) {
+  switch (v) {
+    case Termination::Off: return "off";
+    case Termination::Private: return "private";
+    case Termination::Combined: return "combined";
+  }
+  return "?";
+}
+
+float ShadingParams::max_gain() const {
+  return enabled ? std::max(1.0f, ambient + diffuse + specular) : 1.0f;
+}
+
+double default_opacity_threshold(const ShadingParams& shading) {
+  // Light behind an opaque pixel is at most (1 - threshold) * gain; keep it at 0.45/255 < 0.5/255.
+  return 1.0 - 0.45 / (255.0 * shading.max_gain());
+}
+
+double RenderParams::effective_threshold() const {
+  return opacity_threshold > 0 ? opacity_threshold : default_opacity_threshold(shading);
+}
+
+float RenderParams::opaque_transmittance() const {
+  if (!skip_opaque && termination == Termination::Off) return -1.0f;
+  return float(1.0 - effective_threshold());
+}
+
+void validate_render_params(const RenderParams& p, const VolumeInfo& info, int ghost) {
+  if (!(std::isfinite(p.step_mm) && p.step_mm > 0))
+    throw UserError(SourceLocation{"", 0, "render@step"},
+                    "step must be finite and > 0, got " + std::to_string(p.step_mm));
+  // The back sample of a brick's last segment lies up to one step outside the brick; the ghost
+  // layer must hold it. The step in voxels is largest along the axis of smallest spacing.
+  const double step_voxels = p.step_mm / info.min_spacing();
+  if (step_voxels > double(ghost) * (1 + 1e-12))
+    throw UserError(SourceLocation{"", 0, "render@step"},
+                    "step of " + std::to_string(step_voxels) + " voxels exceeds the ghost layer (" +
+                        std::to_string(ghost) + " voxels); raise render@ghost or lower the step");
+  if (p.table_size < 2 || p.table_size > 4096)
+    throw UserError(SourceLocation{"", 0, "render@table_size"},
+                    "table size must lie in [2, 4096], got " + std::to_string(p.table_size));
+  if (p.opacity_threshold != 0 && !(p.opacity_threshold > 0 && p.opacity_threshold <= 1))
+    throw UserError(SourceLocation{"", 0, "render@opacity_threshold"},
+                    "opacity threshold must lie in (0, 1], got " +
+                        std::to_string(p.opacity_threshold));
+  const ShadingParams& s = p.shading;
+  for (float v : {s.ambient, s.diffuse, s.specular, s.power})
+    if (!(std::isfinite(v) && v >= 0))
+      throw UserError(SourceLocation{"", 0, "shading"}, "shading coefficients must be finite and >= 0");
+}
+
+Rect brick_footprint(const FrameContext& ctx, const Brick& brick) {
+  const auto& h = ctx.volume->info().spacing;
+  std::array<double, 3> lo, hi;
+  for (int a = 0; a < 3; ++a) {
+    lo[a] = brick.domain_lo[a] * h[a];
+    hi[a] = brick.domain_hi[a] * h[a];
+  }
+  return ctx.camera->footprint(lo, hi);
+}
+
+namespace {
+
+using detail::BrickView;
+using detail::Classifier;
+using detail::MarchFn;
+using detail::Marcher;
+using detail::first_index_at_or_after;
+using detail::slab_interval;
+using detail::specular_power;
+
+// A sample position resolved against the brick's storage: the lower corner of its voxel cell
+// and the trilinear weights. The same cell index keys the per-voxel-cell transparency flags.
+struct Sample {
+  float value;
+  int64_t cell;      // storage index of the cell's lower corner
+  float wx, wy, wz;  // position within the cell, [0, 1]; valid after weigh()
+  float x, y, z;     // the (clamped) position
+  int ix, iy, iz;    // the cell's lower corner
+};
+
+// Clamps a sample position to the volume's domain (local voxel coordinates).
+struct Position {
+  float x, y, z;
+};
+[[gnu::always_inline]] inline Position clamp_position(const BrickView& v, double px, double py,
+                                                      double pz) {
+  return {std::clamp(float(px), v.lo[0], v.hi[0]), std::clamp(float(py), v.lo[1], v.hi[1]),
+          std::clamp(float(pz), v.lo[2], v.hi[2])};
+}
+
+// Inside the volume every sample a brick owns lies within its storage, so only bricks at the
+// volume's border need the clamp (for the back sample of a ray's last segment).
+[[gnu::always_inline]] inline Position position(const BrickView& v, double px, double py,
+                                                double pz) {
+  if (v.at_border) return clamp_position(v, px, py, pz);
+  return {float(px), float(py), float(pz)};
+}
+
+// Finds the voxel cell of a position; the weights are left for weigh(), since most located
+// samples are dropped by the cell's transparency flag first.
+[[gnu::always_inline]] inline Sample locate(const BrickView& v, const Position& q) {
+  Sample s;
+  s.ix = std::min(int(q.x), v.sx - 2);
+  s.iy = std::min(int(q.y), v.sy - 2);
+  s.iz = std::min(int(q.z), v.sz - 2);
+  s.cell = s.iz * v.sxy + int64_t(s.iy) * v.sx + s.ix;
+  s.x = q.x;
+  s.y = q.y;
+  s.z = q.z;
+  return s;
+}
+
+[[gnu::always_inline]] inline void weigh(Sample& s) {
+  s.wx = s.x - float(s.ix);
+  s.wy = s.y - float(s.iy);
+  s.wz = s.z - float(s.iz);
+}
+
+// Storage index of the voxel nearest to a located sample (rounding half up).
+[[gnu::always_inline]] inline int64_t nearest_index(const BrickView& v, const Sample& s) {
+  return s.cell + (s.wx >= 0.5f ? 1 : 0) + (s.wy >= 0.5f ? v.sx : 0) + (s.wz >= 0.5f ? v.sxy : 0);
+}
+
+template <Interpolation I>
+[[gnu::always_inline]] inline float value_at(const BrickView& v, const Sample& s) {
+  if constexpr (I == Interpolation::Nearest) {
+    return v.scalar[nearest_index(v, s)];
+  } else {
+    const float* c = v.scalar + s.cell;
+    const int64_t sx = v.sx, sxy = v.sxy;
+    const float wx = s.wx, wy = s.wy;
+    const float c00 = c[0] + wx * (c[1] - c[0]);
+    const float c10 = c[sx] + wx * (c[sx + 1] - c[sx]);
+    const float c01 = c[sxy] + wx * (c[sxy + 1] - c[sxy]);
+    const float c11 = c[sxy + sx] + wx * (c[sxy + sx + 1] - c[sxy + sx]);
+    const float c0 = c00 + wy * (c10 - c00), c1 = c01 + wy * (c11 - c01);
+    return c0 + s.wz * (c1 - c0);
+  }
+}
+
+template <Interpolation I>
+[[gnu::always_inline]] inline void gradient_at(const BrickView& v, const Sample& s, float g[3]) {
+  if constexpr (I == Interpolation::Nearest) {
+    const float* c = v.gradient + 3 * nearest_index(v, s);
+    g[0] = c[0];
+    g[1] = c[1];
+    g[2] = c[2];
+  } else {
+    const float* c = v.gradient + 3 * s.cell;
+    const int64_t sx = 3 * int64_t(v.sx), sxy = 3 * v.sxy;
+    for (int a = 0; a < 3; ++a) {
+      const float* p = c + a;
+      const float c00 = p[0] + s.wx * (p[3] - p[0]);
+      const float c10 = p[sx] + s.wx * (p[sx + 3] - p[sx]);
+      const float c01 = p[sxy] + s.wx * (p[sxy + 3] - p[sxy]);
+      const float c11 = p[sxy + sx] + s.wx * (p[sxy + sx + 3] - p[sxy + sx]);
+      const float c0 = c00 + s.wy * (c10 - c00), c1 = c01 + s.wy * (c11 - c01);
+      g[a] = c0 + s.wz * (c1 - c0);
+    }
+  }
+}
+
+template <Classification K>
+[[gnu::always_inline]] inline bool classify(const Classifier& c, float uf, float ub, Rgba& out) {
+  if constexpr (K == Classification::Preintegrated) {
+    const float a = uf * c.scale, b = ub * c.scale;
+    const int ia = std::min(int(a), c.n - 2), ib = std::min(int(b), c.n - 2);
+    if (!c.cells[int64_t(ia) * (c.n - 1) + ib]) return false;
+    const float wa = a - float(ia), wb = b - float(ib);
+    const int64_t i00 = int64_t(ia) * c.n + ib, i10 = i00 + c.n;
+    const float* A = c.alpha;
+    const float a0 = A[i00] + wb * (A[i00 + 1] - A[i00]);
+    const float a1 = A[i10] + wb * (A[i10 + 1] - A[i10]);
+    const float alpha = a0 + wa * (a1 - a0);
+    if (alpha <= 0.0f) return false;
+    const Rgba* R = c.rgba;
+    const Rgba &p00 = R[i00], &p01 = R[i00 + 1], &p10 = R[i10], &p11 = R[i10 + 1];
+    auto mix = [&](float Rgba::*ch) {
+      const float x0 = p00.*ch + wb * (p01.*ch - p00.*ch);
+      const float x1 = p10.*ch + wb * (p11.*ch - p10.*ch);
+      return x0 + wa * (x1 - x0);
+    };
+    out = {mix(&Rgba::r), mix(&Rgba::g), mix(&Rgba::b), alpha};
+    return true;
+  } else {
+    (void)ub;
+    const float a = uf * c.scale;
+    const int ia = std::min(int(a), c.n - 2);
+    const float w = a - float(ia);
+    const Rgba &p0 = c.rgba[ia], &p1 = c.rgba[ia + 1];
+    const float alpha = p0.a + w * (p1.a - p0.a);
+    if (alpha <= 0.0f) return false;
+    out = {p0.r + w * (p1.r - p0.r), p0.g + w * (p1.g - p0.g), p0.b + w * (p1.b - p0.b), alpha};
+    return true;
+  }
+}
+
+// The ray through pixel (x, y), in voxel coordinates (origin o, direction d per mm of the
+// ray), and its sample indices [k0, k_end) inside the brick's domain; empty when it misses.
+struct BrickRay {
+  Ray ray;
+  double o[3], d[3];
+  int64_t k0 = 0, k_end = 0;
+};
+
+inline BrickRay brick_ray(const Marcher& m, const Camera& cam, int x, int y, double step,
+                          double inv_step) {
+  BrickRay r{cam.ray(x, y), {}, {}};
+  const Ray& ray = r.ray;
+  r.o[0] = ray.origin.x * m.inv_spacing[0];
+  r.o[1] = ray.origin.y * m.inv_spacing[1];
+  r.o[2] = ray.origin.z * m.inv_spacing[2];
+  r.d[0] = ray.direction.x * m.inv_spacing[0];
+  r.d[1] = ray.direction.y * m.inv_spacing[1];
+  r.d[2] = ray.direction.z * m.inv_spacing[2];
+  double t_in, t_out;
+  if (!slab_interval(r.o, r.d, m.brick.domain_lo, m.brick.domain_hi, t_in, t_out)) return r;
+  r.k0 = first_index_at_or_after(t_in, step, inv_step);
+  r.k_end = first_index_at_or_after(t_out, step, inv_step);
+  return r;
+}
+
+template <Interpolation I, Classification K, bool Shade, Termination Term>
+void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, WorkCounters& wc) {
+  const Camera& cam = *m.ctx.camera;
+  const RenderParams& p = m.ctx.params;
+  const double step = p.step_mm, inv_step = 1.0 / step;
+  const ShadingParams& sh = p.shading;
+  const Rect& rect = out.rect();
+  const BrickView& view = m.view;
+  uint64_t rays = 0, skipped = 0, segments = 0, empty = 0, shaded = 0, visible_count = 0,
+           terminated = 0;
+  for (int y = rect.y0; y < rect.y1; ++y) {
+    RgbT* out_row = out.row(y);
+    // Indexed by frame x: the shared tile may start left of the frame's column 0.
+    const RgbT* shared_row = shared ? shared->row(y) - shared->rect().x0 : nullptr;
+    for (int x = rect.x0; x < rect.x1; ++x) {
+      const BrickRay r = brick_ray(m, cam, x, y, step, inv_step);
+      if (r.k_end <= r.k0) continue;
+      const Ray& ray = r.ray;
+      const double* o = r.o;
+      const double* d = r.d;
+      const int64_t k0 = r.k0, k_end = r.k_end;
+      float shared_t = 1.0f;
+      if (shared_row) {
+        // Relaxed: another thread may be blending this pixel; either value gives the same image.
+        shared_t = std::atomic_ref<float>(const_cast<float&>(shared_row[x].t))
+                       .load(std::memory_order_relaxed);
+        if (shared_t == 0.0f && p.skip_opaque) {
+          ++skipped;
+          continue;
+        }
+      }
+      ++rays;
+      // Sample positions in brick-local voxel coordinates, stepped in double.
+      const double base[3] = {o[0] - m.origin_shift[0], o[1] - m.origin_shift[1],
+                              o[2] - m.origin_shift[2]};
+      const double dx = step * d[0], dy = step * d[1], dz = step * d[2];
+      auto position_of = [&](int64_t k, double& px, double& py, double& pz) {
+        const double t = double(k) * step;
+        px = base[0] + t * d[0];
+        py = base[1] + t * d[1];
+        pz = base[2] + t * d[2];
+      };
+      double px, py, pz;
+      position_of(k0, px, py, pz);
+      Sample front{};
+      bool have_front = false;   // front located
+      bool front_value = false;  // and interpolated
+      // Lattice points a skip may cover: the empty distance d allows d - 1 voxels of travel
+      // along every axis; the margin keeps float rounding of positions on the safe side.
+      const double reach = std::max({std::abs(dx), std::abs(dy), std::abs(dz)});
+      const float inv_reach_f = float(reach > 1e-6 ? 1.0 / reach : 1e6);
+      const float skip_margin = 1e-3f * inv_reach_f;
+      float cr = 0, cg = 0, cb = 0, T = 1.0f;
+      const float stop_t = Term == Termination::Combined ? m.opaque_t / shared_t : m.opaque_t;
+      const float l[3] = {float(-ray.direction.x), float(-ray.direction.y), float(-ray.direction.z)};
+      for (int64_t k = k0; k < k_end;) {
+        if (!have_front) front = locate(view, position(view, px, py, pz));
+        if (view.empty) {
+          if (const int free = view.empty[front.cell]) {
+            // Every segment starting within free - 1 voxels of here is exactly transparent.
+            // Float and truncation keep this short: it is on the ray's critical path.
+            const int extra = std::max(0, int(float(free - 1) * inv_reach_f - skip_margin));
+            const int64_t next = std::min(k_end, k + 1 + extra);
+            empty += uint64_t(next - k);
+            if (extra == 0) {
+              px += dx;
+              py += dy;
+              pz += dz;
+            } else {
+              position_of(next, px, py, pz);
+            }
+            k = next;
+            have_front = false;
+            front_value = false;
+            continue;
+          }
+        }
+        px += dx;
+        py += dy;
+        pz += dz;
+        ++k;
+        if (!front_value) {
+          weigh(front);
+          front.value = value_at<I>(view, front);
+        }
+        Sample back = locate(view, position(view, px, py, pz));
+        weigh(back);
+        back.value = value_at<I>(view, back);
+        ++segments;
+        Rgba c;
+        const bool visible = classify<K>(m.cls, front.value, back.value, c);
+        if (Shade && (visible || !p.shading_skip)) {
+          ++shaded;
+          float g[3];
+          gradient_at<I>(view, front, g);
+          const float g2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
+          if (g2 > 1e-20f && visible) {
+            const float cosine = std::abs(g[0] * l[0] + g[1] * l[1] + g[2] * l[2]) / std::sqrt(g2);
+            const float gain = sh.ambient + sh.diffuse * cosine;
+            const float spec = sh.specular * specular_power(cosine, sh.power, m.power_int) * c.a;
+            c.r = gain * c.r + spec;
+            c.g = gain * c.g + spec;
+            c.b = gain * c.b + spec;
+          }
+        }
+        if (visible) {
+          ++visible_count;
+          cr += T * c.r;
+          cg += T * c.g;
+          cb += T * c.b;
+          T *= 1.0f - c.a;
+          if constexpr (Term != Termination::Off) {
+            if (T <= stop_t) {
+              ++terminated;
+              if (T <= m.opaque_t) T = 0.0f;
+              break;
+            }
+          }
+        }
+        front = back;
+        have_front = true;
+        front_value = true;
+      }
+      out_row[x - rect.x0] = {cr, cg, cb, T};
+    }
+  }
+  wc.rays_cast += rays;
+  wc.rays_skipped_occluded += skipped;
+  wc.segments += segments;
+  wc.empty_segments += empty;
+  wc.shaded_segments += shaded;
+  wc.visible_segments += visible_count;
+  wc.early_terminations += terminated;
+}
+
+template <Interpolation I, Classification K, bool Shade>
+MarchFn pick_termination(Termination t) {
+  switch (t) {
+    case Termination::Off: return &march_brick<I, K, Shade, Termination::Off>;
+    case Termination::Private: return &march_brick<I, K, Shade, Termination::Private>;
+    case Termination::Combined: return &march_brick<I, K, Shade, Termination::Combined>;
+  }
+  return nullptr;
+}
+
+template <Interpolation I, Classification K>
+MarchFn pick_shading(const RenderParams& p) {
+  if (p.shading.enabled) return pick_termination<I, K, true>(p.termination);
+  return pick_termination<I, K, false>(p.termination);
+}
+
+template <Interpolation I>
+MarchFn pick_classification(const RenderParams& p) {
+  if (p.classification == Classification::Preintegrated)
+    return pick_shading<I, Classification::Preintegrated>(p);
+  return pick_shading<I, Classification::PostClassification>(p);
+}
+
+MarchFn pick(const RenderParams& p) {
+  if (p.interpolation == Interpolation::Trilinear)
+    return pick_classification<Interpolation::Trilinear>(p);
+  return pick_classification<Interpolation::Nearest>(p);
+}
+
+}  // namespace
+
+namespace {
+
+// The marcher of `brick` for this frame (its view of the brick's storage and the tables).
+Marcher make_marcher(const FrameContext& ctx, const Brick& brick) {
+  const RenderParams& p = ctx.params;
+  const VolumeInfo& info = ctx.volume->info();
+  Marcher m{ctx, brick, {}, {}, {}, {}, p.opaque_transmittance(), -1};
+  m.view.scalar = brick.scalar();
+  m.view.gradient = brick.gradient();
+  m.view.sx = int(brick.storage_dims[0]);
+  m.view.sy = int(brick.storage_dims[1]);
+  m.view.sz = int(brick.storage_dims[2]);
+  m.view.sxy = brick.storage_dims[0] * brick.storage_dims[1];
+  m.view.at_border = false;
+  for (int a = 0; a < 3; ++a) {
+    m.view.at_border = m.view.at_border || brick.stored.lo[a] == 0 ||
+                       brick.stored.hi[a] == info.dims[a] || brick.storage_dims[a] != brick.stored.extent(a);
+    m.origin_shift[a] = double(brick.stored.lo[a]);
+    m.inv_spacing[a] = 1.0 / info.spacing[a];
+    // Samples are clamped to the volume's domain [0, n-1] (clamp-to-edge past its faces).
+    m.view.lo[a] = 0.0f;
+    m.view.hi[a] = float(std::min<int64_t>(brick.stored.hi[a], info.dims[a]) - 1 - brick.stored.lo[a]);
+  }
+  m.view.empty = p.empty_skip ? brick.empty_distance.data() : nullptr;
+  if (p.classification == Classification::Preintegrated) {
+    SL_CHECK(ctx.table);
+    const std::vector<uint8_t>& reach = ctx.table->nonzero_cell_reach();
+    m.cls = {ctx.table->nonzero_cells(), ctx.table->nonzero_cell_bits(),
+             reach.empty() ? nullptr : reach.data(), ctx.table->alpha_plane(), ctx.table->entries(),
+             ctx.table->resolution(),
+             float(ctx.table->resolution() - 1)};
+  } else {
+    SL_CHECK(ctx.post);
+    m.cls = {nullptr, nullptr, nullptr, nullptr, ctx.post->entries(), ctx.post->resolution(),
+             float(ctx.post->resolution() - 1)};
+  }
+  const float power = p.shading.power;
+  if (power == std::floor(power) && power <= 1024) m.power_int = int(power);
+  return m;
+}
+
+// Whether any ray of the rows `rows` (of the brick's footprint) would be marched against
+// `shared` as it is now: the marchers' own tests (the ray meets the brick's domain for at least
+// one sample, its pixel is not skipped as opaque). Bottom row first: it borders the band that
+// just marched, so the scan usually stops in it.
+bool marches_a_ray(const Marcher& m, const TileImage* shared, const Rect& rows) {
+  const Camera& cam = *m.ctx.camera;
+  const double step = m.ctx.params.step_mm, inv_step = 1.0 / step;
+  for (int y = rows.y1 - 1; y >= rows.y0; --y) {
+    const RgbT* shared_row = shared ? shared->row(y) - shared->rect().x0 : nullptr;
+    for (int x = rows.x0; x < rows.x1; ++x) {
+      const BrickRay r = brick_ray(m, cam, x, y, step, inv_step);
+      if (r.k_end <= r.k0) continue;
+      if (shared_row && m.ctx.params.skip_opaque &&
+          std::atomic_ref<float>(const_cast<float&>(shared_row[x].t))
+                  .load(std::memory_order_relaxed) == 0.0f)
+        continue;
+      return true;
+    }
+  }
+  return false;
+}
+
+// Marches the rows of `out` (the footprint `whole`, or a band of it) and counts the brick as
+// marched if these rows marched its first ray. Both marchers run here, so they count it alike.
+// Bands come top to bottom, so a band that marched decides from the rows above it: if none of
+// them would be marched now, none was, since shared pixels only ever turn opaque. (Unless one
+// turned opaque after its band was marched, with occlusion arriving mid-brick: the brick then
+// counts twice. Only the simulator's band timing renders a brick in bands.)
+void march_rows(const FrameContext& ctx, const Brick& brick, const TileImage* shared,
+                TileImage& out, const Rect& whole, WorkCounters& counters) {
+  const RenderParams& p = ctx.params;
+  const Marcher m = make_marcher(ctx, brick);
+  const bool reads_shared = p.skip_opaque || p.termination == Termination::Combined;
+  if (shared && reads_shared) SL_CHECK(shared->rect().intersect(out.rect()) == out.rect());
+  MarchFn march = detail::pick_vector_march(m);
+  if (!march) march = pick(p);
+  const uint64_t rays_before = counters.rays_cast;
+  march(m, reads_shared ? shared : nullptr, out, counters);
+  if (counters.rays_cast == rays_before) return;
+  const Rect above{whole.x0, whole.y0, whole.x1, out.rect().y0};
+  if (above.empty() || !marches_a_ray(m, reads_shared ? shared : nullptr, above))
+    counters.bricks_marched += 1;
+}
+
+}  // namespace
+
+TileImage begin_brick(const FrameContext& ctx, const Brick& brick, WorkCounters& counters) {
+  SL_CHECK(ctx.volume && ctx.camera);
+  SL_CHECK(!brick.culled && brick.data);
+  TileImage out(brick_footprint(ctx, brick));
+  counters.bricks_rendered += 1;
+  counters.footprint_pixels += uint64_t(out.rect().area());
+  return out;
+}
+
+TileImage render_brick(const FrameContext& ctx, const Brick& brick, const TileImage* shared,
+                       WorkCounters& counters) {
+  TileImage out = begin_brick(ctx, brick, counters);
+  if (!out.rect().empty()) march_rows(ctx, brick, shared, out, out.rect(), counters);
+  return out;
+}
+
+void render_brick_rows(const FrameContext& ctx, const Brick& brick, const TileImage* shared,
+                       int y0, int y1, TileImage& out, WorkCounters& counters) {
+  const Rect& r = out.rect();
+  const Rect band{r.x0, std::max(y0, r.y0), r.x1, std::min(y1, r.y1)};
+  if (band.empty()) return;
+  TileImage rows(band);
+  march_rows(ctx, brick, shared, rows, r, counters);
+  for (int y = band.y0; y < band.y1; ++y)
+    std::copy(rows.row(y), rows.row(y) + band.width(), out.row(y));
+}
+
+}  // namespace sortlast

@@ -1,0 +1,99 @@
+// The ray caster: renders one brick into a private buffer (docs/design.md, "Rendering semantics").
+//
+// For every pixel of the brick's screen footprint: a ray/box test against the brick's domain;
+// the node's shared buffer is read first and an exactly opaque pixel (T == 0) is skipped; the ray
+// then marches the global lattice t_k = k * step (mm from the ray origin), owning the segments
+// [t_k, t_k + step) whose front sample lies in its interval [t_in, t_out); each segment is
+// classified by the pre-integration table (or, for comparison, the front sample alone by the
+// post-classification table), shaded only when its opacity is non-zero, and composited front to
+// back into the private buffer. A ray stops when the pixel is opaque (see Termination).
+#pragma once
+
+#include <string>
+
+#include "kernel/render/brick.h"
+#include "kernel/render/camera.h"
+#include "kernel/render/image.h"
+#include "kernel/render/preintegration.h"
+#include "kernel/render/work_counters.h"
+
+namespace sortlast {
+
+enum class Interpolation { Trilinear, Nearest };
+enum class Classification { Preintegrated, PostClassification };
+// When a ray stops because its pixel is opaque (transmittance <= 1 - threshold):
+//  Off      never (the reference; no snapping anywhere);
+//  Private  when the brick's own accumulated opacity reaches the threshold. The image is then
+//           bit-identical for any thread count and schedule (default);
+//  Combined when shared (as read before the ray) and private opacity together reach it, as in
+//           the paper: faster, but the image depends on the schedule by up to 1 - threshold.
+enum class Termination { Off, Private, Combined };
+
+std::string to_string(Interpolation v);
+std::string to_string(Classification v);
+std::string to_string(Termination v);
+
+// Blinn-Phong with a white headlight (light and half vector along -ray): two-sided,
+// C' = (ambient + diffuse * |n.l|) * C + specular * |n.l|^power * alpha; unshaded where the
+// gradient vanishes.
+struct ShadingParams {
+  bool enabled = true;
+  float ambient = 0.2f, diffuse = 0.7f, specular = 0.2f, power = 20.0f;
+  float max_gain() const;  // largest factor shading can put on a segment's opacity
+};
+
+struct RenderParams {
+  double step_mm = 0.5;  // ray step Delta in mm
+  Interpolation interpolation = Interpolation::Trilinear;
+  Classification classification = Classification::Preintegrated;
+  int table_size = 256;
+  ShadingParams shading;
+  bool shading_skip = true;  // no gradient or shading for zero-opacity segments
+  bool empty_skip = true;    // skip segments in exactly transparent macrocells of a brick
+  bool skip_opaque = true;   // skip rays whose pixel is already opaque in the shared buffer
+  Termination termination = Termination::Private;
+  // Opacity at which a pixel counts as opaque; 0 means the default: the largest threshold whose
+  // culled light stays below 0.5/255 after shading gain (see default_opacity_threshold).
+  double opacity_threshold = 0.0;
+
+  // Transmittance at or below which a pixel snaps to opaque; -1 when nothing is thresholded.
+  float opaque_transmittance() const;
+  double effective_threshold() const;
+};
+
+double default_opacity_threshold(const ShadingParams& shading);
+
+// Everything render_brick reads. Non-owning; the pointed-to objects outlive the frame.
+struct FrameContext {
+  const BrickedVolume* volume = nullptr;
+  const Camera* camera = nullptr;
+  const PreintegrationTable* table = nullptr;        // used when Preintegrated
+  const PostClassificationTable* post = nullptr;     // used when PostClassification
+  RenderParams params;
+};
+
+// Screen rectangle a brick may cover (clipped, conservative).
+Rect brick_footprint(const FrameContext& ctx, const Brick& brick);
+
+// Renders `brick` into a new private buffer covering its footprint. `shared` is the node's shared
+// buffer (read only: its transmittance, via relaxed atomic loads; null to ignore it): the whole
+// frame, or any tile that contains the brick's footprint (a node's bounding rectangle). Adds to
+// `counters`.
+TileImage render_brick(const FrameContext& ctx, const Brick& brick, const TileImage* shared,
+                       WorkCounters& counters);
+
+// The same work in bands of rows, for a simulator that lets occlusion arriving while a brick is
+// rendered reach its later rows: begin_brick returns the brick's (transparent) private buffer
+// and counts the brick and its footprint; render_brick_rows renders the footprint's rows
+// [y0, y1) into it against `shared` as it is now, adding those rays' counters (and
+// bricks_marched for the band that marches the brick's first ray: bands top to bottom).
+// Rendering every row once gives exactly render_brick's image and counters when `shared` does
+// not change.
+TileImage begin_brick(const FrameContext& ctx, const Brick& brick, WorkCounters& counters);
+void render_brick_rows(const FrameContext& ctx, const Brick& brick, const TileImage* shared,
+                       int y0, int y1, TileImage& out, WorkCounters& counters);
+
+// Checks parameters against the volume (step within the ghost layer, positive, ...): UserError.
+void validate_render_params(const RenderParams& params, const VolumeInfo& info, int ghost);
+
+}  // namespace sortlast

@@ -1,0 +1,70 @@
+#include "kernel/render/renderer.h"
+
+#include <chrono>
+
+#include "kernel/util/error.h"
+
+namespace sortlast {
+
+namespace {
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+}  // namespace
+
+Renderer::Renderer(const VolumeSource& source, TransferFunction tf, const RendererOptions& options)
+    : options_(options), tf_(std::move(tf)) {
+  const VolumeInfo& info = source.info();
+  validate_render_params(options_.params, info, options_.ghost);
+  tf_.bind(info.window);
+  const auto t0 = std::chrono::steady_clock::now();
+  TransparencyTest transparent;
+  if (options_.params.classification == Classification::Preintegrated) {
+    table_ = std::make_unique<PreintegrationTable>(tf_, options_.params.step_mm,
+                                                   options_.params.table_size);
+    transparent = [t = table_.get()](float lo, float hi) { return t->transparent(lo, hi); };
+  } else {
+    post_ = std::make_unique<PostClassificationTable>(tf_, options_.params.step_mm);
+    transparent = [t = post_.get()](float lo, float hi) { return t->transparent(lo, hi); };
+  }
+  table_build_s_ = seconds_since(t0);
+  const BrickLayout layout(info.dims, options_.brick_size, options_.ghost);
+  const auto t1 = std::chrono::steady_clock::now();
+  volume_ = std::make_unique<BrickedVolume>(source, layout, transparent, options_.build_threads);
+  brick_build_s_ = seconds_since(t1);
+}
+
+FrameContext Renderer::context(const Camera& camera) const {
+  FrameContext ctx;
+  ctx.volume = volume_.get();
+  ctx.camera = &camera;
+  ctx.table = table_.get();
+  ctx.post = post_.get();
+  ctx.params = options_.params;
+  return ctx;
+}
+
+std::vector<int64_t> Renderer::visible_order(const Camera& camera) const {
+  const ViewSide view = ViewSide::of(camera, volume_->info().spacing);
+  std::vector<int64_t> order;
+  for (int64_t id : brick_visibility_order(volume_->layout(), view))
+    if (!volume_->brick(id).culled) order.push_back(id);
+  return order;
+}
+
+FloatImage Renderer::render(const Camera& camera, int threads, WorkCounters* counters,
+                            FrameTimings* timings) const {
+  if (threads < 1)
+    throw UserError(SourceLocation{"", 0, "render@threads"},
+                    "thread count must be >= 1, got " + std::to_string(threads));
+  FloatImage image(camera.width(), camera.height());
+  const FrameContext ctx = context(camera);
+  const std::vector<int64_t> order = visible_order(camera);
+  const auto t0 = std::chrono::steady_clock::now();
+  const WorkCounters wc = render_node(ctx, order, image, threads);
+  if (timings) timings->render_s = seconds_since(t0);
+  if (counters) *counters = wc;
+  return image;
+}
+
+}  // namespace sortlast

@@ -1,0 +1,61 @@
+// One node's whole frame, the orchestration that reads as the frame's stages:
+// classification tables for the step -> bricks (culled by the tables) -> visibility order ->
+// threaded node renderer -> float image.
+#pragma once
+
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include "kernel/render/brick.h"
+#include "kernel/render/camera.h"
+#include "kernel/render/image.h"
+#include "kernel/render/node_renderer.h"
+#include "kernel/render/preintegration.h"
+#include "kernel/render/raycaster.h"
+#include "kernel/render/transfer_function.h"
+#include "kernel/render/visibility.h"
+
+namespace sortlast {
+
+struct RendererOptions {
+  RenderParams params;
+  int brick_size = 32;
+  int ghost = 1;
+  int build_threads = 1;  // threads used to build bricks
+};
+
+struct FrameTimings {
+  double render_s = 0;  // wall time of the node renderer
+};
+
+// Owns the classification tables and the bricks; renders frames for any camera.
+// The source is only read during construction.
+class Renderer {
+ public:
+  Renderer(const VolumeSource& source, TransferFunction tf, const RendererOptions& options);
+
+  const RendererOptions& options() const { return options_; }
+  const BrickedVolume& volume() const { return *volume_; }
+  const TransferFunction& transfer_function() const { return tf_; }
+  const PreintegrationTable* table() const { return table_.get(); }
+  const PostClassificationTable* post_table() const { return post_.get(); }
+  double table_build_s() const { return table_build_s_; }
+  double brick_build_s() const { return brick_build_s_; }
+
+  FrameContext context(const Camera& camera) const;
+  // Non-culled bricks, front to back for the camera.
+  std::vector<int64_t> visible_order(const Camera& camera) const;
+  FloatImage render(const Camera& camera, int threads, WorkCounters* counters = nullptr,
+                    FrameTimings* timings = nullptr) const;
+
+ private:
+  RendererOptions options_;
+  TransferFunction tf_;
+  std::unique_ptr<PreintegrationTable> table_;
+  std::unique_ptr<PostClassificationTable> post_;
+  std::unique_ptr<BrickedVolume> volume_;
+  double table_build_s_ = 0, brick_build_s_ = 0;
+};
+
+}  // namespace sortlast

@@ -1,0 +1,63 @@
+// Transfer function: piecewise-linear RGBA over data values.
+//
+// Control points are given in data units (e.g. Hounsfield units) and mapped through the volume's
+// value window to u in [0, 1]. Colour is non-premultiplied in [0, 1]; opacity alpha_tf in [0, 1]
+// is the opacity of a path of length unit_length_mm (docs/numerics.md): extinction
+// tau(u) = -ln(1 - alpha_tf(u)) / unit_length_mm, in 1/mm. Outside the first and last point the
+// end values hold. alpha_tf is clamped to 1 - 1e-7 so that tau stays finite.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "kernel/render/volume.h"
+
+namespace sortlast {
+
+struct TfPoint {
+  double value = 0.0;          // data units
+  float r = 0, g = 0, b = 0;  // colour, [0, 1]
+  float a = 0;                // opacity per unit_length_mm, [0, 1]
+};
+
+struct TfSample {
+  double r, g, b, alpha;  // colour and alpha_tf at one value
+};
+
+class TransferFunction {
+ public:
+  static constexpr double kMaxAlpha = 1.0 - 1e-7;
+
+  TransferFunction() = default;
+  // Validates: at least one point, values finite and non-decreasing, colours and opacity in
+  // [0, 1], unit length finite and > 0. Throws UserError at `where`.
+  TransferFunction(std::vector<TfPoint> points, double unit_length_mm,
+                   const SourceLocation& where = {});
+
+  // "k transparent isosurfaces at opacity p": k tents with peak opacity `opacity` and
+  // half-width `half_width` (data units) centred at `centres`; colours from a fixed ramp.
+  static TransferFunction isosurfaces(const std::vector<double>& centres, double half_width,
+                                      double opacity, double unit_length_mm,
+                                      const SourceLocation& where = {});
+
+  const std::vector<TfPoint>& points() const { return points_; }
+  double unit_length_mm() const { return unit_length_mm_; }
+
+  // Knot positions and values in window-normalised u; call bind() first.
+  void bind(const ValueWindow& window);
+  bool bound() const { return !knots_u_.empty(); }
+  const std::vector<double>& knots_u() const { return knots_u_; }
+
+  TfSample sample(double u) const;        // at normalised u (after bind)
+  double extinction(double u) const;      // tau(u), 1/mm
+  // True if alpha_tf is zero on the whole closed interval [u0, u1] (after bind).
+  bool transparent_on(double u0, double u1) const;
+  std::string to_string() const;
+
+ private:
+  std::vector<TfPoint> points_;
+  double unit_length_mm_ = 1.0;
+  std::vector<double> knots_u_;  // points_[i].value mapped to u
+};
+
+}  // namespace sortlast

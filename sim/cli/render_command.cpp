@@ -1,0 +1,135 @@
+// `sortlast render SCENE.xml [overrides]`: renders a scene with the threaded node renderer,
+// writes the float image (EXR) and the single 8-bit quantization (PNG), prints work counters and
+// wall times.
+#include <chrono>
+#include <cstdio>
+#include <memory>
+#include <string>
+
+#include "kernel/render/image.h"
+#include "kernel/render/renderer.h"
+#include "kernel/scene/scene.h"
+#include "kernel/scene/scene_overrides.h"
+#include "kernel/util/error.h"
+#include "kernel/util/host.h"
+#include "sim/cli/commands.h"
+
+namespace sortlast::cli {
+
+namespace {
+
+struct RenderOptions {
+  std::string scene_path;
+  SceneOverrides scene;
+  std::optional<int> frames;
+  std::optional<double> azimuth_increment;
+  std::string out_exr, out_png;
+};
+
+SourceLocation option(const std::string& name) { return SourceLocation{"<command line>", 0, name}; }
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+void run(const RenderOptions& o) {
+  SceneSpec scene = load_scene(o.scene_path);
+  apply_scene_overrides(o.scene, scene);
+  const int frames = o.frames.value_or(1);
+  if (frames < 1) throw UserError(option("--frames"), "must be >= 1");
+
+  const auto t_load = std::chrono::steady_clock::now();
+  std::unique_ptr<VolumeSource> source = open_dataset(scene.dataset);
+  const double load_s = seconds_since(t_load);
+  const VolumeInfo& info = source->info();
+  scene.renderer = scene_renderer_options(scene, info);
+  const Renderer renderer(*source, scene.transfer_function, scene.renderer);
+  const BrickStats bs = renderer.volume().stats();
+
+  std::printf("dataset      %s: %lldx%lldx%lld %s, spacing %.4g x %.4g x %.4g mm, load %.3f s\n",
+              info.name.c_str(), (long long)info.dims[0], (long long)info.dims[1],
+              (long long)info.dims[2], to_string(info.type).c_str(), info.spacing[0],
+              info.spacing[1], info.spacing[2], load_s);
+  std::printf("bricks       %lld of %lld kept (%lld culled), %.1f MiB, %.2f B per owned voxel, "
+              "build %.3f s\n",
+              (long long)bs.kept, (long long)bs.bricks, (long long)bs.culled,
+              double(bs.bytes) / (1 << 20), bs.bytes_per_voxel(), renderer.brick_build_s());
+  const RenderParams& p = scene.renderer.params;
+  std::printf("render       step %.4g mm, %s, %s (table %d, %.3f s), shading %s%s, termination %s, "
+              "threshold %.6f, %d thread(s), %dx%d\n",
+              p.step_mm, to_string(p.interpolation).c_str(), to_string(p.classification).c_str(),
+              p.table_size, renderer.table_build_s(), p.shading.enabled ? "on" : "off",
+              p.shading_skip ? " (skip transparent)" : "", to_string(p.termination).c_str(),
+              p.effective_threshold(), scene.threads, scene.width, scene.height);
+
+  FloatImage image;
+  WorkCounters wc;
+  for (int f = 0; f < frames; ++f) {
+    CameraSpec cam = scene.camera;
+    cam.azimuth_deg += f * o.azimuth_increment.value_or(0.0);
+    const Camera camera = make_camera(cam, info, scene.width, scene.height);
+    FrameTimings timing;
+    const double cpu0 = process_cpu_seconds();
+    image = renderer.render(camera, scene.threads, &wc, &timing);
+    const double cpu_s = process_cpu_seconds() - cpu0;
+    std::printf("frame %-6d %.1f ms, %.1f M segments/s, %.1f M shaded segments/s, cpu %.1f ms\n",
+                f, timing.render_s * 1e3, double(wc.segments) / timing.render_s * 1e-6,
+                double(wc.shaded_segments) / timing.render_s * 1e-6, cpu_s * 1e3);
+  }
+  std::printf("counters     %s\n", wc.to_string().c_str());
+  std::printf("peak memory  %.1f MiB resident\n", double(peak_resident_bytes()) / (1 << 20));
+  if (!o.out_exr.empty()) {
+    write_exr(image, o.out_exr);
+    std::printf("wrote        %s\n", o.out_exr.c_str());
+  }
+  if (!o.out_png.empty()) {
+    write_png(quantize_rgb(image), o.out_png);
+    std::printf("wrote        %s\n", o.out_png.c_str());
+  }
+}
+
+}  // namespace
+
+void add_render_command(CLI::App& app) {
+  auto opts = std::make_shared<RenderOptions>();
+  CLI::App* cmd = app.add_subcommand(
+      "render", "Render a scene (XML) with the threaded node renderer; write EXR and PNG");
+  cmd->add_option("scene", opts->scene_path, "Scene XML file (see experiments/README.md)")
+      ->required();
+  cmd->add_option("--dataset", opts->scene.dataset, "Dataset: a name (head-ct), generator or file");
+  cmd->add_option("--dataset-option", opts->scene.dataset_options,
+                  "Dataset option key=value (same keys as <dataset>), repeatable");
+  cmd->add_option("--tf", opts->scene.transfer_function, "Transfer function: preset name or XML file");
+  cmd->add_option("--projection", opts->scene.projection, "perspective or orthographic")
+      ->check(CLI::IsMember({"perspective", "orthographic"}));
+  cmd->add_option("--azimuth", opts->scene.azimuth, "Orbit azimuth, degrees");
+  cmd->add_option("--elevation", opts->scene.elevation, "Orbit elevation, degrees");
+  cmd->add_option("--distance", opts->scene.distance, "Orbit distance, mm");
+  cmd->add_option("--fov", opts->scene.fov, "Vertical view angle, degrees");
+  cmd->add_option("--size", opts->scene.size, "Image size WIDTHxHEIGHT");
+  cmd->add_option("--step", opts->scene.step, "Ray step (unit: --step-unit)");
+  cmd->add_option("--step-unit", opts->scene.step_unit, "voxel (smallest spacing) or mm")
+      ->check(CLI::IsMember({"voxel", "mm"}));
+  cmd->add_option("--brick-size", opts->scene.brick_size, "Brick edge in voxels");
+  cmd->add_option("--table-size", opts->scene.table_size, "Pre-integration table resolution");
+  cmd->add_option("--interpolation", opts->scene.interpolation, "trilinear or nearest")
+      ->check(CLI::IsMember({"trilinear", "nearest"}));
+  cmd->add_option("--classification", opts->scene.classification, "preintegrated or post")
+      ->check(CLI::IsMember({"preintegrated", "post"}));
+  cmd->add_option("--termination", opts->scene.termination, "off, private or combined")
+      ->check(CLI::IsMember({"off", "private", "combined"}));
+  cmd->add_option("--shading", opts->scene.shading, "on or off");
+  cmd->add_option("--shading-skip", opts->scene.shading_skip, "Skip shading of transparent segments: on/off");
+  cmd->add_option("--skip-opaque", opts->scene.skip_opaque, "Skip rays of opaque pixels: on/off");
+  cmd->add_option("--empty-skip", opts->scene.empty_skip,
+                  "Skip exactly transparent space inside bricks: on/off");
+  cmd->add_option("--threads", opts->scene.threads, "Render threads");
+  cmd->add_option("--frames", opts->frames, "Frames to render (timed one by one)");
+  cmd->add_option("--azimuth-increment", opts->azimuth_increment,
+                  "Azimuth change between frames, degrees");
+  cmd->add_option("--out-exr", opts->out_exr, "Write the float image (EXR, 32-bit RGBA)");
+  cmd->add_option("--out-png", opts->out_png, "Write the 8-bit image (PNG, RGB)");
+  cmd->callback([opts] { run(*opts); });
+}
+
+}  // namespace sortlast::cli

@@ -1,0 +1,312 @@
+// Rendering (kernel/render/renderer.h) the way `sortlast render` does it: a scene file (or
+// defaults), overrides with the CLI's names and checks (kernel/scene/scene_overrides.h), then the
+// renderer. Frames come back as numpy arrays over the C++ image, without a copy.
+#include <pybind11/stl.h>
+
+#include <algorithm>
+#include <memory>
+#include <optional>
+#include <string>
+#include <utility>
+
+#include "kernel/render/camera.h"
+#include "kernel/render/image.h"
+#include "kernel/render/renderer.h"
+#include "kernel/render/work_counters.h"
+#include "kernel/scene/scene.h"
+#include "kernel/scene/scene_overrides.h"
+#include "kernel/verify/image_metrics.h"
+#include "kernel/verify/reference.h"
+#include "sim/python/bindings.h"
+
+namespace sortlast::python {
+
+namespace {
+
+static_assert(sizeof(RgbT) == 4 * sizeof(float), "RgbT is read by numpy as 4 packed floats");
+
+// Owns a frame's pixels while numpy arrays look at them.
+struct ImageBuffer {
+  FloatImage image;
+};
+
+py::dict counters_dict(const WorkCounters& c) {
+  py::dict d;
+  d["bricks_rendered"] = c.bricks_rendered;
+  d["bricks_marched"] = c.bricks_marched;
+  d["footprint_pixels"] = c.footprint_pixels;
+  d["rays_cast"] = c.rays_cast;
+  d["rays_skipped_occluded"] = c.rays_skipped_occluded;
+  d["segments"] = c.segments;
+  d["empty_segments"] = c.empty_segments;
+  d["shaded_segments"] = c.shaded_segments;
+  d["visible_segments"] = c.visible_segments;
+  d["early_terminations"] = c.early_terminations;
+  d["pixels_blended"] = c.pixels_blended;
+  return d;
+}
+
+// An RGBA array (height, width, 4) as a FloatImage (copied; transmittance = 1 - alpha).
+FloatImage image_from_array(
+    const py::array_t<float, py::array::c_style | py::array::forcecast>& rgba) {
+  if (rgba.ndim() != 3 || rgba.shape(2) != 4 || rgba.shape(0) < 1 || rgba.shape(1) < 1)
+    throw py::value_error("expected an RGBA image of shape (height, width, 4)");
+  FloatImage image(int(rgba.shape(1)), int(rgba.shape(0)));
+  const float* in = rgba.data();
+  for (RgbT& p : image.pixels()) {
+    p = RgbT{in[0], in[1], in[2], 1.0f - in[3]};
+    in += 4;
+  }
+  return image;
+}
+
+std::string text_or_empty(py::handle value) { return value.is_none() ? "" : option_text(value); }
+
+// The keyword arguments of render() as the CLI's overrides.
+SceneOverrides overrides_from(const py::dict& kw) {
+  SceneOverrides o;
+  o.origin = "sortlast.render";
+  const auto text = [&](const char* key) { return kw.contains(key) ? text_or_empty(kw[key]) : ""; };
+  const auto number = [&](const char* key) -> std::optional<double> {
+    if (!kw.contains(key) || kw[key].is_none()) return std::nullopt;
+    return kw[key].cast<double>();
+  };
+  const auto integer = [&](const char* key) -> std::optional<int> {
+    if (!kw.contains(key) || kw[key].is_none()) return std::nullopt;
+    return kw[key].cast<int>();
+  };
+  o.dataset = text("dataset");
+  if (kw.contains("dataset_options")) o.dataset_options = key_value_strings(kw["dataset_options"]);
+  o.projection = text("projection");
+  o.azimuth = number("azimuth");
+  o.elevation = number("elevation");
+  o.distance = number("distance");
+  o.fov = number("fov");
+  if (kw.contains("size") && !kw["size"].is_none()) {
+    const auto [w, h] = kw["size"].cast<std::pair<int64_t, int64_t>>();
+    o.size = std::to_string(w) + "x" + std::to_string(h);
+  }
+  o.step = number("step");
+  o.step_unit = text("step_unit");
+  o.brick_size = integer("brick_size");
+  o.threads = integer("threads");
+  o.table_size = integer("table_size");
+  o.interpolation = text("interpolation");
+  o.classification = text("classification");
+  o.termination = text("termination");
+  o.shading = text("shading");
+  o.shading_skip = text("shading_skip");
+  o.skip_opaque = text("skip_opaque");
+  o.empty_skip = text("empty_skip");
+  return o;
+}
+
+const char* const kRenderKeys[] = {
+    "dataset", "dataset_options", "projection", "azimuth", "elevation", "distance", "fov",
+    "size", "step", "step_unit", "brick_size", "threads", "table_size", "interpolation",
+    "classification", "termination", "shading", "shading_skip", "skip_opaque", "empty_skip"};
+
+// The scene render() and render_reference() work on: the file (if any) with the keyword
+// overrides, the volume or dataset, the transfer function object or name.
+struct ResolvedScene {
+  SceneSpec scene;
+  std::shared_ptr<VolumeSource> volume;  // given by the caller, else opened from scene.dataset
+};
+
+ResolvedScene resolve_scene(const char* who, const std::optional<std::string>& scene_path,
+                            const std::shared_ptr<VolumeSource>& volume,
+                            py::handle transfer_function, const py::kwargs& kw,
+                            const std::vector<std::string>& extra_keys = {}) {
+  for (auto item : kw) {
+    const std::string key = py::str(item.first).cast<std::string>();
+    bool known = std::find(extra_keys.begin(), extra_keys.end(), key) != extra_keys.end();
+    for (const char* k : kRenderKeys) known = known || key == k;
+    if (!known)
+      throw py::type_error(std::string(who) + "() got an unexpected keyword argument '" + key +
+                           "'");
+  }
+  ResolvedScene r;
+  r.scene = scene_path ? load_scene(*scene_path) : SceneSpec{};
+  SceneOverrides o = overrides_from(kw);
+  o.origin = std::string("sortlast.") + who;
+  const bool tf_object = py::isinstance<TransferFunction>(transfer_function);
+  if (!transfer_function.is_none() && !tf_object) o.transfer_function = option_text(transfer_function);
+  apply_scene_overrides(o, r.scene);
+  if (tf_object) r.scene.transfer_function = transfer_function.cast<TransferFunction>();
+
+  const SourceLocation here{o.origin, 0, ""};
+  if (volume && !o.dataset.empty())
+    throw UserError(here, "give either volume or dataset, not both");
+  if (!scene_path && !volume && o.dataset.empty())
+    throw UserError(here, "needs a scene file, a volume or a dataset");
+  if (!scene_path && transfer_function.is_none())
+    throw UserError(here, "needs a transfer_function when no scene file is given");
+  r.volume = volume;
+  return r;
+}
+
+py::tuple render(const std::optional<std::string>& scene_path,
+                 const std::shared_ptr<VolumeSource>& volume, py::handle transfer_function,
+                 const py::kwargs& kw) {
+  ResolvedScene r = resolve_scene("render", scene_path, volume, transfer_function, kw);
+  WorkCounters counters;
+  FrameTimings timing;
+  FloatImage image;
+  {
+    py::gil_scoped_release release;
+    std::shared_ptr<VolumeSource> source = r.volume;
+    if (!source) source = open_dataset(r.scene.dataset);
+    const VolumeInfo& info = source->info();
+    const Renderer renderer(*source, r.scene.transfer_function,
+                            scene_renderer_options(r.scene, info));
+    const Camera camera = make_camera(r.scene.camera, info, r.scene.width, r.scene.height);
+    image = renderer.render(camera, r.scene.threads, &counters, &timing);
+  }
+  py::dict c = counters_dict(counters);
+  c["render_s"] = timing.render_s;  // the frame alone, without building bricks and tables
+  return py::make_tuple(frame_to_array(std::move(image)), c);
+}
+
+py::object render_reference_py(const std::optional<std::string>& scene_path,
+                               const std::shared_ptr<VolumeSource>& volume,
+                               py::handle transfer_function, double step_voxels, bool check,
+                               const py::kwargs& kw) {
+  ResolvedScene r = resolve_scene("render_reference", scene_path, volume, transfer_function, kw);
+  FloatImage image;
+  double change = 0;
+  {
+    py::gil_scoped_release release;
+    std::shared_ptr<VolumeSource> source = r.volume;
+    if (!source) source = open_dataset(r.scene.dataset);
+    const VolumeInfo& info = source->info();
+    const Camera camera = make_camera(r.scene.camera, info, r.scene.width, r.scene.height);
+    ReferenceOptions o;
+    o.step_voxels = step_voxels;
+    o.shading = r.scene.renderer.params.shading;
+    o.threads = r.scene.threads;
+    image = check ? render_reference_checked(*source, r.scene.transfer_function, camera, o, change)
+                  : render_reference(*source, r.scene.transfer_function, camera, o);
+  }
+  py::array array = frame_to_array(std::move(image));
+  if (!check) return array;
+  return py::make_tuple(array, change);
+}
+
+}  // namespace
+
+py::array frame_to_array(FloatImage image) {
+  // Transmittance to alpha in place, so that numpy sees RGBA as EXR files hold it.
+  for (RgbT& p : image.pixels()) p.t = 1.0f - p.t;
+  const py::ssize_t w = image.width(), h = image.height();
+  py::object owner = py::cast(ImageBuffer{std::move(image)});
+  ImageBuffer& b = owner.cast<ImageBuffer&>();
+  constexpr py::ssize_t kFloat = sizeof(float);
+  return py::array(py::dtype::of<float>(), {h, w, py::ssize_t(4)}, {w * 4 * kFloat, 4 * kFloat, kFloat},
+                   b.image.pixels().data(), owner);
+}
+
+void register_render(py::module_& m) {
+  py::class_<ImageBuffer>(m, "ImageBuffer",
+                          "The C++ frame behind an image array (the array's base): owns the "
+                          "pixels while any array looks at them.")
+      .def_property_readonly("width", [](const ImageBuffer& b) { return b.image.width(); })
+      .def_property_readonly("height", [](const ImageBuffer& b) { return b.image.height(); })
+      .def_property_readonly(
+          "address",
+          [](const ImageBuffer& b) { return reinterpret_cast<uintptr_t>(b.image.pixels().data()); },
+          "Address of the first pixel in C++ memory.");
+
+  m.def("render", &render, py::arg("scene") = py::none(), py::kw_only(),
+        py::arg("volume") = py::none(), py::arg("transfer_function") = py::none(), R"(
+Renders one frame with the threaded node renderer, as `sortlast render` does.
+
+scene: a scene XML file (experiments/README.md), or None for the defaults (1024x768, step 0.5
+voxel, ...), which then need a volume or dataset and a transfer_function.
+volume: a VolumeSource/Volume to render instead of the scene's dataset.
+transfer_function: a TransferFunction, or a preset name or XML file (as --tf).
+Further keywords are the overrides of `sortlast render`, with the same checks: dataset (name,
+generator or file) and dataset_options (dict of <dataset> keys), projection ('perspective',
+'orthographic'), azimuth, elevation (degrees), distance (mm), fov (degrees), size
+((width, height) pixels), step (in step_unit) and step_unit ('voxel', 'mm'), brick_size
+(voxels), threads, table_size (bins), interpolation ('trilinear', 'nearest'), classification
+('preintegrated', 'post'), termination ('off', 'private', 'combined'), and shading,
+shading_skip, skip_opaque, empty_skip (bool or 'on'/'off').
+
+Returns (image, counters): image is a float32 array (height, width, 4) of premultiplied RGBA
+(alpha = 1 - transmittance; row 0 is the top), sharing the C++ frame's memory (its base is an
+ImageBuffer); counters is a dict of the kernel's work counters (bricks_rendered, rays_cast,
+segments, ...) plus render_s, the frame's wall time in seconds (not counting the bricks' and
+tables' construction). The GIL is released while rendering.)");
+
+  m.def("render_reference", &render_reference_py, py::arg("scene") = py::none(), py::kw_only(),
+        py::arg("volume") = py::none(), py::arg("transfer_function") = py::none(),
+        py::arg("step_voxels") = 1.0 / 64, py::arg("check") = false, R"(
+The reference image of a scene (kernel/verify/reference.h): the emission-absorption integral in
+double precision along every ray, by the midpoint rule with sub-steps of at most step_voxels (voxels
+of the smallest spacing) inside each trilinear cell, shaded as the kernel shades. Slow: for error
+measurements. The scene is given as for render() (file, overrides, volume, transfer_function;
+threads sets the threads used; step and classification are ignored). Returns the image as render()
+does, or with check=True (image, change): change is the largest channel difference to the reference
+at half the step, i.e. how far the reference itself is from converged.)");
+  m.def(
+      "read_exr",
+      [](const std::string& path) {
+        FloatImage image;
+        {
+          py::gil_scoped_release release;
+          image = read_exr(path);
+        }
+        return frame_to_array(std::move(image));
+      },
+      py::arg("path"), "Reads an EXR file (R, G, B, A) as a float32 array (height, width, 4).");
+  m.def(
+      "write_exr",
+      [](const py::array_t<float, py::array::c_style | py::array::forcecast>& rgba,
+         const std::string& path) { write_exr(image_from_array(rgba), path); },
+      py::arg("image"), py::arg("path"),
+      "Writes an RGBA array (height, width, 4) as 32-bit float EXR (written to a temporary file "
+      "and renamed).");
+  m.def(
+      "quantize",
+      [](const py::array_t<float, py::array::c_style | py::array::forcecast>& rgba) {
+        const Image8 q = quantize_rgb(image_from_array(rgba));
+        py::array_t<uint8_t> out({py::ssize_t(q.height), py::ssize_t(q.width),
+                                  py::ssize_t(q.channels)});
+        std::copy(q.data.begin(), q.data.end(), out.mutable_data());
+        return out;
+      },
+      py::arg("image"),
+      "The 8-bit image the PNG output holds: round(clamp(c, 0, 1) * 255) of the premultiplied "
+      "colour, as uint8 (height, width, channels).");
+  m.def(
+      "write_png",
+      [](const py::array_t<float, py::array::c_style | py::array::forcecast>& rgba,
+         const std::string& path) { write_png(quantize_rgb(image_from_array(rgba)), path); },
+      py::arg("image"), py::arg("path"),
+      "Writes the 8-bit quantization of an RGBA array (height, width, 4) as PNG.");
+  m.def(
+      "image_errors",
+      [](const py::array_t<float, py::array::c_style | py::array::forcecast>& test,
+         const py::array_t<float, py::array::c_style | py::array::forcecast>& reference,
+         double data_range) {
+        const ImageErrors e =
+            image_errors(image_from_array(test), image_from_array(reference), data_range);
+        py::dict d;
+        d["max_abs"] = e.max_abs;
+        d["rmse"] = e.rmse;
+        d["psnr_float"] = e.psnr_float;
+        d["psnr_8bit"] = e.psnr_8bit;
+        d["ssim"] = e.ssim;
+        d["differing_8bit"] = e.differing_8bit;
+        d["max_8bit"] = e.max_8bit;
+        return d;
+      },
+      py::arg("test"), py::arg("reference"), py::arg("data_range") = 1.0,
+      R"(Errors of a test image against a reference (RGBA arrays of one shape), over the
+premultiplied colour channels: max_abs and rmse (channel units), psnr_float (dB, peak 1),
+psnr_8bit (dB, peak 255, on the quantized images), ssim (11x11 Gaussian window, sigma 1.5,
+K1 0.01, K2 0.03, the given data range; mean of r, g, b), differing_8bit (fraction of pixels
+whose 8-bit colour differs) and max_8bit (largest 8-bit difference).)");
+}
+
+}  // namespace sortlast::python

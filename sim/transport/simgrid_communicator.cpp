@@ -1,0 +1,186 @@
+#include "sim/transport/simgrid_communicator.h"
+
+#include <string>
+
+#include "kernel/util/error.h"
+
+namespace sortlast::sim {
+
+namespace s4u = simgrid::s4u;
+
+void execute_ops(double ops) {
+  if (ops > 0) s4u::this_actor::execute(ops);
+}
+
+void SimGridCommunicator::send(int dest, int tag, std::vector<std::byte> payload) {
+  SL_CHECK(dest >= 0 && dest < size_);
+  const uint64_t wire = message_bytes(payload.size());
+  count_sent(payload.size());
+  auto* e = new Envelope{Message{rank_, tag, std::move(payload)}, next_sequence_[{dest, tag}]++};
+  s4u::Mailbox* box = mailbox(dest, tag);
+  if (tag == kSpanTag)
+    box->put_init(e, wire)->detach([](void* p) { delete static_cast<Envelope*>(p); });
+  else
+    pending_.push_back(box->put_async(e, wire));
+}
+
+void SimGridCommunicator::post_receive(int tag, int source, size_t max_bytes) {
+  SL_CHECK(source >= 0 && source < size_);
+  Posted& p = posted_[tag];
+  p.slots.push_back(std::make_unique<Envelope*>(nullptr));
+  p.comms.push_back(mailbox(rank_, tag)->get_async<Envelope>(p.slots.back().get()));
+  p.expected.emplace(source, max_bytes);
+}
+
+void SimGridCommunicator::await(int tag, PollBackoff& backoff) {
+  const auto posted = posted_.find(tag);
+  if (posted == posted_.end() || posted->second.comms.empty())
+    return Communicator::await(tag, backoff);
+  s4u::Comm::wait_any(posted->second.comms);
+}
+
+void SimGridCommunicator::hold(Envelope* arrived) {
+  std::unique_ptr<Envelope> e(arrived);
+  const Message& m = e->message;
+  held_[{m.source, m.tag}].emplace(e->sequence, std::move(e->message));
+}
+
+std::optional<Message> SimGridCommunicator::next_in_order(int tag) {
+  for (auto& [key, queue] : held_) {
+    if (key.second != tag || queue.empty()) continue;
+    uint64_t& expected = next_expected_[key];
+    if (queue.begin()->first != expected) continue;
+    ++expected;
+    Message m = std::move(queue.begin()->second);
+    queue.erase(queue.begin());
+    count_received(m.payload.size());
+    return m;
+  }
+  return std::nullopt;
+}
+
+std::optional<Message> SimGridCommunicator::try_receive(int tag) {
+  const auto posted = posted_.find(tag);
+  if (posted != posted_.end()) {
+    if (posted->second.comms.empty()) return std::nullopt;
+    const ssize_t i = s4u::Comm::test_any(posted->second.comms);
+    if (i < 0) return std::nullopt;
+    return take_posted(posted->second, size_t(i));
+  }
+  // Standing receives complete in any order; messages are handed out in send order per source.
+  const auto standing = standing_.find(tag);
+  if (standing != standing_.end()) {
+    for (ssize_t i; (i = s4u::Comm::test_any(standing->second.comms)) >= 0;)
+      hold_arrived(standing->second, tag, size_t(i));
+  } else {
+    s4u::Mailbox* box = mailbox(rank_, tag);
+    while (box->listen()) hold(box->get<Envelope>());
+  }
+  return next_in_order(tag);
+}
+
+void SimGridCommunicator::keep_standing_receives(int tag, int standing) {
+  SL_CHECK(!posted_.count(tag) && !standing_.count(tag));
+  SL_CHECK_GE(standing, 1);
+  Posted& p = standing_[tag];
+  for (int k = 0; k < standing; ++k) post_standing(p, tag);
+}
+
+void SimGridCommunicator::stop_standing_receives(int tag) {
+  const auto standing = standing_.find(tag);
+  if (standing == standing_.end()) return;
+  for (const s4u::CommPtr& c : standing->second.comms) c->cancel();
+  standing_.erase(standing);
+}
+
+void SimGridCommunicator::post_standing(Posted& p, int tag) {
+  p.slots.push_back(std::make_unique<Envelope*>(nullptr));
+  p.comms.push_back(mailbox(rank_, tag)->get_async<Envelope>(p.slots.back().get()));
+}
+
+// Holds the message of the completed standing receive i and posts another in its place.
+void SimGridCommunicator::hold_arrived(Posted& p, int tag, size_t i) {
+  hold(*p.slots[i]);
+  p.comms.erase(p.comms.begin() + std::ptrdiff_t(i));
+  p.slots.erase(p.slots.begin() + std::ptrdiff_t(i));
+  post_standing(p, tag);
+}
+
+void SimGridCommunicator::sleep(std::chrono::microseconds d) {
+  s4u::this_actor::sleep_for(std::chrono::duration<double>(d).count());
+}
+
+Message SimGridCommunicator::receive(int tag) {
+  const auto posted = posted_.find(tag);
+  if (posted != posted_.end()) {
+    if (posted->second.comms.empty())
+      throw InternalError("SimGridCommunicator rank " + std::to_string(rank_) + ": receive(tag " +
+                          std::to_string(tag) +
+                          ") with every posted receive taken would wait forever");
+    return take_posted(posted->second, size_t(s4u::Comm::wait_any(posted->second.comms)));
+  }
+  s4u::Mailbox* box = mailbox(rank_, tag);
+  const auto standing = standing_.find(tag);
+  for (;;) {
+    if (std::optional<Message> m = next_in_order(tag)) return std::move(*m);
+    if (standing == standing_.end())
+      hold(box->get<Envelope>());
+    else
+      hold_arrived(standing->second, tag, size_t(s4u::Comm::wait_any(standing->second.comms)));
+  }
+}
+
+// Takes the completed receive i: the message must be one of those posted for.
+Message SimGridCommunicator::take_posted(Posted& p, size_t i) {
+  std::unique_ptr<Envelope> e(*p.slots[i]);
+  Message* m = &e->message;
+  p.comms.erase(p.comms.begin() + std::ptrdiff_t(i));
+  p.slots.erase(p.slots.begin() + std::ptrdiff_t(i));
+  const auto it = p.expected.find(m->source);
+  if (it == p.expected.end() || m->payload.size() > it->second)
+    throw InternalError("SimGridCommunicator rank " + std::to_string(rank_) + ": message of " +
+                        std::to_string(m->payload.size()) + " bytes with tag " +
+                        std::to_string(m->tag) + " from rank " + std::to_string(m->source) +
+                        " matches no posted receive");
+  p.expected.erase(it);
+  count_received(m->payload.size());
+  return std::move(*m);
+}
+
+void SimGridCommunicator::wait_sent() {
+  s4u::Comm::wait_all(pending_);
+  pending_.clear();
+}
+
+void SimGridCommunicator::work(ProtocolWork kind, double amount) {
+  execute_ops(price(cost_, kind) * amount);
+}
+
+s4u::Mailbox* SimGridCommunicator::mailbox(int rank, int tag) const {
+  return s4u::Mailbox::by_name("m-" + std::to_string(frame_) + "-" + std::to_string(rank) + "-" +
+                               std::to_string(tag));
+}
+
+double SimGridCommunicator::price(const CostModel& cost, ProtocolWork kind) {
+  switch (kind) {
+    case ProtocolWork::EncodedBytes:
+      return cost.per_encoded_byte;
+    case ProtocolWork::LzoCompressedBytes:
+      return cost.per_lzo_compressed_byte;
+    case ProtocolWork::LzoDecompressedBytes:
+      return cost.per_lzo_decompressed_byte;
+    case ProtocolWork::QuantizedPixels:
+      return cost.per_quantized_pixel;
+    case ProtocolWork::CompositedPixels:
+      return cost.per_composited_pixel;
+    case ProtocolWork::ScannedPixels:
+      return cost.per_scanned_pixel;
+    case ProtocolWork::AppliedSpanPixels:
+      return cost.per_span_pixel_applied;
+    case ProtocolWork::Polls:
+      return cost.per_poll;
+  }
+  throw InternalError("SimGridCommunicator: unknown ProtocolWork " + std::to_string(int(kind)));
+}
+
+}  // namespace sortlast::sim

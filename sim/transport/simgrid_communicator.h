@@ -1,0 +1,104 @@
+// The kernel's Communicator (kernel/cluster/communicator.h) over SimGrid mailboxes: the simulator's
+// transport of the shared compositing and occlusion protocol.
+//
+// One endpoint per (frame, rank): ranks 0 .. n-1 are the nodes, rank n the master, and a frame's
+// messages never meet another frame's. A message is charged its wire size (message_bytes) on the
+// platform's route. Span messages are fire-and-forget, as MPI's eager protocol sends small
+// messages; wait_sent() waits until the others (fragments, tiles) are received. The protocol's
+// local work (Communicator::work) is executed on the calling actor's host, priced by the cost
+// model (reference operations: 1 operation = 1 ns of a calibration-host core).
+//
+// Posted receives are asynchronous gets (get_async) on the endpoint's mailbox of the tag, taken
+// with Comm::test_any / wait_any in completion order. In SimGrid a transfer starts only when a
+// receive matches it, so a posted get is what lets a fragment flow the moment it is sent, and
+// several fragments share the links at once, as MPI_Irecv posted ahead of the sends does. A
+// permanent receiver (Mailbox::set_receiver) would start every transfer eagerly as well; a
+// receive posted by the protocol itself keeps the rendezvous of large MPI messages, which wait
+// for their receive, and the check that every message was expected.
+//
+// Every call must come from a SimGrid actor; an endpoint is used by one actor.
+#pragma once
+
+#include <chrono>
+#include <cstddef>
+#include <map>
+#include <memory>
+#include <optional>
+#include <set>
+#include <simgrid/s4u.hpp>
+#include <utility>
+#include <vector>
+
+#include "kernel/cluster/communicator.h"
+#include "sim/cost_model.h"
+
+namespace sortlast::sim {
+
+// Executes `ops` reference operations on the calling actor's host (nothing for ops <= 0).
+void execute_ops(double ops);
+
+class SimGridCommunicator final : public Communicator {
+ public:
+  // `cost` must outlive the endpoint.
+  SimGridCommunicator(int frame, int rank, int size, const CostModel& cost)
+      : frame_(frame), rank_(rank), size_(size), cost_(cost) {}
+
+  int rank() const override { return rank_; }
+  int size() const override { return size_; }
+  void send(int dest, int tag, std::vector<std::byte> payload) override;
+  void post_receive(int tag, int source, size_t max_bytes) override;
+  std::optional<Message> try_receive(int tag) override;
+  Message receive(int tag) override;
+  void wait_sent() override;
+  void work(ProtocolWork kind, double amount) override;
+  void sleep(std::chrono::microseconds d) override;
+  // Waits for the next posted receive of `tag` to complete (the simulator needs no polling).
+  void await(int tag, PollBackoff& backoff) override;
+
+  // Keeps `standing` (>= 1) receives posted for messages with `tag` from any source until
+  // stop_standing_receives(tag): their transfers start as soon as they are sent, at most
+  // `standing` at a time (more wait for a receive to free up), as small messages go out eagerly
+  // over MPI and TCP; try_receive returns those fully arrived, in send order per source. The
+  // spans use them: the communication thread looks for spans between its other work. Stop only
+  // when no message of the tag is still on its way (its unmatched receives are cancelled).
+  void keep_standing_receives(int tag, int standing);
+  void stop_standing_receives(int tag);
+
+  // Reference operations per unit of `kind` under `cost`.
+  static double price(const CostModel& cost, ProtocolWork kind);
+
+ private:
+  // What travels: the message and its number among those from this source to the destination
+  // with its tag, so that the receiver hands them out in send order (FIFO per source, as TCP
+  // and MPI deliver) although eager transfers may complete out of order.
+  struct Envelope {
+    Message message;
+    uint64_t sequence = 0;
+  };
+  using SourceTag = std::pair<int, int>;
+
+  // The receives posted for one tag and not yet taken (comms[i] writes into *slots[i]).
+  struct Posted {
+    std::vector<simgrid::s4u::CommPtr> comms;
+    std::vector<std::unique_ptr<Envelope*>> slots;
+    std::multimap<int, size_t> expected;  // source -> max payload bytes
+  };
+
+  simgrid::s4u::Mailbox* mailbox(int rank, int tag) const;
+  Message take_posted(Posted& posted, size_t i);
+  void hold(Envelope* arrived);  // takes ownership
+  void post_standing(Posted& standing, int tag);
+  void hold_arrived(Posted& standing, int tag, size_t i);
+  std::optional<Message> next_in_order(int tag);  // the next in send order from any source
+
+  int frame_, rank_, size_;
+  const CostModel& cost_;
+  std::vector<simgrid::s4u::CommPtr> pending_;  // fragments and tiles sent, maybe not received
+  std::map<int, Posted> posted_;                // by tag
+  std::map<int, Posted> standing_;              // by tag (their `expected` is unused)
+  std::map<std::pair<int, int>, uint64_t> next_sequence_;  // (destination, tag) -> next to send
+  std::map<SourceTag, std::map<uint64_t, Message>> held_;  // arrived, by sequence
+  std::map<SourceTag, uint64_t> next_expected_;            // (source, tag) -> next to hand out
+};
+
+}  // namespace sortlast::sim

@@ -1,0 +1,123 @@
+// Shared pieces of the cluster tests: a small scene rendered whole and per node, and direct
+// send on a Stepped loopback. The reference for every composited image is the single-node
+// render of the same scene.
+#pragma once
+
+#include <catch2/catch.hpp>
+
+#include <cstring>
+#include <memory>
+#include <vector>
+
+#include "kernel/cluster/decomposition.h"
+#include "kernel/cluster/direct_send.h"
+#include "kernel/cluster/direct_send_driver.h"
+#include "kernel/cluster/loopback.h"
+#include "kernel/render/node_renderer.h"
+#include "kernel/render/renderer.h"
+#include "tests/cpp/test_support.h"
+
+namespace sortlast::test {
+
+inline const std::vector<int> kNodeCounts{1, 2, 3, 5, 7, 13, 32, 48, 64};
+
+inline bool same_bits(const TileImage& a, const TileImage& b) {
+  return a.rect() == b.rect() &&
+         std::memcmp(a.pixels().data(), b.pixels().data(), a.pixels().size() * sizeof(RgbT)) == 0;
+}
+
+// Pastes tiles into a frame.
+inline FloatImage frame_of(const std::vector<TileImage>& tiles, int width, int height) {
+  FloatImage out(width, height);
+  for (const TileImage& t : tiles)
+    for (int y = t.rect().y0; y < t.rect().y1; ++y)
+      std::memcpy(out.row(y) + t.rect().x0, t.row(y), size_t(t.width()) * sizeof(RgbT));
+  return out;
+}
+
+// A small scene rendered whole and per node.
+struct Scene {
+  std::unique_ptr<Volume> volume;
+  std::unique_ptr<Renderer> renderer;
+  Camera camera;
+
+  Scene(const RendererOptions& options, const TransferFunction& tf, Index3 dims,
+        std::array<double, 3> spacing, const CameraSpec& spec, int width, int height)
+      : volume(smooth_volume(dims, spacing)),
+        renderer(std::make_unique<Renderer>(*volume, tf, options)),
+        camera(make_camera(spec, volume->info(), width, height)) {}
+
+  const std::array<double, 3>& spacing() const { return volume->info().spacing; }
+};
+
+// Every node's shared buffer after rendering its bricks, each on its own.
+inline std::vector<FloatImage> render_nodes(const Scene& s, const Decomposition& d,
+                                     std::vector<WorkCounters>* work = nullptr) {
+  const FrameContext ctx = s.renderer->context(s.camera);
+  const auto bricks = d.bricks_by_node(s.renderer->visible_order(s.camera));
+  std::vector<FloatImage> out;
+  for (int node = 0; node < d.node_count(); ++node) {
+    out.emplace_back(s.camera.width(), s.camera.height());
+    const WorkCounters w = render_node(ctx, bricks[size_t(node)], out.back(), 1);
+    if (work) work->push_back(w);
+  }
+  return out;
+}
+
+// Dense core and opacity snapping: pixels in front go exactly opaque, 96x72.
+inline RendererOptions dense_options() {
+  RendererOptions o;
+  o.params.step_mm = 0.5;
+  o.brick_size = 8;
+  return o;
+}
+
+inline Scene dense_scene() {
+  const TransferFunction dense({{0.30, 0.9f, 0.6f, 0.3f, 0.0f}, {0.45, 1.0f, 0.9f, 0.8f, 0.9f}},
+                               1.0);
+  CameraSpec spec;
+  spec.azimuth_deg = 20;
+  spec.elevation_deg = 30;
+  return Scene(dense_options(), dense, {48, 40, 44}, {1, 1, 1}, spec, 96, 72);
+}
+
+struct DirectSendRun {
+  std::vector<TileImage> tiles;  // per node, float, before quantization
+  Image8 frame;
+  DirectSendCounters counters;   // summed over ranks
+  uint64_t comm_bytes_sent = 0, comm_bytes_received = 0;
+};
+
+// Direct send on a Stepped loopback: every rank sends, then every owner composites and sends
+// its tile, then the master assembles.
+inline DirectSendRun direct_send_stepped(const DirectSendPlan& plan, const std::vector<FloatImage>& shared,
+                                  const DirectSendOptions& options, int comm_size) {
+  const int n = plan.node_count();
+  LoopbackNetwork net(comm_size);
+  std::vector<DirectSendCounters> counters(static_cast<size_t>(comm_size));
+  std::vector<TileCompositor> tiles;
+  for (int r = 0; r < n; ++r) {
+    tiles.emplace_back(plan, r);
+    post_fragment_receives(net.endpoint(r), tiles.back(), options);
+  }
+  post_tile_receives(net.endpoint(options.master), plan);
+  for (int r = 0; r < n; ++r)
+    send_fragments(net.endpoint(r), plan, shared[size_t(r)], options, counters[size_t(r)]);
+  DirectSendRun run;
+  for (int r = 0; r < n; ++r) {
+    TileCompositor& tile = tiles[size_t(r)];
+    REQUIRE(receive_available_fragments(net.endpoint(r), tile, counters[size_t(r)]));
+    send_tile(net.endpoint(r), tile, options, counters[size_t(r)]);
+    run.tiles.push_back(tile.image());
+  }
+  run.frame = assemble_frame(net.endpoint(options.master), plan, counters[size_t(options.master)]);
+  CHECK(net.in_flight() == 0);
+  for (int r = 0; r < comm_size; ++r) {
+    run.counters += counters[size_t(r)];
+    run.comm_bytes_sent += net.endpoint(r).counters().bytes_sent;
+    run.comm_bytes_received += net.endpoint(r).counters().bytes_received;
+  }
+  return run;
+}
+
+}  // namespace sortlast::test

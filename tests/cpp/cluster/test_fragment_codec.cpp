@@ -1,0 +1,80 @@
+// The wire encodings of direct send: raw and LZO fragments, float and 8-bit pixels, tiles.
+#include <catch2/catch.hpp>
+
+#include <cstring>
+#include <random>
+
+#include "kernel/cluster/fragment_codec.h"
+#include "tests/cpp/cluster/cluster_support.h"
+
+using namespace sortlast;
+using namespace sortlast::test;
+
+TEST_CASE("fragment encodings round-trip bit-exactly", "[cluster][codec]") {
+  // Sparse: a few pixels of a mostly empty 80x60 fragment, with awkward transmittances.
+  const Rect rect{10, 20, 90, 80};
+  Fragment f;
+  f.sender = 5;
+  f.rank = 2;
+  f.image = TileImage(rect);
+  const float awkward_t[] = {1e-10f, 1e-40f /* subnormal */, 0.0f, 0.3f, 1.0f - 0x1p-24f,
+                             0.999f, 0.5f, 0.1f};
+  for (int i = 0; i < 200; ++i) {
+    RgbT& p = f.image.at(10 + (i * 37) % 80, 20 + (i * 11) % 60);
+    p.t = awkward_t[i % 8];
+    p.r = float(i) / 200.0f * (1 - p.t);
+    p.g = 0.25f * (1 - p.t);
+    p.b = 1e-7f * float(i);
+  }
+  // Why T itself goes on the wire: alpha = 1 - T does not come back for small T.
+  const volatile float small_t = 1e-10f;
+  CHECK(1.0f - (1.0f - small_t) != small_t);
+
+  const std::vector<std::byte> raw = encode_fragment(f, FragmentEncoding::Raw);
+  const std::vector<std::byte> lzo = encode_fragment(f, FragmentEncoding::Lzo);
+  CHECK(raw.size() == raw_fragment_bytes(rect));
+  CHECK(raw.size() == kFragmentHeaderBytes + 80 * 60 * 16);
+  CHECK(encoded_encoding(raw) == FragmentEncoding::Raw);
+  CHECK(encoded_encoding(lzo) == FragmentEncoding::Lzo);
+  CHECK(lzo.size() < raw.size() / 4);
+  for (const auto* bytes : {&raw, &lzo}) {
+    const Fragment back = decode_fragment(*bytes);
+    CHECK(back.sender == 5);
+    CHECK(back.rank == 2);
+    CHECK(same_bits(back.image, f.image));
+  }
+
+  SECTION("incompressible pixels go raw, still exact") {
+    std::mt19937 rng(5);
+    std::uniform_int_distribution<uint32_t> bits(0, 0x3f7fffff);  // finite, positive floats
+    for (RgbT& p : f.image.pixels())
+      for (float* c : {&p.r, &p.g, &p.b, &p.t}) {
+        const uint32_t b = bits(rng);
+        std::memcpy(c, &b, 4);
+      }
+    const std::vector<std::byte> enc = encode_fragment(f, FragmentEncoding::Lzo);
+    CHECK(encoded_encoding(enc) == FragmentEncoding::Raw);
+    CHECK(enc.size() == raw_fragment_bytes(rect));
+    CHECK(same_bits(decode_fragment(enc).image, f.image));
+  }
+  SECTION("empty fragments and rgb tiles") {
+    Fragment empty;
+    empty.image = TileImage(Rect{3, 3, 3, 9});
+    CHECK(decode_fragment(encode_fragment(empty, FragmentEncoding::Lzo)).image.rect() ==
+          empty.image.rect());
+    const RgbTile tile = quantize_tile(4, f.image);
+    const std::vector<std::byte> enc = encode_rgb_tile(tile);
+    CHECK(enc.size() == kRgbTileHeaderBytes + size_t(rect.area()) * 3);
+    const RgbTile back = decode_rgb_tile(enc);
+    CHECK(back.owner == 4);
+    CHECK(back.rect == rect);
+    CHECK(back.rgb == tile.rgb);
+  }
+  SECTION("lzo on plain bytes") {
+    std::vector<std::byte> data(10000, std::byte{7});
+    for (size_t i = 0; i < data.size(); i += 97) data[i] = std::byte(i & 0xff);
+    const std::vector<std::byte> packed = lzo_compress(data);
+    CHECK(packed.size() < data.size() / 10);
+    CHECK(lzo_decompress(packed, data.size()) == data);
+  }
+}

@@ -1,0 +1,264 @@
+// Cross-node occlusion: span scans, the exchange between nodes, and nodes on threaded loopback
+// ranks rendering and exchanging concurrently; spans change the work of the nodes behind, never
+// the image.
+#include <catch2/catch.hpp>
+
+#include <algorithm>
+#include <cstring>
+#include <mutex>
+#include <random>
+#include <thread>
+
+#include "kernel/cluster/node_frame.h"
+#include "kernel/cluster/occlusion.h"
+#include "kernel/cluster/span_exchange.h"
+#include "tests/cpp/cluster/cluster_support.h"
+
+using namespace sortlast;
+using namespace sortlast::test;
+
+TEST_CASE("occlusion scans report newly opaque pixels once, as maximal runs", "[cluster][spans]") {
+  FloatImage image(40, 30);
+  for (RgbT& p : image.pixels()) p = {0.1f, 0.2f, 0.3f, 0.5f};
+  const Rect bounding{5, 3, 35, 25};
+  OcclusionTracker tracker(bounding);
+  CHECK(tracker.scan(image).empty());
+
+  std::mt19937 rng(2);
+  auto make_opaque = [&](double p) {
+    std::bernoulli_distribution pick(p);
+    for (RgbT& px : image.pixels())
+      if (pick(rng)) px.t = 0.0f;
+  };
+  // Brute force: the newly opaque pixels inside the bounding rect.
+  auto runs_of = [&](const std::vector<uint8_t>& fresh) {
+    std::vector<Span> out;
+    for (int y = bounding.y0; y < bounding.y1; ++y)
+      for (int x = bounding.x0; x < bounding.x1;) {
+        if (!fresh[size_t(y * 40 + x)]) {
+          ++x;
+          continue;
+        }
+        int e = x;
+        while (e < bounding.x1 && fresh[size_t(y * 40 + e)]) ++e;
+        out.push_back({y, x, e - x});
+        x = e;
+      }
+    return out;
+  };
+  std::vector<uint8_t> was_opaque(40 * 30, 0);
+  int64_t total_pixels = 0;
+  for (double p : {0.2, 0.3, 0.5}) {
+    make_opaque(p);
+    std::vector<uint8_t> fresh(40 * 30, 0);
+    for (size_t i = 0; i < fresh.size(); ++i) {
+      const bool now = image.pixels()[i].t == 0.0f;
+      fresh[i] = now && !was_opaque[i];
+      was_opaque[i] = now;
+    }
+    const std::vector<Span> spans = tracker.scan(image);
+    INFO("fraction " << p);
+    CHECK(spans == runs_of(fresh));
+    total_pixels += span_pixels(spans);
+    CHECK(tracker.scan(image).empty());  // nothing new since
+  }
+  CHECK(tracker.span_pixels_found() == total_pixels);
+  CHECK(tracker.scans() == 7);
+  CHECK(tracker.pixels_scanned() == 7 * bounding.area());
+
+  SECTION("apply marks exactly the span pixels, colour untouched") {
+    FloatImage back(40, 30);
+    for (RgbT& px : back.pixels()) px = {0.4f, 0.5f, 0.6f, 0.7f};
+    const std::vector<Span> spans{{4, 2, 5}, {4, 10, 1}, {29, 30, 10}, {0, 38, 5} /* clipped */};
+    CHECK(apply_spans(back, spans) == 5 + 1 + 10 + 2);
+    for (int y = 0; y < 30; ++y)
+      for (int x = 0; x < 40; ++x) {
+        const bool in = (y == 4 && ((x >= 2 && x < 7) || x == 10)) || (y == 29 && x >= 30) ||
+                        (y == 0 && x >= 38);
+        const RgbT& px = back.at(x, y);
+        CHECK(px.t == (in ? 0.0f : 0.7f));
+        CHECK((px.r == 0.4f && px.g == 0.5f && px.b == 0.6f));
+      }
+    // A tracker on the receiver that knows them does not report them again.
+    OcclusionTracker receiver(Rect{0, 0, 40, 30});
+    receiver.mark_known(spans);
+    CHECK(receiver.scan(back).empty());
+  }
+  SECTION("spans clipped to a receiver's rect") {
+    const std::vector<Span> spans{{5, 0, 10}, {5, 20, 10}, {6, 12, 3}, {2, 0, 40}, {9, 8, 20}};
+    const std::vector<Span> clipped = spans_for(spans, Rect{8, 4, 22, 8});
+    CHECK(clipped == std::vector<Span>{{5, 8, 2}, {5, 20, 2}, {6, 12, 3}});
+    CHECK(span_pixels(clipped) == 7);
+    CHECK(span_bytes(clipped) == 36);
+    CHECK(spans_for(spans, Rect{}).empty());
+  }
+  SECTION("span lists round-trip through bytes") {
+    const std::vector<Span> spans{{5, 0, 10}, {-1, 7, 1}, {1 << 20, 3, 99}};
+    const std::vector<std::byte> bytes = encode_spans(spans);
+    CHECK(bytes.size() == 36);
+    CHECK(decode_spans(bytes) == spans);
+    CHECK(decode_spans({}).empty());
+    CHECK_THROWS_AS(decode_spans(std::span(bytes).first(30)), InternalError);
+  }
+}
+
+TEST_CASE("occlusion spans change the work of nodes behind, not the image",
+          "[cluster][spans][direct-send]") {
+  const RendererOptions o = dense_options();
+  const Scene s = dense_scene();
+  const float opaque_t = o.params.opaque_transmittance();
+  REQUIRE(opaque_t > 0);
+  const FrameContext ctx = s.renderer->context(s.camera);
+  const std::vector<int64_t> visible = s.renderer->visible_order(s.camera);
+
+  for (int n : {2, 5, 13}) {
+    const Decomposition d(s.renderer->volume().layout(), n);
+    const DirectSendPlan plan = make_direct_send_plan(d, s.camera, s.spacing(), opaque_t);
+    const auto bricks = d.bricks_by_node(visible);
+
+    std::vector<WorkCounters> plain_work;
+    const std::vector<FloatImage> plain = render_nodes(s, d, &plain_work);
+
+    // Nodes in visibility order: take the spans that arrived, render, scan, tell those behind.
+    LoopbackNetwork net(n);
+    std::vector<FloatImage> occluded;
+    for (int i = 0; i < n; ++i) occluded.emplace_back(96, 72);
+    std::vector<WorkCounters> work(static_cast<size_t>(n));
+    SpanCounters spans_total;
+    int64_t applied = 0;
+    for (int node : plan.order) {
+      OcclusionTracker tracker(plan.bounding[size_t(node)]);
+      SpanCounters c;
+      applied += receive_spans(net.endpoint(node), occluded[size_t(node)], &tracker, c);
+      work[size_t(node)] = render_node(ctx, bricks[size_t(node)], occluded[size_t(node)], 1);
+      send_spans(net.endpoint(node), plan, tracker.scan(occluded[size_t(node)]), c);
+      spans_total.span_pixels_sent += c.span_pixels_sent;
+      spans_total.bytes_sent += c.bytes_sent;
+      spans_total.spans_sent += c.spans_sent;
+      spans_total.span_pixels_applied += c.span_pixels_applied;
+    }
+    CHECK(net.in_flight() == 0);
+    INFO(n << " nodes: " << spans_total.span_pixels_sent << " span pixels sent");
+    CHECK(spans_total.span_pixels_sent > 0);
+    CHECK(uint64_t(applied) == spans_total.span_pixels_sent);
+    CHECK(spans_total.bytes_sent == 12 * spans_total.spans_sent);
+
+    const DirectSendOptions options{FragmentEncoding::Raw, 0};
+    const DirectSendRun a = direct_send_stepped(plan, plain, options, n);
+    const DirectSendRun b = direct_send_stepped(plan, occluded, options, n);
+    // Bit-exact: a span pixel is exactly opaque in a node in front, so at the owner the node
+    // behind is composited under T = 0 whatever it holds there.
+    for (int node = 0; node < n; ++node)
+      CHECK(same_bits(a.tiles[size_t(node)], b.tiles[size_t(node)]));
+    CHECK(a.frame.data == b.frame.data);
+
+    uint64_t behind_plain = 0, behind_occluded = 0;
+    for (size_t i = 1; i < plan.order.size(); ++i) {
+      const int node = plan.order[i];
+      behind_plain += plain_work[size_t(node)].segments;
+      behind_occluded += work[size_t(node)].segments;
+      CHECK(work[size_t(node)].segments <= plain_work[size_t(node)].segments);
+    }
+    CHECK(behind_occluded < behind_plain);
+    // The front node is unaffected.
+    CHECK(work[size_t(plan.order[0])] == plain_work[size_t(plan.order[0])]);
+  }
+}
+
+TEST_CASE("the occlusion exchange ends with every front done and drops spans after rendering",
+          "[cluster][spans]") {
+  // Three nodes in a row, order 0 (front), 1, 2; every bounding rect the whole 8x4 screen.
+  DirectSendPlan plan;
+  plan.width = 8;
+  plan.height = 4;
+  plan.tiles = screen_tiles(8, 4, 3);
+  plan.bounding = {Rect{0, 0, 8, 4}, Rect{0, 0, 8, 4}, Rect{0, 0, 8, 4}};
+  plan.order = {0, 1, 2};
+  plan.rank = {0, 1, 2};
+  LoopbackNetwork net(3);
+  SpanExchange front(plan, 0), middle(plan, 1), back(plan, 2);
+  CHECK(front.fronts_done());
+  CHECK_FALSE(back.has_nodes_behind());
+  TileImage shared0(plan.bounding[0]), shared1(plan.bounding[1]), shared2(plan.bounding[2]);
+  for (int x = 2; x < 5; ++x) shared0.at(x, 1).t = 0;  // three pixels went opaque in front
+  front.scan_and_send(net.endpoint(0), shared0);
+  front.finish(net.endpoint(0));
+  front.finish(net.endpoint(0));  // once only
+  // The middle node still renders: the spans make its pixels opaque.
+  CHECK(middle.take(net.endpoint(1), net.endpoint(1).receive(kSpanTag), &shared1) == 3);
+  CHECK(shared1.at(3, 1).t == 0.0f);
+  CHECK_FALSE(middle.fronts_done());
+  CHECK(middle.take(net.endpoint(1), net.endpoint(1).receive(kSpanTag), &shared1) == 0);
+  CHECK(middle.fronts_done());
+  // Received spans are known: the middle node does not forward them.
+  middle.scan_and_send(net.endpoint(1), shared1);
+  CHECK(middle.counters().span_pixels_sent == 0);
+  middle.finish(net.endpoint(1));
+  // The back node has finished rendering: spans are dropped, ends counted.
+  for (int i = 0; i < 3; ++i) back.take(net.endpoint(2), net.endpoint(2).receive(kSpanTag), nullptr);
+  CHECK(back.fronts_done());
+  CHECK(shared2.at(3, 1).t == 1.0f);
+  CHECK(net.in_flight() == 0);
+  CHECK(front.counters().span_pixels_sent == 6);  // 3 pixels to each of 2 nodes behind
+  CHECK(front.counters().bytes_sent == 2 * kSpanBytes + 2 * kControlBytes);
+  CHECK(back.counters().messages_received == 3);
+}
+
+TEST_CASE("nodes on threaded loopback ranks render and exchange spans concurrently and give "
+          "the frame without occlusion",
+          "[cluster][spans][threads]") {
+  const Scene s = dense_scene();
+  const FrameContext ctx = s.renderer->context(s.camera);
+  REQUIRE(ctx.params.skip_opaque);
+  const std::vector<int64_t> visible = s.renderer->visible_order(s.camera);
+  for (const int n : {1, 3, 5}) {
+    for (const bool lzo : {false, true}) {
+      const Decomposition d(s.renderer->volume().layout(), n);
+      const DirectSendPlan plan = make_direct_send_plan(d, s.camera, s.spacing(),
+                                                        ctx.params.opaque_transmittance());
+      const auto bricks = d.bricks_by_node(visible);
+      const DirectSendRun plain = direct_send_stepped(plan, render_nodes(s, d), {}, n);
+      for (const bool occlusion : {false, true}) {
+        INFO(n << " nodes, lzo " << lzo << ", occlusion " << occlusion);
+        LoopbackNetwork net(n, LoopbackNetwork::Mode::Threaded);
+        NodeFrameSettings settings;
+        settings.direct_send.encoding = lzo ? FragmentEncoding::Lzo : FragmentEncoding::Raw;
+        settings.occlusion = occlusion;
+        settings.threshold = 5;
+        settings.threads = 2;
+        settings.poll = std::chrono::microseconds(100);
+        std::vector<NodeFrameResult> results(static_cast<size_t>(n));
+        std::vector<std::thread> ranks;
+        double clock = 0;  // a fake clock: only the order of events matters here
+        std::mutex clock_mutex;
+        auto tick = [&] {
+          std::lock_guard lock(clock_mutex);
+          return clock += 1;
+        };
+        for (int r = 0; r < n; ++r)
+          ranks.emplace_back([&, r] {
+            results[size_t(r)] = run_node_frame(net.endpoint(r), ctx, plan, bricks[size_t(r)],
+                                                settings, tick);
+          });
+        for (std::thread& t : ranks) t.join();
+        CHECK(net.in_flight() == 0);
+        REQUIRE(results[0].frame);
+        // Bit-exact whatever the spans' timing: spans only cover pixels already opaque in
+        // front, composited under T = 0.
+        CHECK(results[0].frame->data == plain.frame.data);
+        uint64_t sent = 0, applied = 0;
+        for (int r = 0; r < n; ++r) {
+          CHECK(same_bits(results[size_t(r)].tile, plain.tiles[size_t(r)]));
+          const NodeFrameTimes& t = results[size_t(r)].times;
+          CHECK(t.start < t.render_end);
+          if (!results[size_t(r)].tile.rect().empty()) CHECK(t.render_end < t.tile_done);
+          sent += results[size_t(r)].spans.span_pixels_sent;
+          applied += results[size_t(r)].spans.span_pixels_applied;
+        }
+        CHECK(applied <= sent);
+        if (!occlusion) CHECK(sent == 0);
+        if (occlusion && n > 1) CHECK(sent > 0);
+      }
+    }
+  }
+}

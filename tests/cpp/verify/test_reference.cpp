@@ -1,0 +1,143 @@
+// The reference solver against closed forms (a homogeneous slab, a ramp through a constant
+// transfer function: T = exp(-tau d) to 1e-9), its own convergence under halving, and the kernel
+// converging to it as the step shrinks.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+
+#include "kernel/render/renderer.h"
+#include "kernel/verify/reference.h"
+#include "tests/cpp/test_support.h"
+
+using namespace sortlast;
+
+namespace {
+
+// A volume of `dims` whose value at voxel (x, y, z) is f(x, y, z), window [0, 1].
+template <typename F>
+std::unique_ptr<Volume> volume_of(Index3 dims, std::array<double, 3> spacing, F f) {
+  std::vector<float> v;
+  for (int64_t z = 0; z < dims[2]; ++z)
+    for (int64_t y = 0; y < dims[1]; ++y)
+      for (int64_t x = 0; x < dims[0]; ++x) v.push_back(float(f(x, y, z)));
+  const ValueWindow w{0.0, 1.0};
+  return Volume::from_floats(dims, spacing, std::move(v), &w);
+}
+
+// Looking down -z at the middle of the volume, orthographic: every central ray crosses the whole
+// z extent perpendicularly.
+Camera top_view(const VolumeInfo& info, int size) {
+  const auto e = info.extent_mm();
+  const glm::dvec3 centre(e[0] / 2, e[1] / 2, e[2] / 2);
+  return Camera::look_at(Projection::Orthographic, centre + glm::dvec3(0, 0, 100), centre,
+                         glm::dvec3(0, 1, 0), 30, std::min(e[0], e[1]) / 2, size, size);
+}
+
+// The centre pixel against the closed form of a homogeneous slab, in double.
+void check_slab(const ReferenceSolver& solver, const Camera& camera, double tau, double depth_mm,
+                const TfSample& c) {
+  const ReferencePixel p = solver.pixel(camera, camera.width() / 2, camera.height() / 2);
+  const double T = std::exp(-tau * depth_mm);
+  CHECK_THAT(p.t, Catch::Matchers::WithinAbs(T, 1e-9));
+  CHECK_THAT(p.r, Catch::Matchers::WithinAbs(c.r * (1 - T), 1e-9));
+  CHECK_THAT(p.g, Catch::Matchers::WithinAbs(c.g * (1 - T), 1e-9));
+  CHECK_THAT(p.b, Catch::Matchers::WithinAbs(c.b * (1 - T), 1e-9));
+}
+
+}  // namespace
+
+TEST_CASE("reference: a homogeneous slab gives 1 - exp(-tau d)", "[reference]") {
+  const auto vol = volume_of({9, 9, 17}, {1.0, 1.0, 0.75}, [](auto...) { return 0.5; });
+  const TransferFunction tf({{0.0, 0.8f, 0.4f, 0.2f, 0.3f}, {1.0, 0.8f, 0.4f, 0.2f, 0.3f}}, 2.0);
+  ReferenceOptions o;
+  o.shading.enabled = false;
+  const ReferenceSolver solver(*vol, tf, o);
+  // Per mm (opacity 0.3 per 2 mm); the transfer function holds its values as float.
+  const double tau = -std::log(1 - double(0.3f)) / 2.0;
+  check_slab(solver, top_view(vol->info(), 9), tau, 16 * 0.75, {0.8f, 0.4f, 0.2f, 0.3f});
+}
+
+TEST_CASE("reference: a linear ramp through a constant transfer function is the same slab",
+          "[reference]") {
+  // The scalar varies along every axis, the transfer function does not: only the path counts.
+  const auto vol = volume_of({11, 13, 21}, {0.5, 1.0, 1.25}, [](int64_t x, int64_t y, int64_t z) {
+    return 0.1 + 0.02 * double(x) + 0.01 * double(y) + 0.03 * double(z);
+  });
+  const TransferFunction tf({{0.0, 0.3f, 0.9f, 0.6f, 0.05f}, {1.0, 0.3f, 0.9f, 0.6f, 0.05f}}, 1.0);
+  ReferenceOptions o;
+  o.shading.enabled = false;
+  o.threads = 3;
+  const ReferenceSolver solver(*vol, tf, o);
+  check_slab(solver, top_view(vol->info(), 7), -std::log(1 - double(0.05f)), 20 * 1.25,
+             {0.3f, 0.9f, 0.6f, 0.05f});
+}
+
+TEST_CASE("reference: halving the step changes the image by less than 1e-4", "[reference]") {
+  const auto vol = test::smooth_volume({24, 20, 18}, {1.0, 1.0, 1.0});
+  CameraSpec spec;
+  spec.azimuth_deg = 30;
+  spec.elevation_deg = 15;
+  const Camera camera = make_camera(spec, vol->info(), 40, 30);
+  ReferenceOptions o;
+  o.threads = 2;
+  double change = 1;
+  const FloatImage image = render_reference_checked(*vol, test::shells_tf(), camera, o, change);
+  CHECK(change < 1e-4);
+  double sum_alpha = 0;
+  for (const RgbT& p : image.pixels()) {
+    REQUIRE(std::isfinite(p.r));
+    REQUIRE(p.t >= 0);
+    REQUIRE(p.t <= 1);
+    sum_alpha += 1 - p.t;
+  }
+  CHECK(sum_alpha > 10);  // the scene is not empty
+  ReferenceOptions zero;
+  zero.step_voxels = 0;
+  CHECK_THROWS_AS(render_reference(*vol, test::shells_tf(), camera, zero), UserError);
+}
+
+TEST_CASE("reference: the pre-integrated kernel converges to it as the step shrinks",
+          "[reference]") {
+  const auto vol = test::smooth_volume({32, 28, 24}, {1.0, 1.0, 1.0});
+  CameraSpec spec;
+  spec.azimuth_deg = 20;
+  spec.elevation_deg = 10;
+  const Camera camera = make_camera(spec, vol->info(), 48, 36);
+  ReferenceOptions o;
+  o.threads = 2;
+  const FloatImage reference = render_reference(*vol, test::shells_tf(), camera, o);
+  double previous = 1e9;
+  for (const double step : {1.0, 0.5, 0.25}) {
+    const Renderer renderer(*vol, test::shells_tf(), test::reference_options(step, 16));
+    const double error = max_abs_difference(renderer.render(camera, 2), reference);
+    INFO("step " << step << ": max abs error " << error);
+    CHECK(error < previous);
+    previous = error;
+  }
+  CHECK(previous < 0.02);
+}
+
+TEST_CASE("reference: a step in the transfer function inside a cell is integrated exactly, "
+          "even at a coarse step",
+          "[reference]") {
+  // The scalar runs from 0 to 1 along z; the transfer function jumps from nothing to opacity 0.4
+  // per mm at 0.5 (two knots 1e-12 apart). Only the path where the scalar is above 0.5 absorbs:
+  // z from 10 to 20 mm. The step falls at z = 10 exactly here, so move it off the lattice too.
+  for (const double edge : {0.5, 0.5 + 0.37 / 20}) {
+    INFO("edge " << edge);
+    const auto vol = volume_of({9, 9, 21}, {1.0, 1.0, 1.0},
+                               [](int64_t, int64_t, int64_t z) { return double(z) / 20; });
+    const TransferFunction tf({{0.0, 0.6f, 0.3f, 0.9f, 0.0f},
+                               {edge, 0.6f, 0.3f, 0.9f, 0.0f},
+                               {edge + 1e-12, 0.6f, 0.3f, 0.9f, 0.4f},
+                               {1.0, 0.6f, 0.3f, 0.9f, 0.4f}},
+                              1.0);
+    ReferenceOptions o;
+    o.shading.enabled = false;
+    o.step_voxels = 1.0;  // a whole voxel: only the split at the knot makes this exact
+    const ReferenceSolver solver(*vol, tf, o);
+    const double depth = (1.0 - edge) * 20;
+    check_slab(solver, top_view(vol->info(), 9), -std::log(1 - double(0.4f)), depth,
+               {0.6f, 0.3f, 0.9f, 0.4f});
+  }
+}
