@@ -73,17 +73,17 @@
 #include <optional>
 #include <sstream>
 
-#include "kernel/communicator.h"
-#include "kernel/compositing.h"
-#include "kernel/dataset.h"
-#include "kernel/error.h"
-#include "kernel/fragment_codec.h"
-#include "kernel/image.h"
-#include "kernel/node_frame.h"
-#include "kernel/node_renderer.h"
-#include "kernel/occlusion.h"
-#include "kernel/raycaster.h"
-#include "kernel/renderer.h"
+#include "kernel/cluster/loopback.h"
+#include "kernel/render/compositing.h"
+#include "kernel/data/dataset.h"
+#include "kernel/util/error.h"
+#include "kernel/cluster/fragment_codec.h"
+#include "kernel/render/image.h"
+#include "kernel/cluster/node_frame.h"
+#include "kernel/render/node_renderer.h"
+#include "kernel/cluster/occlusion.h"
+#include "kernel/render/raycaster.h"
+#include "kernel/render/renderer.h"
 #include "sim/nnls.h"
 
 namespace sortlast::sim {

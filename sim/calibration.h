@@ -10,8 +10,8 @@
 #include <string>
 #include <vector>
 
-#include "kernel/scene.h"
-#include "kernel/work_counters.h"
+#include "kernel/scene/scene.h"
+#include "kernel/render/work_counters.h"
 #include "sim/cost_model.h"
 
 namespace sortlast::sim {

@@ -7,7 +7,7 @@
 #include <cstdio>
 #include <cstring>
 
-#include "kernel/error.h"
+#include "kernel/util/error.h"
 
 namespace sortlast::sim {
 

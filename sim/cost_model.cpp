@@ -6,9 +6,9 @@
 #include <map>
 #include <sstream>
 
-#include "kernel/error.h"
+#include "kernel/util/error.h"
 #include "kernel/util/atomic_file.h"
-#include "kernel/xml.h"
+#include "kernel/util/xml.h"
 
 namespace sortlast::sim {
 

@@ -13,7 +13,7 @@
 #include <cstddef>
 #include <string>
 
-#include "kernel/work_counters.h"
+#include "kernel/render/work_counters.h"
 
 namespace sortlast::sim {
 

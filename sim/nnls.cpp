@@ -5,7 +5,7 @@
 #include <cstddef>
 #include <limits>
 
-#include "kernel/error.h"
+#include "kernel/util/error.h"
 
 namespace sortlast::sim {
 

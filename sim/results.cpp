@@ -23,7 +23,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "kernel/error.h"
+#include "kernel/util/error.h"
 #include "kernel/util/atomic_file.h"
 
 namespace sortlast::sim {

@@ -6,8 +6,9 @@
 #include <map>
 #include <simgrid/s4u.hpp>
 
-#include "kernel/error.h"
+#include "kernel/util/error.h"
 #include "kernel/util/atomic_file.h"
+#include "sim/runner.h"
 
 namespace sortlast::sim {
 

@@ -7,7 +7,7 @@
 #include <system_error>
 #include <utility>
 
-#include "kernel/error.h"
+#include "kernel/util/error.h"
 
 namespace sortlast {
 

@@ -14,10 +14,11 @@
 #include <string>
 #include <vector>
 
-#include "kernel/error.h"
+#include "kernel/util/error.h"
 #include "kernel/util/atomic_file.h"
 #include "sim/mpi/mpi_backend.h"
-#include "sim/mpi/mpi_communicator.h"
+#include "sim/transport/mpi_communicator.h"
+#include "sim/runner.h"
 
 namespace sortlast::sim {
 

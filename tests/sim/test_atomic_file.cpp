@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-#include "kernel/error.h"
+#include "kernel/util/error.h"
 #include "kernel/util/atomic_file.h"
 #include "sim_test_support.h"
 
