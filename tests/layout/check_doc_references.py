@@ -43,19 +43,33 @@ def tracked_files(root: Path) -> list[Path]:
     return [root / n for n in sorted(names) if n.endswith(SUFFIXES) and (root / n).is_file()]
 
 
-def is_reference(ref: str, root: Path, folder: Path) -> bool:
+def tracked_dirs(root: Path, files: list[Path]) -> set[Path]:
+    """Every folder that holds a tracked file, at any depth: folders the programs write (out/,
+    report/) exist in a work tree too, but are not the repository's."""
+    dirs = set()
+    for f in files:
+        for parent in f.parents:
+            if parent == root:
+                break
+            dirs.add(parent)
+    return dirs
+
+
+def is_reference(ref: str, root: Path, folder: Path, dirs: set[Path]) -> bool:
     """Whether `ref` (a Markdown path named by a file in `folder`) means a repository document."""
     parts = ref.split("/")
     if len(parts) > 1:
         first = parts[0]
-        return first in ("..", ".") or (root / first).is_dir() or (folder / first).is_dir()
+        return first in ("..", ".") or root / first in dirs or folder / first in dirs
     stem = ref[: -len(".md")]
     return stem.isupper() and stem not in PLACEHOLDERS
 
 
 def missing_references(root: Path) -> list[str]:
     problems = []
-    for path in tracked_files(root):
+    files = tracked_files(root)
+    dirs = tracked_dirs(root, files)
+    for path in files:
         try:
             lines = path.read_text(encoding="utf-8").splitlines()
         except UnicodeDecodeError:
@@ -63,7 +77,7 @@ def missing_references(root: Path) -> list[str]:
         for number, line in enumerate(lines, 1):
             for match in DOC_PATH.finditer(URL.sub(" ", line)):
                 ref = match.group(1)
-                if not is_reference(ref, root, path.parent):
+                if not is_reference(ref, root, path.parent, dirs):
                     continue
                 if not ((root / ref).is_file() or (path.parent / ref).is_file()):
                     problems.append(f"{path.relative_to(root)}:{number}: '{ref}'")
