@@ -10,7 +10,10 @@ target_link_libraries(sortlast_tests PRIVATE sortlast_kernel sortlast_warnings C
   OpenEXR::OpenEXR)
 target_compile_definitions(sortlast_tests PRIVATE
   SORTLAST_SOURCE_DIR="${PROJECT_SOURCE_DIR}" SORTLAST_BINARY_DIR="${PROJECT_BINARY_DIR}")
-catch_discover_tests(sortlast_tests PROPERTIES TIMEOUT 600)
+# A case that cannot run on this host says so (tests/cpp/render/test_marchers.cpp): CTest lists it
+# as skipped, not passed.
+catch_discover_tests(sortlast_tests PROPERTIES TIMEOUT 600
+  SKIP_REGULAR_EXPRESSION "SKIPPED: this host has no AVX-512 marcher")
 # The CLI tests ([cli]) run the real executable. The TSan build runs the other tests only
 # (bootstrap.sh tsan): building the simulator and the command line there would double its time.
 if(NOT SORTLAST_SANITIZE STREQUAL "thread")

@@ -88,5 +88,13 @@ using MarchFn = void (*)(const Marcher&, const TileImage*, TileImage&, WorkCount
 // The vector marcher for this configuration, or null when it does not apply (not trilinear and
 // pre-integrated, a brick too large for 32-bit indices, or a CPU without AVX-512).
 MarchFn pick_vector_march(const Marcher& m);
+// Why pick_vector_march(m) is null, for a user who asked for the vector marcher; null when it
+// is not.
+const char* vector_march_refusal(const Marcher& m);
+// Whether this build has the vector marcher and this CPU runs it.
+bool vector_march_supported();
+inline constexpr const char* kNoAvx512 =
+    "it needs a CPU with AVX-512 (F, BW, VL, DQ, VBMI), FMA and BMI2, and a GCC build for "
+    "x86-64, which this host lacks";
 
 }  // namespace sortlast::detail

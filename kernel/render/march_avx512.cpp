@@ -17,7 +17,9 @@
 // A sample's position is always fma(k * step, d, base), whatever the chunk or scan that reaches
 // it, so values do not depend on how the ray was split: empty-space skipping on or off, shading
 // skip on or off and any brick size see bit-identical samples. Sums keep the scalar marcher's
-// order and contraction, so images agree with it to a few float ulps.
+// order and contraction, so images agree with it to a few float ulps: at most 4 (kMarcherUlps)
+// in every channel of every pixel, with equal work counters. tests/cpp/render/test_marchers.cpp
+// checks both on the head CT and a supernova (render@marcher chooses the marcher).
 //
 // Compiled for AVX-512 (F, BW, VL, DQ, VBMI) and FMA with a target pragma and used only when the
 // CPU has them, so a build without -march=native still runs everywhere (and uses it).
@@ -722,15 +724,24 @@ bool cpu_has_avx512() {
 
 }  // namespace
 
-MarchFn pick_vector_march(const Marcher& m) {
+bool vector_march_supported() { return cpu_has_avx512(); }
+
+const char* vector_march_refusal(const Marcher& m) {
   const RenderParams& p = m.ctx.params;
   if (p.interpolation != Interpolation::Trilinear ||
       p.classification != Classification::Preintegrated || !m.cls.cell_bits)
-    return nullptr;
+    return "it marches trilinear, pre-integrated segments only";
   // Lane cell indices are 32-bit.
   const int64_t voxels = int64_t(m.view.sx) * m.view.sy * m.view.sz;
-  if (voxels >= std::numeric_limits<int32_t>::max() / 4) return nullptr;
-  if (!cpu_has_avx512()) return nullptr;
+  if (voxels >= std::numeric_limits<int32_t>::max() / 4)
+    return "its 32-bit cell indices do not reach every voxel of a brick this large";
+  if (!cpu_has_avx512()) return kNoAvx512;
+  return nullptr;
+}
+
+MarchFn pick_vector_march(const Marcher& m) {
+  if (vector_march_refusal(m)) return nullptr;
+  const RenderParams& p = m.ctx.params;
   return p.shading.enabled ? pick_termination<true>(p.termination)
                            : pick_termination<false>(p.termination);
 }
@@ -739,6 +750,8 @@ MarchFn pick_vector_march(const Marcher& m) {
 
 #else
 
+bool vector_march_supported() { return false; }
+const char* vector_march_refusal(const Marcher&) { return kNoAvx512; }
 MarchFn pick_vector_march(const Marcher&) { return nullptr; }
 
 #endif

@@ -24,6 +24,17 @@ std::string to_string(Termination v) {
   return "?";
 }
 
+std::string to_string(MarcherChoice v) {
+  switch (v) {
+    case MarcherChoice::Auto: return "auto";
+    case MarcherChoice::Scalar: return "scalar";
+    case MarcherChoice::Vector: return "vector";
+  }
+  return "?";
+}
+
+bool vector_marcher_available() { return detail::vector_march_supported(); }
+
 float ShadingParams::max_gain() const {
   return enabled ? std::max(1.0f, ambient + diffuse + specular) : 1.0f;
 }
@@ -64,6 +75,19 @@ void validate_render_params(const RenderParams& p, const VolumeInfo& info, int g
   for (float v : {s.ambient, s.diffuse, s.specular, s.power})
     if (!(std::isfinite(v) && v >= 0))
       throw UserError(SourceLocation{"", 0, "shading"}, "shading coefficients must be finite and >= 0");
+  check_marcher(p, SourceLocation{"", 0, "render@marcher"});
+}
+
+void check_marcher(const RenderParams& p, const SourceLocation& where) {
+  if (p.marcher != MarcherChoice::Vector) return;
+  if (p.interpolation != Interpolation::Trilinear ||
+      p.classification != Classification::Preintegrated)
+    throw UserError(where, "the vector marcher marches trilinear, pre-integrated segments only "
+                           "(here " + to_string(p.interpolation) + ", " +
+                               to_string(p.classification) + "); use auto or scalar");
+  if (!vector_marcher_available())
+    throw UserError(where, std::string("the vector marcher cannot run: ") + detail::kNoAvx512 +
+                               "; use auto or scalar");
 }
 
 Rect brick_footprint(const FrameContext& ctx, const Brick& brick) {
@@ -238,15 +262,183 @@ inline BrickRay brick_ray(const Marcher& m, const Camera& cam, int x, int y, dou
   return r;
 }
 
+// The node's shared transmittance at pixel x of a row (indexed by frame x). Relaxed: another
+// thread may be blending this pixel; either value gives the same image.
+[[gnu::always_inline]] inline float shared_transmittance(const RgbT* shared_row, int x) {
+  return std::atomic_ref<float>(const_cast<float&>(shared_row[x].t))
+      .load(std::memory_order_relaxed);
+}
+
+// One ray through the brick, set up once before it is marched (as the vector marcher's
+// RayFrame): sample positions in brick-local voxel coordinates, base + t * d with t = k * step
+// (mm), stepped in double; the lattice range [k0, k_end); the empty-space leap's scale; the
+// transmittance at which the ray stops; the headlight direction.
+struct ScalarRay {
+  double base[3], d[3];
+  double step, dx, dy, dz;  // mm; the position's change per lattice step
+  int64_t k0, k_end;
+  // Lattice points a leap may cover: the empty distance e allows e - 1 voxels of travel along
+  // every axis; the margin keeps float rounding of positions on the safe side.
+  float inv_reach_f, skip_margin;
+  float stop_t;
+  float l[3];
+
+  void position(int64_t k, double& px, double& py, double& pz) const {
+    const double t = double(k) * step;
+    px = base[0] + t * d[0];
+    py = base[1] + t * d[1];
+    pz = base[2] + t * d[2];
+  }
+};
+
+template <Termination Term>
+[[gnu::always_inline]] inline ScalarRay scalar_ray(const Marcher& m, const BrickRay& r,
+                                                   double step, float shared_t) {
+  ScalarRay s;
+  for (int a = 0; a < 3; ++a) {
+    s.base[a] = r.o[a] - m.origin_shift[a];
+    s.d[a] = r.d[a];
+  }
+  s.step = step;
+  s.dx = step * r.d[0];
+  s.dy = step * r.d[1];
+  s.dz = step * r.d[2];
+  s.k0 = r.k0;
+  s.k_end = r.k_end;
+  const double reach = std::max({std::abs(s.dx), std::abs(s.dy), std::abs(s.dz)});
+  s.inv_reach_f = float(reach > 1e-6 ? 1.0 / reach : 1e6);
+  s.skip_margin = 1e-3f * s.inv_reach_f;
+  s.stop_t = Term == Termination::Combined ? m.opaque_t / shared_t : m.opaque_t;
+  s.l[0] = float(-r.ray.direction.x);
+  s.l[1] = float(-r.ray.direction.y);
+  s.l[2] = float(-r.ray.direction.z);
+  return s;
+}
+
+// What marching one ray gives: its pixel (premultiplied colour, transmittance) and its work.
+struct RayMarch {
+  float cr = 0, cg = 0, cb = 0, T = 1.0f;
+  uint64_t segments = 0, empty = 0, shaded = 0, visible = 0;
+  bool terminated = false;
+};
+
+// Leaps from lattice point k, whose cell is at empty distance `free` >= 1, past every segment
+// starting within free - 1 voxels (all exactly transparent), moving the position along; returns
+// the next lattice point. Float and truncation keep this short: it is on the ray's critical path.
+[[gnu::always_inline]] inline int64_t leap_empty(const ScalarRay& r, int64_t k, int free,
+                                                 double& px, double& py, double& pz,
+                                                 RayMarch& out) {
+  const int extra = std::max(0, int(float(free - 1) * r.inv_reach_f - r.skip_margin));
+  const int64_t next = std::min(r.k_end, k + 1 + extra);
+  out.empty += uint64_t(next - k);
+  if (extra == 0) {
+    px += r.dx;
+    py += r.dy;
+    pz += r.dz;
+  } else {
+    r.position(next, px, py, pz);
+  }
+  return next;
+}
+
+// Blinn-Phong on the segment's colour c at its front sample (ShadingParams); the gradient is
+// read for every shaded segment, the colour changed only where visible and the gradient does
+// not vanish.
+template <Interpolation I>
+[[gnu::always_inline]] inline void shade(const Marcher& m, const ScalarRay& r,
+                                         const Sample& front, bool visible, Rgba& c) {
+  const ShadingParams& sh = m.ctx.params.shading;
+  float g[3];
+  gradient_at<I>(m.view, front, g);
+  const float g2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
+  if (g2 > 1e-20f && visible) {
+    const float cosine = std::abs(g[0] * r.l[0] + g[1] * r.l[1] + g[2] * r.l[2]) / std::sqrt(g2);
+    const float gain = sh.ambient + sh.diffuse * cosine;
+    const float spec = sh.specular * specular_power(cosine, sh.power, m.power_int) * c.a;
+    c.r = gain * c.r + spec;
+    c.g = gain * c.g + spec;
+    c.b = gain * c.b + spec;
+  }
+}
+
+// Classifies the segment [front, back), shades it and composites it under the ray's pixel;
+// true when the ray stops there (Termination).
+template <Interpolation I, Classification K, bool Shade, Termination Term>
+[[gnu::always_inline]] inline bool composite_segment(const Marcher& m, const ScalarRay& r,
+                                                     const Sample& front, const Sample& back,
+                                                     RayMarch& out) {
+  Rgba c;
+  const bool visible = classify<K>(m.cls, front.value, back.value, c);
+  if (Shade && (visible || !m.ctx.params.shading_skip)) {
+    ++out.shaded;
+    shade<I>(m, r, front, visible, c);
+  }
+  if (!visible) return false;
+  ++out.visible;
+  out.cr += out.T * c.r;
+  out.cg += out.T * c.g;
+  out.cb += out.T * c.b;
+  out.T *= 1.0f - c.a;
+  if constexpr (Term != Termination::Off) {
+    if (out.T <= r.stop_t) {
+      out.terminated = true;
+      if (out.T <= m.opaque_t) out.T = 0.0f;
+      return true;
+    }
+  }
+  return false;
+}
+
+// Marches one ray's segments front to back: a segment's front sample is its predecessor's back
+// sample, located (and interpolated) once; exactly transparent space is leapt over.
+template <Interpolation I, Classification K, bool Shade, Termination Term>
+[[gnu::always_inline]] inline RayMarch march_ray(const Marcher& m, const ScalarRay& r) {
+  const BrickView& view = m.view;
+  RayMarch out;
+  double px, py, pz;
+  r.position(r.k0, px, py, pz);
+  Sample front{};
+  bool have_front = false;   // front located
+  bool front_value = false;  // and interpolated
+  for (int64_t k = r.k0; k < r.k_end;) {
+    if (!have_front) front = locate(view, position(view, px, py, pz));
+    if (view.empty) {
+      if (const int free = view.empty[front.cell]) {
+        k = leap_empty(r, k, free, px, py, pz, out);
+        have_front = false;
+        front_value = false;
+        continue;
+      }
+    }
+    px += r.dx;
+    py += r.dy;
+    pz += r.dz;
+    ++k;
+    if (!front_value) {
+      weigh(front);
+      front.value = value_at<I>(view, front);
+    }
+    Sample back = locate(view, position(view, px, py, pz));
+    weigh(back);
+    back.value = value_at<I>(view, back);
+    ++out.segments;
+    if (composite_segment<I, K, Shade, Term>(m, r, front, back, out)) break;
+    front = back;
+    have_front = true;
+    front_value = true;
+  }
+  return out;
+}
+
+// The scalar marcher: every pixel of the brick's footprint whose ray owns lattice points in the
+// brick and is not skipped as opaque gets its ray set up (scalar_ray) and marched (march_ray).
 template <Interpolation I, Classification K, bool Shade, Termination Term>
 void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, WorkCounters& wc) {
   const Camera& cam = *m.ctx.camera;
   const RenderParams& p = m.ctx.params;
   const double step = p.step_mm, inv_step = 1.0 / step;
-  const ShadingParams& sh = p.shading;
   const Rect& rect = out.rect();
-  const BrickView& view = m.view;
-  uint64_t rays = 0, skipped = 0, segments = 0, empty = 0, shaded = 0, visible_count = 0,
+  uint64_t rays = 0, skipped = 0, segments = 0, empty = 0, shaded = 0, visible = 0,
            terminated = 0;
   for (int y = rect.y0; y < rect.y1; ++y) {
     RgbT* out_row = out.row(y);
@@ -255,113 +447,22 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
     for (int x = rect.x0; x < rect.x1; ++x) {
       const BrickRay r = brick_ray(m, cam, x, y, step, inv_step);
       if (r.k_end <= r.k0) continue;
-      const Ray& ray = r.ray;
-      const double* o = r.o;
-      const double* d = r.d;
-      const int64_t k0 = r.k0, k_end = r.k_end;
       float shared_t = 1.0f;
       if (shared_row) {
-        // Relaxed: another thread may be blending this pixel; either value gives the same image.
-        shared_t = std::atomic_ref<float>(const_cast<float&>(shared_row[x].t))
-                       .load(std::memory_order_relaxed);
+        shared_t = shared_transmittance(shared_row, x);
         if (shared_t == 0.0f && p.skip_opaque) {
           ++skipped;
           continue;
         }
       }
       ++rays;
-      // Sample positions in brick-local voxel coordinates, stepped in double.
-      const double base[3] = {o[0] - m.origin_shift[0], o[1] - m.origin_shift[1],
-                              o[2] - m.origin_shift[2]};
-      const double dx = step * d[0], dy = step * d[1], dz = step * d[2];
-      auto position_of = [&](int64_t k, double& px, double& py, double& pz) {
-        const double t = double(k) * step;
-        px = base[0] + t * d[0];
-        py = base[1] + t * d[1];
-        pz = base[2] + t * d[2];
-      };
-      double px, py, pz;
-      position_of(k0, px, py, pz);
-      Sample front{};
-      bool have_front = false;   // front located
-      bool front_value = false;  // and interpolated
-      // Lattice points a skip may cover: the empty distance d allows d - 1 voxels of travel
-      // along every axis; the margin keeps float rounding of positions on the safe side.
-      const double reach = std::max({std::abs(dx), std::abs(dy), std::abs(dz)});
-      const float inv_reach_f = float(reach > 1e-6 ? 1.0 / reach : 1e6);
-      const float skip_margin = 1e-3f * inv_reach_f;
-      float cr = 0, cg = 0, cb = 0, T = 1.0f;
-      const float stop_t = Term == Termination::Combined ? m.opaque_t / shared_t : m.opaque_t;
-      const float l[3] = {float(-ray.direction.x), float(-ray.direction.y), float(-ray.direction.z)};
-      for (int64_t k = k0; k < k_end;) {
-        if (!have_front) front = locate(view, position(view, px, py, pz));
-        if (view.empty) {
-          if (const int free = view.empty[front.cell]) {
-            // Every segment starting within free - 1 voxels of here is exactly transparent.
-            // Float and truncation keep this short: it is on the ray's critical path.
-            const int extra = std::max(0, int(float(free - 1) * inv_reach_f - skip_margin));
-            const int64_t next = std::min(k_end, k + 1 + extra);
-            empty += uint64_t(next - k);
-            if (extra == 0) {
-              px += dx;
-              py += dy;
-              pz += dz;
-            } else {
-              position_of(next, px, py, pz);
-            }
-            k = next;
-            have_front = false;
-            front_value = false;
-            continue;
-          }
-        }
-        px += dx;
-        py += dy;
-        pz += dz;
-        ++k;
-        if (!front_value) {
-          weigh(front);
-          front.value = value_at<I>(view, front);
-        }
-        Sample back = locate(view, position(view, px, py, pz));
-        weigh(back);
-        back.value = value_at<I>(view, back);
-        ++segments;
-        Rgba c;
-        const bool visible = classify<K>(m.cls, front.value, back.value, c);
-        if (Shade && (visible || !p.shading_skip)) {
-          ++shaded;
-          float g[3];
-          gradient_at<I>(view, front, g);
-          const float g2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
-          if (g2 > 1e-20f && visible) {
-            const float cosine = std::abs(g[0] * l[0] + g[1] * l[1] + g[2] * l[2]) / std::sqrt(g2);
-            const float gain = sh.ambient + sh.diffuse * cosine;
-            const float spec = sh.specular * specular_power(cosine, sh.power, m.power_int) * c.a;
-            c.r = gain * c.r + spec;
-            c.g = gain * c.g + spec;
-            c.b = gain * c.b + spec;
-          }
-        }
-        if (visible) {
-          ++visible_count;
-          cr += T * c.r;
-          cg += T * c.g;
-          cb += T * c.b;
-          T *= 1.0f - c.a;
-          if constexpr (Term != Termination::Off) {
-            if (T <= stop_t) {
-              ++terminated;
-              if (T <= m.opaque_t) T = 0.0f;
-              break;
-            }
-          }
-        }
-        front = back;
-        have_front = true;
-        front_value = true;
-      }
-      out_row[x - rect.x0] = {cr, cg, cb, T};
+      const RayMarch ray = march_ray<I, K, Shade, Term>(m, scalar_ray<Term>(m, r, step, shared_t));
+      segments += ray.segments;
+      empty += ray.empty;
+      shaded += ray.shaded;
+      visible += ray.visible;
+      terminated += ray.terminated ? 1 : 0;
+      out_row[x - rect.x0] = {ray.cr, ray.cg, ray.cb, ray.T};
     }
   }
   wc.rays_cast += rays;
@@ -369,7 +470,7 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
   wc.segments += segments;
   wc.empty_segments += empty;
   wc.shaded_segments += shaded;
-  wc.visible_segments += visible_count;
+  wc.visible_segments += visible;
   wc.early_terminations += terminated;
 }
 
@@ -457,9 +558,7 @@ bool marches_a_ray(const Marcher& m, const TileImage* shared, const Rect& rows) 
     for (int x = rows.x0; x < rows.x1; ++x) {
       const BrickRay r = brick_ray(m, cam, x, y, step, inv_step);
       if (r.k_end <= r.k0) continue;
-      if (shared_row && m.ctx.params.skip_opaque &&
-          std::atomic_ref<float>(const_cast<float&>(shared_row[x].t))
-                  .load(std::memory_order_relaxed) == 0.0f)
+      if (shared_row && m.ctx.params.skip_opaque && shared_transmittance(shared_row, x) == 0.0f)
         continue;
       return true;
     }
@@ -479,7 +578,11 @@ void march_rows(const FrameContext& ctx, const Brick& brick, const TileImage* sh
   const Marcher m = make_marcher(ctx, brick);
   const bool reads_shared = p.skip_opaque || p.termination == Termination::Combined;
   if (shared && reads_shared) SL_CHECK(shared->rect().intersect(out.rect()) == out.rect());
-  MarchFn march = detail::pick_vector_march(m);
+  MarchFn march = p.marcher == MarcherChoice::Scalar ? nullptr : detail::pick_vector_march(m);
+  if (!march && p.marcher == MarcherChoice::Vector)
+    throw UserError(SourceLocation{"", 0, "render@marcher"},
+                    std::string("the vector marcher cannot march brick ") +
+                        std::to_string(brick.id) + ": " + detail::vector_march_refusal(m));
   if (!march) march = pick(p);
   const uint64_t rays_before = counters.rays_cast;
   march(m, reads_shared ? shared : nullptr, out, counters);

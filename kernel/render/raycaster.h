@@ -28,10 +28,22 @@ enum class Classification { Preintegrated, PostClassification };
 //  Combined when shared (as read before the ray) and private opacity together reach it, as in
 //           the paper: faster, but the image depends on the schedule by up to 1 - threshold.
 enum class Termination { Off, Private, Combined };
+// Which marcher marches a brick's rays (render@marcher). Both march the same lattice, own the
+// same segments and count the same work; their images agree as march_avx512.cpp's header states.
+//  Auto    the AVX-512 marcher where it applies (trilinear, pre-integrated, a CPU with
+//          AVX-512), the scalar one elsewhere (default);
+//  Scalar  the scalar marcher always;
+//  Vector  the AVX-512 marcher always: a UserError (field render@marcher) where it cannot run,
+//          never a silent fallback.
+enum class MarcherChoice { Auto, Scalar, Vector };
 
 std::string to_string(Interpolation v);
 std::string to_string(Classification v);
 std::string to_string(Termination v);
+std::string to_string(MarcherChoice v);
+
+// Whether this build has the AVX-512 marcher and this CPU can run it.
+bool vector_marcher_available();
 
 // Blinn-Phong with a white headlight (light and half vector along -ray): two-sided,
 // C' = (ambient + diffuse * |n.l|) * C + specular * |n.l|^power * alpha; unshaded where the
@@ -52,6 +64,7 @@ struct RenderParams {
   bool empty_skip = true;    // skip segments in exactly transparent macrocells of a brick
   bool skip_opaque = true;   // skip rays whose pixel is already opaque in the shared buffer
   Termination termination = Termination::Private;
+  MarcherChoice marcher = MarcherChoice::Auto;
   // Opacity at which a pixel counts as opaque; 0 means the default: the largest threshold whose
   // culled light stays below 0.5/255 after shading gain (see default_opacity_threshold).
   double opacity_threshold = 0.0;
@@ -93,7 +106,12 @@ TileImage begin_brick(const FrameContext& ctx, const Brick& brick, WorkCounters&
 void render_brick_rows(const FrameContext& ctx, const Brick& brick, const TileImage* shared,
                        int y0, int y1, TileImage& out, WorkCounters& counters);
 
-// Checks parameters against the volume (step within the ghost layer, positive, ...): UserError.
+// A requested vector marcher (params.marcher == Vector) that cannot run here, for params'
+// interpolation and classification or on this CPU: UserError at `where`. Nothing otherwise.
+void check_marcher(const RenderParams& params, const SourceLocation& where);
+
+// Checks parameters against the volume (step within the ghost layer, positive, ...) and the
+// marcher (check_marcher): UserError naming the field.
 void validate_render_params(const RenderParams& params, const VolumeInfo& info, int ghost);
 
 }  // namespace sortlast

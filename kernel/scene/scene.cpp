@@ -1,5 +1,6 @@
 #include "kernel/scene/scene.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "kernel/data/io/io_util.h"
@@ -77,6 +78,12 @@ void parse_render(const XmlElement& e, SceneSpec& s) {
       throw UserError(e.where("opacity_threshold"), "opacity threshold must lie in (0, 1]");
   }
   s.threads = positive_int(e, "threads", s.threads, 1024);
+  static const MarcherChoice kMarchers[] = {MarcherChoice::Auto, MarcherChoice::Scalar,
+                                             MarcherChoice::Vector};
+  const std::vector<std::string> marchers{"auto", "scalar", "vector"};
+  const std::string marcher = e.choice("marcher", marchers, "auto");
+  p.marcher = kMarchers[std::find(marchers.begin(), marchers.end(), marcher) - marchers.begin()];
+  check_marcher(p, e.where("marcher"));
 }
 
 void parse_shading(const XmlElement& e, ShadingParams& sh) {

@@ -107,6 +107,12 @@ void apply_scene_overrides(const SceneOverrides& o, SceneSpec& s) {
   if (!o.skip_opaque.empty()) p.skip_opaque = ov.on_off(o.skip_opaque, "--skip-opaque");
   if (!o.empty_skip.empty()) p.empty_skip = ov.on_off(o.empty_skip, "--empty-skip");
   if (!o.shading.empty()) p.shading.enabled = ov.on_off(o.shading, "--shading");
+  if (!o.marcher.empty()) {
+    static const MarcherChoice kMarchers[] = {MarcherChoice::Auto, MarcherChoice::Scalar,
+                                              MarcherChoice::Vector};
+    p.marcher = kMarchers[ov.choice(o.marcher, {"auto", "scalar", "vector"}, "--marcher")];
+    check_marcher(p, ov.at("--marcher"));
+  }
 }
 
 RendererOptions scene_renderer_options(const SceneSpec& scene, const VolumeInfo& info) {

@@ -28,6 +28,7 @@ struct SceneOverrides {
   std::string interpolation;               // trilinear, nearest
   std::string classification;              // preintegrated, post
   std::string termination;                 // off, private, combined
+  std::string marcher;                     // auto, scalar, vector
   std::string shading_skip, skip_opaque, shading, empty_skip;  // on, off
 };
 

@@ -118,6 +118,9 @@ void add_render_command(CLI::App& app) {
       ->check(CLI::IsMember({"preintegrated", "post"}));
   cmd->add_option("--termination", opts->scene.termination, "off, private or combined")
       ->check(CLI::IsMember({"off", "private", "combined"}));
+  cmd->add_option("--marcher", opts->scene.marcher,
+                  "auto (AVX-512 where it applies), scalar or vector (render@marcher)")
+      ->check(CLI::IsMember({"auto", "scalar", "vector"}));
   cmd->add_option("--shading", opts->scene.shading, "on or off");
   cmd->add_option("--shading-skip", opts->scene.shading_skip, "Skip shading of transparent segments: on/off");
   cmd->add_option("--skip-opaque", opts->scene.skip_opaque, "Skip rays of opaque pixels: on/off");

@@ -94,6 +94,7 @@ SceneOverrides overrides_from(const py::dict& kw) {
   o.interpolation = text("interpolation");
   o.classification = text("classification");
   o.termination = text("termination");
+  o.marcher = text("marcher");
   o.shading = text("shading");
   o.shading_skip = text("shading_skip");
   o.skip_opaque = text("skip_opaque");
@@ -104,7 +105,8 @@ SceneOverrides overrides_from(const py::dict& kw) {
 const char* const kRenderKeys[] = {
     "dataset", "dataset_options", "projection", "azimuth", "elevation", "distance", "fov",
     "size", "step", "step_unit", "brick_size", "threads", "table_size", "interpolation",
-    "classification", "termination", "shading", "shading_skip", "skip_opaque", "empty_skip"};
+    "classification", "termination", "marcher", "shading", "shading_skip", "skip_opaque",
+    "empty_skip"};
 
 // The scene render() and render_reference() work on: the file (if any) with the keyword
 // overrides, the volume or dataset, the transfer function object or name.
@@ -229,8 +231,8 @@ generator or file) and dataset_options (dict of <dataset> keys), projection ('pe
 'orthographic'), azimuth, elevation (degrees), distance (mm), fov (degrees), size
 ((width, height) pixels), step (in step_unit) and step_unit ('voxel', 'mm'), brick_size
 (voxels), threads, table_size (bins), interpolation ('trilinear', 'nearest'), classification
-('preintegrated', 'post'), termination ('off', 'private', 'combined'), and shading,
-shading_skip, skip_opaque, empty_skip (bool or 'on'/'off').
+('preintegrated', 'post'), termination ('off', 'private', 'combined'), marcher ('auto',
+'scalar', 'vector'), and shading, shading_skip, skip_opaque, empty_skip (bool or 'on'/'off').
 
 Returns (image, counters): image is a float32 array (height, width, 4) of premultiplied RGBA
 (alpha = 1 - transmittance; row 0 is the top), sharing the C++ frame's memory (its base is an
