@@ -1,6 +1,6 @@
 # The kernel's stage folders and what each may use (kernel/README.md). One table, read by
 # kernel/CMakeLists.txt at configure time (the libraries each stage links, and every #include of
-# its sources) and by tests/cmake/layout_check.cmake, which shows that the same check fails on a
+# its sources) and by tests/layout/layout_check.cmake, which shows that the same check fails on a
 # forbidden include.
 #
 # SORTLAST_KERNEL_STAGES: the folders under kernel/, each the static library sortlast_<stage>,

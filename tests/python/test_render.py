@@ -1,5 +1,5 @@
-"""Rendering through the bindings: the kernel's key properties (tests/cpp/test_render.cpp) and
-images that share the C++ frame's memory."""
+"""Rendering through the bindings: the kernel's key properties (tests/cpp/render/test_render.cpp)
+and images that share the C++ frame's memory."""
 
 from __future__ import annotations
 
