@@ -6,7 +6,7 @@
 Study: on the head CT, the beetle stand-in and the supernova stand-in, the kernel at steps
 1, 0.5, 0.25 and 0.125 voxel x pre-integration / post-classification x trilinear / nearest,
 each timed (median of --repeats frames, one thread) and compared with the reference solver
-(kernel/reference.h, 1/64 voxel, its own convergence checked by halving). Transport: the float
+(kernel/verify/reference.h, 1/64 voxel, its own convergence checked by halving). Transport: the float
 pipeline against the 8-bit transport (each node quantizes its partial image) on 1 to 64 nodes
 (2 to 128 processors) of the paper's cluster, with and without LZO: error against the one-node
 float frame, bytes sent and simulated frame time (termination off, so that the float pipeline is

@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <!-- Marchesin & Ma 2010, Figures 11 and 12: the supernova with transparent isosurfaces at 8 % and
      at 15 % opacity, with and without cross-node occlusion (LZO on), 1 to 32 dual-core nodes,
-     1024x768, step 0.25 voxel. The 864^3 procedural stand-in (kernel/generators/README.md):
+     1024x768, step 0.25 voxel. The 864^3 procedural stand-in (kernel/data/generators/README.md):
      about 4.3 GiB of bricks per transfer function (the two are built one after the other) and
      45 s to build each. The paper gives no numbers here, only claims: 15 % opacity is about 30 %
      faster than 8 % with occlusion, and the occlusion pixels exchanged grow irregularly with the

@@ -2,7 +2,7 @@
 <!-- Marchesin & Ma 2010, Table 2 (beetle column) and the beetle curves of Figures 5-10: 1024x768,
      step 0.25 voxel, 1 to 32 dual-Opteron nodes (2 to 64 processors) with and without LZO
      compression and cross-node occlusion; the speedup's reference is one processor without
-     either (simulated once). Our beetle is the 512^3 procedural stand-in (kernel/generators/README.md), with two
+     either (simulated once). Our beetle is the 512^3 procedural stand-in (kernel/data/generators/README.md), with two
      transparent isosurfaces (soft tissue and cuticle) at 30 % per mm; the paper's transfer
      function and view are not given. -->
 <experiment name="table2-beetle">

@@ -2,7 +2,7 @@
 <!-- Marchesin & Ma 2010, Table 2 (supernova column) and the supernova curves of Figures 5-10: 1024x768,
      step 0.25 voxel, 1 to 32 dual-Opteron nodes (2 to 64 processors) with and without LZO
      compression and cross-node occlusion; the speedup's reference is one processor without
-     either (simulated once). Our supernova is the 864^3 procedural stand-in (kernel/generators/README.md) with the
+     either (simulated once). Our supernova is the 864^3 procedural stand-in (kernel/data/generators/README.md) with the
      15 % transparent isosurfaces of Figure 11; which of its two transfer functions the paper's
      Table 2 used is not said.
      About 4.3 GiB of bricks and 45 s to build them. -->

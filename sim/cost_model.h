@@ -33,7 +33,7 @@ struct CostModel {
   double per_brick_in_frame = 0;
   // The communication thread: ns of a core per wake-up while the node's render threads work
   // (waking from the condition variable, the blend lock, a non-blocking receive probe,
-  // take_new_opaque; see kernel/node_frame.cpp). Not part of render_ops.
+  // take_new_opaque; see kernel/cluster/node_frame.cpp). Not part of render_ops.
   double per_poll = 0;
   // Communication-side work (comm actors, tile owners, master).
   double per_composited_pixel = 0;   // ns per fragment pixel composited by a tile owner

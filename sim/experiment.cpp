@@ -22,6 +22,7 @@
 
 #include <pugixml.hpp>
 
+#include "kernel/cluster/strategies/registry.h"
 #include "kernel/util/error.h"
 #include "kernel/util/xml.h"
 #include "sim/results.h"
@@ -33,7 +34,7 @@ namespace {
 namespace fs = std::filesystem;
 
 // The root's children whose attributes a sweep or --set may name, and those attributes. The
-// scene elements list what kernel/scene.cpp and kernel/dataset.cpp read; an attribute missing
+// scene elements list what kernel/scene/scene.cpp and kernel/data/dataset.cpp read; an attribute missing
 // here is only not settable, one listed in error would still be rejected by XmlDocument::finish.
 const std::vector<std::pair<std::string, std::vector<std::string>>>& settable_fields() {
   static const std::vector<std::pair<std::string, std::vector<std::string>>> fields = {
@@ -45,10 +46,10 @@ const std::vector<std::pair<std::string, std::vector<std::string>>>& settable_fi
       {"render",
        {"step", "step_unit", "brick_size", "ghost", "interpolation", "classification",
         "table_size", "shading_skip", "skip_opaque", "empty_skip", "termination",
-        "opacity_threshold", "threads"}},
+        "opacity_threshold", "threads", "marcher"}},
       {"shading", {"enabled", "ambient", "diffuse", "specular", "power"}},
       {"cluster", {"platform", "nodes", "cores_per_node", "network", "placement"}},
-      {"compositing", {"compression", "transport"}},
+      {"compositing", {"compression", "transport", "algorithm"}},
       {"occlusion", {"enabled", "threshold", "timing", "band_rows"}},
       {"frames", {"count", "azimuth_increment", "pipelined"}},
       {"cost_model", {"file"}},
@@ -435,6 +436,11 @@ ParsedFile parse_file(const std::string& text, const std::string& path,
     c.compositing.pixels = e.choice("transport", {"float32", "rgba8"}, "float32") == "rgba8"
                                ? PixelFormat::Rgba8
                                : PixelFormat::Float32;
+    if (e.has("algorithm")) {
+      c.compositing.algorithm = e.string("algorithm");
+      c.compositing.algorithm_where = e.where("algorithm");
+      compositing_strategy(c.compositing.algorithm, c.compositing.algorithm_where);  // known?
+    }
   }
   if (const XmlElement e = root.child("occlusion")) {
     c.occlusion.enabled = e.boolean("enabled", c.occlusion.enabled);

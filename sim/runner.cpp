@@ -61,7 +61,8 @@ std::string scene_key(const Configuration& c) {
       int(p.shading.enabled), p.shading.ambient, p.shading.diffuse, p.shading.specular,
       p.shading.power, int(p.shading_skip), int(p.empty_skip), int(p.skip_opaque),
       int(p.termination), p.opacity_threshold,
-      s.transfer_function.per_sample() ? -1.0 : s.transfer_function.unit_length_mm());
+      s.transfer_function.per_sample() ? -1.0 : s.transfer_function.unit_length_mm(),
+      int(p.marcher));
   for (const TfPoint& pt : s.transfer_function.points()) add(pt.value, pt.r, pt.g, pt.b, pt.a);
   return key;
 }

@@ -129,11 +129,12 @@ TEST_CASE("experiment: every element and attribute is read") {
   TempFile cost("costs.xml", "<cost_model/>");
   const std::string text = experiment_xml(
       "nodes=\"4\" cores_per_node=\"1\" network=\"exact\" placement=\"round-robin\"",
-      "  <compositing compression=\"lzo\"/>\n"
+      "  <compositing compression=\"lzo\" algorithm=\"direct-send\"/>\n"
       "  <occlusion enabled=\"on\" threshold=\"7\"/>\n"
       "  <frames count=\"3\" azimuth_increment=\"5\" pipelined=\"on\"/>\n"
       "  <cost_model file=\"" + cost.path().string() + "\"/>\n"
-      "  <camera azimuth=\"10\"/>\n  <render step=\"0.3\"/>\n  <shading enabled=\"off\"/>\n");
+      "  <camera azimuth=\"10\"/>\n  <render step=\"0.3\" marcher=\"scalar\"/>\n"
+      "  <shading enabled=\"off\"/>\n");
   const Experiment x = load_text(text);
   REQUIRE(x.configurations.size() == 1);
   const Configuration& c = x.configurations[0];
@@ -144,6 +145,8 @@ TEST_CASE("experiment: every element and attribute is read") {
   CHECK(c.cluster.network == NetworkModel::Exact);
   CHECK(c.cluster.placement == Placement::RoundRobin);
   CHECK(c.compositing.lzo);
+  CHECK(c.compositing.algorithm == "direct-send");
+  CHECK(c.scene.renderer.params.marcher == MarcherChoice::Scalar);
   CHECK(c.occlusion.enabled);
   CHECK(c.occlusion.threshold == 7);
   CHECK(c.frames.count == 3);
@@ -476,4 +479,18 @@ TEST_CASE("experiment: the shipped experiments load") {
   }
   CHECK(s.configurations[5].cluster.nodes == 3);
   CHECK(s.configurations[5].compositing.lzo);
+}
+
+TEST_CASE("experiment: an unknown compositing algorithm is refused at its line") {
+  const std::string message =
+      load_error(experiment_xml("nodes=\"2\"", "  <compositing algorithm=\"binary-swap\"/>\n"));
+  CHECK_THAT(message, Catch::Matchers::Contains("t.xml:7"));
+  CHECK_THAT(message, Catch::Matchers::Contains("binary-swap"));
+  CHECK_THAT(message, Catch::Matchers::Contains("direct-send"));
+  // And as an override, with the marcher settable the same way.
+  const Experiment x = load_text(experiment_xml("nodes=\"2\""),
+                                 {"compositing@algorithm=direct-send", "render@marcher=scalar"});
+  CHECK(x.configurations.at(0).scene.renderer.params.marcher == MarcherChoice::Scalar);
+  CHECK_THAT(load_error(experiment_xml("nodes=\"2\""), {"compositing@algorithm=tree"}),
+             Catch::Matchers::Contains("tree"));
 }
