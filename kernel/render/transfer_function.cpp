@@ -118,7 +118,7 @@ TfSample TransferFunction::sample(double u) const {
 }
 
 double TransferFunction::extinction(double u) const {
-  return -std::log1p(-sample(u).alpha) / unit_length_mm();
+  return -std::log1p(-sample(u).alpha) / unit_length_mm_;
 }
 
 bool TransferFunction::transparent_on(double u0, double u1) const {

@@ -52,6 +52,8 @@ class TransferFunction {
   TransferFunction for_step(double step_mm) const;
 
   const std::vector<TfPoint>& points() const { return points_; }
+  // False only for a per-sample function before for_step(): its unit length is not known yet.
+  bool unit_length_known() const { return step_known_; }
   double unit_length_mm() const;
 
   // Knot positions and values in window-normalised u; call bind() first.
@@ -60,7 +62,8 @@ class TransferFunction {
   const std::vector<double>& knots_u() const { return knots_u_; }
 
   TfSample sample(double u) const;        // at normalised u (after bind)
-  double extinction(double u) const;      // tau(u), 1/mm
+  // tau(u), 1/mm; needs unit_length_known() (checked once by its callers, not per sample).
+  double extinction(double u) const;
   // True if alpha_tf is zero on the whole closed interval [u0, u1] (after bind).
   bool transparent_on(double u0, double u1) const;
   std::string to_string() const;

@@ -278,6 +278,8 @@ ReferenceSolver::ReferenceSolver(const VolumeSource& source, TransferFunction tf
     throw UserError(SourceLocation{"", 0, "reference step"},
                     "must be a finite number of voxels > 0, got " +
                         std::to_string(options.step_voxels));
+  // A per-sample function means per the scene's render step, which the caller resolves.
+  SL_CHECK(tf.unit_length_known());
   impl_ = std::make_unique<Impl>(source, std::move(tf), options);
 }
 

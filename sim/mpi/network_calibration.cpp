@@ -95,8 +95,9 @@ double incast(const std::vector<int>& senders, size_t bytes, int repetitions) {
   return times[times.size() / 2];
 }
 
-// One incast series: `senders` ranks to rank 0, per message size.
-struct IncastSeries {
+// One series of an incast (`senders` ranks to rank 0) or an exchange (`senders` members, each
+// to every other), per message size.
+struct Series {
   int senders = 0;
   std::vector<Sample> samples;
 };
@@ -227,7 +228,7 @@ Fit fit(const std::vector<Sample>& samples) {
 // A series' time against the bytes one receiver takes in, `messages_in` messages of each size
 // (an incast: every sender's, onto rank 0; an exchange: every other member's, onto each member
 // at once): its latency and the bandwidth those messages share.
-Fit fit_series(const IncastSeries& series, int messages_in) {
+Fit fit_series(const Series& series, int messages_in) {
   std::vector<Sample> total;
   for (const Sample& s : series.samples)
     total.push_back({s.bytes * size_t(messages_in), s.seconds});
@@ -289,7 +290,7 @@ std::string fit_comment(const char* what, const Fit& f, const std::vector<Sample
 }
 
 // The platform comment for an incast (`exchange` false) or an exchange series.
-std::string series_comment(const IncastSeries& series, bool exchange) {
+std::string series_comment(const Series& series, bool exchange) {
   const int messages_in = exchange ? series.senders - 1 : series.senders;
   const Fit f = fit_series(series, messages_in);
   std::string s =
@@ -340,8 +341,8 @@ std::string platform_text(const std::vector<std::string>& machines, int ranks,
                           const HostSpec& node, const HostSpec& master, const Fit& local,
                           const std::vector<Sample>& local_samples, const Fit* network,
                           const std::vector<Sample>& network_samples,
-                          const std::vector<IncastSeries>& incasts,
-                          const std::vector<IncastSeries>& exchanges) {
+                          const std::vector<Series>& incasts,
+                          const std::vector<Series>& exchanges) {
   std::string x = "<?xml version='1.0'?>\n<!DOCTYPE platform SYSTEM "
                   "\"https://simgrid.org/simgrid.dtd\">\n<platform version=\"4.1\">\n  <!--\n";
   x += "    Written by `sortlast calibrate-network` from " + std::to_string(ranks) +
@@ -351,8 +352,8 @@ std::string platform_text(const std::vector<std::string>& machines, int ranks,
   x += " and, when ranks share a machine, cluster@placement=\"round-robin\".\n";
   x += fit_comment("within a machine", local, local_samples);
   if (network) x += fit_comment("between machines", *network, network_samples);
-  for (const IncastSeries& series : incasts) x += series_comment(series, false);
-  for (const IncastSeries& series : exchanges) x += series_comment(series, true);
+  for (const Series& series : incasts) x += series_comment(series, false);
+  for (const Series& series : exchanges) x += series_comment(series, true);
   x += "  -->\n  <zone id=\"measured\" routing=\"Full\">\n";
   const std::string loop_lat = seconds_text(local.latency_s);
   const std::string loop_bw = bandwidth_text(local.bandwidth_Bps);
@@ -437,8 +438,8 @@ void print_samples(const char* what, const Fit& f, const std::vector<Sample>& sa
 // every member holds every other member's message, `senders` being the members), senders,
 // bytes per message, seconds.
 std::string samples_csv(const std::vector<Sample>& local, const std::vector<Sample>& network,
-                        const std::vector<IncastSeries>& incasts,
-                        const std::vector<IncastSeries>& exchanges) {
+                        const std::vector<Series>& incasts,
+                        const std::vector<Series>& exchanges) {
   std::string x = "pattern,senders,bytes,seconds\n";
   const auto add = [&](const char* pattern, int senders, const Sample& s) {
     char buf[128];
@@ -447,9 +448,9 @@ std::string samples_csv(const std::vector<Sample>& local, const std::vector<Samp
   };
   for (const Sample& s : local) add("local", 1, s);
   for (const Sample& s : network) add("network", 1, s);
-  for (const IncastSeries& series : incasts)
+  for (const Series& series : incasts)
     for (const Sample& s : series.samples) add("incast", series.senders, s);
-  for (const IncastSeries& series : exchanges)
+  for (const Series& series : exchanges)
     for (const Sample& s : series.samples) add("exchange", series.senders, s);
   return x;
 }
@@ -465,11 +466,11 @@ void write_text(const std::string& file, const std::string& text, const char* op
 
 // Exchanges among rank 0 and the first 1 .. all of `other` (sizes from 1 KiB), the direct
 // send's pattern; a series' `senders` is the number of members.
-std::vector<IncastSeries> measure_exchanges(const std::vector<int>& other,
+std::vector<Series> measure_exchanges(const std::vector<int>& other,
                                             const std::vector<size_t>& sizes, int repetitions) {
-  std::vector<IncastSeries> exchanges;
+  std::vector<Series> exchanges;
   for (size_t k = 1; k <= other.size(); ++k) {
-    IncastSeries series;
+    Series series;
     series.senders = int(k + 1);
     std::vector<int> members{0};
     members.insert(members.end(), other.begin(), other.begin() + std::ptrdiff_t(k));
@@ -481,11 +482,11 @@ std::vector<IncastSeries> measure_exchanges(const std::vector<int>& other,
 }
 
 // Incasts of 2 .. all of `other` to rank 0 (sizes from 1 KiB), the gather's pattern.
-std::vector<IncastSeries> measure_incasts(const std::vector<int>& other,
+std::vector<Series> measure_incasts(const std::vector<int>& other,
                                           const std::vector<size_t>& sizes, int repetitions) {
-  std::vector<IncastSeries> incasts;
+  std::vector<Series> incasts;
   for (size_t k = 2; k <= other.size(); ++k) {
-    IncastSeries series;
+    Series series;
     series.senders = int(k);
     const std::vector<int> senders(other.begin(), other.begin() + std::ptrdiff_t(k));
     for (size_t bytes : sizes)
@@ -532,7 +533,7 @@ int calibrate_network_mpi(const NetworkCalibrationSettings& settings) {
     const std::vector<size_t> sizes = message_sizes(settings.max_bytes);
     // Every rank takes part in every barrier: each calls measure() for both groups.
     std::vector<Sample> local_samples, network_samples;
-    std::vector<IncastSeries> incasts, exchanges;
+    std::vector<Series> incasts, exchanges;
     or_abort([&] {
       local_samples = measure(same, sizes, settings.repetitions);
       network_samples = measure(other, sizes, settings.repetitions);
@@ -553,9 +554,9 @@ int calibrate_network_mpi(const NetworkCalibrationSettings& settings) {
         network = fit(network_samples);
         print_samples("between machines", *network, network_samples);
       }
-      for (const IncastSeries& series : incasts)
+      for (const Series& series : incasts)
         std::printf("%s", series_comment(series, false).c_str());
-      for (const IncastSeries& series : exchanges)
+      for (const Series& series : exchanges)
         std::printf("%s", series_comment(series, true).c_str());
       if (!settings.samples_out.empty())
         write_text(settings.samples_out,

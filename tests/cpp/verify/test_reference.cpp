@@ -181,6 +181,9 @@ TEST_CASE("reference: a per-sample function renders as the same points per step 
   // Its unit length is the step: asking for it before the step is known is a bug, not a guess.
   CHECK_THROWS_AS(TransferFunction::opacity_per_sample(test::shells_tf()).unit_length_mm(),
                   InternalError);
+  CHECK_THROWS_AS(ReferenceSolver(*vol, TransferFunction::opacity_per_sample(test::shells_tf()),
+                                  ReferenceOptions{}),
+                  InternalError);
   CHECK(TransferFunction::opacity_per_sample(test::shells_tf()).to_string() ==
         "8 points, opacity per sample");
 }
