@@ -536,6 +536,13 @@ void fit_stage(const std::vector<StageRow>& rows, const std::vector<size_t>& fre
   }
 }
 
+// The render_counts columns of the coefficients `names`.
+std::vector<size_t> columns(std::initializer_list<const char*> names) {
+  std::vector<size_t> out;
+  for (const char* name : names) out.push_back(render_coefficient_index(name));
+  return out;
+}
+
 // The weight of a frame row: sum over frame rows of (w b)^2 = sum over the other rows of b^2,
 // over brick rows: the frames together count as much as the bricks together.
 double frame_row_weight(const std::vector<CalibrationRow>& rows,
@@ -853,9 +860,13 @@ class Calibration {
           f.counters,
           f.fit.measured_ns - m.per_brick_in_frame * double(f.counters.bricks_rendered),
           frame_fit.weight});
-    fit_stage(blends, {8}, m, result_);
-    fit_stage(unmarched, {0, 2}, m, result_);
-    fit_stage(marched, {1, 3, 4, 5, 6, 7}, m, result_);
+    fit_stage(blends, columns({"per_pixel_blended"}), m, result_);
+    fit_stage(unmarched, columns({"per_brick", "per_footprint_pixel"}), m, result_);
+    fit_stage(marched,
+              columns({"per_marched_brick", "per_ray", "per_segment", "per_empty_segment",
+                       "per_empty_leap", "per_shaded_segment", "per_visible_segment",
+                       "per_lit_segment"}),
+              m, result_);
   }
 
   // The communication side's coefficients are the micro-benchmarks' ns per unit.

@@ -25,15 +25,17 @@ struct CoefficientInfo {
 };
 
 // Render coefficients first, in render_counts() order.
-constexpr std::array<CoefficientInfo, 18> kCoefficients{{
+constexpr std::array<CoefficientInfo, 20> kCoefficients{{
     {"per_brick", &CostModel::per_brick, "brick"},
     {"per_marched_brick", &CostModel::per_marched_brick, "brick marched"},
     {"per_footprint_pixel", &CostModel::per_footprint_pixel, "footprint pixel"},
     {"per_ray", &CostModel::per_ray, "ray marched"},
     {"per_segment", &CostModel::per_segment, "classified segment"},
     {"per_empty_segment", &CostModel::per_empty_segment, "empty segment"},
+    {"per_empty_leap", &CostModel::per_empty_leap, "empty leap"},
     {"per_shaded_segment", &CostModel::per_shaded_segment, "shaded segment"},
     {"per_visible_segment", &CostModel::per_visible_segment, "visible segment"},
+    {"per_lit_segment", &CostModel::per_lit_segment, "lit segment"},
     {"per_pixel_blended", &CostModel::per_pixel_blended, "blended pixel"},
     {"per_brick_in_frame", &CostModel::per_brick_in_frame, "brick rendered in a frame"},
     {"per_composited_pixel", &CostModel::per_composited_pixel, "composited pixel"},
@@ -118,6 +120,8 @@ CostModel CostModel::defaults() {
   m.per_ray = 99.76;
   m.per_segment = 1.929;
   m.per_empty_segment = 0;
+  m.per_empty_leap = 0;  // not in that calibration: the counters are younger
+  m.per_lit_segment = 0;
   m.per_shaded_segment = 9.664;
   m.per_visible_segment = 12.61;
   m.per_pixel_blended = 5.403;
@@ -199,7 +203,8 @@ void CostModel::save(const std::string& path) const {
 std::array<double, kRenderCoefficients> render_counts(const WorkCounters& c) {
   return {double(c.bricks_rendered), double(c.bricks_marched),   double(c.footprint_pixels),
           double(c.rays_cast),       double(c.segments),         double(c.empty_segments),
-          double(c.shaded_segments), double(c.visible_segments), double(c.pixels_blended)};
+          double(c.empty_leaps),     double(c.shaded_segments),  double(c.visible_segments),
+          double(c.lit_segments),    double(c.pixels_blended)};
 }
 
 double isolated_ops(const CostModel& model, const WorkCounters& c) {
@@ -228,6 +233,12 @@ std::array<double, kRenderCoefficients> render_coefficients(const CostModel& mod
 double& render_coefficient(CostModel& model, size_t j) {
   SL_CHECK_LT(j, kRenderCoefficients);
   return model.*(kCoefficients[j].member);
+}
+
+size_t render_coefficient_index(const std::string& name) {
+  for (size_t j = 0; j < kRenderCoefficients; ++j)
+    if (name == kCoefficients[j].name) return j;
+  throw_check_failure(__FILE__, __LINE__, "'" + name + "' is not a render coefficient");
 }
 
 double* coefficient_field(CostModel& model, const std::string& name) {

@@ -25,8 +25,10 @@ struct CostModel {
   double per_ray = 0;                // ns per ray marched
   double per_segment = 0;            // ns per classified segment
   double per_empty_segment = 0;      // ns per segment leapt over as empty
+  double per_empty_leap = 0;         // ns per leap over empty space (WorkCounters::empty_leaps)
   double per_shaded_segment = 0;     // ns per shaded segment (gradient, shading)
   double per_visible_segment = 0;    // ns per segment of non-zero opacity (colour, compositing)
+  double per_lit_segment = 0;        // ns more per visible segment lit (normal, Blinn-Phong)
   double per_pixel_blended = 0;      // ns per private-buffer pixel blended onto the shared buffer
   // ns more per brick rendered inside a frame (the node renderer's work queue, blend scheduler
   // and lock, private buffers coming and going) than rendered on its own; fitted on whole frames.
@@ -59,10 +61,10 @@ struct CostModel {
 };
 
 // The render counters of a brick's own price (isolated_ops), in coefficient order: bricks,
-// bricks marched, footprint pixels, rays cast, segments, empty segments, shaded segments,
-// visible segments, pixels blended. (WorkCounters' rays_skipped_occluded and
-// early_terminations are not priced.)
-inline constexpr size_t kRenderCoefficients = 9;
+// bricks marched, footprint pixels, rays cast, segments, empty segments, empty leaps, shaded
+// segments, visible segments, lit segments, pixels blended. (WorkCounters'
+// rays_skipped_occluded and early_terminations are not priced.)
+inline constexpr size_t kRenderCoefficients = 11;
 std::array<double, kRenderCoefficients> render_counts(const WorkCounters& c);
 // What the work of `c` costs rendered (or blended) on its own, as the calibration's brick rows
 // are: CostModel::render_ops without the in-frame term (per_brick_in_frame).
@@ -76,6 +78,9 @@ std::array<double, kRenderCoefficients> render_coefficients(const CostModel& mod
 // and the coefficient of the XML name `name` (nullptr if there is none). Both point into
 // `model`.
 double& render_coefficient(CostModel& model, size_t j);
+// The render_counts index of the render coefficient named `name`; an InternalError for a name
+// that is not one.
+size_t render_coefficient_index(const std::string& name);
 double* coefficient_field(CostModel& model, const std::string& name);
 
 }  // namespace sortlast::sim

@@ -57,8 +57,8 @@ const std::vector<Column>& head_columns() {
   return columns;
 }
 
-// The columns after the labels: what the simulation gave.
-const std::vector<Column>& tail_columns() {
+// The simulated times, bytes and spans, before the work counters.
+const std::vector<Column>& simulated_columns() {
   static const std::vector<Column> columns = {
       {"frame_time_s", [](const ResultRow& r) { return Cell(r.frame_time_s); }},
       {"repeats", [](const ResultRow& r) { return Cell(int64_t(r.repeats)); }},
@@ -80,21 +80,22 @@ const std::vector<Column>& tail_columns() {
       {"bytes_received", [](const ResultRow& r) { return Cell(r.bytes_received); }},
       {"occlusion_span_pixels", [](const ResultRow& r) { return Cell(r.occlusion_span_pixels); }},
       {"occlusion_span_bytes", [](const ResultRow& r) { return Cell(r.occlusion_span_bytes); }},
-      {"bricks_rendered", [](const ResultRow& r) { return Cell(r.work.bricks_rendered); }},
-      {"bricks_marched", [](const ResultRow& r) { return Cell(r.work.bricks_marched); }},
-      {"footprint_pixels", [](const ResultRow& r) { return Cell(r.work.footprint_pixels); }},
-      {"rays_cast", [](const ResultRow& r) { return Cell(r.work.rays_cast); }},
-      {"rays_skipped_occluded",
-       [](const ResultRow& r) { return Cell(r.work.rays_skipped_occluded); }},
-      {"segments", [](const ResultRow& r) { return Cell(r.work.segments); }},
-      {"empty_segments", [](const ResultRow& r) { return Cell(r.work.empty_segments); }},
-      {"shaded_segments", [](const ResultRow& r) { return Cell(r.work.shaded_segments); }},
-      {"visible_segments", [](const ResultRow& r) { return Cell(r.work.visible_segments); }},
-      {"early_terminations", [](const ResultRow& r) { return Cell(r.work.early_terminations); }},
-      {"pixels_blended", [](const ResultRow& r) { return Cell(r.work.pixels_blended); }},
-      {"host_wall_s", [](const ResultRow& r) { return Cell(r.host_wall_s); }},
-      {"host_peak_mib", [](const ResultRow& r) { return Cell(r.host_peak_mib); }},
   };
+  return columns;
+}
+
+// The columns after the labels: what the simulation gave.
+const std::vector<Column>& tail_columns() {
+  static const std::vector<Column> columns = [] {
+    std::vector<Column> out = simulated_columns();
+    for (const WorkCounterField& f : work_counter_fields())
+      out.push_back({f.name, [member = f.member](const ResultRow& r) {
+                       return Cell(r.work.*member);
+                     }});
+    out.push_back({"host_wall_s", [](const ResultRow& r) { return Cell(r.host_wall_s); }});
+    out.push_back({"host_peak_mib", [](const ResultRow& r) { return Cell(r.host_peak_mib); }});
+    return out;
+  }();
   return columns;
 }
 
@@ -232,28 +233,14 @@ std::string dump_json(const nlohmann::ordered_json& j, int indent) {
 }
 
 nlohmann::json work_to_json(const WorkCounters& w) {
-  return {{"bricks_rendered", w.bricks_rendered}, {"bricks_marched", w.bricks_marched},
-          {"footprint_pixels", w.footprint_pixels},
-          {"rays_cast", w.rays_cast}, {"rays_skipped_occluded", w.rays_skipped_occluded},
-          {"segments", w.segments}, {"empty_segments", w.empty_segments},
-          {"shaded_segments", w.shaded_segments}, {"visible_segments", w.visible_segments},
-          {"early_terminations", w.early_terminations},
-          {"pixels_blended", w.pixels_blended}};
+  nlohmann::json j = nlohmann::json::object();
+  for (const WorkCounterField& f : work_counter_fields()) j[f.name] = w.*f.member;
+  return j;
 }
 
 WorkCounters work_from_json(const nlohmann::json& j) {
   WorkCounters w;
-  w.bricks_rendered = j.at("bricks_rendered");
-  w.bricks_marched = j.at("bricks_marched");
-  w.footprint_pixels = j.at("footprint_pixels");
-  w.rays_cast = j.at("rays_cast");
-  w.rays_skipped_occluded = j.at("rays_skipped_occluded");
-  w.segments = j.at("segments");
-  w.empty_segments = j.at("empty_segments");
-  w.shaded_segments = j.at("shaded_segments");
-  w.visible_segments = j.at("visible_segments");
-  w.early_terminations = j.at("early_terminations");
-  w.pixels_blended = j.at("pixels_blended");
+  for (const WorkCounterField& f : work_counter_fields()) w.*f.member = j.at(f.name);
   return w;
 }
 

@@ -2,7 +2,8 @@
 //
 // Semantics are those of the scalar marcher in raycaster.cpp (same lattice, same segments owned,
 // same counters: a segment is empty exactly when its front cell is transparent, however the ray
-// gets past it). What changes is the order of the work:
+// gets past it; only empty_leaps counts this marcher's own unit, a window of 64 lattice points
+// scanned). What changes is the order of the work:
 //  - a row's rays are set up eight at a time (slab test, lattice range) and each gets its first
 //    empty-space scan before any is marched, so these independent latencies overlap;
 //  - empty space is scanned 64 lattice points at a time (cells and empty flags gathered in
@@ -18,8 +19,9 @@
 // it, so values do not depend on how the ray was split: empty-space skipping on or off, shading
 // skip on or off and any brick size see bit-identical samples. Sums keep the scalar marcher's
 // order and contraction, so images agree with it to a few float ulps: at most 4 (kMarcherUlps)
-// in every channel of every pixel, with equal work counters. tests/cpp/render/test_marchers.cpp
-// checks both on the head CT and a supernova (render@marcher chooses the marcher).
+// in every channel of every pixel, with equal work counters (empty_leaps aside).
+// tests/cpp/render/test_marchers.cpp checks both on the head CT and a supernova (render@marcher
+// chooses the marcher).
 //
 // Compiled for AVX-512 (F, BW, VL, DQ, VBMI) and FMA with a target pragma and used only when the
 // CPU has them, so a build without -march=native still runs everywhere (and uses it).
@@ -285,7 +287,7 @@ struct RayState {
   float cr = 0, cg = 0, cb = 0, T = 1.0f;
   float stop_t;
   float l[3];  // towards the light (the headlight: -direction)
-  uint64_t segments = 0, empty = 0, shaded = 0, visible = 0;
+  uint64_t segments = 0, empty = 0, leaps = 0, shaded = 0, visible = 0;
   bool terminated = false;
 };
 
@@ -391,11 +393,12 @@ template <bool Shade, Termination Term>
 }
 
 // Finds, from lattice point k on, the next point whose front cell is not transparent (k_end if
-// none), counting the transparent points passed in `passed`.
+// none), counting the transparent points passed in `passed` and the windows it scans in
+// `windows` (this marcher's empty leaps, WorkCounters::empty_leaps).
 class EmptySkipper {
  public:
-  EmptySkipper(const VectorBrick& b, const RayFrame& r, int64_t k_end)
-      : b_(b), r_(r), k_end_(k_end) {}
+  EmptySkipper(const VectorBrick& b, const RayFrame& r, int64_t k_end, uint64_t& windows)
+      : b_(b), r_(r), k_end_(k_end), windows_(windows) {}
 
   // Takes the scan of the window starting at k (scan_window's result) as already done.
   void seed(int64_t k, uint64_t transparent) {
@@ -418,6 +421,7 @@ class EmptySkipper {
       if (k >= window_end_) {
         window_ = k;
         seed(k, scan_window(b_, r_, k, k_end_));
+        ++windows_;
       }
       const int offset = int(k - window_), length = int(window_end_ - window_);
       const uint64_t in_window = length == 64 ? ~0ull : (1ull << length) - 1ull;
@@ -437,6 +441,7 @@ class EmptySkipper {
   const VectorBrick& b_;
   const RayFrame& r_;
   int64_t k_end_;
+  uint64_t& windows_;
   // The scanned window of lattice points [window_, window_end_) and their transparency bits.
   int64_t window_ = 0, window_end_ = 0;
   uint64_t transparent_ = 0;
@@ -479,7 +484,7 @@ template <bool Shade, Termination Term>
   const bool no_skip = Shade && !m.ctx.params.shading_skip;
   ChunkLanes lanes[2];
   int current = 0;
-  EmptySkipper skipper(b, r, k_end);
+  EmptySkipper skipper(b, r, k_end, ray.leaps);
   skipper.seed(k, first_window);
   uint64_t passed;
   k = skipper.next_occupied(k, passed);
@@ -611,7 +616,7 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
   const double step = p.step_mm;
   const Rect& rect = out.rect();
   const VectorBrick b = vector_brick(m);
-  uint64_t rays = 0, skipped = 0, segments = 0, empty = 0, shaded = 0, visible = 0,
+  uint64_t rays = 0, skipped = 0, segments = 0, empty = 0, leaps = 0, shaded = 0, visible = 0,
            terminated = 0;
   // A row in two passes: first every ray's setup and first empty-space scan (independent of
   // each other, so their latencies overlap), then the marches.
@@ -669,6 +674,7 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
         pr.stop_t = Term == Termination::Combined ? m.opaque_t / shared_t : m.opaque_t;
         pr.x = x;
         pr.first_window = scan_window(b, r, pr.k0, pr.k_end);
+        if (b.empty) ++leaps;  // that first window
       }
     }
     rays += count;
@@ -682,6 +688,7 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
       march_ray<Shade, Term>(b, m, pr.r, pr.k0, pr.k_end, pr.first_window, ray);
       segments += ray.segments;
       empty += ray.empty;
+      leaps += ray.leaps;
       shaded += ray.shaded;
       visible += ray.visible;
       terminated += ray.terminated ? 1 : 0;
@@ -692,8 +699,10 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
   wc.rays_skipped_occluded += skipped;
   wc.segments += segments;
   wc.empty_segments += empty;
+  wc.empty_leaps += leaps;
   wc.shaded_segments += shaded;
   wc.visible_segments += visible;
+  if constexpr (Shade) wc.lit_segments += visible;
   wc.early_terminations += terminated;
 }
 

@@ -318,7 +318,7 @@ template <Termination Term>
 // What marching one ray gives: its pixel (premultiplied colour, transmittance) and its work.
 struct RayMarch {
   float cr = 0, cg = 0, cb = 0, T = 1.0f;
-  uint64_t segments = 0, empty = 0, shaded = 0, visible = 0;
+  uint64_t segments = 0, empty = 0, leaps = 0, shaded = 0, visible = 0;
   bool terminated = false;
 };
 
@@ -331,6 +331,7 @@ struct RayMarch {
   const int extra = std::max(0, int(float(free - 1) * r.inv_reach_f - r.skip_margin));
   const int64_t next = std::min(r.k_end, k + 1 + extra);
   out.empty += uint64_t(next - k);
+  ++out.leaps;
   if (extra == 0) {
     px += r.dx;
     py += r.dy;
@@ -438,7 +439,7 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
   const RenderParams& p = m.ctx.params;
   const double step = p.step_mm, inv_step = 1.0 / step;
   const Rect& rect = out.rect();
-  uint64_t rays = 0, skipped = 0, segments = 0, empty = 0, shaded = 0, visible = 0,
+  uint64_t rays = 0, skipped = 0, segments = 0, empty = 0, leaps = 0, shaded = 0, visible = 0,
            terminated = 0;
   for (int y = rect.y0; y < rect.y1; ++y) {
     RgbT* out_row = out.row(y);
@@ -459,6 +460,7 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
       const RayMarch ray = march_ray<I, K, Shade, Term>(m, scalar_ray<Term>(m, r, step, shared_t));
       segments += ray.segments;
       empty += ray.empty;
+      leaps += ray.leaps;
       shaded += ray.shaded;
       visible += ray.visible;
       terminated += ray.terminated ? 1 : 0;
@@ -469,8 +471,10 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
   wc.rays_skipped_occluded += skipped;
   wc.segments += segments;
   wc.empty_segments += empty;
+  wc.empty_leaps += leaps;
   wc.shaded_segments += shaded;
   wc.visible_segments += visible;
+  if constexpr (Shade) wc.lit_segments += visible;
   wc.early_terminations += terminated;
 }
 

@@ -4,29 +4,37 @@
 
 namespace sortlast {
 
+const std::array<WorkCounterField, kWorkCounterCount>& work_counter_fields() {
+  static constexpr std::array<WorkCounterField, kWorkCounterCount> fields{{
+      {"bricks_rendered", "bricks", &WorkCounters::bricks_rendered},
+      {"bricks_marched", "bricks marched", &WorkCounters::bricks_marched},
+      {"footprint_pixels", "footprint pixels", &WorkCounters::footprint_pixels},
+      {"rays_cast", "rays", &WorkCounters::rays_cast},
+      {"rays_skipped_occluded", "rays skipped (occluded)", &WorkCounters::rays_skipped_occluded},
+      {"segments", "segments", &WorkCounters::segments},
+      {"empty_segments", "empty segments skipped", &WorkCounters::empty_segments},
+      {"empty_leaps", "empty leaps", &WorkCounters::empty_leaps},
+      {"shaded_segments", "shaded segments", &WorkCounters::shaded_segments},
+      {"visible_segments", "visible segments", &WorkCounters::visible_segments},
+      {"lit_segments", "lit segments", &WorkCounters::lit_segments},
+      {"early_terminations", "early terminations", &WorkCounters::early_terminations},
+      {"pixels_blended", "pixels blended", &WorkCounters::pixels_blended},
+  }};
+  return fields;
+}
+
 WorkCounters& WorkCounters::operator+=(const WorkCounters& o) {
-  bricks_rendered += o.bricks_rendered;
-  bricks_marched += o.bricks_marched;
-  footprint_pixels += o.footprint_pixels;
-  rays_cast += o.rays_cast;
-  rays_skipped_occluded += o.rays_skipped_occluded;
-  segments += o.segments;
-  empty_segments += o.empty_segments;
-  shaded_segments += o.shaded_segments;
-  visible_segments += o.visible_segments;
-  early_terminations += o.early_terminations;
-  pixels_blended += o.pixels_blended;
+  for (const WorkCounterField& f : work_counter_fields()) this->*f.member += o.*f.member;
   return *this;
 }
 
 std::string WorkCounters::to_string() const {
   std::ostringstream out;
-  out << "bricks " << bricks_rendered << ", bricks marched " << bricks_marched
-      << ", footprint pixels " << footprint_pixels
-      << ", rays " << rays_cast << ", rays skipped (occluded) " << rays_skipped_occluded
-      << ", segments " << segments << ", empty segments skipped " << empty_segments
-      << ", shaded segments " << shaded_segments << ", visible segments " << visible_segments
-      << ", early terminations " << early_terminations << ", pixels blended " << pixels_blended;
+  const char* sep = "";
+  for (const WorkCounterField& f : work_counter_fields()) {
+    out << sep << f.label << ' ' << this->*f.member;
+    sep = ", ";
+  }
   return out.str();
 }
 

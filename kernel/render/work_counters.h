@@ -2,6 +2,8 @@
 // they are deterministic for a scene, so simulated times are too.
 #pragma once
 
+#include <array>
+#include <cstddef>
 #include <cstdint>
 #include <string>
 
@@ -17,8 +19,17 @@ struct WorkCounters {
   uint64_t rays_skipped_occluded = 0;  // rays that met a brick but whose pixel was already opaque
   uint64_t segments = 0;               // ray segments classified (table look-ups)
   uint64_t empty_segments = 0;         // segments skipped in transparent macrocells
+  // Leaps over transparent space: each is one look-up of the empty-distance map and covers one
+  // or more of the empty segments, so its count, not theirs, is what skipping costs. The unit is
+  // the marcher's own (the scalar marcher leaps by the distance of one cell, the AVX-512 one
+  // scans 64 lattice points at a time), so of all counters only this one differs between them.
+  uint64_t empty_leaps = 0;
   uint64_t shaded_segments = 0;        // segments with gradient interpolation and shading
   uint64_t visible_segments = 0;       // segments of non-zero opacity (composited)
+  // Of those, the ones lit (the shading's normal, diffuse and specular terms: every visible
+  // segment with shading on, none without). A shaded segment only reads its gradient unless it
+  // is lit too, so shading costs differ in kind, not only in number, between these two counts.
+  uint64_t lit_segments = 0;
   uint64_t early_terminations = 0;     // rays stopped because the pixel became opaque
   uint64_t pixels_blended = 0;         // private-buffer pixels composited onto a shared buffer
 
@@ -26,5 +37,18 @@ struct WorkCounters {
   bool operator==(const WorkCounters&) const = default;
   std::string to_string() const;
 };
+
+// Every counter once, in the order above: the one table that sums, prints, serialises (results
+// columns, JSON, the MPI backend's gather, the bindings' dict) and so cannot leave one out.
+struct WorkCounterField {
+  const char* name;   // as a column or key: "bricks_rendered"
+  const char* label;  // in prose: "bricks"
+  uint64_t WorkCounters::*member;
+};
+inline constexpr size_t kWorkCounterCount = 13;
+// A counter added to the struct but not to the table would go unsummed and unsaved.
+static_assert(sizeof(WorkCounters) == kWorkCounterCount * sizeof(uint64_t),
+              "WorkCounters and work_counter_fields() must list the same counters");
+const std::array<WorkCounterField, kWorkCounterCount>& work_counter_fields();
 
 }  // namespace sortlast

@@ -176,16 +176,13 @@ void print_result(const sim::CalibrationResult& r) {
 // One line per measured row, for a look at the fit beyond its summary.
 void write_rows_csv(const sim::CalibrationResult& r, const std::string& path) {
   std::ofstream out(path);
-  out << "variant,bricks_rendered,bricks_marched,footprint_pixels,rays_cast,"
-         "rays_skipped_occluded,segments,empty_segments,shaded_segments,early_terminations,"
-         "pixels_blended,measured_ns,predicted_ns\n";
+  out << "variant";
+  for (const WorkCounterField& f : work_counter_fields()) out << ',' << f.name;
+  out << ",measured_ns,predicted_ns\n";
   for (const sim::CalibrationRow& row : r.rows) {
-    const WorkCounters& c = row.counters;
-    out << '"' << r.variants[row.variant].label << "\"," << c.bricks_rendered << ','
-        << c.bricks_marched << ',' << c.footprint_pixels << ',' << c.rays_cast << ','
-        << c.rays_skipped_occluded << ',' << c.segments << ',' << c.empty_segments << ','
-        << c.shaded_segments << ',' << c.early_terminations << ',' << c.pixels_blended << ','
-        << row.ns << ',' << row.predicted_ns << '\n';
+    out << '"' << r.variants[row.variant].label << '"';
+    for (const WorkCounterField& f : work_counter_fields()) out << ',' << row.counters.*f.member;
+    out << ',' << row.ns << ',' << row.predicted_ns << '\n';
   }
   out.close();
   if (!out) throw UserError(option("--rows"), "cannot write " + path);

@@ -87,16 +87,23 @@ struct LocalFrame {
   WorkCounters work;
 };
 
-// LocalFrame as a flat array of doubles for MPI_Gather (counters are far below 2^53).
-constexpr int kPacked = 9 + 11;
+// LocalFrame as a flat array of doubles for MPI_Gather (counters are far below 2^53): nine
+// times and totals, then every work counter in work_counter_fields() order.
+constexpr int kPackedTotals = 9;
+constexpr int kPacked = kPackedTotals + int(kWorkCounterCount);
 std::vector<double> pack(const LocalFrame& f) {
-  const WorkCounters& w = f.work;
-  return {f.start, f.render_end, f.tile_done, f.frame_end, f.occlusion_busy, double(f.bytes_sent),
-          double(f.bytes_received), double(f.span_pixels_sent), double(f.span_bytes_sent),
-          double(w.bricks_rendered), double(w.footprint_pixels), double(w.rays_cast),
-          double(w.rays_skipped_occluded), double(w.segments), double(w.empty_segments),
-          double(w.shaded_segments), double(w.visible_segments), double(w.early_terminations),
-          double(w.pixels_blended), double(w.bricks_marched)};
+  std::vector<double> v = {f.start,
+                           f.render_end,
+                           f.tile_done,
+                           f.frame_end,
+                           f.occlusion_busy,
+                           double(f.bytes_sent),
+                           double(f.bytes_received),
+                           double(f.span_pixels_sent),
+                           double(f.span_bytes_sent)};
+  for (const WorkCounterField& c : work_counter_fields()) v.push_back(double(f.work.*c.member));
+  SL_CHECK_EQ(v.size(), size_t(kPacked));
+  return v;
 }
 
 LocalFrame unpack(const double* v) {
@@ -110,12 +117,8 @@ LocalFrame unpack(const double* v) {
   f.bytes_received = uint64_t(v[6]);
   f.span_pixels_sent = uint64_t(v[7]);
   f.span_bytes_sent = uint64_t(v[8]);
-  WorkCounters& w = f.work;
-  uint64_t* fields[] = {&w.bricks_rendered, &w.footprint_pixels, &w.rays_cast,
-                        &w.rays_skipped_occluded, &w.segments, &w.empty_segments,
-                        &w.shaded_segments, &w.visible_segments, &w.early_terminations,
-                        &w.pixels_blended, &w.bricks_marched};
-  for (int i = 0; i < 11; ++i) *fields[i] = uint64_t(v[9 + i]);
+  const double* counters = v + kPackedTotals;
+  for (const WorkCounterField& c : work_counter_fields()) f.work.*c.member = uint64_t(*counters++);
   return f;
 }
 

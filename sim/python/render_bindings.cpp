@@ -32,17 +32,7 @@ struct ImageBuffer {
 
 py::dict counters_dict(const WorkCounters& c) {
   py::dict d;
-  d["bricks_rendered"] = c.bricks_rendered;
-  d["bricks_marched"] = c.bricks_marched;
-  d["footprint_pixels"] = c.footprint_pixels;
-  d["rays_cast"] = c.rays_cast;
-  d["rays_skipped_occluded"] = c.rays_skipped_occluded;
-  d["segments"] = c.segments;
-  d["empty_segments"] = c.empty_segments;
-  d["shaded_segments"] = c.shaded_segments;
-  d["visible_segments"] = c.visible_segments;
-  d["early_terminations"] = c.early_terminations;
-  d["pixels_blended"] = c.pixels_blended;
+  for (const WorkCounterField& f : work_counter_fields()) d[f.name] = c.*f.member;
   return d;
 }
 

@@ -40,6 +40,8 @@ CostModel distinct_model() {
   m.per_ray = 21.75;
   m.per_segment = 4.125;
   m.per_empty_segment = 0.625;
+  m.per_empty_leap = 7.25;
+  m.per_lit_segment = 14.5;
   m.per_shaded_segment = 9.0;
   m.per_visible_segment = 2.5;
   m.per_pixel_blended = 1.375;
@@ -72,8 +74,10 @@ std::vector<std::string> valid_lines() {
       coefficient_line("per_ray", "20", "ray marched"),
       coefficient_line("per_segment", "4", "classified segment"),
       coefficient_line("per_empty_segment", "0.5", "empty segment"),
+      coefficient_line("per_empty_leap", "6", "empty leap"),
       coefficient_line("per_shaded_segment", "9", "shaded segment"),
       coefficient_line("per_visible_segment", "2.5", "visible segment"),
+      coefficient_line("per_lit_segment", "11", "lit segment"),
       coefficient_line("per_pixel_blended", "1.5", "blended pixel"),
       coefficient_line("per_composited_pixel", "1", "composited pixel"),
       coefficient_line("per_quantized_pixel", "0.7", "quantized pixel"),
@@ -190,12 +194,16 @@ TEST_CASE("cost model: render_ops is linear in the counters and matches a hand c
   a.rays_skipped_occluded = 300;  // priced within the footprint pixels: no coefficient
   a.segments = 20000;
   a.empty_segments = 50000;
+  a.empty_leaps = 8000;
+  a.visible_segments = 3000;
+  a.lit_segments = 2500;
   a.shaded_segments = 7000;
   a.early_terminations = 40;  // no coefficient either
   a.pixels_blended = 900;
   a.bricks_marched = 1;
   const double isolated = 2 * 1500.25 + 6200.5 + 1000 * 3.5 + 600 * 21.75 + 20000 * 4.125 +
-                          50000 * 0.625 + 7000 * 9.0 + 900 * 1.375;
+                          50000 * 0.625 + 8000 * 7.25 + 7000 * 9.0 + 3000 * 2.5 +
+                          2500 * 14.5 + 900 * 1.375;
   // A brick rendered on its own (a calibration row) has no in-frame cost.
   CHECK(isolated_ops(m, a) == isolated);  // exactly representable terms: no rounding
   // Every brick the simulator renders is inside a frame: 812.75 more per brick. per_poll is no
@@ -219,6 +227,9 @@ TEST_CASE("cost model: render_ops is linear in the counters and matches a hand c
   WorkCounters one_segment;
   one_segment.segments = 1;
   CHECK(m.render_ops(one_segment) == m.per_segment);
+  WorkCounters one_leap;
+  one_leap.empty_leaps = 1;
+  CHECK(m.render_ops(one_leap) == m.per_empty_leap);
   WorkCounters one_brick;
   one_brick.bricks_rendered = 1;
   CHECK(m.render_ops(one_brick) == m.per_brick + m.per_brick_in_frame);
@@ -243,6 +254,8 @@ TEST_CASE("cost model: save and load round-trip every coefficient exactly", "[co
   CHECK(back.per_ray == m.per_ray);
   CHECK(back.per_segment == m.per_segment);
   CHECK(back.per_empty_segment == m.per_empty_segment);
+  CHECK(back.per_empty_leap == m.per_empty_leap);
+  CHECK(back.per_lit_segment == m.per_lit_segment);
   CHECK(back.per_shaded_segment == m.per_shaded_segment);
   CHECK(back.per_visible_segment == m.per_visible_segment);
   CHECK(back.per_pixel_blended == m.per_pixel_blended);
@@ -287,7 +300,8 @@ TEST_CASE("cost model: save and load round-trip every coefficient exactly", "[co
 TEST_CASE("cost model: defaults are a complete calibration", "[cost]") {
   const CostModel d = CostModel::defaults();
   for (double v : {d.per_brick, d.per_footprint_pixel, d.per_ray, d.per_segment,
-                   d.per_empty_segment, d.per_shaded_segment, d.per_visible_segment, d.per_pixel_blended,
+                   d.per_empty_segment, d.per_empty_leap, d.per_shaded_segment,
+                   d.per_visible_segment, d.per_lit_segment, d.per_pixel_blended,
                    d.per_composited_pixel, d.per_quantized_pixel, d.per_encoded_byte,
                    d.per_lzo_compressed_byte, d.per_lzo_decompressed_byte, d.per_scanned_pixel,
                    d.per_span_pixel_applied, d.per_marched_brick, d.per_brick_in_frame,
@@ -536,7 +550,8 @@ TEST_CASE("cost model calibration: a tiny run gives finite non-negative coeffici
 
   const CostModel& m = r.model;
   for (double v : {m.per_brick, m.per_footprint_pixel, m.per_ray, m.per_segment,
-                   m.per_empty_segment, m.per_shaded_segment, m.per_visible_segment, m.per_pixel_blended,
+                   m.per_empty_segment, m.per_empty_leap, m.per_shaded_segment,
+                   m.per_visible_segment, m.per_lit_segment, m.per_pixel_blended,
                    m.per_composited_pixel, m.per_quantized_pixel, m.per_encoded_byte,
                    m.per_lzo_compressed_byte, m.per_lzo_decompressed_byte, m.per_scanned_pixel,
                    m.per_span_pixel_applied, m.per_marched_brick, m.per_brick_in_frame,

@@ -109,6 +109,8 @@ ResultRow sample_row(int nodes, const std::string& compression, const std::strin
   r.work.rays_skipped_occluded = 1;
   r.work.segments = 19007129;
   r.work.empty_segments = 48461525;
+  r.work.empty_leaps = 9876543;
+  r.work.lit_segments = 4150001;
   r.work.shaded_segments = 4150575;
   r.work.early_terminations = 3;
   r.work.pixels_blended = 466794;
@@ -166,8 +168,9 @@ TEST_CASE("results: columns in order, labels after the configuration, none twice
       "critical_phase", "critical_phase_s", "critical_render_s", "critical_network_s",
       "latency_s", "throughput_fps", "bytes_sent", "bytes_received", "occlusion_span_pixels",
       "occlusion_span_bytes", "bricks_rendered", "bricks_marched", "footprint_pixels",
-      "rays_cast", "rays_skipped_occluded", "segments", "empty_segments", "shaded_segments",
-      "visible_segments", "early_terminations", "pixels_blended", "host_wall_s", "host_peak_mib"};
+      "rays_cast", "rays_skipped_occluded", "segments", "empty_segments", "empty_leaps",
+      "shaded_segments", "visible_segments", "lit_segments", "early_terminations",
+      "pixels_blended", "host_wall_s", "host_peak_mib"};
   CHECK(result_columns(rows) == expected);
   std::vector<std::string> without = expected;
   without.erase(without.begin() + 11, without.begin() + 13);
@@ -238,7 +241,9 @@ TEST_CASE("results: CSV and JSON read back exactly") {
         {"rays_skipped_occluded", row.work.rays_skipped_occluded},
         {"segments", row.work.segments},
         {"empty_segments", row.work.empty_segments},
+        {"empty_leaps", row.work.empty_leaps},
         {"shaded_segments", row.work.shaded_segments},
+        {"lit_segments", row.work.lit_segments},
         {"early_terminations", row.work.early_terminations},
         {"pixels_blended", row.work.pixels_blended}};
     for (const auto& [name, value] : counts) {

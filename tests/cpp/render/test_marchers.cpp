@@ -1,6 +1,7 @@
 // The two marchers against each other, as kernel/render/march_avx512.cpp's header states them:
 // the AVX-512 marcher's image agrees with the scalar marcher's to at most kMarcherUlps float
-// ulps in every channel of every pixel, and their work counters are equal. Scenes: the Debian
+// ulps in every channel of every pixel, and their work counters are equal but for empty_leaps,
+// which counts each marcher's own unit of skipping (WorkCounters). Scenes: the Debian
 // head CT (the fixture of tests/cpp/data/test_head_ct.cpp) and a supernova, each with the
 // default settings and with the optional work savings off.
 //
@@ -111,6 +112,12 @@ void check_scalar_marcher(const std::string& scene, const Renderer& r, const Cam
   }
 }
 
+// Equal counters, except each marcher's own unit of skipping.
+bool same_work_but_leaps(WorkCounters a, WorkCounters b) {
+  a.empty_leaps = b.empty_leaps = 0;
+  return a == b;
+}
+
 // With AVX-512: both marchers, compared with the header's bound; auto is the vector marcher.
 void check_marchers_agree(const std::string& scene, const Renderer& r, const Camera& camera) {
   for (auto [name, params] : variants(r.options().params)) {
@@ -122,7 +129,10 @@ void check_marchers_agree(const std::string& scene, const Renderer& r, const Cam
     const Render vector = render(r, camera, params);
     params.marcher = MarcherChoice::Auto;
     CHECK(same_bits(render(r, camera, params).image, vector.image));
-    CHECK(vector.work == scalar.work);
+    CHECK(same_work_but_leaps(vector.work, scalar.work));
+    // Both leap, and the vector marcher's 64-point windows are fewer than the scalar leaps.
+    CHECK(vector.work.empty_leaps <= scalar.work.empty_leaps);
+    CHECK((vector.work.empty_leaps > 0) == (scalar.work.empty_leaps > 0));
     const Agreement a = agreement(vector.image, scalar.image);
     INFO("largest difference " << a.ulps << " ulps, at pixel (" << a.x << ", " << a.y << ")");
     CHECK(a.ulps <= kMarcherUlps);

@@ -213,6 +213,18 @@ TEST_CASE("skipping shading of transparent segments changes nothing but the work
   CHECK(wf.segments == ws.segments);
   CHECK(ws.shaded_segments == ws.segments);
   CHECK(wf.shaded_segments < ws.shaded_segments / 2);
+  // Lit are the visible segments, whether or not the transparent ones were shaded too; with
+  // shading off none is lit.
+  CHECK(wf.lit_segments == wf.visible_segments);
+  CHECK(ws.lit_segments == ws.visible_segments);
+  CHECK(ws.lit_segments < ws.shaded_segments);
+  RendererOptions unlit = o;
+  unlit.params.shading.enabled = false;
+  WorkCounters wu;
+  Renderer(*vol, tf, unlit).render(cam, 2, &wu);
+  CHECK(wu.visible_segments > 0);
+  CHECK(wu.shaded_segments == 0);
+  CHECK(wu.lit_segments == 0);
 }
 
 TEST_CASE("empty-space skipping changes nothing but the work", "[render][empty]") {
@@ -238,6 +250,11 @@ TEST_CASE("empty-space skipping changes nothing but the work", "[render][empty]"
       CHECK(wb.empty_segments == 0);
       CHECK(wa.segments + wa.empty_segments == wb.segments);
       CHECK(4 * wa.segments < 3 * wb.segments);
+      // Every leap covers at least one empty segment, and this volume's empty space is wide
+      // enough for leaps of several; without skipping there is no leap.
+      CHECK(wa.empty_leaps > 0);
+      CHECK(2 * wa.empty_leaps < wa.empty_segments);
+      CHECK(wb.empty_leaps == 0);
     }
   }
 }
