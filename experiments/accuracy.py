@@ -34,6 +34,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 import sortlast  # noqa: E402
 from experiments.reportlib import csv_text, markdown_table, write_atomic  # noqa: E402
+from experiments import entry  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -276,8 +277,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except sortlast.UserError as e:
-        print(f"accuracy: {e}", file=sys.stderr)
-        sys.exit(2)
+    entry.run(main, "accuracy", sortlast.UserError, code=2)

@@ -26,6 +26,7 @@ from pathlib import Path
 
 from experiments.bench import benchlib
 from experiments.reportlib import csv_text, write_atomic
+from experiments import entry
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -151,8 +152,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except benchlib.BenchError as e:
-        print(f"host_check: {e}", file=sys.stderr)
-        sys.exit(1)
+    entry.run(main, "host_check", benchlib.BenchError, code=1)

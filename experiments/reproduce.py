@@ -33,6 +33,7 @@ from typing import Any, Optional
 import sortlast
 from experiments import plotting
 from experiments.reportlib import csv_text, markdown_table, write_atomic
+from experiments import entry
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -620,8 +621,4 @@ def main(argv: Optional[list[str]] = None) -> int:
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except sortlast.UserError as e:
-        print(f"reproduce: {e}", file=sys.stderr)
-        sys.exit(2)
+    entry.run(main, "reproduce", sortlast.UserError, code=2)

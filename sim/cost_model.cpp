@@ -241,9 +241,19 @@ size_t render_coefficient_index(const std::string& name) {
   throw_check_failure(__FILE__, __LINE__, "'" + name + "' is not a render coefficient");
 }
 
+std::vector<std::string> coefficient_names() {
+  std::vector<std::string> names;
+  for (const CoefficientInfo& c : kCoefficients) names.emplace_back(c.name);
+  return names;
+}
+
 double* coefficient_field(CostModel& model, const std::string& name) {
   const CoefficientInfo* info = find_coefficient(name);
   return info ? &(model.*(info->member)) : nullptr;
+}
+
+const double* coefficient_field(const CostModel& model, const std::string& name) {
+  return coefficient_field(const_cast<CostModel&>(model), name);
 }
 
 }  // namespace sortlast::sim

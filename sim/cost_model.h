@@ -12,6 +12,7 @@
 #include <array>
 #include <cstddef>
 #include <string>
+#include <vector>
 
 #include "kernel/render/work_counters.h"
 
@@ -82,5 +83,8 @@ double& render_coefficient(CostModel& model, size_t j);
 // that is not one.
 size_t render_coefficient_index(const std::string& name);
 double* coefficient_field(CostModel& model, const std::string& name);
+const double* coefficient_field(const CostModel& model, const std::string& name);
+// Every coefficient's XML name, in the file's order (render coefficients first).
+std::vector<std::string> coefficient_names();
 
 }  // namespace sortlast::sim

@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 
 from experiments.bench import benchlib
+from experiments import entry
 
 SCENES = {
     # The default scene's camera on the 256^3 head; the 864^3 supernova at four isosurfaces.
@@ -143,8 +144,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except benchlib.BenchError as e:
-        print(f"sim_overhead: {e}", file=sys.stderr)
-        sys.exit(1)
+    entry.run(main, "sim_overhead", benchlib.BenchError, code=1)

@@ -41,6 +41,38 @@ inline bool slab_interval(const double o[3], const double d[3], const std::array
   return t_in < t_out;
 }
 
+// The work of one brick's rays as a marcher sums it, ray by ray, and adds it to the brick's
+// WorkCounters once at the end: both marchers count alike this way.
+struct MarchTotals {
+  uint64_t rays = 0, skipped = 0, segments = 0, empty = 0, leaps = 0, shaded = 0, visible = 0,
+           terminated = 0;
+
+  // `ray`: a marcher's per-ray state with these counts (segments ... terminated).
+  template <typename Ray>
+  void add_ray(const Ray& ray) {
+    ++rays;
+    segments += ray.segments;
+    empty += ray.empty;
+    leaps += ray.leaps;
+    shaded += ray.shaded;
+    visible += ray.visible;
+    terminated += ray.terminated ? 1 : 0;
+  }
+
+  // `shade`: whether the march shaded (then every visible segment was lit).
+  void add_to(WorkCounters& wc, bool shade) const {
+    wc.rays_cast += rays;
+    wc.rays_skipped_occluded += skipped;
+    wc.segments += segments;
+    wc.empty_segments += empty;
+    wc.empty_leaps += leaps;
+    wc.shaded_segments += shaded;
+    wc.visible_segments += visible;
+    if (shade) wc.lit_segments += visible;
+    wc.early_terminations += terminated;
+  }
+};
+
 struct BrickView {
   const float* scalar;
   const float* gradient;

@@ -616,8 +616,7 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
   const double step = p.step_mm;
   const Rect& rect = out.rect();
   const VectorBrick b = vector_brick(m);
-  uint64_t rays = 0, skipped = 0, segments = 0, empty = 0, leaps = 0, shaded = 0, visible = 0,
-           terminated = 0;
+  MarchTotals totals;
   // A row in two passes: first every ray's setup and first empty-space scan (independent of
   // each other, so their latencies overlap), then the marches.
   struct PendingRay {
@@ -655,7 +654,7 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
           shared_t = std::atomic_ref<float>(const_cast<float&>(shared_row[x].t))
                          .load(std::memory_order_relaxed);
           if (shared_t == 0.0f && p.skip_opaque) {
-            ++skipped;
+            ++totals.skipped;
             continue;
           }
         }
@@ -674,10 +673,9 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
         pr.stop_t = Term == Termination::Combined ? m.opaque_t / shared_t : m.opaque_t;
         pr.x = x;
         pr.first_window = scan_window(b, r, pr.k0, pr.k_end);
-        if (b.empty) ++leaps;  // that first window
+        if (b.empty) ++totals.leaps;  // that first window
       }
     }
-    rays += count;
     for (size_t i = 0; i < count; ++i) {
       const PendingRay& pr = pending[i];
       RayState ray;
@@ -686,24 +684,11 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
       ray.l[1] = pr.l[1];
       ray.l[2] = pr.l[2];
       march_ray<Shade, Term>(b, m, pr.r, pr.k0, pr.k_end, pr.first_window, ray);
-      segments += ray.segments;
-      empty += ray.empty;
-      leaps += ray.leaps;
-      shaded += ray.shaded;
-      visible += ray.visible;
-      terminated += ray.terminated ? 1 : 0;
+      totals.add_ray(ray);
       out_row[pr.x - rect.x0] = {ray.cr, ray.cg, ray.cb, ray.T};
     }
   }
-  wc.rays_cast += rays;
-  wc.rays_skipped_occluded += skipped;
-  wc.segments += segments;
-  wc.empty_segments += empty;
-  wc.empty_leaps += leaps;
-  wc.shaded_segments += shaded;
-  wc.visible_segments += visible;
-  if constexpr (Shade) wc.lit_segments += visible;
-  wc.early_terminations += terminated;
+  totals.add_to(wc, Shade);
 }
 
 template <bool Shade>

@@ -105,6 +105,7 @@ namespace {
 using detail::BrickView;
 using detail::Classifier;
 using detail::MarchFn;
+using detail::MarchTotals;
 using detail::Marcher;
 using detail::first_index_at_or_after;
 using detail::slab_interval;
@@ -439,8 +440,7 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
   const RenderParams& p = m.ctx.params;
   const double step = p.step_mm, inv_step = 1.0 / step;
   const Rect& rect = out.rect();
-  uint64_t rays = 0, skipped = 0, segments = 0, empty = 0, leaps = 0, shaded = 0, visible = 0,
-           terminated = 0;
+  MarchTotals totals;
   for (int y = rect.y0; y < rect.y1; ++y) {
     RgbT* out_row = out.row(y);
     // Indexed by frame x: the shared tile may start left of the frame's column 0.
@@ -452,30 +452,16 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
       if (shared_row) {
         shared_t = shared_transmittance(shared_row, x);
         if (shared_t == 0.0f && p.skip_opaque) {
-          ++skipped;
+          ++totals.skipped;
           continue;
         }
       }
-      ++rays;
       const RayMarch ray = march_ray<I, K, Shade, Term>(m, scalar_ray<Term>(m, r, step, shared_t));
-      segments += ray.segments;
-      empty += ray.empty;
-      leaps += ray.leaps;
-      shaded += ray.shaded;
-      visible += ray.visible;
-      terminated += ray.terminated ? 1 : 0;
+      totals.add_ray(ray);
       out_row[x - rect.x0] = {ray.cr, ray.cg, ray.cb, ray.T};
     }
   }
-  wc.rays_cast += rays;
-  wc.rays_skipped_occluded += skipped;
-  wc.segments += segments;
-  wc.empty_segments += empty;
-  wc.empty_leaps += leaps;
-  wc.shaded_segments += shaded;
-  wc.visible_segments += visible;
-  if constexpr (Shade) wc.lit_segments += visible;
-  wc.early_terminations += terminated;
+  totals.add_to(wc, Shade);
 }
 
 template <Interpolation I, Classification K, bool Shade>

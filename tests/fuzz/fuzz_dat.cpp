@@ -1,5 +1,4 @@
 // libFuzzer harness: the bytes are a .dat file, opened as a dataset (format=dat).
-#include "kernel/util/error.h"
 #include "tests/fuzz/fuzz_util.h"
 
 extern "C" int LLVMFuzzerInitialize(int*, char***) {
@@ -8,12 +7,6 @@ extern "C" int LLVMFuzzerInitialize(int*, char***) {
 }
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
-  const std::string path = sortlast::fuzz::write_scratch("input.dat", data, size);
-  try {
-    sortlast::fuzz::open_volume(path, {"format=dat"});
-  } catch (const sortlast::UserError&) {
-    // Refused with a message: the expected outcome for bad input. Anything else escapes and
-    // libFuzzer reports it.
-  }
+  sortlast::fuzz::open_input("input.dat", data, size, {"format=dat"});
   return 0;
 }

@@ -20,12 +20,6 @@ extern "C" int LLVMFuzzerInitialize(int*, char***) {
 }
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
-  const std::string path = sortlast::fuzz::write_scratch("input.nrrd", data, size);
-  try {
-    sortlast::fuzz::open_volume(path, {"format=nrrd"});
-  } catch (const sortlast::UserError&) {
-    // Refused with a message: the expected outcome for bad input. Anything else escapes and
-    // libFuzzer reports it.
-  }
+  sortlast::fuzz::open_input("input.nrrd", data, size, {"format=nrrd"});
   return 0;
 }

@@ -48,12 +48,6 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       "spacing=" + number_text(load<float>(data + 21)) + " " + number_text(load<float>(data + 25)) +
           " " + number_text(load<float>(data + 29)),
   };
-  const std::string path =
-      sortlast::fuzz::write_scratch("input.raw", data + kLayoutBytes, size - kLayoutBytes);
-  try {
-    sortlast::fuzz::open_volume(path, options);
-  } catch (const sortlast::UserError&) {
-    // Refused with a message: expected for a bad layout or file.
-  }
+  sortlast::fuzz::open_input("input.raw", data + kLayoutBytes, size - kLayoutBytes, options);
   return 0;
 }

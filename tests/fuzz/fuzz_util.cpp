@@ -9,6 +9,7 @@
 #include <system_error>
 
 #include "kernel/data/dataset.h"
+#include "kernel/util/error.h"
 
 namespace sortlast::fuzz {
 
@@ -70,6 +71,15 @@ void open_volume(const std::string& path, const std::vector<std::string>& option
   for (int a = 0; a < 3; ++a) corner.hi[a] = std::min<int64_t>(8, source->info().dims[a]);
   std::vector<float> values(size_t(corner.count()));
   source->read_normalised(corner, values.data());
+}
+
+void open_input(const std::string& name, const uint8_t* data, size_t size,
+                const std::vector<std::string>& options) {
+  const std::string path = write_scratch(name, data, size);
+  try {
+    open_volume(path, options);
+  } catch (const UserError&) {
+  }
 }
 
 }  // namespace sortlast::fuzz

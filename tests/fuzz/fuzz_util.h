@@ -26,4 +26,10 @@ std::string write_scratch(const std::string& name, const uint8_t* data, size_t s
 // UserError propagates: the harness catches exactly that.
 void open_volume(const std::string& path, const std::vector<std::string>& options);
 
+// One fuzz input as a file: writes `size` bytes to scratch_dir()/name and opens it with
+// open_volume. A UserError (bad input refused with a message) is the expected outcome and is
+// swallowed; anything else escapes, and libFuzzer reports it.
+void open_input(const std::string& name, const uint8_t* data, size_t size,
+                const std::vector<std::string>& options);
+
 }  // namespace sortlast::fuzz

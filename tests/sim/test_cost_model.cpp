@@ -249,26 +249,10 @@ TEST_CASE("cost model: save and load round-trip every coefficient exactly", "[co
   const std::string path = (dir.path().parent_path() / "sub" / "model.xml").string();
   m.save(path);  // creates the missing directory
   const CostModel back = CostModel::load(path);
-  CHECK(back.per_brick == m.per_brick);
-  CHECK(back.per_footprint_pixel == m.per_footprint_pixel);
-  CHECK(back.per_ray == m.per_ray);
-  CHECK(back.per_segment == m.per_segment);
-  CHECK(back.per_empty_segment == m.per_empty_segment);
-  CHECK(back.per_empty_leap == m.per_empty_leap);
-  CHECK(back.per_lit_segment == m.per_lit_segment);
-  CHECK(back.per_shaded_segment == m.per_shaded_segment);
-  CHECK(back.per_visible_segment == m.per_visible_segment);
-  CHECK(back.per_pixel_blended == m.per_pixel_blended);
-  CHECK(back.per_composited_pixel == m.per_composited_pixel);
-  CHECK(back.per_quantized_pixel == m.per_quantized_pixel);
-  CHECK(back.per_encoded_byte == m.per_encoded_byte);
-  CHECK(back.per_lzo_compressed_byte == m.per_lzo_compressed_byte);
-  CHECK(back.per_lzo_decompressed_byte == m.per_lzo_decompressed_byte);
-  CHECK(back.per_scanned_pixel == m.per_scanned_pixel);
-  CHECK(back.per_span_pixel_applied == m.per_span_pixel_applied);
-  CHECK(back.per_marched_brick == m.per_marched_brick);
-  CHECK(back.per_brick_in_frame == m.per_brick_in_frame);
-  CHECK(back.per_poll == m.per_poll);
+  for (const std::string& name : coefficient_names()) {
+    INFO(name);
+    CHECK(*coefficient_field(back, name) == *coefficient_field(m, name));
+  }
   // The loaded source names the file and keeps the saved text (escaped on the way out).
   CHECK_THAT(back.source, StartsWith(path + ": "));
   CHECK_THAT(back.source, Contains(m.source));
@@ -299,13 +283,9 @@ TEST_CASE("cost model: save and load round-trip every coefficient exactly", "[co
 
 TEST_CASE("cost model: defaults are a complete calibration", "[cost]") {
   const CostModel d = CostModel::defaults();
-  for (double v : {d.per_brick, d.per_footprint_pixel, d.per_ray, d.per_segment,
-                   d.per_empty_segment, d.per_empty_leap, d.per_shaded_segment,
-                   d.per_visible_segment, d.per_lit_segment, d.per_pixel_blended,
-                   d.per_composited_pixel, d.per_quantized_pixel, d.per_encoded_byte,
-                   d.per_lzo_compressed_byte, d.per_lzo_decompressed_byte, d.per_scanned_pixel,
-                   d.per_span_pixel_applied, d.per_marched_brick, d.per_brick_in_frame,
-                   d.per_poll}) {
+  for (const std::string& name : coefficient_names()) {
+    INFO(name);
+    const double v = *coefficient_field(d, name);
     CHECK(std::isfinite(v));
     CHECK(v >= 0);
   }
@@ -549,13 +529,9 @@ TEST_CASE("cost model calibration: a tiny run gives finite non-negative coeffici
   CHECK(blended);
 
   const CostModel& m = r.model;
-  for (double v : {m.per_brick, m.per_footprint_pixel, m.per_ray, m.per_segment,
-                   m.per_empty_segment, m.per_empty_leap, m.per_shaded_segment,
-                   m.per_visible_segment, m.per_lit_segment, m.per_pixel_blended,
-                   m.per_composited_pixel, m.per_quantized_pixel, m.per_encoded_byte,
-                   m.per_lzo_compressed_byte, m.per_lzo_decompressed_byte, m.per_scanned_pixel,
-                   m.per_span_pixel_applied, m.per_marched_brick, m.per_brick_in_frame,
-                   m.per_poll}) {
+  for (const std::string& name : coefficient_names()) {
+    INFO(name);
+    const double v = *coefficient_field(m, name);
     CHECK(std::isfinite(v));
     CHECK(v >= 0);
   }
