@@ -185,14 +185,8 @@ std::array<double, 3> nrrd_spacing(const Header& h) {
   return s;
 }
 
-}  // namespace
-
-VolumeData read_nrrd(const std::string& path, const SourceLocation& where) {
-  const Header h = read_header(path, where);
-  VolumeData data;
-  data.info.name = fs::path(path).filename().string();
-  data.info.type = nrrd_type(h);
-
+// dimension, sizes and spacing into `info`.
+void read_geometry(const Header& h, VolumeInfo& info) {
   const std::string dim_text = h.require("dimension");
   const int64_t dimension = parse_integer(dim_text, h.where("dimension"));
   if (dimension != 3)
@@ -201,9 +195,12 @@ VolumeData read_nrrd(const std::string& path, const SourceLocation& where) {
   const std::vector<std::string> sizes = words(h.require("sizes"));
   if (sizes.size() != 3)
     throw UserError(h.where("sizes"), "expected 3 sizes, got " + std::to_string(sizes.size()));
-  for (int a = 0; a < 3; ++a) data.info.dims[a] = parse_integer(sizes[a], h.where("sizes"));
-  data.info.spacing = nrrd_spacing(h);
+  for (int a = 0; a < 3; ++a) info.dims[a] = parse_integer(sizes[a], h.where("sizes"));
+  info.spacing = nrrd_spacing(h);
+}
 
+// The encoding by its canonical name, "raw" or "gzip" (the others are refused at the field).
+std::string read_encoding(const Header& h) {
   std::string encoding = h.require("encoding");
   if (encoding == "gz") encoding = "gzip";
   if (encoding == "txt" || encoding == "text") encoding = "ascii";
@@ -215,17 +212,26 @@ VolumeData read_nrrd(const std::string& path, const SourceLocation& where) {
     throw UserError(h.where("encoding"), "unknown NRRD encoding '" + encoding +
                                              "' (NRRD defines raw, ascii, hex, gzip and bzip2; "
                                              "sortlast reads raw and gzip)");
+  return encoding;
+}
 
-  bool big_endian = false;
+// Whether the data are big-endian; the field is required for types wider than a byte.
+bool read_big_endian(const Header& h, const std::string& path, ScalarType type) {
   if (const Field* e = h.find("endian")) {
-    if (e->value == "big")
-      big_endian = true;
-    else if (e->value != "little")
+    if (e->value == "big") return true;
+    if (e->value != "little")
       throw UserError(h.where("endian"), "'" + e->value + "' is not 'little' or 'big'");
-  } else if (scalar_size(data.info.type) > 1) {
-    throw UserError(SourceLocation{path, 0, "nrrd header"},
-                    "field 'endian: ' is required for " + to_string(data.info.type) + " data");
+    return false;
   }
+  if (scalar_size(type) > 1)
+    throw UserError(SourceLocation{path, 0, "nrrd header"},
+                    "field 'endian: ' is required for " + to_string(type) + " data");
+  return false;
+}
+
+// byte skip (>= 0, or -1 with raw encoding: the data are the file's last bytes); line skip
+// must be 0.
+int64_t read_byte_skip(const Header& h, const std::string& encoding) {
   if (const Field* ls = h.find("line skip"))
     if (parse_integer(ls->value, h.where("line skip")) != 0)
       throw UserError(h.where("line skip"), "line skip is not supported (use byte skip)");
@@ -235,67 +241,101 @@ VolumeData read_nrrd(const std::string& path, const SourceLocation& where) {
     if (byte_skip < -1 || (byte_skip == -1 && encoding != "raw"))
       throw UserError(h.where("byte skip"), "byte skip must be >= 0 (or -1 with raw encoding)");
   }
+  return byte_skip;
+}
 
-  // Where the data lives.
-  std::string data_path = path;
-  uint64_t offset = h.data_offset;
-  SourceLocation data_where = h.where("data file");
+// Where the data live: the header's own file after its blank line, or a detached data file.
+struct DataPlace {
+  std::string path;
+  uint64_t offset = 0;  // bytes before the (encoded) data in `path`
+  SourceLocation where;
+};
+
+DataPlace data_place(const Header& h, const std::string& path) {
+  DataPlace place{path, h.data_offset, h.where("data file")};
   if (const Field* df = h.find("data file")) {
     const std::string name = df->value;
     if (name.rfind("LIST", 0) == 0 || name.find('%') != std::string::npos)
-      throw UserError(data_where, "multi-file NRRD data ('" + name + "') is not supported");
+      throw UserError(place.where, "multi-file NRRD data ('" + name + "') is not supported");
     fs::path p(name);
     if (p.is_relative()) p = fs::path(path).parent_path() / p;
-    data_path = p.string();
-    offset = 0;
-  } else {
-    if (!h.has_blank_line)
-      throw UserError(SourceLocation{path, 0, "nrrd header"},
-                      "no blank line after the header and no 'data file:' field: where is the "
-                      "data?");
-    data_where = SourceLocation{path, 0, "nrrd data"};
+    place.path = p.string();
+    place.offset = 0;
+    return place;
   }
+  if (!h.has_blank_line)
+    throw UserError(SourceLocation{path, 0, "nrrd header"},
+                    "no blank line after the header and no 'data file:' field: where is the "
+                    "data?");
+  place.where = SourceLocation{path, 0, "nrrd data"};
+  return place;
+}
 
+// The raw data: exactly `bytes` after the byte skip (or the file's last `bytes` for -1).
+void read_raw_data(const Header& h, const DataPlace& place, int64_t byte_skip, size_t bytes,
+                   VolumeData& data) {
+  const std::string needed = expected_size_text(data.info.dims, data.info.type);
+  std::error_code ec;
+  const uint64_t file_size = fs::file_size(place.path, ec);
+  if (ec) throw UserError(place.where, "cannot read '" + place.path + "': " + ec.message());
+  uint64_t offset = place.offset;
+  if (byte_skip == -1) {
+    if (file_size < offset + bytes)
+      throw UserError(place.where, "'" + place.path + "' holds " + std::to_string(file_size) +
+                                       " bytes, fewer than the " + needed);
+    offset = file_size - bytes;
+  } else {
+    offset += uint64_t(byte_skip);
+    if (file_size < offset || file_size - offset != bytes)
+      throw UserError(place.where, "the data in '" + place.path + "' is " +
+                                       std::to_string(file_size < offset ? 0 : file_size - offset) +
+                                       " bytes, but the header's sizes and type need " + needed);
+  }
+  data.bytes =
+      allocate_voxels(data.info.dims, data.info.spacing, data.info.type, h.where("sizes"));
+  std::ifstream in(place.path, std::ios::binary);
+  if (!in) throw UserError(place.where, "cannot open '" + place.path + "'");
+  in.seekg(std::streamoff(offset));
+  read_exact(in, data.bytes.data(), bytes, "'" + place.path + "'", place.where);
+}
+
+// The gzip data: after the byte skip, exactly `bytes` decompressed and nothing more.
+void read_gzip_data(const Header& h, const DataPlace& place, int64_t byte_skip, size_t bytes,
+                    VolumeData& data) {
+  const std::string needed = expected_size_text(data.info.dims, data.info.type);
+  // Opened first: a missing data file is reported as such (at its field), not as sizes.
+  GzFile gz(place.path, place.offset, place.where);
+  check_gzip_can_hold(place.path, place.offset, uint64_t(std::max<int64_t>(byte_skip, 0)) + bytes,
+                      "the header's sizes and type", h.where("sizes"));
+  data.bytes =
+      allocate_voxels(data.info.dims, data.info.spacing, data.info.type, h.where("sizes"));
+  if (byte_skip > 0) gz.skip(uint64_t(byte_skip), "the gzip data");
+  gz.read_exact(data.bytes.data(), bytes, "the gzip data (header needs " + needed + ")");
+  const uint64_t extra = gz.count_rest();
+  if (extra)
+    throw UserError(place.where, "the gzip data in '" + place.path + "' decompresses to " +
+                                     std::to_string(bytes + extra) +
+                                     " bytes, but the header's sizes and type need " + needed);
+}
+
+}  // namespace
+
+VolumeData read_nrrd(const std::string& path, const SourceLocation& where) {
+  const Header h = read_header(path, where);
+  VolumeData data;
+  data.info.name = fs::path(path).filename().string();
+  data.info.type = nrrd_type(h);
+  read_geometry(h, data.info);
+  const std::string encoding = read_encoding(h);
+  const bool big_endian = read_big_endian(h, path, data.info.type);
+  const int64_t byte_skip = read_byte_skip(h, encoding);
+  const DataPlace place = data_place(h, path);
   const size_t bytes = checked_volume_bytes(data.info.dims, data.info.spacing, data.info.type,
                                             h.where("sizes"));
-  const std::string needed = expected_size_text(data.info.dims, data.info.type);
-  if (encoding == "raw") {
-    std::error_code ec;
-    const uint64_t file_size = fs::file_size(data_path, ec);
-    if (ec) throw UserError(data_where, "cannot read '" + data_path + "': " + ec.message());
-    if (byte_skip == -1) {
-      if (file_size < offset + bytes)
-        throw UserError(data_where, "'" + data_path + "' holds " + std::to_string(file_size) +
-                                        " bytes, fewer than the " + needed);
-      offset = file_size - bytes;
-    } else {
-      offset += uint64_t(byte_skip);
-      if (file_size < offset || file_size - offset != bytes)
-        throw UserError(data_where, "the data in '" + data_path + "' is " +
-                                        std::to_string(file_size < offset ? 0 : file_size - offset) +
-                                        " bytes, but the header's sizes and type need " + needed);
-    }
-    data.bytes = allocate_voxels(data.info.dims, data.info.spacing, data.info.type,
-                                 h.where("sizes"));
-    std::ifstream in(data_path, std::ios::binary);
-    if (!in) throw UserError(data_where, "cannot open '" + data_path + "'");
-    in.seekg(std::streamoff(offset));
-    read_exact(in, data.bytes.data(), bytes, "'" + data_path + "'", data_where);
-  } else {
-    // Opened first: a missing data file is reported as such (at its field), not as sizes.
-    GzFile gz(data_path, offset, data_where);
-    check_gzip_can_hold(data_path, offset, uint64_t(std::max<int64_t>(byte_skip, 0)) + bytes,
-                        "the header's sizes and type", h.where("sizes"));
-    data.bytes = allocate_voxels(data.info.dims, data.info.spacing, data.info.type,
-                                 h.where("sizes"));
-    if (byte_skip > 0) gz.skip(uint64_t(byte_skip), "the gzip data");
-    gz.read_exact(data.bytes.data(), bytes, "the gzip data (header needs " + needed + ")");
-    const uint64_t extra = gz.count_rest();
-    if (extra)
-      throw UserError(data_where, "the gzip data in '" + data_path + "' decompresses to " +
-                                      std::to_string(bytes + extra) +
-                                      " bytes, but the header's sizes and type need " + needed);
-  }
+  if (encoding == "raw")
+    read_raw_data(h, place, byte_skip, bytes, data);
+  else
+    read_gzip_data(h, place, byte_skip, bytes, data);
   if (big_endian == host_is_little_endian())
     swap_bytes(data.bytes.data(), size_t(data.info.voxel_count()), scalar_size(data.info.type));
   return data;
