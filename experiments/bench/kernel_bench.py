@@ -72,7 +72,7 @@ def parse_list(text: str, kind):
         raise SystemExit(f"kernel_bench: cannot read list '{text}': {e}")
 
 
-def main(argv=None) -> int:
+def argument_parser():
     p = argparse.ArgumentParser(
         description="sortlast kernel benchmark (256^3 head CT, 1024x768; steps x threads x "
                     "variants, interleaved)",
@@ -99,8 +99,14 @@ def main(argv=None) -> int:
     p.add_argument("--out", action="append", default=[],
                    help="also write FILE.md, FILE.csv or FILE.json (repeatable)")
     p.add_argument("--dry-run", action="store_true", help="print the commands and stop")
-    a = p.parse_args(argv)
+    return p
 
+
+def parse_arguments(argv):
+    """The arguments with their quick/full defaults, and the lists (steps, threads, variants);
+    a bad value exits through argparse with its message."""
+    p = argument_parser()
+    a = p.parse_args(argv)
     a.frames = a.frames if a.frames is not None else (3 if a.quick else 6)
     a.repeats = a.repeats if a.repeats is not None else (1 if a.quick else 3)
     a.size = a.size or ("256x192" if a.quick else "1024x768")
@@ -116,8 +122,31 @@ def main(argv=None) -> int:
     for v in variants:
         if v not in VARIANTS:
             p.error(f"unknown variant '{v}' (known: {', '.join(VARIANTS)})")
-    configs = [Config(s, t, v) for s in steps for t in threads for v in variants]
+    return a, steps, threads, variants
 
+
+def measure(a, binary, configs, runs):
+    """Runs every configuration once per round (order rotated each round) into
+    runs[config][round]; raises BenchError when a run misbehaves."""
+    total = len(configs) * a.repeats
+    done = 0
+    for r in range(a.repeats):
+        for c in bl.rotated(configs, r):
+            done += 1
+            bl.log(f"[{done}/{total}] round {r + 1}: {c.label()}")
+            run = bl.run_sortlast(binary, a.scene, c.args(a))
+            if len(run.frames) != a.frames:
+                raise bl.BenchError(f"asked for {a.frames} frames, sortlast printed "
+                                    f"{len(run.frames)}: {shlex.join(run.argv)}")
+            timed = run.timed(a.warmup)
+            bl.log("         " + ", ".join(f"{f.ms:.0f}" for f in timed) + " ms"
+                   + (f"  (warm-up {run.frames[0].ms:.0f} ms)" if a.warmup else ""))
+            runs[c].append(run)
+
+
+def main(argv=None) -> int:
+    a, steps, threads, variants = parse_arguments(argv)
+    configs = [Config(s, t, v) for s in steps for t in threads for v in variants]
     if a.dry_run:
         for c in configs:
             print(" ".join([str(a.sortlast), "render", str(a.scene), *c.args(a)]))
@@ -131,23 +160,9 @@ def main(argv=None) -> int:
     header = bl.machine_header()
     header["sortlast"] = bl.describe_binary(a.sortlast)
     binary = a.sortlast if a.no_copy else bl.snapshot_binary(a.sortlast)
-    # runs[config][round] = SortlastRun
     runs: dict[Config, list[bl.SortlastRun]] = {c: [] for c in configs}
-    total = len(configs) * a.repeats
-    done = 0
     try:
-        for r in range(a.repeats):
-            for c in bl.rotated(configs, r):
-                done += 1
-                bl.log(f"[{done}/{total}] round {r + 1}: {c.label()}")
-                run = bl.run_sortlast(binary, a.scene, c.args(a))
-                if len(run.frames) != a.frames:
-                    raise bl.BenchError(f"asked for {a.frames} frames, sortlast printed "
-                                        f"{len(run.frames)}: {shlex.join(run.argv)}")
-                timed = run.timed(a.warmup)
-                bl.log("         " + ", ".join(f"{f.ms:.0f}" for f in timed) + " ms"
-                       + (f"  (warm-up {run.frames[0].ms:.0f} ms)" if a.warmup else ""))
-                runs[c].append(run)
+        measure(a, binary, configs, runs)
     except bl.BenchError as e:
         print(f"kernel_bench: {e}", file=sys.stderr)
         return 1
@@ -173,54 +188,55 @@ def main(argv=None) -> int:
     return 0
 
 
-def summarise(a, configs, runs, header, steps, threads, variants):
-    def timed_ms(c):
-        return [f.ms for run in runs[c] for f in run.timed(a.warmup)]
+def config_row(a, c, c_runs):
+    """One configuration's Markdown row, CSV row and JSON record, from its timed frames (None
+    when it has none)."""
+    frames = [f for run in c_runs for f in run.timed(a.warmup)]
+    if not frames:
+        return None
+    ms = bl.Summary.of(f.ms for f in frames)
+    segs = bl.Summary.of(f.msegs_per_s for f in frames)
+    shaded = bl.Summary.of(f.mshaded_per_s for f in frames)
+    # core time per segment: threads x wall / segments of that frame
+    ns_seg = bl.Summary.of(c.threads * 1e3 / f.msegs_per_s for f in frames if f.msegs_per_s > 0)
+    seg_frame = bl.Summary.of(f.msegs_per_s * f.ms * 1e-3 for f in frames)
+    shaded_frac = bl.Summary.of(f.mshaded_per_s / f.msegs_per_s for f in frames
+                                if f.msegs_per_s > 0)
+    cpu_wall = bl.Summary.of(x for run in c_runs for x in run.cpu_per_wall_frames(a.warmup))
+    peak = max((run.peak_mib for run in c_runs if run.peak_mib is not None), default=None)
+    step_mm = next((run.step_mm for run in c_runs if run.step_mm is not None), None)
+    row_md = [f"{c.step:g}", str(c.threads), c.variant, ms.fmt(0), segs.fmt(0),
+              bl.fmt_num(shaded.median, 0), bl.fmt_num(seg_frame.median, 1),
+              bl.fmt_num(100 * shaded_frac.median, 0) + " %",
+              bl.fmt_num(ns_seg.median, 2), bl.fmt_num(cpu_wall.median, 2),
+              bl.fmt_num(peak, 0), str(ms.n)]
+    row_csv = ["config", c.step, c.threads, c.interpolation, c.shading_skip, c.variant,
+               ms.n, ms.median, ms.lo, ms.hi, segs.median, segs.lo, segs.hi,
+               shaded.median, seg_frame.median, shaded_frac.median, ns_seg.median,
+               cpu_wall.median, peak, step_mm, "", "", "", ""]
+    record = {**asdict(c), "interpolation": c.interpolation,
+              "shading_skip": c.shading_skip, "step_mm": step_mm,
+              "ms": asdict(ms), "msegments_per_s": asdict(segs),
+              "mshaded_per_s": asdict(shaded), "msegments_per_frame": asdict(seg_frame),
+              "core_ns_per_segment": asdict(ns_seg), "peak_mib": peak,
+              "cpu_per_wall": asdict(cpu_wall),
+              "rounds": [{"argv": run.argv, "frames": [asdict(f) for f in run.frames],
+                          "counters_last_frame": run.counters,
+                          "dataset": run.lines.get("dataset"),
+                          "bricks": run.lines.get("bricks"),
+                          "render": run.lines.get("render"),
+                          "process_wall_s": run.wall_s,
+                          "process_cpu_s": run.cpu_s} for run in c_runs]}
+    return row_md, row_csv, record
 
+
+def derived_ratios(a, runs, steps, threads, variants):
+    """(kind, configuration, overall ratio, per-round Summary) of the ratios the benchmark
+    reports, each from configurations measured in the same rounds."""
     def rounds_ms(c):
         return [[f.ms for f in run.timed(a.warmup)] for run in runs[c]]
 
-    rows_md, rows_csv, per_config = [], [], []
-    for c in configs:
-        frames = [f for run in runs[c] for f in run.timed(a.warmup)]
-        if not frames:
-            continue
-        ms = bl.Summary.of(f.ms for f in frames)
-        segs = bl.Summary.of(f.msegs_per_s for f in frames)
-        shaded = bl.Summary.of(f.mshaded_per_s for f in frames)
-        # core time per segment: threads x wall / segments of that frame
-        ns_seg = bl.Summary.of(c.threads * 1e3 / f.msegs_per_s for f in frames if f.msegs_per_s > 0)
-        seg_frame = bl.Summary.of(f.msegs_per_s * f.ms * 1e-3 for f in frames)
-        shaded_frac = bl.Summary.of(f.mshaded_per_s / f.msegs_per_s for f in frames
-                                    if f.msegs_per_s > 0)
-        cpu_wall = bl.Summary.of(x for run in runs[c] for x in run.cpu_per_wall_frames(a.warmup))
-        peak = max((run.peak_mib for run in runs[c] if run.peak_mib is not None), default=None)
-        step_mm = next((run.step_mm for run in runs[c] if run.step_mm is not None), None)
-        rows_md.append([f"{c.step:g}", str(c.threads), c.variant, ms.fmt(0), segs.fmt(0),
-                        bl.fmt_num(shaded.median, 0), bl.fmt_num(seg_frame.median, 1),
-                        bl.fmt_num(100 * shaded_frac.median, 0) + " %",
-                        bl.fmt_num(ns_seg.median, 2), bl.fmt_num(cpu_wall.median, 2),
-                        bl.fmt_num(peak, 0), str(ms.n)])
-        rows_csv.append(["config", c.step, c.threads, c.interpolation, c.shading_skip, c.variant,
-                         ms.n, ms.median, ms.lo, ms.hi, segs.median, segs.lo, segs.hi,
-                         shaded.median, seg_frame.median, shaded_frac.median, ns_seg.median,
-                         cpu_wall.median, peak, step_mm, "", "", "", ""])
-        per_config.append({**asdict(c), "interpolation": c.interpolation,
-                           "shading_skip": c.shading_skip, "step_mm": step_mm,
-                           "ms": asdict(ms), "msegments_per_s": asdict(segs),
-                           "mshaded_per_s": asdict(shaded), "msegments_per_frame": asdict(seg_frame),
-                           "core_ns_per_segment": asdict(ns_seg), "peak_mib": peak,
-                           "cpu_per_wall": asdict(cpu_wall),
-                           "rounds": [{"argv": run.argv, "frames": [asdict(f) for f in run.frames],
-                                       "counters_last_frame": run.counters,
-                                       "dataset": run.lines.get("dataset"),
-                                       "bricks": run.lines.get("bricks"),
-                                       "render": run.lines.get("render"),
-                                       "process_wall_s": run.wall_s,
-                                       "process_cpu_s": run.cpu_s} for run in runs[c]]})
-
-    # derived ratios, each from configurations measured in the same rounds
-    ratio_rows = []  # (kind, what, overall, Summary)
+    ratio_rows = []
 
     def add_ratio(kind, what, slow: Config, fast: Config):
         if slow in runs and fast in runs and runs[slow] and runs[fast]:
@@ -246,7 +262,11 @@ def summarise(a, configs, runs, header, steps, threads, variants):
         for t in threads:
             add_ratio(f"cost of step {s1:g} vs {s0:g}", f"{t}t, trilinear",
                       Config(s1, t, "trilinear"), Config(s0, t, "trilinear"))
+    return ratio_rows
 
+
+def summary_header(a, configs, runs, header):
+    """The report's opening lines: when, where, what was run."""
     first_run = next((runs[c][0] for c in configs if runs[c]), None)
     lines = ["# sortlast kernel benchmark", ""]
     lines.append(f"- {header['date']}; git {header['git']}; {header['host_cpus']} CPUs "
@@ -266,7 +286,12 @@ def summarise(a, configs, runs, header, steps, threads, variants):
         lines.append(f"- **warning: {header['warning']}**")
     if a.quick:
         lines.append("- **--quick: a smoke test at a small image size, not the benchmark**")
-    lines.append("")
+    return lines
+
+
+def summary_markdown(lines, rows_md, ratio_rows):
+    """The report: the header lines, the configurations' table, the ratios' table."""
+    lines = lines + [""]
     lines.append(bl.markdown_table(
         ["step (voxel)", "threads", "variant", "ms/frame median [min–max]",
          "M segments/s median [min–max]", "M shaded seg/s", "M segments/frame", "shaded",
@@ -281,25 +306,33 @@ def summarise(a, configs, runs, header, steps, threads, variants):
             ["ratio", "configuration", "ratio of medians", "per-round range"],
             [[k, w, f"{o:.2f}×", f"[{pr.lo:.2f}–{pr.hi:.2f}]" if pr.n else "–"]
              for k, w, o, pr in ratio_rows], ["l", "l", "r", "r"]))
-    md = "\n".join(lines)
+    return "\n".join(lines)
 
-    csv_header = ["kind", "step_voxel", "threads", "interpolation", "shading_skip", "variant",
-                  "frames", "ms_median", "ms_min", "ms_max", "msegs_median", "msegs_min",
-                  "msegs_max", "mshaded_median", "msegs_per_frame", "shaded_fraction",
-                  "core_ns_per_segment", "cpu_per_wall", "peak_mib", "step_mm",
-                  "ratio_name", "ratio", "ratio_round_min", "ratio_round_max"]
+
+CSV_HEADER = ["kind", "step_voxel", "threads", "interpolation", "shading_skip", "variant",
+              "frames", "ms_median", "ms_min", "ms_max", "msegs_median", "msegs_min",
+              "msegs_max", "mshaded_median", "msegs_per_frame", "shaded_fraction",
+              "core_ns_per_segment", "cpu_per_wall", "peak_mib", "step_mm",
+              "ratio_name", "ratio", "ratio_round_min", "ratio_round_max"]
+
+
+def summarise(a, configs, runs, header, steps, threads, variants):
+    """The benchmark's Markdown report, CSV text and JSON data."""
+    rows = [r for r in (config_row(a, c, runs[c]) for c in configs) if r is not None]
+    rows_md = [r[0] for r in rows]
+    rows_csv = [r[1] for r in rows]
+    ratio_rows = derived_ratios(a, runs, steps, threads, variants)
+    md = summary_markdown(summary_header(a, configs, runs, header), rows_md, ratio_rows)
     for k, w, o, pr in ratio_rows:
         rows_csv.append(["ratio", "", "", "", "", w] + [""] * 14 + [k, o, pr.lo, pr.hi])
-    csv_str = bl.csv_text(csv_header, rows_csv)
     data = {"benchmark": "kernel", "header": header,
             "settings": {"frames": a.frames, "warmup": a.warmup, "repeats": a.repeats,
                          "size": a.size, "dataset": a.dataset, "scene": str(a.scene),
                          "azimuth_increment": a.azimuth_increment, "quick": a.quick},
-            "configs": per_config,
+            "configs": [r[2] for r in rows],
             "ratios": [{"ratio": k, "configuration": w, "value": o, "per_round": asdict(pr)}
                        for k, w, o, pr in ratio_rows]}
-    return md, csv_str, data
-
+    return md, bl.csv_text(CSV_HEADER, rows_csv), data
 
 if __name__ == "__main__":
     sys.exit(main())

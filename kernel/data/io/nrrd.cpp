@@ -305,8 +305,9 @@ void read_gzip_data(const Header& h, const DataPlace& place, int64_t byte_skip, 
   const std::string needed = expected_size_text(data.info.dims, data.info.type);
   // Opened first: a missing data file is reported as such (at its field), not as sizes.
   GzFile gz(place.path, place.offset, place.where);
-  check_gzip_can_hold(place.path, place.offset, uint64_t(std::max<int64_t>(byte_skip, 0)) + bytes,
-                      "the header's sizes and type", h.where("sizes"));
+  const uint64_t skipped = uint64_t(std::max<int64_t>(byte_skip, 0));
+  check_gzip_can_hold(place.path, place.offset, skipped + bytes, "the header's sizes and type",
+                      h.where("sizes"));
   data.bytes =
       allocate_voxels(data.info.dims, data.info.spacing, data.info.type, h.where("sizes"));
   if (byte_skip > 0) gz.skip(uint64_t(byte_skip), "the gzip data");
