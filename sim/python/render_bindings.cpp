@@ -200,7 +200,9 @@ py::array frame_to_array(FloatImage image) {
                    b.image.pixels().data(), owner);
 }
 
-void register_render(py::module_& m) {
+namespace {
+
+void bind_image_buffer(py::module_& m) {
   py::class_<ImageBuffer>(m, "ImageBuffer",
                           "The C++ frame behind an image array (the array's base): owns the "
                           "pixels while any array looks at them.")
@@ -210,7 +212,9 @@ void register_render(py::module_& m) {
           "address",
           [](const ImageBuffer& b) { return reinterpret_cast<uintptr_t>(b.image.pixels().data()); },
           "Address of the first pixel in C++ memory.");
+}
 
+void bind_render_functions(py::module_& m) {
   m.def("render", &render, py::arg("scene") = py::none(), py::kw_only(),
         py::arg("volume") = py::none(), py::arg("transfer_function") = py::none(), R"(
 Renders one frame with the threaded node renderer, as `sortlast render` does.
@@ -243,6 +247,9 @@ measurements. The scene is given as for render() (file, overrides, volume, trans
 threads sets the threads used; step and classification are ignored). Returns the image as render()
 does, or with check=True (image, change): change is the largest channel difference to the reference
 at half the step, i.e. how far the reference itself is from converged.)");
+}
+
+void bind_image_functions(py::module_& m) {
   m.def(
       "read_exr",
       [](const std::string& path) {
@@ -302,6 +309,14 @@ premultiplied colour channels: max_abs and rmse (channel units), psnr_float (dB,
 psnr_8bit (dB, peak 255, on the quantized images), ssim (11x11 Gaussian window, sigma 1.5,
 K1 0.01, K2 0.03, the given data range; mean of r, g, b), differing_8bit (fraction of pixels
 whose 8-bit colour differs) and max_8bit (largest 8-bit difference).)");
+}
+
+}  // namespace
+
+void register_render(py::module_& m) {
+  bind_image_buffer(m);
+  bind_render_functions(m);
+  bind_image_functions(m);
 }
 
 }  // namespace sortlast::python

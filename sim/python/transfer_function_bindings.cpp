@@ -52,9 +52,31 @@ const char* kWindowDoc =
     "window: a VolumeSource (its window) or (lo, hi) in data units; transfer-function values "
     "are mapped through it to u in [0, 1].";
 
-}  // namespace
+// TransferFunction.sample: (r, g, b, opacity) at each of `values` (data units, through
+// `window`), as an array of shape values.shape + (4,).
+py::array_t<double> sample_array(
+    const TransferFunction& tf,
+    const py::array_t<double, py::array::c_style | py::array::forcecast>& values,
+    py::handle window) {
+  const TransferFunction b = bound(tf, window);
+  const ValueWindow w = window_of(window);
+  std::vector<py::ssize_t> shape(values.shape(), values.shape() + values.ndim());
+  shape.push_back(4);
+  py::array_t<double> out(shape);
+  double* o = out.mutable_data();
+  const py::ssize_t n = values.size();
+  const double* in = values.data();
+  for (py::ssize_t i = 0; i < n; ++i) {
+    const TfSample s = b.sample(w.normalise(in[i]));
+    o[4 * i] = s.r;
+    o[4 * i + 1] = s.g;
+    o[4 * i + 2] = s.b;
+    o[4 * i + 3] = s.alpha;
+  }
+  return out;
+}
 
-void register_transfer_function(py::module_& m) {
+void bind_transfer_function(py::module_& m) {
   py::class_<TransferFunction>(m, "TransferFunction", R"(
 Piecewise-linear RGBA over data values. Points are (value, r, g, b, opacity): value in data
 units (e.g. HU), non-decreasing; colour non-premultiplied in [0, 1]; opacity in [0, 1] is the
@@ -113,31 +135,14 @@ opacity of a path of unit_length_mm (mm). The end values hold outside the points
           "The path length (mm) whose opacity the points give; None for per-sample opacity.")
       .def(
           "sample",
-          [](const TransferFunction& tf,
-             const py::array_t<double, py::array::c_style | py::array::forcecast>& values,
-             py::handle window) {
-            const TransferFunction b = bound(tf, window);
-            const ValueWindow w = window_of(window);
-            std::vector<py::ssize_t> shape(values.shape(), values.shape() + values.ndim());
-            shape.push_back(4);
-            py::array_t<double> out(shape);
-            double* o = out.mutable_data();
-            const py::ssize_t n = values.size();
-            const double* in = values.data();
-            for (py::ssize_t i = 0; i < n; ++i) {
-              const TfSample s = b.sample(w.normalise(in[i]));
-              o[4 * i] = s.r;
-              o[4 * i + 1] = s.g;
-              o[4 * i + 2] = s.b;
-              o[4 * i + 3] = s.alpha;
-            }
-            return out;
-          },
+          &sample_array,
           py::arg("values"), py::arg("window"),
           (std::string("(r, g, b, opacity) at data values, as an array of shape values.shape + "
                        "(4,). ") + kWindowDoc).c_str())
       .def("__repr__", &TransferFunction::to_string);
+}
 
+void bind_preintegration_table(py::module_& m) {
   py::class_<PreintegrationTable, std::shared_ptr<PreintegrationTable>>(m, "PreintegrationTable", R"(
 The pre-integrated classification table for segments of length step_mm (mm): entry [i, j] is
 the premultiplied (r, g, b, alpha) of a segment whose normalised scalar goes linearly from
@@ -183,7 +188,9 @@ u_front = i / (N - 1) to u_back = j / (N - 1).)")
           "Bilinear lookup at normalised values in [0, 1]: (r, g, b, alpha).")
       .def("transparent", &PreintegrationTable::transparent, py::arg("u_lo"), py::arg("u_hi"),
            "True if every lookup with both values in [u_lo, u_hi] has zero opacity.");
+}
 
+void bind_post_classification_table(py::module_& m) {
   py::class_<PostClassificationTable, std::shared_ptr<PostClassificationTable>>(
       m, "PostClassificationTable",
       "The 1-D table classifying single samples for a step of step_mm (mm): entry i is the "
@@ -212,6 +219,15 @@ u_front = i / (N - 1) to u_back = j / (N - 1).)")
             return py::make_tuple(e.r, e.g, e.b, e.a);
           },
           py::arg("u"), "Linear lookup at a normalised value in [0, 1]: (r, g, b, alpha).");
+}
+
+}  // namespace
+
+void register_transfer_function(py::module_& m) {
+  bind_transfer_function(m);
+  bind_preintegration_table(m);
+  bind_post_classification_table(m);
+
 }
 
 }  // namespace sortlast::python

@@ -84,9 +84,7 @@ std::shared_ptr<Volume> volume_from_array(const py::array& array,
   return volume;
 }
 
-}  // namespace
-
-void register_volume(py::module_& m) {
+void bind_volume_source(py::module_& m) {
   py::class_<VolumeSource, std::shared_ptr<VolumeSource>>(m, "VolumeSource", R"(
 A scalar field: dims, spacing and value range, and its window-normalised values.
 
@@ -153,7 +151,9 @@ numpy view. Axes: dims and spacing are (x, y, z); numpy arrays are indexed [z, y
         return "<sortlast." + std::string(dynamic_cast<const Volume*>(&s) ? "Volume" : "VolumeSource") +
                " '" + i.name + "' " + dims_string(i.dims) + " " + to_string(i.type) + ">";
       });
+}
 
+void bind_volume(py::module_& m) {
   py::class_<Volume, VolumeSource, std::shared_ptr<Volume>>(m, "Volume", R"(
 A volume in memory. It owns its voxels (x fastest, then y, then z); `voxels` is a writable numpy
 view of them, without a copy, that keeps the Volume alive. The value range and window are the
@@ -202,7 +202,9 @@ ValueError). The voxels are copied once into the Volume. spacing: (x, y, z) in m
             v.set_window(*window_from(std::make_pair(lo, hi), {"Volume.set_window", 0, ""}));
           },
           py::arg("lo"), py::arg("hi"), "Sets the value window (data units), hi > lo.");
+}
 
+void bind_dataset_functions(py::module_& m) {
   m.def(
       "open_dataset",
       [](const std::string& dataset, const py::kwargs& options) {
@@ -220,6 +222,14 @@ a tuple is written as its items separated by blanks, a bool as on/off. Returns a
 read into memory, a VolumeSource for a generator. Bad options raise UserError naming the key.)");
 
   m.def("dataset_keys", &dataset_keys, "The option keys open_dataset accepts.");
+}
+
+}  // namespace
+
+void register_volume(py::module_& m) {
+  bind_volume_source(m);
+  bind_volume(m);
+  bind_dataset_functions(m);
 }
 
 }  // namespace sortlast::python
