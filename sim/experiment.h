@@ -32,6 +32,16 @@ struct CompositingSpec {
   std::string algorithm = kDefaultCompositing;
   SourceLocation algorithm_where{"", 0, "compositing@algorithm"};
   bool lzo = false;  // LZO-compress direct-send fragments
+  // compositing@encoding="rle": IceT-style sparse run-length pixels (one of lzo and rle at most)
+  bool rle = false;
+  // compositing@k: radix-k's factors (one value repeated, or a list; empty: the default k),
+  // checked against the node count when a configuration runs (check_radix_k, at k_where).
+  std::vector<int> radix_k;
+  SourceLocation k_where{"", 0, "compositing@k"};
+
+  FragmentEncoding encoding() const {
+    return lzo ? FragmentEncoding::Lzo : rle ? FragmentEncoding::Rle : FragmentEncoding::Raw;
+  }
   PixelFormat pixels = PixelFormat::Float32;  // how fragments' pixels travel (float or 8-bit)
 };
 

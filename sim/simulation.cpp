@@ -277,8 +277,8 @@ void render_phase(Simulation& s, Frame& f, NodeState& node) {
 }
 
 DirectSendOptions direct_send_options(const Simulation& s) {
-  return {s.config.compositing.lzo ? FragmentEncoding::Lzo : FragmentEncoding::Raw,
-          s.config.cluster.nodes, s.config.compositing.pixels};
+  return {s.config.compositing.encoding(), s.config.cluster.nodes, s.config.compositing.pixels,
+          s.config.compositing.radix_k};
 }
 
 // Takes the span messages still to come, keeps the exchange's counts and frees it.
@@ -386,9 +386,9 @@ void master_actor(Simulation& s) {
     SimGridCommunicator endpoint(f, n, n + 1, s.cost);
     RecordingCommunicator comm(endpoint, fr.timeline, kMasterNode, ActorKind::Master);
     comm.set_phases(Phase::Assemble, Phase::WaitTiles);
-    s.compositing.begin_master(comm, fr.plan);
+    s.compositing.begin_master(comm, fr.plan, direct_send_options(s));
     DirectSendCounters counters;
-    Image8 image = s.compositing.assemble(comm, fr.plan, counters);
+    Image8 image = s.compositing.assemble(comm, fr.plan, direct_send_options(s), counters);
     s.master_bytes_received += endpoint.counters().bytes_received;
     fr.frame_end = s4u::Engine::get_clock();
     if (fr.keep_images) fr.frame = std::move(image);

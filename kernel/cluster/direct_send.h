@@ -39,6 +39,9 @@ struct DirectSendOptions {
   FragmentEncoding encoding = FragmentEncoding::Raw;
   int master = 0;  // communicator rank that assembles the frame
   PixelFormat pixels = PixelFormat::Float32;  // fragments' pixels (Rgba8: the 8-bit transport)
+  // radix-k's factors as the experiment gives them (compositing@k): one value repeated, or a
+  // list; empty: IceT's default k (kernel/cluster/strategies/algorithms.h, radix_k_factors).
+  std::vector<int> radix_k = {};
 };
 
 // Everything every participant must agree on for one frame. Cheap to build on every rank.

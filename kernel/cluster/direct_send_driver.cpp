@@ -22,31 +22,32 @@ void post_tile_receives(Communicator& comm, const DirectSendPlan& plan) {
   }
 }
 
+void send_fragment(Communicator& comm, int dest, const Fragment& fragment,
+                   const DirectSendOptions& options, DirectSendCounters& counters) {
+  const bool lzo = options.encoding == FragmentEncoding::Lzo;
+  const Rect& rect = fragment.image.rect();
+  const size_t raw = raw_fragment_bytes(rect, options.pixels);
+  std::vector<std::byte> bytes = encode_fragment(fragment, options.encoding, options.pixels);
+  // The 8-bit transport quantizes every pixel before packing it.
+  if (options.pixels == PixelFormat::Rgba8)
+    comm.work(ProtocolWork::QuantizedPixels, double(rect.area()));
+  comm.work(lzo ? ProtocolWork::LzoCompressedBytes : ProtocolWork::EncodedBytes, double(raw));
+  ++counters.fragments_sent;
+  counters.fragment_pixels_sent += uint64_t(rect.area());
+  counters.fragment_raw_bytes_sent += raw;
+  counters.fragment_bytes_sent += bytes.size();
+  comm.send(dest, kFragmentTag, std::move(bytes));
+}
+
 void send_fragments(Communicator& comm, const DirectSendPlan& plan, const TileImage& shared,
                     const DirectSendOptions& options, DirectSendCounters& counters) {
   const int node = comm.rank();
   SL_CHECK_LT(node, plan.node_count());
-  const bool lzo = options.encoding == FragmentEncoding::Lzo;
-  for (const OutgoingFragment& out : fragments_for_node(plan, node, shared)) {
-    const Rect& rect = out.fragment.image.rect();
-    const size_t raw = raw_fragment_bytes(rect, options.pixels);
-    std::vector<std::byte> bytes = encode_fragment(out.fragment, options.encoding, options.pixels);
-    // The 8-bit transport quantizes every pixel before packing it.
-    if (options.pixels == PixelFormat::Rgba8)
-      comm.work(ProtocolWork::QuantizedPixels, double(rect.area()));
-    comm.work(lzo ? ProtocolWork::LzoCompressedBytes : ProtocolWork::EncodedBytes, double(raw));
-    ++counters.fragments_sent;
-    counters.fragment_pixels_sent += uint64_t(rect.area());
-    counters.fragment_raw_bytes_sent += raw;
-    counters.fragment_bytes_sent += bytes.size();
-    comm.send(out.owner, kFragmentTag, std::move(bytes));
-  }
+  for (const OutgoingFragment& out : fragments_for_node(plan, node, shared))
+    send_fragment(comm, out.owner, out.fragment, options, counters);
 }
 
-namespace {
-
-void take_fragment(Communicator& comm, TileCompositor& tile, const Message& m,
-                   DirectSendCounters& counters) {
+Fragment receive_fragment(Communicator& comm, const Message& m, DirectSendCounters& counters) {
   const bool lzo = encoded_encoding(m.payload) == FragmentEncoding::Lzo;
   const PixelFormat format = encoded_pixel_format(m.payload);
   Fragment f = decode_fragment(m.payload);
@@ -54,11 +55,18 @@ void take_fragment(Communicator& comm, TileCompositor& tile, const Message& m,
   const Rect rect = f.image.rect();
   comm.work(lzo ? ProtocolWork::LzoDecompressedBytes : ProtocolWork::EncodedBytes,
             double(raw_fragment_bytes(rect, format)));
-  // ... and the owner turns every 8-bit pixel back into floats.
+  // ... and the receiver turns every 8-bit pixel back into floats.
   if (format == PixelFormat::Rgba8) comm.work(ProtocolWork::QuantizedPixels, double(rect.area()));
   ++counters.fragments_received;
   counters.fragment_bytes_received += m.payload.size();
-  const int64_t composited = tile.add(std::move(f));
+  return f;
+}
+
+namespace {
+
+void take_fragment(Communicator& comm, TileCompositor& tile, const Message& m,
+                   DirectSendCounters& counters) {
+  const int64_t composited = tile.add(receive_fragment(comm, m, counters));
   counters.pixels_composited += uint64_t(composited);
   comm.work(ProtocolWork::CompositedPixels, double(composited));
 }
@@ -129,23 +137,6 @@ DirectSendResult run_direct_send(Communicator& comm, const DirectSendPlan& plan,
   return result;
 }
 
-namespace {
-
-// Takes the span messages that have arrived (rendering is over: they only end the exchange);
-// true if there was one.
-bool take_arrived_spans(Communicator& comm, SpanExchange& spans) {
-  bool any = false;
-  while (!spans.fronts_done()) {
-    std::optional<Message> m = comm.try_receive(kSpanTag);
-    if (!m) break;
-    spans.take(comm, *m, nullptr);
-    any = true;
-  }
-  return any;
-}
-
-}  // namespace
-
 void receive_tile_fragments(Communicator& comm, TileCompositor& tile, SpanExchange* spans,
                             DirectSendCounters& counters) {
   PollBackoff backoff;
@@ -193,11 +184,21 @@ std::unique_ptr<NodeCompositing> begin_direct_send_node(Communicator& comm,
   return std::make_unique<DirectSendNode>(comm, plan, options);
 }
 
+void begin_direct_send_master(Communicator& comm, const DirectSendPlan& plan,
+                              const DirectSendOptions& /*options*/) {
+  post_tile_receives(comm, plan);
+}
+
+Image8 assemble_direct_send(Communicator& comm, const DirectSendPlan& plan,
+                            const DirectSendOptions& /*options*/, DirectSendCounters& counters) {
+  return assemble_frame(comm, plan, counters);
+}
+
 }  // namespace
 
 const CompositingStrategy& direct_send_strategy() {
   static const CompositingStrategy strategy{"direct-send", &begin_direct_send_node,
-                                            &post_tile_receives, &assemble_frame};
+                                            &begin_direct_send_master, &assemble_direct_send};
   return strategy;
 }
 

@@ -22,6 +22,13 @@ void post_fragment_receives(Communicator& comm, const TileCompositor& tile,
                             const DirectSendOptions& options);
 // Master: posts a receive for every non-empty tile of `plan` (tile owner i is rank i).
 void post_tile_receives(Communicator& comm, const DirectSendPlan& plan);
+// Encodes `fragment` as `options` say and sends it to `dest` (kFragmentTag), reporting the
+// encoding's work and counting it in `counters`. Every strategy sends its pixels this way.
+void send_fragment(Communicator& comm, int dest, const Fragment& fragment,
+                   const DirectSendOptions& options, DirectSendCounters& counters);
+// Decodes a received kFragmentTag message (its sender checked), reporting the decoding's work
+// and counting it in `counters`.
+Fragment receive_fragment(Communicator& comm, const Message& m, DirectSendCounters& counters);
 // Node comm.rank(): encodes its fragments and sends each to its tile owner.
 void send_fragments(Communicator& comm, const DirectSendPlan& plan, const TileImage& shared,
                     const DirectSendOptions& options, DirectSendCounters& counters);

@@ -65,6 +65,8 @@ const char* to_string(FragmentEncoding e) {
       return "raw";
     case FragmentEncoding::Lzo:
       return "lzo";
+    case FragmentEncoding::Rle:
+      return "rle";
   }
   return "?";
 }
@@ -125,7 +127,7 @@ namespace {
 uint32_t format_word(FragmentEncoding e, PixelFormat f) { return uint32_t(e) | uint32_t(f) << 8; }
 
 void check_format_word(uint32_t w) {
-  SL_CHECK_LE(w & 0xffu, 1u);
+  SL_CHECK_LE(w & 0xffu, 2u);
   SL_CHECK_LE(w >> 8, 1u);
 }
 
@@ -160,6 +162,61 @@ void unpack_pixels(std::span<const std::byte> packed, PixelFormat format, TileIm
   }
 }
 
+// The empty pixel (colour 0, T = 1) as it travels in `format`.
+std::vector<std::byte> empty_packed_pixel(PixelFormat format) {
+  TileImage empty(Rect{0, 0, 1, 1});
+  return pack_pixels(empty, format);
+}
+
+// Sparse run-length encoding of packed pixels (fragment_codec.h, Rle).
+std::vector<std::byte> rle_encode(std::span<const std::byte> packed, PixelFormat format) {
+  const size_t bpp = bytes_per_pixel(format);
+  const std::vector<std::byte> empty = empty_packed_pixel(format);
+  const size_t n = packed.size() / bpp;
+  auto inactive = [&](size_t i) {
+    return std::memcmp(packed.data() + i * bpp, empty.data(), bpp) == 0;
+  };
+  std::vector<std::byte> out;
+  size_t i = 0;
+  while (i < n) {
+    const size_t run_start = i;
+    while (i < n && inactive(i)) ++i;
+    const size_t active_start = i;
+    while (i < n && !inactive(i)) ++i;
+    const size_t at = out.size();
+    out.resize(at + 8 + (i - active_start) * bpp);
+    std::byte* p = out.data() + at;
+    put_u32(p, uint32_t(active_start - run_start));
+    put_u32(p, uint32_t(i - active_start));
+    if (i > active_start)
+      std::memcpy(p, packed.data() + active_start * bpp, (i - active_start) * bpp);
+  }
+  return out;
+}
+
+std::vector<std::byte> rle_decode(std::span<const std::byte> data, PixelFormat format,
+                                  size_t pixels) {
+  const size_t bpp = bytes_per_pixel(format);
+  const std::vector<std::byte> empty = empty_packed_pixel(format);
+  std::vector<std::byte> out(pixels * bpp);
+  const std::byte* in = data.data();
+  const std::byte* end = data.data() + data.size();
+  size_t i = 0;
+  while (in < end) {
+    SL_CHECK_LE(size_t(end - in), data.size());
+    SL_CHECK_GE(size_t(end - in), 8u);
+    const size_t skip = get_u32(in), active = get_u32(in);
+    SL_CHECK_LE(i + skip + active, pixels);
+    SL_CHECK_GE(size_t(end - in), active * bpp);
+    for (size_t k = 0; k < skip; ++k, ++i) std::memcpy(out.data() + i * bpp, empty.data(), bpp);
+    if (active > 0) std::memcpy(out.data() + i * bpp, in, active * bpp);
+    in += active * bpp;
+    i += active;
+  }
+  SL_CHECK_EQ(i, pixels);
+  return out;
+}
+
 }  // namespace
 
 std::vector<std::byte> encode_fragment(const Fragment& fragment, FragmentEncoding encoding,
@@ -170,9 +227,9 @@ std::vector<std::byte> encode_fragment(const Fragment& fragment, FragmentEncodin
   const size_t raw_size = raw.size();
 
   std::vector<std::byte> packed;
-  if (encoding == FragmentEncoding::Lzo && raw_size > 0) {
-    packed = lzo_compress(raw);
-    if (packed.size() >= raw_size) encoding = FragmentEncoding::Raw;  // LZO did not pay
+  if (encoding != FragmentEncoding::Raw && raw_size > 0) {
+    packed = encoding == FragmentEncoding::Lzo ? lzo_compress(raw) : rle_encode(raw, format);
+    if (packed.size() >= raw_size) encoding = FragmentEncoding::Raw;  // it did not pay
   } else {
     encoding = FragmentEncoding::Raw;
   }
@@ -226,6 +283,8 @@ Fragment decode_fragment(std::span<const std::byte> bytes) {
   if (encoding == FragmentEncoding::Raw) {
     SL_CHECK_EQ(payload, raw_size);
     unpack_pixels(payload_bytes, format, f.image);
+  } else if (encoding == FragmentEncoding::Rle) {
+    unpack_pixels(rle_decode(payload_bytes, format, f.image.pixels().size()), format, f.image);
   } else if (format == PixelFormat::Float32) {
     lzo_decompress_into(payload_bytes, std::as_writable_bytes(std::span(f.image.pixels())));
   } else {

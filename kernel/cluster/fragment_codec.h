@@ -14,6 +14,10 @@
 //   Lzo: the same bytes compressed by LZO1X-1 (liblzo2). When LZO does not make them smaller,
 //        the raw bytes are sent instead and the header says Raw, as a real implementation would;
 //        encoded_encoding() tells which one went on the wire.
+//   Rle: IceT-style sparse run-length: the packed pixels as runs, each a pair of 32-bit counts
+//        (inactive pixels, active pixels) followed by the active pixels' bytes, until the rect is
+//        covered. An inactive pixel is the empty one (colour 0, T = 1: packed, its bytes), so
+//        decoding is as exact as Raw. Falls back to Raw when it does not make the bytes smaller.
 //
 // RGB tile (tile owner -> master): a 24-byte header (magic "SLT1", owner node, rect) then the tile
 // quantized to 8-bit RGB, 3 bytes per pixel, alpha dropped.
@@ -45,7 +49,7 @@ struct RgbTile {
   std::vector<uint8_t> rgb;   // rect.area() * 3, row by row
 };
 
-enum class FragmentEncoding : uint8_t { Raw = 0, Lzo = 1 };
+enum class FragmentEncoding : uint8_t { Raw = 0, Lzo = 1, Rle = 2 };
 const char* to_string(FragmentEncoding e);
 // How a fragment's pixels travel: float32 r, g, b, T (exact) or 8-bit r, g, b, alpha.
 enum class PixelFormat : uint8_t { Float32 = 0, Rgba8 = 1 };

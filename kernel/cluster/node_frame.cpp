@@ -48,7 +48,7 @@ NodeFrameResult run_node_frame(Communicator& comm, const FrameContext& ctx,
   const DirectSendOptions& options = settings.direct_send;
   const CompositingStrategy& strategy = *settings.compositing;
   const std::unique_ptr<NodeCompositing> compositing = strategy.begin_node(comm, plan, options);
-  if (node == options.master) strategy.begin_master(comm, plan);
+  if (node == options.master) strategy.begin_master(comm, plan, options);
   std::optional<SpanExchange> spans;
   if (settings.occlusion) spans.emplace(plan, node);
   {
@@ -70,7 +70,7 @@ NodeFrameResult run_node_frame(Communicator& comm, const FrameContext& ctx,
                    },
                    out.direct_send);
   if (node == options.master) {
-    out.frame = strategy.assemble(comm, plan, out.direct_send);
+    out.frame = strategy.assemble(comm, plan, options, out.direct_send);
     t.frame_end = clock();
   }
   if (spans) drain_spans(comm, *spans);

@@ -93,4 +93,15 @@ void drain_spans(Communicator& comm, SpanExchange& spans) {
   while (!spans.fronts_done()) spans.take(comm, comm.receive(kSpanTag), nullptr);
 }
 
+bool take_arrived_spans(Communicator& comm, SpanExchange& spans) {
+  bool any = false;
+  while (!spans.fronts_done()) {
+    std::optional<Message> m = comm.try_receive(kSpanTag);
+    if (!m) break;
+    spans.take(comm, *m, nullptr);
+    any = true;
+  }
+  return any;
+}
+
 }  // namespace sortlast

@@ -66,6 +66,10 @@ class SpanExchange {
   SpanCounters counters_;
 };
 
+// Takes the span messages that have arrived once rendering is over (they only end the
+// exchange), without waiting; true if there was one. Compositing takes them between its polls.
+bool take_arrived_spans(Communicator& comm, SpanExchange& spans);
+
 // Waits for the remaining span messages until every node in front has ended its spans.
 void drain_spans(Communicator& comm, SpanExchange& spans);
 

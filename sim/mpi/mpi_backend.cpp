@@ -149,8 +149,8 @@ FrameOutput run_frame(const Configuration& config, const Renderer& renderer,
   // Every rank resolves the same name, so an unknown one fails them all before any message.
   settings.compositing =
       &compositing_strategy(config.compositing.algorithm, config.compositing.algorithm_where);
-  settings.direct_send = {config.compositing.lzo ? FragmentEncoding::Lzo : FragmentEncoding::Raw,
-                          0, config.compositing.pixels};
+  settings.direct_send = {config.compositing.encoding(), 0, config.compositing.pixels,
+                          config.compositing.radix_k};
   settings.occlusion = config.occlusion.enabled;
   settings.threshold = config.occlusion.threshold;
   settings.threads = config.cluster.cores_per_node;

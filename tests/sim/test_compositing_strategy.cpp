@@ -24,14 +24,14 @@ TEST_CASE("an unknown compositing algorithm is a user error naming the field",
   config.scene.height = 12;
   config.cluster.platform = std::string(SORTLAST_SOURCE_DIR) + "/platforms/paper-cluster-32.xml";
   config.cluster.nodes = 2;
-  config.compositing.algorithm = "binary-swap";
+  config.compositing.algorithm = "no-such";
   const std::vector<Camera> path = camera_path(config, vol->info());
   try {
     simulate(config, renderer, path, CostModel{});
     FAIL("an unknown compositing algorithm was simulated");
   } catch (const UserError& e) {
     CHECK_THAT(e.what(), Catch::Matchers::Contains("compositing@algorithm") &&
-                             Catch::Matchers::Contains("'binary-swap'") &&
-                             Catch::Matchers::Contains("known: direct-send"));
+                             Catch::Matchers::Contains("'no-such'") &&
+                             Catch::Matchers::Contains("known: direct-send, binary-swap"));
   }
 }

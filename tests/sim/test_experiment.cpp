@@ -483,14 +483,14 @@ TEST_CASE("experiment: the shipped experiments load") {
 
 TEST_CASE("experiment: an unknown compositing algorithm is refused at its line") {
   const std::string message =
-      load_error(experiment_xml("nodes=\"2\"", "  <compositing algorithm=\"binary-swap\"/>\n"));
+      load_error(experiment_xml("nodes=\"2\"", "  <compositing algorithm=\"no-such\"/>\n"));
   CHECK_THAT(message, Catch::Matchers::Contains("t.xml:7"));
-  CHECK_THAT(message, Catch::Matchers::Contains("binary-swap"));
+  CHECK_THAT(message, Catch::Matchers::Contains("no-such"));
   CHECK_THAT(message, Catch::Matchers::Contains("direct-send"));
   // And as an override, with the marcher settable the same way.
   const Experiment x = load_text(experiment_xml("nodes=\"2\""),
                                  {"compositing@algorithm=direct-send", "render@marcher=scalar"});
   CHECK(x.configurations.at(0).scene.renderer.params.marcher == MarcherChoice::Scalar);
-  CHECK_THAT(load_error(experiment_xml("nodes=\"2\""), {"compositing@algorithm=tree"}),
-             Catch::Matchers::Contains("tree"));
+  CHECK_THAT(load_error(experiment_xml("nodes=\"2\""), {"compositing@algorithm=trie"}),
+             Catch::Matchers::Contains("trie"));
 }

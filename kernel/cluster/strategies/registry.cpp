@@ -1,6 +1,7 @@
 #include "kernel/cluster/strategies/registry.h"
 
 #include "kernel/cluster/direct_send_driver.h"
+#include "kernel/cluster/strategies/algorithms.h"
 
 namespace sortlast {
 
@@ -10,6 +11,9 @@ namespace {
 const std::vector<const CompositingStrategy*>& strategies() {
   static const std::vector<const CompositingStrategy*> table = {
       &direct_send_strategy(),
+      &binary_swap_strategy(),
+      &radix_k_strategy(),
+      &tree_strategy(),
   };
   return table;
 }

@@ -3,7 +3,8 @@
 // (kernel/cluster/node_frame.h, on MPI ranks and loopback threads), looks its strategy up here
 // by the name the experiment gives (compositing@algorithm, default "direct-send") and composites
 // through this interface only: a new strategy is one line in registry.cpp's table and then runs
-// on every transport. Registered today: "direct-send" (kernel/cluster/direct_send_driver.h).
+// on every transport. Registered: "direct-send" (kernel/cluster/direct_send_driver.h),
+// "binary-swap", "radix-k" and "tree" (this folder, on the rounds of scheduled_rounds.h).
 //
 // What every strategy is given: the frame's plan (kernel/cluster/direct_send.h: the screen
 // tiles, the nodes' bounding rectangles, their visibility order, the opacity snapping), a
@@ -58,11 +59,13 @@ struct CompositingStrategy {
   // Frame start, node comm.rank() (< plan.node_count()). The plan outlives the result.
   std::unique_ptr<NodeCompositing> (*begin_node)(Communicator& comm, const DirectSendPlan& plan,
                                                  const DirectSendOptions& options);
-  // Frame start, the master (rank options.master): posts its receives for the frame's pieces.
-  void (*begin_master)(Communicator& comm, const DirectSendPlan& plan);
+  // Frame start, the master (rank options.master): posts its receives for the frame's pieces
+  // (which node sends which piece may depend on the options, e.g. radix-k's factors).
+  void (*begin_master)(Communicator& comm, const DirectSendPlan& plan,
+                       const DirectSendOptions& options);
   // The master: waits for every piece and returns the 8-bit frame (3 channels).
   Image8 (*assemble)(Communicator& comm, const DirectSendPlan& plan,
-                     DirectSendCounters& counters);
+                     const DirectSendOptions& options, DirectSendCounters& counters);
 };
 
 inline constexpr const char* kDefaultCompositing = "direct-send";

@@ -19,18 +19,18 @@ using namespace sortlast::test;
 
 TEST_CASE("compositing strategies are found by name, an unknown name is a located error",
           "[cluster][strategies]") {
-  CHECK(compositing_strategy_names() == std::vector<std::string>{"direct-send"});
+  CHECK(compositing_strategy_names().front() == "direct-send");
   const CompositingStrategy& direct = compositing_strategy(kDefaultCompositing, {});
   CHECK(direct.name == "direct-send");
   CHECK(&direct == &direct_send_strategy());
   try {
-    compositing_strategy("binary-swap", SourceLocation{"x.xml", 7, "compositing@algorithm"});
+    compositing_strategy("no-such", SourceLocation{"x.xml", 7, "compositing@algorithm"});
     FAIL("an unknown strategy was accepted");
   } catch (const UserError& e) {
     CHECK_THAT(e.what(), Catch::Matchers::Contains("x.xml:7") &&
                              Catch::Matchers::Contains("compositing@algorithm") &&
-                             Catch::Matchers::Contains("'binary-swap'") &&
-                             Catch::Matchers::Contains("known: direct-send"));
+                             Catch::Matchers::Contains("'no-such'") &&
+                             Catch::Matchers::Contains("known: direct-send, binary-swap"));
   }
 }
 
@@ -50,7 +50,7 @@ TEST_CASE("direct send through the strategy interface equals its own steps",
     LoopbackNetwork net(n + 1, LoopbackNetwork::Mode::Threaded);
     std::vector<std::unique_ptr<NodeCompositing>> nodes;
     for (int r = 0; r < n; ++r) nodes.push_back(strategy.begin_node(net.endpoint(r), plan, options));
-    strategy.begin_master(net.endpoint(n), plan);
+    strategy.begin_master(net.endpoint(n), plan, options);
     std::vector<TileImage> shared;
     for (int r = 0; r < n; ++r) {
       const Rect& b = plan.bounding[size_t(r)];
@@ -69,7 +69,7 @@ TEST_CASE("direct send through the strategy interface equals its own steps",
                               counters[size_t(r)]);
         net.endpoint(r).wait_sent();
       });
-    const Image8 frame = strategy.assemble(net.endpoint(n), plan, counters[size_t(n)]);
+    const Image8 frame = strategy.assemble(net.endpoint(n), plan, options, counters[size_t(n)]);
     for (std::thread& t : threads) t.join();
 
     CHECK(frame.data == steps.frame.data);
