@@ -17,6 +17,7 @@
 #include "kernel/cluster/fragment_codec.h"
 #include "kernel/cluster/node_frame.h"
 #include "kernel/cluster/occlusion.h"
+#include "kernel/cluster/strategies/algorithms.h"
 #include "kernel/cluster/strategies/registry.h"
 #include "kernel/render/compositing.h"
 #include "kernel/render/node_renderer.h"
@@ -513,6 +514,8 @@ SimulationOutput simulate(const Configuration& config, const Renderer& renderer,
   SL_CHECK(!cameras.empty());
   const CompositingStrategy& compositing =
       compositing_strategy(config.compositing.algorithm, config.compositing.algorithm_where);
+  if (&compositing == &radix_k_strategy())
+    check_radix_k(config.compositing.radix_k, config.cluster.nodes, config.compositing.k_where);
   EngineArgs a(engine_args);
   s4u::Engine engine(&a.argc, a.argv.data());
   select_network_model(config.cluster.network);

@@ -17,6 +17,7 @@
 #include "kernel/cluster/decomposition.h"
 #include "kernel/cluster/direct_send.h"
 #include "kernel/cluster/node_frame.h"
+#include "kernel/cluster/strategies/algorithms.h"
 #include "kernel/render/compositing.h"
 #include "kernel/render/image.h"
 #include "kernel/util/error.h"
@@ -149,6 +150,8 @@ FrameOutput run_frame(const Configuration& config, const Renderer& renderer,
   // Every rank resolves the same name, so an unknown one fails them all before any message.
   settings.compositing =
       &compositing_strategy(config.compositing.algorithm, config.compositing.algorithm_where);
+  if (settings.compositing == &radix_k_strategy())
+    check_radix_k(config.compositing.radix_k, config.cluster.nodes, config.compositing.k_where);
   settings.direct_send = {config.compositing.encoding(), 0, config.compositing.pixels,
                           config.compositing.radix_k};
   settings.occlusion = config.occlusion.enabled;
