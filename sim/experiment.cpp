@@ -49,7 +49,7 @@ const std::vector<std::pair<std::string, std::vector<std::string>>>& settable_fi
         "opacity_threshold", "threads", "marcher"}},
       {"shading", {"enabled", "ambient", "diffuse", "specular", "power"}},
       {"cluster", {"platform", "nodes", "cores_per_node", "network", "placement"}},
-      {"compositing", {"compression", "transport", "algorithm"}},
+      {"compositing", {"compression", "transport", "algorithm", "k", "encoding"}},
       {"occlusion", {"enabled", "threshold", "timing", "band_rows"}},
       {"frames", {"count", "azimuth_increment", "pipelined"}},
       {"cost_model", {"file"}},
@@ -120,7 +120,7 @@ std::string default_label(const Key& k) {
   static const std::map<std::string, std::string> labels = {
       {"cluster@nodes", "nodes"},           {"cluster@cores_per_node", "cores_per_node"},
       {"compositing@compression", "compression"}, {"compositing@transport", "transport"},
-      {"occlusion@enabled", "occlusion"},
+      {"occlusion@enabled", "occlusion"},     {"compositing@algorithm", "algorithm"},
       {"image@width", "width"},             {"image@height", "height"},
       {kSelectTransferFunction, "transfer_function"}};
   const auto it = labels.find(k.text());
@@ -130,6 +130,28 @@ std::string default_label(const Key& k) {
 std::vector<std::string> split_words(const std::string& text) {
   std::istringstream in(text);
   return {std::istream_iterator<std::string>(in), std::istream_iterator<std::string>()};
+}
+
+// compositing@k: radix-k's factors, separated by spaces or commas (commas let one sweep value
+// hold a list), each an integer >= 2; one value is repeated (radix_k_factors).
+std::vector<int> parse_radix_k(std::string text, const SourceLocation& where) {
+  std::replace(text.begin(), text.end(), ',', ' ');
+  std::vector<int> k;
+  for (const std::string& word : split_words(text)) {
+    size_t used = 0;
+    long v = 0;
+    try {
+      v = std::stol(word, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used != word.size() || v < 2 || v > kMaxNodes)
+      throw UserError(where, "radix-k factor '" + word + "' is not an integer from 2 to " +
+                                 std::to_string(kMaxNodes));
+    k.push_back(int(v));
+  }
+  if (k.empty()) throw UserError(where, "needs at least one radix-k factor");
+  return k;
 }
 
 // A message from a parse of the edited text, without its leading "path:line: ": the caller
@@ -433,6 +455,16 @@ ParsedFile parse_file(const std::string& text, const std::string& path,
   c.cluster = parse_cluster(root.required_child("cluster"), folder);
   if (const XmlElement e = root.child("compositing")) {
     c.compositing.lzo = e.choice("compression", {"none", "lzo"}, "none") == "lzo";
+    const std::string encoding = e.choice("encoding", {"raw", "lzo", "rle"}, "raw");
+    if (encoding != "raw" && c.compositing.lzo && encoding != "lzo")
+      throw UserError(e.where("encoding"), "encoding \"" + encoding +
+                                               "\" and compression \"lzo\" exclude each other");
+    c.compositing.lzo = c.compositing.lzo || encoding == "lzo";
+    c.compositing.rle = encoding == "rle";
+    if (e.has("k")) {
+      c.compositing.k_where = e.where("k");
+      c.compositing.radix_k = parse_radix_k(e.string("k"), c.compositing.k_where);
+    }
     c.compositing.pixels = e.choice("transport", {"float32", "rgba8"}, "float32") == "rgba8"
                                ? PixelFormat::Rgba8
                                : PixelFormat::Float32;

@@ -23,6 +23,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "kernel/cluster/strategies/algorithms.h"
 #include "kernel/util/error.h"
 #include "kernel/util/atomic_file.h"
 
@@ -46,6 +47,7 @@ const std::vector<Column>& head_columns() {
       {"nodes", [](const ResultRow& r) { return Cell(int64_t(r.nodes)); }},
       {"cores_per_node", [](const ResultRow& r) { return Cell(int64_t(r.cores_per_node)); }},
       {"processors", [](const ResultRow& r) { return Cell(int64_t(r.processors)); }},
+      {"algorithm", [](const ResultRow& r) { return Cell(r.algorithm); }},
       {"compression", [](const ResultRow& r) { return Cell(r.compression); }},
       {"transport", [](const ResultRow& r) { return Cell(r.transport); }},
       {"occlusion", [](const ResultRow& r) { return Cell(r.occlusion); }},
@@ -328,8 +330,8 @@ bool any_row_differs(const Table& t, const char* column, const std::string& valu
 // measured: the header already says "simulated") go above the table when every row has the
 // same; then the sweep's labels.
 void add_configuration_columns(const Table& t, MarkdownLayout& layout) {
-  layout.main = {"processors", "nodes", "cores_per_node", "compression", "occlusion",
-                 "transfer_function"};
+  layout.main = {"processors", "nodes", "cores_per_node", "algorithm", "compression",
+                 "occlusion", "transfer_function"};
   for (const char* name : {"backend", "step_mm", "width", "height"}) {
     if (!layout.measured && std::string_view(name) == "backend") continue;
     const size_t c = size_t(t.column(name));
@@ -487,7 +489,14 @@ ResultRow configuration_row(const Configuration& config, double step_mm, int wid
   row.nodes = config.cluster.nodes;
   row.cores_per_node = config.cluster.cores_per_node;
   row.processors = row.nodes * row.cores_per_node;
-  row.compression = config.compositing.lzo ? "lzo" : "none";
+  row.compression = config.compositing.lzo ? "lzo" : config.compositing.rle ? "rle" : "none";
+  row.algorithm = config.compositing.algorithm;
+  if (row.algorithm == "radix-k") {
+    check_radix_k(config.compositing.radix_k, row.nodes, config.compositing.k_where);
+    const std::vector<int> k = radix_k_factors(config.compositing.radix_k, row.nodes);
+    for (size_t i = 0; i < k.size(); ++i)
+      row.algorithm += (i ? "x" : " ") + std::to_string(k[i]);
+  }
   row.transport = to_string(config.compositing.pixels);
   row.occlusion = config.occlusion.enabled ? "on" : "off";
   row.transfer_function = config.transfer_function_name;
@@ -503,6 +512,7 @@ std::string row_to_json_text(const ResultRow& r) {
   const nlohmann::json j = {
       {"backend", r.backend}, {"nodes", r.nodes}, {"cores_per_node", r.cores_per_node},
       {"processors", r.processors},
+      {"algorithm", r.algorithm},
       {"compression", r.compression}, {"transport", r.transport}, {"occlusion", r.occlusion},
       {"transfer_function", r.transfer_function}, {"step_mm", r.step_mm}, {"width", r.width},
       {"height", r.height}, {"labels", r.labels}, {"frame_time_s", r.frame_time_s},
@@ -529,6 +539,7 @@ ResultRow row_from_json_text(const std::string& text) {
     r.cores_per_node = j.at("cores_per_node");
     r.processors = j.at("processors");
     r.compression = j.at("compression");
+    r.algorithm = j.value("algorithm", std::string(kDefaultCompositing));  // older rows
     r.transport = j.at("transport");
     r.occlusion = j.at("occlusion");
     r.transfer_function = j.at("transfer_function");

@@ -17,7 +17,10 @@ struct ResultRow {
   int nodes = 1;
   int cores_per_node = 1;
   int processors = 1;  // nodes * cores_per_node
-  std::string compression;  // "none" or "lzo"
+  std::string compression;  // the fragments' encoding: "none", "lzo" or "rle"
+  // The compositing strategy (compositing@algorithm); radix-k with the factors it used on
+  // these nodes, e.g. "radix-k 8x8".
+  std::string algorithm = "direct-send";
   std::string transport = "float32";  // fragments' pixels: "float32" or "rgba8" (8-bit)
   std::string occlusion;    // "off" or "on"
   std::string transfer_function;

@@ -95,8 +95,12 @@ void register_experiment(py::module_& m) {
       .def_property_readonly("network",
                              [](const Configuration& c) { return to_string(c.cluster.network); })
       .def_property_readonly("compression", [](const Configuration& c) {
-        return std::string(c.compositing.lzo ? "lzo" : "none");
+        return std::string(c.compositing.lzo ? "lzo" : c.compositing.rle ? "rle" : "none");
       })
+      .def_property_readonly("algorithm",
+                             [](const Configuration& c) { return c.compositing.algorithm; })
+      .def_property_readonly("radix_k",
+                             [](const Configuration& c) { return c.compositing.radix_k; })
       .def_property_readonly("transport", [](const Configuration& c) {
         return std::string(to_string(c.compositing.pixels));
       })

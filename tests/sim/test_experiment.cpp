@@ -9,6 +9,7 @@
 
 #include "kernel/util/error.h"
 #include "sim/experiment.h"
+#include "sim/results.h"
 #include "sim_test_support.h"
 
 using namespace sortlast;
@@ -493,4 +494,43 @@ TEST_CASE("experiment: an unknown compositing algorithm is refused at its line")
   CHECK(x.configurations.at(0).scene.renderer.params.marcher == MarcherChoice::Scalar);
   CHECK_THAT(load_error(experiment_xml("nodes=\"2\""), {"compositing@algorithm=trie"}),
              Catch::Matchers::Contains("trie"));
+}
+
+TEST_CASE("experiment: radix-k's factors and the encoding are read, bad ones refused at "
+          "their line") {
+  const Experiment x = load_text(experiment_xml(
+      "nodes=\"32\"", "  <compositing algorithm=\"radix-k\" k=\"4 2 4\" encoding=\"rle\"/>\n"));
+  const Configuration& c = x.configurations.at(0);
+  CHECK(c.compositing.algorithm == "radix-k");
+  CHECK(c.compositing.radix_k == std::vector<int>{4, 2, 4});
+  CHECK(c.compositing.k_where.line == 7);
+  CHECK(c.compositing.encoding() == FragmentEncoding::Rle);
+  CHECK(configuration_row(c, 1, 32, 24).algorithm == "radix-k 4x2x4");
+  CHECK(configuration_row(c, 1, 32, 24).compression == "rle");
+  for (const char* bad : {"1", "x", "4 2.5", ""}) {
+    INFO("k=\"" << bad << "\"");
+    const std::string message = load_error(experiment_xml(
+        "nodes=\"8\"", std::string("  <compositing algorithm=\"radix-k\" k=\"") + bad + "\"/>\n"));
+    CHECK_THAT(message, Catch::Matchers::Contains("t.xml:7") &&
+                            Catch::Matchers::Contains("compositing@k"));
+  }
+  CHECK_THAT(load_error(experiment_xml("nodes=\"8\"",
+                                       "  <compositing compression=\"lzo\" encoding=\"rle\"/>\n")),
+             Catch::Matchers::Contains("t.xml:7") && Catch::Matchers::Contains("exclude"));
+  // Settable and sweepable: a comma holds a list in one sweep value.
+  const Experiment s = load_text(
+      experiment_xml("nodes=\"16\"", "  <compositing algorithm=\"radix-k\"/>\n"
+                                     "  <sweep><param name=\"compositing@k\" values=\"8 4,2,2\"/>"
+                                     "</sweep>\n"),
+      {"compositing@encoding=lzo"});
+  REQUIRE(s.configurations.size() == 2);
+  CHECK(s.configurations[0].compositing.radix_k == std::vector<int>{8});
+  CHECK(s.configurations[1].compositing.radix_k == std::vector<int>{4, 2, 2});
+  CHECK(s.configurations[1].compositing.lzo);
+  CHECK(configuration_row(s.configurations[1], 1, 32, 24).algorithm == "radix-k 4x2x2");
+  // A list whose product exceeds the node count: at its line once the nodes are known.
+  const Experiment big = load_text(
+      experiment_xml("nodes=\"4\"", "  <compositing algorithm=\"radix-k\" k=\"4 4\"/>\n"));
+  CHECK_THROWS_WITH(configuration_row(big.configurations.at(0), 1, 32, 24),
+                    Catch::Matchers::Contains("t.xml:7") && Catch::Matchers::Contains("16"));
 }

@@ -76,6 +76,7 @@ ResultRow sample_row(int nodes, const std::string& compression, const std::strin
   r.cores_per_node = 2;
   r.processors = 2 * nodes;
   r.compression = compression;
+  r.algorithm = nodes > 1 ? "radix-k 8x4" : "direct-send";
   r.occlusion = occlusion;
   r.transfer_function = "head-tents";
   r.step_mm = 0.25 * 0.9570000171661377;
@@ -159,8 +160,9 @@ TEST_CASE("results: columns in order, labels after the configuration, none twice
   rows[0].labels.push_back({"camera@azimuth", "30"});
   rows[0].labels.push_back({"step", "0.25"});
   const std::vector<std::string> expected = {
-      "backend", "nodes", "cores_per_node", "processors", "compression", "transport",
-      "occlusion", "transfer_function", "step_mm", "width", "height", "camera@azimuth", "step",
+      "backend", "nodes", "cores_per_node", "processors", "algorithm", "compression",
+      "transport", "occlusion", "transfer_function", "step_mm", "width", "height",
+      "camera@azimuth", "step",
       "frame_time_s", "repeats", "frame_time_min_s", "frame_time_max_s", "speedup",
       "render_s", "occlusion_exchange_s", "compositing_s", "gather_s", "render_imbalance",
       "critical_phase", "critical_phase_s", "critical_render_s", "critical_network_s",
@@ -170,7 +172,7 @@ TEST_CASE("results: columns in order, labels after the configuration, none twice
       "visible_segments", "early_terminations", "pixels_blended", "host_wall_s", "host_peak_mib"};
   CHECK(result_columns(rows) == expected);
   std::vector<std::string> without = expected;
-  without.erase(without.begin() + 11, without.begin() + 13);
+  without.erase(without.begin() + 12, without.begin() + 14);
   CHECK(result_columns({}) == without);
 }
 
@@ -250,6 +252,7 @@ TEST_CASE("results: CSV and JSON read back exactly") {
     for (const auto& [name, value] :
          std::vector<std::pair<std::string, std::string>>{{"backend", row.backend},
                                                           {"compression", row.compression},
+                                                          {"algorithm", row.algorithm},
                                                           {"occlusion", row.occlusion},
                                                           {"transfer_function",
                                                            row.transfer_function},
@@ -260,8 +263,8 @@ TEST_CASE("results: CSV and JSON read back exactly") {
     }
   }
   // A label only one row has: empty in the other.
-  CHECK(parse_csv(read(dir.path() / "out/results.csv"))[1].at(11).empty());
-  CHECK(csv[2].at(11) == "a,\"quoted\" value");
+  CHECK(parse_csv(read(dir.path() / "out/results.csv"))[1].at(12).empty());
+  CHECK(csv[2].at(12) == "a,\"quoted\" value");
   CHECK(json["rows"][1]["note"] == "a,\"quoted\" value");
   CHECK(json["rows"][0]["note"] == "");
 }
