@@ -182,29 +182,34 @@ FrameOutput run_frame(const Configuration& config, const Renderer& renderer,
   return out;
 }
 
-// The ranks' float tiles, assembled on rank 0 (outside the measured time).
+// The ranks' float tiles, assembled on rank 0 (outside the measured time). Each rank sends
+// its tile's rect first: which rank holds which part of the frame is the compositing
+// strategy's choice (direct send's bands, binary swap's halves, the tree's whole frame).
 FloatImage gather_float_frame(const TileImage& mine, int width, int height) {
   const int rank = world_rank(), size = world_size();
-  const std::vector<Rect> tiles = screen_tiles(width, height, size);
   auto bytes_of = [](const Rect& r) { return int(size_t(r.area()) * sizeof(RgbT)); };
   if (rank != 0) {
-    if (!mine.rect().empty())
-      check_mpi(MPI_Send(mine.pixels().data(), bytes_of(mine.rect()), MPI_BYTE, 0,
-                         kFloatTileTag, MPI_COMM_WORLD),
+    const Rect& r = mine.rect();
+    int rect[4] = {r.x0, r.y0, r.x1, r.y1};
+    if (r.empty()) rect[0] = rect[1] = rect[2] = rect[3] = 0;
+    check_mpi(MPI_Send(rect, 4, MPI_INT, 0, kFloatTileTag, MPI_COMM_WORLD), "MPI_Send");
+    if (!r.empty())
+      check_mpi(MPI_Send(mine.pixels().data(), bytes_of(r), MPI_BYTE, 0, kFloatTileTag,
+                         MPI_COMM_WORLD),
                 "MPI_Send");
     return {};
   }
   FloatImage frame(width, height);
-  for (int r = 0; r < size; ++r) {
-    const Rect& t = tiles[size_t(r)];
-    if (t.empty()) continue;
-    TileImage tile(t);
-    if (r == 0)
-      tile = mine;
-    else
-      check_mpi(MPI_Recv(tile.pixels().data(), bytes_of(t), MPI_BYTE, r, kFloatTileTag,
-                         MPI_COMM_WORLD, MPI_STATUS_IGNORE),
-                "MPI_Recv");
+  composite_under(frame.as_tile(), mine, -1.0f);
+  for (int r = 1; r < size; ++r) {
+    int rect[4];
+    check_mpi(MPI_Recv(rect, 4, MPI_INT, r, kFloatTileTag, MPI_COMM_WORLD, MPI_STATUS_IGNORE),
+              "MPI_Recv");
+    TileImage tile(Rect{rect[0], rect[1], rect[2], rect[3]});
+    if (tile.rect().empty()) continue;
+    check_mpi(MPI_Recv(tile.pixels().data(), bytes_of(tile.rect()), MPI_BYTE, r,
+                       kFloatTileTag, MPI_COMM_WORLD, MPI_STATUS_IGNORE),
+              "MPI_Recv");
     composite_under(frame.as_tile(), tile, -1.0f);
   }
   return frame;

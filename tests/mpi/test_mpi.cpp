@@ -91,11 +91,13 @@ sortlast::FloatImage kernel_frame() {
   return scene.renderer->render(cameras.back(), 1);
 }
 
-// 2 and 3 ranks: images against the kernel, occlusion against no occlusion, rows.
-void check_ranks(int ranks) {
-  const fs::path out = scratch("ranks-" + std::to_string(ranks));
+// 2 and 3 ranks: images against the kernel, occlusion against no occlusion, rows; composited
+// by `algorithm` (kernel/cluster/strategies/registry.h).
+void check_ranks(int ranks, const std::string& algorithm = "direct-send") {
+  const fs::path out = scratch("ranks-" + std::to_string(ranks) + "-" + algorithm);
   REQUIRE(run(ranks, "run " + kScene + " --backend mpi --images --repeats 1 --warmup 0 --set "
-                     "cluster@nodes=" + std::to_string(ranks) + " --out " + out.string()) == 0);
+                     "cluster@nodes=" + std::to_string(ranks) + " --set compositing@algorithm=" +
+                     algorithm + " --out " + out.string()) == 0);
   const json rows = rows_of(out);
   REQUIRE(rows.size() == 4);
   const sortlast::FloatImage reference = kernel_frame();
@@ -107,6 +109,7 @@ void check_ranks(int ranks) {
     INFO("configuration " << i << ": " << r.dump());
     CHECK(r.at("backend") == "mpi");
     CHECK(r.at("nodes") == ranks);
+    CHECK(r.at("algorithm").get<std::string>().rfind(algorithm, 0) == 0);
     CHECK(r.at("bytes_sent") == r.at("bytes_received"));
     CHECK(r.at("frame_time_s").get<double>() > 0);
     CHECK(r.at("frame_time_s").get<double>() >= r.at("render_s").get<double>());
@@ -142,6 +145,15 @@ TEST_CASE("2 ranks give the frame of the kernel with compression and occlusion o
 TEST_CASE("3 ranks give the frame of the kernel with compression and occlusion off and on",
           "[mpi]") {
   check_ranks(3);
+}
+
+// Binary swap on 3 ranks folds one rank into its neighbour first; radix-k on 2 ranks is one
+// round of k = 2; the tree on 3 ranks has a rank without a partner in its first round.
+TEST_CASE("binary swap, radix-k and tree on 2 and 3 ranks give the frame of the kernel",
+          "[mpi][strategies]") {
+  check_ranks(3, "binary-swap");
+  check_ranks(2, "radix-k");
+  check_ranks(3, "tree");
 }
 
 TEST_CASE("1 and 4 ranks give the frame of the kernel with compression and occlusion off and on",
