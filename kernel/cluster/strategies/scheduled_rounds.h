@@ -58,7 +58,8 @@ using ScheduleFn = std::vector<NodeSchedule> (*)(const DirectSendPlan& plan,
 
 // Checks a schedule against itself: every send is received by its destination in the same
 // round with the same piece, every final region is disjoint and they tile the screen.
-// InternalError otherwise (the strategies' tests and every frame's start call it).
+// InternalError otherwise (the strategies' tests call it for every node count up to 64: a
+// frame does not, since it is quadratic in the node count).
 void check_schedule(const DirectSendPlan& plan, const std::vector<NodeSchedule>& schedule);
 
 // Splits `region` into `k` near-equal parts along its longer side (the parts' sizes differ by
