@@ -109,6 +109,12 @@ def whole_frame_check(costs: Optional[Path]) -> str:
             ".")
 
 
+def extra_sets(args: argparse.Namespace) -> list[str]:
+    """The --set overrides given to mpi_check, passed to both the measured and simulated runs
+    (e.g. compositing@algorithm=binary-swap to compare one compositing strategy)."""
+    return [a for kv in args.set for a in ("--set", kv)]
+
+
 def measure(args: argparse.Namespace, out: Path) -> tuple[Path, dict, dict]:
     costs = cost_model(args, out)
     platform = out / "measured-machine.xml"
@@ -125,7 +131,8 @@ def measure(args: argparse.Namespace, out: Path) -> tuple[Path, dict, dict]:
             if not (m / "results.json").exists():
                 run([args.mpirun, *MPIRUN_FLAGS, "-np", str(n), args.sortlast, "run",
                      str(args.experiment), "--set", f"cluster@nodes={n}", "--backend", "mpi",
-                     "--repeats", str(args.repeats), "--force", "--out", str(m)])
+                     *extra_sets(args), "--repeats", str(args.repeats), "--force", "--out",
+                     str(m)])
             for row in rows(m):
                 by_round.setdefault(key(row), []).append(row)
     measured = {k: pooled(v) for k, v in by_round.items()}
@@ -135,7 +142,8 @@ def measure(args: argparse.Namespace, out: Path) -> tuple[Path, dict, dict]:
         if not (s / "results.json").exists():
             model = ["--set", f"cost_model@file={costs}"] if costs else []
             run([args.sortlast, "run", str(args.experiment), "--set", f"cluster@nodes={n}",
-                 "--set", f"cluster@platform={platform}", *model, "--force", "--out", str(s)])
+                 "--set", f"cluster@platform={platform}", *model, *extra_sets(args), "--force",
+                 "--out", str(s)])
         simulated.update({key(r): r for r in rows(s)})
     return platform, measured, simulated
 
@@ -190,6 +198,9 @@ def main(argv: Optional[list[str]] = None) -> int:
                     "or by default `sortlast calibrate` on this machine into DIR/cost-model.xml")
     ap.add_argument("--sortlast", default=str(REPO / "build" / "sortlast"))
     ap.add_argument("--mpirun", default="mpirun")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="an override for both the measured and the simulated runs, e.g. "
+                         "compositing@algorithm=radix-k (repeatable)")
     args = ap.parse_args(argv)
     if shutil.which(args.mpirun) is None:
         print(f"mpi_check: {args.mpirun} not found (bash bootstrap.sh build installs OpenMPI)",

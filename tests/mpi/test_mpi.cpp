@@ -162,11 +162,14 @@ TEST_CASE("1 and 4 ranks give the frame of the kernel with compression and occlu
   check_ranks(4);
 }
 
-TEST_CASE("measured rows carry the same traffic and work as the simulator for the same "
-          "configuration",
-          "[mpi]") {
-  const fs::path real = scratch("join-mpi"), simulated = scratch("join-sim");
-  const std::string set = " --set cluster@nodes=3 --set occlusion@enabled=false";
+namespace {
+
+// 3 ranks measured and simulated, composited by `algorithm`: one protocol, so the same bytes.
+void check_measured_against_simulated(const std::string& algorithm) {
+  const fs::path real = scratch("join-mpi-" + algorithm);
+  const fs::path simulated = scratch("join-sim-" + algorithm);
+  const std::string set = " --set cluster@nodes=3 --set occlusion@enabled=false"
+                          " --set compositing@algorithm=" + algorithm;
   REQUIRE(run(3, "run " + kScene + " --backend mpi --repeats 1 --warmup 0" + set + " --out " +
                      real.string()) == 0);
   REQUIRE(run(0, "run " + kScene + set + " --out " + simulated.string()) == 0);
@@ -177,10 +180,24 @@ TEST_CASE("measured rows carry the same traffic and work as the simulator for th
     INFO("measured " << a[i].dump() << "\nsimulated " << b[i].dump());
     CHECK(b[i].at("backend") == "simgrid");
     CHECK(a[i].at("compression") == b[i].at("compression"));
+    CHECK(a[i].at("algorithm") == b[i].at("algorithm"));
     for (const char* key : {"bytes_sent", "bytes_received", "bricks_rendered", "rays_cast",
                             "segments", "shaded_segments", "visible_segments", "pixels_blended"})
       CHECK(a[i].at(key) == b[i].at(key));
   }
+}
+
+}  // namespace
+
+TEST_CASE("measured rows carry the same traffic and work as the simulator for the same "
+          "configuration",
+          "[mpi]") {
+  check_measured_against_simulated("direct-send");
+}
+
+TEST_CASE("measured rows of binary swap carry the simulator's traffic and work",
+          "[mpi][strategies]") {
+  check_measured_against_simulated("binary-swap");
 }
 
 TEST_CASE("a rank that fails inside a frame ends every rank with its error", "[mpi]") {

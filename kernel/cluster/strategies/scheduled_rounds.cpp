@@ -4,6 +4,7 @@
 #include <cstring>
 #include <map>
 #include <optional>
+#include <utility>
 
 #include "kernel/cluster/direct_send_driver.h"
 #include "kernel/cluster/fragment_codec.h"
@@ -147,6 +148,29 @@ DirectSendPlan final_regions_plan(const DirectSendPlan& plan,
 
 namespace {
 
+// What a schedule depends on: the strategy, the screen, the visibility order and radix-k's k.
+struct ScheduleKey {
+  ScheduleFn fn = nullptr;
+  int width = 0, height = 0;
+  std::vector<int> order, k;
+  bool operator==(const ScheduleKey&) const = default;
+};
+
+// The schedule of `plan`, computed once per thread for the last few keys: every node of a frame
+// (and the master) asks for the whole schedule, which for p nodes is O(p log p) to build, and in
+// the simulator all p nodes run on one thread.
+const std::vector<NodeSchedule>& schedule_of(ScheduleFn fn, const DirectSendPlan& plan,
+                                             const DirectSendOptions& options) {
+  constexpr size_t kKept = 4;
+  thread_local std::vector<std::pair<ScheduleKey, std::vector<NodeSchedule>>> cache;
+  ScheduleKey key{fn, plan.width, plan.height, plan.order, options.radix_k};
+  for (const auto& [k, schedule] : cache)
+    if (k == key) return schedule;
+  if (cache.size() == kKept) cache.erase(cache.begin());
+  cache.emplace_back(std::move(key), fn(plan, options));
+  return cache.back().second;
+}
+
 // One node's rounds (scheduled_rounds.h): sends its pieces, waits for and composites the ones
 // it keeps, and finally sends its final region to the master.
 class ScheduledNode final : public NodeCompositing {
@@ -155,7 +179,7 @@ class ScheduledNode final : public NodeCompositing {
                 ScheduleFn schedule)
       : plan_(plan), options_(options), node_(comm.rank()) {
     SL_CHECK_LT(node_, plan.node_count());
-    schedule_ = schedule(plan, options)[size_t(node_)];
+    schedule_ = schedule_of(schedule, plan, options)[size_t(node_)];
     // Every receive of the frame, now: pieces sent early transfer while this node renders.
     for (const Round& round : schedule_.rounds)
       for (const Contribution& c : round.parts)
@@ -294,13 +318,14 @@ std::unique_ptr<NodeCompositing> begin_scheduled_node(Communicator& comm,
 
 void begin_scheduled_master(Communicator& comm, const DirectSendPlan& plan,
                             const DirectSendOptions& options, ScheduleFn schedule) {
-  post_tile_receives(comm, final_regions_plan(plan, schedule(plan, options)));
+  post_tile_receives(comm, final_regions_plan(plan, schedule_of(schedule, plan, options)));
 }
 
 Image8 assemble_scheduled(Communicator& comm, const DirectSendPlan& plan,
                           const DirectSendOptions& options, ScheduleFn schedule,
                           DirectSendCounters& counters) {
-  return assemble_frame(comm, final_regions_plan(plan, schedule(plan, options)), counters);
+  return assemble_frame(comm, final_regions_plan(plan, schedule_of(schedule, plan, options)),
+                        counters);
 }
 
 }  // namespace sortlast

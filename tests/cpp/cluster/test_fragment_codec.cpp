@@ -78,3 +78,40 @@ TEST_CASE("fragment encodings round-trip bit-exactly", "[cluster][codec]") {
     CHECK(lzo_decompress(packed, data.size()) == data);
   }
 }
+
+TEST_CASE("sparse run-length fragments round-trip bit-exactly and fall back to raw when dense",
+          "[cluster][codec][rle]") {
+  const Rect rect{3, 4, 43, 34};
+  Fragment f;
+  f.sender = 1;
+  f.rank = 0;
+  f.image = TileImage(rect);
+  // Runs of empty and non-empty pixels, the first and last pixel non-empty (runs at both ends).
+  for (int i = 0; i < rect.area(); ++i)
+    if (i % 97 < 13 || i == 0 || i + 1 == rect.area()) {
+      RgbT& p = f.image.pixels()[size_t(i)];
+      p.t = i % 5 == 0 ? 1e-40f : 0.25f;
+      p.r = 0.5f * (1 - p.t);
+      p.g = float(i % 7) / 7.0f;
+    }
+  for (PixelFormat format : {PixelFormat::Float32, PixelFormat::Rgba8}) {
+    INFO(to_string(format));
+    const std::vector<std::byte> raw = encode_fragment(f, FragmentEncoding::Raw, format);
+    const std::vector<std::byte> rle = encode_fragment(f, FragmentEncoding::Rle, format);
+    CHECK(encoded_encoding(rle) == FragmentEncoding::Rle);
+    CHECK(rle.size() < raw.size() / 3);
+    const Fragment a = decode_fragment(raw), b = decode_fragment(rle);
+    CHECK(b.sender == 1);
+    CHECK(b.image.rect() == rect);
+    CHECK(std::memcmp(a.image.pixels().data(), b.image.pixels().data(),
+                      size_t(rect.area()) * sizeof(RgbT)) == 0);
+  }
+  // Every pixel non-empty: the runs only add their counts, so the raw bytes go.
+  for (RgbT& p : f.image.pixels()) p = RgbT{0.1f, 0.1f, 0.1f, 0.5f};
+  const std::vector<std::byte> dense = encode_fragment(f, FragmentEncoding::Rle);
+  CHECK(encoded_encoding(dense) == FragmentEncoding::Raw);
+  CHECK(dense.size() == raw_fragment_bytes(rect));
+  // An empty fragment: header only.
+  f.image = TileImage(Rect{});
+  CHECK(encode_fragment(f, FragmentEncoding::Rle).size() == kFragmentHeaderBytes);
+}
