@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <memory>
+#include <mutex>
 #include <random>
 #include <string>
 #include <thread>
@@ -16,6 +17,7 @@
 
 #include "kernel/cluster/direct_send_driver.h"
 #include "kernel/cluster/loopback.h"
+#include "kernel/cluster/node_frame.h"
 #include "kernel/cluster/strategies/algorithms.h"
 #include "kernel/cluster/strategies/registry.h"
 #include "kernel/cluster/strategies/scheduled_rounds.h"
@@ -233,4 +235,58 @@ TEST_CASE("tight rectangles and sparse run-length encoding send fewer bytes than
       run_strategy(compositing_strategy("binary-swap", {}), plan, rendered, options, n + 1);
   CHECK(rle.counters.fragment_bytes_sent < raw.counters.fragment_bytes_sent);
   CHECK(rle.frame.data == raw.frame.data);
+}
+
+TEST_CASE("whole node frames with occlusion spans composite by every strategy on threaded "
+          "loopback ranks",
+          "[cluster][strategies][spans][threads]") {
+  const Scene s = dense_scene();
+  const FrameContext ctx = s.renderer->context(s.camera);
+  REQUIRE(ctx.params.skip_opaque);
+  const std::vector<int64_t> visible = s.renderer->visible_order(s.camera);
+  for (const int n : {3, 5}) {
+    const Decomposition d(s.renderer->volume().layout(), n);
+    const DirectSendPlan plan =
+        make_direct_send_plan(d, s.camera, s.spacing(), ctx.params.opaque_transmittance());
+    const auto bricks = d.bricks_by_node(visible);
+    const DirectSendRun plain = direct_send_stepped(plan, render_nodes(s, d), {}, n);
+    for (const std::string& name : kScheduled)
+      for (const bool occlusion : {false, true}) {
+        INFO(n << " nodes, " << name << ", occlusion " << occlusion);
+        LoopbackNetwork net(n, LoopbackNetwork::Mode::Threaded);
+        NodeFrameSettings settings;
+        settings.compositing = &compositing_strategy(name, {});
+        settings.occlusion = occlusion;
+        settings.threshold = 5;
+        settings.threads = 2;
+        settings.poll = std::chrono::microseconds(100);
+        std::vector<NodeFrameResult> results(static_cast<size_t>(n));
+        std::vector<std::thread> ranks;
+        double clock = 0;
+        std::mutex clock_mutex;
+        auto tick = [&] {
+          std::lock_guard lock(clock_mutex);
+          return clock += 1;
+        };
+        for (int r = 0; r < n; ++r)
+          ranks.emplace_back([&, r] {
+            results[size_t(r)] = run_node_frame(net.endpoint(r), ctx, plan, bricks[size_t(r)],
+                                                settings, tick);
+          });
+        for (std::thread& t : ranks) t.join();
+        CHECK(net.in_flight() == 0);
+        REQUIRE(results[0].frame);
+        // Spans cover only pixels already opaque in front; the blending's association differs
+        // from direct send's around the opacity snap: within one 8-bit step.
+        CHECK(max_abs_difference(*results[0].frame, plain.frame) <= 1);
+        uint64_t sent = 0, bytes_sent = 0, bytes_received = 0;
+        for (int r = 0; r < n; ++r) {
+          sent += results[size_t(r)].spans.span_pixels_sent;
+          bytes_sent += net.endpoint(r).counters().bytes_sent;
+          bytes_received += net.endpoint(r).counters().bytes_received;
+        }
+        CHECK(bytes_sent == bytes_received);
+        CHECK((sent > 0) == occlusion);
+      }
+  }
 }
