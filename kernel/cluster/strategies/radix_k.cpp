@@ -83,8 +83,8 @@ void check_radix_k(const std::vector<int>& k, int nodes, const SourceLocation& w
   }
   if (k.size() > 1 && product > nodes)
     throw UserError(where, "the radix-k factors' product " + std::to_string(product) +
-                               " exceeds the " + std::to_string(nodes) +
-                               " nodes (give one value to have it repeated as far as it goes)");
+                               " exceeds the node count " + std::to_string(nodes) +
+                               " (give one value to have it repeated as far as it goes)");
 }
 
 namespace {
