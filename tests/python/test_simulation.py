@@ -134,3 +134,14 @@ def test_to_dataframe(tmp_path):
     columns = json.loads((tmp_path / "out" / "results.json").read_text())["columns"]
     assert list(from_dir.columns) == columns
     assert from_dir["frame_time_s"].tolist() == frame["frame_time_s"].tolist()
+
+
+def test_compositing_algorithm_and_factors_reach_the_rows(tmp_path):
+    path = write_experiment(tmp_path, nodes="3")
+    experiment = sortlast.load_experiment(
+        str(path), ["compositing@algorithm=radix-k", "compositing@k=3", "occlusion@enabled=off"])
+    config = experiment.configurations[0]
+    assert config.algorithm == "radix-k" and config.radix_k == [3]
+    rows = sortlast.run_experiment(experiment, jobs=1)
+    assert [r["algorithm"] for r in rows] == ["radix-k 3"] * len(rows)
+    assert all(r["bytes_sent"] == r["bytes_received"] for r in rows)
