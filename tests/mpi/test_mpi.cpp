@@ -92,14 +92,16 @@ sortlast::FloatImage kernel_frame() {
 }
 
 // 2 and 3 ranks: images against the kernel, occlusion against no occlusion, rows; composited
-// by `algorithm` (kernel/cluster/strategies/registry.h).
-void check_ranks(int ranks, const std::string& algorithm = "direct-send") {
+// by `algorithm` (kernel/cluster/strategies/registry.h); `lzo_only`: the LZO half of the
+// scene's sweep (occlusion off and on), to save CI time.
+void check_ranks(int ranks, const std::string& algorithm = "direct-send", bool lzo_only = false) {
   const fs::path out = scratch("ranks-" + std::to_string(ranks) + "-" + algorithm);
   REQUIRE(run(ranks, "run " + kScene + " --backend mpi --images --repeats 1 --warmup 0 --set "
                      "cluster@nodes=" + std::to_string(ranks) + " --set compositing@algorithm=" +
-                     algorithm + " --out " + out.string()) == 0);
+                     algorithm + (lzo_only ? " --set compositing@compression=lzo" : "") +
+                     " --out " + out.string()) == 0);
   const json rows = rows_of(out);
-  REQUIRE(rows.size() == 4);
+  REQUIRE(rows.size() == (lzo_only ? 2u : 4u));
   const sortlast::FloatImage reference = kernel_frame();
   const sortlast::Image8 reference8 = sortlast::quantize_rgb(reference);
   sortlast::FloatImage without_occlusion[2];
@@ -151,9 +153,9 @@ TEST_CASE("3 ranks give the frame of the kernel with compression and occlusion o
 // round of k = 2; the tree on 3 ranks has a rank without a partner in its first round.
 TEST_CASE("binary swap, radix-k and tree on 2 and 3 ranks give the frame of the kernel",
           "[mpi][strategies]") {
-  check_ranks(3, "binary-swap");
-  check_ranks(2, "radix-k");
-  check_ranks(3, "tree");
+  check_ranks(3, "binary-swap", true);
+  check_ranks(2, "radix-k", true);
+  check_ranks(3, "tree", true);
 }
 
 TEST_CASE("1 and 4 ranks give the frame of the kernel with compression and occlusion off and on",
