@@ -17,6 +17,7 @@
 #include "kernel/cluster/fragment_codec.h"
 #include "kernel/cluster/node_frame.h"
 #include "kernel/cluster/occlusion.h"
+#include "kernel/cluster/strategies/algorithms.h"
 #include "kernel/cluster/strategies/registry.h"
 #include "kernel/render/compositing.h"
 #include "kernel/render/node_renderer.h"
@@ -277,8 +278,8 @@ void render_phase(Simulation& s, Frame& f, NodeState& node) {
 }
 
 DirectSendOptions direct_send_options(const Simulation& s) {
-  return {s.config.compositing.lzo ? FragmentEncoding::Lzo : FragmentEncoding::Raw,
-          s.config.cluster.nodes, s.config.compositing.pixels};
+  return {s.config.compositing.encoding(), s.config.cluster.nodes, s.config.compositing.pixels,
+          s.config.compositing.radix_k};
 }
 
 // Takes the span messages still to come, keeps the exchange's counts and frees it.
@@ -386,9 +387,9 @@ void master_actor(Simulation& s) {
     SimGridCommunicator endpoint(f, n, n + 1, s.cost);
     RecordingCommunicator comm(endpoint, fr.timeline, kMasterNode, ActorKind::Master);
     comm.set_phases(Phase::Assemble, Phase::WaitTiles);
-    s.compositing.begin_master(comm, fr.plan);
+    s.compositing.begin_master(comm, fr.plan, direct_send_options(s));
     DirectSendCounters counters;
-    Image8 image = s.compositing.assemble(comm, fr.plan, counters);
+    Image8 image = s.compositing.assemble(comm, fr.plan, direct_send_options(s), counters);
     s.master_bytes_received += endpoint.counters().bytes_received;
     fr.frame_end = s4u::Engine::get_clock();
     if (fr.keep_images) fr.frame = std::move(image);
@@ -513,6 +514,8 @@ SimulationOutput simulate(const Configuration& config, const Renderer& renderer,
   SL_CHECK(!cameras.empty());
   const CompositingStrategy& compositing =
       compositing_strategy(config.compositing.algorithm, config.compositing.algorithm_where);
+  if (&compositing == &radix_k_strategy())
+    check_radix_k(config.compositing.radix_k, config.cluster.nodes, config.compositing.k_where);
   EngineArgs a(engine_args);
   s4u::Engine engine(&a.argc, a.argv.data());
   select_network_model(config.cluster.network);

@@ -91,13 +91,17 @@ sortlast::FloatImage kernel_frame() {
   return scene.renderer->render(cameras.back(), 1);
 }
 
-// 2 and 3 ranks: images against the kernel, occlusion against no occlusion, rows.
-void check_ranks(int ranks) {
-  const fs::path out = scratch("ranks-" + std::to_string(ranks));
+// 2 and 3 ranks: images against the kernel, occlusion against no occlusion, rows; composited
+// by `algorithm` (kernel/cluster/strategies/registry.h); `lzo_only`: the LZO half of the
+// scene's sweep (occlusion off and on), to save CI time.
+void check_ranks(int ranks, const std::string& algorithm = "direct-send", bool lzo_only = false) {
+  const fs::path out = scratch("ranks-" + std::to_string(ranks) + "-" + algorithm);
   REQUIRE(run(ranks, "run " + kScene + " --backend mpi --images --repeats 1 --warmup 0 --set "
-                     "cluster@nodes=" + std::to_string(ranks) + " --out " + out.string()) == 0);
+                     "cluster@nodes=" + std::to_string(ranks) + " --set compositing@algorithm=" +
+                     algorithm + (lzo_only ? " --set compositing@compression=lzo" : "") +
+                     " --out " + out.string()) == 0);
   const json rows = rows_of(out);
-  REQUIRE(rows.size() == 4);
+  REQUIRE(rows.size() == (lzo_only ? 2u : 4u));
   const sortlast::FloatImage reference = kernel_frame();
   const sortlast::Image8 reference8 = sortlast::quantize_rgb(reference);
   sortlast::FloatImage without_occlusion[2];
@@ -107,6 +111,7 @@ void check_ranks(int ranks) {
     INFO("configuration " << i << ": " << r.dump());
     CHECK(r.at("backend") == "mpi");
     CHECK(r.at("nodes") == ranks);
+    CHECK(r.at("algorithm").get<std::string>().rfind(algorithm, 0) == 0);
     CHECK(r.at("bytes_sent") == r.at("bytes_received"));
     CHECK(r.at("frame_time_s").get<double>() > 0);
     CHECK(r.at("frame_time_s").get<double>() >= r.at("render_s").get<double>());
@@ -144,17 +149,29 @@ TEST_CASE("3 ranks give the frame of the kernel with compression and occlusion o
   check_ranks(3);
 }
 
+// Binary swap on 3 ranks folds one rank into its neighbour first; radix-k on 2 ranks is one
+// round of k = 2; the tree on 3 ranks has a rank without a partner in its first round.
+TEST_CASE("binary swap, radix-k and tree on 2 and 3 ranks give the frame of the kernel",
+          "[mpi][strategies]") {
+  check_ranks(3, "binary-swap", true);
+  check_ranks(2, "radix-k", true);
+  check_ranks(3, "tree", true);
+}
+
 TEST_CASE("1 and 4 ranks give the frame of the kernel with compression and occlusion off and on",
           "[mpi]") {
   check_ranks(1);
   check_ranks(4);
 }
 
-TEST_CASE("measured rows carry the same traffic and work as the simulator for the same "
-          "configuration",
-          "[mpi]") {
-  const fs::path real = scratch("join-mpi"), simulated = scratch("join-sim");
-  const std::string set = " --set cluster@nodes=3 --set occlusion@enabled=false";
+namespace {
+
+// 3 ranks measured and simulated, composited by `algorithm`: one protocol, so the same bytes.
+void check_measured_against_simulated(const std::string& algorithm) {
+  const fs::path real = scratch("join-mpi-" + algorithm);
+  const fs::path simulated = scratch("join-sim-" + algorithm);
+  const std::string set = " --set cluster@nodes=3 --set occlusion@enabled=false"
+                          " --set compositing@algorithm=" + algorithm;
   REQUIRE(run(3, "run " + kScene + " --backend mpi --repeats 1 --warmup 0" + set + " --out " +
                      real.string()) == 0);
   REQUIRE(run(0, "run " + kScene + set + " --out " + simulated.string()) == 0);
@@ -165,10 +182,24 @@ TEST_CASE("measured rows carry the same traffic and work as the simulator for th
     INFO("measured " << a[i].dump() << "\nsimulated " << b[i].dump());
     CHECK(b[i].at("backend") == "simgrid");
     CHECK(a[i].at("compression") == b[i].at("compression"));
+    CHECK(a[i].at("algorithm") == b[i].at("algorithm"));
     for (const char* key : {"bytes_sent", "bytes_received", "bricks_rendered", "rays_cast",
                             "segments", "shaded_segments", "visible_segments", "pixels_blended"})
       CHECK(a[i].at(key) == b[i].at(key));
   }
+}
+
+}  // namespace
+
+TEST_CASE("measured rows carry the same traffic and work as the simulator for the same "
+          "configuration",
+          "[mpi]") {
+  check_measured_against_simulated("direct-send");
+}
+
+TEST_CASE("measured rows of binary swap carry the simulator's traffic and work",
+          "[mpi][strategies]") {
+  check_measured_against_simulated("binary-swap");
 }
 
 TEST_CASE("a rank that fails inside a frame ends every rank with its error", "[mpi]") {
