@@ -29,6 +29,12 @@ inline std::unique_ptr<Volume> smooth_volume(Index3 dims, std::array<double, 3> 
   return Volume::from_floats(dims, spacing, std::move(v), &w);
 }
 
+// Transparent below 0.30, rising to opacity 0.9 per mm at 0.45: a smooth volume's core goes
+// opaque within a few samples, so pixels in front turn opaque and nodes behind can skip them.
+inline TransferFunction dense_core_tf() {
+  return TransferFunction({{0.30, 0.9f, 0.6f, 0.3f, 0.0f}, {0.45, 1.0f, 0.9f, 0.8f, 0.9f}}, 1.0);
+}
+
 // Two transparent shells and a denser core, over values in [0, 1].
 inline TransferFunction shells_tf(float core_opacity = 0.6f) {
   return TransferFunction({{0.20, 0.2f, 0.4f, 1.0f, 0.0f},

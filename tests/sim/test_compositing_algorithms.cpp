@@ -69,8 +69,7 @@ void check_frame(const FrameCase& k) {
     o.params.termination = Termination::Off;
     o.params.skip_opaque = false;
   }
-  const TransferFunction dense({{0.30, 0.9f, 0.6f, 0.3f, 0.0f}, {0.45, 1.0f, 0.9f, 0.8f, 0.9f}},
-                               1.0);
+  const TransferFunction dense = sortlast::test::dense_core_tf();
   const Renderer renderer(*vol, dense, o);
   Configuration config;
   config.scene.camera.azimuth_deg = 35;

@@ -55,8 +55,7 @@ void check_against_kernel(const Case& k) {
     o.params.skip_opaque = false;
   }
   // Dense enough that pixels become opaque and nodes behind can skip them.
-  const TransferFunction dense({{0.30, 0.9f, 0.6f, 0.3f, 0.0f}, {0.45, 1.0f, 0.9f, 0.8f, 0.9f}},
-                               1.0);
+  const TransferFunction dense = sortlast::test::dense_core_tf();
   const Renderer renderer(*vol, dense, o);
   CameraSpec spec;
   spec.azimuth_deg = 35;

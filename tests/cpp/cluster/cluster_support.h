@@ -7,12 +7,15 @@
 
 #include <cstring>
 #include <memory>
+#include <mutex>
+#include <thread>
 #include <vector>
 
 #include "kernel/cluster/decomposition.h"
 #include "kernel/cluster/direct_send.h"
 #include "kernel/cluster/direct_send_driver.h"
 #include "kernel/cluster/loopback.h"
+#include "kernel/cluster/node_frame.h"
 #include "kernel/render/node_renderer.h"
 #include "kernel/render/renderer.h"
 #include "tests/cpp/test_support.h"
@@ -64,6 +67,44 @@ inline std::vector<FloatImage> render_nodes(const Scene& s, const Decomposition&
   return out;
 }
 
+// Each node's bounding rectangle cut from its rendered frame: the shared buffers a strategy
+// takes.
+inline std::vector<TileImage> bounding_buffers(const DirectSendPlan& plan,
+                                               const std::vector<FloatImage>& rendered) {
+  std::vector<TileImage> shared;
+  for (int r = 0; r < plan.node_count(); ++r) {
+    const Rect& b = plan.bounding[size_t(r)];
+    shared.emplace_back(b);
+    for (int y = b.y0; y < b.y1; ++y)
+      std::copy(rendered[size_t(r)].row(y) + b.x0, rendered[size_t(r)].row(y) + b.x1,
+                shared.back().row(y));
+  }
+  return shared;
+}
+
+// Every node's whole frame (run_node_frame) on its own thread of a Threaded loopback `net`,
+// nodes i = ranks i, with a fake clock (only the order of events matters to these tests).
+inline std::vector<NodeFrameResult> run_node_frames(
+    LoopbackNetwork& net, const FrameContext& ctx, const DirectSendPlan& plan,
+    const std::vector<std::vector<int64_t>>& bricks, const NodeFrameSettings& settings) {
+  const int n = plan.node_count();
+  std::vector<NodeFrameResult> results(static_cast<size_t>(n));
+  std::vector<std::thread> ranks;
+  double clock = 0;
+  std::mutex clock_mutex;
+  auto tick = [&] {
+    std::lock_guard lock(clock_mutex);
+    return clock += 1;
+  };
+  for (int r = 0; r < n; ++r)
+    ranks.emplace_back([&, r] {
+      results[size_t(r)] =
+          run_node_frame(net.endpoint(r), ctx, plan, bricks[size_t(r)], settings, tick);
+    });
+  for (std::thread& t : ranks) t.join();
+  return results;
+}
+
 // Dense core and opacity snapping: pixels in front go exactly opaque, 96x72.
 inline RendererOptions dense_options() {
   RendererOptions o;
@@ -73,8 +114,7 @@ inline RendererOptions dense_options() {
 }
 
 inline Scene dense_scene() {
-  const TransferFunction dense({{0.30, 0.9f, 0.6f, 0.3f, 0.0f}, {0.45, 1.0f, 0.9f, 0.8f, 0.9f}},
-                               1.0);
+  const TransferFunction dense = dense_core_tf();
   CameraSpec spec;
   spec.azimuth_deg = 20;
   spec.elevation_deg = 30;

@@ -57,14 +57,7 @@ StrategyRun run_strategy(const CompositingStrategy& strategy, const DirectSendPl
   std::vector<std::unique_ptr<NodeCompositing>> nodes;
   for (int r = 0; r < n; ++r) nodes.push_back(strategy.begin_node(net.endpoint(r), plan, options));
   strategy.begin_master(net.endpoint(options.master), plan, options);
-  std::vector<TileImage> shared;
-  for (int r = 0; r < n; ++r) {
-    const Rect& b = plan.bounding[size_t(r)];
-    shared.emplace_back(b);
-    for (int y = b.y0; y < b.y1; ++y)
-      std::copy(rendered[size_t(r)].row(y) + b.x0, rendered[size_t(r)].row(y) + b.x1,
-                shared.back().row(y));
-  }
+  std::vector<TileImage> shared = bounding_buffers(plan, rendered);
   std::vector<DirectSendCounters> counters(static_cast<size_t>(comm_size));
   StrategyRun run;
   std::vector<std::thread> threads;
@@ -260,20 +253,8 @@ TEST_CASE("whole node frames with occlusion spans composite by every strategy on
         settings.threshold = 5;
         settings.threads = 2;
         settings.poll = std::chrono::microseconds(100);
-        std::vector<NodeFrameResult> results(static_cast<size_t>(n));
-        std::vector<std::thread> ranks;
-        double clock = 0;
-        std::mutex clock_mutex;
-        auto tick = [&] {
-          std::lock_guard lock(clock_mutex);
-          return clock += 1;
-        };
-        for (int r = 0; r < n; ++r)
-          ranks.emplace_back([&, r] {
-            results[size_t(r)] = run_node_frame(net.endpoint(r), ctx, plan, bricks[size_t(r)],
-                                                settings, tick);
-          });
-        for (std::thread& t : ranks) t.join();
+        const std::vector<NodeFrameResult> results =
+            run_node_frames(net, ctx, plan, bricks, settings);
         CHECK(net.in_flight() == 0);
         REQUIRE(results[0].frame);
         // Spans cover only pixels already opaque in front; the blending's association differs

@@ -287,20 +287,8 @@ TEST_CASE("nodes on threaded loopback ranks render and exchange spans concurrent
         settings.threshold = 5;
         settings.threads = 2;
         settings.poll = std::chrono::microseconds(100);
-        std::vector<NodeFrameResult> results(static_cast<size_t>(n));
-        std::vector<std::thread> ranks;
-        double clock = 0;  // a fake clock: only the order of events matters here
-        std::mutex clock_mutex;
-        auto tick = [&] {
-          std::lock_guard lock(clock_mutex);
-          return clock += 1;
-        };
-        for (int r = 0; r < n; ++r)
-          ranks.emplace_back([&, r] {
-            results[size_t(r)] = run_node_frame(net.endpoint(r), ctx, plan, bricks[size_t(r)],
-                                                settings, tick);
-          });
-        for (std::thread& t : ranks) t.join();
+        const std::vector<NodeFrameResult> results =
+            run_node_frames(net, ctx, plan, bricks, settings);
         CHECK(net.in_flight() == 0);
         REQUIRE(results[0].frame);
         // Bit-exact whatever the spans' timing: spans only cover pixels already opaque in

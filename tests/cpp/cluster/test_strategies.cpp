@@ -51,14 +51,7 @@ TEST_CASE("direct send through the strategy interface equals its own steps",
     std::vector<std::unique_ptr<NodeCompositing>> nodes;
     for (int r = 0; r < n; ++r) nodes.push_back(strategy.begin_node(net.endpoint(r), plan, options));
     strategy.begin_master(net.endpoint(n), plan, options);
-    std::vector<TileImage> shared;
-    for (int r = 0; r < n; ++r) {
-      const Rect& b = plan.bounding[size_t(r)];
-      shared.emplace_back(b);
-      for (int y = b.y0; y < b.y1; ++y)
-        std::copy(rendered[size_t(r)].row(y) + b.x0, rendered[size_t(r)].row(y) + b.x1,
-                  shared.back().row(y));
-    }
+    std::vector<TileImage> shared = bounding_buffers(plan, rendered);
     std::vector<std::vector<CompositingStep>> hooks(static_cast<size_t>(n));
     std::vector<DirectSendCounters> counters(size_t(n + 1));
     std::vector<std::thread> threads;
