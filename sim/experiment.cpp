@@ -405,6 +405,77 @@ std::vector<PaperValue> parse_paper(const XmlElement& root, const std::vector<Sw
   return out;
 }
 
+// The <transfer_functions> set: every entry validated, its names in `f`, the entry `selection`
+// (default: the first) as the configuration's transfer function.
+void parse_transfer_function_set(const XmlElement& root,
+                                 const std::optional<std::string>& selection,
+                                 ParsedFile& f) {
+  Configuration& c = f.config;
+  const XmlElement set = root.required_child("transfer_functions");
+  std::map<std::string, int> lines;
+  bool chosen = false;
+  for (const XmlElement& e : set.children("transfer_function")) {
+    const std::string name = e.string("name");
+    if (name.empty() || name.find_first_of(" \t\r\n") != std::string::npos)
+      throw UserError(e.where("name"), "a transfer function name must be non-empty and "
+                                       "without blanks");
+    if (const auto it = lines.find(name); it != lines.end())
+      throw UserError(e.where("name"), "transfer function '" + name +
+                                           "' is already defined (line " +
+                                           std::to_string(it->second) + ")");
+    lines[name] = e.line();
+    f.transfer_function_names.push_back(name);
+    TransferFunction tf = parse_transfer_function(e);  // every entry is validated
+    if (!chosen && (!selection || *selection == name)) {
+      chosen = true;
+      c.transfer_function_name = name;
+      c.scene.transfer_function = std::move(tf);
+      c.scene.transfer_function_where = e.where();
+    }
+  }
+  if (f.transfer_function_names.empty())
+    throw UserError(set.where(), "needs at least one <transfer_function name=\"...\"> child");
+  if (!chosen) throw InternalError("transfer function selection not validated: " + *selection);
+}
+
+// <compositing>: compression or encoding, radix-k's factors, pixel transport, algorithm.
+void parse_compositing(const XmlElement& e, CompositingSpec& out) {
+  out.lzo = e.choice("compression", {"none", "lzo"}, "none") == "lzo";
+  const std::string encoding = e.choice("encoding", {"raw", "lzo", "rle"}, "raw");
+  if (encoding != "raw" && out.lzo && encoding != "lzo")
+    throw UserError(e.where("encoding"), "encoding \"" + encoding +
+                                             "\" and compression \"lzo\" exclude each other");
+  out.lzo = out.lzo || encoding == "lzo";
+  out.rle = encoding == "rle";
+  if (e.has("k")) {
+    out.k_where = e.where("k");
+    out.radix_k = parse_radix_k(e.string("k"), out.k_where);
+  }
+  out.pixels = e.choice("transport", {"float32", "rgba8"}, "float32") == "rgba8"
+                   ? PixelFormat::Rgba8
+                   : PixelFormat::Float32;
+  if (e.has("algorithm")) {
+    out.algorithm = e.string("algorithm");
+    out.algorithm_where = e.where("algorithm");
+    compositing_strategy(out.algorithm, out.algorithm_where);  // known?
+  }
+}
+
+// <occlusion> and <frames>.
+void parse_occlusion_and_frames(const XmlElement& root, Configuration& c) {
+  if (const XmlElement e = root.child("occlusion")) {
+    c.occlusion.enabled = e.boolean("enabled", c.occlusion.enabled);
+    c.occlusion.threshold = bounded_int(e, "threshold", c.occlusion.threshold, 1, 1000000000);
+    c.occlusion.band_timing = e.choice("timing", {"brick", "band"}, "brick") == "band";
+    c.occlusion.band_rows = bounded_int(e, "band_rows", c.occlusion.band_rows, 1, 1000000);
+  }
+  if (const XmlElement e = root.child("frames")) {
+    c.frames.count = bounded_int(e, "count", c.frames.count, 1, 1000000);
+    c.frames.azimuth_increment_deg = e.number("azimuth_increment", 0.0);
+    c.frames.pipelined = e.boolean("pipelined", c.frames.pipelined);
+  }
+}
+
 // Parses the whole (edited) text, checks that everything was read, and picks the transfer
 // function `selection` of a <transfer_functions> set (default: its first entry).
 ParsedFile parse_file(const std::string& text, const std::string& path,
@@ -420,71 +491,16 @@ ParsedFile parse_file(const std::string& text, const std::string& path,
   c.scene = parse_scene_elements(root);  // with a set, its <transfer_function> is a placeholder
   c.scene.name = f.name;
   if (named_transfer_functions) {
-    const XmlElement set = root.required_child("transfer_functions");
-    std::map<std::string, int> lines;
-    bool chosen = false;
-    for (const XmlElement& e : set.children("transfer_function")) {
-      const std::string name = e.string("name");
-      if (name.empty() || name.find_first_of(" \t\r\n") != std::string::npos)
-        throw UserError(e.where("name"), "a transfer function name must be non-empty and "
-                                         "without blanks");
-      if (const auto it = lines.find(name); it != lines.end())
-        throw UserError(e.where("name"), "transfer function '" + name +
-                                             "' is already defined (line " +
-                                             std::to_string(it->second) + ")");
-      lines[name] = e.line();
-      f.transfer_function_names.push_back(name);
-      TransferFunction tf = parse_transfer_function(e);  // every entry is validated
-      if (!chosen && (!selection || *selection == name)) {
-        chosen = true;
-        c.transfer_function_name = name;
-        c.scene.transfer_function = std::move(tf);
-        c.scene.transfer_function_where = e.where();
-      }
-    }
-    if (f.transfer_function_names.empty())
-      throw UserError(set.where(), "needs at least one <transfer_function name=\"...\"> child");
-    if (!chosen) throw InternalError("transfer function selection not validated: " + *selection);
+    parse_transfer_function_set(root, selection, f);
   } else {
     const XmlElement tf = root.child("transfer_function");
     c.transfer_function_name = tf.string("name", tf.has("preset") ? tf.string("preset") : "custom");
     if (c.transfer_function_name.empty())
       throw UserError(tf.where("name"), "the transfer function name is empty");
   }
-
   c.cluster = parse_cluster(root.required_child("cluster"), folder);
-  if (const XmlElement e = root.child("compositing")) {
-    c.compositing.lzo = e.choice("compression", {"none", "lzo"}, "none") == "lzo";
-    const std::string encoding = e.choice("encoding", {"raw", "lzo", "rle"}, "raw");
-    if (encoding != "raw" && c.compositing.lzo && encoding != "lzo")
-      throw UserError(e.where("encoding"), "encoding \"" + encoding +
-                                               "\" and compression \"lzo\" exclude each other");
-    c.compositing.lzo = c.compositing.lzo || encoding == "lzo";
-    c.compositing.rle = encoding == "rle";
-    if (e.has("k")) {
-      c.compositing.k_where = e.where("k");
-      c.compositing.radix_k = parse_radix_k(e.string("k"), c.compositing.k_where);
-    }
-    c.compositing.pixels = e.choice("transport", {"float32", "rgba8"}, "float32") == "rgba8"
-                               ? PixelFormat::Rgba8
-                               : PixelFormat::Float32;
-    if (e.has("algorithm")) {
-      c.compositing.algorithm = e.string("algorithm");
-      c.compositing.algorithm_where = e.where("algorithm");
-      compositing_strategy(c.compositing.algorithm, c.compositing.algorithm_where);  // known?
-    }
-  }
-  if (const XmlElement e = root.child("occlusion")) {
-    c.occlusion.enabled = e.boolean("enabled", c.occlusion.enabled);
-    c.occlusion.threshold = bounded_int(e, "threshold", c.occlusion.threshold, 1, 1000000000);
-    c.occlusion.band_timing = e.choice("timing", {"brick", "band"}, "brick") == "band";
-    c.occlusion.band_rows = bounded_int(e, "band_rows", c.occlusion.band_rows, 1, 1000000);
-  }
-  if (const XmlElement e = root.child("frames")) {
-    c.frames.count = bounded_int(e, "count", c.frames.count, 1, 1000000);
-    c.frames.azimuth_increment_deg = e.number("azimuth_increment", 0.0);
-    c.frames.pipelined = e.boolean("pipelined", c.frames.pipelined);
-  }
+  if (const XmlElement e = root.child("compositing")) parse_compositing(e, c.compositing);
+  parse_occlusion_and_frames(root, c);
   if (const XmlElement e = root.child("cost_model"))
     f.cost_model = existing_file(e, "file", folder, "cost model file");
 
