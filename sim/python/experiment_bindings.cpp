@@ -81,9 +81,7 @@ py::list run(const Experiment& experiment, const std::string& out_dir, int jobs,
   return parse_json(sim::rows_to_json(rows));
 }
 
-}  // namespace
-
-void register_experiment(py::module_& m) {
+void bind_configuration(py::module_& m) {
   py::class_<Configuration>(m, "Configuration",
                             "One combination of an experiment's sweep (read only).")
       .def_readonly("labels", &Configuration::labels,
@@ -117,7 +115,9 @@ void register_experiment(py::module_& m) {
         for (const auto& [label, value] : c.labels) text += " " + label + "=" + value;
         return text + ">";
       });
+}
 
+void bind_experiment(py::module_& m) {
   py::class_<Experiment, std::shared_ptr<Experiment>>(m, "Experiment",
                                                       "A loaded, validated experiment file.")
       .def_readonly("name", &Experiment::name)
@@ -134,7 +134,9 @@ void register_experiment(py::module_& m) {
         return "<sortlast.Experiment '" + x.name + "': " +
                std::to_string(x.configurations.size()) + " configuration(s)>";
       });
+}
 
+void bind_experiment_functions(py::module_& m) {
   m.def(
       "load_experiment",
       [](const std::string& path, py::handle overrides) {
@@ -172,6 +174,14 @@ raise UserError naming file:line and the field.)");
       },
       py::arg("out_dir"), py::arg("index"),
       "Where a run with timeline writes configuration `index`'s phase intervals (CSV).");
+}
+
+}  // namespace
+
+void register_experiment(py::module_& m) {
+  bind_configuration(m);
+  bind_experiment(m);
+  bind_experiment_functions(m);
 }
 
 }  // namespace sortlast::python
