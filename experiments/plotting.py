@@ -397,22 +397,7 @@ def plot_gantt(rows: Sequence[Mapping[str, Any]], out: Union[str, os.PathLike],
         for r in lane_rows:
             if r["actor"] in ("comm", "master"):
                 bar(r, y + 0.02, 0.38) if lane != "master" else bar(r, y - 0.3, 0.6)
-    if critical:
-        path = sorted(critical, key=lambda r: r["start_s"])
-        xs, ys = [], []
-        for r in path:
-            y = y_of.get(r["node"], 0)
-            xs += [ms(r["start_s"]), ms(r["end_s"])]
-            ys += [y, y]
-        ax.plot(xs, ys, color="black", linewidth=2.2, solid_capstyle="butt", zorder=3,
-                label="critical path")
-        phases = OrderedDict()
-        for r in path:
-            phases[r["phase"]] = phases.get(r["phase"], 0.0) + r["end_s"] - r["start_s"]
-        top = max(phases, key=phases.get)
-        summary = f"critical path: {top} {100 * phases[top] / (t1 - t0):.0f} %" if t1 > t0 else ""
-    else:
-        summary = ""
+    summary = _draw_critical_path(ax, critical, y_of, ms, t1 - t0) if critical else ""
     ax.set_yticks([y_of[lane] for lane in lanes])
     ax.set_yticklabels([("master" if lane == "master" else f"node {lane}") for lane in lanes],
                        fontsize="small" if len(lanes) <= 20 else "x-small")
@@ -424,6 +409,30 @@ def plot_gantt(rows: Sequence[Mapping[str, Any]], out: Union[str, os.PathLike],
     ax.set_title(title or f"configuration {config}, frame {frame}"
                  + (f" ({summary})" if summary else ""), fontsize="medium")
     ax.grid(True, axis="x", alpha=0.3)
+    _gantt_legend(ax, used, bool(critical))
+    return _save(fig, out)
+
+
+def _draw_critical_path(ax, critical, y_of, ms, duration_s: float) -> str:
+    """Draws the critical path (black, stepping between node rows) and returns the title's
+    summary: the phase that holds most of it."""
+    path = sorted(critical, key=lambda r: r["start_s"])
+    xs, ys = [], []
+    for r in path:
+        y = y_of.get(r["node"], 0)
+        xs += [ms(r["start_s"]), ms(r["end_s"])]
+        ys += [y, y]
+    ax.plot(xs, ys, color="black", linewidth=2.2, solid_capstyle="butt", zorder=3,
+            label="critical path")
+    phases = OrderedDict()
+    for r in path:
+        phases[r["phase"]] = phases.get(r["phase"], 0.0) + r["end_s"] - r["start_s"]
+    top = max(phases, key=phases.get)
+    return f"critical path: {top} {100 * phases[top] / duration_s:.0f} %" if duration_s > 0 else ""
+
+
+def _gantt_legend(ax, used, critical: bool) -> None:
+    """The phases drawn (waiting hatched) and the critical path, right of the chart."""
     from matplotlib.patches import Patch  # noqa: E402 (matplotlib is set up above)
     handles = [Patch(facecolor=PHASE_COLOURS[p], hatch="///" if p in WAIT_PHASES else None,
                      edgecolor=PHASE_COLOURS[p] if p in WAIT_PHASES else "#00000033", label=p)
@@ -432,7 +441,6 @@ def plot_gantt(rows: Sequence[Mapping[str, Any]], out: Union[str, os.PathLike],
         handles.append(plt.Line2D([], [], color="black", linewidth=2.2, label="critical path"))
     ax.legend(handles=handles, fontsize="x-small", loc="upper left", bbox_to_anchor=(1.01, 1),
               borderaxespad=0)
-    return _save(fig, out)
 
 
 def gantt_main(argv: list[str]) -> int:
