@@ -14,15 +14,20 @@
 
 namespace sortlast::sim::test {
 
-// `nodes` and `frames` of the configuration that gave `out`.
-inline void check_timeline(const SimulationOutput& out, int nodes, int frames) {
-  constexpr double eps = 1e-9;  // s
-  const int last = frames - 1;
-  const ResultRow& row = out.row;
+constexpr double kTimelineEps = 1e-9;  // s
+
+// The last frame's intervals, sorted out: the critical path, the frame's end (the master's last
+// interval) and each node's render span (first start, last end) with its render actor count.
+struct LastFrame {
   std::vector<PhaseInterval> path;
-  double frame_end = -1;  // the master's last interval of the last frame ends the frame
-  std::map<int, std::pair<double, double>> render;  // node -> first start, last end (last frame)
+  double end = -1;
+  std::map<int, std::pair<double, double>> render;
   std::map<int, int> render_actors;
+};
+
+inline LastFrame last_frame(const SimulationOutput& out, int nodes, int frames) {
+  const int last = frames - 1;
+  LastFrame f;
   for (const PhaseInterval& iv : out.timeline) {
     REQUIRE(iv.start <= iv.end);
     REQUIRE(iv.frame >= 0);
@@ -31,45 +36,28 @@ inline void check_timeline(const SimulationOutput& out, int nodes, int frames) {
     REQUIRE(iv.node < nodes);
     if (iv.actor == ActorKind::Critical) {
       CHECK(iv.frame == last);
-      path.push_back(iv);
+      f.path.push_back(iv);
       continue;
     }
     if (iv.frame != last) continue;
-    if (iv.actor == ActorKind::Master) frame_end = std::max(frame_end, iv.end);
+    if (iv.actor == ActorKind::Master) f.end = std::max(f.end, iv.end);
     if (iv.actor == ActorKind::Render) {
-      auto [it, fresh] = render.try_emplace(iv.node, iv.start, iv.end);
+      auto [it, fresh] = f.render.try_emplace(iv.node, iv.start, iv.end);
       it->second.first = std::min(it->second.first, iv.start);
       it->second.second = std::max(it->second.second, iv.end);
-      ++render_actors[iv.node];
+      ++f.render_actors[iv.node];
     }
   }
-  REQUIRE(frame_end > 0);
-  const double frame_start = frame_end - row.frame_time_s;
-  CHECK(frame_start >= -eps);
-  if (frames == 1) CHECK(std::abs(frame_start) <= eps);  // the first frame starts at 0
-  // Every node's render actors each have one interval; rendering spans render_s.
-  REQUIRE(int(render.size()) == nodes);
-  double last_render = 0, slowest = 0, sum = 0;
-  for (const auto& [node, span] : render) {
-    CHECK(render_actors[node] == row.cores_per_node);
-    last_render = std::max(last_render, span.second);
-    slowest = std::max(slowest, span.second - span.first);
-    sum += span.second - span.first;
-  }
-  CHECK_THAT(last_render - frame_start, Catch::Matchers::WithinAbs(row.render_s, eps));
-  // The last frame's node intervals lie inside the frame (the master may wait for it before).
-  for (const PhaseInterval& iv : out.timeline)
-    if (iv.frame == last && iv.actor != ActorKind::Critical) {
-      if (iv.node != kMasterNode) CHECK(iv.start >= frame_start - eps);
-      CHECK(iv.end <= frame_end + eps);
-    }
-  CHECK(row.render_imbalance >= 1.0);
-  const double mean = sum / nodes;
-  CHECK_THAT(row.render_imbalance,
-             Catch::Matchers::WithinRel(mean > 0 ? slowest / mean : 1.0, 1e-9));
-  // The critical path: contiguous segments, latest first, from the frame's end to its start.
+  return f;
+}
+
+// The critical path: contiguous segments, latest first, from the frame's end to its start,
+// whose phases add up to the row's critical-path columns.
+inline void check_critical_path(const ResultRow& row, const LastFrame& f, double frame_start) {
+  constexpr double eps = kTimelineEps;
+  const std::vector<PhaseInterval>& path = f.path;
   REQUIRE_FALSE(path.empty());
-  CHECK(std::abs(path.front().end - frame_end) <= eps);
+  CHECK(std::abs(path.front().end - f.end) <= eps);
   CHECK(std::abs(path.back().start - frame_start) <= eps);
   std::map<std::string, double> by_phase;
   double total = 0;
@@ -81,9 +69,9 @@ inline void check_timeline(const SimulationOutput& out, int nodes, int frames) {
     if (path[i].phase == Phase::Render) {
       ++render_segments;
       // The critical node's rendering, whole: from its start to its last blend.
-      REQUIRE(render.count(path[i].node));
-      CHECK(std::abs(path[i].end - render[path[i].node].second) <= eps);
-      CHECK(std::abs(path[i].start - render[path[i].node].first) <= eps);
+      REQUIRE(f.render.count(path[i].node));
+      CHECK(std::abs(path[i].end - f.render.at(path[i].node).second) <= eps);
+      CHECK(std::abs(path[i].start - f.render.at(path[i].node).first) <= eps);
     }
   }
   CHECK(render_segments <= 1);
@@ -96,6 +84,39 @@ inline void check_timeline(const SimulationOutput& out, int nodes, int frames) {
   CHECK_THAT(
       row.critical_network_s,
       Catch::Matchers::WithinAbs(by_phase["fragment_transfer"] + by_phase["tile_transfer"], eps));
+}
+
+// `nodes` and `frames` of the configuration that gave `out`.
+inline void check_timeline(const SimulationOutput& out, int nodes, int frames) {
+  constexpr double eps = kTimelineEps;
+  const int last = frames - 1;
+  const ResultRow& row = out.row;
+  const LastFrame f = last_frame(out, nodes, frames);
+  REQUIRE(f.end > 0);
+  const double frame_start = f.end - row.frame_time_s;
+  CHECK(frame_start >= -eps);
+  if (frames == 1) CHECK(std::abs(frame_start) <= eps);  // the first frame starts at 0
+  // Every node's render actors each have one interval; rendering spans render_s.
+  REQUIRE(int(f.render.size()) == nodes);
+  double last_render = 0, slowest = 0, sum = 0;
+  for (const auto& [node, span] : f.render) {
+    CHECK(f.render_actors.at(node) == row.cores_per_node);
+    last_render = std::max(last_render, span.second);
+    slowest = std::max(slowest, span.second - span.first);
+    sum += span.second - span.first;
+  }
+  CHECK_THAT(last_render - frame_start, Catch::Matchers::WithinAbs(row.render_s, eps));
+  // The last frame's node intervals lie inside the frame (the master may wait for it before).
+  for (const PhaseInterval& iv : out.timeline)
+    if (iv.frame == last && iv.actor != ActorKind::Critical) {
+      if (iv.node != kMasterNode) CHECK(iv.start >= frame_start - eps);
+      CHECK(iv.end <= f.end + eps);
+    }
+  CHECK(row.render_imbalance >= 1.0);
+  const double mean = sum / nodes;
+  CHECK_THAT(row.render_imbalance,
+             Catch::Matchers::WithinRel(mean > 0 ? slowest / mean : 1.0, 1e-9));
+  check_critical_path(row, f, frame_start);
 }
 
 }  // namespace sortlast::sim::test
