@@ -492,28 +492,10 @@ TEST_CASE("cost model NNLS: keeps coefficients >= 0 where least squares goes neg
   CHECK(std::isnan(solve_least_squares(rows, b)[4]));
 }
 
-TEST_CASE("cost model calibration: a tiny run gives finite non-negative coefficients and reports "
-          "its residuals",
-          "[cost][calibration]") {
-  TempFile scene_file("tiny.xml", tiny_scene_xml("tiny-supernova"));
-  TempFile held_file("held.xml", tiny_scene_xml("tiny-held-out"));
-  CalibrationOptions options;
-  options.scenes.push_back(load_scene(scene_file.path().string()));
-  options.held_out.push_back(load_scene(held_file.path().string()));
-  options.width = 64;
-  options.height = 48;
-  options.steps = {0.5, 1.0};
-  options.repeats = 1;
-  std::vector<std::string> progress;
-  options.progress = [&](const std::string& line) { progress.push_back(line); };
-  const CalibrationResult r = calibrate(options);
+namespace {
 
-  // 2 steps x (shading on/off x empty skip on/off x empty/half-opaque buffer, + shading every
-  // segment for each empty skip setting, + fully opaque).
-  CHECK(r.variants.size() == 22);
-  REQUIRE(r.scenes.size() == 1);
-  CHECK(r.scenes[0].label == "tiny-supernova");
-  CHECK_FALSE(progress.empty());
+// Every measured row is finite, and the variants did what they are for.
+void check_calibration_rows(const CalibrationResult& r) {
   CHECK(r.rows.size() > 16);
   bool skipped = false, blended = false, shaded_transparent = false;
   for (const CalibrationRow& row : r.rows) {
@@ -527,7 +509,10 @@ TEST_CASE("cost model calibration: a tiny run gives finite non-negative coeffici
   CHECK(skipped);  // the half-opaque buffer did skip rays
   CHECK(shaded_transparent);  // the shading-skip-off variants shade transparent segments too
   CHECK(blended);
+}
 
+// Coefficients finite and non-negative; residuals computed from the fitted model, row by row.
+void check_calibration_residuals(const CalibrationResult& r) {
   const CostModel& m = r.model;
   for (const std::string& name : coefficient_names()) {
     INFO(name);
@@ -549,9 +534,12 @@ TEST_CASE("cost model calibration: a tiny run gives finite non-negative coeffici
   for (const FitSummary& v : r.variants) variant_rows += v.rows;
   CHECK(variant_rows == r.rows.size());
   CHECK(r.scenes[0].rows == r.rows.size());
+}
 
-  // The whole-frame check: the scene's frames at its own step on 1 and 2 threads, priced by the
-  // fitted model (in-frame term included).
+// The whole-frame check: the scene's frames at its own step on 1 and 2 threads, priced by
+// the fitted model (in-frame term included).
+void check_whole_frame_check(const CalibrationResult& r) {
+  const CostModel& m = r.model;
   REQUIRE(r.frames.size() == 2);
   for (const FrameCheck& frame : r.frames) {
     CHECK(frame.fit.label == "tiny-supernova");
@@ -567,6 +555,11 @@ TEST_CASE("cost model calibration: a tiny run gives finite non-negative coeffici
   }
   CHECK(r.frames[0].threads == 1);
   CHECK(r.frames[1].threads == 2);
+}
+
+// The frame term, from the frames at the other step only.
+void check_frame_term(const CalibrationResult& r) {
+  const CostModel& m = r.model;
   // The frame term is fitted on the frames at the other step only, never the checked ones.
   REQUIRE(r.frame_rows.size() == 2);
   for (const FrameCheck& f : r.frame_rows) CHECK(f.step == 1.0);
@@ -589,8 +582,11 @@ TEST_CASE("cost model calibration: a tiny run gives finite non-negative coeffici
   }
   CHECK_THAT(r.frame_term.excess_ns, WithinRel(excess, 1e-9));
   CHECK_THAT(m.per_brick_in_frame, WithinRel(std::max(0.0, ab / aa), 1e-9));
+}
 
-  // The held-out scene: its frames are checked, and nothing of it is in any fit.
+// The held-out scene: its frames are checked, and nothing of it is in any fit.
+void check_held_out(const CalibrationResult& r) {
+  const CostModel& m = r.model;
   REQUIRE(r.held_out_frames.size() == 2);
   for (const FrameCheck& f : r.held_out_frames) {
     CHECK(f.fit.label == "tiny-held-out");
@@ -600,7 +596,11 @@ TEST_CASE("cost model calibration: a tiny run gives finite non-negative coeffici
   for (const FitSummary& v : r.variants) CHECK_THAT(v.label, !Contains("tiny-held-out"));
   for (const FrameCheck& f : r.frame_rows) CHECK(f.fit.label == "tiny-supernova");
   for (const FrameCheck& f : r.frames) CHECK(f.fit.label == "tiny-supernova");
+}
 
+// The communication thread's wake-ups and every coefficient's micro-benchmark ran on real work.
+void check_micro_benchmarks(const CalibrationResult& r) {
+  const CostModel& m = r.model;
   // The communication thread's wake-ups were timed.
   bool polled = false;
   for (const MicroBenchmark& mb : r.micro)
@@ -626,6 +626,38 @@ TEST_CASE("cost model calibration: a tiny run gives finite non-negative coeffici
     CHECK(found);
   }
   CHECK(r.lzo_size_ratio > 0);
+}
+
+}  // namespace
+
+TEST_CASE("cost model calibration: a tiny run gives finite non-negative coefficients and reports "
+          "its residuals",
+          "[cost][calibration]") {
+  TempFile scene_file("tiny.xml", tiny_scene_xml("tiny-supernova"));
+  TempFile held_file("held.xml", tiny_scene_xml("tiny-held-out"));
+  CalibrationOptions options;
+  options.scenes.push_back(load_scene(scene_file.path().string()));
+  options.held_out.push_back(load_scene(held_file.path().string()));
+  options.width = 64;
+  options.height = 48;
+  options.steps = {0.5, 1.0};
+  options.repeats = 1;
+  std::vector<std::string> progress;
+  options.progress = [&](const std::string& line) { progress.push_back(line); };
+  const CalibrationResult r = calibrate(options);
+
+  // 2 steps x (shading on/off x empty skip on/off x empty/half-opaque buffer, + shading every
+  // segment for each empty skip setting, + fully opaque).
+  CHECK(r.variants.size() == 22);
+  REQUIRE(r.scenes.size() == 1);
+  CHECK(r.scenes[0].label == "tiny-supernova");
+  CHECK_FALSE(progress.empty());
+  check_calibration_rows(r);
+  check_calibration_residuals(r);
+  check_whole_frame_check(r);
+  check_frame_term(r);
+  check_held_out(r);
+  check_micro_benchmarks(r);
 }
 
 TEST_CASE("cost model calibration: a held-out scene may not also be a calibration scene",
