@@ -111,6 +111,7 @@ ResultRow sample_row(int nodes, const std::string& compression, const std::strin
   r.work.segments = 19007129;
   r.work.empty_segments = 48461525;
   r.work.empty_leaps = 9876543;
+  r.work.visible_segments = 4150002;
   r.work.lit_segments = 4150001;
   r.work.shaded_segments = 4150575;
   r.work.early_terminations = 3;
@@ -179,6 +180,76 @@ TEST_CASE("results: columns in order, labels after the configuration, none twice
   CHECK(result_columns({}) == without);
 }
 
+namespace {
+
+// A row read back from results.csv (`text`, by column) and results.json (`o`): doubles bit for
+// bit.
+void check_doubles(const ResultRow& row, std::map<std::string, std::string>& text,
+                   const nlohmann::json& o) {
+  const std::vector<std::pair<std::string, double>> doubles = {
+      {"step_mm", row.step_mm},         {"frame_time_s", row.frame_time_s},
+      {"frame_time_min_s", row.frame_time_min_s},
+      {"frame_time_max_s", row.frame_time_max_s},
+      {"speedup", row.speedup},         {"render_s", row.render_s},
+      {"occlusion_exchange_s", row.occlusion_exchange_s},
+      {"compositing_s", row.compositing_s}, {"gather_s", row.gather_s},
+      {"render_imbalance", row.render_imbalance}, {"critical_phase_s", row.critical_phase_s},
+      {"critical_render_s", row.critical_render_s},
+      {"critical_network_s", row.critical_network_s},
+      {"latency_s", row.latency_s},     {"throughput_fps", row.throughput_fps},
+      {"host_wall_s", row.host_wall_s}, {"host_peak_mib", row.host_peak_mib}};
+  for (const auto& [name, value] : doubles) {
+    INFO(name);
+    CHECK(std::strtod(text[name].c_str(), nullptr) == value);
+    REQUIRE(o[name].is_number());
+    CHECK(o[name].get<double>() == value);
+  }
+}
+
+// Integers exactly, every work counter included.
+void check_counts(const ResultRow& row, std::map<std::string, std::string>& text,
+                  const nlohmann::json& o) {
+  const std::vector<std::pair<std::string, uint64_t>> counts = {
+      {"nodes", uint64_t(row.nodes)},
+      {"repeats", uint64_t(row.repeats)},
+      {"cores_per_node", uint64_t(row.cores_per_node)},
+      {"processors", uint64_t(row.processors)},
+      {"width", uint64_t(row.width)},
+      {"height", uint64_t(row.height)},
+      {"bytes_sent", row.bytes_sent},
+      {"bytes_received", row.bytes_received},
+      {"occlusion_span_pixels", row.occlusion_span_pixels},
+      {"occlusion_span_bytes", row.occlusion_span_bytes}};
+  std::vector<std::pair<std::string, uint64_t>> all = counts;
+  for (const WorkCounterField& f : work_counter_fields())
+    all.emplace_back(f.name, row.work.*f.member);
+  for (const auto& [name, value] : all) {
+    INFO(name);
+    CHECK(std::strtoull(text[name].c_str(), nullptr, 10) == value);
+    REQUIRE(o[name].is_number_integer());
+    CHECK(o[name].get<uint64_t>() == value);
+  }
+}
+
+// Text fields as written.
+void check_strings(const ResultRow& row, std::map<std::string, std::string>& text,
+                   const nlohmann::json& o) {
+  for (const auto& [name, value] :
+       std::vector<std::pair<std::string, std::string>>{{"backend", row.backend},
+                                                        {"compression", row.compression},
+                                                        {"algorithm", row.algorithm},
+                                                        {"occlusion", row.occlusion},
+                                                        {"transfer_function",
+                                                         row.transfer_function},
+                                                        {"critical_phase",
+                                                         row.critical_phase}}) {
+    CHECK(text[name] == value);
+    CHECK(o[name] == value);
+  }
+}
+
+}  // namespace
+
 TEST_CASE("results: CSV and JSON read back exactly") {
   TempDir dir;
   std::vector<ResultRow> rows = {sample_row(1, "none", "off"), sample_row(32, "lzo", "on")};
@@ -206,66 +277,9 @@ TEST_CASE("results: CSV and JSON read back exactly") {
     REQUIRE(csv[r + 1].size() == columns.size());
     for (size_t c = 0; c < columns.size(); ++c) text[columns[c]] = csv[r + 1][c];
     INFO("row " << r);
-    // Doubles: bit for bit.
-    const std::vector<std::pair<std::string, double>> doubles = {
-        {"step_mm", row.step_mm},         {"frame_time_s", row.frame_time_s},
-        {"frame_time_min_s", row.frame_time_min_s},
-        {"frame_time_max_s", row.frame_time_max_s},
-        {"speedup", row.speedup},         {"render_s", row.render_s},
-        {"occlusion_exchange_s", row.occlusion_exchange_s},
-        {"compositing_s", row.compositing_s}, {"gather_s", row.gather_s},
-        {"render_imbalance", row.render_imbalance}, {"critical_phase_s", row.critical_phase_s},
-        {"critical_render_s", row.critical_render_s},
-        {"critical_network_s", row.critical_network_s},
-        {"latency_s", row.latency_s},     {"throughput_fps", row.throughput_fps},
-        {"host_wall_s", row.host_wall_s}, {"host_peak_mib", row.host_peak_mib}};
-    for (const auto& [name, value] : doubles) {
-      INFO(name);
-      CHECK(std::strtod(text[name].c_str(), nullptr) == value);
-      REQUIRE(o[name].is_number());
-      CHECK(o[name].get<double>() == value);
-    }
-    const std::vector<std::pair<std::string, uint64_t>> counts = {
-        {"nodes", uint64_t(row.nodes)},
-        {"repeats", uint64_t(row.repeats)},
-        {"cores_per_node", uint64_t(row.cores_per_node)},
-        {"processors", uint64_t(row.processors)},
-        {"width", uint64_t(row.width)},
-        {"height", uint64_t(row.height)},
-        {"bytes_sent", row.bytes_sent},
-        {"bytes_received", row.bytes_received},
-        {"occlusion_span_pixels", row.occlusion_span_pixels},
-        {"occlusion_span_bytes", row.occlusion_span_bytes},
-        {"bricks_rendered", row.work.bricks_rendered},
-        {"bricks_marched", row.work.bricks_marched},
-        {"footprint_pixels", row.work.footprint_pixels},
-        {"rays_cast", row.work.rays_cast},
-        {"rays_skipped_occluded", row.work.rays_skipped_occluded},
-        {"segments", row.work.segments},
-        {"empty_segments", row.work.empty_segments},
-        {"empty_leaps", row.work.empty_leaps},
-        {"shaded_segments", row.work.shaded_segments},
-        {"lit_segments", row.work.lit_segments},
-        {"early_terminations", row.work.early_terminations},
-        {"pixels_blended", row.work.pixels_blended}};
-    for (const auto& [name, value] : counts) {
-      INFO(name);
-      CHECK(std::strtoull(text[name].c_str(), nullptr, 10) == value);
-      REQUIRE(o[name].is_number_integer());
-      CHECK(o[name].get<uint64_t>() == value);
-    }
-    for (const auto& [name, value] :
-         std::vector<std::pair<std::string, std::string>>{{"backend", row.backend},
-                                                          {"compression", row.compression},
-                                                          {"algorithm", row.algorithm},
-                                                          {"occlusion", row.occlusion},
-                                                          {"transfer_function",
-                                                           row.transfer_function},
-                                                          {"critical_phase",
-                                                           row.critical_phase}}) {
-      CHECK(text[name] == value);
-      CHECK(o[name] == value);
-    }
+    check_doubles(row, text, o);
+    check_counts(row, text, o);
+    check_strings(row, text, o);
   }
   // A label only one row has: empty in the other.
   CHECK(parse_csv(read(dir.path() / "out/results.csv"))[1].at(12).empty());
