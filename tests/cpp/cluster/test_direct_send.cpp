@@ -15,6 +15,46 @@
 using namespace sortlast;
 using namespace sortlast::test;
 
+namespace {
+
+// Every fragment pixel composited by its one owner; the tiles cover the screen once (previous
+// test), so every screen pixel is composited by exactly one owner; bytes sent are received.
+void check_counts(const DirectSendRun& run, int64_t expected_pixels, int64_t screen_pixels) {
+  CHECK(run.counters.pixels_composited == uint64_t(expected_pixels));
+  CHECK(run.counters.fragment_pixels_sent == uint64_t(expected_pixels));
+  CHECK(run.counters.fragments_sent == run.counters.fragments_received);
+  CHECK(run.counters.fragment_bytes_sent == run.counters.fragment_bytes_received);
+  CHECK(run.counters.tile_bytes_sent == run.counters.tile_bytes_received);
+  CHECK(run.counters.tile_bytes_sent ==
+        uint64_t(screen_pixels * 3) + run.counters.tiles_sent * 24);
+  CHECK(run.comm_bytes_sent == run.comm_bytes_received);
+  CHECK(run.comm_bytes_sent == run.counters.fragment_bytes_sent + run.counters.tile_bytes_sent);
+}
+
+// The same direct send over a threaded loopback, one thread per rank and the master last,
+// blocking receives: the tiles and frame of the stepped run `first`.
+void check_threaded(const DirectSendPlan& plan, const std::vector<FloatImage>& shared,
+                    const DirectSendRun& first) {
+  const int n = plan.node_count();
+  LoopbackNetwork net(n + 1, LoopbackNetwork::Mode::Threaded);
+  const DirectSendOptions options{FragmentEncoding::Lzo, n};
+  std::vector<DirectSendResult> results(size_t(n + 1));
+  std::vector<std::thread> threads;
+  for (int r = 0; r <= n; ++r)
+    threads.emplace_back([&, r] {
+      results[size_t(r)] =
+          run_direct_send(net.endpoint(r), plan, r < n ? &shared[size_t(r)] : nullptr, options);
+    });
+  for (std::thread& t : threads) t.join();
+  for (int node = 0; node < n; ++node)
+    CHECK(same_bits(results[size_t(node)].tile, first.tiles[size_t(node)]));
+  REQUIRE(results[size_t(n)].frame);
+  CHECK(results[size_t(n)].frame->data == first.frame.data);
+  CHECK(net.in_flight() == 0);
+}
+
+}  // namespace
+
 TEST_CASE("direct send over the loopback equals the single-node render", "[cluster][direct-send]") {
   CameraSpec spec;
   spec.azimuth_deg = 35;
@@ -53,17 +93,7 @@ TEST_CASE("direct send over the loopback equals the single-node render", "[clust
       const FloatImage composited = frame_of(run.tiles, 96, 72);
       CHECK(max_abs_difference(composited, reference) <= 1e-5);
       CHECK(max_abs_difference(run.frame, reference8) <= 1);
-      // Every fragment pixel composited by its one owner; the tiles cover the screen once
-      // (previous test), so every screen pixel is composited by exactly one owner.
-      CHECK(run.counters.pixels_composited == uint64_t(expected_pixels));
-      CHECK(run.counters.fragment_pixels_sent == uint64_t(expected_pixels));
-      CHECK(run.counters.fragments_sent == run.counters.fragments_received);
-      CHECK(run.counters.fragment_bytes_sent == run.counters.fragment_bytes_received);
-      CHECK(run.counters.tile_bytes_sent == run.counters.tile_bytes_received);
-      CHECK(run.counters.tile_bytes_sent == uint64_t(96 * 72 * 3) + run.counters.tiles_sent * 24);
-      CHECK(run.comm_bytes_sent == run.comm_bytes_received);
-      CHECK(run.comm_bytes_sent ==
-            run.counters.fragment_bytes_sent + run.counters.tile_bytes_sent);
+      check_counts(run, expected_pixels, 96 * 72);
       if (enc == FragmentEncoding::Raw) {
         CHECK(run.counters.fragment_bytes_sent == run.counters.fragment_raw_bytes_sent);
         first = run;
@@ -77,23 +107,8 @@ TEST_CASE("direct send over the loopback equals the single-node render", "[clust
     }
 
     if (n == 7 || n == 13) {
-      // The same over a threaded loopback, one thread per rank, blocking receives.
-      LoopbackNetwork net(n + 1, LoopbackNetwork::Mode::Threaded);
-      const DirectSendOptions options{FragmentEncoding::Lzo, n};
-      std::vector<DirectSendResult> results(size_t(n + 1));
-      std::vector<std::thread> threads;
-      for (int r = 0; r <= n; ++r)
-        threads.emplace_back([&, r] {
-          results[size_t(r)] = run_direct_send(net.endpoint(r), plan,
-                                               r < n ? &shared[size_t(r)] : nullptr, options);
-        });
-      for (std::thread& t : threads) t.join();
       INFO(n << " nodes, threaded");
-      for (int node = 0; node < n; ++node)
-        CHECK(same_bits(results[size_t(node)].tile, first.tiles[size_t(node)]));
-      REQUIRE(results[size_t(n)].frame);
-      CHECK(results[size_t(n)].frame->data == first.frame.data);
-      CHECK(net.in_flight() == 0);
+      check_threaded(plan, shared, first);
     }
   }
 }
