@@ -75,6 +75,28 @@ TEST_CASE("a scan of the marked rows finds what a whole scan finds there and cos
   CHECK(rows_only.scan(image, row20) == std::vector<Span>{{20, 10, 1}});
 }
 
+namespace {
+
+// Brute force: the maximal runs of `fresh` (one flag per pixel of an image `width` wide) inside
+// the bounding rect.
+std::vector<Span> fresh_runs(const std::vector<uint8_t>& fresh, const Rect& bounding, int width) {
+  std::vector<Span> out;
+  for (int y = bounding.y0; y < bounding.y1; ++y)
+    for (int x = bounding.x0; x < bounding.x1;) {
+      if (!fresh[size_t(y * width + x)]) {
+        ++x;
+        continue;
+      }
+      int e = x;
+      while (e < bounding.x1 && fresh[size_t(y * width + e)]) ++e;
+      out.push_back({y, x, e - x});
+      x = e;
+    }
+  return out;
+}
+
+}  // namespace
+
 TEST_CASE("occlusion scans report newly opaque pixels once, as maximal runs", "[cluster][spans]") {
   FloatImage image(40, 30);
   for (RgbT& p : image.pixels()) p = {0.1f, 0.2f, 0.3f, 0.5f};
@@ -88,22 +110,6 @@ TEST_CASE("occlusion scans report newly opaque pixels once, as maximal runs", "[
     for (RgbT& px : image.pixels())
       if (pick(rng)) px.t = 0.0f;
   };
-  // Brute force: the newly opaque pixels inside the bounding rect.
-  auto runs_of = [&](const std::vector<uint8_t>& fresh) {
-    std::vector<Span> out;
-    for (int y = bounding.y0; y < bounding.y1; ++y)
-      for (int x = bounding.x0; x < bounding.x1;) {
-        if (!fresh[size_t(y * 40 + x)]) {
-          ++x;
-          continue;
-        }
-        int e = x;
-        while (e < bounding.x1 && fresh[size_t(y * 40 + e)]) ++e;
-        out.push_back({y, x, e - x});
-        x = e;
-      }
-    return out;
-  };
   std::vector<uint8_t> was_opaque(40 * 30, 0);
   int64_t total_pixels = 0;
   for (double p : {0.2, 0.3, 0.5}) {
@@ -116,48 +122,50 @@ TEST_CASE("occlusion scans report newly opaque pixels once, as maximal runs", "[
     }
     const std::vector<Span> spans = tracker.scan(image);
     INFO("fraction " << p);
-    CHECK(spans == runs_of(fresh));
+    CHECK(spans == fresh_runs(fresh, bounding, 40));
     total_pixels += span_pixels(spans);
     CHECK(tracker.scan(image).empty());  // nothing new since
   }
   CHECK(tracker.span_pixels_found() == total_pixels);
   CHECK(tracker.scans() == 7);
   CHECK(tracker.pixels_scanned() == 7 * bounding.area());
+}
 
-  SECTION("apply marks exactly the span pixels, colour untouched") {
-    FloatImage back(40, 30);
-    for (RgbT& px : back.pixels()) px = {0.4f, 0.5f, 0.6f, 0.7f};
-    const std::vector<Span> spans{{4, 2, 5}, {4, 10, 1}, {29, 30, 10}, {0, 38, 5} /* clipped */};
-    CHECK(apply_spans(back, spans) == 5 + 1 + 10 + 2);
-    for (int y = 0; y < 30; ++y)
-      for (int x = 0; x < 40; ++x) {
-        const bool in = (y == 4 && ((x >= 2 && x < 7) || x == 10)) || (y == 29 && x >= 30) ||
-                        (y == 0 && x >= 38);
-        const RgbT& px = back.at(x, y);
-        CHECK(px.t == (in ? 0.0f : 0.7f));
-        CHECK((px.r == 0.4f && px.g == 0.5f && px.b == 0.6f));
-      }
-    // A tracker on the receiver that knows them does not report them again.
-    OcclusionTracker receiver(Rect{0, 0, 40, 30});
-    receiver.mark_known(spans);
-    CHECK(receiver.scan(back).empty());
-  }
-  SECTION("spans clipped to a receiver's rect") {
-    const std::vector<Span> spans{{5, 0, 10}, {5, 20, 10}, {6, 12, 3}, {2, 0, 40}, {9, 8, 20}};
-    const std::vector<Span> clipped = spans_for(spans, Rect{8, 4, 22, 8});
-    CHECK(clipped == std::vector<Span>{{5, 8, 2}, {5, 20, 2}, {6, 12, 3}});
-    CHECK(span_pixels(clipped) == 7);
-    CHECK(span_bytes(clipped) == 36);
-    CHECK(spans_for(spans, Rect{}).empty());
-  }
-  SECTION("span lists round-trip through bytes") {
-    const std::vector<Span> spans{{5, 0, 10}, {-1, 7, 1}, {1 << 20, 3, 99}};
-    const std::vector<std::byte> bytes = encode_spans(spans);
-    CHECK(bytes.size() == 36);
-    CHECK(decode_spans(bytes) == spans);
-    CHECK(decode_spans({}).empty());
-    CHECK_THROWS_AS(decode_spans(std::span(bytes).first(30)), InternalError);
-  }
+TEST_CASE("spans are clipped to a receiver's rect", "[cluster][spans]") {
+  const std::vector<Span> spans{{5, 0, 10}, {5, 20, 10}, {6, 12, 3}, {2, 0, 40}, {9, 8, 20}};
+  const std::vector<Span> clipped = spans_for(spans, Rect{8, 4, 22, 8});
+  CHECK(clipped == std::vector<Span>{{5, 8, 2}, {5, 20, 2}, {6, 12, 3}});
+  CHECK(span_pixels(clipped) == 7);
+  CHECK(span_bytes(clipped) == 36);
+  CHECK(spans_for(spans, Rect{}).empty());
+}
+
+TEST_CASE("span lists round-trip through bytes", "[cluster][spans]") {
+  const std::vector<Span> spans{{5, 0, 10}, {-1, 7, 1}, {1 << 20, 3, 99}};
+  const std::vector<std::byte> bytes = encode_spans(spans);
+  CHECK(bytes.size() == 36);
+  CHECK(decode_spans(bytes) == spans);
+  CHECK(decode_spans({}).empty());
+  CHECK_THROWS_AS(decode_spans(std::span(bytes).first(30)), InternalError);
+}
+
+TEST_CASE("applied spans mark exactly their pixels, colour untouched", "[cluster][spans]") {
+  FloatImage back(40, 30);
+  for (RgbT& px : back.pixels()) px = {0.4f, 0.5f, 0.6f, 0.7f};
+  const std::vector<Span> spans{{4, 2, 5}, {4, 10, 1}, {29, 30, 10}, {0, 38, 5} /* clipped */};
+  CHECK(apply_spans(back, spans) == 5 + 1 + 10 + 2);
+  for (int y = 0; y < 30; ++y)
+    for (int x = 0; x < 40; ++x) {
+      const bool in = (y == 4 && ((x >= 2 && x < 7) || x == 10)) || (y == 29 && x >= 30) ||
+                      (y == 0 && x >= 38);
+      const RgbT& px = back.at(x, y);
+      CHECK(px.t == (in ? 0.0f : 0.7f));
+      CHECK((px.r == 0.4f && px.g == 0.5f && px.b == 0.6f));
+    }
+  // A tracker on the receiver that knows them does not report them again.
+  OcclusionTracker receiver(Rect{0, 0, 40, 30});
+  receiver.mark_known(spans);
+  CHECK(receiver.scan(back).empty());
 }
 
 TEST_CASE("occlusion spans change the work of nodes behind, not the image",
