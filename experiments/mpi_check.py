@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import re
 import shutil
 import subprocess
@@ -40,6 +41,7 @@ from pathlib import Path
 from typing import Optional
 from xml.etree import ElementTree as ET
 
+import sortlast
 from experiments.reportlib import csv_text, markdown_table, write_atomic
 
 REPO = Path(__file__).resolve().parent.parent
@@ -57,8 +59,11 @@ def rows(directory: Path) -> list[dict]:
         return json.load(f)["rows"]
 
 
+KEYS = ["nodes", "compression", "occlusion"]
+
+
 def key(row: dict) -> tuple:
-    return (row["nodes"], row["compression"], row["occlusion"])
+    return tuple(row[k] for k in KEYS)
 
 
 def rel(simulated: float, measured: float) -> Optional[float]:
@@ -151,6 +156,17 @@ def pooled(rounds: list[dict]) -> dict:
     return row
 
 
+def joined(measured: dict, simulated: dict, quantity: str) -> list[dict]:
+    """sortlast.compare of the pooled measured rows (their frame_time_min_s/max_s give the
+    range) with the simulated ones on KEYS: one record per configuration, in key order."""
+    return sortlast.compare(list(measured.values()), list(simulated.values()), KEYS,
+                            quantity).to_dict("records")
+
+
+def error(x: float) -> Optional[float]:
+    return None if math.isnan(x) else x
+
+
 def table(measured: dict, simulated: dict) -> tuple[list[str], list[list[str]], list[list]]:
     # The cost model is fitted on each brick's fastest of several passes (sortlast calibrate),
     # so the fastest measured frame is the like-for-like comparison; the median shows the cost
@@ -158,22 +174,30 @@ def table(measured: dict, simulated: dict) -> tuple[list[str], list[list[str]], 
     header = ["ranks", "compression", "occlusion", "measured frame ms (median [min–max])",
               "simulated frame ms", "error vs median", "error vs min", "measured render ms",
               "simulated render ms", "render error", "same bytes"]
+    frames = joined(measured, simulated, "frame_time_s")
+    renders = joined(measured, simulated, "render_s")
+    traffic = joined(measured, simulated, "bytes_sent")
+    one_sided = [f for f in frames if f["status"] != "both"]
+    if one_sided:
+        raise SystemExit("mpi_check: configurations on one side only: " + "; ".join(
+            f"{f['status']}: " + ", ".join(f"{k}={f[k]}" for k in KEYS) for f in one_sided))
     md_rows, csv_rows = [], []
-    for k in sorted(measured):
-        m, s = measured[k], simulated[k]
-        frame_err = rel(s["frame_time_s"], m["frame_time_s"])
-        min_err = rel(s["frame_time_s"], m["frame_time_min_s"])
-        render_err = rel(s["render_s"], m["render_s"])
-        same_bytes = m["bytes_sent"] == s["bytes_sent"]
-        md_rows.append([str(k[0]), k[1], k[2],
-                        f"{ms(m['frame_time_s'])} [{ms(m['frame_time_min_s'])}–"
-                        f"{ms(m['frame_time_max_s'])}]", ms(s["frame_time_s"]), pct(frame_err), pct(min_err),
-                        ms(m["render_s"]), ms(s["render_s"]), pct(render_err),
-                        "yes" if same_bytes else f"no ({m['bytes_sent']} vs {s['bytes_sent']})"])
-        csv_rows.append([k[0], k[1], k[2], m["frame_time_s"], m["frame_time_min_s"],
-                         m["frame_time_max_s"], m["repeats"], s["frame_time_s"], frame_err,
-                         min_err, m["render_s"], s["render_s"], render_err, m["bytes_sent"],
-                         s["bytes_sent"]])
+    for f, r, b in zip(frames, renders, traffic):
+        nodes = int(f["nodes"])
+        frame_err, render_err = error(f["rel_error"]), error(r["rel_error"])
+        min_err = rel(f["simulated"], f["measured_min"])
+        bytes_m, bytes_s = int(b["measured"]), int(b["simulated"])
+        same_bytes = bytes_m == bytes_s
+        md_rows.append([str(nodes), f["compression"], f["occlusion"],
+                        f"{ms(f['measured'])} [{ms(f['measured_min'])}–"
+                        f"{ms(f['measured_max'])}]", ms(f["simulated"]), pct(frame_err),
+                        pct(min_err), ms(r["measured"]), ms(r["simulated"]), pct(render_err),
+                        "yes" if same_bytes else f"no ({bytes_m} vs {bytes_s})"])
+        repeats = measured[(nodes, f["compression"], f["occlusion"])]["repeats"]
+        csv_rows.append([nodes, f["compression"], f["occlusion"], f["measured"],
+                         f["measured_min"], f["measured_max"], repeats, f["simulated"],
+                         frame_err, min_err, r["measured"], r["simulated"], render_err,
+                         bytes_m, bytes_s])
     return header, md_rows, csv_rows
 
 

@@ -32,6 +32,7 @@ from typing import Any, Optional
 
 import sortlast
 from experiments import plotting
+from sortlast._compare import key_text
 from experiments.reportlib import csv_text, markdown_table, write_atomic
 
 REPO = Path(__file__).resolve().parent.parent
@@ -132,11 +133,28 @@ def describe_match(match: dict) -> str:
     return ", ".join(f"{k} {v}" for k, v in match.items())
 
 
+def paper_simulated(results: dict) -> list[Optional[float]]:
+    """The simulated value next to each paper value (None: no row has its configuration), by
+    sortlast.compare of the paper values (as measurements) with the rows, once per quantity and
+    set of keys."""
+    paper = results.get("paper", [])
+    groups: dict[tuple, list[int]] = {}
+    for i, p in enumerate(paper):
+        groups.setdefault((p["quantity"], tuple(p["match"])), []).append(i)
+    out: list[Optional[float]] = [None] * len(paper)
+    for (quantity, keys), indices in groups.items():
+        measured = [{**paper[i]["match"], quantity: paper[i]["value"]} for i in indices]
+        joined = sortlast.compare(measured, results["rows"], list(keys), quantity)
+        found = {tuple(r[k] for k in keys): r["simulated"]
+                 for r in joined.to_dict("records") if r["status"] == "both"}
+        for i in indices:
+            out[i] = found.get(tuple(key_text(str(paper[i]["match"][k])) for k in keys))
+    return out
+
+
 def comparisons(name: str, results: dict) -> list[Comparison]:
     out = []
-    for p in results.get("paper", []):
-        row = results["rows"][p["rows"][0]] if p.get("rows") else None
-        sim = row.get(p["quantity"]) if row else None
+    for p, sim in zip(results.get("paper", []), paper_simulated(results)):
         out.append(Comparison(p.get("source", "paper"), f"{name}: {describe_match(p['match'])}",
                               p["quantity"], float(p["value"]), sim,
                               "calibration" in p.get("source", "")))

@@ -51,6 +51,16 @@ if(SORTLAST_MPI_BACKEND)
   target_link_options(sortlast BEFORE PRIVATE "-Wl,--no-as-needed" ${MPI_C_LIBRARIES})
 endif()
 set_target_properties(sortlast PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+# `sortlast compare` runs the package's Python: the interpreter the module is built for (a
+# wheel's executable finds the venv's python3 beside it first; sim/cli/compare_command.cpp).
+if(SORTLAST_PYTHON_MODULE AND NOT SKBUILD)
+  target_compile_definitions(sortlast PRIVATE
+    SORTLAST_CONFIGURED_PYTHON="${Python_EXECUTABLE}")
+endif()
+# `pip install .`: the same executable as the console command, in the environment's bin/.
+if(SKBUILD)
+  install(TARGETS sortlast RUNTIME DESTINATION ${SKBUILD_SCRIPTS_DIR})
+endif()
 
 if(SORTLAST_TESTS)
   # tests/ is added after sim/, so its find_package(Catch2) is not visible here yet.

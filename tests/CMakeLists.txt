@@ -37,3 +37,22 @@ if(SORTLAST_PYTHON3)
     PROPERTIES LABELS layout)
 endif()
 set_tests_properties(layout:kernel-includes PROPERTIES LABELS layout)
+
+# `sortlast compare` runs the Python package (sim/python/sortlast/_compare.py), so these cases
+# need the module; tests/python/test_compare.py covers the join on simulated results.
+if(SORTLAST_PYTHON_MODULE)
+  set(_compare_data ${CMAKE_CURRENT_SOURCE_DIR}/sim/compare)
+  add_test(NAME cli:compare-joins-and-lists-one-sided-keys
+    COMMAND sortlast compare ${_compare_data}/measured.csv ${_compare_data}/results
+            --on nodes,compression,occlusion --out ${CMAKE_CURRENT_BINARY_DIR}/compare-out --force)
+  set_tests_properties(cli:compare-joins-and-lists-one-sided-keys PROPERTIES
+    PASS_REGULAR_EXPRESSION
+    "4 keys on both sides: median \\|error\\| 3.5 %, max \\|error\\| 9.1 %\n\
+simulated only: nodes=4, compression=none, occlusion=off\n\
+measured only: nodes=8, compression=none, occlusion=off\nwrote")
+  add_test(NAME cli:compare-refuses-a-bad-value-at-its-line
+    COMMAND sortlast compare ${_compare_data}/measured-bad.csv ${_compare_data}/results
+            --on nodes,compression,occlusion --out ${CMAKE_CURRENT_BINARY_DIR}/compare-bad)
+  set_tests_properties(cli:compare-refuses-a-bad-value-at-its-line PROPERTIES
+    PASS_REGULAR_EXPRESSION "measured-bad.csv:8: column 'frame_time_s': 'n/a' is not a number")
+endif()

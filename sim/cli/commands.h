@@ -12,5 +12,6 @@ void add_calibrate_command(CLI::App& app);
 void add_run_command(CLI::App& app);
 void add_calibrate_target_command(CLI::App& app);
 void add_calibrate_network_command(CLI::App& app);
+void add_compare_command(CLI::App& app);
 
 }  // namespace sortlast::cli

@@ -17,6 +17,8 @@ Simulation
     load_experiment(path, overrides) -> Experiment
     run_experiment(path_or_experiment, ...) -> rows (list of dicts), images on request
     to_dataframe(rows) -> pandas.DataFrame
+    compare(measured, results, on, quantity="frame_time_s", out=None) -> pandas.DataFrame:
+        measured against simulated per key (also `sortlast compare`; see _compare.py)
 
 Errors in the input raise UserError (a ValueError) whose message names file:line and the
 field, as the command line prints it; a broken internal invariant raises RuntimeError.
@@ -43,9 +45,11 @@ from ._sortlast import (
     write_exr,
     write_png,
 )
+from ._compare import compare
 from ._runs import run_experiment, to_dataframe
 
 __all__ = [
+    "compare",
     "Configuration",
     "Experiment",
     "ImageBuffer",
