@@ -10,6 +10,9 @@
 #   bash bootstrap.sh tsan   ThreadSanitizer build (build-tsan) of the kernel tests but [cli]: the
 #                            threaded node renderer, threaded loopback ranks, multi-threaded renders
 #   bash bootstrap.sh build  only install and build
+#   bash bootstrap.sh wheel  build, then the wheel of `pip install .` (build-wheel/) installed
+#                            into a clean venv, its `sortlast` command and module checked (part
+#                            of the test job; the compiler cache makes it cheap after a build)
 #   bash bootstrap.sh venv   the same as build (the venv is part of every job)
 # The venv (.venv, requirements.txt) gets a .pth file pointing at the build tree's Python package
 # (build/python), so `.venv/bin/python -c "import sortlast"` works after any job.
@@ -38,6 +41,10 @@ PACKAGES=(
   iproute2
   # The instrumented builds (ASan, UBSan, TSan, libFuzzer) and their symbolized reports.
   clang-14 libclang-rt-14-dev llvm-14
+  # The compiler cache the main build fills and the wheel's build (wheel job) reuses.
+  ccache
+  # pj_dump, the Paje reader the tests check `sortlast run --trace`'s traces with.
+  pajeng
 )
 
 missing_packages() {
@@ -79,6 +86,13 @@ setup_venv() {
   fi
 }
 
+# The compiler launcher of the main build and of the wheel's: ccache with its cache in the main
+# build dir and paths relative to the tree (CCACHE_BASEDIR), so that the wheel's build dir, a
+# sibling at the same depth, hits the objects the main build compiled.
+compiler_launcher() {
+  echo "/usr/bin/env;CCACHE_DIR=$BUILD_ABS/ccache;CCACHE_BASEDIR=$PWD;CCACHE_NOHASHDIR=1;ccache"
+}
+
 # Configures when there is no build yet, or when the build was configured with another Python
 # than the venv's (e.g. before the venv existed): the Python module is built only for an
 # interpreter that has pybind11.
@@ -94,7 +108,8 @@ build() {
     [ -x "$venv_python" ] && python_arg=(-DPython_EXECUTABLE="$venv_python")
     # The build is for this machine: -march=native (SORTLAST_NATIVE) is part of the kernel's speed.
     cmake -S . -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release -DSORTLAST_NATIVE=ON \
-      "${python_arg[@]}"
+      "-DCMAKE_C_COMPILER_LAUNCHER=$(compiler_launcher)" \
+      "-DCMAKE_CXX_COMPILER_LAUNCHER=$(compiler_launcher)" "${python_arg[@]}"
   fi
   cmake --build "$BUILD" -j "$(nproc)"
 }
@@ -142,6 +157,29 @@ link_python_package() {
   fi
 }
 
+# `pip install .` as a user would, checked in a clean venv: the wheel is built by the project's
+# venv (scikit-build-core, no build isolation: the same Python and pybind11 as the main build)
+# in build-wheel/ (beside the main build: the same relative paths) with the main build's flags
+# and compiler cache, so only what differs (one source, the links, the install) costs time; then
+# a new venv (build-wheel/venv) installs it and runs its `sortlast`.
+# The compilers are the main build's too: the Python build would pick sysconfig's
+# x86_64-linux-gnu-g++, the same compiler under another name, which the cache does not match.
+wheel_test() {
+  local wheel_dir=${BUILD_ABS}-wheel venv=${BUILD_ABS}-wheel/venv cc cxx
+  cc=$(sed -n 's/^CMAKE_C_COMPILER:FILEPATH=//p' "$BUILD/CMakeCache.txt")
+  cxx=$(sed -n 's/^CMAKE_CXX_COMPILER:FILEPATH=//p' "$BUILD/CMakeCache.txt")
+  rm -rf "$wheel_dir/dist" "$venv"
+  "$VENV/bin/pip" wheel . -q --no-deps --no-build-isolation -w "$wheel_dir/dist" \
+    -C build-dir="$wheel_dir" -C cmake.define.SORTLAST_NATIVE=ON \
+    -C cmake.define.SORTLAST_WERROR=ON -C "cmake.define.CMAKE_C_COMPILER=$cc" \
+    -C "cmake.define.CMAKE_CXX_COMPILER=$cxx" \
+    -C "cmake.define.CMAKE_C_COMPILER_LAUNCHER=$(compiler_launcher)" \
+    -C "cmake.define.CMAKE_CXX_COMPILER_LAUNCHER=$(compiler_launcher)"
+  /usr/bin/python3 -m venv "$venv"
+  "$venv/bin/pip" install -q "$wheel_dir"/dist/sortlast-*.whl
+  SORTLAST_WHEEL_VENV="$venv" "$VENV/bin/python" -m pytest -q -p no:cacheprovider tests/wheel
+}
+
 # A results directory that no earlier run used: out/NAME-TIMESTAMP (a suffix if taken).
 fresh_out_dir() {
   local dir
@@ -166,6 +204,7 @@ build
 link_python_package
 case "$job" in
   build|venv) ;;
+  wheel) wheel_test ;;
   run)
     SECONDS=0
     "$BUILD/sortlast" render experiments/scenes/default.xml --out-exr out/default.exr \
@@ -183,8 +222,9 @@ case "$job" in
       exit 1
     fi
     SORTLAST_BUILD="$BUILD_ABS" "$VENV/bin/python" -m pytest -q -p no:cacheprovider tests/python
+    wheel_test
     sanitize_tests
     thread_tests
     ;;
-  *) echo "usage: bash bootstrap.sh [run|test|build|venv|sanitize|tsan]" >&2; exit 2 ;;
+  *) echo "usage: bash bootstrap.sh [run|test|build|venv|wheel|sanitize|tsan]" >&2; exit 2 ;;
 esac

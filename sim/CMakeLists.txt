@@ -53,9 +53,10 @@ endif()
 set_target_properties(sortlast PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
 # `sortlast compare` runs the package's Python: the interpreter the module is built for (a
 # wheel's executable finds the venv's python3 beside it first; sim/cli/compare_command.cpp).
+# Only that source gets the path, so the wheel's build reuses the other objects (ccache).
 if(SORTLAST_PYTHON_MODULE AND NOT SKBUILD)
-  target_compile_definitions(sortlast PRIVATE
-    SORTLAST_CONFIGURED_PYTHON="${Python_EXECUTABLE}")
+  set_source_files_properties(cli/compare_command.cpp PROPERTIES
+    COMPILE_DEFINITIONS "SORTLAST_CONFIGURED_PYTHON=\"${Python_EXECUTABLE}\"")
 endif()
 # `pip install .`: the same executable as the console command, in the environment's bin/.
 if(SKBUILD)

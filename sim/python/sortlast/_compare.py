@@ -30,7 +30,6 @@ import csv
 import io
 import math
 import os
-import re
 import statistics
 import sys
 from pathlib import Path
@@ -415,6 +414,11 @@ def compare(measured: Any, results: Any, on: Union[str, Sequence[str]],
 def write_report(out: Path, records: list[dict], on: list[str], quantity: str,
                  names: tuple[str, str], ignored: list[str], force: bool) -> None:
     check_out_dir(out, force)
+    try:
+        import matplotlib  # noqa: F401  (before any file is written)
+    except ImportError:
+        raise UserError("compare.png needs matplotlib, which this Python lacks: pip install "
+                        "'sortlast[tools]' (or matplotlib)") from None
     texts = {"compare.csv": csv_text(records, on),
              "compare.md": markdown_text(records, on, quantity, names, ignored)}
     write_outputs(out, texts, records, on, quantity)
