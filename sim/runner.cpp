@@ -25,6 +25,7 @@
 #include "sim/child_process.h"
 #include "sim/cost_model.h"
 #include "sim/simulation.h"
+#include "sim/paje_trace.h"
 #include "sim/timeline.h"
 
 namespace sortlast::sim {
@@ -89,6 +90,7 @@ std::string fingerprint(const Experiment& x, const RunSettings& s) {
   for (const std::string& a : s.engine_args) h = fnv1a("\n" + a, h);
   // A journal's rows of a run with timelines have theirs on disk; one without has none.
   if (s.timeline) h = fnv1a("\n--timeline", h);
+  if (s.trace) h = fnv1a("\n--trace", h);
   h = fnv1a("\nconfigurations " + std::to_string(x.configurations.size()), h);
   char buf[32];
   std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
@@ -187,8 +189,11 @@ class Journal {
 struct ChildFiles {
   std::string image_stem;
   std::string timeline;
+  std::string trace;
   size_t index = 0;  // the configuration, for the timeline's config column
 };
+
+
 
 // The child's work: simulate, optionally write the frame and the timeline, return the row as
 // JSON text. The files are in place before the row is returned, hence before the journal has it.
@@ -208,6 +213,7 @@ std::string simulate_here(const Configuration& config, const PreparedScene& scen
     write_png(out.frame, stem + ".png");
   }
   if (!files.timeline.empty()) write_timeline_csv(files.timeline, files.index, out.timeline);
+  if (!files.trace.empty()) write_paje_trace(files.trace, out.timeline);
   return row_to_json_text(out.row);
 }
 
@@ -353,10 +359,11 @@ class Run {
       throw UserError(SourceLocation{"", 0, "--jobs"}, "must be at least 1, got " +
                                                            std::to_string(s_.jobs));
     if (s_.out_dir.empty()) {
-      if (s_.images || s_.resume || s_.timeline)
-        throw UserError(SourceLocation{"", 0, s_.images   ? "--images"
-                                              : s_.resume ? "--resume"
-                                                          : "--timeline"},
+      if (s_.images || s_.resume || s_.timeline || s_.trace)
+        throw UserError(SourceLocation{"", 0, s_.images     ? "--images"
+                                              : s_.resume   ? "--resume"
+                                              : s_.timeline ? "--timeline"
+                                                            : "--trace"},
                         "needs an output directory");
       return;
     }
@@ -372,26 +379,30 @@ class Run {
     if (resuming) state_ = Journal::read(journal, print);
     // A resumed run may have been killed between writing its results and removing the journal.
     check_results_dir(s_.out_dir, s_.force || resuming);
-    if (!resuming) clear_timelines();
+    if (!resuming) {
+      clear_stale("timelines", ".csv");
+      clear_stale("traces", ".trace");
+    }
     if (s_.images) fs::create_directories(fs::path(s_.out_dir) / "images");
     if (s_.timeline) fs::create_directories(fs::path(s_.out_dir) / "timelines");
+    if (s_.trace) fs::create_directories(fs::path(s_.out_dir) / "traces");
     journal_.emplace(journal, x_, print, resuming);
   }
 
-  // Timelines of an earlier run are refused as its results are (check_results_dir), and with
-  // --force removed, so that none is left beside results it does not belong to.
-  void clear_timelines() {
-    const fs::path dir = fs::path(s_.out_dir) / "timelines";
+  // Timelines and traces of an earlier run are refused as its results are (check_results_dir),
+  // and with --force removed, so that none is left beside results it does not belong to.
+  void clear_stale(const std::string& folder, const std::string& extension) {
+    const fs::path dir = fs::path(s_.out_dir) / folder;
     std::error_code ec;
     if (!fs::is_directory(dir, ec)) return;
     std::vector<fs::path> stale;
     for (const fs::directory_entry& e : fs::directory_iterator(dir, ec))
-      if (e.path().extension() == ".csv" && e.path().stem().string().starts_with("config-"))
+      if (e.path().extension() == extension && e.path().stem().string().starts_with("config-"))
         stale.push_back(e.path());
     if (stale.empty()) return;
     if (!s_.force)
       throw UserError(SourceLocation{s_.out_dir, 0, ""},
-                      "already holds timelines (" + stale.front().string() +
+                      "already holds " + folder + " (" + stale.front().string() +
                           "); pass --force to overwrite them or choose another --out");
     for (const fs::path& p : stale) fs::remove(p, ec);
   }
@@ -400,7 +411,8 @@ class Run {
   bool journaled(size_t index) const {
     if (!state_.rows.count(index)) return false;
     std::error_code ec;
-    return !s_.timeline || fs::exists(timeline_file(s_, index), ec);
+    return (!s_.timeline || fs::exists(timeline_file(s_, index), ec)) &&
+           (!s_.trace || fs::exists(trace_file(s_, index), ec));
   }
 
   // Scene by scene, in order of first appearance: the scene's one-processor reference, then its
@@ -456,6 +468,7 @@ class Run {
     files.index = t.index;
     if (!t.baseline && s_.images) files.image_stem = image_stem(s_, t.index);
     if (!t.baseline && s_.timeline) files.timeline = timeline_file(s_, t.index);
+    if (!t.baseline && s_.trace) files.trace = trace_file(s_, t.index);
     return start_child(t, t.baseline ? baseline_of(c) : c, scene_for(t), cost_, s_, files);
   }
 
@@ -536,6 +549,11 @@ std::string image_stem(const RunSettings& settings, size_t index) {
 
 std::string timeline_file(const RunSettings& settings, size_t index) {
   return (fs::path(settings.out_dir) / "timelines" / ("config-" + std::to_string(index) + ".csv"))
+      .string();
+}
+
+std::string trace_file(const RunSettings& settings, size_t index) {
+  return (fs::path(settings.out_dir) / "traces" / ("config-" + std::to_string(index) + ".trace"))
       .string();
 }
 

@@ -30,6 +30,7 @@ struct RunSettings {
   std::vector<std::string> engine_args;  // SimGrid options, e.g. "--cfg=network/TCP-gamma:0"
   bool images = false;  // write each configuration's final frame to out_dir/images (EXR + PNG)
   bool timeline = false;  // write each configuration's phase intervals to out_dir/timelines
+  bool trace = false;  // write each configuration's Paje trace (sim/paje_trace.h) to out_dir/traces
   bool force = false;   // overwrite results already in out_dir (and discard a journal)
   bool resume = false;  // continue the run whose journal is in out_dir
   int jobs = 1;         // child processes simulating at once, >= 1
@@ -55,6 +56,11 @@ PreparedScene prepare_scene(const Configuration& config);
 
 // The final frame of configuration `index` when settings.images is set.
 std::string image_stem(const RunSettings& settings, size_t index);  // + ".exr" / ".png"
+
+// Where a run with settings.trace writes configuration `index`'s Paje trace (sim/paje_trace.h:
+// per node and actor, the categories render, span_exchange, compositing and gather),
+// out_dir/traces/config-<index>.trace.
+std::string trace_file(const RunSettings& settings, size_t index);
 
 // Where a run with settings.timeline writes configuration `index`'s phase intervals
 // (sim/timeline.h; out_dir/timelines/config-<index>.csv).

@@ -25,6 +25,7 @@ struct RunOptions {
   bool force = false;
   bool images = false;
   bool timeline = false;
+  bool trace = false;
   bool resume = false;
   int jobs = 1;
   std::string backend = "simgrid";
@@ -47,11 +48,12 @@ void print_progress(const sim::RunProgress& p) {
 
 // Under MPI every rank runs this; the exit status comes back from the backend.
 void run_mpi(const RunOptions& o) {
-  if (o.jobs != 1 || o.resume || !o.cfgs.empty() || o.timeline)
-    throw UserError(SourceLocation{"", 0, o.jobs != 1 ? "--jobs"
-                                          : o.resume  ? "--resume"
-                                          : o.timeline ? "--timeline"
-                                                       : "--cfg"},
+  if (o.jobs != 1 || o.resume || !o.cfgs.empty() || o.timeline || o.trace)
+    throw UserError(SourceLocation{"", 0, o.jobs != 1    ? "--jobs"
+                                          : o.resume     ? "--resume"
+                                          : o.timeline   ? "--timeline"
+                                          : o.trace      ? "--trace"
+                                                         : "--cfg"},
                     "does not apply to --backend mpi (configurations run one after the other "
                     "on every rank; there is no journal and no SimGrid engine)");
   sim::MpiRunSettings settings;
@@ -72,6 +74,7 @@ void run(const RunOptions& o) {
   for (const std::string& cfg : o.cfgs) settings.engine_args.push_back("--cfg=" + cfg);
   settings.images = o.images;
   settings.timeline = o.timeline;
+  settings.trace = o.trace;
   settings.force = o.force;
   settings.resume = o.resume;
   settings.jobs = o.jobs;
@@ -79,6 +82,9 @@ void run(const RunOptions& o) {
   std::printf("wrote        %s/results.csv, results.json, results.md\n", o.out.c_str());
   if (o.timeline)
     std::printf("wrote        %s/timelines/config-*.csv (one per configuration)\n", o.out.c_str());
+  if (o.trace)
+    std::printf("wrote        %s/traces/config-*.trace (Paje, one per configuration)\n",
+                o.out.c_str());
 }
 
 }  // namespace
@@ -103,6 +109,10 @@ void add_run_command(CLI::App& app) {
   cmd->add_flag("--timeline", opts->timeline,
                 "Write each configuration's per-node phase intervals and critical path to "
                 "--out/timelines/config-<index>.csv (experiments/README.md, \"Timelines\")");
+  cmd->add_flag("--trace", opts->trace,
+                "Write each configuration's Paje trace (per node and actor, the categories "
+                "render, span_exchange, compositing, gather; pj_dump, ViTE) to "
+                "--out/traces/config-<index>.trace");
   cmd->add_option("--backend", opts->backend,
                   "simgrid (simulate, the default) or mpi (run for real under mpirun, one rank "
                   "per node, and measure)")
