@@ -43,7 +43,7 @@ constexpr Category kCategories[] = {{"render", "0.85 0.2 0.2"},
 
 // Phases whose names are state values of ST_phase.
 constexpr Phase kActorPhases[] = {
-    Phase::Render,    Phase::Scan,       Phase::ApplySpans,        Phase::EncodeFragments,
+    Phase::Render,        Phase::Scan,      Phase::ApplySpans,        Phase::EncodeFragments,
     Phase::WaitFragments, Phase::Composite, Phase::WaitFragmentsSent, Phase::EncodeTile,
     Phase::WaitTileSent,  Phase::WaitTiles, Phase::Assemble};
 
@@ -75,14 +75,15 @@ struct Event {
 void add_state(std::vector<Event>& events, const std::string& actor, const PhaseInterval& iv) {
   const std::string phase = phase_name(iv.phase);
   const size_t n = events.size();
-  events.push_back({iv.start, 1, n, "5 " + time_text(iv.start) + " ST_category " + actor +
-                                        " V_" + trace_category(iv.phase) + "\n"});
-  events.push_back({iv.start, 1, n + 1, "5 " + time_text(iv.start) + " ST_phase " + actor +
-                                            " P_" + phase + "\n"});
-  events.push_back({iv.end, 0, n + 2, "5 " + time_text(iv.end) + " ST_category " + actor +
-                                          " V_idle\n"});
-  events.push_back({iv.end, 0, n + 3, "5 " + time_text(iv.end) + " ST_phase " + actor +
-                                          " P_idle\n"});
+  events.push_back({iv.start, 1, n,
+                    "5 " + time_text(iv.start) + " ST_category " + actor + " V_" +
+                        trace_category(iv.phase) + "\n"});
+  events.push_back({iv.start, 1, n + 1,
+                    "5 " + time_text(iv.start) + " ST_phase " + actor + " P_" + phase + "\n"});
+  events.push_back(
+      {iv.end, 0, n + 2, "5 " + time_text(iv.end) + " ST_category " + actor + " V_idle\n"});
+  events.push_back(
+      {iv.end, 0, n + 3, "5 " + time_text(iv.end) + " ST_phase " + actor + " P_idle\n"});
 }
 
 }  // namespace
@@ -115,8 +116,7 @@ const char* trace_category(Phase phase) {
 std::string paje_trace_text(const std::vector<PhaseInterval>& intervals) {
   std::string out = kHeader;
   for (const Category& c : kCategories)
-    out += std::string("2 V_") + c.name + " ST_category \"" + c.name + "\" \"" + c.colour +
-           "\"\n";
+    out += std::string("2 V_") + c.name + " ST_category \"" + c.name + "\" \"" + c.colour + "\"\n";
   out += "2 P_idle ST_phase \"idle\" \"1 1 1\"\n";
   for (const Phase p : kActorPhases)
     out += std::string("2 P_") + phase_name(p) + " ST_phase \"" + phase_name(p) + "\" \"" +
@@ -143,8 +143,7 @@ std::string paje_trace_text(const std::vector<PhaseInterval>& intervals) {
     out += "3 0 " + node_alias(node) + " CT_node 0 \"" + name + "\"\n";
     // Names unique in the whole trace (readers such as pj_dump print names, not aliases).
     for (const auto& [actor, alias] : actors[node])
-      out += "3 0 " + alias + " CT_actor " + node_alias(node) + " \"" + name + "/" + actor +
-             "\"\n";
+      out += "3 0 " + alias + " CT_actor " + node_alias(node) + " \"" + name + "/" + actor + "\"\n";
   }
   std::sort(events.begin(), events.end(), [](const Event& a, const Event& b) {
     return std::tie(a.time, a.order, a.sequence) < std::tie(b.time, b.order, b.sequence);

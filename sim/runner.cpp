@@ -193,10 +193,9 @@ struct ChildFiles {
   size_t index = 0;  // the configuration, for the timeline's config column
 };
 
-
-
-// The child's work: simulate, optionally write the frame and the timeline, return the row as
-// JSON text. The files are in place before the row is returned, hence before the journal has it.
+// The child's work: simulate, optionally write the frame, the timeline and the trace, return
+// the row as JSON text. The files are in place before the row is returned, hence before the
+// journal has it.
 std::string simulate_here(const Configuration& config, const PreparedScene& scene,
                           const CostModel& cost, const RunSettings& settings,
                           const ChildFiles& files) {

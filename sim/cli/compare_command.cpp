@@ -70,9 +70,8 @@ constexpr const char* kLauncher =
   const fs::path exe_dir = executable_dir();
   const std::string python = python_interpreter(exe_dir);
   prefer_build_tree_package(exe_dir);
-  std::vector<std::string> args = {
-      python, "-c", kLauncher,
-      o.measured, o.results, "--on", o.on, "--quantity", o.quantity};
+  std::vector<std::string> args = {python, "-c", kLauncher,    o.measured, o.results,
+                                   "--on", o.on, "--quantity", o.quantity};
   if (!o.out.empty()) args.insert(args.end(), {"--out", o.out});
   if (o.force) args.push_back("--force");
   std::vector<char*> argv;
@@ -81,7 +80,8 @@ constexpr const char* kLauncher =
   ::execvp(python.c_str(), argv.data());
   throw UserError(SourceLocation{python, 0, ""},
                   std::string("cannot start the Python of the sortlast package (") +
-                      std::strerror(errno) + "); set SORTLAST_PYTHON to an interpreter that can "
+                      std::strerror(errno) +
+                      "); set SORTLAST_PYTHON to an interpreter that can "
                       "`import sortlast`");
 }
 
