@@ -45,6 +45,8 @@ PACKAGES=(
   ccache
   # pj_dump, the Paje reader the tests check `sortlast run --trace`'s traces with.
   pajeng
+  # DICOM series (kernel/data/io/dicom.h): GDCM decodes the compressed transfer syntaxes too.
+  libgdcm-dev
 )
 
 missing_packages() {

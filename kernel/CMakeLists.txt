@@ -26,6 +26,11 @@ target_link_libraries(sortlast_render PUBLIC sortlast_util glm::glm Threads::Thr
 sortlast_kernel_stage(data data/*.cpp data/io/*.cpp data/generators/*.cpp)
 target_link_libraries(sortlast_data PUBLIC sortlast_render sortlast_util
   PRIVATE sortlast_warnings ZLIB::ZLIB LibArchive::LibArchive)
+# DICOM series (data/io/dicom.cpp) through GDCM: Debian's libgdcm-dev, config mode. Its headers
+# are system headers here, so that the project's warnings do not apply to them.
+find_package(GDCM 3 CONFIG REQUIRED)
+target_include_directories(sortlast_data SYSTEM PRIVATE ${GDCM_INCLUDE_DIRS})
+target_link_libraries(sortlast_data PRIVATE gdcmMSFF)
 
 sortlast_kernel_stage(scene scene/*.cpp)
 target_link_libraries(sortlast_scene PUBLIC sortlast_data sortlast_render sortlast_util

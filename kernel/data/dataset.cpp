@@ -12,6 +12,7 @@
 #include "kernel/data/generators/supernova.h"
 #include "kernel/data/io/dat.h"
 #include "kernel/data/io/inv3.h"
+#include "kernel/data/io/dicom.h"
 #include "kernel/data/io/nifti.h"
 #include "kernel/data/io/nrrd.h"
 #include "kernel/data/io/raw.h"
@@ -25,7 +26,8 @@ namespace fs = std::filesystem;
 
 const std::vector<std::string> kNames = {"head-ct", "head-ct-256"};
 const std::vector<std::string> kGenerators = {"supernova", "beetle"};
-const std::vector<std::string> kFormats = {"auto", "raw", "nrrd", "nifti", "dat", "inv3"};
+const std::vector<std::string> kFormats = {"auto", "raw",  "nrrd",  "nifti",
+                                           "dat",  "inv3", "dicom"};
 
 bool contains(const std::vector<std::string>& list, const std::string& s) {
   return std::find(list.begin(), list.end(), s) != list.end();
@@ -133,8 +135,15 @@ VolumeData load_file(const DatasetSpec& spec) {
   }
   const SourceLocation where = spec.where("file");
   if (!fs::exists(spec.file)) throw UserError(where, "'" + spec.file + "' does not exist");
-  if (fs::is_directory(spec.file)) throw UserError(where, "'" + spec.file + "' is a directory");
   const std::string format = resolved_format(spec);
+  // A directory is a DICOM series (format auto or dicom); a series is never a single file.
+  if (format == "dicom") {
+    if (!fs::is_directory(spec.file))
+      throw UserError(where, "'" + spec.file + "' is not a directory (format=dicom reads a "
+                                               "directory of slices)");
+    return read_dicom_series(spec.file, where);
+  }
+  if (fs::is_directory(spec.file)) throw UserError(where, "'" + spec.file + "' is a directory");
   if (format == "raw") {
     RawLayout layout;
     layout.dims = *spec.dims;
@@ -318,6 +327,7 @@ void apply_dataset_option(DatasetSpec& spec, const std::string& key, const std::
 
 std::string resolved_format(const DatasetSpec& spec) {
   if (spec.format != "auto") return spec.format;
+  if (fs::is_directory(spec.file)) return "dicom";
   const std::string f = lower(fs::path(spec.file).filename().string());
   if (ends_with(f, ".raw")) return "raw";
   if (ends_with(f, ".nrrd") || ends_with(f, ".nhdr")) return "nrrd";
@@ -328,7 +338,7 @@ std::string resolved_format(const DatasetSpec& spec) {
   if (spec.given.count("dims") || spec.given.count("type")) return "raw";
   throw UserError(spec.where("file"), "cannot tell the format of '" + spec.file +
                                           "' from its extension; give format=raw|nrrd|nifti|"
-                                          "dat|inv3 (raw also needs dims= and type=)");
+                                          "dat|inv3|dicom (raw also needs dims= and type=)");
 }
 
 void validate_dataset_spec(const DatasetSpec& spec) {

@@ -3,9 +3,10 @@
 //                              (Cranium.inv3: 256x256x108 int16 HU, 0.957x0.957x1.5 mm)
 //                 head-ct-256  the same resampled to 256^3 over the same physical extent
 //                              (trilinear; spacing = extent / 255), the paper's head experiments
-//   by file:      file=PATH format=raw|nrrd|nifti|dat|inv3|auto (auto: by extension:
-//                 .raw .nrrd .nhdr .nii .nii.gz .dat .inv3, any other name with dims=/type=
-//                 is raw); raw needs dims= (three integers, "256 256 108" or 256x256x108) and type=,
+//   by file:      file=PATH format=raw|nrrd|nifti|dat|inv3|dicom|auto (auto: a directory is
+//                 a DICOM series (io/dicom.h), else by extension: .raw .nrrd .nhdr .nii .nii.gz
+//                 .dat .inv3, any other name with dims=/type= is raw); raw needs dims= (three
+//                 integers, "256 256 108" or 256x256x108) and type=,
 //                 optionally endian=little|big, header=BYTES, spacing=
 //   by generator: generator=supernova|beetle size=N or "NX NY NZ" seed=S (octaves= for the
 //                 supernova); see kernel/data/generators/README.md
