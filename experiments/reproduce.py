@@ -178,7 +178,8 @@ def speedup_at(results: dict, processors: int, compression: str, occlusion: str)
     return r["speedup"] if r else None
 
 
-def claims(runs: dict[str, dict]) -> list[Claim]:
+def compression_claims(runs: dict[str, dict]) -> list[Claim]:
+    """Section 4, Figures 5-7: what LZO compression buys per dataset and node count."""
     out: list[Claim] = []
     gains = {}
     for ds in ("supernova", "beetle", "head"):
@@ -211,6 +212,12 @@ def claims(runs: dict[str, dict]) -> list[Claim]:
             out.append(Claim("Section 4", f"the gain from compression grows with the node count "
                              f"({ds})", f"gain at {top} processors > gain at {mid}",
                              f"{gm * 100:+.1f} % at {mid}, {g * 100:+.1f} % at {top}", g > gm))
+    return out
+
+
+def occlusion_claims(runs: dict[str, dict]) -> list[Claim]:
+    """Figures 8-10: occlusion is faster at every node count."""
+    out: list[Claim] = []
     for ds in ("supernova", "beetle", "head"):
         r = runs.get(f"table2-{ds}")
         if not r:
@@ -228,6 +235,12 @@ def claims(runs: dict[str, dict]) -> list[Claim]:
                          "frame time with occlusion < without, no compression, every node count >= 2",
                          "faster at all " + str(checked) if not worse else
                          "not faster at processors " + ", ".join(worse), checked > 0 and not worse))
+    return out
+
+
+def figure11_claims(runs: dict[str, dict]) -> list[Claim]:
+    """Figures 11-12: 15 % against 8 % opacity with occlusion, and the span traffic."""
+    out: list[Claim] = []
     f = runs.get("fig11-supernova")
     if f:
         ratios = []
@@ -252,6 +265,12 @@ def claims(runs: dict[str, dict]) -> list[Claim]:
                                  " growth factors between counts not all equal",
                                  ", ".join(f"{p}: {v}" for p, v in pix),
                                  pix[-1][1] > pix[0][1] and max(steps) > 1.2 * min(steps)))
+    return out
+
+
+def single_node_claims(runs: dict[str, dict]) -> list[Claim]:
+    """Section 4: the node renderer's scaling and the shading skip."""
+    out: list[Claim] = []
     x = runs.get("single-node-xeon")
     if x:
         rows = {r["cores_per_node"]: r["render_s"] for r in x["rows"]}
@@ -269,6 +288,11 @@ def claims(runs: dict[str, dict]) -> list[Claim]:
                              "render time ratio within [1.3, 1.7]", f"{ratio:.2f}x",
                              1.3 <= ratio <= 1.7))
     return out
+
+
+def claims(runs: dict[str, dict]) -> list[Claim]:
+    return (compression_claims(runs) + occlusion_claims(runs) + figure11_claims(runs)
+            + single_node_claims(runs))
 
 
 # ------------------------------------------------------------------ where the time goes
@@ -525,7 +549,7 @@ def summary_lines(comps: list[Comparison], cl: list[Claim]) -> list[str]:
     return lines
 
 
-def main(argv: Optional[list[str]] = None) -> int:
+def parse_arguments(argv: Optional[list[str]]) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=REPO / "report")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
@@ -536,37 +560,35 @@ def main(argv: Optional[list[str]] = None) -> int:
     ap.add_argument("--no-mpi", action="store_true",
                     help="skip the MPI measurements against the simulation "
                     "(experiments/mpi_check.py)")
-    args = ap.parse_args(argv)
-    t0 = time.monotonic()
-    out: Path = args.out
-    runs = run_all(out, args.jobs, args.quick)
+    return ap.parse_args(argv)
 
-    comps = [c for e in EXPERIMENTS for c in comparisons(e.name, runs[e.name])]
-    cl = claims(runs)
-    plot_list = plots(runs, out / "plots")
-    gantt_list = gantt_charts(runs, out / "plots")
-    images = final_images(out / "images", args.quick, args.jobs)
-    host = None if args.no_host else host_check(out, args.quick)
-    fidelity_rows = fidelity(out, args.quick, args.jobs)
-    accuracy_md = None if args.no_accuracy else accuracy_study(out, args.quick, args.jobs)
-    mpi_md = None if args.no_mpi else mpi_measurements(out, args.quick)
 
-    header = ["source", "configuration", "quantity", "paper", "simulated", "rel. error"]
+COMPARISON_HEADER = ["source", "configuration", "quantity", "paper", "simulated", "rel. error"]
+CLAIM_HEADER = ["source", "claim", "criterion", "simulated", "holds"]
+
+
+def write_tables(out: Path, runs: dict[str, dict], comps, cl) -> tuple[list, list]:
+    """tables/: the paper's numbers, the claims and each experiment's table (CSV); returns the
+    Markdown rows of the first two."""
     comp_rows = [[c.source, c.what, c.quantity, num(c.paper), num(c.simulated), pct(c.error)]
                  for c in comps]
     write_atomic(out / "tables" / "paper.csv", csv_text(
-        header, [[c.source, c.what, c.quantity, c.paper, c.simulated, c.error] for c in comps]))
-    claim_header = ["source", "claim", "criterion", "simulated", "holds"]
+        COMPARISON_HEADER,
+        [[c.source, c.what, c.quantity, c.paper, c.simulated, c.error] for c in comps]))
     claim_rows = [[c.source, c.claim, c.criterion, c.evidence,
                    "yes" if c.holds else "no" if c.holds is False else "—"] for c in cl]
-    write_atomic(out / "tables" / "claims.csv", csv_text(claim_header, claim_rows))
+    write_atomic(out / "tables" / "claims.csv", csv_text(CLAIM_HEADER, claim_rows))
     for e in EXPERIMENTS:
         quantities = ("render_s", "frame_time_s", "speedup") if "single" in e.name or \
             "shading" in e.name else ("frame_time_s", "speedup", "compositing_s", "bytes_sent",
                                       "occlusion_span_pixels")
         write_atomic(out / "tables" / f"{e.name}.csv",
                      plotting.table_csv(runs[e.name], quantities=quantities))
+    return comp_rows, claim_rows
 
+
+def report_summary(args, comps, cl, host, accuracy_md, mpi_md, seconds: float) -> list[str]:
+    """The report's title and summary: how far from the paper, where the rest is."""
     md = ["# sortlast: reproduction of Marchesin & Ma 2010", ""]
     md.append("How far the simulation is from the paper (relative error = (simulated − paper) / "
               "paper):" + (" **--quick run: reduced experiments, the numbers mean nothing.**"
@@ -582,11 +604,14 @@ def main(argv: Optional[list[str]] = None) -> int:
         md.append("- **Real runs with MPI** on this machine against their simulation: see the "
                   "section \"Measured with MPI\".")
     md += ["", f"Built by `experiments/reproduce.py{' --quick' if args.quick else ''}` in "
-           f"{time.monotonic() - t0:.0f} s (simulations resumed from {out / 'runs'} count "
+           f"{seconds:.0f} s (simulations resumed from {args.out / 'runs'} count "
            "as done). Calibration: experiments/README.md, \"Calibration\".", ""]
-    md += ["## The paper's numbers", "", markdown_table(header, comp_rows)]
-    md += ["## Qualitative claims", "", markdown_table(claim_header, claim_rows)]
-    md += ["## Experiments", ""]
+    return md
+
+
+def report_experiments(runs: dict[str, dict], out: Path, gantt_list) -> list[str]:
+    """Each experiment's table, then where the time goes in Table 2 with its Gantt charts."""
+    md = ["## Experiments", ""]
     for e in EXPERIMENTS:
         md += [f"### {e.title}", "", f"`experiments/{e.file}`; every column in "
                f"`runs/{e.name}/results.csv`.", ""]
@@ -607,13 +632,28 @@ def main(argv: Optional[list[str]] = None) -> int:
             md += [f"### {e.title}", "", markdown_table(*time_table(runs[e.name]))]
     for title, path in gantt_list:
         md += [f"**Gantt chart: {title}**", "", f"![{title}]({path.relative_to(out)})", ""]
-    md += ["## Simulator speed against fidelity", "",
-           "Each modelling choice against its alternative (Table 2 head, LZO and occlusion on): "
-           "the predicted frame time with the default and with the alternative, the change, and "
-           "the host time of each.", "",
-           markdown_table(["modelling choice", "default", "alternative",
-                           "alternative vs default", "host time default / alternative"],
-                          fidelity_rows)]
+    return md
+
+
+def included_report(path: Path, heading: str, intro: str, prefix: str = "") -> list[str]:
+    """Another tool's report as a section: its headings one level down, its links under
+    `prefix`."""
+    text = path.read_text(encoding="utf-8")
+    if prefix:
+        text = text.replace("](", "](" + prefix)
+    md = [heading, "", intro, ""]
+    return md + ["#" + line if line.startswith("#") else line for line in text.splitlines()[1:]]
+
+
+def report_figures(out: Path, fidelity_rows, plot_list, images, host) -> list[str]:
+    """Simulator speed against fidelity, the plots, the final frames, the host measurements."""
+    md = ["## Simulator speed against fidelity", "",
+          "Each modelling choice against its alternative (Table 2 head, LZO and occlusion on): "
+          "the predicted frame time with the default and with the alternative, the change, and "
+          "the host time of each.", "",
+          markdown_table(["modelling choice", "default", "alternative",
+                          "alternative vs default", "host time default / alternative"],
+                         fidelity_rows)]
     md += ["## Plots", ""]
     for title, path in plot_list:
         md += [f"**{title}**", "", f"![{title}]({path.relative_to(out)})", ""]
@@ -622,21 +662,41 @@ def main(argv: Optional[list[str]] = None) -> int:
         md += [f"**{name}**", "", f"![{name}]({path.relative_to(out)})", ""]
     if host:
         md += ["## Measured on this machine", "", host.read_text(encoding="utf-8")]
+    return md
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    args = parse_arguments(argv)
+    t0 = time.monotonic()
+    out: Path = args.out
+    runs = run_all(out, args.jobs, args.quick)
+
+    comps = [c for e in EXPERIMENTS for c in comparisons(e.name, runs[e.name])]
+    cl = claims(runs)
+    plot_list = plots(runs, out / "plots")
+    gantt_list = gantt_charts(runs, out / "plots")
+    images = final_images(out / "images", args.quick, args.jobs)
+    host = None if args.no_host else host_check(out, args.quick)
+    fidelity_rows = fidelity(out, args.quick, args.jobs)
+    accuracy_md = None if args.no_accuracy else accuracy_study(out, args.quick, args.jobs)
+    mpi_md = None if args.no_mpi else mpi_measurements(out, args.quick)
+
+    comp_rows, claim_rows = write_tables(out, runs, comps, cl)
+    md = report_summary(args, comps, cl, host, accuracy_md, mpi_md, time.monotonic() - t0)
+    md += ["## The paper's numbers", "", markdown_table(COMPARISON_HEADER, comp_rows)]
+    md += ["## Qualitative claims", "", markdown_table(CLAIM_HEADER, claim_rows)]
+    md += report_experiments(runs, out, gantt_list)
+    md += report_figures(out, fidelity_rows, plot_list, images, host)
     if accuracy_md:
-        # The study's own report, its headings one level down and its images under accuracy/.
-        text = accuracy_md.read_text(encoding="utf-8").replace("](", "](accuracy/")
-        md += ["## Accuracy", "", "From `experiments/accuracy.py` (all of it in "
-               "[accuracy/accuracy.md](accuracy/accuracy.md)).", ""]
-        md += ["#" + line if line.startswith("#") else line for line in text.splitlines()[1:]]
+        md += included_report(accuracy_md, "## Accuracy",
+                              "From `experiments/accuracy.py` (all of it in "
+                              "[accuracy/accuracy.md](accuracy/accuracy.md)).", "accuracy/")
     if mpi_md:
-        text = mpi_md.read_text(encoding="utf-8")
-        md += ["## Measured with MPI", "", "From `experiments/mpi_check.py` (runs in `mpi/`).",
-               ""]
-        md += ["#" + line if line.startswith("#") else line for line in text.splitlines()[1:]]
+        md += included_report(mpi_md, "## Measured with MPI",
+                              "From `experiments/mpi_check.py` (runs in `mpi/`).")
     write_atomic(out / "README.md", "\n".join(md) + "\n")
     print(f"wrote {out / 'README.md'} ({time.monotonic() - t0:.0f} s)", file=sys.stderr)
     return 0
-
 
 if __name__ == "__main__":
     entry.run(main, "reproduce", sortlast.UserError, code=2)
