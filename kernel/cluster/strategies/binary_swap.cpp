@@ -18,18 +18,7 @@ std::vector<NodeSchedule> binary_swap_schedule(const DirectSendPlan& plan,
 }  // namespace
 
 const CompositingStrategy& binary_swap_strategy() {
-  static const CompositingStrategy strategy{
-      "binary-swap",
-      [](Communicator& comm, const DirectSendPlan& plan, const DirectSendOptions& options) {
-        return begin_scheduled_node(comm, plan, options, &binary_swap_schedule);
-      },
-      [](Communicator& comm, const DirectSendPlan& plan, const DirectSendOptions& options) {
-        begin_scheduled_master(comm, plan, options, &binary_swap_schedule);
-      },
-      [](Communicator& comm, const DirectSendPlan& plan, const DirectSendOptions& options,
-         DirectSendCounters& counters) {
-        return assemble_scheduled(comm, plan, options, &binary_swap_schedule, counters);
-      }};
+  static const CompositingStrategy strategy = scheduled_strategy<&binary_swap_schedule>("binary-swap");
   return strategy;
 }
 

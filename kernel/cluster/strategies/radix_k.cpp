@@ -97,18 +97,7 @@ std::vector<NodeSchedule> radix_k_schedule(const DirectSendPlan& plan,
 }  // namespace
 
 const CompositingStrategy& radix_k_strategy() {
-  static const CompositingStrategy strategy{
-      "radix-k",
-      [](Communicator& comm, const DirectSendPlan& plan, const DirectSendOptions& options) {
-        return begin_scheduled_node(comm, plan, options, &radix_k_schedule);
-      },
-      [](Communicator& comm, const DirectSendPlan& plan, const DirectSendOptions& options) {
-        begin_scheduled_master(comm, plan, options, &radix_k_schedule);
-      },
-      [](Communicator& comm, const DirectSendPlan& plan, const DirectSendOptions& options,
-         DirectSendCounters& counters) {
-        return assemble_scheduled(comm, plan, options, &radix_k_schedule, counters);
-      }};
+  static const CompositingStrategy strategy = scheduled_strategy<&radix_k_schedule>("radix-k");
   return strategy;
 }
 

@@ -95,4 +95,21 @@ Image8 assemble_scheduled(Communicator& comm, const DirectSendPlan& plan,
                           const DirectSendOptions& options, ScheduleFn schedule,
                           DirectSendCounters& counters);
 
+// The strategy `name` whose rounds `Schedule` lists: the three entry points of
+// CompositingStrategy, each the scheduled engine's, as plain function pointers.
+template <ScheduleFn Schedule>
+CompositingStrategy scheduled_strategy(const char* name) {
+  return {name,
+          [](Communicator& comm, const DirectSendPlan& plan, const DirectSendOptions& options) {
+            return begin_scheduled_node(comm, plan, options, Schedule);
+          },
+          [](Communicator& comm, const DirectSendPlan& plan, const DirectSendOptions& options) {
+            begin_scheduled_master(comm, plan, options, Schedule);
+          },
+          [](Communicator& comm, const DirectSendPlan& plan, const DirectSendOptions& options,
+             DirectSendCounters& counters) {
+            return assemble_scheduled(comm, plan, options, Schedule, counters);
+          }};
+}
+
 }  // namespace sortlast

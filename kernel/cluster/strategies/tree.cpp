@@ -33,18 +33,7 @@ std::vector<NodeSchedule> tree_schedule(const DirectSendPlan& plan,
 }  // namespace
 
 const CompositingStrategy& tree_strategy() {
-  static const CompositingStrategy strategy{
-      "tree",
-      [](Communicator& comm, const DirectSendPlan& plan, const DirectSendOptions& options) {
-        return begin_scheduled_node(comm, plan, options, &tree_schedule);
-      },
-      [](Communicator& comm, const DirectSendPlan& plan, const DirectSendOptions& options) {
-        begin_scheduled_master(comm, plan, options, &tree_schedule);
-      },
-      [](Communicator& comm, const DirectSendPlan& plan, const DirectSendOptions& options,
-         DirectSendCounters& counters) {
-        return assemble_scheduled(comm, plan, options, &tree_schedule, counters);
-      }};
+  static const CompositingStrategy strategy = scheduled_strategy<&tree_schedule>("tree");
   return strategy;
 }
 
