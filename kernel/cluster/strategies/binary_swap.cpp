@@ -18,7 +18,8 @@ std::vector<NodeSchedule> binary_swap_schedule(const DirectSendPlan& plan,
 }  // namespace
 
 const CompositingStrategy& binary_swap_strategy() {
-  static const CompositingStrategy strategy = scheduled_strategy<&binary_swap_schedule>("binary-swap");
+  static const CompositingStrategy strategy =
+      scheduled_strategy<&binary_swap_schedule>("binary-swap");
   return strategy;
 }
 
