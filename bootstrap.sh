@@ -5,7 +5,8 @@
 #                            simulate the default experiment (out/default-TIMESTAMP/)
 #   bash bootstrap.sh test   build, then run every test: CTest, pytest in the venv, then the
 #                            instrumented builds (the sanitize and tsan jobs below)
-#   bash bootstrap.sh sanitize   ASan + UBSan build (build-asan, clang) of the whole CTest suite,
+#   bash bootstrap.sh sanitize   ASan + UBSan build (build-asan, clang) of the CTest suite (all but
+#                            the MPI ranks and four heavy renders: ASAN_SKIPPED below),
 #                            with the libFuzzer harnesses' short runs (label fuzz, 4 s each)
 #   bash bootstrap.sh tsan   ThreadSanitizer build (build-tsan) of the kernel tests but [cli]: the
 #                            threaded node renderer, threaded loopback ranks, multi-threaded renders
@@ -133,10 +134,15 @@ build_instrumented() {
 # ASan + UBSan over every CTest test, the fuzzers' short runs included (SORTLAST_FUZZ implies
 # address,undefined and adds coverage). The runtimes' options are compiled in
 # (tests/sanitizers/sanitizer_defaults.cpp); the symbolizer names lines.
+# Not under ASan (CI time: they are the slowest there and run in the plain CTest job): the MPI
+# ranks (label mpi; mpirun of instrumented ranks), and four heavy renders whose code the smaller
+# render and simulator tests run under ASan too.
+ASAN_SKIPPED="shipped platforms are calibrated|occlusion saves segments on a dense scene"
+ASAN_SKIPPED+="|the scalar marcher renders the head CT|the Debian head CT renders"
 sanitize_tests() {
   build_instrumented "$ASAN_BUILD" all -DSORTLAST_FUZZ=ON -DSORTLAST_FUZZ_SECONDS=4
   ASAN_SYMBOLIZER_PATH=/usr/bin/llvm-symbolizer-14 \
-    ctest --test-dir "$ASAN_BUILD" --output-on-failure -j "$(nproc)"
+    ctest --test-dir "$ASAN_BUILD" --output-on-failure -j "$(nproc)" -LE mpi -E "$ASAN_SKIPPED"
 }
 
 # ThreadSanitizer over the kernel's test executable: every render there runs on several
