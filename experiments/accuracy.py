@@ -24,6 +24,7 @@ import math
 import os
 import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -34,7 +35,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 import sortlast  # noqa: E402
 from experiments.reportlib import csv_text, markdown_table, write_atomic  # noqa: E402
-from experiments import entry  # noqa: E402
+from experiments import entry, generated  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -163,21 +164,18 @@ def transport(quick: bool, jobs: int) -> list[dict]:
             f"cluster@platform={REPO / 'platforms' / 'paper-cluster-64.xml'}"]
     if quick:
         base += ["image@width=64", "image@height=48"]
-    rows = []
+    # One run, the bricks built once: transport x compression x node count.
+    with tempfile.TemporaryDirectory(prefix="accuracy-transport-") as tmp:
+        sweep = generated.with_sweep(experiment, [
+            ("compositing@transport", ["float32", "rgba8"]),
+            ("compositing@compression", ["none", "lzo"]),
+            ("cluster@nodes", nodes.split())], Path(tmp) / "transport.xml")
+        rows, images = sortlast.run_experiment(sweep, base, images=True, jobs=jobs)
     frames = {}
-    for transport_ in ("float32", "rgba8"):
-        for compression in ("none", "lzo"):
-            for n in nodes.split():
-                overrides = base + [f"compositing@transport={transport_}",
-                                    f"compositing@compression={compression}",
-                                    f"cluster@nodes={n}"]
-                result, images = sortlast.run_experiment(experiment, overrides, images=True,
-                                                         jobs=jobs)
-                row = result[0]
-                frames[(transport_, compression, int(n))] = images[0]
-                rows.append(row)
-                log(f"  {transport_} {compression} {n} nodes: {row['frame_time_s'] * 1e3:.1f} ms,"
-                    f" {row['bytes_sent']} bytes")
+    for row, image in zip(rows, images):
+        frames[(row["transport"], row["compression"], row["nodes"])] = image
+        log(f"  {row['transport']} {row['compression']} {row['nodes']} nodes: "
+            f"{row['frame_time_s'] * 1e3:.1f} ms, {row['bytes_sent']} bytes")
     reference = frames[("float32", "none", 1)]
     out = []
     for row in rows:

@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <!-- Marchesin & Ma 2010, Figures 11 and 12: the supernova with transparent isosurfaces at 8 % and
      at 15 % opacity, with and without cross-node occlusion (LZO on), 1 to 32 dual-core nodes,
-     1024x768, step 0.25 voxel. The 864^3 procedural stand-in (kernel/data/generators/README.md):
+     1024x768, step 0.25 voxel, opacity per sample (experiments/README.md, "Paper scenes"). The 864^3 procedural stand-in (kernel/data/generators/README.md):
      about 4.3 GiB of bricks per transfer function (the two are built one after the other) and
      45 s to build each. The paper gives no numbers here, only claims: 15 % opacity is about 30 %
      faster than 8 % with occlusion, and the occlusion pixels exchanged grow irregularly with the
@@ -10,9 +10,9 @@
   <dataset generator="supernova" size="864" seed="1"/>
   <transfer_functions>
     <transfer_function name="tf8" preset="isosurfaces" centres="0.5 0.8 1.1 1.4"
-                       half_width="0.06" opacity="0.08" unit_length="1"/>
+                       half_width="0.06" opacity="0.08" unit_length="sample"/>
     <transfer_function name="tf15" preset="isosurfaces" centres="0.5 0.8 1.1 1.4"
-                       half_width="0.06" opacity="0.15" unit_length="1"/>
+                       half_width="0.06" opacity="0.15" unit_length="sample"/>
   </transfer_functions>
   <camera projection="perspective" fov="30" azimuth="30" elevation="20"/>
   <image width="1024" height="768"/>

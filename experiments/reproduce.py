@@ -34,7 +34,7 @@ import sortlast
 from experiments import plotting
 from sortlast._compare import key_text
 from experiments.reportlib import csv_text, markdown_table, write_atomic
-from experiments import entry
+from experiments import bands, entry
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -387,21 +387,33 @@ def plots(runs: dict[str, dict], out: Path) -> list[tuple[str, Path]]:
     return made
 
 
-def final_images(out: Path, quick: bool, jobs: int) -> list[tuple[str, Path]]:
-    """The final frame of each dataset, simulated on 8 nodes with compression and occlusion."""
+# The configuration whose final frame goes into the report: 8 nodes, compression and occlusion.
+IMAGE_LABELS = {"nodes": "8", "compression": "lzo", "occlusion": "on"}
+
+
+def image_config(e: Experiment, quick: bool) -> int:
+    """The index (sweep order) of the experiment's IMAGE_LABELS configuration: its run writes
+    that frame, so the report's image is a frame of the table, not a separate simulation."""
+    experiment = sortlast.load_experiment(os.fspath(REPO / "experiments" / e.file),
+                                          quick_overrides(e) if quick else None)
+    for i, c in enumerate(experiment.configurations):
+        if all(dict(c.labels).get(k) == v for k, v in IMAGE_LABELS.items()):
+            return i
+    raise LookupError(f"experiments/{e.file}: no configuration with {IMAGE_LABELS}")
+
+
+def final_images(out: Path, quick: bool) -> list[tuple[str, Path]]:
+    """The final frame of each dataset from its run (8 nodes, compression and occlusion)."""
     made = []
     for e in EXPERIMENTS:
         if not e.images:
             continue
-        overrides = ["cluster@nodes=8", "compositing@compression=lzo", "occlusion@enabled=on"]
-        if quick:
-            overrides += quick_overrides(e)
-        _, frames = sortlast.run_experiment(REPO / "experiments" / e.file, overrides, images=True,
-                                            jobs=jobs)
-        path = out / f"{e.name.removeprefix('table2-')}.png"
+        frame = sortlast.read_exr(sortlast._sortlast._image_stem(
+            os.fspath(out / "runs" / e.name), image_config(e, quick)) + ".exr")
+        path = out / "images" / f"{e.name.removeprefix('table2-')}.png"
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + ".tmp.png")
-        sortlast.write_png(frames[0], str(tmp))
+        sortlast.write_png(frame, str(tmp))
         tmp.replace(path)
         made.append((e.name.removeprefix("table2-"), path))
     return made
@@ -470,7 +482,7 @@ def accuracy_study(out: Path, quick: bool, jobs: int) -> Path:
     """Speed against error (experiments/accuracy.py) into OUT/accuracy, unless already there."""
     target = out / "accuracy" / "accuracy.md"
     if not target.exists():
-        import accuracy  # noqa: PLC0415  (only when the study runs)
+        from experiments import accuracy  # noqa: PLC0415  (only when the study runs)
         args = ["--out", str(target.parent), "--jobs", str(jobs)] + (["--quick"] if quick else [])
         if accuracy.main(args) != 0:
             raise RuntimeError(f"experiments/accuracy.py {' '.join(args)} failed")
@@ -488,11 +500,22 @@ def host_check(out: Path, quick: bool) -> Optional[Path]:
     return target
 
 
+def prediction_bands(out: Path, quick: bool, jobs: int) -> Path:
+    """Table 2's bands over the uncertain parameters (experiments/bands.py) into OUT/bands;
+    its journaled runs resume."""
+    target = out / "bands" / "bands.md"
+    if not target.exists():
+        args = ["--out", str(target.parent), "--jobs", str(jobs)] + (["--quick"] if quick else [])
+        if bands.main(args) != 0:
+            raise RuntimeError(f"experiments/bands.py {' '.join(args)} failed")
+    return target
+
+
 def mpi_measurements(out: Path, quick: bool) -> Optional[Path]:
     """Measured with MPI against simulated (experiments/mpi_check.py) into OUT/mpi."""
     target = out / "mpi" / "mpi_check.md"
     if not target.exists():
-        import mpi_check  # noqa: PLC0415  (only when the comparison runs)
+        from experiments import mpi_check  # noqa: PLC0415  (only when the comparison runs)
         args = ["--out", str(target.parent)]
         if quick:
             args += ["--ranks", "1", "2", "--rounds", "1", "--repeats", "1",
@@ -524,7 +547,8 @@ def run_all(out: Path, jobs: int, quick: bool) -> dict[str, dict]:
             sortlast.run_experiment(REPO / "experiments" / e.file,
                                     quick_overrides(e) if quick else None, out=run_dir, jobs=jobs,
                                     resume=(run_dir / "journal.jsonl").exists(), progress=progress,
-                                    timeline=e.name.startswith("table2-"))
+                                    timeline=e.name.startswith("table2-"),
+                                    images=[image_config(e, quick)] if e.images else False)
             print(f"    {e.name}: {time.monotonic() - t0:.0f} s", file=sys.stderr, flush=True)
         runs[e.name] = load(run_dir)
     return runs
@@ -557,6 +581,8 @@ def parse_arguments(argv: Optional[list[str]]) -> argparse.Namespace:
     ap.add_argument("--no-host", action="store_true", help="skip the host measurements")
     ap.add_argument("--no-accuracy", action="store_true",
                     help="skip the speed-against-error study (experiments/accuracy.py)")
+    ap.add_argument("--no-bands", action="store_true",
+                    help="skip the prediction bands of Table 2 (experiments/bands.py)")
     ap.add_argument("--no-mpi", action="store_true",
                     help="skip the MPI measurements against the simulation "
                     "(experiments/mpi_check.py)")
@@ -595,6 +621,8 @@ def report_summary(args, comps, cl, host, accuracy_md, mpi_md, seconds: float) -
                            if args.quick else ""))
     md.append("")
     md += summary_lines(comps, cl)
+    if (args.out / "bands" / "bands.csv").exists() and not args.no_bands:
+        md.append(f"- **Prediction bands**: {bands.summary(bands.load_rows(args.out / 'bands'))}")
     if host:
         md.append(f"- **This machine**: measured against simulated in [host_check.md]"
                   f"({host.name}).")
@@ -675,14 +703,18 @@ def main(argv: Optional[list[str]] = None) -> int:
     cl = claims(runs)
     plot_list = plots(runs, out / "plots")
     gantt_list = gantt_charts(runs, out / "plots")
-    images = final_images(out / "images", args.quick, args.jobs)
+    images = final_images(out, args.quick)
     host = None if args.no_host else host_check(out, args.quick)
     fidelity_rows = fidelity(out, args.quick, args.jobs)
     accuracy_md = None if args.no_accuracy else accuracy_study(out, args.quick, args.jobs)
     mpi_md = None if args.no_mpi else mpi_measurements(out, args.quick)
+    bands_md = None if args.no_bands else prediction_bands(out, args.quick, args.jobs)
 
     comp_rows, claim_rows = write_tables(out, runs, comps, cl)
     md = report_summary(args, comps, cl, host, accuracy_md, mpi_md, time.monotonic() - t0)
+    if bands_md:
+        md += included_report(bands_md, "## Prediction bands (Table 2)",
+                              "From `experiments/bands.py` (runs in `bands/runs/`).", "bands/")
     md += ["## The paper's numbers", "", markdown_table(COMPARISON_HEADER, comp_rows)]
     md += ["## Qualitative claims", "", markdown_table(CLAIM_HEADER, claim_rows)]
     md += report_experiments(runs, out, gantt_list)

@@ -3,12 +3,13 @@
      step 0.25 voxel, 1 to 32 dual-Opteron nodes (2 to 64 processors) with and without LZO
      compression and cross-node occlusion; the speedup's reference is one processor without
      either (simulated once). Our beetle is the 512^3 procedural stand-in (kernel/data/generators/README.md), with two
-     transparent isosurfaces (soft tissue and cuticle) at 30 % per mm; the paper's transfer
-     function and view are not given. -->
+     transparent isosurfaces (soft tissue and cuticle) at the Table 2 opacity, 15 % per sample;
+     the paper gives neither transfer function nor view (experiments/README.md, "Paper
+     scenes", says what is decided and what `experiments/bands.py` varies). -->
 <experiment name="table2-beetle">
   <dataset generator="beetle" size="512" seed="1"/>
-  <transfer_function preset="isosurfaces" centres="1200 2400" half_width="300" opacity="0.3"
-                     unit_length="1"/>
+  <transfer_function preset="isosurfaces" centres="1200 2400" half_width="300" opacity="0.15"
+                     unit_length="sample"/>
   <camera projection="perspective" fov="30" azimuth="30" elevation="20"/>
   <image width="1024" height="768"/>
   <render step="0.25" step_unit="voxel" brick_size="32"/>

@@ -3,22 +3,14 @@
      step 0.25 voxel, 1 to 32 dual-Opteron nodes (2 to 64 processors) with and without LZO
      compression and cross-node occlusion; the speedup's reference is one processor without
      either (simulated once). Our head is the Debian cranium CT resampled to 256^3, not the paper's scan, seen from the
-     front. -->
+     front (experiments/README.md, "Paper scenes"). -->
 <experiment name="table2-head">
   <dataset name="head-ct-256"/>
-  <!-- Skin and soft tissue as the default scene's tents (0.15 per mm), bone opaque (0.9 per mm
-       from 1200 HU): a skull as in the paper's Figure 13, so that occlusion has work to save. -->
-  <transfer_function unit_length="1">
-    <point value="-600" color="0.9 0.7 0.6" opacity="0"/>
-    <point value="-500" color="0.9 0.7 0.6" opacity="0.15"/>
-    <point value="-400" color="0.9 0.7 0.6" opacity="0"/>
-    <point value="200" color="1 0.9 0.8" opacity="0"/>
-    <point value="300" color="1 0.9 0.8" opacity="0.15"/>
-    <point value="400" color="1 0.9 0.8" opacity="0"/>
-    <point value="700" color="1 1 1" opacity="0"/>
-    <point value="1200" color="1 1 1" opacity="0.9"/>
-    <point value="3100" color="1 1 1" opacity="0.9"/>
-  </transfer_function>
+  <!-- The paper's one described family (experiments/README.md, "Paper scenes"): transparent
+       isosurfaces at the Table 2 opacity (15 % per sample), on the head's material boundaries:
+       skin (-500 HU), soft tissue (300 HU), bone (1200 HU). -->
+  <transfer_function preset="isosurfaces" centres="-500 300 1200" half_width="100"
+                     opacity="0.15" unit_length="sample"/>
   <camera projection="perspective" fov="30" azimuth="0" elevation="0" distance="549.87"/>
   <image width="1024" height="768"/>
   <render step="0.25" step_unit="voxel" brick_size="32"/>

@@ -3,13 +3,13 @@
      step 0.25 voxel, 1 to 32 dual-Opteron nodes (2 to 64 processors) with and without LZO
      compression and cross-node occlusion; the speedup's reference is one processor without
      either (simulated once). Our supernova is the 864^3 procedural stand-in (kernel/data/generators/README.md) with the
-     15 % transparent isosurfaces of Figure 11; which of its two transfer functions the paper's
-     Table 2 used is not said.
+     15 % transparent isosurfaces of Figure 11, opacity per sample; which of its two transfer
+     functions the paper's Table 2 used is not said (experiments/README.md, "Paper scenes").
      About 4.3 GiB of bricks and 45 s to build them. -->
 <experiment name="table2-supernova">
   <dataset generator="supernova" size="864" seed="1"/>
   <transfer_function preset="isosurfaces" centres="0.5 0.8 1.1 1.4" half_width="0.06"
-                     opacity="0.15" unit_length="1"/>
+                     opacity="0.15" unit_length="sample"/>
   <camera projection="perspective" fov="30" azimuth="30" elevation="20"/>
   <image width="1024" height="768"/>
   <render step="0.25" step_unit="voxel" brick_size="32"/>

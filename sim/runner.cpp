@@ -5,6 +5,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <chrono>
 #include <cstdio>
@@ -15,6 +16,8 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <set>
+#include <thread>
 #include <type_traits>
 
 #include "kernel/data/dataset.h"
@@ -68,6 +71,23 @@ std::string scene_key(const Configuration& c) {
   return key;
 }
 
+// The labels that baseline_of() makes equal: every other sweep value (a camera, an image size, a
+// platform) changes the one-processor frame, so it belongs to the reference's key.
+bool reference_ignores(const std::string& label) {
+  return label == "nodes" || label == "cores_per_node" || label == "compression" ||
+         label == "occlusion";
+}
+
+// Configurations with equal keys share one simulated one-processor reference: the scene key
+// (the bricks) and the configuration's other sweep values. Within one experiment the sweep
+// values are all that configurations differ by.
+std::string reference_key(const Configuration& c) {
+  std::string key = scene_key(c);
+  for (const auto& [label, value] : c.labels)
+    if (!reference_ignores(label)) key += "\n" + label + "=" + value;
+  return key;
+}
+
 // The speedup's reference for `c`: one processor, no compression, no occlusion.
 Configuration baseline_of(const Configuration& c) {
   Configuration base = c;
@@ -100,8 +120,9 @@ std::string fingerprint(const Experiment& x, const RunSettings& s) {
 // One simulation to run: a configuration (index) or a scene's one-processor reference.
 struct Task {
   bool baseline = false;
-  size_t index = 0;  // configuration index (for a baseline: its first configuration)
-  std::string key;   // scene key
+  size_t index = 0;       // configuration index (for a baseline: its first configuration)
+  std::string key;        // scene key
+  std::string reference;  // reference key
 };
 
 // What the journal of an earlier run holds.
@@ -322,7 +343,7 @@ class Run {
     std::vector<ResultRow> rows;
     for (size_t i = 0; i < x_.configurations.size(); ++i) {
       ResultRow row = rows_.at(i);
-      const double base = baselines_.at(scene_key(x_.configurations[i]));
+      const double base = baselines_.at(reference_key(x_.configurations[i]));
       row.speedup = row.frame_time_s > 0 ? base / row.frame_time_s : 0;
       rows.push_back(std::move(row));
     }
@@ -357,6 +378,11 @@ class Run {
     if (s_.jobs < 1)
       throw UserError(SourceLocation{"", 0, "--jobs"}, "must be at least 1, got " +
                                                            std::to_string(s_.jobs));
+    for (const size_t i : s_.image_configs)
+      if (i >= x_.configurations.size())
+        throw UserError(SourceLocation{"", 0, "images"},
+                        "configuration " + std::to_string(i) + " does not exist (the experiment "
+                        "has " + std::to_string(x_.configurations.size()) + ")");
     if (s_.out_dir.empty()) {
       if (s_.images || s_.resume || s_.timeline || s_.trace)
         throw UserError(SourceLocation{"", 0, s_.images     ? "--images"
@@ -414,8 +440,8 @@ class Run {
            (!s_.trace || fs::exists(trace_file(s_, index), ec));
   }
 
-  // Scene by scene, in order of first appearance: the scene's one-processor reference, then its
-  // configurations; each skipped when the journal has it. Grouping by scene bounds the bricks
+  // Scene by scene, in order of first appearance: the scene's one-processor references (one per
+  // reference key), then its configurations; each skipped when the journal has it. Grouping by scene bounds the bricks
   // alive at once (a scene is released when its last simulation ends).
   void plan() {
     std::vector<std::string> keys;
@@ -426,16 +452,20 @@ class Run {
       members[key].push_back(i);
     }
     for (const std::string& key : keys) {
-      const std::vector<size_t>& indices = members[key];
-      if (const auto it = state_.baselines.find(key); it != state_.baselines.end())
-        baselines_[key] = it->second;
-      else
-        tasks_.push_back(Task{true, indices.front(), key});
-      for (const size_t i : indices) {
+      std::set<std::string> references;
+      for (const size_t i : members[key]) {
+        const std::string reference = reference_key(x_.configurations[i]);
+        if (!references.insert(reference).second) continue;
+        if (const auto it = state_.baselines.find(reference); it != state_.baselines.end())
+          baselines_[reference] = it->second;
+        else
+          tasks_.push_back(Task{true, i, key, reference});
+      }
+      for (const size_t i : members[key]) {
         if (journaled(i))
           rows_[i] = state_.rows.at(i);
         else
-          tasks_.push_back(Task{false, i, key});
+          tasks_.push_back(Task{false, i, key, reference_key(x_.configurations[i])});
       }
     }
     for (const Task& t : tasks_) ++pending_per_scene_[t.key];
@@ -454,6 +484,12 @@ class Run {
     }
   }
 
+  bool wants_image(size_t index) const {
+    return s_.images && (s_.image_configs.empty() ||
+                         std::find(s_.image_configs.begin(), s_.image_configs.end(), index) !=
+                             s_.image_configs.end());
+  }
+
   const PreparedScene& scene_for(const Task& t) {
     auto it = scenes_.find(t.key);
     if (it == scenes_.end())
@@ -465,7 +501,7 @@ class Run {
     const Configuration& c = x_.configurations[t.index];
     ChildFiles files;
     files.index = t.index;
-    if (!t.baseline && s_.images) files.image_stem = image_stem(s_, t.index);
+    if (!t.baseline && wants_image(t.index)) files.image_stem = image_stem(s_, t.index);
     if (!t.baseline && s_.timeline) files.timeline = timeline_file(s_, t.index);
     if (!t.baseline && s_.trace) files.trace = trace_file(s_, t.index);
     return start_child(t, t.baseline ? baseline_of(c) : c, scene_for(t), cost_, s_, files);
@@ -490,8 +526,8 @@ class Run {
 
   void record(const Task& t, const ResultRow& row) {
     if (t.baseline) {
-      baselines_[t.key] = row.frame_time_s;
-      if (journal_) journal_->add_baseline(t.key, row.frame_time_s);
+      baselines_[t.reference] = row.frame_time_s;
+      if (journal_) journal_->add_baseline(t.reference, row.frame_time_s);
     } else {
       rows_[t.index] = row;
       if (journal_) journal_->add_row(t.index, row);
@@ -537,7 +573,10 @@ PreparedScene prepare_scene(const Configuration& c) {
   s.source = open_dataset(c.scene.dataset);
   RendererOptions options = c.scene.renderer;
   options.params.step_mm = resolve_step_mm(c.scene, s.source->info());
-  options.build_threads = std::max(1, c.scene.threads);
+  // The bricks are the same for any thread count, and the parent builds them while at most
+  // its jobs run: every hardware thread shortens the wait for a scene's first simulation.
+  options.build_threads =
+      std::max({1, c.scene.threads, static_cast<int>(std::thread::hardware_concurrency())});
   s.renderer = std::make_unique<Renderer>(*s.source, c.scene.transfer_function, options);
   return s;
 }

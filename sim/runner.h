@@ -29,6 +29,8 @@ struct RunSettings {
   std::string out_dir;  // results directory (results.csv/json/md, journal, images); "" = none
   std::vector<std::string> engine_args;  // SimGrid options, e.g. "--cfg=network/TCP-gamma:0"
   bool images = false;  // write each configuration's final frame to out_dir/images (EXR + PNG)
+  // With images: only these configurations' frames (indices in sweep order); empty = every one.
+  std::vector<size_t> image_configs;
   bool timeline = false;  // write each configuration's phase intervals to out_dir/timelines
   bool trace = false;  // write each configuration's Paje trace (sim/paje_trace.h) to out_dir/traces
   bool force = false;   // overwrite results already in out_dir (and discard a journal)

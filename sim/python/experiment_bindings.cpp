@@ -52,12 +52,13 @@ py::dict progress_dict(const sim::RunProgress& p) {
 }
 
 py::list run(const Experiment& experiment, const std::string& out_dir, int jobs, bool resume,
-             bool images, bool timeline, bool force, const std::vector<std::string>& engine_args,
-             const py::object& progress) {
+             bool images, const std::vector<size_t>& image_configs, bool timeline, bool force,
+             const std::vector<std::string>& engine_args, const py::object& progress) {
   sim::RunSettings settings;
   settings.out_dir = out_dir;
   settings.engine_args = engine_args;
   settings.images = images;
+  settings.image_configs = image_configs;
   settings.timeline = timeline;
   settings.force = force;
   settings.resume = resume;
@@ -151,7 +152,8 @@ list of "key=value" strings; an override of a swept key replaces that sweep dime
 raise UserError naming file:line and the field.)");
 
   m.def("_run_experiment", &run, py::arg("experiment"), py::arg("out_dir"), py::arg("jobs"),
-        py::arg("resume"), py::arg("images"), py::arg("timeline"), py::arg("force"),
+        py::arg("resume"), py::arg("images"), py::arg("image_configs"), py::arg("timeline"),
+        py::arg("force"),
         py::arg("engine_args"),
         py::arg("progress"),
         "The simulator's run_experiment; use sortlast.run_experiment. Returns the rows of "

@@ -18,7 +18,9 @@ from experiments import reproduce
 @pytest.fixture(scope="module")
 def report(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("report")
-    args = ["--quick", "--no-host", "--no-accuracy", "--no-mpi", "--jobs", "2", "--out",
+    # The bands run in test_bands.py (one dataset: CI time).
+    args = ["--quick", "--no-host", "--no-accuracy", "--no-mpi", "--no-bands", "--jobs", "2",
+            "--out",
             str(out)]
     assert reproduce.main(args) == 0
     return out
@@ -108,7 +110,9 @@ def test_runs_keep_their_invariants(report: Path) -> None:
 def test_a_second_invocation_resumes_from_the_finished_runs(report: Path, capsys) -> None:
     before = {e.name: (report / "runs" / e.name / "results.json").read_bytes()
               for e in reproduce.EXPERIMENTS}
-    args = ["--quick", "--no-host", "--no-accuracy", "--no-mpi", "--jobs", "2", "--out",
+    # The bands run in test_bands.py (one dataset: CI time).
+    args = ["--quick", "--no-host", "--no-accuracy", "--no-mpi", "--no-bands", "--jobs", "2",
+            "--out",
             str(report)]
     assert reproduce.main(args) == 0
     err = capsys.readouterr().err

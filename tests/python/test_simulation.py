@@ -11,6 +11,7 @@ import pytest
 from support import write_experiment
 
 import sortlast
+from experiments import generated
 
 HOST_COLUMNS = {"host_wall_s", "host_peak_mib"}  # measured on this machine: differ run to run
 
@@ -69,6 +70,28 @@ def test_images_are_the_cli_frames(cli, tmp_path):
         assert frame.shape == (48, 64, 4) and frame.dtype == np.float32
         assert float(frame[..., 3].sum()) > 1.0
         assert np.array_equal(frame, sortlast.read_exr(str(out / "images" / f"config-{i}.exr")))
+    # Only the frames asked for are written, and they are the same frames.
+    some = tmp_path / "some"
+    _, chosen = sortlast.run_experiment(path, out=some, images=[2], jobs=2)
+    assert [f is None for f in chosen] == [True, True, False, True]
+    assert np.array_equal(chosen[2], frames[2])
+    assert sorted(p.name for p in (some / "images").glob("*.exr")) == ["config-2.exr"]
+    with pytest.raises(sortlast.UserError, match="configuration 4 does not exist"):
+        sortlast.run_experiment(path, out=tmp_path / "bad", images=[4])
+
+
+def test_each_view_has_its_own_reference(tmp_path):
+    """The speedup's one-processor reference is shared by node counts, never by image sizes."""
+    path = write_experiment(tmp_path, nodes="1 2")
+    swept = generated.with_sweep(path, [("cluster@nodes", ["1", "2"]),
+                                        ("image@width", ["32", "128"])], tmp_path / "views.xml")
+    rows = sortlast.run_experiment(swept, jobs=2)
+    reference = {}
+    for r in rows:
+        reference.setdefault(r["width"], set()).add(round(r["speedup"] * r["frame_time_s"], 12))
+    assert all(len(v) == 1 for v in reference.values()), reference
+    assert reference[128] != reference[32]
+    assert min(reference[128]) > min(reference[32])  # four times the pixels to render
 
 
 def test_progress_reports_every_configuration(tmp_path):

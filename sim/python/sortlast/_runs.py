@@ -22,7 +22,7 @@ def run_experiment(
     out: Optional[PathLike] = None,
     jobs: int = 1,
     resume: bool = False,
-    images: bool = False,
+    images: Union[bool, Iterable[int]] = False,
     timeline: bool = False,
     force: bool = False,
     progress: Optional[Callable[[dict], None]] = None,
@@ -39,7 +39,8 @@ def run_experiment(
     jobs: configurations simulated at once, each in its own forked process (SimGrid runs one
         engine per process).
     resume: continue the interrupted run whose journal is in out, keeping what finished.
-    images: also return each configuration's final frame.
+    images: also return each configuration's final frame; or a list of configuration indices
+        (sweep order) whose frames alone are written and returned (the others' are None).
     timeline: write each configuration's phase intervals and critical path to
         out/timelines/config-<index>.csv (experiments/README.md "Timelines"; needs out;
         `python -m experiments.plotting gantt` draws them).
@@ -63,25 +64,36 @@ def run_experiment(
             )
     else:
         experiment = _sortlast.load_experiment(os.fspath(experiment), overrides)
+    image_configs: list[int] = []
+    if not isinstance(images, bool):
+        image_configs = sorted({int(i) for i in images})
+        if not image_configs:
+            raise ValueError("images: an empty list of configurations (pass images=False)")
+        images = True
     if out is None and timeline:
         raise ValueError("timeline=True needs out: the timelines are files in out/timelines")
     if out is None and images:
         with tempfile.TemporaryDirectory(prefix="sortlast-run-") as tmp:
-            return _run(experiment, tmp, jobs, resume, True, timeline, force, progress,
-                        engine_args)
+            return _run(experiment, tmp, jobs, resume, (True, image_configs), timeline, force,
+                        progress, engine_args)
     out_dir = "" if out is None else os.fspath(out)
-    return _run(experiment, out_dir, jobs, resume, images, timeline, force, progress, engine_args)
+    return _run(experiment, out_dir, jobs, resume, (images, image_configs), timeline, force,
+                progress, engine_args)
 
 
 def _run(experiment, out_dir, jobs, resume, images, timeline, force, progress, engine_args):
+    """images: (whether frames are written, the configurations whose are; [] = every one)."""
+    wanted, only = images
     rows = _sortlast._run_experiment(
-        experiment, out_dir, int(jobs), bool(resume), bool(images), bool(timeline), bool(force),
-        list(engine_args), progress,
+        experiment, out_dir, int(jobs), bool(resume), bool(wanted), list(only), bool(timeline),
+        bool(force), list(engine_args), progress,
     )
-    if not images:
+    if not wanted:
         return rows
     frames = [
-        _sortlast.read_exr(_sortlast._image_stem(out_dir, i) + ".exr") for i in range(len(rows))
+        _sortlast.read_exr(_sortlast._image_stem(out_dir, i) + ".exr")
+        if not only or i in only else None
+        for i in range(len(rows))
     ]
     return rows, frames
 

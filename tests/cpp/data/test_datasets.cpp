@@ -576,6 +576,30 @@ TEST_CASE("generators: deterministic, thread-independent, regions match", "[data
   }
 }
 
+// The simulator builds bricks with every hardware thread: the bricks must not depend on it.
+TEST_CASE("bricks built with 1 and 3 threads are identical", "[datasets][generators]") {
+  auto source = open_dataset(dataset_from_options("supernova", {"size=40 36 32", "seed=5"}));
+  const BrickLayout layout(source->info().dims, 8, 1);
+  // Cull the low-entropy bricks, so that culled and kept bricks are both compared.
+  const TransparencyTest transparent = [](float, float hi) { return hi < 0.2f; };
+  const BrickedVolume one(*source, layout, transparent, 1);
+  const BrickedVolume three(*source, layout, transparent, 3);
+  REQUIRE(one.stats().culled > 0);
+  REQUIRE(one.stats().kept > 0);
+  for (int64_t id = 0; id < layout.brick_count(); ++id) {
+    const Brick& a = one.brick(id);
+    const Brick& b = three.brick(id);
+    INFO("brick " << id);
+    REQUIRE(a.culled == b.culled);
+    REQUIRE(a.value_min == b.value_min);
+    REQUIRE(a.value_max == b.value_max);
+    REQUIRE(a.empty_distance == b.empty_distance);
+    if (!a.culled)
+      REQUIRE(std::memcmp(a.data.get(), b.data.get(),
+                          size_t(a.storage_voxels()) * 4 * sizeof(float)) == 0);
+  }
+}
+
 TEST_CASE("generators: shapes and documented ranges", "[datasets][generators]") {
   SupernovaSource nova({48, 48, 48}, 1);
   REQUIRE(nova.info().window.lo == 0.0);

@@ -1,0 +1,306 @@
+#!/usr/bin/env python3
+"""Prediction bands for Table 2: the default prediction of each of the paper's speedups at 64
+processors, and how far it moves over the parameters the paper leaves uncertain.
+
+    .venv/bin/python -m experiments.bands [--out report/bands] [--jobs 2]
+        [--datasets supernova beetle head]
+
+The parameters and their ranges are declared in experiments/README.md, "Paper scenes", from the
+paper's text or common practice, not from Table 2. Each uncertain parameter is varied alone
+around the default (one at a time), and each variation is one run of the Table 2 experiment at
+32 nodes (its four compression x occlusion cells and its own 1-processor reference) into
+OUT/runs/DATASET/VARIATION, journaled: an interrupted run, started again with the same
+arguments, keeps what had finished. OUT/bands.md and bands.csv hold the table `paper | default
+| band min-max | paper inside?` with each band's width, and OUT/bands-DATASET.png the plot.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional
+from xml.etree import ElementTree
+
+import sortlast
+from experiments import entry, generated, plotting
+from experiments.reportlib import csv_text, markdown_table, write_atomic
+
+REPO = Path(__file__).resolve().parent.parent
+NODES = 32  # the paper's 64 processors: 32 dual-processor nodes
+
+DATASETS = {
+    "supernova": "table2-supernova.xml",
+    "beetle": "table2-beetle.xml",
+    "head": "table2-head.xml",
+}
+
+# The one conditions of Table 2's three rows, with the paper's wording.
+CELLS = [
+    ("lzo", "off", "with compression, without occlusion"),
+    ("none", "on", "without compression, with occlusion"),
+    ("lzo", "on", "with compression and occlusion"),
+]
+
+
+@dataclass
+class Group:
+    """One uncertain parameter, swept over its values in one run (the bricks are built once
+    per transfer function of the run, shared by every value that keeps it)."""
+    parameter: str       # as experiments/README.md names it
+    key: str             # the sweep key
+    values: list[str]    # its values in this run
+    labels: list[str]    # each value's name in the report
+
+    @property
+    def slug(self) -> str:
+        return "".join(c if c.isalnum() else "-" for c in self.parameter).strip("-").lower()
+
+
+def attribute(root: ElementTree.Element, element: str, name: str, default: str) -> str:
+    """An attribute of the experiment's first <element> (its default when absent)."""
+    found = root.find(element)
+    return found.get(name, default) if found is not None else default
+
+
+def groups(root: ElementTree.Element, voxel_mm: float) -> list[Group]:
+    """The uncertain parameters of experiments/README.md, "Paper scenes" (its band column). The
+    first group holds the default (its middle value): the default prediction."""
+    azimuth = float(attribute(root, "camera", "azimuth", "0"))
+    elevation = float(attribute(root, "camera", "elevation", "0"))
+    az = [f"{azimuth - 30:g}", f"{azimuth:g}", f"{azimuth + 30:g}"]
+    el = [f"{elevation - 20:g}", f"{elevation + 20:g}"]
+    return [
+        Group("view (azimuth)", "camera@azimuth", az, [f"azimuth {a}" for a in az]),
+        Group("view (elevation)", "camera@elevation", el, [f"elevation {e}" for e in el]),
+        convention_group(voxel_mm),
+        Group("isosurface opacity", "transfer_function@opacity", ["0.08"], ["8 %"]),
+        Group("termination", "render@termination", ["combined"], ["combined"]),
+        Group("opaque level", "render@opacity_threshold", ["0.95", "1"], ["0.95", "1"]),
+        Group("network model", "cluster@network", ["LV08"], ["LV08"]),
+    ]
+
+
+def convention_group(voxel_mm: float) -> Group:
+    """Opacity per voxel and per mm: one value where the voxel is 1 mm."""
+    voxel = f"{voxel_mm:.9g}"
+    if voxel == "1":
+        return Group("opacity convention", "transfer_function@unit_length", ["1"],
+                     ["per voxel (= per mm)"])
+    return Group("opacity convention", "transfer_function@unit_length", [voxel, "1"],
+                 ["per voxel", "per mm"])
+
+
+def step_in_voxels(root: ElementTree.Element, xml: Path) -> float:
+    """The render step in voxels (the per-voxel opacity convention needs the voxel)."""
+    if attribute(root, "render", "step_unit", "voxel") != "voxel":
+        raise ValueError(f"{xml}: render@step_unit must be voxel for the per-voxel band")
+    return float(attribute(root, "render", "step", "0.5"))
+
+
+def group_experiment(xml: Path, group: Group, path: Path) -> Path:
+    """The Table 2 experiment with its sweep replaced by 32 nodes x compression x occlusion x
+    the group's values."""
+    return generated.with_sweep(xml, [("cluster@nodes", [str(NODES)]),
+                                      ("compositing@compression", ["none", "lzo"]),
+                                      ("occlusion@enabled", ["off", "on"]),
+                                      (group.key, group.values)], path)
+
+
+def quick_overrides(root: ElementTree.Element) -> list[str]:
+    """--quick: the reduced sizes of `reproduce.py --quick` (the numbers mean nothing)."""
+    out = ["image@width=64", "image@height=48"]
+    if root.find("dataset").get("generator"):
+        out += ["dataset@size=96", "render@brick_size=8"]
+    return out
+
+
+def run_group(xml: Path, group: Group, out: Path, jobs: int, quick: bool) -> list[dict]:
+    run_dir = out / "runs" / xml.stem / group.slug
+    if (run_dir / "results.json").exists():
+        return plotting.load_results(run_dir)["rows"]
+    print(f"  {xml.stem}: {group.parameter} = {' '.join(group.labels)}", file=sys.stderr,
+          flush=True)
+    swept = group_experiment(xml, group, out / "experiments" / f"{xml.stem}-{group.slug}.xml")
+    overrides = quick_overrides(ElementTree.parse(xml).getroot()) if quick else None
+    return sortlast.run_experiment(swept, overrides, out=run_dir, jobs=jobs,
+                                   resume=(run_dir / "journal.jsonl").exists())
+
+
+def cell_speedup(rows: list[dict], key: str, value: str, compression: str,
+                 occlusion: str) -> float:
+    for r in rows:
+        if r["compression"] == compression and r["occlusion"] == occlusion and \
+                str(r.get(key)) == value:
+            return float(r["speedup"])
+    raise LookupError(f"no row with {key} {value}, compression {compression}, "
+                      f"occlusion {occlusion}")
+
+def paper_values(xml: Path) -> dict[tuple[str, str], float]:
+    """Table 2's values from the experiment's <paper> element, by (compression, occlusion)."""
+    experiment = sortlast.load_experiment(os.fspath(xml), [f"cluster@nodes={NODES}"])
+    return {(p["match"]["compression"], p["match"]["occlusion"]): float(p["value"])
+            for p in experiment.paper if p["quantity"] == "speedup"}
+
+
+@dataclass
+class BandRow:
+    dataset: str
+    cell: str
+    paper: float
+    default: float
+    low: float
+    high: float
+    low_by: str   # the variation giving the band's lower end
+    high_by: str
+
+    @property
+    def inside(self) -> bool:
+        return self.low <= self.paper <= self.high
+
+    @property
+    def width(self) -> float:
+        """The band's width relative to the default prediction."""
+        return (self.high - self.low) / self.default if self.default else math.nan
+
+    @property
+    def error(self) -> float:
+        return (self.default - self.paper) / self.paper
+
+
+def dataset_bands(name: str, out: Path, jobs: int, quick: bool) -> tuple[list[BandRow], dict]:
+    """Runs every group of one dataset; returns its band rows and the speedups per variation
+    ({(compression, occlusion): [(variation, speedup)]}, the default first) for the plot."""
+    xml = REPO / "experiments" / DATASETS[name]
+    root = ElementTree.parse(xml).getroot()
+    first = groups(root, math.nan)[0]
+    first_rows = run_group(xml, first, out, jobs, quick)
+    # The voxel (the smallest spacing) in mm, from the default's step: step_mm / step in voxels.
+    voxel_mm = float(first_rows[0]["step_mm"]) / step_in_voxels(root, xml)
+    per_cell: dict[tuple[str, str], list[tuple[str, float]]] = {}
+    default_value = first.values[len(first.values) // 2]
+    for compression, occlusion, _ in CELLS:
+        per_cell[(compression, occlusion)] = [("default", cell_speedup(
+            first_rows, first.key, default_value, compression, occlusion))]
+    for g in groups(root, voxel_mm):
+        rows = first_rows if g.key == first.key else run_group(xml, g, out, jobs, quick)
+        for value, label in zip(g.values, g.labels):
+            if g.key == first.key and value == default_value:
+                continue
+            for compression, occlusion, _ in CELLS:
+                per_cell[(compression, occlusion)].append(
+                    (f"{g.parameter}: {label}",
+                     cell_speedup(rows, g.key, value, compression, occlusion)))
+    return band_rows(name, per_cell, paper_values(xml)), per_cell
+
+
+def band_rows(name: str, per_cell: dict, paper: dict[tuple[str, str], float]) -> list[BandRow]:
+    """One row per Table 2 cell: the default (the first variation) and the range over all."""
+    bands = []
+    for compression, occlusion, wording in CELLS:
+        values = per_cell[(compression, occlusion)]
+        low = min(values, key=lambda lv: lv[1])
+        high = max(values, key=lambda lv: lv[1])
+        bands.append(BandRow(name, wording, paper[(compression, occlusion)], values[0][1],
+                             low[1], high[1], low[0], high[0]))
+    return bands
+
+
+def plot_dataset(name: str, bands: list[BandRow], per_cell: dict, path: Path) -> Path:
+    import matplotlib  # noqa: PLC0415  (only when plotting)
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    for i, (b, (compression, occlusion, _)) in enumerate(zip(bands, CELLS)):
+        values = [s for _, s in per_cell[(compression, occlusion)]]
+        ax.scatter([i] * len(values), values, s=12, color="0.6", zorder=2,
+                   label="one variation" if i == 0 else None)
+        ax.vlines(i, b.low, b.high, color="tab:blue", lw=6, alpha=0.35, zorder=1,
+                  label="band" if i == 0 else None)
+        ax.scatter([i], [b.default], marker="D", color="tab:blue", zorder=3,
+                   label="default" if i == 0 else None)
+        ax.scatter([i], [b.paper], marker="*", s=120, color="tab:red", zorder=4,
+                   label="paper" if i == 0 else None)
+    ax.set_xticks(range(len(bands)))
+    ax.set_xticklabels([f"{c}, occl. {o}" for c, o, _ in CELLS])
+    ax.set_ylabel("speedup at 64 processors")
+    ax.set_title(f"Table 2, {name}: default prediction and band")
+    ax.legend(fontsize=8)
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    write_dir = path.parent
+    write_dir.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
+
+
+HEADER = ["dataset", "Table 2 row", "paper", "default", "rel. error", "band min–max",
+          "width", "paper inside?", "lower end by", "upper end by"]
+
+
+def table_rows(bands: list[BandRow]) -> list[list[str]]:
+    return [[b.dataset, b.cell, f"{b.paper:g}", f"{b.default:.3g}", f"{b.error * 100:+.1f} %",
+             f"{b.low:.3g}–{b.high:.3g}", f"{b.width * 100:.0f} %",
+             "yes" if b.inside else "no", b.low_by, b.high_by] for b in bands]
+
+
+def summary(bands: list[BandRow]) -> str:
+    errors = sorted(abs(b.error) for b in bands)
+    median = errors[len(errors) // 2] if len(errors) % 2 else \
+        (errors[len(errors) // 2 - 1] + errors[len(errors) // 2]) / 2
+    inside = sum(b.inside for b in bands)
+    return (f"Table 2: default prediction's median |rel. error| {median * 100:.1f} % "
+            f"(max {errors[-1] * 100:.1f} %); {inside} of {len(bands)} paper values inside "
+            f"their band; median band width {sorted(b.width for b in bands)[len(bands) // 2] * 100:.0f} %"
+            " of the default.")
+
+
+def write_report(out: Path, bands: list[BandRow], plots: list[Path]) -> None:
+    md = ["# Prediction bands for Table 2", "", summary(bands), "",
+          "Each band is the range of the speedup over the uncertain parameters of "
+          "experiments/README.md, \"Paper scenes\", varied one at a time around the default; "
+          "*width* is (max − min) / default. Runs: `runs/EXPERIMENT/VARIATION/`.", "",
+          markdown_table(HEADER, table_rows(bands))]
+    md += [f"![{p.stem}]({p.name})\n" for p in plots]
+    csv_rows = [[b.dataset, b.cell, b.paper, b.default, b.low, b.high, b.width, b.inside,
+                 b.low_by, b.high_by] for b in bands]
+    write_atomic(out / "bands.csv", csv_text(
+        ["dataset", "row", "paper", "default", "band_min", "band_max", "width", "inside",
+         "lower_end_by", "upper_end_by"], csv_rows))
+    write_atomic(out / "bands.md", "\n".join(md))
+
+
+def load_rows(out: Path) -> list[BandRow]:
+    """The band rows that write_report put in OUT/bands.csv."""
+    import csv  # noqa: PLC0415
+    with open(out / "bands.csv", newline="", encoding="utf-8") as f:
+        return [BandRow(r["dataset"], r["row"], float(r["paper"]), float(r["default"]),
+                        float(r["band_min"]), float(r["band_max"]), r["lower_end_by"],
+                        r["upper_end_by"]) for r in csv.DictReader(f)]
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", type=Path, default=REPO / "report" / "bands")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--quick", action="store_true",
+                    help="reduced sizes, as reproduce.py --quick (for tests; numbers mean nothing)")
+    ap.add_argument("--datasets", nargs="+", choices=list(DATASETS), default=list(DATASETS))
+    args = ap.parse_args(argv)
+    all_bands, plots = [], []
+    for name in args.datasets:
+        bands, per_cell = dataset_bands(name, args.out, args.jobs, args.quick)
+        all_bands += bands
+        plots.append(plot_dataset(name, bands, per_cell, args.out / f"bands-{name}.png"))
+    write_report(args.out, all_bands, plots)
+    print(summary(all_bands))
+    return 0
+
+
+if __name__ == "__main__":
+    entry.run(main, "bands", (LookupError, ValueError, RuntimeError, OSError))

@@ -1,0 +1,35 @@
+"""Experiment files written by the tools from one of experiments/: the same scene, cluster and
+settings with another sweep, so that a tool's configurations run as one sweep (the bricks built
+once per scene, the jobs in parallel) rather than one run each."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from xml.etree import ElementTree
+
+# Elements whose file attribute is a path relative to the experiment file's folder.
+FILE_ATTRIBUTES = (("cluster", "platform"), ("dataset", "file"), ("cost_model", "file"))
+
+
+def with_sweep(xml: Path, params: list[tuple[str, list[str]]], path: Path) -> Path:
+    """Writes to `path` the experiment `xml` with its <sweep> replaced by `params` (key and its
+    values, in sweep order) and its relative file names made absolute (the copy lives
+    elsewhere). The copy is kept beside the tool's runs: it is their exact input."""
+    tree = ElementTree.parse(xml)
+    root = tree.getroot()
+    sweep = root.find("sweep")
+    if sweep is None:
+        sweep = ElementTree.SubElement(root, "sweep")
+    for p in list(sweep):
+        sweep.remove(p)
+    for key, values in params:
+        ElementTree.SubElement(sweep, "param", {"name": key, "values": " ".join(values)})
+    for element, attribute in FILE_ATTRIBUTES:
+        found = root.find(element)
+        if found is not None and found.get(attribute):
+            found.set(attribute, os.fspath((xml.parent / found.get(attribute)).resolve()))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tree.write(tmp, encoding="unicode", xml_declaration=True)
+    os.replace(tmp, path)
+    return path
