@@ -489,11 +489,23 @@ def accuracy_study(out: Path, quick: bool, jobs: int) -> Path:
     return target
 
 
-def host_check(out: Path, quick: bool) -> Optional[Path]:
+def fitted_cost_model(out: Path) -> Path:
+    """`sortlast calibrate` on this machine, once (OUT/cost-model.xml): the host check and the
+    MPI check simulate this machine with it, not with the shipped calibration of another CPU."""
+    target = out / "cost-model.xml"
+    if not target.exists():
+        subprocess.run([str(REPO / "build" / "sortlast"), "calibrate", "--out", str(target)],
+                       check=True, cwd=REPO)
+    return target
+
+
+def host_check(out: Path, quick: bool, model: Optional[Path]) -> Optional[Path]:
     target = out / "host_check.md"
     if target.exists():
         return target  # measured by an earlier run of the reproduction (resumed)
     args = [sys.executable, "-m", "experiments.host_check", "--out", str(out)]
+    if model:
+        args += ["--cost-model", str(model)]
     if quick:
         args += ["--datasets", "head", "--frames", "2", "--rounds", "1"]
     subprocess.run(args, check=True, cwd=REPO)
@@ -511,12 +523,12 @@ def prediction_bands(out: Path, quick: bool, jobs: int) -> Path:
     return target
 
 
-def mpi_measurements(out: Path, quick: bool) -> Optional[Path]:
+def mpi_measurements(out: Path, quick: bool, model: Optional[Path]) -> Optional[Path]:
     """Measured with MPI against simulated (experiments/mpi_check.py) into OUT/mpi."""
     target = out / "mpi" / "mpi_check.md"
     if not target.exists():
         from experiments import mpi_check  # noqa: PLC0415  (only when the comparison runs)
-        args = ["--out", str(target.parent)]
+        args = ["--out", str(target.parent)] + (["--cost-model", str(model)] if model else [])
         if quick:
             args += ["--ranks", "1", "2", "--rounds", "1", "--repeats", "1",
                      "--cost-model", "shipped",
@@ -704,10 +716,13 @@ def main(argv: Optional[list[str]] = None) -> int:
     plot_list = plots(runs, out / "plots")
     gantt_list = gantt_charts(runs, out / "plots")
     images = final_images(out, args.quick)
-    host = None if args.no_host else host_check(out, args.quick)
+    # The quick variant keeps the shipped model: its numbers mean nothing, and calibrating
+    # takes longer than the rest of it.
+    model = None if args.quick or (args.no_host and args.no_mpi) else fitted_cost_model(out)
+    host = None if args.no_host else host_check(out, args.quick, model)
     fidelity_rows = fidelity(out, args.quick, args.jobs)
     accuracy_md = None if args.no_accuracy else accuracy_study(out, args.quick, args.jobs)
-    mpi_md = None if args.no_mpi else mpi_measurements(out, args.quick)
+    mpi_md = None if args.no_mpi else mpi_measurements(out, args.quick, model)
     bands_md = None if args.no_bands else prediction_bands(out, args.quick, args.jobs)
 
     comp_rows, claim_rows = write_tables(out, runs, comps, cl)
