@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # sortlast set-up: installs what is missing (Debian packages, the project's Python venv),
 # configures and builds, then runs one job.
-#   bash bootstrap.sh run    build, then render the default scene (EXR + PNG in out/) and
-#                            simulate the default experiment (out/default-TIMESTAMP/)
+#   bash bootstrap.sh run    build, then render the default scene (EXR + PNG in out/),
+#                            simulate the default experiment (out/default-TIMESTAMP/) and
+#                            summarise it (experiments/summary.py: gains per node count, a plot)
 #   bash bootstrap.sh test   build, then run every test: CTest, pytest in the venv, then the
 #                            instrumented builds (the sanitize and tsan jobs below)
 #   bash bootstrap.sh sanitize   ASan + UBSan build (build-asan, clang) of the CTest suite (all but
@@ -222,6 +223,8 @@ case "$job" in
     results=$(fresh_out_dir default)
     "$BUILD/sortlast" run experiments/default.xml --out "$results" --jobs "$(nproc)"
     echo "bootstrap: default experiment simulated in ${SECONDS}s; results in $results/"
+    # One screen: speedup, occlusion's and compression's gain per node count, and the plot.
+    "$VENV/bin/python" -m experiments.summary "$results"
     ;;
   test)
     ctest --test-dir "$BUILD" --output-on-failure -j "$(nproc)"

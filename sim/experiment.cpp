@@ -23,6 +23,7 @@
 #include <pugixml.hpp>
 
 #include "kernel/cluster/strategies/registry.h"
+#include "kernel/data/dataset.h"
 #include "kernel/util/error.h"
 #include "kernel/util/xml.h"
 #include "sim/results.h"
@@ -190,6 +191,40 @@ struct Assignment {
   std::string value;
 };
 
+// The three ways of giving a dataset (dataset@name, @file, @generator); one excludes the others.
+const std::vector<std::string> kDatasetWays = {"name", "file", "generator"};
+
+bool is_dataset_way(const Key& k) {
+  return k.element == "dataset" &&
+         std::find(kDatasetWays.begin(), kDatasetWays.end(), k.attribute) != kDatasetWays.end();
+}
+
+// The attributes of `dataset` that an assignment of another way of giving it replaces: a
+// --set dataset@file=... over <dataset generator="beetle" size="512"> drops generator= and
+// size= (the keys only a generator takes: dataset_source_keys), so that a user who holds the
+// real data need not edit the file; keys every dataset takes (window=, resample=, ...) stay,
+// and so does anything the assignments themselves write.
+std::set<std::string> replaced_dataset_attributes(const pugi::xml_node& dataset,
+                                                  const std::vector<Assignment>& assignments) {
+  std::set<std::string> assigned, out;
+  std::string way;
+  for (const Assignment& a : assignments) {
+    if (a.key.element != "dataset") continue;
+    assigned.insert(a.key.attribute);
+    if (is_dataset_way(a.key)) way = a.key.attribute;
+  }
+  if (!dataset || way.empty()) return out;
+  const std::vector<std::string>& kept = dataset_source_keys(way);
+  for (const std::string& old : kDatasetWays) {
+    if (old == way || !dataset.attribute(old.c_str())) continue;
+    out.insert(old);
+    for (const std::string& k : dataset_source_keys(old))
+      if (std::find(kept.begin(), kept.end(), k) == kept.end()) out.insert(k);
+  }
+  for (const std::string& k : assigned) out.erase(k);
+  return out;
+}
+
 // The experiment's text, and where in it each element and attribute is, for writing values in.
 class ExperimentText {
  public:
@@ -222,6 +257,13 @@ class ExperimentText {
     };
     std::map<std::string, std::string> new_elements;  // element -> its attributes, as text
     std::vector<std::string> new_order;
+    const pugi::xml_node dataset = root.child("dataset");
+    for (const std::string& name : replaced_dataset_attributes(dataset, assignments)) {
+      const pugi::xml_attribute gone = dataset.attribute(name.c_str());
+      if (!gone) continue;
+      // name="value" goes; the blanks around it stay, so no line break is lost.
+      edits[offset(gone.name())] = {value_end(gone) + 1, ""};
+    }
     for (const Assignment& a : assignments) {
       const std::string attr = " " + a.key.attribute + "=\"" + escape_attribute(a.value) + "\"";
       const pugi::xml_node e = root.child(a.key.element.c_str());
@@ -235,12 +277,7 @@ class ExperimentText {
         insert(offset(e.name()) + std::strlen(e.name()), attr);
         continue;
       }
-      const size_t begin = offset(existing.value());
-      const char quote = begin > 0 ? text_[begin - 1] : 0;
-      const size_t end =
-          quote == '"' || quote == '\'' ? text_.find(quote, begin) : std::string::npos;
-      if (end == std::string::npos) throw InternalError("attribute value not found in the text");
-      edits[begin] = {end, escape_attribute(a.value)};
+      edits[offset(existing.value())] = {value_end(existing), escape_attribute(a.value)};
     }
     std::string added;
     if (named_transfer_functions_) added += "<transfer_function preset=\"head-tents\"/>";
@@ -254,6 +291,16 @@ class ExperimentText {
   }
 
  private:
+  // The offset of the quote that closes the attribute's value.
+  size_t value_end(const pugi::xml_attribute& a) const {
+    const size_t begin = offset(a.value());
+    const char quote = begin > 0 ? text_[begin - 1] : 0;
+    const size_t end =
+        quote == '"' || quote == '\'' ? text_.find(quote, begin) : std::string::npos;
+    if (end == std::string::npos) throw InternalError("attribute value not found in the text");
+    return end;
+  }
+
   size_t offset(const char* p) const {
     const char* begin = buffer_.data();
     if (!(p >= begin && p < begin + buffer_.size()))
@@ -596,13 +643,54 @@ void apply_override(const std::string& kv, const ParsedFile& base, bool named_tr
   }
 }
 
+// A dataset given two ways at once (--set dataset@file=... and a sweep over dataset@generator),
+// or a key of one way next to another way (--set dataset@size=512 with --set dataset@file=...):
+// refused at the --set or <param> that brought it, naming the other.
+void check_dataset_ways(const Overrides& o, const std::vector<SweepParam>& sweep) {
+  std::vector<std::pair<Key, SourceLocation>> given;
+  for (size_t i = 0; i < o.fixed.size(); ++i) given.emplace_back(o.fixed[i].key, o.fixed_where[i]);
+  for (const SweepParam& s : sweep) given.emplace_back(s.key, s.where);
+  const std::pair<Key, SourceLocation>* way = nullptr;
+  for (const auto& g : given) {
+    if (!is_dataset_way(g.first)) continue;
+    if (way && !(way->first == g.first))
+      throw UserError(g.second, g.first.text() + " and " + way->first.text() + " (" +
+                                    way->second.to_string() + ") both say what the dataset is; "
+                                    "give one of dataset@name, dataset@file, dataset@generator");
+    way = &g;
+  }
+  if (!way) return;
+  const std::vector<std::string>& own = dataset_source_keys(way->first.attribute);
+  for (const auto& [key, where] : given) {
+    if (key.element != "dataset" || is_dataset_way(key)) continue;
+    if (std::find(own.begin(), own.end(), key.attribute) != own.end()) continue;
+    for (const std::string& other : kDatasetWays) {
+      const std::vector<std::string>& theirs = dataset_source_keys(other);
+      if (std::find(theirs.begin(), theirs.end(), key.attribute) != theirs.end())
+        throw UserError(where, key.text() + " applies only to a dataset given by " + other +
+                                   "=, and " + way->first.text() + " (" + way->second.to_string() +
+                                   ") gives it by " + way->first.attribute + "=");
+    }
+  }
+}
+
 // Each override alone, then each sweep value with the overrides: a failure is reported at the
 // --set or <param> that brought the value.
 void check_values(const ExperimentSource& source, const Overrides& o,
                   const std::vector<SweepParam>& sweep) {
+  // A dataset key comes with the way of giving the dataset that is set, if one is (dims= alone
+  // does not fit a generator, but does with the dataset@file it came with).
+  std::optional<Assignment> way;
+  for (const Assignment& a : o.fixed)
+    if (is_dataset_way(a.key)) way = a;
+  for (const SweepParam& s : sweep)
+    if (is_dataset_way(s.key)) way = Assignment{s.key, s.values.front()};
   for (size_t i = 0; i < o.fixed.size(); ++i) {
+    std::vector<Assignment> alone = {o.fixed[i]};
+    if (way && o.fixed[i].key.element == "dataset" && !is_dataset_way(o.fixed[i].key))
+      alone.push_back(*way);
     try {
-      source.parse({o.fixed[i]}, o.selection);
+      source.parse(alone, o.selection);
     } catch (const UserError& e) {
       throw UserError(o.fixed_where[i], "value '" + o.fixed[i].value +
                                             "': " + without_location(e.what(), source.path));
@@ -683,6 +771,7 @@ Experiment load_experiment(const std::string& path, const std::vector<std::strin
   std::set<std::string> seen;
   for (const std::string& kv : overrides)
     apply_override(kv, base, named_transfer_functions, seen, sweep, o);
+  check_dataset_ways(o, sweep);
   check_values(source, o, sweep);
 
   Experiment x;

@@ -160,6 +160,21 @@ VolumeData load_file(const DatasetSpec& spec) {
   throw InternalError("unhandled format " + format);
 }
 
+// The beetle's fill=, checked against what its body plan (a function of the seed) allows.
+std::optional<double> beetle_fill(const DatasetSpec& spec) {
+  if (!spec.fill) return std::nullopt;
+  const double most = BeetleSource::max_fill(spec.seed);
+  if (*spec.fill > most) {
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "fill %g stretches the insect out of the box: at seed %llu "
+                  "it may span at most %.4f of the z edge (its own height is %.4f)",
+                  *spec.fill, (unsigned long long)spec.seed, most,
+                  BeetleSource::natural_fill(spec.seed));
+    throw UserError(spec.where("fill"), buf);
+  }
+  return spec.fill;
+}
+
 std::unique_ptr<VolumeSource> open_generator(const DatasetSpec& spec) {
   const bool nova = spec.generator == "supernova";
   const int64_t n = nova ? SupernovaSource::kDefaultSize : BeetleSource::kDefaultSize;
@@ -185,7 +200,7 @@ std::unique_ptr<VolumeSource> open_generator(const DatasetSpec& spec) {
   if (nova)
     source = std::make_unique<SupernovaSource>(dims, spec.seed, spec.octaves, spacing);
   else
-    source = std::make_unique<BeetleSource>(dims, spec.seed, spacing);
+    source = std::make_unique<BeetleSource>(dims, spec.seed, spacing, beetle_fill(spec));
   if (spec.window) source->set_window(*spec.window, spec.where("window"));
   return source;
 }
@@ -259,8 +274,19 @@ std::string DatasetSpec::label() const {
 const std::vector<std::string>& dataset_keys() {
   static const std::vector<std::string> keys = {
       "name",    "file", "generator", "format",  "dims",   "type",     "endian",         "header",
-      "spacing", "size", "seed",      "octaves", "window", "resample", "allow_nonfinite"};
+      "spacing", "size", "seed",      "octaves", "fill",   "window",   "resample",
+      "allow_nonfinite"};
   return keys;
+}
+
+const std::vector<std::string>& dataset_source_keys(const std::string& way) {
+  static const std::vector<std::string> file = {"format", "dims", "type", "endian", "header"};
+  static const std::vector<std::string> generator = {"size", "seed", "octaves", "fill"};
+  static const std::vector<std::string> none;
+  if (way == "file") return file;
+  if (way == "generator") return generator;
+  if (way == "name") return none;
+  throw InternalError("dataset_source_keys: '" + way + "' is not name, file or generator");
 }
 
 void apply_dataset_option(DatasetSpec& spec, const std::string& key, const std::string& value,
@@ -312,6 +338,11 @@ void apply_dataset_option(DatasetSpec& spec, const std::string& key, const std::
     const int64_t o = parse_integer(value, where);
     if (o < 1 || o > 8) throw UserError(where, "octaves must be 1 to 8, got " + value);
     spec.octaves = int(o);
+  } else if (key == "fill") {
+    const double f = parse_number(value, where);
+    if (!(f > 0.0 && f <= 1.0))
+      throw UserError(where, "fill is a fraction of the volume's z edge, in (0, 1]; got " + value);
+    spec.fill = f;
   } else if (key == "window") {
     const std::vector<double> w = parse_numbers(value, where);
     if (w.size() != 2) throw UserError(where, "expected two numbers \"lo hi\", got '" + value + "'");
@@ -344,7 +375,7 @@ std::string resolved_format(const DatasetSpec& spec) {
 void validate_dataset_spec(const DatasetSpec& spec) {
   using Kind = DatasetSpec::Kind;
   const std::vector<std::string> raw_keys = {"dims", "type", "endian", "header"};
-  const std::vector<std::string> generator_keys = {"size", "seed", "octaves"};
+  const std::vector<std::string>& generator_keys = dataset_source_keys("generator");
   switch (spec.kind) {
     case Kind::Unset:
       throw UserError(spec.origin, "no dataset: give name= (" + join(kNames) + "), file= or "
@@ -372,6 +403,7 @@ void validate_dataset_spec(const DatasetSpec& spec) {
       forbid(spec, {"format"}, "applies only to file= datasets");
       forbid(spec, raw_keys, "applies only to raw files");
       if (spec.generator != "supernova") forbid(spec, {"octaves"}, "applies only to supernova");
+      if (spec.generator != "beetle") forbid(spec, {"fill"}, "applies only to beetle");
       break;
   }
 }

@@ -9,7 +9,7 @@
 //                 integers, "256 256 108" or 256x256x108) and type=,
 //                 optionally endian=little|big, header=BYTES, spacing=
 //   by generator: generator=supernova|beetle size=N or "NX NY NZ" seed=S (octaves= for the
-//                 supernova); see kernel/data/generators/README.md
+//                 supernova, fill= for the beetle); see kernel/data/generators/README.md
 // Common keys: window="lo hi" (data units; default: the data range, the range a file declares,
 // or a generator's documented range), resample="nx ny nz" (trilinear over the same physical
 // extent; for generators the field is evaluated on the new grid instead), allow_nonfinite=on|off
@@ -59,6 +59,7 @@ struct DatasetSpec {
   std::optional<Index3> size;  // default: the generator's reference size
   uint64_t seed = 1;
   int octaves = 4;             // supernova only
+  std::optional<double> fill;  // beetle only: fraction of the z edge the insect spans
 
   // common
   std::optional<std::array<double, 3>> spacing;  // mm; raw: its spacing (default 1 1 1)
@@ -76,8 +77,14 @@ struct DatasetSpec {
 };
 
 // The keys every dataset accepts (name, file, generator, format, dims, type, endian, header,
-// spacing, size, seed, octaves, window, resample, allow_nonfinite).
+// spacing, size, seed, octaves, fill, window, resample, allow_nonfinite).
 const std::vector<std::string>& dataset_keys();
+
+// The keys that belong to one way of giving a dataset and to no other: for "file", format and
+// the raw layout (format dims type endian header); for "generator", size seed octaves fill; for
+// "name", none. The other keys (spacing window resample allow_nonfinite) apply to every dataset.
+// An experiment's --set dataset@file=... over a generator drops the generator's (sim/experiment).
+const std::vector<std::string>& dataset_source_keys(const std::string& way);
 
 // Parses `value` for `key` into spec. Unknown keys, malformed values and a key given twice are
 // UserErrors at `where`.

@@ -69,7 +69,7 @@ void add_info_command(CLI::App& app) {
       ->required();
   cmd->add_option("options", options->options,
                   "key=value dataset options, the keys of <dataset>: format dims type endian "
-                  "header spacing size seed octaves window resample allow_nonfinite");
+                  "header spacing size seed octaves fill window resample allow_nonfinite");
   cmd->add_option("--brick-size", options->brick_size, "brick edge in voxels (default 32)")
       ->check(CLI::Range(1, 1 << 16));
   cmd->callback([options] { run_info(*options); });

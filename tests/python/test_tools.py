@@ -92,3 +92,46 @@ def test_plotting_command_line(plotting, results_dir, tmp_path):
         assert (tmp_path / "report" / name).stat().st_size > 0
     with pytest.raises(SystemExit):
         plotting.main([str(results_dir), "--quantity", "no_such_column"])
+
+
+def fake_results(nodes=(1, 2, 4)):
+    """A run of nodes x compression x occlusion whose frame times make every gain known:
+    occlusion halves the frame time, LZO takes a quarter off; speedup = 1 / frame time."""
+    rows = []
+    for n in nodes:
+        for compression in ("none", "lzo"):
+            for occlusion in ("off", "on"):
+                t = 1.0 / n * (0.5 if occlusion == "on" else 1) * (0.75 if compression == "lzo"
+                                                                    else 1)
+                rows.append({"nodes": n, "processors": 2 * n, "compression": compression,
+                             "occlusion": occlusion, "frame_time_s": t, "speedup": 1 / t})
+    columns = ["nodes", "processors", "compression", "occlusion", "frame_time_s", "speedup"]
+    return {"experiment": "fake", "columns": columns, "rows": rows, "paper": []}
+
+
+def test_summary_gives_each_gain_per_node_count(tmp_path):
+    from experiments import summary
+    lines = summary.summary_lines(fake_results())
+    assert len(lines) == 3 + 3 and all(len(line) <= 100 for line in lines)
+    assert "occl none" in lines[1] and "lzo occl on" in lines[1]
+    # nodes 4: speedups plain 4, lzo 5.33, occl 8, lzo+occl 10.67; occlusion's gain 2 at each
+    # compression; compression's gain 1.33 at each occlusion setting.
+    assert lines[-1].split() == ["4", "8", "|", "4.00", "5.33", "8.00", "10.67", "|", "2.00",
+                                 "2.00", "|", "1.33", "1.33"]
+    # Without an occlusion dimension: no occlusion gain, and a missing variant is a dash.
+    plain = fake_results()
+    plain["rows"] = [r for r in plain["rows"] if r["occlusion"] == "off"][:-1]
+    lines = summary.summary_lines(plain)
+    assert "occl none" not in lines[1]
+    assert lines[-1].split() == ["4", "8", "|", "4.00", "-", "|", "-"]
+
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "results.json").write_text(json.dumps(fake_results()))
+    done = subprocess.run([sys.executable, "-m", "experiments.summary", tmp_path / "run"],
+                          capture_output=True, text=True, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "run" / "speedup.png").read_bytes()[:4] == b"\x89PNG"
+    assert f"plot: {tmp_path / 'run' / 'speedup.png'}" in done.stdout
+    missing = subprocess.run([sys.executable, "-m", "experiments.summary", tmp_path],
+                             capture_output=True, text=True, cwd=ROOT)
+    assert missing.returncode == 2 and "results.json" in missing.stderr

@@ -98,15 +98,46 @@ std::vector<BeetleSource::Part> build_parts(uint64_t seed) {
 
 float clamp01(float v) { return v < 0.0f ? 0.0f : (v > 1.0f ? 1.0f : v); }
 
+// The z range [lo, hi] the parts cover (surfaces, without the bounding boxes' margins).
+std::array<double, 2> z_extent(const std::vector<BeetleSource::Part>& parts) {
+  double lo = 1.0, hi = 0.0;
+  for (const BeetleSource::Part& p : parts) {
+    const double a = p.ellipsoid ? p.a[2] - p.b[2] : std::min(p.a[2], p.b[2]) - p.radius;
+    const double b = p.ellipsoid ? p.a[2] + p.b[2] : std::max(p.a[2], p.b[2]) + p.radius;
+    lo = std::min(lo, a);
+    hi = std::max(hi, b);
+  }
+  return {lo, hi};
+}
+
 }  // namespace
 
-BeetleSource::BeetleSource(const Index3& dims, uint64_t seed, const std::array<double, 3>& spacing)
+double BeetleSource::natural_fill(uint64_t seed) {
+  const std::array<double, 2> z = z_extent(build_parts(seed));
+  return z[1] - z[0];
+}
+
+double BeetleSource::max_fill(uint64_t seed) {
+  const std::array<double, 2> z = z_extent(build_parts(seed));
+  const double centre = 0.5 * (z[0] + z[1]);
+  return 2.0 * std::min(centre, 1.0 - centre);
+}
+
+BeetleSource::BeetleSource(const Index3& dims, uint64_t seed, const std::array<double, 3>& spacing,
+                           std::optional<double> fill)
     : ProceduralSource(procedural_info("beetle", dims, spacing, ScalarType::UInt16, kValueMax, seed)),
       seed_(seed),
       noise_(splitmix64(seed * 7 + 3)),
       parts_(build_parts(seed)) {
   const int64_t n = std::max(dims[0], std::max(dims[1], dims[2]));
   edge_ = n > 1 ? float(1.0 / double(n - 1)) : 1.0f;
+  if (fill) {
+    SL_CHECK(*fill > 0.0 && *fill <= max_fill(seed));
+    const std::array<double, 2> z = z_extent(parts_);
+    stretched_ = true;
+    z_centre_ = float(0.5 * (z[0] + z[1]));
+    z_shrink_ = float((z[1] - z[0]) / *fill);
+  }
 }
 
 float BeetleSource::value(float px, float py, float pz, int64_t ix, int64_t iy, int64_t iz,
@@ -156,7 +187,8 @@ float BeetleSource::value(float px, float py, float pz, int64_t ix, int64_t iy, 
 }
 
 void BeetleSource::generate_row(int64_t y, int64_t z, int64_t x0, int64_t x1, float* out) const {
-  const float py = unit(1, y), pz = unit(2, z);
+  const float py = unit(1, y);
+  const float pz = stretched_ ? z_centre_ + (unit(2, z) - z_centre_) * z_shrink_ : unit(2, z);
   // Only the parts whose bounding box meets this row are tested per voxel.
   thread_local std::vector<int> parts;
   parts.clear();

@@ -15,10 +15,20 @@
 //
 // Values: uint16 data, integers 0..4095 (12 bits); value_min/max report 0 and 4095 and the
 // default window is [0, 4095]. Cuticle ~1900..3600, soft tissue ~300..700, background 0..40.
+//
+// Occupancy (`fill`): the body plan spans about 0.85 of the box along x (legs) and 0.88 along y
+// (mandible tips to hind tarsi), but only ~0.45 along z (tarsi to the back), so its height is
+// what leaves the volume empty. `fill` (a fraction of the z edge, in (0, max_fill()]) stretches
+// the insect along z about the middle of its height so that it spans that fraction; x and y are
+// unchanged. The real scan, 832x832x494, resampled to a 512^3 grid of cubic voxels stretches the
+// insect's height by 832/494 = 1.68 against its length. Without fill the field is today's, bit
+// for bit; with it, every part (and the noise) is evaluated at the unstretched height, so shells
+// facing +-z thicken with the stretch, as a scan's would.
 #pragma once
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <vector>
 
 #include "kernel/data/generators/noise.h"
@@ -31,7 +41,16 @@ class BeetleSource final : public ProceduralSource {
   static constexpr double kValueMax = 4095.0;
   static constexpr int64_t kDefaultSize = 512;
 
-  BeetleSource(const Index3& dims, uint64_t seed, const std::array<double, 3>& spacing = {1, 1, 1});
+  // fill: the fraction of the z edge the insect spans (see above); nullopt keeps the body plan's
+  // own height. Must lie in (0, max_fill(seed)] (checked: an internal error otherwise; callers
+  // check first and report the user's value).
+  BeetleSource(const Index3& dims, uint64_t seed, const std::array<double, 3>& spacing = {1, 1, 1},
+               std::optional<double> fill = std::nullopt);
+
+  // The body plan's height (fraction of the z edge, about 0.45) for a seed, and the largest
+  // fill that keeps the stretched insect inside the box (about 0.79).
+  static double natural_fill(uint64_t seed);
+  static double max_fill(uint64_t seed);
 
   void generate_row(int64_t y, int64_t z, int64_t x0, int64_t x1, float* out) const override;
   float value_at(const Index3& p) const;  // data units (an integer)
@@ -54,6 +73,11 @@ class BeetleSource final : public ProceduralSource {
 
   uint64_t seed_;
   float edge_;  // anti-aliasing width: one voxel, in unit coordinates
+  // z of the world -> z of the body plan: z_body = z_centre_ + (z - z_centre_) * z_shrink_;
+  // stretched_ false (no fill given) leaves z untouched, so the default field is unchanged.
+  bool stretched_ = false;
+  float z_centre_ = 0.5f;
+  float z_shrink_ = 1.0f;
   LatticeNoise noise_;
   std::vector<Part> parts_;
 };

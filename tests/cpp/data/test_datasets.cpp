@@ -2,6 +2,7 @@
 // for bad input. Temporary files live in a fresh folder under the system temp dir.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstring>
@@ -612,6 +613,51 @@ TEST_CASE("generators: shapes and documented ranges", "[datasets][generators]") 
   auto r = open_dataset(dataset_from_options("beetle", {"size=64", "resample=32"}));
   REQUIRE(r->info().dims == Index3{32, 32, 32});
   REQUIRE(r->info().spacing[0] == Approx(63.0 / 31.0));
+}
+
+// The fraction of brick_size^3 bricks of `s` holding a value above `threshold` (data units).
+double occupied_bricks(const VolumeSource& s, int brick_size, float threshold) {
+  const Index3 d = s.info().dims;
+  const std::vector<float> v = read_all(s, s.info().voxel_box());
+  const float t = float(threshold / s.info().window.hi);  // read_all gives window-normalised
+  const Index3 n{d[0] / brick_size, d[1] / brick_size, d[2] / brick_size};
+  std::vector<char> hit(size_t(n[0] * n[1] * n[2]), 0);
+  for (int64_t z = 0; z < n[2] * brick_size; ++z)
+    for (int64_t y = 0; y < n[1] * brick_size; ++y)
+      for (int64_t x = 0; x < n[0] * brick_size; ++x)
+        if (v[size_t((z * d[1] + y) * d[0] + x)] > t)
+          hit[size_t(((z / brick_size) * n[1] + y / brick_size) * n[0] + x / brick_size)] = 1;
+  return double(std::count(hit.begin(), hit.end(), 1)) / double(hit.size());
+}
+
+TEST_CASE("beetle fill: the default is the body plan unchanged, occupancy grows with fill",
+          "[datasets][generators]") {
+  // FNV-1a of the window-normalised 64^3 volume at seed 1, computed before fill= existed.
+  const uint64_t before = 16661253830515763472ull;
+  BeetleSource plain({64, 64, 64}, 1);
+  REQUIRE(checksum(read_all(plain, plain.info().voxel_box())) == before);
+  const double natural = BeetleSource::natural_fill(1);
+  REQUIRE(natural == Approx(0.45).margin(0.02));  // as documented
+  // Its own height as fill gives the same insect (a stretch by 1, up to float rounding).
+  const BeetleSource same({64, 64, 64}, 1, {1, 1, 1}, natural);
+  REQUIRE(occupied_bricks(same, 8, 300) == occupied_bricks(plain, 8, 300));
+  double last = 0;
+  for (const char* fill : {"0.2", "0.35", "0.6", "0.78"}) {
+    INFO("fill " << fill);
+    auto b = open_dataset(dataset_from_options("beetle", {"size=64", std::string("fill=") + fill}));
+    const double tissue = occupied_bricks(*b, 8, 300), cuticle = occupied_bricks(*b, 8, 1900);
+    REQUIRE(tissue > last);
+    REQUIRE(cuticle > 0);
+    REQUIRE(cuticle <= tissue);
+    last = tissue;
+  }
+  // Out of range or for another generator: the user's value, named.
+  REQUIRE_THAT(error_of([] { open_dataset(dataset_from_options("beetle", {"fill=0.95"})); }),
+               Catch::Contains("fill 0.95 stretches the insect out of the box"));
+  REQUIRE_THAT(error_of([] { dataset_from_options("beetle", {"fill=0"}); }),
+               Catch::Contains("(0, 1]"));
+  REQUIRE_THAT(error_of([] { dataset_from_options("supernova", {"fill=0.5"}); }),
+               Catch::Contains("applies only to beetle"));
 }
 
 TEST_CASE("brick memory estimate and describe_dataset", "[datasets]") {
