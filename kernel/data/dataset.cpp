@@ -165,7 +165,7 @@ std::optional<double> beetle_fill(const DatasetSpec& spec) {
   if (!spec.fill) return std::nullopt;
   const double most = BeetleSource::max_fill(spec.seed);
   if (*spec.fill > most) {
-    char buf[160];
+    char buf[256];
     std::snprintf(buf, sizeof buf, "fill %g stretches the insect out of the box: at seed %llu "
                   "it may span at most %.4f of the z edge (its own height is %.4f)",
                   *spec.fill, (unsigned long long)spec.seed, most,

@@ -461,13 +461,22 @@ TEST_CASE("experiment: the shipped experiments load") {
   }
   CHECK(files >= 2);
 
+  // The default (bash bootstrap.sh run): what its comment and the READMEs say, and bone
+  // opaque enough for occlusion to show (0.9 per mm from 1200 HU).
   const Experiment d = load_experiment((dir / "default.xml").string());
-  REQUIRE(d.configurations.size() == 8);
-  CHECK(d.configurations[0].scene.dataset.name == "head-ct-256");
-  CHECK(d.configurations[0].scene.width == 512);
-  CHECK(d.configurations[0].scene.height == 384);
-  CHECK(d.configurations[7].cluster.nodes == 8);
-  CHECK(d.configurations[7].occlusion.enabled);
+  REQUIRE(d.configurations.size() == 24);
+  CHECK(d.configurations[0].scene.dataset.name == "head-ct");
+  CHECK(d.configurations[0].scene.width == 256);
+  CHECK(d.configurations[0].scene.height == 192);
+  CHECK(d.configurations[0].cluster.nodes == 1);
+  CHECK_FALSE(d.configurations[0].compositing.lzo);
+  CHECK_FALSE(d.configurations[0].occlusion.enabled);
+  CHECK(d.configurations[23].cluster.nodes == 32);
+  CHECK(d.configurations[23].compositing.lzo);
+  CHECK(d.configurations[23].occlusion.enabled);
+  const TfPoint& bone = d.configurations[0].scene.transfer_function.points().back();
+  CHECK(bone.value >= 1200);
+  CHECK(bone.a >= 0.9f);
 
   const Experiment s = load_experiment((dir / "smoke.xml").string());
   REQUIRE(s.configurations.size() == 6);
@@ -533,4 +542,38 @@ TEST_CASE("experiment: radix-k's factors and the encoding are read, bad ones ref
       experiment_xml("nodes=\"4\"", "  <compositing algorithm=\"radix-k\" k=\"4 4\"/>\n"));
   CHECK_THROWS_WITH(configuration_row(big.configurations.at(0), 1, 32, 24),
                     Catch::Matchers::Contains("t.xml:7") && Catch::Matchers::Contains("16"));
+}
+
+TEST_CASE("experiment: --set dataset@file over a generator replaces it; contradictions refused") {
+  // experiment_xml's dataset is <dataset generator="supernova" size="16"/> (line 3).
+  const std::string text = experiment_xml("nodes=\"2\"");
+  const Experiment x = load_text(text, {"dataset@file=/data/nova.raw", "dataset@format=raw",
+                                        "dataset@dims=864x864x864", "dataset@type=float32",
+                                        "dataset@window=0 2"});
+  REQUIRE(x.configurations.size() == 1);
+  const DatasetSpec& d = x.configurations[0].scene.dataset;
+  CHECK(d.kind == DatasetSpec::Kind::File);
+  CHECK(d.file == "/data/nova.raw");
+  CHECK(d.dims == Index3{864, 864, 864});
+  CHECK_FALSE(d.size);  // the generator's size= went with it
+  CHECK(d.window->hi == 2.0);
+  // A sweep over the way is written in as --set is; a value of the same way keeps its keys.
+  const Experiment s = load_text(
+      experiment_xml("nodes=\"2\"", "  <sweep><param name=\"dataset@generator\" "
+                                    "values=\"beetle supernova\"/></sweep>\n"),
+      {"dataset@seed=3"});
+  REQUIRE(s.configurations.size() == 2);
+  CHECK(s.configurations[0].scene.dataset.generator == "beetle");
+  CHECK(s.configurations[0].scene.dataset.seed == 3);
+  CHECK((*s.configurations[1].scene.dataset.size)[0] == 16);
+  // Two ways at once, and a key of the way that was replaced, name both --set.
+  CHECK_THAT(load_error(text, {"dataset@file=/x.dat", "dataset@name=head-ct"}),
+             Contains("--set dataset@name: dataset@name and dataset@file (<command line>: "
+                      "--set dataset@file) both say what the dataset is"));
+  CHECK_THAT(load_error(text, {"dataset@size=64", "dataset@file=/x.dat"}),
+             Contains("--set dataset@size: dataset@size applies only to a dataset given by "
+                      "generator=, and dataset@file"));
+  // Without a way set, a file's key on a generator is the old error, at its --set.
+  CHECK_THAT(load_error(text, {"dataset@dims=8x8x8"}),
+             Contains("--set dataset@dims: value '8x8x8'"));
 }
