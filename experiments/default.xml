@@ -1,13 +1,20 @@
 <?xml version="1.0"?>
-<!-- The project's default experiment, the one `bash bootstrap.sh run` simulates: the Debian head
-     CT (256x256x108 HU, 0.957 x 0.957 x 1.5 mm) seen from the front on 1 to 32 dual-core nodes of
-     the paper's cluster, with and without LZO compression and cross-node occlusion.
-     Why occlusion shows here: bone is opaque. From 1200 HU the transfer function gives 0.9 per
+<!-- The project's default experiment, the one `bash bootstrap.sh run` simulates and summarises
+     (experiments/summary.py): the Debian head CT (256x256x108 HU, 0.957 x 0.957 x 1.5 mm) seen
+     from the front on 1 to 32 dual-core nodes of the paper's cluster (2 to 64 processors), with
+     and without LZO compression and cross-node occlusion: 24 configurations.
+     Why pixels go opaque here: bone is opaque. From 1200 HU the transfer function gives 0.9 per
      mm, so a ray that crosses 3 mm of skull keeps less than 0.1^3 of its light, below the
-     threshold at which a pixel counts as opaque (1 - 0.0016 with this shading); OPAQUE_FACT
-     The nodes holding the front of the head send those pixels' spans to the nodes behind, which
-     skip their rays and send empty pixels there, which LZO shrinks. Skin and soft tissue are the
-     default scene's transparent tents (0.15 per mm).
+     threshold at which a pixel counts as opaque (1 - 0.0016 with this shading): on one node
+     7203 of the head's 13565 pixels end opaque. Nodes holding the front of the head send those
+     pixels' spans to the nodes behind, which skip their rays and send empty pixels there.
+     Skin and soft tissue are the default scene's transparent tents (0.15 per mm).
+     What it shows (bash bootstrap.sh run prints it per node count): LZO gains 2-6 % from 4 nodes
+     on; occlusion saves rays (8 nodes: 1662 ray-brick pairs of 105901) but costs 2-3 % of the
+     frame from 2 nodes on, because the slowest node (at 8 nodes node 6: 9.36 ms of render)
+     receives no spans that help it while its communication actor's scans share its cores
+     (9.60 ms with occlusion). That is this model's answer for this scene, not the paper's
+     (Table 2: occlusion faster at 64 processors).
      Small so that a first run takes seconds: 256x192 pixels, step 0.5 voxel, the head as it is
      (not resampled to 256^3); RUN_TIME. For the paper's image, override image@width=1024
      image@height=768 (experiments/README.md, "Overrides"). -->
