@@ -678,17 +678,23 @@ void check_dataset_ways(const Overrides& o, const std::vector<SweepParam>& sweep
 // --set or <param> that brought the value.
 void check_values(const ExperimentSource& source, const Overrides& o,
                   const std::vector<SweepParam>& sweep) {
-  // A dataset key comes with the way of giving the dataset that is set, if one is (dims= alone
-  // does not fit a generator, but does with the dataset@file it came with).
-  std::optional<Assignment> way;
+  // Where a --set or sweep gives the dataset another way, its dataset keys are tried together
+  // (a raw file= needs its dims=, and dims= alone does not fit the file's generator).
+  std::vector<Assignment> dataset_keys;
+  bool new_way = false;
   for (const Assignment& a : o.fixed)
-    if (is_dataset_way(a.key)) way = a;
+    if (a.key.element == "dataset") {
+      dataset_keys.push_back(a);
+      new_way = new_way || is_dataset_way(a.key);
+    }
   for (const SweepParam& s : sweep)
-    if (is_dataset_way(s.key)) way = Assignment{s.key, s.values.front()};
+    if (is_dataset_way(s.key)) {
+      dataset_keys.push_back(Assignment{s.key, s.values.front()});
+      new_way = true;
+    }
   for (size_t i = 0; i < o.fixed.size(); ++i) {
     std::vector<Assignment> alone = {o.fixed[i]};
-    if (way && o.fixed[i].key.element == "dataset" && !is_dataset_way(o.fixed[i].key))
-      alone.push_back(*way);
+    if (new_way && o.fixed[i].key.element == "dataset") alone = dataset_keys;
     try {
       source.parse(alone, o.selection);
     } catch (const UserError& e) {

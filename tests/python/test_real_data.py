@@ -51,6 +51,10 @@ def test_a_dat_file_replaces_the_beetle_generator(tmp_path):
     from_file = sortlast.run_experiment(BEETLE, {**common, "dataset@file": str(dat)})
     assert work(from_file) == work(generated)
     assert work(from_file)["segments"] > 0
+    # And the file is what was rendered: the insect upside down renders otherwise.
+    write_dat(dat, voxels[::-1])
+    flipped = sortlast.run_experiment(BEETLE, {**common, "dataset@file": str(dat)})
+    assert work(flipped) != work(generated)
 
 
 def test_a_raw_float32_file_replaces_the_supernova_generator(tmp_path):

@@ -109,7 +109,7 @@ def fake_results(nodes=(1, 2, 4)):
     return {"experiment": "fake", "columns": columns, "rows": rows, "paper": []}
 
 
-def test_summary_gives_each_gain_per_node_count(tmp_path):
+def test_summary_gives_each_gain_per_node_count(tmp_path, capsys):
     from experiments import summary
     lines = summary.summary_lines(fake_results())
     assert len(lines) == 3 + 3 and all(len(line) <= 100 for line in lines)
@@ -127,11 +127,9 @@ def test_summary_gives_each_gain_per_node_count(tmp_path):
 
     (tmp_path / "run").mkdir()
     (tmp_path / "run" / "results.json").write_text(json.dumps(fake_results()))
-    done = subprocess.run([sys.executable, "-m", "experiments.summary", tmp_path / "run"],
-                          capture_output=True, text=True, cwd=ROOT)
-    assert done.returncode == 0, done.stderr
+    assert summary.main([str(tmp_path / "run")]) == 0
     assert (tmp_path / "run" / "speedup.png").read_bytes()[:4] == b"\x89PNG"
-    assert f"plot: {tmp_path / 'run' / 'speedup.png'}" in done.stdout
-    missing = subprocess.run([sys.executable, "-m", "experiments.summary", tmp_path],
-                             capture_output=True, text=True, cwd=ROOT)
-    assert missing.returncode == 2 and "results.json" in missing.stderr
+    out, err = capsys.readouterr()
+    assert f"plot: {tmp_path / 'run' / 'speedup.png'}" in out
+    assert summary.main([str(tmp_path)]) == 2  # no results.json there
+    assert "results.json" in capsys.readouterr().err
