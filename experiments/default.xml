@@ -16,8 +16,9 @@
      (9.60 ms with occlusion). That is this model's answer for this scene, not the paper's
      (Table 2: occlusion faster at 64 processors).
      Small so that a first run takes seconds: 256x192 pixels, step 0.5 voxel, the head as it is
-     (not resampled to 256^3); RUN_TIME. For the paper's image, override image@width=1024
-     image@height=768 (experiments/README.md, "Overrides"). -->
+     (not resampled to 256^3): 9.4 s on 2 shared cores with --jobs 2, the summary included. For
+     the paper's image, override image@width=1024 image@height=768 (experiments/README.md,
+     "Overrides"). -->
 <experiment name="default">
   <dataset name="head-ct"/>
   <transfer_function name="head-bone" unit_length="1">
