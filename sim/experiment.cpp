@@ -680,21 +680,21 @@ void check_values(const ExperimentSource& source, const Overrides& o,
                   const std::vector<SweepParam>& sweep) {
   // Where a --set or sweep gives the dataset another way, its dataset keys are tried together
   // (a raw file= needs its dims=, and dims= alone does not fit the file's generator).
-  std::vector<Assignment> dataset_keys;
+  std::vector<Assignment> together;
   bool new_way = false;
   for (const Assignment& a : o.fixed)
     if (a.key.element == "dataset") {
-      dataset_keys.push_back(a);
+      together.push_back(a);
       new_way = new_way || is_dataset_way(a.key);
     }
   for (const SweepParam& s : sweep)
     if (is_dataset_way(s.key)) {
-      dataset_keys.push_back(Assignment{s.key, s.values.front()});
+      together.push_back(Assignment{s.key, s.values.front()});
       new_way = true;
     }
   for (size_t i = 0; i < o.fixed.size(); ++i) {
     std::vector<Assignment> alone = {o.fixed[i]};
-    if (new_way && o.fixed[i].key.element == "dataset") alone = dataset_keys;
+    if (new_way && o.fixed[i].key.element == "dataset") alone = together;
     try {
       source.parse(alone, o.selection);
     } catch (const UserError& e) {
