@@ -544,7 +544,7 @@ TEST_CASE("experiment: radix-k's factors and the encoding are read, bad ones ref
                     Catch::Matchers::Contains("t.xml:7") && Catch::Matchers::Contains("16"));
 }
 
-TEST_CASE("experiment: --set dataset@file over a generator replaces it; contradictions refused") {
+TEST_CASE("experiment: --set dataset@file over a generator replaces it, contradictions refused") {
   // experiment_xml's dataset is <dataset generator="supernova" size="16"/> (line 3).
   const std::string text = experiment_xml("nodes=\"2\"");
   const Experiment x = load_text(text, {"dataset@file=/data/nova.raw", "dataset@format=raw",
