@@ -80,7 +80,17 @@ def groups(root: ElementTree.Element, voxel_mm: float) -> list[Group]:
         Group("termination", "render@termination", ["combined"], ["combined"]),
         Group("opaque level", "render@opacity_threshold", ["0.95", "1"], ["0.95", "1"]),
         Group("network model", "cluster@network", ["LV08"], ["LV08"]),
-    ]
+    ] + occupancy_groups(root)
+
+
+def occupancy_groups(root: ElementTree.Element) -> list[Group]:
+    """The beetle stand-in's height (`fill`, kernel/data/generators/README.md): from the
+    generator's default (0.45 of the box) to 0.76, the real scan's 832 x 832 x 494 aspect in
+    cubic voxels."""
+    dataset = root.find("dataset")
+    if dataset is None or dataset.get("generator") != "beetle" or dataset.get("fill"):
+        return []
+    return [Group("beetle occupancy", "dataset@fill", ["0.76"], ["fill 0.76 (the scan's aspect)"])]
 
 
 def convention_group(voxel_mm: float) -> Group:

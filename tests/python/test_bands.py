@@ -81,3 +81,11 @@ def test_a_quick_band_run_writes_its_table_plot_and_runs(tmp_path) -> None:
         bands.quick_overrides(ElementTree.parse(ROOT / "experiments" / "table2-beetle.xml")
                               .getroot()))
     assert math.isclose(rows[0].default, default[0]["speedup"], rel_tol=1e-12)
+
+
+def test_only_the_beetle_stand_in_has_an_occupancy_band() -> None:
+    def occupancy(name: str) -> list:
+        root = ElementTree.parse(ROOT / "experiments" / name).getroot()
+        return [g for g in bands.groups(root, 1.0) if g.key == "dataset@fill"]
+    assert [g.values for g in occupancy("table2-beetle.xml")] == [["0.76"]]
+    assert occupancy("table2-head.xml") == [] and occupancy("table2-supernova.xml") == []
