@@ -646,6 +646,12 @@ ParsedFile sweep_point(const ExperimentSource& source, const Overrides& o,
     throw UserError("in the sweep's configuration " + describe_labels(labels) + ": " + e.what());
   }
   f.config.labels = std::move(labels);
+  // radix-k's factors are checked against the node count only when the configuration runs:
+  // an error then names the --set or <param> that gave them, as a parse error would.
+  for (size_t i = 0; i < o.fixed.size(); ++i)
+    if (o.fixed[i].key.text() == "compositing@k") f.config.compositing.k_where = o.fixed_where[i];
+  for (const SweepParam& s : sweep)
+    if (s.key.text() == "compositing@k") f.config.compositing.k_where = s.where;
   return f;
 }
 

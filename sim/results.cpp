@@ -82,6 +82,9 @@ const std::vector<Column>& simulated_columns() {
       {"bytes_received", [](const ResultRow& r) { return Cell(r.bytes_received); }},
       {"occlusion_span_pixels", [](const ResultRow& r) { return Cell(r.occlusion_span_pixels); }},
       {"occlusion_span_bytes", [](const ResultRow& r) { return Cell(r.occlusion_span_bytes); }},
+      {"planner", [](const ResultRow& r) { return Cell(r.planner); }},
+      {"planner_predicted_s", [](const ResultRow& r) { return Cell(r.planner_predicted_s); }},
+      {"planner_candidates", [](const ResultRow& r) { return Cell(r.planner_candidates); }},
   };
   return columns;
 }
@@ -478,6 +481,7 @@ ResultRow configuration_row(const Configuration& config, double step_mm, int wid
   row.processors = row.nodes * row.cores_per_node;
   row.compression = config.compositing.lzo ? "lzo" : config.compositing.rle ? "rle" : "none";
   row.algorithm = config.compositing.algorithm;
+  if (row.algorithm == "auto") row.planner = "auto";  // the backend names the choice
   if (row.algorithm == "radix-k") {
     check_radix_k(config.compositing.radix_k, row.nodes, config.compositing.k_where);
     const std::vector<int> k = radix_k_factors(config.compositing.radix_k, row.nodes);
@@ -492,6 +496,15 @@ ResultRow configuration_row(const Configuration& config, double step_mm, int wid
   row.height = height;
   row.labels = config.labels;
   return row;
+}
+
+void set_planner_columns(ResultRow& row, const PlannerChoice& choice) {
+  row.algorithm = choice.choice().label();
+  row.planner_predicted_s = choice.choice().predicted_s;
+  row.planner_candidates.clear();
+  for (const PlannedCandidate& c : choice.candidates)
+    row.planner_candidates += (row.planner_candidates.empty() ? "" : ";") + c.label() + "=" +
+                              format_double(c.predicted_s);
 }
 
 std::string row_to_json_text(const ResultRow& r) {
@@ -512,7 +525,9 @@ std::string row_to_json_text(const ResultRow& r) {
       {"latency_s", r.latency_s}, {"throughput_fps", r.throughput_fps},
       {"bytes_sent", r.bytes_sent}, {"bytes_received", r.bytes_received},
       {"occlusion_span_pixels", r.occlusion_span_pixels},
-      {"occlusion_span_bytes", r.occlusion_span_bytes}, {"work", work_to_json(r.work)},
+      {"occlusion_span_bytes", r.occlusion_span_bytes}, {"planner", r.planner},
+      {"planner_predicted_s", r.planner_predicted_s},
+      {"planner_candidates", r.planner_candidates}, {"work", work_to_json(r.work)},
       {"host_wall_s", r.host_wall_s}, {"host_peak_mib", r.host_peak_mib}};
   return j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
 }
@@ -554,6 +569,9 @@ ResultRow row_from_json_text(const std::string& text) {
     r.bytes_received = j.at("bytes_received");
     r.occlusion_span_pixels = j.at("occlusion_span_pixels");
     r.occlusion_span_bytes = j.at("occlusion_span_bytes");
+    r.planner = j.value("planner", std::string());  // older rows have none
+    r.planner_predicted_s = j.value("planner_predicted_s", 0.0);
+    r.planner_candidates = j.value("planner_candidates", std::string());
     r.work = work_from_json(j.at("work"));
     r.host_wall_s = j.at("host_wall_s");
     r.host_peak_mib = j.at("host_peak_mib");

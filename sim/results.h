@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "kernel/cluster/strategies/algorithms.h"
 #include "kernel/render/work_counters.h"
 #include "sim/experiment.h"
 
@@ -21,6 +22,12 @@ struct ResultRow {
   // The compositing strategy (compositing@algorithm); radix-k with the factors it used on
   // these nodes, e.g. "radix-k 8x8".
   std::string algorithm = "direct-send";
+  // compositing@algorithm="auto": "auto", `algorithm` then names the planner's choice, with
+  // its predicted compositing + gather seconds and every candidate's ("label=seconds", ";"
+  // between them; kernel/cluster/strategies/algorithms.h, plan_compositing). "" and 0 otherwise.
+  std::string planner;
+  double planner_predicted_s = 0;
+  std::string planner_candidates;
   std::string transport = "float32";  // fragments' pixels: "float32" or "rgba8" (8-bit)
   std::string occlusion;    // "off" or "on"
   std::string transfer_function;
@@ -59,6 +66,9 @@ struct ResultRow {
 // A row holding what `config` is (nodes, compression, transport, occlusion, labels, ...) and the
 // frame's step (mm) and size; times, traffic and work left for the backend to fill in.
 ResultRow configuration_row(const Configuration& config, double step_mm, int width, int height);
+// The planner's columns of a row whose configuration is "auto": `algorithm` becomes the
+// choice's label, planner_predicted_s its predicted seconds, planner_candidates every one's.
+void set_planner_columns(ResultRow& row, const PlannerChoice& choice);
 
 // Column names in order (the CSV header; JSON keys are the same).
 std::vector<std::string> result_columns(const std::vector<ResultRow>& rows);

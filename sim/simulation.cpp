@@ -2,7 +2,10 @@
 
 #include <simgrid/s4u.hpp>
 
+#include <unistd.h>
+
 #include <algorithm>
+#include <cstring>
 #include <chrono>
 #include <functional>
 #include <memory>
@@ -23,6 +26,8 @@
 #include "kernel/render/node_renderer.h"
 #include "kernel/render/visibility.h"
 #include "kernel/util/error.h"
+#include "sim/child_process.h"
+#include "sim/network_check.h"
 #include "sim/platform.h"
 #include "sim/timeline.h"
 #include "sim/transport/simgrid_communicator.h"
@@ -101,6 +106,7 @@ struct Simulation {
   s4u::Host* master = nullptr;
   std::vector<std::unique_ptr<Frame>> frames;  // built when first needed
   uint64_t master_bytes_sent = 0, master_bytes_received = 0;
+  CompositingPrices prices;  // the planner's ("auto"), from the platform and the cost model
 
   int frame_count() const { return int(cameras.size()); }
   Frame& frame(int f);
@@ -279,7 +285,7 @@ void render_phase(Simulation& s, Frame& f, NodeState& node) {
 
 DirectSendOptions direct_send_options(const Simulation& s) {
   return {s.config.compositing.encoding(), s.config.cluster.nodes, s.config.compositing.pixels,
-          s.config.compositing.radix_k};
+          s.config.compositing.radix_k, s.prices};
 }
 
 // Takes the span messages still to come, keeps the exchange's counts and frees it.
@@ -463,6 +469,8 @@ ResultRow summarize(const Simulation& s, const CriticalPath& path) {
   row.compositing_s = std::max(0.0, last.last_tile - render_end);
   row.gather_s = std::max(0.0, last.frame_end - std::max(last.last_tile, render_end));
   summarize_path(last, path, row);
+  if (&s.compositing == &auto_strategy())
+    set_planner_columns(row, plan_compositing(last.plan, direct_send_options(s)));
   const int frames = s.frame_count();
   row.latency_s = latency_sum / frames;
   const double first_end = s.frames.front()->frame_end;
@@ -503,6 +511,57 @@ struct EngineArgs {
 
 }  // namespace
 
+CompositingPrices compositing_prices(const std::vector<s4u::Host*>& hosts,
+                                     const s4u::Host& master, const CostModel& cost) {
+  SL_CHECK(!hosts.empty());
+  const s4u::Host& a = *hosts[0];
+  const s4u::Host& b = hosts.size() > 1 ? *hosts[1] : master;
+  CompositingPrices p;
+  p.latency_s = lone_transfer_time(a, b, 0);
+  // The model's rate for a large message (a TCP window bound, if any, included).
+  constexpr double kProbeBytes = 1 << 22;
+  p.bandwidth_Bps = kProbeBytes / (lone_transfer_time(a, b, kProbeBytes) - p.latency_s);
+  for (size_t k = 0; k < kProtocolWorkKinds; ++k)
+    p.seconds_per_unit[k] = SimGridCommunicator::price(cost, ProtocolWork(k)) / a.get_speed();
+  return p;
+}
+
+CompositingPrices compositing_prices(const Configuration& config, const CostModel& cost) {
+  // The child answers 'P' and the prices' bytes, or 'E' and the error's message.
+  const ChildProcess child = start_child_process(
+      [&](int fd) {
+        try {
+          EngineArgs a({});
+          s4u::Engine engine(&a.argc, a.argv.data());
+          select_network_model(config.cluster.network);
+          const Platform platform = load_platform(engine, config.cluster.platform);
+          const int n = config.cluster.nodes;
+          if (config.cluster.placement == Placement::OnePerHost)
+            require_render_hosts(platform, size_t(n));
+          const CompositingPrices p = compositing_prices(
+              place_nodes(platform, size_t(std::min(n, 2)), config.cluster.placement),
+              *platform.master, cost);
+          write_all(fd, "P" + std::string(reinterpret_cast<const char*>(&p), sizeof p));
+          return 0;
+        } catch (const std::exception& e) {
+          write_all(fd, std::string("E") + e.what());
+          return 2;
+        }
+      },
+      false, "a process to read the platform");
+  std::string text;
+  read_available(child.fd, text);  // blocking: until the child exits
+  close(child.fd);
+  wait_for_child(child.pid);
+  if (!text.empty() && text[0] == 'E') throw UserError(text.substr(1));
+  if (text.size() != 1 + sizeof(CompositingPrices))
+    throw UserError(SourceLocation{config.cluster.platform, 0, "cluster@platform"},
+                    "the process reading the platform for the compositing planner died");
+  CompositingPrices p;
+  std::memcpy(&p, text.data() + 1, sizeof p);
+  return p;
+}
+
 void probe_engine_args(const std::vector<std::string>& engine_args) {
   EngineArgs a(engine_args);
   s4u::Engine engine(&a.argc, a.argv.data());
@@ -527,7 +586,8 @@ SimulationOutput simulate(const Configuration& config, const Renderer& renderer,
   Simulation s{config, renderer, cameras, cost, compositing,
                Decomposition(renderer.volume().layout(), n, config.cluster.where),
                place_nodes(platform, size_t(n), config.cluster.placement), platform.master, {},
-               0, 0};
+               0, 0, {}};
+  s.prices = compositing_prices(s.hosts, *platform.master, cost);
   s.frames.resize(cameras.size());
   for (int i = 0; i < n; ++i)
     s4u::Actor::create("conductor-" + std::to_string(i), s.hosts[size_t(i)],

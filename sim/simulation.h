@@ -27,6 +27,7 @@
 #include <string>
 #include <vector>
 
+#include "kernel/cluster/direct_send.h"
 #include "kernel/render/camera.h"
 #include "kernel/render/image.h"
 #include "kernel/render/renderer.h"
@@ -34,6 +35,10 @@
 #include "sim/experiment.h"
 #include "sim/results.h"
 #include "sim/timeline.h"
+
+namespace simgrid::s4u {
+class Host;
+}  // namespace simgrid::s4u
 
 namespace sortlast::sim {
 
@@ -58,6 +63,16 @@ std::vector<Camera> camera_path(const Configuration& config, const VolumeInfo& i
 SimulationOutput simulate(const Configuration& config, const Renderer& renderer,
                           const std::vector<Camera>& cameras, const CostModel& cost,
                           const std::vector<std::string>& engine_args = {});
+
+// The compositing planner's prices ("auto"; kernel/cluster/direct_send.h, CompositingPrices):
+// latency and bandwidth of a message from the first node's host to the second's (the master's
+// with one node) under the configured network model, and the cost model's protocol work at the
+// first host's speed. The first form inside a simulation, with its placed hosts; the second for
+// the MPI backend, which runs no simulation: it reads the same platform in a forked process
+// (SimGrid allows one engine per process), so both backends plan with the same numbers.
+CompositingPrices compositing_prices(const std::vector<simgrid::s4u::Host*>& hosts,
+                                     const simgrid::s4u::Host& master, const CostModel& cost);
+CompositingPrices compositing_prices(const Configuration& config, const CostModel& cost);
 
 // Creates and drops a SimGrid engine with `engine_args`, so that a bad option shows before any
 // simulation: SimGrid throws for an unknown key but aborts the process for some bad values, so

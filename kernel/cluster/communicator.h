@@ -54,6 +54,7 @@ enum class ProtocolWork {
   AppliedSpanPixels,    // pixels made opaque by received spans
   Polls,                // looks of a waiting communication thread at the network and its node
 };
+inline constexpr size_t kProtocolWorkKinds = size_t(ProtocolWork::Polls) + 1;
 
 struct Message {
   int source = -1;

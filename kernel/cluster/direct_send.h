@@ -20,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "kernel/cluster/communicator.h"
 #include "kernel/cluster/decomposition.h"
 #include "kernel/cluster/fragment_codec.h"
 #include "kernel/render/camera.h"
@@ -34,6 +35,23 @@ std::vector<Rect> screen_tiles(int width, int height, int nodes);
 Rect node_bounding_rect(const Decomposition& decomposition, int node, const Camera& camera,
                         const std::array<double, 3>& spacing);
 
+// What the run's hardware charges for a message and for the protocol's work: the inputs of the
+// compositing planner ("auto", kernel/cluster/strategies/planner.cpp). The simulator derives
+// them from the platform and the cost model (sim/simulation.h, compositing_prices), the MPI
+// backend from the same files; every rank of a frame gets the same values.
+struct CompositingPrices {
+  double latency_s = 0;      // a message node to node when nothing else moves, seconds
+  double bandwidth_Bps = 0;  // a node's link, per direction, bytes/s (> 0)
+  // Seconds a node's communication thread spends per unit of each ProtocolWork kind
+  // (kernel/cluster/communicator.h; index = the kind's value).
+  std::array<double, kProtocolWorkKinds> seconds_per_unit{};
+
+  double seconds(ProtocolWork kind, double amount) const {
+    return seconds_per_unit[size_t(kind)] * amount;
+  }
+  bool operator==(const CompositingPrices&) const = default;
+};
+
 // How a frame's pieces travel: the same on every rank of the frame.
 struct DirectSendOptions {
   FragmentEncoding encoding = FragmentEncoding::Raw;
@@ -42,6 +60,8 @@ struct DirectSendOptions {
   // radix-k's factors as the experiment gives them (compositing@k): one value repeated, or a
   // list; empty: IceT's default k (kernel/cluster/strategies/algorithms.h, radix_k_factors).
   std::vector<int> radix_k = {};
+  // The planner's prices; required by "auto" only (the others ignore them).
+  std::optional<CompositingPrices> prices = {};
 };
 
 // Everything every participant must agree on for one frame. Cheap to build on every rank.

@@ -128,6 +128,7 @@ struct FrameOutput {
   LocalFrame local;
   TileImage float_tile;  // this rank's composited float tile
   Image8 frame;          // rank 0
+  std::optional<PlannerChoice> planner;  // "auto": what the planner chose, and its prices
 };
 
 void inject_fault_if_asked(int rank) {
@@ -140,7 +141,7 @@ void inject_fault_if_asked(int rank) {
 // One frame on this rank, from the start barrier to the last message it owes.
 FrameOutput run_frame(const Configuration& config, const Renderer& renderer,
                       const Decomposition& decomposition, const Camera& camera, bool first,
-                      double offset) {
+                      double offset, const std::optional<CompositingPrices>& prices) {
   const int rank = world_rank();
   FrameContext ctx = renderer.context(camera);
   if (config.occlusion.enabled) ctx.params.skip_opaque = true;  // as in the simulator
@@ -156,7 +157,7 @@ FrameOutput run_frame(const Configuration& config, const Renderer& renderer,
   if (settings.compositing == &radix_k_strategy())
     check_radix_k(config.compositing.radix_k, config.cluster.nodes, config.compositing.k_where);
   settings.direct_send = {config.compositing.encoding(), 0, config.compositing.pixels,
-                          config.compositing.radix_k};
+                          config.compositing.radix_k, prices};
   settings.occlusion = config.occlusion.enabled;
   settings.threshold = config.occlusion.threshold;
   settings.threads = config.cluster.cores_per_node;
@@ -169,6 +170,8 @@ FrameOutput run_frame(const Configuration& config, const Renderer& renderer,
         if (first) inject_fault_if_asked(rank);
       });
   FrameOutput out;
+  if (settings.compositing == &auto_strategy())
+    out.planner = plan_compositing(plan, settings.direct_send);
   LocalFrame& m = out.local;
   m.start = r.times.start;
   m.render_end = r.times.render_end;
@@ -271,16 +274,18 @@ struct Repetition {
 
 Repetition run_repetition(const Configuration& config, const PreparedScene& scene,
                           const std::vector<Camera>& cameras, bool first, bool keep_images,
-                          double offset) {
+                          double offset, const std::optional<CompositingPrices>& prices) {
   const int size = world_size();
   const Decomposition decomposition(scene.renderer->volume().layout(), size,
                                     config.cluster.where);
   std::vector<std::vector<LocalFrame>> frames;
   Repetition rep;
+  std::optional<PlannerChoice> planner;
   for (size_t f = 0; f < cameras.size(); ++f) {
     FrameOutput out =
-        run_frame(config, *scene.renderer, decomposition, cameras[f], first, offset);
+        run_frame(config, *scene.renderer, decomposition, cameras[f], first, offset, prices);
     first = false;
+    planner = std::move(out.planner);
     const std::vector<double> mine = pack(out.local);
     std::vector<double> all(size_t(kPacked) * size_t(size));
     check_mpi(MPI_Gather(mine.data(), kPacked, MPI_DOUBLE, all.data(), kPacked, MPI_DOUBLE, 0,
@@ -295,8 +300,10 @@ Repetition run_repetition(const Configuration& config, const PreparedScene& scen
       rep.frame = std::move(out.frame);
     }
   }
-  if (world_rank() == 0)
+  if (world_rank() == 0) {
     rep.row = row_of(config, cameras.back(), scene.renderer->options().params.step_mm, frames);
+    if (planner) set_planner_columns(rep.row, *planner);
+  }
   return rep;
 }
 
@@ -309,12 +316,24 @@ double peak_mib_over_ranks() {
 
 // The measured row of one configuration: warm-up, then `repeats` repetitions; the median
 // repetition's row with the spread of the frame time.
+// "auto": the planner's prices from the configuration's platform and `cost`, read on rank 0 and
+// broadcast, so that every rank plans with the same bytes. nullopt for the other algorithms.
+std::optional<CompositingPrices> planner_prices(const Configuration& config,
+                                                const CostModel& cost) {
+  if (config.compositing.algorithm != auto_strategy().name) return std::nullopt;
+  CompositingPrices p;
+  if (world_rank() == 0) p = compositing_prices(config, cost);
+  check_mpi(MPI_Bcast(&p, int(sizeof p), MPI_BYTE, 0, MPI_COMM_WORLD), "MPI_Bcast");
+  return p;
+}
+
 ResultRow measure_configuration(const Configuration& config, const MpiRunSettings& settings,
-                                size_t index) {
+                                const CostModel& cost, size_t index) {
   const auto wall0 = std::chrono::steady_clock::now();
   const PreparedScene scene = prepare_scene(config);
   const std::vector<Camera> cameras = camera_path(config, scene.source->info());
   const double offset = clock_offset();
+  const std::optional<CompositingPrices> prices = planner_prices(config, cost);
   std::vector<ResultRow> rows;
   Repetition kept;
   bool first = true;
@@ -323,7 +342,8 @@ ResultRow measure_configuration(const Configuration& config, const MpiRunSetting
     // The images of the first measured repetition only: the float gather is a collective step
     // every rank takes (i is the same on every rank).
     const bool keep_images = settings.images && i == settings.warmup;
-    Repetition rep = run_repetition(config, scene, cameras, first, keep_images, offset);
+    Repetition rep =
+        run_repetition(config, scene, cameras, first, keep_images, offset, prices);
     first = false;
     if (!measured) continue;
     rows.push_back(rep.row);
@@ -392,10 +412,12 @@ int run_experiment_mpi(const std::string& experiment_path, const std::vector<std
       }
     });
     if (status != 0) return status;
+    const CostModel cost = experiment.cost_model ? CostModel::load(*experiment.cost_model)
+                                                 : CostModel::defaults();
     std::vector<ResultRow> rows;
     for (size_t i = 0; i < experiment.configurations.size(); ++i) {
       or_abort([&] {
-        ResultRow row = measure_configuration(experiment.configurations[i], settings, i);
+        ResultRow row = measure_configuration(experiment.configurations[i], settings, cost, i);
         if (rank != 0) return;
         std::printf("[%zu/%zu] %d ranks x %d threads, compression %s, occlusion %s: median "
                     "%.4f s [%.4f-%.4f] over %d\n",

@@ -14,6 +14,7 @@ const std::vector<const CompositingStrategy*>& strategies() {
       &binary_swap_strategy(),
       &radix_k_strategy(),
       &tree_strategy(),
+      &auto_strategy(),
   };
   return table;
 }

@@ -6,10 +6,7 @@
 
 namespace sortlast {
 
-namespace {
-
-std::vector<NodeSchedule> tree_schedule(const DirectSendPlan& plan,
-                                        const DirectSendOptions& /*options*/) {
+std::vector<NodeSchedule> tree_schedule_of(const DirectSendPlan& plan) {
   const int p = plan.node_count();
   const Rect full{0, 0, plan.width, plan.height};
   std::vector<NodeSchedule> schedule(static_cast<size_t>(p));
@@ -28,6 +25,13 @@ std::vector<NodeSchedule> tree_schedule(const DirectSendPlan& plan,
     }
   schedule[size_t(plan.order[0])].final_region = full;
   return schedule;
+}
+
+namespace {
+
+std::vector<NodeSchedule> tree_schedule(const DirectSendPlan& plan,
+                                        const DirectSendOptions& /*options*/) {
+  return tree_schedule_of(plan);
 }
 
 }  // namespace

@@ -99,7 +99,7 @@ void check_conserved(const StrategyRun& run) {
 
 TEST_CASE("the scheduled strategies are registered by name", "[cluster][strategies]") {
   CHECK(compositing_strategy_names() ==
-        std::vector<std::string>{"direct-send", "binary-swap", "radix-k", "tree"});
+        std::vector<std::string>{"direct-send", "binary-swap", "radix-k", "tree", "auto"});
   CHECK(&compositing_strategy("binary-swap", {}) == &binary_swap_strategy());
   CHECK(&compositing_strategy("radix-k", {}) == &radix_k_strategy());
   CHECK(&compositing_strategy("tree", {}) == &tree_strategy());
@@ -204,6 +204,35 @@ TEST_CASE("the scheduled strategies with the master on node 0, radix-k factor li
       CHECK(rgba8.counters.fragment_bytes_sent < run.counters.fragment_bytes_sent);
       check_conserved(rgba8);
     }
+  }
+}
+
+TEST_CASE("auto runs the planner's choice and gives direct send's frame on the loopback",
+          "[cluster][strategies][planner]") {
+  const Scene s = small_scene();
+  for (int n : {3, 8}) {
+    const Decomposition d(s.renderer->volume().layout(), n);
+    const std::vector<FloatImage> rendered = render_nodes(s, d);
+    const DirectSendPlan plan = make_direct_send_plan(d, s.camera, s.spacing(), -1);
+    const DirectSendOptions base{FragmentEncoding::Raw, n};
+    const DirectSendRun reference = direct_send_stepped(plan, rendered, base, n + 1);
+    // A GigE-like link and one without latency: the choices differ, the frame does not.
+    std::vector<std::string> chosen;
+    for (const double latency : {50e-6, 0.0}) {
+      DirectSendOptions options = base;
+      CompositingPrices prices;
+      prices.latency_s = latency;
+      prices.bandwidth_Bps = 125e6;
+      prices.seconds_per_unit[size_t(ProtocolWork::CompositedPixels)] = 2e-9;
+      options.prices = prices;
+      chosen.push_back(plan_compositing(plan, options).choice().label());
+      INFO(n << " nodes, latency " << latency << ": " << chosen.back());
+      const StrategyRun run = run_strategy(auto_strategy(), plan, rendered, options, n + 1);
+      CHECK(max_abs_difference(run.composited, frame_of(reference.tiles, 64, 48)) <= 1e-5);
+      CHECK(max_abs_difference(run.frame, reference.frame) <= 1);
+      check_conserved(run);
+    }
+    CHECK(chosen[0] != chosen[1]);
   }
 }
 
