@@ -17,6 +17,7 @@ seconds.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 from collections import OrderedDict, defaultdict
@@ -71,18 +72,34 @@ def fastest(by_algorithm: dict[str, dict]) -> Optional[str]:
     return min(fixed, key=lambda a: by_algorithm[a]["frame_time_s"]) if fixed else None
 
 
+def predictions(row: dict) -> dict[str, float]:
+    """The planner's price of every candidate, by label, from an auto row."""
+    text = row.get("planner_candidates") or ""
+    return {k: float(v) for k, v in (c.rsplit("=", 1) for c in text.split(";") if c)}
+
+
+def after_render(row: dict) -> float:
+    """Compositing + gather: the span of the frame the planner prices."""
+    return row["compositing_s"] + row["gather_s"]
+
+
 def auto_verdict(by_algorithm: dict[str, dict]) -> Optional[dict]:
     """The planner's row against the fastest fixed algorithm, or None without both."""
     best = fastest(by_algorithm)
     auto = by_algorithm.get(AUTO)
     if best is None or auto is None:
         return None
-    t_best = by_algorithm[best]["frame_time_s"]
+    b = by_algorithm[best]
+    t_best = b["frame_time_s"]
     ratio = auto["frame_time_s"] / t_best if t_best > 0 else math.inf
-    return {"best": best, "best_s": t_best, "choice": auto["algorithm"],
-            "auto_s": auto["frame_time_s"], "ratio": ratio, "hit": ratio <= 1 + TOLERANCE,
-            "predicted_s": auto.get("planner_predicted_s", 0.0),
-            "compositing_s": auto["compositing_s"] + auto["gather_s"]}
+    priced = predictions(auto)
+    return {"best": best, "best_label": b["algorithm"], "best_s": t_best,
+            "choice": auto["algorithm"], "auto_s": auto["frame_time_s"], "ratio": ratio,
+            "hit": ratio <= 1 + TOLERANCE,
+            "predicted_choice_s": auto.get("planner_predicted_s", 0.0),
+            "simulated_choice_s": after_render(auto), "render_choice_s": auto["render_s"],
+            "predicted_best_s": priced.get(b["algorithm"], math.nan),
+            "simulated_best_s": after_render(b), "render_best_s": b["render_s"]}
 
 
 def ms(x: float) -> str:
@@ -159,15 +176,18 @@ def planner_in_words(verdicts: list[tuple[tuple, dict]]) -> list[str]:
 
 
 def misses_table(verdicts: list[tuple[tuple, dict]]) -> str:
+    """The misses: for the planner's choice and the fastest fixed algorithm, the predicted and
+    the simulated compositing + gather and the simulated render (the frame is their sum)."""
     misses = [(k, v) for k, v in verdicts if not v["hit"]]
     if not misses:
         return "The planner missed no configuration.\n"
-    rows = [[*[str(x) for x in k], v["choice"], ms(v["auto_s"]), v["best"], ms(v["best_s"]),
-             f"{v['ratio']:.3f}", ms(v["predicted_s"]), ms(v["compositing_s"])]
-            for k, v in misses]
-    return markdown_table(list(KEY) + ["auto chose", "auto ms", "fastest", "fastest ms",
-                                       "ratio", "predicted ms", "simulated comp.+gather ms"],
-                          rows)
+    rows = [[*[str(x) for x in k], f"{v['ratio']:.3f}", v["choice"],
+             ms(v["predicted_choice_s"]), ms(v["simulated_choice_s"]), ms(v["render_choice_s"]),
+             v["best_label"], ms(v["predicted_best_s"]), ms(v["simulated_best_s"]),
+             ms(v["render_best_s"])] for k, v in misses]
+    return markdown_table(list(KEY) + ["auto / fastest", "auto chose", "predicted ms",
+                                       "simulated ms", "render ms", "fastest", "predicted ms",
+                                       "simulated ms", "render ms"], rows)
 
 
 def main_table(t: "OrderedDict[tuple, dict[str, dict]]") -> tuple[list[str], list[list[Any]]]:
@@ -241,9 +261,10 @@ def report(rows: list[dict], out: Path, source: str) -> Path:
             "IceT's k = 8, tree; `auto` is the planner, whose choice the column names.\n",
             "**The answer.**\n", *wins_in_words(t), *occlusion_in_words(t),
             *planner_in_words(verdicts), "",
-            "**The planner's misses** (more than 5 % slower than the fastest fixed algorithm; "
-            "predicted: the planner's compositing + gather of its choice; simulated: the same "
-            "span of the auto row):\n", misses_table(verdicts),
+            "**The planner's misses** (more than 5 % slower than the fastest fixed algorithm). "
+            "For its choice and for the fastest: the planner's predicted compositing + gather, "
+            "the simulated compositing + gather (from the last node's render end to the frame "
+            "assembled) and the simulated render; ms:\n", misses_table(verdicts),
             *[f"![{p.stem}]({p.name})\n" for p in pngs],
             "**Every configuration.**\n", markdown_table(header, [[str(c) for c in r]
                                                                   for r in body])]
@@ -251,6 +272,12 @@ def report(rows: list[dict], out: Path, source: str) -> Path:
     write_atomic(out / "compositing.csv", csv_text(header, body))
     write_atomic(section, "\n".join(text))
     return section
+
+
+def json_rows(run: Path) -> list[dict]:
+    """The rows of a run's results.json."""
+    with open(run / "results.json", encoding="utf-8") as f:
+        return json.load(f)["rows"]
 
 
 def main(argv: Optional[list[str]] = None) -> int:
@@ -262,10 +289,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     ap.add_argument("--jobs", type=int, default=2)
     args = ap.parse_args(argv)
     if args.results:
-        import json
-
-        with open(args.results / "results.json", encoding="utf-8") as f:
-            rows = json.load(f)["rows"]
+        rows = json_rows(args.results)
         source = str(args.results)
     else:
         import sortlast

@@ -533,4 +533,23 @@ TEST_CASE("experiment: radix-k's factors and the encoding are read, bad ones ref
       experiment_xml("nodes=\"4\"", "  <compositing algorithm=\"radix-k\" k=\"4 4\"/>\n"));
   CHECK_THROWS_WITH(configuration_row(big.configurations.at(0), 1, 32, 24),
                     Catch::Matchers::Contains("t.xml:7") && Catch::Matchers::Contains("16"));
+  // ... and at the --set or <param> that gave it, not at the <compositing> line.
+  const Experiment set = load_text(experiment_xml("nodes=\"4\"",
+                                                  "  <compositing algorithm=\"radix-k\"/>\n"),
+                                   {"compositing@k=4 4"});
+  CHECK_THROWS_WITH(configuration_row(set.configurations.at(0), 1, 32, 24),
+                    Catch::Matchers::Contains("--set compositing@k") &&
+                        !Catch::Matchers::Contains("t.xml"));
+  const Experiment swept = load_text(experiment_xml(
+      "nodes=\"4\"", "  <compositing algorithm=\"radix-k\"/>\n"
+                     "  <sweep><param name=\"compositing@k\" values=\"2 4,4\"/></sweep>\n"));
+  CHECK_NOTHROW(configuration_row(swept.configurations.at(0), 1, 32, 24));
+  CHECK_THROWS_WITH(configuration_row(swept.configurations.at(1), 1, 32, 24),
+                    Catch::Matchers::Contains("t.xml:8"));
+  // auto picks its own factors: the row names its choice once the backend has planned.
+  const Experiment planned = load_text(experiment_xml("nodes=\"4\"", ""),
+                                       {"compositing@algorithm=auto"});
+  const ResultRow row = configuration_row(planned.configurations.at(0), 1, 32, 24);
+  CHECK(row.algorithm == "auto");
+  CHECK(row.planner == "auto");
 }

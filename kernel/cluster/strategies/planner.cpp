@@ -297,10 +297,11 @@ void price_candidate(const DirectSendPlan& plan, const DirectSendOptions& option
     schedule = tree_schedule_of(plan);
   } else {
     std::vector<int> k = candidate.k;
-    if (candidate.algorithm == "binary-swap")
+    if (candidate.algorithm == "binary-swap") {
       for (int q = 2; q <= plan.node_count(); q *= 2) k.push_back(2);
-    else
+    } else {
       SL_CHECK(candidate.algorithm == "radix-k");
+    }
     schedule = radix_k_schedule_with(plan, k);
   }
   predict_scheduled(plan, options, schedule, candidate);

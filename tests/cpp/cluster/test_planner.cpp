@@ -72,6 +72,13 @@ double formula(const PlannedCandidate& c, int p, const CompositingPrices& n) {
   return t;
 }
 
+// Whether `c` runs without folding on p nodes (the formulas above assume it).
+bool unfolded(const PlannedCandidate& c, int p) {
+  int q = 1;
+  for (int k : c.k) q *= k;
+  return c.algorithm != "radix-k" || q == p;
+}
+
 }  // namespace
 
 TEST_CASE("the planner's candidates: the algorithms and radix-k's factor lists, once each",
@@ -87,13 +94,6 @@ TEST_CASE("the planner's candidates: the algorithms and radix-k's factor lists, 
       INFO(p << " nodes: " << c.label());
       if (c.algorithm == "radix-k") CHECK(radix_k_factors(c.k, p) == c.k);  // runs as given
     }
-}
-
-// Whether `c` runs without folding on p nodes (the formulas above assume it).
-bool unfolded(const PlannedCandidate& c, int p) {
-  int q = 1;
-  for (int k : c.k) q *= k;
-  return c.algorithm != "radix-k" || q == p;
 }
 
 TEST_CASE("the planner prices each candidate as its closed form", "[cluster][strategies][planner]") {
