@@ -509,6 +509,16 @@ struct EngineArgs {
   }
 };
 
+// The configuration's platform in `engine`, under its network model, with hosts enough for its
+// nodes.
+Platform load_run_platform(s4u::Engine& engine, const Configuration& config) {
+  select_network_model(config.cluster.network);
+  Platform platform = load_platform(engine, config.cluster.platform);
+  if (config.cluster.placement == Placement::OnePerHost)
+    require_render_hosts(platform, size_t(config.cluster.nodes));
+  return platform;
+}
+
 }  // namespace
 
 CompositingPrices compositing_prices(const std::vector<s4u::Host*>& hosts,
@@ -533,14 +543,10 @@ CompositingPrices compositing_prices(const Configuration& config, const CostMode
         try {
           EngineArgs a({});
           s4u::Engine engine(&a.argc, a.argv.data());
-          select_network_model(config.cluster.network);
-          const Platform platform = load_platform(engine, config.cluster.platform);
-          const int n = config.cluster.nodes;
-          if (config.cluster.placement == Placement::OnePerHost)
-            require_render_hosts(platform, size_t(n));
+          const Platform platform = load_run_platform(engine, config);
+          const size_t hosts = size_t(std::min(config.cluster.nodes, 2));
           const CompositingPrices p = compositing_prices(
-              place_nodes(platform, size_t(std::min(n, 2)), config.cluster.placement),
-              *platform.master, cost);
+              place_nodes(platform, hosts, config.cluster.placement), *platform.master, cost);
           write_all(fd, "P" + std::string(reinterpret_cast<const char*>(&p), sizeof p));
           return 0;
         } catch (const std::exception& e) {
@@ -577,11 +583,8 @@ SimulationOutput simulate(const Configuration& config, const Renderer& renderer,
     check_radix_k(config.compositing.radix_k, config.cluster.nodes, config.compositing.k_where);
   EngineArgs a(engine_args);
   s4u::Engine engine(&a.argc, a.argv.data());
-  select_network_model(config.cluster.network);
-  const Platform platform = load_platform(engine, config.cluster.platform);
+  const Platform platform = load_run_platform(engine, config);
   const int n = config.cluster.nodes;
-  if (config.cluster.placement == Placement::OnePerHost)
-    require_render_hosts(platform, size_t(n));
 
   Simulation s{config, renderer, cameras, cost, compositing,
                Decomposition(renderer.volume().layout(), n, config.cluster.where),

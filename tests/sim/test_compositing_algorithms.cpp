@@ -41,6 +41,7 @@
 #include "sim/simulation.h"
 #include "sim/transport/simgrid_communicator.h"
 #include "sim_test_support.h"
+#include "tests/cpp/cluster/cluster_support.h"
 #include "tests/cpp/test_support.h"
 #include "timeline_checks.h"
 
@@ -146,18 +147,7 @@ TileImage full_image() {
 }
 
 // Nodes 0 .. p-1 front to back, each bounding rect the screen.
-DirectSendPlan equal_plan(int p) {
-  DirectSendPlan plan;
-  plan.width = kWidth;
-  plan.height = kHeight;
-  plan.tiles = screen_tiles(kWidth, kHeight, p);
-  plan.bounding.assign(size_t(p), Rect{0, 0, kWidth, kHeight});
-  for (int i = 0; i < p; ++i) {
-    plan.order.push_back(i);
-    plan.rank.push_back(i);
-  }
-  return plan;
-}
+DirectSendPlan equal_plan(int p) { return sortlast::test::equal_plan(p, kWidth, kHeight); }
 
 struct Network {
   double latency = 0, bandwidth = 0, gamma = 0;  // s, B/s, s per composited pixel

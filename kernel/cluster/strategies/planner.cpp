@@ -170,7 +170,7 @@ void predict_round(const std::vector<NodeSchedule>& schedule, size_t r, FrameClo
   std::vector<double> last(size_t(p), 0.0);
   for (const FrameClock::Transfer& t : batch)
     last[size_t(t.to)] = std::max(last[size_t(t.to)], t.arrival);
-  std::vector<Rect> next(size_t(p));
+  std::vector<Rect> next(static_cast<size_t>(p));
   for (int n = 0; n < p; ++n) {
     const Round& round = schedule[size_t(n)].rounds[r];
     if (round.parts.empty()) continue;

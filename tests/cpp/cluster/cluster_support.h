@@ -29,6 +29,21 @@ inline bool same_bits(const TileImage& a, const TileImage& b) {
          std::memcmp(a.pixels().data(), b.pixels().data(), a.pixels().size() * sizeof(RgbT)) == 0;
 }
 
+// Nodes 0 .. p-1 front to back, each bounding rect the whole width x height screen: equal
+// full-frame images, for the closed forms of the compositing costs.
+inline DirectSendPlan equal_plan(int p, int width, int height) {
+  DirectSendPlan plan;
+  plan.width = width;
+  plan.height = height;
+  plan.tiles = screen_tiles(width, height, p);
+  plan.bounding.assign(size_t(p), Rect{0, 0, width, height});
+  for (int i = 0; i < p; ++i) {
+    plan.order.push_back(i);
+    plan.rank.push_back(i);
+  }
+  return plan;
+}
+
 // Pastes tiles into a frame.
 inline FloatImage frame_of(const std::vector<TileImage>& tiles, int width, int height) {
   FloatImage out(width, height);

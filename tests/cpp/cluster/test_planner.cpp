@@ -21,6 +21,7 @@
 #include "kernel/cluster/fragment_codec.h"
 #include "kernel/cluster/strategies/algorithms.h"
 #include "kernel/util/error.h"
+#include "tests/cpp/cluster/cluster_support.h"
 
 using namespace sortlast;
 using Catch::Matchers::WithinAbs;
@@ -31,18 +32,7 @@ constexpr int kWidth = 64, kHeight = 48;  // 48 rows: equal bands for p = 2 .. 1
 constexpr double kArea = double(kWidth) * kHeight;
 constexpr double kTolerance = 1e-12;  // s: the planner's arithmetic, not a simulation
 
-DirectSendPlan equal_plan(int p) {
-  DirectSendPlan plan;
-  plan.width = kWidth;
-  plan.height = kHeight;
-  plan.tiles = screen_tiles(kWidth, kHeight, p);
-  plan.bounding.assign(size_t(p), Rect{0, 0, kWidth, kHeight});
-  for (int i = 0; i < p; ++i) {
-    plan.order.push_back(i);
-    plan.rank.push_back(i);
-  }
-  return plan;
-}
+DirectSendPlan equal_plan(int p) { return test::equal_plan(p, kWidth, kHeight); }
 
 DirectSendOptions priced(int p, double latency, double gamma) {
   CompositingPrices prices;
