@@ -216,17 +216,18 @@ TEST_CASE("auto runs the planner's choice and gives direct send's frame on the l
     const DirectSendPlan plan = make_direct_send_plan(d, s.camera, s.spacing(), -1);
     const DirectSendOptions base{FragmentEncoding::Raw, n};
     const DirectSendRun reference = direct_send_stepped(plan, rendered, base, n + 1);
-    // A GigE-like link and one without latency: the choices differ, the frame does not.
+    // A GigE-like link, and a free network with dear compositing: the choices differ (direct
+    // send composites every fragment, the others copy a round's first part), the frame does not.
     std::vector<std::string> chosen;
-    for (const double latency : {50e-6, 0.0}) {
+    for (const bool gige : {true, false}) {
       DirectSendOptions options = base;
       CompositingPrices prices;
-      prices.latency_s = latency;
-      prices.bandwidth_Bps = 125e6;
-      prices.seconds_per_unit[size_t(ProtocolWork::CompositedPixels)] = 2e-9;
+      prices.latency_s = gige ? 50e-6 : 0.0;
+      prices.bandwidth_Bps = gige ? 125e6 : 1e15;
+      prices.seconds_per_unit[size_t(ProtocolWork::CompositedPixels)] = gige ? 2e-9 : 1e-6;
       options.prices = prices;
       chosen.push_back(plan_compositing(plan, options).choice().label());
-      INFO(n << " nodes, latency " << latency << ": " << chosen.back());
+      INFO(n << " nodes, " << (gige ? "GigE" : "free network") << ": " << chosen.back());
       const StrategyRun run = run_strategy(auto_strategy(), plan, rendered, options, n + 1);
       CHECK(max_abs_difference(run.composited, frame_of(reference.tiles, 64, 48)) <= 1e-5);
       CHECK(max_abs_difference(run.frame, reference.frame) <= 1);
