@@ -15,7 +15,7 @@
            10 GbE with the kernel's TCP stack through one switch.
   -->
   <zone id="ten-gige-cluster-1024" routing="Full">
-    <prop id="description" value="the paper's dual-Opteron 252 nodes, 1024 of them, on a 10 GbE switch"/>
+    <prop id="description" value="1024 dual-Opteron 252 nodes, 10 GbE"/>
 
     <cluster id="render" prefix="node-" suffix="" radical="0-1023" router_id="switch"
              speed="0.353761Gf" core="2"

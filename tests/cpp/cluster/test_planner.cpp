@@ -86,7 +86,8 @@ TEST_CASE("the planner's candidates: the algorithms and radix-k's factor lists, 
     }
 }
 
-TEST_CASE("the planner prices each candidate as its closed form", "[cluster][strategies][planner]") {
+TEST_CASE("the planner prices each candidate as its closed form",
+          "[cluster][strategies][planner]") {
   for (int p : {4, 8, 16})
     for (const double latency : {50e-6, 0.0}) {
       const DirectSendOptions options = priced(p, latency, 2e-9);
