@@ -63,28 +63,13 @@ std::string format_double(double v) {
   return std::string(buf, end);
 }
 
-std::string xml_escape(const std::string& s) {
-  std::string out;
-  for (char ch : s) {
-    switch (ch) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      case '\n': out += "&#10;"; break;
-      default: out += ch;
-    }
-  }
-  return out;
-}
-
 // The file's text: one element per coefficient, in kCoefficients order.
 std::string coefficients_xml(const CostModel& m) {
   std::ostringstream text;
   text << "<?xml version=\"1.0\"?>\n"
        << "<!-- sortlast cost model: every value is in ns per unit of work on one core of the "
           "calibration host\n     (1 reference operation = 1 ns; see sim/cost_model.h). -->\n"
-       << "<cost_model source=\"" << xml_escape(m.source) << "\">\n";
+       << "<cost_model source=\"" << escape_attribute(m.source) << "\">\n";
   for (const CoefficientInfo& c : kCoefficients)
     text << "  <coefficient name=\"" << c.name << "\" value=\"" << format_double(m.*(c.member))
          << "\" unit=\"ns\" per=\"" << c.per << "\"/>\n";
@@ -201,10 +186,25 @@ void CostModel::save(const std::string& path) const {
 }
 
 std::array<double, kRenderCoefficients> render_counts(const WorkCounters& c) {
-  return {double(c.bricks_rendered), double(c.bricks_marched),   double(c.footprint_pixels),
-          double(c.rays_cast),       double(c.segments),         double(c.empty_segments),
-          double(c.empty_leaps),     double(c.shaded_segments),  double(c.visible_segments),
-          double(c.lit_segments),    double(c.pixels_blended)};
+  // The priced counters, picked once from the one table of counters, so that a counter added
+  // there is priced here (or the check below fails) instead of being silently left out.
+  using Counter = uint64_t WorkCounters::*;
+  static const std::array<Counter, kRenderCoefficients> priced = [] {
+    std::array<Counter, kRenderCoefficients> out{};
+    size_t j = 0;
+    for (const WorkCounterField& f : work_counter_fields()) {
+      if (f.member == &WorkCounters::rays_skipped_occluded ||
+          f.member == &WorkCounters::early_terminations)
+        continue;
+      SL_CHECK_LT(j, kRenderCoefficients);
+      out[j++] = f.member;
+    }
+    SL_CHECK_EQ(j, kRenderCoefficients);
+    return out;
+  }();
+  std::array<double, kRenderCoefficients> n{};
+  for (size_t j = 0; j < kRenderCoefficients; ++j) n[j] = double(c.*priced[j]);
+  return n;
 }
 
 double isolated_ops(const CostModel& model, const WorkCounters& c) {

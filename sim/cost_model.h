@@ -61,10 +61,11 @@ struct CostModel {
   double render_ops(const WorkCounters& c) const;
 };
 
-// The render counters of a brick's own price (isolated_ops), in coefficient order: bricks,
-// bricks marched, footprint pixels, rays cast, segments, empty segments, empty leaps, shaded
-// segments, visible segments, lit segments, pixels blended. (WorkCounters'
-// rays_skipped_occluded and early_terminations are not priced.)
+// The render counters of a brick's own price (isolated_ops), in coefficient order: every
+// counter of work_counter_fields(), in its order, but rays_skipped_occluded and
+// early_terminations, which are not priced (bricks, bricks marched, footprint pixels, rays cast,
+// segments, empty segments, empty leaps, shaded segments, visible segments, lit segments, pixels
+// blended).
 inline constexpr size_t kRenderCoefficients = 11;
 std::array<double, kRenderCoefficients> render_counts(const WorkCounters& c);
 // What the work of `c` costs rendered (or blended) on its own, as the calibration's brick rows

@@ -165,25 +165,6 @@ std::string without_location(const std::string& message, const std::string& path
   return message;
 }
 
-std::string escape_attribute(const std::string& value) {
-  std::string out;
-  for (const char c : value) {
-    switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      case '\'': out += "&apos;"; break;
-      // As character references, so that an edit never adds a line.
-      case '\n': out += "&#10;"; break;
-      case '\r': out += "&#13;"; break;
-      case '\t': out += "&#9;"; break;
-      default: out += c;
-    }
-  }
-  return out;
-}
-
 // One value written into the text: `key` = `value`.
 struct Assignment {
   Key key;
@@ -510,14 +491,6 @@ ParsedFile parse_file(const std::string& text, const std::string& path,
   return f;
 }
 
-std::string read_text(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw UserError(SourceLocation{path, 0, ""}, "cannot open file");
-  std::ostringstream text;
-  text << in.rdbuf();
-  return text.str();
-}
-
 std::string describe_labels(const std::vector<std::pair<std::string, std::string>>& labels) {
   std::string out;
   for (const auto& [k, v] : labels) out += (out.empty() ? "" : ", ") + k + "=" + v;
@@ -672,7 +645,7 @@ void add_configurations(const ExperimentSource& source, const Overrides& o,
 }  // namespace
 
 Experiment load_experiment(const std::string& path, const std::vector<std::string>& overrides) {
-  const std::string text = read_text(path);
+  const std::string text = read_xml_text(path);
   const bool named_transfer_functions = names_transfer_functions(text, path);
   const ExperimentText edited(text, named_transfer_functions);
   const ExperimentSource source{edited, path, named_transfer_functions};

@@ -35,13 +35,15 @@ int64_t parse_integer(const std::string& text, const SourceLocation& where) {
   return int64_t(v);
 }
 
-XmlDocument XmlDocument::load(const std::string& path) {
+std::string read_xml_text(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw UserError(SourceLocation{path, 0, ""}, "cannot open file");
   std::ostringstream text;
   text << in.rdbuf();
-  return parse(text.str(), path);
+  return text.str();
 }
+
+XmlDocument XmlDocument::load(const std::string& path) { return parse(read_xml_text(path), path); }
 
 XmlDocument XmlDocument::parse(const std::string& text, const std::string& display_name) {
   XmlDocument d;
@@ -228,6 +230,24 @@ void XmlElement::mark_all_read() const {
     mark(c);
     if (c.type() == pugi::node_element) XmlElement(c, state_).mark_all_read();
   }
+}
+
+std::string escape_attribute(const std::string& value) {
+  std::string out;
+  for (const char c : value) {
+    switch (c) {
+      case '&': out += "&amp;"; break;
+      case '<': out += "&lt;"; break;
+      case '>': out += "&gt;"; break;
+      case '"': out += "&quot;"; break;
+      case '\'': out += "&apos;"; break;
+      case '\n': out += "&#10;"; break;
+      case '\r': out += "&#13;"; break;
+      case '\t': out += "&#9;"; break;
+      default: out += c;
+    }
+  }
+  return out;
 }
 
 }  // namespace sortlast

@@ -21,6 +21,10 @@ namespace sortlast {
 
 class XmlElement;
 
+// The bytes of the (XML) file at `path`, to parse or to edit as text; a UserError naming the
+// file if it cannot be opened.
+std::string read_xml_text(const std::string& path);
+
 class XmlDocument {
  public:
   // Throws UserError naming the file (and line, for parse errors) if missing or malformed.
@@ -90,5 +94,10 @@ class XmlElement {
 // Parses a number from text with full validation (finite, no trailing junk); UserError at where.
 double parse_number(const std::string& text, const SourceLocation& where);
 int64_t parse_integer(const std::string& text, const SourceLocation& where);
+
+// `value` as the text of a double-quoted attribute, for files the project writes: markup
+// characters as entities; line breaks and tabs as character references, so that they read back
+// as themselves (a parser folds literal ones to blanks) and an edit never adds a line.
+std::string escape_attribute(const std::string& value);
 
 }  // namespace sortlast

@@ -4,10 +4,8 @@
 // files already say so (exit 2 naming the stale file otherwise).
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <memory>
 #include <pugixml.hpp>
-#include <sstream>
 #include <string>
 #include <vector>
 
@@ -15,6 +13,7 @@
 #include "kernel/util/error.h"
 #include "kernel/scene/scene.h"
 #include "kernel/util/atomic_file.h"
+#include "kernel/util/xml.h"
 #include "sim/cost_model.h"
 #include "sim/target_calibration.h"
 
@@ -28,14 +27,6 @@ struct CalibrateTargetOptions {
   std::string cost_model;
   bool check = false;
 };
-
-std::string read_file(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw UserError(SourceLocation{path, 0, ""}, "cannot read the platform file");
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 // The speed the file now gives its first host (as SimGrid would read it, in ops per second).
 double current_speed(const std::string& path) {
@@ -75,7 +66,7 @@ void run(const CalibrateTargetOptions& o) {
       stale = stale || !ok;
       continue;
     }
-    write_text_atomically(path, sim::with_speed(read_file(path), path, attribute, "paper"),
+    write_text_atomically(path, sim::with_speed(read_xml_text(path), path, attribute, "paper"),
                           "platform file");
     std::printf(" (written)\n");
   }
