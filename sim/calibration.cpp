@@ -267,31 +267,39 @@ void pixel_benchmarks(const Fragment& f, float opaque_t, int reps, MicroTotals& 
              }));
 }
 
+// The fastest of `reps` encodings of `f` with `encoding` (into `bytes`), then of `reps`
+// decodings of them, in ns.
+struct CodecTimes {
+  double encode_ns = 0, decode_ns = 0;
+};
+CodecTimes codec_times(const Fragment& f, FragmentEncoding encoding, int reps,
+                       std::vector<std::byte>& bytes) {
+  CodecTimes t;
+  t.encode_ns = min_time(reps, [&] { bytes = encode_fragment(f, encoding); });
+  t.decode_ns = min_time(reps, [&] {
+    g_sink = g_sink + decode_fragment(bytes).image.pixels().size();
+  });
+  return t;
+}
+
 // Encoding and decoding one fragment, raw and with LZO; returns its raw encoding.
 std::vector<std::byte> encoding_benchmarks(const Fragment& f, int reps, MicroTotals& totals) {
   const double raw = double(raw_fragment_bytes(f.image.rect()));
   std::vector<std::byte> raw_bytes;
-  const double encode_raw_ns =
-      min_time(reps, [&] { raw_bytes = encode_fragment(f, FragmentEncoding::Raw); });
-  const double decode_raw_ns = min_time(reps, [&] {
-    g_sink = g_sink + decode_fragment(raw_bytes).image.pixels().size();
-  });
-  totals.add("encode_fragment(Raw)", "", "raw byte", raw, encode_raw_ns);
-  totals.add("decode_fragment(Raw)", "", "raw byte", raw, decode_raw_ns);
+  const CodecTimes r = codec_times(f, FragmentEncoding::Raw, reps, raw_bytes);
+  totals.add("encode_fragment(Raw)", "", "raw byte", raw, r.encode_ns);
+  totals.add("decode_fragment(Raw)", "", "raw byte", raw, r.decode_ns);
   // One coefficient prices a raw copy into and out of a message: the mean of both directions.
   totals.add("raw copy (encode+decode)/2", "per_encoded_byte", "raw byte", 2 * raw,
-             encode_raw_ns + decode_raw_ns);
+             r.encode_ns + r.decode_ns);
 
   std::vector<std::byte> lzo_bytes;
-  const double encode_lzo_ns =
-      min_time(reps, [&] { lzo_bytes = encode_fragment(f, FragmentEncoding::Lzo); });
-  const double decode_lzo_ns = min_time(reps, [&] {
-    g_sink = g_sink + decode_fragment(lzo_bytes).image.pixels().size();
-  });
+  const CodecTimes lzo = codec_times(f, FragmentEncoding::Lzo, reps, lzo_bytes);
   // The simulator charges these per raw byte instead of the raw copy, so they include the
   // serialisation around LZO, as the measured encoder and decoder do.
-  totals.add("encode_fragment(Lzo)", "per_lzo_compressed_byte", "raw byte", raw, encode_lzo_ns);
-  totals.add("decode_fragment(Lzo)", "per_lzo_decompressed_byte", "raw byte", raw, decode_lzo_ns);
+  totals.add("encode_fragment(Lzo)", "per_lzo_compressed_byte", "raw byte", raw, lzo.encode_ns);
+  totals.add("decode_fragment(Lzo)", "per_lzo_decompressed_byte", "raw byte", raw,
+             lzo.decode_ns);
   totals.lzo_raw_bytes += raw;
   totals.lzo_encoded_bytes += double(lzo_bytes.size());
   return raw_bytes;

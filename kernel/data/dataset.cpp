@@ -430,24 +430,10 @@ VolumeData resample_volume_data(const VolumeData& data, const Index3& dims,
                             double(dims[a] - 1);
   out.bytes = allocate_voxels(dims, out.info.spacing, data.info.type, where);
   const Index3& sd = data.info.dims;
-  switch (data.info.type) {
-    case ScalarType::UInt8:
-      resample_typed(reinterpret_cast<const uint8_t*>(data.bytes.data()), sd,
-                     reinterpret_cast<uint8_t*>(out.bytes.data()), dims);
-      break;
-    case ScalarType::UInt16:
-      resample_typed(reinterpret_cast<const uint16_t*>(data.bytes.data()), sd,
-                     reinterpret_cast<uint16_t*>(out.bytes.data()), dims);
-      break;
-    case ScalarType::Int16:
-      resample_typed(reinterpret_cast<const int16_t*>(data.bytes.data()), sd,
-                     reinterpret_cast<int16_t*>(out.bytes.data()), dims);
-      break;
-    case ScalarType::Float32:
-      resample_typed(reinterpret_cast<const float*>(data.bytes.data()), sd,
-                     reinterpret_cast<float*>(out.bytes.data()), dims);
-      break;
-  }
+  with_scalar_type(data.info.type, [&]<class T>(T) {
+    resample_typed(reinterpret_cast<const T*>(data.bytes.data()), sd,
+                   reinterpret_cast<T*>(out.bytes.data()), dims);
+  });
   return out;
 }
 

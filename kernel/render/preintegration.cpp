@@ -307,12 +307,7 @@ class SegmentIntegrator {
       // w2 == w1 only for a sub-interval below double resolution, whose colour cannot vary.
       const double mean_e = w2 != w1 ? std::clamp(sum * span / (w2 - w1), 0.0, e_end) : e_end;
       const Colour c1 = colour_at(w1), c2 = s2 == sigma_e ? c_e : colour_at(w2);
-      const double tail = e_end - mean_e;
-      acc.r += transmittance * (c1.r * mean_e + c2.r * tail);
-      acc.g += transmittance * (c1.g * mean_e + c2.g * tail);
-      acc.b += transmittance * (c1.b * mean_e + c2.b * tail);
-      acc_depth += sub_depth;
-      transmittance = std::exp(-acc_depth);
+      add_sub(sub_depth, e_end, mean_e, c1, c2, acc_depth, transmittance, acc);
       s1 = s2;
       w1 = w2;
     }
@@ -352,6 +347,14 @@ class SegmentIntegrator {
       mean_e += rule->w[i] * -std::expm1(-d);
     }
     mean_e = std::clamp(mean_e, 0.0, e_end);  // E rises monotonically to e_end
+    add_sub(sub_depth, e_end, mean_e, c0, c1, acc_depth, transmittance, acc);
+  }
+
+  // Adds a sub-interval of depth sub_depth, colour linear c0 -> c1, behind what is accumulated:
+  // its emission C = c0 mean(E) + c1 (E(end) - mean(E)) (integrate_sub) through the
+  // transmittance in front, then its depth.
+  static void add_sub(double sub_depth, double e_end, double mean_e, Colour c0, Colour c1,
+                      double& acc_depth, double& transmittance, Colour& acc) {
     const double tail = e_end - mean_e;
     acc.r += transmittance * (c0.r * mean_e + c1.r * tail);
     acc.g += transmittance * (c0.g * mean_e + c1.g * tail);

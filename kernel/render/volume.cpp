@@ -98,12 +98,9 @@ Volume::Volume(VolumeInfo info, std::vector<std::byte> bytes, const ValueWindow*
     : info_(std::move(info)), bytes_(std::move(bytes)) {
   SL_CHECK_EQ(bytes_.size(), size_t(info_.voxel_count()) * scalar_size(info_.type));
   const int64_t n = info_.voxel_count();
-  switch (info_.type) {
-    case ScalarType::UInt8: range_of<uint8_t>(bytes_.data(), n, info_.value_min, info_.value_max); break;
-    case ScalarType::UInt16: range_of<uint16_t>(bytes_.data(), n, info_.value_min, info_.value_max); break;
-    case ScalarType::Int16: range_of<int16_t>(bytes_.data(), n, info_.value_min, info_.value_max); break;
-    case ScalarType::Float32: range_of<float>(bytes_.data(), n, info_.value_min, info_.value_max); break;
-  }
+  with_scalar_type(info_.type, [&]<class T>(T) {
+    range_of<T>(bytes_.data(), n, info_.value_min, info_.value_max);
+  });
   if (window) {
     set_window(*window);
   } else {
@@ -133,24 +130,17 @@ void Volume::set_window(const ValueWindow& w) {
 
 void Volume::read_normalised(const Box3i& region, float* out) const {
   SL_CHECK(info_.voxel_box().intersect(region) == region);
-  switch (info_.type) {
-    case ScalarType::UInt8: normalise_region(reinterpret_cast<const uint8_t*>(bytes_.data()), info_, region, out); break;
-    case ScalarType::UInt16: normalise_region(reinterpret_cast<const uint16_t*>(bytes_.data()), info_, region, out); break;
-    case ScalarType::Int16: normalise_region(reinterpret_cast<const int16_t*>(bytes_.data()), info_, region, out); break;
-    case ScalarType::Float32: normalise_region(reinterpret_cast<const float*>(bytes_.data()), info_, region, out); break;
-  }
+  with_scalar_type(info_.type, [&]<class T>(T) {
+    normalise_region(reinterpret_cast<const T*>(bytes_.data()), info_, region, out);
+  });
 }
 
 double Volume::value_at(const Index3& p) const {
   SL_CHECK(info_.voxel_box().contains(p));
   const int64_t i = (p[2] * info_.dims[1] + p[1]) * info_.dims[0] + p[0];
-  switch (info_.type) {
-    case ScalarType::UInt8: return double(reinterpret_cast<const uint8_t*>(bytes_.data())[i]);
-    case ScalarType::UInt16: return double(reinterpret_cast<const uint16_t*>(bytes_.data())[i]);
-    case ScalarType::Int16: return double(reinterpret_cast<const int16_t*>(bytes_.data())[i]);
-    case ScalarType::Float32: return double(reinterpret_cast<const float*>(bytes_.data())[i]);
-  }
-  return 0.0;
+  return with_scalar_type(info_.type, [&]<class T>(T) {
+    return double(reinterpret_cast<const T*>(bytes_.data())[i]);
+  });
 }
 
 }  // namespace sortlast

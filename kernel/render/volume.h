@@ -23,6 +23,19 @@ std::string to_string(ScalarType t);
 ScalarType parse_scalar_type(const std::string& name, const SourceLocation& where);
 size_t scalar_size(ScalarType t);  // bytes per voxel
 
+// f(T{}) for T the voxel type of `type` (uint8_t, uint16_t, int16_t, float): the one switch over
+// the types, for code written once as a template of T.
+template <class F>
+decltype(auto) with_scalar_type(ScalarType type, F&& f) {
+  switch (type) {
+    case ScalarType::UInt8: return f(uint8_t{});
+    case ScalarType::UInt16: return f(uint16_t{});
+    case ScalarType::Int16: return f(int16_t{});
+    case ScalarType::Float32: return f(float{});
+  }
+  throw InternalError("unknown ScalarType " + std::to_string(int(type)));
+}
+
 // Maps data values to [0, 1]: (v - lo) / (hi - lo), clamped. hi > lo required.
 struct ValueWindow {
   double lo = 0.0;

@@ -220,12 +220,9 @@ void apply_scaling(const std::string& path, const HeaderView& h, VolumeData& dat
                                                   SourceLocation{path, 0, "nifti header"});
   float* out = reinterpret_cast<float*>(scaled.data());
   const std::byte* in = data.bytes.data();
-  switch (data.info.type) {
-    case ScalarType::UInt8: scale_to_float<uint8_t>(in, out, n, slope, inter); break;
-    case ScalarType::Int16: scale_to_float<int16_t>(in, out, n, slope, inter); break;
-    case ScalarType::UInt16: scale_to_float<uint16_t>(in, out, n, slope, inter); break;
-    case ScalarType::Float32: scale_to_float<float>(in, out, n, slope, inter); break;
-  }
+  with_scalar_type(data.info.type, [&]<class T>(T) {
+    scale_to_float<T>(in, out, n, slope, inter);
+  });
   data.bytes = std::move(scaled);
   data.info.type = ScalarType::Float32;
 }
