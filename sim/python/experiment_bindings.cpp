@@ -136,6 +136,15 @@ void bind_experiment(py::module_& m) {
       });
 }
 
+// Where a run writing into `out_dir` puts configuration `index`'s file (sim::image_stem,
+// sim::timeline_file): of the run's settings, only the folder matters to it.
+template <std::string (*where)(const sim::RunSettings&, size_t)>
+std::string in_out_dir(const std::string& out_dir, size_t index) {
+  sim::RunSettings settings;
+  settings.out_dir = out_dir;
+  return where(settings, index);
+}
+
 void bind_experiment_functions(py::module_& m) {
   m.def(
       "load_experiment",
@@ -156,24 +165,10 @@ raise UserError naming file:line and the field.)");
         py::arg("progress"),
         "The simulator's run_experiment; use sortlast.run_experiment. Returns the rows of "
         "results.json as a list of dicts.");
-  m.def(
-      "_image_stem",
-      [](const std::string& out_dir, size_t index) {
-        sim::RunSettings settings;
-        settings.out_dir = out_dir;
-        return sim::image_stem(settings, index);
-      },
-      py::arg("out_dir"), py::arg("index"),
-      "Where a run with images writes configuration `index`'s final frame (+ .exr / .png).");
-  m.def(
-      "_timeline_file",
-      [](const std::string& out_dir, size_t index) {
-        sim::RunSettings settings;
-        settings.out_dir = out_dir;
-        return sim::timeline_file(settings, index);
-      },
-      py::arg("out_dir"), py::arg("index"),
-      "Where a run with timeline writes configuration `index`'s phase intervals (CSV).");
+  m.def("_image_stem", &in_out_dir<sim::image_stem>, py::arg("out_dir"), py::arg("index"),
+        "Where a run with images writes configuration `index`'s final frame (+ .exr / .png).");
+  m.def("_timeline_file", &in_out_dir<sim::timeline_file>, py::arg("out_dir"), py::arg("index"),
+        "Where a run with timeline writes configuration `index`'s phase intervals (CSV).");
 }
 
 }  // namespace

@@ -7,7 +7,9 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <utility>
+#include <variant>
 
 #include "kernel/render/camera.h"
 #include "kernel/render/image.h"
@@ -50,53 +52,62 @@ FloatImage image_from_array(
   return image;
 }
 
-std::string text_or_empty(py::handle value) { return value.is_none() ? "" : option_text(value); }
+// Every keyword argument of render() but the scene's file, volume and transfer function, in the
+// order they are applied: most are one SceneOverrides field each, of one of three types;
+// dataset_options and size (no field) are converted.
+using TextField = std::string SceneOverrides::*;
+using NumberField = std::optional<double> SceneOverrides::*;
+using IntegerField = std::optional<int> SceneOverrides::*;
+struct RenderKey {
+  const char* name;
+  std::variant<std::monostate, TextField, NumberField, IntegerField> field;
+};
+const RenderKey kRenderKeys[] = {
+    {"dataset", &SceneOverrides::dataset},
+    {"dataset_options", {}},
+    {"projection", &SceneOverrides::projection},
+    {"azimuth", &SceneOverrides::azimuth},
+    {"elevation", &SceneOverrides::elevation},
+    {"distance", &SceneOverrides::distance},
+    {"fov", &SceneOverrides::fov},
+    {"size", {}},
+    {"step", &SceneOverrides::step},
+    {"step_unit", &SceneOverrides::step_unit},
+    {"brick_size", &SceneOverrides::brick_size},
+    {"threads", &SceneOverrides::threads},
+    {"table_size", &SceneOverrides::table_size},
+    {"interpolation", &SceneOverrides::interpolation},
+    {"classification", &SceneOverrides::classification},
+    {"termination", &SceneOverrides::termination},
+    {"marcher", &SceneOverrides::marcher},
+    {"shading", &SceneOverrides::shading},
+    {"shading_skip", &SceneOverrides::shading_skip},
+    {"skip_opaque", &SceneOverrides::skip_opaque},
+    {"empty_skip", &SceneOverrides::empty_skip},
+};
 
-// The keyword arguments of render() as the CLI's overrides.
+// The keyword arguments of render() as the CLI's overrides; None is the same as leaving one out.
 SceneOverrides overrides_from(const py::dict& kw) {
   SceneOverrides o;
   o.origin = "sortlast.render";
-  const auto text = [&](const char* key) { return kw.contains(key) ? text_or_empty(kw[key]) : ""; };
-  const auto number = [&](const char* key) -> std::optional<double> {
-    if (!kw.contains(key) || kw[key].is_none()) return std::nullopt;
-    return kw[key].cast<double>();
-  };
-  const auto integer = [&](const char* key) -> std::optional<int> {
-    if (!kw.contains(key) || kw[key].is_none()) return std::nullopt;
-    return kw[key].cast<int>();
-  };
-  o.dataset = text("dataset");
-  if (kw.contains("dataset_options")) o.dataset_options = key_value_strings(kw["dataset_options"]);
-  o.projection = text("projection");
-  o.azimuth = number("azimuth");
-  o.elevation = number("elevation");
-  o.distance = number("distance");
-  o.fov = number("fov");
-  if (kw.contains("size") && !kw["size"].is_none()) {
-    const auto [w, h] = kw["size"].cast<std::pair<int64_t, int64_t>>();
-    o.size = std::to_string(w) + "x" + std::to_string(h);
+  for (const RenderKey& k : kRenderKeys) {
+    if (!kw.contains(k.name) || kw[k.name].is_none()) continue;
+    const py::object value = kw[k.name];
+    if (const auto* text = std::get_if<TextField>(&k.field)) {
+      o.*(*text) = option_text(value);
+    } else if (const auto* number = std::get_if<NumberField>(&k.field)) {
+      o.*(*number) = value.cast<double>();
+    } else if (const auto* integer = std::get_if<IntegerField>(&k.field)) {
+      o.*(*integer) = value.cast<int>();
+    } else if (std::string_view(k.name) == "size") {
+      const auto [w, h] = value.cast<std::pair<int64_t, int64_t>>();
+      o.size = std::to_string(w) + "x" + std::to_string(h);
+    } else {
+      o.dataset_options = key_value_strings(value);
+    }
   }
-  o.step = number("step");
-  o.step_unit = text("step_unit");
-  o.brick_size = integer("brick_size");
-  o.threads = integer("threads");
-  o.table_size = integer("table_size");
-  o.interpolation = text("interpolation");
-  o.classification = text("classification");
-  o.termination = text("termination");
-  o.marcher = text("marcher");
-  o.shading = text("shading");
-  o.shading_skip = text("shading_skip");
-  o.skip_opaque = text("skip_opaque");
-  o.empty_skip = text("empty_skip");
   return o;
 }
-
-const char* const kRenderKeys[] = {
-    "dataset", "dataset_options", "projection", "azimuth", "elevation", "distance", "fov",
-    "size", "step", "step_unit", "brick_size", "threads", "table_size", "interpolation",
-    "classification", "termination", "marcher", "shading", "shading_skip", "skip_opaque",
-    "empty_skip"};
 
 // The scene render() and render_reference() work on: the file (if any) with the keyword
 // overrides, the volume or dataset, the transfer function object or name.
@@ -112,7 +123,7 @@ ResolvedScene resolve_scene(const char* who, const std::optional<std::string>& s
   for (auto item : kw) {
     const std::string key = py::str(item.first).cast<std::string>();
     bool known = std::find(extra_keys.begin(), extra_keys.end(), key) != extra_keys.end();
-    for (const char* k : kRenderKeys) known = known || key == k;
+    for (const RenderKey& k : kRenderKeys) known = known || key == k.name;
     if (!known)
       throw py::type_error(std::string(who) + "() got an unexpected keyword argument '" + key +
                            "'");

@@ -52,6 +52,19 @@ const char* kWindowDoc =
     "window: a VolumeSource (its window) or (lo, hi) in data units; transfer-function values "
     "are mapped through it to u in [0, 1].";
 
+// The constructor of a classification table (PreintegrationTable, PostClassificationTable): the
+// transfer function bound to `window`, then the table built without the GIL, since a large one
+// takes a while.
+template <class Table>
+auto table_init() {
+  return py::init([](const TransferFunction& tf, double step_mm, py::handle window,
+                     int resolution) {
+    const TransferFunction b = bound(tf, window);
+    py::gil_scoped_release release;
+    return std::make_shared<Table>(b, step_mm, resolution);
+  });
+}
+
 // TransferFunction.sample: (r, g, b, opacity) at each of `values` (data units, through
 // `window`), as an array of shape values.shape + (4,).
 py::array_t<double> sample_array(
@@ -147,14 +160,8 @@ void bind_preintegration_table(py::module_& m) {
 The pre-integrated classification table for segments of length step_mm (mm): entry [i, j] is
 the premultiplied (r, g, b, alpha) of a segment whose normalised scalar goes linearly from
 u_front = i / (N - 1) to u_back = j / (N - 1).)")
-      .def(py::init([](const TransferFunction& tf, double step_mm, py::handle window,
-                       int resolution) {
-             const TransferFunction b = bound(tf, window);
-             py::gil_scoped_release release;
-             return std::make_shared<PreintegrationTable>(b, step_mm, resolution);
-           }),
-           py::arg("transfer_function"), py::arg("step_mm"), py::arg("window"),
-           py::arg("resolution") = 256,
+      .def(table_init<PreintegrationTable>(), py::arg("transfer_function"), py::arg("step_mm"),
+           py::arg("window"), py::arg("resolution") = 256,
            (std::string("Builds the table (2 <= resolution <= 4096 bins, step_mm > 0). ") +
             kWindowDoc).c_str())
       .def_property_readonly("resolution", &PreintegrationTable::resolution)
@@ -195,14 +202,8 @@ void bind_post_classification_table(py::module_& m) {
       m, "PostClassificationTable",
       "The 1-D table classifying single samples for a step of step_mm (mm): entry i is the "
       "premultiplied (r, g, b, alpha) at u = i / (N - 1).")
-      .def(py::init([](const TransferFunction& tf, double step_mm, py::handle window,
-                       int resolution) {
-             const TransferFunction b = bound(tf, window);
-             py::gil_scoped_release release;
-             return std::make_shared<PostClassificationTable>(b, step_mm, resolution);
-           }),
-           py::arg("transfer_function"), py::arg("step_mm"), py::arg("window"),
-           py::arg("resolution") = 4096,
+      .def(table_init<PostClassificationTable>(), py::arg("transfer_function"), py::arg("step_mm"),
+           py::arg("window"), py::arg("resolution") = 4096,
            (std::string("Builds the table (2 <= resolution <= 65536). ") + kWindowDoc).c_str())
       .def_property_readonly("resolution", &PostClassificationTable::resolution)
       .def_property_readonly(
