@@ -5,7 +5,9 @@
 #include <memory>
 #include <vector>
 
+#include "kernel/render/camera.h"
 #include "kernel/render/renderer.h"
+#include "kernel/render/visibility.h"
 #include "kernel/render/volume.h"
 
 namespace sortlast::test {
@@ -48,13 +50,64 @@ inline TransferFunction shells_tf(float core_opacity = 0.6f) {
                           1.0);
 }
 
-inline RendererOptions reference_options(double step_mm, int brick_size) {
+// A camera orbiting the volume at an azimuth and elevation (degrees), for a width x height
+// image.
+inline Camera orbit_camera(const VolumeInfo& info, double azimuth_deg, double elevation_deg,
+                           int width, int height) {
+  CameraSpec spec;
+  spec.azimuth_deg = azimuth_deg;
+  spec.elevation_deg = elevation_deg;
+  return make_camera(spec, info, width, height);
+}
+
+// The bricks of `layout` that a ray of `view` through `target` meets, one per sample (every
+// 0.05 voxel for 400 voxels) inside the volume's domain [0, dims - 1), front to back: from the
+// eye, or along the view direction from 200 voxels before `target` if orthographic.
+inline std::vector<int64_t> bricks_along_ray(const BrickLayout& layout, const ViewSide& view,
+                                             const glm::dvec3& target) {
+  const glm::dvec3 origin = view.orthographic ? target - 200.0 * view.direction : view.eye;
+  const glm::dvec3 dir = view.orthographic ? view.direction : glm::normalize(target - origin);
+  const Index3& n = layout.dims();
+  const int64_t b = layout.brick_size();
+  std::vector<int64_t> ids;
+  for (double t = 0; t < 400; t += 0.05) {
+    const glm::dvec3 p = origin + t * dir;
+    if (p.x < 0 || p.y < 0 || p.z < 0 || p.x >= double(n[0] - 1) || p.y >= double(n[1] - 1) ||
+        p.z >= double(n[2] - 1))
+      continue;
+    ids.push_back(layout.id_of({int64_t(p.x) / b, int64_t(p.y) / b, int64_t(p.z) / b}));
+  }
+  return ids;
+}
+
+// Options at a step and brick size, with occlusion (the defaults: a ray stops once its pixel is
+// opaque, and skips pixels already opaque) or without, where no ray stops early nor skips a
+// pixel, so that bricked, per-node and composited images all equal the whole-volume render.
+inline RendererOptions renderer_options(double step_mm, int brick_size, bool occlusion) {
   RendererOptions o;
   o.params.step_mm = step_mm;
-  o.params.termination = Termination::Off;
-  o.params.skip_opaque = false;
+  if (!occlusion) {
+    o.params.termination = Termination::Off;
+    o.params.skip_opaque = false;
+  }
   o.brick_size = brick_size;
   return o;
 }
+
+// Without occlusion: the reference the kernel tests compare bricked and composited renders to.
+inline RendererOptions reference_options(double step_mm, int brick_size) {
+  return renderer_options(step_mm, brick_size, false);
+}
+
+// A smooth volume of `dims` (1 mm voxels) rendered under dense_core_tf, with occlusion or without
+// (renderer_options): pixels in front go opaque, so that nodes behind can skip them.
+struct DenseCoreRender {
+  std::unique_ptr<Volume> volume;
+  Renderer renderer;
+
+  DenseCoreRender(Index3 dims, double step_mm, int brick_size, bool occlusion)
+      : volume(smooth_volume(dims, {1, 1, 1})),
+        renderer(*volume, dense_core_tf(), renderer_options(step_mm, brick_size, occlusion)) {}
+};
 
 }  // namespace sortlast::test

@@ -61,16 +61,9 @@ struct FrameCase {
 };
 
 void check_frame(const FrameCase& k) {
-  auto vol = sortlast::test::smooth_volume({24, 24, 24}, {1, 1, 1});
-  RendererOptions o;
-  o.params.step_mm = 0.75;
-  o.brick_size = 4;  // 6 x 6 x 6 bricks: enough for 64 nodes
-  if (!k.occlusion) {
-    o.params.termination = Termination::Off;
-    o.params.skip_opaque = false;
-  }
-  const TransferFunction dense = sortlast::test::dense_core_tf();
-  const Renderer renderer(*vol, dense, o);
+  // 6 x 6 x 6 bricks: enough for 64 nodes.
+  const sortlast::test::DenseCoreRender scene({24, 24, 24}, 0.75, 4, k.occlusion);
+  const Renderer& renderer = scene.renderer;
   Configuration config;
   config.scene.camera.azimuth_deg = 35;
   config.scene.camera.elevation_deg = 20;
@@ -91,7 +84,7 @@ void check_frame(const FrameCase& k) {
   cost.per_ray = 60;
   cost.per_composited_pixel = 2;
   cost.per_encoded_byte = 0.1;
-  const std::vector<Camera> path = camera_path(config, vol->info());
+  const std::vector<Camera> path = camera_path(config, scene.volume->info());
   const FloatImage single = renderer.render(path.back(), 1);
   const SimulationOutput out = simulate(config, renderer, path, cost);
   INFO(k.algorithm << ", " << k.nodes << " nodes, occlusion " << k.occlusion);
@@ -211,7 +204,7 @@ double fragment_bytes(double pixels) {
 
 constexpr double kArea = double(kWidth) * kHeight;
 
-double radix_k_formula(const std::vector<int>& factors, const Network& n) {
+double radix_k_formula(int, const std::vector<int>& factors, const Network& n) {
   double t = 0, m = kArea;
   for (int k : factors) {
     m /= k;
@@ -220,16 +213,25 @@ double radix_k_formula(const std::vector<int>& factors, const Network& n) {
   return t;
 }
 
-double binary_swap_formula(int p, const Network& n) {
+double binary_swap_formula(int p, const std::vector<int>&, const Network& n) {
   const double rounds = std::log2(double(p));
   return rounds * (n.latency + double(kFragmentHeaderBytes) / n.bandwidth) +
          (1 - 1.0 / p) * kArea * (double(kRawBytesPerPixel) / n.bandwidth + n.gamma);
 }
 
-double tree_formula(int p, const Network& n) {
+double tree_formula(int p, const std::vector<int>&, const Network& n) {
   const double s = fragment_bytes(kArea);
   if (p == 3) return n.latency + 2 * s / n.bandwidth + 2 * kArea * n.gamma;
   return std::log2(double(p)) * (n.latency + s / n.bandwidth + kArea * n.gamma);
+}
+
+// The simulated time of `algorithm` on p nodes (radix-k: factors k) is the closed form's.
+// A test case per algorithm and p: SimGrid allows one Engine per process.
+void check_closed_form(const std::string& algorithm, int p, const std::vector<int>& k,
+                       double (*formula)(int, const std::vector<int>&, const Network&)) {
+  Network n;
+  const double t = compositing_time(algorithm, p, k, n);
+  CHECK_THAT(t, WithinAbs(formula(p, k, n), kTolerance));
 }
 
 }  // namespace
@@ -238,9 +240,7 @@ double tree_formula(int p, const Network& n) {
   TEST_CASE("closed form: binary swap on " #P " nodes takes log2(p) (L + h/B) + "              \
             "(1 - 1/p) A (16/B + gamma)",                                                    \
             "[sim][strategies][closed-form]") {                                              \
-    Network n;                                                                               \
-    const double t = compositing_time("binary-swap", P, {}, n);                              \
-    CHECK_THAT(t, WithinAbs(binary_swap_formula(P, n), kTolerance));                         \
+    check_closed_form("binary-swap", P, {}, binary_swap_formula);                            \
   }
 
 BINARY_SWAP_CASE(2)
@@ -252,10 +252,7 @@ BINARY_SWAP_CASE(16)
   TEST_CASE("closed form: radix-k " #__VA_ARGS__ " on " #P " nodes takes "                   \
             "sum_i [L + (k_i - 1) S(m_i) / B + (k_i - 1) m_i gamma]",                        \
             "[sim][strategies][closed-form]") {                                              \
-    Network n;                                                                               \
-    const std::vector<int> k{__VA_ARGS__};                                                   \
-    const double t = compositing_time("radix-k", P, k, n);                                   \
-    CHECK_THAT(t, WithinAbs(radix_k_formula(k, n), kTolerance));                             \
+    check_closed_form("radix-k", P, {__VA_ARGS__}, radix_k_formula);                         \
   }
 
 RADIX_K_CASE(4, 4)
@@ -266,9 +263,7 @@ RADIX_K_CASE(8, 8)
 #define TREE_CASE(P)                                                                         \
   TEST_CASE("closed form: a tree on " #P " nodes takes its rounds of one whole image each",  \
             "[sim][strategies][closed-form]") {                                              \
-    Network n;                                                                               \
-    const double t = compositing_time("tree", P, {}, n);                                     \
-    CHECK_THAT(t, WithinAbs(tree_formula(P, n), kTolerance));                                \
+    check_closed_form("tree", P, {}, tree_formula);                                          \
   }
 
 TREE_CASE(2)

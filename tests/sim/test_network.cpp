@@ -67,18 +67,46 @@ void check_lone_flow(simgrid::s4u::Engine& engine, simgrid::s4u::Host* src,
   }
 }
 
+// SimGrid's network settings are `expected`'s (its weight_s only where given, > 0).
+void check_factors(const NetworkFactors& expected) {
+  const NetworkFactors f = network_factors();
+  CHECK(f.model == expected.model);
+  CHECK(f.latency_factor == expected.latency_factor);
+  CHECK(f.bandwidth_factor == expected.bandwidth_factor);
+  CHECK(f.tcp_gamma == expected.tcp_gamma);
+  CHECK(f.crosstraffic == expected.crosstraffic);
+  if (expected.weight_s > 0) CHECK(f.weight_s == expected.weight_s);
+}
+
+// A platform of node-0 and the master joined by `links` and `routes` between them, each host
+// with a fast loopback of its own.
+std::string node_and_master(const std::string& links, const std::string& routes) {
+  return platform_xml(R"(
+    <host id="node-0" speed="1Gf"/>
+    <host id="master" speed="1Gf"/>
+)" + links + R"(
+    <link id="lo-0" bandwidth="1GBps" latency="1us" sharing_policy="FATPIPE"/>
+    <link id="lo-m" bandwidth="1GBps" latency="1us" sharing_policy="FATPIPE"/>
+)" + routes + R"(
+    <route src="node-0" dst="node-0"><link_ctn id="lo-0"/></route>
+    <route src="master" dst="master"><link_ctn id="lo-m"/></route>
+)");
+}
+
+// One node and the master on a long (10 ms), fat (1 GB/s) link shared by both directions.
+std::string long_fat_shared() {
+  return node_and_master(
+      R"(<link id="wan" bandwidth="1GBps" latency="10ms" sharing_policy="SHARED"/>)",
+      R"(<route src="node-0" dst="master"><link_ctn id="wan"/></route>)");
+}
+
 }  // namespace
 
 TEST_CASE("exact model: node-0 to node-1 takes route latency + S / bottleneck bandwidth",
           "[network][exact]") {
   auto engine = make_engine(NetworkModel::Exact);
   const Platform p = load_platform(*engine, platform_path("paper-cluster-32.xml"));
-  const NetworkFactors f = network_factors();
-  CHECK(f.model == "CM02");
-  CHECK(f.latency_factor == 1.0);
-  CHECK(f.bandwidth_factor == 1.0);
-  CHECK(f.tcp_gamma == 0.0);
-  CHECK_FALSE(f.crosstraffic);
+  check_factors({.model = "CM02", .tcp_gamma = 0, .crosstraffic = false});
   // Two links, node-0's uplink and node-1's downlink; no backbone in between.
   CHECK(route_of(p.render_hosts[0], p.render_hosts[1]).links == 2);
   check_lone_flow(*engine, p.render_hosts[0], p.render_hosts[1], 1.0, 1.0);
@@ -140,12 +168,12 @@ TEST_CASE("exact model: the switch is non-blocking and the links full duplex",
 TEST_CASE("LV08: a transfer pays 13.01 x latency and gets 0.97 x bandwidth", "[network][lv08]") {
   auto engine = make_engine(NetworkModel::Lv08);
   const Platform p = load_platform(*engine, platform_path("paper-cluster-32.xml"));
-  const NetworkFactors f = network_factors();
-  CHECK(f.model == "LV08");
-  CHECK(f.latency_factor == 13.01);
-  CHECK(f.bandwidth_factor == 0.97);
-  CHECK(f.weight_s == 20537.0);
-  CHECK(f.crosstraffic);
+  check_factors({.model = "LV08",
+                 .latency_factor = 13.01,
+                 .bandwidth_factor = 0.97,
+                 .tcp_gamma = 4194304.0,
+                 .crosstraffic = true,
+                 .weight_s = 20537.0});
   // The 4 MiB TCP window caps a flow at 4194304 / (2 x 50 us) = 42 GB/s: far above GigE, so
   // here only the two factors act; the reverse route's 5 % goes to the other link directions.
   check_lone_flow(*engine, p.render_hosts[3], p.render_hosts[30], 13.01, 0.97);
@@ -168,16 +196,11 @@ TEST_CASE("LV08: a host-local transfer pays the factors on the loopback", "[netw
 TEST_CASE("LV08: cross traffic on a SHARED link used both ways costs 5 %", "[network][lv08]") {
   // A dedicated platform: one SHARED (not split-duplex) link between two hosts, so the flow's
   // reverse route is its own link and it is charged 1.05 x its rate there.
-  const TempFile file("shared-link.xml", platform_xml(R"(
-    <host id="node-0" speed="1Gf"/>
-    <host id="master" speed="1Gf"/>
-    <link id="wire" bandwidth="100MBps" latency="10us" sharing_policy="SHARED"/>
-    <link id="lo-0" bandwidth="1GBps" latency="1us" sharing_policy="FATPIPE"/>
-    <link id="lo-m" bandwidth="1GBps" latency="1us" sharing_policy="FATPIPE"/>
-    <route src="node-0" dst="master"><link_ctn id="wire"/></route>
-    <route src="node-0" dst="node-0"><link_ctn id="lo-0"/></route>
-    <route src="master" dst="master"><link_ctn id="lo-m"/></route>
-)"));
+  const TempFile file(
+      "shared-link.xml",
+      node_and_master(
+          R"(<link id="wire" bandwidth="100MBps" latency="10us" sharing_policy="SHARED"/>)",
+          R"(<route src="node-0" dst="master"><link_ctn id="wire"/></route>)"));
   auto engine = make_engine(NetworkModel::Lv08);
   const Platform p = load_platform(*engine, file.path());
   check_lone_flow(*engine, p.render_hosts[0], p.master, 13.01, 0.97, 1.05);
@@ -185,16 +208,13 @@ TEST_CASE("LV08: cross traffic on a SHARED link used both ways costs 5 %", "[net
 
 TEST_CASE("LV08: a long-latency route is capped by the TCP window", "[network][lv08]") {
   // 1 GB/s with 10 ms: the window bound 4194304 B / (2 x 10 ms) = 210 MB/s is the bottleneck.
-  const TempFile file("long-fat.xml", platform_xml(R"(
-    <host id="node-0" speed="1Gf"/>
-    <host id="master" speed="1Gf"/>
-    <link id="wan" bandwidth="1GBps" latency="10ms" sharing_policy="SPLITDUPLEX"/>
-    <link id="lo-0" bandwidth="1GBps" latency="1us" sharing_policy="FATPIPE"/>
-    <link id="lo-m" bandwidth="1GBps" latency="1us" sharing_policy="FATPIPE"/>
+  const TempFile file(
+      "long-fat.xml",
+      node_and_master(
+          R"(<link id="wan" bandwidth="1GBps" latency="10ms" sharing_policy="SPLITDUPLEX"/>)",
+          R"(
     <route src="node-0" dst="master" symmetrical="NO"><link_ctn id="wan" direction="UP"/></route>
     <route src="master" dst="node-0" symmetrical="NO"><link_ctn id="wan" direction="DOWN"/></route>
-    <route src="node-0" dst="node-0"><link_ctn id="lo-0"/></route>
-    <route src="master" dst="master"><link_ctn id="lo-m"/></route>
 )"));
   auto engine = make_engine(NetworkModel::Lv08);
   const Platform p = load_platform(*engine, file.path());
@@ -204,23 +224,11 @@ TEST_CASE("LV08: a long-latency route is capped by the TCP window", "[network][l
   check_lone_flow(*engine, p.render_hosts[0], p.master, 13.01, 0.97, 1e9 / window_rate);
 }
 
-// One node and the master on a long (10 ms), fat (1 GB/s) link shared by both directions.
-const char* const kLongFatShared = R"(
-    <host id="node-0" speed="1Gf"/>
-    <host id="master" speed="1Gf"/>
-    <link id="wan" bandwidth="1GBps" latency="10ms" sharing_policy="SHARED"/>
-    <link id="lo-0" bandwidth="1GBps" latency="1us" sharing_policy="FATPIPE"/>
-    <link id="lo-m" bandwidth="1GBps" latency="1us" sharing_policy="FATPIPE"/>
-    <route src="node-0" dst="master"><link_ctn id="wan"/></route>
-    <route src="node-0" dst="node-0"><link_ctn id="lo-0"/></route>
-    <route src="master" dst="master"><link_ctn id="lo-m"/></route>
-)";
-
 TEST_CASE("exact model: no TCP window cap and no cross traffic, even where LV08 has both",
           "[network][exact]") {
   // A long, fat, SHARED link: under LV08 the window (210 MB/s) and the 5 % reverse share on the
   // same link would both slow this flow; the exact model must charge latency + S / 1 GB/s.
-  const TempFile file("long-fat-shared.xml", platform_xml(kLongFatShared));
+  const TempFile file("long-fat-shared.xml", long_fat_shared());
   auto engine = make_engine(NetworkModel::Exact);
   const Platform p = load_platform(*engine, file.path());
   check_lone_flow(*engine, p.render_hosts[0], p.master, 1.0, 1.0);
@@ -230,16 +238,11 @@ TEST_CASE("CM02: factors 1 but the TCP window cap and the 5 % cross traffic of S
           "[network][cm02]") {
   // The same long, fat, SHARED link: plain CM02 keeps both of SimGrid's TCP effects and has
   // none of LV08's factors, so the flow gets min(1 GB/s / 1.05, 4194304 B / (2 x 10 ms)).
-  const TempFile file("long-fat-shared-cm02.xml", platform_xml(kLongFatShared));
+  const TempFile file("long-fat-shared-cm02.xml", long_fat_shared());
   auto engine = make_engine(NetworkModel::Cm02);
   const Platform p = load_platform(*engine, file.path());
-  const NetworkFactors f = network_factors();
-  CHECK(f.model == "CM02");
-  CHECK(f.latency_factor == 1.0);
-  CHECK(f.bandwidth_factor == 1.0);
-  CHECK(f.tcp_gamma == 4194304.0);
-  CHECK(f.crosstraffic);
-  const double window_rate = f.tcp_gamma / (2 * 10e-3);
+  check_factors({.model = "CM02", .tcp_gamma = 4194304.0, .crosstraffic = true});
+  const double window_rate = 4194304.0 / (2 * 10e-3);
   check_lone_flow(*engine, p.render_hosts[0], p.master, 1.0, 1.0,
                   std::max(1.05, 1e9 / window_rate));
 }

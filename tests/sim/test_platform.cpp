@@ -47,6 +47,15 @@ void check_hosts(const Platform& p, const Expected& e) {
   CHECK(host_property(*p.master, "calibration") == e.calibration);
 }
 
+// The zone body, as the platform file `name`, is refused: a UserError naming the file and
+// `what` is wrong.
+void check_refused(const std::string& name, const std::string& zone_body,
+                   const std::string& what) {
+  const TempFile file(name, platform_xml(zone_body));
+  auto engine = make_engine();
+  CHECK_THROWS_WITH(load_platform(*engine, file.path()), Contains(name) && Contains(what));
+}
+
 // Every host-to-host route of the paper's cluster: two 1 Gb/s, 25 us links, 50 us in all.
 void check_gige_route(simgrid::s4u::Host* src, simgrid::s4u::Host* dst) {
   const RouteSummary r = route_summary(*src, *dst);
@@ -146,48 +155,37 @@ TEST_CASE("a malformed platform file is a UserError naming the file and line",
 }
 
 TEST_CASE("a host named neither node-<i> nor master is refused", "[platform][errors]") {
-  const TempFile file("odd-name.xml", platform_xml(R"(
+  check_refused("odd-name.xml", R"(
     <host id="node-0" speed="1Gf"/>
     <host id="worker" speed="1Gf"/>
     <link id="lo" bandwidth="1GBps" latency="1us" sharing_policy="FATPIPE"/>
     <route src="node-0" dst="node-0"><link_ctn id="lo"/></route>
     <route src="worker" dst="worker"><link_ctn id="lo"/></route>
-)"));
-  auto engine = make_engine();
-  CHECK_THROWS_WITH(load_platform(*engine, file.path()),
-                    Contains("odd-name.xml") && Contains("worker"));
+)",
+                "worker");
 }
 
 TEST_CASE("a platform without master is refused", "[platform][errors]") {
-  const TempFile file("no-master.xml", platform_xml(R"(
-    <host id="node-0" speed="1Gf"/>
-)"));
-  auto engine = make_engine();
-  CHECK_THROWS_WITH(load_platform(*engine, file.path()),
-                    Contains("no-master.xml") && Contains("master"));
+  check_refused("no-master.xml", R"(<host id="node-0" speed="1Gf"/>)", "master");
 }
 
 TEST_CASE("a gap in the render hosts' numbers is refused", "[platform][errors]") {
-  const TempFile file("gap.xml", platform_xml(R"(
+  check_refused("gap.xml", R"(
     <host id="node-0" speed="1Gf"/>
     <host id="node-2" speed="1Gf"/>
     <host id="master" speed="1Gf"/>
-)"));
-  auto engine = make_engine();
-  CHECK_THROWS_WITH(load_platform(*engine, file.path()),
-                    Contains("gap.xml") && Contains("node-1 is missing"));
+)",
+                "node-1 is missing");
 }
 
 TEST_CASE("a cluster without loopback is refused", "[platform][errors]") {
   // Its host-local messages would go up the NIC link and back down the same one.
-  const TempFile file("no-loopback.xml", platform_xml(R"(
+  check_refused("no-loopback.xml", R"(
     <cluster id="render" prefix="node-" suffix="" radical="0-1" speed="1Gf" bw="125MBps"
              lat="25us" sharing_policy="SPLITDUPLEX"/>
     <zone id="m" routing="Full"><host id="master" speed="1Gf"/></zone>
-)"));
-  auto engine = make_engine();
-  CHECK_THROWS_WITH(load_platform(*engine, file.path()),
-                    Contains("no-loopback.xml") && Contains("loopback"));
+)",
+                "loopback");
 }
 
 TEST_CASE("require_render_hosts names the platform file and both numbers",

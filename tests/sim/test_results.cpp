@@ -104,18 +104,12 @@ ResultRow sample_row(int nodes, const std::string& compression, const std::strin
   r.bytes_received = (uint64_t(1) << 53) + 1;  // not representable as a double
   r.occlusion_span_pixels = 7;
   r.occlusion_span_bytes = 84;
-  r.work.bricks_rendered = 346;
-  r.work.footprint_pixels = 466794;
-  r.work.rays_cast = 413248;
-  r.work.rays_skipped_occluded = 1;
-  r.work.segments = 19007129;
-  r.work.empty_segments = 48461525;
-  r.work.empty_leaps = 9876543;
-  r.work.visible_segments = 4150002;
-  r.work.lit_segments = 4150001;
-  r.work.shaded_segments = 4150575;
-  r.work.early_terminations = 3;
-  r.work.pixels_blended = 466794;
+  // Every work counter a different value, so that a mixed-up column shows: from 1 to 11 digits.
+  uint64_t count = 1;
+  for (const WorkCounterField& f : work_counter_fields()) {
+    r.work.*f.member = count;
+    count = count * 5 + 346;
+  }
   r.host_wall_s = 0.1 + 0.2;
   r.host_peak_mib = 281.1;
   return r;

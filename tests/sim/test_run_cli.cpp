@@ -10,6 +10,8 @@
 #include <string>
 #include <sys/wait.h>
 #include <unistd.h>
+#include <utility>
+#include <vector>
 
 #include "kernel/render/image.h"
 
@@ -47,6 +49,25 @@ int run(const std::string& args, std::string* output = nullptr) {
 json rows_of(const fs::path& dir) {
   std::ifstream in(dir / "results.json");
   return json::parse(in).at("rows");
+}
+
+// `sortlast run ARGS --out OUT`, which must succeed (its output in `log`) and write `count`
+// rows: those rows.
+json run_rows(const std::string& args, const fs::path& out, std::string& log, size_t count) {
+  const int status = run(args + " --out " + out.string(), &log);
+  INFO(log);
+  REQUIRE(status == 0);
+  json rows = rows_of(out);
+  REQUIRE(rows.size() == count);
+  return rows;
+}
+
+// A <sweep> over the given parameters: (element@attribute, values) each.
+std::string sweep(const std::vector<std::pair<std::string, std::string>>& params) {
+  std::string xml = "  <sweep>\n";
+  for (const auto& [name, values] : params)
+    xml += "    <param name=\"" + name + "\" values=\"" + values + "\"/>\n";
+  return xml + "  </sweep>\n";
 }
 
 std::string experiment(const std::string& name) {
@@ -143,11 +164,8 @@ TEST_CASE("occlusion saves segments on a dense scene at 8 nodes, the more so the
           "  <image width=\"480\" height=\"360\"/>\n"
           "  <render step=\"0.5\" brick_size=\"16\"/>\n",
       "nodes=\"8\" network=\"exact\"",
-      "  <occlusion threshold=\"20\"/>\n"
-      "  <sweep>\n"
-      "    <param name=\"transfer_function\" values=\"light dense\"/>\n"
-      "    <param name=\"occlusion@enabled\" values=\"off on\"/>\n"
-      "  </sweep>\n");
+      "  <occlusion threshold=\"20\"/>\n" +
+          sweep({{"transfer_function", "light dense"}, {"occlusion@enabled", "off on"}}));
   std::string log;
   REQUIRE(run(xml.string() + " --out " + (dir / "out").string() + " --jobs 2", &log) == 0);
   INFO(log);
@@ -299,10 +317,8 @@ TEST_CASE("pipelined frames raise throughput over synchronous frames", "[sim][ru
       "  <sweep><param name=\"frames@pipelined\" values=\"off on\"/></sweep>\n");
   const fs::path out = dir / "out";
   std::string log;
-  REQUIRE(run(xml.string() + " --out " + out.string(), &log) == 0);
+  const json rows = run_rows(xml.string(), out, log, 2);
   INFO(log);
-  const json rows = rows_of(out);
-  REQUIRE(rows.size() == 2);
   const json& sync = rows[0];
   const json& piped = rows[1];
   for (const json& r : rows) {
@@ -319,16 +335,11 @@ TEST_CASE("a sweep over render parameters renders each configuration with its ow
   const fs::path dir = scratch("render-params");
   const fs::path xml = write_experiment(
       dir, "params", kSmallScene, "nodes=\"2\"",
-      "  <sweep>\n"
-      "    <param name=\"render@interpolation\" values=\"trilinear nearest\"/>\n"
-      "    <param name=\"render@shading_skip\" values=\"on off\"/>\n"
-      "  </sweep>\n");
+      sweep({{"render@interpolation", "trilinear nearest"}, {"render@shading_skip", "on off"}}));
   const fs::path out = dir / "out";
   std::string log;
-  REQUIRE(run(xml.string() + " --images --out " + out.string(), &log) == 0);
+  const json rows = run_rows(xml.string() + " --images", out, log, 4);
   INFO(log);
-  const json rows = rows_of(out);
-  REQUIRE(rows.size() == 4);
   // Without the skip every segment is shaded; with it fewer are, at the same image.
   for (size_t i : {size_t(0), size_t(2)}) {
     CHECK(rows[i].at("shaded_segments").get<uint64_t>() <
@@ -352,16 +363,11 @@ TEST_CASE("the 8-bit transport costs image error that grows with the node count 
       "  <image width=\"96\" height=\"72\"/>\n"
       "  <render step=\"0.5\" brick_size=\"8\"/>\n",
       "nodes=\"1\"",
-      "  <sweep>\n"
-      "    <param name=\"compositing@transport\" values=\"float32 rgba8\"/>\n"
-      "    <param name=\"cluster@nodes\" values=\"1 4 32\"/>\n"
-      "  </sweep>\n");
+      sweep({{"compositing@transport", "float32 rgba8"}, {"cluster@nodes", "1 4 32"}}));
   const fs::path out = dir / "out";
   std::string log;
-  REQUIRE(run(xml.string() + " --images --jobs 2 --out " + out.string(), &log) == 0);
+  const json rows = run_rows(xml.string() + " --images --jobs 2", out, log, 6);
   INFO(log);
-  const json rows = rows_of(out);
-  REQUIRE(rows.size() == 6);
   auto image = [&](int i) { return read_exr((out / ("images/config-" + std::to_string(i) +
                                                     ".exr")).string()); };
   const FloatImage reference = image(0);  // float32 transport, 1 node: the kernel's image
@@ -435,10 +441,8 @@ TEST_CASE("run --timeline writes one timeline per configuration, refused like re
           "[sim][run][timeline]") {
   const fs::path out = scratch("timeline");
   std::string log;
-  REQUIRE(run(experiment("smoke.xml") + " --timeline --out " + out.string(), &log) == 0);
+  const json rows = run_rows(experiment("smoke.xml") + " --timeline", out, log, 6);
   INFO(log);
-  const json rows = rows_of(out);
-  REQUIRE(rows.size() == 6);
   for (size_t i = 0; i < rows.size(); ++i) {
     CHECK(rows[i].at("render_imbalance").get<double>() >= 1.0);
     CHECK_FALSE(rows[i].at("critical_phase").get<std::string>().empty());

@@ -46,17 +46,8 @@ CostModel test_costs() {
 }
 
 void check_against_kernel(const Case& k) {
-  auto vol = sortlast::test::smooth_volume({41, 37, 33}, {1, 1, 1});
-  RendererOptions o;
-  o.params.step_mm = 0.5;
-  o.brick_size = 8;
-  if (!k.occlusion) {
-    o.params.termination = Termination::Off;
-    o.params.skip_opaque = false;
-  }
-  // Dense enough that pixels become opaque and nodes behind can skip them.
-  const TransferFunction dense = sortlast::test::dense_core_tf();
-  const Renderer renderer(*vol, dense, o);
+  const sortlast::test::DenseCoreRender scene({41, 37, 33}, 0.5, 8, k.occlusion);
+  const Renderer& renderer = scene.renderer;
   CameraSpec spec;
   spec.azimuth_deg = 35;
   spec.elevation_deg = 20;
@@ -67,7 +58,7 @@ void check_against_kernel(const Case& k) {
   config.frames.count = k.frames;
   config.frames.azimuth_increment_deg = 7;
   config.frames.pipelined = k.pipelined;
-  const std::vector<Camera> path = camera_path(config, vol->info());
+  const std::vector<Camera> path = camera_path(config, scene.volume->info());
   const Camera& camera = path.back();  // the output is the last frame's
   config.cluster.platform = std::string(SORTLAST_SOURCE_DIR) +
                             (k.nodes > 32 ? "/platforms/paper-cluster-64.xml"

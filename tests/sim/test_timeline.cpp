@@ -340,13 +340,8 @@ TEST_CASE("timeline: a 2-node frame with known render costs ends where the close
           "[sim][timeline][frame]") {
   TempFile platform("two-nodes.xml", kTwoNodePlatform);
   auto vol = sortlast::test::smooth_volume({41, 29, 25}, {1, 1, 1});
-  RendererOptions o;
-  o.params.step_mm = 1.0;
-  o.params.termination = Termination::Off;
-  o.params.skip_opaque = false;
-  o.brick_size = 8;
   const TransferFunction tf({{0.2, 0.9f, 0.6f, 0.3f, 0.0f}, {0.6, 1.0f, 0.9f, 0.8f, 0.4f}}, 1.0);
-  const Renderer renderer(*vol, tf, o);
+  const Renderer renderer(*vol, tf, sortlast::test::reference_options(1.0, 8));
   Configuration config;
   config.scene.camera.azimuth_deg = 30;
   config.scene.camera.elevation_deg = 15;
@@ -390,13 +385,39 @@ TEST_CASE("timeline: a 2-node frame with known render costs ends where the close
 
 namespace {
 
-// Node 0 sends node 1 a span message of `bytes` bytes, then at once an end of spans.
-void send_spans_then_end(const Cluster& c, double bytes) {
+// The messages node 1 got, in the order it got them: their sizes and when it had each.
+struct SpanArrivals {
+  std::vector<size_t> sizes;
+  std::vector<double> times;
+};
+
+// Node 0 sends node 1 a span message of `bytes` bytes, then at once an end of spans; node 1,
+// with two standing receives for spans, either waits for both (`wait`: receive) or looks once,
+// 1 ms later when both are through (try_receive).
+SpanArrivals spans_then_end(const Cluster& c, double bytes, bool wait) {
   s4u::Actor::create("front", c.node(0), [&c, bytes] {
     SimGridCommunicator comm(0, 0, 2, c.free);
     comm.send(1, kSpanTag, std::vector<std::byte>(size_t(bytes)));
     comm.send(1, kSpanTag, {});
   });
+  SpanArrivals got;
+  s4u::Actor::create("behind", c.node(1), [&] {
+    SimGridCommunicator comm(0, 1, 2, c.free);
+    comm.keep_standing_receives(kSpanTag, 2);
+    const auto take = [&](const Message& m) {
+      got.sizes.push_back(m.payload.size());
+      got.times.push_back(now());
+    };
+    if (wait) {
+      for (int k = 0; k < 2; ++k) take(comm.receive(kSpanTag));
+    } else {
+      s4u::this_actor::sleep_for(1e-3);
+      while (std::optional<Message> m = comm.try_receive(kSpanTag)) take(*m);
+    }
+    comm.stop_standing_receives(kSpanTag);
+  });
+  c.engine->run();
+  return got;
 }
 
 }  // namespace
@@ -410,24 +431,11 @@ TEST_CASE("timeline: eager span messages are handed out in send order, not arriv
           "[sim][timeline][spans]") {
   Cluster c;
   const double bytes = 60000;  // 5 000 spans of 12 bytes
-  std::vector<size_t> sizes;
-  std::vector<double> arrivals;
-  send_spans_then_end(c, bytes);
-  s4u::Actor::create("behind", c.node(1), [&] {
-    SimGridCommunicator comm(0, 1, 2, c.free);
-    comm.keep_standing_receives(kSpanTag, 2);
-    s4u::this_actor::sleep_for(1e-3);  // both are through by now
-    while (std::optional<Message> m = comm.try_receive(kSpanTag)) {
-      sizes.push_back(m->payload.size());
-      arrivals.push_back(now());
-    }
-    comm.stop_standing_receives(kSpanTag);
-  });
-  c.engine->run();
+  const SpanArrivals got = spans_then_end(c, bytes, false);
   const Link r = route(c.node(0), c.node(1));
-  REQUIRE(r.latency + (bytes + double(kControlBytes)) / r.bandwidth < 1e-3);
-  CHECK(sizes == std::vector<size_t>{size_t(bytes), 0});
-  CHECK(arrivals.size() == 2);
+  REQUIRE(r.latency + (bytes + double(kControlBytes)) / r.bandwidth < 1e-3);  // through by 1 ms
+  CHECK(got.sizes == std::vector<size_t>{size_t(bytes), 0});
+  CHECK(got.times.size() == 2);
 }
 
 // The same, with the receiver waiting: receive() returns the large message when it is through,
@@ -436,23 +444,11 @@ TEST_CASE("timeline: a waiting receiver gets eager messages in send order when e
           "[sim][timeline][spans]") {
   Cluster c;
   const double bytes = 60000;
-  std::vector<double> arrivals;
-  std::vector<size_t> sizes;
-  send_spans_then_end(c, bytes);
-  s4u::Actor::create("behind", c.node(1), [&] {
-    SimGridCommunicator comm(0, 1, 2, c.free);
-    comm.keep_standing_receives(kSpanTag, 2);
-    for (int k = 0; k < 2; ++k) {
-      sizes.push_back(comm.receive(kSpanTag).payload.size());
-      arrivals.push_back(now());
-    }
-    comm.stop_standing_receives(kSpanTag);
-  });
-  c.engine->run();
+  const SpanArrivals got = spans_then_end(c, bytes, true);
   const Link r = route(c.node(0), c.node(1));
-  CHECK(sizes == std::vector<size_t>{size_t(bytes), 0});
-  REQUIRE(arrivals.size() == 2);
+  CHECK(got.sizes == std::vector<size_t>{size_t(bytes), 0});
+  REQUIRE(got.times.size() == 2);
   const double large_through = r.latency + (bytes + double(kControlBytes)) / r.bandwidth;
-  CHECK_THAT(arrivals[0], WithinAbs(large_through, kTolerance));
-  CHECK_THAT(arrivals[1], WithinAbs(large_through, kTolerance));
+  CHECK_THAT(got.times[0], WithinAbs(large_through, kTolerance));
+  CHECK_THAT(got.times[1], WithinAbs(large_through, kTolerance));
 }

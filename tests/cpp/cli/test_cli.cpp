@@ -77,29 +77,22 @@ TEST_CASE("render writes EXR and PNG for a valid scene", "[cli]") {
 TEST_CASE("render refuses bad input with a located message and no output", "[cli][errors]") {
   const fs::path out = scratch_dir() / "never.png";
   fs::remove(out);
-  SECTION("unknown attribute") {
-    const std::string s = write_scene("typo.xml", "  <render stepp=\"0.5\"/>\n");
-    expect_refused("render " + s, "typo.xml:8: render@stepp", out);
-  }
-  SECTION("unknown element") {
-    const std::string s = write_scene("elem.xml", "  <lighting/>\n");
-    expect_refused("render " + s, "elem.xml:8: lighting", out);
-  }
-  SECTION("negative step") {
-    const std::string s = write_scene("step.xml", "  <render step=\"-0.5\"/>\n");
-    expect_refused("render " + s, "render@step", out);
-  }
-  SECTION("zero-size image") {
-    const std::string s = write_scene("image.xml", "  <image width=\"0\" height=\"30\"/>\n");
-    expect_refused("render " + s, "image@width", out);
-  }
-  SECTION("brick size 0") {
-    const std::string s = write_scene("brick.xml", "  <render brick_size=\"0\"/>\n");
-    expect_refused("render " + s, "render@brick_size", out);
-  }
-  SECTION("step beyond the ghost layer") {
-    const std::string s = write_scene("ghost.xml", "  <render step=\"1.5\" ghost=\"1\"/>\n");
-    expect_refused("render " + s, "ghost", out);
+  SECTION("a bad line in the scene") {
+    // The scene file, its one bad line (line 8), and what the message must name.
+    const struct {
+      const char* file;
+      const char* line;
+      const char* mention;
+    } bad[] = {
+        {"typo.xml", "  <render stepp=\"0.5\"/>\n", "typo.xml:8: render@stepp"},
+        {"elem.xml", "  <lighting/>\n", "elem.xml:8: lighting"},
+        {"step.xml", "  <render step=\"-0.5\"/>\n", "render@step"},
+        {"image.xml", "  <image width=\"0\" height=\"30\"/>\n", "image@width"},
+        {"brick.xml", "  <render brick_size=\"0\"/>\n", "render@brick_size"},
+        {"ghost.xml", "  <render step=\"1.5\" ghost=\"1\"/>\n", "ghost"},  // beyond the ghost
+    };
+    for (const auto& b : bad)
+      expect_refused("render " + write_scene(b.file, b.line), b.mention, out);
   }
   SECTION("malformed XML") {
     const fs::path p = scratch_dir() / "broken.xml";

@@ -82,8 +82,21 @@ inline std::vector<TileImage> bounding_buffers(const DirectSendPlan& plan,
   return shared;
 }
 
+// Whole node frames as the threaded tests run them: two render threads, a scan every 5 newly
+// opaque pixels and a look at the network every 100 us, so that spans (with `occlusion`) cross
+// while the nodes still render.
+inline NodeFrameSettings threaded_frame_settings(bool occlusion) {
+  NodeFrameSettings settings;
+  settings.occlusion = occlusion;
+  settings.threshold = 5;
+  settings.threads = 2;
+  settings.poll = std::chrono::microseconds(100);
+  return settings;
+}
+
 // Every node's whole frame (run_node_frame) on its own thread of a Threaded loopback `net`,
 // nodes i = ranks i, with a fake clock (only the order of events matters to these tests).
+// Checks that every message sent was received and that the master has its frame.
 inline std::vector<NodeFrameResult> run_node_frames(
     LoopbackNetwork& net, const FrameContext& ctx, const DirectSendPlan& plan,
     const std::vector<std::vector<int64_t>>& bricks, const NodeFrameSettings& settings) {
@@ -102,16 +115,13 @@ inline std::vector<NodeFrameResult> run_node_frames(
           run_node_frame(net.endpoint(r), ctx, plan, bricks[size_t(r)], settings, tick);
     });
   for (std::thread& t : ranks) t.join();
+  CHECK(net.in_flight() == 0);
+  REQUIRE(results[0].frame);
   return results;
 }
 
 // Dense core and opacity snapping: pixels in front go exactly opaque, 96x72.
-inline RendererOptions dense_options() {
-  RendererOptions o;
-  o.params.step_mm = 0.5;
-  o.brick_size = 8;
-  return o;
-}
+inline RendererOptions dense_options() { return renderer_options(0.5, 8, true); }
 
 inline Scene dense_scene() {
   const TransferFunction dense = dense_core_tf();
@@ -158,6 +168,23 @@ inline DirectSendRun direct_send_stepped(const DirectSendPlan& plan, const std::
     run.comm_bytes_received += net.endpoint(r).counters().bytes_received;
   }
   return run;
+}
+
+// A scene cut into `n` nodes for whole node frames: the plan, each node's bricks in visibility
+// order, and direct send's result without occlusion (the frame every node-frame run must give).
+struct NodeFramesCase {
+  DirectSendPlan plan;
+  std::vector<std::vector<int64_t>> bricks;
+  DirectSendRun plain;
+};
+
+inline NodeFramesCase node_frames_case(const Scene& s, const FrameContext& ctx, int n) {
+  const Decomposition d(s.renderer->volume().layout(), n);
+  NodeFramesCase c;
+  c.plan = make_direct_send_plan(d, s.camera, s.spacing(), ctx.params.opaque_transmittance());
+  c.bricks = d.bricks_by_node(s.renderer->visible_order(s.camera));
+  c.plain = direct_send_stepped(c.plan, render_nodes(s, d), {}, n);
+  return c;
 }
 
 }  // namespace sortlast::test

@@ -236,30 +236,19 @@ TEST_CASE("whole node frames with occlusion spans composite by every strategy on
   const Scene s = dense_scene();
   const FrameContext ctx = s.renderer->context(s.camera);
   REQUIRE(ctx.params.skip_opaque);
-  const std::vector<int64_t> visible = s.renderer->visible_order(s.camera);
   for (const int n : {3, 5}) {
-    const Decomposition d(s.renderer->volume().layout(), n);
-    const DirectSendPlan plan =
-        make_direct_send_plan(d, s.camera, s.spacing(), ctx.params.opaque_transmittance());
-    const auto bricks = d.bricks_by_node(visible);
-    const DirectSendRun plain = direct_send_stepped(plan, render_nodes(s, d), {}, n);
+    const NodeFramesCase c = node_frames_case(s, ctx, n);
     for (const std::string& name : kScheduled)
       for (const bool occlusion : {false, true}) {
         INFO(n << " nodes, " << name << ", occlusion " << occlusion);
         LoopbackNetwork net(n, LoopbackNetwork::Mode::Threaded);
-        NodeFrameSettings settings;
+        NodeFrameSettings settings = threaded_frame_settings(occlusion);
         settings.compositing = &compositing_strategy(name, {});
-        settings.occlusion = occlusion;
-        settings.threshold = 5;
-        settings.threads = 2;
-        settings.poll = std::chrono::microseconds(100);
         const std::vector<NodeFrameResult> results =
-            run_node_frames(net, ctx, plan, bricks, settings);
-        CHECK(net.in_flight() == 0);
-        REQUIRE(results[0].frame);
+            run_node_frames(net, ctx, c.plan, c.bricks, settings);
         // Spans cover only pixels already opaque in front; the blending's association differs
         // from direct send's around the opacity snap: within one 8-bit step.
-        CHECK(max_abs_difference(*results[0].frame, plain.frame) <= 1);
+        CHECK(max_abs_difference(*results[0].frame, c.plain.frame) <= 1);
         uint64_t sent = 0, bytes_sent = 0, bytes_received = 0;
         for (int r = 0; r < n; ++r) {
           sent += results[size_t(r)].spans.span_pixels_sent;

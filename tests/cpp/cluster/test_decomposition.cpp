@@ -93,15 +93,10 @@ TEST_CASE("node visibility order is front to back along every ray", "[cluster][v
       }
       for (int ray = 0; ray < 40; ++ray) {
         const glm::dvec3 target{u(rng) * 0.5 + 20, u(rng) * 0.3 + 15, u(rng) * 0.2 + 10};
-        const glm::dvec3 origin = view.orthographic ? target - 200.0 * view.direction : view.eye;
-        const glm::dvec3 dir = view.orthographic ? view.direction : glm::normalize(target - origin);
         int last_rank = -1;
-        for (double t = 0; t < 400; t += 0.05) {
-          const glm::dvec3 p = origin + t * dir;
-          if (p.x < 0 || p.y < 0 || p.z < 0 || p.x >= 69 || p.y >= 44 || p.z >= 32) continue;
-          const int64_t id = layout.id_of({int64_t(p.x) / 8, int64_t(p.y) / 8, int64_t(p.z) / 8});
+        for (const int64_t id : test::bricks_along_ray(layout, view, target)) {
           const int r = rank[size_t(d.node_of_brick(id))];
-          INFO(n << " nodes, trial " << trial << ", ray " << ray << ", t " << t);
+          INFO(n << " nodes, trial " << trial << ", ray " << ray << ", brick " << id);
           REQUIRE(r >= last_rank);
           last_rank = r;
         }

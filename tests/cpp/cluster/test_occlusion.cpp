@@ -278,33 +278,22 @@ TEST_CASE("nodes on threaded loopback ranks render and exchange spans concurrent
   const Scene s = dense_scene();
   const FrameContext ctx = s.renderer->context(s.camera);
   REQUIRE(ctx.params.skip_opaque);
-  const std::vector<int64_t> visible = s.renderer->visible_order(s.camera);
   for (const int n : {1, 3, 5}) {
+    const NodeFramesCase c = node_frames_case(s, ctx, n);  // the same with or without LZO
     for (const bool lzo : {false, true}) {
-      const Decomposition d(s.renderer->volume().layout(), n);
-      const DirectSendPlan plan = make_direct_send_plan(d, s.camera, s.spacing(),
-                                                        ctx.params.opaque_transmittance());
-      const auto bricks = d.bricks_by_node(visible);
-      const DirectSendRun plain = direct_send_stepped(plan, render_nodes(s, d), {}, n);
       for (const bool occlusion : {false, true}) {
         INFO(n << " nodes, lzo " << lzo << ", occlusion " << occlusion);
         LoopbackNetwork net(n, LoopbackNetwork::Mode::Threaded);
-        NodeFrameSettings settings;
+        NodeFrameSettings settings = threaded_frame_settings(occlusion);
         settings.direct_send.encoding = lzo ? FragmentEncoding::Lzo : FragmentEncoding::Raw;
-        settings.occlusion = occlusion;
-        settings.threshold = 5;
-        settings.threads = 2;
-        settings.poll = std::chrono::microseconds(100);
         const std::vector<NodeFrameResult> results =
-            run_node_frames(net, ctx, plan, bricks, settings);
-        CHECK(net.in_flight() == 0);
-        REQUIRE(results[0].frame);
+            run_node_frames(net, ctx, c.plan, c.bricks, settings);
         // Bit-exact whatever the spans' timing: spans only cover pixels already opaque in
         // front, composited under T = 0.
-        CHECK(results[0].frame->data == plain.frame.data);
+        CHECK(results[0].frame->data == c.plain.frame.data);
         uint64_t sent = 0, applied = 0;
         for (int r = 0; r < n; ++r) {
-          CHECK(same_bits(results[size_t(r)].tile, plain.tiles[size_t(r)]));
+          CHECK(same_bits(results[size_t(r)].tile, c.plain.tiles[size_t(r)]));
           const NodeFrameTimes& t = results[size_t(r)].times;
           CHECK(t.start < t.render_end);
           if (!results[size_t(r)].tile.rect().empty()) CHECK(t.render_end < t.tile_done);

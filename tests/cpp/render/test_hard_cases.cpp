@@ -138,10 +138,7 @@ TEST_CASE("hard case: a fully opaque volume is opaque wherever a ray enters it",
           "[hard][degenerate]") {
   const auto vol = volume_of({20, 20, 20}, {1.0, 1.0, 1.0}, [](auto...) { return 0.7; });
   const TransferFunction tf({{0.0, 0.2f, 0.9f, 0.4f, 1.0f}, {1.0, 0.2f, 0.9f, 0.4f, 1.0f}}, 1);
-  CameraSpec spec;
-  spec.azimuth_deg = 20;
-  spec.elevation_deg = 10;
-  const Camera cam = make_camera(spec, vol->info(), 40, 30);
+  const Camera cam = test::orbit_camera(vol->info(), 20, 10, 40, 30);
   RendererOptions o = test::reference_options(0.5, 8);
   o.params.termination = Termination::Private;
   o.params.skip_opaque = true;
@@ -224,10 +221,7 @@ TEST_CASE("hard case: 16-bit data over its whole range", "[hard][range]") {
                              {30200, 0.9f, 0.8f, 0.2f, 0.6f}, {30400, 0.9f, 0.8f, 0.2f, 0.0f},
                              {65535, 0.9f, 0.8f, 0.2f, 0.0f}},
                             1);
-  CameraSpec spec;
-  spec.azimuth_deg = 40;
-  spec.elevation_deg = 25;
-  const Camera cam = make_camera(spec, vol.info(), 40, 30);
+  const Camera cam = test::orbit_camera(vol.info(), 40, 25, 40, 30);
   const Renderer r(vol, tf, test::reference_options(0.25, 8));
   const FloatImage image = r.render(cam, 2);
   require_finite(image);

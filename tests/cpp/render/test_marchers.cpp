@@ -48,9 +48,11 @@ struct Render {
 };
 
 // One thread: the counters of skipped rays then do not depend on the schedule either.
-Render render(const Renderer& r, const Camera& camera, RenderParams params) {
+Render render(const Renderer& r, const Camera& camera, RenderParams params,
+              MarcherChoice marcher) {
   FrameContext ctx = r.context(camera);
   ctx.params = params;
+  ctx.params.marcher = marcher;
   Render out{FloatImage(camera.width(), camera.height()), {}};
   out.work = render_node(ctx, r.visible_order(camera), out.image, 1);
   return out;
@@ -95,13 +97,11 @@ constexpr const char* kSkipped = "SKIPPED: this host has no AVX-512 marcher";
 void check_scalar_marcher(const std::string& scene, const Renderer& r, const Camera& camera) {
   for (auto [name, params] : variants(r.options().params)) {
     INFO(scene << ", " << name);
-    params.marcher = MarcherChoice::Scalar;
-    const Render scalar = render(r, camera, params);
+    const Render scalar = render(r, camera, params, MarcherChoice::Scalar);
     CHECK(scalar.work.segments > 0);
     CHECK(scalar.work.visible_segments > 0);
     if (vector_marcher_available()) continue;  // the agreement cases compare it
-    params.marcher = MarcherChoice::Auto;
-    const Render automatic = render(r, camera, params);
+    const Render automatic = render(r, camera, params, MarcherChoice::Auto);
     CHECK(same_bits(automatic.image, scalar.image));
     CHECK(automatic.work == scalar.work);
     params.marcher = MarcherChoice::Vector;
@@ -122,13 +122,10 @@ bool same_work_but_leaps(WorkCounters a, WorkCounters b) {
 void check_marchers_agree(const std::string& scene, const Renderer& r, const Camera& camera) {
   for (auto [name, params] : variants(r.options().params)) {
     INFO(scene << ", " << name);
-    params.marcher = MarcherChoice::Scalar;
-    const Render scalar = render(r, camera, params);
+    const Render scalar = render(r, camera, params, MarcherChoice::Scalar);
     REQUIRE(scalar.work.visible_segments > 0);
-    params.marcher = MarcherChoice::Vector;
-    const Render vector = render(r, camera, params);
-    params.marcher = MarcherChoice::Auto;
-    CHECK(same_bits(render(r, camera, params).image, vector.image));
+    const Render vector = render(r, camera, params, MarcherChoice::Vector);
+    CHECK(same_bits(render(r, camera, params, MarcherChoice::Auto).image, vector.image));
     CHECK(same_work_but_leaps(vector.work, scalar.work));
     // Both leap, and the vector marcher's 64-point windows are fewer than the scalar leaps.
     CHECK(vector.work.empty_leaps <= scalar.work.empty_leaps);
@@ -169,6 +166,18 @@ struct Supernova {
   }
 };
 
+// check_marchers_agree on a scene (HeadCt, Supernova), built only where there is a vector
+// marcher to compare.
+template <class Scene>
+void check_marchers_agree_on(const char* name) {
+  if (!vector_marcher_available()) {
+    WARN(kSkipped);
+    return;
+  }
+  const Scene scene;
+  check_marchers_agree(name, scene.renderer, scene.camera);
+}
+
 }  // namespace
 
 TEST_CASE("the scalar marcher renders the head CT and a supernova on every host",
@@ -180,21 +189,11 @@ TEST_CASE("the scalar marcher renders the head CT and a supernova on every host"
 }
 
 TEST_CASE("the marchers agree on the Debian head CT", "[render][marchers][head-ct]") {
-  if (!vector_marcher_available()) {
-    WARN(kSkipped);
-    return;
-  }
-  const HeadCt head;
-  check_marchers_agree("head CT", head.renderer, head.camera);
+  check_marchers_agree_on<HeadCt>("head CT");
 }
 
 TEST_CASE("the marchers agree on a supernova", "[render][marchers]") {
-  if (!vector_marcher_available()) {
-    WARN(kSkipped);
-    return;
-  }
-  const Supernova supernova;
-  check_marchers_agree("supernova", supernova.renderer, supernova.camera);
+  check_marchers_agree_on<Supernova>("supernova");
 }
 
 TEST_CASE("render@marcher: auto, scalar or vector, a bad value a located error",

@@ -142,10 +142,7 @@ TEST_CASE("steps from 1/64 voxel up to the ghost layer's limit: finite and seam-
           "[render][seams][step]") {
   auto vol = test::smooth_volume({30, 26, 22}, {1, 1, 1});
   const TransferFunction tf = test::shells_tf(0.8f);
-  CameraSpec spec;
-  spec.azimuth_deg = 27;
-  spec.elevation_deg = 14;
-  const Camera cam = make_camera(spec, vol->info(), 40, 30);
+  const Camera cam = test::orbit_camera(vol->info(), 27, 14, 40, 30);
   struct Case {
     double step;
     int ghost;
@@ -178,10 +175,7 @@ TEST_CASE("thread counts give bit-identical images", "[render][threads]") {
   // Dense enough that rays terminate and later bricks skip opaque pixels.
   const TransferFunction dense({{0.30, 0.9f, 0.6f, 0.3f, 0.0f}, {0.45, 1.0f, 0.9f, 0.8f, 0.9f}}, 1.0);
   const Renderer r(*vol, dense, o);
-  CameraSpec spec;
-  spec.azimuth_deg = 20;
-  spec.elevation_deg = 30;
-  const Camera cam = make_camera(spec, vol->info(), 80, 64);
+  const Camera cam = test::orbit_camera(vol->info(), 20, 30, 80, 64);
   WorkCounters c1;
   const FloatImage one = r.render(cam, 1, &c1);
   REQUIRE(c1.early_terminations > 0);
@@ -238,10 +232,7 @@ TEST_CASE("empty-space skipping changes nothing but the work", "[render][empty]"
       RendererOptions without = with;
       without.params.empty_skip = false;
       const Renderer a(*vol, tf, with), b(*vol, tf, without);
-      CameraSpec spec;
-      spec.azimuth_deg = 50;
-      spec.elevation_deg = -25;
-      const Camera cam = make_camera(spec, vol->info(), 70, 50);
+      const Camera cam = test::orbit_camera(vol->info(), 50, -25, 70, 50);
       WorkCounters wa, wb;
       const FloatImage ia = a.render(cam, 2, &wa), ib = b.render(cam, 2, &wb);
       INFO(to_string(interp) << " " << to_string(cls));
@@ -295,14 +286,8 @@ TEST_CASE("visibility order is front to back along every ray", "[visibility]") {
     // March rays from the eye (or along the view direction) and check ranks increase.
     for (int ray = 0; ray < 50; ++ray) {
       const glm::dvec3 target{u(rng) * 0.5 + 20, u(rng) * 0.3 + 15, u(rng) * 0.2 + 10};
-      const glm::dvec3 origin =
-          view.orthographic ? target - 200.0 * view.direction : view.eye;
-      const glm::dvec3 dir = view.orthographic ? view.direction : glm::normalize(target - origin);
       int64_t last_rank = -1;
-      for (double t = 0; t < 400; t += 0.05) {
-        const glm::dvec3 p = origin + t * dir;
-        if (p.x < 0 || p.y < 0 || p.z < 0 || p.x >= 69 || p.y >= 44 || p.z >= 32) continue;
-        const int64_t id = layout.id_of({int64_t(p.x) / 8, int64_t(p.y) / 8, int64_t(p.z) / 8});
+      for (const int64_t id : test::bricks_along_ray(layout, view, target)) {
         REQUIRE(rank[size_t(id)] >= last_rank);
         last_rank = rank[size_t(id)];
       }
@@ -313,10 +298,7 @@ TEST_CASE("visibility order is front to back along every ray", "[visibility]") {
 TEST_CASE("a brick rendered in bands of rows equals the brick rendered whole", "[render][bands]") {
   auto vol = test::smooth_volume({40, 36, 30}, {1.0, 1.0, 1.2});
   const Renderer r(*vol, test::shells_tf(), test::reference_options(0.5, 16));
-  CameraSpec spec;
-  spec.azimuth_deg = 25;
-  spec.elevation_deg = 15;
-  const Camera cam = make_camera(spec, vol->info(), 64, 48);
+  const Camera cam = test::orbit_camera(vol->info(), 25, 15, 64, 48);
   const FrameContext ctx = r.context(cam);
   int compared = 0;
   for (const int64_t id : r.visible_order(cam)) {

@@ -74,10 +74,7 @@ TEST_CASE("reference: a linear ramp through a constant transfer function is the 
 
 TEST_CASE("reference: halving the step changes the image by less than 1e-4", "[reference]") {
   const auto vol = test::smooth_volume({24, 20, 18}, {1.0, 1.0, 1.0});
-  CameraSpec spec;
-  spec.azimuth_deg = 30;
-  spec.elevation_deg = 15;
-  const Camera camera = make_camera(spec, vol->info(), 40, 30);
+  const Camera camera = test::orbit_camera(vol->info(), 30, 15, 40, 30);
   ReferenceOptions o;
   o.threads = 2;
   double change = 1;
@@ -99,10 +96,7 @@ TEST_CASE("reference: halving the step changes the image by less than 1e-4", "[r
 TEST_CASE("reference: the pre-integrated kernel converges to it as the step shrinks",
           "[reference]") {
   const auto vol = test::smooth_volume({32, 28, 24}, {1.0, 1.0, 1.0});
-  CameraSpec spec;
-  spec.azimuth_deg = 20;
-  spec.elevation_deg = 10;
-  const Camera camera = make_camera(spec, vol->info(), 48, 36);
+  const Camera camera = test::orbit_camera(vol->info(), 20, 10, 48, 36);
   ReferenceOptions o;
   o.threads = 2;
   const FloatImage reference = render_reference(*vol, test::shells_tf(), camera, o);
