@@ -5,6 +5,7 @@ Markdown, CSV and JSON. Used by kernel_bench.py and peer_vtk.py, which live besi
 """
 from __future__ import annotations
 
+import argparse
 import csv
 import io
 import json
@@ -287,6 +288,37 @@ def check_out_paths(paths: list[str]) -> str | None:
         if Path(p).suffix.lower() not in (".md", ".csv", ".json"):
             return f"--out {p}: unknown suffix (use .md, .csv or .json)"
     return None
+
+
+def render_bench_parser(description: str) -> argparse.ArgumentParser:
+    """The parser of a benchmark of timed `sortlast render` runs (kernel_bench, peer_vtk), with
+    the options they share; apply_quick_defaults completes them once parsed."""
+    p = argparse.ArgumentParser(description=description,
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--frames", type=int, default=None,
+                   help="frames per run, the first discarded as warm-up (default 6; quick: 3)")
+    p.add_argument("--size", default=None, help="image size (default 1024x768; quick: 256x192)")
+    p.add_argument("--sortlast", type=Path, default=DEFAULT_SORTLAST, help="sortlast binary")
+    p.add_argument("--no-copy", action="store_true",
+                   help="run --sortlast in place instead of a private copy made at the start")
+    p.add_argument("--out", action="append", default=[],
+                   help="also write FILE.md, FILE.csv or FILE.json (repeatable)")
+    return p
+
+
+def apply_quick_defaults(parser, args) -> None:
+    """--frames and --size where not given, by --quick (a smoke test) or not; then --out checked
+    (parser.error, exit 2)."""
+    args.frames = args.frames if args.frames is not None else (3 if args.quick else 6)
+    args.size = args.size or ("256x192" if args.quick else "1024x768")
+    check_out_option(parser, args)
+
+
+def check_out_option(parser, args) -> None:
+    """Ends through parser.error (exit 2) if one of args.out has an unknown suffix."""
+    bad = check_out_paths(args.out)
+    if bad:
+        parser.error(bad)
 
 
 def write_outputs(paths: list[str], markdown: str, csv_str: str, data: dict) -> None:

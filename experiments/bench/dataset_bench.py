@@ -49,10 +49,7 @@ def main() -> int:
     ap.add_argument("--only", default=",".join(DATASETS), help="comma-separated dataset names")
     ap.add_argument("--out", action="append", default=[], help="write .md, .csv or .json")
     args = ap.parse_args()
-    bad = benchlib.check_out_paths(args.out)
-    if bad:
-        print(f"dataset_bench: {bad}", file=sys.stderr)
-        return 2
+    benchlib.check_out_option(ap, args)
     names = [n for n in args.only.split(",") if n]
     for n in names:
         if n not in DATASETS:

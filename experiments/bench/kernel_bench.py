@@ -23,7 +23,6 @@ Standard library only.
 """
 from __future__ import annotations
 
-import argparse
 import os
 import shlex
 import sys
@@ -73,18 +72,12 @@ def parse_list(text: str, kind):
 
 
 def argument_parser():
-    p = argparse.ArgumentParser(
-        description="sortlast kernel benchmark (256^3 head CT, 1024x768; steps x threads x "
-                    "variants, interleaved)",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--frames", type=int, default=None,
-                   help="frames per run, the first discarded as warm-up (default 6; quick: 3)")
+    p = bl.render_bench_parser("sortlast kernel benchmark (256^3 head CT, 1024x768; steps x "
+                               "threads x variants, interleaved)")
     p.add_argument("--repeats", type=int, default=None,
                    help="rounds over all configurations (default 3; quick: 1)")
-    p.add_argument("--sortlast", type=Path, default=bl.DEFAULT_SORTLAST, help="sortlast binary")
     p.add_argument("--scene", type=Path, default=bl.DEFAULT_SCENE, help="base scene XML")
     p.add_argument("--dataset", default="head-ct-256", help="--dataset passed to sortlast")
-    p.add_argument("--size", default=None, help="image size (default 1024x768; quick: 256x192)")
     p.add_argument("--steps", default="0.5,0.25", help="steps in voxels, comma-separated")
     p.add_argument("--threads", default="1,2", help="thread counts, comma-separated")
     p.add_argument("--variants", default=",".join(VARIANTS),
@@ -94,10 +87,6 @@ def argument_parser():
     p.add_argument("--warmup", type=int, default=1, help="frames discarded at the start of a run")
     p.add_argument("--quick", action="store_true",
                    help="smoke test: 256x192, 3 frames, 1 repeat (numbers are not the benchmark)")
-    p.add_argument("--no-copy", action="store_true",
-                   help="run --sortlast in place instead of a private copy made at the start")
-    p.add_argument("--out", action="append", default=[],
-                   help="also write FILE.md, FILE.csv or FILE.json (repeatable)")
     p.add_argument("--dry-run", action="store_true", help="print the commands and stop")
     return p
 
@@ -107,11 +96,8 @@ def parse_arguments(argv):
     a bad value exits through argparse with its message."""
     p = argument_parser()
     a = p.parse_args(argv)
-    a.frames = a.frames if a.frames is not None else (3 if a.quick else 6)
     a.repeats = a.repeats if a.repeats is not None else (1 if a.quick else 3)
-    a.size = a.size or ("256x192" if a.quick else "1024x768")
-    if bl.check_out_paths(a.out):
-        p.error(bl.check_out_paths(a.out))
+    bl.apply_quick_defaults(p, a)
     if a.frames <= a.warmup:
         p.error(f"--frames must exceed --warmup ({a.warmup})")
     if a.repeats < 1:

@@ -33,7 +33,6 @@ sortlast | 4x absolute difference), and reports mean brightness and differences.
 """
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import plistlib
@@ -360,19 +359,13 @@ def sortlast_args(a, c: Config, frames: int) -> list[str]:
 def parse_args(argv):
     """The options, with the quick defaults applied and the lists parsed: a.width, a.height,
     a.step_list (voxels) and a.thread_list."""
-    p = argparse.ArgumentParser(
-        description="VTK vtkFixedPointVolumeRayCastMapper vs sortlast on the peer head-CT scene, "
-                    "interleaved in one run",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--frames", type=int, default=None,
-                   help="frames per run, the first discarded as warm-up (default 6; quick: 3)")
+    p = bl.render_bench_parser("VTK vtkFixedPointVolumeRayCastMapper vs sortlast on the peer "
+                               "head-CT scene, interleaved in one run")
     p.add_argument("--rounds", type=int, default=None,
                    help="interleaved rounds over all configurations (default 2; quick: 1)")
     p.add_argument("--steps", default="0.5,0.25", help="steps in voxels (x smallest spacing)")
     p.add_argument("--threads", default="1,2", help="thread counts")
-    p.add_argument("--size", default=None, help="image size (default 1024x768; quick: 256x192)")
     p.add_argument("--azimuth-increment", type=float, default=1.0, help="degrees between frames")
-    p.add_argument("--sortlast", type=Path, default=bl.DEFAULT_SORTLAST, help="sortlast binary")
     p.add_argument("--scene", type=Path, default=bl.DEFAULT_SCENE, help="sortlast scene XML")
     p.add_argument("--inv3", type=Path, default=CRANIUM, help="the Cranium.inv3 project")
     p.add_argument("--out-dir", type=Path, default=bl.REPO / "out" / "peer",
@@ -381,16 +374,9 @@ def parse_args(argv):
     p.add_argument("--no-unshaded", action="store_true",
                    help="image pass: skip the unshaded pair (shading off on both sides)")
     p.add_argument("--quick", action="store_true", help="smoke test: 256x192, 3 frames, 1 round")
-    p.add_argument("--no-copy", action="store_true",
-                   help="run --sortlast in place instead of a private copy made at the start")
-    p.add_argument("--out", action="append", default=[],
-                   help="also write FILE.md, FILE.csv or FILE.json (repeatable)")
     a = p.parse_args(argv)
-    a.frames = a.frames if a.frames is not None else (3 if a.quick else 6)
     a.rounds = a.rounds if a.rounds is not None else (1 if a.quick else 2)
-    a.size = a.size or ("256x192" if a.quick else "1024x768")
-    if bl.check_out_paths(a.out):
-        p.error(bl.check_out_paths(a.out))
+    bl.apply_quick_defaults(p, a)
     if a.frames < 2:
         p.error("--frames must be >= 2 (the first is a warm-up)")
     try:

@@ -78,10 +78,7 @@ def main() -> int:
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--out", action="append", default=[], help="write .md, .csv or .json")
     args = ap.parse_args()
-    bad = benchlib.check_out_paths(args.out)
-    if bad:
-        print(f"sim_overhead: {bad}", file=sys.stderr)
-        return 2
+    benchlib.check_out_option(ap, args)
     try:
         nodes = [int(n) for n in args.nodes.split(",") if n]
     except ValueError:
