@@ -30,6 +30,9 @@ from experiments.reportlib import csv_text, markdown_table, write_atomic
 
 REPO = Path(__file__).resolve().parent.parent
 NODES = 32  # the paper's 64 processors: 32 dual-processor nodes
+# The paper's cluster with every flow across one shared 1 Gb/s backbone (the "shared network"
+# reading of experiments/README.md, "Paper scenes").
+SHARED_PLATFORM = REPO / "platforms" / "paper-cluster-32-shared.xml"
 
 DATASETS = {
     "supernova": "table2-supernova.xml",
@@ -80,6 +83,8 @@ def groups(root: ElementTree.Element, voxel_mm: float) -> list[Group]:
         Group("termination", "render@termination", ["combined"], ["combined"]),
         Group("opaque level", "render@opacity_threshold", ["0.95", "1"], ["0.95", "1"]),
         Group("network model", "cluster@network", ["LV08"], ["LV08"]),
+        Group("network sharing", "cluster@platform", [os.fspath(SHARED_PLATFORM)],
+              ["one shared 1 Gb/s backbone"]),
     ] + occupancy_groups(root)
 
 

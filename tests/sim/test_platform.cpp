@@ -1,6 +1,8 @@
 // The shipped platform files say what platforms/README.md says they say, and the helpers of
 // sim/platform.h load them, find the roles, and report mistakes by file name.
 #include <catch2/catch.hpp>
+
+#include <algorithm>
 #include <string>
 #include <vector>
 
@@ -92,6 +94,27 @@ TEST_CASE("paper-cluster-32.xml: 32 dual-core nodes and a master on 1 Gb/s, 25 u
 TEST_CASE("paper-cluster-64.xml: 64 dual-core nodes and a master on 1 Gb/s, 25 us links",
           "[platform]") {
   check_paper_cluster(64);
+}
+
+// The "shared network" reading of the paper's cluster: the same hosts and links, and every
+// route between two hosts also crosses one backbone, the same for all of them.
+TEST_CASE("paper-cluster-32-shared.xml: every route crosses one shared 1 Gb/s backbone",
+          "[platform]") {
+  auto engine = make_engine();
+  const Platform p = load_platform(*engine, platform_path("paper-cluster-32-shared.xml"));
+  check_hosts(p, {32, 2, 2, "paper"});
+  const auto& n = p.render_hosts;
+  const RouteSummary a = route_summary(*n[0], *n[1]);
+  const RouteSummary b = route_summary(*n[30], *n[31]);
+  const RouteSummary m = route_summary(*n[5], *p.master);
+  INFO(a.to_string() << " / " << b.to_string() << " / " << m.to_string());
+  REQUIRE(a.links.size() == 3);
+  CHECK(a.bandwidth == 125e6);
+  CHECK_THAT(a.latency, WithinAbs(50e-6, 1e-15));
+  // The middle link is the backbone: the same one on disjoint pairs and on the way to the master.
+  CHECK(a.links[1] == b.links[1]);
+  CHECK(std::find(m.links.begin(), m.links.end(), a.links[1]) != m.links.end());
+  CHECK(a.links[0] != b.links[0]);
 }
 
 TEST_CASE("paper-cluster-256.xml: the same cluster extended to 256 nodes", "[platform]") {

@@ -121,6 +121,7 @@ TEST_CASE("the shipped platforms are calibrated for the current kernel and cost 
   const int status = run_sortlast(
       "calibrate-target --check " + root + "/platforms/paper-cluster-32.xml " + root +
           "/platforms/paper-cluster-64.xml " + root + "/platforms/paper-cluster-256.xml " + root +
+          "/platforms/paper-cluster-32-shared.xml " + root +
           "/platforms/xeon-e5345-8core.xml --scene " + root +
           "/experiments/scenes/paper-single-node.xml",
       &log);

@@ -656,10 +656,13 @@ double occupied_bricks(const VolumeSource& s, int brick_size, float threshold) {
 
 TEST_CASE("beetle fill: the default is the body plan unchanged, occupancy grows with fill",
           "[datasets][generators]") {
-  // FNV-1a of the window-normalised 64^3 volume at seed 1, computed before fill= existed.
-  const uint64_t before = 16661253830515763472ull;
+  // Without fill the options give the body plan itself. (That the body plan did not change
+  // when fill= came was checked once, by the volume's hash before and after; a hash written
+  // here would hold for one compiler only: clang and gcc round the noise differently.)
   BeetleSource plain({64, 64, 64}, 1);
-  REQUIRE(checksum(read_all(plain, plain.info().voxel_box())) == before);
+  auto from_options = open_dataset(dataset_from_options("beetle", {"size=64", "seed=1"}));
+  REQUIRE(checksum(read_all(plain, plain.info().voxel_box())) ==
+          checksum(read_all(*from_options, from_options->info().voxel_box())));
   const double natural = BeetleSource::natural_fill(1);
   REQUIRE(natural == Approx(0.45).margin(0.02));  // as documented
   // Its own height as fill gives the same insect (a stretch by 1, up to float rounding).
