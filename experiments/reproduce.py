@@ -478,15 +478,20 @@ def fidelity(out: Path, quick: bool, jobs: int) -> list[list[str]]:
     return rows
 
 
-def accuracy_study(out: Path, quick: bool, jobs: int) -> Path:
-    """Speed against error (experiments/accuracy.py) into OUT/accuracy, unless already there."""
-    target = out / "accuracy" / "accuracy.md"
+def tool_report(main, target: Path, quick: bool, jobs: int, name: str) -> Path:
+    """Another tool's report (`main` of experiments/NAME.py) into target's folder, unless
+    already there (a resumed reproduction keeps it)."""
     if not target.exists():
-        from experiments import accuracy  # noqa: PLC0415  (only when the study runs)
         args = ["--out", str(target.parent), "--jobs", str(jobs)] + (["--quick"] if quick else [])
-        if accuracy.main(args) != 0:
-            raise RuntimeError(f"experiments/accuracy.py {' '.join(args)} failed")
+        if main(args) != 0:
+            raise RuntimeError(f"experiments/{name}.py {' '.join(args)} failed")
     return target
+
+
+def accuracy_study(out: Path, quick: bool, jobs: int) -> Path:
+    """Speed against error (experiments/accuracy.py) into OUT/accuracy."""
+    from experiments import accuracy  # noqa: PLC0415  (only when the study runs)
+    return tool_report(accuracy.main, out / "accuracy" / "accuracy.md", quick, jobs, "accuracy")
 
 
 def fitted_cost_model(out: Path) -> Path:
@@ -515,12 +520,7 @@ def host_check(out: Path, quick: bool, model: Optional[Path]) -> Optional[Path]:
 def prediction_bands(out: Path, quick: bool, jobs: int) -> Path:
     """Table 2's bands over the uncertain parameters (experiments/bands.py) into OUT/bands;
     its journaled runs resume."""
-    target = out / "bands" / "bands.md"
-    if not target.exists():
-        args = ["--out", str(target.parent), "--jobs", str(jobs)] + (["--quick"] if quick else [])
-        if bands.main(args) != 0:
-            raise RuntimeError(f"experiments/bands.py {' '.join(args)} failed")
-    return target
+    return tool_report(bands.main, out / "bands" / "bands.md", quick, jobs, "bands")
 
 
 def mpi_measurements(out: Path, quick: bool, model: Optional[Path]) -> Optional[Path]:
