@@ -16,8 +16,10 @@ arguments, keeps what had finished. OUT/bands.md and bands.csv hold the table `p
 from __future__ import annotations
 
 import argparse
+import csv
 import math
 import os
+import statistics
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -245,8 +247,7 @@ def plot_dataset(name: str, bands: list[BandRow], per_cell: dict, path: Path) ->
     ax.legend(fontsize=8)
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
-    write_dir = path.parent
-    write_dir.mkdir(parents=True, exist_ok=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp.png")
     fig.savefig(tmp, dpi=110)
     plt.close(fig)
@@ -265,14 +266,12 @@ def table_rows(bands: list[BandRow]) -> list[list[str]]:
 
 
 def summary(bands: list[BandRow]) -> str:
-    errors = sorted(abs(b.error) for b in bands)
-    median = errors[len(errors) // 2] if len(errors) % 2 else \
-        (errors[len(errors) // 2 - 1] + errors[len(errors) // 2]) / 2
+    errors = [abs(b.error) for b in bands]
     inside = sum(b.inside for b in bands)
-    return (f"Table 2: default prediction's median |rel. error| {median * 100:.1f} % "
-            f"(max {errors[-1] * 100:.1f} %); {inside} of {len(bands)} paper values inside "
-            f"their band; median band width {sorted(b.width for b in bands)[len(bands) // 2] * 100:.0f} %"
-            " of the default.")
+    return (f"Table 2: default prediction's median |rel. error| "
+            f"{statistics.median(errors) * 100:.1f} % (max {max(errors) * 100:.1f} %); "
+            f"{inside} of {len(bands)} paper values inside their band; median band width "
+            f"{statistics.median(b.width for b in bands) * 100:.0f} % of the default.")
 
 
 def write_report(out: Path, bands: list[BandRow], plots: list[Path]) -> None:
@@ -292,7 +291,6 @@ def write_report(out: Path, bands: list[BandRow], plots: list[Path]) -> None:
 
 def load_rows(out: Path) -> list[BandRow]:
     """The band rows that write_report put in OUT/bands.csv."""
-    import csv  # noqa: PLC0415
     with open(out / "bands.csv", newline="", encoding="utf-8") as f:
         return [BandRow(r["dataset"], r["row"], float(r["paper"]), float(r["default"]),
                         float(r["band_min"]), float(r["band_max"]), r["lower_end_by"],
