@@ -372,19 +372,19 @@ def plot_gantt(rows: Sequence[Mapping[str, Any]], out: Union[str, os.PathLike],
     fig, ax = plt.subplots(figsize=(10, 1.6 + 0.32 * len(lanes)), dpi=120)
     others = [r for r in rows if r["frame"] != frame and r["actor"] != "critical"
               and r["end_s"] > t0 and r["start_s"] < t1 and r["node"] in y_of]
+    # Bars are gathered per row and style and drawn with one broken_barh call each: a call per
+    # interval costs matplotlib milliseconds, and a 64-node frame has thousands of intervals.
+    grey: dict[Any, list[tuple[float, float]]] = {}
     for r in others:
-        ax.broken_barh([(ms(r["start_s"]), ms(r["end_s"]) - ms(r["start_s"]))],
-                       (y_of[r["node"]] - 0.4, 0.8), facecolors="#dddddd", alpha=0.5, zorder=0)
-    used = set()
+        grey.setdefault(r["node"], []).append((ms(r["start_s"]),
+                                               ms(r["end_s"]) - ms(r["start_s"])))
+    for node, spans in grey.items():
+        ax.broken_barh(spans, (y_of[node] - 0.4, 0.8), facecolors="#dddddd", alpha=0.5, zorder=0)
+    bars: dict[tuple[float, float, str], list[tuple[float, float]]] = {}
 
-    def bar(r, y, height, **style):
-        phase = r["phase"]
-        used.add(phase)
-        wait = phase in WAIT_PHASES
-        ax.broken_barh([(ms(r["start_s"]), max(ms(r["end_s"]) - ms(r["start_s"]), 1e-6))],
-                       (y, height), facecolors=PHASE_COLOURS[phase],
-                       edgecolors="#00000033" if not wait else PHASE_COLOURS[phase],
-                       hatch="///" if wait else None, linewidth=0.3, zorder=1, **style)
+    def bar(r, y, height):
+        width = max(ms(r["end_s"]) - ms(r["start_s"]), 1e-6)
+        bars.setdefault((y, height, r["phase"]), []).append((ms(r["start_s"]), width))
 
     for lane in lanes:
         y = y_of[lane]
@@ -397,6 +397,12 @@ def plot_gantt(rows: Sequence[Mapping[str, Any]], out: Union[str, os.PathLike],
         for r in lane_rows:
             if r["actor"] in ("comm", "master"):
                 bar(r, y + 0.02, 0.38) if lane != "master" else bar(r, y - 0.3, 0.6)
+    for (y, height, phase), spans in bars.items():
+        wait = phase in WAIT_PHASES
+        ax.broken_barh(spans, (y, height), facecolors=PHASE_COLOURS[phase],
+                       edgecolors="#00000033" if not wait else PHASE_COLOURS[phase],
+                       hatch="///" if wait else None, linewidth=0.3, zorder=1)
+    used = {phase for (_, _, phase) in bars}
     summary = _draw_critical_path(ax, critical, y_of, ms, t1 - t0) if critical else ""
     ax.set_yticks([y_of[lane] for lane in lanes])
     ax.set_yticklabels([("master" if lane == "master" else f"node {lane}") for lane in lanes],
