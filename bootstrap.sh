@@ -9,7 +9,8 @@
 #   bash bootstrap.sh sanitize   ASan + UBSan build (build-asan, clang) of the CTest suite (all but
 #                            the MPI ranks and four heavy renders: ASAN_SKIPPED below),
 #                            with the libFuzzer harnesses' short runs (label fuzz, 4 s each)
-#   bash bootstrap.sh tsan   ThreadSanitizer build (build-tsan) of the kernel tests but [cli]: the
+#   bash bootstrap.sh tsan   ThreadSanitizer build (build-tsan) of the kernel tests but [cli] and
+#                            six slow single-scene checks (TSAN_SKIPPED below): the
 #                            threaded node renderer, threaded loopback ranks, multi-threaded renders
 #   bash bootstrap.sh build  only install and build
 #   bash bootstrap.sh wheel  build, then the wheel of `pip install .` (build-wheel/) installed
@@ -140,6 +141,9 @@ build_instrumented() {
 # render and simulator tests run under ASan too.
 ASAN_SKIPPED="shipped platforms are calibrated|occlusion saves segments on a dense scene"
 ASAN_SKIPPED+="|the scalar marcher renders the head CT|the Debian head CT renders"
+# and the two journal tests that kill and resume whole runs (the CLI tests run the runner under
+# ASan too).
+ASAN_SKIPPED+="|a run killed after some configurations resumes|a resumed run with --timeline"
 sanitize_tests() {
   build_instrumented "$ASAN_BUILD" all -DSORTLAST_FUZZ=ON -DSORTLAST_FUZZ_SECONDS=4
   ASAN_SYMBOLIZER_PATH=/usr/bin/llvm-symbolizer-14 \
@@ -150,9 +154,22 @@ sanitize_tests() {
 # threads, the node renderer's job and the threaded loopback ranks included. Not the [cli] tests
 # (they start the executable, which would need the simulator built too; ASan covers them), and
 # not the simulator: SimGrid switches actor stacks by hand, which TSan cannot follow.
+# Not either (CI time: together half of the job's run): six slow single-scene checks whose
+# threaded code (brick building, table building, the node renderer) the other renders run too,
+# or that run no thread at all (the visibility order).
+TSAN_SKIPPED=(
+  "the scalar marcher renders the head CT and a supernova on every host"
+  "the Debian head CT renders: neither empty nor saturated"
+  "node visibility order is front to back along every ray"
+  "table invariants hold over whole tables"
+  "hard case: images of 1x1 and 1023x767 pixels"
+  "steps from 1/64 voxel up to the ghost layer's limit: finite and seam-free"
+)
 thread_tests() {
   build_instrumented "$TSAN_BUILD" sortlast_tests -DSORTLAST_SANITIZE=thread -DSORTLAST_MPI=OFF
-  TSAN_SYMBOLIZER_PATH=/usr/bin/llvm-symbolizer-14 "$TSAN_BUILD/tests/sortlast_tests" "~[cli]"
+  local spec="~[cli]" name
+  for name in "${TSAN_SKIPPED[@]}"; do spec+=" ~\"$name\""; done
+  TSAN_SYMBOLIZER_PATH=/usr/bin/llvm-symbolizer-14 "$TSAN_BUILD/tests/sortlast_tests" "$spec"
 }
 
 # Makes the build tree's package importable in the venv (rewritten only when it changes).
@@ -201,15 +218,23 @@ fresh_out_dir() {
   echo "$candidate"
 }
 
-install_packages
+# Runs a step and prints its wall time: CI's log then says where the time budget goes.
+timed() {
+  local label=$1 start=$SECONDS
+  shift
+  "$@"
+  echo "bootstrap: $label took $((SECONDS - start)) s"
+}
+
+timed "installing packages" install_packages
 # The instrumented jobs need neither the venv nor the main build.
 case "$job" in
-  sanitize) sanitize_tests; exit 0 ;;
-  tsan) thread_tests; exit 0 ;;
+  sanitize) timed "the ASan job" sanitize_tests; exit 0 ;;
+  tsan) timed "the TSan job" thread_tests; exit 0 ;;
 esac
 # The Python side (module, tests, tools in experiments/) needs the venv: every other job sets it up.
-setup_venv
-build
+timed "the venv" setup_venv
+timed "the build" build
 link_python_package
 case "$job" in
   build|venv) ;;
@@ -227,15 +252,17 @@ case "$job" in
     "$VENV/bin/python" -m experiments.summary "$results"
     ;;
   test)
-    ctest --test-dir "$BUILD" --output-on-failure -j "$(nproc)"
+    timed CTest ctest --test-dir "$BUILD" --output-on-failure -j "$(nproc)"
     if [ ! -f "$BUILD/python/sortlast/__init__.py" ]; then
       echo "bootstrap: the Python module was not built (see the CMake output)" >&2
       exit 1
     fi
-    SORTLAST_BUILD="$BUILD_ABS" "$VENV/bin/python" -m pytest -q -p no:cacheprovider tests/python
-    wheel_test
-    sanitize_tests
-    thread_tests
+    SORTLAST_BUILD="$BUILD_ABS" timed pytest \
+      "$VENV/bin/python" -m pytest -q -p no:cacheprovider tests/python
+    timed "the wheel job" wheel_test
+    timed "the ASan job" sanitize_tests
+    timed "the TSan job" thread_tests
+    echo "bootstrap: the test job took $SECONDS s in all"
     ;;
   *) echo "usage: bash bootstrap.sh [run|test|build|venv|wheel|sanitize|tsan]" >&2; exit 2 ;;
 esac

@@ -14,7 +14,11 @@ file(GLOB SORTLAST_BINDING_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}
 pybind11_add_module(_sortlast MODULE NO_EXTRAS ${SORTLAST_BINDING_SOURCES})
 target_include_directories(_sortlast PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(_sortlast PRIVATE sortlast_sim sortlast_warnings)
-set_target_properties(_sortlast PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${SORTLAST_PYTHON_PACKAGE_DIR})
+# Unity batches of four: a binding source spends most of its compile (~11 s of CPU here) parsing
+# pybind11, so the seven sources in two batches (one per core of a 2-core CI machine) take about
+# half the CPU time (41 s against ~80 s).
+set_target_properties(_sortlast PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${SORTLAST_PYTHON_PACKAGE_DIR}
+                                           UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 4)
 
 # The pure-Python part, copied on every build so that edits reach the build tree's package.
 file(GLOB SORTLAST_PYTHON_FILES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/sortlast/*.py)
