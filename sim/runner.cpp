@@ -20,6 +20,7 @@
 #include <thread>
 #include <type_traits>
 
+#include "kernel/cluster/decomposition.h"
 #include "kernel/data/dataset.h"
 #include "kernel/util/error.h"
 #include "kernel/util/host.h"
@@ -39,36 +40,63 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 using Clock = std::chrono::steady_clock;
 
-// Everything the Renderer is built from: configurations with equal keys share its bricks and
-// tables (and a one-processor reference). Numbers are written exactly (hexadecimal floats), so
-// two values that differ in the last bit give different keys.
-std::string scene_key(const Configuration& c) {
-  std::string key;
-  auto add = [&key](const auto&... parts) {
-    char buf[64];
-    auto one = [&](const auto& v) {
-      if constexpr (std::is_floating_point_v<std::decay_t<decltype(v)>>) {
-        std::snprintf(buf, sizeof buf, "%a|", double(v));
-        key += buf;
-      } else if constexpr (std::is_convertible_v<decltype(v), std::string>) {
-        key += std::string(v) + "|";
-      } else {
-        key += std::to_string(v) + "|";
-      }
-    };
+// A key of values written exactly: floats in hexadecimal (two values that differ in the last bit
+// give different keys), strings and integers as they are, arrays element by element, an empty
+// optional as "-".
+class KeyBuilder {
+ public:
+  template <class... T>
+  KeyBuilder& add(const T&... parts) {
     (one(parts), ...);
-  };
+    return *this;
+  }
+  const std::string& str() const { return key_; }
+
+ private:
+  template <class V>
+  void one(const V& v) {
+    if constexpr (std::is_floating_point_v<V>) {
+      char buf[64];
+      std::snprintf(buf, sizeof buf, "%a|", double(v));
+      key_ += buf;
+    } else if constexpr (std::is_convertible_v<V, std::string>) {
+      key_ += std::string(v) + "|";
+    } else if constexpr (requires { v.has_value(); }) {
+      v ? one(*v) : one("-");
+    } else if constexpr (requires { v.size(); v[0]; }) {
+      for (const auto& e : v) one(e);
+    } else {
+      key_ += std::to_string(v) + "|";
+    }
+  }
+  std::string key_;
+};
+
+// Every field of a dataset that changes the volume it gives: a sweep over dataset@size (or any
+// other option) gives each configuration its own bricks.
+void add_dataset(KeyBuilder& key, const DatasetSpec& d) {
+  key.add(int(d.kind), d.name, d.file, d.generator, d.format, d.dims,
+          d.type ? int(*d.type) : -1, int(d.big_endian), d.header_bytes, d.size, d.seed,
+          d.octaves, d.fill, d.spacing, d.resample, int(d.allow_nonfinite));
+  d.window ? key.add(d.window->lo, d.window->hi) : key.add("-");
+}
+
+// Everything the Renderer is built from: configurations with equal keys share its bricks and
+// tables (and a one-processor reference).
+std::string scene_key(const Configuration& c) {
+  KeyBuilder key;
   const SceneSpec& s = c.scene;
   const RenderParams& p = s.renderer.params;
-  add(s.dataset.label(), c.transfer_function_name, s.step, int(s.step_unit), s.renderer.brick_size,
-      s.renderer.ghost, int(p.interpolation), int(p.classification), p.table_size,
-      int(p.shading.enabled), p.shading.ambient, p.shading.diffuse, p.shading.specular,
-      p.shading.power, int(p.shading_skip), int(p.empty_skip), int(p.skip_opaque),
-      int(p.termination), p.opacity_threshold,
-      s.transfer_function.per_sample() ? -1.0 : s.transfer_function.unit_length_mm(),
-      int(p.marcher));
-  for (const TfPoint& pt : s.transfer_function.points()) add(pt.value, pt.r, pt.g, pt.b, pt.a);
-  return key;
+  add_dataset(key, s.dataset);
+  key.add(c.transfer_function_name, s.step, int(s.step_unit), s.renderer.brick_size,
+          s.renderer.ghost, int(p.interpolation), int(p.classification), p.table_size,
+          int(p.shading.enabled), p.shading.ambient, p.shading.diffuse, p.shading.specular,
+          p.shading.power, int(p.shading_skip), int(p.empty_skip), int(p.skip_opaque),
+          int(p.termination), p.opacity_threshold,
+          s.transfer_function.per_sample() ? -1.0 : s.transfer_function.unit_length_mm(),
+          int(p.marcher));
+  for (const TfPoint& pt : s.transfer_function.points()) key.add(pt.value, pt.r, pt.g, pt.b, pt.a);
+  return key.str();
 }
 
 // The labels that baseline_of() makes equal: every other sweep value (a camera, an image size, a
@@ -282,6 +310,28 @@ ResultRow finish_child(Child& c) {
   return row_from_json_text(c.text);
 }
 
+// Every configuration's node count fits its scene's brick grid (one brick at least per node),
+// checked before anything runs: otherwise a run would stop at the first configuration that does
+// not fit, after simulating the ones before it. Each dataset is opened once here (a generator
+// only describes its size; a file is read) and released.
+void check_node_counts(const std::vector<Configuration>& configurations) {
+  std::map<std::string, size_t> widest;  // dataset and brick grid -> configuration of most nodes
+  for (size_t i = 0; i < configurations.size(); ++i) {
+    const Configuration& c = configurations[i];
+    KeyBuilder key;
+    add_dataset(key, c.scene.dataset);
+    key.add(c.scene.renderer.brick_size, c.scene.renderer.ghost);
+    const auto [it, fresh] = widest.emplace(key.str(), i);
+    if (!fresh && c.cluster.nodes > configurations[it->second].cluster.nodes) it->second = i;
+  }
+  for (const auto& [key, i] : widest) {
+    const Configuration& c = configurations[i];
+    const BrickLayout layout(open_dataset(c.scene.dataset)->info().dims,
+                             c.scene.renderer.brick_size, c.scene.renderer.ghost);
+    Decomposition(layout, c.cluster.nodes, c.cluster.where);  // UserError if it does not fit
+  }
+}
+
 // The SimGrid options tried in a child process first, with its messages captured: a bad one
 // is a UserError naming --cfg instead of a dead simulation process.
 void check_engine_args(const std::vector<std::string>& engine_args) {
@@ -319,6 +369,7 @@ class Run {
 
   std::vector<ResultRow> execute() {
     check_engine_args(s_.engine_args);
+    check_node_counts(x_.configurations);
     open_output();
     plan();
     report_resumed();

@@ -196,7 +196,10 @@ TEST_CASE("occlusion saves segments on a dense scene at 8 nodes, the more so the
 TEST_CASE("run refuses a platform with too few hosts and writes no results", "[sim][run][errors]") {
   const fs::path out = scratch("too-many");
   std::string log;
-  CHECK(run(experiment("smoke.xml") + " --set cluster@nodes=40 --out " + out.string(), &log) == 2);
+  // 8-voxel bricks: 216 of them, so 40 nodes fit the brick grid but not the 32 hosts.
+  CHECK(run(experiment("smoke.xml") + " --set cluster@nodes=40 --set render@brick_size=8 --out " +
+                out.string(),
+            &log) == 2);
   INFO(log);
   CHECK(log.find("paper-cluster-32.xml") != std::string::npos);
   CHECK_FALSE(fs::exists(out / "results.csv"));
@@ -350,6 +353,37 @@ TEST_CASE("a sweep over render parameters renders each configuration with its ow
   }
   // Nearest-neighbour sampling gives another image than trilinear.
   CHECK(file_bytes(out / "images/config-0.exr") != file_bytes(out / "images/config-2.exr"));
+}
+
+TEST_CASE("a sweep over a dataset option gives each configuration its own volume", "[sim][run]") {
+  const fs::path dir = scratch("dataset-sweep");
+  const fs::path xml = write_experiment(dir, "sizes", kSmallScene, "nodes=\"1\"",
+                                        sweep({{"dataset@size", "32 48"}}));
+  std::string log;
+  const json rows = run_rows(xml.string(), dir / "out", log, 2);
+  INFO(log);
+  // 16-voxel bricks: a 2x2x2 grid at 32^3, 3x3x3 at 48^3 (the bricks of the first volume were
+  // once reused for the second).
+  CHECK(rows[0].at("bricks_rendered").get<int>() <= 8);
+  CHECK(rows[1].at("bricks_rendered").get<int>() > 8);
+  CHECK(rows[0].at("segments") != rows[1].at("segments"));
+}
+
+TEST_CASE("run refuses a node count beyond the brick grid before simulating anything",
+          "[sim][run][errors]") {
+  const fs::path dir = scratch("beyond-grid");
+  // 48^3 in 16-voxel bricks: 27 bricks, so 28 nodes cannot each have one.
+  const fs::path xml = write_experiment(dir, "beyond", kSmallScene, "nodes=\"1\"",
+                                        sweep({{"cluster@nodes", "1 28"}}));
+  const fs::path out = dir / "out";
+  std::string log;
+  CHECK(run(xml.string() + " --out " + out.string(), &log) == 2);
+  INFO(log);
+  CHECK(log.find("one brick at least per node") != std::string::npos);
+  CHECK(log.find("got 28") != std::string::npos);
+  CHECK(log.find("[1/") == std::string::npos);  // not even the 1-node configuration ran
+  CHECK_FALSE(fs::exists(out / "journal.jsonl"));
+  CHECK_FALSE(fs::exists(out / "results.csv"));
 }
 
 TEST_CASE("the 8-bit transport costs image error that grows with the node count and float does not",

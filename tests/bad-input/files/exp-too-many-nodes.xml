@@ -3,7 +3,7 @@
   <dataset generator="supernova" size="24" seed="1"/>
   <transfer_function preset="isosurfaces" centres="0.5 0.8" half_width="0.06" opacity="0.15"/>
   <image width="32" height="24"/>
-  <render step="0.5" brick_size="8"/>
+  <render step="0.5" brick_size="4"/>
   <cluster platform="../../../platforms/paper-cluster-32.xml" nodes="33"/>
   <compositing compression="none"/>
   <occlusion enabled="off" threshold="100"/>
