@@ -3,12 +3,14 @@
 against rendering the same frame with the kernel alone on one thread.
 
     python3 -m experiments.bench.sim_overhead [--scene head|supernova] [--nodes 2,8,32,64,256]
-        [--rounds 2] [--out F.md --out F.json ...]
+        [--rounds 2] [--platform FILE] [--algorithm direct-send|binary-swap|radix-k|tree]
+        [--network LV08|exact|CM02] [--brick-size 32] [--out F.md --out F.json ...]
 
 Per round: `sortlast render` of the scene (1 thread, 2 frames; the second, warm frame is the
 reference), then one `sortlast run` whose sweep simulates the same frame on every node count of
---nodes (paper cluster extended to 256 nodes, LV08, no compression or occlusion), each in its own
-process. The overhead of N nodes is the simulation's host_wall_s (simulate() in the child: actors,
+--nodes (paper cluster extended to 256 nodes unless --platform, LV08 unless --network, direct
+send unless --algorithm, no compression or occlusion), each in its own process. Past 512 nodes
+the 256^3 head needs --brick-size 16 (one brick at least per node). The overhead of N nodes is the simulation's host_wall_s (simulate() in the child: actors,
 real brick rendering, direct send, compositing, SimGrid) over the kernel frame of the same round;
 its memory is the child's peak resident set (which includes the bricks it shares with the
 parent). The head renders exactly the kernel frame's rays and segments at every node count; the
@@ -40,19 +42,20 @@ SCENES = {
 }
 
 
-def scene_xml(scene: str) -> str:
+def scene_xml(scene: str, brick_size: int) -> str:
     dataset, tf, camera = SCENES[scene]
     return (f'<scene>\n  {dataset}\n  {tf}\n  {camera}\n  <image width="1024" height="768"/>\n'
-            f'  <render step="0.5" brick_size="32" threads="1"/>\n</scene>\n')
+            f'  <render step="0.5" brick_size="{brick_size}" threads="1"/>\n</scene>\n')
 
 
-def experiment_xml(scene: str, nodes: list[int]) -> str:
+def experiment_xml(scene: str, nodes: list[int], args: argparse.Namespace) -> str:
     dataset, tf, camera = SCENES[scene]
-    platform = benchlib.REPO / "platforms" / "paper-cluster-256.xml"
+    network = f' network="{args.network}"' if args.network else ""
     return (f'<experiment name="sim-overhead-{scene}">\n  {dataset}\n  {tf}\n  {camera}\n'
             f'  <image width="1024" height="768"/>\n'
-            f'  <render step="0.5" brick_size="32" threads="1"/>\n'
-            f'  <cluster platform="{platform}" nodes="2"/>\n'
+            f'  <render step="0.5" brick_size="{args.brick_size}" threads="1"/>\n'
+            f'  <cluster platform="{Path(args.platform).resolve()}" nodes="2"{network}/>\n'
+            f'  <compositing algorithm="{args.algorithm}"/>\n'
             f'  <sweep><param name="cluster@nodes" values="{" ".join(map(str, nodes))}"/></sweep>\n'
             f'</experiment>\n')
 
@@ -76,6 +79,12 @@ def main() -> int:
     ap.add_argument("--scene", choices=sorted(SCENES), default="head")
     ap.add_argument("--nodes", default="2,8,32,64,256", help="comma-separated node counts")
     ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--platform", default=str(benchlib.REPO / "platforms" / "paper-cluster-256.xml"))
+    ap.add_argument("--algorithm", default="direct-send",
+                    choices=["direct-send", "binary-swap", "radix-k", "tree", "auto"])
+    ap.add_argument("--network", choices=["LV08", "exact", "CM02"],
+                    help="the cluster's network model (default: the experiment default, LV08)")
+    ap.add_argument("--brick-size", type=int, default=32)
     ap.add_argument("--out", action="append", default=[], help="write .md, .csv or .json")
     args = ap.parse_args()
     benchlib.check_out_option(ap, args)
@@ -84,9 +93,13 @@ def main() -> int:
     except ValueError:
         print(f"sim_overhead: --nodes: not a list of integers: '{args.nodes}'", file=sys.stderr)
         return 2
-    if not nodes or min(nodes) < 1 or max(nodes) > 256 or args.rounds < 1:
-        print("sim_overhead: --nodes must lie in [1, 256] and --rounds be at least 1",
+    if not nodes or min(nodes) < 1 or args.rounds < 1 or args.brick_size < 1:
+        print("sim_overhead: --nodes must be at least 1, --rounds and --brick-size at least 1 "
+              "(sortlast run refuses node counts beyond the platform or the brick grid)",
               file=sys.stderr)
+        return 2
+    if not Path(args.platform).is_file():
+        print(f"sim_overhead: --platform: no such file: {args.platform}", file=sys.stderr)
         return 2
     sortlast = Path(args.sortlast)
     benchlib.check_sortlast(sortlast)
@@ -96,9 +109,9 @@ def main() -> int:
     sim: dict[int, list[dict]] = {n: [] for n in nodes}
     with tempfile.TemporaryDirectory() as tmp:
         scene = Path(tmp) / "scene.xml"
-        scene.write_text(scene_xml(args.scene))
+        scene.write_text(scene_xml(args.scene, args.brick_size))
         xml = Path(tmp) / "experiment.xml"
-        xml.write_text(experiment_xml(args.scene, nodes))
+        xml.write_text(experiment_xml(args.scene, nodes, args))
         for r in range(args.rounds):
             benchlib.log(f"round {r + 1}/{args.rounds}: kernel alone")
             k = benchlib.run_sortlast(sortlast, scene, ["--frames", "2"], log=benchlib.log)
@@ -120,7 +133,9 @@ def main() -> int:
                       " / ".join(f"{x:.2f}" for x in ratios),
                       f"{max(row['host_peak_mib'] for row in rs):.0f}",
                       str(rs[0]["rays_cast"]), str(rs[0]["segments"]), str(rs[0]["bytes_sent"])])
-    md = (f"# Simulator host overhead: {args.scene}, 1024x768, step 0.5 voxel\n\n"
+    md = (f"# Simulator host overhead: {args.scene}, 1024x768, step 0.5 voxel, bricks of "
+          f"{args.brick_size}, {args.algorithm} on {Path(args.platform).name}"
+          f"{', network ' + args.network if args.network else ''}\n\n"
           f"Kernel alone (1 thread, warm frame): "
           f"{' / '.join(f'{ms:.0f}' for ms in kernel_ms)} ms per round, peak "
           f"{max(kernel_peak):.0f} MiB.\n\n" +
