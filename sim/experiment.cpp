@@ -767,4 +767,26 @@ Experiment load_experiment(const std::string& path, const std::vector<std::strin
   return x;
 }
 
+void require_platform_hosts(const Experiment& experiment) {
+  std::map<std::string, std::optional<std::size_t>> hosts;  // per platform file, read once
+  for (std::size_t i = 0; i < experiment.configurations.size(); ++i) {
+    const ClusterSpec& c = experiment.configurations[i].cluster;
+    if (c.placement != Placement::OnePerHost) continue;
+    auto it = hosts.find(c.platform);
+    if (it == hosts.end()) it = hosts.emplace(c.platform, count_render_hosts(c.platform)).first;
+    // An unreadable file is load_platform's to report, with SimGrid's reason.
+    if (!it->second || *it->second >= std::size_t(c.nodes)) continue;
+    std::vector<std::pair<std::string, std::string>> shown{{"nodes", std::to_string(c.nodes)}};
+    for (const auto& label : experiment.configurations[i].labels)
+      if (label.first != "nodes") shown.push_back(label);
+    const std::string labels = describe_labels(shown);
+    throw UserError(SourceLocation{experiment.path, c.where.line, "cluster@nodes"},
+                    "configuration " + std::to_string(i) + " (" + labels + ") needs " +
+                        std::to_string(c.nodes) + " render hosts but its platform " + c.platform +
+                        " has " + std::to_string(*it->second) +
+                        "; no configuration was run (use a larger platform, `sortlast platform` "
+                        "writes one, or placement=\"round-robin\")");
+  }
+}
+
 }  // namespace sortlast::sim

@@ -98,4 +98,10 @@ struct Experiment {
 // any bad input; nothing else is touched.
 Experiment load_experiment(const std::string& path, const std::vector<std::string>& overrides = {});
 
+// UserError unless every configuration placing one node per host finds as many render hosts in
+// its platform file (count_render_hosts: no Engine, so the runner checks them all before it
+// forks the first simulation). The message names the experiment file, the configuration
+// (index, nodes and sweep labels) and the platform file.
+void require_platform_hosts(const Experiment& experiment);
+
 }  // namespace sortlast::sim

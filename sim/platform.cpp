@@ -10,6 +10,9 @@
 #include <cmath>
 #include <cstdlib>
 #include <map>
+#include <pugixml.hpp>
+#include <set>
+#include <sstream>
 #include <system_error>
 
 namespace sortlast::sim {
@@ -48,7 +51,49 @@ void check_loopback(const Platform& platform, simgrid::s4u::Host* host) {
                         std::to_string(links.size()) + " links");
 }
 
+// SimGrid's radical syntax, "0-31" or "0-3,8,10-12", as numbers; nullopt if it is not that.
+std::optional<std::vector<std::size_t>> parse_radical(const std::string& text) {
+  std::vector<std::size_t> numbers;
+  std::istringstream parts(text);
+  for (std::string part; std::getline(parts, part, ',');) {
+    std::size_t first = 0, last = 0;
+    const char* end = part.data() + part.size();
+    auto [p, ec] = std::from_chars(part.data(), end, first);
+    if (ec != std::errc()) return std::nullopt;
+    last = first;
+    if (p != end && *p == '-') {
+      const auto [q, ec2] = std::from_chars(p + 1, end, last);
+      if (ec2 != std::errc() || q != end || last < first) return std::nullopt;
+    } else if (p != end) {
+      return std::nullopt;
+    }
+    for (std::size_t i = first; i <= last; ++i) numbers.push_back(i);
+  }
+  return numbers;
+}
+
 }  // namespace
+
+std::optional<std::size_t> count_render_hosts(const std::filesystem::path& file) {
+  pugi::xml_document doc;
+  if (!doc.load_file(file.c_str())) return std::nullopt;
+  std::set<std::size_t> indices;
+  for (const pugi::xpath_node& n : doc.select_nodes("//host[@id]"))
+    if (const auto index = render_index(n.node().attribute("id").value())) indices.insert(*index);
+  for (const pugi::xpath_node& n : doc.select_nodes("//cluster")) {
+    const pugi::xml_node c = n.node();
+    const auto radicals = parse_radical(c.attribute("radical").value());
+    if (!radicals) return std::nullopt;
+    const std::string prefix = c.attribute("prefix").value();
+    const std::string suffix = c.attribute("suffix").value();
+    for (const std::size_t r : *radicals)
+      if (const auto index = render_index(prefix + std::to_string(r) + suffix))
+        indices.insert(*index);
+  }
+  std::size_t count = 0;  // node-0 .. node-<count-1> without a gap, as load_platform requires
+  while (indices.count(count)) ++count;
+  return count;
+}
 
 std::string to_string(NetworkModel model) {
   switch (model) {

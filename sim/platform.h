@@ -62,6 +62,12 @@ Platform load_platform(simgrid::s4u::Engine& engine, const std::filesystem::path
 // UserError naming the platform file and both numbers unless it has >= `count` render hosts.
 void require_render_hosts(const Platform& platform, std::size_t count);
 
+// The render hosts node-0 .. node-<n-1> a platform file declares (its <host id> and the hosts of
+// its <cluster prefix radical suffix>), read with pugixml and without an Engine, so that a parent
+// process can check every configuration's platform before forking any simulation. nullopt when
+// the file cannot be read or parsed: load_platform says why, in the child.
+std::optional<std::size_t> count_render_hosts(const std::filesystem::path& file);
+
 // How simulated nodes map onto render hosts.
 enum class Placement {
   OnePerHost,  // node i on node-<i>; needs count <= render hosts (UserError otherwise)

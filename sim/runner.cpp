@@ -319,6 +319,7 @@ class Run {
 
   std::vector<ResultRow> execute() {
     check_engine_args(s_.engine_args);
+    require_platform_hosts(x_);  // before the output directory and the first configuration
     open_output();
     plan();
     report_resumed();
