@@ -103,7 +103,8 @@ std::string platform_text(const PlatformDescription& description);
 // child (SimGrid allows one Engine per process; the caller's process need not have one, and a
 // SimGrid abort cannot take it down) loads with load_platform and checks (node count, cores, a
 // route both ways between the master and every node) before it is renamed into place. An
-// existing `out` is refused unless `force`. UserError naming the option or the file otherwise.
+// existing `out` is refused unless `force`. UserError naming the option or the file otherwise;
+// InternalError if this process already has an Engine (the child would inherit it).
 void write_platform(const PlatformDescription& description, const std::string& out, bool force);
 
 }  // namespace sortlast::sim
