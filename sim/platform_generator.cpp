@@ -212,8 +212,9 @@ std::string header_comment(const PlatformDescription& d) {
          wrapped(comment_safe("Options, without their dashes:" + args)) + "\n" +
          wrapped(comment_safe(hosts)) + wrapped(comment_safe(routes_comment(d))) +
          wrapped(comment_safe("Links: " + d.network_source + ".")) +
-         wrapped("Loopbacks " + d.loopback_bandwidth + ", " + d.loopback_latency +
-                 ", FATPIPE: a host-local message is a memory copy, not a network transfer.") +
+         wrapped(comment_safe("Loopbacks " + d.loopback_bandwidth + ", " + d.loopback_latency +
+                              ", FATPIPE (a host-local message is a memory copy, not a network "
+                              "transfer): " + d.loopback_source + ".")) +
          "  -->\n";
 }
 

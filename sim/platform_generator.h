@@ -81,6 +81,8 @@ struct PlatformDescription {
   // The hosts' loopbacks: a host-local message is a memory copy (platforms/README.md).
   std::string loopback_bandwidth = "3.2GBps";
   std::string loopback_latency = "1us";
+  std::string loopback_source = "the default, the paper's node: half the 6.4 GB/s peak of "
+                                "dual-channel DDR-400, since a copy reads and writes";
   Topology topology = Topology::OneSwitch;
   std::string topology_parameters;  // SimGrid's topo_parameters; empty for one-switch
   std::optional<Backbone> backbone;

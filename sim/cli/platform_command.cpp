@@ -37,11 +37,11 @@ sim::CpuSpec cpu(const PlatformOptions& o) {
     c = sim::cpu_from_platform(o.target, option("--target"));
   } else if (o.speed.empty() || o.speed == "1Gf") {
     c.properties = {{"calibration", "reference"}};
-    c.source = "1Gf, as fast as the calibration host (calibration=\"reference\")";
+    c.source = "the default speed, calibration=\"reference\"";
   } else {
     c.speed = o.speed;
     c.properties = {{"calibration", "given"}};
-    c.source = "given on the command line (calibration=\"given\")";
+    c.source = "given on the command line, calibration=\"given\"";
   }
   if (o.cores) c.cores = *o.cores;
   return c;
@@ -75,6 +75,7 @@ sim::PlatformDescription describe(const PlatformOptions& o) {
     throw UserError(option("--loopback"), "expected BANDWIDTH:LATENCY, e.g. 3.2GBps:1us");
   d.loopback_bandwidth = o.loopback.substr(0, colon);
   d.loopback_latency = o.loopback.substr(colon + 1);
+  if (o.loopback != PlatformOptions().loopback) d.loopback_source = "given on the command line";
   d.topology = sim::parse_topology(o.topology, option("--topology"));
   d.topology_parameters = o.topology_parameters;
   if (!o.backbone.empty()) d.backbone = sim::parse_backbone(o.backbone, option("--backbone"));
