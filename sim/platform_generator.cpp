@@ -111,14 +111,16 @@ const char* topology_form(Topology topology) {
   return "no parameters";
 }
 
-// SimGrid's value syntax: a number and one of `units` (SimGrid 3.32's unit tables).
+// SimGrid's value syntax: a number and one of `units` (SimGrid 3.32's unit tables); only a
+// latency may be 0.
 void check_value(const std::string& text, const std::vector<std::string>& units,
                  const SourceLocation& where, const std::string& what) {
   static const std::regex number(R"(([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]+)?)");
   std::smatch m;
+  const double value = std::strtod(text.c_str(), nullptr);
   const bool ok = std::regex_search(text, m, number, std::regex_constants::match_continuous) &&
                   std::find(units.begin(), units.end(), m.suffix().str()) != units.end() &&
-                  std::strtod(text.c_str(), nullptr) >= 0;
+                  (value > 0 || what == "latency");
   if (ok) return;
   std::string list;
   for (const std::string& u : units) list += (list.empty() ? "" : ", ") + u;

@@ -217,6 +217,9 @@ TEST_CASE("generator: inconsistent options are refused, naming the option",
   d.link.bandwidth = "125MB";
   refused(d, "--bandwidth", "'125MB' is not a bandwidth");
   d = gige(4);
+  d.cpu.speed = "0Gf";
+  refused(d, "--speed", "'0Gf' is not a speed");
+  d = gige(4);
   d.link.latency = "25";
   refused(d, "--latency", "'25' is not a latency");
   d = gige(4);
