@@ -392,3 +392,21 @@ TEST_CASE("sortlast platform: the header names the options, an existing file nee
   CHECK_THAT(log, Contains("--topology-params") && Contains("16 hosts but --nodes is 32"));
   CHECK_FALSE(fs::exists(bad));
 }
+
+TEST_CASE("count_render_hosts reads node-0 .. node-<n-1> from the XML, without an Engine",
+          "[platform][generator]") {
+  CHECK(count_render_hosts(platform_path("paper-cluster-32.xml")) == 32u);
+  CHECK(count_render_hosts(platform_path("ten-gige-cluster-1024.xml")) == 1024u);
+  CHECK(count_render_hosts(platform_path("xeon-e5345-8core.xml")) == 1u);
+  // Hosts and clusters together, SimGrid's radical lists; counting stops at the first gap.
+  const TempFile mixed("mixed.xml", platform_xml(R"(
+    <host id="node-0" speed="1Gf"/>
+    <cluster id="c" prefix="node-" suffix="" radical="1-3,5" speed="1Gf" bw="1GBps" lat="1us"/>
+    <host id="master" speed="1Gf"/>
+)"));
+  CHECK(count_render_hosts(mixed.path()) == 4u);
+  const TempFile broken("broken.xml", "<platform><host id=\"node-0\"");
+  CHECK_FALSE(count_render_hosts(broken.path()).has_value());
+  CHECK_FALSE(count_render_hosts("no/such/platform.xml").has_value());
+  CHECK(simgrid::s4u::Engine::has_instance() == false);
+}
