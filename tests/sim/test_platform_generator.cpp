@@ -311,9 +311,8 @@ std::string described_in_child(const fs::path& file) {
   return text;
 }
 
-// The shipped file `name` and the one `sortlast platform ARGS` writes have the same hosts
-// (names, speeds, cores, properties) and routes (links, sharing policies, latency, bandwidth).
-void check_reproduced(const std::string& name, const std::string& args) {
+// `sortlast platform ARGS --name STEM --out DIR/NAME`'s file, described (describe_platform).
+std::string generated_description(const std::string& name, const std::string& args) {
   const TempFile generated(name, "");
   std::string log;
   const int status = platform_command(args + " --name " + fs::path(name).stem().string() +
@@ -321,18 +320,30 @@ void check_reproduced(const std::string& name, const std::string& args) {
                                       log);
   INFO(log);
   REQUIRE(status == 0);
+  return described_in_child(generated.path());
+}
+
+// The shipped file `name` and the one `sortlast platform ARGS` writes have the same hosts
+// (names, speeds, cores, properties) and routes (links, sharing policies, latency, bandwidth).
+// Returns the shipped file's description.
+std::string check_reproduced(const std::string& name, const std::string& args) {
   const std::string shipped = described_in_child(platform_path(name));
-  const std::string ours = described_in_child(generated.path());
   REQUIRE(shipped.size() > 1000);
-  CHECK(ours == shipped);
+  CHECK(generated_description(name, args) == shipped);
+  return shipped;
 }
 
 const std::string kPaperCpu = "--target " + platform_path("paper-cluster-32.xml").string();
 
 }  // namespace
 
-TEST_CASE("generator: paper-cluster-32.xml reproduced", "[platform][generator][shipped]") {
-  check_reproduced("paper-cluster-32.xml", "--nodes 32 --network gige " + kPaperCpu);
+TEST_CASE("generator: paper-cluster-32.xml reproduced, and not by other links",
+          "[platform][generator][shipped]") {
+  const std::string shipped =
+      check_reproduced("paper-cluster-32.xml", "--nodes 32 --network gige " + kPaperCpu);
+  // The comparison can fail: 10gige links are not the GigE file's.
+  CHECK(generated_description("paper-cluster-32.xml",
+                              "--nodes 32 --network 10gige " + kPaperCpu) != shipped);
 }
 
 TEST_CASE("generator: paper-cluster-64.xml reproduced", "[platform][generator][shipped]") {
@@ -354,17 +365,6 @@ TEST_CASE("generator: ten-gige-cluster-1024.xml reproduced", "[platform][generat
 TEST_CASE("generator: paper-cluster-32-shared.xml reproduced", "[platform][generator][shipped]") {
   check_reproduced("paper-cluster-32-shared.xml",
                    "--nodes 32 --network gige --backbone 125MBps:shared " + kPaperCpu);
-}
-
-TEST_CASE("generator: a different network is not the same platform", "[platform][generator]") {
-  // The equivalence above can fail: 10gige links are not the GigE file's.
-  const TempFile generated("paper-cluster-32.xml", "");
-  std::string log;
-  REQUIRE(platform_command("--nodes 32 --network 10gige --name paper-cluster-32 " + kPaperCpu +
-                               " --out " + generated.path().string() + " --force",
-                           log) == 0);
-  CHECK(described_in_child(generated.path()) !=
-        described_in_child(platform_path("paper-cluster-32.xml")));
 }
 
 TEST_CASE("sortlast platform: the header names the options, an existing file needs --force",
