@@ -369,6 +369,7 @@ class Run {
 
   std::vector<ResultRow> execute() {
     check_engine_args(s_.engine_args);
+    require_platform_hosts(x_);  // before the output directory and the first configuration
     check_node_counts(x_.configurations);
     open_output();
     plan();
