@@ -608,6 +608,23 @@ void check_results_dir(const std::string& dir, bool force) {
   fs::remove(probe, ec);
 }
 
+void clear_config_files(const std::string& dir, const std::string& folder,
+                        const std::string& extension, bool force) {
+  const fs::path sub = fs::path(dir) / folder;
+  std::error_code ec;
+  if (!fs::is_directory(sub, ec)) return;
+  std::vector<fs::path> stale;
+  for (const fs::directory_entry& e : fs::directory_iterator(sub, ec))
+    if (e.path().extension() == extension && e.path().stem().string().starts_with("config-"))
+      stale.push_back(e.path());
+  if (stale.empty()) return;
+  if (!force)
+    throw UserError(SourceLocation{dir, 0, ""},
+                    "already holds " + folder + " (" + stale.front().string() +
+                        "); pass --force to overwrite them or choose another --out");
+  for (const fs::path& p : stale) fs::remove(p, ec);
+}
+
 void write_results(const std::string& dir, const Experiment& experiment,
                    const std::vector<ResultRow>& rows, bool force) {
   check_results_dir(dir, force);

@@ -92,4 +92,10 @@ std::string rows_to_json(const std::vector<ResultRow>& rows);
 // simulation so that a refused run costs nothing.
 void check_results_dir(const std::string& dir, bool force);
 
+// Timelines and traces of an earlier run (dir/folder/config-*<extension>) are refused as its
+// results are (UserError naming `dir`), and with `force` removed, so that none is left beside
+// results it does not belong to.
+void clear_config_files(const std::string& dir, const std::string& folder,
+                        const std::string& extension, bool force);
+
 }  // namespace sortlast::sim

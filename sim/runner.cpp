@@ -145,6 +145,12 @@ std::string fingerprint(const Experiment& x, const RunSettings& s) {
   return buf;
 }
 
+// A shard's journal is its own: resuming it as another slice would mix two slices' rows. (The
+// shard file keeps fingerprint(), which every shard of one sweep shares.)
+std::string journal_fingerprint(const Experiment& x, const RunSettings& s) {
+  return s.shard ? fingerprint(x, s) + " shard " + s.shard->id() : fingerprint(x, s);
+}
+
 // One simulation to run: a configuration (index) or a scene's one-processor reference.
 struct Task {
   bool baseline = false;
@@ -183,8 +189,8 @@ class Journal {
         if (!j.contains("fingerprint") || j.at("fingerprint") != fingerprint)
           throw UserError(SourceLocation{path.string(), 1, ""},
                           "this journal belongs to another experiment, other --set values, "
-                          "other --cfg options or a run with(out) --timeline; use another --out "
-                          "or --force to start over");
+                          "other --cfg options, another --shard or a run with(out) --timeline; "
+                          "use another --out or --force to start over");
       } else if (j.contains("baseline")) {
         state.baselines[j.at("baseline").get<std::string>()] = j.at("frame_time_s").get<double>();
       } else {
@@ -392,21 +398,40 @@ class Run {
       stop(running);
       throw;
     }
-    std::vector<ResultRow> rows;
-    for (size_t i = 0; i < x_.configurations.size(); ++i) {
-      ResultRow row = rows_.at(i);
-      const double base = baselines_.at(reference_key(x_.configurations[i]));
-      row.speedup = row.frame_time_s > 0 ? base / row.frame_time_s : 0;
-      rows.push_back(std::move(row));
-    }
-    if (!s_.out_dir.empty()) {
-      write_results(s_.out_dir, x_, rows, true);
-      journal_->remove();
-    }
-    return rows;
+    return finish();
   }
 
  private:
+  // The rows with their speedups, written to out_dir (the results files, or a shard's file).
+  std::vector<ResultRow> finish() {
+    std::map<size_t, ResultRow> by_index;
+    std::vector<ResultRow> rows;
+    for (size_t i = 0; i < x_.configurations.size(); ++i) {
+      if (!selected(i)) continue;
+      ResultRow row = rows_.at(i);
+      const double base = baselines_.at(reference_key(x_.configurations[i]));
+      row.speedup = row.frame_time_s > 0 ? base / row.frame_time_s : 0;
+      rows.push_back(row);
+      by_index.emplace(i, std::move(row));
+    }
+    if (s_.out_dir.empty()) return rows;
+    if (s_.shard)
+      write_shard_record(ShardRecord{s_.out_dir, x_.name, x_.path, fingerprint(x_, s_), x_.paper,
+                                     *s_.shard, x_.configurations.size(), std::move(by_index),
+                                     baselines_});
+    else
+      write_results(s_.out_dir, x_, rows, true);
+    journal_->remove();
+    return rows;
+  }
+
+  bool selected(size_t index) const { return !s_.shard || s_.shard->contains(index); }
+  size_t selected_count() const {
+    size_t n = 0;
+    for (size_t i = 0; i < x_.configurations.size(); ++i) n += selected(i);
+    return n;
+  }
+
   void stop(std::vector<Child>& running) {
     for (Child& c : running) {
       ::kill(c.pid, SIGTERM);
@@ -445,7 +470,7 @@ class Run {
       return;
     }
     const fs::path journal = Journal::path_in(s_.out_dir);
-    const std::string print = fingerprint(x_, s_);
+    const std::string print = journal_fingerprint(x_, s_);
     std::error_code ec;
     const bool have_journal = fs::exists(journal, ec);
     if (have_journal && !s_.resume && !s_.force)
@@ -456,32 +481,15 @@ class Run {
     if (resuming) state_ = Journal::read(journal, print);
     // A resumed run may have been killed between writing its results and removing the journal.
     check_results_dir(s_.out_dir, s_.force || resuming);
+    if (s_.shard) check_shard_dir(s_.out_dir, s_.force || resuming);
     if (!resuming) {
-      clear_stale("timelines", ".csv");
-      clear_stale("traces", ".trace");
+      clear_config_files(s_.out_dir, "timelines", ".csv", s_.force);
+      clear_config_files(s_.out_dir, "traces", ".trace", s_.force);
     }
     if (s_.images) fs::create_directories(fs::path(s_.out_dir) / "images");
     if (s_.timeline) fs::create_directories(fs::path(s_.out_dir) / "timelines");
     if (s_.trace) fs::create_directories(fs::path(s_.out_dir) / "traces");
     journal_.emplace(journal, x_, print, resuming);
-  }
-
-  // Timelines and traces of an earlier run are refused as its results are (check_results_dir),
-  // and with --force removed, so that none is left beside results it does not belong to.
-  void clear_stale(const std::string& folder, const std::string& extension) {
-    const fs::path dir = fs::path(s_.out_dir) / folder;
-    std::error_code ec;
-    if (!fs::is_directory(dir, ec)) return;
-    std::vector<fs::path> stale;
-    for (const fs::directory_entry& e : fs::directory_iterator(dir, ec))
-      if (e.path().extension() == extension && e.path().stem().string().starts_with("config-"))
-        stale.push_back(e.path());
-    if (stale.empty()) return;
-    if (!s_.force)
-      throw UserError(SourceLocation{s_.out_dir, 0, ""},
-                      "already holds " + folder + " (" + stale.front().string() +
-                          "); pass --force to overwrite them or choose another --out");
-    for (const fs::path& p : stale) fs::remove(p, ec);
   }
 
   // A finished configuration whose timeline is missing (removed by hand) is simulated again.
@@ -499,6 +507,7 @@ class Run {
     std::vector<std::string> keys;
     std::map<std::string, std::vector<size_t>> members;
     for (size_t i = 0; i < x_.configurations.size(); ++i) {
+      if (!selected(i)) continue;
       const std::string key = scene_key(x_.configurations[i]);
       if (!members.count(key)) keys.push_back(key);
       members[key].push_back(i);
@@ -528,7 +537,7 @@ class Run {
     for (const auto& [index, row] : rows_) {
       RunProgress p;
       p.done = ++done_;
-      p.total = x_.configurations.size();
+      p.total = selected_count();
       p.index = index;
       p.from_journal = true;
       p.row = &row;
@@ -594,7 +603,7 @@ class Run {
     if (!progress_) return;
     RunProgress p;
     p.done = ++done_;
-    p.total = x_.configurations.size();
+    p.total = selected_count();
     p.index = index;
     p.row = &row;
     p.elapsed_s = std::chrono::duration<double>(Clock::now() - start_).count();

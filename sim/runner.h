@@ -10,11 +10,12 @@
 // simulation finishes: a header naming the experiment and a fingerprint of its configurations,
 // then {"index": i, "row": ...} per configuration and {"baseline": key, "frame_time_s": t} per
 // reference. A torn last line (the process killed while writing it) is ignored. Once the results
-// files are in place the journal is removed.
+// files (a shard's shard.json, sim/shard.h) are in place the journal is removed.
 #pragma once
 
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -22,6 +23,7 @@
 #include "kernel/render/renderer.h"
 #include "sim/experiment.h"
 #include "sim/results.h"
+#include "sim/shard.h"
 
 namespace sortlast::sim {
 
@@ -36,10 +38,14 @@ struct RunSettings {
   bool force = false;   // overwrite results already in out_dir (and discard a journal)
   bool resume = false;  // continue the run whose journal is in out_dir
   int jobs = 1;         // child processes simulating at once, >= 1
+  // Only this slice of the sweep (sim/shard.h); out_dir then receives shard.json instead of
+  // the results files. Unset = every configuration.
+  std::optional<Shard> shard;
 };
 
 struct RunProgress {
-  size_t done = 0, total = 0;  // configurations finished (including resumed ones) / all
+  // Configurations finished (including resumed ones) / all (of the shard, with one).
+  size_t done = 0, total = 0;
   size_t index = 0;            // the configuration just finished
   bool from_journal = false;   // it was finished by an earlier, interrupted run
   double elapsed_s = 0;        // host seconds since this run started
@@ -68,8 +74,9 @@ std::string trace_file(const RunSettings& settings, size_t index);
 // (sim/timeline.h; out_dir/timelines/config-<index>.csv).
 std::string timeline_file(const RunSettings& settings, size_t index);
 
-// Simulates every configuration of `experiment` and, when settings.out_dir is set, writes the
-// results files there. Returns the rows in configuration order. UserError on bad settings, a
+// Simulates every configuration of `experiment` (or of settings.shard) and, when
+// settings.out_dir is set, writes the results files (or shard.json) there. Returns the rows in
+// configuration order (the shard's only). UserError on bad settings, a
 // refused output directory (checked before any simulation), a journal from another experiment,
 // or a failed configuration (finished ones stay in the journal).
 std::vector<ResultRow> run_experiment(const Experiment& experiment, const RunSettings& settings,

@@ -14,5 +14,6 @@ void add_calibrate_target_command(CLI::App& app);
 void add_calibrate_network_command(CLI::App& app);
 void add_compare_command(CLI::App& app);
 void add_platform_command(CLI::App& app);
+void add_merge_command(CLI::App& app);
 
 }  // namespace sortlast::cli

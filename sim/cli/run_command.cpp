@@ -1,10 +1,13 @@
 // `sortlast run EXPERIMENT.xml [--out DIR] [--set key=value ...] [--cfg=simgrid:option ...]`:
 // simulates every configuration of an experiment (sim/runner.h) and writes results.csv/json/md.
 // With `--backend mpi` (under mpirun, one rank per node) it runs them for real and measures
-// them instead (sim/mpi/mpi_backend.h), writing the same columns.
+// them instead (sim/mpi/mpi_backend.h), writing the same columns. With `--shard I/N` (or
+// `auto`, from mpirun's or a Slurm job array's environment) only one slice of the sweep, for
+// `sortlast merge` (sim/shard.h).
 #include <cstdio>
 #include <cstdlib>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "kernel/util/error.h"
@@ -12,6 +15,7 @@
 #include "sim/experiment.h"
 #include "sim/mpi/mpi_backend.h"
 #include "sim/runner.h"
+#include "sim/shard.h"
 
 namespace sortlast::cli {
 
@@ -29,6 +33,7 @@ struct RunOptions {
   bool resume = false;
   int jobs = 1;
   std::string backend = "simgrid";
+  std::string shard;  // "", "I/N" or "auto"
   int repeats = 5;
   int warmup = 1;
 };
@@ -48,6 +53,11 @@ void print_progress(const sim::RunProgress& p) {
 
 // Under MPI every rank runs this; the exit status comes back from the backend.
 void run_mpi(const RunOptions& o) {
+  if (!o.shard.empty())
+    throw UserError(SourceLocation{"<command line>", 0, "--shard"},
+                    "does not combine with --backend mpi: that backend runs each configuration "
+                    "on all the mpirun ranks together, --shard gives each process (an mpirun "
+                    "rank with --shard auto) its own simulations; use one or the other");
   if (o.jobs != 1 || o.resume || !o.cfgs.empty() || o.timeline || o.trace)
     throw UserError(SourceLocation{"", 0, o.jobs != 1    ? "--jobs"
                                           : o.resume     ? "--resume"
@@ -66,11 +76,34 @@ void run_mpi(const RunOptions& o) {
   if (status != 0) std::exit(status);
 }
 
+// The slice of --shard, and --out with "{shard}" replaced by its index.
+std::optional<sim::Shard> resolve_shard(const RunOptions& o, std::string& out) {
+  const bool pattern = o.out.find("{shard}") != std::string::npos;
+  if (o.shard.empty()) {
+    if (pattern)
+      throw UserError(SourceLocation{"<command line>", 0, "--out"},
+                      "contains {shard}, which only --shard replaces");
+    return std::nullopt;
+  }
+  const sim::Shard shard = o.shard == "auto" ? sim::shard_from_environment()
+                                             : sim::parse_shard(o.shard);
+  // Every rank of an mpirun and every task of an array is given the same --out.
+  if (o.shard == "auto" && shard.count > 1 && !pattern)
+    throw UserError(SourceLocation{"<command line>", 0, "--out"},
+                    "must contain {shard} with --shard auto (shard " + shard.id() +
+                        " here): every process gets the same --out, and {shard} gives each "
+                        "its own directory, e.g. --out out/sweep/shard-{shard}");
+  out = sim::shard_out_dir(o.out, shard);
+  return shard;
+}
+
 void run(const RunOptions& o) {
   if (o.backend == "mpi") return run_mpi(o);
-  const sim::Experiment experiment = sim::load_experiment(o.experiment, o.sets);
   sim::RunSettings settings;
-  settings.out_dir = o.out;
+  std::string out = o.out;
+  settings.shard = resolve_shard(o, out);
+  const sim::Experiment experiment = sim::load_experiment(o.experiment, o.sets);
+  settings.out_dir = out;
   for (const std::string& cfg : o.cfgs) settings.engine_args.push_back("--cfg=" + cfg);
   settings.images = o.images;
   settings.timeline = o.timeline;
@@ -78,13 +111,18 @@ void run(const RunOptions& o) {
   settings.force = o.force;
   settings.resume = o.resume;
   settings.jobs = o.jobs;
-  sim::run_experiment(experiment, settings, print_progress);
-  std::printf("wrote        %s/results.csv, results.json, results.md\n", o.out.c_str());
+  const size_t rows = sim::run_experiment(experiment, settings, print_progress).size();
+  if (settings.shard)
+    std::printf("wrote        %s/shard.json (shard %s: %zu of %zu configurations; join the "
+                "shards with sortlast merge)\n",
+                out.c_str(), settings.shard->id().c_str(), rows, experiment.configurations.size());
+  else
+    std::printf("wrote        %s/results.csv, results.json, results.md\n", out.c_str());
   if (o.timeline)
-    std::printf("wrote        %s/timelines/config-*.csv (one per configuration)\n", o.out.c_str());
+    std::printf("wrote        %s/timelines/config-*.csv (one per configuration)\n", out.c_str());
   if (o.trace)
     std::printf("wrote        %s/traces/config-*.trace (Paje, one per configuration)\n",
-                o.out.c_str());
+                out.c_str());
 }
 
 }  // namespace
@@ -113,6 +151,11 @@ void add_run_command(CLI::App& app) {
                 "Write each configuration's Paje trace (per node and actor, the categories "
                 "render, span_exchange, compositing, gather; pj_dump, ViTE) to "
                 "--out/traces/config-<index>.trace");
+  cmd->add_option("--shard", opts->shard,
+                  "I/N: simulate only shard I (from 0) of N, configuration i in shard i % N, "
+                  "into --out as shard.json for `sortlast merge`; auto: I and N from mpirun "
+                  "(OMPI_COMM_WORLD_*, PMI_*) or a Slurm job array (SLURM_ARRAY_TASK_*). "
+                  "{shard} in --out becomes I");
   cmd->add_option("--backend", opts->backend,
                   "simgrid (simulate, the default) or mpi (run for real under mpirun, one rank "
                   "per node, and measure)")

@@ -253,3 +253,31 @@ TEST_CASE("calibrate-network writes a platform the simulator loads and runs", "[
   REQUIRE(rows.size() == 4);
   for (const json& r : rows) CHECK(r.at("frame_time_s").get<double>() > 0);
 }
+
+// Not the MPI backend: every rank simulates its own slice of the sweep (sim/shard.h), each into
+// the directory {shard} names, and `sortlast merge` joins them into the rows of a whole run.
+TEST_CASE("mpirun -np 2 run --shard auto gives each rank its slice, merged into a whole run's "
+          "rows",
+          "[mpi][shard]") {
+  const fs::path dir = scratch("shard-auto");
+  const std::string smoke = std::string(SORTLAST_SOURCE_DIR) + "/experiments/smoke.xml " +
+                            "--set compositing@compression=none";
+  REQUIRE(run(2, "run " + smoke + " --shard auto --out " + (dir / "rank-{shard}").string()) == 0);
+  for (int rank = 0; rank < 2; ++rank) {
+    std::ifstream in(dir / ("rank-" + std::to_string(rank)) / "shard.json");
+    const json shard = json::parse(in);
+    CHECK(shard.at("shard") == rank);
+    CHECK(shard.at("shards") == 2);
+  }
+  REQUIRE(run(0, "merge " + (dir / "rank-0").string() + " " + (dir / "rank-1").string() +
+                     " --out " + (dir / "merged").string()) == 0);
+  REQUIRE(run(0, "run " + smoke + " --out " + (dir / "whole").string()) == 0);
+  json merged = rows_of(dir / "merged"), whole = rows_of(dir / "whole");
+  REQUIRE(merged.size() == 3);
+  for (json* rows : {&merged, &whole})
+    for (json& r : *rows) {
+      r.erase("host_wall_s");
+      r.erase("host_peak_mib");
+    }
+  CHECK(merged == whole);
+}
