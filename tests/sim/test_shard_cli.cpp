@@ -61,7 +61,7 @@ int shell(const std::string& env, const std::string& command, std::string& log) 
   return WIFEXITED(raw) ? WEXITSTATUS(raw) : 128;
 }
 
-int sortlast(const std::string& args, std::string& log, const std::string& env = "") {
+int run_cli(const std::string& args, std::string& log, const std::string& env = "") {
   return shell(env, std::string(SORTLAST_BINARY_DIR) + "/sortlast " + args, log);
 }
 
@@ -82,10 +82,33 @@ json simulated_rows(const fs::path& dir) {
   return rows;
 }
 
+// `text`'s lines as cells split at `separator`, without the columns named `drop` in the header
+// (the first line naming one); lines above the header stay whole. The tables of results.csv
+// (',') and results.md ('|', cells padded with a space).
+std::vector<std::vector<std::string>> table_without(const std::string& text, char separator,
+                                                    const std::vector<std::string>& drop) {
+  std::vector<std::vector<std::string>> lines;
+  std::vector<size_t> columns;  // descending
+  std::istringstream in(text);
+  for (std::string line; std::getline(in, line);) {
+    std::vector<std::string> cells;
+    std::istringstream split(line);
+    for (std::string cell; std::getline(split, cell, separator);) cells.push_back(cell);
+    if (columns.empty())
+      for (size_t c = cells.size(); c-- > 0;)
+        for (const std::string& name : drop)
+          if (cells[c] == name || cells[c] == " " + name + " ") columns.push_back(c);
+    for (const size_t c : columns)
+      if (c < cells.size()) cells.erase(cells.begin() + ptrdiff_t(c));
+    lines.push_back(cells);
+  }
+  return lines;
+}
+
 void require_refusal(const std::string& args, const std::string& what, const std::string& names,
                      const std::string& env = "") {
   std::string log;
-  CHECK(sortlast(args, log, env) == 2);
+  CHECK(run_cli(args, log, env) == 2);
   CHECK(log.find(what) != std::string::npos);
   CHECK(log.find(names) != std::string::npos);
 }
@@ -107,9 +130,9 @@ TEST_CASE("run --shard I/3 and merge give the rows, timelines and images of one 
   const fs::path whole = fresh_dir("whole"), parts = fresh_dir("parts"), merged = fresh_dir("m");
   const std::string options = kSmoke + " --timeline --images --jobs 2";
   std::string log;
-  REQUIRE(sortlast("run " + options + " --out " + whole.string(), log) == 0);
+  REQUIRE(run_cli("run " + options + " --out " + whole.string(), log) == 0);
   for (int i = 0; i < 3; ++i)
-    REQUIRE(sortlast("run " + options + " --shard " + std::to_string(i) + "/3 --out " +
+    REQUIRE(run_cli("run " + options + " --shard " + std::to_string(i) + "/3 --out " +
                          (parts / "part-{shard}").string(), log) == 0);
   // Round-robin: shard 1 of 3 holds configurations 1 and 4, with their global indices.
   const json one = read_json(parts / "part-1" / "shard.json");
@@ -123,12 +146,20 @@ TEST_CASE("run --shard I/3 and merge give the rows, timelines and images of one 
   CHECK_FALSE(fs::exists(parts / "part-1" / "journal.jsonl"));
   CHECK_FALSE(fs::exists(parts / "part-1" / "timelines" / "config-0.csv"));
   // The order of the directories does not matter.
-  REQUIRE(sortlast("merge " + (parts / "part-2").string() + " " + (parts / "part-0").string() +
+  REQUIRE(run_cli("merge " + (parts / "part-2").string() + " " + (parts / "part-0").string() +
                        " " + (parts / "part-1").string() + " --out " + merged.string(), log) == 0);
   CHECK(simulated_rows(merged) == simulated_rows(whole));
   CHECK(read_json(merged / "results.json").at("columns") ==
         read_json(whole / "results.json").at("columns"));
-  CHECK(text_of(merged / "results.md") == text_of(whole / "results.md"));
+  // Every column but the host's own: the CSV's every one, the Markdown table's main ones.
+  const std::string csv = text_of(merged / "results.csv");
+  REQUIRE(csv.find('"') == std::string::npos);  // no quoted cells: a plain split is the table
+  const std::vector<std::string> host = {"host_wall_s", "host_peak_mib"};
+  CHECK(table_without(csv, ',', host) == table_without(text_of(whole / "results.csv"), ',', host));
+  CHECK(table_without(text_of(merged / "results.md"), '|', host) ==
+        table_without(text_of(whole / "results.md"), '|', host));
+  CHECK(table_without(csv, ',', host).front().size() + 2 ==
+        table_without(csv, ',', {}).front().size());
   for (int i = 0; i < 6; ++i) {
     const std::string name = "config-" + std::to_string(i);
     INFO(name);
@@ -144,9 +175,9 @@ TEST_CASE("merge refuses shards that do not make one finished sweep, naming the 
   const fs::path dir = fresh_dir("refusals"), out = dir / "merged";
   std::string log;
   const fs::path a = dir / "a", b = dir / "b", other = dir / "other";
-  REQUIRE(sortlast("run " + kSmall + " --shard 0/2 --out " + a.string(), log) == 0);
-  REQUIRE(sortlast("run " + kSmall + " --shard 1/2 --out " + b.string(), log) == 0);
-  REQUIRE(sortlast("run " + kSmoke + " --set compositing@compression=lzo --shard 1/2 --out " +
+  REQUIRE(run_cli("run " + kSmall + " --shard 0/2 --out " + a.string(), log) == 0);
+  REQUIRE(run_cli("run " + kSmall + " --shard 1/2 --out " + b.string(), log) == 0);
+  REQUIRE(run_cli("run " + kSmoke + " --set compositing@compression=lzo --shard 1/2 --out " +
                        other.string(), log) == 0);
   require_refusal("merge " + a.string() + " --out " + out.string(), "shard 1/2 is not among",
                   a.string());
@@ -171,12 +202,12 @@ TEST_CASE("merge refuses shards that do not make one finished sweep, naming the 
   CHECK_FALSE(fs::exists(out / "results.csv"));
   // An overlap with equal rows (a shard given twice) is no conflict.
   const fs::path twice = edited_copy(a, dir / "twice", [](json&) {});
-  REQUIRE(sortlast("merge " + a.string() + " " + b.string() + " " + twice.string() + " --out " +
+  REQUIRE(run_cli("merge " + a.string() + " " + b.string() + " " + twice.string() + " --out " +
                        out.string(), log) == 0);
   CHECK(read_json(out / "results.json").at("rows").size() == 3);
   require_refusal("merge " + a.string() + " " + b.string() + " --out " + out.string(),
                   "--force", out.string());
-  CHECK(sortlast("merge " + a.string() + " " + b.string() + " --force --out " + out.string(),
+  CHECK(run_cli("merge " + a.string() + " " + b.string() + " --force --out " + out.string(),
                  log) == 0);
   // A finished shard is not overwritten either.
   require_refusal("run " + kSmall + " --shard 0/2 --out " + a.string(), "--force", a.string());
@@ -197,7 +228,7 @@ TEST_CASE("run --shard refuses a bad slice, {shard} without --shard, and --backe
                   "does not combine with --backend mpi", "--shard");
 }
 
-TEST_CASE("--shard auto reads the slice from mpirun's, PMI's and a Slurm array's environment",
+TEST_CASE("shard auto reads the slice from mpirun's, PMI's and a Slurm array's environment",
           "[sim][shard]") {
   for (const char* v : kLauncherVariables) ::unsetenv(v);
   const auto with = [](const std::vector<std::pair<const char*, const char*>>& vars) {
