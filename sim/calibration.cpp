@@ -153,10 +153,11 @@ class VariantTiming {
   void pass() {
     const float opaque_t = ctx_.params.opaque_transmittance();
     for (size_t i = 0; i < order_.size(); ++i) {
-      const Brick& brick = ctx_.volume->brick(order_[i]);
+      // Acquired before the clock starts: a streamed brick's build is not its render time.
+      const BrickRef brick = ctx_.volume->acquire(order_[i]);
       WorkCounters wc;
       const Clock::time_point t0 = Clock::now();
-      TileImage tile = render_brick(ctx_, brick, &shared_, wc);
+      TileImage tile = render_brick(ctx_, *brick, &shared_, wc);
       const Clock::time_point t1 = Clock::now();
       render_ns_[i] = std::min(render_ns_[i], ns_between(t0, t1));
       if (passes_ == 0)

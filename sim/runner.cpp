@@ -570,7 +570,7 @@ class Run {
 
 PreparedScene prepare_scene(const Configuration& c) {
   PreparedScene s;
-  s.source = open_dataset(c.scene.dataset);
+  s.source = open_dataset(c.scene.dataset, c.scene.renderer.bricks);
   RendererOptions options = c.scene.renderer;
   options.params.step_mm = resolve_step_mm(c.scene, s.source->info());
   // The bricks are the same for any thread count, and the parent builds them while at most

@@ -190,7 +190,9 @@ void render_actor(Simulation& s, Frame& f, NodeState& node, int core) {
   while (node.next < node.bricks.size()) {
     const size_t position = node.next++;
     node.scheduler->take(position);
-    const Brick& brick = s.renderer.volume().brick(node.bricks[position]);
+    // Held while rendered, bands included (streamed bricks: built now, freed after).
+    const BrickRef held = s.renderer.volume().acquire(node.bricks[position]);
+    const Brick& brick = *held;
     WorkCounters brick_work;
     TileImage image;
     if (s.config.occlusion.enabled && s.config.occlusion.band_timing) {

@@ -122,6 +122,35 @@ void forbid(const DatasetSpec& spec, const std::vector<std::string>& keys, const
     if (spec.given.count(k)) throw UserError(spec.where(k), "'" + k + "' " + why);
 }
 
+RawLayout raw_layout(const DatasetSpec& spec) {
+  RawLayout layout;
+  layout.dims = *spec.dims;
+  layout.type = *spec.type;
+  layout.big_endian = spec.big_endian;
+  layout.header_bytes = spec.header_bytes;
+  layout.spacing = spec.spacing.value_or(std::array<double, 3>{1, 1, 1});
+  return layout;
+}
+
+SourceLocation raw_where(const DatasetSpec& spec) {
+  return spec.given.count("dims") ? spec.where("dims") : spec.where("file");
+}
+
+// A file that exists and is not a directory (UserError at file= otherwise).
+void check_regular_file(const DatasetSpec& spec) {
+  const SourceLocation where = spec.where("file");
+  if (!fs::exists(spec.file)) throw UserError(where, "'" + spec.file + "' does not exist");
+  if (fs::is_directory(spec.file)) throw UserError(where, "'" + spec.file + "' is a directory");
+}
+
+// Streamed bricks over a raw file: regions read from the file, never the whole volume.
+std::unique_ptr<VolumeSource> open_raw_stream(const DatasetSpec& spec) {
+  check_regular_file(spec);
+  const ValueWindow* window = spec.window ? &*spec.window : nullptr;
+  return std::make_unique<RawFileSource>(spec.file, raw_layout(spec), window,
+                                         spec.allow_nonfinite, raw_where(spec));
+}
+
 VolumeData load_file(const DatasetSpec& spec) {
   if (spec.kind == DatasetSpec::Kind::Named) {
     const SourceLocation where = spec.where("name");
@@ -144,15 +173,7 @@ VolumeData load_file(const DatasetSpec& spec) {
     return read_dicom_series(spec.file, where);
   }
   if (fs::is_directory(spec.file)) throw UserError(where, "'" + spec.file + "' is a directory");
-  if (format == "raw") {
-    RawLayout layout;
-    layout.dims = *spec.dims;
-    layout.type = *spec.type;
-    layout.big_endian = spec.big_endian;
-    layout.header_bytes = spec.header_bytes;
-    layout.spacing = spec.spacing.value_or(std::array<double, 3>{1, 1, 1});
-    return read_raw(spec.file, layout, spec.given.count("dims") ? spec.where("dims") : where);
-  }
+  if (format == "raw") return read_raw(spec.file, raw_layout(spec), raw_where(spec));
   if (format == "nrrd") return read_nrrd(spec.file, where);
   if (format == "nifti") return read_nifti(spec.file, where);
   if (format == "dat") return read_dat(spec.file, where);
@@ -175,7 +196,7 @@ std::optional<double> beetle_fill(const DatasetSpec& spec) {
   return spec.fill;
 }
 
-std::unique_ptr<VolumeSource> open_generator(const DatasetSpec& spec) {
+std::unique_ptr<VolumeSource> open_generator(const DatasetSpec& spec, BrickStorage storage) {
   const bool nova = spec.generator == "supernova";
   const int64_t n = nova ? SupernovaSource::kDefaultSize : BeetleSource::kDefaultSize;
   Index3 dims = spec.size.value_or(Index3{n, n, n});
@@ -189,12 +210,15 @@ std::unique_ptr<VolumeSource> open_generator(const DatasetSpec& spec) {
     dims = *spec.resample;
     where = spec.where("resample");
   }
-  // Nothing is allocated here, but a render keeps 16 B per voxel of bricks: refuse sizes that
-  // could never be rendered, saying what they would need.
-  check_memory(double(dims[0]) * double(dims[1]) * double(dims[2]) * kBrickBytesPerVoxel,
-               spec.generator + " " + dims_string(dims) + ": rendering it (16 B per voxel of "
-                                                          "bricks)",
-               where);
+  // Nothing is allocated here, but a resident render keeps 17 B per voxel of bricks: refuse
+  // sizes that could never be rendered, saying what they would need. Streamed bricks are
+  // checked as they are built (BrickedVolume).
+  if (storage == BrickStorage::Resident)
+    check_memory(double(dims[0]) * double(dims[1]) * double(dims[2]) * kBrickBytesPerVoxel,
+                 spec.generator + " " + dims_string(dims) +
+                     ": rendering it (17 B per voxel of bricks; render@bricks=streamed holds "
+                     "only the bricks in flight)",
+                 where);
   validate_volume_shape(dims, spacing, where);
   std::unique_ptr<ProceduralSource> source;
   if (nova)
@@ -469,9 +493,12 @@ VolumeData resample_volume_data(const VolumeData& data, const Index3& dims,
   return out;
 }
 
-std::unique_ptr<VolumeSource> open_dataset(const DatasetSpec& spec) {
+std::unique_ptr<VolumeSource> open_dataset(const DatasetSpec& spec, BrickStorage storage) {
   validate_dataset_spec(spec);
-  if (spec.kind == DatasetSpec::Kind::Generator) return open_generator(spec);
+  if (spec.kind == DatasetSpec::Kind::Generator) return open_generator(spec, storage);
+  if (storage == BrickStorage::Streamed && spec.kind == DatasetSpec::Kind::File &&
+      resolved_format(spec) == "raw" && !spec.resample)
+    return open_raw_stream(spec);
   VolumeData data = load_file(spec);
   const SourceLocation where =
       spec.kind == DatasetSpec::Kind::Named ? spec.where("name") : spec.where("file");

@@ -30,6 +30,7 @@
 #include <vector>
 
 #include "kernel/data/io/io_util.h"
+#include "kernel/render/brick.h"
 #include "kernel/render/geometry.h"
 #include "kernel/render/volume.h"
 #include "kernel/util/error.h"
@@ -107,8 +108,13 @@ DatasetSpec dataset_from_options(const std::string& dataset,
 void validate_dataset_spec(const DatasetSpec& spec);
 
 // Opens the dataset: reads a file (checking size, magic, finiteness and memory first) or sets
-// up a generator (lazy: no volume-sized allocation). The caller owns the source.
-std::unique_ptr<VolumeSource> open_dataset(const DatasetSpec& spec);
+// up a generator (lazy: no volume-sized allocation). The caller owns the source. `storage` is
+// how the bricks will be held (render@bricks): Streamed skips the generators' check that all
+// bricks fit in memory (the streamed store checks what it holds) and reads a raw file region
+// by region instead of loading it (RawFileSource; other formats, and resampled raw files,
+// still load whole).
+std::unique_ptr<VolumeSource> open_dataset(const DatasetSpec& spec,
+                                           BrickStorage storage = BrickStorage::Resident);
 
 // The format a file would be read with: spec.format, or from the extension for auto.
 std::string resolved_format(const DatasetSpec& spec);

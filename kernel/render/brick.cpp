@@ -5,6 +5,8 @@
 #include <exception>
 #include <mutex>
 #include <thread>
+#include <tuple>
+#include <utility>
 
 #include "kernel/util/error.h"
 #include "kernel/util/memory.h"
@@ -60,45 +62,77 @@ Index3 storage_dims_of(const Box3i& stored) {
 
 }  // namespace
 
-// The memory the kept bricks may take (the machine's, read once per volume) and what they take.
+std::string to_string(BrickStorage s) {
+  return s == BrickStorage::Resident ? "resident" : "streamed";
+}
+
+BrickStorage parse_brick_storage(const std::string& name, const SourceLocation& where) {
+  if (name == "resident") return BrickStorage::Resident;
+  if (name == "streamed") return BrickStorage::Streamed;
+  throw UserError(where, "expected resident or streamed, got '" + name + "'");
+}
+
+// The memory brick data may take (the machine's, read once per volume), what is held and the
+// most held at once.
 struct BrickedVolume::Budget {
   uint64_t limit = machine_memory_bytes();  // 0: unknown, no limit
-  std::atomic<uint64_t> kept{0};
+  std::atomic<uint64_t> held{0}, peak{0};
 
-  // Adds a brick's bytes before it is allocated; UserError once the total would exceed the
-  // limit, with the numbers.
-  void take(uint64_t brick_bytes, const VolumeInfo& info, const BrickLayout& layout) {
-    const uint64_t total = kept.fetch_add(brick_bytes) + brick_bytes;
+  // Adds a brick's bytes before it is allocated; UserError once the total held would exceed
+  // the limit, with the numbers (the bytes are then not counted).
+  void take(uint64_t brick_bytes, const VolumeInfo& info, const BrickLayout& layout,
+            BrickStorage storage) {
+    const uint64_t total = held.fetch_add(brick_bytes) + brick_bytes;
+    for (uint64_t p = peak.load(); p < total && !peak.compare_exchange_weak(p, total);) {
+    }
     if (limit == 0 || total <= limit) return;
+    held.fetch_sub(brick_bytes);
     const BrickMemoryEstimate all = estimate_brick_memory(info.dims, layout.brick_size(),
                                                           layout.ghost());
+    const std::string held_text = storage == BrickStorage::Resident
+                                      ? "the bricks kept so far need "
+                                      : "the bricks held at once (render@bricks=streamed) need ";
     throw UserError(SourceLocation{info.name, 0, "bricks"},
-                    "the bricks kept so far need " + format_bytes(double(total)) +
-                        ", more than this machine's " + format_bytes(double(limit)) +
-                        " (all " + std::to_string(all.bricks) + " bricks would need " +
-                        format_bytes(all.bytes) +
-                        "); use a sparser transfer function, a smaller volume or a larger "
-                        "machine");
+                    held_text + format_bytes(double(total)) + ", more than this machine's " +
+                        format_bytes(double(limit)) + " (all " + std::to_string(all.bricks) +
+                        " bricks would need " + format_bytes(all.bytes) +
+                        "); use a sparser transfer function, a smaller volume, " +
+                        (storage == BrickStorage::Resident ? "render@bricks=streamed" :
+                                                             "fewer cores") +
+                        " or a larger machine");
   }
+  void give(uint64_t brick_bytes) { held.fetch_sub(brick_bytes); }
+};
+
+// Streamed: what builds a brick's data again, and per brick the data held while referenced.
+struct BrickedVolume::Store {
+  struct Slot {
+    std::mutex mutex;  // held while the brick is looked up or built
+    std::weak_ptr<const Brick> held;
+  };
+  const VolumeSource* source = nullptr;
+  TransparencyTest transparent;
+  std::unique_ptr<Slot[]> slots;
 };
 
 BrickedVolume::BrickedVolume(const VolumeSource& source, const BrickLayout& layout,
-                             const TransparencyTest& transparent, int threads)
-    : layout_(layout), info_(source.info()) {
+                             const TransparencyTest& transparent, int threads,
+                             BrickStorage storage)
+    : layout_(layout), info_(source.info()), storage_(storage),
+      budget_(std::make_unique<Budget>()) {
   SL_CHECK(layout.dims() == info_.dims);
   SL_CHECK_GE(threads, 1);
   bricks_.resize(size_t(layout.brick_count()));
   std::atomic<int64_t> next{0};
-  Budget budget;
   std::mutex failure_mutex;
   std::exception_ptr failure;  // the first worker's error, rethrown here
   auto worker = [&] {
-    std::vector<float> scratch;
+    std::vector<float> scratch;  // one brick's region: bounded per thread
     try {
       for (int64_t id; (id = next.fetch_add(1)) < layout_.brick_count();) {
         Brick& b = bricks_[size_t(id)];
         b.id = id;
-        build_one(source, transparent, b, scratch, budget);
+        build_metadata(source, transparent, b, scratch);
       }
     } catch (...) {
       next = layout_.brick_count();  // the other workers stop after their current brick
@@ -112,44 +146,130 @@ BrickedVolume::BrickedVolume(const VolumeSource& source, const BrickLayout& layo
   worker();
   for (std::thread& t : pool) t.join();
   if (failure) std::rethrow_exception(failure);
+  if (storage_ == BrickStorage::Streamed) {
+    store_ = std::make_unique<Store>();
+    store_->source = &source;
+    store_->transparent = transparent;
+    store_->slots = std::make_unique<Store::Slot[]>(bricks_.size());
+  }
 }
 
-void BrickedVolume::build_one(const VolumeSource& source, const TransparencyTest& transparent,
-                              Brick& b, std::vector<float>& scratch, Budget& budget) const {
+BrickedVolume::~BrickedVolume() = default;
+
+namespace {
+
+// What brick b reads: its stored voxels and one more on every side (clamped to the volume) for
+// central differences.
+Box3i gradient_region(const Box3i& stored, const Index3& dims) {
+  Box3i read;
+  for (int a = 0; a < 3; ++a) {
+    read.lo[a] = std::max<int64_t>(0, stored.lo[a] - 1);
+    read.hi[a] = std::min<int64_t>(dims[a], stored.hi[a] + 1);
+  }
+  return read;
+}
+
+// The voxels of `region` (normalised), read into scratch.
+void read_region(const VolumeSource& source, const Box3i& region, std::vector<float>& scratch) {
+  scratch.resize(size_t(region.count()));
+  source.read_normalised(region, scratch.data());
+}
+
+// Smallest and largest of the voxels of `stored`, read into scratch as the box `read`.
+std::pair<float, float> value_range(const std::vector<float>& scratch, const Box3i& read,
+                                    const Box3i& stored) {
+  const int64_t rx = read.extent(0), ry = read.extent(1);
+  float mn = 1.0f, mx = 0.0f;
+  for (int64_t z = stored.lo[2]; z < stored.hi[2]; ++z)
+    for (int64_t y = stored.lo[1]; y < stored.hi[1]; ++y) {
+      const float* row = scratch.data() + ((z - read.lo[2]) * ry + (y - read.lo[1])) * rx;
+      for (int64_t x = stored.lo[0]; x < stored.hi[0]; ++x) {
+        mn = std::min(mn, row[x - read.lo[0]]);
+        mx = std::max(mx, row[x - read.lo[0]]);
+      }
+    }
+  return {mn, mx};
+}
+
+// A brick's metadata without its data.
+std::unique_ptr<Brick> metadata_of(const Brick& b) {
+  auto copy = std::make_unique<Brick>();
+  copy->id = b.id;
+  copy->coords = b.coords;
+  copy->domain_lo = b.domain_lo;
+  copy->domain_hi = b.domain_hi;
+  copy->stored = b.stored;
+  copy->storage_dims = b.storage_dims;
+  copy->value_min = b.value_min;
+  copy->value_max = b.value_max;
+  copy->culled = b.culled;
+  return copy;
+}
+
+}  // namespace
+
+void BrickedVolume::build_metadata(const VolumeSource& source,
+                                   const TransparencyTest& transparent, Brick& b,
+                                   std::vector<float>& scratch) const {
   b.coords = layout_.coords_of(b.id);
   layout_.domain(b.id, b.domain_lo, b.domain_hi);
   b.stored = layout_.stored_box(b.id);
   b.storage_dims = storage_dims_of(b.stored);
+  // Resident reads the gradient's margin now, for the data; Streamed only the stored voxels.
+  const bool resident = storage_ == BrickStorage::Resident;
+  const Box3i read = resident ? gradient_region(b.stored, info_.dims) : b.stored;
+  read_region(source, read, scratch);
+  std::tie(b.value_min, b.value_max) = value_range(scratch, read, b.stored);
+  b.culled = transparent && transparent(b.value_min, b.value_max);
+  if (b.culled || !resident) return;
+  budget_->take(uint64_t(b.storage_voxels()) * Brick::kBytesPerStoredVoxel, info_, layout_,
+                storage_);
+  build_data(transparent, b, scratch, read);
+}
 
-  // Read one voxel more on every side (clamped to the volume) for central differences.
-  Box3i read;
-  for (int a = 0; a < 3; ++a) {
-    read.lo[a] = std::max<int64_t>(0, b.stored.lo[a] - 1);
-    read.hi[a] = std::min<int64_t>(info_.dims[a], b.stored.hi[a] + 1);
+BrickRef BrickedVolume::acquire(int64_t id) const {
+  const Brick& meta = brick(id);
+  SL_CHECK(!meta.culled);
+  // Resident: an alias of the brick that owns nothing (the volume holds the data).
+  if (storage_ == BrickStorage::Resident) return BrickRef(BrickRef(), &meta);
+  Store::Slot& slot = store_->slots[size_t(id)];
+  const std::lock_guard lock(slot.mutex);
+  if (BrickRef held = slot.held.lock()) return held;
+  BrickRef built = build_streamed(id);
+  slot.held = built;
+  return built;
+}
+
+BrickRef BrickedVolume::build_streamed(int64_t id) const {
+  const Brick& meta = brick(id);
+  const uint64_t bytes = uint64_t(meta.storage_voxels()) * Brick::kBytesPerStoredVoxel;
+  budget_->take(bytes, info_, layout_, storage_);
+  Budget* budget = budget_.get();
+  std::unique_ptr<Brick> b;
+  try {
+    b = metadata_of(meta);
+    std::vector<float> scratch;
+    const Box3i read = gradient_region(b->stored, info_.dims);
+    read_region(*store_->source, read, scratch);
+    build_data(store_->transparent, *b, scratch, read);
+  } catch (...) {
+    budget->give(bytes);
+    throw;
   }
-  scratch.resize(size_t(read.count()));
-  source.read_normalised(read, scratch.data());
+  return BrickRef(b.release(), [budget, bytes](const Brick* p) {
+    delete p;
+    budget->give(bytes);
+  });
+}
+
+void BrickedVolume::build_data(const TransparencyTest& transparent, Brick& b,
+                               const std::vector<float>& scratch, const Box3i& read) const {
   const int64_t rx = read.extent(0), ry = read.extent(1);
   auto value = [&](int64_t x, int64_t y, int64_t z) {  // global voxel index, inside `read`
     return scratch[size_t(((z - read.lo[2]) * ry + (y - read.lo[1])) * rx + (x - read.lo[0]))];
   };
-
-  float mn = 1.0f, mx = 0.0f;
-  for (int64_t z = b.stored.lo[2]; z < b.stored.hi[2]; ++z)
-    for (int64_t y = b.stored.lo[1]; y < b.stored.hi[1]; ++y)
-      for (int64_t x = b.stored.lo[0]; x < b.stored.hi[0]; ++x) {
-        const float v = value(x, y, z);
-        mn = std::min(mn, v);
-        mx = std::max(mx, v);
-      }
-  b.value_min = mn;
-  b.value_max = mx;
-  b.culled = transparent && transparent(mn, mx);
-  if (b.culled) return;
-
   const int64_t sx = b.storage_dims[0], sy = b.storage_dims[1], sz = b.storage_dims[2];
   const int64_t n = sx * sy * sz;
-  budget.take(uint64_t(n) * Brick::kBytesPerStoredVoxel, info_, layout_);
   b.data = std::make_unique<float[]>(size_t(n) * 4);
   float* scalar = b.data.get();
   float* grad = scalar + n;
@@ -266,11 +386,13 @@ BrickStats BrickedVolume::stats() const {
       continue;
     }
     ++s.kept;
-    s.bytes += b.bytes();
+    s.bytes += size_t(b.storage_voxels()) * Brick::kBytesPerStoredVoxel;
     int64_t owned = 1;
     for (int a = 0; a < 3; ++a) owned *= std::max<int64_t>(1, int64_t(b.domain_hi[a] - b.domain_lo[a]));
     s.owned_voxels += owned;
   }
+  s.peak_bytes = size_t(budget_->peak.load());
+  s.held_bytes = size_t(budget_->held.load());
   return s;
 }
 

@@ -16,6 +16,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "kernel/render/geometry.h"
@@ -79,9 +80,26 @@ struct Brick {
   }
 };
 
+// How a BrickedVolume holds its bricks' data (the scene's render@bricks).
+//  Resident  every kept brick's data is built before the first frame and held until the
+//            volume is destroyed (default; the runner's forked simulations share it).
+//  Streamed  one pass reads every brick's region for its metadata (value range, culled) and
+//            discards it; a brick's data is built when a render acquires it and freed when the
+//            last reference to it is dropped. Images and work counters are the same.
+enum class BrickStorage { Resident, Streamed };
+std::string to_string(BrickStorage s);
+// Parses "resident", "streamed"; throws UserError(where) otherwise.
+BrickStorage parse_brick_storage(const std::string& name, const SourceLocation& where);
+
+// A kept brick with its data, held while it is referenced (BrickedVolume::acquire). Must not
+// outlive the BrickedVolume.
+using BrickRef = std::shared_ptr<const Brick>;
+
 struct BrickStats {
   int64_t bricks = 0, kept = 0, culled = 0;
-  size_t bytes = 0;              // brick data held
+  size_t bytes = 0;              // data of every kept brick (what Resident holds)
+  size_t peak_bytes = 0;         // most brick data held at once so far (Resident: bytes)
+  size_t held_bytes = 0;         // brick data held now
   int64_t owned_voxels = 0;      // voxels of the volume inside kept bricks' domains
   double bytes_per_voxel() const { return owned_voxels ? double(bytes) / double(owned_voxels) : 0; }
 };
@@ -92,30 +110,57 @@ using TransparencyTest = std::function<bool(float u_lo, float u_hi)>;
 
 // The bricks a scene needs. Built in one pass per brick: read the stored region (plus one voxel
 // for the gradient), take min/max, and, unless `transparent(min, max)`, compute the gradient and
-// keep the data.
+// keep the data (Resident), or only the metadata (Streamed: the data is built again from the
+// same region, so exactly the same, when a render acquires the brick).
+//
+// Streamed data is reference counted, not cached under a byte budget: a brick is held exactly
+// while a render reads it, so what is held is the bricks in flight (render threads, or the
+// simulator's render actors of every node at one simulated moment), whatever the volume's size,
+// and no eviction order decides what is rebuilt. The price: a brick is rebuilt every frame
+// that renders it. acquire() is thread-safe; concurrent acquires of one brick build it once.
 class BrickedVolume {
  public:
-  // An empty `transparent` culls nothing. threads >= 1. Before each kept brick's memory is
-  // allocated, the bricks' total is checked against the machine's memory: UserError (naming
-  // the volume, the bricks kept so far and the estimate for all of them) instead of running out.
+  // An empty `transparent` culls nothing. threads >= 1. Before each brick's data is allocated,
+  // the data held (Resident: every brick kept so far; Streamed: the bricks held at once) is
+  // checked against the machine's memory: UserError (naming the volume, the bytes held and the
+  // estimate for all bricks) instead of running out. Streamed keeps `source` and `transparent`:
+  // both must outlive the volume.
   BrickedVolume(const VolumeSource& source, const BrickLayout& layout,
-                const TransparencyTest& transparent, int threads = 1);
+                const TransparencyTest& transparent, int threads = 1,
+                BrickStorage storage = BrickStorage::Resident);
+  ~BrickedVolume();
+  BrickedVolume(const BrickedVolume&) = delete;
+  BrickedVolume& operator=(const BrickedVolume&) = delete;
 
   const BrickLayout& layout() const { return layout_; }
   const VolumeInfo& info() const { return info_; }
+  BrickStorage storage() const { return storage_; }
+  // The brick's metadata (geometry, value range, culled); its data only when Resident.
   const Brick& brick(int64_t id) const { return bricks_[size_t(id)]; }
   const std::vector<Brick>& bricks() const { return bricks_; }
+  // A kept brick with its data: Resident, brick(id) itself; Streamed, built now unless held.
+  BrickRef acquire(int64_t id) const;
   BrickStats stats() const;
 
  private:
   struct Budget;
-  void build_one(const VolumeSource& source, const TransparencyTest& transparent, Brick& b,
-                 std::vector<float>& scratch, Budget& budget) const;
+  struct Store;
+  // Geometry, value range and culled flag of b (b.id set); Resident also its data.
+  void build_metadata(const VolumeSource& source, const TransparencyTest& transparent, Brick& b,
+                      std::vector<float>& scratch) const;
+  // b's data from `scratch`, the normalised voxels of the box `read` (its stored voxels and
+  // the gradient's margin).
+  void build_data(const TransparencyTest& transparent, Brick& b,
+                  const std::vector<float>& scratch, const Box3i& read) const;
   void build_empty_distance(const TransparencyTest& transparent, Brick& b) const;
+  BrickRef build_streamed(int64_t id) const;
 
   BrickLayout layout_;
   VolumeInfo info_;
+  BrickStorage storage_ = BrickStorage::Resident;
   std::vector<Brick> bricks_;
+  std::unique_ptr<Budget> budget_;
+  std::unique_ptr<Store> store_;  // Streamed only
 };
 
 // Memory a render needs for the bricks of a volume: each brick stores a float scalar and a

@@ -115,7 +115,11 @@ void NodeRenderJob::worker() {
         position = next_++;
         scheduler_.take(position);
       }
-      TileImage image = render_brick(ctx_, ctx_.volume->brick(order_[position]), &shared_, mine);
+      TileImage image;
+      {
+        const BrickRef brick = ctx_.volume->acquire(order_[position]);  // released once rendered
+        image = render_brick(ctx_, *brick, &shared_, mine);
+      }
       std::lock_guard lock(mutex_);
       finished_bricks_[position] = std::move(image);
       int64_t opaque = 0;

@@ -23,6 +23,7 @@ struct RendererOptions {
   int brick_size = 32;
   int ghost = 1;
   int build_threads = 1;  // threads used to build bricks
+  BrickStorage bricks = BrickStorage::Resident;  // render@bricks (brick.h)
 };
 
 struct FrameTimings {
@@ -30,7 +31,8 @@ struct FrameTimings {
 };
 
 // Owns the classification tables and the bricks; renders frames for any camera.
-// The source is only read during construction.
+// Resident bricks read the source only during construction; streamed bricks read it whenever a
+// render acquires a brick, so the source must then outlive the renderer.
 class Renderer {
  public:
   Renderer(const VolumeSource& source, TransferFunction tf, const RendererOptions& options);

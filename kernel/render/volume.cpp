@@ -1,5 +1,6 @@
 #include "kernel/render/volume.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -74,22 +75,26 @@ void range_of(const std::byte* bytes, int64_t n, double& lo, double& hi) {
     mn = std::min(mn, v[i]);
     mx = std::max(mx, v[i]);
   }
-  lo = double(mn);
-  hi = double(mx);
+  if (n == 0) return;
+  lo = std::min(lo, double(mn));
+  hi = std::max(hi, double(mx));
+}
+
+template <typename T>
+void normalise_row(const T* v, int64_t n, const ValueWindow& w, float* out) {
+  const double scale = 1.0 / (w.hi - w.lo), lo = w.lo;
+  for (int64_t x = 0; x < n; ++x) {
+    const double u = (double(v[x]) - lo) * scale;
+    out[x] = float(u < 0.0 ? 0.0 : (u > 1.0 ? 1.0 : u));
+  }
 }
 
 template <typename T>
 void normalise_region(const T* v, const VolumeInfo& info, const Box3i& r, float* out) {
-  const double scale = 1.0 / (info.window.hi - info.window.lo), lo = info.window.lo;
-  const int64_t nx = info.dims[0], ny = info.dims[1];
+  const int64_t nx = info.dims[0], ny = info.dims[1], width = r.extent(0);
   for (int64_t z = r.lo[2]; z < r.hi[2]; ++z)
-    for (int64_t y = r.lo[1]; y < r.hi[1]; ++y) {
-      const T* row = v + (z * ny + y) * nx;
-      for (int64_t x = r.lo[0]; x < r.hi[0]; ++x) {
-        double u = (double(row[x]) - lo) * scale;
-        *out++ = float(u < 0.0 ? 0.0 : (u > 1.0 ? 1.0 : u));
-      }
-    }
+    for (int64_t y = r.lo[1]; y < r.hi[1]; ++y, out += width)
+      normalise_row(v + (z * ny + y) * nx + r.lo[0], width, info.window, out);
 }
 
 }  // namespace
@@ -97,16 +102,32 @@ void normalise_region(const T* v, const VolumeInfo& info, const Box3i& r, float*
 Volume::Volume(VolumeInfo info, std::vector<std::byte> bytes, const ValueWindow* window)
     : info_(std::move(info)), bytes_(std::move(bytes)) {
   SL_CHECK_EQ(bytes_.size(), size_t(info_.voxel_count()) * scalar_size(info_.type));
-  const int64_t n = info_.voxel_count();
-  with_scalar_type(info_.type, [&]<class T>(T) {
-    range_of<T>(bytes_.data(), n, info_.value_min, info_.value_max);
+  info_.value_min = std::numeric_limits<double>::infinity();
+  info_.value_max = -std::numeric_limits<double>::infinity();
+  widen_value_range(info_.type, bytes_.data(), info_.voxel_count(), info_.value_min,
+                    info_.value_max);
+  info_.window = window_or_range(window, info_.value_min, info_.value_max);
+}
+
+void normalise_voxels(ScalarType type, const std::byte* voxels, int64_t n,
+                      const ValueWindow& window, float* out) {
+  with_scalar_type(type, [&]<class T>(T) {
+    normalise_row(reinterpret_cast<const T*>(voxels), n, window, out);
   });
-  if (window) {
-    set_window(*window);
-  } else {
-    info_.window = {info_.value_min, info_.value_max > info_.value_min ? info_.value_max
-                                                                       : info_.value_min + 1.0};
-  }
+}
+
+void widen_value_range(ScalarType type, const std::byte* voxels, int64_t n, double& lo,
+                       double& hi) {
+  with_scalar_type(type, [&]<class T>(T) { range_of<T>(voxels, n, lo, hi); });
+}
+
+ValueWindow window_or_range(const ValueWindow* window, double lo, double hi) {
+  if (!window) return {lo, hi > lo ? hi : lo + 1.0};
+  if (!(std::isfinite(window->lo) && std::isfinite(window->hi) && window->hi > window->lo))
+    throw UserError(SourceLocation{"", 0, "window"},
+                    "value window [" + std::to_string(window->lo) + ", " +
+                        std::to_string(window->hi) + "] must be finite with hi > lo");
+  return *window;
 }
 
 std::unique_ptr<Volume> Volume::from_floats(Index3 dims, std::array<double, 3> spacing,
@@ -120,13 +141,7 @@ std::unique_ptr<Volume> Volume::from_floats(Index3 dims, std::array<double, 3> s
   return std::make_unique<Volume>(info, std::move(bytes), window);
 }
 
-void Volume::set_window(const ValueWindow& w) {
-  if (!(std::isfinite(w.lo) && std::isfinite(w.hi) && w.hi > w.lo))
-    throw UserError(SourceLocation{"", 0, "window"},
-                    "value window [" + std::to_string(w.lo) + ", " + std::to_string(w.hi) +
-                        "] must be finite with hi > lo");
-  info_.window = w;
-}
+void Volume::set_window(const ValueWindow& w) { info_.window = window_or_range(&w, 0, 0); }
 
 void Volume::read_normalised(const Box3i& region, float* out) const {
   SL_CHECK(info_.voxel_box().intersect(region) == region);

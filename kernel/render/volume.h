@@ -99,6 +99,18 @@ class Volume final : public VolumeSource {
   std::vector<std::byte> bytes_;
 };
 
+// Window-normalises `n` typed voxels of `type` (host byte order) into out[]: the arithmetic of
+// Volume::read_normalised, shared so that every source of typed voxels gives the same floats.
+void normalise_voxels(ScalarType type, const std::byte* voxels, int64_t n,
+                      const ValueWindow& window, float* out);
+// Widens [lo, hi] (data units) to hold the `n` typed voxels: start from lo = +inf, hi = -inf
+// and fold chunks in any order; gives Volume's value_min/value_max over all of them.
+void widen_value_range(ScalarType type, const std::byte* voxels, int64_t n, double& lo,
+                       double& hi);
+// The window a source of data range [lo, hi] uses: `window` if given (UserError unless finite
+// with hi > lo), else the data range, or [lo, lo + 1] for a constant volume.
+ValueWindow window_or_range(const ValueWindow* window, double lo, double hi);
+
 // Validates dims and spacing of a volume about to be created (each dim >= 1, product below
 // the addressable limit, spacing finite and > 0). Throws UserError naming `where`.
 void validate_volume_shape(const Index3& dims, const std::array<double, 3>& spacing,

@@ -39,7 +39,7 @@ void run(const RenderOptions& o) {
   if (frames < 1) throw UserError(option("--frames"), "must be >= 1");
 
   const auto t_load = std::chrono::steady_clock::now();
-  std::unique_ptr<VolumeSource> source = open_dataset(scene.dataset);
+  std::unique_ptr<VolumeSource> source = open_dataset(scene.dataset, scene.renderer.bricks);
   const double load_s = seconds_since(t_load);
   const VolumeInfo& info = source->info();
   scene.renderer = scene_renderer_options(scene, info);
@@ -51,9 +51,10 @@ void run(const RenderOptions& o) {
               (long long)info.dims[2], to_string(info.type).c_str(), info.spacing[0],
               info.spacing[1], info.spacing[2], load_s);
   std::printf("bricks       %lld of %lld kept (%lld culled), %.1f MiB, %.2f B per owned voxel, "
-              "build %.3f s\n",
+              "%s, build %.3f s\n",
               (long long)bs.kept, (long long)bs.bricks, (long long)bs.culled,
-              double(bs.bytes) / (1 << 20), bs.bytes_per_voxel(), renderer.brick_build_s());
+              double(bs.bytes) / (1 << 20), bs.bytes_per_voxel(),
+              to_string(scene.renderer.bricks).c_str(), renderer.brick_build_s());
   const RenderParams& p = scene.renderer.params;
   std::printf("render       step %.4g mm, %s, %s (table %d, %.3f s), shading %s%s, termination %s, "
               "threshold %.6f, %d thread(s), %dx%d\n",
@@ -77,7 +78,9 @@ void run(const RenderOptions& o) {
                 double(wc.shaded_segments) / timing.render_s * 1e-6, cpu_s * 1e3);
   }
   std::printf("counters     %s\n", wc.to_string().c_str());
-  std::printf("peak memory  %.1f MiB resident\n", double(peak_resident_bytes()) / (1 << 20));
+  std::printf("peak memory  %.1f MiB resident, bricks %.1f MiB held at most\n",
+              double(peak_resident_bytes()) / (1 << 20),
+              double(renderer.volume().stats().peak_bytes) / (1 << 20));
   if (!o.out_exr.empty()) {
     write_exr(image, o.out_exr);
     std::printf("wrote        %s\n", o.out_exr.c_str());

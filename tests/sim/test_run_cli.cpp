@@ -520,3 +520,35 @@ TEST_CASE("a resumed run with --timeline has each timeline once, as an uninterru
     CHECK(file_bytes(cut / name) == file_bytes(whole / name));
   }
 }
+
+TEST_CASE("run with streamed bricks gives the resident run's rows and images",
+          "[sim][run][bricks]") {
+  // 4 nodes of 2 cores rendering 8^3 bricks of a 64^3 supernova, without and with occlusion
+  // (band timing: a brick is held across simulated time while its bands render).
+  const fs::path dir = scratch("bricks");
+  const std::string scene =
+      "  <dataset generator=\"supernova\" size=\"64\" seed=\"2\"/>\n"
+      "  <transfer_function preset=\"isosurfaces\" centres=\"0.5 0.8\" half_width=\"0.06\""
+      " opacity=\"0.15\" unit_length=\"1\"/>\n"
+      "  <image width=\"64\" height=\"48\"/>\n"
+      "  <render step=\"0.5\" brick_size=\"8\"/>\n"
+      "  <occlusion threshold=\"20\" timing=\"band\" band_rows=\"8\"/>\n";
+  const fs::path xml = write_experiment(dir, "bricks", scene, "nodes=\"4\" cores_per_node=\"2\"",
+                                        sweep({{"occlusion@enabled", "off on"}}));
+  std::string log;
+  const std::string args = xml.string() + " --images --set render@bricks=";
+  json resident = run_rows(args + "resident", dir / "resident", log, 2);
+  json streamed = run_rows(args + "streamed", dir / "streamed", log, 2);
+  for (size_t i = 0; i < 2; ++i) {
+    INFO("configuration " << i);
+    CHECK(resident[i].at("bricks_rendered").get<uint64_t>() > 100);
+    for (json* rows : {&resident, &streamed}) {
+      (*rows)[i].erase("host_wall_s");
+      (*rows)[i].erase("host_peak_mib");
+    }
+    CHECK(resident[i] == streamed[i]);
+    const std::string exr = "images/config-" + std::to_string(i) + ".exr";
+    REQUIRE(fs::exists(dir / "resident" / exr));
+    CHECK(file_bytes(dir / "resident" / exr) == file_bytes(dir / "streamed" / exr));
+  }
+}

@@ -64,20 +64,25 @@ int64_t check_finite(VolumeData& data, bool allow, const SourceLocation& where) 
     }
   }
   if (bad == 0) return 0;
-  const Index3& d = data.info.dims;
-  const int64_t x = first % d[0], y = (first / d[0]) % d[1], z = first / (d[0] * d[1]);
-  if (!allow) {
-    const float f = v[first];
-    throw UserError(where, std::to_string(bad) + " voxel(s) are not finite; the first, voxel (" +
-                               std::to_string(x) + ", " + std::to_string(y) + ", " +
-                               std::to_string(z) + "), is " +
-                               (std::isnan(f) ? "NaN" : (f > 0 ? "+Inf" : "-Inf")) +
-                               " (set allow_nonfinite=on to replace them by finite values)");
-  }
+  if (!allow) throw nonfinite_error(bad, first, v[first], data.info.dims, where);
   if (lo > hi) lo = hi = 0.0f;  // nothing finite at all
+  replace_nonfinite(v, n, lo, hi);
+  return bad;
+}
+
+UserError nonfinite_error(int64_t bad, int64_t first, float value, const Index3& d,
+                          const SourceLocation& where) {
+  const int64_t x = first % d[0], y = (first / d[0]) % d[1], z = first / (d[0] * d[1]);
+  return UserError(where, std::to_string(bad) + " voxel(s) are not finite; the first, voxel (" +
+                              std::to_string(x) + ", " + std::to_string(y) + ", " +
+                              std::to_string(z) + "), is " +
+                              (std::isnan(value) ? "NaN" : (value > 0 ? "+Inf" : "-Inf")) +
+                              " (set allow_nonfinite=on to replace them by finite values)");
+}
+
+void replace_nonfinite(float* v, int64_t n, float lo, float hi) {
   for (int64_t i = 0; i < n; ++i)
     if (!std::isfinite(v[i])) v[i] = std::isnan(v[i]) ? lo : (v[i] > 0 ? hi : lo);
-  return bad;
 }
 
 std::string expected_size_text(const Index3& dims, ScalarType type) {

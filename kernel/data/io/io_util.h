@@ -54,6 +54,11 @@ void read_exact(std::istream& in, std::byte* out, size_t n, const std::string& w
 // ±Inf the largest/smallest finite value, so downstream arithmetic stays finite. Returns the
 // number of non-finite voxels found. Non-float types: returns 0.
 int64_t check_finite(VolumeData& data, bool allow, const SourceLocation& where);
+// check_finite's refusal: `bad` non-finite voxels, the first at index `first` holding `value`.
+UserError nonfinite_error(int64_t bad, int64_t first, float value, const Index3& dims,
+                          const SourceLocation& where);
+// check_finite's replacement: NaN and -Inf become lo, +Inf hi.
+void replace_nonfinite(float* v, int64_t n, float lo, float hi);
 
 // Expected size of a volume's voxel bytes with a readable explanation, for size mismatch errors:
 // "256x256x108 voxels x 2 B (int16) = 14155776 bytes".

@@ -1,0 +1,127 @@
+// Streamed bricks (render@bricks=streamed) against resident ones on a procedural supernova:
+// the same metadata, the same brick data (scalar, gradient, empty distance) byte for byte, the
+// same image and work counters from the threaded renderer, and less brick memory held.
+#include <catch2/catch.hpp>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+
+#include "kernel/data/dataset.h"
+#include "kernel/render/renderer.h"
+#include "kernel/scene/scene.h"
+
+using namespace sortlast;
+
+namespace {
+
+// experiments/scenes/supernova.xml's transfer function and view on a 64^3 field, in small
+// bricks so that a frame renders many of them.
+struct StreamedScene {
+  SceneSpec scene = load_scene(std::string(SORTLAST_SOURCE_DIR) +
+                               "/experiments/scenes/supernova.xml");
+  std::unique_ptr<VolumeSource> source =
+      open_dataset(dataset_from_options("supernova", {"size=64", "seed=3"}));
+
+  RendererOptions options(BrickStorage storage) const {
+    RendererOptions o;
+    o.params.step_mm = 0.5 * source->info().min_spacing();
+    o.brick_size = 8;
+    o.build_threads = 2;
+    o.bricks = storage;
+    return o;
+  }
+  Renderer renderer(BrickStorage storage) const {
+    return Renderer(*source, scene.transfer_function, options(storage));
+  }
+};
+
+bool same_bytes(const void* a, const void* b, size_t n) { return std::memcmp(a, b, n) == 0; }
+
+}  // namespace
+
+TEST_CASE("streamed bricks hold the resident bricks' metadata and data", "[render][bricks]") {
+  const StreamedScene s;
+  const Renderer resident = s.renderer(BrickStorage::Resident);
+  const Renderer streamed = s.renderer(BrickStorage::Streamed);
+  const BrickedVolume& r = resident.volume();
+  const BrickedVolume& t = streamed.volume();
+  REQUIRE(r.stats().kept > 0);
+  REQUIRE(r.stats().culled > 0);
+  CHECK(t.stats().held_bytes == 0);  // the metadata pass keeps no data
+  int64_t compared = 0;
+  for (const Brick& a : r.bricks()) {
+    const Brick& b = t.brick(a.id);
+    INFO("brick " << a.id);
+    REQUIRE(a.culled == b.culled);
+    CHECK(a.value_min == b.value_min);
+    CHECK(a.value_max == b.value_max);
+    CHECK(b.data == nullptr);
+    if (a.culled) continue;
+    const BrickRef held = t.acquire(a.id);
+    REQUIRE(held->storage_dims == a.storage_dims);
+    REQUIRE(held->stored == a.stored);
+    CHECK(same_bytes(held->data.get(), a.data.get(), size_t(a.storage_voxels()) * 16));
+    CHECK(held->empty_distance == a.empty_distance);
+    CHECK(t.acquire(a.id).get() == held.get());  // held: the same data, not built again
+    ++compared;
+  }
+  CHECK(compared == r.stats().kept);
+  CHECK(t.stats().held_bytes == 0);  // every reference dropped
+  CHECK(t.stats().bytes == r.stats().bytes);
+}
+
+TEST_CASE("streamed bricks render the resident image and counters", "[render][bricks]") {
+  const StreamedScene s;
+  const Renderer resident = s.renderer(BrickStorage::Resident);
+  const Renderer streamed = s.renderer(BrickStorage::Streamed);
+  const Camera camera = make_camera(s.scene.camera, s.source->info(), 128, 96);
+  constexpr int kThreads = 3;
+  WorkCounters wr, wt;
+  const FloatImage a = resident.render(camera, kThreads, &wr);
+  const FloatImage b = streamed.render(camera, kThreads, &wt);
+  REQUIRE(wr.bricks_rendered > 50);
+  CHECK(wr == wt);
+  REQUIRE(a.pixels().size() == b.pixels().size());
+  CHECK(same_bytes(a.pixels().data(), b.pixels().data(), a.pixels().size() * sizeof(RgbT)));
+
+  // Resident holds every kept brick; streamed only those its render threads held at once.
+  const BrickStats rs = resident.volume().stats(), ts = streamed.volume().stats();
+  CHECK(rs.peak_bytes == rs.bytes);
+  size_t largest = 0;
+  for (const Brick& brick : resident.volume().bricks())
+    if (!brick.culled) largest = std::max(largest, brick.bytes());
+  CHECK(ts.peak_bytes > 0);
+  CHECK(ts.peak_bytes <= kThreads * largest);
+  CHECK(ts.peak_bytes < rs.bytes / 10);
+  CHECK(ts.held_bytes == 0);
+}
+
+TEST_CASE("streamed bricks refuse to hold more than the memory limit, with the numbers",
+          "[render][bricks]") {
+  const StreamedScene s;
+  const Renderer streamed = s.renderer(BrickStorage::Streamed);
+  const BrickedVolume& t = streamed.volume();
+  std::vector<int64_t> kept;
+  for (const Brick& b : t.bricks())
+    if (!b.culled) kept.push_back(b.id);
+  REQUIRE(kept.size() > 100);
+  // A limit read when the volume is built: 1 MiB holds some dozens of 8^3 bricks, not all.
+  ::setenv("SORTLAST_MEMORY_LIMIT_MIB", "1", 1);
+  const Renderer limited = s.renderer(BrickStorage::Streamed);
+  ::unsetenv("SORTLAST_MEMORY_LIMIT_MIB");
+  std::vector<BrickRef> held;
+  std::string message;
+  try {
+    for (int64_t id : kept) held.push_back(limited.volume().acquire(id));
+  } catch (const UserError& e) {
+    message = e.what();
+  }
+  CHECK_THAT(message, Catch::Contains("the bricks held at once (render@bricks=streamed) need"));
+  CHECK_THAT(message, Catch::Contains("more than this machine's 1.0 MiB"));
+  CHECK(held.size() > 10);
+  CHECK(held.size() < kept.size());
+  // The refused brick is not counted: dropping what is held leaves nothing.
+  held.clear();
+  CHECK(limited.volume().stats().held_bytes == 0);
+  CHECK_NOTHROW(limited.volume().acquire(kept.back()));
+}
