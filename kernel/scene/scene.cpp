@@ -57,8 +57,9 @@ void parse_render(const XmlElement& e, SceneSpec& s) {
                                                                           : StepUnit::Millimetre;
   s.renderer.brick_size = positive_int(e, "brick_size", s.renderer.brick_size, 4096);
   s.renderer.ghost = positive_int(e, "ghost", s.renderer.ghost, 64);
-  s.renderer.bricks = parse_brick_storage(
-      e.choice("bricks", {"resident", "streamed"}, to_string(s.renderer.bricks)), e.where("bricks"));
+  const std::string bricks =
+      e.choice("bricks", {"resident", "streamed"}, to_string(s.renderer.bricks));
+  s.renderer.bricks = parse_brick_storage(bricks, e.where("bricks"));
   p.interpolation = e.choice("interpolation", {"trilinear", "nearest"}, "trilinear") == "trilinear"
                         ? Interpolation::Trilinear
                         : Interpolation::Nearest;

@@ -113,6 +113,7 @@ void apply_scene_overrides(const SceneOverrides& o, SceneSpec& s) {
     p.marcher = kMarchers[ov.choice(o.marcher, {"auto", "scalar", "vector"}, "--marcher")];
     check_marcher(p, ov.at("--marcher"));
   }
+  if (!o.bricks.empty()) s.renderer.bricks = parse_brick_storage(o.bricks, ov.at("--bricks"));
 }
 
 RendererOptions scene_renderer_options(const SceneSpec& scene, const VolumeInfo& info) {

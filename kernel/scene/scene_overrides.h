@@ -29,6 +29,7 @@ struct SceneOverrides {
   std::string classification;              // preintegrated, post
   std::string termination;                 // off, private, combined
   std::string marcher;                     // auto, scalar, vector
+  std::string bricks;                      // resident, streamed (render@bricks)
   std::string shading_skip, skip_opaque, shading, empty_skip;  // on, off
 };
 

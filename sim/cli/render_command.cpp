@@ -121,6 +121,10 @@ void add_render_command(CLI::App& app) {
       ->check(CLI::IsMember({"preintegrated", "post"}));
   cmd->add_option("--termination", opts->scene.termination, "off, private or combined")
       ->check(CLI::IsMember({"off", "private", "combined"}));
+  cmd->add_option("--bricks", opts->scene.bricks,
+                  "resident (every brick built first) or streamed (built when rendered; "
+                  "render@bricks)")
+      ->check(CLI::IsMember({"resident", "streamed"}));
   cmd->add_option("--marcher", opts->scene.marcher,
                   "auto (AVX-512 where it applies), scalar or vector (render@marcher)")
       ->check(CLI::IsMember({"auto", "scalar", "vector"}));

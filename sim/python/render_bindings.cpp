@@ -80,6 +80,7 @@ const RenderKey kRenderKeys[] = {
     {"classification", &SceneOverrides::classification},
     {"termination", &SceneOverrides::termination},
     {"marcher", &SceneOverrides::marcher},
+    {"bricks", &SceneOverrides::bricks},
     {"shading", &SceneOverrides::shading},
     {"shading_skip", &SceneOverrides::shading_skip},
     {"skip_opaque", &SceneOverrides::skip_opaque},
@@ -158,7 +159,7 @@ py::tuple render(const std::optional<std::string>& scene_path,
   {
     py::gil_scoped_release release;
     std::shared_ptr<VolumeSource> source = r.volume;
-    if (!source) source = open_dataset(r.scene.dataset);
+    if (!source) source = open_dataset(r.scene.dataset, r.scene.renderer.bricks);
     const VolumeInfo& info = source->info();
     const Renderer renderer(*source, r.scene.transfer_function,
                             scene_renderer_options(r.scene, info));
@@ -240,7 +241,8 @@ generator or file) and dataset_options (dict of <dataset> keys), projection ('pe
 ((width, height) pixels), step (in step_unit) and step_unit ('voxel', 'mm'), brick_size
 (voxels), threads, table_size (bins), interpolation ('trilinear', 'nearest'), classification
 ('preintegrated', 'post'), termination ('off', 'private', 'combined'), marcher ('auto',
-'scalar', 'vector'), and shading, shading_skip, skip_opaque, empty_skip (bool or 'on'/'off').
+'scalar', 'vector'), bricks ('resident', 'streamed'), and shading, shading_skip, skip_opaque,
+empty_skip (bool or 'on'/'off').
 
 Returns (image, counters): image is a float32 array (height, width, 4) of premultiplied RGBA
 (alpha = 1 - transmittance; row 0 is the top), sharing the C++ frame's memory (its base is an

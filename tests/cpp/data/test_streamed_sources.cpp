@@ -23,8 +23,9 @@ class ScratchDir {
  public:
   ScratchDir() {
     static std::atomic<int> counter{0};
-    path_ = fs::temp_directory_path() / ("sortlast_streamed_" + std::to_string(std::random_device{}()) +
-                                         "_" + std::to_string(counter++));
+    path_ = fs::temp_directory_path() /
+            ("sortlast_streamed_" + std::to_string(std::random_device{}()) + "_" +
+             std::to_string(counter++));
     fs::create_directories(path_);
   }
   ~ScratchDir() {
