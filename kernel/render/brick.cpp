@@ -72,6 +72,29 @@ BrickStorage parse_brick_storage(const std::string& name, const SourceLocation& 
   throw UserError(where, "expected resident or streamed, got '" + name + "'");
 }
 
+namespace {
+
+// Why a brick's data may not be allocated: `total` bytes held with it, over `limit`.
+UserError brick_memory_refusal(uint64_t total, uint64_t limit, const VolumeInfo& info,
+                               const BrickLayout& layout, BrickStorage storage) {
+  const BrickMemoryEstimate all =
+      estimate_brick_memory(info.dims, layout.brick_size(), layout.ghost());
+  const bool resident = storage == BrickStorage::Resident;
+  return UserError(SourceLocation{info.name, 0, "bricks"},
+                   std::string(resident ? "the bricks kept so far need "
+                                        : "the bricks held at once (render@bricks=streamed) "
+                                          "need ") +
+                       format_bytes(double(total)) + ", more than this machine's " +
+                       format_bytes(double(limit)) + " (all " + std::to_string(all.bricks) +
+                       " bricks would need " + format_bytes(all.bytes) + "); use " +
+                       (resident ? "a sparser transfer function, a smaller volume, "
+                                   "render@bricks=streamed"
+                                 : "smaller bricks, fewer cores rendering at once") +
+                       " or a larger machine");
+}
+
+}  // namespace
+
 // The memory brick data may take (the machine's, read once per volume), what is held and the
 // most held at once.
 struct BrickedVolume::Budget {
@@ -83,23 +106,12 @@ struct BrickedVolume::Budget {
   void take(uint64_t brick_bytes, const VolumeInfo& info, const BrickLayout& layout,
             BrickStorage storage) {
     const uint64_t total = held.fetch_add(brick_bytes) + brick_bytes;
-    for (uint64_t p = peak.load(); p < total && !peak.compare_exchange_weak(p, total);) {
+    if (limit != 0 && total > limit) {
+      held.fetch_sub(brick_bytes);
+      throw brick_memory_refusal(total, limit, info, layout, storage);
     }
-    if (limit == 0 || total <= limit) return;
-    held.fetch_sub(brick_bytes);
-    const BrickMemoryEstimate all = estimate_brick_memory(info.dims, layout.brick_size(),
-                                                          layout.ghost());
-    const std::string held_text = storage == BrickStorage::Resident
-                                      ? "the bricks kept so far need "
-                                      : "the bricks held at once (render@bricks=streamed) need ";
-    throw UserError(SourceLocation{info.name, 0, "bricks"},
-                    held_text + format_bytes(double(total)) + ", more than this machine's " +
-                        format_bytes(double(limit)) + " (all " + std::to_string(all.bricks) +
-                        " bricks would need " + format_bytes(all.bytes) +
-                        "); use a sparser transfer function, a smaller volume, " +
-                        (storage == BrickStorage::Resident ? "render@bricks=streamed" :
-                                                             "fewer cores") +
-                        " or a larger machine");
+    uint64_t p = peak.load();
+    while (p < total && !peak.compare_exchange_weak(p, total)) continue;  // p reloaded
   }
   void give(uint64_t brick_bytes) { held.fetch_sub(brick_bytes); }
 };
