@@ -47,6 +47,19 @@ def test_thread_counts_give_bit_identical_images(smooth_volume):
             assert np.array_equal(one, many), f"{threads} threads"
 
 
+def test_streamed_bricks_render_the_resident_image(smooth_volume):
+    settings = dict(volume=smooth_volume, transfer_function=shells_tf(), brick_size=8,
+                    step=0.5, step_unit="mm", azimuth=20, elevation=30, size=(80, 64), threads=2)
+    resident, a = sortlast.render(bricks="resident", **settings)
+    streamed, b = sortlast.render(bricks="streamed", **settings)
+    assert a["bricks_rendered"] > 1 and not_empty(resident)
+    assert np.array_equal(resident, streamed)
+    a.pop("render_s"), b.pop("render_s")
+    assert a == b
+    with pytest.raises(sortlast.UserError, match="bricks"):
+        sortlast.render(bricks="paged", **settings)
+
+
 def test_head_ct_scene_renders_to_numpy_without_a_copy():
     image, counters = sortlast.render(DEFAULT_SCENE, size=(128, 96), threads=2)
     assert image.shape == (96, 128, 4) and image.dtype == np.float32
