@@ -89,7 +89,7 @@ std::string scene_key(const Configuration& c) {
   const RenderParams& p = s.renderer.params;
   add_dataset(key, s.dataset);
   key.add(c.transfer_function_name, s.step, int(s.step_unit), s.renderer.brick_size,
-          s.renderer.ghost, int(p.interpolation), int(p.classification), p.table_size,
+          s.renderer.ghost, int(s.renderer.bricks), int(p.interpolation), int(p.classification), p.table_size,
           int(p.shading.enabled), p.shading.ambient, p.shading.diffuse, p.shading.specular,
           p.shading.power, int(p.shading_skip), int(p.empty_skip), int(p.skip_opaque),
           int(p.termination), p.opacity_threshold,
