@@ -195,12 +195,14 @@ wheel_test() {
   cc=$(sed -n 's/^CMAKE_C_COMPILER:FILEPATH=//p' "$BUILD/CMakeCache.txt")
   cxx=$(sed -n 's/^CMAKE_CXX_COMPILER:FILEPATH=//p' "$BUILD/CMakeCache.txt")
   rm -rf "$wheel_dir/dist" "$venv"
-  "$VENV/bin/pip" wheel . -q --no-deps --no-build-isolation -w "$wheel_dir/dist" \
+  # The launcher goes in through CMake's environment variables: a -C cmake.define value holding
+  # the launcher's ';' list reached no cache entry, and every object was compiled again.
+  CCACHE_DIR="$BUILD_ABS/ccache" CCACHE_BASEDIR="$PWD" CCACHE_NOHASHDIR=1 \
+    CMAKE_C_COMPILER_LAUNCHER=ccache CMAKE_CXX_COMPILER_LAUNCHER=ccache \
+    "$VENV/bin/pip" wheel . -q --no-deps --no-build-isolation -w "$wheel_dir/dist" \
     -C build-dir="$wheel_dir" -C cmake.define.SORTLAST_NATIVE=ON \
     -C cmake.define.SORTLAST_WERROR=ON -C "cmake.define.CMAKE_C_COMPILER=$cc" \
-    -C "cmake.define.CMAKE_CXX_COMPILER=$cxx" \
-    -C "cmake.define.CMAKE_C_COMPILER_LAUNCHER=$(compiler_launcher)" \
-    -C "cmake.define.CMAKE_CXX_COMPILER_LAUNCHER=$(compiler_launcher)"
+    -C "cmake.define.CMAKE_CXX_COMPILER=$cxx"
   /usr/bin/python3 -m venv "$venv"
   "$venv/bin/pip" install -q "$wheel_dir"/dist/sortlast-*.whl
   SORTLAST_WHEEL_VENV="$venv" "$VENV/bin/python" -m pytest -q -p no:cacheprovider tests/wheel
