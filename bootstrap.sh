@@ -196,7 +196,8 @@ wheel_test() {
   cxx=$(sed -n 's/^CMAKE_CXX_COMPILER:FILEPATH=//p' "$BUILD/CMakeCache.txt")
   rm -rf "$wheel_dir/dist" "$venv"
   # The launcher goes in through CMake's environment variables: a -C cmake.define value holding
-  # the launcher's ';' list reached no cache entry, and every object was compiled again.
+  # the launcher's ';' list reached no cache entry. (In a fresh clone the wheel's objects still
+  # miss the main build's entries, and the reason is not found yet.)
   CCACHE_DIR="$BUILD_ABS/ccache" CCACHE_BASEDIR="$PWD" CCACHE_NOHASHDIR=1 \
     CMAKE_C_COMPILER_LAUNCHER=ccache CMAKE_CXX_COMPILER_LAUNCHER=ccache \
     "$VENV/bin/pip" wheel . -q --no-deps --no-build-isolation -w "$wheel_dir/dist" \
