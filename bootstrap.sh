@@ -198,14 +198,17 @@ wheel_test() {
   # The launcher goes in through CMake's environment variables: a -C cmake.define value holding
   # the launcher's ';' list reached no cache entry. (In a fresh clone the wheel's objects still
   # miss the main build's entries, and the reason is not found yet.)
+  CCACHE_DIR="$BUILD_ABS/ccache" ccache --zero-stats >/dev/null
   CCACHE_DIR="$BUILD_ABS/ccache" CCACHE_BASEDIR="$PWD" CCACHE_NOHASHDIR=1 \
     CMAKE_C_COMPILER_LAUNCHER=ccache CMAKE_CXX_COMPILER_LAUNCHER=ccache \
-    "$VENV/bin/pip" wheel . -q --no-deps --no-build-isolation -w "$wheel_dir/dist" \
+    timed "the wheel's build" "$VENV/bin/pip" wheel . -q --no-deps --no-build-isolation -w "$wheel_dir/dist" \
     -C build-dir="$wheel_dir" -C cmake.define.SORTLAST_NATIVE=ON \
     -C cmake.define.SORTLAST_WERROR=ON -C "cmake.define.CMAKE_C_COMPILER=$cc" \
     -C "cmake.define.CMAKE_CXX_COMPILER=$cxx"
+  # What the cache gave the wheel (CI's log shows it; the whole job is cheap only with hits).
+  CCACHE_DIR="$BUILD_ABS/ccache" ccache --show-stats | grep -E 'Hits|Misses|calls' || true
   /usr/bin/python3 -m venv "$venv"
-  "$venv/bin/pip" install -q "$wheel_dir"/dist/sortlast-*.whl
+  timed "the wheel's install" "$venv/bin/pip" install -q "$wheel_dir"/dist/sortlast-*.whl
   SORTLAST_WHEEL_VENV="$venv" "$VENV/bin/python" -m pytest -q -p no:cacheprovider tests/wheel
 }
 
