@@ -171,7 +171,7 @@ void blend_ready(Simulation& s, Frame& f, NodeState& node, size_t position) {
     const TileImage& tile = node.finished[ready];
     const BlendResult blended = blend_into_shared(node.shared, tile, f.opaque_t);
     const int64_t opaque = blended.newly_opaque;
-    node.new_opaque_rows.mark(blended.opaque_y0, blended.opaque_y1);
+    node.new_opaque_rows.mark(blended.opaque);
     WorkCounters blend_work;
     blend_work.pixels_blended = uint64_t(tile.rect().area());
     execute_ops(s.cost.render_ops(blend_work));

@@ -1,6 +1,7 @@
 #include "kernel/cluster/node_frame.h"
 
 #include <algorithm>
+#include <limits>
 #include <memory>
 
 #include "kernel/util/error.h"
@@ -12,16 +13,21 @@ void exchange_while_rendering(RenderProgress& job, Communicator& comm, SpanExcha
                               const std::function<double()>& clock, double& busy) {
   int64_t opaque = 0;
   RowMask rows(shared.rect().y0, shared.rect().y1);  // where the `opaque` pixels are
+  // A node with nobody behind has no one to tell of its opaque pixels, so they never wake it.
+  const bool tells = spans.has_nodes_behind();
   bool last = false;
   while (!last) {
     last = job.finished();
-    job.wait(settings.poll, std::max<int64_t>(1, settings.threshold - opaque));
+    // Once every node in front has ended its spans nothing can arrive: no timeout is needed.
+    const std::chrono::microseconds timeout = spans.fronts_done() ? kNoTimeout : settings.poll;
+    job.wait(timeout, tells ? std::max<int64_t>(1, settings.threshold - opaque)
+                            : std::numeric_limits<int64_t>::max());
     comm.work(ProtocolWork::Polls, 1);
     const double t0 = clock();
     job.locked([&] {
       while (std::optional<Message> m = comm.try_receive(kSpanTag)) spans.take(comm, *m, &shared);
     });
-    opaque += job.take_new_opaque(rows);
+    if (tells) opaque += job.take_new_opaque(rows);
     if (opaque >= settings.threshold) {
       opaque = 0;
       spans.scan_and_send(comm, shared, rows);

@@ -27,6 +27,10 @@
 
 namespace sortlast {
 
+// The communication thread's wait when nothing can arrive: it still wakes on opaque pixels and
+// at the end of the render, and a frame that outlasts it only costs one more pass.
+inline constexpr std::chrono::microseconds kNoTimeout = std::chrono::hours(1);
+
 struct NodeFrameSettings {
   // The compositing strategy (kernel/cluster/strategies/registry.h) and its options.
   const CompositingStrategy* compositing = &compositing_strategy(kDefaultCompositing, {});
@@ -58,7 +62,10 @@ struct NodeFrameResult {
 // The communication thread while its node renders: waits for `threshold` new opaque pixels or
 // `poll`, whichever comes first, then (one Polls unit of work) applies the spans that arrived
 // under the blend lock, and scans and sends once `threshold` pixels have become opaque since
-// the last scan. At least one pass, also after the last brick: a render over before the first
+// the last scan. It waits only for what its place in the visibility order can bring: a node
+// with nobody behind is not woken by opaque pixels (it has no one to tell), and once every node
+// in front has ended its spans (at once for the front node) there is no poll timeout (nothing
+// can arrive). At least one pass, also after the last brick: a render over before the first
 // look still owes its opaque pixels to the nodes behind, which may be rendering yet. `busy`
 // accumulates the time spent applying, scanning and sending (on `clock`).
 void exchange_while_rendering(RenderProgress& job, Communicator& comm, SpanExchange& spans,

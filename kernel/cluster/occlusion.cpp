@@ -25,17 +25,21 @@ std::vector<Span> OcclusionTracker::scan(const TileImage& shared, const RowMask&
   SL_CHECK(shared.rect().intersect(rect_) == rect_);
   std::vector<Span> out;
   ++scans_;
-  for (int y = rect_.y0; y < rect_.y1; ++y)
-    if (rows.test(y)) scan_row(shared, y, out);
+  for (int y = rect_.y0; y < rect_.y1; ++y) {
+    const auto [lo, hi] = rows.extent(y);
+    const int x0 = std::max(lo, rect_.x0), x1 = std::min(hi, rect_.x1);
+    if (x0 < x1) scan_row(shared, y, x0, x1, out);
+  }
   spans_found_ += int64_t(out.size());
   return out;
 }
 
-void OcclusionTracker::scan_row(const TileImage& shared, int y, std::vector<Span>& out) {
-  const int w = rect_.width();
+void OcclusionTracker::scan_row(const TileImage& shared, int y, int x0, int x1,
+                                std::vector<Span>& out) {
+  const int w = x1 - x0;
   pixels_scanned_ += w;
-  const RgbT* row = &shared.at(rect_.x0, y);
-  uint8_t* mask = &reported_[size_t(y - rect_.y0) * size_t(w)];
+  const RgbT* row = &shared.at(x0, y);
+  uint8_t* mask = &reported_[size_t(y - rect_.y0) * size_t(rect_.width()) + size_t(x0 - rect_.x0)];
   int run = -1;  // start of the current run (index in the row), -1 if none
   for (int i = 0; i <= w; ++i) {
     bool fresh = false;
@@ -48,7 +52,7 @@ void OcclusionTracker::scan_row(const TileImage& shared, int y, std::vector<Span
       mask[i] = 1;
       if (run < 0) run = i;
     } else if (run >= 0) {
-      out.push_back({y, rect_.x0 + run, i - run});
+      out.push_back({y, x0 + run, i - run});
       span_pixels_found_ += i - run;
       run = -1;
     }

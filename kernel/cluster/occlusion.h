@@ -41,21 +41,23 @@ class OcclusionTracker {
   // Pixels with T == 0 not reported before, as maximal horizontal runs of such pixels, row by
   // row, left to right; marks them reported.
   std::vector<Span> scan(const TileImage& shared);
-  // The same, reading only the rows in `rows`: those where pixels became opaque since the last
-  // scan (RenderProgress::take_new_opaque), so a scan costs those rows, not the whole rect.
+  // The same, reading only the marked columns of the rows in `rows`: where pixels became opaque
+  // since the last scan (RenderProgress::take_new_opaque), so a scan costs those pixels, not the
+  // whole rect. Opaque pixels outside the marks are left for a later scan that covers them.
   std::vector<Span> scan(const TileImage& shared, const RowMask& rows);
   // Marks pixels as reported without scanning (e.g. spans this node received from a node in
   // front: that node already told every node behind, so forwarding them would only cost bytes).
   void mark_known(const std::vector<Span>& spans);
 
   int64_t scans() const { return scans_; }
-  int64_t pixels_scanned() const { return pixels_scanned_; }  // cost of scan(): rows read x width
+  int64_t pixels_scanned() const { return pixels_scanned_; }  // cost of scan(): pixels read
   int64_t spans_found() const { return spans_found_; }
   int64_t span_pixels_found() const { return span_pixels_found_; }
 
  private:
   Rect rect_;
-  void scan_row(const TileImage& shared, int y, std::vector<Span>& out);
+  // Row y's columns [x0, x1), inside rect_.
+  void scan_row(const TileImage& shared, int y, int x0, int x1, std::vector<Span>& out);
 
   std::vector<uint8_t> reported_;  // over rect_, row by row
   int64_t scans_ = 0, pixels_scanned_ = 0, spans_found_ = 0, span_pixels_found_ = 0;

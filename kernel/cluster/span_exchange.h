@@ -39,8 +39,9 @@ class SpanExchange {
   int node() const { return node_; }
   // Nodes behind this one in visibility order: the last node has nobody to tell and never scans.
   bool has_nodes_behind() const { return behind_ > 0; }
-  // Scans the rows `rows` of `shared` (those where pixels became opaque since the last scan;
-  // reports ScannedPixels, rows read x width) and sends the new runs to the nodes behind.
+  // Scans the marked columns of the rows `rows` of `shared` (where pixels became opaque since
+  // the last scan; reports ScannedPixels, the pixels read) and sends the new runs to the nodes
+  // behind.
   void scan_and_send(Communicator& comm, const TileImage& shared, const RowMask& rows);
   // Sends the end of spans to every node behind (once).
   void finish(Communicator& comm);

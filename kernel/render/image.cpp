@@ -37,22 +37,38 @@
 
 namespace sortlast {
 
-void RowMask::mark(int a, int b) {
-  const int lo = std::max(a, y0_), hi = std::min(b, y0_ + int(marked_.size()));
-  for (int y = lo; y < hi; ++y) {
-    uint8_t& m = marked_[size_t(y - y0_)];
-    count_ += !m;
-    m = 1;
+void RowMask::widen(int y, int lo, int hi) {
+  std::pair<int, int>& e = extents_[size_t(y - y0_)];
+  if (e.first >= e.second) {
+    ++count_;
+    e = {lo, hi};
+  } else {
+    e = {std::min(e.first, lo), std::max(e.second, hi)};
   }
 }
 
+void RowMask::mark(int a, int b) {
+  const int lo = std::max(a, y0_), hi = std::min(b, y0_ + int(extents_.size()));
+  for (int y = lo; y < hi; ++y)
+    widen(y, std::numeric_limits<int>::min(), std::numeric_limits<int>::max());
+}
+
+void RowMask::mark(const Rect& r) {
+  if (r.empty()) return;
+  const int lo = std::max(r.y0, y0_), hi = std::min(r.y1, y0_ + int(extents_.size()));
+  for (int y = lo; y < hi; ++y) widen(y, r.x0, r.x1);
+}
+
 void RowMask::merge(const RowMask& other) {
-  for (size_t i = 0; i < other.marked_.size(); ++i)
-    if (other.marked_[i]) mark(other.y0_ + int(i), other.y0_ + int(i) + 1);
+  for (size_t i = 0; i < other.extents_.size(); ++i) {
+    const auto [lo, hi] = other.extents_[i];
+    const int y = other.y0_ + int(i);
+    if (lo < hi && y >= y0_ && y < y0_ + int(extents_.size())) widen(y, lo, hi);
+  }
 }
 
 void RowMask::clear() {
-  std::fill(marked_.begin(), marked_.end(), uint8_t(0));
+  std::fill(extents_.begin(), extents_.end(), kUnmarked);
   count_ = 0;
 }
 

@@ -11,6 +11,7 @@
 
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "kernel/render/geometry.h"
@@ -56,26 +57,36 @@ class FloatImage : public TileImage {
   const TileImage& as_tile() const { return *this; }
 };
 
-// A set of rows [y0, y1) of a frame: the rows of a node's shared buffer where pixels became
-// opaque since the communication thread last scanned it (kernel/occlusion.h), so that a scan
-// reads those rows, not the whole buffer. Marks outside [y0, y1) are clipped. Not thread-safe.
+// The pixels of a node's shared buffer where pixels became opaque since the communication
+// thread last scanned it (kernel/cluster/occlusion.h), kept per row [y0, y1) of a frame as the
+// one column interval [lo, hi) (frame x) that covers them, so that a scan reads those columns of
+// those rows, not the whole buffer. Marks outside [y0, y1) are clipped. Not thread-safe.
 class RowMask {
  public:
   RowMask() = default;
-  RowMask(int y0, int y1) : y0_(y0), marked_(size_t(y1 > y0 ? y1 - y0 : 0)) {}
+  RowMask(int y0, int y1) : y0_(y0), extents_(size_t(y1 > y0 ? y1 - y0 : 0), kUnmarked) {}
 
-  // Adds rows [a, b) (clipped).
+  // Adds every column of rows [a, b) (clipped).
   void mark(int a, int b);
+  // Adds the columns [r.x0, r.x1) of rows [r.y0, r.y1) (clipped); nothing if r is empty.
+  void mark(const Rect& r);
   void merge(const RowMask& other);
-  bool test(int y) const {
-    return y >= y0_ && y < y0_ + int(marked_.size()) && marked_[size_t(y - y0_)];
+  bool test(int y) const { return extent(y).first < extent(y).second; }
+  // Row y's marked columns [first, second): empty (first >= second) if the row is unmarked;
+  // {INT_MIN, INT_MAX} for a row marked whole.
+  std::pair<int, int> extent(int y) const {
+    if (y < y0_ || y >= y0_ + int(extents_.size())) return kUnmarked;
+    return extents_[size_t(y - y0_)];
   }
-  int count() const { return count_; }
+  int count() const { return count_; }  // marked rows
   void clear();
 
  private:
+  static constexpr std::pair<int, int> kUnmarked{0, 0};
+  void widen(int y, int lo, int hi);
+
   int y0_ = 0;
-  std::vector<uint8_t> marked_;
+  std::vector<std::pair<int, int>> extents_;
   int count_ = 0;
 };
 

@@ -50,7 +50,7 @@ BlendResult blend_into_shared(TileImage& shared, const TileImage& src, float opa
   const Rect r = shared.rect().intersect(src.rect());
   // A footprint clamped off-screen is a strip of zero width: no row has a pixel to touch.
   if (r.empty()) return {};
-  BlendResult out{r.area(), 0, r.y1, r.y0};
+  BlendResult out{r.area(), 0, {r.x0, r.y1, r.x1, r.y0}};
   for (int y = r.y0; y < r.y1; ++y) {
     RgbT* d = &shared.at(r.x0, y);
     const RgbT* s = &src.at(r.x0, y);
@@ -67,10 +67,10 @@ BlendResult blend_into_shared(TileImage& shared, const TileImage& src, float opa
     }
     if (opaque == 0) continue;
     out.newly_opaque += opaque;
-    out.opaque_y0 = std::min(out.opaque_y0, y);
-    out.opaque_y1 = std::max(out.opaque_y1, y + 1);
+    out.opaque.y0 = std::min(out.opaque.y0, y);
+    out.opaque.y1 = std::max(out.opaque.y1, y + 1);
   }
-  if (out.newly_opaque == 0) out.opaque_y0 = out.opaque_y1 = 0;
+  if (out.newly_opaque == 0) out.opaque = {};
   return out;
 }
 
@@ -127,7 +127,7 @@ void NodeRenderJob::worker() {
         const BlendResult b = blend_into_shared(shared_, finished_bricks_[ready], opaque_t_);
         mine.pixels_blended += uint64_t(b.pixels);
         opaque += b.newly_opaque;
-        new_opaque_rows_.mark(b.opaque_y0, b.opaque_y1);
+        new_opaque_rows_.mark(b.opaque);
         finished_bricks_[ready] = TileImage();
         ++blended_;
       }

@@ -46,7 +46,10 @@ class BlendScheduler {
 struct BlendResult {
   int64_t pixels = 0;        // pixels blended (the overlap's area)
   int64_t newly_opaque = 0;  // of those, pixels whose T became exactly 0 by this blend
-  int opaque_y0 = 0, opaque_y1 = 0;  // rows [y0, y1) holding them (empty if none)
+  // Where they are: the rows holding them, across the blended columns (empty if none). The
+  // columns are the overlap's, not the opaque pixels' own: finding those would cost the blend a
+  // compare per pixel, and a scan of the overlap's columns reads few more.
+  Rect opaque;
 };
 
 // Blends a private buffer under the shared buffer, writing transmittance with relaxed atomic

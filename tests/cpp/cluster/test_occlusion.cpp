@@ -4,6 +4,8 @@
 #include <catch2/catch.hpp>
 
 #include <algorithm>
+#include <chrono>
+#include <limits>
 #include <cstring>
 #include <mutex>
 #include <random>
@@ -35,6 +37,28 @@ TEST_CASE("a row mask clips, merges and counts rows", "[cluster][spans]") {
   CHECK(a.count() == 0);
 }
 
+TEST_CASE("a row mask keeps per row the columns that cover every mark", "[cluster][spans]") {
+  RowMask m(0, 10);
+  m.mark(Rect{4, 2, 9, 5});
+  m.mark(Rect{12, 4, 15, 6});  // row 4 widens to [4, 15)
+  CHECK(m.count() == 4);
+  CHECK(m.extent(2) == std::pair{4, 9});
+  CHECK(m.extent(4) == std::pair{4, 15});
+  CHECK(m.extent(5) == std::pair{12, 15});
+  CHECK_FALSE(m.test(6));
+  m.mark(Rect{3, 7, 3, 9});  // no column: nothing
+  CHECK_FALSE(m.test(7));
+  RowMask other(0, 20);
+  other.mark(Rect{0, 5, 2, 12});  // rows 10, 11 are outside m
+  m.merge(other);
+  CHECK(m.extent(5) == std::pair{0, 15});
+  CHECK(m.extent(9) == std::pair{0, 2});
+  CHECK(m.count() == 8);
+  m.mark(9, 10);  // a whole row
+  CHECK(m.extent(9).first < -1000000);
+  CHECK(m.extent(9).second > 1000000);
+}
+
 TEST_CASE("a blend reports the rows of the pixels it made opaque", "[cluster][spans]") {
   FloatImage shared(12, 10);
   TileImage brick(Rect{2, 1, 10, 9});
@@ -45,11 +69,10 @@ TEST_CASE("a blend reports the rows of the pixels it made opaque", "[cluster][sp
   const BlendResult b = blend_into_shared(shared, brick, 0.0f);
   CHECK(b.pixels == 64);
   CHECK(b.newly_opaque == 2);
-  CHECK(b.opaque_y0 == 3);
-  CHECK(b.opaque_y1 == 7);
+  CHECK(b.opaque == Rect{2, 3, 10, 7});  // its rows, across the brick's columns
   const BlendResult again = blend_into_shared(shared, brick, 0.0f);
   CHECK(again.newly_opaque == 0);
-  CHECK(again.opaque_y0 == again.opaque_y1);
+  CHECK(again.opaque.empty());
 }
 
 TEST_CASE("a scan of the marked rows finds what a whole scan finds there and costs those rows",
@@ -73,6 +96,25 @@ TEST_CASE("a scan of the marked rows finds what a whole scan finds there and cos
   RowMask row20(bounding.y0, bounding.y1);
   row20.mark(20, 21);
   CHECK(rows_only.scan(image, row20) == std::vector<Span>{{20, 10, 1}});
+}
+
+TEST_CASE("a scan of marked columns reads only them and leaves the rest for a later scan",
+          "[cluster][spans]") {
+  FloatImage image(40, 30);
+  const Rect bounding{5, 3, 35, 25};
+  for (int x = 8; x < 20; ++x) image.at(x, 6).t = 0.0f;
+  image.at(30, 6).t = 0.0f;
+  OcclusionTracker tracker(bounding);
+  RowMask cols(bounding.y0, bounding.y1);
+  cols.mark(Rect{0, 6, 12, 7});  // columns [5, 12) of row 6 once clipped to the rect
+  CHECK(tracker.scan(image, cols) == std::vector<Span>{{6, 8, 4}});
+  CHECK(tracker.pixels_scanned() == 7);
+  // The rest of the run and the far pixel come with a mark over them; nothing is sent twice.
+  RowMask rest(bounding.y0, bounding.y1);
+  rest.mark(Rect{10, 6, 40, 7});
+  CHECK(tracker.scan(image, rest) == std::vector<Span>{{6, 12, 8}, {6, 30, 1}});
+  CHECK(tracker.pixels_scanned() == 7 + 25);
+  CHECK(tracker.span_pixels_found() == 13);
 }
 
 namespace {
@@ -270,6 +312,65 @@ TEST_CASE("the occlusion exchange ends with every front done and drops spans aft
   CHECK(front.counters().span_pixels_sent == 6);  // 3 pixels to each of 2 nodes behind
   CHECK(front.counters().bytes_sent == 2 * kSpanBytes + 2 * kControlBytes);
   CHECK(back.counters().messages_received == 3);
+}
+
+namespace {
+
+// A render that finishes after `passes` waits, recording what each wait was for.
+class ScriptedRender final : public RenderProgress {
+ public:
+  explicit ScriptedRender(int passes) : left_(passes) {}
+  bool finished() const override { return left_ == 0; }
+  void wait(std::chrono::microseconds timeout, int64_t opaque_threshold) override {
+    timeouts.push_back(timeout);
+    thresholds.push_back(opaque_threshold);
+    if (left_ > 0) --left_;
+  }
+  int64_t take_new_opaque(RowMask&) override {
+    ++takes;
+    return 0;
+  }
+  void locked(const std::function<void()>& f) override { f(); }
+
+  std::vector<std::chrono::microseconds> timeouts;
+  std::vector<int64_t> thresholds;
+  int takes = 0;
+
+ private:
+  int left_;
+};
+
+}  // namespace
+
+TEST_CASE("the communication thread waits only for what its place in the order can bring",
+          "[cluster][spans]") {
+  const DirectSendPlan plan = equal_plan(3, 8, 4);
+  LoopbackNetwork net(3);
+  NodeFrameSettings settings;
+  settings.threshold = 7;
+  const auto run = [&](int node) {
+    SpanExchange spans(plan, node);
+    TileImage shared(plan.bounding[size_t(node)]);
+    ScriptedRender render(2);
+    double busy = 0;
+    exchange_while_rendering(render, net.endpoint(node), spans, shared, settings,
+                             [] { return 0.0; }, busy);
+    return render;
+  };
+  // The front node: nothing can arrive, so no timeout; its opaque pixels wake it.
+  const ScriptedRender front = run(0);
+  CHECK(front.timeouts == std::vector<std::chrono::microseconds>(3, kNoTimeout));
+  CHECK(front.thresholds == std::vector<int64_t>(3, 7));
+  // A middle node: polls for spans and wakes on its opaque pixels.
+  const ScriptedRender middle = run(1);
+  CHECK(middle.timeouts == std::vector<std::chrono::microseconds>(3, settings.poll));
+  CHECK(middle.thresholds == std::vector<int64_t>(3, 7));
+  CHECK(middle.takes == 3);
+  // The back node has no one to tell: opaque pixels never wake it, and it does not count them.
+  const ScriptedRender back = run(2);
+  CHECK(back.timeouts == std::vector<std::chrono::microseconds>(3, settings.poll));
+  CHECK(back.thresholds == std::vector<int64_t>(3, std::numeric_limits<int64_t>::max()));
+  CHECK(back.takes == 0);
 }
 
 TEST_CASE("nodes on threaded loopback ranks render and exchange spans concurrently and give "
