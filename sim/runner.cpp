@@ -421,6 +421,8 @@ class Run {
                                      baselines_});
     else
       write_results(s_.out_dir, x_, rows, true);
+    // A whole run's results replace a shard forced over (checked at the start).
+    if (!s_.shard) remove_shard_record(s_.out_dir);
     journal_->remove();
     return rows;
   }
@@ -481,7 +483,8 @@ class Run {
     if (resuming) state_ = Journal::read(journal, print);
     // A resumed run may have been killed between writing its results and removing the journal.
     check_results_dir(s_.out_dir, s_.force || resuming);
-    if (s_.shard) check_shard_dir(s_.out_dir, s_.force || resuming);
+    // Also for a whole run: a shard.json left beside its results would be read by a merge.
+    check_shard_dir(s_.out_dir, s_.force || resuming);
     if (!resuming) {
       clear_config_files(s_.out_dir, "timelines", ".csv", s_.force);
       clear_config_files(s_.out_dir, "traces", ".trace", s_.force);

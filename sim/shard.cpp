@@ -151,6 +151,12 @@ void check_shard_dir(const std::string& dir, bool force) {
                                                 "--out");
 }
 
+void remove_shard_record(const std::string& dir) {
+  std::error_code ec;
+  fs::remove(shard_file(dir), ec);
+  if (ec) throw UserError(SourceLocation{shard_file(dir), 0, ""}, "cannot remove: " + ec.message());
+}
+
 void write_shard_record(const ShardRecord& r) {
   json rows = json::array();
   for (const auto& [index, row] : r.rows)

@@ -60,8 +60,13 @@ struct ShardRecord {
 std::string shard_file(const std::string& dir);  // dir/shard.json
 
 // Refuses (UserError naming `dir`) a directory that already holds a finished shard unless
-// `force`: checked before any simulation, as check_results_dir() is.
+// `force`: checked before any simulation, as check_results_dir() is, for a shard's run and for a
+// whole one (a merge would read a shard.json left beside whole results).
 void check_shard_dir(const std::string& dir, bool force);
+
+// Removes dir/shard.json if there is one (a whole run's results replace it); UserError naming
+// the file if it cannot be removed.
+void remove_shard_record(const std::string& dir);
 
 // Writes record.dir/shard.json (to a temporary, renamed).
 void write_shard_record(const ShardRecord& record);

@@ -228,6 +228,20 @@ TEST_CASE("run --shard refuses a bad slice, {shard} without --shard, and --backe
                   "does not combine with --backend mpi", "--shard");
 }
 
+TEST_CASE("a whole run refuses a finished shard's directory, and replaces it with --force",
+          "[sim][shard][errors]") {
+  const fs::path dir = fresh_dir("shard-then-whole");
+  std::string log;
+  REQUIRE(run_cli("run " + kSmall + " --shard 0/2 --out " + dir.string(), log) == 0);
+  REQUIRE(fs::exists(dir / "shard.json"));
+  require_refusal("run " + kSmall + " --out " + dir.string(), "already holds a finished shard",
+                  dir.string());
+  CHECK_FALSE(fs::exists(dir / "results.csv"));
+  REQUIRE(run_cli("run " + kSmall + " --force --out " + dir.string(), log) == 0);
+  CHECK(fs::exists(dir / "results.csv"));
+  CHECK_FALSE(fs::exists(dir / "shard.json"));  // a merge cannot take it for a shard now
+}
+
 TEST_CASE("shard auto reads the slice from mpirun's, PMI's and a Slurm array's environment",
           "[sim][shard]") {
   for (const char* v : kLauncherVariables) ::unsetenv(v);
