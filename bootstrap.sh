@@ -196,10 +196,12 @@ wheel_test() {
   cxx=$(sed -n 's/^CMAKE_CXX_COMPILER:FILEPATH=//p' "$BUILD/CMakeCache.txt")
   rm -rf "$wheel_dir/dist" "$venv"
   # The launcher goes in through CMake's environment variables: a -C cmake.define value holding
-  # the launcher's ';' list reached no cache entry. (In a fresh clone the wheel's objects still
-  # miss the main build's entries, and the reason is not found yet.)
+  # the launcher's ';' list reached no cache entry. PYTHONCOERCECLOCALE=0: without a locale in
+  # the environment (a bare CI machine) pip's Python would set LC_CTYPE=C.UTF-8 for the
+  # compilers it starts (PEP 538), and ccache hashes LC_CTYPE: every object would miss the
+  # main build's.
   CCACHE_DIR="$BUILD_ABS/ccache" ccache --zero-stats >/dev/null
-  CCACHE_DIR="$BUILD_ABS/ccache" CCACHE_BASEDIR="$PWD" CCACHE_NOHASHDIR=1 \
+  PYTHONCOERCECLOCALE=0 CCACHE_DIR="$BUILD_ABS/ccache" CCACHE_BASEDIR="$PWD" CCACHE_NOHASHDIR=1 \
     CMAKE_C_COMPILER_LAUNCHER=ccache CMAKE_CXX_COMPILER_LAUNCHER=ccache \
     timed "the wheel's build" "$VENV/bin/pip" wheel . -q --no-deps --no-build-isolation -w "$wheel_dir/dist" \
     -C build-dir="$wheel_dir" -C cmake.define.SORTLAST_NATIVE=ON \
