@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Speed against image error: every speed-up next to the error it costs.
 
-    .venv/bin/python -m experiments.accuracy [--out out/accuracy] [--quick] [--only study|transport]
+    .venv/bin/python -m experiments.accuracy [--out out/accuracy] [--quick]
+        [--only study|transport|gradient]
 
 Study: on the head CT, the beetle stand-in and the supernova stand-in, the kernel at steps
 1, 0.5, 0.25 and 0.125 voxel x pre-integration / post-classification x trilinear / nearest,
@@ -12,10 +13,13 @@ pipeline against the 8-bit transport (each node quantizes its partial image) on 
 float frame, bytes sent and simulated frame time (termination off, so that the float pipeline is
 exact to rounding at every node count). The float errors include the clamping of premultiplied
 colours above 1 (shading gain) that 8-bit transport implies; the 8-bit errors are what the final
-frame shows.
+frame shows. Gradient: every shipped scene (experiments/scenes/*.xml) with each gradient
+encoding (render@gradient: float32, int16, octahedral16), its bytes per stored voxel, its error
+against float32 gradients and against the reference, and its render time relative to float32
+(medians of --repeats interleaved frames, one thread).
 
-Writes OUT/accuracy.md (tables, the answers, plots), OUT/study.csv, OUT/transport.csv and
-OUT/*.png; refuses an OUT that already holds accuracy.md. --quick: tiny volumes and images.
+Writes OUT/accuracy.md (tables, the answers, plots), OUT/study.csv, OUT/transport.csv,
+OUT/gradient.csv and OUT/*.png; refuses an OUT that already holds accuracy.md. --quick: tiny volumes and images.
 """
 from __future__ import annotations
 
@@ -152,6 +156,75 @@ def pareto_plot(rows: list[dict], out: Path) -> Path:
     return out
 
 
+# ------------------------------------------------------------------ compact gradients
+
+GRADIENTS = ("float32", "int16", "octahedral16")
+# Bytes per stored voxel (kernel/render/brick.h, brick_bytes_per_voxel): scalar, gradient and
+# empty-space distance. tests/python/test_render.py checks these against `sortlast info`.
+BYTES_PER_STORED_VOXEL = {"float32": 17, "int16": 11, "octahedral16": 9}
+QUICK_SIZES = {"head-ct": "head-ct-256"}  # --quick: the 256^3 head CT, generators at 48^3
+
+
+def gradients(quick: bool, repeats: int, threads: int) -> list[dict]:
+    size = (64, 48) if quick else (256, 192)
+    rows = []
+    for scene in sorted((REPO / "experiments" / "scenes").glob("*.xml")):
+        common = dict(size=size)
+        if quick:
+            common.update(_quick_dataset(scene))
+        t0 = time.monotonic()
+        reference = sortlast.render_reference(str(scene), **common, threads=threads,
+                                              step_voxels=1 / 16 if quick else 1 / 64)
+        log(f"{scene.stem}: reference in {time.monotonic() - t0:.0f} s")
+        times = {g: [] for g in GRADIENTS}
+        frames = {}
+        for _ in range(repeats):  # interleaved: drift in the machine's speed hits every encoding
+            for g in GRADIENTS:
+                frames[g], counters = sortlast.render(str(scene), **common, gradient=g,
+                                                      threads=1)
+                times[g].append(counters["render_s"])
+        base = statistics.median(times["float32"])
+        for g in GRADIENTS:
+            to_float = sortlast.image_errors(frames[g], frames["float32"])
+            to_ref = sortlast.image_errors(frames[g], reference)
+            rows.append({"scene": scene.stem, "gradient": g,
+                         "bytes_per_stored_voxel": BYTES_PER_STORED_VOXEL[g],
+                         "time_s": statistics.median(times[g]),
+                         "time_ratio": statistics.median(times[g]) / base,
+                         **{f"float32_{k}": to_float[k] for k in ("max_abs", "rmse", "max_8bit",
+                                                                   "differing_8bit")},
+                         **{f"reference_{k}": to_ref[k] for k in ("max_abs", "rmse",
+                                                                  "max_8bit")}})
+            log(f"  {g}: {rows[-1]['time_ratio']:.2f}x float32's time, max "
+                f"{to_float['max_abs']:.2e} ({to_float['max_8bit']}/255) against float32")
+    return rows
+
+
+def _quick_dataset(scene: Path) -> dict:
+    """--quick: a scene's dataset at a small size (the scene's own transfer function and view)."""
+    text = scene.read_text()
+    if 'generator="' in text:
+        generator = text.split('generator="', 1)[1].split('"', 1)[0]
+        return {"dataset": generator, "dataset_options": {"size": 48, "seed": 1}}
+    name = text.split('<dataset name="', 1)[1].split('"', 1)[0]
+    return {"dataset": QUICK_SIZES.get(name, name)}
+
+
+def gradient_answer(rows: list[dict]) -> list[str]:
+    """The default rule: compact only if below 0.5/255 against float32 on every scene."""
+    out = []
+    for g in GRADIENTS[1:]:
+        mine = [r for r in rows if r["gradient"] == g]
+        worst = max(mine, key=lambda r: r["float32_max_abs"])
+        below = worst["float32_max_abs"] < 0.5 / 255
+        out.append(f"- **{g}** ({BYTES_PER_STORED_VOXEL[g]} B per stored voxel against 17 B): "
+                   f"largest error against float32 gradients {worst['float32_max_abs']:.2e} "
+                   f"({worst['float32_max_abs'] * 255:.2f}/255, {worst['scene']}): "
+                   + ("below 0.5/255 on every scene." if below else
+                      "not below 0.5/255 everywhere, so float32 stays the default."))
+    return out
+
+
 # ------------------------------------------------------------------ float against 8-bit transport
 
 def transport(quick: bool, jobs: int) -> list[dict]:
@@ -210,7 +283,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=REPO / "out" / "accuracy")
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--only", choices=("study", "transport"))
+    ap.add_argument("--only", choices=("study", "transport", "gradient"))
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     args = ap.parse_args(argv)
@@ -265,6 +338,25 @@ def main(argv: list[str] | None = None) -> int:
                              fmt(r["max_abs"], 3), fmt(r["rmse"], 3), str(r["max_8bit"]),
                              f"{r['differing_8bit'] * 100:.1f} %"] for r in rows]))
         md += [f"![transport]({transport_plot(rows, out / 'transport.png').name})", ""]
+    if args.only in (None, "gradient"):
+        rows = gradients(args.quick, max(1, args.repeats), args.jobs)
+        header = ["scene", "gradient", "bytes_per_stored_voxel", "time_s", "time_ratio",
+                  "float32_max_abs", "float32_rmse", "float32_max_8bit", "float32_differing_8bit",
+                  "reference_max_abs", "reference_rmse", "reference_max_8bit"]
+        files["gradient.csv"] = csv_text(header, [[r[h] for h in header] for r in rows])
+        md += ["## Compact gradients", "", "Against float32 gradients and against the reference "
+               "(docs/numerics.md, \"Compact gradients\"); time relative to float32 from "
+               "interleaved frames, one thread.", ""]
+        md += gradient_answer(rows) + [""]
+        md.append(markdown_table(
+            ["scene", "gradient", "B per stored voxel", "time vs float32", "max abs vs float32",
+             "RMSE vs float32", "8-bit max vs float32", "8-bit pixels differing",
+             "max abs vs reference", "RMSE vs reference", "8-bit max vs reference"],
+            [[r["scene"], r["gradient"], str(r["bytes_per_stored_voxel"]),
+              f"{r['time_ratio']:.2f}x", fmt(r["float32_max_abs"], 3), fmt(r["float32_rmse"], 3),
+              str(r["float32_max_8bit"]), f"{r['float32_differing_8bit'] * 100:.2f} %",
+              fmt(r["reference_max_abs"], 3), fmt(r["reference_rmse"], 3),
+              str(r["reference_max_8bit"])] for r in rows]))
     md.append(f"Built by `experiments/accuracy.py{' --quick' if args.quick else ''}` in "
               f"{time.monotonic() - t0:.0f} s.")
     files["accuracy.md"] = "\n".join(md) + "\n"

@@ -47,7 +47,7 @@ const std::vector<std::pair<std::string, std::vector<std::string>>>& settable_fi
       {"render",
        {"step", "step_unit", "brick_size", "ghost", "interpolation", "classification",
         "table_size", "shading_skip", "skip_opaque", "empty_skip", "termination",
-        "opacity_threshold", "threads", "marcher", "bricks"}},
+        "opacity_threshold", "threads", "marcher", "bricks", "gradient"}},
       {"shading", {"enabled", "ambient", "diffuse", "specular", "power"}},
       {"cluster", {"platform", "nodes", "cores_per_node", "network", "placement"}},
       {"compositing", {"compression", "transport", "algorithm", "k", "encoding"}},

@@ -210,14 +210,17 @@ std::unique_ptr<VolumeSource> open_generator(const DatasetSpec& spec, BrickStora
     dims = *spec.resample;
     where = spec.where("resample");
   }
-  // Nothing is allocated here, but a resident render keeps 17 B per voxel of bricks: refuse
-  // sizes that could never be rendered, saying what they would need. Streamed bricks are
-  // checked as they are built (BrickedVolume).
+  // Nothing is allocated here, but a resident render keeps at least 9 B per voxel of bricks
+  // (octahedral16 gradients; 17 B with float32): refuse sizes that could never be rendered,
+  // saying what they would need. The bricks themselves are checked as they are built
+  // (BrickedVolume), with the scene's gradient encoding.
+  const int fewest = brick_bytes_per_voxel(GradientEncoding::Octahedral16);
   if (storage == BrickStorage::Resident)
-    check_memory(double(dims[0]) * double(dims[1]) * double(dims[2]) * kBrickBytesPerVoxel,
-                 spec.generator + " " + dims_string(dims) +
-                     ": rendering it (17 B per voxel of bricks; render@bricks=streamed holds "
-                     "only the bricks in flight)",
+    check_memory(double(dims[0]) * double(dims[1]) * double(dims[2]) * fewest,
+                 spec.generator + " " + dims_string(dims) + ": rendering it (" +
+                     std::to_string(fewest) +
+                     " B per voxel of bricks with render@gradient=octahedral16, 17 B with "
+                     "float32; render@bricks=streamed holds only the bricks in flight)",
                  where);
   validate_volume_shape(dims, spacing, where);
   std::unique_ptr<ProceduralSource> source;
@@ -525,7 +528,8 @@ std::unique_ptr<VolumeSource> open_dataset(const DatasetSpec& spec, BrickStorage
   return std::make_unique<Volume>(data.info, std::move(data.bytes), window);
 }
 
-std::string describe_dataset(const VolumeSource& source, int brick_size) {
+std::string describe_dataset(const VolumeSource& source, int brick_size,
+                             GradientEncoding gradient) {
   const VolumeInfo& info = source.info();
   std::ostringstream out;
   char buf[256];
@@ -550,15 +554,16 @@ std::string describe_dataset(const VolumeSource& source, int brick_size) {
   out << buf;
   std::snprintf(buf, sizeof buf, "window       %.6g .. %.6g\n", info.window.lo, info.window.hi);
   out << buf;
-  const BrickMemoryEstimate e = estimate_brick_memory(info.dims, brick_size);
+  const BrickMemoryEstimate e = estimate_brick_memory(info.dims, brick_size, 1, gradient);
   std::snprintf(buf, sizeof buf, "bricks       %lld x %lld x %lld = %lld at brick size %d\n",
                 (long long)e.counts[0], (long long)e.counts[1], (long long)e.counts[2],
                 (long long)e.bricks, brick_size);
   out << buf;
   std::snprintf(buf, sizeof buf,
                 "render       %s for all bricks (%d B per stored voxel incl. 1-voxel ghosts, "
-                "%.1f B per volume voxel)\n",
-                format_bytes(e.bytes).c_str(), kBrickBytesPerVoxel, e.bytes_per_voxel);
+                "%.1f B per volume voxel, %s gradients)\n",
+                format_bytes(e.bytes).c_str(), e.bytes_per_stored_voxel, e.bytes_per_voxel,
+                to_string(gradient).c_str());
   out << buf;
   const uint64_t mem = machine_memory_bytes();
   if (mem) {

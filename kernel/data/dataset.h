@@ -121,7 +121,8 @@ std::string resolved_format(const DatasetSpec& spec);
 
 // Several lines: name, dims, type, spacing and extent, value range, window, bricks at
 // brick_size and the memory they need (all bricks kept), and the machine's memory.
-std::string describe_dataset(const VolumeSource& source, int brick_size);
+std::string describe_dataset(const VolumeSource& source, int brick_size,
+                             GradientEncoding gradient = GradientEncoding::Float32);
 
 // Trilinear resampling of in-memory voxels onto `dims` over the same physical extent:
 // new spacing = extent / (n - 1) per axis (the old spacing where n == 1). Integer types are

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cmath>
 #include <exception>
 #include <mutex>
 #include <thread>
@@ -72,6 +73,90 @@ BrickStorage parse_brick_storage(const std::string& name, const SourceLocation& 
   throw UserError(where, "expected resident or streamed, got '" + name + "'");
 }
 
+std::string to_string(GradientEncoding e) {
+  switch (e) {
+    case GradientEncoding::Float32: return "float32";
+    case GradientEncoding::Int16: return "int16";
+    case GradientEncoding::Octahedral16: return "octahedral16";
+  }
+  return "?";
+}
+
+GradientEncoding parse_gradient_encoding(const std::string& name, const SourceLocation& where) {
+  for (GradientEncoding e :
+       {GradientEncoding::Float32, GradientEncoding::Int16, GradientEncoding::Octahedral16})
+    if (name == to_string(e)) return e;
+  throw UserError(where, "expected float32, int16 or octahedral16, got '" + name + "'");
+}
+
+int gradient_bytes_per_voxel(GradientEncoding e) {
+  switch (e) {
+    case GradientEncoding::Float32: return 3 * int(sizeof(float));
+    case GradientEncoding::Int16: return 3 * int(sizeof(int16_t));
+    case GradientEncoding::Octahedral16: return 2 * int(sizeof(int16_t));
+  }
+  return 0;
+}
+
+int brick_bytes_per_voxel(GradientEncoding e) {
+  return int(sizeof(float)) + gradient_bytes_per_voxel(e) + 1;
+}
+
+namespace {
+
+constexpr float kCodeMax = 32767.0f;
+
+// In double: the quotient's rounding stays far below the half step the bound allows.
+int16_t round_code(double x) {
+  return int16_t(std::lround(std::clamp(x, -32767.0, 32767.0)));
+}
+
+float sign_of(float x) { return x >= 0.0f ? 1.0f : -1.0f; }
+
+}  // namespace
+
+void encode_int16(const float g[3], float scale, int16_t q[3]) {
+  for (int a = 0; a < 3; ++a)
+    q[a] = scale > 0.0f ? round_code(double(g[a]) / double(scale)) : int16_t(0);
+}
+
+void encode_octahedral16(const float g[3], int16_t q[2]) {
+  const float g2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
+  if (!(g2 > 1e-20f)) {
+    q[0] = q[1] = kOctahedralZero;
+    return;
+  }
+  // Project onto the octahedron |x| + |y| + |z| = 1 (in double: the rounding below is the only
+  // error budgeted), fold the lower half over the diagonals.
+  const double l1 = std::abs(double(g[0])) + std::abs(double(g[1])) + std::abs(double(g[2]));
+  double u = double(g[0]) / l1, v = double(g[1]) / l1;
+  if (g[2] < 0.0f) {
+    const double fu = (1.0 - std::abs(v)) * (u >= 0 ? 1.0 : -1.0);
+    v = (1.0 - std::abs(u)) * (v >= 0 ? 1.0 : -1.0);
+    u = fu;
+  }
+  q[0] = round_code(u * 32767.0);
+  q[1] = round_code(v * 32767.0);
+}
+
+void decode_octahedral16(const int16_t q[2], float n[3]) {
+  if (q[0] == kOctahedralZero) {
+    n[0] = n[1] = n[2] = 0.0f;
+    return;
+  }
+  float u = float(q[0]) / kCodeMax, v = float(q[1]) / kCodeMax;
+  const float z = 1.0f - std::abs(u) - std::abs(v);
+  if (z < 0.0f) {
+    const float fu = (1.0f - std::abs(v)) * sign_of(u);
+    v = (1.0f - std::abs(u)) * sign_of(v);
+    u = fu;
+  }
+  const float inv = 1.0f / std::sqrt(u * u + v * v + z * z);
+  n[0] = u * inv;
+  n[1] = v * inv;
+  n[2] = z * inv;
+}
+
 namespace {
 
 // Why a brick's data may not be allocated: `total` bytes held with it, over `limit`.
@@ -129,8 +214,8 @@ struct BrickedVolume::Store {
 
 BrickedVolume::BrickedVolume(const VolumeSource& source, const BrickLayout& layout,
                              const TransparencyTest& transparent, int threads,
-                             BrickStorage storage)
-    : layout_(layout), info_(source.info()), storage_(storage),
+                             BrickStorage storage, GradientEncoding gradient)
+    : layout_(layout), info_(source.info()), storage_(storage), gradient_(gradient),
       budget_(std::make_unique<Budget>()) {
   SL_CHECK(layout.dims() == info_.dims);
   SL_CHECK_GE(threads, 1);
@@ -215,6 +300,7 @@ std::unique_ptr<Brick> metadata_of(const Brick& b) {
   copy->value_min = b.value_min;
   copy->value_max = b.value_max;
   copy->culled = b.culled;
+  copy->gradient_encoding = b.gradient_encoding;
   return copy;
 }
 
@@ -227,6 +313,7 @@ void BrickedVolume::build_metadata(const VolumeSource& source,
   layout_.domain(b.id, b.domain_lo, b.domain_hi);
   b.stored = layout_.stored_box(b.id);
   b.storage_dims = storage_dims_of(b.stored);
+  b.gradient_encoding = gradient_;
   // Resident reads the gradient's margin now, for the data; Streamed only the stored voxels.
   const bool resident = storage_ == BrickStorage::Resident;
   const Box3i read = resident ? gradient_region(b.stored, info_.dims) : b.stored;
@@ -234,8 +321,7 @@ void BrickedVolume::build_metadata(const VolumeSource& source,
   std::tie(b.value_min, b.value_max) = value_range(scratch, read, b.stored);
   b.culled = transparent && transparent(b.value_min, b.value_max);
   if (b.culled || !resident) return;
-  budget_->take(uint64_t(b.storage_voxels()) * Brick::kBytesPerStoredVoxel, info_, layout_,
-                storage_);
+  budget_->take(brick_bytes(b), info_, layout_, storage_);
   build_data(transparent, b, scratch, read);
 }
 
@@ -254,7 +340,7 @@ BrickRef BrickedVolume::acquire(int64_t id) const {
 
 BrickRef BrickedVolume::build_streamed(int64_t id) const {
   const Brick& meta = brick(id);
-  const uint64_t bytes = uint64_t(meta.storage_voxels()) * Brick::kBytesPerStoredVoxel;
+  const uint64_t bytes = brick_bytes(meta);
   budget_->take(bytes, info_, layout_, storage_);
   Budget* budget = budget_.get();
   std::unique_ptr<Brick> b;
@@ -274,19 +360,19 @@ BrickRef BrickedVolume::build_streamed(int64_t id) const {
   });
 }
 
-void BrickedVolume::build_data(const TransparencyTest& transparent, Brick& b,
-                               const std::vector<float>& scratch, const Box3i& read) const {
+namespace {
+
+// The scalar plane and the float gradient (xyz interleaved, normalised units per mm) of brick b
+// from `scratch`, the normalised voxels of the box `read`.
+void central_differences(const std::vector<float>& scratch, const Box3i& read, const Brick& b,
+                         const VolumeInfo& info, float* scalar, float* grad) {
   const int64_t rx = read.extent(0), ry = read.extent(1);
   auto value = [&](int64_t x, int64_t y, int64_t z) {  // global voxel index, inside `read`
     return scratch[size_t(((z - read.lo[2]) * ry + (y - read.lo[1])) * rx + (x - read.lo[0]))];
   };
   const int64_t sx = b.storage_dims[0], sy = b.storage_dims[1], sz = b.storage_dims[2];
-  const int64_t n = sx * sy * sz;
-  b.data = std::make_unique<float[]>(size_t(n) * 4);
-  float* scalar = b.data.get();
-  float* grad = scalar + n;
-  const Index3& dims = info_.dims;
-  const auto& h = info_.spacing;
+  const Index3& dims = info.dims;
+  const auto& h = info.spacing;
   for (int64_t k = 0; k < sz; ++k)
     for (int64_t j = 0; j < sy; ++j)
       for (int64_t i = 0; i < sx; ++i) {
@@ -297,21 +383,49 @@ void BrickedVolume::build_data(const TransparencyTest& transparent, Brick& b,
         const int64_t s = (k * sy + j) * sx + i;
         scalar[s] = value(x, y, z);
         const Index3 p{x, y, z};
-        float g[3];
         for (int a = 0; a < 3; ++a) {
           Index3 lo = p, hi = p;
           if (p[a] > 0) lo[a] -= 1;
           if (p[a] < dims[a] - 1) hi[a] += 1;
           const int64_t span = hi[a] - lo[a];
-          g[a] = span == 0 ? 0.0f
-                           : float((double(value(hi[0], hi[1], hi[2])) -
-                                    double(value(lo[0], lo[1], lo[2]))) /
-                                   (double(span) * h[a]));
+          grad[3 * s + a] = span == 0 ? 0.0f
+                                      : float((double(value(hi[0], hi[1], hi[2])) -
+                                               double(value(lo[0], lo[1], lo[2]))) /
+                                              (double(span) * h[a]));
         }
-        grad[3 * s + 0] = g[0];
-        grad[3 * s + 1] = g[1];
-        grad[3 * s + 2] = g[2];
       }
+}
+
+// b's compact gradient codes from the float gradient of its n storage voxels.
+void encode_gradients(Brick& b, const float* grad, int64_t n) {
+  if (b.gradient_encoding == GradientEncoding::Int16) {
+    float largest = 0.0f;
+    for (int64_t i = 0; i < 3 * n; ++i) largest = std::max(largest, std::abs(grad[i]));
+    b.gradient_scale = largest / kCodeMax;
+    b.gradient_codes = std::make_unique<int16_t[]>(size_t(n) * 3);
+    for (int64_t i = 0; i < n; ++i)
+      encode_int16(grad + 3 * i, b.gradient_scale, b.gradient_codes.get() + 3 * i);
+  } else {
+    b.gradient_codes = std::make_unique<int16_t[]>(size_t(n) * 2);
+    for (int64_t i = 0; i < n; ++i)
+      encode_octahedral16(grad + 3 * i, b.gradient_codes.get() + 2 * i);
+  }
+}
+
+}  // namespace
+
+void BrickedVolume::build_data(const TransparencyTest& transparent, Brick& b,
+                               const std::vector<float>& scratch, const Box3i& read) const {
+  const int64_t n = b.storage_voxels();
+  const bool exact = gradient_ == GradientEncoding::Float32;
+  b.gradient_encoding = gradient_;
+  b.data = std::make_unique<float[]>(size_t(n) * (exact ? 4 : 1));
+  // Compact encodings compute the float gradient in a temporary first (Int16's scale is the
+  // brick's largest component).
+  std::vector<float> float_gradient(exact ? 0 : size_t(n) * 3);
+  float* grad = exact ? b.data.get() + n : float_gradient.data();
+  central_differences(scratch, read, b, info_, b.data.get(), grad);
+  if (!exact) encode_gradients(b, grad, n);
   build_empty_distance(transparent, b);
 }
 
@@ -398,7 +512,7 @@ BrickStats BrickedVolume::stats() const {
       continue;
     }
     ++s.kept;
-    s.bytes += size_t(b.storage_voxels()) * Brick::kBytesPerStoredVoxel;
+    s.bytes += size_t(brick_bytes(b));
     int64_t owned = 1;
     for (int a = 0; a < 3; ++a) owned *= std::max<int64_t>(1, int64_t(b.domain_hi[a] - b.domain_lo[a]));
     s.owned_voxels += owned;
@@ -408,7 +522,8 @@ BrickStats BrickedVolume::stats() const {
   return s;
 }
 
-BrickMemoryEstimate estimate_brick_memory(const Index3& dims, int brick_size, int ghost) {
+BrickMemoryEstimate estimate_brick_memory(const Index3& dims, int brick_size, int ghost,
+                                          GradientEncoding gradient) {
   if (brick_size < 1)
     throw UserError(SourceLocation{"", 0, "brick size"},
                     "brick size must be >= 1, got " + std::to_string(brick_size));
@@ -428,7 +543,8 @@ BrickMemoryEstimate estimate_brick_memory(const Index3& dims, int brick_size, in
   }
   e.bricks = e.counts[0] * e.counts[1] * e.counts[2];
   e.stored_voxels = int64_t(stored);
-  e.bytes = stored * kBrickBytesPerVoxel;
+  e.bytes_per_stored_voxel = brick_bytes_per_voxel(gradient);
+  e.bytes = stored * e.bytes_per_stored_voxel;
   const double voxels = double(dims[0]) * double(dims[1]) * double(dims[2]);
   e.bytes_per_voxel = voxels > 0 ? e.bytes / voxels : 0.0;
   return e;

@@ -5,9 +5,11 @@
 // stores the voxels of its domain box plus `ghost` voxels on every side (clamped to the volume),
 // so trilinear interpolation of the scalar and the gradient works at every sample the brick owns,
 // including the back sample of its last segment (up to `ghost` voxels outside). Storage is one
-// contiguous float allocation per brick: the window-normalised scalar plane, then the gradient
-// (x, y, z interleaved) in normalised units per mm, computed by central differences over the whole
-// volume (one-sided at the volume border), so neighbouring bricks agree exactly.
+// contiguous float allocation per brick: the window-normalised scalar plane, then (float32
+// gradients) the gradient (x, y, z interleaved) in normalised units per mm, computed by central
+// differences over the whole volume (one-sided at the volume border), so neighbouring bricks
+// agree exactly. Compact gradients (GradientEncoding) hold the same gradient encoded in 16-bit
+// codes in a second allocation instead.
 // Each storage axis holds at least 2 voxels (a 1-voxel axis is duplicated) so that interpolation
 // never needs a special case.
 #pragma once
@@ -51,8 +53,44 @@ class BrickLayout {
   Index3 counts_{1, 1, 1};
 };
 
+// How a brick stores its gradient (the scene's render@gradient; docs/numerics.md, "Compact
+// gradients", derives the error bounds):
+//  Float32       three floats, exact (default; 12 B per stored voxel);
+//  Int16         three int16 codes q with g = q * Brick::gradient_scale, the brick's scale being
+//                its largest gradient component / 32767: every component within half a scale
+//                step of the float gradient (6 B);
+//  Octahedral16  the direction only, as two int16 snorm coordinates of its octahedral
+//                projection, within kOctahedralMaxAngle radians of the float direction; a
+//                vanishing gradient (|g|^2 <= 1e-20, as shading tests it) is the code
+//                (-32768, -32768) and decodes to zero (4 B). Shading uses only the direction and
+//                whether the gradient vanishes, but trilinear interpolation of unit directions
+//                weighs the eight corners by their weights alone, not by their magnitudes.
+// Compact gradients are marched by the scalar marcher only (vector_march_refusal says so).
+enum class GradientEncoding { Float32, Int16, Octahedral16 };
+std::string to_string(GradientEncoding e);
+// Parses "float32", "int16", "octahedral16"; throws UserError(where) otherwise.
+GradientEncoding parse_gradient_encoding(const std::string& name, const SourceLocation& where);
+// Bytes of gradient per stored voxel: 12, 6, 4.
+int gradient_bytes_per_voxel(GradientEncoding e);
+// Bytes per stored voxel of a brick: float scalar, the gradient, one empty-distance byte.
+int brick_bytes_per_voxel(GradientEncoding e);
+
+// Octahedral16's worst-case angle between the encoded and the float direction: the quantisation
+// step of each coordinate is 1/32767, so rounding moves the projected point p (|p|_1 = 1) by at
+// most sqrt(6) * 0.5/32767 and its direction by at most sqrt(3) times that (|p|_2 >= 1/sqrt(3)).
+inline constexpr double kOctahedralMaxAngle = 4.2426406871192848 * 0.5 / 32767.0;  // 6.5e-5 rad
+inline constexpr int16_t kOctahedralZero = -32768;  // both coordinates: a vanishing gradient
+
+// The codes of one gradient (normalised units per mm). Int16: q = round(g / scale), scale > 0;
+// a zero scale (the brick's gradient vanishes) gives zero codes.
+void encode_int16(const float g[3], float scale, int16_t q[3]);
+void encode_octahedral16(const float g[3], int16_t q[2]);
+// The unit direction of octahedral codes, or zero for kOctahedralZero.
+void decode_octahedral16(const int16_t q[2], float n[3]);
+
 struct Brick {
-  // Per stored voxel: float scalar, float xyz gradient, one byte of empty-space distance.
+  // Per stored voxel with float32 gradients: float scalar, float xyz gradient, one byte of
+  // empty-space distance. brick_bytes_per_voxel gives it for every encoding.
   static constexpr int kBytesPerStoredVoxel = 4 * int(sizeof(float)) + 1;
 
   int64_t id = 0;
@@ -62,7 +100,13 @@ struct Brick {
   Index3 storage_dims{0, 0, 0};  // per axis max(2, stored extent)
   float value_min = 0, value_max = 0;  // normalised, over every stored voxel
   bool culled = false;          // transparent under the transfer function: no data held
-  std::unique_ptr<float[]> data;  // storage voxels * 4 floats, or null if culled
+  GradientEncoding gradient_encoding = GradientEncoding::Float32;
+  // Float32: storage voxels * 4 floats (scalar plane, xyz gradient); compact: the scalar plane
+  // only. Null if culled.
+  std::unique_ptr<float[]> data;
+  // Compact gradients: 3 (Int16) or 2 (Octahedral16) codes per storage voxel, interleaved.
+  std::unique_ptr<int16_t[]> gradient_codes;
+  float gradient_scale = 0;     // Int16: normalised units per mm of one code step
   // Empty-space skipping inside the brick, per voxel cell (indexed by the storage index of the
   // cell's lower corner). A cell is transparent when every segment whose front sample lies in it
   // reads only values (voxels within the ghost width) that classify as exactly transparent.
@@ -73,10 +117,15 @@ struct Brick {
 
   int64_t storage_voxels() const { return storage_dims[0] * storage_dims[1] * storage_dims[2]; }
   const float* scalar() const { return data.get(); }
-  const float* gradient() const { return data.get() + storage_voxels(); }
-  // Memory held: scalar + gradient floats and the empty-space distance bytes.
+  // Float32 gradients only (null otherwise).
+  const float* gradient() const {
+    return gradient_encoding == GradientEncoding::Float32 ? data.get() + storage_voxels()
+                                                          : nullptr;
+  }
+  // Memory held: scalar, gradient and the empty-space distance bytes.
   size_t bytes() const {
-    return data ? size_t(storage_voxels()) * kBytesPerStoredVoxel : 0;
+    return data ? size_t(storage_voxels()) * size_t(brick_bytes_per_voxel(gradient_encoding))
+                : 0;
   }
 };
 
@@ -127,7 +176,8 @@ class BrickedVolume {
   // both must outlive the volume.
   BrickedVolume(const VolumeSource& source, const BrickLayout& layout,
                 const TransparencyTest& transparent, int threads = 1,
-                BrickStorage storage = BrickStorage::Resident);
+                BrickStorage storage = BrickStorage::Resident,
+                GradientEncoding gradient = GradientEncoding::Float32);
   ~BrickedVolume();
   BrickedVolume(const BrickedVolume&) = delete;
   BrickedVolume& operator=(const BrickedVolume&) = delete;
@@ -135,6 +185,7 @@ class BrickedVolume {
   const BrickLayout& layout() const { return layout_; }
   const VolumeInfo& info() const { return info_; }
   BrickStorage storage() const { return storage_; }
+  GradientEncoding gradient_encoding() const { return gradient_; }
   // The brick's metadata (geometry, value range, culled); its data only when Resident.
   const Brick& brick(int64_t id) const { return bricks_[size_t(id)]; }
   const std::vector<Brick>& bricks() const { return bricks_; }
@@ -153,28 +204,35 @@ class BrickedVolume {
   void build_data(const TransparencyTest& transparent, Brick& b,
                   const std::vector<float>& scratch, const Box3i& read) const;
   void build_empty_distance(const TransparencyTest& transparent, Brick& b) const;
+  uint64_t brick_bytes(const Brick& b) const {
+    return uint64_t(b.storage_voxels()) * uint64_t(brick_bytes_per_voxel(gradient_));
+  }
   BrickRef build_streamed(int64_t id) const;
 
   BrickLayout layout_;
   VolumeInfo info_;
   BrickStorage storage_ = BrickStorage::Resident;
+  GradientEncoding gradient_ = GradientEncoding::Float32;
   std::vector<Brick> bricks_;
   std::unique_ptr<Budget> budget_;
   std::unique_ptr<Store> store_;  // Streamed only
 };
 
-// Memory a render needs for the bricks of a volume: each brick stores a float scalar and a
-// float xyz gradient (16 B) per stored voxel; a brick stores its domain (brick_size + 1 voxels
+// Memory a render needs for the bricks of a volume: each brick stores a float scalar, the
+// gradient and an empty-distance byte per stored voxel (brick_bytes_per_voxel: 17 B with float32
+// gradients, 11 B int16, 9 B octahedral16); a brick stores its domain (brick_size + 1 voxels
 // per axis, fewer at the far border) plus `ghost` voxels on each side, clamped to the volume and
 // at least 2 per axis (as BrickLayout above): at most (B + 3)^3 voxels for ghost 1.
 struct BrickMemoryEstimate {
   Index3 counts{0, 0, 0};     // bricks per axis
   int64_t bricks = 0;
   int64_t stored_voxels = 0;  // over all bricks, ghosts included
-  double bytes = 0;           // stored_voxels * kBrickBytesPerVoxel
+  int bytes_per_stored_voxel = 0;  // brick_bytes_per_voxel(encoding)
+  double bytes = 0;           // stored_voxels * bytes_per_stored_voxel
   double bytes_per_voxel = 0;  // bytes / volume voxels
 };
-inline constexpr int kBrickBytesPerVoxel = Brick::kBytesPerStoredVoxel;
-BrickMemoryEstimate estimate_brick_memory(const Index3& dims, int brick_size, int ghost = 1);
+inline constexpr int kBrickBytesPerVoxel = Brick::kBytesPerStoredVoxel;  // float32 gradients
+BrickMemoryEstimate estimate_brick_memory(const Index3& dims, int brick_size, int ghost = 1,
+                                          GradientEncoding gradient = GradientEncoding::Float32);
 
 }  // namespace sortlast

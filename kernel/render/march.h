@@ -75,7 +75,9 @@ struct MarchTotals {
 
 struct BrickView {
   const float* scalar;
-  const float* gradient;
+  const float* gradient;  // Float32 gradients, else null
+  const int16_t* gradient_codes;  // compact gradients (Brick::gradient_codes), else null
+  float gradient_scale;  // Int16: Brick::gradient_scale
   int sx, sy, sz;
   int64_t sxy;
   float lo[3], hi[3];  // clamp bounds for sample positions (local voxel coordinates)
@@ -118,13 +120,15 @@ struct Marcher {
 using MarchFn = void (*)(const Marcher&, const TileImage*, TileImage&, WorkCounters&);
 
 // The vector marcher for this configuration, or null when it does not apply (not trilinear and
-// pre-integrated, a brick too large for 32-bit indices, or a CPU without AVX-512).
+// pre-integrated, compact gradients, a brick too large for 32-bit indices, or a CPU without AVX-512).
 MarchFn pick_vector_march(const Marcher& m);
 // Why pick_vector_march(m) is null, for a user who asked for the vector marcher; null when it
 // is not.
 const char* vector_march_refusal(const Marcher& m);
 // Whether this build has the vector marcher and this CPU runs it.
 bool vector_march_supported();
+inline constexpr const char* kCompactGradients =
+    "it reads float32 gradients only (compact gradients are marched by the scalar marcher)";
 inline constexpr const char* kNoAvx512 =
     "it needs a CPU with AVX-512 (F, BW, VL, DQ, VBMI), FMA and BMI2, and a GCC build for "
     "x86-64, which this host lacks";

@@ -725,6 +725,7 @@ const char* vector_march_refusal(const Marcher& m) {
   if (p.interpolation != Interpolation::Trilinear ||
       p.classification != Classification::Preintegrated || !m.cls.cell_bits)
     return "it marches trilinear, pre-integrated segments only";
+  if (m.brick.gradient_encoding != GradientEncoding::Float32) return kCompactGradients;
   // Lane cell indices are 32-bit.
   const int64_t voxels = int64_t(m.view.sx) * m.view.sy * m.view.sz;
   if (voxels >= std::numeric_limits<int32_t>::max() / 4)
@@ -745,7 +746,9 @@ MarchFn pick_vector_march(const Marcher& m) {
 #else
 
 bool vector_march_supported() { return false; }
-const char* vector_march_refusal(const Marcher&) { return kNoAvx512; }
+const char* vector_march_refusal(const Marcher& m) {
+  return m.brick.gradient_encoding != GradientEncoding::Float32 ? kCompactGradients : kNoAvx512;
+}
 MarchFn pick_vector_march(const Marcher&) { return nullptr; }
 
 #endif

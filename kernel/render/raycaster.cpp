@@ -85,6 +85,10 @@ void check_marcher(const RenderParams& p, const SourceLocation& where) {
     throw UserError(where, "the vector marcher marches trilinear, pre-integrated segments only "
                            "(here " + to_string(p.interpolation) + ", " +
                                to_string(p.classification) + "); use auto or scalar");
+  if (p.gradient != GradientEncoding::Float32)
+    throw UserError(where, std::string("the vector marcher cannot run: ") +
+                               detail::kCompactGradients + " (here render@gradient=" +
+                               to_string(p.gradient) + "); use auto or scalar");
   if (!vector_marcher_available())
     throw UserError(where, std::string("the vector marcher cannot run: ") + detail::kNoAvx512 +
                                "; use auto or scalar");
@@ -181,24 +185,63 @@ template <Interpolation I>
   }
 }
 
-template <Interpolation I>
+// Trilinear interpolation of three channels at a located sample, in the float gradient's order
+// of operations; corner(i, a) is channel a of the cell's corner i (bit 0: +x, bit 1: +y,
+// bit 2: +z).
+template <typename Corner>
+[[gnu::always_inline]] inline void trilinear3(const Sample& s, const Corner& corner, float g[3]) {
+  for (int a = 0; a < 3; ++a) {
+    const float c00 = corner(0, a) + s.wx * (corner(1, a) - corner(0, a));
+    const float c10 = corner(2, a) + s.wx * (corner(3, a) - corner(2, a));
+    const float c01 = corner(4, a) + s.wx * (corner(5, a) - corner(4, a));
+    const float c11 = corner(6, a) + s.wx * (corner(7, a) - corner(6, a));
+    const float c0 = c00 + s.wy * (c10 - c00), c1 = c01 + s.wy * (c11 - c01);
+    g[a] = c0 + s.wz * (c1 - c0);
+  }
+}
+
+// Storage offsets of a cell's eight corners (trilinear3's order).
+struct CornerOffsets {
+  int64_t o[8];
+  explicit CornerOffsets(const BrickView& v) {
+    for (int i = 0; i < 8; ++i) o[i] = (i & 1) + ((i & 2) ? v.sx : 0) + ((i & 4) ? v.sxy : 0);
+  }
+};
+
+// The gradient at a located sample, decoded from the brick's encoding G (brick.h): Int16 codes
+// interpolate as numbers and scale once; octahedral corners decode to unit directions first.
+template <Interpolation I, GradientEncoding G>
 [[gnu::always_inline]] inline void gradient_at(const BrickView& v, const Sample& s, float g[3]) {
-  if constexpr (I == Interpolation::Nearest) {
-    const float* c = v.gradient + 3 * nearest_index(v, s);
-    g[0] = c[0];
-    g[1] = c[1];
-    g[2] = c[2];
+  constexpr bool kNearest = I == Interpolation::Nearest;
+  const int64_t at = kNearest ? nearest_index(v, s) : s.cell;
+  if constexpr (G == GradientEncoding::Float32) {
+    const float* c = v.gradient + 3 * at;
+    if constexpr (kNearest) {
+      g[0] = c[0];
+      g[1] = c[1];
+      g[2] = c[2];
+    } else {
+      const CornerOffsets k(v);
+      trilinear3(s, [&](int i, int a) { return c[3 * k.o[i] + a]; }, g);
+    }
+  } else if constexpr (G == GradientEncoding::Int16) {
+    const int16_t* c = v.gradient_codes + 3 * at;
+    if constexpr (kNearest) {
+      for (int a = 0; a < 3; ++a) g[a] = float(c[a]);
+    } else {
+      const CornerOffsets k(v);
+      trilinear3(s, [&](int i, int a) { return float(c[3 * k.o[i] + a]); }, g);
+    }
+    for (int a = 0; a < 3; ++a) g[a] *= v.gradient_scale;
   } else {
-    const float* c = v.gradient + 3 * s.cell;
-    const int64_t sx = 3 * int64_t(v.sx), sxy = 3 * v.sxy;
-    for (int a = 0; a < 3; ++a) {
-      const float* p = c + a;
-      const float c00 = p[0] + s.wx * (p[3] - p[0]);
-      const float c10 = p[sx] + s.wx * (p[sx + 3] - p[sx]);
-      const float c01 = p[sxy] + s.wx * (p[sxy + 3] - p[sxy]);
-      const float c11 = p[sxy + sx] + s.wx * (p[sxy + sx + 3] - p[sxy + sx]);
-      const float c0 = c00 + s.wy * (c10 - c00), c1 = c01 + s.wy * (c11 - c01);
-      g[a] = c0 + s.wz * (c1 - c0);
+    const int16_t* c = v.gradient_codes + 2 * at;
+    if constexpr (kNearest) {
+      decode_octahedral16(c, g);
+    } else {
+      const CornerOffsets k(v);
+      float n[8][3];
+      for (int i = 0; i < 8; ++i) decode_octahedral16(c + 2 * k.o[i], n[i]);
+      trilinear3(s, [&](int i, int a) { return n[i][a]; }, g);
     }
   }
 }
@@ -346,12 +389,12 @@ struct RayMarch {
 // Blinn-Phong on the segment's colour c at its front sample (ShadingParams); the gradient is
 // read for every shaded segment, the colour changed only where visible and the gradient does
 // not vanish.
-template <Interpolation I>
+template <Interpolation I, GradientEncoding G>
 [[gnu::always_inline]] inline void shade(const Marcher& m, const ScalarRay& r,
                                          const Sample& front, bool visible, Rgba& c) {
   const ShadingParams& sh = m.ctx.params.shading;
   float g[3];
-  gradient_at<I>(m.view, front, g);
+  gradient_at<I, G>(m.view, front, g);
   const float g2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
   if (g2 > 1e-20f && visible) {
     const float cosine = std::abs(g[0] * r.l[0] + g[1] * r.l[1] + g[2] * r.l[2]) / std::sqrt(g2);
@@ -365,7 +408,7 @@ template <Interpolation I>
 
 // Classifies the segment [front, back), shades it and composites it under the ray's pixel;
 // true when the ray stops there (Termination).
-template <Interpolation I, Classification K, bool Shade, Termination Term>
+template <Interpolation I, Classification K, bool Shade, GradientEncoding G, Termination Term>
 [[gnu::always_inline]] inline bool composite_segment(const Marcher& m, const ScalarRay& r,
                                                      const Sample& front, const Sample& back,
                                                      RayMarch& out) {
@@ -373,7 +416,7 @@ template <Interpolation I, Classification K, bool Shade, Termination Term>
   const bool visible = classify<K>(m.cls, front.value, back.value, c);
   if (Shade && (visible || !m.ctx.params.shading_skip)) {
     ++out.shaded;
-    shade<I>(m, r, front, visible, c);
+    shade<I, G>(m, r, front, visible, c);
   }
   if (!visible) return false;
   ++out.visible;
@@ -393,7 +436,7 @@ template <Interpolation I, Classification K, bool Shade, Termination Term>
 
 // Marches one ray's segments front to back: a segment's front sample is its predecessor's back
 // sample, located (and interpolated) once; exactly transparent space is leapt over.
-template <Interpolation I, Classification K, bool Shade, Termination Term>
+template <Interpolation I, Classification K, bool Shade, GradientEncoding G, Termination Term>
 [[gnu::always_inline]] inline RayMarch march_ray(const Marcher& m, const ScalarRay& r) {
   const BrickView& view = m.view;
   RayMarch out;
@@ -424,7 +467,7 @@ template <Interpolation I, Classification K, bool Shade, Termination Term>
     weigh(back);
     back.value = value_at<I>(view, back);
     ++out.segments;
-    if (composite_segment<I, K, Shade, Term>(m, r, front, back, out)) break;
+    if (composite_segment<I, K, Shade, G, Term>(m, r, front, back, out)) break;
     front = back;
     have_front = true;
     front_value = true;
@@ -434,7 +477,7 @@ template <Interpolation I, Classification K, bool Shade, Termination Term>
 
 // The scalar marcher: every pixel of the brick's footprint whose ray owns lattice points in the
 // brick and is not skipped as opaque gets its ray set up (scalar_ray) and marched (march_ray).
-template <Interpolation I, Classification K, bool Shade, Termination Term>
+template <Interpolation I, Classification K, bool Shade, GradientEncoding G, Termination Term>
 void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, WorkCounters& wc) {
   const Camera& cam = *m.ctx.camera;
   const RenderParams& p = m.ctx.params;
@@ -456,7 +499,7 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
           continue;
         }
       }
-      const RayMarch ray = march_ray<I, K, Shade, Term>(m, scalar_ray<Term>(m, r, step, shared_t));
+      const RayMarch ray = march_ray<I, K, Shade, G, Term>(m, scalar_ray<Term>(m, r, step, shared_t));
       totals.add_ray(ray);
       out_row[x - rect.x0] = {ray.cr, ray.cg, ray.cb, ray.T};
     }
@@ -464,33 +507,43 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
   totals.add_to(wc, Shade);
 }
 
-template <Interpolation I, Classification K, bool Shade>
+template <Interpolation I, Classification K, bool Shade, GradientEncoding G>
 MarchFn pick_termination(Termination t) {
   switch (t) {
-    case Termination::Off: return &march_brick<I, K, Shade, Termination::Off>;
-    case Termination::Private: return &march_brick<I, K, Shade, Termination::Private>;
-    case Termination::Combined: return &march_brick<I, K, Shade, Termination::Combined>;
+    case Termination::Off: return &march_brick<I, K, Shade, G, Termination::Off>;
+    case Termination::Private: return &march_brick<I, K, Shade, G, Termination::Private>;
+    case Termination::Combined: return &march_brick<I, K, Shade, G, Termination::Combined>;
   }
   return nullptr;
 }
 
+// The gradient's encoding only matters where it is read: with shading on.
 template <Interpolation I, Classification K>
-MarchFn pick_shading(const RenderParams& p) {
-  if (p.shading.enabled) return pick_termination<I, K, true>(p.termination);
-  return pick_termination<I, K, false>(p.termination);
+MarchFn pick_shading(const RenderParams& p, GradientEncoding g) {
+  if (!p.shading.enabled)
+    return pick_termination<I, K, false, GradientEncoding::Float32>(p.termination);
+  switch (g) {
+    case GradientEncoding::Float32:
+      return pick_termination<I, K, true, GradientEncoding::Float32>(p.termination);
+    case GradientEncoding::Int16:
+      return pick_termination<I, K, true, GradientEncoding::Int16>(p.termination);
+    case GradientEncoding::Octahedral16:
+      return pick_termination<I, K, true, GradientEncoding::Octahedral16>(p.termination);
+  }
+  return nullptr;
 }
 
 template <Interpolation I>
-MarchFn pick_classification(const RenderParams& p) {
+MarchFn pick_classification(const RenderParams& p, GradientEncoding g) {
   if (p.classification == Classification::Preintegrated)
-    return pick_shading<I, Classification::Preintegrated>(p);
-  return pick_shading<I, Classification::PostClassification>(p);
+    return pick_shading<I, Classification::Preintegrated>(p, g);
+  return pick_shading<I, Classification::PostClassification>(p, g);
 }
 
-MarchFn pick(const RenderParams& p) {
+MarchFn pick(const RenderParams& p, GradientEncoding g) {
   if (p.interpolation == Interpolation::Trilinear)
-    return pick_classification<Interpolation::Trilinear>(p);
-  return pick_classification<Interpolation::Nearest>(p);
+    return pick_classification<Interpolation::Trilinear>(p, g);
+  return pick_classification<Interpolation::Nearest>(p, g);
 }
 
 }  // namespace
@@ -503,7 +556,10 @@ Marcher make_marcher(const FrameContext& ctx, const Brick& brick) {
   const VolumeInfo& info = ctx.volume->info();
   Marcher m{ctx, brick, {}, {}, {}, {}, p.opaque_transmittance(), -1};
   m.view.scalar = brick.scalar();
+  SL_CHECK(brick.gradient_encoding == p.gradient);
   m.view.gradient = brick.gradient();
+  m.view.gradient_codes = brick.gradient_codes.get();
+  m.view.gradient_scale = brick.gradient_scale;
   m.view.sx = int(brick.storage_dims[0]);
   m.view.sy = int(brick.storage_dims[1]);
   m.view.sz = int(brick.storage_dims[2]);
@@ -573,7 +629,7 @@ void march_rows(const FrameContext& ctx, const Brick& brick, const TileImage* sh
     throw UserError(SourceLocation{"", 0, "render@marcher"},
                     std::string("the vector marcher cannot march brick ") +
                         std::to_string(brick.id) + ": " + detail::vector_march_refusal(m));
-  if (!march) march = pick(p);
+  if (!march) march = pick(p, brick.gradient_encoding);
   const uint64_t rays_before = counters.rays_cast;
   march(m, reads_shared ? shared : nullptr, out, counters);
   if (counters.rays_cast == rays_before) return;

@@ -32,7 +32,7 @@ Renderer::Renderer(const VolumeSource& source, TransferFunction tf, const Render
   const BrickLayout layout(info.dims, options_.brick_size, options_.ghost);
   const auto t1 = std::chrono::steady_clock::now();
   volume_ = std::make_unique<BrickedVolume>(source, layout, transparent, options_.build_threads,
-                                            options_.bricks);
+                                            options_.bricks, options_.params.gradient);
   brick_build_s_ = seconds_since(t1);
 }
 

@@ -60,6 +60,9 @@ void parse_render(const XmlElement& e, SceneSpec& s) {
   const std::string bricks =
       e.choice("bricks", {"resident", "streamed"}, to_string(s.renderer.bricks));
   s.renderer.bricks = parse_brick_storage(bricks, e.where("bricks"));
+  const std::string gradient = e.choice("gradient", {"float32", "int16", "octahedral16"},
+                                        to_string(p.gradient));
+  p.gradient = parse_gradient_encoding(gradient, e.where("gradient"));
   p.interpolation = e.choice("interpolation", {"trilinear", "nearest"}, "trilinear") == "trilinear"
                         ? Interpolation::Trilinear
                         : Interpolation::Nearest;

@@ -30,6 +30,7 @@ struct SceneOverrides {
   std::string termination;                 // off, private, combined
   std::string marcher;                     // auto, scalar, vector
   std::string bricks;                      // resident, streamed (render@bricks)
+  std::string gradient;                    // float32, int16, octahedral16 (render@gradient)
   std::string shading_skip, skip_opaque, shading, empty_skip;  // on, off
 };
 

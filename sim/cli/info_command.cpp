@@ -22,6 +22,7 @@ struct InfoOptions {
   std::string dataset;
   std::vector<std::string> options;
   int brick_size = 32;
+  std::string gradient = "float32";
 };
 
 double seconds_since(std::chrono::steady_clock::time_point t0) {
@@ -33,7 +34,9 @@ void run_info(const InfoOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   const std::unique_ptr<VolumeSource> source = open_dataset(spec);
   const double load = seconds_since(t0);
-  std::fputs(describe_dataset(*source, o.brick_size).c_str(), stdout);
+  const GradientEncoding gradient =
+      parse_gradient_encoding(o.gradient, SourceLocation{"<command line>", 0, "--gradient"});
+  std::fputs(describe_dataset(*source, o.brick_size, gradient).c_str(), stdout);
   if (dynamic_cast<const ProceduralSource*>(source.get())) {
     // Time a slab through the centre (the shell, the body), about 2 M voxels: one core.
     const VolumeInfo& info = source->info();
@@ -72,6 +75,10 @@ void add_info_command(CLI::App& app) {
                   "header spacing size seed octaves fill window resample allow_nonfinite");
   cmd->add_option("--brick-size", options->brick_size, "brick edge in voxels (default 32)")
       ->check(CLI::Range(1, 1 << 16));
+  cmd->add_option("--gradient", options->gradient,
+                  "gradient encoding of the bricks: float32 (default), int16, octahedral16 "
+                  "(render@gradient)")
+      ->check(CLI::IsMember({"float32", "int16", "octahedral16"}));
   cmd->callback([options] { run_info(*options); });
 }
 

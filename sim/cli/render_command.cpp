@@ -51,10 +51,12 @@ void run(const RenderOptions& o) {
               (long long)info.dims[2], to_string(info.type).c_str(), info.spacing[0],
               info.spacing[1], info.spacing[2], load_s);
   std::printf("bricks       %lld of %lld kept (%lld culled), %.1f MiB, %.2f B per owned voxel, "
-              "%s, build %.3f s\n",
+              "%s, %s gradients (%d B per stored voxel), build %.3f s\n",
               (long long)bs.kept, (long long)bs.bricks, (long long)bs.culled,
               double(bs.bytes) / (1 << 20), bs.bytes_per_voxel(),
-              to_string(scene.renderer.bricks).c_str(), renderer.brick_build_s());
+              to_string(scene.renderer.bricks).c_str(),
+              to_string(scene.renderer.params.gradient).c_str(),
+              brick_bytes_per_voxel(scene.renderer.params.gradient), renderer.brick_build_s());
   const RenderParams& p = scene.renderer.params;
   std::printf("render       step %.4g mm, %s, %s (table %d, %.3f s), shading %s%s, termination %s, "
               "threshold %.6f, %d thread(s), %dx%d\n",
@@ -125,6 +127,9 @@ void add_render_command(CLI::App& app) {
                   "resident (every brick built first) or streamed (built when rendered; "
                   "render@bricks)")
       ->check(CLI::IsMember({"resident", "streamed"}));
+  cmd->add_option("--gradient", opts->scene.gradient,
+                  "float32 (exact), int16 or octahedral16 (compact; render@gradient)")
+      ->check(CLI::IsMember({"float32", "int16", "octahedral16"}));
   cmd->add_option("--marcher", opts->scene.marcher,
                   "auto (AVX-512 where it applies), scalar or vector (render@marcher)")
       ->check(CLI::IsMember({"auto", "scalar", "vector"}));

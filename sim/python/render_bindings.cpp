@@ -81,6 +81,7 @@ const RenderKey kRenderKeys[] = {
     {"termination", &SceneOverrides::termination},
     {"marcher", &SceneOverrides::marcher},
     {"bricks", &SceneOverrides::bricks},
+    {"gradient", &SceneOverrides::gradient},
     {"shading", &SceneOverrides::shading},
     {"shading_skip", &SceneOverrides::shading_skip},
     {"skip_opaque", &SceneOverrides::skip_opaque},
@@ -241,7 +242,8 @@ generator or file) and dataset_options (dict of <dataset> keys), projection ('pe
 ((width, height) pixels), step (in step_unit) and step_unit ('voxel', 'mm'), brick_size
 (voxels), threads, table_size (bins), interpolation ('trilinear', 'nearest'), classification
 ('preintegrated', 'post'), termination ('off', 'private', 'combined'), marcher ('auto',
-'scalar', 'vector'), bricks ('resident', 'streamed'), and shading, shading_skip, skip_opaque,
+'scalar', 'vector'), bricks ('resident', 'streamed'), gradient ('float32', 'int16',
+'octahedral16'), and shading, shading_skip, skip_opaque,
 empty_skip (bool or 'on'/'off').
 
 Returns (image, counters): image is a float32 array (height, width, 4) of premultiplied RGBA

@@ -142,10 +142,14 @@ numpy view. Axes: dims and spacing are (x, y, z); numpy arrays are indexed [z, y
           "for generators this evaluates the whole field).")
       .def(
           "describe",
-          [](const VolumeSource& s, int brick_size) { return describe_dataset(s, brick_size); },
-          py::arg("brick_size") = 32,
+          [](const VolumeSource& s, int brick_size, const std::string& gradient) {
+            return describe_dataset(s, brick_size,
+                                    parse_gradient_encoding(gradient, {"describe", 0, "gradient"}));
+          },
+          py::arg("brick_size") = 32, py::arg("gradient") = "float32",
           "Several lines as `sortlast info` prints: dims, type, spacing, range, bricks and the "
-          "memory they need at brick_size (voxels).")
+          "memory they need at brick_size (voxels) with gradient ('float32', 'int16', "
+          "'octahedral16').")
       .def("__repr__", [](const VolumeSource& s) {
         const VolumeInfo& i = s.info();
         return "<sortlast." + std::string(dynamic_cast<const Volume*>(&s) ? "Volume" : "VolumeSource") +
