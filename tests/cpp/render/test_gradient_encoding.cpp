@@ -266,6 +266,44 @@ TEST_CASE("compact gradients on a linear field: both interpolations within the d
   }
 }
 
+// A distance field (one shell of a sphere) has gradients of nearly one magnitude whose direction
+// turns across every cell: interpolating unit directions is then nearly interpolating gradients,
+// so a corner decoded from the wrong voxel shows, while the right ones stay near the bound.
+TEST_CASE("compact gradients on a sphere: trilinear directions from the right corners",
+          "[render][gradient]") {
+  const Index3 dims{24, 24, 24};
+  std::vector<float> v(size_t(dims[0] * dims[1] * dims[2]));
+  size_t n = 0;
+  for (int64_t z = 0; z < dims[2]; ++z)
+    for (int64_t y = 0; y < dims[1]; ++y)
+      for (int64_t x = 0; x < dims[0]; ++x) {
+        const double dx = double(x) - 11.3, dy = double(y) - 11.6, dz = double(z) - 11.4;
+        v[n++] = float(0.5 + (std::sqrt(dx * dx + dy * dy + dz * dz) - 7.0) / 40.0);
+      }
+  const ValueWindow window{0.0, 1.0};
+  const auto volume = Volume::from_floats(dims, {1, 1, 1}, std::move(v), &window);
+  const Camera camera = test::orbit_camera(volume->info(), 35, 25, 48, 48);
+  const TransferFunction shell({{0.45, 0.9f, 0.6f, 0.3f, 0.0f}, {0.5, 0.9f, 0.6f, 0.3f, 0.4f},
+                                {0.55, 0.9f, 0.6f, 0.3f, 0.0f}},
+                               1.0);
+  auto frame = [&](GradientEncoding g) {
+    RendererOptions o = test::renderer_options(0.5, 8, false);
+    o.params.gradient = g;
+    return render(Renderer(*volume, shell, o), camera);
+  };
+  const Frame exact = frame(GradientEncoding::Float32);
+  REQUIRE(exact.work.lit_segments > 1000);
+  const ShadingParams sh;
+  const double gain = sh.diffuse + sh.specular * sh.power;
+  for (auto [g, angle] : {std::pair{GradientEncoding::Int16, 0.8660254 / 32767.0},
+                          std::pair{GradientEncoding::Octahedral16, kOctahedralMaxAngle}}) {
+    INFO(to_string(g));
+    // Measured 3.0e-6 (int16) and 1.8e-5 (octahedral16); the z corners swapped in the
+    // octahedral decoding give 9.3e-3.
+    CHECK(colour_error(frame(g).image, exact.image) <= gain * angle);
+  }
+}
+
 TEST_CASE("compact gradients: streamed bricks render the resident image", "[render][gradient]") {
   const GradientScene s;
   for (GradientEncoding g : {GradientEncoding::Int16, GradientEncoding::Octahedral16}) {
