@@ -13,8 +13,8 @@ pipeline against the 8-bit transport (each node quantizes its partial image) on 
 float frame, bytes sent and simulated frame time (termination off, so that the float pipeline is
 exact to rounding at every node count). The float errors include the clamping of premultiplied
 colours above 1 (shading gain) that 8-bit transport implies; the 8-bit errors are what the final
-frame shows. Gradient: every shipped scene (experiments/scenes/*.xml) with each gradient
-encoding (render@gradient: float32, int16, octahedral16), its bytes per stored voxel, its error
+frame shows. Gradient: every shipped scene (experiments/scenes/*.xml; --quick: the supernova's) with each
+gradient encoding (render@gradient: float32, int16, octahedral16), its bytes per stored voxel, its error
 against float32 gradients and against the reference, and its render time relative to float32
 (medians of --repeats interleaved frames, one thread).
 
@@ -160,15 +160,18 @@ def pareto_plot(rows: list[dict], out: Path) -> Path:
 
 GRADIENTS = ("float32", "int16", "octahedral16")
 # Bytes per stored voxel (kernel/render/brick.h, brick_bytes_per_voxel): scalar, gradient and
-# empty-space distance. tests/python/test_render.py checks these against `sortlast info`.
+# empty-space distance; tests/python/test_render.py checks the same figures against `sortlast
+# info`'s lines.
 BYTES_PER_STORED_VOXEL = {"float32": 17, "int16": 11, "octahedral16": 9}
-QUICK_SIZES = {"head-ct": "head-ct-256"}  # --quick: the 256^3 head CT, generators at 48^3
 
 
 def gradients(quick: bool, repeats: int, threads: int) -> list[dict]:
     size = (64, 48) if quick else (256, 192)
     rows = []
-    for scene in sorted((REPO / "experiments" / "scenes").glob("*.xml")):
+    scenes = sorted((REPO / "experiments" / "scenes").glob("*.xml"))
+    if quick:  # the structure only, in a second or two: one generated scene
+        scenes = [s for s in scenes if s.stem == "supernova"]
+    for scene in scenes:
         common = dict(size=size)
         if quick:
             common.update(_quick_dataset(scene))
@@ -201,13 +204,10 @@ def gradients(quick: bool, repeats: int, threads: int) -> list[dict]:
 
 
 def _quick_dataset(scene: Path) -> dict:
-    """--quick: a scene's dataset at a small size (the scene's own transfer function and view)."""
+    """--quick: a generated scene's dataset at 48^3 (its own transfer function and view)."""
     text = scene.read_text()
-    if 'generator="' in text:
-        generator = text.split('generator="', 1)[1].split('"', 1)[0]
-        return {"dataset": generator, "dataset_options": {"size": 48, "seed": 1}}
-    name = text.split('<dataset name="', 1)[1].split('"', 1)[0]
-    return {"dataset": QUICK_SIZES.get(name, name)}
+    generator = text.split('generator="', 1)[1].split('"', 1)[0]
+    return {"dataset": generator, "dataset_options": {"size": 48, "seed": 1}}
 
 
 def gradient_answer(rows: list[dict]) -> list[str]:

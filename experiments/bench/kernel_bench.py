@@ -6,6 +6,8 @@ default scene (experiments/scenes/default.xml with --dataset head-ct-256):
   trilinear        trilinear interpolation, shading skip on (the default kernel)
   nearest          nearest-neighbour interpolation, shading skip on
   no-shading-skip  trilinear, every segment shaded (--shading-skip off)
+and, when named in --variants, trilinear with compact gradients (--gradient int16, octahedral16;
+their speed against float32 is then one of the ratios)
 Each run renders --frames frames with the camera turning 1 degree between them; the first frame
 is a warm-up and is discarded. Runs are interleaved: each repeat visits every configuration once
 (round robin, the order rotated from one repeat to the next), so machine noise hits all alike.
@@ -32,11 +34,15 @@ from pathlib import Path
 from experiments.bench import benchlib as bl
 
 VARIANTS = {
-    # name: (interpolation, shading skip)
-    "trilinear": ("trilinear", "on"),
-    "nearest": ("nearest", "on"),
-    "no-shading-skip": ("trilinear", "off"),
+    # name: (interpolation, shading skip, gradient encoding)
+    "trilinear": ("trilinear", "on", "float32"),
+    "nearest": ("nearest", "on", "float32"),
+    "no-shading-skip": ("trilinear", "off", "float32"),
+    # Compact gradients (render@gradient), not run unless named in --variants.
+    "int16": ("trilinear", "on", "int16"),
+    "octahedral16": ("trilinear", "on", "octahedral16"),
 }
+DEFAULT_VARIANTS = ("trilinear", "nearest", "no-shading-skip")
 
 
 @dataclass(frozen=True)
@@ -53,6 +59,10 @@ class Config:
     def shading_skip(self) -> str:
         return VARIANTS[self.variant][1]
 
+    @property
+    def gradient(self) -> str:
+        return VARIANTS[self.variant][2]
+
     def label(self) -> str:
         return f"step {self.step:g}, {self.threads}t, {self.variant}"
 
@@ -61,6 +71,7 @@ class Config:
                 "--step", f"{self.step:g}", "--step-unit", "voxel",
                 "--threads", str(self.threads),
                 "--interpolation", self.interpolation, "--shading-skip", self.shading_skip,
+                "--gradient", self.gradient,
                 "--frames", str(a.frames), "--azimuth-increment", f"{a.azimuth_increment:g}"]
 
 
@@ -80,8 +91,9 @@ def argument_parser():
     p.add_argument("--dataset", default="head-ct-256", help="--dataset passed to sortlast")
     p.add_argument("--steps", default="0.5,0.25", help="steps in voxels, comma-separated")
     p.add_argument("--threads", default="1,2", help="thread counts, comma-separated")
-    p.add_argument("--variants", default=",".join(VARIANTS),
-                   help="variants, comma-separated, from: " + ", ".join(VARIANTS))
+    p.add_argument("--variants", default=",".join(DEFAULT_VARIANTS),
+                   help="variants, comma-separated, from: " + ", ".join(VARIANTS) +
+                   " (default: " + ", ".join(DEFAULT_VARIANTS) + ")")
     p.add_argument("--azimuth-increment", type=float, default=1.0,
                    help="camera turn between frames, degrees")
     p.add_argument("--warmup", type=int, default=1, help="frames discarded at the start of a run")
@@ -243,6 +255,12 @@ def derived_ratios(a, runs, steps, threads, variants):
             for t in threads:
                 add_ratio("nearest speedup", f"step {s:g}, {t}t",
                           Config(s, t, "trilinear"), Config(s, t, "nearest"))
+    for g in ("int16", "octahedral16"):  # > 1: the compact encoding renders faster
+        if g in variants and "trilinear" in variants:
+            for s in steps:
+                for t in threads:
+                    add_ratio(f"{g} speed vs float32", f"step {s:g}, {t}t",
+                              Config(s, t, "trilinear"), Config(s, t, g))
     if len(steps) >= 2 and "trilinear" in variants:
         s0, s1 = steps[0], steps[1]
         for t in threads:

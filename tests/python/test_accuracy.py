@@ -1,6 +1,7 @@
 """The speed-against-error tool's reduced run (experiments/accuracy.py --quick): every study row
 is there with finite errors, errors shrink with the step, the float transport stays exact at
-every node count while the 8-bit transport's error grows with it. Structure, not timings."""
+every node count while the 8-bit transport's error grows with it, every gradient encoding has
+its row. Structure, not timings."""
 
 from __future__ import annotations
 
@@ -48,6 +49,18 @@ def test_float_transport_is_exact_and_8bit_error_grows(out: Path) -> None:
     assert eights[0][2] <= 1 and eights[-1][2] > eights[0][2]
     assert eights[-1][1] > eights[0][1]
     assert (out / "transport.png").exists()
+
+
+def test_gradient_rows_price_each_encoding(out: Path) -> None:
+    g = {r["gradient"]: r for r in rows(out / "gradient.csv")}
+    assert set(g) == set(accuracy.GRADIENTS)
+    assert [int(g[e]["bytes_per_stored_voxel"]) for e in accuracy.GRADIENTS] == [17, 11, 9]
+    assert float(g["float32"]["float32_max_abs"]) == 0
+    # int16 is within a small fraction of an 8-bit step; octahedral16 (directions interpolated)
+    # differs visibly.
+    assert 0 < float(g["int16"]["float32_max_abs"]) < 0.5 / 255
+    assert float(g["octahedral16"]["float32_max_abs"]) > float(g["int16"]["float32_max_abs"])
+    assert "## Compact gradients" in (out / "accuracy.md").read_text()
 
 
 def test_an_existing_result_is_not_overwritten(out: Path) -> None:

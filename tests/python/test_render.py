@@ -60,6 +60,26 @@ def test_streamed_bricks_render_the_resident_image(smooth_volume):
         sortlast.render(bricks="paged", **settings)
 
 
+def test_compact_gradients_change_colour_only(smooth_volume):
+    settings = dict(volume=smooth_volume, transfer_function=shells_tf(), brick_size=8,
+                    step=0.5, step_unit="mm", azimuth=20, elevation=30, size=(64, 48), threads=2)
+    exact, a = sortlast.render(**settings)
+    a.pop("render_s")
+    for gradient in ("int16", "octahedral16"):
+        image, b = sortlast.render(gradient=gradient, **settings)
+        b.pop("render_s")
+        assert a == b, gradient
+        assert np.array_equal(image[..., 3], exact[..., 3]), gradient
+        assert 0 < float(np.abs(image - exact).max()) < 0.1, gradient
+    with pytest.raises(sortlast.UserError, match="--gradient"):
+        sortlast.render(gradient="int8", **settings)
+    # `sortlast info`'s lines: the bytes of the chosen encoding (experiments/accuracy.py's table).
+    for gradient, size in {"float32": 17, "int16": 11, "octahedral16": 9}.items():
+        assert f"({size} B per stored voxel" in smooth_volume.describe(8, gradient), gradient
+    with pytest.raises(sortlast.UserError, match="gradient"):
+        smooth_volume.describe(8, "float16")
+
+
 def test_head_ct_scene_renders_to_numpy_without_a_copy():
     image, counters = sortlast.render(DEFAULT_SCENE, size=(128, 96), threads=2)
     assert image.shape == (96, 128, 4) and image.dtype == np.float32
