@@ -13,13 +13,14 @@ pipeline against the 8-bit transport (each node quantizes its partial image) on 
 float frame, bytes sent and simulated frame time (termination off, so that the float pipeline is
 exact to rounding at every node count). The float errors include the clamping of premultiplied
 colours above 1 (shading gain) that 8-bit transport implies; the 8-bit errors are what the final
-frame shows. Gradient: every shipped scene (experiments/scenes/*.xml; --quick: the supernova's) with each
-gradient encoding (render@gradient: float32, int16, octahedral16), its bytes per stored voxel, its error
-against float32 gradients and against the reference, and its render time relative to float32
-(medians of --repeats interleaved frames, one thread).
+frame shows. Gradient: every shipped scene (experiments/scenes/*.xml; --quick: the
+supernova's) with each gradient encoding (render@gradient: float32, int16, octahedral16), its
+bytes per stored voxel, its error against float32 gradients and against the reference, and its
+render time relative to float32 (medians of --repeats interleaved frames, one thread).
 
 Writes OUT/accuracy.md (tables, the answers, plots), OUT/study.csv, OUT/transport.csv,
-OUT/gradient.csv and OUT/*.png; refuses an OUT that already holds accuracy.md. --quick: tiny volumes and images.
+OUT/gradient.csv and OUT/*.png; refuses an OUT that already holds accuracy.md. --quick: tiny
+volumes and images.
 """
 from __future__ import annotations
 

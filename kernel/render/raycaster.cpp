@@ -499,7 +499,8 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
           continue;
         }
       }
-      const RayMarch ray = march_ray<I, K, Shade, G, Term>(m, scalar_ray<Term>(m, r, step, shared_t));
+      const RayMarch ray =
+          march_ray<I, K, Shade, G, Term>(m, scalar_ray<Term>(m, r, step, shared_t));
       totals.add_ray(ray);
       out_row[x - rect.x0] = {ray.cr, ray.cg, ray.cb, ray.T};
     }

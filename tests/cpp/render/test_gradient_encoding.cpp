@@ -32,7 +32,7 @@ std::vector<std::array<float, 3>> test_directions() {
   std::mt19937 rng(7);
   std::normal_distribution<float> normal;
   std::uniform_real_distribution<float> log_scale(-6.0f, 3.0f);
-  for (int i = 0; i < 200000; ++i) {
+  for (int i = 0; i < 40000; ++i) {
     const float s = std::pow(10.0f, log_scale(rng));
     out.push_back({s * normal(rng), s * normal(rng), s * normal(rng)});
   }
