@@ -1,6 +1,7 @@
-// `sortlast info DATASET [key=value ...] [--brick-size N]`: loads a dataset the way a render
-// would and prints what it is and what rendering it costs: dims, type, spacing, value range,
-// window, bricks at the brick size, the memory all bricks need, and the load time. For a
+// `sortlast info DATASET [key=value ...] [--brick-size N] [--gradient ENCODING]`: loads a dataset
+// the way a render would and prints what it is and what rendering it costs: dims, type, spacing,
+// value range, window, bricks at the brick size, the memory all bricks need with that gradient
+// encoding (render@gradient), and the load time. For a
 // generator, whose voxels are only made when bricks are built, it also measures the generation
 // rate on a slab through the centre.
 #include <algorithm>
