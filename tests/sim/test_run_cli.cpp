@@ -586,3 +586,25 @@ TEST_CASE("run with streamed bricks gives the resident run's rows and images",
     CHECK(file_bytes(dir / "resident" / exr) == file_bytes(dir / "streamed" / exr));
   }
 }
+
+TEST_CASE("a sweep over render@gradient builds each encoding's bricks", "[sim][run][gradient]") {
+  // Configurations that differ only in the gradient encoding must not share a scene's bricks
+  // (the runner's scene key): the compact one then shades differently with the same work.
+  const fs::path dir = scratch("gradient");
+  const std::string scene =
+      "  <dataset generator=\"supernova\" size=\"32\" seed=\"2\"/>\n"
+      "  <transfer_function preset=\"isosurfaces\" centres=\"0.5 0.8\" half_width=\"0.06\""
+      " opacity=\"0.15\" unit_length=\"1\"/>\n"
+      "  <image width=\"48\" height=\"32\"/>\n"
+      "  <render step=\"0.5\" brick_size=\"8\"/>\n";
+  const fs::path xml = write_experiment(dir, "gradient", scene, "nodes=\"2\" cores_per_node=\"1\"",
+                                        sweep({{"render@gradient", "float32 octahedral16"}}));
+  std::string log;
+  json rows = run_rows(xml.string() + " --images", dir / "out", log, 2);
+  REQUIRE(rows.size() == 2);
+  CHECK(rows[0].at("bricks_rendered").get<uint64_t>() > 10);
+  CHECK(rows[0].at("segments") == rows[1].at("segments"));
+  CHECK(rows[0].at("shaded_segments") == rows[1].at("shaded_segments"));
+  CHECK(file_bytes(dir / "out" / "images/config-0.exr") !=
+        file_bytes(dir / "out" / "images/config-1.exr"));
+}
