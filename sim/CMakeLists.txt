@@ -2,7 +2,8 @@
 # nowhere below kernel/ (kernel/CMakeLists.txt checks that). The transports of the kernel's
 # Communicator live in transport/ (SimGrid always, MPI when built), the MPI backend in mpi/.
 file(GLOB SORTLAST_SIM_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
-add_library(sortlast_sim STATIC ${SORTLAST_SIM_SOURCES} transport/simgrid_communicator.cpp)
+add_library(sortlast_sim STATIC ${SORTLAST_SIM_SOURCES} transport/simgrid_communicator.cpp
+  transport/flow_queues.cpp)
 target_compile_options(sortlast_sim PRIVATE ${SORTLAST_ARCH_FLAGS})
 set_target_properties(sortlast_sim PROPERTIES POSITION_INDEPENDENT_CODE ON)
 # SimGrid's public headers include Boost ones, hence Boost::headers as a public dependency.

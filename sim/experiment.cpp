@@ -53,6 +53,7 @@ const std::vector<std::pair<std::string, std::vector<std::string>>>& settable_fi
       {"compositing", {"compression", "transport", "algorithm", "k", "encoding"}},
       {"occlusion", {"enabled", "threshold", "timing", "band_rows"}},
       {"frames", {"count", "azimuth_increment", "pipelined"}},
+      {"simulation", {"fidelity"}},
       {"cost_model", {"file"}},
   };
   return fields;
@@ -403,7 +404,8 @@ std::vector<SweepParam> parse_sweep(const XmlElement& sweep, bool named_transfer
 
 // Columns of the results that hold text; every other column is a number.
 bool is_text_column(const std::string& c) {
-  return c == "compression" || c == "transport" || c == "occlusion" || c == "transfer_function";
+  return c == "compression" || c == "transport" || c == "occlusion" ||
+         c == "transfer_function" || c == "fidelity";
 }
 
 std::vector<PaperValue> parse_paper(const XmlElement& root, const std::vector<SweepParam>& sweep) {
@@ -489,7 +491,7 @@ void parse_compositing(const XmlElement& e, CompositingSpec& out) {
   }
 }
 
-// <occlusion> and <frames>.
+// <occlusion>, <simulation> and <frames>.
 void parse_occlusion_and_frames(const XmlElement& root, Configuration& c) {
   if (const XmlElement e = root.child("occlusion")) {
     c.occlusion.enabled = e.boolean("enabled", c.occlusion.enabled);
@@ -497,6 +499,9 @@ void parse_occlusion_and_frames(const XmlElement& root, Configuration& c) {
     c.occlusion.band_timing = e.choice("timing", {"brick", "band"}, "brick") == "band";
     c.occlusion.band_rows = bounded_int(e, "band_rows", c.occlusion.band_rows, 1, 1000000);
   }
+  if (const XmlElement e = root.child("simulation"))
+    c.fidelity = parse_fidelity(e.choice("fidelity", {"full", "balanced", "fast"},
+                                         to_string(kDefaultFidelity)));
   if (const XmlElement e = root.child("frames")) {
     c.frames.count = bounded_int(e, "count", c.frames.count, 1, 1000000);
     c.frames.azimuth_increment_deg = e.number("azimuth_increment", 0.0);

@@ -13,6 +13,7 @@
 #include "kernel/cluster/fragment_codec.h"
 #include "kernel/cluster/strategies/registry.h"
 #include "kernel/scene/scene.h"
+#include "sim/fidelity.h"
 #include "sim/platform.h"
 
 namespace sortlast::sim {
@@ -77,6 +78,8 @@ struct Configuration {
   CompositingSpec compositing;
   OcclusionSpec occlusion;
   FramesSpec frames;
+  // <simulation fidelity=...>: which modelling choices the simulator makes (sim/fidelity.h).
+  Fidelity fidelity = kDefaultFidelity;
   // The sweep's values for this configuration, in sweep order, e.g. {"nodes", "8"}: they label
   // the results row.
   std::vector<std::pair<std::string, std::string>> labels;

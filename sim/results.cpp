@@ -52,6 +52,7 @@ const std::vector<Column>& head_columns() {
       {"transport", [](const ResultRow& r) { return Cell(r.transport); }},
       {"occlusion", [](const ResultRow& r) { return Cell(r.occlusion); }},
       {"transfer_function", [](const ResultRow& r) { return Cell(r.transfer_function); }},
+      {"fidelity", [](const ResultRow& r) { return Cell(r.fidelity); }},
       {"step_mm", [](const ResultRow& r) { return Cell(r.step_mm); }},
       {"width", [](const ResultRow& r) { return Cell(int64_t(r.width)); }},
       {"height", [](const ResultRow& r) { return Cell(int64_t(r.height)); }},
@@ -322,7 +323,7 @@ bool any_row_differs(const Table& t, const char* column, const std::string& valu
 void add_configuration_columns(const Table& t, MarkdownLayout& layout) {
   layout.main = {"processors", "nodes", "cores_per_node", "algorithm", "compression",
                  "occlusion", "transfer_function"};
-  for (const char* name : {"backend", "step_mm", "width", "height"}) {
+  for (const char* name : {"backend", "fidelity", "step_mm", "width", "height"}) {
     if (!layout.measured && std::string_view(name) == "backend") continue;
     const size_t c = size_t(t.column(name));
     if (same_in_every_row(t, c))
@@ -491,6 +492,7 @@ ResultRow configuration_row(const Configuration& config, double step_mm, int wid
   row.transport = to_string(config.compositing.pixels);
   row.occlusion = config.occlusion.enabled ? "on" : "off";
   row.transfer_function = config.transfer_function_name;
+  row.fidelity = to_string(config.fidelity);
   row.step_mm = step_mm;
   row.width = width;
   row.height = height;
@@ -514,7 +516,8 @@ std::string row_to_json_text(const ResultRow& r) {
       {"processors", r.processors},
       {"algorithm", r.algorithm},
       {"compression", r.compression}, {"transport", r.transport}, {"occlusion", r.occlusion},
-      {"transfer_function", r.transfer_function}, {"step_mm", r.step_mm}, {"width", r.width},
+      {"transfer_function", r.transfer_function}, {"fidelity", r.fidelity},
+      {"step_mm", r.step_mm}, {"width", r.width},
       {"height", r.height}, {"labels", r.labels}, {"frame_time_s", r.frame_time_s},
       {"repeats", r.repeats}, {"frame_time_min_s", r.frame_time_min_s},
       {"frame_time_max_s", r.frame_time_max_s}, {"speedup", r.speedup}, {"render_s", r.render_s},
@@ -545,6 +548,7 @@ ResultRow row_from_json_text(const std::string& text) {
     r.transport = j.at("transport");
     r.occlusion = j.at("occlusion");
     r.transfer_function = j.at("transfer_function");
+    r.fidelity = j.value("fidelity", std::string("full"));  // rows from before the levels
     r.step_mm = j.at("step_mm");
     r.width = j.at("width");
     r.height = j.at("height");

@@ -31,6 +31,9 @@ struct ResultRow {
   std::string transport = "float32";  // fragments' pixels: "float32" or "rgba8" (8-bit)
   std::string occlusion;    // "off" or "on"
   std::string transfer_function;
+  // The simulator's fidelity level (sim/fidelity.h): "full", "balanced" or "fast"; "measured"
+  // for backend "mpi", which models nothing.
+  std::string fidelity = "full";
   double step_mm = 0;
   int width = 0, height = 0;
   std::vector<std::pair<std::string, std::string>> labels;

@@ -110,7 +110,8 @@ bool reference_ignores(const std::string& label) {
 // (the bricks) and the configuration's other sweep values. Within one experiment the sweep
 // values are all that configurations differ by.
 std::string reference_key(const Configuration& c) {
-  std::string key = scene_key(c);
+  // A reference simulated at one level is no reference for another's rows.
+  std::string key = scene_key(c) + "\nfidelity=" + to_string(c.fidelity);
   for (const auto& [label, value] : c.labels)
     if (!reference_ignores(label)) key += "\n" + label + "=" + value;
   return key;

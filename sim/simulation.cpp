@@ -8,6 +8,7 @@
 #include <cstring>
 #include <chrono>
 #include <functional>
+#include <map>
 #include <memory>
 #include <optional>
 #include <string>
@@ -24,12 +25,14 @@
 #include "kernel/cluster/strategies/registry.h"
 #include "kernel/render/compositing.h"
 #include "kernel/render/node_renderer.h"
+#include "kernel/render/opacity_bound.h"
 #include "kernel/render/visibility.h"
 #include "kernel/util/error.h"
 #include "sim/child_process.h"
 #include "sim/network_check.h"
 #include "sim/platform.h"
 #include "sim/timeline.h"
+#include "sim/transport/flow_queues.h"
 #include "sim/transport/simgrid_communicator.h"
 
 namespace sortlast::sim {
@@ -107,6 +110,12 @@ struct Simulation {
   std::vector<std::unique_ptr<Frame>> frames;  // built when first needed
   uint64_t master_bytes_sent = 0, master_bytes_received = 0;
   CompositingPrices prices;  // the planner's ("auto"), from the platform and the cost model
+  // The fidelity level's choices (sim/fidelity.h): whether this run exchanges spans (occlusion
+  // on, and not proven useless by the opacity bound) and, when aggregated, the queues that
+  // carry the compositing transfers.
+  bool exchange_spans = false;
+  bool bands_need_fronts = false;  // band timing only on nodes with a node in front
+  std::unique_ptr<FlowQueues> queues;
 
   int frame_count() const { return int(cameras.size()); }
   Frame& frame(int f);
@@ -155,8 +164,8 @@ Frame& Simulation::frame(int f) {
     node.shared = TileImage(fr->plan.bounding[size_t(i)]);
     node.new_opaque_rows = RowMask(node.shared.rect().y0, node.shared.rect().y1);
     for (const Rect& r : node.footprints) SL_CHECK(node.shared.rect().intersect(r) == r);
-    node.comm = std::make_unique<SimGridCommunicator>(f, i, n + 1, cost);
-    if (config.occlusion.enabled) node.spans = std::make_unique<SpanExchange>(fr->plan, i);
+    node.comm = std::make_unique<SimGridCommunicator>(f, i, n + 1, cost, queues.get());
+    if (exchange_spans) node.spans = std::make_unique<SpanExchange>(fr->plan, i);
     node.render_actors_running = config.cluster.cores_per_node;
   }
   frames[size_t(f)] = std::move(fr);
@@ -195,7 +204,8 @@ void render_actor(Simulation& s, Frame& f, NodeState& node, int core) {
     const Brick& brick = *held;
     WorkCounters brick_work;
     TileImage image;
-    if (s.config.occlusion.enabled && s.config.occlusion.band_timing) {
+    if (s.exchange_spans && s.config.occlusion.band_timing &&
+        (!s.bands_need_fronts || f.plan.rank[size_t(node.id)] > 0)) {
       // Band by band: each band sees the shared buffer after the previous band's cost, so
       // spans received meanwhile reach it.
       image = begin_brick(f.ctx, brick, brick_work);
@@ -392,7 +402,7 @@ void master_actor(Simulation& s) {
   for (int f = 0; f < s.frame_count(); ++f) {
     Frame& fr = s.frame(f);
     const int n = s.config.cluster.nodes;
-    SimGridCommunicator endpoint(f, n, n + 1, s.cost);
+    SimGridCommunicator endpoint(f, n, n + 1, s.cost, s.queues.get());
     RecordingCommunicator comm(endpoint, fr.timeline, kMasterNode, ActorKind::Master);
     comm.set_phases(Phase::Assemble, Phase::WaitTiles);
     s.compositing.begin_master(comm, fr.plan, direct_send_options(s));
@@ -521,6 +531,37 @@ Platform load_run_platform(s4u::Engine& engine, const Configuration& config) {
   return platform;
 }
 
+// The level's choices for this run (sim/fidelity.h). Spans are exchanged with occlusion on
+// unless the level may skip them and the opacity bound proves that no pixel becomes opaque;
+// the compositing transfers are queued (sim/transport/flow_queues.h) from the level's node
+// count on, at the prices of a lone message between two nodes and within one.
+void apply_fidelity(Simulation& s, s4u::Host& master) {
+  const FidelityChoices choices = fidelity_choices(s.config.fidelity);
+  s.bands_need_fronts = choices.bands_only_with_fronts;
+  s.exchange_spans = s.config.occlusion.enabled;
+  if (s.exchange_spans && choices.skip_unneeded_spans) {
+    RenderParams params = s.renderer.options().params;
+    params.skip_opaque = true;  // as every frame's (Simulation::frame)
+    s.exchange_spans = opacity_bound(s.renderer).may_become_opaque(params.opaque_transmittance());
+  }
+  const int n = s.config.cluster.nodes;
+  if (choices.aggregate_flows_from_nodes == 0 || n < choices.aggregate_flows_from_nodes) return;
+  std::map<const s4u::Host*, int> index;
+  std::vector<int> host_of_rank;
+  const auto host_index = [&](const s4u::Host* h) {
+    return index.emplace(h, int(index.size())).first->second;
+  };
+  for (const s4u::Host* h : s.hosts) host_of_rank.push_back(host_index(h));
+  host_of_rank.push_back(host_index(&master));
+  const LinkPrices network{s.prices.latency_s, s.prices.bandwidth_Bps};
+  constexpr double kProbeBytes = 1 << 22;
+  const s4u::Host& h = *s.hosts[0];
+  const double loop_latency = lone_transfer_time(h, h, 0);
+  const LinkPrices loopback{loop_latency,
+                            kProbeBytes / (lone_transfer_time(h, h, kProbeBytes) - loop_latency)};
+  s.queues = std::make_unique<FlowQueues>(std::move(host_of_rank), network, loopback);
+}
+
 }  // namespace
 
 CompositingPrices compositing_prices(const std::vector<s4u::Host*>& hosts,
@@ -591,8 +632,9 @@ SimulationOutput simulate(const Configuration& config, const Renderer& renderer,
   Simulation s{config, renderer, cameras, cost, compositing,
                Decomposition(renderer.volume().layout(), n, config.cluster.where),
                place_nodes(platform, size_t(n), config.cluster.placement), platform.master, {},
-               0, 0, {}};
+               0, 0, {}, false, false, nullptr};
   s.prices = compositing_prices(s.hosts, *platform.master, cost);
+  apply_fidelity(s, *platform.master);
   s.frames.resize(cameras.size());
   for (int i = 0; i < n; ++i)
     s4u::Actor::create("conductor-" + std::to_string(i), s.hosts[size_t(i)],

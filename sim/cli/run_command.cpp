@@ -34,6 +34,7 @@ struct RunOptions {
   int jobs = 1;
   std::string backend = "simgrid";
   std::string shard;  // "", "I/N" or "auto"
+  std::string fidelity;  // "": the experiment's <simulation fidelity>, else balanced
   int repeats = 5;
   int warmup = 1;
 };
@@ -102,7 +103,11 @@ void run(const RunOptions& o) {
   sim::RunSettings settings;
   std::string out = o.out;
   settings.shard = resolve_shard(o, out);
-  const sim::Experiment experiment = sim::load_experiment(o.experiment, o.sets);
+  std::vector<std::string> sets = o.sets;
+  // The level is the experiment's simulation@fidelity, so a file may set it and a journal's
+  // fingerprint (which holds every --set) tells the levels apart.
+  if (!o.fidelity.empty()) sets.push_back("simulation@fidelity=" + o.fidelity);
+  const sim::Experiment experiment = sim::load_experiment(o.experiment, sets);
   settings.out_dir = out;
   for (const std::string& cfg : o.cfgs) settings.engine_args.push_back("--cfg=" + cfg);
   settings.images = o.images;
@@ -156,6 +161,11 @@ void add_run_command(CLI::App& app) {
                   "into --out as shard.json for `sortlast merge`; auto: I and N from mpirun "
                   "(OMPI_COMM_WORLD_*, PMI_*) or a Slurm job array (SLURM_ARRAY_TASK_*). "
                   "{shard} in --out becomes I");
+  cmd->add_option("--fidelity", opts->fidelity,
+                  "full, balanced or fast: which modelling choices the simulator makes "
+                  "(sim/README.md, \"Fidelity levels\"); default: the experiment's "
+                  "<simulation fidelity>, else balanced")
+      ->check(CLI::IsMember({"full", "balanced", "fast"}));
   cmd->add_option("--backend", opts->backend,
                   "simgrid (simulate, the default) or mpi (run for real under mpirun, one rank "
                   "per node, and measure)")

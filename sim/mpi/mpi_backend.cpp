@@ -234,6 +234,7 @@ double frame_start(const std::vector<LocalFrame>& ranks) {
 ResultRow row_of(const Configuration& config, const Camera& camera, double step_mm,
                  const std::vector<std::vector<LocalFrame>>& frames) {
   ResultRow row = configuration_row(config, step_mm, camera.width(), camera.height());
+  row.fidelity = "measured";  // a real run models nothing
   row.backend = "mpi";
   double latency = 0;
   for (const std::vector<LocalFrame>& ranks : frames) {

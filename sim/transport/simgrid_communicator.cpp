@@ -1,5 +1,6 @@
 #include "sim/transport/simgrid_communicator.h"
 
+#include <algorithm>
 #include <string>
 
 #include "kernel/util/error.h"
@@ -16,6 +17,12 @@ void SimGridCommunicator::send(int dest, int tag, std::vector<std::byte> payload
   SL_CHECK(dest >= 0 && dest < size_);
   const uint64_t wire = message_bytes(payload.size());
   count_sent(payload.size());
+  if (queued(tag)) {
+    const double arrival = queues_->carry(rank_, dest, double(wire), s4u::Engine::get_clock());
+    queued_arrival_ = std::max(queued_arrival_, arrival);
+    queues_->deliver(frame_, dest, arrival, Message{rank_, tag, std::move(payload)});
+    return;
+  }
   auto* e = new Envelope{Message{rank_, tag, std::move(payload)}, next_sequence_[{dest, tag}]++};
   s4u::Mailbox* box = mailbox(dest, tag);
   if (tag == kSpanTag)
@@ -27,6 +34,10 @@ void SimGridCommunicator::send(int dest, int tag, std::vector<std::byte> payload
 void SimGridCommunicator::post_receive(int tag, int source, size_t max_bytes) {
   SL_CHECK(source >= 0 && source < size_);
   Posted& p = posted_[tag];
+  if (queued(tag)) {
+    p.expected.emplace(source, max_bytes);
+    return;
+  }
   p.slots.push_back(std::make_unique<Envelope*>(nullptr));
   p.comms.push_back(mailbox(rank_, tag)->get_async<Envelope>(p.slots.back().get()));
   p.expected.emplace(source, max_bytes);
@@ -34,6 +45,10 @@ void SimGridCommunicator::post_receive(int tag, int source, size_t max_bytes) {
 
 void SimGridCommunicator::await(int tag, PollBackoff& backoff) {
   const auto posted = posted_.find(tag);
+  if (posted != posted_.end() && queued(tag) && !posted->second.expected.empty()) {
+    wait_queued(tag);
+    return;
+  }
   if (posted == posted_.end() || posted->second.comms.empty())
     return Communicator::await(tag, backoff);
   s4u::Comm::wait_any(posted->second.comms);
@@ -59,7 +74,53 @@ std::optional<Message> SimGridCommunicator::next_in_order(int tag) {
   return std::nullopt;
 }
 
+// Waits until the earliest message in the inbox of `tag` is due. A timed-out wait counts as
+// due: the clock then stands at the arrival, up to rounding.
+FlowQueues::Inbox& SimGridCommunicator::wait_queued(int tag) {
+  FlowQueues::Inbox& in = queues_->inbox(frame_, rank_, tag);
+  const auto due = [&] {
+    return !in.messages.empty() && in.messages.begin()->first <= s4u::Engine::get_clock();
+  };
+  if (due()) return in;
+  // Made by the receiver, the only actor waiting on this inbox; making them may switch
+  // actors, so the inbox is looked at again under the lock.
+  if (!in.lock) in.lock = s4u::Mutex::create();
+  if (!in.signal) in.signal = s4u::ConditionVariable::create();
+  std::unique_lock lock(*in.lock);
+  while (!due()) {
+    if (in.messages.empty()) {
+      in.signal->wait(lock);
+    } else if (in.signal->wait_until(lock, in.messages.begin()->first) ==
+               std::cv_status::timeout) {
+      break;
+    }
+  }
+  return in;
+}
+
+Message SimGridCommunicator::take_queued(int tag, FlowQueues::Inbox& in) {
+  SL_CHECK(!in.messages.empty());
+  Message m = std::move(in.messages.begin()->second);
+  in.messages.erase(in.messages.begin());
+  Posted& p = posted_[tag];
+  const auto it = p.expected.find(m.source);
+  if (it == p.expected.end() || m.payload.size() > it->second)
+    throw InternalError("SimGridCommunicator rank " + std::to_string(rank_) + ": queued message "
+                        "of " + std::to_string(m.payload.size()) + " bytes with tag " +
+                        std::to_string(tag) + " from rank " + std::to_string(m.source) +
+                        " matches no posted receive");
+  p.expected.erase(it);
+  count_received(m.payload.size());
+  return m;
+}
+
 std::optional<Message> SimGridCommunicator::try_receive(int tag) {
+  if (queued(tag)) {
+    FlowQueues::Inbox& in = queues_->inbox(frame_, rank_, tag);
+    if (in.messages.empty() || in.messages.begin()->first > s4u::Engine::get_clock())
+      return std::nullopt;
+    return take_queued(tag, in);
+  }
   const auto posted = posted_.find(tag);
   if (posted != posted_.end()) {
     if (posted->second.comms.empty()) return std::nullopt;
@@ -111,6 +172,12 @@ void SimGridCommunicator::sleep(std::chrono::microseconds d) {
 }
 
 Message SimGridCommunicator::receive(int tag) {
+  if (queued(tag)) {
+    if (posted_[tag].expected.empty())
+      throw InternalError("SimGridCommunicator rank " + std::to_string(rank_) + ": receive(tag " +
+                          std::to_string(tag) + ") with nothing posted would wait forever");
+    return take_queued(tag, wait_queued(tag));
+  }
   const auto posted = posted_.find(tag);
   if (posted != posted_.end()) {
     if (posted->second.comms.empty())
@@ -148,6 +215,7 @@ Message SimGridCommunicator::take_posted(Posted& p, size_t i) {
 }
 
 void SimGridCommunicator::wait_sent() {
+  if (queued_arrival_ > s4u::Engine::get_clock()) s4u::this_actor::sleep_until(queued_arrival_);
   s4u::Comm::wait_all(pending_);
   pending_.clear();
 }

@@ -16,6 +16,12 @@
 // receive posted by the protocol itself keeps the rendezvous of large MPI messages, which wait
 // for their receive, and the check that every message was expected.
 //
+// With FlowQueues (sim/transport/flow_queues.h; the fidelity levels' aggregated flows), the
+// messages of every tag but the spans' travel through those queues instead of SimGrid flows:
+// send books the links and leaves the message in the destination's inbox with its arrival
+// time; posted receives only record what is expected; wait_sent waits until the last such
+// message has arrived.
+//
 // Every call must come from a SimGrid actor; an endpoint is used by one actor.
 #pragma once
 
@@ -31,6 +37,7 @@
 
 #include "kernel/cluster/communicator.h"
 #include "sim/cost_model.h"
+#include "sim/transport/flow_queues.h"
 
 namespace sortlast::sim {
 
@@ -39,9 +46,10 @@ void execute_ops(double ops);
 
 class SimGridCommunicator final : public Communicator {
  public:
-  // `cost` must outlive the endpoint.
-  SimGridCommunicator(int frame, int rank, int size, const CostModel& cost)
-      : frame_(frame), rank_(rank), size_(size), cost_(cost) {}
+  // `cost` and `queues` (if any) must outlive the endpoint.
+  SimGridCommunicator(int frame, int rank, int size, const CostModel& cost,
+                      FlowQueues* queues = nullptr)
+      : frame_(frame), rank_(rank), size_(size), cost_(cost), queues_(queues) {}
 
   int rank() const override { return rank_; }
   int size() const override { return size_; }
@@ -90,9 +98,14 @@ class SimGridCommunicator final : public Communicator {
   void post_standing(Posted& standing, int tag);
   void hold_arrived(Posted& standing, int tag, size_t i);
   std::optional<Message> next_in_order(int tag);  // the next in send order from any source
+  bool queued(int tag) const { return queues_ && tag != kSpanTag; }
+  FlowQueues::Inbox& wait_queued(int tag);  // until a message of `tag` is due
+  Message take_queued(int tag, FlowQueues::Inbox& in);  // the earliest, checked as posted
 
   int frame_, rank_, size_;
   const CostModel& cost_;
+  FlowQueues* queues_ = nullptr;
+  double queued_arrival_ = 0;  // when the last message sent through queues_ arrives
   std::vector<simgrid::s4u::CommPtr> pending_;  // fragments and tiles sent, maybe not received
   std::map<int, Posted> posted_;                // by tag
   std::map<int, Posted> standing_;              // by tag (their `expected` is unused)

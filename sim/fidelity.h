@@ -1,0 +1,43 @@
+// Fidelity levels of the simulator (`sortlast run --fidelity`, <simulation fidelity=...>): each
+// level is a fixed set of modelling choices, documented with what each can cost in sim/README.md
+// ("Fidelity levels"). `full` is the model as it was before the levels existed; the others
+// model only what the scene needs.
+#pragma once
+
+#include <string>
+#include <string_view>
+
+#include "kernel/util/error.h"
+
+namespace sortlast::sim {
+
+enum class Fidelity { Full, Balanced, Fast };
+inline constexpr Fidelity kDefaultFidelity = Fidelity::Balanced;
+// Where `balanced` starts aggregating the compositing transfers (FidelityChoices): from here
+// on SimGrid's flow sharing costs more host time than the bricks' rendering (sim/README.md,
+// "Fidelity levels", measured), below it the flows are cheap and exact.
+inline constexpr int kBalancedAggregateFrom = 128;
+
+std::string to_string(Fidelity f);  // "full", "balanced", "fast"
+// Accepts "full", "balanced", "fast"; UserError at `where` otherwise.
+Fidelity parse_fidelity(std::string_view name, const SourceLocation& where = {});
+
+struct FidelityChoices {
+  // Skip the span exchange (no comm-actor polling, no end-of-spans messages) and band-level
+  // timing when the opacity bound (kernel/render/opacity_bound.h) proves that no pixel can
+  // become opaque: then no span can ever be sent, and every band renders as the whole brick.
+  bool skip_unneeded_spans = false;
+  // Band-level timing only on nodes with a node in front in visibility order: spans come from
+  // the nodes in front, so the first node's bricks render the same pixels whole, for the same
+  // counted work, in fewer simulation calls. Not exact: the first node's pixels then become
+  // opaque a brick at a time rather than a band at a time, so its spans leave later.
+  bool bands_only_with_fronts = false;
+  // From this many nodes on, fragments and tiles (the posted-receive transfers) are priced by
+  // per-host uplink and downlink queues at the platform's latency and bandwidth
+  // (sim/transport/flow_queues.h) instead of one SimGrid flow each; 0 = never.
+  int aggregate_flows_from_nodes = 0;
+};
+
+FidelityChoices fidelity_choices(Fidelity f);
+
+}  // namespace sortlast::sim

@@ -1,0 +1,46 @@
+#include "sim/transport/flow_queues.h"
+
+#include <algorithm>
+#include <utility>
+
+#include "kernel/util/error.h"
+
+namespace sortlast::sim {
+
+FlowQueues::FlowQueues(std::vector<int> host_of_rank, LinkPrices network, LinkPrices loopback)
+    : host_of_rank_(std::move(host_of_rank)), network_(network), loopback_(loopback) {
+  SL_CHECK_GT(network_.bandwidth_Bps, 0.0);
+  SL_CHECK_GT(loopback_.bandwidth_Bps, 0.0);
+  int hosts = 0;
+  for (int h : host_of_rank_) {
+    SL_CHECK_GE(h, 0);
+    hosts = std::max(hosts, h + 1);
+  }
+  up_.assign(size_t(hosts), 0.0);
+  down_.assign(size_t(hosts), 0.0);
+  loop_.assign(size_t(hosts), 0.0);
+}
+
+double FlowQueues::carry(int from, int to, double bytes, double now) {
+  const int a = host_of_rank_.at(size_t(from)), b = host_of_rank_.at(size_t(to));
+  if (a == b) {
+    double& free = loop_[size_t(a)];
+    free = std::max(now, free) + bytes / loopback_.bandwidth_Bps;
+    return free + loopback_.latency_s;
+  }
+  const double on_wire = bytes / network_.bandwidth_Bps;
+  double& up = up_[size_t(a)];
+  double& down = down_[size_t(b)];
+  const double start = std::max(now, up);
+  up = start + on_wire;
+  down = std::max(std::max(start, down) + on_wire, up);
+  return down + network_.latency_s;
+}
+
+void FlowQueues::deliver(int frame, int to, double arrival, Message m) {
+  Inbox& in = inbox(frame, to, m.tag);
+  in.messages.emplace(arrival, std::move(m));
+  if (in.signal) in.signal->notify_all();
+}
+
+}  // namespace sortlast::sim

@@ -1,0 +1,67 @@
+// Aggregated flows (fidelity levels, sim/fidelity.h): the compositing transfers (fragments and
+// tiles, the messages with posted receives) priced by queues instead of one SimGrid flow each.
+// SimGrid's max-min solver reshares every link whenever a flow starts or ends, which grows
+// quadratically with the thousands of fragments of direct send on hundreds of nodes; these
+// queues cost O(1) per message.
+//
+// The model, that of the compositing planner (kernel/cluster/strategies/planner.cpp): each host
+// has an uplink and a downlink, each a FIFO queue served at `bandwidth` bytes/s in the order the
+// messages are sent. A message of S bytes sent at t starts on the uplink at u = max(t, uplink
+// free), leaves it at u + S/bw, is on the downlink from max(u, downlink free) for S/bw (but not
+// before it has left the uplink), and arrives `latency` seconds after both carried it. A lone
+// message therefore takes latency + S/bw, as the exact model's lone transfer. Messages between
+// ranks on one host use that host's loopback queue at its own latency and bandwidth. What the
+// queues leave out: fair sharing among concurrent messages (a FIFO finishes the same bytes by
+// the same time, but individual messages earlier or later) and contention with the span
+// messages, which stay SimGrid flows.
+//
+// Messages wait in the destination's inbox (per frame, rank and tag) with their arrival time;
+// the receiving actor takes those that have arrived. Shared by every endpoint of a simulation;
+// SimGrid actors do not preempt each other between simulation calls, so plain state is safe.
+#pragma once
+
+#include <map>
+#include <memory>
+#include <simgrid/s4u.hpp>
+#include <tuple>
+#include <vector>
+
+#include "kernel/cluster/communicator.h"
+
+namespace sortlast::sim {
+
+struct LinkPrices {
+  double latency_s = 0;
+  double bandwidth_Bps = 0;  // > 0
+};
+
+class FlowQueues {
+ public:
+  // host_of_rank[r]: the host index of rank r (nodes 0 .. n-1, then the master); ranks with one
+  // host index share its links. `network` prices messages between hosts, `loopback` within one.
+  FlowQueues(std::vector<int> host_of_rank, LinkPrices network, LinkPrices loopback);
+
+  // Books the links for `bytes` from rank `from` to rank `to` sent at `now` (seconds) and
+  // returns when the message arrives.
+  double carry(int from, int to, double bytes, double now);
+
+  // Messages for one (frame, rank, tag), by arrival time (equal times in send order), and the
+  // signal by which a sender wakes the receiver (made by the receiver when it first waits).
+  struct Inbox {
+    std::multimap<double, Message> messages;
+    simgrid::s4u::MutexPtr lock;
+    simgrid::s4u::ConditionVariablePtr signal;
+  };
+  Inbox& inbox(int frame, int rank, int tag) { return inboxes_[{frame, rank, tag}]; }
+
+  // Queues `m` for (frame, to, tag) to arrive at `arrival`, waking its receiver.
+  void deliver(int frame, int to, double arrival, Message m);
+
+ private:
+  std::vector<int> host_of_rank_;
+  LinkPrices network_, loopback_;
+  std::vector<double> up_, down_, loop_;  // per host: when the link is free
+  std::map<std::tuple<int, int, int>, Inbox> inboxes_;
+};
+
+}  // namespace sortlast::sim
