@@ -13,10 +13,12 @@ namespace sortlast::sim {
 
 enum class Fidelity { Full, Balanced, Fast };
 inline constexpr Fidelity kDefaultFidelity = Fidelity::Balanced;
-// Where `balanced` starts aggregating the compositing transfers (FidelityChoices): from here
-// on SimGrid's flow sharing costs more host time than the bricks' rendering (sim/README.md,
-// "Fidelity levels", measured), below it the flows are cheap and exact.
-inline constexpr int kBalancedAggregateFrom = 128;
+// Where `balanced` starts queueing the compositing transfers (FidelityChoices): SimGrid's
+// flow sharing grows quadratically in the fragments, and on the 1024-node paper cluster it
+// costs about as much host time as the bricks' rendering at 128 nodes (2.5 s for the 256^3
+// head, both ways) but 6x more at 256 (16 s against 2.9 s), where the queues miss the frame
+// time by 0.8 % (sim/README.md, "Fidelity levels"). Below, the flows are cheap and exact.
+inline constexpr int kBalancedAggregateFrom = 256;
 
 std::string to_string(Fidelity f);  // "full", "balanced", "fast"
 // Accepts "full", "balanced", "fast"; UserError at `where` otherwise.

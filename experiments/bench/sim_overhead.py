@@ -60,8 +60,11 @@ def experiment_xml(scene: str, nodes: list[int], args: argparse.Namespace) -> st
             f'</experiment>\n')
 
 
-def run_simulation(sortlast: Path, xml: Path, out: Path) -> tuple[list[dict], float]:
+def run_simulation(sortlast: Path, xml: Path, out: Path,
+                   fidelity: str | None = None) -> tuple[list[dict], float]:
     argv = [str(sortlast), "run", str(xml), "--out", str(out)]
+    if fidelity:
+        argv += ["--fidelity", fidelity]
     benchlib.log("  $ " + " ".join(argv))
     t0 = time.perf_counter()
     proc = subprocess.run(argv, capture_output=True, text=True, cwd=benchlib.REPO)
@@ -85,6 +88,8 @@ def main() -> int:
     ap.add_argument("--network", choices=["LV08", "exact", "CM02"],
                     help="the cluster's network model (default: the experiment default, LV08)")
     ap.add_argument("--brick-size", type=int, default=32)
+    ap.add_argument("--fidelity", choices=["full", "balanced", "fast"],
+                    help="the simulator's fidelity level (sim/README.md; default balanced)")
     ap.add_argument("--out", action="append", default=[], help="write .md, .csv or .json")
     args = ap.parse_args()
     benchlib.check_out_option(ap, args)
@@ -118,7 +123,7 @@ def main() -> int:
             kernel_ms.append(k.timed(1)[0].ms)
             kernel_peak.append(k.peak_mib or float("nan"))
             benchlib.log(f"round {r + 1}/{args.rounds}: simulated on {args.nodes} nodes")
-            rows, _ = run_simulation(sortlast, xml, Path(tmp) / f"run-{r}")
+            rows, _ = run_simulation(sortlast, xml, Path(tmp) / f"run-{r}", args.fidelity)
             for row in rows:
                 row["kernel_ms_same_round"] = kernel_ms[-1]
                 sim[int(row["nodes"])].append(row)

@@ -31,9 +31,8 @@ double FlowQueues::carry(int from, int to, double bytes, double now) {
   const double on_wire = bytes / network_.bandwidth_Bps;
   double& up = up_[size_t(a)];
   double& down = down_[size_t(b)];
-  const double start = std::max(now, up);
-  up = start + on_wire;
-  down = std::max(std::max(start, down) + on_wire, up);
+  const double start = std::max({now, up, down});
+  up = down = start + on_wire;
   return down + network_.latency_s;
 }
 

@@ -4,16 +4,16 @@
 // quadratically with the thousands of fragments of direct send on hundreds of nodes; these
 // queues cost O(1) per message.
 //
-// The model, that of the compositing planner (kernel/cluster/strategies/planner.cpp): each host
-// has an uplink and a downlink, each a FIFO queue served at `bandwidth` bytes/s in the order the
-// messages are sent. A message of S bytes sent at t starts on the uplink at u = max(t, uplink
-// free), leaves it at u + S/bw, is on the downlink from max(u, downlink free) for S/bw (but not
-// before it has left the uplink), and arrives `latency` seconds after both carried it. A lone
+// The model: each host has an uplink and a downlink, each served at `bandwidth` bytes/s in the
+// order the messages are sent. A message of S bytes sent at t holds its sender's uplink and
+// its receiver's downlink together, from max(t, uplink free, downlink free) for S/bw, and
+// arrives `latency` seconds after (cut-through: a switch does not store a message to forward
+// it once the receiver's link is free, as the compositing planner's replay does). A lone
 // message therefore takes latency + S/bw, as the exact model's lone transfer. Messages between
 // ranks on one host use that host's loopback queue at its own latency and bandwidth. What the
-// queues leave out: fair sharing among concurrent messages (a FIFO finishes the same bytes by
-// the same time, but individual messages earlier or later) and contention with the span
-// messages, which stay SimGrid flows.
+// queues leave out: max-min sharing among concurrent messages (which can leave link capacity
+// idle, so the queues tend to finish early: -0.8 % of the frame time on 256 nodes, -2 % on 128),
+// and contention with the span messages, which stay SimGrid flows.
 //
 // Messages wait in the destination's inbox (per frame, rank and tag) with their arrival time;
 // the receiving actor takes those that have arrived. Shared by every endpoint of a simulation;

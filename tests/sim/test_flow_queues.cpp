@@ -34,6 +34,12 @@ TEST_CASE("queued flows: a receiver's downlink and a sender's uplink serialize",
     q.carry(0, 2, 1e5, 0.0);
     CHECK(q.carry(1, 2, 1e5, 0.5) == Approx(0.610).epsilon(1e-12));
   }
+  SECTION("a message holds both links at once: it waits for a busy receiver") {
+    FlowQueues q = three_hosts();
+    q.carry(1, 2, 1e5, 0.0);                                   // host 2's downlink until 0.1
+    CHECK(q.carry(0, 2, 1e5, 0.0) == Approx(0.210).epsilon(1e-12));
+    CHECK(q.carry(0, 1, 1e5, 0.0) == Approx(0.310).epsilon(1e-12));  // uplink busy until 0.2
+  }
   SECTION("ranks on one host share its uplink") {
     FlowQueues q = three_hosts();
     q.carry(0, 1, 1e5, 0.0);
