@@ -28,7 +28,8 @@ FidelityChoices fidelity_choices(Fidelity f) {
     case Fidelity::Full:
       break;
     case Fidelity::Balanced:
-      c.skip_unneeded_spans = true;
+      // Not the span skip: what full charges for the polls it saves is a few per cent of
+      // the frame (sim/README.md), more than balanced may miss, for little host time.
       c.aggregate_flows_from_nodes = kBalancedAggregateFrom;
       break;
     case Fidelity::Fast:

@@ -1,7 +1,8 @@
 // Fidelity levels of the simulator (`sortlast run --fidelity`, <simulation fidelity=...>): each
 // level is a fixed set of modelling choices, documented with what each can cost in sim/README.md
-// ("Fidelity levels"). `full` is the model as it was before the levels existed; the others
-// model only what the scene needs.
+// ("Fidelity levels"). `full` is the model as it was before the levels existed; `balanced`
+// (the default) queues the compositing transfers from 256 nodes on; `fast` also skips span
+// exchange proven useless and queues from 2 nodes.
 #pragma once
 
 #include <string>

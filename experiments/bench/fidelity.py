@@ -39,6 +39,8 @@ REDUCTIONS: dict[str, list[str]] = {
     "default.xml": ["compositing@compression=none"],
     "fig11-supernova.xml": ["dataset@size=192", "render@step=0.5", "cluster@nodes=8",
                             *SMALL_IMAGE],
+    # platforms/this-machine.xml has one host: its two nodes share it.
+    "gige-direct-send.xml": ["cluster@placement=round-robin"],
     "mpi-check.xml": SMALL_IMAGE,
     "paper-shading-skip.xml": SMALL_IMAGE,
     "paper-single-node-opteron.xml": SMALL_IMAGE,
@@ -124,7 +126,7 @@ def main() -> int:
     benchlib.check_sortlast(sortlast)
     files = ([Path(p) for p in args.experiments.split(",") if p] if args.experiments
              else sorted((benchlib.REPO / "experiments").glob("*.xml")))
-    results = []
+    results, failed = [], []
     with tempfile.TemporaryDirectory() as tmp:
         cases = [(f.name, f.resolve(), [] if args.no_reduce else REDUCTIONS.get(f.name, []))
                  for f in files]
@@ -134,10 +136,15 @@ def main() -> int:
             cases.append((f"head 256^3 direct send, {args.large_nodes} nodes", xml, []))
         for name, xml, sets in cases:
             by_level, walls = {}, {}
-            for level in levels:
-                benchlib.log(f"{name}: {level}")
-                by_level[level], walls[level] = run(sortlast, xml, level, sets,
-                                                    Path(tmp) / f"{xml.stem}-{level}")
+            try:
+                for level in levels:
+                    benchlib.log(f"{name}: {level}")
+                    by_level[level], walls[level] = run(sortlast, xml, level, sets,
+                                                        Path(tmp) / f"{xml.stem}-{level}")
+            except benchlib.BenchError as e:  # the others still run; the table says so
+                benchlib.log(f"{name}: {e}")
+                failed.append(name)
+                continue
             results.append(summarize(name, by_level, walls))
             results[-1]["sets"] = sets
             results[-1]["rows"] = {lv: [{"nodes": r["nodes"], "occlusion": r["occlusion"],
@@ -148,6 +155,8 @@ def main() -> int:
             sys.stdout.write(markdown(results[-1:], levels))
             sys.stdout.flush()
     md = markdown(results, levels)
+    if failed:
+        md += "\nFailed to run (see the log): " + ", ".join(failed) + "\n"
     for out in args.out:
         p = Path(out)
         p.parent.mkdir(parents=True, exist_ok=True)

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <functional>
 #include <limits>
+#include <optional>
 #include <utility>
 #include <vector>
 
@@ -22,14 +23,35 @@ std::pair<int, int> index_range(float lo, float hi, int n) {
   return {i0, i1};
 }
 
-// Largest entry opacity with both indices in [i0, i1] (pre-integrated: front and back).
-double max_alpha(const PreintegrationTable& t, int i0, int i1) {
-  double a = 0;
-  const int n = t.resolution();
-  for (int i = i0; i <= i1; ++i)
-    for (int j = i0; j <= i1; ++j) a = std::max(a, double(t.alpha_plane()[size_t(i) * n + j]));
-  return a;
-}
+// The largest entry opacity of the pre-integrated table over blocks of `block` x `block`
+// entries, so that a brick's square of indices costs at most (N / block + 1)^2 looks (a whole
+// square per brick would cost up to N^2, 65536 at the default 256, for thousands of bricks).
+// A brick takes every block its square meets: a few entries more at the edges, still an upper
+// bound.
+class BlockMax {
+ public:
+  explicit BlockMax(const PreintegrationTable& t)
+      : n_(t.resolution()), block_(std::max(1, n_ / 64)), blocks_((n_ + block_ - 1) / block_),
+        max_(size_t(blocks_) * size_t(blocks_), 0.0f) {
+    for (int i = 0; i < n_; ++i)
+      for (int j = 0; j < n_; ++j) {
+        float& m = max_[size_t(i / block_) * size_t(blocks_) + size_t(j / block_)];
+        m = std::max(m, t.alpha_plane()[size_t(i) * size_t(n_) + size_t(j)]);
+      }
+  }
+  // Largest opacity with both indices in [i0, i1] (front and back), or a little more.
+  double over(int i0, int i1) const {
+    float a = 0;
+    for (int p = i0 / block_; p <= i1 / block_; ++p)
+      for (int q = i0 / block_; q <= i1 / block_; ++q)
+        a = std::max(a, max_[size_t(p) * size_t(blocks_) + size_t(q)]);
+    return double(a);
+  }
+
+ private:
+  int n_, block_, blocks_;
+  std::vector<float> max_;
+};
 
 double max_alpha(const PostClassificationTable& t, int i0, int i1) {
   double a = 0;
@@ -78,12 +100,14 @@ OpacityBound opacity_bound(const Renderer& renderer) {
     return int64_t(std::ceil(d / step)) + 2;  // and a partial segment at either end
   };
   OpacityBound b;
+  std::optional<BlockMax> blocks;
+  if (pre) blocks.emplace(*pre);
   std::vector<std::pair<double, int64_t>> bricks;  // opacity, segments across
   for (const Brick& brick : volume.bricks()) {
     if (brick.culled) continue;
     const int n = pre ? pre->resolution() : post->resolution();
     const auto [i0, i1] = index_range(brick.value_min, brick.value_max, n);
-    const double a = pre ? max_alpha(*pre, i0, i1) : max_alpha(*post, i0, i1);
+    const double a = pre ? blocks->over(i0, i1) : max_alpha(*post, i0, i1);
     b.max_segment_alpha = std::max(b.max_segment_alpha, a);
     std::array<double, 3> extent{};
     for (int k = 0; k < 3; ++k)

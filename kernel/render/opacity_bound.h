@@ -7,7 +7,8 @@
 // segment inside a kept brick reads values within the brick's stored value range, and its
 // opacity is a bilinear (linear for post-classification) blend of table entries whose indices
 // lie in floor(lo * (N-1)) .. ceil(hi * (N-1)) (PreintegrationTable::transparent reads the same
-// cells); so its alpha is at most the brick's largest such entry. A ray takes at most
+// cells); so its alpha is at most the brick's largest such entry (taken over blocks of
+// entries: a little more, at no more than 65 x 65 looks per brick). A ray takes at most
 // max_segments segments through the volume (its diagonal over the step, plus one partial
 // segment at each brick boundary and at each end), at most a brick's diagonal over the step
 // plus 2 in one brick, and crosses at most cx + cy + cz - 2 bricks. The densest bricks filled

@@ -1,6 +1,6 @@
 """Fidelity levels (sim/README.md, "Fidelity levels"): `full` is the model as it was before the
-levels, `balanced` skips the span exchange only where no pixel can become opaque, `fast`
-queues the compositing transfers."""
+levels, `balanced` equals it below 256 nodes, `fast` skips the span exchange where no pixel can
+become opaque and queues the compositing transfers."""
 
 from __future__ import annotations
 
@@ -69,35 +69,31 @@ def test_full_is_the_model_before_the_levels(full):
     assert got == [r[:4] for r in RECORDED]  # exactly: full changes nothing
 
 
-def test_balanced_skips_only_spans_that_cannot_exist(cli, tmp_path, full):
+def test_balanced_is_full_below_the_queues_threshold(cli, tmp_path, full):
     balanced = run(cli, tmp_path)  # the default level
     assert [r["fidelity"] for r in balanced] == ["balanced"] * len(balanced)
-    for f, b in zip(full, balanced):
-        key = (f["nodes"], f["occlusion"], f["transfer_function@opacity"])
-        faint = key[2] == "0.05"
-        if key[1] == "off" or not faint:
-            # Opacity 1 can make pixels opaque (it does on 2 nodes): spans are exchanged as in
-            # full, and 8 nodes are far below the aggregation threshold.
-            assert b["frame_time_s"] == f["frame_time_s"], key
-            assert b["bytes_sent"] == f["bytes_sent"], key
-        else:
-            # The bound proves the faint scene clear: no end-of-spans messages, no polls.
-            assert b["bytes_sent"] < f["bytes_sent"], key
-            assert b["occlusion_exchange_s"] == 0, key
-            assert abs(b["frame_time_s"] / f["frame_time_s"] - 1) < 0.1, key
-    assert any(r["occlusion_span_pixels"] > 0 for r in balanced)
+    # 8 nodes are far below 256, where balanced starts queueing: nothing else differs.
+    assert [r["frame_time_s"] for r in balanced] == [r["frame_time_s"] for r in full]
 
 
-def test_fast_queues_the_compositing_transfers(cli, tmp_path, full):
+def test_fast_skips_only_spans_that_cannot_exist_and_queues(cli, tmp_path, full):
     fast = run(cli, tmp_path, simulation='\n  <simulation fidelity="fast"/>')
     assert [r["fidelity"] for r in fast] == ["fast"] * len(fast)
     for f, q in zip(full, fast):
         key = (f["nodes"], f["occlusion"], f["transfer_function@opacity"])
         if key[1] == "on" and key[2] == "0.05":
-            continue  # spans skipped as by balanced (above): that error is the polls'
+            # The bound proves the faint scene clear: no end-of-spans messages, no polls.
+            assert q["bytes_sent"] < f["bytes_sent"], key
+            assert q["occlusion_exchange_s"] == 0, key
+            continue
+        if key[1] == "on":
+            # Opacity 1 makes pixels opaque on 2 nodes: the exchange is kept.
+            assert (q["occlusion_span_pixels"] > 0) == (f["occlusion_span_pixels"] > 0), key
         assert abs(q["frame_time_s"] / f["frame_time_s"] - 1) < 0.05, key
+    assert any(r["occlusion_span_pixels"] > 0 for r in fast)
     # The queues are another model: some frame differs (8 nodes share a tile owner's downlink).
-    assert any(q["frame_time_s"] != f["frame_time_s"] for f, q in zip(full, fast))
+    assert any(q["frame_time_s"] != f["frame_time_s"] for f, q in zip(full, fast)
+               if f["occlusion"] == "off")
 
 
 def test_an_unknown_level_is_refused(cli, tmp_path):

@@ -158,7 +158,7 @@ TEST_CASE("results: columns in order, labels after the configuration, none twice
   rows[0].labels.push_back({"step", "0.25"});
   const std::vector<std::string> expected = {
       "backend", "nodes", "cores_per_node", "processors", "algorithm", "compression",
-      "transport", "occlusion", "transfer_function", "step_mm", "width", "height",
+      "transport", "occlusion", "transfer_function", "fidelity", "step_mm", "width", "height",
       "camera@azimuth", "step",
       "frame_time_s", "repeats", "frame_time_min_s", "frame_time_max_s", "speedup",
       "render_s", "occlusion_exchange_s", "compositing_s", "gather_s", "render_imbalance",
@@ -171,7 +171,7 @@ TEST_CASE("results: columns in order, labels after the configuration, none twice
       "pixels_blended", "host_wall_s", "host_peak_mib"};
   CHECK(result_columns(rows) == expected);
   std::vector<std::string> without = expected;
-  without.erase(without.begin() + 12, without.begin() + 14);
+  without.erase(without.begin() + 13, without.begin() + 15);
   CHECK(result_columns({}) == without);
 }
 
@@ -277,8 +277,8 @@ TEST_CASE("results: CSV and JSON read back exactly") {
     check_strings(row, text, o);
   }
   // A label only one row has: empty in the other.
-  CHECK(parse_csv(read(dir.path() / "out/results.csv"))[1].at(12).empty());
-  CHECK(csv[2].at(12) == "a,\"quoted\" value");
+  CHECK(parse_csv(read(dir.path() / "out/results.csv"))[1].at(13).empty());
+  CHECK(csv[2].at(13) == "a,\"quoted\" value");
   CHECK(json["rows"][1]["note"] == "a,\"quoted\" value");
   CHECK(json["rows"][0]["note"] == "");
 }
@@ -396,7 +396,7 @@ TEST_CASE("results: paper values appear next to the rows they match") {
   }
   CHECK_THAT(md, Contains("Paper values that match no row"));
   CHECK_THAT(md, Contains("Table 9: speedup = 20 where processors=128"));
-  CHECK_THAT(md, Contains("All rows: step_mm"));
+  CHECK_THAT(md, Contains("All rows: fidelity full, step_mm"));
 
   const nlohmann::json json = nlohmann::json::parse(read(dir.path() / "results.json"));
   REQUIRE(json["paper"].size() == 3);
