@@ -21,6 +21,12 @@
 // as soon as it has rendered frame f, its comm actor compositing f meanwhile on the same cores;
 // with two frame buffers per node, frame f+1 also waits until frame f-1 is sent.
 //
+// The configuration's fidelity level (sim/fidelity.h; sim/README.md, "Fidelity levels") may
+// change two things: the span exchange is left out when the opacity bound proves that no pixel
+// becomes opaque (`fast`), and fragments and tiles travel through per-host link queues
+// (sim/transport/flow_queues.h) instead of SimGrid flows past a node count. `full` changes
+// nothing.
+//
 // A process can run one simulation only (SimGrid allows one Engine per process).
 #pragma once
 
