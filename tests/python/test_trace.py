@@ -60,7 +60,12 @@ def test_pj_dump_reads_every_timeline_interval_in_its_category(traced):
                                               ("category", CATEGORY[r["phase"]])))
         dumped = sorted((r[1], r[2], round(float(r[3]), 8), round(float(r[4]), 8), r[7])
                         for r in got)
-        assert dumped == expected
+        # pj_dump prints 9 significant digits: a time may round to the other side of the 8th
+        # decimal, so times agree to 2e-8 s, everything else exactly.
+        assert len(dumped) == len(expected)
+        for d, e in zip(dumped, expected):
+            assert (d[0], d[1], d[4]) == (e[0], e[1], e[4])
+            assert d[2:4] == pytest.approx(e[2:4], abs=2e-8, rel=0)
         categories = {(r[1].split("/")[0], r[7]) for r in got if r[2] == "category"}
         for n in ("node-0", "node-1"):
             assert {(n, c) for c in ("render", "span_exchange", "compositing")} <= categories
