@@ -872,9 +872,9 @@ class Calibration {
     fit_stage(blends, columns({"per_pixel_blended"}), m, result_);
     fit_stage(unmarched, columns({"per_brick", "per_footprint_pixel"}), m, result_);
     fit_stage(marched,
-              columns({"per_marched_brick", "per_ray", "per_segment", "per_cell_read",
-                       "per_empty_segment", "per_empty_leap", "per_shaded_segment",
-                       "per_visible_segment", "per_lit_segment"}),
+              columns({"per_marched_brick", "per_ray", "per_segment", "per_empty_segment",
+                       "per_empty_leap", "per_shaded_segment", "per_visible_segment",
+                       "per_lit_segment"}),
               m, result_);
   }
 

@@ -25,13 +25,12 @@ struct CoefficientInfo {
 };
 
 // Render coefficients first, in render_counts() order.
-constexpr std::array<CoefficientInfo, 21> kCoefficients{{
+constexpr std::array<CoefficientInfo, 20> kCoefficients{{
     {"per_brick", &CostModel::per_brick, "brick"},
     {"per_marched_brick", &CostModel::per_marched_brick, "brick marched"},
     {"per_footprint_pixel", &CostModel::per_footprint_pixel, "footprint pixel"},
     {"per_ray", &CostModel::per_ray, "ray marched"},
     {"per_segment", &CostModel::per_segment, "classified segment"},
-    {"per_cell_read", &CostModel::per_cell_read, "cell read"},
     {"per_empty_segment", &CostModel::per_empty_segment, "empty segment"},
     {"per_empty_leap", &CostModel::per_empty_leap, "empty leap"},
     {"per_shaded_segment", &CostModel::per_shaded_segment, "shaded segment"},
@@ -122,7 +121,6 @@ CostModel CostModel::defaults() {
   // (the platform files' calibrate-target check depends on it), and mixing in coefficients of
   // another host would be neither that host's nor this one's.
   m.per_marched_brick = 0;
-  m.per_cell_read = 0;
   m.per_brick_in_frame = 0;
   // Not a render cost, so free to be this machine's: the communication thread's CPU time per
   // wake-up in `sortlast calibrate` (poll_benchmark, 2 render threads, 512x384), 2-core AMD EPYC

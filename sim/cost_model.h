@@ -25,7 +25,6 @@ struct CostModel {
   double per_footprint_pixel = 0;    // ns per footprint pixel (ray set-up, box test)
   double per_ray = 0;                // ns per ray marched
   double per_segment = 0;            // ns per classified segment
-  double per_cell_read = 0;          // ns per cell read (WorkCounters::cells_read: from memory)
   double per_empty_segment = 0;      // ns per segment leapt over as empty
   double per_empty_leap = 0;         // ns per leap over empty space (WorkCounters::empty_leaps)
   double per_shaded_segment = 0;     // ns per shaded segment (gradient, shading)
@@ -65,9 +64,9 @@ struct CostModel {
 // The render counters of a brick's own price (isolated_ops), in coefficient order: every
 // counter of work_counter_fields(), in its order, but rays_skipped_occluded and
 // early_terminations, which are not priced (bricks, bricks marched, footprint pixels, rays cast,
-// segments, cells read, empty segments, empty leaps, shaded segments, visible segments, lit
-// segments, pixels blended).
-inline constexpr size_t kRenderCoefficients = 12;
+// segments, empty segments, empty leaps, shaded segments, visible segments, lit segments, pixels
+// blended).
+inline constexpr size_t kRenderCoefficients = 11;
 std::array<double, kRenderCoefficients> render_counts(const WorkCounters& c);
 // What the work of `c` costs rendered (or blended) on its own, as the calibration's brick rows
 // are: CostModel::render_ops without the in-frame term (per_brick_in_frame).

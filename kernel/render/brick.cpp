@@ -490,7 +490,6 @@ void chessboard_distance(std::vector<uint8_t>& d, const Index3& dims) {
 void BrickedVolume::build_empty_distance(const TransparencyTest& transparent, Brick& b) const {
   const int64_t n = b.storage_voxels();
   b.empty_distance.assign(size_t(n), 0);
-  b.dense_cells = n;
   if (!transparent) return;
   // A front sample in cell i (voxels i, i+1) has its back sample within `ghost` voxels, so the
   // segment reads voxels [i - ghost, i + ghost + 1] per axis.
@@ -502,7 +501,6 @@ void BrickedVolume::build_empty_distance(const TransparencyTest& transparent, Br
   // Cells outside the storage hold no samples of this brick: they never stop a skip, so the
   // distance is measured to non-transparent cells only.
   chessboard_distance(b.empty_distance, b.storage_dims);
-  b.dense_cells = std::count(b.empty_distance.begin(), b.empty_distance.end(), uint8_t(0));
 }
 
 BrickStats BrickedVolume::stats() const {

@@ -114,13 +114,6 @@ struct Brick {
   // cells, capped at 255) to the nearest cell that is not: a ray may move up to distance - 1
   // voxels along every axis without meeting a segment that could be visible.
   std::vector<uint8_t> empty_distance;
-  int64_t dense_cells = 0;  // cells with empty_distance 0 (not transparent)
-
-  // The cells a march can read voxels of: with empty-space skipping the cells that are not
-  // transparent, without it every cell (WorkCounters::cells_read).
-  int64_t readable_cells(bool empty_skip) const {
-    return empty_skip ? dense_cells : storage_voxels();
-  }
 
   int64_t storage_voxels() const { return storage_dims[0] * storage_dims[1] * storage_dims[2]; }
   const float* scalar() const { return data.get(); }

@@ -631,11 +631,9 @@ void march_rows(const FrameContext& ctx, const Brick& brick, const TileImage* sh
                     std::string("the vector marcher cannot march brick ") +
                         std::to_string(brick.id) + ": " + detail::vector_march_refusal(m));
   if (!march) march = pick(p, brick.gradient_encoding);
-  const uint64_t rays_before = counters.rays_cast, segments_before = counters.segments;
+  const uint64_t rays_before = counters.rays_cast;
   march(m, reads_shared ? shared : nullptr, out, counters);
   if (counters.rays_cast == rays_before) return;
-  counters.cells_read += std::min<uint64_t>(counters.segments - segments_before,
-                                            uint64_t(brick.readable_cells(p.empty_skip)));
   const Rect above{whole.x0, whole.y0, whole.x1, out.rect().y0};
   if (above.empty() || !marches_a_ray(m, reads_shared ? shared : nullptr, above))
     counters.bricks_marched += 1;

@@ -12,7 +12,6 @@ const std::array<WorkCounterField, kWorkCounterCount>& work_counter_fields() {
       {"rays_cast", "rays", &WorkCounters::rays_cast},
       {"rays_skipped_occluded", "rays skipped (occluded)", &WorkCounters::rays_skipped_occluded},
       {"segments", "segments", &WorkCounters::segments},
-      {"cells_read", "cells read", &WorkCounters::cells_read},
       {"empty_segments", "empty segments skipped", &WorkCounters::empty_segments},
       {"empty_leaps", "empty leaps", &WorkCounters::empty_leaps},
       {"shaded_segments", "shaded segments", &WorkCounters::shaded_segments},

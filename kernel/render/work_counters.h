@@ -18,12 +18,6 @@ struct WorkCounters {
   uint64_t rays_cast = 0;              // rays that met a brick and were marched
   uint64_t rays_skipped_occluded = 0;  // rays that met a brick but whose pixel was already opaque
   uint64_t segments = 0;               // ray segments classified (table look-ups)
-  // Cells (a voxel and its 7 neighbours above) whose voxels the marched bricks' segments read,
-  // estimated per brick as the lesser of its segments and its readable cells (Brick::
-  // readable_cells): a brick's data comes from memory once per cell read, and a segment reads
-  // one cell, so a brick with few segments reads about as many cells and one with many reads
-  // at most all of them. Counted where the brick is marched, alike for both marchers.
-  uint64_t cells_read = 0;
   uint64_t empty_segments = 0;         // segments skipped in transparent macrocells
   // Leaps over transparent space: each is one look-up of the empty-distance map and covers one
   // or more of the empty segments, so its count, not theirs, is what skipping costs. The unit is
@@ -51,7 +45,7 @@ struct WorkCounterField {
   const char* label;  // in prose: "bricks"
   uint64_t WorkCounters::*member;
 };
-inline constexpr size_t kWorkCounterCount = 14;
+inline constexpr size_t kWorkCounterCount = 13;
 // A counter added to the struct but not to the table would go unsummed and unsaved.
 static_assert(sizeof(WorkCounters) == kWorkCounterCount * sizeof(uint64_t),
               "WorkCounters and work_counter_fields() must list the same counters");

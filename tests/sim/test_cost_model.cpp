@@ -39,7 +39,6 @@ CostModel distinct_model() {
   m.per_footprint_pixel = 3.5;
   m.per_ray = 21.75;
   m.per_segment = 4.125;
-  m.per_cell_read = 2.875;
   m.per_empty_segment = 0.625;
   m.per_empty_leap = 7.25;
   m.per_lit_segment = 14.5;
@@ -90,7 +89,6 @@ std::vector<std::string> valid_lines() {
       coefficient_line("per_marched_brick", "5000", "brick marched"),
       coefficient_line("per_brick_in_frame", "700", "brick rendered in a frame"),
       coefficient_line("per_poll", "3000", "wake-up"),
-      coefficient_line("per_cell_read", "2", "cell read"),
       "</cost_model>",
   };
 }
@@ -280,7 +278,6 @@ TEST_CASE("cost model: save and load round-trip every coefficient exactly", "[co
   CHECK(h.per_marched_brick == 5000);
   CHECK(h.per_brick_in_frame == 700);
   CHECK(h.per_poll == 3000);
-  CHECK(h.per_cell_read == 2);
   CHECK_THAT(h.source, Contains("hand-written"));
 }
 

@@ -166,8 +166,7 @@ TEST_CASE("results: columns in order, labels after the configuration, none twice
       "latency_s", "throughput_fps", "bytes_sent", "bytes_received", "occlusion_span_pixels",
       "occlusion_span_bytes", "planner", "planner_predicted_s", "planner_candidates",
       "bricks_rendered", "bricks_marched", "footprint_pixels",
-      "rays_cast", "rays_skipped_occluded", "segments", "cells_read", "empty_segments",
-      "empty_leaps",
+      "rays_cast", "rays_skipped_occluded", "segments", "empty_segments", "empty_leaps",
       "shaded_segments", "visible_segments", "lit_segments", "early_terminations",
       "pixels_blended", "host_wall_s", "host_peak_mib"};
   CHECK(result_columns(rows) == expected);

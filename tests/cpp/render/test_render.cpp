@@ -2,7 +2,6 @@
 // not change the image.
 #include <catch2/catch.hpp>
 
-#include <algorithm>
 #include <cstring>
 #include <random>
 
@@ -247,44 +246,6 @@ TEST_CASE("empty-space skipping changes nothing but the work", "[render][empty]"
       CHECK(wa.empty_leaps > 0);
       CHECK(2 * wa.empty_leaps < wa.empty_segments);
       CHECK(wb.empty_leaps == 0);
-    }
-  }
-}
-
-TEST_CASE("cells read are, brick by brick, the lesser of its segments and its readable cells",
-          "[render][empty]") {
-  auto vol = test::smooth_volume({45, 38, 41}, {1, 1.1, 0.9});
-  const TransferFunction tf = test::shells_tf();
-  for (const bool skip : {true, false}) {
-    RendererOptions o = test::reference_options(0.45, 16);
-    o.params.empty_skip = skip;
-    const Renderer r(*vol, tf, o);
-    // Two image sizes: few rays read fewer cells than a brick has, many read all it has.
-    for (const int width : {12, 200}) {
-      INFO("empty skip " << skip << ", width " << width);
-      const Camera cam = test::orbit_camera(vol->info(), 50, -25, width, width * 3 / 4);
-      const FrameContext ctx = r.context(cam);
-      uint64_t expected = 0, capped = 0;
-      WorkCounters total;
-      for (const int64_t id : r.visible_order(cam)) {
-        const Brick& b = r.volume().brick(id);
-        WorkCounters w;
-        render_brick(ctx, b, nullptr, w);
-        const uint64_t readable = uint64_t(b.readable_cells(skip));
-        CHECK(readable <= uint64_t(b.storage_voxels()));
-        if (w.bricks_marched) expected += std::min(w.segments, readable);
-        capped += w.bricks_marched && w.segments > readable;
-        total += w;
-      }
-      CHECK(total.cells_read == expected);
-      CHECK(total.cells_read <= total.segments);
-      CHECK(total.cells_read > 0);
-      // The cap binds only where rays outnumber the cells, at the larger image.
-      CHECK((width == 200) == (capped > 0));
-      // Rendered as a frame, the counter is the same sum.
-      WorkCounters frame;
-      r.render(cam, 2, &frame);
-      CHECK(frame.cells_read == total.cells_read);
     }
   }
 }
