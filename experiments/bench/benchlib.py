@@ -150,6 +150,21 @@ def run_sortlast(sortlast: Path, scene: Path, args: list[str], *, log=None) -> S
     return run
 
 
+def run_experiment_rows(sortlast: Path, xml: Path, out: Path,
+                        args: list[str]) -> tuple[list[dict], float]:
+    """Runs `sortlast run XML --out OUT args...`: its results.json rows and the wall seconds;
+    raises BenchError (with its stderr and stdout) on failure."""
+    argv = [str(sortlast), "run", str(xml), "--out", str(out), *args]
+    log("  $ " + " ".join(argv))
+    t0 = time.perf_counter()
+    proc = subprocess.run(argv, capture_output=True, text=True, cwd=REPO)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise BenchError(f"sortlast run exited with {proc.returncode}:\n"
+                         f"{proc.stderr.strip()}\n{proc.stdout.strip()}")
+    return json.loads((out / "results.json").read_text())["rows"], wall
+
+
 def describe_binary(path: Path) -> dict:
     """Size, modification time and a hash of the binary: shows whether it was rebuilt mid-run."""
     import hashlib

@@ -20,10 +20,8 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 from experiments.bench import benchlib
@@ -66,17 +64,10 @@ def large_xml(nodes: list[int]) -> str:
 
 
 def run(sortlast: Path, xml: Path, level: str, sets: list[str], out: Path) -> tuple[list, float]:
-    argv = [str(sortlast), "run", str(xml), "--out", str(out), "--force", "--fidelity", level]
+    args = ["--force", "--fidelity", level]
     for s in sets:
-        argv += ["--set", s]
-    benchlib.log("  $ " + " ".join(argv))
-    t0 = time.perf_counter()
-    proc = subprocess.run(argv, capture_output=True, text=True, cwd=benchlib.REPO)
-    wall = time.perf_counter() - t0
-    if proc.returncode != 0:
-        raise benchlib.BenchError(f"sortlast run exited with {proc.returncode}:\n"
-                                  f"{proc.stderr.strip()}")
-    return json.loads((out / "results.json").read_text())["rows"], wall
+        args += ["--set", s]
+    return benchlib.run_experiment_rows(sortlast, xml, out, args)
 
 
 def summarize(name: str, by_level: dict[str, list], walls: dict[str, float]) -> dict:

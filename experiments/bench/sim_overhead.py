@@ -20,12 +20,9 @@ its own bricks made opaque), and the table's rays and segments columns show by h
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 from experiments.bench import benchlib
@@ -62,18 +59,8 @@ def experiment_xml(scene: str, nodes: list[int], args: argparse.Namespace) -> st
 
 def run_simulation(sortlast: Path, xml: Path, out: Path,
                    fidelity: str | None = None) -> tuple[list[dict], float]:
-    argv = [str(sortlast), "run", str(xml), "--out", str(out)]
-    if fidelity:
-        argv += ["--fidelity", fidelity]
-    benchlib.log("  $ " + " ".join(argv))
-    t0 = time.perf_counter()
-    proc = subprocess.run(argv, capture_output=True, text=True, cwd=benchlib.REPO)
-    wall = time.perf_counter() - t0
-    if proc.returncode != 0:
-        raise benchlib.BenchError(f"sortlast run exited with {proc.returncode}:\n"
-                                  f"{proc.stderr.strip()}\n{proc.stdout.strip()}")
-    rows = json.loads((out / "results.json").read_text())["rows"]
-    return rows, wall
+    return benchlib.run_experiment_rows(sortlast, xml, out,
+                                        ["--fidelity", fidelity] if fidelity else [])
 
 
 def main() -> int:

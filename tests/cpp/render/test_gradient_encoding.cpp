@@ -5,6 +5,7 @@
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <cstring>
+#include <memory>
 #include <random>
 #include <string>
 
@@ -228,21 +229,34 @@ TEST_CASE("compact gradients: images within the bound of float32, same work and 
   }
 }
 
+namespace {
+
+// A 24^3 volume of unit spacing whose voxel (x, y, z) holds f(x, y, z), windowed to [0, 1].
+template <typename F>
+std::unique_ptr<Volume> field_volume(const F& f) {
+  const Index3 dims{24, 24, 24};
+  std::vector<float> v;
+  v.reserve(size_t(dims[0] * dims[1] * dims[2]));
+  for (int64_t z = 0; z < dims[2]; ++z)
+    for (int64_t y = 0; y < dims[1]; ++y)
+      for (int64_t x = 0; x < dims[0]; ++x)
+        v.push_back(float(f(double(x), double(y), double(z))));
+  const ValueWindow window{0.0, 1.0};
+  return Volume::from_floats(dims, {1, 1, 1}, std::move(v), &window);
+}
+
+}  // namespace
+
 // A linear field has one gradient everywhere, so interpolating the corners' codes (int16) or
 // directions (octahedral16) gives that gradient's code or direction: trilinear images are then
 // within the derived bounds too, int16's angle being at most (sqrt(3)/2) / 32767 since no
 // component exceeds |g|.
 TEST_CASE("compact gradients on a linear field: both interpolations within the derived bounds",
           "[render][gradient]") {
-  const Index3 dims{24, 24, 24};
-  std::vector<float> v(size_t(dims[0] * dims[1] * dims[2]));
-  size_t n = 0;
-  for (int64_t z = 0; z < dims[2]; ++z)
-    for (int64_t y = 0; y < dims[1]; ++y)
-      for (int64_t x = 0; x < dims[0]; ++x)  // gradient (1, 0.6, -0.8) / 60 per mm
-        v[n++] = float(0.5 + (double(x) + 0.6 * double(y) - 0.8 * double(z) - 9.0) / 60.0);
-  const ValueWindow window{0.0, 1.0};
-  const auto volume = Volume::from_floats(dims, {1, 1, 1}, std::move(v), &window);
+  // Gradient (1, 0.6, -0.8) / 60 per mm.
+  const auto volume = field_volume([](double x, double y, double z) {
+    return 0.5 + (x + 0.6 * y - 0.8 * z - 9.0) / 60.0;
+  });
   const Camera camera = test::orbit_camera(volume->info(), 35, 25, 48, 48);
   const ShadingParams sh;
   const double gain = sh.diffuse + sh.specular * sh.power;
@@ -271,17 +285,10 @@ TEST_CASE("compact gradients on a linear field: both interpolations within the d
 // so a corner decoded from the wrong voxel shows, while the right ones stay near the bound.
 TEST_CASE("compact gradients on a sphere: trilinear directions from the right corners",
           "[render][gradient]") {
-  const Index3 dims{24, 24, 24};
-  std::vector<float> v(size_t(dims[0] * dims[1] * dims[2]));
-  size_t n = 0;
-  for (int64_t z = 0; z < dims[2]; ++z)
-    for (int64_t y = 0; y < dims[1]; ++y)
-      for (int64_t x = 0; x < dims[0]; ++x) {
-        const double dx = double(x) - 11.3, dy = double(y) - 11.6, dz = double(z) - 11.4;
-        v[n++] = float(0.5 + (std::sqrt(dx * dx + dy * dy + dz * dz) - 7.0) / 40.0);
-      }
-  const ValueWindow window{0.0, 1.0};
-  const auto volume = Volume::from_floats(dims, {1, 1, 1}, std::move(v), &window);
+  const auto volume = field_volume([](double x, double y, double z) {
+    const double dx = x - 11.3, dy = y - 11.6, dz = z - 11.4;
+    return 0.5 + (std::sqrt(dx * dx + dy * dy + dz * dz) - 7.0) / 40.0;
+  });
   const Camera camera = test::orbit_camera(volume->info(), 35, 25, 48, 48);
   const TransferFunction shell({{0.45, 0.9f, 0.6f, 0.3f, 0.0f}, {0.5, 0.9f, 0.6f, 0.3f, 0.4f},
                                 {0.55, 0.9f, 0.6f, 0.3f, 0.0f}},
