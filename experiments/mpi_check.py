@@ -6,7 +6,7 @@ platform `sortlast calibrate-network` measured here.
     .venv/bin/python -m experiments.mpi_check [--out DIR] [--ranks 1 2 3 4] [--rounds 3]
         [--repeats 5]
         [--experiment experiments/mpi-check.xml] [--cost-model FILE|shipped]
-        [--sortlast build/sortlast] [--mpirun mpirun]
+        [--sortlast build/sortlast] [--mpirun mpirun] [--algorithms direct-send radix-k ...]
 
 Steps, each skipped when its output already exists (a rerun resumes):
  0. DIR/cost-model.xml: `sortlast calibrate` on this machine (the CPU side of "a simulation of
@@ -20,7 +20,10 @@ Steps, each skipped when its output already exists (a rerun resumes):
  3. DIR/simulated-N/: `sortlast run EXPERIMENT --set cluster@nodes=N --set
     cluster@platform=DIR/measured-machine.xml --set cost_model@file=...` (the experiment places every node on the one
     host, round-robin, with the exact network model: N processes sharing this machine's cores).
-Then DIR/mpi_check.md and .csv: per node count, compression and occlusion, the measured median
+With --algorithms, steps 2 and 3 run once per compositing algorithm (`--set
+compositing@algorithm=A`; DIR/measured-N-A-round-R/, DIR/simulated-N-A/), interleaved within each
+round, so that the algorithms share the machine's slow spells instead of one taking them all.
+Then DIR/mpi_check.md and .csv: per node count, algorithm, compression and occlusion, the measured median
 [min-max], the simulated time and the relative error (simulated - measured) / measured, for the
 frame and for its render phase, and whether the traffic is the same.
 
@@ -59,7 +62,7 @@ def rows(directory: Path) -> list[dict]:
         return json.load(f)["rows"]
 
 
-KEYS = ["nodes", "compression", "occlusion"]
+KEYS = ["nodes", "algorithm", "compression", "occlusion"]
 
 
 def key(row: dict) -> tuple:
@@ -120,6 +123,14 @@ def extra_sets(args: argparse.Namespace) -> list[str]:
     return [a for kv in args.set for a in ("--set", kv)]
 
 
+def algorithm_runs(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
+    """(directory suffix, --set arguments) per run of a rank count: one per --algorithms entry,
+    or one run of the experiment's own algorithms."""
+    if not args.algorithms:
+        return [("", [])]
+    return [(f"-{a}", ["--set", f"compositing@algorithm={a}"]) for a in args.algorithms]
+
+
 def measure(args: argparse.Namespace, out: Path) -> tuple[Path, dict, dict]:
     costs = cost_model(args, out)
     platform = out / "measured-machine.xml"
@@ -131,24 +142,25 @@ def measure(args: argparse.Namespace, out: Path) -> tuple[Path, dict, dict]:
     # all of them instead of biasing one.
     by_round: dict[tuple, list[dict]] = {}
     for r in range(args.rounds):
-        for n in args.ranks:
-            m = out / (f"measured-{n}" if args.rounds == 1 else f"measured-{n}-round-{r + 1}")
+        for n, (suffix, algorithm) in ((n, a) for n in args.ranks for a in algorithm_runs(args)):
+            m = out / (f"measured-{n}{suffix}" if args.rounds == 1
+                       else f"measured-{n}{suffix}-round-{r + 1}")
             if not (m / "results.json").exists():
                 run([args.mpirun, *MPIRUN_FLAGS, "-np", str(n), args.sortlast, "run",
                      str(args.experiment), "--set", f"cluster@nodes={n}", "--backend", "mpi",
-                     *extra_sets(args), "--repeats", str(args.repeats), "--force", "--out",
-                     str(m)])
+                     *extra_sets(args), *algorithm, "--repeats", str(args.repeats), "--force",
+                     "--out", str(m)])
             for row in rows(m):
                 by_round.setdefault(key(row), []).append(row)
     measured = {k: pooled(v) for k, v in by_round.items()}
     simulated = {}
-    for n in args.ranks:
-        s = out / f"simulated-{n}"
+    for n, (suffix, algorithm) in ((n, a) for n in args.ranks for a in algorithm_runs(args)):
+        s = out / f"simulated-{n}{suffix}"
         if not (s / "results.json").exists():
             model = ["--set", f"cost_model@file={costs}"] if costs else []
             run([args.sortlast, "run", str(args.experiment), "--set", f"cluster@nodes={n}",
-                 "--set", f"cluster@platform={platform}", *model, *extra_sets(args), "--force",
-                 "--out", str(s)])
+                 "--set", f"cluster@platform={platform}", *model, *extra_sets(args),
+                 *algorithm, "--force", "--out", str(s)])
         simulated.update({key(r): r for r in rows(s)})
     return platform, measured, simulated
 
@@ -179,7 +191,8 @@ def table(measured: dict, simulated: dict) -> tuple[list[str], list[list[str]], 
     # The cost model is fitted on each brick's fastest of several passes (sortlast calibrate),
     # so the fastest measured frame is the like-for-like comparison; the median shows the cost
     # of a shared machine on top.
-    header = ["ranks", "compression", "occlusion", "measured frame ms (median [min–max])",
+    header = ["ranks", "algorithm", "compression", "occlusion",
+              "measured frame ms (median [min–max])",
               "simulated frame ms", "error vs median", "error vs min", "measured render ms",
               "simulated render ms", "render error", "same bytes"]
     frames = joined(measured, simulated, "frame_time_s")
@@ -196,17 +209,41 @@ def table(measured: dict, simulated: dict) -> tuple[list[str], list[list[str]], 
         min_err = rel(f["simulated"], f["measured_min"])
         bytes_m, bytes_s = int(b["measured"]), int(b["simulated"])
         same_bytes = bytes_m == bytes_s
-        md_rows.append([str(nodes), f["compression"], f["occlusion"],
+        md_rows.append([str(nodes), f["algorithm"], f["compression"], f["occlusion"],
                         f"{ms(f['measured'])} [{ms(f['measured_min'])}–"
                         f"{ms(f['measured_max'])}]", ms(f["simulated"]), pct(frame_err),
                         pct(min_err), ms(r["measured"]), ms(r["simulated"]), pct(render_err),
                         "yes" if same_bytes else f"no ({bytes_m} vs {bytes_s})"])
-        repeats = measured[(nodes, f["compression"], f["occlusion"])]["repeats"]
-        csv_rows.append([nodes, f["compression"], f["occlusion"], f["measured"],
+        repeats = measured[(nodes, f["algorithm"], f["compression"], f["occlusion"])]["repeats"]
+        csv_rows.append([nodes, f["algorithm"], f["compression"], f["occlusion"], f["measured"],
                          f["measured_min"], f["measured_max"], repeats, f["simulated"],
                          frame_err, min_err, r["measured"], r["simulated"], render_err,
                          bytes_m, bytes_s])
     return header, md_rows, csv_rows
+
+
+# Columns of a csv row (table()): 9 the median frame's relative error, 10 the fastest frame's.
+MEDIAN_ERROR, MIN_ERROR = 9, 10
+
+
+def within_bound(csv_rows: list[list]) -> tuple[int, int, int, int]:
+    """Rows within ±10 %: (medians within, medians with an error, fastest within, fastest)."""
+    errors = [abs(r[MEDIAN_ERROR]) for r in csv_rows if r[MEDIAN_ERROR] is not None]
+    errors_min = [abs(r[MIN_ERROR]) for r in csv_rows if r[MIN_ERROR] is not None]
+    return (sum(e <= 0.10 for e in errors), len(errors), sum(e <= 0.10 for e in errors_min),
+            len(errors_min))
+
+
+def per_algorithm(csv_rows: list[list]) -> str:
+    """'' for one algorithm; else, per algorithm, medians and fastest frames within ±10 %."""
+    algorithms = list(dict.fromkeys(r[1] for r in csv_rows))
+    if len(algorithms) < 2:
+        return ""
+    parts = []
+    for a in algorithms:
+        w, n, wm, nm = within_bound([r for r in csv_rows if r[1] == a])
+        parts.append(f"{a} {w}/{n} and {wm}/{nm}")
+    return " (per algorithm, medians and fastest: " + "; ".join(parts) + ")"
 
 
 def main(argv: Optional[list[str]] = None) -> int:
@@ -222,6 +259,9 @@ def main(argv: Optional[list[str]] = None) -> int:
                     "or by default `sortlast calibrate` on this machine into DIR/cost-model.xml")
     ap.add_argument("--sortlast", default=str(REPO / "build" / "sortlast"))
     ap.add_argument("--mpirun", default="mpirun")
+    ap.add_argument("--algorithms", nargs="+", default=[], metavar="ALGORITHM",
+                    help="run every rank count once per compositing algorithm, interleaved "
+                         "(e.g. direct-send binary-swap radix-k tree auto)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="an override for both the measured and the simulated runs, e.g. "
                          "compositing@algorithm=radix-k (repeatable)")
@@ -235,15 +275,12 @@ def main(argv: Optional[list[str]] = None) -> int:
     platform, measured, simulated = measure(args, out)
     header, md_rows, csv_rows = table(measured, simulated)
     write_atomic(out / "mpi_check.csv", csv_text(
-        ["ranks", "compression", "occlusion", "measured_frame_s", "measured_min_s",
+        ["ranks", "algorithm", "compression", "occlusion", "measured_frame_s", "measured_min_s",
          "measured_max_s", "repeats", "simulated_frame_s", "frame_rel_error",
          "frame_rel_error_vs_min", "measured_render_s",
          "simulated_render_s", "render_rel_error", "measured_bytes_sent",
          "simulated_bytes_sent"], csv_rows))
-    errors = [abs(r[8]) for r in csv_rows if r[8] is not None]
-    within = sum(e <= 0.10 for e in errors)
-    errors_min = [abs(r[9]) for r in csv_rows if r[9] is not None]
-    within_min = sum(e <= 0.10 for e in errors_min)
+    within, with_error, within_min, with_min_error = within_bound(csv_rows)
     md = ["# Measured with MPI against simulated", "",
           f"`{Path(args.experiment).name}` on 1 process per node of this machine, one render "
           f"thread each; measured: the median of {args.rounds} rounds (interleaved over the rank "
@@ -251,8 +288,9 @@ def main(argv: Optional[list[str]] = None) -> int:
           "(`sortlast run --backend mpi`), min and max over all runs; simulated: the same configurations on "
           f"`{platform.name}`, which `sortlast calibrate-network` measured here, with "
           f"{cost_model_text(args.cost_model)}. "
-          f"{within} of {len(errors)} median frame times and {within_min} of {len(errors_min)} "
-          "fastest frame times are within ±10 % of the simulation.", "",
+          f"{within} of {with_error} median frame times and {within_min} of {with_min_error} "
+          "fastest frame times are within ±10 % of the simulation"
+          f"{per_algorithm(csv_rows)}.", "",
           markdown_table(header, md_rows)]
     frames = whole_frame_check(cost_model(args, out))
     if frames:

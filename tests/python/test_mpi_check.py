@@ -26,6 +26,7 @@ def test_mpi_check_joins_measured_and_simulated_rows(tmp_path):
     assert len(rows) == 8  # 2 rank counts x compression x occlusion
     assert {(r["ranks"], r["compression"], r["occlusion"]) for r in rows} == {
         (n, c, o) for n in ("1", "2") for c in ("none", "lzo") for o in ("off", "on")}
+    assert {r["algorithm"] for r in rows} == {"direct-send"}
     for r in rows:
         assert float(r["measured_frame_s"]) > 0 and float(r["simulated_frame_s"]) > 0
         assert float(r["measured_min_s"]) <= float(r["measured_frame_s"])
@@ -40,6 +41,39 @@ def test_mpi_check_joins_measured_and_simulated_rows(tmp_path):
     assert (tmp_path / "measured-2-round-2" / "results.json").stat().st_mtime_ns == stamp
     for r in rows:
         assert r["repeats"] == "2"  # both rounds pooled
+
+
+def test_mpi_check_runs_each_algorithm_interleaved(tmp_path):
+    args = ["--out", str(tmp_path), "--ranks", "2", "--rounds", "1", "--repeats", "1",
+            "--experiment", str(ROOT / "tests" / "mpi" / "mpi-small.xml"), "--cost-model",
+            "shipped", "--sortlast", str(BUILD / "sortlast"), "--algorithms", "direct-send",
+            "binary-swap"]
+    assert mpi_check.main(args) == 0
+    for a in ("direct-send", "binary-swap"):  # each algorithm its own runs, on both sides
+        for side in ("measured", "simulated"):
+            assert (tmp_path / f"{side}-2-{a}" / "results.json").exists()
+    with open(tmp_path / "mpi_check.csv", newline="", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    assert sorted((r["algorithm"], r["compression"], r["occlusion"]) for r in rows) == sorted(
+        (a, c, o) for a in ("direct-send", "binary-swap") for c in ("none", "lzo")
+        for o in ("off", "on"))
+    md = (tmp_path / "mpi_check.md").read_text(encoding="utf-8")
+    summary = md.split("(per algorithm, medians and fastest: ")[1].split(")")[0]
+    assert " and " in summary and "direct-send " in summary and "binary-swap " in summary
+    assert md.count("| binary-swap |") == 4
+
+
+def test_per_algorithm_counts_rows_within_ten_percent():
+    def row(algorithm, median, fastest):
+        r = [2, algorithm] + [None] * 13
+        r[mpi_check.MEDIAN_ERROR], r[mpi_check.MIN_ERROR] = median, fastest
+        return r
+
+    rows = [row("tree", 0.05, 0.01), row("tree", -0.2, 0.09), row("auto", 0.11, None)]
+    assert mpi_check.within_bound(rows) == (1, 3, 2, 2)
+    assert mpi_check.per_algorithm(rows) == (
+        " (per algorithm, medians and fastest: tree 1/2 and 2/2; auto 0/1 and 0/0)")
+    assert mpi_check.per_algorithm(rows[:2]) == ""
 
 
 def test_whole_frame_check_is_read_from_the_cost_models_source(tmp_path):
