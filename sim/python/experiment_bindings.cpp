@@ -106,6 +106,9 @@ void bind_configuration(py::module_& m) {
       .def_property_readonly("occlusion", [](const Configuration& c) {
         return std::string(c.occlusion.enabled ? "on" : "off");
       })
+      .def_property_readonly("fidelity", [](const Configuration& c) {
+        return sim::to_string(c.fidelity);
+      }, "The simulator's fidelity level: 'full', 'balanced' or 'fast' (<simulation fidelity>).")
       .def_readonly("transfer_function", &Configuration::transfer_function_name)
       .def_property_readonly("dataset", [](const Configuration& c) { return c.scene.dataset.label(); })
       .def_property_readonly("size", [](const Configuration& c) {

@@ -159,6 +159,14 @@ def test_to_dataframe(tmp_path):
     assert from_dir["frame_time_s"].tolist() == frame["frame_time_s"].tolist()
 
 
+def test_fidelity_is_read_from_the_experiment_and_its_overrides(tmp_path):
+    path = write_experiment(tmp_path, nodes="3")
+    assert sortlast.load_experiment(str(path)).configurations[0].fidelity == "balanced"
+    experiment = sortlast.load_experiment(str(path), ["simulation@fidelity=full"])
+    assert [c.fidelity for c in experiment.configurations] == ["full"] * len(
+        experiment.configurations)
+
+
 def test_compositing_algorithm_and_factors_reach_the_rows(tmp_path):
     path = write_experiment(tmp_path, nodes="3")
     experiment = sortlast.load_experiment(
