@@ -320,7 +320,9 @@ ResultRow finish_child(Child& c) {
 // Every configuration's node count fits its scene's brick grid (one brick at least per node),
 // checked before anything runs: otherwise a run would stop at the first configuration that does
 // not fit, after simulating the ones before it. Each dataset is opened once here (a generator
-// only describes its size; a file is read) and released.
+// only describes its size; a file is read) and released, with the configuration's brick storage:
+// opened as resident, a volume too large for memory would be refused although streamed bricks
+// render it.
 void check_node_counts(const std::vector<Configuration>& configurations) {
   std::map<std::string, size_t> widest;  // dataset and brick grid -> configuration of most nodes
   for (size_t i = 0; i < configurations.size(); ++i) {
@@ -333,7 +335,7 @@ void check_node_counts(const std::vector<Configuration>& configurations) {
   }
   for (const auto& [key, i] : widest) {
     const Configuration& c = configurations[i];
-    const BrickLayout layout(open_dataset(c.scene.dataset)->info().dims,
+    const BrickLayout layout(open_dataset(c.scene.dataset, c.scene.renderer.bricks)->info().dims,
                              c.scene.renderer.brick_size, c.scene.renderer.ghost);
     Decomposition(layout, c.cluster.nodes, c.cluster.where);  // UserError if it does not fit
   }
