@@ -49,11 +49,28 @@ int64_t receive_spans(Communicator& comm, TileImage& shared, OcclusionTracker* t
   return written;
 }
 
+namespace {
+
+// The nodes in front of `node` (ahead) or behind it in visibility order whose bounding rect meets
+// its own: the only ones it can exchange spans with, since a span lies inside its sender's rect
+// and is clipped to its receiver's.
+std::vector<int> partners(const DirectSendPlan& plan, int node, bool ahead) {
+  const Rect& mine = plan.bounding.at(size_t(node));
+  const size_t at = size_t(plan.rank.at(size_t(node)));
+  std::vector<int> found;
+  const size_t begin = ahead ? 0 : at + 1, end = ahead ? at : plan.order.size();
+  for (size_t i = begin; i < end; ++i)
+    if (plan.bounding[size_t(plan.order[i])].overlaps(mine)) found.push_back(plan.order[i]);
+  return found;
+}
+
+}  // namespace
+
 SpanExchange::SpanExchange(const DirectSendPlan& plan, int node)
     : plan_(plan),
       node_(node),
-      behind_(plan.node_count() - 1 - plan.rank.at(size_t(node))),
-      fronts_left_(plan.rank.at(size_t(node))),
+      behind_(partners(plan, node, false)),
+      fronts_left_(int(partners(plan, node, true).size())),
       tracker_(plan.bounding.at(size_t(node))) {}
 
 void SpanExchange::scan_and_send(Communicator& comm, const TileImage& shared,
@@ -69,10 +86,10 @@ void SpanExchange::scan_and_send(Communicator& comm, const TileImage& shared,
 void SpanExchange::finish(Communicator& comm) {
   if (finished_) return;
   finished_ = true;
-  for (size_t i = size_t(plan_.rank[size_t(node_)]) + 1; i < plan_.order.size(); ++i) {
+  for (const int behind : behind_) {
     ++counters_.messages_sent;
     counters_.bytes_sent += kControlBytes;
-    comm.send(plan_.order[i], kSpanTag, {});
+    comm.send(behind, kSpanTag, {});
   }
 }
 

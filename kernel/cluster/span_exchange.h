@@ -28,7 +28,10 @@ int64_t receive_spans(Communicator& comm, TileImage& shared, OcclusionTracker* t
 // One node's side of the occlusion exchange for one frame (docs/design.md, "Cluster semantics"),
 // shared by every backend: scan the shared buffer for new opaque runs and send them to the nodes
 // behind; apply the spans of the nodes in front while still rendering; tell the nodes behind
-// when no more spans will come, and know when every node in front has said so. An end of spans
+// when no more spans will come, and know when every node in front has said so. Only nodes whose
+// bounding rects meet take part in each other's exchange (a span lies inside its sender's rect
+// and reaches only receivers whose rect it meets), so the ends of spans number the pairs of
+// overlapping rects, not p(p-1)/2. An end of spans
 // is an empty kSpanTag message (spans are 12 bytes each, so no span list is empty).
 // The caller serialises scan(), take() and the render threads' blending as
 // kernel/cluster/occlusion.h requires; the object itself is not thread-safe.
@@ -37,8 +40,9 @@ class SpanExchange {
   SpanExchange(const DirectSendPlan& plan, int node);
 
   int node() const { return node_; }
-  // Nodes behind this one in visibility order: the last node has nobody to tell and never scans.
-  bool has_nodes_behind() const { return behind_ > 0; }
+  // Nodes behind this one in visibility order whose rect meets its own: without one (the last
+  // node, or one whose rect nobody behind shares) it has nobody to tell and never scans.
+  bool has_nodes_behind() const { return !behind_.empty(); }
   // Scans the marked columns of the rows `rows` of `shared` (where pixels became opaque since
   // the last scan; reports ScannedPixels, the pixels read) and sends the new runs to the nodes
   // behind.
@@ -60,8 +64,8 @@ class SpanExchange {
  private:
   const DirectSendPlan& plan_;
   int node_;
-  int behind_;
-  int fronts_left_;
+  std::vector<int> behind_;  // the nodes behind whose rect meets this node's, front to back
+  int fronts_left_;          // nodes in front whose rect meets this one's, not yet ended
   bool finished_ = false;
   OcclusionTracker tracker_;
   SpanCounters counters_;
