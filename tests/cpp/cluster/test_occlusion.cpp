@@ -314,6 +314,35 @@ TEST_CASE("the occlusion exchange ends with every front done and drops spans aft
   CHECK(back.counters().messages_received == 3);
 }
 
+TEST_CASE("only nodes whose rects meet end their spans to each other", "[cluster][spans]") {
+  // Order 0, 1, 2, 3 front to back on a 16x4 screen: node 0 and node 2 share the left half,
+  // node 1 and node 3 the right half, so 0 can reach only 2, and 1 only 3.
+  DirectSendPlan plan;
+  plan.width = 16;
+  plan.height = 4;
+  plan.tiles = screen_tiles(16, 4, 4);
+  plan.bounding = {Rect{0, 0, 8, 4}, Rect{8, 0, 16, 4}, Rect{0, 0, 8, 4}, Rect{8, 0, 16, 4}};
+  plan.order = {0, 1, 2, 3};
+  plan.rank = {0, 1, 2, 3};
+  LoopbackNetwork net(4);
+  SpanExchange n0(plan, 0), n1(plan, 1), n2(plan, 2), n3(plan, 3);
+  CHECK(n0.has_nodes_behind());
+  CHECK(n1.has_nodes_behind());
+  CHECK_FALSE(n2.has_nodes_behind());  // node 3, behind it, covers other pixels
+  CHECK(n1.fronts_done());             // node 0, in front, covers other pixels
+  CHECK_FALSE(n2.fronts_done());
+  n0.finish(net.endpoint(0));
+  n1.finish(net.endpoint(1));
+  CHECK(n0.counters().messages_sent == 1);
+  CHECK(n1.counters().messages_sent == 1);
+  CHECK(net.in_flight() == 2);
+  n2.take(net.endpoint(2), net.endpoint(2).receive(kSpanTag), nullptr);
+  n3.take(net.endpoint(3), net.endpoint(3).receive(kSpanTag), nullptr);
+  CHECK(n2.fronts_done());
+  CHECK(n3.fronts_done());
+  CHECK(net.in_flight() == 0);
+}
+
 namespace {
 
 // A render that finishes after `passes` waits, recording what each wait was for.
