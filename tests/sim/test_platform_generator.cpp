@@ -362,6 +362,12 @@ TEST_CASE("generator: ten-gige-cluster-1024.xml reproduced", "[platform][generat
   check_reproduced("ten-gige-cluster-1024.xml", "--nodes 1024 --network 10gige " + kPaperCpu);
 }
 
+TEST_CASE("generator: the scaling study's 4096-node files reproduced",
+          "[platform][generator][shipped]") {
+  check_reproduced("paper-cluster-4096.xml", "--nodes 4096 --network gige " + kPaperCpu);
+  check_reproduced("ib-edr-cluster-4096.xml", "--nodes 4096 --network ib-edr " + kPaperCpu);
+}
+
 TEST_CASE("generator: paper-cluster-32-shared.xml reproduced", "[platform][generator][shipped]") {
   check_reproduced("paper-cluster-32-shared.xml",
                    "--nodes 32 --network gige --backbone 125MBps:shared " + kPaperCpu);
