@@ -58,11 +58,17 @@ def run(args: list[str]) -> None:
 
 
 def rows(directory: Path) -> list[dict]:
+    """A run's rows, each with its `strategy`: the algorithm as asked for ("auto" for the
+    planner's rows, whose `algorithm` is its choice, so that they never pool with the rows of
+    the algorithm it chose)."""
     with open(directory / "results.json", encoding="utf-8") as f:
-        return json.load(f)["rows"]
+        found = json.load(f)["rows"]
+    for r in found:
+        r["strategy"] = "auto" if r.get("planner") == "auto" else r["algorithm"]
+    return found
 
 
-KEYS = ["nodes", "algorithm", "compression", "occlusion"]
+KEYS = ["nodes", "strategy", "compression", "occlusion"]
 
 
 def key(row: dict) -> tuple:
@@ -209,13 +215,13 @@ def table(measured: dict, simulated: dict) -> tuple[list[str], list[list[str]], 
         min_err = rel(f["simulated"], f["measured_min"])
         bytes_m, bytes_s = int(b["measured"]), int(b["simulated"])
         same_bytes = bytes_m == bytes_s
-        md_rows.append([str(nodes), f["algorithm"], f["compression"], f["occlusion"],
+        md_rows.append([str(nodes), f["strategy"], f["compression"], f["occlusion"],
                         f"{ms(f['measured'])} [{ms(f['measured_min'])}–"
                         f"{ms(f['measured_max'])}]", ms(f["simulated"]), pct(frame_err),
                         pct(min_err), ms(r["measured"]), ms(r["simulated"]), pct(render_err),
                         "yes" if same_bytes else f"no ({bytes_m} vs {bytes_s})"])
-        repeats = measured[(nodes, f["algorithm"], f["compression"], f["occlusion"])]["repeats"]
-        csv_rows.append([nodes, f["algorithm"], f["compression"], f["occlusion"], f["measured"],
+        repeats = measured[(nodes, f["strategy"], f["compression"], f["occlusion"])]["repeats"]
+        csv_rows.append([nodes, f["strategy"], f["compression"], f["occlusion"], f["measured"],
                          f["measured_min"], f["measured_max"], repeats, f["simulated"],
                          frame_err, min_err, r["measured"], r["simulated"], render_err,
                          bytes_m, bytes_s])
@@ -236,12 +242,15 @@ def within_bound(csv_rows: list[list]) -> tuple[int, int, int, int]:
 
 def per_algorithm(csv_rows: list[list]) -> str:
     """'' for one algorithm; else, per algorithm, medians and fastest frames within ±10 %."""
-    algorithms = list(dict.fromkeys(r[1] for r in csv_rows))
+    def name(row: list) -> str:  # radix-k's rows are one algorithm, whatever its factors
+        return str(row[1]).split(" ")[0]
+
+    algorithms = list(dict.fromkeys(name(r) for r in csv_rows))
     if len(algorithms) < 2:
         return ""
     parts = []
     for a in algorithms:
-        w, n, wm, nm = within_bound([r for r in csv_rows if r[1] == a])
+        w, n, wm, nm = within_bound([r for r in csv_rows if name(r) == a])
         parts.append(f"{a} {w}/{n} and {wm}/{nm}")
     return " (per algorithm, medians and fastest: " + "; ".join(parts) + ")"
 
