@@ -36,8 +36,9 @@ struct FidelityChoices {
   // opaque a brick at a time rather than a band at a time, so its spans leave later.
   bool bands_only_with_fronts = false;
   // From this many nodes on, fragments and tiles (the posted-receive transfers) are priced by
-  // per-host uplink and downlink queues at the platform's latency and bandwidth
-  // (sim/transport/flow_queues.h) instead of one SimGrid flow each; 0 = never.
+  // per-host uplink and downlink queues at the platform's latency and bandwidth, and span
+  // messages by their latency and bytes (sim/transport/flow_queues.h) instead of one SimGrid
+  // flow each; 0 = never.
   int aggregate_flows_from_nodes = 0;
 };
 

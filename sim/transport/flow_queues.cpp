@@ -36,6 +36,14 @@ double FlowQueues::carry(int from, int to, double bytes, double now) {
   return down + network_.latency_s;
 }
 
+double FlowQueues::carry_small(int from, int to, double bytes, double now) {
+  const int a = host_of_rank_.at(size_t(from)), b = host_of_rank_.at(size_t(to));
+  const LinkPrices& link = a == b ? loopback_ : network_;
+  double& last = last_small_[{from, to}];
+  last = std::max(last, now + bytes / link.bandwidth_Bps + link.latency_s);
+  return last;
+}
+
 void FlowQueues::deliver(int frame, int to, double arrival, Message m) {
   Inbox& in = inbox(frame, to, m.tag);
   in.messages.emplace(arrival, std::move(m));

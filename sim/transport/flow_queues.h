@@ -1,5 +1,5 @@
-// Aggregated flows (fidelity levels, sim/fidelity.h): the compositing transfers (fragments and
-// tiles, the messages with posted receives) priced by queues instead of one SimGrid flow each.
+// Aggregated flows (fidelity levels, sim/fidelity.h): every message of a frame (fragments,
+// tiles, spans and their ends) priced by queues instead of one SimGrid flow each.
 // SimGrid's max-min solver reshares every link whenever a flow starts or ends, which grows
 // quadratically with the thousands of fragments of direct send on hundreds of nodes; these
 // queues cost O(1) per message.
@@ -12,8 +12,9 @@
 // message therefore takes latency + S/bw, as the exact model's lone transfer. Messages between
 // ranks on one host use that host's loopback queue at its own latency and bandwidth. What the
 // queues leave out: max-min sharing among concurrent messages (which can leave link capacity
-// idle, so the queues tend to finish early: -0.8 % of the frame time on 256 nodes, -2 % on 128),
-// and contention with the span messages, which stay SimGrid flows.
+// idle, so the queues tend to finish early: -0.8 % of the frame time on 256 nodes, -2 % on 128).
+// Span messages go by carry_small: their latency and bytes, in send order per pair, without
+// taking a turn on the links.
 //
 // Messages wait in the destination's inbox (per frame, rank and tag) with their arrival time;
 // the receiving actor takes those that have arrived. Shared by every endpoint of a simulation;
@@ -54,6 +55,14 @@ class FlowQueues {
   };
   Inbox& inbox(int frame, int rank, int tag) { return inboxes_[{frame, rank, tag}]; }
 
+  // When a small message (a span list, an end of spans) from `from` to `to` sent at `now`
+  // arrives: latency + bytes/bandwidth, without booking or waiting for the links, but never
+  // before the previous one between the same ranks (send order per pair, as TCP keeps it).
+  // Booking them would make a node's fragments wait behind its ends of spans, each held until
+  // its receiver's downlink is free, a convoy no NIC makes: it sends to whichever receiver
+  // is ready, and bytes this few take the links for nanoseconds.
+  double carry_small(int from, int to, double bytes, double now);
+
   // Queues `m` for (frame, to, tag) to arrive at `arrival`, waking its receiver.
   void deliver(int frame, int to, double arrival, Message m);
 
@@ -62,6 +71,7 @@ class FlowQueues {
   LinkPrices network_, loopback_;
   std::vector<double> up_, down_, loop_;  // per host: when the link is free
   std::map<std::tuple<int, int, int>, Inbox> inboxes_;
+  std::map<std::pair<int, int>, double> last_small_;  // (from, to) -> last small arrival
 };
 
 }  // namespace sortlast::sim

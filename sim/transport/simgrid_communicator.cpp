@@ -18,8 +18,13 @@ void SimGridCommunicator::send(int dest, int tag, std::vector<std::byte> payload
   const uint64_t wire = message_bytes(payload.size());
   count_sent(payload.size());
   if (queued(tag)) {
-    const double arrival = queues_->carry(rank_, dest, double(wire), s4u::Engine::get_clock());
-    queued_arrival_ = std::max(queued_arrival_, arrival);
+    const double now = s4u::Engine::get_clock();
+    // Spans are fire-and-forget and few bytes (flow_queues.h, carry_small): wait_sent does not
+    // wait for them, as for their SimGrid flows.
+    const bool span = tag == kSpanTag;
+    const double arrival = span ? queues_->carry_small(rank_, dest, double(wire), now)
+                                : queues_->carry(rank_, dest, double(wire), now);
+    if (!span) queued_arrival_ = std::max(queued_arrival_, arrival);
     queues_->deliver(frame_, dest, arrival, Message{rank_, tag, std::move(payload)});
     return;
   }
@@ -102,6 +107,10 @@ Message SimGridCommunicator::take_queued(int tag, FlowQueues::Inbox& in) {
   SL_CHECK(!in.messages.empty());
   Message m = std::move(in.messages.begin()->second);
   in.messages.erase(in.messages.begin());
+  if (tag == kSpanTag) {  // spans come from any node in front, unposted (standing receives)
+    count_received(m.payload.size());
+    return m;
+  }
   Posted& p = posted_[tag];
   const auto it = p.expected.find(m.source);
   if (it == p.expected.end() || m.payload.size() > it->second)
@@ -143,6 +152,7 @@ std::optional<Message> SimGridCommunicator::try_receive(int tag) {
 void SimGridCommunicator::keep_standing_receives(int tag, int standing) {
   SL_CHECK(!posted_.count(tag) && !standing_.count(tag));
   SL_CHECK_GE(standing, 1);
+  if (queued(tag)) return;  // queued messages wait in the inbox: nothing to post
   Posted& p = standing_[tag];
   for (int k = 0; k < standing; ++k) post_standing(p, tag);
 }
@@ -173,7 +183,7 @@ void SimGridCommunicator::sleep(std::chrono::microseconds d) {
 
 Message SimGridCommunicator::receive(int tag) {
   if (queued(tag)) {
-    if (posted_[tag].expected.empty())
+    if (tag != kSpanTag && posted_[tag].expected.empty())
       throw InternalError("SimGridCommunicator rank " + std::to_string(rank_) + ": receive(tag " +
                           std::to_string(tag) + ") with nothing posted would wait forever");
     return take_queued(tag, wait_queued(tag));

@@ -16,11 +16,13 @@
 // receive posted by the protocol itself keeps the rendezvous of large MPI messages, which wait
 // for their receive, and the check that every message was expected.
 //
-// With FlowQueues (sim/transport/flow_queues.h; the fidelity levels' aggregated flows), the
-// messages of every tag but the spans' travel through those queues instead of SimGrid flows:
-// send books the links and leaves the message in the destination's inbox with its arrival
-// time; posted receives only record what is expected; wait_sent waits until the last such
-// message has arrived.
+// With FlowQueues (sim/transport/flow_queues.h; the fidelity levels' aggregated flows), every
+// message travels through those queues instead of a SimGrid flow: send books the links and
+// leaves the message in the destination's inbox with its arrival time; posted receives only
+// record what is expected; wait_sent waits until the last fragment or tile has arrived. Spans
+// need no standing receives there (their inbox holds them in arrival order, which per source
+// is send order, since a source's uplink serves its messages one after the other); their ends
+// number the pairs of overlapping rects, tens of thousands of flows at 1024 nodes otherwise.
 //
 // Every call must come from a SimGrid actor; an endpoint is used by one actor.
 #pragma once
@@ -98,7 +100,7 @@ class SimGridCommunicator final : public Communicator {
   void post_standing(Posted& standing, int tag);
   void hold_arrived(Posted& standing, int tag, size_t i);
   std::optional<Message> next_in_order(int tag);  // the next in send order from any source
-  bool queued(int tag) const { return queues_ && tag != kSpanTag; }
+  bool queued(int) const { return queues_ != nullptr; }
   FlowQueues::Inbox& wait_queued(int tag);  // until a message of `tag` is due
   Message take_queued(int tag, FlowQueues::Inbox& in);  // the earliest, checked as posted
 

@@ -47,6 +47,22 @@ TEST_CASE("queued flows: a receiver's downlink and a sender's uplink serialize",
   }
 }
 
+TEST_CASE("queued flows: small messages take no turn on the links, in send order per pair",
+          "[sim][flows]") {
+  FlowQueues q = three_hosts();
+  q.carry(1, 2, 1e5, 0.0);  // host 2's downlink and host 1's uplink busy until 0.1
+  // A small message neither waits for them nor books them.
+  CHECK(q.carry_small(0, 2, 1e3, 0.0) == Approx(0.010 + 0.001).epsilon(1e-12));
+  CHECK(q.carry(0, 1, 1e5, 0.0) == Approx(0.110).epsilon(1e-12));  // host 0's uplink was free
+  CHECK(q.carry_small(3, 0, 1e3, 0.0) == Approx(0.001 + 1e-4).epsilon(1e-12));  // loopback
+  // A smaller message after a larger one between the same ranks does not overtake it...
+  const double large = q.carry_small(1, 0, 5e4, 1.0);
+  CHECK(large == Approx(1.060).epsilon(1e-12));
+  CHECK(q.carry_small(1, 0, 8, 1.0) == Approx(large).epsilon(1e-12));
+  // ... but one between other ranks does.
+  CHECK(q.carry_small(2, 0, 8, 1.0) == Approx(1.0 + 0.010 + 8e-6).epsilon(1e-12));
+}
+
 TEST_CASE("queued flows: the inbox keeps arrival order, equal times in send order",
           "[sim][flows]") {
   FlowQueues q = three_hosts();
