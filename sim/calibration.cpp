@@ -552,13 +552,12 @@ std::vector<size_t> columns(std::initializer_list<const char*> names) {
   return out;
 }
 
-// The weight of a frame row: sum over frame rows of (w b)^2 = sum over the other rows of b^2,
-// over brick rows: the frames together count as much as the bricks together.
-double frame_row_weight(const std::vector<CalibrationRow>& rows,
+// The weight of a frame row: sum over frame rows of (w b)^2 = sum over the brick rows `rows` of
+// b^2 (a stage's rows before its frames): the frames together count as much as the bricks.
+double frame_row_weight(const std::vector<StageRow>& rows,
                         const std::vector<FrameCheck>& frames) {
   double brick_sq = 0, frame_sq = 0;
-  for (const CalibrationRow& r : rows)
-    if (r.counters.bricks_rendered > 0) brick_sq += r.ns * r.ns;
+  for (const StageRow& r : rows) brick_sq += r.ns * r.ns;
   for (const FrameCheck& f : frames) frame_sq += f.fit.measured_ns * f.fit.measured_ns;
   return frame_sq > 0 ? std::sqrt(brick_sq / frame_sq) : 0.0;
 }
@@ -680,7 +679,8 @@ std::string variant_label(const std::string& scene, double step, const RenderPar
   std::ostringstream label;
   label << scene << " | step " << step << " | shading " << on_off(p.shading.enabled)
         << (p.shading_skip ? "" : " (every segment)") << " | empty skip " << on_off(p.empty_skip)
-        << " | buffer " << buffer_name;
+        << " | buffer " << buffer_name
+        << (p.interpolation == Interpolation::Nearest ? " | nearest" : "");
   return label.str();
 }
 
@@ -692,8 +692,10 @@ std::vector<VariantTiming> make_variants(const CalibrationOptions& o, const Shar
                                          double step, std::vector<FitSummary>& variants) {
   std::vector<VariantTiming> timings;
   auto add = [&](bool shading, bool empty_skip, const FloatImage& buffer, const char* buffer_name,
-                 bool blend_rows, bool shading_skip = true) {
+                 bool blend_rows, bool shading_skip = true,
+                 Interpolation interpolation = Interpolation::Trilinear) {
     FrameContext ctx = at.base;
+    ctx.params.interpolation = interpolation;
     ctx.params.shading.enabled = shading;
     ctx.params.empty_skip = empty_skip;
     ctx.params.shading_skip = shading_skip;
@@ -719,6 +721,15 @@ std::vector<VariantTiming> make_variants(const CalibrationOptions& o, const Shar
   // Every ray skipped: the bricks' fixed cost and the footprint's ray set-up alone. Shading
   // and empty skipping do not matter without rays, so once per step.
   if (o.fully_opaque) add(shading0, empty0, buffers.opaque, "opaque", false);
+  // Nearest segments, for their own coefficients: the scene's settings, no shading (segments
+  // alone) and every segment shaded (shaded and visible segments part), no rays skipped (the
+  // rays' and bricks' costs are the trilinear rows' already).
+  if (o.vary_interpolation) {
+    constexpr Interpolation kNearest = Interpolation::Nearest;
+    add(shading0, empty0, buffers.empty, "empty", false, true, kNearest);
+    add(false, empty0, buffers.empty, "empty", false, true, kNearest);
+    add(true, empty0, buffers.empty, "empty", false, false, kNearest);
+  }
   return timings;
 }
 
@@ -726,10 +737,11 @@ std::vector<VariantTiming> make_variants(const CalibrationOptions& o, const Shar
 // spread over the whole step, so that a spell of load from other processes does not spoil all
 // of them.
 void time_passes(int repeats, std::vector<VariantTiming>& timings, FrameTimer& frames,
-                 std::optional<FrameTimer>& oversubscribed) {
+                 std::optional<FrameTimer>& nearest, std::optional<FrameTimer>& oversubscribed) {
   for (int pass = 0; pass < repeats; ++pass) {
     for (VariantTiming& t : timings) t.pass();
     frames.time();
+    if (nearest) nearest->time();
     if (oversubscribed) oversubscribed->time();
   }
 }
@@ -809,11 +821,19 @@ class Calibration {
     std::vector<VariantTiming> timings =
         make_variants(o_, buffers_, at, name, scene.step, result_.variants);
     FrameTimer frames(name, scene.step, at.base, at.order, scene.width, scene.height);
+    // The scene's frames with nearest interpolation: rows of the nearest stage of the fit, or,
+    // at the check's step, checks of it.
+    std::optional<FrameTimer> nearest;
+    if (o_.vary_interpolation) {
+      FrameContext ctx = at.base;
+      ctx.params.interpolation = Interpolation::Nearest;
+      nearest.emplace(name + " (nearest)", scene.step, ctx, at.order, scene.width, scene.height);
+    }
     std::optional<FrameTimer> oversubscribed;
     if (check && o_.oversubscribed_threads > 0)
       oversubscribed.emplace(name, scene.step, at.base, at.order, scene.width, scene.height,
                              std::vector<int>{o_.oversubscribed_threads});
-    time_passes(o_.repeats, timings, frames, oversubscribed);
+    time_passes(o_.repeats, timings, frames, nearest, oversubscribed);
     for (const VariantTiming& t : timings) t.append_rows(result_.rows);
     std::ostringstream line;
     line << name << ": step " << scene.step << " (" << at.options.params.step_mm << " mm), "
@@ -825,6 +845,10 @@ class Calibration {
     if (at.base.params.shading_skip)  // else the own variant is not the frame's work
       for (FrameCheck& c : checks) c.bricks_alone_ns = variant_ns(result_.rows, rows_before,
                                                                   own_variant);
+    if (nearest) {
+      const std::vector<FrameCheck> n = nearest->result();
+      checks.insert(checks.end(), n.begin(), n.end());
+    }
     std::vector<FrameCheck>& into = check ? result_.frames : result_.frame_rows;
     into.insert(into.end(), checks.begin(), checks.end());
     if (oversubscribed) {
@@ -851,24 +875,32 @@ class Calibration {
   // cannot tell blending from footprint pixels); per_brick and per_footprint_pixel on the bricks
   // with no ray marched (every ray skipped, as behind the fully opaque buffers: a scene's frames
   // all have the same bricks and footprints, so they cannot tell those two apart); the marching
-  // coefficients on the other bricks and the frames.
+  // coefficients on the other bricks and the frames, trilinear ones; last, the nearest
+  // segments' two on the nearest bricks and frames, less what the others price of them (rays,
+  // leaps, visible and lit segments cost what they cost whatever the interpolation).
   void fit_render() {
     CostModel& m = result_.model;
     FrameTermFit& frame_fit = result_.frame_term;
     m.per_brick_in_frame = per_brick_in_frame(result_.frame_rows, frame_fit);
-    std::vector<StageRow> blends, unmarched, marched;
+    std::vector<StageRow> blends, unmarched, marched, nearest;
     for (const CalibrationRow& row : result_.rows) {
       const WorkCounters& c = row.counters;
-      (c.bricks_rendered == 0 ? blends : c.bricks_marched == 0 ? unmarched : marched)
+      (c.bricks_rendered == 0 ? blends
+       : c.bricks_marched == 0 ? unmarched
+       : c.nearest_segments > 0 ? nearest
+                                : marched)
           .push_back(StageRow{c, row.ns, 1.0});
     }
-    frame_fit.rows = result_.frame_rows.size();
-    frame_fit.weight = frame_row_weight(result_.rows, result_.frame_rows);
+    std::vector<FrameCheck> frames, nearest_frames;
     for (const FrameCheck& f : result_.frame_rows)
-      marched.push_back(StageRow{
-          f.counters,
-          f.fit.measured_ns - m.per_brick_in_frame * double(f.counters.bricks_rendered),
-          frame_fit.weight});
+      (f.counters.nearest_segments > 0 ? nearest_frames : frames).push_back(f);
+    frame_fit.rows = result_.frame_rows.size();
+    // Against every trilinear brick row, marched or not, as before the nearest stage.
+    std::vector<StageRow> bricks = unmarched;
+    bricks.insert(bricks.end(), marched.begin(), marched.end());
+    frame_fit.weight = frame_row_weight(bricks, frames);
+    add_frame_rows(frames, frame_fit.weight, marched);
+    add_frame_rows(nearest_frames, frame_row_weight(nearest, nearest_frames), nearest);
     fit_stage(blends, columns({"per_pixel_blended"}), m, result_);
     fit_stage(unmarched, columns({"per_brick", "per_footprint_pixel"}), m, result_);
     fit_stage(marched,
@@ -876,6 +908,19 @@ class Calibration {
                        "per_empty_leap", "per_shaded_segment", "per_visible_segment",
                        "per_lit_segment"}),
               m, result_);
+    fit_stage(nearest, columns({"per_nearest_segment", "per_nearest_shaded_segment"}), m,
+              result_);
+  }
+
+  // Frames as rows of a stage, less the in-frame term (per_brick_in_frame, fitted before).
+  void add_frame_rows(const std::vector<FrameCheck>& frames, double weight,
+                      std::vector<StageRow>& rows) const {
+    const CostModel& m = result_.model;
+    for (const FrameCheck& f : frames)
+      rows.push_back(StageRow{
+          f.counters,
+          f.fit.measured_ns - m.per_brick_in_frame * double(f.counters.bricks_rendered),
+          weight});
   }
 
   // The communication side's coefficients are the micro-benchmarks' ns per unit.

@@ -33,6 +33,10 @@ struct CalibrationOptions {
   bool vary_empty_skip = true;
   bool partly_opaque = true;
   bool fully_opaque = true;  // plus, once per step, a fully opaque buffer (every ray skipped)
+  // Plus, per step, nearest-neighbour interpolation against the empty buffer (the scene's own
+  // settings, shading off, every segment shaded) and its whole frames: the rows of the nearest
+  // coefficients (CostModel::per_nearest_segment, per_nearest_shaded_segment).
+  bool vary_interpolation = true;
   int repeats = 5;  // passes over each variant's bricks (and micro-benchmark repetitions)
   // Render threads of the oversubscription frames (0: none); see CalibrationResult.
   int oversubscribed_threads = 0;

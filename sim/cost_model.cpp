@@ -18,14 +18,17 @@ namespace {
 
 // One coefficient of the XML form: its element name, the field, and the unit's denominator as
 // written in the file's `per` attribute (checked on load, so a file says what it means).
+// `fallback`: for a coefficient younger than the files, the coefficient whose value it takes
+// when a file does not give it (null: the file must).
 struct CoefficientInfo {
   const char* name;
   double CostModel::*member;
   const char* per;
+  const char* fallback = nullptr;
 };
 
 // Render coefficients first, in render_counts() order.
-constexpr std::array<CoefficientInfo, 20> kCoefficients{{
+constexpr std::array<CoefficientInfo, 22> kCoefficients{{
     {"per_brick", &CostModel::per_brick, "brick"},
     {"per_marched_brick", &CostModel::per_marched_brick, "brick marched"},
     {"per_footprint_pixel", &CostModel::per_footprint_pixel, "footprint pixel"},
@@ -36,6 +39,10 @@ constexpr std::array<CoefficientInfo, 20> kCoefficients{{
     {"per_shaded_segment", &CostModel::per_shaded_segment, "shaded segment"},
     {"per_visible_segment", &CostModel::per_visible_segment, "visible segment"},
     {"per_lit_segment", &CostModel::per_lit_segment, "lit segment"},
+    {"per_nearest_segment", &CostModel::per_nearest_segment, "classified nearest segment",
+     "per_segment"},
+    {"per_nearest_shaded_segment", &CostModel::per_nearest_shaded_segment,
+     "shaded nearest segment", "per_shaded_segment"},
     {"per_pixel_blended", &CostModel::per_pixel_blended, "blended pixel"},
     {"per_brick_in_frame", &CostModel::per_brick_in_frame, "brick rendered in a frame"},
     {"per_composited_pixel", &CostModel::per_composited_pixel, "composited pixel"},
@@ -122,6 +129,10 @@ CostModel CostModel::defaults() {
   // another host would be neither that host's nor this one's.
   m.per_marched_brick = 0;
   m.per_brick_in_frame = 0;
+  // Nor were nearest segments told apart then: priced as trilinear ones, as a file without
+  // these coefficients prices them (load()).
+  m.per_nearest_segment = m.per_segment;
+  m.per_nearest_shaded_segment = m.per_shaded_segment;
   // Not a render cost, so free to be this machine's: the communication thread's CPU time per
   // wake-up in `sortlast calibrate` (poll_benchmark, 2 render threads, 512x384), 2-core AMD EPYC
   // under KVM, 2026-12-18, while other sessions built (load average 3-5): the median of eight
@@ -174,9 +185,12 @@ CostModel CostModel::load(const std::string& path) {
     m.*(info->member) = value;
   }
   doc.finish();  // unknown elements and attributes, with their lines
-  for (const CoefficientInfo& c : kCoefficients)
-    if (!seen.count(c.name))
+  for (const CoefficientInfo& c : kCoefficients) {
+    if (seen.count(c.name)) continue;
+    if (!c.fallback)
       throw UserError(root.where(), std::string("missing <coefficient name=\"") + c.name + "\">");
+    m.*(c.member) = m.*(find_coefficient(c.fallback)->member);
+  }
   m.source = path + ": " + source;
   return m;
 }
@@ -184,6 +198,18 @@ CostModel CostModel::load(const std::string& path) {
 void CostModel::save(const std::string& path) const {
   write_text_atomically(path, coefficients_xml(*this), "cost model");
 }
+
+namespace {
+
+// The position of `member` in `counters`.
+size_t index_of(const std::array<uint64_t WorkCounters::*, kRenderCoefficients>& counters,
+                uint64_t WorkCounters::*member) {
+  for (size_t j = 0; j < counters.size(); ++j)
+    if (counters[j] == member) return j;
+  throw_check_failure(__FILE__, __LINE__, "a priced counter is missing");
+}
+
+}  // namespace
 
 std::array<double, kRenderCoefficients> render_counts(const WorkCounters& c) {
   // The priced counters, picked once from the one table of counters, so that a counter added
@@ -204,6 +230,13 @@ std::array<double, kRenderCoefficients> render_counts(const WorkCounters& c) {
   }();
   std::array<double, kRenderCoefficients> n{};
   for (size_t j = 0; j < kRenderCoefficients; ++j) n[j] = double(c.*priced[j]);
+  // Nearest segments are priced by their own coefficients, not also by the trilinear ones.
+  static const size_t segments = index_of(priced, &WorkCounters::segments),
+                      nearest = index_of(priced, &WorkCounters::nearest_segments),
+                      shaded = index_of(priced, &WorkCounters::shaded_segments),
+                      nearest_shaded = index_of(priced, &WorkCounters::nearest_shaded_segments);
+  n[segments] -= n[nearest];
+  n[shaded] -= n[nearest_shaded];
   return n;
 }
 

@@ -24,12 +24,18 @@ struct CostModel {
   double per_marched_brick = 0;      // ns more per brick with a ray marched (its voxels read)
   double per_footprint_pixel = 0;    // ns per footprint pixel (ray set-up, box test)
   double per_ray = 0;                // ns per ray marched
-  double per_segment = 0;            // ns per classified segment
+  double per_segment = 0;            // ns per classified segment (trilinear; nearest: below)
   double per_empty_segment = 0;      // ns per segment leapt over as empty
   double per_empty_leap = 0;         // ns per leap over empty space (WorkCounters::empty_leaps)
-  double per_shaded_segment = 0;     // ns per shaded segment (gradient, shading)
+  double per_shaded_segment = 0;     // ns per shaded segment (gradient, shading; trilinear)
   double per_visible_segment = 0;    // ns per segment of non-zero opacity (colour, compositing)
   double per_lit_segment = 0;        // ns more per visible segment lit (normal, Blinn-Phong)
+  // Nearest-neighbour segments (WorkCounters::nearest_segments, nearest_shaded_segments) in
+  // place of per_segment and per_shaded_segment: their samples read one voxel, their gradients
+  // three floats. A file without them (older than the counters) prices nearest segments as
+  // trilinear ones: each takes the value of its trilinear twin (load()).
+  double per_nearest_segment = 0;         // ns per classified nearest segment
+  double per_nearest_shaded_segment = 0;  // ns per shaded nearest segment
   double per_pixel_blended = 0;      // ns per private-buffer pixel blended onto the shared buffer
   // ns more per brick rendered inside a frame (the node renderer's work queue, blend scheduler
   // and lock, private buffers coming and going) than rendered on its own; fitted on whole frames.
@@ -61,12 +67,13 @@ struct CostModel {
   double render_ops(const WorkCounters& c) const;
 };
 
-// The render counters of a brick's own price (isolated_ops), in coefficient order: every
-// counter of work_counter_fields(), in its order, but rays_skipped_occluded and
-// early_terminations, which are not priced (bricks, bricks marched, footprint pixels, rays cast,
-// segments, empty segments, empty leaps, shaded segments, visible segments, lit segments, pixels
-// blended).
-inline constexpr size_t kRenderCoefficients = 11;
+// The render counts of a brick's own price (isolated_ops), in coefficient order: every counter
+// of work_counter_fields(), in its order, but rays_skipped_occluded and early_terminations,
+// which are not priced (bricks, bricks marched, footprint pixels, rays cast, segments, empty
+// segments, empty leaps, shaded segments, visible segments, lit segments, nearest segments,
+// nearest shaded segments, pixels blended); the counts of segments and shaded segments less
+// their nearest ones, which have coefficients of their own (so each segment is priced once).
+inline constexpr size_t kRenderCoefficients = 13;
 std::array<double, kRenderCoefficients> render_counts(const WorkCounters& c);
 // What the work of `c` costs rendered (or blended) on its own, as the calibration's brick rows
 // are: CostModel::render_ops without the in-frame term (per_brick_in_frame).

@@ -59,8 +59,9 @@ struct MarchTotals {
     terminated += ray.terminated ? 1 : 0;
   }
 
-  // `shade`: whether the march shaded (then every visible segment was lit).
-  void add_to(WorkCounters& wc, bool shade) const {
+  // `shade`: whether the march shaded (then every visible segment was lit); `nearest`: whether
+  // it interpolated nearest-neighbour (then every segment counts as a nearest one too).
+  void add_to(WorkCounters& wc, bool shade, bool nearest) const {
     wc.rays_cast += rays;
     wc.rays_skipped_occluded += skipped;
     wc.segments += segments;
@@ -69,6 +70,10 @@ struct MarchTotals {
     wc.shaded_segments += shaded;
     wc.visible_segments += visible;
     if (shade) wc.lit_segments += visible;
+    if (nearest) {
+      wc.nearest_segments += segments;
+      wc.nearest_shaded_segments += shaded;
+    }
     wc.early_terminations += terminated;
   }
 };

@@ -123,6 +123,9 @@ struct Sample {
   float wx, wy, wz;  // position within the cell, [0, 1]; valid after weigh()
   float x, y, z;     // the (clamped) position
   int ix, iy, iz;    // the cell's lower corner
+  // Nearest interpolation: storage index of the voxel nearest the position (nearest_index),
+  // set by resolve<Nearest>, read by the value and the gradient alike.
+  int64_t voxel;
 };
 
 // Clamps a sample position to the volume's domain (local voxel coordinates).
@@ -163,15 +166,28 @@ struct Position {
   s.wz = s.z - float(s.iz);
 }
 
-// Storage index of the voxel nearest to a located sample (rounding half up).
+// Storage index of the voxel nearest to a located sample (rounding half up). Masks, not
+// conditional adds: the weights' halves are data, and GCC made branches of `w >= 0.5f ? sx : 0`
+// that mispredicted on every few samples of an oblique ray.
 [[gnu::always_inline]] inline int64_t nearest_index(const BrickView& v, const Sample& s) {
-  return s.cell + (s.wx >= 0.5f ? 1 : 0) + (s.wy >= 0.5f ? v.sx : 0) + (s.wz >= 0.5f ? v.sxy : 0);
+  const int64_t up_x = s.wx >= 0.5f, up_y = s.wy >= 0.5f, up_z = s.wz >= 0.5f;
+  return s.cell + up_x + (-up_y & v.sx) + (-up_z & v.sxy);
+}
+
+// Weighs a located sample and reads its scalar (nearest: once, for the value and the gradient).
+template <Interpolation I>
+[[gnu::always_inline]] inline float value_at(const BrickView& v, const Sample& s);
+template <Interpolation I>
+[[gnu::always_inline]] inline void resolve(const BrickView& v, Sample& s) {
+  weigh(s);
+  if constexpr (I == Interpolation::Nearest) s.voxel = nearest_index(v, s);
+  s.value = value_at<I>(v, s);
 }
 
 template <Interpolation I>
 [[gnu::always_inline]] inline float value_at(const BrickView& v, const Sample& s) {
   if constexpr (I == Interpolation::Nearest) {
-    return v.scalar[nearest_index(v, s)];
+    return v.scalar[s.voxel];
   } else {
     const float* c = v.scalar + s.cell;
     const int64_t sx = v.sx, sxy = v.sxy;
@@ -213,7 +229,7 @@ struct CornerOffsets {
 template <Interpolation I, GradientEncoding G>
 [[gnu::always_inline]] inline void gradient_at(const BrickView& v, const Sample& s, float g[3]) {
   constexpr bool kNearest = I == Interpolation::Nearest;
-  const int64_t at = kNearest ? nearest_index(v, s) : s.cell;
+  const int64_t at = kNearest ? s.voxel : s.cell;
   if constexpr (G == GradientEncoding::Float32) {
     const float* c = v.gradient + 3 * at;
     if constexpr (kNearest) {
@@ -406,18 +422,48 @@ template <Interpolation I, GradientEncoding G>
   }
 }
 
+// Nearest interpolation: the last segment classified and shaded along the ray, by its front
+// and back voxels. A segment's colour is a function of those two voxels alone (their values,
+// the front one's gradient, the ray's headlight), so a segment between the same two voxels (a
+// voxel spans several steps) takes it from here: the same floats, without the table look-up
+// and the shading. Trilinear segments never repeat, and keep none.
+struct SegmentMemo {
+  int64_t front = -1, back = -1;
+  Rgba c;
+  bool visible = false;
+};
+
+// The segment [front, back)'s classified and shaded colour; whether it is visible.
+template <Interpolation I, Classification K, bool Shade, GradientEncoding G>
+[[gnu::always_inline]] inline bool shaded_colour(const Marcher& m, const ScalarRay& r,
+                                                 const Sample& front, const Sample& back,
+                                                 Rgba& c) {
+  const bool visible = classify<K>(m.cls, front.value, back.value, c);
+  if (Shade && (visible || !m.ctx.params.shading_skip)) shade<I, G>(m, r, front, visible, c);
+  return visible;
+}
+
 // Classifies the segment [front, back), shades it and composites it under the ray's pixel;
-// true when the ray stops there (Termination).
+// true when the ray stops there (Termination). The counts are the same whether or not the
+// colour came from the memo.
 template <Interpolation I, Classification K, bool Shade, GradientEncoding G, Termination Term>
 [[gnu::always_inline]] inline bool composite_segment(const Marcher& m, const ScalarRay& r,
                                                      const Sample& front, const Sample& back,
-                                                     RayMarch& out) {
+                                                     SegmentMemo& memo, RayMarch& out) {
   Rgba c;
-  const bool visible = classify<K>(m.cls, front.value, back.value, c);
-  if (Shade && (visible || !m.ctx.params.shading_skip)) {
-    ++out.shaded;
-    shade<I, G>(m, r, front, visible, c);
+  bool visible;
+  if constexpr (I == Interpolation::Nearest) {
+    if (front.voxel != memo.front || back.voxel != memo.back) {
+      memo.visible = shaded_colour<I, K, Shade, G>(m, r, front, back, memo.c);
+      memo.front = front.voxel;
+      memo.back = back.voxel;
+    }
+    c = memo.c;
+    visible = memo.visible;
+  } else {
+    visible = shaded_colour<I, K, Shade, G>(m, r, front, back, c);
   }
+  if (Shade && (visible || !m.ctx.params.shading_skip)) ++out.shaded;
   if (!visible) return false;
   ++out.visible;
   out.cr += out.T * c.r;
@@ -443,6 +489,7 @@ template <Interpolation I, Classification K, bool Shade, GradientEncoding G, Ter
   double px, py, pz;
   r.position(r.k0, px, py, pz);
   Sample front{};
+  SegmentMemo memo;
   bool have_front = false;   // front located
   bool front_value = false;  // and interpolated
   for (int64_t k = r.k0; k < r.k_end;) {
@@ -459,15 +506,11 @@ template <Interpolation I, Classification K, bool Shade, GradientEncoding G, Ter
     py += r.dy;
     pz += r.dz;
     ++k;
-    if (!front_value) {
-      weigh(front);
-      front.value = value_at<I>(view, front);
-    }
+    if (!front_value) resolve<I>(view, front);
     Sample back = locate(view, position(view, px, py, pz));
-    weigh(back);
-    back.value = value_at<I>(view, back);
+    resolve<I>(view, back);
     ++out.segments;
-    if (composite_segment<I, K, Shade, G, Term>(m, r, front, back, out)) break;
+    if (composite_segment<I, K, Shade, G, Term>(m, r, front, back, memo, out)) break;
     front = back;
     have_front = true;
     front_value = true;
@@ -505,7 +548,7 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
       out_row[x - rect.x0] = {ray.cr, ray.cg, ray.cb, ray.T};
     }
   }
-  totals.add_to(wc, Shade);
+  totals.add_to(wc, Shade, I == Interpolation::Nearest);
 }
 
 template <Interpolation I, Classification K, bool Shade, GradientEncoding G>

@@ -17,6 +17,9 @@ const std::array<WorkCounterField, kWorkCounterCount>& work_counter_fields() {
       {"shaded_segments", "shaded segments", &WorkCounters::shaded_segments},
       {"visible_segments", "visible segments", &WorkCounters::visible_segments},
       {"lit_segments", "lit segments", &WorkCounters::lit_segments},
+      {"nearest_segments", "nearest segments", &WorkCounters::nearest_segments},
+      {"nearest_shaded_segments", "nearest shaded segments",
+       &WorkCounters::nearest_shaded_segments},
       {"early_terminations", "early terminations", &WorkCounters::early_terminations},
       {"pixels_blended", "pixels blended", &WorkCounters::pixels_blended},
   }};

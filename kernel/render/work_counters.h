@@ -30,6 +30,12 @@ struct WorkCounters {
   // segment with shading on, none without). A shaded segment only reads its gradient unless it
   // is lit too, so shading costs differ in kind, not only in number, between these two counts.
   uint64_t lit_segments = 0;
+  // Of the segments and of the shaded segments, those marched with nearest-neighbour
+  // interpolation (RenderParams::interpolation): a sample reads one voxel and a shaded segment
+  // three gradient floats, against trilinear's eight and twenty-four, so the cost model prices
+  // them by coefficients of their own. A sum over renders of both kinds holds each kind's share.
+  uint64_t nearest_segments = 0;
+  uint64_t nearest_shaded_segments = 0;
   uint64_t early_terminations = 0;     // rays stopped because the pixel became opaque
   uint64_t pixels_blended = 0;         // private-buffer pixels composited onto a shared buffer
 
@@ -45,7 +51,7 @@ struct WorkCounterField {
   const char* label;  // in prose: "bricks"
   uint64_t WorkCounters::*member;
 };
-inline constexpr size_t kWorkCounterCount = 13;
+inline constexpr size_t kWorkCounterCount = 15;
 // A counter added to the struct but not to the table would go unsummed and unsaved.
 static_assert(sizeof(WorkCounters) == kWorkCounterCount * sizeof(uint64_t),
               "WorkCounters and work_counter_fields() must list the same counters");

@@ -44,6 +44,8 @@ CostModel distinct_model() {
   m.per_lit_segment = 14.5;
   m.per_shaded_segment = 9.0;
   m.per_visible_segment = 2.5;
+  m.per_nearest_segment = 1.75;
+  m.per_nearest_shaded_segment = 3.25;
   m.per_pixel_blended = 1.375;
   m.per_composited_pixel = 1.1;
   m.per_quantized_pixel = 0.7;
@@ -201,9 +203,13 @@ TEST_CASE("cost model: render_ops is linear in the counters and matches a hand c
   a.early_terminations = 40;  // no coefficient either
   a.pixels_blended = 900;
   a.bricks_marched = 1;
-  const double isolated = 2 * 1500.25 + 6200.5 + 1000 * 3.5 + 600 * 21.75 + 20000 * 4.125 +
-                          50000 * 0.625 + 8000 * 7.25 + 7000 * 9.0 + 3000 * 2.5 +
-                          2500 * 14.5 + 900 * 1.375;
+  // Of the segments and shaded segments, nearest ones: priced by their own coefficients only.
+  a.nearest_segments = 8000;
+  a.nearest_shaded_segments = 2000;
+  const double isolated = 2 * 1500.25 + 6200.5 + 1000 * 3.5 + 600 * 21.75 +
+                          (20000 - 8000) * 4.125 + 8000 * 1.75 + 50000 * 0.625 + 8000 * 7.25 +
+                          (7000 - 2000) * 9.0 + 2000 * 3.25 + 3000 * 2.5 + 2500 * 14.5 +
+                          900 * 1.375;
   // A brick rendered on its own (a calibration row) has no in-frame cost.
   CHECK(isolated_ops(m, a) == isolated);  // exactly representable terms: no rounding
   // Every brick the simulator renders is inside a frame: 812.75 more per brick. per_poll is no
@@ -227,6 +233,15 @@ TEST_CASE("cost model: render_ops is linear in the counters and matches a hand c
   WorkCounters one_segment;
   one_segment.segments = 1;
   CHECK(m.render_ops(one_segment) == m.per_segment);
+  // A nearest segment costs per_nearest_segment, not per_segment; so does a shaded one.
+  WorkCounters one_nearest = one_segment;
+  one_nearest.nearest_segments = 1;
+  CHECK(m.render_ops(one_nearest) == m.per_nearest_segment);
+  WorkCounters one_shaded;
+  one_shaded.shaded_segments = 1;
+  CHECK(m.render_ops(one_shaded) == m.per_shaded_segment);
+  one_shaded.nearest_shaded_segments = 1;
+  CHECK(m.render_ops(one_shaded) == m.per_nearest_shaded_segment);
   WorkCounters one_leap;
   one_leap.empty_leaps = 1;
   CHECK(m.render_ops(one_leap) == m.per_empty_leap);
@@ -279,6 +294,20 @@ TEST_CASE("cost model: save and load round-trip every coefficient exactly", "[co
   CHECK(h.per_brick_in_frame == 700);
   CHECK(h.per_poll == 3000);
   CHECK_THAT(h.source, Contains("hand-written"));
+  // A file older than the nearest coefficients prices nearest segments as trilinear ones.
+  CHECK(h.per_nearest_segment == h.per_segment);
+  CHECK(h.per_nearest_shaded_segment == h.per_shaded_segment);
+  // One that gives them is read as written.
+  std::vector<std::string> lines = valid_lines();
+  lines.insert(lines.end() - 1,
+               coefficient_line("per_nearest_segment", "1.5", "classified nearest segment"));
+  lines.insert(lines.end() - 1,
+               coefficient_line("per_nearest_shaded_segment", "2.5", "shaded nearest segment"));
+  TempFile with("with-nearest.xml", join(lines));
+  const CostModel n = CostModel::load(with.path().string());
+  CHECK(n.per_nearest_segment == 1.5);
+  CHECK(n.per_nearest_shaded_segment == 2.5);
+  CHECK(n.per_segment == 4);
 }
 
 TEST_CASE("cost model: defaults are a complete calibration", "[cost]") {
@@ -295,6 +324,9 @@ TEST_CASE("cost model: defaults are a complete calibration", "[cost]") {
   CHECK(d.per_composited_pixel > 0);
   CHECK(d.per_lzo_compressed_byte > 0);
   CHECK(d.per_poll > 0);  // measured on this machine (a wake-up is never free)
+  // That calibration did not tell nearest segments apart: priced as trilinear ones.
+  CHECK(d.per_nearest_segment == d.per_segment);
+  CHECK(d.per_nearest_shaded_segment == d.per_shaded_segment);
   CHECK_THAT(d.source, StartsWith("defaults: "));
   // And they survive the file form.
   TempFile dir("placeholder", "");
@@ -497,8 +529,15 @@ namespace {
 // Every measured row is finite, and the variants did what they are for.
 void check_calibration_rows(const CalibrationResult& r) {
   CHECK(r.rows.size() > 16);
-  bool skipped = false, blended = false, shaded_transparent = false;
+  bool skipped = false, blended = false, shaded_transparent = false, nearest = false;
   for (const CalibrationRow& row : r.rows) {
+    // A nearest row is nearest throughout; and the nearest variants shade and do not.
+    const WorkCounters& c = row.counters;
+    if (c.nearest_segments > 0) {
+      nearest = true;
+      CHECK(c.nearest_segments == c.segments);
+      CHECK(c.nearest_shaded_segments == c.shaded_segments);
+    }
     shaded_transparent =
         shaded_transparent || row.counters.shaded_segments > row.counters.visible_segments;
     CHECK(std::isfinite(row.ns));
@@ -509,6 +548,12 @@ void check_calibration_rows(const CalibrationResult& r) {
   CHECK(skipped);  // the half-opaque buffer did skip rays
   CHECK(shaded_transparent);  // the shading-skip-off variants shade transparent segments too
   CHECK(blended);
+  CHECK(nearest);
+  // The nearest stage of the fit had rows: least squares gave its coefficients values.
+  for (const char* name : {"per_nearest_segment", "per_nearest_shaded_segment"}) {
+    INFO(name);
+    CHECK(r.unconstrained[render_coefficient_index(name)] != 0);
+  }
 }
 
 // Coefficients finite and non-negative; residuals computed from the fitted model, row by row.
@@ -536,13 +581,22 @@ void check_calibration_residuals(const CalibrationResult& r) {
   CHECK(r.scenes[0].rows == r.rows.size());
 }
 
-// The whole-frame check: the scene's frames at its own step on 1 and 2 threads, priced by
-// the fitted model (in-frame term included).
+// Whether a frame is one of the nearest-interpolation frames (every segment a nearest one).
+bool nearest_frame(const FrameCheck& f) {
+  const bool nearest = f.fit.label == "tiny-supernova (nearest)";
+  CHECK(f.counters.nearest_segments == (nearest ? f.counters.segments : 0));
+  CHECK(f.counters.nearest_shaded_segments == (nearest ? f.counters.shaded_segments : 0));
+  return nearest;
+}
+
+// The whole-frame check: the scene's frames at its own step on 1 and 2 threads, trilinear and
+// nearest, priced by the fitted model (in-frame term included).
 void check_whole_frame_check(const CalibrationResult& r) {
   const CostModel& m = r.model;
-  REQUIRE(r.frames.size() == 2);
+  REQUIRE(r.frames.size() == 4);
   for (const FrameCheck& frame : r.frames) {
-    CHECK(frame.fit.label == "tiny-supernova");
+    CHECK(nearest_frame(frame) == (&frame >= &r.frames[2]));
+    CHECK_THAT(frame.fit.label, StartsWith("tiny-supernova"));
     CHECK(frame.step == 0.5);
     CHECK(frame.fit.rows == 1);  // one repeat
     CHECK(frame.fit.measured_ns > 0);
@@ -555,25 +609,33 @@ void check_whole_frame_check(const CalibrationResult& r) {
   }
   CHECK(r.frames[0].threads == 1);
   CHECK(r.frames[1].threads == 2);
+  CHECK(r.frames[2].threads == 1);
+  CHECK(r.frames[3].threads == 2);
 }
 
 // The frame term, from the frames at the other step only.
 void check_frame_term(const CalibrationResult& r) {
   const CostModel& m = r.model;
   // The frame term is fitted on the frames at the other step only, never the checked ones.
-  REQUIRE(r.frame_rows.size() == 2);
+  REQUIRE(r.frame_rows.size() == 4);  // trilinear and nearest, 1 and 2 threads
   for (const FrameCheck& f : r.frame_rows) CHECK(f.step == 1.0);
-  CHECK(r.frame_term.rows == 2);
+  CHECK(r.frame_term.rows == 4);
   CHECK(r.frame_term.weight > 0);
   // per_brick_in_frame: the frames' time beyond the same bricks and blends timed alone (the
   // variant with the scene's own settings and an empty buffer), per brick, never negative.
   REQUIRE(r.frame_term.measured_rows == 2);
   double alone = 0, excess = 0, ab = 0, aa = 0;
   for (const CalibrationRow& row : r.rows)
-    if (row.variant == 11) alone += row.ns;  // the second step's first variant
-  CHECK_THAT(r.variants[11].label,
-             StartsWith("tiny-supernova | step 1 |") && Contains("buffer empty"));
+    if (row.variant == 14) alone += row.ns;  // the second step's first variant
+  CHECK_THAT(r.variants[14].label,
+             StartsWith("tiny-supernova | step 1 |") && Contains("buffer empty") &&
+                 !Contains("nearest"));
   for (const FrameCheck& f : r.frame_rows) {
+    // The nearest frames' bricks are not timed alone: they are in no frame term.
+    if (nearest_frame(f)) {
+      CHECK(f.bricks_alone_ns == -1);
+      continue;
+    }
     CHECK_THAT(f.bricks_alone_ns, WithinRel(alone, 1e-12));
     const double e = f.fit.measured_ns - f.bricks_alone_ns;
     excess += e;
@@ -594,8 +656,8 @@ void check_held_out(const CalibrationResult& r) {
     CHECK_THAT(f.fit.predicted_ns, WithinRel(m.render_ops(f.counters), 1e-12));
   }
   for (const FitSummary& v : r.variants) CHECK_THAT(v.label, !Contains("tiny-held-out"));
-  for (const FrameCheck& f : r.frame_rows) CHECK(f.fit.label == "tiny-supernova");
-  for (const FrameCheck& f : r.frames) CHECK(f.fit.label == "tiny-supernova");
+  for (const FrameCheck& f : r.frame_rows) CHECK_THAT(f.fit.label, StartsWith("tiny-supernova"));
+  for (const FrameCheck& f : r.frames) CHECK_THAT(f.fit.label, StartsWith("tiny-supernova"));
 }
 
 // The communication thread's wake-ups and every coefficient's micro-benchmark ran on real work.
@@ -647,8 +709,11 @@ TEST_CASE("cost model calibration: a tiny run gives finite non-negative coeffici
   const CalibrationResult r = calibrate(options);
 
   // 2 steps x (shading on/off x empty skip on/off x empty/half-opaque buffer, + shading every
-  // segment for each empty skip setting, + fully opaque).
-  CHECK(r.variants.size() == 22);
+  // segment for each empty skip setting, + fully opaque, + 3 nearest).
+  CHECK(r.variants.size() == 28);
+  size_t nearest_variants = 0;
+  for (const FitSummary& v : r.variants) nearest_variants += v.label.ends_with(" | nearest");
+  CHECK(nearest_variants == 6);
   REQUIRE(r.scenes.size() == 1);
   CHECK(r.scenes[0].label == "tiny-supernova");
   CHECK_FALSE(progress.empty());

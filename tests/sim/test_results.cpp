@@ -167,7 +167,8 @@ TEST_CASE("results: columns in order, labels after the configuration, none twice
       "occlusion_span_bytes", "planner", "planner_predicted_s", "planner_candidates",
       "bricks_rendered", "bricks_marched", "footprint_pixels",
       "rays_cast", "rays_skipped_occluded", "segments", "empty_segments", "empty_leaps",
-      "shaded_segments", "visible_segments", "lit_segments", "early_terminations",
+      "shaded_segments", "visible_segments", "lit_segments", "nearest_segments",
+      "nearest_shaded_segments", "early_terminations",
       "pixels_blended", "host_wall_s", "host_peak_mib"};
   CHECK(result_columns(rows) == expected);
   std::vector<std::string> without = expected;
