@@ -231,15 +231,24 @@ def config_row(a, c, c_runs):
 def derived_ratios(a, runs, steps, threads, variants):
     """(kind, configuration, overall ratio, per-round Summary) of the ratios the benchmark
     reports, each from configurations measured in the same rounds."""
-    def rounds_ms(c):
-        return [[f.ms for f in run.timed(a.warmup)] for run in runs[c]]
+    def rounds_ms(c, cpu=False):
+        return [[f.cpu_ms if cpu else f.ms for f in run.timed(a.warmup)] for run in runs[c]]
+
+    def has_cpu(c):
+        return all(f.cpu_ms is not None for run in runs[c] for f in run.timed(a.warmup))
 
     ratio_rows = []
 
+    # A speed ratio of one-thread runs again in CPU time: on a shared machine a run that loses
+    # its core for a while has its wall time grow but not its CPU time.
     def add_ratio(kind, what, slow: Config, fast: Config):
         if slow in runs and fast in runs and runs[slow] and runs[fast]:
             overall, per_round = bl.ratio_summary(rounds_ms(slow), rounds_ms(fast))
             ratio_rows.append((kind, what, overall, per_round))
+            if slow.threads == fast.threads == 1 and has_cpu(slow) and has_cpu(fast):
+                overall, per_round = bl.ratio_summary(rounds_ms(slow, True),
+                                                      rounds_ms(fast, True))
+                ratio_rows.append((kind + " (CPU time)", what, overall, per_round))
 
     if 1 in threads and 2 in threads:
         for s in steps:
@@ -303,8 +312,9 @@ def summary_markdown(lines, rows_md, ratio_rows):
         rows_md, ["r", "r", "l", "r", "r", "r", "r", "r", "r", "r", "r", "r"]))
     if ratio_rows:
         lines.append("")
-        lines.append("Ratios of median ms per frame (> 1: the second configuration is faster); "
-                     "in brackets the range of the per-round ratios.")
+        lines.append("Ratios of median ms per frame (> 1: the second configuration is faster; "
+                     "\"CPU time\": of the frames' CPU ms, one-thread runs); in brackets the "
+                     "range of the per-round ratios.")
         lines.append("")
         lines.append(bl.markdown_table(
             ["ratio", "configuration", "ratio of medians", "per-round range"],
