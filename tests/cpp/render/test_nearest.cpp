@@ -45,12 +45,28 @@ int64_t first_index(double t, double step) {
   return k;
 }
 
+// Blinn-Phong with a headlight (ShadingParams) on a visible segment's colour, from the gradient
+// g of its front sample's voxel; a vanishing gradient leaves it unshaded.
+void plain_shade(const ShadingParams& sh, const float g[3], const Ray& ray, Rgba& c) {
+  const float g2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
+  if (!(g2 > 1e-20f)) return;
+  const float l[3] = {float(-ray.direction.x), float(-ray.direction.y), float(-ray.direction.z)};
+  const float cosine = std::abs(g[0] * l[0] + g[1] * l[1] + g[2] * l[2]) / std::sqrt(g2);
+  const float gain = sh.ambient + sh.diffuse * cosine;
+  const float spec = sh.specular * std::pow(cosine, sh.power) * c.a;
+  c.r = gain * c.r + spec;
+  c.g = gain * c.g + spec;
+  c.b = gain * c.b + spec;
+}
+
 // Nearest interpolation done the plain way, one brick covering the volume (1 mm voxels, domain
-// [0, n - 1] per axis), no empty-space skipping, no termination, shading off: every segment
-// [k, k + 1) of the lattice t = k step owned by the domain is classified from the values of
-// the voxels nearest its two samples (rounding half up) and composited under the pixel.
+// [0, n - 1] per axis), no empty-space skipping, no termination: every segment [k, k + 1) of
+// the lattice t = k step owned by the domain is classified from the values of the voxels
+// nearest its two samples (rounding half up), shaded with the front voxel's gradient (the
+// brick's, `gradient`, indexed as the volume; null: shading off) and composited under the pixel.
 FloatImage plain_nearest(const Volume& volume, const PreintegrationTable& table,
-                         const Camera& camera, double step) {
+                         const Camera& camera, double step, const float* gradient,
+                         const ShadingParams& shading) {
   const Index3 n = volume.info().dims;
   std::vector<float> v(size_t(n[0] * n[1] * n[2]));
   volume.read_normalised(Box3i{{0, 0, 0}, n}, v.data());
@@ -79,7 +95,7 @@ FloatImage plain_nearest(const Volume& volume, const PreintegrationTable& table,
       // Positions stepped as the marcher steps them (double, one increment per sample).
       double p[3];
       for (int a = 0; a < 3; ++a) p[a] = o[a] + double(k0) * step * d[a];
-      auto value = [&] {
+      auto nearest = [&] {
         int64_t index = 0, stride = 1;
         for (int a = 0; a < 3; ++a) {
           const float q = std::clamp(float(p[a]), 0.0f, float(n[a] - 1));
@@ -87,13 +103,14 @@ FloatImage plain_nearest(const Volume& volume, const PreintegrationTable& table,
           index += stride * (i + (q - float(i) >= 0.5f ? 1 : 0));
           stride *= n[a];
         }
-        return v[size_t(index)];
+        return size_t(index);
       };
-      float front = value();
+      size_t front = nearest();
       for (int64_t k = k0; k < k_end; ++k) {
         for (int a = 0; a < 3; ++a) p[a] += step * d[a];
-        const float back = value();
-        const Rgba c = table.lookup(front, back);
+        const size_t back = nearest();
+        Rgba c = table.lookup(v[front], v[back]);
+        if (gradient && c.a > 0) plain_shade(shading, gradient + 3 * front, ray, c);
         px.r += px.t * c.r;
         px.g += px.t * c.g;
         px.b += px.t * c.b;
@@ -150,23 +167,31 @@ TEST_CASE("nearest image: the scalar marcher's equals a plain nearest ray caster
   const TransferFunction tf = test::shells_tf();
   const Camera camera = Camera::look_at(Projection::Orthographic, {-20, -14, -25}, {6, 5, 6},
                                         {0, 1, 0}, 30, 9, 40, 36);
-  for (const double step : {0.25, 1.0 / 3}) {
-    INFO("step " << step);
-    RendererOptions o = test::reference_options(step, 64);  // one brick
-    o.params.interpolation = Interpolation::Nearest;
-    o.params.shading.enabled = false;
-    o.params.termination = Termination::Off;
-    o.params.skip_opaque = false;
-    o.params.marcher = MarcherChoice::Scalar;
-    const Renderer renderer(*volume, tf, o);
-    REQUIRE(renderer.volume().layout().brick_count() == 1);
-    WorkCounters wc;
-    const FloatImage image = renderer.render(camera, 1, &wc);
-    const FloatImage plain = plain_nearest(*volume, *renderer.table(), camera, step);
-    REQUIRE(wc.visible_segments > 1000);
-    CHECK(max_abs_difference(image, plain) <= 2e-6);
-    // Empty-space leaps change the work, not the image.
-    o.params.empty_skip = !o.params.empty_skip;
-    CHECK(max_abs_difference(Renderer(*volume, tf, o).render(camera, 1), plain) <= 2e-6);
-  }
+  for (const bool shading : {false, true})
+    for (const double step : {0.25, 1.0 / 3}) {
+      INFO("step " << step << ", shading " << shading);
+      RendererOptions o = test::reference_options(step, 64);  // one brick
+      o.params.interpolation = Interpolation::Nearest;
+      o.params.shading.enabled = shading;
+      o.params.termination = Termination::Off;
+      o.params.skip_opaque = false;
+      o.params.marcher = MarcherChoice::Scalar;
+      const Renderer renderer(*volume, tf, o);
+      REQUIRE(renderer.volume().layout().brick_count() == 1);
+      const Brick& brick = renderer.volume().brick(0);
+      REQUIRE(brick.stored.lo == Index3{0, 0, 0});  // storage indices are the volume's
+      REQUIRE(brick.storage_dims == dims);
+      WorkCounters wc;
+      const FloatImage image = renderer.render(camera, 1, &wc);
+      const FloatImage plain =
+          plain_nearest(*volume, *renderer.table(), camera, step,
+                        shading ? brick.gradient() : nullptr, o.params.shading);
+      REQUIRE(wc.visible_segments > 1000);
+      REQUIRE(wc.lit_segments == (shading ? wc.visible_segments : 0));
+      // Float rounding only: the specular power is squared there, std::pow here.
+      CHECK(max_abs_difference(image, plain) <= 1e-5);
+      // Empty-space leaps change the work, not the image.
+      o.params.empty_skip = !o.params.empty_skip;
+      CHECK(max_abs_difference(Renderer(*volume, tf, o).render(camera, 1), plain) <= 1e-5);
+    }
 }
