@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "kernel/cluster/fragment_codec.h"
+#include "kernel/cluster/span_exchange.h"
 #include "kernel/cluster/strategies/registry.h"
 #include "kernel/scene/scene.h"
 #include "sim/fidelity.h"
@@ -55,6 +56,8 @@ struct OcclusionSpec {
   // later bands (slower on the host, closer to a real renderer).
   bool band_timing = false;
   int band_rows = 16;  // rows per band, >= 1
+  // occlusion@propagation: who sends spans to whom (kernel/cluster/span_exchange.h).
+  SpanPropagation propagation = kDefaultPropagation;
 };
 
 struct FramesSpec {

@@ -51,6 +51,7 @@ const std::vector<Column>& head_columns() {
       {"compression", [](const ResultRow& r) { return Cell(r.compression); }},
       {"transport", [](const ResultRow& r) { return Cell(r.transport); }},
       {"occlusion", [](const ResultRow& r) { return Cell(r.occlusion); }},
+      {"propagation", [](const ResultRow& r) { return Cell(r.propagation); }},
       {"transfer_function", [](const ResultRow& r) { return Cell(r.transfer_function); }},
       {"fidelity", [](const ResultRow& r) { return Cell(r.fidelity); }},
       {"step_mm", [](const ResultRow& r) { return Cell(r.step_mm); }},
@@ -83,6 +84,12 @@ const std::vector<Column>& simulated_columns() {
       {"bytes_received", [](const ResultRow& r) { return Cell(r.bytes_received); }},
       {"occlusion_span_pixels", [](const ResultRow& r) { return Cell(r.occlusion_span_pixels); }},
       {"occlusion_span_bytes", [](const ResultRow& r) { return Cell(r.occlusion_span_bytes); }},
+      {"occlusion_span_messages",
+       [](const ResultRow& r) { return Cell(r.occlusion_span_messages); }},
+      {"occlusion_span_pixels_applied",
+       [](const ResultRow& r) { return Cell(r.occlusion_span_pixels_applied); }},
+      {"occlusion_span_pixels_forwarded",
+       [](const ResultRow& r) { return Cell(r.occlusion_span_pixels_forwarded); }},
       {"planner", [](const ResultRow& r) { return Cell(r.planner); }},
       {"planner_predicted_s", [](const ResultRow& r) { return Cell(r.planner_predicted_s); }},
       {"planner_candidates", [](const ResultRow& r) { return Cell(r.planner_candidates); }},
@@ -491,6 +498,7 @@ ResultRow configuration_row(const Configuration& config, double step_mm, int wid
   }
   row.transport = to_string(config.compositing.pixels);
   row.occlusion = config.occlusion.enabled ? "on" : "off";
+  row.propagation = to_string(config.occlusion.propagation);
   row.transfer_function = config.transfer_function_name;
   row.fidelity = to_string(config.fidelity);
   row.step_mm = step_mm;
@@ -516,6 +524,7 @@ std::string row_to_json_text(const ResultRow& r) {
       {"processors", r.processors},
       {"algorithm", r.algorithm},
       {"compression", r.compression}, {"transport", r.transport}, {"occlusion", r.occlusion},
+      {"propagation", r.propagation},
       {"transfer_function", r.transfer_function}, {"fidelity", r.fidelity},
       {"step_mm", r.step_mm}, {"width", r.width},
       {"height", r.height}, {"labels", r.labels}, {"frame_time_s", r.frame_time_s},
@@ -528,7 +537,11 @@ std::string row_to_json_text(const ResultRow& r) {
       {"latency_s", r.latency_s}, {"throughput_fps", r.throughput_fps},
       {"bytes_sent", r.bytes_sent}, {"bytes_received", r.bytes_received},
       {"occlusion_span_pixels", r.occlusion_span_pixels},
-      {"occlusion_span_bytes", r.occlusion_span_bytes}, {"planner", r.planner},
+      {"occlusion_span_bytes", r.occlusion_span_bytes},
+      {"occlusion_span_messages", r.occlusion_span_messages},
+      {"occlusion_span_pixels_applied", r.occlusion_span_pixels_applied},
+      {"occlusion_span_pixels_forwarded", r.occlusion_span_pixels_forwarded},
+      {"planner", r.planner},
       {"planner_predicted_s", r.planner_predicted_s},
       {"planner_candidates", r.planner_candidates}, {"work", work_to_json(r.work)},
       {"host_wall_s", r.host_wall_s}, {"host_peak_mib", r.host_peak_mib}};
@@ -547,6 +560,7 @@ ResultRow row_from_json_text(const std::string& text) {
     r.algorithm = j.value("algorithm", std::string(kDefaultCompositing));  // older rows
     r.transport = j.at("transport");
     r.occlusion = j.at("occlusion");
+    r.propagation = j.value("propagation", std::string("direct"));  // rows from before it
     r.transfer_function = j.at("transfer_function");
     r.fidelity = j.value("fidelity", std::string("full"));  // rows from before the levels
     r.step_mm = j.at("step_mm");
@@ -573,6 +587,9 @@ ResultRow row_from_json_text(const std::string& text) {
     r.bytes_received = j.at("bytes_received");
     r.occlusion_span_pixels = j.at("occlusion_span_pixels");
     r.occlusion_span_bytes = j.at("occlusion_span_bytes");
+    r.occlusion_span_messages = j.value("occlusion_span_messages", uint64_t(0));
+    r.occlusion_span_pixels_applied = j.value("occlusion_span_pixels_applied", uint64_t(0));
+    r.occlusion_span_pixels_forwarded = j.value("occlusion_span_pixels_forwarded", uint64_t(0));
     r.planner = j.value("planner", std::string());  // older rows have none
     r.planner_predicted_s = j.value("planner_predicted_s", 0.0);
     r.planner_candidates = j.value("planner_candidates", std::string());

@@ -30,6 +30,7 @@ struct ResultRow {
   std::string planner_candidates;
   std::string transport = "float32";  // fragments' pixels: "float32" or "rgba8" (8-bit)
   std::string occlusion;    // "off" or "on"
+  std::string propagation = "direct";  // occlusion@propagation: "direct", "relay" or "tree"
   std::string transfer_function;
   // The simulator's fidelity level (sim/fidelity.h): "full", "balanced" or "fast"; "measured"
   // for backend "mpi", which models nothing.
@@ -59,7 +60,13 @@ struct ResultRow {
   double latency_s = 0, throughput_fps = 0;  // for several frames
   // Traffic and work.
   uint64_t bytes_sent = 0, bytes_received = 0;
+  // Spans, summed over nodes (kernel/cluster/span_exchange.h, SpanCounters): pixels and bytes
+  // sent (ends of spans included in the bytes), span messages sent (ends included), pixels
+  // written into receivers' buffers while they rendered, and the sent pixels that were
+  // forwarded (relay and tree).
   uint64_t occlusion_span_pixels = 0, occlusion_span_bytes = 0;
+  uint64_t occlusion_span_messages = 0, occlusion_span_pixels_applied = 0;
+  uint64_t occlusion_span_pixels_forwarded = 0;
   WorkCounters work;  // summed over nodes
   // Host.
   double host_wall_s = 0;

@@ -103,7 +103,7 @@ std::string scene_key(const Configuration& c) {
 // platform) changes the one-processor frame, so it belongs to the reference's key.
 bool reference_ignores(const std::string& label) {
   return label == "nodes" || label == "cores_per_node" || label == "compression" ||
-         label == "occlusion";
+         label == "occlusion" || label == "propagation";
 }
 
 // Configurations with equal keys share one simulated one-processor reference: the scene key
@@ -124,6 +124,7 @@ Configuration baseline_of(const Configuration& c) {
   base.cluster.cores_per_node = 1;
   base.compositing.lzo = false;
   base.occlusion.enabled = false;
+  base.occlusion.propagation = kDefaultPropagation;
   return base;
 }
 

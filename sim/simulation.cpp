@@ -78,7 +78,7 @@ struct NodeState {
   double render_start = 0, render_end = 0;
   double occlusion_busy = 0;  // seconds spent scanning, sending and applying spans
   uint64_t control_bytes_received = 0;  // next-frame messages
-  uint64_t span_pixels_sent = 0, span_bytes_sent = 0;
+  SpanCounters span_counts;  // the exchange's, kept when it is freed
 };
 
 struct Simulation;
@@ -165,7 +165,9 @@ Frame& Simulation::frame(int f) {
     node.new_opaque_rows = RowMask(node.shared.rect().y0, node.shared.rect().y1);
     for (const Rect& r : node.footprints) SL_CHECK(node.shared.rect().intersect(r) == r);
     node.comm = std::make_unique<SimGridCommunicator>(f, i, n + 1, cost, queues.get());
-    if (exchange_spans) node.spans = std::make_unique<SpanExchange>(fr->plan, i);
+    if (exchange_spans)
+      node.spans =
+          std::make_unique<SpanExchange>(fr->plan, i, config.occlusion.propagation);
     node.render_actors_running = config.cluster.cores_per_node;
   }
   frames[size_t(f)] = std::move(fr);
@@ -278,13 +280,14 @@ void wait_for_render(NodeState& node) {
 // spans that arrived and scans and sends to the nodes behind; then the end of spans to them.
 void render_phase(Simulation& s, Frame& f, NodeState& node) {
   if (node.spans && !node.spans->alone()) {
-    // One standing receive per node in front, up to 8 at once: spans from every front flow
+    // One standing receive per sender in front, up to 8 at once: spans from every sender flow
     // together as over separate TCP connections.
-    node.comm->keep_standing_receives(kSpanTag, std::clamp(f.plan.rank[size_t(node.id)], 1, 8));
+    node.comm->keep_standing_receives(kSpanTag, std::clamp(node.spans->senders(), 1, 8));
     SimulatedRenderProgress progress(node);
     NodeFrameSettings settings;
     settings.occlusion = true;
     settings.threshold = s.config.occlusion.threshold;
+    settings.propagation = s.config.occlusion.propagation;
     RecordingCommunicator comm(*node.comm, f.timeline, node.id, ActorKind::Comm);
     comm.set_phases(Phase::Scan, Phase::WaitFragments);  // it only polls: nothing waits
     exchange_while_rendering(progress, comm, *node.spans, node.shared, settings,
@@ -304,8 +307,7 @@ DirectSendOptions direct_send_options(const Simulation& s) {
 void end_spans(NodeState& node) {
   drain_spans(*node.comm, *node.spans);
   node.comm->stop_standing_receives(kSpanTag);
-  node.span_pixels_sent = node.spans->counters().span_pixels_sent;
-  node.span_bytes_sent = node.spans->counters().bytes_sent;
+  node.span_counts = node.spans->counters();
   node.spans.reset();
 }
 
@@ -460,8 +462,11 @@ ResultRow summarize(const Simulation& s, const CriticalPath& path) {
     for (const NodeState& node : fr->nodes) {
       row.bytes_sent += node.comm->counters().bytes_sent;
       row.bytes_received += node.comm->counters().bytes_received + node.control_bytes_received;
-      row.occlusion_span_pixels += node.span_pixels_sent;
-      row.occlusion_span_bytes += node.span_bytes_sent;
+      row.occlusion_span_pixels += node.span_counts.span_pixels_sent;
+      row.occlusion_span_bytes += node.span_counts.bytes_sent;
+      row.occlusion_span_messages += node.span_counts.messages_sent;
+      row.occlusion_span_pixels_applied += node.span_counts.span_pixels_applied;
+      row.occlusion_span_pixels_forwarded += node.span_counts.span_pixels_forwarded;
       row.work += node.work;
     }
     latency_sum += fr->frame_end - frame_start(*fr);

@@ -30,8 +30,10 @@ void exchange_while_rendering(RenderProgress& job, Communicator& comm, SpanExcha
     if (tells) opaque += job.take_new_opaque(rows);
     if (opaque >= settings.threshold) {
       opaque = 0;
-      spans.scan_and_send(comm, shared, rows);
+      spans.scan_and_send(comm, shared, rows);  // with what a relay has to forward
       rows.clear();
+    } else {
+      spans.forward(comm);  // a relay passes on what it learnt without waiting for a scan
     }
     busy += clock() - t0;
   }
@@ -56,7 +58,7 @@ NodeFrameResult run_node_frame(Communicator& comm, const FrameContext& ctx,
   const std::unique_ptr<NodeCompositing> compositing = strategy.begin_node(comm, plan, options);
   if (node == options.master) strategy.begin_master(comm, plan, options);
   std::optional<SpanExchange> spans;
-  if (settings.occlusion) spans.emplace(plan, node);
+  if (settings.occlusion) spans.emplace(plan, node, settings.propagation);
   {
     NodeRenderJob job(ctx, bricks, shared, settings.threads);
     if (while_rendering) while_rendering();

@@ -37,6 +37,7 @@ struct NodeFrameSettings {
   DirectSendOptions direct_send;  // encoding, pixel format, the master's rank
   bool occlusion = false;         // exchange spans (the caller sets ctx.params.skip_opaque)
   int threshold = 100;            // newly opaque pixels between scans, >= 1
+  SpanPropagation propagation = kDefaultPropagation;  // who sends spans to whom
   int threads = 1;                // render threads, >= 1
   // Longest sleep of the communication thread between looks at the network while the render
   // threads work (spans reach them at most this late).

@@ -12,8 +12,10 @@ namespace sortlast {
 static_assert(std::endian::native == std::endian::little, "wire format assumes little endian");
 static_assert(sizeof(Span) == kSpanBytes, "Span must be three packed int32");
 
-OcclusionTracker::OcclusionTracker(const Rect& bounding)
-    : rect_(bounding), reported_(size_t(bounding.area()), 0) {}
+OcclusionTracker::OcclusionTracker(const Rect& bounding, const Rect& known)
+    : rect_(bounding), known_(known), reported_(size_t(known.area()), 0) {
+  SL_CHECK(known.intersect(bounding) == bounding);
+}
 
 std::vector<Span> OcclusionTracker::scan(const TileImage& shared) {
   RowMask all(rect_.y0, rect_.y1);
@@ -39,17 +41,17 @@ void OcclusionTracker::scan_row(const TileImage& shared, int y, int x0, int x1,
   const int w = x1 - x0;
   pixels_scanned_ += w;
   const RgbT* row = &shared.at(x0, y);
-  uint8_t* mask = &reported_[size_t(y - rect_.y0) * size_t(rect_.width()) + size_t(x0 - rect_.x0)];
+  uint8_t* reported = mask(x0, y);
   int run = -1;  // start of the current run (index in the row), -1 if none
   for (int i = 0; i <= w; ++i) {
     bool fresh = false;
-    if (i < w && !mask[i]) {
+    if (i < w && !reported[i]) {
       // Render threads store T with relaxed atomics; read it the same way.
       fresh = std::atomic_ref<float>(const_cast<float&>(row[i].t))
                   .load(std::memory_order_relaxed) == 0.0f;
     }
     if (fresh) {
-      mask[i] = 1;
+      reported[i] = 1;
       if (run < 0) run = i;
     } else if (run >= 0) {
       out.push_back({y, x0 + run, i - run});
@@ -60,11 +62,26 @@ void OcclusionTracker::scan_row(const TileImage& shared, int y, int x0, int x1,
 }
 
 void OcclusionTracker::mark_known(const std::vector<Span>& spans) {
-  for (const Span& s : spans_for(spans, rect_)) {
-    uint8_t* mask = &reported_[size_t(s.y - rect_.y0) * size_t(rect_.width()) +
-                               size_t(s.x - rect_.x0)];
-    std::memset(mask, 1, size_t(s.length));
+  for (const Span& s : spans_for(spans, known_))
+    std::memset(mask(s.x, s.y), 1, size_t(s.length));
+}
+
+std::vector<Span> OcclusionTracker::take_unknown(const std::vector<Span>& spans) {
+  std::vector<Span> out;
+  for (const Span& s : spans_for(spans, known_)) {
+    uint8_t* m = mask(s.x, s.y);
+    int run = -1;  // start of the current run of unknown pixels, -1 if none
+    for (int i = 0; i <= s.length; ++i) {
+      if (i < s.length && !m[i]) {
+        m[i] = 1;
+        if (run < 0) run = i;
+      } else if (run >= 0) {
+        out.push_back({s.y, s.x + run, i - run});
+        run = -1;
+      }
+    }
   }
+  return out;
 }
 
 int64_t apply_spans(TileImage& image, const std::vector<Span>& spans) {

@@ -31,13 +31,17 @@ inline constexpr size_t kSpanBytes = 12;
 
 // Finds newly opaque pixels of a node's shared buffer inside its bounding rect. Keeps a mask of
 // the pixels already reported (or already known from spans received), so every opaque pixel is
-// reported once. Not thread-safe; scan() may run while render threads write the buffer (T is
-// read with relaxed atomic loads, as the render threads write it).
+// reported once. The mask covers `known`, a rect holding the bounding rect: a node that relays
+// spans (kernel/cluster/span_exchange.h) also remembers the pixels it forwarded outside its own
+// rect (one byte per pixel of `known`). Not thread-safe; scan() may run while render threads
+// write the buffer (T is read with relaxed atomic loads, as the render threads write it).
 class OcclusionTracker {
  public:
-  explicit OcclusionTracker(const Rect& bounding);
+  explicit OcclusionTracker(const Rect& bounding) : OcclusionTracker(bounding, bounding) {}
+  OcclusionTracker(const Rect& bounding, const Rect& known);
 
   const Rect& rect() const { return rect_; }
+  const Rect& known_rect() const { return known_; }
   // Pixels with T == 0 not reported before, as maximal horizontal runs of such pixels, row by
   // row, left to right; marks them reported.
   std::vector<Span> scan(const TileImage& shared);
@@ -48,6 +52,9 @@ class OcclusionTracker {
   // Marks pixels as reported without scanning (e.g. spans this node received from a node in
   // front: that node already told every node behind, so forwarding them would only cost bytes).
   void mark_known(const std::vector<Span>& spans);
+  // The parts of `spans` inside the known rect that were not known, marked known now (what a
+  // relay has not passed on yet); parts outside the known rect are dropped. Order kept.
+  std::vector<Span> take_unknown(const std::vector<Span>& spans);
 
   int64_t scans() const { return scans_; }
   int64_t pixels_scanned() const { return pixels_scanned_; }  // cost of scan(): pixels read
@@ -55,11 +62,14 @@ class OcclusionTracker {
   int64_t span_pixels_found() const { return span_pixels_found_; }
 
  private:
-  Rect rect_;
+  Rect rect_, known_;
   // Row y's columns [x0, x1), inside rect_.
   void scan_row(const TileImage& shared, int y, int x0, int x1, std::vector<Span>& out);
+  uint8_t* mask(int x, int y) {
+    return &reported_[size_t(y - known_.y0) * size_t(known_.width()) + size_t(x - known_.x0)];
+  }
 
-  std::vector<uint8_t> reported_;  // over rect_, row by row
+  std::vector<uint8_t> reported_;  // over known_, row by row
   int64_t scans_ = 0, pixels_scanned_ = 0, spans_found_ = 0, span_pixels_found_ = 0;
 };
 

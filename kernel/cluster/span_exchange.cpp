@@ -6,6 +6,47 @@
 
 namespace sortlast {
 
+const char* to_string(SpanPropagation p) {
+  switch (p) {
+    case SpanPropagation::Direct: return "direct";
+    case SpanPropagation::Relay: return "relay";
+    case SpanPropagation::Tree: return "tree";
+  }
+  throw InternalError("unknown span propagation " + std::to_string(int(p)));
+}
+
+std::vector<std::string> propagation_names() { return {"direct", "relay", "tree"}; }
+
+SpanPropagation parse_propagation(const std::string& name) {
+  for (SpanPropagation p : {SpanPropagation::Direct, SpanPropagation::Relay, SpanPropagation::Tree})
+    if (name == to_string(p)) return p;
+  throw InternalError("unknown span propagation '" + name + "'");
+}
+
+namespace {
+
+// The tree's second target of `rank`: 2 * lowbit(rank + 1) behind it, never the next rank.
+int tree_jump(int rank) {
+  const int n = rank + 1;
+  return rank + 2 * (n & -n);
+}
+
+}  // namespace
+
+std::vector<int> propagation_targets(SpanPropagation p, int rank, int nodes) {
+  SL_CHECK_GE(rank, 0);
+  SL_CHECK_LT(rank, nodes);
+  std::vector<int> out;
+  if (p == SpanPropagation::Direct) {
+    for (int r = rank + 1; r < nodes; ++r) out.push_back(r);
+    return out;
+  }
+  if (rank + 1 < nodes) out.push_back(rank + 1);
+  const int jump = tree_jump(rank);
+  if (p == SpanPropagation::Tree && jump < nodes) out.push_back(jump);
+  return out;
+}
+
 void send_spans(Communicator& comm, const DirectSendPlan& plan, const std::vector<Span>& spans,
                 SpanCounters& counters) {
   if (spans.empty()) return;
@@ -49,12 +90,89 @@ int64_t receive_spans(Communicator& comm, TileImage& shared, OcclusionTracker* t
   return written;
 }
 
-SpanExchange::SpanExchange(const DirectSendPlan& plan, int node)
+namespace {
+
+// suffix[r]: the union of the bounding rects of the nodes at ranks r and behind.
+std::vector<Rect> suffix_rects(const DirectSendPlan& plan) {
+  std::vector<Rect> suffix(plan.order.size() + 1);
+  for (size_t r = plan.order.size(); r-- > 0;)
+    suffix[r] = suffix[r + 1].unite(plan.bounding[size_t(plan.order[r])]);
+  return suffix;
+}
+
+// The ranks in front whose targets hold `rank` (propagation_targets).
+int count_senders(SpanPropagation p, int rank) {
+  if (p == SpanPropagation::Direct) return rank;
+  int n = rank > 0 ? 1 : 0;
+  if (p == SpanPropagation::Tree)
+    for (int r = 0; r + 1 < rank; ++r) n += tree_jump(r) == rank;
+  return n;
+}
+
+// A relay remembers everything that it or the nodes it reaches may need (the rects at its rank
+// and behind); a direct sender only its own rect.
+OcclusionTracker make_tracker(const DirectSendPlan& plan, int node, SpanPropagation p) {
+  const Rect& own = plan.bounding.at(size_t(node));
+  if (p == SpanPropagation::Direct) return OcclusionTracker(own);
+  Rect known;
+  for (size_t r = size_t(plan.rank[size_t(node)]); r < plan.order.size(); ++r)
+    known = known.unite(plan.bounding[size_t(plan.order[r])]);
+  return OcclusionTracker(own, known);
+}
+
+}  // namespace
+
+SpanExchange::SpanExchange(const DirectSendPlan& plan, int node, SpanPropagation propagation)
     : plan_(plan),
       node_(node),
-      behind_(plan.node_count() - 1 - plan.rank.at(size_t(node))),
-      fronts_left_(plan.rank.at(size_t(node))),
-      tracker_(plan.bounding.at(size_t(node))) {}
+      propagation_(propagation),
+      rank_(plan.rank.at(size_t(node))),
+      senders_(count_senders(propagation, rank_)),
+      fronts_left_(senders_),
+      tracker_(make_tracker(plan, node, propagation)) {
+  if (!relays()) return;  // every node behind, each with its own rect: nothing to keep
+  // A relay's target passes spans on to the nodes behind it, so it gets all that they cover.
+  const std::vector<Rect> suffix = suffix_rects(plan);
+  for (int r : propagation_targets(propagation, rank_, plan.node_count())) {
+    targets_.push_back(plan.order[size_t(r)]);
+    reach_.push_back(suffix[size_t(r)]);
+  }
+}
+
+bool SpanExchange::has_nodes_behind() const {
+  return relays() ? !targets_.empty() : rank_ + 1 < plan_.node_count();
+}
+
+template <typename F>
+void SpanExchange::each_target(F&& f) const {
+  if (relays()) {
+    for (size_t i = 0; i < targets_.size(); ++i) f(targets_[i], reach_[i]);
+    return;
+  }
+  for (size_t r = size_t(rank_) + 1; r < plan_.order.size(); ++r) {
+    const int target = plan_.order[r];
+    f(target, plan_.bounding[size_t(target)]);
+  }
+}
+
+void SpanExchange::send(Communicator& comm, const std::vector<Span>& own) {
+  each_target([&](int target, const Rect& reach) {
+    std::vector<Span> mine = spans_for(own, reach);
+    const std::vector<Span> passed = spans_for(pending_, reach);
+    if (mine.empty() && passed.empty()) return;  // its footprint misses every span
+    mine.insert(mine.end(), passed.begin(), passed.end());
+    std::vector<std::byte> bytes = encode_spans(mine);
+    comm.work(ProtocolWork::EncodedBytes, double(bytes.size()));
+    ++counters_.messages_sent;
+    counters_.spans_sent += mine.size();
+    counters_.span_pixels_sent += uint64_t(span_pixels(mine));
+    counters_.spans_forwarded += passed.size();
+    counters_.span_pixels_forwarded += uint64_t(span_pixels(passed));
+    counters_.bytes_sent += bytes.size();
+    comm.send(target, kSpanTag, std::move(bytes));
+  });
+  pending_.clear();
+}
 
 void SpanExchange::scan_and_send(Communicator& comm, const TileImage& shared,
                                  const RowMask& rows) {
@@ -63,17 +181,29 @@ void SpanExchange::scan_and_send(Communicator& comm, const TileImage& shared,
   const int64_t scanned = tracker_.pixels_scanned();
   const std::vector<Span> spans = tracker_.scan(shared, rows);
   comm.work(ProtocolWork::ScannedPixels, double(tracker_.pixels_scanned() - scanned));
-  send_spans(comm, plan_, spans, counters_);
+  send(comm, spans);
+}
+
+void SpanExchange::forward(Communicator& comm) {
+  if (!pending_.empty()) send(comm, {});
+}
+
+void SpanExchange::send_ends(Communicator& comm) {
+  SL_CHECK(!finished_);
+  SL_CHECK(pending_.empty());
+  finished_ = true;
+  each_target([&](int target, const Rect&) {
+    ++counters_.messages_sent;
+    counters_.bytes_sent += kControlBytes;
+    comm.send(target, kSpanTag, {});
+  });
 }
 
 void SpanExchange::finish(Communicator& comm) {
-  if (finished_) return;
-  finished_ = true;
-  for (size_t i = size_t(plan_.rank[size_t(node_)]) + 1; i < plan_.order.size(); ++i) {
-    ++counters_.messages_sent;
-    counters_.bytes_sent += kControlBytes;
-    comm.send(plan_.order[i], kSpanTag, {});
-  }
+  if (render_over_) return;
+  render_over_ = true;
+  forward(comm);
+  if (!relays() || fronts_done()) send_ends(comm);
 }
 
 int64_t SpanExchange::take(Communicator& comm, const Message& message, TileImage* shared) {
@@ -83,10 +213,28 @@ int64_t SpanExchange::take(Communicator& comm, const Message& message, TileImage
   if (message.payload.empty()) {
     SL_CHECK_GT(fronts_left_, 0);
     --fronts_left_;
+    // A relay's last sender has ended: nothing more can come to forward.
+    if (relays() && fronts_done() && render_over_) send_ends(comm);
     return 0;
   }
-  if (!shared) return 0;  // rendering is over: the spans can no longer save work
-  return apply_span_message(comm, message, *shared, &tracker_, counters_);
+  if (!relays()) {
+    if (!shared) return 0;  // rendering is over: the spans can no longer save work
+    return apply_span_message(comm, message, *shared, &tracker_, counters_);
+  }
+  SL_CHECK(!finished_);  // a sender's spans come before its end, and this node's end after all
+  // Only what is new to this node: the rest it applied and passed on already, or found itself.
+  const std::vector<Span> fresh = tracker_.take_unknown(decode_spans(message.payload));
+  int64_t written = 0;
+  if (shared) {
+    written = apply_spans(*shared, fresh);
+    comm.work(ProtocolWork::AppliedSpanPixels, double(written));
+    counters_.span_pixels_applied += uint64_t(written);
+  }
+  if (has_nodes_behind()) {
+    pending_.insert(pending_.end(), fresh.begin(), fresh.end());
+    if (render_over_) forward(comm);  // no render loop will call forward() any more
+  }
+  return written;
 }
 
 void drain_spans(Communicator& comm, SpanExchange& spans) {

@@ -1,8 +1,10 @@
 // The occlusion exchange through a Communicator (kernel/cluster/communicator.h): the spans of
-// kernel/cluster/occlusion.h sent to the nodes behind in visibility order, and applied by them.
+// kernel/cluster/occlusion.h sent to the nodes behind in visibility order, and applied by them;
+// directly, or relayed along a chain or a skip chain (docs/design.md, "Cluster semantics").
 #pragma once
 
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "kernel/cluster/communicator.h"
@@ -11,9 +13,30 @@
 
 namespace sortlast {
 
+// How spans reach the nodes behind (occlusion@propagation). `Direct`: a node sends its own
+// spans to every node behind whose rect they meet. `Relay`: to the next node in visibility
+// order only, which forwards what it learns to the next, and so on. `Tree`: to the next node and
+// to one farther (propagation_targets), so every node behind is a few hops away.
+enum class SpanPropagation { Direct, Relay, Tree };
+inline constexpr SpanPropagation kDefaultPropagation = SpanPropagation::Direct;
+const char* to_string(SpanPropagation p);
+// "direct", "relay" or "tree"; InternalError otherwise (the experiment parser checks names).
+SpanPropagation parse_propagation(const std::string& name);
+// The names, in the enum's order.
+std::vector<std::string> propagation_names();
+
+// The visibility ranks (positions in plan.order) that the node at `rank` of `nodes` sends to,
+// increasing: Direct every rank behind, Relay rank + 1, Tree rank + 1 and the jump
+// rank + 2 * lowbit(rank + 1) (lowbit: the lowest set bit), where that is behind the last node
+// it is left out. Every rank behind is reachable from every rank along these edges.
+std::vector<int> propagation_targets(SpanPropagation p, int rank, int nodes);
+
+// Messages count span lists and ends of spans; the forwarded counts are the part of the sent
+// ones that the node learnt from a node in front (always 0 for Direct).
 struct SpanCounters {
   uint64_t messages_sent = 0, spans_sent = 0, span_pixels_sent = 0, bytes_sent = 0;
   uint64_t messages_received = 0, span_pixels_applied = 0, bytes_received = 0;
+  uint64_t spans_forwarded = 0, span_pixels_forwarded = 0;
 };
 
 // Node comm.rank(): sends `spans` (from OcclusionTracker::scan), clipped to each receiver's
@@ -26,29 +49,41 @@ int64_t receive_spans(Communicator& comm, TileImage& shared, OcclusionTracker* t
                       SpanCounters& counters);
 
 // One node's side of the occlusion exchange for one frame (docs/design.md, "Cluster semantics"),
-// shared by every backend: scan the shared buffer for new opaque runs and send them to the nodes
-// behind; apply the spans of the nodes in front while still rendering; tell the nodes behind
-// when no more spans will come, and know when every node in front has said so. An end of spans
-// is an empty kSpanTag message (spans are 12 bytes each, so no span list is empty).
+// shared by every backend: scan the shared buffer for new opaque runs and send them to the
+// node's targets (propagation_targets); apply the spans of the senders in front while still
+// rendering and, relaying, pass on what they taught it; tell the targets when no more spans will
+// come, and know when every sender has said so. An end of spans is an empty kSpanTag message
+// (spans are 12 bytes each, so no span list is empty). Direct ends once rendering is over; a
+// relay only once every sender has ended too, as it may have spans of theirs to forward.
 // The caller serialises scan(), take() and the render threads' blending as
-// kernel/cluster/occlusion.h requires; the object itself is not thread-safe.
+// kernel/cluster/occlusion.h requires; the object itself is not thread-safe. `plan` must
+// outlive the object.
 class SpanExchange {
  public:
-  SpanExchange(const DirectSendPlan& plan, int node);
+  SpanExchange(const DirectSendPlan& plan, int node,
+               SpanPropagation propagation = kDefaultPropagation);
 
   int node() const { return node_; }
-  // Nodes behind this one in visibility order: the last node has nobody to tell and never scans.
-  bool has_nodes_behind() const { return behind_ > 0; }
+  SpanPropagation propagation() const { return propagation_; }
+  // Nodes this one sends to: the last node has nobody to tell and never scans.
+  bool has_nodes_behind() const;
+  // Nodes in front that send to this one (Direct: all of them).
+  int senders() const { return senders_; }
   // Scans the marked columns of the rows `rows` of `shared` (where pixels became opaque since
-  // the last scan; reports ScannedPixels, the pixels read) and sends the new runs to the nodes
-  // behind.
+  // the last scan; reports ScannedPixels, the pixels read) and sends the new runs, with the
+  // spans waiting to be forwarded, to the targets.
   void scan_and_send(Communicator& comm, const TileImage& shared, const RowMask& rows);
-  // Sends the end of spans to every node behind (once).
+  // Sends the spans waiting to be forwarded (relays only; nothing otherwise).
+  void forward(Communicator& comm);
+  // Rendering is over: sends the end of spans to every target (once), at once for Direct,
+  // else as soon as every sender has ended.
   void finish(Communicator& comm);
   // Takes one kSpanTag message: an end of spans, or spans applied to `*shared` when given (the
-  // node still renders; AppliedSpanPixels reported) and dropped otherwise. Returns pixels written.
+  // node still renders; AppliedSpanPixels reported) and otherwise dropped, or, relaying,
+  // forwarded at once. A relay keeps the spans new to it for forward() while rendering. Returns
+  // pixels written.
   int64_t take(Communicator& comm, const Message& message, TileImage* shared);
-  // Every node in front has sent its end of spans.
+  // Every sender has sent its end of spans.
   bool fronts_done() const { return fronts_left_ == 0; }
   // Nobody in front and nobody behind (a lone node): there is nothing to exchange, so its
   // communication thread need not watch the render threads at all.
@@ -58,12 +93,26 @@ class SpanExchange {
   const OcclusionTracker& tracker() const { return tracker_; }
 
  private:
+  bool relays() const { return propagation_ != SpanPropagation::Direct; }
+  // f(target node, the rect its spans are clipped to) for every target, front to back.
+  template <typename F>
+  void each_target(F&& f) const;
+  void send(Communicator& comm, const std::vector<Span>& own);
+  void send_ends(Communicator& comm);
+
   const DirectSendPlan& plan_;
   int node_;
-  int behind_;
+  SpanPropagation propagation_;
+  int rank_;                      // this node's place in the visibility order
+  // A relay's targets (nodes, front to back) and what each and the nodes it reaches cover;
+  // empty for Direct, whose targets are every node behind, each clipped to its own rect.
+  std::vector<int> targets_;
+  std::vector<Rect> reach_;
+  int senders_;
   int fronts_left_;
-  bool finished_ = false;
+  bool render_over_ = false, finished_ = false;
   OcclusionTracker tracker_;
+  std::vector<Span> pending_;     // received, new to this node, not forwarded yet
   SpanCounters counters_;
 };
 

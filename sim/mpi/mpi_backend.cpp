@@ -85,12 +85,13 @@ struct LocalFrame {
   double occlusion_busy = 0;
   uint64_t bytes_sent = 0, bytes_received = 0;
   uint64_t span_pixels_sent = 0, span_bytes_sent = 0;
+  uint64_t span_messages = 0, span_pixels_applied = 0, span_pixels_forwarded = 0;
   WorkCounters work;
 };
 
-// LocalFrame as a flat array of doubles for MPI_Gather (counters are far below 2^53): nine
+// LocalFrame as a flat array of doubles for MPI_Gather (counters are far below 2^53): twelve
 // times and totals, then every work counter in work_counter_fields() order.
-constexpr int kPackedTotals = 9;
+constexpr int kPackedTotals = 12;
 constexpr int kPacked = kPackedTotals + int(kWorkCounterCount);
 std::vector<double> pack(const LocalFrame& f) {
   std::vector<double> v = {f.start,
@@ -101,7 +102,10 @@ std::vector<double> pack(const LocalFrame& f) {
                            double(f.bytes_sent),
                            double(f.bytes_received),
                            double(f.span_pixels_sent),
-                           double(f.span_bytes_sent)};
+                           double(f.span_bytes_sent),
+                           double(f.span_messages),
+                           double(f.span_pixels_applied),
+                           double(f.span_pixels_forwarded)};
   for (const WorkCounterField& c : work_counter_fields()) v.push_back(double(f.work.*c.member));
   SL_CHECK_EQ(v.size(), size_t(kPacked));
   return v;
@@ -118,6 +122,9 @@ LocalFrame unpack(const double* v) {
   f.bytes_received = uint64_t(v[6]);
   f.span_pixels_sent = uint64_t(v[7]);
   f.span_bytes_sent = uint64_t(v[8]);
+  f.span_messages = uint64_t(v[9]);
+  f.span_pixels_applied = uint64_t(v[10]);
+  f.span_pixels_forwarded = uint64_t(v[11]);
   const double* counters = v + kPackedTotals;
   for (const WorkCounterField& c : work_counter_fields()) f.work.*c.member = uint64_t(*counters++);
   return f;
@@ -160,6 +167,7 @@ FrameOutput run_frame(const Configuration& config, const Renderer& renderer,
                           config.compositing.radix_k, prices};
   settings.occlusion = config.occlusion.enabled;
   settings.threshold = config.occlusion.threshold;
+  settings.propagation = config.occlusion.propagation;
   settings.threads = config.cluster.cores_per_node;
   MpiCommunicator comm(MPI_COMM_WORLD);
 
@@ -183,6 +191,9 @@ FrameOutput run_frame(const Configuration& config, const Renderer& renderer,
   m.bytes_received = comm.counters().bytes_received;
   m.span_pixels_sent = r.spans.span_pixels_sent;
   m.span_bytes_sent = r.spans.bytes_sent;
+  m.span_messages = r.spans.messages_sent;
+  m.span_pixels_applied = r.spans.span_pixels_applied;
+  m.span_pixels_forwarded = r.spans.span_pixels_forwarded;
   out.float_tile = std::move(r.tile);
   if (r.frame) out.frame = std::move(*r.frame);
   return out;
@@ -243,6 +254,9 @@ ResultRow row_of(const Configuration& config, const Camera& camera, double step_
       row.bytes_received += f.bytes_received;
       row.occlusion_span_pixels += f.span_pixels_sent;
       row.occlusion_span_bytes += f.span_bytes_sent;
+      row.occlusion_span_messages += f.span_messages;
+      row.occlusion_span_pixels_applied += f.span_pixels_applied;
+      row.occlusion_span_pixels_forwarded += f.span_pixels_forwarded;
       row.work += f.work;
     }
     latency += ranks[0].frame_end - frame_start(ranks);

@@ -106,6 +106,9 @@ void bind_configuration(py::module_& m) {
       .def_property_readonly("occlusion", [](const Configuration& c) {
         return std::string(c.occlusion.enabled ? "on" : "off");
       })
+      .def_property_readonly("propagation", [](const Configuration& c) {
+        return std::string(to_string(c.occlusion.propagation));
+      })
       .def_readonly("transfer_function", &Configuration::transfer_function_name)
       .def_property_readonly("dataset", [](const Configuration& c) { return c.scene.dataset.label(); })
       .def_property_readonly("size", [](const Configuration& c) {

@@ -93,12 +93,16 @@ sortlast::FloatImage kernel_frame() {
 
 // 2 and 3 ranks: images against the kernel, occlusion against no occlusion, rows; composited
 // by `algorithm` (kernel/cluster/strategies/registry.h); `lzo_only`: the LZO half of the
-// scene's sweep (occlusion off and on), to save CI time.
-void check_ranks(int ranks, const std::string& algorithm = "direct-send", bool lzo_only = false) {
-  const fs::path out = scratch("ranks-" + std::to_string(ranks) + "-" + algorithm);
+// scene's sweep (occlusion off and on), to save CI time; spans propagated by `propagation`
+// (occlusion@propagation).
+void check_ranks(int ranks, const std::string& algorithm = "direct-send", bool lzo_only = false,
+                 const std::string& propagation = "direct") {
+  const fs::path out =
+      scratch("ranks-" + std::to_string(ranks) + "-" + algorithm + "-" + propagation);
   REQUIRE(run(ranks, "run " + kScene + " --backend mpi --images --repeats 1 --warmup 0 --set "
                      "cluster@nodes=" + std::to_string(ranks) + " --set compositing@algorithm=" +
                      algorithm + (lzo_only ? " --set compositing@compression=lzo" : "") +
+                     " --set occlusion@propagation=" + propagation +
                      " --out " + out.string()) == 0);
   const json rows = rows_of(out);
   REQUIRE(rows.size() == (lzo_only ? 2u : 4u));
@@ -111,6 +115,7 @@ void check_ranks(int ranks, const std::string& algorithm = "direct-send", bool l
     INFO("configuration " << i << ": " << r.dump());
     CHECK(r.at("backend") == "mpi");
     CHECK(r.at("nodes") == ranks);
+    CHECK(r.at("propagation") == propagation);
     CHECK(r.at("algorithm").get<std::string>().rfind(algorithm, 0) == 0);
     CHECK(r.at("bytes_sent") == r.at("bytes_received"));
     CHECK(r.at("frame_time_s").get<double>() > 0);
@@ -156,6 +161,13 @@ TEST_CASE("binary swap, radix-k and tree on 2 and 3 ranks give the frame of the 
   check_ranks(3, "binary-swap", true);
   check_ranks(2, "radix-k", true);
   check_ranks(3, "tree", true);
+}
+
+// Relayed spans on 4 ranks: a chain of three links, ends passed down it; the tree on 3.
+TEST_CASE("relayed spans and spans along the tree give the frame of the kernel on MPI ranks",
+          "[mpi]") {
+  check_ranks(4, "direct-send", true, "relay");
+  check_ranks(3, "direct-send", true, "tree");
 }
 
 TEST_CASE("1 and 4 ranks give the frame of the kernel with compression and occlusion off and on",

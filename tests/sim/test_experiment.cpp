@@ -190,6 +190,20 @@ TEST_CASE("experiment: overrides replace values, add attributes and elements, an
       CHECK(c.labels.size() == 3);
     }
   }
+  SECTION("occlusion@propagation, swept: the label is the results column") {
+    const Experiment x = load_text(
+        experiment_xml("nodes=\"2\"", "  <occlusion enabled=\"on\"/>\n  <sweep>\n"
+                                      "    <param name=\"occlusion@propagation\" "
+                                      "values=\"direct tree\"/>\n  </sweep>\n"));
+    REQUIRE(x.configurations.size() == 2);
+    CHECK(x.configurations[0].occlusion.propagation == SpanPropagation::Direct);
+    CHECK(x.configurations[1].occlusion.propagation == SpanPropagation::Tree);
+    CHECK(x.configurations[1].labels ==
+          std::vector<std::pair<std::string, std::string>>{{"propagation", "tree"}});
+    CHECK(load_text(experiment_xml("nodes=\"2\""), {"occlusion@propagation=relay"})
+              .configurations.at(0)
+              .occlusion.propagation == SpanPropagation::Relay);
+  }
   SECTION("an added element, and a value that needs escaping in XML") {
     const Experiment x = load_text(experiment_xml("nodes=\"2\""), {"occlusion@enabled=on"});
     CHECK(x.configurations.at(0).occlusion.enabled);
@@ -232,6 +246,8 @@ TEST_CASE("experiment: a bad override names the key") {
     CHECK_THAT(load_error(text, {"render@step=-1"}), Contains("--set render@step"));
     CHECK_THAT(load_error(text, {"render@step=-1"}), Contains("step must be > 0"));
     CHECK_THAT(load_error(text, {"occlusion@threshold=0"}), Contains("--set occlusion@threshold"));
+    CHECK_THAT(load_error(text, {"occlusion@propagation=star"}),
+               Contains("--set occlusion@propagation: value 'star'"));
     CHECK_THAT(load_error(text, {"cluster@platform=/no/such/platform.xml"}),
                Contains("/no/such/platform.xml"));
   }
@@ -305,6 +321,8 @@ TEST_CASE("experiment: mistakes in the file are reported with file:line and fiel
        "t.xml:8: value@quantity: 'compression' is not a numeric"},
       {"", "  <paper>\n    <value processors=\"64\" quantity=\"speedup\"/>\n  </paper>\n",
        "t.xml:8: value@value: required attribute is missing"},
+      {"", "  <occlusion enabled=\"on\" propagation=\"star\"/>\n",
+       "t.xml:7: occlusion@propagation: "},
   };
   for (const Case& c : cases) {
     INFO(c.expected);

@@ -104,6 +104,10 @@ ResultRow sample_row(int nodes, const std::string& compression, const std::strin
   r.bytes_received = (uint64_t(1) << 53) + 1;  // not representable as a double
   r.occlusion_span_pixels = 7;
   r.occlusion_span_bytes = 84;
+  r.occlusion_span_messages = 9;
+  r.occlusion_span_pixels_applied = 5;
+  r.occlusion_span_pixels_forwarded = 3;
+  r.propagation = "relay";
   // Every work counter a different value, so that a mixed-up column shows: from 1 to 11 digits.
   uint64_t count = 1;
   for (const WorkCounterField& f : work_counter_fields()) {
@@ -158,20 +162,21 @@ TEST_CASE("results: columns in order, labels after the configuration, none twice
   rows[0].labels.push_back({"step", "0.25"});
   const std::vector<std::string> expected = {
       "backend", "nodes", "cores_per_node", "processors", "algorithm", "compression",
-      "transport", "occlusion", "transfer_function", "fidelity", "step_mm", "width", "height",
-      "camera@azimuth", "step",
+      "transport", "occlusion", "propagation", "transfer_function", "fidelity", "step_mm",
+      "width", "height", "camera@azimuth", "step",
       "frame_time_s", "repeats", "frame_time_min_s", "frame_time_max_s", "speedup",
       "render_s", "occlusion_exchange_s", "compositing_s", "gather_s", "render_imbalance",
       "critical_phase", "critical_phase_s", "critical_render_s", "critical_network_s",
       "latency_s", "throughput_fps", "bytes_sent", "bytes_received", "occlusion_span_pixels",
-      "occlusion_span_bytes", "planner", "planner_predicted_s", "planner_candidates",
+      "occlusion_span_bytes", "occlusion_span_messages", "occlusion_span_pixels_applied",
+      "occlusion_span_pixels_forwarded", "planner", "planner_predicted_s", "planner_candidates",
       "bricks_rendered", "bricks_marched", "footprint_pixels",
       "rays_cast", "rays_skipped_occluded", "segments", "empty_segments", "empty_leaps",
       "shaded_segments", "visible_segments", "lit_segments", "early_terminations",
       "pixels_blended", "host_wall_s", "host_peak_mib"};
   CHECK(result_columns(rows) == expected);
   std::vector<std::string> without = expected;
-  without.erase(without.begin() + 13, without.begin() + 15);
+  without.erase(without.begin() + 14, without.begin() + 16);
   CHECK(result_columns({}) == without);
 }
 
@@ -214,7 +219,10 @@ void check_counts(const ResultRow& row, std::map<std::string, std::string>& text
       {"bytes_sent", row.bytes_sent},
       {"bytes_received", row.bytes_received},
       {"occlusion_span_pixels", row.occlusion_span_pixels},
-      {"occlusion_span_bytes", row.occlusion_span_bytes}};
+      {"occlusion_span_bytes", row.occlusion_span_bytes},
+      {"occlusion_span_messages", row.occlusion_span_messages},
+      {"occlusion_span_pixels_applied", row.occlusion_span_pixels_applied},
+      {"occlusion_span_pixels_forwarded", row.occlusion_span_pixels_forwarded}};
   std::vector<std::pair<std::string, uint64_t>> all = counts;
   for (const WorkCounterField& f : work_counter_fields())
     all.emplace_back(f.name, row.work.*f.member);
@@ -234,6 +242,7 @@ void check_strings(const ResultRow& row, std::map<std::string, std::string>& tex
                                                         {"compression", row.compression},
                                                         {"algorithm", row.algorithm},
                                                         {"occlusion", row.occlusion},
+                                                        {"propagation", row.propagation},
                                                         {"transfer_function",
                                                          row.transfer_function},
                                                         {"critical_phase",
@@ -277,8 +286,8 @@ TEST_CASE("results: CSV and JSON read back exactly") {
     check_strings(row, text, o);
   }
   // A label only one row has: empty in the other.
-  CHECK(parse_csv(read(dir.path() / "out/results.csv"))[1].at(13).empty());
-  CHECK(csv[2].at(13) == "a,\"quoted\" value");
+  CHECK(parse_csv(read(dir.path() / "out/results.csv"))[1].at(14).empty());
+  CHECK(csv[2].at(14) == "a,\"quoted\" value");
   CHECK(json["rows"][1]["note"] == "a,\"quoted\" value");
   CHECK(json["rows"][0]["note"] == "");
 }

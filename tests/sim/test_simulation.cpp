@@ -23,6 +23,7 @@ struct Case {
   int frames = 1;
   bool pipelined = false;
   bool band_timing = false;
+  SpanPropagation propagation = SpanPropagation::Direct;
 };
 
 CostModel test_costs() {
@@ -70,11 +71,12 @@ void check_against_kernel(const Case& k) {
   config.occlusion.threshold = 20;
   config.occlusion.band_timing = k.band_timing;
   config.occlusion.band_rows = 5;
+  config.occlusion.propagation = k.propagation;
   WorkCounters single_work;
   const FloatImage single = renderer.render(camera, 1, &single_work);
   const SimulationOutput out = simulate(config, renderer, path, test_costs());
   INFO(k.nodes << " nodes, lzo " << k.lzo << ", occlusion " << k.occlusion << ", " << k.frames
-               << " frames, pipelined " << k.pipelined);
+               << " frames, pipelined " << k.pipelined << ", " << to_string(k.propagation));
   CHECK(out.row.frame_time_s > 0);
   CHECK(out.row.frame_time_s >= out.row.render_s);
   CHECK(out.row.bytes_sent == out.row.bytes_received);
@@ -101,6 +103,13 @@ void check_against_kernel(const Case& k) {
   if (k.occlusion && k.nodes > 1) {
     CHECK(out.row.occlusion_span_pixels > 0);
     CHECK(out.row.work.rays_skipped_occluded > 0);
+    CHECK(out.row.occlusion_span_pixels_applied > 0);
+    CHECK(out.row.propagation == to_string(k.propagation));
+    // Only relays forward, and with three nodes or more something is always passed on here.
+    if (k.propagation == SpanPropagation::Direct || k.nodes < 3)
+      CHECK(out.row.occlusion_span_pixels_forwarded == 0);
+    else
+      CHECK(out.row.occlusion_span_pixels_forwarded > 0);
   }
   sim::test::check_timeline(out, k.nodes, k.frames);
 }
@@ -133,3 +142,11 @@ SIM_CASE("3 pipelined frames on 8 nodes with occlusion and LZO", 8, true, true, 
 SIM_CASE("8 nodes with band-level occlusion timing", 8, false, true, 2, 1, false, true)
 SIM_CASE("13 nodes of 1 core with band-level occlusion timing and LZO", 13, true, true, 1, 1,
          false, true)
+SIM_CASE("8 nodes with relayed occlusion", 8, false, true, 2, 1, false, false,
+         SpanPropagation::Relay)
+SIM_CASE("11 nodes with occlusion along the tree", 11, false, true, 2, 1, false, false,
+         SpanPropagation::Tree)
+SIM_CASE("61 nodes with relayed occlusion", 61, false, true, 2, 1, false, false,
+         SpanPropagation::Relay)
+SIM_CASE("3 pipelined frames on 13 nodes with occlusion along the tree and band timing", 13,
+         false, true, 2, 3, true, true, SpanPropagation::Tree)
