@@ -8,7 +8,9 @@
 // (kernel/cluster/node_frame.h, exchange_while_rendering): it wakes when `threshold` pixels have
 // become opaque or after the poll interval, applies the spans that have arrived under the blend
 // lock, and scans the shared buffer for new opaque runs and sends them to the nodes behind whose
-// bounding rectangle they meet; received spans make pixels opaque, so later rays skip them.
+// bounding rectangle they meet (occlusion@propagation="direct"), or to the next ones along a
+// chain or a skip tree that forward them (relay, tree: kernel/cluster/span_exchange.h);
+// received spans make pixels opaque, so later rays skip them.
 // Every node posts its receives for its tile's fragments at the start of the frame, the master
 // for every tile, so transfers start when they are sent and share the links. After rendering,
 // each node direct-sends the parts of its bounding rectangle to the tile owners (real float
