@@ -4,7 +4,14 @@
 #include <catch2/catch.hpp>
 
 #include <algorithm>
+#include <chrono>
+#include <condition_variable>
+#include <cstdio>
+#include <cstdlib>
 #include <deque>
+#include <mutex>
+#include <string>
+#include <thread>
 #include <vector>
 
 #include "kernel/cluster/node_frame.h"
@@ -187,6 +194,37 @@ TEST_CASE("a relay forwards what lies outside its own rect and ends only after i
 
 namespace {
 
+// Ends the process with a message if the frame it guards has not ended within `limit`: a relay
+// that never ends its spans would leave its nodes behind waiting for ever, and the frame's
+// threads cannot be cancelled, so a hang must not wait for CTest's timeout to be seen.
+class Watchdog {
+ public:
+  Watchdog(std::string what, std::chrono::seconds limit)
+      : what_(std::move(what)), thread_([this, limit] {
+          std::unique_lock lock(mutex_);
+          if (!done_cv_.wait_for(lock, limit, [this] { return done_; })) {
+            std::fprintf(stderr, "watchdog: %s did not end within %lld s\n", what_.c_str(),
+                         static_cast<long long>(limit.count()));
+            std::abort();
+          }
+        }) {}
+  ~Watchdog() {
+    {
+      std::lock_guard lock(mutex_);
+      done_ = true;
+    }
+    done_cv_.notify_all();
+    thread_.join();
+  }
+
+ private:
+  std::string what_;
+  std::mutex mutex_;
+  std::condition_variable done_cv_;
+  bool done_ = false;
+  std::thread thread_;  // last: started once the members it uses exist
+};
+
 // Whole node frames with `p` propagation against direct send without occlusion: bit-exact,
 // because every span pixel, forwarded or not, is exactly opaque in the node that found it,
 // which is in front of every node it reaches. Returns the pixels applied.
@@ -197,8 +235,12 @@ uint64_t check_frames_like_direct(const Scene& s, const FrameContext& ctx, int n
   NodeFrameSettings settings = threaded_frame_settings(true);
   settings.threads = 1;
   settings.propagation = p;
-  const std::vector<NodeFrameResult> results =
-      run_node_frames(net, ctx, c.plan, c.bricks, settings);
+  std::vector<NodeFrameResult> results;
+  {
+    const Watchdog watchdog(std::string(to_string(p)) + " on " + std::to_string(n) + " nodes",
+                            std::chrono::seconds(60));
+    results = run_node_frames(net, ctx, c.plan, c.bricks, settings);
+  }
   CHECK(results[0].frame->data == c.plain.frame.data);
   uint64_t applied = 0;
   for (int r = 0; r < n; ++r) {
