@@ -37,6 +37,7 @@ def test_small_simulation_invariants(tmp_path):
     for row, config in zip(rows, experiment.configurations):
         assert row["nodes"] == config.nodes
         assert row["occlusion"] == config.occlusion
+        assert row["propagation"] == config.propagation == "direct"
         assert row["processors"] == row["nodes"] * row["cores_per_node"]
         assert row["bytes_sent"] == row["bytes_received"]
         assert row["frame_time_s"] > 0 and row["speedup"] > 0
