@@ -3,16 +3,15 @@
      compositing algorithm is fastest where, with and without cross-node occlusion, and how
      often the planner (compositing@algorithm="auto") picks one within 5 % of the fastest.
      Direct send, binary swap, radix-k (IceT's k = 8), tree and auto, x encodings raw, LZO and
-     sparse run-length, x occlusion off and on, x 2 ... 64 nodes (powers of two), x the paper's
-     GigE cluster and the same nodes on 10 GbE (1024 hosts each, platforms/README.md), x two
-     scenes: "small" (fov 40: the volume covers about a third of the frame) and "large"
-     (fov 16: it fills the frame). 720 configurations, 191 s here with jobs 2.
+     sparse run-length, x occlusion off and on, x 2 ... 1024 nodes (powers of two), x the
+     paper's GigE cluster and the same nodes on 10 GbE (1024 hosts each, platforms/README.md),
+     x two scenes: "small" (fov 40: the volume covers about a third of the frame) and "large"
+     (fov 16: it fills the frame). 1200 configurations.
      Sized for a 2-core machine: a 256x192 frame and a 96^3 procedural supernova in 8^3 bricks
-     (1728 bricks: enough for 1024 nodes), one core per node. The sweep stops at 64 nodes
-     because SimGrid's flow solver makes direct send at 1024 nodes (~10^5 concurrent
-     fragments) cost 246 s of host time per configuration (binary swap 10 s, radix-k 14 s,
-     tree 3 s): run larger node counts one at a time, e.g.
-       sortlast run with "set cluster@nodes=1024" and one value of every other key.
+     (1728 bricks: enough for 1024 nodes), one core per node. From 256 nodes the default
+     fidelity (balanced) queues the messages instead of SimGrid flows (sim/README.md,
+     "Fidelity levels"): a 1024-node configuration then takes 1-3 s of host time, against
+     246 s for direct send under full fidelity.
      The paper's 1024x768 frames and 256^3+ data would take hours; the pattern costs scale
      with the frame's pixels, the render with the data: a study of compositing, not a
      reproduction. -->
@@ -33,6 +32,6 @@
     <param name="compositing@encoding" values="raw lzo rle"/>
     <param name="occlusion@enabled" values="off on"/>
     <param name="compositing@algorithm" values="direct-send binary-swap radix-k tree auto"/>
-    <param name="cluster@nodes" values="2 4 8 16 32 64"/>
+    <param name="cluster@nodes" values="2 4 8 16 32 64 128 256 512 1024"/>
   </sweep>
 </experiment>
