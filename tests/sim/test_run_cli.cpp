@@ -589,18 +589,18 @@ TEST_CASE("run with streamed bricks gives the resident run's rows and images",
 
 TEST_CASE("run with streamed bricks takes a volume too large for memory when resident",
           "[sim][run][bricks]") {
-  // 128^3 voxels need at least 18 MiB of resident bricks; with 12 MiB the resident run is
+  // 64^3 voxels need at least 2.25 MiB of resident bricks; with 2 MiB the resident run is
   // refused before anything runs, and the streamed one (8^3 bricks in flight) runs.
   const fs::path dir = scratch("bricks-large");
   const std::string scene =
-      "  <dataset generator=\"supernova\" size=\"128\" seed=\"2\"/>\n"
+      "  <dataset generator=\"supernova\" size=\"64\" seed=\"2\"/>\n"
       "  <transfer_function preset=\"isosurfaces\" centres=\"0.5\" half_width=\"0.06\""
       " opacity=\"0.15\" unit_length=\"1\"/>\n"
       "  <image width=\"16\" height=\"12\"/>\n"
       "  <render step=\"1\" brick_size=\"8\"/>\n";
   const fs::path xml = write_experiment(dir, "large", scene, "nodes=\"2\" cores_per_node=\"1\"",
                                         sweep({{"occlusion@enabled", "off"}}));
-  ::setenv("SORTLAST_MEMORY_LIMIT_MIB", "12", 1);
+  ::setenv("SORTLAST_MEMORY_LIMIT_MIB", "2", 1);
   std::string log;
   const int resident = run(xml.string() + " --out " + (dir / "resident").string(), &log);
   const std::string resident_log = log;

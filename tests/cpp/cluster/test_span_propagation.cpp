@@ -74,10 +74,12 @@ TEST_CASE("every propagation reaches every node behind, the tree within (log2 p)
       for (SpanPropagation p : kRelaying) {
         const std::vector<int> hops = hops_from(p, from, nodes);
         for (int r = from; r < nodes; ++r) {
-          INFO(to_string(p) << ", " << nodes << " nodes, from " << from << " to " << r);
-          REQUIRE(hops[size_t(r)] >= 0);
-          if (p == SpanPropagation::Relay) CHECK(hops[size_t(r)] == r - from);
-          if (p == SpanPropagation::Tree) deepest = std::max(deepest, hops[size_t(r)]);
+          // Checked without a Catch assertion per pair (a million of them at 1024 nodes).
+          const int h = hops[size_t(r)];
+          if (h < 0 || (p == SpanPropagation::Relay && h != r - from))
+            FAIL(to_string(p) << ", " << nodes << " nodes, from " << from << " to " << r << ": "
+                              << h << " hops");
+          if (p == SpanPropagation::Tree) deepest = std::max(deepest, h);
         }
       }
     }
