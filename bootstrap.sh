@@ -144,6 +144,9 @@ ASAN_SKIPPED+="|the scalar marcher renders the head CT|the Debian head CT render
 # and the two journal tests that kill and resume whole runs (the CLI tests run the runner under
 # ASan too).
 ASAN_SKIPPED+="|a run killed after some configurations resumes|a resumed run with --timeline"
+# and the 4096-node platforms' reproduction (10 s under ASan; the smaller shipped platforms run
+# the same generator and comparison there).
+ASAN_SKIPPED+="|the scaling study's 4096-node files reproduced"
 sanitize_tests() {
   build_instrumented "$ASAN_BUILD" all -DSORTLAST_FUZZ=ON -DSORTLAST_FUZZ_SECONDS=4
   ASAN_SYMBOLIZER_PATH=/usr/bin/llvm-symbolizer-14 \
