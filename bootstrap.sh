@@ -147,6 +147,10 @@ ASAN_SKIPPED+="|a run killed after some configurations resumes|a resumed run wit
 # and the 4096-node platforms' reproduction (10 s under ASan; the smaller shipped platforms run
 # the same generator and comparison there).
 ASAN_SKIPPED+="|the scaling study's 4096-node files reproduced"
+# and two slow checks of geometry and image sizes (19 s and 13 s under ASan) whose code the
+# other renders there run too.
+ASAN_SKIPPED+="|node visibility order is front to back along every ray"
+ASAN_SKIPPED+="|hard case: images of 1x1 and 1023x767 pixels"
 sanitize_tests() {
   build_instrumented "$ASAN_BUILD" all -DSORTLAST_FUZZ=ON -DSORTLAST_FUZZ_SECONDS=4
   ASAN_SYMBOLIZER_PATH=/usr/bin/llvm-symbolizer-14 \

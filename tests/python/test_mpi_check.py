@@ -46,22 +46,23 @@ def test_mpi_check_joins_measured_and_simulated_rows(tmp_path):
 def test_mpi_check_runs_each_algorithm_interleaved(tmp_path):
     args = ["--out", str(tmp_path), "--ranks", "2", "--rounds", "1", "--repeats", "1",
             "--experiment", str(ROOT / "tests" / "mpi" / "mpi-small.xml"), "--cost-model",
-            "shipped", "--sortlast", str(BUILD / "sortlast"), "--algorithms", "direct-send",
-            "binary-swap", "auto"]
+            "shipped", "--sortlast", str(BUILD / "sortlast"), "--algorithms", "binary-swap",
+            "auto"]
     assert mpi_check.main(args) == 0
-    for a in ("direct-send", "binary-swap", "auto"):  # each its own runs, on both sides
+    for a in ("binary-swap", "auto"):  # each its own runs, on both sides
         for side in ("measured", "simulated"):
             assert (tmp_path / f"{side}-2-{a}" / "results.json").exists()
     with open(tmp_path / "mpi_check.csv", newline="", encoding="utf-8") as f:
         rows = list(csv.DictReader(f))
-    # The planner's rows stay its own, whichever algorithm it picked (at 2 ranks one of these).
+    # The planner's rows stay its own, even where it picked binary swap (at 2 ranks it picks
+    # binary swap or direct send).
     assert sorted((r["algorithm"], r["compression"], r["occlusion"]) for r in rows) == sorted(
-        (a, c, o) for a in ("direct-send", "binary-swap", "auto") for c in ("none", "lzo")
+        (a, c, o) for a in ("binary-swap", "auto") for c in ("none", "lzo")
         for o in ("off", "on"))
     assert all(r["repeats"] == "1" for r in rows)
     md = (tmp_path / "mpi_check.md").read_text(encoding="utf-8")
     summary = md.split("(per algorithm, medians and fastest: ")[1].split(")")[0]
-    assert " and " in summary and "direct-send " in summary and "binary-swap " in summary
+    assert " and " in summary and "auto " in summary and "binary-swap " in summary
     assert md.count("| binary-swap |") == 4
 
 

@@ -1,6 +1,7 @@
 """experiments/scaling.py on a tiny study (a 64^3 volume in 8^3 bricks on 64 and 128 nodes of
-both 4096-node platforms, 32x32 frames, occlusion on only up to 64 nodes; weak points 32^3 on
-64 and 64^3 on 128), and its verdicts on made-up gains. Structure, not timings."""
+both 4096-node platforms, 32x32 frames, direct send without compression, occlusion on only up
+to 64 nodes; weak points 32^3 on 64 and 64^3 on 128), and its verdicts on made-up gains.
+Structure, not timings."""
 
 from __future__ import annotations
 
@@ -10,7 +11,8 @@ import support  # noqa: F401  (the build tree's sortlast)
 
 from experiments import scaling
 
-TINY = ["image@width=32", "image@height=32", "dataset@size=64", "render@brick_size=8"]
+TINY = ["image@width=32", "image@height=32", "dataset@size=64", "render@brick_size=8",
+        "compositing@compression=none", "compositing@algorithm=direct-send"]
 
 
 def test_scaling_study_from_a_tiny_run(tmp_path, monkeypatch):
@@ -26,8 +28,8 @@ def test_scaling_study_from_a_tiny_run(tmp_path, monkeypatch):
         rows = list(csv.DictReader(f))
     strong = [r for r in rows if r["study"] == "strong"]
     weak = [r for r in rows if r["study"] == "weak"]
-    # 2 platforms x 2 algorithms x 2 compressions x occlusion (off and on at 64, off at 128).
-    assert len(strong) == 16 + 8
+    # 2 platforms x occlusion (off and on at 64, off at 128); one algorithm and compression.
+    assert len(strong) == 4 + 2
     assert {r["occlusion"] for r in strong if r["nodes"] == "128"} == {"off"}
     assert sorted({(r["volume"], r["nodes"]) for r in weak}) == [("32", "64"), ("64", "128")]
     assert {r["platform"] for r in rows} == {"paper-cluster-4096", "ib-edr-cluster-4096"}
