@@ -151,6 +151,12 @@ ASAN_SKIPPED+="|the scaling study's 4096-node files reproduced"
 # other renders there run too.
 ASAN_SKIPPED+="|node visibility order is front to back along every ray"
 ASAN_SKIPPED+="|hard case: images of 1x1 and 1023x767 pixels"
+# and four CLI runs of whole sweeps (60 s together under ASan) whose runner, merge, timeline and
+# transport code the other CLI tests run under ASan too.
+ASAN_SKIPPED+="|run with streamed bricks gives the resident run's rows and images"
+ASAN_SKIPPED+="|merge refuses shards that do not make one finished sweep"
+ASAN_SKIPPED+="|run --timeline writes one timeline per configuration"
+ASAN_SKIPPED+="|the 8-bit transport costs image error that grows with the node count"
 sanitize_tests() {
   build_instrumented "$ASAN_BUILD" all -DSORTLAST_FUZZ=ON -DSORTLAST_FUZZ_SECONDS=4
   ASAN_SYMBOLIZER_PATH=/usr/bin/llvm-symbolizer-14 \
