@@ -24,7 +24,7 @@ from collections import OrderedDict, defaultdict
 from pathlib import Path
 from typing import Any, Optional
 
-from experiments.reportlib import csv_text, markdown_table, write_atomic
+from experiments.reportlib import csv_text, markdown_table, save_figure_atomic, write_atomic
 
 REPO = Path(__file__).resolve().parent.parent
 EXPERIMENT = REPO / "experiments" / "compositing.xml"
@@ -239,13 +239,7 @@ def plot(rows: list[dict], out: Path, compression: str) -> Optional[Path]:
             ax.set_title(f"{platform}, scene {scene}: {title}, encoding {compression}",
                          fontsize=9)
     axes[0][0].legend(fontsize=6, ncol=2)
-    fig.tight_layout()
-    path = out / f"compositing-{compression}.png"
-    tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp)
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    return save_figure_atomic(fig, out / f"compositing-{compression}.png")
 
 
 def report(rows: list[dict], out: Path, source: str) -> Path:

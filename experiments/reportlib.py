@@ -1,5 +1,6 @@
 """Small writers shared by the report tools (reproduce.py, accuracy.py, host_check.py): Markdown
-and CSV tables as text, and files that appear whole or not at all. Standard library only."""
+and CSV tables as text, and files and figures that appear whole or not at all. Standard library
+only, but for matplotlib, imported by save_figure_atomic when it is called."""
 from __future__ import annotations
 
 import csv
@@ -31,3 +32,16 @@ def write_atomic(path: Path, text: str) -> None:
     tmp = path.with_name(path.name + f".tmp-{os.getpid()}")
     tmp.write_text(text, encoding="utf-8")
     tmp.replace(path)
+
+
+def save_figure_atomic(fig, path: Path) -> Path:
+    """Lays out a matplotlib figure, writes it beside `path` and renames it into place, closes
+    it; returns `path`."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    tmp = path.with_name(path.stem + ".tmp.png")
+    fig.savefig(tmp)
+    plt.close(fig)
+    tmp.replace(path)
+    return path

@@ -24,7 +24,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any, Optional
 
-from experiments.reportlib import csv_text, markdown_table, write_atomic
+from experiments.reportlib import csv_text, markdown_table, save_figure_atomic, write_atomic
 
 REPO = Path(__file__).resolve().parent.parent
 EXPERIMENT = REPO / "experiments" / "scaling.xml"
@@ -203,13 +203,7 @@ def plot(rows: list[dict], out: Path, name: str) -> Optional[Path]:
         ax.set_ylabel("frame time (simulated s)")
         ax.set_title(f"{platform}: {name} scaling", fontsize=9)
         ax.legend(fontsize=6)
-    fig.tight_layout()
-    path = out / f"scaling-{name}.png"
-    tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp)
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    return save_figure_atomic(fig, out / f"scaling-{name}.png")
 
 
 def report(strong: list[dict], weak: list[dict], out: Path) -> Path:

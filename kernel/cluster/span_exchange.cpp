@@ -47,6 +47,22 @@ std::vector<int> propagation_targets(SpanPropagation p, int rank, int nodes) {
   return out;
 }
 
+namespace {
+
+// Encodes `spans` (not empty) and sends them to `target` as one span message, counted.
+void send_span_message(Communicator& comm, int target, const std::vector<Span>& spans,
+                       SpanCounters& counters) {
+  std::vector<std::byte> bytes = encode_spans(spans);
+  comm.work(ProtocolWork::EncodedBytes, double(bytes.size()));
+  ++counters.messages_sent;
+  counters.spans_sent += spans.size();
+  counters.span_pixels_sent += uint64_t(span_pixels(spans));
+  counters.bytes_sent += bytes.size();
+  comm.send(target, kSpanTag, std::move(bytes));
+}
+
+}  // namespace
+
 void send_spans(Communicator& comm, const DirectSendPlan& plan, const std::vector<Span>& spans,
                 SpanCounters& counters) {
   if (spans.empty()) return;
@@ -54,14 +70,7 @@ void send_spans(Communicator& comm, const DirectSendPlan& plan, const std::vecto
   for (size_t i = size_t(plan.rank[size_t(node)]) + 1; i < plan.order.size(); ++i) {
     const int behind = plan.order[i];
     const std::vector<Span> mine = spans_for(spans, plan.bounding[size_t(behind)]);
-    if (mine.empty()) continue;  // its footprint misses every span
-    std::vector<std::byte> bytes = encode_spans(mine);
-    comm.work(ProtocolWork::EncodedBytes, double(bytes.size()));
-    ++counters.messages_sent;
-    counters.spans_sent += mine.size();
-    counters.span_pixels_sent += uint64_t(span_pixels(mine));
-    counters.bytes_sent += bytes.size();
-    comm.send(behind, kSpanTag, std::move(bytes));
+    if (!mine.empty()) send_span_message(comm, behind, mine, counters);  // else it misses all
   }
 }
 
@@ -178,15 +187,9 @@ void SpanExchange::send(Communicator& comm, const std::vector<Span>& own) {
     const std::vector<Span> passed = spans_for(pending_, reach);
     if (mine.empty() && passed.empty()) return;  // its footprint misses every span
     mine.insert(mine.end(), passed.begin(), passed.end());
-    std::vector<std::byte> bytes = encode_spans(mine);
-    comm.work(ProtocolWork::EncodedBytes, double(bytes.size()));
-    ++counters_.messages_sent;
-    counters_.spans_sent += mine.size();
-    counters_.span_pixels_sent += uint64_t(span_pixels(mine));
     counters_.spans_forwarded += passed.size();
     counters_.span_pixels_forwarded += uint64_t(span_pixels(passed));
-    counters_.bytes_sent += bytes.size();
-    comm.send(target, kSpanTag, std::move(bytes));
+    send_span_message(comm, target, mine, counters_);
   });
   pending_.clear();
 }
