@@ -25,6 +25,36 @@ if(SORTLAST_NATIVE)
   set(SORTLAST_ARCH_FLAGS -march=native)
 endif()
 
+# Optimisation level of code no measured speed depends on, after the build type's flags (README,
+# "Developer notes"): the test executables' own sources (SORTLAST_TEST_OPT) and the simulator
+# library and command line (SORTLAST_HOST_OPT; the kernel keeps the build type's level). Empty:
+# the build type's level. bootstrap.sh lowers them where it only checks correctness, which about
+# halves the compile time of that code: tests at -O1 in the main build, and tests, simulator and
+# command line at -O0 in the instrumented builds (the kernel, whose loops every render runs,
+# stays at their -O1).
+set(SORTLAST_TEST_OPT "" CACHE STRING "Optimisation flag for the tests' sources (e.g. -O1)")
+set(SORTLAST_HOST_OPT "" CACHE STRING
+  "Optimisation flag for the simulator library and the command line (e.g. -O0)")
+# Unity batches (SORTLAST_UNITY) for the simulator library, the command line and the test
+# executables: their sources include the same heavy headers (SimGrid, CLI11, Catch2, pugixml), whose
+# inline code every source would compile again; five CLI sources take 21 s of CPU in one batch
+# against 71 s one by one. The kernel's libraries stay one object per source, so that no inlining
+# or floating-point contraction of their loops depends on which files share a batch. The TSan
+# build (bootstrap.sh) turns it off: there every kernel and kernel-test source compiles alone, so
+# a missing include fails somewhere.
+option(SORTLAST_UNITY "Compile the simulator, command line and tests in unity batches" ON)
+function(sortlast_unity target batch_size)
+  if(SORTLAST_UNITY)
+    set_target_properties(${target} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE ${batch_size})
+  endif()
+endfunction()
+foreach(_opt_var SORTLAST_TEST_OPT SORTLAST_HOST_OPT)
+  if(NOT "${${_opt_var}}" MATCHES "^(-O[0-3gs]?)?$")
+    message(FATAL_ERROR "${_opt_var}=${${_opt_var}}: expected one optimisation flag such as -O0, "
+      "-O1 or -O2, or empty")
+  endif()
+endforeach()
+
 find_package(PkgConfig REQUIRED)
 find_package(Threads REQUIRED)
 find_package(glm CONFIG REQUIRED)

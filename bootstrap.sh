@@ -108,29 +108,38 @@ build() {
     ! grep -qx "Python_EXECUTABLE:[A-Z]*=$venv_python" "$BUILD/CMakeCache.txt" 2>/dev/null; then
     configure=1
   fi
+  grep -qx "SORTLAST_TEST_OPT:STRING=-O1" "$BUILD/CMakeCache.txt" 2>/dev/null || configure=1
   if [ "$configure" = 1 ]; then
     local python_arg=()
     [ -x "$venv_python" ] && python_arg=(-DPython_EXECUTABLE="$venv_python")
     # The build is for this machine: -march=native (SORTLAST_NATIVE) is part of the kernel's speed.
+    # The tests' own sources at -O1 (SORTLAST_TEST_OPT): no timing depends on them, and -O3
+    # takes half as long again to compile them.
     cmake -S . -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=Release -DSORTLAST_NATIVE=ON \
+      -DSORTLAST_TEST_OPT=-O1 \
       "-DCMAKE_C_COMPILER_LAUNCHER=$(compiler_launcher)" \
       "-DCMAKE_CXX_COMPILER_LAUNCHER=$(compiler_launcher)" "${python_arg[@]}"
   fi
   cmake --build "$BUILD" -j "$(nproc)"
 }
 
-# An instrumented build dir (cmake/sanitizers.cmake) with clang at -O1 and line tables, for the
-# host CPU like the main build (the AVX-512 paths run too); no Python module. Extra CMake
-# arguments select the sanitizers.
+# An instrumented build dir (cmake/sanitizers.cmake) with clang and line tables, for the host CPU
+# like the main build (the AVX-512 paths run too); no Python module. The kernel at -O1 (every
+# render runs its loops); the tests, the simulator and the command line at -O0
+# (SORTLAST_TEST_OPT, SORTLAST_HOST_OPT), which halves their compile time, the larger part of
+# the job. Extra CMake arguments select the sanitizers; the targets are given by name.
 build_instrumented() {
-  local dir=$1 target=$2
+  local dir=$1 targets=$2
   shift 2
-  if [ ! -f "$dir/build.ninja" ]; then
+  if [ ! -f "$dir/build.ninja" ] ||
+    ! grep -qx "SORTLAST_HOST_OPT:STRING=-O0" "$dir/CMakeCache.txt" 2>/dev/null; then
     cmake -S . -B "$dir" -G Ninja -DCMAKE_C_COMPILER=clang-14 -DCMAKE_CXX_COMPILER=clang++-14 \
       -DCMAKE_BUILD_TYPE=RelWithDebInfo "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -gline-tables-only" \
-      -DCMAKE_C_FLAGS_RELWITHDEBINFO=-O1 -DSORTLAST_NATIVE=ON -DSORTLAST_PYTHON=OFF "$@"
+      -DCMAKE_C_FLAGS_RELWITHDEBINFO=-O1 -DSORTLAST_TEST_OPT=-O0 -DSORTLAST_HOST_OPT=-O0 \
+      -DSORTLAST_NATIVE=ON -DSORTLAST_PYTHON=OFF "$@"
   fi
-  cmake --build "$dir" -j "$(nproc)" --target "$target"
+  # shellcheck disable=SC2086 # the target list splits on spaces
+  cmake --build "$dir" -j "$(nproc)" --target $targets
 }
 
 # ASan + UBSan over every CTest test, the fuzzers' short runs included (SORTLAST_FUZZ implies
@@ -158,7 +167,10 @@ ASAN_SKIPPED+="|merge refuses shards that do not make one finished sweep"
 ASAN_SKIPPED+="|run --timeline writes one timeline per configuration"
 ASAN_SKIPPED+="|the 8-bit transport costs image error that grows with the node count"
 sanitize_tests() {
-  build_instrumented "$ASAN_BUILD" all -DSORTLAST_FUZZ=ON -DSORTLAST_FUZZ_SECONDS=4
+  # Without the MPI backend: its ranks do not run here (label mpi), so neither it nor its test
+  # executable is compiled.
+  build_instrumented "$ASAN_BUILD" all -DSORTLAST_FUZZ=ON -DSORTLAST_FUZZ_SECONDS=4 \
+    -DSORTLAST_MPI=OFF
   ASAN_SYMBOLIZER_PATH=/usr/bin/llvm-symbolizer-14 \
     ctest --test-dir "$ASAN_BUILD" --output-on-failure -j "$(nproc)" -LE mpi -E "$ASAN_SKIPPED"
 }
@@ -179,7 +191,10 @@ TSAN_SKIPPED=(
   "steps from 1/64 voxel up to the ghost layer's limit: finite and seam-free"
 )
 thread_tests() {
-  build_instrumented "$TSAN_BUILD" sortlast_tests -DSORTLAST_SANITIZE=thread -DSORTLAST_MPI=OFF
+  # One source per object here (SORTLAST_UNITY=OFF): this build compiles every kernel and
+  # kernel-test source alone, so that one relying on another's includes fails.
+  build_instrumented "$TSAN_BUILD" sortlast_tests -DSORTLAST_SANITIZE=thread -DSORTLAST_MPI=OFF \
+    -DSORTLAST_UNITY=OFF
   local spec="~[cli]" name
   for name in "${TSAN_SKIPPED[@]}"; do spec+=" ~\"$name\""; done
   TSAN_SYMBOLIZER_PATH=/usr/bin/llvm-symbolizer-14 "$TSAN_BUILD/tests/sortlast_tests" "$spec"
@@ -278,8 +293,13 @@ case "$job" in
       echo "bootstrap: the Python module was not built (see the CMake output)" >&2
       exit 1
     fi
+    # Two workers, a file at a time on one worker (its module fixtures run once); then the tests
+    # that time a link, alone.
     SORTLAST_BUILD="$BUILD_ABS" timed pytest \
-      "$VENV/bin/python" -m pytest -q -p no:cacheprovider tests/python
+      "$VENV/bin/python" -m pytest -q -p no:cacheprovider -n "$(nproc)" --dist loadfile \
+      -m "not alone" tests/python
+    SORTLAST_BUILD="$BUILD_ABS" timed "pytest (alone)" \
+      "$VENV/bin/python" -m pytest -q -p no:cacheprovider -m alone tests/python
     timed "the wheel job" wheel_test
     timed "the ASan job" sanitize_tests
     timed "the TSan job" thread_tests

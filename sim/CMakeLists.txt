@@ -4,8 +4,9 @@
 file(GLOB SORTLAST_SIM_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_library(sortlast_sim STATIC ${SORTLAST_SIM_SOURCES} transport/simgrid_communicator.cpp
   transport/flow_queues.cpp)
-target_compile_options(sortlast_sim PRIVATE ${SORTLAST_ARCH_FLAGS})
+target_compile_options(sortlast_sim PRIVATE ${SORTLAST_ARCH_FLAGS} ${SORTLAST_HOST_OPT})
 set_target_properties(sortlast_sim PROPERTIES POSITION_INDEPENDENT_CODE ON)
+sortlast_unity(sortlast_sim 5)
 # SimGrid's public headers include Boost ones, hence Boost::headers as a public dependency.
 target_link_libraries(sortlast_sim
   PUBLIC sortlast_kernel PkgConfig::SimGrid Boost::headers
@@ -43,6 +44,8 @@ endif()
 # The command line: main and every subcommand (sim/cli), the kernel's (render, info) included.
 file(GLOB SORTLAST_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)
 add_executable(sortlast ${SORTLAST_CLI_SOURCES})
+target_compile_options(sortlast PRIVATE ${SORTLAST_HOST_OPT})
+sortlast_unity(sortlast 5)
 sortlast_sanitizer_defaults(sortlast)
 target_link_libraries(sortlast PRIVATE sortlast_sim sortlast_warnings CLI11::CLI11)
 if(SORTLAST_MPI_BACKEND)
@@ -77,6 +80,8 @@ if(SORTLAST_TESTS)
   # which SimGrid needs: one Engine per process.
   file(GLOB SORTLAST_SIM_TEST_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/sim/*.cpp)
   add_executable(sortlast_sim_tests ${SORTLAST_SIM_TEST_SOURCES})
+  target_compile_options(sortlast_sim_tests PRIVATE ${SORTLAST_TEST_OPT})
+  sortlast_unity(sortlast_sim_tests 6)
   sortlast_sanitizer_defaults(sortlast_sim_tests)
   target_link_libraries(sortlast_sim_tests PRIVATE sortlast_sim sortlast_warnings
     Catch2::Catch2WithMain)
@@ -89,6 +94,7 @@ if(SORTLAST_TESTS)
   if(SORTLAST_MPI_BACKEND)
     # The MPI backend's tests start the executable under mpirun (MPIEXEC_EXECUTABLE).
     add_executable(sortlast_mpi_tests ${PROJECT_SOURCE_DIR}/tests/mpi/test_mpi.cpp)
+    target_compile_options(sortlast_mpi_tests PRIVATE ${SORTLAST_TEST_OPT})
     sortlast_sanitizer_defaults(sortlast_mpi_tests)
     target_link_libraries(sortlast_mpi_tests PRIVATE sortlast_sim sortlast_warnings
       Catch2::Catch2WithMain)

@@ -2,11 +2,11 @@
 // counters. The calibration that measures the coefficients is sim/calibration.cpp.
 #include "sim/cost_model.h"
 
-#include <charconv>
 #include <map>
 #include <sstream>
 
 #include "kernel/util/error.h"
+#include "kernel/util/number_text.h"
 #include "kernel/util/atomic_file.h"
 #include "kernel/util/xml.h"
 
@@ -61,15 +61,6 @@ const CoefficientInfo* find_coefficient(const std::string& name) {
   return nullptr;
 }
 
-// Shortest text that reads back as the same double: files stay readable ("3.1", not
-// "3.1000000000000001") and a save/load round trip is exact.
-std::string format_double(double v) {
-  char buf[64];
-  const auto [end, ec] = std::to_chars(buf, buf + sizeof buf, v);
-  SL_CHECK(ec == std::errc());
-  return std::string(buf, end);
-}
-
 // The file's text: one element per coefficient, in kCoefficients order.
 std::string coefficients_xml(const CostModel& m) {
   std::ostringstream text;
@@ -78,7 +69,7 @@ std::string coefficients_xml(const CostModel& m) {
           "calibration host\n     (1 reference operation = 1 ns; see sim/cost_model.h). -->\n"
        << "<cost_model source=\"" << escape_attribute(m.source) << "\">\n";
   for (const CoefficientInfo& c : kCoefficients)
-    text << "  <coefficient name=\"" << c.name << "\" value=\"" << format_double(m.*(c.member))
+    text << "  <coefficient name=\"" << c.name << "\" value=\"" << shortest_text(m.*(c.member))
          << "\" unit=\"ns\" per=\"" << c.per << "\"/>\n";
   text << "</cost_model>\n";
   return text.str();
@@ -181,7 +172,7 @@ CostModel CostModel::load(const std::string& path) {
     const double value = e.number("value");  // finite, or a UserError naming the attribute
     if (value < 0)
       throw UserError(e.where("value"),
-                      "coefficient '" + name + "' must be >= 0, got " + format_double(value));
+                      "coefficient '" + name + "' must be >= 0, got " + shortest_text(value));
     m.*(info->member) = value;
   }
   doc.finish();  // unknown elements and attributes, with their lines

@@ -1,14 +1,13 @@
 // Results files: results.csv (every column, for scripts), results.json (the same rows as
 // objects, with the experiment and its paper values), results.md (the main columns, with the
 // paper's values and the relative error next to the simulated ones). Numbers are written in the
-// shortest form that reads back to the same double (std::to_chars; at most 17 significant
+// shortest form that reads back to the same double (shortest_text; at most 17 significant
 // digits), so the CSV and JSON round-trip exactly.
 #include "sim/results.h"
 
 #include <unistd.h>
 
 #include <algorithm>
-#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -25,6 +24,7 @@
 
 #include "kernel/cluster/strategies/algorithms.h"
 #include "kernel/util/error.h"
+#include "kernel/util/number_text.h"
 #include "kernel/util/atomic_file.h"
 
 namespace sortlast::sim {
@@ -157,19 +157,11 @@ struct Table {
   }
 };
 
-std::string format_double(double v) {
-  if (std::isnan(v)) return "nan";
-  if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
-  char buf[64];
-  const auto r = std::to_chars(buf, buf + sizeof buf, v);
-  return std::string(buf, r.ptr);
-}
-
 std::string cell_text(const Cell& c) {
   if (const auto* s = std::get_if<std::string>(&c)) return *s;
   if (const auto* i = std::get_if<int64_t>(&c)) return std::to_string(*i);
   if (const auto* u = std::get_if<uint64_t>(&c)) return std::to_string(*u);
-  return format_double(std::get<double>(c));
+  return shortest_text(std::get<double>(c));
 }
 
 std::optional<double> cell_number(const Cell& c) {
@@ -289,7 +281,7 @@ std::string md_number(const Cell& c) {
   if (std::holds_alternative<std::string>(c)) return md_escape(std::get<std::string>(c));
   if (!std::holds_alternative<double>(c)) return cell_text(c);
   const double v = std::get<double>(c);
-  if (!std::isfinite(v)) return format_double(v);
+  if (!std::isfinite(v)) return shortest_text(v);
   char buf[64];
   std::snprintf(buf, sizeof buf, "%.4g", v);
   return buf;
@@ -514,7 +506,7 @@ void set_planner_columns(ResultRow& row, const PlannerChoice& choice) {
   row.planner_candidates.clear();
   for (const PlannedCandidate& c : choice.candidates)
     row.planner_candidates += (row.planner_candidates.empty() ? "" : ";") + c.label() + "=" +
-                              format_double(c.predicted_s);
+                              shortest_text(c.predicted_s);
 }
 
 std::string row_to_json_text(const ResultRow& r) {

@@ -1,12 +1,12 @@
 #include "sim/timeline.h"
 
 #include <algorithm>
-#include <charconv>
 #include <cmath>
 #include <map>
 #include <simgrid/s4u.hpp>
 
 #include "kernel/util/error.h"
+#include "kernel/util/number_text.h"
 #include "kernel/util/atomic_file.h"
 #include "sim/runner.h"
 
@@ -292,16 +292,6 @@ double render_imbalance(const FrameTimeline& frame) {
 
 // ---- CSV -------------------------------------------------------------------------------------
 
-namespace {
-
-std::string shortest(double v) {
-  char buf[64];
-  const auto r = std::to_chars(buf, buf + sizeof buf, v);
-  return std::string(buf, r.ptr);
-}
-
-}  // namespace
-
 void write_timeline_csv(const std::string& path_name, size_t config_index,
                         const std::vector<PhaseInterval>& intervals) {
   std::string text = "config,frame,node,actor,phase,start_s,end_s\n";
@@ -309,8 +299,8 @@ void write_timeline_csv(const std::string& path_name, size_t config_index,
   for (const PhaseInterval& iv : intervals) {
     text += config + std::to_string(iv.frame) + "," +
             (iv.node == kMasterNode ? std::string("master") : std::to_string(iv.node)) + "," +
-            actor_name(iv) + "," + phase_name(iv.phase) + "," + shortest(iv.start) + "," +
-            shortest(iv.end) + "\n";
+            actor_name(iv) + "," + phase_name(iv.phase) + "," + shortest_text(iv.start) + "," +
+            shortest_text(iv.end) + "\n";
   }
   write_text_atomically(path_name, text, "timeline");
 }

@@ -5,6 +5,8 @@ include(Catch)
 # tests/cpp/<stage>/ mirrors kernel/<stage>/ (tests/cpp/cli: the executable's kernel commands).
 file(GLOB_RECURSE SORTLAST_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cpp/*.cpp)
 add_executable(sortlast_tests ${SORTLAST_TEST_SOURCES})
+target_compile_options(sortlast_tests PRIVATE ${SORTLAST_TEST_OPT})
+sortlast_unity(sortlast_tests 6)
 sortlast_sanitizer_defaults(sortlast_tests)
 target_link_libraries(sortlast_tests PRIVATE sortlast_kernel sortlast_warnings Catch2::Catch2WithMain
   OpenEXR::OpenEXR)

@@ -36,8 +36,6 @@ struct CalibrateOptions {
   std::vector<std::string> held_out;
 };
 
-SourceLocation option(const std::string& name) { return SourceLocation{"<command line>", 0, name}; }
-
 // The scenes used when none are named: the project's two reference scenes, found from the
 // current directory (the repository root) since the executable may live in any build folder.
 const std::vector<std::string> kDefaultScenes = {"experiments/scenes/default.xml",
@@ -185,12 +183,12 @@ void write_rows_csv(const sim::CalibrationResult& r, const std::string& path) {
     out << ',' << row.ns << ',' << row.predicted_ns << '\n';
   }
   out.close();
-  if (!out) throw UserError(option("--rows"), "cannot write " + path);
+  if (!out) throw UserError(option_location("--rows"), "cannot write " + path);
 }
 
 void run(const CalibrateOptions& o) {
   if (o.threads != 1)
-    throw UserError(option("--threads"),
+    throw UserError(option_location("--threads"),
                     "calibration measures one core (the simulator models the cores); only 1 is "
                     "supported, got " + std::to_string(o.threads));
   sim::CalibrationOptions options;
@@ -201,11 +199,11 @@ void run(const CalibrateOptions& o) {
   {
     const size_t x = o.size.find('x');
     if (x == std::string::npos)
-      throw UserError(option("--size"), "expected WIDTHxHEIGHT, got '" + o.size + "'");
-    const int64_t w = parse_integer(o.size.substr(0, x), option("--size"));
-    const int64_t h = parse_integer(o.size.substr(x + 1), option("--size"));
+      throw UserError(option_location("--size"), "expected WIDTHxHEIGHT, got '" + o.size + "'");
+    const int64_t w = parse_integer(o.size.substr(0, x), option_location("--size"));
+    const int64_t h = parse_integer(o.size.substr(x + 1), option_location("--size"));
     if (w < 1 || h < 1 || w > 32768 || h > 32768)
-      throw UserError(option("--size"),
+      throw UserError(option_location("--size"),
                       "image size must lie in [1, 32768] per side, got " + o.size);
     options.width = int(w);
     options.height = int(h);

@@ -26,10 +26,6 @@ struct InfoOptions {
   std::string gradient = "float32";
 };
 
-double seconds_since(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-}
-
 void run_info(const InfoOptions& o) {
   const DatasetSpec spec = dataset_from_options(o.dataset, o.options);
   const auto t0 = std::chrono::steady_clock::now();

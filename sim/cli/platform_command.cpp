@@ -29,12 +29,10 @@ struct PlatformOptions {
   bool force = false;
 };
 
-SourceLocation option(const std::string& name) { return SourceLocation{"", 0, name}; }
-
 sim::CpuSpec cpu(const PlatformOptions& o) {
   sim::CpuSpec c;
   if (!o.target.empty()) {
-    c = sim::cpu_from_platform(o.target, option("--target"));
+    c = sim::cpu_from_platform(o.target, option_location("--target"));
   } else if (o.speed.empty() || o.speed == "1Gf") {
     c.properties = {{"calibration", "reference"}};
     c.source = "the default speed, calibration=\"reference\"";
@@ -51,14 +49,14 @@ sim::CpuSpec cpu(const PlatformOptions& o) {
 void network(const PlatformOptions& o, sim::PlatformDescription& d) {
   if (!o.network.empty()) {
     if (!o.bandwidth.empty() || !o.latency.empty())
-      throw UserError(option("--network"), "give a preset or --bandwidth and --latency, not both");
-    const sim::NetworkPreset& p = sim::network_preset(o.network, option("--network"));
+      throw UserError(option_location("--network"), "give a preset or --bandwidth and --latency, not both");
+    const sim::NetworkPreset& p = sim::network_preset(o.network, option_location("--network"));
     d.link = p.link;
     d.network_source = "preset " + p.name + ": " + p.source;
     return;
   }
   if (o.bandwidth.empty() || o.latency.empty())
-    throw UserError(option(o.bandwidth.empty() ? "--bandwidth" : "--latency"),
+    throw UserError(option_location(o.bandwidth.empty() ? "--bandwidth" : "--latency"),
                     "missing: give --network PRESET, or both --bandwidth and --latency");
   d.link = {o.bandwidth, o.latency};
   d.network_source = "given on the command line, full duplex (SPLITDUPLEX)";
@@ -72,13 +70,13 @@ sim::PlatformDescription describe(const PlatformOptions& o) {
   network(o, d);
   const std::size_t colon = o.loopback.find(':');
   if (colon == std::string::npos)
-    throw UserError(option("--loopback"), "expected BANDWIDTH:LATENCY, e.g. 3.2GBps:1us");
+    throw UserError(option_location("--loopback"), "expected BANDWIDTH:LATENCY, e.g. 3.2GBps:1us");
   d.loopback_bandwidth = o.loopback.substr(0, colon);
   d.loopback_latency = o.loopback.substr(colon + 1);
   if (o.loopback != PlatformOptions().loopback) d.loopback_source = "given on the command line";
-  d.topology = sim::parse_topology(o.topology, option("--topology"));
+  d.topology = sim::parse_topology(o.topology, option_location("--topology"));
   d.topology_parameters = o.topology_parameters;
-  if (!o.backbone.empty()) d.backbone = sim::parse_backbone(o.backbone, option("--backbone"));
+  if (!o.backbone.empty()) d.backbone = sim::parse_backbone(o.backbone, option_location("--backbone"));
   return d;
 }
 

@@ -26,17 +26,11 @@ struct RenderOptions {
   std::string out_exr, out_png;
 };
 
-SourceLocation option(const std::string& name) { return SourceLocation{"<command line>", 0, name}; }
-
-double seconds_since(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-}
-
 void run(const RenderOptions& o) {
   SceneSpec scene = load_scene(o.scene_path);
   apply_scene_overrides(o.scene, scene);
   const int frames = o.frames.value_or(1);
-  if (frames < 1) throw UserError(option("--frames"), "must be >= 1");
+  if (frames < 1) throw UserError(option_location("--frames"), "must be >= 1");
 
   const auto t_load = std::chrono::steady_clock::now();
   std::unique_ptr<VolumeSource> source = open_dataset(scene.dataset, scene.renderer.bricks);

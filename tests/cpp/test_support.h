@@ -1,8 +1,15 @@
 // Shared helpers for the kernel tests: small analytic volumes and render set-ups.
 #pragma once
 
+#include <unistd.h>
+
+#include <array>
+#include <atomic>
 #include <cmath>
+#include <filesystem>
 #include <memory>
+#include <string>
+#include <system_error>
 #include <vector>
 
 #include "kernel/render/camera.h"
@@ -11,6 +18,42 @@
 #include "kernel/render/volume.h"
 
 namespace sortlast::test {
+
+// A fresh directory per test (process id and a counter in its name), removed afterwards, so tests
+// never see each other's files, also when CTest runs them in parallel.
+class TempDir {
+ public:
+  explicit TempDir(const std::string& prefix = "sortlast_test") {
+    static std::atomic<int> counter{0};
+    path_ = std::filesystem::temp_directory_path() /
+            (prefix + "_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
+    std::filesystem::remove_all(path_);
+    std::filesystem::create_directories(path_);
+  }
+  ~TempDir() {
+    std::error_code ec;
+    std::filesystem::remove_all(path_, ec);
+  }
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+
+  std::string file(const std::string& name) const { return (path_ / name).string(); }
+  const std::filesystem::path& path() const { return path_; }
+
+ private:
+  std::filesystem::path path_;
+};
+
+// A volume of `dims` whose value at voxel (x, y, z) is f(x, y, z), window `w`.
+template <typename F>
+std::unique_ptr<Volume> volume_of(Index3 dims, std::array<double, 3> spacing, F f,
+                                  ValueWindow w = {0.0, 1.0}) {
+  std::vector<float> v;
+  for (int64_t z = 0; z < dims[2]; ++z)
+    for (int64_t y = 0; y < dims[1]; ++y)
+      for (int64_t x = 0; x < dims[0]; ++x) v.push_back(float(f(x, y, z)));
+  return Volume::from_floats(dims, spacing, std::move(v), &w);
+}
 
 // A smooth, non-trivial field in [0, 1]: sums of sines, with structure at several scales.
 inline std::unique_ptr<Volume> smooth_volume(Index3 dims, std::array<double, 3> spacing) {

@@ -20,7 +20,10 @@ BUILD = Path(os.environ.get("SORTLAST_BUILD", ROOT / "build"))
 CLUSTER = ROOT / "experiments" / "netns_cluster.sh"
 SKIPPED = 77
 
-pytestmark = pytest.mark.skipif(shutil.which("mpirun") is None, reason="OpenMPI not installed")
+# alone: bootstrap.sh runs these after the parallel part of the suite, with nothing beside them
+# (they fit link speeds from wall times).
+pytestmark = [pytest.mark.skipif(shutil.which("mpirun") is None, reason="OpenMPI not installed"),
+              pytest.mark.alone]
 
 
 def our_namespaces() -> set[str]:

@@ -29,14 +29,14 @@ fs::path platform(const std::string& name) {
   return fs::path(SORTLAST_SOURCE_DIR) / "platforms" / name;
 }
 
-fs::path scratch(const std::string& name) {
+fs::path target_scratch(const std::string& name) {
   const fs::path d = fs::temp_directory_path() / ("sortlast-target-" + std::to_string(::getpid()));
   fs::create_directories(d);
   return d / name;
 }
 
 int run_sortlast(const std::string& args, std::string* output) {
-  const fs::path log = scratch("log.txt");
+  const fs::path log = target_scratch("log.txt");
   const std::string cmd = std::string(SORTLAST_BINARY_DIR) + "/sortlast " + args + " >" +
                           log.string() + " 2>&1";
   const int raw = std::system(cmd.c_str());
@@ -74,9 +74,9 @@ TEST_CASE("paper_single_processor_ms reads the paper's time and names a platform
 
 TEST_CASE("a calibrated platform makes one simulated processor take the paper's time",
           "[calibration][run]") {
-  const fs::path copy = scratch("cluster.xml");
+  const fs::path copy = target_scratch("cluster.xml");
   fs::copy_file(platform("paper-cluster-32.xml"), copy, fs::copy_options::overwrite_existing);
-  const fs::path scene = scratch("scene.xml");
+  const fs::path scene = target_scratch("scene.xml");
   std::ofstream(scene) << "<scene>\n  <dataset generator=\"supernova\" size=\"48\" seed=\"1\"/>\n"
                           "  <transfer_function preset=\"isosurfaces\" centres=\"0.5 0.8\""
                           " half_width=\"0.06\" opacity=\"0.15\" unit_length=\"1\"/>\n"
@@ -90,7 +90,7 @@ TEST_CASE("a calibrated platform makes one simulated processor take the paper's 
                  &log) == 0);
 
   // The same scene on one processor of the calibrated platform renders in 2140 ms.
-  const fs::path xml = scratch("one.xml");
+  const fs::path xml = target_scratch("one.xml");
   std::ofstream(xml) << "<experiment name=\"one\">\n"
                         "  <dataset generator=\"supernova\" size=\"48\" seed=\"1\"/>\n"
                         "  <transfer_function preset=\"isosurfaces\" centres=\"0.5 0.8\""
@@ -99,7 +99,7 @@ TEST_CASE("a calibrated platform makes one simulated processor take the paper's 
                         "  <render step=\"0.5\" brick_size=\"16\"/>\n"
                         "  <cluster platform=\"" << copy.string()
                      << "\" nodes=\"1\" cores_per_node=\"1\"/>\n</experiment>\n";
-  const fs::path out = scratch("out");
+  const fs::path out = target_scratch("out");
   fs::remove_all(out);
   REQUIRE(run_sortlast("run " + xml.string() + " --out " + out.string(), &log) == 0);
   const nlohmann::json row = nlohmann::json::parse(file_text(out / "results.json")).at("rows")[0];

@@ -33,7 +33,7 @@ namespace s4u = simgrid::s4u;
 
 namespace {
 
-constexpr double kTolerance = 1e-6;  // s
+constexpr double kClosedFormTolerance = 1e-6;  // s
 
 struct Link {
   double latency = 0;    // s, summed over the route
@@ -114,7 +114,7 @@ TEST_CASE("timeline: an incast of three fragments onto posted receives ends at L
   c.engine->run();
   const Link r = route(c.node(1), c.node(0));
   REQUIRE(done.size() == 1);
-  CHECK_THAT(done[0], WithinAbs(r.latency + 3 * bytes / r.bandwidth, kTolerance));
+  CHECK_THAT(done[0], WithinAbs(r.latency + 3 * bytes / r.bandwidth, kClosedFormTolerance));
 }
 
 namespace {
@@ -166,11 +166,11 @@ TEST_CASE(
   const double t2 = t1 + 2 * (sizes[1] - sizes[0]) / r.bandwidth;
   const double t3 = t2 + (sizes[2] - sizes[1]) / r.bandwidth;
   REQUIRE(arrivals.size() == 3);
-  CHECK_THAT(arrivals[0], WithinAbs(t1, kTolerance));
-  CHECK_THAT(arrivals[1], WithinAbs(t2, kTolerance));
-  CHECK_THAT(arrivals[2], WithinAbs(t3, kTolerance));
+  CHECK_THAT(arrivals[0], WithinAbs(t1, kClosedFormTolerance));
+  CHECK_THAT(arrivals[1], WithinAbs(t2, kClosedFormTolerance));
+  CHECK_THAT(arrivals[2], WithinAbs(t3, kClosedFormTolerance));
   CHECK_THAT(assembled,
-             WithinAbs(r.latency + (sizes[0] + sizes[1] + sizes[2]) / r.bandwidth, kTolerance));
+             WithinAbs(r.latency + (sizes[0] + sizes[1] + sizes[2]) / r.bandwidth, kClosedFormTolerance));
 }
 
 // assemble_frame itself over the same three tiles: it returns at t3 = L + (s1 + s2 + s3) / B.
@@ -193,7 +193,7 @@ TEST_CASE("timeline: assemble_frame returns when the last of the shared tile tra
   send_tiles_at_once(c, plan);
   c.engine->run();
   const Link r = route(c.node(0), c.platform.master);
-  CHECK_THAT(assembled, WithinAbs(r.latency + total / r.bandwidth, kTolerance));
+  CHECK_THAT(assembled, WithinAbs(r.latency + total / r.bandwidth, kClosedFormTolerance));
 }
 
 // A posted receive lets a fragment arrive while its owner computes: node 1 sends S bytes at t = 0
@@ -225,7 +225,7 @@ TEST_CASE("timeline: a fragment sent to a posted receive arrives while its owner
     comm.wait_sent();
   });
   c.engine->run();
-  CHECK_THAT(received, WithinAbs(compute_s, kTolerance));
+  CHECK_THAT(received, WithinAbs(compute_s, kClosedFormTolerance));
 }
 
 // Spans from node 0 to node 1 behind it: node 0's shared buffer has six opaque runs, which
@@ -267,9 +267,9 @@ TEST_CASE("timeline: a span message takes L + b / B and the end of spans L + 8 /
   const Link r = route(c.node(0), c.node(1));
   REQUIRE(span_bytes > 0);
   REQUIRE(arrivals.size() == 2);
-  CHECK_THAT(arrivals[0], WithinAbs(r.latency + double(span_bytes) / r.bandwidth, kTolerance));
+  CHECK_THAT(arrivals[0], WithinAbs(r.latency + double(span_bytes) / r.bandwidth, kClosedFormTolerance));
   CHECK_THAT(arrivals[1],
-             WithinAbs(1e-3 + r.latency + double(kControlBytes) / r.bandwidth, kTolerance));
+             WithinAbs(1e-3 + r.latency + double(kControlBytes) / r.bandwidth, kClosedFormTolerance));
 }
 
 namespace {
@@ -379,8 +379,8 @@ TEST_CASE("timeline: a 2-node frame with known render costs ends where the close
                                             tile_ready[1], double(rgb_tile_bytes(plan.tiles[1])));
 
   const SimulationOutput out = simulate(config, renderer, path, cost);
-  CHECK_THAT(out.row.render_s, WithinAbs(std::max(render_end[0], render_end[1]), kTolerance));
-  CHECK_THAT(out.row.frame_time_s, WithinAbs(expected, kTolerance));
+  CHECK_THAT(out.row.render_s, WithinAbs(std::max(render_end[0], render_end[1]), kClosedFormTolerance));
+  CHECK_THAT(out.row.frame_time_s, WithinAbs(expected, kClosedFormTolerance));
 }
 
 namespace {
@@ -449,6 +449,6 @@ TEST_CASE("timeline: a waiting receiver gets eager messages in send order when e
   CHECK(got.sizes == std::vector<size_t>{size_t(bytes), 0});
   REQUIRE(got.times.size() == 2);
   const double large_through = r.latency + (bytes + double(kControlBytes)) / r.bandwidth;
-  CHECK_THAT(got.times[0], WithinAbs(large_through, kTolerance));
-  CHECK_THAT(got.times[1], WithinAbs(large_through, kTolerance));
+  CHECK_THAT(got.times[0], WithinAbs(large_through, kClosedFormTolerance));
+  CHECK_THAT(got.times[1], WithinAbs(large_through, kClosedFormTolerance));
 }

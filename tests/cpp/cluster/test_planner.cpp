@@ -32,7 +32,7 @@ constexpr int kWidth = 64, kHeight = 48;  // 48 rows: equal bands for p = 2 .. 1
 constexpr double kArea = double(kWidth) * kHeight;
 constexpr double kTolerance = 1e-12;  // s: the planner's arithmetic, not a simulation
 
-DirectSendPlan equal_plan(int p) { return test::equal_plan(p, kWidth, kHeight); }
+DirectSendPlan frame_plan(int p) { return test::equal_plan(p, kWidth, kHeight); }
 
 DirectSendOptions priced(int p, double latency, double gamma) {
   CompositingPrices prices;
@@ -91,7 +91,7 @@ TEST_CASE("the planner prices each candidate as its closed form",
   for (int p : {4, 8, 16})
     for (const double latency : {50e-6, 0.0}) {
       const DirectSendOptions options = priced(p, latency, 2e-9);
-      const PlannerChoice& choice = plan_compositing(equal_plan(p), options);
+      const PlannerChoice& choice = plan_compositing(frame_plan(p), options);
       INFO(p << " nodes, latency " << latency);
       for (const PlannedCandidate& c : choice.candidates) {
         INFO(c.label());
@@ -109,14 +109,14 @@ TEST_CASE("the planner picks direct send with a latency and binary swap without 
   // direct send and binary swap are 16 equal parts: the same gather, so the compositing
   // decides; a planner ignoring the latency would pick binary swap both times.
   for (const double latency : {50e-6, 0.0}) {
-    const PlannerChoice& choice = plan_compositing(equal_plan(16), priced(16, latency, 2e-9));
+    const PlannerChoice& choice = plan_compositing(frame_plan(16), priced(16, latency, 2e-9));
     INFO("latency " << latency);
     CHECK(choice.choice().label() == (latency > 0 ? "direct-send" : "binary-swap"));
   }
 }
 
 TEST_CASE("the planner refuses a frame without prices", "[cluster][strategies][planner]") {
-  const DirectSendPlan plan = equal_plan(4);
+  const DirectSendPlan plan = frame_plan(4);
   CHECK_THROWS_AS(plan_compositing(plan, DirectSendOptions{FragmentEncoding::Raw, 4}),
                   InternalError);
   try {

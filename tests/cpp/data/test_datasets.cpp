@@ -3,13 +3,11 @@
 #include <catch2/catch.hpp>
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <limits>
-#include <random>
 #include <thread>
 
 #include <zlib.h>
@@ -24,30 +22,13 @@
 #include "kernel/data/io/raw.h"
 #include "kernel/render/brick.h"
 #include "kernel/util/xml.h"
+#include "tests/cpp/test_support.h"
 
 using namespace sortlast;
+using test::TempDir;
 namespace fs = std::filesystem;
 
 namespace {
-
-class TempDir {
- public:
-  TempDir() {
-    static std::atomic<int> counter{0};
-    std::random_device rd;
-    path_ = fs::temp_directory_path() /
-            ("sortlast_datasets_" + std::to_string(rd()) + "_" + std::to_string(counter++));
-    fs::create_directories(path_);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  std::string file(const std::string& name) const { return (path_ / name).string(); }
-
- private:
-  fs::path path_;
-};
 
 // A small volume of the given type with distinctive values (negative ones for int16, fractions
 // for float32), odd dims so axis mix-ups show.

@@ -13,6 +13,7 @@
 #include "tests/cpp/test_support.h"
 
 using namespace sortlast;
+using test::volume_of;
 
 namespace {
 
@@ -52,16 +53,6 @@ void check_seamless(const Volume& vol, const TransferFunction& tf, const Camera&
   const FloatImage a = bricked.render(cam, 2), b = whole.render(cam, 1);
   require_finite(a);
   CHECK(max_abs_difference(a, b) <= 1e-5);
-}
-
-template <typename F>
-std::unique_ptr<Volume> volume_of(Index3 dims, std::array<double, 3> spacing, F f,
-                                  ValueWindow w = {0.0, 1.0}) {
-  std::vector<float> v;
-  for (int64_t z = 0; z < dims[2]; ++z)
-    for (int64_t y = 0; y < dims[1]; ++y)
-      for (int64_t x = 0; x < dims[0]; ++x) v.push_back(float(f(x, y, z)));
-  return Volume::from_floats(dims, spacing, std::move(v), &w);
 }
 
 }  // namespace

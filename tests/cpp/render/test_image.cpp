@@ -1,8 +1,6 @@
 // Image quantization, EXR/PNG writers and readers, and image comparison.
-#include <unistd.h>
 
 #include <algorithm>
-#include <atomic>
 #include <bit>
 #include <catch2/catch.hpp>
 #include <cmath>
@@ -29,35 +27,13 @@
 
 #include "kernel/render/image.h"
 #include "kernel/util/error.h"
+#include "tests/cpp/test_support.h"
 
 namespace fs = std::filesystem;
 using namespace sortlast;
+using test::TempDir;
 
 namespace {
-
-// A fresh directory per test, removed afterwards, so tests never see each other's files.
-class TempDir {
- public:
-  TempDir() {
-    static std::atomic<int> counter{0};
-    path_ = fs::temp_directory_path() / ("sortlast_test_image_" + std::to_string(::getpid()) +
-                                         "_" + std::to_string(counter++));
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  TempDir(const TempDir&) = delete;
-  TempDir& operator=(const TempDir&) = delete;
-
-  std::string file(const std::string& name) const { return (path_ / name).string(); }
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
 
 std::vector<std::string> directory_entries(const fs::path& dir) {
   std::vector<std::string> names;

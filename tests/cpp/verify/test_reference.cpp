@@ -10,19 +10,9 @@
 #include "tests/cpp/test_support.h"
 
 using namespace sortlast;
+using test::volume_of;
 
 namespace {
-
-// A volume of `dims` whose value at voxel (x, y, z) is f(x, y, z), window [0, 1].
-template <typename F>
-std::unique_ptr<Volume> volume_of(Index3 dims, std::array<double, 3> spacing, F f) {
-  std::vector<float> v;
-  for (int64_t z = 0; z < dims[2]; ++z)
-    for (int64_t y = 0; y < dims[1]; ++y)
-      for (int64_t x = 0; x < dims[0]; ++x) v.push_back(float(f(x, y, z)));
-  const ValueWindow w{0.0, 1.0};
-  return Volume::from_floats(dims, spacing, std::move(v), &w);
-}
 
 // Looking down -z at the middle of the volume, orthographic: every central ray crosses the whole
 // z extent perpendicularly.
