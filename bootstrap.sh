@@ -195,9 +195,33 @@ thread_tests() {
   # kernel-test source alone, so that one relying on another's includes fails.
   build_instrumented "$TSAN_BUILD" sortlast_tests -DSORTLAST_SANITIZE=thread -DSORTLAST_MPI=OFF \
     -DSORTLAST_UNITY=OFF
-  local spec="~[cli]" name
+  local exe="$TSAN_BUILD/tests/sortlast_tests" spec="~[cli]" name shard status=0
   for name in "${TSAN_SKIPPED[@]}"; do spec+=" ~\"$name\""; done
-  TSAN_SYMBOLIZER_PATH=/usr/bin/llvm-symbolizer-14 "$TSAN_BUILD/tests/sortlast_tests" "$spec"
+  # One process per core (most of a test's time is one thread), the cases dealt out in turn,
+  # each shard one test spec of names joined by ',' (Catch2's OR) with ',', '[', ']' and '\'
+  # escaped; each shard's report is printed after it ends.
+  local shards=$(($(nproc) > 1 ? $(nproc) : 1)) pids=() shard_spec
+  # (Catch2 exits with the number of cases a listing found, hence the `|| true`.)
+  { "$exe" --list-test-names-only "$spec" || true; } | sed '/^$/d' >"$TSAN_BUILD/tsan-cases.txt"
+  local cases
+  cases=$(wc -l <"$TSAN_BUILD/tsan-cases.txt")
+  if ((cases == 0)); then
+    echo "bootstrap: $exe lists no test case for $spec" >&2
+    return 1
+  fi
+  ((shards <= cases)) || shards=$cases
+  for ((shard = 0; shard < shards; shard++)); do
+    shard_spec=$(awk -v n="$shards" -v k="$shard" '(NR - 1) % n == k' \
+      "$TSAN_BUILD/tsan-cases.txt" | sed 's/[],[\\]/\\&/g' | paste -sd, -)
+    TSAN_SYMBOLIZER_PATH=/usr/bin/llvm-symbolizer-14 "$exe" "$shard_spec" \
+      >"$TSAN_BUILD/tsan-$shard.log" 2>&1 &
+    pids+=($!)
+  done
+  for ((shard = 0; shard < shards; shard++)); do
+    wait "${pids[$shard]}" || status=1
+    cat "$TSAN_BUILD/tsan-$shard.log"
+  done
+  return "$status"
 }
 
 # Makes the build tree's package importable in the venv (rewritten only when it changes).
