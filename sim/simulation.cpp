@@ -517,8 +517,12 @@ struct EngineArgs {
   int argc = 0;
 
   explicit EngineArgs(const std::vector<std::string>& engine_args)
-      : args{"sortlast", "--log=xbt_cfg.threshold:warning"} {
-    // Configuration changes are the experiment's own settings: no need to log them.
+      : args{"sortlast", "--log=xbt_cfg.threshold:warning", "--log=s4u_actor.threshold:warning"} {
+    // Configuration changes are the experiment's own settings: no need to log them. Nor the
+    // s4u_actor INFO that a sleep is shorter than SimGrid's timing accuracy (surf/precision,
+    // 1 ns): the waits for queued messages model such times on purpose (an 8-byte end of spans
+    // takes about 0.6 ns on 10 Gbit/s; sums also leave gaps of 1e-20 s), SimGrid sleeps them
+    // all the same, and 20 such lines per configuration buried the log of a 1000-node run.
     args.insert(args.end(), engine_args.begin(), engine_args.end());
     for (std::string& a : args) argv.push_back(a.data());
     argv.push_back(nullptr);

@@ -97,6 +97,21 @@ fs::path write_experiment(const fs::path& dir, const std::string& name, const st
 
 }  // namespace
 
+// SimGrid's INFO that a sleep is below its timing accuracy: a 512-node run with occlusion gave two
+// before the simulator quieted the s4u_actor category (sim/simulation.cpp, EngineArgs).
+TEST_CASE("a 512-node run's log has no SimGrid accuracy warnings", "[sim][run]") {
+  const fs::path out = scratch("quiet-512");
+  std::string log;
+  REQUIRE(run(experiment("smoke.xml") + " --set cluster@nodes=512 --set render@brick_size=4" +
+                  " --set compositing@compression=none --set occlusion@enabled=on" +
+                  " --set cluster@platform=" + SORTLAST_SOURCE_DIR +
+                  "/platforms/paper-cluster-1024.xml --out " + out.string(),
+              &log) == 0);
+  INFO(log);
+  CHECK(rows_of(out).size() == 1);
+  CHECK(log.find("numerical accuracy") == std::string::npos);
+}
+
 TEST_CASE("run writes one row per configuration, conserving bytes", "[sim][run]") {
   const fs::path out = scratch("smoke");
   std::string log;
