@@ -51,7 +51,7 @@ const std::vector<std::pair<std::string, std::vector<std::string>>>& settable_fi
       {"shading", {"enabled", "ambient", "diffuse", "specular", "power"}},
       {"cluster", {"platform", "nodes", "cores_per_node", "network", "placement"}},
       {"compositing", {"compression", "transport", "algorithm", "k", "encoding"}},
-      {"occlusion", {"enabled", "threshold", "timing", "band_rows", "propagation"}},
+      {"occlusion", {"enabled", "threshold", "timing", "band_rows", "propagation", "schedule"}},
       {"frames", {"count", "azimuth_increment", "pipelined"}},
       {"simulation", {"fidelity"}},
       {"cost_model", {"file"}},
@@ -123,7 +123,7 @@ std::string default_label(const Key& k) {
       {"cluster@nodes", "nodes"},           {"cluster@cores_per_node", "cores_per_node"},
       {"compositing@compression", "compression"}, {"compositing@transport", "transport"},
       {"occlusion@enabled", "occlusion"},     {"compositing@algorithm", "algorithm"},
-      {"occlusion@propagation", "propagation"},
+      {"occlusion@propagation", "propagation"}, {"occlusion@schedule", "schedule"},
       {"image@width", "width"},             {"image@height", "height"},
       {kSelectTransferFunction, "transfer_function"}};
   const auto it = labels.find(k.text());
@@ -406,6 +406,7 @@ std::vector<SweepParam> parse_sweep(const XmlElement& sweep, bool named_transfer
 // Columns of the results that hold text; every other column is a number.
 bool is_text_column(const std::string& c) {
   return c == "compression" || c == "transport" || c == "occlusion" || c == "propagation" ||
+         c == "schedule" ||
          c == "transfer_function" || c == "fidelity";
 }
 
@@ -501,6 +502,8 @@ void parse_occlusion_and_frames(const XmlElement& root, Configuration& c) {
     c.occlusion.band_rows = bounded_int(e, "band_rows", c.occlusion.band_rows, 1, 1000000);
     c.occlusion.propagation = parse_propagation(
         e.choice("propagation", propagation_names(), to_string(kDefaultPropagation)));
+    c.occlusion.schedule = parse_brick_schedule(
+        e.choice("schedule", brick_schedule_names(), to_string(kDefaultBrickSchedule)));
   }
   if (const XmlElement e = root.child("simulation"))
     c.fidelity = parse_fidelity(e.choice("fidelity", {"full", "balanced", "fast"},

@@ -13,6 +13,7 @@
 #include "kernel/cluster/fragment_codec.h"
 #include "kernel/cluster/span_exchange.h"
 #include "kernel/cluster/strategies/registry.h"
+#include "kernel/render/brick_schedule.h"
 #include "kernel/scene/scene.h"
 #include "sim/fidelity.h"
 #include "sim/platform.h"
@@ -58,6 +59,9 @@ struct OcclusionSpec {
   int band_rows = 16;  // rows per band, >= 1
   // occlusion@propagation: who sends spans to whom (kernel/cluster/span_exchange.h).
   SpanPropagation propagation = kDefaultPropagation;
+  // occlusion@schedule: the order each node takes its bricks in (kernel/render/brick_schedule.h);
+  // applies with occlusion off too.
+  BrickSchedule schedule = kDefaultBrickSchedule;
 };
 
 struct FramesSpec {

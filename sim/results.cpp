@@ -52,6 +52,7 @@ const std::vector<Column>& head_columns() {
       {"transport", [](const ResultRow& r) { return Cell(r.transport); }},
       {"occlusion", [](const ResultRow& r) { return Cell(r.occlusion); }},
       {"propagation", [](const ResultRow& r) { return Cell(r.propagation); }},
+      {"schedule", [](const ResultRow& r) { return Cell(r.schedule); }},
       {"transfer_function", [](const ResultRow& r) { return Cell(r.transfer_function); }},
       {"fidelity", [](const ResultRow& r) { return Cell(r.fidelity); }},
       {"step_mm", [](const ResultRow& r) { return Cell(r.step_mm); }},
@@ -80,6 +81,7 @@ const std::vector<Column>& simulated_columns() {
       {"critical_network_s", [](const ResultRow& r) { return Cell(r.critical_network_s); }},
       {"latency_s", [](const ResultRow& r) { return Cell(r.latency_s); }},
       {"throughput_fps", [](const ResultRow& r) { return Cell(r.throughput_fps); }},
+      {"opaque_half_s", [](const ResultRow& r) { return Cell(r.opaque_half_s); }},
       {"bytes_sent", [](const ResultRow& r) { return Cell(r.bytes_sent); }},
       {"bytes_received", [](const ResultRow& r) { return Cell(r.bytes_received); }},
       {"occlusion_span_pixels", [](const ResultRow& r) { return Cell(r.occlusion_span_pixels); }},
@@ -491,6 +493,7 @@ ResultRow configuration_row(const Configuration& config, double step_mm, int wid
   row.transport = to_string(config.compositing.pixels);
   row.occlusion = config.occlusion.enabled ? "on" : "off";
   row.propagation = to_string(config.occlusion.propagation);
+  row.schedule = to_string(config.occlusion.schedule);
   row.transfer_function = config.transfer_function_name;
   row.fidelity = to_string(config.fidelity);
   row.step_mm = step_mm;
@@ -516,7 +519,7 @@ std::string row_to_json_text(const ResultRow& r) {
       {"processors", r.processors},
       {"algorithm", r.algorithm},
       {"compression", r.compression}, {"transport", r.transport}, {"occlusion", r.occlusion},
-      {"propagation", r.propagation},
+      {"propagation", r.propagation}, {"schedule", r.schedule},
       {"transfer_function", r.transfer_function}, {"fidelity", r.fidelity},
       {"step_mm", r.step_mm}, {"width", r.width},
       {"height", r.height}, {"labels", r.labels}, {"frame_time_s", r.frame_time_s},
@@ -527,6 +530,7 @@ std::string row_to_json_text(const ResultRow& r) {
       {"critical_phase", r.critical_phase}, {"critical_phase_s", r.critical_phase_s},
       {"critical_render_s", r.critical_render_s}, {"critical_network_s", r.critical_network_s},
       {"latency_s", r.latency_s}, {"throughput_fps", r.throughput_fps},
+      {"opaque_half_s", r.opaque_half_s},
       {"bytes_sent", r.bytes_sent}, {"bytes_received", r.bytes_received},
       {"occlusion_span_pixels", r.occlusion_span_pixels},
       {"occlusion_span_bytes", r.occlusion_span_bytes},
@@ -553,6 +557,7 @@ ResultRow row_from_json_text(const std::string& text) {
     r.transport = j.at("transport");
     r.occlusion = j.at("occlusion");
     r.propagation = j.value("propagation", std::string("direct"));  // rows from before it
+    r.schedule = j.value("schedule", std::string("visibility"));  // rows from before it
     r.transfer_function = j.at("transfer_function");
     r.fidelity = j.value("fidelity", std::string("full"));  // rows from before the levels
     r.step_mm = j.at("step_mm");
@@ -575,6 +580,7 @@ ResultRow row_from_json_text(const std::string& text) {
     r.critical_network_s = j.at("critical_network_s");
     r.latency_s = j.at("latency_s");
     r.throughput_fps = j.at("throughput_fps");
+    r.opaque_half_s = j.value("opaque_half_s", 0.0);  // rows from before it
     r.bytes_sent = j.at("bytes_sent");
     r.bytes_received = j.at("bytes_received");
     r.occlusion_span_pixels = j.at("occlusion_span_pixels");

@@ -31,6 +31,7 @@ struct ResultRow {
   std::string transport = "float32";  // fragments' pixels: "float32" or "rgba8" (8-bit)
   std::string occlusion;    // "off" or "on"
   std::string propagation = "direct";  // occlusion@propagation: "direct", "relay" or "tree"
+  std::string schedule = "visibility";  // occlusion@schedule: "visibility" or "occluder-first"
   std::string transfer_function;
   // The simulator's fidelity level (sim/fidelity.h): "full", "balanced" or "fast"; "measured"
   // for backend "mpi", which models nothing.
@@ -58,6 +59,11 @@ struct ResultRow {
   std::string critical_phase;
   double critical_phase_s = 0, critical_render_s = 0, critical_network_s = 0;
   double latency_s = 0, throughput_fps = 0;  // for several frames
+  // Of the last frame: seconds from the frame's start until half of the pixels that blends
+  // made opaque (in the nodes' own buffers, summed over nodes; a pixel a span made opaque first
+  // is not counted) had become opaque; 0 when no blend made a pixel opaque or unknown (backend
+  // "mpi"). How early opacity exists to be sent to the nodes behind.
+  double opaque_half_s = 0;
   // Traffic and work.
   uint64_t bytes_sent = 0, bytes_received = 0;
   // Spans, summed over nodes (kernel/cluster/span_exchange.h, SpanCounters): pixels and bytes

@@ -56,8 +56,7 @@ struct NodeState {
   s4u::Host* host = nullptr;
   std::vector<int64_t> bricks;  // front to back
   std::vector<Rect> footprints;
-  size_t next = 0;
-  std::unique_ptr<BlendScheduler> scheduler;
+  std::unique_ptr<BlendScheduler> scheduler;  // takes bricks in config.occlusion.schedule's order
   std::vector<TileImage> finished;
   size_t blended = 0;
   TileImage shared;  // the node's bounding rectangle only: memory follows the node's footprint
@@ -79,6 +78,8 @@ struct NodeState {
   double occlusion_busy = 0;  // seconds spent scanning, sending and applying spans
   uint64_t control_bytes_received = 0;  // next-frame messages
   SpanCounters span_counts;  // the exchange's, kept when it is freed
+  // Blends that made pixels opaque: (simulated seconds, pixels), in time order.
+  std::vector<std::pair<double, int64_t>> opaque_events;
 };
 
 struct Simulation;
@@ -159,7 +160,9 @@ Frame& Simulation::frame(int f) {
     node.bricks = by_node[size_t(i)];
     for (int64_t id : node.bricks)
       node.footprints.push_back(brick_footprint(fr->ctx, volume.brick(id)));
-    node.scheduler = std::make_unique<BlendScheduler>(node.footprints);
+    node.scheduler = std::make_unique<BlendScheduler>(
+        node.footprints,
+        take_priorities(fr->ctx, node.bricks, node.footprints, config.occlusion.schedule));
     node.finished.resize(node.bricks.size());
     node.shared = TileImage(fr->plan.bounding[size_t(i)]);
     node.new_opaque_rows = RowMask(node.shared.rect().y0, node.shared.rect().y1);
@@ -190,6 +193,7 @@ void blend_ready(Simulation& s, Frame& f, NodeState& node, size_t position) {
     node.finished[ready] = TileImage();
     ++node.blended;
     if (opaque > 0) {
+      node.opaque_events.emplace_back(s4u::Engine::get_clock(), opaque);
       node.new_opaque += opaque;
       node.signal->notify_all();
     }
@@ -198,9 +202,8 @@ void blend_ready(Simulation& s, Frame& f, NodeState& node, size_t position) {
 
 void render_actor(Simulation& s, Frame& f, NodeState& node, int core) {
   const double started = s4u::Engine::get_clock();
-  while (node.next < node.bricks.size()) {
-    const size_t position = node.next++;
-    node.scheduler->take(position);
+  while (!node.scheduler->all_taken()) {
+    const size_t position = node.scheduler->take_next();
     // Held while rendered, bands included (streamed bricks: built now, freed after).
     const BrickRef held = s.renderer.volume().acquire(node.bricks[position]);
     const Brick& brick = *held;
@@ -450,6 +453,24 @@ void summarize_path(const Frame& last, const CriticalPath& path, ResultRow& row)
       path.seconds(Phase::FragmentTransfer) + path.seconds(Phase::TileTransfer);
 }
 
+// Seconds from `start` until half of the pixels the blends of `f` made opaque had become
+// opaque (ResultRow::opaque_half_s); 0 if none did.
+double opaque_half_time(const Frame& f, double start) {
+  std::vector<std::pair<double, int64_t>> events;
+  int64_t total = 0;
+  for (const NodeState& node : f.nodes) {
+    events.insert(events.end(), node.opaque_events.begin(), node.opaque_events.end());
+    for (const auto& e : node.opaque_events) total += e.second;
+  }
+  std::sort(events.begin(), events.end());
+  int64_t seen = 0;
+  for (const auto& [time, pixels] : events) {
+    seen += pixels;
+    if (2 * seen >= total) return time - start;
+  }
+  return 0;
+}
+
 // The results row: times of the last frame, latency and throughput of the sequence, traffic
 // and work summed over every frame.
 ResultRow summarize(const Simulation& s, const CriticalPath& path) {
@@ -482,6 +503,7 @@ ResultRow summarize(const Simulation& s, const CriticalPath& path) {
   row.frame_time_s = last.frame_end - start;
   row.frame_time_min_s = row.frame_time_max_s = row.frame_time_s;
   row.render_s = render_end - start;
+  row.opaque_half_s = opaque_half_time(last, start);
   row.occlusion_exchange_s = occlusion;
   row.compositing_s = std::max(0.0, last.last_tile - render_end);
   row.gather_s = std::max(0.0, last.frame_end - std::max(last.last_tile, render_end));

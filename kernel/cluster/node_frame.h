@@ -39,6 +39,7 @@ struct NodeFrameSettings {
   int threshold = 100;            // newly opaque pixels between scans, >= 1
   SpanPropagation propagation = kDefaultPropagation;  // who sends spans to whom
   int threads = 1;                // render threads, >= 1
+  BrickSchedule schedule = kDefaultBrickSchedule;  // the order they take bricks in
   // Longest sleep of the communication thread between looks at the network while the render
   // threads work (spans reach them at most this late).
   std::chrono::microseconds poll{1000};

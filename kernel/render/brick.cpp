@@ -272,17 +272,24 @@ void read_region(const VolumeSource& source, const Box3i& region, std::vector<fl
   source.read_normalised(region, scratch.data());
 }
 
-// Smallest and largest of the voxels of `stored`, read into scratch as the box `read`.
-std::pair<float, float> value_range(const std::vector<float>& scratch, const Box3i& read,
-                                    const Box3i& stored) {
+// Smallest and largest of the voxels of `stored`, read into scratch as the box `read`, and
+// their histogram (Brick::histogram) into `histogram`.
+std::pair<float, float> value_stats(const std::vector<float>& scratch, const Box3i& read,
+                                    const Box3i& stored,
+                                    std::array<uint32_t, kBrickHistogramBins>& histogram) {
   const int64_t rx = read.extent(0), ry = read.extent(1);
   float mn = 1.0f, mx = 0.0f;
+  histogram.fill(0);
   for (int64_t z = stored.lo[2]; z < stored.hi[2]; ++z)
     for (int64_t y = stored.lo[1]; y < stored.hi[1]; ++y) {
       const float* row = scratch.data() + ((z - read.lo[2]) * ry + (y - read.lo[1])) * rx;
       for (int64_t x = stored.lo[0]; x < stored.hi[0]; ++x) {
-        mn = std::min(mn, row[x - read.lo[0]]);
-        mx = std::max(mx, row[x - read.lo[0]]);
+        const float u = row[x - read.lo[0]];
+        mn = std::min(mn, u);
+        mx = std::max(mx, u);
+        // NaN counts as 0, as the classification tables do.
+        const float c = u > 0.0f ? std::min(u, 1.0f) : 0.0f;
+        ++histogram[size_t(std::min(int(c * float(kBrickHistogramBins)), kBrickHistogramBins - 1))];
       }
     }
   return {mn, mx};
@@ -299,6 +306,7 @@ std::unique_ptr<Brick> metadata_of(const Brick& b) {
   copy->storage_dims = b.storage_dims;
   copy->value_min = b.value_min;
   copy->value_max = b.value_max;
+  copy->histogram = b.histogram;
   copy->culled = b.culled;
   copy->gradient_encoding = b.gradient_encoding;
   return copy;
@@ -318,7 +326,7 @@ void BrickedVolume::build_metadata(const VolumeSource& source,
   const bool resident = storage_ == BrickStorage::Resident;
   const Box3i read = resident ? gradient_region(b.stored, info_.dims) : b.stored;
   read_region(source, read, scratch);
-  std::tie(b.value_min, b.value_max) = value_range(scratch, read, b.stored);
+  std::tie(b.value_min, b.value_max) = value_stats(scratch, read, b.stored, b.histogram);
   b.culled = transparent && transparent(b.value_min, b.value_max);
   if (b.culled || !resident) return;
   budget_->take(brick_bytes(b), info_, layout_, storage_);

@@ -88,6 +88,10 @@ void encode_octahedral16(const float g[3], int16_t q[2]);
 // The unit direction of octahedral codes, or zero for kOctahedralZero.
 void decode_octahedral16(const int16_t q[2], float n[3]);
 
+// Bins of a brick's value histogram (Brick::histogram), uniform over the normalised values
+// [0, 1] (the value window).
+inline constexpr int kBrickHistogramBins = 64;
+
 struct Brick {
   // Per stored voxel with float32 gradients: float scalar, float xyz gradient, one byte of
   // empty-space distance. brick_bytes_per_voxel gives it for every encoding.
@@ -99,6 +103,11 @@ struct Brick {
   Box3i stored;                 // voxel indices held (half-open)
   Index3 storage_dims{0, 0, 0};  // per axis max(2, stored extent)
   float value_min = 0, value_max = 0;  // normalised, over every stored voxel
+  // Stored voxels per value bin (bin floor(u * kBrickHistogramBins), u clamped to [0, 1]):
+  // counted in the pass that takes value_min/value_max (one increment per stored voxel, when
+  // the bricks are built, not per frame; 256 B per brick). Feeds the occluder-first schedule's
+  // opacity estimate (kernel/render/brick_schedule.h).
+  std::array<uint32_t, kBrickHistogramBins> histogram{};
   bool culled = false;          // transparent under the transfer function: no data held
   GradientEncoding gradient_encoding = GradientEncoding::Float32;
   // Float32: storage voxels * 4 floats (scalar plane, xyz gradient); compact: the scalar plane

@@ -1,7 +1,9 @@
 #include "kernel/render/node_renderer.h"
 
+#include <algorithm>
 #include <atomic>
 #include <mutex>
+#include <queue>
 #include <thread>
 #include <utility>
 
@@ -9,41 +11,81 @@
 
 namespace sortlast {
 
-BlendScheduler::BlendScheduler(std::vector<Rect> footprints)
-    : footprints_(std::move(footprints)), completed_(footprints_.size(), 0) {}
-
-void BlendScheduler::take(size_t position) {
-  SL_CHECK_EQ(position, next_take_);
-  ++next_take_;
-  unblended_.insert(position);
+BlendScheduler::BlendScheduler(std::vector<Rect> footprints, const std::vector<double>& priorities)
+    : footprints_(std::move(footprints)),
+      dependents_(footprints_.size()),
+      pending_(footprints_.size(), 0),
+      taken_(footprints_.size(), 0),
+      completed_(footprints_.size(), 0) {
+  build_dependencies();
+  build_take_order(priorities);
 }
 
-bool BlendScheduler::blocked(size_t position) const {
-  for (size_t j : unblended_) {
-    if (j >= position) break;
-    if (footprints_[j].overlaps(footprints_[position])) return true;
+void BlendScheduler::build_dependencies() {
+  for (size_t c = 0; c < footprints_.size(); ++c)
+    for (size_t j = 0; j < c; ++j)
+      if (footprints_[j].overlaps(footprints_[c])) {
+        dependents_[j].push_back(c);
+        ++pending_[c];
+      }
+}
+
+// Kahn's algorithm over the dependencies, taking among the bricks whose dependencies are all
+// taken the one of highest rank, then the frontmost. A brick's rank is the largest priority
+// among itself and every brick that depends on it, directly or not: a transparent brick in
+// front of an expected occluder is taken early because the occluder needs it. Without
+// priorities every rank ties and this is the visibility order.
+void BlendScheduler::build_take_order(const std::vector<double>& priorities) {
+  const size_t n = footprints_.size();
+  take_order_.reserve(n);
+  if (priorities.empty()) {
+    for (size_t p = 0; p < n; ++p) take_order_.push_back(p);
+    return;
   }
-  return false;
+  SL_CHECK_EQ(priorities.size(), n);
+  std::vector<double> rank(priorities);
+  for (size_t c = n; c-- > 0;)
+    for (size_t d : dependents_[c]) rank[c] = std::max(rank[c], rank[d]);
+  std::vector<size_t> untaken_fronts(pending_);
+  const auto later = [&](size_t a, size_t b) {  // a is taken after b
+    return rank[a] != rank[b] ? rank[a] < rank[b] : a > b;
+  };
+  std::priority_queue<size_t, std::vector<size_t>, decltype(later)> ready(later);
+  for (size_t p = 0; p < n; ++p)
+    if (untaken_fronts[p] == 0) ready.push(p);
+  while (!ready.empty()) {
+    const size_t p = ready.top();
+    ready.pop();
+    take_order_.push_back(p);
+    for (size_t d : dependents_[p])
+      if (--untaken_fronts[d] == 0) ready.push(d);
+  }
+  SL_CHECK_EQ(take_order_.size(), n);
+}
+
+size_t BlendScheduler::take_next() {
+  SL_CHECK(!all_taken());
+  const size_t position = take_order_[next_take_++];
+  taken_[position] = 1;
+  return position;
 }
 
 std::vector<size_t> BlendScheduler::complete(size_t position) {
   SL_CHECK_LT(position, footprints_.size());
-  SL_CHECK(unblended_.count(position) == 1 && !completed_[position]);
+  SL_CHECK(taken_[position] && !completed_[position]);
   completed_[position] = 1;
-  std::vector<size_t> ready;
-  // Blending one brick can unblock later ones; rescan until nothing more is ready.
-  for (bool progress = true; progress;) {
-    progress = false;
-    for (size_t c : unblended_) {
-      if (!completed_[c] || blocked(c)) continue;
-      ready.push_back(c);
-      unblended_.erase(c);
-      ++blended_count_;
-      progress = true;
-      break;
-    }
+  if (pending_[position] == 0) ready_.insert(position);
+  // The frontmost ready brick first, as blending it can make others ready.
+  std::vector<size_t> blended;
+  while (!ready_.empty()) {
+    const size_t c = *ready_.begin();
+    ready_.erase(ready_.begin());
+    blended.push_back(c);
+    ++blended_count_;
+    for (size_t d : dependents_[c])
+      if (--pending_[d] == 0 && completed_[d]) ready_.insert(d);
   }
-  return ready;
+  return blended;
 }
 
 BlendResult blend_into_shared(TileImage& shared, const TileImage& src, float opaque_t) {
@@ -83,14 +125,21 @@ std::vector<Rect> footprints(const FrameContext& ctx, const std::vector<int64_t>
   return rects;
 }
 
+BlendScheduler make_scheduler(const FrameContext& ctx, const std::vector<int64_t>& order,
+                              BrickSchedule schedule) {
+  std::vector<Rect> rects = footprints(ctx, order);
+  const std::vector<double> priorities = take_priorities(ctx, order, rects, schedule);
+  return BlendScheduler(std::move(rects), priorities);
+}
+
 }  // namespace
 
 NodeRenderJob::NodeRenderJob(const FrameContext& ctx, const std::vector<int64_t>& order,
-                             TileImage& shared, int threads)
+                             TileImage& shared, int threads, BrickSchedule schedule)
     : ctx_(ctx),
       order_(order),
       shared_(shared),
-      scheduler_(footprints(ctx, order)),
+      scheduler_(make_scheduler(ctx, order, schedule)),
       finished_bricks_(order.size()),
       opaque_t_(ctx.params.opaque_transmittance()),
       new_opaque_rows_(shared.rect().y0, shared.rect().y1),
@@ -111,9 +160,8 @@ void NodeRenderJob::worker() {
       size_t position;
       {
         std::lock_guard lock(mutex_);
-        if (next_ == order_.size() || error_) break;
-        position = next_++;
-        scheduler_.take(position);
+        if (scheduler_.all_taken() || error_) break;
+        position = scheduler_.take_next();
       }
       TileImage image;
       {
@@ -173,8 +221,8 @@ WorkCounters NodeRenderJob::join() {
 }
 
 WorkCounters render_node(const FrameContext& ctx, const std::vector<int64_t>& order,
-                         FloatImage& shared, int threads) {
-  NodeRenderJob job(ctx, order, shared, threads);
+                         FloatImage& shared, int threads, BrickSchedule schedule) {
+  NodeRenderJob job(ctx, order, shared, threads, schedule);
   return job.join();
 }
 

@@ -15,30 +15,66 @@
 #include <thread>
 #include <vector>
 
+#include "kernel/render/brick_schedule.h"
 #include "kernel/render/compositing.h"
 #include "kernel/render/raycaster.h"
 
 namespace sortlast {
 
-// Decides when a rendered brick may be blended. Positions index the bricks in visibility order;
-// bricks must be taken in that order. Not thread-safe (callers hold their own lock).
+// Decides which brick a render thread takes next and when a rendered brick may be blended.
+// Positions index the bricks in visibility order (front to back). Brick c depends on every brick
+// j < c whose footprint overlaps c's; c is blended once it is rendered and every brick it
+// depends on is blended, so each pixel still receives its bricks front to back.
+//
+// The take order (take_order()) is fixed when the scheduler is made: without priorities the
+// visibility order; with them (occluder-first, brick_schedule.h) a topological order of the
+// dependencies that prefers high priorities. It is a permutation computed up front rather than
+// a choice among the bricks ready at each moment because (1) every brick is taken after all the
+// bricks it depends on, so a rendered brick waits only for bricks already taken: render threads
+// never wait (they keep taking until every brick is taken), and the last brick to finish
+// rendering blends whatever is still waiting, so no schedule can deadlock; (2) the order is the
+// same for every thread count and transport, so the simulator and a real node take the same
+// bricks. Memory: the rendered-but-unblended private buffers are at most the node's bricks (the
+// same bound as for the visibility order, where a slow front brick also holds back those behind
+// it), each its footprint's pixels at 16 B.
+//
+// Why the image does not change (Termination::Private, the default): a brick's ray skips a
+// pixel only if it is exactly opaque (T == 0) in the shared buffer when read, and otherwise
+// stops on its own opacity alone; opacity only grows, so a skipped pixel is still opaque when
+// the brick is blended and its contribution is multiplied by T == 0 either way. Taking a brick
+// earlier (it sees fewer blended bricks in front) only makes it skip fewer rays, and every
+// pixel composites the same values in the same order: the node's buffer is bit-identical. Under
+// Termination::Combined a ray's stopping point depends on the shared opacity it read, so the
+// image then differs by up to 1 - threshold, as for any two thread counts.
+//
+// Construction compares every pair of footprints (O(n^2) for n bricks, no rendering work).
+// Not thread-safe (callers hold their own lock).
 class BlendScheduler {
  public:
-  explicit BlendScheduler(std::vector<Rect> footprints);
+  // `priorities`: empty (visibility order) or one per brick (larger first).
+  explicit BlendScheduler(std::vector<Rect> footprints, const std::vector<double>& priorities = {});
 
   size_t size() const { return footprints_.size(); }
-  void take(size_t position);
+  // Every position once, in the order bricks are taken.
+  const std::vector<size_t>& take_order() const { return take_order_; }
+  bool all_taken() const { return next_take_ == take_order_.size(); }
+  // The next brick in take_order() (not all_taken()).
+  size_t take_next();
   // The brick at `position` finished rendering; returns the positions that may be blended now,
   // in the order they must be blended (each is then considered blended).
   std::vector<size_t> complete(size_t position);
   bool all_blended() const { return blended_count_ == footprints_.size(); }
 
  private:
-  bool blocked(size_t position) const;
+  void build_dependencies();
+  void build_take_order(const std::vector<double>& priorities);
 
   std::vector<Rect> footprints_;
-  std::vector<uint8_t> completed_;
-  std::set<size_t> unblended_;  // taken, not yet blended
+  std::vector<std::vector<size_t>> dependents_;  // per brick, the bricks behind it that overlap it
+  std::vector<size_t> pending_;                  // per brick, unblended bricks it depends on
+  std::vector<uint8_t> taken_, completed_;
+  std::set<size_t> ready_;  // completed, nothing pending, not yet blended
+  std::vector<size_t> take_order_;
   size_t next_take_ = 0;
   size_t blended_count_ = 0;
 };
@@ -81,8 +117,9 @@ class RenderProgress {
 // `ctx`, `order` and `shared` must outlive the job; the destructor joins the threads.
 class NodeRenderJob final : public RenderProgress {
  public:
+  // `schedule`: the order the threads take bricks in (brick_schedule.h; the image is the same).
   NodeRenderJob(const FrameContext& ctx, const std::vector<int64_t>& order, TileImage& shared,
-                int threads);
+                int threads, BrickSchedule schedule = kDefaultBrickSchedule);
   ~NodeRenderJob();
   NodeRenderJob(const NodeRenderJob&) = delete;
   NodeRenderJob& operator=(const NodeRenderJob&) = delete;
@@ -109,7 +146,6 @@ class NodeRenderJob final : public RenderProgress {
   float opaque_t_;
   mutable std::mutex mutex_;
   std::condition_variable changed_;
-  size_t next_ = 0;
   size_t blended_ = 0;
   int64_t new_opaque_ = 0;
   RowMask new_opaque_rows_;  // over shared_'s rows
@@ -121,8 +157,9 @@ class NodeRenderJob final : public RenderProgress {
 };
 
 // Renders the bricks `order` (ids, front to back, none culled) onto `shared` with `threads` render
-// threads. Returns the summed work counters.
+// threads, taken in `schedule`'s order. Returns the summed work counters.
 WorkCounters render_node(const FrameContext& ctx, const std::vector<int64_t>& order,
-                         FloatImage& shared, int threads);
+                         FloatImage& shared, int threads,
+                         BrickSchedule schedule = kDefaultBrickSchedule);
 
 }  // namespace sortlast

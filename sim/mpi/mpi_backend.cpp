@@ -168,6 +168,7 @@ FrameOutput run_frame(const Configuration& config, const Renderer& renderer,
   settings.occlusion = config.occlusion.enabled;
   settings.threshold = config.occlusion.threshold;
   settings.propagation = config.occlusion.propagation;
+  settings.schedule = config.occlusion.schedule;
   settings.threads = config.cluster.cores_per_node;
   MpiCommunicator comm(MPI_COMM_WORLD);
 

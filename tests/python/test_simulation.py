@@ -38,6 +38,8 @@ def test_small_simulation_invariants(tmp_path):
         assert row["nodes"] == config.nodes
         assert row["occlusion"] == config.occlusion
         assert row["propagation"] == config.propagation == "direct"
+        assert row["schedule"] == config.schedule == "visibility"
+        assert 0 <= row["opaque_half_s"] <= row["render_s"]
         assert row["processors"] == row["nodes"] * row["cores_per_node"]
         assert row["bytes_sent"] == row["bytes_received"]
         assert row["frame_time_s"] > 0 and row["speedup"] > 0

@@ -204,6 +204,24 @@ TEST_CASE("experiment: overrides replace values, add attributes and elements, an
               .configurations.at(0)
               .occlusion.propagation == SpanPropagation::Relay);
   }
+  SECTION("occlusion@schedule: visibility by default, occluder-first swept, a bad name located") {
+    CHECK(load_text(experiment_xml("nodes=\"2\"")).configurations.at(0).occlusion.schedule ==
+          BrickSchedule::Visibility);
+    const Experiment x = load_text(
+        experiment_xml("nodes=\"2\"", "  <sweep>\n    <param name=\"occlusion@schedule\" "
+                                      "values=\"visibility occluder-first\"/>\n  </sweep>\n"));
+    REQUIRE(x.configurations.size() == 2);
+    CHECK(x.configurations[1].occlusion.schedule == BrickSchedule::OccluderFirst);
+    CHECK(x.configurations[1].labels ==
+          std::vector<std::pair<std::string, std::string>>{{"schedule", "occluder-first"}});
+    const std::string msg =
+        load_error(experiment_xml("nodes=\"2\"", "  <occlusion schedule=\"nearest-first\"/>\n"));
+    CHECK_THAT(msg, Contains("t.xml:7"));
+    CHECK_THAT(msg, Contains("occlusion@schedule"));
+    CHECK_THAT(msg, Contains("nearest-first"));
+    CHECK_THAT(load_error(experiment_xml("nodes=\"2\""), {"occlusion@schedule=random"}),
+               Contains("random"));
+  }
   SECTION("an added element, and a value that needs escaping in XML") {
     const Experiment x = load_text(experiment_xml("nodes=\"2\""), {"occlusion@enabled=on"});
     CHECK(x.configurations.at(0).occlusion.enabled);

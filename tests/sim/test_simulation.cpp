@@ -24,6 +24,10 @@ struct Case {
   bool pipelined = false;
   bool band_timing = false;
   SpanPropagation propagation = SpanPropagation::Direct;
+  BrickSchedule schedule = BrickSchedule::Visibility;
+  // Spans reach nodes still rendering and save rays. On 32 nodes or more this small scene
+  // gives each node so few bricks that every node has finished before a span arrives.
+  bool spans_arrive = true;
 };
 
 CostModel test_costs() {
@@ -72,11 +76,13 @@ void check_against_kernel(const Case& k) {
   config.occlusion.band_timing = k.band_timing;
   config.occlusion.band_rows = 5;
   config.occlusion.propagation = k.propagation;
+  config.occlusion.schedule = k.schedule;
   WorkCounters single_work;
   const FloatImage single = renderer.render(camera, 1, &single_work);
   const SimulationOutput out = simulate(config, renderer, path, test_costs());
   INFO(k.nodes << " nodes, lzo " << k.lzo << ", occlusion " << k.occlusion << ", " << k.frames
-               << " frames, pipelined " << k.pipelined << ", " << to_string(k.propagation));
+               << " frames, pipelined " << k.pipelined << ", " << to_string(k.propagation) << ", "
+               << to_string(k.schedule));
   CHECK(out.row.frame_time_s > 0);
   CHECK(out.row.frame_time_s >= out.row.render_s);
   CHECK(out.row.bytes_sent == out.row.bytes_received);
@@ -100,10 +106,18 @@ void check_against_kernel(const Case& k) {
   const double float_tolerance = k.occlusion ? 0.5 / 255 : 1e-5;
   CHECK(max_abs_difference(out.composited, single) <= float_tolerance);
   CHECK(max_abs_difference(out.frame, quantize_rgb(single)) <= 1);
+  CHECK(out.row.schedule == to_string(k.schedule));
+  if (k.occlusion) {
+    // Pixels do become opaque, by blends, while the frame renders.
+    CHECK(out.row.opaque_half_s > 0);
+    CHECK(out.row.opaque_half_s <= out.row.render_s);
+  }
   if (k.occlusion && k.nodes > 1) {
     CHECK(out.row.occlusion_span_pixels > 0);
-    CHECK(out.row.work.rays_skipped_occluded > 0);
-    CHECK(out.row.occlusion_span_pixels_applied > 0);
+    if (k.spans_arrive) {
+      CHECK(out.row.work.rays_skipped_occluded > 0);
+      CHECK(out.row.occlusion_span_pixels_applied > 0);
+    }
     CHECK(out.row.propagation == to_string(k.propagation));
     // Only relays forward, and with three nodes or more something is always passed on here.
     if (k.propagation == SpanPropagation::Direct || k.nodes < 3)
@@ -150,3 +164,33 @@ SIM_CASE("61 nodes with relayed occlusion", 61, false, true, 2, 1, false, false,
          SpanPropagation::Relay)
 SIM_CASE("3 pipelined frames on 13 nodes with occlusion along the tree and band timing", 13,
          false, true, 2, 3, true, true, SpanPropagation::Tree)
+
+// Occluder-first (occlusion@schedule): the same frame for node counts 1 to 64, with spans.
+#define OCCLUDER_FIRST_CASE(N)                                                                  \
+  TEST_CASE("simulated frame equals the kernel image: occluder-first, " #N " nodes, occlusion", \
+            "[sim][frame][schedule]") {                                                         \
+    Case k{N, false, true};                                                                     \
+    k.schedule = BrickSchedule::OccluderFirst;                                                  \
+    k.spans_arrive = (N) < 32;                                                                  \
+    check_against_kernel(k);                                                                    \
+  }
+
+OCCLUDER_FIRST_CASE(1)
+OCCLUDER_FIRST_CASE(2)
+OCCLUDER_FIRST_CASE(3)
+OCCLUDER_FIRST_CASE(5)
+OCCLUDER_FIRST_CASE(8)
+OCCLUDER_FIRST_CASE(11)
+OCCLUDER_FIRST_CASE(16)
+OCCLUDER_FIRST_CASE(23)
+OCCLUDER_FIRST_CASE(32)
+OCCLUDER_FIRST_CASE(47)
+OCCLUDER_FIRST_CASE(61)
+OCCLUDER_FIRST_CASE(64)
+
+TEST_CASE("simulated frame equals the kernel image: occluder-first, 5 nodes, no occlusion",
+          "[sim][frame][schedule]") {
+  Case k{5};
+  k.schedule = BrickSchedule::OccluderFirst;
+  check_against_kernel(k);
+}

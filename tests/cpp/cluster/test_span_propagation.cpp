@@ -1,6 +1,7 @@
 // How spans reach the nodes behind (occlusion@propagation): the targets of each propagation,
 // the messages a scripted exchange sends in closed form, its end, and whole node frames on
-// threaded loopback ranks giving direct propagation's frame for 1 to 64 nodes.
+// threaded loopback ranks giving direct propagation's frame for 1 to 64 nodes, with bricks
+// taken in visibility order or occluder-first (occlusion@schedule).
 #include <catch2/catch.hpp>
 
 #include <algorithm>
@@ -227,19 +228,22 @@ class Watchdog {
   std::thread thread_;  // last: started once the members it uses exist
 };
 
-// Whole node frames with `p` propagation against direct send without occlusion: bit-exact,
-// because every span pixel, forwarded or not, is exactly opaque in the node that found it,
-// which is in front of every node it reaches. Returns the pixels applied.
+// Whole node frames with `p` propagation, bricks taken in `schedule`'s order, against direct
+// send without occlusion: bit-exact, because every span pixel, forwarded or not, is exactly
+// opaque in the node that found it, which is in front of every node it reaches, and the take
+// order changes no node's buffer (BlendScheduler). Returns the pixels applied.
 uint64_t check_frames_like_direct(const Scene& s, const FrameContext& ctx, int n,
-                                  SpanPropagation p) {
+                                  SpanPropagation p, BrickSchedule schedule) {
   const NodeFramesCase c = node_frames_case(s, ctx, n);
   LoopbackNetwork net(n, LoopbackNetwork::Mode::Threaded);
   NodeFrameSettings settings = threaded_frame_settings(true);
   settings.threads = 1;
   settings.propagation = p;
+  settings.schedule = schedule;
   std::vector<NodeFrameResult> results;
   {
-    const Watchdog watchdog(std::string(to_string(p)) + " on " + std::to_string(n) + " nodes",
+    const Watchdog watchdog(std::string(to_string(p)) + ", " + to_string(schedule) + " on " +
+                                std::to_string(n) + " nodes",
                             std::chrono::seconds(60));
     results = run_node_frames(net, ctx, c.plan, c.bricks, settings);
   }
@@ -252,14 +256,15 @@ uint64_t check_frames_like_direct(const Scene& s, const FrameContext& ctx, int n
   return applied;
 }
 
-void check_node_counts(SpanPropagation p, const std::vector<int>& counts) {
+void check_node_counts(SpanPropagation p, const std::vector<int>& counts,
+                       BrickSchedule schedule = kDefaultBrickSchedule) {
   const Scene s = dense_scene();
   const FrameContext ctx = s.renderer->context(s.camera);
   REQUIRE(ctx.params.skip_opaque);
   uint64_t applied = 0;
   for (int n : counts) {
-    INFO(to_string(p) << ", " << n << " nodes");
-    applied += check_frames_like_direct(s, ctx, n, p);
+    INFO(to_string(p) << ", " << to_string(schedule) << ", " << n << " nodes");
+    applied += check_frames_like_direct(s, ctx, n, p, schedule);
   }
   CHECK(applied > 0);  // spans did reach nodes that were still rendering
 }
@@ -274,4 +279,10 @@ TEST_CASE("relayed spans give direct propagation's frame on 1 to 64 nodes",
 TEST_CASE("spans along the tree give direct propagation's frame on 1 to 64 nodes",
           "[cluster][spans][propagation][threads]") {
   check_node_counts(SpanPropagation::Tree, {1, 2, 3, 4, 6, 7, 11, 13, 17, 31, 40, 61, 64});
+}
+
+TEST_CASE("occluder-first nodes give direct propagation's frame on 1 to 64 nodes",
+          "[cluster][spans][propagation][schedule][threads]") {
+  check_node_counts(SpanPropagation::Direct, {1, 2, 3, 4, 5, 8, 11, 16, 23, 32, 47, 61, 64},
+                    BrickSchedule::OccluderFirst);
 }
