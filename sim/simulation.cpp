@@ -162,7 +162,8 @@ Frame& Simulation::frame(int f) {
       node.footprints.push_back(brick_footprint(fr->ctx, volume.brick(id)));
     node.scheduler = std::make_unique<BlendScheduler>(
         node.footprints,
-        take_priorities(fr->ctx, node.bricks, node.footprints, config.occlusion.schedule));
+        take_priorities(fr->ctx, node.bricks, node.footprints, config.occlusion.schedule,
+                        bounding_behind(fr->plan, i)));
     node.finished.resize(node.bricks.size());
     node.shared = TileImage(fr->plan.bounding[size_t(i)]);
     node.new_opaque_rows = RowMask(node.shared.rect().y0, node.shared.rect().y1);

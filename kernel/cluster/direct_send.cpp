@@ -26,6 +26,16 @@ Rect node_bounding_rect(const Decomposition& decomposition, int node, const Came
   return camera.footprint(lo, hi).intersect(Rect{0, 0, camera.width(), camera.height()});
 }
 
+std::vector<Rect> bounding_behind(const DirectSendPlan& plan, int node) {
+  const Rect& own = plan.bounding[size_t(node)];
+  std::vector<Rect> behind;
+  for (size_t r = size_t(plan.rank[size_t(node)]) + 1; r < plan.order.size(); ++r) {
+    const Rect& b = plan.bounding[size_t(plan.order[r])];
+    if (b.overlaps(own)) behind.push_back(b);
+  }
+  return behind;
+}
+
 DirectSendPlan make_direct_send_plan(const Decomposition& decomposition, const Camera& camera,
                                      const std::array<double, 3>& spacing, float opaque_t) {
   DirectSendPlan plan;

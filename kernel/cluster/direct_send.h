@@ -79,6 +79,10 @@ struct DirectSendPlan {
 DirectSendPlan make_direct_send_plan(const Decomposition& decomposition, const Camera& camera,
                                      const std::array<double, 3>& spacing, float opaque_t);
 
+// The bounding rectangles of the nodes behind `node` (later in plan.order) that meet its own,
+// for the occluder-first-behind schedule (kernel/render/brick_schedule.h).
+std::vector<Rect> bounding_behind(const DirectSendPlan& plan, int node);
+
 // A fragment a node sends: to `owner`, the pixels of `rect` (the node's bounding rect intersected
 // with the owner's tile).
 struct FragmentTarget {

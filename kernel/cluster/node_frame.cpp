@@ -60,7 +60,8 @@ NodeFrameResult run_node_frame(Communicator& comm, const FrameContext& ctx,
   std::optional<SpanExchange> spans;
   if (settings.occlusion) spans.emplace(plan, node, settings.propagation);
   {
-    NodeRenderJob job(ctx, bricks, shared, settings.threads, settings.schedule);
+    NodeRenderJob job(ctx, bricks, shared, settings.threads, settings.schedule,
+                      bounding_behind(plan, node));
     if (while_rendering) while_rendering();
     if (spans && !spans->alone())
       exchange_while_rendering(job, comm, *spans, shared, settings, clock, t.occlusion_busy);

@@ -13,18 +13,22 @@ const char* to_string(BrickSchedule s) {
       return "visibility";
     case BrickSchedule::OccluderFirst:
       return "occluder-first";
+    case BrickSchedule::OccluderFirstBehind:
+      return "occluder-first-behind";
   }
   return "?";
 }
 
 BrickSchedule parse_brick_schedule(const std::string& name) {
-  for (BrickSchedule s : {BrickSchedule::Visibility, BrickSchedule::OccluderFirst})
+  for (BrickSchedule s : {BrickSchedule::Visibility, BrickSchedule::OccluderFirst,
+                          BrickSchedule::OccluderFirstBehind})
     if (name == to_string(s)) return s;
   throw InternalError("unknown brick schedule '" + name + "'");
 }
 
 std::vector<std::string> brick_schedule_names() {
-  return {to_string(BrickSchedule::Visibility), to_string(BrickSchedule::OccluderFirst)};
+  return {to_string(BrickSchedule::Visibility), to_string(BrickSchedule::OccluderFirst),
+          to_string(BrickSchedule::OccluderFirstBehind)};
 }
 
 namespace {
@@ -63,6 +67,63 @@ double expected_opacity(const std::array<double, kBrickHistogramBins>& alpha,
   return double(footprint.area()) * (1.0 - std::pow(1.0 - mean_alpha, steps));
 }
 
+// Pixels of a box covered by at least one of a set of rectangles, counted over any rectangle
+// in O(1): a difference table of the rectangles' corners, summed into coverage counts, then a
+// summed-area table of covered pixels.
+class Coverage {
+ public:
+  Coverage(const Rect& box, const std::vector<Rect>& rects)
+      : box_(box), w_(size_t(box.width()) + 1), sums_(w_ * (size_t(box.height()) + 1), 0) {
+    std::vector<int32_t> diff(w_ * (size_t(box.height()) + 1), 0);
+    for (const Rect& r : rects) {
+      const Rect c = r.intersect(box);
+      if (c.empty()) continue;
+      ++diff[at(c.x0, c.y0)];
+      --diff[at(c.x1, c.y0)];
+      --diff[at(c.x0, c.y1)];
+      ++diff[at(c.x1, c.y1)];
+    }
+    // Counts by 2D prefix sums of the differences; then covered pixels summed the same way,
+    // shifted by one so that sums_ at (x, y) holds the pixels of [box.x0, x) x [box.y0, y).
+    std::vector<int32_t> count(diff.size(), 0);
+    for (int y = box.y0; y < box.y1; ++y)
+      for (int x = box.x0; x < box.x1; ++x) {
+        int32_t v = diff[at(x, y)];
+        if (x > box.x0) v += count[at(x - 1, y)];
+        if (y > box.y0) v += count[at(x, y - 1)];
+        if (x > box.x0 && y > box.y0) v -= count[at(x - 1, y - 1)];
+        count[at(x, y)] = v;
+        sums_[at(x + 1, y + 1)] = int64_t(v > 0) + sums_[at(x, y + 1)] + sums_[at(x + 1, y)] -
+                                  sums_[at(x, y)];
+      }
+  }
+  // Covered pixels of r (inside the box).
+  int64_t covered(const Rect& r) const {
+    const Rect c = r.intersect(box_);
+    if (c.empty()) return 0;
+    return sums_[at(c.x1, c.y1)] - sums_[at(c.x0, c.y1)] - sums_[at(c.x1, c.y0)] +
+           sums_[at(c.x0, c.y0)];
+  }
+
+ private:
+  size_t at(int x, int y) const { return size_t(y - box_.y0) * w_ + size_t(x - box_.x0); }
+
+  Rect box_;
+  size_t w_;
+  std::vector<int64_t> sums_;
+};
+
+Rect bounding_box(const std::vector<Rect>& rects) {
+  Rect box;
+  for (const Rect& r : rects) {
+    if (r.empty()) continue;
+    box = box.empty() ? r
+                      : Rect{std::min(box.x0, r.x0), std::min(box.y0, r.y0), std::max(box.x1, r.x1),
+                             std::max(box.y1, r.y1)};
+  }
+  return box;
+}
+
 }  // namespace
 
 double expected_opacity(const FrameContext& ctx, const Brick& brick, const Rect& footprint) {
@@ -70,7 +131,8 @@ double expected_opacity(const FrameContext& ctx, const Brick& brick, const Rect&
 }
 
 std::vector<double> take_priorities(const FrameContext& ctx, const std::vector<int64_t>& order,
-                                    const std::vector<Rect>& footprints, BrickSchedule s) {
+                                    const std::vector<Rect>& footprints, BrickSchedule s,
+                                    const std::vector<Rect>& behind) {
   SL_CHECK_EQ(order.size(), footprints.size());
   if (s == BrickSchedule::Visibility) return {};
   const std::array<double, kBrickHistogramBins> alpha = bin_opacity(ctx);
@@ -78,6 +140,14 @@ std::vector<double> take_priorities(const FrameContext& ctx, const std::vector<i
   priorities.reserve(order.size());
   for (size_t i = 0; i < order.size(); ++i)
     priorities.push_back(expected_opacity(alpha, ctx, ctx.volume->brick(order[i]), footprints[i]));
+  if (s == BrickSchedule::OccluderFirstBehind) {
+    const Coverage coverage(bounding_box(footprints), behind);
+    for (size_t i = 0; i < order.size(); ++i) {
+      const int64_t area = footprints[i].area();
+      if (area > 0 && !footprints[i].empty())
+        priorities[i] *= double(coverage.covered(footprints[i])) / double(area);
+    }
+  }
   return priorities;
 }
 

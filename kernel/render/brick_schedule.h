@@ -5,7 +5,10 @@
 //  Visibility     front to back (the paper's order; default);
 //  OccluderFirst  bricks with a high expected opacity contribution first, each brick still
 //                 after every brick in front of it that overlaps it (a topological order of the
-//                 blend dependencies; BlendScheduler::take_order says how it is chosen).
+//                 blend dependencies; BlendScheduler::take_order says how it is chosen);
+//  OccluderFirstBehind  the same, counting only the footprint pixels that some node behind
+//                 this one covers: opacity there is what spans can save work with. A node with
+//                 nobody behind (a lone node, the back node) takes the visibility order.
 #pragma once
 
 #include <string>
@@ -16,10 +19,10 @@
 
 namespace sortlast {
 
-enum class BrickSchedule { Visibility, OccluderFirst };
+enum class BrickSchedule { Visibility, OccluderFirst, OccluderFirstBehind };
 inline constexpr BrickSchedule kDefaultBrickSchedule = BrickSchedule::Visibility;
 const char* to_string(BrickSchedule s);
-// "visibility" or "occluder-first"; InternalError otherwise (the experiment parser checks names).
+// "visibility", "occluder-first" or "occluder-first-behind"; InternalError otherwise (the experiment parser checks names).
 BrickSchedule parse_brick_schedule(const std::string& name);
 // The names, in the enum's order.
 std::vector<std::string> brick_schedule_names();
@@ -40,9 +43,14 @@ std::vector<std::string> brick_schedule_names();
 double expected_opacity(const FrameContext& ctx, const Brick& brick, const Rect& footprint);
 
 // The take priorities of a node's bricks (ids `order`, front to back, footprints `footprints`,
-// one per brick) under schedule `s`: empty for Visibility (take in visibility order), else each
-// brick's expected_opacity.
+// one per brick) under schedule `s`: empty for Visibility (take in visibility order); for
+// OccluderFirst each brick's expected_opacity; for OccluderFirstBehind that times the fraction
+// of the footprint's pixels that lie in at least one of `behind` (the bounding rectangles of
+// the nodes behind this one; none: every priority 0, the visibility order). The fractions come
+// from one coverage table over the footprints' bounding box: O(that box's pixels + rects behind)
+// per node and frame, host work only (not counted in WorkCounters).
 std::vector<double> take_priorities(const FrameContext& ctx, const std::vector<int64_t>& order,
-                                    const std::vector<Rect>& footprints, BrickSchedule s);
+                                    const std::vector<Rect>& footprints, BrickSchedule s,
+                                    const std::vector<Rect>& behind = {});
 
 }  // namespace sortlast

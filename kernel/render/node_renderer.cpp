@@ -126,20 +126,21 @@ std::vector<Rect> footprints(const FrameContext& ctx, const std::vector<int64_t>
 }
 
 BlendScheduler make_scheduler(const FrameContext& ctx, const std::vector<int64_t>& order,
-                              BrickSchedule schedule) {
+                              BrickSchedule schedule, const std::vector<Rect>& behind) {
   std::vector<Rect> rects = footprints(ctx, order);
-  const std::vector<double> priorities = take_priorities(ctx, order, rects, schedule);
+  const std::vector<double> priorities = take_priorities(ctx, order, rects, schedule, behind);
   return BlendScheduler(std::move(rects), priorities);
 }
 
 }  // namespace
 
 NodeRenderJob::NodeRenderJob(const FrameContext& ctx, const std::vector<int64_t>& order,
-                             TileImage& shared, int threads, BrickSchedule schedule)
+                             TileImage& shared, int threads, BrickSchedule schedule,
+                             const std::vector<Rect>& behind)
     : ctx_(ctx),
       order_(order),
       shared_(shared),
-      scheduler_(make_scheduler(ctx, order, schedule)),
+      scheduler_(make_scheduler(ctx, order, schedule, behind)),
       finished_bricks_(order.size()),
       opaque_t_(ctx.params.opaque_transmittance()),
       new_opaque_rows_(shared.rect().y0, shared.rect().y1),

@@ -117,9 +117,11 @@ class RenderProgress {
 // `ctx`, `order` and `shared` must outlive the job; the destructor joins the threads.
 class NodeRenderJob final : public RenderProgress {
  public:
-  // `schedule`: the order the threads take bricks in (brick_schedule.h; the image is the same).
+  // `schedule`: the order the threads take bricks in (brick_schedule.h; the image is the same),
+  // `behind` the bounding rectangles of the nodes behind (for OccluderFirstBehind).
   NodeRenderJob(const FrameContext& ctx, const std::vector<int64_t>& order, TileImage& shared,
-                int threads, BrickSchedule schedule = kDefaultBrickSchedule);
+                int threads, BrickSchedule schedule = kDefaultBrickSchedule,
+                const std::vector<Rect>& behind = {});
   ~NodeRenderJob();
   NodeRenderJob(const NodeRenderJob&) = delete;
   NodeRenderJob& operator=(const NodeRenderJob&) = delete;

@@ -209,9 +209,11 @@ TEST_CASE("experiment: overrides replace values, add attributes and elements, an
           BrickSchedule::Visibility);
     const Experiment x = load_text(
         experiment_xml("nodes=\"2\"", "  <sweep>\n    <param name=\"occlusion@schedule\" "
-                                      "values=\"visibility occluder-first\"/>\n  </sweep>\n"));
-    REQUIRE(x.configurations.size() == 2);
+                                      "values=\"visibility occluder-first "
+                                      "occluder-first-behind\"/>\n  </sweep>\n"));
+    REQUIRE(x.configurations.size() == 3);
     CHECK(x.configurations[1].occlusion.schedule == BrickSchedule::OccluderFirst);
+    CHECK(x.configurations[2].occlusion.schedule == BrickSchedule::OccluderFirstBehind);
     CHECK(x.configurations[1].labels ==
           std::vector<std::pair<std::string, std::string>>{{"schedule", "occluder-first"}});
     const std::string msg =

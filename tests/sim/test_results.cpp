@@ -108,6 +108,8 @@ ResultRow sample_row(int nodes, const std::string& compression, const std::strin
   r.occlusion_span_pixels_applied = 5;
   r.occlusion_span_pixels_forwarded = 3;
   r.propagation = "relay";
+  r.schedule = "occluder-first";
+  r.opaque_half_s = 2.0 / 3.0;
   // Every work counter a different value, so that a mixed-up column shows: from 1 to 11 digits.
   uint64_t count = 1;
   for (const WorkCounterField& f : work_counter_fields()) {
@@ -162,12 +164,12 @@ TEST_CASE("results: columns in order, labels after the configuration, none twice
   rows[0].labels.push_back({"step", "0.25"});
   const std::vector<std::string> expected = {
       "backend", "nodes", "cores_per_node", "processors", "algorithm", "compression",
-      "transport", "occlusion", "propagation", "transfer_function", "fidelity", "step_mm",
-      "width", "height", "camera@azimuth", "step",
+      "transport", "occlusion", "propagation", "schedule", "transfer_function", "fidelity",
+      "step_mm", "width", "height", "camera@azimuth", "step",
       "frame_time_s", "repeats", "frame_time_min_s", "frame_time_max_s", "speedup",
       "render_s", "occlusion_exchange_s", "compositing_s", "gather_s", "render_imbalance",
       "critical_phase", "critical_phase_s", "critical_render_s", "critical_network_s",
-      "latency_s", "throughput_fps", "bytes_sent", "bytes_received", "occlusion_span_pixels",
+      "latency_s", "throughput_fps", "opaque_half_s", "bytes_sent", "bytes_received", "occlusion_span_pixels",
       "occlusion_span_bytes", "occlusion_span_messages", "occlusion_span_pixels_applied",
       "occlusion_span_pixels_forwarded", "planner", "planner_predicted_s", "planner_candidates",
       "bricks_rendered", "bricks_marched", "footprint_pixels",
@@ -177,7 +179,7 @@ TEST_CASE("results: columns in order, labels after the configuration, none twice
       "pixels_blended", "host_wall_s", "host_peak_mib"};
   CHECK(result_columns(rows) == expected);
   std::vector<std::string> without = expected;
-  without.erase(without.begin() + 14, without.begin() + 16);
+  without.erase(without.begin() + 15, without.begin() + 17);
   CHECK(result_columns({}) == without);
 }
 
@@ -198,6 +200,7 @@ void check_doubles(const ResultRow& row, std::map<std::string, std::string>& tex
       {"critical_render_s", row.critical_render_s},
       {"critical_network_s", row.critical_network_s},
       {"latency_s", row.latency_s},     {"throughput_fps", row.throughput_fps},
+      {"opaque_half_s", row.opaque_half_s},
       {"host_wall_s", row.host_wall_s}, {"host_peak_mib", row.host_peak_mib}};
   for (const auto& [name, value] : doubles) {
     INFO(name);
@@ -244,6 +247,7 @@ void check_strings(const ResultRow& row, std::map<std::string, std::string>& tex
                                                         {"algorithm", row.algorithm},
                                                         {"occlusion", row.occlusion},
                                                         {"propagation", row.propagation},
+                                                        {"schedule", row.schedule},
                                                         {"transfer_function",
                                                          row.transfer_function},
                                                         {"critical_phase",
@@ -287,8 +291,8 @@ TEST_CASE("results: CSV and JSON read back exactly") {
     check_strings(row, text, o);
   }
   // A label only one row has: empty in the other.
-  CHECK(parse_csv(read(dir.path() / "out/results.csv"))[1].at(14).empty());
-  CHECK(csv[2].at(14) == "a,\"quoted\" value");
+  CHECK(parse_csv(read(dir.path() / "out/results.csv"))[1].at(15).empty());
+  CHECK(csv[2].at(15) == "a,\"quoted\" value");
   CHECK(json["rows"][1]["note"] == "a,\"quoted\" value");
   CHECK(json["rows"][0]["note"] == "");
 }

@@ -166,27 +166,35 @@ SIM_CASE("3 pipelined frames on 13 nodes with occlusion along the tree and band 
          false, true, 2, 3, true, true, SpanPropagation::Tree)
 
 // Occluder-first (occlusion@schedule): the same frame for node counts 1 to 64, with spans.
-#define OCCLUDER_FIRST_CASE(N)                                                                  \
-  TEST_CASE("simulated frame equals the kernel image: occluder-first, " #N " nodes, occlusion", \
+#define SCHEDULE_CASE(N, SCHEDULE, NAME)                                                        \
+  TEST_CASE("simulated frame equals the kernel image: " NAME ", " #N " nodes, occlusion",       \
             "[sim][frame][schedule]") {                                                         \
     Case k{N, false, true};                                                                     \
-    k.schedule = BrickSchedule::OccluderFirst;                                                  \
+    k.schedule = BrickSchedule::SCHEDULE;                                                       \
     k.spans_arrive = (N) < 32;                                                                  \
     check_against_kernel(k);                                                                    \
   }
 
-OCCLUDER_FIRST_CASE(1)
-OCCLUDER_FIRST_CASE(2)
-OCCLUDER_FIRST_CASE(3)
-OCCLUDER_FIRST_CASE(5)
-OCCLUDER_FIRST_CASE(8)
-OCCLUDER_FIRST_CASE(11)
-OCCLUDER_FIRST_CASE(16)
-OCCLUDER_FIRST_CASE(23)
-OCCLUDER_FIRST_CASE(32)
-OCCLUDER_FIRST_CASE(47)
-OCCLUDER_FIRST_CASE(61)
-OCCLUDER_FIRST_CASE(64)
+SCHEDULE_CASE(1, OccluderFirst, "occluder-first")
+SCHEDULE_CASE(2, OccluderFirst, "occluder-first")
+SCHEDULE_CASE(3, OccluderFirst, "occluder-first")
+SCHEDULE_CASE(5, OccluderFirst, "occluder-first")
+SCHEDULE_CASE(8, OccluderFirst, "occluder-first")
+SCHEDULE_CASE(11, OccluderFirst, "occluder-first")
+SCHEDULE_CASE(16, OccluderFirst, "occluder-first")
+SCHEDULE_CASE(23, OccluderFirst, "occluder-first")
+SCHEDULE_CASE(32, OccluderFirst, "occluder-first")
+SCHEDULE_CASE(47, OccluderFirst, "occluder-first")
+SCHEDULE_CASE(61, OccluderFirst, "occluder-first")
+SCHEDULE_CASE(64, OccluderFirst, "occluder-first")
+
+SCHEDULE_CASE(1, OccluderFirstBehind, "occluder-first-behind")
+SCHEDULE_CASE(3, OccluderFirstBehind, "occluder-first-behind")
+SCHEDULE_CASE(8, OccluderFirstBehind, "occluder-first-behind")
+SCHEDULE_CASE(11, OccluderFirstBehind, "occluder-first-behind")
+SCHEDULE_CASE(32, OccluderFirstBehind, "occluder-first-behind")
+SCHEDULE_CASE(61, OccluderFirstBehind, "occluder-first-behind")
+SCHEDULE_CASE(64, OccluderFirstBehind, "occluder-first-behind")
 
 TEST_CASE("simulated frame equals the kernel image: occluder-first, 5 nodes, no occlusion",
           "[sim][frame][schedule]") {

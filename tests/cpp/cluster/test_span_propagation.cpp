@@ -286,3 +286,9 @@ TEST_CASE("occluder-first nodes give direct propagation's frame on 1 to 64 nodes
   check_node_counts(SpanPropagation::Direct, {1, 2, 3, 4, 5, 8, 11, 16, 23, 32, 47, 61, 64},
                     BrickSchedule::OccluderFirst);
 }
+
+TEST_CASE("occluder-first-behind nodes give direct propagation's frame on 1 to 64 nodes",
+          "[cluster][spans][propagation][schedule][threads]") {
+  check_node_counts(SpanPropagation::Tree, {1, 2, 3, 4, 6, 7, 11, 13, 17, 31, 40, 61, 64},
+                    BrickSchedule::OccluderFirstBehind);
+}

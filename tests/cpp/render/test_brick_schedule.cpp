@@ -74,8 +74,10 @@ void check_schedule(const std::vector<Rect>& rects, const std::vector<double>& p
 }  // namespace
 
 TEST_CASE("brick schedule names", "[render][schedule]") {
-  CHECK(brick_schedule_names() == std::vector<std::string>{"visibility", "occluder-first"});
-  for (BrickSchedule s : {BrickSchedule::Visibility, BrickSchedule::OccluderFirst})
+  CHECK(brick_schedule_names() ==
+        std::vector<std::string>{"visibility", "occluder-first", "occluder-first-behind"});
+  for (BrickSchedule s : {BrickSchedule::Visibility, BrickSchedule::OccluderFirst,
+                          BrickSchedule::OccluderFirstBehind})
     CHECK(parse_brick_schedule(to_string(s)) == s);
   CHECK_THROWS_AS(parse_brick_schedule("random"), InternalError);
 }
@@ -186,4 +188,37 @@ TEST_CASE("occluder-first gives the visibility order's image, bit for bit, on 1 
                       image.pixels().size() * sizeof(RgbT)) == 0);
     CHECK(work.bricks_rendered == base_work.bricks_rendered);
   }
+}
+
+TEST_CASE("occluder-first-behind counts only the footprint pixels nodes behind cover",
+          "[render][schedule]") {
+  const ScheduledScene s;
+  const FrameContext ctx = s.renderer.context(s.camera);
+  const std::vector<int64_t> order = s.renderer.visible_order(s.camera);
+  std::vector<Rect> rects;
+  for (int64_t id : order) rects.push_back(brick_footprint(ctx, s.renderer.volume().brick(id)));
+  const std::vector<double> all =
+      take_priorities(ctx, order, rects, BrickSchedule::OccluderFirst);
+  // Nobody behind: every priority 0, so the visibility order.
+  const std::vector<double> none =
+      take_priorities(ctx, order, rects, BrickSchedule::OccluderFirstBehind);
+  CHECK(none == std::vector<double>(order.size(), 0.0));
+  // The whole screen behind, twice: the same as occluder-first.
+  const Rect screen{0, 0, s.camera.width(), s.camera.height()};
+  CHECK(take_priorities(ctx, order, rects, BrickSchedule::OccluderFirstBehind,
+                        {screen, screen}) == all);
+  // Behind the left half (two overlapping rects): each brick its covered fraction.
+  const int half = s.camera.width() / 2;
+  const std::vector<double> left = take_priorities(
+      ctx, order, rects, BrickSchedule::OccluderFirstBehind,
+      {Rect{0, 0, half / 2 + 3, s.camera.height()}, Rect{half / 2, 0, half, s.camera.height()}});
+  bool some_partial = false;
+  for (size_t i = 0; i < order.size(); ++i) {
+    const Rect& r = rects[i];
+    const Rect in = r.intersect(Rect{0, 0, half, s.camera.height()});
+    const double fraction = r.area() > 0 ? double(in.area()) / double(r.area()) : 0.0;
+    CHECK(left[i] == Approx(all[i] * fraction));
+    some_partial = some_partial || (fraction > 0 && fraction < 1 && all[i] > 0);
+  }
+  CHECK(some_partial);
 }
