@@ -93,8 +93,8 @@ class Coverage {
         if (y > box.y0) v += count[at(x, y - 1)];
         if (x > box.x0 && y > box.y0) v -= count[at(x - 1, y - 1)];
         count[at(x, y)] = v;
-        sums_[at(x + 1, y + 1)] = int64_t(v > 0) + sums_[at(x, y + 1)] + sums_[at(x + 1, y)] -
-                                  sums_[at(x, y)];
+        sums_[at(x + 1, y + 1)] =
+            int64_t(v > 0) + sums_[at(x, y + 1)] + sums_[at(x + 1, y)] - sums_[at(x, y)];
       }
   }
   // Covered pixels of r (inside the box).

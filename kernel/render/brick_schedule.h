@@ -22,7 +22,8 @@ namespace sortlast {
 enum class BrickSchedule { Visibility, OccluderFirst, OccluderFirstBehind };
 inline constexpr BrickSchedule kDefaultBrickSchedule = BrickSchedule::Visibility;
 const char* to_string(BrickSchedule s);
-// "visibility", "occluder-first" or "occluder-first-behind"; InternalError otherwise (the experiment parser checks names).
+// "visibility", "occluder-first" or "occluder-first-behind"; InternalError otherwise (the
+// experiment parser checks names).
 BrickSchedule parse_brick_schedule(const std::string& name);
 // The names, in the enum's order.
 std::vector<std::string> brick_schedule_names();
@@ -37,8 +38,9 @@ std::vector<std::string> brick_schedule_names();
 //  s  the brick's mean thickness in ray steps: the cube root of its domain's volume (mm^3) over
 //     the step (mm).
 // It assumes the opaque voxels are spread evenly through the brick: a thin opaque shell counts
-// as a haze. Cost: kBrickHistogramBins table lookups and multiply-adds per brick per frame, not
-// counted in WorkCounters (under a thousandth of rendering the brick's smallest footprint).
+// as a haze. Cost: kBrickHistogramBins table lookups per call (take_priorities makes them once
+// per node and frame), then kBrickHistogramBins multiply-adds and one pow per brick: less than
+// marching one ray through the brick, so not counted in WorkCounters.
 // A culled brick contributes 0.
 double expected_opacity(const FrameContext& ctx, const Brick& brick, const Rect& footprint);
 

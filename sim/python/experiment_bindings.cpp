@@ -114,7 +114,8 @@ void bind_configuration(py::module_& m) {
       })
       .def_property_readonly("schedule", [](const Configuration& c) {
         return std::string(to_string(c.occlusion.schedule));
-      }, "The order nodes take their bricks in: 'visibility' or 'occluder-first' (<occlusion schedule>).")
+      }, "The order nodes take their bricks in: 'visibility', 'occluder-first' or "
+         "'occluder-first-behind' (<occlusion schedule>).")
       .def_readonly("transfer_function", &Configuration::transfer_function_name)
       .def_property_readonly("dataset", [](const Configuration& c) { return c.scene.dataset.label(); })
       .def_property_readonly("size", [](const Configuration& c) {
