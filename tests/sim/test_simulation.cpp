@@ -24,6 +24,10 @@ struct Case {
   bool pipelined = false;
   bool band_timing = false;
   SpanPropagation propagation = SpanPropagation::Direct;
+  BrickSchedule schedule = BrickSchedule::Visibility;
+  // Spans reach nodes still rendering and save rays. On 32 nodes or more this small scene
+  // gives each node so few bricks that every node has finished before a span arrives.
+  bool spans_arrive = true;
 };
 
 CostModel test_costs() {
@@ -72,11 +76,13 @@ void check_against_kernel(const Case& k) {
   config.occlusion.band_timing = k.band_timing;
   config.occlusion.band_rows = 5;
   config.occlusion.propagation = k.propagation;
+  config.occlusion.schedule = k.schedule;
   WorkCounters single_work;
   const FloatImage single = renderer.render(camera, 1, &single_work);
   const SimulationOutput out = simulate(config, renderer, path, test_costs());
   INFO(k.nodes << " nodes, lzo " << k.lzo << ", occlusion " << k.occlusion << ", " << k.frames
-               << " frames, pipelined " << k.pipelined << ", " << to_string(k.propagation));
+               << " frames, pipelined " << k.pipelined << ", " << to_string(k.propagation) << ", "
+               << to_string(k.schedule));
   CHECK(out.row.frame_time_s > 0);
   CHECK(out.row.frame_time_s >= out.row.render_s);
   CHECK(out.row.bytes_sent == out.row.bytes_received);
@@ -100,10 +106,18 @@ void check_against_kernel(const Case& k) {
   const double float_tolerance = k.occlusion ? 0.5 / 255 : 1e-5;
   CHECK(max_abs_difference(out.composited, single) <= float_tolerance);
   CHECK(max_abs_difference(out.frame, quantize_rgb(single)) <= 1);
+  CHECK(out.row.schedule == to_string(k.schedule));
+  if (k.occlusion) {
+    // Pixels do become opaque, by blends, while the frame renders.
+    CHECK(out.row.opaque_half_s > 0);
+    CHECK(out.row.opaque_half_s <= out.row.render_s);
+  }
   if (k.occlusion && k.nodes > 1) {
     CHECK(out.row.occlusion_span_pixels > 0);
-    CHECK(out.row.work.rays_skipped_occluded > 0);
-    CHECK(out.row.occlusion_span_pixels_applied > 0);
+    if (k.spans_arrive) {
+      CHECK(out.row.work.rays_skipped_occluded > 0);
+      CHECK(out.row.occlusion_span_pixels_applied > 0);
+    }
     CHECK(out.row.propagation == to_string(k.propagation));
     // Only relays forward, and with three nodes or more something is always passed on here.
     if (k.propagation == SpanPropagation::Direct || k.nodes < 3)
@@ -150,3 +164,41 @@ SIM_CASE("61 nodes with relayed occlusion", 61, false, true, 2, 1, false, false,
          SpanPropagation::Relay)
 SIM_CASE("3 pipelined frames on 13 nodes with occlusion along the tree and band timing", 13,
          false, true, 2, 3, true, true, SpanPropagation::Tree)
+
+// Occluder-first (occlusion@schedule): the same frame for node counts 1 to 64, with spans.
+#define SCHEDULE_CASE(N, SCHEDULE, NAME)                                                        \
+  TEST_CASE("simulated frame equals the kernel image: " NAME ", " #N " nodes, occlusion",       \
+            "[sim][frame][schedule]") {                                                         \
+    Case k{N, false, true};                                                                     \
+    k.schedule = BrickSchedule::SCHEDULE;                                                       \
+    k.spans_arrive = (N) < 32;                                                                  \
+    check_against_kernel(k);                                                                    \
+  }
+
+SCHEDULE_CASE(1, OccluderFirst, "occluder-first")
+SCHEDULE_CASE(2, OccluderFirst, "occluder-first")
+SCHEDULE_CASE(3, OccluderFirst, "occluder-first")
+SCHEDULE_CASE(5, OccluderFirst, "occluder-first")
+SCHEDULE_CASE(8, OccluderFirst, "occluder-first")
+SCHEDULE_CASE(11, OccluderFirst, "occluder-first")
+SCHEDULE_CASE(16, OccluderFirst, "occluder-first")
+SCHEDULE_CASE(23, OccluderFirst, "occluder-first")
+SCHEDULE_CASE(32, OccluderFirst, "occluder-first")
+SCHEDULE_CASE(47, OccluderFirst, "occluder-first")
+SCHEDULE_CASE(61, OccluderFirst, "occluder-first")
+SCHEDULE_CASE(64, OccluderFirst, "occluder-first")
+
+SCHEDULE_CASE(1, OccluderFirstBehind, "occluder-first-behind")
+SCHEDULE_CASE(3, OccluderFirstBehind, "occluder-first-behind")
+SCHEDULE_CASE(8, OccluderFirstBehind, "occluder-first-behind")
+SCHEDULE_CASE(11, OccluderFirstBehind, "occluder-first-behind")
+SCHEDULE_CASE(32, OccluderFirstBehind, "occluder-first-behind")
+SCHEDULE_CASE(61, OccluderFirstBehind, "occluder-first-behind")
+SCHEDULE_CASE(64, OccluderFirstBehind, "occluder-first-behind")
+
+TEST_CASE("simulated frame equals the kernel image: occluder-first, 5 nodes, no occlusion",
+          "[sim][frame][schedule]") {
+  Case k{5};
+  k.schedule = BrickSchedule::OccluderFirst;
+  check_against_kernel(k);
+}
