@@ -13,11 +13,14 @@ namespace sortlast {
 
 BlendScheduler::BlendScheduler(std::vector<Rect> footprints, const std::vector<double>& priorities)
     : footprints_(std::move(footprints)),
-      dependents_(footprints_.size()),
-      pending_(footprints_.size(), 0),
+      graph_(!priorities.empty()),
       taken_(footprints_.size(), 0),
       completed_(footprints_.size(), 0) {
-  build_dependencies();
+  if (graph_) {
+    dependents_.resize(footprints_.size());
+    pending_.assign(footprints_.size(), 0);
+    build_dependencies();
+  }
   build_take_order(priorities);
 }
 
@@ -67,13 +70,40 @@ size_t BlendScheduler::take_next() {
   SL_CHECK(!all_taken());
   const size_t position = take_order_[next_take_++];
   taken_[position] = 1;
+  if (!graph_) unblended_.insert(position);
   return position;
+}
+
+bool BlendScheduler::blocked_in_order(size_t position) const {
+  for (size_t j : unblended_) {
+    if (j >= position) break;
+    if (footprints_[j].overlaps(footprints_[position])) return true;
+  }
+  return false;
+}
+
+// Blending one brick can unblock later ones: rescan until nothing more is ready.
+std::vector<size_t> BlendScheduler::complete_in_order() {
+  std::vector<size_t> blended;
+  for (bool progress = true; progress;) {
+    progress = false;
+    for (size_t c : unblended_) {
+      if (!completed_[c] || blocked_in_order(c)) continue;
+      blended.push_back(c);
+      unblended_.erase(c);
+      ++blended_count_;
+      progress = true;
+      break;
+    }
+  }
+  return blended;
 }
 
 std::vector<size_t> BlendScheduler::complete(size_t position) {
   SL_CHECK_LT(position, footprints_.size());
   SL_CHECK(taken_[position] && !completed_[position]);
   completed_[position] = 1;
+  if (!graph_) return complete_in_order();
   if (pending_[position] == 0) ready_.insert(position);
   // The frontmost ready brick first, as blending it can make others ready.
   std::vector<size_t> blended;

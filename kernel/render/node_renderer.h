@@ -47,7 +47,12 @@ namespace sortlast {
 // Termination::Combined a ray's stopping point depends on the shared opacity it read, so the
 // image then differs by up to 1 - threshold, as for any two thread counts.
 //
-// Construction compares every pair of footprints (O(n^2) for n bricks, no rendering work).
+// Cost: without priorities nothing is built up front; a completed brick is checked against the
+// taken, unblended bricks in front of it (at most the bricks in flight), so a node of a million
+// bricks (the one-processor reference of a 2048^3 volume) costs no more than its renders. With
+// priorities the dependency graph is built by comparing every pair of footprints (O(n^2) time for
+// n bricks, memory per overlapping pair): affordable for the thousands of bricks a node of a
+// cluster holds, not for a whole large volume on one node.
 // Not thread-safe (callers hold their own lock).
 class BlendScheduler {
  public:
@@ -68,12 +73,18 @@ class BlendScheduler {
  private:
   void build_dependencies();
   void build_take_order(const std::vector<double>& priorities);
+  // The visibility order's path (no graph): is a taken brick in front of `position` that
+  // overlaps it still unblended?
+  bool blocked_in_order(size_t position) const;
+  std::vector<size_t> complete_in_order();
 
   std::vector<Rect> footprints_;
+  bool graph_ = false;  // priorities given: the dependency graph below is built and used
   std::vector<std::vector<size_t>> dependents_;  // per brick, the bricks behind it that overlap it
   std::vector<size_t> pending_;                  // per brick, unblended bricks it depends on
   std::vector<uint8_t> taken_, completed_;
-  std::set<size_t> ready_;  // completed, nothing pending, not yet blended
+  std::set<size_t> ready_;       // graph: completed, nothing pending, not yet blended
+  std::set<size_t> unblended_;   // in order: taken, not yet blended
   std::vector<size_t> take_order_;
   size_t next_take_ = 0;
   size_t blended_count_ = 0;
