@@ -200,7 +200,8 @@ thread_tests() {
   # One process per core (most of a test's time is one thread), the cases dealt out in turn,
   # each shard one test spec of names joined by ',' (Catch2's OR) with ',', '[', ']' and '\'
   # escaped; each shard's report is printed after it ends.
-  local shards=$(($(nproc) > 1 ? $(nproc) : 1)) pids=() shard_spec
+  local shards pids=() shard_spec
+  shards=$(nproc)
   # (Catch2 exits with the number of cases a listing found, hence the `|| true`.)
   { "$exe" --list-test-names-only "$spec" || true; } | sed '/^$/d' >"$TSAN_BUILD/tsan-cases.txt"
   local cases

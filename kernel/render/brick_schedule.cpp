@@ -19,16 +19,23 @@ const char* to_string(BrickSchedule s) {
   return "?";
 }
 
+namespace {
+
+constexpr std::array kBrickSchedules = {BrickSchedule::Visibility, BrickSchedule::OccluderFirst,
+                                        BrickSchedule::OccluderFirstBehind};
+
+}  // namespace
+
 BrickSchedule parse_brick_schedule(const std::string& name) {
-  for (BrickSchedule s : {BrickSchedule::Visibility, BrickSchedule::OccluderFirst,
-                          BrickSchedule::OccluderFirstBehind})
+  for (BrickSchedule s : kBrickSchedules)
     if (name == to_string(s)) return s;
   throw InternalError("unknown brick schedule '" + name + "'");
 }
 
 std::vector<std::string> brick_schedule_names() {
-  return {to_string(BrickSchedule::Visibility), to_string(BrickSchedule::OccluderFirst),
-          to_string(BrickSchedule::OccluderFirstBehind)};
+  std::vector<std::string> names;
+  for (BrickSchedule s : kBrickSchedules) names.push_back(to_string(s));
+  return names;
 }
 
 namespace {
@@ -144,7 +151,7 @@ std::vector<double> take_priorities(const FrameContext& ctx, const std::vector<i
     const Coverage coverage(bounding_box(footprints), behind);
     for (size_t i = 0; i < order.size(); ++i) {
       const int64_t area = footprints[i].area();
-      if (area > 0 && !footprints[i].empty())
+      if (area > 0)
         priorities[i] *= double(coverage.covered(footprints[i])) / double(area);
     }
   }
