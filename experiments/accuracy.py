@@ -2,7 +2,7 @@
 """Speed against image error: every speed-up next to the error it costs.
 
     .venv/bin/python -m experiments.accuracy [--out out/accuracy] [--quick]
-        [--only study|transport|gradient]
+        [--only study|transport|gradient|lod]
 
 Study: on the head CT, the beetle stand-in and the supernova stand-in, the kernel at steps
 1, 0.5, 0.25 and 0.125 voxel x pre-integration / post-classification x trilinear / nearest,
@@ -16,10 +16,15 @@ colours above 1 (shading gain) that 8-bit transport implies; the 8-bit errors ar
 frame shows. Gradient: every shipped scene (experiments/scenes/*.xml; --quick: the
 supernova's) with each gradient encoding (render@gradient: float32, int16, octahedral16), its
 bytes per stored voxel, its error against float32 gradients and against the reference, and its
-render time relative to float32 (medians of --repeats interleaved frames, one thread).
+render time relative to float32 (medians of --repeats interleaved frames, one thread). Level of
+detail: the paper's three scenes (table2-*.xml at 256x192; supernova and beetle stand-ins at
+256^3) on 1, 8 and 64 nodes of the paper's cluster with cross-node occlusion, render@lod off
+and transmittance at factors 2 and 4 and error budgets of 1, 4 and 16 8-bit levels: simulated
+frame time, segments, and the error against the same scene without level of detail (whose
+8-bit difference docs/numerics.md bounds by the budget) and against the reference.
 
 Writes OUT/accuracy.md (tables, the answers, plots), OUT/study.csv, OUT/transport.csv,
-OUT/gradient.csv and OUT/*.png; refuses an OUT that already holds accuracy.md. --quick: tiny
+OUT/gradient.csv, OUT/lod.csv and OUT/*.png; refuses an OUT that already holds accuracy.md. --quick: tiny
 volumes and images.
 """
 from __future__ import annotations
@@ -39,7 +44,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 import sortlast  # noqa: E402
-from experiments.reportlib import csv_text, markdown_table, write_atomic  # noqa: E402
+from experiments.reportlib import (csv_text, markdown_table, save_figure_atomic,  # noqa: E402
+                                   write_atomic)
 from experiments import entry, generated  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
@@ -226,6 +232,109 @@ def gradient_answer(rows: list[dict]) -> list[str]:
     return out
 
 
+# ------------------------------------------------------------------ occlusion-driven level of detail
+
+# name: (experiment, --set overrides of its scene)
+LOD_SCENES = {
+    "head": ("table2-head.xml", []),
+    "supernova": ("table2-supernova.xml", ["dataset@size=256"]),
+    "beetle": ("table2-beetle.xml", ["dataset@size=256"]),
+}
+LOD_FACTORS = ("2", "4")
+LOD_LEVELS = ("1", "4", "16")
+
+
+def lod(quick: bool, jobs: int) -> list[dict]:
+    width, height = (64, 48) if quick else (256, 192)
+    nodes = ["1", "8"] if quick else ["1", "8", "64"]
+    out = []
+    for name, (xml, scene_sets) in LOD_SCENES.items():
+        if quick and name != "head":
+            continue
+        experiment = REPO / "experiments" / xml
+        sets = [*scene_sets, f"image@width={width}", f"image@height={height}",
+                "occlusion@enabled=on", "compositing@compression=none",
+                f"cluster@platform={REPO / 'platforms' / 'paper-cluster-64.xml'}"]
+        with tempfile.TemporaryDirectory(prefix="accuracy-lod-") as tmp:
+            plain = generated.with_sweep(experiment, [("cluster@nodes", nodes)],
+                                         Path(tmp) / "plain.xml")
+            rows_off, images_off = sortlast.run_experiment(plain, sets, images=True, jobs=jobs)
+            coarse = generated.with_sweep(experiment, [("render@lod_factor", list(LOD_FACTORS)),
+                                                       ("render@lod_levels", list(LOD_LEVELS)),
+                                                       ("cluster@nodes", nodes)],
+                                          Path(tmp) / "lod.xml")
+            rows_on, images_on = sortlast.run_experiment(
+                coarse, [*sets, "render@lod=transmittance"], images=True, jobs=jobs)
+            scene = generated.as_scene(experiment, sets, Path(tmp) / "scene.xml")
+            t0 = time.monotonic()
+            reference = sortlast.render_reference(str(scene), threads=jobs,
+                                                  step_voxels=1 / 8 if quick else 1 / 32)
+            log(f"lod {name}: reference in {time.monotonic() - t0:.0f} s")
+        off = {r["nodes"]: (r, image) for r, image in zip(rows_off, images_off)}
+        for r, image in [*((r, i) for r, i in zip(rows_off, images_off)),
+                         *zip(rows_on, images_on)]:
+            base_row, base_image = off[r["nodes"]]
+            lod_on = "render@lod_levels" in r
+            to_off = sortlast.image_errors(image, base_image)
+            to_ref = sortlast.image_errors(image, reference)
+            levels = int(r["render@lod_levels"]) if lod_on else 0
+            out.append({
+                "scene": name, "nodes": r["nodes"], "processors": r["processors"],
+                "lod_factor": int(r["render@lod_factor"]) if lod_on else 1,
+                "lod_levels": levels, "frame_time_s": r["frame_time_s"],
+                "render_s": r["render_s"], "speedup": base_row["frame_time_s"] / r["frame_time_s"],
+                "segments": r["segments"], "rays_cast": r["rays_cast"],
+                "rays_coarse": r["rays_coarse"],
+                "segment_ratio": r["segments"] / max(1, base_row["segments"]),
+                "max_8bit": to_off["max_8bit"], "rmse": to_off["rmse"], "ssim": to_off["ssim"],
+                "differing_8bit": to_off["differing_8bit"],
+                "bound_holds": to_off["max_8bit"] <= levels,
+                "reference_max_abs": to_ref["max_abs"], "reference_rmse": to_ref["rmse"],
+                "reference_max_8bit": to_ref["max_8bit"]})
+            o = out[-1]
+            log(f"  {name} {o['nodes']} nodes, factor {o['lod_factor']}, {levels} levels: "
+                f"{o['frame_time_s'] * 1e3:.2f} ms ({o['speedup']:.3f}x), segments "
+                f"{o['segment_ratio']:.3f}x, 8-bit max {o['max_8bit']}")
+    return out
+
+
+def lod_answer(rows: list[dict]) -> list[str]:
+    broken = [r for r in rows if not r["bound_holds"]]
+    lines = [f"- The bound (8-bit change ≤ the budget) holds in {len(rows) - len(broken)} of "
+             f"{len(rows)} rows" + (": **broken** in " + ", ".join(
+                 f"{r['scene']} {r['nodes']} nodes f{r['lod_factor']} L{r['lod_levels']} "
+                 f"({r['max_8bit']})" for r in broken) if broken else ".")]
+    for name in LOD_SCENES:
+        mine = [r for r in rows if r["scene"] == name and r["lod_levels"] > 0]
+        if not mine:
+            continue
+        best = max(mine, key=lambda r: r["speedup"])
+        lines.append(f"- **{name}**: at most {best['speedup']:.3f}x the frame rate "
+                     f"({best['nodes']} nodes, factor {best['lod_factor']}, budget "
+                     f"{best['lod_levels']} levels: segments {best['segment_ratio']:.3f}x, "
+                     f"8-bit change {best['max_8bit']}, RMSE {best['rmse']:.2e}).")
+    return lines
+
+
+def lod_plot(rows: list[dict], out: Path) -> Path:
+    fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=110)
+    for name in LOD_SCENES:
+        for factor in LOD_FACTORS:
+            pts = sorted((r["rmse"], r["speedup"]) for r in rows if r["scene"] == name
+                         and r["lod_levels"] > 0 and r["lod_factor"] == int(factor)
+                         and r["nodes"] == max(x["nodes"] for x in rows))
+            if pts:
+                ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="o",
+                        label=f"{name}, factor {factor}")
+    ax.set_xscale("symlog", linthresh=1e-5)
+    ax.set_xlabel("RMSE against the same scene without level of detail")
+    ax.set_ylabel("frame-rate gain (simulated)")
+    ax.set_title("Occlusion-driven level of detail, most nodes")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    return save_figure_atomic(fig, out)
+
+
 # ------------------------------------------------------------------ float against 8-bit transport
 
 def transport(quick: bool, jobs: int) -> list[dict]:
@@ -284,7 +393,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=REPO / "out" / "accuracy")
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--only", choices=("study", "transport", "gradient"))
+    ap.add_argument("--only", choices=("study", "transport", "gradient", "lod"))
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     args = ap.parse_args(argv)
@@ -358,6 +467,29 @@ def main(argv: list[str] | None = None) -> int:
               str(r["float32_max_8bit"]), f"{r['float32_differing_8bit'] * 100:.2f} %",
               fmt(r["reference_max_abs"], 3), fmt(r["reference_rmse"], 3),
               str(r["reference_max_8bit"])] for r in rows]))
+    if args.only in (None, "lod"):
+        rows = lod(args.quick, args.jobs)
+        header = ["scene", "nodes", "processors", "lod_factor", "lod_levels", "frame_time_s",
+                  "render_s", "speedup", "segments", "segment_ratio", "rays_cast", "rays_coarse",
+                  "max_8bit", "rmse", "ssim", "differing_8bit", "bound_holds",
+                  "reference_max_abs", "reference_rmse", "reference_max_8bit"]
+        files["lod.csv"] = csv_text(header, [[r[h] for h in header] for r in rows])
+        md += ["## Occlusion-driven level of detail", "",
+               "render@lod=\"transmittance\" against the same scene without it (docs/numerics.md,"
+               " \"Level of detail\": the 8-bit change is at most the budget L) and against the "
+               "reference; frame times simulated on the paper's cluster with cross-node occlusion."
+               " Factor 1 and budget 0 are the rows without level of detail.", ""]
+        md += lod_answer(rows) + [""]
+        md.append(markdown_table(
+            ["scene", "nodes", "factor", "budget L", "frame ms", "gain", "segments vs off",
+             "rays coarse", "8-bit max vs off", "RMSE vs off", "SSIM vs off",
+             "max abs vs reference", "RMSE vs reference"],
+            [[r["scene"], str(r["nodes"]), str(r["lod_factor"]), str(r["lod_levels"]),
+              fmt(r["frame_time_s"] * 1e3), f"{r['speedup']:.3f}x", f"{r['segment_ratio']:.3f}",
+              f"{r['rays_coarse'] / max(1, r['rays_cast']) * 100:.1f} %", str(r["max_8bit"]),
+              fmt(r["rmse"], 3), fmt(r["ssim"], 6), fmt(r["reference_max_abs"], 3),
+              fmt(r["reference_rmse"], 3)] for r in rows]))
+        md += [f"![lod]({lod_plot(rows, out / 'lod.png').name})", ""]
     md.append(f"Built by `experiments/accuracy.py{' --quick' if args.quick else ''}` in "
               f"{time.monotonic() - t0:.0f} s.")
     files["accuracy.md"] = "\n".join(md) + "\n"

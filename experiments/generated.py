@@ -33,3 +33,38 @@ def with_sweep(xml: Path, params: list[tuple[str, list[str]]], path: Path) -> Pa
     tree.write(tmp, encoding="unicode", xml_declaration=True)
     os.replace(tmp, path)
     return path
+
+
+# The experiment elements a <scene> file holds (kernel/scene/scene.h).
+SCENE_ELEMENTS = ("dataset", "transfer_function", "camera", "image", "render", "shading")
+
+
+def as_scene(xml: Path, sets: list[str], path: Path) -> Path:
+    """Writes to `path` the scene of the experiment `xml` (its dataset, transfer function,
+    camera, image, render and shading elements; relative file names made absolute) with the
+    `--set`-style overrides `sets` ("element@attribute=value") of those elements applied: the
+    same scene the experiment's runs render, for render() or render_reference()."""
+    root = ElementTree.parse(xml).getroot()
+    scene = ElementTree.Element("scene", {"name": root.get("name", "scene")})
+    for name in SCENE_ELEMENTS:
+        found = root.find(name)
+        if found is not None:
+            scene.append(found)
+    for element, attribute in FILE_ATTRIBUTES:
+        found = scene.find(element)
+        if found is not None and found.get(attribute):
+            found.set(attribute, os.fspath((xml.parent / found.get(attribute)).resolve()))
+    for item in sets:
+        key, _, value = item.partition("=")
+        element, _, attribute = key.partition("@")
+        if element not in SCENE_ELEMENTS or not attribute:
+            continue  # a cluster, compositing or occlusion setting: not the scene's
+        found = scene.find(element)
+        if found is None:
+            found = ElementTree.SubElement(scene, element)
+        found.set(attribute, value)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    ElementTree.ElementTree(scene).write(tmp, encoding="unicode", xml_declaration=True)
+    os.replace(tmp, path)
+    return path

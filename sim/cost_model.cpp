@@ -211,6 +211,7 @@ std::array<double, kRenderCoefficients> render_counts(const WorkCounters& c) {
     size_t j = 0;
     for (const WorkCounterField& f : work_counter_fields()) {
       if (f.member == &WorkCounters::rays_skipped_occluded ||
+          f.member == &WorkCounters::rays_coarse ||
           f.member == &WorkCounters::early_terminations)
         continue;
       SL_CHECK_LT(j, kRenderCoefficients);

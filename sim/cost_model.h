@@ -68,8 +68,8 @@ struct CostModel {
 };
 
 // The render counts of a brick's own price (isolated_ops), in coefficient order: every counter
-// of work_counter_fields(), in its order, but rays_skipped_occluded and early_terminations,
-// which are not priced (bricks, bricks marched, footprint pixels, rays cast, segments, empty
+// of work_counter_fields(), in its order, but rays_skipped_occluded, rays_coarse (its rays' work
+// is in the other counts) and early_terminations, which are not priced (bricks, bricks marched, footprint pixels, rays cast, segments, empty
 // segments, empty leaps, shaded segments, visible segments, lit segments, nearest segments,
 // nearest shaded segments, pixels blended); the counts of segments and shaded segments less
 // their nearest ones, which have coefficients of their own (so each segment is priced once).

@@ -94,7 +94,7 @@ std::string scene_key(const Configuration& c) {
           p.shading.power, int(p.shading_skip), int(p.empty_skip), int(p.skip_opaque),
           int(p.termination), p.opacity_threshold,
           s.transfer_function.per_sample() ? -1.0 : s.transfer_function.unit_length_mm(),
-          int(p.marcher), int(p.gradient));
+          int(p.marcher), int(p.gradient), int(p.lod), p.lod_factor, p.lod_levels);
   for (const TfPoint& pt : s.transfer_function.points()) key.add(pt.value, pt.r, pt.g, pt.b, pt.a);
   return key.str();
 }

@@ -45,7 +45,7 @@ inline bool slab_interval(const double o[3], const double d[3], const std::array
 // WorkCounters once at the end: both marchers count alike this way.
 struct MarchTotals {
   uint64_t rays = 0, skipped = 0, segments = 0, empty = 0, leaps = 0, shaded = 0, visible = 0,
-           terminated = 0;
+           terminated = 0, coarse = 0;
 
   // `ray`: a marcher's per-ray state with these counts (segments ... terminated).
   template <typename Ray>
@@ -64,6 +64,7 @@ struct MarchTotals {
   void add_to(WorkCounters& wc, bool shade, bool nearest) const {
     wc.rays_cast += rays;
     wc.rays_skipped_occluded += skipped;
+    wc.rays_coarse += coarse;
     wc.segments += segments;
     wc.empty_segments += empty;
     wc.empty_leaps += leaps;
@@ -120,6 +121,8 @@ struct Marcher {
   double inv_spacing[3];
   float opaque_t;
   int power_int;
+  // The same brick's marcher for the coarse step (level of detail), or null.
+  const Marcher* coarse = nullptr;
 };
 
 using MarchFn = void (*)(const Marcher&, const TileImage*, TileImage&, WorkCounters&);
@@ -135,6 +138,8 @@ const char* vector_march_refusal(const Marcher& m);
 bool vector_march_supported();
 inline constexpr const char* kCompactGradients =
     "it reads float32 gradients only (compact gradients are marched by the scalar marcher)";
+inline constexpr const char* kLevelOfDetail =
+    "it marches every ray at the step (level of detail is marched by the scalar marcher)";
 inline constexpr const char* kNoAvx512 =
     "it needs a CPU with AVX-512 (F, BW, VL, DQ, VBMI), FMA and BMI2, and a GCC build for "
     "x86-64, which this host lacks";

@@ -722,6 +722,7 @@ bool vector_march_supported() { return cpu_has_avx512(); }
 
 const char* vector_march_refusal(const Marcher& m) {
   const RenderParams& p = m.ctx.params;
+  if (p.lod != LevelOfDetail::Off) return kLevelOfDetail;
   if (p.interpolation != Interpolation::Trilinear ||
       p.classification != Classification::Preintegrated || !m.cls.cell_bits)
     return "it marches trilinear, pre-integrated segments only";
@@ -747,6 +748,7 @@ MarchFn pick_vector_march(const Marcher& m) {
 
 bool vector_march_supported() { return false; }
 const char* vector_march_refusal(const Marcher& m) {
+  if (m.ctx.params.lod != LevelOfDetail::Off) return kLevelOfDetail;
   return m.brick.gradient_encoding != GradientEncoding::Float32 ? kCompactGradients : kNoAvx512;
 }
 MarchFn pick_vector_march(const Marcher&) { return nullptr; }

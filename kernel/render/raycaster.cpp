@@ -33,6 +33,10 @@ std::string to_string(MarcherChoice v) {
   return "?";
 }
 
+std::string to_string(LevelOfDetail v) {
+  return v == LevelOfDetail::Off ? "off" : "transmittance";
+}
+
 bool vector_marcher_available() { return detail::vector_march_supported(); }
 
 float ShadingParams::max_gain() const {
@@ -52,6 +56,37 @@ float RenderParams::opaque_transmittance() const {
   if (!skip_opaque && termination == Termination::Off) return -1.0f;
   return float(1.0 - effective_threshold());
 }
+
+float RenderParams::lod_transmittance() const {
+  if (lod == LevelOfDetail::Off) return -1.0f;
+  // A relative margin of 1e-4 keeps float rounding of the compositing (~1e-6 relative) on the
+  // bound's safe side (docs/numerics.md, "Level of detail").
+  return float(double(lod_levels) / (255.0 * shading.max_gain()) * (1.0 - 1e-4));
+}
+
+namespace {
+
+void validate_lod(const RenderParams& p, double step_voxels, int ghost) {
+  if (p.lod == LevelOfDetail::Off) return;
+  if (p.lod_factor < 2 || p.lod_factor > 64)
+    throw UserError(SourceLocation{"", 0, "render@lod_factor"},
+                    "level-of-detail factor must lie in [2, 64], got " +
+                        std::to_string(p.lod_factor));
+  if (p.lod_levels < 1 || p.lod_levels > 255)
+    throw UserError(SourceLocation{"", 0, "render@lod_levels"},
+                    "level-of-detail error must lie in [1, 255] 8-bit levels, got " +
+                        std::to_string(p.lod_levels));
+  // A coarse segment's back sample lies up to one coarse step outside the brick, and the
+  // empty-space distances hold for segments no longer than the ghost layer.
+  if (step_voxels * p.lod_factor > double(ghost) * (1 + 1e-12))
+    throw UserError(SourceLocation{"", 0, "render@lod_factor"},
+                    "coarse step of " + std::to_string(step_voxels * p.lod_factor) +
+                        " voxels (step times " + std::to_string(p.lod_factor) +
+                        ") exceeds the ghost layer (" + std::to_string(ghost) +
+                        " voxels); raise render@ghost or lower render@lod_factor");
+}
+
+}  // namespace
 
 void validate_render_params(const RenderParams& p, const VolumeInfo& info, int ghost) {
   if (!(std::isfinite(p.step_mm) && p.step_mm > 0))
@@ -75,6 +110,7 @@ void validate_render_params(const RenderParams& p, const VolumeInfo& info, int g
   for (float v : {s.ambient, s.diffuse, s.specular, s.power})
     if (!(std::isfinite(v) && v >= 0))
       throw UserError(SourceLocation{"", 0, "shading"}, "shading coefficients must be finite and >= 0");
+  validate_lod(p, step_voxels, ghost);
   check_marcher(p, SourceLocation{"", 0, "render@marcher"});
 }
 
@@ -85,6 +121,9 @@ void check_marcher(const RenderParams& p, const SourceLocation& where) {
     throw UserError(where, "the vector marcher marches trilinear, pre-integrated segments only "
                            "(here " + to_string(p.interpolation) + ", " +
                                to_string(p.classification) + "); use auto or scalar");
+  if (p.lod != LevelOfDetail::Off)
+    throw UserError(where, std::string("the vector marcher cannot run: ") + detail::kLevelOfDetail +
+                               " (here render@lod=" + to_string(p.lod) + "); use auto or scalar");
   if (p.gradient != GradientEncoding::Float32)
     throw UserError(where, std::string("the vector marcher cannot run: ") +
                                detail::kCompactGradients + " (here render@gradient=" +
@@ -302,7 +341,16 @@ template <Classification K>
 struct BrickRay {
   Ray ray;
   double o[3], d[3];
+  double t_in = 0, t_out = 0;
   int64_t k0 = 0, k_end = 0;
+
+  // The same ray on the lattice of another step (a level of detail's coarse one).
+  BrickRay on_lattice(double step, double inv_step) const {
+    BrickRay r = *this;
+    r.k0 = first_index_at_or_after(t_in, step, inv_step);
+    r.k_end = first_index_at_or_after(t_out, step, inv_step);
+    return r;
+  }
 };
 
 inline BrickRay brick_ray(const Marcher& m, const Camera& cam, int x, int y, double step,
@@ -315,10 +363,9 @@ inline BrickRay brick_ray(const Marcher& m, const Camera& cam, int x, int y, dou
   r.d[0] = ray.direction.x * m.inv_spacing[0];
   r.d[1] = ray.direction.y * m.inv_spacing[1];
   r.d[2] = ray.direction.z * m.inv_spacing[2];
-  double t_in, t_out;
-  if (!slab_interval(r.o, r.d, m.brick.domain_lo, m.brick.domain_hi, t_in, t_out)) return r;
-  r.k0 = first_index_at_or_after(t_in, step, inv_step);
-  r.k_end = first_index_at_or_after(t_out, step, inv_step);
+  if (!slab_interval(r.o, r.d, m.brick.domain_lo, m.brick.domain_hi, r.t_in, r.t_out)) return r;
+  r.k0 = first_index_at_or_after(r.t_in, step, inv_step);
+  r.k_end = first_index_at_or_after(r.t_out, step, inv_step);
   return r;
 }
 
@@ -341,6 +388,12 @@ struct ScalarRay {
   // every axis; the margin keeps float rounding of positions on the safe side.
   float inv_reach_f, skip_margin;
   float stop_t;
+  // Level of detail: once the ray's transmittance falls below switch_t (the bound over the
+  // shared transmittance read before the ray; -1: never), it marches on at the fine step up to
+  // the next lattice point shared with the coarse lattice (a multiple of lod_factor) and leaves
+  // the rest to the coarse march.
+  float switch_t;
+  int lod_factor;
   float l[3];
 
   void position(int64_t k, double& px, double& py, double& pz) const {
@@ -369,6 +422,8 @@ template <Termination Term>
   s.inv_reach_f = float(reach > 1e-6 ? 1.0 / reach : 1e6);
   s.skip_margin = 1e-3f * s.inv_reach_f;
   s.stop_t = Term == Termination::Combined ? m.opaque_t / shared_t : m.opaque_t;
+  s.switch_t = -1.0f;
+  s.lod_factor = 1;
   s.l[0] = float(-r.ray.direction.x);
   s.l[1] = float(-r.ray.direction.y);
   s.l[2] = float(-r.ray.direction.z);
@@ -380,16 +435,21 @@ struct RayMarch {
   float cr = 0, cg = 0, cb = 0, T = 1.0f;
   uint64_t segments = 0, empty = 0, leaps = 0, shaded = 0, visible = 0;
   bool terminated = false;
+  // The fine lattice point where the ray went on at the coarse step (level of detail), or -1.
+  int64_t coarse_from = -1;
 };
+
+// The first multiple of `factor` at or after k >= 0.
+inline int64_t round_up(int64_t k, int64_t factor) { return (k + factor - 1) / factor * factor; }
 
 // Leaps from lattice point k, whose cell is at empty distance `free` >= 1, past every segment
 // starting within free - 1 voxels (all exactly transparent), moving the position along; returns
 // the next lattice point. Float and truncation keep this short: it is on the ray's critical path.
-[[gnu::always_inline]] inline int64_t leap_empty(const ScalarRay& r, int64_t k, int free,
-                                                 double& px, double& py, double& pz,
+[[gnu::always_inline]] inline int64_t leap_empty(const ScalarRay& r, int64_t k, int64_t end,
+                                                 int free, double& px, double& py, double& pz,
                                                  RayMarch& out) {
   const int extra = std::max(0, int(float(free - 1) * r.inv_reach_f - r.skip_margin));
-  const int64_t next = std::min(r.k_end, k + 1 + extra);
+  const int64_t next = std::min(end, k + 1 + extra);
   out.empty += uint64_t(next - k);
   ++out.leaps;
   if (extra == 0) {
@@ -480,23 +540,29 @@ template <Interpolation I, Classification K, bool Shade, GradientEncoding G, Ter
   return false;
 }
 
-// Marches one ray's segments front to back: a segment's front sample is its predecessor's back
-// sample, located (and interpolated) once; exactly transparent space is leapt over.
+// Marches one ray's segments front to back, on from `out` (a fresh RayMarch, or the fine march
+// this coarse one continues): a segment's front sample is its predecessor's back sample,
+// located (and interpolated) once; exactly transparent space is leapt over. A ray whose
+// transmittance falls below r.switch_t stops at the next coarse lattice point and says where
+// (out.coarse_from).
 template <Interpolation I, Classification K, bool Shade, GradientEncoding G, Termination Term>
-[[gnu::always_inline]] inline RayMarch march_ray(const Marcher& m, const ScalarRay& r) {
+[[gnu::always_inline]] inline void march_ray(const Marcher& m, const ScalarRay& r,
+                                             RayMarch& out) {
   const BrickView& view = m.view;
-  RayMarch out;
   double px, py, pz;
   r.position(r.k0, px, py, pz);
   Sample front{};
   SegmentMemo memo;
   bool have_front = false;   // front located
   bool front_value = false;  // and interpolated
-  for (int64_t k = r.k0; k < r.k_end;) {
+  int64_t end = r.k_end;     // the coarse switch's lattice point, once the ray is dark enough
+  if (out.T < r.switch_t) end = std::min(end, round_up(r.k0, r.lod_factor));
+  int64_t k = r.k0;
+  while (k < end) {
     if (!have_front) front = locate(view, position(view, px, py, pz));
     if (view.empty) {
       if (const int free = view.empty[front.cell]) {
-        k = leap_empty(r, k, free, px, py, pz, out);
+        k = leap_empty(r, k, end, free, px, py, pz, out);
         have_front = false;
         front_value = false;
         continue;
@@ -510,12 +576,13 @@ template <Interpolation I, Classification K, bool Shade, GradientEncoding G, Ter
     Sample back = locate(view, position(view, px, py, pz));
     resolve<I>(view, back);
     ++out.segments;
-    if (composite_segment<I, K, Shade, G, Term>(m, r, front, back, memo, out)) break;
+    if (composite_segment<I, K, Shade, G, Term>(m, r, front, back, memo, out)) return;
+    if (out.T < r.switch_t && end == r.k_end) end = std::min(end, round_up(k, r.lod_factor));
     front = back;
     have_front = true;
     front_value = true;
   }
-  return out;
+  if (end < r.k_end) out.coarse_from = end;
 }
 
 // The scalar marcher: every pixel of the brick's footprint whose ray owns lattice points in the
@@ -525,6 +592,11 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
   const Camera& cam = *m.ctx.camera;
   const RenderParams& p = m.ctx.params;
   const double step = p.step_mm, inv_step = 1.0 / step;
+  // Level of detail: a ray whose transmittance in front (the shared one read before it, times
+  // its own so far) falls below lod_t goes on at the coarse step with the coarse tables
+  // (m.coarse); lod_t is -1 when lod is off.
+  const double coarse_step = p.lod_step_mm(), inv_coarse_step = 1.0 / coarse_step;
+  const float lod_t = m.coarse ? p.lod_transmittance() : -1.0f;
   const Rect& rect = out.rect();
   MarchTotals totals;
   for (int y = rect.y0; y < rect.y1; ++y) {
@@ -542,8 +614,24 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
           continue;
         }
       }
-      const RayMarch ray =
-          march_ray<I, K, Shade, G, Term>(m, scalar_ray<Term>(m, r, step, shared_t));
+      ScalarRay sr = scalar_ray<Term>(m, r, step, shared_t);
+      if (lod_t > 0) {
+        sr.switch_t = lod_t / shared_t;
+        sr.lod_factor = p.lod_factor;
+      }
+      // At most two passes, fine then coarse, through one call site: march_ray is inlined once.
+      RayMarch ray;
+      for (const Marcher* pass = &m;;) {
+        march_ray<I, K, Shade, G, Term>(*pass, sr, ray);
+        if (ray.coarse_from < 0 || pass == m.coarse) break;
+        const int64_t from = ray.coarse_from / p.lod_factor;
+        sr = scalar_ray<Term>(m, r.on_lattice(coarse_step, inv_coarse_step), coarse_step,
+                              shared_t);
+        sr.k0 = from;
+        ray.coarse_from = -1;
+        pass = m.coarse;
+        ++totals.coarse;
+      }
       totals.add_ray(ray);
       out_row[x - rect.x0] = {ray.cr, ray.cg, ray.cb, ray.T};
     }
@@ -594,6 +682,21 @@ MarchFn pick(const RenderParams& p, GradientEncoding g) {
 
 namespace {
 
+// The classifier of the frame's tables for one segment length.
+Classifier classifier(Classification k, const PreintegrationTable* table,
+                      const PostClassificationTable* post) {
+  if (k == Classification::Preintegrated) {
+    SL_CHECK(table);
+    const std::vector<uint8_t>& reach = table->nonzero_cell_reach();
+    return {table->nonzero_cells(), table->nonzero_cell_bits(),
+            reach.empty() ? nullptr : reach.data(), table->alpha_plane(), table->entries(),
+            table->resolution(), float(table->resolution() - 1)};
+  }
+  SL_CHECK(post);
+  return {nullptr, nullptr, nullptr, nullptr, post->entries(), post->resolution(),
+          float(post->resolution() - 1)};
+}
+
 // The marcher of `brick` for this frame (its view of the brick's storage and the tables).
 Marcher make_marcher(const FrameContext& ctx, const Brick& brick) {
   const RenderParams& p = ctx.params;
@@ -619,18 +722,7 @@ Marcher make_marcher(const FrameContext& ctx, const Brick& brick) {
     m.view.hi[a] = float(std::min<int64_t>(brick.stored.hi[a], info.dims[a]) - 1 - brick.stored.lo[a]);
   }
   m.view.empty = p.empty_skip ? brick.empty_distance.data() : nullptr;
-  if (p.classification == Classification::Preintegrated) {
-    SL_CHECK(ctx.table);
-    const std::vector<uint8_t>& reach = ctx.table->nonzero_cell_reach();
-    m.cls = {ctx.table->nonzero_cells(), ctx.table->nonzero_cell_bits(),
-             reach.empty() ? nullptr : reach.data(), ctx.table->alpha_plane(), ctx.table->entries(),
-             ctx.table->resolution(),
-             float(ctx.table->resolution() - 1)};
-  } else {
-    SL_CHECK(ctx.post);
-    m.cls = {nullptr, nullptr, nullptr, nullptr, ctx.post->entries(), ctx.post->resolution(),
-             float(ctx.post->resolution() - 1)};
-  }
+  m.cls = classifier(p.classification, ctx.table, ctx.post);
   const float power = p.shading.power;
   if (power == std::floor(power) && power <= 1024) m.power_int = int(power);
   return m;
@@ -665,8 +757,13 @@ bool marches_a_ray(const Marcher& m, const TileImage* shared, const Rect& rows) 
 void march_rows(const FrameContext& ctx, const Brick& brick, const TileImage* shared,
                 TileImage& out, const Rect& whole, WorkCounters& counters) {
   const RenderParams& p = ctx.params;
-  const Marcher m = make_marcher(ctx, brick);
-  const bool reads_shared = p.skip_opaque || p.termination == Termination::Combined;
+  Marcher m = make_marcher(ctx, brick);
+  Marcher coarse = m;  // the same brick with the coarse step's tables, for level of detail
+  if (p.lod != LevelOfDetail::Off) {
+    coarse.cls = classifier(p.classification, ctx.coarse_table, ctx.coarse_post);
+    m.coarse = &coarse;
+  }
+  const bool reads_shared = p.reads_shared();
   if (shared && reads_shared) SL_CHECK(shared->rect().intersect(out.rect()) == out.rect());
   MarchFn march = p.marcher == MarcherChoice::Scalar ? nullptr : detail::pick_vector_march(m);
   if (!march && p.marcher == MarcherChoice::Vector)

@@ -36,11 +36,22 @@ enum class Termination { Off, Private, Combined };
 //  Vector  the AVX-512 marcher always: a UserError (field render@marcher) where it cannot run,
 //          never a silent fallback.
 enum class MarcherChoice { Auto, Scalar, Vector };
+// Occlusion-driven level of detail (render@lod, docs/numerics.md "Level of detail"):
+//  Off            every ray marches at the step (default);
+//  Transmittance  once a ray's transmittance in front (the shared buffer's, read before the
+//                 ray, times its own so far) is below RenderParams::lod_transmittance(), it
+//                 marches on to the next point of the coarse lattice (lod_factor times the
+//                 step) and from there coarse segments with tables for that length. The 8-bit
+//                 image then differs from Off's by at most lod_levels per channel; as the
+//                 choice depends on the shared buffer when a ray starts, the image may differ
+//                 between thread counts and schedules, within that bound.
+enum class LevelOfDetail { Off, Transmittance };
 
 std::string to_string(Interpolation v);
 std::string to_string(Classification v);
 std::string to_string(Termination v);
 std::string to_string(MarcherChoice v);
+std::string to_string(LevelOfDetail v);
 
 // Whether this build has the AVX-512 marcher and this CPU can run it.
 bool vector_marcher_available();
@@ -71,10 +82,21 @@ struct RenderParams {
   // Opacity at which a pixel counts as opaque; 0 means the default: the largest threshold whose
   // culled light stays below 0.5/255 after shading gain (see default_opacity_threshold).
   double opacity_threshold = 0.0;
+  LevelOfDetail lod = LevelOfDetail::Off;
+  int lod_factor = 2;  // the coarse step over the step, >= 2 (the coarse step fits the ghost)
+  int lod_levels = 1;  // 8-bit levels per channel the coarse rays may change, [1, 255]
 
   // Transmittance at or below which a pixel snaps to opaque; -1 when nothing is thresholded.
   float opaque_transmittance() const;
   double effective_threshold() const;
+  // Transmittance in front below which a ray marches coarse (-1 when lod is Off):
+  // lod_levels / (255 * shading gain), less a margin for float rounding (docs/numerics.md).
+  float lod_transmittance() const;
+  double lod_step_mm() const { return step_mm * lod_factor; }
+  // Whether rays read the node's shared buffer before they march.
+  bool reads_shared() const {
+    return skip_opaque || termination == Termination::Combined || lod != LevelOfDetail::Off;
+  }
 };
 
 double default_opacity_threshold(const ShadingParams& shading);
@@ -85,6 +107,9 @@ struct FrameContext {
   const Camera* camera = nullptr;
   const PreintegrationTable* table = nullptr;        // used when Preintegrated
   const PostClassificationTable* post = nullptr;     // used when PostClassification
+  // The same for the coarse step (params.lod_step_mm()); used when params.lod is on.
+  const PreintegrationTable* coarse_table = nullptr;
+  const PostClassificationTable* coarse_post = nullptr;
   RenderParams params;
 };
 

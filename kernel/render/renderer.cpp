@@ -28,6 +28,15 @@ Renderer::Renderer(const VolumeSource& source, TransferFunction tf, const Render
     post_ = std::make_unique<PostClassificationTable>(tf_, options_.params.step_mm);
     transparent = [t = post_.get()](float lo, float hi) { return t->transparent(lo, hi); };
   }
+  if (options_.params.lod != LevelOfDetail::Off) {
+    // Same transfer function (opacity per mm after for_step), integrated over the coarse length.
+    const double coarse = options_.params.lod_step_mm();
+    if (table_)
+      coarse_table_ =
+          std::make_unique<PreintegrationTable>(tf_, coarse, options_.params.table_size);
+    else
+      coarse_post_ = std::make_unique<PostClassificationTable>(tf_, coarse);
+  }
   table_build_s_ = seconds_since(t0);
   const BrickLayout layout(info.dims, options_.brick_size, options_.ghost);
   const auto t1 = std::chrono::steady_clock::now();
@@ -42,6 +51,8 @@ FrameContext Renderer::context(const Camera& camera) const {
   ctx.camera = &camera;
   ctx.table = table_.get();
   ctx.post = post_.get();
+  ctx.coarse_table = coarse_table_.get();
+  ctx.coarse_post = coarse_post_.get();
   ctx.params = options_.params;
   return ctx;
 }

@@ -56,6 +56,9 @@ class Renderer {
   TransferFunction tf_;
   std::unique_ptr<PreintegrationTable> table_;
   std::unique_ptr<PostClassificationTable> post_;
+  // The tables at the coarse step, when the level of detail is on.
+  std::unique_ptr<PreintegrationTable> coarse_table_;
+  std::unique_ptr<PostClassificationTable> coarse_post_;
   std::unique_ptr<BrickedVolume> volume_;
   double table_build_s_ = 0, brick_build_s_ = 0;
 };

@@ -11,6 +11,7 @@ const std::array<WorkCounterField, kWorkCounterCount>& work_counter_fields() {
       {"footprint_pixels", "footprint pixels", &WorkCounters::footprint_pixels},
       {"rays_cast", "rays", &WorkCounters::rays_cast},
       {"rays_skipped_occluded", "rays skipped (occluded)", &WorkCounters::rays_skipped_occluded},
+      {"rays_coarse", "rays at the coarse step", &WorkCounters::rays_coarse},
       {"segments", "segments", &WorkCounters::segments},
       {"empty_segments", "empty segments skipped", &WorkCounters::empty_segments},
       {"empty_leaps", "empty leaps", &WorkCounters::empty_leaps},

@@ -17,6 +17,9 @@ struct WorkCounters {
   uint64_t footprint_pixels = 0;       // pixels of the bricks' clipped screen rectangles
   uint64_t rays_cast = 0;              // rays that met a brick and were marched
   uint64_t rays_skipped_occluded = 0;  // rays that met a brick but whose pixel was already opaque
+  // Of the rays cast, those marched at the coarse step (RenderParams::lod): their segments are
+  // counted with the others, so this count only tells how much the level of detail applied.
+  uint64_t rays_coarse = 0;
   uint64_t segments = 0;               // ray segments classified (table look-ups)
   uint64_t empty_segments = 0;         // segments skipped in transparent macrocells
   // Leaps over transparent space: each is one look-up of the empty-distance map and covers one
@@ -51,7 +54,7 @@ struct WorkCounterField {
   const char* label;  // in prose: "bricks"
   uint64_t WorkCounters::*member;
 };
-inline constexpr size_t kWorkCounterCount = 15;
+inline constexpr size_t kWorkCounterCount = 16;
 // A counter added to the struct but not to the table would go unsummed and unsaved.
 static_assert(sizeof(WorkCounters) == kWorkCounterCount * sizeof(uint64_t),
               "WorkCounters and work_counter_fields() must list the same counters");

@@ -83,6 +83,12 @@ void parse_render(const XmlElement& e, SceneSpec& s) {
     if (!(p.opacity_threshold > 0 && p.opacity_threshold <= 1))
       throw UserError(e.where("opacity_threshold"), "opacity threshold must lie in (0, 1]");
   }
+  p.lod = e.choice("lod", {"off", "transmittance"}, to_string(p.lod)) == "off"
+              ? LevelOfDetail::Off
+              : LevelOfDetail::Transmittance;
+  p.lod_factor = positive_int(e, "lod_factor", p.lod_factor, 64);
+  if (p.lod_factor < 2) throw UserError(e.where("lod_factor"), "must lie in [2, 64], got 1");
+  p.lod_levels = positive_int(e, "lod_levels", p.lod_levels, 255);
   s.threads = positive_int(e, "threads", s.threads, 1024);
   static const MarcherChoice kMarchers[] = {MarcherChoice::Auto, MarcherChoice::Scalar,
                                              MarcherChoice::Vector};

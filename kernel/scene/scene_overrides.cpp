@@ -118,6 +118,22 @@ void apply_scene_overrides(const SceneOverrides& o, SceneSpec& s) {
     check_marcher(p, ov.at("--marcher"));
   }
   if (!o.bricks.empty()) s.renderer.bricks = parse_brick_storage(o.bricks, ov.at("--bricks"));
+  if (!o.lod.empty())
+    p.lod = ov.choice(o.lod, {"off", "transmittance"}, "--lod") ? LevelOfDetail::Transmittance
+                                                                 : LevelOfDetail::Off;
+  if (o.lod_factor) {
+    if (*o.lod_factor < 2 || *o.lod_factor > 64)
+      throw UserError(ov.at("--lod-factor"), "must lie in [2, 64], got " +
+                                                 std::to_string(*o.lod_factor));
+    p.lod_factor = *o.lod_factor;
+  }
+  if (o.lod_levels) {
+    if (*o.lod_levels < 1 || *o.lod_levels > 255)
+      throw UserError(ov.at("--lod-levels"), "must lie in [1, 255], got " +
+                                                 std::to_string(*o.lod_levels));
+    p.lod_levels = *o.lod_levels;
+  }
+  if (p.lod != LevelOfDetail::Off) check_marcher(p, ov.at("--lod"));
 }
 
 RendererOptions scene_renderer_options(const SceneSpec& scene, const VolumeInfo& info) {

@@ -31,6 +31,8 @@ struct SceneOverrides {
   std::string marcher;                     // auto, scalar, vector
   std::string bricks;                      // resident, streamed (render@bricks)
   std::string gradient;                    // float32, int16, octahedral16 (render@gradient)
+  std::string lod;                         // off, transmittance (render@lod)
+  std::optional<int> lod_factor, lod_levels;  // render@lod_factor, render@lod_levels
   std::string shading_skip, skip_opaque, shading, empty_skip;  // on, off
 };
 

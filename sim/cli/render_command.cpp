@@ -58,6 +58,10 @@ void run(const RenderOptions& o) {
               p.table_size, renderer.table_build_s(), p.shading.enabled ? "on" : "off",
               p.shading_skip ? " (skip transparent)" : "", to_string(p.termination).c_str(),
               p.effective_threshold(), scene.threads, scene.width, scene.height);
+  if (p.lod != LevelOfDetail::Off)
+    std::printf("lod          %s: step x %d below transmittance %.6f (%d 8-bit level%s)\n",
+                to_string(p.lod).c_str(), p.lod_factor, double(p.lod_transmittance()),
+                p.lod_levels, p.lod_levels == 1 ? "" : "s");
 
   FloatImage image;
   WorkCounters wc;
@@ -124,6 +128,14 @@ void add_render_command(CLI::App& app) {
   cmd->add_option("--gradient", opts->scene.gradient,
                   "float32 (exact), int16 or octahedral16 (compact; render@gradient)")
       ->check(CLI::IsMember({"float32", "int16", "octahedral16"}));
+  cmd->add_option("--lod", opts->scene.lod,
+                  "off, or transmittance: dark rays go on at a coarser step (render@lod)")
+      ->check(CLI::IsMember({"off", "transmittance"}));
+  cmd->add_option("--lod-factor", opts->scene.lod_factor,
+                  "Coarse step over the step, 2..64, within the ghost layer (render@lod_factor)");
+  cmd->add_option("--lod-levels", opts->scene.lod_levels,
+                  "8-bit levels per channel the coarse rays may change, 1..255 "
+                  "(render@lod_levels)");
   cmd->add_option("--marcher", opts->scene.marcher,
                   "auto (AVX-512 where it applies), scalar or vector (render@marcher)")
       ->check(CLI::IsMember({"auto", "scalar", "vector"}));

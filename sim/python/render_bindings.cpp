@@ -82,6 +82,9 @@ const RenderKey kRenderKeys[] = {
     {"marcher", &SceneOverrides::marcher},
     {"bricks", &SceneOverrides::bricks},
     {"gradient", &SceneOverrides::gradient},
+    {"lod", &SceneOverrides::lod},
+    {"lod_factor", &SceneOverrides::lod_factor},
+    {"lod_levels", &SceneOverrides::lod_levels},
     {"shading", &SceneOverrides::shading},
     {"shading_skip", &SceneOverrides::shading_skip},
     {"skip_opaque", &SceneOverrides::skip_opaque},
@@ -243,7 +246,7 @@ generator or file) and dataset_options (dict of <dataset> keys), projection ('pe
 (voxels), threads, table_size (bins), interpolation ('trilinear', 'nearest'), classification
 ('preintegrated', 'post'), termination ('off', 'private', 'combined'), marcher ('auto',
 'scalar', 'vector'), bricks ('resident', 'streamed'), gradient ('float32', 'int16',
-'octahedral16'), and shading, shading_skip, skip_opaque,
+'octahedral16'), lod ('off', 'transmittance'), lod_factor and lod_levels (ints), and shading, shading_skip, skip_opaque,
 empty_skip (bool or 'on'/'off').
 
 Returns (image, counters): image is a float32 array (height, width, 4) of premultiplied RGBA

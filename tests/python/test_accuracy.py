@@ -1,7 +1,8 @@
 """The speed-against-error tool's reduced run (experiments/accuracy.py --quick): every study row
 is there with finite errors, errors shrink with the step, the float transport stays exact at
 every node count while the 8-bit transport's error grows with it, every gradient encoding has
-its row. Structure, not timings."""
+its row, and level of detail stays within its error budget while marching fewer segments.
+Structure, not timings."""
 
 from __future__ import annotations
 
@@ -61,6 +62,28 @@ def test_gradient_rows_price_each_encoding(out: Path) -> None:
     assert 0 < float(g["int16"]["float32_max_abs"]) < 0.5 / 255
     assert float(g["octahedral16"]["float32_max_abs"]) > float(g["int16"]["float32_max_abs"])
     assert "## Compact gradients" in (out / "accuracy.md").read_text()
+
+
+def test_level_of_detail_stays_within_its_budget(out: Path) -> None:
+    lod = rows(out / "lod.csv")
+    plain = [r for r in lod if r["lod_levels"] == "0"]
+    coarse = [r for r in lod if r["lod_levels"] != "0"]
+    assert plain and len(coarse) == len(plain) * len(accuracy.LOD_FACTORS) * len(
+        accuracy.LOD_LEVELS)
+    assert all(int(r["max_8bit"]) == 0 for r in plain)
+    for r in coarse:
+        assert int(r["max_8bit"]) <= int(r["lod_levels"]), r
+        assert r["bound_holds"] == "True"
+    # A larger budget and factor march fewer segments; some rays did go coarse.
+    one = {(r["nodes"], r["lod_factor"], r["lod_levels"]): float(r["segment_ratio"])
+           for r in coarse}
+    for (nodes, factor, levels), ratio in one.items():
+        assert ratio < 1, (nodes, factor, levels)
+        if levels == "16":
+            assert ratio < one[(nodes, factor, "1")]
+    assert all(int(r["rays_coarse"]) > 0 for r in coarse)
+    assert "## Occlusion-driven level of detail" in (out / "accuracy.md").read_text()
+    assert (out / "lod.png").stat().st_size > 1000
 
 
 def test_an_existing_result_is_not_overwritten(out: Path) -> None:

@@ -174,8 +174,8 @@ TEST_CASE("results: columns in order, labels after the configuration, none twice
       "occlusion_span_bytes", "occlusion_span_messages", "occlusion_span_pixels_applied",
       "occlusion_span_pixels_forwarded", "planner", "planner_predicted_s", "planner_candidates",
       "bricks_rendered", "bricks_marched", "footprint_pixels",
-      "rays_cast", "rays_skipped_occluded", "segments", "empty_segments", "empty_leaps",
-      "shaded_segments", "visible_segments", "lit_segments", "nearest_segments",
+      "rays_cast", "rays_skipped_occluded", "rays_coarse", "segments", "empty_segments",
+      "empty_leaps", "shaded_segments", "visible_segments", "lit_segments", "nearest_segments",
       "nearest_shaded_segments", "early_terminations",
       "pixels_blended", "host_wall_s", "host_peak_mib"};
   CHECK(result_columns(rows) == expected);
