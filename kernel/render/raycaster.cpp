@@ -388,11 +388,22 @@ struct ScalarRay {
   // every axis; the margin keeps float rounding of positions on the safe side.
   float inv_reach_f, skip_margin;
   float stop_t;
-  // Level of detail: once the ray's transmittance falls below switch_t (the bound over the
+  // Level of detail: once the ray's transmittance is at or below switch_t (the bound over the
   // shared transmittance read before the ray; -1: never), it marches on at the fine step up to
   // the next lattice point shared with the coarse lattice (a multiple of lod_factor) and leaves
   // the rest to the coarse march.
   float switch_t;
+
+  // The transmittance at or below which the fine march leaves its loop: the stop (never under
+  // Termination::Off) and the switch, whichever comes first.
+  template <Termination Term>
+  float stop_or_never() const {
+    return Term == Termination::Off ? -1.0f : stop_t;
+  }
+  template <Termination Term>
+  float halt() const {
+    return std::max(stop_or_never<Term>(), switch_t);
+  }
   int lod_factor;
   float l[3];
 
@@ -504,11 +515,12 @@ template <Interpolation I, Classification K, bool Shade, GradientEncoding G>
 }
 
 // Classifies the segment [front, back), shades it and composites it under the ray's pixel;
-// true when the ray stops there (Termination). The counts are the same whether or not the
+// true when the ray's transmittance is at or below `halt` there: it stops (Termination; then
+// out.terminated) or, if not, goes coarse (level of detail). The counts are the same whether or not the
 // colour came from the memo.
 template <Interpolation I, Classification K, bool Shade, GradientEncoding G, Termination Term>
 [[gnu::always_inline]] inline bool composite_segment(const Marcher& m, const ScalarRay& r,
-                                                     const Sample& front, const Sample& back,
+                                                     float halt, const Sample& front, const Sample& back,
                                                      SegmentMemo& memo, RayMarch& out) {
   Rgba c;
   bool visible;
@@ -530,12 +542,14 @@ template <Interpolation I, Classification K, bool Shade, GradientEncoding G, Ter
   out.cg += out.T * c.g;
   out.cb += out.T * c.b;
   out.T *= 1.0f - c.a;
-  if constexpr (Term != Termination::Off) {
-    if (out.T <= r.stop_t) {
+  // One compare per visible segment for both reasons to leave the fine march: halt is the larger
+  // of the stop and the level of detail's switch (marchers without either never halt).
+  if (out.T <= halt) {
+    if (Term != Termination::Off && out.T <= r.stop_t) {
       out.terminated = true;
       if (out.T <= m.opaque_t) out.T = 0.0f;
-      return true;
     }
+    return true;
   }
   return false;
 }
@@ -543,7 +557,7 @@ template <Interpolation I, Classification K, bool Shade, GradientEncoding G, Ter
 // Marches one ray's segments front to back, on from `out` (a fresh RayMarch, or the fine march
 // this coarse one continues): a segment's front sample is its predecessor's back sample,
 // located (and interpolated) once; exactly transparent space is leapt over. A ray whose
-// transmittance falls below r.switch_t stops at the next coarse lattice point and says where
+// transmittance is at or below r.switch_t stops at the next coarse lattice point and says where
 // (out.coarse_from).
 template <Interpolation I, Classification K, bool Shade, GradientEncoding G, Termination Term>
 [[gnu::always_inline]] inline void march_ray(const Marcher& m, const ScalarRay& r,
@@ -556,7 +570,11 @@ template <Interpolation I, Classification K, bool Shade, GradientEncoding G, Ter
   bool have_front = false;   // front located
   bool front_value = false;  // and interpolated
   int64_t end = r.k_end;     // the coarse switch's lattice point, once the ray is dark enough
-  if (out.T < r.switch_t) end = std::min(end, round_up(r.k0, r.lod_factor));
+  float halt = r.halt<Term>();
+  if (out.T <= r.switch_t) {
+    end = std::min(end, round_up(r.k0, r.lod_factor));
+    halt = r.stop_or_never<Term>();
+  }
   int64_t k = r.k0;
   while (k < end) {
     if (!have_front) front = locate(view, position(view, px, py, pz));
@@ -576,8 +594,11 @@ template <Interpolation I, Classification K, bool Shade, GradientEncoding G, Ter
     Sample back = locate(view, position(view, px, py, pz));
     resolve<I>(view, back);
     ++out.segments;
-    if (composite_segment<I, K, Shade, G, Term>(m, r, front, back, memo, out)) return;
-    if (out.T < r.switch_t && end == r.k_end) end = std::min(end, round_up(k, r.lod_factor));
+    if (composite_segment<I, K, Shade, G, Term>(m, r, halt, front, back, memo, out)) {
+      if (out.terminated) return;
+      end = std::min(end, round_up(k, r.lod_factor));  // dark enough: coarse from there
+      halt = r.stop_or_never<Term>();
+    }
     front = back;
     have_front = true;
     front_value = true;
@@ -615,22 +636,26 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
         }
       }
       ScalarRay sr = scalar_ray<Term>(m, r, step, shared_t);
-      if (lod_t > 0) {
+      RayMarch ray;
+      if (lod_t < 0) {
+        // Without level of detail: one pass, kept apart so that its loop is the same code as
+        // without the feature (measured: the shared loop below cost it 5 % of its speed).
+        march_ray<I, K, Shade, G, Term>(m, sr, ray);
+      } else {
         sr.switch_t = lod_t / shared_t;
         sr.lod_factor = p.lod_factor;
-      }
-      // At most two passes, fine then coarse, through one call site: march_ray is inlined once.
-      RayMarch ray;
-      for (const Marcher* pass = &m;;) {
-        march_ray<I, K, Shade, G, Term>(*pass, sr, ray);
-        if (ray.coarse_from < 0 || pass == m.coarse) break;
-        const int64_t from = ray.coarse_from / p.lod_factor;
-        sr = scalar_ray<Term>(m, r.on_lattice(coarse_step, inv_coarse_step), coarse_step,
-                              shared_t);
-        sr.k0 = from;
-        ray.coarse_from = -1;
-        pass = m.coarse;
-        ++totals.coarse;
+        // At most two passes, fine then coarse, through one call site.
+        for (const Marcher* pass = &m;;) {
+          march_ray<I, K, Shade, G, Term>(*pass, sr, ray);
+          if (ray.coarse_from < 0 || pass == m.coarse) break;
+          const int64_t from = ray.coarse_from / p.lod_factor;
+          sr = scalar_ray<Term>(m, r.on_lattice(coarse_step, inv_coarse_step), coarse_step,
+                                shared_t);
+          sr.k0 = from;
+          ray.coarse_from = -1;
+          pass = m.coarse;
+          ++totals.coarse;
+        }
       }
       totals.add_ray(ray);
       out_row[x - rect.x0] = {ray.cr, ray.cg, ray.cb, ray.T};
