@@ -45,7 +45,8 @@ from typing import Optional
 from xml.etree import ElementTree as ET
 
 import sortlast
-from experiments.reportlib import csv_text, markdown_table, write_atomic
+from experiments.reportlib import (algorithm_runs, csv_text, markdown_table, ms, pct, pooled,
+                                   unknown_algorithms, with_strategy, write_atomic)
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -58,14 +59,9 @@ def run(args: list[str]) -> None:
 
 
 def rows(directory: Path) -> list[dict]:
-    """A run's rows, each with its `strategy`: the algorithm as asked for ("auto" for the
-    planner's rows, whose `algorithm` is its choice, so that they never pool with the rows of
-    the algorithm it chose)."""
+    """A run's rows, each with its `strategy` (reportlib.with_strategy)."""
     with open(directory / "results.json", encoding="utf-8") as f:
-        found = json.load(f)["rows"]
-    for r in found:
-        r["strategy"] = "auto" if r.get("planner") == "auto" else r["algorithm"]
-    return found
+        return with_strategy(json.load(f)["rows"])
 
 
 KEYS = ["nodes", "strategy", "compression", "occlusion"]
@@ -77,14 +73,6 @@ def key(row: dict) -> tuple:
 
 def rel(simulated: float, measured: float) -> Optional[float]:
     return (simulated - measured) / measured if measured > 0 else None
-
-
-def pct(x: Optional[float]) -> str:
-    return "—" if x is None else f"{x * 100:+.1f} %"
-
-
-def ms(x: float) -> str:
-    return f"{x * 1e3:.1f}"
 
 
 def cost_model(args: argparse.Namespace, out: Path) -> Optional[Path]:
@@ -129,14 +117,6 @@ def extra_sets(args: argparse.Namespace) -> list[str]:
     return [a for kv in args.set for a in ("--set", kv)]
 
 
-def algorithm_runs(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
-    """(directory suffix, --set arguments) per run of a rank count: one per --algorithms entry,
-    or one run of the experiment's own algorithms."""
-    if not args.algorithms:
-        return [("", [])]
-    return [(f"-{a}", ["--set", f"compositing@algorithm={a}"]) for a in args.algorithms]
-
-
 def measure(args: argparse.Namespace, out: Path) -> tuple[Path, dict, dict]:
     costs = cost_model(args, out)
     platform = out / "measured-machine.xml"
@@ -146,9 +126,10 @@ def measure(args: argparse.Namespace, out: Path) -> tuple[Path, dict, dict]:
              str(REPO / "platforms" / "this-machine.xml")])
     # Rounds interleave the rank counts, so that a slow spell of the shared machine spreads over
     # all of them instead of biasing one.
+    runs = [(n, a) for n in args.ranks for a in algorithm_runs(args.algorithms)]
     by_round: dict[tuple, list[dict]] = {}
     for r in range(args.rounds):
-        for n, (suffix, algorithm) in ((n, a) for n in args.ranks for a in algorithm_runs(args)):
+        for n, (suffix, algorithm) in runs:
             m = out / (f"measured-{n}{suffix}" if args.rounds == 1
                        else f"measured-{n}{suffix}-round-{r + 1}")
             if not (m / "results.json").exists():
@@ -160,7 +141,7 @@ def measure(args: argparse.Namespace, out: Path) -> tuple[Path, dict, dict]:
                 by_round.setdefault(key(row), []).append(row)
     measured = {k: pooled(v) for k, v in by_round.items()}
     simulated = {}
-    for n, (suffix, algorithm) in ((n, a) for n in args.ranks for a in algorithm_runs(args)):
+    for n, (suffix, algorithm) in runs:
         s = out / f"simulated-{n}{suffix}"
         if not (s / "results.json").exists():
             model = ["--set", f"cost_model@file={costs}"] if costs else []
@@ -169,17 +150,6 @@ def measure(args: argparse.Namespace, out: Path) -> tuple[Path, dict, dict]:
                  *algorithm, "--force", "--out", str(s)])
         simulated.update({key(r): r for r in rows(s)})
     return platform, measured, simulated
-
-
-def pooled(rounds: list[dict]) -> dict:
-    """One measured row from the rounds' rows: the round whose median frame time is the median
-    of the rounds' (its times and counters), with min and max over every repetition."""
-    ordered = sorted(rounds, key=lambda r: r["frame_time_s"])
-    row = dict(ordered[(len(ordered) - 1) // 2])
-    row["frame_time_min_s"] = min(r["frame_time_min_s"] for r in rounds)
-    row["frame_time_max_s"] = max(r["frame_time_max_s"] for r in rounds)
-    row["repeats"] = sum(r["repeats"] for r in rounds)
-    return row
 
 
 def joined(measured: dict, simulated: dict, quantity: str) -> list[dict]:
@@ -279,6 +249,9 @@ def main(argv: Optional[list[str]] = None) -> int:
         print(f"mpi_check: {args.mpirun} not found (bash bootstrap.sh build installs OpenMPI)",
               file=sys.stderr)
         return 2
+    refused = unknown_algorithms(args.experiment, args.algorithms)
+    if refused:
+        ap.error(refused)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     platform, measured, simulated = measure(args, out)
