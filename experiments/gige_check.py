@@ -6,6 +6,7 @@ measured next to SimGrid's LV08, CM02 and exact models on the platform calibrate
     .venv/bin/python -m experiments.gige_check --out DIR [--ranks 2 3 4] [--repeats 5]
         [--max-bytes 16777216] [--repetitions 20] [--no-pipeline] [--quick]
         [--cost-model FILE|shipped] [--rate 1gbit] [--sortlast build/sortlast]
+        [--algorithms direct-send binary-swap radix-k tree auto]
 
 Steps (each skipped when its output exists, so a run that stopped resumes; DIR/gige_check.md
 is written last and a finished DIR is refused):
@@ -21,8 +22,18 @@ is written last and a finished DIR is refused):
  4. DIR/simulated-*-N-MODEL/: the same configurations simulated on DIR/platform-N.xml (the
     measured platform with each host's speed scaled to the share of this machine's cores an
     N-rank run gets: the emulated hosts share the real cores) under LV08, CM02 and exact.
+With --algorithms, steps 2 to 4 run once per compositing algorithm (`--set
+compositing@algorithm=A`; DIR/measured-direct-N-A-round-R/, DIR/simulated-direct-N-A-MODEL/, and
+the same for the pipeline): each round one frame (after a warm-up) of every rank count and
+algorithm in turn, --repeats rounds, so that the algorithms share the machine's slow spells
+instead of one taking them all; per configuration the median round (by frame time, as the MPI
+backend takes the median repetition of a run) is kept. The measured runs get the simulations'
+platform DIR/platform-N.xml, on which the planner ("auto") plans. The rows are keyed by the
+algorithm asked for ("auto" for the planner's, with its choice shown).
 Then DIR/gige_check.md and .csv: ping-pong and incast fits against each model's closed form,
-and per configuration the measured compositing + gather (and frame) time next to each model's.
+and per configuration (and algorithm) the measured compositing + gather (and frame) time next
+to each model's; with --algorithms also, per configuration, the algorithms from fastest to
+slowest as measured and as each model has them.
 Exit status 77 (nothing written) when network namespaces cannot be made here.
 """
 from __future__ import annotations
@@ -36,10 +47,11 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
-from typing import Optional
+from typing import NamedTuple, Optional
 from xml.etree import ElementTree as ET
 
-from experiments.reportlib import csv_text, markdown_table, write_atomic
+from experiments.reportlib import (algorithm_runs, csv_text, markdown_table, ms, pct, pooled,
+                                   unknown_algorithms, with_strategy, write_atomic)
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -82,12 +94,14 @@ def on_cluster(args: argparse.Namespace, hosts: int, command: list[str],
 
 
 def rows(directory: Path) -> list[dict]:
+    """A run's rows, each with its `strategy` (reportlib.with_strategy)."""
     with open(directory / "results.json", encoding="utf-8") as f:
-        return json.load(f)["rows"]
+        return with_strategy(json.load(f)["rows"])
 
 
 def key(row: dict) -> tuple:
-    return (row["nodes"], row["transport"], row["compression"], row["occlusion"])
+    return (row["nodes"], row["strategy"], row["transport"], row["compression"],
+            row["occlusion"])
 
 
 # --- the network measurements and their closed forms ------------------------------------------
@@ -199,25 +213,67 @@ def scaled_platform(platform: Path, ranks: int, out: Path) -> Path:
     return path
 
 
-def measure_frames(args, out: Path, experiment: Path, name: str, n: int, sets: list[str]) -> dict:
-    d = out / f"measured-{name}-{n}"
+class Scene(NamedTuple):
+    """A frame step: its title in the tables, experiment, directory name and --set arguments."""
+    title: str
+    experiment: Path
+    name: str
+    sets: list[str]
+
+
+def scenes(args: argparse.Namespace) -> list[Scene]:
+    found = [Scene("direct send", DIRECT, "direct", [])]
+    if not args.no_pipeline:
+        found.append(Scene("pipeline", PIPELINE, "pipeline",
+                           ["--set", "cluster@placement=one-per-host", "--set",
+                            "cluster@cores_per_node=1"]))
+    return found
+
+
+def measured_run(args, d: Path, scene: Scene, n: int, algorithm: list[str],
+                 repeats: int) -> list[dict]:
     if not (d / "results.json").exists():
-        on_cluster(args, n, [args.sortlast, "run", str(experiment), "--backend", "mpi",
-                             "--set", f"cluster@nodes={n}", *sets, "--repeats",
-                             str(args.repeats), "--force", "--out", str(d)])
-    return {key(r): r for r in rows(d)}
+        on_cluster(args, n, [args.sortlast, "run", str(scene.experiment), "--backend", "mpi",
+                             "--set", f"cluster@nodes={n}", *scene.sets, *algorithm,
+                             "--repeats", str(repeats), "--force", "--out", str(d)])
+    return rows(d)
 
 
-def simulate_frames(args, out: Path, experiment: Path, name: str, n: int, sets: list[str],
+def measure_frames(args, out: Path, platforms: dict[int, Path]
+                   ) -> dict[tuple[str, int, str], dict]:
+    """The measured rows by key, per (scene name, ranks, algorithm suffix). Without
+    --algorithms one run of --repeats frames each; with them --repeats rounds of one frame of
+    every rank count and algorithm in turn, pooled as the MPI backend pools the repetitions of
+    a run (the median frame's row). `platforms`: per rank count the simulations' platform,
+    which the measured planner ("auto", the only algorithm that reads one) plans on too, so
+    that both sides choose on the same prices (the experiments' own has one host)."""
+    runs = [(s, n, suffix, sets) for s in scenes(args) for n in args.ranks
+            for suffix, sets in algorithm_runs(args.algorithms)]
+    if not args.algorithms:
+        return {(s.name, n, suffix): {key(r): r for r in measured_run(
+                    args, out / f"measured-{s.name}-{n}", s, n, sets, args.repeats)}
+                for s, n, suffix, sets in runs}
+    by_round: dict[tuple[str, int, str], dict[tuple, list[dict]]] = {}
+    for r in range(args.repeats):
+        for s, n, suffix, sets in runs:
+            d = out / (f"measured-{s.name}-{n}{suffix}" if args.repeats == 1
+                       else f"measured-{s.name}-{n}{suffix}-round-{r + 1}")
+            for row in measured_run(args, d, s, n,
+                                    [*sets, "--set", f"cluster@platform={platforms[n]}"], 1):
+                by_round.setdefault((s.name, n, suffix), {}).setdefault(key(row), []).append(row)
+    return {run: {k: pooled(v) for k, v in found.items()} for run, found in by_round.items()}
+
+
+def simulate_frames(args, out: Path, scene: Scene, n: int, suffix: str, algorithm: list[str],
                     platform: Path) -> dict:
     simulated = {}
     for model in MODELS:
-        d = out / f"simulated-{name}-{n}-{model}"
+        d = out / f"simulated-{scene.name}-{n}{suffix}-{model}"
         if not (d / "results.json").exists():
             costs = ["--set", f"cost_model@file={args.cost_model}"] if args.cost_model != "shipped" else []
-            run([args.sortlast, "run", str(experiment), "--set", f"cluster@nodes={n}", *sets,
-                 "--set", f"cluster@platform={platform}", "--set", f"cluster@network={model}",
-                 *costs, "--force", "--out", str(d)])
+            run([args.sortlast, "run", str(scene.experiment), "--set", f"cluster@nodes={n}",
+                 *scene.sets, *algorithm, "--set", f"cluster@platform={platform}", "--set",
+                 f"cluster@network={model}", *costs, "--force", "--out", str(d)])
         simulated[model] = {key(r): r for r in rows(d)}
     return simulated
 
@@ -226,38 +282,82 @@ def network_part(row: dict) -> float:
     return row["compositing_s"] + row["gather_s"]
 
 
-def frame_tables(results: list[tuple[str, dict, dict]]) -> tuple[str, list, dict]:
-    """The frame table (Markdown), CSV rows, and per model the |errors| of compositing+gather."""
-    header = ["scene", "ranks", "transport", "compression", "occlusion",
-              "measured comp+gather ms", *[f"{m} ms" for m in MODELS],
+def shown_algorithm(measured: dict, sims: list[dict]) -> str:
+    """The algorithm asked for; for the planner also what it chose (measured, and simulated
+    where the simulation chose otherwise: the two plan on different platforms)."""
+    if measured["strategy"] != "auto":
+        return measured["strategy"]
+    chosen = sorted({s["algorithm"] for s in sims} - {measured["algorithm"]})
+    return f"auto ({measured['algorithm']}" + (
+        f"; simulated {', '.join(chosen)})" if chosen else ")")
+
+
+def frame_tables(results: list[tuple[str, dict, dict]], by_algorithm: bool
+                 ) -> tuple[str, list, dict[str, dict[str, list[float]]]]:
+    """The frame table (Markdown), CSV rows, and per algorithm ('' without --algorithms) and
+    model the |errors| of compositing+gather. By algorithm, the table and the CSV rows have an
+    algorithm column after the ranks."""
+    header = ["scene", "ranks", *(["algorithm"] if by_algorithm else []), "transport",
+              "compression", "occlusion", "measured comp+gather ms", *[f"{m} ms" for m in MODELS],
               *[f"{m} error" for m in MODELS], "measured frame ms",
               *[f"{m} frame ms" for m in MODELS], "same bytes"]
-    md, out, errors = [], [], {m: [] for m in MODELS}
+    md, out, errors = [], [], {}
     for name, measured, simulated in results:
         for k in sorted(measured):
             m = measured[k]
             sims = [simulated[model][k] for model in MODELS]
             part = network_part(m)
             errs = [(network_part(s) - part) / part for s in sims]
+            algorithm = k[1] if by_algorithm else ""
             for model, e in zip(MODELS, errs):
-                errors[model].append(abs(e))
+                errors.setdefault(algorithm, {x: [] for x in MODELS})[model].append(abs(e))
             same = all(s["bytes_sent"] == m["bytes_sent"] for s in sims)
-            md.append([name, str(k[0]), k[1], k[2], k[3], ms(part),
+            shown = [shown_algorithm(m, sims)] if by_algorithm else []
+            md.append([name, str(k[0]), *shown, k[2], k[3], k[4], ms(part),
                        *[ms(network_part(s)) for s in sims], *[pct(e) for e in errs],
                        ms(m["frame_time_s"]), *[ms(s["frame_time_s"]) for s in sims],
                        "yes" if same else f"no ({m['bytes_sent']} vs {sims[0]['bytes_sent']})"])
-            out.append(["frame", name, k[0], f"{k[1]}/{k[2]}/{k[3]}", m["bytes_sent"], part,
+            out.append(["frame", name, k[0], *([k[1]] if by_algorithm else []),
+                        f"{k[2]}/{k[3]}/{k[4]}", m["bytes_sent"], part,
                         *[network_part(s) for s in sims], *errs, m["frame_time_s"],
                         *[s["frame_time_s"] for s in sims]])
     return markdown_table(header, md), out, errors
 
 
-def pct(x: Optional[float]) -> str:
-    return "—" if x is None else f"{x * 100:+.1f} %"
-
-
-def ms(x: float) -> str:
-    return f"{x * 1e3:.1f}"
+def ranking_table(results: list[tuple[str, dict, dict]]) -> tuple[str, str]:
+    """Per scene, ranks and configuration the algorithms from fastest to slowest, measured and
+    under each model (compositing + gather, and frame), as a Markdown table, and a line
+    counting where each model has the measured order and the measured fastest. The planner is
+    not ranked (in a simulation it ties with its choice), its measured choice is shown."""
+    groups: dict[tuple, list[tuple[str, dict, list[dict]]]] = {}
+    chose: dict[tuple, str] = {}
+    for name, measured, simulated in results:
+        for k, m in measured.items():
+            config = (name, k[0], f"{k[2]}/{k[3]}/{k[4]}")
+            if k[1] == "auto":
+                chose[config] = m["algorithm"]
+            else:
+                groups.setdefault(config, []).append(
+                    (k[1], m, [simulated[model][k] for model in MODELS]))
+    quantities = [("comp+gather", network_part), ("frame", lambda r: r["frame_time_s"])]
+    md, same_order, same_fastest = [], {m: 0 for m in MODELS}, {m: 0 for m in MODELS}
+    for (name, ranks, config), found in groups.items():
+        for quantity, time in quantities:
+            measured = [a for _, a in sorted((time(m), a) for a, m, _ in found)]
+            cells = []
+            for i, model in enumerate(MODELS):
+                predicted = [a for _, a in sorted((time(sims[i]), a) for a, _, sims in found)]
+                same_order[model] += predicted == measured
+                same_fastest[model] += predicted[0] == measured[0]
+                cells.append("same" if predicted == measured else " < ".join(predicted))
+            md.append([name, str(ranks), config, quantity, " < ".join(measured), *cells,
+                       chose.get((name, ranks, config), "—")])
+    header = ["scene", "ranks", "configuration", "time", "measured, fastest first",
+              *MODELS, "auto chose"]
+    count = len(md)
+    summary = "; ".join(f"{m}: the measured order {same_order[m]} of {count}, the measured "
+                        f"fastest {same_fastest[m]} of {count}" for m in MODELS)
+    return markdown_table(header, md), summary
 
 
 # --- the tool ----------------------------------------------------------------------------------
@@ -284,6 +384,9 @@ def parse(argv: Optional[list[str]]) -> argparse.Namespace:
     ap.add_argument("--timeout", type=int, default=900, help="seconds per mpirun, at most")
     ap.add_argument("--sortlast", default=str(REPO / "build" / "sortlast"))
     ap.add_argument("--mpirun", default="mpirun")
+    ap.add_argument("--algorithms", nargs="+", default=[], metavar="ALGORITHM",
+                    help="run the frames once per compositing algorithm, interleaved frame by "
+                         "frame (e.g. direct-send binary-swap radix-k tree auto)")
     args = ap.parse_args(argv)
     if args.quick:
         args.ranks, args.repeats, args.max_bytes, args.no_pipeline = [2], 1, 1 << 20, True
@@ -301,6 +404,9 @@ def parse(argv: Optional[list[str]]) -> argparse.Namespace:
         ap.error(f"--cost-model: no such file {args.cost_model}")
     if not Path(args.sortlast).is_file():
         ap.error(f"--sortlast: {args.sortlast} does not exist (build the project first)")
+    refused = unknown_algorithms(DIRECT, args.algorithms)
+    if refused:
+        ap.error(refused)
     if (args.out / "gige_check.md").exists():
         ap.error(f"--out: {args.out} already holds a finished check (gige_check.md); "
                  "choose a new directory")
@@ -327,40 +433,54 @@ def main(argv: Optional[list[str]] = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     try:
         platform, samples_file = calibrate(args, out)
+        platforms = {n: scaled_platform(platform, n, out) for n in args.ranks}
+        measured = measure_frames(args, out, platforms)
         results = []
-        for n in args.ranks:
-            p = scaled_platform(platform, n, out)
-            results.append(("direct send", measure_frames(args, out, DIRECT, "direct", n, []),
-                            simulate_frames(args, out, DIRECT, "direct", n, [], p)))
-        if not args.no_pipeline:
-            sets = ["--set", "cluster@placement=one-per-host", "--set", "cluster@cores_per_node=1"]
+        for s in scenes(args):
             for n in args.ranks:
-                p = scaled_platform(platform, n, out)
-                results.append(("pipeline", measure_frames(args, out, PIPELINE, "pipeline", n, sets),
-                                simulate_frames(args, out, PIPELINE, "pipeline", n, sets, p)))
+                for suffix, algorithm in algorithm_runs(args.algorithms):
+                    results.append((s.title, measured[(s.name, n, suffix)], simulate_frames(
+                        args, out, s, n, suffix, algorithm, platforms[n])))
     except Skipped as e:
         print(f"gige_check: skipped, nothing measured: {e}", file=sys.stderr)
         return SKIPPED
     latency, bandwidth = network_link(platform)
     net_md, net_csv = network_tables(read_samples(samples_file), latency, bandwidth)
-    frame_md, frame_csv, errors = frame_tables(results)
-    write_report(args, out, platform, latency, bandwidth, net_md, frame_md, errors,
+    by_algorithm = bool(args.algorithms)
+    frame_md, frame_csv, errors = frame_tables(results, by_algorithm)
+    if by_algorithm:  # the network rows' empty algorithm cell
+        net_csv = [[*r[:3], "", *r[3:]] for r in net_csv]
+    ranking = ranking_table(results) if by_algorithm else None
+    write_report(args, out, platform, latency, bandwidth, net_md, frame_md, errors, ranking,
                  net_csv + frame_csv)
     return 0
 
 
+def error_summary(errors: dict[str, list[float]]) -> tuple[str, str]:
+    """Per model the mean |error| and the rows within ±10 % of a list of |errors|, and the
+    model with the least mean."""
+    mean = {m: sum(e) / len(e) for m, e in errors.items() if e}
+    within = {m: sum(x <= 0.10 for x in e) for m, e in errors.items()}
+    count = len(errors[MODELS[0]])
+    return (", ".join(f"{m}: mean |error| {mean[m] * 100:.1f} %, {within[m]} of {count} "
+                      "within ±10 %" for m in MODELS), min(mean, key=mean.get))
+
+
 def write_report(args, out: Path, platform: Path, latency: float, bandwidth: float,
-                 net_md: list[str], frame_md: str, errors: dict, csv_rows: list) -> None:
-    header = ["table", "pattern_or_scene", "senders_or_ranks", "configuration", "bytes",
+                 net_md: list[str], frame_md: str, errors: dict[str, dict[str, list[float]]],
+                 ranking: Optional[tuple[str, str]], csv_rows: list) -> None:
+    header = ["table", "pattern_or_scene", "senders_or_ranks",
+              *(["algorithm"] if args.algorithms else []), "configuration", "bytes",
               "measured_s", *[f"{m}_s" for m in MODELS], *[f"{m}_rel_error" for m in MODELS],
               "measured_frame_s", *[f"{m}_frame_s" for m in MODELS]]
     write_atomic(out / "gige_check.csv", csv_text(header, csv_rows))
-    mean = {m: sum(e) / len(e) for m, e in errors.items() if e}
-    within = {m: sum(x <= 0.10 for x in e) for m, e in errors.items()}
-    best = min(mean, key=mean.get)
-    count = len(errors[MODELS[0]])
-    summary = ", ".join(f"{m}: mean |error| {mean[m] * 100:.1f} %, {within[m]} of {count} "
-                        "within ±10 %" for m in MODELS)
+    summary, best = error_summary({m: [x for e in errors.values() for x in e[m]]
+                                   for m in MODELS})
+    if args.algorithms:
+        frames = (f"median of {args.repeats} frames, one a round (after a warm-up), the "
+                  "rounds over every rank count and algorithm in turn")
+    else:
+        frames = f"median of {args.repeats} frames"
     md = ["# Emulated Gigabit cluster: measured against LV08, CM02 and exact", "",
           f"MPI over TCP (btl tcp,self) between {', '.join(map(str, args.ranks))} emulated hosts "
           "of this machine (`experiments/netns_cluster.sh`: one network namespace per host, "
@@ -376,12 +496,18 @@ def write_report(args, out: Path, platform: Path, latency: float, bandwidth: flo
           "share rank 0's downlink max-min fairly; an exchange of N members loads every "
           "uplink and downlink with N-1 flows at once (full-duplex links):", "", net_md[1],
           "## Frames: compositing + gather", "",
-          f"`sortlast run --backend mpi`, one rank per emulated host, median of {args.repeats} "
-          "frames; simulated on the measured platform with each host's speed scaled to its "
+          f"`sortlast run --backend mpi`, one rank per emulated host, {frames}; simulated on "
+          "the measured platform with each host's speed scaled to its "
           "share of this machine's cores (`platform-N.xml`). Direct send: "
           "`gige-direct-send.xml` (full-screen rectangles, render of next to nothing); "
           "pipeline: `mpi-check.xml`, one render thread per rank.", "", frame_md,
           f"Compositing + gather, {summary}. Best: **{best}**.", ""]
+    if ranking:
+        per_algorithm = "; ".join(f"{a}: " + error_summary(e)[0] for a, e in errors.items())
+        md += [f"Per algorithm, {per_algorithm}.", "",
+               "## The algorithms from fastest to slowest", "",
+               "Per configuration, by the measured time and by each model's (`same`: the "
+               "measured order).", "", ranking[0], f"{ranking[1]}.", ""]
     write_atomic(out / "gige_check.md", "\n".join(md) + "\n")
     print(f"wrote {out / 'gige_check.md'}", file=sys.stderr)
 

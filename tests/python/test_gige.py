@@ -1,7 +1,8 @@
 """The emulated Gigabit cluster (experiments/netns_cluster.sh), CI-sized: calibrate-network on
 two hosts (three ranks, two on the first), messages up to 1 MiB, a few seconds. Physical bounds
 of the shaped link and the fit's agreement with what was measured, not timings; skipped with
-the script's reason where network namespaces cannot be made (not root, no iproute2)."""
+the script's reason where network namespaces cannot be made (not root, no iproute2). And
+experiments/gige_check.py's --algorithms: its runs and rows per algorithm (--quick)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,8 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 import pytest
+
+from experiments import gige_check
 
 ROOT = Path(__file__).resolve().parents[2]
 BUILD = Path(os.environ.get("SORTLAST_BUILD", ROOT / "build"))
@@ -149,3 +152,51 @@ def test_the_script_refuses_bad_arguments():
     done = subprocess.run([str(CLUSTER), "--hosts", "0", "--", "true"], capture_output=True,
                           text=True, timeout=30)
     assert done.returncode == 2 and "--hosts" in done.stderr
+
+
+def test_gige_check_runs_and_reports_each_algorithm(tmp_path):
+    """--quick with two algorithms: each its own measured and simulated runs (the default's
+    directories not made), rows per algorithm in the CSV and the Markdown, and the algorithm
+    reached the run (binary swap sends each half of the screen once, direct send the whole
+    of it: fewer bytes)."""
+    if os.geteuid() != 0 or shutil.which("ip") is None:
+        pytest.skip("network namespaces need root and iproute2")
+    out = tmp_path / "gige"
+    before = our_namespaces()
+    status = gige_check.main(["--out", str(out), "--quick", "--sortlast", str(BUILD / "sortlast"),
+                              "--algorithms", "direct-send", "binary-swap"])
+    assert our_namespaces() <= before, "netns_cluster.sh left namespaces behind"
+    if status == SKIPPED:
+        pytest.skip("netns_cluster.sh cannot make namespaces here")
+    assert status == 0
+    algorithms = ("direct-send", "binary-swap")
+    for a in algorithms:
+        assert (out / f"measured-direct-2-{a}" / "results.json").exists()
+        for model in gige_check.MODELS:
+            assert (out / f"simulated-direct-2-{a}-{model}" / "results.json").exists()
+    assert not (out / "measured-direct-2").exists()
+    with open(out / "gige_check.csv", newline="", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    frames = [r for r in rows if r["table"] == "frame"]
+    assert sorted((r["algorithm"], r["configuration"]) for r in frames) == sorted(
+        (a, f"{t}/none/off") for a in algorithms for t in ("float32", "rgba8"))
+    assert all(r["algorithm"] == "" for r in rows if r["table"] == "network")
+    sent = {(r["algorithm"], r["configuration"]): int(r["bytes"]) for r in frames}
+    for t in ("float32", "rgba8"):
+        assert sent["binary-swap", f"{t}/none/off"] < sent["direct-send", f"{t}/none/off"]
+    md = (out / "gige_check.md").read_text(encoding="utf-8")
+    assert md.count("| direct send | 2 | binary-swap |") == 2
+    assert md.count("| direct send | 2 | direct-send |") == 2
+    ranking = md.split("## The algorithms from fastest to slowest")[1]
+    assert ranking.count("| direct send | 2 |") == 4  # 2 transports x (comp+gather, frame)
+
+
+def test_gige_check_refuses_an_unknown_algorithm_before_writing(tmp_path, capsys):
+    out = tmp_path / "gige"
+    with pytest.raises(SystemExit) as refused:
+        gige_check.main(["--out", str(out), "--quick", "--sortlast", str(BUILD / "sortlast"),
+                         "--algorithms", "direct-send", "binary-sawp"])
+    assert refused.value.code == 2
+    named = [line for line in capsys.readouterr().err.splitlines() if "'binary-sawp'" in line]
+    assert named and "error: --algorithms:" in named[0], named
+    assert not out.exists()
