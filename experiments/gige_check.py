@@ -50,8 +50,8 @@ from pathlib import Path
 from typing import NamedTuple, Optional
 from xml.etree import ElementTree as ET
 
-from experiments.reportlib import (algorithm_runs, csv_text, markdown_table, ms, pct, pooled,
-                                   unknown_algorithms, with_strategy, write_atomic)
+from experiments.reportlib import (algorithm_name, algorithm_runs, csv_text, markdown_table, ms,
+                                   pct, pooled, unknown_algorithms, with_strategy, write_atomic)
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -308,7 +308,7 @@ def frame_tables(results: list[tuple[str, dict, dict]], by_algorithm: bool
             sims = [simulated[model][k] for model in MODELS]
             part = network_part(m)
             errs = [(network_part(s) - part) / part for s in sims]
-            algorithm = k[1] if by_algorithm else ""
+            algorithm = algorithm_name(k[1]) if by_algorithm else ""
             for model, e in zip(MODELS, errs):
                 errors.setdefault(algorithm, {x: [] for x in MODELS})[model].append(abs(e))
             same = all(s["bytes_sent"] == m["bytes_sent"] for s in sims)

@@ -45,8 +45,8 @@ from typing import Optional
 from xml.etree import ElementTree as ET
 
 import sortlast
-from experiments.reportlib import (algorithm_runs, csv_text, markdown_table, ms, pct, pooled,
-                                   unknown_algorithms, with_strategy, write_atomic)
+from experiments.reportlib import (algorithm_name, algorithm_runs, csv_text, markdown_table, ms,
+                                   pct, pooled, unknown_algorithms, with_strategy, write_atomic)
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -212,8 +212,8 @@ def within_bound(csv_rows: list[list]) -> tuple[int, int, int, int]:
 
 def per_algorithm(csv_rows: list[list]) -> str:
     """'' for one algorithm; else, per algorithm, medians and fastest frames within ±10 %."""
-    def name(row: list) -> str:  # radix-k's rows are one algorithm, whatever its factors
-        return str(row[1]).split(" ")[0]
+    def name(row: list) -> str:
+        return algorithm_name(str(row[1]))
 
     algorithms = list(dict.fromkeys(name(r) for r in csv_rows))
     if len(algorithms) < 2:

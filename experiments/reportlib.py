@@ -70,6 +70,12 @@ def with_strategy(rows: list[dict]) -> list[dict]:
     return rows
 
 
+def algorithm_name(strategy: str) -> str:
+    """The algorithm of a row's strategy: radix-k's rows are one algorithm, whatever their
+    factors ("radix-k 2x2")."""
+    return strategy.split(" ")[0]
+
+
 def algorithm_runs(algorithms: list[str]) -> list[tuple[str, list[str]]]:
     """(directory suffix, --set arguments) per run of one configuration: one per algorithm, or
     for none one run of the experiment's own algorithms (no suffix: the directories of a check

@@ -200,3 +200,36 @@ def test_gige_check_refuses_an_unknown_algorithm_before_writing(tmp_path, capsys
     named = [line for line in capsys.readouterr().err.splitlines() if "'binary-sawp'" in line]
     assert named and "error: --algorithms:" in named[0], named
     assert not out.exists()
+
+
+def test_gige_check_groups_radix_k_and_ranks_without_the_planner():
+    """The report's arithmetic on made-up rows: radix-k's factorizations are one algorithm in
+    the per-algorithm errors; the ranking leaves out the planner (which ties with its choice in
+    a simulation), shows its choice, and counts where a model has the measured order."""
+    def row(strategy: str, part: float, frame: float, algorithm: str = "") -> dict:
+        return {"nodes": 4, "strategy": strategy, "algorithm": algorithm or strategy,
+                "transport": "float32", "compression": "none", "occlusion": "off",
+                "compositing_s": part, "gather_s": 0.0, "frame_time_s": frame,
+                "bytes_sent": 1}
+
+    measured = [row("radix-k 2x2", 0.10, 0.30), row("radix-k 4", 0.20, 0.40),
+                row("auto", 0.15, 0.35, "radix-k 4")]
+    simulated = [row("radix-k 2x2", 0.12, 0.31), row("radix-k 4", 0.08, 0.41),
+                 row("auto", 0.08, 0.41, "radix-k 4")]
+    results = [("direct send", {gige_check.key(r): r for r in measured[i:i + 1]},
+                {m: {gige_check.key(r): r for r in simulated[i:i + 1]} for m in gige_check.MODELS})
+               for i in range(3)]
+    md, rows, errors = gige_check.frame_tables(results, True)
+    assert list(errors) == ["radix-k", "auto"]
+    assert errors["radix-k"]["exact"] == pytest.approx([0.2, 0.6])
+    assert [r[3] for r in rows] == ["radix-k 2x2", "radix-k 4", "auto"]
+    assert "| auto (radix-k 4) |" in md
+    table, summary = gige_check.ranking_table(results)
+    lines = [line for line in table.splitlines() if line.startswith("| direct send")]
+    assert lines == [
+        "| direct send | 4 | float32/none/off | comp+gather | radix-k 2x2 < radix-k 4 | "
+        "radix-k 4 < radix-k 2x2 | radix-k 4 < radix-k 2x2 | radix-k 4 < radix-k 2x2 | "
+        "radix-k 4 |",
+        "| direct send | 4 | float32/none/off | frame | radix-k 2x2 < radix-k 4 | same | same | "
+        "same | radix-k 4 |"]
+    assert summary.endswith("exact: the measured order 1 of 2, the measured fastest 1 of 2")
