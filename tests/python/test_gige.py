@@ -1,7 +1,8 @@
 """The emulated Gigabit cluster (experiments/netns_cluster.sh), CI-sized: calibrate-network on
 two hosts (three ranks, two on the first), messages up to 1 MiB, a few seconds. Physical bounds
 of the shaped link and the fit's agreement with what was measured, not timings; skipped with
-the script's reason where network namespaces cannot be made (not root, no iproute2)."""
+the script's reason where network namespaces cannot be made (not root, no iproute2). And
+experiments/gige_check.py's --algorithms: its runs and rows per algorithm (--quick)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,8 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 import pytest
+
+from experiments import gige_check
 
 ROOT = Path(__file__).resolve().parents[2]
 BUILD = Path(os.environ.get("SORTLAST_BUILD", ROOT / "build"))
@@ -149,3 +152,84 @@ def test_the_script_refuses_bad_arguments():
     done = subprocess.run([str(CLUSTER), "--hosts", "0", "--", "true"], capture_output=True,
                           text=True, timeout=30)
     assert done.returncode == 2 and "--hosts" in done.stderr
+
+
+def test_gige_check_runs_and_reports_each_algorithm(tmp_path):
+    """--quick with two algorithms: each its own measured and simulated runs (the default's
+    directories not made), rows per algorithm in the CSV and the Markdown, and the algorithm
+    reached the run (binary swap sends each half of the screen once, direct send the whole
+    of it: fewer bytes)."""
+    if os.geteuid() != 0 or shutil.which("ip") is None:
+        pytest.skip("network namespaces need root and iproute2")
+    out = tmp_path / "gige"
+    before = our_namespaces()
+    status = gige_check.main(["--out", str(out), "--quick", "--sortlast", str(BUILD / "sortlast"),
+                              "--algorithms", "direct-send", "binary-swap"])
+    assert our_namespaces() <= before, "netns_cluster.sh left namespaces behind"
+    if status == SKIPPED:
+        pytest.skip("netns_cluster.sh cannot make namespaces here")
+    assert status == 0
+    algorithms = ("direct-send", "binary-swap")
+    for a in algorithms:
+        assert (out / f"measured-direct-2-{a}" / "results.json").exists()
+        for model in gige_check.MODELS:
+            assert (out / f"simulated-direct-2-{a}-{model}" / "results.json").exists()
+    assert not (out / "measured-direct-2").exists()
+    with open(out / "gige_check.csv", newline="", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    frames = [r for r in rows if r["table"] == "frame"]
+    assert sorted((r["algorithm"], r["configuration"]) for r in frames) == sorted(
+        (a, f"{t}/none/off") for a in algorithms for t in ("float32", "rgba8"))
+    assert all(r["algorithm"] == "" for r in rows if r["table"] == "network")
+    sent = {(r["algorithm"], r["configuration"]): int(r["bytes"]) for r in frames}
+    for t in ("float32", "rgba8"):
+        assert sent["binary-swap", f"{t}/none/off"] < sent["direct-send", f"{t}/none/off"]
+    md = (out / "gige_check.md").read_text(encoding="utf-8")
+    assert md.count("| direct send | 2 | binary-swap |") == 2
+    assert md.count("| direct send | 2 | direct-send |") == 2
+    ranking = md.split("## The algorithms from fastest to slowest")[1]
+    assert ranking.count("| direct send | 2 |") == 4  # 2 transports x (comp+gather, frame)
+
+
+def test_gige_check_refuses_an_unknown_algorithm_before_writing(tmp_path, capsys):
+    out = tmp_path / "gige"
+    with pytest.raises(SystemExit) as refused:
+        gige_check.main(["--out", str(out), "--quick", "--sortlast", str(BUILD / "sortlast"),
+                         "--algorithms", "direct-send", "binary-sawp"])
+    assert refused.value.code == 2
+    named = [line for line in capsys.readouterr().err.splitlines() if "'binary-sawp'" in line]
+    assert named and "error: --algorithms:" in named[0], named
+    assert not out.exists()
+
+
+def test_gige_check_groups_radix_k_and_ranks_without_the_planner():
+    """The report's arithmetic on made-up rows: radix-k's factorizations are one algorithm in
+    the per-algorithm errors; the ranking leaves out the planner (which ties with its choice in
+    a simulation), shows its choice, and counts where a model has the measured order."""
+    def row(strategy: str, part: float, frame: float, algorithm: str = "") -> dict:
+        return {"nodes": 4, "strategy": strategy, "algorithm": algorithm or strategy,
+                "transport": "float32", "compression": "none", "occlusion": "off",
+                "compositing_s": part, "gather_s": 0.0, "frame_time_s": frame,
+                "bytes_sent": 1}
+
+    measured = [row("radix-k 2x2", 0.10, 0.30), row("radix-k 4", 0.20, 0.40),
+                row("auto", 0.15, 0.35, "radix-k 4")]
+    simulated = [row("radix-k 2x2", 0.12, 0.31), row("radix-k 4", 0.08, 0.41),
+                 row("auto", 0.08, 0.41, "radix-k 4")]
+    results = [("direct send", {gige_check.key(r): r for r in measured[i:i + 1]},
+                {m: {gige_check.key(r): r for r in simulated[i:i + 1]} for m in gige_check.MODELS})
+               for i in range(3)]
+    md, rows, errors = gige_check.frame_tables(results, True)
+    assert list(errors) == ["radix-k", "auto"]
+    assert errors["radix-k"]["exact"] == pytest.approx([0.2, 0.6])
+    assert [r[3] for r in rows] == ["radix-k 2x2", "radix-k 4", "auto"]
+    assert "| auto (radix-k 4) |" in md
+    table, summary = gige_check.ranking_table(results)
+    lines = [line for line in table.splitlines() if line.startswith("| direct send")]
+    assert lines == [
+        "| direct send | 4 | float32/none/off | comp+gather | radix-k 2x2 < radix-k 4 | "
+        "radix-k 4 < radix-k 2x2 | radix-k 4 < radix-k 2x2 | radix-k 4 < radix-k 2x2 | "
+        "radix-k 4 |",
+        "| direct send | 4 | float32/none/off | frame | radix-k 2x2 < radix-k 4 | same | same | "
+        "same | radix-k 4 |"]
+    assert summary.endswith("exact: the measured order 1 of 2, the measured fastest 1 of 2")
