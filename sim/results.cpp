@@ -92,6 +92,10 @@ const std::vector<Column>& simulated_columns() {
        [](const ResultRow& r) { return Cell(r.occlusion_span_pixels_applied); }},
       {"occlusion_span_pixels_forwarded",
        [](const ResultRow& r) { return Cell(r.occlusion_span_pixels_forwarded); }},
+      {"occlusion_dark_span_pixels",
+       [](const ResultRow& r) { return Cell(r.occlusion_dark_span_pixels); }},
+      {"occlusion_dark_span_pixels_applied",
+       [](const ResultRow& r) { return Cell(r.occlusion_dark_span_pixels_applied); }},
       {"planner", [](const ResultRow& r) { return Cell(r.planner); }},
       {"planner_predicted_s", [](const ResultRow& r) { return Cell(r.planner_predicted_s); }},
       {"planner_candidates", [](const ResultRow& r) { return Cell(r.planner_candidates); }},
@@ -247,7 +251,10 @@ nlohmann::json work_to_json(const WorkCounters& w) {
 
 WorkCounters work_from_json(const nlohmann::json& j) {
   WorkCounters w;
-  for (const WorkCounterField& f : work_counter_fields()) w.*f.member = j.at(f.name);
+  for (const WorkCounterField& f : work_counter_fields())
+    // Rows written before the level of detail have no rays_coarse (none was coarse).
+    w.*f.member = f.member == &WorkCounters::rays_coarse ? j.value(f.name, uint64_t(0))
+                                                         : j.at(f.name).get<uint64_t>();
   return w;
 }
 
@@ -537,6 +544,8 @@ std::string row_to_json_text(const ResultRow& r) {
       {"occlusion_span_messages", r.occlusion_span_messages},
       {"occlusion_span_pixels_applied", r.occlusion_span_pixels_applied},
       {"occlusion_span_pixels_forwarded", r.occlusion_span_pixels_forwarded},
+      {"occlusion_dark_span_pixels", r.occlusion_dark_span_pixels},
+      {"occlusion_dark_span_pixels_applied", r.occlusion_dark_span_pixels_applied},
       {"planner", r.planner},
       {"planner_predicted_s", r.planner_predicted_s},
       {"planner_candidates", r.planner_candidates}, {"work", work_to_json(r.work)},
@@ -588,6 +597,9 @@ ResultRow row_from_json_text(const std::string& text) {
     r.occlusion_span_messages = j.value("occlusion_span_messages", uint64_t(0));
     r.occlusion_span_pixels_applied = j.value("occlusion_span_pixels_applied", uint64_t(0));
     r.occlusion_span_pixels_forwarded = j.value("occlusion_span_pixels_forwarded", uint64_t(0));
+    r.occlusion_dark_span_pixels = j.value("occlusion_dark_span_pixels", uint64_t(0));
+    r.occlusion_dark_span_pixels_applied =
+        j.value("occlusion_dark_span_pixels_applied", uint64_t(0));
     r.planner = j.value("planner", std::string());  // older rows have none
     r.planner_predicted_s = j.value("planner_predicted_s", 0.0);
     r.planner_candidates = j.value("planner_candidates", std::string());

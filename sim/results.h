@@ -73,6 +73,8 @@ struct ResultRow {
   uint64_t occlusion_span_pixels = 0, occlusion_span_bytes = 0;
   uint64_t occlusion_span_messages = 0, occlusion_span_pixels_applied = 0;
   uint64_t occlusion_span_pixels_forwarded = 0;
+  // Dark spans (render@lod): pixels sent, and flags they set in receivers still rendering.
+  uint64_t occlusion_dark_span_pixels = 0, occlusion_dark_span_pixels_applied = 0;
   WorkCounters work;  // summed over nodes
   // Host.
   double host_wall_s = 0;

@@ -67,8 +67,9 @@ struct NodeState {
   // Made by start_frame: creating them may switch actors, which Simulation::frame must not do.
   s4u::MutexPtr blend_lock, signal_lock;
   s4u::ConditionVariablePtr signal;
-  int64_t new_opaque = 0;  // pixels made opaque since the comm actor last took the count
+  int64_t new_opaque = 0;  // pixels made opaque (or dark) since the comm actor last took the count
   RowMask new_opaque_rows;  // and the rows of `shared` that hold them
+  PixelFlags dark;  // over `shared` with the level of detail on: pixels dark in front
   bool render_done = false;
   std::unique_ptr<SimGridCommunicator> comm;
   std::unique_ptr<NodeCompositing> compositing;  // this node's part, posted for at frame start
@@ -92,6 +93,7 @@ struct Frame {
   DirectSendPlan plan;
   std::vector<NodeState> nodes;
   float opaque_t = -1;
+  float dark_t = -1;  // the level of detail's bound, -1 when it is off
   bool keep_images = false;  // the last frame's images are the simulation's output
   double last_tile = 0, frame_end = 0;
   FrameTimeline timeline;  // every actor's phases in this frame (sim/timeline.h)
@@ -145,6 +147,7 @@ Frame& Simulation::frame(int f) {
   // skip/termination settings decide it for one node.
   if (config.occlusion.enabled) fr->ctx.params.skip_opaque = true;
   fr->opaque_t = fr->ctx.params.opaque_transmittance();
+  fr->dark_t = fr->ctx.params.lod_transmittance();
   const BrickedVolume& volume = renderer.volume();
   fr->plan = make_direct_send_plan(decomposition, fr->camera, volume.info().spacing, fr->opaque_t);
   fr->keep_images = f + 1 == frame_count();
@@ -167,15 +170,21 @@ Frame& Simulation::frame(int f) {
     node.finished.resize(node.bricks.size());
     node.shared = TileImage(fr->plan.bounding[size_t(i)]);
     node.new_opaque_rows = RowMask(node.shared.rect().y0, node.shared.rect().y1);
+    if (fr->dark_t >= 0) node.dark = PixelFlags(node.shared.rect());
     for (const Rect& r : node.footprints) SL_CHECK(node.shared.rect().intersect(r) == r);
     node.comm = std::make_unique<SimGridCommunicator>(f, i, n + 1, cost, queues.get());
     if (exchange_spans)
-      node.spans =
-          std::make_unique<SpanExchange>(fr->plan, i, config.occlusion.propagation);
+      node.spans = std::make_unique<SpanExchange>(fr->plan, i, config.occlusion.propagation,
+                                                  fr->dark_t);
     node.render_actors_running = config.cluster.cores_per_node;
   }
   frames[size_t(f)] = std::move(fr);
   return *frames[size_t(f)];
+}
+
+// The node's dark flags for its render actors, null with the level of detail off.
+const PixelFlags* dark_of(const Frame& f, const NodeState& node) {
+  return f.dark_t >= 0 ? &node.dark : nullptr;
 }
 
 // Under the node's blend lock, as the kernel's render threads do: blends every brick that may be
@@ -184,8 +193,8 @@ void blend_ready(Simulation& s, Frame& f, NodeState& node, size_t position) {
   std::unique_lock lock(*node.blend_lock);
   for (size_t ready : node.scheduler->complete(position)) {
     const TileImage& tile = node.finished[ready];
-    const BlendResult blended = blend_into_shared(node.shared, tile, f.opaque_t);
-    const int64_t opaque = blended.newly_opaque;
+    const BlendResult blended = blend_into_shared(node.shared, tile, f.opaque_t, f.dark_t);
+    const int64_t opaque = blended.newly_opaque, dark = blended.newly_dark;
     node.new_opaque_rows.mark(blended.opaque);
     WorkCounters blend_work;
     blend_work.pixels_blended = uint64_t(tile.rect().area());
@@ -193,9 +202,9 @@ void blend_ready(Simulation& s, Frame& f, NodeState& node, size_t position) {
     node.work += blend_work;
     node.finished[ready] = TileImage();
     ++node.blended;
-    if (opaque > 0) {
-      node.opaque_events.emplace_back(s4u::Engine::get_clock(), opaque);
-      node.new_opaque += opaque;
+    if (opaque > 0) node.opaque_events.emplace_back(s4u::Engine::get_clock(), opaque);
+    if (opaque + dark > 0) {
+      node.new_opaque += opaque + dark;
       node.signal->notify_all();
     }
   }
@@ -220,12 +229,12 @@ void render_actor(Simulation& s, Frame& f, NodeState& node, int core) {
       for (int y = r.y0; y < r.y1; y += s.config.occlusion.band_rows) {
         WorkCounters band;
         render_brick_rows(f.ctx, brick, &node.shared, y, y + s.config.occlusion.band_rows, image,
-                          band);
+                          band, dark_of(f, node));
         execute_ops(s.cost.render_ops(band));
         brick_work += band;
       }
     } else {
-      image = render_brick(f.ctx, brick, &node.shared, brick_work);
+      image = render_brick(f.ctx, brick, &node.shared, brick_work, dark_of(f, node));
       execute_ops(s.cost.render_ops(brick_work));
     }
     node.work += brick_work;
@@ -269,6 +278,7 @@ class SimulatedRenderProgress final : public RenderProgress {
     std::unique_lock lock(*node_.blend_lock);
     f();
   }
+  PixelFlags* dark_flags() override { return node_.dark.rect().empty() ? nullptr : &node_.dark; }
 
  private:
   NodeState& node_;
@@ -489,6 +499,8 @@ ResultRow summarize(const Simulation& s, const CriticalPath& path) {
       row.occlusion_span_messages += node.span_counts.messages_sent;
       row.occlusion_span_pixels_applied += node.span_counts.span_pixels_applied;
       row.occlusion_span_pixels_forwarded += node.span_counts.span_pixels_forwarded;
+      row.occlusion_dark_span_pixels += node.span_counts.dark_span_pixels_sent;
+      row.occlusion_dark_span_pixels_applied += node.span_counts.dark_span_pixels_applied;
       row.work += node.work;
     }
     latency_sum += fr->frame_end - frame_start(*fr);
@@ -574,7 +586,10 @@ void apply_fidelity(Simulation& s, s4u::Host& master) {
   if (s.exchange_spans && choices.skip_unneeded_spans) {
     RenderParams params = s.renderer.options().params;
     params.skip_opaque = true;  // as every frame's (Simulation::frame)
-    s.exchange_spans = opacity_bound(s.renderer).may_become_opaque(params.opaque_transmittance());
+    // With the level of detail, dark pixels are reported too.
+    s.exchange_spans = opacity_bound(s.renderer)
+                           .may_become_opaque(std::max(params.opaque_transmittance(),
+                                                       params.lod_transmittance()));
   }
   const int n = s.config.cluster.nodes;
   if (choices.aggregate_flows_from_nodes == 0 || n < choices.aggregate_flows_from_nodes) return;

@@ -25,7 +25,8 @@ void exchange_while_rendering(RenderProgress& job, Communicator& comm, SpanExcha
     comm.work(ProtocolWork::Polls, 1);
     const double t0 = clock();
     job.locked([&] {
-      while (std::optional<Message> m = comm.try_receive(kSpanTag)) spans.take(comm, *m, &shared);
+      while (std::optional<Message> m = comm.try_receive(kSpanTag))
+        spans.take(comm, *m, &shared, job.dark_flags());
     });
     if (tells) opaque += job.take_new_opaque(rows);
     if (opaque >= settings.threshold) {
@@ -58,7 +59,8 @@ NodeFrameResult run_node_frame(Communicator& comm, const FrameContext& ctx,
   const std::unique_ptr<NodeCompositing> compositing = strategy.begin_node(comm, plan, options);
   if (node == options.master) strategy.begin_master(comm, plan, options);
   std::optional<SpanExchange> spans;
-  if (settings.occlusion) spans.emplace(plan, node, settings.propagation);
+  if (settings.occlusion)
+    spans.emplace(plan, node, settings.propagation, ctx.params.lod_transmittance());
   {
     NodeRenderJob job(ctx, bricks, shared, settings.threads, settings.schedule,
                       bounding_behind(plan, node));

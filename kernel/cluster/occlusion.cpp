@@ -12,8 +12,8 @@ namespace sortlast {
 static_assert(std::endian::native == std::endian::little, "wire format assumes little endian");
 static_assert(sizeof(Span) == kSpanBytes, "Span must be three packed int32");
 
-OcclusionTracker::OcclusionTracker(const Rect& bounding, const Rect& known)
-    : rect_(bounding), known_(known), reported_(size_t(known.area()), 0) {
+OcclusionTracker::OcclusionTracker(const Rect& bounding, const Rect& known, float dark_t)
+    : rect_(bounding), known_(known), dark_t_(dark_t), reported_(size_t(known.area()), 0) {
   SL_CHECK(known.intersect(bounding) == bounding);
 }
 
@@ -47,8 +47,9 @@ void OcclusionTracker::scan_row(const TileImage& shared, int y, int x0, int x1,
     bool fresh = false;
     if (i < w && !reported[i]) {
       // Render threads store T with relaxed atomics; read it the same way.
-      fresh = std::atomic_ref<float>(const_cast<float&>(row[i].t))
-                  .load(std::memory_order_relaxed) == 0.0f;
+      const float t =
+          std::atomic_ref<float>(const_cast<float&>(row[i].t)).load(std::memory_order_relaxed);
+      fresh = dark_t_ < 0 ? t == 0.0f : t > 0.0f && t <= dark_t_;
     }
     if (fresh) {
       reported[i] = 1;
@@ -95,6 +96,12 @@ int64_t apply_spans(TileImage& image, const std::vector<Span>& spans) {
   return written;
 }
 
+int64_t apply_dark_spans(PixelFlags& dark, const std::vector<Span>& spans) {
+  int64_t fresh = 0;
+  for (const Span& s : spans) fresh += dark.set(s.y, s.x, s.x + s.length);
+  return fresh;
+}
+
 std::vector<Span> spans_for(const std::vector<Span>& spans, const Rect& receiver) {
   std::vector<Span> out;
   for (const Span& s : spans) {
@@ -112,18 +119,34 @@ int64_t span_pixels(const std::vector<Span>& spans) {
   return n;
 }
 
-std::vector<std::byte> encode_spans(const std::vector<Span>& spans) {
-  std::vector<std::byte> out(span_bytes(spans));
-  if (!spans.empty()) std::memcpy(out.data(), spans.data(), out.size());
+std::vector<std::byte> encode_spans(const std::vector<Span>& spans,
+                                    const std::vector<Span>& dark) {
+  std::vector<Span> all(spans);
+  for (const Span& s : dark) all.push_back({s.y, s.x, -s.length});
+  std::vector<std::byte> out(span_bytes(all));
+  if (!all.empty()) std::memcpy(out.data(), all.data(), out.size());
+  return out;
+}
+
+SpanLists decode_span_lists(std::span<const std::byte> bytes) {
+  SL_CHECK_EQ(bytes.size() % kSpanBytes, size_t(0));
+  std::vector<Span> all(bytes.size() / kSpanBytes);
+  if (!all.empty()) std::memcpy(all.data(), bytes.data(), bytes.size());
+  SpanLists out;
+  for (const Span& s : all) {
+    SL_CHECK_NE(s.length, 0);
+    if (s.length > 0)
+      out.opaque.push_back(s);
+    else
+      out.dark.push_back({s.y, s.x, -s.length});
+  }
   return out;
 }
 
 std::vector<Span> decode_spans(std::span<const std::byte> bytes) {
-  SL_CHECK_EQ(bytes.size() % kSpanBytes, size_t(0));
-  std::vector<Span> out(bytes.size() / kSpanBytes);
-  if (!out.empty()) std::memcpy(out.data(), bytes.data(), bytes.size());
-  for (const Span& s : out) SL_CHECK_GE(s.length, 1);
-  return out;
+  SpanLists lists = decode_span_lists(bytes);
+  SL_CHECK(lists.dark.empty());
+  return std::move(lists.opaque);
 }
 
 }  // namespace sortlast

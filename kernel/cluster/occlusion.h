@@ -8,8 +8,14 @@
 // exactly when composited (T_dst * C_src == 0, T_dst * T_src == 0). Writing T = 0 early in the
 // node behind therefore changes its rendering work but not the composited frame, bit for bit.
 //
+// Dark spans (level of detail, docs/numerics.md "Level of detail"): with render@lod on, a node
+// also reports the pixels whose transmittance fell to the level's bound (0 < T <= bound); a
+// receiver flags them (PixelFlags) instead of writing T, and its rays there march coarse from
+// their start. Its image changes within the level's bound, as a pixel's transmittance in front
+// of a receiver is at most that of any one node in front.
+//
 // Wire format of a span list: 12 bytes per span (row y, first x, length; little-endian int32),
-// no header (the transport knows the sender and the size).
+// no header (the transport knows the sender and the size); a dark span has its length negated.
 #pragma once
 
 #include <cstddef>
@@ -38,12 +44,13 @@ inline constexpr size_t kSpanBytes = 12;
 class OcclusionTracker {
  public:
   explicit OcclusionTracker(const Rect& bounding) : OcclusionTracker(bounding, bounding) {}
-  OcclusionTracker(const Rect& bounding, const Rect& known);
+  // `dark_t` >= 0: a tracker of dark pixels (0 < T <= dark_t) instead of opaque ones.
+  OcclusionTracker(const Rect& bounding, const Rect& known, float dark_t = -1.0f);
 
   const Rect& rect() const { return rect_; }
   const Rect& known_rect() const { return known_; }
-  // Pixels with T == 0 not reported before, as maximal horizontal runs of such pixels, row by
-  // row, left to right; marks them reported.
+  // Pixels with T == 0 (a dark tracker: 0 < T <= dark_t) not reported before, as maximal
+  // horizontal runs of such pixels, row by row, left to right; marks them reported.
   std::vector<Span> scan(const TileImage& shared);
   // The same, reading only the marked columns of the rows in `rows`: where pixels became opaque
   // since the last scan (RenderProgress::take_new_opaque), so a scan costs those pixels, not the
@@ -63,6 +70,7 @@ class OcclusionTracker {
 
  private:
   Rect rect_, known_;
+  float dark_t_;
   // Row y's columns [x0, x1), inside rect_.
   void scan_row(const TileImage& shared, int y, int x0, int x1, std::vector<Span>& out);
   uint8_t* mask(int x, int y) {
@@ -78,6 +86,8 @@ class OcclusionTracker {
 // Call it under the node's blend lock when threads may be blending (blend_into_shared reads and
 // rewrites T): a store between that read and write would be lost, which costs work, never image.
 int64_t apply_spans(TileImage& image, const std::vector<Span>& spans);
+// Sets the flags of the span pixels (clipped to the flags' rect); returns those newly set.
+int64_t apply_dark_spans(PixelFlags& dark, const std::vector<Span>& spans);
 
 // The spans clipped to a receiver's bounding rect (only those pixels are sent); empty spans
 // dropped, order kept.
@@ -86,8 +96,15 @@ std::vector<Span> spans_for(const std::vector<Span>& spans, const Rect& receiver
 int64_t span_pixels(const std::vector<Span>& spans);
 inline size_t span_bytes(const std::vector<Span>& spans) { return spans.size() * kSpanBytes; }
 
-std::vector<std::byte> encode_spans(const std::vector<Span>& spans);
-// InternalError if the size is not a multiple of 12 or a span is malformed.
+// `dark` after `spans`, each with its length negated.
+std::vector<std::byte> encode_spans(const std::vector<Span>& spans,
+                                    const std::vector<Span>& dark = {});
+// InternalError if the size is not a multiple of 12, a span is malformed, or it holds dark spans.
 std::vector<Span> decode_spans(std::span<const std::byte> bytes);
+struct SpanLists {
+  std::vector<Span> opaque, dark;
+};
+// Both kinds (InternalError as decode_spans, but for dark spans).
+SpanLists decode_span_lists(std::span<const std::byte> bytes);
 
 }  // namespace sortlast

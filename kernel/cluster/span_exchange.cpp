@@ -49,14 +49,16 @@ std::vector<int> propagation_targets(SpanPropagation p, int rank, int nodes) {
 
 namespace {
 
-// Encodes `spans` (not empty) and sends them to `target` as one span message, counted.
+// Encodes `spans` and `dark` (not both empty) and sends them to `target` as one span message,
+// counted.
 void send_span_message(Communicator& comm, int target, const std::vector<Span>& spans,
-                       SpanCounters& counters) {
-  std::vector<std::byte> bytes = encode_spans(spans);
+                       SpanCounters& counters, const std::vector<Span>& dark = {}) {
+  std::vector<std::byte> bytes = encode_spans(spans, dark);
   comm.work(ProtocolWork::EncodedBytes, double(bytes.size()));
   ++counters.messages_sent;
-  counters.spans_sent += spans.size();
+  counters.spans_sent += spans.size() + dark.size();
   counters.span_pixels_sent += uint64_t(span_pixels(spans));
+  counters.dark_span_pixels_sent += uint64_t(span_pixels(dark));
   counters.bytes_sent += bytes.size();
   comm.send(target, kSpanTag, std::move(bytes));
 }
@@ -77,12 +79,18 @@ void send_spans(Communicator& comm, const DirectSendPlan& plan, const std::vecto
 namespace {
 
 int64_t apply_span_message(Communicator& comm, const Message& m, TileImage& shared,
-                           OcclusionTracker* tracker, SpanCounters& counters) {
-  const std::vector<Span> spans = decode_spans(m.payload);
-  const int64_t n = apply_spans(shared, spans);
-  comm.work(ProtocolWork::AppliedSpanPixels, double(n));
+                           OcclusionTracker* tracker, SpanCounters& counters,
+                           PixelFlags* dark = nullptr) {
+  const SpanLists spans = decode_span_lists(m.payload);
+  const int64_t n = apply_spans(shared, spans.opaque);
+  int64_t flagged = 0;
+  if (dark) {
+    flagged = apply_dark_spans(*dark, spans.dark);
+    counters.dark_span_pixels_applied += uint64_t(flagged);
+  }
+  comm.work(ProtocolWork::AppliedSpanPixels, double(n + flagged));
   counters.span_pixels_applied += uint64_t(n);
-  if (tracker) tracker->mark_known(spans);
+  if (tracker) tracker->mark_known(spans.opaque);
   return n;
 }
 
@@ -144,7 +152,8 @@ OcclusionTracker make_tracker(const DirectSendPlan& plan, int node, SpanPropagat
 
 }  // namespace
 
-SpanExchange::SpanExchange(const DirectSendPlan& plan, int node, SpanPropagation propagation)
+SpanExchange::SpanExchange(const DirectSendPlan& plan, int node, SpanPropagation propagation,
+                           float dark_t)
     : plan_(plan),
       node_(node),
       propagation_(propagation),
@@ -152,6 +161,10 @@ SpanExchange::SpanExchange(const DirectSendPlan& plan, int node, SpanPropagation
       senders_(count_senders(plan, node, propagation)),
       fronts_left_(senders_),
       tracker_(make_tracker(plan, node, propagation)) {
+  if (!relays() && dark_t >= 0) {
+    const Rect& own = plan.bounding.at(size_t(node));
+    dark_tracker_.emplace(own, own, dark_t);
+  }
   if (!relays()) {  // the nodes behind whose rects meet this one's, each with its own rect
     direct_targets_ = count_overlapping(plan, node, size_t(rank_) + 1, plan.order.size());
     return;
@@ -181,15 +194,17 @@ void SpanExchange::each_target(F&& f) const {
   }
 }
 
-void SpanExchange::send(Communicator& comm, const std::vector<Span>& own) {
+void SpanExchange::send(Communicator& comm, const std::vector<Span>& own,
+                        const std::vector<Span>& dark) {
   each_target([&](int target, const Rect& reach) {
     std::vector<Span> mine = spans_for(own, reach);
     const std::vector<Span> passed = spans_for(pending_, reach);
-    if (mine.empty() && passed.empty()) return;  // its footprint misses every span
+    const std::vector<Span> dim = spans_for(dark, reach);
+    if (mine.empty() && passed.empty() && dim.empty()) return;  // it misses every span
     mine.insert(mine.end(), passed.begin(), passed.end());
     counters_.spans_forwarded += passed.size();
     counters_.span_pixels_forwarded += uint64_t(span_pixels(passed));
-    send_span_message(comm, target, mine, counters_);
+    send_span_message(comm, target, mine, counters_, dim);
   });
   pending_.clear();
 }
@@ -198,10 +213,17 @@ void SpanExchange::scan_and_send(Communicator& comm, const TileImage& shared,
                                  const RowMask& rows) {
   SL_CHECK(!finished_);
   if (!has_nodes_behind()) return;
-  const int64_t scanned = tracker_.pixels_scanned();
+  int64_t scanned = tracker_.pixels_scanned();
   const std::vector<Span> spans = tracker_.scan(shared, rows);
-  comm.work(ProtocolWork::ScannedPixels, double(tracker_.pixels_scanned() - scanned));
-  send(comm, spans);
+  scanned = tracker_.pixels_scanned() - scanned;
+  std::vector<Span> dark;
+  if (dark_tracker_) {
+    const int64_t before = dark_tracker_->pixels_scanned();
+    dark = dark_tracker_->scan(shared, rows);
+    scanned += dark_tracker_->pixels_scanned() - before;
+  }
+  comm.work(ProtocolWork::ScannedPixels, double(scanned));
+  send(comm, spans, dark);
 }
 
 void SpanExchange::forward(Communicator& comm) {
@@ -226,7 +248,8 @@ void SpanExchange::finish(Communicator& comm) {
   if (!relays() || fronts_done()) send_ends(comm);
 }
 
-int64_t SpanExchange::take(Communicator& comm, const Message& message, TileImage* shared) {
+int64_t SpanExchange::take(Communicator& comm, const Message& message, TileImage* shared,
+                           PixelFlags* dark) {
   SL_CHECK_EQ(message.tag, int(kSpanTag));
   ++counters_.messages_received;
   counters_.bytes_received += message_bytes(message.payload.size());
@@ -239,7 +262,7 @@ int64_t SpanExchange::take(Communicator& comm, const Message& message, TileImage
   }
   if (!relays()) {
     if (!shared) return 0;  // rendering is over: the spans can no longer save work
-    return apply_span_message(comm, message, *shared, &tracker_, counters_);
+    return apply_span_message(comm, message, *shared, &tracker_, counters_, dark);
   }
   SL_CHECK(!finished_);  // a sender's spans come before its end, and this node's end after all
   // Only what is new to this node: the rest it applied and passed on already, or found itself.

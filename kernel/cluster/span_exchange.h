@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -37,6 +38,9 @@ struct SpanCounters {
   uint64_t messages_sent = 0, spans_sent = 0, span_pixels_sent = 0, bytes_sent = 0;
   uint64_t messages_received = 0, span_pixels_applied = 0, bytes_received = 0;
   uint64_t spans_forwarded = 0, span_pixels_forwarded = 0;
+  // Dark spans (level of detail; kernel/cluster/occlusion.h): pixels sent, and flags set by
+  // them in a node still rendering. Their spans and bytes are in the counts above.
+  uint64_t dark_span_pixels_sent = 0, dark_span_pixels_applied = 0;
 };
 
 // Node comm.rank(): sends `spans` (from OcclusionTracker::scan), clipped to each receiver's
@@ -60,8 +64,11 @@ int64_t receive_spans(Communicator& comm, TileImage& shared, OcclusionTracker* t
 // outlive the object.
 class SpanExchange {
  public:
+  // `dark_t` >= 0 (the level of detail's bound, RenderParams::lod_transmittance()): also scan
+  // for dark pixels and send them as dark spans. Direct propagation only: a relay forwards
+  // opaque spans alone, so there each node's rays know only their own node's dark pixels.
   SpanExchange(const DirectSendPlan& plan, int node,
-               SpanPropagation propagation = kDefaultPropagation);
+               SpanPropagation propagation = kDefaultPropagation, float dark_t = -1.0f);
 
   int node() const { return node_; }
   SpanPropagation propagation() const { return propagation_; }
@@ -83,7 +90,9 @@ class SpanExchange {
   // node still renders; AppliedSpanPixels reported) and otherwise dropped, or, relaying,
   // forwarded at once. A relay keeps the spans new to it for forward() while rendering. Returns
   // pixels written.
-  int64_t take(Communicator& comm, const Message& message, TileImage* shared);
+  // Dark spans set flags in `*dark` when it is given with `shared`.
+  int64_t take(Communicator& comm, const Message& message, TileImage* shared,
+               PixelFlags* dark = nullptr);
   // Every sender has sent its end of spans.
   bool fronts_done() const { return fronts_left_ == 0; }
   // Nobody in front and nobody behind (a lone node): there is nothing to exchange, so its
@@ -98,7 +107,7 @@ class SpanExchange {
   // f(target node, the rect its spans are clipped to) for every target, front to back.
   template <typename F>
   void each_target(F&& f) const;
-  void send(Communicator& comm, const std::vector<Span>& own);
+  void send(Communicator& comm, const std::vector<Span>& own, const std::vector<Span>& dark = {});
   void send_ends(Communicator& comm);
 
   const DirectSendPlan& plan_;
@@ -114,6 +123,7 @@ class SpanExchange {
   int fronts_left_;
   bool render_over_ = false, finished_ = false;
   OcclusionTracker tracker_;
+  std::optional<OcclusionTracker> dark_tracker_;  // with dark spans
   std::vector<Span> pending_;     // received, new to this node, not forwarded yet
   SpanCounters counters_;
 };

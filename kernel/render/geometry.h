@@ -47,6 +47,7 @@ struct Rect {
   int height() const { return std::max(0, y1 - y0); }
   int64_t area() const { return int64_t(width()) * height(); }
   bool empty() const { return x1 <= x0 || y1 <= y0; }
+  bool contains(int x, int y) const { return x >= x0 && x < x1 && y >= y0 && y < y1; }
   Rect intersect(const Rect& o) const {
     return {std::max(x0, o.x0), std::max(y0, o.y0), std::min(x1, o.x1), std::min(y1, o.y1)};
   }

@@ -67,6 +67,19 @@ void RowMask::merge(const RowMask& other) {
   }
 }
 
+int64_t PixelFlags::set(int y, int x0, int x1) {
+  if (y < rect_.y0 || y >= rect_.y1) return 0;
+  x0 = std::max(x0, rect_.x0);
+  x1 = std::min(x1, rect_.x1);
+  int64_t fresh = 0;
+  for (int x = x0; x < x1; ++x) {
+    std::atomic_ref<uint8_t> flag(flags_[index(x, y)]);
+    fresh += flag.load(std::memory_order_relaxed) == 0;
+    flag.store(1, std::memory_order_relaxed);
+  }
+  return fresh;
+}
+
 void RowMask::clear() {
   std::fill(extents_.begin(), extents_.end(), kUnmarked);
   count_ = 0;

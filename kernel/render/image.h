@@ -9,6 +9,7 @@
 // temporary file renamed into place, so a failed write never leaves a partial file.
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <string>
 #include <utility>
@@ -88,6 +89,34 @@ class RowMask {
   int y0_ = 0;
   std::vector<std::pair<int, int>> extents_;
   int count_ = 0;
+};
+
+// One flag per pixel of a rect: a node's pixels that other nodes in front have reported dark
+// (transmittance at or below the level-of-detail bound; kernel/cluster/occlusion.h). The
+// communication thread sets flags while render threads read them, both with relaxed atomics:
+// a flag read late only costs a ray its coarse step, never the image its bound.
+class PixelFlags {
+ public:
+  PixelFlags() = default;
+  explicit PixelFlags(const Rect& rect) : rect_(rect), flags_(size_t(rect.area()), 0) {}
+
+  const Rect& rect() const { return rect_; }
+  // False outside the rect.
+  bool test(int x, int y) const {
+    if (!rect_.contains(x, y)) return false;
+    return std::atomic_ref<uint8_t>(const_cast<uint8_t&>(flags_[index(x, y)]))
+               .load(std::memory_order_relaxed) != 0;
+  }
+  // Sets the flags of row y's columns [x0, x1), clipped to the rect; returns how many it set
+  // that were clear.
+  int64_t set(int y, int x0, int x1);
+
+ private:
+  size_t index(int x, int y) const {
+    return size_t(y - rect_.y0) * size_t(rect_.width()) + size_t(x - rect_.x0);
+  }
+  Rect rect_;
+  std::vector<uint8_t> flags_;
 };
 
 // 8-bit image, interleaved, `channels` 3 (RGB) or 4 (RGBA).

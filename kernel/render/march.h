@@ -123,6 +123,8 @@ struct Marcher {
   int power_int;
   // The same brick's marcher for the coarse step (level of detail), or null.
   const Marcher* coarse = nullptr;
+  // Pixels reported dark by nodes in front (render_brick), or null.
+  const PixelFlags* dark = nullptr;
 };
 
 using MarchFn = void (*)(const Marcher&, const TileImage*, TileImage&, WorkCounters&);

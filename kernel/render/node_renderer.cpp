@@ -118,31 +118,49 @@ std::vector<size_t> BlendScheduler::complete(size_t position) {
   return blended;
 }
 
-BlendResult blend_into_shared(TileImage& shared, const TileImage& src, float opaque_t) {
+namespace {
+
+// One row of blend_into_shared; Dark: count the pixels that fall to dark_t too.
+template <bool Dark>
+void blend_row(RgbT* d, const RgbT* s, int width, float opaque_t, float dark_t,
+               int64_t& opaque, int64_t& dark) {
+  for (int x = 0; x < width; ++x) {
+    RgbT v = d[x];
+    const bool was_opaque = v.t == 0.0f;
+    [[maybe_unused]] const bool was_dark = v.t <= dark_t;
+    composite_pixel_under(v, s[x], opaque_t);
+    opaque += !was_opaque && v.t == 0.0f;
+    if constexpr (Dark) dark += !was_dark && v.t <= dark_t && v.t > 0.0f;
+    d[x].r = v.r;
+    d[x].g = v.g;
+    d[x].b = v.b;
+    std::atomic_ref<float>(d[x].t).store(v.t, std::memory_order_relaxed);
+  }
+}
+
+}  // namespace
+
+BlendResult blend_into_shared(TileImage& shared, const TileImage& src, float opaque_t,
+                              float dark_t) {
   const Rect r = shared.rect().intersect(src.rect());
   // A footprint clamped off-screen is a strip of zero width: no row has a pixel to touch.
   if (r.empty()) return {};
-  BlendResult out{r.area(), 0, {r.x0, r.y1, r.x1, r.y0}};
+  BlendResult out{r.area(), 0, 0, {r.x0, r.y1, r.x1, r.y0}};
   for (int y = r.y0; y < r.y1; ++y) {
     RgbT* d = &shared.at(r.x0, y);
     const RgbT* s = &src.at(r.x0, y);
-    int64_t opaque = 0;
-    for (int x = 0; x < r.width(); ++x) {
-      RgbT v = d[x];
-      const bool was_opaque = v.t == 0.0f;
-      composite_pixel_under(v, s[x], opaque_t);
-      opaque += !was_opaque && v.t == 0.0f;
-      d[x].r = v.r;
-      d[x].g = v.g;
-      d[x].b = v.b;
-      std::atomic_ref<float>(d[x].t).store(v.t, std::memory_order_relaxed);
-    }
-    if (opaque == 0) continue;
+    int64_t opaque = 0, dark = 0;
+    if (dark_t >= 0)
+      blend_row<true>(d, s, r.width(), opaque_t, dark_t, opaque, dark);
+    else
+      blend_row<false>(d, s, r.width(), opaque_t, dark_t, opaque, dark);
+    if (opaque == 0 && dark == 0) continue;
     out.newly_opaque += opaque;
+    out.newly_dark += dark;
     out.opaque.y0 = std::min(out.opaque.y0, y);
     out.opaque.y1 = std::max(out.opaque.y1, y + 1);
   }
-  if (out.newly_opaque == 0) out.opaque = {};
+  if (out.newly_opaque == 0 && out.newly_dark == 0) out.opaque = {};
   return out;
 }
 
@@ -173,6 +191,8 @@ NodeRenderJob::NodeRenderJob(const FrameContext& ctx, const std::vector<int64_t>
       scheduler_(make_scheduler(ctx, order, schedule, behind)),
       finished_bricks_(order.size()),
       opaque_t_(ctx.params.opaque_transmittance()),
+      dark_t_(ctx.params.lod_transmittance()),
+      dark_(dark_t_ < 0 ? Rect{} : shared.rect()),
       new_opaque_rows_(shared.rect().y0, shared.rect().y1),
       running_(threads) {
   SL_CHECK_GE(threads, 1);
@@ -197,15 +217,16 @@ void NodeRenderJob::worker() {
       TileImage image;
       {
         const BrickRef brick = ctx_.volume->acquire(order_[position]);  // released once rendered
-        image = render_brick(ctx_, *brick, &shared_, mine);
+        image = render_brick(ctx_, *brick, &shared_, mine, dark_flags());
       }
       std::lock_guard lock(mutex_);
       finished_bricks_[position] = std::move(image);
       int64_t opaque = 0;
       for (size_t ready : scheduler_.complete(position)) {
-        const BlendResult b = blend_into_shared(shared_, finished_bricks_[ready], opaque_t_);
+        const BlendResult b =
+            blend_into_shared(shared_, finished_bricks_[ready], opaque_t_, dark_t_);
         mine.pixels_blended += uint64_t(b.pixels);
-        opaque += b.newly_opaque;
+        opaque += b.newly_opaque + b.newly_dark;
         new_opaque_rows_.mark(b.opaque);
         finished_bricks_[ready] = TileImage();
         ++blended_;

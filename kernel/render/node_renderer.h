@@ -93,6 +93,8 @@ class BlendScheduler {
 struct BlendResult {
   int64_t pixels = 0;        // pixels blended (the overlap's area)
   int64_t newly_opaque = 0;  // of those, pixels whose T became exactly 0 by this blend
+  // and pixels whose T fell to the dark level (0 < T <= dark_t) by it (level of detail)
+  int64_t newly_dark = 0;
   // Where they are: the rows holding them, across the blended columns (empty if none). The
   // columns are the overlap's, not the opaque pixels' own: finding those would cost the blend a
   // compare per pixel, and a scan of the overlap's columns reads few more.
@@ -100,8 +102,10 @@ struct BlendResult {
 };
 
 // Blends a private buffer under the shared buffer, writing transmittance with relaxed atomic
-// stores (render threads read it concurrently).
-BlendResult blend_into_shared(TileImage& shared, const TileImage& brick_image, float opaque_t);
+// stores (render threads read it concurrently). `dark_t` (< 0: none) is the level of detail's
+// bound, whose crossings are counted as newly dark.
+BlendResult blend_into_shared(TileImage& shared, const TileImage& brick_image, float opaque_t,
+                              float dark_t = -1.0f);
 
 // What a node's communication thread sees of its render threads: NodeRenderJob on a real node, the
 // simulator's render actors in a simulated one. The exchange loop of kernel/cluster/node_frame.h is
@@ -114,11 +118,14 @@ class RenderProgress {
   // Returns once finished(), or `opaque_threshold` (>= 1) pixels have become opaque since the
   // last take_new_opaque(), or `timeout` has passed.
   virtual void wait(std::chrono::microseconds timeout, int64_t opaque_threshold) = 0;
-  // Pixels that became opaque since the last call (and resets the count); adds the rows that
-  // hold them to `rows`.
+  // Pixels that became opaque (or, with the level of detail, dark) since the last call (and
+  // resets the count); adds the rows that hold them to `rows`.
   virtual int64_t take_new_opaque(RowMask& rows) = 0;
   // Runs `f` while no render thread blends (apply_spans needs it, kernel/cluster/occlusion.h).
   virtual void locked(const std::function<void()>& f) = 0;
+  // The node's pixels reported dark by nodes in front, which its render threads read (level of
+  // detail); null when the level of detail is off.
+  virtual PixelFlags* dark_flags() { return nullptr; }
 };
 
 // The node renderer running on `threads` background threads while the caller does something
@@ -144,6 +151,7 @@ class NodeRenderJob final : public RenderProgress {
     std::lock_guard lock(mutex_);
     f();
   }
+  PixelFlags* dark_flags() override { return dark_t_ < 0 ? nullptr : &dark_; }
   // Waits for every brick and returns the summed work counters; rethrows a render thread's
   // exception. Call once.
   WorkCounters join();
@@ -157,6 +165,8 @@ class NodeRenderJob final : public RenderProgress {
   BlendScheduler scheduler_;
   std::vector<TileImage> finished_bricks_;
   float opaque_t_;
+  float dark_t_;      // the level of detail's bound, -1 when it is off
+  PixelFlags dark_;   // over shared_'s rect when it is on
   mutable std::mutex mutex_;
   std::condition_variable changed_;
   size_t blended_ = 0;

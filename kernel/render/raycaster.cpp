@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <limits>
 
 #include "kernel/render/march.h"
 #include "kernel/util/error.h"
@@ -642,7 +643,9 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
         // without the feature (measured: the shared loop below cost it 5 % of its speed).
         march_ray<I, K, Shade, G, Term>(m, sr, ray);
       } else {
-        sr.switch_t = lod_t / shared_t;
+        // Dark in front (another node's report): coarse from the ray's start.
+        sr.switch_t = m.dark && m.dark->test(x, y) ? std::numeric_limits<float>::infinity()
+                                                   : lod_t / shared_t;
         sr.lod_factor = p.lod_factor;
         // At most two passes, fine then coarse, through one call site.
         for (const Marcher* pass = &m;;) {
@@ -780,13 +783,15 @@ bool marches_a_ray(const Marcher& m, const TileImage* shared, const Rect& rows) 
 // turned opaque after its band was marched, with occlusion arriving mid-brick: the brick then
 // counts twice. Only the simulator's band timing renders a brick in bands.)
 void march_rows(const FrameContext& ctx, const Brick& brick, const TileImage* shared,
-                TileImage& out, const Rect& whole, WorkCounters& counters) {
+                TileImage& out, const Rect& whole, WorkCounters& counters,
+                const PixelFlags* dark) {
   const RenderParams& p = ctx.params;
   Marcher m = make_marcher(ctx, brick);
   Marcher coarse = m;  // the same brick with the coarse step's tables, for level of detail
   if (p.lod != LevelOfDetail::Off) {
     coarse.cls = classifier(p.classification, ctx.coarse_table, ctx.coarse_post);
     m.coarse = &coarse;
+    m.dark = dark;
   }
   const bool reads_shared = p.reads_shared();
   if (shared && reads_shared) SL_CHECK(shared->rect().intersect(out.rect()) == out.rect());
@@ -816,19 +821,20 @@ TileImage begin_brick(const FrameContext& ctx, const Brick& brick, WorkCounters&
 }
 
 TileImage render_brick(const FrameContext& ctx, const Brick& brick, const TileImage* shared,
-                       WorkCounters& counters) {
+                       WorkCounters& counters, const PixelFlags* dark) {
   TileImage out = begin_brick(ctx, brick, counters);
-  if (!out.rect().empty()) march_rows(ctx, brick, shared, out, out.rect(), counters);
+  if (!out.rect().empty()) march_rows(ctx, brick, shared, out, out.rect(), counters, dark);
   return out;
 }
 
 void render_brick_rows(const FrameContext& ctx, const Brick& brick, const TileImage* shared,
-                       int y0, int y1, TileImage& out, WorkCounters& counters) {
+                       int y0, int y1, TileImage& out, WorkCounters& counters,
+                       const PixelFlags* dark) {
   const Rect& r = out.rect();
   const Rect band{r.x0, std::max(y0, r.y0), r.x1, std::min(y1, r.y1)};
   if (band.empty()) return;
   TileImage rows(band);
-  march_rows(ctx, brick, shared, rows, r, counters);
+  march_rows(ctx, brick, shared, rows, r, counters, dark);
   for (int y = band.y0; y < band.y1; ++y)
     std::copy(rows.row(y), rows.row(y) + band.width(), out.row(y));
 }

@@ -118,10 +118,11 @@ Rect brick_footprint(const FrameContext& ctx, const Brick& brick);
 
 // Renders `brick` into a new private buffer covering its footprint. `shared` is the node's shared
 // buffer (read only: its transmittance, via relaxed atomic loads; null to ignore it): the whole
-// frame, or any tile that contains the brick's footprint (a node's bounding rectangle). Adds to
-// `counters`.
+// frame, or any tile that contains the brick's footprint (a node's bounding rectangle). `dark`
+// (null: none) flags the pixels that nodes in front reported at or below the level-of-detail
+// bound: with params.lod on, their rays march coarse from the start. Adds to `counters`.
 TileImage render_brick(const FrameContext& ctx, const Brick& brick, const TileImage* shared,
-                       WorkCounters& counters);
+                       WorkCounters& counters, const PixelFlags* dark = nullptr);
 
 // The same work in bands of rows, for a simulator that lets occlusion arriving while a brick is
 // rendered reach its later rows: begin_brick returns the brick's (transparent) private buffer
@@ -132,7 +133,8 @@ TileImage render_brick(const FrameContext& ctx, const Brick& brick, const TileIm
 // not change.
 TileImage begin_brick(const FrameContext& ctx, const Brick& brick, WorkCounters& counters);
 void render_brick_rows(const FrameContext& ctx, const Brick& brick, const TileImage* shared,
-                       int y0, int y1, TileImage& out, WorkCounters& counters);
+                       int y0, int y1, TileImage& out, WorkCounters& counters,
+                       const PixelFlags* dark = nullptr);
 
 // A requested vector marcher (params.marcher == Vector) that cannot run here, for params'
 // interpolation and classification or on this CPU: UserError at `where`. Nothing otherwise.

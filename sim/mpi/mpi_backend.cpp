@@ -86,12 +86,13 @@ struct LocalFrame {
   uint64_t bytes_sent = 0, bytes_received = 0;
   uint64_t span_pixels_sent = 0, span_bytes_sent = 0;
   uint64_t span_messages = 0, span_pixels_applied = 0, span_pixels_forwarded = 0;
+  uint64_t dark_span_pixels_sent = 0, dark_span_pixels_applied = 0;
   WorkCounters work;
 };
 
-// LocalFrame as a flat array of doubles for MPI_Gather (counters are far below 2^53): twelve
+// LocalFrame as a flat array of doubles for MPI_Gather (counters are far below 2^53): fourteen
 // times and totals, then every work counter in work_counter_fields() order.
-constexpr int kPackedTotals = 12;
+constexpr int kPackedTotals = 14;
 constexpr int kPacked = kPackedTotals + int(kWorkCounterCount);
 std::vector<double> pack(const LocalFrame& f) {
   std::vector<double> v = {f.start,
@@ -105,7 +106,9 @@ std::vector<double> pack(const LocalFrame& f) {
                            double(f.span_bytes_sent),
                            double(f.span_messages),
                            double(f.span_pixels_applied),
-                           double(f.span_pixels_forwarded)};
+                           double(f.span_pixels_forwarded),
+                           double(f.dark_span_pixels_sent),
+                           double(f.dark_span_pixels_applied)};
   for (const WorkCounterField& c : work_counter_fields()) v.push_back(double(f.work.*c.member));
   SL_CHECK_EQ(v.size(), size_t(kPacked));
   return v;
@@ -125,6 +128,8 @@ LocalFrame unpack(const double* v) {
   f.span_messages = uint64_t(v[9]);
   f.span_pixels_applied = uint64_t(v[10]);
   f.span_pixels_forwarded = uint64_t(v[11]);
+  f.dark_span_pixels_sent = uint64_t(v[12]);
+  f.dark_span_pixels_applied = uint64_t(v[13]);
   const double* counters = v + kPackedTotals;
   for (const WorkCounterField& c : work_counter_fields()) f.work.*c.member = uint64_t(*counters++);
   return f;
@@ -195,6 +200,8 @@ FrameOutput run_frame(const Configuration& config, const Renderer& renderer,
   m.span_messages = r.spans.messages_sent;
   m.span_pixels_applied = r.spans.span_pixels_applied;
   m.span_pixels_forwarded = r.spans.span_pixels_forwarded;
+  m.dark_span_pixels_sent = r.spans.dark_span_pixels_sent;
+  m.dark_span_pixels_applied = r.spans.dark_span_pixels_applied;
   out.float_tile = std::move(r.tile);
   if (r.frame) out.frame = std::move(*r.frame);
   return out;
@@ -258,6 +265,8 @@ ResultRow row_of(const Configuration& config, const Camera& camera, double step_
       row.occlusion_span_messages += f.span_messages;
       row.occlusion_span_pixels_applied += f.span_pixels_applied;
       row.occlusion_span_pixels_forwarded += f.span_pixels_forwarded;
+      row.occlusion_dark_span_pixels += f.dark_span_pixels_sent;
+      row.occlusion_dark_span_pixels_applied += f.dark_span_pixels_applied;
       row.work += f.work;
     }
     latency += ranks[0].frame_end - frame_start(ranks);

@@ -4,6 +4,7 @@
 // simulation per test case: SimGrid allows one Engine per process.
 #include <catch2/catch.hpp>
 
+#include <optional>
 #include <string>
 
 #include "sim/simulation.h"
@@ -28,6 +29,7 @@ struct Case {
   // Spans reach nodes still rendering and save rays. On 32 nodes or more this small scene
   // gives each node so few bricks that every node has finished before a span arrives.
   bool spans_arrive = true;
+  int lod_levels = 0;  // > 0: render@lod=transmittance with this budget (factor 2)
 };
 
 CostModel test_costs() {
@@ -53,6 +55,14 @@ CostModel test_costs() {
 void check_against_kernel(const Case& k) {
   const sortlast::test::DenseCoreRender scene({41, 37, 33}, 0.5, 8, k.occlusion);
   const Renderer& renderer = scene.renderer;
+  // With the level of detail the cluster renders with it, and the kernel image stays without.
+  std::optional<Renderer> lod;
+  if (k.lod_levels > 0) {
+    RendererOptions o = renderer.options();
+    o.params.lod = LevelOfDetail::Transmittance;
+    o.params.lod_levels = k.lod_levels;
+    lod.emplace(*scene.volume, sortlast::test::dense_core_tf(), o);
+  }
   CameraSpec spec;
   spec.azimuth_deg = 35;
   spec.elevation_deg = 20;
@@ -79,7 +89,7 @@ void check_against_kernel(const Case& k) {
   config.occlusion.schedule = k.schedule;
   WorkCounters single_work;
   const FloatImage single = renderer.render(camera, 1, &single_work);
-  const SimulationOutput out = simulate(config, renderer, path, test_costs());
+  const SimulationOutput out = simulate(config, lod ? *lod : renderer, path, test_costs());
   INFO(k.nodes << " nodes, lzo " << k.lzo << ", occlusion " << k.occlusion << ", " << k.frames
                << " frames, pipelined " << k.pipelined << ", " << to_string(k.propagation) << ", "
                << to_string(k.schedule));
@@ -103,9 +113,19 @@ void check_against_kernel(const Case& k) {
     // Synchronous frames follow each other: one frame per (latency + next-frame message).
     if (!k.pipelined) CHECK(out.row.throughput_fps * out.row.latency_s < 1.0);
   }
-  const double float_tolerance = k.occlusion ? 0.5 / 255 : 1e-5;
+  // The level of detail adds its own bound (docs/numerics.md) to the occlusion threshold's.
+  const double float_tolerance = (k.occlusion ? 0.5 / 255 : 1e-5) + k.lod_levels / 255.0;
   CHECK(max_abs_difference(out.composited, single) <= float_tolerance);
-  CHECK(max_abs_difference(out.frame, quantize_rgb(single)) <= 1);
+  CHECK(max_abs_difference(out.frame, quantize_rgb(single)) <= 1 + k.lod_levels);
+  if (lod) {
+    CHECK(out.row.work.rays_coarse > 0);
+    if (k.nodes > 1 && k.propagation == SpanPropagation::Direct) {
+      CHECK(out.row.occlusion_dark_span_pixels > 0);
+      CHECK(out.row.occlusion_dark_span_pixels_applied > 0);
+    } else {
+      CHECK(out.row.occlusion_dark_span_pixels == 0);  // relays send opaque spans only
+    }
+  }
   CHECK(out.row.schedule == to_string(k.schedule));
   if (k.occlusion) {
     // Pixels do become opaque, by blends, while the frame renders.
@@ -195,6 +215,20 @@ SCHEDULE_CASE(11, OccluderFirstBehind, "occluder-first-behind")
 SCHEDULE_CASE(32, OccluderFirstBehind, "occluder-first-behind")
 SCHEDULE_CASE(61, OccluderFirstBehind, "occluder-first-behind")
 SCHEDULE_CASE(64, OccluderFirstBehind, "occluder-first-behind")
+
+#define LOD_CASE(NAME, ...)                                                               \
+  TEST_CASE("simulated frame with level of detail within its bound: " NAME,               \
+            "[sim][frame][lod]") {                                                        \
+    Case k __VA_ARGS__;                                                                   \
+    check_against_kernel(k);                                                              \
+  }
+
+LOD_CASE("1 node", {.nodes = 1, .occlusion = true, .lod_levels = 2})
+LOD_CASE("3 nodes", {.nodes = 3, .occlusion = true, .lod_levels = 2})
+LOD_CASE("8 nodes with band timing",
+         {.nodes = 8, .occlusion = true, .band_timing = true, .lod_levels = 2})
+LOD_CASE("8 nodes relayed", {.nodes = 8, .occlusion = true,
+                             .propagation = SpanPropagation::Relay, .lod_levels = 2})
 
 TEST_CASE("simulated frame equals the kernel image: occluder-first, 5 nodes, no occlusion",
           "[sim][frame][schedule]") {

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <thread>
 
+#include "kernel/cluster/occlusion.h"
 #include "kernel/render/renderer.h"
 #include "kernel/verify/image_metrics.h"
 #include "kernel/verify/reference.h"
@@ -157,7 +158,7 @@ TEST_CASE("level of detail composited over 1 to 11 nodes stays within lod_levels
   const RendererOptions on = lod_options(dense_options(), 2, 2);
   const Renderer lod(*plain.volume, dense_core_tf(), on);
   const FrameContext ctx = lod.context(plain.camera);
-  uint64_t coarse = 0;
+  uint64_t coarse = 0, dark_sent = 0, dark_applied = 0;
   for (int n : {1, 2, 3, 5, 11}) {
     INFO(n << " nodes");
     const NodeFramesCase c = node_frames_case(plain, plain_ctx, n);
@@ -171,9 +172,73 @@ TEST_CASE("level of detail composited over 1 to 11 nodes stays within lod_levels
     for (size_t i = 0; i < got.data.size(); ++i)
       worst = std::max(worst, std::abs(int(got.data[i]) - int(want.data[i])));
     CHECK(worst <= on.params.lod_levels);
-    for (const NodeFrameResult& r : results) coarse += r.work.rays_coarse;
+    for (const NodeFrameResult& r : results) {
+      coarse += r.work.rays_coarse;
+      dark_sent += r.spans.dark_span_pixels_sent;
+      dark_applied += r.spans.dark_span_pixels_applied;
+    }
   }
   CHECK(coarse > 0);
+  // Nodes told the nodes behind of their dark pixels, and some arrived while those rendered.
+  CHECK(dark_sent > 0);
+  CHECK(dark_applied > 0);
+  CHECK(dark_applied <= dark_sent);
+}
+
+TEST_CASE("dark spans: found between the bound and opaque, sent after the opaque ones, flagged",
+          "[cluster][lod]") {
+  TileImage shared(Rect{0, 0, 6, 2});
+  const float dark_t = 0.01f;
+  const float ts[2][6] = {{1.0f, 0.005f, 0.01f, 0.0f, 0.02f, 0.001f},
+                          {0.0f, 0.0f, 0.5f, 0.009f, 0.009f, 0.0f}};
+  for (int y = 0; y < 2; ++y)
+    for (int x = 0; x < 6; ++x) shared.at(x, y).t = ts[y][x];
+  OcclusionTracker dark(shared.rect(), shared.rect(), dark_t), opaque(shared.rect());
+  const std::vector<Span> d = dark.scan(shared);
+  CHECK(d == std::vector<Span>{{0, 1, 2}, {0, 5, 1}, {1, 3, 2}});
+  CHECK(opaque.scan(shared) == std::vector<Span>{{0, 3, 1}, {1, 0, 2}, {1, 5, 1}});
+  CHECK(dark.scan(shared).empty());  // each pixel once
+  const std::vector<Span> o{{1, 0, 2}};
+  const SpanLists both = decode_span_lists(encode_spans(o, d));
+  CHECK(both.opaque == o);
+  CHECK(both.dark == d);
+  CHECK(encode_spans(o, d).size() == (o.size() + d.size()) * kSpanBytes);
+  CHECK_THROWS_AS(decode_spans(encode_spans(o, d)), InternalError);  // a relay takes no dark
+  PixelFlags flags(Rect{2, 0, 6, 2});
+  CHECK(apply_dark_spans(flags, d) == 1 + 1 + 2);  // {0,1,2} clipped to x >= 2
+  CHECK(apply_dark_spans(flags, d) == 0);
+  CHECK(flags.test(2, 0));
+  CHECK_FALSE(flags.test(1, 0));  // outside the rect
+  CHECK(flags.test(5, 0));
+  CHECK_FALSE(flags.test(4, 0));
+  CHECK(flags.test(4, 1));
+}
+
+TEST_CASE("a ray flagged dark marches coarse from its start", "[render][lod]") {
+  const auto volume = smooth_volume({24, 24, 24}, {1, 1, 1});
+  const Camera camera = orbit_camera(volume->info(), 20, 10, 32, 24);
+  const RendererOptions on = lod_options(renderer_options(0.5, 8, true), 2, 1);
+  const Renderer r(*volume, dense_core_tf(), on);
+  const FrameContext ctx = r.context(camera);
+  PixelFlags none(Rect{0, 0, 32, 24}), all(Rect{0, 0, 32, 24});
+  for (int y = 0; y < 24; ++y) all.set(y, 0, 32);
+  WorkCounters sum_none, sum_all;
+  for (int64_t id : r.visible_order(camera)) {
+    const Brick& b = r.volume().brick(id);
+    WorkCounters w_none, w_all, w_null;
+    render_brick(ctx, b, nullptr, w_none, &none);
+    render_brick(ctx, b, nullptr, w_null);
+    render_brick(ctx, b, nullptr, w_all, &all);
+    CHECK(w_none == w_null);  // no flag set: as without flags
+    CHECK(w_all.rays_cast == w_none.rays_cast);
+    CHECK(w_all.segments <= w_none.segments);
+    sum_none += w_none;
+    sum_all += w_all;
+  }
+  // Every ray goes coarse at its first even lattice point; only rays that end before one stay
+  // fine. Factor 2 halves the rest.
+  CHECK(sum_all.rays_coarse > sum_all.rays_cast * 9 / 10);
+  CHECK(double(sum_all.segments) < 0.6 * double(sum_none.segments));
 }
 
 TEST_CASE("level-of-detail parameters are checked", "[render][lod][errors]") {
