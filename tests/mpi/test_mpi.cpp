@@ -170,6 +170,38 @@ TEST_CASE("relayed spans and spans along the tree give the frame of the kernel o
   check_ranks(3, "direct-send", true, "tree");
 }
 
+// Level of detail on 3 ranks (LZO half of the sweep): the frame stays within the budget of the
+// kernel's frame without it, rays go coarse, and with occlusion the dark spans travel.
+TEST_CASE("level of detail on 3 MPI ranks stays within its budget of the kernel's frame",
+          "[mpi][lod]") {
+  const fs::path out = scratch("ranks-3-lod");
+  const int levels = 2;
+  REQUIRE(run(3, "run " + kScene + " --backend mpi --images --repeats 1 --warmup 0 --set "
+                 "cluster@nodes=3 --set compositing@compression=lzo --set render@lod=transmittance"
+                 " --set render@lod_levels=" + std::to_string(levels) + " --out " +
+                 out.string()) == 0);
+  const json rows = rows_of(out);
+  REQUIRE(rows.size() == 2u);
+  const sortlast::FloatImage reference = kernel_frame();
+  const sortlast::Image8 reference8 = sortlast::quantize_rgb(reference);
+  for (size_t i = 0; i < rows.size(); ++i) {
+    const json& r = rows[i];
+    INFO("configuration " << i << ": " << r.dump());
+    const std::string stem = (out / "images" / ("config-" + std::to_string(i))).string();
+    CHECK(sortlast::max_abs_difference(sortlast::read_png(stem + ".png"), reference8) <=
+          1 + levels);
+    CHECK(sortlast::max_abs_difference(sortlast::read_exr(stem + ".exr"), reference) <=
+          (0.5 + levels) / 255);
+    CHECK(r.at("rays_coarse").get<uint64_t>() > 0);
+    const uint64_t dark = r.at("occlusion_dark_span_pixels").get<uint64_t>();
+    if (r.at("occlusion") == "on") {
+      CHECK(dark > 0);
+    } else {
+      CHECK(dark == 0);  // no exchange without occlusion
+    }
+  }
+}
+
 TEST_CASE("1 and 4 ranks give the frame of the kernel with compression and occlusion off and on",
           "[mpi]") {
   check_ranks(1);
