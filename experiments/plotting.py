@@ -48,6 +48,9 @@ LABELS = {
     "bytes_sent": "bytes sent",
     "occlusion_span_pixels": "occlusion span pixels",
     "throughput_fps": "throughput (frames per simulated s)",
+    "opaque_half_s": "half of the opaque pixels made (simulated s from the frame's start)",
+    "occlusion_dark_span_pixels": "dark span pixels (level of detail)",
+    "rays_coarse": "rays at the coarse step (level of detail)",
 }
 # Columns that describe a configuration rather than measure it, besides the sweep labels.
 AXIS_COLUMNS = ("nodes", "processors")
