@@ -42,12 +42,15 @@ SCENE_ELEMENTS = ("dataset", "transfer_function", "camera", "image", "render", "
 def as_scene(xml: Path, sets: list[str], path: Path) -> Path:
     """Writes to `path` the scene of the experiment `xml` (its dataset, transfer function,
     camera, image, render and shading elements; relative file names made absolute) with the
-    `--set`-style overrides `sets` ("element@attribute=value") of those elements applied: the
+    `--set`-style overrides `sets` ("element@attribute=value") of those elements applied, and
+    `transfer_function=NAME` picking an entry of <transfer_functions>: the
     same scene the experiment's runs render, for render() or render_reference()."""
     root = ElementTree.parse(xml).getroot()
     scene = ElementTree.Element("scene", {"name": root.get("name", "scene")})
     for name in SCENE_ELEMENTS:
         found = root.find(name)
+        if found is None and name == "transfer_function":
+            found = _named_transfer_function(xml, root, sets)
         if found is not None:
             scene.append(found)
     for element, attribute in FILE_ATTRIBUTES:
@@ -68,3 +71,23 @@ def as_scene(xml: Path, sets: list[str], path: Path) -> Path:
     ElementTree.ElementTree(scene).write(tmp, encoding="unicode", xml_declaration=True)
     os.replace(tmp, path)
     return path
+
+
+def _named_transfer_function(xml: Path, root: ElementTree.Element,
+                             sets: list[str]) -> ElementTree.Element | None:
+    """The <transfer_functions> entry that the override `transfer_function=NAME` picks (the
+    first entry without one, as the experiment's runs do), without its name: a scene has one
+    transfer function and no name for it."""
+    entries = root.findall("transfer_functions/transfer_function")
+    if not entries:
+        return None
+    names = [value for key, _, value in (item.partition("=") for item in sets)
+             if key == "transfer_function"]
+    chosen = (next((e for e in entries if e.get("name") == names[-1]), None) if names
+              else entries[0])
+    if chosen is None:
+        raise ValueError(f"{xml}: no transfer function named {names[-1]!r} in "
+                         f"<transfer_functions> (known: "
+                         f"{', '.join(e.get('name', '?') for e in entries)})")
+    chosen.attrib.pop("name", None)
+    return chosen
