@@ -258,6 +258,23 @@ def plot(idea: str, rows: list[dict], out: Path) -> Path:
     return save_figure_atomic(fig, out)
 
 
+def summary_table(rows: list[dict]) -> str:
+    """One line per scene, network and node count: the baseline's frame and each variant's
+    speedup, level of detail's 8-bit change and the baseline's error against the reference."""
+    shown = [v for v in VARIANTS.values() if v != "baseline"]
+    by_key: dict[tuple, dict[str, dict]] = {}
+    for r in rows:
+        by_key.setdefault((r["scene"], r["network"], r["nodes"]), {})[r["variant"]] = r
+    lines = []
+    for (scene, network, n), v in by_key.items():
+        lod_change = max(v[x]["baseline_max_8bit"] for x in shown if claim_of(x) == "budget")
+        lines.append([scene, network, str(n), fmt(v["baseline"]["frame_time_s"] * 1e3),
+                      *(f"{v[x]['speedup']:.3f}" for x in shown), str(lod_change),
+                      fmt(v["baseline"]["reference_rmse"], 3)])
+    return markdown_table(["scene", "network", "nodes", "baseline ms", *shown,
+                           "lod 8-bit max", "baseline RMSE vs ref"], lines)
+
+
 def table(rows: list[dict]) -> str:
     return markdown_table(
         ["scene", "network", "nodes", "variant", "frame ms", "speedup", "span msgs", "span bytes",
@@ -319,7 +336,8 @@ def main(argv: list[str] | None = None) -> int:
     for idea in IDEAS:
         md += [f"### {idea}", ""] + answer(idea, rows) + [""]
         md += [f"![{idea}]({plot(idea, rows, out / f'{idea}.png').name})", ""]
-    md += ["## Every row", "", table(rows)]
+    md += ["## Speedups against the baseline", "", summary_table(rows), "",
+           "## Every row", "", table(rows)]
     write_atomic(out / "future_work.csv", csv_text(HEADER, [[r[h] for h in HEADER] for r in rows]))
     write_atomic(out / "future_work.md", "\n".join(md) + "\n")  # last: marks a finished run
     log(f"wrote {out / 'future_work.md'} ({wall:.0f} s)")
