@@ -90,12 +90,12 @@ VARIANTS = {
     ("occluder-first", "direct", "transmittance"): "combined-direct",
     ("occluder-first", "tree", "transmittance"): "combined",
 }
-# idea: (the variants that answer for it, what it claims of the image)
+# idea: the variants that answer for it
 IDEAS = {
-    "schedule": (["schedule"], "exact"),
-    "propagation": (["propagation"], "exact"),
-    "lod": (["lod"], "budget"),
-    "combined": (["combined", "combined-direct"], "budget"),
+    "schedule": ["schedule"],
+    "propagation": ["propagation"],
+    "lod": ["lod"],
+    "combined": ["combined", "combined-direct"],
 }
 PAYS = 1.005  # a speedup below half a percent is noise in the answers, not a gain
 RESULT_COLUMNS = ("frame_time_s", "render_s", "occlusion_exchange_s", "compositing_s",
@@ -192,9 +192,13 @@ def where(r: dict) -> str:
 def answer(idea: str, rows: list[dict]) -> list[str]:
     """Which configurations the idea pays in, its best and worst, and at what error: from the
     rows."""
-    variants, _ = IDEAS[idea]
+    base = {(r["scene"], r["network"], r["nodes"]): r for r in rows if r["variant"] == "baseline"}
+
+    def of_base(r: dict) -> dict:
+        return base[(r["scene"], r["network"], r["nodes"])]
+
     lines = []
-    for v in variants:
+    for v in IDEAS[idea]:
         mine = [r for r in rows if r["variant"] == v]
         if not mine:
             continue
@@ -205,10 +209,17 @@ def answer(idea: str, rows: list[dict]) -> list[str]:
         medians = {net: statistics.median(r["speedup"] for r in mine if r["network"] == net)
                    for net in NETWORKS if any(r["network"] == net for r in mine)}
         per_net = ", ".join(f"median {m:.3f}x on {net}" for net, m in medians.items())
-        base_ref = {(r["scene"], r["network"], r["nodes"]): r["reference_rmse"] for r in rows
-                    if r["variant"] == "baseline"}
-        grow = max(r["reference_rmse"] - base_ref[(r["scene"], r["network"], r["nodes"])]
-                   for r in mine)
+        grow = max(r["reference_rmse"] - of_base(r)["reference_rmse"] for r in mine)
+        # Span traffic against the baseline's, per node count (median over scenes and
+        # networks): what the propagation changes even where the frame time does not move.
+        traffic = []
+        for n in sorted({r["nodes"] for r in mine}):
+            at = [r for r in mine if r["nodes"] == n]
+            m = statistics.median(r["occlusion_span_messages"]
+                                  / max(1, of_base(r)["occlusion_span_messages"]) for r in at)
+            b = statistics.median(r["occlusion_span_bytes"]
+                                  / max(1, of_base(r)["occlusion_span_bytes"]) for r in at)
+            traffic.append(f"{n} nodes {m:.2f}x and {b:.2f}x")
         lines.append(
             f"- **{v}**: pays (≥ {(PAYS - 1) * 100:.1f} % faster) in {len(pays)} of {len(mine)} "
             f"configurations, is as much slower in {len(loses)} ({per_net}). "
@@ -217,7 +228,8 @@ def answer(idea: str, rows: list[dict]) -> list[str]:
             f"{best['baseline_max_8bit']}, RMSE against the baseline {best['baseline_rmse']:.1e});"
             f" worst {worst['speedup']:.3f}x ({where(worst)}). Largest 8-bit change against the "
             f"baseline {max(r['baseline_max_8bit'] for r in mine)}; RMSE against the reference "
-            f"grows by at most {grow:.1e}.")
+            f"grows by at most {grow:.1e}. Span messages and bytes against the baseline's "
+            f"(medians): {'; '.join(traffic)}.")
         if pays:
             by_scene = {s: ", ".join(f"{r['network']} {r['nodes']}: {r['speedup']:.3f}x"
                                      for r in pays if r["scene"] == s)
@@ -227,9 +239,29 @@ def answer(idea: str, rows: list[dict]) -> list[str]:
     return lines
 
 
+def verdict(rows: list[dict]) -> list[str]:
+    """The three ideas against each other, and whether combining them adds to the best alone."""
+    alone = {v: [r for r in rows if r["variant"] == v] for v in ("schedule", "propagation", "lod")}
+    paying = {v: [r for r in mine if r["speedup"] >= PAYS] for v, mine in alone.items()}
+    lines = ["- In frame time: " + "; ".join(
+        f"{v} pays in {len(paying[v])} of {len(mine)} configurations (best "
+        f"{max(r['speedup'] for r in mine):.3f}x, worst {min(r['speedup'] for r in mine):.3f}x)"
+        for v, mine in alone.items()) + "."]
+    best_alone = {(r["scene"], r["network"], r["nodes"]): r["speedup"]
+                  for r in sorted(rows, key=lambda r: r["speedup"])
+                  if r["variant"] in alone}  # sorted: the last, the largest, wins
+    for v in ("combined", "combined-direct"):
+        ratio = [r["speedup"] / best_alone[(r["scene"], r["network"], r["nodes"])]
+                 for r in rows if r["variant"] == v]
+        lines.append(f"- **{v}** against the best idea alone in the same configuration: median "
+                     f"{statistics.median(ratio):.4f}x, from {min(ratio):.4f}x to "
+                     f"{max(ratio):.4f}x.")
+    return lines
+
+
 def plot(idea: str, rows: list[dict], out: Path) -> Path:
     """Speedup against RMSE to the reference: one marker per scene / network / node count."""
-    variants, _ = IDEAS[idea]
+    variants = IDEAS[idea]
     fig, ax = plt.subplots(figsize=(6.8, 4.6), dpi=110)
     colours = dict(zip(SCENES, plt.rcParams["axes.prop_cycle"].by_key()["color"]))
     markers = {"GigE": "o", "10GbE": "s"}
@@ -252,7 +284,7 @@ def plot(idea: str, rows: list[dict], out: Path) -> Path:
     ax.set_xscale("log")
     ax.set_xlabel("RMSE against the reference solver")
     ax.set_ylabel("speedup against the baseline (simulated)")
-    ax.set_title(f"{idea}: {', '.join(variants)} (labels: nodes)")
+    ax.set_title(f"{', '.join(variants)} against the baseline (labels: nodes)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(handles=handles, fontsize=7)
     return save_figure_atomic(fig, out)
@@ -331,7 +363,7 @@ def main(argv: list[str] | None = None) -> int:
           f"(1/{8 if args.quick else 32} voxel). Built by `{command}` in {wall:.0f} s.", "",
           "## Exactness", ""]
     md += broken_lines(rows) + [""]
-    md += ["## Answers", ""]
+    md += ["## Answers", ""] + verdict(rows) + [""]
     out.mkdir(parents=True, exist_ok=True)  # only now: a failed run leaves nothing behind
     for idea in IDEAS:
         md += [f"### {idea}", ""] + answer(idea, rows) + [""]
