@@ -82,3 +82,17 @@ def test_bad_input_writes_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatc
     monkeypatch.setattr(future_work, "EXPERIMENTS", tmp_path / "nowhere")
     assert future_work.main(["--quick", "--out", str(tmp_path / "z")]) == 2
     assert not (tmp_path / "z").exists()
+
+
+def test_reference_scene_takes_the_named_transfer_function(tmp_path: Path) -> None:
+    from xml.etree import ElementTree
+
+    from experiments import generated
+
+    xml = future_work.EXPERIMENTS / "future-work.xml"
+    for sets, opacity in (([], "0.08"), (["transfer_function=tf15"], "0.15")):
+        scene = generated.as_scene(xml, sets, tmp_path / "scene.xml")
+        tf = ElementTree.parse(scene).getroot().find("transfer_function")
+        assert tf.get("opacity") == opacity and tf.get("name") is None
+    with pytest.raises(ValueError, match="tf99"):
+        generated.as_scene(xml, ["transfer_function=tf99"], tmp_path / "bad.xml")
