@@ -271,8 +271,7 @@ def lod(quick: bool, jobs: int) -> list[dict]:
                                                   step_voxels=1 / 8 if quick else 1 / 32)
             log(f"lod {name}: reference in {time.monotonic() - t0:.0f} s")
         off = {r["nodes"]: (r, image) for r, image in zip(rows_off, images_off)}
-        for r, image in [*((r, i) for r, i in zip(rows_off, images_off)),
-                         *zip(rows_on, images_on)]:
+        for r, image in [*zip(rows_off, images_off), *zip(rows_on, images_on)]:
             base_row, base_image = off[r["nodes"]]
             lod_on = "render@lod_levels" in r
             to_off = sortlast.image_errors(image, base_image)

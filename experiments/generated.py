@@ -24,10 +24,21 @@ def with_sweep(xml: Path, params: list[tuple[str, list[str]]], path: Path) -> Pa
         sweep.remove(p)
     for key, values in params:
         ElementTree.SubElement(sweep, "param", {"name": key, "values": " ".join(values)})
+    _absolute_files(root, xml)
+    return _write(tree, path)
+
+
+def _absolute_files(root: ElementTree.Element, xml: Path) -> None:
+    """Makes the file attributes of `root`'s elements (FILE_ATTRIBUTES) absolute, taken from
+    `xml`'s folder as the experiment takes them: the copy lives elsewhere."""
     for element, attribute in FILE_ATTRIBUTES:
         found = root.find(element)
         if found is not None and found.get(attribute):
             found.set(attribute, os.fspath((xml.parent / found.get(attribute)).resolve()))
+
+
+def _write(tree: ElementTree.ElementTree, path: Path) -> Path:
+    """Writes `tree` to `path` whole or not at all (a temporary file renamed into place)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     tree.write(tmp, encoding="unicode", xml_declaration=True)
@@ -53,10 +64,7 @@ def as_scene(xml: Path, sets: list[str], path: Path) -> Path:
             found = _named_transfer_function(xml, root, sets)
         if found is not None:
             scene.append(found)
-    for element, attribute in FILE_ATTRIBUTES:
-        found = scene.find(element)
-        if found is not None and found.get(attribute):
-            found.set(attribute, os.fspath((xml.parent / found.get(attribute)).resolve()))
+    _absolute_files(scene, xml)
     for item in sets:
         key, _, value = item.partition("=")
         element, _, attribute = key.partition("@")
@@ -66,11 +74,7 @@ def as_scene(xml: Path, sets: list[str], path: Path) -> Path:
         if found is None:
             found = ElementTree.SubElement(scene, element)
         found.set(attribute, value)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    ElementTree.ElementTree(scene).write(tmp, encoding="unicode", xml_declaration=True)
-    os.replace(tmp, path)
-    return path
+    return _write(ElementTree.ElementTree(scene), path)
 
 
 def _named_transfer_function(xml: Path, root: ElementTree.Element,

@@ -127,7 +127,7 @@ void blend_row(RgbT* d, const RgbT* s, int width, float opaque_t, float dark_t,
   for (int x = 0; x < width; ++x) {
     RgbT v = d[x];
     const bool was_opaque = v.t == 0.0f;
-    [[maybe_unused]] const bool was_dark = v.t <= dark_t;
+    const bool was_dark = Dark && v.t <= dark_t;
     composite_pixel_under(v, s[x], opaque_t);
     opaque += !was_opaque && v.t == 0.0f;
     if constexpr (Dark) dark += !was_dark && v.t <= dark_t && v.t > 0.0f;

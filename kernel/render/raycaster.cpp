@@ -4,6 +4,7 @@
 #include <atomic>
 #include <cmath>
 #include <limits>
+#include <optional>
 
 #include "kernel/render/march.h"
 #include "kernel/util/error.h"
@@ -345,10 +346,11 @@ struct BrickRay {
   double t_in = 0, t_out = 0;
   int64_t k0 = 0, k_end = 0;
 
-  // The same ray on the lattice of another step (a level of detail's coarse one).
-  BrickRay on_lattice(double step, double inv_step) const {
+  // The same ray on the lattice of another step (a level of detail's coarse one), from that
+  // lattice's index k0 on.
+  BrickRay on_lattice_from(int64_t from, double step, double inv_step) const {
     BrickRay r = *this;
-    r.k0 = first_index_at_or_after(t_in, step, inv_step);
+    r.k0 = from;
     r.k_end = first_index_at_or_after(t_out, step, inv_step);
     return r;
   }
@@ -651,10 +653,9 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
         for (const Marcher* pass = &m;;) {
           march_ray<I, K, Shade, G, Term>(*pass, sr, ray);
           if (ray.coarse_from < 0 || pass == m.coarse) break;
-          const int64_t from = ray.coarse_from / p.lod_factor;
-          sr = scalar_ray<Term>(m, r.on_lattice(coarse_step, inv_coarse_step), coarse_step,
-                                shared_t);
-          sr.k0 = from;
+          const BrickRay cr =
+              r.on_lattice_from(ray.coarse_from / p.lod_factor, coarse_step, inv_coarse_step);
+          sr = scalar_ray<Term>(m, cr, coarse_step, shared_t);
           ray.coarse_from = -1;
           pass = m.coarse;
           ++totals.coarse;
@@ -787,10 +788,11 @@ void march_rows(const FrameContext& ctx, const Brick& brick, const TileImage* sh
                 const PixelFlags* dark) {
   const RenderParams& p = ctx.params;
   Marcher m = make_marcher(ctx, brick);
-  Marcher coarse = m;  // the same brick with the coarse step's tables, for level of detail
+  std::optional<Marcher> coarse;  // the same brick with the coarse step's tables
   if (p.lod != LevelOfDetail::Off) {
-    coarse.cls = classifier(p.classification, ctx.coarse_table, ctx.coarse_post);
-    m.coarse = &coarse;
+    coarse.emplace(m);
+    coarse->cls = classifier(p.classification, ctx.coarse_table, ctx.coarse_post);
+    m.coarse = &*coarse;
     m.dark = dark;
   }
   const bool reads_shared = p.reads_shared();
