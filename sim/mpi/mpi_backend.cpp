@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <functional>
 #include <limits>
@@ -37,23 +38,50 @@ constexpr int kFloatTileTag = 100;  // untimed: owners' float tiles to rank 0 fo
 
 constexpr int kClockTag = 101;
 
-// This rank's MPI_Wtime minus rank 0's, estimated as NTP does from the fastest of 20 round
-// trips with rank 0 (0 on rank 0). Clocks of different hosts need not agree; on one machine the
-// offset is about 0 and this costs a few milliseconds.
+// Seconds on this host's monotonic clock (CLOCK_MONOTONIC through steady_clock), whose origin
+// every process of one machine shares. MPI_Wtime is not used: Open MPI counts it from each
+// process's MPI_Init, so two ranks of one machine would need an estimated offset.
+double monotonic_s() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
+// Whether this rank runs on rank 0's machine (same processor name), so that its monotonic clock
+// is rank 0's and no offset is estimated.
+bool on_rank0_host() {
+  char name[MPI_MAX_PROCESSOR_NAME + 1] = {};
+  int length = 0;
+  check_mpi(MPI_Get_processor_name(name, &length), "MPI_Get_processor_name");
+  char root[MPI_MAX_PROCESSOR_NAME + 1] = {};
+  if (world_rank() == 0) std::memcpy(root, name, sizeof root);
+  check_mpi(MPI_Bcast(root, MPI_MAX_PROCESSOR_NAME + 1, MPI_CHAR, 0, MPI_COMM_WORLD), "MPI_Bcast");
+  return std::strcmp(root, name) == 0;
+}
+
+// This rank's monotonic clock minus rank 0's: exactly 0 on rank 0's machine; on another, estimated
+// as NTP does from the fastest of 20 round trips with rank 0, within half that round trip. (The
+// estimate on one machine was off by up to half a round trip too, and with ranks outnumbering
+// cores a round trip can take a scheduler slice: a rank's render then seemed to end after the
+// frame that waited for it.)
 double clock_offset() {
   const int rank = world_rank(), size = world_size();
+  const int remote = on_rank0_host() ? 0 : 1;
+  std::vector<int> remotes(size_t(size), 0);
+  check_mpi(MPI_Gather(&remote, 1, MPI_INT, remotes.data(), 1, MPI_INT, 0, MPI_COMM_WORLD),
+            "MPI_Gather");
   double offset = 0;
   if (rank == 0) {
     for (int peer = 1; peer < size; ++peer) {
+      if (!remotes[size_t(peer)]) continue;
       double best_rtt = 1e30, best = 0;
       for (int i = 0; i < 20; ++i) {
         double peer_time = 0;
-        const double t0 = MPI_Wtime();
+        const double t0 = monotonic_s();
         check_mpi(MPI_Send(&t0, 1, MPI_DOUBLE, peer, kClockTag, MPI_COMM_WORLD), "MPI_Send");
         check_mpi(MPI_Recv(&peer_time, 1, MPI_DOUBLE, peer, kClockTag, MPI_COMM_WORLD,
                            MPI_STATUS_IGNORE),
                   "MPI_Recv");
-        const double t1 = MPI_Wtime();
+        const double t1 = monotonic_s();
         if (t1 - t0 < best_rtt) {
           best_rtt = t1 - t0;
           best = peer_time - (t0 + t1) / 2;
@@ -61,12 +89,12 @@ double clock_offset() {
       }
       check_mpi(MPI_Send(&best, 1, MPI_DOUBLE, peer, kClockTag, MPI_COMM_WORLD), "MPI_Send");
     }
-  } else {
+  } else if (remote) {
     for (int i = 0; i < 20; ++i) {
       double t = 0;
       check_mpi(MPI_Recv(&t, 1, MPI_DOUBLE, 0, kClockTag, MPI_COMM_WORLD, MPI_STATUS_IGNORE),
                 "MPI_Recv");
-      t = MPI_Wtime();
+      t = monotonic_s();
       check_mpi(MPI_Send(&t, 1, MPI_DOUBLE, 0, kClockTag, MPI_COMM_WORLD), "MPI_Send");
     }
     check_mpi(MPI_Recv(&offset, 1, MPI_DOUBLE, 0, kClockTag, MPI_COMM_WORLD, MPI_STATUS_IGNORE),
@@ -75,7 +103,7 @@ double clock_offset() {
   return offset;
 }
 
-// One rank's measurements of one frame: times in seconds on rank 0's clock (MPI_Wtime minus
+// One rank's measurements of one frame: times in seconds on rank 0's clock (monotonic_s minus
 // the rank's clock_offset), so that the ranks' events can be ordered.
 struct LocalFrame {
   double start = 0;  // leaving the frame's start barrier
@@ -179,7 +207,7 @@ FrameOutput run_frame(const Configuration& config, const Renderer& renderer,
 
   check_mpi(MPI_Barrier(MPI_COMM_WORLD), "MPI_Barrier");
   NodeFrameResult r = run_node_frame(
-      comm, ctx, plan, mine, settings, [offset] { return MPI_Wtime() - offset; },
+      comm, ctx, plan, mine, settings, [offset] { return monotonic_s() - offset; },
       [&] {
         if (first) inject_fault_if_asked(rank);
       });
