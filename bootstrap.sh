@@ -166,6 +166,8 @@ ASAN_SKIPPED+="|run with streamed bricks gives the resident run's rows and image
 ASAN_SKIPPED+="|merge refuses shards that do not make one finished sweep"
 ASAN_SKIPPED+="|run --timeline writes one timeline per configuration"
 ASAN_SKIPPED+="|the 8-bit transport costs image error that grows with the node count"
+# and the 256^3 streamed-against-resident render (its 64^3 twin runs there).
+ASAN_SKIPPED+="|streamed bricks render the resident image and counters at 256"
 sanitize_tests() {
   # Without the MPI backend: its ranks do not run here (label mpi), so neither it nor its test
   # executable is compiled.
@@ -189,6 +191,7 @@ TSAN_SKIPPED=(
   "table invariants hold over whole tables"
   "hard case: images of 1x1 and 1023x767 pixels"
   "steps from 1/64 voxel up to the ghost layer's limit: finite and seam-free"
+  "streamed bricks render the resident image and counters at 256^3"
 )
 thread_tests() {
   # One source per object here (SORTLAST_UNITY=OFF): this build compiles every kernel and

@@ -14,18 +14,22 @@ using namespace sortlast;
 
 namespace {
 
-// experiments/scenes/supernova.xml's transfer function and view on a 64^3 field, in small
-// bricks so that a frame renders many of them.
+// experiments/scenes/supernova.xml's transfer function and view on a `size`^3 field, in
+// `brick_size` bricks (small by default, so that a frame renders many of them).
 struct StreamedScene {
+  explicit StreamedScene(int size = 64, int bricks = 8) : brick_size(bricks) {
+    source = open_dataset(dataset_from_options("supernova",
+                                               {"size=" + std::to_string(size), "seed=3"}));
+  }
   SceneSpec scene = load_scene(std::string(SORTLAST_SOURCE_DIR) +
                                "/experiments/scenes/supernova.xml");
-  std::unique_ptr<VolumeSource> source =
-      open_dataset(dataset_from_options("supernova", {"size=64", "seed=3"}));
+  std::unique_ptr<VolumeSource> source;
+  int brick_size;
 
   RendererOptions options(BrickStorage storage) const {
     RendererOptions o;
     o.params.step_mm = 0.5 * source->info().min_spacing();
-    o.brick_size = 8;
+    o.brick_size = brick_size;
     o.build_threads = 2;
     o.bricks = storage;
     return o;
@@ -70,21 +74,23 @@ TEST_CASE("streamed bricks hold the resident bricks' metadata and data", "[rende
   CHECK(t.stats().bytes == r.stats().bytes);
 }
 
-TEST_CASE("streamed bricks render the resident image and counters", "[render][bricks]") {
-  const StreamedScene s;
+namespace {
+
+// The threaded renderer's image and counters with streamed bricks against resident ones, and
+// the brick memory each held: resident every kept brick, streamed at most a brick per thread.
+void check_streamed_render(const StreamedScene& s, int width, int height, uint64_t min_bricks) {
   const Renderer resident = s.renderer(BrickStorage::Resident);
   const Renderer streamed = s.renderer(BrickStorage::Streamed);
-  const Camera camera = make_camera(s.scene.camera, s.source->info(), 128, 96);
+  const Camera camera = make_camera(s.scene.camera, s.source->info(), width, height);
   constexpr int kThreads = 3;
   WorkCounters wr, wt;
   const FloatImage a = resident.render(camera, kThreads, &wr);
   const FloatImage b = streamed.render(camera, kThreads, &wt);
-  REQUIRE(wr.bricks_rendered > 50);
+  REQUIRE(wr.bricks_rendered > min_bricks);
   CHECK(wr == wt);
   REQUIRE(a.pixels().size() == b.pixels().size());
   CHECK(same_bytes(a.pixels().data(), b.pixels().data(), a.pixels().size() * sizeof(RgbT)));
 
-  // Resident holds every kept brick; streamed only those its render threads held at once.
   const BrickStats rs = resident.volume().stats(), ts = streamed.volume().stats();
   CHECK(rs.peak_bytes == rs.bytes);
   size_t largest = 0;
@@ -94,6 +100,19 @@ TEST_CASE("streamed bricks render the resident image and counters", "[render][br
   CHECK(ts.peak_bytes <= kThreads * largest);
   CHECK(ts.peak_bytes < rs.bytes / 10);
   CHECK(ts.held_bytes == 0);
+}
+
+}  // namespace
+
+TEST_CASE("streamed bricks render the resident image and counters", "[render][bricks]") {
+  check_streamed_render(StreamedScene(), 128, 96, 50);
+}
+
+// The size the scale work names: a 256^3 field in the default 32^3 bricks (about 300 kept), so
+// that bricks, ghosts and culling are those of a real volume, not of a toy.
+TEST_CASE("streamed bricks render the resident image and counters at 256^3",
+          "[render][bricks]") {
+  check_streamed_render(StreamedScene(256, 32), 160, 120, 150);
 }
 
 TEST_CASE("streamed bricks refuse to hold more than the memory limit, with the numbers",
