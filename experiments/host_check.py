@@ -25,7 +25,7 @@ import tempfile
 from pathlib import Path
 
 from experiments.bench import benchlib
-from experiments.reportlib import csv_text, write_atomic
+from experiments.reportlib import BusyMachine, csv_text, write_atomic
 from experiments import entry
 
 REPO = Path(__file__).resolve().parent.parent
@@ -110,6 +110,7 @@ def main() -> int:
         scenes = {n: Path(tmp) / f"{n}.xml" for n in names}
         for n, p in scenes.items():
             p.write_text(scene_xml(n))
+        busy = BusyMachine().start()
         for r in range(args.rounds):
             for name, threads in benchlib.rotated(configs, r):
                 benchlib.log(f"round {r + 1}/{args.rounds}: {name}, {threads} thread(s)")
@@ -119,6 +120,7 @@ def main() -> int:
                                             log=benchlib.log)
                 frames[(name, threads)] += [f.ms * 1e-3 for f in run.timed(1)]
                 work[(name, threads)] = run.counters
+        busy_share = busy.share()
         simulated: dict[str, dict[int, dict]] = {}
         for name in names:
             xml = Path(tmp) / f"{name}-experiment.xml"
@@ -141,7 +143,8 @@ def main() -> int:
     md = ("# Measured on this machine against simulated for it\n\n"
           f"Real node renderer, {args.rounds} round(s) × {args.frames - 1} timed frame(s) per "
           "configuration; simulated render phase on platforms/this-machine.xml, cost model "
-          f"{args.cost_model or 'built-in defaults'}. 1024x768, step 0.5 voxel.\n\n" +
+          f"{args.cost_model or 'built-in defaults'}. 1024x768, step 0.5 voxel. "
+          f"{BusyMachine.sentence(busy_share)}\n\n" +
           benchlib.markdown_table(header, rows) + "\n")
     csv_header = ["dataset", "threads", "measured_s", "measured_min_s", "measured_max_s",
                   "simulated_s", "relative_error", "frames"]

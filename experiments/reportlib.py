@@ -112,3 +112,71 @@ def pooled(rounds: list[dict]) -> dict:
     row["frame_time_max_s"] = max(r["frame_time_max_s"] for r in rounds)
     row["repeats"] = sum(r["repeats"] for r in rounds)
     return row
+
+
+# Above this share of the machine's core time used by other processes a timing run says that
+# its figures are not to be trusted (sortlast calibrate draws the same line: sim/cli/
+# calibrate_command.cpp, kBusyShare).
+BUSY_SHARE = 0.10
+
+
+def parse_proc_stat(text: str, ticks_per_s: float) -> Optional[tuple[float, float]]:
+    """(busy, total) core seconds of the machine from the text of /proc/stat's "cpu" line (busy:
+    user, nice, system, irq, softirq, steal; total: busy plus idle and iowait), or None."""
+    for line in text.splitlines():
+        fields = line.split()
+        if not fields or fields[0] != "cpu":
+            continue
+        v = [float(x) for x in fields[1:9]]
+        if len(v) < 7 or ticks_per_s <= 0:
+            return None
+        v += [0.0] * (8 - len(v))
+        busy = v[0] + v[1] + v[2] + v[5] + v[6] + v[7]
+        return busy / ticks_per_s, (busy + v[3] + v[4]) / ticks_per_s
+    return None
+
+
+def machine_cpu() -> Optional[tuple[float, float]]:
+    """This machine's (busy, total) core seconds so far, or None without /proc/stat."""
+    try:
+        text = Path("/proc/stat").read_text(encoding="ascii")
+    except OSError:
+        return None
+    return parse_proc_stat(text, float(os.sysconf("SC_CLK_TCK")))
+
+
+def own_cpu_seconds() -> float:
+    """CPU seconds of this process and of the children it has waited for (the measured runs)."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
+class BusyMachine:
+    """How much of the machine other processes used while the measurements ran: start() before
+    them, share() after (0..1, or None when unknown); sentence() says it for a report."""
+
+    def __init__(self) -> None:
+        self._machine: Optional[tuple[float, float]] = None
+        self._own = 0.0
+
+    def start(self) -> "BusyMachine":
+        self._machine, self._own = machine_cpu(), own_cpu_seconds()
+        return self
+
+    def share(self) -> Optional[float]:
+        now = machine_cpu()
+        if self._machine is None or now is None or now[1] <= self._machine[1]:
+            return None
+        others = now[0] - self._machine[0] - (own_cpu_seconds() - self._own)
+        return min(1.0, max(0.0, others / (now[1] - self._machine[1])))
+
+    @staticmethod
+    def sentence(share: Optional[float]) -> str:
+        if share is None:
+            return "Other processes' share of the machine during the measurements is unknown."
+        text = (f"Other processes used {share * 100:.0f} % of this machine's core time during "
+                "the measurements")
+        if share > BUSY_SHARE:
+            return (text + ": **they competed for the cores, caches and memory, so these "
+                    "timings are not figures of record**; measure again on a quiet machine.")
+        return text + "."

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cstddef>
+#include <string>
 
 namespace sortlast {
 
@@ -12,5 +13,23 @@ size_t peak_resident_bytes();
 // CPU time of all threads of this process, seconds: on a shared machine it says what the work
 // cost when wall time includes waiting for a core.
 double process_cpu_seconds();
+
+// The whole machine's core time so far, seconds summed over its cores, from /proc/stat's "cpu"
+// line: busy_s (user, nice, system, irq, softirq, steal) and total_s (busy plus idle and
+// iowait). Both are -1 where /proc/stat cannot be read.
+struct MachineCpu {
+  double busy_s = -1;
+  double total_s = -1;
+  bool known() const { return busy_s >= 0 && total_s > 0; }
+};
+MachineCpu machine_cpu();
+// The same from the text of /proc/stat (`ticks_per_s`: its unit, sysconf(_SC_CLK_TCK));
+// unknown (-1, -1) when it has no "cpu" line of at least seven counts.
+MachineCpu parse_proc_stat(const std::string& text, double ticks_per_s);
+
+// The share (0..1) of the machine's core time between two readings that processes other than
+// ours used, where `own_cpu_s` is our CPU time over the same interval: the work that competed
+// with a timing for cores, caches and memory. -1 when a reading is unknown or no time passed.
+double others_cpu_share(const MachineCpu& before, const MachineCpu& after, double own_cpu_s);
 
 }  // namespace sortlast

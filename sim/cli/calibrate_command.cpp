@@ -17,6 +17,7 @@
 
 #include "sim/cli/commands.h"
 #include "kernel/util/error.h"
+#include "kernel/util/host.h"
 #include "kernel/scene/scene.h"
 
 #include "sim/calibration.h"
@@ -62,6 +63,21 @@ double load_average() {
   double v = -1;
   in >> v;
   return v;
+}
+
+// Above this share of the machine's core time used by other processes, the calibration says its
+// coefficients are not to be trusted: two calibrations of one binary minutes apart beside other
+// builds (about 60 % of a 2-core machine) gave per_ray 52 and 123 ns and per_marched_brick 78
+// and 178 us, and held-out frames swung by 10-20 points (experiments/README.md, "Calibration").
+constexpr double kBusyShare = 0.10;
+
+// What the other processes' share of the machine did to the calibration, for the output.
+std::string busy_text(double share) {
+  if (share < 0) return "other processes' share of the machine unknown (no /proc/stat)";
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "other processes used %.0f %% of the machine's core time",
+                share * 100);
+  return buf;
 }
 
 std::string percent(double fraction) {
@@ -240,8 +256,18 @@ void run(const CalibrateOptions& o) {
               load_before);
   std::fflush(stdout);
 
+  const MachineCpu machine_before = machine_cpu();
+  const double own_before = process_cpu_seconds();
   sim::CalibrationResult result = sim::calibrate(options);
+  const double busy = others_cpu_share(machine_before, machine_cpu(),
+                                       process_cpu_seconds() - own_before);
   print_result(result);
+  std::printf("\n%s during the calibration\n", busy_text(busy).c_str());
+  if (busy > kBusyShare)
+    std::printf("warning: other work competed for the cores, caches and memory: the timings are "
+                "pessimistic and the fit unstable (coefficients that trade off against each "
+                "other, such as per_ray and per_marched_brick, can move by 2x between runs); "
+                "calibrate again on a quiet machine\n");
 
   std::ostringstream source;
   source << "sortlast calibrate, " << utc_now() << ", " << cpu << ": " << command_line(o)
@@ -257,7 +283,7 @@ void run(const CalibrateOptions& o) {
   std::snprintf(rms, sizeof rms, "; per-brick RMS %.2f us of a mean %.2f us; load average %.2f "
                 "before, %.2f after",
                 result.brick_rms_ns * 1e-3, result.brick_mean_ns * 1e-3, load_before, load_after);
-  source << rms;
+  source << rms << "; " << busy_text(busy);
   result.model.source = source.str();
   result.model.save(o.out);
   std::printf("\nwrote        %s\n", o.out.c_str());

@@ -34,6 +34,7 @@ def test_mpi_check_joins_measured_and_simulated_rows(tmp_path):
             assert r["measured_bytes_sent"] == r["simulated_bytes_sent"]
     md = (tmp_path / "mpi_check.md").read_text(encoding="utf-8")
     assert "within a machine: latency" in md
+    assert "of this machine's core time during the measurements" in md
     assert md.count("\n| 2 |") == 4
     # Resumes: nothing is measured again.
     stamp = (tmp_path / "measured-2-round-2" / "results.json").stat().st_mtime_ns

@@ -133,3 +133,22 @@ def test_summary_gives_each_gain_per_node_count(tmp_path, capsys):
     assert f"plot: {tmp_path / 'run' / 'speedup.png'}" in out
     assert summary.main([str(tmp_path)]) == 2  # no results.json there
     assert "results.json" in capsys.readouterr().err
+
+
+def test_busy_machine_share_from_proc_stat():
+    """The timing tools' "other processes used X %" (experiments/reportlib.py): /proc/stat's
+    cpu line read as sortlast calibrate reads it, and the report's warning past 10 %."""
+    from experiments.reportlib import BUSY_SHARE, BusyMachine, parse_proc_stat
+
+    busy, total = parse_proc_stat("cpu  1000 50 300 8000 100 20 30 0 400 0\ncpu0 1 2 3 4 5 6 7 8\n",
+                                  100.0)
+    assert busy == pytest.approx(14.0) and total == pytest.approx(95.0)  # guest not counted twice
+    assert parse_proc_stat("cpu0 10 0 10 80 0 0 0\n", 100.0) is None
+    assert parse_proc_stat("cpu 10 0 10\n", 100.0) is None
+    assert "not figures of record" in BusyMachine.sentence(BUSY_SHARE + 0.01)
+    assert "not figures of record" not in BusyMachine.sentence(BUSY_SHARE)
+    assert "unknown" in BusyMachine.sentence(None)
+    share = BusyMachine().start()
+    sum(i * i for i in range(200000))  # some time of our own passes
+    value = share.share()
+    assert value is None or 0.0 <= value <= 1.0

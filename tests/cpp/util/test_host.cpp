@@ -1,0 +1,40 @@
+// The machine's core time from /proc/stat and the share of it other processes used: what the
+// timing tools (sortlast calibrate) report about how busy the machine was while they measured.
+#include <catch2/catch.hpp>
+
+#include "kernel/util/host.h"
+
+using namespace sortlast;
+
+TEST_CASE("/proc/stat's cpu line gives busy and total core time", "[util][host]") {
+  // user nice system idle iowait irq softirq steal guest guest_nice, at 100 ticks a second;
+  // guest time is inside user already, so it must not count twice.
+  const std::string text =
+      "cpu  1000 50 300 8000 100 20 30 0 400 0\n"
+      "cpu0 500 25 150 4000 50 10 15 0 200 0\n"
+      "intr 12345\n";
+  const MachineCpu m = parse_proc_stat(text, 100);
+  CHECK(m.known());
+  CHECK(m.busy_s == Approx((1000 + 50 + 300 + 20 + 30 + 0) / 100.0));
+  CHECK(m.total_s == Approx((1000 + 50 + 300 + 8000 + 100 + 20 + 30 + 0) / 100.0));
+  // Older kernels print seven counts (no steal); a per-core line alone is not the machine.
+  CHECK(parse_proc_stat("cpu 10 0 10 80 0 0 0\n", 100).busy_s == Approx(0.2));
+  CHECK_FALSE(parse_proc_stat("cpu0 10 0 10 80 0 0 0\n", 100).known());
+  CHECK_FALSE(parse_proc_stat("cpu 10 0 10\n", 100).known());
+  CHECK_FALSE(parse_proc_stat("", 100).known());
+}
+
+TEST_CASE("others' share is the machine's busy time less ours, over its core time",
+          "[util][host]") {
+  const MachineCpu before{10.0, 100.0}, after{16.0, 110.0};  // 10 s of core time, 6 s busy
+  CHECK(others_cpu_share(before, after, 1.0) == Approx(0.5));
+  CHECK(others_cpu_share(before, after, 6.0) == Approx(0.0));
+  // Clock granularity can make our own time exceed the machine's busy time: never negative.
+  CHECK(others_cpu_share(before, after, 7.0) == 0.0);
+  CHECK(others_cpu_share(MachineCpu{}, after, 1.0) == -1);
+  CHECK(others_cpu_share(before, before, 0.0) == -1);
+  // The live reading is known on Linux and grows.
+  const MachineCpu now = machine_cpu();
+  REQUIRE(now.known());
+  CHECK(now.total_s >= now.busy_s);
+}
