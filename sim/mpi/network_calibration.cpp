@@ -17,6 +17,7 @@
 #include "kernel/util/error.h"
 #include "kernel/util/atomic_file.h"
 #include "sim/mpi/mpi_backend.h"
+#include "sim/network_capacity.h"
 #include "sim/transport/mpi_communicator.h"
 #include "sim/runner.h"
 
@@ -315,6 +316,29 @@ std::string series_comment(const Series& series, bool exchange) {
   return s;
 }
 
+// The switching capacity of a series of exchanges (sim/network_capacity.h), 0 when none shows.
+double switching_capacity(const std::vector<Series>& exchanges, double link_Bps) {
+  std::vector<ExchangeTime> largest;
+  for (const Series& series : exchanges) {
+    if (series.samples.empty()) continue;
+    const auto most = std::max_element(
+        series.samples.begin(), series.samples.end(),
+        [](const Sample& a, const Sample& b) { return a.bytes < b.bytes; });
+    largest.push_back({series.senders, double(most->bytes), most->seconds});
+  }
+  return sim::switching_capacity(largest, link_Bps, double(kLargeMessageBytes));
+}
+
+// The platform comment for a switching capacity (0: none).
+std::string switching_comment(double capacity, double link_Bps, int machines) {
+  if (!(capacity > 0)) return "";
+  return "    switching: the exchanges moved at most " + bandwidth_text(capacity) +
+         " in all, against " + bandwidth_text(machines * link_Bps) + " for " +
+         std::to_string(machines) + " links at once: every route between machines also crosses "
+         "the shared link \"switch\" of that bandwidth (a switch that blocks, or an emulated "
+         "cluster's software bridge on the machine's own cores)\n";
+}
+
 // One direction of a route between two hosts, as a <route symmetrical="NO">; each link is
 // "ID" or "ID UP"/"ID DOWN" (a direction of a SPLITDUPLEX link).
 std::string one_way_route(const std::string& src, const std::string& dst,
@@ -334,9 +358,11 @@ std::string one_way_route(const std::string& src, const std::string& dst,
 // loopback (the shared-memory fit), between machines the two hosts' links to a switch (the
 // network fit, each link half its latency). The links are full duplex (SPLITDUPLEX), as
 // Ethernet is: a host's sends do not slow its receives, which the direct send, where every
-// node sends and receives at once, depends on. Use it with cluster@network="exact" (no LV08
-// correction factors: the fitted numbers are already what a transfer takes) and, when several
-// ranks share a machine, cluster@placement="round-robin".
+// node sends and receives at once, depends on. When the exchanges show a switch that cannot
+// carry every link at once (sim/network_capacity.h), every route between machines also crosses
+// one shared link "switch" of the capacity they showed. Use it with cluster@network="exact"
+// (no LV08 correction factors: the fitted numbers are already what a transfer takes) and, when
+// several ranks share a machine, cluster@placement="round-robin".
 std::string platform_text(const std::vector<std::string>& machines, int ranks,
                           const HostSpec& node, const HostSpec& master, const Fit& local,
                           const std::vector<Sample>& local_samples, const Fit* network,
@@ -354,6 +380,8 @@ std::string platform_text(const std::vector<std::string>& machines, int ranks,
   if (network) x += fit_comment("between machines", *network, network_samples);
   for (const Series& series : incasts) x += series_comment(series, false);
   for (const Series& series : exchanges) x += series_comment(series, true);
+  const double capacity = network ? switching_capacity(exchanges, network->bandwidth_Bps) : 0;
+  x += switching_comment(capacity, network ? network->bandwidth_Bps : 0, int(machines.size()));
   x += "  -->\n  <zone id=\"measured\" routing=\"Full\">\n";
   const std::string loop_lat = seconds_text(local.latency_s);
   const std::string loop_bw = bandwidth_text(local.bandwidth_Bps);
@@ -373,6 +401,9 @@ std::string platform_text(const std::vector<std::string>& machines, int ranks,
            "\" latency=\"" + seconds_text(network->latency_s / 2) +
            "\" sharing_policy=\"SPLITDUPLEX\"/>\n";
   }
+  if (capacity > 0)
+    x += "    <link id=\"switch\" bandwidth=\"" + bandwidth_text(capacity) +
+         "\" latency=\"0us\" sharing_policy=\"SHARED\"/>\n";
   x += "    <link id=\"master-loopback\" bandwidth=\"" + loop_bw + "\" latency=\"" + loop_lat +
        "\" sharing_policy=\"FATPIPE\"/>\n";
   x += "    <link id=\"master-link\" bandwidth=\"" + loop_bw + "\" latency=\"" + loop_lat +
@@ -384,14 +415,19 @@ std::string platform_text(const std::vector<std::string>& machines, int ranks,
     for (size_t j = 0; j < machines.size(); ++j)
       if (j != i)
         x += one_way_route(n, "node-" + std::to_string(j),
-                           {n + "-link UP", "node-" + std::to_string(j) + "-link DOWN"});
+                           through_switch(capacity > 0, {n + "-link UP",
+                                               "node-" + std::to_string(j) + "-link DOWN"}));
   }
   x += "    <route src=\"master\" dst=\"master\"><link_ctn id=\"master-loopback\"/></route>\n";
   x += "    <route src=\"node-0\" dst=\"master\"><link_ctn id=\"master-link\"/></route>\n";
   for (size_t i = 1; i < machines.size(); ++i) {
     const std::string n = "node-" + std::to_string(i);
-    x += one_way_route(n, "master", {n + "-link UP", "node-0-link DOWN", "master-link"});
-    x += one_way_route("master", n, {"master-link", "node-0-link UP", n + "-link DOWN"});
+    x += one_way_route(n, "master",
+                       through_switch(capacity > 0,
+                                      {n + "-link UP", "node-0-link DOWN", "master-link"}));
+    x += one_way_route("master", n,
+                       through_switch(capacity > 0,
+                                      {"master-link", "node-0-link UP", n + "-link DOWN"}));
   }
   x += "  </zone>\n</platform>\n";
   return x;
