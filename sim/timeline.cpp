@@ -125,6 +125,94 @@ void RecordingCommunicator::await(int tag, PollBackoff& backoff) {
   inner_.await(tag, backoff);
 }
 
+// ---- Measured ------------------------------------------------------------------------------
+
+void MeasuredRecorder::step(CompositingStep step) {
+  const double t = clock_();
+  if (recording()) {
+    work_until(t);
+  } else {
+    mark_ = t;
+  }
+  switch (step) {
+    case CompositingStep::SendFragments:
+      work_phase_ = Phase::EncodeFragments;
+      sent_phase_ = Phase::WaitFragmentsSent;
+      break;
+    case CompositingStep::ReceiveFragments:
+      work_phase_ = Phase::Composite;
+      sent_phase_ = Phase::WaitFragmentsSent;
+      break;
+    case CompositingStep::TileComplete:
+      work_phase_ = Phase::EncodeTile;
+      sent_phase_ = Phase::WaitTileSent;
+      break;
+  }
+}
+
+void MeasuredRecorder::add(Phase phase, double start, double end, int peer) {
+  if (!(end > start)) return;
+  const bool master = master_ && (phase == Phase::WaitTiles || phase == Phase::Assemble);
+  out_.push_back(PhaseInterval{frame_, master ? kMasterNode : node_,
+                               master ? ActorKind::Master : ActorKind::Comm, 0, phase, start,
+                               end, peer});
+}
+
+void MeasuredRecorder::work_until(double t) {
+  if (!recording()) return;
+  add(master_ ? Phase::Assemble : work_phase_, mark_, t, -1);
+  mark_ = std::max(mark_, t);
+}
+
+void MeasuredRecorder::waited(int tag, double start, int source) {
+  const double end = clock_();
+  if (tag == kTileTag) master_ = true;
+  const Phase phase = tag == kTileTag ? Phase::WaitTiles : Phase::WaitFragments;
+  if (recording()) {
+    add(phase, start, end, source);
+    mark_ = end;
+  }
+}
+
+Message MeasuredRecorder::receive(int tag) {
+  const double start = clock_();
+  work_until(start);
+  Message m = inner_.receive(tag);
+  waited(tag, start, m.source);
+  return m;
+}
+
+std::optional<Message> MeasuredRecorder::try_receive(int tag) {
+  std::optional<Message> m = inner_.try_receive(tag);
+  if (m && awaiting_since_ >= 0 && tag == awaited_tag_) {
+    waited(tag, awaiting_since_, m->source);
+    awaiting_since_ = -1;
+  } else if (m && tag == kTileTag) {
+    master_ = true;
+  }
+  return m;
+}
+
+void MeasuredRecorder::await(int tag, PollBackoff& backoff) {
+  if (awaiting_since_ < 0 || tag != awaited_tag_) {
+    awaiting_since_ = clock_();
+    work_until(awaiting_since_);
+  }
+  awaited_tag_ = tag;
+  inner_.await(tag, backoff);
+}
+
+void MeasuredRecorder::wait_sent() {
+  const double start = clock_();
+  work_until(start);
+  inner_.wait_sent();
+  const double end = clock_();
+  if (recording()) {
+    add(sent_phase_, start, end, -1);
+    mark_ = end;
+  }
+}
+
 // ---- Critical path ---------------------------------------------------------------------------
 
 double CriticalPath::seconds(Phase phase) const {

@@ -11,12 +11,14 @@
 #pragma once
 
 #include <chrono>
+#include <functional>
 
 #include <optional>
 #include <string>
 #include <vector>
 
 #include "kernel/cluster/communicator.h"
+#include "kernel/cluster/strategies/registry.h"
 
 namespace sortlast::sim {
 
@@ -139,6 +141,55 @@ class RecordingCommunicator final : public Communicator {
   Phase work_phase_ = Phase::EncodeFragments, wait_phase_ = Phase::WaitFragments;
   double awaiting_since_ = -1;  // an await() not yet ended by a message, or -1
   int awaited_tag_ = -1;        // its tag
+};
+
+// A Communicator that forwards to `inner` and records, on a real clock (seconds), where a
+// measured node's communication thread spends its compositing: waiting (inside receive, inside
+// await until the awaited message is taken, inside wait_sent) and working (the time between two
+// waits, however it is spent: encoding, compositing, copying). For the MPI backend, where work
+// takes real time instead of being charged. Nothing is recorded before the first step() (the
+// exchange during rendering is not split); the phases follow the steps as the simulator's do,
+// and once a tile has arrived the node is the master assembling (node kMasterNode).
+class MeasuredRecorder final : public Communicator {
+ public:
+  MeasuredRecorder(Communicator& inner, std::function<double()> clock,
+                   std::vector<PhaseInterval>& out, int frame, int node)
+      : inner_(inner), clock_(std::move(clock)), out_(out), frame_(frame), node_(node) {}
+
+  void step(CompositingStep step);
+  // Closes the work interval since the last wait (call after the frame's last step).
+  void finish() { work_until(clock_()); }
+
+  int rank() const override { return inner_.rank(); }
+  int size() const override { return inner_.size(); }
+  void send(int dest, int tag, std::vector<std::byte> payload) override {
+    inner_.send(dest, tag, std::move(payload));
+  }
+  void post_receive(int tag, int source, size_t max_bytes) override {
+    inner_.post_receive(tag, source, max_bytes);
+  }
+  std::optional<Message> try_receive(int tag) override;
+  Message receive(int tag) override;
+  void wait_sent() override;
+  void work(ProtocolWork kind, double amount) override { inner_.work(kind, amount); }
+  void sleep(std::chrono::microseconds d) override { inner_.sleep(d); }
+  void await(int tag, PollBackoff& backoff) override;
+
+ private:
+  bool recording() const { return mark_ >= 0; }
+  void work_until(double t);
+  void waited(int tag, double start, int source);
+  void add(Phase phase, double start, double end, int peer);
+
+  Communicator& inner_;
+  std::function<double()> clock_;
+  std::vector<PhaseInterval>& out_;
+  int frame_, node_;
+  bool master_ = false;  // a tile has arrived: this rank is the master, assembling
+  Phase work_phase_ = Phase::EncodeFragments, sent_phase_ = Phase::WaitFragmentsSent;
+  double mark_ = -1;            // end of the last interval; -1 until the first step
+  double awaiting_since_ = -1;  // an await() not yet ended by its message, or -1
+  int awaited_tag_ = -1;
 };
 
 }  // namespace sortlast::sim

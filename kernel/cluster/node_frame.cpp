@@ -75,6 +75,7 @@ NodeFrameResult run_node_frame(Communicator& comm, const FrameContext& ctx,
   // Late spans can save nothing now, but their senders wait for them to be received.
   compositing->run(comm, shared, spans ? &*spans : nullptr,
                    [&](CompositingStep step) {
+                     if (settings.on_step) settings.on_step(step);
                      if (step == CompositingStep::TileComplete &&
                          !compositing->image().rect().empty())
                        t.tile_done = clock();

@@ -43,6 +43,9 @@ struct NodeFrameSettings {
   // Longest sleep of the communication thread between looks at the network while the render
   // threads work (spans reach them at most this late).
   std::chrono::microseconds poll{1000};
+  // Called at each compositing step too (a measured timeline switches its phases there); none
+  // by default.
+  CompositingHook on_step;
 };
 
 // Seconds on the caller's clock. tile_done is -1 for a node whose tile is empty, frame_end -1

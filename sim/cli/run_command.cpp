@@ -59,10 +59,9 @@ void run_mpi(const RunOptions& o) {
                     "does not combine with --backend mpi: that backend runs each configuration "
                     "on all the mpirun ranks together, --shard gives each process (an mpirun "
                     "rank with --shard auto) its own simulations; use one or the other");
-  if (o.jobs != 1 || o.resume || !o.cfgs.empty() || o.timeline || o.trace)
+  if (o.jobs != 1 || o.resume || !o.cfgs.empty() || o.trace)
     throw UserError(SourceLocation{"", 0, o.jobs != 1    ? "--jobs"
                                           : o.resume     ? "--resume"
-                                          : o.timeline   ? "--timeline"
                                           : o.trace      ? "--trace"
                                                          : "--cfg"},
                     "does not apply to --backend mpi (configurations run one after the other "
@@ -73,6 +72,7 @@ void run_mpi(const RunOptions& o) {
   settings.force = o.force;
   settings.repeats = o.repeats;
   settings.warmup = o.warmup;
+  settings.timeline = o.timeline;
   const int status = sim::run_experiment_mpi(o.experiment, o.sets, settings);
   if (status != 0) std::exit(status);
 }
@@ -151,7 +151,8 @@ void add_run_command(CLI::App& app) {
                 "Write each configuration's final frame (EXR float, PNG 8-bit) to --out/images");
   cmd->add_flag("--timeline", opts->timeline,
                 "Write each configuration's per-node phase intervals and critical path to "
-                "--out/timelines/config-<index>.csv (experiments/README.md, \"Timelines\")");
+                "--out/timelines/config-<index>.csv (experiments/README.md, \"Timelines\"); with "
+                "--backend mpi the measured intervals of the median repetition");
   cmd->add_flag("--trace", opts->trace,
                 "Write each configuration's Paje trace (per node and actor, the categories "
                 "render, span_exchange, compositing, gather; pj_dump, ViTE) to "

@@ -26,6 +26,7 @@
 #include "sim/results.h"
 #include "sim/runner.h"
 #include "sim/simulation.h"
+#include "sim/timeline.h"
 #include "sim/transport/mpi_communicator.h"
 
 namespace sortlast::sim {
@@ -169,6 +170,7 @@ struct FrameOutput {
   TileImage float_tile;  // this rank's composited float tile
   Image8 frame;          // rank 0
   std::optional<PlannerChoice> planner;  // "auto": what the planner chose, and its prices
+  std::vector<PhaseInterval> timeline;   // this rank's, when asked (times on rank 0's clock)
 };
 
 void inject_fault_if_asked(int rank) {
@@ -179,9 +181,11 @@ void inject_fault_if_asked(int rank) {
 }
 
 // One frame on this rank, from the start barrier to the last message it owes.
+// `timeline`: record this rank's phase intervals, as frame `frame_index`.
 FrameOutput run_frame(const Configuration& config, const Renderer& renderer,
                       const Decomposition& decomposition, const Camera& camera, bool first,
-                      double offset, const std::optional<CompositingPrices>& prices) {
+                      double offset, const std::optional<CompositingPrices>& prices,
+                      bool timeline, int frame_index) {
   const int rank = world_rank();
   FrameContext ctx = renderer.context(camera);
   if (config.occlusion.enabled) ctx.params.skip_opaque = true;  // as in the simulator
@@ -204,14 +208,27 @@ FrameOutput run_frame(const Configuration& config, const Renderer& renderer,
   settings.schedule = config.occlusion.schedule;
   settings.threads = config.cluster.cores_per_node;
   MpiCommunicator comm(MPI_COMM_WORLD);
+  const auto clock = [offset] { return monotonic_s() - offset; };
+  FrameOutput out;
+  std::optional<MeasuredRecorder> recorder;
+  if (timeline) {
+    recorder.emplace(comm, clock, out.timeline, frame_index, rank);
+    settings.on_step = [&](CompositingStep step) { recorder->step(step); };
+  }
 
   check_mpi(MPI_Barrier(MPI_COMM_WORLD), "MPI_Barrier");
   NodeFrameResult r = run_node_frame(
-      comm, ctx, plan, mine, settings, [offset] { return monotonic_s() - offset; },
+      recorder ? static_cast<Communicator&>(*recorder) : comm, ctx, plan, mine, settings, clock,
       [&] {
         if (first) inject_fault_if_asked(rank);
       });
-  FrameOutput out;
+  if (recorder) {
+    recorder->finish();
+    // The render threads' interval (one per node: they start and end together).
+    out.timeline.insert(out.timeline.begin(),
+                        PhaseInterval{frame_index, rank, ActorKind::Render, 0, Phase::Render,
+                                      r.times.start, r.times.render_end, -1});
+  }
   if (settings.compositing == &auto_strategy())
     out.planner = plan_compositing(plan, settings.direct_send);
   LocalFrame& m = out.local;
@@ -323,11 +340,42 @@ struct Repetition {
   ResultRow row;
   FloatImage composited;
   Image8 frame;
+  std::vector<PhaseInterval> timeline;  // rank 0, when asked: every rank's, from the first start
 };
+
+// Every rank's phase intervals of one frame, on rank 0 (empty elsewhere): 8 doubles each.
+std::vector<PhaseInterval> gather_timeline(const std::vector<PhaseInterval>& mine) {
+  constexpr int kFields = 8;
+  std::vector<double> packed;
+  for (const PhaseInterval& i : mine)
+    packed.insert(packed.end(), {double(i.frame), double(i.node), double(int(i.actor)),
+                                 double(i.core), double(int(i.phase)), i.start, i.end,
+                                 double(i.peer)});
+  const int size = world_size(), count = int(packed.size());
+  std::vector<int> counts(static_cast<size_t>(size)), displs(static_cast<size_t>(size));
+  check_mpi(MPI_Gather(&count, 1, MPI_INT, counts.data(), 1, MPI_INT, 0, MPI_COMM_WORLD),
+            "MPI_Gather");
+  int total = 0;
+  for (int r = 0; r < size; ++r) {
+    displs[size_t(r)] = total;
+    total += counts[size_t(r)];
+  }
+  std::vector<double> all(size_t(world_rank() == 0 ? total : 0));
+  check_mpi(MPI_Gatherv(packed.data(), count, MPI_DOUBLE, all.data(), counts.data(),
+                        displs.data(), MPI_DOUBLE, 0, MPI_COMM_WORLD),
+            "MPI_Gatherv");
+  std::vector<PhaseInterval> out;
+  for (size_t k = 0; k + kFields <= all.size(); k += kFields)
+    out.push_back(PhaseInterval{int(all[k]), int(all[k + 1]), ActorKind(int(all[k + 2])),
+                                int(all[k + 3]), Phase(int(all[k + 4])), all[k + 5], all[k + 6],
+                                int(all[k + 7])});
+  return out;
+}
 
 Repetition run_repetition(const Configuration& config, const PreparedScene& scene,
                           const std::vector<Camera>& cameras, bool first, bool keep_images,
-                          double offset, const std::optional<CompositingPrices>& prices) {
+                          double offset, const std::optional<CompositingPrices>& prices,
+                          bool timeline) {
   const int size = world_size();
   const Decomposition decomposition(scene.renderer->volume().layout(), size,
                                     config.cluster.where);
@@ -335,8 +383,12 @@ Repetition run_repetition(const Configuration& config, const PreparedScene& scen
   Repetition rep;
   std::optional<PlannerChoice> planner;
   for (size_t f = 0; f < cameras.size(); ++f) {
-    FrameOutput out =
-        run_frame(config, *scene.renderer, decomposition, cameras[f], first, offset, prices);
+    FrameOutput out = run_frame(config, *scene.renderer, decomposition, cameras[f], first,
+                                offset, prices, timeline, int(f));
+    if (timeline) {
+      std::vector<PhaseInterval> all = gather_timeline(out.timeline);
+      rep.timeline.insert(rep.timeline.end(), all.begin(), all.end());
+    }
     first = false;
     planner = std::move(out.planner);
     const std::vector<double> mine = pack(out.local);
@@ -354,6 +406,12 @@ Repetition run_repetition(const Configuration& config, const PreparedScene& scen
     }
   }
   if (world_rank() == 0) {
+    // Seconds since the repetition's first start anywhere, as a simulated timeline's.
+    const double origin = frame_start(frames.front());
+    for (PhaseInterval& i : rep.timeline) {
+      i.start -= origin;
+      i.end -= origin;
+    }
     rep.row = row_of(config, cameras.back(), scene.renderer->options().params.step_mm, frames);
     if (planner) set_planner_columns(rep.row, *planner);
   }
@@ -388,6 +446,7 @@ ResultRow measure_configuration(const Configuration& config, const MpiRunSetting
   const double offset = clock_offset();
   const std::optional<CompositingPrices> prices = planner_prices(config, cost);
   std::vector<ResultRow> rows;
+  std::vector<std::vector<PhaseInterval>> timelines;  // per measured repetition (rank 0)
   Repetition kept;
   bool first = true;
   for (int i = 0; i < settings.warmup + settings.repeats; ++i) {
@@ -395,24 +454,35 @@ ResultRow measure_configuration(const Configuration& config, const MpiRunSetting
     // The images of the first measured repetition only: the float gather is a collective step
     // every rank takes (i is the same on every rank).
     const bool keep_images = settings.images && i == settings.warmup;
-    Repetition rep =
-        run_repetition(config, scene, cameras, first, keep_images, offset, prices);
+    Repetition rep = run_repetition(config, scene, cameras, first, keep_images, offset, prices,
+                                    settings.timeline);
     first = false;
     if (!measured) continue;
     rows.push_back(rep.row);
+    timelines.push_back(std::move(rep.timeline));
     if (keep_images && world_rank() == 0) kept = std::move(rep);
   }
   const double peak = peak_mib_over_ranks();
   if (world_rank() != 0) return {};
-  std::vector<ResultRow> sorted = rows;
-  std::sort(sorted.begin(), sorted.end(),
-            [](const ResultRow& a, const ResultRow& b) { return a.frame_time_s < b.frame_time_s; });
-  ResultRow row = sorted[(sorted.size() - 1) / 2];
+  std::vector<size_t> order(rows.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) {
+    return rows[a].frame_time_s < rows[b].frame_time_s;
+  });
+  std::vector<ResultRow> sorted;
+  for (size_t i : order) sorted.push_back(rows[i]);
+  const size_t median = order[(order.size() - 1) / 2];
+  ResultRow row = rows[median];
   row.repeats = int(rows.size());
   row.frame_time_min_s = sorted.front().frame_time_s;
   row.frame_time_max_s = sorted.back().frame_time_s;
   row.host_wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
   row.host_peak_mib = peak;
+  if (settings.timeline) {
+    RunSettings s;
+    s.out_dir = settings.out_dir;
+    write_timeline_csv(timeline_file(s, index), index, timelines[median]);
+  }
   if (settings.images) {
     RunSettings s;
     s.out_dir = settings.out_dir;
@@ -462,6 +532,8 @@ int run_experiment_mpi(const std::string& experiment_path, const std::vector<std
       if (rank == 0 && !settings.out_dir.empty()) {
         check_results_dir(settings.out_dir, settings.force);
         if (settings.images) fs::create_directories(fs::path(settings.out_dir) / "images");
+        clear_config_files(settings.out_dir, "timelines", ".csv", settings.force);
+        if (settings.timeline) fs::create_directories(fs::path(settings.out_dir) / "timelines");
       }
     });
     if (status != 0) return status;

@@ -32,6 +32,10 @@ struct MpiRunSettings {
   bool force = false;   // overwrite results already in out_dir
   int repeats = 5;      // measured repetitions per configuration, >= 1
   int warmup = 1;       // unmeasured repetitions before them, >= 0
+  // Measured phase intervals of the median repetition's frames, out_dir/timelines/
+  // config-<index>.csv (sim/timeline.h MeasuredRecorder: render, then the communication
+  // thread's waits and the work between them).
+  bool timeline = false;
 };
 
 // True when this executable was built with MPI.

@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <sstream>
 #include <string>
 
@@ -244,6 +245,53 @@ TEST_CASE("measured rows carry the same traffic and work as the simulator for th
 TEST_CASE("measured rows of binary swap carry the simulator's traffic and work",
           "[mpi][strategies]") {
   check_measured_against_simulated("binary-swap");
+}
+
+// --timeline with --backend mpi: the median repetition's measured intervals, in the simulated
+// timeline's CSV, for every rank: its render, its communication thread's waits and the work
+// between them, and the master's; renders and the master's waits inside the row's frame.
+TEST_CASE("measured timelines hold every rank's render, waits and work on the row's clock",
+          "[mpi][timeline]") {
+  const fs::path out = scratch("timeline");
+  REQUIRE(run(2, "run " + kScene + " --backend mpi --timeline --repeats 3 --warmup 0 --set "
+                 "cluster@nodes=2 --set occlusion@enabled=false --out " + out.string()) == 0);
+  const json rows = rows_of(out);
+  REQUIRE(rows.size() == 2);
+  for (size_t c = 0; c < rows.size(); ++c) {
+    INFO("configuration " << c);
+    std::ifstream in(out / "timelines" / ("config-" + std::to_string(c) + ".csv"));
+    REQUIRE(in.good());
+    std::string line;
+    std::getline(in, line);
+    CHECK(line == "config,frame,node,actor,phase,start_s,end_s");
+    const double frame = rows[c].at("frame_time_s").get<double>();
+    std::set<std::string> render_nodes, phases, actors;
+    int lines = 0;
+    while (std::getline(in, line)) {
+      ++lines;
+      std::stringstream fields(line);
+      std::vector<std::string> f;
+      for (std::string x; std::getline(fields, x, ',');) f.push_back(x);
+      REQUIRE(f.size() == 7);
+      CHECK(f[0] == std::to_string(c));
+      const double start = std::stod(f[5]), end = std::stod(f[6]);
+      CHECK(start >= 0);
+      CHECK(end >= start);
+      // The same clock and origin as the row (the timeline is the median repetition's): every
+      // render and every wait for a tile ends by the frame's end. (A rank's own tail, such as
+      // its tile's send completing, may end after it.)
+      if (f[4] == "render" || f[4] == "wait_tiles") CHECK(end <= frame + 1e-6);
+      actors.insert(f[3]);
+      phases.insert(f[4]);
+      if (f[4] == "render") render_nodes.insert(f[2]);
+    }
+    CHECK(lines > 4);
+    CHECK(render_nodes == std::set<std::string>{"0", "1"});
+    CHECK(actors.count("comm") == 1);
+    CHECK(actors.count("master") == 1);
+    CHECK(phases.count("wait_tiles") + phases.count("assemble") >= 1);
+    CHECK(phases.count("encode_fragments") + phases.count("composite") >= 1);
+  }
 }
 
 TEST_CASE("a rank that fails inside a frame ends every rank with its error", "[mpi]") {

@@ -512,9 +512,10 @@ TEST_CASE("run --timeline writes one timeline per configuration, refused like re
   CHECK(rows_of(out).size() == 2);
   CHECK(fs::exists(out / "timelines/config-1.csv"));
   CHECK_FALSE(fs::exists(out / "timelines/config-2.csv"));
-  CHECK(run(experiment("smoke.xml") + " --backend mpi --timeline --out " + out.string() + "-mpi",
+  // The MPI backend writes measured timelines (tests/mpi) but no trace.
+  CHECK(run(experiment("smoke.xml") + " --backend mpi --trace --out " + out.string() + "-mpi",
             &log) == 2);
-  CHECK(log.find("--timeline") != std::string::npos);
+  CHECK(log.find("--trace") != std::string::npos);
 }
 
 TEST_CASE("a resumed run with --timeline has each timeline once, as an uninterrupted run",
