@@ -2,6 +2,10 @@
 
 #include <unistd.h>
 
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
+
 #include <algorithm>
 #include <ctime>
 #include <fstream>
@@ -28,6 +32,15 @@ double process_cpu_seconds() {
   timespec ts{};
   clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
   return double(ts.tv_sec) + double(ts.tv_nsec) * 1e-9;
+}
+
+bool reuse_freed_memory() {
+#if defined(__GLIBC__)
+  constexpr int kMmapThreshold = 32 << 20;  // bytes; glibc's DEFAULT_MMAP_THRESHOLD_MAX on LP64
+  return mallopt(M_MMAP_THRESHOLD, kMmapThreshold) == 1 && mallopt(M_TRIM_THRESHOLD, -1) == 1;
+#else
+  return false;
+#endif
 }
 
 MachineCpu parse_proc_stat(const std::string& text, double ticks_per_s) {

@@ -14,6 +14,16 @@ size_t peak_resident_bytes();
 // cost when wall time includes waiting for a core.
 double process_cpu_seconds();
 
+// Makes the C allocator keep the blocks a frame frees for the next frame, instead of handing
+// them back to the kernel and faulting their pages in again: blocks up to 32 MiB (glibc's
+// largest dynamic threshold; a frame's buffers, fragments and messages) come from the heap, and
+// the heap is not trimmed. Measured on this project's machine (2 MPI ranks,
+// experiments/gige-direct-send.xml, 1024x768): a frame 302 -> 195 ms, its fragments' encoding
+// 30-38 -> 6-9 ms; one-process renders of the head 8-10 % less CPU. Larger blocks (volumes) are
+// still mapped and unmapped. Called by the sortlast executable before anything else; glibc only
+// (elsewhere it does nothing). Returns whether the allocator took it.
+bool reuse_freed_memory();
+
 // The whole machine's core time so far, seconds summed over its cores, from /proc/stat's "cpu"
 // line: busy_s (user, nice, system, irq, softirq, steal) and total_s (busy plus idle and
 // iowait). Both are -1 where /proc/stat cannot be read.

@@ -4,9 +4,12 @@
 #include <exception>
 
 #include "kernel/util/error.h"
+#include "kernel/util/host.h"
 #include "sim/cli/commands.h"
 
 int main(int argc, char** argv) {
+  // Frames free and allocate the same buffers again: keep them (kernel/util/host.h).
+  sortlast::reuse_freed_memory();
   CLI::App app{"sortlast: sort-last parallel volume rendering, measured and simulated"};
   app.require_subcommand(1);
   sortlast::cli::add_render_command(app);

@@ -38,3 +38,12 @@ TEST_CASE("others' share is the machine's busy time less ours, over its core tim
   REQUIRE(now.known());
   CHECK(now.total_s >= now.busy_s);
 }
+
+TEST_CASE("the allocator takes the settings that keep a frame's freed blocks", "[util][host]") {
+#if defined(__GLIBC__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
+  // glibc accepts both settings (mallopt returns 1); a sanitizer's allocator ignores them.
+  CHECK(reuse_freed_memory());
+#else
+  SUCCEED("not glibc's own allocator here");
+#endif
+}
