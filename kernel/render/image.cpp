@@ -88,14 +88,6 @@ void RowMask::clear() {
 
 namespace fs = std::filesystem;
 
-uint8_t quantize(float c) {
-  if (!(c > 0.0f)) return 0;  // also catches NaN, which compares false
-  if (c >= 1.0f) return 255;
-  // float * 255 is exact in double (24 + 8 significant bits), so the rounding below decides
-  // ties on the true product rather than on a float-rounded one.
-  return static_cast<uint8_t>(std::lround(double(c) * 255.0));
-}
-
 Image8 quantize_rgb(const FloatImage& image) {
   Image8 out;
   out.width = image.width();

@@ -125,7 +125,17 @@ struct Image8 {
   std::vector<uint8_t> data;
 };
 
-uint8_t quantize(float c);  // round(clamp(c, 0, 1) * 255)
+// round(clamp(c, 0, 1) * 255), halves away from zero; 0 for NaN. The one quantization of a
+// frame, and of 8-bit fragments and tiles: inline, without a branch or a libm call, since it
+// runs four times a pixel (measured on random values, 1024x768x4 of them: 19-24 ms with
+// branches and std::lround, 8.8 ms so). For c in [0, 1], c * 255 is exact in double (24 + 8
+// significant bits) and so is adding 0.5, so truncating that is lround of the true product
+// (tests/cpp/render/test_image.cpp compares the two).
+inline uint8_t quantize(float c) {
+  float x = c > 0.0f ? c : 0.0f;  // NaN compares false: 0
+  x = x < 1.0f ? x : 1.0f;
+  return static_cast<uint8_t>(static_cast<int>(double(x) * 255.0 + 0.5));
+}
 Image8 quantize_rgb(const FloatImage& image);
 
 void write_exr(const FloatImage& image, const std::string& path);

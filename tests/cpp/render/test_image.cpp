@@ -123,6 +123,31 @@ void write_raw_exr(const std::string& path, int width, int height,
 
 }  // namespace
 
+// The definition quantize implements without a libm call: lround of the exact product.
+TEST_CASE("quantize is lround(c * 255) on every float tested in the open unit interval",
+          "[image]") {
+  const auto reference = [](float c) {
+    return int(std::lround(double(c) * 255.0));
+  };
+  const uint32_t lo = std::bit_cast<uint32_t>(std::nextafter(0.0f, 1.0f));
+  const uint32_t hi = std::bit_cast<uint32_t>(std::nextafter(1.0f, 0.0f));
+  int64_t wrong = 0, tested = 0;
+  // Every 61st float of (0, 1) (about 17 million)...
+  for (uint32_t bits = lo; bits <= hi; bits += 61, ++tested)
+    wrong += int(quantize(std::bit_cast<float>(bits))) != reference(std::bit_cast<float>(bits));
+  // ... and the 64 floats either side of every rounding boundary (k + 0.5) / 255.
+  for (int k = 0; k < 255; ++k) {
+    float c = float((k + 0.5) / 255.0);
+    for (int i = 0; i < 64; ++i) c = std::nextafter(c, 0.0f);
+    for (int i = 0; i < 128; ++i, ++tested) {
+      wrong += int(quantize(c)) != reference(c);
+      c = std::nextafter(c, 1.0f);
+    }
+  }
+  INFO(tested << " floats tested");
+  CHECK(wrong == 0);
+}
+
 TEST_CASE("quantize clamps, rounds and maps NaN to zero", "[image]") {
   CHECK(quantize(-0.1f) == 0);
   CHECK(quantize(-0.0f) == 0);
