@@ -256,6 +256,11 @@ class VtkScene:
         self.gl_renderer = next((ln.split(":", 1)[1].strip() for ln in caps.splitlines()
                                  if "renderer string" in ln.lower()), "?")
 
+    def set_size(self, width: int, height: int) -> None:
+        """The image size of the next frames (the error study renders smaller images)."""
+        self.window.SetSize(width, height)
+        self.width, self.height = width, height
+
     @property
     def smallest(self) -> float:
         """The smallest voxel spacing, mm: the unit of the benchmark's steps."""
@@ -346,12 +351,28 @@ def compare_images(vtk_img, sl_img, path: Path) -> dict:
 
 @dataclass(frozen=True)
 class Config:
-    step: float  # voxels (of the smallest spacing)
+    step: float  # voxels (of the smallest spacing): VTK's, and sortlast's unless sortlast_step
     threads: int
+    # voxels; None = `step`. The equal-error benchmark (peer_error.py) gives each renderer the
+    # step at which it reaches a target error.
+    sortlast_step: float | None = None
+    # None = the benchmark's --scene; a step above the scene's ghost layer needs a copy with a
+    # wider one (peer_error.py).
+    sortlast_scene: Path | None = None
+
+    @property
+    def sl_step(self) -> float:
+        """sortlast's step, voxels."""
+        return self.step if self.sortlast_step is None else self.sortlast_step
+
+    def label(self) -> str:
+        if self.sortlast_step is None:
+            return f"step {self.step:g} voxel"
+        return f"step VTK {self.step:g} / sortlast {self.sortlast_step:g} voxel"
 
 
 def sortlast_args(a, c: Config, frames: int) -> list[str]:
-    return ["--size", a.size, "--step", f"{c.step:g}", "--step-unit", "voxel",
+    return ["--size", a.size, "--step", f"{c.sl_step:g}", "--step-unit", "voxel",
             "--threads", str(c.threads), "--frames", str(frames),
             "--azimuth-increment", f"{a.azimuth_increment:g}"]
 
@@ -471,7 +492,7 @@ def run_vtk(a, scene: VtkScene, c: Config) -> list:
 
 def run_sortlast_frames(a, binary: Path, c: Config):
     """One sortlast run of a.frames frames (BenchError if it renders another number)."""
-    run = bl.run_sortlast(binary, a.scene, sortlast_args(a, c, a.frames))
+    run = bl.run_sortlast(binary, c.sortlast_scene or a.scene, sortlast_args(a, c, a.frames))
     if len(run.frames) != a.frames:
         raise bl.BenchError(f"asked for {a.frames} frames, got "
                             f"{len(run.frames)}: {shlex.join(run.argv)}")
@@ -500,7 +521,7 @@ def timed_rounds(a, scene: VtkScene, binary: Path, configs: list[Config]) -> Mea
             for i, c in enumerate(bl.rotated(configs, r)):
                 k += 1
                 vtk_first = (r + i) % 2 == 0
-                bl.log(f"[{k}/{total}] round {r + 1}: step {c.step:g} voxel, {c.threads} "
+                bl.log(f"[{k}/{total}] round {r + 1}: {c.label()}, {c.threads} "
                        f"thread(s); {'VTK first' if vtk_first else 'sortlast first'}")
                 for who in (("vtk", "sortlast") if vtk_first else ("sortlast", "vtk")):
                     if who == "vtk":
@@ -546,9 +567,10 @@ def summarise_config(c: Config, vtk_runs: list, sl_runs: list, smallest: float, 
     s_cpu = bl.Summary.of(x for rr in s_cpu_rounds for x in rr)
     cpu_ratio, _ = bl.ratio_summary(v_cpu_rounds, s_cpu_rounds)
     step_mm = c.step * smallest
-    if sl_step is not None and abs(sl_step - step_mm) > 1e-3 * step_mm + 5e-5:
-        warnings.append(f"step {c.step:g}: sortlast printed step {sl_step:g} mm, VTK uses "
-                        f"{step_mm:.7g} mm")
+    sl_mm = c.sl_step * smallest
+    if sl_step is not None and abs(sl_step - sl_mm) > 1e-3 * sl_mm + 5e-5:
+        warnings.append(f"{c.label()}: sortlast printed step {sl_step:g} mm, asked for "
+                        f"{sl_mm:.7g} mm")
     row_md = [f"{step_mm:.7g}", f"{c.threads}", v.fmt(0), s.fmt(0), f"{ratio:.2f}×",
               f"[{per_round.lo:.2f}–{per_round.hi:.2f}]", f"{vcpu.median:.2f}",
               f"{scpu.median:.2f}", f"{v_cpu.median:.0f} / {s_cpu.median:.0f}"
@@ -558,7 +580,7 @@ def summarise_config(c: Config, vtk_runs: list, sl_runs: list, smallest: float, 
                s.lo, s.hi, ratio, per_round.lo, per_round.hi, vcpu.median, scpu.median,
                v_cpu.median, s_cpu.median, cpu_ratio, vm.median, segs.median]
     data = {"step_voxel": c.step, "step_mm": step_mm, "threads": c.threads,
-            "sortlast_step_mm": sl_step,
+            "sortlast_step_voxel": c.sl_step, "sortlast_step_mm": sl_step,
             "vtk_ms": asdict(v), "sortlast_ms": asdict(s),
             "vtk_over_sortlast": ratio, "per_round_ratio": asdict(per_round),
             "vtk_mapper_ms": asdict(vm), "vtk_cpu_over_wall": asdict(vcpu),
