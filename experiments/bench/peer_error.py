@@ -32,6 +32,10 @@ time at equal error. This tool, reusing peer_vtk.py's scene, renderers and inter
    at --size, --frames frames per run (first discarded), --rounds interleaved rounds
    (peer_vtk.timed_rounds: VTK and sortlast back to back, order alternating); the ratio VTK /
    sortlast of the pooled median frame times, the per-round range, and CPU time.
+6. Why: in the same rounds both renderers also run at VTK's step, which splits the ratio at
+   equal error into the ratio at equal step and sortlast's gain from its own coarser step;
+   and one-thread CPU time per frame is fitted as fixed + per-work (sortlast: per segment,
+   VTK: per 1/step) over the configurations timed: the fixed part is what no step saves.
 
 Writes --out FILE.md / .csv / .json (repeatable) and --out-dir/error_vs_step.png (with the
 frames compared: *_err_*.png). Prints the Markdown report.
@@ -69,8 +73,9 @@ def parse_args(argv):
                         "check; 'none' skips it (default 256x192; quick: 64x48)")
     p.add_argument("--steps", default=None,
                    help=f"declared steps, voxels (default {STEPS}; quick: 2,1,0.5)")
-    p.add_argument("--target-factors", default=TARGET_FACTORS,
-                   help="targets as multiples of VTK's floor (its smallest RMSE over --steps)")
+    p.add_argument("--target-factors", default=None,
+                   help=f"targets as multiples of VTK's floor (its smallest RMSE over --steps; "
+                        f"default {TARGET_FACTORS}; quick: 2,1.25)")
     p.add_argument("--targets", default=None,
                    help="absolute RMSE targets instead of --target-factors")
     p.add_argument("--bisect", type=int, default=None,
@@ -98,6 +103,7 @@ def parse_args(argv):
     a.bisect = a.bisect if a.bisect is not None else (1 if q else 3)
     a.reference_step = a.reference_step or (1 / 8 if q else 1 / 64)
     a.steps = a.steps or ("2,1,0.5" if q else STEPS)
+    a.target_factors = a.target_factors or ("2,1.25" if q else TARGET_FACTORS)
     if q and a.size is None:
         a.size = "128x96"
     bl.apply_quick_defaults(p, a)
@@ -454,9 +460,16 @@ class TargetRow:
     vtk: Choice
     sl: Choice
     sl_scene: Path | None  # None: --scene
+    vtk_step_scene: Path | None  # sortlast's scene at VTK's step
 
     def config(self, threads: int) -> pv.Config:
+        """Each renderer at its own step: the comparison at equal error."""
         return pv.Config(self.vtk.step, threads, self.sl.step, self.sl_scene)
+
+    def equal_step(self, threads: int) -> pv.Config:
+        """Both at VTK's step, timed in the same rounds: splits the ratio at equal error into
+        the ratio at equal step and sortlast's gain from its coarser step."""
+        return pv.Config(self.vtk.step, threads, None, self.vtk_step_scene)
 
 
 MD_COLUMNS = ["target RMSE", "threads", "VTK step (voxel)", "VTK RMSE", "sortlast step (voxel)",
@@ -509,6 +522,96 @@ def timing_rows(a, rows: list[TargetRow], m: pv.Measurements, smallest: float,
     return md, csv_rows, data
 
 
+WHY_COLUMNS = ["target RMSE", "threads", "step sortlast / VTK",
+               "VTK / sortlast at equal error (wall; CPU)",
+               "VTK / sortlast at VTK's step (wall; CPU)",
+               "sortlast at VTK's step / at its own (wall; CPU)",
+               "segments sortlast at VTK's step / at its own"]
+
+
+def summary_of(m: pv.Measurements, c: pv.Config, smallest: float, warnings: list[str]):
+    """peer_vtk's JSON summary of one configuration, or None if it was not timed."""
+    if c not in m.vtk_runs:
+        return None
+    s = pv.summarise_config(c, m.vtk_runs[c], m.sl_runs[c], smallest, m.step_check.get(c),
+                            warnings)
+    return s[2] if s else None
+
+
+def median_segments(runs) -> float:
+    """sortlast's segments per frame (its last frame's counter), median over the runs."""
+    import statistics
+    v = [run.counters.get("segments", math.nan) for run in runs]
+    return statistics.median(v) if v else math.nan
+
+
+def why_rows(a, rows: list[TargetRow], m: pv.Measurements, smallest: float,
+             warnings: list[str]):
+    """Per target and thread count: the ratio at equal error as the product of the ratio at
+    VTK's step and sortlast's gain from its own, coarser step, all from the same rounds."""
+    md, data = [], []
+    for r in rows:
+        for t in a.thread_list:
+            d = summary_of(m, r.config(t), smallest, [])  # checked by timing_rows
+            e = summary_of(m, r.equal_step(t), smallest, warnings)
+            if d is None or e is None:
+                continue
+            gain = e["sortlast_ms"]["median"] / d["sortlast_ms"]["median"]
+            gain_cpu = e["sortlast_cpu_ms"]["median"] / d["sortlast_cpu_ms"]["median"]
+            seg = (median_segments(m.sl_runs[r.equal_step(t)])
+                   / median_segments(m.sl_runs[r.config(t)]))
+            md.append([f"{r.target:.3e}", f"{t}", f"{r.sl.step / r.vtk.step:.2f}",
+                       f"{d['vtk_over_sortlast']:.2f}×; "
+                       f"{d['cpu_time_ratio_vtk_over_sortlast']:.2f}×",
+                       f"{e['vtk_over_sortlast']:.2f}×; "
+                       f"{e['cpu_time_ratio_vtk_over_sortlast']:.2f}×",
+                       f"{gain:.2f}×; {gain_cpu:.2f}×", f"{seg:.2f}"])
+            data.append({"target_rmse": r.target, "threads": t,
+                         "step_ratio_sortlast_over_vtk": r.sl.step / r.vtk.step,
+                         "equal_error": {k: d[k] for k in (
+                             "vtk_over_sortlast", "cpu_time_ratio_vtk_over_sortlast")},
+                         "sortlast_gain_from_its_step": gain,
+                         "sortlast_gain_from_its_step_cpu": gain_cpu,
+                         "segments_ratio": seg, "equal_step_at_vtk_step": e})
+    return md, data
+
+
+def cost_fits(a, m: pv.Measurements) -> tuple[list[str], dict]:
+    """One-thread CPU ms per frame fitted as fixed + per-work: sortlast against its segments,
+    VTK against 1 / step (its samples per ray), least squares over the configurations timed.
+    The fixed part is what a coarser step cannot save."""
+    import numpy as np
+    sl, vt = [], []
+    for c, runs in m.sl_runs.items():
+        if c.threads != 1 or not runs:
+            continue
+        cpu = [f.cpu_ms for run in runs for f in run.timed(1) if f.cpu_ms is not None]
+        if cpu:
+            sl.append((median_segments(runs) / 1e6, float(np.median(cpu)), c.sl_step))
+    for c, runs in m.vtk_runs.items():
+        if c.threads != 1 or not runs:
+            continue
+        vt.append((1 / c.step, float(np.median([x[0] * x[2] for fr in runs for x in fr[1:]])),
+                   c.step))
+    lines, data = [], {}
+    for who, pts, unit, per in (("sortlast", sl, "M segments", "per M segments"),
+                                ("VTK", vt, "1/step", "per unit of 1/step (voxel⁻¹)")):
+        steps = sorted({p[2] for p in pts})
+        if len(steps) < 2:
+            continue
+        x, y = np.array([p[0] for p in pts]), np.array([p[1] for p in pts])
+        slope, fixed = np.polyfit(x, y, 1)
+        data[who] = {"fixed_cpu_ms": float(fixed), "slope_cpu_ms": float(slope), "x": unit,
+                     "points": [list(p) for p in pts]}
+        by_step = {st: float(np.mean([p[1] for p in pts if p[2] == st])) for st in steps}
+        shares = ", ".join(f"{fixed / by_step[st]:.0%} at step {st:g}" for st in reversed(steps))
+        lines.append(f"- {who}, 1 thread: CPU ms per frame ≈ {fixed:.0f} + {slope:.0f} {per} "
+                     f"(least squares over {len(pts)} configurations, steps "
+                     f"{', '.join(f'{st:g}' for st in steps)}); the fixed part is {shares} "
+                     f"of the frame")
+    return lines, data
+
+
 def study_json(st: Study) -> dict:
     return {"size": size_text(st.size), "reference_s": st.reference_s,
             "reference_change": st.reference_change,
@@ -530,7 +633,7 @@ def floor_lines(study: Study) -> list[str]:
 
 
 def report(a, header, scene, studies, how, dropped, md_rows, warnings, plot_path,
-           frames_scenes: SortlastScenes) -> str:
+           frames_scenes: SortlastScenes, why_md: list, fit_lines: list[str]) -> str:
     st = studies[0]
     lines = ["# Peer comparison at equal error: VTK vtkFixedPointVolumeRayCastMapper vs "
              "sortlast", ""]
@@ -574,6 +677,14 @@ def report(a, header, scene, studies, how, dropped, md_rows, warnings, plot_path
     for d in dropped:
         lines.append(f"- **target {d}**")
     lines.append(bl.markdown_table(MD_COLUMNS, md_rows))
+    if why_md:
+        lines += ["", "## Why: the ratio at equal error = the ratio at VTK's step × sortlast's "
+                  "gain from its coarser step", "",
+                  "Both renderers also timed at VTK's step in the same rounds. Medians of "
+                  "wall time; after ';' of CPU time per frame (less sensitive to the "
+                  "machine's other work).", ""]
+        lines.append(bl.markdown_table(WHY_COLUMNS, why_md))
+        lines += [""] + fit_lines
     return "\n".join(lines)
 
 
@@ -607,10 +718,12 @@ def main(argv=None) -> int:
                 dropped.append(f"{t:.3e} dropped: {who} reaches it at no declared step")
                 continue
             bl.log(f"target {t:.3e}: VTK step {v.step:g}, sortlast step {s.step:g}")
-            rows.append(TargetRow(t, v, s, frames.scenes.for_step(s.step)))
+            rows.append(TargetRow(t, v, s, frames.scenes.for_step(s.step),
+                                  frames.scenes.for_step(v.step)))
         scene.set_size(a.width, a.height)
         configs = ([] if a.study_only else
-                   list(dict.fromkeys(r.config(t) for r in rows for t in a.thread_list)))
+                   list(dict.fromkeys(c for r in rows for t in a.thread_list
+                                      for c in (r.config(t), r.equal_step(t)))))
         m = pv.timed_rounds(a, scene, binary, configs)
     except bl.BenchError as e:
         print(f"peer_error: {e}", file=sys.stderr)
@@ -627,15 +740,18 @@ def main(argv=None) -> int:
     if a.study_only:
         warnings.append("--study-only: the error study alone, nothing timed")
     md_rows, csv_rows, timing = timing_rows(a, rows, m, scene.smallest, warnings)
+    why_md, why = why_rows(a, rows, m, scene.smallest, warnings)
+    fit_lines, fits = cost_fits(a, m)
     plot_path = a.out_dir / "error_vs_step.png"
     plot(studies, targets, choices, plot_path)
     md = report(a, header, scene, studies, how, dropped, md_rows, warnings, plot_path,
-                frames.scenes)
+                frames.scenes, why_md, fit_lines)
     data = {"benchmark": "peer_error", "header": header,
             "settings": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(a).items()
                          if k not in ("out",)},
             "studies": [study_json(s) for s in studies], "targets": targets,
-            "targets_how": how, "dropped": dropped, "timing": timing, "warnings": warnings}
+            "targets_how": how, "dropped": dropped, "timing": timing, "why": why, "cost_fits": fits,
+            "warnings": warnings}
     print(md)
     try:
         bl.write_outputs(a.out, md, bl.csv_text(CSV_COLUMNS, csv_rows), data)

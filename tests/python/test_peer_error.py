@@ -133,7 +133,7 @@ def test_quick_run(tmp_path: Path) -> None:
     # sortlast converges to the reference, and faster than VTK's floor
     assert curves["sortlast"][0.5]["rmse"] < curves["sortlast"][2.0]["rmse"] / 2
     floor = min(curves["vtk"][s]["rmse"] for s in steps)
-    factors = [float(f) for f in pe.TARGET_FACTORS.split(",")]
+    factors = [2.0, 1.25]  # --quick's
     assert data["targets"] == pytest.approx(sorted((f * floor for f in factors), reverse=True))
     assert data["timing"], data["warnings"]
     for row in data["timing"]:
@@ -145,5 +145,11 @@ def test_quick_run(tmp_path: Path) -> None:
         argv = row["sortlast_rounds"][0]["argv"]
         assert float(argv[argv.index("--step") + 1]) == row["sortlast_point"]["step"]
         assert row["vtk_over_sortlast"] > 0
+    # the same rounds time sortlast at VTK's step too, and the split multiplies back
+    assert len(data["why"]) == len(data["timing"])
+    for w in data["why"]:
+        e = w["equal_step_at_vtk_step"]
+        assert e["sortlast_step_voxel"] == e["step_voxel"]
+        assert w["segments_ratio"] > 1  # a finer step marches more segments
     assert (tmp_path / "error_vs_step.png").stat().st_size > 1000
     assert "Time at equal error" in (tmp_path / "r.md").read_text()
