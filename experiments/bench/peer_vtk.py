@@ -30,6 +30,9 @@ sortlast | 4x absolute difference), and reports mean brightness and differences.
   .venv/bin/pip install -r requirements-bench.txt
   .venv/bin/python -m experiments.bench.peer_vtk --frames 6 --rounds 2 --out-dir out/peer
   .venv/bin/python -m experiments.bench.peer_vtk --quick          # smoke test, 256x192
+
+The comparison at equal image error (each renderer at the step reaching a target RMSE against
+the reference solver) is peer_error.py, built on this module.
 """
 from __future__ import annotations
 
