@@ -134,6 +134,10 @@ FrameAssembler::FrameAssembler(const DirectSendPlan& plan)
 }
 
 void FrameAssembler::add(const RgbTile& tile) {
+  add(RgbTileView{tile.owner, tile.rect, tile.rgb});
+}
+
+void FrameAssembler::add(const RgbTileView& tile) {
   SL_CHECK(tile.owner >= 0 && tile.owner < int(tiles_.size()));
   SL_CHECK(tile.rect == tiles_[size_t(tile.owner)] && !tile.rect.empty());
   SL_CHECK(!have_[size_t(tile.owner)]);

@@ -155,6 +155,7 @@ class FrameAssembler {
   bool complete() const { return received_ == expected_; }
   // InternalError if the tile is not the owner's rect or arrives twice.
   void add(const RgbTile& tile);
+  void add(const RgbTileView& tile);  // the same, from the message's bytes
   // The frame, 3 channels; requires complete().
   const Image8& image() const;
 

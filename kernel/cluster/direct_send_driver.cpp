@@ -22,12 +22,14 @@ void post_tile_receives(Communicator& comm, const DirectSendPlan& plan) {
   }
 }
 
-void send_fragment(Communicator& comm, int dest, const Fragment& fragment,
-                   const DirectSendOptions& options, DirectSendCounters& counters) {
+namespace {
+
+// Sends the encoded fragment of `rect` to `dest`, reporting the encoding's work and counting it.
+void send_encoded_fragment(Communicator& comm, int dest, const Rect& rect,
+                           std::vector<std::byte> bytes, const DirectSendOptions& options,
+                           DirectSendCounters& counters) {
   const bool lzo = options.encoding == FragmentEncoding::Lzo;
-  const Rect& rect = fragment.image.rect();
   const size_t raw = raw_fragment_bytes(rect, options.pixels);
-  std::vector<std::byte> bytes = encode_fragment(fragment, options.encoding, options.pixels);
   // The 8-bit transport quantizes every pixel before packing it.
   if (options.pixels == PixelFormat::Rgba8)
     comm.work(ProtocolWork::QuantizedPixels, double(rect.area()));
@@ -39,12 +41,29 @@ void send_fragment(Communicator& comm, int dest, const Fragment& fragment,
   comm.send(dest, kFragmentTag, std::move(bytes));
 }
 
+}  // namespace
+
+void send_fragment(Communicator& comm, int dest, const Fragment& fragment,
+                   const DirectSendOptions& options, DirectSendCounters& counters) {
+  send_encoded_fragment(comm, dest, fragment.image.rect(),
+                        encode_fragment(fragment, options.encoding, options.pixels), options,
+                        counters);
+}
+
 void send_fragments(Communicator& comm, const DirectSendPlan& plan, const TileImage& shared,
                     const DirectSendOptions& options, DirectSendCounters& counters) {
   const int node = comm.rank();
   SL_CHECK_LT(node, plan.node_count());
-  for (const OutgoingFragment& out : fragments_for_node(plan, node, shared))
-    send_fragment(comm, out.owner, out.fragment, options, counters);
+  const Rect& bounding = plan.bounding[size_t(node)];
+  // The whole frame, or any tile holding the node's bounding rectangle.
+  SL_CHECK(shared.rect().intersect(bounding) == bounding);
+  // fragments_for_node's fragments, encoded straight from the shared buffer.
+  const int rank = plan.rank[size_t(node)];
+  for (const FragmentTarget& t : fragment_targets(bounding, plan.tiles))
+    send_encoded_fragment(
+        comm, t.owner, t.rect,
+        encode_fragment_of(shared, t.rect, node, rank, options.encoding, options.pixels),
+        options, counters);
 }
 
 Fragment receive_fragment(Communicator& comm, const Message& m, DirectSendCounters& counters) {
@@ -91,7 +110,8 @@ void send_tile(Communicator& comm, const TileCompositor& tile, const DirectSendO
                DirectSendCounters& counters) {
   if (tile.tile().empty()) return;
   comm.work(ProtocolWork::QuantizedPixels, double(tile.tile().area()));
-  std::vector<std::byte> bytes = encode_rgb_tile(tile.quantized());
+  SL_CHECK(tile.complete());
+  std::vector<std::byte> bytes = encode_quantized_tile(tile.owner(), tile.image());
   ++counters.tiles_sent;
   counters.tile_bytes_sent += bytes.size();
   comm.send(options.master, kTileTag, std::move(bytes));
@@ -102,7 +122,7 @@ Image8 assemble_frame(Communicator& comm, const DirectSendPlan& plan,
   FrameAssembler frame(plan);
   while (!frame.complete()) {
     const Message m = comm.receive(kTileTag);
-    const RgbTile tile = decode_rgb_tile(m.payload);
+    const RgbTileView tile = view_rgb_tile(m.payload);
     SL_CHECK_EQ(tile.owner, m.source);
     ++counters.tiles_received;
     counters.tile_bytes_received += m.payload.size();

@@ -131,18 +131,31 @@ void check_format_word(uint32_t w) {
   SL_CHECK_LE(w >> 8, 1u);
 }
 
-// The pixels as they travel in `format` (bytes_per_pixel(format) each).
-std::vector<std::byte> pack_pixels(const TileImage& image, PixelFormat format) {
-  const auto raw = std::as_bytes(std::span(image.pixels()));
-  if (format == PixelFormat::Float32) return {raw.begin(), raw.end()};
-  std::vector<std::byte> out(image.pixels().size() * kRgba8BytesPerPixel);
-  std::byte* dst = out.data();
-  for (const RgbT& px : image.pixels()) {
-    *dst++ = std::byte(quantize(px.r));
-    *dst++ = std::byte(quantize(px.g));
-    *dst++ = std::byte(quantize(px.b));
-    *dst++ = std::byte(quantize(1.0f - px.t));
+// Writes the pixels of `rect` (inside image.rect()) as they travel in `format`
+// (bytes_per_pixel(format) each), row by row, to `out`, which holds them.
+void pack_pixels_into(const TileImage& image, const Rect& rect, PixelFormat format,
+                      std::byte* out) {
+  if (rect.empty()) return;
+  const size_t width = size_t(rect.width());
+  for (int y = rect.y0; y < rect.y1; ++y) {
+    const RgbT* row = &image.at(rect.x0, y);
+    if (format == PixelFormat::Float32) {
+      std::memcpy(out, row, width * sizeof(RgbT));
+      out += width * sizeof(RgbT);
+      continue;
+    }
+    for (size_t x = 0; x < width; ++x) {
+      *out++ = std::byte(quantize(row[x].r));
+      *out++ = std::byte(quantize(row[x].g));
+      *out++ = std::byte(quantize(row[x].b));
+      *out++ = std::byte(quantize(1.0f - row[x].t));
+    }
   }
+}
+
+std::vector<std::byte> pack_pixels(const TileImage& image, PixelFormat format) {
+  std::vector<std::byte> out(image.pixels().size() * bytes_per_pixel(format));
+  if (!out.empty()) pack_pixels_into(image, image.rect(), format, out.data());
   return out;
 }
 
@@ -219,15 +232,18 @@ std::vector<std::byte> rle_decode(std::span<const std::byte> data, PixelFormat f
 
 }  // namespace
 
-std::vector<std::byte> encode_fragment(const Fragment& fragment, FragmentEncoding encoding,
-                                       PixelFormat format) {
-  const TileImage& image = fragment.image;
+std::vector<std::byte> encode_fragment_of(const TileImage& image, const Rect& rect, int sender,
+                                          int rank, FragmentEncoding encoding,
+                                          PixelFormat format) {
   SL_CHECK_EQ(image.pixels().size(), size_t(image.rect().area()));
-  const std::vector<std::byte> raw = pack_pixels(image, format);
-  const size_t raw_size = raw.size();
-
-  std::vector<std::byte> packed;
+  SL_CHECK(image.rect().intersect(rect) == rect);
+  const size_t raw_size = size_t(rect.area()) * bytes_per_pixel(format);
+  // Raw pixels go straight from the image into the message; the other encodings need them
+  // packed first.
+  std::vector<std::byte> raw, packed;
   if (encoding != FragmentEncoding::Raw && raw_size > 0) {
+    raw.resize(raw_size);
+    pack_pixels_into(image, rect, format, raw.data());
     packed = encoding == FragmentEncoding::Lzo ? lzo_compress(raw) : rle_encode(raw, format);
     if (packed.size() >= raw_size) encoding = FragmentEncoding::Raw;  // it did not pay
   } else {
@@ -239,13 +255,24 @@ std::vector<std::byte> encode_fragment(const Fragment& fragment, FragmentEncodin
   std::byte* p = out.data();
   put_u32(p, kFragmentMagic);
   put_u32(p, format_word(encoding, format));
-  put_i32(p, fragment.sender);
-  put_i32(p, fragment.rank);
-  put_rect(p, image.rect());
+  put_i32(p, sender);
+  put_i32(p, rank);
+  put_rect(p, rect);
   put_u32(p, uint32_t(payload));
   if (payload == 0) return out;  // an empty rect: no pixels
-  std::memcpy(p, encoding == FragmentEncoding::Raw ? raw.data() : packed.data(), payload);
+  if (encoding != FragmentEncoding::Raw)
+    std::memcpy(p, packed.data(), payload);
+  else if (!raw.empty())
+    std::memcpy(p, raw.data(), payload);
+  else
+    pack_pixels_into(image, rect, format, p);
   return out;
+}
+
+std::vector<std::byte> encode_fragment(const Fragment& fragment, FragmentEncoding encoding,
+                                       PixelFormat format) {
+  return encode_fragment_of(fragment.image, fragment.image.rect(), fragment.sender,
+                            fragment.rank, encoding, format);
 }
 
 FragmentEncoding encoded_encoding(std::span<const std::byte> bytes) {
@@ -307,28 +334,54 @@ RgbTile quantize_tile(int owner, const TileImage& tile) {
   return out;
 }
 
+namespace {
+
+// The header of an RGB tile of `owner` over `rect`, in `out` (rgb_tile_bytes(rect) bytes);
+// returns where its pixels go.
+std::byte* put_rgb_tile_header(std::vector<std::byte>& out, int owner, const Rect& rect) {
+  std::byte* p = out.data();
+  put_u32(p, kTileMagic);
+  put_i32(p, owner);
+  put_rect(p, rect);
+  return p;
+}
+
+}  // namespace
+
 std::vector<std::byte> encode_rgb_tile(const RgbTile& tile) {
   SL_CHECK_EQ(tile.rgb.size(), size_t(tile.rect.area()) * kRgbBytesPerPixel);
   std::vector<std::byte> out(rgb_tile_bytes(tile.rect));
-  std::byte* p = out.data();
-  put_u32(p, kTileMagic);
-  put_i32(p, tile.owner);
-  put_rect(p, tile.rect);
+  std::byte* p = put_rgb_tile_header(out, tile.owner, tile.rect);
   if (!tile.rgb.empty()) std::memcpy(p, tile.rgb.data(), tile.rgb.size());
   return out;
 }
 
-RgbTile decode_rgb_tile(std::span<const std::byte> bytes) {
+std::vector<std::byte> encode_quantized_tile(int owner, const TileImage& tile) {
+  std::vector<std::byte> out(rgb_tile_bytes(tile.rect()));
+  std::byte* dst = put_rgb_tile_header(out, owner, tile.rect());
+  for (const RgbT& p : tile.pixels()) {
+    *dst++ = std::byte(quantize(p.r));
+    *dst++ = std::byte(quantize(p.g));
+    *dst++ = std::byte(quantize(p.b));
+  }
+  return out;
+}
+
+RgbTileView view_rgb_tile(std::span<const std::byte> bytes) {
   SL_CHECK_GE(bytes.size(), kRgbTileHeaderBytes);
   const std::byte* p = bytes.data();
   SL_CHECK_EQ(get_u32(p), kTileMagic);
-  RgbTile t;
+  RgbTileView t;
   t.owner = get_i32(p);
   t.rect = get_rect(p);
   SL_CHECK_EQ(bytes.size(), rgb_tile_bytes(t.rect));
-  t.rgb.resize(size_t(t.rect.area()) * kRgbBytesPerPixel);
-  if (!t.rgb.empty()) std::memcpy(t.rgb.data(), p, t.rgb.size());
+  t.rgb = {reinterpret_cast<const uint8_t*>(p), size_t(t.rect.area()) * kRgbBytesPerPixel};
   return t;
+}
+
+RgbTile decode_rgb_tile(std::span<const std::byte> bytes) {
+  const RgbTileView view = view_rgb_tile(bytes);
+  return RgbTile{view.owner, view.rect, {view.rgb.begin(), view.rgb.end()}};
 }
 
 }  // namespace sortlast

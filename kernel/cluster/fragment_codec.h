@@ -75,6 +75,12 @@ inline size_t rgb_tile_bytes(const Rect& rect) {
 // Thread-safe (LZO work memory is per call).
 std::vector<std::byte> encode_fragment(const Fragment& fragment, FragmentEncoding encoding,
                                        PixelFormat format = PixelFormat::Float32);
+// The same bytes for the pixels of `rect` (inside image.rect()) of `image` sent by `sender` at
+// visibility `rank`, read in place: a node sends parts of its shared buffer without copying
+// each into a Fragment first.
+std::vector<std::byte> encode_fragment_of(const TileImage& image, const Rect& rect, int sender,
+                                          int rank, FragmentEncoding encoding,
+                                          PixelFormat format = PixelFormat::Float32);
 Fragment decode_fragment(std::span<const std::byte> bytes);
 // What the header of an encoded fragment says was sent (Raw when LZO did not pay).
 FragmentEncoding encoded_encoding(std::span<const std::byte> bytes);
@@ -88,5 +94,14 @@ std::vector<std::byte> lzo_decompress(std::span<const std::byte> data, size_t de
 RgbTile quantize_tile(int owner, const TileImage& tile);  // quantize() per channel, T dropped
 std::vector<std::byte> encode_rgb_tile(const RgbTile& tile);
 RgbTile decode_rgb_tile(std::span<const std::byte> bytes);
+// encode_rgb_tile(quantize_tile(owner, tile)), quantized straight into the message.
+std::vector<std::byte> encode_quantized_tile(int owner, const TileImage& tile);
+// An encoded RGB tile read in place: its pixels are those of `bytes`, which must outlive it.
+struct RgbTileView {
+  int owner = 0;
+  Rect rect;
+  std::span<const uint8_t> rgb;  // rect.area() * 3, row by row
+};
+RgbTileView view_rgb_tile(std::span<const std::byte> bytes);
 
 }  // namespace sortlast

@@ -1,6 +1,7 @@
 #include "sim/transport/flow_queues.h"
 
 #include <algorithm>
+#include <memory>
 #include <utility>
 
 #include "kernel/util/error.h"
@@ -44,10 +45,27 @@ double FlowQueues::carry_small(int from, int to, double bytes, double now) {
   return last;
 }
 
+FlowQueues::Inbox& FlowQueues::inbox(int frame, int rank, int tag) {
+  static_assert(kFragmentTag == 1 && kTileTag == 2 && kSpanTag == kTags, "MessageTag's values");
+  SL_CHECK_GE(frame, 0);
+  SL_CHECK(rank >= 0 && size_t(rank) < host_of_rank_.size());
+  SL_CHECK(tag >= 1 && tag <= kTags);
+  if (size_t(frame) >= inboxes_.size()) inboxes_.resize(size_t(frame) + 1);
+  std::unique_ptr<Inbox[]>& of_frame = inboxes_[size_t(frame)];
+  if (!of_frame) of_frame = std::make_unique<Inbox[]>(host_of_rank_.size() * kTags);
+  return of_frame[size_t(rank) * kTags + size_t(tag - 1)];
+}
+
 void FlowQueues::deliver(int frame, int to, double arrival, Message m) {
   Inbox& in = inbox(frame, to, m.tag);
-  in.messages.emplace(arrival, std::move(m));
-  if (in.signal) in.signal->notify_all();
+  auto& queue = in.messages;
+  auto at = queue.end();  // after every message arriving at or before `arrival`
+  if (!queue.empty() && arrival < queue.back().first)
+    at = std::upper_bound(queue.begin(), queue.end(), arrival,
+                          [](double t, const auto& queued) { return t < queued.first; });
+  const bool earliest = at == queue.begin();
+  queue.emplace(at, arrival, std::move(m));
+  if (in.signal && earliest) in.signal->notify_all();
 }
 
 }  // namespace sortlast::sim

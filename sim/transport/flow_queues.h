@@ -21,10 +21,10 @@
 // SimGrid actors do not preempt each other between simulation calls, so plain state is safe.
 #pragma once
 
+#include <deque>
 #include <map>
 #include <memory>
 #include <simgrid/s4u.hpp>
-#include <tuple>
 #include <vector>
 
 #include "kernel/cluster/communicator.h"
@@ -49,11 +49,16 @@ class FlowQueues {
   // Messages for one (frame, rank, tag), by arrival time (equal times in send order), and the
   // signal by which a sender wakes the receiver (made by the receiver when it first waits).
   struct Inbox {
-    std::multimap<double, Message> messages;
+    // By arrival; a message arriving before one already queued is the exception (the
+    // downlink serves a receiver's network messages in booking order), so a sender appends.
+    std::deque<std::pair<double, Message>> messages;
     simgrid::s4u::MutexPtr lock;
     simgrid::s4u::ConditionVariablePtr signal;
   };
-  Inbox& inbox(int frame, int rank, int tag) { return inboxes_[{frame, rank, tag}]; }
+  // The inbox of (frame >= 0, rank of host_of_rank, tag of MessageTag); it stays where it is
+  // for the queues' lifetime. A lookup costs O(1): every message takes a few (its delivery,
+  // the receiver's looks), hundreds of thousands per frame at 1024 nodes.
+  Inbox& inbox(int frame, int rank, int tag);
 
   // When a small message (a span list, an end of spans) from `from` to `to` sent at `now`
   // arrives: latency + bytes/bandwidth, without booking or waiting for the links, but never
@@ -63,14 +68,20 @@ class FlowQueues {
   // is ready, and bytes this few take the links for nanoseconds.
   double carry_small(int from, int to, double bytes, double now);
 
-  // Queues `m` for (frame, to, tag) to arrive at `arrival`, waking its receiver.
+  // Queues `m` for (frame, to, tag) to arrive at `arrival`, waking its receiver if the message
+  // is now the inbox's earliest. A receiver waits until the earliest arrival (or, with none,
+  // for one), so a later message would only wake it to wait again for the same moment: on a
+  // receiver's downlink arrivals come in booking order, so with hundreds of fragments per tile
+  // owner nearly every message is such a later one.
   void deliver(int frame, int to, double arrival, Message m);
 
  private:
   std::vector<int> host_of_rank_;
   LinkPrices network_, loopback_;
   std::vector<double> up_, down_, loop_;  // per host: when the link is free
-  std::map<std::tuple<int, int, int>, Inbox> inboxes_;
+  // inboxes_[frame][rank * kTags + tag - 1], a frame's made when first asked for.
+  static constexpr int kTags = 3;
+  std::vector<std::unique_ptr<Inbox[]>> inboxes_;
   std::map<std::pair<int, int>, double> last_small_;  // (from, to) -> last small arrival
 };
 

@@ -40,12 +40,26 @@ void SimGridCommunicator::post_receive(int tag, int source, size_t max_bytes) {
   SL_CHECK(source >= 0 && source < size_);
   Posted& p = posted_[tag];
   if (queued(tag)) {
-    p.expected.emplace(source, max_bytes);
+    p.expect(source, max_bytes);
     return;
   }
   p.slots.push_back(std::make_unique<Envelope*>(nullptr));
   p.comms.push_back(mailbox(rank_, tag)->get_async<Envelope>(p.slots.back().get()));
-  p.expected.emplace(source, max_bytes);
+  p.expect(source, max_bytes);
+}
+
+void SimGridCommunicator::Posted::expect(int source, size_t max_bytes) {
+  const auto after = std::upper_bound(expected.begin(), expected.end(), source,
+                                      [](int s, const auto& e) { return s < e.first; });
+  expected.emplace(after, source, max_bytes);
+}
+
+bool SimGridCommunicator::Posted::take_expected(int source, size_t bytes) {
+  const auto it = std::lower_bound(expected.begin(), expected.end(), source,
+                                   [](const auto& e, int s) { return e.first < s; });
+  if (it == expected.end() || it->first != source || bytes > it->second) return false;
+  expected.erase(it);
+  return true;
 }
 
 void SimGridCommunicator::await(int tag, PollBackoff& backoff) {
@@ -84,7 +98,7 @@ std::optional<Message> SimGridCommunicator::next_in_order(int tag) {
 FlowQueues::Inbox& SimGridCommunicator::wait_queued(int tag) {
   FlowQueues::Inbox& in = queues_->inbox(frame_, rank_, tag);
   const auto due = [&] {
-    return !in.messages.empty() && in.messages.begin()->first <= s4u::Engine::get_clock();
+    return !in.messages.empty() && in.messages.front().first <= s4u::Engine::get_clock();
   };
   if (due()) return in;
   // Made by the receiver, the only actor waiting on this inbox; making them may switch
@@ -95,7 +109,7 @@ FlowQueues::Inbox& SimGridCommunicator::wait_queued(int tag) {
   while (!due()) {
     if (in.messages.empty()) {
       in.signal->wait(lock);
-    } else if (in.signal->wait_until(lock, in.messages.begin()->first) ==
+    } else if (in.signal->wait_until(lock, in.messages.front().first) ==
                std::cv_status::timeout) {
       break;
     }
@@ -105,20 +119,17 @@ FlowQueues::Inbox& SimGridCommunicator::wait_queued(int tag) {
 
 Message SimGridCommunicator::take_queued(int tag, FlowQueues::Inbox& in) {
   SL_CHECK(!in.messages.empty());
-  Message m = std::move(in.messages.begin()->second);
-  in.messages.erase(in.messages.begin());
+  Message m = std::move(in.messages.front().second);
+  in.messages.pop_front();
   if (tag == kSpanTag) {  // spans come from any node in front, unposted (standing receives)
     count_received(m.payload.size());
     return m;
   }
-  Posted& p = posted_[tag];
-  const auto it = p.expected.find(m.source);
-  if (it == p.expected.end() || m.payload.size() > it->second)
+  if (!posted_[tag].take_expected(m.source, m.payload.size()))
     throw InternalError("SimGridCommunicator rank " + std::to_string(rank_) + ": queued message "
                         "of " + std::to_string(m.payload.size()) + " bytes with tag " +
                         std::to_string(tag) + " from rank " + std::to_string(m.source) +
                         " matches no posted receive");
-  p.expected.erase(it);
   count_received(m.payload.size());
   return m;
 }
@@ -126,7 +137,7 @@ Message SimGridCommunicator::take_queued(int tag, FlowQueues::Inbox& in) {
 std::optional<Message> SimGridCommunicator::try_receive(int tag) {
   if (queued(tag)) {
     FlowQueues::Inbox& in = queues_->inbox(frame_, rank_, tag);
-    if (in.messages.empty() || in.messages.begin()->first > s4u::Engine::get_clock())
+    if (in.messages.empty() || in.messages.front().first > s4u::Engine::get_clock())
       return std::nullopt;
     return take_queued(tag, in);
   }
@@ -213,13 +224,11 @@ Message SimGridCommunicator::take_posted(Posted& p, size_t i) {
   Message* m = &e->message;
   p.comms.erase(p.comms.begin() + std::ptrdiff_t(i));
   p.slots.erase(p.slots.begin() + std::ptrdiff_t(i));
-  const auto it = p.expected.find(m->source);
-  if (it == p.expected.end() || m->payload.size() > it->second)
+  if (!p.take_expected(m->source, m->payload.size()))
     throw InternalError("SimGridCommunicator rank " + std::to_string(rank_) + ": message of " +
                         std::to_string(m->payload.size()) + " bytes with tag " +
                         std::to_string(m->tag) + " from rank " + std::to_string(m->source) +
                         " matches no posted receive");
-  p.expected.erase(it);
   count_received(m->payload.size());
   return std::move(*m);
 }

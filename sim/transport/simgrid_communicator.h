@@ -91,7 +91,14 @@ class SimGridCommunicator final : public Communicator {
   struct Posted {
     std::vector<simgrid::s4u::CommPtr> comms;
     std::vector<std::unique_ptr<Envelope*>> slots;
-    std::multimap<int, size_t> expected;  // source -> max payload bytes
+    // Receives not yet taken, (source, max payload bytes) by source, a source's in posting
+    // order: a sorted vector, for a tile owner posts hundreds and takes one per message.
+    std::vector<std::pair<int, size_t>> expected;
+
+    void expect(int source, size_t max_bytes);
+    // Takes the first receive posted for `source`; false if there is none or it admits fewer
+    // than `bytes`.
+    bool take_expected(int source, size_t bytes);
   };
 
   simgrid::s4u::Mailbox* mailbox(int rank, int tag) const;

@@ -293,7 +293,7 @@ class ScheduledNode final : public NodeCompositing {
   void send_final(Communicator& comm, DirectSendCounters& counters) const {
     if (final_.rect().empty()) return;
     comm.work(ProtocolWork::QuantizedPixels, double(final_.rect().area()));
-    std::vector<std::byte> bytes = encode_rgb_tile(quantize_tile(node_, final_));
+    std::vector<std::byte> bytes = encode_quantized_tile(node_, final_);
     ++counters.tiles_sent;
     counters.tile_bytes_sent += bytes.size();
     comm.send(options_.master, kTileTag, std::move(bytes));
