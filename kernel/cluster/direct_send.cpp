@@ -100,23 +100,48 @@ TileCompositor::TileCompositor(const DirectSendPlan& plan, int owner)
   ranks_ = plan.rank;
 }
 
-int64_t TileCompositor::add(Fragment fragment) {
-  SL_CHECK(fragment.sender >= 0 && fragment.sender < int(position_of_node_.size()));
-  const int position = position_of_node_[size_t(fragment.sender)];
+TileCompositor::Pending& TileCompositor::arrive(int sender, int rank, const Rect& rect) {
+  SL_CHECK(sender >= 0 && sender < int(position_of_node_.size()));
+  const int position = position_of_node_[size_t(sender)];
   SL_CHECK_GE(position, 0);  // this node's bounding rect misses the tile
-  SL_CHECK_EQ(fragment.rank, ranks_[size_t(fragment.sender)]);
-  SL_CHECK(fragment.image.rect() == expected_rects_[size_t(position)]);
-  SL_CHECK(size_t(position) >= next_ && !pending_[size_t(position)]);  // duplicate
-  pending_[size_t(position)] = std::move(fragment.image);
+  SL_CHECK_EQ(rank, ranks_[size_t(sender)]);
+  SL_CHECK(rect == expected_rects_[size_t(position)]);
+  Pending& p = pending_[size_t(position)];
+  SL_CHECK(size_t(position) >= next_ && !p.arrived);  // duplicate
+  p.arrived = true;
+  p.rect = rect;
   ++received_;
+  return p;
+}
+
+int64_t TileCompositor::blend_ready() {
   int64_t pixels = 0;
-  while (next_ < pending_.size() && pending_[next_]) {
-    pixels += composite_under(image_, *pending_[next_], opaque_t_);
-    pending_[next_].reset();
+  while (next_ < pending_.size() && pending_[next_].arrived) {
+    Pending& p = pending_[next_];
+    pixels += p.bytes.empty()
+                  ? composite_under(image_, p.image, opaque_t_)
+                  : composite_under(image_, p.rect, p.bytes.data() + kFragmentHeaderBytes,
+                                    opaque_t_);
+    p.image = TileImage();
+    p.bytes = {};
     ++next_;
   }
   pixels_composited_ += pixels;
   return pixels;
+}
+
+int64_t TileCompositor::add(Fragment fragment) {
+  Pending& p = arrive(fragment.sender, fragment.rank, fragment.image.rect());
+  p.image = std::move(fragment.image);
+  return blend_ready();
+}
+
+int64_t TileCompositor::add_encoded(std::vector<std::byte> bytes) {
+  const FragmentHeader h = read_fragment_header(bytes);
+  if (!h.raw_float() || h.rect.empty()) return add(decode_fragment(bytes));
+  Pending& p = arrive(h.sender, h.rank, h.rect);
+  p.bytes = std::move(bytes);
+  return blend_ready();
 }
 
 RgbTile TileCompositor::quantized() const {

@@ -124,6 +124,11 @@ class TileCompositor {
   // Takes one fragment (InternalError if unexpected, duplicated, of the wrong rect or rank).
   // Returns the pixels composited by this call (0 while a fragment in front is still missing).
   int64_t add(Fragment fragment);
+  // The same for an encoded fragment (fragment_codec.h) as add(decode_fragment(bytes)) would
+  // take it, bit for bit; a Raw float32 one is not decoded: its pixels are composited from
+  // `bytes`, kept meanwhile if a fragment in front is missing. Saves the tile owner a copy and
+  // a heap block per fragment, thousands per frame at 1024 nodes.
+  int64_t add_encoded(std::vector<std::byte> bytes);
 
   // The float tile (premultiplied colour, T); final once complete().
   const TileImage& image() const { return image_; }
@@ -139,7 +144,17 @@ class TileCompositor {
   std::vector<Rect> expected_rects_;           // per position in senders_
   std::vector<int> position_of_node_;          // -1 if the node sends nothing here
   std::vector<int> ranks_;                     // visibility rank per node, to check fragments
-  std::vector<std::optional<TileImage>> pending_;  // arrived, not yet blended
+  // An arrived fragment, not yet blended: decoded, or the Raw float32 message holding it.
+  struct Pending {
+    bool arrived = false;
+    TileImage image;
+    Rect rect;                     // the message's
+    std::vector<std::byte> bytes;  // the message (empty when decoded)
+  };
+  // Checks a fragment from `sender` at `rank` over `rect` and returns where it goes.
+  Pending& arrive(int sender, int rank, const Rect& rect);
+  int64_t blend_ready();  // blends every fragment whose predecessors have been blended
+  std::vector<Pending> pending_;
   size_t next_ = 0;                            // next position to blend
   int received_ = 0;
   int64_t pixels_composited_ = 0;

@@ -66,26 +66,38 @@ void send_fragments(Communicator& comm, const DirectSendPlan& plan, const TileIm
         options, counters);
 }
 
-Fragment receive_fragment(Communicator& comm, const Message& m, DirectSendCounters& counters) {
-  const bool lzo = encoded_encoding(m.payload) == FragmentEncoding::Lzo;
-  const PixelFormat format = encoded_pixel_format(m.payload);
-  Fragment f = decode_fragment(m.payload);
-  SL_CHECK_EQ(f.sender, m.source);
-  const Rect rect = f.image.rect();
+namespace {
+
+// The decoding's work and counts of the received fragment `m`, whose header is `h`.
+void count_received_fragment(Communicator& comm, const Message& m, const FragmentHeader& h,
+                             DirectSendCounters& counters) {
+  SL_CHECK_EQ(h.sender, m.source);
+  const bool lzo = h.encoding == FragmentEncoding::Lzo;
   comm.work(lzo ? ProtocolWork::LzoDecompressedBytes : ProtocolWork::EncodedBytes,
-            double(raw_fragment_bytes(rect, format)));
+            double(raw_fragment_bytes(h.rect, h.format)));
   // ... and the receiver turns every 8-bit pixel back into floats.
-  if (format == PixelFormat::Rgba8) comm.work(ProtocolWork::QuantizedPixels, double(rect.area()));
+  if (h.format == PixelFormat::Rgba8)
+    comm.work(ProtocolWork::QuantizedPixels, double(h.rect.area()));
   ++counters.fragments_received;
   counters.fragment_bytes_received += m.payload.size();
+}
+
+}  // namespace
+
+Fragment receive_fragment(Communicator& comm, const Message& m, DirectSendCounters& counters) {
+  Fragment f = decode_fragment(m.payload);
+  count_received_fragment(comm, m, read_fragment_header(m.payload), counters);
   return f;
 }
 
 namespace {
 
-void take_fragment(Communicator& comm, TileCompositor& tile, const Message& m,
+// Receives `m` into `tile` (its pixels taken from the message, not copied) and charges the
+// compositing it allowed.
+void take_fragment(Communicator& comm, TileCompositor& tile, Message m,
                    DirectSendCounters& counters) {
-  const int64_t composited = tile.add(receive_fragment(comm, m, counters));
+  count_received_fragment(comm, m, read_fragment_header(m.payload), counters);
+  const int64_t composited = tile.add_encoded(std::move(m.payload));
   counters.pixels_composited += uint64_t(composited);
   comm.work(ProtocolWork::CompositedPixels, double(composited));
 }
@@ -97,7 +109,7 @@ bool receive_available_fragments(Communicator& comm, TileCompositor& tile,
   while (!tile.complete()) {
     std::optional<Message> m = comm.try_receive(kFragmentTag);
     if (!m) break;
-    take_fragment(comm, tile, *m, counters);
+    take_fragment(comm, tile, std::move(*m), counters);
   }
   return tile.complete();
 }

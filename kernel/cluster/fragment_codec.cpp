@@ -291,24 +291,36 @@ PixelFormat encoded_pixel_format(std::span<const std::byte> bytes) {
   return PixelFormat(w >> 8);
 }
 
-Fragment decode_fragment(std::span<const std::byte> bytes) {
+FragmentHeader read_fragment_header(std::span<const std::byte> bytes) {
   SL_CHECK_GE(bytes.size(), kFragmentHeaderBytes);
   const std::byte* p = bytes.data();
   SL_CHECK_EQ(get_u32(p), kFragmentMagic);
   const uint32_t w = get_u32(p);
   check_format_word(w);
-  const auto encoding = FragmentEncoding(w & 0xffu);
-  const auto format = PixelFormat(w >> 8);
-  Fragment f;
-  f.sender = get_i32(p);
-  f.rank = get_i32(p);
-  f.image = TileImage(get_rect(p));
+  FragmentHeader h;
+  h.encoding = FragmentEncoding(w & 0xffu);
+  h.format = PixelFormat(w >> 8);
+  h.sender = get_i32(p);
+  h.rank = get_i32(p);
+  h.rect = get_rect(p);
   const size_t payload = get_u32(p);
   SL_CHECK_EQ(bytes.size(), kFragmentHeaderBytes + payload);
+  if (h.encoding == FragmentEncoding::Raw)
+    SL_CHECK_EQ(payload, size_t(h.rect.area()) * bytes_per_pixel(h.format));
+  return h;
+}
+
+Fragment decode_fragment(std::span<const std::byte> bytes) {
+  const FragmentHeader h = read_fragment_header(bytes);
+  const auto encoding = h.encoding;
+  const auto format = h.format;
+  Fragment f;
+  f.sender = h.sender;
+  f.rank = h.rank;
+  f.image = TileImage(h.rect);
   const size_t raw_size = f.image.pixels().size() * bytes_per_pixel(format);
   const auto payload_bytes = bytes.subspan(kFragmentHeaderBytes);
   if (encoding == FragmentEncoding::Raw) {
-    SL_CHECK_EQ(payload, raw_size);
     unpack_pixels(payload_bytes, format, f.image);
   } else if (encoding == FragmentEncoding::Rle) {
     unpack_pixels(rle_decode(payload_bytes, format, f.image.pixels().size()), format, f.image);

@@ -82,6 +82,18 @@ std::vector<std::byte> encode_fragment_of(const TileImage& image, const Rect& re
                                           int rank, FragmentEncoding encoding,
                                           PixelFormat format = PixelFormat::Float32);
 Fragment decode_fragment(std::span<const std::byte> bytes);
+// An encoded fragment's header, checked as decode_fragment checks it (the payload's size too).
+struct FragmentHeader {
+  FragmentEncoding encoding = FragmentEncoding::Raw;  // as sent (Raw when LZO did not pay)
+  PixelFormat format = PixelFormat::Float32;
+  int sender = 0, rank = 0;
+  Rect rect;
+  // Raw float32: the payload is the pixels as they are, RgbT by RgbT.
+  bool raw_float() const {
+    return encoding == FragmentEncoding::Raw && format == PixelFormat::Float32;
+  }
+};
+FragmentHeader read_fragment_header(std::span<const std::byte> bytes);
 // What the header of an encoded fragment says was sent (Raw when LZO did not pay).
 FragmentEncoding encoded_encoding(std::span<const std::byte> bytes);
 PixelFormat encoded_pixel_format(std::span<const std::byte> bytes);

@@ -10,6 +10,7 @@
 // opaque_t < 0 disables snapping.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 
 #include "kernel/render/image.h"
@@ -18,6 +19,10 @@ namespace sortlast {
 
 // Composites src under dst on the intersection of their rectangles; returns pixels composited.
 int64_t composite_under(TileImage& dst, const TileImage& src, float opaque_t);
+// The same for a source whose pixels `src` holds as a fragment carries them (RgbT's 16 bytes
+// each, the rows of `rect` one after the other; any alignment): a tile owner composites a raw
+// fragment straight from its message.
+int64_t composite_under(TileImage& dst, const Rect& rect, const std::byte* src, float opaque_t);
 
 inline void composite_pixel_under(RgbT& dst, const RgbT& src, float opaque_t) {
   dst.r += dst.t * src.r;

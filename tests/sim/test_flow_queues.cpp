@@ -2,6 +2,13 @@
 #include "sim/transport/flow_queues.h"
 
 #include <catch2/catch.hpp>
+#include <simgrid/s4u.hpp>
+#include <utility>
+#include <vector>
+
+#include "sim/cost_model.h"
+#include "sim/transport/simgrid_communicator.h"
+#include "sim_test_support.h"
 
 namespace sortlast::sim {
 namespace {
@@ -74,6 +81,48 @@ TEST_CASE("queued flows: the inbox keeps arrival order, equal times in send orde
   for (const auto& [arrival, message] : m) sources.push_back(message.source);
   CHECK(sources == std::vector<int>{2, 0, 3});
   CHECK(q.inbox(0, 2, kFragmentTag).messages.empty());
+}
+
+// A sender wakes a waiting receiver only when its message is the inbox's earliest (deliver):
+// the receiver waits until the earliest arrival, so that is the message it must not miss.
+TEST_CASE("queued flows: a message arriving before the one awaited wakes the receiver, a later "
+          "one is taken in its turn",
+          "[sim][flows]") {
+  auto engine = test::make_engine(NetworkModel::Exact);
+  const Platform platform =
+      load_platform(*engine, test::platform_path("paper-cluster-32.xml"));
+  // Rank 0 receives; rank 1 is on another host, rank 2 on rank 0's (its loopback).
+  FlowQueues queues({0, 1, 0}, LinkPrices{0.010, 1e6}, LinkPrices{0.001, 1e7});
+  const CostModel free;  // no local work
+  std::vector<std::pair<int, double>> taken;  // (source, when)
+  simgrid::s4u::Actor::create("receiver", platform.render_hosts[0], [&] {
+    SimGridCommunicator comm(0, 0, 3, free, &queues);
+    comm.post_receive(kFragmentTag, 1, 1 << 20);
+    comm.post_receive(kFragmentTag, 1, 1 << 20);
+    comm.post_receive(kFragmentTag, 2, 1 << 20);
+    for (int k = 0; k < 3; ++k) {
+      const Message m = comm.receive(kFragmentTag);
+      taken.emplace_back(m.source, simgrid::s4u::Engine::get_clock());
+    }
+  });
+  simgrid::s4u::Actor::create("far", platform.render_hosts[1], [&] {
+    SimGridCommunicator comm(0, 1, 3, free, &queues);
+    comm.send(0, kFragmentTag, std::vector<std::byte>(100000));  // arrives at 0.01 + 0.1
+    comm.send(0, kFragmentTag, std::vector<std::byte>(100000));  // behind it: at 0.21
+  });
+  simgrid::s4u::Actor::create("near", platform.render_hosts[0], [&] {
+    simgrid::s4u::this_actor::sleep_until(0.05);  // the receiver waits for 0.11 by now
+    SimGridCommunicator comm(0, 2, 3, free, &queues);
+    comm.send(0, kFragmentTag, std::vector<std::byte>(10000));  // loopback: at 0.05 + 0.002
+  });
+  engine->run();
+  REQUIRE(taken.size() == 3);
+  CHECK(taken[0].first == 2);
+  CHECK(taken[0].second == Approx(0.052).epsilon(1e-9));
+  CHECK(taken[1].first == 1);
+  CHECK(taken[1].second == Approx(0.110).epsilon(1e-9));
+  CHECK(taken[2].first == 1);
+  CHECK(taken[2].second == Approx(0.210).epsilon(1e-9));
 }
 
 }  // namespace

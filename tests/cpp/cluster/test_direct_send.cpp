@@ -162,6 +162,16 @@ TEST_CASE("fragments arriving in any order give bit-identical tiles", "[cluster]
       CHECK(pixels == in_order.pixels_composited());
       CHECK(same_bits(tile.image(), in_order.image()));
       CHECK(tile.quantized().rgb == in_order.quantized().rgb);
+      // The same fragments as messages (Raw float32 ones composited from their bytes, the
+      // others decoded): the same tile, whatever the order.
+      TileCompositor encoded(plan, owner);
+      int64_t encoded_pixels = 0;
+      for (size_t i = 0; i < orders[k].size(); ++i)
+        encoded_pixels += encoded.add_encoded(encode_fragment(
+            orders[k][i], i % 3 == 2 ? FragmentEncoding::Lzo : FragmentEncoding::Raw));
+      CHECK(encoded.complete());
+      CHECK(encoded_pixels == in_order.pixels_composited());
+      CHECK(same_bits(encoded.image(), in_order.image()));
     }
     // A fragment twice, or from a node whose rect misses the tile, is a programmer error.
     if (!sorted.empty()) {

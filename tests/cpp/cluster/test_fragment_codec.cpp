@@ -115,3 +115,47 @@ TEST_CASE("sparse run-length fragments round-trip bit-exactly and fall back to r
   f.image = TileImage(Rect{});
   CHECK(encode_fragment(f, FragmentEncoding::Rle).size() == kFragmentHeaderBytes);
 }
+
+TEST_CASE("a fragment encoded in place from a larger buffer is the extracted fragment's bytes",
+          "[cluster][codec]") {
+  // A node's shared buffer, not starting at the origin, with empty runs (for Rle) and awkward
+  // values; rects at its corners and inside, one of them a single row (1024-node tiles).
+  const Rect buffer{7, 5, 71, 49};
+  TileImage shared(buffer);
+  for (int y = buffer.y0; y < buffer.y1; ++y)
+    for (int x = buffer.x0; x < buffer.x1; ++x) {
+      if ((x + 3 * y) % 11 < 4) continue;  // stays empty
+      RgbT& p = shared.at(x, y);
+      p.t = (x * y) % 7 == 0 ? 1e-40f : float((x + y) % 13) / 13.0f;
+      p.r = 0.5f * (1 - p.t) + 1e-7f * float(x);
+      p.g = float(y % 5) / 9.0f;
+      p.b = 0.25f * (1 - p.t);
+    }
+  for (const Rect& rect : {buffer, Rect{7, 5, 20, 9}, Rect{30, 48, 71, 49}, Rect{12, 17, 60, 33},
+                           Rect{40, 20, 40, 30}}) {
+    const Fragment f = extract_fragment(shared, 9, 4, rect);
+    for (FragmentEncoding e : {FragmentEncoding::Raw, FragmentEncoding::Lzo, FragmentEncoding::Rle})
+      for (PixelFormat format : {PixelFormat::Float32, PixelFormat::Rgba8}) {
+        INFO(rect.x0 << " " << rect.y0 << " " << rect.x1 << " " << rect.y1 << " " << to_string(e)
+                     << " " << to_string(format));
+        CHECK(encode_fragment_of(shared, rect, 9, 4, e, format) == encode_fragment(f, e, format));
+      }
+  }
+  CHECK_THROWS_AS(encode_fragment_of(shared, Rect{0, 5, 20, 9}, 9, 4, FragmentEncoding::Raw),
+                  InternalError);  // outside the buffer
+}
+
+TEST_CASE("an rgb tile quantized into its message and read in place", "[cluster][codec]") {
+  const Rect rect{0, 13, 37, 15};
+  TileImage tile(rect);
+  for (size_t i = 0; i < tile.pixels().size(); ++i)
+    tile.pixels()[i] = RgbT{float(i % 17) / 16.0f, 0.3f, float(i % 5) / 4.0f, 0.5f};
+  const std::vector<std::byte> enc = encode_quantized_tile(6, tile);
+  CHECK(enc == encode_rgb_tile(quantize_tile(6, tile)));
+  const RgbTileView view = view_rgb_tile(enc);
+  CHECK(view.owner == 6);
+  CHECK(view.rect == rect);
+  const std::vector<uint8_t> rgb(view.rgb.begin(), view.rgb.end());
+  CHECK(rgb == quantize_tile(6, tile).rgb);
+  CHECK(view.rgb.data() == reinterpret_cast<const uint8_t*>(enc.data() + kRgbTileHeaderBytes));
+}
