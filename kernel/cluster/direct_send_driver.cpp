@@ -22,12 +22,14 @@ void post_tile_receives(Communicator& comm, const DirectSendPlan& plan) {
   }
 }
 
-void send_fragment(Communicator& comm, int dest, const Fragment& fragment,
-                   const DirectSendOptions& options, DirectSendCounters& counters) {
+namespace {
+
+// Sends the encoded fragment of `rect` to `dest`, reporting the encoding's work and counting it.
+void send_encoded_fragment(Communicator& comm, int dest, const Rect& rect,
+                           std::vector<std::byte> bytes, const DirectSendOptions& options,
+                           DirectSendCounters& counters) {
   const bool lzo = options.encoding == FragmentEncoding::Lzo;
-  const Rect& rect = fragment.image.rect();
   const size_t raw = raw_fragment_bytes(rect, options.pixels);
-  std::vector<std::byte> bytes = encode_fragment(fragment, options.encoding, options.pixels);
   // The 8-bit transport quantizes every pixel before packing it.
   if (options.pixels == PixelFormat::Rgba8)
     comm.work(ProtocolWork::QuantizedPixels, double(rect.area()));
@@ -39,34 +41,63 @@ void send_fragment(Communicator& comm, int dest, const Fragment& fragment,
   comm.send(dest, kFragmentTag, std::move(bytes));
 }
 
+}  // namespace
+
+void send_fragment(Communicator& comm, int dest, const Fragment& fragment,
+                   const DirectSendOptions& options, DirectSendCounters& counters) {
+  send_encoded_fragment(comm, dest, fragment.image.rect(),
+                        encode_fragment(fragment, options.encoding, options.pixels), options,
+                        counters);
+}
+
 void send_fragments(Communicator& comm, const DirectSendPlan& plan, const TileImage& shared,
                     const DirectSendOptions& options, DirectSendCounters& counters) {
   const int node = comm.rank();
   SL_CHECK_LT(node, plan.node_count());
-  for (const OutgoingFragment& out : fragments_for_node(plan, node, shared))
-    send_fragment(comm, out.owner, out.fragment, options, counters);
+  const Rect& bounding = plan.bounding[size_t(node)];
+  // The whole frame, or any tile holding the node's bounding rectangle.
+  SL_CHECK(shared.rect().intersect(bounding) == bounding);
+  // fragments_for_node's fragments, encoded straight from the shared buffer.
+  const int rank = plan.rank[size_t(node)];
+  for (const FragmentTarget& t : fragment_targets(bounding, plan.tiles))
+    send_encoded_fragment(
+        comm, t.owner, t.rect,
+        encode_fragment_of(shared, t.rect, node, rank, options.encoding, options.pixels),
+        options, counters);
 }
 
-Fragment receive_fragment(Communicator& comm, const Message& m, DirectSendCounters& counters) {
-  const bool lzo = encoded_encoding(m.payload) == FragmentEncoding::Lzo;
-  const PixelFormat format = encoded_pixel_format(m.payload);
-  Fragment f = decode_fragment(m.payload);
-  SL_CHECK_EQ(f.sender, m.source);
-  const Rect rect = f.image.rect();
+namespace {
+
+// The decoding's work and counts of the received fragment `m`, whose header is `h`.
+void count_received_fragment(Communicator& comm, const Message& m, const FragmentHeader& h,
+                             DirectSendCounters& counters) {
+  SL_CHECK_EQ(h.sender, m.source);
+  const bool lzo = h.encoding == FragmentEncoding::Lzo;
   comm.work(lzo ? ProtocolWork::LzoDecompressedBytes : ProtocolWork::EncodedBytes,
-            double(raw_fragment_bytes(rect, format)));
+            double(raw_fragment_bytes(h.rect, h.format)));
   // ... and the receiver turns every 8-bit pixel back into floats.
-  if (format == PixelFormat::Rgba8) comm.work(ProtocolWork::QuantizedPixels, double(rect.area()));
+  if (h.format == PixelFormat::Rgba8)
+    comm.work(ProtocolWork::QuantizedPixels, double(h.rect.area()));
   ++counters.fragments_received;
   counters.fragment_bytes_received += m.payload.size();
+}
+
+}  // namespace
+
+Fragment receive_fragment(Communicator& comm, const Message& m, DirectSendCounters& counters) {
+  Fragment f = decode_fragment(m.payload);
+  count_received_fragment(comm, m, read_fragment_header(m.payload), counters);
   return f;
 }
 
 namespace {
 
-void take_fragment(Communicator& comm, TileCompositor& tile, const Message& m,
+// Receives `m` into `tile` (its pixels taken from the message, not copied) and charges the
+// compositing it allowed.
+void take_fragment(Communicator& comm, TileCompositor& tile, Message m,
                    DirectSendCounters& counters) {
-  const int64_t composited = tile.add(receive_fragment(comm, m, counters));
+  count_received_fragment(comm, m, read_fragment_header(m.payload), counters);
+  const int64_t composited = tile.add_encoded(std::move(m.payload));
   counters.pixels_composited += uint64_t(composited);
   comm.work(ProtocolWork::CompositedPixels, double(composited));
 }
@@ -78,7 +109,7 @@ bool receive_available_fragments(Communicator& comm, TileCompositor& tile,
   while (!tile.complete()) {
     std::optional<Message> m = comm.try_receive(kFragmentTag);
     if (!m) break;
-    take_fragment(comm, tile, *m, counters);
+    take_fragment(comm, tile, std::move(*m), counters);
   }
   return tile.complete();
 }
@@ -91,7 +122,8 @@ void send_tile(Communicator& comm, const TileCompositor& tile, const DirectSendO
                DirectSendCounters& counters) {
   if (tile.tile().empty()) return;
   comm.work(ProtocolWork::QuantizedPixels, double(tile.tile().area()));
-  std::vector<std::byte> bytes = encode_rgb_tile(tile.quantized());
+  SL_CHECK(tile.complete());
+  std::vector<std::byte> bytes = encode_quantized_tile(tile.owner(), tile.image());
   ++counters.tiles_sent;
   counters.tile_bytes_sent += bytes.size();
   comm.send(options.master, kTileTag, std::move(bytes));
@@ -102,7 +134,7 @@ Image8 assemble_frame(Communicator& comm, const DirectSendPlan& plan,
   FrameAssembler frame(plan);
   while (!frame.complete()) {
     const Message m = comm.receive(kTileTag);
-    const RgbTile tile = decode_rgb_tile(m.payload);
+    const RgbTileView tile = view_rgb_tile(m.payload);
     SL_CHECK_EQ(tile.owner, m.source);
     ++counters.tiles_received;
     counters.tile_bytes_received += m.payload.size();
