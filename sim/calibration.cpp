@@ -680,8 +680,21 @@ std::string variant_label(const std::string& scene, double step, const RenderPar
   label << scene << " | step " << step << " | shading " << on_off(p.shading.enabled)
         << (p.shading_skip ? "" : " (every segment)") << " | empty skip " << on_off(p.empty_skip)
         << " | buffer " << buffer_name
-        << (p.interpolation == Interpolation::Nearest ? " | nearest" : "");
+        << (p.interpolation == Interpolation::Nearest ? " | nearest" : "")
+        << (p.classification == Classification::PostClassification ? " | post" : "");
   return label.str();
+}
+
+// One brick variant of `at`: its frame context with `params` (skip_opaque on: the opaque
+// buffers are there to be skipped) against `buffer`, its summary appended to `variants`.
+void add_variant(const StepScene& at, const std::string& name, double step, RenderParams params,
+                 const FloatImage& buffer, const char* buffer_name, bool blend_rows,
+                 std::vector<VariantTiming>& timings, std::vector<FitSummary>& variants) {
+  FrameContext ctx = at.base;
+  params.skip_opaque = true;
+  ctx.params = params;
+  variants.push_back(FitSummary{variant_label(name, step, ctx.params, buffer_name), 0, 0, 0});
+  timings.emplace_back(ctx, at.order, buffer, blend_rows, variants.size() - 1);
 }
 
 // The variants of a scene at one step (CalibrationOptions), each with its summary appended to
@@ -692,16 +705,12 @@ std::vector<VariantTiming> make_variants(const CalibrationOptions& o, const Shar
                                          double step, std::vector<FitSummary>& variants) {
   std::vector<VariantTiming> timings;
   auto add = [&](bool shading, bool empty_skip, const FloatImage& buffer, const char* buffer_name,
-                 bool blend_rows, bool shading_skip = true,
-                 Interpolation interpolation = Interpolation::Trilinear) {
-    FrameContext ctx = at.base;
-    ctx.params.interpolation = interpolation;
-    ctx.params.shading.enabled = shading;
-    ctx.params.empty_skip = empty_skip;
-    ctx.params.shading_skip = shading_skip;
-    ctx.params.skip_opaque = true;  // the opaque buffers are there to be skipped
-    variants.push_back(FitSummary{variant_label(name, step, ctx.params, buffer_name), 0, 0, 0});
-    timings.emplace_back(ctx, at.order, buffer, blend_rows, variants.size() - 1);
+                 bool blend_rows, bool shading_skip = true) {
+    RenderParams p = at.base.params;
+    p.shading.enabled = shading;
+    p.empty_skip = empty_skip;
+    p.shading_skip = shading_skip;
+    add_variant(at, name, step, p, buffer, buffer_name, blend_rows, timings, variants);
   };
   const bool shading0 = at.base.params.shading.enabled, empty0 = at.base.params.empty_skip;
   for (const bool shading : {shading0, !shading0}) {
@@ -721,28 +730,92 @@ std::vector<VariantTiming> make_variants(const CalibrationOptions& o, const Shar
   // Every ray skipped: the bricks' fixed cost and the footprint's ray set-up alone. Shading
   // and empty skipping do not matter without rays, so once per step.
   if (o.fully_opaque) add(shading0, empty0, buffers.opaque, "opaque", false);
-  // Nearest segments, for their own coefficients: the scene's settings, no shading (segments
-  // alone) and every segment shaded (shaded and visible segments part), no rays skipped (the
-  // rays' and bricks' costs are the trilinear rows' already).
-  if (o.vary_interpolation) {
-    constexpr Interpolation kNearest = Interpolation::Nearest;
-    add(shading0, empty0, buffers.empty, "empty", false, true, kNearest);
-    add(false, empty0, buffers.empty, "empty", false, true, kNearest);
-    add(true, empty0, buffers.empty, "empty", false, false, kNearest);
-  }
   return timings;
+}
+
+// A brick variant of a segment kind: what it changes of the scene's settings.
+enum class KindVariant {
+  Own,                 // nothing
+  ShadingOff,          // segments alone
+  EverySegmentShaded,  // shading on, its skip off: shaded and visible segments part
+  EmptySkipToggled,    // segments classified in empty space, or not: visible ones a less or
+                       // greater part of them
+};
+
+// A kind of segment that the cost model prices by coefficients of its own (CostModel: the
+// nearest and post-classified segments), and how the calibration times it: per step, a few
+// brick variants against the empty buffer (no rays skipped: the rays' and bricks' costs are the
+// base rows' already) and the scene's whole frames, all of the kind, and one more stage of the
+// fit on those rows alone, less what the stages before price of them.
+struct SegmentKind {
+  const char* name;                 // in labels: "SCENE (nearest)"
+  bool CalibrationOptions::*timed;  // whether the calibration times it
+  void (*apply)(RenderParams&);     // the scene's settings made the kind's
+  // Whether the kind's renderer differs from the scene's (classification tables, and the
+  // empty-space maps and culling that follow from them): then it has its own StepScene.
+  bool own_renderer;
+  uint64_t WorkCounters::*counter;  // non-zero on the kind's rows only
+  std::array<KindVariant, 3> variants;
+  std::array<const char*, 2> coefficients;  // the kind's stage's
+};
+
+const std::array<SegmentKind, 2> kSegmentKinds{{
+    // Nearest samples read one voxel, nearest gradients three floats: segments and shaded
+    // segments cost otherwise; the shading-skip-off variant parts the two.
+    {"nearest", &CalibrationOptions::vary_interpolation,
+     [](RenderParams& p) { p.interpolation = Interpolation::Nearest; }, false,
+     &WorkCounters::nearest_segments,
+     {KindVariant::Own, KindVariant::ShadingOff, KindVariant::EverySegmentShaded},
+     {"per_nearest_segment", "per_nearest_shaded_segment"}},
+    // Post-classification looks a segment up in a 1D table: segments and visible segments
+    // (its colour) cost otherwise; empty skipping toggled parts the two.
+    {"post", &CalibrationOptions::vary_classification,
+     [](RenderParams& p) { p.classification = Classification::PostClassification; }, true,
+     &WorkCounters::post_segments,
+     {KindVariant::Own, KindVariant::ShadingOff, KindVariant::EmptySkipToggled},
+     {"per_post_segment", "per_post_visible_segment"}},
+}};
+
+// The kind of work `c` is of: an index into kSegmentKinds, or kSegmentKinds.size() for none
+// (the base kind: trilinear, pre-integrated). The calibration renders no row of two kinds.
+size_t kind_of(const WorkCounters& c) {
+  size_t kind = kSegmentKinds.size();
+  for (size_t k = 0; k < kSegmentKinds.size(); ++k) {
+    if (c.*kSegmentKinds[k].counter == 0) continue;
+    SL_CHECK_EQ(kind, kSegmentKinds.size());
+    kind = k;
+  }
+  return kind;
+}
+
+// The brick variants of `kind` on `at` (the kind's StepScene, or the scene's).
+void add_kind_variants(const SegmentKind& kind, const SharedBuffers& buffers, const StepScene& at,
+                       const std::string& name, double step, std::vector<VariantTiming>& timings,
+                       std::vector<FitSummary>& variants) {
+  for (const KindVariant v : kind.variants) {
+    RenderParams p = at.base.params;
+    kind.apply(p);
+    switch (v) {
+      case KindVariant::Own: break;
+      case KindVariant::ShadingOff: p.shading.enabled = false; break;
+      case KindVariant::EverySegmentShaded:
+        p.shading.enabled = true;
+        p.shading_skip = false;
+        break;
+      case KindVariant::EmptySkipToggled: p.empty_skip = !p.empty_skip; break;
+    }
+    add_variant(at, name, step, p, buffers.empty, "empty", false, timings, variants);
+  }
 }
 
 // Passes interleaved over the variants, whole frames between them: each variant's passes are
 // spread over the whole step, so that a spell of load from other processes does not spoil all
 // of them.
-void time_passes(int repeats, std::vector<VariantTiming>& timings, FrameTimer& frames,
-                 std::optional<FrameTimer>& nearest, std::optional<FrameTimer>& oversubscribed) {
+void time_passes(int repeats, std::vector<VariantTiming>& timings,
+                 const std::vector<FrameTimer*>& frames) {
   for (int pass = 0; pass < repeats; ++pass) {
     for (VariantTiming& t : timings) t.pass();
-    frames.time();
-    if (nearest) nearest->time();
-    if (oversubscribed) oversubscribed->time();
+    for (FrameTimer* f : frames) f->time();
   }
 }
 
@@ -821,19 +894,32 @@ class Calibration {
     std::vector<VariantTiming> timings =
         make_variants(o_, buffers_, at, name, scene.step, result_.variants);
     FrameTimer frames(name, scene.step, at.base, at.order, scene.width, scene.height);
-    // The scene's frames with nearest interpolation: rows of the nearest stage of the fit, or,
-    // at the check's step, checks of it.
-    std::optional<FrameTimer> nearest;
-    if (o_.vary_interpolation) {
-      FrameContext ctx = at.base;
-      ctx.params.interpolation = Interpolation::Nearest;
-      nearest.emplace(name + " (nearest)", scene.step, ctx, at.order, scene.width, scene.height);
+    std::vector<FrameTimer*> timed{&frames};
+    // Each segment kind's variants and frames: rows of its stage of the fit, or, at the check's
+    // step, checks of it ("SCENE (nearest)").
+    std::vector<std::unique_ptr<StepScene>> kind_scenes;
+    std::vector<FrameTimer> kind_frames;
+    kind_frames.reserve(kSegmentKinds.size());  // `timed` points into it
+    for (const SegmentKind& kind : kSegmentKinds) {
+      if (!(o_.*kind.timed)) continue;
+      const StepScene* own = &at;
+      if (kind.own_renderer) {
+        SceneSpec spec = scene;
+        kind.apply(spec.renderer.params);
+        own = kind_scenes.emplace_back(std::make_unique<StepScene>(source, spec)).get();
+      }
+      add_kind_variants(kind, buffers_, *own, name, scene.step, timings, result_.variants);
+      FrameContext ctx = own->base;
+      kind.apply(ctx.params);
+      timed.push_back(&kind_frames.emplace_back(name + " (" + kind.name + ")", scene.step, ctx,
+                                                own->order, scene.width, scene.height));
     }
     std::optional<FrameTimer> oversubscribed;
     if (check && o_.oversubscribed_threads > 0)
-      oversubscribed.emplace(name, scene.step, at.base, at.order, scene.width, scene.height,
-                             std::vector<int>{o_.oversubscribed_threads});
-    time_passes(o_.repeats, timings, frames, nearest, oversubscribed);
+      timed.push_back(&oversubscribed.emplace(name, scene.step, at.base, at.order, scene.width,
+                                              scene.height,
+                                              std::vector<int>{o_.oversubscribed_threads}));
+    time_passes(o_.repeats, timings, timed);
     for (const VariantTiming& t : timings) t.append_rows(result_.rows);
     std::ostringstream line;
     line << name << ": step " << scene.step << " (" << at.options.params.step_mm << " mm), "
@@ -845,9 +931,9 @@ class Calibration {
     if (at.base.params.shading_skip)  // else the own variant is not the frame's work
       for (FrameCheck& c : checks) c.bricks_alone_ns = variant_ns(result_.rows, rows_before,
                                                                   own_variant);
-    if (nearest) {
-      const std::vector<FrameCheck> n = nearest->result();
-      checks.insert(checks.end(), n.begin(), n.end());
+    for (const FrameTimer& f : kind_frames) {
+      const std::vector<FrameCheck> k = f.result();
+      checks.insert(checks.end(), k.begin(), k.end());
     }
     std::vector<FrameCheck>& into = check ? result_.frames : result_.frame_rows;
     into.insert(into.end(), checks.begin(), checks.end());
@@ -875,41 +961,60 @@ class Calibration {
   // cannot tell blending from footprint pixels); per_brick and per_footprint_pixel on the bricks
   // with no ray marched (every ray skipped, as behind the fully opaque buffers: a scene's frames
   // all have the same bricks and footprints, so they cannot tell those two apart); the marching
-  // coefficients on the other bricks and the frames, trilinear ones; last, the nearest
-  // segments' two on the nearest bricks and frames, less what the others price of them (rays,
-  // leaps, visible and lit segments cost what they cost whatever the interpolation).
+  // coefficients on the other bricks and the frames, trilinear and pre-integrated ones. Then one
+  // stage per segment kind (kSegmentKinds), on its bricks and frames.
   void fit_render() {
     CostModel& m = result_.model;
     FrameTermFit& frame_fit = result_.frame_term;
     m.per_brick_in_frame = per_brick_in_frame(result_.frame_rows, frame_fit);
-    std::vector<StageRow> blends, unmarched, marched, nearest;
+    constexpr size_t kBase = kSegmentKinds.size();
+    // Per kind, and last the base kind's.
+    std::array<std::vector<StageRow>, kBase + 1> marched;
+    std::array<std::vector<FrameCheck>, kBase + 1> frames;
+    std::vector<StageRow> blends, unmarched;
     for (const CalibrationRow& row : result_.rows) {
       const WorkCounters& c = row.counters;
-      (c.bricks_rendered == 0 ? blends
+      (c.bricks_rendered == 0  ? blends
        : c.bricks_marched == 0 ? unmarched
-       : c.nearest_segments > 0 ? nearest
-                                : marched)
+                               : marched[kind_of(c)])
           .push_back(StageRow{c, row.ns, 1.0});
     }
-    std::vector<FrameCheck> frames, nearest_frames;
-    for (const FrameCheck& f : result_.frame_rows)
-      (f.counters.nearest_segments > 0 ? nearest_frames : frames).push_back(f);
+    for (const FrameCheck& f : result_.frame_rows) frames[kind_of(f.counters)].push_back(f);
     frame_fit.rows = result_.frame_rows.size();
-    // Against every trilinear brick row, marched or not, as before the nearest stage.
+    // Against every base brick row, marched or not, as before the kinds' stages.
     std::vector<StageRow> bricks = unmarched;
-    bricks.insert(bricks.end(), marched.begin(), marched.end());
-    frame_fit.weight = frame_row_weight(bricks, frames);
-    add_frame_rows(frames, frame_fit.weight, marched);
-    add_frame_rows(nearest_frames, frame_row_weight(nearest, nearest_frames), nearest);
+    bricks.insert(bricks.end(), marched[kBase].begin(), marched[kBase].end());
+    frame_fit.weight = frame_row_weight(bricks, frames[kBase]);
+    add_frame_rows(frames[kBase], frame_fit.weight, marched[kBase]);
     fit_stage(blends, columns({"per_pixel_blended"}), m, result_);
     fit_stage(unmarched, columns({"per_brick", "per_footprint_pixel"}), m, result_);
-    fit_stage(marched,
+    fit_stage(marched[kBase],
               columns({"per_marched_brick", "per_ray", "per_segment", "per_empty_segment",
                        "per_empty_leap", "per_shaded_segment", "per_visible_segment",
                        "per_lit_segment"}),
               m, result_);
-    fit_stage(nearest, columns({"per_nearest_segment", "per_nearest_shaded_segment"}), m,
-              result_);
+    for (size_t k = 0; k < kBase; ++k) fit_kind(kSegmentKinds[k], marched[k], frames[k]);
+  }
+
+  // A segment kind's stage: its two coefficients on its bricks `rows` and frames (weighted
+  // against them as the base frames are), less what the coefficients fitted before price of
+  // them (rays, leaps and the work the kind does not change cost what they cost whatever the
+  // kind). A kind the calibration did not time is priced like the base kind, as a cost-model
+  // file without its coefficients is (CostModel::load): at 0 its work would be free.
+  void fit_kind(const SegmentKind& kind, std::vector<StageRow> rows,
+                const std::vector<FrameCheck>& frames) {
+    CostModel& m = result_.model;
+    const std::vector<size_t> free = columns({kind.coefficients[0], kind.coefficients[1]});
+    if (rows.empty() && frames.empty()) {
+      for (const char* name : kind.coefficients) {
+        const char* whole = coefficient_fallback(name);
+        SL_CHECK(whole != nullptr);
+        *coefficient_field(m, name) = *coefficient_field(m, whole);
+      }
+      return;
+    }
+    add_frame_rows(frames, frame_row_weight(rows, frames), rows);
+    fit_stage(rows, free, m, result_);
   }
 
   // Frames as rows of a stage, less the in-frame term (per_brick_in_frame, fitted before).

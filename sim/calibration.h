@@ -37,6 +37,11 @@ struct CalibrationOptions {
   // settings, shading off, every segment shaded) and its whole frames: the rows of the nearest
   // coefficients (CostModel::per_nearest_segment, per_nearest_shaded_segment).
   bool vary_interpolation = true;
+  // Plus, per step, post-classification against the empty buffer (the scene's own settings,
+  // shading off, empty skipping toggled) and its whole frames, from a renderer of its own (its
+  // tables and empty-space maps): the rows of CostModel::per_post_segment and
+  // per_post_visible_segment.
+  bool vary_classification = true;
   int repeats = 5;  // passes over each variant's bricks (and micro-benchmark repetitions)
   // Render threads of the oversubscription frames (0: none); see CalibrationResult.
   int oversubscribed_threads = 0;

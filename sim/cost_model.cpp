@@ -3,6 +3,7 @@
 #include "sim/cost_model.h"
 
 #include <map>
+#include <utility>
 #include <sstream>
 
 #include "kernel/util/error.h"
@@ -18,8 +19,10 @@ namespace {
 
 // One coefficient of the XML form: its element name, the field, and the unit's denominator as
 // written in the file's `per` attribute (checked on load, so a file says what it means).
-// `fallback`: for a coefficient younger than the files, the coefficient whose value it takes
-// when a file does not give it (null: the file must).
+// `fallback`: for a coefficient of a kind of work (nearest, post-classified segments), younger
+// than the files, the coefficient of the count that work is a part of: the value it takes when a
+// file does not give it, and the count render_counts takes the kind's out of (null: neither, and
+// the file must give it).
 struct CoefficientInfo {
   const char* name;
   double CostModel::*member;
@@ -28,7 +31,7 @@ struct CoefficientInfo {
 };
 
 // Render coefficients first, in render_counts() order.
-constexpr std::array<CoefficientInfo, 22> kCoefficients{{
+constexpr std::array<CoefficientInfo, 24> kCoefficients{{
     {"per_brick", &CostModel::per_brick, "brick"},
     {"per_marched_brick", &CostModel::per_marched_brick, "brick marched"},
     {"per_footprint_pixel", &CostModel::per_footprint_pixel, "footprint pixel"},
@@ -43,6 +46,10 @@ constexpr std::array<CoefficientInfo, 22> kCoefficients{{
      "per_segment"},
     {"per_nearest_shaded_segment", &CostModel::per_nearest_shaded_segment,
      "shaded nearest segment", "per_shaded_segment"},
+    {"per_post_segment", &CostModel::per_post_segment, "classified post-classified segment",
+     "per_segment"},
+    {"per_post_visible_segment", &CostModel::per_post_visible_segment,
+     "visible post-classified segment", "per_visible_segment"},
     {"per_pixel_blended", &CostModel::per_pixel_blended, "blended pixel"},
     {"per_brick_in_frame", &CostModel::per_brick_in_frame, "brick rendered in a frame"},
     {"per_composited_pixel", &CostModel::per_composited_pixel, "composited pixel"},
@@ -124,6 +131,9 @@ CostModel CostModel::defaults() {
   // these coefficients prices them (load()).
   m.per_nearest_segment = m.per_segment;
   m.per_nearest_shaded_segment = m.per_shaded_segment;
+  // Nor post-classified ones from pre-integrated ones.
+  m.per_post_segment = m.per_segment;
+  m.per_post_visible_segment = m.per_visible_segment;
   // Not a render cost, so free to be this machine's: the communication thread's CPU time per
   // wake-up in `sortlast calibrate` (poll_benchmark, 2 render threads, 512x384), 2-core AMD EPYC
   // under KVM, 2026-12-18, while other sessions built (load average 3-5): the median of eight
@@ -190,18 +200,6 @@ void CostModel::save(const std::string& path) const {
   write_text_atomically(path, coefficients_xml(*this), "cost model");
 }
 
-namespace {
-
-// The position of `member` in `counters`.
-size_t index_of(const std::array<uint64_t WorkCounters::*, kRenderCoefficients>& counters,
-                uint64_t WorkCounters::*member) {
-  for (size_t j = 0; j < counters.size(); ++j)
-    if (counters[j] == member) return j;
-  throw_check_failure(__FILE__, __LINE__, "a priced counter is missing");
-}
-
-}  // namespace
-
 std::array<double, kRenderCoefficients> render_counts(const WorkCounters& c) {
   // The priced counters, picked once from the one table of counters, so that a counter added
   // there is priced here (or the check below fails) instead of being silently left out.
@@ -220,15 +218,19 @@ std::array<double, kRenderCoefficients> render_counts(const WorkCounters& c) {
     SL_CHECK_EQ(j, kRenderCoefficients);
     return out;
   }();
+  // The kinds' counts and the counts they are a part of, from the coefficients' fallbacks
+  // (kCoefficients is in render_counts order): {kind, whole}.
+  static const std::vector<std::pair<size_t, size_t>> parts = [] {
+    std::vector<std::pair<size_t, size_t>> out;
+    for (size_t j = 0; j < kRenderCoefficients; ++j)
+      if (const char* whole = kCoefficients[j].fallback)
+        out.emplace_back(j, render_coefficient_index(whole));
+    return out;
+  }();
   std::array<double, kRenderCoefficients> n{};
   for (size_t j = 0; j < kRenderCoefficients; ++j) n[j] = double(c.*priced[j]);
-  // Nearest segments are priced by their own coefficients, not also by the trilinear ones.
-  static const size_t segments = index_of(priced, &WorkCounters::segments),
-                      nearest = index_of(priced, &WorkCounters::nearest_segments),
-                      shaded = index_of(priced, &WorkCounters::shaded_segments),
-                      nearest_shaded = index_of(priced, &WorkCounters::nearest_shaded_segments);
-  n[segments] -= n[nearest];
-  n[shaded] -= n[nearest_shaded];
+  // A kind's segments are priced by its own coefficients, not also by the whole's.
+  for (const auto& [kind, whole] : parts) n[whole] -= n[kind];
   return n;
 }
 
@@ -275,6 +277,11 @@ std::vector<std::string> coefficient_names() {
 double* coefficient_field(CostModel& model, const std::string& name) {
   const CoefficientInfo* info = find_coefficient(name);
   return info ? &(model.*(info->member)) : nullptr;
+}
+
+const char* coefficient_fallback(const std::string& name) {
+  const CoefficientInfo* info = find_coefficient(name);
+  return info ? info->fallback : nullptr;
 }
 
 const double* coefficient_field(const CostModel& model, const std::string& name) {

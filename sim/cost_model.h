@@ -24,11 +24,13 @@ struct CostModel {
   double per_marched_brick = 0;      // ns more per brick with a ray marched (its voxels read)
   double per_footprint_pixel = 0;    // ns per footprint pixel (ray set-up, box test)
   double per_ray = 0;                // ns per ray marched
-  double per_segment = 0;            // ns per classified segment (trilinear; nearest: below)
+  // ns per classified segment (trilinear, pre-integrated; nearest and post-classified: below)
+  double per_segment = 0;
   double per_empty_segment = 0;      // ns per segment leapt over as empty
   double per_empty_leap = 0;         // ns per leap over empty space (WorkCounters::empty_leaps)
   double per_shaded_segment = 0;     // ns per shaded segment (gradient, shading; trilinear)
-  double per_visible_segment = 0;    // ns per segment of non-zero opacity (colour, compositing)
+  // ns per segment of non-zero opacity (colour, compositing; pre-integrated; post: below)
+  double per_visible_segment = 0;
   double per_lit_segment = 0;        // ns more per visible segment lit (normal, Blinn-Phong)
   // Nearest-neighbour segments (WorkCounters::nearest_segments, nearest_shaded_segments) in
   // place of per_segment and per_shaded_segment: their samples read one voxel, their gradients
@@ -36,6 +38,14 @@ struct CostModel {
   // trilinear ones: each takes the value of its trilinear twin (load()).
   double per_nearest_segment = 0;         // ns per classified nearest segment
   double per_nearest_shaded_segment = 0;  // ns per shaded nearest segment
+  // Post-classified segments (WorkCounters::post_segments, post_visible_segments) in place of
+  // per_segment and per_visible_segment: a 1D look-up and a lerp of its two entries, against a
+  // 2D table's cell bits and bilinear alpha and colour. A file without them prices them as
+  // pre-integrated ones (load()). Interpolation and classification are separate parts of a
+  // segment's work, so their savings add: a nearest post-classified segment costs
+  // per_nearest_segment + per_post_segment - per_segment (render_counts).
+  double per_post_segment = 0;          // ns per classified post-classified segment
+  double per_post_visible_segment = 0;  // ns per visible post-classified segment
   double per_pixel_blended = 0;      // ns per private-buffer pixel blended onto the shared buffer
   // ns more per brick rendered inside a frame (the node renderer's work queue, blend scheduler
   // and lock, private buffers coming and going) than rendered on its own; fitted on whole frames.
@@ -69,11 +79,14 @@ struct CostModel {
 
 // The render counts of a brick's own price (isolated_ops), in coefficient order: every counter
 // of work_counter_fields(), in its order, but rays_skipped_occluded, rays_coarse (its rays' work
-// is in the other counts) and early_terminations, which are not priced (bricks, bricks marched, footprint pixels, rays cast, segments, empty
-// segments, empty leaps, shaded segments, visible segments, lit segments, nearest segments,
-// nearest shaded segments, pixels blended); the counts of segments and shaded segments less
-// their nearest ones, which have coefficients of their own (so each segment is priced once).
-inline constexpr size_t kRenderCoefficients = 13;
+// is in the other counts) and early_terminations, which are not priced (bricks, bricks marched,
+// footprint pixels, rays cast, segments, empty segments, empty leaps, shaded segments, visible
+// segments, lit segments, nearest segments, nearest shaded segments, post segments, post
+// visible segments, pixels blended). A kind's counts (nearest, post) are taken out of the count
+// they are a part of (segments, shaded or visible segments), whose coefficient would price
+// them otherwise: each segment is priced once, by its kind's coefficient. A segment of two kinds
+// (nearest and post) is taken out twice and so counts -1 for per_segment: the two savings add.
+inline constexpr size_t kRenderCoefficients = 15;
 std::array<double, kRenderCoefficients> render_counts(const WorkCounters& c);
 // What the work of `c` costs rendered (or blended) on its own, as the calibration's brick rows
 // are: CostModel::render_ops without the in-frame term (per_brick_in_frame).
@@ -91,6 +104,10 @@ double& render_coefficient(CostModel& model, size_t j);
 // that is not one.
 size_t render_coefficient_index(const std::string& name);
 double* coefficient_field(CostModel& model, const std::string& name);
+// For a coefficient of a kind of work (per_nearest_segment, ...), the coefficient that prices
+// that work when a file does not give it, the one of the count it is a part of ("per_segment");
+// nullptr for the others.
+const char* coefficient_fallback(const std::string& name);
 const double* coefficient_field(const CostModel& model, const std::string& name);
 // Every coefficient's XML name, in the file's order (render coefficients first).
 std::vector<std::string> coefficient_names();

@@ -60,8 +60,9 @@ struct MarchTotals {
   }
 
   // `shade`: whether the march shaded (then every visible segment was lit); `nearest`: whether
-  // it interpolated nearest-neighbour (then every segment counts as a nearest one too).
-  void add_to(WorkCounters& wc, bool shade, bool nearest) const {
+  // it interpolated nearest-neighbour (then every segment counts as a nearest one too); `post`:
+  // whether it post-classified (then every segment and visible segment counts as a post one).
+  void add_to(WorkCounters& wc, bool shade, bool nearest, bool post) const {
     wc.rays_cast += rays;
     wc.rays_skipped_occluded += skipped;
     wc.rays_coarse += coarse;
@@ -74,6 +75,10 @@ struct MarchTotals {
     if (nearest) {
       wc.nearest_segments += segments;
       wc.nearest_shaded_segments += shaded;
+    }
+    if (post) {
+      wc.post_segments += segments;
+      wc.post_visible_segments += visible;
     }
     wc.early_terminations += terminated;
   }

@@ -688,7 +688,7 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
       out_row[pr.x - rect.x0] = {ray.cr, ray.cg, ray.cb, ray.T};
     }
   }
-  totals.add_to(wc, Shade, false);  // trilinear only
+  totals.add_to(wc, Shade, false, false);  // trilinear, pre-integrated only
 }
 
 template <bool Shade>

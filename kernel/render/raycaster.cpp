@@ -665,7 +665,8 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
       out_row[x - rect.x0] = {ray.cr, ray.cg, ray.cb, ray.T};
     }
   }
-  totals.add_to(wc, Shade, I == Interpolation::Nearest);
+  totals.add_to(wc, Shade, I == Interpolation::Nearest,
+               K == Classification::PostClassification);
 }
 
 template <Interpolation I, Classification K, bool Shade, GradientEncoding G>

@@ -21,6 +21,9 @@ const std::array<WorkCounterField, kWorkCounterCount>& work_counter_fields() {
       {"nearest_segments", "nearest segments", &WorkCounters::nearest_segments},
       {"nearest_shaded_segments", "nearest shaded segments",
        &WorkCounters::nearest_shaded_segments},
+      {"post_segments", "post-classified segments", &WorkCounters::post_segments},
+      {"post_visible_segments", "post-classified visible segments",
+       &WorkCounters::post_visible_segments},
       {"early_terminations", "early terminations", &WorkCounters::early_terminations},
       {"pixels_blended", "pixels blended", &WorkCounters::pixels_blended},
   }};

@@ -39,6 +39,15 @@ struct WorkCounters {
   // them by coefficients of their own. A sum over renders of both kinds holds each kind's share.
   uint64_t nearest_segments = 0;
   uint64_t nearest_shaded_segments = 0;
+  // Of the segments and of the visible segments, those post-classified
+  // (RenderParams::classification): a segment's class is a 1D table look-up of its front sample
+  // and its colour a lerp of the two entries already read, against pre-integration's look-up in
+  // the 2D table's cell bits and bilinear alpha and colour; so the cost model prices them by
+  // coefficients of their own. Shading does not depend on the classification: shaded and lit
+  // segments have no post counts. Counted whatever the interpolation (a nearest segment may be
+  // post-classified too), as the nearest counts are whatever the classification.
+  uint64_t post_segments = 0;
+  uint64_t post_visible_segments = 0;
   uint64_t early_terminations = 0;     // rays stopped because the pixel became opaque
   uint64_t pixels_blended = 0;         // private-buffer pixels composited onto a shared buffer
 
@@ -54,7 +63,7 @@ struct WorkCounterField {
   const char* label;  // in prose: "bricks"
   uint64_t WorkCounters::*member;
 };
-inline constexpr size_t kWorkCounterCount = 16;
+inline constexpr size_t kWorkCounterCount = 18;
 // A counter added to the struct but not to the table would go unsummed and unsaved.
 static_assert(sizeof(WorkCounters) == kWorkCounterCount * sizeof(uint64_t),
               "WorkCounters and work_counter_fields() must list the same counters");

@@ -5,6 +5,7 @@
 #include <catch2/catch.hpp>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <memory>
 #include <random>
@@ -46,6 +47,8 @@ CostModel distinct_model() {
   m.per_visible_segment = 2.5;
   m.per_nearest_segment = 1.75;
   m.per_nearest_shaded_segment = 3.25;
+  m.per_post_segment = 5.5;
+  m.per_post_visible_segment = 0.875;
   m.per_pixel_blended = 1.375;
   m.per_composited_pixel = 1.1;
   m.per_quantized_pixel = 0.7;
@@ -206,10 +209,13 @@ TEST_CASE("cost model: render_ops is linear in the counters and matches a hand c
   // Of the segments and shaded segments, nearest ones: priced by their own coefficients only.
   a.nearest_segments = 8000;
   a.nearest_shaded_segments = 2000;
+  // Of the segments and visible segments, post-classified ones: likewise.
+  a.post_segments = 4000;
+  a.post_visible_segments = 1000;
   const double isolated = 2 * 1500.25 + 6200.5 + 1000 * 3.5 + 600 * 21.75 +
-                          (20000 - 8000) * 4.125 + 8000 * 1.75 + 50000 * 0.625 + 8000 * 7.25 +
-                          (7000 - 2000) * 9.0 + 2000 * 3.25 + 3000 * 2.5 + 2500 * 14.5 +
-                          900 * 1.375;
+                          (20000 - 8000 - 4000) * 4.125 + 8000 * 1.75 + 4000 * 5.5 +
+                          50000 * 0.625 + 8000 * 7.25 + (7000 - 2000) * 9.0 + 2000 * 3.25 +
+                          (3000 - 1000) * 2.5 + 1000 * 0.875 + 2500 * 14.5 + 900 * 1.375;
   // A brick rendered on its own (a calibration row) has no in-frame cost.
   CHECK(isolated_ops(m, a) == isolated);  // exactly representable terms: no rounding
   // Every brick the simulator renders is inside a frame: 812.75 more per brick. per_poll is no
@@ -242,6 +248,21 @@ TEST_CASE("cost model: render_ops is linear in the counters and matches a hand c
   CHECK(m.render_ops(one_shaded) == m.per_shaded_segment);
   one_shaded.nearest_shaded_segments = 1;
   CHECK(m.render_ops(one_shaded) == m.per_nearest_shaded_segment);
+  // A post-classified segment costs per_post_segment, a visible one per_post_visible_segment.
+  WorkCounters one_post = one_segment;
+  one_post.post_segments = 1;
+  CHECK(m.render_ops(one_post) == m.per_post_segment);
+  WorkCounters one_visible;
+  one_visible.visible_segments = 1;
+  CHECK(m.render_ops(one_visible) == m.per_visible_segment);
+  one_visible.post_visible_segments = 1;
+  CHECK(m.render_ops(one_visible) == m.per_post_visible_segment);
+  // Nearest and post-classified: both savings, each segment still priced once (a file without
+  // either kind's coefficients gives per_segment back).
+  WorkCounters one_nearest_post = one_nearest;
+  one_nearest_post.post_segments = 1;
+  CHECK(m.render_ops(one_nearest_post) ==
+        m.per_nearest_segment + m.per_post_segment - m.per_segment);
   WorkCounters one_leap;
   one_leap.empty_leaps = 1;
   CHECK(m.render_ops(one_leap) == m.per_empty_leap);
@@ -297,6 +318,19 @@ TEST_CASE("cost model: save and load round-trip every coefficient exactly", "[co
   // A file older than the nearest coefficients prices nearest segments as trilinear ones.
   CHECK(h.per_nearest_segment == h.per_segment);
   CHECK(h.per_nearest_shaded_segment == h.per_shaded_segment);
+  // And one older than the post coefficients prices post-classified ones as pre-integrated.
+  CHECK(h.per_post_segment == h.per_segment);
+  CHECK(h.per_post_visible_segment == h.per_visible_segment);
+  // So that such a file prices a post-classified brick exactly as it did before the counters.
+  WorkCounters post;
+  post.bricks_rendered = post.bricks_marched = 1;
+  post.rays_cast = 64;
+  post.segments = post.post_segments = 1000;
+  post.visible_segments = post.post_visible_segments = 300;
+  post.shaded_segments = post.lit_segments = 300;
+  WorkCounters as_before = post;
+  as_before.post_segments = as_before.post_visible_segments = 0;
+  CHECK(h.render_ops(post) == h.render_ops(as_before));
   // One that gives them is read as written.
   std::vector<std::string> lines = valid_lines();
   lines.insert(lines.end() - 1,
@@ -308,6 +342,17 @@ TEST_CASE("cost model: save and load round-trip every coefficient exactly", "[co
   CHECK(n.per_nearest_segment == 1.5);
   CHECK(n.per_nearest_shaded_segment == 2.5);
   CHECK(n.per_segment == 4);
+  CHECK(n.per_post_segment == 4);  // still the fallback
+  lines.insert(lines.end() - 1, coefficient_line("per_post_segment", "0.5",
+                                                 "classified post-classified segment"));
+  lines.insert(lines.end() - 1, coefficient_line("per_post_visible_segment", "0.25",
+                                                 "visible post-classified segment"));
+  TempFile with_post("with-post.xml", join(lines));
+  const CostModel p = CostModel::load(with_post.path().string());
+  CHECK(p.per_post_segment == 0.5);
+  CHECK(p.per_post_visible_segment == 0.25);
+  CHECK(p.per_nearest_segment == 1.5);
+  CHECK(p.per_visible_segment == h.per_visible_segment);
 }
 
 TEST_CASE("cost model: defaults are a complete calibration", "[cost]") {
@@ -327,6 +372,9 @@ TEST_CASE("cost model: defaults are a complete calibration", "[cost]") {
   // That calibration did not tell nearest segments apart: priced as trilinear ones.
   CHECK(d.per_nearest_segment == d.per_segment);
   CHECK(d.per_nearest_shaded_segment == d.per_shaded_segment);
+  // Nor post-classified ones: priced as pre-integrated ones.
+  CHECK(d.per_post_segment == d.per_segment);
+  CHECK(d.per_post_visible_segment == d.per_visible_segment);
   CHECK_THAT(d.source, StartsWith("defaults: "));
   // And they survive the file form.
   TempFile dir("placeholder", "");
@@ -529,7 +577,8 @@ namespace {
 // Every measured row is finite, and the variants did what they are for.
 void check_calibration_rows(const CalibrationResult& r) {
   CHECK(r.rows.size() > 16);
-  bool skipped = false, blended = false, shaded_transparent = false, nearest = false;
+  bool skipped = false, blended = false, shaded_transparent = false, nearest = false,
+       post = false;
   for (const CalibrationRow& row : r.rows) {
     // A nearest row is nearest throughout; and the nearest variants shade and do not.
     const WorkCounters& c = row.counters;
@@ -537,6 +586,13 @@ void check_calibration_rows(const CalibrationResult& r) {
       nearest = true;
       CHECK(c.nearest_segments == c.segments);
       CHECK(c.nearest_shaded_segments == c.shaded_segments);
+    }
+    // Likewise a post-classified row.
+    if (c.post_segments > 0) {
+      post = true;
+      CHECK(c.nearest_segments == 0);  // no row of two kinds
+      CHECK(c.post_segments == c.segments);
+      CHECK(c.post_visible_segments == c.visible_segments);
     }
     shaded_transparent =
         shaded_transparent || row.counters.shaded_segments > row.counters.visible_segments;
@@ -549,8 +605,11 @@ void check_calibration_rows(const CalibrationResult& r) {
   CHECK(shaded_transparent);  // the shading-skip-off variants shade transparent segments too
   CHECK(blended);
   CHECK(nearest);
-  // The nearest stage of the fit had rows: least squares gave its coefficients values.
-  for (const char* name : {"per_nearest_segment", "per_nearest_shaded_segment"}) {
+  CHECK(post);
+  // The nearest and post stages of the fit had rows: least squares gave their coefficients
+  // values.
+  for (const char* name : {"per_nearest_segment", "per_nearest_shaded_segment",
+                           "per_post_segment", "per_post_visible_segment"}) {
     INFO(name);
     CHECK(r.unconstrained[render_coefficient_index(name)] != 0);
   }
@@ -581,21 +640,28 @@ void check_calibration_residuals(const CalibrationResult& r) {
   CHECK(r.scenes[0].rows == r.rows.size());
 }
 
-// Whether a frame is one of the nearest-interpolation frames (every segment a nearest one).
-bool nearest_frame(const FrameCheck& f) {
-  const bool nearest = f.fit.label == "tiny-supernova (nearest)";
-  CHECK(f.counters.nearest_segments == (nearest ? f.counters.segments : 0));
-  CHECK(f.counters.nearest_shaded_segments == (nearest ? f.counters.shaded_segments : 0));
-  return nearest;
+// The segment kind of a frame by its label ("", "nearest" or "post"), checked against its
+// counters: every segment of the kind's frames is one of the kind, no other frame's.
+std::string frame_kind(const FrameCheck& f) {
+  const std::string kind = f.fit.label == "tiny-supernova (nearest)" ? "nearest"
+                           : f.fit.label == "tiny-supernova (post)"  ? "post"
+                                                                     : "";
+  const WorkCounters& c = f.counters;
+  CHECK(c.nearest_segments == (kind == "nearest" ? c.segments : 0));
+  CHECK(c.nearest_shaded_segments == (kind == "nearest" ? c.shaded_segments : 0));
+  CHECK(c.post_segments == (kind == "post" ? c.segments : 0));
+  CHECK(c.post_visible_segments == (kind == "post" ? c.visible_segments : 0));
+  return kind;
 }
 
 // The whole-frame check: the scene's frames at its own step on 1 and 2 threads, trilinear and
-// nearest, priced by the fitted model (in-frame term included).
+// pre-integrated, nearest, post-classified, priced by the fitted model (in-frame term included).
 void check_whole_frame_check(const CalibrationResult& r) {
   const CostModel& m = r.model;
-  REQUIRE(r.frames.size() == 4);
+  REQUIRE(r.frames.size() == 6);
   for (const FrameCheck& frame : r.frames) {
-    CHECK(nearest_frame(frame) == (&frame >= &r.frames[2]));
+    const size_t i = size_t(&frame - &r.frames[0]);
+    CHECK(frame_kind(frame) == std::array<const char*, 3>{"", "nearest", "post"}[i / 2]);
     CHECK_THAT(frame.fit.label, StartsWith("tiny-supernova"));
     CHECK(frame.step == 0.5);
     CHECK(frame.fit.rows == 1);  // one repeat
@@ -611,28 +677,43 @@ void check_whole_frame_check(const CalibrationResult& r) {
   CHECK(r.frames[1].threads == 2);
   CHECK(r.frames[2].threads == 1);
   CHECK(r.frames[3].threads == 2);
+  CHECK(r.frames[4].threads == 1);
+  CHECK(r.frames[5].threads == 2);
+  // The post coefficients price the post frames, and only them: a model whose post-classified
+  // segments cost a millisecond more prices the post frames higher, the others as before.
+  CostModel dear = m;
+  dear.per_post_segment += 1e6;
+  dear.per_post_visible_segment += 1e6;
+  for (const FrameCheck& frame : r.frames) {
+    INFO(frame.fit.label << ", " << frame.threads << " threads");
+    if (frame_kind(frame) == "post")
+      CHECK(dear.render_ops(frame.counters) >
+            m.render_ops(frame.counters) + 1e6 * double(frame.counters.segments));
+    else
+      CHECK(dear.render_ops(frame.counters) == m.render_ops(frame.counters));
+  }
 }
 
 // The frame term, from the frames at the other step only.
 void check_frame_term(const CalibrationResult& r) {
   const CostModel& m = r.model;
   // The frame term is fitted on the frames at the other step only, never the checked ones.
-  REQUIRE(r.frame_rows.size() == 4);  // trilinear and nearest, 1 and 2 threads
+  REQUIRE(r.frame_rows.size() == 6);  // trilinear, nearest and post, 1 and 2 threads
   for (const FrameCheck& f : r.frame_rows) CHECK(f.step == 1.0);
-  CHECK(r.frame_term.rows == 4);
+  CHECK(r.frame_term.rows == 6);
   CHECK(r.frame_term.weight > 0);
   // per_brick_in_frame: the frames' time beyond the same bricks and blends timed alone (the
   // variant with the scene's own settings and an empty buffer), per brick, never negative.
   REQUIRE(r.frame_term.measured_rows == 2);
   double alone = 0, excess = 0, ab = 0, aa = 0;
   for (const CalibrationRow& row : r.rows)
-    if (row.variant == 14) alone += row.ns;  // the second step's first variant
-  CHECK_THAT(r.variants[14].label,
+    if (row.variant == 17) alone += row.ns;  // the second step's first variant
+  CHECK_THAT(r.variants[17].label,
              StartsWith("tiny-supernova | step 1 |") && Contains("buffer empty") &&
-                 !Contains("nearest"));
+                 !Contains("nearest") && !Contains("post"));
   for (const FrameCheck& f : r.frame_rows) {
-    // The nearest frames' bricks are not timed alone: they are in no frame term.
-    if (nearest_frame(f)) {
+    // The kinds' frames' bricks are not timed alone: they are in no frame term.
+    if (!frame_kind(f).empty()) {
       CHECK(f.bricks_alone_ns == -1);
       continue;
     }
@@ -709,11 +790,21 @@ TEST_CASE("cost model calibration: a tiny run gives finite non-negative coeffici
   const CalibrationResult r = calibrate(options);
 
   // 2 steps x (shading on/off x empty skip on/off x empty/half-opaque buffer, + shading every
-  // segment for each empty skip setting, + fully opaque, + 3 nearest).
-  CHECK(r.variants.size() == 28);
-  size_t nearest_variants = 0;
-  for (const FitSummary& v : r.variants) nearest_variants += v.label.ends_with(" | nearest");
+  // segment for each empty skip setting, + fully opaque, + 3 nearest, + 3 post).
+  CHECK(r.variants.size() == 34);
+  size_t nearest_variants = 0, post_variants = 0;
+  for (const FitSummary& v : r.variants) {
+    nearest_variants += v.label.ends_with(" | nearest");
+    post_variants += v.label.ends_with(" | post");
+  }
   CHECK(nearest_variants == 6);
+  CHECK(post_variants == 6);
+  // The post variants part visible from classified segments: one skips empty space and one
+  // does not (the scene's own settings skip it).
+  size_t post_skipping = 0;
+  for (const FitSummary& v : r.variants)
+    post_skipping += v.label.ends_with(" | post") && Contains("empty skip on").match(v.label);
+  CHECK(post_skipping == 4);  // own settings and shading off, per step
   REQUIRE(r.scenes.size() == 1);
   CHECK(r.scenes[0].label == "tiny-supernova");
   CHECK_FALSE(progress.empty());
@@ -723,6 +814,32 @@ TEST_CASE("cost model calibration: a tiny run gives finite non-negative coeffici
   check_frame_term(r);
   check_held_out(r);
   check_micro_benchmarks(r);
+}
+
+TEST_CASE("cost model calibration: a segment kind it does not time is priced as the base kind",
+          "[cost][calibration]") {
+  TempFile scene_file("tiny.xml", tiny_scene_xml("tiny-supernova"));
+  CalibrationOptions options;
+  options.scenes.push_back(load_scene(scene_file.path().string()));
+  options.width = 64;
+  options.height = 48;
+  options.steps = {0.5, 1.0};
+  options.repeats = 1;
+  options.vary_interpolation = options.vary_classification = false;
+  const CalibrationResult r = calibrate(options);
+  for (const FitSummary& v : r.variants) {
+    CHECK_THAT(v.label, !Contains("nearest") && !Contains("post"));
+  }
+  // As a file without their coefficients: at 0 their segments would be free.
+  const CostModel& m = r.model;
+  CHECK(m.per_nearest_segment == m.per_segment);
+  CHECK(m.per_nearest_shaded_segment == m.per_shaded_segment);
+  CHECK(m.per_post_segment == m.per_segment);
+  CHECK(m.per_post_visible_segment == m.per_visible_segment);
+  // Which the checks above could not tell from the kinds' coefficients left at 0 if the base
+  // ones were 0 too (this tiny fit leaves per_shaded_segment and per_visible_segment at 0, so
+  // only the two per-segment checks can fail here).
+  CHECK(m.per_segment > 0);
 }
 
 TEST_CASE("cost model calibration: a held-out scene may not also be a calibration scene",

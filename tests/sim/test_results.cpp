@@ -177,7 +177,7 @@ TEST_CASE("results: columns in order, labels after the configuration, none twice
       "bricks_rendered", "bricks_marched", "footprint_pixels",
       "rays_cast", "rays_skipped_occluded", "rays_coarse", "segments", "empty_segments",
       "empty_leaps", "shaded_segments", "visible_segments", "lit_segments", "nearest_segments",
-      "nearest_shaded_segments", "early_terminations",
+      "nearest_shaded_segments", "post_segments", "post_visible_segments", "early_terminations",
       "pixels_blended", "host_wall_s", "host_peak_mib"};
   CHECK(result_columns(rows) == expected);
   std::vector<std::string> without = expected;
