@@ -1006,11 +1006,9 @@ class Calibration {
     CostModel& m = result_.model;
     const std::vector<size_t> free = columns({kind.coefficients[0], kind.coefficients[1]});
     if (rows.empty() && frames.empty()) {
-      for (const char* name : kind.coefficients) {
-        const char* whole = coefficient_fallback(name);
-        SL_CHECK(whole != nullptr);
-        *coefficient_field(m, name) = *coefficient_field(m, whole);
-      }
+      const CostModel base = m.as_base_kinds();
+      for (const char* name : kind.coefficients)
+        *coefficient_field(m, name) = *coefficient_field(base, name);
       return;
     }
     add_frame_rows(frames, frame_row_weight(rows, frames), rows);

@@ -196,6 +196,13 @@ CostModel CostModel::load(const std::string& path) {
   return m;
 }
 
+CostModel CostModel::as_base_kinds() const {
+  CostModel m = *this;
+  for (const CoefficientInfo& c : kCoefficients)
+    if (c.fallback) m.*(c.member) = m.*(find_coefficient(c.fallback)->member);
+  return m;
+}
+
 void CostModel::save(const std::string& path) const {
   write_text_atomically(path, coefficients_xml(*this), "cost model");
 }
@@ -277,11 +284,6 @@ std::vector<std::string> coefficient_names() {
 double* coefficient_field(CostModel& model, const std::string& name) {
   const CoefficientInfo* info = find_coefficient(name);
   return info ? &(model.*(info->member)) : nullptr;
-}
-
-const char* coefficient_fallback(const std::string& name) {
-  const CoefficientInfo* info = find_coefficient(name);
-  return info ? info->fallback : nullptr;
 }
 
 const double* coefficient_field(const CostModel& model, const std::string& name) {

@@ -75,6 +75,11 @@ struct CostModel {
   // frame: what a render actor charges its core for a brick, or for a blend. Every coefficient
   // times its counter, per_brick_in_frame times bricks_rendered.
   double render_ops(const WorkCounters& c) const;
+
+  // This model with every coefficient of a kind of work (per_nearest_*, per_post_*) at the value
+  // of its fallback, as a file without them loads: the price of the kinds' work without their
+  // own terms, for comparison.
+  CostModel as_base_kinds() const;
 };
 
 // The render counts of a brick's own price (isolated_ops), in coefficient order: every counter
@@ -104,10 +109,6 @@ double& render_coefficient(CostModel& model, size_t j);
 // that is not one.
 size_t render_coefficient_index(const std::string& name);
 double* coefficient_field(CostModel& model, const std::string& name);
-// For a coefficient of a kind of work (per_nearest_segment, ...), the coefficient that prices
-// that work when a file does not give it, the one of the count it is a part of ("per_segment");
-// nullptr for the others.
-const char* coefficient_fallback(const std::string& name);
 const double* coefficient_field(const CostModel& model, const std::string& name);
 // Every coefficient's XML name, in the file's order (render coefficients first).
 std::vector<std::string> coefficient_names();

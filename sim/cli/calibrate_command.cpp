@@ -95,10 +95,9 @@ std::string command_line(const CalibrateOptions& o) {
   return cmd;
 }
 
-// Core time: the render threads' CPU time (least of the repeats); that frame's wall time too.
-// Core time: the render threads' CPU time (least of the repeats), against the model's price and
-// the isolated price (without the in-frame term); that frame's wall time too.
 // Core time: the render threads' CPU time (least of the repeats), against the model's price;
+// the error of the price without the segment kinds' own terms (CostModel::as_base_kinds: a
+// nearest or post-classified frame priced as an older file prices it; the same for the others);
 // the same bricks timed alone and the model's price of them alone (isolated_ops), and the
 // frame's wall time, for reference.
 void print_frames(const char* title, const std::vector<sim::FrameCheck>& frames,
@@ -106,17 +105,21 @@ void print_frames(const char* title, const std::vector<sim::FrameCheck>& frames,
   std::printf("\n%s: core time (CPU time of the render threads, least of the repeats) against "
               "the model's price\n",
               title);
-  std::printf("  %-20s %5s %7s %6s %10s %10s %8s %10s %10s %10s\n", "scene", "step", "threads",
-              "bricks", "core ms", "pred. ms", "error", "alone ms", "isol. ms", "wall ms");
+  std::printf("  %-24s %5s %7s %6s %10s %10s %8s %9s %10s %10s %10s\n", "scene", "step",
+              "threads", "bricks", "core ms", "pred. ms", "error", "base err", "alone ms",
+              "isol. ms", "wall ms");
+  const sim::CostModel base = model.as_base_kinds();
   for (const sim::FrameCheck& f : frames) {
     char alone[32] = "-";
     if (f.bricks_alone_ns >= 0)
       std::snprintf(alone, sizeof alone, "%.2f", f.bricks_alone_ns * 1e-6);
-    std::printf("  %-20s %5g %7d %6llu %10.2f %10.2f %8s %10s %10.2f %10.2f\n",
+    const double base_error =
+        f.fit.measured_ns > 0 ? base.render_ops(f.counters) / f.fit.measured_ns - 1 : 0.0;
+    std::printf("  %-24s %5g %7d %6llu %10.2f %10.2f %8s %9s %10s %10.2f %10.2f\n",
                 f.fit.label.c_str(), f.step, f.threads,
                 static_cast<unsigned long long>(f.counters.bricks_rendered),
                 f.fit.measured_ns * 1e-6, f.fit.predicted_ns * 1e-6,
-                percent(f.fit.relative_error()).c_str(), alone,
+                percent(f.fit.relative_error()).c_str(), percent(base_error).c_str(), alone,
                 sim::isolated_ops(model, f.counters) * 1e-6, f.wall_ns * 1e-6);
   }
 }

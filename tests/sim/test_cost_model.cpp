@@ -353,6 +353,13 @@ TEST_CASE("cost model: save and load round-trip every coefficient exactly", "[co
   CHECK(p.per_post_visible_segment == 0.25);
   CHECK(p.per_nearest_segment == 1.5);
   CHECK(p.per_visible_segment == h.per_visible_segment);
+  // as_base_kinds is the model such an older file gives: the kinds' coefficients at their
+  // fallbacks', the others as they were.
+  const CostModel base = p.as_base_kinds();
+  for (const std::string& name : coefficient_names()) {
+    INFO(name);
+    CHECK(*coefficient_field(base, name) == *coefficient_field(h, name));
+  }
 }
 
 TEST_CASE("cost model: defaults are a complete calibration", "[cost]") {
@@ -836,10 +843,11 @@ TEST_CASE("cost model calibration: a segment kind it does not time is priced as 
   CHECK(m.per_nearest_shaded_segment == m.per_shaded_segment);
   CHECK(m.per_post_segment == m.per_segment);
   CHECK(m.per_post_visible_segment == m.per_visible_segment);
-  // Which the checks above could not tell from the kinds' coefficients left at 0 if the base
-  // ones were 0 too (this tiny fit leaves per_shaded_segment and per_visible_segment at 0, so
-  // only the two per-segment checks can fail here).
-  CHECK(m.per_segment > 0);
+  // These checks tell the fallback from coefficients left at 0 only where the base ones are not
+  // 0: this tiny fit usually gives per_segment > 0 (so the two per-segment checks fail without
+  // the fallback) and per_shaded_segment and per_visible_segment 0. Not a CHECK: the fit's
+  // values are timings. as_base_kinds, which the fallback is, is checked exactly above.
+  if (m.per_segment == 0) WARN("per_segment fitted at 0: the per-segment checks could not fail");
 }
 
 TEST_CASE("cost model calibration: a held-out scene may not also be a calibration scene",
