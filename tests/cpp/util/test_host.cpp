@@ -39,8 +39,17 @@ TEST_CASE("others' share is the machine's busy time less ours, over its core tim
   CHECK(now.total_s >= now.busy_s);
 }
 
+// Sanitizers replace the allocator (GCC says so by __SANITIZE_*, clang by __has_feature).
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#define SORTLAST_TEST_OWN_ALLOCATOR 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
+#define SORTLAST_TEST_OWN_ALLOCATOR 1
+#endif
+#endif
+
 TEST_CASE("the allocator takes the settings that keep a frame's freed blocks", "[util][host]") {
-#if defined(__GLIBC__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
+#if defined(__GLIBC__) && !defined(SORTLAST_TEST_OWN_ALLOCATOR)
   // glibc accepts both settings (mallopt returns 1); a sanitizer's allocator ignores them.
   CHECK(reuse_freed_memory());
 #else
