@@ -991,7 +991,7 @@ class Calibration {
     fit_stage(marched[kBase],
               columns({"per_marched_brick", "per_ray", "per_segment", "per_empty_segment",
                        "per_empty_leap", "per_shaded_segment", "per_visible_segment",
-                       "per_lit_segment"}),
+                       "per_lit_segment", "per_swept_cell", "per_shaded_swept_cell"}),
               m, result_);
     for (size_t k = 0; k < kBase; ++k) fit_kind(kSegmentKinds[k], marched[k], frames[k]);
   }

@@ -22,16 +22,18 @@ namespace {
 // `fallback`: for a coefficient of a kind of work (nearest, post-classified segments), younger
 // than the files, the coefficient of the count that work is a part of: the value it takes when a
 // file does not give it, and the count render_counts takes the kind's out of (null: neither, and
-// the file must give it).
+// the file must give it, unless `zero_if_absent`: a term younger than the files whose absence
+// means the file did not price that work apart, 0).
 struct CoefficientInfo {
   const char* name;
   double CostModel::*member;
   const char* per;
   const char* fallback = nullptr;
+  bool zero_if_absent = false;
 };
 
 // Render coefficients first, in render_counts() order.
-constexpr std::array<CoefficientInfo, 24> kCoefficients{{
+constexpr std::array<CoefficientInfo, 26> kCoefficients{{
     {"per_brick", &CostModel::per_brick, "brick"},
     {"per_marched_brick", &CostModel::per_marched_brick, "brick marched"},
     {"per_footprint_pixel", &CostModel::per_footprint_pixel, "footprint pixel"},
@@ -42,6 +44,8 @@ constexpr std::array<CoefficientInfo, 24> kCoefficients{{
     {"per_shaded_segment", &CostModel::per_shaded_segment, "shaded segment"},
     {"per_visible_segment", &CostModel::per_visible_segment, "visible segment"},
     {"per_lit_segment", &CostModel::per_lit_segment, "lit segment"},
+    {"per_swept_cell", &CostModel::per_swept_cell, "brick cell swept", nullptr, true},
+    {"per_shaded_swept_cell", &CostModel::per_shaded_swept_cell, "brick cell swept by shaded segments", nullptr, true},
     {"per_nearest_segment", &CostModel::per_nearest_segment, "classified nearest segment",
      "per_segment"},
     {"per_nearest_shaded_segment", &CostModel::per_nearest_shaded_segment,
@@ -188,6 +192,10 @@ CostModel CostModel::load(const std::string& path) {
   doc.finish();  // unknown elements and attributes, with their lines
   for (const CoefficientInfo& c : kCoefficients) {
     if (seen.count(c.name)) continue;
+    if (c.zero_if_absent) {
+      m.*(c.member) = 0;
+      continue;
+    }
     if (!c.fallback)
       throw UserError(root.where(), std::string("missing <coefficient name=\"") + c.name + "\">");
     m.*(c.member) = m.*(find_coefficient(c.fallback)->member);

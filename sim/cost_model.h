@@ -32,6 +32,11 @@ struct CostModel {
   // ns per segment of non-zero opacity (colour, compositing; pre-integrated; post: below)
   double per_visible_segment = 0;
   double per_lit_segment = 0;        // ns more per visible segment lit (normal, Blinn-Phong)
+  // The brick's data its rays read (WorkCounters::cells_swept, shaded_cells_swept): what a cell's
+  // voxels, and its gradients, cost to bring into cache once. A file without them (older than
+  // the counters) has them at 0, which prices a frame as that file always did.
+  double per_swept_cell = 0;       // ns per distinct cell of a brick sampled
+  double per_shaded_swept_cell = 0;        // ns per distinct cell of a brick whose gradients were read
   // Nearest-neighbour segments (WorkCounters::nearest_segments, nearest_shaded_segments) in
   // place of per_segment and per_shaded_segment: their samples read one voxel, their gradients
   // three floats. A file without them (older than the counters) prices nearest segments as
@@ -86,12 +91,12 @@ struct CostModel {
 // of work_counter_fields(), in its order, but rays_skipped_occluded, rays_coarse (its rays' work
 // is in the other counts) and early_terminations, which are not priced (bricks, bricks marched,
 // footprint pixels, rays cast, segments, empty segments, empty leaps, shaded segments, visible
-// segments, lit segments, nearest segments, nearest shaded segments, post segments, post
+// segments, lit segments, cells sampled, cells shaded, nearest segments, nearest shaded segments, post segments, post
 // visible segments, pixels blended). A kind's counts (nearest, post) are taken out of the count
 // they are a part of (segments, shaded or visible segments), whose coefficient would price
 // them otherwise: each segment is priced once, by its kind's coefficient. A segment of two kinds
 // (nearest and post) is taken out twice and so counts -1 for per_segment: the two savings add.
-inline constexpr size_t kRenderCoefficients = 15;
+inline constexpr size_t kRenderCoefficients = 17;
 std::array<double, kRenderCoefficients> render_counts(const WorkCounters& c);
 // What the work of `c` costs rendered (or blended) on its own, as the calibration's brick rows
 // are: CostModel::render_ops without the in-frame term (per_brick_in_frame).

@@ -778,6 +778,45 @@ bool marches_a_ray(const Marcher& m, const TileImage* shared, const Rect& rows) 
   return false;
 }
 
+// Cells of the brick one segment sweeps (WorkCounters::cells_swept): the volume, in voxel
+// units, of the prism of one pixel's cross-section by one step, at the brick's centre along the
+// ray through the centre of the footprint `whole` (the same for every band of it). A ray reads
+// the cells along its own line, so its cross-section counts at most one cell's.
+double cells_per_segment(const Marcher& m, const Rect& whole) {
+  const Camera& cam = *m.ctx.camera;
+  const int cx = (whole.x0 + whole.x1) / 2, cy = (whole.y0 + whole.y1) / 2;
+  const Ray r0 = cam.ray(cx, cy), rx = cam.ray(cx + 1, cy), ry = cam.ray(cx, cy + 1);
+  const glm::dvec3 scale(m.inv_spacing[0], m.inv_spacing[1], m.inv_spacing[2]);
+  const glm::dvec3 centre(0.5 * (m.brick.domain_lo[0] + m.brick.domain_hi[0]),
+                          0.5 * (m.brick.domain_lo[1] + m.brick.domain_hi[1]),
+                          0.5 * (m.brick.domain_lo[2] + m.brick.domain_hi[2]));  // voxels
+  const glm::dvec3 c = centre / scale;  // mm
+  // Where each ray crosses the plane through the centre perpendicular to the central ray.
+  auto in_plane = [&](const Ray& r) {
+    const double cosine = glm::dot(r.direction, r0.direction);
+    const double t = cosine > 1e-12 ? glm::dot(c - r.origin, r0.direction) / cosine : 0.0;
+    return r.origin + t * r.direction;
+  };
+  const glm::dvec3 p0 = in_plane(r0);
+  const glm::dvec3 u = (in_plane(rx) - p0) * scale, v = (in_plane(ry) - p0) * scale;
+  const glm::dvec3 step = r0.direction * m.ctx.params.step_mm * scale;
+  const double step_cells = glm::length(step);
+  const double pixel_cells = step_cells > 0 ? std::abs(glm::dot(glm::cross(u, v), step)) / step_cells
+                                            : 0.0;
+  return step_cells * std::min(1.0, pixel_cells);
+}
+
+// The brick's cells swept by the segments marched since `before`, classified and shaded.
+void count_swept_cells(const Marcher& m, const Rect& whole, const WorkCounters& before,
+                       WorkCounters& counters) {
+  const uint64_t segments = counters.segments - before.segments;
+  if (segments == 0) return;
+  const double per_segment = cells_per_segment(m, whole);
+  counters.cells_swept += uint64_t(std::llround(double(segments) * per_segment));
+  counters.shaded_cells_swept += uint64_t(
+      std::llround(double(counters.shaded_segments - before.shaded_segments) * per_segment));
+}
+
 // Marches the rows of `out` (the footprint `whole`, or a band of it) and counts the brick as
 // marched if these rows marched its first ray. Both marchers run here, so they count it alike.
 // Bands come top to bottom, so a band that marched decides from the rows above it: if none of
@@ -804,9 +843,10 @@ void march_rows(const FrameContext& ctx, const Brick& brick, const TileImage* sh
                     std::string("the vector marcher cannot march brick ") +
                         std::to_string(brick.id) + ": " + detail::vector_march_refusal(m));
   if (!march) march = pick(p, brick.gradient_encoding);
-  const uint64_t rays_before = counters.rays_cast;
+  const WorkCounters before = counters;
   march(m, reads_shared ? shared : nullptr, out, counters);
-  if (counters.rays_cast == rays_before) return;
+  count_swept_cells(m, whole, before, counters);
+  if (counters.rays_cast == before.rays_cast) return;
   const Rect above{whole.x0, whole.y0, whole.x1, out.rect().y0};
   if (above.empty() || !marches_a_ray(m, reads_shared ? shared : nullptr, above))
     counters.bricks_marched += 1;

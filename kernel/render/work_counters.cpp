@@ -18,6 +18,8 @@ const std::array<WorkCounterField, kWorkCounterCount>& work_counter_fields() {
       {"shaded_segments", "shaded segments", &WorkCounters::shaded_segments},
       {"visible_segments", "visible segments", &WorkCounters::visible_segments},
       {"lit_segments", "lit segments", &WorkCounters::lit_segments},
+      {"cells_swept", "cells swept", &WorkCounters::cells_swept},
+      {"shaded_cells_swept", "shaded cells swept", &WorkCounters::shaded_cells_swept},
       {"nearest_segments", "nearest segments", &WorkCounters::nearest_segments},
       {"nearest_shaded_segments", "nearest shaded segments",
        &WorkCounters::nearest_shaded_segments},

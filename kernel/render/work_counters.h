@@ -33,6 +33,17 @@ struct WorkCounters {
   // segment with shading on, none without). A shaded segment only reads its gradient unless it
   // is lit too, so shading costs differ in kind, not only in number, between these two counts.
   uint64_t lit_segments = 0;
+  // The brick's cells its marched segments sweep (summed over bricks): a ray stands for the
+  // cross-section of the brick it samples (the brick's projected area in cells over the rays that
+  // met it), so a brick's segments sweep that area times their length in cells. This estimates
+  // the distinct cells its rays read, which is what the brick's data costs to bring into cache:
+  // a dense brick's rays sweep all of it, a sparse one's a few cells, so a fixed price per
+  // marched brick misprices one or the other. Unlike segments it does not grow with the image's
+  // pixels or with the step's inverse. cells_swept: by the classified segments; shaded_cells_swept:
+  // by the shaded ones (gradients read). Rounded per brick; the same in both marchers; a brick
+  // rendered in bands (the simulator's band timing) counts per band.
+  uint64_t cells_swept = 0;
+  uint64_t shaded_cells_swept = 0;
   // Of the segments and of the shaded segments, those marched with nearest-neighbour
   // interpolation (RenderParams::interpolation): a sample reads one voxel and a shaded segment
   // three gradient floats, against trilinear's eight and twenty-four, so the cost model prices
@@ -63,7 +74,7 @@ struct WorkCounterField {
   const char* label;  // in prose: "bricks"
   uint64_t WorkCounters::*member;
 };
-inline constexpr size_t kWorkCounterCount = 18;
+inline constexpr size_t kWorkCounterCount = 20;
 // A counter added to the struct but not to the table would go unsummed and unsaved.
 static_assert(sizeof(WorkCounters) == kWorkCounterCount * sizeof(uint64_t),
               "WorkCounters and work_counter_fields() must list the same counters");

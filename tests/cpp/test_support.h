@@ -153,4 +153,16 @@ struct DenseCoreRender {
         renderer(*volume, dense_core_tf(), renderer_options(step_mm, brick_size, occlusion)) {}
 };
 
+// The work of a brick rendered in `bands` bands against the brick rendered whole: every counter
+// equal, but the cells swept (WorkCounters::cells_swept), which each band rounds on its own
+// (half a cell at most per band).
+inline bool same_work_in_bands(WorkCounters banded, WorkCounters whole, uint64_t bands) {
+  auto close = [&](uint64_t a, uint64_t b) { return (a > b ? a - b : b - a) <= (bands + 1) / 2; };
+  const bool cells = close(banded.cells_swept, whole.cells_swept) &&
+                     close(banded.shaded_cells_swept, whole.shaded_cells_swept);
+  banded.cells_swept = whole.cells_swept = 0;
+  banded.shaded_cells_swept = whole.shaded_cells_swept = 0;
+  return cells && banded == whole;
+}
+
 }  // namespace sortlast::test

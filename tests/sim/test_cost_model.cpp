@@ -18,6 +18,7 @@
 #include "kernel/render/raycaster.h"
 #include "kernel/render/renderer.h"
 #include "kernel/scene/scene.h"
+#include "tests/cpp/test_support.h"
 #include "sim/calibration.h"
 #include "sim/cost_model.h"
 #include "sim/nnls.h"
@@ -43,6 +44,8 @@ CostModel distinct_model() {
   m.per_empty_segment = 0.625;
   m.per_empty_leap = 7.25;
   m.per_lit_segment = 14.5;
+  m.per_swept_cell = 0.3125;
+  m.per_shaded_swept_cell = 1.125;
   m.per_shaded_segment = 9.0;
   m.per_visible_segment = 2.5;
   m.per_nearest_segment = 1.75;
@@ -176,9 +179,10 @@ TEST_CASE("work counters: bricks_marched counts the bricks with a ray marched, o
       WorkCounters whole, banded;
       render_brick(ctx, brick, shared, whole);
       TileImage image = begin_brick(ctx, brick, banded);
-      for (int y = r.y0; y < r.y1; y += 3)
+      uint64_t bands = 0;
+      for (int y = r.y0; y < r.y1; y += 3, ++bands)
         render_brick_rows(ctx, brick, shared, y, y + 3, image, banded);
-      CHECK(banded == whole);
+      CHECK(sortlast::test::same_work_in_bands(banded, whole, bands));
     }
   }
   CHECK(with_rays > 2);
@@ -202,6 +206,8 @@ TEST_CASE("cost model: render_ops is linear in the counters and matches a hand c
   a.empty_leaps = 8000;
   a.visible_segments = 3000;
   a.lit_segments = 2500;
+  a.cells_swept = 1200;
+  a.shaded_cells_swept = 400;
   a.shaded_segments = 7000;
   a.early_terminations = 40;  // no coefficient either
   a.pixels_blended = 900;
@@ -215,7 +221,8 @@ TEST_CASE("cost model: render_ops is linear in the counters and matches a hand c
   const double isolated = 2 * 1500.25 + 6200.5 + 1000 * 3.5 + 600 * 21.75 +
                           (20000 - 8000 - 4000) * 4.125 + 8000 * 1.75 + 4000 * 5.5 +
                           50000 * 0.625 + 8000 * 7.25 + (7000 - 2000) * 9.0 + 2000 * 3.25 +
-                          (3000 - 1000) * 2.5 + 1000 * 0.875 + 2500 * 14.5 + 900 * 1.375;
+                          (3000 - 1000) * 2.5 + 1000 * 0.875 + 2500 * 14.5 + 1200 * 0.3125 +
+                          400 * 1.125 + 900 * 1.375;
   // A brick rendered on its own (a calibration row) has no in-frame cost.
   CHECK(isolated_ops(m, a) == isolated);  // exactly representable terms: no rounding
   // Every brick the simulator renders is inside a frame: 812.75 more per brick. per_poll is no
@@ -331,6 +338,26 @@ TEST_CASE("cost model: save and load round-trip every coefficient exactly", "[co
   WorkCounters as_before = post;
   as_before.post_segments = as_before.post_visible_segments = 0;
   CHECK(h.render_ops(post) == h.render_ops(as_before));
+  // A file older than the cell counters has their terms at 0: it prices a brick as it did
+  // before them.
+  CHECK(h.per_swept_cell == 0);
+  CHECK(h.per_shaded_swept_cell == 0);
+  WorkCounters with_cells = as_before;
+  with_cells.cells_swept = 700;
+  with_cells.shaded_cells_swept = 250;
+  CHECK(h.render_ops(with_cells) == h.render_ops(as_before));
+  {
+    std::vector<std::string> cell_lines = valid_lines();
+    cell_lines.insert(cell_lines.end() - 1,
+                      coefficient_line("per_swept_cell", "0.75", "brick cell swept"));
+    cell_lines.insert(cell_lines.end() - 1,
+                      coefficient_line("per_shaded_swept_cell", "2", "brick cell swept by shaded segments"));
+    TempFile cells("with-cells.xml", join(cell_lines));
+    const CostModel c = CostModel::load(cells.path().string());
+    CHECK(c.per_swept_cell == 0.75);
+    CHECK(c.per_shaded_swept_cell == 2);
+    CHECK(c.render_ops(with_cells) == h.render_ops(as_before) + 700 * 0.75 + 250 * 2.0);
+  }
   // One that gives them is read as written.
   std::vector<std::string> lines = valid_lines();
   lines.insert(lines.end() - 1,

@@ -176,7 +176,8 @@ TEST_CASE("results: columns in order, labels after the configuration, none twice
       "occlusion_dark_span_pixels_applied", "planner", "planner_predicted_s", "planner_candidates",
       "bricks_rendered", "bricks_marched", "footprint_pixels",
       "rays_cast", "rays_skipped_occluded", "rays_coarse", "segments", "empty_segments",
-      "empty_leaps", "shaded_segments", "visible_segments", "lit_segments", "nearest_segments",
+      "empty_leaps", "shaded_segments", "visible_segments", "lit_segments", "cells_swept",
+      "shaded_cells_swept", "nearest_segments",
       "nearest_shaded_segments", "post_segments", "post_visible_segments", "early_terminations",
       "pixels_blended", "host_wall_s", "host_peak_mib"};
   CHECK(result_columns(rows) == expected);

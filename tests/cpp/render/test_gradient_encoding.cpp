@@ -19,6 +19,14 @@ using namespace sortlast;
 
 namespace {
 
+// Equal work but empty_leaps, each marcher's own unit: compact gradients are marched by the
+// scalar marcher, float32 ones by the AVX-512 marcher where the CPU has it.
+bool same_work_but_leaps(WorkCounters a, WorkCounters b) {
+  a.empty_leaps = b.empty_leaps = 0;
+  return a == b;
+}
+
+
 // Angle (radians) between two non-zero vectors, accurate for small angles.
 double angle_between(const float a[3], const float b[3]) {
   const double ax = a[0], ay = a[1], az = a[2], bx = b[0], by = b[1], bz = b[2];
@@ -205,7 +213,7 @@ TEST_CASE("compact gradients: images within the bound of float32, same work and 
     for (GradientEncoding g : {GradientEncoding::Int16, GradientEncoding::Octahedral16}) {
       INFO(to_string(i) << ", " << to_string(g));
       const Frame f = render(s.renderer(g, i), s.camera);
-      CHECK(f.work == exact.work);
+      CHECK(same_work_but_leaps(f.work, exact.work));
       CHECK(same_transmittance(f.image, exact.image));
       const double err = colour_error(f.image, exact.image);
       const int err8 = max_abs_difference(quantize_rgb(f.image), quantize_rgb(exact.image));
@@ -273,7 +281,7 @@ TEST_CASE("compact gradients on a linear field: both interpolations within the d
                             std::pair{GradientEncoding::Octahedral16, kOctahedralMaxAngle}}) {
       INFO(to_string(i) << ", " << to_string(g));
       const Frame f = frame(g);
-      CHECK(f.work == exact.work);
+      CHECK(same_work_but_leaps(f.work, exact.work));
       CHECK(same_transmittance(f.image, exact.image));
       CHECK(colour_error(f.image, exact.image) <= gain * angle + 1e-6);
     }

@@ -140,10 +140,13 @@ TEST_CASE("nearest counters: the segments and shaded segments of nearest renders
       CHECK(t.segments == kSegments);
       CHECK(t.nearest_segments == 0);
       CHECK(t.nearest_shaded_segments == 0);
-      // Nothing else tells the kinds apart.
-      WorkCounters same = n;
+      // Nothing else tells the kinds apart, but empty_leaps, each marcher's own unit: on a host
+      // with AVX-512 the trilinear render is the vector marcher's, the nearest one the scalar's.
+      WorkCounters same = n, trilinear = t;
       same.nearest_segments = same.nearest_shaded_segments = 0;
-      CHECK(same == t);
+      same.empty_leaps = trilinear.empty_leaps = 0;
+      INFO(same.to_string() << "\n" << trilinear.to_string());
+      CHECK(same == trilinear);
     }
   // A sum keeps each kind's share.
   WorkCounters sum = slab.render(Interpolation::Nearest, true, true);

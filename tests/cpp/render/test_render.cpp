@@ -250,6 +250,50 @@ TEST_CASE("empty-space skipping changes nothing but the work", "[render][empty]"
   }
 }
 
+// cells_swept and shaded_cells_swept estimate the brick cells the rays read: the segments'
+// length in cells times each ray's share of the brick's cross-section. A counter that counted
+// segments (or rays) would grow with the step's inverse and with the image's pixels; this one
+// stays what the volume swept is.
+TEST_CASE("cells swept: the volume the rays sample, whatever the step and the image size",
+          "[render][counters]") {
+  auto vol = test::smooth_volume({45, 38, 41}, {1, 1.1, 0.9});
+  const TransferFunction tf = test::shells_tf();
+  auto work = [&](double step, int width, bool shading, bool empty_skip) {
+    RendererOptions o = test::reference_options(step, 16);
+    o.params.shading.enabled = shading;
+    o.params.empty_skip = empty_skip;
+    const Renderer r(*vol, tf, o);
+    WorkCounters w;
+    r.render(test::orbit_camera(vol->info(), 50, -25, width, width * 3 / 4), 2, &w);
+    return w;
+  };
+  const WorkCounters base = work(0.45, 128, true, true);
+  INFO(base.to_string());
+  // Fewer than the samples, more than none; at most the volume's cells with every brick swept
+  // through (empty skipping off sweeps more: the transparent cells too).
+  REQUIRE(base.cells_swept > 1000);
+  CHECK(base.cells_swept < base.segments / 2);
+  const WorkCounters all = work(0.45, 128, true, false);
+  CHECK(all.cells_swept > base.cells_swept * 3 / 2);
+  CHECK(all.cells_swept < 45 * 38 * 41 * 11 / 10);
+  CHECK(base.shaded_cells_swept > 0);
+  CHECK(base.shaded_cells_swept <= base.cells_swept);
+  // Half the step: twice the segments, the same volume.
+  const WorkCounters fine = work(0.225, 128, true, true);
+  CHECK(fine.segments > 18 * base.segments / 10);
+  CHECK(fine.cells_swept >= base.cells_swept * 95 / 100);
+  CHECK(fine.cells_swept <= base.cells_swept * 105 / 100);
+  // Four times the rays: four times the segments, the same volume.
+  const WorkCounters wide = work(0.45, 256, true, true);
+  CHECK(wide.segments > 38 * base.segments / 10);
+  CHECK(wide.cells_swept >= base.cells_swept * 95 / 100);
+  CHECK(wide.cells_swept <= base.cells_swept * 105 / 100);
+  // Shading off reads no gradient, and samples the same cells.
+  const WorkCounters unlit = work(0.45, 128, false, true);
+  CHECK(unlit.shaded_cells_swept == 0);
+  CHECK(unlit.cells_swept == base.cells_swept);
+}
+
 TEST_CASE("early termination and opaque-pixel skipping stay below half an 8-bit step",
           "[render][occlusion]") {
   auto vol = test::smooth_volume({48, 48, 48}, {1, 1, 1});
@@ -307,10 +351,12 @@ TEST_CASE("a brick rendered in bands of rows equals the brick rendered whole", "
     const TileImage whole = render_brick(ctx, b, nullptr, whole_work);
     TileImage banded = begin_brick(ctx, b, band_work);
     const Rect rect = banded.rect();
-    for (int y = rect.y0 - 3; y < rect.y1; y += 7)  // bands that straddle the footprint's edge
+    uint64_t bands = 0;
+    for (int y = rect.y0 - 3; y < rect.y1; y += 7, ++bands)  // bands straddling the footprint's edge
       render_brick_rows(ctx, b, nullptr, y, y + 7, banded, band_work);
     REQUIRE(whole.rect() == banded.rect());
-    CHECK(whole_work == band_work);
+    INFO(whole_work.to_string() << "\n" << band_work.to_string());
+    CHECK(test::same_work_in_bands(band_work, whole_work, bands));
     for (size_t i = 0; i < whole.pixels().size(); ++i) {
       const RgbT &p = whole.pixels()[i], &q = banded.pixels()[i];
       REQUIRE((p.r == q.r && p.g == q.g && p.b == q.b && p.t == q.t));
