@@ -18,7 +18,9 @@
 //
 // A brick is priced per_brick whenever it is rendered and per_marched_brick more when at least
 // one of its rays is marched (WorkCounters::bricks_marched): a brick behind an opaque footprint
-// never reads its voxels, which is most of a brick's fixed cost. The fully opaque buffer variants
+// never reads its voxels, which is most of a brick's fixed cost. What its rays read of it is
+// priced per cell swept (per_swept_cell, per_shaded_swept_cell), fitted with the marching
+// coefficients: a sparse brick reads few of its cells, a dense one all. The fully opaque buffer variants
 // (every ray skipped) are the rows that tell the two apart.
 //
 // Whole frames. The simulator prices a frame as the sum of what its render actors charge: per
