@@ -64,10 +64,12 @@ def test_compact_gradients_change_colour_only(smooth_volume):
     settings = dict(volume=smooth_volume, transfer_function=shells_tf(), brick_size=8,
                     step=0.5, step_unit="mm", azimuth=20, elevation=30, size=(64, 48), threads=2)
     exact, a = sortlast.render(**settings)
-    a.pop("render_s")
+    # empty_leaps counts each marcher's own unit: compact gradients are marched by the scalar
+    # marcher, float32 ones by the AVX-512 marcher where the CPU has it.
+    a.pop("render_s"), a.pop("empty_leaps")
     for gradient in ("int16", "octahedral16"):
         image, b = sortlast.render(gradient=gradient, **settings)
-        b.pop("render_s")
+        b.pop("render_s"), b.pop("empty_leaps")
         assert a == b, gradient
         assert np.array_equal(image[..., 3], exact[..., 3]), gradient
         assert 0 < float(np.abs(image - exact).max()) < 0.1, gradient
