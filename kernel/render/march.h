@@ -134,9 +134,9 @@ struct Marcher {
 
 using MarchFn = void (*)(const Marcher&, const TileImage*, TileImage&, WorkCounters&);
 
-// The vector marcher for this configuration, or null when it does not apply (not trilinear and
-// pre-integrated, compact gradients, a brick too large for 32-bit indices, or a CPU without
-// AVX-512).
+// The vector marcher for this configuration (any interpolation and classification), or null
+// when it does not apply (level of detail, compact gradients, a brick too large for 32-bit
+// indices, or a CPU without AVX-512).
 MarchFn pick_vector_march(const Marcher& m);
 // Why pick_vector_march(m) is null, for a user who asked for the vector marcher; null when it
 // is not.

@@ -1,4 +1,5 @@
-// The AVX-512 marcher: trilinear, pre-integrated rays, 16 lattice points at a time along a ray.
+// The AVX-512 marcher: 16 lattice points at a time along a ray, for trilinear or nearest
+// interpolation and pre-integrated or post-classified segments (all four combinations).
 //
 // Semantics are those of the scalar marcher in raycaster.cpp (same lattice, same segments owned,
 // same counters: a segment is empty exactly when its front cell is transparent, however the ray
@@ -9,11 +10,23 @@
 //  - empty space is scanned 64 lattice points at a time (cells and empty flags gathered in
 //    groups of 16) instead of leapt over one dependent step at a time;
 //  - at a point that is not transparent, a chunk of 16 lattice points is resolved at once
-//    (positions, cells, trilinear values, the pre-integration table's non-zero test) with no
-//    branch per sample, and the next chunk is resolved before the current one is shaded;
-//  - only a chunk's candidate segments (non-empty, non-zero table cell) get the bilinear table
-//    lookup and the gradient, then the Blinn-Phong factors of all of them in one vector pass,
-//    then compositing in ray order.
+//    (positions, cells, values, the classification's test of which segments may be visible)
+//    with no branch per sample, and the next chunk is resolved before the current one is shaded;
+//  - only a chunk's candidate segments (non-empty, possibly visible) get the table lookup and
+//    the gradient, then the Blinn-Phong factors of all of them in one vector pass, then
+//    compositing in ray order.
+// Per kind, as the scalar marcher's templates (value_at, gradient_at, classify):
+//  - trilinear: eight corners per value (gathered in x-pairs) and per gradient;
+//  - nearest: the voxel nearest the position (per axis, up where the weight is >= 0.5:
+//    nearest_index), one gather per chunk for the values, and that voxel's gradient, the front
+//    sample's. The scalar marcher's segment memo is not kept: it reuses the same floats, so
+//    computing every segment gives the same image;
+//  - pre-integrated: the 2D table's non-zero cells (bits or value reach) test the chunk's
+//    segments, then a bilinear lookup of each candidate;
+//  - post-classified: the 1D table by the front sample alone, its opacity lerped for all lanes
+//    (two gathers) as the test, then the colour of each visible one.
+// Empty-space skipping reads the brick's empty distances whatever the kind (for post, the
+// renderer built them with the post table's transparency).
 //
 // A sample's position is always fma(k * step, d, base), whatever the chunk or scan that reaches
 // it, so values do not depend on how the ray was split: empty-space skipping on or off, shading
@@ -94,9 +107,14 @@ inline int probe_stride(double reach) {
 // The lattice data of one chunk, by lane (lane j = lattice point k + j).
 struct alignas(64) ChunkLanes {
   float value[kLanes];
+  // Trilinear: the cell and the weights (the gradient's); nearest: the nearest voxel (its
+  // gradient is the sample's).
   float wx[kLanes], wy[kLanes], wz[kLanes];
   int32_t cell[kLanes];
-  int32_t entry[kLanes];  // table index i * n + j of the segment starting at this lane
+  int32_t voxel[kLanes];
+  // Pre-integrated: table index i * n + j of the segment starting at this lane and the weights
+  // on i + 1 and j + 1; post-classified: entry i of its front sample and the weight on i + 1.
+  int32_t entry[kLanes];
   float wa[kLanes], wb[kLanes];
   // Filled for the lanes being shaded: premultiplied colour and opacity, then the shading
   // factors C' = gain * C + specular_gain * alpha.
@@ -215,51 +233,95 @@ template <int Stride>
   return _mm512_cmpge_epi32_mask(hi, reach);
 }
 
-// Trilinear values of the located lanes and the pre-integration table's test of segments
-// k .. k + 14 (segment j runs from lane j to lane j + 1): the mask of non-zero table cells.
-[[gnu::always_inline]] inline uint32_t sample_lanes(const VectorBrick& b, const LaneCells& c,
-                                                    ChunkLanes& lanes) {
-  const float* s = b.scalar;
-  const int sx = b.sx, sxy = b.sxy;
-  // Each x-pair of corners is one 8-byte gather element: half the loads of gathering floats.
-  const __m256i cell_lo = _mm512_castsi512_si256(c.cell);
-  const __m256i cell_hi = _mm512_extracti64x4_epi64(c.cell, 1);
-  const __m512i even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
-  const __m512i odd = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
+// The values of the located lanes, kept in `lanes` with what their gradients need. Trilinear:
+// the cell's eight corners. Nearest: the voxel nearest each position, rounding half up on every
+// axis on the same weights as nearest_index in raycaster.cpp, one gather for all lanes.
+template <Interpolation I>
+[[gnu::always_inline]] inline __m512 sample_values(const VectorBrick& b, const LaneCells& c,
+                                                   ChunkLanes& lanes) {
   const __m512* w = c.w;
-  auto x_lerp = [&](int offset) {
-    const __m512 lo = _mm512_castpd_ps(_mm512_i32gather_pd(cell_lo, s + offset, 4));
-    const __m512 hi = _mm512_castpd_ps(_mm512_i32gather_pd(cell_hi, s + offset, 4));
-    return lerp(w[0], _mm512_permutex2var_ps(lo, even, hi), _mm512_permutex2var_ps(lo, odd, hi));
-  };
-  const __m512 c00 = x_lerp(0);
-  const __m512 c10 = x_lerp(sx);
-  const __m512 c01 = x_lerp(sxy);
-  const __m512 c11 = x_lerp(sxy + sx);
-  const __m512 value = lerp(w[2], lerp(w[1], c00, c10), lerp(w[1], c01, c11));
-
-  const __m512i next = _mm512_setr_epi32(1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 15);
-  const __m512 fa = _mm512_mul_ps(value, b.scale);
-  const __m512 fb = _mm512_mul_ps(_mm512_permutexvar_ps(next, value), b.scale);
-  const __m512i ia = _mm512_min_epi32(_mm512_cvttps_epi32(fa), b.max_entry);
-  const __m512i ib = _mm512_min_epi32(_mm512_cvttps_epi32(fb), b.max_entry);
-  const uint32_t nonzero = b.by_reach ? nonzero_by_reach(b, ia, ib) : nonzero_by_bits(b, ia, ib);
-
-  _mm512_store_ps(lanes.value, value);
-  _mm512_store_ps(lanes.wx, w[0]);
-  _mm512_store_ps(lanes.wy, w[1]);
-  _mm512_store_ps(lanes.wz, w[2]);
-  _mm512_store_si512(lanes.cell, c.cell);
-  _mm512_store_si512(lanes.entry, _mm512_add_epi32(_mm512_mullo_epi32(ia, b.vn), ib));
-  _mm512_store_ps(lanes.wa, _mm512_sub_ps(fa, _mm512_cvtepi32_ps(ia)));
-  _mm512_store_ps(lanes.wb, _mm512_sub_ps(fb, _mm512_cvtepi32_ps(ib)));
-  return nonzero;
+  if constexpr (I == Interpolation::Nearest) {
+    const __m512 half = _mm512_set1_ps(0.5f);
+    __m512i voxel = c.cell;
+    voxel = _mm512_mask_add_epi32(voxel, _mm512_cmp_ps_mask(w[0], half, _CMP_GE_OQ), voxel,
+                                  _mm512_set1_epi32(1));
+    voxel = _mm512_mask_add_epi32(voxel, _mm512_cmp_ps_mask(w[1], half, _CMP_GE_OQ), voxel,
+                                  b.vsx);
+    voxel = _mm512_mask_add_epi32(voxel, _mm512_cmp_ps_mask(w[2], half, _CMP_GE_OQ), voxel,
+                                  b.vsxy);
+    _mm512_store_si512(lanes.voxel, voxel);
+    return _mm512_i32gather_ps(voxel, b.scalar, 4);
+  } else {
+    const float* s = b.scalar;
+    const int sx = b.sx, sxy = b.sxy;
+    // Each x-pair of corners is one 8-byte gather element: half the loads of gathering floats.
+    const __m256i cell_lo = _mm512_castsi512_si256(c.cell);
+    const __m256i cell_hi = _mm512_extracti64x4_epi64(c.cell, 1);
+    const __m512i even =
+        _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+    const __m512i odd =
+        _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
+    auto x_lerp = [&](int offset) {
+      const __m512 lo = _mm512_castpd_ps(_mm512_i32gather_pd(cell_lo, s + offset, 4));
+      const __m512 hi = _mm512_castpd_ps(_mm512_i32gather_pd(cell_hi, s + offset, 4));
+      return lerp(w[0], _mm512_permutex2var_ps(lo, even, hi), _mm512_permutex2var_ps(lo, odd, hi));
+    };
+    const __m512 c00 = x_lerp(0);
+    const __m512 c10 = x_lerp(sx);
+    const __m512 c01 = x_lerp(sxy);
+    const __m512 c11 = x_lerp(sxy + sx);
+    _mm512_store_ps(lanes.wx, w[0]);
+    _mm512_store_ps(lanes.wy, w[1]);
+    _mm512_store_ps(lanes.wz, w[2]);
+    _mm512_store_si512(lanes.cell, c.cell);
+    return lerp(w[2], lerp(w[1], c00, c10), lerp(w[1], c01, c11));
+  }
 }
 
-// Bilinear table lookup of the segment starting at lane j: premultiplied colour and opacity.
+// The located lanes' values and the classification's test of segments k .. k + 14 (segment j
+// runs from lane j to lane j + 1): the mask of segments that may be visible. Pre-integrated:
+// the table's non-zero cells (a superset). Post-classified: the front sample's opacity
+// lerped between its two entries as classify<PostClassification> does it, > 0 exactly where
+// table_lookup's is (the same lerp of the same floats).
+template <Interpolation I, Classification K>
+[[gnu::always_inline]] inline uint32_t sample_lanes(const VectorBrick& b, const LaneCells& c,
+                                                    ChunkLanes& lanes) {
+  const __m512 value = sample_values<I>(b, c, lanes);
+  const __m512 fa = _mm512_mul_ps(value, b.scale);
+  const __m512i ia = _mm512_min_epi32(_mm512_cvttps_epi32(fa), b.max_entry);
+  const __m512 wa = _mm512_sub_ps(fa, _mm512_cvtepi32_ps(ia));
+  _mm512_store_ps(lanes.value, value);
+  _mm512_store_ps(lanes.wa, wa);
+  if constexpr (K == Classification::PostClassification) {
+    const float* alpha = &b.rgba->a;  // entry i's opacity is float 4 * i of this
+    const __m512i at = _mm512_slli_epi32(ia, 2);
+    const __m512 a0 = _mm512_i32gather_ps(at, alpha, 4);
+    const __m512 a1 = _mm512_i32gather_ps(_mm512_add_epi32(at, _mm512_set1_epi32(4)), alpha, 4);
+    _mm512_store_si512(lanes.entry, ia);
+    // classify's `alpha <= 0` is invisible: the complement, NaN included.
+    return _mm512_cmp_ps_mask(lerp(wa, a0, a1), _mm512_setzero_ps(), _CMP_NLE_UQ);
+  } else {
+    const __m512i next =
+        _mm512_setr_epi32(1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 15);
+    const __m512 fb = _mm512_mul_ps(_mm512_permutexvar_ps(next, value), b.scale);
+    const __m512i ib = _mm512_min_epi32(_mm512_cvttps_epi32(fb), b.max_entry);
+    const uint32_t nonzero =
+        b.by_reach ? nonzero_by_reach(b, ia, ib) : nonzero_by_bits(b, ia, ib);
+    _mm512_store_si512(lanes.entry, _mm512_add_epi32(_mm512_mullo_epi32(ia, b.vn), ib));
+    _mm512_store_ps(lanes.wb, _mm512_sub_ps(fb, _mm512_cvtepi32_ps(ib)));
+    return nonzero;
+  }
+}
+
+// Table lookup of the segment starting at lane j: premultiplied colour and opacity.
+// Pre-integrated: bilinear in the 2D table; post-classified: linear between the front sample's
+// two entries (classify<PostClassification>).
+template <Classification K>
 [[gnu::always_inline]] inline __m128 table_lookup(const VectorBrick& b, const ChunkLanes& lanes,
                                                   int j) {
   const float* e = &b.rgba[lanes.entry[j]].r;
+  if constexpr (K == Classification::PostClassification)
+    return lerp(_mm_set1_ps(lanes.wa[j]), _mm_loadu_ps(e), _mm_loadu_ps(e + 4));
   const int row = 4 * b.n;
   const __m128 wb = _mm_set1_ps(lanes.wb[j]);
   const __m128 x0 = lerp(wb, _mm_loadu_ps(e), _mm_loadu_ps(e + 4));
@@ -267,12 +329,16 @@ template <int Stride>
   return lerp(_mm_set1_ps(lanes.wa[j]), x0, x1);
 }
 
-// Trilinear gradient at lane j (x, y, z in the low three floats).
+// The gradient at lane j (x, y, z in the low three floats): trilinear, or the nearest voxel's
+// (never the back sample's: a segment is shaded at its front).
+template <Interpolation I>
 [[gnu::always_inline]] inline __m128 gradient_at(const VectorBrick& b, const ChunkLanes& lanes,
                                                  int j) {
+  // Masked loads: the fourth float may lie past the end of the allocation.
+  if constexpr (I == Interpolation::Nearest)
+    return _mm_maskz_loadu_ps(0x7, b.gradient + 3 * int64_t(lanes.voxel[j]));
   const float* c = b.gradient + 3 * int64_t(lanes.cell[j]);
   const int64_t sx = 3 * int64_t(b.sx), sxy = 3 * int64_t(b.sxy);
-  // Masked loads: the fourth float may lie past the end of the allocation.
   auto at = [&](int64_t offset) { return _mm_maskz_loadu_ps(0x7, c + offset); };
   const __m128 wx = _mm_set1_ps(lanes.wx[j]), wy = _mm_set1_ps(lanes.wy[j]);
   const __m128 c00 = lerp(wx, at(0), at(3));
@@ -331,7 +397,7 @@ struct RayState {
 // Shades, in ray order, the chunk's lanes in `todo` (segments that need the table's bilinear
 // lookup or, without shading skip, a gradient) and composites the visible ones. Returns the lane
 // the ray terminated at, or -1.
-template <bool Shade, Termination Term>
+template <Interpolation I, Classification K, bool Shade, Termination Term>
 [[gnu::always_inline]] inline int shade_chunk(const VectorBrick& b, const Marcher& m,
                                               ChunkLanes& lanes, uint32_t todo, uint32_t nonzero,
                                               RayState& ray) {
@@ -342,10 +408,10 @@ template <bool Shade, Termination Term>
   for (uint32_t left = todo; left;) {
     const int j = std::countr_zero(left);
     left &= left - 1;
-    const __m128 c = nonzero >> j & 1u ? table_lookup(b, lanes, j) : _mm_setzero_ps();
+    const __m128 c = nonzero >> j & 1u ? table_lookup<K>(b, lanes, j) : _mm_setzero_ps();
     _mm_store_ps(&lanes.rgba[4 * j], c);
     if (Shade) {
-      const __m128 g = gradient_at(b, lanes, j);
+      const __m128 g = gradient_at<I>(b, lanes, j);
       const __mmask16 lane = __mmask16(1u << j);
       gx = _mm512_mask_broadcastss_ps(gx, lane, g);
       gy = _mm512_mask_broadcastss_ps(gy, lane, _mm_movehdup_ps(g));
@@ -454,6 +520,7 @@ struct Chunk {
   uint32_t valid, nonempty, nonzero;
 };
 
+template <Interpolation I, Classification K>
 [[gnu::always_inline]] inline Chunk resolve_chunk(const VectorBrick& b, const RayFrame& r,
                                                   int64_t k, int64_t k_end,
                                                   const EmptySkipper& skipper, ChunkLanes& lanes) {
@@ -470,14 +537,14 @@ struct Chunk {
     const __m512i distance = lane_distances(b, cells);
     c.nonempty = c.valid & ~uint32_t(_mm512_test_epi32_mask(distance, distance));
   }
-  c.nonzero = sample_lanes(b, cells, lanes);
+  c.nonzero = sample_lanes<I, K>(b, cells, lanes);
   return c;
 }
 
 // Marches the lattice points [k, k_end) of one ray through the brick. Software-pipelined: the
 // next chunk is resolved (its gathers issued) before the current one is shaded, so the shading's
 // data-dependent branches do not hold up the loads of what follows.
-template <bool Shade, Termination Term>
+template <Interpolation I, Classification K, bool Shade, Termination Term>
 [[gnu::always_inline]] inline void march_ray(const VectorBrick& b, const Marcher& m,
                                              const RayFrame& r, int64_t k, int64_t k_end,
                                              uint64_t first_window, RayState& ray) {
@@ -490,14 +557,14 @@ template <bool Shade, Termination Term>
   k = skipper.next_occupied(k, passed);
   ray.empty += passed;
   if (k >= k_end) return;
-  Chunk c = resolve_chunk(b, r, k, k_end, skipper, lanes[current]);
+  Chunk c = resolve_chunk<I, K>(b, r, k, k_end, skipper, lanes[current]);
   for (;;) {
     const int64_t k_next = skipper.next_occupied(c.k + c.count, passed);
     const bool more = k_next < k_end;
     Chunk next{};
-    if (more) next = resolve_chunk(b, r, k_next, k_end, skipper, lanes[current ^ 1]);
+    if (more) next = resolve_chunk<I, K>(b, r, k_next, k_end, skipper, lanes[current ^ 1]);
     const uint32_t todo = no_skip ? c.nonempty : c.nonempty & c.nonzero;
-    const int stop = shade_chunk<Shade, Term>(b, m, lanes[current], todo, c.nonzero, ray);
+    const int stop = shade_chunk<I, K, Shade, Term>(b, m, lanes[current], todo, c.nonzero, ray);
     if (stop >= 0) {
       const uint32_t done = (2u << stop) - 1u;
       ray.segments += uint64_t(std::popcount(c.nonempty & done));
@@ -608,7 +675,7 @@ struct alignas(64) LaneRays {
   return hit;
 }
 
-template <bool Shade, Termination Term>
+template <Interpolation I, Classification K, bool Shade, Termination Term>
 void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& out,
                         WorkCounters& wc) {
   const Camera& cam = *m.ctx.camera;
@@ -683,22 +750,35 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
       ray.l[0] = pr.l[0];
       ray.l[1] = pr.l[1];
       ray.l[2] = pr.l[2];
-      march_ray<Shade, Term>(b, m, pr.r, pr.k0, pr.k_end, pr.first_window, ray);
+      march_ray<I, K, Shade, Term>(b, m, pr.r, pr.k0, pr.k_end, pr.first_window, ray);
       totals.add_ray(ray);
       out_row[pr.x - rect.x0] = {ray.cr, ray.cg, ray.cb, ray.T};
     }
   }
-  totals.add_to(wc, Shade, false, false);  // trilinear, pre-integrated only
+  totals.add_to(wc, Shade, I == Interpolation::Nearest, K == Classification::PostClassification);
 }
 
-template <bool Shade>
+template <Interpolation I, Classification K, bool Shade>
 MarchFn pick_termination(Termination t) {
   switch (t) {
-    case Termination::Off: return &march_brick_vector<Shade, Termination::Off>;
-    case Termination::Private: return &march_brick_vector<Shade, Termination::Private>;
-    case Termination::Combined: return &march_brick_vector<Shade, Termination::Combined>;
+    case Termination::Off: return &march_brick_vector<I, K, Shade, Termination::Off>;
+    case Termination::Private: return &march_brick_vector<I, K, Shade, Termination::Private>;
+    case Termination::Combined: return &march_brick_vector<I, K, Shade, Termination::Combined>;
   }
   return nullptr;
+}
+
+template <Interpolation I, Classification K>
+MarchFn pick_shading(const RenderParams& p) {
+  return p.shading.enabled ? pick_termination<I, K, true>(p.termination)
+                           : pick_termination<I, K, false>(p.termination);
+}
+
+template <Interpolation I>
+MarchFn pick_classification(const RenderParams& p) {
+  return p.classification == Classification::Preintegrated
+             ? pick_shading<I, Classification::Preintegrated>(p)
+             : pick_shading<I, Classification::PostClassification>(p);
 }
 
 }  // namespace
@@ -723,9 +803,10 @@ bool vector_march_supported() { return cpu_has_avx512(); }
 const char* vector_march_refusal(const Marcher& m) {
   const RenderParams& p = m.ctx.params;
   if (p.lod != LevelOfDetail::Off) return kLevelOfDetail;
-  if (p.interpolation != Interpolation::Trilinear ||
-      p.classification != Classification::Preintegrated || !m.cls.cell_bits)
-    return "it marches trilinear, pre-integrated segments only";
+  // Any interpolation and classification; pre-integrated cells are tested by bits or reach
+  // (nonzero_by_bits, nonzero_by_reach).
+  if (p.classification == Classification::Preintegrated && !m.cls.cell_bits)
+    return "it tests pre-integration cells by their bits, which this table lacks";
   if (m.brick.gradient_encoding != GradientEncoding::Float32) return kCompactGradients;
   // Lane cell indices are 32-bit.
   const int64_t voxels = int64_t(m.view.sx) * m.view.sy * m.view.sz;
@@ -738,8 +819,9 @@ const char* vector_march_refusal(const Marcher& m) {
 MarchFn pick_vector_march(const Marcher& m) {
   if (vector_march_refusal(m)) return nullptr;
   const RenderParams& p = m.ctx.params;
-  return p.shading.enabled ? pick_termination<true>(p.termination)
-                           : pick_termination<false>(p.termination);
+  return p.interpolation == Interpolation::Trilinear
+             ? pick_classification<Interpolation::Trilinear>(p)
+             : pick_classification<Interpolation::Nearest>(p);
 }
 
 #pragma GCC diagnostic pop

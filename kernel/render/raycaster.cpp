@@ -118,11 +118,6 @@ void validate_render_params(const RenderParams& p, const VolumeInfo& info, int g
 
 void check_marcher(const RenderParams& p, const SourceLocation& where) {
   if (p.marcher != MarcherChoice::Vector) return;
-  if (p.interpolation != Interpolation::Trilinear ||
-      p.classification != Classification::Preintegrated)
-    throw UserError(where, "the vector marcher marches trilinear, pre-integrated segments only "
-                           "(here " + to_string(p.interpolation) + ", " +
-                               to_string(p.classification) + "); use auto or scalar");
   if (p.lod != LevelOfDetail::Off)
     throw UserError(where, std::string("the vector marcher cannot run: ") + detail::kLevelOfDetail +
                                " (here render@lod=" + to_string(p.lod) + "); use auto or scalar");

@@ -3,7 +3,9 @@
 // ulps in every channel of every pixel, and their work counters are equal but for empty_leaps,
 // which counts each marcher's own unit of skipping (WorkCounters). Scenes: the Debian
 // head CT (the fixture of tests/cpp/data/test_head_ct.cpp) and a supernova, each with the
-// default settings and with the optional work savings off.
+// default settings and with the optional work savings off, in every kind of segment (trilinear
+// or nearest, pre-integrated or post-classified); and random voxels sampled at exact halves of
+// a voxel, where nearest interpolation's rounding decides every sample.
 //
 // The scalar marcher runs on every host: render@marcher = scalar forces it where auto would
 // pick the AVX-512 marcher. On a host without AVX-512 the agreement cases print kSkipped and
@@ -17,6 +19,7 @@
 #include <cstring>
 #include <limits>
 #include <memory>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -25,6 +28,7 @@
 #include "kernel/render/renderer.h"
 #include "kernel/scene/scene.h"
 #include "kernel/util/error.h"
+#include "tests/cpp/test_support.h"
 
 using namespace sortlast;
 
@@ -118,12 +122,31 @@ bool same_work_but_leaps(WorkCounters a, WorkCounters b) {
   return a == b;
 }
 
+// The kind's own counters of the scalar marcher's render (the reference the vector marcher's
+// must equal): every segment a nearest one when nearest, every segment and visible segment a
+// post one when post-classified, none otherwise.
+void check_kind_counters(const WorkCounters& w, const RenderParams& params) {
+  const bool nearest = params.interpolation == Interpolation::Nearest;
+  const bool post = params.classification == Classification::PostClassification;
+  CHECK(w.nearest_segments == (nearest ? w.segments : 0));
+  CHECK(w.nearest_shaded_segments == (nearest ? w.shaded_segments : 0));
+  CHECK(w.post_segments == (post ? w.segments : 0));
+  CHECK(w.post_visible_segments == (post ? w.visible_segments : 0));
+}
+
 // With AVX-512: both marchers, compared with the header's bound; auto is the vector marcher.
-void check_marchers_agree(const std::string& scene, const Renderer& r, const Camera& camera) {
-  for (auto [name, params] : variants(r.options().params)) {
-    INFO(scene << ", " << name);
+// `interpolation`: the renders' (the renderer's classification is its own: its tables and empty
+// maps are built for it).
+void check_marchers_agree(const std::string& scene, const Renderer& r, const Camera& camera,
+                          Interpolation interpolation) {
+  RenderParams base = r.options().params;
+  base.interpolation = interpolation;
+  for (auto [name, params] : variants(base)) {
+    INFO(scene << ", " << to_string(params.interpolation) << ", "
+               << to_string(params.classification) << ", " << name);
     const Render scalar = render(r, camera, params, MarcherChoice::Scalar);
     REQUIRE(scalar.work.visible_segments > 0);
+    check_kind_counters(scalar.work, params);
     const Render vector = render(r, camera, params, MarcherChoice::Vector);
     CHECK(same_bits(render(r, camera, params, MarcherChoice::Auto).image, vector.image));
     CHECK(same_work_but_leaps(vector.work, scalar.work));
@@ -136,47 +159,90 @@ void check_marchers_agree(const std::string& scene, const Renderer& r, const Cam
   }
 }
 
-// The head CT fixture: the Debian cranium, its tents, the default front view at 128x96.
+// The head CT fixture: the Debian cranium, its tents, the default front view at 128x96; its
+// renderer classifies as asked.
 struct HeadCt {
+  explicit HeadCt(Classification k = Classification::Preintegrated)
+      : renderer(*volume, *transfer_function_preset("head-tents"), options(*volume, k)) {}
   std::unique_ptr<VolumeSource> volume = open_dataset(dataset_from_options("head-ct", {}));
-  Renderer renderer{*volume, *transfer_function_preset("head-tents"), options(*volume)};
+  Renderer renderer;
   Camera camera = make_camera(CameraSpec{}, volume->info(), 128, 96);
 
-  static RendererOptions options(const VolumeSource& v) {
+  static RendererOptions options(const VolumeSource& v, Classification k) {
     RendererOptions o;
     o.params.step_mm = 0.5 * v.info().min_spacing();
+    o.params.classification = k;
     return o;
   }
 };
 
 // experiments/scenes/supernova.xml's transfer function and view on a 96^3 field.
 struct Supernova {
+  explicit Supernova(Classification k = Classification::Preintegrated)
+      : renderer(*volume, scene.transfer_function, options(*volume, k)) {}
   SceneSpec scene = load_scene(std::string(SORTLAST_SOURCE_DIR) +
                                "/experiments/scenes/supernova.xml");
   std::unique_ptr<VolumeSource> volume =
       open_dataset(dataset_from_options("supernova", {"size=96", "seed=1"}));
-  Renderer renderer{*volume, scene.transfer_function, options(*volume)};
+  Renderer renderer;
   Camera camera = make_camera(scene.camera, volume->info(), 128, 96);
 
-  static RendererOptions options(const VolumeSource& v) {
+  static RendererOptions options(const VolumeSource& v, Classification k) {
     RendererOptions o;
     o.params.step_mm = 0.5 * v.info().min_spacing();
+    o.params.classification = k;
     o.brick_size = 16;
     return o;
   }
 };
 
-// check_marchers_agree on a scene (HeadCt, Supernova), built only where there is a vector
-// marcher to compare.
+// check_marchers_agree on a scene (HeadCt, Supernova) in one kind of segment, built only where
+// there is a vector marcher to compare.
 template <class Scene>
-void check_marchers_agree_on(const char* name) {
+void check_marchers_agree_on(const char* name, Interpolation i, Classification k) {
   if (!vector_marcher_available()) {
     WARN(kSkipped);
     return;
   }
-  const Scene scene;
-  check_marchers_agree(name, scene.renderer, scene.camera);
+  const Scene scene(k);
+  check_marchers_agree(name, scene.renderer, scene.camera, i);
 }
+
+// Random voxels (no two neighbours alike, so a wrong voxel shows in value and gradient) under
+// an orthographic view along +z whose rays run through voxel centres' halves: every sample has
+// x and y at i + 0.5 exactly, and at a step of half a voxel every other one z too. Nearest
+// interpolation rounds those halves up (nearest_index); a marcher that rounded them down, to
+// even, or by another test than w >= 0.5 would read another voxel there. Opacity everywhere, and
+// colour varying with the value, so every such voxel counts in the image.
+struct HalfVoxels {
+  std::unique_ptr<Volume> volume;
+  TransferFunction tf{{{0.0, 1.0f, 0.2f, 0.1f, 0.05f}, {1.0, 0.1f, 0.4f, 1.0f, 0.5f}}, 1.0};
+  // 8 mm high at 8 pixels: pixel centres at x, y = 0.5, 1.5, ..., 7.5, samples at
+  // z = 0, 0.5, ..., 7.5 (and the last segments' back samples at 8), all exact.
+  Camera camera = camera_at(0);
+  // The same view moved by `shift` mm along every axis (the tests' check that the samples sit
+  // on the rounding's edge).
+  static Camera camera_at(double shift) {
+    return Camera::look_at(Projection::Orthographic, {4 + shift, 4 + shift, -4 + shift},
+                           {4 + shift, 4 + shift, 4 + shift}, {0, 1, 0}, 30, 8, 8, 8);
+  }
+  HalfVoxels() {
+    std::mt19937 rng(11);
+    std::uniform_real_distribution<float> u(0, 1);
+    std::vector<float> v(9 * 9 * 9);
+    for (float& x : v) x = u(rng);
+    const ValueWindow w{0, 1};
+    volume = Volume::from_floats({9, 9, 9}, {1, 1, 1}, std::move(v), &w);
+  }
+  Renderer renderer(Interpolation i, Classification k, bool shading) const {
+    RendererOptions o = test::reference_options(0.5, 4);
+    o.params.interpolation = i;
+    o.params.classification = k;
+    o.params.shading.enabled = shading;
+    o.params.shading_skip = false;  // every segment's gradient read
+    return Renderer(*volume, tf, o);
+  }
+};
 
 }  // namespace
 
@@ -189,11 +255,78 @@ TEST_CASE("the scalar marcher renders the head CT and a supernova on every host"
 }
 
 TEST_CASE("the marchers agree on the Debian head CT", "[render][marchers][head-ct]") {
-  check_marchers_agree_on<HeadCt>("head CT");
+  check_marchers_agree_on<HeadCt>("head CT", Interpolation::Trilinear,
+                                  Classification::Preintegrated);
+}
+
+TEST_CASE("the marchers agree on the Debian head CT, nearest", "[render][marchers][head-ct]") {
+  check_marchers_agree_on<HeadCt>("head CT", Interpolation::Nearest,
+                                  Classification::Preintegrated);
+}
+
+TEST_CASE("the marchers agree on the Debian head CT, post-classified",
+          "[render][marchers][head-ct]") {
+  check_marchers_agree_on<HeadCt>("head CT", Interpolation::Trilinear,
+                                  Classification::PostClassification);
+}
+
+TEST_CASE("the marchers agree on the Debian head CT, nearest and post-classified",
+          "[render][marchers][head-ct]") {
+  check_marchers_agree_on<HeadCt>("head CT", Interpolation::Nearest,
+                                  Classification::PostClassification);
 }
 
 TEST_CASE("the marchers agree on a supernova", "[render][marchers]") {
-  check_marchers_agree_on<Supernova>("supernova");
+  check_marchers_agree_on<Supernova>("supernova", Interpolation::Trilinear,
+                                     Classification::Preintegrated);
+}
+
+TEST_CASE("the marchers agree on a supernova, nearest", "[render][marchers]") {
+  check_marchers_agree_on<Supernova>("supernova", Interpolation::Nearest,
+                                     Classification::Preintegrated);
+}
+
+TEST_CASE("the marchers agree on a supernova, post-classified", "[render][marchers]") {
+  check_marchers_agree_on<Supernova>("supernova", Interpolation::Trilinear,
+                                     Classification::PostClassification);
+}
+
+TEST_CASE("the marchers agree on a supernova, nearest and post-classified",
+          "[render][marchers]") {
+  check_marchers_agree_on<Supernova>("supernova", Interpolation::Nearest,
+                                     Classification::PostClassification);
+}
+
+TEST_CASE("the marchers agree on nearest samples at exact halves of a voxel",
+          "[render][marchers][nearest]") {
+  if (!vector_marcher_available()) {
+    WARN(kSkipped);
+    return;
+  }
+  const HalfVoxels scene;
+  for (const Classification k :
+       {Classification::Preintegrated, Classification::PostClassification})
+    for (const bool shading : {false, true}) {
+      INFO(to_string(k) << ", shading " << shading);
+      const Renderer r = scene.renderer(Interpolation::Nearest, k, shading);
+      const RenderParams& params = r.options().params;
+      const Render scalar = render(r, scene.camera, params, MarcherChoice::Scalar);
+      // 64 rays of 16 segments, every one visible (opacity everywhere).
+      REQUIRE(scalar.work.segments == 64 * 16);
+      REQUIRE(scalar.work.visible_segments == 64 * 16);
+      check_kind_counters(scalar.work, params);
+      const Render vector = render(r, scene.camera, params, MarcherChoice::Vector);
+      CHECK(same_work_but_leaps(vector.work, scalar.work));
+      const Agreement a = agreement(vector.image, scalar.image);
+      INFO("largest difference " << a.ulps << " ulps, at pixel (" << a.x << ", " << a.y << ")");
+      CHECK(a.ulps <= kMarcherUlps);
+      // The samples sit on the rounding's edge: a thousandth of a voxel up the same voxels
+      // are read (the same bits), a thousandth down others (another image).
+      const Render up = render(r, HalfVoxels::camera_at(1e-3), params, MarcherChoice::Scalar);
+      CHECK(same_bits(up.image, scalar.image));
+      const Render down = render(r, HalfVoxels::camera_at(-1e-3), params, MarcherChoice::Scalar);
+      CHECK(agreement(down.image, scalar.image).ulps > 1000);
+    }
 }
 
 TEST_CASE("render@marcher: auto, scalar or vector, a bad value a located error",
@@ -210,13 +343,16 @@ TEST_CASE("render@marcher: auto, scalar or vector, a bad value a located error",
                     Catch::Matchers::Contains("m.xml:1") &&
                         Catch::Matchers::Contains("render@marcher") &&
                         Catch::Matchers::Contains("'simd'"));
-  CHECK_THROWS_WITH(parse("<render interpolation=\"nearest\" marcher=\"vector\"/>"),
-                    Catch::Matchers::Contains("m.xml:1") &&
-                        Catch::Matchers::Contains("render@marcher"));
-  if (vector_marcher_available())
-    CHECK(parse("<render marcher=\"vector\"/>") == MarcherChoice::Vector);
-  else
-    CHECK_THROWS_WITH(parse("<render marcher=\"vector\"/>"),
-                      Catch::Matchers::Contains("render@marcher") &&
-                          Catch::Matchers::Contains("AVX-512"));
+  // Every interpolation and classification: only the CPU decides.
+  for (const char* kind : {"", "interpolation=\"nearest\" ", "classification=\"post\" ",
+                           "interpolation=\"nearest\" classification=\"post\" "}) {
+    INFO(kind);
+    const std::string vector = std::string("<render ") + kind + "marcher=\"vector\"/>";
+    if (vector_marcher_available())
+      CHECK(parse(vector) == MarcherChoice::Vector);
+    else
+      CHECK_THROWS_WITH(parse(vector), Catch::Matchers::Contains("m.xml:1") &&
+                                           Catch::Matchers::Contains("render@marcher") &&
+                                           Catch::Matchers::Contains("AVX-512"));
+  }
 }

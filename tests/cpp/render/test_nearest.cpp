@@ -1,7 +1,7 @@
 // Nearest-neighbour interpolation: the counters of its segments (which the cost model prices by
 // coefficients of their own) and its image against a straightforward nearest ray caster written
-// here, which shares none of the scalar marcher's shortcuts (the segment memo, the masked
-// nearest index, empty-space leaps).
+// here, which shares none of the marchers' shortcuts (the scalar one's segment memo and masked
+// nearest index, the AVX-512 one's lanes, both's empty-space skipping).
 #include <catch2/catch.hpp>
 
 #include <algorithm>
@@ -140,8 +140,8 @@ TEST_CASE("nearest counters: the segments and shaded segments of nearest renders
       CHECK(t.segments == kSegments);
       CHECK(t.nearest_segments == 0);
       CHECK(t.nearest_shaded_segments == 0);
-      // Nothing else tells the kinds apart, but empty_leaps, each marcher's own unit: on a host
-      // with AVX-512 the trilinear render is the vector marcher's, the nearest one the scalar's.
+      // Nothing else tells the kinds apart, but empty_leaps, each marcher's own unit (left out
+      // so that the comparison holds whichever marcher auto picks for each).
       WorkCounters same = n, trilinear = t;
       same.nearest_segments = same.nearest_shaded_segments = 0;
       same.empty_leaps = trilinear.empty_leaps = 0;
@@ -156,7 +156,7 @@ TEST_CASE("nearest counters: the segments and shaded segments of nearest renders
   CHECK(sum.nearest_shaded_segments == kSegments);
 }
 
-TEST_CASE("nearest image: the scalar marcher's equals a plain nearest ray caster's",
+TEST_CASE("nearest image: each marcher's equals a plain nearest ray caster's",
           "[render][nearest]") {
   // Random voxels (no two neighbours alike, so a wrong voxel shows), oblique orthographic rays,
   // a step of a quarter voxel (four segments share a voxel pair: the memo's case) and a third.
@@ -170,31 +170,35 @@ TEST_CASE("nearest image: the scalar marcher's equals a plain nearest ray caster
   const TransferFunction tf = test::shells_tf();
   const Camera camera = Camera::look_at(Projection::Orthographic, {-20, -14, -25}, {6, 5, 6},
                                         {0, 1, 0}, 30, 9, 40, 36);
-  for (const bool shading : {false, true})
-    for (const double step : {0.25, 1.0 / 3}) {
-      INFO("step " << step << ", shading " << shading);
-      RendererOptions o = test::reference_options(step, 64);  // one brick
-      o.params.interpolation = Interpolation::Nearest;
-      o.params.shading.enabled = shading;
-      o.params.termination = Termination::Off;
-      o.params.skip_opaque = false;
-      o.params.marcher = MarcherChoice::Scalar;
-      const Renderer renderer(*volume, tf, o);
-      REQUIRE(renderer.volume().layout().brick_count() == 1);
-      const Brick& brick = renderer.volume().brick(0);
-      REQUIRE(brick.stored.lo == Index3{0, 0, 0});  // storage indices are the volume's
-      REQUIRE(brick.storage_dims == dims);
-      WorkCounters wc;
-      const FloatImage image = renderer.render(camera, 1, &wc);
-      const FloatImage plain =
-          plain_nearest(*volume, *renderer.table(), camera, step,
-                        shading ? brick.gradient() : nullptr, o.params.shading);
-      REQUIRE(wc.visible_segments > 1000);
-      REQUIRE(wc.lit_segments == (shading ? wc.visible_segments : 0));
-      // Float rounding only: the specular power is squared there, std::pow here.
-      CHECK(max_abs_difference(image, plain) <= 1e-5);
-      // Empty-space leaps change the work, not the image.
-      o.params.empty_skip = !o.params.empty_skip;
-      CHECK(max_abs_difference(Renderer(*volume, tf, o).render(camera, 1), plain) <= 1e-5);
-    }
+  // The scalar marcher everywhere, the AVX-512 one where the CPU has it.
+  std::vector<MarcherChoice> marchers{MarcherChoice::Scalar};
+  if (vector_marcher_available()) marchers.push_back(MarcherChoice::Vector);
+  for (const MarcherChoice marcher : marchers)
+    for (const bool shading : {false, true})
+      for (const double step : {0.25, 1.0 / 3}) {
+        INFO(to_string(marcher) << " marcher, step " << step << ", shading " << shading);
+        RendererOptions o = test::reference_options(step, 64);  // one brick
+        o.params.interpolation = Interpolation::Nearest;
+        o.params.shading.enabled = shading;
+        o.params.termination = Termination::Off;
+        o.params.skip_opaque = false;
+        o.params.marcher = marcher;
+        const Renderer renderer(*volume, tf, o);
+        REQUIRE(renderer.volume().layout().brick_count() == 1);
+        const Brick& brick = renderer.volume().brick(0);
+        REQUIRE(brick.stored.lo == Index3{0, 0, 0});  // storage indices are the volume's
+        REQUIRE(brick.storage_dims == dims);
+        WorkCounters wc;
+        const FloatImage image = renderer.render(camera, 1, &wc);
+        const FloatImage plain =
+            plain_nearest(*volume, *renderer.table(), camera, step,
+                          shading ? brick.gradient() : nullptr, o.params.shading);
+        REQUIRE(wc.visible_segments > 1000);
+        REQUIRE(wc.lit_segments == (shading ? wc.visible_segments : 0));
+        // Float rounding only: the specular power is squared there, std::pow here.
+        CHECK(max_abs_difference(image, plain) <= 1e-5);
+        // Empty-space leaps change the work, not the image.
+        o.params.empty_skip = !o.params.empty_skip;
+        CHECK(max_abs_difference(Renderer(*volume, tf, o).render(camera, 1), plain) <= 1e-5);
+      }
 }
