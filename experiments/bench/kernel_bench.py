@@ -7,7 +7,9 @@ default scene (experiments/scenes/default.xml with --dataset head-ct-256):
   nearest          nearest-neighbour interpolation, shading skip on
   no-shading-skip  trilinear, every segment shaded (--shading-skip off)
 and, when named in --variants, trilinear with compact gradients (--gradient int16, octahedral16;
-their speed against float32 is then one of the ratios)
+their speed against float32 is then one of the ratios) and post-classification (post: trilinear,
+nearest-post: nearest, --classification post; their speed against pre-integration is then one of
+the ratios)
 Each run renders --frames frames with the camera turning 1 degree between them; the first frame
 is a warm-up and is discarded. Runs are interleaved: each repeat visits every configuration once
 (round robin, the order rotated from one repeat to the next), so machine noise hits all alike.
@@ -34,13 +36,16 @@ from pathlib import Path
 from experiments.bench import benchlib as bl
 
 VARIANTS = {
-    # name: (interpolation, shading skip, gradient encoding)
-    "trilinear": ("trilinear", "on", "float32"),
-    "nearest": ("nearest", "on", "float32"),
-    "no-shading-skip": ("trilinear", "off", "float32"),
+    # name: (interpolation, shading skip, gradient encoding, classification)
+    "trilinear": ("trilinear", "on", "float32", "preintegrated"),
+    "nearest": ("nearest", "on", "float32", "preintegrated"),
+    "no-shading-skip": ("trilinear", "off", "float32", "preintegrated"),
     # Compact gradients (render@gradient), not run unless named in --variants.
-    "int16": ("trilinear", "on", "int16"),
-    "octahedral16": ("trilinear", "on", "octahedral16"),
+    "int16": ("trilinear", "on", "int16", "preintegrated"),
+    "octahedral16": ("trilinear", "on", "octahedral16", "preintegrated"),
+    # Post-classification (render@classification), not run unless named in --variants.
+    "post": ("trilinear", "on", "float32", "post"),
+    "nearest-post": ("nearest", "on", "float32", "post"),
 }
 DEFAULT_VARIANTS = ("trilinear", "nearest", "no-shading-skip")
 
@@ -63,6 +68,10 @@ class Config:
     def gradient(self) -> str:
         return VARIANTS[self.variant][2]
 
+    @property
+    def classification(self) -> str:
+        return VARIANTS[self.variant][3]
+
     def label(self) -> str:
         return f"step {self.step:g}, {self.threads}t, {self.variant}"
 
@@ -71,7 +80,7 @@ class Config:
                 "--step", f"{self.step:g}", "--step-unit", "voxel",
                 "--threads", str(self.threads),
                 "--interpolation", self.interpolation, "--shading-skip", self.shading_skip,
-                "--gradient", self.gradient,
+                "--gradient", self.gradient, "--classification", self.classification,
                 "--frames", str(a.frames), "--azimuth-increment", f"{a.azimuth_increment:g}"]
 
 
@@ -213,7 +222,8 @@ def config_row(a, c, c_runs):
                shaded.median, seg_frame.median, shaded_frac.median, ns_seg.median,
                cpu_wall.median, peak, step_mm, "", "", "", ""]
     record = {**asdict(c), "interpolation": c.interpolation,
-              "shading_skip": c.shading_skip, "step_mm": step_mm,
+              "shading_skip": c.shading_skip, "classification": c.classification,
+              "step_mm": step_mm,
               "ms": asdict(ms), "msegments_per_s": asdict(segs),
               "mshaded_per_s": asdict(shaded), "msegments_per_frame": asdict(seg_frame),
               "core_ns_per_segment": asdict(ns_seg), "peak_mib": peak,
@@ -270,6 +280,12 @@ def derived_ratios(a, runs, steps, threads, variants):
                 for t in threads:
                     add_ratio(f"{g} speed vs float32", f"step {s:g}, {t}t",
                               Config(s, t, "trilinear"), Config(s, t, g))
+    for pre, post in (("trilinear", "post"), ("nearest", "nearest-post")):
+        if pre in variants and post in variants:  # > 1: post-classification renders faster
+            for s in steps:
+                for t in threads:
+                    add_ratio("post speed vs pre-integrated", f"step {s:g}, {t}t, {pre}",
+                              Config(s, t, pre), Config(s, t, post))
     if len(steps) >= 2 and "trilinear" in variants:
         s0, s1 = steps[0], steps[1]
         for t in threads:
