@@ -115,6 +115,7 @@ struct Classifier {
   const Rgba* rgba;
   int n;
   float scale;  // n - 1
+  const PostClassificationTable* post;  // post-classification's table, else null
 };
 
 struct Marcher {

@@ -23,8 +23,9 @@
 //    computing every segment gives the same image;
 //  - pre-integrated: the 2D table's non-zero cells (bits or value reach) test the chunk's
 //    segments, then a bilinear lookup of each candidate;
-//  - post-classified: the 1D table by the front sample alone, its opacity lerped for all lanes
-//    (two gathers) as the test, then the colour of each visible one.
+//  - post-classified: the 1D table by the front sample alone, tested for all lanes by blocks of
+//    entries with any opacity (post_blocks: in registers), then a linear lookup of each
+//    candidate.
 // Empty-space skipping reads the brick's empty distances whatever the kind (for post, the
 // renderer built them with the post table's transparency).
 //
@@ -76,6 +77,10 @@ struct VectorBrick {
   const uint32_t* cell_bits;
   bool by_reach;        // table cells tested by value interval (reach), else by cell_bits
   __m512i reach[4];     // Classifier::cell_reach, 64 bytes each
+  // Post-classification: bit j (of 512) is clear when a front sample at entries i with
+  // i >> post_shift == j is exactly transparent (post_blocks).
+  __m512i post_any;
+  __m128i post_shift;
   const Rgba* rgba;
   int sx, sy, sz, sxy, n;
   __m512 lo[3], hi[3];
@@ -279,10 +284,11 @@ template <Interpolation I>
 }
 
 // The located lanes' values and the classification's test of segments k .. k + 14 (segment j
-// runs from lane j to lane j + 1): the mask of segments that may be visible. Pre-integrated:
-// the table's non-zero cells (a superset). Post-classified: the front sample's opacity
-// lerped between its two entries as classify<PostClassification> does it, > 0 exactly where
-// table_lookup's is (the same lerp of the same floats).
+// runs from lane j to lane j + 1): the mask of segments that may be visible (a superset;
+// table_lookup's opacity decides). Pre-integrated: the table's non-zero cells. Post-classified:
+// the front sample's block of entries (post_blocks), a byte permute in registers: lerping its
+// two entries' opacities for every lane would take two gathers per chunk (measured 9 % of the
+// head CT's frame).
 template <Interpolation I, Classification K>
 [[gnu::always_inline]] inline uint32_t sample_lanes(const VectorBrick& b, const LaneCells& c,
                                                     ChunkLanes& lanes) {
@@ -293,13 +299,15 @@ template <Interpolation I, Classification K>
   _mm512_store_ps(lanes.value, value);
   _mm512_store_ps(lanes.wa, wa);
   if constexpr (K == Classification::PostClassification) {
-    const float* alpha = &b.rgba->a;  // entry i's opacity is float 4 * i of this
-    const __m512i at = _mm512_slli_epi32(ia, 2);
-    const __m512 a0 = _mm512_i32gather_ps(at, alpha, 4);
-    const __m512 a1 = _mm512_i32gather_ps(_mm512_add_epi32(at, _mm512_set1_epi32(4)), alpha, 4);
     _mm512_store_si512(lanes.entry, ia);
-    // classify's `alpha <= 0` is invisible: the complement, NaN included.
-    return _mm512_cmp_ps_mask(lerp(wa, a0, a1), _mm512_setzero_ps(), _CMP_NLE_UQ);
+    // Block j < 512 is bit j % 8 of byte j / 8; each lane's low byte indexes the 64 bytes (the
+    // others index byte 0 and are masked off).
+    const __m512i block = _mm512_srl_epi32(ia, b.post_shift);
+    const __m512i bytes = _mm512_and_si512(
+        _mm512_permutexvar_epi8(_mm512_srli_epi32(block, 3), b.post_any), _mm512_set1_epi32(0xFF));
+    const __m512i bits =
+        _mm512_srlv_epi32(bytes, _mm512_and_si512(block, _mm512_set1_epi32(7)));
+    return _mm512_test_epi32_mask(bits, _mm512_set1_epi32(1));
   } else {
     const __m512i next =
         _mm512_setr_epi32(1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 15);
@@ -580,6 +588,22 @@ template <Interpolation I, Classification K, bool Shade, Termination Term>
   }
 }
 
+// Post-classification's blocks of entries: bit j of the 512 set unless every entry a front
+// sample in block j reads (i and i + 1 for i >> shift == j) has zero opacity, with the
+// smallest shift that makes n - 1 entries (i <= n - 2) fit in 512 blocks (3 for the default
+// 4096). A lerp of two zero opacities is exactly zero, so a clear bit is a transparent segment.
+void post_blocks(const Classifier& cls, __m512i& any, __m128i& shift_count) {
+  const int n = cls.n;
+  int shift = 0;
+  while (((n - 2) >> shift) >= 512) ++shift;
+  alignas(64) uint64_t bits[8] = {};
+  for (int j = 0; j <= (n - 2) >> shift; ++j)
+    if (!cls.post->entries_transparent(j << shift, std::min((j + 1) << shift, n - 1)))
+      bits[j >> 6] |= 1ull << (j & 63);
+  any = _mm512_load_si512(bits);
+  shift_count = _mm_cvtsi32_si128(shift);
+}
+
 VectorBrick vector_brick(const Marcher& m) {
   const BrickView& v = m.view;
   VectorBrick b;
@@ -592,6 +616,9 @@ VectorBrick vector_brick(const Marcher& m) {
     b.reach[q] =
         b.by_reach ? _mm512_loadu_si512(m.cls.cell_reach + 64 * q) : _mm512_setzero_si512();
   b.rgba = m.cls.rgba;
+  b.post_any = _mm512_setzero_si512();
+  b.post_shift = _mm_setzero_si128();
+  if (m.cls.post) post_blocks(m.cls, b.post_any, b.post_shift);
   b.sx = v.sx;
   b.sy = v.sy;
   b.sz = v.sz;

@@ -79,6 +79,11 @@ class PostClassificationTable {
   const Rgba* entries() const { return rgba_.data(); }
   Rgba lookup(float u) const;
   bool transparent(float u_lo, float u_hi) const;  // as PreintegrationTable::transparent
+  // True if entries lo .. hi (0 <= lo <= hi < N) all have zero opacity (O(1)): then a lookup
+  // between two of them is exactly transparent. The AVX-512 marcher's test of ranges of them.
+  bool entries_transparent(int lo, int hi) const {
+    return nonzero_prefix_[size_t(hi) + 1] == nonzero_prefix_[size_t(lo)];
+  }
 
  private:
   int n_;

@@ -715,11 +715,11 @@ Classifier classifier(Classification k, const PreintegrationTable* table,
     const std::vector<uint8_t>& reach = table->nonzero_cell_reach();
     return {table->nonzero_cells(), table->nonzero_cell_bits(),
             reach.empty() ? nullptr : reach.data(), table->alpha_plane(), table->entries(),
-            table->resolution(), float(table->resolution() - 1)};
+            table->resolution(), float(table->resolution() - 1), nullptr};
   }
   SL_CHECK(post);
   return {nullptr, nullptr, nullptr, nullptr, post->entries(), post->resolution(),
-          float(post->resolution() - 1)};
+          float(post->resolution() - 1), post};
 }
 
 // The marcher of `brick` for this frame (its view of the brick's storage and the tables).
