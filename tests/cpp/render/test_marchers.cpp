@@ -329,6 +329,43 @@ TEST_CASE("the marchers agree on nearest samples at exact halves of a voxel",
     }
 }
 
+TEST_CASE("the marchers agree on post-classified samples between two blocks of entries",
+          "[render][marchers][post]") {
+  // The post table's 4096 entries (PostClassificationTable's default) and a transfer function
+  // transparent up to a knot between entries i - 1 and i: a front sample between them reads
+  // entry i - 1's zero opacity and entry i's non-zero one, so it is visible. The AVX-512
+  // marcher tests a chunk's segments by blocks of eight entries (post_blocks); with i the first
+  // entry of a block, a block that did not count the entry after its last would drop these
+  // segments. A homogeneous slab at that value: all 64 rays' 16 segments visible.
+  if (!vector_marcher_available()) {
+    WARN(kSkipped);
+    return;
+  }
+  const Camera camera = Camera::look_at(Projection::Orthographic, {4, 4, -4}, {4, 4, 4},
+                                        {0, 1, 0}, 30, 4, 8, 8);
+  constexpr double kEntries = 4095;  // entry i at value i / 4095
+  for (const int i : {8, 16, 512, 4088}) {
+    INFO("entry " << i);
+    const TransferFunction tf({{0.0, 0.3f, 0.6f, 0.9f, 0.0f},
+                               {(i - 0.5) / kEntries, 0.3f, 0.6f, 0.9f, 0.0f},
+                               {1.0, 0.9f, 0.6f, 0.3f, 0.8f}},
+                              1.0);
+    const ValueWindow w{0, 1};
+    auto volume = Volume::from_floats(
+        {9, 9, 9}, {1, 1, 1}, std::vector<float>(9 * 9 * 9, float((i - 0.3) / kEntries)), &w);
+    RendererOptions o = test::reference_options(0.5, 4);
+    o.params.classification = Classification::PostClassification;
+    const Renderer r(*volume, tf, o);
+    REQUIRE(r.post_table()->entries()[i - 1].a == 0.0f);
+    REQUIRE(r.post_table()->entries()[i].a > 0.0f);
+    const Render scalar = render(r, camera, o.params, MarcherChoice::Scalar);
+    REQUIRE(scalar.work.visible_segments == 64 * 16);
+    const Render vector = render(r, camera, o.params, MarcherChoice::Vector);
+    CHECK(same_work_but_leaps(vector.work, scalar.work));
+    CHECK(agreement(vector.image, scalar.image).ulps <= kMarcherUlps);
+  }
+}
+
 TEST_CASE("render@marcher: auto, scalar or vector, a bad value a located error",
           "[render][marchers][errors]") {
   const std::string head = "<scene><dataset generator=\"supernova\" size=\"8\"/>"
