@@ -4,8 +4,9 @@
 // which counts each marcher's own unit of skipping (WorkCounters). Scenes: the Debian
 // head CT (the fixture of tests/cpp/data/test_head_ct.cpp) and a supernova, each with the
 // default settings and with the optional work savings off, in every kind of segment (trilinear
-// or nearest, pre-integrated or post-classified); and random voxels sampled at exact halves of
-// a voxel, where nearest interpolation's rounding decides every sample.
+// or nearest, pre-integrated or post-classified); random voxels sampled at exact halves of a
+// voxel, where nearest interpolation's rounding decides every sample; and post-classified
+// samples between two of the AVX-512 marcher's blocks of table entries.
 //
 // The scalar marcher runs on every host: render@marcher = scalar forces it where auto would
 // pick the AVX-512 marcher. On a host without AVX-512 the agreement cases print kSkipped and
