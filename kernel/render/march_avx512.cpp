@@ -36,8 +36,8 @@
 // in every channel of every pixel, with equal work counters (empty_leaps aside).
 // tests/cpp/render/test_marchers.cpp checks both on the head CT and a supernova in every kind,
 // on nearest samples at exact halves of a voxel and on post-classified samples at the edge of
-// a block of entries (render@marcher chooses the marcher). Measured speeds: kernel/render/
-// README.md, "The AVX-512 marcher's nearest and post-classified segments".
+// a block of entries (render@marcher chooses the marcher). Measured speeds:
+// kernel/render/README.md, "The AVX-512 marcher's nearest and post-classified segments".
 //
 // Compiled for AVX-512 (F, BW, VL, DQ, VBMI) and FMA with a target pragma and used only when the
 // CPU has them, so a build without -march=native still runs everywhere (and uses it).
