@@ -289,8 +289,8 @@ template <Interpolation I>
 // runs from lane j to lane j + 1): the mask of segments that may be visible (a superset;
 // table_lookup's opacity decides). Pre-integrated: the table's non-zero cells. Post-classified:
 // the front sample's block of entries (post_blocks), a byte permute in registers: lerping its
-// two entries' opacities for every lane would take two gathers per chunk (measured 9 % of the
-// head CT's frame).
+// two entries' opacities for every lane took two gathers per chunk (measured: 423 against 364
+// CPU ms per head CT frame, kernel/render/README.md).
 template <Interpolation I, Classification K>
 [[gnu::always_inline]] inline uint32_t sample_lanes(const VectorBrick& b, const LaneCells& c,
                                                     ChunkLanes& lanes) {
