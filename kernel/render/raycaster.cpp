@@ -118,11 +118,6 @@ void validate_render_params(const RenderParams& p, const VolumeInfo& info, int g
 
 void check_marcher(const RenderParams& p, const SourceLocation& where) {
   if (p.marcher != MarcherChoice::Vector) return;
-  if (p.interpolation != Interpolation::Trilinear ||
-      p.classification != Classification::Preintegrated)
-    throw UserError(where, "the vector marcher marches trilinear, pre-integrated segments only "
-                           "(here " + to_string(p.interpolation) + ", " +
-                               to_string(p.classification) + "); use auto or scalar");
   if (p.lod != LevelOfDetail::Off)
     throw UserError(where, std::string("the vector marcher cannot run: ") + detail::kLevelOfDetail +
                                " (here render@lod=" + to_string(p.lod) + "); use auto or scalar");
@@ -720,11 +715,11 @@ Classifier classifier(Classification k, const PreintegrationTable* table,
     const std::vector<uint8_t>& reach = table->nonzero_cell_reach();
     return {table->nonzero_cells(), table->nonzero_cell_bits(),
             reach.empty() ? nullptr : reach.data(), table->alpha_plane(), table->entries(),
-            table->resolution(), float(table->resolution() - 1)};
+            table->resolution(), float(table->resolution() - 1), nullptr};
   }
   SL_CHECK(post);
   return {nullptr, nullptr, nullptr, nullptr, post->entries(), post->resolution(),
-          float(post->resolution() - 1)};
+          float(post->resolution() - 1), post};
 }
 
 // The marcher of `brick` for this frame (its view of the brick's storage and the tables).
