@@ -33,7 +33,11 @@
 // it, so values do not depend on how the ray was split: empty-space skipping on or off, shading
 // skip on or off and any brick size see bit-identical samples. Sums keep the scalar marcher's
 // order and contraction, so images agree with it to a few float ulps: at most 4 (kMarcherUlps)
-// in every channel of every pixel, with equal work counters (empty_leaps aside).
+// in every channel of every pixel, with equal work counters (empty_leaps aside). That holds in a
+// build whose scalar marcher is contracted into FMAs too (-march=native on an FMA CPU,
+// SORTLAST_NATIVE); a portable build rounds the scalar marcher's products apart, and the two
+// then differ by up to a few hundred ulps (4.2e-7 absolute, measured), which test_marchers.cpp
+// holds to a hundredth of the 8-bit step instead.
 // tests/cpp/render/test_marchers.cpp checks both on the head CT and a supernova in every kind,
 // on nearest samples at exact halves of a voxel and on post-classified samples at the edge of
 // a block of entries (render@marcher chooses the marcher). Measured speeds:

@@ -35,8 +35,19 @@ using namespace sortlast;
 
 namespace {
 
-// The bound of march_avx512.cpp's header.
+// The bound of march_avx512.cpp's header. It holds where the scalar marcher's sums are
+// contracted into FMAs as the vector marcher's are: a build for an FMA CPU (SORTLAST_NATIVE,
+// -march=native, as bootstrap.sh builds). A portable build rounds each of the scalar marcher's
+// products apart; there the two differed by up to 284 ulps on these scenes (4.2e-7 at most in
+// absolute terms, on this project's AVX-512 host), so such a build holds them to a hundredth of
+// the 8-bit output's step instead (3.9e-5, absolute: 90 times what was measured).
 constexpr int64_t kMarcherUlps = 4;
+#if defined(__FMA__)
+constexpr bool kScalarContracted = true;
+#else
+constexpr bool kScalarContracted = false;
+#endif
+constexpr double kPortableMaxAbs = 1.0 / (255.0 * 100.0);
 
 // Distance of two floats in units in the last place: how many floats lie between them.
 int64_t ulp_distance(float a, float b) {
@@ -67,10 +78,12 @@ bool same_bits(const FloatImage& a, const FloatImage& b) {
   return std::memcmp(a.pixels().data(), b.pixels().data(), a.pixels().size() * sizeof(RgbT)) == 0;
 }
 
-// The largest ulp distance over every channel of every pixel, and where.
+// The largest ulp distance over every channel of every pixel, and where; the largest absolute
+// difference.
 struct Agreement {
   int64_t ulps = 0;
   int x = 0, y = 0;
+  double max_abs = 0;
 };
 Agreement agreement(const FloatImage& a, const FloatImage& b) {
   Agreement worst;
@@ -80,9 +93,20 @@ Agreement agreement(const FloatImage& a, const FloatImage& b) {
       const RgbT& q = b.row(y)[x];
       for (int64_t d : {ulp_distance(p.r, q.r), ulp_distance(p.g, q.g), ulp_distance(p.b, q.b),
                         ulp_distance(p.t, q.t)})
-        if (d > worst.ulps) worst = {d, x, y};
+        if (d > worst.ulps) {
+          worst.ulps = d;
+          worst.x = x;
+          worst.y = y;
+        }
+      for (float d : {p.r - q.r, p.g - q.g, p.b - q.b, p.t - q.t})
+        worst.max_abs = std::max(worst.max_abs, double(std::abs(d)));
     }
   return worst;
+}
+
+// The header's bound in a build that contracts as the vector marcher does, else the portable one.
+bool within_bound(const Agreement& a) {
+  return kScalarContracted ? a.ulps <= kMarcherUlps : a.max_abs <= kPortableMaxAbs;
 }
 
 // The settings each scene is rendered with: the defaults, and every optional saving off
@@ -155,8 +179,9 @@ void check_marchers_agree(const std::string& scene, const Renderer& r, const Cam
     CHECK(vector.work.empty_leaps <= scalar.work.empty_leaps);
     CHECK((vector.work.empty_leaps > 0) == (scalar.work.empty_leaps > 0));
     const Agreement a = agreement(vector.image, scalar.image);
-    INFO("largest difference " << a.ulps << " ulps, at pixel (" << a.x << ", " << a.y << ")");
-    CHECK(a.ulps <= kMarcherUlps);
+    INFO("largest difference " << a.ulps << " ulps, at pixel (" << a.x << ", " << a.y
+                                << "); largest absolute " << a.max_abs);
+    CHECK(within_bound(a));
   }
 }
 
@@ -319,8 +344,9 @@ TEST_CASE("the marchers agree on nearest samples at exact halves of a voxel",
       const Render vector = render(r, scene.camera, params, MarcherChoice::Vector);
       CHECK(same_work_but_leaps(vector.work, scalar.work));
       const Agreement a = agreement(vector.image, scalar.image);
-      INFO("largest difference " << a.ulps << " ulps, at pixel (" << a.x << ", " << a.y << ")");
-      CHECK(a.ulps <= kMarcherUlps);
+      INFO("largest difference " << a.ulps << " ulps, at pixel (" << a.x << ", " << a.y
+                                << "); largest absolute " << a.max_abs);
+      CHECK(within_bound(a));
       // The samples sit on the rounding's edge: a thousandth of a voxel up the same voxels
       // are read (the same bits), a thousandth down others (another image).
       const Render up = render(r, HalfVoxels::camera_at(1e-3), params, MarcherChoice::Scalar);
@@ -363,7 +389,7 @@ TEST_CASE("the marchers agree on post-classified samples between two blocks of e
     REQUIRE(scalar.work.visible_segments == 64 * 16);
     const Render vector = render(r, camera, o.params, MarcherChoice::Vector);
     CHECK(same_work_but_leaps(vector.work, scalar.work));
-    CHECK(agreement(vector.image, scalar.image).ulps <= kMarcherUlps);
+    CHECK(within_bound(agreement(vector.image, scalar.image)));
   }
 }
 
