@@ -61,15 +61,16 @@ def test_streamed_bricks_render_the_resident_image(smooth_volume):
 
 
 def test_compact_gradients_change_colour_only(smooth_volume):
+    # The scalar marcher for float32 too, which compact gradients always take: the encodings
+    # are compared, not the marchers (their work units and float rounding differ).
     settings = dict(volume=smooth_volume, transfer_function=shells_tf(), brick_size=8,
-                    step=0.5, step_unit="mm", azimuth=20, elevation=30, size=(64, 48), threads=2)
+                    step=0.5, step_unit="mm", azimuth=20, elevation=30, size=(64, 48), threads=2,
+                    marcher="scalar")
     exact, a = sortlast.render(**settings)
-    # empty_leaps counts each marcher's own unit: compact gradients are marched by the scalar
-    # marcher, float32 ones by the AVX-512 marcher where the CPU has it.
-    a.pop("render_s"), a.pop("empty_leaps")
+    a.pop("render_s")
     for gradient in ("int16", "octahedral16"):
         image, b = sortlast.render(gradient=gradient, **settings)
-        b.pop("render_s"), b.pop("empty_leaps")
+        b.pop("render_s")
         assert a == b, gradient
         assert np.array_equal(image[..., 3], exact[..., 3]), gradient
         assert 0 < float(np.abs(image - exact).max()) < 0.1, gradient

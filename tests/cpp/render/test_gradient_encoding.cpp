@@ -19,13 +19,6 @@ using namespace sortlast;
 
 namespace {
 
-// Equal work but empty_leaps, each marcher's own unit: compact gradients are marched by the
-// scalar marcher, float32 ones by the AVX-512 marcher where the CPU has it.
-bool same_work_but_leaps(WorkCounters a, WorkCounters b) {
-  a.empty_leaps = b.empty_leaps = 0;
-  return a == b;
-}
-
 
 // Angle (radians) between two non-zero vectors, accurate for small angles.
 double angle_between(const float a[3], const float b[3]) {
@@ -116,12 +109,13 @@ struct GradientScene {
   Camera camera = make_camera(scene.camera, source->info(), 64, 64);
 
   Renderer renderer(GradientEncoding g, Interpolation i = Interpolation::Trilinear,
-                    BrickStorage storage = BrickStorage::Resident) const {
+                    BrickStorage storage = BrickStorage::Resident,
+                    MarcherChoice marcher = MarcherChoice::Auto) const {
     RendererOptions o;
     o.params.step_mm = 0.5 * source->info().min_spacing();
     o.params.interpolation = i;
     o.params.gradient = g;
-    o.params.marcher = MarcherChoice::Auto;
+    o.params.marcher = marcher;
     o.brick_size = 8;
     o.bricks = storage;
     return Renderer(*source, scene.transfer_function, o);
@@ -208,12 +202,16 @@ TEST_CASE("compact gradients: images within the bound of float32, same work and 
   const ShadingParams sh;
   const double oct_bound = (sh.diffuse + sh.specular * sh.power) * kOctahedralMaxAngle + 1e-6;
   for (Interpolation i : {Interpolation::Nearest, Interpolation::Trilinear}) {
-    const Frame exact = render(s.renderer(GradientEncoding::Float32, i), s.camera);
+    // Float32 by the scalar marcher too, which compact gradients always take: this compares the
+    // encodings, not the marchers (whose images differ by float rounding: test_marchers.cpp).
+    const Frame exact = render(
+        s.renderer(GradientEncoding::Float32, i, BrickStorage::Resident, MarcherChoice::Scalar),
+        s.camera);
     REQUIRE(exact.work.lit_segments > 1000);
     for (GradientEncoding g : {GradientEncoding::Int16, GradientEncoding::Octahedral16}) {
       INFO(to_string(i) << ", " << to_string(g));
       const Frame f = render(s.renderer(g, i), s.camera);
-      CHECK(same_work_but_leaps(f.work, exact.work));
+      CHECK(f.work == exact.work);
       CHECK(same_transmittance(f.image, exact.image));
       const double err = colour_error(f.image, exact.image);
       const int err8 = max_abs_difference(quantize_rgb(f.image), quantize_rgb(exact.image));
@@ -273,6 +271,7 @@ TEST_CASE("compact gradients on a linear field: both interpolations within the d
       RendererOptions o = test::renderer_options(0.5, 8, false);
       o.params.interpolation = i;
       o.params.gradient = g;
+      o.params.marcher = MarcherChoice::Scalar;  // the encodings compared, not the marchers
       return render(Renderer(*volume, test::shells_tf(), o), camera);
     };
     const Frame exact = frame(GradientEncoding::Float32);
@@ -281,7 +280,7 @@ TEST_CASE("compact gradients on a linear field: both interpolations within the d
                             std::pair{GradientEncoding::Octahedral16, kOctahedralMaxAngle}}) {
       INFO(to_string(i) << ", " << to_string(g));
       const Frame f = frame(g);
-      CHECK(same_work_but_leaps(f.work, exact.work));
+      CHECK(f.work == exact.work);
       CHECK(same_transmittance(f.image, exact.image));
       CHECK(colour_error(f.image, exact.image) <= gain * angle + 1e-6);
     }
