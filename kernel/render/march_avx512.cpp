@@ -24,8 +24,8 @@
 //  - pre-integrated: the 2D table's non-zero cells (bits or value reach) test the chunk's
 //    segments, then a bilinear lookup of each candidate;
 //  - post-classified: the 1D table by the front sample alone, tested for all lanes by blocks of
-//    entries with any opacity (post_blocks: in registers), then a linear lookup of each
-//    candidate.
+//    entries with any opacity (PostClassificationTable::visible_blocks, in registers), then a
+//    linear lookup of each candidate.
 // Empty-space skipping reads the brick's empty distances whatever the kind (for post, the
 // renderer built them with the post table's transparency).
 //
@@ -84,7 +84,7 @@ struct VectorBrick {
   bool by_reach;        // table cells tested by value interval (reach), else by cell_bits
   __m512i reach[4];     // Classifier::cell_reach, 64 bytes each
   // Post-classification: bit j (of 512) is clear when a front sample at entries i with
-  // i >> post_shift == j is exactly transparent (post_blocks).
+  // i >> post_shift == j is exactly transparent (PostClassificationTable::visible_blocks).
   __m512i post_any;
   __m128i post_shift;
   const Rgba* rgba;
@@ -292,9 +292,9 @@ template <Interpolation I>
 // The located lanes' values and the classification's test of segments k .. k + 14 (segment j
 // runs from lane j to lane j + 1): the mask of segments that may be visible (a superset;
 // table_lookup's opacity decides). Pre-integrated: the table's non-zero cells. Post-classified:
-// the front sample's block of entries (post_blocks), a byte permute in registers: lerping its
-// two entries' opacities for every lane took two gathers per chunk (measured: 423 against 364
-// CPU ms per head CT frame, kernel/render/README.md).
+// the front sample's block of entries (PostClassificationTable::visible_blocks), a byte
+// permute in registers: lerping its two entries' opacities for every lane took two gathers per
+// chunk (measured: 423 against 364 CPU ms per head CT frame, kernel/render/README.md).
 template <Interpolation I, Classification K>
 [[gnu::always_inline]] inline uint32_t sample_lanes(const VectorBrick& b, const LaneCells& c,
                                                     ChunkLanes& lanes) {
@@ -594,22 +594,6 @@ template <Interpolation I, Classification K, bool Shade, Termination Term>
   }
 }
 
-// Post-classification's blocks of entries: bit j of the 512 set unless every entry a front
-// sample in block j reads (i and i + 1 for i >> shift == j) has zero opacity, with the
-// smallest shift that makes n - 1 entries (i <= n - 2) fit in 512 blocks (3 for the default
-// 4096). A lerp of two zero opacities is exactly zero, so a clear bit is a transparent segment.
-void post_blocks(const Classifier& cls, __m512i& any, __m128i& shift_count) {
-  const int n = cls.n;
-  int shift = 0;
-  while (((n - 2) >> shift) >= 512) ++shift;
-  alignas(64) uint64_t bits[8] = {};
-  for (int j = 0; j <= (n - 2) >> shift; ++j)
-    if (!cls.post->entries_transparent(j << shift, std::min((j + 1) << shift, n - 1)))
-      bits[j >> 6] |= 1ull << (j & 63);
-  any = _mm512_load_si512(bits);
-  shift_count = _mm_cvtsi32_si128(shift);
-}
-
 VectorBrick vector_brick(const Marcher& m) {
   const BrickView& v = m.view;
   VectorBrick b;
@@ -624,7 +608,10 @@ VectorBrick vector_brick(const Marcher& m) {
   b.rgba = m.cls.rgba;
   b.post_any = _mm512_setzero_si512();
   b.post_shift = _mm_setzero_si128();
-  if (m.cls.post) post_blocks(m.cls, b.post_any, b.post_shift);
+  if (m.cls.post) {
+    b.post_any = _mm512_loadu_si512(m.cls.post->visible_blocks().data());
+    b.post_shift = _mm_cvtsi32_si128(m.cls.post->block_shift());
+  }
   b.sx = v.sx;
   b.sy = v.sy;
   b.sz = v.sz;

@@ -560,6 +560,14 @@ PostClassificationTable::PostClassificationTable(const TransferFunction& tf, dou
     nonzero_prefix_[size_t(k) + 1] =
         nonzero_prefix_[size_t(k)] + (rgba_[size_t(k)].a > 0.0f ? 1 : 0);
   }
+  build_visible_blocks();
+}
+
+void PostClassificationTable::build_visible_blocks() {
+  while (((n_ - 2) >> block_shift_) >= 512) ++block_shift_;
+  for (int j = 0; j <= (n_ - 2) >> block_shift_; ++j)
+    if (!entries_transparent(j << block_shift_, std::min((j + 1) << block_shift_, n_ - 1)))
+      visible_blocks_[size_t(j) >> 6] |= uint64_t(1) << (j & 63);
 }
 
 Rgba PostClassificationTable::lookup(float u) const {

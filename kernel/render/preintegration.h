@@ -14,6 +14,7 @@
 #pragma once
 
 #include <cstdint>
+#include <array>
 #include <vector>
 
 #include "kernel/render/transfer_function.h"
@@ -80,15 +81,26 @@ class PostClassificationTable {
   Rgba lookup(float u) const;
   bool transparent(float u_lo, float u_hi) const;  // as PreintegrationTable::transparent
   // True if entries lo .. hi (0 <= lo <= hi < N) all have zero opacity (O(1)): then a lookup
-  // between two of them is exactly transparent. The AVX-512 marcher's test of ranges of them.
+  // between two of them is exactly transparent.
   bool entries_transparent(int lo, int hi) const {
     return nonzero_prefix_[size_t(hi) + 1] == nonzero_prefix_[size_t(lo)];
   }
+  // The entries in at most 512 blocks, for the AVX-512 marcher's test of a chunk's front samples
+  // in registers: bit j (word j / 64, bit j % 64) of visible_blocks() is set unless every entry
+  // a front sample in block j reads (i and i + 1 for i >> block_shift() == j, i <= N - 2) has
+  // zero opacity; block_shift() is the smallest that fits N - 1 entries in 512 blocks (3 for the
+  // default 4096). A lerp of two zero opacities is exactly zero, so a clear bit is a transparent
+  // segment. Built with the table, once.
+  const std::array<uint64_t, 8>& visible_blocks() const { return visible_blocks_; }
+  int block_shift() const { return block_shift_; }
 
  private:
+  void build_visible_blocks();
   int n_;
   std::vector<Rgba> rgba_;
   std::vector<int32_t> nonzero_prefix_;  // N+1 prefix counts of (alpha > 0)
+  int block_shift_ = 0;
+  std::array<uint64_t, 8> visible_blocks_{};
 };
 
 // Exact integral of one linear segment (double precision, knot-split adaptive quadrature):

@@ -361,9 +361,10 @@ TEST_CASE("the marchers agree on post-classified samples between two blocks of e
   // The post table's 4096 entries (PostClassificationTable's default) and a transfer function
   // transparent up to a knot between entries i - 1 and i: a front sample between them reads
   // entry i - 1's zero opacity and entry i's non-zero one, so it is visible. The AVX-512
-  // marcher tests a chunk's segments by blocks of eight entries (post_blocks); with i the first
-  // entry of a block, a block that did not count the entry after its last would drop these
-  // segments. A homogeneous slab at that value: all 64 rays' 16 segments visible.
+  // marcher tests a chunk's segments by blocks of eight entries
+  // (PostClassificationTable::visible_blocks); with i the first entry of a block, a block that
+  // did not count the entry after its last would drop these segments. A homogeneous slab at
+  // that value: all 64 rays' 16 segments visible.
   if (!vector_marcher_available()) {
     WARN(kSkipped);
     return;
