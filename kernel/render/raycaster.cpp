@@ -796,8 +796,8 @@ double cells_per_segment(const Marcher& m, const Rect& whole) {
   const glm::dvec3 u = (in_plane(rx) - p0) * scale, v = (in_plane(ry) - p0) * scale;
   const glm::dvec3 step = r0.direction * m.ctx.params.step_mm * scale;
   const double step_cells = glm::length(step);
-  const double pixel_cells = step_cells > 0 ? std::abs(glm::dot(glm::cross(u, v), step)) / step_cells
-                                            : 0.0;
+  const double pixel_cells =
+      step_cells > 0 ? std::abs(glm::dot(glm::cross(u, v), step)) / step_cells : 0.0;
   return step_cells * std::min(1.0, pixel_cells);
 }
 

@@ -33,10 +33,10 @@ struct WorkCounters {
   // segment with shading on, none without). A shaded segment only reads its gradient unless it
   // is lit too, so shading costs differ in kind, not only in number, between these two counts.
   uint64_t lit_segments = 0;
-  // The brick's cells its marched segments sweep (summed over bricks): a ray stands for the
-  // cross-section of the brick it samples (the brick's projected area in cells over the rays that
-  // met it), so a brick's segments sweep that area times their length in cells. This estimates
-  // the distinct cells its rays read, which is what the brick's data costs to bring into cache:
+  // The brick's cells its marched segments sweep (summed over bricks): each segment sweeps the
+  // step's length in cells times one pixel's cross-section at the brick's centre, at most one
+  // cell's (a ray reads the cells along its own line; raycaster.cpp, cells_per_segment). This
+  // estimates the distinct cells its rays read, what the brick's data costs to bring into cache:
   // a dense brick's rays sweep all of it, a sparse one's a few cells, so a fixed price per
   // marched brick misprices one or the other. Unlike segments it does not grow with the image's
   // pixels or with the step's inverse. cells_swept: by the classified segments; shaded_cells_swept:

@@ -352,7 +352,8 @@ TEST_CASE("a brick rendered in bands of rows equals the brick rendered whole", "
     TileImage banded = begin_brick(ctx, b, band_work);
     const Rect rect = banded.rect();
     uint64_t bands = 0;
-    for (int y = rect.y0 - 3; y < rect.y1; y += 7, ++bands)  // bands straddling the footprint's edge
+    // Bands that straddle the footprint's edge.
+    for (int y = rect.y0 - 3; y < rect.y1; y += 7, ++bands)
       render_brick_rows(ctx, b, nullptr, y, y + 7, banded, band_work);
     REQUIRE(whole.rect() == banded.rect());
     INFO(whole_work.to_string() << "\n" << band_work.to_string());
