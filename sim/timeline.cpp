@@ -107,7 +107,16 @@ void RecordingCommunicator::work(ProtocolWork kind, double amount) {
   const double start = now();
   inner_.work(kind, amount);
   if (now() == start) return;  // unpriced work (a poll) leaves no interval
-  record(kind == ProtocolWork::AppliedSpanPixels ? Phase::ApplySpans : work_phase_, start);
+  record(phase_of(kind), start);
+}
+
+void RecordingCommunicator::work_together(std::span<const WorkAmount> items) {
+  if (items.empty()) return;
+  const Phase phase = phase_of(items.front().kind);
+  for (const WorkAmount& w : items) SL_CHECK_EQ(int(phase_of(w.kind)), int(phase));
+  const double start = now();
+  inner_.work_together(items);
+  if (now() != start) record(phase, start);
 }
 
 std::optional<Message> RecordingCommunicator::try_receive(int tag) {

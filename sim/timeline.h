@@ -127,10 +127,15 @@ class RecordingCommunicator final : public Communicator {
   Message receive(int tag) override;
   void wait_sent() override;
   void work(ProtocolWork kind, double amount) override;
+  // One interval for all the items, which must all be recorded as one phase.
+  void work_together(std::span<const WorkAmount> items) override;
   void sleep(std::chrono::microseconds d) override { inner_.sleep(d); }
   void await(int tag, PollBackoff& backoff) override;
 
  private:
+  Phase phase_of(ProtocolWork kind) const {
+    return kind == ProtocolWork::AppliedSpanPixels ? Phase::ApplySpans : work_phase_;
+  }
   int node_of(int rank) const { return rank == inner_.size() - 1 ? kMasterNode : rank; }
   void record(Phase phase, double start, int peer = -1);
 
@@ -172,6 +177,7 @@ class MeasuredRecorder final : public Communicator {
   Message receive(int tag) override;
   void wait_sent() override;
   void work(ProtocolWork kind, double amount) override { inner_.work(kind, amount); }
+  void work_together(std::span<const WorkAmount> items) override { inner_.work_together(items); }
   void sleep(std::chrono::microseconds d) override { inner_.sleep(d); }
   void await(int tag, PollBackoff& backoff) override;
 

@@ -8,6 +8,10 @@ namespace sortlast {
 
 void Communicator::sleep(std::chrono::microseconds d) { std::this_thread::sleep_for(d); }
 
+void Communicator::work_together(std::span<const WorkAmount> items) {
+  for (const WorkAmount& w : items) work(w.kind, w.amount);
+}
+
 void Communicator::await(int /*tag*/, PollBackoff& backoff) {
   backoff.wait(*this);
   work(ProtocolWork::Polls, 1);

@@ -18,7 +18,8 @@
 //    receive(tag) waits for one. With posted receives, messages come in the order they arrive;
 //  - work(kind, amount) is told about the protocol's local work as it happens (bytes encoded,
 //    pixels composited, ...): the simulator charges its modelled CPU time there, at that moment;
-//    real transports ignore it, since they spend real time;
+//    real transports ignore it, since they spend real time. work_together(items) reports work
+//    of several kinds done back to back, with nothing sent or received in between;
 //  - sleep(d) is how a waiting protocol step idles between polls: the calling thread sleeps on
 //    a real transport, the calling actor for simulated time in the simulator.
 #pragma once
@@ -27,6 +28,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <optional>
+#include <span>
 #include <vector>
 
 namespace sortlast {
@@ -56,6 +58,12 @@ enum class ProtocolWork {
 };
 inline constexpr size_t kProtocolWorkKinds = size_t(ProtocolWork::Polls) + 1;
 
+// An amount of one kind of local work, for Communicator::work_together.
+struct WorkAmount {
+  ProtocolWork kind;
+  double amount;
+};
+
 struct Message {
   int source = -1;
   int tag = 0;
@@ -82,6 +90,10 @@ class Communicator {
   virtual Message receive(int tag) = 0;
   virtual void wait_sent() {}
   virtual void work(ProtocolWork /*kind*/, double /*amount*/) {}
+  // Work of several kinds done back to back (a fragment's decoding and its compositing), which
+  // a simulator charges as one stretch: one execution, not one per kind, ending at the same
+  // moment. By default, work() for each item in turn.
+  virtual void work_together(std::span<const WorkAmount> items);
   virtual void sleep(std::chrono::microseconds d);
   // Idles until a message with `tag` may have arrived: one backoff step and one Polls unit of
   // work on a transport that can only poll (its default), less where it can wait for the tag.

@@ -2,6 +2,7 @@
 
 #include <memory>
 #include <optional>
+#include <span>
 
 #include "kernel/cluster/fragment_codec.h"
 #include "kernel/util/error.h"
@@ -30,10 +31,15 @@ void send_encoded_fragment(Communicator& comm, int dest, const Rect& rect,
                            DirectSendCounters& counters) {
   const bool lzo = options.encoding == FragmentEncoding::Lzo;
   const size_t raw = raw_fragment_bytes(rect, options.pixels);
+  const WorkAmount encoding{lzo ? ProtocolWork::LzoCompressedBytes : ProtocolWork::EncodedBytes,
+                            double(raw)};
   // The 8-bit transport quantizes every pixel before packing it.
-  if (options.pixels == PixelFormat::Rgba8)
-    comm.work(ProtocolWork::QuantizedPixels, double(rect.area()));
-  comm.work(lzo ? ProtocolWork::LzoCompressedBytes : ProtocolWork::EncodedBytes, double(raw));
+  if (options.pixels == PixelFormat::Rgba8) {
+    const WorkAmount work[] = {{ProtocolWork::QuantizedPixels, double(rect.area())}, encoding};
+    comm.work_together(work);
+  } else {
+    comm.work(encoding.kind, encoding.amount);
+  }
   ++counters.fragments_sent;
   counters.fragment_pixels_sent += uint64_t(rect.area());
   counters.fragment_raw_bytes_sent += raw;
@@ -68,38 +74,45 @@ void send_fragments(Communicator& comm, const DirectSendPlan& plan, const TileIm
 
 namespace {
 
-// The decoding's work and counts of the received fragment `m`, whose header is `h`.
-void count_received_fragment(Communicator& comm, const Message& m, const FragmentHeader& h,
-                             DirectSendCounters& counters) {
+// The decoding's work of the received fragment `m`, whose header is `h`, into `work` (which
+// holds two), returning how many items it took; counts the fragment.
+size_t count_received_fragment(const Message& m, const FragmentHeader& h,
+                               DirectSendCounters& counters, WorkAmount* work) {
   SL_CHECK_EQ(h.sender, m.source);
   const bool lzo = h.encoding == FragmentEncoding::Lzo;
-  comm.work(lzo ? ProtocolWork::LzoDecompressedBytes : ProtocolWork::EncodedBytes,
-            double(raw_fragment_bytes(h.rect, h.format)));
+  size_t n = 0;
+  work[n++] = {lzo ? ProtocolWork::LzoDecompressedBytes : ProtocolWork::EncodedBytes,
+               double(raw_fragment_bytes(h.rect, h.format))};
   // ... and the receiver turns every 8-bit pixel back into floats.
   if (h.format == PixelFormat::Rgba8)
-    comm.work(ProtocolWork::QuantizedPixels, double(h.rect.area()));
+    work[n++] = {ProtocolWork::QuantizedPixels, double(h.rect.area())};
   ++counters.fragments_received;
   counters.fragment_bytes_received += m.payload.size();
+  return n;
 }
 
 }  // namespace
 
 Fragment receive_fragment(Communicator& comm, const Message& m, DirectSendCounters& counters) {
   Fragment f = decode_fragment(m.payload);
-  count_received_fragment(comm, m, read_fragment_header(m.payload), counters);
+  WorkAmount work[2];
+  const size_t n = count_received_fragment(m, read_fragment_header(m.payload), counters, work);
+  comm.work_together(std::span(work, n));
   return f;
 }
 
 namespace {
 
 // Receives `m` into `tile` (its pixels taken from the message, not copied) and charges the
-// compositing it allowed.
+// decoding and the compositing it allowed, one stretch of work.
 void take_fragment(Communicator& comm, TileCompositor& tile, Message m,
                    DirectSendCounters& counters) {
-  count_received_fragment(comm, m, read_fragment_header(m.payload), counters);
+  WorkAmount work[3];
+  size_t n = count_received_fragment(m, read_fragment_header(m.payload), counters, work);
   const int64_t composited = tile.add_encoded(std::move(m.payload));
   counters.pixels_composited += uint64_t(composited);
-  comm.work(ProtocolWork::CompositedPixels, double(composited));
+  work[n++] = {ProtocolWork::CompositedPixels, double(composited)};
+  comm.work_together(std::span(work, n));
 }
 
 }  // namespace

@@ -65,7 +65,10 @@ void FlowQueues::deliver(int frame, int to, double arrival, Message m) {
                           [](double t, const auto& queued) { return t < queued.first; });
   const bool earliest = at == queue.begin();
   queue.emplace(at, arrival, std::move(m));
-  if (in.signal && earliest) in.signal->notify_all();
+  if (in.waiting && earliest) {
+    in.waiting = false;  // one release per wait: a second would wake a later wait at once
+    in.signal->release();
+  }
 }
 
 }  // namespace sortlast::sim

@@ -52,8 +52,13 @@ class FlowQueues {
     // By arrival; a message arriving before one already queued is the exception (the
     // downlink serves a receiver's network messages in booking order), so a sender appends.
     std::deque<std::pair<double, Message>> messages;
-    simgrid::s4u::MutexPtr lock;
-    simgrid::s4u::ConditionVariablePtr signal;
+    // Released once by deliver() when the receiver waits (`waiting`) and the new message is
+    // the earliest. A semaphore rather than a condition variable: one SimGrid activity per
+    // wait instead of three (the wait and the mutex taken before it and again after), with
+    // tens of thousands of waits per frame at 1024 nodes; actors do not preempt each other,
+    // so the flag needs no lock.
+    simgrid::s4u::SemaphorePtr signal;
+    bool waiting = false;
   };
   // The inbox of (frame >= 0, rank of host_of_rank, tag of MessageTag); it stays where it is
   // for the queues' lifetime. A lookup costs O(1): every message takes a few (its delivery,

@@ -101,18 +101,20 @@ FlowQueues::Inbox& SimGridCommunicator::wait_queued(int tag) {
     return !in.messages.empty() && in.messages.front().first <= s4u::Engine::get_clock();
   };
   if (due()) return in;
-  // Made by the receiver, the only actor waiting on this inbox; making them may switch
-  // actors, so the inbox is looked at again under the lock.
-  if (!in.lock) in.lock = s4u::Mutex::create();
-  if (!in.signal) in.signal = s4u::ConditionVariable::create();
-  std::unique_lock lock(*in.lock);
+  // Made by the receiver, the only actor waiting on this inbox. Making it may switch actors,
+  // so the loop looks again; a release that finds no wait (a message delivered between a wait
+  // timing out and the receiver running) only makes a later wait look once more.
+  if (!in.signal) in.signal = s4u::Semaphore::create(0);
   while (!due()) {
-    if (in.messages.empty()) {
-      in.signal->wait(lock);
-    } else if (in.signal->wait_until(lock, in.messages.front().first) ==
-               std::cv_status::timeout) {
-      break;
-    }
+    in.waiting = true;
+    bool timed_out = false;
+    if (in.messages.empty())
+      in.signal->acquire();
+    else
+      timed_out = in.signal->acquire_timeout(in.messages.front().first -
+                                             s4u::Engine::get_clock());
+    in.waiting = false;
+    if (timed_out) break;
   }
   return in;
 }
@@ -241,6 +243,12 @@ void SimGridCommunicator::wait_sent() {
 
 void SimGridCommunicator::work(ProtocolWork kind, double amount) {
   execute_ops(price(cost_, kind) * amount);
+}
+
+void SimGridCommunicator::work_together(std::span<const WorkAmount> items) {
+  double ops = 0;
+  for (const WorkAmount& w : items) ops += price(cost_, w.kind) * w.amount;
+  execute_ops(ops);
 }
 
 s4u::Mailbox* SimGridCommunicator::mailbox(int rank, int tag) const {

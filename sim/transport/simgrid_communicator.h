@@ -61,6 +61,8 @@ class SimGridCommunicator final : public Communicator {
   Message receive(int tag) override;
   void wait_sent() override;
   void work(ProtocolWork kind, double amount) override;
+  // One execution of the items' summed price.
+  void work_together(std::span<const WorkAmount> items) override;
   void sleep(std::chrono::microseconds d) override;
   // Waits for the next posted receive of `tag` to complete (the simulator needs no polling).
   void await(int tag, PollBackoff& backoff) override;

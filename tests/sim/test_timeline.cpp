@@ -228,6 +228,53 @@ TEST_CASE("timeline: a fragment sent to a posted receive arrives while its owner
   CHECK_THAT(received, WithinAbs(compute_s, kClosedFormTolerance));
 }
 
+// Node 1 sends node 0 one fragment of S bytes and P pixels at t = 0; node 0's tile owner,
+// recorded as the simulator records it, decodes it (e ns per byte) and composites it (c ns per
+// pixel composited) back to back: one execution of e S + c P ns at the node's speed v, so it
+// takes the fragment at L + S / B and ends at L + S / B + (e S + c P) / v, one Composite
+// interval. (One execution per kind ends at the same moment, up to rounding, but leaves two
+// intervals.)
+TEST_CASE("timeline: a fragment's decoding and compositing are one stretch of work",
+          "[sim][timeline]") {
+  Cluster c;
+  const Rect full{0, 0, 40, 30};
+  const DirectSendPlan plan = plan_with(40, {0, 30, 30}, {{}, full});
+  const Link r = route(c.node(1), c.node(0));
+  const double bytes = double(raw_fragment_bytes(full));
+  CostModel priced;
+  priced.per_encoded_byte = 3.0;
+  priced.per_composited_pixel = 7.0;
+  FrameTimeline timeline;
+  DirectSendCounters received;
+  double done = -1;
+  s4u::Actor::create("owner", c.node(0), [&] {
+    SimGridCommunicator inner(0, 0, 3, priced);
+    RecordingCommunicator comm(inner, timeline, 0, ActorKind::Comm);
+    comm.set_phases(Phase::Composite, Phase::WaitFragments);
+    TileCompositor tile(plan, 0);
+    post_fragment_receives(comm, tile, {});
+    receive_fragments(comm, tile, received);
+    done = now();
+  });
+  s4u::Actor::create("sender", c.node(1), [&] {
+    SimGridCommunicator comm(0, 1, 3, c.free);
+    DirectSendCounters counters;
+    send_fragments(comm, plan, TileImage(full), {}, counters);
+    comm.wait_sent();
+  });
+  c.engine->run();
+  const double arrival = r.latency + bytes / r.bandwidth;
+  const double work_ns = 3.0 * bytes + 7.0 * double(received.pixels_composited);
+  CHECK(received.pixels_composited == uint64_t(full.area()));
+  CHECK_THAT(done, WithinAbs(arrival + work_ns / c.node(0)->get_speed(), kClosedFormTolerance));
+  std::vector<PhaseInterval> composite;
+  for (const PhaseInterval& iv : timeline.intervals)
+    if (iv.phase == Phase::Composite) composite.push_back(iv);
+  REQUIRE(composite.size() == 1);
+  CHECK_THAT(composite[0].start, WithinAbs(arrival, kClosedFormTolerance));
+  CHECK_THAT(composite[0].end, WithinAbs(done, kClosedFormTolerance));
+}
+
 // Spans from node 0 to node 1 behind it: node 0's shared buffer has six opaque runs, which
 // scan_and_send encodes into one message of b bytes (its counters say b), sent at t = 0 to node
 // 1, which waits for it: it arrives at L + b / B. The end of spans, a control message of
