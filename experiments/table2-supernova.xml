@@ -5,7 +5,7 @@
      either (simulated once). Our supernova is the 864^3 procedural stand-in (kernel/data/generators/README.md) with the
      15 % transparent isosurfaces of Figure 11, opacity per sample; which of its two transfer
      functions the paper's Table 2 used is not said (experiments/README.md, "Paper scenes").
-     About 4.3 GiB of bricks and 45 s to build them. -->
+     About 4.3 GiB of bricks and 35 s to build them on 2 cores. -->
 <experiment name="table2-supernova">
   <dataset generator="supernova" size="864" seed="1"/>
   <transfer_function preset="isosurfaces" centres="0.5 0.8 1.1 1.4" half_width="0.06"

@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstring>
 #include <exception>
+#include <functional>
 #include <mutex>
 #include <thread>
 #include <tuple>
@@ -212,6 +214,106 @@ struct BrickedVolume::Store {
   std::unique_ptr<Slot[]> slots;
 };
 
+namespace {
+
+// Runs fn(i, scratch) for i in [0, count) on `threads` threads (the caller's among them), each
+// with its own scratch buffer; the first exception stops the others after their current item
+// and is rethrown here.
+void run_parallel(int threads, int64_t count,
+                  const std::function<void(int64_t, std::vector<float>&)>& fn) {
+  std::atomic<int64_t> next{0};
+  std::mutex failure_mutex;
+  std::exception_ptr failure;
+  auto worker = [&] {
+    std::vector<float> scratch;  // bounded per thread: one item's region
+    try {
+      for (int64_t i; (i = next.fetch_add(1)) < count;) fn(i, scratch);
+    } catch (...) {
+      next = count;
+      const std::lock_guard<std::mutex> lock(failure_mutex);
+      if (!failure) failure = std::current_exception();
+    }
+  };
+  const int n = int(std::min<int64_t>(threads, count));
+  std::vector<std::thread> pool;
+  for (int i = 1; i < n; ++i) pool.emplace_back(worker);
+  worker();
+  for (std::thread& t : pool) t.join();
+  if (failure) std::rethrow_exception(failure);
+}
+
+// The normalised voxels of whole planes z0 .. z1-1 of a source, read once for every brick of
+// a layer that reads them: neighbouring bricks' reads overlap by their ghost and gradient
+// margins (a brick of 32 with ghost 2 reads 39 voxels per axis, 1.8 times its own), and a
+// procedural source computes every voxel it is asked for. Planes the next layer shares with
+// this one are kept, not read again, so each voxel is read once. The values are the source's
+// own read_normalised floats, so bricks built from the slab equal bricks built from the source.
+class PlaneSlab final : public VolumeSource {
+ public:
+  explicit PlaneSlab(const VolumeSource& source) : source_(source) {}
+
+  const VolumeInfo& info() const override { return source_.info(); }
+
+  // Holds planes [z0, z1) afterwards, reading the new ones on `threads` threads.
+  void hold(int64_t z0, int64_t z1, int threads) {
+    SL_CHECK(z0 >= z0_ && z1 >= z1_ && z0 < z1);
+    const int64_t plane = info().dims[0] * info().dims[1];
+    const int64_t keep = std::max<int64_t>(0, z1_ - z0);  // planes of the old range kept
+    if (keep > 0)
+      std::memmove(values_.data(), values_.data() + (z0 - z0_) * plane,
+                   size_t(keep * plane) * sizeof(float));
+    values_.resize(size_t((z1 - z0) * plane));
+    const int64_t first_new = z0 + keep;
+    run_parallel(threads, z1 - first_new, [&](int64_t k, std::vector<float>&) {
+      const int64_t z = first_new + k;
+      const Box3i box{{0, 0, z}, {info().dims[0], info().dims[1], z + 1}};
+      source_.read_normalised(box, values_.data() + (z - z0) * plane);
+    });
+    z0_ = z0;
+    z1_ = z1;
+  }
+
+  void read_normalised(const Box3i& region, float* out) const override {
+    SL_CHECK(region.lo[2] >= z0_ && region.hi[2] <= z1_);
+    const int64_t nx = info().dims[0], ny = info().dims[1], rx = region.extent(0);
+    for (int64_t z = region.lo[2]; z < region.hi[2]; ++z)
+      for (int64_t y = region.lo[1]; y < region.hi[1]; ++y) {
+        std::memcpy(out, values_.data() + ((z - z0_) * ny + y) * nx + region.lo[0],
+                    size_t(rx) * sizeof(float));
+        out += rx;
+      }
+  }
+
+ private:
+  const VolumeSource& source_;
+  std::vector<float> values_;  // planes z0_ .. z1_-1, x fastest
+  int64_t z0_ = 0, z1_ = 0;
+};
+
+Box3i gradient_region(const Box3i& stored, const Index3& dims);
+
+}  // namespace
+
+// Resident bricks layer by layer (bricks of one z coordinate): the planes the layer reads
+// once into a slab (about 115 MB for the 864^3 supernova with bricks of 32), then its bricks
+// from the slab.
+void BrickedVolume::build_by_layers(
+    const VolumeSource& source, int threads,
+    const std::function<void(const VolumeSource&, int64_t, std::vector<float>&)>& build) {
+  PlaneSlab slab(source);
+  const Index3& counts = layout_.counts();
+  const int64_t per_layer = counts[0] * counts[1];
+  for (int64_t layer = 0; layer < counts[2]; ++layer) {
+    const int64_t first = layer * per_layer;
+    // Every brick of the layer reads the same planes: those of its first brick.
+    const Box3i read = gradient_region(layout_.stored_box(first), info_.dims);
+    slab.hold(read.lo[2], read.hi[2], threads);
+    run_parallel(threads, per_layer, [&](int64_t k, std::vector<float>& scratch) {
+      build(slab, first + k, scratch);
+    });
+  }
+}
+
 BrickedVolume::BrickedVolume(const VolumeSource& source, const BrickLayout& layout,
                              const TransparencyTest& transparent, int threads,
                              BrickStorage storage, GradientEncoding gradient)
@@ -220,30 +322,18 @@ BrickedVolume::BrickedVolume(const VolumeSource& source, const BrickLayout& layo
   SL_CHECK(layout.dims() == info_.dims);
   SL_CHECK_GE(threads, 1);
   bricks_.resize(size_t(layout.brick_count()));
-  std::atomic<int64_t> next{0};
-  std::mutex failure_mutex;
-  std::exception_ptr failure;  // the first worker's error, rethrown here
-  auto worker = [&] {
-    std::vector<float> scratch;  // one brick's region: bounded per thread
-    try {
-      for (int64_t id; (id = next.fetch_add(1)) < layout_.brick_count();) {
-        Brick& b = bricks_[size_t(id)];
-        b.id = id;
-        build_metadata(source, transparent, b, scratch);
-      }
-    } catch (...) {
-      next = layout_.brick_count();  // the other workers stop after their current brick
-      const std::lock_guard<std::mutex> lock(failure_mutex);
-      if (!failure) failure = std::current_exception();
-    }
+  auto build = [&](const VolumeSource& from, int64_t id, std::vector<float>& scratch) {
+    Brick& b = bricks_[size_t(id)];
+    b.id = id;
+    build_metadata(from, transparent, b, scratch);
   };
-  const int n = int(std::min<int64_t>(threads, layout.brick_count()));
-  std::vector<std::thread> pool;
-  for (int i = 1; i < n; ++i) pool.emplace_back(worker);
-  worker();
-  for (std::thread& t : pool) t.join();
-  if (failure) std::rethrow_exception(failure);
-  if (storage_ == BrickStorage::Streamed) {
+  if (storage_ == BrickStorage::Resident) {
+    build_by_layers(source, threads, build);
+  } else {
+    // Streamed: one brick's region at a time, nothing volume-wide (the volume may not fit).
+    run_parallel(threads, layout_.brick_count(), [&](int64_t id, std::vector<float>& scratch) {
+      build(source, id, scratch);
+    });
     store_ = std::make_unique<Store>();
     store_->source = &source;
     store_->transparent = transparent;
@@ -443,57 +533,89 @@ namespace {
 // 3D array of (min, max) pairs, x fastest.
 void window_min_max(std::vector<float>& mn, std::vector<float>& mx, const Index3& dims, int axis,
                     int below, int above) {
-  const int64_t stride = axis == 0 ? 1 : (axis == 1 ? dims[0] : dims[0] * dims[1]);
-  const int64_t n = dims[axis];
-  std::vector<float> line_mn(static_cast<size_t>(n)), line_mx(static_cast<size_t>(n));
-  for (int64_t z = 0; z < (axis == 2 ? 1 : dims[2]); ++z)
-    for (int64_t y = 0; y < (axis == 1 ? 1 : dims[1]); ++y)
-      for (int64_t x = 0; x < (axis == 0 ? 1 : dims[0]); ++x) {
-        const int64_t start = (z * dims[1] + y) * dims[0] + x;
-        for (int64_t i = 0; i < n; ++i) {
-          float a = 1.0f, b = 0.0f;
-          for (int64_t j = std::max<int64_t>(0, i - below); j <= std::min(n - 1, i + above); ++j) {
-            a = std::min(a, mn[size_t(start + j * stride)]);
-            b = std::max(b, mx[size_t(start + j * stride)]);
-          }
-          line_mn[size_t(i)] = a;
-          line_mx[size_t(i)] = b;
+  const int64_t nx = dims[0], n = dims[axis];
+  if (axis == 0) {
+    std::vector<float> line_mn(static_cast<size_t>(n)), line_mx(static_cast<size_t>(n));
+    for (int64_t row = 0; row < dims[1] * dims[2]; ++row) {
+      float* rmn = mn.data() + row * nx;
+      float* rmx = mx.data() + row * nx;
+      for (int64_t i = 0; i < n; ++i) {
+        float a = 1.0f, b = 0.0f;
+        for (int64_t j = std::max<int64_t>(0, i - below); j <= std::min(n - 1, i + above); ++j) {
+          a = std::min(a, rmn[j]);
+          b = std::max(b, rmx[j]);
         }
-        for (int64_t i = 0; i < n; ++i) {
-          mn[size_t(start + i * stride)] = line_mn[size_t(i)];
-          mx[size_t(start + i * stride)] = line_mx[size_t(i)];
+        line_mn[size_t(i)] = a;
+        line_mx[size_t(i)] = b;
+      }
+      std::copy(line_mn.begin(), line_mn.end(), rmn);
+      std::copy(line_mx.begin(), line_mx.end(), rmx);
+    }
+    return;
+  }
+  // Along y or z, whole rows of x at once (contiguous, so the compiler vectorizes them), from a
+  // copy of the input: the same mins and maxes, accumulated in the same form.
+  const std::vector<float> src_mn = mn, src_mx = mx;
+  const int64_t stride = axis == 1 ? nx : nx * dims[1];
+  const int64_t others = axis == 1 ? dims[2] : dims[1];
+  const int64_t other_stride = axis == 1 ? nx * dims[1] : nx;
+  for (int64_t o = 0; o < others; ++o)
+    for (int64_t i = 0; i < n; ++i) {
+      float* a = mn.data() + o * other_stride + i * stride;
+      float* b = mx.data() + o * other_stride + i * stride;
+      std::fill(a, a + nx, 1.0f);
+      std::fill(b, b + nx, 0.0f);
+      for (int64_t j = std::max<int64_t>(0, i - below); j <= std::min(n - 1, i + above); ++j) {
+        const float* smn = src_mn.data() + o * other_stride + j * stride;
+        const float* smx = src_mx.data() + o * other_stride + j * stride;
+        for (int64_t x = 0; x < nx; ++x) {
+          a[x] = std::min(a[x], smn[x]);
+          b[x] = std::max(b[x], smx[x]);
         }
       }
-}
-
-// Exact chessboard distance transform by two raster passes over the 26-neighbourhood.
-void chessboard_distance(std::vector<uint8_t>& d, const Index3& dims) {
-  const int64_t nx = dims[0], ny = dims[1], nz = dims[2];
-  auto pass = [&](int dir) {
-    const int64_t z0 = dir > 0 ? 0 : nz - 1, y0 = dir > 0 ? 0 : ny - 1, x0 = dir > 0 ? 0 : nx - 1;
-    for (int64_t z = z0; z >= 0 && z < nz; z += dir)
-      for (int64_t y = y0; y >= 0 && y < ny; y += dir)
-        for (int64_t x = x0; x >= 0 && x < nx; x += dir) {
-          uint8_t& here = d[size_t((z * ny + y) * nx + x)];
-          if (here == 0) continue;
-          int best = here;
-          // Neighbours already visited in this pass: those before (x, y, z) in scan order.
-          for (int dz = -1; dz <= 0; ++dz)
-            for (int dy = -1; dy <= 1; ++dy)
-              for (int dx = -1; dx <= 1; ++dx) {
-                if (dz == 0 && (dy > 0 || (dy == 0 && dx >= 0))) continue;
-                const int64_t xx = x + dir * dx, yy = y + dir * dy, zz = z + dir * dz;
-                if (xx < 0 || yy < 0 || zz < 0 || xx >= nx || yy >= ny || zz >= nz) continue;
-                best = std::min(best, int(d[size_t((zz * ny + yy) * nx + xx)]) + 1);
-              }
-          here = uint8_t(best);
-        }
-  };
-  pass(+1);
-  pass(-1);
+    }
 }
 
 }  // namespace
+
+// The exact chessboard (L-infinity) distance of every cell to the nearest 0 cell, at most 255,
+// separably: along x by two sweeps, then along y and along z as the least over the line's
+// cells q of max(|i - q|, distance so far at q), whole rows of x at once. It equals the
+// two-pass raster transform over the 26-neighbourhood, which is exact for this metric, and
+// costs O(n) byte operations per cell in vector lanes instead of 26 scalar looks.
+void chessboard_distance(std::vector<uint8_t>& d, const Index3& dims) {
+  const int64_t nx = dims[0], ny = dims[1], nz = dims[2];
+  SL_CHECK_EQ(int64_t(d.size()), nx * ny * nz);
+  for (int64_t row = 0; row < ny * nz; ++row) {
+    uint8_t* r = d.data() + row * nx;
+    int run = 255;
+    for (int64_t x = 0; x < nx; ++x) r[x] = uint8_t(run = r[x] == 0 ? 0 : std::min(255, run + 1));
+    run = 255;
+    for (int64_t x = nx - 1; x >= 0; --x) {
+      run = r[x] == 0 ? 0 : std::min(255, run + 1);
+      r[x] = uint8_t(std::min<int>(r[x], run));
+    }
+  }
+  // out row i = min over q of max(|i - q|, in row q), rows `stride` apart from `base`.
+  std::vector<uint8_t> in;
+  auto along = [&](int64_t n, int64_t stride, int64_t others, int64_t other_stride) {
+    for (int64_t o = 0; o < others; ++o) {
+      uint8_t* base = d.data() + o * other_stride;
+      in.resize(size_t(n * nx));
+      for (int64_t q = 0; q < n; ++q) std::memcpy(&in[size_t(q * nx)], base + q * stride, size_t(nx));
+      for (int64_t i = 0; i < n; ++i) {
+        uint8_t* out = base + i * stride;
+        for (int64_t q = 0; q < n; ++q) {
+          const uint8_t gap = uint8_t(std::min<int64_t>(255, i > q ? i - q : q - i));
+          const uint8_t* from = &in[size_t(q * nx)];
+          for (int64_t x = 0; x < nx; ++x) out[x] = std::min(out[x], std::max(gap, from[x]));
+        }
+      }
+    }
+  };
+  along(ny, nx, nz, nx * ny);
+  along(nz, nx * ny, ny, nx);
+}
 
 void BrickedVolume::build_empty_distance(const TransparencyTest& transparent, Brick& b) const {
   const int64_t n = b.storage_voxels();

@@ -208,6 +208,10 @@ class BrickedVolume {
   // Geometry, value range and culled flag of b (b.id set); Resident also its data.
   void build_metadata(const VolumeSource& source, const TransparencyTest& transparent, Brick& b,
                       std::vector<float>& scratch) const;
+  // Every brick, resident, read layer by layer through a slab of planes (brick.cpp).
+  void build_by_layers(
+      const VolumeSource& source, int threads,
+      const std::function<void(const VolumeSource&, int64_t, std::vector<float>&)>& build);
   // b's data from `scratch`, the normalised voxels of the box `read` (its stored voxels and
   // the gradient's margin).
   void build_data(const TransparencyTest& transparent, Brick& b,
@@ -226,6 +230,11 @@ class BrickedVolume {
   std::unique_ptr<Budget> budget_;
   std::unique_ptr<Store> store_;  // Streamed only
 };
+
+// Replaces every cell of `d` (dims[0] x dims[1] x dims[2], x fastest) that is not 0 by its
+// chessboard (L-infinity) distance in cells to the nearest 0 cell, at most its own value's
+// cap of 255: the distances of empty-space skipping (BrickedVolume::build_empty_distance).
+void chessboard_distance(std::vector<uint8_t>& d, const Index3& dims);
 
 // Memory a render needs for the bricks of a volume: each brick stores a float scalar, the
 // gradient and an empty-distance byte per stored voxel (brick_bytes_per_voxel: 17 B with float32

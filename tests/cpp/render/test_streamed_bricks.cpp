@@ -43,8 +43,11 @@ bool same_bytes(const void* a, const void* b, size_t n) { return std::memcmp(a, 
 
 }  // namespace
 
-TEST_CASE("streamed bricks hold the resident bricks' metadata and data", "[render][bricks]") {
-  const StreamedScene s;
+namespace {
+
+// Resident bricks are read through a slab of whole planes, layer by layer (brick.cpp); streamed
+// ones straight from the source, one brick's region at a time: their bytes must agree.
+void check_streamed_bricks(const StreamedScene& s) {
   const Renderer resident = s.renderer(BrickStorage::Resident);
   const Renderer streamed = s.renderer(BrickStorage::Streamed);
   const BrickedVolume& r = resident.volume();
@@ -72,6 +75,18 @@ TEST_CASE("streamed bricks hold the resident bricks' metadata and data", "[rende
   CHECK(compared == r.stats().kept);
   CHECK(t.stats().held_bytes == 0);  // every reference dropped
   CHECK(t.stats().bytes == r.stats().bytes);
+}
+
+}  // namespace
+
+TEST_CASE("streamed bricks hold the resident bricks' metadata and data", "[render][bricks]") {
+  check_streamed_bricks(StreamedScene());
+}
+
+// 61 = 7 bricks of 8 and a last one of 5: the last layer's slab is shorter than the others.
+TEST_CASE("streamed and resident bricks agree on a volume that is no multiple of the brick",
+          "[render][bricks]") {
+  check_streamed_bricks(StreamedScene(61, 8));
 }
 
 namespace {
