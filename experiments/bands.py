@@ -32,6 +32,9 @@ from experiments.reportlib import csv_text, markdown_table, write_atomic
 
 REPO = Path(__file__).resolve().parent.parent
 NODES = 32  # the paper's 64 processors: 32 dual-processor nodes
+# The keys whose values change neither the dataset nor the renderer (the bricks and their
+# tables): the view and the cluster (sim/runner.cpp, scene_key).
+SAME_BRICKS = ("camera@", "cluster@")
 # The paper's cluster with every flow across one shared 1 Gb/s backbone (the "shared network"
 # reading of experiments/README.md, "Paper scenes").
 SHARED_PLATFORM = REPO / "platforms" / "paper-cluster-32-shared.xml"
@@ -143,7 +146,7 @@ def run_group(xml: Path, group: Group, out: Path, jobs: int, quick: bool) -> lis
     swept = group_experiment(xml, group, out / "experiments" / f"{xml.stem}-{group.slug}.xml")
     overrides = quick_overrides(ElementTree.parse(xml).getroot()) if quick else None
     return sortlast.run_experiment(swept, overrides, out=run_dir, jobs=jobs,
-                                   resume=(run_dir / "journal.jsonl").exists())
+                                   resume=(run_dir / "journal.jsonl").exists(), keep_scene=True)
 
 
 def cell_speedup(rows: list[dict], key: str, value: str, compression: str,
@@ -201,8 +204,15 @@ def dataset_bands(name: str, out: Path, jobs: int, quick: bool) -> tuple[list[Ba
     for compression, occlusion, _ in CELLS:
         per_cell[(compression, occlusion)] = [("default", cell_speedup(
             first_rows, first.key, default_value, compression, occlusion))]
-    for g in groups(root, voxel_mm):
-        rows = first_rows if g.key == first.key else run_group(xml, g, out, jobs, quick)
+    all_groups = groups(root, voxel_mm)
+    # Run first the groups that leave the bricks as they are, right after the default's group:
+    # each run keeps its scene for the next (keep_scene), so they build none.
+    rows_of = {first.slug: first_rows}
+    for g in sorted(all_groups, key=lambda g: not g.key.startswith(SAME_BRICKS)):
+        if g.slug not in rows_of:
+            rows_of[g.slug] = run_group(xml, g, out, jobs, quick)
+    for g in all_groups:
+        rows = rows_of[g.slug]
         for value, label in zip(g.values, g.labels):
             if g.key == first.key and value == default_value:
                 continue

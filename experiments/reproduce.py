@@ -559,6 +559,7 @@ def run_all(out: Path, jobs: int, quick: bool) -> dict[str, dict]:
             sortlast.run_experiment(REPO / "experiments" / e.file,
                                     quick_overrides(e) if quick else None, out=run_dir, jobs=jobs,
                                     resume=(run_dir / "journal.jsonl").exists(), progress=progress,
+                                    keep_scene=True,
                                     timeline=e.name.startswith("table2-"),
                                     images=[image_config(e, quick)] if e.images else False)
             print(f"    {e.name}: {time.monotonic() - t0:.0f} s", file=sys.stderr, flush=True)

@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cerrno>
 #include <chrono>
 #include <cstdio>
@@ -14,6 +15,7 @@
 #include <fstream>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <set>
@@ -371,6 +373,39 @@ void check_engine_args(const std::vector<std::string>& engine_args) {
                       (first.empty() ? "the engine could not start" : first));
 }
 
+// The scene kept by a run with RunSettings::keep_scene (one per process), under its key.
+struct KeptScene {
+  std::mutex mutex;
+  std::string key;
+  std::optional<PreparedScene> scene;
+};
+KeptScene& kept_scene() {
+  static KeptScene kept;
+  return kept;
+}
+
+// The kept scene if its key is `key` (taken out of the store), else nothing; a scene of
+// another key is dropped, so that the one about to be built does not coexist with it.
+std::optional<PreparedScene> take_kept_scene(const std::string& key) {
+  KeptScene& kept = kept_scene();
+  std::optional<PreparedScene> out;
+  {
+    const std::lock_guard lock(kept.mutex);
+    out.swap(kept.scene);
+    if (out && kept.key == key) return out;
+  }
+  return std::nullopt;  // `out`, another scene's, is freed here, outside the lock
+}
+
+void keep_scene(const std::string& key, PreparedScene scene) {  // replaces any kept one
+  KeptScene& kept = kept_scene();
+  std::optional<PreparedScene> old;
+  const std::lock_guard lock(kept.mutex);
+  old.swap(kept.scene);
+  kept.key = key;
+  kept.scene = std::move(scene);
+}
+
 class Run {
  public:
   Run(const Experiment& x, const RunSettings& s, const ProgressCallback& progress)
@@ -560,9 +595,10 @@ class Run {
 
   const PreparedScene& scene_for(const Task& t) {
     auto it = scenes_.find(t.key);
-    if (it == scenes_.end())
-      it = scenes_.emplace(t.key, prepare_scene(x_.configurations[t.index])).first;
-    return it->second;
+    if (it != scenes_.end()) return it->second;
+    std::optional<PreparedScene> kept = take_kept_scene(t.key);
+    return scenes_.emplace(t.key, kept ? std::move(*kept) : prepare_scene(x_.configurations[t.index]))
+        .first->second;
   }
 
   Child launch(const Task& t) {
@@ -593,6 +629,7 @@ class Run {
   }
 
   void record(const Task& t, const ResultRow& row) {
+    const bool last = ++tasks_done_ == tasks_.size();
     if (t.baseline) {
       baselines_[t.reference] = row.frame_time_s;
       if (journal_) journal_->add_baseline(t.reference, row.frame_time_s);
@@ -602,8 +639,15 @@ class Run {
       ++done_here_;
       report(t.index, rows_[t.index]);
     }
-    // A scene's bricks are released once its last simulation has finished.
-    if (--pending_per_scene_[t.key] == 0) scenes_.erase(t.key);
+    // A scene's bricks are released once its last simulation has finished; the run's last
+    // one is kept with keep_scene when a generator's (RunSettings::keep_scene).
+    if (--pending_per_scene_[t.key] != 0) return;
+    const auto it = scenes_.find(t.key);
+    if (it == scenes_.end()) return;
+    if (s_.keep_scene && last &&
+        x_.configurations[t.index].scene.dataset.kind == DatasetSpec::Kind::Generator)
+      keep_scene(t.key, std::move(it->second));
+    scenes_.erase(it);
   }
 
   void report(size_t index, const ResultRow& row) {
@@ -631,12 +675,26 @@ class Run {
   std::map<size_t, ResultRow> rows_;
   std::map<std::string, double> baselines_;
   size_t done_ = 0, done_here_ = 0;
+  size_t tasks_done_ = 0;  // of tasks_, baselines included
   Clock::time_point start_;
 };
 
 }  // namespace
 
+namespace {
+std::atomic<size_t> scenes_built{0};
+}  // namespace
+
+size_t scene_builds() { return scenes_built.load(); }
+
+bool scene_kept() {
+  KeptScene& kept = kept_scene();
+  const std::lock_guard lock(kept.mutex);
+  return kept.scene.has_value();
+}
+
 PreparedScene prepare_scene(const Configuration& c) {
+  ++scenes_built;
   PreparedScene s;
   s.source = open_dataset(c.scene.dataset, c.scene.renderer.bricks);
   RendererOptions options = c.scene.renderer;
@@ -661,6 +719,13 @@ std::string timeline_file(const RunSettings& settings, size_t index) {
 std::string trace_file(const RunSettings& settings, size_t index) {
   return (fs::path(settings.out_dir) / "traces" / ("config-" + std::to_string(index) + ".trace"))
       .string();
+}
+
+void release_kept_scene() {
+  std::optional<PreparedScene> old;
+  KeptScene& kept = kept_scene();
+  const std::lock_guard lock(kept.mutex);
+  old.swap(kept.scene);
 }
 
 std::vector<ResultRow> run_experiment(const Experiment& experiment, const RunSettings& settings,

@@ -41,7 +41,20 @@ struct RunSettings {
   // Only this slice of the sweep (sim/shard.h); out_dir then receives shard.json instead of
   // the results files. Unset = every configuration.
   std::optional<Shard> shard;
+  // Keep the bricks of the run's last scene, when its dataset is a generator's, for the next
+  // run in this process with the same scene (experiments/bands.py runs one experiment per
+  // uncertain parameter, most of them on the same bricks). One scene at most is kept: the next
+  // run that builds another drops it first, and release_kept_scene() drops it at once. A
+  // file's scene is never kept (the file could change between runs).
+  bool keep_scene = false;
 };
+
+// Drops the scene a run with RunSettings::keep_scene kept, if any.
+void release_kept_scene();
+// Scenes this process has built (prepare_scene calls), and whether one is kept now: what the
+// tests of keep_scene observe.
+size_t scene_builds();
+bool scene_kept();
 
 struct RunProgress {
   // Configurations finished (including resumed ones) / all (of the shard, with one).

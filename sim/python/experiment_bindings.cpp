@@ -53,8 +53,10 @@ py::dict progress_dict(const sim::RunProgress& p) {
 
 py::list run(const Experiment& experiment, const std::string& out_dir, int jobs, bool resume,
              bool images, const std::vector<size_t>& image_configs, bool timeline, bool force,
-             const std::vector<std::string>& engine_args, const py::object& progress) {
+             const std::vector<std::string>& engine_args, const py::object& progress,
+             bool keep_scene) {
   sim::RunSettings settings;
+  settings.keep_scene = keep_scene;
   settings.out_dir = out_dir;
   settings.engine_args = engine_args;
   settings.images = images;
@@ -174,9 +176,13 @@ raise UserError naming file:line and the field.)");
         py::arg("resume"), py::arg("images"), py::arg("image_configs"), py::arg("timeline"),
         py::arg("force"),
         py::arg("engine_args"),
-        py::arg("progress"),
+        py::arg("progress"), py::arg("keep_scene"),
         "The simulator's run_experiment; use sortlast.run_experiment. Returns the rows of "
         "results.json as a list of dicts.");
+  m.def("release_kept_scene", &sim::release_kept_scene,
+        "Frees the bricks that a run_experiment(..., keep_scene=True) kept, if any.");
+  m.def("_scene_builds", &sim::scene_builds, "Scenes this process has built (for tests).");
+  m.def("_scene_kept", &sim::scene_kept, "Whether a scene is kept now (for tests).");
   m.def("_image_stem", &in_out_dir<sim::image_stem>, py::arg("out_dir"), py::arg("index"),
         "Where a run with images writes configuration `index`'s final frame (+ .exr / .png).");
   m.def("_timeline_file", &in_out_dir<sim::timeline_file>, py::arg("out_dir"), py::arg("index"),

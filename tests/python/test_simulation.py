@@ -8,7 +8,7 @@ import subprocess
 
 import numpy as np
 import pytest
-from support import write_experiment
+from support import ROOT, write_experiment
 
 import sortlast
 from experiments import generated
@@ -179,3 +179,47 @@ def test_compositing_algorithm_and_factors_reach_the_rows(tmp_path):
     rows = sortlast.run_experiment(experiment, jobs=1)
     assert [r["algorithm"] for r in rows] == ["radix-k 3"] * len(rows)
     assert all(r["bytes_sent"] == r["bytes_received"] for r in rows)
+
+
+def test_kept_scene_serves_the_next_run_with_its_bricks_and_no_other(tmp_path):
+    """keep_scene: the next run with the same generator scene builds nothing and gives the
+    rows of a fresh build; a run with another transfer function builds its own (a wrong reuse
+    would give the first one's rows); release_kept_scene frees it."""
+    from sortlast import _sortlast
+
+    path = write_experiment(tmp_path, nodes="1 2")
+    other = {"transfer_function@centres": "0.3 0.6"}
+    sortlast.release_kept_scene()
+    fresh = simulated(sortlast.run_experiment(path))
+    fresh_other = simulated(sortlast.run_experiment(path, other))
+    assert fresh != fresh_other  # the two scenes give different rows
+    assert not _sortlast._scene_kept()  # without keep_scene nothing stays
+
+    built = _sortlast._scene_builds()
+    assert simulated(sortlast.run_experiment(path, keep_scene=True)) == fresh
+    assert _sortlast._scene_builds() == built + 1 and _sortlast._scene_kept()
+    assert simulated(sortlast.run_experiment(path, keep_scene=True)) == fresh
+    assert _sortlast._scene_builds() == built + 1  # the kept bricks, not built again
+    assert simulated(sortlast.run_experiment(path, other, keep_scene=True)) == fresh_other
+    assert _sortlast._scene_builds() == built + 2
+    sortlast.release_kept_scene()
+    assert not _sortlast._scene_kept()
+
+
+def test_a_file_datasets_scene_is_never_kept(tmp_path):
+    volume = tmp_path / "v.raw"
+    np.full((16, 16, 16), 100, dtype=np.uint8).tofile(volume)
+    path = tmp_path / "file.xml"
+    path.write_text(
+        f'<experiment name="file">\n'
+        f'  <dataset file="{volume}" format="raw" dims="16 16 16" type="uint8"/>\n'
+        f'  <transfer_function preset="isosurfaces" centres="0.5" half_width="0.1" opacity="0.2"/>\n'
+        f'  <image width="32" height="24"/>\n'
+        f'  <cluster platform="{ROOT / "platforms" / "paper-cluster-32.xml"}" '
+        f'nodes="1"/>\n'
+        f'</experiment>\n')
+    from sortlast import _sortlast
+
+    sortlast.release_kept_scene()
+    sortlast.run_experiment(path, keep_scene=True)
+    assert not _sortlast._scene_kept()

@@ -16,6 +16,7 @@ Rendering
 Simulation
     load_experiment(path, overrides) -> Experiment
     run_experiment(path_or_experiment, ...) -> rows (list of dicts), images on request
+    release_kept_scene(): frees the bricks a run_experiment(..., keep_scene=True) kept
     to_dataframe(rows) -> pandas.DataFrame
     compare(measured, results, on, quantity="frame_time_s", out=None) -> pandas.DataFrame:
         measured against simulated per key (also `sortlast compare`; see _compare.py)
@@ -40,6 +41,7 @@ from ._sortlast import (
     open_dataset,
     quantize,
     read_exr,
+    release_kept_scene,
     render,
     render_reference,
     write_exr,
@@ -65,6 +67,7 @@ __all__ = [
     "open_dataset",
     "quantize",
     "read_exr",
+    "release_kept_scene",
     "render",
     "render_reference",
     "run_experiment",

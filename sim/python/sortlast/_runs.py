@@ -27,6 +27,7 @@ def run_experiment(
     force: bool = False,
     progress: Optional[Callable[[dict], None]] = None,
     engine_args: Iterable[str] = (),
+    keep_scene: bool = False,
 ):
     """Simulates every configuration of an experiment, as ``sortlast run`` does.
 
@@ -50,6 +51,10 @@ def run_experiment(
         Ctrl-C is noticed between configurations: KeyboardInterrupt stops the run, and the
         journal in out keeps what finished for resume=True.
     engine_args: SimGrid options, e.g. ["--cfg=network/TCP-gamma:0"].
+    keep_scene: keep the bricks of the run's last scene, when its dataset is a generator's, for
+        the next run in this process with the same scene (which then skips building them).
+        One scene at most is kept; a run that needs other bricks drops it before building,
+        and release_kept_scene() drops it at once. A file's scene is never kept.
 
     Returns the rows of results.json (a list of dicts, one per configuration, in sweep order;
     times in simulated seconds, bytes in bytes; see experiments/README.md "Results"), or, with
@@ -75,18 +80,19 @@ def run_experiment(
     if out is None and images:
         with tempfile.TemporaryDirectory(prefix="sortlast-run-") as tmp:
             return _run(experiment, tmp, jobs, resume, (True, image_configs), timeline, force,
-                        progress, engine_args)
+                        progress, engine_args, keep_scene)
     out_dir = "" if out is None else os.fspath(out)
     return _run(experiment, out_dir, jobs, resume, (images, image_configs), timeline, force,
-                progress, engine_args)
+                progress, engine_args, keep_scene)
 
 
-def _run(experiment, out_dir, jobs, resume, images, timeline, force, progress, engine_args):
+def _run(experiment, out_dir, jobs, resume, images, timeline, force, progress, engine_args,
+         keep_scene):
     """images: (whether frames are written, the configurations whose are; [] = every one)."""
     wanted, only = images
     rows = _sortlast._run_experiment(
         experiment, out_dir, int(jobs), bool(resume), bool(wanted), list(only), bool(timeline),
-        bool(force), list(engine_args), progress,
+        bool(force), list(engine_args), progress, bool(keep_scene),
     )
     if not wanted:
         return rows
