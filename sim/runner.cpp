@@ -424,10 +424,11 @@ class Run {
     size_t next = 0;
     try {
       while (next < tasks_.size() || !running.empty()) {
-        while (next < tasks_.size() && int(running.size()) < s_.jobs) {
+        while (next < tasks_.size() && int(running.size()) < s_.jobs && ready(tasks_[next])) {
           running.push_back(launch(tasks_[next]));
           ++next;
         }
+        SL_CHECK(!running.empty());  // a task waits only for running ones
         collect_one(running);
       }
     } catch (const UserError& e) {
@@ -592,6 +593,12 @@ class Run {
                          std::find(s_.image_configs.begin(), s_.image_configs.end(), index) !=
                              s_.image_configs.end());
   }
+
+  // One scene's bricks at a time: a task of another scene starts once the scene before has
+  // finished and freed its bricks (tasks come scene by scene), so that two large volumes never
+  // coexist (the 864^3 supernova's bricks take 4.3 GiB). What it costs: the cores that a
+  // scene's last simulations leave idle, for a simulation's time, before the next build.
+  bool ready(const Task& t) const { return scenes_.empty() || scenes_.count(t.key) != 0; }
 
   const PreparedScene& scene_for(const Task& t) {
     auto it = scenes_.find(t.key);
