@@ -604,8 +604,8 @@ class Run {
     auto it = scenes_.find(t.key);
     if (it != scenes_.end()) return it->second;
     std::optional<PreparedScene> kept = take_kept_scene(t.key);
-    return scenes_.emplace(t.key, kept ? std::move(*kept) : prepare_scene(x_.configurations[t.index]))
-        .first->second;
+    PreparedScene scene = kept ? std::move(*kept) : prepare_scene(x_.configurations[t.index]);
+    return scenes_.emplace(t.key, std::move(scene)).first->second;
   }
 
   Child launch(const Task& t) {

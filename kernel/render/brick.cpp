@@ -602,7 +602,8 @@ void chessboard_distance(std::vector<uint8_t>& d, const Index3& dims) {
     for (int64_t o = 0; o < others; ++o) {
       uint8_t* base = d.data() + o * other_stride;
       in.resize(size_t(n * nx));
-      for (int64_t q = 0; q < n; ++q) std::memcpy(&in[size_t(q * nx)], base + q * stride, size_t(nx));
+      for (int64_t q = 0; q < n; ++q)
+        std::memcpy(&in[size_t(q * nx)], base + q * stride, size_t(nx));
       for (int64_t i = 0; i < n; ++i) {
         uint8_t* out = base + i * stride;
         for (int64_t q = 0; q < n; ++q) {

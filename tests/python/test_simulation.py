@@ -213,7 +213,8 @@ def test_a_file_datasets_scene_is_never_kept(tmp_path):
     path.write_text(
         f'<experiment name="file">\n'
         f'  <dataset file="{volume}" format="raw" dims="16 16 16" type="uint8"/>\n'
-        f'  <transfer_function preset="isosurfaces" centres="0.5" half_width="0.1" opacity="0.2"/>\n'
+        f'  <transfer_function preset="isosurfaces" centres="0.5" half_width="0.1" '
+        f'opacity="0.2"/>\n'
         f'  <image width="32" height="24"/>\n'
         f'  <cluster platform="{ROOT / "platforms" / "paper-cluster-32.xml"}" '
         f'nodes="1"/>\n'

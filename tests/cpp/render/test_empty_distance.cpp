@@ -26,7 +26,8 @@ std::vector<uint8_t> brute_force(const std::vector<uint8_t>& d, const Index3& n)
           for (int64_t b = 0; b < n[1]; ++b)
             for (int64_t a = 0; a < n[0]; ++a)
               if (d[at(a, b, c)] == 0)
-                best = std::min(best, std::max({std::abs(a - x), std::abs(b - y), std::abs(c - z)}));
+                best = std::min(best,
+                                std::max({std::abs(a - x), std::abs(b - y), std::abs(c - z)}));
         out[at(x, y, z)] = uint8_t(best);
       }
   return out;
