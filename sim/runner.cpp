@@ -101,6 +101,20 @@ std::string scene_key(const Configuration& c) {
   return key.str();
 }
 
+// What resident bricks are built from (BrickedVolume, through Renderer's tables): a scene of
+// an equal bricks key may render on another's bricks with its own render parameters.
+std::string bricks_key(const Configuration& c) {
+  KeyBuilder key;
+  const SceneSpec& s = c.scene;
+  const RenderParams& p = s.renderer.params;
+  add_dataset(key, s.dataset);
+  key.add(s.step, int(s.step_unit), s.renderer.brick_size, s.renderer.ghost,
+          int(s.renderer.bricks), int(p.classification), p.table_size, int(p.gradient),
+          s.transfer_function.per_sample() ? -1.0 : s.transfer_function.unit_length_mm());
+  for (const TfPoint& pt : s.transfer_function.points()) key.add(pt.value, pt.r, pt.g, pt.b, pt.a);
+  return key.str();
+}
+
 // The labels that baseline_of() makes equal: every other sweep value (a camera, an image size, a
 // platform) changes the one-processor frame, so it belongs to the reference's key.
 bool reference_ignores(const std::string& label) {
@@ -376,7 +390,7 @@ void check_engine_args(const std::vector<std::string>& engine_args) {
 // The scene kept by a run with RunSettings::keep_scene (one per process), under its key.
 struct KeptScene {
   std::mutex mutex;
-  std::string key;
+  std::string key, bricks;  // scene_key and bricks_key of its configuration
   std::optional<PreparedScene> scene;
 };
 KeptScene& kept_scene() {
@@ -384,25 +398,32 @@ KeptScene& kept_scene() {
   return kept;
 }
 
-// The kept scene if its key is `key` (taken out of the store), else nothing; a scene of
-// another key is dropped, so that the one about to be built does not coexist with it.
-std::optional<PreparedScene> take_kept_scene(const std::string& key) {
-  KeptScene& kept = kept_scene();
-  std::optional<PreparedScene> out;
-  {
-    const std::lock_guard lock(kept.mutex);
-    out.swap(kept.scene);
-    if (out && kept.key == key) return out;
-  }
-  return std::nullopt;  // `out`, another scene's, is freed here, outside the lock
-}
-
-void keep_scene(const std::string& key, PreparedScene scene) {  // replaces any kept one
+// The scene of configuration `c`: the kept one if it is c's scene, else one on the kept
+// scene's bricks if they are c's (resident: its own tables and render parameters), else built.
+// A kept scene of other bricks is dropped first, so that it never coexists with the new one.
+PreparedScene scene_from_kept(const Configuration& c, const std::string& key) {
   KeptScene& kept = kept_scene();
   std::optional<PreparedScene> old;
+  std::string old_bricks;
+  {
+    const std::lock_guard lock(kept.mutex);
+    old.swap(kept.scene);
+    old_bricks = kept.bricks;
+    if (old && kept.key == key) return std::move(*old);
+  }
+  if (old && old_bricks == bricks_key(c) && c.scene.renderer.bricks == BrickStorage::Resident)
+    return prepare_scene_on(c, std::move(*old));
+  old.reset();
+  return prepare_scene(c);
+}
+
+void keep_scene(const Configuration& c, const std::string& key, PreparedScene scene) {
+  KeptScene& kept = kept_scene();
+  std::optional<PreparedScene> old;  // freed after the lock, replaced by `scene`
   const std::lock_guard lock(kept.mutex);
   old.swap(kept.scene);
   kept.key = key;
+  kept.bricks = bricks_key(c);
   kept.scene = std::move(scene);
 }
 
@@ -603,8 +624,8 @@ class Run {
   const PreparedScene& scene_for(const Task& t) {
     auto it = scenes_.find(t.key);
     if (it != scenes_.end()) return it->second;
-    std::optional<PreparedScene> kept = take_kept_scene(t.key);
-    PreparedScene scene = kept ? std::move(*kept) : prepare_scene(x_.configurations[t.index]);
+    const Configuration& c = x_.configurations[t.index];
+    PreparedScene scene = s_.keep_scene ? scene_from_kept(c, t.key) : prepare_scene(c);
     return scenes_.emplace(t.key, std::move(scene)).first->second;
   }
 
@@ -636,7 +657,6 @@ class Run {
   }
 
   void record(const Task& t, const ResultRow& row) {
-    const bool last = ++tasks_done_ == tasks_.size();
     if (t.baseline) {
       baselines_[t.reference] = row.frame_time_s;
       if (journal_) journal_->add_baseline(t.reference, row.frame_time_s);
@@ -646,14 +666,15 @@ class Run {
       ++done_here_;
       report(t.index, rows_[t.index]);
     }
-    // A scene's bricks are released once its last simulation has finished; the run's last
-    // one is kept with keep_scene when a generator's (RunSettings::keep_scene).
+    // A scene's bricks are released once its last simulation has finished, or kept with
+    // keep_scene when a generator's (RunSettings::keep_scene): for the run's next scene, which
+    // starts only now (ready), or the next run's.
     if (--pending_per_scene_[t.key] != 0) return;
     const auto it = scenes_.find(t.key);
     if (it == scenes_.end()) return;
-    if (s_.keep_scene && last &&
-        x_.configurations[t.index].scene.dataset.kind == DatasetSpec::Kind::Generator)
-      keep_scene(t.key, std::move(it->second));
+    const Configuration& c = x_.configurations[t.index];
+    if (s_.keep_scene && c.scene.dataset.kind == DatasetSpec::Kind::Generator)
+      keep_scene(c, t.key, std::move(it->second));
     scenes_.erase(it);
   }
 
@@ -682,7 +703,6 @@ class Run {
   std::map<size_t, ResultRow> rows_;
   std::map<std::string, double> baselines_;
   size_t done_ = 0, done_here_ = 0;
-  size_t tasks_done_ = 0;  // of tasks_, baselines included
   Clock::time_point start_;
 };
 
@@ -700,17 +720,35 @@ bool scene_kept() {
   return kept.scene.has_value();
 }
 
-PreparedScene prepare_scene(const Configuration& c) {
-  ++scenes_built;
-  PreparedScene s;
-  s.source = open_dataset(c.scene.dataset, c.scene.renderer.bricks);
+namespace {
+
+RendererOptions renderer_options(const Configuration& c, const VolumeSource& source) {
   RendererOptions options = c.scene.renderer;
-  options.params.step_mm = resolve_step_mm(c.scene, s.source->info());
+  options.params.step_mm = resolve_step_mm(c.scene, source.info());
   // The bricks are the same for any thread count, and the parent builds them while at most
   // its jobs run: every hardware thread shortens the wait for a scene's first simulation.
   options.build_threads =
       std::max({1, c.scene.threads, static_cast<int>(std::thread::hardware_concurrency())});
-  s.renderer = std::make_unique<Renderer>(*s.source, c.scene.transfer_function, options);
+  return options;
+}
+
+}  // namespace
+
+PreparedScene prepare_scene(const Configuration& c) {
+  ++scenes_built;
+  PreparedScene s;
+  s.source = open_dataset(c.scene.dataset, c.scene.renderer.bricks);
+  s.renderer = std::make_unique<Renderer>(*s.source, c.scene.transfer_function,
+                                          renderer_options(c, *s.source));
+  return s;
+}
+
+PreparedScene prepare_scene_on(const Configuration& c, PreparedScene bricks) {
+  PreparedScene s;
+  s.source = std::move(bricks.source);
+  s.renderer = std::make_unique<Renderer>(*s.source, c.scene.transfer_function,
+                                          renderer_options(c, *s.source),
+                                          bricks.renderer->shared_volume());
   return s;
 }
 

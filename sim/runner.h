@@ -41,18 +41,20 @@ struct RunSettings {
   // Only this slice of the sweep (sim/shard.h); out_dir then receives shard.json instead of
   // the results files. Unset = every configuration.
   std::optional<Shard> shard;
-  // Keep the bricks of the run's last scene, when its dataset is a generator's, for the next
-  // run in this process with the same scene (experiments/bands.py runs one experiment per
-  // uncertain parameter, most of them on the same bricks). One scene at most is kept: the next
-  // run that builds another drops it first, and release_kept_scene() drops it at once. A
-  // file's scene is never kept (the file could change between runs).
+  // Keep each finished scene, when its dataset is a generator's, for the run's next scene or the
+  // next run in this process: one of the same scene takes it, one of the same resident bricks
+  // (other render parameters: termination, threshold, shading) renders on its bricks, any
+  // other drops it before building (experiments/bands.py runs one experiment per uncertain
+  // parameter, most of them on the same bricks). One scene at most is kept;
+  // release_kept_scene() drops it at once. A file's scene is never kept (the file could change
+  // between runs).
   bool keep_scene = false;
 };
 
 // Drops the scene a run with RunSettings::keep_scene kept, if any.
 void release_kept_scene();
-// Scenes this process has built (prepare_scene calls), and whether one is kept now: what the
-// tests of keep_scene observe.
+// Scenes whose bricks this process has built (prepare_scene calls), and whether one is kept
+// now: what the tests of keep_scene observe.
 size_t scene_builds();
 bool scene_kept();
 
@@ -74,6 +76,10 @@ struct PreparedScene {
   std::unique_ptr<Renderer> renderer;
 };
 PreparedScene prepare_scene(const Configuration& config);
+// config's scene on the resident bricks of `bricks`, built for a configuration of the same
+// bricks (the dataset, transfer function, step, classification, table size, brick size and
+// gradient encoding: sim/runner.cpp, bricks_key) and other render parameters.
+PreparedScene prepare_scene_on(const Configuration& config, PreparedScene bricks);
 
 // The final frame of configuration `index` when settings.images is set.
 std::string image_stem(const RunSettings& settings, size_t index);  // + ".exr" / ".png"

@@ -13,6 +13,10 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
 }  // namespace
 
 Renderer::Renderer(const VolumeSource& source, TransferFunction tf, const RendererOptions& options)
+    : Renderer(source, std::move(tf), options, nullptr) {}
+
+Renderer::Renderer(const VolumeSource& source, TransferFunction tf, const RendererOptions& options,
+                   std::shared_ptr<const BrickedVolume> bricks)
     : options_(options), tf_(std::move(tf)) {
   const VolumeInfo& info = source.info();
   validate_render_params(options_.params, info, options_.ghost);
@@ -39,8 +43,19 @@ Renderer::Renderer(const VolumeSource& source, TransferFunction tf, const Render
   }
   table_build_s_ = seconds_since(t0);
   const BrickLayout layout(info.dims, options_.brick_size, options_.ghost);
+  if (bricks) {
+    // Streamed bricks keep their builder's transparency test, which points into its tables.
+    SL_CHECK(bricks->storage() == BrickStorage::Resident &&
+             options_.bricks == BrickStorage::Resident);
+    SL_CHECK(bricks->layout().dims() == layout.dims() &&
+             bricks->layout().brick_size() == layout.brick_size() &&
+             bricks->layout().ghost() == layout.ghost());
+    SL_CHECK(bricks->gradient_encoding() == options_.params.gradient);
+    volume_ = std::move(bricks);
+    return;
+  }
   const auto t1 = std::chrono::steady_clock::now();
-  volume_ = std::make_unique<BrickedVolume>(source, layout, transparent, options_.build_threads,
+  volume_ = std::make_shared<BrickedVolume>(source, layout, transparent, options_.build_threads,
                                             options_.bricks, options_.params.gradient);
   brick_build_s_ = seconds_since(t1);
 }

@@ -36,9 +36,16 @@ struct FrameTimings {
 class Renderer {
  public:
   Renderer(const VolumeSource& source, TransferFunction tf, const RendererOptions& options);
+  // The same, on the resident bricks of another renderer instead of building them: they must
+  // have been built from this source and transfer function at this step, classification and
+  // table size, brick size, ghost and gradient encoding (what the bricks depend on); the render
+  // parameters may differ in anything else (termination, threshold, shading, marcher).
+  Renderer(const VolumeSource& source, TransferFunction tf, const RendererOptions& options,
+           std::shared_ptr<const BrickedVolume> bricks);
 
   const RendererOptions& options() const { return options_; }
   const BrickedVolume& volume() const { return *volume_; }
+  std::shared_ptr<const BrickedVolume> shared_volume() const { return volume_; }
   const TransferFunction& transfer_function() const { return tf_; }
   const PreintegrationTable* table() const { return table_.get(); }
   const PostClassificationTable* post_table() const { return post_.get(); }
@@ -59,7 +66,7 @@ class Renderer {
   // The tables at the coarse step, when the level of detail is on.
   std::unique_ptr<PreintegrationTable> coarse_table_;
   std::unique_ptr<PostClassificationTable> coarse_post_;
-  std::unique_ptr<BrickedVolume> volume_;
+  std::shared_ptr<const BrickedVolume> volume_;  // shared by renderers on the same bricks
   double table_build_s_ = 0, brick_build_s_ = 0;
 };
 

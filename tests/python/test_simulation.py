@@ -206,24 +206,29 @@ def test_kept_scene_serves_the_next_run_with_its_bricks_and_no_other(tmp_path):
     assert not _sortlast._scene_kept()
 
 
-def test_a_file_datasets_scene_is_never_kept(tmp_path):
-    volume = tmp_path / "v.raw"
-    np.full((16, 16, 16), 100, dtype=np.uint8).tofile(volume)
-    path = tmp_path / "file.xml"
-    path.write_text(
-        f'<experiment name="file">\n'
-        f'  <dataset file="{volume}" format="raw" dims="16 16 16" type="uint8"/>\n'
-        f'  <transfer_function preset="isosurfaces" centres="0.5" half_width="0.1" '
-        f'opacity="0.2"/>\n'
-        f'  <image width="32" height="24"/>\n'
-        f'  <cluster platform="{ROOT / "platforms" / "paper-cluster-32.xml"}" '
-        f'nodes="1"/>\n'
-        f'</experiment>\n')
+def test_a_kept_scenes_bricks_serve_other_render_parameters(tmp_path):
+    """Termination and the opacity threshold do not change the bricks: a kept scene's serve
+    a run that changes them (and a sweep over them, scene after scene), with the rows of
+    bricks built for it, not those of the kept scene's parameters."""
     from sortlast import _sortlast
 
+    path = write_experiment(tmp_path, nodes="1 2")
+    opaque = {"transfer_function@opacity": "0.9", "transfer_function@unit_length": "sample"}
+    combined = {**opaque, "render@termination": "combined", "render@opacity_threshold": "0.9"}
     sortlast.release_kept_scene()
-    sortlast.run_experiment(path, keep_scene=True)
-    assert not _sortlast._scene_kept()
+    default = simulated(sortlast.run_experiment(path, opaque))
+    fresh = simulated(sortlast.run_experiment(path, combined))
+    assert fresh != default  # the parameters change the rows
+    swept = generated.with_sweep(path, [("render@opacity_threshold", ["0.5", "0.99"]),
+                                        ("cluster@nodes", ["1", "2"])], tmp_path / "swept.xml")
+    fresh_swept = simulated(sortlast.run_experiment(swept, opaque))
+    assert fresh_swept[:2] != fresh_swept[2:]
+    built = _sortlast._scene_builds()
+    assert simulated(sortlast.run_experiment(path, opaque, keep_scene=True)) == default
+    assert simulated(sortlast.run_experiment(path, combined, keep_scene=True)) == fresh
+    assert simulated(sortlast.run_experiment(swept, opaque, keep_scene=True)) == fresh_swept
+    assert _sortlast._scene_builds() == built + 1
+    sortlast.release_kept_scene()
 
 
 TWO_SCENES = """<?xml version="1.0"?>

@@ -51,10 +51,11 @@ def run_experiment(
         Ctrl-C is noticed between configurations: KeyboardInterrupt stops the run, and the
         journal in out keeps what finished for resume=True.
     engine_args: SimGrid options, e.g. ["--cfg=network/TCP-gamma:0"].
-    keep_scene: keep the bricks of the run's last scene, when its dataset is a generator's, for
-        the next run in this process with the same scene (which then skips building them).
-        One scene at most is kept; a run that needs other bricks drops it before building,
-        and release_kept_scene() drops it at once. A file's scene is never kept.
+    keep_scene: keep each finished scene, when its dataset is a generator's, for the run's
+        next scene or the next run in this process: the same scene takes it, one on the same
+        resident bricks with other render parameters (termination, threshold, shading)
+        renders on its bricks, any other drops it before building its own. One scene at most
+        is kept; release_kept_scene() drops it at once. A file's scene is never kept.
 
     Returns the rows of results.json (a list of dicts, one per configuration, in sweep order;
     times in simulated seconds, bytes in bytes; see experiments/README.md "Results"), or, with
