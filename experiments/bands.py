@@ -32,9 +32,9 @@ from experiments.reportlib import csv_text, markdown_table, write_atomic
 
 REPO = Path(__file__).resolve().parent.parent
 NODES = 32  # the paper's 64 processors: 32 dual-processor nodes
-# The keys whose values change neither the dataset nor the renderer (the bricks and their
-# tables): the view and the cluster (sim/runner.cpp, scene_key).
-SAME_BRICKS = ("camera@", "cluster@")
+# The keys whose values leave the bricks as they are (sim/runner.cpp, bricks_key): the view,
+# the cluster, and the render parameters that only the marching reads.
+SAME_BRICKS = ("camera@", "cluster@", "render@termination", "render@opacity_threshold")
 # The paper's cluster with every flow across one shared 1 Gb/s backbone (the "shared network"
 # reading of experiments/README.md, "Paper scenes").
 SHARED_PLATFORM = REPO / "platforms" / "paper-cluster-32-shared.xml"
@@ -206,7 +206,7 @@ def dataset_bands(name: str, out: Path, jobs: int, quick: bool) -> tuple[list[Ba
             first_rows, first.key, default_value, compression, occlusion))]
     all_groups = groups(root, voxel_mm)
     # Run first the groups that leave the bricks as they are, right after the default's group:
-    # each run keeps its scene for the next (keep_scene), so they build none.
+    # each run keeps its scene for the next (keep_scene), so they build no bricks.
     rows_of = {first.slug: first_rows}
     for g in sorted(all_groups, key=lambda g: not g.key.startswith(SAME_BRICKS)):
         if g.slug not in rows_of:
