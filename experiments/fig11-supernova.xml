@@ -3,9 +3,9 @@
      at 15 % opacity, with and without cross-node occlusion (LZO on), 1 to 32 dual-core nodes,
      1024x768, step 0.25 voxel, opacity per sample (experiments/README.md, "Paper scenes"). The 864^3 procedural stand-in (kernel/data/generators/README.md):
      about 4.3 GiB of bricks per transfer function (the two are built one after the other) and
-     35 s to build each on 2 cores. The paper gives no numbers here, only claims: 15 % opacity is about 30 %
-     faster than 8 % with occlusion, and the occlusion pixels exchanged grow irregularly with the
-     node count (Figure 12: occlusion_span_pixels). -->
+     35 s to build each on 2 cores. The paper gives no numbers here, only claims: 15 % opacity
+     is about 30 % faster than 8 % with occlusion, and the occlusion pixels exchanged grow
+     irregularly with the node count (Figure 12: occlusion_span_pixels). -->
 <experiment name="fig11-supernova">
   <dataset generator="supernova" size="864" seed="1"/>
   <transfer_functions>

@@ -231,6 +231,25 @@ def test_a_kept_scenes_bricks_serve_other_render_parameters(tmp_path):
     sortlast.release_kept_scene()
 
 
+def test_a_file_datasets_scene_is_never_kept(tmp_path):
+    volume = tmp_path / "v.raw"
+    np.full((16, 16, 16), 100, dtype=np.uint8).tofile(volume)
+    path = tmp_path / "file.xml"
+    path.write_text(
+        f'<experiment name="file">\n'
+        f'  <dataset file="{volume}" format="raw" dims="16 16 16" type="uint8"/>\n'
+        f'  <transfer_function preset="isosurfaces" centres="0.5" half_width="0.1" opacity="0.2"/>\n'
+        f'  <image width="32" height="24"/>\n'
+        f'  <cluster platform="{ROOT / "platforms" / "paper-cluster-32.xml"}" '
+        f'nodes="1"/>\n'
+        f'</experiment>\n')
+    from sortlast import _sortlast
+
+    sortlast.release_kept_scene()
+    sortlast.run_experiment(path, keep_scene=True)
+    assert not _sortlast._scene_kept()
+
+
 TWO_SCENES = """<?xml version="1.0"?>
 <experiment name="two-scenes">
   <dataset generator="supernova" size="32" seed="1"/>
