@@ -709,18 +709,8 @@ class Run {
 }  // namespace
 
 namespace {
+
 std::atomic<size_t> scenes_built{0};
-}  // namespace
-
-size_t scene_builds() { return scenes_built.load(); }
-
-bool scene_kept() {
-  KeptScene& kept = kept_scene();
-  const std::lock_guard lock(kept.mutex);
-  return kept.scene.has_value();
-}
-
-namespace {
 
 RendererOptions renderer_options(const Configuration& c, const VolumeSource& source) {
   RendererOptions options = c.scene.renderer;
@@ -733,6 +723,14 @@ RendererOptions renderer_options(const Configuration& c, const VolumeSource& sou
 }
 
 }  // namespace
+
+size_t scene_builds() { return scenes_built.load(); }
+
+bool scene_kept() {
+  KeptScene& kept = kept_scene();
+  const std::lock_guard lock(kept.mutex);
+  return kept.scene.has_value();
+}
 
 PreparedScene prepare_scene(const Configuration& c) {
   ++scenes_built;

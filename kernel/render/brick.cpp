@@ -244,10 +244,11 @@ void run_parallel(int threads, int64_t count,
 
 // The normalised voxels of whole planes z0 .. z1-1 of a source, read once for every brick of
 // a layer that reads them: neighbouring bricks' reads overlap by their ghost and gradient
-// margins (a brick of 32 with ghost 2 reads 39 voxels per axis, 1.8 times its own), and a
-// procedural source computes every voxel it is asked for. Planes the next layer shares with
-// this one are kept, not read again, so each voxel is read once. The values are the source's
-// own read_normalised floats, so bricks built from the slab equal bricks built from the source.
+// margins (a brick of 32 with the default ghost of 1 reads 37 voxels per axis, 1.55 times its
+// own voxels), and a procedural source computes every voxel it is asked for. Planes the next
+// layer shares with this one are kept, not read again, so each voxel is read once. The values
+// are the source's own read_normalised floats, so bricks built from the slab equal bricks built
+// from the source.
 class PlaneSlab final : public VolumeSource {
  public:
   explicit PlaneSlab(const VolumeSource& source) : source_(source) {}
@@ -295,11 +296,10 @@ Box3i gradient_region(const Box3i& stored, const Index3& dims);
 }  // namespace
 
 // Resident bricks layer by layer (bricks of one z coordinate): the planes the layer reads
-// once into a slab (about 115 MB for the 864^3 supernova with bricks of 32), then its bricks
+// once into a slab (about 110 MB for the 864^3 supernova with bricks of 32), then its bricks
 // from the slab.
-void BrickedVolume::build_by_layers(
-    const VolumeSource& source, int threads,
-    const std::function<void(const VolumeSource&, int64_t, std::vector<float>&)>& build) {
+void BrickedVolume::build_by_layers(const VolumeSource& source,
+                                    const TransparencyTest& transparent, int threads) {
   PlaneSlab slab(source);
   const Index3& counts = layout_.counts();
   const int64_t per_layer = counts[0] * counts[1];
@@ -309,7 +309,7 @@ void BrickedVolume::build_by_layers(
     const Box3i read = gradient_region(layout_.stored_box(first), info_.dims);
     slab.hold(read.lo[2], read.hi[2], threads);
     run_parallel(threads, per_layer, [&](int64_t k, std::vector<float>& scratch) {
-      build(slab, first + k, scratch);
+      build_metadata(slab, transparent, bricks_[size_t(first + k)], scratch);
     });
   }
 }
@@ -322,17 +322,13 @@ BrickedVolume::BrickedVolume(const VolumeSource& source, const BrickLayout& layo
   SL_CHECK(layout.dims() == info_.dims);
   SL_CHECK_GE(threads, 1);
   bricks_.resize(size_t(layout.brick_count()));
-  auto build = [&](const VolumeSource& from, int64_t id, std::vector<float>& scratch) {
-    Brick& b = bricks_[size_t(id)];
-    b.id = id;
-    build_metadata(from, transparent, b, scratch);
-  };
+  for (int64_t id = 0; id < layout.brick_count(); ++id) bricks_[size_t(id)].id = id;
   if (storage_ == BrickStorage::Resident) {
-    build_by_layers(source, threads, build);
+    build_by_layers(source, transparent, threads);
   } else {
     // Streamed: one brick's region at a time, nothing volume-wide (the volume may not fit).
     run_parallel(threads, layout_.brick_count(), [&](int64_t id, std::vector<float>& scratch) {
-      build(source, id, scratch);
+      build_metadata(source, transparent, bricks_[size_t(id)], scratch);
     });
     store_ = std::make_unique<Store>();
     store_->source = &source;

@@ -209,9 +209,8 @@ class BrickedVolume {
   void build_metadata(const VolumeSource& source, const TransparencyTest& transparent, Brick& b,
                       std::vector<float>& scratch) const;
   // Every brick, resident, read layer by layer through a slab of planes (brick.cpp).
-  void build_by_layers(
-      const VolumeSource& source, int threads,
-      const std::function<void(const VolumeSource&, int64_t, std::vector<float>&)>& build);
+  void build_by_layers(const VolumeSource& source, const TransparencyTest& transparent,
+                       int threads);
   // b's data from `scratch`, the normalised voxels of the box `read` (its stored voxels and
   // the gradient's margin).
   void build_data(const TransparencyTest& transparent, Brick& b,

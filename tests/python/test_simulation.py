@@ -250,37 +250,19 @@ def test_a_file_datasets_scene_is_never_kept(tmp_path):
     assert not _sortlast._scene_kept()
 
 
-TWO_SCENES = """<?xml version="1.0"?>
-<experiment name="two-scenes">
-  <dataset generator="supernova" size="32" seed="1"/>
-  <transfer_functions>
-    <transfer_function name="a" preset="isosurfaces" centres="0.5 0.8" half_width="0.06"
-                       opacity="0.15"/>
-    <transfer_function name="b" preset="isosurfaces" centres="0.3 0.6" half_width="0.06"
-                       opacity="0.15"/>
-  </transfer_functions>
-  <image width="32" height="24"/>
-  <render brick_size="8"/>
-  <cluster platform="{platform}" cores_per_node="2"/>
-  <sweep>
-    <param name="transfer_function" values="a b"/>
-    <param name="cluster@nodes" values="1 2 3 4"/>
-  </sweep>
-</experiment>
-"""
-
-
 def test_a_run_holds_one_scenes_bricks_at_a_time(tmp_path):
     """With two jobs, the second scene is built only once the first one's last simulation has
     finished: every configuration of the first is reported before the second exists."""
     from sortlast import _sortlast
 
-    path = tmp_path / "two.xml"
-    path.write_text(TWO_SCENES.format(platform=ROOT / "platforms" / "paper-cluster-32.xml"))
+    # Two opacities, two scenes: configurations 0-3 the first's, 4-7 the second's.
+    path = generated.with_sweep(write_experiment(tmp_path),
+                                [("transfer_function@opacity", ["0.15", "0.3"]),
+                                 ("cluster@nodes", ["1", "2", "3", "4"])], tmp_path / "two.xml")
     sortlast.release_kept_scene()
     start = _sortlast._scene_builds()
     seen = []
     sortlast.run_experiment(path, jobs=2, progress=lambda p: seen.append(
-        (p["row"]["transfer_function"], _sortlast._scene_builds() - start)))
-    assert [tf for tf, _ in seen] == ["a"] * 4 + ["b"] * 4
+        (p["index"] < 4, _sortlast._scene_builds() - start)))
+    assert [first for first, _ in seen] == [True] * 4 + [False] * 4
     assert [built for _, built in seen] == [1] * 4 + [2] * 4

@@ -80,6 +80,17 @@ DirectSendPlan plan_with(int width, const std::vector<int>& rows,
 
 double now() { return s4u::Engine::get_clock(); }
 
+// Node 1's actor: sends its fragments of `plan`, from a buffer over `rect`, at t = 0 and at no
+// local cost. `c` and `plan` must outlive the engine's run.
+void send_from_node1(const Cluster& c, const DirectSendPlan& plan, const Rect& rect) {
+  s4u::Actor::create("sender", c.node(1), [&c, &plan, rect] {
+    SimGridCommunicator comm(0, 1, 3, c.free);
+    DirectSendCounters counters;
+    send_fragments(comm, plan, TileImage(rect), {}, counters);
+    comm.wait_sent();
+  });
+}
+
 }  // namespace
 
 // Nodes 1, 2 and 3 send node 0 a fragment of S bytes each at t = 0; node 0 has posted a receive
@@ -218,12 +229,7 @@ TEST_CASE("timeline: a fragment sent to a posted receive arrives while its owner
     receive_fragments(comm, tile, counters);
     received = now();
   });
-  s4u::Actor::create("sender", c.node(1), [&] {
-    SimGridCommunicator comm(0, 1, 3, c.free);
-    DirectSendCounters counters;
-    send_fragments(comm, plan, TileImage(full), {}, counters);
-    comm.wait_sent();
-  });
+  send_from_node1(c, plan, full);
   c.engine->run();
   CHECK_THAT(received, WithinAbs(compute_s, kClosedFormTolerance));
 }
@@ -256,12 +262,7 @@ TEST_CASE("timeline: a fragment's decoding and compositing are one stretch of wo
     receive_fragments(comm, tile, received);
     done = now();
   });
-  s4u::Actor::create("sender", c.node(1), [&] {
-    SimGridCommunicator comm(0, 1, 3, c.free);
-    DirectSendCounters counters;
-    send_fragments(comm, plan, TileImage(full), {}, counters);
-    comm.wait_sent();
-  });
+  send_from_node1(c, plan, full);
   c.engine->run();
   const double arrival = r.latency + bytes / r.bandwidth;
   const double work_ns = 3.0 * bytes + 7.0 * double(received.pixels_composited);
