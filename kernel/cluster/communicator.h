@@ -24,6 +24,7 @@
 //    a real transport, the calling actor for simulated time in the simulator.
 #pragma once
 
+#include <array>
 #include <chrono>
 #include <cstddef>
 #include <cstdint>
@@ -62,6 +63,25 @@ inline constexpr size_t kProtocolWorkKinds = size_t(ProtocolWork::Polls) + 1;
 struct WorkAmount {
   ProtocolWork kind;
   double amount;
+};
+
+// Work amounts summed by kind, in the order the kinds first came (for work_together): the work
+// of several messages taken back to back, at most one item per kind however many they are.
+class WorkBatch {
+ public:
+  void add(WorkAmount w) {
+    for (size_t i = 0; i < n_; ++i)
+      if (items_[i].kind == w.kind) {
+        items_[i].amount += w.amount;
+        return;
+      }
+    items_[n_++] = w;  // n_ < kProtocolWorkKinds: each kind has one item
+  }
+  std::span<const WorkAmount> items() const { return {items_.data(), n_}; }
+
+ private:
+  std::array<WorkAmount, kProtocolWorkKinds> items_{};
+  size_t n_ = 0;
 };
 
 struct Message {

@@ -74,45 +74,59 @@ void send_fragments(Communicator& comm, const DirectSendPlan& plan, const TileIm
 
 namespace {
 
-// The decoding's work of the received fragment `m`, whose header is `h`, into `work` (which
-// holds two), returning how many items it took; counts the fragment.
-size_t count_received_fragment(const Message& m, const FragmentHeader& h,
-                               DirectSendCounters& counters, WorkAmount* work) {
+// The decoding's work of the received fragment `m`, whose header is `h`, into `work`; counts
+// the fragment.
+void count_received_fragment(const Message& m, const FragmentHeader& h,
+                             DirectSendCounters& counters, WorkBatch& work) {
   SL_CHECK_EQ(h.sender, m.source);
   const bool lzo = h.encoding == FragmentEncoding::Lzo;
-  size_t n = 0;
-  work[n++] = {lzo ? ProtocolWork::LzoDecompressedBytes : ProtocolWork::EncodedBytes,
-               double(raw_fragment_bytes(h.rect, h.format))};
+  work.add({lzo ? ProtocolWork::LzoDecompressedBytes : ProtocolWork::EncodedBytes,
+            double(raw_fragment_bytes(h.rect, h.format))});
   // ... and the receiver turns every 8-bit pixel back into floats.
   if (h.format == PixelFormat::Rgba8)
-    work[n++] = {ProtocolWork::QuantizedPixels, double(h.rect.area())};
+    work.add({ProtocolWork::QuantizedPixels, double(h.rect.area())});
   ++counters.fragments_received;
   counters.fragment_bytes_received += m.payload.size();
-  return n;
 }
 
 }  // namespace
 
 Fragment receive_fragment(Communicator& comm, const Message& m, DirectSendCounters& counters) {
   Fragment f = decode_fragment(m.payload);
-  WorkAmount work[2];
-  const size_t n = count_received_fragment(m, read_fragment_header(m.payload), counters, work);
-  comm.work_together(std::span(work, n));
+  WorkBatch work;
+  count_received_fragment(m, read_fragment_header(m.payload), counters, work);
+  comm.work_together(work.items());
   return f;
 }
 
 namespace {
 
-// Receives `m` into `tile` (its pixels taken from the message, not copied) and charges the
-// decoding and the compositing it allowed, one stretch of work.
-void take_fragment(Communicator& comm, TileCompositor& tile, Message m,
-                   DirectSendCounters& counters) {
-  WorkAmount work[3];
-  size_t n = count_received_fragment(m, read_fragment_header(m.payload), counters, work);
+// Receives `m` into `tile` (its pixels taken from the message, not copied), adding the
+// decoding and the compositing it allowed to `work`.
+void take_fragment(TileCompositor& tile, Message m, DirectSendCounters& counters,
+                   WorkBatch& work) {
+  count_received_fragment(m, read_fragment_header(m.payload), counters, work);
   const int64_t composited = tile.add_encoded(std::move(m.payload));
   counters.pixels_composited += uint64_t(composited);
-  work[n++] = {ProtocolWork::CompositedPixels, double(composited)};
-  comm.work_together(std::span(work, n));
+  work.add({ProtocolWork::CompositedPixels, double(composited)});
+}
+
+// Takes `first` and every fragment that has arrived by now into `tile`, and charges their
+// decoding and compositing as one stretch of work. A thread taking them one by one would work
+// through them back to back, finishing when one stretch of their summed price does, and would
+// look at the network again only then: so batching moves no moment of the frame, and costs a
+// simulator one execution per batch instead of one per fragment (at 1024 nodes a third of the
+// fragments find the next one waiting).
+void take_arrived_fragments(Communicator& comm, TileCompositor& tile, Message first,
+                            DirectSendCounters& counters) {
+  WorkBatch work;
+  take_fragment(tile, std::move(first), counters, work);
+  while (!tile.complete()) {
+    std::optional<Message> m = comm.try_receive(kFragmentTag);
+    if (!m) break;
+    take_fragment(tile, std::move(*m), counters, work);
+  }
+  comm.work_together(work.items());
 }
 
 }  // namespace
@@ -122,13 +136,14 @@ bool receive_available_fragments(Communicator& comm, TileCompositor& tile,
   while (!tile.complete()) {
     std::optional<Message> m = comm.try_receive(kFragmentTag);
     if (!m) break;
-    take_fragment(comm, tile, std::move(*m), counters);
+    take_arrived_fragments(comm, tile, std::move(*m), counters);
   }
   return tile.complete();
 }
 
 void receive_fragments(Communicator& comm, TileCompositor& tile, DirectSendCounters& counters) {
-  while (!tile.complete()) take_fragment(comm, tile, comm.receive(kFragmentTag), counters);
+  while (!tile.complete())
+    take_arrived_fragments(comm, tile, comm.receive(kFragmentTag), counters);
 }
 
 void send_tile(Communicator& comm, const TileCompositor& tile, const DirectSendOptions& options,

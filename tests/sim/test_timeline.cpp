@@ -276,6 +276,51 @@ TEST_CASE("timeline: a fragment's decoding and compositing are one stretch of wo
   CHECK_THAT(composite[0].end, WithinAbs(done, kClosedFormTolerance));
 }
 
+// Three fragments have arrived (at L + k S / B) when their owner first looks, at 1 s: it takes
+// them back to back, so their decoding and compositing are one stretch of their summed price,
+// from 1 s on, and the tile is complete where three stretches one after the other would end.
+TEST_CASE("timeline: fragments that have arrived are composited as one stretch of work",
+          "[sim][timeline]") {
+  Cluster c;
+  const Rect full{0, 0, 40, 30};
+  const DirectSendPlan plan = plan_with(40, {0, 30, 30, 30, 30}, {{}, full, full, full});
+  const double bytes = double(raw_fragment_bytes(full));
+  CostModel priced;
+  priced.per_encoded_byte = 3.0;
+  priced.per_composited_pixel = 7.0;
+  FrameTimeline timeline;
+  DirectSendCounters received;
+  double done = -1;
+  s4u::Actor::create("owner", c.node(0), [&] {
+    SimGridCommunicator inner(0, 0, 5, priced);
+    RecordingCommunicator comm(inner, timeline, 0, ActorKind::Comm);
+    comm.set_phases(Phase::Composite, Phase::WaitFragments);
+    TileCompositor tile(plan, 0);
+    post_fragment_receives(comm, tile, {});
+    s4u::this_actor::sleep_until(1.0);
+    receive_fragments(comm, tile, received);
+    done = now();
+  });
+  for (int i = 1; i <= 3; ++i)
+    s4u::Actor::create("sender-" + std::to_string(i), c.node(i), [&, i] {
+      SimGridCommunicator comm(0, i, 5, c.free);
+      DirectSendCounters counters;
+      send_fragments(comm, plan, TileImage(full), {}, counters);
+      comm.wait_sent();
+    });
+  c.engine->run();
+  REQUIRE(received.fragments_received == 3);
+  const double work_ns = 3.0 * 3 * bytes + 7.0 * double(received.pixels_composited);
+  CHECK(received.pixels_composited == 3 * uint64_t(full.area()));
+  CHECK_THAT(done, WithinAbs(1.0 + work_ns / c.node(0)->get_speed(), kClosedFormTolerance));
+  std::vector<PhaseInterval> composite;
+  for (const PhaseInterval& iv : timeline.intervals)
+    if (iv.phase == Phase::Composite) composite.push_back(iv);
+  REQUIRE(composite.size() == 1);
+  CHECK_THAT(composite[0].start, WithinAbs(1.0, kClosedFormTolerance));
+  CHECK_THAT(composite[0].end, WithinAbs(done, kClosedFormTolerance));
+}
+
 // Spans from node 0 to node 1 behind it: node 0's shared buffer has six opaque runs, which
 // scan_and_send encodes into one message of b bytes (its counters say b), sent at t = 0 to node
 // 1, which waits for it: it arrives at L + b / B. The end of spans, a control message of
