@@ -31,11 +31,13 @@ FidelityChoices fidelity_choices(Fidelity f) {
       // Not the span skip: what full charges for the polls it saves is a few per cent of
       // the frame (sim/README.md), more than balanced may miss, for little host time.
       c.aggregate_flows_from_nodes = kBalancedAggregateFrom;
+      c.merge_send_runs = true;
       break;
     case Fidelity::Fast:
       c.skip_unneeded_spans = true;
       c.bands_only_with_fronts = true;
       c.aggregate_flows_from_nodes = 2;
+      c.merge_send_runs = true;
       break;
   }
   return c;

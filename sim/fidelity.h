@@ -40,6 +40,12 @@ struct FidelityChoices {
   // messages by their latency and bytes (sim/transport/flow_queues.h) instead of one SimGrid
   // flow each; 0 = never.
   int aggregate_flows_from_nodes = 0;
+  // With the queues: a node's run of fragment sends is charged as one execution, each fragment
+  // booked when its own encoding would end (SimGridCommunicator::merge_send_runs), instead of
+  // one execution per fragment. Not exact: the run's fragments take their turns on the queues
+  // before the fragments other nodes send meanwhile, and leave early if the node's cores are
+  // shared (pipelined frames).
+  bool merge_send_runs = false;
 };
 
 FidelityChoices fidelity_choices(Fidelity f);

@@ -119,6 +119,7 @@ struct Simulation {
   bool exchange_spans = false;
   bool bands_need_fronts = false;  // band timing only on nodes with a node in front
   std::unique_ptr<FlowQueues> queues;
+  bool merge_send_runs = false;  // with queues: a node's fragment sends are one execution
 
   int frame_count() const { return int(cameras.size()); }
   Frame& frame(int f);
@@ -173,6 +174,7 @@ Frame& Simulation::frame(int f) {
     if (fr->dark_t >= 0) node.dark = PixelFlags(node.shared.rect());
     for (const Rect& r : node.footprints) SL_CHECK(node.shared.rect().intersect(r) == r);
     node.comm = std::make_unique<SimGridCommunicator>(f, i, n + 1, cost, queues.get());
+    node.comm->merge_send_runs(merge_send_runs);
     if (exchange_spans)
       node.spans = std::make_unique<SpanExchange>(fr->plan, i, config.occlusion.propagation,
                                                   fr->dark_t);
@@ -607,6 +609,7 @@ void apply_fidelity(Simulation& s, s4u::Host& master) {
   const LinkPrices loopback{loop_latency,
                             kProbeBytes / (lone_transfer_time(h, h, kProbeBytes) - loop_latency)};
   s.queues = std::make_unique<FlowQueues>(std::move(host_of_rank), network, loopback);
+  s.merge_send_runs = choices.merge_send_runs;
 }
 
 }  // namespace

@@ -119,6 +119,31 @@ void RecordingCommunicator::work_together(std::span<const WorkAmount> items) {
   if (now() != start) record(phase, start);
 }
 
+double RecordingCommunicator::send_after_work(std::span<const WorkAmount> work, int dest,
+                                              int tag, std::vector<std::byte> payload) {
+  if (run_start_ < 0) {
+    run_start_ = now();
+    run_phase_ = work.empty() ? work_phase_ : phase_of(work.front().kind);
+  }
+  for (const WorkAmount& w : work) SL_CHECK_EQ(int(phase_of(w.kind)), int(run_phase_));
+  const double handed = inner_.send_after_work(work, dest, tag, std::move(payload));
+  if (tag != kSpanTag) {
+    run_sends_.push_back(timeline_.sends.size());
+    timeline_.sends.push_back(MessageSent{node_, node_of(dest), tag,
+                                          handed < 0 ? now() : handed, 0});
+  }
+  return handed;
+}
+
+void RecordingCommunicator::finish_sends() {
+  inner_.finish_sends();
+  if (run_start_ < 0) return;
+  record(run_phase_, run_start_);
+  for (size_t i : run_sends_) timeline_.sends[i].position = timeline_.intervals.size();
+  run_sends_.clear();
+  run_start_ = -1;
+}
+
 std::optional<Message> RecordingCommunicator::try_receive(int tag) {
   std::optional<Message> m = inner_.try_receive(tag);
   if (m && awaiting_since_ >= 0 && tag == awaited_tag_) {
@@ -332,6 +357,16 @@ class PathWalker {
   std::optional<MessageSent> walk_comm(int node, size_t position) {
     const std::vector<size_t>& list = comm_[node];
     size_t k = size_t(std::lower_bound(list.begin(), list.end(), position) - list.begin());
+    // A message sent in a run of sends (RecordingCommunicator::send_after_work) left during
+    // the run's interval, which the path enters where the message left.
+    if (k > 0) {
+      const PhaseInterval& run = f_.intervals[list[k - 1]];
+      if (run.phase == Phase::EncodeFragments && run.end > t_ + kEps) {
+        SL_CHECK_LE(run.start, t_ + kEps);
+        add(run.phase, node, run.start);
+        --k;
+      }
+    }
     while (k-- > 0) {
       const PhaseInterval& iv = f_.intervals[list[k]];
       // The occlusion phase (scans, and spans applied while rendering): the direct send began

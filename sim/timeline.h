@@ -129,6 +129,11 @@ class RecordingCommunicator final : public Communicator {
   void work(ProtocolWork kind, double amount) override;
   // One interval for all the items, which must all be recorded as one phase.
   void work_together(std::span<const WorkAmount> items) override;
+  // A run of them is one interval, recorded by finish_sends; each message's MessageSent has
+  // the moment inner_ handed it to the network, inside that interval, and the position after it.
+  double send_after_work(std::span<const WorkAmount> work, int dest, int tag,
+                         std::vector<std::byte> payload) override;
+  void finish_sends() override;
   void sleep(std::chrono::microseconds d) override { inner_.sleep(d); }
   void await(int tag, PollBackoff& backoff) override;
 
@@ -146,6 +151,9 @@ class RecordingCommunicator final : public Communicator {
   Phase work_phase_ = Phase::EncodeFragments, wait_phase_ = Phase::WaitFragments;
   double awaiting_since_ = -1;  // an await() not yet ended by a message, or -1
   int awaited_tag_ = -1;        // its tag
+  double run_start_ = -1;       // a run of send_after_work: when it began, or -1
+  Phase run_phase_ = Phase::EncodeFragments;
+  std::vector<size_t> run_sends_;  // its messages' indices in timeline_.sends
 };
 
 // A Communicator that forwards to `inner` and records, on a real clock (seconds), where a
@@ -178,6 +186,11 @@ class MeasuredRecorder final : public Communicator {
   void wait_sent() override;
   void work(ProtocolWork kind, double amount) override { inner_.work(kind, amount); }
   void work_together(std::span<const WorkAmount> items) override { inner_.work_together(items); }
+  double send_after_work(std::span<const WorkAmount> work, int dest, int tag,
+                         std::vector<std::byte> payload) override {
+    return inner_.send_after_work(work, dest, tag, std::move(payload));
+  }
+  void finish_sends() override { inner_.finish_sends(); }
   void sleep(std::chrono::microseconds d) override { inner_.sleep(d); }
   void await(int tag, PollBackoff& backoff) override;
 

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <thread>
+#include <utility>
 
 namespace sortlast {
 
@@ -10,6 +11,13 @@ void Communicator::sleep(std::chrono::microseconds d) { std::this_thread::sleep_
 
 void Communicator::work_together(std::span<const WorkAmount> items) {
   for (const WorkAmount& w : items) work(w.kind, w.amount);
+}
+
+double Communicator::send_after_work(std::span<const WorkAmount> work, int dest, int tag,
+                                     std::vector<std::byte> payload) {
+  work_together(work);
+  send(dest, tag, std::move(payload));
+  return -1;
 }
 
 void Communicator::await(int /*tag*/, PollBackoff& backoff) {

@@ -20,6 +20,9 @@
 //    pixels composited, ...): the simulator charges its modelled CPU time there, at that moment;
 //    real transports ignore it, since they spend real time. work_together(items) reports work
 //    of several kinds done back to back, with nothing sent or received in between;
+//  - send_after_work(work, ...) is work_together(work) then send(...): a run of them, ended by
+//    finish_sends(), is a thread encoding messages and sending each as soon as it is encoded;
+//    nothing else may be called on the endpoint until the run ends;
 //  - sleep(d) is how a waiting protocol step idles between polls: the calling thread sleeps on
 //    a real transport, the calling actor for simulated time in the simulator.
 #pragma once
@@ -114,6 +117,15 @@ class Communicator {
   // a simulator charges as one stretch: one execution, not one per kind, ending at the same
   // moment. By default, work() for each item in turn.
   virtual void work_together(std::span<const WorkAmount> items);
+  // A message sent as soon as its own work (its encoding) is done: work_together(work), then
+  // send(). A simulator whose links are priced by queues may charge a run of these as one
+  // stretch, booking each message at the moment its work ends. Returns when the message went
+  // to the network, in the transport's simulated seconds, or -1 where that is the call's end
+  // (the default).
+  virtual double send_after_work(std::span<const WorkAmount> work, int dest, int tag,
+                                 std::vector<std::byte> payload);
+  // Ends a run of send_after_work: whatever work it has not charged yet is charged now.
+  virtual void finish_sends() {}
   virtual void sleep(std::chrono::microseconds d);
   // Idles until a message with `tag` may have arrived: one backoff step and one Polls unit of
   // work on a transport that can only poll (its default), less where it can wait for the tag.

@@ -34,17 +34,16 @@ void send_encoded_fragment(Communicator& comm, int dest, const Rect& rect,
   const WorkAmount encoding{lzo ? ProtocolWork::LzoCompressedBytes : ProtocolWork::EncodedBytes,
                             double(raw)};
   // The 8-bit transport quantizes every pixel before packing it.
-  if (options.pixels == PixelFormat::Rgba8) {
-    const WorkAmount work[] = {{ProtocolWork::QuantizedPixels, double(rect.area())}, encoding};
-    comm.work_together(work);
-  } else {
-    comm.work(encoding.kind, encoding.amount);
-  }
+  const WorkAmount quantizing{ProtocolWork::QuantizedPixels, double(rect.area())};
+  const WorkAmount both[] = {quantizing, encoding};
+  const std::span<const WorkAmount> work =
+      options.pixels == PixelFormat::Rgba8 ? std::span<const WorkAmount>(both)
+                                           : std::span<const WorkAmount>(&encoding, 1);
   ++counters.fragments_sent;
   counters.fragment_pixels_sent += uint64_t(rect.area());
   counters.fragment_raw_bytes_sent += raw;
   counters.fragment_bytes_sent += bytes.size();
-  comm.send(dest, kFragmentTag, std::move(bytes));
+  comm.send_after_work(work, dest, kFragmentTag, std::move(bytes));
 }
 
 }  // namespace
@@ -54,6 +53,7 @@ void send_fragment(Communicator& comm, int dest, const Fragment& fragment,
   send_encoded_fragment(comm, dest, fragment.image.rect(),
                         encode_fragment(fragment, options.encoding, options.pixels), options,
                         counters);
+  comm.finish_sends();
 }
 
 void send_fragments(Communicator& comm, const DirectSendPlan& plan, const TileImage& shared,
@@ -70,6 +70,7 @@ void send_fragments(Communicator& comm, const DirectSendPlan& plan, const TileIm
         comm, t.owner, t.rect,
         encode_fragment_of(shared, t.rect, node, rank, options.encoding, options.pixels),
         options, counters);
+  comm.finish_sends();
 }
 
 namespace {

@@ -13,21 +13,48 @@ void execute_ops(double ops) {
   if (ops > 0) s4u::this_actor::execute(ops);
 }
 
-void SimGridCommunicator::send(int dest, int tag, std::vector<std::byte> payload) {
+void SimGridCommunicator::send_queued(int dest, int tag, std::vector<std::byte> payload,
+                                      double when) {
   SL_CHECK(dest >= 0 && dest < size_);
   const uint64_t wire = message_bytes(payload.size());
   count_sent(payload.size());
+  // Spans are fire-and-forget and few bytes (flow_queues.h, carry_small): wait_sent does not
+  // wait for them, as for their SimGrid flows.
+  const bool span = tag == kSpanTag;
+  const double arrival = span ? queues_->carry_small(rank_, dest, double(wire), when)
+                              : queues_->carry(rank_, dest, double(wire), when);
+  if (!span) queued_arrival_ = std::max(queued_arrival_, arrival);
+  queues_->deliver(frame_, dest, arrival, Message{rank_, tag, std::move(payload)});
+}
+
+double SimGridCommunicator::send_after_work(std::span<const WorkAmount> work, int dest, int tag,
+                                            std::vector<std::byte> payload) {
+  if (!merge_sends_ || !queued(tag)) return Communicator::send_after_work(work, dest, tag,
+                                                                          std::move(payload));
+  double ops = 0;
+  for (const WorkAmount& w : work) ops += price(cost_, w.kind) * w.amount;
+  if (run_ops_ == 0) run_end_ = s4u::Engine::get_clock();
+  run_ops_ += ops;
+  if (ops > 0) run_end_ += ops / s4u::this_actor::get_host()->get_speed();
+  send_queued(dest, tag, std::move(payload), run_end_);
+  return run_end_;
+}
+
+void SimGridCommunicator::finish_sends() {
+  const double ops = run_ops_;
+  run_ops_ = 0;
+  execute_ops(ops);
+}
+
+void SimGridCommunicator::send(int dest, int tag, std::vector<std::byte> payload) {
+  SL_CHECK_EQ(run_ops_, 0.0);  // a run of send_after_work ends with finish_sends
   if (queued(tag)) {
-    const double now = s4u::Engine::get_clock();
-    // Spans are fire-and-forget and few bytes (flow_queues.h, carry_small): wait_sent does not
-    // wait for them, as for their SimGrid flows.
-    const bool span = tag == kSpanTag;
-    const double arrival = span ? queues_->carry_small(rank_, dest, double(wire), now)
-                                : queues_->carry(rank_, dest, double(wire), now);
-    if (!span) queued_arrival_ = std::max(queued_arrival_, arrival);
-    queues_->deliver(frame_, dest, arrival, Message{rank_, tag, std::move(payload)});
+    send_queued(dest, tag, std::move(payload), s4u::Engine::get_clock());
     return;
   }
+  SL_CHECK(dest >= 0 && dest < size_);
+  const uint64_t wire = message_bytes(payload.size());
+  count_sent(payload.size());
   auto* e = new Envelope{Message{rank_, tag, std::move(payload)}, next_sequence_[{dest, tag}]++};
   s4u::Mailbox* box = mailbox(dest, tag);
   if (tag == kSpanTag)
@@ -63,6 +90,7 @@ bool SimGridCommunicator::Posted::take_expected(int source, size_t bytes) {
 }
 
 void SimGridCommunicator::await(int tag, PollBackoff& backoff) {
+  SL_CHECK_EQ(run_ops_, 0.0);
   const auto posted = posted_.find(tag);
   if (posted != posted_.end() && queued(tag) && !posted->second.expected.empty()) {
     wait_queued(tag);
@@ -137,6 +165,7 @@ Message SimGridCommunicator::take_queued(int tag, FlowQueues::Inbox& in) {
 }
 
 std::optional<Message> SimGridCommunicator::try_receive(int tag) {
+  SL_CHECK_EQ(run_ops_, 0.0);
   if (queued(tag)) {
     FlowQueues::Inbox& in = queues_->inbox(frame_, rank_, tag);
     if (in.messages.empty() || in.messages.front().first > s4u::Engine::get_clock())
@@ -191,10 +220,12 @@ void SimGridCommunicator::hold_arrived(Posted& p, int tag, size_t i) {
 }
 
 void SimGridCommunicator::sleep(std::chrono::microseconds d) {
+  SL_CHECK_EQ(run_ops_, 0.0);
   s4u::this_actor::sleep_for(std::chrono::duration<double>(d).count());
 }
 
 Message SimGridCommunicator::receive(int tag) {
+  SL_CHECK_EQ(run_ops_, 0.0);
   if (queued(tag)) {
     if (tag != kSpanTag && posted_[tag].expected.empty())
       throw InternalError("SimGridCommunicator rank " + std::to_string(rank_) + ": receive(tag " +
@@ -236,16 +267,19 @@ Message SimGridCommunicator::take_posted(Posted& p, size_t i) {
 }
 
 void SimGridCommunicator::wait_sent() {
+  SL_CHECK_EQ(run_ops_, 0.0);
   if (queued_arrival_ > s4u::Engine::get_clock()) s4u::this_actor::sleep_until(queued_arrival_);
   s4u::Comm::wait_all(pending_);
   pending_.clear();
 }
 
 void SimGridCommunicator::work(ProtocolWork kind, double amount) {
+  SL_CHECK_EQ(run_ops_, 0.0);
   execute_ops(price(cost_, kind) * amount);
 }
 
 void SimGridCommunicator::work_together(std::span<const WorkAmount> items) {
+  SL_CHECK_EQ(run_ops_, 0.0);
   double ops = 0;
   for (const WorkAmount& w : items) ops += price(cost_, w.kind) * w.amount;
   execute_ops(ops);

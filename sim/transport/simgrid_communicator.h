@@ -53,6 +53,15 @@ class SimGridCommunicator final : public Communicator {
                       FlowQueues* queues = nullptr)
       : frame_(frame), rank_(rank), size_(size), cost_(cost), queues_(queues) {}
 
+  // With queues: a run of send_after_work is charged as one execution (at finish_sends), each
+  // message booked on the queues when its own work would end on a core of its own (the run's
+  // start plus the prices so far over the host's speed). That is the moment one execution per
+  // message gives when nothing else wants the host's cores, as after a node's rendering; when
+  // more actors than cores compute (pipelined frames) the messages leave early by the sharing.
+  // What it also changes: the run's messages take their turns on the queues when booked, before
+  // messages other nodes send meanwhile (flow_queues.h serves a link in booking order).
+  void merge_send_runs(bool on) { merge_sends_ = on; }
+
   int rank() const override { return rank_; }
   int size() const override { return size_; }
   void send(int dest, int tag, std::vector<std::byte> payload) override;
@@ -63,6 +72,9 @@ class SimGridCommunicator final : public Communicator {
   void work(ProtocolWork kind, double amount) override;
   // One execution of the items' summed price.
   void work_together(std::span<const WorkAmount> items) override;
+  double send_after_work(std::span<const WorkAmount> work, int dest, int tag,
+                         std::vector<std::byte> payload) override;
+  void finish_sends() override;
   void sleep(std::chrono::microseconds d) override;
   // Waits for the next posted receive of `tag` to complete (the simulator needs no polling).
   void await(int tag, PollBackoff& backoff) override;
@@ -110,6 +122,8 @@ class SimGridCommunicator final : public Communicator {
   void hold_arrived(Posted& standing, int tag, size_t i);
   std::optional<Message> next_in_order(int tag);  // the next in send order from any source
   bool queued(int) const { return queues_ != nullptr; }
+  // Books `payload` on the queues as sent at `when` (>= now) and leaves it in dest's inbox.
+  void send_queued(int dest, int tag, std::vector<std::byte> payload, double when);
   FlowQueues::Inbox& wait_queued(int tag);  // until a message of `tag` is due
   Message take_queued(int tag, FlowQueues::Inbox& in);  // the earliest, checked as posted
 
@@ -117,6 +131,9 @@ class SimGridCommunicator final : public Communicator {
   const CostModel& cost_;
   FlowQueues* queues_ = nullptr;
   double queued_arrival_ = 0;  // when the last message sent through queues_ arrives
+  bool merge_sends_ = false;   // merge_send_runs
+  double run_ops_ = 0;         // a merged run's work not yet executed (reference operations)
+  double run_end_ = 0;         // when that work ends on a core of its own (simulated s)
   std::vector<simgrid::s4u::CommPtr> pending_;  // fragments and tiles sent, maybe not received
   std::map<int, Posted> posted_;                // by tag
   std::map<int, Posted> standing_;              // by tag (their `expected` is unused)

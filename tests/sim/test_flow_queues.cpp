@@ -3,10 +3,12 @@
 
 #include <catch2/catch.hpp>
 #include <simgrid/s4u.hpp>
+#include <string>
 #include <utility>
 #include <vector>
 
 #include "sim/cost_model.h"
+#include "sim/timeline.h"
 #include "sim/transport/simgrid_communicator.h"
 #include "sim_test_support.h"
 
@@ -123,6 +125,73 @@ TEST_CASE("queued flows: a message arriving before the one awaited wakes the rec
   CHECK(taken[1].second == Approx(0.110).epsilon(1e-9));
   CHECK(taken[2].first == 1);
   CHECK(taken[2].second == Approx(0.210).epsilon(1e-9));
+}
+
+// Rank 1 encodes two messages of 100 kB, d = 20 ms of work each, and sends each when it is
+// encoded: to rank 0 (booked at d, arrives at d + 0.1 + 0.01) and to rank 2 (booked at 2d, its
+// uplink busy until d + 0.1: arrives at d + 0.2 + 0.01). Merged, the run is one execution of
+// 2d (one execution in all against one per message); either way it is recorded as one
+// interval holding both sends at d and 2d, at the same moments, for nothing else computes on
+// the host.
+void check_run_of_sends(bool merged) {
+  auto engine = test::make_engine(NetworkModel::Exact);
+  int executions = 0;
+  simgrid::s4u::Exec::on_start_cb([&](const simgrid::s4u::Exec&) { ++executions; });
+  const Platform platform = load_platform(*engine, test::platform_path("paper-cluster-32.xml"));
+  FlowQueues queues({0, 1, 2}, LinkPrices{0.010, 1e6}, LinkPrices{0.001, 1e7});
+  const double d = 0.020, bytes = 100000;
+  CostModel priced;
+  priced.per_encoded_byte = d * platform.render_hosts[1]->get_speed() / bytes;
+  const CostModel free;
+  FrameTimeline timeline;
+  double finished = -1;
+  size_t recorded = 0;
+  std::vector<double> arrivals(3, -1);
+  for (int r : {0, 2})
+    simgrid::s4u::Actor::create("receiver-" + std::to_string(r), platform.render_hosts[r],
+                                [&, r] {
+                                  SimGridCommunicator comm(0, r, 3, free, &queues);
+                                  comm.post_receive(kFragmentTag, 1, 1 << 20);
+                                  comm.receive(kFragmentTag);
+                                  arrivals[size_t(r)] = simgrid::s4u::Engine::get_clock();
+                                });
+  simgrid::s4u::Actor::create("sender", platform.render_hosts[1], [&] {
+    SimGridCommunicator inner(0, 1, 3, priced, &queues);
+    inner.merge_send_runs(merged);
+    RecordingCommunicator comm(inner, timeline, 1, ActorKind::Comm);
+    comm.set_phases(Phase::EncodeFragments, Phase::WaitFragmentsSent);
+    const WorkAmount work[] = {{ProtocolWork::EncodedBytes, bytes}};
+    for (int dest : {0, 2})
+      comm.send_after_work(work, dest, kFragmentTag, std::vector<std::byte>(size_t(bytes)));
+    comm.finish_sends();
+    finished = simgrid::s4u::Engine::get_clock();
+    recorded = timeline.intervals.size();
+    comm.wait_sent();
+  });
+  engine->run();
+  CHECK(executions == (merged ? 1 : 2));
+  CHECK(finished == Approx(2 * d).epsilon(1e-9));
+  CHECK(arrivals[0] == Approx(d + 0.11).epsilon(1e-9));
+  CHECK(arrivals[2] == Approx(d + 0.21).epsilon(1e-9));
+  REQUIRE(recorded == 1);
+  CHECK(timeline.intervals[0].phase == Phase::EncodeFragments);
+  CHECK(timeline.intervals[0].start == 0.0);
+  CHECK(timeline.intervals[0].end == Approx(2 * d).epsilon(1e-9));
+  REQUIRE(timeline.sends.size() == 2);
+  CHECK(timeline.sends[0].time == Approx(d).epsilon(1e-9));
+  CHECK(timeline.sends[1].time == Approx(2 * d).epsilon(1e-9));
+  for (const MessageSent& m : timeline.sends) CHECK(m.position == 1);
+}
+
+TEST_CASE("queued flows: a merged run of sends after work is one execution, each message "
+          "booked when its work ends",
+          "[sim][flows]") {
+  check_run_of_sends(true);
+}
+
+TEST_CASE("queued flows: a run of sends after work, one execution each, has the same moments",
+          "[sim][flows]") {
+  check_run_of_sends(false);
 }
 
 }  // namespace
