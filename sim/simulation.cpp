@@ -122,6 +122,10 @@ struct Simulation {
   bool merge_send_runs = false;  // with queues: a node's fragment sends are one execution
 
   int frame_count() const { return int(cameras.size()); }
+  // Whether each node has a conductor (several frames). One frame needs none: one starter
+  // actor starts every node at once and the nodes report to nobody, so a node has three
+  // actors instead of four and sends two messages fewer.
+  bool conducted() const { return frame_count() > 1; }
   Frame& frame(int f);
 };
 
@@ -254,7 +258,8 @@ void render_actor(Simulation& s, Frame& f, NodeState& node, int core) {
     node.scheduler.reset();
     node.render_done = true;
     node.signal->notify_all();
-    post(conductor_mailbox(node.id), new NodeEvent{Event::RenderDone, f.index}, 0);
+    if (s.conducted())
+      post(conductor_mailbox(node.id), new NodeEvent{Event::RenderDone, f.index}, 0);
   }
 }
 
@@ -369,7 +374,7 @@ void comm_actor(Simulation& s, Frame& f, NodeState& node) {
   begin_compositing(s, f, node);
   render_phase(s, f, node);
   composite(f, node);
-  post(conductor_mailbox(node.id), new NodeEvent{Event::CommDone, f.index}, 0);
+  if (s.conducted()) post(conductor_mailbox(node.id), new NodeEvent{Event::CommDone, f.index}, 0);
 }
 
 // Starts a node's actors for frame `f`.
@@ -686,9 +691,17 @@ SimulationOutput simulate(const Configuration& config, const Renderer& renderer,
   s.prices = compositing_prices(s.hosts, *platform.master, cost);
   apply_fidelity(s, *platform.master);
   s.frames.resize(cameras.size());
-  for (int i = 0; i < n; ++i)
-    s4u::Actor::create("conductor-" + std::to_string(i), s.hosts[size_t(i)],
-                       [&s, i] { conductor_actor(s, i); });
+  if (s.conducted()) {
+    for (int i = 0; i < n; ++i)
+      s4u::Actor::create("conductor-" + std::to_string(i), s.hosts[size_t(i)],
+                         [&s, i] { conductor_actor(s, i); });
+  } else {
+    // The nodes' actors made in the order the conductors would make them, at the same moment.
+    s4u::Actor::create("starter", platform.master, [&s, n] {
+      Frame& frame = s.frame(0);
+      for (int i = 0; i < n; ++i) start_frame(s, frame, frame.nodes[size_t(i)]);
+    });
+  }
   s4u::Actor::create("master", platform.master, [&s] { master_actor(s); });
   engine.run();
 
