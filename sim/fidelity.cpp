@@ -32,12 +32,14 @@ FidelityChoices fidelity_choices(Fidelity f) {
       // the frame (sim/README.md), more than balanced may miss, for little host time.
       c.aggregate_flows_from_nodes = kBalancedAggregateFrom;
       c.merge_send_runs = true;
+      c.look_ahead_alone = true;
       break;
     case Fidelity::Fast:
       c.skip_unneeded_spans = true;
       c.bands_only_with_fronts = true;
       c.aggregate_flows_from_nodes = 2;
       c.merge_send_runs = true;
+      c.look_ahead_alone = true;
       break;
   }
   return c;

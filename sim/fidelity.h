@@ -46,6 +46,11 @@ struct FidelityChoices {
   // before the fragments other nodes send meanwhile, and leave early if the node's cores are
   // shared (pipelined frames).
   bool merge_send_runs = false;
+  // With the queues, one rank per host and frames one at a time: a tile owner's wait for a
+  // fragment known to come and the work that follows are one sleep instead of a wait and an
+  // execution (SimGridCommunicator::receiving_alone). Exact while nothing else computes on the
+  // host, as then, but for the fragments that no later booking can overtake.
+  bool look_ahead_alone = false;
 };
 
 FidelityChoices fidelity_choices(Fidelity f);

@@ -9,6 +9,7 @@
 #include <chrono>
 #include <functional>
 #include <map>
+#include <set>
 #include <memory>
 #include <optional>
 #include <string>
@@ -120,6 +121,9 @@ struct Simulation {
   bool bands_need_fronts = false;  // band timing only on nodes with a node in front
   std::unique_ptr<FlowQueues> queues;
   bool merge_send_runs = false;  // with queues: a node's fragment sends are one execution
+  // With queues, one rank per host and frames one at a time: tile owners look ahead while they
+  // receive (SimGridCommunicator::receiving_alone).
+  bool look_ahead = false;
 
   int frame_count() const { return int(cameras.size()); }
   // Whether each node has a conductor (several frames). One frame needs none: one starter
@@ -179,6 +183,7 @@ Frame& Simulation::frame(int f) {
     for (const Rect& r : node.footprints) SL_CHECK(node.shared.rect().intersect(r) == r);
     node.comm = std::make_unique<SimGridCommunicator>(f, i, n + 1, cost, queues.get());
     node.comm->merge_send_runs(merge_send_runs);
+    node.comm->allow_look_ahead(look_ahead);
     if (exchange_spans)
       node.spans = std::make_unique<SpanExchange>(fr->plan, i, config.occlusion.propagation,
                                                   fr->dark_t);
@@ -348,8 +353,10 @@ void composite(Frame& f, NodeState& node) {
         break;
       case CompositingStep::ReceiveFragments:
         comm.set_phases(Phase::Composite, Phase::WaitFragments);
+        node.comm->receiving_alone(true);  // the node's rendering is over
         break;
       case CompositingStep::TileComplete:
+        node.comm->receiving_alone(false);
         comm.set_phases(Phase::Composite, Phase::WaitFragmentsSent);
         comm.wait_sent();
         if (compositing.image().rect().empty()) break;
@@ -615,6 +622,9 @@ void apply_fidelity(Simulation& s, s4u::Host& master) {
                             kProbeBytes / (lone_transfer_time(h, h, kProbeBytes) - loop_latency)};
   s.queues = std::make_unique<FlowQueues>(std::move(host_of_rank), network, loopback);
   s.merge_send_runs = choices.merge_send_runs;
+  const std::set<const s4u::Host*> distinct(s.hosts.begin(), s.hosts.end());
+  s.look_ahead = choices.look_ahead_alone && !s.config.frames.pipelined &&
+                 distinct.size() == s.hosts.size() && !distinct.count(&master);
 }
 
 }  // namespace

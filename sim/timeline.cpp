@@ -18,8 +18,6 @@ namespace {
 // equal, so this only absorbs rounding in sums.
 constexpr double kEps = 1e-9;  // s
 
-double now() { return simgrid::s4u::Engine::get_clock(); }
-
 }  // namespace
 
 const char* phase_name(Phase phase) {

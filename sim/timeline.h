@@ -19,6 +19,7 @@
 
 #include "kernel/cluster/communicator.h"
 #include "kernel/cluster/strategies/registry.h"
+#include "sim/transport/simgrid_communicator.h"
 
 namespace sortlast::sim {
 
@@ -108,7 +109,8 @@ void write_timeline_csv(const std::string& path_name, size_t config_index,
 // `inner` and `timeline` must outlive it; used by one actor.
 class RecordingCommunicator final : public Communicator {
  public:
-  RecordingCommunicator(Communicator& inner, FrameTimeline& timeline, int node, ActorKind actor)
+  RecordingCommunicator(SimGridCommunicator& inner, FrameTimeline& timeline, int node,
+                        ActorKind actor)
       : inner_(inner), timeline_(timeline), node_(node), actor_(actor) {}
 
   // What the following calls are recorded as.
@@ -143,8 +145,10 @@ class RecordingCommunicator final : public Communicator {
   }
   int node_of(int rank) const { return rank == inner_.size() - 1 ? kMasterNode : rank; }
   void record(Phase phase, double start, int peer = -1);
+  // The endpoint's clock, which may run ahead of SimGrid's (SimGridCommunicator::clock).
+  double now() const { return inner_.clock(); }
 
-  Communicator& inner_;
+  SimGridCommunicator& inner_;
   FrameTimeline& timeline_;
   int node_;
   ActorKind actor_;

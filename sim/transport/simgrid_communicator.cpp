@@ -27,8 +27,20 @@ void SimGridCommunicator::send_queued(int dest, int tag, std::vector<std::byte> 
   queues_->deliver(frame_, dest, arrival, Message{rank_, tag, std::move(payload)});
 }
 
+void SimGridCommunicator::receiving_alone(bool on) {
+  if (!on) catch_up();
+  look_ahead_ = on && look_ahead_allowed_ && queues_ != nullptr;
+}
+
+void SimGridCommunicator::catch_up() {
+  inbox_known_ = false;
+  if (ahead_ > s4u::Engine::get_clock()) s4u::this_actor::sleep_until(ahead_);
+  ahead_ = 0;
+}
+
 double SimGridCommunicator::send_after_work(std::span<const WorkAmount> work, int dest, int tag,
                                             std::vector<std::byte> payload) {
+  catch_up();
   if (!merge_sends_ || !queued(tag)) return Communicator::send_after_work(work, dest, tag,
                                                                           std::move(payload));
   double ops = 0;
@@ -48,6 +60,7 @@ void SimGridCommunicator::finish_sends() {
 
 void SimGridCommunicator::send(int dest, int tag, std::vector<std::byte> payload) {
   SL_CHECK_EQ(run_ops_, 0.0);  // a run of send_after_work ends with finish_sends
+  catch_up();
   if (queued(tag)) {
     send_queued(dest, tag, std::move(payload), s4u::Engine::get_clock());
     return;
@@ -64,6 +77,7 @@ void SimGridCommunicator::send(int dest, int tag, std::vector<std::byte> payload
 }
 
 void SimGridCommunicator::post_receive(int tag, int source, size_t max_bytes) {
+  catch_up();
   SL_CHECK(source >= 0 && source < size_);
   Posted& p = posted_[tag];
   if (queued(tag)) {
@@ -91,8 +105,17 @@ bool SimGridCommunicator::Posted::take_expected(int source, size_t bytes) {
 
 void SimGridCommunicator::await(int tag, PollBackoff& backoff) {
   SL_CHECK_EQ(run_ops_, 0.0);
+  if (!(looking_ahead(tag) && inbox_known_)) catch_up();
   const auto posted = posted_.find(tag);
   if (posted != posted_.end() && queued(tag) && !posted->second.expected.empty()) {
+    if (looking_ahead(tag)) {
+      const FlowQueues::Inbox& in = queues_->inbox(frame_, rank_, tag);
+      if (!in.messages.empty()) {  // it comes, and nothing booked later comes before it
+        ahead_ = std::max(clock(), in.messages.front().first);
+        inbox_known_ = true;
+        return;
+      }
+    }
     wait_queued(tag);
     return;
   }
@@ -166,10 +189,10 @@ Message SimGridCommunicator::take_queued(int tag, FlowQueues::Inbox& in) {
 
 std::optional<Message> SimGridCommunicator::try_receive(int tag) {
   SL_CHECK_EQ(run_ops_, 0.0);
+  if (!(looking_ahead(tag) && inbox_known_)) catch_up();
   if (queued(tag)) {
     FlowQueues::Inbox& in = queues_->inbox(frame_, rank_, tag);
-    if (in.messages.empty() || in.messages.front().first > s4u::Engine::get_clock())
-      return std::nullopt;
+    if (in.messages.empty() || in.messages.front().first > clock()) return std::nullopt;
     return take_queued(tag, in);
   }
   const auto posted = posted_.find(tag);
@@ -192,6 +215,7 @@ std::optional<Message> SimGridCommunicator::try_receive(int tag) {
 }
 
 void SimGridCommunicator::keep_standing_receives(int tag, int standing) {
+  catch_up();
   SL_CHECK(!posted_.count(tag) && !standing_.count(tag));
   SL_CHECK_GE(standing, 1);
   if (queued(tag)) return;  // queued messages wait in the inbox: nothing to post
@@ -200,6 +224,7 @@ void SimGridCommunicator::keep_standing_receives(int tag, int standing) {
 }
 
 void SimGridCommunicator::stop_standing_receives(int tag) {
+  catch_up();
   const auto standing = standing_.find(tag);
   if (standing == standing_.end()) return;
   for (const s4u::CommPtr& c : standing->second.comms) c->cancel();
@@ -221,11 +246,13 @@ void SimGridCommunicator::hold_arrived(Posted& p, int tag, size_t i) {
 
 void SimGridCommunicator::sleep(std::chrono::microseconds d) {
   SL_CHECK_EQ(run_ops_, 0.0);
+  catch_up();
   s4u::this_actor::sleep_for(std::chrono::duration<double>(d).count());
 }
 
 Message SimGridCommunicator::receive(int tag) {
   SL_CHECK_EQ(run_ops_, 0.0);
+  catch_up();
   if (queued(tag)) {
     if (tag != kSpanTag && posted_[tag].expected.empty())
       throw InternalError("SimGridCommunicator rank " + std::to_string(rank_) + ": receive(tag " +
@@ -268,21 +295,28 @@ Message SimGridCommunicator::take_posted(Posted& p, size_t i) {
 
 void SimGridCommunicator::wait_sent() {
   SL_CHECK_EQ(run_ops_, 0.0);
+  catch_up();
   if (queued_arrival_ > s4u::Engine::get_clock()) s4u::this_actor::sleep_until(queued_arrival_);
   s4u::Comm::wait_all(pending_);
   pending_.clear();
 }
 
 void SimGridCommunicator::work(ProtocolWork kind, double amount) {
-  SL_CHECK_EQ(run_ops_, 0.0);
-  execute_ops(price(cost_, kind) * amount);
+  const WorkAmount item{kind, amount};
+  work_together(std::span(&item, 1));
 }
 
 void SimGridCommunicator::work_together(std::span<const WorkAmount> items) {
   SL_CHECK_EQ(run_ops_, 0.0);
   double ops = 0;
   for (const WorkAmount& w : items) ops += price(cost_, w.kind) * w.amount;
-  execute_ops(ops);
+  if (!look_ahead_) {
+    execute_ops(ops);
+    return;
+  }
+  // Alone on the host: the work takes its price over the speed of one of its cores.
+  if (ops > 0) ahead_ = clock() + ops / s4u::this_actor::get_host()->get_speed();
+  inbox_known_ = false;
 }
 
 s4u::Mailbox* SimGridCommunicator::mailbox(int rank, int tag) const {

@@ -62,6 +62,21 @@ class SimGridCommunicator final : public Communicator {
   // messages other nodes send meanwhile (flow_queues.h serves a link in booking order).
   void merge_send_runs(bool on) { merge_sends_ = on; }
 
+  // With queues: whether this endpoint may run ahead of SimGrid's clock while it receives
+  // alone (receiving_alone). Only where nothing else computes on its host then: one rank per
+  // host and frames that are not pipelined.
+  void allow_look_ahead(bool on) { look_ahead_allowed_ = on; }
+  // From now on (on) the endpoint's actor is the only one computing on its host, until off.
+  // With look-ahead allowed, a wait for a queued fragment that is known to come (the earliest
+  // in the inbox: a receiver's downlink serves messages in booking order, so none booked later
+  // arrives before it) and the work that follows are one sleep instead of a wait and an
+  // execution: the clock jumps to the arrival, work advances it by its price over the host's
+  // speed, and the actor sleeps to it before it next needs the world (a message of another
+  // tag, a send, or a look at an inbox that may have filled since). Off catches up.
+  void receiving_alone(bool on);
+  // The endpoint's clock (simulated s): SimGrid's, or ahead of it while looking ahead.
+  double clock() const { return std::max(ahead_, simgrid::s4u::Engine::get_clock()); }
+
   int rank() const override { return rank_; }
   int size() const override { return size_; }
   void send(int dest, int tag, std::vector<std::byte> payload) override;
@@ -122,6 +137,8 @@ class SimGridCommunicator final : public Communicator {
   void hold_arrived(Posted& standing, int tag, size_t i);
   std::optional<Message> next_in_order(int tag);  // the next in send order from any source
   bool queued(int) const { return queues_ != nullptr; }
+  bool looking_ahead(int tag) const { return look_ahead_ && queued(tag) && tag == kFragmentTag; }
+  void catch_up();  // sleeps until clock(); the inbox is no longer known
   // Books `payload` on the queues as sent at `when` (>= now) and leaves it in dest's inbox.
   void send_queued(int dest, int tag, std::vector<std::byte> payload, double when);
   FlowQueues::Inbox& wait_queued(int tag);  // until a message of `tag` is due
@@ -134,6 +151,10 @@ class SimGridCommunicator final : public Communicator {
   bool merge_sends_ = false;   // merge_send_runs
   double run_ops_ = 0;         // a merged run's work not yet executed (reference operations)
   double run_end_ = 0;         // when that work ends on a core of its own (simulated s)
+  bool look_ahead_allowed_ = false, look_ahead_ = false;  // allow_look_ahead, receiving_alone
+  double ahead_ = 0;           // clock() while ahead of SimGrid's
+  // ahead_ is a queued fragment's arrival: every fragment due by then is in the inbox.
+  bool inbox_known_ = false;
   std::vector<simgrid::s4u::CommPtr> pending_;  // fragments and tiles sent, maybe not received
   std::map<int, Posted> posted_;                // by tag
   std::map<int, Posted> standing_;              // by tag (their `expected` is unused)

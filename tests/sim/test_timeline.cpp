@@ -21,6 +21,8 @@
 #include "kernel/cluster/fragment_codec.h"
 #include "kernel/cluster/occlusion.h"
 #include "sim/simulation.h"
+#include "sim/timeline.h"
+#include "sim/transport/flow_queues.h"
 #include "sim/transport/simgrid_communicator.h"
 #include "sim_test_support.h"
 #include "tests/cpp/test_support.h"
@@ -319,6 +321,74 @@ TEST_CASE("timeline: fragments that have arrived are composited as one stretch o
   REQUIRE(composite.size() == 1);
   CHECK_THAT(composite[0].start, WithinAbs(1.0, kClosedFormTolerance));
   CHECK_THAT(composite[0].end, WithinAbs(done, kClosedFormTolerance));
+}
+
+// Nodes 1, 2 and 3 send node 0 a fragment of S bytes each at t = 0 through the flow queues
+// (L = 1 ms, B = 1 MB/s): node 0's downlink serves them in booking order, so they arrive at
+// a_k = k S / B + L. Node 0 composites each in w = S / (2 B): it waits until a_1, composites
+// until a_1 + w, waits until a_2, and so on, done at a_3 + w. Looking ahead (balanced's tile
+// owner alone on its host) gives the same waits and work, with the second and third waits and
+// all three stretches of work as sleeps instead of waits and executions.
+void owner_on_queues(bool look_ahead) {
+  Cluster c;
+  const Rect full{0, 0, 40, 30};
+  const DirectSendPlan plan = plan_with(40, {0, 30, 30, 30, 30}, {{}, full, full, full});
+  const double bytes = double(raw_fragment_bytes(full)), latency = 0.001, bandwidth = 1e6;
+  FlowQueues queues({0, 1, 2, 3, 4}, LinkPrices{latency, bandwidth}, LinkPrices{latency, 1e9});
+  CostModel priced;
+  const double w = bytes / (2 * bandwidth);
+  priced.per_composited_pixel = w * c.node(0)->get_speed() / double(full.area());
+  int executions = 0;
+  s4u::Exec::on_start_cb([&](const s4u::Exec&) { ++executions; });
+  FrameTimeline timeline;
+  double done = -1;
+  s4u::Actor::create("owner", c.node(0), [&] {
+    SimGridCommunicator inner(0, 0, 5, priced, &queues);
+    inner.allow_look_ahead(look_ahead);
+    RecordingCommunicator comm(inner, timeline, 0, ActorKind::Comm);
+    comm.set_phases(Phase::Composite, Phase::WaitFragments);
+    TileCompositor tile(plan, 0);
+    post_fragment_receives(comm, tile, {});
+    inner.receiving_alone(true);
+    DirectSendCounters counters;
+    receive_tile_fragments(comm, tile, nullptr, counters);
+    inner.receiving_alone(false);
+    done = now();
+    CHECK(counters.fragments_received == 3);
+  });
+  for (int i = 1; i <= 3; ++i)
+    s4u::Actor::create("sender-" + std::to_string(i), c.node(i), [&, i] {
+      SimGridCommunicator comm(0, i, 5, c.free, &queues);
+      DirectSendCounters counters;
+      send_fragments(comm, plan, TileImage(full), {}, counters);
+      comm.wait_sent();
+    });
+  c.engine->run();
+  CHECK(executions == (look_ahead ? 0 : 3));
+  const auto arrival = [&](int k) { return k * bytes / bandwidth + latency; };
+  CHECK_THAT(done, WithinAbs(arrival(3) + w, kClosedFormTolerance));
+  REQUIRE(timeline.intervals.size() == 6);
+  for (int k = 1; k <= 3; ++k) {
+    const PhaseInterval& wait = timeline.intervals[size_t(2 * k - 2)];
+    const PhaseInterval& work = timeline.intervals[size_t(2 * k - 1)];
+    CHECK(wait.phase == Phase::WaitFragments);
+    CHECK(wait.peer == k);
+    CHECK_THAT(wait.start, WithinAbs(k == 1 ? 0.0 : arrival(k - 1) + w, kClosedFormTolerance));
+    CHECK_THAT(wait.end, WithinAbs(arrival(k), kClosedFormTolerance));
+    CHECK(work.phase == Phase::Composite);
+    CHECK_THAT(work.start, WithinAbs(arrival(k), kClosedFormTolerance));
+    CHECK_THAT(work.end, WithinAbs(arrival(k) + w, kClosedFormTolerance));
+  }
+}
+
+TEST_CASE("timeline: a tile owner on the flow queues waits for each fragment and composites it",
+          "[sim][timeline]") {
+  owner_on_queues(false);
+}
+
+TEST_CASE("timeline: a tile owner looking ahead has the same waits and work, without executions",
+          "[sim][timeline]") {
+  owner_on_queues(true);
 }
 
 // Spans from node 0 to node 1 behind it: node 0's shared buffer has six opaque runs, which
