@@ -39,6 +39,13 @@ REDUCTIONS: dict[str, list[str]] = {
                             *SMALL_IMAGE],
     # platforms/this-machine.xml has one host: its two nodes share it.
     "gige-direct-send.xml": ["cluster@placement=round-robin"],
+    # 1024 nodes under `full` take minutes of SimGrid flows; 256 is where `balanced` differs.
+    "future-work.xml": ["cluster@nodes=256"],
+    # 4096 nodes under `full` would take hours: 256 nodes (each level's choices apply from
+    # there), a 256^3 volume (4096 bricks of 16) and a 256x256 image; both platforms, both
+    # algorithms, occlusion off and on.
+    "scaling.xml": ["cluster@nodes=256", "dataset@size=256", "image@width=256",
+                    "image@height=256", "compositing@compression=none"],
     "mpi-check.xml": SMALL_IMAGE,
     "paper-shading-skip.xml": SMALL_IMAGE,
     "paper-single-node-opteron.xml": SMALL_IMAGE,
