@@ -30,8 +30,9 @@ FidelityChoices fidelity_choices(Fidelity f) {
     case Fidelity::Balanced:
       // Not the span skip: what full charges for the polls it saves is a few per cent of
       // the frame (sim/README.md), more than balanced may miss, for little host time.
+      // Not the merged sends either: they change the order in which the queues book the
+      // links, by up to 3 % of the frame (sim/README.md).
       c.aggregate_flows_from_nodes = kBalancedAggregateFrom;
-      c.merge_send_runs = true;
       c.look_ahead_alone = true;
       break;
     case Fidelity::Fast:
