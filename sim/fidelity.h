@@ -44,12 +44,12 @@ struct FidelityChoices {
   // booked when its own encoding would end (SimGridCommunicator::merge_send_runs), instead of
   // one execution per fragment. Not exact: the run's fragments take their turns on the queues
   // before the fragments other nodes send meanwhile, and leave early if the node's cores are
-  // shared (pipelined frames).
+  // shared (pipelined frames): up to 3 % of the frame (sim/README.md), so `fast` only.
   bool merge_send_runs = false;
   // With the queues, one rank per host and frames one at a time: a tile owner's wait for a
   // fragment known to come and the work that follows are one sleep instead of a wait and an
-  // execution (SimGridCommunicator::receiving_alone). Exact while nothing else computes on the
-  // host, as then, but for the fragments that no later booking can overtake.
+  // execution (SimGridCommunicator::receiving_alone). Exact: nothing else computes on the host
+  // then, and a fragment booked later cannot arrive before the one awaited.
   bool look_ahead_alone = false;
 };
 
