@@ -43,8 +43,7 @@ double SimGridCommunicator::send_after_work(std::span<const WorkAmount> work, in
   catch_up();
   if (!merge_sends_ || !queued(tag)) return Communicator::send_after_work(work, dest, tag,
                                                                           std::move(payload));
-  double ops = 0;
-  for (const WorkAmount& w : work) ops += price(cost_, w.kind) * w.amount;
+  const double ops = price(cost_, work);
   if (run_ops_ == 0) run_end_ = s4u::Engine::get_clock();
   run_ops_ += ops;
   if (ops > 0) run_end_ += ops / s4u::this_actor::get_host()->get_speed();
@@ -308,8 +307,7 @@ void SimGridCommunicator::work(ProtocolWork kind, double amount) {
 
 void SimGridCommunicator::work_together(std::span<const WorkAmount> items) {
   SL_CHECK_EQ(run_ops_, 0.0);
-  double ops = 0;
-  for (const WorkAmount& w : items) ops += price(cost_, w.kind) * w.amount;
+  const double ops = price(cost_, items);
   if (!look_ahead_) {
     execute_ops(ops);
     return;
@@ -322,6 +320,12 @@ void SimGridCommunicator::work_together(std::span<const WorkAmount> items) {
 s4u::Mailbox* SimGridCommunicator::mailbox(int rank, int tag) const {
   return s4u::Mailbox::by_name("m-" + std::to_string(frame_) + "-" + std::to_string(rank) + "-" +
                                std::to_string(tag));
+}
+
+double SimGridCommunicator::price(const CostModel& cost, std::span<const WorkAmount> items) {
+  double ops = 0;
+  for (const WorkAmount& w : items) ops += price(cost, w.kind) * w.amount;
+  return ops;
 }
 
 double SimGridCommunicator::price(const CostModel& cost, ProtocolWork kind) {

@@ -103,8 +103,9 @@ class SimGridCommunicator final : public Communicator {
   void keep_standing_receives(int tag, int standing);
   void stop_standing_receives(int tag);
 
-  // Reference operations per unit of `kind` under `cost`.
+  // Reference operations per unit of `kind` under `cost`, and of all of `items`.
   static double price(const CostModel& cost, ProtocolWork kind);
+  static double price(const CostModel& cost, std::span<const WorkAmount> items);
 
  private:
   // What travels: the message and its number among those from this source to the destination

@@ -82,15 +82,48 @@ DirectSendPlan plan_with(int width, const std::vector<int>& rows,
 
 double now() { return s4u::Engine::get_clock(); }
 
-// Node 1's actor: sends its fragments of `plan`, from a buffer over `rect`, at t = 0 and at no
-// local cost. `c` and `plan` must outlive the engine's run.
+// The actors of nodes 1 .. last of `ranks`: each sends its fragments of `plan`, from a buffer
+// over `rect`, at t = 0 and at no local cost, through `queues` if given. `c`, `plan` and
+// `queues` must outlive the engine's run.
+void send_from_nodes(const Cluster& c, const DirectSendPlan& plan, const Rect& rect, int last,
+                     int ranks, FlowQueues* queues = nullptr) {
+  for (int i = 1; i <= last; ++i)
+    s4u::Actor::create("sender-" + std::to_string(i), c.node(i), [&c, &plan, rect, i, ranks,
+                                                                   queues] {
+      SimGridCommunicator comm(0, i, ranks, c.free, queues);
+      DirectSendCounters counters;
+      send_fragments(comm, plan, TileImage(rect), {}, counters);
+      comm.wait_sent();
+    });
+}
+
 void send_from_node1(const Cluster& c, const DirectSendPlan& plan, const Rect& rect) {
-  s4u::Actor::create("sender", c.node(1), [&c, &plan, rect] {
-    SimGridCommunicator comm(0, 1, 3, c.free);
-    DirectSendCounters counters;
-    send_fragments(comm, plan, TileImage(rect), {}, counters);
-    comm.wait_sent();
+  send_from_nodes(c, plan, rect, 1, 3);
+}
+
+// Node 0's actor, recorded as the simulator records a tile owner: it posts its fragment
+// receives, idles until `look_at` (s), takes every fragment (receive_fragments) priced by
+// `cost`, and sets `done` to when its tile is complete. Everything must outlive the run.
+void record_owner(const Cluster& c, const DirectSendPlan& plan, const CostModel& cost, int ranks,
+                  double look_at, FrameTimeline& timeline, DirectSendCounters& received,
+                  double& done) {
+  s4u::Actor::create("owner", c.node(0), [&, ranks, look_at] {
+    SimGridCommunicator inner(0, 0, ranks, cost);
+    RecordingCommunicator comm(inner, timeline, 0, ActorKind::Comm);
+    comm.set_phases(Phase::Composite, Phase::WaitFragments);
+    TileCompositor tile(plan, 0);
+    post_fragment_receives(comm, tile, {});
+    if (look_at > 0) s4u::this_actor::sleep_until(look_at);
+    receive_fragments(comm, tile, received);
+    done = now();
   });
+}
+
+std::vector<PhaseInterval> intervals_of(const FrameTimeline& timeline, Phase phase) {
+  std::vector<PhaseInterval> out;
+  for (const PhaseInterval& iv : timeline.intervals)
+    if (iv.phase == phase) out.push_back(iv);
+  return out;
 }
 
 }  // namespace
@@ -255,24 +288,14 @@ TEST_CASE("timeline: a fragment's decoding and compositing are one stretch of wo
   FrameTimeline timeline;
   DirectSendCounters received;
   double done = -1;
-  s4u::Actor::create("owner", c.node(0), [&] {
-    SimGridCommunicator inner(0, 0, 3, priced);
-    RecordingCommunicator comm(inner, timeline, 0, ActorKind::Comm);
-    comm.set_phases(Phase::Composite, Phase::WaitFragments);
-    TileCompositor tile(plan, 0);
-    post_fragment_receives(comm, tile, {});
-    receive_fragments(comm, tile, received);
-    done = now();
-  });
+  record_owner(c, plan, priced, 3, 0, timeline, received, done);
   send_from_node1(c, plan, full);
   c.engine->run();
   const double arrival = r.latency + bytes / r.bandwidth;
   const double work_ns = 3.0 * bytes + 7.0 * double(received.pixels_composited);
   CHECK(received.pixels_composited == uint64_t(full.area()));
   CHECK_THAT(done, WithinAbs(arrival + work_ns / c.node(0)->get_speed(), kClosedFormTolerance));
-  std::vector<PhaseInterval> composite;
-  for (const PhaseInterval& iv : timeline.intervals)
-    if (iv.phase == Phase::Composite) composite.push_back(iv);
+  const std::vector<PhaseInterval> composite = intervals_of(timeline, Phase::Composite);
   REQUIRE(composite.size() == 1);
   CHECK_THAT(composite[0].start, WithinAbs(arrival, kClosedFormTolerance));
   CHECK_THAT(composite[0].end, WithinAbs(done, kClosedFormTolerance));
@@ -293,31 +316,14 @@ TEST_CASE("timeline: fragments that have arrived are composited as one stretch o
   FrameTimeline timeline;
   DirectSendCounters received;
   double done = -1;
-  s4u::Actor::create("owner", c.node(0), [&] {
-    SimGridCommunicator inner(0, 0, 5, priced);
-    RecordingCommunicator comm(inner, timeline, 0, ActorKind::Comm);
-    comm.set_phases(Phase::Composite, Phase::WaitFragments);
-    TileCompositor tile(plan, 0);
-    post_fragment_receives(comm, tile, {});
-    s4u::this_actor::sleep_until(1.0);
-    receive_fragments(comm, tile, received);
-    done = now();
-  });
-  for (int i = 1; i <= 3; ++i)
-    s4u::Actor::create("sender-" + std::to_string(i), c.node(i), [&, i] {
-      SimGridCommunicator comm(0, i, 5, c.free);
-      DirectSendCounters counters;
-      send_fragments(comm, plan, TileImage(full), {}, counters);
-      comm.wait_sent();
-    });
+  record_owner(c, plan, priced, 5, 1.0, timeline, received, done);
+  send_from_nodes(c, plan, full, 3, 5);
   c.engine->run();
   REQUIRE(received.fragments_received == 3);
   const double work_ns = 3.0 * 3 * bytes + 7.0 * double(received.pixels_composited);
   CHECK(received.pixels_composited == 3 * uint64_t(full.area()));
   CHECK_THAT(done, WithinAbs(1.0 + work_ns / c.node(0)->get_speed(), kClosedFormTolerance));
-  std::vector<PhaseInterval> composite;
-  for (const PhaseInterval& iv : timeline.intervals)
-    if (iv.phase == Phase::Composite) composite.push_back(iv);
+  const std::vector<PhaseInterval> composite = intervals_of(timeline, Phase::Composite);
   REQUIRE(composite.size() == 1);
   CHECK_THAT(composite[0].start, WithinAbs(1.0, kClosedFormTolerance));
   CHECK_THAT(composite[0].end, WithinAbs(done, kClosedFormTolerance));
@@ -356,13 +362,7 @@ void owner_on_queues(bool look_ahead) {
     done = now();
     CHECK(counters.fragments_received == 3);
   });
-  for (int i = 1; i <= 3; ++i)
-    s4u::Actor::create("sender-" + std::to_string(i), c.node(i), [&, i] {
-      SimGridCommunicator comm(0, i, 5, c.free, &queues);
-      DirectSendCounters counters;
-      send_fragments(comm, plan, TileImage(full), {}, counters);
-      comm.wait_sent();
-    });
+  send_from_nodes(c, plan, full, 3, 5, &queues);
   c.engine->run();
   CHECK(executions == (look_ahead ? 0 : 3));
   const auto arrival = [&](int k) { return k * bytes / bandwidth + latency; };
