@@ -95,12 +95,15 @@ def study(quick: bool, repeats: int, threads: int) -> list[dict]:
             f"{change:.2e})")
         for step in STEPS:
             for classification, interpolation in VARIANTS:
+                # Bricks and tables built once; the repeats time frames of the same renderer.
+                renderer = sortlast.Renderer(**common, step=step, threads=1,
+                                             classification=classification,
+                                             interpolation=interpolation)
                 times = []
                 for _ in range(repeats):
-                    image, counters = sortlast.render(**common, step=step, threads=1,
-                                                      classification=classification,
-                                                      interpolation=interpolation)
+                    image, counters = renderer.render()
                     times.append(counters["render_s"])
+                del renderer
                 e = sortlast.image_errors(image, reference)
                 rows.append({"dataset": name, "step_voxels": step,
                              "classification": classification, "interpolation": interpolation,
@@ -188,11 +191,15 @@ def gradients(quick: bool, repeats: int, threads: int) -> list[dict]:
         log(f"{scene.stem}: reference in {time.monotonic() - t0:.0f} s")
         times = {g: [] for g in GRADIENTS}
         frames = {}
-        for _ in range(repeats):  # interleaved: drift in the machine's speed hits every encoding
+        # One renderer per encoding, each built once, alive together so that the frames can be
+        # interleaved: drift in the machine's speed hits every encoding.
+        renderers = {g: sortlast.Renderer(str(scene), **common, gradient=g, threads=1)
+                     for g in GRADIENTS}
+        for _ in range(repeats):
             for g in GRADIENTS:
-                frames[g], counters = sortlast.render(str(scene), **common, gradient=g,
-                                                      threads=1)
+                frames[g], counters = renderers[g].render()
                 times[g].append(counters["render_s"])
+        del renderers
         base = statistics.median(times["float32"])
         for g in GRADIENTS:
             to_float = sortlast.image_errors(frames[g], frames["float32"])

@@ -149,6 +149,18 @@ def run_group(xml: Path, group: Group, out: Path, jobs: int, quick: bool) -> lis
                                    resume=(run_dir / "journal.jsonl").exists(), keep_scene=True)
 
 
+def run_groups_now(name: str, out: Path, jobs: int, quick: bool, keys: tuple[str, ...]) -> None:
+    """Runs the groups of one dataset whose sweep key starts with one of `keys`, into the same
+    journaled runs as main (which then finds them done). reproduce.py calls it right after an
+    experiment whose kept scene (keep_scene) those groups render on, before another scene
+    replaces it. The opacity convention's group needs the voxel from the default's rows, so
+    it is never run here."""
+    xml = REPO / "experiments" / DATASETS[name]
+    for g in groups(ElementTree.parse(xml).getroot(), math.nan):
+        if g.key.startswith(keys) and g.key != "transfer_function@unit_length":
+            run_group(xml, g, out, jobs, quick)
+
+
 def cell_speedup(rows: list[dict], key: str, value: str, compression: str,
                  occlusion: str) -> float:
     for r in rows:

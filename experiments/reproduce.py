@@ -540,9 +540,26 @@ def mpi_measurements(out: Path, quick: bool, model: Optional[Path]) -> Optional[
 
 # ------------------------------------------------------------------ main
 
-def run_all(out: Path, jobs: int, quick: bool) -> dict[str, dict]:
+# The order experiments run in, and the prediction bands' groups (experiments/bands.py) run
+# right after one of them, on the scene it kept (keep_scene): {experiment: [(bands dataset,
+# sweep-key prefixes of its groups)]}. Each 864^3 supernova scene costs 35-45 s to build; in
+# this order the Table 2 scene (15 %) serves its bands' view, cluster and render groups, then
+# Figure 11's 15 % scene (a run starts on the kept bricks), and Figure 11's 8 % scene serves the
+# bands' 8 % group. Results do not depend on the order.
+RUN_ORDER = ["single-node-xeon", "single-node-opteron", "shading-skip", "table2-head",
+             "table2-beetle", "table2-supernova", "fig11-supernova"]
+BANDS_AFTER = {
+    "table2-beetle": [("beetle", bands.SAME_BRICKS)],
+    "table2-supernova": [("supernova", bands.SAME_BRICKS)],
+    "fig11-supernova": [("supernova", ("transfer_function@opacity",))],
+}
+
+
+def run_all(out: Path, jobs: int, quick: bool, with_bands: bool) -> dict[str, dict]:
     runs = {}
-    for i, e in enumerate(EXPERIMENTS):
+    by_name = {e.name: e for e in EXPERIMENTS}
+    assert sorted(RUN_ORDER) == sorted(by_name), "RUN_ORDER lists every experiment once"
+    for i, e in enumerate(by_name[name] for name in RUN_ORDER):
         run_dir = out / "runs" / e.name
         done = (run_dir / "results.json").exists()
         t0 = time.monotonic()
@@ -564,7 +581,9 @@ def run_all(out: Path, jobs: int, quick: bool) -> dict[str, dict]:
                                     images=[image_config(e, quick)] if e.images else False)
             print(f"    {e.name}: {time.monotonic() - t0:.0f} s", file=sys.stderr, flush=True)
         runs[e.name] = load(run_dir)
-    return runs
+        for dataset, keys in BANDS_AFTER.get(e.name, []) if with_bands else []:
+            bands.run_groups_now(dataset, out / "bands", jobs, quick, keys)
+    return {e.name: runs[e.name] for e in EXPERIMENTS}
 
 
 def summary_lines(comps: list[Comparison], cl: list[Claim]) -> list[str]:
@@ -710,7 +729,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     args = parse_arguments(argv)
     t0 = time.monotonic()
     out: Path = args.out
-    runs = run_all(out, args.jobs, args.quick)
+    runs = run_all(out, args.jobs, args.quick, not args.no_bands)
 
     comps = [c for e in EXPERIMENTS for c in comparisons(e.name, runs[e.name])]
     cl = claims(runs)

@@ -417,6 +417,13 @@ PreparedScene scene_from_kept(const Configuration& c, const std::string& key) {
   return prepare_scene(c);
 }
 
+// The bricks key of the kept scene ("" when none is kept).
+std::string kept_bricks_key() {
+  KeptScene& kept = kept_scene();
+  const std::lock_guard lock(kept.mutex);
+  return kept.scene ? kept.bricks : std::string();
+}
+
 void keep_scene(const Configuration& c, const std::string& key, PreparedScene scene) {
   KeptScene& kept = kept_scene();
   std::optional<PreparedScene> old;  // freed after the lock, replaced by `scene`
@@ -565,8 +572,10 @@ class Run {
   }
 
   // Scene by scene, in order of first appearance: the scene's one-processor references (one per
-  // reference key), then its configurations; each skipped when the journal has it. Grouping by scene bounds the bricks
-  // alive at once (a scene is released when its last simulation ends).
+  // reference key), then its configurations; each skipped when the journal has it. Grouping by
+  // scene bounds the bricks alive at once (a scene is released when its last simulation ends).
+  // With keep_scene, a scene that can render on the kept scene's bricks goes first: later, they
+  // would have been dropped for another scene's and built again.
   void plan() {
     std::vector<std::string> keys;
     std::map<std::string, std::vector<size_t>> members;
@@ -576,6 +585,7 @@ class Run {
       if (!members.count(key)) keys.push_back(key);
       members[key].push_back(i);
     }
+    if (s_.keep_scene) put_kept_bricks_first(keys, members);
     for (const std::string& key : keys) {
       std::set<std::string> references;
       for (const size_t i : members[key]) {
@@ -594,6 +604,16 @@ class Run {
       }
     }
     for (const Task& t : tasks_) ++pending_per_scene_[t.key];
+  }
+
+  void put_kept_bricks_first(std::vector<std::string>& keys,
+                             const std::map<std::string, std::vector<size_t>>& members) const {
+    const std::string kept = kept_bricks_key();
+    if (kept.empty()) return;
+    const auto on_kept = std::find_if(keys.begin(), keys.end(), [&](const std::string& key) {
+      return bricks_key(x_.configurations[members.at(key).front()]) == kept;
+    });
+    if (on_kept != keys.end()) std::rotate(keys.begin(), on_kept, on_kept + 1);
   }
 
   void report_resumed() {

@@ -153,26 +153,52 @@ ResolvedScene resolve_scene(const char* who, const std::optional<std::string>& s
   return r;
 }
 
+// A scene's bricks and tables, built once, and its camera: what render() builds per call, kept
+// for any number of frames (sortlast.Renderer). Owns the volume source, which streamed bricks
+// read at every frame.
+class FrameRenderer {
+ public:
+  FrameRenderer(const std::optional<std::string>& scene_path,
+                const std::shared_ptr<VolumeSource>& volume, py::handle transfer_function,
+                const py::kwargs& kw) {
+    ResolvedScene r = resolve_scene("Renderer", scene_path, volume, transfer_function, kw);
+    py::gil_scoped_release release;
+    source_ = r.volume ? r.volume : open_dataset(r.scene.dataset, r.scene.renderer.bricks);
+    const VolumeInfo& info = source_->info();
+    renderer_ = std::make_unique<Renderer>(*source_, r.scene.transfer_function,
+                                           scene_renderer_options(r.scene, info));
+    camera_ = make_camera(r.scene.camera, info, r.scene.width, r.scene.height);
+    threads_ = r.scene.threads;
+  }
+
+  // One frame: (image, counters), counters with render_s, the frame's wall time in seconds.
+  py::tuple render() const {
+    WorkCounters counters;
+    FrameTimings timing;
+    FloatImage image;
+    {
+      py::gil_scoped_release release;
+      image = renderer_->render(camera_, threads_, &counters, &timing);
+    }
+    py::dict c = counters_dict(counters);
+    c["render_s"] = timing.render_s;  // the frame alone, without building bricks and tables
+    return py::make_tuple(frame_to_array(std::move(image)), c);
+  }
+
+  double brick_build_s() const { return renderer_->brick_build_s(); }
+  double table_build_s() const { return renderer_->table_build_s(); }
+
+ private:
+  std::shared_ptr<VolumeSource> source_;
+  std::unique_ptr<Renderer> renderer_;  // reads source_ (streamed bricks), so declared after it
+  Camera camera_;
+  int threads_ = 1;
+};
+
 py::tuple render(const std::optional<std::string>& scene_path,
                  const std::shared_ptr<VolumeSource>& volume, py::handle transfer_function,
                  const py::kwargs& kw) {
-  ResolvedScene r = resolve_scene("render", scene_path, volume, transfer_function, kw);
-  WorkCounters counters;
-  FrameTimings timing;
-  FloatImage image;
-  {
-    py::gil_scoped_release release;
-    std::shared_ptr<VolumeSource> source = r.volume;
-    if (!source) source = open_dataset(r.scene.dataset, r.scene.renderer.bricks);
-    const VolumeInfo& info = source->info();
-    const Renderer renderer(*source, r.scene.transfer_function,
-                            scene_renderer_options(r.scene, info));
-    const Camera camera = make_camera(r.scene.camera, info, r.scene.width, r.scene.height);
-    image = renderer.render(camera, r.scene.threads, &counters, &timing);
-  }
-  py::dict c = counters_dict(counters);
-  c["render_s"] = timing.render_s;  // the frame alone, without building bricks and tables
-  return py::make_tuple(frame_to_array(std::move(image)), c);
+  return FrameRenderer(scene_path, volume, transfer_function, kw).render();
 }
 
 py::object render_reference_py(const std::optional<std::string>& scene_path,
@@ -255,6 +281,25 @@ ImageBuffer); counters is a dict of the kernel's work counters (bricks_rendered,
 segments, ...) plus render_s, the frame's wall time in seconds (not counting the bricks' and
 tables' construction). The GIL is released while rendering.)");
 
+  py::class_<FrameRenderer>(m, "Renderer", R"(
+A scene's bricks and tables, built once, for any number of frames of its view.
+
+Renderer(scene=None, *, volume=None, transfer_function=None, **overrides) takes the arguments
+of render() and builds what render() builds on every call; render() then renders one frame:
+(image, counters), as sortlast.render returns them. Frames of one Renderer are the same image
+with the same counters (render_s aside), so repeated timings pay one build. The volume (given
+or opened) is kept alive by the Renderer.)")
+      .def(py::init<const std::optional<std::string>&, const std::shared_ptr<VolumeSource>&,
+                    py::handle, const py::kwargs&>(),
+           py::arg("scene") = py::none(), py::kw_only(), py::arg("volume") = py::none(),
+           py::arg("transfer_function") = py::none())
+      .def("render", &FrameRenderer::render,
+           "One frame: (image, counters), as sortlast.render. The GIL is released while "
+           "rendering.")
+      .def_property_readonly("brick_build_s", &FrameRenderer::brick_build_s,
+                             "Wall time of building the bricks, seconds.")
+      .def_property_readonly("table_build_s", &FrameRenderer::table_build_s,
+                             "Wall time of building the classification tables, seconds.");
   m.def("render_reference", &render_reference_py, py::arg("scene") = py::none(), py::kw_only(),
         py::arg("volume") = py::none(), py::arg("transfer_function") = py::none(),
         py::arg("step_voxels") = 1.0 / 64, py::arg("check") = false, R"(

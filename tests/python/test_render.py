@@ -35,6 +35,43 @@ def test_bricked_render_equals_one_brick(smooth_volume, camera):
         assert np.max(np.abs(whole - bricked)) <= 1e-5, f"brick size {brick}"
 
 
+def test_a_renderer_renders_what_render_renders_at_every_frame(smooth_volume):
+    settings = dict(volume=smooth_volume, transfer_function=shells_tf(), brick_size=8,
+                    step=0.5, step_unit="mm", azimuth=20, elevation=30, size=(80, 64), threads=2)
+    expected, want = sortlast.render(**settings)
+    want.pop("render_s")
+    renderer = sortlast.Renderer(**settings)
+    assert renderer.brick_build_s >= 0 and renderer.table_build_s >= 0
+    for _ in range(3):
+        image, counters = renderer.render()
+        assert counters.pop("render_s") > 0
+        assert np.array_equal(image, expected) and counters == want
+    with pytest.raises(TypeError, match=r"Renderer\(\) got an unexpected keyword argument"):
+        sortlast.Renderer(**settings, colour="red")
+
+
+def test_a_renderer_builds_its_bricks_once_and_keeps_its_volume():
+    voxels = np.ascontiguousarray(np.broadcast_to(
+        np.linspace(0.0, 1.0, 24, dtype=np.float32), (20, 22, 24)))
+    volume = sortlast.Volume.from_array(voxels, window=(0.0, 1.0))
+    settings = dict(transfer_function=shells_tf(), brick_size=8, step=0.5, step_unit="mm",
+                    azimuth=20, elevation=30, size=(48, 40), threads=1)
+    resident = sortlast.Renderer(volume=volume, **settings)
+    streamed = sortlast.Renderer(volume=volume, bricks="streamed", **settings)
+    before, _ = resident.render()
+    assert not_empty(before)
+    volume.voxels[...] = 0.0  # transparent everywhere for shells_tf
+    # Resident bricks were read at construction: a renderer that rebuilt them per frame would
+    # see the new voxels. Streamed bricks read the volume at every frame, which the renderer
+    # keeps alive after the caller lets go of it.
+    del volume
+    gc.collect()
+    again, _ = resident.render()
+    assert np.array_equal(again, before)
+    now, _ = streamed.render()
+    assert not not_empty(now)
+
+
 def test_thread_counts_give_bit_identical_images(smooth_volume):
     dense = sortlast.TransferFunction([(0.30, 0.9, 0.6, 0.3, 0.0), (0.45, 1.0, 0.9, 0.8, 0.9)])
     settings = dict(volume=smooth_volume, transfer_function=dense, brick_size=8, step=0.5,

@@ -231,6 +231,30 @@ def test_a_kept_scenes_bricks_serve_other_render_parameters(tmp_path):
     sortlast.release_kept_scene()
 
 
+def test_a_run_starts_with_the_scene_on_the_kept_bricks(tmp_path):
+    """A run over two transfer functions after a run that kept the second one's bricks renders
+    that scene first, on them, and builds only the other: in sweep order the kept bricks would
+    be dropped for the first scene and the second built again. Rows stay in sweep order and
+    equal a fresh run's."""
+    from sortlast import _sortlast
+
+    path = write_experiment(tmp_path, nodes="1 2")
+    two = generated.with_sweep(path, [("transfer_function@opacity", ["0.15", "0.3"]),
+                                      ("cluster@nodes", ["1", "2"])], tmp_path / "two.xml")
+    sortlast.release_kept_scene()
+    fresh = simulated(sortlast.run_experiment(two))
+    assert fresh[:2] != fresh[2:]
+    sortlast.run_experiment(path, {"transfer_function@opacity": "0.3"}, keep_scene=True)
+    built = _sortlast._scene_builds()
+    order = []
+    rows = sortlast.run_experiment(two, keep_scene=True,
+                                   progress=lambda p: order.append(p["index"]))
+    assert simulated(rows) == fresh
+    assert _sortlast._scene_builds() == built + 1
+    assert sorted(order[:2]) == [2, 3] and sorted(order[2:]) == [0, 1]
+    sortlast.release_kept_scene()
+
+
 def test_a_file_datasets_scene_is_never_kept(tmp_path):
     volume = tmp_path / "v.raw"
     np.full((16, 16, 16), 100, dtype=np.uint8).tofile(volume)

@@ -13,6 +13,8 @@ Transfer functions and tables
     PreintegrationTable(tf, step_mm, window).rgba: numpy view (N, N, 4)
 Rendering
     render(scene_file, **overrides) -> (image, counters)
+    Renderer(scene_file, **overrides).render() -> (image, counters): bricks built once for
+        many frames (timing repeats)
 Simulation
     load_experiment(path, overrides) -> Experiment
     run_experiment(path_or_experiment, ...) -> rows (list of dicts), images on request
@@ -31,6 +33,7 @@ from ._sortlast import (
     ImageBuffer,
     PostClassificationTable,
     PreintegrationTable,
+    Renderer,
     TransferFunction,
     UserError,
     Volume,
@@ -57,6 +60,7 @@ __all__ = [
     "ImageBuffer",
     "PostClassificationTable",
     "PreintegrationTable",
+    "Renderer",
     "TransferFunction",
     "UserError",
     "Volume",
