@@ -6,9 +6,11 @@ with the cost model calibrated here.
     python3 -m experiments.host_check [--datasets head,beetle,supernova] [--frames 6]
         [--rounds 3] [--cost-model FILE] [--out DIR]
 
-For each dataset and thread count the real renderer (`sortlast render --threads N --frames F
---azimuth-increment 1`, the first frame discarded as warm-up) is run --rounds times, interleaved
-over the configurations; measured = median of every timed frame, with min and max. Simulated =
+For each dataset the real renderer (`sortlast render --threads 1,2 --frames F
+--azimuth-increment 1`: every frame at 1 and at 2 threads in turn, on bricks built once, the
+first frame of each count discarded as warm-up) is run --rounds times, the datasets in turn and
+the first count alternating between rounds; measured = median of every timed frame of a
+dataset and thread count, with min and max. Simulated =
 the render phase (`render_s`) of `sortlast run` on this machine's platform for the same scene and
 view (the first timed frame's camera), which is what the node renderer's frame time covers: all
 bricks rendered and blended, no image sent. Writes DIR/host_check.md and .csv (refused if they
@@ -103,7 +105,8 @@ def main() -> int:
     benchlib.check_sortlast(sortlast)
     cost = str(Path(args.cost_model).resolve()) if args.cost_model else None
 
-    configs = [(n, t) for n in names for t in (1, 2)]
+    thread_counts = (1, 2)
+    configs = [(n, t) for n in names for t in thread_counts]
     frames: dict[tuple[str, int], list[float]] = {c: [] for c in configs}
     work: dict[tuple[str, int], dict] = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -112,14 +115,19 @@ def main() -> int:
             p.write_text(scene_xml(n))
         busy = BusyMachine().start()
         for r in range(args.rounds):
-            for name, threads in benchlib.rotated(configs, r):
-                benchlib.log(f"round {r + 1}/{args.rounds}: {name}, {threads} thread(s)")
+            # One process per dataset and round renders every frame at both thread counts in
+            # turn (the first count alternating between rounds) on bricks built once.
+            counts = thread_counts if r % 2 == 0 else thread_counts[::-1]
+            for name in benchlib.rotated(names, r):
+                benchlib.log(f"round {r + 1}/{args.rounds}: {name}, threads "
+                             f"{','.join(map(str, counts))}")
                 run = benchlib.run_sortlast(sortlast, scenes[name],
-                                            ["--threads", str(threads), "--frames",
-                                             str(args.frames), "--azimuth-increment", "1"],
-                                            log=benchlib.log)
-                frames[(name, threads)] += [f.ms * 1e-3 for f in run.timed(1)]
-                work[(name, threads)] = run.counters
+                                            ["--threads", ",".join(map(str, counts)),
+                                             "--frames", str(args.frames),
+                                             "--azimuth-increment", "1"], log=benchlib.log)
+                for threads in counts:
+                    frames[(name, threads)] += [f.ms * 1e-3 for f in run.timed_at(threads, 1)]
+                    work[(name, threads)] = run.counters
         busy_share = busy.share()
         simulated: dict[str, dict[int, dict]] = {}
         for name in names:

@@ -28,7 +28,7 @@ DEFAULT_SCENE = REPO / "experiments" / "scenes" / "default.xml"
 _NUM = r"[-+]?(?:\d+\.?\d*(?:[eE][-+]?\d+)?|inf|nan)"
 _FRAME_RE = re.compile(
     rf"^frame\s+(\d+)\s+({_NUM}) ms,\s+({_NUM}) M segments/s,\s+({_NUM}) M shaded segments/s"
-    rf"(?:,\s+cpu\s+({_NUM}) ms)?")
+    rf"(?:,\s+cpu\s+({_NUM}) ms)?(?:,\s+(\d+) thread\(s\))?")
 _PEAK_RE = re.compile(rf"^peak memory\s+({_NUM}) MiB")
 _STEP_RE = re.compile(rf"^render\s+step\s+({_NUM}) mm")
 
@@ -44,6 +44,7 @@ class Frame:
     msegs_per_s: float
     mshaded_per_s: float
     cpu_ms: float | None = None  # CPU time of the process during the frame, where printed
+    threads: int | None = None  # its render threads, where printed
 
     @property
     def cpu_per_wall(self) -> float:
@@ -70,6 +71,11 @@ class SortlastRun:
     def timed(self, warmup: int = 1) -> list[Frame]:
         """The frames after the warm-up ones."""
         return self.frames[warmup:]
+
+    def timed_at(self, threads: int, warmup: int = 1) -> list[Frame]:
+        """The frames rendered on `threads` threads (`--threads 1,2`) after the first `warmup`
+        of them."""
+        return [f for f in self.frames if f.threads == threads][warmup:]
 
     def cpu_per_wall_frames(self, warmup: int = 1) -> list[float]:
         """CPU/wall of each timed frame where sortlast prints 'cpu X ms', else the process's."""
@@ -104,7 +110,8 @@ def parse_sortlast_output(stdout: str, argv: list[str], wall_s: float) -> Sortla
         m = _FRAME_RE.match(line)
         if m:
             frames.append(Frame(int(m[1]), float(m[2]), float(m[3]), float(m[4]),
-                                float(m[5]) if m[5] is not None else None))
+                                float(m[5]) if m[5] is not None else None,
+                                int(m[6]) if m[6] is not None else None))
             continue
         m = _PEAK_RE.match(line)
         if m:

@@ -1,6 +1,7 @@
 #include "kernel/scene/scene_overrides.h"
 
 #include <algorithm>
+#include <thread>
 
 #include "kernel/util/error.h"
 #include "kernel/util/xml.h"
@@ -139,7 +140,10 @@ void apply_scene_overrides(const SceneOverrides& o, SceneSpec& s) {
 RendererOptions scene_renderer_options(const SceneSpec& scene, const VolumeInfo& info) {
   RendererOptions options = scene.renderer;
   options.params.step_mm = resolve_step_mm(scene, info);
-  options.build_threads = scene.threads;
+  // The bricks do not depend on the thread count, so they are built on every hardware thread
+  // whatever the render threads: a frame timed on one thread need not wait for a one-thread build.
+  options.build_threads =
+      std::max(scene.threads, static_cast<int>(std::thread::hardware_concurrency()));
   return options;
 }
 

@@ -42,7 +42,7 @@ struct SceneOverrides {
 void apply_scene_overrides(const SceneOverrides& o, SceneSpec& scene);
 
 // The renderer options of `scene` for a volume: the step resolved into mm, bricks built on
-// scene.threads threads.
+// scene.threads threads or every hardware thread, whichever is more.
 RendererOptions scene_renderer_options(const SceneSpec& scene, const VolumeInfo& info);
 
 }  // namespace sortlast

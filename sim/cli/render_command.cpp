@@ -1,10 +1,12 @@
 // `sortlast render SCENE.xml [overrides]`: renders a scene with the threaded node renderer,
 // writes the float image (EXR) and the single 8-bit quantization (PNG), prints work counters and
 // wall times.
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "kernel/render/image.h"
 #include "kernel/render/renderer.h"
@@ -21,14 +23,34 @@ namespace {
 struct RenderOptions {
   std::string scene_path;
   SceneOverrides scene;
+  // --threads: render threads, one count or a list (1,2): each frame is then rendered at
+  // every count in turn, on the same bricks, so that the counts share the machine's slow spells.
+  std::vector<int> threads;
   std::optional<int> frames;
   std::optional<double> azimuth_increment;
   std::string out_exr, out_png;
 };
 
+std::string comma_list(const std::vector<int>& values) {
+  std::string text;
+  for (const int v : values) text += (text.empty() ? "" : ",") + std::to_string(v);
+  return text;
+}
+
+// The thread counts of the frames: --threads, else the scene's.
+std::vector<int> frame_threads(const RenderOptions& o, const SceneSpec& scene) {
+  for (const int t : o.threads)
+    if (t < 1)
+      throw UserError(option_location("--threads"), "must be >= 1, got " + std::to_string(t));
+  return o.threads.empty() ? std::vector<int>{scene.threads} : o.threads;
+}
+
 void run(const RenderOptions& o) {
   SceneSpec scene = load_scene(o.scene_path);
-  apply_scene_overrides(o.scene, scene);
+  SceneOverrides overrides = o.scene;
+  if (!o.threads.empty()) overrides.threads = *std::max_element(o.threads.begin(), o.threads.end());
+  apply_scene_overrides(overrides, scene);
+  const std::vector<int> threads = frame_threads(o, scene);
   const int frames = o.frames.value_or(1);
   if (frames < 1) throw UserError(option_location("--frames"), "must be >= 1");
 
@@ -53,11 +75,11 @@ void run(const RenderOptions& o) {
               brick_bytes_per_voxel(scene.renderer.params.gradient), renderer.brick_build_s());
   const RenderParams& p = scene.renderer.params;
   std::printf("render       step %.4g mm, %s, %s (table %d, %.3f s), shading %s%s, termination %s, "
-              "threshold %.6f, %d thread(s), %dx%d\n",
+              "threshold %.6f, %s thread(s), %dx%d\n",
               p.step_mm, to_string(p.interpolation).c_str(), to_string(p.classification).c_str(),
               p.table_size, renderer.table_build_s(), p.shading.enabled ? "on" : "off",
               p.shading_skip ? " (skip transparent)" : "", to_string(p.termination).c_str(),
-              p.effective_threshold(), scene.threads, scene.width, scene.height);
+              p.effective_threshold(), comma_list(threads).c_str(), scene.width, scene.height);
   if (p.lod != LevelOfDetail::Off)
     std::printf("lod          %s: step x %d below transmittance %.6f (%d 8-bit level%s)\n",
                 to_string(p.lod).c_str(), p.lod_factor, double(p.lod_transmittance()),
@@ -69,13 +91,16 @@ void run(const RenderOptions& o) {
     CameraSpec cam = scene.camera;
     cam.azimuth_deg += f * o.azimuth_increment.value_or(0.0);
     const Camera camera = make_camera(cam, info, scene.width, scene.height);
-    FrameTimings timing;
-    const double cpu0 = process_cpu_seconds();
-    image = renderer.render(camera, scene.threads, &wc, &timing);
-    const double cpu_s = process_cpu_seconds() - cpu0;
-    std::printf("frame %-6d %.1f ms, %.1f M segments/s, %.1f M shaded segments/s, cpu %.1f ms\n",
-                f, timing.render_s * 1e3, double(wc.segments) / timing.render_s * 1e-6,
-                double(wc.shaded_segments) / timing.render_s * 1e-6, cpu_s * 1e3);
+    for (const int t : threads) {
+      FrameTimings timing;
+      const double cpu0 = process_cpu_seconds();
+      image = renderer.render(camera, t, &wc, &timing);
+      const double cpu_s = process_cpu_seconds() - cpu0;
+      std::printf("frame %-6d %.1f ms, %.1f M segments/s, %.1f M shaded segments/s, "
+                  "cpu %.1f ms, %d thread(s)\n",
+                  f, timing.render_s * 1e3, double(wc.segments) / timing.render_s * 1e-6,
+                  double(wc.shaded_segments) / timing.render_s * 1e-6, cpu_s * 1e3, t);
+    }
   }
   std::printf("counters     %s\n", wc.to_string().c_str());
   std::printf("peak memory  %.1f MiB resident, bricks %.1f MiB held at most\n",
@@ -144,7 +169,10 @@ void add_render_command(CLI::App& app) {
   cmd->add_option("--skip-opaque", opts->scene.skip_opaque, "Skip rays of opaque pixels: on/off");
   cmd->add_option("--empty-skip", opts->scene.empty_skip,
                   "Skip exactly transparent space inside bricks: on/off");
-  cmd->add_option("--threads", opts->scene.threads, "Render threads");
+  cmd->add_option("--threads", opts->threads,
+                  "Render threads (bricks are built on every hardware thread); a list (1,2) "
+                  "renders each frame at every count in turn")
+      ->delimiter(',');
   cmd->add_option("--frames", opts->frames, "Frames to render (timed one by one)");
   cmd->add_option("--azimuth-increment", opts->azimuth_increment,
                   "Azimuth change between frames, degrees");

@@ -147,6 +147,26 @@ def test_render_matches_the_cli(cli, tmp_path):
     assert_same_frame(image, sortlast.read_exr(str(exr)))
 
 
+def test_the_cli_renders_each_frame_at_every_thread_count_in_turn(cli, tmp_path):
+    """`--threads 1,2`: frame 0 at 1 and 2 threads, then frame 1 (turned) at both; the image
+    written is the last frame's, at the last count."""
+    import subprocess
+
+    from experiments.bench import benchlib
+
+    exr = tmp_path / "cli.exr"
+    argv = [str(cli), "render", DEFAULT_SCENE, "--size", "48x36", "--threads", "1,2",
+            "--frames", "2", "--azimuth-increment", "10", "--out-exr", str(exr)]
+    done = subprocess.run(argv, check=True, capture_output=True, text=True)
+    run = benchlib.parse_sortlast_output(done.stdout, argv, 0.0)
+    assert [(f.index, f.threads) for f in run.frames] == [(0, 1), (0, 2), (1, 1), (1, 2)]
+    assert [f.index for f in run.timed_at(2)] == [1]
+    image, _ = sortlast.render(DEFAULT_SCENE, size=(48, 36), threads=2, azimuth=10)
+    assert_same_frame(image, sortlast.read_exr(str(exr)))
+    bad = subprocess.run(argv[:5] + ["--threads", "2,0"], capture_output=True, text=True)
+    assert bad.returncode != 0 and "--threads" in bad.stderr + bad.stdout
+
+
 def test_numpy_volume_renders_like_the_same_raw_file(tmp_path):
     rng = np.random.default_rng(5)
     field = np.clip(rng.normal(400, 300, size=(20, 24, 28)), -1000, 2000).astype(np.int16)
