@@ -101,17 +101,16 @@ std::string scene_key(const Configuration& c) {
   return key.str();
 }
 
-// What resident bricks are built from (BrickedVolume, through Renderer's tables): a scene of
-// an equal bricks key may render on another's bricks with its own render parameters.
-std::string bricks_key(const Configuration& c) {
+// What resident bricks are built from besides the transfer function and the step: the dataset,
+// the layout, the storage and the gradient encoding. Configurations of an equal layout key and
+// an equal bricks_transparency_key (kernel/render/renderer.h) have equal bricks, so a scene may
+// render on another's with its own tables and render parameters.
+std::string layout_key(const Configuration& c) {
   KeyBuilder key;
   const SceneSpec& s = c.scene;
-  const RenderParams& p = s.renderer.params;
   add_dataset(key, s.dataset);
-  key.add(s.step, int(s.step_unit), s.renderer.brick_size, s.renderer.ghost,
-          int(s.renderer.bricks), int(p.classification), p.table_size, int(p.gradient),
-          s.transfer_function.per_sample() ? -1.0 : s.transfer_function.unit_length_mm());
-  for (const TfPoint& pt : s.transfer_function.points()) key.add(pt.value, pt.r, pt.g, pt.b, pt.a);
+  key.add(s.renderer.brick_size, s.renderer.ghost, int(s.renderer.bricks),
+          int(s.renderer.params.classification), int(s.renderer.params.gradient));
   return key.str();
 }
 
@@ -390,12 +389,42 @@ void check_engine_args(const std::vector<std::string>& engine_args) {
 // The scene kept by a run with RunSettings::keep_scene (one per process), under its key.
 struct KeptScene {
   std::mutex mutex;
-  std::string key, bricks;  // scene_key and bricks_key of its configuration
+  // scene_key, layout_key and bricks transparency key of its configuration
+  std::string key, layout, transparency;
   std::optional<PreparedScene> scene;
 };
 KeptScene& kept_scene() {
   static KeptScene kept;
   return kept;
+}
+
+RendererOptions renderer_options(const Configuration& c, const VolumeSource& source) {
+  RendererOptions options = c.scene.renderer;
+  options.params.step_mm = resolve_step_mm(c.scene, source.info());
+  // The bricks are the same for any thread count, and the parent builds them while at most
+  // its jobs run: every hardware thread shortens the wait for a scene's first simulation.
+  options.build_threads =
+      std::max({1, c.scene.threads, static_cast<int>(std::thread::hardware_concurrency())});
+  return options;
+}
+
+// The transparency key of configuration c's bricks on `source` (c's dataset).
+std::string transparency_of(const Configuration& c, const VolumeSource& source) {
+  return bricks_transparency_key(source.info(), c.scene.transfer_function,
+                                 renderer_options(c, source).params);
+}
+
+// True if c's bricks are the kept scene's (resident both). Call with kept.mutex held.
+bool renders_on(const KeptScene& kept, const Configuration& c) {
+  return kept.scene && c.scene.renderer.bricks == BrickStorage::Resident &&
+         kept.layout == layout_key(c) &&
+         kept.transparency == transparency_of(c, *kept.scene->source);
+}
+
+bool renders_on_kept_bricks(const Configuration& c) {
+  KeptScene& kept = kept_scene();
+  const std::lock_guard lock(kept.mutex);
+  return renders_on(kept, c);
 }
 
 // The scene of configuration `c`: the kept one if it is c's scene, else one on the kept
@@ -404,33 +433,30 @@ KeptScene& kept_scene() {
 PreparedScene scene_from_kept(const Configuration& c, const std::string& key) {
   KeptScene& kept = kept_scene();
   std::optional<PreparedScene> old;
-  std::string old_bricks;
+  bool same_bricks = false;
   {
     const std::lock_guard lock(kept.mutex);
+    if (kept.scene && kept.key == key) {
+      old.swap(kept.scene);
+      return std::move(*old);
+    }
+    same_bricks = renders_on(kept, c);
     old.swap(kept.scene);
-    old_bricks = kept.bricks;
-    if (old && kept.key == key) return std::move(*old);
   }
-  if (old && old_bricks == bricks_key(c) && c.scene.renderer.bricks == BrickStorage::Resident)
-    return prepare_scene_on(c, std::move(*old));
+  if (old && same_bricks) return prepare_scene_on(c, std::move(*old));
   old.reset();
   return prepare_scene(c);
-}
-
-// The bricks key of the kept scene ("" when none is kept).
-std::string kept_bricks_key() {
-  KeptScene& kept = kept_scene();
-  const std::lock_guard lock(kept.mutex);
-  return kept.scene ? kept.bricks : std::string();
 }
 
 void keep_scene(const Configuration& c, const std::string& key, PreparedScene scene) {
   KeptScene& kept = kept_scene();
   std::optional<PreparedScene> old;  // freed after the lock, replaced by `scene`
+  const std::string transparency = transparency_of(c, *scene.source);
   const std::lock_guard lock(kept.mutex);
   old.swap(kept.scene);
   kept.key = key;
-  kept.bricks = bricks_key(c);
+  kept.layout = layout_key(c);
+  kept.transparency = transparency;
   kept.scene = std::move(scene);
 }
 
@@ -608,10 +634,8 @@ class Run {
 
   void put_kept_bricks_first(std::vector<std::string>& keys,
                              const std::map<std::string, std::vector<size_t>>& members) const {
-    const std::string kept = kept_bricks_key();
-    if (kept.empty()) return;
     const auto on_kept = std::find_if(keys.begin(), keys.end(), [&](const std::string& key) {
-      return bricks_key(x_.configurations[members.at(key).front()]) == kept;
+      return renders_on_kept_bricks(x_.configurations[members.at(key).front()]);
     });
     if (on_kept != keys.end()) std::rotate(keys.begin(), on_kept, on_kept + 1);
   }
@@ -731,16 +755,6 @@ class Run {
 namespace {
 
 std::atomic<size_t> scenes_built{0};
-
-RendererOptions renderer_options(const Configuration& c, const VolumeSource& source) {
-  RendererOptions options = c.scene.renderer;
-  options.params.step_mm = resolve_step_mm(c.scene, source.info());
-  // The bricks are the same for any thread count, and the parent builds them while at most
-  // its jobs run: every hardware thread shortens the wait for a scene's first simulation.
-  options.build_threads =
-      std::max({1, c.scene.threads, static_cast<int>(std::thread::hardware_concurrency())});
-  return options;
-}
 
 }  // namespace
 

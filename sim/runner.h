@@ -77,8 +77,9 @@ struct PreparedScene {
 };
 PreparedScene prepare_scene(const Configuration& config);
 // config's scene on the resident bricks of `bricks`, built for a configuration of the same
-// bricks (the dataset, transfer function, step, classification, table size, brick size and
-// gradient encoding: sim/runner.cpp, bricks_key) and other render parameters.
+// bricks (the same dataset, brick size, ghost, classification and gradient encoding, and a
+// classification table transparent where config's is: sim/runner.cpp, layout_key, and
+// kernel/render/renderer.h, bricks_transparency_key) and other render parameters.
 PreparedScene prepare_scene_on(const Configuration& config, PreparedScene bricks);
 
 // The final frame of configuration `index` when settings.images is set.

@@ -544,6 +544,26 @@ bool PreintegrationTable::transparent(float u_lo, float u_hi) const {
   return count == 0;
 }
 
+namespace {
+
+// "tag N" then one bit per entry, set where `nonzero(k)` (k < count), 8 to a byte.
+template <class NonZero>
+std::string nonzero_bits_key(const char* tag, int n, size_t count, NonZero nonzero) {
+  std::string key = std::string(tag) + " " + std::to_string(n) + " ";
+  const size_t header = key.size();
+  key.resize(header + (count + 7) / 8, '\0');
+  for (size_t k = 0; k < count; ++k)
+    if (nonzero(k)) key[header + k / 8] = char(uint8_t(key[header + k / 8]) | (1u << (k % 8)));
+  return key;
+}
+
+}  // namespace
+
+std::string PreintegrationTable::transparency_key() const {
+  return nonzero_bits_key("preintegrated", n_, alpha_.size(),
+                          [&](size_t k) { return alpha_[k] > 0.0f; });
+}
+
 PostClassificationTable::PostClassificationTable(const TransferFunction& tf, double step_mm,
                                                  int resolution)
     : n_(resolution) {
@@ -585,6 +605,10 @@ bool PostClassificationTable::transparent(float u_lo, float u_hi) const {
   int lo, hi;
   touched_range(u_lo, u_hi, n_, lo, hi);
   return nonzero_prefix_[size_t(hi) + 1] == nonzero_prefix_[size_t(lo)];
+}
+
+std::string PostClassificationTable::transparency_key() const {
+  return nonzero_bits_key("post", n_, rgba_.size(), [&](size_t k) { return rgba_[k].a > 0.0f; });
 }
 
 }  // namespace sortlast

@@ -15,6 +15,7 @@
 
 #include <cstdint>
 #include <array>
+#include <string>
 #include <vector>
 
 #include "kernel/render/transfer_function.h"
@@ -58,6 +59,9 @@ class PreintegrationTable {
   // (i, j) with i, j in [floor(u_lo * (N-1)), ceil(u_hi * (N-1))] (float, clamped) has alpha 0.
   // Reversed bounds are swapped; NaN gives false.
   bool transparent(float u_lo, float u_hi) const;
+  // What transparent() answers from, as bytes: N and which entries have non-zero opacity. Two
+  // tables with equal keys give equal answers to every transparent() query.
+  std::string transparency_key() const;
 
  private:
   void build_nonzero_cell_reach();
@@ -80,6 +84,7 @@ class PostClassificationTable {
   const Rgba* entries() const { return rgba_.data(); }
   Rgba lookup(float u) const;
   bool transparent(float u_lo, float u_hi) const;  // as PreintegrationTable::transparent
+  std::string transparency_key() const;             // as PreintegrationTable's
   // True if entries lo .. hi (0 <= lo <= hi < N) all have zero opacity (O(1)): then a lookup
   // between two of them is exactly transparent.
   bool entries_transparent(int lo, int hi) const {

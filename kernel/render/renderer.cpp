@@ -20,6 +20,7 @@ Renderer::Renderer(const VolumeSource& source, TransferFunction tf, const Render
     : options_(options), tf_(std::move(tf)) {
   const VolumeInfo& info = source.info();
   validate_render_params(options_.params, info, options_.ghost);
+  // bricks_transparency_key builds its table from the transfer function in the same way.
   tf_ = tf_.for_step(options_.params.step_mm);  // opacity per sample: per this step
   tf_.bind(info.window);
   const auto t0 = std::chrono::steady_clock::now();
@@ -93,6 +94,15 @@ FloatImage Renderer::render(const Camera& camera, int threads, WorkCounters* cou
   if (timings) timings->render_s = seconds_since(t0);
   if (counters) *counters = wc;
   return image;
+}
+
+std::string bricks_transparency_key(const VolumeInfo& info, TransferFunction tf,
+                                    const RenderParams& params) {
+  tf = tf.for_step(params.step_mm);  // as the Renderer's constructor
+  tf.bind(info.window);
+  if (params.classification == Classification::Preintegrated)
+    return PreintegrationTable(tf, params.step_mm, params.table_size).transparency_key();
+  return PostClassificationTable(tf, params.step_mm).transparency_key();
 }
 
 }  // namespace sortlast

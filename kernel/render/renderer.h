@@ -5,6 +5,7 @@
 
 #include <memory>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include "kernel/render/brick.h"
@@ -69,5 +70,14 @@ class Renderer {
   std::shared_ptr<const BrickedVolume> volume_;  // shared by renderers on the same bricks
   double table_build_s_ = 0, brick_build_s_ = 0;
 };
+
+// What a renderer's bricks take from the transfer function at `params` (step_mm resolved) on a
+// volume of `info`: the key of its classification table's transparent() test, the only way
+// BrickedVolume reads the transfer function. Bricks of one source and layout (brick size, ghost,
+// storage, gradient encoding) built under equal keys are equal, whatever the opacities: e.g. two
+// transfer functions that differ only in the opacity of their non-zero parts, or in its unit
+// length. Builds the table as the Renderer does (tens of milliseconds at 256 entries).
+std::string bricks_transparency_key(const VolumeInfo& info, TransferFunction tf,
+                                    const RenderParams& params);
 
 }  // namespace sortlast

@@ -239,12 +239,12 @@ def test_a_run_starts_with_the_scene_on_the_kept_bricks(tmp_path):
     from sortlast import _sortlast
 
     path = write_experiment(tmp_path, nodes="1 2")
-    two = generated.with_sweep(path, [("transfer_function@opacity", ["0.15", "0.3"]),
+    two = generated.with_sweep(path, [("transfer_function@half_width", ["0.1", "0.06"]),
                                       ("cluster@nodes", ["1", "2"])], tmp_path / "two.xml")
     sortlast.release_kept_scene()
     fresh = simulated(sortlast.run_experiment(two))
     assert fresh[:2] != fresh[2:]
-    sortlast.run_experiment(path, {"transfer_function@opacity": "0.3"}, keep_scene=True)
+    sortlast.run_experiment(path, keep_scene=True)  # half width 0.06
     built = _sortlast._scene_builds()
     order = []
     rows = sortlast.run_experiment(two, keep_scene=True,
@@ -252,6 +252,30 @@ def test_a_run_starts_with_the_scene_on_the_kept_bricks(tmp_path):
     assert simulated(rows) == fresh
     assert _sortlast._scene_builds() == built + 1
     assert sorted(order[:2]) == [2, 3] and sorted(order[2:]) == [0, 1]
+    sortlast.release_kept_scene()
+
+
+def test_transfer_functions_transparent_in_the_same_places_share_bricks(tmp_path):
+    """The bricks read the transfer function only through its table's zero entries: other
+    opacities of the same isosurfaces, or opacity per sample instead of per mm, render on the
+    kept bricks (no build) with the rows of their own builds; other centres do not."""
+    from sortlast import _sortlast
+
+    path = write_experiment(tmp_path, nodes="1 2")
+    variants = generated.with_sweep(path, [("transfer_function@opacity", ["0.08", "0.3"]),
+                                           ("transfer_function@unit_length", ["1", "sample"]),
+                                           ("cluster@nodes", ["1", "2"])], tmp_path / "var.xml")
+    sortlast.release_kept_scene()
+    start = _sortlast._scene_builds()
+    fresh = simulated(sortlast.run_experiment(variants))
+    assert _sortlast._scene_builds() == start + 4  # four scenes, each built without keep_scene
+    assert len({tuple(map(str, fresh[i:i + 2])) for i in range(0, 8, 2)}) == 4
+    sortlast.run_experiment(path, keep_scene=True)
+    built = _sortlast._scene_builds()
+    assert simulated(sortlast.run_experiment(variants, keep_scene=True)) == fresh
+    assert _sortlast._scene_builds() == built
+    sortlast.run_experiment(path, {"transfer_function@centres": "0.3 0.6"}, keep_scene=True)
+    assert _sortlast._scene_builds() == built + 1
     sortlast.release_kept_scene()
 
 

@@ -669,3 +669,33 @@ TEST_CASE("bad table parameters are user errors naming the field", "[preintegrat
   REQUIRE_THROWS_AS(PostClassificationTable(unbound, 0.5), UserError);
   REQUIRE_NOTHROW(PreintegrationTable(tf, 0.5, 2));
 }
+
+TEST_CASE("transparency keys: equal exactly where transparent() answers alike",
+          "[preintegration]") {
+  const std::vector<double> centres{0.3, 0.6};
+  const PreintegrationTable base(bound_iso(centres, 0.05, 0.15), 0.5, 256);
+  const PreintegrationTable weaker(bound_iso(centres, 0.05, 0.02), 0.5, 256);
+  const PreintegrationTable per_quarter_mm(bound_iso(centres, 0.05, 0.15, 0.25), 0.5, 256);
+  const PreintegrationTable wider(bound_iso(centres, 0.07, 0.15), 0.5, 256);
+  const PreintegrationTable finer(bound_iso(centres, 0.05, 0.15), 0.5, 128);
+  CHECK(base.transparency_key() == weaker.transparency_key());
+  CHECK(base.transparency_key() == per_quarter_mm.transparency_key());
+  CHECK(base.transparency_key() != wider.transparency_key());
+  CHECK(base.transparency_key() != finer.transparency_key());
+  // Equal keys, equal answers: every interval of a fine grid of values.
+  for (int a = 0; a <= 200; ++a)
+    for (int b = a; b <= 200; b += 7) {
+      const float lo = float(a) / 200.0f, hi = float(b) / 200.0f;
+      REQUIRE(base.transparent(lo, hi) == weaker.transparent(lo, hi));
+      REQUIRE(base.transparent(lo, hi) == per_quarter_mm.transparent(lo, hi));
+    }
+  // [0.36, 0.37] lies beyond the tent of half width 0.05 about 0.3 and inside the wider one:
+  // keys that differ where the answers do.
+  CHECK(base.transparent(0.36f, 0.37f) != wider.transparent(0.36f, 0.37f));
+  const PostClassificationTable post(bound_iso(centres, 0.05, 0.15), 0.5);
+  const PostClassificationTable post_weaker(bound_iso(centres, 0.05, 0.02), 0.5);
+  const PostClassificationTable post_wider(bound_iso(centres, 0.07, 0.15), 0.5);
+  CHECK(post.transparency_key() == post_weaker.transparency_key());
+  CHECK(post.transparency_key() != post_wider.transparency_key());
+  CHECK(post.transparency_key() != base.transparency_key());
+}
