@@ -542,10 +542,11 @@ def mpi_measurements(out: Path, quick: bool, model: Optional[Path]) -> Optional[
 
 # The order experiments run in, and the prediction bands' groups (experiments/bands.py) run
 # right after one of them, on the scene it kept (keep_scene): {experiment: [(bands dataset,
-# sweep-key prefixes of its groups)]}. Each 864^3 supernova scene costs 35-45 s to build; in
-# this order the Table 2 scene (15 %) serves its bands' view, cluster and render groups, then
-# Figure 11's 15 % scene (a run starts on the kept bricks), and Figure 11's 8 % scene serves the
-# bands' 8 % group. Results do not depend on the order.
+# sweep-key prefixes of its groups)]}. Each 864^3 supernova scene costs 35-45 s to build. Its
+# transfer functions (8 % and 15 %, opacity per sample or per mm) are transparent in the same
+# places, so they share bricks (bricks_transparency_key): in this order Table 2's bricks serve
+# the bands' view, cluster and render groups, Figure 11's two scenes and the bands' 8 % group,
+# and stay kept for the bands' opacity convention. Results do not depend on the order.
 RUN_ORDER = ["single-node-xeon", "single-node-opteron", "shading-skip", "table2-head",
              "table2-beetle", "table2-supernova", "fig11-supernova"]
 BANDS_AFTER = {

@@ -421,8 +421,14 @@ bool renders_on(const KeptScene& kept, const Configuration& c) {
          kept.transparency == transparency_of(c, *kept.scene->source);
 }
 
-bool renders_on_kept_bricks(const Configuration& c) {
-  KeptScene& kept = kept_scene();
+// Frees a kept scene's bricks (after the lock).
+void release(KeptScene& kept) {
+  std::optional<PreparedScene> old;
+  const std::lock_guard lock(kept.mutex);
+  old.swap(kept.scene);
+}
+
+bool renders_on_kept_bricks(KeptScene& kept, const Configuration& c) {
   const std::lock_guard lock(kept.mutex);
   return renders_on(kept, c);
 }
@@ -430,8 +436,7 @@ bool renders_on_kept_bricks(const Configuration& c) {
 // The scene of configuration `c`: the kept one if it is c's scene, else one on the kept
 // scene's bricks if they are c's (resident: its own tables and render parameters), else built.
 // A kept scene of other bricks is dropped first, so that it never coexists with the new one.
-PreparedScene scene_from_kept(const Configuration& c, const std::string& key) {
-  KeptScene& kept = kept_scene();
+PreparedScene scene_from_kept(KeptScene& kept, const Configuration& c, const std::string& key) {
   std::optional<PreparedScene> old;
   bool same_bricks = false;
   {
@@ -448,8 +453,8 @@ PreparedScene scene_from_kept(const Configuration& c, const std::string& key) {
   return prepare_scene(c);
 }
 
-void keep_scene(const Configuration& c, const std::string& key, PreparedScene scene) {
-  KeptScene& kept = kept_scene();
+void keep_scene(KeptScene& kept, const Configuration& c, const std::string& key,
+                PreparedScene scene) {
   std::optional<PreparedScene> old;  // freed after the lock, replaced by `scene`
   const std::string transparency = transparency_of(c, *scene.source);
   const std::lock_guard lock(kept.mutex);
@@ -635,7 +640,7 @@ class Run {
   void put_kept_bricks_first(std::vector<std::string>& keys,
                              const std::map<std::string, std::vector<size_t>>& members) const {
     const auto on_kept = std::find_if(keys.begin(), keys.end(), [&](const std::string& key) {
-      return renders_on_kept_bricks(x_.configurations[members.at(key).front()]);
+      return renders_on_kept_bricks(kept_scene(), x_.configurations[members.at(key).front()]);
     });
     if (on_kept != keys.end()) std::rotate(keys.begin(), on_kept, on_kept + 1);
   }
@@ -665,11 +670,22 @@ class Run {
   // scene's last simulations leave idle, for a simulation's time, before the next build.
   bool ready(const Task& t) const { return scenes_.empty() || scenes_.count(t.key) != 0; }
 
+  // Where configuration c's finished scene waits for the next: the process's with keep_scene
+  // when a generator's (a file could change between runs), else the run's.
+  KeptScene& store_for(const Configuration& c) {
+    return s_.keep_scene && c.scene.dataset.kind == DatasetSpec::Kind::Generator ? kept_scene()
+                                                                                : run_kept_;
+  }
+
   const PreparedScene& scene_for(const Task& t) {
     auto it = scenes_.find(t.key);
     if (it != scenes_.end()) return it->second;
     const Configuration& c = x_.configurations[t.index];
-    PreparedScene scene = s_.keep_scene ? scene_from_kept(c, t.key) : prepare_scene(c);
+    // Another store's scene is dropped too: two scenes' bricks never coexist.
+    KeptScene& store = store_for(c);
+    if (&store != &run_kept_) release(run_kept_);
+    if (&store != &kept_scene() && s_.keep_scene) release_kept_scene();
+    PreparedScene scene = scene_from_kept(store, c, t.key);
     return scenes_.emplace(t.key, std::move(scene)).first->second;
   }
 
@@ -710,15 +726,15 @@ class Run {
       ++done_here_;
       report(t.index, rows_[t.index]);
     }
-    // A scene's bricks are released once its last simulation has finished, or kept with
-    // keep_scene when a generator's (RunSettings::keep_scene): for the run's next scene, which
-    // starts only now (ready), or the next run's.
+    // A scene is kept once its last simulation has finished, for the run's next scene, which
+    // starts only now (ready) and renders on its bricks if they are its own: in the run alone,
+    // or with keep_scene (RunSettings::keep_scene) in the process for the next run too when a
+    // generator's (store_for).
     if (--pending_per_scene_[t.key] != 0) return;
     const auto it = scenes_.find(t.key);
     if (it == scenes_.end()) return;
     const Configuration& c = x_.configurations[t.index];
-    if (s_.keep_scene && c.scene.dataset.kind == DatasetSpec::Kind::Generator)
-      keep_scene(c, t.key, std::move(it->second));
+    keep_scene(store_for(c), c, t.key, std::move(it->second));
     scenes_.erase(it);
   }
 
@@ -744,6 +760,7 @@ class Run {
   std::vector<Task> tasks_;
   std::map<std::string, size_t> pending_per_scene_;
   std::map<std::string, PreparedScene> scenes_;
+  KeptScene run_kept_;  // the scene kept for the run's next one, without keep_scene
   std::map<size_t, ResultRow> rows_;
   std::map<std::string, double> baselines_;
   size_t done_ = 0, done_here_ = 0;
@@ -798,12 +815,7 @@ std::string trace_file(const RunSettings& settings, size_t index) {
       .string();
 }
 
-void release_kept_scene() {
-  std::optional<PreparedScene> old;
-  KeptScene& kept = kept_scene();
-  const std::lock_guard lock(kept.mutex);
-  old.swap(kept.scene);
-}
+void release_kept_scene() { release(kept_scene()); }
 
 std::vector<ResultRow> run_experiment(const Experiment& experiment, const RunSettings& settings,
                                       const ProgressCallback& progress) {

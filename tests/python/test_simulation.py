@@ -262,21 +262,51 @@ def test_transfer_functions_transparent_in_the_same_places_share_bricks(tmp_path
     from sortlast import _sortlast
 
     path = write_experiment(tmp_path, nodes="1 2")
-    variants = generated.with_sweep(path, [("transfer_function@opacity", ["0.08", "0.3"]),
+    variants = generated.with_sweep(path, [("transfer_function@opacity", ["0.08", "0.9"]),
                                            ("transfer_function@unit_length", ["1", "sample"]),
                                            ("cluster@nodes", ["1", "2"])], tmp_path / "var.xml")
+    one = generated.with_sweep(path, [("cluster@nodes", ["1", "2"])], tmp_path / "one.xml")
+    labels = ("transfer_function@opacity", "transfer_function@unit_length")
     sortlast.release_kept_scene()
-    start = _sortlast._scene_builds()
-    fresh = simulated(sortlast.run_experiment(variants))
-    assert _sortlast._scene_builds() == start + 4  # four scenes, each built without keep_scene
-    assert len({tuple(map(str, fresh[i:i + 2])) for i in range(0, 8, 2)}) == 4
+    fresh = []
+    for opacity in ("0.08", "0.9"):  # each scene in a run of its own
+        for unit in ("1", "sample"):
+            fresh += simulated(sortlast.run_experiment(
+                one, {"transfer_function@opacity": opacity, "transfer_function@unit_length": unit}))
+    # 0.9 ends rays early, per mm and per sample differently: rows that wrong bricks would move.
+    assert len({str(fresh[i:i + 2]) for i in range(0, 8, 2)}) >= 3
     sortlast.run_experiment(path, keep_scene=True)
     built = _sortlast._scene_builds()
-    assert simulated(sortlast.run_experiment(variants, keep_scene=True)) == fresh
+    rows = simulated(sortlast.run_experiment(variants, keep_scene=True))
+    assert [{k: v for k, v in r.items() if k not in labels} for r in rows] == fresh
     assert _sortlast._scene_builds() == built
     sortlast.run_experiment(path, {"transfer_function@centres": "0.3 0.6"}, keep_scene=True)
     assert _sortlast._scene_builds() == built + 1
     sortlast.release_kept_scene()
+
+
+def test_a_run_passes_a_finished_scenes_bricks_to_the_next_scene_on_them(tmp_path):
+    """Without keep_scene too, a run's next scene renders on the bricks of the one before when
+    they are its own (two opacities of the same isosurfaces): one build, the rows of runs of
+    each scene alone, and nothing kept after the run."""
+    from sortlast import _sortlast
+
+    path = write_experiment(tmp_path, nodes="1 2")
+    two = generated.with_sweep(path, [("transfer_function@opacity", ["0.15", "0.9"]),
+                                      ("cluster@nodes", ["1", "2"])], tmp_path / "two.xml")
+    one = generated.with_sweep(path, [("cluster@nodes", ["1", "2"])], tmp_path / "one.xml")
+    per_sample = {"transfer_function@unit_length": "sample"}  # 0.9 ends rays early
+    sortlast.release_kept_scene()
+    alone = []
+    for opacity in ("0.15", "0.9"):
+        alone += simulated(sortlast.run_experiment(
+            one, {**per_sample, "transfer_function@opacity": opacity}))
+    built = _sortlast._scene_builds()
+    rows = simulated(sortlast.run_experiment(two, per_sample))
+    assert _sortlast._scene_builds() == built + 1
+    assert not _sortlast._scene_kept()
+    assert alone[:2] != alone[2:]
+    assert [{k: v for k, v in r.items() if k != "transfer_function@opacity"} for r in rows] == alone
 
 
 def test_a_file_datasets_scene_is_never_kept(tmp_path):
@@ -303,9 +333,10 @@ def test_a_run_holds_one_scenes_bricks_at_a_time(tmp_path):
     finished: every configuration of the first is reported before the second exists."""
     from sortlast import _sortlast
 
-    # Two opacities, two scenes: configurations 0-3 the first's, 4-7 the second's.
+    # Two widths of the isosurfaces, two scenes of their own bricks: configurations 0-3 the
+    # first's, 4-7 the second's.
     path = generated.with_sweep(write_experiment(tmp_path),
-                                [("transfer_function@opacity", ["0.15", "0.3"]),
+                                [("transfer_function@half_width", ["0.06", "0.1"]),
                                  ("cluster@nodes", ["1", "2", "3", "4"])], tmp_path / "two.xml")
     sortlast.release_kept_scene()
     start = _sortlast._scene_builds()
