@@ -2,8 +2,8 @@
 <!-- Marchesin & Ma 2010, Figures 11 and 12: the supernova with transparent isosurfaces at 8 % and
      at 15 % opacity, with and without cross-node occlusion (LZO on), 1 to 32 dual-core nodes,
      1024x768, step 0.25 voxel, opacity per sample (experiments/README.md, "Paper scenes"). The 864^3 procedural stand-in (kernel/data/generators/README.md):
-     about 4.3 GiB of bricks per transfer function (the two are built one after the other) and
-     35 s to build each on 2 cores. The paper gives no numbers here, only claims: 15 % opacity
+     about 4.3 GiB of bricks and 35 s to build them on 2 cores, once: the two transfer functions
+     are transparent in the same places, so the 15 % scene renders on the 8 % scene's bricks. The paper gives no numbers here, only claims: 15 % opacity
      is about 30 % faster than 8 % with occlusion, and the occlusion pixels exchanged grow
      irregularly with the node count (Figure 12: occlusion_span_pixels). -->
 <experiment name="fig11-supernova">
