@@ -544,16 +544,13 @@ def mpi_measurements(out: Path, quick: bool, model: Optional[Path]) -> Optional[
 # right after one of them, on the scene it kept (keep_scene): {experiment: [(bands dataset,
 # sweep-key prefixes of its groups)]}. Each 864^3 supernova scene costs 35-45 s to build. Its
 # transfer functions (8 % and 15 %, opacity per sample or per mm) are transparent in the same
-# places, so they share bricks (bricks_transparency_key): in this order Table 2's bricks serve
-# the bands' view, cluster and render groups, Figure 11's two scenes and the bands' 8 % group,
-# and stay kept for the bands' opacity convention. Results do not depend on the order.
+# places, so they share bricks (bricks_transparency_key): run last, Table 2's bricks serve
+# Figure 11's two scenes and stay kept for the supernova's bands, which bands.py runs first.
+# The beetle's bands groups on its Table 2 bricks run before the supernova replaces them.
+# Results do not depend on the order.
 RUN_ORDER = ["single-node-xeon", "single-node-opteron", "shading-skip", "table2-head",
              "table2-beetle", "table2-supernova", "fig11-supernova"]
-BANDS_AFTER = {
-    "table2-beetle": [("beetle", bands.SAME_BRICKS)],
-    "table2-supernova": [("supernova", bands.SAME_BRICKS)],
-    "fig11-supernova": [("supernova", ("transfer_function@opacity",))],
-}
+BANDS_AFTER = {"table2-beetle": [("beetle", bands.SAME_BRICKS)]}
 
 
 def run_all(out: Path, jobs: int, quick: bool, with_bands: bool) -> dict[str, dict]:

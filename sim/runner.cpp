@@ -19,7 +19,6 @@
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <set>
-#include <thread>
 #include <type_traits>
 
 #include "kernel/cluster/decomposition.h"
@@ -28,6 +27,7 @@
 #include "kernel/util/host.h"
 #include "kernel/render/image.h"
 #include "kernel/render/renderer.h"
+#include "kernel/scene/scene_overrides.h"
 #include "sim/child_process.h"
 #include "sim/cost_model.h"
 #include "sim/simulation.h"
@@ -398,14 +398,10 @@ KeptScene& kept_scene() {
   return kept;
 }
 
+// Bricks built on every hardware thread (scene_renderer_options): the parent builds them while
+// at most its jobs run, so every thread shortens the wait for a scene's first simulation.
 RendererOptions renderer_options(const Configuration& c, const VolumeSource& source) {
-  RendererOptions options = c.scene.renderer;
-  options.params.step_mm = resolve_step_mm(c.scene, source.info());
-  // The bricks are the same for any thread count, and the parent builds them while at most
-  // its jobs run: every hardware thread shortens the wait for a scene's first simulation.
-  options.build_threads =
-      std::max({1, c.scene.threads, static_cast<int>(std::thread::hardware_concurrency())});
-  return options;
+  return scene_renderer_options(c.scene, source.info());
 }
 
 // The transparency key of configuration c's bricks on `source` (c's dataset).
@@ -456,7 +452,7 @@ PreparedScene scene_from_kept(KeptScene& kept, const Configuration& c, const std
 void keep_scene(KeptScene& kept, const Configuration& c, const std::string& key,
                 PreparedScene scene) {
   std::optional<PreparedScene> old;  // freed after the lock, replaced by `scene`
-  const std::string transparency = transparency_of(c, *scene.source);
+  const std::string transparency = scene.renderer->transparency_key();
   const std::lock_guard lock(kept.mutex);
   old.swap(kept.scene);
   kept.key = key;

@@ -51,6 +51,10 @@ class Renderer {
   const PreintegrationTable* table() const { return table_.get(); }
   const PostClassificationTable* post_table() const { return post_.get(); }
   double table_build_s() const { return table_build_s_; }
+  // Its classification table's transparency key (bricks_transparency_key below).
+  std::string transparency_key() const {
+    return table_ ? table_->transparency_key() : post_->transparency_key();
+  }
   double brick_build_s() const { return brick_build_s_; }
 
   FrameContext context(const Camera& camera) const;

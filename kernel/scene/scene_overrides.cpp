@@ -143,7 +143,7 @@ RendererOptions scene_renderer_options(const SceneSpec& scene, const VolumeInfo&
   // The bricks do not depend on the thread count, so they are built on every hardware thread
   // whatever the render threads: a frame timed on one thread need not wait for a one-thread build.
   options.build_threads =
-      std::max(scene.threads, static_cast<int>(std::thread::hardware_concurrency()));
+      std::max({1, scene.threads, static_cast<int>(std::thread::hardware_concurrency())});
   return options;
 }
 
