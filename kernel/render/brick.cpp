@@ -496,11 +496,11 @@ void encode_gradients(Brick& b, const float* grad, int64_t n) {
     float largest = 0.0f;
     for (int64_t i = 0; i < 3 * n; ++i) largest = std::max(largest, std::abs(grad[i]));
     b.gradient_scale = largest / kCodeMax;
-    b.gradient_codes = std::make_unique<int16_t[]>(size_t(n) * 3);
+    b.gradient_codes = std::make_unique<int16_t[]>(size_t(n) * 3 + Brick::kCodePadding);
     for (int64_t i = 0; i < n; ++i)
       encode_int16(grad + 3 * i, b.gradient_scale, b.gradient_codes.get() + 3 * i);
   } else {
-    b.gradient_codes = std::make_unique<int16_t[]>(size_t(n) * 2);
+    b.gradient_codes = std::make_unique<int16_t[]>(size_t(n) * 2 + Brick::kCodePadding);
     for (int64_t i = 0; i < n; ++i)
       encode_octahedral16(grad + 3 * i, b.gradient_codes.get() + 2 * i);
   }
@@ -513,7 +513,7 @@ void BrickedVolume::build_data(const TransparencyTest& transparent, Brick& b,
   const int64_t n = b.storage_voxels();
   const bool exact = gradient_ == GradientEncoding::Float32;
   b.gradient_encoding = gradient_;
-  b.data = std::make_unique<float[]>(size_t(n) * (exact ? 4 : 1));
+  b.data = std::make_unique<float[]>(Brick::data_floats(n, gradient_));
   // Compact encodings compute the float gradient in a temporary first (Int16's scale is the
   // brick's largest component).
   std::vector<float> float_gradient(exact ? 0 : size_t(n) * 3);

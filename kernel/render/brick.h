@@ -65,7 +65,7 @@ class BrickLayout {
 //                (-32768, -32768) and decodes to zero (4 B). Shading uses only the direction and
 //                whether the gradient vanishes, but trilinear interpolation of unit directions
 //                weighs the eight corners by their weights alone, not by their magnitudes.
-// Compact gradients are marched by the scalar marcher only (vector_march_refusal says so).
+// Octahedral16 gradients are marched by the scalar marcher only (vector_march_refusal says so).
 enum class GradientEncoding { Float32, Int16, Octahedral16 };
 std::string to_string(GradientEncoding e);
 // Parses "float32", "int16", "octahedral16"; throws UserError(where) otherwise.
@@ -111,10 +111,20 @@ struct Brick {
   bool culled = false;          // transparent under the transfer function: no data held
   GradientEncoding gradient_encoding = GradientEncoding::Float32;
   // Float32: storage voxels * 4 floats (scalar plane, xyz gradient); compact: the scalar plane
-  // only. Null if culled.
+  // only; then kDataPadding zero floats, so that a 16-byte load of the last voxel's gradient
+  // (x, y, z and one float more, as the AVX-512 marcher reads them) stays inside the
+  // allocation. Null if culled.
   std::unique_ptr<float[]> data;
-  // Compact gradients: 3 (Int16) or 2 (Octahedral16) codes per storage voxel, interleaved.
+  static constexpr int kDataPadding = 1;
+  // Floats of `data` for `voxels` storage voxels with encoding `e`, the padding included.
+  static size_t data_floats(int64_t voxels, GradientEncoding e) {
+    return size_t(voxels) * (e == GradientEncoding::Float32 ? 4 : 1) + kDataPadding;
+  }
+  // Compact gradients: 3 (Int16) or 2 (Octahedral16) codes per storage voxel, interleaved, then
+  // kCodePadding zero codes, so that a 16-byte load of the last voxel's codes (its three and
+  // five more, as the AVX-512 marcher reads Int16 codes) stays inside the allocation.
   std::unique_ptr<int16_t[]> gradient_codes;
+  static constexpr int kCodePadding = 5;
   float gradient_scale = 0;     // Int16: normalised units per mm of one code step
   // Empty-space skipping inside the brick, per voxel cell (indexed by the storage index of the
   // cell's lower corner). A cell is transparent when every segment whose front sample lies in it
@@ -131,7 +141,7 @@ struct Brick {
     return gradient_encoding == GradientEncoding::Float32 ? data.get() + storage_voxels()
                                                           : nullptr;
   }
-  // Memory held: scalar, gradient and the empty-space distance bytes.
+  // Memory held: scalar, gradient and the empty-space distance bytes (the padding aside).
   size_t bytes() const {
     return data ? size_t(storage_voxels()) * size_t(brick_bytes_per_voxel(gradient_encoding))
                 : 0;

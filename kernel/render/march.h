@@ -136,7 +136,7 @@ struct Marcher {
 using MarchFn = void (*)(const Marcher&, const TileImage*, TileImage&, WorkCounters&);
 
 // The vector marcher for this configuration (any interpolation and classification), or null
-// when it does not apply (level of detail, compact gradients, a brick too large for 32-bit
+// when it does not apply (level of detail, octahedral16 gradients, a brick too large for 32-bit
 // indices, or a CPU without AVX-512).
 MarchFn pick_vector_march(const Marcher& m);
 // Why pick_vector_march(m) is null, for a user who asked for the vector marcher; null when it
@@ -144,8 +144,9 @@ MarchFn pick_vector_march(const Marcher& m);
 const char* vector_march_refusal(const Marcher& m);
 // Whether this build has the vector marcher and this CPU runs it.
 bool vector_march_supported();
-inline constexpr const char* kCompactGradients =
-    "it reads float32 gradients only (compact gradients are marched by the scalar marcher)";
+inline constexpr const char* kOctahedralGradients =
+    "it reads float32 and int16 gradients only (octahedral16 gradients are marched by the "
+    "scalar marcher)";
 inline constexpr const char* kLevelOfDetail =
     "it marches every ray at the step (level of detail is marched by the scalar marcher)";
 inline constexpr const char* kNoAvx512 =

@@ -78,7 +78,9 @@ constexpr int kChunkSegments = kLanes - 1;
 // Brick and table constants, broadcast once per brick.
 struct VectorBrick {
   const float* scalar;
-  const float* gradient;
+  const float* gradient;       // Float32 gradients, else null
+  const int16_t* codes;        // Int16 gradient codes, else null
+  __m128 code_scale;           // Int16: Brick::gradient_scale
   const uint8_t* empty;      // null: no empty-space skipping
   const uint32_t* cell_bits;
   bool by_reach;        // table cells tested by value interval (reach), else by cell_bits
@@ -344,22 +346,58 @@ template <Classification K>
 }
 
 // The gradient at lane j (x, y, z in the low three floats): trilinear, or the nearest voxel's
-// (never the back sample's: a segment is shaded at its front).
-template <Interpolation I>
+// (never the back sample's: a segment is shaded at its front), from the brick's encoding G:
+// float32, or Int16 codes interpolated as numbers and scaled once, in the scalar marcher's order
+// (gradient_at in raycaster.cpp), so the floats are the same.
+//
+// Whole 16-byte loads, the floats or codes past x, y, z ignored (lane-wise arithmetic keeps them
+// out of x, y and z): the next voxel's, or the brick's padding after its last voxel
+// (Brick::kDataPadding, Brick::kCodePadding). Loads masked to three floats took 8 % more of a
+// head CT frame on AMD Zen 5 (kernel/render/README.md). One load of codes holds a corner and
+// its +x neighbour (6 bytes each).
+template <Interpolation I, GradientEncoding G>
 [[gnu::always_inline]] inline __m128 gradient_at(const VectorBrick& b, const ChunkLanes& lanes,
                                                  int j) {
-  // Masked loads: the fourth float may lie past the end of the allocation.
-  if constexpr (I == Interpolation::Nearest)
-    return _mm_maskz_loadu_ps(0x7, b.gradient + 3 * int64_t(lanes.voxel[j]));
-  const float* c = b.gradient + 3 * int64_t(lanes.cell[j]);
-  const int64_t sx = 3 * int64_t(b.sx), sxy = 3 * int64_t(b.sxy);
-  auto at = [&](int64_t offset) { return _mm_maskz_loadu_ps(0x7, c + offset); };
-  const __m128 wx = _mm_set1_ps(lanes.wx[j]), wy = _mm_set1_ps(lanes.wy[j]);
-  const __m128 c00 = lerp(wx, at(0), at(3));
-  const __m128 c10 = lerp(wx, at(sx), at(sx + 3));
-  const __m128 c01 = lerp(wx, at(sxy), at(sxy + 3));
-  const __m128 c11 = lerp(wx, at(sxy + sx), at(sxy + sx + 3));
-  return lerp(_mm_set1_ps(lanes.wz[j]), lerp(wy, c00, c10), lerp(wy, c01, c11));
+  static_assert(G == GradientEncoding::Float32 || G == GradientEncoding::Int16);
+  constexpr bool kNearest = I == Interpolation::Nearest;
+  const int64_t at = kNearest ? lanes.voxel[j] : lanes.cell[j];
+  const int64_t sx = b.sx, sxy = b.sxy;
+  if constexpr (G == GradientEncoding::Int16) {
+    const int16_t* c = b.codes + 3 * at;
+    auto pair = [&](int64_t offset, __m128& lo, __m128& hi) {
+      const __m128i q = _mm_loadu_si128(reinterpret_cast<const __m128i*>(c + 3 * offset));
+      lo = _mm_cvtepi32_ps(_mm_cvtepi16_epi32(q));
+      hi = _mm_cvtepi32_ps(_mm_cvtepi16_epi32(_mm_srli_si128(q, 6)));
+    };
+    __m128 g;
+    if constexpr (kNearest) {
+      __m128 unused;
+      pair(0, g, unused);
+    } else {
+      const __m128 wx = _mm_set1_ps(lanes.wx[j]), wy = _mm_set1_ps(lanes.wy[j]);
+      __m128 lo, hi;
+      pair(0, lo, hi);
+      const __m128 c00 = lerp(wx, lo, hi);
+      pair(sx, lo, hi);
+      const __m128 c10 = lerp(wx, lo, hi);
+      pair(sxy, lo, hi);
+      const __m128 c01 = lerp(wx, lo, hi);
+      pair(sxy + sx, lo, hi);
+      const __m128 c11 = lerp(wx, lo, hi);
+      g = lerp(_mm_set1_ps(lanes.wz[j]), lerp(wy, c00, c10), lerp(wy, c01, c11));
+    }
+    return _mm_mul_ps(g, b.code_scale);
+  } else {
+    const float* c = b.gradient + 3 * at;
+    if constexpr (kNearest) return _mm_loadu_ps(c);
+    auto at3 = [&](int64_t offset) { return _mm_loadu_ps(c + 3 * offset); };
+    const __m128 wx = _mm_set1_ps(lanes.wx[j]), wy = _mm_set1_ps(lanes.wy[j]);
+    const __m128 c00 = lerp(wx, at3(0), at3(1));
+    const __m128 c10 = lerp(wx, at3(sx), at3(sx + 1));
+    const __m128 c01 = lerp(wx, at3(sxy), at3(sxy + 1));
+    const __m128 c11 = lerp(wx, at3(sxy + sx), at3(sxy + sx + 1));
+    return lerp(_mm_set1_ps(lanes.wz[j]), lerp(wy, c00, c10), lerp(wy, c01, c11));
+  }
 }
 
 // Per-ray compositing state and counts.
@@ -411,7 +449,7 @@ struct RayState {
 // Shades, in ray order, the chunk's lanes in `todo` (segments that need the table's bilinear
 // lookup or, without shading skip, a gradient) and composites the visible ones. Returns the lane
 // the ray terminated at, or -1.
-template <Interpolation I, Classification K, bool Shade, Termination Term>
+template <Interpolation I, Classification K, bool Shade, Termination Term, GradientEncoding G>
 [[gnu::always_inline]] inline int shade_chunk(const VectorBrick& b, const Marcher& m,
                                               ChunkLanes& lanes, uint32_t todo, uint32_t nonzero,
                                               RayState& ray) {
@@ -425,7 +463,7 @@ template <Interpolation I, Classification K, bool Shade, Termination Term>
     const __m128 c = nonzero >> j & 1u ? table_lookup<K>(b, lanes, j) : _mm_setzero_ps();
     _mm_store_ps(&lanes.rgba[4 * j], c);
     if (Shade) {
-      const __m128 g = gradient_at<I>(b, lanes, j);
+      const __m128 g = gradient_at<I, G>(b, lanes, j);
       const __mmask16 lane = __mmask16(1u << j);
       gx = _mm512_mask_broadcastss_ps(gx, lane, g);
       gy = _mm512_mask_broadcastss_ps(gy, lane, _mm_movehdup_ps(g));
@@ -558,7 +596,7 @@ template <Interpolation I, Classification K>
 // Marches the lattice points [k, k_end) of one ray through the brick. Software-pipelined: the
 // next chunk is resolved (its gathers issued) before the current one is shaded, so the shading's
 // data-dependent branches do not hold up the loads of what follows.
-template <Interpolation I, Classification K, bool Shade, Termination Term>
+template <Interpolation I, Classification K, bool Shade, Termination Term, GradientEncoding G>
 [[gnu::always_inline]] inline void march_ray(const VectorBrick& b, const Marcher& m,
                                              const RayFrame& r, int64_t k, int64_t k_end,
                                              uint64_t first_window, RayState& ray) {
@@ -578,7 +616,7 @@ template <Interpolation I, Classification K, bool Shade, Termination Term>
     Chunk next{};
     if (more) next = resolve_chunk<I, K>(b, r, k_next, k_end, skipper, lanes[current ^ 1]);
     const uint32_t todo = no_skip ? c.nonempty : c.nonempty & c.nonzero;
-    const int stop = shade_chunk<I, K, Shade, Term>(b, m, lanes[current], todo, c.nonzero, ray);
+    const int stop = shade_chunk<I, K, Shade, Term, G>(b, m, lanes[current], todo, c.nonzero, ray);
     if (stop >= 0) {
       const uint32_t done = (2u << stop) - 1u;
       ray.segments += uint64_t(std::popcount(c.nonempty & done));
@@ -599,6 +637,8 @@ VectorBrick vector_brick(const Marcher& m) {
   VectorBrick b;
   b.scalar = v.scalar;
   b.gradient = v.gradient;
+  b.codes = m.brick.gradient_encoding == GradientEncoding::Int16 ? v.gradient_codes : nullptr;
+  b.code_scale = _mm_set1_ps(v.gradient_scale);
   b.empty = v.empty;
   b.cell_bits = m.cls.cell_bits;
   b.by_reach = m.cls.cell_reach != nullptr;
@@ -695,7 +735,7 @@ struct alignas(64) LaneRays {
   return hit;
 }
 
-template <Interpolation I, Classification K, bool Shade, Termination Term>
+template <Interpolation I, Classification K, bool Shade, Termination Term, GradientEncoding G>
 void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& out,
                         WorkCounters& wc) {
   const Camera& cam = *m.ctx.camera;
@@ -770,7 +810,7 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
       ray.l[0] = pr.l[0];
       ray.l[1] = pr.l[1];
       ray.l[2] = pr.l[2];
-      march_ray<I, K, Shade, Term>(b, m, pr.r, pr.k0, pr.k_end, pr.first_window, ray);
+      march_ray<I, K, Shade, Term, G>(b, m, pr.r, pr.k0, pr.k_end, pr.first_window, ray);
       totals.add_ray(ray);
       out_row[pr.x - rect.x0] = {ray.cr, ray.cg, ray.cb, ray.T};
     }
@@ -778,27 +818,32 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
   totals.add_to(wc, Shade, I == Interpolation::Nearest, K == Classification::PostClassification);
 }
 
-template <Interpolation I, Classification K, bool Shade>
+template <Interpolation I, Classification K, bool Shade, GradientEncoding G>
 MarchFn pick_termination(Termination t) {
   switch (t) {
-    case Termination::Off: return &march_brick_vector<I, K, Shade, Termination::Off>;
-    case Termination::Private: return &march_brick_vector<I, K, Shade, Termination::Private>;
-    case Termination::Combined: return &march_brick_vector<I, K, Shade, Termination::Combined>;
+    case Termination::Off: return &march_brick_vector<I, K, Shade, Termination::Off, G>;
+    case Termination::Private: return &march_brick_vector<I, K, Shade, Termination::Private, G>;
+    case Termination::Combined:
+      return &march_brick_vector<I, K, Shade, Termination::Combined, G>;
   }
   return nullptr;
 }
 
+// Without shading no gradient is read: one instantiation serves every encoding.
 template <Interpolation I, Classification K>
-MarchFn pick_shading(const RenderParams& p) {
-  return p.shading.enabled ? pick_termination<I, K, true>(p.termination)
-                           : pick_termination<I, K, false>(p.termination);
+MarchFn pick_shading(const RenderParams& p, GradientEncoding g) {
+  if (!p.shading.enabled)
+    return pick_termination<I, K, false, GradientEncoding::Float32>(p.termination);
+  return g == GradientEncoding::Int16
+             ? pick_termination<I, K, true, GradientEncoding::Int16>(p.termination)
+             : pick_termination<I, K, true, GradientEncoding::Float32>(p.termination);
 }
 
 template <Interpolation I>
-MarchFn pick_classification(const RenderParams& p) {
+MarchFn pick_classification(const RenderParams& p, GradientEncoding g) {
   return p.classification == Classification::Preintegrated
-             ? pick_shading<I, Classification::Preintegrated>(p)
-             : pick_shading<I, Classification::PostClassification>(p);
+             ? pick_shading<I, Classification::Preintegrated>(p, g)
+             : pick_shading<I, Classification::PostClassification>(p, g);
 }
 
 }  // namespace
@@ -827,7 +872,7 @@ const char* vector_march_refusal(const Marcher& m) {
   // (nonzero_by_bits, nonzero_by_reach).
   if (p.classification == Classification::Preintegrated && !m.cls.cell_bits)
     return "it tests pre-integration cells by their bits, which this table lacks";
-  if (m.brick.gradient_encoding != GradientEncoding::Float32) return kCompactGradients;
+  if (m.brick.gradient_encoding == GradientEncoding::Octahedral16) return kOctahedralGradients;
   // Lane cell indices are 32-bit.
   const int64_t voxels = int64_t(m.view.sx) * m.view.sy * m.view.sz;
   if (voxels >= std::numeric_limits<int32_t>::max() / 4)
@@ -839,9 +884,10 @@ const char* vector_march_refusal(const Marcher& m) {
 MarchFn pick_vector_march(const Marcher& m) {
   if (vector_march_refusal(m)) return nullptr;
   const RenderParams& p = m.ctx.params;
+  const GradientEncoding g = m.brick.gradient_encoding;
   return p.interpolation == Interpolation::Trilinear
-             ? pick_classification<Interpolation::Trilinear>(p)
-             : pick_classification<Interpolation::Nearest>(p);
+             ? pick_classification<Interpolation::Trilinear>(p, g)
+             : pick_classification<Interpolation::Nearest>(p, g);
 }
 
 #pragma GCC diagnostic pop
@@ -851,7 +897,8 @@ MarchFn pick_vector_march(const Marcher& m) {
 bool vector_march_supported() { return false; }
 const char* vector_march_refusal(const Marcher& m) {
   if (m.ctx.params.lod != LevelOfDetail::Off) return kLevelOfDetail;
-  return m.brick.gradient_encoding != GradientEncoding::Float32 ? kCompactGradients : kNoAvx512;
+  return m.brick.gradient_encoding == GradientEncoding::Octahedral16 ? kOctahedralGradients
+                                                                    : kNoAvx512;
 }
 MarchFn pick_vector_march(const Marcher&) { return nullptr; }
 

@@ -98,8 +98,8 @@ def test_streamed_bricks_render_the_resident_image(smooth_volume):
 
 
 def test_compact_gradients_change_colour_only(smooth_volume):
-    # The scalar marcher for float32 too, which compact gradients always take: the encodings
-    # are compared, not the marchers (their work units and float rounding differ).
+    # Every encoding by the scalar marcher: the encodings are compared, not the marchers (their
+    # work units and float rounding differ).
     settings = dict(volume=smooth_volume, transfer_function=shells_tf(), brick_size=8,
                     step=0.5, step_unit="mm", azimuth=20, elevation=30, size=(64, 48), threads=2,
                     marcher="scalar")

@@ -202,15 +202,16 @@ TEST_CASE("compact gradients: images within the bound of float32, same work and 
   const ShadingParams sh;
   const double oct_bound = (sh.diffuse + sh.specular * sh.power) * kOctahedralMaxAngle + 1e-6;
   for (Interpolation i : {Interpolation::Nearest, Interpolation::Trilinear}) {
-    // Float32 by the scalar marcher too, which compact gradients always take: this compares the
-    // encodings, not the marchers (whose images differ by float rounding: test_marchers.cpp).
+    // Every encoding by the scalar marcher: this compares the encodings, not the marchers
+    // (whose images differ by float rounding: test_marchers.cpp).
     const Frame exact = render(
         s.renderer(GradientEncoding::Float32, i, BrickStorage::Resident, MarcherChoice::Scalar),
         s.camera);
     REQUIRE(exact.work.lit_segments > 1000);
     for (GradientEncoding g : {GradientEncoding::Int16, GradientEncoding::Octahedral16}) {
       INFO(to_string(i) << ", " << to_string(g));
-      const Frame f = render(s.renderer(g, i), s.camera);
+      const Frame f =
+          render(s.renderer(g, i, BrickStorage::Resident, MarcherChoice::Scalar), s.camera);
       CHECK(f.work == exact.work);
       CHECK(same_transmittance(f.image, exact.image));
       const double err = colour_error(f.image, exact.image);
@@ -346,11 +347,16 @@ TEST_CASE("render@gradient: parsed, a bad value a located error, the vector marc
                     Catch::Matchers::Contains("g.xml:1") &&
                         Catch::Matchers::Contains("render@gradient") &&
                         Catch::Matchers::Contains("'int8'"));
-  // Compact gradients are the scalar marcher's alone: asking for the vector one is refused for
-  // that reason, before (and whatever) the CPU.
-  CHECK_THROWS_WITH(parse("<render gradient=\"int16\" marcher=\"vector\"/>"),
+  // Octahedral16 gradients are the scalar marcher's alone: asking for the vector one is refused
+  // for that reason, before (and whatever) the CPU. Int16 is refused only for want of AVX-512.
+  CHECK_THROWS_WITH(parse("<render gradient=\"octahedral16\" marcher=\"vector\"/>"),
                     Catch::Matchers::Contains("render@marcher") &&
-                        Catch::Matchers::Contains("float32 gradients only"));
+                        Catch::Matchers::Contains("float32 and int16 gradients only"));
+  if (vector_marcher_available())
+    CHECK(parse("<render gradient=\"int16\" marcher=\"vector\"/>") == GradientEncoding::Int16);
+  else
+    CHECK_THROWS_WITH(parse("<render gradient=\"int16\" marcher=\"vector\"/>"),
+                      Catch::Matchers::Contains("AVX-512"));
   SceneSpec scene;
   SceneOverrides o;
   o.gradient = "octahedral";
@@ -360,13 +366,19 @@ TEST_CASE("render@gradient: parsed, a bad value a located error, the vector marc
   o.gradient = "octahedral16";
   apply_scene_overrides(o, scene);
   CHECK(scene.renderer.params.gradient == GradientEncoding::Octahedral16);
-  // Auto marches compact gradients with the scalar marcher: the same bits as asking for it.
+  // Auto marches octahedral16 with the scalar marcher, and int16 with the vector marcher where
+  // there is one: the same bits as asking for that marcher.
   const GradientScene s;
-  RendererOptions opt = s.renderer(GradientEncoding::Int16).options();
-  opt.params.marcher = MarcherChoice::Scalar;
-  const Frame scalar = render(Renderer(*s.source, s.scene.transfer_function, opt), s.camera);
-  const Frame automatic = render(s.renderer(GradientEncoding::Int16), s.camera);
-  CHECK(scalar.work == automatic.work);
-  CHECK(std::memcmp(scalar.image.pixels().data(), automatic.image.pixels().data(),
-                    scalar.image.pixels().size() * sizeof(RgbT)) == 0);
+  for (const GradientEncoding g : {GradientEncoding::Octahedral16, GradientEncoding::Int16}) {
+    INFO(to_string(g));
+    const bool vector = g == GradientEncoding::Int16 && vector_marcher_available();
+    const Frame chosen = render(
+        s.renderer(g, Interpolation::Trilinear, BrickStorage::Resident,
+                   vector ? MarcherChoice::Vector : MarcherChoice::Scalar),
+        s.camera);
+    const Frame automatic = render(s.renderer(g), s.camera);
+    CHECK(chosen.work == automatic.work);
+    CHECK(std::memcmp(chosen.image.pixels().data(), automatic.image.pixels().data(),
+                      chosen.image.pixels().size() * sizeof(RgbT)) == 0);
+  }
 }

@@ -188,24 +188,27 @@ void check_marchers_agree(const std::string& scene, const Renderer& r, const Cam
 // The head CT fixture: the Debian cranium, its tents, the default front view at 128x96; its
 // renderer classifies as asked.
 struct HeadCt {
-  explicit HeadCt(Classification k = Classification::Preintegrated)
-      : renderer(*volume, *transfer_function_preset("head-tents"), options(*volume, k)) {}
+  explicit HeadCt(Classification k = Classification::Preintegrated,
+                  GradientEncoding g = GradientEncoding::Float32)
+      : renderer(*volume, *transfer_function_preset("head-tents"), options(*volume, k, g)) {}
   std::unique_ptr<VolumeSource> volume = open_dataset(dataset_from_options("head-ct", {}));
   Renderer renderer;
   Camera camera = make_camera(CameraSpec{}, volume->info(), 128, 96);
 
-  static RendererOptions options(const VolumeSource& v, Classification k) {
+  static RendererOptions options(const VolumeSource& v, Classification k, GradientEncoding g) {
     RendererOptions o;
     o.params.step_mm = 0.5 * v.info().min_spacing();
     o.params.classification = k;
+    o.params.gradient = g;
     return o;
   }
 };
 
 // experiments/scenes/supernova.xml's transfer function and view on a 96^3 field.
 struct Supernova {
-  explicit Supernova(Classification k = Classification::Preintegrated)
-      : renderer(*volume, scene.transfer_function, options(*volume, k)) {}
+  explicit Supernova(Classification k = Classification::Preintegrated,
+                     GradientEncoding g = GradientEncoding::Float32)
+      : renderer(*volume, scene.transfer_function, options(*volume, k, g)) {}
   SceneSpec scene = load_scene(std::string(SORTLAST_SOURCE_DIR) +
                                "/experiments/scenes/supernova.xml");
   std::unique_ptr<VolumeSource> volume =
@@ -213,24 +216,27 @@ struct Supernova {
   Renderer renderer;
   Camera camera = make_camera(scene.camera, volume->info(), 128, 96);
 
-  static RendererOptions options(const VolumeSource& v, Classification k) {
+  static RendererOptions options(const VolumeSource& v, Classification k, GradientEncoding g) {
     RendererOptions o;
     o.params.step_mm = 0.5 * v.info().min_spacing();
     o.params.classification = k;
+    o.params.gradient = g;
     o.brick_size = 16;
     return o;
   }
 };
 
-// check_marchers_agree on a scene (HeadCt, Supernova) in one kind of segment, built only where
-// there is a vector marcher to compare.
+// check_marchers_agree on a scene (HeadCt, Supernova) in one kind of segment and gradient
+// encoding, built only where there is a vector marcher to compare.
 template <class Scene>
-void check_marchers_agree_on(const char* name, Interpolation i, Classification k) {
+void check_marchers_agree_on(const char* name, Interpolation i, Classification k,
+                             GradientEncoding g = GradientEncoding::Float32) {
   if (!vector_marcher_available()) {
     WARN(kSkipped);
     return;
   }
-  const Scene scene(k);
+  INFO(to_string(g) << " gradients");
+  const Scene scene(k, g);
   check_marchers_agree(name, scene.renderer, scene.camera, i);
 }
 
@@ -260,8 +266,10 @@ struct HalfVoxels {
     const ValueWindow w{0, 1};
     volume = Volume::from_floats({9, 9, 9}, {1, 1, 1}, std::move(v), &w);
   }
-  Renderer renderer(Interpolation i, Classification k, bool shading) const {
+  Renderer renderer(Interpolation i, Classification k, bool shading,
+                    GradientEncoding g = GradientEncoding::Float32) const {
     RendererOptions o = test::reference_options(0.5, 4);
+    o.params.gradient = g;
     o.params.interpolation = i;
     o.params.classification = k;
     o.params.shading.enabled = shading;
@@ -323,6 +331,17 @@ TEST_CASE("the marchers agree on a supernova, nearest and post-classified",
                                      Classification::PostClassification);
 }
 
+TEST_CASE("the marchers agree on int16 gradients", "[render][marchers][head-ct][gradient]") {
+  for (const Interpolation i : {Interpolation::Trilinear, Interpolation::Nearest}) {
+    check_marchers_agree_on<HeadCt>("head CT", i, Classification::Preintegrated,
+                                    GradientEncoding::Int16);
+    check_marchers_agree_on<Supernova>("supernova", i, Classification::Preintegrated,
+                                       GradientEncoding::Int16);
+  }
+  check_marchers_agree_on<Supernova>("supernova", Interpolation::Trilinear,
+                                     Classification::PostClassification, GradientEncoding::Int16);
+}
+
 TEST_CASE("the marchers agree on nearest samples at exact halves of a voxel",
           "[render][marchers][nearest]") {
   if (!vector_marcher_available()) {
@@ -354,6 +373,33 @@ TEST_CASE("the marchers agree on nearest samples at exact halves of a voxel",
       const Render down = render(r, HalfVoxels::camera_at(-1e-3), params, MarcherChoice::Scalar);
       CHECK(agreement(down.image, scalar.image).ulps > 1000);
     }
+}
+
+TEST_CASE("the marchers agree where a shaded sample reads the volume's last voxel",
+          "[render][marchers]") {
+  // HalfVoxels' rays at x = y = 7.5 sample z = 7.5 in the cell (7, 7, 7), whose far corner
+  // (8, 8, 8) is the last voxel of the last brick's storage: the AVX-512 marcher's 16-byte
+  // gradient load there reads one float past it (Brick::kDataPadding), or five codes past its
+  // int16 codes (Brick::kCodePadding), trilinear and nearest.
+  if (!vector_marcher_available()) {
+    WARN(kSkipped);
+    return;
+  }
+  const HalfVoxels scene;
+  for (const GradientEncoding g : {GradientEncoding::Float32, GradientEncoding::Int16})
+  for (const Interpolation i : {Interpolation::Trilinear, Interpolation::Nearest}) {
+    INFO(to_string(i) << ", " << to_string(g));
+    const Renderer r = scene.renderer(i, Classification::Preintegrated, true, g);
+    const RenderParams& params = r.options().params;
+    const BrickedVolume& bricks = r.volume();
+    const Brick& last = bricks.brick(bricks.layout().brick_count() - 1);
+    REQUIRE(last.stored.hi == Index3{9, 9, 9});
+    const Render scalar = render(r, scene.camera, params, MarcherChoice::Scalar);
+    REQUIRE(scalar.work.shaded_segments == 64 * 16);
+    const Render vector = render(r, scene.camera, params, MarcherChoice::Vector);
+    CHECK(same_work_but_leaps(vector.work, scalar.work));
+    CHECK(within_bound(agreement(vector.image, scalar.image)));
+  }
 }
 
 TEST_CASE("the marchers agree on post-classified samples between two blocks of entries",
