@@ -630,6 +630,22 @@ void BrickedVolume::build_empty_distance(const TransparencyTest& transparent, Br
   chessboard_distance(b.empty_distance, b.storage_dims);
 }
 
+void prefetch_brick(const Brick& b) {
+  constexpr size_t kLine = 64;
+  auto sweep = [](const void* start, size_t bytes) {
+    const char* c = static_cast<const char*>(start);
+    for (size_t i = 0; i < bytes; i += kLine) __builtin_prefetch(c + i, 0, 2);  // read, to L2
+  };
+  if (b.bytes() > kPrefetchBrickMaxBytes) return;
+  const size_t n = size_t(b.storage_voxels());
+  if (b.data) sweep(b.data.get(), Brick::data_floats(int64_t(n), b.gradient_encoding) * 4);
+  if (b.gradient_codes) {
+    const size_t per_voxel = b.gradient_encoding == GradientEncoding::Int16 ? 3 : 2;
+    sweep(b.gradient_codes.get(), (n * per_voxel + Brick::kCodePadding) * sizeof(int16_t));
+  }
+  sweep(b.empty_distance.data(), b.empty_distance.size());
+}
+
 BrickStats BrickedVolume::stats() const {
   BrickStats s;
   s.bricks = int64_t(bricks_.size());

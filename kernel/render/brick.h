@@ -240,6 +240,19 @@ class BrickedVolume {
   std::unique_ptr<Store> store_;  // Streamed only
 };
 
+// Asks the memory system for every cache line of the brick's data (scalar plane, gradient or
+// its codes, empty distances) into the core's second-level cache, without waiting for them. A
+// marcher's rays read a brick's lines in an order no hardware prefetcher follows (eight
+// corners on four rows and two planes per sample, ray after ray), so each first read of a line
+// used to wait for memory; asked for in one sequential sweep just before the march, the lines
+// stream in at memory bandwidth. Bricks over kPrefetchBrickMaxBytes are left alone: what the
+// sweep brings in first is evicted before it is read. Measured (kernel/render/README.md,
+// "Prefetching a brick"): head CT frames 1.13x as fast at 1024x768 and 1.55x at 256x192
+// (32^3 bricks, 0.67 MB), 1.3x with 64^3 bricks (4.9 MB), 1.08x with 96^3 (16 MB), and 2 %
+// slower with 128^3 (37 MB).
+void prefetch_brick(const Brick& b);
+inline constexpr size_t kPrefetchBrickMaxBytes = size_t(16) << 20;
+
 // Replaces every cell of `d` (dims[0] x dims[1] x dims[2], x fastest) that is not 0 by its
 // chessboard (L-infinity) distance in cells to the nearest 0 cell, at most its own value's
 // cap of 255: the distances of empty-space skipping (BrickedVolume::build_empty_distance).

@@ -853,6 +853,7 @@ TileImage begin_brick(const FrameContext& ctx, const Brick& brick, WorkCounters&
   SL_CHECK(ctx.volume && ctx.camera);
   SL_CHECK(!brick.culled && brick.data);
   TileImage out(brick_footprint(ctx, brick));
+  if (!out.rect().empty()) prefetch_brick(brick);
   counters.bricks_rendered += 1;
   counters.footprint_pixels += uint64_t(out.rect().area());
   return out;
