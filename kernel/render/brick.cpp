@@ -637,13 +637,15 @@ void prefetch_brick(const Brick& b) {
     for (size_t i = 0; i < bytes; i += kLine) __builtin_prefetch(c + i, 0, 2);  // read, to L2
   };
   if (b.bytes() > kPrefetchBrickMaxBytes) return;
+  // In the order a ray first reads them: the empty distances (its first empty-space scan), the
+  // values, then the gradients.
+  sweep(b.empty_distance.data(), b.empty_distance.size());
   const size_t n = size_t(b.storage_voxels());
   if (b.data) sweep(b.data.get(), Brick::data_floats(int64_t(n), b.gradient_encoding) * 4);
   if (b.gradient_codes) {
     const size_t per_voxel = b.gradient_encoding == GradientEncoding::Int16 ? 3 : 2;
     sweep(b.gradient_codes.get(), (n * per_voxel + Brick::kCodePadding) * sizeof(int16_t));
   }
-  sweep(b.empty_distance.data(), b.empty_distance.size());
 }
 
 BrickStats BrickedVolume::stats() const {
