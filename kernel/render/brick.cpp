@@ -614,9 +614,32 @@ void chessboard_distance(std::vector<uint8_t>& d, const Index3& dims) {
   along(nz, nx * ny, ny, nx);
 }
 
+namespace {
+
+// The bounding box (half-open, cell indices) of the zero entries of `d` (dims, x fastest);
+// an empty box at the origin if there are none.
+Box3i occupied_cells(const std::vector<uint8_t>& d, const Index3& dims) {
+  Box3i box{{dims[0], dims[1], dims[2]}, {0, 0, 0}};
+  size_t i = 0;
+  for (int64_t z = 0; z < dims[2]; ++z)
+    for (int64_t y = 0; y < dims[1]; ++y)
+      for (int64_t x = 0; x < dims[0]; ++x, ++i) {
+        if (d[i] != 0) continue;
+        const int64_t c[3] = {x, y, z};
+        for (int a = 0; a < 3; ++a) {
+          box.lo[a] = std::min(box.lo[a], c[a]);
+          box.hi[a] = std::max(box.hi[a], c[a] + 1);
+        }
+      }
+  return box.lo[0] < box.hi[0] ? box : Box3i{};
+}
+
+}  // namespace
+
 void BrickedVolume::build_empty_distance(const TransparencyTest& transparent, Brick& b) const {
   const int64_t n = b.storage_voxels();
   b.empty_distance.assign(size_t(n), 0);
+  b.occupied = Box3i{{0, 0, 0}, b.storage_dims};
   if (!transparent) return;
   // A front sample in cell i (voxels i, i+1) has its back sample within `ghost` voxels, so the
   // segment reads voxels [i - ghost, i + ghost + 1] per axis.
@@ -625,6 +648,7 @@ void BrickedVolume::build_empty_distance(const TransparencyTest& transparent, Br
   for (int a = 0; a < 3; ++a) window_min_max(mn, mx, b.storage_dims, a, g, g + 1);
   for (int64_t i = 0; i < n; ++i)
     b.empty_distance[size_t(i)] = transparent(mn[size_t(i)], mx[size_t(i)]) ? 255 : 0;
+  b.occupied = occupied_cells(b.empty_distance, b.storage_dims);
   // Cells outside the storage hold no samples of this brick: they never stop a skip, so the
   // distance is measured to non-transparent cells only.
   chessboard_distance(b.empty_distance, b.storage_dims);

@@ -133,6 +133,11 @@ struct Brick {
   // cells, capped at 255) to the nearest cell that is not: a ray may move up to distance - 1
   // voxels along every axis without meeting a segment that could be visible.
   std::vector<uint8_t> empty_distance;
+  // The cells of empty_distance that are not transparent, bounded: a half-open box of cell
+  // (storage) indices, empty when every cell is transparent. Every cell outside it is
+  // transparent, so a ray's lattice points outside it are empty segments without a look (the
+  // AVX-512 marcher clips its rays to it).
+  Box3i occupied;
 
   int64_t storage_voxels() const { return storage_dims[0] * storage_dims[1] * storage_dims[2]; }
   const float* scalar() const { return data.get(); }

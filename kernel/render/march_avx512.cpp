@@ -96,7 +96,16 @@ struct VectorBrick {
   __m512i vsx, vsxy;
   __m512 scale;
   __m512i max_entry, vn, vn1;  // n - 2, n, n - 1
+  // With empty-space skipping: Brick::occupied in the volume's voxel coordinates, widened by
+  // kOccupiedMargin; `none_occupied` when the brick has no cell that is not transparent.
+  double occupied_lo[3], occupied_hi[3];
+  bool none_occupied;
 };
+
+// Voxels by which a ray is clipped short of the occupied box: lattice points outside the
+// widened box lie at least this far outside the box in double arithmetic, far beyond the float
+// rounding of their positions (about 1e-5 voxel in a brick), so their cells are outside it.
+constexpr double kOccupiedMargin = 1e-3;
 
 // One ray inside the brick: brick-local voxel coordinates base + t * d, t in mm.
 struct RayFrame {
@@ -663,6 +672,13 @@ VectorBrick vector_brick(const Marcher& m) {
     b.hi[a] = _mm512_set1_ps(v.hi[a]);
     b.max_cell[a] = _mm512_set1_epi32(dims[a] - 2);
   }
+  const Box3i& occupied = m.brick.occupied;
+  b.none_occupied = occupied.empty();
+  for (int a = 0; a < 3; ++a) {
+    const double shift = double(m.brick.stored.lo[a]);
+    b.occupied_lo[a] = shift + double(occupied.lo[a]) - kOccupiedMargin;
+    b.occupied_hi[a] = shift + double(occupied.hi[a]) + kOccupiedMargin;
+  }
   b.vsx = _mm512_set1_epi32(v.sx);
   b.vsxy = _mm512_set1_epi32(int(v.sxy));
   b.scale = _mm512_set1_ps(m.cls.scale);
@@ -678,6 +694,8 @@ struct alignas(64) LaneRays {
   double o[3][8], d[3][8];  // voxel coordinates
   double dir[3][8];          // unit direction, mm
   int64_t k0[8], k_end[8];
+  // The part of [k0, k_end) inside the brick's occupied box (clip_lanes): [first, stop).
+  int64_t first[8], stop[8];
 };
 
 // First lattice index k >= 0 with k * step >= t, by lane (first_index_at_or_after), for the
@@ -703,12 +721,14 @@ struct alignas(64) LaneRays {
   return k;
 }
 
-// Returns the lanes (of the first n) whose rays own lattice points in the brick.
-[[gnu::always_inline]] inline uint32_t intersect_lanes(const Marcher& m, LaneRays& lr, int n) {
-  const auto& lo = m.brick.domain_lo;
-  const auto& hi = m.brick.domain_hi;
-  __m512d t_in = _mm512_set1_pd(-1e300), t_out = _mm512_set1_pd(1e300);
-  __mmask8 hit = __mmask8((1u << n) - 1u);
+// The lanes of `lanes` whose rays cross the box [lo, hi) (voxel coordinates), and where: t in
+// [t_in, t_out), by the scalar slab_interval's arithmetic.
+[[gnu::always_inline]] inline __mmask8 slab_lanes(const LaneRays& lr, __mmask8 lanes,
+                                                  const double lo[3], const double hi[3],
+                                                  __m512d& t_in, __m512d& t_out) {
+  t_in = _mm512_set1_pd(-1e300);
+  t_out = _mm512_set1_pd(1e300);
+  __mmask8 hit = lanes;
   for (int a = 0; a < 3; ++a) {
     const __m512d o = _mm512_load_pd(lr.o[a]), d = _mm512_load_pd(lr.d[a]);
     const __m512d vlo = _mm512_set1_pd(lo[a]), vhi = _mm512_set1_pd(hi[a]);
@@ -724,7 +744,15 @@ struct alignas(64) LaneRays {
     t_in = _mm512_mask_max_pd(t_in, crossing, t_in, _mm512_mask_blend_pd(swap, t0, t1));
     t_out = _mm512_mask_min_pd(t_out, crossing, t_out, _mm512_mask_blend_pd(swap, t1, t0));
   }
-  hit &= _mm512_cmp_pd_mask(t_in, t_out, _CMP_LT_OQ);
+  return hit & _mm512_cmp_pd_mask(t_in, t_out, _CMP_LT_OQ);
+}
+
+// Returns the lanes (of the first n) whose rays own lattice points in the brick.
+[[gnu::always_inline]] inline uint32_t intersect_lanes(const Marcher& m, LaneRays& lr, int n) {
+  const double lo[3] = {m.brick.domain_lo[0], m.brick.domain_lo[1], m.brick.domain_lo[2]};
+  const double hi[3] = {m.brick.domain_hi[0], m.brick.domain_hi[1], m.brick.domain_hi[2]};
+  __m512d t_in, t_out;
+  __mmask8 hit = slab_lanes(lr, __mmask8((1u << n) - 1u), lo, hi, t_in, t_out);
   if (!hit) return 0;
   const double step = m.ctx.params.step_mm, inv_step = 1.0 / step;
   const __m512i k0 = _mm512_cvtpd_epi64(first_lattice_index(hit, t_in, step, inv_step));
@@ -733,6 +761,37 @@ struct alignas(64) LaneRays {
   _mm512_store_si512(lr.k0, k0);
   _mm512_store_si512(lr.k_end, k_end);
   return hit;
+}
+
+// Narrows the lattice ranges of the lanes `hit` to the points inside the brick's occupied box
+// (widened by kOccupiedMargin), into lr.first and lr.stop; a ray that misses it gets
+// first = stop = k_end. The points left out lie in transparent cells, so they are empty
+// segments: first - k0 in front of the box, k_end - stop behind it (which a ray that
+// terminates in the box does not reach, and the scalar marcher then does not count). Without
+// empty-space skipping every point is marched: first = k0, stop = k_end.
+[[gnu::always_inline]] inline void clip_lanes(const Marcher& m, const VectorBrick& b,
+                                              LaneRays& lr, uint32_t hit) {
+  const __m512i k0 = _mm512_load_si512(lr.k0), k_end = _mm512_load_si512(lr.k_end);
+  if (!b.empty) {
+    _mm512_store_si512(lr.first, k0);
+    _mm512_store_si512(lr.stop, k_end);
+    return;
+  }
+  __m512d t_in, t_out;
+  const __mmask8 inside =
+      b.none_occupied ? 0 : slab_lanes(lr, __mmask8(hit), b.occupied_lo, b.occupied_hi, t_in,
+                                       t_out);
+  const double step = m.ctx.params.step_mm, inv_step = 1.0 / step;
+  __m512i first = k_end, stop = k_end;
+  if (inside) {
+    const __m512i k_in = _mm512_cvtpd_epi64(first_lattice_index(inside, t_in, step, inv_step));
+    const __m512i k_out = _mm512_cvtpd_epi64(first_lattice_index(inside, t_out, step, inv_step));
+    const __m512i f = _mm512_min_epi64(k_end, _mm512_max_epi64(k0, k_in));
+    first = _mm512_mask_mov_epi64(first, inside, f);
+    stop = _mm512_mask_mov_epi64(stop, inside, _mm512_max_epi64(f, _mm512_min_epi64(k_end, k_out)));
+  }
+  _mm512_store_si512(lr.first, first);
+  _mm512_store_si512(lr.stop, stop);
 }
 
 template <Interpolation I, Classification K, bool Shade, Termination Term, GradientEncoding G>
@@ -750,6 +809,7 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
     RayFrame r;
     int64_t k0, k_end;
     uint64_t first_window;
+    int64_t before, after;  // lattice points left out by clip_lanes
     float stop_t;
     float l[3];
     int x;
@@ -773,7 +833,9 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
           lr.dir[a][j] = dir[a];
         }
       }
-      for (uint32_t hits = intersect_lanes(m, lr, n); hits; hits &= hits - 1) {
+      const uint32_t lanes_hit = intersect_lanes(m, lr, n);
+      if (lanes_hit) clip_lanes(m, b, lr, lanes_hit);
+      for (uint32_t hits = lanes_hit; hits; hits &= hits - 1) {
         const int j = std::countr_zero(hits), x = x0 + j;
         float shared_t = 1.0f;
         if (shared_row) {
@@ -795,12 +857,17 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
         r.step = step;
         r.probe_stride = probe_stride(std::max(
             {std::abs(step * r.d[0]), std::abs(step * r.d[1]), std::abs(step * r.d[2])}));
-        pr.k0 = lr.k0[j];
-        pr.k_end = lr.k_end[j];
+        pr.k0 = lr.first[j];
+        pr.k_end = lr.stop[j];
+        pr.before = lr.first[j] - lr.k0[j];
+        pr.after = lr.k_end[j] - lr.stop[j];
         pr.stop_t = Term == Termination::Combined ? m.opaque_t / shared_t : m.opaque_t;
         pr.x = x;
-        pr.first_window = scan_window(b, r, pr.k0, pr.k_end);
-        if (b.empty) ++totals.leaps;  // that first window
+        pr.first_window = 0;
+        if (b.empty && pr.k_end > pr.k0) {
+          pr.first_window = scan_window(b, r, pr.k0, pr.k_end);
+          ++totals.leaps;  // that first window
+        }
       }
     }
     for (size_t i = 0; i < count; ++i) {
@@ -810,7 +877,9 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
       ray.l[0] = pr.l[0];
       ray.l[1] = pr.l[1];
       ray.l[2] = pr.l[2];
-      march_ray<I, K, Shade, Term, G>(b, m, pr.r, pr.k0, pr.k_end, pr.first_window, ray);
+      if (pr.k_end > pr.k0)
+        march_ray<I, K, Shade, Term, G>(b, m, pr.r, pr.k0, pr.k_end, pr.first_window, ray);
+      ray.empty += uint64_t(pr.before + (ray.terminated ? 0 : pr.after));
       totals.add_ray(ray);
       out_row[pr.x - rect.x0] = {ray.cr, ray.cg, ray.cb, ray.T};
     }

@@ -71,3 +71,44 @@ TEST_CASE("chessboard distances: no 0 cell leaves every cell at 255, one is a cu
   CHECK(one[(8 * 9 + 8) * 9 + 0] == 4);           // a corner
   CHECK(one[(3 * 9 + 5) * 9 + 4] == 1);           // a diagonal neighbour
 }
+
+TEST_CASE("a brick's occupied box is the tight bound of its cells that are not transparent",
+          "[render][empty]") {
+  // Random volumes, few voxels opaque: every brick's empty_distance is 0 exactly inside its
+  // occupied box's cells that are not transparent, never outside it, and each face of the box
+  // touches such a cell (the box equals their bound); a brick with none has an empty box.
+  std::mt19937 rng(7);
+  for (int trial = 0; trial < 4; ++trial) {
+    std::vector<float> v(20 * 20 * 20, 0.0f);
+    std::uniform_int_distribution<size_t> at(0, v.size() - 1);
+    for (int i = 0; i < 3 + 2 * trial; ++i) v[at(rng)] = 1.0f;
+    const ValueWindow w{0, 1};
+    const auto volume = Volume::from_floats({20, 20, 20}, {1, 1, 1}, std::move(v), &w);
+    const BrickedVolume bricks(*volume, BrickLayout({20, 20, 20}, 8, 1),
+                               [](float, float hi) { return hi < 0.5f; });
+    int occupied = 0;
+    for (const Brick& b : bricks.bricks()) {
+      if (b.culled) continue;
+      const Index3& n = b.storage_dims;
+      Index3 lo{n[0], n[1], n[2]}, hi{0, 0, 0};
+      for (int64_t z = 0; z < n[2]; ++z)
+        for (int64_t y = 0; y < n[1]; ++y)
+          for (int64_t x = 0; x < n[0]; ++x) {
+            if (b.empty_distance[size_t((z * n[1] + y) * n[0] + x)] != 0) continue;
+            const Index3 c{x, y, z};
+            CHECK(b.occupied.contains(c));
+            for (int a = 0; a < 3; ++a) {
+              lo[a] = std::min(lo[a], c[a]);
+              hi[a] = std::max(hi[a], c[a] + 1);
+            }
+          }
+      if (lo[0] >= hi[0]) {
+        CHECK(b.occupied.empty());
+      } else {
+        ++occupied;
+        CHECK(b.occupied == Box3i{lo, hi});
+      }
+    }
+    CHECK(occupied > 0);
+  }
+}

@@ -402,6 +402,46 @@ TEST_CASE("the marchers agree where a shaded sample reads the volume's last voxe
   }
 }
 
+TEST_CASE("the marchers agree on rays clipped to a brick's occupied box and ending inside it",
+          "[render][marchers]") {
+  // An opaque ball of radius 4 voxels centred in the first 16^3 brick of a 33^3 volume,
+  // transparent around it: that brick's occupied box (Brick::occupied) is the ball's, so the
+  // AVX-512 marcher leaves out the lattice points in front of it and behind it as empty. Rays
+  // along +z through the ball end inside the box; the points behind the box then count
+  // nowhere, as in the scalar marcher (a marcher that counted them had more empty segments).
+  if (!vector_marcher_available()) {
+    WARN(kSkipped);
+    return;
+  }
+  constexpr int kN = 33;
+  std::vector<float> v;
+  for (int z = 0; z < kN; ++z)
+    for (int y = 0; y < kN; ++y)
+      for (int x = 0; x < kN; ++x)
+        v.push_back((x - 8) * (x - 8) + (y - 8) * (y - 8) + (z - 8) * (z - 8) <= 16 ? 1.0f : 0.0f);
+  const ValueWindow w{0, 1};
+  const auto volume = Volume::from_floats({kN, kN, kN}, {1, 1, 1}, std::move(v), &w);
+  const TransferFunction tf({{0.0, 0.0f, 0.0f, 0.0f, 0.0f},
+                             {0.5, 0.0f, 0.0f, 0.0f, 0.0f},
+                             {0.6, 0.9f, 0.5f, 0.2f, 1.0f},
+                             {1.0, 0.9f, 0.5f, 0.2f, 1.0f}},
+                            1.0);
+  const Renderer r(*volume, tf, test::renderer_options(0.5, 16, true));
+  const Brick& first = r.volume().brick(0);
+  REQUIRE(!first.culled);
+  REQUIRE(!first.occupied.empty());
+  REQUIRE(first.occupied.hi[2] + 2 < first.storage_dims[2]);  // points behind the box
+  const Camera camera = Camera::look_at(Projection::Orthographic, {8.3, 8.1, -8}, {8.3, 8.1, 8},
+                                        {0, 1, 0}, 30, 16, 32, 32);
+  const RenderParams& params = r.options().params;
+  const Render scalar = render(r, camera, params, MarcherChoice::Scalar);
+  REQUIRE(scalar.work.early_terminations > 0);
+  REQUIRE(scalar.work.empty_segments > 0);
+  const Render vector = render(r, camera, params, MarcherChoice::Vector);
+  CHECK(same_work_but_leaps(vector.work, scalar.work));
+  CHECK(within_bound(agreement(vector.image, scalar.image)));
+}
+
 TEST_CASE("the marchers agree on post-classified samples between two blocks of entries",
           "[render][marchers][post]") {
   // The post table's 4096 entries (PostClassificationTable's default) and a transfer function
