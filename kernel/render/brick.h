@@ -252,7 +252,7 @@ class BrickedVolume {
 // used to wait for memory; asked for in one sequential sweep just before the march, the lines
 // stream in at memory bandwidth. Bricks over kPrefetchBrickMaxBytes are left alone: what the
 // sweep brings in first is evicted before it is read. Measured (kernel/render/README.md,
-// "Prefetching a brick"): head CT frames 1.13x as fast at 1024x768 and 1.55x at 256x192
+// "Reading a brick"): head CT frames 1.13x as fast at 1024x768 and 1.55x at 256x192
 // (32^3 bricks, 0.67 MB), 1.3x with 64^3 bricks (4.9 MB), 1.08x with 96^3 (16 MB), and 2 %
 // slower with 128^3 (37 MB).
 void prefetch_brick(const Brick& b);

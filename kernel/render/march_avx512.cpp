@@ -5,8 +5,9 @@
 // same counters: a segment is empty exactly when its front cell is transparent, however the ray
 // gets past it; only empty_leaps counts this marcher's own unit, a window of 64 lattice points
 // scanned). What changes is the order of the work:
-//  - a row's rays are set up eight at a time (slab test, lattice range) and each gets its first
-//    empty-space scan before any is marched, so these independent latencies overlap;
+//  - a row's rays are set up eight at a time (slab test, lattice range, the range clipped to the
+//    brick's occupied box: clip_lanes) and each gets its first empty-space scan before any is
+//    marched, so these independent latencies overlap;
 //  - empty space is scanned 64 lattice points at a time (cells and empty flags gathered in
 //    groups of 16) instead of leapt over one dependent step at a time;
 //  - at a point that is not transparent, a chunk of 16 lattice points is resolved at once
