@@ -1,0 +1,230 @@
+#!/usr/bin/env python3
+"""Kernel variants against a baseline, timed as pairs of frames in one process.
+
+kernel_bench.py interleaves whole runs (one `sortlast render` process per configuration and
+round); on a host whose shared caches are contended by other tenants, frame times change by
+tens of percent from one second to the next, and a ratio of runs seconds apart carries that
+noise. This tool renders the same view with the baseline and with each variant back to back in
+one process (sortlast.Renderer: bricks and tables built once per variant), so the two frames of
+a pair see the same spell, and reports per variant the median over the pairs of
+baseline ms / variant ms (> 1: the variant is faster).
+
+The frame rendered second finds some of the first one's data still cached, so the order
+alternates from pair to pair, and the medians of the two orders are reported apart: their
+spread is the order's effect. A control variant, the baseline itself on its own bricks,
+measures the method: its median should be 1.00 and its two orders show the bias that the
+alternation cancels.
+
+  python3 -m experiments.bench.kernel_pairs                                 # nearest, int16, post vs trilinear
+  python3 -m experiments.bench.kernel_pairs --variants nearest --pairs 60 --size 512x384
+  python3 -m experiments.bench.kernel_pairs --quick                         # smoke test
+  python3 -m experiments.bench.kernel_pairs --out report/pairs.md --out report/pairs.json
+
+Variants are kernel_bench.py's (VARIANTS). Needs the built Python module (build/python on
+PYTHONPATH, or the installed wheel).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from experiments.bench import benchlib as bl
+from experiments.bench.kernel_bench import VARIANTS
+
+CONTROL = "control"  # the baseline again, on its own bricks
+
+
+@dataclass
+class Pairs:
+    """The pairs of one variant against the baseline: frame times in seconds, and which of the
+    two was rendered first in each pair."""
+    variant: str
+    baseline_s: list[float] = field(default_factory=list)
+    variant_s: list[float] = field(default_factory=list)
+    baseline_first: list[bool] = field(default_factory=list)
+
+    def add(self, baseline_s: float, variant_s: float, baseline_first: bool) -> None:
+        if not (baseline_s > 0 and variant_s > 0):
+            raise bl.BenchError(f"{self.variant}: a frame time that is not positive "
+                                f"({baseline_s}, {variant_s})")
+        self.baseline_s.append(baseline_s)
+        self.variant_s.append(variant_s)
+        self.baseline_first.append(baseline_first)
+
+    def ratios(self, baseline_first: bool | None = None) -> list[float]:
+        """baseline / variant per pair (> 1: the variant is faster), of one order or both."""
+        return [b / v for b, v, f in zip(self.baseline_s, self.variant_s, self.baseline_first)
+                if baseline_first is None or f == baseline_first]
+
+    def summary(self) -> dict:
+        both = self.ratios()
+        if not both:
+            raise bl.BenchError(f"{self.variant}: no pairs")
+        first, second = self.ratios(True), self.ratios(False)
+        return {
+            "variant": self.variant,
+            "pairs": len(both),
+            "speed": statistics.median(both),
+            "speed_min": min(both),
+            "speed_max": max(both),
+            "speed_baseline_first": statistics.median(first) if first else None,
+            "speed_variant_first": statistics.median(second) if second else None,
+            "baseline_ms": 1e3 * statistics.median(self.baseline_s),
+            "variant_ms": 1e3 * statistics.median(self.variant_s),
+        }
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """'WxH' as (W, H), both >= 1; BenchError otherwise."""
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise bl.BenchError(f"'{text}' is not WIDTHxHEIGHT") from None
+    if w < 1 or h < 1:
+        raise bl.BenchError(f"'{text}': width and height must be >= 1")
+    return w, h
+
+
+def renderer_options(a, variant: str) -> dict:
+    """sortlast.Renderer keywords of a variant (the baseline's for CONTROL)."""
+    name = a.baseline if variant == CONTROL else variant
+    interpolation, shading_skip, gradient, classification = VARIANTS[name]
+    width, height = parse_size(a.size)
+    return dict(size=(width, height), step=a.step, step_unit="voxel", threads=a.threads,
+                interpolation=interpolation, shading_skip=shading_skip == "on",
+                gradient=gradient, classification=classification)
+
+
+def timed(renderer) -> float:
+    _, counters = renderer.render()
+    return float(counters["render_s"])
+
+
+def measure(a, sortlast, progress=print) -> tuple[list[Pairs], dict]:
+    """Builds the baseline's and every variant's renderer on one volume, renders each once to
+    warm it, then a.pairs rounds; in each, every variant (the control first) is paired with
+    the baseline, the order alternating from round to round. Returns the pairs and the
+    renderers' counters (one frame each)."""
+    volume = sortlast.open_dataset(a.dataset)
+    names = [CONTROL, *a.variants]
+    baseline = sortlast.Renderer(str(a.scene), volume=volume, **renderer_options(a, a.baseline))
+    renderers = {n: sortlast.Renderer(str(a.scene), volume=volume, **renderer_options(a, n))
+                 for n in names}
+    counters = {a.baseline: baseline.render()[1]}
+    for n, r in renderers.items():
+        counters[n] = r.render()[1]
+    pairs = {n: Pairs(n) for n in names}
+    for i in range(a.pairs):
+        baseline_first = i % 2 == 0
+        for n in names:
+            if baseline_first:
+                b = timed(baseline)
+                v = timed(renderers[n])
+            else:
+                v = timed(renderers[n])
+                b = timed(baseline)
+            pairs[n].add(b, v, baseline_first)
+        progress(f"[{i + 1}/{a.pairs}] " + ", ".join(
+            f"{n} {pairs[n].ratios()[-1]:.3f}" for n in names))
+    return [pairs[n] for n in names], counters
+
+
+def markdown(a, summaries: list[dict], header: list[str]) -> str:
+    lines = ["# sortlast kernel variants, paired frames", "", *header, "",
+             f"Speed = baseline ({a.baseline}) ms / variant ms per pair (> 1: the variant is "
+             "faster); median [min–max] over the pairs, and the medians of the pairs in each "
+             f"order. `{CONTROL}` is the baseline against itself: the method's floor.", "",
+             "| variant | pairs | baseline ms | variant ms | speed | range | baseline first | "
+             "variant first |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for s in summaries:
+        lines.append(f"| {s['variant']} | {s['pairs']} | {s['baseline_ms']:.1f} | "
+                     f"{s['variant_ms']:.1f} | **{s['speed']:.3f}×** | "
+                     f"{s['speed_min']:.2f}–{s['speed_max']:.2f} | "
+                     f"{s['speed_baseline_first']:.3f} | {s['speed_variant_first']:.3f} |")
+    return "\n".join(lines)
+
+
+def argument_parser():
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--scene", type=Path, default=bl.DEFAULT_SCENE, help="base scene XML")
+    p.add_argument("--dataset", default="head-ct-256", help="dataset name, generator or file")
+    p.add_argument("--baseline", default="trilinear", choices=sorted(VARIANTS))
+    p.add_argument("--variants", default="nearest,int16,post",
+                   help="variants, comma-separated, from: " + ", ".join(VARIANTS))
+    p.add_argument("--pairs", type=int, default=None, help="rounds of pairs (default 30; quick: 2)")
+    p.add_argument("--size", default=None, help="image size (default 1024x768; quick: 64x48)")
+    p.add_argument("--step", type=float, default=0.5, help="step, voxels")
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--quick", action="store_true", help="smoke test (numbers are not the benchmark)")
+    p.add_argument("--out", action="append", default=[],
+                   help="also write FILE.md or FILE.json (repeatable)")
+    return p
+
+
+def parse_arguments(argv):
+    p = argument_parser()
+    a = p.parse_args(argv)
+    a.pairs = a.pairs if a.pairs is not None else (2 if a.quick else 30)
+    a.size = a.size or ("64x48" if a.quick else "1024x768")
+    a.variants = [v for v in (x.strip() for x in a.variants.split(",")) if v]
+    unknown = [v for v in a.variants if v not in VARIANTS]
+    if unknown:
+        p.error(f"--variants: unknown {', '.join(unknown)} (known: {', '.join(VARIANTS)})")
+    if a.baseline in a.variants:
+        p.error(f"--variants: {a.baseline} is the baseline (its control is always run)")
+    if a.pairs < 1:
+        p.error(f"--pairs must be >= 1, got {a.pairs}")
+    if a.threads < 1:
+        p.error(f"--threads must be >= 1, got {a.threads}")
+    if not a.step > 0:
+        p.error(f"--step must be > 0, got {a.step}")
+    try:
+        parse_size(a.size)
+    except bl.BenchError as e:
+        p.error(f"--size: {e}")
+    for o in a.out:
+        if Path(o).suffix.lower() not in (".md", ".json"):
+            p.error(f"--out {o}: unknown suffix (use .md or .json)")
+    return a
+
+
+def main(argv=None) -> int:
+    a = parse_arguments(argv)
+    import sortlast  # the built module; imported here so that --help works without it
+    started = time.strftime("%Y-%m-%d %H:%M:%S %z")
+    load0 = os.getloadavg()[0]
+    try:
+        pairs, counters = measure(a, sortlast, progress=lambda s: print(s, file=sys.stderr))
+        summaries = [p.summary() for p in pairs]
+    except (bl.BenchError, sortlast.UserError) as e:
+        print(f"kernel_pairs: {e}", file=sys.stderr)
+        return 1
+    header = [f"- {started}; git {bl.git_revision()}; load average {load0:.2f} at start, "
+              f"{os.getloadavg()[0]:.2f} at end",
+              f"- {a.dataset}, {a.size}, step {a.step:g} voxel, {a.threads} thread(s), "
+              f"{a.pairs} rounds of pairs",
+              "- command: `" + " ".join(["python3 -m experiments.bench.kernel_pairs",
+                                         *(argv if argv is not None else sys.argv[1:])]) + "`"]
+    md = markdown(a, summaries, header)
+    print(md)
+    data = {"header": header, "summaries": summaries, "pairs": [asdict(p) for p in pairs],
+            "counters": counters}
+    for o in a.out:
+        path = Path(o)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(md + "\n" if path.suffix.lower() == ".md"
+                        else json.dumps(data, indent=1) + "\n")
+        print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
