@@ -15,9 +15,9 @@ spread is the order's effect. A control variant, the baseline itself on its own 
 measures the method: its median should be 1.00 and its two orders show the bias that the
 alternation cancels.
 
-  python3 -m experiments.bench.kernel_pairs                                 # nearest, int16, post vs trilinear
+  python3 -m experiments.bench.kernel_pairs             # nearest, int16, post vs trilinear
   python3 -m experiments.bench.kernel_pairs --variants nearest --pairs 60 --size 512x384
-  python3 -m experiments.bench.kernel_pairs --quick                         # smoke test
+  python3 -m experiments.bench.kernel_pairs --quick     # smoke test
   python3 -m experiments.bench.kernel_pairs --out report/pairs.md --out report/pairs.json
 
 Variants are kernel_bench.py's (VARIANTS). Needs the built Python module (build/python on
@@ -163,7 +163,8 @@ def argument_parser():
     p.add_argument("--size", default=None, help="image size (default 1024x768; quick: 64x48)")
     p.add_argument("--step", type=float, default=0.5, help="step, voxels")
     p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--quick", action="store_true", help="smoke test (numbers are not the benchmark)")
+    p.add_argument("--quick", action="store_true",
+                   help="smoke test (numbers are not the benchmark)")
     p.add_argument("--out", action="append", default=[],
                    help="also write FILE.md or FILE.json (repeatable)")
     return p
