@@ -11,9 +11,11 @@ baseline ms / variant ms (> 1: the variant is faster).
 
 The frame rendered second finds some of the first one's data still cached, so the order
 alternates from pair to pair, and the medians of the two orders are reported apart: their
-spread is the order's effect. A control variant, the baseline itself on its own bricks,
-measures the method: its median should be 1.00 and its two orders show the bias that the
-alternation cancels.
+spread is the order's effect. Where a renderer's bricks land in memory matters too (one built
+later, on a heap that earlier builds cut up, runs slower), so the rounds are split into blocks,
+each of which frees the renderers and builds them anew, in an order rotated by one from block
+to block. A control variant, the baseline itself on its own bricks, measures the method: its
+median should be 1.00.
 
   python3 -m experiments.bench.kernel_pairs             # nearest, int16, post vs trilinear
   python3 -m experiments.bench.kernel_pairs --variants nearest --pairs 60 --size 512x384
@@ -26,6 +28,7 @@ PYTHONPATH, or the installed wheel).
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import statistics
@@ -106,33 +109,61 @@ def timed(renderer) -> float:
     return float(counters["render_s"])
 
 
-def measure(a, sortlast, progress=print) -> tuple[list[Pairs], dict]:
-    """Builds the baseline's and every variant's renderer on one volume, renders each once to
-    warm it, then a.pairs rounds; in each, every variant (the control first) is paired with
-    the baseline, the order alternating from round to round. Returns the pairs and the
-    renderers' counters (one frame each)."""
+BASELINE = "baseline"  # the key of the baseline's renderer among the built ones
+
+
+def build_orders(names: list[str], blocks: int) -> list[list[str]]:
+    """The order in which each block builds its renderers: `names` rotated by one per block, so
+    that over len(names) blocks every renderer is built once in every position. (A renderer
+    built later on a heap that earlier ones cut up runs slower: 1-2.5 % a position at 2 threads
+    on this host, experiments/bench/README.md.)"""
+    return [names[b % len(names):] + names[:b % len(names)] for b in range(blocks)]
+
+
+def block_rounds(pairs: int, blocks: int) -> list[int]:
+    """Rounds of each block: `pairs` split as evenly as possible, earlier blocks taking the rest."""
+    return [pairs // blocks + (1 if b < pairs % blocks else 0) for b in range(blocks)]
+
+
+def measure(a, sortlast, progress=print) -> tuple[list[Pairs], dict, list[list[str]]]:
+    """a.blocks blocks; each builds the baseline's, the control's and every variant's renderer
+    on one volume in its build order (build_orders; the previous block's are freed first),
+    renders each once to warm it, then runs its share of a.pairs rounds; in each round every
+    variant (the control first) is paired with the baseline, the order within the pair
+    alternating from round to round. Returns the pairs, the first block's counters (one frame
+    per renderer) and the build orders."""
     volume = sortlast.open_dataset(a.dataset)
     names = [CONTROL, *a.variants]
-    baseline = sortlast.Renderer(str(a.scene), volume=volume, **renderer_options(a, a.baseline))
-    renderers = {n: sortlast.Renderer(str(a.scene), volume=volume, **renderer_options(a, n))
-                 for n in names}
-    counters = {a.baseline: baseline.render()[1]}
-    for n, r in renderers.items():
-        counters[n] = r.render()[1]
+    orders = build_orders([BASELINE, *names], a.blocks)
     pairs = {n: Pairs(n) for n in names}
-    for i in range(a.pairs):
-        baseline_first = i % 2 == 0
-        for n in names:
-            if baseline_first:
-                b = timed(baseline)
-                v = timed(renderers[n])
-            else:
-                v = timed(renderers[n])
-                b = timed(baseline)
-            pairs[n].add(b, v, baseline_first)
-        progress(f"[{i + 1}/{a.pairs}] " + ", ".join(
-            f"{n} {pairs[n].ratios()[-1]:.3f}" for n in names))
-    return [pairs[n] for n in names], counters
+    counters: dict = {}
+    round_index = 0
+    for order, rounds in zip(orders, block_rounds(a.pairs, a.blocks)):
+        renderers: dict = {}
+        gc.collect()  # the previous block's renderers and their bricks
+        for n in order:
+            variant = a.baseline if n == BASELINE else n
+            renderers[n] = sortlast.Renderer(str(a.scene), volume=volume,
+                                             **renderer_options(a, variant))
+        for n in order:
+            c = renderers[n].render()[1]
+            counters.setdefault(a.baseline if n == BASELINE else n, c)
+        baseline = renderers[BASELINE]
+        for _ in range(rounds):
+            baseline_first = round_index % 2 == 0
+            for n in names:
+                if baseline_first:
+                    b = timed(baseline)
+                    v = timed(renderers[n])
+                else:
+                    v = timed(renderers[n])
+                    b = timed(baseline)
+                pairs[n].add(b, v, baseline_first)
+            round_index += 1
+            progress(f"[{round_index}/{a.pairs}] " + ", ".join(
+                f"{n} {pairs[n].ratios()[-1]:.3f}" for n in names))
+        del baseline, renderers
+    return [pairs[n] for n in names], counters, orders
 
 
 def markdown(a, summaries: list[dict], header: list[str]) -> str:
@@ -160,6 +191,9 @@ def argument_parser():
     p.add_argument("--variants", default="nearest,int16,post",
                    help="variants, comma-separated, from: " + ", ".join(VARIANTS))
     p.add_argument("--pairs", type=int, default=None, help="rounds of pairs (default 30; quick: 2)")
+    p.add_argument("--blocks", type=int, default=None,
+                   help="blocks, each building every renderer anew in a rotated order (default: "
+                        "as many as renderers, at most --pairs)")
     p.add_argument("--size", default=None, help="image size (default 1024x768; quick: 64x48)")
     p.add_argument("--step", type=float, default=0.5, help="step, voxels")
     p.add_argument("--threads", type=int, default=1)
@@ -183,6 +217,10 @@ def parse_arguments(argv):
         p.error(f"--variants: {a.baseline} is the baseline (its control is always run)")
     if a.pairs < 1:
         p.error(f"--pairs must be >= 1, got {a.pairs}")
+    renderers = 2 + len(a.variants)  # the baseline, the control and the variants
+    a.blocks = a.blocks if a.blocks is not None else min(renderers, a.pairs)
+    if not 1 <= a.blocks <= a.pairs:
+        p.error(f"--blocks must lie in [1, --pairs = {a.pairs}], got {a.blocks}")
     if a.threads < 1:
         p.error(f"--threads must be >= 1, got {a.threads}")
     if not a.step > 0:
@@ -203,7 +241,8 @@ def main(argv=None) -> int:
     started = time.strftime("%Y-%m-%d %H:%M:%S %z")
     load0 = os.getloadavg()[0]
     try:
-        pairs, counters = measure(a, sortlast, progress=lambda s: print(s, file=sys.stderr))
+        pairs, counters, orders = measure(a, sortlast,
+                                          progress=lambda s: print(s, file=sys.stderr))
         summaries = [p.summary() for p in pairs]
     except (bl.BenchError, sortlast.UserError) as e:
         print(f"kernel_pairs: {e}", file=sys.stderr)
@@ -211,13 +250,14 @@ def main(argv=None) -> int:
     header = [f"- {started}; git {bl.git_revision()}; load average {load0:.2f} at start, "
               f"{os.getloadavg()[0]:.2f} at end",
               f"- {a.dataset}, {a.size}, step {a.step:g} voxel, {a.threads} thread(s), "
-              f"{a.pairs} rounds of pairs",
+              f"{a.pairs} rounds of pairs in {a.blocks} block(s), each building the "
+              "renderers anew in a rotated order",
               "- command: `" + " ".join(["python3 -m experiments.bench.kernel_pairs",
                                          *(argv if argv is not None else sys.argv[1:])]) + "`"]
     md = markdown(a, summaries, header)
     print(md)
     data = {"header": header, "summaries": summaries, "pairs": [asdict(p) for p in pairs],
-            "counters": counters}
+            "counters": counters, "build_orders": orders}
     for o in a.out:
         path = Path(o)
         path.parent.mkdir(parents=True, exist_ok=True)

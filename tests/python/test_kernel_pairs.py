@@ -38,6 +38,19 @@ def test_a_frame_time_that_is_not_positive_and_no_pairs_are_errors():
         p.summary()
 
 
+def test_blocks_rotate_the_build_order_and_share_the_rounds():
+    orders = kp.build_orders(["baseline", "control", "nearest"], 4)
+    assert orders == [["baseline", "control", "nearest"], ["control", "nearest", "baseline"],
+                      ["nearest", "baseline", "control"], ["baseline", "control", "nearest"]]
+    # Over as many blocks as renderers, each renderer is built once in every position.
+    for name in ("baseline", "control", "nearest"):
+        assert sorted(o.index(name) for o in orders[:3]) == [0, 1, 2]
+    assert kp.block_rounds(30, 4) == [8, 8, 7, 7]
+    assert kp.block_rounds(2, 2) == [1, 1]
+    assert kp.parse_arguments(["--variants", "nearest,post"]).blocks == 4  # one per renderer
+    assert kp.parse_arguments(["--quick"]).blocks == 2  # no more than the rounds
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--variants", "nearest,bogus"], "unknown bogus"),
     (["--variants", "trilinear"], "is the baseline"),
@@ -45,6 +58,8 @@ def test_a_frame_time_that_is_not_positive_and_no_pairs_are_errors():
     (["--size", "64by48"], "--size"),
     (["--step", "-1"], "--step must be > 0"),
     (["--out", "x.csv"], "unknown suffix"),
+    (["--pairs", "3", "--blocks", "4"], "--blocks must lie in [1, --pairs = 3]"),
+    (["--blocks", "0"], "--blocks must lie in"),
 ])
 def test_bad_arguments_exit_2_naming_the_option(argv, message, capsys):
     with pytest.raises(SystemExit) as e:
@@ -65,6 +80,9 @@ def test_a_quick_run_pairs_every_variant_with_the_baseline(tmp_path):
         assert s["speed_baseline_first"] is not None and s["speed_variant_first"] is not None
     for p in data["pairs"]:
         assert p["baseline_first"] == [True, False]  # the order alternates
+    # Two blocks, one round each, the second building the renderers in the rotated order.
+    assert data["build_orders"] == [["baseline", "control", "nearest", "post"],
+                                    ["control", "nearest", "post", "baseline"]]
     c = data["counters"]
     # The control renders the baseline's frame; each variant its own kind of segment.
     assert c["control"] == {**c["trilinear"], "render_s": c["control"]["render_s"]}
