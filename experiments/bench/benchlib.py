@@ -363,6 +363,17 @@ def log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
+def parse_size(text: str, option: str, minimum: int = 1) -> tuple[int, int]:
+    """'WxH' as (W, H), each at least `minimum`; ValueError naming `option` otherwise."""
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"{option} {text}: expected WIDTHxHEIGHT") from None
+    if w < minimum or h < minimum:
+        raise ValueError(f"{option} {text}: at least {minimum}x{minimum} pixels")
+    return w, h
+
+
 def rotated(items: list, k: int) -> list:
     """items rotated left by k: round r starts with another configuration."""
     if not items:

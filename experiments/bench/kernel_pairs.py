@@ -83,22 +83,11 @@ class Pairs:
         }
 
 
-def parse_size(text: str) -> tuple[int, int]:
-    """'WxH' as (W, H), both >= 1; BenchError otherwise."""
-    try:
-        w, h = (int(x) for x in text.lower().split("x"))
-    except ValueError:
-        raise bl.BenchError(f"'{text}' is not WIDTHxHEIGHT") from None
-    if w < 1 or h < 1:
-        raise bl.BenchError(f"'{text}': width and height must be >= 1")
-    return w, h
-
-
 def renderer_options(a, variant: str) -> dict:
     """sortlast.Renderer keywords of a variant (the baseline's for CONTROL)."""
     name = a.baseline if variant == CONTROL else variant
     interpolation, shading_skip, gradient, classification = VARIANTS[name]
-    width, height = parse_size(a.size)
+    width, height = bl.parse_size(a.size, "--size")
     return dict(size=(width, height), step=a.step, step_unit="voxel", threads=a.threads,
                 interpolation=interpolation, shading_skip=shading_skip == "on",
                 gradient=gradient, classification=classification)
@@ -117,7 +106,7 @@ def build_orders(names: list[str], blocks: int) -> list[list[str]]:
     that over len(names) blocks every renderer is built once in every position. (A renderer
     built later on a heap that earlier ones cut up runs slower: 1-2.5 % a position at 2 threads
     on this host, experiments/bench/README.md.)"""
-    return [names[b % len(names):] + names[:b % len(names)] for b in range(blocks)]
+    return [bl.rotated(names, b) for b in range(blocks)]
 
 
 def block_rounds(pairs: int, blocks: int) -> list[int]:
@@ -226,9 +215,9 @@ def parse_arguments(argv):
     if not a.step > 0:
         p.error(f"--step must be > 0, got {a.step}")
     try:
-        parse_size(a.size)
-    except bl.BenchError as e:
-        p.error(f"--size: {e}")
+        bl.parse_size(a.size, "--size")
+    except ValueError as e:
+        p.error(str(e))
     for o in a.out:
         if Path(o).suffix.lower() not in (".md", ".json"):
             p.error(f"--out {o}: unknown suffix (use .md or .json)")

@@ -137,13 +137,7 @@ def parse_args(argv):
 
 
 def parse_size(text: str, option: str) -> tuple[int, int]:
-    try:
-        w, h = (int(x) for x in text.lower().split("x"))
-    except ValueError:
-        raise ValueError(f"{option} {text}: expected WIDTHxHEIGHT") from None
-    if w < 8 or h < 8:
-        raise ValueError(f"{option} {text}: at least 8x8 pixels")
-    return w, h
+    return bl.parse_size(text, option, minimum=8)
 
 
 def size_text(wh: tuple[int, int]) -> str:

@@ -147,6 +147,18 @@ bool same_work_but_leaps(WorkCounters a, WorkCounters b) {
   return a == b;
 }
 
+// The vector marcher's render against the scalar marcher's (`scalar`, of the same renderer,
+// camera and params): equal work but for empty_leaps, images within the header's bound.
+void check_vector_agrees(const Renderer& r, const Camera& camera, const RenderParams& params,
+                         const Render& scalar) {
+  const Render vector = render(r, camera, params, MarcherChoice::Vector);
+  CHECK(same_work_but_leaps(vector.work, scalar.work));
+  const Agreement a = agreement(vector.image, scalar.image);
+  INFO("largest difference " << a.ulps << " ulps, at pixel (" << a.x << ", " << a.y
+                              << "); largest absolute " << a.max_abs);
+  CHECK(within_bound(a));
+}
+
 // The kind's own counters of the scalar marcher's render (the reference the vector marcher's
 // must equal): every segment a nearest one when nearest, every segment and visible segment a
 // post one when post-classified, none otherwise.
@@ -360,12 +372,7 @@ TEST_CASE("the marchers agree on nearest samples at exact halves of a voxel",
       REQUIRE(scalar.work.segments == 64 * 16);
       REQUIRE(scalar.work.visible_segments == 64 * 16);
       check_kind_counters(scalar.work, params);
-      const Render vector = render(r, scene.camera, params, MarcherChoice::Vector);
-      CHECK(same_work_but_leaps(vector.work, scalar.work));
-      const Agreement a = agreement(vector.image, scalar.image);
-      INFO("largest difference " << a.ulps << " ulps, at pixel (" << a.x << ", " << a.y
-                                << "); largest absolute " << a.max_abs);
-      CHECK(within_bound(a));
+      check_vector_agrees(r, scene.camera, params, scalar);
       // The samples sit on the rounding's edge: a thousandth of a voxel up the same voxels
       // are read (the same bits), a thousandth down others (another image).
       const Render up = render(r, HalfVoxels::camera_at(1e-3), params, MarcherChoice::Scalar);
@@ -396,9 +403,7 @@ TEST_CASE("the marchers agree where a shaded sample reads the volume's last voxe
     REQUIRE(last.stored.hi == Index3{9, 9, 9});
     const Render scalar = render(r, scene.camera, params, MarcherChoice::Scalar);
     REQUIRE(scalar.work.shaded_segments == 64 * 16);
-    const Render vector = render(r, scene.camera, params, MarcherChoice::Vector);
-    CHECK(same_work_but_leaps(vector.work, scalar.work));
-    CHECK(within_bound(agreement(vector.image, scalar.image)));
+    check_vector_agrees(r, scene.camera, params, scalar);
   }
 }
 
@@ -437,9 +442,7 @@ TEST_CASE("the marchers agree on rays clipped to a brick's occupied box and endi
   const Render scalar = render(r, camera, params, MarcherChoice::Scalar);
   REQUIRE(scalar.work.early_terminations > 0);
   REQUIRE(scalar.work.empty_segments > 0);
-  const Render vector = render(r, camera, params, MarcherChoice::Vector);
-  CHECK(same_work_but_leaps(vector.work, scalar.work));
-  CHECK(within_bound(agreement(vector.image, scalar.image)));
+  check_vector_agrees(r, camera, params, scalar);
 }
 
 TEST_CASE("the marchers agree on post-classified samples between two blocks of entries",
@@ -474,9 +477,7 @@ TEST_CASE("the marchers agree on post-classified samples between two blocks of e
     REQUIRE(r.post_table()->entries()[i].a > 0.0f);
     const Render scalar = render(r, camera, o.params, MarcherChoice::Scalar);
     REQUIRE(scalar.work.visible_segments == 64 * 16);
-    const Render vector = render(r, camera, o.params, MarcherChoice::Vector);
-    CHECK(same_work_but_leaps(vector.work, scalar.work));
-    CHECK(within_bound(agreement(vector.image, scalar.image)));
+    check_vector_agrees(r, camera, o.params, scalar);
   }
 }
 
