@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "kernel/util/error.h"
@@ -72,6 +74,23 @@ class Field {
   }
 
   double scalar(const Cell& c) const { return interpolate(c, scalar_, 1, 0); }
+
+  // The smallest and largest of the cell's eight corner values: the scalar anywhere inside the
+  // cell is a convex combination of them.
+  std::pair<double, double> corner_range(const Cell& cell) const {
+    const Index3& n = info_.dims;
+    double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+    for (int z = 0; z < 2; ++z)
+      for (int y = 0; y < 2; ++y)
+        for (int x = 0; x < 2; ++x) {
+          const double v = at({std::min(cell.c[0] + x, n[0] - 1),
+                               std::min(cell.c[1] + y, n[1] - 1),
+                               std::min(cell.c[2] + z, n[2] - 1)});
+          lo = std::min(lo, v);
+          hi = std::max(hi, v);
+        }
+    return {lo, hi};
+  }
 
   // The point v (voxel coordinates) inside `cell`: its weights there, not clamped, so that the
   // cell's own interpolant is continued past its faces (exact at them).
@@ -203,6 +222,27 @@ struct Integrator {
     return t;
   }
 
+  // True when every sample of the cell would be skipped as transparent (tau <= 0 in
+  // integrate_piece), so that leaving the cell out changes no bit of the pixel. The samples are
+  // convex combinations of the corners up to rounding (weights a few ulps outside [0, 1] at the
+  // faces, the sums' own rounding: far below 1e-12 of the values), which the margin covers.
+  bool transparent_cell(const Field::Cell& cell) const {
+    const auto [lo, hi] = field.corner_range(cell);
+    return transparent_between(lo, hi);
+  }
+
+  // The same for a piece whose scalar stays within [a, b] (either order). On a monotone piece
+  // the samples leave its ends' interval by the rounding of the cubic's turning points only
+  // (a value error of the square of their position's, or its cube next to a double root).
+  bool transparent_between(double a, double b) const {
+    const double margin = 1e-9 * (1 + std::max(std::abs(a), std::abs(b)));
+    return tf.transparent_on(std::min(a, b) - margin, std::max(a, b) + margin);
+  }
+
+  double scalar_at(const Ray& ray, const Field::Cell& cell, double t) const {
+    return field.scalar(field.within(cell, voxel_at(ray, t)));
+  }
+
   ReferencePixel integrate(const Ray& ray) const {
     const VolumeInfo& info = field.info();
     double t_in, t_out;
@@ -213,11 +253,18 @@ struct Integrator {
       if (!(faces[p + 1] > faces[p])) continue;
       // One cell holds the whole piece; its kinks cut it into smooth sub-pieces.
       const Field::Cell cell = field.cell(voxel_at(ray, 0.5 * (faces[p] + faces[p + 1])));
+      if (options.skip_transparent && transparent_cell(cell)) continue;
       std::vector<double> cuts = kinks(ray, cell, faces[p], faces[p + 1]);
       cuts.insert(cuts.begin(), faces[p]);
       cuts.push_back(faces[p + 1]);
-      for (size_t q = 0; q + 1 < cuts.size(); ++q)
-        integrate_piece(ray, cell, cuts[q], cuts[q + 1], out);
+      // Between two cuts the scalar is monotone, so its ends bound it.
+      double front = scalar_at(ray, cell, cuts[0]);
+      for (size_t q = 0; q + 1 < cuts.size(); ++q) {
+        const double back = scalar_at(ray, cell, cuts[q + 1]);
+        if (!options.skip_transparent || !transparent_between(front, back))
+          integrate_piece(ray, cell, cuts[q], cuts[q + 1], out);
+        front = back;
+      }
     }
     return out;
   }

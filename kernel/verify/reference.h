@@ -7,7 +7,8 @@
 // the same central differences the bricks precompute. Along each ray the domain is split at
 // every cell face, so each piece sees one trilinear cell, where the scalar is a cubic in the ray
 // parameter; each piece is split again where that cubic turns (its extrema) or crosses a
-// transfer-function knot, so that colour and extinction are smooth on every sub-piece. Each is
+// transfer-function knot, so that colour and extinction are smooth on every sub-piece (cells and
+// pieces where the function is exactly transparent are left out: skip_transparent). Each is
 // integrated by the midpoint rule with sub-steps of at most `step_voxels` (of the smallest
 // spacing): per sub-step
 // of length h at scalar s, alpha = -expm1(-tau(s) h), colour c(s) alpha, shaded with the gradient
@@ -30,6 +31,10 @@ struct ReferenceOptions {
   double step_voxels = 1.0 / 64;  // largest sub-step, in voxels of the smallest spacing, > 0
   ShadingParams shading;          // the kernel's shading (shading.enabled = false: unshaded)
   int threads = 1;                // image rows are shared among threads
+  // Leave out the cells whose corner values, and the pieces whose ends, lie where the transfer
+  // function is exactly transparent: every sample there would add nothing, so the image is the
+  // same to the bit (test_reference.cpp checks it against false, which samples everything).
+  bool skip_transparent = true;
 };
 
 // One pixel of the reference, in double: premultiplied r, g, b and the transmittance t.

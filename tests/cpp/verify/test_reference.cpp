@@ -171,3 +171,49 @@ TEST_CASE("reference: a per-sample function renders as the same points per step 
   CHECK(TransferFunction::opacity_per_sample(test::shells_tf()).to_string() ==
         "8 points, opacity per sample");
 }
+
+TEST_CASE("reference: leaving out transparent cells and pieces changes no bit of the pixels",
+          "[reference]") {
+  // Voxels on a coarse grid of values with noise between, a slab at an edge of a transparent
+  // interval and one a millionth inside the opaque side, and transfer functions whose
+  // transparent intervals end exactly on some of those values, on either side of an opaque
+  // band: cells whose corners touch an interval's edge, and monotone pieces that end on it.
+  const auto vol = volume_of({19, 17, 21}, {1.0, 0.8, 1.2}, [](int64_t x, int64_t y, int64_t z) {
+    const uint64_t h = uint64_t(x * 73856093 ^ y * 19349663 ^ z * 83492791) % 1000;
+    if (x >= 3 && x <= 5) return 0.5;
+    if (x >= 12 && x <= 13) return 0.5 + 1e-6;
+    return (x + y + z) % 3 == 0 ? double(h % 5) / 4 : double(h) / 999;
+  });
+  const std::vector<TransferFunction> tfs = {
+      TransferFunction({{0.0, 0.2f, 0.5f, 0.9f, 0.0f},
+                        {0.5, 0.2f, 0.5f, 0.9f, 0.0f},
+                        {0.6, 0.9f, 0.5f, 0.2f, 0.3f},
+                        {0.75, 0.9f, 0.5f, 0.2f, 0.0f},
+                        {1.0, 0.9f, 0.5f, 0.2f, 0.0f}},
+                       1.0),
+      // A step at a voxel value: opaque from 0.25 on, nothing below.
+      TransferFunction({{0.0, 0.7f, 0.7f, 0.7f, 0.0f},
+                        {0.25, 0.7f, 0.7f, 0.7f, 0.0f},
+                        {0.25, 0.7f, 0.7f, 0.7f, 0.2f},
+                        {1.0, 0.7f, 0.7f, 0.7f, 0.2f}},
+                       2.0)};
+  const Camera camera = test::orbit_camera(vol->info(), 35, 20, 40, 32);
+  for (size_t i = 0; i < tfs.size(); ++i) {
+    INFO("transfer function " << i);
+    ReferenceOptions all;
+    all.step_voxels = 1.0 / 8;
+    all.skip_transparent = false;
+    ReferenceOptions skipping = all;
+    skipping.skip_transparent = true;
+    const ReferenceSolver every(*vol, tfs[i], all), fewer(*vol, tfs[i], skipping);
+    int differing = 0, absorbing = 0;
+    for (int y = 0; y < camera.height(); ++y)
+      for (int x = 0; x < camera.width(); ++x) {
+        const ReferencePixel a = every.pixel(camera, x, y), b = fewer.pixel(camera, x, y);
+        if (a.r != b.r || a.g != b.g || a.b != b.b || a.t != b.t) ++differing;
+        if (a.t < 1) ++absorbing;
+      }
+    CHECK(absorbing > 200);  // the scene is not empty
+    CHECK(differing == 0);
+  }
+}
