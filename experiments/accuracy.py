@@ -93,12 +93,17 @@ def study(quick: bool, repeats: int, threads: int) -> list[dict]:
             **common, threads=threads, step_voxels=1 / 16 if quick else 1 / 64, check=True)
         log(f"{name}: reference in {time.monotonic() - t0:.0f} s (halving changes it by "
             f"{change:.2e})")
+        # Bricks depend on the classification only (not on the step nor the interpolation):
+        # built once per classification, shared by its variants (bricks_of). Each variant's
+        # tables are its own; the repeats time frames of the same renderer.
+        bricks: dict[str, sortlast.Renderer] = {}
         for step in STEPS:
             for classification, interpolation in VARIANTS:
-                # Bricks and tables built once; the repeats time frames of the same renderer.
                 renderer = sortlast.Renderer(**common, step=step, threads=1,
                                              classification=classification,
-                                             interpolation=interpolation)
+                                             interpolation=interpolation,
+                                             bricks_of=bricks.get(classification))
+                bricks.setdefault(classification, renderer)
                 times = []
                 for _ in range(repeats):
                     image, counters = renderer.render()
@@ -111,6 +116,7 @@ def study(quick: bool, repeats: int, threads: int) -> list[dict]:
                              "reference_change": change, **e})
                 log(f"  step {step} {classification} {interpolation}: "
                     f"{rows[-1]['time_s'] * 1e3:.1f} ms, rmse {e['rmse']:.2e}")
+        del bricks
     return rows
 
 

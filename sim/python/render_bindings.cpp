@@ -160,13 +160,19 @@ class FrameRenderer {
  public:
   FrameRenderer(const std::optional<std::string>& scene_path,
                 const std::shared_ptr<VolumeSource>& volume, py::handle transfer_function,
-                const py::kwargs& kw) {
+                const FrameRenderer* bricks_of, const py::kwargs& kw) {
     ResolvedScene r = resolve_scene("Renderer", scene_path, volume, transfer_function, kw);
     py::gil_scoped_release release;
     source_ = r.volume ? r.volume : open_dataset(r.scene.dataset, r.scene.renderer.bricks);
     const VolumeInfo& info = source_->info();
-    renderer_ = std::make_unique<Renderer>(*source_, r.scene.transfer_function,
-                                           scene_renderer_options(r.scene, info));
+    const RendererOptions options = scene_renderer_options(r.scene, info);
+    if (bricks_of) {
+      check_same_bricks(*bricks_of, options, r.scene.transfer_function);
+      renderer_ = std::make_unique<Renderer>(*source_, r.scene.transfer_function, options,
+                                             bricks_of->renderer_->shared_volume());
+    } else {
+      renderer_ = std::make_unique<Renderer>(*source_, r.scene.transfer_function, options);
+    }
     camera_ = make_camera(r.scene.camera, info, r.scene.width, r.scene.height);
     threads_ = r.scene.threads;
   }
@@ -189,6 +195,29 @@ class FrameRenderer {
   double table_build_s() const { return renderer_->table_build_s(); }
 
  private:
+  // Bricks of `other` serve a renderer of `options` and `tf` only if they are what it would
+  // build: the same volume object, resident storage, layout and gradient encoding, and the same
+  // transparency (bricks_transparency_key), else a UserError naming what differs.
+  void check_same_bricks(const FrameRenderer& other, const RendererOptions& options,
+                         const TransferFunction& tf) const {
+    const SourceLocation here{"sortlast.Renderer", 0, "bricks_of"};
+    const RendererOptions& theirs = other.renderer_->options();
+    auto refuse = [&](const std::string& what) {
+      throw UserError(here, "cannot share the bricks of that Renderer: " + what);
+    };
+    if (other.source_.get() != source_.get())
+      refuse("it renders another volume object (pass the same volume=)");
+    if (options.bricks != BrickStorage::Resident || theirs.bricks != BrickStorage::Resident)
+      refuse("streamed bricks are not shared");
+    if (options.brick_size != theirs.brick_size || options.ghost != theirs.ghost)
+      refuse("brick size or ghost differ");
+    if (options.params.gradient != theirs.params.gradient) refuse("gradient encodings differ");
+    if (bricks_transparency_key(source_->info(), tf, options.params) !=
+        other.renderer_->transparency_key())
+      refuse("its bricks were built for another transparency (transfer function, "
+             "classification or table size)");
+  }
+
   std::shared_ptr<VolumeSource> source_;
   std::unique_ptr<Renderer> renderer_;  // reads source_ (streamed bricks), so declared after it
   Camera camera_;
@@ -198,7 +227,7 @@ class FrameRenderer {
 py::tuple render(const std::optional<std::string>& scene_path,
                  const std::shared_ptr<VolumeSource>& volume, py::handle transfer_function,
                  const py::kwargs& kw) {
-  return FrameRenderer(scene_path, volume, transfer_function, kw).render();
+  return FrameRenderer(scene_path, volume, transfer_function, nullptr, kw).render();
 }
 
 py::object render_reference_py(const std::optional<std::string>& scene_path,
@@ -288,11 +317,17 @@ Renderer(scene=None, *, volume=None, transfer_function=None, **overrides) takes 
 of render() and builds what render() builds on every call; render() then renders one frame:
 (image, counters), as sortlast.render returns them. Frames of one Renderer are the same image
 with the same counters (render_s aside), so repeated timings pay one build. The volume (given
-or opened) is kept alive by the Renderer.)")
+or opened) is kept alive by the Renderer.
+
+bricks_of=other renders on other's bricks instead of building them, when they are the bricks
+this Renderer would build: the same volume object, resident bricks of the same size, ghost and
+gradient encoding, and the same transparency (the transfer function's zero-opacity intervals
+under this classification; the step and the interpolation do not matter). Otherwise a
+sortlast.UserError says what differs. The bricks live as long as either Renderer.)")
       .def(py::init<const std::optional<std::string>&, const std::shared_ptr<VolumeSource>&,
-                    py::handle, const py::kwargs&>(),
+                    py::handle, const FrameRenderer*, const py::kwargs&>(),
            py::arg("scene") = py::none(), py::kw_only(), py::arg("volume") = py::none(),
-           py::arg("transfer_function") = py::none())
+           py::arg("transfer_function") = py::none(), py::arg("bricks_of") = py::none())
       .def("render", &FrameRenderer::render,
            "One frame: (image, counters), as sortlast.render. The GIL is released while "
            "rendering.")

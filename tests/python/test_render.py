@@ -72,6 +72,44 @@ def test_a_renderer_builds_its_bricks_once_and_keeps_its_volume():
     assert not not_empty(now)
 
 
+def test_a_renderer_on_the_bricks_of_another_renders_what_its_own_bricks_render(smooth_volume):
+    settings = dict(volume=smooth_volume, transfer_function=shells_tf(), brick_size=8,
+                    step_unit="mm", azimuth=20, elevation=30, size=(80, 64), threads=2)
+    owner = sortlast.Renderer(**settings, step=0.5)
+    assert owner.brick_build_s > 0
+    # Another step and interpolation: the same bricks (their transparency is the function's).
+    variant = dict(step=0.3, interpolation="nearest", termination="off")
+    sharing = sortlast.Renderer(**settings, **variant, bricks_of=owner)
+    assert sharing.brick_build_s == 0
+    expected, want = sortlast.Renderer(**settings, **variant).render()
+    del owner  # the bricks live on in the renderer that shares them
+    gc.collect()
+    image, counters = sharing.render()
+    want.pop("render_s"), counters.pop("render_s")
+    assert not_empty(image)
+    assert np.array_equal(image, expected) and counters == want
+
+
+@pytest.mark.parametrize("change, message", [
+    (dict(classification="post"), "another transparency"),
+    (dict(transfer_function=sortlast.TransferFunction(
+        [(0.0, 0.5, 0.5, 0.5, 0.2), (1.0, 0.5, 0.5, 0.5, 0.2)])), "another transparency"),
+    (dict(gradient="int16"), "gradient encodings differ"),
+    (dict(brick_size=16), "brick size or ghost differ"),
+    (dict(bricks="streamed"), "streamed bricks are not shared"),
+    (dict(volume=None), "another volume object"),
+])
+def test_bricks_of_refuses_bricks_the_renderer_would_not_build(smooth_volume, change, message):
+    settings = dict(volume=smooth_volume, transfer_function=shells_tf(), brick_size=8, step=0.5,
+                    step_unit="mm", size=(16, 12), threads=1)
+    owner = sortlast.Renderer(**settings)
+    if change.get("volume", 0) is None:  # the same data, another object
+        change = dict(volume=sortlast.Volume.from_array(
+            np.array(smooth_volume.voxels), window=smooth_volume.window))
+    with pytest.raises(sortlast.UserError, match=f"bricks_of: .*{message}"):
+        sortlast.Renderer(**{**settings, **change}, bricks_of=owner)
+
+
 def test_thread_counts_give_bit_identical_images(smooth_volume):
     dense = sortlast.TransferFunction([(0.30, 0.9, 0.6, 0.3, 0.0), (0.45, 1.0, 0.9, 0.8, 0.9)])
     settings = dict(volume=smooth_volume, transfer_function=dense, brick_size=8, step=0.5,
