@@ -12,7 +12,10 @@ figure and table, how far the simulation is from the paper; then the tables (als
 OUT/tables/), the qualitative claims checked as rows, the plots (OUT/plots/*.png, Figures 5-12)
 and the final frame of each dataset (OUT/images/); the Table 2 runs also write timelines
 (OUT/runs/NAME/timelines/), from which "Where the time goes" explains each Table 2 cell and
-draws the Gantt chart of the largest configuration (OUT/plots/gantt-*.png). --quick runs the
+draws the Gantt chart of the largest configuration (OUT/plots/gantt-*.png), and a claim that
+occlusion speeds up every node count, where it does not, says why at each such count (the
+node that renders longest, its rendering with and without, its communication thread's occlusion
+work, the others' saving: occlusion_why). --quick runs the
 reduced versions (64x48 images, 96^3 generated volumes, brick size 8; the head CT stays 256^3):
 the same structure in a minute, for CI; its numbers mean nothing.
 """
@@ -26,7 +29,7 @@ import statistics
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional
 
@@ -171,6 +174,9 @@ class Claim:
     criterion: str
     evidence: str
     holds: Optional[bool]  # None: cannot be checked (rows missing)
+    # Where it does not hold: why, per configuration, from the runs' timelines (which node, which
+    # phase); empty where no timeline says.
+    why: list[str] = field(default_factory=list)
 
 
 def speedup_at(results: dict, processors: int, compression: str, occlusion: str) -> Optional[float]:
@@ -215,14 +221,57 @@ def compression_claims(runs: dict[str, dict]) -> list[Claim]:
     return out
 
 
-def occlusion_claims(runs: dict[str, dict]) -> list[Claim]:
-    """Figures 8-10: occlusion is faster at every node count."""
+# The communication thread's phases while its node renders (sim/timeline.h): its wake-ups with
+# their scans and span sends, and the received spans it applies.
+OCCLUSION_WORK_PHASES = ("scan", "apply_spans")
+
+
+def render_ends(timeline: list[dict]) -> dict[int, float]:
+    """Each node's end of rendering (its last render actor's), simulated seconds."""
+    ends: dict[int, float] = {}
+    for t in timeline:
+        if t["phase"] == "render" and t["node"] != "master":
+            ends[t["node"]] = max(ends.get(t["node"], 0.0), t["end_s"])
+    return ends
+
+
+def occlusion_why(on: list[dict], off: list[dict], processors: int) -> str:
+    """Why occlusion did not make a frame faster, from the timelines of the frame with it (`on`)
+    and without (`off`): the slowest node with occlusion, its rendering with and without, what
+    its communication thread did for occlusion on the node's cores, whether spans reached it, and
+    what the other nodes saved."""
+    ends_on, ends_off = render_ends(on), render_ends(off)
+    slowest = max(ends_on, key=lambda n: (ends_on[n], -n))
+    mine = [t for t in on if t["node"] == slowest and t["phase"] in OCCLUSION_WORK_PHASES]
+    wakes = sum(1 for t in mine if t["phase"] == "scan")
+    work_ms = sum(t["end_s"] - t["start_s"] for t in mine) * 1e3
+    applied = sum(1 for t in mine if t["phase"] == "apply_spans")
+    others = [(ends_on[n] - ends_off[n]) * 1e3 for n in ends_on if n != slowest and n in ends_off]
+    text = (f"{processors} processors: node {slowest} renders longest, "
+            f"{ends_off.get(slowest, math.nan) * 1e3:.1f} → {ends_on[slowest] * 1e3:.1f} ms "
+            f"({(ends_on[slowest] - ends_off.get(slowest, math.nan)) * 1e3:+.1f} ms); "
+            f"its communication thread's occlusion work took {work_ms:.1f} ms of its cores "
+            f"({wakes} wake-ups with their scans and sends, "
+            f"{work_ms * 1e3 / max(1, wakes):.1f} µs each, "
+            + (f"{applied} span messages applied)" if applied else "no spans reached it)"))
+    if others:
+        text += (f"; the other {len(others)} node(s) changed by {min(others):+.1f} to "
+                 f"{max(others):+.1f} ms, and node {slowest} finished last "
+                 + ("without occlusion too" if slowest == max(ends_off, key=ends_off.get)
+                    else "only with occlusion"))
+    return text + "."
+
+
+def occlusion_claims(runs: dict[str, dict], runs_dir: Optional[Path] = None) -> list[Claim]:
+    """Figures 8-10: occlusion is faster at every node count. Where it is not and the runs
+    wrote timelines (runs_dir/NAME/timelines), each such count says why (occlusion_why)."""
     out: list[Claim] = []
     for ds in ("supernova", "beetle", "head"):
-        r = runs.get(f"table2-{ds}")
+        name = f"table2-{ds}"
+        r = runs.get(name)
         if not r:
             continue
-        worse = []
+        worse, why = [], []
         checked = 0
         for row in subset(r, compression="none", occlusion="on")["rows"]:
             if row["nodes"] < 2:
@@ -231,10 +280,16 @@ def occlusion_claims(runs: dict[str, dict]) -> list[Claim]:
             checked += 1
             if off and not row["frame_time_s"] < off["frame_time_s"]:
                 worse.append(f"{row['processors']} ({row['frame_time_s'] / off['frame_time_s'] - 1:+.1%})")
+                timelines = [runs_dir / name / "timelines" / f"config-{r['rows'].index(x)}.csv"
+                             for x in (row, off)] if runs_dir else []
+                if timelines and all(t.exists() for t in timelines):
+                    why.append(occlusion_why(*(plotting.load_timeline(t) for t in timelines),
+                                             row["processors"]))
         out.append(Claim("Figures 8-10", f"occlusion speeds up every processor count ({ds})",
                          "frame time with occlusion < without, no compression, every node count >= 2",
                          "faster at all " + str(checked) if not worse else
-                         "not faster at processors " + ", ".join(worse), checked > 0 and not worse))
+                         "not faster at processors " + ", ".join(worse), checked > 0 and not worse,
+                         why))
     return out
 
 
@@ -290,9 +345,18 @@ def single_node_claims(runs: dict[str, dict]) -> list[Claim]:
     return out
 
 
-def claims(runs: dict[str, dict]) -> list[Claim]:
-    return (compression_claims(runs) + occlusion_claims(runs) + figure11_claims(runs)
+def claims(runs: dict[str, dict], runs_dir: Optional[Path] = None) -> list[Claim]:
+    return (compression_claims(runs) + occlusion_claims(runs, runs_dir) + figure11_claims(runs)
             + single_node_claims(runs))
+
+
+def claim_reasons(cl: list[Claim]) -> list[str]:
+    """The report's paragraphs on why the claims that do not hold do not, where a timeline says."""
+    md = []
+    for c in cl:
+        if c.holds is False and c.why:
+            md += [f"**Why not: {c.claim}.**", ""] + [f"- {w}" for w in c.why] + [""]
+    return md
 
 
 # ------------------------------------------------------------------ where the time goes
@@ -730,7 +794,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     runs = run_all(out, args.jobs, args.quick, not args.no_bands)
 
     comps = [c for e in EXPERIMENTS for c in comparisons(e.name, runs[e.name])]
-    cl = claims(runs)
+    cl = claims(runs, out / "runs")
     plot_list = plots(runs, out / "plots")
     gantt_list = gantt_charts(runs, out / "plots")
     images = final_images(out, args.quick)
@@ -749,7 +813,8 @@ def main(argv: Optional[list[str]] = None) -> int:
         md += included_report(bands_md, "## Prediction bands (Table 2)",
                               "From `experiments/bands.py` (runs in `bands/runs/`).", "bands/")
     md += ["## The paper's numbers", "", markdown_table(COMPARISON_HEADER, comp_rows)]
-    md += ["## Qualitative claims", "", markdown_table(CLAIM_HEADER, claim_rows)]
+    md += ["## Qualitative claims", "", markdown_table(CLAIM_HEADER, claim_rows), ""]
+    md += claim_reasons(cl)
     md += report_experiments(runs, out, gantt_list)
     md += report_figures(out, fidelity_rows, plot_list, images, host)
     if accuracy_md:

@@ -1,0 +1,58 @@
+"""Why a claim of the reproduction does not hold, from two timelines (experiments/reproduce.py,
+occlusion_why): made-up intervals whose answer is known."""
+
+from __future__ import annotations
+
+from experiments import reproduce
+
+
+def interval(node, actor, phase, start_ms, end_ms):
+    return {"config": 0, "frame": 0, "node": node, "actor": actor, "phase": phase,
+            "start_s": start_ms / 1e3, "end_s": end_ms / 1e3}
+
+
+def frame(ends_ms, comm_work=()):
+    """Two render actors per node ending at ends_ms[node] (the second 0.5 ms earlier), and the
+    master; comm_work: (node, phase, start_ms, end_ms) intervals of communication threads."""
+    rows = []
+    for node, end in enumerate(ends_ms):
+        rows += [interval(node, "render-0", "render", 0, end),
+                 interval(node, "render-1", "render", 0, end - 0.5)]
+    rows += [interval(node, "comm", phase, a, b) for node, phase, a, b in comm_work]
+    rows.append(interval("master", "master", "wait_tiles", 0, max(ends_ms) + 5))
+    return rows
+
+
+def test_the_slowest_node_its_occlusion_work_and_the_others_saving():
+    off = frame([100.0, 90.0, 80.0])
+    # Node 0 wakes three times (2 ms of work in all) and gets no spans; node 1 applies one.
+    on = frame([103.0, 60.0, 79.0],
+               [(0, "scan", 1, 1.5), (0, "scan", 2, 3), (0, "scan", 4, 4.5),
+                (1, "apply_spans", 10, 10.1), (1, "scan", 10.1, 10.2)])
+    why = reproduce.occlusion_why(on, off, 6)
+    assert why.startswith("6 processors: node 0 renders longest, 100.0 → 103.0 ms (+3.0 ms)")
+    assert "occlusion work took 2.0 ms of its cores (3 wake-ups" in why
+    assert "666.7 µs each" in why and "no spans reached it" in why
+    assert "the other 2 node(s) changed by -30.0 to -1.0 ms" in why
+    assert why.endswith("node 0 finished last without occlusion too.")
+
+
+def test_a_node_slowest_only_with_occlusion_and_spans_it_applied():
+    off = frame([100.0, 99.0])
+    on = frame([98.0, 101.0], [(1, "apply_spans", 5, 5.2), (1, "apply_spans", 7, 7.1),
+                               (1, "scan", 5.2, 5.3)])
+    why = reproduce.occlusion_why(on, off, 4)
+    assert "node 1 renders longest, 99.0 → 101.0 ms (+2.0 ms)" in why
+    assert "2 span messages applied" in why and "(1 wake-ups" in why
+    assert why.endswith("node 1 finished last only with occlusion.")
+
+
+def test_claim_reasons_lists_only_the_claims_that_fail_with_a_reason():
+    failing = reproduce.Claim("Figures 8-10", "occlusion speeds up every processor count (head)",
+                              "criterion", "not faster at processors 4 (+1.0%)", False,
+                              ["4 processors: node 1 renders longest."])
+    holding = reproduce.Claim("Figure 11", "holds", "criterion", "yes", True, ["ignored"])
+    unexplained = reproduce.Claim("Section 4", "fails, no timeline", "criterion", "no", False)
+    md = reproduce.claim_reasons([failing, holding, unexplained])
+    assert md == ["**Why not: occlusion speeds up every processor count (head).**", "",
+                  "- 4 processors: node 1 renders longest.", ""]
