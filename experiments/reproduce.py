@@ -15,7 +15,9 @@ and the final frame of each dataset (OUT/images/); the Table 2 runs also write t
 draws the Gantt chart of the largest configuration (OUT/plots/gantt-*.png), and a claim that
 occlusion speeds up every node count, where it does not, says why at each such count (the
 node that renders longest, its rendering with and without, its communication thread's occlusion
-work, the others' saving: occlusion_why). --quick runs the
+work, the others' saving: occlusion_why), as a claim on what compression buys does where it
+does not hold (the frame's critical phase, the network's share of its critical path, the bytes
+saved, the most a free network would give: compression_why). --quick runs the
 reduced versions (64x48 images, 96^3 generated volumes, brick size 8; the head CT stays 256^3):
 the same structure in a minute, for CI; its numbers mean nothing.
 """
@@ -184,10 +186,28 @@ def speedup_at(results: dict, processors: int, compression: str, occlusion: str)
     return r["speedup"] if r else None
 
 
+def compression_why(none: dict, lzo: dict) -> str:
+    """What compression could buy at one node count, from the rows without (`none`) and with
+    LZO (`lzo`): the frame's critical phase, the network's share of its critical path, the bytes
+    saved, and the most that a network costing nothing would give."""
+    frame, net = none["frame_time_s"], none["critical_network_s"]
+    bound = frame / (frame - net) - 1 if frame > net else math.inf
+    return (f"{none['processors']} processors: {none['critical_phase'].replace('_', ' ')}-bound "
+            f"without compression, the network {net * 1e3:.1f} ms of the {frame * 1e3:.1f} ms "
+            f"critical path ({net / frame:.1%}); LZO sends {none['bytes_sent'] / 1e6:.1f} → "
+            f"{lzo['bytes_sent'] / 1e6:.1f} MB and leaves {lzo['critical_network_s'] * 1e3:.1f} "
+            f"ms of network on a {lzo['frame_time_s'] * 1e3:.1f} ms critical path "
+            f"({lzo['critical_phase'].replace('_', ' ')}-bound), the tiles' gather "
+            f"{none['gather_s'] * 1e3:.1f} → {lzo['gather_s'] * 1e3:.1f} ms; a network that "
+            f"cost nothing would make the frame {bound:+.1%} faster at most.")
+
+
 def compression_claims(runs: dict[str, dict]) -> list[Claim]:
-    """Section 4, Figures 5-7: what LZO compression buys per dataset and node count."""
+    """Section 4, Figures 5-7: what LZO compression buys per dataset and node count; where a
+    claim does not hold, why at the counts it compares (compression_why)."""
     out: list[Claim] = []
     gains = {}
+    rows = {}  # (dataset, processors) -> (row without compression, row with LZO)
     for ds in ("supernova", "beetle", "head"):
         r = runs.get(f"table2-{ds}")
         if not r:
@@ -196,6 +216,11 @@ def compression_claims(runs: dict[str, dict]) -> list[Claim]:
         on = speedup_at(r, top, "lzo", "off")
         off = speedup_at(r, top, "none", "off")
         mid = 16 if top >= 32 else top // 2
+        for p in (mid, top):
+            pair = (find(r, processors=p, compression="none", occlusion="off"),
+                    find(r, processors=p, compression="lzo", occlusion="off"))
+            if all(pair):
+                rows[(ds, p)] = pair
         on_mid, off_mid = speedup_at(r, mid, "lzo", "off"), speedup_at(r, mid, "none", "off")
         if on and off:
             gains[ds] = (on / off - 1, top, (on_mid / off_mid - 1) if on_mid and off_mid else None,
@@ -203,10 +228,13 @@ def compression_claims(runs: dict[str, dict]) -> list[Claim]:
     for ds in ("beetle", "head"):
         if ds in gains:
             g, top, _, _ = gains[ds]
+            holds = 0.075 <= g <= 0.225
             out.append(Claim("Section 4 / Figures 6-7",
                              f"compression helps the {ds} by about 15 % at {top} processors",
                              "speedup(lzo)/speedup(none) - 1 within [7.5 %, 22.5 %]",
-                             f"{g * 100:+.1f} %", 0.075 <= g <= 0.225))
+                             f"{g * 100:+.1f} %", holds,
+                             [] if holds or (ds, top) not in rows
+                             else [compression_why(*rows[(ds, top)])]))
     if "supernova" in gains:
         g, top, _, _ = gains["supernova"]
         out.append(Claim("Section 4 / Figure 5",
@@ -215,9 +243,12 @@ def compression_claims(runs: dict[str, dict]) -> list[Claim]:
     for ds in ("beetle", "head"):
         if ds in gains and gains[ds][2] is not None:
             g, top, gm, mid = gains[ds]
+            why = [] if g > gm else [compression_why(*rows[(ds, p)]) for p in (mid, top)
+                                     if (ds, p) in rows]
             out.append(Claim("Section 4", f"the gain from compression grows with the node count "
                              f"({ds})", f"gain at {top} processors > gain at {mid}",
-                             f"{gm * 100:+.1f} % at {mid}, {g * 100:+.1f} % at {top}", g > gm))
+                             f"{gm * 100:+.1f} % at {mid}, {g * 100:+.1f} % at {top}", g > gm,
+                             why))
     return out
 
 

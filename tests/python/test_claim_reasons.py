@@ -56,3 +56,18 @@ def test_claim_reasons_lists_only_the_claims_that_fail_with_a_reason():
     md = reproduce.claim_reasons([failing, holding, unexplained])
     assert md == ["**Why not: occlusion speeds up every processor count (head).**", "",
                   "- 4 processors: node 1 renders longest.", ""]
+
+
+def test_compression_why_names_the_bound_the_network_share_and_the_most_it_could_give():
+    none = {"processors": 64, "critical_phase": "render", "frame_time_s": 0.100,
+            "critical_network_s": 0.020, "bytes_sent": 24e6, "gather_s": 0.006}
+    lzo = {"processors": 64, "critical_phase": "tile_transfer", "frame_time_s": 0.095,
+           "critical_network_s": 0.015, "bytes_sent": 12e6, "gather_s": 0.005}
+    why = reproduce.compression_why(none, lzo)
+    assert why.startswith("64 processors: render-bound without compression, the network "
+                          "20.0 ms of the 100.0 ms critical path (20.0%)")
+    assert "LZO sends 24.0 → 12.0 MB and leaves 15.0 ms of network on a 95.0 ms critical path "\
+           "(tile transfer-bound)" in why
+    assert "gather 6.0 → 5.0 ms" in why
+    # 100 ms with 20 ms of network: 80 ms at best, 1.25x.
+    assert why.endswith("would make the frame +25.0% faster at most.")
