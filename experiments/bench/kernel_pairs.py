@@ -15,7 +15,11 @@ spread is the order's effect. Where a renderer's bricks land in memory matters t
 later, on a heap that earlier builds cut up, runs slower), so the rounds are split into blocks,
 each of which frees the renderers and builds them anew, in an order rotated by one from block
 to block. A control variant, the baseline itself on its own bricks, measures the method: its
-median should be 1.00.
+median should be 1.00. A variant whose bricks are the baseline's (the same gradient encoding
+and classification: nearest, no-shading-skip against trilinear) renders on the baseline's very
+bricks (sortlast.Renderer(bricks_of=...); --bricks own builds its own), so that where the data
+lies in memory is the same for both frames of its pairs; only the renderers that own bricks take
+part in the rotation.
 
   python3 -m experiments.bench.kernel_pairs             # nearest, int16, post vs trilinear
   python3 -m experiments.bench.kernel_pairs --variants nearest --pairs 60 --size 512x384
@@ -83,6 +87,17 @@ class Pairs:
         }
 
 
+def shares_bricks(a, variant: str) -> bool:
+    """Whether `variant` renders on the baseline's bricks: --bricks shared and the same gradient
+    encoding and classification (what the bricks depend on besides the scene; the step and the
+    interpolation do not matter). The control never does: it measures the bricks' placement."""
+    if a.bricks != "shared" or variant == CONTROL:
+        return False
+    _, _, gradient, classification = VARIANTS[variant]
+    _, _, base_gradient, base_classification = VARIANTS[a.baseline]
+    return (gradient, classification) == (base_gradient, base_classification)
+
+
 def renderer_options(a, variant: str) -> dict:
     """sortlast.Renderer keywords of a variant (the baseline's for CONTROL)."""
     name = a.baseline if variant == CONTROL else variant
@@ -119,11 +134,13 @@ def measure(a, sortlast, progress=print) -> tuple[list[Pairs], dict, list[list[s
     on one volume in its build order (build_orders; the previous block's are freed first),
     renders each once to warm it, then runs its share of a.pairs rounds; in each round every
     variant (the control first) is paired with the baseline, the order within the pair
-    alternating from round to round. Returns the pairs, the first block's counters (one frame
-    per renderer) and the build orders."""
+    alternating from round to round. Variants that share the baseline's bricks (shares_bricks)
+    are built after the others, on them. Returns the pairs, the first block's counters (one
+    frame per renderer) and the build orders of the renderers that own bricks."""
     volume = sortlast.open_dataset(a.dataset)
     names = [CONTROL, *a.variants]
-    orders = build_orders([BASELINE, *names], a.blocks)
+    sharing = [n for n in names if shares_bricks(a, n)]
+    orders = build_orders([BASELINE, *(n for n in names if n not in sharing)], a.blocks)
     pairs = {n: Pairs(n) for n in names}
     counters: dict = {}
     round_index = 0
@@ -134,7 +151,11 @@ def measure(a, sortlast, progress=print) -> tuple[list[Pairs], dict, list[list[s
             variant = a.baseline if n == BASELINE else n
             renderers[n] = sortlast.Renderer(str(a.scene), volume=volume,
                                              **renderer_options(a, variant))
-        for n in order:
+        for n in sharing:  # tables of their own, the baseline's bricks
+            renderers[n] = sortlast.Renderer(str(a.scene), volume=volume,
+                                             bricks_of=renderers[BASELINE],
+                                             **renderer_options(a, n))
+        for n in [*order, *sharing]:
             c = renderers[n].render()[1]
             counters.setdefault(a.baseline if n == BASELINE else n, c)
         baseline = renderers[BASELINE]
@@ -160,11 +181,11 @@ def markdown(a, summaries: list[dict], header: list[str]) -> str:
              f"Speed = baseline ({a.baseline}) ms / variant ms per pair (> 1: the variant is "
              "faster); median [min–max] over the pairs, and the medians of the pairs in each "
              f"order. `{CONTROL}` is the baseline against itself: the method's floor.", "",
-             "| variant | pairs | baseline ms | variant ms | speed | range | baseline first | "
-             "variant first |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|"]
+             "| variant | bricks | pairs | baseline ms | variant ms | speed | range | "
+             "baseline first | variant first |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
     for s in summaries:
-        lines.append(f"| {s['variant']} | {s['pairs']} | {s['baseline_ms']:.1f} | "
+        lines.append(f"| {s['variant']} | {s['bricks']} | {s['pairs']} | {s['baseline_ms']:.1f} | "
                      f"{s['variant_ms']:.1f} | **{s['speed']:.3f}×** | "
                      f"{s['speed_min']:.2f}–{s['speed_max']:.2f} | "
                      f"{s['speed_baseline_first']:.3f} | {s['speed_variant_first']:.3f} |")
@@ -183,6 +204,9 @@ def argument_parser():
     p.add_argument("--blocks", type=int, default=None,
                    help="blocks, each building every renderer anew in a rotated order (default: "
                         "as many as renderers, at most --pairs)")
+    p.add_argument("--bricks", choices=("shared", "own"), default="shared",
+                   help="variants with the baseline's bricks render on them (shared) or on "
+                        "bricks of their own")
     p.add_argument("--size", default=None, help="image size (default 1024x768; quick: 64x48)")
     p.add_argument("--step", type=float, default=0.5, help="step, voxels")
     p.add_argument("--threads", type=int, default=1)
@@ -206,7 +230,8 @@ def parse_arguments(argv):
         p.error(f"--variants: {a.baseline} is the baseline (its control is always run)")
     if a.pairs < 1:
         p.error(f"--pairs must be >= 1, got {a.pairs}")
-    renderers = 2 + len(a.variants)  # the baseline, the control and the variants
+    # The renderers that own bricks: the baseline, the control and the variants not sharing.
+    renderers = 2 + sum(not shares_bricks(a, v) for v in a.variants)
     a.blocks = a.blocks if a.blocks is not None else min(renderers, a.pairs)
     if not 1 <= a.blocks <= a.pairs:
         p.error(f"--blocks must lie in [1, --pairs = {a.pairs}], got {a.blocks}")
@@ -232,7 +257,9 @@ def main(argv=None) -> int:
     try:
         pairs, counters, orders = measure(a, sortlast,
                                           progress=lambda s: print(s, file=sys.stderr))
-        summaries = [p.summary() for p in pairs]
+        summaries = [{**p.summary(),
+                      "bricks": "the baseline's" if shares_bricks(a, p.variant) else "own"}
+                     for p in pairs]
     except (bl.BenchError, sortlast.UserError) as e:
         print(f"kernel_pairs: {e}", file=sys.stderr)
         return 1
@@ -240,7 +267,7 @@ def main(argv=None) -> int:
               f"{os.getloadavg()[0]:.2f} at end",
               f"- {a.dataset}, {a.size}, step {a.step:g} voxel, {a.threads} thread(s), "
               f"{a.pairs} rounds of pairs in {a.blocks} block(s), each building the "
-              "renderers anew in a rotated order",
+              "renderers anew, those with bricks of their own in a rotated order",
               "- command: `" + " ".join(["python3 -m experiments.bench.kernel_pairs",
                                          *(argv if argv is not None else sys.argv[1:])]) + "`"]
     md = markdown(a, summaries, header)

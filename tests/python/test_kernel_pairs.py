@@ -47,7 +47,9 @@ def test_blocks_rotate_the_build_order_and_share_the_rounds():
         assert sorted(o.index(name) for o in orders[:3]) == [0, 1, 2]
     assert kp.block_rounds(30, 4) == [8, 8, 7, 7]
     assert kp.block_rounds(2, 2) == [1, 1]
-    assert kp.parse_arguments(["--variants", "nearest,post"]).blocks == 4  # one per renderer
+    # One per renderer with bricks of its own: nearest renders on the baseline's.
+    assert kp.parse_arguments(["--variants", "nearest,post"]).blocks == 3
+    assert kp.parse_arguments(["--variants", "nearest,post", "--bricks", "own"]).blocks == 4
     assert kp.parse_arguments(["--quick"]).blocks == 2  # no more than the rounds
 
 
@@ -80,12 +82,14 @@ def test_a_quick_run_pairs_every_variant_with_the_baseline(tmp_path):
         assert s["speed_baseline_first"] is not None and s["speed_variant_first"] is not None
     for p in data["pairs"]:
         assert p["baseline_first"] == [True, False]  # the order alternates
-    # Two blocks, one round each, the second building the renderers in the rotated order.
-    assert data["build_orders"] == [["baseline", "control", "nearest", "post"],
-                                    ["control", "nearest", "post", "baseline"]]
+    # Two blocks, one round each, the second building the renderers with bricks of their own
+    # in the rotated order; nearest renders on the baseline's bricks, post on its own.
+    assert data["build_orders"] == [["baseline", "control", "post"],
+                                    ["control", "post", "baseline"]]
+    assert [s["bricks"] for s in data["summaries"]] == ["own", "the baseline's", "own"]
     c = data["counters"]
     # The control renders the baseline's frame; each variant its own kind of segment.
     assert c["control"] == {**c["trilinear"], "render_s": c["control"]["render_s"]}
     assert c["nearest"]["nearest_segments"] == c["nearest"]["segments"] > 0
     assert c["post"]["post_segments"] == c["post"]["segments"] > 0
-    assert "| nearest | 2 |" in (tmp_path / "pairs.md").read_text()
+    assert "| nearest | the baseline's | 2 |" in (tmp_path / "pairs.md").read_text()
