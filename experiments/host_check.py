@@ -113,7 +113,7 @@ def main() -> int:
         scenes = {n: Path(tmp) / f"{n}.xml" for n in names}
         for n, p in scenes.items():
             p.write_text(scene_xml(n))
-        busy = BusyMachine().start()
+        busy = BusyMachine(sortlast).start()
         for r in range(args.rounds):
             # One process per dataset and round renders every frame at both thread counts in
             # turn (the first count alternating between rounds) on bricks built once.
@@ -128,7 +128,7 @@ def main() -> int:
                 for threads in counts:
                     frames[(name, threads)] += [f.ms * 1e-3 for f in run.timed_at(threads, 1)]
                     work[(name, threads)] = run.counters
-        busy_share = busy.share()
+        busy_share, latencies = busy.share(), busy.latencies()
         simulated: dict[str, dict[int, dict]] = {}
         for name in names:
             xml = Path(tmp) / f"{name}-experiment.xml"
@@ -152,7 +152,7 @@ def main() -> int:
           f"Real node renderer, {args.rounds} round(s) × {args.frames - 1} timed frame(s) per "
           "configuration; simulated render phase on platforms/this-machine.xml, cost model "
           f"{args.cost_model or 'built-in defaults'}. 1024x768, step 0.5 voxel. "
-          f"{BusyMachine.sentence(busy_share)}\n\n" +
+          f"{BusyMachine.sentence(busy_share, latencies)}\n\n" +
           benchlib.markdown_table(header, rows) + "\n")
     csv_header = ["dataset", "threads", "measured_s", "measured_min_s", "measured_max_s",
                   "simulated_s", "relative_error", "frames"]

@@ -255,9 +255,9 @@ def main(argv: Optional[list[str]] = None) -> int:
         ap.error(refused)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
-    busy = BusyMachine().start()
+    busy = BusyMachine(Path(args.sortlast)).start()
     platform, measured, simulated = measure(args, out)
-    busy_share = busy.share()
+    busy_share, latencies = busy.share(), busy.latencies()
     header, md_rows, csv_rows = table(measured, simulated)
     write_atomic(out / "mpi_check.csv", csv_text(
         ["ranks", "algorithm", "compression", "occlusion", "measured_frame_s", "measured_min_s",
@@ -275,7 +275,7 @@ def main(argv: Optional[list[str]] = None) -> int:
           f"{cost_model_text(args.cost_model)}. "
           f"{within} of {with_error} median frame times and {within_min} of {with_min_error} "
           "fastest frame times are within ±10 % of the simulation"
-          f"{per_algorithm(csv_rows)}. {BusyMachine.sentence(busy_share)}", "",
+          f"{per_algorithm(csv_rows)}. {BusyMachine.sentence(busy_share, latencies)}", "",
           markdown_table(header, md_rows)]
     frames = whole_frame_check(cost_model(args, out))
     if frames:

@@ -151,17 +151,47 @@ def own_cpu_seconds() -> float:
     return t.user + t.system + t.children_user + t.children_system
 
 
+# Above this ratio between the memory latency probes at a measurement's start and end, the host's
+# shared caches were used differently by other tenants then, and a report says so (sortlast
+# calibrate draws the same line: sim/cli/calibrate_command.cpp, kLatencyChange).
+LATENCY_CHANGE = 1.5
+
+
+def memory_latency_ns(sortlast: Optional[Path]) -> Optional[float]:
+    """`sortlast probe` (kernel/util/host.h, memory_latency_ns): ns per dependent load over
+    8 MiB now, or None without the binary or when it fails."""
+    import subprocess  # noqa: PLC0415  (only the timing tools probe)
+    if sortlast is None or not Path(sortlast).exists():
+        return None
+    try:
+        out = subprocess.run([os.fspath(sortlast), "probe"], capture_output=True, text=True,
+                             timeout=60, check=True).stdout
+        return float(out.split()[2])  # "memory latency X ns per dependent load ..."
+    except (OSError, subprocess.SubprocessError, IndexError, ValueError):
+        return None
+
+
 class BusyMachine:
     """How much of the machine other processes used while the measurements ran: start() before
-    them, share() after (0..1, or None when unknown); sentence() says it for a report."""
+    them, share() after (0..1, or None when unknown); sentence() says it for a report. Given the
+    sortlast binary it also probes the memory's latency at start() and at latencies(), which
+    shows the contention for the shared caches by other tenants of a virtual machine that the
+    machine's CPU counters do not."""
 
-    def __init__(self) -> None:
+    def __init__(self, sortlast: Optional[Path] = None) -> None:
         self._machine: Optional[tuple[float, float]] = None
         self._own = 0.0
+        self._sortlast = sortlast
+        self._latency_start: Optional[float] = None
 
     def start(self) -> "BusyMachine":
+        self._latency_start = memory_latency_ns(self._sortlast)
         self._machine, self._own = machine_cpu(), own_cpu_seconds()
         return self
+
+    def latencies(self) -> tuple[Optional[float], Optional[float]]:
+        """The memory latency probes (ns) at start() and now."""
+        return self._latency_start, memory_latency_ns(self._sortlast)
 
     def share(self) -> Optional[float]:
         now = machine_cpu()
@@ -171,12 +201,27 @@ class BusyMachine:
         return min(1.0, max(0.0, others / (now[1] - self._machine[1])))
 
     @staticmethod
-    def sentence(share: Optional[float]) -> str:
+    def sentence(share: Optional[float],
+                 latencies: tuple[Optional[float], Optional[float]] = (None, None)) -> str:
         if share is None:
-            return "Other processes' share of the machine during the measurements is unknown."
-        text = (f"Other processes used {share * 100:.0f} % of this machine's core time during "
-                "the measurements")
-        if share > BUSY_SHARE:
-            return (text + ": **they competed for the cores, caches and memory, so these "
-                    "timings are not figures of record**; measure again on a quiet machine.")
+            text = "Other processes' share of the machine during the measurements is unknown."
+        else:
+            text = (f"Other processes used {share * 100:.0f} % of this machine's core time "
+                    "during the measurements")
+            text += (": **they competed for the cores, caches and memory, so these timings are "
+                     "not figures of record**; measure again on a quiet machine."
+                     if share > BUSY_SHARE else ".")
+        return text + BusyMachine.latency_sentence(*latencies)
+
+    @staticmethod
+    def latency_sentence(start: Optional[float], end: Optional[float]) -> str:
+        """The memory latency probes for a report ("" when either is unknown)."""
+        if start is None or end is None:
+            return ""
+        text = (f" Memory latency (`sortlast probe`: dependent loads over 8 MiB, which other "
+                f"tenants' use of the shared caches slows) {start:.0f} ns at the start, "
+                f"{end:.0f} ns at the end")
+        if max(start, end) > LATENCY_CHANGE * min(start, end):
+            return (text + ": **it changed by more than half, so the measurements ran in "
+                    "different spells of the host**.")
         return text + "."

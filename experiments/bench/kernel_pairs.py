@@ -254,6 +254,7 @@ def main(argv=None) -> int:
     import sortlast  # the built module; imported here so that --help works without it
     started = time.strftime("%Y-%m-%d %H:%M:%S %z")
     load0 = os.getloadavg()[0]
+    latency0 = sortlast.memory_latency_ns()
     try:
         pairs, counters, orders = measure(a, sortlast,
                                           progress=lambda s: print(s, file=sys.stderr))
@@ -264,7 +265,8 @@ def main(argv=None) -> int:
         print(f"kernel_pairs: {e}", file=sys.stderr)
         return 1
     header = [f"- {started}; git {bl.git_revision()}; load average {load0:.2f} at start, "
-              f"{os.getloadavg()[0]:.2f} at end",
+              f"{os.getloadavg()[0]:.2f} at end; memory latency (`sortlast probe`) "
+              f"{latency0:.0f} ns at start, {sortlast.memory_latency_ns():.0f} ns at end",
               f"- {a.dataset}, {a.size}, step {a.step:g} voxel, {a.threads} thread(s), "
               f"{a.pairs} rounds of pairs in {a.blocks} block(s), each building the "
               "renderers anew, those with bricks of their own in a rotated order",

@@ -7,10 +7,15 @@
 #endif
 
 #include <algorithm>
+#include <chrono>
 #include <ctime>
 #include <fstream>
+#include <numeric>
 #include <sstream>
 #include <string>
+#include <vector>
+
+#include "kernel/util/error.h"
 
 namespace sortlast {
 
@@ -76,6 +81,38 @@ double others_cpu_share(const MachineCpu& before, const MachineCpu& after, doubl
   if (!(total > 0)) return -1;
   const double others = after.busy_s - before.busy_s - own_cpu_s;
   return std::clamp(others / total, 0.0, 1.0);
+}
+
+std::vector<uint64_t> memory_probe_cycle(size_t slots) {
+  SL_CHECK_GE(slots, size_t{2});
+  // Sattolo's shuffle (the partner drawn from the slots before i, never i itself) gives one
+  // cycle through every slot; a fixed 64-bit LCG keeps it the same from run to run, so probes
+  // differ by the machine's state only.
+  std::vector<uint64_t> next(slots);
+  std::iota(next.begin(), next.end(), uint64_t{0});
+  uint64_t state = 0x9E3779B97F4A7C15ull;
+  for (size_t i = slots - 1; i > 0; --i) {
+    state = state * 6364136223846793005ull + 1442695040888963407ull;
+    std::swap(next[i], next[size_t((state >> 33) % i)]);
+  }
+  return next;
+}
+
+double memory_latency_ns(size_t bytes, int64_t loads) {
+  const size_t slots = bytes / sizeof(uint64_t);
+  if (slots < 2 || loads < 1)
+    throw UserError(SourceLocation{"", 0, "memory latency probe"},
+                    "needs at least 16 bytes and one load, got " + std::to_string(bytes) +
+                        " bytes and " + std::to_string(loads) + " loads");
+  const std::vector<uint64_t> next = memory_probe_cycle(slots);
+  uint64_t at = 0;
+  for (size_t i = 0; i < slots; ++i) at = next[at];  // one pass: the chain in the caches
+  const auto t0 = std::chrono::steady_clock::now();
+  for (int64_t i = 0; i < loads; ++i) at = next[at];
+  const auto t1 = std::chrono::steady_clock::now();
+  // `at` feeds the result through a comparison the compiler cannot decide, so the chase stays.
+  const double ns = std::chrono::duration<double, std::nano>(t1 - t0).count();
+  return (at < slots ? ns : ns + 1) / double(loads);
 }
 
 }  // namespace sortlast

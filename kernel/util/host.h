@@ -2,7 +2,9 @@
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
 #include <string>
+#include <vector>
 
 namespace sortlast {
 
@@ -41,5 +43,18 @@ MachineCpu parse_proc_stat(const std::string& text, double ticks_per_s);
 // ours used, where `own_cpu_s` is our CPU time over the same interval: the work that competed
 // with a timing for cores, caches and memory. -1 when a reading is unknown or no time passed.
 double others_cpu_share(const MachineCpu& before, const MachineCpu& after, double own_cpu_s);
+
+// The memory's latency now, nanoseconds per load of a chain of dependent loads: `loads` of them
+// through `bytes` of memory linked in one random cycle (a fixed shuffle), after one pass to
+// bring the chain into the caches. Over the default 8 MiB the chain lives in a server's shared
+// last-level cache, so the figure shows how hard other tenants of a virtual machine are using
+// that cache and the memory behind it, which /proc/stat does not show: on this project's
+// 2-vCPU host it is about 20 ns in quiet spells and 60-160 ns in contended ones (frame times
+// move with it). Costs `bytes` of memory and about `loads` times the latency (0.04-0.3 s at the
+// defaults). UserError for fewer than 2 slots (bytes / 8) or loads < 1.
+double memory_latency_ns(size_t bytes = size_t(8) << 20, int64_t loads = 2'000'000);
+// The probe's chain: next[i] is the slot after slot i, one cycle through all `slots` (>= 2), so
+// that the chase cannot settle in a short loop that fits a small cache.
+std::vector<uint64_t> memory_probe_cycle(size_t slots);
 
 }  // namespace sortlast

@@ -80,6 +80,18 @@ std::string busy_text(double share) {
   return buf;
 }
 
+// The memory latency probe (kernel/util/host.h) before and after, for the output: it shows the
+// contention for the shared caches by other tenants of a virtual machine, which the share above
+// cannot see. Above this ratio of one reading to the other the calibration says so.
+constexpr double kLatencyChange = 1.5;
+
+std::string latency_text(double before_ns, double after_ns) {
+  char buf[128];
+  std::snprintf(buf, sizeof buf, "memory latency %.1f ns before, %.1f ns after (dependent loads "
+                "over 8 MiB)", before_ns, after_ns);
+  return buf;
+}
+
 std::string percent(double fraction) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "%+.1f %%", fraction * 100);
@@ -261,11 +273,20 @@ void run(const CalibrateOptions& o) {
 
   const MachineCpu machine_before = machine_cpu();
   const double own_before = process_cpu_seconds();
+  const double latency_before = memory_latency_ns();
   sim::CalibrationResult result = sim::calibrate(options);
+  const double latency_after = memory_latency_ns();
   const double busy = others_cpu_share(machine_before, machine_cpu(),
                                        process_cpu_seconds() - own_before);
   print_result(result);
   std::printf("\n%s during the calibration\n", busy_text(busy).c_str());
+  std::printf("%s\n", latency_text(latency_before, latency_after).c_str());
+  if (std::max(latency_before, latency_after) > kLatencyChange *
+                                                    std::min(latency_before, latency_after))
+    std::printf("warning: the memory's latency changed by more than half during the "
+                "calibration: the host's shared caches were used differently by other tenants "
+                "at its start and end, so its bricks and frames were timed in different "
+                "spells; calibrate again\n");
   if (busy > kBusyShare)
     std::printf("warning: other work competed for the cores, caches and memory: the timings are "
                 "pessimistic and the fit unstable (coefficients that trade off against each "
@@ -286,7 +307,7 @@ void run(const CalibrateOptions& o) {
   std::snprintf(rms, sizeof rms, "; per-brick RMS %.2f us of a mean %.2f us; load average %.2f "
                 "before, %.2f after",
                 result.brick_rms_ns * 1e-3, result.brick_mean_ns * 1e-3, load_before, load_after);
-  source << rms << "; " << busy_text(busy);
+  source << rms << "; " << busy_text(busy) << "; " << latency_text(latency_before, latency_after);
   result.model.source = source.str();
   result.model.save(o.out);
   std::printf("\nwrote        %s\n", o.out.c_str());

@@ -20,6 +20,7 @@ void add_calibrate_network_command(CLI::App& app);
 void add_compare_command(CLI::App& app);
 void add_platform_command(CLI::App& app);
 void add_merge_command(CLI::App& app);
+void add_probe_command(CLI::App& app);
 
 // The location of a bad command-line option in a UserError, e.g. option_location("--step").
 inline SourceLocation option_location(const std::string& name) {

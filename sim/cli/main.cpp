@@ -21,6 +21,7 @@ int main(int argc, char** argv) {
   sortlast::cli::add_compare_command(app);
   sortlast::cli::add_platform_command(app);
   sortlast::cli::add_merge_command(app);
+  sortlast::cli::add_probe_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

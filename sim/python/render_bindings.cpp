@@ -17,6 +17,7 @@
 #include "kernel/render/work_counters.h"
 #include "kernel/scene/scene.h"
 #include "kernel/scene/scene_overrides.h"
+#include "kernel/util/host.h"
 #include "kernel/verify/image_metrics.h"
 #include "kernel/verify/reference.h"
 #include "sim/python/bindings.h"
@@ -407,6 +408,17 @@ premultiplied colour channels: max_abs and rmse (channel units), psnr_float (dB,
 psnr_8bit (dB, peak 255, on the quantized images), ssim (11x11 Gaussian window, sigma 1.5,
 K1 0.01, K2 0.03, the given data range; mean of r, g, b), differing_8bit (fraction of pixels
 whose 8-bit colour differs) and max_8bit (largest 8-bit difference).)");
+  m.def(
+      "memory_latency_ns",
+      [](size_t bytes, int64_t loads) {
+        py::gil_scoped_release release;
+        return memory_latency_ns(bytes, loads);
+      },
+      py::arg("bytes") = size_t(8) << 20, py::arg("loads") = int64_t{2'000'000},
+      R"(The memory's latency now (kernel/util/host.h): nanoseconds per load of a chain of
+dependent loads through `bytes` of memory in one random cycle. Over the default 8 MiB it shows
+how hard other tenants of a virtual machine use the shared last-level cache, which the
+machine's CPU counters do not: the timing tools report it at their start and end.)");
 }
 
 }  // namespace

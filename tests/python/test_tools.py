@@ -9,7 +9,7 @@ import subprocess
 import sys
 
 import pytest
-from support import ROOT, write_experiment
+from support import BUILD, ROOT, write_experiment
 
 import sortlast
 
@@ -152,3 +152,33 @@ def test_busy_machine_share_from_proc_stat():
     sum(i * i for i in range(200000))  # some time of our own passes
     value = share.share()
     assert value is None or 0.0 <= value <= 1.0
+
+
+def test_the_memory_latency_probe_in_the_timing_reports():
+    """`sortlast probe` as the timing tools record it (experiments/reportlib.py): a latency from
+    the binary, none without it, and the report's warning when the start and end differ by more
+    than half."""
+    from experiments.reportlib import BusyMachine, memory_latency_ns
+
+    ns = memory_latency_ns(BUILD / "sortlast")
+    assert ns is not None and ns > 0
+    assert memory_latency_ns(None) is None
+    assert memory_latency_ns(BUILD / "no-such-binary") is None
+    assert BusyMachine.latency_sentence(None, 30.0) == ""
+    steady = BusyMachine.latency_sentence(20.0, 29.0)
+    assert "20 ns at the start, 29 ns at the end." in steady and "spells" not in steady
+    assert "different spells" in BusyMachine.latency_sentence(20.0, 31.0)
+    assert "different spells" in BusyMachine.latency_sentence(150.0, 60.0)
+    sentence = BusyMachine.sentence(0.01, (20.0, 21.0))
+    assert sentence.startswith("Other processes used 1 %") and "21 ns at the end" in sentence
+    probes = BusyMachine(BUILD / "sortlast").start().latencies()
+    assert all(x is not None and x > 0 for x in probes)
+    # The probe command itself: one line per repeat, a summary past one, bad sizes refused.
+    out = subprocess.run([str(BUILD / "sortlast"), "probe", "--bytes", "65536", "--loads",
+                          "1000", "--repeats", "2"], capture_output=True, text=True, check=True)
+    lines = out.stdout.splitlines()
+    assert len(lines) == 3 and lines[0].startswith("memory latency ")
+    assert lines[2].startswith("least ") and "over 2 repeats" in lines[2]
+    bad = subprocess.run([str(BUILD / "sortlast"), "probe", "--bytes", "8"],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "--bytes" in bad.stderr

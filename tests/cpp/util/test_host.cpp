@@ -1,7 +1,12 @@
 // The machine's core time from /proc/stat and the share of it other processes used: what the
-// timing tools (sortlast calibrate) report about how busy the machine was while they measured.
+// timing tools (sortlast calibrate) report about how busy the machine was while they measured;
+// the memory latency probe's chain.
 #include <catch2/catch.hpp>
 
+#include <cmath>
+#include <vector>
+
+#include "kernel/util/error.h"
 #include "kernel/util/host.h"
 
 using namespace sortlast;
@@ -55,4 +60,29 @@ TEST_CASE("the allocator takes the settings that keep a frame's freed blocks", "
 #else
   SUCCEED("not glibc's own allocator here");
 #endif
+}
+
+TEST_CASE("memory latency probe: one cycle through every slot, a positive latency, bad sizes "
+          "refused",
+          "[util][host]") {
+  for (const size_t slots : {size_t{2}, size_t{3}, size_t{17}, size_t{4096}}) {
+    INFO(slots << " slots");
+    const std::vector<uint64_t> next = sortlast::memory_probe_cycle(slots);
+    REQUIRE(next.size() == slots);
+    // Following the chain from slot 0 visits every slot once before it comes back.
+    std::vector<bool> seen(slots, false);
+    uint64_t at = 0;
+    for (size_t i = 0; i < slots; ++i) {
+      REQUIRE(at < slots);
+      CHECK_FALSE(seen[at]);
+      seen[at] = true;
+      at = next[at];
+    }
+    CHECK(at == 0);
+  }
+  const double ns = sortlast::memory_latency_ns(size_t(64) << 10, 20000);
+  CHECK(std::isfinite(ns));
+  CHECK(ns > 0);
+  CHECK_THROWS_AS(sortlast::memory_latency_ns(8, 10), sortlast::UserError);
+  CHECK_THROWS_AS(sortlast::memory_latency_ns(1024, 0), sortlast::UserError);
 }
