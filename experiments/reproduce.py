@@ -176,8 +176,8 @@ class Claim:
     criterion: str
     evidence: str
     holds: Optional[bool]  # None: cannot be checked (rows missing)
-    # Where it does not hold: why, per configuration, from the runs' timelines (which node, which
-    # phase); empty where no timeline says.
+    # Where it does not hold: why, per configuration compared, from the runs' timelines (which
+    # node, which phase) or rows (the critical path); empty where neither says.
     why: list[str] = field(default_factory=list)
 
 
@@ -276,6 +276,7 @@ def occlusion_why(on: list[dict], off: list[dict], processors: int) -> str:
     mine = [t for t in on if t["node"] == slowest and t["phase"] in OCCLUSION_WORK_PHASES]
     wakes = sum(1 for t in mine if t["phase"] == "scan")
     work_ms = sum(t["end_s"] - t["start_s"] for t in mine) * 1e3
+    wake_ms = sum(t["end_s"] - t["start_s"] for t in mine if t["phase"] == "scan") * 1e3
     applied = sum(1 for t in mine if t["phase"] == "apply_spans")
     others = [(ends_on[n] - ends_off[n]) * 1e3 for n in ends_on if n != slowest and n in ends_off]
     text = (f"{processors} processors: node {slowest} renders longest, "
@@ -283,7 +284,7 @@ def occlusion_why(on: list[dict], off: list[dict], processors: int) -> str:
             f"({(ends_on[slowest] - ends_off.get(slowest, math.nan)) * 1e3:+.1f} ms); "
             f"its communication thread's occlusion work took {work_ms:.1f} ms of its cores "
             f"({wakes} wake-ups with their scans and sends, "
-            f"{work_ms * 1e3 / max(1, wakes):.1f} µs each, "
+            f"{wake_ms * 1e3 / max(1, wakes):.1f} µs each, "
             + (f"{applied} span messages applied)" if applied else "no spans reached it)"))
     if others:
         text += (f"; the other {len(others)} node(s) changed by {min(others):+.1f} to "

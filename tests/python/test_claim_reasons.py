@@ -44,6 +44,8 @@ def test_a_node_slowest_only_with_occlusion_and_spans_it_applied():
     why = reproduce.occlusion_why(on, off, 4)
     assert "node 1 renders longest, 99.0 → 101.0 ms (+2.0 ms)" in why
     assert "2 span messages applied" in why and "(1 wake-ups" in why
+    # 0.4 ms of occlusion work in all; a wake-up is its scan alone, 0.1 ms.
+    assert "took 0.4 ms of its cores" in why and "100.0 µs each" in why
     assert why.endswith("node 1 finished last only with occlusion.")
 
 
