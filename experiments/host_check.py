@@ -10,7 +10,10 @@ For each dataset the real renderer (`sortlast render --threads 1,2 --frames F
 --azimuth-increment 1`: every frame at 1 and at 2 threads in turn, on bricks built once, the
 first frame of each count discarded as warm-up) is run --rounds times, the datasets in turn and
 the first count alternating between rounds; measured = median of every timed frame of a
-dataset and thread count, with min and max. Simulated =
+dataset and thread count, with min and max. Before each run `sortlast probe` measures the
+memory's latency (other tenants' use of the shared caches, experiments/bench/README.md,
+"Caveats"); the runs whose probe is within LATENCY_CHANGE of the check's least are its quiet
+runs, and the median of their frames is reported beside the median of all. Simulated =
 the render phase (`render_s`) of `sortlast run` on this machine's platform for the same scene and
 view (the first timed frame's camera), which is what the node renderer's frame time covers: all
 bricks rendered and blended, no image sent. Writes DIR/host_check.md and .csv (refused if they
@@ -27,7 +30,8 @@ import tempfile
 from pathlib import Path
 
 from experiments.bench import benchlib
-from experiments.reportlib import BusyMachine, csv_text, write_atomic
+from experiments.reportlib import (LATENCY_CHANGE, BusyMachine, csv_text, memory_latency_ns,
+                                   write_atomic)
 from experiments import entry
 
 REPO = Path(__file__).resolve().parent.parent
@@ -81,6 +85,17 @@ def simulate(sortlast: Path, xml: Path, out: Path) -> dict[int, dict]:
     return {int(r["cores_per_node"]): r for r in rows}
 
 
+def quiet_runs(probes: list[float | None]) -> list[bool]:
+    """Which runs were measured in a quiet spell: their memory latency probe within
+    LATENCY_CHANGE of the least of all (every run when no probe is known; a run without one is
+    not quiet when others have one)."""
+    known = [p for p in probes if p is not None]
+    if not known:
+        return [True] * len(probes)
+    least = min(known)
+    return [p is not None and p <= LATENCY_CHANGE * least for p in probes]
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sortlast", default=str(REPO / "build" / "sortlast"))
@@ -108,6 +123,9 @@ def main() -> int:
     thread_counts = (1, 2)
     configs = [(n, t) for n in names for t in thread_counts]
     frames: dict[tuple[str, int], list[float]] = {c: [] for c in configs}
+    # Per configuration, each run's timed frames and the memory latency probed before the run.
+    runs: dict[tuple[str, int], list[tuple[list[float], float | None]]] = {c: [] for c in configs}
+    probes: dict[str, list[float | None]] = {n: [] for n in names}
     work: dict[tuple[str, int], dict] = {}
     with tempfile.TemporaryDirectory() as tmp:
         scenes = {n: Path(tmp) / f"{n}.xml" for n in names}
@@ -119,14 +137,19 @@ def main() -> int:
             # turn (the first count alternating between rounds) on bricks built once.
             counts = thread_counts if r % 2 == 0 else thread_counts[::-1]
             for name in benchlib.rotated(names, r):
+                probe = memory_latency_ns(sortlast)
+                probes[name].append(probe)
                 benchlib.log(f"round {r + 1}/{args.rounds}: {name}, threads "
-                             f"{','.join(map(str, counts))}")
+                             f"{','.join(map(str, counts))}; memory latency "
+                             + ("unknown" if probe is None else f"{probe:.0f} ns"))
                 run = benchlib.run_sortlast(sortlast, scenes[name],
                                             ["--threads", ",".join(map(str, counts)),
                                              "--frames", str(args.frames),
                                              "--azimuth-increment", "1"], log=benchlib.log)
                 for threads in counts:
-                    frames[(name, threads)] += [f.ms * 1e-3 for f in run.timed_at(threads, 1)]
+                    timed = [f.ms * 1e-3 for f in run.timed_at(threads, 1)]
+                    frames[(name, threads)] += timed
+                    runs[(name, threads)].append((timed, probe))
                     work[(name, threads)] = run.counters
         busy_share, latencies = busy.share(), busy.latencies()
         simulated: dict[str, dict[int, dict]] = {}
@@ -136,26 +159,42 @@ def main() -> int:
             simulated[name] = simulate(sortlast, xml, Path(tmp) / f"run-{name}")
 
     header = ["dataset", "threads", "measured ms (median)", "min–max ms", "simulated ms",
-              "rel. error", "segments (last measured frame)", "segments (simulated)"]
+              "rel. error", "quiet runs: measured ms (median)", "quiet runs: rel. error",
+              "segments (last measured frame)", "segments (simulated)"]
+    all_probes = [p for n in names for p in probes[n]]
+    quiet = dict(zip([(n, r) for n in names for r in range(len(probes[n]))],
+                     quiet_runs(all_probes)))
     rows, csv_rows = [], []
     for name, threads in configs:
         m = statistics.median(frames[(name, threads)])
         lo, hi = min(frames[(name, threads)]), max(frames[(name, threads)])
         s = simulated[name][threads]["render_s"]
         err = (s - m) / m
+        calm = [f for r, (timed, _) in enumerate(runs[(name, threads)]) if quiet[(name, r)]
+                for f in timed]
+        mq = statistics.median(calm) if calm else float("nan")
+        err_q = (s - mq) / mq if calm else float("nan")
         seg_m = work[(name, threads)].get("segments", float("nan"))
         seg_s = simulated[name][threads]["segments"]
         rows.append([name, str(threads), f"{m * 1e3:.1f}", f"{lo * 1e3:.1f}–{hi * 1e3:.1f}",
-                     f"{s * 1e3:.1f}", f"{err * 100:+.1f} %", f"{seg_m:.0f}", str(seg_s)])
-        csv_rows.append([name, threads, m, lo, hi, s, err, len(frames[(name, threads)])])
+                     f"{s * 1e3:.1f}", f"{err * 100:+.1f} %",
+                     f"{mq * 1e3:.1f} ({len(calm)} frames)" if calm else "—",
+                     f"{err_q * 100:+.1f} %" if calm else "—", f"{seg_m:.0f}", str(seg_s)])
+        csv_rows.append([name, threads, m, lo, hi, s, err, len(frames[(name, threads)]), mq,
+                         err_q, len(calm)])
+    probe_text = "; ".join(f"{n} " + "/".join("?" if p is None else f"{p:.0f}"
+                                              for p in probes[n]) for n in names)
     md = ("# Measured on this machine against simulated for it\n\n"
           f"Real node renderer, {args.rounds} round(s) × {args.frames - 1} timed frame(s) per "
           "configuration; simulated render phase on platforms/this-machine.xml, cost model "
           f"{args.cost_model or 'built-in defaults'}. 1024x768, step 0.5 voxel. "
-          f"{BusyMachine.sentence(busy_share, latencies)}\n\n" +
+          f"{BusyMachine.sentence(busy_share, latencies)} Memory latency before each run, "
+          f"ns, round by round: {probe_text}; quiet runs are those within {LATENCY_CHANGE:g}× "
+          "of the least.\n\n" +
           benchlib.markdown_table(header, rows) + "\n")
     csv_header = ["dataset", "threads", "measured_s", "measured_min_s", "measured_max_s",
-                  "simulated_s", "relative_error", "frames"]
+                  "simulated_s", "relative_error", "frames", "measured_quiet_s",
+                  "relative_error_quiet", "frames_quiet"]
     for target, text in zip(targets, [md, csv_text(csv_header, csv_rows)]):
         write_atomic(target, text)
     print(md)
