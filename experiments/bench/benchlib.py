@@ -304,6 +304,22 @@ def machine_header() -> dict:
     }
 
 
+def probe_into(header: dict, when: str, sortlast: Path) -> None:
+    """header["memory_latency_ns_<when>"]: `sortlast probe` now, the memory's latency that other
+    tenants' use of the shared caches slows (experiments/bench/README.md, "Caveats"); None
+    when the binary cannot run it."""
+    from experiments.reportlib import memory_latency_ns  # noqa: PLC0415
+    header[f"memory_latency_ns_{when}"] = memory_latency_ns(sortlast)
+
+
+def latency_words(header: dict) -> str:
+    """The probes of probe_into for a report's first line, or '' when either is unknown."""
+    start, end = header.get("memory_latency_ns_start"), header.get("memory_latency_ns_end")
+    if start is None or end is None:
+        return ""
+    return f"; memory latency (`sortlast probe`) {start:.0f} ns at start, {end:.0f} ns at end"
+
+
 def check_out_paths(paths: list[str]) -> str | None:
     """An error message for the first --out path with an unknown suffix, else None."""
     for p in paths:

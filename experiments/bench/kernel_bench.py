@@ -167,6 +167,7 @@ def main(argv=None) -> int:
     header = bl.machine_header()
     header["sortlast"] = bl.describe_binary(a.sortlast)
     binary = a.sortlast if a.no_copy else bl.snapshot_binary(a.sortlast)
+    bl.probe_into(header, "start", binary)
     runs: dict[Config, list[bl.SortlastRun]] = {c: [] for c in configs}
     try:
         measure(a, binary, configs, runs)
@@ -178,6 +179,7 @@ def main(argv=None) -> int:
         if not any(runs.values()):
             return 130
     header["loadavg_end"] = [round(x, 2) for x in os.getloadavg()]
+    bl.probe_into(header, "end", binary)
     if bl.describe_binary(a.sortlast) != header["sortlast"]:
         header["warning"] = (
             f"{a.sortlast} changed during the run (rebuilt?): "
@@ -300,7 +302,7 @@ def summary_header(a, configs, runs, header):
     lines = ["# sortlast kernel benchmark", ""]
     lines.append(f"- {header['date']}; git {header['git']}; {header['host_cpus']} CPUs "
                  f"({header['cpu']}); load average {header['loadavg_start'][0]} at start, "
-                 f"{header.get('loadavg_end', ['?'])[0]} at end")
+                 f"{header.get('loadavg_end', ['?'])[0]} at end{bl.latency_words(header)}")
     if first_run:
         lines.append(f"- dataset: {first_run.lines.get('dataset', '?')}")
         lines.append(f"- bricks: {first_run.lines.get('bricks', '?')}")

@@ -633,7 +633,8 @@ def report(a, header, scene, studies, how, dropped, md_rows, warnings, plot_path
              "sortlast", ""]
     lines.append(f"- {header['date']}; git {header['git']}; {header['host_cpus']} CPUs "
                  f"({header['cpu']}); load average {header['loadavg_start'][0]} at start, "
-                 f"{header['loadavg_end'][0]} at end; wall time {header['wall_s']:.0f} s")
+                 f"{header['loadavg_end'][0]} at end{bl.latency_words(header)}; wall time "
+                 f"{header['wall_s']:.0f} s")
     lines.append(f"- VTK {scene.version} (PyPI wheel, {scene.window_class}); sortlast binary "
                  f"sha256 {header['sortlast'].get('sha256_16')}…")
     lines.append(f"- command: `{header['command']}`")
@@ -693,6 +694,7 @@ def main(argv=None) -> int:
     header = bl.machine_header()
     header["sortlast"] = bl.describe_binary(a.sortlast)
     binary = a.sortlast if a.no_copy else bl.snapshot_binary(a.sortlast)
+    bl.probe_into(header, "start", binary)
     scene = pv.load_scene(a, header)
     try:
         frames = Frames(a, sortlast, scene, binary, SortlastScenes(a.scene, a.out_dir))
@@ -723,6 +725,7 @@ def main(argv=None) -> int:
         print(f"peer_error: {e}", file=sys.stderr)
         return 1
     header["loadavg_end"] = [round(x, 2) for x in os.getloadavg()]
+    bl.probe_into(header, "end", binary)
     header["wall_s"] = time.perf_counter() - t_start
     warnings = []
     if bl.describe_binary(a.sortlast) != header["sortlast"]:

@@ -602,7 +602,7 @@ def report_header_lines(a, header: dict, scene: VtkScene, first, warnings: list[
     lines = ["# Peer comparison: VTK vtkFixedPointVolumeRayCastMapper vs sortlast", ""]
     lines.append(f"- {header['date']}; git {header['git']}; {header['host_cpus']} CPUs "
                  f"({header['cpu']}); load average {header['loadavg_start'][0]} at start, "
-                 f"{header['loadavg_end'][0]} at end")
+                 f"{header['loadavg_end'][0]} at end{bl.latency_words(header)}")
     lines.append(f"- VTK {scene.version} (PyPI wheel), offscreen through {scene.window_class} "
                  f"({scene.gl_renderer}); thread count by mapper.SetNumberOfThreads")
     if first:
@@ -669,6 +669,7 @@ def main(argv=None) -> int:
     header = bl.machine_header()
     header["sortlast"] = bl.describe_binary(a.sortlast)
     binary = a.sortlast if a.no_copy else bl.snapshot_binary(a.sortlast)
+    bl.probe_into(header, "start", binary)
     scene = load_scene(a, header)
     try:
         images = image_pass(a, scene, binary)
@@ -677,6 +678,7 @@ def main(argv=None) -> int:
         print(f"peer_vtk: {e}", file=sys.stderr)
         return 1
     header["loadavg_end"] = [round(x, 2) for x in os.getloadavg()]
+    bl.probe_into(header, "end", binary)
     warnings = []
     if bl.describe_binary(a.sortlast) != header["sortlast"]:
         warnings.append((

@@ -182,3 +182,14 @@ def test_the_memory_latency_probe_in_the_timing_reports():
     bad = subprocess.run([str(BUILD / "sortlast"), "probe", "--bytes", "8"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "--bytes" in bad.stderr
+    # The benchmarks' headers (experiments/bench/benchlib.py).
+    from experiments.bench import benchlib
+
+    header: dict = {}
+    benchlib.probe_into(header, "start", BUILD / "sortlast")
+    assert benchlib.latency_words(header) == ""  # no end yet
+    benchlib.probe_into(header, "end", BUILD / "no-such-binary")
+    assert header["memory_latency_ns_end"] is None and benchlib.latency_words(header) == ""
+    header.update(memory_latency_ns_start=20.4, memory_latency_ns_end=141.0)
+    assert benchlib.latency_words(header) == ("; memory latency (`sortlast probe`) 20 ns at "
+                                              "start, 141 ns at end")
