@@ -123,8 +123,9 @@ def main() -> int:
     thread_counts = (1, 2)
     configs = [(n, t) for n in names for t in thread_counts]
     frames: dict[tuple[str, int], list[float]] = {c: [] for c in configs}
-    # Per configuration, each run's timed frames and the memory latency probed before the run.
-    runs: dict[tuple[str, int], list[tuple[list[float], float | None]]] = {c: [] for c in configs}
+    # Per configuration each run's timed frames, and per dataset the memory latency probed
+    # before each run, both in round order.
+    runs: dict[tuple[str, int], list[list[float]]] = {c: [] for c in configs}
     probes: dict[str, list[float | None]] = {n: [] for n in names}
     work: dict[tuple[str, int], dict] = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -149,7 +150,7 @@ def main() -> int:
                 for threads in counts:
                     timed = [f.ms * 1e-3 for f in run.timed_at(threads, 1)]
                     frames[(name, threads)] += timed
-                    runs[(name, threads)].append((timed, probe))
+                    runs[(name, threads)].append(timed)
                     work[(name, threads)] = run.counters
         busy_share, latencies = busy.share(), busy.latencies()
         simulated: dict[str, dict[int, dict]] = {}
@@ -161,17 +162,15 @@ def main() -> int:
     header = ["dataset", "threads", "measured ms (median)", "min–max ms", "simulated ms",
               "rel. error", "quiet runs: measured ms (median)", "quiet runs: rel. error",
               "segments (last measured frame)", "segments (simulated)"]
-    all_probes = [p for n in names for p in probes[n]]
-    quiet = dict(zip([(n, r) for n in names for r in range(len(probes[n]))],
-                     quiet_runs(all_probes)))
+    flags = iter(quiet_runs([p for n in names for p in probes[n]]))
+    quiet = {n: [next(flags) for _ in probes[n]] for n in names}  # per dataset, round order
     rows, csv_rows = [], []
     for name, threads in configs:
         m = statistics.median(frames[(name, threads)])
         lo, hi = min(frames[(name, threads)]), max(frames[(name, threads)])
         s = simulated[name][threads]["render_s"]
         err = (s - m) / m
-        calm = [f for r, (timed, _) in enumerate(runs[(name, threads)]) if quiet[(name, r)]
-                for f in timed]
+        calm = [f for timed, q in zip(runs[(name, threads)], quiet[name]) if q for f in timed]
         mq = statistics.median(calm) if calm else float("nan")
         err_q = (s - mq) / mq if calm else float("nan")
         seg_m = work[(name, threads)].get("segments", float("nan"))

@@ -496,11 +496,11 @@ void encode_gradients(Brick& b, const float* grad, int64_t n) {
     float largest = 0.0f;
     for (int64_t i = 0; i < 3 * n; ++i) largest = std::max(largest, std::abs(grad[i]));
     b.gradient_scale = largest / kCodeMax;
-    b.gradient_codes = std::make_unique<int16_t[]>(size_t(n) * 3 + Brick::kCodePadding);
+    b.gradient_codes = std::make_unique<int16_t[]>(Brick::code_count(n, b.gradient_encoding));
     for (int64_t i = 0; i < n; ++i)
       encode_int16(grad + 3 * i, b.gradient_scale, b.gradient_codes.get() + 3 * i);
   } else {
-    b.gradient_codes = std::make_unique<int16_t[]>(size_t(n) * 2 + Brick::kCodePadding);
+    b.gradient_codes = std::make_unique<int16_t[]>(Brick::code_count(n, b.gradient_encoding));
     for (int64_t i = 0; i < n; ++i)
       encode_octahedral16(grad + 3 * i, b.gradient_codes.get() + 2 * i);
   }
@@ -666,10 +666,9 @@ void prefetch_brick(const Brick& b) {
   sweep(b.empty_distance.data(), b.empty_distance.size());
   const size_t n = size_t(b.storage_voxels());
   if (b.data) sweep(b.data.get(), Brick::data_floats(int64_t(n), b.gradient_encoding) * 4);
-  if (b.gradient_codes) {
-    const size_t per_voxel = b.gradient_encoding == GradientEncoding::Int16 ? 3 : 2;
-    sweep(b.gradient_codes.get(), (n * per_voxel + Brick::kCodePadding) * sizeof(int16_t));
-  }
+  if (b.gradient_codes)
+    sweep(b.gradient_codes.get(),
+          Brick::code_count(int64_t(n), b.gradient_encoding) * sizeof(int16_t));
 }
 
 BrickStats BrickedVolume::stats() const {

@@ -125,6 +125,11 @@ struct Brick {
   // five more, as the AVX-512 marcher reads Int16 codes) stays inside the allocation.
   std::unique_ptr<int16_t[]> gradient_codes;
   static constexpr int kCodePadding = 5;
+  // Codes of `gradient_codes` for `voxels` storage voxels with compact encoding `e`, the
+  // padding included.
+  static size_t code_count(int64_t voxels, GradientEncoding e) {
+    return size_t(voxels) * (e == GradientEncoding::Int16 ? 3 : 2) + kCodePadding;
+  }
   float gradient_scale = 0;     // Int16: normalised units per mm of one code step
   // Empty-space skipping inside the brick, per voxel cell (indexed by the storage index of the
   // cell's lower corner). A cell is transparent when every segment whose front sample lies in it

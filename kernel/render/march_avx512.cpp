@@ -750,10 +750,9 @@ struct alignas(64) LaneRays {
 
 // Returns the lanes (of the first n) whose rays own lattice points in the brick.
 [[gnu::always_inline]] inline uint32_t intersect_lanes(const Marcher& m, LaneRays& lr, int n) {
-  const double lo[3] = {m.brick.domain_lo[0], m.brick.domain_lo[1], m.brick.domain_lo[2]};
-  const double hi[3] = {m.brick.domain_hi[0], m.brick.domain_hi[1], m.brick.domain_hi[2]};
   __m512d t_in, t_out;
-  __mmask8 hit = slab_lanes(lr, __mmask8((1u << n) - 1u), lo, hi, t_in, t_out);
+  __mmask8 hit = slab_lanes(lr, __mmask8((1u << n) - 1u), m.brick.domain_lo.data(),
+                            m.brick.domain_hi.data(), t_in, t_out);
   if (!hit) return 0;
   const double step = m.ctx.params.step_mm, inv_step = 1.0 / step;
   const __m512i k0 = _mm512_cvtpd_epi64(first_lattice_index(hit, t_in, step, inv_step));
