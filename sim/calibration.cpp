@@ -7,7 +7,7 @@
 // is rendered on its own with render_brick and timed with steady_clock; its private buffer is
 // then blended onto a scratch frame and timed too. A pass renders all bricks of a variant once,
 // front to back, so each brick's data comes from memory as in a frame; passes are interleaved
-// over the variants of a step and the minimum per brick is kept. The fit is NNLS in absolute
+// over every scene, step and variant of the calibration and the minimum per brick is kept. The fit is NNLS in absolute
 // time, so that the big bricks that make up a frame's time weigh most, in three stages, each on
 // the rows that time its coefficients (with those of the stages before, subtracted): the blend
 // rows give per_pixel_blended; the bricks with no ray marched (every ray skipped) per_brick and
@@ -659,11 +659,15 @@ RendererOptions step_options(const SceneSpec& scene, const VolumeInfo& info) {
 
 // A scene at one step as every timing of it renders it: renderer, camera, visible bricks front
 // to back and the frame context. Neither copied nor moved: the context points at the camera.
+// With `bricks`, the renderer renders on them (resident, built from this source under an equal
+// bricks_transparency_key and layout) instead of building its own.
 class StepScene {
  public:
-  StepScene(const VolumeSource& source, const SceneSpec& scene)
+  StepScene(const VolumeSource& source, const SceneSpec& scene,
+            std::shared_ptr<const BrickedVolume> bricks = nullptr)
       : options(step_options(scene, source.info())),
-        renderer(source, scene.transfer_function, options),
+        renderer(bricks ? Renderer(source, scene.transfer_function, options, std::move(bricks))
+                        : Renderer(source, scene.transfer_function, options)),
         camera(make_camera(scene.camera, source.info(), scene.width, scene.height)),
         order(renderer.visible_order(camera)), base(renderer.context(camera)) {}
   StepScene(const StepScene&) = delete;
@@ -810,17 +814,6 @@ void add_kind_variants(const SegmentKind& kind, const SharedBuffers& buffers, co
   }
 }
 
-// Passes interleaved over the variants, whole frames between them: each variant's passes are
-// spread over the whole step, so that a spell of load from other processes does not spoil all
-// of them.
-void time_passes(int repeats, std::vector<VariantTiming>& timings,
-                 const std::vector<FrameTimer*>& frames) {
-  for (int pass = 0; pass < repeats; ++pass) {
-    for (VariantTiming& t : timings) t.pass();
-    for (FrameTimer* f : frames) f->time();
-  }
-}
-
 // The measured time of the rows of `variant` from row `first` on.
 double variant_ns(const std::vector<CalibrationRow>& rows, size_t first, size_t variant) {
   double ns = 0;
@@ -846,7 +839,9 @@ class Calibration {
       : o_(options), buffers_(options.width, options.height) {}
 
   CalibrationResult run() {
-    for (size_t s = 0; s < o_.scenes.size(); ++s) measure_scene(s);
+    for (size_t s = 0; s < o_.scenes.size(); ++s) prepare_scene(s);
+    time_passes();
+    for (const std::unique_ptr<StepMeasure>& m : steps_) collect_step(*m);
     fit();
     time_held_out();
     for (std::vector<FrameCheck>* set : {&result_.frame_rows, &result_.frames,
@@ -856,12 +851,29 @@ class Calibration {
   }
 
  private:
+  // One scene at one step: what is timed of it, built before the first pass. Neither copied
+  // nor moved (the timings point into the scenes).
+  struct StepMeasure {
+    SceneSpec scene;
+    std::string name;
+    bool check = false;  // the step of the whole-frame check and the micro-benchmarks
+    std::unique_ptr<StepScene> at;
+    std::vector<std::unique_ptr<StepScene>> kind_scenes;
+    std::vector<VariantTiming> timings;
+    size_t own_variant = 0;  // index in result_.variants of the scene's own settings
+    std::unique_ptr<FrameTimer> frames;
+    std::vector<std::unique_ptr<FrameTimer>> kind_frames;
+    std::unique_ptr<FrameTimer> oversubscribed;
+    double seconds = 0;  // spent timing it, over all passes
+    double bricks_step = 0;  // the earlier step whose bricks `at` renders on, else 0
+  };
+
   void progress(const std::string& line) const {
     if (o_.progress) o_.progress(line);
   }
 
-  // Every step of calibration scene `s`.
-  void measure_scene(size_t s) {
+  // Every step of calibration scene `s`, ready to time.
+  void prepare_scene(size_t s) {
     SceneSpec scene = o_.scenes[s];
     scene.width = o_.width;
     scene.height = o_.height;
@@ -870,7 +882,8 @@ class Calibration {
     for (const FitSummary& other : result_.scenes)
       if (other.label == name) name += " #" + std::to_string(s + 1);
     result_.scenes.push_back(FitSummary{name, 0, 0, 0});
-    const std::unique_ptr<VolumeSource> source = open_dataset(scene.dataset);
+    const VolumeSource& source = *sources_.emplace_back(open_dataset(scene.dataset));
+    scene_bricks_.clear();
     // The micro-benchmarks use the frame at the step closest to the scene's own.
     // So does the whole-frame check, which the render fit leaves out (its frame rows are the
     // frames at the other steps).
@@ -881,73 +894,123 @@ class Calibration {
         throw UserError(SourceLocation{"<calibration>", 0, ""},
                         "calibration steps must be finite and > 0");
       scene.step = step;
-      measure_step(scene, name, *source, k == check_step);
+      prepare_step(*steps_.emplace_back(std::make_unique<StepMeasure>()), scene, name, source,
+                   k == check_step);
     }
   }
 
-  // The brick rows and whole frames of a scene at its step; at the check's step also the
-  // oversubscribed frames and the communication benchmarks.
-  void measure_step(const SceneSpec& scene, const std::string& name, const VolumeSource& source,
-                    bool check) {
-    const StepScene at(source, scene);
-    const Clock::time_point t0 = Clock::now();
-    const size_t rows_before = result_.rows.size();
-    const size_t own_variant = result_.variants.size();
-    std::vector<VariantTiming> timings =
-        make_variants(o_, buffers_, at, name, scene.step, result_.variants);
-    FrameTimer frames(name, scene.step, at.base, at.order, scene.width, scene.height);
-    std::vector<FrameTimer*> timed{&frames};
+  // The brick variants and whole frames of a scene at its step; at the check's step also the
+  // oversubscribed frames.
+  void prepare_step(StepMeasure& m, const SceneSpec& scene, const std::string& name,
+                    const VolumeSource& source, bool check) {
+    m.scene = scene;
+    m.name = name;
+    m.check = check;
+    m.at = step_scene(source, scene, &m.bricks_step);
+    const StepScene& at = *m.at;
+    m.own_variant = result_.variants.size();
+    m.timings = make_variants(o_, buffers_, at, name, scene.step, result_.variants);
+    m.frames = std::make_unique<FrameTimer>(name, scene.step, at.base, at.order, scene.width,
+                                            scene.height);
     // Each segment kind's variants and frames: rows of its stage of the fit, or, at the check's
     // step, checks of it ("SCENE (nearest)").
-    std::vector<std::unique_ptr<StepScene>> kind_scenes;
-    std::vector<FrameTimer> kind_frames;
-    kind_frames.reserve(kSegmentKinds.size());  // `timed` points into it
     for (const SegmentKind& kind : kSegmentKinds) {
       if (!(o_.*kind.timed)) continue;
       const StepScene* own = &at;
       if (kind.own_renderer) {
         SceneSpec spec = scene;
         kind.apply(spec.renderer.params);
-        own = kind_scenes.emplace_back(std::make_unique<StepScene>(source, spec)).get();
+        own = m.kind_scenes.emplace_back(step_scene(source, spec, nullptr)).get();
       }
-      add_kind_variants(kind, buffers_, *own, name, scene.step, timings, result_.variants);
+      add_kind_variants(kind, buffers_, *own, name, scene.step, m.timings, result_.variants);
       FrameContext ctx = own->base;
       kind.apply(ctx.params);
-      timed.push_back(&kind_frames.emplace_back(name + " (" + kind.name + ")", scene.step, ctx,
-                                                own->order, scene.width, scene.height));
+      m.kind_frames.push_back(std::make_unique<FrameTimer>(name + " (" + kind.name + ")",
+                                                           scene.step, ctx, own->order,
+                                                           scene.width, scene.height));
     }
-    std::optional<FrameTimer> oversubscribed;
     if (check && o_.oversubscribed_threads > 0)
-      timed.push_back(&oversubscribed.emplace(name, scene.step, at.base, at.order, scene.width,
-                                              scene.height,
-                                              std::vector<int>{o_.oversubscribed_threads}));
-    time_passes(o_.repeats, timings, timed);
-    for (const VariantTiming& t : timings) t.append_rows(result_.rows);
+      m.oversubscribed = std::make_unique<FrameTimer>(
+          name, scene.step, at.base, at.order, scene.width, scene.height,
+          std::vector<int>{o_.oversubscribed_threads});
+  }
+
+  // The scene at a step, on bricks built for an earlier step of the same scene where they are
+  // equal (every step but the first, as a rule: which cells are transparent does not depend on
+  // the step), so that the calibration holds one set of bricks per scene and classification.
+  // Sets *bricks_step (if given) to the step whose bricks it shares, else 0.
+  std::unique_ptr<StepScene> step_scene(const VolumeSource& source, const SceneSpec& spec,
+                                        double* bricks_step) {
+    const RendererOptions ro = step_options(spec, source.info());
+    if (ro.bricks != BrickStorage::Resident) return std::make_unique<StepScene>(source, spec);
+    std::ostringstream key;
+    key << bricks_transparency_key(source.info(), spec.transfer_function, ro.params) << '|'
+        << ro.brick_size << '|' << ro.ghost << '|' << int(ro.params.classification) << '|'
+        << int(ro.params.gradient);
+    for (const SceneBricks& b : scene_bricks_)
+      if (b.key == key.str()) {
+        if (bricks_step) *bricks_step = b.step;
+        return std::make_unique<StepScene>(source, spec, b.bricks);
+      }
+    std::unique_ptr<StepScene> at = std::make_unique<StepScene>(source, spec);
+    scene_bricks_.push_back(SceneBricks{key.str(), spec.step, at->renderer.shared_volume()});
+    return at;
+  }
+
+  // Passes interleaved over every scene, step and variant, whole frames between them: each
+  // brick's and frame's repeats are spread over the whole calibration, so that a spell of load
+  // from other processes (or of contended shared caches, which can last tens of seconds) spoils
+  // few of any one's repeats, and the least of them, of bricks and frames alike, comes from the
+  // quiet moments. (Timed step by step, a slow spell during one step inflated all its rows: the
+  // model then priced the frames of calibration scenes up to 17 % high.)
+  void time_passes() {
+    for (int pass = 0; pass < o_.repeats; ++pass) {
+      const Clock::time_point t0 = Clock::now();
+      for (const std::unique_ptr<StepMeasure>& m : steps_) {
+        const Clock::time_point s0 = Clock::now();
+        for (VariantTiming& t : m->timings) t.pass();
+        m->frames->time();
+        for (const std::unique_ptr<FrameTimer>& f : m->kind_frames) f->time();
+        if (m->oversubscribed) m->oversubscribed->time();
+        m->seconds += seconds_since(s0);
+      }
+      progress("pass " + std::to_string(pass + 1) + " of " + std::to_string(o_.repeats) +
+               " over every scene and step, " + std::to_string(seconds_since(t0)) + " s");
+    }
+  }
+
+  // The rows and frames of one step, timed; at the check's step the communication benchmarks
+  // then.
+  void collect_step(const StepMeasure& m) {
+    const size_t rows_before = result_.rows.size();
+    for (const VariantTiming& t : m.timings) t.append_rows(result_.rows);
     std::ostringstream line;
-    line << name << ": step " << scene.step << " (" << at.options.params.step_mm << " mm), "
-         << at.order.size() << " bricks, " << (result_.rows.size() - rows_before) << " rows, "
-         << seconds_since(t0) << " s";
+    line << m.name << ": step " << m.scene.step << " (" << m.at->options.params.step_mm
+         << " mm), " << m.at->order.size() << " bricks, " << (result_.rows.size() - rows_before)
+         << " rows, " << m.seconds << " s";
+    if (m.bricks_step > 0) line << ", on the bricks of step " << m.bricks_step;
     progress(line.str());
-    const Clock::time_point t1 = Clock::now();
-    std::vector<FrameCheck> checks = frames.result();
-    if (at.base.params.shading_skip)  // else the own variant is not the frame's work
-      for (FrameCheck& c : checks) c.bricks_alone_ns = variant_ns(result_.rows, rows_before,
-                                                                  own_variant);
-    for (const FrameTimer& f : kind_frames) {
-      const std::vector<FrameCheck> k = f.result();
+    std::vector<FrameCheck> checks = m.frames->result();
+    if (m.at->base.params.shading_skip)  // else the own variant is not the frame's work
+      for (FrameCheck& c : checks)
+        c.bricks_alone_ns = variant_ns(result_.rows, rows_before, m.own_variant);
+    for (const std::unique_ptr<FrameTimer>& f : m.kind_frames) {
+      const std::vector<FrameCheck> k = f->result();
       checks.insert(checks.end(), k.begin(), k.end());
     }
-    std::vector<FrameCheck>& into = check ? result_.frames : result_.frame_rows;
+    std::vector<FrameCheck>& into = m.check ? result_.frames : result_.frame_rows;
     into.insert(into.end(), checks.begin(), checks.end());
-    if (oversubscribed) {
-      const std::vector<FrameCheck> over = oversubscribed->result();
+    if (m.oversubscribed) {
+      const std::vector<FrameCheck> over = m.oversubscribed->result();
       result_.oversubscribed.insert(result_.oversubscribed.end(), over.begin(), over.end());
     }
-    if (!check) return;
+    if (!m.check) return;
+    const Clock::time_point t1 = Clock::now();
+    const StepScene& at = *m.at;
     const FloatImage frame = at.renderer.render(at.camera, 1);
     communication_benchmarks(frame, at.options.params.opaque_transmittance(), o_.repeats, micro_);
-    poll_benchmark(at.base, at.order, scene.width, scene.height, o_.repeats, poll_);
-    progress(name + ": communication micro-benchmarks, " + std::to_string(seconds_since(t1)) +
+    poll_benchmark(at.base, at.order, m.scene.width, m.scene.height, o_.repeats, poll_);
+    progress(m.name + ": communication micro-benchmarks, " + std::to_string(seconds_since(t1)) +
              " s");
   }
 
@@ -1080,6 +1143,15 @@ class Calibration {
 
   const CalibrationOptions& o_;
   const SharedBuffers buffers_;
+  std::vector<std::unique_ptr<VolumeSource>> sources_;  // the calibration scenes' datasets
+  std::vector<std::unique_ptr<StepMeasure>> steps_;     // scene by scene, step by step
+  // The bricks of the scene being prepared, by what they depend on (step_scene).
+  struct SceneBricks {
+    std::string key;
+    double step;  // the step they were built for
+    std::shared_ptr<const BrickedVolume> bricks;
+  };
+  std::vector<SceneBricks> scene_bricks_;
   CalibrationResult result_;
   MicroTotals micro_;
   PollTotals poll_;

@@ -45,7 +45,8 @@ struct CalibrationOptions {
   int repeats = 5;  // passes over each variant's bricks (and micro-benchmark repetitions)
   // Render threads of the oversubscription frames (0: none); see CalibrationResult.
   int oversubscribed_threads = 0;
-  std::function<void(const std::string&)> progress;  // one line per finished step; may be empty
+  // One line per pass over every scene and step, then one per step timed; may be empty.
+  std::function<void(const std::string&)> progress;
 };
 
 // One measured row of the render fit: a brick rendered (pixels_blended == 0) or a brick's

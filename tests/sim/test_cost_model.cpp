@@ -698,7 +698,7 @@ void check_whole_frame_check(const CalibrationResult& r) {
     CHECK(frame_kind(frame) == std::array<const char*, 3>{"", "nearest", "post"}[i / 2]);
     CHECK_THAT(frame.fit.label, StartsWith("tiny-supernova"));
     CHECK(frame.step == 0.5);
-    CHECK(frame.fit.rows == 1);  // one repeat
+    CHECK(frame.fit.rows == 2);  // two repeats
     CHECK(frame.fit.measured_ns > 0);
     CHECK(frame.wall_ns > 0);
     CHECK(frame.counters.bricks_rendered > 0);
@@ -818,10 +818,24 @@ TEST_CASE("cost model calibration: a tiny run gives finite non-negative coeffici
   options.width = 64;
   options.height = 48;
   options.steps = {0.5, 1.0};
-  options.repeats = 1;
+  options.repeats = 2;
   std::vector<std::string> progress;
   options.progress = [&](const std::string& line) { progress.push_back(line); };
   const CalibrationResult r = calibrate(options);
+  // Every pass goes over every step before the next pass: both passes are reported before the
+  // first step's rows (timed step by step, a step's passes all fell in the same few seconds).
+  REQUIRE(progress.size() >= 4);
+  CHECK_THAT(progress[0], StartsWith("pass 1 of 2 over every scene and step"));
+  CHECK_THAT(progress[1], StartsWith("pass 2 of 2 over every scene and step"));
+  CHECK_THAT(progress[2], StartsWith("tiny-supernova: step 0.5 ("));
+  for (size_t i = 2; i < progress.size(); ++i) CHECK_THAT(progress[i], !StartsWith("pass "));
+  // The second step renders on the first one's bricks (which cells are transparent does not
+  // depend on the step).
+  size_t shared = 0;
+  for (const std::string& line : progress)
+    shared += line.starts_with("tiny-supernova: step 1 (") &&
+              line.ends_with(", on the bricks of step 0.5");
+  CHECK(shared == 1);
 
   // 2 steps x (shading on/off x empty skip on/off x empty/half-opaque buffer, + shading every
   // segment for each empty skip setting, + fully opaque, + 3 nearest, + 3 post).
