@@ -7,11 +7,12 @@
 // is rendered on its own with render_brick and timed with steady_clock; its private buffer is
 // then blended onto a scratch frame and timed too. A pass renders all bricks of a variant once,
 // front to back, so each brick's data comes from memory as in a frame; passes are interleaved
-// over every scene, step and variant of the calibration and the minimum per brick is kept. The fit is NNLS in absolute
-// time, so that the big bricks that make up a frame's time weigh most, in three stages, each on
-// the rows that time its coefficients (with those of the stages before, subtracted): the blend
-// rows give per_pixel_blended; the bricks with no ray marched (every ray skipped) per_brick and
-// per_footprint_pixel; the other bricks and whole frames (below) the marching coefficients.
+// over every scene, step and variant of the calibration and the minimum per brick is kept. The
+// fit is NNLS in absolute time, so that the big bricks that make up a frame's time weigh most,
+// in three stages, each on the rows that time its coefficients (with those of the stages before,
+// subtracted): the blend rows give per_pixel_blended; the bricks with no ray marched (every ray
+// skipped) per_brick and per_footprint_pixel; the other bricks and whole frames (below) the
+// marching coefficients.
 // Communication side: micro-benchmarks on the real rendered frame of each scene cut into a 4x4
 // grid of fragments (see communication_benchmarks), priced per unit as the simulator charges
 // them (sim/simulation.cpp).
@@ -20,8 +21,8 @@
 // one of its rays is marched (WorkCounters::bricks_marched): a brick behind an opaque footprint
 // never reads its voxels, which is most of a brick's fixed cost. What its rays read of it is
 // priced per cell swept (per_swept_cell, per_shaded_swept_cell), fitted with the marching
-// coefficients: a sparse brick reads few of its cells, a dense one all. The fully opaque buffer variants
-// (every ray skipped) are the rows that tell the two apart.
+// coefficients: a sparse brick reads few of its cells, a dense one all. The fully opaque buffer
+// variants (every ray skipped) are the rows that tell the two apart.
 //
 // Whole frames. The simulator prices a frame as the sum of what its render actors charge: per
 // brick render_ops(brick's counters) on the core that rendered it, per blend render_ops(pixels
