@@ -328,7 +328,8 @@ void add_calibrate_command(CLI::App& app) {
       "communication thread's wake-ups, check whole frames of held-out scenes, write the cost "
       "model XML");
   cmd->add_option("scenes", opts->scenes,
-                  "Scene XML files (default: experiments/scenes/default.xml and supernova.xml)");
+                  "Scene XML files (default: experiments/scenes/default.xml and supernova.xml; "
+                  "every scene's bricks are held at once, 1.1 GB for the two defaults)");
   cmd->add_option("--out", opts->out, "Cost model file to write (XML)")->required();
   cmd->add_option("--repeats", opts->repeats,
                   "Passes over every variant's bricks; the minimum time per brick is kept")
