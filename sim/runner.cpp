@@ -779,6 +779,8 @@ bool scene_kept() {
   return kept.scene.has_value();
 }
 
+std::string scene_key_of(const Configuration& c) { return scene_key(c); }
+
 PreparedScene prepare_scene(const Configuration& c) {
   ++scenes_built;
   PreparedScene s;

@@ -76,6 +76,9 @@ struct PreparedScene {
   std::unique_ptr<Renderer> renderer;
 };
 PreparedScene prepare_scene(const Configuration& config);
+// Everything a configuration's Renderer is built from: configurations of equal keys can render
+// on one PreparedScene (a sweep over compression or occlusion only, for one).
+std::string scene_key_of(const Configuration& config);
 // config's scene on the resident bricks of `bricks`, built for a configuration of the same
 // bricks (the same dataset, brick size, ghost, classification and gradient encoding, and a
 // classification table transparent where config's is: sim/runner.cpp, layout_key, and

@@ -438,10 +438,38 @@ std::optional<CompositingPrices> planner_prices(const Configuration& config,
   return p;
 }
 
-ResultRow measure_configuration(const Configuration& config, const MpiRunSettings& settings,
-                                const CostModel& cost, size_t index) {
+// The scene of the configuration being measured, kept for the next one when its scene is the
+// same (scene_key_of): a sweep over compression and occlusion then opens its dataset and builds
+// its bricks once per launch, not once per configuration on every rank. Every rank holds the
+// same configurations, so every rank keeps or builds alike.
+class SceneCache {
+ public:
+  const PreparedScene& get(const Configuration& config, size_t index) {
+    const std::string key = scene_key_of(config);
+    if (scene_ && key == key_) return *scene_;
+    scene_.reset();  // the old bricks are freed before the new ones are built
+    const auto t0 = std::chrono::steady_clock::now();
+    scene_ = prepare_scene(config);
+    key_ = key;
+    if (world_rank() == 0) {
+      std::printf("scene of configuration %zu: opened and its bricks built in %.2f s\n",
+                  index + 1,
+                  std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+      std::fflush(stdout);
+    }
+    return *scene_;
+  }
+
+ private:
+  std::string key_;
+  std::optional<PreparedScene> scene_;
+};
+
+ResultRow measure_configuration(const Configuration& config, SceneCache& scenes,
+                                const MpiRunSettings& settings, const CostModel& cost,
+                                size_t index) {
   const auto wall0 = std::chrono::steady_clock::now();
-  const PreparedScene scene = prepare_scene(config);
+  const PreparedScene& scene = scenes.get(config, index);
   const std::vector<Camera> cameras = camera_path(config, scene.source->info());
   const double offset = clock_offset();
   const std::optional<CompositingPrices> prices = planner_prices(config, cost);
@@ -540,9 +568,11 @@ int run_experiment_mpi(const std::string& experiment_path, const std::vector<std
     const CostModel cost = experiment.cost_model ? CostModel::load(*experiment.cost_model)
                                                  : CostModel::defaults();
     std::vector<ResultRow> rows;
+    SceneCache scenes;
     for (size_t i = 0; i < experiment.configurations.size(); ++i) {
       or_abort([&] {
-        ResultRow row = measure_configuration(experiment.configurations[i], settings, cost, i);
+        ResultRow row =
+            measure_configuration(experiment.configurations[i], scenes, settings, cost, i);
         if (rank != 0) return;
         std::printf("[%zu/%zu] %d ranks x %d threads, compression %s, occlusion %s: median "
                     "%.4f s [%.4f-%.4f] over %d\n",

@@ -100,13 +100,21 @@ void check_ranks(int ranks, const std::string& algorithm = "direct-send", bool l
                  const std::string& propagation = "direct") {
   const fs::path out =
       scratch("ranks-" + std::to_string(ranks) + "-" + algorithm + "-" + propagation);
+  std::string output;
   REQUIRE(run(ranks, "run " + kScene + " --backend mpi --images --repeats 1 --warmup 0 --set "
                      "cluster@nodes=" + std::to_string(ranks) + " --set compositing@algorithm=" +
                      algorithm + (lzo_only ? " --set compositing@compression=lzo" : "") +
                      " --set occlusion@propagation=" + propagation +
-                     " --out " + out.string()) == 0);
+                     " --out " + out.string(), &output) == 0);
   const json rows = rows_of(out);
   REQUIRE(rows.size() == (lzo_only ? 2u : 4u));
+  // The sweep changes compression and occlusion only: one scene, opened and built once, and
+  // every configuration's images below are checked on it.
+  size_t builds = 0;
+  for (size_t at = output.find("bricks built in"); at != std::string::npos;
+       at = output.find("bricks built in", at + 1))
+    ++builds;
+  CHECK(builds == 1);
   const sortlast::FloatImage reference = kernel_frame();
   const sortlast::Image8 reference8 = sortlast::quantize_rgb(reference);
   sortlast::FloatImage without_occlusion[2];
