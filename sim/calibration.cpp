@@ -944,17 +944,16 @@ class Calibration {
                                         double* bricks_step) {
     const RendererOptions ro = step_options(spec, source.info());
     if (ro.bricks != BrickStorage::Resident) return std::make_unique<StepScene>(source, spec);
-    std::ostringstream key;
-    key << bricks_transparency_key(source.info(), spec.transfer_function, ro.params) << '|'
-        << ro.brick_size << '|' << ro.ghost << '|' << int(ro.params.classification) << '|'
-        << int(ro.params.gradient);
+    const std::string key =
+        bricks_transparency_key(source.info(), spec.transfer_function, ro.params) + "\n" +
+        bricks_layout_key(ro);
     for (const SceneBricks& b : scene_bricks_)
-      if (b.key == key.str()) {
+      if (b.key == key) {
         if (bricks_step) *bricks_step = b.step;
         return std::make_unique<StepScene>(source, spec, b.bricks);
       }
     std::unique_ptr<StepScene> at = std::make_unique<StepScene>(source, spec);
-    scene_bricks_.push_back(SceneBricks{key.str(), spec.step, at->renderer.shared_volume()});
+    scene_bricks_.push_back(SceneBricks{key, spec.step, at->renderer.shared_volume()});
     return at;
   }
 

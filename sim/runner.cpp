@@ -109,8 +109,7 @@ std::string layout_key(const Configuration& c) {
   KeyBuilder key;
   const SceneSpec& s = c.scene;
   add_dataset(key, s.dataset);
-  key.add(s.renderer.brick_size, s.renderer.ghost, int(s.renderer.bricks),
-          int(s.renderer.params.classification), int(s.renderer.params.gradient));
+  key.add(bricks_layout_key(s.renderer));
   return key.str();
 }
 

@@ -1,6 +1,7 @@
 #include "kernel/render/renderer.h"
 
 #include <chrono>
+#include <string>
 
 #include "kernel/util/error.h"
 
@@ -103,6 +104,12 @@ std::string bricks_transparency_key(const VolumeInfo& info, TransferFunction tf,
   if (params.classification == Classification::Preintegrated)
     return PreintegrationTable(tf, params.step_mm, params.table_size).transparency_key();
   return PostClassificationTable(tf, params.step_mm).transparency_key();
+}
+
+std::string bricks_layout_key(const RendererOptions& o) {
+  return std::to_string(o.brick_size) + "|" + std::to_string(o.ghost) + "|" +
+         std::to_string(int(o.bricks)) + "|" + std::to_string(int(o.params.classification)) +
+         "|" + std::to_string(int(o.params.gradient));
 }
 
 }  // namespace sortlast

@@ -84,4 +84,9 @@ class Renderer {
 std::string bricks_transparency_key(const VolumeInfo& info, TransferFunction tf,
                                     const RenderParams& params);
 
+// What else a renderer's bricks are built from besides the source and that transparency: brick
+// size, ghost, storage, classification and gradient encoding. Bricks of one source built under
+// equal layout keys and equal transparency keys are equal.
+std::string bricks_layout_key(const RendererOptions& options);
+
 }  // namespace sortlast
