@@ -12,15 +12,19 @@ from pathlib import Path
 from types import ModuleType
 
 
-def import_sortlast(build: Path) -> ModuleType:
+def import_sortlast(build: Path, prefer_build: bool = False) -> ModuleType:
     """`import sortlast`, falling back to the package in `build`/python (ImportError when
-    neither exists)."""
-    try:
-        import sortlast
-        return sortlast
-    except ImportError:
-        pass
+    neither exists). With prefer_build, the build tree's package when it has one (a tool timing
+    the binary of that tree renders with its module too), else the installed one."""
     init = Path(build) / "python" / "sortlast" / "__init__.py"
+    if "sortlast" in sys.modules:
+        return sys.modules["sortlast"]
+    if not (prefer_build and init.is_file()):
+        try:
+            import sortlast
+            return sortlast
+        except ImportError:
+            pass
     if not init.is_file():
         raise ImportError(f"sortlast is neither installed nor built in {init.parent.parent} "
                           "(bash bootstrap.sh build)")

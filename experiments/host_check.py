@@ -3,14 +3,16 @@
 threads, and the simulator's prediction for platforms/this-machine.xml (1 node, 1 and 2 cores)
 with the cost model calibrated here.
 
-    python3 -m experiments.host_check [--datasets head,beetle,supernova] [--frames 6]
+    .venv/bin/python -m experiments.host_check [--datasets head,beetle,supernova] [--frames 6]
         [--rounds 3] [--cost-model FILE] [--out DIR]
 
-For each dataset the real renderer (`sortlast render --threads 1,2 --frames F
---azimuth-increment 1`: every frame at 1 and at 2 threads in turn, on bricks built once, the
-first frame of each count discarded as warm-up) is run --rounds times, the datasets in turn and
-the first count alternating between rounds; measured = median of every timed frame of a
-dataset and thread count, with min and max. Before each run `sortlast probe` measures the
+Each dataset's bricks and tables are built once (`sortlast.Renderer`, the package of the build
+tree that holds --sortlast, else the installed one) and held for the whole check. Then, --rounds
+times, the datasets in turn: F frames of the dataset, each at 1 and at 2 threads in turn (the
+first count alternating between rounds), the camera turning 1° of azimuth a frame, as `sortlast
+render --threads 1,2 --frames F --azimuth-increment 1` renders them, the first frame of each
+count discarded as warm-up; measured = median of every timed frame of a dataset and thread
+count (the node renderer's frame time, `render_s`), with min and max. Before each run `sortlast probe` measures the
 memory's latency (other tenants' use of the shared caches, experiments/bench/README.md,
 "Caveats"); the runs whose probe is within LATENCY_CHANGE of the check's least are its quiet
 runs, and the median of their frames is reported beside the median of all. Simulated =
@@ -30,6 +32,7 @@ import tempfile
 from pathlib import Path
 
 from experiments.bench import benchlib
+from experiments.build_tree import import_sortlast
 from experiments.reportlib import (LATENCY_CHANGE, BusyMachine, csv_text, memory_latency_ns,
                                    write_atomic)
 from experiments import entry
@@ -85,6 +88,21 @@ def simulate(sortlast: Path, xml: Path, out: Path) -> dict[int, dict]:
     return {int(r["cores_per_node"]): r for r in rows}
 
 
+def measure_run(renderer, azimuth: float, counts: tuple[int, ...],
+                frames: int) -> tuple[dict[int, list[float]], dict[int, dict]]:
+    """Frames 0 .. frames - 1 of one run, frame f at azimuth + f degrees and at each thread count
+    of `counts` in turn: per thread count the frame times in seconds after the first (warm-up),
+    and the counters of its last frame."""
+    times: dict[int, list[float]] = {t: [] for t in counts}
+    counters: dict[int, dict] = {}
+    for f in range(frames):
+        for threads in counts:
+            _, c = renderer.render(threads=threads, azimuth=azimuth + f)
+            times[threads].append(float(c["render_s"]))
+            counters[threads] = c
+    return {t: v[1:] for t, v in times.items()}, counters
+
+
 def quiet_runs(probes: list[float | None]) -> list[bool]:
     """Which runs were measured in a quiet spell: their memory latency probe within
     LATENCY_CHANGE of the least of all (every run when no probe is known; a run without one is
@@ -118,6 +136,7 @@ def main() -> int:
         return 2
     sortlast = Path(args.sortlast)
     benchlib.check_sortlast(sortlast)
+    module = import_sortlast(sortlast.resolve().parent, prefer_build=True)
     cost = str(Path(args.cost_model).resolve()) if args.cost_model else None
 
     thread_counts = (1, 2)
@@ -132,10 +151,12 @@ def main() -> int:
         scenes = {n: Path(tmp) / f"{n}.xml" for n in names}
         for n, p in scenes.items():
             p.write_text(scene_xml(n))
+        renderers = {}
+        for n in names:  # every dataset's bricks at once, built before any frame is timed
+            renderers[n] = module.Renderer(str(scenes[n]))
+            benchlib.log(f"{n}: bricks built in {renderers[n].brick_build_s:.1f} s")
         busy = BusyMachine(sortlast).start()
         for r in range(args.rounds):
-            # One process per dataset and round renders every frame at both thread counts in
-            # turn (the first count alternating between rounds) on bricks built once.
             counts = thread_counts if r % 2 == 0 else thread_counts[::-1]
             for name in benchlib.rotated(names, r):
                 probe = memory_latency_ns(sortlast)
@@ -143,16 +164,14 @@ def main() -> int:
                 benchlib.log(f"round {r + 1}/{args.rounds}: {name}, threads "
                              f"{','.join(map(str, counts))}; memory latency "
                              + ("unknown" if probe is None else f"{probe:.0f} ns"))
-                run = benchlib.run_sortlast(sortlast, scenes[name],
-                                            ["--threads", ",".join(map(str, counts)),
-                                             "--frames", str(args.frames),
-                                             "--azimuth-increment", "1"], log=benchlib.log)
+                timed, counters = measure_run(renderers[name], DATASETS[name][3], counts,
+                                              args.frames)
                 for threads in counts:
-                    timed = [f.ms * 1e-3 for f in run.timed_at(threads, 1)]
-                    frames[(name, threads)] += timed
-                    runs[(name, threads)].append(timed)
-                    work[(name, threads)] = run.counters
+                    frames[(name, threads)] += timed[threads]
+                    runs[(name, threads)].append(timed[threads])
+                    work[(name, threads)] = counters[threads]
         busy_share, latencies = busy.share(), busy.latencies()
+        del renderers  # their bricks, before the simulations fork theirs
         simulated: dict[str, dict[int, dict]] = {}
         for name in names:
             xml = Path(tmp) / f"{name}-experiment.xml"

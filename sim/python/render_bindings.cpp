@@ -4,6 +4,7 @@
 #include <pybind11/stl.h>
 
 #include <algorithm>
+#include <cmath>
 #include <memory>
 #include <optional>
 #include <string>
@@ -174,18 +175,37 @@ class FrameRenderer {
     } else {
       renderer_ = std::make_unique<Renderer>(*source_, r.scene.transfer_function, options);
     }
-    camera_ = make_camera(r.scene.camera, info, r.scene.width, r.scene.height);
+    camera_spec_ = r.scene.camera;
+    width_ = r.scene.width;
+    height_ = r.scene.height;
+    camera_ = make_camera(camera_spec_, info, width_, height_);
     threads_ = r.scene.threads;
   }
 
   // One frame: (image, counters), counters with render_s, the frame's wall time in seconds.
-  py::tuple render() const {
+  // `threads` and `azimuth` (degrees, the camera turned about the volume as the scene's azimuth
+  // turns it) replace the Renderer's for this frame only: a timing can alternate thread counts
+  // and views on one set of bricks, as `sortlast render --threads 1,2 --azimuth-increment`.
+  py::tuple render(std::optional<int> threads, std::optional<double> azimuth) const {
+    if (threads && *threads < 1)
+      throw UserError(SourceLocation{"sortlast.Renderer.render", 0, "threads"},
+                      "thread count must be >= 1, got " + std::to_string(*threads));
+    if (azimuth && !std::isfinite(*azimuth))
+      throw UserError(SourceLocation{"sortlast.Renderer.render", 0, "azimuth"},
+                      "azimuth must be a finite number of degrees");
     WorkCounters counters;
     FrameTimings timing;
     FloatImage image;
     {
       py::gil_scoped_release release;
-      image = renderer_->render(camera_, threads_, &counters, &timing);
+      Camera camera = camera_;
+      if (azimuth) {
+        CameraSpec spec = camera_spec_;
+        spec.azimuth_deg = *azimuth;
+        spec.eye.reset();  // an explicit eye would not turn (as the override `azimuth` resets it)
+        camera = make_camera(spec, source_->info(), width_, height_);
+      }
+      image = renderer_->render(camera, threads.value_or(threads_), &counters, &timing);
     }
     py::dict c = counters_dict(counters);
     c["render_s"] = timing.render_s;  // the frame alone, without building bricks and tables
@@ -221,6 +241,8 @@ class FrameRenderer {
 
   std::shared_ptr<VolumeSource> source_;
   std::unique_ptr<Renderer> renderer_;  // reads source_ (streamed bricks), so declared after it
+  CameraSpec camera_spec_;  // the scene's, which camera_ is made from
+  int width_ = 0, height_ = 0;  // pixels
   Camera camera_;
   int threads_ = 1;
 };
@@ -228,7 +250,7 @@ class FrameRenderer {
 py::tuple render(const std::optional<std::string>& scene_path,
                  const std::shared_ptr<VolumeSource>& volume, py::handle transfer_function,
                  const py::kwargs& kw) {
-  return FrameRenderer(scene_path, volume, transfer_function, nullptr, kw).render();
+  return FrameRenderer(scene_path, volume, transfer_function, nullptr, kw).render(std::nullopt, std::nullopt);
 }
 
 py::object render_reference_py(const std::optional<std::string>& scene_path,
@@ -329,9 +351,11 @@ sortlast.UserError says what differs. The bricks live as long as either Renderer
                     py::handle, const FrameRenderer*, const py::kwargs&>(),
            py::arg("scene") = py::none(), py::kw_only(), py::arg("volume") = py::none(),
            py::arg("transfer_function") = py::none(), py::arg("bricks_of") = py::none())
-      .def("render", &FrameRenderer::render,
-           "One frame: (image, counters), as sortlast.render. The GIL is released while "
-           "rendering.")
+      .def("render", &FrameRenderer::render, py::kw_only(), py::arg("threads") = py::none(),
+           py::arg("azimuth") = py::none(), R"(
+One frame: (image, counters), as sortlast.render. threads (>= 1) and azimuth (degrees) replace
+the Renderer's thread count and camera azimuth for this frame only, on the same bricks and
+tables; None keeps the Renderer's. The GIL is released while rendering.)")
       .def_property_readonly("brick_build_s", &FrameRenderer::brick_build_s,
                              "Wall time of building the bricks, seconds.")
       .def_property_readonly("table_build_s", &FrameRenderer::table_build_s,

@@ -50,6 +50,39 @@ def test_a_renderer_renders_what_render_renders_at_every_frame(smooth_volume):
         sortlast.Renderer(**settings, colour="red")
 
 
+def test_a_frame_of_a_renderer_at_another_azimuth_and_thread_count_is_that_renderers_frame(
+        smooth_volume):
+    """render(threads=, azimuth=) changes that frame only: it is the frame of a Renderer built
+    with those settings (the other view's image and counters), and the next render() is the
+    Renderer's own again."""
+    settings = dict(volume=smooth_volume, transfer_function=shells_tf(), brick_size=8,
+                    step=0.5, step_unit="mm", azimuth=20, elevation=30, size=(80, 64), threads=1)
+    renderer = sortlast.Renderer(**settings)
+    own, own_counters = renderer.render()
+    turned, turned_counters = sortlast.Renderer(**{**settings, "azimuth": 57.5,
+                                                   "threads": 2}).render()
+    assert not np.array_equal(turned, own)
+    image, counters = renderer.render(threads=2, azimuth=57.5)
+    for c in (own_counters, turned_counters, counters):
+        c.pop("render_s")
+    assert np.array_equal(image, turned) and counters == turned_counters
+    again, again_counters = renderer.render()
+    again_counters.pop("render_s")
+    assert np.array_equal(again, own) and again_counters == own_counters
+
+
+@pytest.mark.parametrize("bad, message", [
+    (dict(threads=0), r"sortlast.Renderer.render: threads: thread count must be >= 1, got 0"),
+    (dict(azimuth=float("nan")), r"azimuth: azimuth must be a finite number of degrees"),
+    (dict(azimuth=float("inf")), r"azimuth: azimuth must be a finite number of degrees"),
+])
+def test_a_renderers_frame_refuses_impossible_settings(smooth_volume, bad, message):
+    renderer = sortlast.Renderer(volume=smooth_volume, transfer_function=shells_tf(),
+                                 brick_size=8, size=(16, 12))
+    with pytest.raises(sortlast.UserError, match=message):
+        renderer.render(**bad)
+
+
 def test_a_renderer_builds_its_bricks_once_and_keeps_its_volume():
     voxels = np.ascontiguousarray(np.broadcast_to(
         np.linspace(0.0, 1.0, 24, dtype=np.float32), (20, 22, 24)))
