@@ -34,7 +34,7 @@ from pathlib import Path
 from experiments.bench import benchlib
 from experiments.build_tree import import_sortlast
 from experiments.reportlib import (LATENCY_CHANGE, BusyMachine, csv_text, memory_latency_ns,
-                                   write_atomic)
+                                   quiet_runs, write_atomic)
 from experiments import entry
 
 REPO = Path(__file__).resolve().parent.parent
@@ -101,17 +101,6 @@ def measure_run(renderer, azimuth: float, counts: tuple[int, ...],
             times[threads].append(float(c["render_s"]))
             counters[threads] = c
     return {t: v[1:] for t, v in times.items()}, counters
-
-
-def quiet_runs(probes: list[float | None]) -> list[bool]:
-    """Which runs were measured in a quiet spell: their memory latency probe within
-    LATENCY_CHANGE of the least of all (every run when no probe is known; a run without one is
-    not quiet when others have one)."""
-    known = [p for p in probes if p is not None]
-    if not known:
-        return [True] * len(probes)
-    least = min(known)
-    return [p is not None and p <= LATENCY_CHANGE * least for p in probes]
 
 
 def main() -> int:

@@ -23,9 +23,14 @@ Steps, each skipped when its output already exists (a rerun resumes):
 With --algorithms, steps 2 and 3 run once per compositing algorithm (`--set
 compositing@algorithm=A`; DIR/measured-N-A-round-R/, DIR/simulated-N-A/), interleaved within each
 round, so that the algorithms share the machine's slow spells instead of one taking them all.
+Before each launch of step 2 `sortlast probe` measures the memory's latency (other tenants'
+use of the shared caches, experiments/bench/README.md, "Caveats"; kept in the launch's directory
+as probe-ns.txt); the rounds whose launch probed within LATENCY_CHANGE of the least are the
+quiet ones, pooled apart as all rounds are.
 Then DIR/mpi_check.md and .csv: per node count, algorithm, compression and occlusion, the measured median
 [min-max], the simulated time and the relative error (simulated - measured) / measured, for the
-frame and for its render phase, and whether the traffic is the same.
+frame (of all rounds and of the quiet ones) and for its render phase, and whether the traffic is
+the same.
 
 Ranks share the 2 cores when N > 2 (mpirun --oversubscribe); each rank renders with one thread
 (cluster@cores_per_node=1) and its communication thread sleeps while it polls, so that N ranks
@@ -38,6 +43,7 @@ import json
 import math
 import re
 import shutil
+import statistics
 import subprocess
 import sys
 from pathlib import Path
@@ -45,9 +51,9 @@ from typing import Optional
 from xml.etree import ElementTree as ET
 
 import sortlast
-from experiments.reportlib import (BusyMachine, algorithm_name, algorithm_runs, csv_text,
-                                   markdown_table, ms, pct, pooled, unknown_algorithms,
-                                   with_strategy, write_atomic)
+from experiments.reportlib import (LATENCY_CHANGE, BusyMachine, algorithm_name, algorithm_runs,
+                                   csv_text, markdown_table, memory_latency_ns, ms, pct, pooled,
+                                   quiet_runs, unknown_algorithms, with_strategy, write_atomic)
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -118,7 +124,43 @@ def extra_sets(args: argparse.Namespace) -> list[str]:
     return [a for kv in args.set for a in ("--set", kv)]
 
 
-def measure(args: argparse.Namespace, out: Path) -> tuple[Path, dict, dict]:
+# The memory latency probed right before a measured launch, kept in its directory so that a
+# resumed check knows it too.
+PROBE_FILE = "probe-ns.txt"
+
+
+def probe_before(sortlast: str, directory: Path) -> Optional[float]:
+    """The probe of a launch into `directory`: read back when it ran before (None when that
+    launch's probe was not kept), else measured now and written there."""
+    path = directory / PROBE_FILE
+    if (directory / "results.json").exists():
+        try:
+            return float(path.read_text())
+        except (OSError, ValueError):
+            return None
+    probe = memory_latency_ns(Path(sortlast))
+    if probe is not None:
+        directory.mkdir(parents=True, exist_ok=True)
+        write_atomic(path, f"{probe:.2f}\n")
+    return probe
+
+
+def quiet_pooled(by_round: dict[tuple, list[dict]],
+                 probes: dict[tuple, list[Optional[float]]]) -> tuple[dict, list[float]]:
+    """Per configuration, the rows of its rounds measured in a quiet spell (quiet_runs over every
+    launch's probe) pooled as all rounds are, with their count; configurations with no quiet
+    round are left out. Also every probe, configuration by configuration."""
+    every = [p for k in by_round for p in probes[k]]
+    flags = iter(quiet_runs(every))
+    quiet = {}
+    for k, rounds in by_round.items():
+        calm = [row for row, q in zip(rounds, [next(flags) for _ in rounds]) if q]
+        if calm:
+            quiet[k] = (pooled(calm), len(calm))
+    return quiet, every
+
+
+def measure(args: argparse.Namespace, out: Path) -> tuple[Path, dict, dict, dict, list[float]]:
     costs = cost_model(args, out)
     platform = out / "measured-machine.xml"
     if not platform.exists():
@@ -129,10 +171,12 @@ def measure(args: argparse.Namespace, out: Path) -> tuple[Path, dict, dict]:
     # all of them instead of biasing one.
     runs = [(n, a) for n in args.ranks for a in algorithm_runs(args.algorithms)]
     by_round: dict[tuple, list[dict]] = {}
+    probes: dict[tuple, list[Optional[float]]] = {}  # per configuration, by round
     for r in range(args.rounds):
         for n, (suffix, algorithm) in runs:
             m = out / (f"measured-{n}{suffix}" if args.rounds == 1
                        else f"measured-{n}{suffix}-round-{r + 1}")
+            probe = probe_before(args.sortlast, m)
             if not (m / "results.json").exists():
                 run([args.mpirun, *MPIRUN_FLAGS, "-np", str(n), args.sortlast, "run",
                      str(args.experiment), "--set", f"cluster@nodes={n}", "--backend", "mpi",
@@ -140,7 +184,9 @@ def measure(args: argparse.Namespace, out: Path) -> tuple[Path, dict, dict]:
                      "--out", str(m)])
             for row in rows(m):
                 by_round.setdefault(key(row), []).append(row)
+                probes.setdefault(key(row), []).append(probe)
     measured = {k: pooled(v) for k, v in by_round.items()}
+    quiet, every_probe = quiet_pooled(by_round, probes)
     simulated = {}
     for n, (suffix, algorithm) in runs:
         s = out / f"simulated-{n}{suffix}"
@@ -150,7 +196,7 @@ def measure(args: argparse.Namespace, out: Path) -> tuple[Path, dict, dict]:
                  "--set", f"cluster@platform={platform}", *model, *extra_sets(args),
                  *algorithm, "--force", "--out", str(s)])
         simulated.update({key(r): r for r in rows(s)})
-    return platform, measured, simulated
+    return platform, measured, simulated, quiet, every_probe
 
 
 def joined(measured: dict, simulated: dict, quantity: str) -> list[dict]:
@@ -164,13 +210,16 @@ def error(x: float) -> Optional[float]:
     return None if math.isnan(x) else x
 
 
-def table(measured: dict, simulated: dict) -> tuple[list[str], list[list[str]], list[list]]:
+def table(measured: dict, simulated: dict,
+          quiet: dict) -> tuple[list[str], list[list[str]], list[list]]:
     # The cost model is fitted on each brick's fastest of several passes (sortlast calibrate),
     # so the fastest measured frame is the like-for-like comparison; the median shows the cost
     # of a shared machine on top.
     header = ["ranks", "algorithm", "compression", "occlusion",
               "measured frame ms (median [min–max])",
-              "simulated frame ms", "error vs median", "error vs min", "measured render ms",
+              "simulated frame ms", "error vs median", "error vs min",
+              "quiet rounds: measured frame ms (median)", "quiet rounds: error",
+              "measured render ms",
               "simulated render ms", "render error", "same bytes"]
     frames = joined(measured, simulated, "frame_time_s")
     renders = joined(measured, simulated, "render_s")
@@ -186,21 +235,29 @@ def table(measured: dict, simulated: dict) -> tuple[list[str], list[list[str]], 
         min_err = rel(f["simulated"], f["measured_min"])
         bytes_m, bytes_s = int(b["measured"]), int(b["simulated"])
         same_bytes = bytes_m == bytes_s
+        k = (nodes, f["strategy"], f["compression"], f["occlusion"])
+        calm, calm_rounds = quiet.get(k, (None, 0))
+        calm_s = calm["frame_time_s"] if calm else None
+        calm_err = rel(f["simulated"], calm_s) if calm else None
         md_rows.append([str(nodes), f["strategy"], f["compression"], f["occlusion"],
                         f"{ms(f['measured'])} [{ms(f['measured_min'])}–"
                         f"{ms(f['measured_max'])}]", ms(f["simulated"]), pct(frame_err),
-                        pct(min_err), ms(r["measured"]), ms(r["simulated"]), pct(render_err),
+                        pct(min_err),
+                        f"{ms(calm_s)} ({calm_rounds} round{'' if calm_rounds == 1 else 's'})"
+                        if calm else "—", pct(calm_err) if calm else "—",
+                        ms(r["measured"]), ms(r["simulated"]), pct(render_err),
                         "yes" if same_bytes else f"no ({bytes_m} vs {bytes_s})"])
-        repeats = measured[(nodes, f["strategy"], f["compression"], f["occlusion"])]["repeats"]
+        repeats = measured[k]["repeats"]
         csv_rows.append([nodes, f["strategy"], f["compression"], f["occlusion"], f["measured"],
                          f["measured_min"], f["measured_max"], repeats, f["simulated"],
                          frame_err, min_err, r["measured"], r["simulated"], render_err,
-                         bytes_m, bytes_s])
+                         bytes_m, bytes_s, calm_s, calm_rounds, calm_err])
     return header, md_rows, csv_rows
 
 
-# Columns of a csv row (table()): 9 the median frame's relative error, 10 the fastest frame's.
-MEDIAN_ERROR, MIN_ERROR = 9, 10
+# Columns of a csv row (table()): 9 the median frame's relative error, 10 the fastest frame's,
+# 18 the quiet rounds' median frame's (None without a quiet round).
+MEDIAN_ERROR, MIN_ERROR, QUIET_ERROR = 9, 10, 18
 
 
 def within_bound(csv_rows: list[list]) -> tuple[int, int, int, int]:
@@ -209,6 +266,23 @@ def within_bound(csv_rows: list[list]) -> tuple[int, int, int, int]:
     errors_min = [abs(r[MIN_ERROR]) for r in csv_rows if r[MIN_ERROR] is not None]
     return (sum(e <= 0.10 for e in errors), len(errors), sum(e <= 0.10 for e in errors_min),
             len(errors_min))
+
+
+def quiet_summary(csv_rows: list[list], probes: list[float]) -> str:
+    """The sentence on the rounds in quiet spells: how many median frames of theirs are within
+    ±10 % and their median |error|, or that no probe was known."""
+    known = [p for p in probes if p is not None]
+    if not known:
+        return "No memory latency probe was known, so no round is told apart as quiet."
+    errors = [abs(r[QUIET_ERROR]) for r in csv_rows if r[QUIET_ERROR] is not None]
+    text = (f"Memory latency (`sortlast probe`) before each launch {min(known):.0f}–"
+            f"{max(known):.0f} ns; the rounds within {LATENCY_CHANGE:g}× of the least are the "
+            "quiet ones")
+    if not errors:
+        return text + ", and no configuration has one."
+    return (text + f": of their median frame times {sum(e <= 0.10 for e in errors)} of "
+            f"{len(errors)} are within ±10 % of the simulation, median |error| "
+            f"{statistics.median(errors) * 100:.1f} %.")
 
 
 def per_algorithm(csv_rows: list[list]) -> str:
@@ -256,15 +330,16 @@ def main(argv: Optional[list[str]] = None) -> int:
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     busy = BusyMachine(Path(args.sortlast)).start()
-    platform, measured, simulated = measure(args, out)
+    platform, measured, simulated, quiet, probes = measure(args, out)
     busy_share, latencies = busy.share(), busy.latencies()
-    header, md_rows, csv_rows = table(measured, simulated)
+    header, md_rows, csv_rows = table(measured, simulated, quiet)
     write_atomic(out / "mpi_check.csv", csv_text(
         ["ranks", "algorithm", "compression", "occlusion", "measured_frame_s", "measured_min_s",
          "measured_max_s", "repeats", "simulated_frame_s", "frame_rel_error",
          "frame_rel_error_vs_min", "measured_render_s",
          "simulated_render_s", "render_rel_error", "measured_bytes_sent",
-         "simulated_bytes_sent"], csv_rows))
+         "simulated_bytes_sent", "measured_quiet_frame_s", "quiet_rounds",
+         "frame_rel_error_quiet"], csv_rows))
     within, with_error, within_min, with_min_error = within_bound(csv_rows)
     md = ["# Measured with MPI against simulated", "",
           f"`{Path(args.experiment).name}` on 1 process per node of this machine, one render "
@@ -275,7 +350,8 @@ def main(argv: Optional[list[str]] = None) -> int:
           f"{cost_model_text(args.cost_model)}. "
           f"{within} of {with_error} median frame times and {within_min} of {with_min_error} "
           "fastest frame times are within ±10 % of the simulation"
-          f"{per_algorithm(csv_rows)}. {BusyMachine.sentence(busy_share, latencies)}", "",
+          f"{per_algorithm(csv_rows)}. {quiet_summary(csv_rows, probes)} "
+          f"{BusyMachine.sentence(busy_share, latencies)}", "",
           markdown_table(header, md_rows)]
     frames = whole_frame_check(cost_model(args, out))
     if frames:

@@ -157,6 +157,17 @@ def own_cpu_seconds() -> float:
 LATENCY_CHANGE = 1.5
 
 
+def quiet_runs(probes: list[float | None]) -> list[bool]:
+    """Which runs were measured in a quiet spell: their memory latency probe within
+    LATENCY_CHANGE of the least of all (every run when no probe is known; a run without one is
+    not quiet when others have one)."""
+    known = [p for p in probes if p is not None]
+    if not known:
+        return [True] * len(probes)
+    least = min(known)
+    return [p is not None and p <= LATENCY_CHANGE * least for p in probes]
+
+
 def memory_latency_ns(sortlast: Optional[Path]) -> Optional[float]:
     """`sortlast probe` (kernel/util/host.h, memory_latency_ns): ns per dependent load over
     8 MiB now, or None without the binary or when it fails."""

@@ -36,10 +36,22 @@ def test_mpi_check_joins_measured_and_simulated_rows(tmp_path):
     assert "within a machine: latency" in md
     assert "of this machine's core time during the measurements" in md
     assert md.count("\n| 2 |") == 4
-    # Resumes: nothing is measured again.
+    # Each launch's memory latency probe is kept beside its results, and the rounds in quiet
+    # spells are reported apart.
+    probes = {d.name: float((d / mpi_check.PROBE_FILE).read_text())
+              for d in tmp_path.glob("measured-*-round-*")}
+    assert len(probes) == 4 and all(p > 0 for p in probes.values())
+    assert "the quiet ones" in md
+    for r in rows:
+        rounds = int(r["quiet_rounds"])
+        assert 1 <= rounds <= 2  # the least probe's round at least
+        assert float(r["measured_quiet_frame_s"]) > 0
+    # Resumes: nothing is measured again, the probes are those of the launches.
     stamp = (tmp_path / "measured-2-round-2" / "results.json").stat().st_mtime_ns
     assert mpi_check.main(args) == 0
     assert (tmp_path / "measured-2-round-2" / "results.json").stat().st_mtime_ns == stamp
+    assert probes == {d.name: float((d / mpi_check.PROBE_FILE).read_text())
+                      for d in tmp_path.glob("measured-*-round-*")}
     for r in rows:
         assert r["repeats"] == "2"  # both rounds pooled
 
@@ -100,3 +112,36 @@ def test_whole_frame_check_is_read_from_the_cost_models_source(tmp_path):
     text = mpi_check.whole_frame_check(newer)
     assert text.endswith("1 thread head -1.0 %, 2 threads head -2.0 %; held-out scenes "
                          "1 thread beetle +3.0 %.")
+
+
+def test_quiet_rounds_are_pooled_apart_and_a_slow_round_is_left_out():
+    def row(frame_s):
+        return {"frame_time_s": frame_s, "frame_time_min_s": frame_s, "frame_time_max_s": frame_s,
+                "repeats": 1}
+
+    by_round = {"a": [row(1.0), row(3.0), row(1.2)], "b": [row(2.0), row(6.0), row(2.2)]}
+    # Round 2 of both in a slow spell (more than 1.5x the least probe), round 3 of b unknown.
+    probes = {"a": [20.0, 90.0, 25.0], "b": [21.0, 95.0, None]}
+    quiet, every = mpi_check.quiet_pooled(by_round, probes)
+    assert every == [20.0, 90.0, 25.0, 21.0, 95.0, None]
+    calm_a, rounds_a = quiet["a"]
+    assert rounds_a == 2 and calm_a["frame_time_max_s"] == 1.2 and calm_a["repeats"] == 2
+    calm_b, rounds_b = quiet["b"]
+    assert rounds_b == 1 and calm_b["frame_time_s"] == 2.0
+    # With every round slow but one configuration's, the others have none.
+    quiet, _ = mpi_check.quiet_pooled({"a": [row(1.0)], "b": [row(2.0)]},
+                                      {"a": [20.0], "b": [80.0]})
+    assert list(quiet) == ["a"]
+
+
+def test_quiet_summary_counts_the_quiet_rounds_errors():
+    def row(error):
+        r = [2, "direct-send"] + [None] * 17
+        r[mpi_check.QUIET_ERROR] = error
+        return r
+
+    text = mpi_check.quiet_summary([row(0.05), row(-0.2), row(None)], [20.0, 31.0, None])
+    assert "20–31 ns" in text and "1 of 2 are within ±10 %" in text
+    assert "median |error| 12.5 %" in text
+    assert "no round is told apart" in mpi_check.quiet_summary([row(0.05)], [None, None])
+    assert text.endswith(".")
