@@ -13,8 +13,9 @@ Transfer functions and tables
     PreintegrationTable(tf, step_mm, window).rgba: numpy view (N, N, 4)
 Rendering
     render(scene_file, **overrides) -> (image, counters)
-    Renderer(scene_file, **overrides).render() -> (image, counters): bricks built once for
-        many frames (timing repeats)
+    Renderer(scene_file, **overrides).render(threads=None, azimuth=None) -> (image, counters):
+        bricks built once for many frames (timing repeats), at the Renderer's thread count and
+        view or at the given ones
 Simulation
     load_experiment(path, overrides) -> Experiment
     run_experiment(path_or_experiment, ...) -> rows (list of dicts), images on request
