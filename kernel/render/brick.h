@@ -65,7 +65,6 @@ class BrickLayout {
 //                (-32768, -32768) and decodes to zero (4 B). Shading uses only the direction and
 //                whether the gradient vanishes, but trilinear interpolation of unit directions
 //                weighs the eight corners by their weights alone, not by their magnitudes.
-// Octahedral16 gradients are marched by the scalar marcher only (vector_march_refusal says so).
 enum class GradientEncoding { Float32, Int16, Octahedral16 };
 std::string to_string(GradientEncoding e);
 // Parses "float32", "int16", "octahedral16"; throws UserError(where) otherwise.

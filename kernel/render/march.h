@@ -144,9 +144,6 @@ MarchFn pick_vector_march(const Marcher& m);
 const char* vector_march_refusal(const Marcher& m);
 // Whether this build has the vector marcher and this CPU runs it.
 bool vector_march_supported();
-inline constexpr const char* kOctahedralGradients =
-    "it reads float32 and int16 gradients only (octahedral16 gradients are marched by the "
-    "scalar marcher)";
 inline constexpr const char* kLevelOfDetail =
     "it marches every ray at the step (level of detail is marched by the scalar marcher)";
 inline constexpr const char* kNoAvx512 =

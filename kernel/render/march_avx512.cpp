@@ -51,6 +51,7 @@
 #include <atomic>
 #include <bit>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <vector>
 
@@ -355,6 +356,50 @@ template <Classification K>
   return lerp(_mm_set1_ps(lanes.wa[j]), x0, x1);
 }
 
+// Unit directions of eight octahedral16 gradients, by component.
+struct Directions {
+  __m256 x, y, z;
+};
+
+// Octahedral16 codes (q[0] in the low and q[1] in the high 16 bits of each 32-bit lane) decoded
+// as decode_octahedral16 (brick.cpp) decodes one, with its arithmetic: the same divisions, fold
+// and square root, and its sum of squares as GCC contracts it, fma(z, z, fma(u, u, v * v)), so
+// that the floats are the same. The zero code gives a zero vector.
+[[gnu::always_inline]] inline Directions decode_octahedral(__m256i q) {
+  const __m256 one = _mm256_set1_ps(1.0f), code_max = _mm256_set1_ps(32767.0f);
+  const __m256 sign = _mm256_set1_ps(-0.0f), zero = _mm256_setzero_ps();
+  const __m256i qu = _mm256_srai_epi32(_mm256_slli_epi32(q, 16), 16);
+  const __m256i qv = _mm256_srai_epi32(q, 16);
+  __m256 u = _mm256_div_ps(_mm256_cvtepi32_ps(qu), code_max);
+  __m256 v = _mm256_div_ps(_mm256_cvtepi32_ps(qv), code_max);
+  const __m256 au = _mm256_andnot_ps(sign, u), av = _mm256_andnot_ps(sign, v);
+  const __m256 z = _mm256_sub_ps(_mm256_sub_ps(one, au), av);
+  // The lower half folded over the diagonals: (1 - |v|) sign(u), (1 - |u|) sign(v), where
+  // sign(x) is -1 for x < 0 and 1 otherwise (so a sign flip, exact).
+  const __mmask8 fold = _mm256_cmp_ps_mask(z, zero, _CMP_LT_OQ);
+  const __m256 fu = _mm256_mask_xor_ps(_mm256_sub_ps(one, av),
+                                       _mm256_cmp_ps_mask(u, zero, _CMP_LT_OQ),
+                                       _mm256_sub_ps(one, av), sign);
+  const __m256 fv = _mm256_mask_xor_ps(_mm256_sub_ps(one, au),
+                                       _mm256_cmp_ps_mask(v, zero, _CMP_LT_OQ),
+                                       _mm256_sub_ps(one, au), sign);
+  u = _mm256_mask_blend_ps(fold, u, fu);
+  v = _mm256_mask_blend_ps(fold, v, fv);
+  const __m256 inv =
+      _mm256_div_ps(one, _mm256_sqrt_ps(_mm256_fmadd_ps(z, z, _mm256_fmadd_ps(u, u,
+                                                                               _mm256_mul_ps(v, v)))));
+  const __mmask8 direction =
+      __mmask8(~_mm256_cmpeq_epi32_mask(qu, _mm256_set1_epi32(kOctahedralZero)));
+  return {_mm256_maskz_mul_ps(direction, u, inv), _mm256_maskz_mul_ps(direction, v, inv),
+          _mm256_maskz_mul_ps(direction, z, inv)};
+}
+
+// Lane 0 of `d` as (x, y, z) in the low three floats.
+[[gnu::always_inline]] inline __m128 lane0_direction(const Directions& d) {
+  const __m128 xy = _mm_unpacklo_ps(_mm256_castps256_ps128(d.x), _mm256_castps256_ps128(d.y));
+  return _mm_movelh_ps(xy, _mm256_castps256_ps128(d.z));
+}
+
 // The gradient at lane j (x, y, z in the low three floats): trilinear, or the nearest voxel's
 // (never the back sample's: a segment is shaded at its front), from the brick's encoding G:
 // float32, or Int16 codes interpolated as numbers and scaled once, in the scalar marcher's order
@@ -368,11 +413,37 @@ template <Classification K>
 template <Interpolation I, GradientEncoding G>
 [[gnu::always_inline]] inline __m128 gradient_at(const VectorBrick& b, const ChunkLanes& lanes,
                                                  int j) {
-  static_assert(G == GradientEncoding::Float32 || G == GradientEncoding::Int16);
   constexpr bool kNearest = I == Interpolation::Nearest;
   const int64_t at = kNearest ? lanes.voxel[j] : lanes.cell[j];
   const int64_t sx = b.sx, sxy = b.sxy;
-  if constexpr (G == GradientEncoding::Int16) {
+  if constexpr (G == GradientEncoding::Octahedral16) {
+    const int16_t* c = b.codes + 2 * at;
+    if constexpr (kNearest) {
+      int32_t code;
+      std::memcpy(&code, c, sizeof code);
+      return lane0_direction(decode_octahedral(_mm256_set1_epi32(code)));
+    } else {
+      // The eight corners' codes, an x-pair in each 8-byte load: lanes c000, c100, c010, c110,
+      // c001, c101, c011, c111.
+      auto pair = [&](int64_t offset) {
+        return _mm_loadl_epi64(reinterpret_cast<const __m128i*>(c + 2 * offset));
+      };
+      const __m128i near = _mm_unpacklo_epi64(pair(0), pair(sx));
+      const __m128i far = _mm_unpacklo_epi64(pair(sxy), pair(sxy + sx));
+      const Directions d = decode_octahedral(_mm256_set_m128i(far, near));
+      // Per component the x-lerps c00, c10, c01, c11 (the Float32 branch's, below), then
+      // transposed into one (x, y, z) register each for its y- and z-lerps.
+      const __m256i pairs = _mm256_setr_epi32(0, 2, 4, 6, 1, 3, 5, 7);
+      const __m128 wx = _mm_set1_ps(lanes.wx[j]), wy = _mm_set1_ps(lanes.wy[j]);
+      auto x_lerps = [&](__m256 v) {
+        const __m256 split = _mm256_permutevar8x32_ps(v, pairs);
+        return lerp(wx, _mm256_castps256_ps128(split), _mm256_extractf128_ps(split, 1));
+      };
+      __m128 c00 = x_lerps(d.x), c10 = x_lerps(d.y), c01 = x_lerps(d.z), c11 = _mm_setzero_ps();
+      _MM_TRANSPOSE4_PS(c00, c10, c01, c11);
+      return lerp(_mm_set1_ps(lanes.wz[j]), lerp(wy, c00, c10), lerp(wy, c01, c11));
+    }
+  } else if constexpr (G == GradientEncoding::Int16) {
     const int16_t* c = b.codes + 3 * at;
     auto pair = [&](int64_t offset, __m128& lo, __m128& hi) {
       const __m128i q = _mm_loadu_si128(reinterpret_cast<const __m128i*>(c + 3 * offset));
@@ -647,7 +718,7 @@ VectorBrick vector_brick(const Marcher& m) {
   VectorBrick b;
   b.scalar = v.scalar;
   b.gradient = v.gradient;
-  b.codes = m.brick.gradient_encoding == GradientEncoding::Int16 ? v.gradient_codes : nullptr;
+  b.codes = m.brick.gradient_encoding != GradientEncoding::Float32 ? v.gradient_codes : nullptr;
   b.code_scale = _mm_set1_ps(v.gradient_scale);
   b.empty = v.empty;
   b.cell_bits = m.cls.cell_bits;
@@ -903,9 +974,15 @@ template <Interpolation I, Classification K>
 MarchFn pick_shading(const RenderParams& p, GradientEncoding g) {
   if (!p.shading.enabled)
     return pick_termination<I, K, false, GradientEncoding::Float32>(p.termination);
-  return g == GradientEncoding::Int16
-             ? pick_termination<I, K, true, GradientEncoding::Int16>(p.termination)
-             : pick_termination<I, K, true, GradientEncoding::Float32>(p.termination);
+  switch (g) {
+    case GradientEncoding::Float32:
+      return pick_termination<I, K, true, GradientEncoding::Float32>(p.termination);
+    case GradientEncoding::Int16:
+      return pick_termination<I, K, true, GradientEncoding::Int16>(p.termination);
+    case GradientEncoding::Octahedral16:
+      return pick_termination<I, K, true, GradientEncoding::Octahedral16>(p.termination);
+  }
+  return nullptr;
 }
 
 template <Interpolation I>
@@ -941,7 +1018,6 @@ const char* vector_march_refusal(const Marcher& m) {
   // (nonzero_by_bits, nonzero_by_reach).
   if (p.classification == Classification::Preintegrated && !m.cls.cell_bits)
     return "it tests pre-integration cells by their bits, which this table lacks";
-  if (m.brick.gradient_encoding == GradientEncoding::Octahedral16) return kOctahedralGradients;
   // Lane cell indices are 32-bit.
   const int64_t voxels = int64_t(m.view.sx) * m.view.sy * m.view.sz;
   if (voxels >= std::numeric_limits<int32_t>::max() / 4)
@@ -965,9 +1041,7 @@ MarchFn pick_vector_march(const Marcher& m) {
 
 bool vector_march_supported() { return false; }
 const char* vector_march_refusal(const Marcher& m) {
-  if (m.ctx.params.lod != LevelOfDetail::Off) return kLevelOfDetail;
-  return m.brick.gradient_encoding == GradientEncoding::Octahedral16 ? kOctahedralGradients
-                                                                    : kNoAvx512;
+  return m.ctx.params.lod != LevelOfDetail::Off ? kLevelOfDetail : kNoAvx512;
 }
 MarchFn pick_vector_march(const Marcher&) { return nullptr; }
 

@@ -121,10 +121,6 @@ void check_marcher(const RenderParams& p, const SourceLocation& where) {
   if (p.lod != LevelOfDetail::Off)
     throw UserError(where, std::string("the vector marcher cannot run: ") + detail::kLevelOfDetail +
                                " (here render@lod=" + to_string(p.lod) + "); use auto or scalar");
-  if (p.gradient == GradientEncoding::Octahedral16)
-    throw UserError(where, std::string("the vector marcher cannot run: ") +
-                               detail::kOctahedralGradients + " (here render@gradient=" +
-                               to_string(p.gradient) + "); use auto or scalar");
   if (!vector_marcher_available())
     throw UserError(where, std::string("the vector marcher cannot run: ") + detail::kNoAvx512 +
                                "; use auto or scalar");

@@ -77,7 +77,7 @@ struct RenderParams {
   Termination termination = Termination::Private;
   MarcherChoice marcher = MarcherChoice::Auto;
   // How bricks store the gradient (render@gradient, brick.h): the Renderer builds its bricks
-  // with it. Octahedral16 is marched by the scalar marcher only.
+  // with it. Both marchers read every encoding.
   GradientEncoding gradient = GradientEncoding::Float32;
   // Opacity at which a pixel counts as opaque; 0 means the default: the largest threshold whose
   // culled light stays below 0.5/255 after shading gain (see default_opacity_threshold).

@@ -347,16 +347,16 @@ TEST_CASE("render@gradient: parsed, a bad value a located error, the vector marc
                     Catch::Matchers::Contains("g.xml:1") &&
                         Catch::Matchers::Contains("render@gradient") &&
                         Catch::Matchers::Contains("'int8'"));
-  // Octahedral16 gradients are the scalar marcher's alone: asking for the vector one is refused
-  // for that reason, before (and whatever) the CPU. Int16 is refused only for want of AVX-512.
-  CHECK_THROWS_WITH(parse("<render gradient=\"octahedral16\" marcher=\"vector\"/>"),
-                    Catch::Matchers::Contains("render@marcher") &&
-                        Catch::Matchers::Contains("float32 and int16 gradients only"));
-  if (vector_marcher_available())
-    CHECK(parse("<render gradient=\"int16\" marcher=\"vector\"/>") == GradientEncoding::Int16);
-  else
-    CHECK_THROWS_WITH(parse("<render gradient=\"int16\" marcher=\"vector\"/>"),
-                      Catch::Matchers::Contains("AVX-512"));
+  // Both marchers read every encoding: the vector one is refused only for want of AVX-512.
+  for (const char* g : {"int16", "octahedral16"}) {
+    INFO(g);
+    const std::string xml = std::string("<render gradient=\"") + g + "\" marcher=\"vector\"/>";
+    if (vector_marcher_available())
+      CHECK(to_string(parse(xml)) == g);
+    else
+      CHECK_THROWS_WITH(parse(xml), Catch::Matchers::Contains("render@marcher") &&
+                                        Catch::Matchers::Contains("AVX-512"));
+  }
   SceneSpec scene;
   SceneOverrides o;
   o.gradient = "octahedral";
@@ -366,12 +366,12 @@ TEST_CASE("render@gradient: parsed, a bad value a located error, the vector marc
   o.gradient = "octahedral16";
   apply_scene_overrides(o, scene);
   CHECK(scene.renderer.params.gradient == GradientEncoding::Octahedral16);
-  // Auto marches octahedral16 with the scalar marcher, and int16 with the vector marcher where
-  // there is one: the same bits as asking for that marcher.
+  // Auto marches compact gradients with the vector marcher where there is one: the same bits
+  // as asking for that marcher.
   const GradientScene s;
   for (const GradientEncoding g : {GradientEncoding::Octahedral16, GradientEncoding::Int16}) {
     INFO(to_string(g));
-    const bool vector = g == GradientEncoding::Int16 && vector_marcher_available();
+    const bool vector = vector_marcher_available();
     const Frame chosen = render(
         s.renderer(g, Interpolation::Trilinear, BrickStorage::Resident,
                    vector ? MarcherChoice::Vector : MarcherChoice::Scalar),

@@ -354,6 +354,21 @@ TEST_CASE("the marchers agree on int16 gradients", "[render][marchers][head-ct][
                                      Classification::PostClassification, GradientEncoding::Int16);
 }
 
+// Octahedral16: the vector marcher decodes eight corners at once with the scalar decode's
+// arithmetic, so the decoded directions, and with them the images, are the scalar marcher's.
+TEST_CASE("the marchers agree on octahedral16 gradients",
+          "[render][marchers][head-ct][gradient]") {
+  for (const Interpolation i : {Interpolation::Trilinear, Interpolation::Nearest}) {
+    check_marchers_agree_on<HeadCt>("head CT", i, Classification::Preintegrated,
+                                    GradientEncoding::Octahedral16);
+    check_marchers_agree_on<Supernova>("supernova", i, Classification::Preintegrated,
+                                       GradientEncoding::Octahedral16);
+  }
+  check_marchers_agree_on<Supernova>("supernova", Interpolation::Trilinear,
+                                     Classification::PostClassification,
+                                     GradientEncoding::Octahedral16);
+}
+
 TEST_CASE("the marchers agree on nearest samples at exact halves of a voxel",
           "[render][marchers][nearest]") {
   if (!vector_marcher_available()) {
