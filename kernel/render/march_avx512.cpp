@@ -488,6 +488,7 @@ struct RayState {
   float l[3];  // towards the light (the headlight: -direction)
   uint64_t segments = 0, empty = 0, leaps = 0, shaded = 0, visible = 0;
   bool terminated = false;
+  int64_t k_stop = 0;  // when terminated: the lattice point after the last segment composited
 };
 
 // Shading factors of the lanes in `todo`, all at once: Blinn-Phong with the headlight,
@@ -703,6 +704,7 @@ template <Interpolation I, Classification K, bool Shade, Termination Term, Gradi
       ray.segments += uint64_t(std::popcount(c.nonempty & done));
       ray.empty += uint64_t(std::popcount(c.valid & ~c.nonempty & done));
       ray.terminated = true;
+      ray.k_stop = c.k + stop + 1;
       return;
     }
     ray.segments += uint64_t(std::popcount(c.nonempty));
@@ -758,6 +760,11 @@ VectorBrick vector_brick(const Marcher& m) {
   b.vn = _mm512_set1_epi32(m.cls.n);
   b.vn1 = _mm512_set1_epi32(m.cls.n - 1);
   return b;
+}
+
+// The first multiple of `factor` at or after k >= 0 (the scalar marcher's round_up).
+[[gnu::always_inline]] inline int64_t round_up(int64_t k, int64_t factor) {
+  return (k + factor - 1) / factor * factor;
 }
 
 // Eight pixels' rays against the brick at once: the slab test and the lattice range, with the
@@ -874,6 +881,19 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
   const Rect& rect = out.rect();
   const VectorBrick b = vector_brick(m);
   MarchTotals totals;
+  // Level of detail. The scalar marcher (lod_march in raycaster.cpp) marches a ray at the fine
+  // step until its transmittance is at or below its switch, then on to the next coarse lattice
+  // point, and from there at the coarse step. This marcher leaves a ray where it gets within a
+  // margin over its rounding of the switch (the check is the stop's, which Termination::Off
+  // does not compile: vector_march_refusal), which is there or before the scalar marcher's
+  // switch, and marches on at the fine step to the coarse lattice point after it: a ray that
+  // stops by then, or leaves the brick before the next coarse point, would not have gone coarse
+  // in the scalar marcher either, and keeps this marcher's march. Every other ray (dark at its
+  // start, flagged dark by a node in front, or one that reached the coarse point) the scalar
+  // marcher marches whole (lod_ray), so which rays go coarse, and where, is its own.
+  const detail::LodRayFn lod_ray = m.coarse ? detail::pick_lod_ray(m) : nullptr;
+  const float lod_t = lod_ray ? p.lod_transmittance() : -1.0f;
+  constexpr float kSwitchMargin = 1.0f + 1e-4f;  // relative, against ~1e-6 of rounding
   // A row in two passes: first every ray's setup and first empty-space scan (independent of
   // each other, so their latencies overlap), then the marches.
   struct PendingRay {
@@ -881,7 +901,11 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
     int64_t k0, k_end;
     uint64_t first_window;
     int64_t before, after;  // lattice points left out by clip_lanes
-    float stop_t;
+    float stop_t;      // where this marcher leaves the ray: the stop, or the switch with margin
+    float real_stop;   // the stop alone
+    int64_t full_end;  // k_end before clip_lanes
+    float shared_t;    // read before the ray
+    bool scalar;       // level of detail: marched by lod_ray from its start
     float l[3];
     int x;
   };
@@ -932,10 +956,20 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
         pr.k_end = lr.stop[j];
         pr.before = lr.first[j] - lr.k0[j];
         pr.after = lr.k_end[j] - lr.stop[j];
+        pr.full_end = lr.k_end[j];
         pr.stop_t = Term == Termination::Combined ? m.opaque_t / shared_t : m.opaque_t;
+        pr.real_stop = pr.stop_t;
+        pr.shared_t = shared_t;
+        pr.scalar = false;
+        if (lod_ray) {
+          // The scalar marcher's switch (lod_march), met at or before the ray's start there.
+          const float leave = lod_t / shared_t * kSwitchMargin;
+          pr.scalar = leave >= 1.0f || (m.dark && m.dark->test(x, y));
+          pr.stop_t = std::max(pr.stop_t, leave);
+        }
         pr.x = x;
         pr.first_window = 0;
-        if (b.empty && pr.k_end > pr.k0) {
+        if (b.empty && pr.k_end > pr.k0 && !pr.scalar) {
           pr.first_window = scan_window(b, r, pr.k0, pr.k_end);
           ++totals.leaps;  // that first window
         }
@@ -943,6 +977,11 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
     }
     for (size_t i = 0; i < count; ++i) {
       const PendingRay& pr = pending[i];
+      RgbT& pixel = out_row[pr.x - rect.x0];
+      if (pr.scalar) {
+        lod_ray(m, pr.x, y, pr.shared_t, pixel, totals);
+        continue;
+      }
       RayState ray;
       ray.stop_t = pr.stop_t;
       ray.l[0] = pr.l[0];
@@ -950,9 +989,26 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
       ray.l[2] = pr.l[2];
       if (pr.k_end > pr.k0)
         march_ray<I, K, Shade, Term, G>(b, m, pr.r, pr.k0, pr.k_end, pr.first_window, ray);
+      if (ray.terminated && ray.T > pr.real_stop) {
+        // Near the switch: on at the fine step to the coarse lattice point after it.
+        const int64_t coarse_point = round_up(ray.k_stop, p.lod_factor);
+        const int64_t limit = std::min(pr.k_end, coarse_point);
+        ray.terminated = false;
+        ray.stop_t = pr.real_stop;
+        if (ray.k_stop < limit) {
+          const uint64_t window = b.empty ? scan_window(b, pr.r, ray.k_stop, limit) : 0;
+          if (b.empty) ++ray.leaps;
+          march_ray<I, K, Shade, Term, G>(b, m, pr.r, ray.k_stop, limit, window, ray);
+        }
+        if (!ray.terminated && coarse_point < pr.full_end) {
+          // It reaches a coarse point inside the brick: the scalar marcher marches it.
+          lod_ray(m, pr.x, y, pr.shared_t, pixel, totals);
+          continue;
+        }
+      }
       ray.empty += uint64_t(pr.before + (ray.terminated ? 0 : pr.after));
       totals.add_ray(ray);
-      out_row[pr.x - rect.x0] = {ray.cr, ray.cg, ray.cb, ray.T};
+      pixel = {ray.cr, ray.cg, ray.cb, ray.T};
     }
   }
   totals.add_to(wc, Shade, I == Interpolation::Nearest, K == Classification::PostClassification);
@@ -1013,7 +1069,7 @@ bool vector_march_supported() { return cpu_has_avx512(); }
 
 const char* vector_march_refusal(const Marcher& m) {
   const RenderParams& p = m.ctx.params;
-  if (p.lod != LevelOfDetail::Off) return kLevelOfDetail;
+  if (p.lod != LevelOfDetail::Off && p.termination == Termination::Off) return kLevelOfDetail;
   // Any interpolation and classification; pre-integrated cells are tested by bits or reach
   // (nonzero_by_bits, nonzero_by_reach).
   if (p.classification == Classification::Preintegrated && !m.cls.cell_bits)
@@ -1041,7 +1097,9 @@ MarchFn pick_vector_march(const Marcher& m) {
 
 bool vector_march_supported() { return false; }
 const char* vector_march_refusal(const Marcher& m) {
-  return m.ctx.params.lod != LevelOfDetail::Off ? kLevelOfDetail : kNoAvx512;
+  const RenderParams& p = m.ctx.params;
+  return p.lod != LevelOfDetail::Off && p.termination == Termination::Off ? kLevelOfDetail
+                                                                           : kNoAvx512;
 }
 MarchFn pick_vector_march(const Marcher&) { return nullptr; }
 

@@ -118,9 +118,10 @@ void validate_render_params(const RenderParams& p, const VolumeInfo& info, int g
 
 void check_marcher(const RenderParams& p, const SourceLocation& where) {
   if (p.marcher != MarcherChoice::Vector) return;
-  if (p.lod != LevelOfDetail::Off)
+  if (p.lod != LevelOfDetail::Off && p.termination == Termination::Off)
     throw UserError(where, std::string("the vector marcher cannot run: ") + detail::kLevelOfDetail +
-                               " (here render@lod=" + to_string(p.lod) + "); use auto or scalar");
+                               " (here render@lod=" + to_string(p.lod) +
+                               " and render@termination=off); use auto or scalar");
   if (!vector_marcher_available())
     throw UserError(where, std::string("the vector marcher cannot run: ") + detail::kNoAvx512 +
                                "; use auto or scalar");
@@ -600,6 +601,46 @@ template <Interpolation I, Classification K, bool Shade, GradientEncoding G, Ter
   if (end < r.k_end) out.coarse_from = end;
 }
 
+// What the level of detail's rays need of the frame's parameters, computed once per brick.
+struct LodSteps {
+  float lod_t;  // RenderParams::lod_transmittance()
+  double coarse_step, inv_coarse_step;
+  int factor;
+
+  explicit LodSteps(const RenderParams& p)
+      : lod_t(p.lod_transmittance()),
+        coarse_step(p.lod_step_mm()),
+        inv_coarse_step(1.0 / coarse_step),
+        factor(p.lod_factor) {}
+};
+
+// One ray with the level of detail: at the fine step until its transmittance is at or below
+// the switch (the bound over the shared transmittance read before it; from its start where a
+// node in front found the pixel dark), then from the next shared lattice point at the coarse
+// step with the coarse tables (m.coarse).
+template <Interpolation I, Classification K, bool Shade, GradientEncoding G, Termination Term>
+[[gnu::always_inline]] inline RayMarch lod_march(const Marcher& m, const BrickRay& r, int x, int y,
+                                                 float shared_t, const LodSteps& lod,
+                                                 MarchTotals& totals) {
+  ScalarRay sr = scalar_ray<Term>(m, r, m.ctx.params.step_mm, shared_t);
+  RayMarch ray;
+  sr.switch_t = m.dark && m.dark->test(x, y) ? std::numeric_limits<float>::infinity()
+                                             : lod.lod_t / shared_t;
+  sr.lod_factor = lod.factor;
+  // At most two passes, fine then coarse, through one call site.
+  for (const Marcher* pass = &m;;) {
+    march_ray<I, K, Shade, G, Term>(*pass, sr, ray);
+    if (ray.coarse_from < 0 || pass == m.coarse) break;
+    const BrickRay cr =
+        r.on_lattice_from(ray.coarse_from / lod.factor, lod.coarse_step, lod.inv_coarse_step);
+    sr = scalar_ray<Term>(m, cr, lod.coarse_step, shared_t);
+    ray.coarse_from = -1;
+    pass = m.coarse;
+    ++totals.coarse;
+  }
+  return ray;
+}
+
 // The scalar marcher: every pixel of the brick's footprint whose ray owns lattice points in the
 // brick and is not skipped as opaque gets its ray set up (scalar_ray) and marched (march_ray).
 template <Interpolation I, Classification K, bool Shade, GradientEncoding G, Termination Term>
@@ -610,8 +651,8 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
   // Level of detail: a ray whose transmittance in front (the shared one read before it, times
   // its own so far) falls below lod_t goes on at the coarse step with the coarse tables
   // (m.coarse); lod_t is -1 when lod is off.
-  const double coarse_step = p.lod_step_mm(), inv_coarse_step = 1.0 / coarse_step;
-  const float lod_t = m.coarse ? p.lod_transmittance() : -1.0f;
+  const LodSteps lod(p);
+  const float lod_t = m.coarse ? lod.lod_t : -1.0f;
   const Rect& rect = out.rect();
   MarchTotals totals;
   for (int y = rect.y0; y < rect.y1; ++y) {
@@ -629,28 +670,13 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
           continue;
         }
       }
-      ScalarRay sr = scalar_ray<Term>(m, r, step, shared_t);
       RayMarch ray;
       if (lod_t < 0) {
         // Without level of detail: one pass, kept apart so that its loop is the same code as
         // without the feature (measured: the shared loop below cost it 5 % of its speed).
-        march_ray<I, K, Shade, G, Term>(m, sr, ray);
+        march_ray<I, K, Shade, G, Term>(m, scalar_ray<Term>(m, r, step, shared_t), ray);
       } else {
-        // Dark in front (another node's report): coarse from the ray's start.
-        sr.switch_t = m.dark && m.dark->test(x, y) ? std::numeric_limits<float>::infinity()
-                                                   : lod_t / shared_t;
-        sr.lod_factor = p.lod_factor;
-        // At most two passes, fine then coarse, through one call site.
-        for (const Marcher* pass = &m;;) {
-          march_ray<I, K, Shade, G, Term>(*pass, sr, ray);
-          if (ray.coarse_from < 0 || pass == m.coarse) break;
-          const BrickRay cr =
-              r.on_lattice_from(ray.coarse_from / p.lod_factor, coarse_step, inv_coarse_step);
-          sr = scalar_ray<Term>(m, cr, coarse_step, shared_t);
-          ray.coarse_from = -1;
-          pass = m.coarse;
-          ++totals.coarse;
-        }
+        ray = lod_march<I, K, Shade, G, Term>(m, r, x, y, shared_t, lod, totals);
       }
       totals.add_ray(ray);
       out_row[x - rect.x0] = {ray.cr, ray.cg, ray.cb, ray.T};
@@ -660,46 +686,81 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
                K == Classification::PostClassification);
 }
 
-template <Interpolation I, Classification K, bool Shade, GradientEncoding G>
-MarchFn pick_termination(Termination t) {
+// One pixel's ray with the level of detail, as march_brick marches it, for the vector marcher's
+// rays that go dark (detail::LodRayFn).
+template <Interpolation I, Classification K, bool Shade, GradientEncoding G, Termination Term>
+void lod_ray(const Marcher& m, int x, int y, float shared_t, RgbT& out, MarchTotals& totals) {
+  const double step = m.ctx.params.step_mm, inv_step = 1.0 / step;
+  const BrickRay r = brick_ray(m, *m.ctx.camera, x, y, step, inv_step);
+  if (r.k_end <= r.k0) return;
+  const RayMarch ray =
+      lod_march<I, K, Shade, G, Term>(m, r, x, y, shared_t, LodSteps(m.ctx.params), totals);
+  totals.add_ray(ray);
+  out = {ray.cr, ray.cg, ray.cb, ray.T};
+}
+
+// The instantiation of a marching function for each configuration, by policy: a brick's march
+// (march_brick) or one level-of-detail ray (lod_ray).
+struct BrickMarches {
+  using Fn = MarchFn;
+  template <Interpolation I, Classification K, bool Shade, GradientEncoding G, Termination T>
+  static Fn get() {
+    return &march_brick<I, K, Shade, G, T>;
+  }
+};
+struct LodRays {
+  using Fn = detail::LodRayFn;
+  template <Interpolation I, Classification K, bool Shade, GradientEncoding G, Termination T>
+  static Fn get() {
+    return &lod_ray<I, K, Shade, G, T>;
+  }
+};
+
+template <typename P, Interpolation I, Classification K, bool Shade, GradientEncoding G>
+typename P::Fn pick_termination(Termination t) {
   switch (t) {
-    case Termination::Off: return &march_brick<I, K, Shade, G, Termination::Off>;
-    case Termination::Private: return &march_brick<I, K, Shade, G, Termination::Private>;
-    case Termination::Combined: return &march_brick<I, K, Shade, G, Termination::Combined>;
+    case Termination::Off: return P::template get<I, K, Shade, G, Termination::Off>();
+    case Termination::Private: return P::template get<I, K, Shade, G, Termination::Private>();
+    case Termination::Combined: return P::template get<I, K, Shade, G, Termination::Combined>();
   }
   return nullptr;
 }
 
 // The gradient's encoding only matters where it is read: with shading on.
-template <Interpolation I, Classification K>
-MarchFn pick_shading(const RenderParams& p, GradientEncoding g) {
+template <typename P, Interpolation I, Classification K>
+typename P::Fn pick_shading(const RenderParams& p, GradientEncoding g) {
   if (!p.shading.enabled)
-    return pick_termination<I, K, false, GradientEncoding::Float32>(p.termination);
+    return pick_termination<P, I, K, false, GradientEncoding::Float32>(p.termination);
   switch (g) {
     case GradientEncoding::Float32:
-      return pick_termination<I, K, true, GradientEncoding::Float32>(p.termination);
+      return pick_termination<P, I, K, true, GradientEncoding::Float32>(p.termination);
     case GradientEncoding::Int16:
-      return pick_termination<I, K, true, GradientEncoding::Int16>(p.termination);
+      return pick_termination<P, I, K, true, GradientEncoding::Int16>(p.termination);
     case GradientEncoding::Octahedral16:
-      return pick_termination<I, K, true, GradientEncoding::Octahedral16>(p.termination);
+      return pick_termination<P, I, K, true, GradientEncoding::Octahedral16>(p.termination);
   }
   return nullptr;
 }
 
-template <Interpolation I>
-MarchFn pick_classification(const RenderParams& p, GradientEncoding g) {
+template <typename P, Interpolation I>
+typename P::Fn pick_classification(const RenderParams& p, GradientEncoding g) {
   if (p.classification == Classification::Preintegrated)
-    return pick_shading<I, Classification::Preintegrated>(p, g);
-  return pick_shading<I, Classification::PostClassification>(p, g);
+    return pick_shading<P, I, Classification::Preintegrated>(p, g);
+  return pick_shading<P, I, Classification::PostClassification>(p, g);
 }
 
-MarchFn pick(const RenderParams& p, GradientEncoding g) {
+template <typename P>
+typename P::Fn pick(const RenderParams& p, GradientEncoding g) {
   if (p.interpolation == Interpolation::Trilinear)
-    return pick_classification<Interpolation::Trilinear>(p, g);
-  return pick_classification<Interpolation::Nearest>(p, g);
+    return pick_classification<P, Interpolation::Trilinear>(p, g);
+  return pick_classification<P, Interpolation::Nearest>(p, g);
 }
 
 }  // namespace
+
+detail::LodRayFn detail::pick_lod_ray(const Marcher& m) {
+  return pick<LodRays>(m.ctx.params, m.brick.gradient_encoding);
+}
 
 namespace {
 
@@ -833,7 +894,7 @@ void march_rows(const FrameContext& ctx, const Brick& brick, const TileImage* sh
     throw UserError(SourceLocation{"", 0, "render@marcher"},
                     std::string("the vector marcher cannot march brick ") +
                         std::to_string(brick.id) + ": " + detail::vector_march_refusal(m));
-  if (!march) march = pick(p, brick.gradient_encoding);
+  if (!march) march = pick<BrickMarches>(p, brick.gradient_encoding);
   const WorkCounters before = counters;
   march(m, reads_shared ? shared : nullptr, out, counters);
   count_swept_cells(m, whole, before, counters);

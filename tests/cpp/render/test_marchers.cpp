@@ -369,6 +369,37 @@ TEST_CASE("the marchers agree on octahedral16 gradients",
                                      GradientEncoding::Octahedral16);
 }
 
+// Level of detail: the vector marcher marches the rays that stay brighter than their switch and
+// hands the others to the scalar marcher whole (march_avx512.cpp, lod_ray), so which rays go
+// coarse, and where, is the scalar marcher's: equal work but for leaps, images within the bound.
+// A vector marcher that kept a ray past its switch at the fine step would march more segments
+// and fewer coarse rays; one that handed over a ray in the middle would count its start twice.
+TEST_CASE("the marchers agree with the level of detail", "[render][marchers][lod]") {
+  if (!vector_marcher_available()) {
+    WARN(kSkipped);
+    return;
+  }
+  const auto volume = smooth_volume({48, 40, 44}, {1, 1, 1});
+  const Camera camera = orbit_camera(volume->info(), 20, 30, 96, 72);
+  for (const Termination term : {Termination::Private, Termination::Combined})
+    for (const int factor : {2, 4}) {
+      INFO(to_string(term) << " termination, factor " << factor);
+      RendererOptions o = renderer_options(0.25, 8, true);
+      o.params.termination = term;
+      o.params.lod = LevelOfDetail::Transmittance;
+      o.params.lod_factor = factor;
+      o.params.lod_levels = 3;
+      const Renderer r(*volume, dense_core_tf(), o);
+      const Render scalar = render(r, camera, o.params, MarcherChoice::Scalar);
+      // Rays of both kinds: some go coarse, most do not.
+      REQUIRE(scalar.work.rays_coarse > 0);
+      REQUIRE(scalar.work.rays_coarse * 2 < scalar.work.rays_cast);
+      check_vector_agrees(r, camera, o.params, scalar);
+      CHECK(same_bits(render(r, camera, o.params, MarcherChoice::Auto).image,
+                      render(r, camera, o.params, MarcherChoice::Vector).image));
+    }
+}
+
 TEST_CASE("the marchers agree on nearest samples at exact halves of a voxel",
           "[render][marchers][nearest]") {
   if (!vector_marcher_available()) {
