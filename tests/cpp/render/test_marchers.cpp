@@ -379,17 +379,17 @@ TEST_CASE("the marchers agree with the level of detail", "[render][marchers][lod
     WARN(kSkipped);
     return;
   }
-  const auto volume = smooth_volume({48, 40, 44}, {1, 1, 1});
-  const Camera camera = orbit_camera(volume->info(), 20, 30, 96, 72);
+  const auto volume = test::smooth_volume({48, 40, 44}, {1, 1, 1});
+  const Camera camera = test::orbit_camera(volume->info(), 20, 30, 96, 72);
   for (const Termination term : {Termination::Private, Termination::Combined})
     for (const int factor : {2, 4}) {
       INFO(to_string(term) << " termination, factor " << factor);
-      RendererOptions o = renderer_options(0.25, 8, true);
+      RendererOptions o = test::renderer_options(0.25, 8, true);
       o.params.termination = term;
       o.params.lod = LevelOfDetail::Transmittance;
       o.params.lod_factor = factor;
       o.params.lod_levels = 3;
-      const Renderer r(*volume, dense_core_tf(), o);
+      const Renderer r(*volume, test::dense_core_tf(), o);
       const Render scalar = render(r, camera, o.params, MarcherChoice::Scalar);
       // Rays of both kinds: some go coarse, most do not.
       REQUIRE(scalar.work.rays_coarse > 0);
