@@ -144,17 +144,13 @@ using LodRayFn = void (*)(const Marcher& m, int x, int y, float shared_t, RgbT& 
 LodRayFn pick_lod_ray(const Marcher& m);
 
 // The vector marcher for this configuration (any interpolation and classification), or null
-// when it does not apply (level of detail without termination, a brick too large for 32-bit
-// indices, or a CPU without AVX-512).
+// when it does not apply (a brick too large for 32-bit indices, or a CPU without AVX-512).
 MarchFn pick_vector_march(const Marcher& m);
 // Why pick_vector_march(m) is null, for a user who asked for the vector marcher; null when it
 // is not.
 const char* vector_march_refusal(const Marcher& m);
 // Whether this build has the vector marcher and this CPU runs it.
 bool vector_march_supported();
-inline constexpr const char* kLevelOfDetail =
-    "it checks a ray's level-of-detail switch where it checks the stop (level of detail with "
-    "render@termination=off is marched by the scalar marcher)";
 inline constexpr const char* kNoAvx512 =
     "it needs a CPU with AVX-512 (F, BW, VL, DQ, VBMI), FMA and BMI2, and a GCC build for "
     "x86-64, which this host lacks";

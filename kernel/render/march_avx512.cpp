@@ -580,6 +580,8 @@ template <Interpolation I, Classification K, bool Shade, Termination Term, Gradi
           if (ray.T <= m.opaque_t) ray.T = 0.0f;
           return j;
         }
+      } else if (ray.T <= ray.stop_t) {
+        return j;  // no stop: only the level of detail's switch (stop_t -1 without it)
       }
     }
   }
@@ -884,8 +886,8 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
   // Level of detail. The scalar marcher (lod_march in raycaster.cpp) marches a ray at the fine
   // step until its transmittance is at or below its switch, then on to the next coarse lattice
   // point, and from there at the coarse step. This marcher leaves a ray where it gets within a
-  // margin over its rounding of the switch (the check is the stop's, which Termination::Off
-  // does not compile: vector_march_refusal), which is there or before the scalar marcher's
+  // margin over its rounding of the switch (at the stop's check; without termination at a check
+  // of its own), which is there or before the scalar marcher's
   // switch, and marches on at the fine step to the coarse lattice point after it: a ray that
   // stops by then, or leaves the brick before the next coarse point, would not have gone coarse
   // in the scalar marcher either, and keeps this marcher's march. Every other ray (dark at its
@@ -957,7 +959,9 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
         pr.before = lr.first[j] - lr.k0[j];
         pr.after = lr.k_end[j] - lr.stop[j];
         pr.full_end = lr.k_end[j];
-        pr.stop_t = Term == Termination::Combined ? m.opaque_t / shared_t : m.opaque_t;
+        pr.stop_t = Term == Termination::Off        ? -1.0f
+                    : Term == Termination::Combined ? m.opaque_t / shared_t
+                                                    : m.opaque_t;
         pr.real_stop = pr.stop_t;
         pr.shared_t = shared_t;
         pr.scalar = false;
@@ -1069,7 +1073,6 @@ bool vector_march_supported() { return cpu_has_avx512(); }
 
 const char* vector_march_refusal(const Marcher& m) {
   const RenderParams& p = m.ctx.params;
-  if (p.lod != LevelOfDetail::Off && p.termination == Termination::Off) return kLevelOfDetail;
   // Any interpolation and classification; pre-integrated cells are tested by bits or reach
   // (nonzero_by_bits, nonzero_by_reach).
   if (p.classification == Classification::Preintegrated && !m.cls.cell_bits)
@@ -1096,11 +1099,7 @@ MarchFn pick_vector_march(const Marcher& m) {
 #else
 
 bool vector_march_supported() { return false; }
-const char* vector_march_refusal(const Marcher& m) {
-  const RenderParams& p = m.ctx.params;
-  return p.lod != LevelOfDetail::Off && p.termination == Termination::Off ? kLevelOfDetail
-                                                                           : kNoAvx512;
-}
+const char* vector_march_refusal(const Marcher&) { return kNoAvx512; }
 MarchFn pick_vector_march(const Marcher&) { return nullptr; }
 
 #endif

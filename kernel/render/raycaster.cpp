@@ -118,10 +118,6 @@ void validate_render_params(const RenderParams& p, const VolumeInfo& info, int g
 
 void check_marcher(const RenderParams& p, const SourceLocation& where) {
   if (p.marcher != MarcherChoice::Vector) return;
-  if (p.lod != LevelOfDetail::Off && p.termination == Termination::Off)
-    throw UserError(where, std::string("the vector marcher cannot run: ") + detail::kLevelOfDetail +
-                               " (here render@lod=" + to_string(p.lod) +
-                               " and render@termination=off); use auto or scalar");
   if (!vector_marcher_available())
     throw UserError(where, std::string("the vector marcher cannot run: ") + detail::kNoAvx512 +
                                "; use auto or scalar");

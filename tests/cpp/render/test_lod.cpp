@@ -256,16 +256,17 @@ TEST_CASE("level-of-detail parameters are checked", "[render][lod][errors]") {
                     Catch::Contains("render@lod_levels"));
   CHECK_THROWS_WITH(Renderer(*volume, dense_core_tf(), lod_options(base, 2, 256)),
                     Catch::Contains("render@lod_levels"));
-  // The vector marcher checks the switch where it checks the stop: without termination it is
-  // refused for that reason, whatever the CPU; with it, only for want of AVX-512.
+  // The vector marcher marches the level of detail with every termination: it is refused only
+  // for want of AVX-512.
   RendererOptions vector = lod_options(base, 2, 1);
   vector.params.marcher = MarcherChoice::Vector;
-  vector.params.termination = Termination::Off;
-  CHECK_THROWS_WITH(Renderer(*volume, dense_core_tf(), vector),
-                    Catch::Contains("render@marcher") && Catch::Contains("render@termination=off"));
-  vector.params.termination = Termination::Private;
-  if (vector_marcher_available())
-    CHECK_NOTHROW(Renderer(*volume, dense_core_tf(), vector));
-  else
-    CHECK_THROWS_WITH(Renderer(*volume, dense_core_tf(), vector), Catch::Contains("AVX-512"));
+  for (const Termination t : {Termination::Off, Termination::Private, Termination::Combined}) {
+    INFO(to_string(t));
+    vector.params.termination = t;
+    if (vector_marcher_available())
+      CHECK_NOTHROW(Renderer(*volume, dense_core_tf(), vector));
+    else
+      CHECK_THROWS_WITH(Renderer(*volume, dense_core_tf(), vector),
+                        Catch::Contains("render@marcher") && Catch::Contains("AVX-512"));
+  }
 }

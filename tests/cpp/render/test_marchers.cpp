@@ -381,7 +381,7 @@ TEST_CASE("the marchers agree with the level of detail", "[render][marchers][lod
   }
   const auto volume = test::smooth_volume({48, 40, 44}, {1, 1, 1});
   const Camera camera = test::orbit_camera(volume->info(), 20, 30, 96, 72);
-  for (const Termination term : {Termination::Private, Termination::Combined})
+  for (const Termination term : {Termination::Off, Termination::Private, Termination::Combined})
     for (const int factor : {2, 4}) {
       INFO(to_string(term) << " termination, factor " << factor);
       RendererOptions o = test::renderer_options(0.25, 8, true);
