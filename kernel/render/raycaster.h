@@ -30,8 +30,9 @@ enum class Classification { Preintegrated, PostClassification };
 enum class Termination { Off, Private, Combined };
 // Which marcher marches a brick's rays (render@marcher). Both march the same lattice, own the
 // same segments and count the same work; their images agree as march_avx512.cpp's header states.
-//  Auto    the AVX-512 marcher where it applies (a CPU with AVX-512, float32 gradients, no
-//          level of detail), the scalar one elsewhere (default);
+//  Auto    the AVX-512 marcher where it applies (a CPU with AVX-512; with the level of detail
+//          it hands the rays that go coarse to the scalar marcher), the scalar one elsewhere
+//          (default);
 //  Scalar  the scalar marcher always;
 //  Vector  the AVX-512 marcher always: a UserError (field render@marcher) where it cannot run,
 //          never a silent fallback.
@@ -136,8 +137,8 @@ void render_brick_rows(const FrameContext& ctx, const Brick& brick, const TileIm
                        int y0, int y1, TileImage& out, WorkCounters& counters,
                        const PixelFlags* dark = nullptr);
 
-// A requested vector marcher (params.marcher == Vector) that cannot run here, for params'
-// level of detail or gradient encoding or on this CPU: UserError at `where`. Nothing otherwise.
+// A requested vector marcher (params.marcher == Vector) that cannot run on this CPU: UserError
+// at `where`. Nothing otherwise.
 void check_marcher(const RenderParams& params, const SourceLocation& where);
 
 // Checks parameters against the volume (step within the ghost layer, positive, ...) and the
