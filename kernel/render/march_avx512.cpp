@@ -777,6 +777,7 @@ struct alignas(64) LaneRays {
   int64_t k0[8], k_end[8];
   // The part of [k0, k_end) inside the brick's occupied box (clip_lanes): [first, stop).
   int64_t first[8], stop[8];
+  double t_out[8];  // where the ray leaves the brick (the coarse lattice's end)
 };
 
 // First lattice index k >= 0 with k * step >= t, by lane (first_index_at_or_after), for the
@@ -840,6 +841,7 @@ struct alignas(64) LaneRays {
   hit &= _mm512_cmpgt_epi64_mask(k_end, k0);
   _mm512_store_si512(lr.k0, k0);
   _mm512_store_si512(lr.k_end, k_end);
+  _mm512_store_pd(lr.t_out, t_out);
   return hit;
 }
 
@@ -896,6 +898,25 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
   const detail::LodRayFn lod_ray = m.coarse ? detail::pick_lod_ray(m) : nullptr;
   const float lod_t = lod_ray ? p.lod_transmittance() : -1.0f;
   constexpr float kSwitchMargin = 1.0f + 1e-4f;  // relative, against ~1e-6 of rounding
+  // The coarse remainder of a ray from fine lattice point `from` (a multiple of the factor),
+  // as the scalar marcher's second pass marches it: on the coarse lattice, from from / factor to
+  // where the ray leaves the brick, with the coarse tables, every point (no occupied box).
+  const VectorBrick coarse_b = lod_ray ? vector_brick(*m.coarse) : b;
+  const double coarse_step = p.lod_step_mm(), inv_coarse_step = 1.0 / coarse_step;
+  auto march_coarse = [&](const auto& pr, int64_t from, RayState& ray) {
+    RayFrame rc = pr.r;
+    rc.step = coarse_step;
+    rc.probe_stride = probe_stride(std::max({std::abs(coarse_step * rc.d[0]),
+                                             std::abs(coarse_step * rc.d[1]),
+                                             std::abs(coarse_step * rc.d[2])}));
+    const int64_t k0 = from / p.lod_factor;
+    const int64_t k_end = first_index_at_or_after(pr.t_out, coarse_step, inv_coarse_step);
+    ++totals.coarse;
+    if (k_end <= k0) return;
+    const uint64_t window = coarse_b.empty ? scan_window(coarse_b, rc, k0, k_end) : 0;
+    if (coarse_b.empty) ++ray.leaps;
+    march_ray<I, K, Shade, Term, G>(coarse_b, *m.coarse, rc, k0, k_end, window, ray);
+  };
   // A row in two passes: first every ray's setup and first empty-space scan (independent of
   // each other, so their latencies overlap), then the marches.
   struct PendingRay {
@@ -906,6 +927,8 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
     float stop_t;      // where this marcher leaves the ray: the stop, or the switch with margin
     float real_stop;   // the stop alone
     int64_t full_end;  // k_end before clip_lanes
+    double t_out;      // where the ray leaves the brick
+    float switch_t;    // level of detail: the scalar marcher's switch
     float shared_t;    // read before the ray
     bool scalar;       // level of detail: marched by lod_ray from its start
     float l[3];
@@ -959,6 +982,7 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
         pr.before = lr.first[j] - lr.k0[j];
         pr.after = lr.k_end[j] - lr.stop[j];
         pr.full_end = lr.k_end[j];
+        pr.t_out = lr.t_out[j];
         pr.stop_t = Term == Termination::Off        ? -1.0f
                     : Term == Termination::Combined ? m.opaque_t / shared_t
                                                     : m.opaque_t;
@@ -967,7 +991,8 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
         pr.scalar = false;
         if (lod_ray) {
           // The scalar marcher's switch (lod_march), met at or before the ray's start there.
-          const float leave = lod_t / shared_t * kSwitchMargin;
+          pr.switch_t = lod_t / shared_t;
+          const float leave = pr.switch_t * kSwitchMargin;
           pr.scalar = leave >= 1.0f || (m.dark && m.dark->test(x, y));
           pr.stop_t = std::max(pr.stop_t, leave);
         }
@@ -1005,8 +1030,19 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
           march_ray<I, K, Shade, Term, G>(b, m, pr.r, ray.k_stop, limit, window, ray);
         }
         if (!ray.terminated && coarse_point < pr.full_end) {
-          // It reaches a coarse point inside the brick: the scalar marcher marches it.
-          lod_ray(m, pr.x, y, pr.shared_t, pixel, totals);
+          // It reaches a coarse point inside the brick. Clearly below the switch there, the
+          // scalar marcher switched in the same coarse interval (not before this marcher's
+          // first check within the margin, not after the point) and goes coarse from it too:
+          // this marcher marches the coarse remainder. Otherwise the scalar marcher marches it.
+          if (!(ray.T <= pr.switch_t / kSwitchMargin)) {
+            lod_ray(m, pr.x, y, pr.shared_t, pixel, totals);
+            continue;
+          }
+          // The fine points before the occupied box and between it and the coarse point.
+          ray.empty += uint64_t(pr.before + std::max<int64_t>(0, coarse_point - pr.k_end));
+          march_coarse(pr, coarse_point, ray);
+          totals.add_ray(ray);
+          pixel = {ray.cr, ray.cg, ray.cb, ray.T};
           continue;
         }
       }
