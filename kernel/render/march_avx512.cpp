@@ -931,6 +931,8 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
     float switch_t;    // level of detail: the scalar marcher's switch
     float shared_t;    // read before the ray
     bool scalar;       // level of detail: marched by lod_ray from its start
+    bool start_coarse; // level of detail: coarse from its first coarse point (switch >= 1)
+    int64_t full_k0;   // k0 before clip_lanes
     float l[3];
     int x;
   };
@@ -982,23 +984,26 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
         pr.before = lr.first[j] - lr.k0[j];
         pr.after = lr.k_end[j] - lr.stop[j];
         pr.full_end = lr.k_end[j];
+        pr.full_k0 = lr.k0[j];
         pr.t_out = lr.t_out[j];
         pr.stop_t = Term == Termination::Off        ? -1.0f
                     : Term == Termination::Combined ? m.opaque_t / shared_t
                                                     : m.opaque_t;
         pr.real_stop = pr.stop_t;
         pr.shared_t = shared_t;
-        pr.scalar = false;
+        pr.scalar = pr.start_coarse = false;
         if (lod_ray) {
-          // The scalar marcher's switch (lod_march), met at or before the ray's start there.
+          // The scalar marcher's switch (lod_march): at the ray's start where a node in front
+          // found the pixel dark or it is at or above 1; undecided within the margin below 1.
           pr.switch_t = lod_t / shared_t;
           const float leave = pr.switch_t * kSwitchMargin;
-          pr.scalar = leave >= 1.0f || (m.dark && m.dark->test(x, y));
+          pr.start_coarse = pr.switch_t >= 1.0f || (m.dark && m.dark->test(x, y));
+          pr.scalar = !pr.start_coarse && leave >= 1.0f;
           pr.stop_t = std::max(pr.stop_t, leave);
         }
         pr.x = x;
         pr.first_window = 0;
-        if (b.empty && pr.k_end > pr.k0 && !pr.scalar) {
+        if (b.empty && pr.k_end > pr.k0 && !pr.scalar && !pr.start_coarse) {
           pr.first_window = scan_window(b, r, pr.k0, pr.k_end);
           ++totals.leaps;  // that first window
         }
@@ -1016,6 +1021,28 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
       ray.l[0] = pr.l[0];
       ray.l[1] = pr.l[1];
       ray.l[2] = pr.l[2];
+      if (pr.start_coarse) {
+        // Fine to the first coarse point, then coarse (lod_march with the switch at the start).
+        // The fine points outside the occupied box are empty: those before it always, those
+        // after it unless the ray stopped.
+        ray.stop_t = pr.real_stop;
+        const int64_t coarse_point = round_up(pr.full_k0, p.lod_factor);
+        const int64_t fine_end = std::min(coarse_point, pr.full_end);
+        const int64_t marched_end = std::min(pr.k_end, fine_end);
+        ray.empty += uint64_t(std::max<int64_t>(0, std::min(pr.k0, fine_end) - pr.full_k0));
+        if (pr.k0 < marched_end) {
+          const uint64_t window = b.empty ? scan_window(b, pr.r, pr.k0, marched_end) : 0;
+          if (b.empty) ++ray.leaps;
+          march_ray<I, K, Shade, Term, G>(b, m, pr.r, pr.k0, marched_end, window, ray);
+        }
+        if (!ray.terminated) {
+          ray.empty += uint64_t(std::max<int64_t>(0, fine_end - std::max(pr.k0, marched_end)));
+          if (coarse_point < pr.full_end) march_coarse(pr, coarse_point, ray);
+        }
+        totals.add_ray(ray);
+        pixel = {ray.cr, ray.cg, ray.cb, ray.T};
+        continue;
+      }
       if (pr.k_end > pr.k0)
         march_ray<I, K, Shade, Term, G>(b, m, pr.r, pr.k0, pr.k_end, pr.first_window, ray);
       if (ray.terminated && ray.T > pr.real_stop) {
