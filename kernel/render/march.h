@@ -21,6 +21,9 @@ inline int64_t first_index_at_or_after(double t, double step, double inv_step) {
   return k;
 }
 
+// The first multiple of `factor` at or after k >= 0 (the level of detail's next coarse point).
+inline int64_t round_up(int64_t k, int64_t factor) { return (k + factor - 1) / factor * factor; }
+
 // The ray interval inside the box [lo, hi) in voxel coordinates: t in [t_in, t_out). Each face
 // plane's t is computed by the same expression for every brick sharing it, so neighbouring
 // bricks' intervals meet exactly and every lattice point belongs to one brick.
@@ -138,7 +141,7 @@ using MarchFn = void (*)(const Marcher&, const TileImage*, TileImage&, WorkCount
 // One pixel's ray (x, y: frame pixel) through m's brick with the level of detail, marched as the
 // scalar marcher marches it (raycaster.cpp) on the shared transmittance `shared_t` read before
 // it: its pixel written to `out` (untouched when the ray owns no lattice point of the brick)
-// and its work added to `totals`. The vector marcher hands it the rays that go dark.
+// and its work added to `totals`. The vector marcher hands it the rays it leaves undecided.
 using LodRayFn = void (*)(const Marcher& m, int x, int y, float shared_t, RgbT& out,
                           MarchTotals& totals);
 LodRayFn pick_lod_ray(const Marcher& m);

@@ -128,6 +128,13 @@ inline int probe_stride(double reach) {
   return 3.0 * reach + margin <= 1.0 ? 4 : 1;
 }
 
+// Frame r at lattice step `step` (mm), its probe stride with it.
+inline void set_step(RayFrame& r, double step) {
+  r.step = step;
+  r.probe_stride = probe_stride(
+      std::max({std::abs(step * r.d[0]), std::abs(step * r.d[1]), std::abs(step * r.d[2])}));
+}
+
 // The lattice data of one chunk, by lane (lane j = lattice point k + j).
 struct alignas(64) ChunkLanes {
   float value[kLanes];
@@ -764,11 +771,6 @@ VectorBrick vector_brick(const Marcher& m) {
   return b;
 }
 
-// The first multiple of `factor` at or after k >= 0 (the scalar marcher's round_up).
-[[gnu::always_inline]] inline int64_t round_up(int64_t k, int64_t factor) {
-  return (k + factor - 1) / factor * factor;
-}
-
 // Eight pixels' rays against the brick at once: the slab test and the lattice range, with the
 // scalar code's exact arithmetic (same divisions, same ceil and corrections).
 struct alignas(64) LaneRays {
@@ -887,35 +889,38 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
   MarchTotals totals;
   // Level of detail. The scalar marcher (lod_march in raycaster.cpp) marches a ray at the fine
   // step until its transmittance is at or below its switch, then on to the next coarse lattice
-  // point, and from there at the coarse step. This marcher leaves a ray where it gets within a
-  // margin over its rounding of the switch (at the stop's check; without termination at a check
-  // of its own), which is there or before the scalar marcher's
-  // switch, and marches on at the fine step to the coarse lattice point after it: a ray that
-  // stops by then, or leaves the brick before the next coarse point, would not have gone coarse
-  // in the scalar marcher either, and keeps this marcher's march. Every other ray (dark at its
-  // start, flagged dark by a node in front, or one that reached the coarse point) the scalar
-  // marcher marches whole (lod_ray), so which rays go coarse, and where, is its own.
+  // point, and from there at the coarse step; this marcher makes the same decisions. It leaves
+  // a ray where it gets within a margin over its rounding of the switch (at the stop's check;
+  // without termination at a check of its own), which is there or before the scalar marcher's
+  // switch, and marches on at the fine step to the coarse lattice point after it. A ray that
+  // stops by then, or leaves the brick before that point, would not have gone coarse in the
+  // scalar marcher either. One that reaches it clearly below the switch had its scalar switch in
+  // the same coarse interval, and goes on coarse here (march_coarse); so do rays dark at their
+  // start, from their first coarse point. Only rays within the margin at their start or at the
+  // coarse point, undecided, the scalar marcher marches whole (lod_ray).
   const detail::LodRayFn lod_ray = m.coarse ? detail::pick_lod_ray(m) : nullptr;
   const float lod_t = lod_ray ? p.lod_transmittance() : -1.0f;
   constexpr float kSwitchMargin = 1.0f + 1e-4f;  // relative, against ~1e-6 of rounding
-  // The coarse remainder of a ray from fine lattice point `from` (a multiple of the factor),
-  // as the scalar marcher's second pass marches it: on the coarse lattice, from from / factor to
-  // where the ray leaves the brick, with the coarse tables, every point (no occupied box).
   const VectorBrick coarse_b = lod_ray ? vector_brick(*m.coarse) : b;
   const double coarse_step = p.lod_step_mm(), inv_coarse_step = 1.0 / coarse_step;
-  auto march_coarse = [&](const auto& pr, int64_t from, RayState& ray) {
-    RayFrame rc = pr.r;
-    rc.step = coarse_step;
-    rc.probe_stride = probe_stride(std::max({std::abs(coarse_step * rc.d[0]),
-                                             std::abs(coarse_step * rc.d[1]),
-                                             std::abs(coarse_step * rc.d[2])}));
+  // Marches a ray on from lattice point k to k_end of frame r, brick bb (of marcher mm), its
+  // empty-space window scanned first as the rows' first pass scans it.
+  auto march_on = [&](const VectorBrick& bb, const Marcher& mm, const RayFrame& r, int64_t k,
+                      int64_t k_end, RayState& ray) {
+    const uint64_t window = bb.empty ? scan_window(bb, r, k, k_end) : 0;
+    if (bb.empty) ++ray.leaps;
+    march_ray<I, K, Shade, Term, G>(bb, mm, r, k, k_end, window, ray);
+  };
+  // The coarse remainder of a ray (frame r, leaving the brick at t_out) from fine lattice point
+  // `from` (a multiple of the factor), as the scalar marcher's second pass marches it: on the
+  // coarse lattice from from / factor to where the ray leaves the brick, with the coarse
+  // tables, every point (no occupied box).
+  auto march_coarse = [&](RayFrame r, double t_out, int64_t from, RayState& ray) {
+    set_step(r, coarse_step);
     const int64_t k0 = from / p.lod_factor;
-    const int64_t k_end = first_index_at_or_after(pr.t_out, coarse_step, inv_coarse_step);
+    const int64_t k_end = first_index_at_or_after(t_out, coarse_step, inv_coarse_step);
     ++totals.coarse;
-    if (k_end <= k0) return;
-    const uint64_t window = coarse_b.empty ? scan_window(coarse_b, rc, k0, k_end) : 0;
-    if (coarse_b.empty) ++ray.leaps;
-    march_ray<I, K, Shade, Term, G>(coarse_b, *m.coarse, rc, k0, k_end, window, ray);
+    if (k0 < k_end) march_on(coarse_b, *m.coarse, r, k0, k_end, ray);
   };
   // A row in two passes: first every ray's setup and first empty-space scan (independent of
   // each other, so their latencies overlap), then the marches.
@@ -976,9 +981,7 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
           r.base[a] = lr.o[a][j] - m.origin_shift[a];
           pr.l[a] = float(-lr.dir[a][j]);
         }
-        r.step = step;
-        r.probe_stride = probe_stride(std::max(
-            {std::abs(step * r.d[0]), std::abs(step * r.d[1]), std::abs(step * r.d[2])}));
+        set_step(r, step);
         pr.k0 = lr.first[j];
         pr.k_end = lr.stop[j];
         pr.before = lr.first[j] - lr.k0[j];
@@ -1030,14 +1033,10 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
         const int64_t fine_end = std::min(coarse_point, pr.full_end);
         const int64_t marched_end = std::min(pr.k_end, fine_end);
         ray.empty += uint64_t(std::max<int64_t>(0, std::min(pr.k0, fine_end) - pr.full_k0));
-        if (pr.k0 < marched_end) {
-          const uint64_t window = b.empty ? scan_window(b, pr.r, pr.k0, marched_end) : 0;
-          if (b.empty) ++ray.leaps;
-          march_ray<I, K, Shade, Term, G>(b, m, pr.r, pr.k0, marched_end, window, ray);
-        }
+        if (pr.k0 < marched_end) march_on(b, m, pr.r, pr.k0, marched_end, ray);
         if (!ray.terminated) {
           ray.empty += uint64_t(std::max<int64_t>(0, fine_end - std::max(pr.k0, marched_end)));
-          if (coarse_point < pr.full_end) march_coarse(pr, coarse_point, ray);
+          if (coarse_point < pr.full_end) march_coarse(pr.r, pr.t_out, coarse_point, ray);
         }
         totals.add_ray(ray);
         pixel = {ray.cr, ray.cg, ray.cb, ray.T};
@@ -1051,11 +1050,7 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
         const int64_t limit = std::min(pr.k_end, coarse_point);
         ray.terminated = false;
         ray.stop_t = pr.real_stop;
-        if (ray.k_stop < limit) {
-          const uint64_t window = b.empty ? scan_window(b, pr.r, ray.k_stop, limit) : 0;
-          if (b.empty) ++ray.leaps;
-          march_ray<I, K, Shade, Term, G>(b, m, pr.r, ray.k_stop, limit, window, ray);
-        }
+        if (ray.k_stop < limit) march_on(b, m, pr.r, ray.k_stop, limit, ray);
         if (!ray.terminated && coarse_point < pr.full_end) {
           // It reaches a coarse point inside the brick. Clearly below the switch there, the
           // scalar marcher switched in the same coarse interval (not before this marcher's
@@ -1067,7 +1062,7 @@ void march_brick_vector(const Marcher& m, const TileImage* shared, TileImage& ou
           }
           // The fine points before the occupied box and between it and the coarse point.
           ray.empty += uint64_t(pr.before + std::max<int64_t>(0, coarse_point - pr.k_end));
-          march_coarse(pr, coarse_point, ray);
+          march_coarse(pr.r, pr.t_out, coarse_point, ray);
           totals.add_ray(ray);
           pixel = {ray.cr, ray.cg, ray.cb, ray.T};
           continue;

@@ -141,6 +141,7 @@ using detail::MarchFn;
 using detail::MarchTotals;
 using detail::Marcher;
 using detail::first_index_at_or_after;
+using detail::round_up;
 using detail::slab_interval;
 using detail::specular_power;
 
@@ -441,9 +442,6 @@ struct RayMarch {
   int64_t coarse_from = -1;
 };
 
-// The first multiple of `factor` at or after k >= 0.
-inline int64_t round_up(int64_t k, int64_t factor) { return (k + factor - 1) / factor * factor; }
-
 // Leaps from lattice point k, whose cell is at empty distance `free` >= 1, past every segment
 // starting within free - 1 voxels (all exactly transparent), moving the position along; returns
 // the next lattice point. Float and truncation keep this short: it is on the ray's critical path.
@@ -682,8 +680,8 @@ void march_brick(const Marcher& m, const TileImage* shared, TileImage& out, Work
                K == Classification::PostClassification);
 }
 
-// One pixel's ray with the level of detail, as march_brick marches it, for the vector marcher's
-// rays that go dark (detail::LodRayFn).
+// One pixel's ray with the level of detail, as march_brick marches it, for the rays the vector
+// marcher leaves undecided (detail::LodRayFn).
 template <Interpolation I, Classification K, bool Shade, GradientEncoding G, Termination Term>
 void lod_ray(const Marcher& m, int x, int y, float shared_t, RgbT& out, MarchTotals& totals) {
   const double step = m.ctx.params.step_mm, inv_step = 1.0 / step;

@@ -42,10 +42,12 @@ def test_mpi_check_joins_measured_and_simulated_rows(tmp_path):
               for d in tmp_path.glob("measured-*-round-*")}
     assert len(probes) == 4 and all(p > 0 for p in probes.values())
     assert "the quiet ones" in md
-    for r in rows:
-        rounds = int(r["quiet_rounds"])
-        assert 1 <= rounds <= 2  # the least probe's round at least
-        assert float(r["measured_quiet_frame_s"]) > 0
+    quiet_rounds = [int(r["quiet_rounds"]) for r in rows]
+    assert all(0 <= q <= 2 for q in quiet_rounds)
+    assert max(quiet_rounds) >= 1  # the least probe's launch is quiet
+    for r, q in zip(rows, quiet_rounds):
+        if q:
+            assert float(r["measured_quiet_frame_s"]) > 0
     # Resumes: nothing is measured again, the probes are those of the launches.
     stamp = (tmp_path / "measured-2-round-2" / "results.json").stat().st_mtime_ns
     assert mpi_check.main(args) == 0

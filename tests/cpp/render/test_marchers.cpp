@@ -343,30 +343,29 @@ TEST_CASE("the marchers agree on a supernova, nearest and post-classified",
                                      Classification::PostClassification);
 }
 
-TEST_CASE("the marchers agree on int16 gradients", "[render][marchers][head-ct][gradient]") {
+namespace {
+
+// A compact encoding on both scenes, trilinear and nearest, and post-classified.
+void check_marchers_agree_on_gradients(GradientEncoding g) {
   for (const Interpolation i : {Interpolation::Trilinear, Interpolation::Nearest}) {
-    check_marchers_agree_on<HeadCt>("head CT", i, Classification::Preintegrated,
-                                    GradientEncoding::Int16);
-    check_marchers_agree_on<Supernova>("supernova", i, Classification::Preintegrated,
-                                       GradientEncoding::Int16);
+    check_marchers_agree_on<HeadCt>("head CT", i, Classification::Preintegrated, g);
+    check_marchers_agree_on<Supernova>("supernova", i, Classification::Preintegrated, g);
   }
   check_marchers_agree_on<Supernova>("supernova", Interpolation::Trilinear,
-                                     Classification::PostClassification, GradientEncoding::Int16);
+                                     Classification::PostClassification, g);
+}
+
+}  // namespace
+
+TEST_CASE("the marchers agree on int16 gradients", "[render][marchers][head-ct][gradient]") {
+  check_marchers_agree_on_gradients(GradientEncoding::Int16);
 }
 
 // Octahedral16: the vector marcher decodes eight corners at once with the scalar decode's
 // arithmetic, so the decoded directions, and with them the images, are the scalar marcher's.
 TEST_CASE("the marchers agree on octahedral16 gradients",
           "[render][marchers][head-ct][gradient]") {
-  for (const Interpolation i : {Interpolation::Trilinear, Interpolation::Nearest}) {
-    check_marchers_agree_on<HeadCt>("head CT", i, Classification::Preintegrated,
-                                    GradientEncoding::Octahedral16);
-    check_marchers_agree_on<Supernova>("supernova", i, Classification::Preintegrated,
-                                       GradientEncoding::Octahedral16);
-  }
-  check_marchers_agree_on<Supernova>("supernova", Interpolation::Trilinear,
-                                     Classification::PostClassification,
-                                     GradientEncoding::Octahedral16);
+  check_marchers_agree_on_gradients(GradientEncoding::Octahedral16);
 }
 
 // Level of detail: the vector marcher marches the rays that stay brighter than their switch and
