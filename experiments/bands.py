@@ -12,6 +12,10 @@ around the default (one at a time), and each variation is one run of the Table 2
 OUT/runs/DATASET/VARIATION, journaled: an interrupted run, started again with the same
 arguments, keeps what had finished. OUT/bands.md and bands.csv hold the table `paper | default
 | band min-max | paper inside?` with each band's width, and OUT/bands-DATASET.png the plot.
+
+The same runs test the paper's claims at 64 processors over the band (claim_bands): what
+compression and occlusion each gain there, at the default and in every variation, and whether
+the claim holds in each. OUT/claims.md and claims.csv hold that table.
 """
 from __future__ import annotations
 
@@ -51,6 +55,14 @@ CELLS = [
     ("none", "on", "without compression, with occlusion"),
     ("lzo", "on", "with compression and occlusion"),
 ]
+# The cell Table 2 does not give, which the claims compare the others with.
+NEITHER = ("none", "off")
+
+# The claims' criteria, shared with reproduce.py's checks over the node counts: "a 15 % frame
+# rate improvement with the addition of compression" read as 15 % +- 7.5 points, and a gain
+# "not seen with a bigger dataset" as one below 5 %.
+COMPRESSION_ABOUT_15 = (0.075, 0.225)
+COMPRESSION_NOT_SEEN = 0.05
 
 
 @dataclass
@@ -202,20 +214,25 @@ class BandRow:
         return (self.default - self.paper) / self.paper
 
 
-def dataset_bands(name: str, out: Path, jobs: int, quick: bool) -> tuple[list[BandRow], dict]:
-    """Runs every group of one dataset; returns its band rows and the speedups per variation
-    ({(compression, occlusion): [(variation, speedup)]}, the default first) for the plot."""
+def dataset_bands(name: str, out: Path, jobs: int,
+                  quick: bool) -> tuple[list[BandRow], dict, list[tuple[str, dict]]]:
+    """Runs every group of one dataset; returns its band rows, the speedups per variation
+    ({(compression, occlusion): [(variation, speedup)]}, the default first) for the plot, and
+    every variation's four cells ([(variation, {(compression, occlusion): speedup})], the
+    default first) for the claims."""
     xml = REPO / "experiments" / DATASETS[name]
     root = ElementTree.parse(xml).getroot()
     first = groups(root, math.nan)[0]
     first_rows = run_group(xml, first, out, jobs, quick)
     # The voxel (the smallest spacing) in mm, from the default's step: step_mm / step in voxels.
     voxel_mm = float(first_rows[0]["step_mm"]) / step_in_voxels(root, xml)
-    per_cell: dict[tuple[str, str], list[tuple[str, float]]] = {}
     default_value = first.values[len(first.values) // 2]
-    for compression, occlusion, _ in CELLS:
-        per_cell[(compression, occlusion)] = [("default", cell_speedup(
-            first_rows, first.key, default_value, compression, occlusion))]
+    all_cells = [(c, o) for c, o, _ in CELLS] + [NEITHER]
+
+    def cells_of(rows: list[dict], key: str, value: str) -> dict[tuple[str, str], float]:
+        return {cell: cell_speedup(rows, key, value, *cell) for cell in all_cells}
+
+    variations = [("default", cells_of(first_rows, first.key, default_value))]
     all_groups = groups(root, voxel_mm)
     # Run first the groups that leave the bricks as they are, right after the default's group:
     # each run keeps its scene for the next (keep_scene), so they build no bricks.
@@ -224,15 +241,13 @@ def dataset_bands(name: str, out: Path, jobs: int, quick: bool) -> tuple[list[Ba
         if g.slug not in rows_of:
             rows_of[g.slug] = run_group(xml, g, out, jobs, quick)
     for g in all_groups:
-        rows = rows_of[g.slug]
         for value, label in zip(g.values, g.labels):
             if g.key == first.key and value == default_value:
                 continue
-            for compression, occlusion, _ in CELLS:
-                per_cell[(compression, occlusion)].append(
-                    (f"{g.parameter}: {label}",
-                     cell_speedup(rows, g.key, value, compression, occlusion)))
-    return band_rows(name, per_cell, paper_values(xml)), per_cell
+            variations.append((f"{g.parameter}: {label}", cells_of(rows_of[g.slug], g.key, value)))
+    per_cell = {(c, o): [(label, cells[(c, o)]) for label, cells in variations]
+                for c, o, _ in CELLS}
+    return band_rows(name, per_cell, paper_values(xml)), per_cell, variations
 
 
 def band_rows(name: str, per_cell: dict, paper: dict[tuple[str, str], float]) -> list[BandRow]:
@@ -245,6 +260,113 @@ def band_rows(name: str, per_cell: dict, paper: dict[tuple[str, str], float]) ->
         bands.append(BandRow(name, wording, paper[(compression, occlusion)], values[0][1],
                              low[1], high[1], low[0], high[0]))
     return bands
+
+
+@dataclass
+class ClaimBand:
+    """One of the paper's claims at 64 processors, tested in every variation of the band."""
+    dataset: str
+    claim: str
+    criterion: str
+    paper: str  # what the paper says or gives of the quantity
+    values: list[tuple[str, float, bool]]  # (variation, gain, claim holds), the default first
+
+    @property
+    def default(self) -> float:
+        return self.values[0][1]
+
+    @property
+    def holds_default(self) -> bool:
+        return self.values[0][2]
+
+    @property
+    def holding(self) -> list[str]:
+        """The variations in which the claim holds."""
+        return [label for label, _, holds in self.values if holds]
+
+    @property
+    def low(self) -> tuple[str, float]:
+        label, value, _ = min(self.values, key=lambda v: v[1])
+        return label, value
+
+    @property
+    def high(self) -> tuple[str, float]:
+        label, value, _ = max(self.values, key=lambda v: v[1])
+        return label, value
+
+
+def percent(x: float) -> str:
+    return f"{x * 100:+.1f} %"
+
+
+def gain(cells: dict[tuple[str, str], float], better: tuple[str, str],
+         base: tuple[str, str]) -> float:
+    """How much faster the frame of cell `better` is than that of `base`: the ratio of their
+    speedups (one reference, so the ratio of frame rates) less 1."""
+    return cells[better] / cells[base] - 1
+
+
+def claim_bands(name: str, variations: list[tuple[str, dict]],
+                paper: dict[tuple[str, str], float]) -> list[ClaimBand]:
+    """The claims of the paper's Section 4 that one node count tests, at its 64 processors:
+    what compression gains without occlusion (about 15 % for the beetle and the head, not seen
+    for the supernova), and what occlusion gains without compression and with it (a speedup
+    at every processor count; Table 2 gives the second)."""
+    lzo_off, none_on, lzo_on = ("lzo", "off"), ("none", "on"), ("lzo", "on")
+
+    def band(claim: str, criterion: str, said: str, of, holds) -> ClaimBand:
+        return ClaimBand(name, claim, criterion, said,
+                         [(label, of(cells), holds(of(cells))) for label, cells in variations])
+
+    out = []
+    compression = lambda cells: gain(cells, lzo_off, NEITHER)  # noqa: E731
+    if name == "supernova":
+        out.append(band("compression does not help the supernova", "gain below "
+                        f"{COMPRESSION_NOT_SEEN * 100:g} %", "not seen (Section 4)", compression,
+                        lambda g: g < COMPRESSION_NOT_SEEN))
+    else:
+        low, high = COMPRESSION_ABOUT_15
+        out.append(band(f"compression helps the {name} by about 15 %",
+                        f"gain within [{low * 100:g} %, {high * 100:g} %]",
+                        "about +15 % (Section 4)",
+                        compression, lambda g: low <= g <= high))
+    out.append(band(f"occlusion speeds up the {name} without compression", "gain above 0",
+                    "a speedup at every processor count (Figures 8-10)",
+                    lambda cells: gain(cells, none_on, NEITHER), lambda g: g > 0))
+    with_lzo = paper[lzo_on] / paper[lzo_off] - 1
+    out.append(band(f"occlusion speeds up the {name} with compression", "gain above 0",
+                    f"{percent(with_lzo)} (Table 2: {paper[lzo_on]:g} against "
+                    f"{paper[lzo_off]:g})",
+                    lambda cells: gain(cells, lzo_on, lzo_off), lambda g: g > 0))
+    return out
+
+
+CLAIM_HEADER = ["dataset", "claim at 64 processors", "criterion", "paper", "default",
+                "holds at default?", "band min–max", "holds in", "lower end by", "upper end by"]
+
+
+def claim_table_rows(claims: list[ClaimBand]) -> list[list[str]]:
+    rows = []
+    for c in claims:
+        n, holding = len(c.values), c.holding
+        where = f"{len(holding)} of {n} variations"
+        if 0 < len(holding) <= 3 and len(holding) < n:
+            where += ": " + "; ".join(holding)
+        rows.append([c.dataset, c.claim, c.criterion, c.paper, percent(c.default),
+                     "yes" if c.holds_default else "no",
+                     f"{percent(c.low[1])} to {percent(c.high[1])}", where, c.low[0], c.high[0]])
+    return rows
+
+
+def claims_summary(claims: list[ClaimBand]) -> str:
+    occlusion = [v for c in claims if c.claim.startswith("occlusion") for _, v, _ in c.values]
+    text = (f"Claims at 64 processors: {sum(c.holds_default for c in claims)} of {len(claims)} "
+            f"hold at the default, {sum(bool(c.holding) for c in claims)} of {len(claims)} in at "
+            "least one variation of the band")
+    if occlusion:
+        text += (f"; occlusion's gain over every dataset and variation, with and without "
+                 f"compression: {percent(min(occlusion))} to {percent(max(occlusion))}")
+    return text + "."
 
 
 def plot_dataset(name: str, bands: list[BandRow], per_cell: dict, path: Path) -> Path:
@@ -296,18 +418,28 @@ def summary(bands: list[BandRow]) -> str:
             f"{statistics.median(b.width for b in bands) * 100:.0f} % of the default.")
 
 
-def write_report(out: Path, bands: list[BandRow], plots: list[Path]) -> None:
+def write_report(out: Path, bands: list[BandRow], plots: list[Path],
+                 claims: list[ClaimBand]) -> None:
     md = ["# Prediction bands for Table 2", "", summary(bands), "",
           "Each band is the range of the speedup over the uncertain parameters of "
           "experiments/README.md, \"Paper scenes\", varied one at a time around the default; "
           "*width* is (max − min) / default. Runs: `runs/EXPERIMENT/VARIATION/`.", "",
           markdown_table(HEADER, table_rows(bands))]
     md += [f"![{p.stem}]({p.name})\n" for p in plots]
+    md += ["## Claims at 64 processors over the band", "", claims_summary(claims), "",
+           "The same runs: each claim's gain (the ratio of two cells' frame rates, less 1) at "
+           "the default and in every variation, and the variations in which the claim holds. "
+           "The claims over several processor counts are checked at the default only (the "
+           "report's \"Qualitative claims\").", "",
+           markdown_table(CLAIM_HEADER, claim_table_rows(claims))]
     csv_rows = [[b.dataset, b.cell, b.paper, b.default, b.low, b.high, b.width, b.inside,
                  b.low_by, b.high_by] for b in bands]
     write_atomic(out / "bands.csv", csv_text(
         ["dataset", "row", "paper", "default", "band_min", "band_max", "width", "inside",
          "lower_end_by", "upper_end_by"], csv_rows))
+    claim_rows = [[c.dataset, c.claim, c.criterion, c.paper, label, value, holds]
+                  for c in claims for label, value, holds in c.values]
+    write_atomic(out / "claims.csv", csv_text(CLAIM_CSV_HEADER, claim_rows))
     write_atomic(out / "bands.md", "\n".join(md))
 
 
@@ -319,6 +451,21 @@ def load_rows(out: Path) -> list[BandRow]:
                         r["upper_end_by"]) for r in csv.DictReader(f)]
 
 
+CLAIM_CSV_HEADER = ["dataset", "claim", "criterion", "paper", "variation", "gain", "holds"]
+
+
+def load_claims(out: Path) -> list[ClaimBand]:
+    """The claim bands that write_report put in OUT/claims.csv (one row per variation, the
+    default first)."""
+    claims: dict[tuple[str, str], ClaimBand] = {}
+    with open(out / "claims.csv", newline="", encoding="utf-8") as f:
+        for r in csv.DictReader(f):
+            c = claims.setdefault((r["dataset"], r["claim"]), ClaimBand(
+                r["dataset"], r["claim"], r["criterion"], r["paper"], []))
+            c.values.append((r["variation"], float(r["gain"]), r["holds"] == "True"))
+    return list(claims.values())
+
+
 def main(argv: Optional[list[str]] = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=REPO / "report" / "bands")
@@ -327,13 +474,16 @@ def main(argv: Optional[list[str]] = None) -> int:
                     help="reduced sizes, as reproduce.py --quick (for tests; numbers mean nothing)")
     ap.add_argument("--datasets", nargs="+", choices=list(DATASETS), default=list(DATASETS))
     args = ap.parse_args(argv)
-    all_bands, plots = [], []
+    all_bands, plots, claims = [], [], []
     for name in args.datasets:
-        bands, per_cell = dataset_bands(name, args.out, args.jobs, args.quick)
+        bands, per_cell, variations = dataset_bands(name, args.out, args.jobs, args.quick)
         all_bands += bands
+        claims += claim_bands(name, variations, paper_values(REPO / "experiments" /
+                                                             DATASETS[name]))
         plots.append(plot_dataset(name, bands, per_cell, args.out / f"bands-{name}.png"))
-    write_report(args.out, all_bands, plots)
+    write_report(args.out, all_bands, plots, claims)
     print(summary(all_bands))
+    print(claims_summary(claims))
     return 0
 
 

@@ -228,10 +228,11 @@ def compression_claims(runs: dict[str, dict]) -> list[Claim]:
     for ds in ("beetle", "head"):
         if ds in gains:
             g, top, _, _ = gains[ds]
-            holds = 0.075 <= g <= 0.225
+            low, high = bands.COMPRESSION_ABOUT_15
+            holds = low <= g <= high
             out.append(Claim("Section 4 / Figures 6-7",
                              f"compression helps the {ds} by about 15 % at {top} processors",
-                             "speedup(lzo)/speedup(none) - 1 within [7.5 %, 22.5 %]",
+                             f"speedup(lzo)/speedup(none) - 1 within [{low * 100:g} %, {high * 100:g} %]",
                              f"{g * 100:+.1f} %", holds,
                              [] if holds or (ds, top) not in rows
                              else [compression_why(*rows[(ds, top)])]))
@@ -239,7 +240,8 @@ def compression_claims(runs: dict[str, dict]) -> list[Claim]:
         g, top, _, _ = gains["supernova"]
         out.append(Claim("Section 4 / Figure 5",
                          f"compression does not help the supernova at {top} processors",
-                         "speedup(lzo)/speedup(none) - 1 below 5 %", f"{g * 100:+.1f} %", g < 0.05))
+                         f"speedup(lzo)/speedup(none) - 1 below {bands.COMPRESSION_NOT_SEEN * 100:g} %",
+                         f"{g * 100:+.1f} %", g < bands.COMPRESSION_NOT_SEEN))
     for ds in ("beetle", "head"):
         if ds in gains and gains[ds][2] is not None:
             g, top, gm, mid = gains[ds]
@@ -749,6 +751,9 @@ def report_summary(args, comps, cl, host, accuracy_md, mpi_md, seconds: float) -
     md += summary_lines(comps, cl)
     if (args.out / "bands" / "bands.csv").exists() and not args.no_bands:
         md.append(f"- **Prediction bands**: {bands.summary(bands.load_rows(args.out / 'bands'))}")
+        if (args.out / "bands" / "claims.csv").exists():
+            md.append(f"- **Claims over the band**: "
+                      f"{bands.claims_summary(bands.load_claims(args.out / 'bands'))}")
     if host:
         md.append(f"- **This machine**: measured against simulated in [host_check.md]"
                   f"({host.name}).")

@@ -1,5 +1,6 @@
-"""experiments/bands.py: the generated group experiments are valid and sweep what they say, and
-the band of each Table 2 cell is the range over its variations, with the default first."""
+"""experiments/bands.py: the generated group experiments are valid and sweep what they say, the
+band of each Table 2 cell is the range over its variations, with the default first, and each
+claim at 64 processors is tested in every variation."""
 
 from __future__ import annotations
 
@@ -51,6 +52,42 @@ def test_a_band_is_the_range_over_every_variation() -> None:
     assert third.inside and third.width == 0  # a band of one point holds only its point
 
 
+def cells(neither: float, lzo_off: float, none_on: float, lzo_on: float) -> dict:
+    return {("none", "off"): neither, ("lzo", "off"): lzo_off, ("none", "on"): none_on,
+            ("lzo", "on"): lzo_on}
+
+
+def test_a_claim_band_tests_the_claim_in_every_variation() -> None:
+    variations = [("default", cells(10.0, 11.5, 9.9, 11.6)),
+                  ("view: a", cells(10.0, 13.0, 10.5, 12.0)),
+                  ("termination: combined", cells(10.0, 10.2, 10.0, 10.1))]
+    paper = {("lzo", "off"): 9.5, ("none", "on"): 10.5, ("lzo", "on"): 12.3}
+    compression, occlusion, occlusion_lzo = bands.claim_bands("head", variations, paper)
+    # Compression: 11.5 / 10 - 1 = +15 % holds; 13 / 10 - 1 = +30 % and +2 % do not.
+    assert [v for _, v, _ in compression.values] == pytest.approx([0.15, 0.3, 0.02])
+    assert compression.holds_default and compression.holding == ["default"]
+    assert compression.low == ("termination: combined", pytest.approx(0.02))
+    assert compression.high == ("view: a", pytest.approx(0.3))
+    # Occlusion without compression: slower at the default, faster in the view, equal (no gain,
+    # so the claim fails) with combined termination.
+    assert not occlusion.holds_default and occlusion.holding == ["view: a"]
+    # With compression: against the lzo cell, and the paper's own gain from Table 2.
+    assert [v for _, v, _ in occlusion_lzo.values] == pytest.approx(
+        [11.6 / 11.5 - 1, 12 / 13 - 1, 10.1 / 10.2 - 1])
+    assert occlusion_lzo.paper.startswith("+29.5 %")
+    rows = bands.claim_table_rows([compression, occlusion, occlusion_lzo])
+    assert rows[1][7] == "1 of 3 variations: view: a"
+    assert rows[0][5] == "yes" and rows[1][5] == "no"
+
+
+def test_the_supernova_claim_is_that_compression_does_not_help() -> None:
+    paper = {("lzo", "off"): 40.0, ("none", "on"): 41.0, ("lzo", "on"): 45.0}
+    first = bands.claim_bands("supernova", [("default", cells(10.0, 10.4, 10.0, 10.4)),
+                                            ("x: y", cells(10.0, 10.6, 10.0, 10.6))], paper)[0]
+    assert first.claim.startswith("compression does not help")
+    assert first.holding == ["default"]  # +4 % holds, +6 % does not
+
+
 def test_a_missing_cell_is_an_error_naming_it() -> None:
     rows = [{"compression": "lzo", "occlusion": "off", "camera@azimuth": "0", "speedup": 3.0}]
     assert bands.cell_speedup(rows, "camera@azimuth", "0", "lzo", "off") == 3.0
@@ -69,6 +106,15 @@ def test_a_quick_band_run_writes_its_table_plot_and_runs(tmp_path) -> None:
     assert (out / "bands-beetle.png").stat().st_size > 0
     md = (out / "bands.md").read_text()
     assert md.splitlines()[2] == bands.summary(rows)
+    # Three claims for the beetle, each tested in the default and every variation of the band.
+    claims = bands.load_claims(out)
+    assert [c.claim.split()[0] for c in claims] == ["compression", "occlusion", "occlusion"]
+    # The default is one of the first group's values: every value of every group is one.
+    variations = sum(len(g.values) for g in bands.groups(
+        ElementTree.parse(ROOT / "experiments" / "table2-beetle.xml").getroot(), 1.0))
+    for c in claims:
+        assert c.values[0][0] == "default" and len(c.values) == variations
+    assert bands.claims_summary(claims) in md
     # One run per group, each with its generated experiment beside it.
     groups = bands.groups(ElementTree.parse(ROOT / "experiments" / "table2-beetle.xml")
                           .getroot(), 1.0)
