@@ -232,7 +232,8 @@ def compression_claims(runs: dict[str, dict]) -> list[Claim]:
             holds = low <= g <= high
             out.append(Claim("Section 4 / Figures 6-7",
                              f"compression helps the {ds} by about 15 % at {top} processors",
-                             f"speedup(lzo)/speedup(none) - 1 within [{low * 100:g} %, {high * 100:g} %]",
+                             "speedup(lzo)/speedup(none) - 1 within "
+                             f"[{low * 100:g} %, {high * 100:g} %]",
                              f"{g * 100:+.1f} %", holds,
                              [] if holds or (ds, top) not in rows
                              else [compression_why(*rows[(ds, top)])]))
@@ -240,7 +241,8 @@ def compression_claims(runs: dict[str, dict]) -> list[Claim]:
         g, top, _, _ = gains["supernova"]
         out.append(Claim("Section 4 / Figure 5",
                          f"compression does not help the supernova at {top} processors",
-                         f"speedup(lzo)/speedup(none) - 1 below {bands.COMPRESSION_NOT_SEEN * 100:g} %",
+                         "speedup(lzo)/speedup(none) - 1 below "
+                         f"{bands.COMPRESSION_NOT_SEEN * 100:g} %",
                          f"{g * 100:+.1f} %", g < bands.COMPRESSION_NOT_SEEN))
     for ds in ("beetle", "head"):
         if ds in gains and gains[ds][2] is not None:
