@@ -3,7 +3,7 @@
 processors, and how far it moves over the parameters the paper leaves uncertain.
 
     .venv/bin/python -m experiments.bands [--out report/bands] [--jobs 2]
-        [--datasets supernova beetle head]
+        [--datasets supernova beetle head] [--single-node single-node-xeon shading-skip]
 
 The parameters and their ranges are declared in experiments/README.md, "Paper scenes", from the
 paper's text or common practice, not from Table 2. Each uncertain parameter is varied alone
@@ -15,7 +15,9 @@ arguments, keeps what had finished. OUT/bands.md and bands.csv hold the table `p
 
 The same runs test the paper's claims at 64 processors over the band (claim_bands): what
 compression and occlusion each gain there, at the default and in every variation, and whether
-the claim holds in each. OUT/claims.md and claims.csv hold that table.
+the claim holds in each. Section 4's single-node figures get bands of their own, over the
+single-node scene's uncertain parameters (single_node_groups), with its two claims. The tables
+are in OUT/bands.md; OUT/claims.csv and single_node.csv hold them in full.
 """
 from __future__ import annotations
 
@@ -63,6 +65,17 @@ NEITHER = ("none", "off")
 # "not seen with a bigger dataset" as one below 5 %.
 COMPRESSION_ABOUT_15 = (0.075, 0.225)
 COMPRESSION_NOT_SEEN = 0.05
+# Section 4's single node: "a 7.95 speedup factor" on 8 cores read as at least 7.5, and "a
+# speedup factor of approximately 1.5 times" from the shading skip as 1.3 to 1.7.
+EIGHT_CORES_AT_LEAST = 7.5
+SKIP_ABOUT_15 = (1.3, 1.7)
+
+# Section 4's single-node figures time "a simple scene (256x256x256 voxels and a step size of
+# 0.5 voxels)"; the rest of it is assumed (experiments/README.md, "Calibration"). Their
+# experiments, each run once per uncertain parameter with its own sweep kept (the core counts;
+# interpolation x shading skip), and the names of their runs.
+SINGLE_NODE = {"single-node-xeon": "paper-single-node-xeon.xml",
+               "shading-skip": "paper-shading-skip.xml"}
 
 
 @dataclass
@@ -88,21 +101,31 @@ def attribute(root: ElementTree.Element, element: str, name: str, default: str) 
 def groups(root: ElementTree.Element, voxel_mm: float) -> list[Group]:
     """The uncertain parameters of experiments/README.md, "Paper scenes" (its band column). The
     first group holds the default (its middle value): the default prediction."""
-    azimuth = float(attribute(root, "camera", "azimuth", "0"))
-    elevation = float(attribute(root, "camera", "elevation", "0"))
-    az = [f"{azimuth - 30:g}", f"{azimuth:g}", f"{azimuth + 30:g}"]
-    el = [f"{elevation - 20:g}", f"{elevation + 20:g}"]
-    return [
-        Group("view (azimuth)", "camera@azimuth", az, [f"azimuth {a}" for a in az]),
-        Group("view (elevation)", "camera@elevation", el, [f"elevation {e}" for e in el]),
+    return view_groups(root) + [
         convention_group(voxel_mm),
         Group("isosurface opacity", "transfer_function@opacity", ["0.08"], ["8 %"]),
-        Group("termination", "render@termination", ["combined"], ["combined"]),
-        Group("opaque level", "render@opacity_threshold", ["0.95", "1"], ["0.95", "1"]),
+    ] + marching_groups() + [
         Group("network model", "cluster@network", ["LV08"], ["LV08"]),
         Group("network sharing", "cluster@platform", [os.fspath(SHARED_PLATFORM)],
               ["one shared 1 Gb/s backbone"]),
     ] + occupancy_groups(root)
+
+
+def view_groups(root: ElementTree.Element) -> list[Group]:
+    """Azimuth +-30 degrees (the default in the middle: the default prediction's group) and
+    elevation +-20 degrees around the experiment's view."""
+    azimuth = float(attribute(root, "camera", "azimuth", "0"))
+    elevation = float(attribute(root, "camera", "elevation", "0"))
+    az = [f"{azimuth - 30:g}", f"{azimuth:g}", f"{azimuth + 30:g}"]
+    el = [f"{elevation - 20:g}", f"{elevation + 20:g}"]
+    return [Group("view (azimuth)", "camera@azimuth", az, [f"azimuth {a}" for a in az]),
+            Group("view (elevation)", "camera@elevation", el, [f"elevation {e}" for e in el])]
+
+
+def marching_groups() -> list[Group]:
+    """Whether a ray stops on the shared buffer's opacity too, and the opaque level."""
+    return [Group("termination", "render@termination", ["combined"], ["combined"]),
+            Group("opaque level", "render@opacity_threshold", ["0.95", "1"], ["0.95", "1"])]
 
 
 def occupancy_groups(root: ElementTree.Element) -> list[Group]:
@@ -270,6 +293,10 @@ class ClaimBand:
     criterion: str
     paper: str  # what the paper says or gives of the quantity
     values: list[tuple[str, float, bool]]  # (variation, gain, claim holds), the default first
+    ratio: bool = False  # the values are ratios (shown as 1.5x), not gains (+50 %)
+
+    def show(self, value: float) -> str:
+        return f"{value:.2f}x" if self.ratio else percent(value)
 
     @property
     def default(self) -> float:
@@ -321,27 +348,30 @@ def claim_bands(name: str, variations: list[tuple[str, dict]],
     out = []
     compression = lambda cells: gain(cells, lzo_off, NEITHER)  # noqa: E731
     if name == "supernova":
-        out.append(band("compression does not help the supernova", "gain below "
+        out.append(band("compression does not help the supernova at 64 processors",
+                        "gain below "
                         f"{COMPRESSION_NOT_SEEN * 100:g} %", "not seen (Section 4)", compression,
                         lambda g: g < COMPRESSION_NOT_SEEN))
     else:
         low, high = COMPRESSION_ABOUT_15
-        out.append(band(f"compression helps the {name} by about 15 %",
+        out.append(band(f"compression helps the {name} by about 15 % at 64 processors",
                         f"gain within [{low * 100:g} %, {high * 100:g} %]",
                         "about +15 % (Section 4)",
                         compression, lambda g: low <= g <= high))
-    out.append(band(f"occlusion speeds up the {name} without compression", "gain above 0",
+    out.append(band(f"occlusion speeds up the {name} at 64 processors without compression",
+                    "gain above 0",
                     "a speedup at every processor count (Figures 8-10)",
                     lambda cells: gain(cells, none_on, NEITHER), lambda g: g > 0))
     with_lzo = paper[lzo_on] / paper[lzo_off] - 1
-    out.append(band(f"occlusion speeds up the {name} with compression", "gain above 0",
+    out.append(band(f"occlusion speeds up the {name} at 64 processors with compression",
+                    "gain above 0",
                     f"{percent(with_lzo)} (Table 2: {paper[lzo_on]:g} against "
                     f"{paper[lzo_off]:g})",
                     lambda cells: gain(cells, lzo_on, lzo_off), lambda g: g > 0))
     return out
 
 
-CLAIM_HEADER = ["dataset", "claim at 64 processors", "criterion", "paper", "default",
+CLAIM_HEADER = ["dataset", "claim", "criterion", "paper", "default",
                 "holds at default?", "band min–max", "holds in", "lower end by", "upper end by"]
 
 
@@ -352,21 +382,141 @@ def claim_table_rows(claims: list[ClaimBand]) -> list[list[str]]:
         where = f"{len(holding)} of {n} variations"
         if 0 < len(holding) <= 3 and len(holding) < n:
             where += ": " + "; ".join(holding)
-        rows.append([c.dataset, c.claim, c.criterion, c.paper, percent(c.default),
+        rows.append([c.dataset, c.claim, c.criterion, c.paper, c.show(c.default),
                      "yes" if c.holds_default else "no",
-                     f"{percent(c.low[1])} to {percent(c.high[1])}", where, c.low[0], c.high[0]])
+                     f"{c.show(c.low[1])} to {c.show(c.high[1])}", where, c.low[0], c.high[0]])
     return rows
 
 
 def claims_summary(claims: list[ClaimBand]) -> str:
     occlusion = [v for c in claims if c.claim.startswith("occlusion") for _, v, _ in c.values]
-    text = (f"Claims at 64 processors: {sum(c.holds_default for c in claims)} of {len(claims)} "
+    text = (f"Claims: {sum(c.holds_default for c in claims)} of {len(claims)} "
             f"hold at the default, {sum(bool(c.holding) for c in claims)} of {len(claims)} in at "
             "least one variation of the band")
     if occlusion:
         text += (f"; occlusion's gain over every dataset and variation, with and without "
                  f"compression: {percent(min(occlusion))} to {percent(max(occlusion))}")
     return text + "."
+
+
+def single_node_groups(root: ElementTree.Element) -> list[Group]:
+    """The single-node scene's uncertain parameters: the view, the opacity convention (its
+    tents per mm, or per sample as the Table 2 scenes read the paper) and the marching, over
+    the Table 2 bands' ranges. The first group holds the default."""
+    return view_groups(root) + [
+        Group("opacity convention", "transfer_function@unit_length", ["sample"],
+              ["per sample"])] + marching_groups()
+
+
+def run_single_node_group(name: str, group: Group, out: Path, jobs: int,
+                          quick: bool) -> list[dict]:
+    """One single-node experiment with its own sweep times the group's values, journaled into
+    OUT/runs/NAME/GROUP."""
+    xml = REPO / "experiments" / SINGLE_NODE[name]
+    run_dir = out / "runs" / name / group.slug
+    if (run_dir / "results.json").exists():
+        return plotting.load_results(run_dir)["rows"]
+    print(f"  {name}: {group.parameter} = {' '.join(group.labels)}", file=sys.stderr,
+          flush=True)
+    swept = generated.with_sweep_added(xml, [(group.key, group.values)],
+                                       out / "experiments" / f"{name}-{group.slug}.xml")
+    overrides = quick_overrides(ElementTree.parse(xml).getroot()) if quick else None
+    return sortlast.run_experiment(swept, overrides, out=run_dir, jobs=jobs,
+                                   resume=(run_dir / "journal.jsonl").exists(), keep_scene=True)
+
+
+def matching(rows: list[dict], match: dict[str, str], key: str, value: str,
+             quantity: str) -> float:
+    """The quantity of the one row that matches a paper value's conditions and key = value."""
+    for r in rows:
+        if str(r.get(key)) == value and all(str(r.get(k)) == v for k, v in match.items()):
+            return float(r[quantity])
+    raise LookupError(f"no row with {key} {value}, " +
+                      ", ".join(f"{k} {v}" for k, v in match.items()))
+
+
+def single_node_variations(name: str, out: Path, jobs: int,
+                           quick: bool) -> tuple[list[dict], list[tuple[str, list[float]]]]:
+    """Runs every group of one single-node experiment; returns its paper values and, per
+    variation (the default first), the predicted value of each."""
+    xml = REPO / "experiments" / SINGLE_NODE[name]
+    paper = sortlast.load_experiment(os.fspath(xml)).paper
+    all_groups = single_node_groups(ElementTree.parse(xml).getroot())
+    first = all_groups[0]
+    default_value = first.values[len(first.values) // 2]
+
+    def predicted(rows: list[dict], key: str, value: str) -> list[float]:
+        return [matching(rows, p["match"], key, value, p["quantity"]) for p in paper]
+
+    variations = []
+    for g in all_groups:
+        rows = run_single_node_group(name, g, out, jobs, quick)
+        for value, label in zip(g.values, g.labels):
+            if g is first and value == default_value:
+                variations.insert(0, ("default", predicted(rows, g.key, value)))
+            else:
+                variations.append((f"{g.parameter}: {label}", predicted(rows, g.key, value)))
+    return paper, variations
+
+
+def paper_value_label(p: dict) -> str:
+    """A paper value's conditions in words: "1 processor (the calibration)", "nearest, shading
+    skip on"."""
+    match = p["match"]
+    if "processors" in match:
+        n = int(match["processors"])
+        text = f"{n} core{'s' if n > 1 else ''}"
+    else:
+        text = ", ".join(f"{v}" if k == "interpolation" else f"{k.replace('_', ' ')} {v}"
+                         for k, v in match.items())
+    return text + (" (the calibration)" if "calibration" in p["source"] else "")
+
+
+def single_node_rows(name: str, paper: list[dict],
+                     variations: list[tuple[str, list[float]]]) -> list[BandRow]:
+    """One row per paper value (ms): the default and the range over every variation."""
+    rows = []
+    for i, p in enumerate(paper):
+        values = [(label, v[i] * 1e3) for label, v in variations]
+        low, high = min(values, key=lambda lv: lv[1]), max(values, key=lambda lv: lv[1])
+        rows.append(BandRow(name, paper_value_label(p), float(p["value"]) * 1e3, values[0][1],
+                            low[1], high[1], low[0], high[0]))
+    return rows
+
+
+def single_node_claims(name: str, paper: list[dict],
+                       variations: list[tuple[str, list[float]]]) -> list[ClaimBand]:
+    """Section 4's two claims on one node, in every variation: the speedup on 8 cores, and what
+    skipping the gradients of transparent segments gains (trilinear, 4 cores)."""
+    def index(**match: str) -> int:
+        return next(i for i, p in enumerate(paper) if p["match"] == match)
+
+    if name == "single-node-xeon":
+        one, eight = index(processors="1"), index(processors="8")
+        ratios = [(label, v[one] / v[eight]) for label, v in variations]
+        return [ClaimBand("single node", "the node renderer scales to 8 cores",
+                          f"speedup on 8 cores >= {EIGHT_CORES_AT_LEAST:g}", "7.95x (Section 4)",
+                          [(label, r, r >= EIGHT_CORES_AT_LEAST) for label, r in ratios],
+                          ratio=True)]
+    naive = index(interpolation="trilinear", shading_skip="off")
+    skip = index(interpolation="trilinear", shading_skip="on")
+    low, high = SKIP_ABOUT_15
+    ratios = [(label, v[naive] / v[skip]) for label, v in variations]
+    return [ClaimBand("single node", "skipping gradients on transparent segments gives about "
+                      "1.5x", f"render time ratio within [{low:g}, {high:g}]",
+                      "1.51x (Section 4: 498 against 330 ms)",
+                      [(label, r, low <= r <= high) for label, r in ratios], ratio=True)]
+
+
+def single_node_summary(rows: list[BandRow]) -> str:
+    predicted = [b for b in rows if "calibration" not in b.cell]
+    errors = [abs(b.error) for b in predicted]
+    inside = sum(b.inside for b in predicted)
+    return (f"Section 4, single node: default prediction's median |rel. error| "
+            f"{statistics.median(errors) * 100:.1f} % (max {max(errors) * 100:.1f} %) over the "
+            f"{len(predicted)} predicted values; {inside} of {len(predicted)} inside their band; "
+            f"median band width {statistics.median(b.width for b in predicted) * 100:.0f} % of "
+            "the default.")
 
 
 def plot_dataset(name: str, bands: list[BandRow], per_cell: dict, path: Path) -> Path:
@@ -403,9 +553,10 @@ HEADER = ["dataset", "Table 2 row", "paper", "default", "rel. error", "band min�
           "width", "paper inside?", "lower end by", "upper end by"]
 
 
-def table_rows(bands: list[BandRow]) -> list[list[str]]:
-    return [[b.dataset, b.cell, f"{b.paper:g}", f"{b.default:.3g}", f"{b.error * 100:+.1f} %",
-             f"{b.low:.3g}–{b.high:.3g}", f"{b.width * 100:.0f} %",
+def table_rows(bands: list[BandRow], digits: str = ".3g") -> list[list[str]]:
+    return [[b.dataset, b.cell, f"{b.paper:g}", f"{b.default:{digits}}",
+             f"{b.error * 100:+.1f} %", f"{b.low:{digits}}–{b.high:{digits}}",
+             f"{b.width * 100:.0f} %",
              "yes" if b.inside else "no", b.low_by, b.high_by] for b in bands]
 
 
@@ -418,40 +569,58 @@ def summary(bands: list[BandRow]) -> str:
             f"{statistics.median(b.width for b in bands) * 100:.0f} % of the default.")
 
 
+SINGLE_HEADER = ["experiment", "Section 4 value", "paper ms", "default ms", "rel. error",
+                 "band min–max ms", "width", "paper inside?", "lower end by", "upper end by"]
+BAND_CSV_HEADER = ["dataset", "row", "paper", "default", "band_min", "band_max", "width",
+                   "inside", "lower_end_by", "upper_end_by"]
+
+
+def band_csv(rows: list[BandRow]) -> str:
+    return csv_text(BAND_CSV_HEADER, [[b.dataset, b.cell, b.paper, b.default, b.low, b.high,
+                                       b.width, b.inside, b.low_by, b.high_by] for b in rows])
+
+
 def write_report(out: Path, bands: list[BandRow], plots: list[Path],
-                 claims: list[ClaimBand]) -> None:
+                 claims: list[ClaimBand], single: list[BandRow]) -> None:
     md = ["# Prediction bands for Table 2", "", summary(bands), "",
           "Each band is the range of the speedup over the uncertain parameters of "
           "experiments/README.md, \"Paper scenes\", varied one at a time around the default; "
           "*width* is (max − min) / default. Runs: `runs/EXPERIMENT/VARIATION/`.", "",
           markdown_table(HEADER, table_rows(bands))]
     md += [f"![{p.stem}]({p.name})\n" for p in plots]
-    md += ["## Claims at 64 processors over the band", "", claims_summary(claims), "",
-           "The same runs: each claim's gain (the ratio of two cells' frame rates, less 1) at "
-           "the default and in every variation, and the variations in which the claim holds. "
-           "The claims over several processor counts are checked at the default only (the "
-           "report's \"Qualitative claims\").", "",
+    if single:
+        md += ["## The single node (Section 4) over the band", "", single_node_summary(single),
+               "", "The single-node experiments (`paper-single-node-xeon.xml`, "
+               "`paper-shading-skip.xml`) over the view, the opacity convention and the "
+               "marching, one at a time. The 1-core row calibrates the platform at the default "
+               "scene (`sortlast calibrate-target`), so it is exact there and a prediction in "
+               "every variation; the others are predictions everywhere.", "",
+               markdown_table(SINGLE_HEADER, table_rows(single, ".0f"))]
+    md += ["## Claims over the band", "", claims_summary(claims), "",
+           "The same runs: each claim's gain (the ratio of two cells' frame rates, less 1) or "
+           "ratio, at the default and in every variation, and the variations in which the "
+           "claim holds; Table 2's at its 64 processors. The claims over several processor "
+           "counts are checked at the default only (the report's \"Qualitative claims\").", "",
            markdown_table(CLAIM_HEADER, claim_table_rows(claims))]
-    csv_rows = [[b.dataset, b.cell, b.paper, b.default, b.low, b.high, b.width, b.inside,
-                 b.low_by, b.high_by] for b in bands]
-    write_atomic(out / "bands.csv", csv_text(
-        ["dataset", "row", "paper", "default", "band_min", "band_max", "width", "inside",
-         "lower_end_by", "upper_end_by"], csv_rows))
-    claim_rows = [[c.dataset, c.claim, c.criterion, c.paper, label, value, holds]
+    write_atomic(out / "bands.csv", band_csv(bands))
+    if single:
+        write_atomic(out / "single_node.csv", band_csv(single))
+    claim_rows = [[c.dataset, c.claim, c.criterion, c.paper, c.ratio, label, value, holds]
                   for c in claims for label, value, holds in c.values]
     write_atomic(out / "claims.csv", csv_text(CLAIM_CSV_HEADER, claim_rows))
     write_atomic(out / "bands.md", "\n".join(md))
 
 
-def load_rows(out: Path) -> list[BandRow]:
-    """The band rows that write_report put in OUT/bands.csv."""
-    with open(out / "bands.csv", newline="", encoding="utf-8") as f:
+def load_rows(out: Path, name: str = "bands.csv") -> list[BandRow]:
+    """The band rows that write_report put in OUT/bands.csv (or OUT/single_node.csv)."""
+    with open(out / name, newline="", encoding="utf-8") as f:
         return [BandRow(r["dataset"], r["row"], float(r["paper"]), float(r["default"]),
                         float(r["band_min"]), float(r["band_max"]), r["lower_end_by"],
                         r["upper_end_by"]) for r in csv.DictReader(f)]
 
 
-CLAIM_CSV_HEADER = ["dataset", "claim", "criterion", "paper", "variation", "gain", "holds"]
+CLAIM_CSV_HEADER = ["dataset", "claim", "criterion", "paper", "ratio", "variation", "gain",
+                    "holds"]
 
 
 def load_claims(out: Path) -> list[ClaimBand]:
@@ -461,7 +630,8 @@ def load_claims(out: Path) -> list[ClaimBand]:
     with open(out / "claims.csv", newline="", encoding="utf-8") as f:
         for r in csv.DictReader(f):
             c = claims.setdefault((r["dataset"], r["claim"]), ClaimBand(
-                r["dataset"], r["claim"], r["criterion"], r["paper"], []))
+                r["dataset"], r["claim"], r["criterion"], r["paper"], [],
+                r["ratio"] == "True"))
             c.values.append((r["variation"], float(r["gain"]), r["holds"] == "True"))
     return list(claims.values())
 
@@ -473,16 +643,26 @@ def main(argv: Optional[list[str]] = None) -> int:
     ap.add_argument("--quick", action="store_true",
                     help="reduced sizes, as reproduce.py --quick (for tests; numbers mean nothing)")
     ap.add_argument("--datasets", nargs="+", choices=list(DATASETS), default=list(DATASETS))
+    ap.add_argument("--single-node", nargs="*", choices=list(SINGLE_NODE),
+                    default=list(SINGLE_NODE),
+                    help="Section 4's single-node experiments to band (none: no single-node band)")
     args = ap.parse_args(argv)
-    all_bands, plots, claims = [], [], []
+    all_bands, plots, claims, single, single_claims = [], [], [], [], []
+    for name in args.single_node:
+        paper, variations = single_node_variations(name, args.out, args.jobs, args.quick)
+        single += single_node_rows(name, paper, variations)
+        single_claims += single_node_claims(name, paper, variations)
     for name in args.datasets:
         bands, per_cell, variations = dataset_bands(name, args.out, args.jobs, args.quick)
         all_bands += bands
         claims += claim_bands(name, variations, paper_values(REPO / "experiments" /
                                                              DATASETS[name]))
         plots.append(plot_dataset(name, bands, per_cell, args.out / f"bands-{name}.png"))
-    write_report(args.out, all_bands, plots, claims)
+    claims += single_claims
+    write_report(args.out, all_bands, plots, claims, single)
     print(summary(all_bands))
+    if single:
+        print(single_node_summary(single))
     print(claims_summary(claims))
     return 0
 

@@ -28,6 +28,20 @@ def with_sweep(xml: Path, params: list[tuple[str, list[str]]], path: Path) -> Pa
     return _write(tree, path)
 
 
+def with_sweep_added(xml: Path, params: list[tuple[str, list[str]]], path: Path) -> Path:
+    """As with_sweep, but keeps the experiment's own sweep (its params with their labels, in
+    their order) and appends `params` to it."""
+    tree = ElementTree.parse(xml)
+    root = tree.getroot()
+    sweep = root.find("sweep")
+    if sweep is None:
+        sweep = ElementTree.SubElement(root, "sweep")
+    for key, values in params:
+        ElementTree.SubElement(sweep, "param", {"name": key, "values": " ".join(values)})
+    _absolute_files(root, xml)
+    return _write(tree, path)
+
+
 def _absolute_files(root: ElementTree.Element, xml: Path) -> None:
     """Makes the file attributes of `root`'s elements (FILE_ATTRIBUTES) absolute, taken from
     `xml`'s folder as the experiment takes them: the copy lives elsewhere."""

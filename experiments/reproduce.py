@@ -367,17 +367,19 @@ def single_node_claims(runs: dict[str, dict]) -> list[Claim]:
         rows = {r["cores_per_node"]: r["render_s"] for r in x["rows"]}
         if 1 in rows and 8 in rows:
             s8 = rows[1] / rows[8]
+            least = bands.EIGHT_CORES_AT_LEAST
             out.append(Claim("Section 4", "the node renderer scales to 8 cores (7.95x)",
-                             "speedup on 8 cores >= 7.5", f"{s8:.2f}x", s8 >= 7.5))
+                             f"speedup on 8 cores >= {least:g}", f"{s8:.2f}x", s8 >= least))
     s = runs.get("shading-skip")
     if s:
         a = find(s, interpolation="trilinear", shading_skip="off")
         b = find(s, interpolation="trilinear", shading_skip="on")
         if a and b:
             ratio = a["render_s"] / b["render_s"]
+            low, high = bands.SKIP_ABOUT_15
             out.append(Claim("Section 4", "skipping gradients on transparent segments gives about 1.5x",
-                             "render time ratio within [1.3, 1.7]", f"{ratio:.2f}x",
-                             1.3 <= ratio <= 1.7))
+                             f"render time ratio within [{low:g}, {high:g}]", f"{ratio:.2f}x",
+                             low <= ratio <= high))
     return out
 
 
@@ -578,11 +580,13 @@ def fidelity(out: Path, quick: bool, jobs: int) -> list[list[str]]:
     return rows
 
 
-def tool_report(main, target: Path, quick: bool, jobs: int, name: str) -> Path:
-    """Another tool's report (`main` of experiments/NAME.py) into target's folder, unless
-    already there (a resumed reproduction keeps it)."""
+def tool_report(main, target: Path, quick: bool, jobs: int, name: str,
+                extra: Optional[list[str]] = None) -> Path:
+    """Another tool's report (`main` of experiments/NAME.py, with `extra` arguments) into
+    target's folder, unless already there (a resumed reproduction keeps it)."""
     if not target.exists():
         args = ["--out", str(target.parent), "--jobs", str(jobs)] + (["--quick"] if quick else [])
+        args += extra or []
         if main(args) != 0:
             raise RuntimeError(f"experiments/{name}.py {' '.join(args)} failed")
     return target
@@ -619,8 +623,11 @@ def host_check(out: Path, quick: bool, model: Optional[Path]) -> Optional[Path]:
 
 def prediction_bands(out: Path, quick: bool, jobs: int) -> Path:
     """Table 2's bands over the uncertain parameters (experiments/bands.py) into OUT/bands;
-    its journaled runs resume."""
-    return tool_report(bands.main, out / "bands" / "bands.md", quick, jobs, "bands")
+    its journaled runs resume. Of the single node, the shading skip's figures (4 cores) only:
+    the core counts' band took another half minute (experiments/README.md, "Prediction
+    bands")."""
+    return tool_report(bands.main, out / "bands" / "bands.md", quick, jobs, "bands",
+                       ["--single-node", "shading-skip"])
 
 
 def mpi_measurements(out: Path, quick: bool, model: Optional[Path]) -> Optional[Path]:
@@ -753,6 +760,9 @@ def report_summary(args, comps, cl, host, accuracy_md, mpi_md, seconds: float) -
     md += summary_lines(comps, cl)
     if (args.out / "bands" / "bands.csv").exists() and not args.no_bands:
         md.append(f"- **Prediction bands**: {bands.summary(bands.load_rows(args.out / 'bands'))}")
+        if (args.out / "bands" / "single_node.csv").exists():
+            md.append("- **Single-node bands**: " + bands.single_node_summary(
+                bands.load_rows(args.out / "bands", "single_node.csv")))
         if (args.out / "bands" / "claims.csv").exists():
             md.append(f"- **Claims over the band**: "
                       f"{bands.claims_summary(bands.load_claims(args.out / 'bands'))}")

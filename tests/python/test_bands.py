@@ -88,6 +88,46 @@ def test_the_supernova_claim_is_that_compression_does_not_help() -> None:
     assert first.holding == ["default"]  # +4 % holds, +6 % does not
 
 
+SKIP_PAPER = [
+    {"source": "Section 4 (shading skip)", "quantity": "render_s", "value": 0.498,
+     "match": {"interpolation": "trilinear", "shading_skip": "off"}},
+    {"source": "Section 4 (shading skip)", "quantity": "render_s", "value": 0.33,
+     "match": {"interpolation": "trilinear", "shading_skip": "on"}},
+    {"source": "Section 4 (shading skip)", "quantity": "render_s", "value": 0.219,
+     "match": {"interpolation": "nearest", "shading_skip": "on"}},
+]
+
+
+def test_a_single_node_band_is_in_ms_with_the_skip_claim_in_every_variation() -> None:
+    variations = [("default", [0.5, 0.32, 0.3]), ("view: a", [0.6, 0.5, 0.4]),
+                  ("opaque level: 1", [0.45, 0.3, 0.25])]
+    rows = bands.single_node_rows("shading-skip", SKIP_PAPER, variations)
+    assert [r.cell for r in rows] == ["trilinear, shading skip off", "trilinear, shading skip on",
+                                      "nearest, shading skip on"]
+    naive, skip, nearest = rows
+    assert (naive.paper, naive.default, naive.low, naive.high) == pytest.approx(
+        (498, 500, 450, 600))
+    assert naive.low_by == "opaque level: 1" and naive.high_by == "view: a"
+    assert skip.inside and not nearest.inside  # 330 in 300-500; 219 below 250-400
+    claim, = bands.single_node_claims("shading-skip", SKIP_PAPER, variations)
+    assert claim.ratio and claim.show(1.5625) == "1.56x"
+    # 0.5 / 0.32 = 1.5625 and 0.45 / 0.3 = 1.5 hold; 0.6 / 0.5 = 1.2 is below 1.3.
+    assert claim.holding == ["default", "opaque level: 1"]
+
+
+def test_the_single_node_labels_name_the_calibration() -> None:
+    one = {"source": "Section 4 (calibration)", "quantity": "render_s", "value": 1.981,
+           "match": {"processors": "1"}}
+    eight = {"source": "Section 4 (single node)", "quantity": "render_s", "value": 0.249,
+             "match": {"processors": "8"}}
+    assert bands.paper_value_label(one) == "1 core (the calibration)"
+    assert bands.paper_value_label(eight) == "8 cores"
+    claim, = bands.single_node_claims("single-node-xeon", [one, eight],
+                                      [("default", [2.0, 0.25]), ("x: y", [2.0, 0.28])])
+    assert [v for _, v, _ in claim.values] == pytest.approx([8.0, 2.0 / 0.28])
+    assert claim.holding == ["default"]  # 7.14 is below 7.5
+
+
 def test_a_missing_cell_is_an_error_naming_it() -> None:
     rows = [{"compression": "lzo", "occlusion": "off", "camera@azimuth": "0", "speedup": 3.0}]
     assert bands.cell_speedup(rows, "camera@azimuth", "0", "lzo", "off") == 3.0
@@ -97,7 +137,8 @@ def test_a_missing_cell_is_an_error_naming_it() -> None:
 
 def test_a_quick_band_run_writes_its_table_plot_and_runs(tmp_path) -> None:
     out = tmp_path / "bands"
-    assert bands.main(["--quick", "--datasets", "beetle", "--jobs", "2", "--out", str(out)]) == 0
+    assert bands.main(["--quick", "--datasets", "beetle", "--jobs", "2", "--out", str(out),
+                       "--single-node", "shading-skip"]) == 0
     rows = bands.load_rows(out)
     assert [r.cell for r in rows] == [wording for _, _, wording in bands.CELLS]
     for r in rows:
@@ -106,15 +147,32 @@ def test_a_quick_band_run_writes_its_table_plot_and_runs(tmp_path) -> None:
     assert (out / "bands-beetle.png").stat().st_size > 0
     md = (out / "bands.md").read_text()
     assert md.splitlines()[2] == bands.summary(rows)
-    # Three claims for the beetle, each tested in the default and every variation of the band.
+    # Three claims for the beetle and one for the single node, each tested in every variation.
     claims = bands.load_claims(out)
-    assert [c.claim.split()[0] for c in claims] == ["compression", "occlusion", "occlusion"]
+    assert [c.claim.split()[0] for c in claims] == ["compression", "occlusion", "occlusion",
+                                                    "skipping"]
     # The default is one of the first group's values: every value of every group is one.
     variations = sum(len(g.values) for g in bands.groups(
         ElementTree.parse(ROOT / "experiments" / "table2-beetle.xml").getroot(), 1.0))
-    for c in claims:
+    for c in claims[:3]:
         assert c.values[0][0] == "default" and len(c.values) == variations
+        assert not c.ratio
     assert bands.claims_summary(claims) in md
+    # The shading skip's three paper values, each over the single-node scene's variations.
+    single = bands.load_rows(out, "single_node.csv")
+    assert [r.cell for r in single] == [bands.paper_value_label(p) for p in SKIP_PAPER]
+    single_variations = sum(len(g.values) for g in bands.single_node_groups(
+        ElementTree.parse(ROOT / "experiments" / "paper-shading-skip.xml").getroot()))
+    assert claims[3].ratio and len(claims[3].values) == single_variations
+    for r in single:
+        assert r.low <= r.default <= r.high
+    assert bands.single_node_summary(single) in md
+    # The single node's default is the plain experiment's row: the same ms.
+    plain = sortlast.run_experiment(
+        ROOT / "experiments" / "paper-shading-skip.xml",
+        ["render@interpolation=nearest", "render@shading_skip=on"] + bands.quick_overrides(
+            ElementTree.parse(ROOT / "experiments" / "paper-shading-skip.xml").getroot()))
+    assert math.isclose(single[2].default, plain[0]["render_s"] * 1e3, rel_tol=1e-12)
     # One run per group, each with its generated experiment beside it.
     groups = bands.groups(ElementTree.parse(ROOT / "experiments" / "table2-beetle.xml")
                           .getroot(), 1.0)
