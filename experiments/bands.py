@@ -390,9 +390,9 @@ def claim_table_rows(claims: list[ClaimBand]) -> list[list[str]]:
 
 def claims_summary(claims: list[ClaimBand]) -> str:
     occlusion = [v for c in claims if c.claim.startswith("occlusion") for _, v, _ in c.values]
-    text = (f"Claims: {sum(c.holds_default for c in claims)} of {len(claims)} "
-            f"hold at the default, {sum(bool(c.holding) for c in claims)} of {len(claims)} in at "
-            "least one variation of the band")
+    text = (f"{sum(c.holds_default for c in claims)} of {len(claims)} claims hold at the "
+            f"default, {sum(bool(c.holding) for c in claims)} of {len(claims)} in at least one "
+            "variation of the band")
     if occlusion:
         text += (f"; occlusion's gain over every dataset and variation, with and without "
                  f"compression: {percent(min(occlusion))} to {percent(max(occlusion))}")

@@ -859,7 +859,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     comp_rows, claim_rows = write_tables(out, runs, comps, cl)
     md = report_summary(args, comps, cl, host, accuracy_md, mpi_md, time.monotonic() - t0)
     if bands_md:
-        md += included_report(bands_md, "## Prediction bands (Table 2)",
+        md += included_report(bands_md, "## Prediction bands (Table 2, the single node, claims)",
                               "From `experiments/bands.py` (runs in `bands/runs/`).", "bands/")
     md += ["## The paper's numbers", "", markdown_table(COMPARISON_HEADER, comp_rows)]
     md += ["## Qualitative claims", "", markdown_table(CLAIM_HEADER, claim_rows), ""]
