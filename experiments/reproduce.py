@@ -298,6 +298,20 @@ def occlusion_why(on: list[dict], off: list[dict], processors: int) -> str:
     return text + "."
 
 
+def occludable_why(one: dict, off: dict, on: dict) -> str:
+    """How much work any cross-node occlusion could save at one node count, and how much it
+    saved: the frame on one node (`one`, every brick behind the pixels its own front bricks made
+    opaque skipped at once) marches the segments a complete and instant exchange would leave,
+    so the frame without occlusion (`off`) marches at most that many more; `on` is the frame
+    with it."""
+    bound = 1 - one["segments"] / off["segments"] if off["segments"] else 0.0
+    saved = 1 - on["segments"] / off["segments"] if off["segments"] else 0.0
+    return (f"{off['processors']} processors: a complete and instant exchange could skip at "
+            f"most {bound * 100:.1f} % of the {off['segments'] / 1e6:.1f} M segments marched "
+            f"without occlusion (one node marches {one['segments'] / 1e6:.1f} M); the exchange "
+            f"skipped {saved * 100:.1f} %.")
+
+
 def occlusion_claims(runs: dict[str, dict], runs_dir: Optional[Path] = None) -> list[Claim]:
     """Figures 8-10: occlusion is faster at every node count. Where it is not and the runs
     wrote timelines (runs_dir/NAME/timelines), each such count says why (occlusion_why)."""
@@ -309,6 +323,7 @@ def occlusion_claims(runs: dict[str, dict], runs_dir: Optional[Path] = None) -> 
             continue
         worse, why = [], []
         checked = 0
+        one = find(r, nodes=1, compression="none", occlusion="off")
         for row in subset(r, compression="none", occlusion="on")["rows"]:
             if row["nodes"] < 2:
                 continue  # one node: nothing to exchange across nodes
@@ -316,6 +331,8 @@ def occlusion_claims(runs: dict[str, dict], runs_dir: Optional[Path] = None) -> 
             checked += 1
             if off and not row["frame_time_s"] < off["frame_time_s"]:
                 worse.append(f"{row['processors']} ({row['frame_time_s'] / off['frame_time_s'] - 1:+.1%})")
+                if one:
+                    why.append(occludable_why(one, off, row))
                 timelines = [runs_dir / name / "timelines" / f"config-{r['rows'].index(x)}.csv"
                              for x in (row, off)] if runs_dir else []
                 if timelines and all(t.exists() for t in timelines):

@@ -1,5 +1,6 @@
 """Why a claim of the reproduction does not hold, from two timelines (experiments/reproduce.py,
-occlusion_why): made-up intervals whose answer is known."""
+occlusion_why) or from the work the rows count (occludable_why): made-up inputs whose answer is
+known."""
 
 from __future__ import annotations
 
@@ -47,6 +48,17 @@ def test_a_node_slowest_only_with_occlusion_and_spans_it_applied():
     # 0.4 ms of occlusion work in all; a wake-up is its scan alone, 0.1 ms.
     assert "took 0.4 ms of its cores" in why and "100.0 µs each" in why
     assert why.endswith("node 1 finished last only with occlusion.")
+
+
+def test_the_work_occlusion_could_save_is_what_one_node_does_not_march():
+    one = {"processors": 2, "segments": 60_000_000}
+    off = {"processors": 8, "segments": 80_000_000}
+    on = {"processors": 8, "segments": 76_000_000}
+    why = reproduce.occludable_why(one, off, on)
+    # 1 - 60/80 = 25 % at most; 1 - 76/80 = 5 % skipped.
+    assert why == ("8 processors: a complete and instant exchange could skip at most 25.0 % of "
+                   "the 80.0 M segments marched without occlusion (one node marches 60.0 M); "
+                   "the exchange skipped 5.0 %.")
 
 
 def test_claim_reasons_lists_only_the_claims_that_fail_with_a_reason():
