@@ -108,6 +108,7 @@ def groups(root: ElementTree.Element, voxel_mm: float) -> list[Group]:
         Group("network model", "cluster@network", ["LV08"], ["LV08"]),
         Group("network sharing", "cluster@platform", [os.fspath(SHARED_PLATFORM)],
               ["one shared 1 Gb/s backbone"]),
+        split_group(root),
     ] + occupancy_groups(root)
 
 
@@ -120,6 +121,16 @@ def view_groups(root: ElementTree.Element) -> list[Group]:
     el = [f"{elevation - 20:g}", f"{elevation + 20:g}"]
     return [Group("view (azimuth)", "camera@azimuth", az, [f"azimuth {a}" for a in az]),
             Group("view (elevation)", "camera@elevation", el, [f"elevation {e}" for e in el])]
+
+
+def split_group(root: ElementTree.Element) -> Group:
+    """The KD-tree's first cut: "the data subdivision follows a KD-tree pattern alternating the
+    splitting dimensions", the first not said. The other two axes first, each followed by the
+    rest in cyclic order as the default (xyz) is."""
+    default = attribute(root, "cluster", "split_order", "xyz")
+    others = [o for o in ("xyz", "yzx", "zxy") if o[0] != default[0]]
+    return Group("KD-tree's first cut", "cluster@split_order", others,
+                 [f"{o[0]} first ({o})" for o in others])
 
 
 def marching_groups() -> list[Group]:

@@ -50,7 +50,7 @@ const std::vector<std::pair<std::string, std::vector<std::string>>>& settable_fi
         "opacity_threshold", "threads", "marcher", "bricks", "gradient", "lod", "lod_factor",
         "lod_levels"}},
       {"shading", {"enabled", "ambient", "diffuse", "specular", "power"}},
-      {"cluster", {"platform", "nodes", "cores_per_node", "network", "placement"}},
+      {"cluster", {"platform", "nodes", "cores_per_node", "network", "placement", "split_order"}},
       {"compositing", {"compression", "transport", "algorithm", "k", "encoding"}},
       {"occlusion", {"enabled", "threshold", "timing", "band_rows", "propagation", "schedule"}},
       {"frames", {"count", "azimuth_increment", "pipelined"}},
@@ -352,6 +352,8 @@ ClusterSpec parse_cluster(const XmlElement& e, const fs::path& folder) {
                         "one-per-host"
                     ? Placement::OnePerHost
                     : Placement::RoundRobin;
+  if (e.has("split_order"))
+    c.split_order = parse_axis_order(e.string("split_order"), e.where("split_order"));
   return c;
 }
 

@@ -12,6 +12,7 @@
 
 #include "kernel/cluster/fragment_codec.h"
 #include "kernel/cluster/span_exchange.h"
+#include "kernel/cluster/decomposition.h"
 #include "kernel/cluster/strategies/registry.h"
 #include "kernel/render/brick_schedule.h"
 #include "kernel/scene/scene.h"
@@ -26,6 +27,9 @@ struct ClusterSpec {
   int cores_per_node = 2; // render actors per node, >= 1 (<= the host's cores is not required)
   NetworkModel network = NetworkModel::Exact;  // measured: platforms/README.md, "Network model"
   Placement placement = Placement::OnePerHost;
+  // cluster@split_order: the order in which the KD-tree breaks ties between axes with as many
+  // bricks (kernel/cluster/decomposition.h); on a cube of bricks the first cut's axis.
+  AxisOrder split_order = kAxesXyz;
   SourceLocation where;
 };
 

@@ -352,7 +352,8 @@ void check_node_counts(const std::vector<Configuration>& configurations) {
     const Configuration& c = configurations[i];
     const BrickLayout layout(open_dataset(c.scene.dataset, c.scene.renderer.bricks)->info().dims,
                              c.scene.renderer.brick_size, c.scene.renderer.ghost);
-    Decomposition(layout, c.cluster.nodes, c.cluster.where);  // UserError if it does not fit
+    // UserError if it does not fit.
+    Decomposition(layout, c.cluster.nodes, c.cluster.where, c.cluster.split_order);
   }
 }
 

@@ -695,7 +695,8 @@ SimulationOutput simulate(const Configuration& config, const Renderer& renderer,
   const int n = config.cluster.nodes;
 
   Simulation s{config, renderer, cameras, cost, compositing,
-               Decomposition(renderer.volume().layout(), n, config.cluster.where),
+               Decomposition(renderer.volume().layout(), n, config.cluster.where,
+                             config.cluster.split_order),
                place_nodes(platform, size_t(n), config.cluster.placement), platform.master, {},
                0, 0, {}, false, false, nullptr};
   s.prices = compositing_prices(s.hosts, *platform.master, cost);

@@ -16,9 +16,10 @@ struct Cut {
 int64_t ceil_div(int64_t a, int64_t b) { return (a + b - 1) / b; }
 
 // A cut of `box` giving `low_nodes` of `nodes` to the low side, or axis -1 if none can give each
-// side a brick per node. Axes are tried by decreasing brick count (stable: x, y, z on ties).
-Cut find_cut(const Box3i& box, int nodes, int low_nodes) {
-  std::array<int, 3> axes{0, 1, 2};
+// side a brick per node. Axes are tried by decreasing brick count (stable: in the order `ties`
+// on ties).
+Cut find_cut(const Box3i& box, int nodes, int low_nodes, const AxisOrder& ties) {
+  AxisOrder axes = ties;
   std::stable_sort(axes.begin(), axes.end(),
                    [&](int a, int b) { return box.extent(a) > box.extent(b); });
   const int high_nodes = nodes - low_nodes;
@@ -38,8 +39,36 @@ Cut find_cut(const Box3i& box, int nodes, int low_nodes) {
 
 }  // namespace
 
-Decomposition::Decomposition(const BrickLayout& layout, int nodes, const SourceLocation& where)
-    : layout_(layout) {
+AxisOrder parse_axis_order(const std::string& text, const SourceLocation& where) {
+  AxisOrder order{};
+  bool seen[3] = {false, false, false};
+  bool valid = text.size() == 3;
+  for (size_t i = 0; valid && i < 3; ++i) {
+    const int axis = text[i] - 'x';
+    valid = axis >= 0 && axis < 3 && !seen[axis];
+    if (valid) {
+      seen[axis] = true;
+      order[i] = axis;
+    }
+  }
+  if (!valid)
+    throw UserError(where, "must be the three axes x, y, z in some order (e.g. xyz, yzx), got '" +
+                               text + "'");
+  return order;
+}
+
+std::string axis_order_name(const AxisOrder& order) {
+  std::string name;
+  for (int axis : order) name += char('x' + axis);
+  return name;
+}
+
+Decomposition::Decomposition(const BrickLayout& layout, int nodes, const SourceLocation& where,
+                             const AxisOrder& ties)
+    : layout_(layout), ties_(ties) {
+  // A permutation: the product of (axis + 1) is 6 and the sum 3 only for {0, 1, 2}.
+  SL_CHECK_EQ((ties[0] + 1) * (ties[1] + 1) * (ties[2] + 1), 6);
+  SL_CHECK_EQ(ties[0] + ties[1] + ties[2], 3);
   if (nodes < 1 || int64_t(nodes) > layout.brick_count())
     throw UserError(where, "node count must be in [1, " + std::to_string(layout.brick_count()) +
                                "] (one brick at least per node; the brick grid is " +
@@ -80,7 +109,7 @@ int Decomposition::build(const Box3i& box, int nodes) {
   for (int delta = 0; cut.axis < 0 && delta < nodes; ++delta) {
     for (int low : {half - delta, nodes - half + delta}) {
       if (low < 1 || low > nodes - 1) continue;
-      cut = find_cut(box, nodes, low);
+      cut = find_cut(box, nodes, low, ties_);
       if (cut.axis >= 0) break;
     }
   }

@@ -3,8 +3,10 @@
 //
 // Construction, recursively on a box of bricks holding n nodes (n >= 2): the low side gets
 // floor(n/2) nodes and the high side ceil(n/2); the box is cut across the axis with the most
-// bricks (ties: x, then y, then z) at the brick index proportional to the node split, rounded to
-// nearest. Every side must hold at least one brick per node it gets, so the cut is clamped into
+// bricks (ties in the order `ties`: x, then y, then z by default) at the brick index proportional
+// to the node split, rounded to nearest. On a cube of bricks every axis ties at the root, so
+// `ties` picks the first cut, and with it whether two nodes see each other across the cut or
+// side by side for a given view. Every side must hold at least one brick per node it gets, so the cut is clamped into
 // the feasible range; in the rare box where the halved node split cannot be cut on any axis
 // (e.g. 9 nodes on 3x3x1 bricks: no box of 4 bricks leaves a box of 5), the node split nearest to
 // the halves that can be cut is used instead. One always exists when the box has at least n
@@ -29,11 +31,23 @@
 
 namespace sortlast {
 
+// The axes (0 = x, 1 = y, 2 = z) in the order a tie between them is broken: a permutation.
+using AxisOrder = std::array<int, 3>;
+constexpr AxisOrder kAxesXyz = {0, 1, 2};
+
+// "xyz", "yzx", ... (a permutation of the three letters) as an AxisOrder, UserError at `where`
+// for anything else.
+AxisOrder parse_axis_order(const std::string& text, const SourceLocation& where);
+// The inverse: {1, 2, 0} -> "yzx".
+std::string axis_order_name(const AxisOrder& order);
+
 class Decomposition {
  public:
-  // nodes >= 1 and <= layout.brick_count(), UserError at `where` otherwise.
+  // nodes >= 1 and <= layout.brick_count(), UserError at `where` otherwise; `ties` must be a
+  // permutation (checked).
   Decomposition(const BrickLayout& layout, int nodes,
-                const SourceLocation& where = SourceLocation{"", 0, "cluster@nodes"});
+                const SourceLocation& where = SourceLocation{"", 0, "cluster@nodes"},
+                const AxisOrder& ties = kAxesXyz);
 
   int node_count() const { return int(regions_.size()); }
   const BrickLayout& layout() const { return layout_; }
@@ -77,6 +91,7 @@ class Decomposition {
   void traverse(int kd, const ViewSide& view, std::vector<int>& out) const;
 
   BrickLayout layout_;
+  AxisOrder ties_;
   std::vector<Box3i> regions_;
   std::vector<KdNode> tree_;  // tree_[0] is the root
   std::vector<int> node_of_brick_;

@@ -378,7 +378,7 @@ Repetition run_repetition(const Configuration& config, const PreparedScene& scen
                           bool timeline) {
   const int size = world_size();
   const Decomposition decomposition(scene.renderer->volume().layout(), size,
-                                    config.cluster.where);
+                                    config.cluster.where, config.cluster.split_order);
   std::vector<std::vector<LocalFrame>> frames;
   Repetition rep;
   std::optional<PlannerChoice> planner;

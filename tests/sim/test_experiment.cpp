@@ -117,6 +117,7 @@ TEST_CASE("experiment: defaults, labels and relative files") {
   CHECK(c.cluster.cores_per_node == 2);
   CHECK(c.cluster.network == NetworkModel::Exact);
   CHECK(c.cluster.placement == Placement::OnePerHost);
+  CHECK(c.cluster.split_order == kAxesXyz);
   CHECK(c.cluster.where.line == 4);
   CHECK_FALSE(c.compositing.lzo);
   CHECK_FALSE(c.occlusion.enabled);
@@ -129,7 +130,8 @@ TEST_CASE("experiment: defaults, labels and relative files") {
 TEST_CASE("experiment: every element and attribute is read") {
   TempFile cost("costs.xml", "<cost_model/>");
   const std::string text = experiment_xml(
-      "nodes=\"4\" cores_per_node=\"1\" network=\"exact\" placement=\"round-robin\"",
+      "nodes=\"4\" cores_per_node=\"1\" network=\"exact\" placement=\"round-robin\" "
+      "split_order=\"zxy\"",
       "  <compositing compression=\"lzo\" algorithm=\"direct-send\"/>\n"
       "  <occlusion enabled=\"on\" threshold=\"7\"/>\n"
       "  <frames count=\"3\" azimuth_increment=\"5\" pipelined=\"on\"/>\n"
@@ -145,6 +147,7 @@ TEST_CASE("experiment: every element and attribute is read") {
   CHECK(c.cluster.cores_per_node == 1);
   CHECK(c.cluster.network == NetworkModel::Exact);
   CHECK(c.cluster.placement == Placement::RoundRobin);
+  CHECK(c.cluster.split_order == AxisOrder{2, 0, 1});
   CHECK(c.compositing.lzo);
   CHECK(c.compositing.algorithm == "direct-send");
   CHECK(c.scene.renderer.params.marcher == MarcherChoice::Scalar);
@@ -292,6 +295,8 @@ TEST_CASE("experiment: mistakes in the file are reported with file:line and fiel
       {"cores_per_node=\"0\"", "", "t.xml:6: cluster@cores_per_node: must lie in [1"},
       {"network=\"fast\"", "", "t.xml:6: cluster@network"},
       {"placement=\"random\"", "", "t.xml:6: cluster@placement: 'random' is not one of"},
+      {"split_order=\"xyx\"", "",
+       "t.xml:6: cluster@split_order: must be the three axes x, y, z in some order"},
       {"nodez=\"2\"", "", "t.xml:6: cluster@nodez: unknown or unused attribute 'nodez'"},
       {"", "  <clutser/>\n", "t.xml:7: clutser: unknown or unused element <clutser>"},
       {"", "  <occlusion enabeld=\"on\"/>\n",

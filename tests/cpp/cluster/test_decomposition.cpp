@@ -70,6 +70,32 @@ TEST_CASE("KD decomposition partitions the bricks into convex boxes", "[cluster]
   }
 }
 
+TEST_CASE("the split order picks the axis a tie is cut across", "[cluster][decomposition]") {
+  const BrickLayout cube({65, 65, 65}, 8, 1);  // 8x8x8 bricks: every axis ties at the root
+  for (const char* name : {"xyz", "xzy", "yxz", "yzx", "zxy", "zyx"}) {
+    INFO(name);
+    const AxisOrder order = parse_axis_order(name, {});
+    CHECK(axis_order_name(order) == name);
+    const Decomposition two(cube, 2, {}, order);
+    // The first axis of the order is cut in half, the others not at all.
+    for (int a = 0; a < 3; ++a) CHECK(two.region(0).extent(a) == (a == order[0] ? 4 : 8));
+    // Four nodes: the second cut takes the next axis of the order (both halves tie there).
+    const Decomposition four(cube, 4, {}, order);
+    for (int a = 0; a < 3; ++a)
+      CHECK(four.region(0).extent(a) == (a == order[2] ? 8 : 4));
+  }
+  // Without a tie the axis with the most bricks is cut whatever the order.
+  const Decomposition flat(BrickLayout({65, 33, 33}, 8, 1), 2, {}, parse_axis_order("zyx", {}));
+  CHECK(flat.region(0).extent(0) == 4);
+  SECTION("anything but a permutation of x, y, z is a user error naming the field") {
+    const SourceLocation where{"e.xml", 7, "cluster@split_order"};
+    for (const char* bad : {"", "xy", "xyy", "xyzz", "abc", "XYZ", "x z"})
+      CHECK_THROWS_WITH(parse_axis_order(bad, where),
+                        Catch::Contains("e.xml") && Catch::Contains("cluster@split_order") &&
+                            Catch::Contains("'" + std::string(bad) + "'"));
+  }
+}
+
 TEST_CASE("node visibility order is front to back along every ray", "[cluster][visibility]") {
   const BrickLayout layout({70, 45, 33}, 8, 1);
   std::mt19937 rng(7);
