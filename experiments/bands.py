@@ -658,18 +658,19 @@ def main(argv: Optional[list[str]] = None) -> int:
                     default=list(SINGLE_NODE),
                     help="Section 4's single-node experiments to band (none: no single-node band)")
     args = ap.parse_args(argv)
-    all_bands, plots, claims, single, single_claims = [], [], [], [], []
-    for name in args.single_node:
-        paper, variations = single_node_variations(name, args.out, args.jobs, args.quick)
-        single += single_node_rows(name, paper, variations)
-        single_claims += single_node_claims(name, paper, variations)
+    all_bands, plots, claims, single = [], [], [], []
+    # The datasets first, the first of them on the scene a reproduction kept for it (its 864^3
+    # supernova's bricks take half a minute to build again), then the single node.
     for name in args.datasets:
         bands, per_cell, variations = dataset_bands(name, args.out, args.jobs, args.quick)
         all_bands += bands
         claims += claim_bands(name, variations, paper_values(REPO / "experiments" /
                                                              DATASETS[name]))
         plots.append(plot_dataset(name, bands, per_cell, args.out / f"bands-{name}.png"))
-    claims += single_claims
+    for name in args.single_node:
+        paper, variations = single_node_variations(name, args.out, args.jobs, args.quick)
+        single += single_node_rows(name, paper, variations)
+        claims += single_node_claims(name, paper, variations)
     write_report(args.out, all_bands, plots, claims, single)
     print(summary(all_bands))
     if single:
