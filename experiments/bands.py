@@ -195,6 +195,95 @@ def run_group(xml: Path, group: Group, out: Path, jobs: int, quick: bool) -> lis
                                    resume=(run_dir / "journal.jsonl").exists(), keep_scene=True)
 
 
+def node_counts(root: ElementTree.Element, xml: Path) -> list[str]:
+    """The experiment's own node counts: the values of its sweep over cluster@nodes."""
+    for param in root.iter("param"):
+        if param.get("name") == "cluster@nodes":
+            return param.get("values", "").split()
+    raise ValueError(f"{xml}: the experiment sweeps no cluster@nodes")
+
+
+def every_count_experiment(xml: Path, group: Group, path: Path) -> Path:
+    """The Table 2 experiment at its own node counts, without compression, occlusion off and
+    on, times the group's values: what the claim of Figures 8-10 compares."""
+    counts = node_counts(ElementTree.parse(xml).getroot(), xml)
+    return generated.with_sweep(xml, [("cluster@nodes", counts),
+                                      ("compositing@compression", ["none"]),
+                                      ("occlusion@enabled", ["off", "on"]),
+                                      (group.key, group.values)], path)
+
+
+def run_every_count_group(xml: Path, group: Group, out: Path, jobs: int,
+                          quick: bool) -> list[dict]:
+    """every_count_experiment, journaled into OUT/every-count/EXPERIMENT/GROUP."""
+    run_dir = out / "every-count" / xml.stem / group.slug
+    if (run_dir / "results.json").exists():
+        return plotting.load_results(run_dir)["rows"]
+    print(f"  {xml.stem}, every node count: {group.parameter} = {' '.join(group.labels)}",
+          file=sys.stderr, flush=True)
+    swept = every_count_experiment(xml, group,
+                                   out / "experiments" / f"{xml.stem}-every-{group.slug}.xml")
+    overrides = quick_overrides(ElementTree.parse(xml).getroot()) if quick else None
+    return sortlast.run_experiment(swept, overrides, out=run_dir, jobs=jobs,
+                                   resume=(run_dir / "journal.jsonl").exists(), keep_scene=True)
+
+
+def every_count_gains(rows: list[dict], key: str, value: str) -> list[tuple[int, float]]:
+    """Occlusion's gain (frame rate with it over without, less 1) at each processor count of
+    two nodes or more, for the rows with key = value; in processor order."""
+    frames: dict[tuple[int, str], float] = {}
+    processors: dict[int, int] = {}
+    for r in rows:
+        if str(r.get(key)) == value and int(r["nodes"]) >= 2:
+            frames[(int(r["nodes"]), r["occlusion"])] = float(r["frame_time_s"])
+            processors[int(r["nodes"])] = int(r["processors"])
+    gains = []
+    for n in sorted(processors):
+        if (n, "off") not in frames or (n, "on") not in frames:
+            raise LookupError(f"no pair of rows with and without occlusion at {n} nodes, "
+                              f"{key} {value}")
+        gains.append((processors[n], frames[(n, "off")] / frames[(n, "on")] - 1))
+    return gains
+
+
+def every_count_band(name: str, variations: list[tuple[str, list[tuple[int, float]]]]
+                     ) -> ClaimBand:
+    """Figures 8-10's claim in every variation: its value is the least gain over the counts
+    (the claim holds when it is above 0)."""
+    return ClaimBand(name, f"occlusion speeds up the {name} at every processor count",
+                     "least gain over the counts from 2 nodes on above 0",
+                     "a speedup at every processor count (Figures 8-10)",
+                     [(label, min(g for _, g in gains), min(g for _, g in gains) > 0)
+                      for label, gains in variations])
+
+
+def every_count_variations(name: str, out: Path, jobs: int,
+                           quick: bool) -> list[tuple[str, list[tuple[int, float]]]]:
+    """Runs every group of one dataset at every node count (those that keep the bricks first,
+    as dataset_bands does); per variation (the default first) occlusion's gain at each
+    processor count."""
+    xml = REPO / "experiments" / DATASETS[name]
+    root = ElementTree.parse(xml).getroot()
+    first = groups(root, math.nan)[0]
+    rows_of = {first.slug: run_every_count_group(xml, first, out, jobs, quick)}
+    voxel_mm = float(rows_of[first.slug][0]["step_mm"]) / step_in_voxels(root, xml)
+    default_value = first.values[len(first.values) // 2]
+    variations: list[tuple[str, list[tuple[int, float]]]] = []
+    all_groups = groups(root, voxel_mm)
+    for g in sorted(all_groups, key=lambda g: not g.key.startswith(SAME_BRICKS)):
+        if g.slug not in rows_of:
+            rows_of[g.slug] = run_every_count_group(xml, g, out, jobs, quick)
+    for g in all_groups:  # the variations in the order dataset_bands lists them
+        rows = rows_of[g.slug]
+        for value, label in zip(g.values, g.labels):
+            gains = every_count_gains(rows, g.key, value)
+            if g.slug == first.slug and value == default_value:
+                variations.insert(0, ("default", gains))
+            else:
+                variations.append((f"{g.parameter}: {label}", gains))
+    return variations
+
+
 def run_groups_now(name: str, out: Path, jobs: int, quick: bool, keys: tuple[str, ...]) -> None:
     """Runs the groups of one dataset whose sweep key starts with one of `keys`, into the same
     journaled runs as main (which then finds them done). reproduce.py calls it right after an
@@ -400,13 +489,15 @@ def claim_table_rows(claims: list[ClaimBand]) -> list[list[str]]:
 
 
 def claims_summary(claims: list[ClaimBand]) -> str:
-    occlusion = [v for c in claims if c.claim.startswith("occlusion") for _, v, _ in c.values]
+    occlusion = [v for c in claims if c.claim.startswith("occlusion") and
+                 "at 64 processors" in c.claim for _, v, _ in c.values]
     text = (f"{sum(c.holds_default for c in claims)} of {len(claims)} claims hold at the "
             f"default, {sum(bool(c.holding) for c in claims)} of {len(claims)} in at least one "
             "variation of the band")
     if occlusion:
-        text += (f"; occlusion's gain over every dataset and variation, with and without "
-                 f"compression: {percent(min(occlusion))} to {percent(max(occlusion))}")
+        text += (f"; occlusion's gain at 64 processors over every dataset and variation, with "
+                 f"and without compression: {percent(min(occlusion))} to "
+                 f"{percent(max(occlusion))}")
     return text + "."
 
 
@@ -610,8 +701,10 @@ def write_report(out: Path, bands: list[BandRow], plots: list[Path],
     md += ["## Claims over the band", "", claims_summary(claims), "",
            "The same runs: each claim's gain (the ratio of two cells' frame rates, less 1) or "
            "ratio, at the default and in every variation, and the variations in which the "
-           "claim holds; Table 2's at its 64 processors. The claims over several processor "
-           "counts are checked at the default only (the report's \"Qualitative claims\").", "",
+           "claim holds; Table 2's at its 64 processors. Occlusion's speedup at every "
+           "processor count is banded only with `--every-count` (its value: the least gain "
+           "over the counts); the other claims over several counts are checked at the default "
+           "only (the report's \"Qualitative claims\").", "",
            markdown_table(CLAIM_HEADER, claim_table_rows(claims))]
     write_atomic(out / "bands.csv", band_csv(bands))
     if single:
@@ -654,11 +747,15 @@ def main(argv: Optional[list[str]] = None) -> int:
     ap.add_argument("--quick", action="store_true",
                     help="reduced sizes, as reproduce.py --quick (for tests; numbers mean nothing)")
     ap.add_argument("--datasets", nargs="+", choices=list(DATASETS), default=list(DATASETS))
+    ap.add_argument("--every-count", action="store_true",
+                    help="also test Figures 8-10's claim (occlusion pays at every processor "
+                         "count) in every variation: each group at every node count, several "
+                         "times the bands' time")
     ap.add_argument("--single-node", nargs="*", choices=list(SINGLE_NODE),
                     default=list(SINGLE_NODE),
                     help="Section 4's single-node experiments to band (none: no single-node band)")
     args = ap.parse_args(argv)
-    all_bands, plots, claims, single = [], [], [], []
+    all_bands, plots, claims, single, every = [], [], [], [], []
     # The datasets first, the first of them on the scene a reproduction kept for it (its 864^3
     # supernova's bricks take half a minute to build again), then the single node.
     for name in args.datasets:
@@ -666,12 +763,19 @@ def main(argv: Optional[list[str]] = None) -> int:
         all_bands += bands
         claims += claim_bands(name, variations, paper_values(REPO / "experiments" /
                                                              DATASETS[name]))
+        if args.every_count:
+            counts = every_count_variations(name, args.out, args.jobs, args.quick)
+            claims.append(every_count_band(name, counts))
+            every += [[name, label, p, g] for label, gains in counts for p, g in gains]
         plots.append(plot_dataset(name, bands, per_cell, args.out / f"bands-{name}.png"))
     for name in args.single_node:
         paper, variations = single_node_variations(name, args.out, args.jobs, args.quick)
         single += single_node_rows(name, paper, variations)
         claims += single_node_claims(name, paper, variations)
     write_report(args.out, all_bands, plots, claims, single)
+    if every:
+        write_atomic(args.out / "every_count.csv",
+                     csv_text(["dataset", "variation", "processors", "gain"], every))
     print(summary(all_bands))
     if single:
         print(single_node_summary(single))

@@ -4,6 +4,7 @@ claim at 64 processors is tested in every variation."""
 
 from __future__ import annotations
 
+import csv
 import math
 from xml.etree import ElementTree
 
@@ -193,3 +194,55 @@ def test_only_the_beetle_stand_in_has_an_occupancy_band() -> None:
         return [g for g in bands.groups(root, 1.0) if g.key == "dataset@fill"]
     assert [g.values for g in occupancy("table2-beetle.xml")] == [["0.76"]]
     assert occupancy("table2-head.xml") == [] and occupancy("table2-supernova.xml") == []
+
+
+def test_every_count_gains_pair_the_rows_with_and_without_occlusion() -> None:
+    def row(nodes, occlusion, frame, cut="xyz"):
+        return {"nodes": nodes, "processors": 2 * nodes, "occlusion": occlusion,
+                "frame_time_s": frame, "cluster@split_order": cut}
+    rows = [row(1, "off", 10.0), row(1, "on", 10.0), row(2, "off", 6.0), row(2, "on", 5.0),
+            row(4, "on", 4.0), row(4, "off", 3.0), row(2, "off", 1.0, "zxy"),
+            row(2, "on", 1.0, "zxy")]
+    gains = bands.every_count_gains(rows, "cluster@split_order", "xyz")
+    # One node has nothing to exchange; 6 / 5 - 1 = +20 % at 4 processors, 3 / 4 - 1 at 8.
+    assert gains == [(4, pytest.approx(0.2)), (8, pytest.approx(-0.25))]
+    claim = bands.every_count_band("head", [
+        ("default", gains), ("x: y", [(4, 0.1), (8, 0.01)]),
+        ("x: z", bands.every_count_gains(rows, "cluster@split_order", "zxy"))])
+    # Its value is the least gain; equal frames (a gain of 0) do not make it hold.
+    assert [v for _, v, _ in claim.values] == pytest.approx([-0.25, 0.01, 0.0])
+    assert claim.holding == ["x: y"]
+    with pytest.raises(LookupError, match="at 4 nodes"):
+        bands.every_count_gains(rows[:5], "cluster@split_order", "xyz")
+
+
+def test_an_experiment_without_a_node_sweep_is_refused_by_name(tmp_path) -> None:
+    xml = tmp_path / "e.xml"
+    xml.write_text("<experiment><sweep><param name='cluster@cores_per_node' values='1 2'/>"
+                   "</sweep></experiment>")
+    with pytest.raises(ValueError, match="e.xml: the experiment sweeps no cluster@nodes"):
+        bands.node_counts(ElementTree.parse(xml).getroot(), xml)
+
+
+def test_a_quick_every_count_run_bands_the_claim_over_every_count(tmp_path) -> None:
+    out = tmp_path / "bands"
+    assert bands.main(["--quick", "--datasets", "beetle", "--jobs", "2", "--out", str(out),
+                       "--every-count", "--single-node"]) == 0
+    claims = {c.claim: c for c in bands.load_claims(out)}
+    every = claims["occlusion speeds up the beetle at every processor count"]
+    at_64 = claims["occlusion speeds up the beetle at 64 processors without compression"]
+    assert [label for label, _, _ in every.values] == [label for label, _, _ in at_64.values]
+    with open(out / "every_count.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    counts = bands.node_counts(ElementTree.parse(ROOT / "experiments" / "table2-beetle.xml")
+                               .getroot(), ROOT / "experiments" / "table2-beetle.xml")
+    assert sorted({int(r["processors"]) for r in rows}) == [2 * int(n) for n in counts
+                                                            if int(n) >= 2]
+    for label, least, holds in every.values:
+        gains = [float(r["gain"]) for r in rows if r["variation"] == label]
+        assert least == pytest.approx(min(gains)) and holds == (least > 0)
+        # The gain at 64 processors is the one the 32-node runs of the band measure.
+        top = [float(r["gain"]) for r in rows if r["variation"] == label and
+               r["processors"] == "64"]
+        assert top == pytest.approx([dict((v[0], v[1]) for v in at_64.values)[label]],
+                                    rel=1e-9)
