@@ -4,6 +4,7 @@ processors, and how far it moves over the parameters the paper leaves uncertain.
 
     .venv/bin/python -m experiments.bands [--out report/bands] [--jobs 2]
         [--datasets supernova beetle head] [--single-node single-node-xeon shading-skip]
+        [--every-count]
 
 The parameters and their ranges are declared in experiments/README.md, "Paper scenes", from the
 paper's text or common practice, not from Table 2. Each uncertain parameter is varied alone
@@ -16,8 +17,11 @@ arguments, keeps what had finished. OUT/bands.md and bands.csv hold the table `p
 The same runs test the paper's claims at 64 processors over the band (claim_bands): what
 compression and occlusion each gain there, at the default and in every variation, and whether
 the claim holds in each. Section 4's single-node figures get bands of their own, over the
-single-node scene's uncertain parameters (single_node_groups), with its two claims. The tables
-are in OUT/bands.md; OUT/claims.csv and single_node.csv hold them in full.
+single-node scene's uncertain parameters (single_node_groups), with its two claims. With
+--every-count, each group also runs at every node count of its experiment (OUT/every-count/),
+so that Figures 8-10's claim, occlusion pays at every processor count, is tested in every
+variation too (OUT/every_count.csv). The tables are in OUT/bands.md; OUT/claims.csv and
+single_node.csv hold them in full.
 """
 from __future__ import annotations
 
