@@ -453,9 +453,8 @@ def claim_bands(name: str, variations: list[tuple[str, dict]],
     compression = lambda cells: gain(cells, lzo_off, NEITHER)  # noqa: E731
     if name == "supernova":
         out.append(band("compression does not help the supernova at 64 processors",
-                        "gain below "
-                        f"{COMPRESSION_NOT_SEEN * 100:g} %", "not seen (Section 4)", compression,
-                        lambda g: g < COMPRESSION_NOT_SEEN))
+                        f"gain below {COMPRESSION_NOT_SEEN * 100:g} %", "not seen (Section 4)",
+                        compression, lambda g: g < COMPRESSION_NOT_SEEN))
     else:
         low, high = COMPRESSION_ABOUT_15
         out.append(band(f"compression helps the {name} by about 15 % at 64 processors",
