@@ -6,8 +6,8 @@
 // bricks (ties in the order `ties`: x, then y, then z by default) at the brick index proportional
 // to the node split, rounded to nearest. On a cube of bricks every axis ties at the root, so
 // `ties` picks the first cut, and with it whether two nodes see each other across the cut or
-// side by side for a given view. Every side must hold at least one brick per node it gets, so the cut is clamped into
-// the feasible range; in the rare box where the halved node split cannot be cut on any axis
+// side by side for a given view. Every side must hold at least one brick per node it gets, so
+// the cut is clamped into the feasible range; in the rare box where the halved node split cannot be cut on any axis
 // (e.g. 9 nodes on 3x3x1 bricks: no box of 4 bricks leaves a box of 5), the node split nearest to
 // the halves that can be cut is used instead. One always exists when the box has at least n
 // bricks, so the only unsupported case is N > brick count: a UserError naming "cluster@nodes"
