@@ -167,6 +167,50 @@ def comparisons(name: str, results: dict) -> list[Comparison]:
     return out
 
 
+# ------------------------------------------------------------------ what limits Table 2
+
+TABLE2_LIMITS_HEADER = ["dataset", "Table 2 row", "paper", "simulated", "critical phase",
+                        "render imbalance", "network on the critical path",
+                        "with a balanced render", "with a free network"]
+
+
+def limits(row: dict) -> tuple[float, float]:
+    """What the row's speedup would be with its nodes' rendering balanced (the critical node's
+    render time cut to the nodes' mean, render_imbalance being max over mean) and with its
+    critical path's network time taken away, each alone: bounds of what the decomposition's
+    balance and the network model cost it, read off its own critical path."""
+    frame, render = row["frame_time_s"], row["critical_render_s"]
+    imbalance, network = row["render_imbalance"], row["critical_network_s"]
+    balanced = frame - render + render / imbalance if imbalance > 0 else frame
+    free = frame - network
+    speedup = row["speedup"]
+    return (speedup * frame / balanced if balanced > 0 else math.inf,
+            speedup * frame / free if free > 0 else math.inf)
+
+
+def table2_limits(runs: dict[str, dict]) -> list[list[str]]:
+    """Per Table 2 value, the simulated row's critical phase, its render imbalance and network
+    share, and its speedup with a balanced render or a free network (limits)."""
+    out = []
+    for ds in ("supernova", "beetle", "head"):
+        r = runs.get(f"table2-{ds}")
+        if not r:
+            continue
+        for p in r.get("paper", []):
+            if p["quantity"] != "speedup":
+                continue
+            row = find(r, **p["match"])
+            if not row:
+                continue
+            balanced, free = limits(row)
+            out.append([ds, describe_match(p["match"]), f"{float(p['value']):g}",
+                        f"{row['speedup']:.1f}", row["critical_phase"].replace("_", " "),
+                        f"{row['render_imbalance']:.2f}",
+                        f"{row['critical_network_s'] / row['frame_time_s'] * 100:.1f} % of "
+                        f"{row['frame_time_s'] * 1e3:.1f} ms", f"{balanced:.1f}", f"{free:.1f}"])
+    return out
+
+
 # ------------------------------------------------------------------ qualitative claims
 
 @dataclass
@@ -879,6 +923,15 @@ def main(argv: Optional[list[str]] = None) -> int:
         md += included_report(bands_md, "## Prediction bands (Table 2, the single node, claims)",
                               "From `experiments/bands.py` (runs in `bands/runs/`).", "bands/")
     md += ["## The paper's numbers", "", markdown_table(COMPARISON_HEADER, comp_rows)]
+    limit_rows = table2_limits(runs)
+    if limit_rows:
+        md += ["", "### What keeps Table 2 from the paper", "",
+               "Each simulated Table 2 value's critical path (the experiment's timeline): the "
+               "phase that ends the frame, the render imbalance (the slowest node's render time "
+               "over the nodes' mean) and the network's share, and the speedup the same row "
+               "would have with its rendering balanced across the nodes or with a network that "
+               "cost nothing, each alone.", "",
+               markdown_table(TABLE2_LIMITS_HEADER, limit_rows)]
     md += ["## Qualitative claims", "", markdown_table(CLAIM_HEADER, claim_rows), ""]
     md += claim_reasons(cl)
     md += report_experiments(runs, out, gantt_list)

@@ -4,6 +4,8 @@ known."""
 
 from __future__ import annotations
 
+import pytest
+
 from experiments import reproduce
 
 
@@ -85,3 +87,30 @@ def test_compression_why_names_the_bound_the_network_share_and_the_most_it_could
     assert "gather 6.0 → 5.0 ms" in why
     # 100 ms with 20 ms of network: 80 ms at best, 1.25x.
     assert why.endswith("would make the frame +25.0% faster at most.")
+
+
+def test_what_a_balanced_render_or_a_free_network_would_give():
+    # A 100 ms frame whose critical path renders 80 ms on a node twice as slow as the mean
+    # (40 ms), then 20 ms of network.
+    row = {"frame_time_s": 0.1, "critical_render_s": 0.08, "render_imbalance": 2.0,
+           "critical_network_s": 0.02, "speedup": 10.0}
+    balanced, free = reproduce.limits(row)
+    assert balanced == pytest.approx(10.0 * 0.1 / 0.06)  # 100 - 80 + 40 ms
+    assert free == pytest.approx(10.0 * 0.1 / 0.08)      # 100 - 20 ms
+    # Balanced already, and no network: the speedup stays.
+    even = dict(row, render_imbalance=1.0, critical_network_s=0.0)
+    assert reproduce.limits(even) == (pytest.approx(10.0), pytest.approx(10.0))
+
+
+def test_the_limits_table_has_a_row_per_table2_speedup():
+    row = {"compression": "lzo", "occlusion": "off", "processors": 64, "frame_time_s": 0.1,
+           "critical_render_s": 0.08, "render_imbalance": 2.0, "critical_network_s": 0.02,
+           "speedup": 10.0, "critical_phase": "tile_transfer"}
+    runs = {"table2-beetle": {"rows": [row], "paper": [
+        {"quantity": "speedup", "value": 25.5,
+         "match": {"compression": "lzo", "occlusion": "off", "processors": "64"}},
+        {"quantity": "speedup", "value": 30,
+         "match": {"compression": "lzo", "occlusion": "on", "processors": "64"}}]}}
+    rows = reproduce.table2_limits(runs)
+    assert rows == [["beetle", "compression lzo, occlusion off, processors 64", "25.5", "10.0",
+                     "tile transfer", "2.00", "20.0 % of 100.0 ms", "16.7", "12.5"]]
