@@ -119,3 +119,18 @@ def test_a_second_invocation_resumes_from_the_finished_runs(report: Path, capsys
     assert err.count("done before") == len(reproduce.EXPERIMENTS)
     for e in reproduce.EXPERIMENTS:
         assert (report / "runs" / e.name / "results.json").read_bytes() == before[e.name]
+
+
+def test_report_says_what_limits_each_table2_value(report: Path) -> None:
+    text = (report / "README.md").read_text()
+    assert "### What keeps Table 2 from the paper" in text
+    section = text.split("### What keeps Table 2 from the paper", 1)[1].split("\n## ", 1)[0]
+    rows = [line for line in section.splitlines() if line.startswith("| ") and
+            not line.startswith("| dataset")]
+    # One row per Table 2 speedup: three datasets, three cells each.
+    assert len(rows) == 9
+    for line in rows:
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        speedup, balanced, free = float(cells[3]), float(cells[7]), float(cells[8])
+        # Removing a cost never slows the frame.
+        assert balanced >= speedup and free >= speedup
