@@ -27,6 +27,7 @@ import argparse
 import json
 import math
 import os
+import re
 import statistics
 import subprocess
 import sys
@@ -789,6 +790,32 @@ def parse_arguments(argv: Optional[list[str]]) -> argparse.Namespace:
 
 COMPARISON_HEADER = ["source", "configuration", "quantity", "paper", "simulated", "rel. error"]
 CLAIM_HEADER = ["source", "claim", "criterion", "simulated", "holds"]
+# The report's claims table adds where each claim holds over the prediction bands.
+CLAIM_BAND_HEADER = CLAIM_HEADER + ["over the band"]
+
+
+def band_names(claim: str) -> list[tuple[str, str]]:
+    """The names bands.py gives the same claim, best first, each with what its test covers
+    ("" where it is the same test)."""
+    m = re.fullmatch(r"occlusion speeds up every processor count \((\w+)\)", claim)
+    if m:
+        ds = m.group(1)
+        return [(f"occlusion speeds up the {ds} at every processor count", ""),
+                (f"occlusion speeds up the {ds} at 64 processors without compression",
+                 "at 64 processors: ")]
+    if claim == "the node renderer scales to 8 cores (7.95x)":
+        return [("the node renderer scales to 8 cores", "")]
+    return [(claim, "")]
+
+
+def over_the_band(claim: Claim, banded: list) -> str:
+    """Where the claim holds over the bands (bands.load_claims), "—" if they do not test it."""
+    by_name = {b.claim: b for b in banded}
+    for name, scope in band_names(claim.claim):
+        if name in by_name:
+            b = by_name[name]
+            return f"{scope}{len(b.holding)} of {len(b.values)} variations"
+    return "—"
 
 
 def write_tables(out: Path, runs: dict[str, dict], comps, cl) -> tuple[list, list]:
@@ -932,7 +959,17 @@ def main(argv: Optional[list[str]] = None) -> int:
                "would have with its rendering balanced across the nodes or with a network that "
                "cost nothing, each alone.", "",
                markdown_table(TABLE2_LIMITS_HEADER, limit_rows)]
-    md += ["## Qualitative claims", "", markdown_table(CLAIM_HEADER, claim_rows), ""]
+    banded = bands.load_claims(out / "bands") if bands_md and \
+        (out / "bands" / "claims.csv").exists() else []
+    md += ["## Qualitative claims", ""]
+    if banded:
+        md += ["*Over the band*: in how many of the prediction bands' variations the claim holds "
+               "too (`bands/claims.csv`; \"at 64 processors\" where the bands test only that "
+               "count).", "",
+               markdown_table(CLAIM_BAND_HEADER, [row + [over_the_band(c, banded)]
+                                                  for row, c in zip(claim_rows, cl)]), ""]
+    else:
+        md += [markdown_table(CLAIM_HEADER, claim_rows), ""]
     md += claim_reasons(cl)
     md += report_experiments(runs, out, gantt_list)
     md += report_figures(out, fidelity_rows, plot_list, images, host)

@@ -114,3 +114,24 @@ def test_the_limits_table_has_a_row_per_table2_speedup():
     rows = reproduce.table2_limits(runs)
     assert rows == [["beetle", "compression lzo, occlusion off, processors 64", "25.5", "10.0",
                      "tile transfer", "2.00", "20.0 % of 100.0 ms", "16.7", "12.5"]]
+
+
+def test_a_claim_finds_its_test_over_the_band_under_either_name():
+    from experiments import bands
+    def band(name, holds):
+        return bands.ClaimBand("head", name, "c", "p", [(f"v{i}", 0.0, h)
+                                                        for i, h in enumerate(holds)])
+    at_64 = band("occlusion speeds up the head at 64 processors without compression",
+                 [False, True, False])
+    every = band("occlusion speeds up the head at every processor count", [False, False, False])
+    cores = band("the node renderer scales to 8 cores", [True, True])
+    claim = reproduce.Claim("Figures 8-10", "occlusion speeds up every processor count (head)",
+                            "c", "e", False)
+    # The test over every count first; the 64-processor one, named so, without it.
+    assert reproduce.over_the_band(claim, [at_64, every]) == "0 of 3 variations"
+    assert reproduce.over_the_band(claim, [at_64]) == "at 64 processors: 1 of 3 variations"
+    scaling = reproduce.Claim("Section 4", "the node renderer scales to 8 cores (7.95x)", "c",
+                              "e", True)
+    assert reproduce.over_the_band(scaling, [cores]) == "2 of 2 variations"
+    untested = reproduce.Claim("Figure 11", "15 % opacity is about 30 % faster", "c", "e", True)
+    assert reproduce.over_the_band(untested, [at_64, every, cores]) == "—"
