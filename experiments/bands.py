@@ -674,6 +674,18 @@ def summary(bands: list[BandRow]) -> str:
             f"{statistics.median(b.width for b in bands) * 100:.0f} % of the default.")
 
 
+def single_node_intro(single: list[BandRow]) -> str:
+    """What the single-node table holds: the experiments banded and what is calibrated."""
+    names = list(dict.fromkeys(b.dataset for b in single))
+    text = ("The single-node experiments (" + ", ".join(f"`{SINGLE_NODE[n]}`" for n in names)
+            + ") over the view, the opacity convention and the marching, one at a time; every "
+            "value a prediction")
+    if any("calibration" in b.cell for b in single):
+        text += (", but the 1-core row, which calibrates the platform at the default scene "
+                 "(`sortlast calibrate-target`) and so is exact there")
+    return text + "."
+
+
 SINGLE_HEADER = ["experiment", "Section 4 value", "paper ms", "default ms", "rel. error",
                  "band min–max ms", "width", "paper inside?", "lower end by", "upper end by"]
 BAND_CSV_HEADER = ["dataset", "row", "paper", "default", "band_min", "band_max", "width",
@@ -695,11 +707,7 @@ def write_report(out: Path, bands: list[BandRow], plots: list[Path],
     md += [f"![{p.stem}]({p.name})\n" for p in plots]
     if single:
         md += ["## The single node (Section 4) over the band", "", single_node_summary(single),
-               "", "The single-node experiments (`paper-single-node-xeon.xml`, "
-               "`paper-shading-skip.xml`) over the view, the opacity convention and the "
-               "marching, one at a time. The 1-core row calibrates the platform at the default "
-               "scene (`sortlast calibrate-target`), so it is exact there and a prediction in "
-               "every variation; the others are predictions everywhere.", "",
+               "", single_node_intro(single), "",
                markdown_table(SINGLE_HEADER, table_rows(single, ".0f"))]
     md += ["## Claims over the band", "", claims_summary(claims), "",
            "The same runs: each claim's gain (the ratio of two cells' frame rates, less 1) or "

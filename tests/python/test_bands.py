@@ -246,3 +246,15 @@ def test_a_quick_every_count_run_bands_the_claim_over_every_count(tmp_path) -> N
                r["processors"] == "64"]
         assert top == pytest.approx([dict((v[0], v[1]) for v in at_64.values)[label]],
                                     rel=1e-9)
+
+
+def test_the_single_node_intro_names_what_was_banded() -> None:
+    skip = bands.BandRow("shading-skip", "trilinear, shading skip on", 330, 314, 311, 351, "a", "b")
+    one = bands.BandRow("single-node-xeon", "1 core (the calibration)", 1981, 1981, 1952, 2141,
+                        "a", "b")
+    text = bands.single_node_intro([skip])
+    assert "`paper-shading-skip.xml`" in text and "xeon" not in text
+    assert "calibrates" not in text
+    both = bands.single_node_intro([one, skip])
+    assert "`paper-single-node-xeon.xml`, `paper-shading-skip.xml`" in both
+    assert "the 1-core row, which calibrates the platform" in both
