@@ -33,7 +33,7 @@ import statistics
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional
+from typing import Any, Callable, Optional
 from xml.etree import ElementTree
 
 import sortlast
@@ -187,16 +187,64 @@ def quick_overrides(root: ElementTree.Element) -> list[str]:
     return out
 
 
-def run_group(xml: Path, group: Group, out: Path, jobs: int, quick: bool) -> list[dict]:
-    run_dir = out / "runs" / xml.stem / group.slug
+def run_journaled(xml: Path, make: Callable[[Path], Path], experiment: Path, run_dir: Path,
+                  what: str, jobs: int, quick: bool) -> list[dict]:
+    """The rows of the experiment `make` writes to `experiment` (from `xml`), run into
+    `run_dir` through its journal, or read from there if that run finished; `what` is the
+    progress line."""
     if (run_dir / "results.json").exists():
         return plotting.load_results(run_dir)["rows"]
-    print(f"  {xml.stem}: {group.parameter} = {' '.join(group.labels)}", file=sys.stderr,
-          flush=True)
-    swept = group_experiment(xml, group, out / "experiments" / f"{xml.stem}-{group.slug}.xml")
+    print(f"  {what}", file=sys.stderr, flush=True)
+    swept = make(experiment)
     overrides = quick_overrides(ElementTree.parse(xml).getroot()) if quick else None
     return sortlast.run_experiment(swept, overrides, out=run_dir, jobs=jobs,
                                    resume=(run_dir / "journal.jsonl").exists(), keep_scene=True)
+
+
+def run_group(xml: Path, group: Group, out: Path, jobs: int, quick: bool) -> list[dict]:
+    return run_journaled(xml, lambda path: group_experiment(xml, group, path),
+                         out / "experiments" / f"{xml.stem}-{group.slug}.xml",
+                         out / "runs" / xml.stem / group.slug,
+                         f"{xml.stem}: {group.parameter} = {' '.join(group.labels)}", jobs, quick)
+
+
+def default_value(first: Group) -> str:
+    """The default's value: the middle one of the first group's."""
+    return first.values[len(first.values) // 2]
+
+
+def labelled(all_groups: list[Group], rows_of: dict[str, list[dict]],
+             of: Callable[[list[dict], str, str], Any]) -> list[tuple[str, Any]]:
+    """`of(rows, key, value)` for every value of every group, labelled "parameter: value", in
+    the groups' order, the default (the first group's default_value) first as "default"."""
+    first = all_groups[0]
+    out: list[tuple[str, Any]] = []
+    for g in all_groups:
+        for value, label in zip(g.values, g.labels):
+            item = of(rows_of[g.slug], g.key, value)
+            if g is first and value == default_value(first):
+                out.insert(0, ("default", item))
+            else:
+                out.append((f"{g.parameter}: {label}", item))
+    return out
+
+
+def run_dataset_groups(xml: Path, run: Callable[[Group], list[dict]]
+                       ) -> tuple[list[Group], dict[str, list[dict]]]:
+    """Runs (`run`) every group of one Table 2 experiment: the default's first, whose step gives
+    the voxel the opacity convention's group needs, then those that leave the bricks as they
+    are, each run keeping its scene for the next (keep_scene), so that they build no bricks.
+    Returns the groups, the default's first, and the rows of each by slug."""
+    root = ElementTree.parse(xml).getroot()
+    first = groups(root, math.nan)[0]
+    rows_of = {first.slug: run(first)}
+    # The voxel (the smallest spacing) in mm, from the default's step: step_mm / step in voxels.
+    voxel_mm = float(rows_of[first.slug][0]["step_mm"]) / step_in_voxels(root, xml)
+    all_groups = groups(root, voxel_mm)
+    for g in sorted(all_groups, key=lambda g: not g.key.startswith(SAME_BRICKS)):
+        if g.slug not in rows_of:
+            rows_of[g.slug] = run(g)
+    return all_groups, rows_of
 
 
 def node_counts(root: ElementTree.Element, xml: Path) -> list[str]:
@@ -220,16 +268,11 @@ def every_count_experiment(xml: Path, group: Group, path: Path) -> Path:
 def run_every_count_group(xml: Path, group: Group, out: Path, jobs: int,
                           quick: bool) -> list[dict]:
     """every_count_experiment, journaled into OUT/every-count/EXPERIMENT/GROUP."""
-    run_dir = out / "every-count" / xml.stem / group.slug
-    if (run_dir / "results.json").exists():
-        return plotting.load_results(run_dir)["rows"]
-    print(f"  {xml.stem}, every node count: {group.parameter} = {' '.join(group.labels)}",
-          file=sys.stderr, flush=True)
-    swept = every_count_experiment(xml, group,
-                                   out / "experiments" / f"{xml.stem}-every-{group.slug}.xml")
-    overrides = quick_overrides(ElementTree.parse(xml).getroot()) if quick else None
-    return sortlast.run_experiment(swept, overrides, out=run_dir, jobs=jobs,
-                                   resume=(run_dir / "journal.jsonl").exists(), keep_scene=True)
+    return run_journaled(xml, lambda path: every_count_experiment(xml, group, path),
+                         out / "experiments" / f"{xml.stem}-every-{group.slug}.xml",
+                         out / "every-count" / xml.stem / group.slug,
+                         f"{xml.stem}, every node count: {group.parameter} = "
+                         f"{' '.join(group.labels)}", jobs, quick)
 
 
 def every_count_gains(rows: list[dict], key: str, value: str) -> list[tuple[int, float]]:
@@ -254,38 +297,21 @@ def every_count_band(name: str, variations: list[tuple[str, list[tuple[int, floa
                      ) -> ClaimBand:
     """Figures 8-10's claim in every variation: its value is the least gain over the counts
     (the claim holds when it is above 0)."""
-    return ClaimBand(name, f"occlusion speeds up the {name} at every processor count",
+    least = [(label, min(g for _, g in gains)) for label, gains in variations]
+    return ClaimBand(name, f"occlusion speeds up every processor count ({name})",
                      "least gain over the counts from 2 nodes on above 0",
                      "a speedup at every processor count (Figures 8-10)",
-                     [(label, min(g for _, g in gains), min(g for _, g in gains) > 0)
-                      for label, gains in variations])
+                     [(label, g, g > 0) for label, g in least])
 
 
 def every_count_variations(name: str, out: Path, jobs: int,
                            quick: bool) -> list[tuple[str, list[tuple[int, float]]]]:
-    """Runs every group of one dataset at every node count (those that keep the bricks first,
-    as dataset_bands does); per variation (the default first) occlusion's gain at each
-    processor count."""
+    """Runs every group of one dataset at every node count; per variation (the default first,
+    as dataset_bands lists them) occlusion's gain at each processor count."""
     xml = REPO / "experiments" / DATASETS[name]
-    root = ElementTree.parse(xml).getroot()
-    first = groups(root, math.nan)[0]
-    rows_of = {first.slug: run_every_count_group(xml, first, out, jobs, quick)}
-    voxel_mm = float(rows_of[first.slug][0]["step_mm"]) / step_in_voxels(root, xml)
-    default_value = first.values[len(first.values) // 2]
-    variations: list[tuple[str, list[tuple[int, float]]]] = []
-    all_groups = groups(root, voxel_mm)
-    for g in sorted(all_groups, key=lambda g: not g.key.startswith(SAME_BRICKS)):
-        if g.slug not in rows_of:
-            rows_of[g.slug] = run_every_count_group(xml, g, out, jobs, quick)
-    for g in all_groups:  # the variations in the order dataset_bands lists them
-        rows = rows_of[g.slug]
-        for value, label in zip(g.values, g.labels):
-            gains = every_count_gains(rows, g.key, value)
-            if g.slug == first.slug and value == default_value:
-                variations.insert(0, ("default", gains))
-            else:
-                variations.append((f"{g.parameter}: {label}", gains))
-    return variations
+    all_groups, rows_of = run_dataset_groups(
+        xml, lambda g: run_every_count_group(xml, g, out, jobs, quick))
+    return labelled(all_groups, rows_of, every_count_gains)
 
 
 def run_groups_now(name: str, out: Path, jobs: int, quick: bool, keys: tuple[str, ...]) -> None:
@@ -300,14 +326,21 @@ def run_groups_now(name: str, out: Path, jobs: int, quick: bool, keys: tuple[str
             run_group(xml, g, out, jobs, quick)
 
 
+def matching(rows: list[dict], match: dict[str, str], key: str, value: str,
+             quantity: str) -> float:
+    """The quantity of the one row that matches a paper value's conditions and key = value."""
+    for r in rows:
+        if str(r.get(key)) == value and all(str(r.get(k)) == v for k, v in match.items()):
+            return float(r[quantity])
+    raise LookupError(f"no row with {key} {value}, " +
+                      ", ".join(f"{k} {v}" for k, v in match.items()))
+
+
 def cell_speedup(rows: list[dict], key: str, value: str, compression: str,
                  occlusion: str) -> float:
-    for r in rows:
-        if r["compression"] == compression and r["occlusion"] == occlusion and \
-                str(r.get(key)) == value:
-            return float(r["speedup"])
-    raise LookupError(f"no row with {key} {value}, compression {compression}, "
-                      f"occlusion {occlusion}")
+    return matching(rows, {"compression": compression, "occlusion": occlusion}, key, value,
+                    "speedup")
+
 
 def paper_values(xml: Path) -> dict[tuple[str, str], float]:
     """Table 2's values from the experiment's <paper> element, by (compression, occlusion)."""
@@ -341,40 +374,24 @@ class BandRow:
         return (self.default - self.paper) / self.paper
 
 
-def dataset_bands(name: str, out: Path, jobs: int,
-                  quick: bool) -> tuple[list[BandRow], dict, list[tuple[str, dict]]]:
-    """Runs every group of one dataset; returns its band rows, the speedups per variation
-    ({(compression, occlusion): [(variation, speedup)]}, the default first) for the plot, and
-    every variation's four cells ([(variation, {(compression, occlusion): speedup})], the
-    default first) for the claims."""
+def dataset_bands(name: str, out: Path, jobs: int, quick: bool,
+                  paper: dict[tuple[str, str], float]
+                  ) -> tuple[list[BandRow], dict, list[tuple[str, dict]]]:
+    """Runs every group of one dataset; returns its band rows (against Table 2's `paper`), the
+    speedups per variation ({(compression, occlusion): [(variation, speedup)]}, the default
+    first) for the plot, and every variation's four cells ([(variation, {(compression,
+    occlusion): speedup})], the default first) for the claims."""
     xml = REPO / "experiments" / DATASETS[name]
-    root = ElementTree.parse(xml).getroot()
-    first = groups(root, math.nan)[0]
-    first_rows = run_group(xml, first, out, jobs, quick)
-    # The voxel (the smallest spacing) in mm, from the default's step: step_mm / step in voxels.
-    voxel_mm = float(first_rows[0]["step_mm"]) / step_in_voxels(root, xml)
-    default_value = first.values[len(first.values) // 2]
+    all_groups, rows_of = run_dataset_groups(xml, lambda g: run_group(xml, g, out, jobs, quick))
     all_cells = [(c, o) for c, o, _ in CELLS] + [NEITHER]
 
     def cells_of(rows: list[dict], key: str, value: str) -> dict[tuple[str, str], float]:
         return {cell: cell_speedup(rows, key, value, *cell) for cell in all_cells}
 
-    variations = [("default", cells_of(first_rows, first.key, default_value))]
-    all_groups = groups(root, voxel_mm)
-    # Run first the groups that leave the bricks as they are, right after the default's group:
-    # each run keeps its scene for the next (keep_scene), so they build no bricks.
-    rows_of = {first.slug: first_rows}
-    for g in sorted(all_groups, key=lambda g: not g.key.startswith(SAME_BRICKS)):
-        if g.slug not in rows_of:
-            rows_of[g.slug] = run_group(xml, g, out, jobs, quick)
-    for g in all_groups:
-        for value, label in zip(g.values, g.labels):
-            if g.key == first.key and value == default_value:
-                continue
-            variations.append((f"{g.parameter}: {label}", cells_of(rows_of[g.slug], g.key, value)))
+    variations = labelled(all_groups, rows_of, cells_of)
     per_cell = {(c, o): [(label, cells[(c, o)]) for label, cells in variations]
                 for c, o, _ in CELLS}
-    return band_rows(name, per_cell, paper_values(xml)), per_cell, variations
+    return band_rows(name, per_cell, paper), per_cell, variations
 
 
 def band_rows(name: str, per_cell: dict, paper: dict[tuple[str, str], float]) -> list[BandRow]:
@@ -518,26 +535,10 @@ def run_single_node_group(name: str, group: Group, out: Path, jobs: int,
     """One single-node experiment with its own sweep times the group's values, journaled into
     OUT/runs/NAME/GROUP."""
     xml = REPO / "experiments" / SINGLE_NODE[name]
-    run_dir = out / "runs" / name / group.slug
-    if (run_dir / "results.json").exists():
-        return plotting.load_results(run_dir)["rows"]
-    print(f"  {name}: {group.parameter} = {' '.join(group.labels)}", file=sys.stderr,
-          flush=True)
-    swept = generated.with_sweep_added(xml, [(group.key, group.values)],
-                                       out / "experiments" / f"{name}-{group.slug}.xml")
-    overrides = quick_overrides(ElementTree.parse(xml).getroot()) if quick else None
-    return sortlast.run_experiment(swept, overrides, out=run_dir, jobs=jobs,
-                                   resume=(run_dir / "journal.jsonl").exists(), keep_scene=True)
-
-
-def matching(rows: list[dict], match: dict[str, str], key: str, value: str,
-             quantity: str) -> float:
-    """The quantity of the one row that matches a paper value's conditions and key = value."""
-    for r in rows:
-        if str(r.get(key)) == value and all(str(r.get(k)) == v for k, v in match.items()):
-            return float(r[quantity])
-    raise LookupError(f"no row with {key} {value}, " +
-                      ", ".join(f"{k} {v}" for k, v in match.items()))
+    return run_journaled(
+        xml, lambda path: generated.with_sweep_added(xml, [(group.key, group.values)], path),
+        out / "experiments" / f"{name}-{group.slug}.xml", out / "runs" / name / group.slug,
+        f"{name}: {group.parameter} = {' '.join(group.labels)}", jobs, quick)
 
 
 def single_node_variations(name: str, out: Path, jobs: int,
@@ -547,21 +548,12 @@ def single_node_variations(name: str, out: Path, jobs: int,
     xml = REPO / "experiments" / SINGLE_NODE[name]
     paper = sortlast.load_experiment(os.fspath(xml)).paper
     all_groups = single_node_groups(ElementTree.parse(xml).getroot())
-    first = all_groups[0]
-    default_value = first.values[len(first.values) // 2]
+    rows_of = {g.slug: run_single_node_group(name, g, out, jobs, quick) for g in all_groups}
 
     def predicted(rows: list[dict], key: str, value: str) -> list[float]:
         return [matching(rows, p["match"], key, value, p["quantity"]) for p in paper]
 
-    variations = []
-    for g in all_groups:
-        rows = run_single_node_group(name, g, out, jobs, quick)
-        for value, label in zip(g.values, g.labels):
-            if g is first and value == default_value:
-                variations.insert(0, ("default", predicted(rows, g.key, value)))
-            else:
-                variations.append((f"{g.parameter}: {label}", predicted(rows, g.key, value)))
-    return paper, variations
+    return paper, labelled(all_groups, rows_of, predicted)
 
 
 def paper_value_label(p: dict) -> str:
@@ -599,7 +591,7 @@ def single_node_claims(name: str, paper: list[dict],
     if name == "single-node-xeon":
         one, eight = index(processors="1"), index(processors="8")
         ratios = [(label, v[one] / v[eight]) for label, v in variations]
-        return [ClaimBand("single node", "the node renderer scales to 8 cores",
+        return [ClaimBand("single node", "the node renderer scales to 8 cores (7.95x)",
                           f"speedup on 8 cores >= {EIGHT_CORES_AT_LEAST:g}", "7.95x (Section 4)",
                           [(label, r, r >= EIGHT_CORES_AT_LEAST) for label, r in ratios],
                           ratio=True)]
@@ -770,10 +762,10 @@ def main(argv: Optional[list[str]] = None) -> int:
     # The datasets first, the first of them on the scene a reproduction kept for it (its 864^3
     # supernova's bricks take half a minute to build again), then the single node.
     for name in args.datasets:
-        bands, per_cell, variations = dataset_bands(name, args.out, args.jobs, args.quick)
+        paper = paper_values(REPO / "experiments" / DATASETS[name])
+        bands, per_cell, variations = dataset_bands(name, args.out, args.jobs, args.quick, paper)
         all_bands += bands
-        claims += claim_bands(name, variations, paper_values(REPO / "experiments" /
-                                                             DATASETS[name]))
+        claims += claim_bands(name, variations, paper)
         if args.every_count:
             counts = every_count_variations(name, args.out, args.jobs, args.quick)
             claims.append(every_count_band(name, counts))

@@ -15,27 +15,24 @@ def with_sweep(xml: Path, params: list[tuple[str, list[str]]], path: Path) -> Pa
     """Writes to `path` the experiment `xml` with its <sweep> replaced by `params` (key and its
     values, in sweep order) and its relative file names made absolute (the copy lives
     elsewhere). The copy is kept beside the tool's runs: it is their exact input."""
-    tree = ElementTree.parse(xml)
-    root = tree.getroot()
-    sweep = root.find("sweep")
-    if sweep is None:
-        sweep = ElementTree.SubElement(root, "sweep")
-    for p in list(sweep):
-        sweep.remove(p)
-    for key, values in params:
-        ElementTree.SubElement(sweep, "param", {"name": key, "values": " ".join(values)})
-    _absolute_files(root, xml)
-    return _write(tree, path)
+    return _with_params(xml, params, path, keep=False)
 
 
 def with_sweep_added(xml: Path, params: list[tuple[str, list[str]]], path: Path) -> Path:
     """As with_sweep, but keeps the experiment's own sweep (its params with their labels, in
     their order) and appends `params` to it."""
+    return _with_params(xml, params, path, keep=True)
+
+
+def _with_params(xml: Path, params: list[tuple[str, list[str]]], path: Path, keep: bool) -> Path:
     tree = ElementTree.parse(xml)
     root = tree.getroot()
     sweep = root.find("sweep")
     if sweep is None:
         sweep = ElementTree.SubElement(root, "sweep")
+    if not keep:
+        for p in list(sweep):
+            sweep.remove(p)
     for key, values in params:
         ElementTree.SubElement(sweep, "param", {"name": key, "values": " ".join(values)})
     _absolute_files(root, xml)

@@ -686,7 +686,7 @@ def host_check(out: Path, quick: bool, model: Optional[Path]) -> Optional[Path]:
 def prediction_bands(out: Path, quick: bool, jobs: int) -> Path:
     """Table 2's bands over the uncertain parameters (experiments/bands.py) into OUT/bands;
     its journaled runs resume. Of the single node, the shading skip's figures (4 cores) only:
-    the core counts' band took another half minute (experiments/README.md, "Prediction
+    the core counts' band took another 23 s (experiments/README.md, "Prediction
     bands")."""
     return tool_report(bands.main, out / "bands" / "bands.md", quick, jobs, "bands",
                        ["--single-node", "shading-skip"])
@@ -794,24 +794,17 @@ CLAIM_HEADER = ["source", "claim", "criterion", "simulated", "holds"]
 CLAIM_BAND_HEADER = CLAIM_HEADER + ["over the band"]
 
 
-def band_names(claim: str) -> list[tuple[str, str]]:
-    """The names bands.py gives the same claim, best first, each with what its test covers
-    ("" where it is the same test)."""
-    m = re.fullmatch(r"occlusion speeds up every processor count \((\w+)\)", claim)
-    if m:
-        ds = m.group(1)
-        return [(f"occlusion speeds up the {ds} at every processor count", ""),
-                (f"occlusion speeds up the {ds} at 64 processors without compression",
-                 "at 64 processors: ")]
-    if claim == "the node renderer scales to 8 cores (7.95x)":
-        return [("the node renderer scales to 8 cores", "")]
-    return [(claim, "")]
-
-
 def over_the_band(claim: Claim, banded: list) -> str:
-    """Where the claim holds over the bands (bands.load_claims), "—" if they do not test it."""
+    """Where the claim holds over the bands (bands.load_claims, which name the claims as this
+    report does), "—" if they do not test it. Figures 8-10's claim falls back on its test at
+    64 processors where the bands ran no test over every count."""
     by_name = {b.claim: b for b in banded}
-    for name, scope in band_names(claim.claim):
+    names = [(claim.claim, "")]
+    every = re.fullmatch(r"occlusion speeds up every processor count \((\w+)\)", claim.claim)
+    if every:
+        names.append((f"occlusion speeds up the {every.group(1)} at 64 processors without "
+                      "compression", "at 64 processors: "))
+    for name, scope in names:
         if name in by_name:
             b = by_name[name]
             return f"{scope}{len(b.holding)} of {len(b.values)} variations"

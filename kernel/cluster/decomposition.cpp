@@ -66,9 +66,9 @@ std::string axis_order_name(const AxisOrder& order) {
 Decomposition::Decomposition(const BrickLayout& layout, int nodes, const SourceLocation& where,
                              const AxisOrder& ties)
     : layout_(layout), ties_(ties) {
-  // A permutation: the product of (axis + 1) is 6 and the sum 3 only for {0, 1, 2}.
-  SL_CHECK_EQ((ties[0] + 1) * (ties[1] + 1) * (ties[2] + 1), 6);
-  SL_CHECK_EQ(ties[0] + ties[1] + ties[2], 3);
+  AxisOrder sorted = ties;  // a permutation: 0, 1, 2 once sorted
+  std::sort(sorted.begin(), sorted.end());
+  for (int a = 0; a < 3; ++a) SL_CHECK_EQ(sorted[size_t(a)], a);
   if (nodes < 1 || int64_t(nodes) > layout.brick_count())
     throw UserError(where, "node count must be in [1, " + std::to_string(layout.brick_count()) +
                                "] (one brick at least per node; the brick grid is " +

@@ -229,7 +229,7 @@ def test_a_quick_every_count_run_bands_the_claim_over_every_count(tmp_path) -> N
     assert bands.main(["--quick", "--datasets", "beetle", "--jobs", "2", "--out", str(out),
                        "--every-count", "--single-node"]) == 0
     claims = {c.claim: c for c in bands.load_claims(out)}
-    every = claims["occlusion speeds up the beetle at every processor count"]
+    every = claims["occlusion speeds up every processor count (beetle)"]
     at_64 = claims["occlusion speeds up the beetle at 64 processors without compression"]
     assert [label for label, _, _ in every.values] == [label for label, _, _ in at_64.values]
     with open(out / "every_count.csv", newline="") as f:

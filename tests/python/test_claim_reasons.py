@@ -123,8 +123,8 @@ def test_a_claim_finds_its_test_over_the_band_under_either_name():
                                                         for i, h in enumerate(holds)])
     at_64 = band("occlusion speeds up the head at 64 processors without compression",
                  [False, True, False])
-    every = band("occlusion speeds up the head at every processor count", [False, False, False])
-    cores = band("the node renderer scales to 8 cores", [True, True])
+    every = band("occlusion speeds up every processor count (head)", [False, False, False])
+    cores = band("the node renderer scales to 8 cores (7.95x)", [True, True])
     claim = reproduce.Claim("Figures 8-10", "occlusion speeds up every processor count (head)",
                             "c", "e", False)
     # The test over every count first; the 64-processor one, named so, without it.
