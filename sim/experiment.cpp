@@ -49,7 +49,7 @@ const std::vector<std::pair<std::string, std::vector<std::string>>>& settable_fi
         "table_size", "shading_skip", "skip_opaque", "empty_skip", "termination",
         "opacity_threshold", "threads", "marcher", "bricks", "gradient", "lod", "lod_factor",
         "lod_levels"}},
-      {"shading", {"enabled", "ambient", "diffuse", "specular", "power"}},
+      {"shading", {"enabled", "ambient", "diffuse", "specular", "power", "normalisation"}},
       {"cluster",
        {"platform", "nodes", "cores_per_node", "network", "placement", "split_order"}},
       {"compositing", {"compression", "transport", "algorithm", "k", "encoding"}},

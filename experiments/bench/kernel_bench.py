@@ -36,16 +36,18 @@ from pathlib import Path
 from experiments.bench import benchlib as bl
 
 VARIANTS = {
-    # name: (interpolation, shading skip, gradient encoding, classification)
-    "trilinear": ("trilinear", "on", "float32", "preintegrated"),
-    "nearest": ("nearest", "on", "float32", "preintegrated"),
-    "no-shading-skip": ("trilinear", "off", "float32", "preintegrated"),
+    # name: (interpolation, shading skip, gradient encoding, classification, normalisation)
+    "trilinear": ("trilinear", "on", "float32", "preintegrated", "auto"),
+    "nearest": ("nearest", "on", "float32", "preintegrated", "auto"),
+    "no-shading-skip": ("trilinear", "off", "float32", "preintegrated", "auto"),
     # Compact gradients (render@gradient), not run unless named in --variants.
-    "int16": ("trilinear", "on", "int16", "preintegrated"),
-    "octahedral16": ("trilinear", "on", "octahedral16", "preintegrated"),
+    "int16": ("trilinear", "on", "int16", "preintegrated", "auto"),
+    "octahedral16": ("trilinear", "on", "octahedral16", "preintegrated", "auto"),
     # Post-classification (render@classification), not run unless named in --variants.
-    "post": ("trilinear", "on", "float32", "post"),
-    "nearest-post": ("nearest", "on", "float32", "post"),
+    "post": ("trilinear", "on", "float32", "post", "auto"),
+    "nearest-post": ("nearest", "on", "float32", "post", "auto"),
+    # The shading's cosine as a division (shading@normalisation), not run unless named.
+    "exact-normalisation": ("trilinear", "on", "float32", "preintegrated", "exact"),
 }
 DEFAULT_VARIANTS = ("trilinear", "nearest", "no-shading-skip")
 
@@ -72,6 +74,10 @@ class Config:
     def classification(self) -> str:
         return VARIANTS[self.variant][3]
 
+    @property
+    def normalisation(self) -> str:
+        return VARIANTS[self.variant][4]
+
     def label(self) -> str:
         return f"step {self.step:g}, {self.threads}t, {self.variant}"
 
@@ -81,6 +87,7 @@ class Config:
                 "--threads", str(self.threads),
                 "--interpolation", self.interpolation, "--shading-skip", self.shading_skip,
                 "--gradient", self.gradient, "--classification", self.classification,
+                "--normalisation", self.normalisation,
                 "--frames", str(a.frames), "--azimuth-increment", f"{a.azimuth_increment:g}"]
 
 

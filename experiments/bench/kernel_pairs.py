@@ -93,19 +93,19 @@ def shares_bricks(a, variant: str) -> bool:
     interpolation do not matter). The control never does: it measures the bricks' placement."""
     if a.bricks != "shared" or variant == CONTROL:
         return False
-    _, _, gradient, classification = VARIANTS[variant]
-    _, _, base_gradient, base_classification = VARIANTS[a.baseline]
+    _, _, gradient, classification, _ = VARIANTS[variant]
+    _, _, base_gradient, base_classification, _ = VARIANTS[a.baseline]
     return (gradient, classification) == (base_gradient, base_classification)
 
 
 def renderer_options(a, variant: str) -> dict:
     """sortlast.Renderer keywords of a variant (the baseline's for CONTROL)."""
     name = a.baseline if variant == CONTROL else variant
-    interpolation, shading_skip, gradient, classification = VARIANTS[name]
+    interpolation, shading_skip, gradient, classification, normalisation = VARIANTS[name]
     width, height = bl.parse_size(a.size, "--size")
     return dict(size=(width, height), step=a.step, step_unit="voxel", threads=a.threads,
                 interpolation=interpolation, shading_skip=shading_skip == "on",
-                gradient=gradient, classification=classification)
+                gradient=gradient, classification=classification, normalisation=normalisation)
 
 
 def timed(renderer) -> float:

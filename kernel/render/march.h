@@ -130,6 +130,7 @@ struct Marcher {
   double inv_spacing[3];
   float opaque_t;
   int power_int;
+  bool approximate_cosine = false;  // ShadingParams::approximate_cosine (the AVX-512 marcher's)
   // The same brick's marcher for the coarse step (level of detail), or null.
   const Marcher* coarse = nullptr;
   // Pixels reported dark by nodes in front (render_brick), or null.

@@ -38,7 +38,11 @@
 // build whose scalar marcher is contracted into FMAs too (-march=native on an FMA CPU,
 // SORTLAST_NATIVE); a portable build rounds the scalar marcher's products apart, and the two
 // then differ by up to a few hundred ulps (4.2e-7 absolute, measured), which test_marchers.cpp
-// holds to a hundredth of the 8-bit step instead.
+// holds to a hundredth of the 8-bit step instead. Both bounds are those of the exact cosine
+// (shading@normalisation = exact); by default the shading's cosine is approximate where
+// ShadingParams::approximate_cosine allows, and moves a pixel by at most
+// ShadingParams::cosine_error_bound more (docs/numerics.md, "The shading's cosine";
+// tests/cpp/render/test_shading_cosine.cpp).
 // tests/cpp/render/test_marchers.cpp checks both on the head CT and a supernova in every kind,
 // on nearest samples at exact halves of a voxel and on post-classified samples at the edge of
 // a block of entries (render@marcher chooses the marcher). Measured speeds:
@@ -498,6 +502,18 @@ struct RayState {
   int64_t k_stop = 0;  // when terminated: the lattice point after the last segment composited
 };
 
+// |dot| / sqrt(g2) on the lanes `lit` (0 elsewhere) within ShadingParams's
+// kApproximateCosineError of the exact quotient, clamped to 1: rsqrt14 (relative error below
+// 2^-14) and one Newton step y (1.5 - 0.5 g2 y^2), which squares it. A square root and a
+// division cost several times these five operations on every core this marcher runs on.
+[[gnu::always_inline]] inline __m512 approximate_cosine(__mmask16 lit, __m512 g2, __m512 dot) {
+  const __m512 y = _mm512_maskz_rsqrt14_ps(lit, g2);
+  const __m512 half_g2 = _mm512_mul_ps(_mm512_set1_ps(0.5f), g2);
+  const __m512 refined =
+      _mm512_mul_ps(y, _mm512_fnmadd_ps(half_g2, _mm512_mul_ps(y, y), _mm512_set1_ps(1.5f)));
+  return _mm512_min_ps(_mm512_set1_ps(1.0f), _mm512_mul_ps(_mm512_abs_ps(dot), refined));
+}
+
 // Shading factors of the lanes in `todo`, all at once: Blinn-Phong with the headlight,
 // C' = (ambient + diffuse * c) * C + specular * c^power * alpha with c = |n.l|; gain 1 and no
 // specular term where the gradient vanishes (so C' == C exactly).
@@ -512,7 +528,9 @@ struct RayState {
       gz, _mm512_set1_ps(ray.l[2]),
       _mm512_fmadd_ps(gx, _mm512_set1_ps(ray.l[0]), _mm512_mul_ps(gy, _mm512_set1_ps(ray.l[1]))));
   const __mmask16 lit = _mm512_mask_cmp_ps_mask(active, g2, _mm512_set1_ps(1e-20f), _CMP_GT_OQ);
-  const __m512 cosine = _mm512_maskz_div_ps(lit, _mm512_abs_ps(dot), _mm512_maskz_sqrt_ps(lit, g2));
+  const __m512 cosine = m.approximate_cosine ? approximate_cosine(lit, g2, dot)
+                                             : _mm512_maskz_div_ps(lit, _mm512_abs_ps(dot),
+                                                                   _mm512_maskz_sqrt_ps(lit, g2));
   __m512 power;
   if (m.power_int >= 0) {
     __m512 result = _mm512_set1_ps(1.0f), base = cosine;

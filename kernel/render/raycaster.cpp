@@ -39,10 +39,26 @@ std::string to_string(LevelOfDetail v) {
   return v == LevelOfDetail::Off ? "off" : "transmittance";
 }
 
+std::string to_string(Normalisation v) { return v == Normalisation::Auto ? "auto" : "exact"; }
+
 bool vector_marcher_available() { return detail::vector_march_supported(); }
 
 float ShadingParams::max_gain() const {
   return enabled ? std::max(1.0f, ambient + diffuse + specular) : 1.0f;
+}
+
+double ShadingParams::cosine_error_bound() const {
+  // A relative error e in c moves (ambient + diffuse c) C + specular c^p alpha by at most
+  // e (diffuse C + p specular (1 + p e) alpha) <= e (diffuse + p specular (1 + p e)) alpha, as
+  // C <= alpha (premultiplied, colours in [0, 1]); compositing weighs segments by T alpha, which
+  // sums to at most 1, and never shades opacity (docs/numerics.md, "The shading's cosine").
+  const double e = kApproximateCosineError, p = power;
+  return e * (double(diffuse) + p * double(specular) * (1.0 + p * e));
+}
+
+bool ShadingParams::approximate_cosine() const {
+  return enabled && normalisation == Normalisation::Auto &&
+         cosine_error_bound() <= kCosineErrorBudget;
 }
 
 double default_opacity_threshold(const ShadingParams& shading) {
@@ -801,6 +817,7 @@ Marcher make_marcher(const FrameContext& ctx, const Brick& brick) {
   m.cls = classifier(p.classification, ctx.table, ctx.post);
   const float power = p.shading.power;
   if (power == std::floor(power) && power <= 1024) m.power_int = int(power);
+  m.approximate_cosine = p.shading.approximate_cosine();
   return m;
 }
 

@@ -47,12 +47,20 @@ enum class MarcherChoice { Auto, Scalar, Vector };
 //                 choice depends on the shared buffer when a ray starts, the image may differ
 //                 between thread counts and schedules, within that bound.
 enum class LevelOfDetail { Off, Transmittance };
+// How the AVX-512 marcher normalises the gradient for the shading's cosine c = |g.l| / |g|
+// (shading@normalisation, docs/numerics.md "The shading's cosine"):
+//  Auto   an approximate reciprocal square root refined by one Newton step, where the error it
+//         can add to a pixel is provably below 0.05/255 (ShadingParams::approximate_cosine);
+//         the exact quotient elsewhere (default);
+//  Exact  a square root and a division always, as the scalar marcher computes it.
+enum class Normalisation { Auto, Exact };
 
 std::string to_string(Interpolation v);
 std::string to_string(Classification v);
 std::string to_string(Termination v);
 std::string to_string(MarcherChoice v);
 std::string to_string(LevelOfDetail v);
+std::string to_string(Normalisation v);
 
 // Whether this build has the AVX-512 marcher and this CPU can run it.
 bool vector_marcher_available();
@@ -63,8 +71,22 @@ bool vector_marcher_available();
 struct ShadingParams {
   bool enabled = true;
   float ambient = 0.2f, diffuse = 0.7f, specular = 0.2f, power = 20.0f;
+  Normalisation normalisation = Normalisation::Auto;
   float max_gain() const;  // largest factor shading can put on a segment's opacity
+  // Whether the AVX-512 marcher takes the approximate cosine: Auto, shading on, and
+  // cosine_error_bound() <= kCosineErrorBudget.
+  bool approximate_cosine() const;
+  // The most the approximate cosine can move a composited pixel's channel (absolute, the image's
+  // [0, 1] units): kApproximateCosineError * (diffuse + power * specular * (1 + power * error)).
+  double cosine_error_bound() const;
 };
+
+// Relative error of the approximate cosine against the exact one (rsqrt14's 2^-14, squared by
+// the Newton step, plus four float roundings: below 2^-22; twice that, for a margin).
+inline constexpr double kApproximateCosineError = 0x1p-21;
+// What the approximate cosine may add to a pixel: the default opacity threshold culls up to
+// 0.45/255 (default_opacity_threshold), so 0.05/255 keeps the sum below the 8-bit half step.
+inline constexpr double kCosineErrorBudget = 0.05 / 255.0;
 
 struct RenderParams {
   double step_mm = 0.5;  // ray step Delta in mm

@@ -109,6 +109,10 @@ void parse_shading(const XmlElement& e, ShadingParams& sh) {
   sh.diffuse = coefficient("diffuse", sh.diffuse);
   sh.specular = coefficient("specular", sh.specular);
   sh.power = coefficient("power", sh.power);
+  sh.normalisation = e.choice("normalisation", {"auto", "exact"}, to_string(sh.normalisation)) ==
+                             "auto"
+                         ? Normalisation::Auto
+                         : Normalisation::Exact;
 }
 
 }  // namespace

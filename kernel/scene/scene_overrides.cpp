@@ -108,6 +108,10 @@ void apply_scene_overrides(const SceneOverrides& o, SceneSpec& s) {
   if (!o.skip_opaque.empty()) p.skip_opaque = ov.on_off(o.skip_opaque, "--skip-opaque");
   if (!o.empty_skip.empty()) p.empty_skip = ov.on_off(o.empty_skip, "--empty-skip");
   if (!o.shading.empty()) p.shading.enabled = ov.on_off(o.shading, "--shading");
+  if (!o.normalisation.empty())
+    p.shading.normalisation = ov.choice(o.normalisation, {"auto", "exact"}, "--normalisation")
+                                  ? Normalisation::Exact
+                                  : Normalisation::Auto;
   if (!o.gradient.empty()) {
     p.gradient = parse_gradient_encoding(o.gradient, ov.at("--gradient"));
     check_marcher(p, ov.at("--gradient"));

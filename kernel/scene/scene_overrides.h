@@ -34,6 +34,7 @@ struct SceneOverrides {
   std::string lod;                         // off, transmittance (render@lod)
   std::optional<int> lod_factor, lod_levels;  // render@lod_factor, render@lod_levels
   std::string shading_skip, skip_opaque, shading, empty_skip;  // on, off
+  std::string normalisation;               // auto, exact (shading@normalisation)
 };
 
 // Applies `o` to `scene`. A bad value is a UserError at origin with the option's name as field

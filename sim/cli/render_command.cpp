@@ -74,11 +74,13 @@ void run(const RenderOptions& o) {
               to_string(scene.renderer.params.gradient).c_str(),
               brick_bytes_per_voxel(scene.renderer.params.gradient), renderer.brick_build_s());
   const RenderParams& p = scene.renderer.params;
-  std::printf("render       step %.4g mm, %s, %s (table %d, %.3f s), shading %s%s, termination %s, "
-              "threshold %.6f, %s thread(s), %dx%d\n",
+  std::printf("render       step %.4g mm, %s, %s (table %d, %.3f s), shading %s%s%s, "
+              "termination %s, threshold %.6f, %s thread(s), %dx%d\n",
               p.step_mm, to_string(p.interpolation).c_str(), to_string(p.classification).c_str(),
               p.table_size, renderer.table_build_s(), p.shading.enabled ? "on" : "off",
-              p.shading_skip ? " (skip transparent)" : "", to_string(p.termination).c_str(),
+              p.shading_skip ? " (skip transparent)" : "",
+              p.shading.approximate_cosine() ? " (approximate cosine)" : "",
+              to_string(p.termination).c_str(),
               p.effective_threshold(), comma_list(threads).c_str(), scene.width, scene.height);
   if (p.lod != LevelOfDetail::Off)
     std::printf("lod          %s: step x %d below transmittance %.6f (%d 8-bit level%s)\n",
@@ -165,6 +167,8 @@ void add_render_command(CLI::App& app) {
                   "auto (AVX-512 where it applies), scalar or vector (render@marcher)")
       ->check(CLI::IsMember({"auto", "scalar", "vector"}));
   cmd->add_option("--shading", opts->scene.shading, "on or off");
+  cmd->add_option("--normalisation", opts->scene.normalisation,
+                  "The shading cosine's normalisation: auto (approximate within a bound) or exact");
   cmd->add_option("--shading-skip", opts->scene.shading_skip, "Skip shading of transparent segments: on/off");
   cmd->add_option("--skip-opaque", opts->scene.skip_opaque, "Skip rays of opaque pixels: on/off");
   cmd->add_option("--empty-skip", opts->scene.empty_skip,

@@ -89,6 +89,7 @@ const RenderKey kRenderKeys[] = {
     {"lod_levels", &SceneOverrides::lod_levels},
     {"shading", &SceneOverrides::shading},
     {"shading_skip", &SceneOverrides::shading_skip},
+    {"normalisation", &SceneOverrides::normalisation},
     {"skip_opaque", &SceneOverrides::skip_opaque},
     {"empty_skip", &SceneOverrides::empty_skip},
 };
@@ -324,8 +325,8 @@ generator or file) and dataset_options (dict of <dataset> keys), projection ('pe
 (voxels), threads, table_size (bins), interpolation ('trilinear', 'nearest'), classification
 ('preintegrated', 'post'), termination ('off', 'private', 'combined'), marcher ('auto',
 'scalar', 'vector'), bricks ('resident', 'streamed'), gradient ('float32', 'int16',
-'octahedral16'), lod ('off', 'transmittance'), lod_factor and lod_levels (ints), and shading, shading_skip, skip_opaque,
-empty_skip (bool or 'on'/'off').
+'octahedral16'), lod ('off', 'transmittance'), lod_factor and lod_levels (ints), normalisation
+('auto', 'exact'), and shading, shading_skip, skip_opaque, empty_skip (bool or 'on'/'off').
 
 Returns (image, counters): image is a float32 array (height, width, 4) of premultiplied RGBA
 (alpha = 1 - transmittance; row 0 is the top), sharing the C++ frame's memory (its base is an

@@ -63,12 +63,15 @@ struct Render {
   WorkCounters work;
 };
 
-// One thread: the counters of skipped rays then do not depend on the schedule either.
+// One thread: the counters of skipped rays then do not depend on the schedule either. The
+// shading's cosine exact (shading@normalisation): the header's bound is the exact quotient's; the
+// approximate one has its own, test_shading_cosine.cpp's.
 Render render(const Renderer& r, const Camera& camera, RenderParams params,
               MarcherChoice marcher) {
   FrameContext ctx = r.context(camera);
   ctx.params = params;
   ctx.params.marcher = marcher;
+  ctx.params.shading.normalisation = Normalisation::Exact;
   Render out{FloatImage(camera.width(), camera.height()), {}};
   out.work = render_node(ctx, r.visible_order(camera), out.image, 1);
   return out;
