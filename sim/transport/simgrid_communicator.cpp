@@ -104,20 +104,22 @@ bool SimGridCommunicator::Posted::take_expected(int source, size_t bytes) {
 
 void SimGridCommunicator::await(int tag, PollBackoff& backoff) {
   SL_CHECK_EQ(run_ops_, 0.0);
-  if (!(looking_ahead(tag) && inbox_known_)) catch_up();
   const auto posted = posted_.find(tag);
   if (posted != posted_.end() && queued(tag) && !posted->second.expected.empty()) {
     if (looking_ahead(tag)) {
       const FlowQueues::Inbox& in = queues_->inbox(frame_, rank_, tag);
+      if (in.messages.empty() && !inbox_known_) catch_up();
       if (!in.messages.empty()) {  // it comes, and nothing booked later comes before it
         ahead_ = std::max(clock(), in.messages.front().first);
         inbox_known_ = true;
         return;
       }
     }
+    catch_up();
     wait_queued(tag);
     return;
   }
+  catch_up();
   if (posted == posted_.end() || posted->second.comms.empty())
     return Communicator::await(tag, backoff);
   s4u::Comm::wait_any(posted->second.comms);
@@ -188,7 +190,16 @@ Message SimGridCommunicator::take_queued(int tag, FlowQueues::Inbox& in) {
 
 std::optional<Message> SimGridCommunicator::try_receive(int tag) {
   SL_CHECK_EQ(run_ops_, 0.0);
-  if (!(looking_ahead(tag) && inbox_known_)) catch_up();
+  if (looking_ahead(tag)) {
+    // The inbox's earliest message is the next to arrive whatever others book later (a
+    // downlink serves in booking order), so one due by this endpoint's clock is taken without
+    // SimGrid's clock catching up; an empty inbox may fill by then, so only it needs to.
+    FlowQueues::Inbox& in = queues_->inbox(frame_, rank_, tag);
+    if (in.messages.empty() && !inbox_known_) catch_up();
+    if (in.messages.empty() || in.messages.front().first > clock()) return std::nullopt;
+    return take_queued(tag, in);
+  }
+  catch_up();
   if (queued(tag)) {
     FlowQueues::Inbox& in = queues_->inbox(frame_, rank_, tag);
     if (in.messages.empty() || in.messages.front().first > clock()) return std::nullopt;

@@ -71,8 +71,10 @@ class SimGridCommunicator final : public Communicator {
   // in the inbox: a receiver's downlink serves messages in booking order, so none booked later
   // arrives before it) and the work that follows are one sleep instead of a wait and an
   // execution: the clock jumps to the arrival, work advances it by its price over the host's
-  // speed, and the actor sleeps to it before it next needs the world (a message of another
-  // tag, a send, or a look at an inbox that may have filled since). Off catches up.
+  // speed, and the next fragment already in the inbox is taken the same way, however far ahead
+  // of SimGrid's clock this one runs. The actor sleeps to its clock only when it next needs the
+  // world: a message of another tag, a send, or an inbox that is empty (it may have filled by
+  // then). Off catches up.
   void receiving_alone(bool on);
   // The endpoint's clock (simulated s): SimGrid's, or ahead of it while looking ahead.
   double clock() const { return std::max(ahead_, simgrid::s4u::Engine::get_clock()); }

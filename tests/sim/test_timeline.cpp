@@ -333,8 +333,9 @@ TEST_CASE("timeline: fragments that have arrived are composited as one stretch o
 // (L = 1 ms, B = 1 MB/s): node 0's downlink serves them in booking order, so they arrive at
 // a_k = k S / B + L. Node 0 composites each in w = S / (2 B): it waits until a_1, composites
 // until a_1 + w, waits until a_2, and so on, done at a_3 + w. Looking ahead (balanced's tile
-// owner alone on its host) gives the same waits and work, with the second and third waits and
-// all three stretches of work as sleeps instead of waits and executions.
+// owner alone on its host) gives the same waits and work without executions: all three
+// fragments are booked from the start, so the owner's clock runs ahead of SimGrid's through
+// every wait and stretch of work, and the actor sleeps once, when it stops receiving alone.
 void owner_on_queues(bool look_ahead) {
   Cluster c;
   const Rect full{0, 0, 40, 30};
@@ -344,8 +345,9 @@ void owner_on_queues(bool look_ahead) {
   CostModel priced;
   const double w = bytes / (2 * bandwidth);
   priced.per_composited_pixel = w * c.node(0)->get_speed() / double(full.area());
-  int executions = 0;
+  int executions = 0, owner_sleeps = 0;
   s4u::Exec::on_start_cb([&](const s4u::Exec&) { ++executions; });
+  s4u::Actor::on_sleep_cb([&](const s4u::Actor& a) { owner_sleeps += a.get_name() == "owner"; });
   FrameTimeline timeline;
   double done = -1;
   s4u::Actor::create("owner", c.node(0), [&] {
@@ -365,6 +367,9 @@ void owner_on_queues(bool look_ahead) {
   send_from_nodes(c, plan, full, 3, 5, &queues);
   c.engine->run();
   CHECK(executions == (look_ahead ? 0 : 3));
+  // Before the owner took a known earliest fragment without SimGrid catching up, it slept after
+  // every stretch of work: three times.
+  CHECK(owner_sleeps == (look_ahead ? 1 : 0));
   const auto arrival = [&](int k) { return k * bytes / bandwidth + latency; };
   CHECK_THAT(done, WithinAbs(arrival(3) + w, kClosedFormTolerance));
   REQUIRE(timeline.intervals.size() == 6);
