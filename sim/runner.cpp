@@ -264,6 +264,28 @@ struct ChildFiles {
   size_t index = 0;  // the configuration, for the timeline's config column
 };
 
+}  // namespace
+
+// SimGrid's options in a simulation process: the actors' stacks without guard pages, each
+// mapped on its own (map_blocks_from), unless the user's --cfg sets the stacks' size or guard.
+// A guard page costs two mprotect calls per actor, each splitting the heap's mapping: 4.2 % of
+// a 1024-node frame's host time (3 074 actors). Without one, a stack on the heap would have
+// calloc write zeros over the heap's top pad, 32 pages an actor; a mapped one comes zeroed
+// (sim/README.md, "Actor stacks"). SimGrid's stacks are 8 MiB (contexts/stack-size).
+std::vector<std::string> child_engine_args(const std::vector<std::string>& user_args) {
+  constexpr size_t kStackBytes = size_t(8) << 20;
+  const bool user_stacks = std::any_of(user_args.begin(), user_args.end(), [](const auto& a) {
+    return a.find("contexts/stack") != std::string::npos ||
+           a.find("contexts/guard") != std::string::npos;
+  });
+  if (user_stacks || !map_blocks_from(kStackBytes)) return user_args;
+  std::vector<std::string> args{"--cfg=contexts/guard-size:0"};
+  args.insert(args.end(), user_args.begin(), user_args.end());
+  return args;
+}
+
+namespace {
+
 // The child's work: simulate, optionally write the frame, the timeline and the trace, return
 // the row as JSON text. The files are in place before the row is returned, hence before the
 // journal has it.
@@ -274,7 +296,7 @@ std::string simulate_here(const Configuration& config, const PreparedScene& scen
   const auto t0 = Clock::now();
   SimulationOutput out = simulate(config, *scene.renderer,
                                   camera_path(config, scene.source->info()), cost,
-                                  settings.engine_args);
+                                  child_engine_args(settings.engine_args));
   out.row.host_wall_s = std::chrono::duration<double>(Clock::now() - t0).count();
   out.row.host_peak_mib = double(peak_resident_bytes()) / (1 << 20);
   if (!stem.empty()) {

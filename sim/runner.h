@@ -97,6 +97,11 @@ std::string trace_file(const RunSettings& settings, size_t index);
 // (sim/timeline.h; out_dir/timelines/config-<index>.csv).
 std::string timeline_file(const RunSettings& settings, size_t index);
 
+// The SimGrid options a simulation process runs with, given the user's --cfg: the actors'
+// stacks without guard pages and mapped one by one, unless the user's options set their size
+// or guard (sim/README.md, "Actor stacks"). Sets the process's allocator for it.
+std::vector<std::string> child_engine_args(const std::vector<std::string>& user_args);
+
 // Simulates every configuration of `experiment` (or of settings.shard) and, when
 // settings.out_dir is set, writes the results files (or shard.json) there. Returns the rows in
 // configuration order (the shard's only). UserError on bad settings, a

@@ -10,6 +10,7 @@
 #include <chrono>
 #include <ctime>
 #include <fstream>
+#include <limits>
 #include <numeric>
 #include <sstream>
 #include <string>
@@ -44,6 +45,16 @@ bool reuse_freed_memory() {
   constexpr int kMmapThreshold = 32 << 20;  // bytes; glibc's DEFAULT_MMAP_THRESHOLD_MAX on LP64
   return mallopt(M_MMAP_THRESHOLD, kMmapThreshold) == 1 && mallopt(M_TRIM_THRESHOLD, -1) == 1;
 #else
+  return false;
+#endif
+}
+
+bool map_blocks_from(size_t bytes) {
+#if defined(__GLIBC__)
+  return bytes <= size_t(std::numeric_limits<int>::max()) &&
+         mallopt(M_MMAP_THRESHOLD, int(bytes)) == 1;
+#else
+  (void)bytes;
   return false;
 #endif
 }

@@ -26,6 +26,13 @@ double process_cpu_seconds();
 // (elsewhere it does nothing). Returns whether the allocator took it.
 bool reuse_freed_memory();
 
+// Makes the C allocator map blocks of `bytes` and more with a mapping of their own (glibc's
+// M_MMAP_THRESHOLD, fixed): they come zeroed from the kernel, so calloc writes none of them, and
+// go back to it when freed. For a process that allocates many large blocks once, as a
+// simulation's actor stacks (8 MiB each, SimGrid's default); glibc only (elsewhere it does
+// nothing). Returns whether the allocator took it.
+bool map_blocks_from(size_t bytes);
+
 // The whole machine's core time so far, seconds summed over its cores, from /proc/stat's "cpu"
 // line: busy_s (user, nice, system, irq, softirq, steal) and total_s (busy plus idle and
 // iowait). Both are -1 where /proc/stat cannot be read.

@@ -62,6 +62,17 @@ TEST_CASE("the allocator takes the settings that keep a frame's freed blocks", "
 #endif
 }
 
+TEST_CASE("the allocator maps blocks from a size it takes, and refuses one that is not an int",
+          "[util][host]") {
+#if defined(__GLIBC__) && !defined(SORTLAST_TEST_OWN_ALLOCATOR)
+  CHECK(map_blocks_from(size_t(8) << 20));
+  CHECK_FALSE(map_blocks_from(size_t(1) << 40));   // not an int
+  CHECK(reuse_freed_memory());                     // the executable's setting, back
+#else
+  SUCCEED("not glibc's own allocator here");
+#endif
+}
+
 TEST_CASE("memory latency probe: one cycle through every slot, a positive latency, bad sizes "
           "refused",
           "[util][host]") {
