@@ -1,5 +1,6 @@
 #include "kernel/cluster/direct_send.h"
 
+#include <algorithm>
 #include <cstring>
 
 #include "kernel/render/compositing.h"
@@ -86,25 +87,31 @@ std::vector<OutgoingFragment> fragments_for_node(const DirectSendPlan& plan, int
 }
 
 TileCompositor::TileCompositor(const DirectSendPlan& plan, int owner)
-    : owner_(owner), opaque_t_(plan.opaque_t), image_(plan.tiles[size_t(owner)]) {
+    : owner_(owner),
+      opaque_t_(plan.opaque_t),
+      image_(plan.tiles[size_t(owner)]),
+      node_count_(plan.node_count()) {
   // TileImage starts as RgbT{}: colour 0, T = 1, the empty tile.
-  position_of_node_.assign(size_t(plan.node_count()), -1);
   for (int node : plan.order) {
     const Rect r = plan.bounding[size_t(node)].intersect(image_.rect());
     if (r.empty()) continue;
-    position_of_node_[size_t(node)] = int(senders_.size());
+    position_of_sender_.emplace_back(node, int(senders_.size()));
     senders_.push_back(node);
     expected_rects_.push_back(r);
+    sender_ranks_.push_back(plan.rank[size_t(node)]);
   }
+  std::sort(position_of_sender_.begin(), position_of_sender_.end());
   pending_.resize(senders_.size());
-  ranks_ = plan.rank;
 }
 
 TileCompositor::Pending& TileCompositor::arrive(int sender, int rank, const Rect& rect) {
-  SL_CHECK(sender >= 0 && sender < int(position_of_node_.size()));
-  const int position = position_of_node_[size_t(sender)];
-  SL_CHECK_GE(position, 0);  // this node's bounding rect misses the tile
-  SL_CHECK_EQ(rank, ranks_[size_t(sender)]);
+  SL_CHECK(sender >= 0 && sender < node_count_);
+  const auto at = std::lower_bound(position_of_sender_.begin(), position_of_sender_.end(),
+                                   std::pair{sender, -1});
+  // Otherwise this node's bounding rect misses the tile.
+  SL_CHECK(at != position_of_sender_.end() && at->first == sender);
+  const int position = at->second;
+  SL_CHECK_EQ(rank, sender_ranks_[size_t(position)]);
   SL_CHECK(rect == expected_rects_[size_t(position)]);
   Pending& p = pending_[size_t(position)];
   SL_CHECK(size_t(position) >= next_ && !p.arrived);  // duplicate

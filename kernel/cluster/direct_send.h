@@ -18,6 +18,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "kernel/cluster/communicator.h"
@@ -140,10 +141,13 @@ class TileCompositor {
   int owner_;
   float opaque_t_;
   TileImage image_;
+  int node_count_;
   std::vector<int> senders_;                   // front to back
   std::vector<Rect> expected_rects_;           // per position in senders_
-  std::vector<int> position_of_node_;          // -1 if the node sends nothing here
-  std::vector<int> ranks_;                     // visibility rank per node, to check fragments
+  std::vector<int> sender_ranks_;              // visibility rank per position, to check fragments
+  // (sender node, position in senders_), by node: O(senders) per owner, not O(nodes), which at
+  // 4096 nodes would be 64 MiB over all owners for each per-node table.
+  std::vector<std::pair<int, int>> position_of_sender_;
   // An arrived fragment, not yet blended: decoded, or the Raw float32 message holding it.
   struct Pending {
     bool arrived = false;
