@@ -93,7 +93,8 @@ std::string scene_key(const Configuration& c) {
   key.add(c.transfer_function_name, s.step, int(s.step_unit), s.renderer.brick_size,
           s.renderer.ghost, int(s.renderer.bricks), int(p.interpolation), int(p.classification), p.table_size,
           int(p.shading.enabled), p.shading.ambient, p.shading.diffuse, p.shading.specular,
-          p.shading.power, int(p.shading.normalisation), int(p.shading_skip), int(p.empty_skip), int(p.skip_opaque),
+          p.shading.power, int(p.shading.normalisation), int(p.shading_skip),
+          int(p.empty_skip), int(p.skip_opaque),
           int(p.termination), p.opacity_threshold,
           s.transfer_function.per_sample() ? -1.0 : s.transfer_function.unit_length_mm(),
           int(p.marcher), int(p.gradient), int(p.lod), p.lod_factor, p.lod_levels);
