@@ -187,7 +187,6 @@ Frame& Simulation::frame(int f) {
     if (exchange_spans)
       node.spans = std::make_unique<SpanExchange>(fr->plan, i, config.occlusion.propagation,
                                                   fr->dark_t);
-    node.render_actors_running = config.cluster.cores_per_node;
   }
   frames[size_t(f)] = std::move(fr);
   return *frames[size_t(f)];
@@ -219,6 +218,18 @@ void blend_ready(Simulation& s, Frame& f, NodeState& node, size_t position) {
       node.signal->notify_all();
     }
   }
+}
+
+// The node's rendering is over: every brick rendered and blended.
+void end_render(Simulation& s, Frame& f, NodeState& node) {
+  SL_CHECK_EQ(node.blended, node.bricks.size());
+  node.render_end = s4u::Engine::get_clock();
+  node.finished = {};
+  node.scheduler.reset();
+  node.render_done = true;
+  node.signal->notify_all();
+  if (s.conducted())
+    post(conductor_mailbox(node.id), new NodeEvent{Event::RenderDone, f.index}, 0);
 }
 
 void render_actor(Simulation& s, Frame& f, NodeState& node, int core) {
@@ -256,16 +267,7 @@ void render_actor(Simulation& s, Frame& f, NodeState& node, int core) {
                    s4u::Engine::get_clock()});
   // When the last render actor runs out of bricks, every brick has been rendered and, its
   // dependencies being complete, blended.
-  if (--node.render_actors_running == 0) {
-    SL_CHECK_EQ(node.blended, node.bricks.size());
-    node.render_end = s4u::Engine::get_clock();
-    node.finished = {};
-    node.scheduler.reset();
-    node.render_done = true;
-    node.signal->notify_all();
-    if (s.conducted())
-      post(conductor_mailbox(node.id), new NodeEvent{Event::RenderDone, f.index}, 0);
-  }
+  if (--node.render_actors_running == 0) end_render(s, f, node);
 }
 
 // The node's render actors as its communication thread sees them (kernel/render/node_renderer.h).
@@ -391,7 +393,17 @@ void start_frame(Simulation& s, Frame& f, NodeState& node) {
   node.signal_lock = s4u::Mutex::create();
   node.signal = s4u::ConditionVariable::create();
   const std::string tag = std::to_string(f.index) + "-" + std::to_string(node.id);
-  for (int c = 0; c < s.config.cluster.cores_per_node; ++c)
+  // A core with no brick left to take starts, finds the queue empty and stops at once, having
+  // rendered for no time. A single frame records that without the actor: past 256 nodes most
+  // nodes have fewer bricks than cores. (Conducted frames keep every actor.)
+  const int cores = s.config.cluster.cores_per_node;
+  const int actors = s.conducted() ? cores : std::min(cores, int(node.bricks.size()));
+  node.render_actors_running = actors;
+  const double now = s4u::Engine::get_clock();
+  for (int c = actors; c < cores; ++c)
+    f.timeline.add({f.index, node.id, ActorKind::Render, c, Phase::Render, now, now});
+  if (actors == 0) end_render(s, f, node);
+  for (int c = 0; c < actors; ++c)
     s4u::Actor::create("render-" + tag + "-" + std::to_string(c), node.host,
                        [&s, &f, &node, c] { render_actor(s, f, node, c); });
   s4u::Actor::create("comm-" + tag, node.host, [&s, &f, &node] { comm_actor(s, f, node); });
