@@ -271,7 +271,8 @@ struct ChildFiles {
 // mapped on its own (map_blocks_from), unless the user's --cfg sets the stacks' size or guard.
 // A guard page costs two mprotect calls per actor, each splitting the heap's mapping: 4.2 % of
 // a 1024-node frame's host time (3 074 actors). Without one, a stack on the heap would have
-// calloc write zeros over the heap's top pad, 32 pages an actor; a mapped one comes zeroed
+// calloc write zeros over part of the heap's top pad, 77 000 page faults more at 1024 nodes; a
+// mapped one comes zeroed
 // (sim/README.md, "Actor stacks"). SimGrid's stacks are 8 MiB (contexts/stack-size).
 std::vector<std::string> child_engine_args(const std::vector<std::string>& user_args) {
   constexpr size_t kStackBytes = size_t(8) << 20;

@@ -3,9 +3,11 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <array>
 #include <atomic>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <memory>
 #include <string>
@@ -13,6 +15,7 @@
 #include <vector>
 
 #include "kernel/render/camera.h"
+#include "kernel/render/image.h"
 #include "kernel/render/renderer.h"
 #include "kernel/render/visibility.h"
 #include "kernel/render/volume.h"
@@ -163,6 +166,24 @@ inline bool same_work_in_bands(WorkCounters banded, WorkCounters whole, uint64_t
   banded.cells_swept = whole.cells_swept = 0;
   banded.shaded_cells_swept = whole.shaded_cells_swept = 0;
   return cells && banded == whole;
+}
+
+// Largest difference of the colour channels of two images of one size (float, absolute).
+inline double colour_error(const FloatImage& a, const FloatImage& b) {
+  double worst = 0;
+  for (size_t i = 0; i < a.pixels().size(); ++i) {
+    const RgbT &p = a.pixels()[i], &q = b.pixels()[i];
+    worst = std::max({worst, std::abs(double(p.r) - q.r), std::abs(double(p.g) - q.g),
+                      std::abs(double(p.b) - q.b)});
+  }
+  return worst;
+}
+
+// Whether two images of one size have bit-identical transmittance in every pixel.
+inline bool same_transmittance(const FloatImage& a, const FloatImage& b) {
+  for (size_t i = 0; i < a.pixels().size(); ++i)
+    if (std::memcmp(&a.pixels()[i].t, &b.pixels()[i].t, sizeof(float)) != 0) return false;
+  return true;
 }
 
 }  // namespace sortlast::test

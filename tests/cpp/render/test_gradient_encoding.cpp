@@ -133,22 +133,8 @@ Frame render(const Renderer& r, const Camera& camera) {
   return f;
 }
 
-// Largest difference of the colour channels (float), and of the 8-bit images.
-double colour_error(const FloatImage& a, const FloatImage& b) {
-  double worst = 0;
-  for (size_t i = 0; i < a.pixels().size(); ++i) {
-    const RgbT &p = a.pixels()[i], &q = b.pixels()[i];
-    worst = std::max({worst, std::abs(double(p.r) - q.r), std::abs(double(p.g) - q.g),
-                      std::abs(double(p.b) - q.b)});
-  }
-  return worst;
-}
-
-bool same_transmittance(const FloatImage& a, const FloatImage& b) {
-  for (size_t i = 0; i < a.pixels().size(); ++i)
-    if (std::memcmp(&a.pixels()[i].t, &b.pixels()[i].t, sizeof(float)) != 0) return false;
-  return true;
-}
+using test::colour_error;
+using test::same_transmittance;
 
 }  // namespace
 

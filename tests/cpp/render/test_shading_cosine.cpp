@@ -37,19 +37,14 @@ Frame render(const Renderer& r, const Camera& camera, const ShadingParams& shadi
   return f;
 }
 
-double colour_error(const FloatImage& a, const FloatImage& b) {
-  double worst = 0;
-  for (size_t i = 0; i < a.pixels().size(); ++i) {
-    const RgbT &p = a.pixels()[i], &q = b.pixels()[i];
-    worst = std::max({worst, std::abs(double(p.r) - q.r), std::abs(double(p.g) - q.g),
-                      std::abs(double(p.b) - q.b)});
-  }
-  return worst;
-}
+using test::colour_error;
+using test::same_transmittance;
 
-bool same_transmittance(const FloatImage& a, const FloatImage& b) {
-  for (size_t i = 0; i < a.pixels().size(); ++i)
-    if (std::memcmp(&a.pixels()[i].t, &b.pixels()[i].t, sizeof(float)) != 0) return false;
+// True, with the message CTest reports as skipped (tests/CMakeLists.txt), where this host has
+// no AVX-512 marcher to test.
+bool skipped_without_vector_marcher() {
+  if (vector_marcher_available()) return false;
+  WARN("SKIPPED: this host has no AVX-512 marcher");
   return true;
 }
 
@@ -110,10 +105,7 @@ TEST_CASE("shading cosine: the approximation is taken only within its error budg
 
 TEST_CASE("shading cosine: the AVX-512 marcher's approximate cosine stays within its bound",
           "[render][shading]") {
-  if (!vector_marcher_available()) {
-    WARN("SKIPPED: this host has no AVX-512 marcher");
-    return;
-  }
+  if (skipped_without_vector_marcher()) return;
   const Scenes s;
   const ShadingParams approximate = with(Normalisation::Auto);
   REQUIRE(approximate.approximate_cosine());
@@ -146,10 +138,7 @@ TEST_CASE("shading cosine: the AVX-512 marcher's approximate cosine stays within
 
 TEST_CASE("shading cosine: a highlight too sharp for the budget is shaded exactly",
           "[render][shading]") {
-  if (!vector_marcher_available()) {
-    WARN("SKIPPED: this host has no AVX-512 marcher");
-    return;
-  }
+  if (skipped_without_vector_marcher()) return;
   const Scenes s;
   const Renderer r = s.head_renderer();
   const Camera camera = make_camera(CameraSpec{}, s.head->info(), 96, 72);
